@@ -1,0 +1,150 @@
+// The sphere-tracing kernel: one invocation per pixel of a tile. It follows the
+// tutorial's loop exactly (hit test, then miss test, then step) and writes the
+// beauty to a storage image and every AOV to planes of a storage buffer.
+
+struct Params {
+    image_size: vec2<u32>,
+    tile_origin: vec2<u32>,
+    tile_size: vec2<u32>,
+    max_steps: u32,
+    shading_model: u32,
+    camera_origin: vec3<f32>,
+    image_plane: f32,
+    light_position: vec3<f32>,
+    hit_epsilon: f32,
+    albedo: vec3<f32>,
+    max_distance: f32,
+    background: vec3<f32>,
+    normal_epsilon: f32,
+    sphere_center: vec3<f32>,
+    sphere_radius: f32,
+    sines_frequency: f32,
+    sines_amplitude: f32,
+}
+
+// Must match `render::params`.
+const SHADING_FLAT: u32 = 0u;
+const SHADING_NORMALS: u32 = 1u;
+const SHADING_TUTORIAL_DIFFUSE: u32 = 2u;
+
+const TERMINATION_MISS: f32 = 0.0;
+const TERMINATION_HIT: f32 = 1.0;
+const TERMINATION_OUT_OF_STEPS: f32 = 2.0;
+
+// AOV planes, in the order of `render::params::AovPlane`.
+const PLANE_STEPS: u32 = 0u;
+const PLANE_DEPTH: u32 = 1u;
+const PLANE_T: u32 = 2u;
+const PLANE_NORMAL: u32 = 3u;
+const PLANE_POSITION: u32 = 6u;
+const PLANE_OBJECT: u32 = 9u;
+const PLANE_RESIDUAL: u32 = 10u;
+const PLANE_TERMINATION: u32 = 11u;
+
+var<immediate> params: Params;
+
+@group(0) @binding(0) var beauty: texture_storage_2d<rgba32float, write>;
+@group(0) @binding(1) var<storage, read_write> aov_planes: array<f32>;
+
+fn map_the_world(p: vec3<f32>) -> f32 {
+    let sphere = length(p - params.sphere_center) - params.sphere_radius;
+    if (params.sines_amplitude == 0.0) {
+        return sphere;
+    }
+    let f = params.sines_frequency;
+    let displacement = sin(f * p.x) * sin(f * p.y) * sin(f * p.z) * params.sines_amplitude;
+    return sphere + displacement;
+}
+
+fn central_difference_normal(p: vec3<f32>) -> vec3<f32> {
+    let h = vec3<f32>(params.normal_epsilon, 0.0, 0.0);
+    let gradient = vec3<f32>(
+        map_the_world(p + h.xyy) - map_the_world(p - h.xyy),
+        map_the_world(p + h.yxy) - map_the_world(p - h.yxy),
+        map_the_world(p + h.yyx) - map_the_world(p - h.yyx),
+    );
+    return normalize(gradient);
+}
+
+fn shade(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+    switch params.shading_model {
+        case SHADING_NORMALS: {
+            return n * 0.5 + 0.5;
+        }
+        case SHADING_TUTORIAL_DIFFUSE: {
+            let direction_to_light = normalize(p - params.light_position);
+            return params.albedo * max(0.0, dot(n, direction_to_light));
+        }
+        default: {
+            return params.albedo;
+        }
+    }
+}
+
+fn store_plane(plane: u32, pixel: u32, value: f32) {
+    aov_planes[plane * params.tile_size.x * params.tile_size.y + pixel] = value;
+}
+
+@compute @workgroup_size(8, 8, 1)
+fn trace(@builtin(global_invocation_id) id: vec3<u32>) {
+    if (id.x >= params.tile_size.x || id.y >= params.tile_size.y) {
+        return;
+    }
+    let pixel = params.tile_origin + id.xy;
+    let size = vec2<f32>(params.image_size);
+    let uv = vec2<f32>(
+        (f32(pixel.x) + 0.5) / size.x * 2.0 - 1.0,
+        1.0 - (f32(pixel.y) + 0.5) / size.y * 2.0,
+    );
+    let ro = params.camera_origin;
+    let rd = vec3<f32>(uv, params.image_plane);
+
+    var t = 0.0;
+    var t_last = 0.0;
+    var residual = 0.0;
+    var steps = 0u;
+    var termination = TERMINATION_OUT_OF_STEPS;
+    for (var i = 0u; i < params.max_steps; i += 1u) {
+        let d = map_the_world(ro + t * rd);
+        steps = i + 1u;
+        t_last = t;
+        residual = d;
+        if (d < params.hit_epsilon) {
+            termination = TERMINATION_HIT;
+            break;
+        }
+        if (t > params.max_distance) {
+            termination = TERMINATION_MISS;
+            break;
+        }
+        t += d;
+    }
+
+    let local = id.y * params.tile_size.x + id.x;
+    var color = vec4<f32>(params.background, 0.0);
+    var normal = vec3<f32>(0.0);
+    var position = vec3<f32>(0.0);
+    var depth = bitcast<f32>(0x7f800000u);
+    var object = -1.0;
+    if (termination == TERMINATION_HIT) {
+        position = ro + t_last * rd;
+        normal = central_difference_normal(position);
+        color = vec4<f32>(shade(position, normal), 1.0);
+        // The view axis is +z; rd.z is the image-plane distance.
+        depth = t_last * rd.z;
+        object = 0.0;
+    }
+    textureStore(beauty, vec2<i32>(id.xy), color);
+    store_plane(PLANE_STEPS, local, f32(steps));
+    store_plane(PLANE_DEPTH, local, depth);
+    store_plane(PLANE_T, local, t_last);
+    store_plane(PLANE_NORMAL, local, normal.x);
+    store_plane(PLANE_NORMAL + 1u, local, normal.y);
+    store_plane(PLANE_NORMAL + 2u, local, normal.z);
+    store_plane(PLANE_POSITION, local, position.x);
+    store_plane(PLANE_POSITION + 1u, local, position.y);
+    store_plane(PLANE_POSITION + 2u, local, position.z);
+    store_plane(PLANE_OBJECT, local, object);
+    store_plane(PLANE_RESIDUAL, local, residual);
+    store_plane(PLANE_TERMINATION, local, termination);
+}

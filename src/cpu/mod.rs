@@ -1,0 +1,247 @@
+//! The reference tracer: the kernel's semantics written again in plain Rust
+//! with glam, independently of the shader, so tests can hold the GPU to it.
+//! It runs on every core with scoped threads, one band of rows per thread.
+
+use glam::{Vec2, Vec3, Vec4};
+
+use crate::film::{Aov, AovSet, Frame, Termination};
+use crate::scene::{Camera, Scene, Sdf, ShadingModel};
+
+/// The value of the scene's field at `p`.
+pub fn distance(sdf: &Sdf, p: Vec3) -> f32 {
+    let sphere = (p - sdf.center).length() - sdf.radius;
+    match sdf.sines {
+        Some(sines) if sines.amplitude != 0.0 => {
+            let f = sines.frequency;
+            let displacement =
+                (f * p.x).sin() * (f * p.y).sin() * (f * p.z).sin() * sines.amplitude;
+            sphere + displacement
+        }
+        _ => sphere,
+    }
+}
+
+/// The normalized central-difference gradient with offset `h`.
+pub fn normal(sdf: &Sdf, p: Vec3, h: f32) -> Vec3 {
+    let dx = Vec3::new(h, 0.0, 0.0);
+    let dy = Vec3::new(0.0, h, 0.0);
+    let dz = Vec3::new(0.0, 0.0, h);
+    Vec3::new(
+        distance(sdf, p + dx) - distance(sdf, p - dx),
+        distance(sdf, p + dy) - distance(sdf, p - dy),
+        distance(sdf, p + dz) - distance(sdf, p - dz),
+    )
+    .normalize()
+}
+
+/// The sample position of pixel (x, y): its centre, +v up, row 0 at the top.
+pub fn pixel_uv(x: u32, y: u32, width: u32, height: u32) -> Vec2 {
+    Vec2::new(
+        (x as f32 + 0.5) / width as f32 * 2.0 - 1.0,
+        1.0 - (y as f32 + 0.5) / height as f32 * 2.0,
+    )
+}
+
+/// Everything the tracer knows about one pixel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PixelSample {
+    pub color: Vec4,
+    pub steps: u32,
+    pub depth: f32,
+    pub t: f32,
+    pub normal: Vec3,
+    pub position: Vec3,
+    pub object: f32,
+    pub residual: f32,
+    pub termination: Termination,
+}
+
+/// Traces the primary ray of pixel (x, y).
+pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
+    let file = &scene.file;
+    let uv = pixel_uv(x, y, scene.width(), scene.height());
+    let Camera::Tutorial {
+        position,
+        image_plane,
+    } = file.camera;
+    let ro = Vec3::from_array(position);
+    let rd = Vec3::new(uv.x, uv.y, image_plane);
+
+    let mut t = 0.0f32;
+    let mut t_last = 0.0f32;
+    let mut residual = 0.0f32;
+    let mut steps = 0;
+    let mut termination = Termination::OutOfSteps;
+    for i in 0..file.render.max_steps {
+        let d = distance(&scene.sdf, ro + t * rd);
+        steps = i + 1;
+        t_last = t;
+        residual = d;
+        if d < file.render.hit_epsilon {
+            termination = Termination::Hit;
+            break;
+        }
+        if t > file.render.max_distance {
+            termination = Termination::Miss;
+            break;
+        }
+        t += d;
+    }
+
+    let background = Vec3::from_array(file.shading.background);
+    let mut sample = PixelSample {
+        color: background.extend(0.0),
+        steps,
+        depth: f32::INFINITY,
+        t: t_last,
+        normal: Vec3::ZERO,
+        position: Vec3::ZERO,
+        object: -1.0,
+        residual,
+        termination,
+    };
+    if termination == Termination::Hit {
+        let p = ro + t_last * rd;
+        let n = normal(&scene.sdf, p, file.shading.normal_epsilon);
+        let albedo = Vec3::from_array(file.shading.color);
+        let color = match file.shading.model {
+            ShadingModel::Flat => albedo,
+            ShadingModel::Normals => n * 0.5 + 0.5,
+            ShadingModel::TutorialDiffuse => {
+                let direction_to_light = (p - Vec3::from_array(file.shading.light)).normalize();
+                albedo * n.dot(direction_to_light).max(0.0)
+            }
+        };
+        sample.color = color.extend(1.0);
+        sample.position = p;
+        sample.normal = n;
+        sample.depth = t_last * rd.z;
+        sample.object = 0.0;
+    }
+    sample
+}
+
+fn write_sample(frame_layers: &mut [(Aov, Vec<&mut [f32]>)], index: usize, s: &PixelSample) {
+    for (aov, channels) in frame_layers.iter_mut() {
+        let values: &[f32] = match aov {
+            Aov::Beauty => &s.color.to_array(),
+            Aov::Steps => &[s.steps as f32],
+            Aov::Depth => &[s.depth],
+            Aov::T => &[s.t],
+            Aov::Normal => &s.normal.to_array(),
+            Aov::Position => &s.position.to_array(),
+            Aov::Object => &[s.object],
+            Aov::Residual => &[s.residual],
+            Aov::Termination => &[s.termination as u8 as f32],
+        };
+        for (channel, value) in channels.iter_mut().zip(values) {
+            channel[index] = *value;
+        }
+    }
+}
+
+/// Renders the whole frame on `threads` threads (0 = every core).
+pub fn render(scene: &Scene, aovs: &AovSet, threads: usize) -> Frame {
+    let (width, height) = (scene.width(), scene.height());
+    let mut frame = Frame::zeroed(width, height, aovs);
+    let threads = if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        threads
+    };
+    let rows_per_band = (height as usize).div_ceil(threads).max(1);
+    let band_len = rows_per_band * width as usize;
+
+    // Split every channel into bands of rows, then hand band k of each to thread k.
+    let mut bands: Vec<Vec<(Aov, Vec<&mut [f32]>)>> = Vec::new();
+    for layer in frame.layers.iter_mut() {
+        let aov = layer.aov;
+        let mut per_channel: Vec<std::slice::ChunksMut<'_, f32>> = layer
+            .channels
+            .iter_mut()
+            .map(|c| c.chunks_mut(band_len))
+            .collect();
+        let band_count = (height as usize).div_ceil(rows_per_band);
+        for band in 0..band_count {
+            if bands.len() <= band {
+                bands.push(Vec::new());
+            }
+            let channels = per_channel
+                .iter_mut()
+                .map(|chunks| chunks.next().expect("one chunk per band"))
+                .collect();
+            bands[band].push((aov, channels));
+        }
+    }
+    std::thread::scope(|scope| {
+        for (band_index, mut layers) in bands.into_iter().enumerate() {
+            scope.spawn(move || {
+                let first_row = band_index * rows_per_band;
+                let last_row = (first_row + rows_per_band).min(height as usize);
+                for y in first_row..last_row {
+                    for x in 0..width as usize {
+                        let sample = trace_pixel(scene, x as u32, y as u32);
+                        let index = (y - first_row) * width as usize + x;
+                        write_sample(&mut layers, index, &sample);
+                    }
+                }
+            });
+        }
+    });
+    frame
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sphere_scene(width: u32, height: u32) -> Scene {
+        let text = format!(
+            "version = 1\n[render]\nwidth = {width}\nheight = {height}\n[object]\ntype = \"sphere\"\nradius = 1.0\n"
+        );
+        Scene::parse(&text, "t.toml").unwrap()
+    }
+
+    #[test]
+    fn pixel_centres_follow_the_convention() {
+        assert_eq!(pixel_uv(0, 0, 2, 2), Vec2::new(-0.5, 0.5));
+        assert_eq!(pixel_uv(1, 1, 2, 2), Vec2::new(0.5, -0.5));
+    }
+
+    #[test]
+    fn centre_ray_hits_the_sphere_front() {
+        // An odd size puts a pixel centre exactly on the axis: t -> 4, z = -1.
+        let scene = sphere_scene(5, 5);
+        let s = trace_pixel(&scene, 2, 2);
+        assert_eq!(s.termination, Termination::Hit);
+        assert!((s.t - 4.0).abs() < 1e-3, "{s:?}");
+        assert!((s.position - Vec3::new(0.0, 0.0, -1.0)).length() < 1e-3);
+        assert!((s.normal - Vec3::new(0.0, 0.0, -1.0)).length() < 1e-3);
+        // Stepping straight at a sphere: d = 4 once, then below epsilon.
+        assert_eq!(s.steps, 2);
+    }
+
+    #[test]
+    fn corner_ray_misses_after_passing_max_distance() {
+        let s = trace_pixel(&sphere_scene(4, 4), 0, 0);
+        assert_eq!(s.termination, Termination::Miss);
+        assert!(s.t > 1000.0);
+        assert_eq!(s.depth, f32::INFINITY);
+        assert_eq!(s.color, Vec4::ZERO);
+    }
+
+    #[test]
+    fn threaded_render_matches_per_pixel_trace() {
+        let scene = sphere_scene(13, 7);
+        let frame = render(&scene, &AovSet::all(), 3);
+        let steps = frame.channel("steps.Y").unwrap();
+        for y in 0..7 {
+            for x in 0..13 {
+                assert_eq!(
+                    steps[(y * 13 + x) as usize],
+                    trace_pixel(&scene, x, y).steps as f32
+                );
+            }
+        }
+    }
+}

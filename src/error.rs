@@ -1,0 +1,19 @@
+//! The library's error: one variant per stage a render goes through.
+
+use crate::output::OutputError;
+use crate::scene::SceneError;
+use crate::vk::VkError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Vulkan(#[from] VkError),
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error("the Vulkan validation layer reported {0} error(s); no output was written")]
+    Validation(usize),
+    #[error("{0}")]
+    Settings(String),
+}

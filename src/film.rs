@@ -1,0 +1,251 @@
+//! What a render produces: a `Frame` of named AOV layers, planar `f32`, row 0 at
+//! the top. The GPU renderer and the CPU reference both fill one, so tests and
+//! encoders never care which produced it.
+
+use std::fmt;
+use std::str::FromStr;
+
+/// How a ray's march ended, stored in the `termination` AOV as 0, 1 or 2.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Termination {
+    /// The ray went past the maximum distance.
+    Miss = 0,
+    /// The field fell below the hit threshold.
+    Hit = 1,
+    /// The step budget ran out first.
+    OutOfSteps = 2,
+}
+
+impl Termination {
+    pub fn from_code(code: f32) -> Option<Self> {
+        match code as i32 {
+            0 => Some(Self::Miss),
+            1 => Some(Self::Hit),
+            2 => Some(Self::OutOfSteps),
+            _ => None,
+        }
+    }
+}
+
+/// An arbitrary output variable: one named layer of the EXR.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Aov {
+    Beauty,
+    Steps,
+    Depth,
+    T,
+    Normal,
+    Position,
+    Object,
+    Residual,
+    Termination,
+}
+
+impl Aov {
+    /// Every AOV, in the order layers are stored in a `Frame`.
+    pub const ALL: [Aov; 9] = [
+        Aov::Beauty,
+        Aov::Steps,
+        Aov::Depth,
+        Aov::T,
+        Aov::Normal,
+        Aov::Position,
+        Aov::Object,
+        Aov::Residual,
+        Aov::Termination,
+    ];
+
+    /// The name used by `--aov`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Aov::Beauty => "beauty",
+            Aov::Steps => "steps",
+            Aov::Depth => "depth",
+            Aov::T => "t",
+            Aov::Normal => "normal",
+            Aov::Position => "position",
+            Aov::Object => "object",
+            Aov::Residual => "residual",
+            Aov::Termination => "termination",
+        }
+    }
+
+    /// EXR channel names, `layer.channel` as compositors read them.
+    pub fn channels(self) -> &'static [&'static str] {
+        match self {
+            Aov::Beauty => &["R", "G", "B", "A"],
+            Aov::Steps => &["steps.Y"],
+            Aov::Depth => &["Z"],
+            Aov::T => &["t.Y"],
+            Aov::Normal => &["N.X", "N.Y", "N.Z"],
+            Aov::Position => &["P.X", "P.Y", "P.Z"],
+            Aov::Object => &["object.Y"],
+            Aov::Residual => &["residual.Y"],
+            Aov::Termination => &["termination.Y"],
+        }
+    }
+}
+
+impl fmt::Display for Aov {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown AOV {name:?}; valid AOVs are: {}", Aov::ALL.map(Aov::name).join(", "))]
+pub struct UnknownAov {
+    pub name: String,
+}
+
+impl FromStr for Aov {
+    type Err = UnknownAov;
+
+    fn from_str(name: &str) -> Result<Self, Self::Err> {
+        Aov::ALL
+            .into_iter()
+            .find(|aov| aov.name() == name)
+            .ok_or_else(|| UnknownAov {
+                name: name.to_owned(),
+            })
+    }
+}
+
+/// A set of requested AOVs, kept in `Aov::ALL` order without repeats.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AovSet(Vec<Aov>);
+
+impl AovSet {
+    pub fn all() -> Self {
+        Self(Aov::ALL.to_vec())
+    }
+
+    pub fn new(aovs: impl IntoIterator<Item = Aov>) -> Self {
+        let mut list: Vec<Aov> = aovs.into_iter().collect();
+        list.sort();
+        list.dedup();
+        Self(list)
+    }
+
+    /// Parses a comma-separated list such as `steps,depth`.
+    pub fn parse_list(list: &str) -> Result<Self, UnknownAov> {
+        let aovs = list
+            .split(',')
+            .map(str::trim)
+            .filter(|name| !name.is_empty())
+            .map(str::parse)
+            .collect::<Result<Vec<Aov>, _>>()?;
+        Ok(Self::new(aovs))
+    }
+
+    pub fn contains(&self, aov: Aov) -> bool {
+        self.0.contains(&aov)
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = Aov> + '_ {
+        self.0.iter().copied()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
+/// One AOV's channels, each `width * height` samples, row-major from the top row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AovLayer {
+    pub aov: Aov,
+    pub channels: Vec<Vec<f32>>,
+}
+
+/// A rendered image: every requested AOV at full resolution.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    pub width: u32,
+    pub height: u32,
+    pub layers: Vec<AovLayer>,
+}
+
+impl Frame {
+    /// A frame holding `aovs`, every sample zero.
+    pub fn zeroed(width: u32, height: u32, aovs: &AovSet) -> Self {
+        let pixels = width as usize * height as usize;
+        let layers = aovs
+            .iter()
+            .map(|aov| AovLayer {
+                aov,
+                channels: vec![vec![0.0; pixels]; aov.channels().len()],
+            })
+            .collect();
+        Self {
+            width,
+            height,
+            layers,
+        }
+    }
+
+    pub fn pixel_count(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+
+    pub fn layer(&self, aov: Aov) -> Option<&AovLayer> {
+        self.layers.iter().find(|layer| layer.aov == aov)
+    }
+
+    pub fn layer_mut(&mut self, aov: Aov) -> Option<&mut AovLayer> {
+        self.layers.iter_mut().find(|layer| layer.aov == aov)
+    }
+
+    /// A channel by its EXR name, e.g. `"steps.Y"` or `"R"`.
+    pub fn channel(&self, name: &str) -> Option<&[f32]> {
+        self.layers.iter().find_map(|layer| {
+            let index = layer.aov.channels().iter().position(|c| *c == name)?;
+            Some(layer.channels[index].as_slice())
+        })
+    }
+
+    /// Every channel as `(exr name, samples)`, in layer order.
+    pub fn named_channels(&self) -> impl Iterator<Item = (&'static str, &[f32])> {
+        self.layers.iter().flat_map(|layer| {
+            layer
+                .aov
+                .channels()
+                .iter()
+                .copied()
+                .zip(layer.channels.iter().map(Vec::as_slice))
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn aov_names_round_trip() {
+        for aov in Aov::ALL {
+            assert_eq!(aov.name().parse::<Aov>(), Ok(aov));
+        }
+    }
+
+    #[test]
+    fn aov_list_sorts_and_dedups() {
+        let set = AovSet::parse_list("depth, steps,depth").unwrap();
+        assert_eq!(set.iter().collect::<Vec<_>>(), vec![Aov::Steps, Aov::Depth]);
+    }
+
+    #[test]
+    fn unknown_aov_lists_valid_names() {
+        let err = AovSet::parse_list("steps,nromal").unwrap_err();
+        assert_eq!(err.name, "nromal");
+        assert!(err.to_string().contains("normal"), "{err}");
+    }
+
+    #[test]
+    fn channel_lookup_by_exr_name() {
+        let mut frame = Frame::zeroed(2, 1, &AovSet::all());
+        frame.layer_mut(Aov::Normal).unwrap().channels[1][1] = 0.5;
+        assert_eq!(frame.channel("N.Y"), Some(&[0.0, 0.5][..]));
+        assert_eq!(frame.named_channels().count(), 16);
+    }
+}

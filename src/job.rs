@@ -1,0 +1,225 @@
+//! One render from scene to files: check every output path first, render,
+//! encode all outputs, and only then move them into place together, so a
+//! failure at any point leaves no output file behind.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use crate::film::{Aov, AovSet};
+use crate::output::{self, ExrMetadata, StagedFile};
+use crate::render::{RenderOptions, Renderer};
+use crate::scene::Scene;
+use crate::stats::{RenderStats, TraceSummary};
+use crate::vk::{Device, DeviceSelector, Instance, InstanceOptions};
+use crate::Error;
+
+/// PNG views other than the beauty that `--png-aov` can ask for.
+pub const PNG_VIEWS: [Aov; 1] = [Aov::Steps];
+
+/// What to render and where the files go.
+#[derive(Debug, Clone)]
+pub struct RenderRequest {
+    pub scene: Scene,
+    pub aovs: AovSet,
+    pub exr: PathBuf,
+    /// The beauty as PNG.
+    pub png: Option<PathBuf>,
+    /// Extra PNG views, written as `<base>.<aov>.png` beside the PNG (or EXR).
+    pub png_views: Vec<Aov>,
+    pub stats: Option<PathBuf>,
+}
+
+impl RenderRequest {
+    /// Where the PNG view of `aov` goes.
+    pub fn view_path(&self, aov: Aov) -> PathBuf {
+        let base = self.png.as_deref().unwrap_or(&self.exr);
+        let stem = base
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        base.with_file_name(format!("{stem}.{}.png", aov.name()))
+    }
+
+    /// Every file the request will write.
+    pub fn output_paths(&self) -> Vec<PathBuf> {
+        let mut paths = vec![self.exr.clone()];
+        paths.extend(self.png.clone());
+        paths.extend(self.png_views.iter().map(|aov| self.view_path(*aov)));
+        paths.extend(self.stats.clone());
+        paths
+    }
+
+    /// Checks settings and output paths without touching the GPU.
+    pub fn check(&self) -> Result<(), Error> {
+        if self.aovs.is_empty() {
+            return Err(Error::Settings("--aov names no AOV".into()));
+        }
+        if self.png.is_some() && !self.aovs.contains(Aov::Beauty) {
+            return Err(Error::Settings(
+                "--png writes the beauty, which --aov leaves out; add beauty to --aov".into(),
+            ));
+        }
+        for aov in &self.png_views {
+            if !PNG_VIEWS.contains(aov) {
+                return Err(Error::Settings(format!(
+                    "--png-aov: there is no PNG view of {aov}; available: {}",
+                    PNG_VIEWS.map(Aov::name).join(", ")
+                )));
+            }
+            if !self.aovs.contains(*aov) {
+                return Err(Error::Settings(format!(
+                    "--png-aov {aov} needs the {aov} AOV, which --aov leaves out"
+                )));
+            }
+        }
+        let paths = self.output_paths();
+        for (i, path) in paths.iter().enumerate() {
+            if paths[..i].contains(path) {
+                return Err(Error::Settings(format!(
+                    "{} is named as two different outputs",
+                    path.display()
+                )));
+            }
+            output::check_output_path(path)?;
+        }
+        Ok(())
+    }
+}
+
+/// An instance, a device and a renderer, made once and reused across renders.
+pub struct Session {
+    pub renderer: Renderer,
+    pub instance: Arc<Instance>,
+    pub startup: Duration,
+}
+
+impl Session {
+    pub fn new(
+        instance_options: &InstanceOptions,
+        selector: &DeviceSelector,
+        render_options: RenderOptions,
+    ) -> Result<Self, Error> {
+        let started = Instant::now();
+        let instance = Instance::new(instance_options)?;
+        let device = Device::new(Arc::clone(&instance), selector)?;
+        let renderer = Renderer::new(device, render_options)?;
+        Ok(Self {
+            renderer,
+            instance,
+            startup: started.elapsed(),
+        })
+    }
+
+    fn check_validation(&self) -> Result<(), Error> {
+        match self.instance.validation_errors() {
+            0 => Ok(()),
+            n => Err(Error::Validation(n)),
+        }
+    }
+
+    /// Renders `request` and writes its files; returns the statistics.
+    pub fn render_to_files(&mut self, request: &RenderRequest) -> Result<RenderStats, Error> {
+        let started = Instant::now();
+        request.check()?;
+        let rendered = self.renderer.render(&request.scene, &request.aovs)?;
+        self.check_validation()?;
+
+        let encode_started = Instant::now();
+        let metadata = exr_metadata(request, self, rendered.timings.total);
+        let frame = &rendered.frame;
+        let max_steps = request.scene.file.render.max_steps;
+        let transfer = request.scene.file.output.png_transfer;
+        let (exr, pngs) = std::thread::scope(|scope| {
+            let exr = scope.spawn(|| output::encode_exr(frame, &metadata));
+            let mut pngs = Vec::new();
+            if let Some(path) = &request.png {
+                pngs.push((path.clone(), output::encode_beauty_png(frame, transfer)));
+            }
+            for aov in &request.png_views {
+                let bytes = match aov {
+                    Aov::Steps => output::encode_steps_heatmap_png(frame, max_steps),
+                    other => Err(output::OutputError::MissingAov(*other)),
+                };
+                pngs.push((request.view_path(*aov), bytes));
+            }
+            (exr.join().expect("EXR encoder thread panicked"), pngs)
+        });
+        let mut staged = vec![StagedFile::write(&request.exr, &exr?)?];
+        for (path, bytes) in pngs {
+            staged.push(StagedFile::write(&path, &bytes?)?);
+        }
+        let encode = encode_started.elapsed();
+
+        let mut stats = self.stats(request, &rendered.summary, &rendered.timings, encode);
+        if let Some(path) = &request.stats {
+            stats.total_ms = millis(started.elapsed());
+            let json = serde_json::to_vec_pretty(&stats).expect("stats serialise");
+            staged.push(StagedFile::write(path, &json)?);
+        }
+        for file in staged {
+            file.commit()?;
+        }
+        stats.total_ms = millis(started.elapsed());
+        Ok(stats)
+    }
+
+    fn stats(
+        &self,
+        request: &RenderRequest,
+        summary: &TraceSummary,
+        timings: &crate::render::RenderTimings,
+        encode: Duration,
+    ) -> RenderStats {
+        let info = self.renderer.device().info();
+        RenderStats {
+            vkmarch_version: env!("CARGO_PKG_VERSION"),
+            scene: request.scene.source.clone(),
+            width: request.scene.width(),
+            height: request.scene.height(),
+            device: info.name.clone(),
+            driver: info.driver.clone(),
+            tiles: timings.tiles,
+            max_steps: request.scene.file.render.max_steps,
+            startup_ms: millis(self.startup),
+            gpu_ms: timings.gpu.map(millis),
+            readback_ms: millis(timings.readback),
+            encode_ms: millis(encode),
+            total_ms: 0.0,
+            mean_steps: summary.mean_steps(),
+            max_steps_used: summary.max_steps_used,
+            hit_fraction: summary.hit_fraction(),
+            out_of_steps_fraction: summary.out_of_steps_fraction(),
+            outputs: request
+                .output_paths()
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect(),
+        }
+    }
+}
+
+fn millis(duration: Duration) -> f64 {
+    duration.as_secs_f64() * 1e3
+}
+
+fn exr_metadata(request: &RenderRequest, session: &Session, render_time: Duration) -> ExrMetadata {
+    let render = &request.scene.file.render;
+    let scene_name = Path::new(&request.scene.source)
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    ExrMetadata {
+        render_seconds: render_time.as_secs_f32(),
+        attributes: vec![
+            ("scene".into(), scene_name),
+            ("maxSteps".into(), render.max_steps.to_string()),
+            ("hitEpsilon".into(), render.hit_epsilon.to_string()),
+            ("maxDistance".into(), render.max_distance.to_string()),
+            (
+                "device".into(),
+                session.renderer.device().info().name.clone(),
+            ),
+        ],
+    }
+}

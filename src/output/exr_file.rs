@@ -1,0 +1,108 @@
+//! Single-part scanline EXR with every AOV as float32 `layer.channel`s.
+
+use std::io::Cursor;
+
+use exr::prelude::*;
+use std::result::Result;
+
+use super::OutputError;
+use crate::film::Frame;
+
+/// Header attributes beside the pixels.
+#[derive(Debug, Clone, Default)]
+pub struct ExrMetadata {
+    /// Wall time of the render, written as `renderTimeSeconds` (as pbrt does).
+    pub render_seconds: f32,
+    /// Further `vkmarch/<name>` text attributes (settings, device, scene).
+    pub attributes: Vec<(String, String)>,
+}
+
+/// Encodes `frame` as an EXR file in memory (ZIPS compression, increasing Y).
+pub fn encode_exr(frame: &Frame, metadata: &ExrMetadata) -> Result<Vec<u8>, OutputError> {
+    let size = (frame.width as usize, frame.height as usize);
+    let channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = frame
+        .named_channels()
+        .map(|(name, samples)| AnyChannel::new(name, FlatSamples::F32(samples.to_vec())))
+        .collect();
+    let mut attributes = LayerAttributes {
+        software_name: Some(Text::from(
+            format!("vkmarch {}", env!("CARGO_PKG_VERSION")).as_str(),
+        )),
+        ..LayerAttributes::default()
+    };
+    attributes.other.insert(
+        Text::from("renderTimeSeconds"),
+        AttributeValue::F32(metadata.render_seconds),
+    );
+    for (name, value) in &metadata.attributes {
+        attributes.other.insert(
+            Text::from(format!("vkmarch/{name}").as_str()),
+            AttributeValue::Text(Text::from(value.as_str())),
+        );
+    }
+    let encoding = Encoding {
+        compression: Compression::ZIP1,
+        blocks: Blocks::ScanLines,
+        line_order: LineOrder::Increasing,
+    };
+    let layer = Layer::new(size, attributes, encoding, AnyChannels::sort(channels));
+    let image = Image::from_layer(layer);
+    let mut bytes = Vec::new();
+    image.write().to_buffered(Cursor::new(&mut bytes))?;
+    Ok(bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::film::{Aov, AovSet};
+
+    #[test]
+    fn channels_and_attributes_read_back() {
+        let mut frame = Frame::zeroed(3, 2, &AovSet::new([Aov::Beauty, Aov::Steps]));
+        frame.layer_mut(Aov::Steps).unwrap().channels[0] = vec![1.0, 2.0, 3.0, 4.0, 5.0, 32.0];
+        frame.layer_mut(Aov::Beauty).unwrap().channels[3][4] = 1.0;
+        let metadata = ExrMetadata {
+            render_seconds: 0.5,
+            attributes: vec![("maxSteps".into(), "32".into())],
+        };
+        let bytes = encode_exr(&frame, &metadata).unwrap();
+        let image = read()
+            .no_deep_data()
+            .largest_resolution_level()
+            .all_channels()
+            .first_valid_layer()
+            .all_attributes()
+            .from_buffered(Cursor::new(bytes))
+            .unwrap();
+        let layer = &image.layer_data;
+        assert_eq!(layer.encoding.compression, Compression::ZIP1);
+        let names: Vec<String> = layer
+            .channel_data
+            .list
+            .iter()
+            .map(|c| c.name.to_string())
+            .collect();
+        assert_eq!(names, ["A", "B", "G", "R", "steps.Y"]);
+        let steps = &layer.channel_data.list[4].sample_data;
+        assert!(matches!(steps, FlatSamples::F32(_)));
+        assert_eq!(
+            steps.values_as_f32().collect::<Vec<_>>(),
+            [1.0, 2.0, 3.0, 4.0, 5.0, 32.0]
+        );
+        let a = layer.channel_data.list[0]
+            .sample_data
+            .values_as_f32()
+            .collect::<Vec<_>>();
+        assert_eq!(a, [0.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+        let other = &layer.attributes.other;
+        assert_eq!(
+            other.get(&Text::from("vkmarch/maxSteps")),
+            Some(&AttributeValue::Text(Text::from("32")))
+        );
+        assert_eq!(
+            other.get(&Text::from("renderTimeSeconds")),
+            Some(&AttributeValue::F32(0.5))
+        );
+    }
+}

@@ -1,0 +1,30 @@
+//! Encoders: a `Frame` becomes EXR or PNG bytes, and bytes become files that
+//! appear complete or not at all. Nothing here touches Vulkan.
+
+pub mod colormap;
+mod exr_file;
+mod files;
+mod png_file;
+
+pub use exr_file::{encode_exr, ExrMetadata};
+pub use files::{check_output_path, StagedFile};
+pub use png_file::{encode_beauty_png, encode_steps_heatmap_png, srgb_encode};
+
+use std::path::PathBuf;
+
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error("{path}: {message}")]
+    Path { path: PathBuf, message: String },
+    #[error("cannot write {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("EXR encoding failed: {0}")]
+    Exr(#[from] exr::error::Error),
+    #[error("PNG encoding failed: {0}")]
+    Png(#[from] image::ImageError),
+    #[error("the frame has no {0} AOV to write a PNG of; request it with --aov")]
+    MissingAov(crate::film::Aov),
+}

@@ -1,0 +1,106 @@
+//! 8-bit PNG views of a frame: the beauty, and the step-count heatmap. PNGs are
+//! for looking at; the EXR holds the data.
+
+use image::codecs::png::PngEncoder;
+use image::{ExtendedColorType, ImageEncoder};
+
+use super::{colormap, OutputError};
+use crate::film::{Aov, Frame};
+use crate::scene::PngTransfer;
+
+/// The sRGB transfer curve (IEC 61966-2-1) for a linear value.
+pub fn srgb_encode(linear: f32) -> f32 {
+    if linear <= 0.003_130_8 {
+        12.92 * linear
+    } else {
+        1.055 * linear.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+fn quantize(value: f32) -> u8 {
+    if value.is_nan() {
+        0
+    } else {
+        (value.clamp(0.0, 1.0) * 255.0).round() as u8
+    }
+}
+
+fn encode_rgb8(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, OutputError> {
+    let mut bytes = Vec::new();
+    PngEncoder::new(&mut bytes).write_image(rgb, width, height, ExtendedColorType::Rgb8)?;
+    Ok(bytes)
+}
+
+/// The beauty's RGB (alpha dropped, as the tutorial shows it), linear or sRGB-encoded.
+pub fn encode_beauty_png(frame: &Frame, transfer: PngTransfer) -> Result<Vec<u8>, OutputError> {
+    let layer = frame
+        .layer(Aov::Beauty)
+        .ok_or(OutputError::MissingAov(Aov::Beauty))?;
+    let encode = |v: f32| match transfer {
+        PngTransfer::Linear => quantize(v),
+        PngTransfer::Srgb => quantize(srgb_encode(v)),
+    };
+    let mut rgb = Vec::with_capacity(frame.pixel_count() * 3);
+    for i in 0..frame.pixel_count() {
+        rgb.extend(layer.channels[..3].iter().map(|c| encode(c[i])));
+    }
+    encode_rgb8(frame.width, frame.height, &rgb)
+}
+
+/// Step counts as Turbo colours: `turbo(steps / max_steps)`, so 0 is dark blue
+/// and a ray that used its whole budget is dark red.
+pub fn encode_steps_heatmap_png(frame: &Frame, max_steps: u32) -> Result<Vec<u8>, OutputError> {
+    let steps = frame
+        .channel("steps.Y")
+        .ok_or(OutputError::MissingAov(Aov::Steps))?;
+    let scale = 1.0 / max_steps.max(1) as f32;
+    let rgb: Vec<u8> = steps
+        .iter()
+        .flat_map(|s| colormap::turbo_rgb8(s * scale))
+        .collect();
+    encode_rgb8(frame.width, frame.height, &rgb)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::film::AovSet;
+
+    #[test]
+    fn srgb_curve_known_values() {
+        assert_eq!(srgb_encode(0.0), 0.0);
+        assert!((srgb_encode(1.0) - 1.0).abs() < 1e-6);
+        assert!((srgb_encode(0.18) - 0.4614).abs() < 1e-3);
+    }
+
+    #[test]
+    fn heatmap_pixels_are_the_colour_map() {
+        let mut frame = Frame::zeroed(3, 1, &AovSet::new([Aov::Steps]));
+        frame.layer_mut(Aov::Steps).unwrap().channels[0] = vec![0.0, 16.0, 32.0];
+        let png = encode_steps_heatmap_png(&frame, 32).unwrap();
+        let decoded = image::load_from_memory(&png).unwrap().to_rgb8();
+        assert_eq!(decoded.get_pixel(0, 0).0, colormap::turbo_rgb8(0.0));
+        assert_eq!(decoded.get_pixel(1, 0).0, colormap::turbo_rgb8(0.5));
+        assert_eq!(decoded.get_pixel(2, 0).0, colormap::turbo_rgb8(1.0));
+    }
+
+    #[test]
+    fn linear_beauty_is_not_gamma_encoded() {
+        let mut frame = Frame::zeroed(1, 1, &AovSet::new([Aov::Beauty]));
+        frame.layer_mut(Aov::Beauty).unwrap().channels[0][0] = 0.5;
+        let png = encode_beauty_png(&frame, PngTransfer::Linear).unwrap();
+        let pixel = image::load_from_memory(&png)
+            .unwrap()
+            .to_rgb8()
+            .get_pixel(0, 0)
+            .0;
+        assert_eq!(pixel, [128, 0, 0]);
+        let png = encode_beauty_png(&frame, PngTransfer::Srgb).unwrap();
+        let pixel = image::load_from_memory(&png)
+            .unwrap()
+            .to_rgb8()
+            .get_pixel(0, 0)
+            .0;
+        assert_eq!(pixel, [188, 0, 0]);
+    }
+}

@@ -1,0 +1,343 @@
+//! The GPU renderer: splits the image into tiles, traces each with one dispatch
+//! (one invocation per pixel), reads the tile back and assembles a `Frame`. It
+//! never writes files.
+
+mod params;
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use ash::vk::{BufferUsageFlags, DescriptorType};
+
+use crate::film::{Aov, AovSet, Frame};
+use crate::scene::Scene;
+use crate::shaders;
+use crate::stats::TraceSummary;
+use crate::vk::{
+    Binding, Buffer, Commands, ComputePipeline, DescriptorSet, Device, GpuCommand, MemoryLocation,
+    StorageImage, VkError,
+};
+
+use params::PushConstants;
+pub use params::Tile;
+
+/// The AOV planes of the kernel's storage buffer, in order; must match the
+/// `PLANE_*` constants of trace.wgsl. Beauty lives in the storage image.
+const PLANES: [(Aov, usize); 12] = [
+    (Aov::Steps, 0),
+    (Aov::Depth, 0),
+    (Aov::T, 0),
+    (Aov::Normal, 0),
+    (Aov::Normal, 1),
+    (Aov::Normal, 2),
+    (Aov::Position, 0),
+    (Aov::Position, 1),
+    (Aov::Position, 2),
+    (Aov::Object, 0),
+    (Aov::Residual, 0),
+    (Aov::Termination, 0),
+];
+
+#[derive(Debug, Clone)]
+pub struct RenderOptions {
+    /// Largest tile side in pixels; each tile is one dispatch.
+    pub tile_size: u32,
+    /// How long one tile may take on the GPU before the render fails.
+    pub timeout: Duration,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self {
+            tile_size: 512,
+            timeout: Duration::from_secs(60),
+        }
+    }
+}
+
+/// Time spent, summed over tiles.
+#[derive(Debug, Clone, Default)]
+pub struct RenderTimings {
+    /// From GPU timestamps around the dispatches; `None` without timestamp support.
+    pub gpu: Option<Duration>,
+    /// Host time copying tiles out of mapped memory into the frame.
+    pub readback: Duration,
+    /// Wall time of the whole render call.
+    pub total: Duration,
+    pub tiles: usize,
+}
+
+#[derive(Debug)]
+pub struct Rendered {
+    pub frame: Frame,
+    pub timings: RenderTimings,
+    /// Over every primary ray, whichever AOVs were requested.
+    pub summary: TraceSummary,
+}
+
+/// The resources of one tile, sized for the largest tile and reused.
+struct TileResources {
+    width: u32,
+    height: u32,
+    image: Arc<StorageImage>,
+    aov_planes: Arc<Buffer>,
+    descriptors: DescriptorSet,
+    beauty_readback: Buffer,
+    aov_readback: Buffer,
+}
+
+impl TileResources {
+    fn new(
+        device: &Arc<Device>,
+        pipeline: &ComputePipeline,
+        width: u32,
+        height: u32,
+    ) -> Result<Self, VkError> {
+        let pixels = u64::from(width) * u64::from(height);
+        let plane_bytes = pixels * 4 * PLANES.len() as u64;
+        let limit = u64::from(device.info().max_storage_buffer_range);
+        if plane_bytes > limit {
+            return Err(VkError::Unsupported(format!(
+                "a {width}x{height} tile needs {plane_bytes} bytes of AOV storage; the device allows {limit}: use a smaller --tile"
+            )));
+        }
+        let image = Arc::new(StorageImage::new(device, width, height)?);
+        let aov_planes = Arc::new(Buffer::new(
+            device,
+            plane_bytes,
+            BufferUsageFlags::STORAGE_BUFFER | BufferUsageFlags::TRANSFER_SRC,
+            MemoryLocation::Device,
+        )?);
+        let descriptors = DescriptorSet::new(
+            device,
+            pipeline,
+            vec![
+                Binding::StorageImage(Arc::clone(&image)),
+                Binding::StorageBuffer(Arc::clone(&aov_planes)),
+            ],
+        )?;
+        let beauty_readback = Buffer::new(
+            device,
+            pixels * StorageImage::BYTES_PER_PIXEL,
+            BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::Readback,
+        )?;
+        let aov_readback = Buffer::new(
+            device,
+            plane_bytes,
+            BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::Readback,
+        )?;
+        Ok(Self {
+            width,
+            height,
+            image,
+            aov_planes,
+            descriptors,
+            beauty_readback,
+            aov_readback,
+        })
+    }
+}
+
+pub struct Renderer {
+    // Field order is drop order: everything made from the device goes first.
+    tiles: Option<TileResources>,
+    commands: Commands,
+    pipeline: ComputePipeline,
+    device: Arc<Device>,
+    options: RenderOptions,
+}
+
+impl Renderer {
+    pub fn new(device: Arc<Device>, options: RenderOptions) -> Result<Self, VkError> {
+        if options.tile_size == 0 {
+            return Err(VkError::Unsupported("tile size must be at least 1".into()));
+        }
+        let pipeline = ComputePipeline::new(
+            &device,
+            shaders::TRACE_SPV,
+            shaders::TRACE_ENTRY_POINT,
+            &[
+                DescriptorType::STORAGE_IMAGE,
+                DescriptorType::STORAGE_BUFFER,
+            ],
+            shaders::TRACE_IMMEDIATE_SIZE,
+        )?;
+        let commands = Commands::new(&device)?;
+        Ok(Self {
+            tiles: None,
+            commands,
+            pipeline,
+            device,
+            options,
+        })
+    }
+
+    pub fn device(&self) -> &Arc<Device> {
+        &self.device
+    }
+
+    /// The tiles covering a `width x height` image, row by row from the top.
+    pub fn tiles_for(&self, width: u32, height: u32) -> Vec<Tile> {
+        let side = self.tile_side();
+        let mut tiles = Vec::new();
+        for y in (0..height).step_by(side as usize) {
+            for x in (0..width).step_by(side as usize) {
+                tiles.push(Tile {
+                    x,
+                    y,
+                    width: side.min(width - x),
+                    height: side.min(height - y),
+                });
+            }
+        }
+        tiles
+    }
+
+    fn tile_side(&self) -> u32 {
+        self.options
+            .tile_size
+            .min(self.device.info().max_image_dimension_2d)
+    }
+
+    /// Traces `scene` and returns the requested AOVs.
+    pub fn render(&mut self, scene: &Scene, aovs: &AovSet) -> Result<Rendered, VkError> {
+        let started = Instant::now();
+        let (width, height) = (scene.width(), scene.height());
+        let tiles = self.tiles_for(width, height);
+        let side = self.tile_side();
+        let (tile_w, tile_h) = (side.min(width), side.min(height));
+        let reuse = self
+            .tiles
+            .as_ref()
+            .is_some_and(|t| t.width >= tile_w && t.height >= tile_h);
+        if !reuse {
+            self.tiles = None;
+            self.tiles = Some(TileResources::new(
+                &self.device,
+                &self.pipeline,
+                tile_w,
+                tile_h,
+            )?);
+        }
+        let resources = self.tiles.as_mut().expect("tile resources were just made");
+
+        let mut frame = Frame::zeroed(width, height, aovs);
+        let mut timings = RenderTimings {
+            tiles: tiles.len(),
+            ..RenderTimings::default()
+        };
+        let mut gpu_total = Some(Duration::ZERO);
+        let mut summary = TraceSummary::default();
+        for tile in &tiles {
+            let push = PushConstants::for_tile(scene, *tile);
+            let pixels = u64::from(tile.width) * u64::from(tile.height);
+            let commands = [
+                GpuCommand::PrepareStorageImage(&resources.image),
+                GpuCommand::Dispatch {
+                    pipeline: &self.pipeline,
+                    descriptors: &resources.descriptors,
+                    push_constants: push.bytes(),
+                    workgroups: [
+                        tile.width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
+                        tile.height.div_ceil(shaders::TRACE_WORKGROUP_SIZE[1]),
+                        1,
+                    ],
+                },
+                GpuCommand::CopyImageToBuffer {
+                    image: &resources.image,
+                    buffer: &resources.beauty_readback,
+                    width: tile.width,
+                    height: tile.height,
+                },
+                GpuCommand::CopyBuffer {
+                    src: &resources.aov_planes,
+                    dst: &resources.aov_readback,
+                    size: pixels * 4 * PLANES.len() as u64,
+                },
+            ];
+            let what = format!(
+                "tile {}x{}+{}+{} of {width}x{height}",
+                tile.width, tile.height, tile.x, tile.y
+            );
+            let gpu = self.commands.run(&commands, self.options.timeout, &what)?;
+            gpu_total = gpu_total.zip(gpu).map(|(sum, t)| sum + t);
+
+            let copy_started = Instant::now();
+            summary.merge(&copy_tile(&mut frame, resources, *tile));
+            timings.readback += copy_started.elapsed();
+        }
+        timings.gpu = gpu_total;
+        timings.total = started.elapsed();
+        Ok(Rendered {
+            frame,
+            timings,
+            summary,
+        })
+    }
+}
+
+/// Copies one tile's readback buffers into the frame's planes and summarises
+/// its step counts.
+fn copy_tile(frame: &mut Frame, resources: &mut TileResources, tile: Tile) -> TraceSummary {
+    let frame_width = frame.width as usize;
+    let tile_width = tile.width as usize;
+    let tile_pixels = tile_width * tile.height as usize;
+    let rows = |tile_row: usize| {
+        let start = (tile.y as usize + tile_row) * frame_width + tile.x as usize;
+        start..start + tile_width
+    };
+    if let Some(beauty) = frame.layer_mut(Aov::Beauty) {
+        let bytes = resources
+            .beauty_readback
+            .contents()
+            .expect("readback buffers are mapped");
+        for tile_row in 0..tile.height as usize {
+            let texels = &bytes[tile_row * tile_width * 16..(tile_row + 1) * tile_width * 16];
+            let range = rows(tile_row);
+            for (channel_index, channel) in beauty.channels.iter_mut().enumerate() {
+                for (dst, texel) in channel[range.clone()]
+                    .iter_mut()
+                    .zip(texels.chunks_exact(16))
+                {
+                    let at = channel_index * 4;
+                    *dst = f32::from_le_bytes(texel[at..at + 4].try_into().expect("4 bytes"));
+                }
+            }
+        }
+    }
+    let bytes = resources
+        .aov_readback
+        .contents()
+        .expect("readback buffers are mapped");
+    let plane = |index: usize| -> Vec<f32> {
+        bytes[index * tile_pixels * 4..(index + 1) * tile_pixels * 4]
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes")))
+            .collect()
+    };
+    let steps_plane = PLANES
+        .iter()
+        .position(|p| p.0 == Aov::Steps)
+        .expect("steps plane");
+    let termination_plane = PLANES
+        .iter()
+        .position(|p| p.0 == Aov::Termination)
+        .expect("termination plane");
+    let summary = TraceSummary::from_planes(&plane(steps_plane), &plane(termination_plane));
+    for (plane_index, (aov, channel_index)) in PLANES.iter().enumerate() {
+        let Some(layer) = frame.layer_mut(*aov) else {
+            continue;
+        };
+        let plane = &bytes[plane_index * tile_pixels * 4..(plane_index + 1) * tile_pixels * 4];
+        let channel = &mut layer.channels[*channel_index];
+        for tile_row in 0..tile.height as usize {
+            let src = &plane[tile_row * tile_width * 4..(tile_row + 1) * tile_width * 4];
+            for (dst, sample) in channel[rows(tile_row)].iter_mut().zip(src.chunks_exact(4)) {
+                *dst = f32::from_le_bytes(sample.try_into().expect("4 bytes"));
+            }
+        }
+    }
+    summary
+}

@@ -1,0 +1,142 @@
+//! The kernel's push-constant block, written member by member at the offsets
+//! naga reflected from the shader, so the Rust side cannot drift from the WGSL.
+
+use crate::scene::{Camera, Scene, ShadingModel};
+use crate::shaders;
+
+/// Shading-model codes; must match the `SHADING_*` constants of trace.wgsl.
+fn shading_code(model: ShadingModel) -> u32 {
+    match model {
+        ShadingModel::Flat => 0,
+        ShadingModel::Normals => 1,
+        ShadingModel::TutorialDiffuse => 2,
+    }
+}
+
+/// A tile of the image: origin and size in pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tile {
+    pub x: u32,
+    pub y: u32,
+    pub width: u32,
+    pub height: u32,
+}
+
+pub struct PushConstants {
+    bytes: Vec<u8>,
+    written: Vec<bool>,
+}
+
+impl PushConstants {
+    fn new() -> Self {
+        Self {
+            bytes: vec![0; shaders::TRACE_IMMEDIATE_SIZE as usize],
+            written: vec![false; shaders::TRACE_IMMEDIATE_MEMBERS.len()],
+        }
+    }
+
+    fn put(&mut self, member: &str, words: &[[u8; 4]]) {
+        let index = shaders::TRACE_IMMEDIATE_MEMBERS
+            .iter()
+            .position(|(name, _)| *name == member)
+            .unwrap_or_else(|| panic!("trace.wgsl has no Params member {member}"));
+        let offset = shaders::TRACE_IMMEDIATE_MEMBERS[index].1 as usize;
+        for (i, word) in words.iter().enumerate() {
+            self.bytes[offset + 4 * i..offset + 4 * i + 4].copy_from_slice(word);
+        }
+        self.written[index] = true;
+    }
+
+    fn u32s(&mut self, member: &str, values: &[u32]) {
+        let words: Vec<[u8; 4]> = values.iter().map(|v| v.to_le_bytes()).collect();
+        self.put(member, &words);
+    }
+
+    fn f32s(&mut self, member: &str, values: &[f32]) {
+        let words: Vec<[u8; 4]> = values.iter().map(|v| v.to_le_bytes()).collect();
+        self.put(member, &words);
+    }
+
+    /// The block for tracing `tile` of `scene`.
+    pub fn for_tile(scene: &Scene, tile: Tile) -> Self {
+        let file = &scene.file;
+        let mut block = Self::new();
+        block.u32s("image_size", &[scene.width(), scene.height()]);
+        block.u32s("tile_origin", &[tile.x, tile.y]);
+        block.u32s("tile_size", &[tile.width, tile.height]);
+        block.u32s("max_steps", &[file.render.max_steps]);
+        block.u32s("shading_model", &[shading_code(file.shading.model)]);
+        let Camera::Tutorial {
+            position,
+            image_plane,
+        } = file.camera;
+        block.f32s("camera_origin", &position);
+        block.f32s("image_plane", &[image_plane]);
+        block.f32s("light_position", &file.shading.light);
+        block.f32s("hit_epsilon", &[file.render.hit_epsilon]);
+        block.f32s("albedo", &file.shading.color);
+        block.f32s("max_distance", &[file.render.max_distance]);
+        block.f32s("background", &file.shading.background);
+        block.f32s("normal_epsilon", &[file.shading.normal_epsilon]);
+        block.f32s("sphere_center", &scene.sdf.center.to_array());
+        block.f32s("sphere_radius", &[scene.sdf.radius]);
+        let (frequency, amplitude) = scene
+            .sdf
+            .sines
+            .map_or((0.0, 0.0), |s| (s.frequency, s.amplitude));
+        block.f32s("sines_frequency", &[frequency]);
+        block.f32s("sines_amplitude", &[amplitude]);
+        debug_assert!(
+            block.unwritten().is_empty(),
+            "Params members left unset: {:?}",
+            block.unwritten()
+        );
+        block
+    }
+
+    pub fn bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+
+    fn unwritten(&self) -> Vec<&'static str> {
+        shaders::TRACE_IMMEDIATE_MEMBERS
+            .iter()
+            .zip(&self.written)
+            .filter(|(_, written)| !**written)
+            .map(|((name, _), _)| *name)
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_member_is_written() {
+        let scene = Scene::parse(
+            "version = 1\n[object]\ntype = \"sphere\"\nradius = 1.0\n",
+            "t.toml",
+        )
+        .unwrap();
+        let tile = Tile {
+            x: 8,
+            y: 16,
+            width: 4,
+            height: 2,
+        };
+        let block = PushConstants::for_tile(&scene, tile);
+        assert_eq!(block.unwritten(), Vec::<&str>::new());
+        let offset = |name: &str| {
+            shaders::TRACE_IMMEDIATE_MEMBERS
+                .iter()
+                .find(|(n, _)| *n == name)
+                .unwrap()
+                .1 as usize
+        };
+        let word = |at: usize| u32::from_le_bytes(block.bytes()[at..at + 4].try_into().unwrap());
+        assert_eq!(word(offset("tile_origin") + 4), 16);
+        assert_eq!(word(offset("max_steps")), 32);
+        assert_eq!(f32::from_bits(word(offset("camera_origin") + 8)), -5.0);
+    }
+}

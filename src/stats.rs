@@ -1,0 +1,100 @@
+//! Per-render statistics: what `--stats` writes as JSON, and what benchmarks
+//! and tests read.
+
+use serde::Serialize;
+
+use crate::film::Termination;
+
+/// Step and termination totals over every primary ray of a render.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TraceSummary {
+    pub pixels: u64,
+    pub total_steps: u64,
+    pub max_steps_used: u32,
+    pub hits: u64,
+    pub out_of_steps: u64,
+}
+
+impl TraceSummary {
+    pub fn add(&mut self, steps: f32, termination: f32) {
+        let steps = steps as u32;
+        self.pixels += 1;
+        self.total_steps += u64::from(steps);
+        self.max_steps_used = self.max_steps_used.max(steps);
+        match Termination::from_code(termination) {
+            Some(Termination::Hit) => self.hits += 1,
+            Some(Termination::OutOfSteps) => self.out_of_steps += 1,
+            _ => {}
+        }
+    }
+
+    /// Summarises planes of step counts and termination codes.
+    pub fn from_planes(steps: &[f32], termination: &[f32]) -> Self {
+        let mut summary = Self::default();
+        for (s, t) in steps.iter().zip(termination) {
+            summary.add(*s, *t);
+        }
+        summary
+    }
+
+    pub fn merge(&mut self, other: &Self) {
+        self.pixels += other.pixels;
+        self.total_steps += other.total_steps;
+        self.max_steps_used = self.max_steps_used.max(other.max_steps_used);
+        self.hits += other.hits;
+        self.out_of_steps += other.out_of_steps;
+    }
+
+    pub fn mean_steps(&self) -> f64 {
+        self.total_steps as f64 / self.pixels.max(1) as f64
+    }
+
+    pub fn hit_fraction(&self) -> f64 {
+        self.hits as f64 / self.pixels.max(1) as f64
+    }
+
+    pub fn out_of_steps_fraction(&self) -> f64 {
+        self.out_of_steps as f64 / self.pixels.max(1) as f64
+    }
+}
+
+/// The `--stats` JSON document.
+#[derive(Debug, Clone, Serialize)]
+pub struct RenderStats {
+    pub vkmarch_version: &'static str,
+    pub scene: String,
+    pub width: u32,
+    pub height: u32,
+    pub device: String,
+    pub driver: String,
+    pub tiles: usize,
+    pub max_steps: u32,
+    /// Device, pipeline and resource creation before the render.
+    pub startup_ms: f64,
+    /// GPU time of the dispatches from timestamps; null where unsupported.
+    pub gpu_ms: Option<f64>,
+    pub readback_ms: f64,
+    pub encode_ms: f64,
+    /// Render, readback, encoding and writing, end to end.
+    pub total_ms: f64,
+    pub mean_steps: f64,
+    pub max_steps_used: u32,
+    pub hit_fraction: f64,
+    pub out_of_steps_fraction: f64,
+    pub outputs: Vec<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn summary_counts_hits_and_budget_exhaustion() {
+        let s = TraceSummary::from_planes(&[2.0, 32.0, 7.0, 32.0], &[1.0, 2.0, 0.0, 1.0]);
+        assert_eq!(s.pixels, 4);
+        assert_eq!(s.max_steps_used, 32);
+        assert_eq!(s.mean_steps(), 73.0 / 4.0);
+        assert_eq!(s.hit_fraction(), 0.5);
+        assert_eq!(s.out_of_steps_fraction(), 0.25);
+    }
+}

@@ -1,0 +1,358 @@
+//! One-shot submission: record a short list of commands, submit, and wait on a
+//! fence with a timeout. The command list borrows every resource it names, and
+//! `run` returns only once the GPU is done with them, so no resource can be
+//! freed while still in use.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use ash::vk;
+
+use super::{
+    Buffer, Call, ComputePipeline, DescriptorSet, Device, StorageImage, VkError, VkResult,
+};
+
+/// A command of a submission, with the barriers it needs built in.
+pub enum GpuCommand<'a> {
+    /// Makes a storage image writable by compute shaders (its old contents are discarded).
+    PrepareStorageImage(&'a StorageImage),
+    /// Binds, pushes constants and dispatches, between two timestamps.
+    Dispatch {
+        pipeline: &'a ComputePipeline,
+        descriptors: &'a DescriptorSet,
+        push_constants: &'a [u8],
+        workgroups: [u32; 3],
+    },
+    /// Copies the top-left `width x height` texels after compute writes.
+    CopyImageToBuffer {
+        image: &'a StorageImage,
+        buffer: &'a Buffer,
+        width: u32,
+        height: u32,
+    },
+    /// Copies the first `size` bytes after compute writes.
+    CopyBuffer {
+        src: &'a Buffer,
+        dst: &'a Buffer,
+        size: u64,
+    },
+}
+
+/// A command pool with one reusable command buffer, its fence, and a
+/// two-entry timestamp query pool.
+pub struct Commands {
+    device: Arc<Device>,
+    pool: vk::CommandPool,
+    buffer: vk::CommandBuffer,
+    fence: vk::Fence,
+    timestamps: vk::QueryPool,
+}
+
+impl Commands {
+    pub fn new(device: &Arc<Device>) -> VkResult<Self> {
+        let pool_info = vk::CommandPoolCreateInfo::default()
+            .queue_family_index(device.queue_family)
+            .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER);
+        // SAFETY: the device is alive; the queue family exists.
+        let pool = unsafe { device.raw.create_command_pool(&pool_info, None) }
+            .call("vkCreateCommandPool")?;
+        let mut commands = Self {
+            device: Arc::clone(device),
+            pool,
+            buffer: vk::CommandBuffer::null(),
+            fence: vk::Fence::null(),
+            timestamps: vk::QueryPool::null(),
+        };
+        let alloc_info = vk::CommandBufferAllocateInfo::default()
+            .command_pool(pool)
+            .level(vk::CommandBufferLevel::PRIMARY)
+            .command_buffer_count(1);
+        // SAFETY: the pool is live.
+        commands.buffer = unsafe { device.raw.allocate_command_buffers(&alloc_info) }
+            .call("vkAllocateCommandBuffers")?[0];
+        // SAFETY: the device is alive.
+        commands.fence = unsafe {
+            device
+                .raw
+                .create_fence(&vk::FenceCreateInfo::default(), None)
+        }
+        .call("vkCreateFence")?;
+        if device.info().timestamp_valid_bits > 0 {
+            let query_info = vk::QueryPoolCreateInfo::default()
+                .query_type(vk::QueryType::TIMESTAMP)
+                .query_count(2);
+            // SAFETY: the device is alive and its compute queue supports timestamps.
+            commands.timestamps = unsafe { device.raw.create_query_pool(&query_info, None) }
+                .call("vkCreateQueryPool")?;
+        }
+        Ok(commands)
+    }
+
+    /// Records `commands`, submits them and waits up to `timeout`. Returns the
+    /// GPU time of the dispatches where the queue has timestamps. `what` names
+    /// the work in a timeout error.
+    pub fn run(
+        &mut self,
+        commands: &[GpuCommand<'_>],
+        timeout: Duration,
+        what: &str,
+    ) -> VkResult<Option<Duration>> {
+        let device = &self.device.raw;
+        let begin = vk::CommandBufferBeginInfo::default()
+            .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
+        // SAFETY: the buffer is not pending (every earlier submission was waited
+        // for) and its pool allows resetting.
+        unsafe {
+            device
+                .reset_command_buffer(self.buffer, vk::CommandBufferResetFlags::empty())
+                .call("vkResetCommandBuffer")?;
+            device
+                .begin_command_buffer(self.buffer, &begin)
+                .call("vkBeginCommandBuffer")?;
+        }
+        let timed = self.timestamps != vk::QueryPool::null();
+        if timed {
+            // SAFETY: recording; the query pool is live and has two queries.
+            unsafe { device.cmd_reset_query_pool(self.buffer, self.timestamps, 0, 2) };
+        }
+        let mut wrote_timestamps = false;
+        for command in commands {
+            // SAFETY: recording; every handle is borrowed live for this call.
+            unsafe { self.record(command, &mut wrote_timestamps) };
+        }
+        let host_barrier = vk::MemoryBarrier::default()
+            .src_access_mask(vk::AccessFlags::TRANSFER_WRITE | vk::AccessFlags::SHADER_WRITE)
+            .dst_access_mask(vk::AccessFlags::HOST_READ);
+        // SAFETY: recording; makes every write visible to host reads after the fence.
+        unsafe {
+            device.cmd_pipeline_barrier(
+                self.buffer,
+                vk::PipelineStageFlags::TRANSFER | vk::PipelineStageFlags::COMPUTE_SHADER,
+                vk::PipelineStageFlags::HOST,
+                vk::DependencyFlags::empty(),
+                &[host_barrier],
+                &[],
+                &[],
+            );
+            device
+                .end_command_buffer(self.buffer)
+                .call("vkEndCommandBuffer")?;
+        }
+
+        let buffers = [self.buffer];
+        let submit = vk::SubmitInfo::default().command_buffers(&buffers);
+        // SAFETY: the buffer is fully recorded, the fence unsignalled (reset after
+        // each wait), and the queue belongs to this device.
+        unsafe { device.queue_submit(self.device.queue, &[submit], self.fence) }
+            .call("vkQueueSubmit")?;
+        let timeout_ns = u64::try_from(timeout.as_nanos()).unwrap_or(u64::MAX);
+        // SAFETY: the fence is live and was just submitted.
+        let waited = unsafe { device.wait_for_fences(&[self.fence], true, timeout_ns) };
+        if let Err(result) = waited {
+            // The borrowed resources must outlive the GPU's use of them, so even
+            // after a timeout wait for the queue (a driver watchdog ends a hung one).
+            // SAFETY: the queue belongs to this device.
+            let _ = unsafe { device.queue_wait_idle(self.device.queue) };
+            // SAFETY: nothing is pending on the fence any more.
+            let _ = unsafe { device.reset_fences(&[self.fence]) };
+            return Err(match result {
+                vk::Result::TIMEOUT => VkError::Timeout {
+                    what: what.to_owned(),
+                    timeout_ms: timeout.as_millis(),
+                },
+                other => VkError::Call {
+                    call: "vkWaitForFences",
+                    result: other,
+                },
+            });
+        }
+        // SAFETY: the fence is signalled and no longer in use.
+        unsafe { device.reset_fences(&[self.fence]) }.call("vkResetFences")?;
+
+        if !(timed && wrote_timestamps) {
+            return Ok(None);
+        }
+        let mut ticks = [0u64; 2];
+        // SAFETY: both queries were written by the finished submission.
+        unsafe {
+            device.get_query_pool_results(
+                self.timestamps,
+                0,
+                &mut ticks,
+                vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
+            )
+        }
+        .call("vkGetQueryPoolResults")?;
+        let info = self.device.info();
+        let mask = if info.timestamp_valid_bits >= 64 {
+            u64::MAX
+        } else {
+            (1u64 << info.timestamp_valid_bits) - 1
+        };
+        let elapsed_ticks = (ticks[1] & mask).wrapping_sub(ticks[0] & mask) & mask;
+        let nanos = elapsed_ticks as f64 * info.timestamp_period_ns;
+        Ok(Some(Duration::from_nanos(nanos as u64)))
+    }
+
+    /// # Safety
+    /// `self.buffer` must be recording and every handle in `command` live.
+    unsafe fn record(&self, command: &GpuCommand<'_>, wrote_timestamps: &mut bool) {
+        let device = &self.device.raw;
+        let cmd = self.buffer;
+        let timed = self.timestamps != vk::QueryPool::null() && !*wrote_timestamps;
+        // SAFETY (all blocks below): guaranteed by this function's contract.
+        match command {
+            GpuCommand::PrepareStorageImage(image) => {
+                let barrier = vk::ImageMemoryBarrier::default()
+                    .src_access_mask(vk::AccessFlags::empty())
+                    .dst_access_mask(vk::AccessFlags::SHADER_WRITE)
+                    .old_layout(vk::ImageLayout::UNDEFINED)
+                    .new_layout(vk::ImageLayout::GENERAL)
+                    .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .image(image.raw)
+                    .subresource_range(StorageImage::subresource_range());
+                unsafe {
+                    device.cmd_pipeline_barrier(
+                        cmd,
+                        vk::PipelineStageFlags::TOP_OF_PIPE,
+                        vk::PipelineStageFlags::COMPUTE_SHADER,
+                        vk::DependencyFlags::empty(),
+                        &[],
+                        &[],
+                        &[barrier],
+                    )
+                };
+            }
+            GpuCommand::Dispatch {
+                pipeline,
+                descriptors,
+                push_constants,
+                workgroups,
+            } => unsafe {
+                if timed {
+                    device.cmd_write_timestamp(
+                        cmd,
+                        vk::PipelineStageFlags::TOP_OF_PIPE,
+                        self.timestamps,
+                        0,
+                    );
+                }
+                device.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipeline.raw);
+                device.cmd_bind_descriptor_sets(
+                    cmd,
+                    vk::PipelineBindPoint::COMPUTE,
+                    pipeline.layout,
+                    0,
+                    &[descriptors.raw],
+                    &[],
+                );
+                if !push_constants.is_empty() {
+                    device.cmd_push_constants(
+                        cmd,
+                        pipeline.layout,
+                        vk::ShaderStageFlags::COMPUTE,
+                        0,
+                        push_constants,
+                    );
+                }
+                device.cmd_dispatch(cmd, workgroups[0], workgroups[1], workgroups[2]);
+                if timed {
+                    device.cmd_write_timestamp(
+                        cmd,
+                        vk::PipelineStageFlags::COMPUTE_SHADER,
+                        self.timestamps,
+                        1,
+                    );
+                    *wrote_timestamps = true;
+                }
+            },
+            GpuCommand::CopyImageToBuffer {
+                image,
+                buffer,
+                width,
+                height,
+            } => unsafe {
+                let barrier = vk::ImageMemoryBarrier::default()
+                    .src_access_mask(vk::AccessFlags::SHADER_WRITE)
+                    .dst_access_mask(vk::AccessFlags::TRANSFER_READ)
+                    .old_layout(vk::ImageLayout::GENERAL)
+                    .new_layout(vk::ImageLayout::TRANSFER_SRC_OPTIMAL)
+                    .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .image(image.raw)
+                    .subresource_range(StorageImage::subresource_range());
+                device.cmd_pipeline_barrier(
+                    cmd,
+                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                    vk::PipelineStageFlags::TRANSFER,
+                    vk::DependencyFlags::empty(),
+                    &[],
+                    &[],
+                    &[barrier],
+                );
+                let region = vk::BufferImageCopy::default()
+                    .buffer_offset(0)
+                    .buffer_row_length(0)
+                    .buffer_image_height(0)
+                    .image_subresource(vk::ImageSubresourceLayers {
+                        aspect_mask: vk::ImageAspectFlags::COLOR,
+                        mip_level: 0,
+                        base_array_layer: 0,
+                        layer_count: 1,
+                    })
+                    .image_extent(vk::Extent3D {
+                        width: *width,
+                        height: *height,
+                        depth: 1,
+                    });
+                device.cmd_copy_image_to_buffer(
+                    cmd,
+                    image.raw,
+                    vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                    buffer.raw,
+                    &[region],
+                );
+            },
+            GpuCommand::CopyBuffer { src, dst, size } => unsafe {
+                let barrier = vk::BufferMemoryBarrier::default()
+                    .src_access_mask(vk::AccessFlags::SHADER_WRITE)
+                    .dst_access_mask(vk::AccessFlags::TRANSFER_READ)
+                    .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .buffer(src.raw)
+                    .offset(0)
+                    .size(*size);
+                device.cmd_pipeline_barrier(
+                    cmd,
+                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                    vk::PipelineStageFlags::TRANSFER,
+                    vk::DependencyFlags::empty(),
+                    &[],
+                    &[barrier],
+                    &[],
+                );
+                let region = vk::BufferCopy {
+                    src_offset: 0,
+                    dst_offset: 0,
+                    size: *size,
+                };
+                device.cmd_copy_buffer(cmd, src.raw, dst.raw, &[region]);
+            },
+        }
+    }
+}
+
+impl Drop for Commands {
+    fn drop(&mut self) {
+        // SAFETY: every submission was waited for, so nothing is pending; null
+        // handles from a failed construction are ignored.
+        unsafe {
+            let device = &self.device.raw;
+            device.destroy_query_pool(self.timestamps, None);
+            device.destroy_fence(self.fence, None);
+            device.free_command_buffers(self.pool, &[self.buffer]);
+            device.destroy_command_pool(self.pool, None);
+        }
+    }
+}

@@ -1,0 +1,472 @@
+//! Instance (with the optional validation layer and its messenger), physical
+//! device choice, and the logical device with its compute queue.
+
+use std::ffi::{c_void, CStr};
+use std::fmt;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+
+use ash::vk;
+
+use super::{Call, VkError, VkResult};
+
+const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
+
+#[derive(Debug, Clone, Default)]
+pub struct InstanceOptions {
+    /// Enable the Khronos validation layer and report its messages.
+    pub validate: bool,
+}
+
+/// Counts what the validation layer reported; read after a render.
+#[derive(Debug, Default)]
+struct ValidationLog {
+    errors: AtomicUsize,
+    warnings: AtomicUsize,
+}
+
+pub struct Instance {
+    entry: ash::Entry,
+    raw: ash::Instance,
+    debug_utils: Option<ash::ext::debug_utils::Instance>,
+    messenger: vk::DebugUtilsMessengerEXT,
+    // Boxed so the messenger's user-data pointer stays valid until it is destroyed.
+    log: Box<ValidationLog>,
+    api_version: u32,
+}
+
+impl fmt::Debug for Instance {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Instance")
+            .field("validation", &self.debug_utils.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+/// # Safety
+/// Called by the validation layer with valid callback data, and with the
+/// `ValidationLog` pointer registered at creation as user data.
+unsafe extern "system" fn debug_callback(
+    severity: vk::DebugUtilsMessageSeverityFlagsEXT,
+    kind: vk::DebugUtilsMessageTypeFlagsEXT,
+    data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
+    user_data: *mut c_void,
+) -> vk::Bool32 {
+    // SAFETY: the layer passes either null or valid callback data.
+    let message = unsafe { data.as_ref().and_then(|d| d.message_as_c_str()) }
+        .map(|m| m.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    // SAFETY: user_data is the boxed ValidationLog, alive as long as the messenger.
+    let log = unsafe { (user_data as *const ValidationLog).as_ref() };
+    let level = if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) {
+        if let Some(log) = log {
+            log.errors.fetch_add(1, Ordering::Relaxed);
+        }
+        "error"
+    } else {
+        if let Some(log) = log {
+            log.warnings.fetch_add(1, Ordering::Relaxed);
+        }
+        "warning"
+    };
+    eprintln!("vulkan {level} ({kind:?}): {message}");
+    vk::FALSE
+}
+
+impl Instance {
+    pub fn new(options: &InstanceOptions) -> VkResult<Arc<Self>> {
+        // SAFETY: loading the system's Vulkan loader; no other Vulkan state exists yet.
+        let entry =
+            unsafe { ash::Entry::load() }.map_err(|err| VkError::Loader(err.to_string()))?;
+        // SAFETY: entry is a loaded loader.
+        let loader_version = unsafe { entry.try_enumerate_instance_version() }
+            .call("vkEnumerateInstanceVersion")?
+            .unwrap_or(vk::API_VERSION_1_0);
+        if loader_version < vk::API_VERSION_1_1 {
+            return Err(VkError::Unsupported(
+                "the Vulkan loader supports only Vulkan 1.0; vkmarch needs 1.1 (install a newer libvulkan1)"
+                    .into(),
+            ));
+        }
+        let api_version = loader_version.min(vk::API_VERSION_1_3);
+
+        // SAFETY: entry is a loaded loader.
+        let extensions = unsafe { entry.enumerate_instance_extension_properties(None) }
+            .call("vkEnumerateInstanceExtensionProperties")?;
+        let has_extension = |name: &CStr| {
+            extensions
+                .iter()
+                .any(|e| e.extension_name_as_c_str().is_ok_and(|n| n == name))
+        };
+        let mut enabled_extensions = Vec::new();
+        let mut flags = vk::InstanceCreateFlags::empty();
+        if has_extension(ash::khr::portability_enumeration::NAME) {
+            enabled_extensions.push(ash::khr::portability_enumeration::NAME.as_ptr());
+            flags |= vk::InstanceCreateFlags::ENUMERATE_PORTABILITY_KHR;
+        }
+        let mut enabled_layers = Vec::new();
+        if options.validate {
+            // SAFETY: entry is a loaded loader.
+            let layers = unsafe { entry.enumerate_instance_layer_properties() }
+                .call("vkEnumerateInstanceLayerProperties")?;
+            if !layers
+                .iter()
+                .any(|l| l.layer_name_as_c_str().is_ok_and(|n| n == VALIDATION_LAYER))
+            {
+                return Err(VkError::NoValidationLayer);
+            }
+            if !has_extension(ash::ext::debug_utils::NAME) {
+                return Err(VkError::NoDebugUtils);
+            }
+            enabled_layers.push(VALIDATION_LAYER.as_ptr());
+            enabled_extensions.push(ash::ext::debug_utils::NAME.as_ptr());
+        }
+
+        let log = Box::<ValidationLog>::default();
+        let mut messenger_info = vk::DebugUtilsMessengerCreateInfoEXT::default()
+            .message_severity(
+                vk::DebugUtilsMessageSeverityFlagsEXT::WARNING
+                    | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
+            )
+            .message_type(
+                vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
+                    | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
+                    | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
+            )
+            .pfn_user_callback(Some(debug_callback))
+            .user_data(&*log as *const ValidationLog as *mut c_void);
+        let app_info = vk::ApplicationInfo::default()
+            .application_name(c"vkmarch")
+            .application_version(0)
+            .engine_name(c"vkmarch")
+            .api_version(api_version);
+        let mut create_info = vk::InstanceCreateInfo::default()
+            .application_info(&app_info)
+            .enabled_layer_names(&enabled_layers)
+            .enabled_extension_names(&enabled_extensions)
+            .flags(flags);
+        if options.validate {
+            // Also reports problems inside vkCreateInstance/vkDestroyInstance.
+            create_info = create_info.push_next(&mut messenger_info);
+        }
+        // SAFETY: every pointer in create_info refers to locals that outlive the call.
+        let raw = unsafe { entry.create_instance(&create_info, None) }.call("vkCreateInstance")?;
+        let mut instance = Self {
+            entry,
+            raw,
+            debug_utils: None,
+            messenger: vk::DebugUtilsMessengerEXT::null(),
+            log,
+            api_version,
+        };
+        if options.validate {
+            let debug_utils = ash::ext::debug_utils::Instance::new(&instance.entry, &instance.raw);
+            // SAFETY: the extension is enabled; the user data (the boxed log) lives in
+            // `instance` and is dropped only after the messenger is destroyed.
+            instance.messenger =
+                unsafe { debug_utils.create_debug_utils_messenger(&messenger_info, None) }
+                    .call("vkCreateDebugUtilsMessengerEXT")?;
+            instance.debug_utils = Some(debug_utils);
+        }
+        Ok(Arc::new(instance))
+    }
+
+    /// Whether the validation layer is active.
+    pub fn validating(&self) -> bool {
+        self.debug_utils.is_some()
+    }
+
+    /// Error-level messages the validation layer has reported so far.
+    pub fn validation_errors(&self) -> usize {
+        self.log.errors.load(Ordering::Relaxed)
+    }
+
+    /// Warning-level messages the validation layer has reported so far.
+    pub fn validation_warnings(&self) -> usize {
+        self.log.warnings.load(Ordering::Relaxed)
+    }
+
+    /// Every physical device, in the driver's order (the order `--device N` uses).
+    pub fn devices(&self) -> VkResult<Vec<DeviceInfo>> {
+        // SAFETY: the instance is alive.
+        let handles =
+            unsafe { self.raw.enumerate_physical_devices() }.call("vkEnumeratePhysicalDevices")?;
+        Ok(handles
+            .into_iter()
+            .enumerate()
+            .map(|(index, handle)| self.describe(index, handle))
+            .collect())
+    }
+
+    fn describe(&self, index: usize, handle: vk::PhysicalDevice) -> DeviceInfo {
+        // SAFETY: handle was enumerated from this instance.
+        let properties = unsafe { self.raw.get_physical_device_properties(handle) };
+        let mut driver = vk::PhysicalDeviceDriverProperties::default();
+        let driver_name = if properties.api_version >= vk::API_VERSION_1_2
+            && self.api_version >= vk::API_VERSION_1_2
+        {
+            let mut properties2 = vk::PhysicalDeviceProperties2::default().push_next(&mut driver);
+            // SAFETY: both instance and device support Vulkan 1.2, which has this query.
+            unsafe {
+                self.raw
+                    .get_physical_device_properties2(handle, &mut properties2)
+            };
+            let name = driver.driver_name_as_c_str().map(|c| c.to_string_lossy());
+            let info = driver.driver_info_as_c_str().map(|c| c.to_string_lossy());
+            match (name, info) {
+                (Ok(name), Ok(info)) if !info.is_empty() => format!("{name} {info}"),
+                (Ok(name), _) => name.into_owned(),
+                _ => String::from("unknown"),
+            }
+        } else {
+            format!("driver version {:#x}", properties.driver_version)
+        };
+        // SAFETY: handle was enumerated from this instance.
+        let families = unsafe { self.raw.get_physical_device_queue_family_properties(handle) };
+        let compute_family = families
+            .iter()
+            .position(|f| f.queue_flags.contains(vk::QueueFlags::COMPUTE));
+        let timestamp_valid_bits = compute_family.map_or(0, |i| families[i].timestamp_valid_bits);
+        let limits = properties.limits;
+        DeviceInfo {
+            index,
+            name: properties
+                .device_name_as_c_str()
+                .map(|c| c.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            kind: DeviceKind::from(properties.device_type),
+            driver: driver_name,
+            api_version: (
+                vk::api_version_major(properties.api_version),
+                vk::api_version_minor(properties.api_version),
+                vk::api_version_patch(properties.api_version),
+            ),
+            compute_queue_family: compute_family.map(|i| i as u32),
+            timestamp_period_ns: f64::from(limits.timestamp_period),
+            timestamp_valid_bits,
+            max_image_dimension_2d: limits.max_image_dimension2_d,
+            max_storage_buffer_range: limits.max_storage_buffer_range,
+            max_push_constants_size: limits.max_push_constants_size,
+            max_compute_workgroup_count: limits.max_compute_work_group_count,
+            handle,
+        }
+    }
+}
+
+impl Drop for Instance {
+    fn drop(&mut self) {
+        if let Some(debug_utils) = &self.debug_utils {
+            // SAFETY: the messenger was created from this instance and nothing uses it now.
+            unsafe { debug_utils.destroy_debug_utils_messenger(self.messenger, None) };
+        }
+        // SAFETY: every device made from this instance holds an Arc to it and is gone.
+        unsafe { self.raw.destroy_instance(None) };
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DeviceKind {
+    Discrete,
+    Integrated,
+    Virtual,
+    Cpu,
+    Other,
+}
+
+impl DeviceKind {
+    /// Lower is preferred when no device is named.
+    fn preference(self) -> u8 {
+        match self {
+            DeviceKind::Discrete => 0,
+            DeviceKind::Integrated => 1,
+            DeviceKind::Virtual => 2,
+            DeviceKind::Cpu => 3,
+            DeviceKind::Other => 4,
+        }
+    }
+}
+
+impl From<vk::PhysicalDeviceType> for DeviceKind {
+    fn from(t: vk::PhysicalDeviceType) -> Self {
+        match t {
+            vk::PhysicalDeviceType::DISCRETE_GPU => DeviceKind::Discrete,
+            vk::PhysicalDeviceType::INTEGRATED_GPU => DeviceKind::Integrated,
+            vk::PhysicalDeviceType::VIRTUAL_GPU => DeviceKind::Virtual,
+            vk::PhysicalDeviceType::CPU => DeviceKind::Cpu,
+            _ => DeviceKind::Other,
+        }
+    }
+}
+
+impl fmt::Display for DeviceKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            DeviceKind::Discrete => "discrete GPU",
+            DeviceKind::Integrated => "integrated GPU",
+            DeviceKind::Virtual => "virtual GPU",
+            DeviceKind::Cpu => "CPU",
+            DeviceKind::Other => "other",
+        })
+    }
+}
+
+/// What `vkmarch devices` shows, and what device choice looks at.
+#[derive(Debug, Clone)]
+pub struct DeviceInfo {
+    pub index: usize,
+    pub name: String,
+    pub kind: DeviceKind,
+    pub driver: String,
+    pub api_version: (u32, u32, u32),
+    pub compute_queue_family: Option<u32>,
+    pub timestamp_period_ns: f64,
+    pub timestamp_valid_bits: u32,
+    pub max_image_dimension_2d: u32,
+    pub max_storage_buffer_range: u32,
+    pub max_push_constants_size: u32,
+    pub max_compute_workgroup_count: [u32; 3],
+    handle: vk::PhysicalDevice,
+}
+
+/// How to pick a physical device.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum DeviceSelector {
+    /// Discrete > integrated > virtual > CPU.
+    #[default]
+    Best,
+    /// By index in `vkmarch devices`.
+    Index(usize),
+    /// First device whose name contains this (case-insensitive).
+    Name(String),
+}
+
+impl DeviceSelector {
+    /// `"3"` selects by index, anything else by name.
+    pub fn parse(text: &str) -> Self {
+        match text.parse() {
+            Ok(index) => DeviceSelector::Index(index),
+            Err(_) => DeviceSelector::Name(text.to_owned()),
+        }
+    }
+
+    fn choose(&self, devices: Vec<DeviceInfo>) -> VkResult<DeviceInfo> {
+        let mut usable: Vec<DeviceInfo> = devices
+            .into_iter()
+            .filter(|d| d.compute_queue_family.is_some())
+            .collect();
+        match self {
+            DeviceSelector::Best => {
+                usable.sort_by_key(|d| (d.kind.preference(), d.index));
+                usable.into_iter().next().ok_or(VkError::NoDevice)
+            }
+            DeviceSelector::Index(index) => usable
+                .into_iter()
+                .find(|d| d.index == *index)
+                .ok_or_else(|| VkError::UnknownDevice(index.to_string())),
+            DeviceSelector::Name(name) => {
+                let wanted = name.to_lowercase();
+                usable
+                    .into_iter()
+                    .find(|d| d.name.to_lowercase().contains(&wanted))
+                    .ok_or_else(|| VkError::UnknownDevice(name.clone()))
+            }
+        }
+    }
+}
+
+/// The logical device and its compute queue.
+pub struct Device {
+    pub(super) raw: ash::Device,
+    pub(super) queue: vk::Queue,
+    pub(super) queue_family: u32,
+    pub(super) memory_properties: vk::PhysicalDeviceMemoryProperties,
+    info: DeviceInfo,
+    instance: Arc<Instance>,
+}
+
+impl fmt::Debug for Device {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Device")
+            .field("name", &self.info.name)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Device {
+    pub fn new(instance: Arc<Instance>, selector: &DeviceSelector) -> VkResult<Arc<Self>> {
+        let info = selector.choose(instance.devices()?)?;
+        let queue_family = info.compute_queue_family.ok_or(VkError::NoDevice)?;
+        let priorities = [1.0f32];
+        let queue_infos = [vk::DeviceQueueCreateInfo::default()
+            .queue_family_index(queue_family)
+            .queue_priorities(&priorities)];
+        let create_info = vk::DeviceCreateInfo::default().queue_create_infos(&queue_infos);
+        // SAFETY: the physical device belongs to this instance; create_info's
+        // pointers refer to locals that outlive the call.
+        let raw = unsafe { instance.raw.create_device(info.handle, &create_info, None) }
+            .call("vkCreateDevice")?;
+        // SAFETY: queue 0 of this family was requested above.
+        let queue = unsafe { raw.get_device_queue(queue_family, 0) };
+        // SAFETY: the physical device belongs to this instance.
+        let memory_properties = unsafe {
+            instance
+                .raw
+                .get_physical_device_memory_properties(info.handle)
+        };
+        Ok(Arc::new(Self {
+            raw,
+            queue,
+            queue_family,
+            memory_properties,
+            info,
+            instance,
+        }))
+    }
+
+    pub fn info(&self) -> &DeviceInfo {
+        &self.info
+    }
+
+    pub fn instance(&self) -> &Arc<Instance> {
+        &self.instance
+    }
+
+    /// Finds a memory type allowed by `type_bits` with all of `required`,
+    /// preferring one that also has `preferred`.
+    pub(super) fn memory_type(
+        &self,
+        type_bits: u32,
+        required: vk::MemoryPropertyFlags,
+        preferred: vk::MemoryPropertyFlags,
+    ) -> Option<u32> {
+        let props = &self.memory_properties;
+        let candidates = (0..props.memory_type_count).filter(|&i| {
+            type_bits & (1 << i) != 0
+                && props.memory_types[i as usize]
+                    .property_flags
+                    .contains(required)
+        });
+        let mut fallback = None;
+        for i in candidates {
+            if props.memory_types[i as usize]
+                .property_flags
+                .contains(preferred)
+            {
+                return Some(i);
+            }
+            fallback.get_or_insert(i);
+        }
+        fallback
+    }
+}
+
+impl Drop for Device {
+    fn drop(&mut self) {
+        // SAFETY: every object made from this device holds an Arc to it, so all
+        // are destroyed; waiting first ensures no submitted work still runs.
+        unsafe {
+            let _ = self.raw.device_wait_idle();
+            self.raw.destroy_device(None);
+        }
+    }
+}

@@ -1,0 +1,230 @@
+//! Buffers and the storage image, each with its own dedicated allocation: the
+//! renderer holds a handful of long-lived resources, so a general-purpose
+//! allocator would add nothing but code.
+
+use std::ptr::NonNull;
+use std::sync::Arc;
+
+use ash::vk;
+
+use super::{Call, Device, VkError, VkResult};
+
+/// Where a buffer's memory lives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MemoryLocation {
+    /// Device-local, for the GPU alone.
+    Device,
+    /// Host-visible and coherent (cached where possible), mapped for reading.
+    Readback,
+}
+
+fn allocate(
+    device: &Device,
+    requirements: vk::MemoryRequirements,
+    location: MemoryLocation,
+) -> VkResult<vk::DeviceMemory> {
+    let (required, preferred, wanted) = match location {
+        MemoryLocation::Device => (
+            vk::MemoryPropertyFlags::DEVICE_LOCAL,
+            vk::MemoryPropertyFlags::DEVICE_LOCAL,
+            "device-local",
+        ),
+        MemoryLocation::Readback => (
+            vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT,
+            vk::MemoryPropertyFlags::HOST_CACHED,
+            "host-visible and coherent",
+        ),
+    };
+    let type_index = device
+        .memory_type(requirements.memory_type_bits, required, preferred)
+        .or_else(|| {
+            // Some devices expose no device-local type for a resource; any type works.
+            (location == MemoryLocation::Device)
+                .then(|| {
+                    device.memory_type(
+                        requirements.memory_type_bits,
+                        vk::MemoryPropertyFlags::empty(),
+                        preferred,
+                    )
+                })
+                .flatten()
+        })
+        .ok_or(VkError::NoMemoryType { wanted })?;
+    let info = vk::MemoryAllocateInfo::default()
+        .allocation_size(requirements.size)
+        .memory_type_index(type_index);
+    // SAFETY: the device is alive and the type index is one of its memory types.
+    unsafe { device.raw.allocate_memory(&info, None) }.call("vkAllocateMemory")
+}
+
+pub struct Buffer {
+    device: Arc<Device>,
+    pub(super) raw: vk::Buffer,
+    memory: vk::DeviceMemory,
+    size: u64,
+    mapped: Option<NonNull<u8>>,
+}
+
+// SAFETY: the mapped pointer is only dereferenced through `&mut self`, and
+// Vulkan buffer and memory handles may be used from any thread.
+unsafe impl Send for Buffer {}
+// SAFETY: as above; `&self` methods never touch the mapping.
+unsafe impl Sync for Buffer {}
+
+impl Buffer {
+    pub fn new(
+        device: &Arc<Device>,
+        size: u64,
+        usage: vk::BufferUsageFlags,
+        location: MemoryLocation,
+    ) -> VkResult<Self> {
+        let info = vk::BufferCreateInfo::default()
+            .size(size)
+            .usage(usage)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE);
+        // SAFETY: the device is alive and `info` is fully initialised.
+        let raw = unsafe { device.raw.create_buffer(&info, None) }.call("vkCreateBuffer")?;
+        // From here on `Drop` frees whatever has been created.
+        let mut buffer = Self {
+            device: Arc::clone(device),
+            raw,
+            memory: vk::DeviceMemory::null(),
+            size,
+            mapped: None,
+        };
+        // SAFETY: raw is a live buffer of this device.
+        let requirements = unsafe { device.raw.get_buffer_memory_requirements(raw) };
+        buffer.memory = allocate(device, requirements, location)?;
+        // SAFETY: the memory was allocated for this buffer's requirements and is unbound.
+        unsafe { device.raw.bind_buffer_memory(raw, buffer.memory, 0) }
+            .call("vkBindBufferMemory")?;
+        if location == MemoryLocation::Readback {
+            // SAFETY: the memory is host-visible and not mapped yet.
+            let pointer = unsafe {
+                device.raw.map_memory(
+                    buffer.memory,
+                    0,
+                    vk::WHOLE_SIZE,
+                    vk::MemoryMapFlags::empty(),
+                )
+            }
+            .call("vkMapMemory")?;
+            buffer.mapped = NonNull::new(pointer.cast::<u8>());
+        }
+        Ok(buffer)
+    }
+
+    pub fn size(&self) -> u64 {
+        self.size
+    }
+
+    /// The buffer's contents, for a `Readback` buffer. Taking `&mut self` means
+    /// no GPU command can be using the buffer while the slice lives, and
+    /// `Commands::run` returns only once the GPU has finished.
+    pub fn contents(&mut self) -> Option<&[u8]> {
+        let pointer = self.mapped?;
+        // SAFETY: the mapping covers `size` bytes of host-coherent memory, and no
+        // GPU work touches it while `self` is borrowed mutably (see above).
+        Some(unsafe { std::slice::from_raw_parts(pointer.as_ptr(), self.size as usize) })
+    }
+}
+
+impl Drop for Buffer {
+    fn drop(&mut self) {
+        // SAFETY: the handles belong to this device; GPU work using them has finished
+        // (submissions wait for their fence); null handles are ignored by Vulkan.
+        unsafe {
+            if self.mapped.is_some() {
+                self.device.raw.unmap_memory(self.memory);
+            }
+            self.device.raw.destroy_buffer(self.raw, None);
+            self.device.raw.free_memory(self.memory, None);
+        }
+    }
+}
+
+/// A 2D `rgba32f` image written by a compute shader and copied out.
+pub struct StorageImage {
+    device: Arc<Device>,
+    pub(super) raw: vk::Image,
+    memory: vk::DeviceMemory,
+    pub(super) view: vk::ImageView,
+    width: u32,
+    height: u32,
+}
+
+impl StorageImage {
+    pub const FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
+    pub const BYTES_PER_PIXEL: u64 = 16;
+
+    pub fn new(device: &Arc<Device>, width: u32, height: u32) -> VkResult<Self> {
+        let info = vk::ImageCreateInfo::default()
+            .image_type(vk::ImageType::TYPE_2D)
+            .format(Self::FORMAT)
+            .extent(vk::Extent3D {
+                width,
+                height,
+                depth: 1,
+            })
+            .mip_levels(1)
+            .array_layers(1)
+            .samples(vk::SampleCountFlags::TYPE_1)
+            .tiling(vk::ImageTiling::OPTIMAL)
+            .usage(vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE)
+            .initial_layout(vk::ImageLayout::UNDEFINED);
+        // SAFETY: the device is alive and `info` is fully initialised.
+        let raw = unsafe { device.raw.create_image(&info, None) }.call("vkCreateImage")?;
+        let mut image = Self {
+            device: Arc::clone(device),
+            raw,
+            memory: vk::DeviceMemory::null(),
+            view: vk::ImageView::null(),
+            width,
+            height,
+        };
+        // SAFETY: raw is a live image of this device.
+        let requirements = unsafe { device.raw.get_image_memory_requirements(raw) };
+        image.memory = allocate(device, requirements, MemoryLocation::Device)?;
+        // SAFETY: the memory was allocated for this image's requirements and is unbound.
+        unsafe { device.raw.bind_image_memory(raw, image.memory, 0) }.call("vkBindImageMemory")?;
+        let view_info = vk::ImageViewCreateInfo::default()
+            .image(raw)
+            .view_type(vk::ImageViewType::TYPE_2D)
+            .format(Self::FORMAT)
+            .subresource_range(Self::subresource_range());
+        // SAFETY: the image is live and bound to memory.
+        image.view =
+            unsafe { device.raw.create_image_view(&view_info, None) }.call("vkCreateImageView")?;
+        Ok(image)
+    }
+
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    pub(super) fn subresource_range() -> vk::ImageSubresourceRange {
+        vk::ImageSubresourceRange {
+            aspect_mask: vk::ImageAspectFlags::COLOR,
+            base_mip_level: 0,
+            level_count: 1,
+            base_array_layer: 0,
+            layer_count: 1,
+        }
+    }
+}
+
+impl Drop for StorageImage {
+    fn drop(&mut self) {
+        // SAFETY: as for Buffer: owned handles, idle, null ones ignored.
+        unsafe {
+            self.device.raw.destroy_image_view(self.view, None);
+            self.device.raw.destroy_image(self.raw, None);
+            self.device.raw.free_memory(self.memory, None);
+        }
+    }
+}

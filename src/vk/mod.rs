@@ -1,0 +1,96 @@
+//! The only module with `unsafe`: a small, owned layer over raw `ash`.
+//!
+//! Every Vulkan handle has exactly one owner whose `Drop` destroys it. Owners
+//! hold an `Arc` of what they were created from (a buffer holds its device, the
+//! device holds its instance), so destruction always runs in reverse creation
+//! order, and a half-built owner starts from null handles, which Vulkan's
+//! destroy calls accept, so an error midway through construction leaks nothing.
+
+mod command;
+mod context;
+mod memory;
+mod pipeline;
+
+use ash::vk;
+
+pub use command::{Commands, GpuCommand};
+pub use context::{Device, DeviceInfo, DeviceKind, DeviceSelector, Instance, InstanceOptions};
+pub use memory::{Buffer, MemoryLocation, StorageImage};
+pub use pipeline::{Binding, ComputePipeline, DescriptorSet};
+
+/// Errors from the Vulkan layer, each naming what failed and what to try.
+#[derive(Debug, thiserror::Error)]
+pub enum VkError {
+    #[error(
+        "cannot load the Vulkan loader (libvulkan.so.1): {0}; install a Vulkan loader and driver, \
+         e.g. `apt-get install libvulkan1 mesa-vulkan-drivers` on Debian"
+    )]
+    Loader(String),
+    #[error("{call} failed: {result}{}", hint(*result))]
+    Call {
+        call: &'static str,
+        result: vk::Result,
+    },
+    #[error(
+        "no Vulkan device with a compute queue was found; install a driver \
+         (`apt-get install mesa-vulkan-drivers` gives the lavapipe CPU device)"
+    )]
+    NoDevice,
+    #[error("no Vulkan device matches {0:?}; `vkmarch devices` lists them")]
+    UnknownDevice(String),
+    #[error(
+        "validation was requested but the layer VK_LAYER_KHRONOS_validation is not installed; \
+         install it (`apt-get install vulkan-validationlayers`) or render without --validate"
+    )]
+    NoValidationLayer,
+    #[error("validation needs VK_EXT_debug_utils, which this Vulkan loader does not offer")]
+    NoDebugUtils,
+    #[error("no memory type of the device is {wanted}; the driver cannot hold this buffer")]
+    NoMemoryType { wanted: &'static str },
+    #[error(
+        "the GPU did not finish {what} within {timeout_ms} ms; render smaller tiles \
+         (--tile), use fewer steps, or raise --timeout"
+    )]
+    Timeout { what: String, timeout_ms: u128 },
+    #[error("invalid SPIR-V: {0}")]
+    Spirv(String),
+    #[error("{0}")]
+    Unsupported(String),
+}
+
+fn hint(result: vk::Result) -> &'static str {
+    match result {
+        vk::Result::ERROR_OUT_OF_DEVICE_MEMORY | vk::Result::ERROR_OUT_OF_HOST_MEMORY => {
+            "; the device ran out of memory: render smaller tiles or a smaller image"
+        }
+        vk::Result::ERROR_DEVICE_LOST => {
+            "; the driver lost the device, often because one dispatch ran too long: \
+             render smaller tiles or use fewer steps"
+        }
+        vk::Result::ERROR_INCOMPATIBLE_DRIVER => {
+            "; no driver supports the Vulkan version asked for: install a newer driver \
+             (mesa-vulkan-drivers) or Vulkan loader (libvulkan1)"
+        }
+        vk::Result::ERROR_INITIALIZATION_FAILED => {
+            "; the Vulkan driver could not start: check that it is installed for this machine"
+        }
+        vk::Result::ERROR_LAYER_NOT_PRESENT => {
+            "; a requested layer is missing: install vulkan-validationlayers"
+        }
+        vk::Result::ERROR_EXTENSION_NOT_PRESENT => "; a requested extension is missing",
+        _ => "",
+    }
+}
+
+pub type VkResult<T> = Result<T, VkError>;
+
+/// Attaches the name of the Vulkan call to its error code.
+trait Call<T> {
+    fn call(self, name: &'static str) -> VkResult<T>;
+}
+
+impl<T> Call<T> for Result<T, vk::Result> {
+    fn call(self, name: &'static str) -> VkResult<T> {
+        self.map_err(|result| VkError::Call { call: name, result })
+    }
+}

@@ -1,0 +1,243 @@
+//! A compute pipeline with one descriptor set layout and push constants, and
+//! descriptor sets that keep the resources they point at alive.
+
+use std::io::Cursor;
+use std::sync::Arc;
+
+use ash::vk;
+
+use super::{Buffer, Call, Device, StorageImage, VkError, VkResult};
+
+/// A resource bound at the binding of the same index.
+pub enum Binding {
+    StorageImage(Arc<StorageImage>),
+    StorageBuffer(Arc<Buffer>),
+}
+
+impl Binding {
+    fn descriptor_type(&self) -> vk::DescriptorType {
+        match self {
+            Binding::StorageImage(_) => vk::DescriptorType::STORAGE_IMAGE,
+            Binding::StorageBuffer(_) => vk::DescriptorType::STORAGE_BUFFER,
+        }
+    }
+}
+
+pub struct ComputePipeline {
+    device: Arc<Device>,
+    set_layout: vk::DescriptorSetLayout,
+    pub(super) layout: vk::PipelineLayout,
+    pub(super) raw: vk::Pipeline,
+    bindings: Vec<vk::DescriptorType>,
+    push_constant_size: u32,
+}
+
+impl ComputePipeline {
+    /// Builds a pipeline from SPIR-V bytes whose entry point `entry` uses
+    /// bindings 0.. of set 0 with the given types and `push_constant_size`
+    /// bytes of push constants.
+    pub fn new(
+        device: &Arc<Device>,
+        spirv: &[u8],
+        entry: &str,
+        bindings: &[vk::DescriptorType],
+        push_constant_size: u32,
+    ) -> VkResult<Self> {
+        let limit = device.info().max_push_constants_size;
+        if push_constant_size > limit {
+            return Err(VkError::Unsupported(format!(
+                "the kernel needs {push_constant_size} bytes of push constants; this device allows {limit}"
+            )));
+        }
+        let words = ash::util::read_spv(&mut Cursor::new(spirv))
+            .map_err(|err| VkError::Spirv(err.to_string()))?;
+        let entry = std::ffi::CString::new(entry)
+            .map_err(|_| VkError::Spirv("entry point name contains NUL".into()))?;
+        let mut pipeline = Self {
+            device: Arc::clone(device),
+            set_layout: vk::DescriptorSetLayout::null(),
+            layout: vk::PipelineLayout::null(),
+            raw: vk::Pipeline::null(),
+            bindings: bindings.to_vec(),
+            push_constant_size,
+        };
+        let layout_bindings: Vec<_> = bindings
+            .iter()
+            .enumerate()
+            .map(|(i, ty)| {
+                vk::DescriptorSetLayoutBinding::default()
+                    .binding(i as u32)
+                    .descriptor_type(*ty)
+                    .descriptor_count(1)
+                    .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            })
+            .collect();
+        let set_layout_info =
+            vk::DescriptorSetLayoutCreateInfo::default().bindings(&layout_bindings);
+        // SAFETY: the device is alive; the info points at locals.
+        pipeline.set_layout = unsafe {
+            device
+                .raw
+                .create_descriptor_set_layout(&set_layout_info, None)
+        }
+        .call("vkCreateDescriptorSetLayout")?;
+        let ranges = [vk::PushConstantRange {
+            stage_flags: vk::ShaderStageFlags::COMPUTE,
+            offset: 0,
+            size: push_constant_size,
+        }];
+        let set_layouts = [pipeline.set_layout];
+        let layout_info = vk::PipelineLayoutCreateInfo::default()
+            .set_layouts(&set_layouts)
+            .push_constant_ranges(if push_constant_size > 0 {
+                &ranges[..]
+            } else {
+                &[]
+            });
+        // SAFETY: the set layout is live; the info points at locals.
+        pipeline.layout = unsafe { device.raw.create_pipeline_layout(&layout_info, None) }
+            .call("vkCreatePipelineLayout")?;
+
+        let module_info = vk::ShaderModuleCreateInfo::default().code(&words);
+        // SAFETY: `words` is SPIR-V validated by naga at build time.
+        let module = unsafe { device.raw.create_shader_module(&module_info, None) }
+            .call("vkCreateShaderModule")?;
+        let stage = vk::PipelineShaderStageCreateInfo::default()
+            .stage(vk::ShaderStageFlags::COMPUTE)
+            .module(module)
+            .name(&entry);
+        let infos = [vk::ComputePipelineCreateInfo::default()
+            .stage(stage)
+            .layout(pipeline.layout)];
+        // SAFETY: module and layout are live; the info points at locals.
+        let created = unsafe {
+            device
+                .raw
+                .create_compute_pipelines(vk::PipelineCache::null(), &infos, None)
+        };
+        // SAFETY: the module is only needed while the pipeline is created.
+        unsafe { device.raw.destroy_shader_module(module, None) };
+        pipeline.raw = created
+            .map_err(|(_, result)| result)
+            .call("vkCreateComputePipelines")?[0];
+        Ok(pipeline)
+    }
+
+    pub fn push_constant_size(&self) -> u32 {
+        self.push_constant_size
+    }
+}
+
+impl Drop for ComputePipeline {
+    fn drop(&mut self) {
+        // SAFETY: owned handles of this device, not in use (submissions are waited
+        // for); null handles from a failed construction are ignored.
+        unsafe {
+            self.device.raw.destroy_pipeline(self.raw, None);
+            self.device.raw.destroy_pipeline_layout(self.layout, None);
+            self.device
+                .raw
+                .destroy_descriptor_set_layout(self.set_layout, None);
+        }
+    }
+}
+
+/// A descriptor set (with its own pool) bound to resources it keeps alive.
+pub struct DescriptorSet {
+    device: Arc<Device>,
+    pool: vk::DescriptorPool,
+    pub(super) raw: vk::DescriptorSet,
+    _bindings: Vec<Binding>,
+}
+
+impl DescriptorSet {
+    pub fn new(
+        device: &Arc<Device>,
+        pipeline: &ComputePipeline,
+        bindings: Vec<Binding>,
+    ) -> VkResult<Self> {
+        let types: Vec<_> = bindings.iter().map(Binding::descriptor_type).collect();
+        if types != pipeline.bindings {
+            return Err(VkError::Unsupported(format!(
+                "descriptor types {types:?} do not match the pipeline's {:?}",
+                pipeline.bindings
+            )));
+        }
+        let sizes: Vec<_> = types
+            .iter()
+            .map(|ty| vk::DescriptorPoolSize {
+                ty: *ty,
+                descriptor_count: 1,
+            })
+            .collect();
+        let pool_info = vk::DescriptorPoolCreateInfo::default()
+            .max_sets(1)
+            .pool_sizes(&sizes);
+        // SAFETY: the device is alive; the info points at locals.
+        let pool = unsafe { device.raw.create_descriptor_pool(&pool_info, None) }
+            .call("vkCreateDescriptorPool")?;
+        let mut set = Self {
+            device: Arc::clone(device),
+            pool,
+            raw: vk::DescriptorSet::null(),
+            _bindings: Vec::new(),
+        };
+        let layouts = [pipeline.set_layout];
+        let alloc_info = vk::DescriptorSetAllocateInfo::default()
+            .descriptor_pool(pool)
+            .set_layouts(&layouts);
+        // SAFETY: pool and layout are live; the pool has room for exactly this set.
+        set.raw = unsafe { device.raw.allocate_descriptor_sets(&alloc_info) }
+            .call("vkAllocateDescriptorSets")?[0];
+
+        let image_infos: Vec<_> = bindings
+            .iter()
+            .map(|b| match b {
+                Binding::StorageImage(image) => vk::DescriptorImageInfo::default()
+                    .image_view(image.view)
+                    .image_layout(vk::ImageLayout::GENERAL),
+                Binding::StorageBuffer(_) => vk::DescriptorImageInfo::default(),
+            })
+            .collect();
+        let buffer_infos: Vec<_> = bindings
+            .iter()
+            .map(|b| match b {
+                Binding::StorageBuffer(buffer) => vk::DescriptorBufferInfo::default()
+                    .buffer(buffer.raw)
+                    .offset(0)
+                    .range(vk::WHOLE_SIZE),
+                Binding::StorageImage(_) => vk::DescriptorBufferInfo::default(),
+            })
+            .collect();
+        let writes: Vec<_> = bindings
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let write = vk::WriteDescriptorSet::default()
+                    .dst_set(set.raw)
+                    .dst_binding(i as u32)
+                    .descriptor_type(b.descriptor_type());
+                match b {
+                    Binding::StorageImage(_) => {
+                        write.image_info(std::slice::from_ref(&image_infos[i]))
+                    }
+                    Binding::StorageBuffer(_) => {
+                        write.buffer_info(std::slice::from_ref(&buffer_infos[i]))
+                    }
+                }
+            })
+            .collect();
+        // SAFETY: the set is freshly allocated and unused; every resource is live
+        // and kept alive by `set` from here on.
+        unsafe { device.raw.update_descriptor_sets(&writes, &[]) };
+        set._bindings = bindings;
+        Ok(set)
+    }
+}
+
+impl Drop for DescriptorSet {
+    fn drop(&mut self) {
+        // SAFETY: destroying the pool frees its set; no submitted work uses it.
+        unsafe { self.device.raw.destroy_descriptor_pool(self.pool, None) };
+    }
+}

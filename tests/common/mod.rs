@@ -1,0 +1,91 @@
+//! Shared test helpers: a validated Vulkan session that fails loudly under
+//! `CI=true` when Vulkan is missing, scene loading, and frame comparison.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use vkmarch::film::Frame;
+use vkmarch::job::Session;
+use vkmarch::render::RenderOptions;
+use vkmarch::scene::Scene;
+use vkmarch::vk::{DeviceSelector, InstanceOptions};
+
+pub fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
+}
+
+/// A session with the Khronos validation layer on. Without Vulkan the test
+/// fails under `CI=true`, and elsewhere says loudly that it is skipped.
+pub fn session_with(options: RenderOptions) -> Option<Session> {
+    match Session::new(
+        &InstanceOptions { validate: true },
+        &DeviceSelector::Best,
+        options,
+    ) {
+        Ok(session) => Some(session),
+        Err(err) if in_ci() => panic!("CI=true but Vulkan with validation is unavailable: {err}"),
+        Err(err) => {
+            eprintln!("SKIPPED: Vulkan with validation is unavailable here: {err}");
+            None
+        }
+    }
+}
+
+pub fn session() -> Option<Session> {
+    session_with(RenderOptions::default())
+}
+
+/// Fails the test if the validation layer reported any error.
+pub fn assert_validation_clean(session: &Session) {
+    assert!(session.instance.validating(), "validation layer not active");
+    assert_eq!(
+        session.instance.validation_errors(),
+        0,
+        "the validation layer reported errors (see stderr)"
+    );
+}
+
+pub fn repo_path(relative: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(relative)
+}
+
+pub fn load_scene(relative: &str) -> Scene {
+    Scene::load(&repo_path(relative)).expect("example scene loads")
+}
+
+pub fn scene_from(text: &str) -> Scene {
+    Scene::parse(text, "test.toml").expect("test scene parses")
+}
+
+/// A fresh, empty folder for a test's files.
+pub fn scratch_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vkmarch-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Share of pixels where `a` and `b` agree within `tolerance` on every
+/// channel named (infinities must match exactly).
+pub fn agreement(a: &Frame, b: &Frame, channels: &[&str], tolerance: f32) -> f64 {
+    assert_eq!((a.width, a.height), (b.width, b.height));
+    let columns: Vec<(&[f32], &[f32])> = channels
+        .iter()
+        .map(|name| {
+            (
+                a.channel(name).unwrap_or_else(|| panic!("no {name} in a")),
+                b.channel(name).unwrap_or_else(|| panic!("no {name} in b")),
+            )
+        })
+        .collect();
+    let pixels = a.pixel_count();
+    let agreeing = (0..pixels)
+        .filter(|&i| {
+            columns.iter().all(|(x, y)| {
+                let (x, y) = (x[i], y[i]);
+                x == y || (x - y).abs() <= tolerance
+            })
+        })
+        .count();
+    agreeing as f64 / pixels as f64
+}

@@ -1,0 +1,254 @@
+//! The GPU kernel against the CPU reference tracer and against analytic
+//! answers: ray-sphere depth, sphere normals, row order, tiling.
+
+mod common;
+
+use glam::{Vec2, Vec3};
+use vkmarch::cpu;
+use vkmarch::film::{Aov, AovSet, Termination};
+use vkmarch::render::RenderOptions;
+
+const SPHERE: &str = r#"
+version = 1
+[render]
+width = 256
+height = 160
+[shading]
+model = "normals"
+[object]
+type = "sphere"
+center = [0.2, -0.1, 0.5]
+radius = 1.2
+"#;
+
+fn all_channels() -> Vec<&'static str> {
+    Aov::ALL
+        .iter()
+        .flat_map(|a| a.channels().iter().copied())
+        .collect()
+}
+
+#[test]
+fn gpu_matches_cpu_reference_on_every_aov() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    for (name, text) in [
+        ("sphere", SPHERE.to_owned()),
+        (
+            "displaced",
+            std::fs::read_to_string(common::repo_path("examples/seed/displaced.toml")).unwrap(),
+        ),
+    ] {
+        let scene = common::scene_from(&text);
+        let gpu = session.renderer.render(&scene, &AovSet::all()).unwrap();
+        let cpu = cpu::render(&scene, &AovSet::all(), 0);
+        let steps = common::agreement(&gpu.frame, &cpu, &["steps.Y", "termination.Y"], 0.0);
+        let beauty = common::agreement(&gpu.frame, &cpu, &["R", "G", "B", "A"], 1e-3);
+        let everything = common::agreement(&gpu.frame, &cpu, &all_channels(), 1e-3);
+        eprintln!("{name}: steps {steps:.6}, beauty {beauty:.6}, all channels {everything:.6}");
+        assert!(steps >= 0.999, "{name}: step counts agree on {steps}");
+        assert!(beauty >= 0.999, "{name}: beauty agrees on {beauty}");
+        assert!(everything >= 0.99, "{name}: all AOVs agree on {everything}");
+        assert_eq!(
+            gpu.summary,
+            vkmarch::stats::TraceSummary::from_planes(
+                gpu.frame.channel("steps.Y").unwrap(),
+                gpu.frame.channel("termination.Y").unwrap()
+            )
+        );
+    }
+    common::assert_validation_clean(&session);
+}
+
+#[test]
+fn depth_and_normals_match_the_analytic_sphere() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let scene = common::scene_from(SPHERE);
+    let frame = session
+        .renderer
+        .render(&scene, &AovSet::all())
+        .unwrap()
+        .frame;
+    let (w, h) = (scene.width(), scene.height());
+    let centre = Vec3::new(0.2, -0.1, 0.5);
+    let radius = 1.2f32;
+    let ro = Vec3::new(0.0, 0.0, -5.0);
+    let (mut checked, mut hits_expected) = (0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) as usize;
+            let uv: Vec2 = cpu::pixel_uv(x, y, w, h);
+            let rd = uv.extend(1.0);
+            // |ro + t rd - c|^2 = r^2, nearest root.
+            let oc = ro - centre;
+            let (a, b, c) = (rd.dot(rd), 2.0 * oc.dot(rd), oc.dot(oc) - radius * radius);
+            let disc = b * b - 4.0 * a * c;
+            let termination = Termination::from_code(frame.channel("termination.Y").unwrap()[i]);
+            if disc < 0.0 {
+                assert_ne!(
+                    termination,
+                    Some(Termination::Hit),
+                    "pixel {x},{y} hit nothing"
+                );
+                continue;
+            }
+            let t = (-b - disc.sqrt()) / (2.0 * a);
+            // Away from the silhouette, where sphere tracing converges quickly.
+            let hit = ro + t * rd;
+            let cos = (hit - centre).normalize().dot(-rd.normalize());
+            if cos < 0.3 {
+                continue;
+            }
+            hits_expected += 1;
+            assert_eq!(termination, Some(Termination::Hit), "pixel {x},{y}");
+            let depth = frame.channel("Z").unwrap()[i];
+            // The march stops within epsilon / cos of the surface, along the ray.
+            // With the tutorial's unnormalized rd every step moves |rd| * d in the
+            // world, so it may also overshoot, by at most t (|rd| - 1) |rd|.
+            let overshoot = t * (rd.length() - 1.0) * rd.length();
+            let tolerance = (0.001 / cos + overshoot) * rd.z / rd.length() + 1e-4;
+            assert!(
+                (depth - t * rd.z).abs() <= tolerance,
+                "pixel {x},{y}: depth {depth} vs {}, residual {}, t {}",
+                t * rd.z,
+                frame.channel("residual.Y").unwrap()[i],
+                frame.channel("t.Y").unwrap()[i]
+            );
+            let position = Vec3::new(
+                frame.channel("P.X").unwrap()[i],
+                frame.channel("P.Y").unwrap()[i],
+                frame.channel("P.Z").unwrap()[i],
+            );
+            let off_surface = (position - centre).length() - radius;
+            assert!(
+                (-overshoot - 1e-5..0.001 + 1e-5).contains(&off_surface),
+                "pixel {x},{y}: {off_surface} off the surface"
+            );
+            let normal = Vec3::new(
+                frame.channel("N.X").unwrap()[i],
+                frame.channel("N.Y").unwrap()[i],
+                frame.channel("N.Z").unwrap()[i],
+            );
+            // The sphere's normal at the point where the march stopped.
+            let expected = (position - centre).normalize();
+            assert!(
+                (normal - expected).length() < 1e-3,
+                "pixel {x},{y}: {normal} vs {expected}"
+            );
+            assert_eq!(frame.channel("object.Y").unwrap()[i], 0.0);
+            checked += 1;
+        }
+    }
+    assert!(
+        checked > 1000 && checked == hits_expected,
+        "{checked} pixels checked"
+    );
+    common::assert_validation_clean(&session);
+}
+
+#[test]
+fn misses_hold_the_documented_fill_values() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let scene = common::scene_from(SPHERE);
+    let frame = session
+        .renderer
+        .render(&scene, &AovSet::all())
+        .unwrap()
+        .frame;
+    // The top-left corner ray misses: t passes max_distance.
+    assert_eq!(frame.channel("termination.Y").unwrap()[0], 0.0);
+    assert_eq!(frame.channel("Z").unwrap()[0], f32::INFINITY);
+    assert_eq!(frame.channel("object.Y").unwrap()[0], -1.0);
+    assert_eq!(frame.channel("A").unwrap()[0], 0.0);
+    for name in ["N.X", "N.Y", "N.Z", "P.X", "P.Y", "P.Z", "R", "G", "B"] {
+        assert_eq!(frame.channel(name).unwrap()[0], 0.0, "{name}");
+    }
+    assert!(frame.channel("t.Y").unwrap()[0] > 1000.0);
+    assert!(frame.channel("residual.Y").unwrap()[0] > 0.0);
+}
+
+#[test]
+fn row_zero_is_the_top_of_the_image() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    // Shift the sphere up, to a centre at uv.y = 3 / 10: only upper rows see it.
+    let scene = common::scene_from(
+        &SPHERE.replace("center = [0.2, -0.1, 0.5]", "center = [0.0, 3.0, 5.0]"),
+    );
+    let frame = session
+        .renderer
+        .render(&scene, &AovSet::new([Aov::Beauty]))
+        .unwrap()
+        .frame;
+    let alpha = frame.channel("A").unwrap();
+    let w = frame.width as usize;
+    let rows_hit: Vec<usize> = (0..frame.height as usize)
+        .filter(|y| alpha[y * w..(y + 1) * w].contains(&1.0))
+        .collect();
+    assert!(!rows_hit.is_empty());
+    assert!(
+        rows_hit.iter().all(|&y| y < frame.height as usize / 2),
+        "{rows_hit:?}"
+    );
+    let mean_row = rows_hit.iter().sum::<usize>() as f64 / rows_hit.len() as f64;
+    let expected_row = (1.0 - 0.3) / 2.0 * f64::from(frame.height);
+    assert!(
+        (mean_row - expected_row).abs() < 3.0,
+        "rows centred on {mean_row}, expected {expected_row}"
+    );
+}
+
+#[test]
+fn tile_size_does_not_change_a_single_bit() {
+    let Some(mut whole) = common::session() else {
+        return;
+    };
+    let Some(mut tiled) = common::session_with(RenderOptions {
+        tile_size: 24,
+        ..RenderOptions::default()
+    }) else {
+        return;
+    };
+    let scene = common::load_scene("examples/seed/displaced.toml")
+        .with_resolution(Some(203), Some(117))
+        .unwrap();
+    let a = whole.renderer.render(&scene, &AovSet::all()).unwrap();
+    let b = tiled.renderer.render(&scene, &AovSet::all()).unwrap();
+    assert_eq!(a.timings.tiles, 1);
+    assert_eq!(b.timings.tiles, 9 * 5);
+    assert!(a.frame == b.frame, "tiled and untiled frames differ");
+    common::assert_validation_clean(&whole);
+    common::assert_validation_clean(&tiled);
+}
+
+#[test]
+fn only_requested_aovs_are_returned() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let scene = common::scene_from(SPHERE);
+    let aovs = AovSet::parse_list("steps,depth").unwrap();
+    let rendered = session.renderer.render(&scene, &aovs).unwrap();
+    let names: Vec<_> = rendered.frame.named_channels().map(|(n, _)| n).collect();
+    assert_eq!(names, ["steps.Y", "Z"]);
+    assert!(rendered.summary.hits > 0);
+}
+
+#[test]
+fn gpu_timestamps_are_reported() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let scene = common::scene_from(SPHERE);
+    let rendered = session.renderer.render(&scene, &AovSet::all()).unwrap();
+    if session.renderer.device().info().timestamp_valid_bits > 0 {
+        let gpu = rendered.timings.gpu.expect("timestamps supported");
+        assert!(gpu > std::time::Duration::ZERO && gpu <= rendered.timings.total);
+    }
+}

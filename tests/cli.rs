@@ -1,0 +1,283 @@
+//! The binary end to end: a successful render, and every kind of bad input,
+//! each giving one clear error line, a non-zero exit and no output file.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn vkmarch(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_vkmarch"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env_remove("VKMARCH_VALIDATE")
+        .output()
+        .expect("the binary runs")
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+fn vulkan_available() -> bool {
+    common::session().is_some()
+}
+
+/// Runs a failing command and checks its one-line error and the empty folder.
+fn assert_fails(dir: &Path, args: &[&str], expected: &[&str]) {
+    let output = vkmarch(args);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "{args:?} succeeded");
+    assert!(
+        output.status.code().is_some(),
+        "{args:?} was killed by a signal: {stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{args:?} panicked: {stderr}");
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(
+        lines.len(),
+        1,
+        "{args:?}: expected one error line, got:\n{stderr}"
+    );
+    assert!(lines[0].starts_with("vkmarch: error: "), "{stderr}");
+    for part in expected {
+        assert!(stderr.contains(part), "{args:?}: {stderr:?} lacks {part:?}");
+    }
+    assert_eq!(
+        files_in(dir),
+        Vec::<String>::new(),
+        "{args:?} left files behind"
+    );
+}
+
+fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, bytes).unwrap();
+    path
+}
+
+#[test]
+fn renders_an_example_with_validation() {
+    if !vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("cli-ok");
+    let exr = dir.join("flat.exr");
+    let png = dir.join("flat.png");
+    let stats = dir.join("stats.json");
+    let output = vkmarch(&[
+        "--validate",
+        "render",
+        "examples/seed/flat.toml",
+        "-o",
+        exr.to_str().unwrap(),
+        "--png",
+        png.to_str().unwrap(),
+        "--png-aov",
+        "steps",
+        "--stats",
+        stats.to_str().unwrap(),
+        "--width",
+        "96",
+        "--height",
+        "64",
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert!(!stderr.contains("vulkan error"), "{stderr}");
+    assert_eq!(
+        files_in(&dir),
+        ["flat.exr", "flat.png", "flat.steps.png", "stats.json"]
+    );
+    assert_eq!(image::open(&png).unwrap().to_rgb8().dimensions(), (96, 64));
+}
+
+#[test]
+fn devices_lists_the_device() {
+    if !vulkan_available() {
+        return;
+    }
+    let output = vkmarch(&["devices"]);
+    assert!(output.status.success());
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.starts_with("0: "), "{stdout}");
+    assert!(stdout.contains("Vulkan 1."), "{stdout}");
+}
+
+#[test]
+fn scene_file_errors() {
+    let dir = common::scratch_dir("cli-scene");
+    let inputs = common::scratch_dir("cli-scene-inputs");
+    let out = dir.join("out.exr");
+    let out = out.to_str().unwrap();
+    let valid = std::fs::read_to_string(common::repo_path("examples/seed/flat.toml")).unwrap();
+
+    let missing = inputs.join("missing.toml");
+    assert_fails(
+        &dir,
+        &["render", missing.to_str().unwrap(), "-o", out],
+        &["missing.toml", "cannot read the scene file"],
+    );
+    assert_fails(
+        &dir,
+        &["render", inputs.to_str().unwrap(), "-o", out],
+        &["cannot read the scene file"],
+    );
+    let malformed = write(
+        &inputs,
+        "malformed.toml",
+        b"version = 1\n[render\nwidth = 3\n",
+    );
+    assert_fails(
+        &dir,
+        &["render", malformed.to_str().unwrap(), "-o", out],
+        &["malformed.toml:2:8:"],
+    );
+    let unknown = write(
+        &inputs,
+        "unknown.toml",
+        valid.replace("max_steps = 32", "max_stpes = 32").as_bytes(),
+    );
+    assert_fails(
+        &dir,
+        &["render", unknown.to_str().unwrap(), "-o", out],
+        &["unknown.toml:8:1:", "max_stpes", "expected one of"],
+    );
+    let negative = write(
+        &inputs,
+        "negative.toml",
+        valid.replace("radius = 1.0", "radius = -1.0").as_bytes(),
+    );
+    assert_fails(
+        &dir,
+        &["render", negative.to_str().unwrap(), "-o", out],
+        &["negative.toml:", "object.radius", "above 0"],
+    );
+    let binary = write(&inputs, "binary.toml", b"version = 1\n\xff\xfe\x00garbage");
+    assert_fails(
+        &dir,
+        &["render", binary.to_str().unwrap(), "-o", out],
+        &["binary.toml:2:1:", "UTF-8"],
+    );
+    let wrong_type = write(
+        &inputs,
+        "type.toml",
+        valid.replace("width = 720", "width = \"wide\"").as_bytes(),
+    );
+    assert_fails(
+        &dir,
+        &["render", wrong_type.to_str().unwrap(), "-o", out],
+        &["type.toml:6:"],
+    );
+}
+
+#[test]
+fn flag_errors() {
+    let dir = common::scratch_dir("cli-flags");
+    let out = dir.join("out.exr");
+    let out = out.to_str().unwrap();
+    let scene = "examples/seed/flat.toml";
+    for (flag, value, expected) in [
+        ("--width", "0", "--width: must be between 1 and 16384"),
+        ("--width", "20000", "--width: must be between 1 and 16384"),
+        ("--height", "0", "--height: must be between 1 and 16384"),
+        ("--aov", "steps,bogus", "--aov: unknown AOV \"bogus\""),
+        ("--png-aov", "normal", "no PNG view of normal"),
+        ("--tile", "0", "--tile: must be at least 1"),
+        ("--timeout", "0", "--timeout: must be a positive number"),
+    ] {
+        assert_fails(
+            &dir,
+            &["render", scene, "-o", out, flag, value],
+            &[expected],
+        );
+    }
+    assert_fails(
+        &dir,
+        &[
+            "render", scene, "-o", out, "--width", "16384", "--height", "16384",
+        ],
+        &["--width", "at most"],
+    );
+}
+
+#[test]
+fn output_path_errors() {
+    let dir = common::scratch_dir("cli-outputs");
+    let scene = "examples/seed/flat.toml";
+    let nested = dir.join("no/such/folder/out.exr");
+    assert_fails(
+        &dir,
+        &["render", scene, "-o", nested.to_str().unwrap()],
+        &["does not exist"],
+    );
+    assert_fails(
+        &dir,
+        &["render", scene, "-o", dir.to_str().unwrap()],
+        &["is a folder"],
+    );
+    let out = dir.join("out.exr");
+    let png_missing = dir.join("missing/out.png");
+    assert_fails(
+        &dir,
+        &[
+            "render",
+            scene,
+            "-o",
+            out.to_str().unwrap(),
+            "--png",
+            png_missing.to_str().unwrap(),
+        ],
+        &["out.png", "does not exist"],
+    );
+    // A folder that refuses new files even to root (sysfs), where there is one.
+    let locked = Path::new("/sys/vkmarch-probe");
+    if std::fs::File::create(locked).is_err() {
+        assert_fails(
+            &dir,
+            &["render", scene, "-o", "/sys/out.exr"],
+            &["/sys", "not writable"],
+        );
+    }
+}
+
+#[test]
+fn unknown_device_is_named() {
+    if !vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("cli-device");
+    let out = dir.join("out.exr");
+    assert_fails(
+        &dir,
+        &[
+            "--device",
+            "no-such-gpu",
+            "render",
+            "examples/seed/flat.toml",
+            "-o",
+            out.to_str().unwrap(),
+        ],
+        &[
+            "no Vulkan device matches \"no-such-gpu\"",
+            "vkmarch devices",
+        ],
+    );
+    assert_fails(
+        &dir,
+        &[
+            "--device",
+            "99",
+            "render",
+            "examples/seed/flat.toml",
+            "-o",
+            out.to_str().unwrap(),
+        ],
+        &["no Vulkan device matches \"99\""],
+    );
+}

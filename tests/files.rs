@@ -1,0 +1,188 @@
+//! Files on disk: the EXR read back through the `exr` crate channel by channel,
+//! the PNGs decoded, the stats JSON parsed; and the `bench` quick mode.
+
+mod common;
+
+use exr::prelude::*;
+use vkmarch::bench::{self, BenchOptions};
+use vkmarch::film::{Aov, AovSet};
+use vkmarch::job::RenderRequest;
+use vkmarch::output::colormap;
+
+fn read_exr(path: &std::path::Path) -> exr::image::FlatImage {
+    read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .from_file(path)
+        .expect("EXR reads back")
+}
+
+#[test]
+fn exr_holds_every_aov_exactly() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let dir = common::scratch_dir("exr");
+    let scene = common::load_scene("examples/seed/displaced.toml")
+        .with_resolution(Some(320), Some(200))
+        .unwrap();
+    let expected = session
+        .renderer
+        .render(&scene, &AovSet::all())
+        .unwrap()
+        .frame;
+    let request = RenderRequest {
+        scene,
+        aovs: AovSet::all(),
+        exr: dir.join("out.exr"),
+        png: Some(dir.join("out.png")),
+        png_views: vec![Aov::Steps],
+        stats: Some(dir.join("stats.json")),
+    };
+    let stats = session.render_to_files(&request).unwrap();
+    common::assert_validation_clean(&session);
+
+    let image = read_exr(&request.exr);
+    assert_eq!(image.layer_data.len(), 1, "single part");
+    let layer = &image.layer_data[0];
+    assert_eq!(layer.size, Vec2(320, 200));
+    assert_eq!(layer.encoding.compression, Compression::ZIP1);
+    assert_eq!(layer.encoding.blocks, Blocks::ScanLines);
+    assert_eq!(layer.encoding.line_order, LineOrder::Increasing);
+    let mut names: Vec<String> = layer
+        .channel_data
+        .list
+        .iter()
+        .map(|c| c.name.to_string())
+        .collect();
+    names.sort();
+    let mut expected_names: Vec<String> = Aov::ALL
+        .iter()
+        .flat_map(|a| a.channels().iter().map(|c| c.to_string()))
+        .collect();
+    expected_names.sort();
+    assert_eq!(names, expected_names);
+    for channel in &layer.channel_data.list {
+        let FlatSamples::F32(samples) = &channel.sample_data else {
+            panic!("{} is not float32", channel.name);
+        };
+        let name = channel.name.to_string();
+        let want = expected.channel(&name).unwrap();
+        assert!(
+            samples
+                .iter()
+                .zip(want)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "channel {name} differs from the rendered frame"
+        );
+    }
+    let attributes = &layer.attributes;
+    assert!(attributes
+        .software_name
+        .as_ref()
+        .unwrap()
+        .to_string()
+        .starts_with("vkmarch "));
+    assert!(matches!(
+        attributes.other.get(&Text::from("renderTimeSeconds")),
+        Some(AttributeValue::F32(s)) if *s > 0.0
+    ));
+    assert_eq!(
+        attributes.other.get(&Text::from("vkmarch/maxSteps")),
+        Some(&AttributeValue::Text(Text::from("32")))
+    );
+
+    let beauty = image::open(&request.png.clone().unwrap())
+        .unwrap()
+        .to_rgb8();
+    assert_eq!(beauty.dimensions(), (320, 200));
+    // Linear PNG: 8-bit red is the EXR's red, rounded.
+    let red = expected.channel("R").unwrap();
+    for (i, pixel) in beauty.pixels().enumerate() {
+        assert_eq!(pixel.0[0], (red[i].clamp(0.0, 1.0) * 255.0).round() as u8);
+    }
+    let heatmap = image::open(request.view_path(Aov::Steps))
+        .unwrap()
+        .to_rgb8();
+    let steps = expected.channel("steps.Y").unwrap();
+    for (i, pixel) in heatmap.pixels().enumerate() {
+        assert_eq!(pixel.0, colormap::turbo_rgb8(steps[i] / 32.0));
+    }
+
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(request.stats.as_ref().unwrap()).unwrap()).unwrap();
+    for key in [
+        "width",
+        "height",
+        "device",
+        "gpu_ms",
+        "readback_ms",
+        "encode_ms",
+        "total_ms",
+        "mean_steps",
+        "max_steps_used",
+        "hit_fraction",
+    ] {
+        assert!(json.get(key).is_some(), "stats lack {key}");
+    }
+    assert_eq!(json["width"], 320);
+    let mean = steps.iter().map(|s| f64::from(*s)).sum::<f64>() / steps.len() as f64;
+    assert!((json["mean_steps"].as_f64().unwrap() - mean).abs() < 1e-9);
+    assert!((stats.mean_steps - mean).abs() < 1e-9);
+    assert_eq!(json["max_steps_used"], 32);
+
+    let mut left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(
+        left,
+        ["out.exr", "out.png", "out.steps.png", "stats.json"],
+        "no temporaries left"
+    );
+}
+
+#[test]
+fn requested_aovs_only_reach_the_file() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let dir = common::scratch_dir("aov-subset");
+    let request = RenderRequest {
+        scene: common::load_scene("examples/seed/flat.toml")
+            .with_resolution(Some(64), Some(64))
+            .unwrap(),
+        aovs: AovSet::parse_list("steps,termination").unwrap(),
+        exr: dir.join("subset.exr"),
+        png: None,
+        png_views: vec![],
+        stats: None,
+    };
+    session.render_to_files(&request).unwrap();
+    let image = read_exr(&request.exr);
+    let names: Vec<String> = image.layer_data[0]
+        .channel_data
+        .list
+        .iter()
+        .map(|c| c.name.to_string())
+        .collect();
+    assert_eq!(names, ["steps.Y", "termination.Y"]);
+}
+
+#[test]
+fn bench_quick_mode_runs() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let report = bench::run(&mut session, &BenchOptions::quick()).unwrap();
+    assert_eq!((report.width, report.height), (160, 90));
+    assert!(report.end_to_end_ms > 0.0 && report.render_ms > 0.0);
+    assert!(report.cpu_ms.unwrap() > 0.0);
+    assert!(report.mean_steps > 1.0 && report.mean_steps <= 32.0);
+    assert!(report.markdown().contains("| GPU (timestamps) |"));
+    common::assert_validation_clean(&session);
+}

@@ -1,6 +1,6 @@
 //! Compiles every `shaders/*.wgsl` to SPIR-V with naga at build time and writes
 //! `shaders.rs` (embedded words plus reflection: entry point, workgroup size,
-//! immediate-data size) into OUT_DIR. A shader error fails the build with the
+//! immediate-data layout, named `u32` constants) into OUT_DIR. A shader error fails the build with the
 //! shader's file:line:col.
 
 use std::fmt::Write as _;
@@ -17,6 +17,8 @@ struct Reflection {
     immediate_size: u32,
     /// Name and byte offset of each member of the immediate-data struct.
     immediate_members: Vec<(String, u32)>,
+    /// Named `u32` constants, shared with the Rust side.
+    constants: Vec<(String, u32)>,
 }
 
 fn main() {
@@ -77,6 +79,17 @@ fn compile(path: &Path, out_dir: &Path) -> Result<Reflection, String> {
         )
     })?;
 
+    let constants = module
+        .constants
+        .iter()
+        .filter_map(|(_, constant)| {
+            let name = constant.name.clone()?;
+            match module.global_expressions[constant.init] {
+                naga::Expression::Literal(naga::Literal::U32(value)) => Some((name, value)),
+                _ => None,
+            }
+        })
+        .collect();
     let [entry] = module.entry_points.as_slice() else {
         return Err(format!("{shown}: expected exactly one entry point"));
     };
@@ -176,6 +189,7 @@ fn compile(path: &Path, out_dir: &Path) -> Result<Reflection, String> {
         workgroup_size: entry.workgroup_size,
         immediate_size,
         immediate_members,
+        constants,
     })
 }
 
@@ -211,4 +225,7 @@ fn write_reflection(out: &mut String, r: &Reflection) {
         r.immediate_members
     )
     .unwrap();
+    for (name, value) in &r.constants {
+        writeln!(out, "pub const {prefix}_{name}: u32 = {value};").unwrap();
+    }
 }

@@ -1,6 +1,6 @@
 // The sphere-tracing kernel: one invocation per pixel of a tile. It follows the
 // tutorial's loop exactly (hit test, then miss test, then step) and writes the
-// beauty to a storage image and every AOV to planes of a storage buffer.
+// beauty to a storage image and the AOVs, packed in vec4s, to a storage buffer.
 
 struct Params {
     image_size: vec2<u32>,
@@ -20,9 +20,11 @@ struct Params {
     sphere_radius: f32,
     sines_frequency: f32,
     sines_amplitude: f32,
+    // Which optional AOV groups to write (AOV_GROUP_* bits).
+    aov_groups: u32,
 }
 
-// Must match `render::params`.
+// Shared with Rust through the constants build.rs reflects.
 const SHADING_FLAT: u32 = 0u;
 const SHADING_NORMALS: u32 = 1u;
 const SHADING_TUTORIAL_DIFFUSE: u32 = 2u;
@@ -31,20 +33,19 @@ const TERMINATION_MISS: f32 = 0.0;
 const TERMINATION_HIT: f32 = 1.0;
 const TERMINATION_OUT_OF_STEPS: f32 = 2.0;
 
-// AOV planes, in the order of `render::params::AovPlane`.
-const PLANE_STEPS: u32 = 0u;
-const PLANE_DEPTH: u32 = 1u;
-const PLANE_T: u32 = 2u;
-const PLANE_NORMAL: u32 = 3u;
-const PLANE_POSITION: u32 = 6u;
-const PLANE_OBJECT: u32 = 9u;
-const PLANE_RESIDUAL: u32 = 10u;
-const PLANE_TERMINATION: u32 = 11u;
+// Each pixel owns AOV_VEC4S consecutive vec4s, laid out as `render::AOV_LAYOUT`:
+// [steps, termination, t, residual] (always written), then the optional groups
+// [N.xyz, depth] and [P.xyz, object]. Fewer, wider stores are much cheaper on
+// lavapipe, which scatters every store lane by lane.
+const AOV_VEC4S: u32 = 3u;
+const AOV_GROUP_SURFACE: u32 = 1u;
+const AOV_GROUP_POSITION: u32 = 2u;
+const AOV_GROUP_BEAUTY: u32 = 4u;
 
 var<immediate> params: Params;
 
 @group(0) @binding(0) var beauty: texture_storage_2d<rgba32float, write>;
-@group(0) @binding(1) var<storage, read_write> aov_planes: array<f32>;
+@group(0) @binding(1) var<storage, read_write> aovs: array<vec4<f32>>;
 
 fn map_the_world(p: vec3<f32>) -> f32 {
     let sphere = length(p - params.sphere_center) - params.sphere_radius;
@@ -57,12 +58,16 @@ fn map_the_world(p: vec3<f32>) -> f32 {
 }
 
 fn central_difference_normal(p: vec3<f32>) -> vec3<f32> {
-    let h = vec3<f32>(params.normal_epsilon, 0.0, 0.0);
-    let gradient = vec3<f32>(
-        map_the_world(p + h.xyy) - map_the_world(p - h.xyy),
-        map_the_world(p + h.yxy) - map_the_world(p - h.yxy),
-        map_the_world(p + h.yyx) - map_the_world(p - h.yyx),
-    );
+    // One call site for the six evaluations: lavapipe's cost per invocation
+    // grows with the size of the kernel, even for code a ray never runs.
+    var gradient = vec3<f32>(0.0);
+    for (var j = 0u; j < 6u; j += 1u) {
+        let axis = j / 2u;
+        let sign = select(1.0, -1.0, (j & 1u) == 1u);
+        var offset = vec3<f32>(0.0);
+        offset[axis] = sign * params.normal_epsilon;
+        gradient[axis] += sign * map_the_world(p + offset);
+    }
     return normalize(gradient);
 }
 
@@ -81,16 +86,23 @@ fn shade(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
     }
 }
 
-fn store_plane(plane: u32, pixel: u32, value: f32) {
-    aov_planes[plane * params.tile_size.x * params.tile_size.y + pixel] = value;
-}
+// Pixels traced by one invocation, side by side in a row: lavapipe spends tens
+// of nanoseconds per invocation before any shader code runs.
+const PIXELS_PER_INVOCATION: u32 = 4u;
 
 @compute @workgroup_size(8, 8, 1)
 fn trace(@builtin(global_invocation_id) id: vec3<u32>) {
-    if (id.x >= params.tile_size.x || id.y >= params.tile_size.y) {
-        return;
+    for (var k = 0u; k < PIXELS_PER_INVOCATION; k += 1u) {
+        let local = vec2<u32>(id.x * PIXELS_PER_INVOCATION + k, id.y);
+        if (local.x >= params.tile_size.x || local.y >= params.tile_size.y) {
+            return;
+        }
+        trace_pixel(local);
     }
-    let pixel = params.tile_origin + id.xy;
+}
+
+fn trace_pixel(id: vec2<u32>) {
+    let pixel = params.tile_origin + id;
     let size = vec2<f32>(params.image_size);
     let uv = vec2<f32>(
         (f32(pixel.x) + 0.5) / size.x * 2.0 - 1.0,
@@ -134,17 +146,15 @@ fn trace(@builtin(global_invocation_id) id: vec3<u32>) {
         depth = t_last * rd.z;
         object = 0.0;
     }
-    textureStore(beauty, vec2<i32>(id.xy), color);
-    store_plane(PLANE_STEPS, local, f32(steps));
-    store_plane(PLANE_DEPTH, local, depth);
-    store_plane(PLANE_T, local, t_last);
-    store_plane(PLANE_NORMAL, local, normal.x);
-    store_plane(PLANE_NORMAL + 1u, local, normal.y);
-    store_plane(PLANE_NORMAL + 2u, local, normal.z);
-    store_plane(PLANE_POSITION, local, position.x);
-    store_plane(PLANE_POSITION + 1u, local, position.y);
-    store_plane(PLANE_POSITION + 2u, local, position.z);
-    store_plane(PLANE_OBJECT, local, object);
-    store_plane(PLANE_RESIDUAL, local, residual);
-    store_plane(PLANE_TERMINATION, local, termination);
+    if ((params.aov_groups & AOV_GROUP_BEAUTY) != 0u) {
+        textureStore(beauty, vec2<i32>(id), color);
+    }
+    let base = local * AOV_VEC4S;
+    aovs[base] = vec4<f32>(f32(steps), termination, t_last, residual);
+    if ((params.aov_groups & AOV_GROUP_SURFACE) != 0u) {
+        aovs[base + 1u] = vec4<f32>(normal, depth);
+    }
+    if ((params.aov_groups & AOV_GROUP_POSITION) != 0u) {
+        aovs[base + 2u] = vec4<f32>(position, object);
+    }
 }

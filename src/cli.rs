@@ -92,6 +92,9 @@ pub struct BenchArgs {
     /// Also write the report as JSON.
     #[arg(long, value_name = "REPORT.json")]
     pub json: Option<PathBuf>,
+    /// Largest tile side in pixels, as for `render`.
+    #[arg(long, default_value_t = 512, value_name = "PIXELS")]
+    pub tile: u32,
 }
 
 impl Cli {
@@ -193,12 +196,15 @@ impl Cli {
         if let Some(path) = &args.json {
             vkmarch::output::check_output_path(path).context("--json")?;
         }
-        let mut session = Session::new(
-            &self.instance_options(),
-            &self.selector(),
-            RenderOptions::default(),
-        )
-        .context("cannot start Vulkan")?;
+        if args.tile == 0 {
+            bail!("--tile: must be at least 1 pixel");
+        }
+        let render_options = RenderOptions {
+            tile_size: args.tile,
+            ..RenderOptions::default()
+        };
+        let mut session = Session::new(&self.instance_options(), &self.selector(), render_options)
+            .context("cannot start Vulkan")?;
         let report = bench::run(&mut session, &options).context("benchmark")?;
         print!("{}", report.markdown());
         if let Some(path) = &args.json {

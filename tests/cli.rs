@@ -281,3 +281,52 @@ fn unknown_device_is_named() {
         &["no Vulkan device matches \"99\""],
     );
 }
+
+#[test]
+fn missing_driver_says_what_to_install() {
+    let dir = common::scratch_dir("cli-driver");
+    let out = dir.join("out.exr");
+    let output = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
+        .args([
+            "render",
+            "examples/seed/flat.toml",
+            "-o",
+            out.to_str().unwrap(),
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
+        .env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(
+        stderr.contains("apt-get install mesa-vulkan-drivers"),
+        "{stderr}"
+    );
+    assert_eq!(files_in(&dir), Vec::<String>::new());
+}
+
+#[test]
+fn a_tile_past_its_timeout_fails_clearly() {
+    if !vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("cli-timeout");
+    let out = dir.join("out.exr");
+    assert_fails(
+        &dir,
+        &[
+            "render",
+            "examples/seed/displaced.toml",
+            "-o",
+            out.to_str().unwrap(),
+            "--timeout",
+            "0.000001",
+        ],
+        &[
+            "did not finish tile 512x512+0+0 of 720x720 within 1µs",
+            "--tile",
+        ],
+    );
+}

@@ -95,7 +95,7 @@ fn exr_holds_every_aov_exactly() {
         Some(&AttributeValue::Text(Text::from("32")))
     );
 
-    let beauty = image::open(&request.png.clone().unwrap())
+    let beauty = image::open(request.png.as_ref().unwrap())
         .unwrap()
         .to_rgb8();
     assert_eq!(beauty.dimensions(), (320, 200));

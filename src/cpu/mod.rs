@@ -121,7 +121,10 @@ pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
     sample
 }
 
-fn write_sample(frame_layers: &mut [(Aov, Vec<&mut [f32]>)], index: usize, s: &PixelSample) {
+/// One band of rows of every channel of a frame, as handed to one thread.
+type Band<'a> = Vec<(Aov, Vec<&'a mut [f32]>)>;
+
+fn write_sample(frame_layers: &mut Band<'_>, index: usize, s: &PixelSample) {
     for (aov, channels) in frame_layers.iter_mut() {
         let values: &[f32] = match aov {
             Aov::Beauty => &s.color.to_array(),
@@ -153,7 +156,7 @@ pub fn render(scene: &Scene, aovs: &AovSet, threads: usize) -> Frame {
     let band_len = rows_per_band * width as usize;
 
     // Split every channel into bands of rows, then hand band k of each to thread k.
-    let mut bands: Vec<Vec<(Aov, Vec<&mut [f32]>)>> = Vec::new();
+    let mut bands: Vec<Band<'_>> = Vec::new();
     for layer in frame.layers.iter_mut() {
         let aov = layer.aov;
         let mut per_channel: Vec<std::slice::ChunksMut<'_, f32>> = layer

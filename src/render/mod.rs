@@ -21,22 +21,41 @@ use crate::vk::{
 use params::PushConstants;
 pub use params::Tile;
 
-/// The AOV planes of the kernel's storage buffer, in order; must match the
-/// `PLANE_*` constants of trace.wgsl. Beauty lives in the storage image.
-const PLANES: [(Aov, usize); 12] = [
+/// What each float of a pixel's AOV record holds, as (AOV, channel index);
+/// must match the layout comment in trace.wgsl. Beauty lives in the image.
+const AOV_RECORD: [(Aov, usize); 12] = [
     (Aov::Steps, 0),
-    (Aov::Depth, 0),
+    (Aov::Termination, 0),
     (Aov::T, 0),
+    (Aov::Residual, 0),
     (Aov::Normal, 0),
     (Aov::Normal, 1),
     (Aov::Normal, 2),
+    (Aov::Depth, 0),
     (Aov::Position, 0),
     (Aov::Position, 1),
     (Aov::Position, 2),
     (Aov::Object, 0),
-    (Aov::Residual, 0),
-    (Aov::Termination, 0),
 ];
+const AOV_RECORD_BYTES: u64 = AOV_RECORD.len() as u64 * 4;
+const _: () = assert!(AOV_RECORD.len() == 4 * shaders::TRACE_AOV_VEC4S as usize);
+const STEPS_FLOAT: usize = 0;
+const TERMINATION_FLOAT: usize = 1;
+
+/// The kernel's `aov_groups` bits (AOV_GROUP_* in trace.wgsl) for a request.
+fn aov_groups(aovs: &AovSet) -> u32 {
+    let mut groups = 0;
+    if aovs.contains(Aov::Normal) || aovs.contains(Aov::Depth) {
+        groups |= shaders::TRACE_AOV_GROUP_SURFACE;
+    }
+    if aovs.contains(Aov::Position) || aovs.contains(Aov::Object) {
+        groups |= shaders::TRACE_AOV_GROUP_POSITION;
+    }
+    if aovs.contains(Aov::Beauty) {
+        groups |= shaders::TRACE_AOV_GROUP_BEAUTY;
+    }
+    groups
+}
 
 #[derive(Debug, Clone)]
 pub struct RenderOptions {
@@ -80,7 +99,7 @@ struct TileResources {
     width: u32,
     height: u32,
     image: Arc<StorageImage>,
-    aov_planes: Arc<Buffer>,
+    aov_records: Arc<Buffer>,
     descriptors: DescriptorSet,
     beauty_readback: Buffer,
     aov_readback: Buffer,
@@ -94,17 +113,17 @@ impl TileResources {
         height: u32,
     ) -> Result<Self, VkError> {
         let pixels = u64::from(width) * u64::from(height);
-        let plane_bytes = pixels * 4 * PLANES.len() as u64;
+        let record_bytes = pixels * AOV_RECORD_BYTES;
         let limit = u64::from(device.info().max_storage_buffer_range);
-        if plane_bytes > limit {
+        if record_bytes > limit {
             return Err(VkError::Unsupported(format!(
-                "a {width}x{height} tile needs {plane_bytes} bytes of AOV storage; the device allows {limit}: use a smaller --tile"
+                "a {width}x{height} tile needs {record_bytes} bytes of AOV storage; the device allows {limit}: use a smaller --tile"
             )));
         }
         let image = Arc::new(StorageImage::new(device, width, height)?);
-        let aov_planes = Arc::new(Buffer::new(
+        let aov_records = Arc::new(Buffer::new(
             device,
-            plane_bytes,
+            record_bytes,
             BufferUsageFlags::STORAGE_BUFFER | BufferUsageFlags::TRANSFER_SRC,
             MemoryLocation::Device,
         )?);
@@ -113,7 +132,7 @@ impl TileResources {
             pipeline,
             vec![
                 Binding::StorageImage(Arc::clone(&image)),
-                Binding::StorageBuffer(Arc::clone(&aov_planes)),
+                Binding::StorageBuffer(Arc::clone(&aov_records)),
             ],
         )?;
         let beauty_readback = Buffer::new(
@@ -124,7 +143,7 @@ impl TileResources {
         )?;
         let aov_readback = Buffer::new(
             device,
-            plane_bytes,
+            record_bytes,
             BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::Readback,
         )?;
@@ -132,7 +151,7 @@ impl TileResources {
             width,
             height,
             image,
-            aov_planes,
+            aov_records,
             descriptors,
             beauty_readback,
             aov_readback,
@@ -230,33 +249,38 @@ impl Renderer {
         };
         let mut gpu_total = Some(Duration::ZERO);
         let mut summary = TraceSummary::default();
+        let groups = aov_groups(aovs);
         for tile in &tiles {
-            let push = PushConstants::for_tile(scene, *tile);
+            let push = PushConstants::for_tile(scene, *tile, groups);
             let pixels = u64::from(tile.width) * u64::from(tile.height);
-            let commands = [
+            let mut commands = vec![
                 GpuCommand::PrepareStorageImage(&resources.image),
                 GpuCommand::Dispatch {
                     pipeline: &self.pipeline,
                     descriptors: &resources.descriptors,
                     push_constants: push.bytes(),
                     workgroups: [
-                        tile.width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
+                        tile.width.div_ceil(
+                            shaders::TRACE_PIXELS_PER_INVOCATION * shaders::TRACE_WORKGROUP_SIZE[0],
+                        ),
                         tile.height.div_ceil(shaders::TRACE_WORKGROUP_SIZE[1]),
                         1,
                     ],
                 },
-                GpuCommand::CopyImageToBuffer {
+                GpuCommand::CopyBuffer {
+                    src: &resources.aov_records,
+                    dst: &resources.aov_readback,
+                    size: pixels * AOV_RECORD_BYTES,
+                },
+            ];
+            if aovs.contains(Aov::Beauty) {
+                commands.push(GpuCommand::CopyImageToBuffer {
                     image: &resources.image,
                     buffer: &resources.beauty_readback,
                     width: tile.width,
                     height: tile.height,
-                },
-                GpuCommand::CopyBuffer {
-                    src: &resources.aov_planes,
-                    dst: &resources.aov_readback,
-                    size: pixels * 4 * PLANES.len() as u64,
-                },
-            ];
+                });
+            }
             let what = format!(
                 "tile {}x{}+{}+{} of {width}x{height}",
                 tile.width, tile.height, tile.x, tile.y
@@ -311,31 +335,27 @@ fn copy_tile(frame: &mut Frame, resources: &mut TileResources, tile: Tile) -> Tr
         .aov_readback
         .contents()
         .expect("readback buffers are mapped");
-    let plane = |index: usize| -> Vec<f32> {
-        bytes[index * tile_pixels * 4..(index + 1) * tile_pixels * 4]
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes")))
-            .collect()
+    let records = &bytes[..tile_pixels * AOV_RECORD_BYTES as usize];
+    let float_at = |pixel: usize, index: usize| {
+        let at = (pixel * AOV_RECORD.len() + index) * 4;
+        f32::from_le_bytes(records[at..at + 4].try_into().expect("4 bytes"))
     };
-    let steps_plane = PLANES
-        .iter()
-        .position(|p| p.0 == Aov::Steps)
-        .expect("steps plane");
-    let termination_plane = PLANES
-        .iter()
-        .position(|p| p.0 == Aov::Termination)
-        .expect("termination plane");
-    let summary = TraceSummary::from_planes(&plane(steps_plane), &plane(termination_plane));
-    for (plane_index, (aov, channel_index)) in PLANES.iter().enumerate() {
+    let mut summary = TraceSummary::default();
+    for pixel in 0..tile_pixels {
+        summary.add(
+            float_at(pixel, STEPS_FLOAT),
+            float_at(pixel, TERMINATION_FLOAT),
+        );
+    }
+    for (index, (aov, channel_index)) in AOV_RECORD.iter().enumerate() {
         let Some(layer) = frame.layer_mut(*aov) else {
             continue;
         };
-        let plane = &bytes[plane_index * tile_pixels * 4..(plane_index + 1) * tile_pixels * 4];
         let channel = &mut layer.channels[*channel_index];
         for tile_row in 0..tile.height as usize {
-            let src = &plane[tile_row * tile_width * 4..(tile_row + 1) * tile_width * 4];
-            for (dst, sample) in channel[rows(tile_row)].iter_mut().zip(src.chunks_exact(4)) {
-                *dst = f32::from_le_bytes(sample.try_into().expect("4 bytes"));
+            let first = tile_row * tile_width;
+            for (offset, dst) in channel[rows(tile_row)].iter_mut().enumerate() {
+                *dst = float_at(first + offset, index);
             }
         }
     }

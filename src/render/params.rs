@@ -4,12 +4,11 @@
 use crate::scene::{Camera, Scene, ShadingModel};
 use crate::shaders;
 
-/// Shading-model codes; must match the `SHADING_*` constants of trace.wgsl.
 fn shading_code(model: ShadingModel) -> u32 {
     match model {
-        ShadingModel::Flat => 0,
-        ShadingModel::Normals => 1,
-        ShadingModel::TutorialDiffuse => 2,
+        ShadingModel::Flat => shaders::TRACE_SHADING_FLAT,
+        ShadingModel::Normals => shaders::TRACE_SHADING_NORMALS,
+        ShadingModel::TutorialDiffuse => shaders::TRACE_SHADING_TUTORIAL_DIFFUSE,
     }
 }
 
@@ -57,8 +56,9 @@ impl PushConstants {
         self.put(member, &words);
     }
 
-    /// The block for tracing `tile` of `scene`.
-    pub fn for_tile(scene: &Scene, tile: Tile) -> Self {
+    /// The block for tracing `tile` of `scene`, writing the AOV groups in
+    /// `aov_groups` (the kernel's AOV_GROUP_* bits).
+    pub fn for_tile(scene: &Scene, tile: Tile, aov_groups: u32) -> Self {
         let file = &scene.file;
         let mut block = Self::new();
         block.u32s("image_size", &[scene.width(), scene.height()]);
@@ -86,6 +86,7 @@ impl PushConstants {
             .map_or((0.0, 0.0), |s| (s.frequency, s.amplitude));
         block.f32s("sines_frequency", &[frequency]);
         block.f32s("sines_amplitude", &[amplitude]);
+        block.u32s("aov_groups", &[aov_groups]);
         debug_assert!(
             block.unwritten().is_empty(),
             "Params members left unset: {:?}",
@@ -125,7 +126,7 @@ mod tests {
             width: 4,
             height: 2,
         };
-        let block = PushConstants::for_tile(&scene, tile);
+        let block = PushConstants::for_tile(&scene, tile, 7);
         assert_eq!(block.unwritten(), Vec::<&str>::new());
         let offset = |name: &str| {
             shaders::TRACE_IMMEDIATE_MEMBERS

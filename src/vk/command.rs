@@ -158,7 +158,7 @@ impl Commands {
             return Err(match result {
                 vk::Result::TIMEOUT => VkError::Timeout {
                     what: what.to_owned(),
-                    timeout_ms: timeout.as_millis(),
+                    timeout,
                 },
                 other => VkError::Call {
                     call: "vkWaitForFences",

@@ -48,10 +48,13 @@ pub enum VkError {
     #[error("no memory type of the device is {wanted}; the driver cannot hold this buffer")]
     NoMemoryType { wanted: &'static str },
     #[error(
-        "the GPU did not finish {what} within {timeout_ms} ms; render smaller tiles \
+        "the GPU did not finish {what} within {timeout:?}; render smaller tiles \
          (--tile), use fewer steps, or raise --timeout"
     )]
-    Timeout { what: String, timeout_ms: u128 },
+    Timeout {
+        what: String,
+        timeout: std::time::Duration,
+    },
     #[error("invalid SPIR-V: {0}")]
     Spirv(String),
     #[error("{0}")]
@@ -68,8 +71,8 @@ fn hint(result: vk::Result) -> &'static str {
              render smaller tiles or use fewer steps"
         }
         vk::Result::ERROR_INCOMPATIBLE_DRIVER => {
-            "; no driver supports the Vulkan version asked for: install a newer driver \
-             (mesa-vulkan-drivers) or Vulkan loader (libvulkan1)"
+            "; no Vulkan driver was found, or none supports Vulkan 1.1: install one \
+             (`apt-get install mesa-vulkan-drivers` gives the lavapipe CPU driver)"
         }
         vk::Result::ERROR_INITIALIZATION_FAILED => {
             "; the Vulkan driver could not start: check that it is installed for this machine"

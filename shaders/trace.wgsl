@@ -86,22 +86,12 @@ fn shade(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
     }
 }
 
-// Pixels traced by one invocation, side by side in a row: lavapipe spends tens
-// of nanoseconds per invocation before any shader code runs.
-const PIXELS_PER_INVOCATION: u32 = 4u;
-
 @compute @workgroup_size(8, 8, 1)
-fn trace(@builtin(global_invocation_id) id: vec3<u32>) {
-    for (var k = 0u; k < PIXELS_PER_INVOCATION; k += 1u) {
-        let local = vec2<u32>(id.x * PIXELS_PER_INVOCATION + k, id.y);
-        if (local.x >= params.tile_size.x || local.y >= params.tile_size.y) {
-            return;
-        }
-        trace_pixel(local);
+fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
+    let id = invocation.xy;
+    if (id.x >= params.tile_size.x || id.y >= params.tile_size.y) {
+        return;
     }
-}
-
-fn trace_pixel(id: vec2<u32>) {
     let pixel = params.tile_origin + id;
     let size = vec2<f32>(params.image_size);
     let uv = vec2<f32>(

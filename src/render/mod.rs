@@ -260,9 +260,7 @@ impl Renderer {
                     descriptors: &resources.descriptors,
                     push_constants: push.bytes(),
                     workgroups: [
-                        tile.width.div_ceil(
-                            shaders::TRACE_PIXELS_PER_INVOCATION * shaders::TRACE_WORKGROUP_SIZE[0],
-                        ),
+                        tile.width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
                         tile.height.div_ceil(shaders::TRACE_WORKGROUP_SIZE[1]),
                         1,
                     ],

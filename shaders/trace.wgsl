@@ -58,16 +58,12 @@ fn map_the_world(p: vec3<f32>) -> f32 {
 }
 
 fn central_difference_normal(p: vec3<f32>) -> vec3<f32> {
-    // One call site for the six evaluations: lavapipe's cost per invocation
-    // grows with the size of the kernel, even for code a ray never runs.
-    var gradient = vec3<f32>(0.0);
-    for (var j = 0u; j < 6u; j += 1u) {
-        let axis = j / 2u;
-        let sign = select(1.0, -1.0, (j & 1u) == 1u);
-        var offset = vec3<f32>(0.0);
-        offset[axis] = sign * params.normal_epsilon;
-        gradient[axis] += sign * map_the_world(p + offset);
-    }
+    let h = vec3<f32>(params.normal_epsilon, 0.0, 0.0);
+    let gradient = vec3<f32>(
+        map_the_world(p + h.xyy) - map_the_world(p - h.xyy),
+        map_the_world(p + h.yxy) - map_the_world(p - h.yxy),
+        map_the_world(p + h.yyx) - map_the_world(p - h.yyx),
+    );
     return normalize(gradient);
 }
 

@@ -1,6 +1,9 @@
 // The sphere-tracing kernel: one invocation per pixel of a tile. It follows the
 // tutorial's loop exactly (hit test, then miss test, then step) and writes the
 // beauty to a storage image and the AOVs, packed in vec4s, to a storage buffer.
+// The scene's field, `scene_map(p) -> vec2(distance, object id)`, and its
+// parameter block come from the scene compiler (src/sdf/compile.rs) and are
+// compiled together with this file and shaders/lib/.
 
 struct Params {
     image_size: vec2<u32>,
@@ -16,12 +19,12 @@ struct Params {
     max_distance: f32,
     background: vec3<f32>,
     normal_epsilon: f32,
-    sphere_center: vec3<f32>,
-    sphere_radius: f32,
-    sines_frequency: f32,
-    sines_amplitude: f32,
+    // Multiplies every step: the scene's step scale over its Lipschitz bound.
+    step_scale: f32,
     // Which optional AOV groups to write (AOV_GROUP_* bits).
     aov_groups: u32,
+    // 1: unit-length ray directions, so t is a world distance.
+    normalize_direction: u32,
 }
 
 // Shared with Rust through the constants build.rs reflects.
@@ -48,13 +51,7 @@ var<immediate> params: Params;
 @group(0) @binding(1) var<storage, read_write> aovs: array<vec4<f32>>;
 
 fn map_the_world(p: vec3<f32>) -> f32 {
-    let sphere = length(p - params.sphere_center) - params.sphere_radius;
-    if (params.sines_amplitude == 0.0) {
-        return sphere;
-    }
-    let f = params.sines_frequency;
-    let displacement = sin(f * p.x) * sin(f * p.y) * sin(f * p.z) * params.sines_amplitude;
-    return sphere + displacement;
+    return scene_map(p).x;
 }
 
 fn central_difference_normal(p: vec3<f32>) -> vec3<f32> {
@@ -95,15 +92,21 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
         1.0 - (f32(pixel.y) + 0.5) / size.y * 2.0,
     );
     let ro = params.camera_origin;
-    let rd = vec3<f32>(uv, params.image_plane);
+    var rd = vec3<f32>(uv, params.image_plane);
+    if (params.normalize_direction == 1u) {
+        rd = normalize(rd);
+    }
 
     var t = 0.0;
     var t_last = 0.0;
     var residual = 0.0;
     var steps = 0u;
     var termination = TERMINATION_OUT_OF_STEPS;
+    var last_object = -1.0;
     for (var i = 0u; i < params.max_steps; i += 1u) {
-        let d = map_the_world(ro + t * rd);
+        let sample = scene_map(ro + t * rd);
+        let d = sample.x;
+        last_object = sample.y;
         steps = i + 1u;
         t_last = t;
         residual = d;
@@ -115,7 +118,7 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
             termination = TERMINATION_MISS;
             break;
         }
-        t += d;
+        t += d * params.step_scale;
     }
 
     let local = id.y * params.tile_size.x + id.x;
@@ -130,7 +133,7 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
         color = vec4<f32>(shade(position, normal), 1.0);
         // The view axis is +z; rd.z is the image-plane distance.
         depth = t_last * rd.z;
-        object = 0.0;
+        object = last_object;
     }
     if ((params.aov_groups & AOV_GROUP_BEAUTY) != 0u) {
         textureStore(beauty, vec2<i32>(id), color);

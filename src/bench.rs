@@ -117,13 +117,12 @@ pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport,
         return Err(Error::Validation(session.instance.validation_errors()));
     }
     let cpu_threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let cpu: Vec<f64> = (0..options.cpu_runs)
-        .map(|_| {
-            let started = Instant::now();
-            std::hint::black_box(crate::cpu::render(&scene, &aovs, 0));
-            ms(started.elapsed())
-        })
-        .collect();
+    let mut cpu = Vec::new();
+    for _ in 0..options.cpu_runs {
+        let started = Instant::now();
+        std::hint::black_box(crate::cpu::render(&scene, &aovs, 0)?);
+        cpu.push(ms(started.elapsed()));
+    }
 
     let megapixels = f64::from(options.width) * f64::from(options.height) / 1e6;
     let gpu_ms = (!gpu.is_empty()).then(|| median(gpu));

@@ -39,6 +39,17 @@ pub enum Command {
     Devices,
     /// Benchmark the tutorial's displaced stage against the CPU reference.
     Bench(BenchArgs),
+    /// Parse a scene and compile its kernel, without a GPU.
+    Check(CheckArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct CheckArgs {
+    /// Scene file (TOML, or JSON for .json).
+    pub scene: PathBuf,
+    /// Print the whole generated kernel (WGSL) to stdout.
+    #[arg(long)]
+    pub emit_wgsl: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -117,6 +128,7 @@ impl Cli {
             Command::Render(args) => self.render(args)?,
             Command::Devices => self.devices()?,
             Command::Bench(args) => self.bench(args)?,
+            Command::Check(args) => return check(args),
         };
         let errors = instance.validation_errors();
         if errors > 0 {
@@ -213,6 +225,39 @@ impl Cli {
         }
         Ok(session.instance)
     }
+}
+
+fn check(args: &CheckArgs) -> anyhow::Result<()> {
+    let scene = Scene::load(&args.scene)?;
+    let started = std::time::Instant::now();
+    scene
+        .compile_kernel()
+        .with_context(|| format!("compiling the kernel for {}", args.scene.display()))?;
+    let compile_ms = started.elapsed().as_secs_f64() * 1e3;
+    if args.emit_wgsl {
+        for segment in scene.kernel_segments() {
+            println!("// ---- {} ----", segment.name);
+            println!("{}", segment.text.trim_end());
+        }
+        return Ok(());
+    }
+    let compiled = &scene.compiled;
+    println!("{}: ok", args.scene.display());
+    println!("  nodes: {}", scene.file.object.count());
+    println!("  objects: {}", compiled.objects.join(", "));
+    println!(
+        "  parameter slots: {} of {}",
+        compiled.params.len(),
+        vkmarch::sdf::compile::MAX_PARAM_SLOTS
+    );
+    println!(
+        "  lipschitz bound: {} (compiler: {})",
+        scene.lipschitz(),
+        compiled.lipschitz
+    );
+    println!("  step multiplier: {}", scene.step_multiplier());
+    println!("  kernel compiled by naga in {compile_ms:.1} ms");
+    Ok(())
 }
 
 fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {

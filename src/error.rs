@@ -1,6 +1,8 @@
 //! The library's error: one variant per stage a render goes through.
 
+use crate::cpu::UserCodeScene;
 use crate::output::OutputError;
+use crate::render::RenderError;
 use crate::scene::SceneError;
 use crate::vk::VkError;
 
@@ -10,6 +12,10 @@ pub enum Error {
     Scene(#[from] SceneError),
     #[error(transparent)]
     Vulkan(#[from] VkError),
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    #[error(transparent)]
+    Cpu(#[from] UserCodeScene),
     #[error(transparent)]
     Output(#[from] OutputError),
     #[error("the Vulkan validation layer reported {0} error(s); no output was written")]

@@ -42,7 +42,7 @@ fn gpu_matches_cpu_reference_on_every_aov() {
     ] {
         let scene = common::scene_from(&text);
         let gpu = session.renderer.render(&scene, &AovSet::all()).unwrap();
-        let cpu = cpu::render(&scene, &AovSet::all(), 0);
+        let cpu = cpu::render(&scene, &AovSet::all(), 0).unwrap();
         let steps = common::agreement(&gpu.frame, &cpu, &["steps.Y", "termination.Y"], 0.0);
         let beauty = common::agreement(&gpu.frame, &cpu, &["R", "G", "B", "A"], 1e-3);
         let everything = common::agreement(&gpu.frame, &cpu, &all_channels(), 1e-3);

@@ -5,31 +5,29 @@
 use glam::{Vec2, Vec3, Vec4};
 
 use crate::film::{Aov, AovSet, Frame, Termination};
-use crate::scene::{Camera, Scene, Sdf, ShadingModel};
+use crate::scene::{Camera, Scene, ShadingModel};
+use crate::sdf::compile::CompiledScene;
+use crate::sdf::eval;
+
+/// The scene's (distance, object id) at `p`.
+pub fn map(scene: &CompiledScene, p: Vec3) -> glam::Vec2 {
+    eval::eval(&scene.ir, &scene.params, p)
+}
 
 /// The value of the scene's field at `p`.
-pub fn distance(sdf: &Sdf, p: Vec3) -> f32 {
-    let sphere = (p - sdf.center).length() - sdf.radius;
-    match sdf.sines {
-        Some(sines) if sines.amplitude != 0.0 => {
-            let f = sines.frequency;
-            let displacement =
-                (f * p.x).sin() * (f * p.y).sin() * (f * p.z).sin() * sines.amplitude;
-            sphere + displacement
-        }
-        _ => sphere,
-    }
+pub fn distance(scene: &CompiledScene, p: Vec3) -> f32 {
+    map(scene, p).x
 }
 
 /// The normalized central-difference gradient with offset `h`.
-pub fn normal(sdf: &Sdf, p: Vec3, h: f32) -> Vec3 {
+pub fn normal(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
     let dx = Vec3::new(h, 0.0, 0.0);
     let dy = Vec3::new(0.0, h, 0.0);
     let dz = Vec3::new(0.0, 0.0, h);
     Vec3::new(
-        distance(sdf, p + dx) - distance(sdf, p - dx),
-        distance(sdf, p + dy) - distance(sdf, p - dy),
-        distance(sdf, p + dz) - distance(sdf, p - dz),
+        distance(scene, p + dx) - distance(scene, p - dx),
+        distance(scene, p + dy) - distance(scene, p - dy),
+        distance(scene, p + dz) - distance(scene, p - dz),
     )
     .normalize()
 }
@@ -63,17 +61,23 @@ pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
     let Camera::Tutorial {
         position,
         image_plane,
+        normalize,
     } = file.camera;
     let ro = Vec3::from_array(position);
     let rd = Vec3::new(uv.x, uv.y, image_plane);
+    let rd = if normalize { rd.normalize() } else { rd };
 
+    let step_scale = scene.step_multiplier();
     let mut t = 0.0f32;
     let mut t_last = 0.0f32;
     let mut residual = 0.0f32;
     let mut steps = 0;
     let mut termination = Termination::OutOfSteps;
+    let mut last_object = -1.0;
     for i in 0..file.render.max_steps {
-        let d = distance(&scene.sdf, ro + t * rd);
+        let sample = map(&scene.compiled, ro + t * rd);
+        let d = sample.x;
+        last_object = sample.y;
         steps = i + 1;
         t_last = t;
         residual = d;
@@ -85,7 +89,7 @@ pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
             termination = Termination::Miss;
             break;
         }
-        t += d;
+        t += d * step_scale;
     }
 
     let background = Vec3::from_array(file.shading.background);
@@ -102,7 +106,7 @@ pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
     };
     if termination == Termination::Hit {
         let p = ro + t_last * rd;
-        let n = normal(&scene.sdf, p, file.shading.normal_epsilon);
+        let n = normal(&scene.compiled, p, file.shading.normal_epsilon);
         let albedo = Vec3::from_array(file.shading.color);
         let color = match file.shading.model {
             ShadingModel::Flat => albedo,
@@ -116,7 +120,7 @@ pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
         sample.position = p;
         sample.normal = n;
         sample.depth = t_last * rd.z;
-        sample.object = 0.0;
+        sample.object = last_object;
     }
     sample
 }
@@ -143,8 +147,16 @@ fn write_sample(frame_layers: &mut Band<'_>, index: usize, s: &PixelSample) {
     }
 }
 
+/// The CPU reference cannot run the user's WGSL.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("the CPU reference tracer cannot evaluate user WGSL, which {0} uses")]
+pub struct UserCodeScene(pub String);
+
 /// Renders the whole frame on `threads` threads (0 = every core).
-pub fn render(scene: &Scene, aovs: &AovSet, threads: usize) -> Frame {
+pub fn render(scene: &Scene, aovs: &AovSet, threads: usize) -> Result<Frame, UserCodeScene> {
+    if eval::has_user_code(&scene.compiled.ir) {
+        return Err(UserCodeScene(scene.source.clone()));
+    }
     let (width, height) = (scene.width(), scene.height());
     let mut frame = Frame::zeroed(width, height, aovs);
     let threads = if threads == 0 {
@@ -191,7 +203,7 @@ pub fn render(scene: &Scene, aovs: &AovSet, threads: usize) -> Frame {
             });
         }
     });
-    frame
+    Ok(frame)
 }
 
 #[cfg(test)]
@@ -236,7 +248,7 @@ mod tests {
     #[test]
     fn threaded_render_matches_per_pixel_trace() {
         let scene = sphere_scene(13, 7);
-        let frame = render(&scene, &AovSet::all(), 3);
+        let frame = render(&scene, &AovSet::all(), 3).unwrap();
         let steps = frame.channel("steps.Y").unwrap();
         for y in 0..7 {
             for x in 0..13 {

@@ -1,9 +1,11 @@
-//! The GPU renderer: splits the image into tiles, traces each with one dispatch
-//! (one invocation per pixel), reads the tile back and assembles a `Frame`. It
-//! never writes files.
+//! The GPU renderer: compiles a scene's kernel (pipelines cached by the
+//! scene's structure, so new parameter values need no recompilation), splits
+//! the image into tiles, traces each with one dispatch (one invocation per
+//! pixel), reads the tile back and assembles a `Frame`. It never writes files.
 
 mod params;
 
+use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -11,12 +13,23 @@ use ash::vk::{BufferUsageFlags, DescriptorType};
 
 use crate::film::{Aov, AovSet, Frame};
 use crate::scene::Scene;
-use crate::shaders;
+use crate::shader::{kernel as shaders, ShaderError};
 use crate::stats::TraceSummary;
 use crate::vk::{
     Binding, Buffer, Commands, ComputePipeline, DescriptorSet, Device, GpuCommand, MemoryLocation,
-    StorageImage, VkError,
+    PipelineLayout, StorageImage, VkError,
 };
+
+/// Why a render failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    #[error(transparent)]
+    Vulkan(#[from] VkError),
+    /// The scene's kernel did not compile. For user WGSL this is the user's
+    /// error, located in their file; for generated code it is a bug.
+    #[error("the scene's shader does not compile: {0}")]
+    Shader(ShaderError),
+}
 
 use params::PushConstants;
 pub use params::Tile;
@@ -100,18 +113,12 @@ struct TileResources {
     height: u32,
     image: Arc<StorageImage>,
     aov_records: Arc<Buffer>,
-    descriptors: DescriptorSet,
     beauty_readback: Buffer,
     aov_readback: Buffer,
 }
 
 impl TileResources {
-    fn new(
-        device: &Arc<Device>,
-        pipeline: &ComputePipeline,
-        width: u32,
-        height: u32,
-    ) -> Result<Self, VkError> {
+    fn new(device: &Arc<Device>, width: u32, height: u32) -> Result<Self, VkError> {
         let pixels = u64::from(width) * u64::from(height);
         let record_bytes = pixels * AOV_RECORD_BYTES;
         let limit = u64::from(device.info().max_storage_buffer_range);
@@ -127,14 +134,6 @@ impl TileResources {
             BufferUsageFlags::STORAGE_BUFFER | BufferUsageFlags::TRANSFER_SRC,
             MemoryLocation::Device,
         )?);
-        let descriptors = DescriptorSet::new(
-            device,
-            pipeline,
-            vec![
-                Binding::StorageImage(Arc::clone(&image)),
-                Binding::StorageBuffer(Arc::clone(&aov_records)),
-            ],
-        )?;
         let beauty_readback = Buffer::new(
             device,
             pixels * StorageImage::BYTES_PER_PIXEL,
@@ -152,7 +151,6 @@ impl TileResources {
             height,
             image,
             aov_records,
-            descriptors,
             beauty_readback,
             aov_readback,
         })
@@ -163,7 +161,9 @@ pub struct Renderer {
     // Field order is drop order: everything made from the device goes first.
     tiles: Option<TileResources>,
     commands: Commands,
-    pipeline: ComputePipeline,
+    /// Compiled kernels by the scene structure they trace.
+    pipelines: HashMap<String, ComputePipeline>,
+    layout: Arc<PipelineLayout>,
     device: Arc<Device>,
     options: RenderOptions,
 }
@@ -173,24 +173,53 @@ impl Renderer {
         if options.tile_size == 0 {
             return Err(VkError::Unsupported("tile size must be at least 1".into()));
         }
-        let pipeline = ComputePipeline::new(
+        let layout = Arc::new(PipelineLayout::new(
             &device,
-            shaders::TRACE_SPV,
-            shaders::TRACE_ENTRY_POINT,
             &[
                 DescriptorType::STORAGE_IMAGE,
                 DescriptorType::STORAGE_BUFFER,
+                DescriptorType::UNIFORM_BUFFER,
             ],
             shaders::TRACE_IMMEDIATE_SIZE,
-        )?;
+        )?);
         let commands = Commands::new(&device)?;
         Ok(Self {
             tiles: None,
             commands,
-            pipeline,
+            pipelines: HashMap::new(),
+            layout,
             device,
             options,
         })
+    }
+
+    /// Kernels compiled so far (one per distinct scene structure).
+    pub fn cached_pipelines(&self) -> usize {
+        self.pipelines.len()
+    }
+
+    /// Compiles (or finds) the kernel for `scene`; returns its cache key.
+    pub fn prepare(&mut self, scene: &Scene) -> Result<String, RenderError> {
+        let key = scene.compiled.structure_key();
+        if !self.pipelines.contains_key(&key) {
+            let compiled = scene.compile_kernel().map_err(RenderError::Shader)?;
+            if compiled.immediate_members.len() != shaders::TRACE_IMMEDIATE_MEMBERS.len()
+                || compiled.immediate_size != shaders::TRACE_IMMEDIATE_SIZE
+            {
+                return Err(RenderError::Shader(ShaderError {
+                    file: "shaders/trace.wgsl".into(),
+                    line: 0,
+                    column: 0,
+                    message: "the kernel's push constants differ from the build's reflection"
+                        .into(),
+                    source_line: String::new(),
+                }));
+            }
+            let pipeline =
+                ComputePipeline::new(&self.layout, &compiled.words, &compiled.entry_point)?;
+            self.pipelines.insert(key.clone(), pipeline);
+        }
+        Ok(key)
     }
 
     pub fn device(&self) -> &Arc<Device> {
@@ -221,8 +250,9 @@ impl Renderer {
     }
 
     /// Traces `scene` and returns the requested AOVs.
-    pub fn render(&mut self, scene: &Scene, aovs: &AovSet) -> Result<Rendered, VkError> {
+    pub fn render(&mut self, scene: &Scene, aovs: &AovSet) -> Result<Rendered, RenderError> {
         let started = Instant::now();
+        let key = self.prepare(scene)?;
         let (width, height) = (scene.width(), scene.height());
         let tiles = self.tiles_for(width, height);
         let side = self.tile_side();
@@ -233,14 +263,18 @@ impl Renderer {
             .is_some_and(|t| t.width >= tile_w && t.height >= tile_h);
         if !reuse {
             self.tiles = None;
-            self.tiles = Some(TileResources::new(
-                &self.device,
-                &self.pipeline,
-                tile_w,
-                tile_h,
-            )?);
+            self.tiles = Some(TileResources::new(&self.device, tile_w, tile_h)?);
         }
         let resources = self.tiles.as_mut().expect("tile resources were just made");
+        let pipeline = &self.pipelines[&key];
+        let descriptors = DescriptorSet::new(
+            &self.layout,
+            vec![
+                Binding::StorageImage(Arc::clone(&resources.image)),
+                Binding::StorageBuffer(Arc::clone(&resources.aov_records)),
+                Binding::UniformBuffer(Arc::new(scene_parameters(&self.device, scene)?)),
+            ],
+        )?;
 
         let mut frame = Frame::zeroed(width, height, aovs);
         let mut timings = RenderTimings {
@@ -256,8 +290,8 @@ impl Renderer {
             let mut commands = vec![
                 GpuCommand::PrepareStorageImage(&resources.image),
                 GpuCommand::Dispatch {
-                    pipeline: &self.pipeline,
-                    descriptors: &resources.descriptors,
+                    pipeline,
+                    descriptors: &descriptors,
                     push_constants: push.bytes(),
                     workgroups: [
                         tile.width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
@@ -298,6 +332,30 @@ impl Renderer {
             summary,
         })
     }
+}
+
+/// The scene's parameter block in a uniform buffer.
+fn scene_parameters(device: &Arc<Device>, scene: &Scene) -> Result<Buffer, VkError> {
+    let params = &scene.compiled.params;
+    let bytes: Vec<u8> = params
+        .iter()
+        .flatten()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    // An empty block still needs one slot: the kernel declares at least one.
+    let size = (bytes.len() as u64).max(16);
+    let mut buffer = Buffer::new(
+        device,
+        size,
+        BufferUsageFlags::UNIFORM_BUFFER,
+        MemoryLocation::Upload,
+    )?;
+    if !buffer.write(&bytes) {
+        return Err(VkError::Unsupported(
+            "the scene's parameter buffer could not be written".into(),
+        ));
+    }
+    Ok(buffer)
 }
 
 /// Copies one tile's readback buffers into the frame's planes and summarises

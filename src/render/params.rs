@@ -2,7 +2,7 @@
 //! naga reflected from the shader, so the Rust side cannot drift from the WGSL.
 
 use crate::scene::{Camera, Scene, ShadingModel};
-use crate::shaders;
+use crate::shader::kernel as shaders;
 
 fn shading_code(model: ShadingModel) -> u32 {
     match model {
@@ -69,6 +69,7 @@ impl PushConstants {
         let Camera::Tutorial {
             position,
             image_plane,
+            normalize,
         } = file.camera;
         block.f32s("camera_origin", &position);
         block.f32s("image_plane", &[image_plane]);
@@ -78,15 +79,9 @@ impl PushConstants {
         block.f32s("max_distance", &[file.render.max_distance]);
         block.f32s("background", &file.shading.background);
         block.f32s("normal_epsilon", &[file.shading.normal_epsilon]);
-        block.f32s("sphere_center", &scene.sdf.center.to_array());
-        block.f32s("sphere_radius", &[scene.sdf.radius]);
-        let (frequency, amplitude) = scene
-            .sdf
-            .sines
-            .map_or((0.0, 0.0), |s| (s.frequency, s.amplitude));
-        block.f32s("sines_frequency", &[frequency]);
-        block.f32s("sines_amplitude", &[amplitude]);
+        block.f32s("step_scale", &[scene.step_multiplier()]);
         block.u32s("aov_groups", &[aov_groups]);
+        block.u32s("normalize_direction", &[u32::from(normalize)]);
         debug_assert!(
             block.unwritten().is_empty(),
             "Params members left unset: {:?}",

@@ -16,19 +16,23 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
     (line, column)
 }
 
-/// Line and column of the value at `key` (a path of table keys), or of the
-/// deepest part of the path that exists.
+/// Line and column of the value at `key` (a path of table keys and array
+/// indices), or of the deepest part of the path that exists.
 pub fn key_position(text: &str, key: &[String]) -> Option<(usize, usize)> {
     let document = DeTable::parse(text).ok()?;
-    let mut table = document.get_ref();
+    let root = document.get_ref();
+    let mut value: Option<&DeValue<'_>> = None;
     let mut found = None;
     for part in key {
-        let (_, value) = table.get_key_value(part.as_str())?;
-        found = Some(value.span());
-        match value.get_ref() {
-            DeValue::Table(inner) => table = inner,
-            _ => break,
-        }
+        let next = match value {
+            None => root.get_key_value(part.as_str()).map(|(_, v)| v),
+            Some(DeValue::Table(table)) => table.get_key_value(part.as_str()).map(|(_, v)| v),
+            Some(DeValue::Array(items)) => part.parse::<usize>().ok().and_then(|i| items.get(i)),
+            Some(_) => None,
+        };
+        let Some(next) = next else { break };
+        found = Some(next.span());
+        value = Some(next.get_ref());
     }
     found.map(|span| line_column(text, span.start))
 }
@@ -50,5 +54,10 @@ mod tests {
         assert_eq!(key_position(text, &path(&["b", "c"])), Some((3, 5)));
         assert_eq!(key_position(text, &path(&["b", "d", "e"])), Some((5, 5)));
         assert_eq!(key_position(text, &path(&["a"])), Some((1, 5)));
+        let text = "[o]\n[[o.children]]\nr = 1\n[[o.children]]\nr = 2\n";
+        assert_eq!(
+            key_position(text, &path(&["o", "children", "1", "r"])),
+            Some((5, 5))
+        );
     }
 }

@@ -1,15 +1,23 @@
-//! The scene file: a versioned TOML document (render settings, camera, shading,
-//! output and an object tree) read into typed structs, then validated into a
-//! `Scene` whose every number is known to be usable. Errors carry the file,
-//! line, column and key, because scene files are written by hand.
+//! The scene file: a versioned TOML (or JSON) document — render settings,
+//! camera, shading, output and an object tree — read into typed structs, then
+//! validated and compiled into a `Scene` whose every number is known to be
+//! usable. Errors carry the file, line, column and key, and suggest the
+//! nearest valid name for a misspelt one, because scene files are written by
+//! hand.
 
 mod locate;
+pub mod node;
+mod suggest;
 
 use std::fmt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use glam::Vec3;
 use serde::{Deserialize, Serialize};
+
+pub use node::Node;
+
+use crate::sdf::compile::{self, CompiledScene, UserSource};
+use crate::shader::{self, Segment};
 
 /// The scene-format version this build reads and writes.
 pub const FORMAT_VERSION: u32 = 1;
@@ -47,6 +55,11 @@ pub struct RenderSection {
     pub hit_epsilon: f32,
     /// A ray misses once its parameter `t` exceeds this.
     pub max_distance: f32,
+    /// Each step is the field's value times this, over the Lipschitz bound.
+    pub step_scale: f32,
+    /// The field's Lipschitz bound; absent, the compiler's own estimate. The
+    /// tutorial presets say 1: they trust the field as the tutorial does.
+    pub lipschitz: Option<f32>,
 }
 
 impl Default for RenderSection {
@@ -57,6 +70,8 @@ impl Default for RenderSection {
             max_steps: 32,
             hit_epsilon: 0.001,
             max_distance: 1000.0,
+            step_scale: 1.0,
+            lipschitz: None,
         }
     }
 }
@@ -65,12 +80,16 @@ impl Default for RenderSection {
 #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Camera {
     /// The tutorial's camera: `ro = position`, `rd = (uv, image_plane)`, not
-    /// normalized and not aspect-corrected, looking down +z.
+    /// aspect-corrected, looking down +z. As in the tutorial, `rd` is not
+    /// normalized unless `normalize` is true: then `t` is a world distance
+    /// and steps cannot overshoot off-axis.
     Tutorial {
         #[serde(default = "tutorial_camera_position")]
         position: [f32; 3],
         #[serde(default = "one")]
         image_plane: f32,
+        #[serde(default)]
+        normalize: bool,
     },
 }
 
@@ -87,6 +106,7 @@ impl Default for Camera {
         Camera::Tutorial {
             position: tutorial_camera_position(),
             image_plane: 1.0,
+            normalize: false,
         }
     }
 }
@@ -143,52 +163,13 @@ pub struct OutputSection {
     pub png_transfer: PngTransfer,
 }
 
-/// A node of the object tree.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum Node {
-    Sphere {
-        #[serde(default)]
-        center: [f32; 3],
-        radius: f32,
-    },
-    /// Adds a displacement field to its child's distance.
-    Displace {
-        pattern: DisplacePattern,
-        frequency: f32,
-        amplitude: f32,
-        child: Box<Node>,
-    },
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum DisplacePattern {
-    /// The tutorial's `sin(f x) * sin(f y) * sin(f z) * amplitude`.
-    Sines,
-}
-
-/// The field the kernel evaluates: a sphere, optionally displaced by sines.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sdf {
-    pub center: Vec3,
-    pub radius: f32,
-    pub sines: Option<Sines>,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sines {
-    pub frequency: f32,
-    pub amplitude: f32,
-}
-
-/// A validated scene, ready to render.
+/// A validated, compiled scene, ready to render.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scene {
     /// Where it was read from, for messages and metadata.
     pub source: String,
     pub file: SceneFile,
-    pub sdf: Sdf,
+    pub compiled: CompiledScene,
 }
 
 /// Why a scene could not be used, with where in which file.
@@ -218,8 +199,48 @@ impl fmt::Display for SceneError {
     }
 }
 
+/// The syntax a scene file is written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Toml,
+    Json,
+}
+
+impl Format {
+    /// JSON for a `.json` file, TOML otherwise.
+    pub fn of(path: &Path) -> Self {
+        match path.extension().and_then(|e| e.to_str()) {
+            Some(ext) if ext.eq_ignore_ascii_case("json") => Format::Json,
+            _ => Format::Toml,
+        }
+    }
+}
+
+/// The text being read, for turning key paths into positions.
+struct Document<'a> {
+    text: &'a str,
+    format: Format,
+    source_name: &'a str,
+}
+
+impl Document<'_> {
+    fn error(&self, key: &[String], message: impl Into<String>) -> SceneError {
+        let (line, column) = match self.format {
+            Format::Toml => locate::key_position(self.text, key).unzip(),
+            Format::Json => (None, None),
+        };
+        SceneError {
+            source_name: self.source_name.to_owned(),
+            line,
+            column,
+            key: (!key.is_empty()).then(|| key.join(".")),
+            message: message.into(),
+        }
+    }
+}
+
 impl Scene {
-    /// Reads and validates a scene file.
+    /// Reads, validates and compiles a scene file (TOML, or JSON for `.json`).
     pub fn load(path: &Path) -> Result<Self, SceneError> {
         let source_name = path.display().to_string();
         let bytes = std::fs::read(path).map_err(|err| SceneError {
@@ -242,34 +263,53 @@ impl Scene {
                 message: "the scene file is not valid UTF-8".into(),
             }
         })?;
-        Self::parse(&text, &source_name)
+        let base = path.parent().unwrap_or(Path::new("."));
+        Self::parse_in(&text, &source_name, Format::of(path), base)
     }
 
-    /// Parses and validates TOML text; `source_name` names it in errors.
+    /// Parses TOML text whose WGSL files, if any, are relative to the
+    /// current folder; `source_name` names it in errors.
     pub fn parse(text: &str, source_name: &str) -> Result<Self, SceneError> {
-        let file: SceneFile = toml::from_str(text).map_err(|err| {
-            let (line, column) = err
-                .span()
-                .map(|span| locate::line_column(text, span.start))
-                .unzip();
-            SceneError {
-                source_name: source_name.to_owned(),
-                line,
-                column,
-                key: None,
-                message: err.message().trim().replace('\n', " "),
-            }
-        })?;
-        Self::from_file(file, source_name).map_err(|invalid| {
-            let (line, column) = locate::key_position(text, &invalid.key).unzip();
-            SceneError {
-                source_name: source_name.to_owned(),
-                line,
-                column,
-                key: Some(invalid.key.join(".")),
-                message: invalid.message,
-            }
-        })
+        Self::parse_in(text, source_name, Format::Toml, Path::new("."))
+    }
+
+    /// Parses `text`; WGSL files named in it are relative to `base`.
+    pub fn parse_in(
+        text: &str,
+        source_name: &str,
+        format: Format,
+        base: &Path,
+    ) -> Result<Self, SceneError> {
+        let syntax_error = |line: Option<usize>, column: Option<usize>, message: &str| SceneError {
+            source_name: source_name.to_owned(),
+            line,
+            column,
+            key: None,
+            message: suggest::with_suggestion(message.trim()).replace('\n', " "),
+        };
+        let file: SceneFile = match format {
+            Format::Toml => toml::from_str(text).map_err(|err| {
+                let (line, column) = err
+                    .span()
+                    .map(|span| locate::line_column(text, span.start))
+                    .unzip();
+                syntax_error(line, column, err.message())
+            })?,
+            Format::Json => serde_json::from_str(text).map_err(|err| {
+                let message = err.to_string();
+                // serde_json appends " at line L column C"; the position is shown already.
+                let message = message
+                    .rsplit_once(" at line ")
+                    .map_or(message.as_str(), |(m, _)| m);
+                syntax_error(Some(err.line()), Some(err.column()), message)
+            })?,
+        };
+        let document = Document {
+            text,
+            format,
+            source_name,
+        };
+        Self::from_file(file, &document, base)
     }
 
     /// Replaces the resolution, as `--width`/`--height` do, and re-validates it.
@@ -288,49 +328,54 @@ impl Scene {
         Ok(self)
     }
 
-    fn from_file(file: SceneFile, source_name: &str) -> Result<Self, InvalidValue> {
+    fn from_file(file: SceneFile, doc: &Document<'_>, base: &Path) -> Result<Self, SceneError> {
+        let invalid = |err: InvalidValue| doc.error(&err.key, err.message);
         if file.version != FORMAT_VERSION {
-            return Err(InvalidValue::at(
+            return Err(invalid(InvalidValue::at(
                 &["version"],
                 format!(
                     "scene format version {} is not supported; this vkmarch reads version {FORMAT_VERSION}",
                     file.version
                 ),
-            ));
+            )));
         }
-        let render = &file.render;
-        check_resolution(render.width, render.height)?;
-        if !(1..=MAX_STEPS_LIMIT).contains(&render.max_steps) {
-            return Err(InvalidValue::at(
-                &["render", "max_steps"],
-                format!(
-                    "must be between 1 and {MAX_STEPS_LIMIT}, got {}",
-                    render.max_steps
-                ),
-            ));
-        }
-        positive(&["render", "hit_epsilon"], render.hit_epsilon)?;
-        positive(&["render", "max_distance"], render.max_distance)?;
-        match &file.camera {
-            Camera::Tutorial {
-                position,
-                image_plane,
-            } => {
-                finite3(&["camera", "position"], position)?;
-                positive(&["camera", "image_plane"], *image_plane)?;
-            }
-        }
-        let shading = &file.shading;
-        non_negative3(&["shading", "color"], &shading.color)?;
-        non_negative3(&["shading", "background"], &shading.background)?;
-        finite3(&["shading", "light"], &shading.light)?;
-        positive(&["shading", "normal_epsilon"], shading.normal_epsilon)?;
-        let sdf = lower_object(&file.object)?;
+        check_settings(&file).map_err(invalid)?;
+        let object_path = vec!["object".to_owned()];
+        file.object
+            .validate(&object_path)
+            .map_err(|err| doc.error(&err.path, err.message))?;
+        let (user_sources, user_functions) = load_user_code(&file.object, &object_path, doc, base)?;
+        let compiled = compile::compile(&file.object, user_sources, &user_functions)
+            .map_err(|err| doc.error(&object_path, err.to_string()))?;
         Ok(Self {
-            source: source_name.to_owned(),
+            source: doc.source_name.to_owned(),
             file,
-            sdf,
+            compiled,
         })
+    }
+
+    /// Every shader segment of this scene, ready for naga: library, scene
+    /// code and user files, tracer.
+    pub fn kernel_segments(&self) -> Vec<Segment> {
+        shader::kernel_segments(self.compiled.segments())
+    }
+
+    /// Compiles the whole kernel for this scene, as `vkmarch check` does.
+    pub fn compile_kernel(&self) -> Result<shader::Compiled, shader::ShaderError> {
+        shader::compile(&self.kernel_segments())
+    }
+
+    /// The Lipschitz bound the tracer divides its steps by.
+    pub fn lipschitz(&self) -> f32 {
+        self.file
+            .render
+            .lipschitz
+            .unwrap_or(self.compiled.lipschitz)
+    }
+
+    /// What each step multiplies the field's value by.
+    pub fn step_multiplier(&self) -> f32 {
+        self.file.render.step_scale / self.lipschitz()
     }
 
     pub fn width(&self) -> u32 {
@@ -411,60 +456,153 @@ fn non_negative3(key: &[&str], value: &[f32; 3]) -> Result<(), InvalidValue> {
     }
 }
 
-/// Lowers the object tree to the field the kernel can evaluate.
-fn lower_object(node: &Node) -> Result<Sdf, InvalidValue> {
-    match node {
-        Node::Sphere { .. } => lower_sphere(node, &["object"], None),
-        Node::Displace {
-            pattern: DisplacePattern::Sines,
-            frequency,
-            amplitude,
-            child,
+fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
+    let render = &file.render;
+    check_resolution(render.width, render.height)?;
+    if !(1..=MAX_STEPS_LIMIT).contains(&render.max_steps) {
+        return Err(InvalidValue::at(
+            &["render", "max_steps"],
+            format!(
+                "must be between 1 and {MAX_STEPS_LIMIT}, got {}",
+                render.max_steps
+            ),
+        ));
+    }
+    positive(&["render", "hit_epsilon"], render.hit_epsilon)?;
+    positive(&["render", "max_distance"], render.max_distance)?;
+    if !(render.step_scale.is_finite() && render.step_scale > 0.0 && render.step_scale <= 1.0) {
+        return Err(InvalidValue::at(
+            &["render", "step_scale"],
+            format!("must be in (0, 1], got {}", render.step_scale),
+        ));
+    }
+    if let Some(lipschitz) = render.lipschitz {
+        positive(&["render", "lipschitz"], lipschitz)?;
+    }
+    match &file.camera {
+        Camera::Tutorial {
+            position,
+            image_plane,
+            ..
         } => {
-            if !frequency.is_finite() {
-                return Err(InvalidValue::at(
-                    &["object", "frequency"],
-                    format!("must be a finite number, got {frequency}"),
-                ));
-            }
-            if !amplitude.is_finite() {
-                return Err(InvalidValue::at(
-                    &["object", "amplitude"],
-                    format!("must be a finite number, got {amplitude}"),
-                ));
-            }
-            let sines = Sines {
-                frequency: *frequency,
-                amplitude: *amplitude,
-            };
-            lower_sphere(child, &["object", "child"], Some(sines))
+            finite3(&["camera", "position"], position)?;
+            positive(&["camera", "image_plane"], *image_plane)?;
         }
     }
+    let shading = &file.shading;
+    non_negative3(&["shading", "color"], &shading.color)?;
+    non_negative3(&["shading", "background"], &shading.background)?;
+    finite3(&["shading", "light"], &shading.light)?;
+    positive(&["shading", "normal_epsilon"], shading.normal_epsilon)
 }
 
-fn lower_sphere(node: &Node, key: &[&str], sines: Option<Sines>) -> Result<Sdf, InvalidValue> {
-    match node {
-        Node::Sphere { center, radius } => {
-            let mut center_key = key.to_vec();
-            center_key.push("center");
-            finite3(&center_key, center)?;
-            let mut radius_key = key.to_vec();
-            radius_key.push("radius");
-            positive(&radius_key, *radius)?;
-            Ok(Sdf {
-                center: Vec3::from_array(*center),
-                radius: *radius,
-                sines,
-            })
+/// Reads every WGSL file the tree names, checks each on its own (so naga's
+/// diagnostics point into the user's file) and that it defines the function
+/// the node calls, as `fn NAME(p: vec3<f32>) -> f32`. Returns the files, each
+/// once, and the functions they define.
+fn load_user_code(
+    root: &Node,
+    root_path: &[String],
+    doc: &Document<'_>,
+    base: &Path,
+) -> Result<(Vec<UserSource>, Vec<String>), SceneError> {
+    let mut wgsl_nodes = Vec::new();
+    collect_wgsl(root, root_path.to_vec(), &mut wgsl_nodes);
+    let library: Vec<String> = shader::validate(&shader::library())
+        .map(|(module, _)| {
+            module
+                .functions
+                .iter()
+                .filter_map(|(_, f)| f.name.clone())
+                .collect()
+        })
+        .unwrap_or_default();
+    let mut sources: Vec<UserSource> = Vec::new();
+    // Every user function, and whether it has the signature of a distance.
+    let mut functions: Vec<(String, bool)> = Vec::new();
+    for (path, node) in wgsl_nodes {
+        let Node::Wgsl { file, function, .. } = node else {
+            continue;
+        };
+        let resolved: PathBuf = base.join(file);
+        let name = resolved.display().to_string();
+        let key = |k: &str| {
+            let mut key = path.clone();
+            key.push(k.to_owned());
+            key
+        };
+        if !sources.iter().any(|s| s.name == name) {
+            let text = std::fs::read_to_string(&resolved)
+                .map_err(|err| doc.error(&key("file"), format!("cannot read {name}: {err}")))?;
+            let mut segments = shader::library();
+            segments.push(Segment {
+                name: name.clone(),
+                text: text.clone(),
+            });
+            let (module, _) = shader::validate(&segments).map_err(|err| SceneError {
+                source_name: err.file.clone(),
+                line: (err.line > 0).then_some(err.line),
+                column: (err.line > 0).then_some(err.column),
+                key: None,
+                message: err.message.clone(),
+            })?;
+            for (_, f) in module.functions.iter() {
+                let Some(fname) = &f.name else { continue };
+                if library.contains(fname) {
+                    continue;
+                }
+                let takes_point = f.arguments.len() == 1
+                    && matches!(
+                        module.types[f.arguments[0].ty].inner,
+                        naga::TypeInner::Vector {
+                            size: naga::VectorSize::Tri,
+                            scalar: naga::Scalar::F32
+                        }
+                    );
+                let returns_distance = f.result.as_ref().is_some_and(|r| {
+                    matches!(
+                        module.types[r.ty].inner,
+                        naga::TypeInner::Scalar(naga::Scalar::F32)
+                    )
+                });
+                functions.push((fname.clone(), takes_point && returns_distance));
+            }
+            sources.push(UserSource {
+                name: name.clone(),
+                text,
+            });
         }
-        Node::Displace { .. } => {
-            let mut type_key = key.to_vec();
-            type_key.push("type");
-            Err(InvalidValue::at(
-                &type_key,
-                "scene format version 1 displaces a sphere only; a displacement cannot be displaced again",
-            ))
+        match functions.iter().find(|(f, _)| f == function) {
+            Some((_, true)) => {}
+            Some((_, false)) => {
+                return Err(doc.error(
+                    &key("function"),
+                    format!("{function} in {name} must have the signature fn {function}(p: vec3<f32>) -> f32"),
+                ))
+            }
+            None => {
+                return Err(doc.error(
+                    &key("function"),
+                    format!("{name} defines no function {function}"),
+                ))
+            }
         }
+    }
+    let distances = functions
+        .into_iter()
+        .filter_map(|(f, is_distance)| is_distance.then_some(f))
+        .collect();
+    Ok((sources, distances))
+}
+
+fn collect_wgsl<'a>(node: &'a Node, path: Vec<String>, out: &mut Vec<(Vec<String>, &'a Node)>) {
+    if matches!(node, Node::Wgsl { .. }) {
+        out.push((path.clone(), node));
+    }
+    for (key, child) in node.children() {
+        let mut child_path = path.clone();
+        child_path.extend(key);
+        collect_wgsl(child, child_path, out);
     }
 }
 
@@ -489,17 +627,39 @@ radius = 1.0
         let scene = Scene::parse(DISPLACED, "s.toml").unwrap();
         assert_eq!(scene.file.render, RenderSection::default());
         assert_eq!(scene.file.render.max_steps, 32);
+        // sines displacement: 1 + amplitude * frequency * sqrt(3)
+        let expected = 1.0 + 0.25 * 5.0 * 3f32.sqrt();
+        assert!((scene.lipschitz() - expected).abs() < 1e-6);
         assert_eq!(
-            scene.sdf,
-            Sdf {
-                center: Vec3::ZERO,
-                radius: 1.0,
-                sines: Some(Sines {
-                    frequency: 5.0,
-                    amplitude: 0.25
-                })
-            }
+            scene.compiled.params,
+            vec![[5.0, 0.25, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
         );
+    }
+
+    #[test]
+    fn misspelt_names_get_a_suggestion() {
+        let err =
+            Scene::parse(&DISPLACED.replace("\"sphere\"", "\"spehre\""), "s.toml").unwrap_err();
+        assert!(err.message.contains("did you mean `sphere`?"), "{err}");
+        let err =
+            Scene::parse(&DISPLACED.replace("radius = 1.0", "radis = 1.0"), "s.toml").unwrap_err();
+        assert!(err.message.contains("did you mean `radius`?"), "{err}");
+    }
+
+    #[test]
+    fn json_reads_the_same_structs() {
+        let toml_scene = Scene::parse(DISPLACED, "s.toml").unwrap();
+        let json = serde_json::to_string(&toml_scene.file).unwrap();
+        let json_scene = Scene::parse_in(&json, "s.json", Format::Json, Path::new(".")).unwrap();
+        assert_eq!(json_scene.file, toml_scene.file);
+        let err = Scene::parse_in(
+            "{\"version\": 1,\n \"objekt\": {}}",
+            "s.json",
+            Format::Json,
+            Path::new("."),
+        )
+        .unwrap_err();
+        assert_eq!(err.line, Some(2), "{err}");
     }
 
     #[test]

@@ -242,7 +242,7 @@ impl Commands {
                 device.cmd_bind_descriptor_sets(
                     cmd,
                     vk::PipelineBindPoint::COMPUTE,
-                    pipeline.layout,
+                    pipeline.layout.raw,
                     0,
                     &[descriptors.raw],
                     &[],
@@ -250,7 +250,7 @@ impl Commands {
                 if !push_constants.is_empty() {
                     device.cmd_push_constants(
                         cmd,
-                        pipeline.layout,
+                        pipeline.layout.raw,
                         vk::ShaderStageFlags::COMPUTE,
                         0,
                         push_constants,

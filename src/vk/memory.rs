@@ -16,6 +16,8 @@ pub enum MemoryLocation {
     Device,
     /// Host-visible and coherent (cached where possible), mapped for reading.
     Readback,
+    /// Host-visible and coherent (device-local where possible), mapped for writing.
+    Upload,
 }
 
 fn allocate(
@@ -32,6 +34,11 @@ fn allocate(
         MemoryLocation::Readback => (
             vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT,
             vk::MemoryPropertyFlags::HOST_CACHED,
+            "host-visible and coherent",
+        ),
+        MemoryLocation::Upload => (
+            vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT,
+            vk::MemoryPropertyFlags::DEVICE_LOCAL,
             "host-visible and coherent",
         ),
     };
@@ -98,7 +105,7 @@ impl Buffer {
         // SAFETY: the memory was allocated for this buffer's requirements and is unbound.
         unsafe { device.raw.bind_buffer_memory(raw, buffer.memory, 0) }
             .call("vkBindBufferMemory")?;
-        if location == MemoryLocation::Readback {
+        if location != MemoryLocation::Device {
             // SAFETY: the memory is host-visible and not mapped yet.
             let pointer = unsafe {
                 device.raw.map_memory(
@@ -118,7 +125,23 @@ impl Buffer {
         self.size
     }
 
-    /// The buffer's contents, for a `Readback` buffer. Taking `&mut self` means
+    /// Copies `bytes` to the start of an `Upload` buffer; false if the buffer
+    /// is not mapped or too small. `&mut self` rules out concurrent GPU use,
+    /// as for [`Buffer::contents`].
+    pub fn write(&mut self, bytes: &[u8]) -> bool {
+        let Some(pointer) = self.mapped else {
+            return false;
+        };
+        if bytes.len() as u64 > self.size {
+            return false;
+        }
+        // SAFETY: the mapping covers `size` >= bytes.len() bytes of host-coherent
+        // memory, and no GPU work touches it while `self` is borrowed mutably.
+        unsafe { std::ptr::copy_nonoverlapping(bytes.as_ptr(), pointer.as_ptr(), bytes.len()) };
+        true
+    }
+
+    /// The buffer's contents, for a mapped buffer. Taking `&mut self` means
     /// no GPU command can be using the buffer while the slice lives, and
     /// `Commands::run` returns only once the GPU has finished.
     pub fn contents(&mut self) -> Option<&[u8]> {

@@ -16,7 +16,7 @@ use ash::vk;
 pub use command::{Commands, GpuCommand};
 pub use context::{Device, DeviceInfo, DeviceKind, DeviceSelector, Instance, InstanceOptions};
 pub use memory::{Buffer, MemoryLocation, StorageImage};
-pub use pipeline::{Binding, ComputePipeline, DescriptorSet};
+pub use pipeline::{Binding, ComputePipeline, DescriptorSet, PipelineLayout};
 
 /// Errors from the Vulkan layer, each naming what failed and what to try.
 #[derive(Debug, thiserror::Error)]

@@ -1,7 +1,7 @@
-//! A compute pipeline with one descriptor set layout and push constants, and
-//! descriptor sets that keep the resources they point at alive.
+//! A pipeline layout (one descriptor set layout and push constants), compute
+//! pipelines that share it, and descriptor sets that keep the resources they
+//! point at alive.
 
-use std::io::Cursor;
 use std::sync::Arc;
 
 use ash::vk;
@@ -12,6 +12,7 @@ use super::{Buffer, Call, Device, StorageImage, VkError, VkResult};
 pub enum Binding {
     StorageImage(Arc<StorageImage>),
     StorageBuffer(Arc<Buffer>),
+    UniformBuffer(Arc<Buffer>),
 }
 
 impl Binding {
@@ -19,27 +20,23 @@ impl Binding {
         match self {
             Binding::StorageImage(_) => vk::DescriptorType::STORAGE_IMAGE,
             Binding::StorageBuffer(_) => vk::DescriptorType::STORAGE_BUFFER,
+            Binding::UniformBuffer(_) => vk::DescriptorType::UNIFORM_BUFFER,
         }
     }
 }
 
-pub struct ComputePipeline {
+/// Bindings 0.. of set 0 with the given types, plus push constants.
+pub struct PipelineLayout {
     device: Arc<Device>,
     set_layout: vk::DescriptorSetLayout,
-    pub(super) layout: vk::PipelineLayout,
-    pub(super) raw: vk::Pipeline,
+    pub(super) raw: vk::PipelineLayout,
     bindings: Vec<vk::DescriptorType>,
     push_constant_size: u32,
 }
 
-impl ComputePipeline {
-    /// Builds a pipeline from SPIR-V bytes whose entry point `entry` uses
-    /// bindings 0.. of set 0 with the given types and `push_constant_size`
-    /// bytes of push constants.
+impl PipelineLayout {
     pub fn new(
         device: &Arc<Device>,
-        spirv: &[u8],
-        entry: &str,
         bindings: &[vk::DescriptorType],
         push_constant_size: u32,
     ) -> VkResult<Self> {
@@ -49,15 +46,10 @@ impl ComputePipeline {
                 "the kernel needs {push_constant_size} bytes of push constants; this device allows {limit}"
             )));
         }
-        let words = ash::util::read_spv(&mut Cursor::new(spirv))
-            .map_err(|err| VkError::Spirv(err.to_string()))?;
-        let entry = std::ffi::CString::new(entry)
-            .map_err(|_| VkError::Spirv("entry point name contains NUL".into()))?;
         let mut pipeline = Self {
             device: Arc::clone(device),
             set_layout: vk::DescriptorSetLayout::null(),
-            layout: vk::PipelineLayout::null(),
-            raw: vk::Pipeline::null(),
+            raw: vk::PipelineLayout::null(),
             bindings: bindings.to_vec(),
             push_constant_size,
         };
@@ -95,11 +87,50 @@ impl ComputePipeline {
                 &[]
             });
         // SAFETY: the set layout is live; the info points at locals.
-        pipeline.layout = unsafe { device.raw.create_pipeline_layout(&layout_info, None) }
+        pipeline.raw = unsafe { device.raw.create_pipeline_layout(&layout_info, None) }
             .call("vkCreatePipelineLayout")?;
+        Ok(pipeline)
+    }
 
-        let module_info = vk::ShaderModuleCreateInfo::default().code(&words);
-        // SAFETY: `words` is SPIR-V validated by naga at build time.
+    pub fn push_constant_size(&self) -> u32 {
+        self.push_constant_size
+    }
+}
+
+impl Drop for PipelineLayout {
+    fn drop(&mut self) {
+        // SAFETY: owned handles of this device; every pipeline and descriptor
+        // set made with this layout holds an Arc to it and is gone.
+        unsafe {
+            self.device.raw.destroy_pipeline_layout(self.raw, None);
+            self.device
+                .raw
+                .destroy_descriptor_set_layout(self.set_layout, None);
+        }
+    }
+}
+
+pub struct ComputePipeline {
+    pub(super) layout: Arc<PipelineLayout>,
+    pub(super) raw: vk::Pipeline,
+}
+
+impl ComputePipeline {
+    /// Builds a pipeline from SPIR-V words whose entry point `entry` uses
+    /// `layout`'s bindings and push constants.
+    pub fn new(layout: &Arc<PipelineLayout>, words: &[u32], entry: &str) -> VkResult<Self> {
+        let device = &layout.device;
+        let entry = std::ffi::CString::new(entry)
+            .map_err(|_| VkError::Spirv("entry point name contains NUL".into()))?;
+        if words.first() != Some(&0x0723_0203) {
+            return Err(VkError::Spirv("missing the SPIR-V magic number".into()));
+        }
+        let mut pipeline = Self {
+            layout: Arc::clone(layout),
+            raw: vk::Pipeline::null(),
+        };
+        let module_info = vk::ShaderModuleCreateInfo::default().code(words);
+        // SAFETY: `words` is SPIR-V written by naga from a validated module.
         let module = unsafe { device.raw.create_shader_module(&module_info, None) }
             .call("vkCreateShaderModule")?;
         let stage = vk::PipelineShaderStageCreateInfo::default()
@@ -108,7 +139,7 @@ impl ComputePipeline {
             .name(&entry);
         let infos = [vk::ComputePipelineCreateInfo::default()
             .stage(stage)
-            .layout(pipeline.layout)];
+            .layout(layout.raw)];
         // SAFETY: module and layout are live; the info points at locals.
         let created = unsafe {
             device
@@ -122,40 +153,28 @@ impl ComputePipeline {
             .call("vkCreateComputePipelines")?[0];
         Ok(pipeline)
     }
-
-    pub fn push_constant_size(&self) -> u32 {
-        self.push_constant_size
-    }
 }
 
 impl Drop for ComputePipeline {
     fn drop(&mut self) {
-        // SAFETY: owned handles of this device, not in use (submissions are waited
-        // for); null handles from a failed construction are ignored.
-        unsafe {
-            self.device.raw.destroy_pipeline(self.raw, None);
-            self.device.raw.destroy_pipeline_layout(self.layout, None);
-            self.device
-                .raw
-                .destroy_descriptor_set_layout(self.set_layout, None);
-        }
+        // SAFETY: an owned handle of this device, not in use (submissions are
+        // waited for); a null handle from a failed construction is ignored.
+        unsafe { self.layout.device.raw.destroy_pipeline(self.raw, None) };
     }
 }
 
 /// A descriptor set (with its own pool) bound to resources it keeps alive.
 pub struct DescriptorSet {
-    device: Arc<Device>,
+    layout: Arc<PipelineLayout>,
     pool: vk::DescriptorPool,
     pub(super) raw: vk::DescriptorSet,
     _bindings: Vec<Binding>,
 }
 
 impl DescriptorSet {
-    pub fn new(
-        device: &Arc<Device>,
-        pipeline: &ComputePipeline,
-        bindings: Vec<Binding>,
-    ) -> VkResult<Self> {
+    pub fn new(layout: &Arc<PipelineLayout>, bindings: Vec<Binding>) -> VkResult<Self> {
+        let pipeline = layout.as_ref();
+        let device = &layout.device;
         let types: Vec<_> = bindings.iter().map(Binding::descriptor_type).collect();
         if types != pipeline.bindings {
             return Err(VkError::Unsupported(format!(
@@ -177,7 +196,7 @@ impl DescriptorSet {
         let pool = unsafe { device.raw.create_descriptor_pool(&pool_info, None) }
             .call("vkCreateDescriptorPool")?;
         let mut set = Self {
-            device: Arc::clone(device),
+            layout: Arc::clone(layout),
             pool,
             raw: vk::DescriptorSet::null(),
             _bindings: Vec::new(),
@@ -196,16 +215,20 @@ impl DescriptorSet {
                 Binding::StorageImage(image) => vk::DescriptorImageInfo::default()
                     .image_view(image.view)
                     .image_layout(vk::ImageLayout::GENERAL),
-                Binding::StorageBuffer(_) => vk::DescriptorImageInfo::default(),
+                Binding::StorageBuffer(_) | Binding::UniformBuffer(_) => {
+                    vk::DescriptorImageInfo::default()
+                }
             })
             .collect();
         let buffer_infos: Vec<_> = bindings
             .iter()
             .map(|b| match b {
-                Binding::StorageBuffer(buffer) => vk::DescriptorBufferInfo::default()
-                    .buffer(buffer.raw)
-                    .offset(0)
-                    .range(vk::WHOLE_SIZE),
+                Binding::StorageBuffer(buffer) | Binding::UniformBuffer(buffer) => {
+                    vk::DescriptorBufferInfo::default()
+                        .buffer(buffer.raw)
+                        .offset(0)
+                        .range(vk::WHOLE_SIZE)
+                }
                 Binding::StorageImage(_) => vk::DescriptorBufferInfo::default(),
             })
             .collect();
@@ -221,7 +244,7 @@ impl DescriptorSet {
                     Binding::StorageImage(_) => {
                         write.image_info(std::slice::from_ref(&image_infos[i]))
                     }
-                    Binding::StorageBuffer(_) => {
+                    Binding::StorageBuffer(_) | Binding::UniformBuffer(_) => {
                         write.buffer_info(std::slice::from_ref(&buffer_infos[i]))
                     }
                 }
@@ -238,6 +261,11 @@ impl DescriptorSet {
 impl Drop for DescriptorSet {
     fn drop(&mut self) {
         // SAFETY: destroying the pool frees its set; no submitted work uses it.
-        unsafe { self.device.raw.destroy_descriptor_pool(self.pool, None) };
+        unsafe {
+            self.layout
+                .device
+                .raw
+                .destroy_descriptor_pool(self.pool, None)
+        };
     }
 }

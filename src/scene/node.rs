@@ -1,0 +1,968 @@
+//! The object tree of a scene file: primitives, operations on distances and
+//! operations on space, as serde types (TOML or JSON, `type = "..."` tags,
+//! unknown keys rejected), and their validation. Sizes are full extents (a box
+//! of size 2 is 2 wide); angles are in degrees.
+
+use serde::{Deserialize, Serialize};
+
+/// How deep an object tree may nest.
+pub const MAX_DEPTH: usize = 64;
+
+/// A node of the object tree.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Node {
+    Sphere {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        radius: f32,
+    },
+    Box {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        size: [f32; 3],
+    },
+    RoundBox {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        size: [f32; 3],
+        radius: f32,
+    },
+    BoxFrame {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        size: [f32; 3],
+        thickness: f32,
+    },
+    /// A ring in the xz plane.
+    Torus {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        major_radius: f32,
+        minor_radius: f32,
+    },
+    /// A torus cut to an arc of `angle` degrees, symmetric about +y.
+    CappedTorus {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        angle: f32,
+        major_radius: f32,
+        minor_radius: f32,
+    },
+    /// A chain link: a torus stretched by `length` along y.
+    Link {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        length: f32,
+        major_radius: f32,
+        minor_radius: f32,
+    },
+    /// An infinite cylinder along y.
+    Cylinder {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        radius: f32,
+    },
+    CappedCylinder {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        radius: f32,
+        height: f32,
+    },
+    RoundedCylinder {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        radius: f32,
+        rounding: f32,
+        height: f32,
+    },
+    /// A cone with its tip at the centre, opening downwards (-y) at
+    /// `angle` degrees from its axis, `height` tall.
+    Cone {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        angle: f32,
+        height: f32,
+    },
+    CappedCone {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        height: f32,
+        bottom_radius: f32,
+        top_radius: f32,
+    },
+    Capsule {
+        #[serde(default)]
+        name: Option<String>,
+        a: [f32; 3],
+        b: [f32; 3],
+        radius: f32,
+    },
+    /// The half-space `dot(p, normal) + offset <= 0`.
+    Plane {
+        #[serde(default)]
+        name: Option<String>,
+        normal: [f32; 3],
+        #[serde(default)]
+        offset: f32,
+    },
+    /// A hexagonal prism along z.
+    HexPrism {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        radius: f32,
+        height: f32,
+    },
+    /// A triangular prism along z (a distance bound).
+    TriPrism {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        radius: f32,
+        height: f32,
+    },
+    Octahedron {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        size: f32,
+    },
+    /// A pyramid on a square base of side 1 in the xz plane at the centre.
+    Pyramid {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        height: f32,
+    },
+    /// An ellipsoid (a distance bound).
+    Ellipsoid {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        radii: [f32; 3],
+    },
+    /// A 2D profile in the (r, y) half-plane revolved around the y axis,
+    /// `offset` out from it.
+    Revolve {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        #[serde(default)]
+        offset: f32,
+        profile: Profile,
+    },
+    /// A 2D profile in the xy plane extruded along z, `depth` deep.
+    Extrude {
+        #[serde(default)]
+        name: Option<String>,
+        #[serde(default)]
+        center: [f32; 3],
+        depth: f32,
+        profile: Profile,
+    },
+    /// A distance from the user's own WGSL function `fn NAME(p: vec3<f32>) -> f32`.
+    Wgsl {
+        #[serde(default)]
+        name: Option<String>,
+        file: String,
+        function: String,
+        /// The function's Lipschitz bound, if it is not a true distance.
+        #[serde(default = "one")]
+        lipschitz: f32,
+    },
+
+    Union {
+        children: Vec<Node>,
+    },
+    Intersection {
+        children: Vec<Node>,
+    },
+    /// The first child minus every other child.
+    Subtraction {
+        children: Vec<Node>,
+    },
+    /// Inside exactly one of the children.
+    Xor {
+        children: Vec<Node>,
+    },
+    SmoothUnion {
+        radius: f32,
+        children: Vec<Node>,
+    },
+    SmoothIntersection {
+        radius: f32,
+        children: Vec<Node>,
+    },
+    SmoothSubtraction {
+        radius: f32,
+        children: Vec<Node>,
+    },
+    ChamferUnion {
+        radius: f32,
+        children: Vec<Node>,
+    },
+    ChamferIntersection {
+        radius: f32,
+        children: Vec<Node>,
+    },
+    ChamferSubtraction {
+        radius: f32,
+        children: Vec<Node>,
+    },
+    /// Inflates the child by `radius`.
+    Round {
+        radius: f32,
+        child: Box<Node>,
+    },
+    /// Hollows the child into a shell `thickness` thick (nestable).
+    Onion {
+        thickness: f32,
+        child: Box<Node>,
+    },
+    /// Stretches the child by `length` along each axis, keeping its ends.
+    Elongate {
+        length: [f32; 3],
+        child: Box<Node>,
+    },
+    Translate {
+        offset: [f32; 3],
+        child: Box<Node>,
+    },
+    /// Euler angles in degrees (`euler`, applied x then y then z), or an
+    /// `axis` and an `angle` in degrees.
+    Rotate {
+        #[serde(default)]
+        euler: Option<[f32; 3]>,
+        #[serde(default)]
+        axis: Option<[f32; 3]>,
+        #[serde(default)]
+        angle: Option<f32>,
+        child: Box<Node>,
+    },
+    /// Uniform (a number, exact) or non-uniform (three numbers, a bound) scale.
+    Scale {
+        factor: ScaleFactor,
+        child: Box<Node>,
+    },
+    /// Copies of the child every `period` (0 on an axis: no repetition there),
+    /// infinitely or `count` times on each side of the original.
+    Repeat {
+        period: [f32; 3],
+        #[serde(default)]
+        count: Option<[u32; 3]>,
+        child: Box<Node>,
+    },
+    /// Mirrors the child about the planes x = 0, y = 0, z = 0 named in `axes`.
+    Mirror {
+        axes: String,
+        child: Box<Node>,
+    },
+    /// `count` copies of the child around the y axis.
+    PolarRepeat {
+        count: u32,
+        child: Box<Node>,
+    },
+    /// Twists the child around y by `rate` degrees per unit of height. The
+    /// distance bound assumes the child lies within `extent` of the axis.
+    Twist {
+        rate: f32,
+        #[serde(default = "one")]
+        extent: f32,
+        child: Box<Node>,
+    },
+    /// Bends the child in the xy plane by `rate` degrees per unit along x. The
+    /// distance bound assumes the child lies within `extent` of the origin.
+    Bend {
+        rate: f32,
+        #[serde(default = "one")]
+        extent: f32,
+        child: Box<Node>,
+    },
+    /// Adds a displacement field to the child's distance.
+    Displace {
+        pattern: DisplacePattern,
+        frequency: f32,
+        amplitude: f32,
+        /// fBm octaves (the `fbm` pattern only).
+        #[serde(default)]
+        octaves: Option<u32>,
+        child: Box<Node>,
+    },
+}
+
+fn one() -> f32 {
+    1.0
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DisplacePattern {
+    /// The tutorial's `sin(f x) * sin(f y) * sin(f z) * amplitude`.
+    Sines,
+    /// Fractal sum of 3D gradient noise, `octaves` octaves.
+    Fbm,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ScaleFactor {
+    Uniform(f32),
+    PerAxis([f32; 3]),
+}
+
+/// A 2D shape for `revolve` and `extrude`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Profile {
+    Circle {
+        #[serde(default)]
+        center: [f32; 2],
+        radius: f32,
+    },
+    Rect {
+        #[serde(default)]
+        center: [f32; 2],
+        size: [f32; 2],
+    },
+    RoundedRect {
+        #[serde(default)]
+        center: [f32; 2],
+        size: [f32; 2],
+        radius: f32,
+    },
+    Hexagon {
+        #[serde(default)]
+        center: [f32; 2],
+        radius: f32,
+    },
+}
+
+/// A value in the tree that cannot be used, with the path to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeError {
+    /// Keys and array indices from the node the error is in, e.g.
+    /// `["children", "2", "radius"]`.
+    pub path: Vec<String>,
+    pub message: String,
+}
+
+impl NodeError {
+    fn new(path: &[String], key: &str, message: impl Into<String>) -> Self {
+        let mut path = path.to_vec();
+        if !key.is_empty() {
+            path.push(key.to_owned());
+        }
+        Self {
+            path,
+            message: message.into(),
+        }
+    }
+}
+
+struct Checker<'a> {
+    path: &'a [String],
+}
+
+impl Checker<'_> {
+    fn positive(&self, key: &str, value: f32) -> Result<(), NodeError> {
+        if value.is_finite() && value > 0.0 {
+            Ok(())
+        } else {
+            Err(NodeError::new(
+                self.path,
+                key,
+                format!("must be a finite number above 0, got {value}"),
+            ))
+        }
+    }
+
+    fn non_negative(&self, key: &str, value: f32) -> Result<(), NodeError> {
+        if value.is_finite() && value >= 0.0 {
+            Ok(())
+        } else {
+            Err(NodeError::new(
+                self.path,
+                key,
+                format!("must be a finite number of at least 0, got {value}"),
+            ))
+        }
+    }
+
+    fn finite(&self, key: &str, values: &[f32]) -> Result<(), NodeError> {
+        if values.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(NodeError::new(
+                self.path,
+                key,
+                format!("must be finite, got {values:?}"),
+            ))
+        }
+    }
+
+    fn positive_all(&self, key: &str, values: &[f32]) -> Result<(), NodeError> {
+        if values.iter().all(|v| v.is_finite() && *v > 0.0) {
+            Ok(())
+        } else {
+            Err(NodeError::new(
+                self.path,
+                key,
+                format!("must all be finite numbers above 0, got {values:?}"),
+            ))
+        }
+    }
+
+    fn fail(&self, key: &str, message: impl Into<String>) -> NodeError {
+        NodeError::new(self.path, key, message)
+    }
+}
+
+impl Node {
+    /// The `type` name, as written in scene files.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Node::Sphere { .. } => "sphere",
+            Node::Box { .. } => "box",
+            Node::RoundBox { .. } => "round-box",
+            Node::BoxFrame { .. } => "box-frame",
+            Node::Torus { .. } => "torus",
+            Node::CappedTorus { .. } => "capped-torus",
+            Node::Link { .. } => "link",
+            Node::Cylinder { .. } => "cylinder",
+            Node::CappedCylinder { .. } => "capped-cylinder",
+            Node::RoundedCylinder { .. } => "rounded-cylinder",
+            Node::Cone { .. } => "cone",
+            Node::CappedCone { .. } => "capped-cone",
+            Node::Capsule { .. } => "capsule",
+            Node::Plane { .. } => "plane",
+            Node::HexPrism { .. } => "hex-prism",
+            Node::TriPrism { .. } => "tri-prism",
+            Node::Octahedron { .. } => "octahedron",
+            Node::Pyramid { .. } => "pyramid",
+            Node::Ellipsoid { .. } => "ellipsoid",
+            Node::Revolve { .. } => "revolve",
+            Node::Extrude { .. } => "extrude",
+            Node::Wgsl { .. } => "wgsl",
+            Node::Union { .. } => "union",
+            Node::Intersection { .. } => "intersection",
+            Node::Subtraction { .. } => "subtraction",
+            Node::Xor { .. } => "xor",
+            Node::SmoothUnion { .. } => "smooth-union",
+            Node::SmoothIntersection { .. } => "smooth-intersection",
+            Node::SmoothSubtraction { .. } => "smooth-subtraction",
+            Node::ChamferUnion { .. } => "chamfer-union",
+            Node::ChamferIntersection { .. } => "chamfer-intersection",
+            Node::ChamferSubtraction { .. } => "chamfer-subtraction",
+            Node::Round { .. } => "round",
+            Node::Onion { .. } => "onion",
+            Node::Elongate { .. } => "elongate",
+            Node::Translate { .. } => "translate",
+            Node::Rotate { .. } => "rotate",
+            Node::Scale { .. } => "scale",
+            Node::Repeat { .. } => "repeat",
+            Node::Mirror { .. } => "mirror",
+            Node::PolarRepeat { .. } => "polar-repeat",
+            Node::Twist { .. } => "twist",
+            Node::Bend { .. } => "bend",
+            Node::Displace { .. } => "displace",
+        }
+    }
+
+    /// Child nodes with the key path to each, in evaluation order.
+    pub fn children(&self) -> Vec<(Vec<String>, &Node)> {
+        match self {
+            Node::Union { children }
+            | Node::Intersection { children }
+            | Node::Subtraction { children }
+            | Node::Xor { children }
+            | Node::SmoothUnion { children, .. }
+            | Node::SmoothIntersection { children, .. }
+            | Node::SmoothSubtraction { children, .. }
+            | Node::ChamferUnion { children, .. }
+            | Node::ChamferIntersection { children, .. }
+            | Node::ChamferSubtraction { children, .. } => children
+                .iter()
+                .enumerate()
+                .map(|(i, c)| (vec!["children".to_owned(), i.to_string()], c))
+                .collect(),
+            Node::Round { child, .. }
+            | Node::Onion { child, .. }
+            | Node::Elongate { child, .. }
+            | Node::Translate { child, .. }
+            | Node::Rotate { child, .. }
+            | Node::Scale { child, .. }
+            | Node::Repeat { child, .. }
+            | Node::Mirror { child, .. }
+            | Node::PolarRepeat { child, .. }
+            | Node::Twist { child, .. }
+            | Node::Bend { child, .. }
+            | Node::Displace { child, .. } => vec![(vec!["child".to_owned()], child.as_ref())],
+            _ => Vec::new(),
+        }
+    }
+
+    /// Checks every value of this node and, recursively, of its children.
+    /// `path` is this node's key path in the document.
+    pub fn validate(&self, path: &[String]) -> Result<(), NodeError> {
+        if path
+            .iter()
+            .filter(|k| *k == "child" || *k == "children")
+            .count()
+            >= MAX_DEPTH
+        {
+            return Err(NodeError::new(
+                path,
+                "",
+                format!("the object tree nests deeper than {MAX_DEPTH} levels"),
+            ));
+        }
+        self.validate_own(&Checker { path })?;
+        for (key, child) in self.children() {
+            let mut child_path = path.to_vec();
+            child_path.extend(key);
+            child.validate(&child_path)?;
+        }
+        Ok(())
+    }
+
+    fn validate_own(&self, c: &Checker<'_>) -> Result<(), NodeError> {
+        if let Some(center) = self.center() {
+            c.finite("center", center)?;
+        }
+        match self {
+            Node::Sphere { radius, .. } => c.positive("radius", *radius),
+            Node::Box { size, .. } => c.positive_all("size", size),
+            Node::RoundBox { size, radius, .. } => {
+                c.positive_all("size", size)?;
+                c.positive("radius", *radius)?;
+                let smallest = size.iter().copied().fold(f32::INFINITY, f32::min);
+                if *radius > 0.5 * smallest {
+                    return Err(c.fail(
+                        "radius",
+                        format!(
+                            "must be at most half the smallest size ({}), got {radius}",
+                            0.5 * smallest
+                        ),
+                    ));
+                }
+                Ok(())
+            }
+            Node::BoxFrame {
+                size, thickness, ..
+            } => {
+                c.positive_all("size", size)?;
+                c.positive("thickness", *thickness)
+            }
+            Node::Torus {
+                major_radius,
+                minor_radius,
+                ..
+            }
+            | Node::Link {
+                major_radius,
+                minor_radius,
+                ..
+            } => {
+                c.positive("major_radius", *major_radius)?;
+                c.positive("minor_radius", *minor_radius)?;
+                if let Node::Link { length, .. } = self {
+                    c.non_negative("length", *length)?;
+                }
+                Ok(())
+            }
+            Node::CappedTorus {
+                angle,
+                major_radius,
+                minor_radius,
+                ..
+            } => {
+                c.positive("major_radius", *major_radius)?;
+                c.positive("minor_radius", *minor_radius)?;
+                if !(angle.is_finite() && *angle > 0.0 && *angle <= 360.0) {
+                    return Err(
+                        c.fail("angle", format!("must be in (0, 360] degrees, got {angle}"))
+                    );
+                }
+                Ok(())
+            }
+            Node::Cylinder { radius, .. } => c.positive("radius", *radius),
+            Node::CappedCylinder { radius, height, .. } => {
+                c.positive("radius", *radius)?;
+                c.positive("height", *height)
+            }
+            Node::RoundedCylinder {
+                radius,
+                rounding,
+                height,
+                ..
+            } => {
+                c.positive("radius", *radius)?;
+                c.non_negative("rounding", *rounding)?;
+                c.positive("height", *height)
+            }
+            Node::Cone { angle, height, .. } => {
+                if !(angle.is_finite() && *angle > 0.0 && *angle < 90.0) {
+                    return Err(c.fail("angle", format!("must be in (0, 90) degrees, got {angle}")));
+                }
+                c.positive("height", *height)
+            }
+            Node::CappedCone {
+                height,
+                bottom_radius,
+                top_radius,
+                ..
+            } => {
+                c.positive("height", *height)?;
+                c.non_negative("bottom_radius", *bottom_radius)?;
+                c.non_negative("top_radius", *top_radius)?;
+                if *bottom_radius == 0.0 && *top_radius == 0.0 {
+                    return Err(c.fail(
+                        "bottom_radius",
+                        "bottom_radius and top_radius cannot both be 0",
+                    ));
+                }
+                Ok(())
+            }
+            Node::Capsule { a, b, radius, .. } => {
+                c.finite("a", a)?;
+                c.finite("b", b)?;
+                c.positive("radius", *radius)
+            }
+            Node::Plane { normal, offset, .. } => {
+                c.finite("normal", normal)?;
+                c.finite("offset", &[*offset])?;
+                let length = normal.iter().map(|v| v * v).sum::<f32>().sqrt();
+                if !(length > 1e-6 && length.is_finite()) {
+                    return Err(c.fail("normal", "must not be the zero vector"));
+                }
+                Ok(())
+            }
+            Node::HexPrism { radius, height, .. } | Node::TriPrism { radius, height, .. } => {
+                c.positive("radius", *radius)?;
+                c.positive("height", *height)
+            }
+            Node::Octahedron { size, .. } => c.positive("size", *size),
+            Node::Pyramid { height, .. } => c.positive("height", *height),
+            Node::Ellipsoid { radii, .. } => c.positive_all("radii", radii),
+            Node::Revolve {
+                offset, profile, ..
+            } => {
+                c.non_negative("offset", *offset)?;
+                profile.validate(&Checker {
+                    path: &extend(c.path, "profile"),
+                })
+            }
+            Node::Extrude { depth, profile, .. } => {
+                c.positive("depth", *depth)?;
+                profile.validate(&Checker {
+                    path: &extend(c.path, "profile"),
+                })
+            }
+            Node::Wgsl {
+                file,
+                function,
+                lipschitz,
+                ..
+            } => {
+                if file.trim().is_empty() {
+                    return Err(c.fail("file", "names no file"));
+                }
+                let valid_identifier = function
+                    .chars()
+                    .next()
+                    .is_some_and(|ch| ch.is_ascii_alphabetic() || ch == '_')
+                    && function
+                        .chars()
+                        .all(|ch| ch.is_ascii_alphanumeric() || ch == '_');
+                if !valid_identifier {
+                    return Err(
+                        c.fail("function", format!("{function:?} is not a WGSL identifier"))
+                    );
+                }
+                if function.starts_with("vkm_")
+                    || function.starts_with("sd_")
+                    || function.starts_with("op_")
+                    || function.starts_with("dom_")
+                    || function.starts_with("noise_")
+                    || function.starts_with("sd2_")
+                {
+                    return Err(c.fail(
+                        "function",
+                        "names starting with vkm_, sd_, sd2_, op_, dom_ or noise_ are reserved for vkmarch's own library",
+                    ));
+                }
+                if !(lipschitz.is_finite() && *lipschitz >= 1.0) {
+                    return Err(c.fail(
+                        "lipschitz",
+                        format!("must be a finite number of at least 1, got {lipschitz}"),
+                    ));
+                }
+                Ok(())
+            }
+            Node::Union { children }
+            | Node::Intersection { children }
+            | Node::Subtraction { children }
+            | Node::Xor { children } => non_empty(c, children),
+            Node::SmoothUnion { radius, children }
+            | Node::SmoothIntersection { radius, children }
+            | Node::SmoothSubtraction { radius, children }
+            | Node::ChamferUnion { radius, children }
+            | Node::ChamferIntersection { radius, children }
+            | Node::ChamferSubtraction { radius, children } => {
+                c.positive("radius", *radius)?;
+                non_empty(c, children)
+            }
+            Node::Round { radius, .. } => c.positive("radius", *radius),
+            Node::Onion { thickness, .. } => c.positive("thickness", *thickness),
+            Node::Elongate { length, .. } => {
+                if length.iter().all(|v| v.is_finite() && *v >= 0.0) {
+                    Ok(())
+                } else {
+                    Err(c.fail(
+                        "length",
+                        format!("must be finite numbers of at least 0, got {length:?}"),
+                    ))
+                }
+            }
+            Node::Translate { offset, .. } => c.finite("offset", offset),
+            Node::Rotate {
+                euler, axis, angle, ..
+            } => match (euler, axis, angle) {
+                (Some(euler), None, None) => c.finite("euler", euler),
+                (None, Some(axis), Some(angle)) => {
+                    c.finite("axis", axis)?;
+                    c.finite("angle", &[*angle])?;
+                    let length = axis.iter().map(|v| v * v).sum::<f32>().sqrt();
+                    if length > 1e-6 && length.is_finite() {
+                        Ok(())
+                    } else {
+                        Err(c.fail("axis", "must not be the zero vector"))
+                    }
+                }
+                _ => Err(c.fail(
+                    "",
+                    "give either `euler` (three angles) or both `axis` and `angle`",
+                )),
+            },
+            Node::Scale { factor, .. } => match factor {
+                ScaleFactor::Uniform(s) => c.positive("factor", *s),
+                ScaleFactor::PerAxis(s) => c.positive_all("factor", s),
+            },
+            Node::Repeat { period, count, .. } => {
+                if !period.iter().all(|v| v.is_finite() && *v >= 0.0) {
+                    return Err(c.fail(
+                        "period",
+                        format!("must be finite numbers of at least 0, got {period:?}"),
+                    ));
+                }
+                if period.iter().all(|v| *v == 0.0) {
+                    return Err(c.fail(
+                        "period",
+                        "repeats along no axis: give at least one period above 0",
+                    ));
+                }
+                if let Some(count) = count {
+                    if count.iter().any(|n| *n > 1_000_000) {
+                        return Err(c.fail(
+                            "count",
+                            format!("at most 1000000 copies per side, got {count:?}"),
+                        ));
+                    }
+                }
+                Ok(())
+            }
+            Node::Mirror { axes, .. } => {
+                if axes.is_empty() || !axes.chars().all(|ch| matches!(ch, 'x' | 'y' | 'z')) {
+                    return Err(c.fail(
+                        "axes",
+                        format!("must name axes among x, y and z, like \"xz\"; got {axes:?}"),
+                    ));
+                }
+                Ok(())
+            }
+            Node::PolarRepeat { count, .. } => {
+                if (1..=10_000).contains(count) {
+                    Ok(())
+                } else {
+                    Err(c.fail("count", format!("must be between 1 and 10000, got {count}")))
+                }
+            }
+            Node::Twist { rate, extent, .. } | Node::Bend { rate, extent, .. } => {
+                c.finite("rate", &[*rate])?;
+                c.positive("extent", *extent)
+            }
+            Node::Displace {
+                pattern,
+                frequency,
+                amplitude,
+                octaves,
+                ..
+            } => {
+                c.finite("frequency", &[*frequency])?;
+                c.finite("amplitude", &[*amplitude])?;
+                match (pattern, octaves) {
+                    (DisplacePattern::Sines, Some(_)) => {
+                        Err(c.fail("octaves", "only the fbm pattern has octaves"))
+                    }
+                    (DisplacePattern::Fbm, Some(n)) if !(1..=16).contains(n) => {
+                        Err(c.fail("octaves", format!("must be between 1 and 16, got {n}")))
+                    }
+                    _ => Ok(()),
+                }
+            }
+        }
+    }
+
+    /// The `center` of a primitive that has one.
+    pub fn center(&self) -> Option<&[f32; 3]> {
+        match self {
+            Node::Sphere { center, .. }
+            | Node::Box { center, .. }
+            | Node::RoundBox { center, .. }
+            | Node::BoxFrame { center, .. }
+            | Node::Torus { center, .. }
+            | Node::CappedTorus { center, .. }
+            | Node::Link { center, .. }
+            | Node::Cylinder { center, .. }
+            | Node::CappedCylinder { center, .. }
+            | Node::RoundedCylinder { center, .. }
+            | Node::Cone { center, .. }
+            | Node::CappedCone { center, .. }
+            | Node::HexPrism { center, .. }
+            | Node::TriPrism { center, .. }
+            | Node::Octahedron { center, .. }
+            | Node::Pyramid { center, .. }
+            | Node::Ellipsoid { center, .. }
+            | Node::Revolve { center, .. }
+            | Node::Extrude { center, .. } => Some(center),
+            _ => None,
+        }
+    }
+
+    /// The user-given name of a primitive.
+    pub fn name(&self) -> Option<&str> {
+        match self {
+            Node::Sphere { name, .. }
+            | Node::Box { name, .. }
+            | Node::RoundBox { name, .. }
+            | Node::BoxFrame { name, .. }
+            | Node::Torus { name, .. }
+            | Node::CappedTorus { name, .. }
+            | Node::Link { name, .. }
+            | Node::Cylinder { name, .. }
+            | Node::CappedCylinder { name, .. }
+            | Node::RoundedCylinder { name, .. }
+            | Node::Cone { name, .. }
+            | Node::CappedCone { name, .. }
+            | Node::Capsule { name, .. }
+            | Node::Plane { name, .. }
+            | Node::HexPrism { name, .. }
+            | Node::TriPrism { name, .. }
+            | Node::Octahedron { name, .. }
+            | Node::Pyramid { name, .. }
+            | Node::Ellipsoid { name, .. }
+            | Node::Revolve { name, .. }
+            | Node::Extrude { name, .. }
+            | Node::Wgsl { name, .. } => name.as_deref(),
+            _ => None,
+        }
+    }
+
+    /// Whether this node is a leaf that produces a distance of its own.
+    pub fn is_primitive(&self) -> bool {
+        self.children().is_empty()
+            && !matches!(
+                self,
+                Node::Union { .. }
+                    | Node::Intersection { .. }
+                    | Node::Subtraction { .. }
+                    | Node::Xor { .. }
+                    | Node::SmoothUnion { .. }
+                    | Node::SmoothIntersection { .. }
+                    | Node::SmoothSubtraction { .. }
+                    | Node::ChamferUnion { .. }
+                    | Node::ChamferIntersection { .. }
+                    | Node::ChamferSubtraction { .. }
+            )
+    }
+
+    /// Number of nodes in the tree rooted here.
+    pub fn count(&self) -> usize {
+        1 + self
+            .children()
+            .iter()
+            .map(|(_, c)| c.count())
+            .sum::<usize>()
+    }
+}
+
+fn extend(path: &[String], key: &str) -> Vec<String> {
+    let mut path = path.to_vec();
+    path.push(key.to_owned());
+    path
+}
+
+fn non_empty(c: &Checker<'_>, children: &[Node]) -> Result<(), NodeError> {
+    if children.is_empty() {
+        Err(c.fail("children", "is empty: give at least one child"))
+    } else {
+        Ok(())
+    }
+}
+
+impl Profile {
+    fn validate(&self, c: &Checker<'_>) -> Result<(), NodeError> {
+        let center = match self {
+            Profile::Circle { center, .. }
+            | Profile::Rect { center, .. }
+            | Profile::RoundedRect { center, .. }
+            | Profile::Hexagon { center, .. } => center,
+        };
+        c.finite("center", center)?;
+        match self {
+            Profile::Circle { radius, .. } | Profile::Hexagon { radius, .. } => {
+                c.positive("radius", *radius)
+            }
+            Profile::Rect { size, .. } => c.positive_all("size", size),
+            Profile::RoundedRect { size, radius, .. } => {
+                c.positive_all("size", size)?;
+                c.positive("radius", *radius)?;
+                if *radius > 0.5 * size[0].min(size[1]) {
+                    return Err(c.fail("radius", "must be at most half the smaller size"));
+                }
+                Ok(())
+            }
+        }
+    }
+}

@@ -1,0 +1,1074 @@
+//! The scene compiler: an object tree becomes WGSL and a parameter block.
+//!
+//! Lowering walks the tree once, assigning each node a slot in a block of
+//! `vec4<f32>` parameters and writing the values there; the generated WGSL
+//! only refers to slots. So the source, and with it the pipeline, depends on
+//! the tree's structure alone: changing a radius or a transform rewrites the
+//! parameter block and needs no recompilation. The CPU reference (`eval`)
+//! walks the same lowered tree and reads the same block, so both evaluate
+//! bit-identical parameters.
+
+use std::fmt::Write as _;
+
+use glam::{Mat3, Vec3};
+
+use crate::scene::node::{DisplacePattern, Node, Profile, ScaleFactor};
+use crate::shader::Segment;
+
+/// Parameter slots (vec4s) a scene may use: the 64 KiB every Vulkan device
+/// allows a uniform buffer.
+pub const MAX_PARAM_SLOTS: usize = 4096;
+
+/// Gradient bound of `noise_gradient`, used for fBm's Lipschitz factor.
+pub const NOISE_GRADIENT_BOUND: f32 = 3.0;
+
+/// A primitive's shape; its parameters sit in the slots given with it.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub enum Shape {
+    Sphere,
+    Box,
+    RoundBox,
+    BoxFrame,
+    Torus,
+    CappedTorus,
+    Link,
+    Cylinder,
+    CappedCylinder,
+    RoundedCylinder,
+    Cone,
+    CappedCone,
+    Capsule,
+    Plane,
+    HexPrism,
+    TriPrism,
+    Octahedron,
+    Pyramid,
+    Ellipsoid,
+    Revolve(ProfileShape),
+    Extrude(ProfileShape),
+    /// The user's WGSL function of this name.
+    User(String),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ProfileShape {
+    Circle,
+    Rect,
+    RoundedRect,
+    Hexagon,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Combine {
+    Union,
+    Intersection,
+    Subtraction,
+    Xor,
+    SmoothUnion,
+    SmoothIntersection,
+    SmoothSubtraction,
+    ChamferUnion,
+    ChamferIntersection,
+    ChamferSubtraction,
+}
+
+/// Operations on the point a child is evaluated at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Warp {
+    Translate,
+    Rotate,
+    ScaleUniform,
+    ScaleAxes,
+    Repeat,
+    RepeatLimited,
+    Mirror,
+    Polar,
+    Twist,
+    Bend,
+    Elongate,
+}
+
+/// Operations on a child's distance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Shell {
+    Round,
+    Onion,
+    Sines,
+    Fbm,
+}
+
+/// The lowered tree: structure, and where each node's parameters are.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Ir {
+    Primitive {
+        shape: Shape,
+        slot: usize,
+        object: u32,
+    },
+    Combine {
+        op: Combine,
+        slot: usize,
+        children: Vec<Ir>,
+    },
+    Warp {
+        op: Warp,
+        slot: usize,
+        child: Box<Ir>,
+    },
+    Shell {
+        op: Shell,
+        slot: usize,
+        child: Box<Ir>,
+    },
+}
+
+/// A user WGSL file a scene refers to, already read.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UserSource {
+    /// As written in messages: the path the scene names, resolved.
+    pub name: String,
+    pub text: String,
+}
+
+/// A compiled scene: what the kernel needs beside its fixed sources.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CompiledScene {
+    pub ir: Ir,
+    pub params: Vec<[f32; 4]>,
+    /// Object names by id (primitives in tree order; unnamed ones get
+    /// `<type><index>`).
+    pub objects: Vec<String>,
+    /// The field's Lipschitz bound as the compiler derived it.
+    pub lipschitz: f32,
+    /// The generated WGSL: the parameter block and `scene_map`.
+    pub wgsl: String,
+    pub user_sources: Vec<UserSource>,
+}
+
+impl CompiledScene {
+    /// The shader segments of this scene: user files first, then the
+    /// generated code that calls them.
+    pub fn segments(&self) -> Vec<Segment> {
+        let mut segments: Vec<Segment> = self
+            .user_sources
+            .iter()
+            .map(|u| Segment {
+                name: u.name.clone(),
+                text: u.text.clone(),
+            })
+            .collect();
+        segments.push(Segment {
+            name: "<generated scene code>".into(),
+            text: self.wgsl.clone(),
+        });
+        segments
+    }
+
+    /// What pipelines are cached by: every source that depends on the scene.
+    pub fn structure_key(&self) -> String {
+        self.segments()
+            .iter()
+            .map(|s| format!("// {}\n{}", s.name, s.text))
+            .collect()
+    }
+}
+
+/// Why a tree cannot be compiled (its values were validated already).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CompileError {
+    #[error(
+        "the scene needs {needed} parameter slots; at most {MAX_PARAM_SLOTS} fit the parameter buffer (64 KiB): use fewer nodes"
+    )]
+    TooManyParameters { needed: usize },
+    #[error("the user function {function:?} is not defined by any WGSL file of the scene")]
+    MissingUserFunction { function: String },
+}
+
+struct Lowering<'a> {
+    params: Vec<[f32; 4]>,
+    objects: Vec<String>,
+    user_functions: &'a [String],
+}
+
+impl Lowering<'_> {
+    fn slots(&mut self, values: &[[f32; 4]]) -> usize {
+        let slot = self.params.len();
+        self.params.extend_from_slice(values);
+        slot
+    }
+
+    fn object(&mut self, node: &Node) -> u32 {
+        let id = self.objects.len() as u32;
+        let name = node
+            .name()
+            .map(str::to_owned)
+            .unwrap_or_else(|| format!("{}{id}", node.kind()));
+        self.objects.push(name);
+        id
+    }
+
+    fn primitive(&mut self, node: &Node, shape: Shape, values: &[[f32; 4]]) -> (Ir, f32) {
+        let object = self.object(node);
+        let slot = self.slots(values);
+        (
+            Ir::Primitive {
+                shape,
+                slot,
+                object,
+            },
+            1.0,
+        )
+    }
+
+    fn lower(&mut self, node: &Node) -> Result<(Ir, f32), CompileError> {
+        let c = |center: &[f32; 3], w: f32| [center[0], center[1], center[2], w];
+        let v3 = |v: &[f32; 3], w: f32| [v[0], v[1], v[2], w];
+        let half = |v: &[f32; 3], w: f32| [0.5 * v[0], 0.5 * v[1], 0.5 * v[2], w];
+        Ok(match node {
+            Node::Sphere { center, radius, .. } => {
+                self.primitive(node, Shape::Sphere, &[c(center, *radius)])
+            }
+            Node::Box { center, size, .. } => {
+                self.primitive(node, Shape::Box, &[c(center, 0.0), half(size, 0.0)])
+            }
+            Node::RoundBox {
+                center,
+                size,
+                radius,
+                ..
+            } => self.primitive(
+                node,
+                Shape::RoundBox,
+                &[c(center, 0.0), half(size, *radius)],
+            ),
+            Node::BoxFrame {
+                center,
+                size,
+                thickness,
+                ..
+            } => self.primitive(
+                node,
+                Shape::BoxFrame,
+                &[c(center, 0.0), half(size, *thickness)],
+            ),
+            Node::Torus {
+                center,
+                major_radius,
+                minor_radius,
+                ..
+            } => self.primitive(
+                node,
+                Shape::Torus,
+                &[c(center, 0.0), [*major_radius, *minor_radius, 0.0, 0.0]],
+            ),
+            Node::CappedTorus {
+                center,
+                angle,
+                major_radius,
+                minor_radius,
+                ..
+            } => {
+                let half_angle = (0.5 * angle).to_radians();
+                self.primitive(
+                    node,
+                    Shape::CappedTorus,
+                    &[
+                        c(center, 0.0),
+                        [
+                            half_angle.sin(),
+                            half_angle.cos(),
+                            *major_radius,
+                            *minor_radius,
+                        ],
+                    ],
+                )
+            }
+            Node::Link {
+                center,
+                length,
+                major_radius,
+                minor_radius,
+                ..
+            } => self.primitive(
+                node,
+                Shape::Link,
+                &[
+                    c(center, 0.0),
+                    [0.5 * length, *major_radius, *minor_radius, 0.0],
+                ],
+            ),
+            Node::Cylinder { center, radius, .. } => {
+                self.primitive(node, Shape::Cylinder, &[c(center, *radius)])
+            }
+            Node::CappedCylinder {
+                center,
+                radius,
+                height,
+                ..
+            } => self.primitive(
+                node,
+                Shape::CappedCylinder,
+                &[c(center, 0.0), [*radius, 0.5 * height, 0.0, 0.0]],
+            ),
+            Node::RoundedCylinder {
+                center,
+                radius,
+                rounding,
+                height,
+                ..
+            } => self.primitive(
+                node,
+                Shape::RoundedCylinder,
+                &[c(center, 0.0), [*radius, *rounding, 0.5 * height, 0.0]],
+            ),
+            Node::Cone {
+                center,
+                angle,
+                height,
+                ..
+            } => {
+                let angle = angle.to_radians();
+                self.primitive(
+                    node,
+                    Shape::Cone,
+                    &[c(center, 0.0), [angle.sin(), angle.cos(), *height, 0.0]],
+                )
+            }
+            Node::CappedCone {
+                center,
+                height,
+                bottom_radius,
+                top_radius,
+                ..
+            } => self.primitive(
+                node,
+                Shape::CappedCone,
+                &[
+                    c(center, 0.0),
+                    [0.5 * height, *bottom_radius, *top_radius, 0.0],
+                ],
+            ),
+            Node::Capsule { a, b, radius, .. } => {
+                self.primitive(node, Shape::Capsule, &[v3(a, *radius), v3(b, 0.0)])
+            }
+            Node::Plane { normal, offset, .. } => {
+                let n = Vec3::from_array(*normal).normalize();
+                self.primitive(node, Shape::Plane, &[[n.x, n.y, n.z, *offset]])
+            }
+            Node::HexPrism {
+                center,
+                radius,
+                height,
+                ..
+            } => self.primitive(
+                node,
+                Shape::HexPrism,
+                &[c(center, 0.0), [*radius, 0.5 * height, 0.0, 0.0]],
+            ),
+            Node::TriPrism {
+                center,
+                radius,
+                height,
+                ..
+            } => self.primitive(
+                node,
+                Shape::TriPrism,
+                &[c(center, 0.0), [*radius, 0.5 * height, 0.0, 0.0]],
+            ),
+            Node::Octahedron { center, size, .. } => {
+                self.primitive(node, Shape::Octahedron, &[c(center, *size)])
+            }
+            Node::Pyramid { center, height, .. } => {
+                self.primitive(node, Shape::Pyramid, &[c(center, *height)])
+            }
+            Node::Ellipsoid { center, radii, .. } => {
+                self.primitive(node, Shape::Ellipsoid, &[c(center, 0.0), v3(radii, 0.0)])
+            }
+            Node::Revolve {
+                center,
+                offset,
+                profile,
+                ..
+            } => {
+                let (shape, [a, b]) = lower_profile(profile);
+                self.primitive(node, Shape::Revolve(shape), &[c(center, *offset), a, b])
+            }
+            Node::Extrude {
+                center,
+                depth,
+                profile,
+                ..
+            } => {
+                let (shape, [a, b]) = lower_profile(profile);
+                self.primitive(node, Shape::Extrude(shape), &[c(center, 0.5 * depth), a, b])
+            }
+            Node::Wgsl {
+                function,
+                lipschitz,
+                ..
+            } => {
+                if !self.user_functions.contains(function) {
+                    return Err(CompileError::MissingUserFunction {
+                        function: function.clone(),
+                    });
+                }
+                let (ir, _) = self.primitive(node, Shape::User(function.clone()), &[]);
+                (ir, *lipschitz)
+            }
+            Node::Union { children } => self.combine(Combine::Union, 0.0, children)?,
+            Node::Intersection { children } => {
+                self.combine(Combine::Intersection, 0.0, children)?
+            }
+            Node::Subtraction { children } => self.combine(Combine::Subtraction, 0.0, children)?,
+            Node::Xor { children } => self.combine(Combine::Xor, 0.0, children)?,
+            Node::SmoothUnion { radius, children } => {
+                self.combine(Combine::SmoothUnion, *radius, children)?
+            }
+            Node::SmoothIntersection { radius, children } => {
+                self.combine(Combine::SmoothIntersection, *radius, children)?
+            }
+            Node::SmoothSubtraction { radius, children } => {
+                self.combine(Combine::SmoothSubtraction, *radius, children)?
+            }
+            Node::ChamferUnion { radius, children } => {
+                self.combine(Combine::ChamferUnion, *radius, children)?
+            }
+            Node::ChamferIntersection { radius, children } => {
+                self.combine(Combine::ChamferIntersection, *radius, children)?
+            }
+            Node::ChamferSubtraction { radius, children } => {
+                self.combine(Combine::ChamferSubtraction, *radius, children)?
+            }
+            Node::Round { radius, child } => {
+                self.shell(Shell::Round, [*radius, 0.0, 0.0, 0.0], child, 0.0)?
+            }
+            Node::Onion { thickness, child } => {
+                self.shell(Shell::Onion, [*thickness, 0.0, 0.0, 0.0], child, 0.0)?
+            }
+            Node::Displace {
+                pattern,
+                frequency,
+                amplitude,
+                octaves,
+                child,
+            } => match pattern {
+                DisplacePattern::Sines => self.shell(
+                    Shell::Sines,
+                    [*frequency, *amplitude, 0.0, 0.0],
+                    child,
+                    amplitude.abs() * frequency.abs() * 3f32.sqrt(),
+                )?,
+                DisplacePattern::Fbm => {
+                    let octaves = octaves.unwrap_or(4);
+                    // Octave i has amplitude 0.5^i and frequency 2^i; the sum is
+                    // normalised by the amplitudes' total.
+                    let total: f32 = (0..octaves).map(|i| 0.5f32.powi(i as i32)).sum();
+                    let gradient =
+                        amplitude.abs() * frequency.abs() * NOISE_GRADIENT_BOUND * octaves as f32
+                            / total;
+                    self.shell(
+                        Shell::Fbm,
+                        [*frequency, *amplitude, octaves as f32, 0.0],
+                        child,
+                        gradient,
+                    )?
+                }
+            },
+            Node::Elongate { length, child } => {
+                self.warp(Warp::Elongate, &[half(length, 0.0)], child, 1.0)?
+            }
+            Node::Translate { offset, child } => {
+                self.warp(Warp::Translate, &[v3(offset, 0.0)], child, 1.0)?
+            }
+            Node::Rotate {
+                euler, axis, angle, ..
+            } => {
+                let rotation = match (euler, axis, angle) {
+                    (Some(e), _, _) => Mat3::from_euler(
+                        glam::EulerRot::ZYX,
+                        e[2].to_radians(),
+                        e[1].to_radians(),
+                        e[0].to_radians(),
+                    ),
+                    (None, Some(axis), Some(angle)) => Mat3::from_axis_angle(
+                        Vec3::from_array(*axis).normalize(),
+                        angle.to_radians(),
+                    ),
+                    _ => Mat3::IDENTITY,
+                };
+                // The child is evaluated in its own frame: the inverse rotation.
+                let to_local = rotation.transpose();
+                let columns = [to_local.x_axis, to_local.y_axis, to_local.z_axis]
+                    .map(|col| [col.x, col.y, col.z, 0.0]);
+                let Node::Rotate { child, .. } = node else {
+                    unreachable!()
+                };
+                self.warp(Warp::Rotate, &columns, child, 1.0)?
+            }
+            Node::Scale { factor, child } => match factor {
+                ScaleFactor::Uniform(s) => {
+                    self.warp(Warp::ScaleUniform, &[[*s, 0.0, 0.0, 0.0]], child, 1.0)?
+                }
+                ScaleFactor::PerAxis(f) => {
+                    let smallest = f[0].min(f[1]).min(f[2]);
+                    self.warp(Warp::ScaleAxes, &[v3(f, smallest)], child, 1.0)?
+                }
+            },
+            Node::Repeat {
+                period,
+                count,
+                child,
+            } => match count {
+                None => self.warp(Warp::Repeat, &[v3(period, 0.0)], child, 1.0)?,
+                Some(n) => self.warp(
+                    Warp::RepeatLimited,
+                    &[
+                        v3(period, 0.0),
+                        [n[0] as f32, n[1] as f32, n[2] as f32, 0.0],
+                    ],
+                    child,
+                    1.0,
+                )?,
+            },
+            Node::Mirror { axes, child } => {
+                let on = |axis: char| if axes.contains(axis) { 1.0 } else { 0.0 };
+                self.warp(
+                    Warp::Mirror,
+                    &[[on('x'), on('y'), on('z'), 0.0]],
+                    child,
+                    1.0,
+                )?
+            }
+            Node::PolarRepeat { count, child } => {
+                self.warp(Warp::Polar, &[[*count as f32, 0.0, 0.0, 0.0]], child, 1.0)?
+            }
+            Node::Twist {
+                rate,
+                extent,
+                child,
+            } => {
+                let rate = rate.to_radians();
+                let factor = (1.0 + (rate * extent).powi(2)).sqrt();
+                self.warp(Warp::Twist, &[[rate, 0.0, 0.0, 0.0]], child, factor)?
+            }
+            Node::Bend {
+                rate,
+                extent,
+                child,
+            } => {
+                let rate = rate.to_radians();
+                let factor = (1.0 + (rate * extent).powi(2)).sqrt();
+                self.warp(Warp::Bend, &[[rate, 0.0, 0.0, 0.0]], child, factor)?
+            }
+        })
+    }
+
+    fn combine(
+        &mut self,
+        op: Combine,
+        radius: f32,
+        children: &[Node],
+    ) -> Result<(Ir, f32), CompileError> {
+        let slot = self.slots(&[[radius, 0.0, 0.0, 0.0]]);
+        let mut lowered = Vec::with_capacity(children.len());
+        let mut lipschitz = 1.0f32;
+        for child in children {
+            let (ir, l) = self.lower(child)?;
+            lipschitz = lipschitz.max(l);
+            lowered.push(ir);
+        }
+        // A 45-degree chamfer's gradient reaches sqrt(2) where the operands'
+        // gradients are not perpendicular.
+        if matches!(
+            op,
+            Combine::ChamferUnion | Combine::ChamferIntersection | Combine::ChamferSubtraction
+        ) && children.len() > 1
+        {
+            lipschitz *= std::f32::consts::SQRT_2;
+        }
+        Ok((
+            Ir::Combine {
+                op,
+                slot,
+                children: lowered,
+            },
+            lipschitz,
+        ))
+    }
+
+    fn warp(
+        &mut self,
+        op: Warp,
+        values: &[[f32; 4]],
+        child: &Node,
+        factor: f32,
+    ) -> Result<(Ir, f32), CompileError> {
+        let slot = self.slots(values);
+        let (child, l) = self.lower(child)?;
+        Ok((
+            Ir::Warp {
+                op,
+                slot,
+                child: Box::new(child),
+            },
+            l * factor,
+        ))
+    }
+
+    fn shell(
+        &mut self,
+        op: Shell,
+        values: [f32; 4],
+        child: &Node,
+        added: f32,
+    ) -> Result<(Ir, f32), CompileError> {
+        let slot = self.slots(&[values]);
+        let (child, l) = self.lower(child)?;
+        Ok((
+            Ir::Shell {
+                op,
+                slot,
+                child: Box::new(child),
+            },
+            l + added,
+        ))
+    }
+}
+
+/// A profile's two slots: [centre.xy, a, b] and [c, 0, 0, 0].
+fn lower_profile(profile: &Profile) -> (ProfileShape, [[f32; 4]; 2]) {
+    match profile {
+        Profile::Circle { center, radius } => (
+            ProfileShape::Circle,
+            [[center[0], center[1], *radius, 0.0], [0.0; 4]],
+        ),
+        Profile::Rect { center, size } => (
+            ProfileShape::Rect,
+            [
+                [center[0], center[1], 0.5 * size[0], 0.5 * size[1]],
+                [0.0; 4],
+            ],
+        ),
+        Profile::RoundedRect {
+            center,
+            size,
+            radius,
+        } => (
+            ProfileShape::RoundedRect,
+            [
+                [center[0], center[1], 0.5 * size[0], 0.5 * size[1]],
+                [*radius, 0.0, 0.0, 0.0],
+            ],
+        ),
+        Profile::Hexagon { center, radius } => (
+            ProfileShape::Hexagon,
+            [[center[0], center[1], *radius, 0.0], [0.0; 4]],
+        ),
+    }
+}
+
+/// Lowers and generates code for `root`. `user_functions` are the functions
+/// the scene's WGSL files define.
+pub fn compile(
+    root: &Node,
+    user_sources: Vec<UserSource>,
+    user_functions: &[String],
+) -> Result<CompiledScene, CompileError> {
+    let mut lowering = Lowering {
+        params: Vec::new(),
+        objects: Vec::new(),
+        user_functions,
+    };
+    let (ir, lipschitz) = lowering.lower(root)?;
+    if lowering.params.len() > MAX_PARAM_SLOTS {
+        return Err(CompileError::TooManyParameters {
+            needed: lowering.params.len(),
+        });
+    }
+    let wgsl = generate(&ir, lowering.params.len());
+    Ok(CompiledScene {
+        ir,
+        params: lowering.params,
+        objects: lowering.objects,
+        lipschitz,
+        wgsl,
+        user_sources,
+    })
+}
+
+struct Generator {
+    body: String,
+    next: usize,
+}
+
+impl Generator {
+    fn fresh(&mut self, prefix: &str) -> String {
+        self.next += 1;
+        format!("{prefix}{}", self.next)
+    }
+
+    fn line(&mut self, line: &str) {
+        self.body.push_str("    ");
+        self.body.push_str(line);
+        self.body.push('\n');
+    }
+
+    /// Emits `ir` evaluated at the point `p`; returns the vec2 (distance, id).
+    fn emit(&mut self, ir: &Ir, p: &str) -> String {
+        let s = |slot: usize, k: usize| format!("scene_params[{}]", slot + k);
+        match ir {
+            Ir::Primitive {
+                shape,
+                slot,
+                object,
+            } => {
+                let slot = *slot;
+                let d = self.fresh("d");
+                let local = |this: &mut Self| {
+                    let q = this.fresh("q");
+                    this.line(&format!("let {q} = {p} - {}.xyz;", s(slot, 0)));
+                    q
+                };
+                let expr = match shape {
+                    Shape::Sphere => {
+                        let q = local(self);
+                        format!("sd_sphere({q}, {}.w)", s(slot, 0))
+                    }
+                    Shape::Box => {
+                        let q = local(self);
+                        format!("sd_box({q}, {}.xyz)", s(slot, 1))
+                    }
+                    Shape::RoundBox => {
+                        let q = local(self);
+                        format!("sd_round_box({q}, {0}.xyz, {0}.w)", s(slot, 1))
+                    }
+                    Shape::BoxFrame => {
+                        let q = local(self);
+                        format!("sd_box_frame({q}, {0}.xyz, {0}.w)", s(slot, 1))
+                    }
+                    Shape::Torus => {
+                        let q = local(self);
+                        format!("sd_torus({q}, {0}.x, {0}.y)", s(slot, 1))
+                    }
+                    Shape::CappedTorus => {
+                        let q = local(self);
+                        format!("sd_capped_torus({q}, {0}.xy, {0}.z, {0}.w)", s(slot, 1))
+                    }
+                    Shape::Link => {
+                        let q = local(self);
+                        format!("sd_link({q}, {0}.x, {0}.y, {0}.z)", s(slot, 1))
+                    }
+                    Shape::Cylinder => {
+                        let q = local(self);
+                        format!("sd_infinite_cylinder({q}, {}.w)", s(slot, 0))
+                    }
+                    Shape::CappedCylinder => {
+                        let q = local(self);
+                        format!("sd_capped_cylinder({q}, {0}.x, {0}.y)", s(slot, 1))
+                    }
+                    Shape::RoundedCylinder => {
+                        let q = local(self);
+                        format!("sd_rounded_cylinder({q}, {0}.x, {0}.y, {0}.z)", s(slot, 1))
+                    }
+                    Shape::Cone => {
+                        let q = local(self);
+                        format!("sd_cone({q}, {0}.xy, {0}.z)", s(slot, 1))
+                    }
+                    Shape::CappedCone => {
+                        let q = local(self);
+                        format!("sd_capped_cone({q}, {0}.x, {0}.y, {0}.z)", s(slot, 1))
+                    }
+                    Shape::Capsule => format!(
+                        "sd_capsule({p}, {0}.xyz, {1}.xyz, {0}.w)",
+                        s(slot, 0),
+                        s(slot, 1)
+                    ),
+                    Shape::Plane => format!("sd_plane({p}, {0}.xyz, {0}.w)", s(slot, 0)),
+                    Shape::HexPrism => {
+                        let q = local(self);
+                        format!("sd_hex_prism({q}, {0}.x, {0}.y)", s(slot, 1))
+                    }
+                    Shape::TriPrism => {
+                        let q = local(self);
+                        format!("sd_tri_prism({q}, {0}.x, {0}.y)", s(slot, 1))
+                    }
+                    Shape::Octahedron => {
+                        let q = local(self);
+                        format!("sd_octahedron({q}, {}.w)", s(slot, 0))
+                    }
+                    Shape::Pyramid => {
+                        let q = local(self);
+                        format!("sd_pyramid({q}, {}.w)", s(slot, 0))
+                    }
+                    Shape::Ellipsoid => {
+                        let q = local(self);
+                        format!("sd_ellipsoid({q}, {}.xyz)", s(slot, 1))
+                    }
+                    Shape::Revolve(profile) => {
+                        let q = local(self);
+                        let r = self.fresh("r");
+                        self.line(&format!(
+                            "let {r} = dom_revolve({q}, {}.w) - {}.xy;",
+                            s(slot, 0),
+                            s(slot, 1)
+                        ));
+                        profile_call(*profile, &r, &s(slot, 1), &s(slot, 2))
+                    }
+                    Shape::Extrude(profile) => {
+                        let q = local(self);
+                        let e = self.fresh("e");
+                        let profile_point = format!("{q}.xy - {}.xy", s(slot, 1));
+                        self.line(&format!(
+                            "let {e} = {};",
+                            profile_call(
+                                *profile,
+                                &format!("({profile_point})"),
+                                &s(slot, 1),
+                                &s(slot, 2)
+                            )
+                        ));
+                        format!("op_extrude({q}, {e}, {}.w)", s(slot, 0))
+                    }
+                    Shape::User(function) => format!("{function}({p})"),
+                };
+                self.line(&format!("let {d} = vec2<f32>({expr}, {object}.0);"));
+                d
+            }
+            Ir::Combine { op, slot, children } => {
+                let results: Vec<String> = children.iter().map(|c| self.emit(c, p)).collect();
+                let k = format!("{}.x", s(*slot, 0));
+                let mut acc = results[0].clone();
+                for next in &results[1..] {
+                    let combined = self.fresh("d");
+                    let call = match op {
+                        Combine::Union => format!("vkm_union({acc}, {next})"),
+                        Combine::Intersection => format!("vkm_intersection({acc}, {next})"),
+                        Combine::Subtraction => format!("vkm_subtraction({acc}, {next})"),
+                        Combine::Xor => format!("vkm_xor({acc}, {next})"),
+                        Combine::SmoothUnion => format!("vkm_smooth_union({acc}, {next}, {k})"),
+                        Combine::SmoothIntersection => {
+                            format!("vkm_smooth_intersection({acc}, {next}, {k})")
+                        }
+                        Combine::SmoothSubtraction => {
+                            format!("vkm_smooth_subtraction({acc}, {next}, {k})")
+                        }
+                        Combine::ChamferUnion => format!("vkm_chamfer_union({acc}, {next}, {k})"),
+                        Combine::ChamferIntersection => {
+                            format!("vkm_chamfer_intersection({acc}, {next}, {k})")
+                        }
+                        Combine::ChamferSubtraction => {
+                            format!("vkm_chamfer_subtraction({acc}, {next}, {k})")
+                        }
+                    };
+                    self.line(&format!("let {combined} = {call};"));
+                    acc = combined;
+                }
+                acc
+            }
+            Ir::Warp { op, slot, child } => {
+                let q = self.fresh("p");
+                let a = s(*slot, 0);
+                let point = match op {
+                    Warp::Translate => format!("{p} - {a}.xyz"),
+                    Warp::Rotate => format!(
+                        "dom_rotate({p}, mat3x3<f32>({a}.xyz, {}.xyz, {}.xyz))",
+                        s(*slot, 1),
+                        s(*slot, 2)
+                    ),
+                    Warp::ScaleUniform => format!("dom_scale({p}, {a}.x)"),
+                    Warp::ScaleAxes => format!("{p} / {a}.xyz"),
+                    Warp::Repeat => format!("dom_repeat({p}, {a}.xyz)"),
+                    Warp::RepeatLimited => {
+                        format!("dom_repeat_limited({p}, {a}.xyz, {}.xyz)", s(*slot, 1))
+                    }
+                    Warp::Mirror => format!("dom_mirror({p}, {a}.xyz)"),
+                    Warp::Polar => format!("dom_polar_repeat({p}, {a}.x)"),
+                    Warp::Twist => format!("dom_twist({p}, {a}.x)"),
+                    Warp::Bend => format!("dom_bend({p}, {a}.x)"),
+                    Warp::Elongate => {
+                        let e = self.fresh("e");
+                        self.line(&format!("let {e} = dom_elongate({p}, {a}.xyz);"));
+                        let inner = self.emit(child, &format!("{e}.xyz"));
+                        let d = self.fresh("d");
+                        self.line(&format!(
+                            "let {d} = vec2<f32>({inner}.x + {e}.w, {inner}.y);"
+                        ));
+                        return d;
+                    }
+                };
+                self.line(&format!("let {q} = {point};"));
+                let inner = self.emit(child, &q);
+                match op {
+                    Warp::ScaleUniform => {
+                        let d = self.fresh("d");
+                        self.line(&format!(
+                            "let {d} = vec2<f32>({inner}.x * {a}.x, {inner}.y);"
+                        ));
+                        d
+                    }
+                    Warp::ScaleAxes => {
+                        let d = self.fresh("d");
+                        self.line(&format!(
+                            "let {d} = vec2<f32>({inner}.x * {a}.w, {inner}.y);"
+                        ));
+                        d
+                    }
+                    _ => inner,
+                }
+            }
+            Ir::Shell { op, slot, child } => {
+                let inner = self.emit(child, p);
+                let a = s(*slot, 0);
+                let d = self.fresh("d");
+                let distance = match op {
+                    Shell::Round => format!("op_round({inner}.x, {a}.x)"),
+                    Shell::Onion => format!("op_onion({inner}.x, {a}.x)"),
+                    Shell::Sines => format!("{inner}.x + noise_sines({p}, {a}.x) * {a}.y"),
+                    Shell::Fbm => {
+                        format!("{inner}.x + noise_fbm({p}, u32({a}.z), {a}.x) * {a}.y")
+                    }
+                };
+                self.line(&format!("let {d} = vec2<f32>({distance}, {inner}.y);"));
+                d
+            }
+        }
+    }
+}
+
+fn profile_call(profile: ProfileShape, q: &str, a: &str, b: &str) -> String {
+    match profile {
+        ProfileShape::Circle => format!("sd2_circle({q}, {a}.z)"),
+        ProfileShape::Rect => format!("sd2_box({q}, {a}.zw)"),
+        ProfileShape::RoundedRect => format!("sd2_rounded_box({q}, {a}.zw, {b}.x)"),
+        ProfileShape::Hexagon => format!("sd2_hexagon({q}, {a}.z)"),
+    }
+}
+
+fn generate(ir: &Ir, slots: usize) -> String {
+    let mut generator = Generator {
+        body: String::new(),
+        next: 0,
+    };
+    let result = generator.emit(ir, "p");
+    let mut out = String::new();
+    writeln!(
+        out,
+        "@group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, {}>;\n",
+        slots.max(1)
+    )
+    .unwrap();
+    out.push_str("fn scene_map(p: vec3<f32>) -> vec2<f32> {\n");
+    out.push_str(&generator.body);
+    writeln!(out, "    return {result};").unwrap();
+    out.push_str("}\n");
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sdf::catalogue::noise_gradient;
+
+    #[test]
+    fn noise_gradient_bound_holds() {
+        // Central differences over a deterministic scatter of points.
+        let h = 1e-3;
+        let mut worst = 0.0f32;
+        let mut state = 12345u32;
+        for _ in 0..20_000 {
+            let mut next = || {
+                state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (state >> 8) as f32 / (1u32 << 24) as f32 * 16.0 - 8.0
+            };
+            let p = Vec3::new(next(), next(), next());
+            let g = Vec3::new(
+                noise_gradient(p + Vec3::X * h) - noise_gradient(p - Vec3::X * h),
+                noise_gradient(p + Vec3::Y * h) - noise_gradient(p - Vec3::Y * h),
+                noise_gradient(p + Vec3::Z * h) - noise_gradient(p - Vec3::Z * h),
+            ) / (2.0 * h);
+            worst = worst.max(g.length());
+        }
+        assert!(
+            worst < NOISE_GRADIENT_BOUND,
+            "noise gradient reaches {worst}"
+        );
+        assert!(
+            worst > 0.5 * NOISE_GRADIENT_BOUND,
+            "bound {NOISE_GRADIENT_BOUND} is loose: {worst}"
+        );
+    }
+
+    fn tree(text: &str) -> Node {
+        toml::from_str::<toml::Table>(text)
+            .map(|t| t["object"].clone().try_into().unwrap())
+            .unwrap()
+    }
+
+    #[test]
+    fn values_live_in_the_parameter_block_not_the_source() {
+        let a = compile(
+            &tree("object = { type = \"sphere\", radius = 1.0 }"),
+            vec![],
+            &[],
+        )
+        .unwrap();
+        let b = compile(
+            &tree("object = { type = \"sphere\", radius = 2.0, center = [1.0, 0.0, 0.0] }"),
+            vec![],
+            &[],
+        )
+        .unwrap();
+        assert_eq!(a.wgsl, b.wgsl);
+        assert_ne!(a.params, b.params);
+        assert_eq!(b.params, vec![[1.0, 0.0, 0.0, 2.0]]);
+    }
+
+    #[test]
+    fn lipschitz_factors_compose() {
+        let twist = compile(
+            &tree("object = { type = \"twist\", rate = 57.29578, extent = 2.0, child = { type = \"box\", size = [1.0, 1.0, 1.0] } }"),
+            vec![],
+            &[],
+        )
+        .unwrap();
+        // rate is 1 radian per unit: sqrt(1 + (1 * 2)^2)
+        assert!(
+            (twist.lipschitz - 5f32.sqrt()).abs() < 1e-4,
+            "{}",
+            twist.lipschitz
+        );
+        let union = compile(
+            &tree("object = { type = \"union\", children = [{ type = \"sphere\", radius = 1.0 }, { type = \"displace\", pattern = \"sines\", frequency = 2.0, amplitude = 0.5, child = { type = \"sphere\", radius = 1.0 } }] }"),
+            vec![],
+            &[],
+        )
+        .unwrap();
+        assert!((union.lipschitz - (1.0 + 3f32.sqrt())).abs() < 1e-5);
+    }
+
+    #[test]
+    fn object_ids_follow_tree_order_and_names() {
+        let scene = compile(
+            &tree("object = { type = \"union\", children = [{ type = \"sphere\", radius = 1.0, name = \"ball\" }, { type = \"box\", size = [1.0, 1.0, 1.0] }] }"),
+            vec![],
+            &[],
+        )
+        .unwrap();
+        assert_eq!(scene.objects, ["ball", "box1"]);
+    }
+
+    #[test]
+    fn too_many_parameters_is_an_error() {
+        let children: Vec<String> = (0..MAX_PARAM_SLOTS)
+            .map(|_| "{ type = \"sphere\", radius = 1.0 }".to_owned())
+            .collect();
+        let text = format!(
+            "object = {{ type = \"union\", children = [{}] }}",
+            children.join(", ")
+        );
+        let err = compile(&tree(&text), vec![], &[]).unwrap_err();
+        assert!(
+            matches!(err, CompileError::TooManyParameters { needed } if needed == MAX_PARAM_SLOTS + 1)
+        );
+    }
+}

@@ -1,0 +1,51 @@
+//! The kernel's WGSL sources, embedded, and their assembly with a compiled
+//! scene into one module for naga. build.rs validates the same sources with a
+//! stand-in scene, so a kernel that does not compile never ships.
+
+mod naga_compile;
+
+pub use naga_compile::{compile, validate, Compiled, Segment, ShaderError};
+
+/// Reflection of the kernel written by build.rs: entry point, workgroup size,
+/// push-constant layout and the WGSL's named `u32` constants.
+pub mod kernel {
+    include!(concat!(env!("OUT_DIR"), "/shaders.rs"));
+}
+
+/// The SDF catalogue and combinators, ahead of the scene's code.
+const LIBRARY: [(&str, &str); 2] = [
+    (
+        "shaders/lib/sdf.wgsl",
+        include_str!("../../shaders/lib/sdf.wgsl"),
+    ),
+    (
+        "shaders/lib/scene_ops.wgsl",
+        include_str!("../../shaders/lib/scene_ops.wgsl"),
+    ),
+];
+
+const TRACE: (&str, &str) = (
+    "shaders/trace.wgsl",
+    include_str!("../../shaders/trace.wgsl"),
+);
+
+fn segment((name, text): (&str, &str)) -> Segment {
+    Segment {
+        name: name.to_owned(),
+        text: text.to_owned(),
+    }
+}
+
+/// The library segments, for validating scene code on its own.
+pub fn library() -> Vec<Segment> {
+    LIBRARY.into_iter().map(segment).collect()
+}
+
+/// The whole kernel: library, then `scene` (the compiler's output and any user
+/// files), then the tracer.
+pub fn kernel_segments(scene: Vec<Segment>) -> Vec<Segment> {
+    let mut segments = library();
+    segments.extend(scene);
+    segments.push(segment(TRACE));
+    segments
+}

@@ -1,0 +1,260 @@
+//! WGSL to SPIR-V with naga, shared by build.rs (which `include!`s this file)
+//! and the runtime scene compiler, so both use the same options. A shader is
+//! a list of named segments (library, generated code, user files) compiled as
+//! one module; diagnostics are mapped back to the segment, line and column
+//! they came from. Depends on naga and std only.
+
+use naga::back::spv;
+use naga::valid::{Capabilities, ValidationFlags, Validator};
+
+/// One named piece of a shader's source.
+#[derive(Debug, Clone)]
+pub struct Segment {
+    pub name: String,
+    pub text: String,
+}
+
+/// A diagnostic, located in the segment it points into.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShaderError {
+    pub file: String,
+    pub line: usize,
+    pub column: usize,
+    pub message: String,
+    /// The offending source line, for context.
+    pub source_line: String,
+}
+
+impl std::fmt::Display for ShaderError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.line > 0 {
+            write!(
+                f,
+                "{}:{}:{}: {}",
+                self.file, self.line, self.column, self.message
+            )
+        } else {
+            write!(f, "{}: {}", self.file, self.message)
+        }
+    }
+}
+
+impl std::error::Error for ShaderError {}
+
+/// A compiled compute shader and what the host needs to know about it.
+#[derive(Debug, Clone)]
+pub struct Compiled {
+    pub words: Vec<u32>,
+    pub entry_point: String,
+    pub workgroup_size: [u32; 3],
+    pub immediate_size: u32,
+    /// Name and byte offset of each member of the immediate-data struct.
+    pub immediate_members: Vec<(String, u32)>,
+    /// Named `u32` constants of the module.
+    pub constants: Vec<(String, u32)>,
+}
+
+struct Joined {
+    text: String,
+    starts: Vec<usize>,
+}
+
+fn join(segments: &[Segment]) -> Joined {
+    let mut text = String::new();
+    let mut starts = Vec::new();
+    for segment in segments {
+        starts.push(text.len());
+        text.push_str(&segment.text);
+        if !segment.text.ends_with('\n') {
+            text.push('\n');
+        }
+    }
+    Joined { text, starts }
+}
+
+fn locate(
+    segments: &[Segment],
+    joined: &Joined,
+    offset: Option<usize>,
+    message: String,
+) -> ShaderError {
+    let Some(offset) = offset else {
+        let file = segments.last().map(|s| s.name.clone()).unwrap_or_default();
+        return ShaderError {
+            file,
+            line: 0,
+            column: 0,
+            message,
+            source_line: String::new(),
+        };
+    };
+    let index = joined
+        .starts
+        .iter()
+        .rposition(|start| *start <= offset)
+        .unwrap_or(0);
+    let segment = &segments[index];
+    let local = (offset - joined.starts[index]).min(segment.text.len());
+    let before = &segment.text[..local];
+    let line = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let column = before[line_start..].chars().count() + 1;
+    let source_line = segment.text[line_start..]
+        .lines()
+        .next()
+        .unwrap_or_default()
+        .to_owned();
+    ShaderError {
+        file: segment.name.clone(),
+        line,
+        column,
+        message,
+        source_line,
+    }
+}
+
+/// Parses and validates `segments` as one module, without writing SPIR-V.
+pub fn validate(
+    segments: &[Segment],
+) -> Result<(naga::Module, naga::valid::ModuleInfo), ShaderError> {
+    let joined = join(segments);
+    let module = naga::front::wgsl::parse_str(&joined.text).map_err(|err| {
+        let offset = err
+            .labels()
+            .next()
+            .map(|(span, _)| span.to_range().unwrap_or_default().start);
+        locate(segments, &joined, offset, err.message().to_owned())
+    })?;
+    let mut validator = Validator::new(ValidationFlags::all(), Capabilities::IMMEDIATES);
+    let info = validator.validate(&module).map_err(|err| {
+        let offset = err
+            .spans()
+            .next()
+            .and_then(|(span, _)| span.to_range())
+            .map(|r| r.start);
+        let mut message = err.as_inner().to_string();
+        let mut source: &dyn std::error::Error = err.as_inner();
+        while let Some(inner) = source.source() {
+            message.push_str(": ");
+            message.push_str(&inner.to_string());
+            source = inner;
+        }
+        locate(segments, &joined, offset, message)
+    })?;
+    Ok((module, info))
+}
+
+/// Compiles `segments` (which must hold exactly one compute entry point) to
+/// SPIR-V 1.3 for Vulkan 1.1, with every writer option set explicitly.
+pub fn compile(segments: &[Segment]) -> Result<Compiled, ShaderError> {
+    let (module, info) = validate(segments)?;
+    let fail = |message: String| ShaderError {
+        file: segments.last().map(|s| s.name.clone()).unwrap_or_default(),
+        line: 0,
+        column: 0,
+        message,
+        source_line: String::new(),
+    };
+    let [entry] = module.entry_points.as_slice() else {
+        return Err(fail("expected exactly one entry point".into()));
+    };
+    if entry.stage != naga::ShaderStage::Compute {
+        return Err(fail("the entry point must be a compute shader".into()));
+    }
+    let constants = module
+        .constants
+        .iter()
+        .filter_map(|(_, constant)| {
+            let name = constant.name.clone()?;
+            match module.global_expressions[constant.init] {
+                naga::Expression::Literal(naga::Literal::U32(value)) => Some((name, value)),
+                _ => None,
+            }
+        })
+        .collect();
+    let (module, info) = naga::back::pipeline_constants::process_overrides(
+        &module,
+        &info,
+        Some((entry.stage, &entry.name)),
+        &naga::back::PipelineConstants::default(),
+    )
+    .map_err(|err| fail(format!("baking overrides: {err}")))?;
+
+    // Descriptor set = WGSL group and binding = WGSL binding, stated per
+    // resource so that a binding the map does not know is an error, not a guess.
+    let binding_map: spv::BindingMap = module
+        .global_variables
+        .iter()
+        .filter_map(|(_, var)| var.binding)
+        .map(|binding| {
+            let info = spv::BindingInfo {
+                descriptor_set: binding.group,
+                binding: binding.binding,
+                binding_array_size: None,
+                external_texture: false,
+            };
+            (binding, info)
+        })
+        .collect();
+    let options = spv::Options {
+        lang_version: (1, 3),
+        flags: spv::WriterFlags::empty(),
+        fake_missing_bindings: false,
+        binding_map,
+        capabilities: None,
+        bounds_check_policies: naga::proc::BoundsCheckPolicies {
+            index: naga::proc::BoundsCheckPolicy::ReadZeroSkipWrite,
+            buffer: naga::proc::BoundsCheckPolicy::ReadZeroSkipWrite,
+            image_load: naga::proc::BoundsCheckPolicy::ReadZeroSkipWrite,
+            binding_array: naga::proc::BoundsCheckPolicy::ReadZeroSkipWrite,
+        },
+        zero_initialize_workgroup_memory: spv::ZeroInitializeWorkgroupMemoryMode::Polyfill,
+        force_loop_bounding: true,
+        ray_query_initialization_tracking: false,
+        trace_ray_argument_validation: false,
+        use_storage_input_output_16: false,
+        debug_info: None,
+        task_dispatch_limits: None,
+        mesh_shader_primitive_indices_clamp: false,
+        emit_int_div_checks: true,
+    };
+    let pipeline_options = spv::PipelineOptions {
+        shader_stage: entry.stage,
+        entry_point: entry.name.clone(),
+    };
+    let words = spv::write_vec(&module, &info, &options, Some(&pipeline_options))
+        .map_err(|err| fail(format!("SPIR-V output: {err}")))?;
+
+    let mut layouter = naga::proc::Layouter::default();
+    layouter
+        .update(module.to_ctx())
+        .map_err(|err| fail(format!("layout: {err}")))?;
+    let immediates: Vec<_> = module
+        .global_variables
+        .iter()
+        .filter(|(_, var)| var.space == naga::AddressSpace::Immediate)
+        .map(|(_, var)| var.ty)
+        .collect();
+    let (immediate_size, immediate_members) = match immediates.as_slice() {
+        [] => (0, Vec::new()),
+        [ty] => {
+            let members = match &module.types[*ty].inner {
+                naga::TypeInner::Struct { members, .. } => members
+                    .iter()
+                    .map(|m| (m.name.clone().unwrap_or_default(), m.offset))
+                    .collect(),
+                _ => Vec::new(),
+            };
+            (layouter[*ty].size, members)
+        }
+        _ => return Err(fail("expected at most one var<immediate>".into())),
+    };
+    Ok(Compiled {
+        words,
+        entry_point: entry.name.clone(),
+        workgroup_size: entry.workgroup_size,
+        immediate_size,
+        immediate_members,
+        constants,
+    })
+}

@@ -1,0 +1,247 @@
+//! Every node kind of the scene language, rendered on the GPU and compared
+//! with the CPU reference evaluating the same compiled tree: step counts
+//! exact and beauty within 1e-3 on >= 99.5% of pixels. Also user WGSL, the
+//! pipeline cache, and random trees that must all compile and validate.
+
+mod common;
+
+use vkmarch::cpu;
+use vkmarch::film::AovSet;
+use vkmarch::scene::Scene;
+
+/// One scene per node kind: (name, the [object] table's TOML).
+const KINDS: &[(&str, &str)] = &[
+    ("sphere", "type = \"sphere\"\nradius = 1.2\ncenter = [0.1, 0.2, 0.3]"),
+    ("box", "type = \"box\"\nsize = [1.6, 1.2, 1.0]"),
+    ("round-box", "type = \"round-box\"\nsize = [1.6, 1.2, 1.0]\nradius = 0.2"),
+    ("box-frame", "type = \"box-frame\"\nsize = [1.8, 1.6, 1.4]\nthickness = 0.1"),
+    ("torus", "type = \"torus\"\nmajor_radius = 1.0\nminor_radius = 0.3"),
+    ("capped-torus", "type = \"capped-torus\"\nangle = 240.0\nmajor_radius = 1.0\nminor_radius = 0.25"),
+    ("link", "type = \"link\"\nlength = 0.8\nmajor_radius = 0.6\nminor_radius = 0.2"),
+    ("cylinder", "type = \"cylinder\"\nradius = 0.5"),
+    ("capped-cylinder", "type = \"capped-cylinder\"\nradius = 0.8\nheight = 1.6"),
+    ("rounded-cylinder", "type = \"rounded-cylinder\"\nradius = 0.6\nrounding = 0.2\nheight = 1.4"),
+    ("cone", "type = \"cone\"\nangle = 30.0\nheight = 1.5\ncenter = [0.0, 0.7, 0.0]"),
+    ("capped-cone", "type = \"capped-cone\"\nheight = 1.5\nbottom_radius = 0.9\ntop_radius = 0.3"),
+    ("capsule", "type = \"capsule\"\na = [-0.8, -0.5, 0.0]\nb = [0.8, 0.5, 0.0]\nradius = 0.4"),
+    ("plane", "type = \"plane\"\nnormal = [0.0, 1.0, 0.2]\noffset = 0.8"),
+    ("hex-prism", "type = \"hex-prism\"\nradius = 0.9\nheight = 1.0"),
+    ("tri-prism", "type = \"tri-prism\"\nradius = 0.9\nheight = 1.0"),
+    ("octahedron", "type = \"octahedron\"\nsize = 1.3"),
+    ("pyramid", "type = \"pyramid\"\nheight = 1.2\ncenter = [0.0, -0.6, 0.0]"),
+    ("ellipsoid", "type = \"ellipsoid\"\nradii = [1.3, 0.8, 1.0]"),
+    ("revolve", "type = \"revolve\"\noffset = 0.8\nprofile = { type = \"rounded-rect\", size = [0.5, 0.9], radius = 0.1 }"),
+    ("extrude", "type = \"extrude\"\ndepth = 0.6\nprofile = { type = \"hexagon\", radius = 0.9 }"),
+    ("union", "type = \"union\"\nchildren = [{ type = \"sphere\", radius = 0.7, center = [-0.5, 0.0, 0.0] }, { type = \"box\", size = [1.0, 1.0, 1.0], center = [0.6, 0.0, 0.0] }]"),
+    ("intersection", "type = \"intersection\"\nchildren = [{ type = \"sphere\", radius = 1.2 }, { type = \"box\", size = [1.8, 1.8, 1.8] }]"),
+    ("subtraction", "type = \"subtraction\"\nchildren = [{ type = \"box\", size = [1.8, 1.8, 1.8] }, { type = \"sphere\", radius = 1.15 }, { type = \"cylinder\", radius = 0.4 }]"),
+    ("xor", "type = \"xor\"\nchildren = [{ type = \"sphere\", radius = 1.0, center = [-0.4, 0.0, 0.0] }, { type = \"sphere\", radius = 1.0, center = [0.4, 0.0, 0.0] }]"),
+    ("smooth-union", "type = \"smooth-union\"\nradius = 0.5\nchildren = [{ type = \"sphere\", radius = 0.7, center = [-0.6, 0.0, 0.0] }, { type = \"sphere\", radius = 0.7, center = [0.6, 0.0, 0.0] }]"),
+    ("smooth-intersection", "type = \"smooth-intersection\"\nradius = 0.3\nchildren = [{ type = \"sphere\", radius = 1.2 }, { type = \"box\", size = [1.8, 1.8, 1.8] }]"),
+    ("smooth-subtraction", "type = \"smooth-subtraction\"\nradius = 0.3\nchildren = [{ type = \"box\", size = [1.8, 1.8, 1.8] }, { type = \"sphere\", radius = 1.1, center = [0.0, 0.0, -0.9] }]"),
+    ("chamfer-union", "type = \"chamfer-union\"\nradius = 0.3\nchildren = [{ type = \"box\", size = [1.6, 0.6, 0.6] }, { type = \"box\", size = [0.6, 1.6, 0.6] }]"),
+    ("chamfer-intersection", "type = \"chamfer-intersection\"\nradius = 0.2\nchildren = [{ type = \"sphere\", radius = 1.2 }, { type = \"box\", size = [1.8, 1.8, 1.8] }]"),
+    ("chamfer-subtraction", "type = \"chamfer-subtraction\"\nradius = 0.2\nchildren = [{ type = \"box\", size = [1.8, 1.8, 1.8] }, { type = \"sphere\", radius = 1.0, center = [0.0, 0.0, -0.9] }]"),
+    ("round", "type = \"round\"\nradius = 0.2\nchild = { type = \"box\", size = [1.2, 1.0, 0.8] }"),
+    ("onion", "type = \"onion\"\nthickness = 0.05\nchild = { type = \"onion\", thickness = 0.1, child = { type = \"sphere\", radius = 1.0 } }"),
+    ("elongate", "type = \"elongate\"\nlength = [1.0, 0.4, 0.0]\nchild = { type = \"torus\", major_radius = 0.6, minor_radius = 0.2 }"),
+    ("translate", "type = \"translate\"\noffset = [0.3, -0.2, 0.5]\nchild = { type = \"box\", size = [1.0, 1.0, 1.0] }"),
+    ("rotate-euler", "type = \"rotate\"\neuler = [30.0, 45.0, 10.0]\nchild = { type = \"box\", size = [1.2, 1.2, 1.2] }"),
+    ("rotate-axis", "type = \"rotate\"\naxis = [1.0, 1.0, 0.0]\nangle = 60.0\nchild = { type = \"capped-cylinder\", radius = 0.5, height = 1.8 }"),
+    ("scale", "type = \"scale\"\nfactor = 1.5\nchild = { type = \"octahedron\", size = 0.8 }"),
+    ("scale-axes", "type = \"scale\"\nfactor = [1.6, 0.8, 1.0]\nchild = { type = \"sphere\", radius = 0.8 }"),
+    ("repeat", "type = \"repeat\"\nperiod = [1.0, 1.0, 0.0]\nchild = { type = \"sphere\", radius = 0.3 }"),
+    ("repeat-limited", "type = \"repeat\"\nperiod = [0.7, 0.7, 0.0]\ncount = [2, 1, 0]\nchild = { type = \"box\", size = [0.4, 0.4, 0.4] }"),
+    ("mirror", "type = \"mirror\"\naxes = \"x\"\nchild = { type = \"sphere\", radius = 0.5, center = [0.7, 0.3, 0.0] }"),
+    ("polar-repeat", "type = \"polar-repeat\"\ncount = 6\nchild = { type = \"sphere\", radius = 0.25, center = [1.0, 0.0, 0.0] }"),
+    ("twist", "type = \"twist\"\nrate = 60.0\nextent = 0.8\nchild = { type = \"box\", size = [1.0, 2.0, 1.0] }"),
+    ("bend", "type = \"bend\"\nrate = 40.0\nextent = 1.2\nchild = { type = \"box\", size = [2.0, 0.4, 0.6] }"),
+    ("displace-sines", "type = \"displace\"\npattern = \"sines\"\nfrequency = 5.0\namplitude = 0.1\nchild = { type = \"sphere\", radius = 1.0 }"),
+    ("displace-fbm", "type = \"displace\"\npattern = \"fbm\"\nfrequency = 2.0\namplitude = 0.2\noctaves = 4\nchild = { type = \"sphere\", radius = 1.0 }"),
+];
+
+fn scene_for(object: &str) -> Scene {
+    let text = format!(
+        "version = 1\n[render]\nwidth = 96\nheight = 96\nmax_steps = 96\n[camera]\ntype = \"tutorial\"\nposition = [0.0, 0.0, -2.5]\n[shading]\nmodel = \"normals\"\n[object]\n{object}\n"
+    );
+    Scene::parse(&text, "kind.toml").unwrap_or_else(|err| panic!("{err}\n{text}"))
+}
+
+#[test]
+fn every_node_kind_matches_the_cpu_reference() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let mut failures = Vec::new();
+    for (name, object) in KINDS {
+        let scene = scene_for(object);
+        let gpu = session.renderer.render(&scene, &AovSet::all()).unwrap();
+        let cpu = cpu::render(&scene, &AovSet::all(), 0).unwrap();
+        let steps = common::agreement(&gpu.frame, &cpu, &["steps.Y"], 0.0);
+        let beauty = common::agreement(&gpu.frame, &cpu, &["R", "G", "B", "A"], 1e-3);
+        let hits = gpu.summary.hits;
+        eprintln!("{name:>22}: steps {steps:.4}, beauty {beauty:.4}, {hits} hits");
+        if steps < 0.995 || beauty < 0.995 || hits == 0 {
+            failures.push(format!(
+                "{name}: steps {steps}, beauty {beauty}, {hits} hits"
+            ));
+        }
+    }
+    common::assert_validation_clean(&session);
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+#[test]
+fn parameter_changes_reuse_the_pipeline() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let small = scene_for("type = \"sphere\"\nradius = 0.5");
+    let large = scene_for("type = \"sphere\"\nradius = 1.5");
+    let boxed = scene_for("type = \"box\"\nsize = [1.0, 1.0, 1.0]");
+    let a = session.renderer.render(&small, &AovSet::all()).unwrap();
+    let b = session.renderer.render(&large, &AovSet::all()).unwrap();
+    assert_eq!(
+        session.renderer.cached_pipelines(),
+        1,
+        "a new radius must not recompile"
+    );
+    assert!(b.summary.hits > 4 * a.summary.hits);
+    session.renderer.render(&boxed, &AovSet::all()).unwrap();
+    assert_eq!(session.renderer.cached_pipelines(), 2);
+    common::assert_validation_clean(&session);
+}
+
+#[test]
+fn user_wgsl_traces_like_the_built_in_sphere() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let user = Scene::parse_in(
+        "version = 1\n[render]\nwidth = 96\nheight = 96\nmax_steps = 96\n[camera]\ntype = \"tutorial\"\nposition = [0.0, 0.0, -2.5]\n[shading]\nmodel = \"normals\"\n[object]\ntype = \"wgsl\"\nfile = \"blob.wgsl\"\nfunction = \"user_sphere\"\n",
+        "user.toml",
+        vkmarch::scene::Format::Toml,
+        &common::repo_path("tests/data"),
+    )
+    .unwrap();
+    let builtin = scene_for("type = \"sphere\"\nradius = 1.0");
+    let a = session
+        .renderer
+        .render(&user, &AovSet::all())
+        .unwrap()
+        .frame;
+    let b = session
+        .renderer
+        .render(&builtin, &AovSet::all())
+        .unwrap()
+        .frame;
+    // The same arithmetic, but compiled from different expressions, so the
+    // driver may fuse or reorder it differently: agreement to float precision.
+    let steps = common::agreement(&a, &b, &["steps.Y"], 0.0);
+    let beauty = common::agreement(&a, &b, &["R", "G", "B", "A"], 1e-4);
+    assert!(
+        steps >= 0.999 && beauty >= 0.999,
+        "steps {steps}, beauty {beauty}"
+    );
+    assert!(
+        cpu::render(&user, &AovSet::all(), 0).is_err(),
+        "the CPU cannot run WGSL"
+    );
+    common::assert_validation_clean(&session);
+}
+
+/// A deterministic xorshift, so failures reproduce.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+
+    fn value(&mut self, low: f32, high: f32) -> f32 {
+        low + (high - low) * (self.next() % 10_000) as f32 / 10_000.0
+    }
+}
+
+/// A random tree drawn from every node kind above, nested up to `depth`.
+fn random_tree(rng: &mut Rng, depth: usize) -> String {
+    let leaves: Vec<&str> = KINDS[..21].iter().map(|(_, t)| *t).collect();
+    if depth == 0 || rng.below(3) == 0 {
+        let leaf = leaves[rng.below(leaves.len())];
+        return format!("{{ {} }}", leaf.replace('\n', ", "));
+    }
+    match rng.below(5) {
+        0 => {
+            let ops = [
+                "union",
+                "intersection",
+                "subtraction",
+                "xor",
+                "smooth-union",
+                "smooth-intersection",
+                "smooth-subtraction",
+                "chamfer-union",
+                "chamfer-intersection",
+                "chamfer-subtraction",
+            ];
+            let op = ops[rng.below(ops.len())];
+            let n = 1 + rng.below(3);
+            let children: Vec<String> = (0..n).map(|_| random_tree(rng, depth - 1)).collect();
+            let radius = if op.contains('-') && op != "xor" {
+                format!("radius = {}, ", rng.value(0.05, 0.5))
+            } else {
+                String::new()
+            };
+            format!(
+                "{{ type = \"{op}\", {radius}children = [{}] }}",
+                children.join(", ")
+            )
+        }
+        _ => {
+            let wrappers = [
+                format!("type = \"round\", radius = {}", rng.value(0.01, 0.2)),
+                format!("type = \"onion\", thickness = {}", rng.value(0.01, 0.2)),
+                "type = \"elongate\", length = [0.2, 0.0, 0.3]".to_owned(),
+                format!("type = \"translate\", offset = [{}, 0.1, -0.2]", rng.value(-1.0, 1.0)),
+                format!("type = \"rotate\", euler = [{}, 20.0, 0.0]", rng.value(0.0, 90.0)),
+                "type = \"rotate\", axis = [0.0, 1.0, 1.0], angle = 35.0".to_owned(),
+                format!("type = \"scale\", factor = {}", rng.value(0.5, 2.0)),
+                "type = \"scale\", factor = [1.0, 2.0, 0.5]".to_owned(),
+                "type = \"repeat\", period = [2.0, 0.0, 2.0]".to_owned(),
+                "type = \"repeat\", period = [1.5, 1.5, 0.0], count = [1, 2, 0]".to_owned(),
+                "type = \"mirror\", axes = \"xz\"".to_owned(),
+                format!("type = \"polar-repeat\", count = {}", 1 + rng.below(12)),
+                format!("type = \"twist\", rate = {}", rng.value(-90.0, 90.0)),
+                format!("type = \"bend\", rate = {}, extent = 2.0", rng.value(-45.0, 45.0)),
+                "type = \"displace\", pattern = \"sines\", frequency = 4.0, amplitude = 0.05".to_owned(),
+                "type = \"displace\", pattern = \"fbm\", frequency = 3.0, amplitude = 0.1, octaves = 3".to_owned(),
+            ];
+            let wrapper = &wrappers[rng.below(wrappers.len())];
+            format!("{{ {wrapper}, child = {} }}", random_tree(rng, depth - 1))
+        }
+    }
+}
+
+#[test]
+fn random_trees_of_every_kind_compile_and_validate() {
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    for case in 0..300 {
+        let tree = random_tree(&mut rng, 5);
+        let text = format!("version = 1\nobject = {tree}\n");
+        let scene = Scene::parse(&text, "random.toml")
+            .unwrap_or_else(|err| panic!("case {case} does not load: {err}\n{text}"));
+        if let Err(err) = scene.compile_kernel() {
+            panic!(
+                "case {case}: generated code does not compile: {err}\n{}",
+                scene.compiled.wgsl
+            );
+        }
+    }
+}

@@ -1,8 +1,11 @@
-//! `vkmarch bench`: the tutorial's displaced stage at a fixed size, timed on
-//! the GPU (timestamps, median of several runs after a warm-up), end to end
-//! (render, readback, EXR with every AOV and PNG, encoded in memory), and on the
-//! CPU reference tracer over every core, all in one run so ratios are fair.
+//! `vkmarch bench`: fixed scenes at a fixed size — the tutorial's displaced
+//! stage and 50 smooth-blended primitives — each timed on the GPU (timestamps,
+//! median of several runs after a warm-up), end to end (render, readback, EXR
+//! with every AOV and PNG, encoded in memory), for its kernel's compile time
+//! (naga, then pipeline creation), and on the CPU reference tracer over every
+//! core, all in one run so ratios are fair.
 
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
@@ -10,11 +13,20 @@ use serde::Serialize;
 use crate::film::AovSet;
 use crate::job::Session;
 use crate::output::{self, ExrMetadata};
-use crate::scene::Scene;
+use crate::scene::{Format, Scene};
 use crate::Error;
 
-/// The scene the benchmark renders.
-pub const DISPLACED_PRESET: &str = include_str!("../examples/seed/displaced.toml");
+/// The scenes the benchmark renders: (path, contents).
+pub const SCENES: [(&str, &str); 2] = [
+    (
+        "examples/seed/displaced.toml",
+        include_str!("../examples/seed/displaced.toml"),
+    ),
+    (
+        "examples/fifty-blend.toml",
+        include_str!("../examples/fifty-blend.toml"),
+    ),
+];
 
 #[derive(Debug, Clone)]
 pub struct BenchOptions {
@@ -49,15 +61,15 @@ impl BenchOptions {
     }
 }
 
+/// One scene's figures.
 #[derive(Debug, Clone, Serialize)]
-pub struct BenchReport {
+pub struct SceneBench {
     pub scene: &'static str,
-    pub device: String,
-    pub driver: String,
-    pub width: u32,
-    pub height: u32,
-    pub runs: usize,
     pub mean_steps: f64,
+    /// naga: WGSL of the whole kernel to SPIR-V.
+    pub naga_ms: f64,
+    /// Shader module and compute pipeline creation by the driver.
+    pub pipeline_ms: f64,
     /// Median GPU time from timestamps; null without timestamp support.
     pub gpu_ms: Option<f64>,
     pub gpu_mpix_per_s: Option<f64>,
@@ -66,11 +78,21 @@ pub struct BenchReport {
     /// Median of render plus EXR (all AOVs) and PNG encoding, in memory.
     pub end_to_end_ms: f64,
     pub end_to_end_mpix_per_s: f64,
-    pub cpu_threads: usize,
     pub cpu_ms: Option<f64>,
     pub cpu_mpix_per_s: Option<f64>,
     /// CPU reference time over GPU time (or render wall time without timestamps).
     pub gpu_speedup_over_cpu: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    pub device: String,
+    pub driver: String,
+    pub width: u32,
+    pub height: u32,
+    pub runs: usize,
+    pub cpu_threads: usize,
+    pub scenes: Vec<SceneBench>,
 }
 
 fn median(mut values: Vec<f64>) -> f64 {
@@ -91,9 +113,44 @@ fn ms(d: Duration) -> f64 {
 }
 
 pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport, Error> {
-    let scene = Scene::parse(DISPLACED_PRESET, "examples/seed/displaced.toml")?
-        .with_resolution(Some(options.width), Some(options.height))
-        .map_err(|err| Error::Settings(err.to_string()))?;
+    let mut scenes = Vec::new();
+    for (name, text) in SCENES {
+        let scene = Scene::parse_in(text, name, Format::Toml, Path::new("examples"))?
+            .with_resolution(Some(options.width), Some(options.height))
+            .map_err(|err| Error::Settings(err.to_string()))?;
+        scenes.push(bench_scene(session, options, name, &scene)?);
+    }
+    if session.instance.validation_errors() > 0 {
+        return Err(Error::Validation(session.instance.validation_errors()));
+    }
+    let info = session.renderer.device().info();
+    Ok(BenchReport {
+        device: info.name.clone(),
+        driver: info.driver.clone(),
+        width: options.width,
+        height: options.height,
+        runs: options.runs.max(1),
+        cpu_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        scenes,
+    })
+}
+
+fn bench_scene(
+    session: &mut Session,
+    options: &BenchOptions,
+    name: &'static str,
+    scene: &Scene,
+) -> Result<SceneBench, Error> {
+    let started = Instant::now();
+    scene
+        .compile_kernel()
+        .map_err(crate::render::RenderError::Shader)?;
+    let naga = started.elapsed();
+    let started = Instant::now();
+    session.renderer.prepare(scene)?;
+    // prepare() compiles again with naga before creating the pipeline.
+    let pipeline = started.elapsed().saturating_sub(naga);
+
     let aovs = AovSet::all();
     let mut gpu = Vec::new();
     let mut render = Vec::new();
@@ -101,7 +158,7 @@ pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport,
     let mut mean_steps = 0.0;
     for run in 0..options.warmup + options.runs.max(1) {
         let started = Instant::now();
-        let rendered = session.renderer.render(&scene, &aovs)?;
+        let rendered = session.renderer.render(scene, &aovs)?;
         let exr = output::encode_exr(&rendered.frame, &ExrMetadata::default())?;
         let png = output::encode_beauty_png(&rendered.frame, scene.file.output.png_transfer)?;
         let elapsed = started.elapsed();
@@ -113,14 +170,10 @@ pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport,
             mean_steps = rendered.summary.mean_steps();
         }
     }
-    if session.instance.validation_errors() > 0 {
-        return Err(Error::Validation(session.instance.validation_errors()));
-    }
-    let cpu_threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut cpu = Vec::new();
     for _ in 0..options.cpu_runs {
         let started = Instant::now();
-        std::hint::black_box(crate::cpu::render(&scene, &aovs, 0)?);
+        std::hint::black_box(crate::cpu::render(scene, &aovs, 0)?);
         cpu.push(ms(started.elapsed()));
     }
 
@@ -129,21 +182,16 @@ pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport,
     let render_ms = median(render);
     let end_to_end_ms = median(end_to_end);
     let cpu_ms = (!cpu.is_empty()).then(|| median(cpu));
-    let info = session.renderer.device().info();
-    Ok(BenchReport {
-        scene: "examples/seed/displaced.toml",
-        device: info.name.clone(),
-        driver: info.driver.clone(),
-        width: options.width,
-        height: options.height,
-        runs: options.runs.max(1),
+    Ok(SceneBench {
+        scene: name,
         mean_steps,
+        naga_ms: ms(naga),
+        pipeline_ms: ms(pipeline),
         gpu_ms,
         gpu_mpix_per_s: gpu_ms.map(|t| megapixels / (t / 1e3)),
         render_ms,
         end_to_end_ms,
         end_to_end_mpix_per_s: megapixels / (end_to_end_ms / 1e3),
-        cpu_threads,
         cpu_ms,
         cpu_mpix_per_s: cpu_ms.map(|t| megapixels / (t / 1e3)),
         gpu_speedup_over_cpu: cpu_ms.map(|c| c / gpu_ms.unwrap_or(render_ms)),
@@ -156,33 +204,33 @@ impl BenchReport {
         let opt = |v: Option<f64>, digits: usize| {
             v.map_or_else(|| "n/a".to_owned(), |v| format!("{v:.digits$}"))
         };
-        format!(
-            "{scene} at {w}x{h} on {device} ({driver}), median of {runs} runs, mean steps {steps:.2}\n\n\
-             | measure | ms | Mpix/s |\n\
-             | --- | ---: | ---: |\n\
-             | GPU (timestamps) | {gpu} | {gpu_rate} |\n\
-             | render wall time (submit, wait, readback) | {render:.2} | |\n\
-             | end to end (render + EXR all AOVs + PNG) | {e2e:.2} | {e2e_rate:.1} |\n\
-             | CPU reference, {threads} threads | {cpu} | {cpu_rate} |\n\
-             \n\
-             GPU speed-up over the CPU reference: {speedup}x\n",
-            scene = self.scene,
+        let mut out = format!(
+            "{w}x{h} on {device} ({driver}), median of {runs} runs, CPU reference on {threads} threads\n\n\
+             | scene | mean steps | naga ms | pipeline ms | GPU ms | GPU Mpix/s | render ms | end to end ms | CPU ms | GPU / CPU |\n\
+             | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
             w = self.width,
             h = self.height,
             device = self.device,
             driver = self.driver,
             runs = self.runs,
-            steps = self.mean_steps,
-            gpu = opt(self.gpu_ms, 2),
-            gpu_rate = opt(self.gpu_mpix_per_s, 1),
-            render = self.render_ms,
-            e2e = self.end_to_end_ms,
-            e2e_rate = self.end_to_end_mpix_per_s,
             threads = self.cpu_threads,
-            cpu = opt(self.cpu_ms, 1),
-            cpu_rate = opt(self.cpu_mpix_per_s, 2),
-            speedup = opt(self.gpu_speedup_over_cpu, 1),
-        )
+        );
+        for s in &self.scenes {
+            out.push_str(&format!(
+                "| {} | {:.2} | {:.1} | {:.1} | {} | {} | {:.1} | {:.1} | {} | {}x |\n",
+                s.scene,
+                s.mean_steps,
+                s.naga_ms,
+                s.pipeline_ms,
+                opt(s.gpu_ms, 1),
+                opt(s.gpu_mpix_per_s, 1),
+                s.render_ms,
+                s.end_to_end_ms,
+                opt(s.cpu_ms, 1),
+                opt(s.gpu_speedup_over_cpu, 1),
+            ));
+        }
+        out
     }
 }
 

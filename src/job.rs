@@ -181,6 +181,8 @@ impl Session {
             driver: info.driver.clone(),
             tiles: timings.tiles,
             max_steps: request.scene.file.render.max_steps,
+            lipschitz: request.scene.lipschitz(),
+            compiler_lipschitz: request.scene.compiled.lipschitz,
             startup_ms: millis(self.startup),
             gpu_ms: timings.gpu.map(millis),
             readback_ms: millis(timings.readback),

@@ -69,6 +69,9 @@ pub struct RenderStats {
     pub driver: String,
     pub tiles: usize,
     pub max_steps: u32,
+    /// The Lipschitz bound the steps were divided by, and the compiler's own.
+    pub lipschitz: f32,
+    pub compiler_lipschitz: f32,
     /// Device, pipeline and resource creation before the render.
     pub startup_ms: f64,
     /// GPU time of the dispatches from timestamps; null where unsupported.

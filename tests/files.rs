@@ -180,9 +180,19 @@ fn bench_quick_mode_runs() {
     };
     let report = bench::run(&mut session, &BenchOptions::quick()).unwrap();
     assert_eq!((report.width, report.height), (160, 90));
-    assert!(report.end_to_end_ms > 0.0 && report.render_ms > 0.0);
-    assert!(report.cpu_ms.unwrap() > 0.0);
-    assert!(report.mean_steps > 1.0 && report.mean_steps <= 32.0);
-    assert!(report.markdown().contains("| GPU (timestamps) |"));
+    assert_eq!(report.scenes.len(), bench::SCENES.len());
+    for scene in &report.scenes {
+        assert!(
+            scene.end_to_end_ms > 0.0 && scene.render_ms > 0.0,
+            "{scene:?}"
+        );
+        assert!(
+            scene.cpu_ms.unwrap() > 0.0 && scene.naga_ms > 0.0,
+            "{scene:?}"
+        );
+        assert!(scene.mean_steps > 1.0, "{scene:?}");
+    }
+    assert!(report.scenes[0].mean_steps <= 32.0);
+    assert!(report.markdown().contains("| examples/fifty-blend.toml |"));
     common::assert_validation_clean(&session);
 }

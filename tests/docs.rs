@@ -1,0 +1,68 @@
+//! The documentation's examples are real: every TOML example of README.md and
+//! docs/scene-format.md, and every scene in examples/, loads and compiles.
+
+use std::path::Path;
+
+use vkmarch::scene::{Format, Scene};
+
+fn repo(path: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
+}
+
+/// Loads and compiles every ```toml block of `doc`; returns how many.
+fn check_examples(doc: &str) -> usize {
+    let doc = std::fs::read_to_string(repo(doc)).unwrap();
+    let mut count = 0;
+    for block in doc.split("```toml\n").skip(1) {
+        let block = block.split("```").next().unwrap();
+        let text = if block.starts_with("[object]") {
+            format!("version = 1\n{block}")
+        } else {
+            block.to_owned()
+        };
+        let scene = Scene::parse_in(
+            &text,
+            "docs/scene-format.md",
+            Format::Toml,
+            &repo("examples"),
+        )
+        .unwrap_or_else(|err| panic!("{err}\n{text}"));
+        scene
+            .compile_kernel()
+            .unwrap_or_else(|err| panic!("{err}\n{text}"));
+        count += 1;
+    }
+    count
+}
+
+#[test]
+fn every_scene_format_example_compiles() {
+    let count = check_examples("docs/scene-format.md");
+    assert!(count >= 44, "only {count} examples found");
+}
+
+#[test]
+fn every_readme_example_compiles() {
+    assert_eq!(check_examples("README.md"), 1);
+}
+
+#[test]
+fn every_example_scene_compiles() {
+    let mut count = 0;
+    for dir in ["examples", "examples/seed"] {
+        for entry in std::fs::read_dir(repo(dir)).unwrap() {
+            let path = entry.unwrap().path();
+            if matches!(
+                path.extension().and_then(|e| e.to_str()),
+                Some("toml" | "json")
+            ) {
+                let scene = Scene::load(&path).unwrap_or_else(|err| panic!("{err}"));
+                scene
+                    .compile_kernel()
+                    .unwrap_or_else(|err| panic!("{}: {err}", path.display()));
+                count += 1;
+            }
+        }
+    }
+    assert!(count >= 14, "{count}");
+}

@@ -13,11 +13,9 @@ struct Params {
     shading_model: u32,
     camera_origin: vec3<f32>,
     image_plane: f32,
-    light_position: vec3<f32>,
-    hit_epsilon: f32,
-    albedo: vec3<f32>,
-    max_distance: f32,
     background: vec3<f32>,
+    hit_epsilon: f32,
+    max_distance: f32,
     normal_epsilon: f32,
     // Multiplies every step: the scene's step scale over its Lipschitz bound.
     step_scale: f32,
@@ -64,17 +62,23 @@ fn central_difference_normal(p: vec3<f32>) -> vec3<f32> {
     return normalize(gradient);
 }
 
-fn shade(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+fn shade(p: vec3<f32>, n: vec3<f32>, object: f32) -> vec3<f32> {
+    let albedo = scene_params[SCENE_COLORS + u32(object)].xyz;
     switch params.shading_model {
         case SHADING_NORMALS: {
             return n * 0.5 + 0.5;
         }
         case SHADING_TUTORIAL_DIFFUSE: {
-            let direction_to_light = normalize(p - params.light_position);
-            return params.albedo * max(0.0, dot(n, direction_to_light));
+            var intensity = 0.0;
+            for (var i = 0u; i < SCENE_LIGHT_COUNT; i += 1u) {
+                let light = scene_params[SCENE_LIGHTS + i];
+                let direction_to_light = normalize(p - light.xyz);
+                intensity += light.w * max(0.0, dot(n, direction_to_light));
+            }
+            return albedo * intensity;
         }
         default: {
-            return params.albedo;
+            return albedo;
         }
     }
 }
@@ -130,7 +134,7 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
     if (termination == TERMINATION_HIT) {
         position = ro + t_last * rd;
         normal = central_difference_normal(position);
-        color = vec4<f32>(shade(position, normal), 1.0);
+        color = vec4<f32>(shade(position, normal, last_object), 1.0);
         // The view axis is +z; rd.z is the image-plane distance.
         depth = t_last * rd.z;
         object = last_object;

@@ -225,3 +225,25 @@ fn other_invalid_operations() {
         "(0, 1]",
     );
 }
+
+#[test]
+fn materials_and_lights_are_checked() {
+    expect_error(
+        "[materials.clay]\ncolor = [0.8, 0.5, 0.3]\n[object]\ntype = \"sphere\"\nradius = 1.0\nmaterial = \"cley\"",
+        Some("object.material"),
+        Some(7),
+        "did you mean `clay`?",
+    );
+    expect_error(
+        "[materials.clay]\ncolor = [0.8, -0.5, 0.3]\n[object]\ntype = \"sphere\"\nradius = 1.0",
+        Some("materials.clay.color"),
+        Some(3),
+        "at least 0",
+    );
+    expect_error(
+        "[[lights]]\nposition = [0.0, 0.0, 0.0]\n[[lights]]\nposition = [1.0, nan, 0.0]\n[object]\ntype = \"sphere\"\nradius = 1.0",
+        Some("lights.1.position"),
+        Some(5),
+        "finite",
+    );
+}

@@ -245,3 +245,29 @@ fn random_trees_of_every_kind_compile_and_validate() {
         }
     }
 }
+
+#[test]
+fn materials_and_lights_match_the_cpu_reference() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let text = "version = 1\n[render]\nwidth = 96\nheight = 96\n[camera]\ntype = \"tutorial\"\nposition = [0.0, 0.0, -3.0]\nnormalize = true\n[shading]\nmodel = \"tutorial-diffuse\"\ncolor = [0.2, 0.2, 0.2]\n[materials.red]\ncolor = [1.0, 0.1, 0.1]\n[materials.blue]\ncolor = [0.1, 0.2, 1.0]\n[[lights]]\nposition = [3.0, -4.0, 8.0]\n[[lights]]\nposition = [-3.0, 2.0, 6.0]\nintensity = 0.5\n[object]\ntype = \"union\"\nchildren = [{ type = \"sphere\", radius = 0.6, center = [-0.6, 0.0, 0.0], material = \"red\" }, { type = \"box\", size = [0.9, 0.9, 0.9], center = [0.6, 0.0, 0.0], material = \"blue\" }, { type = \"sphere\", radius = 0.3, center = [0.0, 0.7, 0.0] }]\n";
+    let scene = Scene::parse(text, "materials.toml").unwrap();
+    let gpu = session
+        .renderer
+        .render(&scene, &AovSet::all())
+        .unwrap()
+        .frame;
+    let cpu = cpu::render(&scene, &AovSet::all(), 0).unwrap();
+    assert!(common::agreement(&gpu, &cpu, &["R", "G", "B", "object.Y"], 1e-3) >= 0.995);
+    // Each object shows its own albedo's hue.
+    let (r, b, object) = (
+        gpu.channel("R").unwrap(),
+        gpu.channel("B").unwrap(),
+        gpu.channel("object.Y").unwrap(),
+    );
+    let lit = |id: f32| (0..r.len()).filter(move |&i| object[i] == id && r[i] + b[i] > 0.05);
+    assert!(lit(0.0).count() > 50 && lit(0.0).all(|i| r[i] > b[i]));
+    assert!(lit(1.0).count() > 50 && lit(1.0).all(|i| b[i] > r[i]));
+    common::assert_validation_clean(&session);
+}

@@ -107,13 +107,22 @@ pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
     if termination == Termination::Hit {
         let p = ro + t_last * rd;
         let n = normal(&scene.compiled, p, file.shading.normal_epsilon);
-        let albedo = Vec3::from_array(file.shading.color);
+        let compiled = &scene.compiled;
+        let slot = |i: usize| compiled.params[i];
+        let color_slot = slot(compiled.colors_slot + last_object as usize);
+        let albedo = Vec3::new(color_slot[0], color_slot[1], color_slot[2]);
         let color = match file.shading.model {
             ShadingModel::Flat => albedo,
             ShadingModel::Normals => n * 0.5 + 0.5,
             ShadingModel::TutorialDiffuse => {
-                let direction_to_light = (p - Vec3::from_array(file.shading.light)).normalize();
-                albedo * n.dot(direction_to_light).max(0.0)
+                let mut intensity = 0.0f32;
+                for i in 0..file.lights.len() {
+                    let light = slot(compiled.lights_slot + i);
+                    let position = Vec3::new(light[0], light[1], light[2]);
+                    let direction_to_light = (p - position).normalize();
+                    intensity += light[3] * n.dot(direction_to_light).max(0.0);
+                }
+                albedo * intensity
             }
         };
         sample.color = color.extend(1.0);

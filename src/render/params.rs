@@ -73,9 +73,7 @@ impl PushConstants {
         } = file.camera;
         block.f32s("camera_origin", &position);
         block.f32s("image_plane", &[image_plane]);
-        block.f32s("light_position", &file.shading.light);
         block.f32s("hit_epsilon", &[file.render.hit_epsilon]);
-        block.f32s("albedo", &file.shading.color);
         block.f32s("max_distance", &[file.render.max_distance]);
         block.f32s("background", &file.shading.background);
         block.f32s("normal_epsilon", &[file.shading.normal_epsilon]);

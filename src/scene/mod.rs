@@ -40,7 +40,38 @@ pub struct SceneFile {
     pub shading: Shading,
     #[serde(default)]
     pub output: OutputSection,
+    /// Named materials that primitives refer to with `material = "NAME"`.
+    #[serde(default)]
+    pub materials: std::collections::BTreeMap<String, Material>,
+    /// Point lights; absent, the tutorial's one light at (2, -5, 3).
+    #[serde(default = "tutorial_lights")]
+    pub lights: Vec<Light>,
     pub object: Node,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Material {
+    /// Linear albedo.
+    pub color: [f32; 3],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Light {
+    pub position: [f32; 3],
+    #[serde(default = "one")]
+    pub intensity: f32,
+}
+
+/// Most lights a scene may have.
+pub const MAX_LIGHTS: usize = 64;
+
+fn tutorial_lights() -> Vec<Light> {
+    vec![Light {
+        position: [2.0, -5.0, 3.0],
+        intensity: 1.0,
+    }]
 }
 
 /// Resolution and the march loop's limits.
@@ -118,8 +149,9 @@ pub enum ShadingModel {
     Flat,
     /// The normal as a colour, `n * 0.5 + 0.5`.
     Normals,
-    /// `color * max(0, dot(n, normalize(p - light)))`, exactly as the tutorial
-    /// writes it (the vector points from the light to the surface).
+    /// `color * sum of intensity * max(0, dot(n, normalize(p - light)))` over
+    /// the lights, exactly as the tutorial writes it for its one light (the
+    /// vector points from the light to the surface).
     TutorialDiffuse,
 }
 
@@ -127,9 +159,9 @@ pub enum ShadingModel {
 #[serde(deny_unknown_fields, default)]
 pub struct Shading {
     pub model: ShadingModel,
+    /// The albedo of primitives that name no material.
     pub color: [f32; 3],
     pub background: [f32; 3],
-    pub light: [f32; 3],
     /// Offset of the central differences that estimate normals.
     pub normal_epsilon: f32,
 }
@@ -140,7 +172,6 @@ impl Default for Shading {
             model: ShadingModel::TutorialDiffuse,
             color: [1.0, 0.0, 0.0],
             background: [0.0, 0.0, 0.0],
-            light: [2.0, -5.0, 3.0],
             normal_epsilon: 0.001,
         }
     }
@@ -344,8 +375,22 @@ impl Scene {
         file.object
             .validate(&object_path)
             .map_err(|err| doc.error(&err.path, err.message))?;
+        check_materials(&file.object, &object_path, &file.materials).map_err(invalid)?;
         let (user_sources, user_functions) = load_user_code(&file.object, &object_path, doc, base)?;
-        let compiled = compile::compile(&file.object, user_sources, &user_functions)
+        let shading = compile::ShadingInputs {
+            default_color: file.shading.color,
+            materials: file
+                .materials
+                .iter()
+                .map(|(name, m)| (name.clone(), m.color))
+                .collect(),
+            lights: file
+                .lights
+                .iter()
+                .map(|l| [l.position[0], l.position[1], l.position[2], l.intensity])
+                .collect(),
+        };
+        let compiled = compile::compile(&file.object, user_sources, &user_functions, &shading)
             .map_err(|err| doc.error(&object_path, err.to_string()))?;
         Ok(Self {
             source: doc.source_name.to_owned(),
@@ -492,8 +537,30 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     let shading = &file.shading;
     non_negative3(&["shading", "color"], &shading.color)?;
     non_negative3(&["shading", "background"], &shading.background)?;
-    finite3(&["shading", "light"], &shading.light)?;
-    positive(&["shading", "normal_epsilon"], shading.normal_epsilon)
+    positive(&["shading", "normal_epsilon"], shading.normal_epsilon)?;
+    for (name, material) in &file.materials {
+        non_negative3(&["materials", name, "color"], &material.color)?;
+    }
+    if file.lights.len() > MAX_LIGHTS {
+        return Err(InvalidValue::at(
+            &["lights"],
+            format!("at most {MAX_LIGHTS} lights, got {}", file.lights.len()),
+        ));
+    }
+    for (i, light) in file.lights.iter().enumerate() {
+        let index = i.to_string();
+        finite3(&["lights", &index, "position"], &light.position)?;
+        if !(light.intensity.is_finite() && light.intensity >= 0.0) {
+            return Err(InvalidValue::at(
+                &["lights", &index, "intensity"],
+                format!(
+                    "must be a finite number of at least 0, got {}",
+                    light.intensity
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Reads every WGSL file the tree names, checks each on its own (so naga's
@@ -595,6 +662,43 @@ fn load_user_code(
     Ok((sources, distances))
 }
 
+/// Every `material = "NAME"` must name a `[materials.NAME]` table.
+fn check_materials(
+    node: &Node,
+    path: &[String],
+    materials: &std::collections::BTreeMap<String, Material>,
+) -> Result<(), InvalidValue> {
+    if let Some(name) = node.material() {
+        if !materials.contains_key(name) {
+            let known: Vec<&str> = materials.keys().map(String::as_str).collect();
+            let listed = if known.is_empty() {
+                "the scene defines no [materials]".to_owned()
+            } else {
+                suggest::with_suggestion(&format!(
+                    "unknown material `{name}`, expected one of {}",
+                    known
+                        .iter()
+                        .map(|k| format!("`{k}`"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))
+            };
+            let mut key: Vec<String> = path.to_vec();
+            key.push("material".into());
+            return Err(InvalidValue {
+                key,
+                message: format!("no material named {name:?}: {listed}"),
+            });
+        }
+    }
+    for (key, child) in node.children() {
+        let mut child_path = path.to_vec();
+        child_path.extend(key);
+        check_materials(child, &child_path, materials)?;
+    }
+    Ok(())
+}
+
 fn collect_wgsl<'a>(node: &'a Node, path: Vec<String>, out: &mut Vec<(Vec<String>, &'a Node)>) {
     if matches!(node, Node::Wgsl { .. }) {
         out.push((path.clone(), node));
@@ -630,9 +734,15 @@ radius = 1.0
         // sines displacement: 1 + amplitude * frequency * sqrt(3)
         let expected = 1.0 + 0.25 * 5.0 * 3f32.sqrt();
         assert!((scene.lipschitz() - expected).abs() < 1e-6);
+        // displacement, sphere, the tutorial's light, the sphere's red albedo
         assert_eq!(
             scene.compiled.params,
-            vec![[5.0, 0.25, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+            vec![
+                [5.0, 0.25, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 1.0],
+                [2.0, -5.0, 3.0, 1.0],
+                [1.0, 0.0, 0.0, 0.0]
+            ]
         );
     }
 

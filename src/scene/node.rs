@@ -16,12 +16,16 @@ pub enum Node {
         #[serde(default)]
         name: Option<String>,
         #[serde(default)]
+        material: Option<String>,
+        #[serde(default)]
         center: [f32; 3],
         radius: f32,
     },
     Box {
         #[serde(default)]
         name: Option<String>,
+        #[serde(default)]
+        material: Option<String>,
         #[serde(default)]
         center: [f32; 3],
         size: [f32; 3],
@@ -30,6 +34,8 @@ pub enum Node {
         #[serde(default)]
         name: Option<String>,
         #[serde(default)]
+        material: Option<String>,
+        #[serde(default)]
         center: [f32; 3],
         size: [f32; 3],
         radius: f32,
@@ -37,6 +43,8 @@ pub enum Node {
     BoxFrame {
         #[serde(default)]
         name: Option<String>,
+        #[serde(default)]
+        material: Option<String>,
         #[serde(default)]
         center: [f32; 3],
         size: [f32; 3],
@@ -47,6 +55,8 @@ pub enum Node {
         #[serde(default)]
         name: Option<String>,
         #[serde(default)]
+        material: Option<String>,
+        #[serde(default)]
         center: [f32; 3],
         major_radius: f32,
         minor_radius: f32,
@@ -55,6 +65,8 @@ pub enum Node {
     CappedTorus {
         #[serde(default)]
         name: Option<String>,
+        #[serde(default)]
+        material: Option<String>,
         #[serde(default)]
         center: [f32; 3],
         angle: f32,
@@ -66,6 +78,8 @@ pub enum Node {
         #[serde(default)]
         name: Option<String>,
         #[serde(default)]
+        material: Option<String>,
+        #[serde(default)]
         center: [f32; 3],
         length: f32,
         major_radius: f32,
@@ -76,12 +90,16 @@ pub enum Node {
         #[serde(default)]
         name: Option<String>,
         #[serde(default)]
+        material: Option<String>,
+        #[serde(default)]
         center: [f32; 3],
         radius: f32,
     },
     CappedCylinder {
         #[serde(default)]
         name: Option<String>,
+        #[serde(default)]
+        material: Option<String>,
         #[serde(default)]
         center: [f32; 3],
         radius: f32,
@@ -90,6 +108,8 @@ pub enum Node {
     RoundedCylinder {
         #[serde(default)]
         name: Option<String>,
+        #[serde(default)]
+        material: Option<String>,
         #[serde(default)]
         center: [f32; 3],
         radius: f32,
@@ -102,6 +122,8 @@ pub enum Node {
         #[serde(default)]
         name: Option<String>,
         #[serde(default)]
+        material: Option<String>,
+        #[serde(default)]
         center: [f32; 3],
         angle: f32,
         height: f32,
@@ -109,6 +131,8 @@ pub enum Node {
     CappedCone {
         #[serde(default)]
         name: Option<String>,
+        #[serde(default)]
+        material: Option<String>,
         #[serde(default)]
         center: [f32; 3],
         height: f32,
@@ -118,6 +142,8 @@ pub enum Node {
     Capsule {
         #[serde(default)]
         name: Option<String>,
+        #[serde(default)]
+        material: Option<String>,
         a: [f32; 3],
         b: [f32; 3],
         radius: f32,
@@ -126,6 +152,8 @@ pub enum Node {
     Plane {
         #[serde(default)]
         name: Option<String>,
+        #[serde(default)]
+        material: Option<String>,
         normal: [f32; 3],
         #[serde(default)]
         offset: f32,
@@ -134,6 +162,8 @@ pub enum Node {
     HexPrism {
         #[serde(default)]
         name: Option<String>,
+        #[serde(default)]
+        material: Option<String>,
         #[serde(default)]
         center: [f32; 3],
         radius: f32,
@@ -144,6 +174,8 @@ pub enum Node {
         #[serde(default)]
         name: Option<String>,
         #[serde(default)]
+        material: Option<String>,
+        #[serde(default)]
         center: [f32; 3],
         radius: f32,
         height: f32,
@@ -151,6 +183,8 @@ pub enum Node {
     Octahedron {
         #[serde(default)]
         name: Option<String>,
+        #[serde(default)]
+        material: Option<String>,
         #[serde(default)]
         center: [f32; 3],
         size: f32,
@@ -160,6 +194,8 @@ pub enum Node {
         #[serde(default)]
         name: Option<String>,
         #[serde(default)]
+        material: Option<String>,
+        #[serde(default)]
         center: [f32; 3],
         height: f32,
     },
@@ -167,6 +203,8 @@ pub enum Node {
     Ellipsoid {
         #[serde(default)]
         name: Option<String>,
+        #[serde(default)]
+        material: Option<String>,
         #[serde(default)]
         center: [f32; 3],
         radii: [f32; 3],
@@ -176,6 +214,8 @@ pub enum Node {
     Revolve {
         #[serde(default)]
         name: Option<String>,
+        #[serde(default)]
+        material: Option<String>,
         #[serde(default)]
         center: [f32; 3],
         #[serde(default)]
@@ -187,6 +227,8 @@ pub enum Node {
         #[serde(default)]
         name: Option<String>,
         #[serde(default)]
+        material: Option<String>,
+        #[serde(default)]
         center: [f32; 3],
         depth: f32,
         profile: Profile,
@@ -195,6 +237,8 @@ pub enum Node {
     Wgsl {
         #[serde(default)]
         name: Option<String>,
+        #[serde(default)]
+        material: Option<String>,
         file: String,
         function: String,
         /// The function's Lipschitz bound, if it is not a true distance.
@@ -899,22 +943,33 @@ impl Node {
         }
     }
 
-    /// Whether this node is a leaf that produces a distance of its own.
-    pub fn is_primitive(&self) -> bool {
-        self.children().is_empty()
-            && !matches!(
-                self,
-                Node::Union { .. }
-                    | Node::Intersection { .. }
-                    | Node::Subtraction { .. }
-                    | Node::Xor { .. }
-                    | Node::SmoothUnion { .. }
-                    | Node::SmoothIntersection { .. }
-                    | Node::SmoothSubtraction { .. }
-                    | Node::ChamferUnion { .. }
-                    | Node::ChamferIntersection { .. }
-                    | Node::ChamferSubtraction { .. }
-            )
+    /// The material a primitive names, if any.
+    pub fn material(&self) -> Option<&str> {
+        match self {
+            Node::Sphere { material, .. }
+            | Node::Box { material, .. }
+            | Node::RoundBox { material, .. }
+            | Node::BoxFrame { material, .. }
+            | Node::Torus { material, .. }
+            | Node::CappedTorus { material, .. }
+            | Node::Link { material, .. }
+            | Node::Cylinder { material, .. }
+            | Node::CappedCylinder { material, .. }
+            | Node::RoundedCylinder { material, .. }
+            | Node::Cone { material, .. }
+            | Node::CappedCone { material, .. }
+            | Node::Capsule { material, .. }
+            | Node::Plane { material, .. }
+            | Node::HexPrism { material, .. }
+            | Node::TriPrism { material, .. }
+            | Node::Octahedron { material, .. }
+            | Node::Pyramid { material, .. }
+            | Node::Ellipsoid { material, .. }
+            | Node::Revolve { material, .. }
+            | Node::Extrude { material, .. }
+            | Node::Wgsl { material, .. } => material.as_deref(),
+            _ => None,
+        }
     }
 
     /// Number of nodes in the tree rooted here.

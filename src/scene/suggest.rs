@@ -6,6 +6,7 @@
 pub fn with_suggestion(message: &str) -> String {
     let Some(unknown) = between(message, "unknown field `", "`")
         .or_else(|| between(message, "unknown variant `", "`"))
+        .or_else(|| between(message, "unknown material `", "`"))
     else {
         return message.to_owned();
     };

@@ -130,6 +130,16 @@ pub struct UserSource {
     pub text: String,
 }
 
+/// What shading needs from the scene, packed after the tree's parameters.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ShadingInputs {
+    /// Albedo of primitives that name no material.
+    pub default_color: [f32; 3],
+    pub materials: Vec<(String, [f32; 3])>,
+    /// Point lights as (position, intensity).
+    pub lights: Vec<[f32; 4]>,
+}
+
 /// A compiled scene: what the kernel needs beside its fixed sources.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CompiledScene {
@@ -138,6 +148,9 @@ pub struct CompiledScene {
     /// Object names by id (primitives in tree order; unnamed ones get
     /// `<type><index>`).
     pub objects: Vec<String>,
+    /// First slot of the lights, then of the per-object albedos.
+    pub lights_slot: usize,
+    pub colors_slot: usize,
     /// The field's Lipschitz bound as the compiler derived it.
     pub lipschitz: f32,
     /// The generated WGSL: the parameter block and `scene_map`.
@@ -187,6 +200,7 @@ pub enum CompileError {
 struct Lowering<'a> {
     params: Vec<[f32; 4]>,
     objects: Vec<String>,
+    object_materials: Vec<Option<String>>,
     user_functions: &'a [String],
 }
 
@@ -204,6 +218,8 @@ impl Lowering<'_> {
             .map(str::to_owned)
             .unwrap_or_else(|| format!("{}{id}", node.kind()));
         self.objects.push(name);
+        self.object_materials
+            .push(node.material().map(str::to_owned));
         id
     }
 
@@ -673,23 +689,46 @@ pub fn compile(
     root: &Node,
     user_sources: Vec<UserSource>,
     user_functions: &[String],
+    shading: &ShadingInputs,
 ) -> Result<CompiledScene, CompileError> {
     let mut lowering = Lowering {
         params: Vec::new(),
         objects: Vec::new(),
+        object_materials: Vec::new(),
         user_functions,
     };
     let (ir, lipschitz) = lowering.lower(root)?;
+    let lights_slot = lowering.slots(&shading.lights);
+    let colors: Vec<[f32; 4]> = lowering
+        .object_materials
+        .iter()
+        .map(|material| {
+            let color = material
+                .as_ref()
+                .and_then(|m| shading.materials.iter().find(|(name, _)| name == m))
+                .map_or(shading.default_color, |(_, color)| *color);
+            [color[0], color[1], color[2], 0.0]
+        })
+        .collect();
+    let colors_slot = lowering.slots(&colors);
     if lowering.params.len() > MAX_PARAM_SLOTS {
         return Err(CompileError::TooManyParameters {
             needed: lowering.params.len(),
         });
     }
-    let wgsl = generate(&ir, lowering.params.len());
+    let wgsl = generate(
+        &ir,
+        lowering.params.len(),
+        lights_slot,
+        shading.lights.len(),
+        colors_slot,
+    );
     Ok(CompiledScene {
         ir,
         params: lowering.params,
         objects: lowering.objects,
+        lights_slot,
+        colors_slot,
         lipschitz,
         wgsl,
         user_sources,
@@ -944,7 +983,7 @@ fn profile_call(profile: ProfileShape, q: &str, a: &str, b: &str) -> String {
     }
 }
 
-fn generate(ir: &Ir, slots: usize) -> String {
+fn generate(ir: &Ir, slots: usize, lights: usize, light_count: usize, colors: usize) -> String {
     let mut generator = Generator {
         body: String::new(),
         next: 0,
@@ -957,6 +996,11 @@ fn generate(ir: &Ir, slots: usize) -> String {
         slots.max(1)
     )
     .unwrap();
+    // Where shading finds its lights (position, intensity) and each
+    // object's albedo in the block.
+    writeln!(out, "const SCENE_LIGHTS: u32 = {lights}u;").unwrap();
+    writeln!(out, "const SCENE_LIGHT_COUNT: u32 = {light_count}u;").unwrap();
+    writeln!(out, "const SCENE_COLORS: u32 = {colors}u;\n").unwrap();
     out.push_str("fn scene_map(p: vec3<f32>) -> vec2<f32> {\n");
     out.push_str(&generator.body);
     writeln!(out, "    return {result};").unwrap();
@@ -1010,17 +1054,20 @@ mod tests {
             &tree("object = { type = \"sphere\", radius = 1.0 }"),
             vec![],
             &[],
+            &ShadingInputs::default(),
         )
         .unwrap();
         let b = compile(
             &tree("object = { type = \"sphere\", radius = 2.0, center = [1.0, 0.0, 0.0] }"),
             vec![],
             &[],
+            &ShadingInputs::default(),
         )
         .unwrap();
         assert_eq!(a.wgsl, b.wgsl);
         assert_ne!(a.params, b.params);
-        assert_eq!(b.params, vec![[1.0, 0.0, 0.0, 2.0]]);
+        // the sphere's slot, then its albedo (no lights here)
+        assert_eq!(b.params, vec![[1.0, 0.0, 0.0, 2.0], [0.0; 4]]);
     }
 
     #[test]
@@ -1029,6 +1076,7 @@ mod tests {
             &tree("object = { type = \"twist\", rate = 57.29578, extent = 2.0, child = { type = \"box\", size = [1.0, 1.0, 1.0] } }"),
             vec![],
             &[],
+            &ShadingInputs::default(),
         )
         .unwrap();
         // rate is 1 radian per unit: sqrt(1 + (1 * 2)^2)
@@ -1041,6 +1089,7 @@ mod tests {
             &tree("object = { type = \"union\", children = [{ type = \"sphere\", radius = 1.0 }, { type = \"displace\", pattern = \"sines\", frequency = 2.0, amplitude = 0.5, child = { type = \"sphere\", radius = 1.0 } }] }"),
             vec![],
             &[],
+            &ShadingInputs::default(),
         )
         .unwrap();
         assert!((union.lipschitz - (1.0 + 3f32.sqrt())).abs() < 1e-5);
@@ -1052,6 +1101,7 @@ mod tests {
             &tree("object = { type = \"union\", children = [{ type = \"sphere\", radius = 1.0, name = \"ball\" }, { type = \"box\", size = [1.0, 1.0, 1.0] }] }"),
             vec![],
             &[],
+            &ShadingInputs::default(),
         )
         .unwrap();
         assert_eq!(scene.objects, ["ball", "box1"]);
@@ -1066,9 +1116,10 @@ mod tests {
             "object = {{ type = \"union\", children = [{}] }}",
             children.join(", ")
         );
-        let err = compile(&tree(&text), vec![], &[]).unwrap_err();
+        let err = compile(&tree(&text), vec![], &[], &ShadingInputs::default()).unwrap_err();
         assert!(
-            matches!(err, CompileError::TooManyParameters { needed } if needed == MAX_PARAM_SLOTS + 1)
+            // one slot per sphere and for the union, one albedo per sphere
+            matches!(err, CompileError::TooManyParameters { needed } if needed == 2 * MAX_PARAM_SLOTS + 1)
         );
     }
 }

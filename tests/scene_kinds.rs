@@ -271,3 +271,23 @@ fn materials_and_lights_match_the_cpu_reference() {
     assert!(lit(1.0).count() > 50 && lit(1.0).all(|i| b[i] > r[i]));
     common::assert_validation_clean(&session);
 }
+
+#[test]
+fn the_march_stays_bounded_whatever_the_user_field_returns() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let scene = Scene::parse_in(
+        "version = 1\n[render]\nwidth = 32\nheight = 32\nmax_steps = 50\n[object]\ntype = \"wgsl\"\nfile = \"blob.wgsl\"\nfunction = \"nan_field\"\n",
+        "nan.toml",
+        vkmarch::scene::Format::Toml,
+        &common::repo_path("tests/data"),
+    )
+    .unwrap();
+    let rendered = session.renderer.render(&scene, &AovSet::all()).unwrap();
+    let steps = rendered.frame.channel("steps.Y").unwrap();
+    let termination = rendered.frame.channel("termination.Y").unwrap();
+    assert!(steps.iter().all(|s| *s == 50.0));
+    assert!(termination.iter().all(|t| *t == 2.0), "every ray runs out of steps");
+    common::assert_validation_clean(&session);
+}

@@ -8,3 +8,8 @@ fn user_sphere(p: vec3<f32>) -> f32 {
 fn not_a_distance(p: vec2<f32>) -> f32 {
     return p.x;
 }
+
+// Not a number anywhere: the march must still end after max_steps.
+fn nan_field(p: vec3<f32>) -> f32 {
+    return sqrt(-1.0 - dot(p, p));
+}

@@ -11,8 +11,6 @@ struct Params {
     tile_size: vec2<u32>,
     max_steps: u32,
     shading_model: u32,
-    camera_origin: vec3<f32>,
-    image_plane: f32,
     background: vec3<f32>,
     hit_epsilon: f32,
     max_distance: f32,
@@ -21,14 +19,15 @@ struct Params {
     step_scale: f32,
     // Which optional AOV groups to write (AOV_GROUP_* bits).
     aov_groups: u32,
-    // 1: unit-length ray directions, so t is a world distance.
-    normalize_direction: u32,
 }
 
 // Shared with Rust through the constants build.rs reflects.
 const SHADING_FLAT: u32 = 0u;
 const SHADING_NORMALS: u32 = 1u;
 const SHADING_TUTORIAL_DIFFUSE: u32 = 2u;
+
+const CAMERA_TUTORIAL: u32 = 0u;
+const CAMERA_PERSPECTIVE: u32 = 1u;
 
 const TERMINATION_MISS: f32 = 0.0;
 const TERMINATION_HIT: f32 = 1.0;
@@ -95,10 +94,27 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
         (f32(pixel.x) + 0.5) / size.x * 2.0 - 1.0,
         1.0 - (f32(pixel.y) + 0.5) / size.y * 2.0,
     );
-    let ro = params.camera_origin;
-    var rd = vec3<f32>(uv, params.image_plane);
-    if (params.normalize_direction == 1u) {
-        rd = normalize(rd);
+    // The camera's slots: [origin, kind], [right, x scale], [up, y scale],
+    // [forward, 0]; the tutorial camera keeps its own exact arithmetic.
+    let camera = scene_params[SCENE_CAMERA];
+    let right = scene_params[SCENE_CAMERA + 1u];
+    let up = scene_params[SCENE_CAMERA + 2u];
+    let forward = scene_params[SCENE_CAMERA + 3u].xyz;
+    var ro = camera.xyz;
+    var rd = forward;
+    switch u32(camera.w) {
+        case CAMERA_TUTORIAL: {
+            rd = vec3<f32>(uv, right.w);
+            if (up.w == 1.0) {
+                rd = normalize(rd);
+            }
+        }
+        case CAMERA_PERSPECTIVE: {
+            rd = normalize(forward + right.xyz * (uv.x * right.w) + up.xyz * (uv.y * up.w));
+        }
+        default: {
+            ro = ro + right.xyz * (uv.x * right.w) + up.xyz * (uv.y * up.w);
+        }
     }
 
     var t = 0.0;
@@ -135,8 +151,8 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
         position = ro + t_last * rd;
         normal = central_difference_normal(position);
         color = vec4<f32>(shade(position, normal, last_object), 1.0);
-        // The view axis is +z; rd.z is the image-plane distance.
-        depth = t_last * rd.z;
+        // Along the view axis (+z for the tutorial camera, so t * rd.z).
+        depth = dot(t_last * rd, forward);
         object = last_object;
     }
     if ((params.aov_groups & AOV_GROUP_BEAUTY) != 0u) {

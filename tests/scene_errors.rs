@@ -247,3 +247,33 @@ fn materials_and_lights_are_checked() {
         "finite",
     );
 }
+
+#[test]
+fn camera_errors() {
+    expect_error(
+        "[camera]\ntype = \"look-at\"\nposition = [1.0, 2.0, 3.0]\ntarget = [1.0, 2.0, 3.0]\nfov = 45.0\n[object]\ntype = \"sphere\"\nradius = 1.0",
+        Some("camera.target"),
+        Some(5),
+        "must differ from the camera's position",
+    );
+    expect_error(
+        "[camera]\ntype = \"look-at\"\nposition = [0.0, 5.0, 0.0]\ntarget = [0.0, 0.0, 0.0]\nfov = 45.0\n[object]\ntype = \"sphere\"\nradius = 1.0",
+        Some("camera.up"),
+        None,
+        "parallel to the view direction",
+    );
+    for fov in ["0.0", "180.0", "nan"] {
+        expect_error(
+            &format!("[camera]\ntype = \"look-at\"\nposition = [0.0, 0.0, -5.0]\ntarget = [0.0, 0.0, 0.0]\nfov = {fov}\n[object]\ntype = \"sphere\"\nradius = 1.0"),
+            Some("camera.fov"),
+            Some(6),
+            "between 0 and 180",
+        );
+    }
+    expect_error(
+        "[camera]\ntype = \"orthographic\"\nposition = [0.0, 0.0, -5.0]\ntarget = [0.0, 0.0, 0.0]\nheight = -1.0\n[object]\ntype = \"sphere\"\nradius = 1.0",
+        Some("camera.height"),
+        Some(6),
+        "above 0",
+    );
+}

@@ -288,6 +288,64 @@ fn the_march_stays_bounded_whatever_the_user_field_returns() {
     let steps = rendered.frame.channel("steps.Y").unwrap();
     let termination = rendered.frame.channel("termination.Y").unwrap();
     assert!(steps.iter().all(|s| *s == 50.0));
-    assert!(termination.iter().all(|t| *t == 2.0), "every ray runs out of steps");
+    assert!(
+        termination.iter().all(|t| *t == 2.0),
+        "every ray runs out of steps"
+    );
+    common::assert_validation_clean(&session);
+}
+
+fn camera_scene(camera: &str, width: u32, height: u32) -> Scene {
+    let text = format!(
+        "version = 1\n[render]\nwidth = {width}\nheight = {height}\nmax_steps = 128\n[camera]\n{camera}\n[shading]\nmodel = \"normals\"\n[object]\ntype = \"sphere\"\nradius = 1.0\n"
+    );
+    Scene::parse(&text, "camera.toml").unwrap()
+}
+
+#[test]
+fn look_at_and_orthographic_cameras() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let look_at =
+        "type = \"look-at\"\nposition = [0.0, 0.0, -5.0]\ntarget = [0.0, 0.0, 0.0]\nfov = 40.0";
+    let ortho = "type = \"orthographic\"\nposition = [0.0, 0.0, -5.0]\ntarget = [0.0, 0.0, 0.0]\nheight = 3.0";
+    for camera in [look_at, ortho] {
+        // Odd sizes put a pixel centre on the axis; 2:1 checks aspect correction.
+        let scene = camera_scene(camera, 161, 81);
+        let gpu = session
+            .renderer
+            .render(&scene, &AovSet::all())
+            .unwrap()
+            .frame;
+        let cpu = cpu::render(&scene, &AovSet::all(), 0).unwrap();
+        assert!(common::agreement(&gpu, &cpu, &["steps.Y", "R", "G", "B", "Z"], 1e-3) >= 0.995);
+        let alpha = gpu.channel("A").unwrap();
+        let depth = gpu.channel("Z").unwrap();
+        let centre = 40 * 161 + 80;
+        assert!(
+            (depth[centre] - 4.0).abs() < 1e-3,
+            "{camera}: depth {}",
+            depth[centre]
+        );
+        // The sphere is round on screen: as many pixels wide as high.
+        let row: usize = (0..161).filter(|x| alpha[40 * 161 + x] == 1.0).count();
+        let column: usize = (0..81).filter(|y| alpha[y * 161 + 80] == 1.0).count();
+        assert!(
+            row.abs_diff(column) <= 1,
+            "{camera}: {row} wide, {column} high"
+        );
+        if camera == ortho {
+            // 3 world units fill 81 rows: the unit sphere spans 2/3 of them.
+            assert!((column as f32 - 81.0 * 2.0 / 3.0).abs() <= 1.0, "{column}");
+        } else {
+            // Angular radius asin(1/5) against a 20-degree half field of view.
+            let expected = 81.0 * (1f32 / 24f32.sqrt()) / 20f32.to_radians().tan();
+            assert!(
+                (column as f32 - expected).abs() <= 2.0,
+                "{column} vs {expected}"
+            );
+        }
+    }
     common::assert_validation_clean(&session);
 }

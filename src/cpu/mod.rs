@@ -58,14 +58,27 @@ pub struct PixelSample {
 pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
     let file = &scene.file;
     let uv = pixel_uv(x, y, scene.width(), scene.height());
-    let Camera::Tutorial {
-        position,
-        image_plane,
-        normalize,
-    } = file.camera;
-    let ro = Vec3::from_array(position);
-    let rd = Vec3::new(uv.x, uv.y, image_plane);
-    let rd = if normalize { rd.normalize() } else { rd };
+    let camera = &scene.compiled.params[scene.compiled.camera_slot..][..4];
+    let xyz = |s: [f32; 4]| Vec3::new(s[0], s[1], s[2]);
+    let (right, up, forward) = (xyz(camera[1]), xyz(camera[2]), xyz(camera[3]));
+    let mut ro = xyz(camera[0]);
+    let rd = match file.camera {
+        Camera::Tutorial { .. } => {
+            let rd = Vec3::new(uv.x, uv.y, camera[1][3]);
+            if camera[2][3] == 1.0 {
+                rd.normalize()
+            } else {
+                rd
+            }
+        }
+        Camera::LookAt { .. } => {
+            (forward + right * (uv.x * camera[1][3]) + up * (uv.y * camera[2][3])).normalize()
+        }
+        Camera::Orthographic { .. } => {
+            ro = ro + right * (uv.x * camera[1][3]) + up * (uv.y * camera[2][3]);
+            forward
+        }
+    };
 
     let step_scale = scene.step_multiplier();
     let mut t = 0.0f32;
@@ -128,7 +141,7 @@ pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
         sample.color = color.extend(1.0);
         sample.position = p;
         sample.normal = n;
-        sample.depth = t_last * rd.z;
+        sample.depth = (t_last * rd).dot(forward);
         sample.object = last_object;
     }
     sample

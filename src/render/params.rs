@@ -1,7 +1,7 @@
 //! The kernel's push-constant block, written member by member at the offsets
 //! naga reflected from the shader, so the Rust side cannot drift from the WGSL.
 
-use crate::scene::{Camera, Scene, ShadingModel};
+use crate::scene::{Scene, ShadingModel};
 use crate::shader::kernel as shaders;
 
 fn shading_code(model: ShadingModel) -> u32 {
@@ -66,20 +66,12 @@ impl PushConstants {
         block.u32s("tile_size", &[tile.width, tile.height]);
         block.u32s("max_steps", &[file.render.max_steps]);
         block.u32s("shading_model", &[shading_code(file.shading.model)]);
-        let Camera::Tutorial {
-            position,
-            image_plane,
-            normalize,
-        } = file.camera;
-        block.f32s("camera_origin", &position);
-        block.f32s("image_plane", &[image_plane]);
         block.f32s("hit_epsilon", &[file.render.hit_epsilon]);
         block.f32s("max_distance", &[file.render.max_distance]);
         block.f32s("background", &file.shading.background);
         block.f32s("normal_epsilon", &[file.shading.normal_epsilon]);
         block.f32s("step_scale", &[scene.step_multiplier()]);
         block.u32s("aov_groups", &[aov_groups]);
-        block.u32s("normalize_direction", &[u32::from(normalize)]);
         debug_assert!(
             block.unwritten().is_empty(),
             "Params members left unset: {:?}",
@@ -131,6 +123,6 @@ mod tests {
         let word = |at: usize| u32::from_le_bytes(block.bytes()[at..at + 4].try_into().unwrap());
         assert_eq!(word(offset("tile_origin") + 4), 16);
         assert_eq!(word(offset("max_steps")), 32);
-        assert_eq!(f32::from_bits(word(offset("camera_origin") + 8)), -5.0);
+        assert_eq!(f32::from_bits(word(offset("max_distance"))), 1000.0);
     }
 }

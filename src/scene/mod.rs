@@ -12,6 +12,7 @@ mod suggest;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 pub use node::Node;
@@ -122,6 +123,149 @@ pub enum Camera {
         #[serde(default)]
         normalize: bool,
     },
+    /// A pinhole camera at `position` looking at `target`, `fov` degrees
+    /// vertically, aspect-correct for any resolution.
+    LookAt {
+        position: [f32; 3],
+        target: [f32; 3],
+        #[serde(default = "y_up")]
+        up: [f32; 3],
+        fov: f32,
+    },
+    /// Parallel rays along the view direction; `height` world units fill the
+    /// image vertically.
+    Orthographic {
+        position: [f32; 3],
+        target: [f32; 3],
+        #[serde(default = "y_up")]
+        up: [f32; 3],
+        height: f32,
+    },
+}
+
+fn y_up() -> [f32; 3] {
+    [0.0, 1.0, 0.0]
+}
+
+/// Camera codes; must match `CAMERA_*` in trace.wgsl.
+const CAMERA_TUTORIAL: f32 = 0.0;
+const CAMERA_PERSPECTIVE: f32 = 1.0;
+const CAMERA_ORTHOGRAPHIC: f32 = 2.0;
+
+impl Camera {
+    /// The right, up and forward unit vectors of a look-at frame.
+    fn basis(position: &[f32; 3], target: &[f32; 3], up: &[f32; 3]) -> (Vec3, Vec3, Vec3) {
+        let forward = (Vec3::from_array(*target) - Vec3::from_array(*position)).normalize();
+        let right = Vec3::from_array(*up).cross(forward).normalize();
+        let up = forward.cross(right);
+        (right, up, forward)
+    }
+
+    /// The camera's four parameter slots for a `width x height` image:
+    /// [origin, kind], [right, x scale], [up, y scale], [forward, flag].
+    pub fn slots(&self, width: u32, height: u32) -> [[f32; 4]; 4] {
+        let aspect = width as f32 / height as f32;
+        let with = |v: Vec3, w: f32| [v.x, v.y, v.z, w];
+        match self {
+            Camera::Tutorial {
+                position,
+                image_plane,
+                normalize,
+            } => [
+                with(Vec3::from_array(*position), CAMERA_TUTORIAL),
+                [0.0, 0.0, 0.0, *image_plane],
+                [0.0, 0.0, 0.0, if *normalize { 1.0 } else { 0.0 }],
+                [0.0, 0.0, 1.0, 0.0],
+            ],
+            Camera::LookAt {
+                position,
+                target,
+                up,
+                fov,
+            } => {
+                let (right, up, forward) = Self::basis(position, target, up);
+                let half = (0.5 * fov).to_radians().tan();
+                [
+                    with(Vec3::from_array(*position), CAMERA_PERSPECTIVE),
+                    with(right, half * aspect),
+                    with(up, half),
+                    with(forward, 0.0),
+                ]
+            }
+            Camera::Orthographic {
+                position,
+                target,
+                up,
+                height: view_height,
+            } => {
+                let (right, up, forward) = Self::basis(position, target, up);
+                let half = 0.5 * view_height;
+                [
+                    with(Vec3::from_array(*position), CAMERA_ORTHOGRAPHIC),
+                    with(right, half * aspect),
+                    with(up, half),
+                    with(forward, 0.0),
+                ]
+            }
+        }
+    }
+
+    fn validate(&self) -> Result<(), InvalidValue> {
+        match self {
+            Camera::Tutorial {
+                position,
+                image_plane,
+                ..
+            } => {
+                finite3(&["camera", "position"], position)?;
+                positive(&["camera", "image_plane"], *image_plane)
+            }
+            Camera::LookAt {
+                position,
+                target,
+                up,
+                ..
+            }
+            | Camera::Orthographic {
+                position,
+                target,
+                up,
+                ..
+            } => {
+                finite3(&["camera", "position"], position)?;
+                finite3(&["camera", "target"], target)?;
+                finite3(&["camera", "up"], up)?;
+                let view = Vec3::from_array(*target) - Vec3::from_array(*position);
+                if view.length() <= 1e-6 {
+                    return Err(InvalidValue::at(
+                        &["camera", "target"],
+                        "must differ from the camera's position",
+                    ));
+                }
+                let up_vector = Vec3::from_array(*up);
+                if up_vector.length() <= 1e-6
+                    || view.normalize().cross(up_vector.normalize()).length() <= 1e-4
+                {
+                    return Err(InvalidValue::at(
+                        &["camera", "up"],
+                        "must not be zero or parallel to the view direction",
+                    ));
+                }
+                match self {
+                    Camera::LookAt { fov, .. }
+                        if !(fov.is_finite() && *fov > 0.0 && *fov < 180.0) =>
+                    {
+                        Err(InvalidValue::at(
+                            &["camera", "fov"],
+                            format!("must be between 0 and 180 degrees (exclusive), got {fov}"),
+                        ))
+                    }
+                    Camera::Orthographic { height, .. } => positive(&["camera", "height"], *height),
+                    _ => Ok(()),
+                }
+            }
+        }
+    }
 }
 
 fn tutorial_camera_position() -> [f32; 3] {
@@ -356,6 +500,13 @@ impl Scene {
             self.file.render.height = height;
         }
         check_resolution(self.file.render.width, self.file.render.height)?;
+        // The camera's aspect ratio follows the resolution.
+        let slots = self
+            .file
+            .camera
+            .slots(self.file.render.width, self.file.render.height);
+        let first = self.compiled.camera_slot;
+        self.compiled.params[first..first + 4].copy_from_slice(&slots);
         Ok(self)
     }
 
@@ -378,6 +529,7 @@ impl Scene {
         check_materials(&file.object, &object_path, &file.materials).map_err(invalid)?;
         let (user_sources, user_functions) = load_user_code(&file.object, &object_path, doc, base)?;
         let shading = compile::ShadingInputs {
+            camera: file.camera.slots(file.render.width, file.render.height),
             default_color: file.shading.color,
             materials: file
                 .materials
@@ -524,16 +676,7 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     if let Some(lipschitz) = render.lipschitz {
         positive(&["render", "lipschitz"], lipschitz)?;
     }
-    match &file.camera {
-        Camera::Tutorial {
-            position,
-            image_plane,
-            ..
-        } => {
-            finite3(&["camera", "position"], position)?;
-            positive(&["camera", "image_plane"], *image_plane)?;
-        }
-    }
+    file.camera.validate()?;
     let shading = &file.shading;
     non_negative3(&["shading", "color"], &shading.color)?;
     non_negative3(&["shading", "background"], &shading.background)?;
@@ -734,12 +877,17 @@ radius = 1.0
         // sines displacement: 1 + amplitude * frequency * sqrt(3)
         let expected = 1.0 + 0.25 * 5.0 * 3f32.sqrt();
         assert!((scene.lipschitz() - expected).abs() < 1e-6);
-        // displacement, sphere, the tutorial's light, the sphere's red albedo
+        // displacement, sphere, the tutorial camera (origin and kind, image
+        // plane, normalize flag, +z), the tutorial's light, the red albedo
         assert_eq!(
             scene.compiled.params,
             vec![
                 [5.0, 0.25, 0.0, 0.0],
                 [0.0, 0.0, 0.0, 1.0],
+                [0.0, 0.0, -5.0, 0.0],
+                [0.0, 0.0, 0.0, 1.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0, 0.0],
                 [2.0, -5.0, 3.0, 1.0],
                 [1.0, 0.0, 0.0, 0.0]
             ]

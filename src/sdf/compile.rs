@@ -133,6 +133,8 @@ pub struct UserSource {
 /// What shading needs from the scene, packed after the tree's parameters.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ShadingInputs {
+    /// The camera's four slots (see `Camera::slots`).
+    pub camera: [[f32; 4]; 4],
     /// Albedo of primitives that name no material.
     pub default_color: [f32; 3],
     pub materials: Vec<(String, [f32; 3])>,
@@ -148,7 +150,8 @@ pub struct CompiledScene {
     /// Object names by id (primitives in tree order; unnamed ones get
     /// `<type><index>`).
     pub objects: Vec<String>,
-    /// First slot of the lights, then of the per-object albedos.
+    /// First slot of the camera, the lights and the per-object albedos.
+    pub camera_slot: usize,
     pub lights_slot: usize,
     pub colors_slot: usize,
     /// The field's Lipschitz bound as the compiler derived it.
@@ -698,6 +701,7 @@ pub fn compile(
         user_functions,
     };
     let (ir, lipschitz) = lowering.lower(root)?;
+    let camera_slot = lowering.slots(&shading.camera);
     let lights_slot = lowering.slots(&shading.lights);
     let colors: Vec<[f32; 4]> = lowering
         .object_materials
@@ -719,14 +723,13 @@ pub fn compile(
     let wgsl = generate(
         &ir,
         lowering.params.len(),
-        lights_slot,
-        shading.lights.len(),
-        colors_slot,
+        [camera_slot, lights_slot, shading.lights.len(), colors_slot],
     );
     Ok(CompiledScene {
         ir,
         params: lowering.params,
         objects: lowering.objects,
+        camera_slot,
         lights_slot,
         colors_slot,
         lipschitz,
@@ -983,7 +986,10 @@ fn profile_call(profile: ProfileShape, q: &str, a: &str, b: &str) -> String {
     }
 }
 
-fn generate(ir: &Ir, slots: usize, lights: usize, light_count: usize, colors: usize) -> String {
+/// `layout` is the slot of the camera, of the lights, the number of lights
+/// and the slot of the albedos.
+fn generate(ir: &Ir, slots: usize, layout: [usize; 4]) -> String {
+    let [camera, lights, light_count, colors] = layout;
     let mut generator = Generator {
         body: String::new(),
         next: 0,
@@ -996,8 +1002,9 @@ fn generate(ir: &Ir, slots: usize, lights: usize, light_count: usize, colors: us
         slots.max(1)
     )
     .unwrap();
-    // Where shading finds its lights (position, intensity) and each
-    // object's albedo in the block.
+    // Where the kernel finds the camera, the lights (position, intensity)
+    // and each object's albedo in the block.
+    writeln!(out, "const SCENE_CAMERA: u32 = {camera}u;").unwrap();
     writeln!(out, "const SCENE_LIGHTS: u32 = {lights}u;").unwrap();
     writeln!(out, "const SCENE_LIGHT_COUNT: u32 = {light_count}u;").unwrap();
     writeln!(out, "const SCENE_COLORS: u32 = {colors}u;\n").unwrap();
@@ -1066,8 +1073,9 @@ mod tests {
         .unwrap();
         assert_eq!(a.wgsl, b.wgsl);
         assert_ne!(a.params, b.params);
-        // the sphere's slot, then its albedo (no lights here)
-        assert_eq!(b.params, vec![[1.0, 0.0, 0.0, 2.0], [0.0; 4]]);
+        // the sphere's slot, the camera's four, then its albedo (no lights here)
+        assert_eq!(b.params.len(), 6);
+        assert_eq!(b.params[0], [1.0, 0.0, 0.0, 2.0]);
     }
 
     #[test]
@@ -1118,8 +1126,8 @@ mod tests {
         );
         let err = compile(&tree(&text), vec![], &[], &ShadingInputs::default()).unwrap_err();
         assert!(
-            // one slot per sphere and for the union, one albedo per sphere
-            matches!(err, CompileError::TooManyParameters { needed } if needed == 2 * MAX_PARAM_SLOTS + 1)
+            // one slot per sphere, the union's, the camera's, one albedo per sphere
+            matches!(err, CompileError::TooManyParameters { needed } if needed == 2 * MAX_PARAM_SLOTS + 5)
         );
     }
 }

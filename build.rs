@@ -5,6 +5,8 @@
 //! push-constant layout and named `u32` constants, for the Rust side to share.
 //! A shader error fails the build with the shader's file:line:col.
 
+// The build reflects the kernel but keeps no SPIR-V (scenes are compiled at
+// run time), so `Compiled::words` goes unread here.
 #[path = "src/shader/naga_compile.rs"]
 #[allow(dead_code)]
 mod naga_compile;

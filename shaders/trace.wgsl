@@ -19,12 +19,16 @@ struct Params {
     step_scale: f32,
     // Which optional AOV groups to write (AOV_GROUP_* bits).
     aov_groups: u32,
+    normal_method: u32,
 }
 
 // Shared with Rust through the constants build.rs reflects.
 const SHADING_FLAT: u32 = 0u;
 const SHADING_NORMALS: u32 = 1u;
 const SHADING_TUTORIAL_DIFFUSE: u32 = 2u;
+
+const NORMALS_TETRAHEDRON: u32 = 0u;
+const NORMALS_CENTRAL: u32 = 1u;
 
 const CAMERA_TUTORIAL: u32 = 0u;
 const CAMERA_PERSPECTIVE: u32 = 1u;
@@ -58,6 +62,17 @@ fn central_difference_normal(p: vec3<f32>) -> vec3<f32> {
         map_the_world(p + h.yxy) - map_the_world(p - h.yxy),
         map_the_world(p + h.yyx) - map_the_world(p - h.yyx),
     );
+    return normalize(gradient);
+}
+
+// Quilez's tetrahedron: four evaluations at the corners (+-h, +-h, +-h).
+fn tetrahedron_normal(p: vec3<f32>) -> vec3<f32> {
+    let k = vec2<f32>(1.0, -1.0);
+    let h = params.normal_epsilon;
+    let gradient = k.xyy * map_the_world(p + k.xyy * h)
+        + k.yyx * map_the_world(p + k.yyx * h)
+        + k.yxy * map_the_world(p + k.yxy * h)
+        + k.xxx * map_the_world(p + k.xxx * h);
     return normalize(gradient);
 }
 
@@ -149,7 +164,11 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
     var object = -1.0;
     if (termination == TERMINATION_HIT) {
         position = ro + t_last * rd;
-        normal = central_difference_normal(position);
+        if (params.normal_method == NORMALS_CENTRAL) {
+            normal = central_difference_normal(position);
+        } else {
+            normal = tetrahedron_normal(position);
+        }
         color = vec4<f32>(shade(position, normal, last_object), 1.0);
         // Along the view axis (+z for the tutorial camera, so t * rd.z).
         depth = dot(t_last * rd, forward);

@@ -5,7 +5,7 @@
 use glam::{Vec2, Vec3, Vec4};
 
 use crate::film::{Aov, AovSet, Frame, Termination};
-use crate::scene::{Camera, Scene, ShadingModel};
+use crate::scene::{Camera, NormalMethod, Scene, ShadingModel};
 use crate::sdf::compile::CompiledScene;
 use crate::sdf::eval;
 
@@ -19,8 +19,28 @@ pub fn distance(scene: &CompiledScene, p: Vec3) -> f32 {
     map(scene, p).x
 }
 
+/// The normal by `method` with offset `h`.
+pub fn normal(scene: &CompiledScene, p: Vec3, h: f32, method: NormalMethod) -> Vec3 {
+    match method {
+        NormalMethod::Central => central_difference_normal(scene, p, h),
+        NormalMethod::Tetrahedron => tetrahedron_normal(scene, p, h),
+    }
+}
+
+/// Quilez's tetrahedron: four evaluations at the corners (+-h, +-h, +-h).
+pub fn tetrahedron_normal(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
+    let corners = [
+        Vec3::new(1.0, -1.0, -1.0),
+        Vec3::new(-1.0, -1.0, 1.0),
+        Vec3::new(-1.0, 1.0, -1.0),
+        Vec3::new(1.0, 1.0, 1.0),
+    ];
+    let [a, b, c, d] = corners.map(|k| k * distance(scene, p + k * h));
+    (a + b + c + d).normalize()
+}
+
 /// The normalized central-difference gradient with offset `h`.
-pub fn normal(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
+pub fn central_difference_normal(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
     let dx = Vec3::new(h, 0.0, 0.0);
     let dy = Vec3::new(0.0, h, 0.0);
     let dz = Vec3::new(0.0, 0.0, h);
@@ -119,7 +139,12 @@ pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
     };
     if termination == Termination::Hit {
         let p = ro + t_last * rd;
-        let n = normal(&scene.compiled, p, file.shading.normal_epsilon);
+        let n = normal(
+            &scene.compiled,
+            p,
+            file.shading.normal_epsilon,
+            file.shading.normals,
+        );
         let compiled = &scene.compiled;
         let slot = |i: usize| compiled.params[i];
         let color_slot = slot(compiled.colors_slot + last_object as usize);
@@ -265,6 +290,23 @@ mod tests {
         assert!(s.t > 1000.0);
         assert_eq!(s.depth, f32::INFINITY);
         assert_eq!(s.color, Vec4::ZERO);
+    }
+
+    #[test]
+    fn tetrahedron_and_central_normals_agree_on_a_sphere() {
+        let scene = sphere_scene(4, 4);
+        for p in [
+            Vec3::new(0.0, 0.0, -1.0),
+            Vec3::new(0.6, 0.8, 0.0),
+            Vec3::new(-0.48, 0.6, 0.64),
+        ] {
+            let a = tetrahedron_normal(&scene.compiled, p, 0.001);
+            let b = central_difference_normal(&scene.compiled, p, 0.001);
+            assert!(
+                (a - p).length() < 1e-4 && (b - p).length() < 1e-4,
+                "{p}: {a} {b}"
+            );
+        }
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! The kernel's push-constant block, written member by member at the offsets
 //! naga reflected from the shader, so the Rust side cannot drift from the WGSL.
 
-use crate::scene::{Scene, ShadingModel};
+use crate::scene::{NormalMethod, Scene, ShadingModel};
 use crate::shader::kernel as shaders;
 
 fn shading_code(model: ShadingModel) -> u32 {
@@ -72,6 +72,13 @@ impl PushConstants {
         block.f32s("normal_epsilon", &[file.shading.normal_epsilon]);
         block.f32s("step_scale", &[scene.step_multiplier()]);
         block.u32s("aov_groups", &[aov_groups]);
+        block.u32s(
+            "normal_method",
+            &[match file.shading.normals {
+                NormalMethod::Tetrahedron => shaders::TRACE_NORMALS_TETRAHEDRON,
+                NormalMethod::Central => shaders::TRACE_NORMALS_CENTRAL,
+            }],
+        );
         debug_assert!(
             block.unwritten().is_empty(),
             "Params members left unset: {:?}",

@@ -306,8 +306,21 @@ pub struct Shading {
     /// The albedo of primitives that name no material.
     pub color: [f32; 3],
     pub background: [f32; 3],
-    /// Offset of the central differences that estimate normals.
+    /// How normals are estimated.
+    pub normals: NormalMethod,
+    /// Offset of the evaluations that estimate normals.
     pub normal_epsilon: f32,
+}
+
+/// Normals from the field's gradient.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum NormalMethod {
+    /// Four evaluations at the corners of a tetrahedron (Quilez).
+    #[default]
+    Tetrahedron,
+    /// Six evaluations, central differences on each axis (the tutorial's).
+    Central,
 }
 
 impl Default for Shading {
@@ -316,6 +329,7 @@ impl Default for Shading {
             model: ShadingModel::TutorialDiffuse,
             color: [1.0, 0.0, 0.0],
             background: [0.0, 0.0, 0.0],
+            normals: NormalMethod::default(),
             normal_epsilon: 0.001,
         }
     }

@@ -302,10 +302,10 @@ mod tests {
         ] {
             let a = tetrahedron_normal(&scene.compiled, p, 0.001);
             let b = central_difference_normal(&scene.compiled, p, 0.001);
-            assert!(
-                (a - p).length() < 1e-4 && (b - p).length() < 1e-4,
-                "{p}: {a} {b}"
-            );
+            // Central differences cancel the curvature term; the tetrahedron
+            // keeps an O(h) bias.
+            assert!((b - p).length() < 1e-4, "{p}: {b}");
+            assert!((a - p).length() < 1e-3, "{p}: {a}");
         }
     }
 

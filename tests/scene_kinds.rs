@@ -112,18 +112,26 @@ fn parameter_changes_reuse_the_pipeline() {
     common::assert_validation_clean(&session);
 }
 
+/// A scene whose object is `function` from tests/data/blob.wgsl.
+fn user_scene(render: &str, function: &str) -> Scene {
+    let text = format!(
+        "version = 1\n[render]\n{render}\n[camera]\ntype = \"tutorial\"\nposition = [0.0, 0.0, -2.5]\n[shading]\nmodel = \"normals\"\n[object]\ntype = \"wgsl\"\nfile = \"blob.wgsl\"\nfunction = \"{function}\"\n"
+    );
+    Scene::parse_in(
+        &text,
+        "user.toml",
+        vkmarch::scene::Format::Toml,
+        &common::repo_path("tests/data"),
+    )
+    .unwrap()
+}
+
 #[test]
 fn user_wgsl_traces_like_the_built_in_sphere() {
     let Some(mut session) = common::session() else {
         return;
     };
-    let user = Scene::parse_in(
-        "version = 1\n[render]\nwidth = 96\nheight = 96\nmax_steps = 96\n[camera]\ntype = \"tutorial\"\nposition = [0.0, 0.0, -2.5]\n[shading]\nmodel = \"normals\"\n[object]\ntype = \"wgsl\"\nfile = \"blob.wgsl\"\nfunction = \"user_sphere\"\n",
-        "user.toml",
-        vkmarch::scene::Format::Toml,
-        &common::repo_path("tests/data"),
-    )
-    .unwrap();
+    let user = user_scene("width = 96\nheight = 96\nmax_steps = 96", "user_sphere");
     let builtin = scene_for("type = \"sphere\"\nradius = 1.0");
     let a = session
         .renderer
@@ -277,13 +285,7 @@ fn the_march_stays_bounded_whatever_the_user_field_returns() {
     let Some(mut session) = common::session() else {
         return;
     };
-    let scene = Scene::parse_in(
-        "version = 1\n[render]\nwidth = 32\nheight = 32\nmax_steps = 50\n[object]\ntype = \"wgsl\"\nfile = \"blob.wgsl\"\nfunction = \"nan_field\"\n",
-        "nan.toml",
-        vkmarch::scene::Format::Toml,
-        &common::repo_path("tests/data"),
-    )
-    .unwrap();
+    let scene = user_scene("width = 32\nheight = 32\nmax_steps = 50", "nan_field");
     let rendered = session.renderer.render(&scene, &AovSet::all()).unwrap();
     let steps = rendered.frame.channel("steps.Y").unwrap();
     let termination = rendered.frame.channel("termination.Y").unwrap();

@@ -261,12 +261,7 @@ fn materials_and_lights_match_the_cpu_reference() {
     };
     let text = "version = 1\n[render]\nwidth = 96\nheight = 96\n[camera]\ntype = \"tutorial\"\nposition = [0.0, 0.0, -3.0]\nnormalize = true\n[shading]\nmodel = \"tutorial-diffuse\"\ncolor = [0.2, 0.2, 0.2]\n[materials.red]\ncolor = [1.0, 0.1, 0.1]\n[materials.blue]\ncolor = [0.1, 0.2, 1.0]\n[[lights]]\nposition = [3.0, -4.0, 8.0]\n[[lights]]\nposition = [-3.0, 2.0, 6.0]\nintensity = 0.5\n[object]\ntype = \"union\"\nchildren = [{ type = \"sphere\", radius = 0.6, center = [-0.6, 0.0, 0.0], material = \"red\" }, { type = \"box\", size = [0.9, 0.9, 0.9], center = [0.6, 0.0, 0.0], material = \"blue\" }, { type = \"sphere\", radius = 0.3, center = [0.0, 0.7, 0.0] }]\n";
     let scene = Scene::parse(text, "materials.toml").unwrap();
-    let gpu = session
-        .renderer
-        .render(&scene, &AovSet::all())
-        .unwrap()
-        .frame;
-    let cpu = cpu::render(&scene, &AovSet::all(), 0).unwrap();
+    let (gpu, cpu) = common::render_both(&mut session, &scene);
     assert!(common::agreement(&gpu, &cpu, &["R", "G", "B", "object.Y"], 1e-3) >= 0.995);
     // Each object shows its own albedo's hue.
     let (r, b, object) = (
@@ -315,12 +310,7 @@ fn look_at_and_orthographic_cameras() {
     for camera in [look_at, ortho] {
         // Odd sizes put a pixel centre on the axis; 2:1 checks aspect correction.
         let scene = camera_scene(camera, 161, 81);
-        let gpu = session
-            .renderer
-            .render(&scene, &AovSet::all())
-            .unwrap()
-            .frame;
-        let cpu = cpu::render(&scene, &AovSet::all(), 0).unwrap();
+        let (gpu, cpu) = common::render_both(&mut session, &scene);
         assert!(common::agreement(&gpu, &cpu, &["steps.Y", "R", "G", "B", "Z"], 1e-3) >= 0.995);
         let alpha = gpu.channel("A").unwrap();
         let depth = gpu.channel("Z").unwrap();

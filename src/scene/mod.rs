@@ -732,6 +732,9 @@ fn load_user_code(
 ) -> Result<(Vec<UserSource>, Vec<String>), SceneError> {
     let mut wgsl_nodes = Vec::new();
     collect_wgsl(root, root_path.to_vec(), &mut wgsl_nodes);
+    if wgsl_nodes.is_empty() {
+        return Ok((Vec::new(), Vec::new()));
+    }
     let library: Vec<String> = shader::validate(&shader::library())
         .map(|(module, _)| {
             module

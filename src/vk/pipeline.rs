@@ -173,13 +173,12 @@ pub struct DescriptorSet {
 
 impl DescriptorSet {
     pub fn new(layout: &Arc<PipelineLayout>, bindings: Vec<Binding>) -> VkResult<Self> {
-        let pipeline = layout.as_ref();
         let device = &layout.device;
         let types: Vec<_> = bindings.iter().map(Binding::descriptor_type).collect();
-        if types != pipeline.bindings {
+        if types != layout.bindings {
             return Err(VkError::Unsupported(format!(
-                "descriptor types {types:?} do not match the pipeline's {:?}",
-                pipeline.bindings
+                "descriptor types {types:?} do not match the pipeline layout's {:?}",
+                layout.bindings
             )));
         }
         let sizes: Vec<_> = types
@@ -201,7 +200,7 @@ impl DescriptorSet {
             raw: vk::DescriptorSet::null(),
             _bindings: Vec::new(),
         };
-        let layouts = [pipeline.set_layout];
+        let layouts = [layout.set_layout];
         let alloc_info = vk::DescriptorSetAllocateInfo::default()
             .descriptor_pool(pool)
             .set_layouts(&layouts);

@@ -57,6 +57,17 @@ pub fn scene_from(text: &str) -> Scene {
     Scene::parse(text, "test.toml").expect("test scene parses")
 }
 
+/// `scene` with every AOV, rendered on the GPU and by the CPU reference.
+pub fn render_both(session: &mut Session, scene: &Scene) -> (Frame, Frame) {
+    let gpu = session
+        .renderer
+        .render(scene, &vkmarch::film::AovSet::all())
+        .unwrap()
+        .frame;
+    let cpu = vkmarch::cpu::render(scene, &vkmarch::film::AovSet::all(), 0).unwrap();
+    (gpu, cpu)
+}
+
 /// A fresh, empty folder for a test's files.
 pub fn scratch_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("vkmarch-test-{name}-{}", std::process::id()));

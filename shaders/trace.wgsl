@@ -20,6 +20,8 @@ struct Params {
     // Which optional AOV groups to write (AOV_GROUP_* bits).
     aov_groups: u32,
     normal_method: u32,
+    // Seconds into the animation; user WGSL reads it as `scene_time`.
+    time: f32,
 }
 
 // Shared with Rust through the constants build.rs reflects.
@@ -99,6 +101,7 @@ fn shade(p: vec3<f32>, n: vec3<f32>, object: f32) -> vec3<f32> {
 
 @compute @workgroup_size(8, 8, 1)
 fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
+    scene_time = params.time;
     let id = invocation.xy;
     if (id.x >= params.tile_size.x || id.y >= params.tile_size.y) {
         return;

@@ -15,6 +15,10 @@ const dom_tau: f32 = 6.2831855f;
 // 1 / 1.0364, the largest magnitude of Perlin's 12-gradient noise, rounded down.
 const noise_gradient_scale: f32 = 0.96f;
 
+// Seconds into the animation, set by the kernel before any field is
+// evaluated: the one name outside the prefixes, for user WGSL to animate with.
+var<private> scene_time: f32;
+
 // ---------------------------------------------------------------------------
 // Primitives
 // ---------------------------------------------------------------------------

@@ -79,6 +79,7 @@ impl PushConstants {
                 NormalMethod::Central => shaders::TRACE_NORMALS_CENTRAL,
             }],
         );
+        block.f32s("time", &[scene.time]);
         debug_assert!(
             block.unwritten().is_empty(),
             "Params members left unset: {:?}",

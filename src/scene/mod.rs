@@ -359,6 +359,8 @@ pub struct Scene {
     pub source: String,
     pub file: SceneFile,
     pub compiled: CompiledScene,
+    /// Seconds into the animation that `compiled` was evaluated at.
+    pub time: f32,
 }
 
 /// Why a scene could not be used, with where in which file.
@@ -562,6 +564,7 @@ impl Scene {
             source: doc.source_name.to_owned(),
             file,
             compiled,
+            time: 0.0,
         })
     }
 

@@ -1,12 +1,13 @@
 // Stands in for the scene compiler's output when build.rs validates the kernel:
 // the tutorial's unit sphere, with a parameter block of the shape the compiler
 // declares.
-@group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, 7>;
+@group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, 15>;
 
 const SCENE_CAMERA: u32 = 1u;
-const SCENE_LIGHTS: u32 = 5u;
+const SCENE_SHADING: u32 = 5u;
+const SCENE_LIGHTS: u32 = 11u;
 const SCENE_LIGHT_COUNT: u32 = 1u;
-const SCENE_COLORS: u32 = 6u;
+const SCENE_MATERIALS: u32 = 13u;
 
 fn scene_map(p: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(sd_sphere(p - scene_params[0].xyz, scene_params[0].w), 0.0);

@@ -3,7 +3,8 @@
 // beauty to a storage image and the AOVs, packed in vec4s, to a storage buffer.
 // The scene's field, `scene_map(p) -> vec2(distance, object id)`, and its
 // parameter block come from the scene compiler (src/sdf/compile.rs) and are
-// compiled together with this file and shaders/lib/.
+// compiled together with this file and shaders/lib/. src/cpu/mod.rs is its
+// Rust twin: change both together.
 
 struct Params {
     image_size: vec2<u32>,
@@ -11,7 +12,6 @@ struct Params {
     tile_size: vec2<u32>,
     max_steps: u32,
     shading_model: u32,
-    background: vec3<f32>,
     hit_epsilon: f32,
     max_distance: f32,
     normal_epsilon: f32,
@@ -22,31 +22,49 @@ struct Params {
     normal_method: u32,
     // Seconds into the animation; user WGSL reads it as `scene_time`.
     time: f32,
+    // Beauty samples per pixel, on a grid of strata_columns columns.
+    spp: u32,
+    strata_columns: u32,
+    pixel_filter: u32,
 }
 
 // Shared with Rust through the constants build.rs reflects.
 const SHADING_FLAT: u32 = 0u;
 const SHADING_NORMALS: u32 = 1u;
 const SHADING_TUTORIAL_DIFFUSE: u32 = 2u;
+const SHADING_LIT: u32 = 3u;
 
 const NORMALS_TETRAHEDRON: u32 = 0u;
 const NORMALS_CENTRAL: u32 = 1u;
 
+const FILTER_BOX: u32 = 0u;
+const FILTER_GAUSSIAN: u32 = 1u;
+
+// Codes stored as floats in the parameter block (see src/scene/mod.rs).
 const CAMERA_TUTORIAL: u32 = 0u;
 const CAMERA_PERSPECTIVE: u32 = 1u;
+const CAMERA_ORTHOGRAPHIC: u32 = 2u;
+const LIGHT_POINT: u32 = 0u;
+const LIGHT_DIRECTIONAL: u32 = 1u;
+const SHADOWS_NONE: u32 = 0u;
+const SHADOWS_HARD: u32 = 1u;
+const SHADOWS_SOFT: u32 = 2u;
 
 const TERMINATION_MISS: f32 = 0.0;
 const TERMINATION_HIT: f32 = 1.0;
 const TERMINATION_OUT_OF_STEPS: f32 = 2.0;
 
-// Each pixel owns AOV_VEC4S consecutive vec4s, laid out as `render::AOV_LAYOUT`:
+// Each pixel owns AOV_VEC4S consecutive vec4s, laid out as `render::AOV_RECORD`:
 // [steps, termination, t, residual] (always written), then the optional groups
-// [N.xyz, depth] and [P.xyz, object]. Fewer, wider stores are much cheaper on
+// [N.xyz, depth], [P.xyz, object], [shadow, ao, shadow steps, 0] and
+// [steps mean, steps max, 0, 0]. Fewer, wider stores are much cheaper on
 // lavapipe, which scatters every store lane by lane.
-const AOV_VEC4S: u32 = 3u;
+const AOV_VEC4S: u32 = 5u;
 const AOV_GROUP_SURFACE: u32 = 1u;
 const AOV_GROUP_POSITION: u32 = 2u;
 const AOV_GROUP_BEAUTY: u32 = 4u;
+const AOV_GROUP_LIGHTING: u32 = 8u;
+const AOV_GROUP_SAMPLES: u32 = 16u;
 
 var<immediate> params: Params;
 
@@ -78,25 +96,267 @@ fn tetrahedron_normal(p: vec3<f32>) -> vec3<f32> {
     return normalize(gradient);
 }
 
-fn shade(p: vec3<f32>, n: vec3<f32>, object: f32) -> vec3<f32> {
-    let albedo = scene_params[SCENE_COLORS + u32(object)].xyz;
-    switch params.shading_model {
-        case SHADING_NORMALS: {
-            return n * 0.5 + 0.5;
-        }
-        case SHADING_TUTORIAL_DIFFUSE: {
-            var intensity = 0.0;
-            for (var i = 0u; i < SCENE_LIGHT_COUNT; i += 1u) {
-                let light = scene_params[SCENE_LIGHTS + i];
-                let direction_to_light = normalize(p - light.xyz);
-                intensity += light.w * max(0.0, dot(n, direction_to_light));
+struct Ray {
+    origin: vec3<f32>,
+    direction: vec3<f32>,
+}
+
+// The camera ray through `at`, in pixels from the image's top-left corner
+// (pixel (x, y)'s centre is (x + 0.5, y + 0.5)).
+fn camera_ray(at: vec2<f32>) -> Ray {
+    let size = vec2<f32>(params.image_size);
+    let uv = vec2<f32>(at.x / size.x * 2.0 - 1.0, 1.0 - at.y / size.y * 2.0);
+    // The camera's slots: [origin, kind], [right, x scale], [up, y scale],
+    // [forward, 0]; the tutorial camera keeps its own exact arithmetic.
+    let camera = scene_params[SCENE_CAMERA];
+    let right = scene_params[SCENE_CAMERA + 1u];
+    let up = scene_params[SCENE_CAMERA + 2u];
+    let forward = scene_params[SCENE_CAMERA + 3u].xyz;
+    var ray = Ray(camera.xyz, forward);
+    switch u32(camera.w) {
+        case CAMERA_TUTORIAL: {
+            ray.direction = vec3<f32>(uv, right.w);
+            if (up.w == 1.0) {
+                ray.direction = normalize(ray.direction);
             }
-            return albedo * intensity;
         }
-        default: {
-            return albedo;
+        case CAMERA_PERSPECTIVE: {
+            ray.direction = normalize(forward + right.xyz * (uv.x * right.w) + up.xyz * (uv.y * up.w));
+        }
+        case CAMERA_ORTHOGRAPHIC, default: {
+            ray.origin = ray.origin + right.xyz * (uv.x * right.w) + up.xyz * (uv.y * up.w);
         }
     }
+    return ray;
+}
+
+struct March {
+    // The ray parameter and field value of the last evaluation.
+    t: f32,
+    residual: f32,
+    steps: u32,
+    termination: f32,
+    object: f32,
+}
+
+fn march(ray: Ray) -> March {
+    var t = 0.0;
+    var result = March(0.0, 0.0, 0u, TERMINATION_OUT_OF_STEPS, -1.0);
+    for (var i = 0u; i < params.max_steps; i += 1u) {
+        let sample = scene_map(ray.origin + t * ray.direction);
+        let d = sample.x;
+        result.object = sample.y;
+        result.steps = i + 1u;
+        result.t = t;
+        result.residual = d;
+        if (d < params.hit_epsilon) {
+            result.termination = TERMINATION_HIT;
+            break;
+        }
+        if (t > params.max_distance) {
+            result.termination = TERMINATION_MISS;
+            break;
+        }
+        t += d * params.step_scale;
+    }
+    return result;
+}
+
+// The miss colour at `at`: flat, or a vertical gradient from the bottom row
+// to the top.
+fn background_at(at: vec2<f32>) -> vec3<f32> {
+    let bottom = scene_params[SCENE_SHADING];
+    if (bottom.w == 1.0) {
+        let top = scene_params[SCENE_SHADING + 1u].xyz;
+        return mix(bottom.xyz, top, 1.0 - at.y / f32(params.image_size.y));
+    }
+    return bottom.xyz;
+}
+
+// Marches from `p` towards a light up to `max_t`: (visibility, evaluations).
+// Hard shadows are 0 or 1; soft ones keep Quilez's min(k * h / t) penumbra.
+fn shadow_ray(p: vec3<f32>, l: vec3<f32>, max_t: f32) -> vec2<f32> {
+    let settings = scene_params[SCENE_SHADING + 4u];
+    let soft = u32(settings.x) == SHADOWS_SOFT;
+    var visibility = 1.0;
+    var t = settings.w;
+    var steps = 0u;
+    for (var i = 0u; i < u32(settings.z); i += 1u) {
+        if (t >= max_t) {
+            break;
+        }
+        let h = map_the_world(p + l * t);
+        steps += 1u;
+        if (h < params.hit_epsilon) {
+            visibility = 0.0;
+            break;
+        }
+        if (soft) {
+            visibility = min(visibility, settings.y * h / t);
+        }
+        t += h * params.step_scale;
+    }
+    return vec2<f32>(clamp(visibility, 0.0, 1.0), f32(steps));
+}
+
+// Taps evenly spaced along the normal up to the radius; each tap the field
+// says is closer to a surface than its height occludes.
+fn ambient_occlusion(p: vec3<f32>, n: vec3<f32>) -> f32 {
+    let settings = scene_params[SCENE_SHADING + 5u];
+    let taps = u32(settings.x);
+    if (taps == 0u) {
+        return 1.0;
+    }
+    var occlusion = 0.0;
+    for (var i = 0u; i < taps; i += 1u) {
+        let h = settings.y * f32(i + 1u) / f32(taps);
+        let d = map_the_world(p + n * h);
+        occlusion += clamp((h - d) / h, 0.0, 1.0);
+    }
+    return clamp(1.0 - settings.z * occlusion / f32(taps), 0.0, 1.0);
+}
+
+struct Lighting {
+    color: vec3<f32>,
+    shadow: f32,
+    ao: f32,
+    shadow_steps: f32,
+}
+
+fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
+    let material = SCENE_MATERIALS + 2u * u32(object);
+    let albedo = scene_params[material].xyz;
+    var result = Lighting(albedo, 1.0, 1.0, 0.0);
+    switch params.shading_model {
+        case SHADING_NORMALS: {
+            result.color = n * 0.5 + 0.5;
+        }
+        case SHADING_TUTORIAL_DIFFUSE: {
+            var light_sum = vec3<f32>(0.0);
+            for (var i = 0u; i < SCENE_LIGHT_COUNT; i += 1u) {
+                let light = scene_params[SCENE_LIGHTS + 2u * i];
+                let radiance = scene_params[SCENE_LIGHTS + 2u * i + 1u].xyz;
+                var direction_to_light = light.xyz;
+                if (u32(light.w) == LIGHT_POINT) {
+                    direction_to_light = normalize(p - light.xyz);
+                }
+                light_sum += radiance * max(0.0, dot(n, direction_to_light));
+            }
+            result.color = albedo * light_sum;
+        }
+        case SHADING_LIT: {
+            let specular = scene_params[material].w;
+            let exponent = scene_params[material + 1u].x;
+            let shadows = u32(scene_params[SCENE_SHADING + 4u].x) != SHADOWS_NONE;
+            let directional_reach = scene_params[SCENE_SHADING + 5u].w;
+            result.ao = ambient_occlusion(p, n);
+            var color = scene_params[SCENE_SHADING + 2u].xyz * albedo * result.ao;
+            var visible = 0.0;
+            for (var i = 0u; i < SCENE_LIGHT_COUNT; i += 1u) {
+                let light = scene_params[SCENE_LIGHTS + 2u * i];
+                var radiance = scene_params[SCENE_LIGHTS + 2u * i + 1u].xyz;
+                var l = -light.xyz;
+                var reach = directional_reach;
+                if (u32(light.w) == LIGHT_POINT) {
+                    let to_light = light.xyz - p;
+                    reach = length(to_light);
+                    l = to_light / reach;
+                    radiance = radiance / (reach * reach);
+                }
+                let n_dot_l = dot(n, l);
+                if (n_dot_l > 0.0) {
+                    var visibility = 1.0;
+                    if (shadows) {
+                        let shadow = shadow_ray(p, l, reach);
+                        visibility = shadow.x;
+                        result.shadow_steps += shadow.y;
+                    }
+                    visible += visibility;
+                    let h = normalize(l - view);
+                    let lobe = specular * pow(max(dot(n, h), 0.0), exponent);
+                    color += radiance * (visibility * n_dot_l) * (albedo + lobe);
+                }
+            }
+            if (shadows && SCENE_LIGHT_COUNT > 0u) {
+                result.shadow = visible / f32(SCENE_LIGHT_COUNT);
+            }
+            result.color = color;
+        }
+        default: {}
+    }
+    return result;
+}
+
+struct Sample {
+    color: vec4<f32>,
+    normal: vec3<f32>,
+    depth: f32,
+    position: vec3<f32>,
+    object: f32,
+    march: March,
+    lighting: Lighting,
+}
+
+fn trace_sample(at: vec2<f32>) -> Sample {
+    let ray = camera_ray(at);
+    let m = march(ray);
+    var result = Sample(
+        vec4<f32>(background_at(at), 0.0),
+        vec3<f32>(0.0),
+        bitcast<f32>(0x7f800000u),
+        vec3<f32>(0.0),
+        -1.0,
+        m,
+        Lighting(vec3<f32>(0.0), 0.0, 0.0, 0.0),
+    );
+    if (m.termination == TERMINATION_HIT) {
+        let p = ray.origin + m.t * ray.direction;
+        var n: vec3<f32>;
+        if (params.normal_method == NORMALS_CENTRAL) {
+            n = central_difference_normal(p);
+        } else {
+            n = tetrahedron_normal(p);
+        }
+        result.lighting = shade(p, n, normalize(ray.direction), m.object);
+        var color = result.lighting.color;
+        let fog = scene_params[SCENE_SHADING + 3u];
+        if (fog.w > 0.0) {
+            color = mix(fog.xyz, color, exp(-fog.w * length(p - ray.origin)));
+        }
+        result.color = vec4<f32>(color, 1.0);
+        result.normal = n;
+        result.position = p;
+        // Along the view axis (+z for the tutorial camera, so t * rd.z).
+        result.depth = dot(m.t * ray.direction, scene_params[SCENE_CAMERA + 3u].xyz);
+        result.object = m.object;
+    }
+    return result;
+}
+
+// PCG's output permutation (Jarzynski and Olano, "Hash Functions for GPU
+// Rendering", 2020); the same bits on every device and in src/cpu/mod.rs.
+fn hash_u32(x: u32) -> u32 {
+    let state = x * 747796405u + 2891336453u;
+    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+
+// Sample k's offset from the pixel's centre, in pixels, and its filter
+// weight: a jittered position in stratum k of a grid over the footprint.
+fn sample_offset(pixel: vec2<u32>, k: u32) -> vec3<f32> {
+    let a = hash_u32(pixel.x ^ hash_u32(pixel.y ^ hash_u32(k)));
+    let b = hash_u32(a);
+    let jitter = vec2<f32>(f32(a >> 8u), f32(b >> 8u)) * (1.0 / 16777216.0);
+    let columns = params.strata_columns;
+    let rows = (params.spp + columns - 1u) / columns;
+    let cell = vec2<f32>(f32(k % columns), f32(k / columns));
+    let unit = (cell + jitter) / vec2<f32>(f32(columns), f32(rows));
+    if (params.pixel_filter == FILTER_GAUSSIAN) {
+        // Three pixels wide: +-3 standard deviations of 0.5 pixel.
+        let offset = (unit - 0.5) * 3.0;
+        return vec3<f32>(offset, exp(-2.0 * dot(offset, offset)));
+    }
+    return vec3<f32>(unit - 0.5, 1.0);
 }
 
 @compute @workgroup_size(8, 8, 1)
@@ -107,85 +367,53 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
         return;
     }
     let pixel = params.tile_origin + id;
-    let size = vec2<f32>(params.image_size);
-    let uv = vec2<f32>(
-        (f32(pixel.x) + 0.5) / size.x * 2.0 - 1.0,
-        1.0 - (f32(pixel.y) + 0.5) / size.y * 2.0,
-    );
-    // The camera's slots: [origin, kind], [right, x scale], [up, y scale],
-    // [forward, 0]; the tutorial camera keeps its own exact arithmetic.
-    let camera = scene_params[SCENE_CAMERA];
-    let right = scene_params[SCENE_CAMERA + 1u];
-    let up = scene_params[SCENE_CAMERA + 2u];
-    let forward = scene_params[SCENE_CAMERA + 3u].xyz;
-    var ro = camera.xyz;
-    var rd = forward;
-    switch u32(camera.w) {
-        case CAMERA_TUTORIAL: {
-            rd = vec3<f32>(uv, right.w);
-            if (up.w == 1.0) {
-                rd = normalize(rd);
-            }
+    let centre_at = vec2<f32>(f32(pixel.x) + 0.5, f32(pixel.y) + 0.5);
+
+    // Sample 0 is the primary ray through the centre, which every AOV but the
+    // beauty describes; with spp > 1 the beauty comes from spp more.
+    let samples = select(1u, params.spp + 1u, params.spp > 1u);
+    var centre: Sample;
+    var color_sum = vec4<f32>(0.0);
+    var weight_sum = 0.0;
+    var steps_sum = 0.0;
+    var steps_max = 0.0;
+    for (var k = 0u; k < samples; k += 1u) {
+        var at = centre_at;
+        var weight = 1.0;
+        if (k > 0u) {
+            let offset = sample_offset(pixel, k - 1u);
+            at += offset.xy;
+            weight = offset.z;
         }
-        case CAMERA_PERSPECTIVE: {
-            rd = normalize(forward + right.xyz * (uv.x * right.w) + up.xyz * (uv.y * up.w));
+        let s = trace_sample(at);
+        if (k == 0u) {
+            centre = s;
         }
-        default: {
-            ro = ro + right.xyz * (uv.x * right.w) + up.xyz * (uv.y * up.w);
+        if (k > 0u || samples == 1u) {
+            color_sum += weight * s.color;
+            weight_sum += weight;
+            steps_sum += f32(s.march.steps);
+            steps_max = max(steps_max, f32(s.march.steps));
         }
     }
 
-    var t = 0.0;
-    var t_last = 0.0;
-    var residual = 0.0;
-    var steps = 0u;
-    var termination = TERMINATION_OUT_OF_STEPS;
-    var last_object = -1.0;
-    for (var i = 0u; i < params.max_steps; i += 1u) {
-        let sample = scene_map(ro + t * rd);
-        let d = sample.x;
-        last_object = sample.y;
-        steps = i + 1u;
-        t_last = t;
-        residual = d;
-        if (d < params.hit_epsilon) {
-            termination = TERMINATION_HIT;
-            break;
-        }
-        if (t > params.max_distance) {
-            termination = TERMINATION_MISS;
-            break;
-        }
-        t += d * params.step_scale;
-    }
-
-    let local = id.y * params.tile_size.x + id.x;
-    var color = vec4<f32>(params.background, 0.0);
-    var normal = vec3<f32>(0.0);
-    var position = vec3<f32>(0.0);
-    var depth = bitcast<f32>(0x7f800000u);
-    var object = -1.0;
-    if (termination == TERMINATION_HIT) {
-        position = ro + t_last * rd;
-        if (params.normal_method == NORMALS_CENTRAL) {
-            normal = central_difference_normal(position);
-        } else {
-            normal = tetrahedron_normal(position);
-        }
-        color = vec4<f32>(shade(position, normal, last_object), 1.0);
-        // Along the view axis (+z for the tutorial camera, so t * rd.z).
-        depth = dot(t_last * rd, forward);
-        object = last_object;
-    }
     if ((params.aov_groups & AOV_GROUP_BEAUTY) != 0u) {
-        textureStore(beauty, vec2<i32>(id), color);
+        textureStore(beauty, vec2<i32>(id), color_sum / weight_sum);
     }
-    let base = local * AOV_VEC4S;
-    aovs[base] = vec4<f32>(f32(steps), termination, t_last, residual);
+    let base = (id.y * params.tile_size.x + id.x) * AOV_VEC4S;
+    let m = centre.march;
+    aovs[base] = vec4<f32>(f32(m.steps), m.termination, m.t, m.residual);
     if ((params.aov_groups & AOV_GROUP_SURFACE) != 0u) {
-        aovs[base + 1u] = vec4<f32>(normal, depth);
+        aovs[base + 1u] = vec4<f32>(centre.normal, centre.depth);
     }
     if ((params.aov_groups & AOV_GROUP_POSITION) != 0u) {
-        aovs[base + 2u] = vec4<f32>(position, object);
+        aovs[base + 2u] = vec4<f32>(centre.position, centre.object);
+    }
+    if ((params.aov_groups & AOV_GROUP_LIGHTING) != 0u) {
+        let l = centre.lighting;
+        aovs[base + 3u] = vec4<f32>(l.shadow, l.ao, l.shadow_steps, 0.0);
+    }
+    if ((params.aov_groups & AOV_GROUP_SAMPLES) != 0u) {
+        aovs[base + 4u] = vec4<f32>(steps_sum / f32(params.spp), steps_max, 0.0, 0.0);
     }
 }

@@ -5,6 +5,8 @@
 use std::fmt;
 use std::str::FromStr;
 
+use crate::scene::Scene;
+
 /// How a ray's march ended, stored in the `termination` AOV as 0, 1 or 2.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Termination {
@@ -39,11 +41,16 @@ pub enum Aov {
     Object,
     Residual,
     Termination,
+    Shadow,
+    Ao,
+    ShadowSteps,
+    StepsMean,
+    StepsMax,
 }
 
 impl Aov {
     /// Every AOV, in the order layers are stored in a `Frame`.
-    pub const ALL: [Aov; 9] = [
+    pub const ALL: [Aov; 14] = [
         Aov::Beauty,
         Aov::Steps,
         Aov::Depth,
@@ -53,6 +60,11 @@ impl Aov {
         Aov::Object,
         Aov::Residual,
         Aov::Termination,
+        Aov::Shadow,
+        Aov::Ao,
+        Aov::ShadowSteps,
+        Aov::StepsMean,
+        Aov::StepsMax,
     ];
 
     /// The name used by `--aov`.
@@ -67,6 +79,11 @@ impl Aov {
             Aov::Object => "object",
             Aov::Residual => "residual",
             Aov::Termination => "termination",
+            Aov::Shadow => "shadow",
+            Aov::Ao => "ao",
+            Aov::ShadowSteps => "shadow_steps",
+            Aov::StepsMean => "steps_mean",
+            Aov::StepsMax => "steps_max",
         }
     }
 
@@ -82,6 +99,11 @@ impl Aov {
             Aov::Object => &["object.Y"],
             Aov::Residual => &["residual.Y"],
             Aov::Termination => &["termination.Y"],
+            Aov::Shadow => &["shadow.Y"],
+            Aov::Ao => &["ao.Y"],
+            Aov::ShadowSteps => &["shadow_steps.Y"],
+            Aov::StepsMean => &["steps_mean.Y"],
+            Aov::StepsMax => &["steps_max.Y"],
         }
     }
 }
@@ -118,6 +140,19 @@ pub struct AovSet(Vec<Aov>);
 impl AovSet {
     pub fn all() -> Self {
         Self(Aov::ALL.to_vec())
+    }
+
+    /// What a render writes unless told otherwise: every AOV that carries
+    /// information for `scene` — shadows and AO only where they are on, the
+    /// sample statistics only with more than one sample.
+    pub fn defaults_for(scene: &Scene) -> Self {
+        let shading = &scene.file.shading;
+        Self::new(Aov::ALL.into_iter().filter(|aov| match aov {
+            Aov::Shadow | Aov::ShadowSteps => shading.shadows.is_some(),
+            Aov::Ao => shading.ao.is_some(),
+            Aov::StepsMean | Aov::StepsMax => scene.file.render.spp > 1,
+            _ => true,
+        }))
     }
 
     pub fn new(aovs: impl IntoIterator<Item = Aov>) -> Self {
@@ -246,6 +281,6 @@ mod tests {
         let mut frame = Frame::zeroed(2, 1, &AovSet::all());
         frame.layer_mut(Aov::Normal).unwrap().channels[1][1] = 0.5;
         assert_eq!(frame.channel("N.Y"), Some(&[0.0, 0.5][..]));
-        assert_eq!(frame.named_channels().count(), 16);
+        assert_eq!(frame.named_channels().count(), 21);
     }
 }

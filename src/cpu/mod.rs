@@ -5,9 +5,11 @@
 use glam::{Vec2, Vec3, Vec4};
 
 use crate::film::{Aov, AovSet, Frame, Termination};
-use crate::scene::{Camera, NormalMethod, Scene, ShadingModel};
+use crate::render::strata_columns;
+use crate::scene::{Filter, NormalMethod, Scene, ShadingModel};
 use crate::sdf::compile::CompiledScene;
 use crate::sdf::eval;
+use crate::shader::kernel as shaders;
 
 /// The scene's (distance, object id) at `p`.
 pub fn map(scene: &CompiledScene, p: Vec3) -> glam::Vec2 {
@@ -54,15 +56,22 @@ pub fn central_difference_normal(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3
 
 /// The sample position of pixel (x, y): its centre, +v up, row 0 at the top.
 pub fn pixel_uv(x: u32, y: u32, width: u32, height: u32) -> Vec2 {
-    Vec2::new(
-        (x as f32 + 0.5) / width as f32 * 2.0 - 1.0,
-        1.0 - (y as f32 + 0.5) / height as f32 * 2.0,
+    uv_at(
+        Vec2::new(x as f32 + 0.5, y as f32 + 0.5),
+        width as f32,
+        height as f32,
     )
+}
+
+/// `at` in pixels from the top-left corner as uv, +v up.
+fn uv_at(at: Vec2, width: f32, height: f32) -> Vec2 {
+    Vec2::new(at.x / width * 2.0 - 1.0, 1.0 - at.y / height * 2.0)
 }
 
 /// Everything the tracer knows about one pixel.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PixelSample {
+    /// The beauty, filtered over every sample.
     pub color: Vec4,
     pub steps: u32,
     pub depth: f32,
@@ -72,104 +81,347 @@ pub struct PixelSample {
     pub object: f32,
     pub residual: f32,
     pub termination: Termination,
+    pub shadow: f32,
+    pub ao: f32,
+    pub shadow_steps: u32,
+    pub steps_mean: f32,
+    pub steps_max: u32,
 }
 
-/// Traces the primary ray of pixel (x, y).
-pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
-    let file = &scene.file;
-    let uv = pixel_uv(x, y, scene.width(), scene.height());
-    let camera = &scene.compiled.params[scene.compiled.camera_slot..][..4];
-    let xyz = |s: [f32; 4]| Vec3::new(s[0], s[1], s[2]);
-    let (right, up, forward) = (xyz(camera[1]), xyz(camera[2]), xyz(camera[3]));
-    let mut ro = xyz(camera[0]);
-    let rd = match file.camera {
-        Camera::Tutorial { .. } => {
-            let rd = Vec3::new(uv.x, uv.y, camera[1][3]);
-            if camera[2][3] == 1.0 {
-                rd.normalize()
-            } else {
-                rd
+#[derive(Debug, Clone, Copy)]
+struct Ray {
+    origin: Vec3,
+    direction: Vec3,
+}
+
+/// The scene's parameter block, read as the kernel reads it.
+struct Block<'a> {
+    scene: &'a Scene,
+}
+
+impl Block<'_> {
+    fn slot(&self, index: usize) -> Vec4 {
+        Vec4::from_array(self.scene.compiled.params[index])
+    }
+
+    fn camera(&self, i: usize) -> Vec4 {
+        self.slot(self.scene.compiled.camera_slot + i)
+    }
+
+    fn shading(&self, i: usize) -> Vec4 {
+        self.slot(self.scene.compiled.shading_slot + i)
+    }
+
+    fn light(&self, i: usize) -> (Vec4, Vec4) {
+        let first = self.scene.compiled.lights_slot + 2 * i;
+        (self.slot(first), self.slot(first + 1))
+    }
+
+    fn material(&self, object: f32) -> (Vec4, Vec4) {
+        let first = self.scene.compiled.materials_slot + 2 * object as usize;
+        (self.slot(first), self.slot(first + 1))
+    }
+}
+
+fn camera_ray(block: &Block<'_>, at: Vec2) -> Ray {
+    let scene = block.scene;
+    let uv = uv_at(at, scene.width() as f32, scene.height() as f32);
+    let (camera, right, up) = (block.camera(0), block.camera(1), block.camera(2));
+    let forward = block.camera(3).truncate();
+    let mut ray = Ray {
+        origin: camera.truncate(),
+        direction: forward,
+    };
+    match camera.w as u32 {
+        shaders::TRACE_CAMERA_TUTORIAL => {
+            ray.direction = Vec3::new(uv.x, uv.y, right.w);
+            if up.w == 1.0 {
+                ray.direction = ray.direction.normalize();
             }
         }
-        Camera::LookAt { .. } => {
-            (forward + right * (uv.x * camera[1][3]) + up * (uv.y * camera[2][3])).normalize()
+        shaders::TRACE_CAMERA_PERSPECTIVE => {
+            ray.direction =
+                (forward + right.truncate() * (uv.x * right.w) + up.truncate() * (uv.y * up.w))
+                    .normalize();
         }
-        Camera::Orthographic { .. } => {
-            ro = ro + right * (uv.x * camera[1][3]) + up * (uv.y * camera[2][3]);
-            forward
+        _ => {
+            ray.origin =
+                ray.origin + right.truncate() * (uv.x * right.w) + up.truncate() * (uv.y * up.w);
         }
-    };
+    }
+    ray
+}
 
+struct March {
+    t: f32,
+    residual: f32,
+    steps: u32,
+    termination: Termination,
+    object: f32,
+}
+
+fn march(scene: &Scene, ray: Ray) -> March {
+    let render = &scene.file.render;
     let step_scale = scene.step_multiplier();
     let mut t = 0.0f32;
-    let mut t_last = 0.0f32;
-    let mut residual = 0.0f32;
-    let mut steps = 0;
-    let mut termination = Termination::OutOfSteps;
-    let mut last_object = -1.0;
-    for i in 0..file.render.max_steps {
-        let sample = map(&scene.compiled, ro + t * rd);
+    let mut result = March {
+        t: 0.0,
+        residual: 0.0,
+        steps: 0,
+        termination: Termination::OutOfSteps,
+        object: -1.0,
+    };
+    for i in 0..render.max_steps {
+        let sample = map(&scene.compiled, ray.origin + t * ray.direction);
         let d = sample.x;
-        last_object = sample.y;
-        steps = i + 1;
-        t_last = t;
-        residual = d;
-        if d < file.render.hit_epsilon {
-            termination = Termination::Hit;
+        result.object = sample.y;
+        result.steps = i + 1;
+        result.t = t;
+        result.residual = d;
+        if d < render.hit_epsilon {
+            result.termination = Termination::Hit;
             break;
         }
-        if t > file.render.max_distance {
-            termination = Termination::Miss;
+        if t > render.max_distance {
+            result.termination = Termination::Miss;
             break;
         }
         t += d * step_scale;
     }
+    result
+}
 
-    let background = Vec3::from_array(file.shading.background);
+/// WGSL's `mix`, with its rounding: `a * (1 - t) + b * t`.
+fn mix(a: Vec3, b: Vec3, t: f32) -> Vec3 {
+    a * (1.0 - t) + b * t
+}
+
+fn background_at(block: &Block<'_>, at: Vec2) -> Vec3 {
+    let bottom = block.shading(0);
+    if bottom.w == 1.0 {
+        let top = block.shading(1).truncate();
+        return mix(
+            bottom.truncate(),
+            top,
+            1.0 - at.y / block.scene.height() as f32,
+        );
+    }
+    bottom.truncate()
+}
+
+/// (visibility, evaluations) of the shadow ray from `p` along `l` up to `max_t`.
+fn shadow_ray(block: &Block<'_>, p: Vec3, l: Vec3, max_t: f32) -> (f32, u32) {
+    let scene = block.scene;
+    let settings = block.shading(4);
+    let soft = settings.x as u32 == shaders::TRACE_SHADOWS_SOFT;
+    let mut visibility = 1.0f32;
+    let mut t = settings.w;
+    let mut steps = 0;
+    for _ in 0..settings.z as u32 {
+        if t >= max_t {
+            break;
+        }
+        let h = distance(&scene.compiled, p + l * t);
+        steps += 1;
+        if h < scene.file.render.hit_epsilon {
+            visibility = 0.0;
+            break;
+        }
+        if soft {
+            visibility = visibility.min(settings.y * h / t);
+        }
+        t += h * scene.step_multiplier();
+    }
+    (visibility.clamp(0.0, 1.0), steps)
+}
+
+fn ambient_occlusion(block: &Block<'_>, p: Vec3, n: Vec3) -> f32 {
+    let settings = block.shading(5);
+    let taps = settings.x as u32;
+    if taps == 0 {
+        return 1.0;
+    }
+    let mut occlusion = 0.0f32;
+    for i in 0..taps {
+        let h = settings.y * (i + 1) as f32 / taps as f32;
+        let d = distance(&block.scene.compiled, p + n * h);
+        occlusion += ((h - d) / h).clamp(0.0, 1.0);
+    }
+    (1.0 - settings.z * occlusion / taps as f32).clamp(0.0, 1.0)
+}
+
+struct Lighting {
+    color: Vec3,
+    shadow: f32,
+    ao: f32,
+    shadow_steps: u32,
+}
+
+fn shade(block: &Block<'_>, p: Vec3, n: Vec3, view: Vec3, object: f32) -> Lighting {
+    let scene = block.scene;
+    let (surface, finish) = block.material(object);
+    let albedo = surface.truncate();
+    let mut result = Lighting {
+        color: albedo,
+        shadow: 1.0,
+        ao: 1.0,
+        shadow_steps: 0,
+    };
+    let light_count = scene.file.lights.len();
+    match scene.file.shading.model {
+        ShadingModel::Flat => {}
+        ShadingModel::Normals => result.color = n * 0.5 + 0.5,
+        ShadingModel::TutorialDiffuse => {
+            let mut light_sum = Vec3::ZERO;
+            for i in 0..light_count {
+                let (light, radiance) = block.light(i);
+                let mut direction_to_light = light.truncate();
+                if light.w as u32 == shaders::TRACE_LIGHT_POINT {
+                    direction_to_light = (p - light.truncate()).normalize();
+                }
+                light_sum += radiance.truncate() * n.dot(direction_to_light).max(0.0);
+            }
+            result.color = albedo * light_sum;
+        }
+        ShadingModel::Lit => {
+            let shadows = block.shading(4).x as u32 != shaders::TRACE_SHADOWS_NONE;
+            let directional_reach = block.shading(5).w;
+            result.ao = ambient_occlusion(block, p, n);
+            let mut color = block.shading(2).truncate() * albedo * result.ao;
+            let mut visible = 0.0f32;
+            for i in 0..light_count {
+                let (light, radiance) = block.light(i);
+                let mut radiance = radiance.truncate();
+                let mut l = -light.truncate();
+                let mut reach = directional_reach;
+                if light.w as u32 == shaders::TRACE_LIGHT_POINT {
+                    let to_light = light.truncate() - p;
+                    reach = to_light.length();
+                    l = to_light / reach;
+                    radiance /= reach * reach;
+                }
+                let n_dot_l = n.dot(l);
+                if n_dot_l > 0.0 {
+                    let mut visibility = 1.0;
+                    if shadows {
+                        let (v, steps) = shadow_ray(block, p, l, reach);
+                        visibility = v;
+                        result.shadow_steps += steps;
+                    }
+                    visible += visibility;
+                    let h = (l - view).normalize();
+                    let lobe = surface.w * n.dot(h).max(0.0).powf(finish.x);
+                    color += radiance * (visibility * n_dot_l) * (albedo + lobe);
+                }
+            }
+            if shadows && light_count > 0 {
+                result.shadow = visible / light_count as f32;
+            }
+            result.color = color;
+        }
+    }
+    result
+}
+
+/// One camera ray through `at` (pixels from the top-left corner), shaded.
+fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
+    let scene = block.scene;
+    let ray = camera_ray(block, at);
+    let m = march(scene, ray);
     let mut sample = PixelSample {
-        color: background.extend(0.0),
-        steps,
+        color: background_at(block, at).extend(0.0),
+        steps: m.steps,
         depth: f32::INFINITY,
-        t: t_last,
+        t: m.t,
         normal: Vec3::ZERO,
         position: Vec3::ZERO,
         object: -1.0,
-        residual,
-        termination,
+        residual: m.residual,
+        termination: m.termination,
+        shadow: 0.0,
+        ao: 0.0,
+        shadow_steps: 0,
+        steps_mean: m.steps as f32,
+        steps_max: m.steps,
     };
-    if termination == Termination::Hit {
-        let p = ro + t_last * rd;
-        let n = normal(
-            &scene.compiled,
-            p,
-            file.shading.normal_epsilon,
-            file.shading.normals,
-        );
-        let compiled = &scene.compiled;
-        let slot = |i: usize| compiled.params[i];
-        let color_slot = slot(compiled.colors_slot + last_object as usize);
-        let albedo = Vec3::new(color_slot[0], color_slot[1], color_slot[2]);
-        let color = match file.shading.model {
-            ShadingModel::Flat => albedo,
-            ShadingModel::Normals => n * 0.5 + 0.5,
-            ShadingModel::TutorialDiffuse => {
-                let mut intensity = 0.0f32;
-                for i in 0..file.lights.len() {
-                    let light = slot(compiled.lights_slot + i);
-                    let position = Vec3::new(light[0], light[1], light[2]);
-                    let direction_to_light = (p - position).normalize();
-                    intensity += light[3] * n.dot(direction_to_light).max(0.0);
-                }
-                albedo * intensity
-            }
-        };
+    if m.termination == Termination::Hit {
+        let shading = &scene.file.shading;
+        let p = ray.origin + m.t * ray.direction;
+        let n = normal(&scene.compiled, p, shading.normal_epsilon, shading.normals);
+        let lighting = shade(block, p, n, ray.direction.normalize(), m.object);
+        let mut color = lighting.color;
+        let fog = block.shading(3);
+        if fog.w > 0.0 {
+            color = mix(
+                fog.truncate(),
+                color,
+                (-fog.w * (p - ray.origin).length()).exp(),
+            );
+        }
         sample.color = color.extend(1.0);
-        sample.position = p;
         sample.normal = n;
-        sample.depth = (t_last * rd).dot(forward);
-        sample.object = last_object;
+        sample.position = p;
+        sample.depth = (m.t * ray.direction).dot(block.camera(3).truncate());
+        sample.object = m.object;
+        sample.shadow = lighting.shadow;
+        sample.ao = lighting.ao;
+        sample.shadow_steps = lighting.shadow_steps;
     }
     sample
+}
+
+/// PCG's output permutation, as trace.wgsl's `hash_u32`.
+pub fn hash_u32(x: u32) -> u32 {
+    let state = x.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
+    let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277_803_737);
+    (word >> 22) ^ word
+}
+
+/// Sample k of pixel (x, y): its offset from the centre in pixels and its
+/// filter weight, as trace.wgsl's `sample_offset`.
+pub fn sample_offset(scene: &Scene, x: u32, y: u32, k: u32) -> (Vec2, f32) {
+    let render = &scene.file.render;
+    let a = hash_u32(x ^ hash_u32(y ^ hash_u32(k)));
+    let b = hash_u32(a);
+    let jitter = Vec2::new((a >> 8) as f32, (b >> 8) as f32) * (1.0 / 16_777_216.0);
+    let columns = strata_columns(render.spp);
+    let rows = render.spp.div_ceil(columns);
+    let cell = Vec2::new((k % columns) as f32, (k / columns) as f32);
+    let unit = (cell + jitter) / Vec2::new(columns as f32, rows as f32);
+    match render.filter {
+        Filter::Gaussian => {
+            let offset = (unit - 0.5) * 3.0;
+            (offset, (-2.0 * offset.dot(offset)).exp())
+        }
+        Filter::Box => (unit - 0.5, 1.0),
+    }
+}
+
+/// Traces pixel (x, y): the primary ray through its centre, and with
+/// `spp` > 1 that many more for the beauty.
+pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
+    let block = Block { scene };
+    let centre_at = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+    let mut centre = trace_sample(&block, centre_at);
+    let spp = scene.file.render.spp;
+    if spp > 1 {
+        let mut color_sum = Vec4::ZERO;
+        let mut weight_sum = 0.0f32;
+        let mut steps_sum = 0.0f32;
+        let mut steps_max = 0;
+        for k in 0..spp {
+            let (offset, weight) = sample_offset(scene, x, y, k);
+            let sample = trace_sample(&block, centre_at + offset);
+            color_sum += weight * sample.color;
+            weight_sum += weight;
+            steps_sum += sample.steps as f32;
+            steps_max = steps_max.max(sample.steps);
+        }
+        centre.color = color_sum / weight_sum;
+        centre.steps_mean = steps_sum / spp as f32;
+        centre.steps_max = steps_max;
+    }
+    centre
 }
 
 /// One band of rows of every channel of a frame, as handed to one thread.
@@ -187,6 +439,11 @@ fn write_sample(frame_layers: &mut Band<'_>, index: usize, s: &PixelSample) {
             Aov::Object => &[s.object],
             Aov::Residual => &[s.residual],
             Aov::Termination => &[s.termination as u8 as f32],
+            Aov::Shadow => &[s.shadow],
+            Aov::Ao => &[s.ao],
+            Aov::ShadowSteps => &[s.shadow_steps as f32],
+            Aov::StepsMean => &[s.steps_mean],
+            Aov::StepsMax => &[s.steps_max as f32],
         };
         for (channel, value) in channels.iter_mut().zip(values) {
             channel[index] = *value;

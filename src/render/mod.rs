@@ -32,23 +32,32 @@ pub enum RenderError {
 }
 
 use params::PushConstants;
-pub use params::Tile;
+pub use params::{strata_columns, Tile};
 
-/// What each float of a pixel's AOV record holds, as (AOV, channel index);
-/// must match the layout comment in trace.wgsl. Beauty lives in the image.
-const AOV_RECORD: [(Aov, usize); 12] = [
-    (Aov::Steps, 0),
-    (Aov::Termination, 0),
-    (Aov::T, 0),
-    (Aov::Residual, 0),
-    (Aov::Normal, 0),
-    (Aov::Normal, 1),
-    (Aov::Normal, 2),
-    (Aov::Depth, 0),
-    (Aov::Position, 0),
-    (Aov::Position, 1),
-    (Aov::Position, 2),
-    (Aov::Object, 0),
+/// What each float of a pixel's AOV record holds, as (AOV, channel index),
+/// `None` for padding; must match the layout comment in trace.wgsl. Beauty
+/// lives in the image.
+const AOV_RECORD: [Option<(Aov, usize)>; 20] = [
+    Some((Aov::Steps, 0)),
+    Some((Aov::Termination, 0)),
+    Some((Aov::T, 0)),
+    Some((Aov::Residual, 0)),
+    Some((Aov::Normal, 0)),
+    Some((Aov::Normal, 1)),
+    Some((Aov::Normal, 2)),
+    Some((Aov::Depth, 0)),
+    Some((Aov::Position, 0)),
+    Some((Aov::Position, 1)),
+    Some((Aov::Position, 2)),
+    Some((Aov::Object, 0)),
+    Some((Aov::Shadow, 0)),
+    Some((Aov::Ao, 0)),
+    Some((Aov::ShadowSteps, 0)),
+    None,
+    Some((Aov::StepsMean, 0)),
+    Some((Aov::StepsMax, 0)),
+    None,
+    None,
 ];
 const AOV_RECORD_BYTES: u64 = AOV_RECORD.len() as u64 * 4;
 const _: () = assert!(AOV_RECORD.len() == 4 * shaders::TRACE_AOV_VEC4S as usize);
@@ -66,6 +75,12 @@ fn aov_groups(aovs: &AovSet) -> u32 {
     }
     if aovs.contains(Aov::Beauty) {
         groups |= shaders::TRACE_AOV_GROUP_BEAUTY;
+    }
+    if aovs.contains(Aov::Shadow) || aovs.contains(Aov::Ao) || aovs.contains(Aov::ShadowSteps) {
+        groups |= shaders::TRACE_AOV_GROUP_LIGHTING;
+    }
+    if aovs.contains(Aov::StepsMean) || aovs.contains(Aov::StepsMax) {
+        groups |= shaders::TRACE_AOV_GROUP_SAMPLES;
     }
     groups
 }
@@ -403,7 +418,10 @@ fn copy_tile(frame: &mut Frame, resources: &mut TileResources, tile: Tile) -> Tr
             float_at(pixel, TERMINATION_FLOAT),
         );
     }
-    for (index, (aov, channel_index)) in AOV_RECORD.iter().enumerate() {
+    for (index, entry) in AOV_RECORD.iter().enumerate() {
+        let Some((aov, channel_index)) = entry else {
+            continue;
+        };
         let Some(layer) = frame.layer_mut(*aov) else {
             continue;
         };

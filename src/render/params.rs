@@ -1,7 +1,7 @@
 //! The kernel's push-constant block, written member by member at the offsets
 //! naga reflected from the shader, so the Rust side cannot drift from the WGSL.
 
-use crate::scene::{NormalMethod, Scene, ShadingModel};
+use crate::scene::{Filter, NormalMethod, Scene, ShadingModel};
 use crate::shader::kernel as shaders;
 
 fn shading_code(model: ShadingModel) -> u32 {
@@ -9,7 +9,13 @@ fn shading_code(model: ShadingModel) -> u32 {
         ShadingModel::Flat => shaders::TRACE_SHADING_FLAT,
         ShadingModel::Normals => shaders::TRACE_SHADING_NORMALS,
         ShadingModel::TutorialDiffuse => shaders::TRACE_SHADING_TUTORIAL_DIFFUSE,
+        ShadingModel::Lit => shaders::TRACE_SHADING_LIT,
     }
+}
+
+/// Columns of the grid of `spp` strata: as square as the count allows.
+pub fn strata_columns(spp: u32) -> u32 {
+    (spp as f64).sqrt().ceil().max(1.0) as u32
 }
 
 /// A tile of the image: origin and size in pixels.
@@ -68,7 +74,6 @@ impl PushConstants {
         block.u32s("shading_model", &[shading_code(file.shading.model)]);
         block.f32s("hit_epsilon", &[file.render.hit_epsilon]);
         block.f32s("max_distance", &[file.render.max_distance]);
-        block.f32s("background", &file.shading.background);
         block.f32s("normal_epsilon", &[file.shading.normal_epsilon]);
         block.f32s("step_scale", &[scene.step_multiplier()]);
         block.u32s("aov_groups", &[aov_groups]);
@@ -80,6 +85,15 @@ impl PushConstants {
             }],
         );
         block.f32s("time", &[scene.time]);
+        block.u32s("spp", &[file.render.spp]);
+        block.u32s("strata_columns", &[strata_columns(file.render.spp)]);
+        block.u32s(
+            "pixel_filter",
+            &[match file.render.filter {
+                Filter::Box => shaders::TRACE_FILTER_BOX,
+                Filter::Gaussian => shaders::TRACE_FILTER_GAUSSIAN,
+            }],
+        );
         debug_assert!(
             block.unwritten().is_empty(),
             "Params members left unset: {:?}",

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 pub use node::Node;
 
 use crate::sdf::compile::{self, CompiledScene, UserSource};
-use crate::shader::{self, Segment};
+use crate::shader::{self, kernel, Segment};
 
 /// The scene-format version this build reads and writes.
 pub const FORMAT_VERSION: u32 = 1;
@@ -55,14 +55,57 @@ pub struct SceneFile {
 pub struct Material {
     /// Linear albedo.
     pub color: [f32; 3],
+    /// Weight of the Blinn-Phong specular lobe (the `lit` model only).
+    #[serde(default)]
+    pub specular: f32,
+    /// Blinn-Phong exponent: higher is a smaller, sharper highlight.
+    #[serde(default = "default_exponent")]
+    pub exponent: f32,
+}
+
+fn default_exponent() -> f32 {
+    32.0
+}
+
+impl Material {
+    /// The material's two parameter slots: [albedo, specular], [exponent, 0, 0, 0].
+    fn slots(&self) -> [[f32; 4]; 2] {
+        let [r, g, b] = self.color;
+        [[r, g, b, self.specular], [self.exponent, 0.0, 0.0, 0.0]]
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum LightKind {
+    /// At `position`, falling off with the inverse square of the distance
+    /// in the `lit` model.
+    #[default]
+    Point,
+    /// From infinitely far away, its rays travelling along `direction`.
+    Directional,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Light {
-    pub position: [f32; 3],
+    #[serde(rename = "type", default)]
+    pub kind: LightKind,
+    /// Where a point light is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position: Option<[f32; 3]>,
+    /// Which way a directional light's rays travel.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub direction: Option<[f32; 3]>,
+    /// Linear colour, multiplied by `intensity`.
+    #[serde(default = "white")]
+    pub color: [f32; 3],
     #[serde(default = "one")]
     pub intensity: f32,
+}
+
+fn white() -> [f32; 3] {
+    [1.0, 1.0, 1.0]
 }
 
 /// Most lights a scene may have.
@@ -70,10 +113,52 @@ pub const MAX_LIGHTS: usize = 64;
 
 fn tutorial_lights() -> Vec<Light> {
     vec![Light {
-        position: [2.0, -5.0, 3.0],
+        kind: LightKind::Point,
+        position: Some([2.0, -5.0, 3.0]),
+        direction: None,
+        color: white(),
         intensity: 1.0,
     }]
 }
+
+impl Light {
+    /// The light's two parameter slots: [position or direction, kind],
+    /// [colour * intensity, intensity].
+    fn slots(&self) -> [[f32; 4]; 2] {
+        let (vector, kind) = match self.kind {
+            LightKind::Point => (self.position.unwrap_or_default(), LIGHT_POINT),
+            LightKind::Directional => (
+                Vec3::from_array(self.direction.unwrap_or_default())
+                    .normalize_or_zero()
+                    .to_array(),
+                LIGHT_DIRECTIONAL,
+            ),
+        };
+        let c = self.color.map(|c| c * self.intensity);
+        [
+            [vector[0], vector[1], vector[2], kind],
+            [c[0], c[1], c[2], self.intensity],
+        ]
+    }
+}
+
+const LIGHT_POINT: f32 = kernel::TRACE_LIGHT_POINT as f32;
+const LIGHT_DIRECTIONAL: f32 = kernel::TRACE_LIGHT_DIRECTIONAL as f32;
+
+/// How pixel samples are weighted into the pixel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Filter {
+    /// Samples spread over the pixel's square, weighted equally.
+    #[default]
+    Box,
+    /// Samples spread over 3x3 pixels, weighted by a Gaussian of standard
+    /// deviation 0.5 pixel.
+    Gaussian,
+}
+
+/// Most samples per pixel accepted.
+pub const MAX_SPP: u32 = 1024;
 
 /// Resolution and the march loop's limits.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -92,6 +177,11 @@ pub struct RenderSection {
     /// The field's Lipschitz bound; absent, the compiler's own estimate. The
     /// tutorial presets say 1: they trust the field as the tutorial does.
     pub lipschitz: Option<f32>,
+    /// Samples per pixel for the beauty; above 1 they lie on a jittered,
+    /// stratified grid.
+    pub spp: u32,
+    /// How the samples are weighted.
+    pub filter: Filter,
 }
 
 impl Default for RenderSection {
@@ -104,6 +194,8 @@ impl Default for RenderSection {
             max_distance: 1000.0,
             step_scale: 1.0,
             lipschitz: None,
+            spp: 1,
+            filter: Filter::Box,
         }
     }
 }
@@ -147,10 +239,10 @@ fn y_up() -> [f32; 3] {
     [0.0, 1.0, 0.0]
 }
 
-/// Camera codes; must match `CAMERA_*` in trace.wgsl.
-const CAMERA_TUTORIAL: f32 = 0.0;
-const CAMERA_PERSPECTIVE: f32 = 1.0;
-const CAMERA_ORTHOGRAPHIC: f32 = 2.0;
+// The kernel's codes, stored as floats in the parameter block.
+const CAMERA_TUTORIAL: f32 = kernel::TRACE_CAMERA_TUTORIAL as f32;
+const CAMERA_PERSPECTIVE: f32 = kernel::TRACE_CAMERA_PERSPECTIVE as f32;
+const CAMERA_ORTHOGRAPHIC: f32 = kernel::TRACE_CAMERA_ORTHOGRAPHIC as f32;
 
 impl Camera {
     /// The right, up and forward unit vectors of a look-at frame.
@@ -297,6 +389,9 @@ pub enum ShadingModel {
     /// the lights, exactly as the tutorial writes it for its one light (the
     /// vector points from the light to the surface).
     TutorialDiffuse,
+    /// Lambert diffuse plus a Blinn-Phong specular lobe from every light,
+    /// with optional shadows, ambient light with occlusion.
+    Lit,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -305,11 +400,141 @@ pub struct Shading {
     pub model: ShadingModel,
     /// The albedo of primitives that name no material.
     pub color: [f32; 3],
+    /// Where rays miss; the bottom of the gradient when `background_top` is set.
     pub background: [f32; 3],
+    /// The top of a vertical background gradient.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub background_top: Option<[f32; 3]>,
+    /// Light from everywhere, scaled by the albedo and the occlusion (`lit`).
+    pub ambient: [f32; 3],
     /// How normals are estimated.
     pub normals: NormalMethod,
     /// Offset of the evaluations that estimate normals.
     pub normal_epsilon: f32,
+    /// Shadow rays towards every light (`lit`); absent, none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shadows: Option<Shadows>,
+    /// Ambient occlusion along the normal (`lit`); absent, none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ao: Option<AmbientOcclusion>,
+    /// Exponential distance fog over hits; absent, none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fog: Option<Fog>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShadowMode {
+    /// Lit or not.
+    Hard,
+    /// Quilez's penumbra estimate, `min(k * h / t)` along the shadow ray.
+    #[default]
+    Soft,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Shadows {
+    pub mode: ShadowMode,
+    /// The penumbra's `k`: larger is sharper.
+    pub sharpness: f32,
+    /// Evaluations per shadow ray at most.
+    pub max_steps: u32,
+    /// Where along the shadow ray marching starts, off the surface.
+    pub start: f32,
+    /// How far a directional light's shadow ray looks for occluders.
+    pub max_distance: f32,
+}
+
+impl Default for Shadows {
+    fn default() -> Self {
+        Self {
+            mode: ShadowMode::Soft,
+            sharpness: 16.0,
+            max_steps: 64,
+            start: 0.01,
+            max_distance: 100.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AmbientOcclusion {
+    /// Evaluations along the normal, evenly spaced up to `radius`.
+    pub taps: u32,
+    pub radius: f32,
+    /// 1 makes a fully enclosed point black.
+    pub strength: f32,
+}
+
+impl Default for AmbientOcclusion {
+    fn default() -> Self {
+        Self {
+            taps: 5,
+            radius: 0.5,
+            strength: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fog {
+    pub color: [f32; 3],
+    /// Per world unit: a hit at distance d keeps `exp(-density * d)` of its colour.
+    pub density: f32,
+}
+
+/// Most evaluations per shadow ray, and AO taps, accepted.
+pub const MAX_SHADOW_STEPS: u32 = 10_000;
+pub const MAX_AO_TAPS: u32 = 64;
+
+const SHADOWS_NONE: f32 = kernel::TRACE_SHADOWS_NONE as f32;
+const SHADOWS_HARD: f32 = kernel::TRACE_SHADOWS_HARD as f32;
+const SHADOWS_SOFT: f32 = kernel::TRACE_SHADOWS_SOFT as f32;
+
+impl Shading {
+    /// The shading slots of the parameter block, as trace.wgsl reads them:
+    /// [background, gradient?], [background top, 0], [ambient, 0],
+    /// [fog colour, density], [shadow mode, k, steps, start],
+    /// [AO taps, radius, strength, shadow distance].
+    fn slots(&self) -> Vec<[f32; 4]> {
+        let with = |v: [f32; 3], w: f32| [v[0], v[1], v[2], w];
+        let top = self.background_top.unwrap_or(self.background);
+        let fog = self.fog.clone().unwrap_or(Fog {
+            color: [0.0; 3],
+            density: 0.0,
+        });
+        let shadows = self.shadows.clone().unwrap_or_default();
+        let mode = match &self.shadows {
+            None => SHADOWS_NONE,
+            Some(s) if s.mode == ShadowMode::Hard => SHADOWS_HARD,
+            Some(_) => SHADOWS_SOFT,
+        };
+        let ao_taps = self.ao.as_ref().map_or(0, |ao| ao.taps);
+        let ao = self.ao.clone().unwrap_or_default();
+        vec![
+            with(
+                self.background,
+                if self.background_top.is_some() {
+                    1.0
+                } else {
+                    0.0
+                },
+            ),
+            with(top, 0.0),
+            with(self.ambient, 0.0),
+            with(fog.color, fog.density),
+            [
+                mode,
+                shadows.sharpness,
+                shadows.max_steps as f32,
+                shadows.start,
+            ],
+            [ao_taps as f32, ao.radius, ao.strength, shadows.max_distance],
+        ]
+    }
 }
 
 /// Normals from the field's gradient.
@@ -329,8 +554,13 @@ impl Default for Shading {
             model: ShadingModel::TutorialDiffuse,
             color: [1.0, 0.0, 0.0],
             background: [0.0, 0.0, 0.0],
+            background_top: None,
+            ambient: [0.0, 0.0, 0.0],
             normals: NormalMethod::default(),
             normal_epsilon: 0.001,
+            shadows: None,
+            ao: None,
+            fog: None,
         }
     }
 }
@@ -346,10 +576,26 @@ pub enum PngTransfer {
     Srgb,
 }
 
+/// How the beauty PNG compresses scene-linear values into [0, 1].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ToneMap {
+    /// Clipped at 1.
+    #[default]
+    None,
+    /// `x / (1 + x)` per channel.
+    Reinhard,
+    /// Narkowicz's fit of the ACES filmic curve.
+    Aces,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSection {
     pub png_transfer: PngTransfer,
+    /// Stops: the PNG's values are multiplied by 2^exposure before the tone map.
+    pub exposure: f32,
+    pub tone_map: ToneMap,
 }
 
 /// A validated, compiled scene, ready to render.
@@ -546,17 +792,19 @@ impl Scene {
         let (user_sources, user_functions) = load_user_code(&file.object, &object_path, doc, base)?;
         let shading = compile::ShadingInputs {
             camera: file.camera.slots(file.render.width, file.render.height),
-            default_color: file.shading.color,
+            settings: file.shading.slots(),
+            default_material: Material {
+                color: file.shading.color,
+                specular: 0.0,
+                exponent: default_exponent(),
+            }
+            .slots(),
             materials: file
                 .materials
                 .iter()
-                .map(|(name, m)| (name.clone(), m.color))
+                .map(|(name, m)| (name.clone(), m.slots()))
                 .collect(),
-            lights: file
-                .lights
-                .iter()
-                .map(|l| [l.position[0], l.position[1], l.position[2], l.intensity])
-                .collect(),
+            lights: file.lights.iter().map(Light::slots).collect(),
         };
         let compiled = compile::compile(&file.object, user_sources, &user_functions, &shading)
             .map_err(|err| doc.error(&object_path, err.to_string()))?;
@@ -693,13 +941,26 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     if let Some(lipschitz) = render.lipschitz {
         positive(&["render", "lipschitz"], lipschitz)?;
     }
+    if !(1..=MAX_SPP).contains(&render.spp) {
+        return Err(InvalidValue::at(
+            &["render", "spp"],
+            format!("must be between 1 and {MAX_SPP}, got {}", render.spp),
+        ));
+    }
     file.camera.validate()?;
-    let shading = &file.shading;
-    non_negative3(&["shading", "color"], &shading.color)?;
-    non_negative3(&["shading", "background"], &shading.background)?;
-    positive(&["shading", "normal_epsilon"], shading.normal_epsilon)?;
+    check_shading(&file.shading)?;
     for (name, material) in &file.materials {
         non_negative3(&["materials", name, "color"], &material.color)?;
+        non_negative(&["materials", name, "specular"], material.specular)?;
+        if !(material.exponent.is_finite() && material.exponent >= 1.0) {
+            return Err(InvalidValue::at(
+                &["materials", name, "exponent"],
+                format!(
+                    "must be a finite number of at least 1, got {}",
+                    material.exponent
+                ),
+            ));
+        }
     }
     if file.lights.len() > MAX_LIGHTS {
         return Err(InvalidValue::at(
@@ -708,19 +969,120 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
         ));
     }
     for (i, light) in file.lights.iter().enumerate() {
-        let index = i.to_string();
-        finite3(&["lights", &index, "position"], &light.position)?;
-        if !(light.intensity.is_finite() && light.intensity >= 0.0) {
+        check_light(light, &i.to_string())?;
+    }
+    let output = &file.output;
+    if !(output.exposure.is_finite() && output.exposure.abs() <= 64.0) {
+        return Err(InvalidValue::at(
+            &["output", "exposure"],
+            format!(
+                "must be a number of stops between -64 and 64, got {}",
+                output.exposure
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn non_negative(key: &[&str], value: f32) -> Result<(), InvalidValue> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(InvalidValue::at(
+            key,
+            format!("must be a finite number of at least 0, got {value}"),
+        ))
+    }
+}
+
+fn check_shading(shading: &Shading) -> Result<(), InvalidValue> {
+    non_negative3(&["shading", "color"], &shading.color)?;
+    non_negative3(&["shading", "background"], &shading.background)?;
+    if let Some(top) = &shading.background_top {
+        non_negative3(&["shading", "background_top"], top)?;
+    }
+    non_negative3(&["shading", "ambient"], &shading.ambient)?;
+    positive(&["shading", "normal_epsilon"], shading.normal_epsilon)?;
+    let lit_only = |key: &str| {
+        InvalidValue::at(
+            &["shading", key],
+            format!("{key} are computed by the lit model only: set shading.model = \"lit\""),
+        )
+    };
+    if let Some(shadows) = &shading.shadows {
+        if shading.model != ShadingModel::Lit {
+            return Err(lit_only("shadows"));
+        }
+        positive(&["shading", "shadows", "sharpness"], shadows.sharpness)?;
+        positive(&["shading", "shadows", "start"], shadows.start)?;
+        positive(
+            &["shading", "shadows", "max_distance"],
+            shadows.max_distance,
+        )?;
+        if !(1..=MAX_SHADOW_STEPS).contains(&shadows.max_steps) {
             return Err(InvalidValue::at(
-                &["lights", &index, "intensity"],
+                &["shading", "shadows", "max_steps"],
                 format!(
-                    "must be a finite number of at least 0, got {}",
-                    light.intensity
+                    "must be between 1 and {MAX_SHADOW_STEPS}, got {}",
+                    shadows.max_steps
                 ),
             ));
         }
     }
+    if let Some(ao) = &shading.ao {
+        if shading.model != ShadingModel::Lit {
+            return Err(lit_only("ao"));
+        }
+        if !(1..=MAX_AO_TAPS).contains(&ao.taps) {
+            return Err(InvalidValue::at(
+                &["shading", "ao", "taps"],
+                format!("must be between 1 and {MAX_AO_TAPS}, got {}", ao.taps),
+            ));
+        }
+        positive(&["shading", "ao", "radius"], ao.radius)?;
+        non_negative(&["shading", "ao", "strength"], ao.strength)?;
+    }
+    if let Some(fog) = &shading.fog {
+        non_negative3(&["shading", "fog", "color"], &fog.color)?;
+        non_negative(&["shading", "fog", "density"], fog.density)?;
+    }
     Ok(())
+}
+
+fn check_light(light: &Light, index: &str) -> Result<(), InvalidValue> {
+    let (wanted, unwanted) = match light.kind {
+        LightKind::Point => ("position", "direction"),
+        LightKind::Directional => ("direction", "position"),
+    };
+    let kind = match light.kind {
+        LightKind::Point => "point",
+        LightKind::Directional => "directional",
+    };
+    let (given, other) = match light.kind {
+        LightKind::Point => (light.position, light.direction),
+        LightKind::Directional => (light.direction, light.position),
+    };
+    if other.is_some() {
+        return Err(InvalidValue::at(
+            &["lights", index, unwanted],
+            format!("a {kind} light has no {unwanted}; give it a {wanted}"),
+        ));
+    }
+    let Some(vector) = given else {
+        return Err(InvalidValue::at(
+            &["lights", index],
+            format!("a {kind} light needs a {wanted}"),
+        ));
+    };
+    finite3(&["lights", index, wanted], &vector)?;
+    if light.kind == LightKind::Directional && Vec3::from_array(vector).length() <= 1e-6 {
+        return Err(InvalidValue::at(
+            &["lights", index, "direction"],
+            "must not be zero",
+        ));
+    }
+    non_negative3(&["lights", index, "color"], &light.color)?;
+    non_negative(&["lights", index, "intensity"], light.intensity)
 }
 
 /// Reads every WGSL file the tree names, checks each on its own (so naga's
@@ -898,7 +1260,8 @@ radius = 1.0
         let expected = 1.0 + 0.25 * 5.0 * 3f32.sqrt();
         assert!((scene.lipschitz() - expected).abs() < 1e-6);
         // displacement, sphere, the tutorial camera (origin and kind, image
-        // plane, normalize flag, +z), the tutorial's light, the red albedo
+        // plane, normalize flag, +z), black background, no ambient, fog,
+        // shadows or AO, the tutorial's white point light, the red material
         assert_eq!(
             scene.compiled.params,
             vec![
@@ -908,8 +1271,16 @@ radius = 1.0
                 [0.0, 0.0, 0.0, 1.0],
                 [0.0, 0.0, 0.0, 0.0],
                 [0.0, 0.0, 1.0, 0.0],
-                [2.0, -5.0, 3.0, 1.0],
-                [1.0, 0.0, 0.0, 0.0]
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 16.0, 64.0, 0.01],
+                [0.0, 0.5, 1.0, 100.0],
+                [2.0, -5.0, 3.0, 0.0],
+                [1.0, 1.0, 1.0, 1.0],
+                [1.0, 0.0, 0.0, 0.0],
+                [32.0, 0.0, 0.0, 0.0]
             ]
         );
     }

@@ -1767,7 +1767,10 @@ mod tests {
             "a library has no entry point"
         );
         assert!(
-            module.global_variables.is_empty(),
+            module
+                .global_variables
+                .iter()
+                .all(|(_, g)| g.binding.is_none()),
             "a library has no bindings"
         );
 

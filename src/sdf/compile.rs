@@ -135,11 +135,13 @@ pub struct UserSource {
 pub struct ShadingInputs {
     /// The camera's four slots (see `Camera::slots`).
     pub camera: [[f32; 4]; 4],
-    /// Albedo of primitives that name no material.
-    pub default_color: [f32; 3],
-    pub materials: Vec<(String, [f32; 3])>,
-    /// Point lights as (position, intensity).
-    pub lights: Vec<[f32; 4]>,
+    /// Background, ambient, fog, shadow and AO settings (see `Shading::slots`).
+    pub settings: Vec<[f32; 4]>,
+    /// The two material slots of primitives that name no material.
+    pub default_material: [[f32; 4]; 2],
+    pub materials: Vec<(String, [[f32; 4]; 2])>,
+    /// Two slots per light (see `Light::slots`).
+    pub lights: Vec<[[f32; 4]; 2]>,
 }
 
 /// A compiled scene: what the kernel needs beside its fixed sources.
@@ -150,10 +152,12 @@ pub struct CompiledScene {
     /// Object names by id (primitives in tree order; unnamed ones get
     /// `<type><index>`).
     pub objects: Vec<String>,
-    /// First slot of the camera, the lights and the per-object albedos.
+    /// First slot of the camera, the shading settings, the lights and the
+    /// per-object materials (two slots each).
     pub camera_slot: usize,
+    pub shading_slot: usize,
     pub lights_slot: usize,
-    pub colors_slot: usize,
+    pub materials_slot: usize,
     /// The field's Lipschitz bound as the compiler derived it.
     pub lipschitz: f32,
     /// The generated WGSL: the parameter block and `scene_map`.
@@ -702,19 +706,20 @@ pub fn compile(
     };
     let (ir, lipschitz) = lowering.lower(root)?;
     let camera_slot = lowering.slots(&shading.camera);
-    let lights_slot = lowering.slots(&shading.lights);
-    let colors: Vec<[f32; 4]> = lowering
+    let shading_slot = lowering.slots(&shading.settings);
+    let lights: Vec<[f32; 4]> = shading.lights.iter().flatten().copied().collect();
+    let lights_slot = lowering.slots(&lights);
+    let materials: Vec<[f32; 4]> = lowering
         .object_materials
         .iter()
-        .map(|material| {
-            let color = material
+        .flat_map(|material| {
+            material
                 .as_ref()
                 .and_then(|m| shading.materials.iter().find(|(name, _)| name == m))
-                .map_or(shading.default_color, |(_, color)| *color);
-            [color[0], color[1], color[2], 0.0]
+                .map_or(shading.default_material, |(_, slots)| *slots)
         })
         .collect();
-    let colors_slot = lowering.slots(&colors);
+    let materials_slot = lowering.slots(&materials);
     if lowering.params.len() > MAX_PARAM_SLOTS {
         return Err(CompileError::TooManyParameters {
             needed: lowering.params.len(),
@@ -723,19 +728,35 @@ pub fn compile(
     let wgsl = generate(
         &ir,
         lowering.params.len(),
-        [camera_slot, lights_slot, shading.lights.len(), colors_slot],
+        SceneLayout {
+            camera: camera_slot,
+            shading: shading_slot,
+            lights: lights_slot,
+            light_count: shading.lights.len(),
+            materials: materials_slot,
+        },
     );
     Ok(CompiledScene {
         ir,
         params: lowering.params,
         objects: lowering.objects,
         camera_slot,
+        shading_slot,
         lights_slot,
-        colors_slot,
+        materials_slot,
         lipschitz,
         wgsl,
         user_sources,
     })
+}
+
+/// First slots of the shading data in the parameter block.
+struct SceneLayout {
+    camera: usize,
+    shading: usize,
+    lights: usize,
+    light_count: usize,
+    materials: usize,
 }
 
 struct Generator {
@@ -986,10 +1007,9 @@ fn profile_call(profile: ProfileShape, q: &str, a: &str, b: &str) -> String {
     }
 }
 
-/// `layout` is the slot of the camera, of the lights, the number of lights
-/// and the slot of the albedos.
-fn generate(ir: &Ir, slots: usize, layout: [usize; 4]) -> String {
-    let [camera, lights, light_count, colors] = layout;
+/// The parameter block's declaration, the shading layout's constants and
+/// `scene_map`.
+fn generate(ir: &Ir, slots: usize, layout: SceneLayout) -> String {
     let mut generator = Generator {
         body: String::new(),
         next: 0,
@@ -1002,12 +1022,20 @@ fn generate(ir: &Ir, slots: usize, layout: [usize; 4]) -> String {
         slots.max(1)
     )
     .unwrap();
-    // Where the kernel finds the camera, the lights (position, intensity)
-    // and each object's albedo in the block.
+    // Where the kernel finds the camera, the shading settings, the lights
+    // and each object's material in the block.
+    let SceneLayout {
+        camera,
+        shading,
+        lights,
+        light_count,
+        materials,
+    } = layout;
     writeln!(out, "const SCENE_CAMERA: u32 = {camera}u;").unwrap();
+    writeln!(out, "const SCENE_SHADING: u32 = {shading}u;").unwrap();
     writeln!(out, "const SCENE_LIGHTS: u32 = {lights}u;").unwrap();
     writeln!(out, "const SCENE_LIGHT_COUNT: u32 = {light_count}u;").unwrap();
-    writeln!(out, "const SCENE_COLORS: u32 = {colors}u;\n").unwrap();
+    writeln!(out, "const SCENE_MATERIALS: u32 = {materials}u;\n").unwrap();
     out.push_str("fn scene_map(p: vec3<f32>) -> vec2<f32> {\n");
     out.push_str(&generator.body);
     writeln!(out, "    return {result};").unwrap();
@@ -1073,8 +1101,9 @@ mod tests {
         .unwrap();
         assert_eq!(a.wgsl, b.wgsl);
         assert_ne!(a.params, b.params);
-        // the sphere's slot, the camera's four, then its albedo (no lights here)
-        assert_eq!(b.params.len(), 6);
+        // the sphere's slot, the camera's four, then its two material slots
+        // (no shading settings or lights here)
+        assert_eq!(b.params.len(), 7);
         assert_eq!(b.params[0], [1.0, 0.0, 0.0, 2.0]);
     }
 
@@ -1126,8 +1155,8 @@ mod tests {
         );
         let err = compile(&tree(&text), vec![], &[], &ShadingInputs::default()).unwrap_err();
         assert!(
-            // one slot per sphere, the union's, the camera's, one albedo per sphere
-            matches!(err, CompileError::TooManyParameters { needed } if needed == 2 * MAX_PARAM_SLOTS + 5)
+            // one slot per sphere, the union's, the camera's, two material slots per sphere
+            matches!(err, CompileError::TooManyParameters { needed } if needed == 3 * MAX_PARAM_SLOTS + 5)
         );
     }
 }

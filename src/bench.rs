@@ -160,7 +160,7 @@ fn bench_scene(
         let started = Instant::now();
         let rendered = session.renderer.render(scene, &aovs)?;
         let exr = output::encode_exr(&rendered.frame, &ExrMetadata::default())?;
-        let png = output::encode_beauty_png(&rendered.frame, scene.file.output.png_transfer)?;
+        let png = output::encode_beauty_png(&rendered.frame, &scene.file.output)?;
         let elapsed = started.elapsed();
         std::hint::black_box((exr.len(), png.len()));
         if run >= options.warmup {

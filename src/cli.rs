@@ -11,7 +11,7 @@ use vkmarch::bench::{self, BenchOptions};
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::{RenderRequest, Session};
 use vkmarch::render::RenderOptions;
-use vkmarch::scene::Scene;
+use vkmarch::scene::{Filter, Scene, ToneMap};
 use vkmarch::vk::{DeviceSelector, Instance, InstanceOptions};
 
 #[derive(Debug, Parser)]
@@ -83,6 +83,18 @@ pub struct RenderArgs {
     /// Seconds one tile may run on the GPU before the render fails.
     #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
     pub timeout: f64,
+    /// Beauty samples per pixel (overrides render.spp).
+    #[arg(long, value_name = "N")]
+    pub spp: Option<u32>,
+    /// How samples are weighted (overrides render.filter).
+    #[arg(long, value_enum)]
+    pub filter: Option<Filter>,
+    /// PNG exposure in stops (overrides output.exposure); the EXR stays scene-linear.
+    #[arg(long, value_name = "STOPS", allow_hyphen_values = true)]
+    pub exposure: Option<f32>,
+    /// The PNG's tone curve (overrides output.tone_map).
+    #[arg(long, value_enum)]
+    pub tone_map: Option<ToneMap>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -272,9 +284,14 @@ fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
             };
             anyhow::anyhow!("{flag}: {}", err.message)
         })?;
+    let scene = scene
+        .with_sampling(args.spp, args.filter)
+        .map_err(|err| anyhow::anyhow!("--spp: {}", err.message))?
+        .with_png_settings(args.exposure, args.tone_map)
+        .map_err(|err| anyhow::anyhow!("--exposure: {}", err.message))?;
     let aovs = match &args.aov {
         Some(list) => AovSet::parse_list(list).context("--aov")?,
-        None => AovSet::all(),
+        None => AovSet::defaults_for(&scene),
     };
     let png_views = args
         .png_aov

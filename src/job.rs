@@ -129,12 +129,12 @@ impl Session {
         let metadata = exr_metadata(request, self, rendered.timings.total);
         let frame = &rendered.frame;
         let max_steps = request.scene.file.render.max_steps;
-        let transfer = request.scene.file.output.png_transfer;
+        let png_settings = &request.scene.file.output;
         let (exr, pngs) = std::thread::scope(|scope| {
             let exr = scope.spawn(|| output::encode_exr(frame, &metadata));
             let mut pngs = Vec::new();
             if let Some(path) = &request.png {
-                pngs.push((path.clone(), output::encode_beauty_png(frame, transfer)));
+                pngs.push((path.clone(), output::encode_beauty_png(frame, png_settings)));
             }
             for aov in &request.png_views {
                 let bytes = match aov {
@@ -207,6 +207,7 @@ fn millis(duration: Duration) -> f64 {
 
 fn exr_metadata(request: &RenderRequest, session: &Session, render_time: Duration) -> ExrMetadata {
     let render = &request.scene.file.render;
+    let camera = request.scene.camera_matrices();
     let scene_name = Path::new(&request.scene.source)
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -218,10 +219,15 @@ fn exr_metadata(request: &RenderRequest, session: &Session, render_time: Duratio
             ("maxSteps".into(), render.max_steps.to_string()),
             ("hitEpsilon".into(), render.hit_epsilon.to_string()),
             ("maxDistance".into(), render.max_distance.to_string()),
+            ("samplesPerPixel".into(), render.spp.to_string()),
+            ("filter".into(), format!("{:?}", render.filter).to_lowercase()),
+            ("time".into(), request.scene.time.to_string()),
             (
                 "device".into(),
                 session.renderer.device().info().name.clone(),
             ),
         ],
+        world_to_camera: Some(camera.world_to_camera.to_cols_array()),
+        world_to_ndc: Some(camera.world_to_ndc.to_cols_array()),
     }
 }

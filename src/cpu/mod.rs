@@ -152,6 +152,12 @@ fn camera_ray(block: &Block<'_>, at: Vec2) -> Ray {
     ray
 }
 
+/// The origin and direction of pixel (x, y)'s primary ray.
+pub fn primary_ray(scene: &Scene, x: u32, y: u32) -> (Vec3, Vec3) {
+    let ray = camera_ray(&Block { scene }, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+    (ray.origin, ray.direction)
+}
+
 struct March {
     t: f32,
     residual: f32,

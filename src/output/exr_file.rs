@@ -15,6 +15,10 @@ pub struct ExrMetadata {
     pub render_seconds: f32,
     /// Further `vkmarch/<name>` text attributes (settings, device, scene).
     pub attributes: Vec<(String, String)>,
+    /// OpenEXR's standard `worldToCamera` and `worldToNDC`, 16 floats each
+    /// in OpenEXR's (row-vector) order.
+    pub world_to_camera: Option<[f32; 16]>,
+    pub world_to_ndc: Option<[f32; 16]>,
 }
 
 /// Encodes `frame` as an EXR file in memory (ZIPS compression, increasing Y).
@@ -40,6 +44,8 @@ pub fn encode_exr(frame: &Frame, metadata: &ExrMetadata) -> Result<Vec<u8>, Outp
             AttributeValue::Text(Text::from(value.as_str())),
         );
     }
+    attributes.world_to_camera = metadata.world_to_camera;
+    attributes.world_to_normalized_device = metadata.world_to_ndc;
     let encoding = Encoding {
         compression: Compression::ZIP1,
         blocks: Blocks::ScanLines,
@@ -65,6 +71,8 @@ mod tests {
         let metadata = ExrMetadata {
             render_seconds: 0.5,
             attributes: vec![("maxSteps".into(), "32".into())],
+            world_to_camera: Some(std::array::from_fn(|i| i as f32)),
+            world_to_ndc: None,
         };
         let bytes = encode_exr(&frame, &metadata).unwrap();
         let image = read()
@@ -100,6 +108,11 @@ mod tests {
             other.get(&Text::from("vkmarch/maxSteps")),
             Some(&AttributeValue::Text(Text::from("32")))
         );
+        assert_eq!(
+            layer.attributes.world_to_camera,
+            Some(std::array::from_fn(|i| i as f32))
+        );
+        assert_eq!(layer.attributes.world_to_normalized_device, None);
         assert_eq!(
             other.get(&Text::from("renderTimeSeconds")),
             Some(&AttributeValue::F32(0.5))

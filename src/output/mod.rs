@@ -8,7 +8,7 @@ mod png_file;
 
 pub use exr_file::{encode_exr, ExrMetadata};
 pub use files::{check_output_path, StagedFile};
-pub use png_file::{encode_beauty_png, encode_steps_heatmap_png, srgb_encode};
+pub use png_file::{encode_beauty_png, encode_steps_heatmap_png, srgb_encode, tone_map};
 
 use std::path::PathBuf;
 

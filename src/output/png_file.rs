@@ -6,7 +6,7 @@ use image::{ExtendedColorType, ImageEncoder};
 
 use super::{colormap, OutputError};
 use crate::film::{Aov, Frame};
-use crate::scene::PngTransfer;
+use crate::scene::{OutputSection, PngTransfer, ToneMap};
 
 /// The sRGB transfer curve (IEC 61966-2-1) for a linear value.
 pub fn srgb_encode(linear: f32) -> f32 {
@@ -31,14 +31,31 @@ fn encode_rgb8(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, OutputErr
     Ok(bytes)
 }
 
-/// The beauty's RGB (alpha dropped, as the tutorial shows it), linear or sRGB-encoded.
-pub fn encode_beauty_png(frame: &Frame, transfer: PngTransfer) -> Result<Vec<u8>, OutputError> {
+/// A scene-linear value after the tone curve, in [0, 1] for every curve but `None`.
+pub fn tone_map(value: f32, curve: ToneMap) -> f32 {
+    match curve {
+        ToneMap::None => value,
+        ToneMap::Reinhard => value / (1.0 + value),
+        // Narkowicz 2015, "ACES Filmic Tone Mapping Curve".
+        ToneMap::Aces => {
+            (value * (2.51 * value + 0.03)) / (value * (2.43 * value + 0.59) + 0.14)
+        }
+    }
+}
+
+/// The beauty's RGB (alpha dropped, as the tutorial shows it): scaled by the
+/// exposure, tone-mapped, then linear or sRGB-encoded.
+pub fn encode_beauty_png(frame: &Frame, output: &OutputSection) -> Result<Vec<u8>, OutputError> {
     let layer = frame
         .layer(Aov::Beauty)
         .ok_or(OutputError::MissingAov(Aov::Beauty))?;
-    let encode = |v: f32| match transfer {
-        PngTransfer::Linear => quantize(v),
-        PngTransfer::Srgb => quantize(srgb_encode(v)),
+    let gain = output.exposure.exp2();
+    let encode = |v: f32| {
+        let v = tone_map((v * gain).max(0.0), output.tone_map);
+        match output.png_transfer {
+            PngTransfer::Linear => quantize(v),
+            PngTransfer::Srgb => quantize(srgb_encode(v)),
+        }
     };
     let mut rgb = Vec::with_capacity(frame.pixel_count() * 3);
     for i in 0..frame.pixel_count() {
@@ -84,23 +101,44 @@ mod tests {
         assert_eq!(decoded.get_pixel(2, 0).0, colormap::turbo_rgb8(1.0));
     }
 
+    fn first_pixel(red: f32, output: &OutputSection) -> [u8; 3] {
+        let mut frame = Frame::zeroed(1, 1, &AovSet::new([Aov::Beauty]));
+        frame.layer_mut(Aov::Beauty).unwrap().channels[0][0] = red;
+        let png = encode_beauty_png(&frame, output).unwrap();
+        image::load_from_memory(&png)
+            .unwrap()
+            .to_rgb8()
+            .get_pixel(0, 0)
+            .0
+    }
+
     #[test]
     fn linear_beauty_is_not_gamma_encoded() {
-        let mut frame = Frame::zeroed(1, 1, &AovSet::new([Aov::Beauty]));
-        frame.layer_mut(Aov::Beauty).unwrap().channels[0][0] = 0.5;
-        let png = encode_beauty_png(&frame, PngTransfer::Linear).unwrap();
-        let pixel = image::load_from_memory(&png)
-            .unwrap()
-            .to_rgb8()
-            .get_pixel(0, 0)
-            .0;
-        assert_eq!(pixel, [128, 0, 0]);
-        let png = encode_beauty_png(&frame, PngTransfer::Srgb).unwrap();
-        let pixel = image::load_from_memory(&png)
-            .unwrap()
-            .to_rgb8()
-            .get_pixel(0, 0)
-            .0;
-        assert_eq!(pixel, [188, 0, 0]);
+        let linear = OutputSection {
+            png_transfer: PngTransfer::Linear,
+            ..OutputSection::default()
+        };
+        assert_eq!(first_pixel(0.5, &linear), [128, 0, 0]);
+        assert_eq!(first_pixel(0.5, &OutputSection::default()), [188, 0, 0]);
+    }
+
+    #[test]
+    fn exposure_and_tone_curves() {
+        let output = |exposure: f32, tone_map: ToneMap| OutputSection {
+            png_transfer: PngTransfer::Linear,
+            exposure,
+            tone_map,
+        };
+        // One stop doubles: 0.25 -> 0.5.
+        assert_eq!(first_pixel(0.25, &output(1.0, ToneMap::None)), [128, 0, 0]);
+        // Reinhard maps 1 to 1/2 and never reaches 1.
+        assert_eq!(first_pixel(1.0, &output(0.0, ToneMap::Reinhard)), [128, 0, 0]);
+        assert!(tone_map(1e6, ToneMap::Reinhard) < 1.0);
+        // The ACES fit: 0 -> 0, 0.18 -> ~0.27, large values saturate near 1.
+        assert_eq!(tone_map(0.0, ToneMap::Aces), 0.0);
+        assert!((tone_map(0.18, ToneMap::Aces) - 0.2666).abs() < 1e-3);
+        assert!((tone_map(100.0, ToneMap::Aces) - 1.0305).abs() < 1e-3);
+        // Values the curve leaves above 1 clip, as do negatives at 0.
+        assert_eq!(first_pixel(-1.0, &output(0.0, ToneMap::Aces)), [0, 0, 0]);
     }
 }

@@ -7,6 +7,7 @@
 
 mod locate;
 pub mod node;
+mod projection;
 mod suggest;
 
 use std::fmt;
@@ -16,6 +17,7 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 pub use node::Node;
+pub use projection::CameraMatrices;
 
 use crate::sdf::compile::{self, CompiledScene, UserSource};
 use crate::shader::{self, kernel, Segment};
@@ -146,7 +148,7 @@ const LIGHT_POINT: f32 = kernel::TRACE_LIGHT_POINT as f32;
 const LIGHT_DIRECTIONAL: f32 = kernel::TRACE_LIGHT_DIRECTIONAL as f32;
 
 /// How pixel samples are weighted into the pixel.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Filter {
     /// Samples spread over the pixel's square, weighted equally.
@@ -577,7 +579,7 @@ pub enum PngTransfer {
 }
 
 /// How the beauty PNG compresses scene-linear values into [0, 1].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum ToneMap {
     /// Clipped at 1.
@@ -772,6 +774,38 @@ impl Scene {
         Ok(self)
     }
 
+    /// Replaces the samples per pixel and the filter, as `--spp`/`--filter` do.
+    pub fn with_sampling(
+        mut self,
+        spp: Option<u32>,
+        filter: Option<Filter>,
+    ) -> Result<Self, InvalidValue> {
+        if let Some(spp) = spp {
+            check_spp(spp)?;
+            self.file.render.spp = spp;
+        }
+        if let Some(filter) = filter {
+            self.file.render.filter = filter;
+        }
+        Ok(self)
+    }
+
+    /// Replaces the PNG's exposure and tone map, as `--exposure`/`--tone-map` do.
+    pub fn with_png_settings(
+        mut self,
+        exposure: Option<f32>,
+        tone_map: Option<ToneMap>,
+    ) -> Result<Self, InvalidValue> {
+        if let Some(exposure) = exposure {
+            check_exposure(exposure)?;
+            self.file.output.exposure = exposure;
+        }
+        if let Some(tone_map) = tone_map {
+            self.file.output.tone_map = tone_map;
+        }
+        Ok(self)
+    }
+
     fn from_file(file: SceneFile, doc: &Document<'_>, base: &Path) -> Result<Self, SceneError> {
         let invalid = |err: InvalidValue| doc.error(&err.key, err.message);
         if file.version != FORMAT_VERSION {
@@ -941,12 +975,7 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     if let Some(lipschitz) = render.lipschitz {
         positive(&["render", "lipschitz"], lipschitz)?;
     }
-    if !(1..=MAX_SPP).contains(&render.spp) {
-        return Err(InvalidValue::at(
-            &["render", "spp"],
-            format!("must be between 1 and {MAX_SPP}, got {}", render.spp),
-        ));
-    }
+    check_spp(render.spp)?;
     file.camera.validate()?;
     check_shading(&file.shading)?;
     for (name, material) in &file.materials {
@@ -971,17 +1000,29 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     for (i, light) in file.lights.iter().enumerate() {
         check_light(light, &i.to_string())?;
     }
-    let output = &file.output;
-    if !(output.exposure.is_finite() && output.exposure.abs() <= 64.0) {
-        return Err(InvalidValue::at(
-            &["output", "exposure"],
-            format!(
-                "must be a number of stops between -64 and 64, got {}",
-                output.exposure
-            ),
-        ));
+    check_exposure(file.output.exposure)
+}
+
+fn check_spp(spp: u32) -> Result<(), InvalidValue> {
+    if (1..=MAX_SPP).contains(&spp) {
+        Ok(())
+    } else {
+        Err(InvalidValue::at(
+            &["render", "spp"],
+            format!("must be between 1 and {MAX_SPP}, got {spp}"),
+        ))
     }
-    Ok(())
+}
+
+fn check_exposure(exposure: f32) -> Result<(), InvalidValue> {
+    if exposure.is_finite() && exposure.abs() <= 64.0 {
+        Ok(())
+    } else {
+        Err(InvalidValue::at(
+            &["output", "exposure"],
+            format!("must be a number of stops between -64 and 64, got {exposure}"),
+        ))
+    }
 }
 
 fn non_negative(key: &[&str], value: f32) -> Result<(), InvalidValue> {

@@ -1,0 +1,137 @@
+//! The camera as matrices, for the EXR header's standard `worldToCamera` and
+//! `worldToNDC` attributes, so compositors can rebuild the camera. Read from
+//! the camera's parameter slots, so they describe exactly what the kernel
+//! traced, animated cameras included.
+
+use glam::{Mat3, Mat4, Vec3, Vec4};
+
+use super::Scene;
+use crate::shader::kernel;
+
+/// Column-vector matrices (`p' = M * p`); OpenEXR's row-vector `M44f` is
+/// their transpose, which `to_cols_array` writes in its row-major order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraMatrices {
+    /// To OpenEXR's camera space: +x right, +y up, +z along the view.
+    pub world_to_camera: Mat4,
+    /// To normalized device coordinates after the homogeneous divide: (0, 0)
+    /// the display window's top-left corner, (1, 1) its bottom-right.
+    pub world_to_ndc: Mat4,
+}
+
+impl Scene {
+    pub fn camera_matrices(&self) -> CameraMatrices {
+        let slot = |i: usize| Vec4::from_array(self.compiled.params[self.compiled.camera_slot + i]);
+        let (origin, right, up, forward) = (slot(0), slot(1), slot(2), slot(3));
+        let kind = origin.w as u32;
+        // The tutorial camera keeps world axes and puts its image plane at
+        // z = image_plane: uv = x * image_plane / z.
+        let (basis, x_scale, y_scale) = if kind == kernel::TRACE_CAMERA_TUTORIAL {
+            (Mat3::IDENTITY, 1.0 / right.w, 1.0 / right.w)
+        } else {
+            let basis = Mat3::from_cols(right.truncate(), up.truncate(), forward.truncate());
+            (basis, right.w, up.w)
+        };
+        let world_to_camera =
+            Mat4::from_mat3(basis.transpose()) * Mat4::from_translation(-origin.truncate());
+        // uv = (x / x_scale, y / y_scale) (over z for perspective), then
+        // ndc = ((u + 1) / 2, (1 - v) / 2).
+        let (sx, sy) = (0.5 / x_scale, -0.5 / y_scale);
+        let camera_to_ndc = if kind == kernel::TRACE_CAMERA_ORTHOGRAPHIC {
+            Mat4::from_cols(
+                Vec4::new(sx, 0.0, 0.0, 0.0),
+                Vec4::new(0.0, sy, 0.0, 0.0),
+                Vec4::new(0.0, 0.0, 1.0, 0.0),
+                Vec4::new(0.5, 0.5, 0.0, 1.0),
+            )
+        } else {
+            // w = z; the third row keeps 1 / z after the divide.
+            Mat4::from_cols(
+                Vec4::new(sx, 0.0, 0.0, 0.0),
+                Vec4::new(0.0, sy, 0.0, 0.0),
+                Vec4::new(0.5, 0.5, 0.0, 1.0),
+                Vec4::new(0.0, 0.0, 1.0, 0.0),
+            )
+        };
+        CameraMatrices {
+            world_to_camera,
+            world_to_ndc: camera_to_ndc * world_to_camera,
+        }
+    }
+}
+
+impl CameraMatrices {
+    /// Where `p` lands in NDC (x right, y down, both in [0, 1] on screen).
+    pub fn project(&self, p: Vec3) -> glam::Vec2 {
+        let h = self.world_to_ndc * p.extend(1.0);
+        glam::Vec2::new(h.x / h.w, h.y / h.w)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scene(camera: &str, width: u32, height: u32) -> Scene {
+        Scene::parse(
+            &format!(
+                "version = 1\n[render]\nwidth = {width}\nheight = {height}\n[camera]\n{camera}\n[object]\ntype = \"sphere\"\nradius = 1.0\n"
+            ),
+            "t.toml",
+        )
+        .unwrap()
+    }
+
+    /// Every pixel centre's camera ray, pushed to some depth, projects back
+    /// onto that pixel centre.
+    fn check_round_trip(scene: &Scene) {
+        let m = scene.camera_matrices();
+        let (w, h) = (scene.width(), scene.height());
+        let origin = Vec4::from_array(scene.compiled.params[scene.compiled.camera_slot]).truncate();
+        let camera_origin = m.world_to_camera * origin.extend(1.0);
+        assert!(camera_origin.truncate().length() < 1e-5, "{camera_origin}");
+        for (x, y) in [(0, 0), (w - 1, 0), (w / 2, h / 3), (w - 1, h - 1)] {
+            let s = crate::cpu::primary_ray(scene, x, y);
+            for t in [1.0, 7.5] {
+                let ndc = m.project(s.0 + s.1 * t);
+                let expected = glam::Vec2::new(
+                    (x as f32 + 0.5) / w as f32,
+                    (y as f32 + 0.5) / h as f32,
+                );
+                assert!((ndc - expected).length() < 1e-5, "{x},{y}: {ndc} vs {expected}");
+            }
+        }
+    }
+
+    #[test]
+    fn every_camera_projects_its_rays_back_onto_their_pixels() {
+        check_round_trip(&scene("type = \"tutorial\"", 40, 30));
+        check_round_trip(&scene("type = \"tutorial\"\nimage_plane = 2.0", 16, 16));
+        check_round_trip(&scene(
+            "type = \"look-at\"\nposition = [3.0, 2.0, -4.0]\ntarget = [0.0, 0.5, 0.0]\nfov = 40.0",
+            64,
+            36,
+        ));
+        check_round_trip(&scene(
+            "type = \"orthographic\"\nposition = [0.0, 5.0, -5.0]\ntarget = [0.0, 0.0, 0.0]\nheight = 3.0",
+            30,
+            20,
+        ));
+    }
+
+    #[test]
+    fn world_to_camera_is_a_rigid_motion_into_a_left_handed_view() {
+        let s = scene(
+            "type = \"look-at\"\nposition = [0.0, 0.0, -5.0]\ntarget = [0.0, 0.0, 0.0]\nfov = 60.0",
+            8,
+            8,
+        );
+        let m = s.camera_matrices().world_to_camera;
+        // The target is 5 units straight ahead: +z in camera space.
+        let target = m * Vec4::new(0.0, 0.0, 0.0, 1.0);
+        assert!((target - Vec4::new(0.0, 0.0, 5.0, 1.0)).length() < 1e-6);
+        // World +y stays up; world +x is to the right of a camera looking down +z.
+        assert!((m * Vec4::new(1.0, 1.0, -5.0, 1.0) - Vec4::new(1.0, 1.0, 0.0, 1.0)).length() < 1e-6);
+        assert!((Mat3::from_mat4(m).determinant() - 1.0).abs() < 1e-6);
+    }
+}

@@ -86,15 +86,15 @@ pub struct RenderArgs {
     /// Beauty samples per pixel (overrides render.spp).
     #[arg(long, value_name = "N")]
     pub spp: Option<u32>,
-    /// How samples are weighted (overrides render.filter).
-    #[arg(long, value_enum)]
-    pub filter: Option<Filter>,
+    /// How samples are weighted: box or gaussian (overrides render.filter).
+    #[arg(long, value_name = "FILTER")]
+    pub filter: Option<String>,
     /// PNG exposure in stops (overrides output.exposure); the EXR stays scene-linear.
     #[arg(long, value_name = "STOPS", allow_hyphen_values = true)]
     pub exposure: Option<f32>,
-    /// The PNG's tone curve (overrides output.tone_map).
-    #[arg(long, value_enum)]
-    pub tone_map: Option<ToneMap>,
+    /// The PNG's tone curve: none, reinhard or aces (overrides output.tone_map).
+    #[arg(long, value_name = "CURVE")]
+    pub tone_map: Option<String>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -272,6 +272,23 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// One of a `ValueEnum`'s names, with an error on one line that lists them.
+fn choice<T: clap::ValueEnum>(flag: &str, value: Option<&str>) -> anyhow::Result<Option<T>> {
+    let Some(value) = value else {
+        return Ok(None);
+    };
+    T::from_str(value, false).map(Some).map_err(|_| {
+        let names: Vec<String> = T::value_variants()
+            .iter()
+            .filter_map(|v| v.to_possible_value().map(|p| p.get_name().to_owned()))
+            .collect();
+        anyhow::anyhow!(
+            "{flag}: unknown value {value:?}; expected one of {}",
+            names.join(", ")
+        )
+    })
+}
+
 fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
     let scene = Scene::load(&args.scene)?;
     let scene = scene
@@ -284,10 +301,12 @@ fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
             };
             anyhow::anyhow!("{flag}: {}", err.message)
         })?;
+    let filter = choice::<Filter>("--filter", args.filter.as_deref())?;
+    let tone_map = choice::<ToneMap>("--tone-map", args.tone_map.as_deref())?;
     let scene = scene
-        .with_sampling(args.spp, args.filter)
+        .with_sampling(args.spp, filter)
         .map_err(|err| anyhow::anyhow!("--spp: {}", err.message))?
-        .with_png_settings(args.exposure, args.tone_map)
+        .with_png_settings(args.exposure, tone_map)
         .map_err(|err| anyhow::anyhow!("--exposure: {}", err.message))?;
     let aovs = match &args.aov {
         Some(list) => AovSet::parse_list(list).context("--aov")?,

@@ -220,7 +220,10 @@ fn exr_metadata(request: &RenderRequest, session: &Session, render_time: Duratio
             ("hitEpsilon".into(), render.hit_epsilon.to_string()),
             ("maxDistance".into(), render.max_distance.to_string()),
             ("samplesPerPixel".into(), render.spp.to_string()),
-            ("filter".into(), format!("{:?}", render.filter).to_lowercase()),
+            (
+                "filter".into(),
+                format!("{:?}", render.filter).to_lowercase(),
+            ),
             ("time".into(), request.scene.time.to_string()),
             (
                 "device".into(),

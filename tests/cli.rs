@@ -190,6 +190,19 @@ fn flag_errors() {
         ("--png-aov", "normal", "no PNG view of normal"),
         ("--tile", "0", "--tile: must be at least 1"),
         ("--timeout", "0", "--timeout: must be a positive number"),
+        ("--spp", "0", "--spp: must be between 1 and 1024"),
+        ("--spp", "5000", "--spp: must be between 1 and 1024"),
+        ("--exposure", "nan", "--exposure: must be a number of stops"),
+        (
+            "--tone-map",
+            "filmic",
+            "--tone-map: unknown value \"filmic\"; expected one of none, reinhard, aces",
+        ),
+        (
+            "--filter",
+            "sinc",
+            "--filter: unknown value \"sinc\"; expected one of box, gaussian",
+        ),
     ] {
         assert_fails(
             &dir,

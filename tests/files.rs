@@ -196,3 +196,69 @@ fn bench_quick_mode_runs() {
     assert!(report.markdown().contains("| examples/fifty-blend.toml |"));
     common::assert_validation_clean(&session);
 }
+
+/// A compositor rebuilding the camera from the header's `worldToNDC` (an
+/// OpenEXR row-vector matrix) puts every hit's world position `P` back on
+/// its pixel's centre.
+#[test]
+fn camera_matrices_in_the_header_reproject_positions_onto_their_pixels() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let dir = common::scratch_dir("exr-camera");
+    let scene = common::load_scene("examples/lit.toml")
+        .with_resolution(Some(48), Some(27))
+        .unwrap()
+        .with_sampling(Some(1), None)
+        .unwrap();
+    let request = RenderRequest {
+        scene,
+        aovs: AovSet::new([Aov::Position, Aov::Depth]),
+        exr: dir.join("camera.exr"),
+        png: None,
+        png_views: vec![],
+        stats: None,
+    };
+    session.render_to_files(&request).unwrap();
+    let image = read_exr(&request.exr);
+    let layer = &image.layer_data[0];
+    let to_ndc = layer
+        .attributes
+        .world_to_normalized_device
+        .expect("worldToNDC");
+    let to_camera = layer.attributes.world_to_camera.expect("worldToCamera");
+    let channel = |name: &str| -> Vec<f32> {
+        let c = layer
+            .channel_data
+            .list
+            .iter()
+            .find(|c| c.name.to_string() == name)
+            .unwrap();
+        c.sample_data.values_as_f32().collect()
+    };
+    let (px, py, pz, depth) = (channel("P.X"), channel("P.Y"), channel("P.Z"), channel("Z"));
+    // Row vector times row-major matrix, as Imath does.
+    let times = |m: &[f32; 16], p: [f32; 3]| -> [f32; 4] {
+        std::array::from_fn(|c| p[0] * m[c] + p[1] * m[4 + c] + p[2] * m[8 + c] + m[12 + c])
+    };
+    let mut hits = 0;
+    for y in 0..27usize {
+        for x in 0..48usize {
+            let i = y * 48 + x;
+            if depth[i].is_infinite() {
+                continue;
+            }
+            hits += 1;
+            let p = [px[i], py[i], pz[i]];
+            let ndc = times(&to_ndc, p);
+            let (u, v) = (ndc[0] / ndc[3], ndc[1] / ndc[3]);
+            assert!((u * 48.0 - (x as f32 + 0.5)).abs() < 0.01, "{x},{y}: u {u}");
+            assert!((v * 27.0 - (y as f32 + 0.5)).abs() < 0.01, "{x},{y}: v {v}");
+            // Camera-space z is the depth AOV.
+            let camera = times(&to_camera, p);
+            assert!((camera[2] - depth[i]).abs() < 1e-3 * depth[i].max(1.0));
+        }
+    }
+    assert!(hits > 1000, "{hits}");
+    common::assert_validation_clean(&session);
+}

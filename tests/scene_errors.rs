@@ -277,3 +277,125 @@ fn camera_errors() {
         "above 0",
     );
 }
+
+const SPHERE: &str = "[object]\ntype = \"sphere\"\nradius = 1.0";
+
+#[test]
+fn shading_settings() {
+    expect_error(
+        &format!("[shading]\nmodel = \"normals\"\nshadows = {{ mode = \"hard\" }}\n{SPHERE}"),
+        Some("shading.shadows"),
+        Some(4),
+        "set shading.model = \"lit\"",
+    );
+    expect_error(
+        &format!("[shading]\nmodel = \"flat\"\n[shading.ao]\nradius = 0.2\n{SPHERE}"),
+        Some("shading.ao"),
+        Some(4),
+        "lit model only",
+    );
+    expect_error(
+        &format!("[shading]\nmodel = \"lit\"\nshadows = {{ mode = \"fuzzy\" }}\n{SPHERE}"),
+        None,
+        Some(4),
+        "unknown variant `fuzzy`, expected `hard` or `soft`",
+    );
+    expect_error(
+        &format!("[shading]\nmodel = \"lit\"\nshadows = {{ sharpness = 0.0 }}\n{SPHERE}"),
+        Some("shading.shadows.sharpness"),
+        Some(4),
+        "above 0",
+    );
+    expect_error(
+        &format!("[shading]\nmodel = \"lit\"\nao = {{ taps = 0 }}\n{SPHERE}"),
+        Some("shading.ao.taps"),
+        Some(4),
+        "between 1 and 64",
+    );
+    expect_error(
+        &format!("[shading]\nfog = {{ color = [0.5, 0.5, 0.5], density = -1.0 }}\n{SPHERE}"),
+        Some("shading.fog.density"),
+        Some(3),
+        "at least 0",
+    );
+    expect_error(
+        &format!("[shading]\nbackground_top = [0.1, nan, 0.2]\n{SPHERE}"),
+        Some("shading.background_top"),
+        Some(3),
+        "finite",
+    );
+}
+
+#[test]
+fn lights_and_materials() {
+    expect_error(
+        &format!("[[lights]]\ntype = \"directional\"\nposition = [1.0, 2.0, 3.0]\n{SPHERE}"),
+        Some("lights.0.position"),
+        Some(4),
+        "a directional light has no position; give it a direction",
+    );
+    expect_error(
+        &format!("[[lights]]\nintensity = 2.0\n{SPHERE}"),
+        Some("lights.0"),
+        Some(2),
+        "a point light needs a position",
+    );
+    expect_error(
+        &format!("[[lights]]\ntype = \"directional\"\ndirection = [0.0, 0.0, 0.0]\n{SPHERE}"),
+        Some("lights.0.direction"),
+        Some(4),
+        "must not be zero",
+    );
+    expect_error(
+        &format!("[[lights]]\nposition = [0.0, 1.0, 0.0]\ncolor = [1.0, -1.0, 1.0]\n{SPHERE}"),
+        Some("lights.0.color"),
+        Some(4),
+        "at least 0",
+    );
+    expect_error(
+        &format!("[[lights]]\ntype = \"spot\"\nposition = [0.0, 1.0, 0.0]\n{SPHERE}"),
+        None,
+        Some(3),
+        "expected `point` or `directional`",
+    );
+    expect_error(
+        &format!("[materials.m]\ncolor = [1.0, 1.0, 1.0]\nexponent = 0.5\n{SPHERE}"),
+        Some("materials.m.exponent"),
+        Some(4),
+        "at least 1",
+    );
+    expect_error(
+        &format!("[materials.m]\ncolor = [1.0, 1.0, 1.0]\nspecular = -0.1\n{SPHERE}"),
+        Some("materials.m.specular"),
+        Some(4),
+        "at least 0",
+    );
+}
+
+#[test]
+fn sampling_and_output_settings() {
+    expect_error(
+        &format!("[render]\nspp = 0\n{SPHERE}"),
+        Some("render.spp"),
+        Some(3),
+        "between 1 and 1024",
+    );
+    expect_error(
+        &format!("[render]\nfilter = \"lanczos\"\n{SPHERE}"),
+        None,
+        Some(3),
+        "expected `box` or `gaussian`",
+    );
+    expect_error(
+        &format!("[output]\nexposure = inf\n{SPHERE}"),
+        Some("output.exposure"),
+        Some(3),
+        "between -64 and 64",
+    );
+    expect_error(
+        &format!("[output]\ntone_map = \"filmic\"\n{SPHERE}"),
+        None,
+        Some(3),
+        "expected one of `none`, `reinhard`, `aces`",
+    );
+}

@@ -37,9 +37,7 @@ pub fn tone_map(value: f32, curve: ToneMap) -> f32 {
         ToneMap::None => value,
         ToneMap::Reinhard => value / (1.0 + value),
         // Narkowicz 2015, "ACES Filmic Tone Mapping Curve".
-        ToneMap::Aces => {
-            (value * (2.51 * value + 0.03)) / (value * (2.43 * value + 0.59) + 0.14)
-        }
+        ToneMap::Aces => (value * (2.51 * value + 0.03)) / (value * (2.43 * value + 0.59) + 0.14),
     }
 }
 
@@ -132,7 +130,10 @@ mod tests {
         // One stop doubles: 0.25 -> 0.5.
         assert_eq!(first_pixel(0.25, &output(1.0, ToneMap::None)), [128, 0, 0]);
         // Reinhard maps 1 to 1/2 and never reaches 1.
-        assert_eq!(first_pixel(1.0, &output(0.0, ToneMap::Reinhard)), [128, 0, 0]);
+        assert_eq!(
+            first_pixel(1.0, &output(0.0, ToneMap::Reinhard)),
+            [128, 0, 0]
+        );
         assert!(tone_map(1e6, ToneMap::Reinhard) < 1.0);
         // The ACES fit: 0 -> 0, 0.18 -> ~0.27, large values saturate near 1.
         assert_eq!(tone_map(0.0, ToneMap::Aces), 0.0);

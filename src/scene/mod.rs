@@ -1044,15 +1044,15 @@ fn check_shading(shading: &Shading) -> Result<(), InvalidValue> {
     }
     non_negative3(&["shading", "ambient"], &shading.ambient)?;
     positive(&["shading", "normal_epsilon"], shading.normal_epsilon)?;
-    let lit_only = |key: &str| {
+    let lit_only = |key: &str, what: &str| {
         InvalidValue::at(
             &["shading", key],
-            format!("{key} are computed by the lit model only: set shading.model = \"lit\""),
+            format!("{what} computed by the lit model only: set shading.model = \"lit\""),
         )
     };
     if let Some(shadows) = &shading.shadows {
         if shading.model != ShadingModel::Lit {
-            return Err(lit_only("shadows"));
+            return Err(lit_only("shadows", "shadows are"));
         }
         positive(&["shading", "shadows", "sharpness"], shadows.sharpness)?;
         positive(&["shading", "shadows", "start"], shadows.start)?;
@@ -1072,7 +1072,7 @@ fn check_shading(shading: &Shading) -> Result<(), InvalidValue> {
     }
     if let Some(ao) = &shading.ao {
         if shading.model != ShadingModel::Lit {
-            return Err(lit_only("ao"));
+            return Err(lit_only("ao", "ambient occlusion is"));
         }
         if !(1..=MAX_AO_TAPS).contains(&ao.taps) {
             return Err(InvalidValue::at(

@@ -94,11 +94,12 @@ mod tests {
             let s = crate::cpu::primary_ray(scene, x, y);
             for t in [1.0, 7.5] {
                 let ndc = m.project(s.0 + s.1 * t);
-                let expected = glam::Vec2::new(
-                    (x as f32 + 0.5) / w as f32,
-                    (y as f32 + 0.5) / h as f32,
+                let expected =
+                    glam::Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
+                assert!(
+                    (ndc - expected).length() < 1e-5,
+                    "{x},{y}: {ndc} vs {expected}"
                 );
-                assert!((ndc - expected).length() < 1e-5, "{x},{y}: {ndc} vs {expected}");
             }
         }
     }
@@ -131,7 +132,9 @@ mod tests {
         let target = m * Vec4::new(0.0, 0.0, 0.0, 1.0);
         assert!((target - Vec4::new(0.0, 0.0, 5.0, 1.0)).length() < 1e-6);
         // World +y stays up; world +x is to the right of a camera looking down +z.
-        assert!((m * Vec4::new(1.0, 1.0, -5.0, 1.0) - Vec4::new(1.0, 1.0, 0.0, 1.0)).length() < 1e-6);
+        assert!(
+            (m * Vec4::new(1.0, 1.0, -5.0, 1.0) - Vec4::new(1.0, 1.0, 0.0, 1.0)).length() < 1e-6
+        );
         assert!((Mat3::from_mat4(m).determinant() - 1.0).abs() < 1e-6);
     }
 }

@@ -1,6 +1,13 @@
 // Stands in for the scene compiler's output when build.rs validates the kernel:
 // the tutorial's unit sphere, with a parameter block of the shape the compiler
-// declares.
+// declares, and every feature of the kernel on.
+const FEATURE_SHADING: u32 = 3u;
+const FEATURE_NORMALS: u32 = 0u;
+const FEATURE_SHADOWS: bool = true;
+const FEATURE_AO: bool = true;
+const FEATURE_FOG: bool = true;
+const FEATURE_SUPERSAMPLING: bool = true;
+
 @group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, 15>;
 
 const SCENE_CAMERA: u32 = 1u;

@@ -3,15 +3,16 @@
 // beauty to a storage image and the AOVs, packed in vec4s, to a storage buffer.
 // The scene's field, `scene_map(p) -> vec2(distance, object id)`, and its
 // parameter block come from the scene compiler (src/sdf/compile.rs) and are
-// compiled together with this file and shaders/lib/. src/cpu/mod.rs is its
-// Rust twin: change both together.
+// compiled together with this file and shaders/lib/, after the scene's
+// FEATURE_* constants (src/scene/features.rs), which let the driver drop the
+// code of every feature the scene leaves off. src/cpu/mod.rs is its Rust
+// twin: change both together.
 
 struct Params {
     image_size: vec2<u32>,
     tile_origin: vec2<u32>,
     tile_size: vec2<u32>,
     max_steps: u32,
-    shading_model: u32,
     hit_epsilon: f32,
     max_distance: f32,
     normal_epsilon: f32,
@@ -19,7 +20,6 @@ struct Params {
     step_scale: f32,
     // Which optional AOV groups to write (AOV_GROUP_* bits).
     aov_groups: u32,
-    normal_method: u32,
     // Seconds into the animation; user WGSL reads it as `scene_time`.
     time: f32,
     // Beauty samples per pixel, on a grid of strata_columns columns.
@@ -204,9 +204,6 @@ fn shadow_ray(p: vec3<f32>, l: vec3<f32>, max_t: f32) -> vec2<f32> {
 fn ambient_occlusion(p: vec3<f32>, n: vec3<f32>) -> f32 {
     let settings = scene_params[SCENE_SHADING + 5u];
     let taps = u32(settings.x);
-    if (taps == 0u) {
-        return 1.0;
-    }
     var occlusion = 0.0;
     for (var i = 0u; i < taps; i += 1u) {
         let h = settings.y * f32(i + 1u) / f32(taps);
@@ -227,7 +224,7 @@ fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
     let material = SCENE_MATERIALS + 2u * u32(object);
     let albedo = scene_params[material].xyz;
     var result = Lighting(albedo, 1.0, 1.0, 0.0);
-    switch params.shading_model {
+    switch FEATURE_SHADING {
         case SHADING_NORMALS: {
             result.color = n * 0.5 + 0.5;
         }
@@ -247,9 +244,10 @@ fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
         case SHADING_LIT: {
             let specular = scene_params[material].w;
             let exponent = scene_params[material + 1u].x;
-            let shadows = u32(scene_params[SCENE_SHADING + 4u].x) != SHADOWS_NONE;
             let directional_reach = scene_params[SCENE_SHADING + 5u].w;
-            result.ao = ambient_occlusion(p, n);
+            if (FEATURE_AO) {
+                result.ao = ambient_occlusion(p, n);
+            }
             var color = scene_params[SCENE_SHADING + 2u].xyz * albedo * result.ao;
             var visible = 0.0;
             for (var i = 0u; i < SCENE_LIGHT_COUNT; i += 1u) {
@@ -266,7 +264,7 @@ fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
                 let n_dot_l = dot(n, l);
                 if (n_dot_l > 0.0) {
                     var visibility = 1.0;
-                    if (shadows) {
+                    if (FEATURE_SHADOWS) {
                         let shadow = shadow_ray(p, l, reach);
                         visibility = shadow.x;
                         result.shadow_steps += shadow.y;
@@ -277,7 +275,7 @@ fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
                     color += radiance * (visibility * n_dot_l) * (albedo + lobe);
                 }
             }
-            if (shadows && SCENE_LIGHT_COUNT > 0u) {
+            if (FEATURE_SHADOWS && SCENE_LIGHT_COUNT > 0u) {
                 result.shadow = visible / f32(SCENE_LIGHT_COUNT);
             }
             result.color = color;
@@ -312,15 +310,15 @@ fn trace_sample(at: vec2<f32>) -> Sample {
     if (m.termination == TERMINATION_HIT) {
         let p = ray.origin + m.t * ray.direction;
         var n: vec3<f32>;
-        if (params.normal_method == NORMALS_CENTRAL) {
+        if (FEATURE_NORMALS == NORMALS_CENTRAL) {
             n = central_difference_normal(p);
         } else {
             n = tetrahedron_normal(p);
         }
         result.lighting = shade(p, n, normalize(ray.direction), m.object);
         var color = result.lighting.color;
-        let fog = scene_params[SCENE_SHADING + 3u];
-        if (fog.w > 0.0) {
+        if (FEATURE_FOG) {
+            let fog = scene_params[SCENE_SHADING + 3u];
             color = mix(fog.xyz, color, exp(-fog.w * length(p - ray.origin)));
         }
         result.color = vec4<f32>(color, 1.0);
@@ -369,36 +367,31 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
     let pixel = params.tile_origin + id;
     let centre_at = vec2<f32>(f32(pixel.x) + 0.5, f32(pixel.y) + 0.5);
 
-    // Sample 0 is the primary ray through the centre, which every AOV but the
-    // beauty describes; with spp > 1 the beauty comes from spp more.
-    let samples = select(1u, params.spp + 1u, params.spp > 1u);
-    var centre: Sample;
-    var color_sum = vec4<f32>(0.0);
-    var weight_sum = 0.0;
-    var steps_sum = 0.0;
-    var steps_max = 0.0;
-    for (var k = 0u; k < samples; k += 1u) {
-        var at = centre_at;
-        var weight = 1.0;
-        if (k > 0u) {
-            let offset = sample_offset(pixel, k - 1u);
-            at += offset.xy;
-            weight = offset.z;
-        }
-        let s = trace_sample(at);
-        if (k == 0u) {
-            centre = s;
-        }
-        if (k > 0u || samples == 1u) {
-            color_sum += weight * s.color;
-            weight_sum += weight;
+    // The primary ray through the centre describes every AOV but the beauty;
+    // with supersampling the beauty comes from spp more rays.
+    let centre = trace_sample(centre_at);
+    var color = centre.color;
+    var steps_mean = f32(centre.march.steps);
+    var steps_max = steps_mean;
+    if (FEATURE_SUPERSAMPLING) {
+        var color_sum = vec4<f32>(0.0);
+        var weight_sum = 0.0;
+        var steps_sum = 0.0;
+        steps_max = 0.0;
+        for (var k = 0u; k < params.spp; k += 1u) {
+            let offset = sample_offset(pixel, k);
+            let s = trace_sample(centre_at + offset.xy);
+            color_sum += offset.z * s.color;
+            weight_sum += offset.z;
             steps_sum += f32(s.march.steps);
             steps_max = max(steps_max, f32(s.march.steps));
         }
+        color = color_sum / weight_sum;
+        steps_mean = steps_sum / f32(params.spp);
     }
 
     if ((params.aov_groups & AOV_GROUP_BEAUTY) != 0u) {
-        textureStore(beauty, vec2<i32>(id), color_sum / weight_sum);
+        textureStore(beauty, vec2<i32>(id), color);
     }
     let base = (id.y * params.tile_size.x + id.x) * AOV_VEC4S;
     let m = centre.march;
@@ -414,6 +407,6 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
         aovs[base + 3u] = vec4<f32>(l.shadow, l.ao, l.shadow_steps, 0.0);
     }
     if ((params.aov_groups & AOV_GROUP_SAMPLES) != 0u) {
-        aovs[base + 4u] = vec4<f32>(steps_sum / f32(params.spp), steps_max, 0.0, 0.0);
+        aovs[base + 4u] = vec4<f32>(steps_mean, steps_max, 0.0, 0.0);
     }
 }

@@ -215,7 +215,7 @@ impl Renderer {
 
     /// Compiles (or finds) the kernel for `scene`; returns its cache key.
     pub fn prepare(&mut self, scene: &Scene) -> Result<String, RenderError> {
-        let key = scene.compiled.structure_key();
+        let key = scene.structure_key();
         if !self.pipelines.contains_key(&key) {
             let compiled = scene.compile_kernel().map_err(RenderError::Shader)?;
             if compiled.immediate_members.len() != shaders::TRACE_IMMEDIATE_MEMBERS.len()

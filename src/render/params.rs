@@ -1,17 +1,8 @@
 //! The kernel's push-constant block, written member by member at the offsets
 //! naga reflected from the shader, so the Rust side cannot drift from the WGSL.
 
-use crate::scene::{Filter, NormalMethod, Scene, ShadingModel};
+use crate::scene::{Filter, Scene};
 use crate::shader::kernel as shaders;
-
-fn shading_code(model: ShadingModel) -> u32 {
-    match model {
-        ShadingModel::Flat => shaders::TRACE_SHADING_FLAT,
-        ShadingModel::Normals => shaders::TRACE_SHADING_NORMALS,
-        ShadingModel::TutorialDiffuse => shaders::TRACE_SHADING_TUTORIAL_DIFFUSE,
-        ShadingModel::Lit => shaders::TRACE_SHADING_LIT,
-    }
-}
 
 /// Columns of the grid of `spp` strata: as square as the count allows.
 pub fn strata_columns(spp: u32) -> u32 {
@@ -71,19 +62,12 @@ impl PushConstants {
         block.u32s("tile_origin", &[tile.x, tile.y]);
         block.u32s("tile_size", &[tile.width, tile.height]);
         block.u32s("max_steps", &[file.render.max_steps]);
-        block.u32s("shading_model", &[shading_code(file.shading.model)]);
         block.f32s("hit_epsilon", &[file.render.hit_epsilon]);
         block.f32s("max_distance", &[file.render.max_distance]);
         block.f32s("normal_epsilon", &[file.shading.normal_epsilon]);
         block.f32s("step_scale", &[scene.step_multiplier()]);
         block.u32s("aov_groups", &[aov_groups]);
-        block.u32s(
-            "normal_method",
-            &[match file.shading.normals {
-                NormalMethod::Tetrahedron => shaders::TRACE_NORMALS_TETRAHEDRON,
-                NormalMethod::Central => shaders::TRACE_NORMALS_CENTRAL,
-            }],
-        );
+
         block.f32s("time", &[scene.time]);
         block.u32s("spp", &[file.render.spp]);
         block.u32s("strata_columns", &[strata_columns(file.render.spp)]);

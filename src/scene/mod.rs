@@ -5,6 +5,7 @@
 //! nearest valid name for a misspelt one, because scene files are written by
 //! hand.
 
+mod features;
 mod locate;
 pub mod node;
 mod projection;
@@ -853,7 +854,9 @@ impl Scene {
     /// Every shader segment of this scene, ready for naga: library, scene
     /// code and user files, tracer.
     pub fn kernel_segments(&self) -> Vec<Segment> {
-        shader::kernel_segments(self.compiled.segments())
+        let mut scene = vec![self.kernel_features()];
+        scene.extend(self.compiled.segments());
+        shader::kernel_segments(scene)
     }
 
     /// Compiles the whole kernel for this scene, as `vkmarch check` does.

@@ -357,3 +357,34 @@ fn every_feature_together_matches_the_cpu_and_renders_the_same_bits() {
     common::assert_validation_clean(&tiled);
     drop::<Session>(tiled);
 }
+
+#[test]
+fn fog_and_the_background_gradient_have_their_closed_forms() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    // Flat colour c, the centre ray hitting at distance 4; misses elsewhere.
+    let scene = common::scene_from(
+        "version = 1\n[render]\nwidth = 33\nheight = 21\nmax_steps = 64\n\
+         [camera]\ntype = \"look-at\"\nposition = [0.0, 0.0, -5.0]\ntarget = [0.0, 0.0, 0.0]\nfov = 20.0\n\
+         [shading]\nmodel = \"flat\"\ncolor = [1.0, 0.5, 0.0]\nbackground = [0.0, 0.2, 0.4]\nbackground_top = [1.0, 0.6, 0.0]\n\
+         fog = { color = [0.2, 0.4, 0.8], density = 0.25 }\n\
+         [object]\ntype = \"sphere\"\nradius = 1.0\n",
+    );
+    let (gpu, cpu) = common::render_both(&mut session, &scene);
+    let keep = (-0.25f32 * 4.0).exp();
+    let fogged = [0, 1, 2].map(|i| [0.2, 0.4, 0.8][i] * (1.0 - keep) + [1.0, 0.5, 0.0][i] * keep);
+    for frame in [&gpu, &cpu] {
+        assert_close(rgb(frame, 16, 10), fogged, 1e-3, "fogged hit");
+        // Misses: bottom colour at the bottom edge, top colour at the top,
+        // linear in between (sampled at the row's centre).
+        for y in [0, 10, 20] {
+            let v = 1.0 - (y as f32 + 0.5) / 21.0;
+            let expected =
+                [0, 1, 2].map(|i| [0.0, 0.2, 0.4][i] * (1.0 - v) + [1.0, 0.6, 0.0][i] * v);
+            assert_close(rgb(frame, 0, y), expected, 1e-5, "gradient");
+            assert_eq!(pixel(frame, "A", 0, y), 0.0);
+        }
+    }
+    common::assert_validation_clean(&session);
+}

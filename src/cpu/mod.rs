@@ -91,7 +91,7 @@ pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
                 rd
             }
         }
-        Camera::LookAt { .. } => {
+        Camera::LookAt { .. } | Camera::Orbit { .. } => {
             (forward + right * (uv.x * camera[1][3]) + up * (uv.y * camera[2][3])).normalize()
         }
         Camera::Orthographic { .. } => {

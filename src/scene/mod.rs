@@ -5,16 +5,19 @@
 //! nearest valid name for a misspelt one, because scene files are written by
 //! hand.
 
+pub mod animate;
 mod locate;
 pub mod node;
 mod suggest;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+pub use animate::Animation;
 pub use node::Node;
 
 use crate::sdf::compile::{self, CompiledScene, UserSource};
@@ -48,6 +51,9 @@ pub struct SceneFile {
     #[serde(default = "tutorial_lights")]
     pub lights: Vec<Light>,
     pub object: Node,
+    /// Keyframed values; `Scene::at_time` evaluates them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub animate: Vec<Animation>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -141,6 +147,22 @@ pub enum Camera {
         up: [f32; 3],
         height: f32,
     },
+    /// A look-at camera circling `target` at `radius`, `elevation` degrees
+    /// above the plane through the target perpendicular to `up`, once every
+    /// `period` seconds (a negative period turns the other way); see
+    /// `Camera::at_time` for the angle convention.
+    Orbit {
+        target: [f32; 3],
+        radius: f32,
+        #[serde(default)]
+        elevation: f32,
+        fov: f32,
+        #[serde(default = "y_up")]
+        up: [f32; 3],
+        period: f32,
+        #[serde(default)]
+        start_angle: f32,
+    },
 }
 
 fn y_up() -> [f32; 3] {
@@ -161,9 +183,55 @@ impl Camera {
         (right, up, forward)
     }
 
-    /// The camera's four parameter slots for a `width x height` image:
-    /// [origin, kind], [right, x scale], [up, y scale], [forward, flag].
-    pub fn slots(&self, width: u32, height: u32) -> [[f32; 4]; 4] {
+    /// The camera `time` seconds into the animation: an orbit becomes the
+    /// look-at camera where it is then, the others stay as they are. The
+    /// orbit's angle is `a = start_angle + 360 * time / period` degrees; with
+    /// up = +y its position is `target + radius * (cos(el) sin(a), sin(el),
+    /// -cos(el) cos(a))`: a = 0 looks from -z (as the tutorial camera does),
+    /// a = 90 from +x. For another `up` the same holds in the frame whose
+    /// "+y" is `up` and whose "-z" is -z (-y when `up` is along z) made
+    /// perpendicular to `up`.
+    pub fn at_time(&self, time: f32) -> Camera {
+        let Camera::Orbit {
+            target,
+            radius,
+            elevation,
+            fov,
+            up,
+            period,
+            start_angle,
+        } = self
+        else {
+            return self.clone();
+        };
+        let target_point = Vec3::from_array(*target).as_dvec3();
+        let up_axis = Vec3::from_array(*up).as_dvec3().normalize_or_zero();
+        let reference = if up_axis.z.abs() > 0.999 {
+            glam::DVec3::NEG_Y
+        } else {
+            glam::DVec3::NEG_Z
+        };
+        let back = (reference - reference.dot(up_axis) * up_axis).normalize_or_zero();
+        let side = back.cross(up_axis);
+        // Whole turns dropped before the sine, so long sequences keep precision.
+        let turns = (f64::from(time) / f64::from(*period)).fract();
+        let angle = (f64::from(*start_angle) + 360.0 * turns).to_radians();
+        let elevation = f64::from(*elevation).to_radians();
+        let offset =
+            elevation.cos() * (angle.cos() * back + angle.sin() * side) + elevation.sin() * up_axis;
+        Camera::LookAt {
+            position: (target_point + f64::from(*radius) * offset)
+                .as_vec3()
+                .to_array(),
+            target: *target,
+            up: *up,
+            fov: *fov,
+        }
+    }
+
+    /// The camera's four parameter slots for a `width x height` image at
+    /// `time`: [origin, kind], [right, x scale], [up, y scale], [forward, flag].
+    pub fn slots(&self, width: u32, height: u32, time: f32) -> [[f32; 4]; 4] {
         let aspect = width as f32 / height as f32;
         let with = |v: Vec3, w: f32| [v.x, v.y, v.z, w];
         match self {
@@ -207,11 +275,42 @@ impl Camera {
                     with(forward, 0.0),
                 ]
             }
+            Camera::Orbit { .. } => self.at_time(time).slots(width, height, time),
         }
     }
 
-    fn validate(&self) -> Result<(), InvalidValue> {
+    fn validate(&self, time: f32) -> Result<(), InvalidValue> {
         match self {
+            Camera::Orbit {
+                target,
+                radius,
+                elevation,
+                period,
+                start_angle,
+                ..
+            } => {
+                finite3(&["camera", "target"], target)?;
+                positive(&["camera", "radius"], *radius)?;
+                if !(elevation.is_finite() && elevation.abs() < 90.0) {
+                    return Err(InvalidValue::at(
+                        &["camera", "elevation"],
+                        format!("must be between -90 and 90 degrees (exclusive), got {elevation}"),
+                    ));
+                }
+                if !(period.is_finite() && *period != 0.0) {
+                    return Err(InvalidValue::at(
+                        &["camera", "period"],
+                        format!("must be a finite, non-zero number of seconds, got {period}"),
+                    ));
+                }
+                if !start_angle.is_finite() {
+                    return Err(InvalidValue::at(
+                        &["camera", "start_angle"],
+                        format!("must be a finite number of degrees, got {start_angle}"),
+                    ));
+                }
+                self.at_time(time).validate(time)
+            }
             Camera::Tutorial {
                 position,
                 image_plane,
@@ -361,6 +460,16 @@ pub struct Scene {
     pub compiled: CompiledScene,
     /// Seconds into the animation that `compiled` was evaluated at.
     pub time: f32,
+    origin: Arc<Origin>,
+}
+
+/// What `Scene::at_time` needs to evaluate the file again: its text, for
+/// error positions, and the folder its WGSL files are relative to.
+#[derive(Debug, PartialEq)]
+struct Origin {
+    text: String,
+    format: Format,
+    base: PathBuf,
 }
 
 /// Why a scene could not be used, with where in which file.
@@ -495,12 +604,33 @@ impl Scene {
                 syntax_error(Some(err.line()), Some(err.column()), message)
             })?,
         };
-        let document = Document {
-            text,
+        let origin = Arc::new(Origin {
+            text: text.to_owned(),
             format,
-            source_name,
-        };
-        Self::from_file(file, &document, base)
+            base: base.to_owned(),
+        });
+        Self::from_file(file, source_name, origin, 0.0)
+    }
+
+    /// The scene `time` seconds into its animation: every `[[animate]]`
+    /// value and the orbit camera evaluated then, the rest (resolution
+    /// overrides included) as in this scene.
+    pub fn at_time(&self, time: f32) -> Result<Self, SceneError> {
+        if !time.is_finite() {
+            return Err(SceneError {
+                source_name: self.source.clone(),
+                line: None,
+                column: None,
+                key: None,
+                message: format!("the time must be a finite number of seconds, got {time}"),
+            });
+        }
+        Self::from_file(
+            self.file.clone(),
+            &self.source,
+            Arc::clone(&self.origin),
+            time,
+        )
     }
 
     /// Replaces the resolution, as `--width`/`--height` do, and re-validates it.
@@ -517,16 +647,27 @@ impl Scene {
         }
         check_resolution(self.file.render.width, self.file.render.height)?;
         // The camera's aspect ratio follows the resolution.
-        let slots = self
-            .file
-            .camera
-            .slots(self.file.render.width, self.file.render.height);
+        let slots =
+            self.file
+                .camera
+                .slots(self.file.render.width, self.file.render.height, self.time);
         let first = self.compiled.camera_slot;
         self.compiled.params[first..first + 4].copy_from_slice(&slots);
         Ok(self)
     }
 
-    fn from_file(file: SceneFile, doc: &Document<'_>, base: &Path) -> Result<Self, SceneError> {
+    /// Validates and compiles `file` with its animations evaluated at `time`.
+    fn from_file(
+        file: SceneFile,
+        source_name: &str,
+        origin: Arc<Origin>,
+        time: f32,
+    ) -> Result<Self, SceneError> {
+        let doc = Document {
+            text: &origin.text,
+            format: origin.format,
+            source_name,
+        };
         let invalid = |err: InvalidValue| doc.error(&err.key, err.message);
         if file.version != FORMAT_VERSION {
             return Err(invalid(InvalidValue::at(
@@ -537,15 +678,62 @@ impl Scene {
                 ),
             )));
         }
-        check_settings(&file).map_err(invalid)?;
+        if file.animate.is_empty() {
+            return Self::compile_file(file, &doc, &origin, time);
+        }
+        let not_serializable =
+            |err: serde_json::Error| doc.error(&["animate".into()], err.to_string());
+        let mut document = serde_json::to_value(&file).map_err(not_serializable)?;
+        animate::check(&file.animate, &document).map_err(invalid)?;
+        animate::apply(&file.animate, &mut document, time);
+        let animated = serde_json::from_value(document).map_err(not_serializable)?;
+        Self::compile_file(animated, &doc, &origin, time).map_err(|err| {
+            let Some(key) = err.key.clone() else {
+                return err;
+            };
+            let culprits = animate::responsible(&file.animate, &key);
+            let named = culprits
+                .iter()
+                .map(|i| format!("animate.{i}"))
+                .collect::<Vec<_>>()
+                .join(", ");
+            match culprits.as_slice() {
+                [one] => doc.error(
+                    &["animate".into(), one.to_string(), "keys".into()],
+                    format!("at t = {time} s, {key}: {}", err.message),
+                ),
+                [] => SceneError {
+                    message: format!("at t = {time} s: {}", err.message),
+                    ..err
+                },
+                _ => SceneError {
+                    message: format!("at t = {time} s (animated by {named}): {}", err.message),
+                    ..err
+                },
+            }
+        })
+    }
+
+    /// Validates and compiles `file`, whose values are final.
+    fn compile_file(
+        file: SceneFile,
+        doc: &Document<'_>,
+        origin: &Arc<Origin>,
+        time: f32,
+    ) -> Result<Self, SceneError> {
+        let invalid = |err: InvalidValue| doc.error(&err.key, err.message);
+        check_settings(&file, time).map_err(invalid)?;
         let object_path = vec!["object".to_owned()];
         file.object
             .validate(&object_path)
             .map_err(|err| doc.error(&err.path, err.message))?;
         check_materials(&file.object, &object_path, &file.materials).map_err(invalid)?;
-        let (user_sources, user_functions) = load_user_code(&file.object, &object_path, doc, base)?;
+        let (user_sources, user_functions) =
+            load_user_code(&file.object, &object_path, doc, &origin.base)?;
         let shading = compile::ShadingInputs {
-            camera: file.camera.slots(file.render.width, file.render.height),
+            camera: file
+                .camera
+                .slots(file.render.width, file.render.height, time),
             default_color: file.shading.color,
             materials: file
                 .materials
@@ -564,7 +752,8 @@ impl Scene {
             source: doc.source_name.to_owned(),
             file,
             compiled,
-            time: 0.0,
+            time,
+            origin: Arc::clone(origin),
         })
     }
 
@@ -670,7 +859,7 @@ fn non_negative3(key: &[&str], value: &[f32; 3]) -> Result<(), InvalidValue> {
     }
 }
 
-fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
+fn check_settings(file: &SceneFile, time: f32) -> Result<(), InvalidValue> {
     let render = &file.render;
     check_resolution(render.width, render.height)?;
     if !(1..=MAX_STEPS_LIMIT).contains(&render.max_steps) {
@@ -693,7 +882,7 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     if let Some(lipschitz) = render.lipschitz {
         positive(&["render", "lipschitz"], lipschitz)?;
     }
-    file.camera.validate()?;
+    file.camera.validate(time)?;
     let shading = &file.shading;
     non_negative3(&["shading", "color"], &shading.color)?;
     non_negative3(&["shading", "background"], &shading.background)?;

@@ -1,17 +1,21 @@
-//! The command line: clap definitions, and the step from raw arguments to a
-//! validated `RenderRequest`. Errors name the flag at fault.
+//! The command line: clap definitions, the step from raw arguments to a
+//! validated `RenderRequest` (or one per frame of a sequence), and the
+//! progress report of a sequence. Errors name the flag at fault.
 
+use std::io::IsTerminal as _;
 use std::path::PathBuf;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context as _};
+use anyhow::{anyhow, bail, Context as _};
 use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
 
 use vkmarch::bench::{self, BenchOptions};
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::{RenderRequest, Session};
 use vkmarch::render::RenderOptions;
 use vkmarch::scene::Scene;
+use vkmarch::sequence::{self, FrameRange, FrameRequest};
 use vkmarch::vk::{DeviceSelector, Instance, InstanceOptions};
 
 #[derive(Debug, Parser)]
@@ -83,6 +87,17 @@ pub struct RenderArgs {
     /// Seconds one tile may run on the GPU before the render fails.
     #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
     pub timeout: f64,
+    /// Render the frames A..B (B excluded), A..=B or N of the animation,
+    /// frame f at f/fps seconds; each run of # in an output file name
+    /// becomes the zero-padded frame number (out_####.exr -> out_0007.exr).
+    #[arg(long, value_name = "A..B")]
+    pub frames: Option<String>,
+    /// Frames per second of --frames [default: 24].
+    #[arg(long, value_name = "FPS", allow_negative_numbers = true)]
+    pub fps: Option<f32>,
+    /// Render a still this many seconds into the animation.
+    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
+    pub time: Option<f32>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -138,8 +153,35 @@ impl Cli {
     }
 
     fn render(&self, args: &RenderArgs) -> anyhow::Result<std::sync::Arc<Instance>> {
-        let request = render_request(args)?;
-        request.check()?;
+        if args.time.is_some() && args.frames.is_some() {
+            bail!("--time: cannot be used with --frames, which sets each frame's time from --fps");
+        }
+        if args.fps.is_some() && args.frames.is_none() {
+            bail!("--fps: only applies to a sequence; add --frames");
+        }
+        let range = args
+            .frames
+            .as_deref()
+            .map(|text| {
+                text.parse::<FrameRange>()
+                    .map_err(|err| anyhow!("--frames: {err}"))
+            })
+            .transpose()?;
+        let mut request = render_request(args)?;
+        if let Some(time) = args.time {
+            if !time.is_finite() {
+                bail!("--time: must be a finite number of seconds, got {time}");
+            }
+            request.scene = request.scene.at_time(time)?;
+        }
+        let fps = args.fps.unwrap_or(sequence::DEFAULT_FPS);
+        let frames = match range {
+            Some(range) => Some(sequence::frame_requests(&request, range, fps)?),
+            None => {
+                request.check()?;
+                None
+            }
+        };
         if !(args.timeout.is_finite() && args.timeout > 0.0) {
             bail!(
                 "--timeout: must be a positive number of seconds, got {}",
@@ -155,6 +197,11 @@ impl Cli {
         }
         let mut session = Session::new(&self.instance_options(), &self.selector(), options)
             .context("cannot start Vulkan")?;
+        if let Some(frames) = frames {
+            render_frames(&mut session, &frames, fps)
+                .with_context(|| format!("rendering {}", args.scene.display()))?;
+            return Ok(session.instance);
+        }
         let stats = session
             .render_to_files(&request)
             .with_context(|| format!("rendering {}", args.scene.display()))?;
@@ -257,6 +304,72 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     );
     println!("  step multiplier: {}", scene.step_multiplier());
     println!("  kernel compiled by naga in {compile_ms:.1} ms");
+    Ok(())
+}
+
+/// Renders a sequence, reporting progress on stderr: a bar on a terminal,
+/// otherwise a line at most about once a second and after the last frame.
+fn render_frames(session: &mut Session, frames: &[FrameRequest], fps: f32) -> anyhow::Result<()> {
+    let total = frames.len();
+    let started = Instant::now();
+    let bar = if std::io::stderr().is_terminal() {
+        let style = ProgressStyle::with_template("vkmarch: [{bar:30}] {pos}/{len} frames, {msg}")
+            .context("progress bar template")?
+            .progress_chars("=> ");
+        Some(ProgressBar::new(total as u64).with_style(style))
+    } else {
+        None
+    };
+    let mut last_line = started;
+    let mut gpu_ms = 0.0;
+    let mut device = String::new();
+    sequence::render(session, frames, |done, _, stats| {
+        gpu_ms += stats.gpu_ms.unwrap_or(0.0);
+        device.clone_from(&stats.device);
+        let elapsed = started.elapsed().as_secs_f64();
+        let rate = done as f64 / elapsed.max(1e-9);
+        let eta = (total - done) as f64 / rate;
+        let progress = format!("{rate:.1} frames/s, ETA {eta:.0} s");
+        match &bar {
+            Some(bar) => {
+                bar.set_message(progress);
+                bar.set_position(done as u64);
+            }
+            None if done == total || last_line.elapsed() >= Duration::from_secs(1) => {
+                last_line = Instant::now();
+                eprintln!(
+                    "vkmarch: frame {done}/{total} ({:.0}%) {progress}",
+                    100.0 * done as f64 / total as f64
+                );
+            }
+            None => {}
+        }
+    })?;
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    let (Some(first), Some(last)) = (frames.first(), frames.last()) else {
+        return Ok(());
+    };
+    let seconds = started.elapsed().as_secs_f64();
+    let outputs = if total == 1 {
+        first.request.output_paths()[0].display().to_string()
+    } else {
+        format!(
+            "{} .. {}",
+            first.request.output_paths()[0].display(),
+            last.request.output_paths()[0].display()
+        )
+    };
+    eprintln!(
+        "vkmarch: rendered {total} frame{} ({}..={} at {fps} fps) of {}x{} on {device} in {seconds:.1} s ({:.1} frames/s, GPU {gpu_ms:.1} ms in all): {outputs}",
+        if total == 1 { "" } else { "s" },
+        first.frame,
+        last.frame,
+        first.request.scene.width(),
+        first.request.scene.height(),
+        total as f64 / seconds.max(1e-9),
+    );
     Ok(())
 }
 

@@ -22,4 +22,12 @@ pub enum Error {
     Validation(usize),
     #[error("{0}")]
     Settings(String),
+    /// A frame of a sequence failed; the frames before it were written.
+    #[error("frame {frame} (t = {time} s)")]
+    Frame {
+        frame: u32,
+        time: f32,
+        #[source]
+        source: Box<Error>,
+    },
 }

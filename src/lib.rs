@@ -3,7 +3,8 @@
 //!
 //! Data flows one way: scene file -> [`scene::Scene`] -> push constants ->
 //! [`render::Renderer`] (tiles, dispatch, readback) -> [`film::Frame`] ->
-//! [`output`] encoders -> files. [`cpu`] is the reference tracer the tests
+//! [`output`] encoders -> files; [`sequence`] repeats that for the frames of
+//! an animation. [`cpu`] is the reference tracer the tests
 //! hold the GPU to; [`vk`] is the only module with `unsafe`.
 
 pub mod bench;
@@ -15,6 +16,7 @@ pub mod output;
 pub mod render;
 pub mod scene;
 pub mod sdf;
+pub mod sequence;
 pub mod shader;
 pub mod stats;
 pub mod vk;

@@ -1,0 +1,244 @@
+//! Image sequences: frame ranges as the command line writes them, output
+//! paths whose `#` runs become the frame number, and the render request of
+//! every frame, all built and checked before the first frame is rendered so
+//! that bad input costs no render time. Frames differ only in parameter
+//! values, so one `Session` renders them all with one compiled kernel (as
+//! long as no animated value is one the compiler bakes into the code).
+
+use std::collections::HashSet;
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use crate::job::{RenderRequest, Session};
+use crate::stats::RenderStats;
+use crate::Error;
+
+/// Frames rendered when no rate is given.
+pub const DEFAULT_FPS: f32 = 24.0;
+
+/// Frames `start..end`, half-open as in Rust.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameRange {
+    pub start: u32,
+    pub end: u32,
+}
+
+/// Why a `--frames` value was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct FrameRangeError(String);
+
+impl FromStr for FrameRange {
+    type Err = FrameRangeError;
+
+    /// `A..B` (half-open), `A..=B` (inclusive) or a single frame `N`.
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        let number = |s: &str| {
+            s.trim().parse::<u32>().map_err(|_| {
+                FrameRangeError(format!(
+                    "expected A..B, A..=B or N with whole frame numbers, got {text:?}"
+                ))
+            })
+        };
+        let (start, end) = if let Some((a, b)) = text.split_once("..=") {
+            let (start, last) = (number(a)?, number(b)?);
+            let end = last.checked_add(1).ok_or_else(|| {
+                FrameRangeError(format!("frame {last} is past the last frame number"))
+            })?;
+            (start, end)
+        } else if let Some((a, b)) = text.split_once("..") {
+            (number(a)?, number(b)?)
+        } else {
+            let frame = number(text)?;
+            (frame, frame.saturating_add(1))
+        };
+        if end <= start {
+            return Err(FrameRangeError(format!(
+                "{text} has no frames: the end must be past the start (A..B excludes B)"
+            )));
+        }
+        Ok(Self { start, end })
+    }
+}
+
+impl fmt::Display for FrameRange {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}..{}", self.start, self.end)
+    }
+}
+
+impl FrameRange {
+    pub fn len(&self) -> usize {
+        (self.end - self.start) as usize
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.end <= self.start
+    }
+
+    pub fn frames(&self) -> std::ops::Range<u32> {
+        self.start..self.end
+    }
+}
+
+/// Seconds into the animation of `frame` at `fps` frames per second.
+pub fn frame_time(frame: u32, fps: f32) -> f32 {
+    frame as f32 / fps
+}
+
+/// Whether the file name of `path` has a `#` run for the frame number.
+pub fn has_frame_number(path: &Path) -> bool {
+    path.file_name()
+        .and_then(|n| n.to_str())
+        .is_some_and(|n| n.contains('#'))
+}
+
+/// `template` with each run of `#` in its file name replaced by `frame`,
+/// zero-padded to the run's length (`out_####.exr` -> `out_0007.exr`).
+pub fn frame_path(template: &Path, frame: u32) -> PathBuf {
+    let Some(name) = template.file_name().and_then(|n| n.to_str()) else {
+        return template.to_owned();
+    };
+    let mut expanded = String::with_capacity(name.len() + 4);
+    let mut chars = name.chars().peekable();
+    while let Some(c) = chars.next() {
+        if c != '#' {
+            expanded.push(c);
+            continue;
+        }
+        let mut width = 1;
+        while chars.next_if_eq(&'#').is_some() {
+            width += 1;
+        }
+        expanded.push_str(&format!("{frame:0width$}"));
+    }
+    template.with_file_name(expanded)
+}
+
+/// One frame of a sequence and what rendering it writes.
+#[derive(Debug, Clone)]
+pub struct FrameRequest {
+    pub frame: u32,
+    pub request: RenderRequest,
+}
+
+/// The requests of `frames` at `fps`: `template`'s scene at each frame's
+/// time and its output paths with the frame number. Every frame's scene is
+/// evaluated and every path checked here, before anything is rendered.
+pub fn frame_requests(
+    template: &RenderRequest,
+    frames: FrameRange,
+    fps: f32,
+) -> Result<Vec<FrameRequest>, Error> {
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(Error::Settings(format!(
+            "--fps: must be a positive number of frames per second, got {fps}"
+        )));
+    }
+    if frames.len() > 1 {
+        let outputs = [
+            ("-o/--output", Some(&template.exr)),
+            ("--png", template.png.as_ref()),
+            ("--stats", template.stats.as_ref()),
+        ];
+        for (flag, path) in outputs {
+            if let Some(path) = path.filter(|p| !has_frame_number(p)) {
+                return Err(Error::Settings(format!(
+                    "{flag}: {} frames would all write {}; put a run of # in the file name for the frame number, e.g. out_####.exr",
+                    frames.len(),
+                    path.display()
+                )));
+            }
+        }
+    }
+    let mut seen = HashSet::new();
+    frames
+        .frames()
+        .map(|frame| {
+            let request = RenderRequest {
+                scene: template.scene.at_time(frame_time(frame, fps))?,
+                aovs: template.aovs.clone(),
+                exr: frame_path(&template.exr, frame),
+                png: template.png.as_deref().map(|p| frame_path(p, frame)),
+                png_views: template.png_views.clone(),
+                stats: template.stats.as_deref().map(|p| frame_path(p, frame)),
+            };
+            request.check()?;
+            for path in request.output_paths() {
+                if !seen.insert(path.clone()) {
+                    return Err(Error::Settings(format!(
+                        "frame {frame} would overwrite {}, written by an earlier frame",
+                        path.display()
+                    )));
+                }
+            }
+            Ok(FrameRequest { frame, request })
+        })
+        .collect()
+}
+
+/// Renders `frames` in order in `session`, calling `done` after each with
+/// how many are done and that frame's statistics. A failure names its frame;
+/// the frames before it stay written.
+pub fn render(
+    session: &mut Session,
+    frames: &[FrameRequest],
+    mut done: impl FnMut(usize, &FrameRequest, &RenderStats),
+) -> Result<(), Error> {
+    for (i, frame) in frames.iter().enumerate() {
+        let stats = session
+            .render_to_files(&frame.request)
+            .map_err(|source| Error::Frame {
+                frame: frame.frame,
+                time: frame.request.scene.time,
+                source: Box::new(source),
+            })?;
+        done(i + 1, frame, &stats);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn range(text: &str) -> Result<(u32, u32), String> {
+        text.parse::<FrameRange>()
+            .map(|r| (r.start, r.end))
+            .map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn ranges_parse_like_rust() {
+        assert_eq!(range("0..120"), Ok((0, 120)));
+        assert_eq!(range("3..=5"), Ok((3, 6)));
+        assert_eq!(range("7"), Ok((7, 8)));
+        assert_eq!(range(" 2 .. 4 "), Ok((2, 4)));
+        assert!(range("5..2").unwrap_err().contains("no frames"));
+        assert!(range("2..2").unwrap_err().contains("no frames"));
+        assert!(range("-1..3").unwrap_err().contains("whole frame numbers"));
+        assert!(range("a..b").is_err());
+        assert!(range("").is_err());
+        assert!(range("4294967295..=4294967295").is_err());
+        assert_eq!("0..120".parse::<FrameRange>().unwrap().len(), 120);
+    }
+
+    #[test]
+    fn hashes_become_padded_frame_numbers() {
+        let path = |t: &str, f| frame_path(Path::new(t), f).display().to_string();
+        assert_eq!(path("out/f_####.exr", 7), "out/f_0007.exr");
+        assert_eq!(path("f#.exr", 12), "f12.exr");
+        assert_eq!(path("a##_b###.png", 5), "a05_b005.png");
+        assert_eq!(path("f_##.exr", 12345), "f_12345.exr");
+        assert_eq!(path("dir#/f.exr", 3), "dir#/f.exr");
+        assert!(has_frame_number(Path::new("x/f_#.exr")));
+        assert!(!has_frame_number(Path::new("x#/f.exr")));
+    }
+
+    #[test]
+    fn frame_times_divide_by_the_rate() {
+        assert_eq!(frame_time(12, 24.0), 0.5);
+        assert_eq!(frame_time(0, 30.0), 0.0);
+    }
+}

@@ -6,8 +6,10 @@
 mod common;
 
 use vkmarch::film::{AovSet, Frame};
+use vkmarch::job::RenderRequest;
 use vkmarch::scene::animate::{Animation, Interpolation, Key, KeyValue};
 use vkmarch::scene::{Camera, Format, Scene, SceneError};
+use vkmarch::sequence;
 
 fn animation(keys: Vec<Key>, interpolation: Interpolation) -> Animation {
     Animation {
@@ -503,5 +505,117 @@ fn sequences_are_deterministic_and_compile_once() {
             .count()
     };
     assert!(hits(&first[3]) > hits(&first[0]), "the sphere grows");
+    common::assert_validation_clean(&session);
+}
+
+fn read_exr_channels(path: &std::path::Path) -> Vec<(String, Vec<u32>)> {
+    use exr::prelude::*;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .from_file(path)
+        .expect("EXR reads back");
+    image.layer_data[0]
+        .channel_data
+        .list
+        .iter()
+        .map(|c| {
+            let bits = match &c.sample_data {
+                exr::image::FlatSamples::F32(v) => v.iter().map(|x| x.to_bits()).collect(),
+                other => panic!("{} is not float32: {other:?}", c.name),
+            };
+            (c.name.to_string(), bits)
+        })
+        .collect()
+}
+
+#[test]
+fn a_sequence_frame_is_the_still_at_its_time() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let dir = common::scratch_dir("sequence-frame");
+    let scene = sequence_scene();
+    let template = RenderRequest {
+        scene: scene.clone(),
+        aovs: AovSet::all(),
+        exr: dir.join("f_##.exr"),
+        png: Some(dir.join("f_##.png")),
+        png_views: vec![],
+        stats: None,
+    };
+    let frames = sequence::frame_requests(&template, "0..3".parse().unwrap(), 12.0).unwrap();
+    let names: Vec<_> = frames
+        .iter()
+        .map(|f| {
+            f.request
+                .exr
+                .file_name()
+                .unwrap()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    assert_eq!(names, ["f_00.exr", "f_01.exr", "f_02.exr"]);
+    assert_eq!(frames[2].request.scene.time, 2.0 / 12.0);
+    let mut done = Vec::new();
+    sequence::render(&mut session, &frames, |n, f, _| done.push((n, f.frame))).unwrap();
+    assert_eq!(done, [(1, 0), (2, 1), (3, 2)]);
+    assert_eq!(session.renderer.cached_pipelines(), 1, "compiled once");
+    common::assert_validation_clean(&session);
+
+    // The still in a fresh session: nothing carries over from earlier frames.
+    let Some(mut fresh) = common::session() else {
+        return;
+    };
+    let still = RenderRequest {
+        scene: scene.at_time(2.0 / 12.0).unwrap(),
+        exr: dir.join("still.exr"),
+        png: Some(dir.join("still.png")),
+        ..template
+    };
+    fresh.render_to_files(&still).unwrap();
+    common::assert_validation_clean(&fresh);
+    let frame = read_exr_channels(&dir.join("f_02.exr"));
+    assert_eq!(frame.len(), 16, "every AOV channel");
+    assert!(
+        frame == read_exr_channels(&dir.join("still.exr")),
+        "frame 2 differs from the still"
+    );
+    assert_eq!(
+        std::fs::read(dir.join("f_02.png")).unwrap(),
+        std::fs::read(dir.join("still.png")).unwrap()
+    );
+    assert!(
+        frame != read_exr_channels(&dir.join("f_00.exr")),
+        "the frames move"
+    );
+}
+
+#[test]
+fn user_wgsl_sees_the_time() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let text = "version = 1\n[render]\nwidth = 33\nheight = 33\nmax_steps = 96\n[shading]\nmodel = \"normals\"\n[object]\ntype = \"wgsl\"\nfile = \"pulse.wgsl\"\nfunction = \"pulse\"\n";
+    let scene = parse(text).unwrap();
+    let centre = 16 * 33 + 16;
+    let depth_at = |session: &mut vkmarch::job::Session, time: f32| {
+        let at = scene.at_time(time).unwrap();
+        let frame = session.renderer.render(&at, &AovSet::all()).unwrap().frame;
+        frame.channel("Z").unwrap()[centre]
+    };
+    // The tutorial camera at z = -5 looks down +z: depth 5 - (1 + 0.5 t).
+    let (start, later) = (depth_at(&mut session, 0.0), depth_at(&mut session, 1.0));
+    assert!((start - 4.0).abs() < 2e-3, "t = 0: depth {start}");
+    assert!((later - 3.5).abs() < 2e-3, "t = 1: depth {later}");
+    assert_eq!(
+        session.renderer.cached_pipelines(),
+        1,
+        "the time is a push constant"
+    );
     common::assert_validation_clean(&session);
 }

@@ -330,3 +330,180 @@ fn a_tile_past_its_timeout_fails_clearly() {
         ],
     );
 }
+
+#[test]
+fn renders_a_sequence_with_padded_names() {
+    if !vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("cli-sequence");
+    let path = |name: &str| dir.join(name).to_str().unwrap().to_owned();
+    let output = vkmarch(&[
+        "--validate",
+        "render",
+        "examples/orbit.toml",
+        "--frames",
+        "0..3",
+        "--fps",
+        "30",
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "-o",
+        &path("orbit_####.exr"),
+        "--png",
+        &path("orbit_####.png"),
+        "--stats",
+        &path("s_##.json"),
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert_eq!(
+        files_in(&dir),
+        [
+            "orbit_0000.exr",
+            "orbit_0000.png",
+            "orbit_0001.exr",
+            "orbit_0001.png",
+            "orbit_0002.exr",
+            "orbit_0002.png",
+            "s_00.json",
+            "s_01.json",
+            "s_02.json",
+        ]
+    );
+    assert_eq!(
+        image::open(dir.join("orbit_0002.png"))
+            .unwrap()
+            .to_rgb8()
+            .dimensions(),
+        (32, 24)
+    );
+    // Not a terminal: a plain line for the last frame, then the totals.
+    assert!(stderr.contains("vkmarch: frame 3/3 (100%)"), "{stderr}");
+    let last = stderr.lines().last().unwrap();
+    assert!(
+        last.starts_with("vkmarch: rendered 3 frames (0..=2 at 30 fps) of 32x24"),
+        "{stderr}"
+    );
+    assert!(stderr.lines().count() <= 4, "{stderr}");
+
+    // A single frame needs no # and writes exactly that name.
+    let single = common::scratch_dir("cli-sequence-single");
+    let out = single.join("seven.exr");
+    let output = vkmarch(&[
+        "render",
+        "examples/orbit.toml",
+        "--frames",
+        "7",
+        "--width",
+        "16",
+        "--height",
+        "12",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(output.status.success(), "{output:?}");
+    assert_eq!(files_in(&single), ["seven.exr"]);
+}
+
+#[test]
+fn sequence_flag_errors() {
+    let dir = common::scratch_dir("cli-sequence-flags");
+    let inputs = common::scratch_dir("cli-sequence-inputs");
+    let out = dir.join("out_####.exr");
+    let out = out.to_str().unwrap();
+    let plain = dir.join("out.exr");
+    let plain = plain.to_str().unwrap();
+    let scene = "examples/orbit.toml";
+    let cases: [(&[&str], &str); 9] = [
+        (
+            &["--frames", "5..2", "-o", out],
+            "--frames: 5..2 has no frames",
+        ),
+        (
+            &["--frames", "x", "-o", out],
+            "--frames: expected A..B, A..=B or N",
+        ),
+        (
+            &["--frames", "0..3", "-o", plain],
+            "-o/--output: 3 frames would all write",
+        ),
+        (
+            &["--frames", "0..3", "-o", out, "--png", plain],
+            "--png: 3 frames would all write",
+        ),
+        (
+            &["--frames", "0..3", "--fps", "0", "-o", out],
+            "--fps: must be a positive number",
+        ),
+        (
+            &["--frames", "0..3", "--fps", "-24", "-o", out],
+            "--fps: must be a positive number",
+        ),
+        (
+            &["--frames", "0..3", "--time", "1", "-o", out],
+            "--time: cannot be used with --frames",
+        ),
+        (
+            &["--fps", "30", "-o", plain],
+            "--fps: only applies to a sequence",
+        ),
+        (
+            &["--time", "nan", "-o", plain],
+            "--time: must be a finite number",
+        ),
+    ];
+    for (flags, expected) in cases {
+        let mut args = vec!["render", scene];
+        args.extend_from_slice(flags);
+        assert_fails(&dir, &args, &[expected]);
+    }
+    // A frame whose output folder is missing fails before the first frame.
+    let missing = dir.join("no/such/f_#.exr");
+    assert_fails(
+        &dir,
+        &[
+            "render",
+            scene,
+            "--frames",
+            "0..2",
+            "-o",
+            missing.to_str().unwrap(),
+        ],
+        &["does not exist"],
+    );
+    // A value that goes bad late in the sequence fails before any frame.
+    let valid = std::fs::read_to_string(common::repo_path("examples/orbit.toml")).unwrap();
+    let shrinking = write(
+        &inputs,
+        "shrinking.toml",
+        valid
+            .replace("[4.0, 0.45]]", "[4.0, -0.45]]")
+            .replace("[2.0, 0.8], ", "")
+            .as_bytes(),
+    );
+    assert_fails(
+        &dir,
+        &[
+            "render",
+            shrinking.to_str().unwrap(),
+            "--frames",
+            "0..96",
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "-o",
+            out,
+        ],
+        &[
+            "shrinking.toml:",
+            "animate.0.keys",
+            "object.children.0.children.1.radius",
+            "above 0",
+            "at t = ",
+        ],
+    );
+}

@@ -355,6 +355,18 @@ fn a_value_invalid_at_some_time_names_the_animation() {
     for part in ["at t = 1.5 s", "object.children.0.radius", "above 0"] {
         assert!(shown.contains(part), "{shown:?} lacks {part:?}");
     }
+    // Made invalid through another key: the camera reaches its target.
+    let err = animated(
+        "[[animate]]\npath = \"camera.position\"\nkeys = [[0.0, [0.0, 0.0, -5.0]], [1.0, [0.0, 0.0, 0.0]]]\n",
+    )
+    .unwrap()
+    .at_time(1.0)
+    .unwrap_err();
+    assert_eq!(err.key.as_deref(), Some("animate.0.keys"), "{err}");
+    assert!(
+        err.to_string().contains("at t = 1 s, camera.target: must differ"),
+        "{err}"
+    );
     // Invalid at t = 0 already: the load fails the same way.
     let err =
         animated("[[animate]]\npath = \"camera.fov\"\nkeys = [[-1.0, 170.0], [1.0, 190.0]]\n")
@@ -430,6 +442,17 @@ fn orbit_camera_positions() {
         [forward[0], forward[1], forward[2]],
         expected.normalize().to_array(),
     );
+}
+
+#[test]
+fn the_orbit_example_compiles_once() {
+    let scene = common::load_scene("examples/orbit.toml");
+    assert!(!scene.file.animate.is_empty());
+    for time in [0.7, 2.0, 3.9, 100.0] {
+        let at = scene.at_time(time).unwrap();
+        assert_eq!(at.compiled.structure_key(), scene.compiled.structure_key());
+        assert_ne!(at.compiled.params, scene.compiled.params, "t = {time}");
+    }
 }
 
 #[test]

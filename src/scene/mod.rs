@@ -691,25 +691,26 @@ impl Scene {
             let Some(key) = err.key.clone() else {
                 return err;
             };
-            let culprits = animate::responsible(&file.animate, &key);
+            let mut culprits = animate::responsible(&file.animate, &key);
+            if culprits.is_empty() {
+                // A value made invalid by another one (a camera position
+                // reaching its target): any animation may be the cause.
+                culprits = (0..file.animate.len()).collect();
+            }
+            if let [one] = culprits.as_slice() {
+                return doc.error(
+                    &["animate".into(), one.to_string(), "keys".into()],
+                    format!("at t = {time} s, {key}: {}", err.message),
+                );
+            }
             let named = culprits
                 .iter()
                 .map(|i| format!("animate.{i}"))
                 .collect::<Vec<_>>()
                 .join(", ");
-            match culprits.as_slice() {
-                [one] => doc.error(
-                    &["animate".into(), one.to_string(), "keys".into()],
-                    format!("at t = {time} s, {key}: {}", err.message),
-                ),
-                [] => SceneError {
-                    message: format!("at t = {time} s: {}", err.message),
-                    ..err
-                },
-                _ => SceneError {
-                    message: format!("at t = {time} s (animated by {named}): {}", err.message),
-                    ..err
-                },
+            SceneError {
+                message: format!("at t = {time} s (animated by {named}): {}", err.message),
+                ..err
             }
         })
     }

@@ -69,14 +69,6 @@ impl fmt::Display for FrameRange {
 }
 
 impl FrameRange {
-    pub fn len(&self) -> usize {
-        (self.end - self.start) as usize
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.end <= self.start
-    }
-
     pub fn frames(&self) -> std::ops::Range<u32> {
         self.start..self.end
     }
@@ -136,7 +128,8 @@ pub fn frame_requests(
             "--fps: must be a positive number of frames per second, got {fps}"
         )));
     }
-    if frames.len() > 1 {
+    let count = frames.frames().len();
+    if count > 1 {
         let outputs = [
             ("-o/--output", Some(&template.exr)),
             ("--png", template.png.as_ref()),
@@ -146,7 +139,7 @@ pub fn frame_requests(
             if let Some(path) = path.filter(|p| !has_frame_number(p)) {
                 return Err(Error::Settings(format!(
                     "{flag}: {} frames would all write {}; put a run of # in the file name for the frame number, e.g. out_####.exr",
-                    frames.len(),
+                    count,
                     path.display()
                 )));
             }
@@ -221,7 +214,7 @@ mod tests {
         assert!(range("a..b").is_err());
         assert!(range("").is_err());
         assert!(range("4294967295..=4294967295").is_err());
-        assert_eq!("0..120".parse::<FrameRange>().unwrap().len(), 120);
+        assert_eq!("0..120".parse::<FrameRange>().unwrap().frames().len(), 120);
     }
 
     #[test]

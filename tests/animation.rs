@@ -364,7 +364,8 @@ fn a_value_invalid_at_some_time_names_the_animation() {
     .unwrap_err();
     assert_eq!(err.key.as_deref(), Some("animate.0.keys"), "{err}");
     assert!(
-        err.to_string().contains("at t = 1 s, camera.target: must differ"),
+        err.to_string()
+            .contains("at t = 1 s, camera.target: must differ"),
         "{err}"
     );
     // Invalid at t = 0 already: the load fails the same way.
@@ -442,6 +443,29 @@ fn orbit_camera_positions() {
         [forward[0], forward[1], forward[2]],
         expected.normalize().to_array(),
     );
+}
+
+#[test]
+fn json_scenes_animate_the_same_way() {
+    let toml = parse(&orbit(
+        "[[animate]]\npath = \"camera.radius\"\nkeys = [[0.0, 4.0], [1.0, 6.0]]",
+    ))
+    .unwrap();
+    let json = serde_json::to_string(&toml.file).unwrap();
+    assert!(
+        json.contains("\"animate\":[{\"path\":\"camera.radius\""),
+        "{json}"
+    );
+    let from_json =
+        Scene::parse_in(&json, "anim.json", Format::Json, std::path::Path::new(".")).unwrap();
+    assert_eq!(from_json.file, toml.file);
+    assert_eq!(
+        from_json.at_time(0.5).unwrap().compiled.params,
+        toml.at_time(0.5).unwrap().compiled.params
+    );
+    // Without animations the file serialises as before: no `animate` key.
+    let still = serde_json::to_string(&parse(&orbit("")).unwrap().file).unwrap();
+    assert!(!still.contains("animate"), "{still}");
 }
 
 #[test]

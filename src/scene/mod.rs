@@ -279,7 +279,7 @@ impl Camera {
         }
     }
 
-    fn validate(&self, time: f32) -> Result<(), InvalidValue> {
+    fn validate(&self) -> Result<(), InvalidValue> {
         match self {
             Camera::Orbit {
                 target,
@@ -309,7 +309,9 @@ impl Camera {
                         format!("must be a finite number of degrees, got {start_angle}"),
                     ));
                 }
-                self.at_time(time).validate(time)
+                // Valid at one time, valid at all: the turn changes neither
+                // the distance to the target nor the angle to `up`.
+                self.at_time(0.0).validate()
             }
             Camera::Tutorial {
                 position,
@@ -723,14 +725,14 @@ impl Scene {
         time: f32,
     ) -> Result<Self, SceneError> {
         let invalid = |err: InvalidValue| doc.error(&err.key, err.message);
-        check_settings(&file, time).map_err(invalid)?;
+        let base: &Path = &origin.base;
+        check_settings(&file).map_err(invalid)?;
         let object_path = vec!["object".to_owned()];
         file.object
             .validate(&object_path)
             .map_err(|err| doc.error(&err.path, err.message))?;
         check_materials(&file.object, &object_path, &file.materials).map_err(invalid)?;
-        let (user_sources, user_functions) =
-            load_user_code(&file.object, &object_path, doc, &origin.base)?;
+        let (user_sources, user_functions) = load_user_code(&file.object, &object_path, doc, base)?;
         let shading = compile::ShadingInputs {
             camera: file
                 .camera
@@ -860,7 +862,7 @@ fn non_negative3(key: &[&str], value: &[f32; 3]) -> Result<(), InvalidValue> {
     }
 }
 
-fn check_settings(file: &SceneFile, time: f32) -> Result<(), InvalidValue> {
+fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     let render = &file.render;
     check_resolution(render.width, render.height)?;
     if !(1..=MAX_STEPS_LIMIT).contains(&render.max_steps) {
@@ -883,7 +885,7 @@ fn check_settings(file: &SceneFile, time: f32) -> Result<(), InvalidValue> {
     if let Some(lipschitz) = render.lipschitz {
         positive(&["render", "lipschitz"], lipschitz)?;
     }
-    file.camera.validate(time)?;
+    file.camera.validate()?;
     let shading = &file.shading;
     non_negative3(&["shading", "color"], &shading.color)?;
     non_negative3(&["shading", "background"], &shading.background)?;

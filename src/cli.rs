@@ -81,12 +81,6 @@ pub struct RenderArgs {
     /// Write render statistics as JSON.
     #[arg(long, value_name = "STATS.json")]
     pub stats: Option<PathBuf>,
-    /// Largest tile side in pixels; each tile is one GPU dispatch.
-    #[arg(long, default_value_t = 512, value_name = "PIXELS")]
-    pub tile: u32,
-    /// Seconds one tile may run on the GPU before the render fails.
-    #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
-    pub timeout: f64,
     /// Render the frames A..B (B excluded), A..=B or N of the animation,
     /// frame f at f/fps seconds; each run of # in an output file name
     /// becomes the zero-padded frame number (out_####.exr -> out_0007.exr).
@@ -98,6 +92,12 @@ pub struct RenderArgs {
     /// Render a still this many seconds into the animation.
     #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
     pub time: Option<f32>,
+    /// Largest tile side in pixels; each tile is one GPU dispatch.
+    #[arg(long, default_value_t = 512, value_name = "PIXELS")]
+    pub tile: u32,
+    /// Seconds one tile may run on the GPU before the render fails.
+    #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
+    pub timeout: f64,
 }
 
 #[derive(Debug, clap::Args)]
@@ -307,6 +307,39 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
+    let scene = Scene::load(&args.scene)?;
+    let scene = scene
+        .with_resolution(args.width, args.height)
+        .map_err(|err| {
+            let flag = if err.key.last().is_some_and(|k| k == "height") {
+                "--height"
+            } else {
+                "--width"
+            };
+            anyhow::anyhow!("{flag}: {}", err.message)
+        })?;
+    let aovs = match &args.aov {
+        Some(list) => AovSet::parse_list(list).context("--aov")?,
+        None => AovSet::all(),
+    };
+    let png_views = args
+        .png_aov
+        .iter()
+        .filter(|name| !name.trim().is_empty())
+        .map(|name| name.trim().parse::<Aov>())
+        .collect::<Result<Vec<_>, _>>()
+        .context("--png-aov")?;
+    Ok(RenderRequest {
+        scene,
+        aovs,
+        exr: args.output.clone(),
+        png: args.png.clone(),
+        png_views,
+        stats: args.stats.clone(),
+    })
+}
+
 /// Renders a sequence, reporting progress on stderr: a bar on a terminal,
 /// otherwise a line at most about once a second and after the last frame.
 fn render_frames(session: &mut Session, frames: &[FrameRequest], fps: f32) -> anyhow::Result<()> {
@@ -371,37 +404,4 @@ fn render_frames(session: &mut Session, frames: &[FrameRequest], fps: f32) -> an
         total as f64 / seconds.max(1e-9),
     );
     Ok(())
-}
-
-fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
-    let scene = Scene::load(&args.scene)?;
-    let scene = scene
-        .with_resolution(args.width, args.height)
-        .map_err(|err| {
-            let flag = if err.key.last().is_some_and(|k| k == "height") {
-                "--height"
-            } else {
-                "--width"
-            };
-            anyhow::anyhow!("{flag}: {}", err.message)
-        })?;
-    let aovs = match &args.aov {
-        Some(list) => AovSet::parse_list(list).context("--aov")?,
-        None => AovSet::all(),
-    };
-    let png_views = args
-        .png_aov
-        .iter()
-        .filter(|name| !name.trim().is_empty())
-        .map(|name| name.trim().parse::<Aov>())
-        .collect::<Result<Vec<_>, _>>()
-        .context("--png-aov")?;
-    Ok(RenderRequest {
-        scene,
-        aovs,
-        exr: args.output.clone(),
-        png: args.png.clone(),
-        png_views,
-        stats: args.stats.clone(),
-    })
 }

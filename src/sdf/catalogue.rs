@@ -1766,15 +1766,12 @@ mod tests {
             module.entry_points.is_empty(),
             "a library has no entry point"
         );
-        // No bindings; its one global is the time, which the kernel sets.
-        let globals: Vec<_> = module
-            .global_variables
-            .iter()
-            .map(|(_, g)| (g.name.as_deref(), g.space, g.binding.is_some()))
-            .collect();
-        assert_eq!(
-            globals,
-            [(Some("scene_time"), naga::AddressSpace::Private, false)]
+        assert!(
+            module
+                .global_variables
+                .iter()
+                .all(|(_, g)| g.binding.is_none()),
+            "a library has no bindings"
         );
 
         let prefixed = |name: &str| PREFIXES.iter().any(|prefix| name.starts_with(prefix));

@@ -38,7 +38,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Render a scene to EXR (and optionally PNG).
-    Render(RenderArgs),
+    Render(Box<RenderArgs>),
     /// List Vulkan devices with their type, driver and API version.
     Devices,
     /// Benchmark the tutorial's displaced stage against the CPU reference.

@@ -1,7 +1,7 @@
 //! `vkmarch bench`: fixed scenes at a fixed size — the tutorial's displaced
 //! stage and 50 smooth-blended primitives — each timed on the GPU (timestamps,
 //! median of several runs after a warm-up), end to end (render, readback, EXR
-//! with every AOV and PNG, encoded in memory), for its kernel's compile time
+//! with the scene's default AOVs and PNG, encoded in memory), for its kernel's compile time
 //! (naga, then pipeline creation), and on the CPU reference tracer over every
 //! core, all in one run so ratios are fair.
 
@@ -151,7 +151,8 @@ fn bench_scene(
     // prepare() compiles again with naga before creating the pipeline.
     let pipeline = started.elapsed().saturating_sub(naga);
 
-    let aovs = AovSet::all();
+    // What `vkmarch render` writes by default: every AOV meaningful for the scene.
+    let aovs = AovSet::defaults_for(scene);
     let mut gpu = Vec::new();
     let mut render = Vec::new();
     let mut end_to_end = Vec::new();

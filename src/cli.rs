@@ -54,6 +54,9 @@ pub struct CheckArgs {
     /// Print the whole generated kernel (WGSL) to stdout.
     #[arg(long)]
     pub emit_wgsl: bool,
+    /// Write the kernel's SPIR-V, as the driver receives it, to this file.
+    #[arg(long, value_name = "KERNEL.spv")]
+    pub emit_spirv: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -289,10 +292,15 @@ impl Cli {
 fn check(args: &CheckArgs) -> anyhow::Result<()> {
     let scene = Scene::load(&args.scene)?;
     let started = std::time::Instant::now();
-    scene
+    let kernel = scene
         .compile_kernel()
         .with_context(|| format!("compiling the kernel for {}", args.scene.display()))?;
     let compile_ms = started.elapsed().as_secs_f64() * 1e3;
+    if let Some(path) = &args.emit_spirv {
+        let bytes: Vec<u8> = kernel.words.iter().flat_map(|w| w.to_le_bytes()).collect();
+        vkmarch::output::check_output_path(path).context("--emit-spirv")?;
+        vkmarch::output::StagedFile::write(path, &bytes)?.commit()?;
+    }
     if args.emit_wgsl {
         for segment in scene.kernel_segments() {
             println!("// ---- {} ----", segment.name);
@@ -315,7 +323,10 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
         compiled.lipschitz
     );
     println!("  step multiplier: {}", scene.step_multiplier());
-    println!("  kernel compiled by naga in {compile_ms:.1} ms");
+    println!(
+        "  kernel compiled by naga in {compile_ms:.1} ms: {} SPIR-V words",
+        kernel.words.len()
+    );
     Ok(())
 }
 

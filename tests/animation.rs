@@ -627,7 +627,14 @@ fn a_sequence_frame_is_the_still_at_its_time() {
     fresh.render_to_files(&still).unwrap();
     common::assert_validation_clean(&fresh);
     let frame = read_exr_channels(&dir.join("f_02.exr"));
-    assert_eq!(frame.len(), vkmarch::film::Aov::ALL.iter().map(|a| a.channels().len()).sum::<usize>(), "every AOV channel");
+    assert_eq!(
+        frame.len(),
+        vkmarch::film::Aov::ALL
+            .iter()
+            .map(|a| a.channels().len())
+            .sum::<usize>(),
+        "every AOV channel"
+    );
     assert!(
         frame == read_exr_channels(&dir.join("still.exr")),
         "frame 2 differs from the still"

@@ -57,14 +57,16 @@ const TERMINATION_OUT_OF_STEPS: f32 = 2.0;
 // Each pixel owns AOV_VEC4S consecutive vec4s, laid out as `render::AOV_RECORD`:
 // [steps, termination, t, residual] (always written), then the optional groups
 // [N.xyz, depth], [P.xyz, object], [shadow, ao, shadow steps, 0] and
-// [steps mean, steps max, 0, 0]. Fewer, wider stores are much cheaper on
-// lavapipe, which scatters every store lane by lane.
-const AOV_VEC4S: u32 = 5u;
+// [steps mean, steps max, 0, 0] and [gradient, overshoots, epsilon, cost].
+// Fewer, wider stores are much cheaper on lavapipe, which scatters every
+// store lane by lane.
+const AOV_VEC4S: u32 = 6u;
 const AOV_GROUP_SURFACE: u32 = 1u;
 const AOV_GROUP_POSITION: u32 = 2u;
 const AOV_GROUP_BEAUTY: u32 = 4u;
 const AOV_GROUP_LIGHTING: u32 = 8u;
 const AOV_GROUP_SAMPLES: u32 = 16u;
+const AOV_GROUP_DIAGNOSTICS: u32 = 32u;
 
 var<immediate> params: Params;
 
@@ -75,25 +77,26 @@ fn map_the_world(p: vec3<f32>) -> f32 {
     return scene_map(p).x;
 }
 
-fn central_difference_normal(p: vec3<f32>) -> vec3<f32> {
+// Central differences (6 evaluations): 2h times the field's gradient, whose
+// direction is the normal and whose length is 1 for a true distance.
+fn central_differences(p: vec3<f32>) -> vec3<f32> {
     let h = vec3<f32>(params.normal_epsilon, 0.0, 0.0);
-    let gradient = vec3<f32>(
+    return vec3<f32>(
         map_the_world(p + h.xyy) - map_the_world(p - h.xyy),
         map_the_world(p + h.yxy) - map_the_world(p - h.yxy),
         map_the_world(p + h.yyx) - map_the_world(p - h.yyx),
     );
-    return normalize(gradient);
 }
 
-// Quilez's tetrahedron: four evaluations at the corners (+-h, +-h, +-h).
-fn tetrahedron_normal(p: vec3<f32>) -> vec3<f32> {
+// Quilez's tetrahedron: four evaluations at the corners (+-h, +-h, +-h),
+// weighted by their corners: 4h times the gradient.
+fn tetrahedron_differences(p: vec3<f32>) -> vec3<f32> {
     let k = vec2<f32>(1.0, -1.0);
     let h = params.normal_epsilon;
-    let gradient = k.xyy * map_the_world(p + k.xyy * h)
+    return k.xyy * map_the_world(p + k.xyy * h)
         + k.yyx * map_the_world(p + k.yyx * h)
         + k.yxy * map_the_world(p + k.yxy * h)
         + k.xxx * map_the_world(p + k.xxx * h);
-    return normalize(gradient);
 }
 
 struct Ray {
@@ -137,14 +140,20 @@ struct March {
     steps: u32,
     termination: f32,
     object: f32,
+    // Steps from outside a surface to inside it: the field overstated the
+    // distance.
+    overshoots: u32,
 }
 
 fn march(ray: Ray) -> March {
     var t = 0.0;
-    var result = March(0.0, 0.0, 0u, TERMINATION_OUT_OF_STEPS, -1.0);
+    var result = March(0.0, 0.0, 0u, TERMINATION_OUT_OF_STEPS, -1.0, 0u);
     for (var i = 0u; i < params.max_steps; i += 1u) {
         let sample = scene_map(ray.origin + t * ray.direction);
         let d = sample.x;
+        if (i > 0u && result.residual > 0.0 && d < 0.0) {
+            result.overshoots += 1u;
+        }
         result.object = sample.y;
         result.steps = i + 1u;
         result.t = t;
@@ -293,6 +302,10 @@ struct Sample {
     object: f32,
     march: March,
     lighting: Lighting,
+    // Length of the field's gradient at the hit.
+    gradient: f32,
+    // SDF evaluations: march, normal, shadow rays and occlusion taps.
+    cost: u32,
 }
 
 fn trace_sample(at: vec2<f32>) -> Sample {
@@ -306,16 +319,29 @@ fn trace_sample(at: vec2<f32>) -> Sample {
         -1.0,
         m,
         Lighting(vec3<f32>(0.0), 0.0, 0.0, 0.0),
+        0.0,
+        m.steps,
     );
     if (m.termination == TERMINATION_HIT) {
         let p = ray.origin + m.t * ray.direction;
-        var n: vec3<f32>;
+        var differences: vec3<f32>;
+        var spacing: f32;
         if (FEATURE_NORMALS == NORMALS_CENTRAL) {
-            n = central_difference_normal(p);
+            differences = central_differences(p);
+            spacing = 2.0 * params.normal_epsilon;
+            result.cost += 6u;
         } else {
-            n = tetrahedron_normal(p);
+            differences = tetrahedron_differences(p);
+            spacing = 4.0 * params.normal_epsilon;
+            result.cost += 4u;
         }
+        let n = normalize(differences);
+        result.gradient = length(differences) / spacing;
         result.lighting = shade(p, n, normalize(ray.direction), m.object);
+        result.cost += u32(result.lighting.shadow_steps);
+        if (FEATURE_AO) {
+            result.cost += u32(scene_params[SCENE_SHADING + 5u].x);
+        }
         var color = result.lighting.color;
         if (FEATURE_FOG) {
             let fog = scene_params[SCENE_SHADING + 3u];
@@ -373,6 +399,7 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
     var color = centre.color;
     var steps_mean = f32(centre.march.steps);
     var steps_max = steps_mean;
+    var cost = centre.cost;
     if (FEATURE_SUPERSAMPLING) {
         var color_sum = vec4<f32>(0.0);
         var weight_sum = 0.0;
@@ -385,6 +412,7 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
             weight_sum += offset.z;
             steps_sum += f32(s.march.steps);
             steps_max = max(steps_max, f32(s.march.steps));
+            cost += s.cost;
         }
         color = color_sum / weight_sum;
         steps_mean = steps_sum / f32(params.spp);
@@ -405,6 +433,9 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
     if ((params.aov_groups & AOV_GROUP_LIGHTING) != 0u) {
         let l = centre.lighting;
         aovs[base + 3u] = vec4<f32>(l.shadow, l.ao, l.shadow_steps, 0.0);
+    }
+    if ((params.aov_groups & AOV_GROUP_DIAGNOSTICS) != 0u) {
+        aovs[base + 5u] = vec4<f32>(centre.gradient, f32(m.overshoots), params.hit_epsilon, f32(cost));
     }
     if ((params.aov_groups & AOV_GROUP_SAMPLES) != 0u) {
         aovs[base + 4u] = vec4<f32>(steps_mean, steps_max, 0.0, 0.0);

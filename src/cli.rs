@@ -231,6 +231,9 @@ impl Cli {
             stats.total_ms,
             stats.outputs.join(", ")
         );
+        for line in stats.diagnostics.lines() {
+            eprintln!("vkmarch: {line}");
+        }
         Ok(session.instance)
     }
 

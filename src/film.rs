@@ -46,11 +46,15 @@ pub enum Aov {
     ShadowSteps,
     StepsMean,
     StepsMax,
+    Grad,
+    Overshoot,
+    Eps,
+    Cost,
 }
 
 impl Aov {
     /// Every AOV, in the order layers are stored in a `Frame`.
-    pub const ALL: [Aov; 14] = [
+    pub const ALL: [Aov; 18] = [
         Aov::Beauty,
         Aov::Steps,
         Aov::Depth,
@@ -65,6 +69,10 @@ impl Aov {
         Aov::ShadowSteps,
         Aov::StepsMean,
         Aov::StepsMax,
+        Aov::Grad,
+        Aov::Overshoot,
+        Aov::Eps,
+        Aov::Cost,
     ];
 
     /// The name used by `--aov`.
@@ -84,6 +92,10 @@ impl Aov {
             Aov::ShadowSteps => "shadow_steps",
             Aov::StepsMean => "steps_mean",
             Aov::StepsMax => "steps_max",
+            Aov::Grad => "grad",
+            Aov::Overshoot => "overshoot",
+            Aov::Eps => "eps",
+            Aov::Cost => "cost",
         }
     }
 
@@ -104,6 +116,10 @@ impl Aov {
             Aov::ShadowSteps => &["shadow_steps.Y"],
             Aov::StepsMean => &["steps_mean.Y"],
             Aov::StepsMax => &["steps_max.Y"],
+            Aov::Grad => &["grad.Y"],
+            Aov::Overshoot => &["overshoot.Y"],
+            Aov::Eps => &["eps.Y"],
+            Aov::Cost => &["cost.Y"],
         }
     }
 }
@@ -281,6 +297,6 @@ mod tests {
         let mut frame = Frame::zeroed(2, 1, &AovSet::all());
         frame.layer_mut(Aov::Normal).unwrap().channels[1][1] = 0.5;
         assert_eq!(frame.channel("N.Y"), Some(&[0.0, 0.5][..]));
-        assert_eq!(frame.named_channels().count(), 21);
+        assert_eq!(frame.named_channels().count(), 25);
     }
 }

@@ -6,11 +6,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use crate::diagnostics::Diagnostics;
 use crate::film::{Aov, AovSet};
 use crate::output::{self, ExrMetadata, StagedFile};
-use crate::render::{RenderOptions, Renderer};
+use crate::render::{RenderOptions, Rendered, Renderer};
 use crate::scene::Scene;
-use crate::stats::{RenderStats, TraceSummary};
+use crate::stats::RenderStats;
 use crate::vk::{Device, DeviceSelector, Instance, InstanceOptions};
 use crate::Error;
 
@@ -151,7 +152,8 @@ impl Session {
         }
         let encode = encode_started.elapsed();
 
-        let mut stats = self.stats(request, &rendered.summary, &rendered.timings, encode);
+        let diagnostics = Diagnostics::of(&rendered.frame, &request.scene);
+        let mut stats = self.stats(request, &rendered, encode, diagnostics);
         if let Some(path) = &request.stats {
             stats.total_ms = millis(started.elapsed());
             let json = serde_json::to_vec_pretty(&stats).expect("stats serialise");
@@ -167,10 +169,11 @@ impl Session {
     fn stats(
         &self,
         request: &RenderRequest,
-        summary: &TraceSummary,
-        timings: &crate::render::RenderTimings,
+        rendered: &Rendered,
         encode: Duration,
+        diagnostics: Diagnostics,
     ) -> RenderStats {
+        let (summary, timings) = (&rendered.summary, &rendered.timings);
         let info = self.renderer.device().info();
         RenderStats {
             vkmarch_version: env!("CARGO_PKG_VERSION"),
@@ -192,6 +195,7 @@ impl Session {
             max_steps_used: summary.max_steps_used,
             hit_fraction: summary.hit_fraction(),
             out_of_steps_fraction: summary.out_of_steps_fraction(),
+            diagnostics,
             outputs: request
                 .output_paths()
                 .iter()

@@ -3,6 +3,7 @@
 
 use serde::Serialize;
 
+use crate::diagnostics::Diagnostics;
 use crate::film::Termination;
 
 /// Step and termination totals over every primary ray of a render.
@@ -84,6 +85,8 @@ pub struct RenderStats {
     pub max_steps_used: u32,
     pub hit_fraction: f64,
     pub out_of_steps_fraction: f64,
+    /// The lint: where the field is not a distance and what to change.
+    pub diagnostics: Diagnostics,
     pub outputs: Vec<String>,
 }
 

@@ -23,14 +23,21 @@ pub fn distance(scene: &CompiledScene, p: Vec3) -> f32 {
 
 /// The normal by `method` with offset `h`.
 pub fn normal(scene: &CompiledScene, p: Vec3, h: f32, method: NormalMethod) -> Vec3 {
+    differences(scene, p, h, method).0.normalize()
+}
+
+/// The differences `method` takes with offset `h`, and their spacing: the
+/// gradient is their quotient, as trace.wgsl computes it.
+fn differences(scene: &CompiledScene, p: Vec3, h: f32, method: NormalMethod) -> (Vec3, f32) {
     match method {
-        NormalMethod::Central => central_difference_normal(scene, p, h),
-        NormalMethod::Tetrahedron => tetrahedron_normal(scene, p, h),
+        NormalMethod::Central => (central_differences(scene, p, h), 2.0 * h),
+        NormalMethod::Tetrahedron => (tetrahedron_differences(scene, p, h), 4.0 * h),
     }
 }
 
-/// Quilez's tetrahedron: four evaluations at the corners (+-h, +-h, +-h).
-pub fn tetrahedron_normal(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
+/// Quilez's tetrahedron: four evaluations at the corners (+-h, +-h, +-h),
+/// weighted by their corners: 4h times the gradient.
+pub fn tetrahedron_differences(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
     let corners = [
         Vec3::new(1.0, -1.0, -1.0),
         Vec3::new(-1.0, -1.0, 1.0),
@@ -38,11 +45,11 @@ pub fn tetrahedron_normal(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
         Vec3::new(1.0, 1.0, 1.0),
     ];
     let [a, b, c, d] = corners.map(|k| k * distance(scene, p + k * h));
-    (a + b + c + d).normalize()
+    a + b + c + d
 }
 
-/// The normalized central-difference gradient with offset `h`.
-pub fn central_difference_normal(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
+/// Central differences with offset `h`: 2h times the gradient.
+pub fn central_differences(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
     let dx = Vec3::new(h, 0.0, 0.0);
     let dy = Vec3::new(0.0, h, 0.0);
     let dz = Vec3::new(0.0, 0.0, h);
@@ -51,7 +58,6 @@ pub fn central_difference_normal(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3
         distance(scene, p + dy) - distance(scene, p - dy),
         distance(scene, p + dz) - distance(scene, p - dz),
     )
-    .normalize()
 }
 
 /// The sample position of pixel (x, y): its centre, +v up, row 0 at the top.
@@ -86,6 +92,13 @@ pub struct PixelSample {
     pub shadow_steps: u32,
     pub steps_mean: f32,
     pub steps_max: u32,
+    /// Length of the field's gradient at the hit (0 on a miss).
+    pub gradient: f32,
+    pub overshoots: u32,
+    /// The hit threshold in force at the last evaluation.
+    pub epsilon: f32,
+    /// SDF evaluations of every ray of the pixel.
+    pub cost: u32,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -164,6 +177,7 @@ struct March {
     steps: u32,
     termination: Termination,
     object: f32,
+    overshoots: u32,
 }
 
 fn march(scene: &Scene, ray: Ray) -> March {
@@ -176,10 +190,14 @@ fn march(scene: &Scene, ray: Ray) -> March {
         steps: 0,
         termination: Termination::OutOfSteps,
         object: -1.0,
+        overshoots: 0,
     };
     for i in 0..render.max_steps {
         let sample = map(&scene.compiled, ray.origin + t * ray.direction);
         let d = sample.x;
+        if i > 0 && result.residual > 0.0 && d < 0.0 {
+            result.overshoots += 1;
+        }
         result.object = sample.y;
         result.steps = i + 1;
         result.t = t;
@@ -349,11 +367,22 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
         shadow_steps: 0,
         steps_mean: m.steps as f32,
         steps_max: m.steps,
+        gradient: 0.0,
+        overshoots: m.overshoots,
+        epsilon: scene.file.render.hit_epsilon,
+        cost: m.steps,
     };
     if m.termination == Termination::Hit {
         let shading = &scene.file.shading;
         let p = ray.origin + m.t * ray.direction;
-        let n = normal(&scene.compiled, p, shading.normal_epsilon, shading.normals);
+        let (differences, spacing) =
+            differences(&scene.compiled, p, shading.normal_epsilon, shading.normals);
+        let n = differences.normalize();
+        sample.gradient = differences.length() / spacing;
+        sample.cost += match shading.normals {
+            NormalMethod::Central => 6,
+            NormalMethod::Tetrahedron => 4,
+        };
         let lighting = shade(block, p, n, ray.direction.normalize(), m.object);
         let mut color = lighting.color;
         let fog = block.shading(3);
@@ -372,6 +401,10 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
         sample.shadow = lighting.shadow;
         sample.ao = lighting.ao;
         sample.shadow_steps = lighting.shadow_steps;
+        sample.cost += lighting.shadow_steps;
+        if let Some(ao) = &shading.ao {
+            sample.cost += ao.taps;
+        }
     }
     sample
 }
@@ -422,6 +455,7 @@ pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
             weight_sum += weight;
             steps_sum += sample.steps as f32;
             steps_max = steps_max.max(sample.steps);
+            centre.cost += sample.cost;
         }
         centre.color = color_sum / weight_sum;
         centre.steps_mean = steps_sum / spp as f32;
@@ -450,6 +484,10 @@ fn write_sample(frame_layers: &mut Band<'_>, index: usize, s: &PixelSample) {
             Aov::ShadowSteps => &[s.shadow_steps as f32],
             Aov::StepsMean => &[s.steps_mean],
             Aov::StepsMax => &[s.steps_max as f32],
+            Aov::Grad => &[s.gradient],
+            Aov::Overshoot => &[s.overshoots as f32],
+            Aov::Eps => &[s.epsilon],
+            Aov::Cost => &[s.cost as f32],
         };
         for (channel, value) in channels.iter_mut().zip(values) {
             channel[index] = *value;
@@ -563,8 +601,8 @@ mod tests {
             Vec3::new(0.6, 0.8, 0.0),
             Vec3::new(-0.48, 0.6, 0.64),
         ] {
-            let a = tetrahedron_normal(&scene.compiled, p, 0.001);
-            let b = central_difference_normal(&scene.compiled, p, 0.001);
+            let a = normal(&scene.compiled, p, 0.001, NormalMethod::Tetrahedron);
+            let b = normal(&scene.compiled, p, 0.001, NormalMethod::Central);
             // Central differences cancel the curvature term; the tetrahedron
             // keeps an O(h) bias.
             assert!((b - p).length() < 1e-4, "{p}: {b}");

@@ -37,7 +37,7 @@ pub use params::{strata_columns, Tile};
 /// What each float of a pixel's AOV record holds, as (AOV, channel index),
 /// `None` for padding; must match the layout comment in trace.wgsl. Beauty
 /// lives in the image.
-const AOV_RECORD: [Option<(Aov, usize)>; 20] = [
+const AOV_RECORD: [Option<(Aov, usize)>; 24] = [
     Some((Aov::Steps, 0)),
     Some((Aov::Termination, 0)),
     Some((Aov::T, 0)),
@@ -58,6 +58,10 @@ const AOV_RECORD: [Option<(Aov, usize)>; 20] = [
     Some((Aov::StepsMax, 0)),
     None,
     None,
+    Some((Aov::Grad, 0)),
+    Some((Aov::Overshoot, 0)),
+    Some((Aov::Eps, 0)),
+    Some((Aov::Cost, 0)),
 ];
 const AOV_RECORD_BYTES: u64 = AOV_RECORD.len() as u64 * 4;
 const _: () = assert!(AOV_RECORD.len() == 4 * shaders::TRACE_AOV_VEC4S as usize);
@@ -81,6 +85,12 @@ fn aov_groups(aovs: &AovSet) -> u32 {
     }
     if aovs.contains(Aov::StepsMean) || aovs.contains(Aov::StepsMax) {
         groups |= shaders::TRACE_AOV_GROUP_SAMPLES;
+    }
+    if [Aov::Grad, Aov::Overshoot, Aov::Eps, Aov::Cost]
+        .iter()
+        .any(|aov| aovs.contains(*aov))
+    {
+        groups |= shaders::TRACE_AOV_GROUP_DIAGNOSTICS;
     }
     groups
 }

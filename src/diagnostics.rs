@@ -1,0 +1,217 @@
+//! The diagnostics summary of a render, read like a lint: how many rays ran
+//! out of steps, where the field is not a distance (its gradient above 1, so
+//! the tracer may step through the surface), how often it did, and which
+//! setting to change. Printed after each render and written to the stats JSON.
+
+use serde::Serialize;
+
+use crate::film::{Frame, Termination};
+use crate::scene::Scene;
+
+/// A gradient this far above 1 counts as the field overstating distances.
+pub const OVERSTATED_GRADIENT: f32 = 1.05;
+
+/// Shares below this are not worth a line of advice.
+const NOTICEABLE: f64 = 0.001;
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Diagnostics {
+    pub pixels: u64,
+    pub hits: u64,
+    /// Share of pixels whose primary ray used its whole step budget.
+    pub out_of_steps_fraction: f64,
+    /// Share of hits whose gradient is above `OVERSTATED_GRADIENT`, and the
+    /// largest gradient of any hit; absent without the `grad` AOV.
+    pub overstated_fraction: Option<f64>,
+    pub worst_gradient: Option<f32>,
+    /// Steps from outside a surface to inside it, over every primary ray;
+    /// absent without the `overshoot` AOV.
+    pub overshoots: Option<u64>,
+    /// Misses that passed the maximum distance still close to a surface.
+    pub near_misses: u64,
+    /// What to change, one line each; empty when nothing needs changing.
+    pub advice: Vec<String>,
+}
+
+fn percent(share: f64) -> String {
+    format!("{:.2}%", share * 100.0)
+}
+
+impl Diagnostics {
+    /// Summarises `frame`, rendered from `scene`; uses the diagnostics AOVs
+    /// where the frame has them.
+    pub fn of(frame: &Frame, scene: &Scene) -> Self {
+        let render = &scene.file.render;
+        let termination = frame.channel("termination.Y");
+        let residual = frame.channel("residual.Y");
+        let gradient = frame.channel("grad.Y");
+        let pixels = frame.pixel_count() as u64;
+        let code = |i: usize| termination.and_then(|t| Termination::from_code(t[i]));
+        let (mut hits, mut out_of_steps, mut near_misses) = (0u64, 0u64, 0u64);
+        let (mut overstated, mut worst) = (0u64, 0.0f32);
+        for i in 0..frame.pixel_count() {
+            match code(i) {
+                Some(Termination::Hit) => {
+                    hits += 1;
+                    if let Some(g) = gradient {
+                        worst = worst.max(g[i]);
+                        if g[i] > OVERSTATED_GRADIENT {
+                            overstated += 1;
+                        }
+                    }
+                }
+                Some(Termination::OutOfSteps) => out_of_steps += 1,
+                Some(Termination::Miss) => {
+                    if residual.is_some_and(|r| r[i] < 10.0 * render.hit_epsilon) {
+                        near_misses += 1;
+                    }
+                }
+                None => {}
+            }
+        }
+        let overshoots = frame
+            .channel("overshoot.Y")
+            .map(|o| o.iter().map(|v| *v as u64).sum());
+        let mut diagnostics = Self {
+            pixels,
+            hits,
+            out_of_steps_fraction: out_of_steps as f64 / pixels.max(1) as f64,
+            overstated_fraction: gradient.map(|_| overstated as f64 / hits.max(1) as f64),
+            worst_gradient: gradient.map(|_| worst),
+            overshoots,
+            near_misses,
+            advice: Vec::new(),
+        };
+        diagnostics.advice = diagnostics.advise(scene);
+        diagnostics
+    }
+
+    fn advise(&self, scene: &Scene) -> Vec<String> {
+        let render = &scene.file.render;
+        let mut advice = Vec::new();
+        if self.out_of_steps_fraction > NOTICEABLE {
+            advice.push(format!(
+                "{} of pixels ran out of steps: raise render.max_steps (now {}) or render.hit_epsilon (now {})",
+                percent(self.out_of_steps_fraction),
+                render.max_steps,
+                render.hit_epsilon
+            ));
+        }
+        if let (Some(share), Some(worst)) = (self.overstated_fraction, self.worst_gradient) {
+            // Steps are d * multiplier: safe while multiplier * gradient <= 1.
+            let multiplier = scene.step_multiplier();
+            if share > NOTICEABLE && worst * multiplier > 1.0 {
+                advice.push(format!(
+                    "{} of hits see a gradient above {OVERSTATED_GRADIENT} (worst {worst:.3}): the field overstates distances; set render.lipschitz = {:.3} (now {}) or render.step_scale = {:.3}",
+                    percent(share),
+                    worst,
+                    scene.lipschitz(),
+                    (render.step_scale / (worst * multiplier)).min(1.0),
+                ));
+            }
+        }
+        if let Some(overshoots) = self.overshoots.filter(|n| *n > 0) {
+            advice.push(format!(
+                "{overshoots} step(s) went through a surface: lower render.step_scale (now {})",
+                render.step_scale
+            ));
+        }
+        if self.near_misses as f64 > NOTICEABLE * self.pixels as f64 {
+            advice.push(format!(
+                "{} rays passed render.max_distance (now {}) still near a surface: raise it",
+                self.near_misses, render.max_distance
+            ));
+        }
+        advice
+    }
+
+    /// The summary as lines for stderr.
+    pub fn lines(&self) -> Vec<String> {
+        let mut first = format!(
+            "diagnostics: {} hits, {} out of steps",
+            percent(self.hits as f64 / self.pixels.max(1) as f64),
+            percent(self.out_of_steps_fraction)
+        );
+        if let (Some(share), Some(worst)) = (self.overstated_fraction, self.worst_gradient) {
+            first += &format!(
+                ", {} of hits with gradient > {OVERSTATED_GRADIENT} (worst {worst:.3})",
+                percent(share)
+            );
+        }
+        if let Some(overshoots) = self.overshoots {
+            first += &format!(", {overshoots} overshoot(s)");
+        }
+        let mut lines = vec![first];
+        lines.extend(self.advice.iter().map(|a| format!("advice: {a}")));
+        lines
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::film::{Aov, AovSet};
+
+    fn frame(termination: &[f32], gradient: &[f32], overshoot: &[f32]) -> Frame {
+        let aovs = AovSet::new([Aov::Termination, Aov::Residual, Aov::Grad, Aov::Overshoot]);
+        let mut frame = Frame::zeroed(termination.len() as u32, 1, &aovs);
+        frame.layer_mut(Aov::Termination).unwrap().channels[0] = termination.to_vec();
+        frame.layer_mut(Aov::Residual).unwrap().channels[0] = vec![1.0; termination.len()];
+        frame.layer_mut(Aov::Grad).unwrap().channels[0] = gradient.to_vec();
+        frame.layer_mut(Aov::Overshoot).unwrap().channels[0] = overshoot.to_vec();
+        frame
+    }
+
+    fn scene(render: &str) -> Scene {
+        Scene::parse(
+            &format!(
+                "version = 1\n[render]\n{render}\n[object]\ntype = \"sphere\"\nradius = 1.0\n"
+            ),
+            "t.toml",
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_true_distance_gets_no_advice() {
+        let d = Diagnostics::of(
+            &frame(&[1.0, 1.0, 0.0], &[1.0, 0.999, 0.0], &[0.0; 3]),
+            &scene(""),
+        );
+        assert_eq!(d.hits, 2);
+        assert_eq!(d.overstated_fraction, Some(0.0));
+        assert_eq!(d.overshoots, Some(0));
+        assert!(d.advice.is_empty(), "{:?}", d.advice);
+    }
+
+    #[test]
+    fn each_problem_names_the_setting_to_change() {
+        // Half the hits overstate by 2x, one ray stepped through, one of
+        // four pixels ran out of steps.
+        let f = frame(
+            &[1.0, 1.0, 2.0, 0.0],
+            &[2.0, 1.0, 0.0, 0.0],
+            &[1.0, 0.0, 0.0, 0.0],
+        );
+        let d = Diagnostics::of(&f, &scene("lipschitz = 1.0"));
+        assert_eq!(d.overstated_fraction, Some(0.5));
+        assert_eq!(d.worst_gradient, Some(2.0));
+        assert_eq!(d.out_of_steps_fraction, 0.25);
+        let advice = d.advice.join("\n");
+        assert!(
+            advice.contains("25.00% of pixels ran out of steps: raise render.max_steps (now 32)"),
+            "{advice}"
+        );
+        assert!(
+            advice.contains("set render.lipschitz = 2.000 (now 1) or render.step_scale = 0.500"),
+            "{advice}"
+        );
+        assert!(
+            advice.contains("1 step(s) went through a surface"),
+            "{advice}"
+        );
+        // A tracer that already divides by 2 needs no lipschitz advice.
+        let d = Diagnostics::of(&f, &scene("lipschitz = 2.0"));
+        assert!(!d.advice.join("\n").contains("lipschitz"), "{:?}", d.advice);
+    }
+}

@@ -57,16 +57,20 @@ const TERMINATION_OUT_OF_STEPS: f32 = 2.0;
 // Each pixel owns AOV_VEC4S consecutive vec4s, laid out as `render::AOV_RECORD`:
 // [steps, termination, t, residual] (always written), then the optional groups
 // [N.xyz, depth], [P.xyz, object], [shadow, ao, shadow steps, 0] and
-// [steps mean, steps max, 0, 0] and [gradient, overshoots, epsilon, cost].
-// Fewer, wider stores are much cheaper on lavapipe, which scatters every
+// [steps mean, steps max, 0, 0], [gradient, overshoots, epsilon, cost] and
+// three vec4s of Cryptomatte ranks, (object, coverage) pairs by decreasing
+// coverage, object -1 for an empty rank. Fewer, wider stores are much cheaper on lavapipe, which scatters every
 // store lane by lane.
-const AOV_VEC4S: u32 = 6u;
+const AOV_VEC4S: u32 = 9u;
 const AOV_GROUP_SURFACE: u32 = 1u;
 const AOV_GROUP_POSITION: u32 = 2u;
 const AOV_GROUP_BEAUTY: u32 = 4u;
 const AOV_GROUP_LIGHTING: u32 = 8u;
 const AOV_GROUP_SAMPLES: u32 = 16u;
 const AOV_GROUP_DIAGNOSTICS: u32 = 32u;
+const AOV_GROUP_CRYPTOMATTE: u32 = 64u;
+
+const MATTE_RANKS: u32 = 6u;
 
 var<immediate> params: Params;
 
@@ -400,7 +404,17 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
     var steps_mean = f32(centre.march.steps);
     var steps_max = steps_mean;
     var cost = centre.cost;
+    // Cryptomatte: the objects the samples hit and their filter weights.
+    var matte_objects: array<f32, MATTE_RANKS>;
+    var matte_weights: array<f32, MATTE_RANKS>;
+    var mattes = 0u;
+    if (centre.march.termination == TERMINATION_HIT) {
+        matte_objects[0] = centre.object;
+        matte_weights[0] = 1.0;
+        mattes = 1u;
+    }
     if (FEATURE_SUPERSAMPLING) {
+        mattes = 0u;
         var color_sum = vec4<f32>(0.0);
         var weight_sum = 0.0;
         var steps_sum = 0.0;
@@ -413,8 +427,39 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
             steps_sum += f32(s.march.steps);
             steps_max = max(steps_max, f32(s.march.steps));
             cost += s.cost;
+            if (s.march.termination == TERMINATION_HIT) {
+                var found = false;
+                for (var j = 0u; j < mattes; j += 1u) {
+                    if (matte_objects[j] == s.object) {
+                        matte_weights[j] += offset.z;
+                        found = true;
+                        break;
+                    }
+                }
+                // Past six objects in one pixel the rest are dropped.
+                if (!found && mattes < MATTE_RANKS) {
+                    matte_objects[mattes] = s.object;
+                    matte_weights[mattes] = offset.z;
+                    mattes += 1u;
+                }
+            }
         }
         color = color_sum / weight_sum;
+        // Ranks by decreasing coverage; ties keep the order first seen.
+        for (var i = 0u; i < mattes; i += 1u) {
+            var best = i;
+            for (var j = i + 1u; j < mattes; j += 1u) {
+                if (matte_weights[j] > matte_weights[best]) {
+                    best = j;
+                }
+            }
+            let object = matte_objects[best];
+            let weight = matte_weights[best];
+            matte_objects[best] = matte_objects[i];
+            matte_weights[best] = matte_weights[i];
+            matte_objects[i] = object;
+            matte_weights[i] = weight / weight_sum;
+        }
         steps_mean = steps_sum / f32(params.spp);
     }
 
@@ -436,6 +481,19 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
     }
     if ((params.aov_groups & AOV_GROUP_DIAGNOSTICS) != 0u) {
         aovs[base + 5u] = vec4<f32>(centre.gradient, f32(m.overshoots), params.hit_epsilon, f32(cost));
+    }
+    if ((params.aov_groups & AOV_GROUP_CRYPTOMATTE) != 0u) {
+        for (var i = mattes; i < MATTE_RANKS; i += 1u) {
+            matte_objects[i] = -1.0;
+        }
+        for (var r = 0u; r < 3u; r += 1u) {
+            aovs[base + 6u + r] = vec4<f32>(
+                matte_objects[2u * r],
+                matte_weights[2u * r],
+                matte_objects[2u * r + 1u],
+                matte_weights[2u * r + 1u],
+            );
+        }
     }
     if ((params.aov_groups & AOV_GROUP_SAMPLES) != 0u) {
         aovs[base + 4u] = vec4<f32>(steps_mean, steps_max, 0.0, 0.0);

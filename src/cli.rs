@@ -78,7 +78,7 @@ pub struct RenderArgs {
     /// Override the scene's height in pixels.
     #[arg(long)]
     pub height: Option<u32>,
-    /// AOVs to write, comma-separated (default: all).
+    /// AOVs to write, comma-separated; `default` is the usual set, `all` every AOV.
     #[arg(long, value_name = "AOV,...")]
     pub aov: Option<String>,
     /// Write render statistics as JSON.
@@ -370,7 +370,7 @@ fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
         .with_png_settings(args.exposure, tone_map)
         .map_err(|err| anyhow::anyhow!("--exposure: {}", err.message))?;
     let aovs = match &args.aov {
-        Some(list) => AovSet::parse_list(list).context("--aov")?,
+        Some(list) => AovSet::parse_list(list, &AovSet::defaults_for(&scene)).context("--aov")?,
         None => AovSet::defaults_for(&scene),
     };
     let png_views = args

@@ -50,11 +50,12 @@ pub enum Aov {
     Overshoot,
     Eps,
     Cost,
+    Cryptomatte,
 }
 
 impl Aov {
     /// Every AOV, in the order layers are stored in a `Frame`.
-    pub const ALL: [Aov; 18] = [
+    pub const ALL: [Aov; 19] = [
         Aov::Beauty,
         Aov::Steps,
         Aov::Depth,
@@ -73,6 +74,7 @@ impl Aov {
         Aov::Overshoot,
         Aov::Eps,
         Aov::Cost,
+        Aov::Cryptomatte,
     ];
 
     /// The name used by `--aov`.
@@ -96,6 +98,7 @@ impl Aov {
             Aov::Overshoot => "overshoot",
             Aov::Eps => "eps",
             Aov::Cost => "cost",
+            Aov::Cryptomatte => "cryptomatte",
         }
     }
 
@@ -120,6 +123,20 @@ impl Aov {
             Aov::Overshoot => &["overshoot.Y"],
             Aov::Eps => &["eps.Y"],
             Aov::Cost => &["cost.Y"],
+            Aov::Cryptomatte => &[
+                "CryptoObject00.R",
+                "CryptoObject00.G",
+                "CryptoObject00.B",
+                "CryptoObject00.A",
+                "CryptoObject01.R",
+                "CryptoObject01.G",
+                "CryptoObject01.B",
+                "CryptoObject01.A",
+                "CryptoObject02.R",
+                "CryptoObject02.G",
+                "CryptoObject02.B",
+                "CryptoObject02.A",
+            ],
         }
     }
 }
@@ -131,7 +148,7 @@ impl fmt::Display for Aov {
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown AOV {name:?}; valid AOVs are: {}", Aov::ALL.map(Aov::name).join(", "))]
+#[error("unknown AOV {name:?}; valid AOVs are: {} (or default, all)", Aov::ALL.map(Aov::name).join(", "))]
 pub struct UnknownAov {
     pub name: String,
 }
@@ -160,13 +177,15 @@ impl AovSet {
 
     /// What a render writes unless told otherwise: every AOV that carries
     /// information for `scene` — shadows and AO only where they are on, the
-    /// sample statistics only with more than one sample.
+    /// sample statistics only with more than one sample — but Cryptomatte,
+    /// twelve channels that renderers write on request.
     pub fn defaults_for(scene: &Scene) -> Self {
         let shading = &scene.file.shading;
         Self::new(Aov::ALL.into_iter().filter(|aov| match aov {
             Aov::Shadow | Aov::ShadowSteps => shading.shadows.is_some(),
             Aov::Ao => shading.ao.is_some(),
             Aov::StepsMean | Aov::StepsMax => scene.file.render.spp > 1,
+            Aov::Cryptomatte => false,
             _ => true,
         }))
     }
@@ -178,14 +197,18 @@ impl AovSet {
         Self(list)
     }
 
-    /// Parses a comma-separated list such as `steps,depth`.
-    pub fn parse_list(list: &str) -> Result<Self, UnknownAov> {
-        let aovs = list
-            .split(',')
-            .map(str::trim)
-            .filter(|name| !name.is_empty())
-            .map(str::parse)
-            .collect::<Result<Vec<Aov>, _>>()?;
+    /// Parses a comma-separated list such as `steps,depth`; `default`
+    /// stands for `defaults` and `all` for every AOV, so `default,cryptomatte`
+    /// adds one to the usual set.
+    pub fn parse_list(list: &str, defaults: &AovSet) -> Result<Self, UnknownAov> {
+        let mut aovs = Vec::new();
+        for name in list.split(',').map(str::trim).filter(|n| !n.is_empty()) {
+            match name {
+                "default" => aovs.extend(defaults.iter()),
+                "all" => aovs.extend(Aov::ALL),
+                _ => aovs.push(name.parse()?),
+            }
+        }
         Ok(Self::new(aovs))
     }
 
@@ -281,13 +304,21 @@ mod tests {
 
     #[test]
     fn aov_list_sorts_and_dedups() {
-        let set = AovSet::parse_list("depth, steps,depth").unwrap();
+        let none = AovSet::new([]);
+        let set = AovSet::parse_list("depth, steps,depth", &none).unwrap();
         assert_eq!(set.iter().collect::<Vec<_>>(), vec![Aov::Steps, Aov::Depth]);
+        let defaults = AovSet::new([Aov::Beauty, Aov::Steps]);
+        let set = AovSet::parse_list("cryptomatte,default", &defaults).unwrap();
+        assert_eq!(
+            set.iter().collect::<Vec<_>>(),
+            vec![Aov::Beauty, Aov::Steps, Aov::Cryptomatte]
+        );
+        assert_eq!(AovSet::parse_list("all", &none).unwrap(), AovSet::all());
     }
 
     #[test]
     fn unknown_aov_lists_valid_names() {
-        let err = AovSet::parse_list("steps,nromal").unwrap_err();
+        let err = AovSet::parse_list("steps,nromal", &AovSet::all()).unwrap_err();
         assert_eq!(err.name, "nromal");
         assert!(err.to_string().contains("normal"), "{err}");
     }
@@ -297,6 +328,6 @@ mod tests {
         let mut frame = Frame::zeroed(2, 1, &AovSet::all());
         frame.layer_mut(Aov::Normal).unwrap().channels[1][1] = 0.5;
         assert_eq!(frame.channel("N.Y"), Some(&[0.0, 0.5][..]));
-        assert_eq!(frame.named_channels().count(), 25);
+        assert_eq!(frame.named_channels().count(), 37);
     }
 }

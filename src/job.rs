@@ -236,5 +236,10 @@ fn exr_metadata(request: &RenderRequest, session: &Session, render_time: Duratio
         ],
         world_to_camera: Some(camera.world_to_camera.to_cols_array()),
         world_to_ndc: Some(camera.world_to_ndc.to_cols_array()),
+        named_text: if request.aovs.contains(Aov::Cryptomatte) {
+            crate::cryptomatte::header(&request.scene.compiled.objects)
+        } else {
+            Vec::new()
+        },
     }
 }

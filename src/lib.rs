@@ -9,6 +9,7 @@
 
 pub mod bench;
 pub mod cpu;
+pub mod cryptomatte;
 pub mod diagnostics;
 mod error;
 pub mod film;

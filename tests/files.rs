@@ -156,7 +156,7 @@ fn requested_aovs_only_reach_the_file() {
         scene: common::load_scene("examples/seed/flat.toml")
             .with_resolution(Some(64), Some(64))
             .unwrap(),
-        aovs: AovSet::parse_list("steps,termination").unwrap(),
+        aovs: AovSet::parse_list("steps,termination", &AovSet::all()).unwrap(),
         exr: dir.join("subset.exr"),
         png: None,
         png_views: vec![],

@@ -233,7 +233,7 @@ fn only_requested_aovs_are_returned() {
         return;
     };
     let scene = common::scene_from(SPHERE);
-    let aovs = AovSet::parse_list("steps,depth").unwrap();
+    let aovs = AovSet::parse_list("steps,depth", &AovSet::all()).unwrap();
     let rendered = session.renderer.render(&scene, &aovs).unwrap();
     let names: Vec<_> = rendered.frame.named_channels().map(|(n, _)| n).collect();
     assert_eq!(names, ["steps.Y", "Z"]);

@@ -99,6 +99,43 @@ pub struct PixelSample {
     pub epsilon: f32,
     /// SDF evaluations of every ray of the pixel.
     pub cost: u32,
+    /// Cryptomatte ranks: (object index, coverage) by decreasing coverage,
+    /// (-1, 0) when empty.
+    pub mattes: [(f32, f32); MATTE_RANKS],
+}
+
+/// Cryptomatte ranks per pixel, as trace.wgsl's `MATTE_RANKS`.
+pub const MATTE_RANKS: usize = 6;
+
+/// Accumulates the samples' objects as trace.wgsl does: in the order first
+/// seen, at most `MATTE_RANKS`, then ranked by decreasing weight.
+struct Mattes {
+    objects: Vec<(f32, f32)>,
+}
+
+impl Mattes {
+    fn add(&mut self, object: f32, weight: f32) {
+        if let Some(entry) = self.objects.iter_mut().find(|(o, _)| *o == object) {
+            entry.1 += weight;
+        } else if self.objects.len() < MATTE_RANKS {
+            self.objects.push((object, weight));
+        }
+    }
+
+    fn ranks(mut self, weight_sum: f32) -> [(f32, f32); MATTE_RANKS] {
+        let n = self.objects.len();
+        for i in 0..n {
+            let mut best = i;
+            for j in i + 1..n {
+                if self.objects[j].1 > self.objects[best].1 {
+                    best = j;
+                }
+            }
+            self.objects.swap(i, best);
+            self.objects[i].1 /= weight_sum;
+        }
+        std::array::from_fn(|i| self.objects.get(i).copied().unwrap_or((-1.0, 0.0)))
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -371,6 +408,7 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
         overshoots: m.overshoots,
         epsilon: scene.file.render.hit_epsilon,
         cost: m.steps,
+        mattes: [(-1.0, 0.0); MATTE_RANKS],
     };
     if m.termination == Termination::Hit {
         let shading = &scene.file.shading;
@@ -398,6 +436,7 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
         sample.position = p;
         sample.depth = (m.t * ray.direction).dot(block.camera(3).truncate());
         sample.object = m.object;
+        sample.mattes[0] = (m.object, 1.0);
         sample.shadow = lighting.shadow;
         sample.ao = lighting.ao;
         sample.shadow_steps = lighting.shadow_steps;
@@ -448,6 +487,9 @@ pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
         let mut weight_sum = 0.0f32;
         let mut steps_sum = 0.0f32;
         let mut steps_max = 0;
+        let mut mattes = Mattes {
+            objects: Vec::new(),
+        };
         for k in 0..spp {
             let (offset, weight) = sample_offset(scene, x, y, k);
             let sample = trace_sample(&block, centre_at + offset);
@@ -456,7 +498,11 @@ pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
             steps_sum += sample.steps as f32;
             steps_max = steps_max.max(sample.steps);
             centre.cost += sample.cost;
+            if sample.termination == Termination::Hit {
+                mattes.add(sample.object, weight);
+            }
         }
+        centre.mattes = mattes.ranks(weight_sum);
         centre.color = color_sum / weight_sum;
         centre.steps_mean = steps_sum / spp as f32;
         centre.steps_max = steps_max;
@@ -488,6 +534,7 @@ fn write_sample(frame_layers: &mut Band<'_>, index: usize, s: &PixelSample) {
             Aov::Overshoot => &[s.overshoots as f32],
             Aov::Eps => &[s.epsilon],
             Aov::Cost => &[s.cost as f32],
+            Aov::Cryptomatte => &s.mattes.map(|(o, c)| [o, c]).concat(),
         };
         for (channel, value) in channels.iter_mut().zip(values) {
             channel[index] = *value;
@@ -551,6 +598,7 @@ pub fn render(scene: &Scene, aovs: &AovSet, threads: usize) -> Result<Frame, Use
             });
         }
     });
+    crate::cryptomatte::index_to_ids(&mut frame, &scene.compiled.objects);
     Ok(frame)
 }
 

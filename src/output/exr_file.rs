@@ -19,6 +19,8 @@ pub struct ExrMetadata {
     /// in OpenEXR's (row-vector) order.
     pub world_to_camera: Option<[f32; 16]>,
     pub world_to_ndc: Option<[f32; 16]>,
+    /// Text attributes under their own names, such as Cryptomatte's.
+    pub named_text: Vec<(String, String)>,
 }
 
 /// Encodes `frame` as an EXR file in memory (ZIPS compression, increasing Y).
@@ -41,6 +43,12 @@ pub fn encode_exr(frame: &Frame, metadata: &ExrMetadata) -> Result<Vec<u8>, Outp
     for (name, value) in &metadata.attributes {
         attributes.other.insert(
             Text::from(format!("vkmarch/{name}").as_str()),
+            AttributeValue::Text(Text::from(value.as_str())),
+        );
+    }
+    for (name, value) in &metadata.named_text {
+        attributes.other.insert(
+            Text::from(name.as_str()),
             AttributeValue::Text(Text::from(value.as_str())),
         );
     }
@@ -73,6 +81,7 @@ mod tests {
             attributes: vec![("maxSteps".into(), "32".into())],
             world_to_camera: Some(std::array::from_fn(|i| i as f32)),
             world_to_ndc: None,
+            named_text: vec![],
         };
         let bytes = encode_exr(&frame, &metadata).unwrap();
         let image = read()

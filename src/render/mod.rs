@@ -37,7 +37,7 @@ pub use params::{strata_columns, Tile};
 /// What each float of a pixel's AOV record holds, as (AOV, channel index),
 /// `None` for padding; must match the layout comment in trace.wgsl. Beauty
 /// lives in the image.
-const AOV_RECORD: [Option<(Aov, usize)>; 24] = [
+const AOV_RECORD: [Option<(Aov, usize)>; 36] = [
     Some((Aov::Steps, 0)),
     Some((Aov::Termination, 0)),
     Some((Aov::T, 0)),
@@ -62,6 +62,18 @@ const AOV_RECORD: [Option<(Aov, usize)>; 24] = [
     Some((Aov::Overshoot, 0)),
     Some((Aov::Eps, 0)),
     Some((Aov::Cost, 0)),
+    Some((Aov::Cryptomatte, 0)),
+    Some((Aov::Cryptomatte, 1)),
+    Some((Aov::Cryptomatte, 2)),
+    Some((Aov::Cryptomatte, 3)),
+    Some((Aov::Cryptomatte, 4)),
+    Some((Aov::Cryptomatte, 5)),
+    Some((Aov::Cryptomatte, 6)),
+    Some((Aov::Cryptomatte, 7)),
+    Some((Aov::Cryptomatte, 8)),
+    Some((Aov::Cryptomatte, 9)),
+    Some((Aov::Cryptomatte, 10)),
+    Some((Aov::Cryptomatte, 11)),
 ];
 const AOV_RECORD_BYTES: u64 = AOV_RECORD.len() as u64 * 4;
 const _: () = assert!(AOV_RECORD.len() == 4 * shaders::TRACE_AOV_VEC4S as usize);
@@ -91,6 +103,9 @@ fn aov_groups(aovs: &AovSet) -> u32 {
         .any(|aov| aovs.contains(*aov))
     {
         groups |= shaders::TRACE_AOV_GROUP_DIAGNOSTICS;
+    }
+    if aovs.contains(Aov::Cryptomatte) {
+        groups |= shaders::TRACE_AOV_GROUP_CRYPTOMATTE;
     }
     groups
 }
@@ -349,6 +364,7 @@ impl Renderer {
             summary.merge(&copy_tile(&mut frame, resources, *tile));
             timings.readback += copy_started.elapsed();
         }
+        crate::cryptomatte::index_to_ids(&mut frame, &scene.compiled.objects);
         timings.gpu = gpu_total;
         timings.total = started.elapsed();
         Ok(Rendered {

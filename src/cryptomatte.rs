@@ -1,0 +1,128 @@
+//! Cryptomatte (Psyop's spec, v1.1) for object ids: each object's name
+//! hashed with MurmurHash3 to a float id, ranked (id, coverage) pairs in
+//! `CryptoObject00`..`02`, and the header attributes that let compositors
+//! (Nuke, Blender, Fusion) turn a click into a matte.
+
+use std::fmt::Write as _;
+
+use crate::film::Frame;
+
+/// The layer's type name, whose hash keys its header attributes.
+pub const LAYER: &str = "CryptoObject";
+
+/// MurmurHash3, x86 32-bit variant, as the spec requires (seed 0).
+pub fn murmur3_32(bytes: &[u8], seed: u32) -> u32 {
+    const C1: u32 = 0xcc9e_2d51;
+    const C2: u32 = 0x1b87_3593;
+    let mut h = seed;
+    let mut chunks = bytes.chunks_exact(4);
+    for chunk in &mut chunks {
+        let mut k = u32::from_le_bytes(chunk.try_into().expect("4 bytes"));
+        k = k.wrapping_mul(C1).rotate_left(15).wrapping_mul(C2);
+        h ^= k;
+        h = h.rotate_left(13).wrapping_mul(5).wrapping_add(0xe654_6b64);
+    }
+    let tail = chunks.remainder();
+    if !tail.is_empty() {
+        let mut k = 0u32;
+        for (i, byte) in tail.iter().enumerate() {
+            k |= u32::from(*byte) << (8 * i);
+        }
+        h ^= k.wrapping_mul(C1).rotate_left(15).wrapping_mul(C2);
+    }
+    h ^= bytes.len() as u32;
+    h ^= h >> 16;
+    h = h.wrapping_mul(0x85eb_ca6b);
+    h ^= h >> 13;
+    h = h.wrapping_mul(0xc2b2_ae35);
+    h ^ (h >> 16)
+}
+
+/// The hash of `name` with its exponent kept off 0 and 255, so that the
+/// float it becomes is neither denormal, infinite nor NaN.
+pub fn name_hash(name: &str) -> u32 {
+    let hash = murmur3_32(name.as_bytes(), 0);
+    let exponent = (hash >> 23) & 0xff;
+    if exponent == 0 || exponent == 255 {
+        hash ^ (1 << 23)
+    } else {
+        hash
+    }
+}
+
+/// The id a compositor reads for `name`.
+pub fn name_id(name: &str) -> f32 {
+    f32::from_bits(name_hash(name))
+}
+
+/// The `cryptomatte/<key>/...` header attributes for `objects`.
+pub fn header(objects: &[String]) -> Vec<(String, String)> {
+    let key = format!("{:08x}", murmur3_32(LAYER.as_bytes(), 0));
+    let key = &key[..7];
+    let mut manifest = String::from("{");
+    for (i, name) in objects.iter().enumerate() {
+        if i > 0 {
+            manifest.push(',');
+        }
+        let quoted = serde_json::to_string(name).expect("a string serialises");
+        write!(manifest, "{quoted}:\"{:08x}\"", name_hash(name)).unwrap();
+    }
+    manifest.push('}');
+    [
+        ("name", LAYER.to_owned()),
+        ("hash", "MurmurHash3_32".to_owned()),
+        ("conversion", "uint32_to_float32".to_owned()),
+        ("manifest", manifest),
+    ]
+    .into_iter()
+    .map(|(field, value)| (format!("cryptomatte/{key}/{field}"), value))
+    .collect()
+}
+
+/// Replaces the object indices the kernel ranks by the ids of their names
+/// (0 for an empty rank), as the files carry them.
+pub fn index_to_ids(frame: &mut Frame, objects: &[String]) {
+    let Some(layer) = frame.layer_mut(crate::film::Aov::Cryptomatte) else {
+        return;
+    };
+    let ids: Vec<f32> = objects.iter().map(|name| name_id(name)).collect();
+    // Channels alternate id, coverage: R G B A of each of the three layers.
+    for channel in layer.channels.iter_mut().step_by(2) {
+        for value in channel.iter_mut() {
+            *value = if *value >= 0.0 {
+                ids.get(*value as usize).copied().unwrap_or(0.0)
+            } else {
+                0.0
+            };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn murmur3_matches_the_reference_vectors() {
+        assert_eq!(murmur3_32(b"", 0), 0);
+        assert_eq!(murmur3_32(b"", 1), 0x514e_28b7);
+        assert_eq!(murmur3_32(b"hello", 0), 0x248b_fa47);
+        assert_eq!(murmur3_32(b"Hello, world!", 1234), 0xfaf6_cdb3);
+        assert_eq!(
+            murmur3_32(b"The quick brown fox jumps over the lazy dog", 0),
+            0x2e4f_f723
+        );
+    }
+
+    #[test]
+    fn ids_are_ordinary_floats() {
+        for name in ["sphere0", "floor", "", "a much longer object name"] {
+            let id = name_id(name);
+            assert!(id.is_normal() || id == 0.0, "{name}: {id}");
+        }
+        // An exponent of all ones or zeros gets its lowest bit flipped.
+        let header = header(&["floor".to_owned()]);
+        assert_eq!(header[0].0.len(), "cryptomatte/0000000/name".len());
+        assert!(header[3].1.starts_with("{\"floor\":\""), "{}", header[3].1);
+    }
+}

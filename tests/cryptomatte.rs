@@ -1,0 +1,171 @@
+//! Cryptomatte read back from a rendered EXR as a compositor would: ids
+//! from the header's manifest, each object's matte summed over the ranks.
+
+mod common;
+
+use std::collections::BTreeMap;
+
+use exr::prelude::*;
+use vkmarch::cryptomatte;
+use vkmarch::film::{Aov, AovSet};
+use vkmarch::job::RenderRequest;
+
+const SCENE: &str = "version = 1\n[render]\nwidth = 40\nheight = 30\nmax_steps = 128\n\
+    [camera]\ntype = \"look-at\"\nposition = [2.0, 2.5, -5.0]\ntarget = [0.0, 0.5, 0.0]\nfov = 40.0\n\
+    [shading]\nmodel = \"normals\"\n\
+    [object]\ntype = \"union\"\nchildren = [\
+    { type = \"plane\", name = \"floor\", normal = [0.0, 1.0, 0.0], offset = 0.0 }, \
+    { type = \"sphere\", name = \"ball\", radius = 0.8, center = [-0.6, 0.8, 0.0] }, \
+    { type = \"box\", name = \"crate\", size = [1.0, 1.0, 1.0], center = [0.9, 0.5, 0.3] }]\n";
+
+/// (manifest, every channel by name) of the file `spp` renders.
+fn render(spp: u32, name: &str) -> Option<(BTreeMap<String, String>, BTreeMap<String, Vec<f32>>)> {
+    let mut session = common::session()?;
+    let dir = common::scratch_dir(name);
+    let scene = common::scene_from(SCENE)
+        .with_sampling(Some(spp), None)
+        .unwrap();
+    let request = RenderRequest {
+        scene,
+        aovs: AovSet::new([Aov::Beauty, Aov::Object, Aov::Cryptomatte]),
+        exr: dir.join("matte.exr"),
+        png: None,
+        png_views: vec![],
+        stats: None,
+    };
+    session.render_to_files(&request).unwrap();
+    common::assert_validation_clean(&session);
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(&request.exr)
+        .unwrap();
+    let layer = &image.layer_data;
+    let key = &format!("{:08x}", cryptomatte::murmur3_32(b"CryptoObject", 0))[..7];
+    let text = |field: &str| match layer
+        .attributes
+        .other
+        .get(&Text::from(format!("cryptomatte/{key}/{field}").as_str()))
+    {
+        Some(AttributeValue::Text(t)) => t.to_string(),
+        other => panic!("cryptomatte/{key}/{field}: {other:?}"),
+    };
+    assert_eq!(text("name"), "CryptoObject");
+    assert_eq!(text("hash"), "MurmurHash3_32");
+    assert_eq!(text("conversion"), "uint32_to_float32");
+    let manifest: BTreeMap<String, String> = serde_json::from_str(&text("manifest")).unwrap();
+    let channels = layer
+        .channel_data
+        .list
+        .iter()
+        .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
+        .collect();
+    Some((manifest, channels))
+}
+
+/// Each object's matte: the coverage of every rank whose id is its hash.
+fn mattes(
+    manifest: &BTreeMap<String, String>,
+    channels: &BTreeMap<String, Vec<f32>>,
+) -> BTreeMap<String, Vec<f32>> {
+    let pixels = channels["A"].len();
+    manifest
+        .iter()
+        .map(|(name, hex)| {
+            let id = f32::from_bits(u32::from_str_radix(hex, 16).unwrap());
+            let mut matte = vec![0.0f32; pixels];
+            for layer in ["CryptoObject00", "CryptoObject01", "CryptoObject02"] {
+                for (id_channel, coverage) in [("R", "G"), ("B", "A")] {
+                    let ids = &channels[&format!("{layer}.{id_channel}")];
+                    let coverages = &channels[&format!("{layer}.{coverage}")];
+                    for i in 0..pixels {
+                        if ids[i] == id {
+                            matte[i] += coverages[i];
+                        }
+                    }
+                }
+            }
+            (name.clone(), matte)
+        })
+        .collect()
+}
+
+#[test]
+fn one_sample_mattes_are_the_object_ids() {
+    let Some((manifest, channels)) = render(1, "crypto-1") else {
+        return;
+    };
+    assert_eq!(
+        manifest.keys().collect::<Vec<_>>(),
+        ["ball", "crate", "floor"]
+    );
+    assert_eq!(
+        manifest["ball"],
+        format!("{:08x}", cryptomatte::name_hash("ball"))
+    );
+    let object = &channels["object.Y"];
+    for (index, name) in ["floor", "ball", "crate"].iter().enumerate() {
+        let matte = &mattes(&manifest, &channels)[*name];
+        let pixels = matte.iter().filter(|m| **m == 1.0).count();
+        assert!(pixels > 20, "{name}: {pixels} pixels");
+        for i in 0..matte.len() {
+            assert_eq!(
+                matte[i],
+                if object[i] == index as f32 { 1.0 } else { 0.0 },
+                "{name} at {i}"
+            );
+        }
+    }
+}
+
+#[test]
+fn supersampled_mattes_rank_by_coverage_and_sum_to_alpha() {
+    let Some((manifest, channels)) = render(16, "crypto-16") else {
+        return;
+    };
+    let mattes = mattes(&manifest, &channels);
+    let alpha = &channels["A"];
+    let mut edges = 0;
+    for i in 0..alpha.len() {
+        let sum: f32 = mattes.values().map(|m| m[i]).sum();
+        assert!(
+            (sum - alpha[i]).abs() < 1e-4,
+            "pixel {i}: {sum} vs {}",
+            alpha[i]
+        );
+        if mattes.values().filter(|m| m[i] > 0.0 && m[i] < 1.0).count() >= 2 {
+            edges += 1;
+        }
+        let ranks: Vec<f32> = [
+            "CryptoObject00.G",
+            "CryptoObject00.A",
+            "CryptoObject01.G",
+            "CryptoObject01.A",
+        ]
+        .iter()
+        .map(|c| channels[*c][i])
+        .collect();
+        assert!(
+            ranks.windows(2).all(|w| w[0] >= w[1]),
+            "pixel {i}: {ranks:?}"
+        );
+    }
+    assert!(edges >= 10, "{edges} pixels shared by two objects");
+}
+
+#[test]
+fn gpu_and_cpu_rank_the_same_objects() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let scene = common::scene_from(SCENE)
+        .with_sampling(Some(9), None)
+        .unwrap();
+    let (gpu, cpu) = common::render_both(&mut session, &scene);
+    let names: Vec<&str> = Aov::Cryptomatte.channels().to_vec();
+    assert!(common::agreement(&gpu, &cpu, &names, 1e-3) >= 0.99);
+    common::assert_validation_clean(&session);
+}

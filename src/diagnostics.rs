@@ -61,10 +61,10 @@ impl Diagnostics {
                     }
                 }
                 Some(Termination::OutOfSteps) => out_of_steps += 1,
-                Some(Termination::Miss) => {
-                    if residual.is_some_and(|r| r[i] < 10.0 * render.hit_epsilon) {
-                        near_misses += 1;
-                    }
+                Some(Termination::Miss)
+                    if residual.is_some_and(|r| r[i] < 10.0 * render.hit_epsilon) =>
+                {
+                    near_misses += 1;
                 }
                 None => {}
             }

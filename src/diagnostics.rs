@@ -66,7 +66,7 @@ impl Diagnostics {
                 {
                     near_misses += 1;
                 }
-                None => {}
+                _ => {}
             }
         }
         let overshoots = frame

@@ -18,8 +18,13 @@ const SCENE: &str = "version = 1\n[render]\nwidth = 40\nheight = 30\nmax_steps =
     { type = \"sphere\", name = \"ball\", radius = 0.8, center = [-0.6, 0.8, 0.0] }, \
     { type = \"box\", name = \"crate\", size = [1.0, 1.0, 1.0], center = [0.9, 0.5, 0.3] }]\n";
 
-/// (manifest, every channel by name) of the file `spp` renders.
-fn render(spp: u32, name: &str) -> Option<(BTreeMap<String, String>, BTreeMap<String, Vec<f32>>)> {
+/// Object name to hex id, as the header's manifest holds them.
+type Manifest = BTreeMap<String, String>;
+/// Every channel of a file by name.
+type Channels = BTreeMap<String, Vec<f32>>;
+
+/// (manifest, channels) of the file `spp` renders.
+fn render(spp: u32, name: &str) -> Option<(Manifest, Channels)> {
     let mut session = common::session()?;
     let dir = common::scratch_dir(name);
     let scene = common::scene_from(SCENE)
@@ -56,7 +61,7 @@ fn render(spp: u32, name: &str) -> Option<(BTreeMap<String, String>, BTreeMap<St
     assert_eq!(text("name"), "CryptoObject");
     assert_eq!(text("hash"), "MurmurHash3_32");
     assert_eq!(text("conversion"), "uint32_to_float32");
-    let manifest: BTreeMap<String, String> = serde_json::from_str(&text("manifest")).unwrap();
+    let manifest: Manifest = serde_json::from_str(&text("manifest")).unwrap();
     let channels = layer
         .channel_data
         .list
@@ -67,10 +72,7 @@ fn render(spp: u32, name: &str) -> Option<(BTreeMap<String, String>, BTreeMap<St
 }
 
 /// Each object's matte: the coverage of every rank whose id is its hash.
-fn mattes(
-    manifest: &BTreeMap<String, String>,
-    channels: &BTreeMap<String, Vec<f32>>,
-) -> BTreeMap<String, Vec<f32>> {
+fn mattes(manifest: &Manifest, channels: &Channels) -> Channels {
     let pixels = channels["A"].len();
     manifest
         .iter()

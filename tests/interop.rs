@@ -1,0 +1,85 @@
+//! The files as other tools see them: OpenEXR's `exrinfo --strict` accepts
+//! them, OpenImageIO's `oiiotool` decodes every channel, and an integer AOV
+//! read back through OpenImageIO keeps its integer values. `.ci/run`
+//! installs both tools (Debian `openexr`, `openimageio-tools`); without them
+//! the test fails under `CI=true` and is skipped loudly elsewhere.
+
+mod common;
+
+use std::process::Command;
+
+use vkmarch::film::AovSet;
+use vkmarch::job::RenderRequest;
+
+fn tool(name: &str) -> bool {
+    let found = Command::new(name).arg("--help").output().is_ok();
+    if !found {
+        assert!(!common::in_ci(), "CI=true but {name} is not installed");
+        eprintln!("SKIPPED: {name} is not installed");
+    }
+    found
+}
+
+fn run(command: &mut Command) -> String {
+    let output = command.output().unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(output.status.success(), "{command:?} failed:\n{text}");
+    text
+}
+
+#[test]
+fn exrinfo_and_oiiotool_read_every_channel() {
+    if !(tool("exrinfo") && tool("oiiotool")) {
+        return;
+    }
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let dir = common::scratch_dir("interop");
+    let scene = common::load_scene("examples/lit.toml")
+        .with_resolution(Some(24), Some(14))
+        .unwrap();
+    let request = RenderRequest {
+        scene,
+        aovs: AovSet::all(),
+        exr: dir.join("all.exr"),
+        png: None,
+        png_views: vec![],
+        stats: None,
+    };
+    session.render_to_files(&request).unwrap();
+    let frame = session
+        .renderer
+        .render(&request.scene, &AovSet::all())
+        .unwrap()
+        .frame;
+    common::assert_validation_clean(&session);
+
+    run(Command::new("exrinfo").arg("--strict").arg(&request.exr));
+    let stats = run(Command::new("oiiotool").arg("--stats").arg(&request.exr));
+    let channels = frame.named_channels().count();
+    assert!(stats.contains(&format!("{channels} channel")), "{stats}");
+    assert!(!stats.to_lowercase().contains("error"), "{stats}");
+
+    let steps_file = dir.join("steps.exr");
+    run(Command::new("oiiotool")
+        .arg(&request.exr)
+        .args(["--ch", "steps.Y", "-o"])
+        .arg(&steps_file));
+    let dump = run(Command::new("oiiotool").arg("--dumpdata").arg(&steps_file));
+    let values: Vec<f64> = dump
+        .lines()
+        .filter_map(|line| line.trim().strip_prefix("Pixel ("))
+        .map(|rest| rest.rsplit(": ").next().unwrap().trim().parse().unwrap())
+        .collect();
+    let steps = frame.channel("steps.Y").unwrap();
+    assert_eq!(values.len(), steps.len());
+    for (read, written) in values.iter().zip(steps) {
+        assert_eq!(read.fract(), 0.0);
+        assert_eq!(*read, f64::from(*written));
+    }
+}

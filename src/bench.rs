@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use crate::film::AovSet;
 use crate::job::Session;
-use crate::output::{self, ExrMetadata};
+use crate::output::{self, ExrFormat, ExrMetadata};
 use crate::scene::{Format, Scene};
 use crate::Error;
 
@@ -160,7 +160,11 @@ fn bench_scene(
     for run in 0..options.warmup + options.runs.max(1) {
         let started = Instant::now();
         let rendered = session.renderer.render(scene, &aovs)?;
-        let exr = output::encode_exr(&rendered.frame, &ExrMetadata::default())?;
+        let exr = output::encode_exr(
+            &rendered.frame,
+            &ExrMetadata::default(),
+            &ExrFormat::default(),
+        )?;
         let png = output::encode_beauty_png(&rendered.frame, &scene.file.output)?;
         let elapsed = started.elapsed();
         std::hint::black_box((exr.len(), png.len()));

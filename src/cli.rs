@@ -13,6 +13,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use vkmarch::bench::{self, BenchOptions};
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::{RenderRequest, Session};
+use vkmarch::output::{ExrCompression, ExrFormat};
 use vkmarch::render::RenderOptions;
 use vkmarch::scene::{Filter, Scene, ToneMap};
 use vkmarch::sequence::{self, FrameRange, FrameRequest};
@@ -110,6 +111,15 @@ pub struct RenderArgs {
     /// PNG exposure in stops (overrides output.exposure); the EXR stays scene-linear.
     #[arg(long, value_name = "STOPS", allow_hyphen_values = true)]
     pub exposure: Option<f32>,
+    /// EXR compression: none, rle, zips (the default), zip or piz.
+    #[arg(long, value_name = "CODEC")]
+    pub exr_compression: Option<String>,
+    /// Store these AOVs as 16-bit half floats (beauty, normal); data stays float32.
+    #[arg(long, value_name = "AOV,...", value_delimiter = ',')]
+    pub half: Vec<String>,
+    /// One EXR per AOV, <base>.<aov>.exr, instead of one holding them all.
+    #[arg(long)]
+    pub split_aovs: bool,
     /// The PNG's tone curve: none, reinhard or aces (overrides output.tone_map).
     #[arg(long, value_name = "CURVE")]
     pub tone_map: Option<String>,
@@ -387,6 +397,21 @@ fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
         png: args.png.clone(),
         png_views,
         stats: args.stats.clone(),
+        exr_format: ExrFormat {
+            compression: choice::<ExrCompression>(
+                "--exr-compression",
+                args.exr_compression.as_deref(),
+            )?
+            .unwrap_or_default(),
+            half: args
+                .half
+                .iter()
+                .filter(|name| !name.trim().is_empty())
+                .map(|name| name.trim().parse::<Aov>())
+                .collect::<Result<Vec<_>, _>>()
+                .context("--half")?,
+        },
+        split_aovs: args.split_aovs,
     })
 }
 

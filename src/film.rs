@@ -270,6 +270,15 @@ impl Frame {
         self.layers.iter_mut().find(|layer| layer.aov == aov)
     }
 
+    /// A frame of `aov` alone (empty if this one lacks it).
+    pub fn only(&self, aov: Aov) -> Frame {
+        Frame {
+            width: self.width,
+            height: self.height,
+            layers: self.layer(aov).into_iter().cloned().collect(),
+        }
+    }
+
     /// A channel by its EXR name, e.g. `"steps.Y"` or `"R"`.
     pub fn channel(&self, name: &str) -> Option<&[f32]> {
         self.layers.iter().find_map(|layer| {

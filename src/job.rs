@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use crate::diagnostics::Diagnostics;
 use crate::film::{Aov, AovSet};
-use crate::output::{self, ExrMetadata, StagedFile};
+use crate::output::{self, ExrFormat, ExrMetadata, StagedFile};
 use crate::render::{RenderOptions, Rendered, Renderer};
 use crate::scene::Scene;
 use crate::stats::RenderStats;
@@ -29,6 +29,9 @@ pub struct RenderRequest {
     /// Extra PNG views, written as `<base>.<aov>.png` beside the PNG (or EXR).
     pub png_views: Vec<Aov>,
     pub stats: Option<PathBuf>,
+    pub exr_format: ExrFormat,
+    /// One EXR per AOV, `<base>.<aov>.exr`, instead of one with them all.
+    pub split_aovs: bool,
 }
 
 impl RenderRequest {
@@ -42,9 +45,28 @@ impl RenderRequest {
         base.with_file_name(format!("{stem}.{}.png", aov.name()))
     }
 
+    /// The EXR files and the AOVs each holds.
+    pub fn exr_files(&self) -> Vec<(PathBuf, Option<Aov>)> {
+        if !self.split_aovs {
+            return vec![(self.exr.clone(), None)];
+        }
+        let stem = self
+            .exr
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        self.aovs
+            .iter()
+            .map(|aov| {
+                let name = format!("{stem}.{}.exr", aov.name());
+                (self.exr.with_file_name(name), Some(aov))
+            })
+            .collect()
+    }
+
     /// Every file the request will write.
     pub fn output_paths(&self) -> Vec<PathBuf> {
-        let mut paths = vec![self.exr.clone()];
+        let mut paths: Vec<PathBuf> = self.exr_files().into_iter().map(|(p, _)| p).collect();
         paths.extend(self.png.clone());
         paths.extend(self.png_views.iter().map(|aov| self.view_path(*aov)));
         paths.extend(self.stats.clone());
@@ -60,6 +82,19 @@ impl RenderRequest {
             return Err(Error::Settings(
                 "--png writes the beauty, which --aov leaves out; add beauty to --aov".into(),
             ));
+        }
+        for aov in &self.exr_format.half {
+            if !output::HALF_AOVS.contains(aov) {
+                return Err(Error::Settings(format!(
+                    "--half: {aov} is data and stays float32; only {} can be half",
+                    output::HALF_AOVS.map(Aov::name).join(" and ")
+                )));
+            }
+            if !self.aovs.contains(*aov) {
+                return Err(Error::Settings(format!(
+                    "--half {aov}: the {aov} AOV is not being written (see --aov)"
+                )));
+            }
         }
         for aov in &self.png_views {
             if !PNG_VIEWS.contains(aov) {
@@ -132,7 +167,21 @@ impl Session {
         let max_steps = request.scene.file.render.max_steps;
         let png_settings = &request.scene.file.output;
         let (exr, pngs) = std::thread::scope(|scope| {
-            let exr = scope.spawn(|| output::encode_exr(frame, &metadata));
+            let exr = scope.spawn(|| {
+                request
+                    .exr_files()
+                    .into_iter()
+                    .map(|(path, aov)| {
+                        let bytes = match aov {
+                            Some(aov) => {
+                                output::encode_exr(&frame.only(aov), &metadata, &request.exr_format)
+                            }
+                            None => output::encode_exr(frame, &metadata, &request.exr_format),
+                        };
+                        bytes.map(|b| (path, b))
+                    })
+                    .collect::<Result<Vec<_>, _>>()
+            });
             let mut pngs = Vec::new();
             if let Some(path) = &request.png {
                 pngs.push((path.clone(), output::encode_beauty_png(frame, png_settings)));
@@ -146,7 +195,10 @@ impl Session {
             }
             (exr.join().expect("EXR encoder thread panicked"), pngs)
         });
-        let mut staged = vec![StagedFile::write(&request.exr, &exr?)?];
+        let mut staged = Vec::new();
+        for (path, bytes) in exr? {
+            staged.push(StagedFile::write(&path, &bytes)?);
+        }
         for (path, bytes) in pngs {
             staged.push(StagedFile::write(&path, &bytes?)?);
         }
@@ -220,6 +272,19 @@ fn exr_metadata(request: &RenderRequest, session: &Session, render_time: Duratio
         render_seconds: render_time.as_secs_f32(),
         attributes: vec![
             ("scene".into(), scene_name),
+            (
+                "sceneHash".into(),
+                format!("murmur3:{}", request.scene.content_hash()),
+            ),
+            ("lipschitz".into(), request.scene.lipschitz().to_string()),
+            ("stepScale".into(), render.step_scale.to_string()),
+            (
+                "shading".into(),
+                serde_json::to_string(&request.scene.file.shading.model)
+                    .expect("an enum serialises")
+                    .trim_matches('"')
+                    .to_owned(),
+            ),
             ("maxSteps".into(), render.max_steps.to_string()),
             ("hitEpsilon".into(), render.hit_epsilon.to_string()),
             ("maxDistance".into(), render.max_distance.to_string()),

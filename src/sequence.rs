@@ -156,6 +156,8 @@ pub fn frame_requests(
                 png: template.png.as_deref().map(|p| frame_path(p, frame)),
                 png_views: template.png_views.clone(),
                 stats: template.stats.as_deref().map(|p| frame_path(p, frame)),
+                exr_format: template.exr_format.clone(),
+                split_aovs: template.split_aovs,
             };
             request.check()?;
             for path in request.output_paths() {

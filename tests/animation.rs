@@ -593,6 +593,8 @@ fn a_sequence_frame_is_the_still_at_its_time() {
         png: Some(dir.join("f_##.png")),
         png_views: vec![],
         stats: None,
+        exr_format: Default::default(),
+        split_aovs: false,
     };
     let frames = sequence::frame_requests(&template, "0..3".parse().unwrap(), 12.0).unwrap();
     let names: Vec<_> = frames

@@ -37,6 +37,8 @@ fn render(spp: u32, name: &str) -> Option<(Manifest, Channels)> {
         png: None,
         png_views: vec![],
         stats: None,
+        exr_format: Default::default(),
+        split_aovs: false,
     };
     session.render_to_files(&request).unwrap();
     common::assert_validation_clean(&session);

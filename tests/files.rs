@@ -41,6 +41,8 @@ fn exr_holds_every_aov_exactly() {
         png: Some(dir.join("out.png")),
         png_views: vec![Aov::Steps],
         stats: Some(dir.join("stats.json")),
+        exr_format: Default::default(),
+        split_aovs: false,
     };
     let stats = session.render_to_files(&request).unwrap();
     common::assert_validation_clean(&session);
@@ -161,6 +163,8 @@ fn requested_aovs_only_reach_the_file() {
         png: None,
         png_views: vec![],
         stats: None,
+        exr_format: Default::default(),
+        split_aovs: false,
     };
     session.render_to_files(&request).unwrap();
     let image = read_exr(&request.exr);
@@ -218,6 +222,8 @@ fn camera_matrices_in_the_header_reproject_positions_onto_their_pixels() {
         png: None,
         png_views: vec![],
         stats: None,
+        exr_format: Default::default(),
+        split_aovs: false,
     };
     session.render_to_files(&request).unwrap();
     let image = read_exr(&request.exr);
@@ -261,4 +267,68 @@ fn camera_matrices_in_the_header_reproject_positions_onto_their_pixels() {
     }
     assert!(hits > 1000, "{hits}");
     common::assert_validation_clean(&session);
+}
+
+/// `--exr-compression piz --half beauty,normal --split-aovs`: one file per
+/// AOV, each in PIZ, half floats only where asked, data still float32.
+#[test]
+fn compression_half_floats_and_one_file_per_aov() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let dir = common::scratch_dir("exr-split");
+    let scene = common::load_scene("examples/lit.toml")
+        .with_resolution(Some(32), Some(18))
+        .unwrap();
+    let aovs = AovSet::new([Aov::Beauty, Aov::Normal, Aov::Steps, Aov::Position]);
+    let frame = session.renderer.render(&scene, &aovs).unwrap().frame;
+    let request = RenderRequest {
+        scene,
+        aovs,
+        exr: dir.join("split.exr"),
+        png: None,
+        png_views: vec![],
+        stats: None,
+        exr_format: vkmarch::output::ExrFormat {
+            compression: vkmarch::output::ExrCompression::Piz,
+            half: vec![Aov::Beauty, Aov::Normal],
+        },
+        split_aovs: true,
+    };
+    session.render_to_files(&request).unwrap();
+    common::assert_validation_clean(&session);
+    assert!(!request.exr.exists(), "no combined file");
+    for aov in [Aov::Beauty, Aov::Normal, Aov::Steps, Aov::Position] {
+        let image = read_exr(&dir.join(format!("split.{}.exr", aov.name())));
+        let layer = &image.layer_data[0];
+        assert_eq!(layer.encoding.compression, Compression::PIZ);
+        assert_eq!(layer.channel_data.list.len(), aov.channels().len());
+        let hash = layer.attributes.other.get(&Text::from("vkmarch/sceneHash"));
+        assert!(
+            matches!(hash, Some(AttributeValue::Text(t)) if t.to_string().starts_with("murmur3:"))
+        );
+        for channel in &layer.channel_data.list {
+            let name = channel.name.to_string();
+            let want = frame.channel(&name).unwrap();
+            match &channel.sample_data {
+                FlatSamples::F16(samples) => {
+                    assert!(matches!(aov, Aov::Beauty | Aov::Normal), "{name} is half");
+                    for (a, b) in samples.iter().zip(want) {
+                        assert_eq!(a.to_bits(), exr::prelude::f16::from_f32(*b).to_bits());
+                    }
+                }
+                FlatSamples::F32(samples) => {
+                    assert!(
+                        matches!(aov, Aov::Steps | Aov::Position),
+                        "{name} is float32"
+                    );
+                    assert!(samples
+                        .iter()
+                        .zip(want)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()));
+                }
+                FlatSamples::U32(_) => panic!("{name} is u32"),
+            }
+        }
+    }
 }

@@ -50,6 +50,8 @@ fn exrinfo_and_oiiotool_read_every_channel() {
         png: None,
         png_views: vec![],
         stats: None,
+        exr_format: Default::default(),
+        split_aovs: false,
     };
     session.render_to_files(&request).unwrap();
     let frame = session

@@ -1,4 +1,5 @@
-//! Single-part scanline EXR with every AOV as float32 `layer.channel`s.
+//! Single-part scanline EXR with every AOV as `layer.channel`s: float32, or
+//! half for the beauty and normals on request, in the compression asked for.
 
 use std::io::Cursor;
 
@@ -6,7 +7,45 @@ use exr::prelude::*;
 use std::result::Result;
 
 use super::OutputError;
-use crate::film::Frame;
+use crate::film::{Aov, Frame};
+
+/// The EXR compressions `--exr-compression` offers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum ExrCompression {
+    None,
+    Rle,
+    /// Zlib, one scanline per block: the default, fast to read back in parts.
+    #[default]
+    Zips,
+    /// Zlib, 16 scanlines per block.
+    Zip,
+    /// Wavelet; best on noisy float data.
+    Piz,
+}
+
+impl ExrCompression {
+    fn codec(self) -> Compression {
+        match self {
+            ExrCompression::None => Compression::Uncompressed,
+            ExrCompression::Rle => Compression::RLE,
+            ExrCompression::Zips => Compression::ZIP1,
+            ExrCompression::Zip => Compression::ZIP16,
+            ExrCompression::Piz => Compression::PIZ,
+        }
+    }
+}
+
+/// How the pixels are stored.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ExrFormat {
+    pub compression: ExrCompression,
+    /// AOVs stored as 16-bit half floats; only `HALF_AOVS` may be.
+    pub half: Vec<Aov>,
+}
+
+/// The AOVs whose precision is a matter of taste: every other channel is
+/// data (counts, ids, positions) and stays float32.
+pub const HALF_AOVS: [Aov; 2] = [Aov::Beauty, Aov::Normal];
 
 /// Header attributes beside the pixels.
 #[derive(Debug, Clone, Default)]
@@ -23,13 +62,24 @@ pub struct ExrMetadata {
     pub named_text: Vec<(String, String)>,
 }
 
-/// Encodes `frame` as an EXR file in memory (ZIPS compression, increasing Y).
-pub fn encode_exr(frame: &Frame, metadata: &ExrMetadata) -> Result<Vec<u8>, OutputError> {
+/// Encodes `frame` as an EXR file in memory (increasing Y).
+pub fn encode_exr(
+    frame: &Frame,
+    metadata: &ExrMetadata,
+    format: &ExrFormat,
+) -> Result<Vec<u8>, OutputError> {
     let size = (frame.width as usize, frame.height as usize);
-    let channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = frame
-        .named_channels()
-        .map(|(name, samples)| AnyChannel::new(name, FlatSamples::F32(samples.to_vec())))
-        .collect();
+    let mut channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = SmallVec::new();
+    for layer in &frame.layers {
+        for (name, samples) in layer.aov.channels().iter().zip(&layer.channels) {
+            let samples = if format.half.contains(&layer.aov) {
+                FlatSamples::F16(samples.iter().map(|v| f16::from_f32(*v)).collect())
+            } else {
+                FlatSamples::F32(samples.clone())
+            };
+            channels.push(AnyChannel::new(*name, samples));
+        }
+    }
     let mut attributes = LayerAttributes {
         software_name: Some(Text::from(
             format!("vkmarch {}", env!("CARGO_PKG_VERSION")).as_str(),
@@ -55,7 +105,7 @@ pub fn encode_exr(frame: &Frame, metadata: &ExrMetadata) -> Result<Vec<u8>, Outp
     attributes.world_to_camera = metadata.world_to_camera;
     attributes.world_to_normalized_device = metadata.world_to_ndc;
     let encoding = Encoding {
-        compression: Compression::ZIP1,
+        compression: format.compression.codec(),
         blocks: Blocks::ScanLines,
         line_order: LineOrder::Increasing,
     };
@@ -83,7 +133,7 @@ mod tests {
             world_to_ndc: None,
             named_text: vec![],
         };
-        let bytes = encode_exr(&frame, &metadata).unwrap();
+        let bytes = encode_exr(&frame, &metadata, &ExrFormat::default()).unwrap();
         let image = read()
             .no_deep_data()
             .largest_resolution_level()
@@ -122,6 +172,30 @@ mod tests {
             Some(std::array::from_fn(|i| i as f32))
         );
         assert_eq!(layer.attributes.world_to_normalized_device, None);
+
+        let half = ExrFormat {
+            compression: ExrCompression::Piz,
+            half: vec![Aov::Beauty],
+        };
+        let bytes = encode_exr(&frame, &metadata, &half).unwrap();
+        let image = read()
+            .no_deep_data()
+            .largest_resolution_level()
+            .all_channels()
+            .first_valid_layer()
+            .all_attributes()
+            .from_buffered(Cursor::new(bytes))
+            .unwrap();
+        let layer = &image.layer_data;
+        assert_eq!(layer.encoding.compression, Compression::PIZ);
+        assert!(matches!(
+            layer.channel_data.list[0].sample_data,
+            FlatSamples::F16(_)
+        ));
+        assert!(matches!(
+            layer.channel_data.list[4].sample_data,
+            FlatSamples::F32(_)
+        ));
         assert_eq!(
             other.get(&Text::from("renderTimeSeconds")),
             Some(&AttributeValue::F32(0.5))

@@ -6,7 +6,7 @@ mod exr_file;
 mod files;
 mod png_file;
 
-pub use exr_file::{encode_exr, ExrMetadata};
+pub use exr_file::{encode_exr, ExrCompression, ExrFormat, ExrMetadata, HALF_AOVS};
 pub use files::{check_output_path, StagedFile};
 pub use png_file::{encode_beauty_png, encode_steps_heatmap_png, srgb_encode, tone_map};
 

@@ -1056,6 +1056,15 @@ impl Scene {
         shader::compile(&self.kernel_segments())
     }
 
+    /// MurmurHash3 of the scene file's text, as hex: tells renders of
+    /// different versions of a file apart.
+    pub fn content_hash(&self) -> String {
+        format!(
+            "{:08x}",
+            crate::cryptomatte::murmur3_32(self.origin.text.as_bytes(), 0)
+        )
+    }
+
     /// The Lipschitz bound the tracer divides its steps by.
     pub fn lipschitz(&self) -> f32 {
         self.file

@@ -46,6 +46,15 @@ pub enum Command {
     Bench(BenchArgs),
     /// Parse a scene and compile its kernel, without a GPU.
     Check(CheckArgs),
+    /// Describe an EXR: parts, channels and value ranges; for a vkmarch
+    /// file, its settings and the diagnostics summary.
+    Inspect(InspectArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct InspectArgs {
+    /// The EXR file.
+    pub file: PathBuf,
 }
 
 #[derive(Debug, clap::Args)]
@@ -169,6 +178,11 @@ impl Cli {
             Command::Devices => self.devices()?,
             Command::Bench(args) => self.bench(args)?,
             Command::Check(args) => return check(args),
+            Command::Inspect(args) => {
+                let inspection = vkmarch::output::inspect(&args.file)?;
+                print!("{}", inspection.report);
+                return Ok(());
+            }
         };
         let errors = instance.validation_errors();
         if errors > 0 {

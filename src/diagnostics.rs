@@ -14,6 +14,30 @@ pub const OVERSTATED_GRADIENT: f32 = 1.05;
 /// Shares below this are not worth a line of advice.
 const NOTICEABLE: f64 = 0.001;
 
+/// The march settings the advice refers to, from a scene or read back from
+/// a file's header.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MarchSettings {
+    pub max_steps: u32,
+    pub hit_epsilon: f32,
+    pub max_distance: f32,
+    pub step_scale: f32,
+    pub lipschitz: f32,
+}
+
+impl MarchSettings {
+    pub fn of(scene: &Scene) -> Self {
+        let render = &scene.file.render;
+        Self {
+            max_steps: render.max_steps,
+            hit_epsilon: render.hit_epsilon,
+            max_distance: render.max_distance,
+            step_scale: render.step_scale,
+            lipschitz: scene.lipschitz(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Diagnostics {
     pub pixels: u64,
@@ -41,7 +65,11 @@ impl Diagnostics {
     /// Summarises `frame`, rendered from `scene`; uses the diagnostics AOVs
     /// where the frame has them.
     pub fn of(frame: &Frame, scene: &Scene) -> Self {
-        let render = &scene.file.render;
+        Self::with_settings(frame, &MarchSettings::of(scene))
+    }
+
+    /// Summarises `frame`, rendered with `render`.
+    pub fn with_settings(frame: &Frame, render: &MarchSettings) -> Self {
         let termination = frame.channel("termination.Y");
         let residual = frame.channel("residual.Y");
         let gradient = frame.channel("grad.Y");
@@ -82,12 +110,11 @@ impl Diagnostics {
             near_misses,
             advice: Vec::new(),
         };
-        diagnostics.advice = diagnostics.advise(scene);
+        diagnostics.advice = diagnostics.advise(render);
         diagnostics
     }
 
-    fn advise(&self, scene: &Scene) -> Vec<String> {
-        let render = &scene.file.render;
+    fn advise(&self, render: &MarchSettings) -> Vec<String> {
         let mut advice = Vec::new();
         if self.out_of_steps_fraction > NOTICEABLE {
             advice.push(format!(
@@ -99,13 +126,13 @@ impl Diagnostics {
         }
         if let (Some(share), Some(worst)) = (self.overstated_fraction, self.worst_gradient) {
             // Steps are d * multiplier: safe while multiplier * gradient <= 1.
-            let multiplier = scene.step_multiplier();
+            let multiplier = render.step_scale / render.lipschitz;
             if share > NOTICEABLE && worst * multiplier > 1.0 {
                 advice.push(format!(
                     "{} of hits see a gradient above {OVERSTATED_GRADIENT} (worst {worst:.3}): the field overstates distances; set render.lipschitz = {:.3} (now {}) or render.step_scale = {:.3}",
                     percent(share),
                     worst,
-                    scene.lipschitz(),
+                    render.lipschitz,
                     (render.step_scale / (worst * multiplier)).min(1.0),
                 ));
             }

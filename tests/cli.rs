@@ -520,3 +520,54 @@ fn sequence_flag_errors() {
         ],
     );
 }
+
+#[test]
+fn inspect_describes_a_render_and_refuses_other_files() {
+    if !vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("cli-inspect");
+    let exr = dir.join("d.exr");
+    let exr = exr.to_str().unwrap();
+    let render = vkmarch(&[
+        "render",
+        "examples/seed/displaced.toml",
+        "-o",
+        exr,
+        "--width",
+        "96",
+        "--height",
+        "96",
+    ]);
+    assert!(render.status.success(), "{render:?}");
+    let stderr = String::from_utf8_lossy(&render.stderr);
+    assert!(stderr.contains("vkmarch: advice: "), "{stderr}");
+    let output = vkmarch(&["inspect", exr]);
+    assert!(output.status.success(), "{output:?}");
+    let report = String::from_utf8_lossy(&output.stdout);
+    for expected in [
+        "1 part(s), display window 96x96",
+        "steps.Y",
+        "termination.Y      float 0 .. 2",
+        "maxSteps = 32",
+        "sceneHash = murmur3:",
+        "diagnostics: ",
+        "set render.lipschitz = ",
+    ] {
+        assert!(report.contains(expected), "{report}\nlacks {expected:?}");
+    }
+    let not_exr = write(&dir, "notes.exr", b"not an EXR");
+    let output = vkmarch(&["inspect", not_exr.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(
+        stderr.contains("notes.exr: not a readable EXR file: invalid: file identifier missing"),
+        "{stderr}"
+    );
+    let empty = common::scratch_dir("cli-inspect-errors");
+    assert_fails(
+        &empty,
+        &["inspect", empty.join("missing.exr").to_str().unwrap()],
+        &["missing.exr: not a readable EXR file"],
+    );
+}

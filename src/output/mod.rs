@@ -4,10 +4,12 @@
 pub mod colormap;
 mod exr_file;
 mod files;
+mod inspect;
 mod png_file;
 
 pub use exr_file::{encode_exr, ExrCompression, ExrFormat, ExrMetadata, HALF_AOVS};
 pub use files::{check_output_path, StagedFile};
+pub use inspect::{inspect, ChannelSummary, Inspection};
 pub use png_file::{encode_beauty_png, encode_steps_heatmap_png, srgb_encode, tone_map};
 
 use std::path::PathBuf;

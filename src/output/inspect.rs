@@ -1,0 +1,222 @@
+//! `vkmarch inspect`: what an EXR holds, for a render farm's output without
+//! a viewer — its parts, channels and their value ranges, and for a file
+//! vkmarch wrote, the settings it was rendered with and the diagnostics
+//! summary recomputed from its channels.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use exr::prelude::*;
+
+use super::OutputError;
+use crate::diagnostics::{Diagnostics, MarchSettings};
+use crate::film::{Aov, AovSet, Frame};
+
+/// One channel's name, sample type and range.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelSummary {
+    pub name: String,
+    pub sample_type: &'static str,
+    /// Smallest and largest finite value; `None` when no value is finite.
+    pub range: Option<(f32, f32)>,
+    pub non_finite: usize,
+}
+
+/// A file's description, ready to print.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Inspection {
+    pub report: String,
+    pub diagnostics: Option<Diagnostics>,
+}
+
+fn summarise(name: String, samples: &FlatSamples) -> ChannelSummary {
+    let sample_type = match samples {
+        FlatSamples::F16(_) => "half",
+        FlatSamples::F32(_) => "float",
+        FlatSamples::U32(_) => "uint",
+    };
+    let mut range: Option<(f32, f32)> = None;
+    let mut non_finite = 0;
+    for v in samples.values_as_f32() {
+        if v.is_finite() {
+            range = Some(range.map_or((v, v), |(lo, hi)| (lo.min(v), hi.max(v))));
+        } else {
+            non_finite += 1;
+        }
+    }
+    ChannelSummary {
+        name,
+        sample_type,
+        range,
+        non_finite,
+    }
+}
+
+fn text_attribute(attributes: &LayerAttributes, name: &str) -> Option<String> {
+    match attributes.other.get(&Text::from(name)) {
+        Some(AttributeValue::Text(text)) => Some(text.to_string()),
+        _ => None,
+    }
+}
+
+/// Reads and describes the EXR at `path`.
+pub fn inspect(path: &Path) -> std::result::Result<Inspection, OutputError> {
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|err| OutputError::Path {
+            path: path.to_owned(),
+            message: format!("not a readable EXR file: {err}"),
+        })?;
+    let mut report = String::new();
+    let display = image.attributes.display_window;
+    writeln!(
+        report,
+        "{}: {} part(s), display window {}x{} at ({}, {})",
+        path.display(),
+        image.layer_data.len(),
+        display.size.0,
+        display.size.1,
+        display.position.0,
+        display.position.1
+    )
+    .unwrap();
+    let mut diagnostics = None;
+    for (index, layer) in image.layer_data.iter().enumerate() {
+        let attributes = &layer.attributes;
+        let name = attributes
+            .layer_name
+            .as_ref()
+            .map_or_else(|| "(unnamed)".to_owned(), |n| n.to_string());
+        writeln!(
+            report,
+            "part {index} {name}: {}x{} at ({}, {}), {:?}, {} channel(s)",
+            layer.size.0,
+            layer.size.1,
+            attributes.layer_position.0,
+            attributes.layer_position.1,
+            layer.encoding.compression,
+            layer.channel_data.list.len()
+        )
+        .unwrap();
+        let channels: Vec<ChannelSummary> = layer
+            .channel_data
+            .list
+            .iter()
+            .map(|c| summarise(c.name.to_string(), &c.sample_data))
+            .collect();
+        for c in &channels {
+            let range = c.range.map_or_else(
+                || "no finite value".to_owned(),
+                |(lo, hi)| format!("{lo} .. {hi}"),
+            );
+            let non_finite = if c.non_finite > 0 {
+                format!(", {} non-finite", c.non_finite)
+            } else {
+                String::new()
+            };
+            writeln!(
+                report,
+                "  {:<18} {:<5} {range}{non_finite}",
+                c.name, c.sample_type
+            )
+            .unwrap();
+        }
+        let mut settings: Vec<(String, String)> = attributes
+            .other
+            .iter()
+            .filter_map(|(key, value)| {
+                let key = key.to_string();
+                let name = key.strip_prefix("vkmarch/")?.to_owned();
+                match value {
+                    AttributeValue::Text(text) => Some((name, text.to_string())),
+                    _ => None,
+                }
+            })
+            .collect();
+        if settings.is_empty() {
+            continue;
+        }
+        settings.sort();
+        let software = attributes
+            .software_name
+            .as_ref()
+            .map_or_else(String::new, |s| s.to_string());
+        writeln!(report, "rendered by {software} with:").unwrap();
+        for (key, value) in &settings {
+            writeln!(report, "  {key} = {value}").unwrap();
+        }
+        if let Some(seconds) = match attributes.other.get(&Text::from("renderTimeSeconds")) {
+            Some(AttributeValue::F32(s)) => Some(*s),
+            _ => None,
+        } {
+            writeln!(report, "  render time = {seconds:.3} s").unwrap();
+        }
+        let frame = frame_of(layer);
+        let number = |key: &str| {
+            text_attribute(attributes, &format!("vkmarch/{key}"))?
+                .parse()
+                .ok()
+        };
+        if let (Some(frame), Some(max_steps), Some(hit_epsilon), Some(max_distance)) = (
+            frame,
+            number("maxSteps").map(|v: f32| v as u32),
+            number("hitEpsilon"),
+            number("maxDistance"),
+        ) {
+            let summary = Diagnostics::with_settings(
+                &frame,
+                &MarchSettings {
+                    max_steps,
+                    hit_epsilon,
+                    max_distance,
+                    step_scale: number("stepScale").unwrap_or(1.0),
+                    lipschitz: number("lipschitz").unwrap_or(1.0),
+                },
+            );
+            for line in summary.lines() {
+                writeln!(report, "{line}").unwrap();
+            }
+            diagnostics = Some(summary);
+        }
+    }
+    Ok(Inspection {
+        report,
+        diagnostics,
+    })
+}
+
+/// The AOVs of `layer` that the diagnostics read, as a frame; `None` without
+/// a termination channel.
+fn frame_of(layer: &Layer<AnyChannels<FlatSamples>>) -> Option<Frame> {
+    let find = |name: &str| {
+        layer
+            .channel_data
+            .list
+            .iter()
+            .find(|c| c.name.to_string() == name)
+            .map(|c| c.sample_data.values_as_f32().collect::<Vec<f32>>())
+    };
+    let wanted = [Aov::Termination, Aov::Residual, Aov::Grad, Aov::Overshoot];
+    let present: Vec<Aov> = wanted
+        .into_iter()
+        .filter(|aov| find(aov.channels()[0]).is_some())
+        .collect();
+    if !present.contains(&Aov::Termination) {
+        return None;
+    }
+    let mut frame = Frame::zeroed(
+        layer.size.0 as u32,
+        layer.size.1 as u32,
+        &AovSet::new(present.iter().copied()),
+    );
+    for aov in present {
+        let samples = find(aov.channels()[0]).expect("present");
+        frame.layer_mut(aov).expect("in the set").channels[0] = samples;
+    }
+    Some(frame)
+}

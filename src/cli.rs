@@ -79,7 +79,8 @@ pub struct RenderArgs {
     /// Also write the beauty as an 8-bit PNG.
     #[arg(long, value_name = "OUT.png")]
     pub png: Option<PathBuf>,
-    /// PNG views of AOVs (`steps`: a Turbo heatmap), written as <base>.<aov>.png.
+    /// PNG views of AOVs, written as <base>.<aov>.png: steps (a Turbo heatmap),
+    /// normal, depth, termination.
     #[arg(long, value_name = "AOV,...", value_delimiter = ',')]
     pub png_aov: Vec<String>,
     /// Override the scene's width in pixels.

@@ -187,7 +187,7 @@ fn flag_errors() {
         ("--width", "20000", "--width: must be between 1 and 16384"),
         ("--height", "0", "--height: must be between 1 and 16384"),
         ("--aov", "steps,bogus", "--aov: unknown AOV \"bogus\""),
-        ("--png-aov", "normal", "no PNG view of normal"),
+        ("--png-aov", "position", "no PNG view of position"),
         ("--tile", "0", "--tile: must be at least 1"),
         ("--timeout", "0", "--timeout: must be a positive number"),
         ("--spp", "0", "--spp: must be between 1 and 1024"),

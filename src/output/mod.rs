@@ -10,7 +10,10 @@ mod png_file;
 pub use exr_file::{encode_exr, ExrCompression, ExrFormat, ExrMetadata, HALF_AOVS};
 pub use files::{check_output_path, StagedFile};
 pub use inspect::{inspect, ChannelSummary, Inspection};
-pub use png_file::{encode_beauty_png, encode_steps_heatmap_png, srgb_encode, tone_map};
+pub use png_file::{
+    encode_beauty_png, encode_depth_png, encode_normals_png, encode_steps_heatmap_png,
+    encode_termination_png, srgb_encode, tone_map, TERMINATION_COLOURS,
+};
 
 use std::path::PathBuf;
 

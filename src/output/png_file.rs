@@ -1,5 +1,5 @@
-//! 8-bit PNG views of a frame: the beauty, and the step-count heatmap. PNGs are
-//! for looking at; the EXR holds the data.
+//! 8-bit PNG views of a frame: the beauty, the step-count heatmap, normals,
+//! depth and termination. PNGs are for looking at; the EXR holds the data.
 
 use image::codecs::png::PngEncoder;
 use image::{ExtendedColorType, ImageEncoder};
@@ -62,6 +62,59 @@ pub fn encode_beauty_png(frame: &Frame, output: &OutputSection) -> Result<Vec<u8
     encode_rgb8(frame.width, frame.height, &rgb)
 }
 
+/// Normals as colours, `n * 0.5 + 0.5` (misses, whose normal is 0, grey).
+pub fn encode_normals_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
+    let layer = frame
+        .layer(Aov::Normal)
+        .ok_or(OutputError::MissingAov(Aov::Normal))?;
+    let mut rgb = Vec::with_capacity(frame.pixel_count() * 3);
+    for i in 0..frame.pixel_count() {
+        rgb.extend(layer.channels.iter().map(|c| quantize(c[i] * 0.5 + 0.5)));
+    }
+    encode_rgb8(frame.width, frame.height, &rgb)
+}
+
+/// Depth as grey, white at the nearest hit and black at the farthest;
+/// misses (infinite depth) black.
+pub fn encode_depth_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
+    let depth = frame
+        .channel("Z")
+        .ok_or(OutputError::MissingAov(Aov::Depth))?;
+    let finite = depth.iter().copied().filter(|d| d.is_finite());
+    let (near, far) = finite.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), d| {
+        (lo.min(d), hi.max(d))
+    });
+    let span = (far - near).max(f32::MIN_POSITIVE);
+    let rgb: Vec<u8> = depth
+        .iter()
+        .flat_map(|d| {
+            let grey = if d.is_finite() {
+                quantize(1.0 - (d - near) / span)
+            } else {
+                0
+            };
+            [grey; 3]
+        })
+        .collect();
+    encode_rgb8(frame.width, frame.height, &rgb)
+}
+
+/// How each ray ended, as `TERMINATION_COLOURS`.
+pub fn encode_termination_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
+    let codes = frame
+        .channel("termination.Y")
+        .ok_or(OutputError::MissingAov(Aov::Termination))?;
+    let rgb: Vec<u8> = codes
+        .iter()
+        .flat_map(|c| TERMINATION_COLOURS[(*c as usize).min(2)])
+        .collect();
+    encode_rgb8(frame.width, frame.height, &rgb)
+}
+
+/// Miss (past the maximum distance): dark blue; hit: light grey; out of
+/// steps: red, the pixels that need attention.
+pub const TERMINATION_COLOURS: [[u8; 3]; 3] = [[20, 30, 80], [200, 200, 200], [230, 30, 30]];
+
 /// Step counts as Turbo colours: `turbo(steps / max_steps)`, so 0 is dark blue
 /// and a ray that used its whole budget is dark red.
 pub fn encode_steps_heatmap_png(frame: &Frame, max_steps: u32) -> Result<Vec<u8>, OutputError> {
@@ -86,6 +139,31 @@ mod tests {
         assert_eq!(srgb_encode(0.0), 0.0);
         assert!((srgb_encode(1.0) - 1.0).abs() < 1e-6);
         assert!((srgb_encode(0.18) - 0.4614).abs() < 1e-3);
+    }
+
+    #[test]
+    fn normal_depth_and_termination_views() {
+        let mut frame = Frame::zeroed(
+            3,
+            1,
+            &AovSet::new([Aov::Normal, Aov::Depth, Aov::Termination]),
+        );
+        frame.layer_mut(Aov::Normal).unwrap().channels[0] = vec![1.0, -1.0, 0.0];
+        frame.layer_mut(Aov::Depth).unwrap().channels[0] = vec![2.0, 4.0, f32::INFINITY];
+        frame.layer_mut(Aov::Termination).unwrap().channels[0] = vec![0.0, 1.0, 2.0];
+        let decode = |png: Vec<u8>| image::load_from_memory(&png).unwrap().to_rgb8();
+        let normals = decode(encode_normals_png(&frame).unwrap());
+        assert_eq!(normals.get_pixel(0, 0).0, [255, 128, 128]);
+        assert_eq!(normals.get_pixel(1, 0).0, [0, 128, 128]);
+        let depth = decode(encode_depth_png(&frame).unwrap());
+        assert_eq!([0, 1, 2].map(|x| depth.get_pixel(x, 0).0[0]), [255, 0, 0]);
+        let termination = decode(encode_termination_png(&frame).unwrap());
+        for x in 0..3 {
+            assert_eq!(
+                termination.get_pixel(x, 0).0,
+                TERMINATION_COLOURS[x as usize]
+            );
+        }
     }
 
     #[test]

@@ -130,6 +130,9 @@ pub struct RenderArgs {
     /// One EXR per AOV, <base>.<aov>.exr, instead of one holding them all.
     #[arg(long)]
     pub split_aovs: bool,
+    /// Every AOV side by side in one labelled PNG.
+    #[arg(long, value_name = "SHEET.png")]
+    pub contact_sheet: Option<PathBuf>,
     /// The PNG's tone curve: none, reinhard or aces (overrides output.tone_map).
     #[arg(long, value_name = "CURVE")]
     pub tone_map: Option<String>,
@@ -427,6 +430,7 @@ fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
                 .context("--half")?,
         },
         split_aovs: args.split_aovs,
+        contact_sheet: args.contact_sheet.clone(),
     })
 }
 

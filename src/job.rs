@@ -32,6 +32,8 @@ pub struct RenderRequest {
     pub exr_format: ExrFormat,
     /// One EXR per AOV, `<base>.<aov>.exr`, instead of one with them all.
     pub split_aovs: bool,
+    /// Every AOV side by side in one labelled PNG.
+    pub contact_sheet: Option<PathBuf>,
 }
 
 impl RenderRequest {
@@ -69,6 +71,7 @@ impl RenderRequest {
         let mut paths: Vec<PathBuf> = self.exr_files().into_iter().map(|(p, _)| p).collect();
         paths.extend(self.png.clone());
         paths.extend(self.png_views.iter().map(|aov| self.view_path(*aov)));
+        paths.extend(self.contact_sheet.clone());
         paths.extend(self.stats.clone());
         paths
     }
@@ -195,6 +198,10 @@ impl Session {
                     other => Err(output::OutputError::MissingAov(*other)),
                 };
                 pngs.push((request.view_path(*aov), bytes));
+            }
+            if let Some(path) = &request.contact_sheet {
+                let sheet = output::encode_contact_sheet(frame, png_settings, max_steps);
+                pngs.push((path.clone(), sheet));
             }
             (exr.join().expect("EXR encoder thread panicked"), pngs)
         });

@@ -158,6 +158,10 @@ pub fn frame_requests(
                 stats: template.stats.as_deref().map(|p| frame_path(p, frame)),
                 exr_format: template.exr_format.clone(),
                 split_aovs: template.split_aovs,
+                contact_sheet: template
+                    .contact_sheet
+                    .as_deref()
+                    .map(|p| frame_path(p, frame)),
             };
             request.check()?;
             for path in request.output_paths() {

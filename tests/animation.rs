@@ -595,6 +595,7 @@ fn a_sequence_frame_is_the_still_at_its_time() {
         stats: None,
         exr_format: Default::default(),
         split_aovs: false,
+        contact_sheet: None,
     };
     let frames = sequence::frame_requests(&template, "0..3".parse().unwrap(), 12.0).unwrap();
     let names: Vec<_> = frames

@@ -529,6 +529,7 @@ fn inspect_describes_a_render_and_refuses_other_files() {
     let dir = common::scratch_dir("cli-inspect");
     let exr = dir.join("d.exr");
     let exr = exr.to_str().unwrap();
+    let sheet = dir.join("sheet.png");
     let render = vkmarch(&[
         "render",
         "examples/seed/displaced.toml",
@@ -538,8 +539,16 @@ fn inspect_describes_a_render_and_refuses_other_files() {
         "96",
         "--height",
         "96",
+        "--contact-sheet",
+        sheet.to_str().unwrap(),
     ]);
     assert!(render.status.success(), "{render:?}");
+    // 13 default AOVs: 4 columns of 160-pixel cells (the label width), 4 rows.
+    let sheet = image::open(&sheet).unwrap();
+    assert_eq!(
+        (sheet.width(), sheet.height()),
+        (4 * 166 + 6, 4 * (12 + 96 + 18 + 6) + 6)
+    );
     let stderr = String::from_utf8_lossy(&render.stderr);
     assert!(stderr.contains("vkmarch: advice: "), "{stderr}");
     let output = vkmarch(&["inspect", exr]);

@@ -39,6 +39,7 @@ fn render(spp: u32, name: &str) -> Option<(Manifest, Channels)> {
         stats: None,
         exr_format: Default::default(),
         split_aovs: false,
+        contact_sheet: None,
     };
     session.render_to_files(&request).unwrap();
     common::assert_validation_clean(&session);

@@ -43,6 +43,7 @@ fn exr_holds_every_aov_exactly() {
         stats: Some(dir.join("stats.json")),
         exr_format: Default::default(),
         split_aovs: false,
+        contact_sheet: None,
     };
     let stats = session.render_to_files(&request).unwrap();
     common::assert_validation_clean(&session);
@@ -165,6 +166,7 @@ fn requested_aovs_only_reach_the_file() {
         stats: None,
         exr_format: Default::default(),
         split_aovs: false,
+        contact_sheet: None,
     };
     session.render_to_files(&request).unwrap();
     let image = read_exr(&request.exr);
@@ -224,6 +226,7 @@ fn camera_matrices_in_the_header_reproject_positions_onto_their_pixels() {
         stats: None,
         exr_format: Default::default(),
         split_aovs: false,
+        contact_sheet: None,
     };
     session.render_to_files(&request).unwrap();
     let image = read_exr(&request.exr);
@@ -294,6 +297,7 @@ fn compression_half_floats_and_one_file_per_aov() {
             half: vec![Aov::Beauty, Aov::Normal],
         },
         split_aovs: true,
+        contact_sheet: None,
     };
     session.render_to_files(&request).unwrap();
     common::assert_validation_clean(&session);

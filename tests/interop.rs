@@ -52,6 +52,7 @@ fn exrinfo_and_oiiotool_read_every_channel() {
         stats: None,
         exr_format: Default::default(),
         split_aovs: false,
+        contact_sheet: None,
     };
     session.render_to_files(&request).unwrap();
     let frame = session

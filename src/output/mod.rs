@@ -2,11 +2,13 @@
 //! appear complete or not at all. Nothing here touches Vulkan.
 
 pub mod colormap;
+mod contact_sheet;
 mod exr_file;
 mod files;
 mod inspect;
 mod png_file;
 
+pub use contact_sheet::encode_contact_sheet;
 pub use exr_file::{encode_exr, ExrCompression, ExrFormat, ExrMetadata, HALF_AOVS};
 pub use files::{check_output_path, StagedFile};
 pub use inspect::{inspect, ChannelSummary, Inspection};

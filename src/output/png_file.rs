@@ -17,7 +17,7 @@ pub fn srgb_encode(linear: f32) -> f32 {
     }
 }
 
-fn quantize(value: f32) -> u8 {
+pub(super) fn quantize(value: f32) -> u8 {
     if value.is_nan() {
         0
     } else {
@@ -25,7 +25,7 @@ fn quantize(value: f32) -> u8 {
     }
 }
 
-fn encode_rgb8(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, OutputError> {
+pub(super) fn encode_rgb8(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, OutputError> {
     let mut bytes = Vec::new();
     PngEncoder::new(&mut bytes).write_image(rgb, width, height, ExtendedColorType::Rgb8)?;
     Ok(bytes)
@@ -41,20 +41,25 @@ pub fn tone_map(value: f32, curve: ToneMap) -> f32 {
     }
 }
 
+/// A linear beauty value to 8 bits: exposure, tone curve, transfer.
+pub(super) fn beauty_encoder(output: &OutputSection) -> impl Fn(f32) -> u8 + '_ {
+    let gain = output.exposure.exp2();
+    move |v: f32| {
+        let v = tone_map((v * gain).max(0.0), output.tone_map);
+        match output.png_transfer {
+            PngTransfer::Linear => quantize(v),
+            PngTransfer::Srgb => quantize(srgb_encode(v)),
+        }
+    }
+}
+
 /// The beauty's RGB (alpha dropped, as the tutorial shows it): scaled by the
 /// exposure, tone-mapped, then linear or sRGB-encoded.
 pub fn encode_beauty_png(frame: &Frame, output: &OutputSection) -> Result<Vec<u8>, OutputError> {
     let layer = frame
         .layer(Aov::Beauty)
         .ok_or(OutputError::MissingAov(Aov::Beauty))?;
-    let gain = output.exposure.exp2();
-    let encode = |v: f32| {
-        let v = tone_map((v * gain).max(0.0), output.tone_map);
-        match output.png_transfer {
-            PngTransfer::Linear => quantize(v),
-            PngTransfer::Srgb => quantize(srgb_encode(v)),
-        }
-    };
+    let encode = beauty_encoder(output);
     let mut rgb = Vec::with_capacity(frame.pixel_count() * 3);
     for i in 0..frame.pixel_count() {
         rgb.extend(layer.channels[..3].iter().map(|c| encode(c[i])));

@@ -16,7 +16,13 @@ use crate::vk::{Device, DeviceSelector, Instance, InstanceOptions};
 use crate::Error;
 
 /// PNG views other than the beauty that `--png-aov` can ask for.
-pub const PNG_VIEWS: [Aov; 4] = [Aov::Steps, Aov::Normal, Aov::Depth, Aov::Termination];
+pub const PNG_VIEWS: [Aov; 5] = [
+    Aov::Steps,
+    Aov::Cost,
+    Aov::Normal,
+    Aov::Depth,
+    Aov::Termination,
+];
 
 /// What to render and where the files go.
 #[derive(Debug, Clone)]
@@ -192,6 +198,7 @@ impl Session {
             for aov in &request.png_views {
                 let bytes = match aov {
                     Aov::Steps => output::encode_steps_heatmap_png(frame, max_steps),
+                    Aov::Cost => output::encode_cost_heatmap_png(frame),
                     Aov::Normal => output::encode_normals_png(frame),
                     Aov::Depth => output::encode_depth_png(frame),
                     Aov::Termination => output::encode_termination_png(frame),

@@ -111,7 +111,9 @@ fn exr_holds_every_aov_exactly() {
         .unwrap()
         .to_rgb8();
     let steps = expected.channel("steps.Y").unwrap();
-    for (i, pixel) in heatmap.pixels().enumerate() {
+    // The image, then its legend's rows.
+    assert_eq!(heatmap.dimensions(), (320, 200 + 18));
+    for (i, pixel) in heatmap.pixels().take(320 * 200).enumerate() {
         assert_eq!(pixel.0, colormap::turbo_rgb8(steps[i] / 32.0));
     }
 

@@ -1,8 +1,9 @@
 //! `--contact-sheet`: every AOV of a frame side by side in one labelled PNG,
 //! for a quick look without an EXR viewer. Scalar AOVs are Turbo heatmaps
 //! over their finite range, with a legend bar and the range written under
-//! them; labels use the public-domain 8x8 bitmap font of `font8x8`.
+//! them.
 
+use super::canvas::{Canvas, LEGEND};
 use super::png_file::{beauty_encoder, encode_rgb8, quantize, TERMINATION_COLOURS};
 use super::{colormap, OutputError};
 use crate::film::{Aov, Frame};
@@ -12,48 +13,7 @@ use crate::scene::OutputSection;
 const TILE_WIDTH: u32 = 320;
 const COLUMNS: u32 = 4;
 const LABEL: u32 = 12;
-const LEGEND: u32 = 18;
 const GAP: u32 = 6;
-
-/// An RGB image being drawn.
-struct Canvas {
-    width: u32,
-    height: u32,
-    rgb: Vec<u8>,
-}
-
-impl Canvas {
-    fn new(width: u32, height: u32) -> Self {
-        Self {
-            width,
-            height,
-            rgb: vec![24; (width * height * 3) as usize],
-        }
-    }
-
-    fn put(&mut self, x: u32, y: u32, colour: [u8; 3]) {
-        if x < self.width && y < self.height {
-            let at = ((y * self.width + x) * 3) as usize;
-            self.rgb[at..at + 3].copy_from_slice(&colour);
-        }
-    }
-
-    fn text(&mut self, x: u32, y: u32, text: &str) {
-        for (i, c) in text.chars().enumerate() {
-            let glyph = font8x8::legacy::BASIC_LEGACY
-                .get(c as usize)
-                .copied()
-                .unwrap_or([0; 8]);
-            for (row, bits) in glyph.iter().enumerate() {
-                for column in 0..8 {
-                    if bits & (1 << column) != 0 {
-                        self.put(x + 8 * i as u32 + column, y + row as u32, [235, 235, 235]);
-                    }
-                }
-            }
-        }
-    }
-}
 
 /// One AOV drawn for the eye: a colour per pixel, and the value range its
 /// colour map spans, if it has one.
@@ -204,15 +164,7 @@ pub fn encode_contact_sheet(
             }
         }
         if let Some((lo, hi)) = view.legend {
-            let bar_y = y0 + LABEL + tile_h + 2;
-            for x in 0..tile_w {
-                let colour = colormap::turbo_rgb8(x as f32 / (tile_w - 1).max(1) as f32);
-                for y in 0..5 {
-                    canvas.put(x0 + x, bar_y + y, colour);
-                }
-            }
-            let range: String = format!("{lo} .. {hi}").chars().take(fits).collect();
-            canvas.text(x0, bar_y + 7, &range);
+            canvas.legend(x0, y0 + LABEL + tile_h, tile_w, &format!("{lo} .. {hi}"));
         }
         if let Some(key) = view.key {
             let text: String = key.chars().take(fits).collect();

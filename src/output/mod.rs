@@ -1,6 +1,7 @@
 //! Encoders: a `Frame` becomes EXR or PNG bytes, and bytes become files that
 //! appear complete or not at all. Nothing here touches Vulkan.
 
+mod canvas;
 pub mod colormap;
 mod contact_sheet;
 mod exr_file;
@@ -13,8 +14,8 @@ pub use exr_file::{encode_exr, ExrCompression, ExrFormat, ExrMetadata, HALF_AOVS
 pub use files::{check_output_path, StagedFile};
 pub use inspect::{inspect, ChannelSummary, Inspection};
 pub use png_file::{
-    encode_beauty_png, encode_depth_png, encode_normals_png, encode_steps_heatmap_png,
-    encode_termination_png, srgb_encode, tone_map, TERMINATION_COLOURS,
+    encode_beauty_png, encode_cost_heatmap_png, encode_depth_png, encode_normals_png,
+    encode_steps_heatmap_png, encode_termination_png, srgb_encode, tone_map, TERMINATION_COLOURS,
 };
 
 use std::path::PathBuf;

@@ -1,9 +1,10 @@
-//! 8-bit PNG views of a frame: the beauty, the step-count heatmap, normals,
-//! depth and termination. PNGs are for looking at; the EXR holds the data.
+//! 8-bit PNG views of a frame: the beauty, step-count and cost heatmaps with
+//! their legends, normals, depth and termination. PNGs are for looking at; the EXR holds the data.
 
 use image::codecs::png::PngEncoder;
 use image::{ExtendedColorType, ImageEncoder};
 
+use super::canvas::{Canvas, LEGEND};
 use super::{colormap, OutputError};
 use crate::film::{Aov, Frame};
 use crate::scene::{OutputSection, PngTransfer, ToneMap};
@@ -121,17 +122,43 @@ pub fn encode_termination_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
 pub const TERMINATION_COLOURS: [[u8; 3]; 3] = [[20, 30, 80], [200, 200, 200], [230, 30, 30]];
 
 /// Step counts as Turbo colours: `turbo(steps / max_steps)`, so 0 is dark blue
-/// and a ray that used its whole budget is dark red.
+/// and a ray that used its whole budget is dark red; a legend under the image.
 pub fn encode_steps_heatmap_png(frame: &Frame, max_steps: u32) -> Result<Vec<u8>, OutputError> {
     let steps = frame
         .channel("steps.Y")
         .ok_or(OutputError::MissingAov(Aov::Steps))?;
-    let scale = 1.0 / max_steps.max(1) as f32;
-    let rgb: Vec<u8> = steps
-        .iter()
-        .flat_map(|s| colormap::turbo_rgb8(s * scale))
-        .collect();
-    encode_rgb8(frame.width, frame.height, &rgb)
+    encode_heatmap(
+        frame,
+        steps,
+        max_steps as f32,
+        &format!("steps 0 .. {max_steps}"),
+    )
+}
+
+/// SDF evaluations per pixel as Turbo colours from 0 to the frame's largest.
+pub fn encode_cost_heatmap_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
+    let cost = frame
+        .channel("cost.Y")
+        .ok_or(OutputError::MissingAov(Aov::Cost))?;
+    let most = cost.iter().copied().fold(0.0f32, f32::max);
+    encode_heatmap(frame, cost, most, &format!("cost 0 .. {most}"))
+}
+
+/// `values` as `turbo(value / top)` over `LEGEND` more rows with its legend.
+fn encode_heatmap(
+    frame: &Frame,
+    values: &[f32],
+    top: f32,
+    legend: &str,
+) -> Result<Vec<u8>, OutputError> {
+    let mut canvas = Canvas::new(frame.width, frame.height + LEGEND);
+    let scale = 1.0 / top.max(1.0);
+    for (i, v) in values.iter().enumerate() {
+        let (x, y) = (i as u32 % frame.width, i as u32 / frame.width);
+        canvas.put(x, y, colormap::turbo_rgb8(v * scale));
+    }
+    canvas.legend(0, frame.height, frame.width, legend);
+    encode_rgb8(canvas.width, canvas.height, &canvas.rgb)
 }
 
 #[cfg(test)]
@@ -180,6 +207,10 @@ mod tests {
         assert_eq!(decoded.get_pixel(0, 0).0, colormap::turbo_rgb8(0.0));
         assert_eq!(decoded.get_pixel(1, 0).0, colormap::turbo_rgb8(0.5));
         assert_eq!(decoded.get_pixel(2, 0).0, colormap::turbo_rgb8(1.0));
+        // The legend: the bar from dark blue to dark red under the image.
+        assert_eq!(decoded.height(), 1 + LEGEND);
+        assert_eq!(decoded.get_pixel(0, 1 + 3).0, colormap::turbo_rgb8(0.0));
+        assert_eq!(decoded.get_pixel(2, 1 + 3).0, colormap::turbo_rgb8(1.0));
     }
 
     fn first_pixel(red: f32, output: &OutputSection) -> [u8; 3] {

@@ -1,0 +1,62 @@
+//! A small RGB drawing surface for PNG views: pixels, text in the
+//! public-domain 8x8 bitmap font of `font8x8`, and colour-map legends.
+
+use super::colormap;
+
+/// Rows a legend takes under a heatmap: its bar and a line of text.
+pub const LEGEND: u32 = 18;
+/// The colour of text.
+pub const TEXT: [u8; 3] = [235, 235, 235];
+
+/// An RGB image being drawn.
+pub struct Canvas {
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<u8>,
+}
+
+impl Canvas {
+    pub fn new(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            rgb: vec![24; (width * height * 3) as usize],
+        }
+    }
+
+    pub fn put(&mut self, x: u32, y: u32, colour: [u8; 3]) {
+        if x < self.width && y < self.height {
+            let at = ((y * self.width + x) * 3) as usize;
+            self.rgb[at..at + 3].copy_from_slice(&colour);
+        }
+    }
+
+    pub fn text(&mut self, x: u32, y: u32, text: &str) {
+        for (i, c) in text.chars().enumerate() {
+            let glyph = font8x8::legacy::BASIC_LEGACY
+                .get(c as usize)
+                .copied()
+                .unwrap_or([0; 8]);
+            for (row, bits) in glyph.iter().enumerate() {
+                for column in 0..8 {
+                    if bits & (1 << column) != 0 {
+                        self.put(x + 8 * i as u32 + column, y + row as u32, TEXT);
+                    }
+                }
+            }
+        }
+    }
+
+    /// A Turbo bar `width` wide at (x, y), with `text` (cut to fit) under it:
+    /// `LEGEND` rows in all.
+    pub fn legend(&mut self, x: u32, y: u32, width: u32, text: &str) {
+        for dx in 0..width {
+            let colour = colormap::turbo_rgb8(dx as f32 / (width - 1).max(1) as f32);
+            for dy in 2..7 {
+                self.put(x + dx, y + dy, colour);
+            }
+        }
+        let fits = (width / 8).max(1) as usize;
+        self.text(x, y + 9, &text.chars().take(fits).collect::<String>());
+    }
+}

@@ -66,3 +66,38 @@ fn every_example_scene_compiles() {
     }
     assert!(count >= 14, "{count}");
 }
+
+/// The README's AOV table names every AOV with the channels the files carry.
+#[test]
+fn readme_aov_table_matches_the_channels() {
+    use vkmarch::film::Aov;
+    let readme = std::fs::read_to_string(repo("README.md")).unwrap();
+    let table = readme
+        .split("| `--aov` | EXR channels |")
+        .nth(1)
+        .expect("the AOV table");
+    let mut rows = std::collections::BTreeMap::new();
+    for line in table.lines().skip(2).take_while(|l| l.starts_with("| `")) {
+        let cells: Vec<&str> = line.split(" | ").collect();
+        let name = cells[0]
+            .trim_start_matches("| `")
+            .split('`')
+            .next()
+            .unwrap();
+        rows.insert(name.to_owned(), cells[1].replace('`', ""));
+    }
+    for aov in Aov::ALL {
+        let listed = rows
+            .get(aov.name())
+            .unwrap_or_else(|| panic!("README's AOV table lacks {aov}"));
+        let channels = aov.channels();
+        if aov == Aov::Cryptomatte {
+            assert_eq!(listed, "CryptoObject00..02 .R .G .B .A");
+            assert_eq!(channels.len(), 12);
+            assert!(channels.iter().all(|c| c.starts_with("CryptoObject0")));
+        } else {
+            assert_eq!(listed, &channels.join(" "), "{aov}");
+        }
+    }
+    assert_eq!(rows.len(), Aov::ALL.len());
+}

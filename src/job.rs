@@ -43,6 +43,22 @@ pub struct RenderRequest {
 }
 
 impl RenderRequest {
+    /// `aovs` of `scene` into the EXR at `exr` and nothing else, in the
+    /// default format; the other outputs are fields to set.
+    pub fn new(scene: Scene, aovs: AovSet, exr: PathBuf) -> Self {
+        Self {
+            scene,
+            aovs,
+            exr,
+            png: None,
+            png_views: Vec::new(),
+            stats: None,
+            exr_format: ExrFormat::default(),
+            split_aovs: false,
+            contact_sheet: None,
+        }
+    }
+
     /// Where the PNG view of `aov` goes.
     pub fn view_path(&self, aov: Aov) -> PathBuf {
         let base = self.png.as_deref().unwrap_or(&self.exr);

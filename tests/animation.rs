@@ -587,15 +587,8 @@ fn a_sequence_frame_is_the_still_at_its_time() {
     let dir = common::scratch_dir("sequence-frame");
     let scene = sequence_scene();
     let template = RenderRequest {
-        scene: scene.clone(),
-        aovs: AovSet::all(),
-        exr: dir.join("f_##.exr"),
         png: Some(dir.join("f_##.png")),
-        png_views: vec![],
-        stats: None,
-        exr_format: Default::default(),
-        split_aovs: false,
-        contact_sheet: None,
+        ..RenderRequest::new(scene.clone(), AovSet::all(), dir.join("f_##.exr"))
     };
     let frames = sequence::frame_requests(&template, "0..3".parse().unwrap(), 12.0).unwrap();
     let names: Vec<_> = frames

@@ -30,17 +30,11 @@ fn render(spp: u32, name: &str) -> Option<(Manifest, Channels)> {
     let scene = common::scene_from(SCENE)
         .with_sampling(Some(spp), None)
         .unwrap();
-    let request = RenderRequest {
+    let request = RenderRequest::new(
         scene,
-        aovs: AovSet::new([Aov::Beauty, Aov::Object, Aov::Cryptomatte]),
-        exr: dir.join("matte.exr"),
-        png: None,
-        png_views: vec![],
-        stats: None,
-        exr_format: Default::default(),
-        split_aovs: false,
-        contact_sheet: None,
-    };
+        AovSet::new([Aov::Beauty, Aov::Object, Aov::Cryptomatte]),
+        dir.join("matte.exr"),
+    );
     session.render_to_files(&request).unwrap();
     common::assert_validation_clean(&session);
     let image = read()

@@ -35,15 +35,10 @@ fn exr_holds_every_aov_exactly() {
         .unwrap()
         .frame;
     let request = RenderRequest {
-        scene,
-        aovs: AovSet::all(),
-        exr: dir.join("out.exr"),
         png: Some(dir.join("out.png")),
         png_views: vec![Aov::Steps],
         stats: Some(dir.join("stats.json")),
-        exr_format: Default::default(),
-        split_aovs: false,
-        contact_sheet: None,
+        ..RenderRequest::new(scene, AovSet::all(), dir.join("out.exr"))
     };
     let stats = session.render_to_files(&request).unwrap();
     common::assert_validation_clean(&session);
@@ -157,19 +152,13 @@ fn requested_aovs_only_reach_the_file() {
         return;
     };
     let dir = common::scratch_dir("aov-subset");
-    let request = RenderRequest {
-        scene: common::load_scene("examples/seed/flat.toml")
+    let request = RenderRequest::new(
+        common::load_scene("examples/seed/flat.toml")
             .with_resolution(Some(64), Some(64))
             .unwrap(),
-        aovs: AovSet::parse_list("steps,termination", &AovSet::all()).unwrap(),
-        exr: dir.join("subset.exr"),
-        png: None,
-        png_views: vec![],
-        stats: None,
-        exr_format: Default::default(),
-        split_aovs: false,
-        contact_sheet: None,
-    };
+        AovSet::parse_list("steps,termination", &AovSet::all()).unwrap(),
+        dir.join("subset.exr"),
+    );
     session.render_to_files(&request).unwrap();
     let image = read_exr(&request.exr);
     let names: Vec<String> = image.layer_data[0]
@@ -219,17 +208,11 @@ fn camera_matrices_in_the_header_reproject_positions_onto_their_pixels() {
         .unwrap()
         .with_sampling(Some(1), None)
         .unwrap();
-    let request = RenderRequest {
+    let request = RenderRequest::new(
         scene,
-        aovs: AovSet::new([Aov::Position, Aov::Depth]),
-        exr: dir.join("camera.exr"),
-        png: None,
-        png_views: vec![],
-        stats: None,
-        exr_format: Default::default(),
-        split_aovs: false,
-        contact_sheet: None,
-    };
+        AovSet::new([Aov::Position, Aov::Depth]),
+        dir.join("camera.exr"),
+    );
     session.render_to_files(&request).unwrap();
     let image = read_exr(&request.exr);
     let layer = &image.layer_data[0];
@@ -288,18 +271,12 @@ fn compression_half_floats_and_one_file_per_aov() {
     let aovs = AovSet::new([Aov::Beauty, Aov::Normal, Aov::Steps, Aov::Position]);
     let frame = session.renderer.render(&scene, &aovs).unwrap().frame;
     let request = RenderRequest {
-        scene,
-        aovs,
-        exr: dir.join("split.exr"),
-        png: None,
-        png_views: vec![],
-        stats: None,
         exr_format: vkmarch::output::ExrFormat {
             compression: vkmarch::output::ExrCompression::Piz,
             half: vec![Aov::Beauty, Aov::Normal],
         },
         split_aovs: true,
-        contact_sheet: None,
+        ..RenderRequest::new(scene, aovs, dir.join("split.exr"))
     };
     session.render_to_files(&request).unwrap();
     common::assert_validation_clean(&session);

@@ -43,17 +43,7 @@ fn exrinfo_and_oiiotool_read_every_channel() {
     let scene = common::load_scene("examples/lit.toml")
         .with_resolution(Some(24), Some(14))
         .unwrap();
-    let request = RenderRequest {
-        scene,
-        aovs: AovSet::all(),
-        exr: dir.join("all.exr"),
-        png: None,
-        png_views: vec![],
-        stats: None,
-        exr_format: Default::default(),
-        split_aovs: false,
-        contact_sheet: None,
-    };
+    let request = RenderRequest::new(scene, AovSet::all(), dir.join("all.exr"));
     session.render_to_files(&request).unwrap();
     let frame = session
         .renderer

@@ -14,7 +14,7 @@ use vkmarch::bench::{self, BenchOptions};
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::{RenderRequest, Session};
 use vkmarch::output::{ExrCompression, ExrFormat};
-use vkmarch::render::RenderOptions;
+use vkmarch::render::{RenderOptions, Tile};
 use vkmarch::scene::{Filter, Scene, ToneMap};
 use vkmarch::sequence::{self, FrameRange, FrameRequest};
 use vkmarch::vk::{DeviceSelector, Instance, InstanceOptions};
@@ -133,6 +133,10 @@ pub struct RenderArgs {
     /// Every AOV side by side in one labelled PNG.
     #[arg(long, value_name = "SHEET.png")]
     pub contact_sheet: Option<PathBuf>,
+    /// Render only the pixels from (X0, Y0) up to, not including, (X1, Y1):
+    /// an EXR whose data window is that region of the whole image.
+    #[arg(long, value_name = "X0,Y0,X1,Y1")]
+    pub region: Option<String>,
     /// The PNG's tone curve: none, reinhard or aces (overrides output.tone_map).
     #[arg(long, value_name = "CURVE")]
     pub tone_map: Option<String>,
@@ -361,6 +365,29 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `X0,Y0,X1,Y1` as a tile; the request checks it against the image.
+fn parse_region(text: &str) -> anyhow::Result<Tile> {
+    let numbers: Vec<u32> = text
+        .split(',')
+        .map(|n| n.trim().parse::<u32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| {
+            anyhow::anyhow!("--region: expected X0,Y0,X1,Y1 in whole pixels, got {text:?}")
+        })?;
+    let [x0, y0, x1, y1] = numbers[..] else {
+        bail!("--region: expected four numbers X0,Y0,X1,Y1, got {text:?}");
+    };
+    if x1 <= x0 || y1 <= y0 {
+        bail!("--region: X1 and Y1 must be greater than X0 and Y0, got {text:?}");
+    }
+    Ok(Tile {
+        x: x0,
+        y: y0,
+        width: x1 - x0,
+        height: y1 - y0,
+    })
+}
+
 /// One of a `ValueEnum`'s names, with an error on one line that lists them.
 fn choice<T: clap::ValueEnum>(flag: &str, value: Option<&str>) -> anyhow::Result<Option<T>> {
     let Some(value) = value else {
@@ -431,6 +458,7 @@ fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
         },
         split_aovs: args.split_aovs,
         contact_sheet: args.contact_sheet.clone(),
+        region: args.region.as_deref().map(parse_region).transpose()?,
     })
 }
 

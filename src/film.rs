@@ -238,6 +238,10 @@ pub struct Frame {
     pub width: u32,
     pub height: u32,
     pub layers: Vec<AovLayer>,
+    /// Where the frame sits in the whole image: a region render's top-left
+    /// pixel and the whole image's size (the EXR's data and display windows).
+    pub origin: (u32, u32),
+    pub display: (u32, u32),
 }
 
 impl Frame {
@@ -255,6 +259,8 @@ impl Frame {
             width,
             height,
             layers,
+            origin: (0, 0),
+            display: (width, height),
         }
     }
 
@@ -273,9 +279,8 @@ impl Frame {
     /// A frame of `aov` alone (empty if this one lacks it).
     pub fn only(&self, aov: Aov) -> Frame {
         Frame {
-            width: self.width,
-            height: self.height,
             layers: self.layer(aov).into_iter().cloned().collect(),
+            ..*self
         }
     }
 

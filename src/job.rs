@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use crate::diagnostics::Diagnostics;
 use crate::film::{Aov, AovSet};
 use crate::output::{self, ExrFormat, ExrMetadata, StagedFile};
-use crate::render::{RenderOptions, Rendered, Renderer};
+use crate::render::{RenderOptions, Rendered, Renderer, Tile};
 use crate::scene::Scene;
 use crate::stats::RenderStats;
 use crate::vk::{Device, DeviceSelector, Instance, InstanceOptions};
@@ -40,6 +40,8 @@ pub struct RenderRequest {
     pub split_aovs: bool,
     /// Every AOV side by side in one labelled PNG.
     pub contact_sheet: Option<PathBuf>,
+    /// Render only these pixels of the image (`--region`).
+    pub region: Option<Tile>,
 }
 
 impl RenderRequest {
@@ -56,6 +58,7 @@ impl RenderRequest {
             exr_format: ExrFormat::default(),
             split_aovs: false,
             contact_sheet: None,
+            region: None,
         }
     }
 
@@ -107,6 +110,22 @@ impl RenderRequest {
             return Err(Error::Settings(
                 "--png writes the beauty, which --aov leaves out; add beauty to --aov".into(),
             ));
+        }
+        if let Some(region) = self.region {
+            let (width, height) = (self.scene.width(), self.scene.height());
+            if region.width == 0
+                || region.height == 0
+                || region.x + region.width > width
+                || region.y + region.height > height
+            {
+                return Err(Error::Settings(format!(
+                    "--region: {},{},{},{} is not a non-empty part of the {width}x{height} image",
+                    region.x,
+                    region.y,
+                    region.x + region.width,
+                    region.y + region.height
+                )));
+            }
         }
         for aov in &self.exr_format.half {
             if !output::HALF_AOVS.contains(aov) {
@@ -183,7 +202,12 @@ impl Session {
     pub fn render_to_files(&mut self, request: &RenderRequest) -> Result<RenderStats, Error> {
         let started = Instant::now();
         request.check()?;
-        let rendered = self.renderer.render(&request.scene, &request.aovs)?;
+        let rendered = match request.region {
+            Some(region) => self
+                .renderer
+                .render_region(&request.scene, &request.aovs, region)?,
+            None => self.renderer.render(&request.scene, &request.aovs)?,
+        };
         self.check_validation()?;
 
         let encode_started = Instant::now();

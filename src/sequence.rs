@@ -162,6 +162,7 @@ pub fn frame_requests(
                     .contact_sheet
                     .as_deref()
                     .map(|p| frame_path(p, frame)),
+                region: template.region,
             };
             request.check()?;
             for path in request.output_paths() {

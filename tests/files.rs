@@ -315,3 +315,77 @@ fn compression_half_floats_and_one_file_per_aov() {
         }
     }
 }
+
+/// `--region`: the pixels of a part of the image, bit for bit those of the
+/// whole render, in an EXR whose data window is the part inside the whole
+/// image's display window; parts side by side make the whole.
+#[test]
+fn region_renders_are_crops_with_their_data_window() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let dir = common::scratch_dir("exr-region");
+    let scene = common::load_scene("examples/lit.toml")
+        .with_resolution(Some(40), Some(24))
+        .unwrap()
+        .with_sampling(Some(4), None)
+        .unwrap();
+    let aovs = AovSet::defaults_for(&scene);
+    let whole = session.renderer.render(&scene, &aovs).unwrap().frame;
+    let parts = [(0, 0, 17, 24), (17, 0, 40, 10), (17, 10, 40, 24)];
+    let mut assembled = vkmarch::film::Frame::zeroed(40, 24, &aovs);
+    for (i, (x0, y0, x1, y1)) in parts.into_iter().enumerate() {
+        let region = vkmarch::render::Tile {
+            x: x0,
+            y: y0,
+            width: x1 - x0,
+            height: y1 - y0,
+        };
+        let request = RenderRequest {
+            region: Some(region),
+            ..RenderRequest::new(
+                scene.clone(),
+                aovs.clone(),
+                dir.join(format!("part{i}.exr")),
+            )
+        };
+        session.render_to_files(&request).unwrap();
+        let image = read_exr(&request.exr);
+        let display = image.attributes.display_window;
+        assert_eq!((display.position, display.size), (Vec2(0, 0), Vec2(40, 24)));
+        let layer = &image.layer_data[0];
+        assert_eq!(layer.attributes.layer_position, Vec2(x0 as i32, y0 as i32));
+        assert_eq!(layer.size, Vec2((x1 - x0) as usize, (y1 - y0) as usize));
+        for channel in &layer.channel_data.list {
+            let name = channel.name.to_string();
+            let target = assembled
+                .layers
+                .iter_mut()
+                .find_map(|l| {
+                    let index = l.aov.channels().iter().position(|c| *c == name)?;
+                    Some(&mut l.channels[index])
+                })
+                .unwrap();
+            for (k, v) in channel.sample_data.values_as_f32().enumerate() {
+                let (x, y) = (
+                    x0 as usize + k % layer.size.0,
+                    y0 as usize + k / layer.size.0,
+                );
+                target[y * 40 + x] = v;
+            }
+        }
+    }
+    for layer in &whole.layers {
+        for (name, channel) in layer.aov.channels().iter().zip(&layer.channels) {
+            let mine = assembled.channel(name).unwrap();
+            assert!(
+                channel
+                    .iter()
+                    .zip(mine)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{name} differs once assembled"
+            );
+        }
+    }
+    common::assert_validation_clean(&session);
+}

@@ -58,6 +58,37 @@ fn exrinfo_and_oiiotool_read_every_channel() {
     assert!(stats.contains(&format!("{channels} channel")), "{stats}");
     assert!(!stats.to_lowercase().contains("error"), "{stats}");
 
+    // The README's assembly of region renders: `--add` of parts whose data
+    // windows tile the image is the whole image.
+    let mut parts = Vec::new();
+    for (i, (x, width)) in [(0u32, 10u32), (10, 14)].into_iter().enumerate() {
+        let request = RenderRequest {
+            region: Some(vkmarch::render::Tile {
+                x,
+                y: 0,
+                width,
+                height: 14,
+            }),
+            ..RenderRequest::new(
+                request.scene.clone(),
+                AovSet::all(),
+                dir.join(format!("part{i}.exr")),
+            )
+        };
+        session.render_to_files(&request).unwrap();
+        parts.push(request.exr);
+    }
+    let assembled = dir.join("assembled.exr");
+    run(Command::new("oiiotool")
+        .args(&parts)
+        .args(["--add", "-o"])
+        .arg(&assembled));
+    let diff = run(Command::new("oiiotool")
+        .arg(&assembled)
+        .arg(&request.exr)
+        .args(["--fail", "0", "--diff"]));
+    assert!(diff.contains("PASS"), "{diff}");
+
     let steps_file = dir.join("steps.exr");
     run(Command::new("oiiotool")
         .arg(&request.exr)

@@ -102,6 +102,7 @@ pub fn encode_exr(
             AttributeValue::Text(Text::from(value.as_str())),
         );
     }
+    attributes.layer_position = Vec2(frame.origin.0 as i32, frame.origin.1 as i32);
     attributes.world_to_camera = metadata.world_to_camera;
     attributes.world_to_normalized_device = metadata.world_to_ndc;
     let encoding = Encoding {
@@ -110,7 +111,10 @@ pub fn encode_exr(
         line_order: LineOrder::Increasing,
     };
     let layer = Layer::new(size, attributes, encoding, AnyChannels::sort(channels));
-    let image = Image::from_layer(layer);
+    // A region render is the data window inside the whole image's display
+    // window, so parts from many machines line up in any EXR tool.
+    let display = IntegerBounds::new((0, 0), (frame.display.0 as usize, frame.display.1 as usize));
+    let image = Image::new(ImageAttributes::new(display), layer);
     let mut bytes = Vec::new();
     image.write().to_buffered(Cursor::new(&mut bytes))?;
     Ok(bytes)

@@ -267,16 +267,17 @@ impl Renderer {
     }
 
     /// The tiles covering a `width x height` image, row by row from the top.
-    pub fn tiles_for(&self, width: u32, height: u32) -> Vec<Tile> {
+    pub fn tiles_for(&self, region: Tile) -> Vec<Tile> {
         let side = self.tile_side();
+        let (right, bottom) = (region.x + region.width, region.y + region.height);
         let mut tiles = Vec::new();
-        for y in (0..height).step_by(side as usize) {
-            for x in (0..width).step_by(side as usize) {
+        for y in (region.y..bottom).step_by(side as usize) {
+            for x in (region.x..right).step_by(side as usize) {
                 tiles.push(Tile {
                     x,
                     y,
-                    width: side.min(width - x),
-                    height: side.min(height - y),
+                    width: side.min(right - x),
+                    height: side.min(bottom - y),
                 });
             }
         }
@@ -291,10 +292,27 @@ impl Renderer {
 
     /// Traces `scene` and returns the requested AOVs.
     pub fn render(&mut self, scene: &Scene, aovs: &AovSet) -> Result<Rendered, RenderError> {
+        let whole = Tile {
+            x: 0,
+            y: 0,
+            width: scene.width(),
+            height: scene.height(),
+        };
+        self.render_region(scene, aovs, whole)
+    }
+
+    /// Traces the pixels of `region` (inside the scene's image) only; the
+    /// frame records where they sit in the whole image.
+    pub fn render_region(
+        &mut self,
+        scene: &Scene,
+        aovs: &AovSet,
+        region: Tile,
+    ) -> Result<Rendered, RenderError> {
         let started = Instant::now();
         let key = self.prepare(scene)?;
-        let (width, height) = (scene.width(), scene.height());
-        let tiles = self.tiles_for(width, height);
+        let (width, height) = (region.width, region.height);
+        let tiles = self.tiles_for(region);
         let side = self.tile_side();
         let (tile_w, tile_h) = (side.min(width), side.min(height));
         let reuse = self
@@ -317,6 +335,8 @@ impl Renderer {
         )?;
 
         let mut frame = Frame::zeroed(width, height, aovs);
+        frame.origin = (region.x, region.y);
+        frame.display = (scene.width(), scene.height());
         let mut timings = RenderTimings {
             tiles: tiles.len(),
             ..RenderTimings::default()
@@ -405,8 +425,12 @@ fn copy_tile(frame: &mut Frame, resources: &mut TileResources, tile: Tile) -> Tr
     let frame_width = frame.width as usize;
     let tile_width = tile.width as usize;
     let tile_pixels = tile_width * tile.height as usize;
+    let (left, top) = (
+        (tile.x - frame.origin.0) as usize,
+        (tile.y - frame.origin.1) as usize,
+    );
     let rows = |tile_row: usize| {
-        let start = (tile.y as usize + tile_row) * frame_width + tile.x as usize;
+        let start = (top + tile_row) * frame_width + left;
         start..start + tile_width
     };
     if let Some(beauty) = frame.layer_mut(Aov::Beauty) {

@@ -47,6 +47,25 @@ impl Canvas {
         }
     }
 
+    /// A colour key `width` wide at (x, y): a swatch and a word per entry,
+    /// as far as they fit; `LEGEND` rows in all.
+    pub fn key(&mut self, x: u32, y: u32, width: u32, entries: &[([u8; 3], &str)]) {
+        let mut at = x;
+        for (colour, word) in entries {
+            let needed = 10 + 8 * word.len() as u32 + 8;
+            if at + needed > x + width {
+                break;
+            }
+            for dy in 2..10 {
+                for dx in 0..8 {
+                    self.put(at + dx, y + dy, *colour);
+                }
+            }
+            self.text(at + 10, y + 2, word);
+            at += needed;
+        }
+    }
+
     /// A Turbo bar `width` wide at (x, y), with `text` (cut to fit) under it:
     /// `LEGEND` rows in all.
     pub fn legend(&mut self, x: u32, y: u32, width: u32, text: &str) {

@@ -4,7 +4,9 @@
 //! them.
 
 use super::canvas::{Canvas, LEGEND};
-use super::png_file::{beauty_encoder, encode_rgb8, quantize, TERMINATION_COLOURS};
+use super::png_file::{
+    beauty_encoder, encode_rgb8, quantize, TERMINATION_COLOURS, TERMINATION_KEY,
+};
 use super::{colormap, OutputError};
 use crate::film::{Aov, Frame};
 use crate::scene::OutputSection;
@@ -21,8 +23,8 @@ struct View {
     label: String,
     pixels: Vec<[u8; 3]>,
     legend: Option<(f32, f32)>,
-    /// Text under the tile instead of a legend bar.
-    key: Option<&'static str>,
+    /// A colour key under the tile instead of a legend bar.
+    key: Option<&'static [([u8; 3], &'static str)]>,
 }
 
 fn finite_range(values: &[f32]) -> (f32, f32) {
@@ -80,7 +82,7 @@ fn view(frame: &Frame, aov: Aov, output: &OutputSection, max_steps: u32) -> Opti
                 .map(|c| TERMINATION_COLOURS[(*c as usize).min(2)])
                 .collect(),
             legend: None,
-            key: Some("blue miss, grey hit, red out"),
+            key: Some(&TERMINATION_KEY),
         },
         Aov::Steps => View {
             label,
@@ -167,8 +169,7 @@ pub fn encode_contact_sheet(
             canvas.legend(x0, y0 + LABEL + tile_h, tile_w, &format!("{lo} .. {hi}"));
         }
         if let Some(key) = view.key {
-            let text: String = key.chars().take(fits).collect();
-            canvas.text(x0, y0 + LABEL + tile_h + 4, &text);
+            canvas.key(x0, y0 + LABEL + tile_h, cell_w - GAP, key);
         }
     }
     encode_rgb8(canvas.width, canvas.height, &canvas.rgb)

@@ -105,17 +105,26 @@ pub fn encode_depth_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
     encode_rgb8(frame.width, frame.height, &rgb)
 }
 
-/// How each ray ended, as `TERMINATION_COLOURS`.
+/// How each ray ended, as `TERMINATION_COLOURS`, with the key under it.
 pub fn encode_termination_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
     let codes = frame
         .channel("termination.Y")
         .ok_or(OutputError::MissingAov(Aov::Termination))?;
-    let rgb: Vec<u8> = codes
-        .iter()
-        .flat_map(|c| TERMINATION_COLOURS[(*c as usize).min(2)])
-        .collect();
-    encode_rgb8(frame.width, frame.height, &rgb)
+    let mut canvas = Canvas::new(frame.width, frame.height + LEGEND);
+    for (i, c) in codes.iter().enumerate() {
+        let (x, y) = (i as u32 % frame.width, i as u32 / frame.width);
+        canvas.put(x, y, TERMINATION_COLOURS[(*c as usize).min(2)]);
+    }
+    canvas.key(0, frame.height, frame.width, &TERMINATION_KEY);
+    encode_rgb8(canvas.width, canvas.height, &canvas.rgb)
 }
+
+/// The termination view's key: each colour and what it means.
+pub const TERMINATION_KEY: [([u8; 3], &str); 3] = [
+    (TERMINATION_COLOURS[0], "miss"),
+    (TERMINATION_COLOURS[1], "hit"),
+    (TERMINATION_COLOURS[2], "out of steps"),
+];
 
 /// Miss (past the maximum distance): dark blue; hit: light grey; out of
 /// steps: red, the pixels that need attention.

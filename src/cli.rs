@@ -478,7 +478,15 @@ fn render_frames(session: &mut Session, frames: &[FrameRequest], fps: f32) -> an
     let mut last_line = started;
     let mut gpu_ms = 0.0;
     let mut device = String::new();
-    sequence::render(session, frames, |done, _, stats| {
+    // The frame whose diagnostics ask for the most changes, to print at the end.
+    let mut worst: Option<(u32, vkmarch::diagnostics::Diagnostics)> = None;
+    sequence::render(session, frames, |done, frame, stats| {
+        if worst
+            .as_ref()
+            .is_none_or(|(_, d)| stats.diagnostics.advice.len() > d.advice.len())
+        {
+            worst = Some((frame.frame, stats.diagnostics.clone()));
+        }
         gpu_ms += stats.gpu_ms.unwrap_or(0.0);
         device.clone_from(&stats.device);
         let elapsed = started.elapsed().as_secs_f64();
@@ -525,5 +533,16 @@ fn render_frames(session: &mut Session, frames: &[FrameRequest], fps: f32) -> an
         first.request.scene.height(),
         total as f64 / seconds.max(1e-9),
     );
+    if let Some((frame, diagnostics)) = worst {
+        let which = if diagnostics.advice.is_empty() {
+            "first frame; no frame needs changes"
+        } else {
+            "the frame with the most advice"
+        };
+        eprintln!("vkmarch: frame {frame} ({which}):");
+        for line in diagnostics.lines() {
+            eprintln!("vkmarch: {line}");
+        }
+    }
     Ok(())
 }

@@ -393,11 +393,20 @@ fn renders_a_sequence_with_padded_names() {
             .dimensions(),
         (32, 24)
     );
-    // Not a terminal: a plain line for the last frame, then the totals.
+    // Not a terminal: a plain line for the last frame, the totals, then the
+    // diagnostics of the frame that needs the most changes.
     assert!(stderr.contains("vkmarch: frame 3/3 (100%)"), "{stderr}");
-    let last = stderr.lines().last().unwrap();
+    let lines: Vec<&str> = stderr.lines().collect();
+    let totals = lines
+        .iter()
+        .position(|l| l.starts_with("vkmarch: rendered 3 frames (0..=2 at 30 fps) of 32x24"))
+        .unwrap_or_else(|| panic!("{stderr}"));
     assert!(
-        last.starts_with("vkmarch: rendered 3 frames (0..=2 at 30 fps) of 32x24"),
+        lines[totals + 1].starts_with("vkmarch: frame 0 ("),
+        "{stderr}"
+    );
+    assert!(
+        lines[totals + 2].starts_with("vkmarch: diagnostics: "),
         "{stderr}"
     );
     assert!(stderr.lines().count() <= 4, "{stderr}");

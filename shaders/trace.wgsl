@@ -316,7 +316,7 @@ fn trace_sample(at: vec2<f32>) -> Sample {
     let ray = camera_ray(at);
     let m = march(ray);
     var result = Sample(
-        vec4<f32>(background_at(at), 0.0),
+        vec4<f32>(0.0),
         vec3<f32>(0.0),
         bitcast<f32>(0x7f800000u),
         vec3<f32>(0.0),
@@ -357,6 +357,8 @@ fn trace_sample(at: vec2<f32>) -> Sample {
         // Along the view axis (+z for the tutorial camera, so t * rd.z).
         result.depth = dot(m.t * ray.direction, scene_params[SCENE_CAMERA + 3u].xyz);
         result.object = m.object;
+    } else {
+        result.color = vec4<f32>(background_at(at), 0.0);
     }
     return result;
 }

@@ -275,6 +275,7 @@ fn shadow_ray(block: &Block<'_>, p: Vec3, l: Vec3, max_t: f32) -> (f32, u32) {
     let scene = block.scene;
     let settings = block.shading(4);
     let soft = settings.x as u32 == shaders::TRACE_SHADOWS_SOFT;
+    let step_scale = scene.step_multiplier();
     let mut visibility = 1.0f32;
     let mut t = settings.w;
     let mut steps = 0;
@@ -291,7 +292,7 @@ fn shadow_ray(block: &Block<'_>, p: Vec3, l: Vec3, max_t: f32) -> (f32, u32) {
         if soft {
             visibility = visibility.min(settings.y * h / t);
         }
-        t += h * scene.step_multiplier();
+        t += h * step_scale;
     }
     (visibility.clamp(0.0, 1.0), steps)
 }
@@ -390,7 +391,7 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
     let ray = camera_ray(block, at);
     let m = march(scene, ray);
     let mut sample = PixelSample {
-        color: background_at(block, at).extend(0.0),
+        color: Vec4::ZERO,
         steps: m.steps,
         depth: f32::INFINITY,
         t: m.t,
@@ -444,6 +445,8 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
         if let Some(ao) = &shading.ao {
             sample.cost += ao.taps;
         }
+    } else {
+        sample.color = background_at(block, at).extend(0.0);
     }
     sample
 }

@@ -24,6 +24,15 @@ impl Canvas {
         }
     }
 
+    /// An image of `colours`, row by row `width` wide, with `extra_rows`
+    /// blank rows under it for a legend or key.
+    pub fn with_colours(width: u32, colours: &[[u8; 3]], extra_rows: u32) -> Self {
+        let height = colours.len() as u32 / width.max(1);
+        let mut canvas = Self::new(width, height + extra_rows);
+        canvas.rgb[..colours.len() * 3].copy_from_slice(colours.as_flattened());
+        canvas
+    }
+
     pub fn put(&mut self, x: u32, y: u32, colour: [u8; 3]) {
         if x < self.width && y < self.height {
             let at = ((y * self.width + x) * 3) as usize;

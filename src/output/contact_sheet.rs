@@ -5,9 +5,10 @@
 
 use super::canvas::{Canvas, LEGEND};
 use super::png_file::{
-    beauty_encoder, encode_rgb8, quantize, TERMINATION_COLOURS, TERMINATION_KEY,
+    beauty_colours, encode_rgb8, finite_range, heatmap_colours, normal_colours, quantize,
+    termination_colours, TERMINATION_KEY,
 };
-use super::{colormap, OutputError};
+use super::OutputError;
 use crate::film::{Aov, Frame};
 use crate::scene::OutputSection;
 
@@ -27,66 +28,33 @@ struct View {
     key: Option<&'static [([u8; 3], &'static str)]>,
 }
 
-fn finite_range(values: &[f32]) -> (f32, f32) {
-    values
-        .iter()
-        .filter(|v| v.is_finite())
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {
-            (lo.min(*v), hi.max(*v))
-        })
-}
-
-fn heatmap(values: &[f32], lo: f32, hi: f32) -> Vec<[u8; 3]> {
-    let span = (hi - lo).max(f32::MIN_POSITIVE);
-    values
-        .iter()
-        .map(|v| {
-            if v.is_finite() {
-                colormap::turbo_rgb8((v - lo) / span)
-            } else {
-                [0, 0, 0]
-            }
-        })
-        .collect()
-}
-
 fn view(frame: &Frame, aov: Aov, output: &OutputSection, max_steps: u32) -> Option<View> {
     let layer = frame.layer(aov)?;
     let n = frame.pixel_count();
     let label = aov.name().to_owned();
     let channels = &layer.channels;
     let view = match aov {
-        Aov::Beauty => {
-            let encode = beauty_encoder(output);
-            View {
-                label,
-                pixels: (0..n)
-                    .map(|i| [0, 1, 2].map(|c| encode(channels[c][i])))
-                    .collect(),
-                legend: None,
-                key: None,
-            }
-        }
+        Aov::Beauty => View {
+            label,
+            pixels: beauty_colours(layer, output),
+            legend: None,
+            key: None,
+        },
         Aov::Normal => View {
             label,
-            pixels: (0..n)
-                .map(|i| [0, 1, 2].map(|c| quantize(channels[c][i] * 0.5 + 0.5)))
-                .collect(),
+            pixels: normal_colours(layer),
             legend: None,
             key: None,
         },
         Aov::Termination => View {
             label,
-            pixels: channels[0]
-                .iter()
-                .map(|c| TERMINATION_COLOURS[(*c as usize).min(2)])
-                .collect(),
+            pixels: termination_colours(&channels[0]),
             legend: None,
             key: Some(&TERMINATION_KEY),
         },
         Aov::Steps => View {
             label,
-            pixels: heatmap(&channels[0], 0.0, max_steps as f32),
+            pixels: heatmap_colours(&channels[0], 0.0, max_steps as f32),
             legend: Some((0.0, max_steps as f32)),
             key: None,
         },
@@ -124,7 +92,7 @@ fn view(frame: &Frame, aov: Aov, output: &OutputSection, max_steps: u32) -> Opti
             let (lo, hi) = if lo <= hi { (lo, hi) } else { (0.0, 0.0) };
             View {
                 label,
-                pixels: heatmap(&channels[0], lo, hi),
+                pixels: heatmap_colours(&channels[0], lo, hi),
                 legend: Some((lo, hi)),
                 key: None,
             }
@@ -179,6 +147,7 @@ pub fn encode_contact_sheet(
 mod tests {
     use super::*;
     use crate::film::AovSet;
+    use crate::output::colormap;
 
     #[test]
     fn tiles_labels_and_legends_land_where_expected() {

@@ -125,6 +125,17 @@ mod tests {
     use super::*;
     use crate::film::{Aov, AovSet};
 
+    fn read_back(bytes: Vec<u8>) -> Image<Layer<AnyChannels<FlatSamples>>> {
+        read()
+            .no_deep_data()
+            .largest_resolution_level()
+            .all_channels()
+            .first_valid_layer()
+            .all_attributes()
+            .from_buffered(Cursor::new(bytes))
+            .unwrap()
+    }
+
     #[test]
     fn channels_and_attributes_read_back() {
         let mut frame = Frame::zeroed(3, 2, &AovSet::new([Aov::Beauty, Aov::Steps]));
@@ -138,14 +149,7 @@ mod tests {
             named_text: vec![],
         };
         let bytes = encode_exr(&frame, &metadata, &ExrFormat::default()).unwrap();
-        let image = read()
-            .no_deep_data()
-            .largest_resolution_level()
-            .all_channels()
-            .first_valid_layer()
-            .all_attributes()
-            .from_buffered(Cursor::new(bytes))
-            .unwrap();
+        let image = read_back(bytes);
         let layer = &image.layer_data;
         assert_eq!(layer.encoding.compression, Compression::ZIP1);
         let names: Vec<String> = layer
@@ -182,14 +186,7 @@ mod tests {
             half: vec![Aov::Beauty],
         };
         let bytes = encode_exr(&frame, &metadata, &half).unwrap();
-        let image = read()
-            .no_deep_data()
-            .largest_resolution_level()
-            .all_channels()
-            .first_valid_layer()
-            .all_attributes()
-            .from_buffered(Cursor::new(bytes))
-            .unwrap();
+        let image = read_back(bytes);
         let layer = &image.layer_data;
         assert_eq!(layer.encoding.compression, Compression::PIZ);
         assert!(matches!(

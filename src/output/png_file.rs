@@ -1,12 +1,13 @@
 //! 8-bit PNG views of a frame: the beauty, step-count and cost heatmaps with
-//! their legends, normals, depth and termination. PNGs are for looking at; the EXR holds the data.
+//! their legends, normals, depth and termination. PNGs are for looking at;
+//! the EXR holds the data.
 
 use image::codecs::png::PngEncoder;
 use image::{ExtendedColorType, ImageEncoder};
 
 use super::canvas::{Canvas, LEGEND};
 use super::{colormap, OutputError};
-use crate::film::{Aov, Frame};
+use crate::film::{Aov, AovLayer, Frame};
 use crate::scene::{OutputSection, PngTransfer, ToneMap};
 
 /// The sRGB transfer curve (IEC 61966-2-1) for a linear value.
@@ -43,7 +44,7 @@ pub fn tone_map(value: f32, curve: ToneMap) -> f32 {
 }
 
 /// A linear beauty value to 8 bits: exposure, tone curve, transfer.
-pub(super) fn beauty_encoder(output: &OutputSection) -> impl Fn(f32) -> u8 + '_ {
+fn beauty_encoder(output: &OutputSection) -> impl Fn(f32) -> u8 + '_ {
     let gain = output.exposure.exp2();
     move |v: f32| {
         let v = tone_map((v * gain).max(0.0), output.tone_map);
@@ -54,30 +55,77 @@ pub(super) fn beauty_encoder(output: &OutputSection) -> impl Fn(f32) -> u8 + '_ 
     }
 }
 
+// The colour of every pixel of each view, shared by the PNG views and the
+// contact sheet.
+
 /// The beauty's RGB (alpha dropped, as the tutorial shows it): scaled by the
 /// exposure, tone-mapped, then linear or sRGB-encoded.
+pub(super) fn beauty_colours(layer: &AovLayer, output: &OutputSection) -> Vec<[u8; 3]> {
+    let encode = beauty_encoder(output);
+    let [r, g, b] = [0, 1, 2].map(|c| &layer.channels[c]);
+    (0..r.len())
+        .map(|i| [encode(r[i]), encode(g[i]), encode(b[i])])
+        .collect()
+}
+
+/// Normals as colours, `n * 0.5 + 0.5` (misses, whose normal is 0, grey).
+pub(super) fn normal_colours(layer: &AovLayer) -> Vec<[u8; 3]> {
+    let [x, y, z] = [0, 1, 2].map(|c| &layer.channels[c]);
+    let encode = |v: f32| quantize(v * 0.5 + 0.5);
+    (0..x.len())
+        .map(|i| [encode(x[i]), encode(y[i]), encode(z[i])])
+        .collect()
+}
+
+/// How each ray ended, as `TERMINATION_COLOURS`.
+pub(super) fn termination_colours(codes: &[f32]) -> Vec<[u8; 3]> {
+    codes
+        .iter()
+        .map(|c| TERMINATION_COLOURS[(*c as usize).min(2)])
+        .collect()
+}
+
+/// `turbo((v - lo) / (hi - lo))`, black where `v` is not finite.
+pub(super) fn heatmap_colours(values: &[f32], lo: f32, hi: f32) -> Vec<[u8; 3]> {
+    let span = (hi - lo).max(f32::MIN_POSITIVE);
+    values
+        .iter()
+        .map(|v| {
+            if v.is_finite() {
+                colormap::turbo_rgb8((v - lo) / span)
+            } else {
+                [0, 0, 0]
+            }
+        })
+        .collect()
+}
+
+/// The smallest and largest finite value; (inf, -inf) when there is none.
+pub(super) fn finite_range(values: &[f32]) -> (f32, f32) {
+    values
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(*v), hi.max(*v))
+        })
+}
+
+fn encode_colours(frame: &Frame, colours: &[[u8; 3]]) -> Result<Vec<u8>, OutputError> {
+    encode_rgb8(frame.width, frame.height, colours.as_flattened())
+}
+
 pub fn encode_beauty_png(frame: &Frame, output: &OutputSection) -> Result<Vec<u8>, OutputError> {
     let layer = frame
         .layer(Aov::Beauty)
         .ok_or(OutputError::MissingAov(Aov::Beauty))?;
-    let encode = beauty_encoder(output);
-    let mut rgb = Vec::with_capacity(frame.pixel_count() * 3);
-    for i in 0..frame.pixel_count() {
-        rgb.extend(layer.channels[..3].iter().map(|c| encode(c[i])));
-    }
-    encode_rgb8(frame.width, frame.height, &rgb)
+    encode_colours(frame, &beauty_colours(layer, output))
 }
 
-/// Normals as colours, `n * 0.5 + 0.5` (misses, whose normal is 0, grey).
 pub fn encode_normals_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
     let layer = frame
         .layer(Aov::Normal)
         .ok_or(OutputError::MissingAov(Aov::Normal))?;
-    let mut rgb = Vec::with_capacity(frame.pixel_count() * 3);
-    for i in 0..frame.pixel_count() {
-        rgb.extend(layer.channels.iter().map(|c| quantize(c[i] * 0.5 + 0.5)));
-    }
-    encode_rgb8(frame.width, frame.height, &rgb)
+    encode_colours(frame, &normal_colours(layer))
 }
 
 /// Depth as grey, white at the nearest hit and black at the farthest;
@@ -86,14 +134,11 @@ pub fn encode_depth_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
     let depth = frame
         .channel("Z")
         .ok_or(OutputError::MissingAov(Aov::Depth))?;
-    let finite = depth.iter().copied().filter(|d| d.is_finite());
-    let (near, far) = finite.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), d| {
-        (lo.min(d), hi.max(d))
-    });
+    let (near, far) = finite_range(depth);
     let span = (far - near).max(f32::MIN_POSITIVE);
-    let rgb: Vec<u8> = depth
+    let colours: Vec<[u8; 3]> = depth
         .iter()
-        .flat_map(|d| {
+        .map(|d| {
             let grey = if d.is_finite() {
                 quantize(1.0 - (d - near) / span)
             } else {
@@ -102,19 +147,15 @@ pub fn encode_depth_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
             [grey; 3]
         })
         .collect();
-    encode_rgb8(frame.width, frame.height, &rgb)
+    encode_colours(frame, &colours)
 }
 
-/// How each ray ended, as `TERMINATION_COLOURS`, with the key under it.
+/// The termination view, with its key under it.
 pub fn encode_termination_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
     let codes = frame
         .channel("termination.Y")
         .ok_or(OutputError::MissingAov(Aov::Termination))?;
-    let mut canvas = Canvas::new(frame.width, frame.height + LEGEND);
-    for (i, c) in codes.iter().enumerate() {
-        let (x, y) = (i as u32 % frame.width, i as u32 / frame.width);
-        canvas.put(x, y, TERMINATION_COLOURS[(*c as usize).min(2)]);
-    }
+    let mut canvas = Canvas::with_colours(frame.width, &termination_colours(codes), LEGEND);
     canvas.key(0, frame.height, frame.width, &TERMINATION_KEY);
     encode_rgb8(canvas.width, canvas.height, &canvas.rgb)
 }
@@ -160,12 +201,8 @@ fn encode_heatmap(
     top: f32,
     legend: &str,
 ) -> Result<Vec<u8>, OutputError> {
-    let mut canvas = Canvas::new(frame.width, frame.height + LEGEND);
-    let scale = 1.0 / top.max(1.0);
-    for (i, v) in values.iter().enumerate() {
-        let (x, y) = (i as u32 % frame.width, i as u32 / frame.width);
-        canvas.put(x, y, colormap::turbo_rgb8(v * scale));
-    }
+    let colours = heatmap_colours(values, 0.0, top.max(1.0));
+    let mut canvas = Canvas::with_colours(frame.width, &colours, LEGEND);
     canvas.legend(0, frame.height, frame.width, legend);
     encode_rgb8(canvas.width, canvas.height, &canvas.rgb)
 }

@@ -14,7 +14,7 @@ mod suggest;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -715,12 +715,15 @@ pub struct Scene {
 }
 
 /// What `Scene::at_time` needs to evaluate the file again: its text, for
-/// error positions, and the folder its WGSL files are relative to.
+/// error positions, the folder its WGSL files are relative to, and those
+/// files once read and checked (animation changes numbers, never files, so
+/// the frames of a sequence need not read and validate them again).
 #[derive(Debug, PartialEq)]
 struct Origin {
     text: String,
     format: Format,
     base: PathBuf,
+    user_code: OnceLock<(Vec<UserSource>, Vec<String>)>,
 }
 
 /// Why a scene could not be used, with where in which file.
@@ -859,6 +862,7 @@ impl Scene {
             text: text.to_owned(),
             format,
             base: base.to_owned(),
+            user_code: OnceLock::new(),
         });
         Self::from_file(file, source_name, origin, 0.0)
     }
@@ -1013,7 +1017,15 @@ impl Scene {
             .validate(&object_path)
             .map_err(|err| doc.error(&err.path, err.message))?;
         check_materials(&file.object, &object_path, &file.materials).map_err(invalid)?;
-        let (user_sources, user_functions) = load_user_code(&file.object, &object_path, doc, base)?;
+        let (user_sources, user_functions) = match origin.user_code.get() {
+            Some(code) => code.clone(),
+            None => {
+                let code = load_user_code(&file.object, &object_path, doc, base)?;
+                // Another thread may have filled it first, with the same files.
+                origin.user_code.get_or_init(|| code.clone());
+                code
+            }
+        };
         let shading = compile::ShadingInputs {
             camera: file
                 .camera
@@ -1295,17 +1307,21 @@ fn check_shading(shading: &Shading) -> Result<(), InvalidValue> {
 }
 
 fn check_light(light: &Light, index: &str) -> Result<(), InvalidValue> {
-    let (wanted, unwanted) = match light.kind {
-        LightKind::Point => ("position", "direction"),
-        LightKind::Directional => ("direction", "position"),
-    };
-    let kind = match light.kind {
-        LightKind::Point => "point",
-        LightKind::Directional => "directional",
-    };
-    let (given, other) = match light.kind {
-        LightKind::Point => (light.position, light.direction),
-        LightKind::Directional => (light.direction, light.position),
+    let (kind, wanted, given, unwanted, other) = match light.kind {
+        LightKind::Point => (
+            "point",
+            "position",
+            light.position,
+            "direction",
+            light.direction,
+        ),
+        LightKind::Directional => (
+            "directional",
+            "direction",
+            light.direction,
+            "position",
+            light.position,
+        ),
     };
     if other.is_some() {
         return Err(InvalidValue::at(

@@ -14,7 +14,7 @@ use vkmarch::bench::{self, BenchOptions};
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::{RenderRequest, Session};
 use vkmarch::output::{ExrCompression, ExrFormat};
-use vkmarch::render::{RenderOptions, Tile};
+use vkmarch::render::{RenderOptions, Tile, TileSize};
 use vkmarch::scene::{Filter, Scene, ToneMap};
 use vkmarch::sequence::{self, FrameRange, FrameRequest};
 use vkmarch::vk::{DeviceSelector, Instance, InstanceOptions};
@@ -106,9 +106,9 @@ pub struct RenderArgs {
     /// Render a still this many seconds into the animation.
     #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
     pub time: Option<f32>,
-    /// Largest tile side in pixels; each tile is one GPU dispatch.
-    #[arg(long, default_value_t = 512, value_name = "PIXELS")]
-    pub tile: u32,
+    /// Largest tile, WxH or N for NxN pixels; each tile is one GPU dispatch.
+    #[arg(long, default_value = "512", value_name = "WxH")]
+    pub tile: String,
     /// Seconds one tile may run on the GPU before the render fails.
     #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
     pub timeout: f64,
@@ -160,9 +160,9 @@ pub struct BenchArgs {
     /// Also write the report as JSON.
     #[arg(long, value_name = "REPORT.json")]
     pub json: Option<PathBuf>,
-    /// Largest tile side in pixels, as for `render`.
-    #[arg(long, default_value_t = 512, value_name = "PIXELS")]
-    pub tile: u32,
+    /// Largest tile, WxH or N for NxN pixels, as for `render`.
+    #[arg(long, default_value = "512", value_name = "WxH")]
+    pub tile: String,
 }
 
 impl Cli {
@@ -236,12 +236,9 @@ impl Cli {
             );
         }
         let options = RenderOptions {
-            tile_size: args.tile,
+            tile: parse_tile(&args.tile)?,
             timeout: Duration::from_secs_f64(args.timeout),
         };
-        if options.tile_size == 0 {
-            bail!("--tile: must be at least 1 pixel");
-        }
         let mut session = Session::new(&self.instance_options(), &self.selector(), options)
             .context("cannot start Vulkan")?;
         if let Some(frames) = frames {
@@ -305,11 +302,8 @@ impl Cli {
         if let Some(path) = &args.json {
             vkmarch::output::check_output_path(path).context("--json")?;
         }
-        if args.tile == 0 {
-            bail!("--tile: must be at least 1 pixel");
-        }
         let render_options = RenderOptions {
-            tile_size: args.tile,
+            tile: parse_tile(&args.tile)?,
             ..RenderOptions::default()
         };
         let mut session = Session::new(&self.instance_options(), &self.selector(), render_options)
@@ -363,6 +357,10 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
         kernel.words.len()
     );
     Ok(())
+}
+
+fn parse_tile(text: &str) -> anyhow::Result<TileSize> {
+    text.parse().map_err(|err| anyhow!("--tile: {err}"))
 }
 
 /// `X0,Y0,X1,Y1` as a tile; the request checks it against the image.
@@ -480,7 +478,7 @@ fn render_frames(session: &mut Session, frames: &[FrameRequest], fps: f32) -> an
     let mut device = String::new();
     // The frame whose diagnostics ask for the most changes, to print at the end.
     let mut worst: Option<(u32, vkmarch::diagnostics::Diagnostics)> = None;
-    sequence::render(session, frames, |done, frame, stats| {
+    sequence::render(session, frames, &mut |_, _| {}, |done, frame, stats| {
         if worst
             .as_ref()
             .is_none_or(|(_, d)| stats.diagnostics.advice.len() > d.advice.len())

@@ -200,14 +200,27 @@ impl Session {
 
     /// Renders `request` and writes its files; returns the statistics.
     pub fn render_to_files(&mut self, request: &RenderRequest) -> Result<RenderStats, Error> {
+        self.render_to_files_with(request, &mut |_, _| {})
+    }
+
+    /// As `render_to_files`, telling `on_tile` of each finished tile as
+    /// (tiles done, tiles in the frame).
+    pub fn render_to_files_with(
+        &mut self,
+        request: &RenderRequest,
+        on_tile: &mut dyn FnMut(usize, usize),
+    ) -> Result<RenderStats, Error> {
         let started = Instant::now();
         request.check()?;
-        let rendered = match request.region {
-            Some(region) => self
-                .renderer
-                .render_region(&request.scene, &request.aovs, region)?,
-            None => self.renderer.render(&request.scene, &request.aovs)?,
-        };
+        let region = request.region.unwrap_or(Tile {
+            x: 0,
+            y: 0,
+            width: request.scene.width(),
+            height: request.scene.height(),
+        });
+        let rendered =
+            self.renderer
+                .render_region(&request.scene, &request.aovs, region, on_tile)?;
         self.check_validation()?;
 
         let encode_started = Instant::now();

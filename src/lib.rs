@@ -13,6 +13,7 @@ pub mod cryptomatte;
 pub mod diagnostics;
 mod error;
 pub mod film;
+pub mod interrupt;
 pub mod job;
 pub mod output;
 pub mod render;

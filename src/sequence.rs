@@ -178,17 +178,19 @@ pub fn frame_requests(
         .collect()
 }
 
-/// Renders `frames` in order in `session`, calling `done` after each with
-/// how many are done and that frame's statistics. A failure names its frame;
-/// the frames before it stay written.
+/// Renders `frames` in order in `session`, calling `on_tile` after each
+/// tile with (tiles done, tiles in the frame) and `done` after each frame
+/// with how many are done and that frame's statistics. A failure names its
+/// frame; the frames before it stay written.
 pub fn render(
     session: &mut Session,
     frames: &[FrameRequest],
+    on_tile: &mut dyn FnMut(usize, usize),
     mut done: impl FnMut(usize, &FrameRequest, &RenderStats),
 ) -> Result<(), Error> {
     for (i, frame) in frames.iter().enumerate() {
         let stats = session
-            .render_to_files(&frame.request)
+            .render_to_files_with(&frame.request, on_tile)
             .map_err(|source| Error::Frame {
                 frame: frame.frame,
                 time: frame.request.scene.time,

@@ -605,7 +605,10 @@ fn a_sequence_frame_is_the_still_at_its_time() {
     assert_eq!(names, ["f_00.exr", "f_01.exr", "f_02.exr"]);
     assert_eq!(frames[2].request.scene.time, 2.0 / 12.0);
     let mut done = Vec::new();
-    sequence::render(&mut session, &frames, |n, f, _| done.push((n, f.frame))).unwrap();
+    sequence::render(&mut session, &frames, &mut |_, _| {}, |n, f, _| {
+        done.push((n, f.frame))
+    })
+    .unwrap();
     assert_eq!(done, [(1, 0), (2, 1), (3, 2)]);
     assert_eq!(session.renderer.cached_pipelines(), 1, "compiled once");
     common::assert_validation_clean(&session);

@@ -189,6 +189,8 @@ fn flag_errors() {
         ("--aov", "steps,bogus", "--aov: unknown AOV \"bogus\""),
         ("--png-aov", "position", "no PNG view of position"),
         ("--tile", "0", "--tile: must be at least 1"),
+        ("--tile", "64x0", "--tile: must be at least 1"),
+        ("--tile", "wide", "--tile: expected WxH or N"),
         ("--timeout", "0", "--timeout: must be a positive number"),
         ("--spp", "0", "--spp: must be between 1 and 1024"),
         ("--spp", "5000", "--spp: must be between 1 and 1024"),

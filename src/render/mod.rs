@@ -29,10 +29,13 @@ pub enum RenderError {
     /// error, located in their file; for generated code it is a bug.
     #[error("the scene's shader does not compile: {0}")]
     Shader(ShaderError),
+    /// A stop was requested (SIGINT or SIGTERM) before the tile `done + 1`.
+    #[error("interrupted after {done} of {total} tiles")]
+    Interrupted { done: usize, total: usize },
 }
 
 use params::PushConstants;
-pub use params::{strata_columns, Tile};
+pub use params::{strata_columns, Tile, TileSize};
 
 /// What each float of a pixel's AOV record holds, as (AOV, channel index),
 /// `None` for padding; must match the layout comment in trace.wgsl. Beauty
@@ -112,8 +115,8 @@ fn aov_groups(aovs: &AovSet) -> u32 {
 
 #[derive(Debug, Clone)]
 pub struct RenderOptions {
-    /// Largest tile side in pixels; each tile is one dispatch.
-    pub tile_size: u32,
+    /// The largest tile; each tile is one dispatch.
+    pub tile: TileSize,
     /// How long one tile may take on the GPU before the render fails.
     pub timeout: Duration,
 }
@@ -121,7 +124,7 @@ pub struct RenderOptions {
 impl Default for RenderOptions {
     fn default() -> Self {
         Self {
-            tile_size: 512,
+            tile: TileSize::square(512),
             timeout: Duration::from_secs(60),
         }
     }
@@ -210,7 +213,7 @@ pub struct Renderer {
 
 impl Renderer {
     pub fn new(device: Arc<Device>, options: RenderOptions) -> Result<Self, VkError> {
-        if options.tile_size == 0 {
+        if options.tile.width == 0 || options.tile.height == 0 {
             return Err(VkError::Unsupported("tile size must be at least 1".into()));
         }
         let layout = Arc::new(PipelineLayout::new(
@@ -268,26 +271,29 @@ impl Renderer {
 
     /// The tiles covering a `width x height` image, row by row from the top.
     pub fn tiles_for(&self, region: Tile) -> Vec<Tile> {
-        let side = self.tile_side();
+        let size = self.tile_size();
         let (right, bottom) = (region.x + region.width, region.y + region.height);
         let mut tiles = Vec::new();
-        for y in (region.y..bottom).step_by(side as usize) {
-            for x in (region.x..right).step_by(side as usize) {
+        for y in (region.y..bottom).step_by(size.height as usize) {
+            for x in (region.x..right).step_by(size.width as usize) {
                 tiles.push(Tile {
                     x,
                     y,
-                    width: side.min(right - x),
-                    height: side.min(bottom - y),
+                    width: size.width.min(right - x),
+                    height: size.height.min(bottom - y),
                 });
             }
         }
         tiles
     }
 
-    fn tile_side(&self) -> u32 {
-        self.options
-            .tile_size
-            .min(self.device.info().max_image_dimension_2d)
+    /// The tile size, within the device's image limit.
+    fn tile_size(&self) -> TileSize {
+        let limit = self.device.info().max_image_dimension_2d;
+        TileSize {
+            width: self.options.tile.width.min(limit),
+            height: self.options.tile.height.min(limit),
+        }
     }
 
     /// Traces `scene` and returns the requested AOVs.
@@ -298,23 +304,25 @@ impl Renderer {
             width: scene.width(),
             height: scene.height(),
         };
-        self.render_region(scene, aovs, whole)
+        self.render_region(scene, aovs, whole, &mut |_, _| {})
     }
 
     /// Traces the pixels of `region` (inside the scene's image) only; the
-    /// frame records where they sit in the whole image.
+    /// frame records where they sit in the whole image. `on_tile` hears of
+    /// each finished tile as (tiles done, tiles in all).
     pub fn render_region(
         &mut self,
         scene: &Scene,
         aovs: &AovSet,
         region: Tile,
+        on_tile: &mut dyn FnMut(usize, usize),
     ) -> Result<Rendered, RenderError> {
         let started = Instant::now();
         let key = self.prepare(scene)?;
         let (width, height) = (region.width, region.height);
         let tiles = self.tiles_for(region);
-        let side = self.tile_side();
-        let (tile_w, tile_h) = (side.min(width), side.min(height));
+        let size = self.tile_size();
+        let (tile_w, tile_h) = (size.width.min(width), size.height.min(height));
         let reuse = self
             .tiles
             .as_ref()
@@ -344,7 +352,13 @@ impl Renderer {
         let mut gpu_total = Some(Duration::ZERO);
         let mut summary = TraceSummary::default();
         let groups = aov_groups(aovs);
-        for tile in &tiles {
+        for (index, tile) in tiles.iter().enumerate() {
+            if crate::interrupt::requested() {
+                return Err(RenderError::Interrupted {
+                    done: index,
+                    total: tiles.len(),
+                });
+            }
             let push = PushConstants::for_tile(scene, *tile, groups);
             let pixels = u64::from(tile.width) * u64::from(tile.height);
             let mut commands = vec![
@@ -383,6 +397,7 @@ impl Renderer {
             let copy_started = Instant::now();
             summary.merge(&copy_tile(&mut frame, resources, *tile));
             timings.readback += copy_started.elapsed();
+            on_tile(index + 1, tiles.len());
         }
         crate::cryptomatte::index_to_ids(&mut frame, &scene.compiled.objects);
         timings.gpu = gpu_total;

@@ -18,6 +18,42 @@ pub struct Tile {
     pub height: u32,
 }
 
+/// The largest tile, in pixels; each tile is one dispatch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TileSize {
+    pub width: u32,
+    pub height: u32,
+}
+
+impl TileSize {
+    pub const fn square(side: u32) -> Self {
+        Self {
+            width: side,
+            height: side,
+        }
+    }
+}
+
+impl std::str::FromStr for TileSize {
+    type Err = String;
+
+    /// `WxH`, or `N` for N x N; both sides at least 1.
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        let side = |s: &str| match s.trim().parse::<u32>() {
+            Ok(0) => Err(format!("must be at least 1 pixel, got {text:?}")),
+            Ok(n) => Ok(n),
+            Err(_) => Err(format!("expected WxH or N in whole pixels, got {text:?}")),
+        };
+        match text.split_once(['x', 'X']) {
+            Some((w, h)) => Ok(Self {
+                width: side(w)?,
+                height: side(h)?,
+            }),
+            None => side(text).map(Self::square),
+        }
+    }
+}
+
 pub struct PushConstants {
     bytes: Vec<u8>,
     written: Vec<bool>,

@@ -54,14 +54,22 @@ const TERMINATION_MISS: f32 = 0.0;
 const TERMINATION_HIT: f32 = 1.0;
 const TERMINATION_OUT_OF_STEPS: f32 = 2.0;
 
-// Each pixel owns AOV_VEC4S consecutive vec4s, laid out as `render::AOV_RECORD`:
-// [steps, termination, t, residual] (always written), then the optional groups
-// [N.xyz, depth], [P.xyz, object], [shadow, ao, shadow steps, 0] and
+// The AOVs are planes of one vec4 per pixel of the tile, laid out as
+// `render::AOV_PLANES`: [steps, termination, t, residual] (always written)
+// first, then a plane for each requested group in the order of its bit:
+// [N.xyz, depth], [P.xyz, object], [shadow, ao, shadow steps, 0],
 // [steps mean, steps max, 0, 0], [gradient, overshoots, epsilon, cost] and
-// three vec4s of Cryptomatte ranks, (object, coverage) pairs by decreasing
-// coverage, object -1 for an empty rank. Fewer, wider stores are much cheaper on lavapipe, which scatters every
-// store lane by lane.
-const AOV_VEC4S: u32 = 9u;
+// three planes of Cryptomatte ranks, (object, coverage) pairs by decreasing
+// coverage, object -1 for an empty rank. Only requested planes exist, so the
+// readback copies nothing unused; neighbouring invocations write neighbouring
+// vec4s, and fewer, wider stores are much cheaper on lavapipe, which scatters
+// every store lane by lane.
+const AOV_PLANES: u32 = 9u;
+
+// The first plane of `group` (an AOV_GROUP_* bit) for this dispatch.
+fn aov_plane(group: u32) -> u32 {
+    return 1u + countOneBits(params.aov_groups & ~AOV_GROUP_BEAUTY & (group - 1u));
+}
 const AOV_GROUP_SURFACE: u32 = 1u;
 const AOV_GROUP_POSITION: u32 = 2u;
 const AOV_GROUP_BEAUTY: u32 = 4u;
@@ -468,28 +476,29 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
     if ((params.aov_groups & AOV_GROUP_BEAUTY) != 0u) {
         textureStore(beauty, vec2<i32>(id), color);
     }
-    let base = (id.y * params.tile_size.x + id.x) * AOV_VEC4S;
+    let index = id.y * params.tile_size.x + id.x;
+    let plane_size = params.tile_size.x * params.tile_size.y;
     let m = centre.march;
-    aovs[base] = vec4<f32>(f32(m.steps), m.termination, m.t, m.residual);
+    aovs[index] = vec4<f32>(f32(m.steps), m.termination, m.t, m.residual);
     if ((params.aov_groups & AOV_GROUP_SURFACE) != 0u) {
-        aovs[base + 1u] = vec4<f32>(centre.normal, centre.depth);
+        aovs[aov_plane(AOV_GROUP_SURFACE) * plane_size + index] = vec4<f32>(centre.normal, centre.depth);
     }
     if ((params.aov_groups & AOV_GROUP_POSITION) != 0u) {
-        aovs[base + 2u] = vec4<f32>(centre.position, centre.object);
+        aovs[aov_plane(AOV_GROUP_POSITION) * plane_size + index] = vec4<f32>(centre.position, centre.object);
     }
     if ((params.aov_groups & AOV_GROUP_LIGHTING) != 0u) {
         let l = centre.lighting;
-        aovs[base + 3u] = vec4<f32>(l.shadow, l.ao, l.shadow_steps, 0.0);
+        aovs[aov_plane(AOV_GROUP_LIGHTING) * plane_size + index] = vec4<f32>(l.shadow, l.ao, l.shadow_steps, 0.0);
     }
     if ((params.aov_groups & AOV_GROUP_DIAGNOSTICS) != 0u) {
-        aovs[base + 5u] = vec4<f32>(centre.gradient, f32(m.overshoots), params.hit_epsilon, f32(cost));
+        aovs[aov_plane(AOV_GROUP_DIAGNOSTICS) * plane_size + index] = vec4<f32>(centre.gradient, f32(m.overshoots), params.hit_epsilon, f32(cost));
     }
     if ((params.aov_groups & AOV_GROUP_CRYPTOMATTE) != 0u) {
         for (var i = mattes; i < MATTE_RANKS; i += 1u) {
             matte_objects[i] = -1.0;
         }
         for (var r = 0u; r < 3u; r += 1u) {
-            aovs[base + 6u + r] = vec4<f32>(
+            aovs[(aov_plane(AOV_GROUP_CRYPTOMATTE) + r) * plane_size + index] = vec4<f32>(
                 matte_objects[2u * r],
                 matte_weights[2u * r],
                 matte_objects[2u * r + 1u],
@@ -498,6 +507,6 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
         }
     }
     if ((params.aov_groups & AOV_GROUP_SAMPLES) != 0u) {
-        aovs[base + 4u] = vec4<f32>(steps_mean, steps_max, 0.0, 0.0);
+        aovs[aov_plane(AOV_GROUP_SAMPLES) * plane_size + index] = vec4<f32>(steps_mean, steps_max, 0.0, 0.0);
     }
 }

@@ -276,6 +276,21 @@ impl Frame {
         self.layers.iter_mut().find(|layer| layer.aov == aov)
     }
 
+    /// Copies `strip`, a band of rows as wide as this frame (its origin in
+    /// the same image), into place; AOVs this frame lacks are skipped.
+    pub fn paste_rows(&mut self, strip: &Frame) {
+        debug_assert_eq!((strip.width, strip.origin.0), (self.width, self.origin.0));
+        let start = (strip.origin.1 - self.origin.1) as usize * self.width as usize;
+        for layer in &strip.layers {
+            let Some(target) = self.layer_mut(layer.aov) else {
+                continue;
+            };
+            for (dst, src) in target.channels.iter_mut().zip(&layer.channels) {
+                dst[start..start + src.len()].copy_from_slice(src);
+            }
+        }
+    }
+
     /// A frame of `aov` alone (empty if this one lacks it).
     pub fn only(&self, aov: Aov) -> Frame {
         Frame {

@@ -37,78 +37,133 @@ pub enum RenderError {
 use params::PushConstants;
 pub use params::{strata_columns, Tile, TileSize};
 
-/// What each float of a pixel's AOV record holds, as (AOV, channel index),
-/// `None` for padding; must match the layout comment in trace.wgsl. Beauty
-/// lives in the image.
-const AOV_RECORD: [Option<(Aov, usize)>; 36] = [
-    Some((Aov::Steps, 0)),
-    Some((Aov::Termination, 0)),
-    Some((Aov::T, 0)),
-    Some((Aov::Residual, 0)),
-    Some((Aov::Normal, 0)),
-    Some((Aov::Normal, 1)),
-    Some((Aov::Normal, 2)),
-    Some((Aov::Depth, 0)),
-    Some((Aov::Position, 0)),
-    Some((Aov::Position, 1)),
-    Some((Aov::Position, 2)),
-    Some((Aov::Object, 0)),
-    Some((Aov::Shadow, 0)),
-    Some((Aov::Ao, 0)),
-    Some((Aov::ShadowSteps, 0)),
-    None,
-    Some((Aov::StepsMean, 0)),
-    Some((Aov::StepsMax, 0)),
-    None,
-    None,
-    Some((Aov::Grad, 0)),
-    Some((Aov::Overshoot, 0)),
-    Some((Aov::Eps, 0)),
-    Some((Aov::Cost, 0)),
-    Some((Aov::Cryptomatte, 0)),
-    Some((Aov::Cryptomatte, 1)),
-    Some((Aov::Cryptomatte, 2)),
-    Some((Aov::Cryptomatte, 3)),
-    Some((Aov::Cryptomatte, 4)),
-    Some((Aov::Cryptomatte, 5)),
-    Some((Aov::Cryptomatte, 6)),
-    Some((Aov::Cryptomatte, 7)),
-    Some((Aov::Cryptomatte, 8)),
-    Some((Aov::Cryptomatte, 9)),
-    Some((Aov::Cryptomatte, 10)),
-    Some((Aov::Cryptomatte, 11)),
+/// One vec4 plane of the kernel's AOV output: the group bit that asks for
+/// it (0 for the plane always written) and what each float holds, as (AOV,
+/// channel index), `None` for padding. Must match the layout comment in
+/// trace.wgsl; the beauty lives in the image.
+struct AovPlane {
+    group: u32,
+    floats: [Option<(Aov, usize)>; 4],
+}
+
+const fn plane(group: u32, floats: [Option<(Aov, usize)>; 4]) -> AovPlane {
+    AovPlane { group, floats }
+}
+
+/// Every plane in the kernel's order; a dispatch writes the first and those
+/// of its requested groups, packed in this order.
+const AOV_PLANES: [AovPlane; 9] = [
+    plane(
+        0,
+        [
+            Some((Aov::Steps, 0)),
+            Some((Aov::Termination, 0)),
+            Some((Aov::T, 0)),
+            Some((Aov::Residual, 0)),
+        ],
+    ),
+    plane(
+        shaders::TRACE_AOV_GROUP_SURFACE,
+        [
+            Some((Aov::Normal, 0)),
+            Some((Aov::Normal, 1)),
+            Some((Aov::Normal, 2)),
+            Some((Aov::Depth, 0)),
+        ],
+    ),
+    plane(
+        shaders::TRACE_AOV_GROUP_POSITION,
+        [
+            Some((Aov::Position, 0)),
+            Some((Aov::Position, 1)),
+            Some((Aov::Position, 2)),
+            Some((Aov::Object, 0)),
+        ],
+    ),
+    plane(
+        shaders::TRACE_AOV_GROUP_LIGHTING,
+        [
+            Some((Aov::Shadow, 0)),
+            Some((Aov::Ao, 0)),
+            Some((Aov::ShadowSteps, 0)),
+            None,
+        ],
+    ),
+    plane(
+        shaders::TRACE_AOV_GROUP_SAMPLES,
+        [
+            Some((Aov::StepsMean, 0)),
+            Some((Aov::StepsMax, 0)),
+            None,
+            None,
+        ],
+    ),
+    plane(
+        shaders::TRACE_AOV_GROUP_DIAGNOSTICS,
+        [
+            Some((Aov::Grad, 0)),
+            Some((Aov::Overshoot, 0)),
+            Some((Aov::Eps, 0)),
+            Some((Aov::Cost, 0)),
+        ],
+    ),
+    plane(
+        shaders::TRACE_AOV_GROUP_CRYPTOMATTE,
+        [
+            Some((Aov::Cryptomatte, 0)),
+            Some((Aov::Cryptomatte, 1)),
+            Some((Aov::Cryptomatte, 2)),
+            Some((Aov::Cryptomatte, 3)),
+        ],
+    ),
+    plane(
+        shaders::TRACE_AOV_GROUP_CRYPTOMATTE,
+        [
+            Some((Aov::Cryptomatte, 4)),
+            Some((Aov::Cryptomatte, 5)),
+            Some((Aov::Cryptomatte, 6)),
+            Some((Aov::Cryptomatte, 7)),
+        ],
+    ),
+    plane(
+        shaders::TRACE_AOV_GROUP_CRYPTOMATTE,
+        [
+            Some((Aov::Cryptomatte, 8)),
+            Some((Aov::Cryptomatte, 9)),
+            Some((Aov::Cryptomatte, 10)),
+            Some((Aov::Cryptomatte, 11)),
+        ],
+    ),
 ];
-const AOV_RECORD_BYTES: u64 = AOV_RECORD.len() as u64 * 4;
-const _: () = assert!(AOV_RECORD.len() == 4 * shaders::TRACE_AOV_VEC4S as usize);
+const _: () = assert!(AOV_PLANES.len() == shaders::TRACE_AOV_PLANES as usize);
+/// Bytes of one pixel in one plane.
+const PLANE_TEXEL_BYTES: u64 = 16;
 const STEPS_FLOAT: usize = 0;
 const TERMINATION_FLOAT: usize = 1;
+
+/// The planes a dispatch with `groups` writes, in buffer order.
+fn planes_written(groups: u32) -> Vec<&'static AovPlane> {
+    AOV_PLANES
+        .iter()
+        .filter(|plane| plane.group == 0 || groups & plane.group != 0)
+        .collect()
+}
 
 /// The kernel's `aov_groups` bits (AOV_GROUP_* in trace.wgsl) for a request.
 fn aov_groups(aovs: &AovSet) -> u32 {
     let mut groups = 0;
-    if aovs.contains(Aov::Normal) || aovs.contains(Aov::Depth) {
-        groups |= shaders::TRACE_AOV_GROUP_SURFACE;
-    }
-    if aovs.contains(Aov::Position) || aovs.contains(Aov::Object) {
-        groups |= shaders::TRACE_AOV_GROUP_POSITION;
-    }
     if aovs.contains(Aov::Beauty) {
         groups |= shaders::TRACE_AOV_GROUP_BEAUTY;
     }
-    if aovs.contains(Aov::Shadow) || aovs.contains(Aov::Ao) || aovs.contains(Aov::ShadowSteps) {
-        groups |= shaders::TRACE_AOV_GROUP_LIGHTING;
-    }
-    if aovs.contains(Aov::StepsMean) || aovs.contains(Aov::StepsMax) {
-        groups |= shaders::TRACE_AOV_GROUP_SAMPLES;
-    }
-    if [Aov::Grad, Aov::Overshoot, Aov::Eps, Aov::Cost]
-        .iter()
-        .any(|aov| aovs.contains(*aov))
-    {
-        groups |= shaders::TRACE_AOV_GROUP_DIAGNOSTICS;
-    }
-    if aovs.contains(Aov::Cryptomatte) {
-        groups |= shaders::TRACE_AOV_GROUP_CRYPTOMATTE;
+    for plane in &AOV_PLANES[1..] {
+        if plane
+            .floats
+            .iter()
+            .flatten()
+            .any(|(aov, _)| aovs.contains(*aov))
+        {
+            groups |= plane.group;
+        }
     }
     groups
 }
@@ -150,62 +205,91 @@ pub struct Rendered {
     pub summary: TraceSummary,
 }
 
-/// The resources of one tile, sized for the largest tile and reused.
-struct TileResources {
-    width: u32,
-    height: u32,
+/// What one tile in flight needs: its command buffer, the image and planes
+/// the kernel writes, and host-visible copies to read back. Two slots let the
+/// GPU trace one tile while the host copies out the one before.
+struct TileSlot {
+    // Field order is drop order: the commands wait for the GPU first.
+    commands: Commands,
     image: Arc<StorageImage>,
-    aov_records: Arc<Buffer>,
-    beauty_readback: Buffer,
-    aov_readback: Buffer,
+    aov_planes: Arc<Buffer>,
+    beauty_readback: Arc<Buffer>,
+    aov_readback: Arc<Buffer>,
 }
 
-impl TileResources {
+impl TileSlot {
     fn new(device: &Arc<Device>, width: u32, height: u32) -> Result<Self, VkError> {
         let pixels = u64::from(width) * u64::from(height);
-        let record_bytes = pixels * AOV_RECORD_BYTES;
+        let plane_bytes = pixels * PLANE_TEXEL_BYTES * AOV_PLANES.len() as u64;
         let limit = u64::from(device.info().max_storage_buffer_range);
-        if record_bytes > limit {
+        if plane_bytes > limit {
             return Err(VkError::Unsupported(format!(
-                "a {width}x{height} tile needs {record_bytes} bytes of AOV storage; the device allows {limit}: use a smaller --tile"
+                "a {width}x{height} tile needs {plane_bytes} bytes of AOV storage; the device allows {limit}: use a smaller --tile"
             )));
         }
+        let commands = Commands::new(device)?;
         let image = Arc::new(StorageImage::new(device, width, height)?);
-        let aov_records = Arc::new(Buffer::new(
+        let aov_planes = Arc::new(Buffer::new(
             device,
-            record_bytes,
+            plane_bytes,
             BufferUsageFlags::STORAGE_BUFFER | BufferUsageFlags::TRANSFER_SRC,
             MemoryLocation::Device,
         )?);
-        let beauty_readback = Buffer::new(
+        let beauty_readback = Arc::new(Buffer::new(
             device,
             pixels * StorageImage::BYTES_PER_PIXEL,
             BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::Readback,
-        )?;
-        let aov_readback = Buffer::new(
+        )?);
+        let aov_readback = Arc::new(Buffer::new(
             device,
-            record_bytes,
+            plane_bytes,
             BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::Readback,
-        )?;
+        )?);
         Ok(Self {
-            width,
-            height,
+            commands,
             image,
-            aov_records,
+            aov_planes,
             beauty_readback,
             aov_readback,
         })
     }
 }
 
+/// The two tile slots, sized for the largest tile and reused.
+struct TileResources {
+    width: u32,
+    height: u32,
+    slots: [TileSlot; 2],
+}
+
+impl TileResources {
+    fn new(device: &Arc<Device>, width: u32, height: u32) -> Result<Self, VkError> {
+        Ok(Self {
+            width,
+            height,
+            slots: [
+                TileSlot::new(device, width, height)?,
+                TileSlot::new(device, width, height)?,
+            ],
+        })
+    }
+}
+
+/// What tracing a region returns besides its pixels.
+#[derive(Debug, Clone, Default)]
+pub struct Traced {
+    pub timings: RenderTimings,
+    /// Over every primary ray, whichever AOVs were requested.
+    pub summary: TraceSummary,
+}
+
 pub struct Renderer {
     // Field order is drop order: everything made from the device goes first.
     tiles: Option<TileResources>,
-    commands: Commands,
     /// Compiled kernels by the scene structure they trace.
-    pipelines: HashMap<String, ComputePipeline>,
+    pipelines: HashMap<String, Arc<ComputePipeline>>,
     layout: Arc<PipelineLayout>,
     device: Arc<Device>,
     options: RenderOptions,
@@ -225,10 +309,8 @@ impl Renderer {
             ],
             shaders::TRACE_IMMEDIATE_SIZE,
         )?);
-        let commands = Commands::new(&device)?;
         Ok(Self {
             tiles: None,
-            commands,
             pipelines: HashMap::new(),
             layout,
             device,
@@ -260,7 +342,7 @@ impl Renderer {
             }
             let pipeline =
                 ComputePipeline::new(&self.layout, &compiled.words, &compiled.entry_point)?;
-            self.pipelines.insert(key.clone(), pipeline);
+            self.pipelines.insert(key.clone(), Arc::new(pipeline));
         }
         Ok(key)
     }
@@ -317,56 +399,81 @@ impl Renderer {
         region: Tile,
         on_tile: &mut dyn FnMut(usize, usize),
     ) -> Result<Rendered, RenderError> {
+        let mut frame = Frame::zeroed(region.width, region.height, aovs);
+        frame.origin = (region.x, region.y);
+        frame.display = (scene.width(), scene.height());
+        let traced = self.render_strips(scene, aovs, region, on_tile, |strip| {
+            frame.paste_rows(&strip);
+            Ok::<(), RenderError>(())
+        })?;
+        Ok(Rendered {
+            frame,
+            timings: traced.timings,
+            summary: traced.summary,
+        })
+    }
+
+    /// Traces `region` a row of tiles at a time, handing each finished row
+    /// to `on_strip` as a frame as wide as the region and as tall as a tile,
+    /// top first; only two tiles and one strip are held at once. While the
+    /// host copies one tile out (and `on_strip` runs), the GPU traces the next.
+    pub fn render_strips<E: From<RenderError>>(
+        &mut self,
+        scene: &Scene,
+        aovs: &AovSet,
+        region: Tile,
+        on_tile: &mut dyn FnMut(usize, usize),
+        mut on_strip: impl FnMut(Frame) -> Result<(), E>,
+    ) -> Result<Traced, E> {
         let started = Instant::now();
         let key = self.prepare(scene)?;
-        let (width, height) = (region.width, region.height);
         let tiles = self.tiles_for(region);
         let size = self.tile_size();
-        let (tile_w, tile_h) = (size.width.min(width), size.height.min(height));
+        let (tile_w, tile_h) = (size.width.min(region.width), size.height.min(region.height));
         let reuse = self
             .tiles
             .as_ref()
             .is_some_and(|t| t.width >= tile_w && t.height >= tile_h);
         if !reuse {
             self.tiles = None;
-            self.tiles = Some(TileResources::new(&self.device, tile_w, tile_h)?);
+            self.tiles =
+                Some(TileResources::new(&self.device, tile_w, tile_h).map_err(RenderError::from)?);
         }
         let resources = self.tiles.as_mut().expect("tile resources were just made");
+        let timeout = self.options.timeout;
+        for slot in &mut resources.slots {
+            slot.commands.wait(timeout).map_err(RenderError::from)?;
+        }
         let pipeline = &self.pipelines[&key];
-        let descriptors = DescriptorSet::new(
-            &self.layout,
-            vec![
-                Binding::StorageImage(Arc::clone(&resources.image)),
-                Binding::StorageBuffer(Arc::clone(&resources.aov_records)),
-                Binding::UniformBuffer(Arc::new(scene_parameters(&self.device, scene)?)),
-            ],
-        )?;
+        let parameters =
+            Arc::new(scene_parameters(&self.device, scene).map_err(RenderError::from)?);
+        let mut descriptors = Vec::new();
+        for slot in &resources.slots {
+            descriptors.push(Arc::new(
+                DescriptorSet::new(
+                    &self.layout,
+                    vec![
+                        Binding::StorageImage(Arc::clone(&slot.image)),
+                        Binding::StorageBuffer(Arc::clone(&slot.aov_planes)),
+                        Binding::UniformBuffer(Arc::clone(&parameters)),
+                    ],
+                )
+                .map_err(RenderError::from)?,
+            ));
+        }
 
-        let mut frame = Frame::zeroed(width, height, aovs);
-        frame.origin = (region.x, region.y);
-        frame.display = (scene.width(), scene.height());
-        let mut timings = RenderTimings {
-            tiles: tiles.len(),
-            ..RenderTimings::default()
-        };
-        let mut gpu_total = Some(Duration::ZERO);
-        let mut summary = TraceSummary::default();
         let groups = aov_groups(aovs);
-        for (index, tile) in tiles.iter().enumerate() {
-            if crate::interrupt::requested() {
-                return Err(RenderError::Interrupted {
-                    done: index,
-                    total: tiles.len(),
-                });
-            }
-            let push = PushConstants::for_tile(scene, *tile, groups);
+        let planes = planes_written(groups);
+        let submit = |slot: &mut TileSlot, descriptors: &Arc<DescriptorSet>, tile: Tile| {
             let pixels = u64::from(tile.width) * u64::from(tile.height);
             let mut commands = vec![
-                GpuCommand::PrepareStorageImage(&resources.image),
+                GpuCommand::PrepareStorageImage(Arc::clone(&slot.image)),
                 GpuCommand::Dispatch {
-                    pipeline,
-                    descriptors: &descriptors,
-                    push_constants: push.bytes(),
+                    pipeline: Arc::clone(pipeline),
+                    descriptors: Arc::clone(descriptors),
+                    push_constants: PushConstants::for_tile(scene, tile, groups)
+                        .bytes()
+                        .to_vec(),
                     workgroups: [
                         tile.width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
                         tile.height.div_ceil(shaders::TRACE_WORKGROUP_SIZE[1]),
@@ -374,39 +481,87 @@ impl Renderer {
                     ],
                 },
                 GpuCommand::CopyBuffer {
-                    src: &resources.aov_records,
-                    dst: &resources.aov_readback,
-                    size: pixels * AOV_RECORD_BYTES,
+                    src: Arc::clone(&slot.aov_planes),
+                    dst: Arc::clone(&slot.aov_readback),
+                    size: pixels * PLANE_TEXEL_BYTES * planes.len() as u64,
                 },
             ];
             if aovs.contains(Aov::Beauty) {
                 commands.push(GpuCommand::CopyImageToBuffer {
-                    image: &resources.image,
-                    buffer: &resources.beauty_readback,
+                    image: Arc::clone(&slot.image),
+                    buffer: Arc::clone(&slot.beauty_readback),
                     width: tile.width,
                     height: tile.height,
                 });
             }
             let what = format!(
-                "tile {}x{}+{}+{} of {width}x{height}",
-                tile.width, tile.height, tile.x, tile.y
+                "tile {}x{}+{}+{} of {}x{}",
+                tile.width, tile.height, tile.x, tile.y, region.width, region.height
             );
-            let gpu = self.commands.run(&commands, self.options.timeout, &what)?;
+            slot.commands.submit(commands, &what)
+        };
+
+        let mut traced = Traced::default();
+        traced.timings.tiles = tiles.len();
+        let mut gpu_total = Some(Duration::ZERO);
+        let new_strip = |y: u32, height: u32| {
+            let mut strip = Frame::zeroed(region.width, height, aovs);
+            strip.origin = (region.x, y);
+            strip.display = (scene.width(), scene.height());
+            strip
+        };
+        let Some(first) = tiles.first() else {
+            return Ok(traced);
+        };
+        if crate::interrupt::requested() {
+            return Err(RenderError::Interrupted {
+                done: 0,
+                total: tiles.len(),
+            }
+            .into());
+        }
+        submit(&mut resources.slots[0], &descriptors[0], *first).map_err(RenderError::from)?;
+        let mut strip = new_strip(first.y, first.height);
+        for (index, tile) in tiles.iter().enumerate() {
+            if let Some(next) = tiles.get(index + 1) {
+                if crate::interrupt::requested() {
+                    resources.slots[index % 2]
+                        .commands
+                        .wait(timeout)
+                        .map_err(RenderError::from)?;
+                    return Err(RenderError::Interrupted {
+                        done: index,
+                        total: tiles.len(),
+                    }
+                    .into());
+                }
+                let slot = (index + 1) % 2;
+                submit(&mut resources.slots[slot], &descriptors[slot], *next)
+                    .map_err(RenderError::from)?;
+            }
+            let slot = &mut resources.slots[index % 2];
+            let gpu = slot.commands.wait(timeout).map_err(RenderError::from)?;
             gpu_total = gpu_total.zip(gpu).map(|(sum, t)| sum + t);
 
             let copy_started = Instant::now();
-            summary.merge(&copy_tile(&mut frame, resources, *tile));
-            timings.readback += copy_started.elapsed();
+            traced
+                .summary
+                .merge(&copy_tile(&mut strip, slot, &planes, *tile));
+            traced.timings.readback += copy_started.elapsed();
             on_tile(index + 1, tiles.len());
+            let row_ends = tiles.get(index + 1).is_none_or(|next| next.y != tile.y);
+            if row_ends {
+                crate::cryptomatte::index_to_ids(&mut strip, &scene.compiled.objects);
+                let next = tiles.get(index + 1).map_or_else(
+                    || new_strip(region.y + region.height, 0),
+                    |next| new_strip(next.y, next.height),
+                );
+                on_strip(std::mem::replace(&mut strip, next))?;
+            }
         }
-        crate::cryptomatte::index_to_ids(&mut frame, &scene.compiled.objects);
-        timings.gpu = gpu_total;
-        timings.total = started.elapsed();
-        Ok(Rendered {
-            frame,
-            timings,
-            summary,
-        })
+        traced.timings.gpu = gpu_total;
+        traced.timings.total = started.elapsed();
+        Ok(traced)
     }
 }
 
@@ -434,47 +589,39 @@ fn scene_parameters(device: &Arc<Device>, scene: &Scene) -> Result<Buffer, VkErr
     Ok(buffer)
 }
 
-/// Copies one tile's readback buffers into the frame's planes and summarises
-/// its step counts.
-fn copy_tile(frame: &mut Frame, resources: &mut TileResources, tile: Tile) -> TraceSummary {
-    let frame_width = frame.width as usize;
+/// Copies one tile's readback buffers into its place in `strip` and
+/// summarises its step counts.
+fn copy_tile(
+    strip: &mut Frame,
+    slot: &mut TileSlot,
+    planes: &[&AovPlane],
+    tile: Tile,
+) -> TraceSummary {
+    let strip_width = strip.width as usize;
     let tile_width = tile.width as usize;
     let tile_pixels = tile_width * tile.height as usize;
-    let (left, top) = (
-        (tile.x - frame.origin.0) as usize,
-        (tile.y - frame.origin.1) as usize,
-    );
+    let left = (tile.x - strip.origin.0) as usize;
+    let top = (tile.y - strip.origin.1) as usize;
     let rows = |tile_row: usize| {
-        let start = (top + tile_row) * frame_width + left;
+        let start = (top + tile_row) * strip_width + left;
         start..start + tile_width
     };
-    if let Some(beauty) = frame.layer_mut(Aov::Beauty) {
-        let bytes = resources
-            .beauty_readback
-            .contents()
-            .expect("readback buffers are mapped");
+    if let Some(beauty) = strip.layer_mut(Aov::Beauty) {
+        let bytes = readback_contents(&mut slot.beauty_readback);
         for tile_row in 0..tile.height as usize {
             let texels = &bytes[tile_row * tile_width * 16..(tile_row + 1) * tile_width * 16];
             let range = rows(tile_row);
             for (channel_index, channel) in beauty.channels.iter_mut().enumerate() {
-                for (dst, texel) in channel[range.clone()]
-                    .iter_mut()
-                    .zip(texels.chunks_exact(16))
-                {
-                    let at = channel_index * 4;
-                    *dst = f32::from_le_bytes(texel[at..at + 4].try_into().expect("4 bytes"));
-                }
+                copy_component(&mut channel[range.clone()], texels, channel_index);
             }
         }
     }
-    let bytes = resources
-        .aov_readback
-        .contents()
-        .expect("readback buffers are mapped");
-    let records = &bytes[..tile_pixels * AOV_RECORD_BYTES as usize];
+    let bytes = readback_contents(&mut slot.aov_readback);
+    let plane_bytes = tile_pixels * PLANE_TEXEL_BYTES as usize;
+    let first_plane = &bytes[..plane_bytes];
     let float_at = |pixel: usize, index: usize| {
-        let at = (pixel * AOV_RECORD.len() + index) * 4;
-        f32::from_le_bytes(records[at..at + 4].try_into().expect("4 bytes"))
+        let at = pixel * 16 + index * 4;
+        f32::from_le_bytes(first_plane[at..at + 4].try_into().expect("4 bytes"))
     };
     let mut summary = TraceSummary::default();
     for pixel in 0..tile_pixels {
@@ -483,20 +630,38 @@ fn copy_tile(frame: &mut Frame, resources: &mut TileResources, tile: Tile) -> Tr
             float_at(pixel, TERMINATION_FLOAT),
         );
     }
-    for (index, entry) in AOV_RECORD.iter().enumerate() {
-        let Some((aov, channel_index)) = entry else {
-            continue;
-        };
-        let Some(layer) = frame.layer_mut(*aov) else {
-            continue;
-        };
-        let channel = &mut layer.channels[*channel_index];
-        for tile_row in 0..tile.height as usize {
-            let first = tile_row * tile_width;
-            for (offset, dst) in channel[rows(tile_row)].iter_mut().enumerate() {
-                *dst = float_at(first + offset, index);
+    for (plane_index, plane) in planes.iter().enumerate() {
+        let texels = &bytes[plane_index * plane_bytes..(plane_index + 1) * plane_bytes];
+        for (component, entry) in plane.floats.iter().enumerate() {
+            let Some((aov, channel_index)) = entry else {
+                continue;
+            };
+            let Some(layer) = strip.layer_mut(*aov) else {
+                continue;
+            };
+            let channel = &mut layer.channels[*channel_index];
+            for tile_row in 0..tile.height as usize {
+                let row_texels =
+                    &texels[tile_row * tile_width * 16..(tile_row + 1) * tile_width * 16];
+                copy_component(&mut channel[rows(tile_row)], row_texels, component);
             }
         }
     }
     summary
+}
+
+/// A readback buffer's bytes: only once its submission was waited for does
+/// nothing else hold the buffer.
+fn readback_contents(buffer: &mut Arc<Buffer>) -> &[u8] {
+    Arc::get_mut(buffer)
+        .and_then(Buffer::contents)
+        .expect("a waited-for readback buffer is mapped and no submission holds it")
+}
+
+/// Float `component` of each 16-byte texel into `dst`.
+fn copy_component(dst: &mut [f32], texels: &[u8], component: usize) {
+    let at = component * 4;
+    for (dst, texel) in dst.iter_mut().zip(texels.chunks_exact(16)) {
+        *dst = f32::from_le_bytes(texel[at..at + 4].try_into().expect("4 bytes"));
+    }
 }

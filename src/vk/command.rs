@@ -1,7 +1,8 @@
-//! One-shot submission: record a short list of commands, submit, and wait on a
-//! fence with a timeout. The command list borrows every resource it names, and
-//! `run` returns only once the GPU is done with them, so no resource can be
-//! freed while still in use.
+//! One-shot submissions: record a short list of commands, submit, and later
+//! wait on a fence with a timeout. A submission holds a reference to every
+//! resource it names until its wait (or the drop of its `Commands`) has seen
+//! the GPU finish, so no resource can be freed, or mapped memory read, while
+//! still in use; meanwhile the host is free to work on something else.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -13,29 +14,37 @@ use super::{
 };
 
 /// A command of a submission, with the barriers it needs built in.
-pub enum GpuCommand<'a> {
+pub enum GpuCommand {
     /// Makes a storage image writable by compute shaders (its old contents are discarded).
-    PrepareStorageImage(&'a StorageImage),
+    PrepareStorageImage(Arc<StorageImage>),
     /// Binds, pushes constants and dispatches, between two timestamps.
     Dispatch {
-        pipeline: &'a ComputePipeline,
-        descriptors: &'a DescriptorSet,
-        push_constants: &'a [u8],
+        pipeline: Arc<ComputePipeline>,
+        descriptors: Arc<DescriptorSet>,
+        push_constants: Vec<u8>,
         workgroups: [u32; 3],
     },
     /// Copies the top-left `width x height` texels after compute writes.
     CopyImageToBuffer {
-        image: &'a StorageImage,
-        buffer: &'a Buffer,
+        image: Arc<StorageImage>,
+        buffer: Arc<Buffer>,
         width: u32,
         height: u32,
     },
     /// Copies the first `size` bytes after compute writes.
     CopyBuffer {
-        src: &'a Buffer,
-        dst: &'a Buffer,
+        src: Arc<Buffer>,
+        dst: Arc<Buffer>,
         size: u64,
     },
+}
+
+/// A submission the GPU may still be working on.
+struct Pending {
+    /// Keeps every resource the commands name alive until the fence signals.
+    commands: Vec<GpuCommand>,
+    what: String,
+    timed: bool,
 }
 
 /// A command pool with one reusable command buffer, its fence, and a
@@ -46,6 +55,7 @@ pub struct Commands {
     buffer: vk::CommandBuffer,
     fence: vk::Fence,
     timestamps: vk::QueryPool,
+    pending: Option<Pending>,
 }
 
 impl Commands {
@@ -62,6 +72,7 @@ impl Commands {
             buffer: vk::CommandBuffer::null(),
             fence: vk::Fence::null(),
             timestamps: vk::QueryPool::null(),
+            pending: None,
         };
         let alloc_info = vk::CommandBufferAllocateInfo::default()
             .command_pool(pool)
@@ -93,10 +104,27 @@ impl Commands {
     /// the work in a timeout error.
     pub fn run(
         &mut self,
-        commands: &[GpuCommand<'_>],
+        commands: Vec<GpuCommand>,
         timeout: Duration,
         what: &str,
     ) -> VkResult<Option<Duration>> {
+        self.submit(commands, what)?;
+        self.wait(timeout)
+    }
+
+    /// Whether a submission awaits its `wait`.
+    pub fn is_pending(&self) -> bool {
+        self.pending.is_some()
+    }
+
+    /// Records `commands` and submits them without waiting; `wait` ends the
+    /// submission. Fails if the previous one was not waited for.
+    pub fn submit(&mut self, commands: Vec<GpuCommand>, what: &str) -> VkResult<()> {
+        if self.pending.is_some() {
+            return Err(VkError::Unsupported(format!(
+                "{what}: submitted while the previous submission is still pending"
+            )));
+        }
         let device = &self.device.raw;
         let begin = vk::CommandBufferBeginInfo::default()
             .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
@@ -116,8 +144,8 @@ impl Commands {
             unsafe { device.cmd_reset_query_pool(self.buffer, self.timestamps, 0, 2) };
         }
         let mut wrote_timestamps = false;
-        for command in commands {
-            // SAFETY: recording; every handle is borrowed live for this call.
+        for command in &commands {
+            // SAFETY: recording; every handle is live, held by `commands`.
             unsafe { self.record(command, &mut wrote_timestamps) };
         }
         let host_barrier = vk::MemoryBarrier::default()
@@ -145,6 +173,22 @@ impl Commands {
         // each wait), and the queue belongs to this device.
         unsafe { device.queue_submit(self.device.queue, &[submit], self.fence) }
             .call("vkQueueSubmit")?;
+        self.pending = Some(Pending {
+            commands,
+            what: what.to_owned(),
+            timed: timed && wrote_timestamps,
+        });
+        Ok(())
+    }
+
+    /// Waits up to `timeout` for the pending submission and releases its
+    /// resources; returns the GPU time of its dispatches where the queue has
+    /// timestamps. With nothing pending, returns at once.
+    pub fn wait(&mut self, timeout: Duration) -> VkResult<Option<Duration>> {
+        let Some(pending) = self.pending.take() else {
+            return Ok(None);
+        };
+        let device = &self.device.raw;
         let timeout_ns = u64::try_from(timeout.as_nanos()).unwrap_or(u64::MAX);
         // SAFETY: the fence is live and was just submitted.
         let waited = unsafe { device.wait_for_fences(&[self.fence], true, timeout_ns) };
@@ -157,7 +201,7 @@ impl Commands {
             let _ = unsafe { device.reset_fences(&[self.fence]) };
             return Err(match result {
                 vk::Result::TIMEOUT => VkError::Timeout {
-                    what: what.to_owned(),
+                    what: pending.what,
                     timeout,
                 },
                 other => VkError::Call {
@@ -169,7 +213,8 @@ impl Commands {
         // SAFETY: the fence is signalled and no longer in use.
         unsafe { device.reset_fences(&[self.fence]) }.call("vkResetFences")?;
 
-        if !(timed && wrote_timestamps) {
+        drop(pending.commands);
+        if !pending.timed {
             return Ok(None);
         }
         let mut ticks = [0u64; 2];
@@ -196,7 +241,7 @@ impl Commands {
 
     /// # Safety
     /// `self.buffer` must be recording and every handle in `command` live.
-    unsafe fn record(&self, command: &GpuCommand<'_>, wrote_timestamps: &mut bool) {
+    unsafe fn record(&self, command: &GpuCommand, wrote_timestamps: &mut bool) {
         let device = &self.device.raw;
         let cmd = self.buffer;
         let timed = self.timestamps != vk::QueryPool::null() && !*wrote_timestamps;
@@ -345,8 +390,13 @@ impl Commands {
 
 impl Drop for Commands {
     fn drop(&mut self) {
-        // SAFETY: every submission was waited for, so nothing is pending; null
-        // handles from a failed construction are ignored.
+        if self.pending.is_some() {
+            // A render that failed between submit and wait: the GPU must be done
+            // with the buffer and the resources before they go.
+            let _ = self.wait(Duration::MAX);
+        }
+        // SAFETY: nothing is pending any more (waited above); null handles from
+        // a failed construction are ignored.
         unsafe {
             let device = &self.device.raw;
             device.destroy_query_pool(self.timestamps, None);

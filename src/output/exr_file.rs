@@ -1,8 +1,15 @@
 //! Single-part scanline EXR with every AOV as `layer.channel`s: float32, or
 //! half for the beauty and normals on request, in the compression asked for.
+//! Files are written as a stream of row bands, top first, each compressed
+//! block by block on every core and written as soon as it is done, so an
+//! image far larger than memory can be written while it is being traced.
 
-use std::io::Cursor;
+use std::io::{Cursor, Read, Seek, SeekFrom, Write};
 
+use exr::block::writer::ChunksWriter as _;
+use exr::block::{BlockIndex, UncompressedBlock};
+use exr::meta::header::Header;
+use exr::meta::{BlockDescription, Headers};
 use exr::prelude::*;
 use std::result::Result;
 
@@ -62,24 +69,78 @@ pub struct ExrMetadata {
     pub named_text: Vec<(String, String)>,
 }
 
-/// Encodes `frame` as an EXR file in memory (increasing Y).
-pub fn encode_exr(
-    frame: &Frame,
-    metadata: &ExrMetadata,
-    format: &ExrFormat,
-) -> Result<Vec<u8>, OutputError> {
-    let size = (frame.width as usize, frame.height as usize);
-    let mut channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = SmallVec::new();
-    for layer in &frame.layers {
-        for (name, samples) in layer.aov.channels().iter().zip(&layer.channels) {
-            let samples = if format.half.contains(&layer.aov) {
-                FlatSamples::F16(samples.iter().map(|v| f16::from_f32(*v)).collect())
-            } else {
-                FlatSamples::F32(samples.clone())
-            };
-            channels.push(AnyChannel::new(*name, samples));
+/// What an EXR holds and where: the bands streamed into it must be as wide
+/// as its data window and come top first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExrLayout {
+    pub width: u32,
+    pub height: u32,
+    /// The data window's top-left pixel inside the display window.
+    pub origin: (u32, u32),
+    pub display: (u32, u32),
+    pub aovs: Vec<Aov>,
+}
+
+impl ExrLayout {
+    /// The layout of `frame` with the AOVs it holds, or only `aov`.
+    pub fn of(frame: &Frame, aov: Option<Aov>) -> Self {
+        Self {
+            width: frame.width,
+            height: frame.height,
+            origin: frame.origin,
+            display: frame.display,
+            aovs: frame
+                .layers
+                .iter()
+                .map(|layer| layer.aov)
+                .filter(|a| aov.is_none_or(|only| only == *a))
+                .collect(),
         }
     }
+}
+
+/// One channel of the file: its EXR name, where its samples come from and
+/// whether it is stored as half.
+struct ChannelSource {
+    name: &'static str,
+    aov: Aov,
+    index: usize,
+    half: bool,
+}
+
+/// The file's channels, sorted by name as OpenEXR requires.
+fn channel_sources(layout: &ExrLayout, format: &ExrFormat) -> Vec<ChannelSource> {
+    let mut sources: Vec<ChannelSource> = layout
+        .aovs
+        .iter()
+        .flat_map(|aov| {
+            aov.channels()
+                .iter()
+                .enumerate()
+                .map(|(index, name)| ChannelSource {
+                    name,
+                    aov: *aov,
+                    index,
+                    half: format.half.contains(aov),
+                })
+        })
+        .collect();
+    sources.sort_by_key(|source| source.name);
+    sources
+}
+
+fn header(layout: &ExrLayout, metadata: &ExrMetadata, format: &ExrFormat) -> Header {
+    let channels: SmallVec<[ChannelDescription; 5]> = channel_sources(layout, format)
+        .iter()
+        .map(|source| {
+            let sample_type = if source.half {
+                SampleType::F16
+            } else {
+                SampleType::F32
+            };
+            ChannelDescription::named(source.name, sample_type)
+        })
+        .collect();
     let mut attributes = LayerAttributes {
         software_name: Some(Text::from(
             format!("vkmarch {}", env!("CARGO_PKG_VERSION")).as_str(),
@@ -87,7 +148,7 @@ pub fn encode_exr(
         ..LayerAttributes::default()
     };
     attributes.other.insert(
-        Text::from("renderTimeSeconds"),
+        Text::from(RENDER_TIME_ATTRIBUTE),
         AttributeValue::F32(metadata.render_seconds),
     );
     for (name, value) in &metadata.attributes {
@@ -102,22 +163,235 @@ pub fn encode_exr(
             AttributeValue::Text(Text::from(value.as_str())),
         );
     }
-    attributes.layer_position = Vec2(frame.origin.0 as i32, frame.origin.1 as i32);
+    attributes.layer_position = Vec2(layout.origin.0 as i32, layout.origin.1 as i32);
     attributes.world_to_camera = metadata.world_to_camera;
     attributes.world_to_normalized_device = metadata.world_to_ndc;
-    let encoding = Encoding {
-        compression: format.compression.codec(),
-        blocks: Blocks::ScanLines,
-        line_order: LineOrder::Increasing,
-    };
-    let layer = Layer::new(size, attributes, encoding, AnyChannels::sort(channels));
     // A region render is the data window inside the whole image's display
     // window, so parts from many machines line up in any EXR tool.
-    let display = IntegerBounds::new((0, 0), (frame.display.0 as usize, frame.display.1 as usize));
-    let image = Image::new(ImageAttributes::new(display), layer);
-    let mut bytes = Vec::new();
-    image.write().to_buffered(Cursor::new(&mut bytes))?;
-    Ok(bytes)
+    let display = IntegerBounds::new(
+        (0, 0),
+        (layout.display.0 as usize, layout.display.1 as usize),
+    );
+    Header::new(
+        Text::from(""),
+        (layout.width as usize, layout.height as usize),
+        channels,
+    )
+    .with_encoding(
+        format.compression.codec(),
+        BlockDescription::ScanLines,
+        LineOrder::Increasing,
+    )
+    .with_attributes(attributes)
+    .with_shared_attributes(ImageAttributes::new(display))
+}
+
+/// Writes an EXR of `layout` to `out` from `bands`: frames as wide as the
+/// layout, top first, together as tall as it. Only one block's worth of rows
+/// is held back between bands.
+pub fn write_exr<W, B>(
+    out: W,
+    layout: &ExrLayout,
+    metadata: &ExrMetadata,
+    format: &ExrFormat,
+    bands: impl IntoIterator<Item = B>,
+) -> Result<(), OutputError>
+where
+    W: Write + Seek,
+    B: std::ops::Deref<Target = Frame>,
+{
+    let headers: Headers = std::iter::once(header(layout, metadata, format)).collect();
+    let sources = channel_sources(layout, format);
+    let lines_per_block = format.compression.codec().scan_lines_per_block();
+    let (width, height) = (layout.width as usize, layout.height as usize);
+    let mut failure = None;
+    let written = exr::block::write(out, headers.clone(), true, |_, chunks| {
+        let mut held = Vec::new();
+        let (mut held_lines, mut first_line, mut next_block) = (0usize, 0usize, 0usize);
+        let mut write_blocks = |data: Vec<Vec<u8>>, first_line: usize| {
+            let blocks: Vec<UncompressedBlock> = data
+                .into_iter()
+                .enumerate()
+                .map(|(i, data)| {
+                    let y = first_line + i * lines_per_block;
+                    UncompressedBlock {
+                        index: BlockIndex {
+                            layer: 0,
+                            pixel_position: Vec2(0, y),
+                            pixel_size: Vec2(width, lines_per_block.min(height - y)),
+                            level: Vec2(0, 0),
+                        },
+                        data,
+                    }
+                })
+                .collect();
+            for chunk in compress_in_parallel(blocks, &headers) {
+                chunks.write_chunk(next_block, chunk?)?;
+                next_block += 1;
+            }
+            Ok::<(), exr::error::Error>(())
+        };
+        for band in bands {
+            if band.width != layout.width || first_line + held_lines + band.height as usize > height
+            {
+                failure = Some(format!(
+                    "a band {}x{} after {} rows does not fit an EXR {}x{}",
+                    band.width,
+                    band.height,
+                    first_line + held_lines,
+                    layout.width,
+                    layout.height
+                ));
+                return Err(exr::error::Error::Aborted);
+            }
+            for row in 0..band.height as usize {
+                append_line(&mut held, &band, &sources, row);
+            }
+            held_lines += band.height as usize;
+            let whole_lines = held_lines / lines_per_block * lines_per_block;
+            if whole_lines == 0 {
+                continue;
+            }
+            let line_bytes = held.len() / held_lines;
+            let rest = held.split_off(whole_lines * line_bytes);
+            let data = held
+                .chunks(lines_per_block * line_bytes)
+                .map(<[u8]>::to_vec)
+                .collect();
+            held = rest;
+            write_blocks(data, first_line)?;
+            first_line += whole_lines;
+            held_lines -= whole_lines;
+        }
+        if first_line + held_lines != height {
+            failure = Some(format!(
+                "bands of {} rows in all for an EXR {} tall",
+                first_line + held_lines,
+                height
+            ));
+            return Err(exr::error::Error::Aborted);
+        }
+        if held_lines > 0 {
+            write_blocks(vec![held], first_line)?;
+        }
+        Ok(())
+    });
+    written.map_err(|err| match failure {
+        Some(message) => OutputError::Band(message),
+        None => OutputError::Exr(err),
+    })
+}
+
+/// Appends row `row` of `band` as OpenEXR lays out a scanline: each
+/// channel's samples in turn, in native byte order (the exr crate swaps).
+fn append_line(out: &mut Vec<u8>, band: &Frame, sources: &[ChannelSource], row: usize) {
+    let width = band.width as usize;
+    for source in sources {
+        let layer = band
+            .layer(source.aov)
+            .expect("bands hold every AOV of the layout");
+        let samples = &layer.channels[source.index][row * width..(row + 1) * width];
+        if source.half {
+            out.extend(samples.iter().flat_map(|v| f16::from_f32(*v).to_ne_bytes()));
+        } else {
+            out.extend(samples.iter().flat_map(|v| v.to_ne_bytes()));
+        }
+    }
+}
+
+/// Compresses blocks on every core, returning the chunks in block order.
+fn compress_in_parallel(
+    blocks: Vec<UncompressedBlock>,
+    headers: &Headers,
+) -> Vec<exr::error::Result<exr::block::chunk::Chunk>> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let per_thread = blocks.len().div_ceil(threads).max(1);
+    let mut groups: Vec<Vec<UncompressedBlock>> = Vec::new();
+    let mut blocks = blocks.into_iter().peekable();
+    while blocks.peek().is_some() {
+        groups.push(blocks.by_ref().take(per_thread).collect());
+    }
+    let compress = |group: Vec<UncompressedBlock>| -> Vec<_> {
+        group
+            .into_iter()
+            .map(|block| block.compress_to_chunk(headers))
+            .collect()
+    };
+    if groups.len() <= 1 {
+        return groups.into_iter().flat_map(compress).collect();
+    }
+    std::thread::scope(|scope| {
+        let workers: Vec<_> = groups
+            .into_iter()
+            .map(|group| scope.spawn(move || compress(group)))
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|worker| worker.join().expect("an EXR compression thread panicked"))
+            .collect()
+    })
+}
+
+/// Encodes `frame` as an EXR file in memory (increasing Y).
+pub fn encode_exr(
+    frame: &Frame,
+    metadata: &ExrMetadata,
+    format: &ExrFormat,
+) -> Result<Vec<u8>, OutputError> {
+    let mut bytes = Cursor::new(Vec::new());
+    let layout = ExrLayout::of(frame, None);
+    write_exr(&mut bytes, &layout, metadata, format, [frame])?;
+    Ok(bytes.into_inner())
+}
+
+const RENDER_TIME_ATTRIBUTE: &str = "renderTimeSeconds";
+
+/// Rewrites the `renderTimeSeconds` value in the header of the EXR in
+/// `file`, in place: a streamed file's header is written before its render
+/// is done. Walks the attributes (name, type, size, value) from the start.
+pub fn patch_render_time<F: Read + Write + Seek>(
+    file: &mut F,
+    seconds: f32,
+) -> Result<(), OutputError> {
+    let failed = |why: String| OutputError::Band(format!("patching {RENDER_TIME_ATTRIBUTE}: {why}"));
+    let io = |err: std::io::Error| failed(err.to_string());
+    let mut header = Vec::new();
+    file.seek(SeekFrom::Start(0)).map_err(io)?;
+    let mut at = 8usize;
+    loop {
+        // Read more of the file whenever the walk gets near the end of what is held.
+        while header.len() < at + 4096 {
+            let mut more = vec![0u8; 64 * 1024];
+            let n = file.read(&mut more).map_err(io)?;
+            if n == 0 {
+                break;
+            }
+            header.extend_from_slice(&more[..n]);
+        }
+        let text = |from: usize| -> Result<(&[u8], usize), OutputError> {
+            let len = header
+                .get(from..)
+                .and_then(|rest| rest.iter().position(|b| *b == 0))
+                .ok_or_else(|| failed("the header ends early".into()))?;
+            Ok((&header[from..from + len], from + len + 1))
+        };
+        let (name, after_name) = text(at)?;
+        if name.is_empty() {
+            return Err(failed("the header has no such attribute".into()));
+        }
+        let (kind, after_kind) = text(after_name)?;
+        let size_bytes = header
+            .get(after_kind..after_kind + 4)
+            .ok_or_else(|| failed("the header ends early".into()))?;
+        let size = u32::from_le_bytes(size_bytes.try_into().expect("4 bytes")) as usize;
+        let value_at = after_kind + 4;
+        if name == RENDER_TIME_ATTRIBUTE.as_bytes() && kind == b"float" && size == 4 {
+            file.seek(SeekFrom::Start(value_at as u64)).map_err(io)?;
+            file.write_all(&seconds.to_le_bytes()).map_err(io)?;
+            return Ok(());
+        }
+        at = value_at + size;
+    }
 }
 
 #[cfg(test)]
@@ -134,6 +408,87 @@ mod tests {
             .all_attributes()
             .from_buffered(Cursor::new(bytes))
             .unwrap()
+    }
+
+    #[test]
+    fn bands_of_any_height_make_the_same_file_as_the_whole_frame() {
+        let aovs = AovSet::new([Aov::Beauty, Aov::Steps, Aov::Normal]);
+        let mut frame = Frame::zeroed(5, 37, &aovs);
+        for layer in &mut frame.layers {
+            for (c, channel) in layer.channels.iter_mut().enumerate() {
+                for (i, v) in channel.iter_mut().enumerate() {
+                    *v = (i * 7 + c) as f32 * 0.25;
+                }
+            }
+        }
+        let metadata = ExrMetadata::default();
+        for compression in [ExrCompression::Zips, ExrCompression::Zip, ExrCompression::Piz] {
+            let format = ExrFormat {
+                compression,
+                half: vec![Aov::Normal],
+            };
+            let whole = encode_exr(&frame, &metadata, &format).unwrap();
+            for band_height in [1, 5, 16, 33] {
+                let bands: Vec<Frame> = (0..frame.height)
+                    .step_by(band_height)
+                    .map(|y| {
+                        let height = (band_height as u32).min(frame.height - y);
+                        let mut band = Frame::zeroed(frame.width, height, &aovs);
+                        for (dst, src) in band.layers.iter_mut().zip(&frame.layers) {
+                            for (d, s) in dst.channels.iter_mut().zip(&src.channels) {
+                                let start = (y * frame.width) as usize;
+                                let len = d.len();
+                                d.copy_from_slice(&s[start..start + len]);
+                            }
+                        }
+                        band
+                    })
+                    .collect();
+                let mut streamed = Cursor::new(Vec::new());
+                let layout = ExrLayout::of(&frame, None);
+                write_exr(&mut streamed, &layout, &metadata, &format, &bands).unwrap();
+                assert_eq!(
+                    streamed.into_inner(),
+                    whole,
+                    "{compression:?}, bands of {band_height}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn bands_that_do_not_fit_are_an_error() {
+        let frame = Frame::zeroed(4, 4, &AovSet::new([Aov::Steps]));
+        let short = Frame::zeroed(4, 3, &AovSet::new([Aov::Steps]));
+        let narrow = Frame::zeroed(3, 4, &AovSet::new([Aov::Steps]));
+        let layout = ExrLayout::of(&frame, None);
+        let (metadata, format) = (ExrMetadata::default(), ExrFormat::default());
+        let write = |band: &Frame| {
+            write_exr(Cursor::new(Vec::new()), &layout, &metadata, &format, [band])
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(write(&short).contains("bands of 3 rows"), "{}", write(&short));
+        assert!(write(&narrow).contains("a band 3x4"), "{}", write(&narrow));
+    }
+
+    #[test]
+    fn the_render_time_is_patched_in_place() {
+        let frame = Frame::zeroed(2, 2, &AovSet::new([Aov::Steps]));
+        let metadata = ExrMetadata {
+            attributes: vec![("scene".into(), "x.toml".into())],
+            ..ExrMetadata::default()
+        };
+        let bytes = encode_exr(&frame, &metadata, &ExrFormat::default()).unwrap();
+        let mut file = Cursor::new(bytes);
+        let before = file.get_ref().len();
+        patch_render_time(&mut file, 2.5).unwrap();
+        assert_eq!(file.get_ref().len(), before);
+        let layer = read_back(file.into_inner()).layer_data;
+        assert_eq!(
+            layer.attributes.other.get(&Text::from("renderTimeSeconds")),
+            Some(&AttributeValue::F32(2.5))
+        );
     }
 
     #[test]

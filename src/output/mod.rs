@@ -10,7 +10,10 @@ mod inspect;
 mod png_file;
 
 pub use contact_sheet::encode_contact_sheet;
-pub use exr_file::{encode_exr, ExrCompression, ExrFormat, ExrMetadata, HALF_AOVS};
+pub use exr_file::{
+    encode_exr, patch_render_time, write_exr, ExrCompression, ExrFormat, ExrLayout, ExrMetadata,
+    HALF_AOVS,
+};
 pub use files::{check_output_path, StagedFile};
 pub use inspect::{inspect, ChannelSummary, Inspection};
 pub use png_file::{
@@ -29,6 +32,9 @@ pub enum OutputError {
         path: PathBuf,
         source: std::io::Error,
     },
+    /// Rows streamed into a file did not fit it: a bug in the caller.
+    #[error("EXR streaming failed: {0}")]
+    Band(String),
     #[error("EXR encoding failed: {0}")]
     Exr(#[from] exr::error::Error),
     #[error("PNG encoding failed: {0}")]

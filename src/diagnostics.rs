@@ -38,6 +38,87 @@ impl MarchSettings {
     }
 }
 
+/// Diagnostics counted band by band, for renders that never hold the whole frame.
+#[derive(Debug, Clone)]
+pub struct DiagnosticsTally {
+    render: MarchSettings,
+    pixels: u64,
+    hits: u64,
+    out_of_steps: u64,
+    near_misses: u64,
+    overstated: u64,
+    worst: f32,
+    has_gradient: bool,
+    overshoots: Option<u64>,
+}
+
+impl DiagnosticsTally {
+    pub fn new(render: MarchSettings) -> Self {
+        Self {
+            render,
+            pixels: 0,
+            hits: 0,
+            out_of_steps: 0,
+            near_misses: 0,
+            overstated: 0,
+            worst: 0.0,
+            has_gradient: false,
+            overshoots: None,
+        }
+    }
+
+    /// Counts the pixels of `frame` (a whole frame or one band of it).
+    pub fn add(&mut self, frame: &Frame) {
+        let termination = frame.channel("termination.Y");
+        let residual = frame.channel("residual.Y");
+        let gradient = frame.channel("grad.Y");
+        self.has_gradient |= gradient.is_some();
+        self.pixels += frame.pixel_count() as u64;
+        let code = |i: usize| termination.and_then(|t| Termination::from_code(t[i]));
+        for i in 0..frame.pixel_count() {
+            match code(i) {
+                Some(Termination::Hit) => {
+                    self.hits += 1;
+                    if let Some(g) = gradient {
+                        self.worst = self.worst.max(g[i]);
+                        if g[i] > OVERSTATED_GRADIENT {
+                            self.overstated += 1;
+                        }
+                    }
+                }
+                Some(Termination::OutOfSteps) => self.out_of_steps += 1,
+                Some(Termination::Miss)
+                    if residual.is_some_and(|r| r[i] < 10.0 * self.render.hit_epsilon) =>
+                {
+                    self.near_misses += 1;
+                }
+                _ => {}
+            }
+        }
+        if let Some(band) = frame.channel("overshoot.Y") {
+            let sum: u64 = band.iter().map(|v| *v as u64).sum();
+            self.overshoots = Some(self.overshoots.unwrap_or(0) + sum);
+        }
+    }
+
+    pub fn finish(self) -> Diagnostics {
+        let mut diagnostics = Diagnostics {
+            pixels: self.pixels,
+            hits: self.hits,
+            out_of_steps_fraction: self.out_of_steps as f64 / self.pixels.max(1) as f64,
+            overstated_fraction: self
+                .has_gradient
+                .then(|| self.overstated as f64 / self.hits.max(1) as f64),
+            worst_gradient: self.has_gradient.then_some(self.worst),
+            overshoots: self.overshoots,
+            near_misses: self.near_misses,
+            advice: Vec::new(),
+        };
+        diagnostics.advice = diagnostics.advise(&self.render);
+        diagnostics
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Diagnostics {
     pub pixels: u64,
@@ -70,48 +151,9 @@ impl Diagnostics {
 
     /// Summarises `frame`, rendered with `render`.
     pub fn with_settings(frame: &Frame, render: &MarchSettings) -> Self {
-        let termination = frame.channel("termination.Y");
-        let residual = frame.channel("residual.Y");
-        let gradient = frame.channel("grad.Y");
-        let pixels = frame.pixel_count() as u64;
-        let code = |i: usize| termination.and_then(|t| Termination::from_code(t[i]));
-        let (mut hits, mut out_of_steps, mut near_misses) = (0u64, 0u64, 0u64);
-        let (mut overstated, mut worst) = (0u64, 0.0f32);
-        for i in 0..frame.pixel_count() {
-            match code(i) {
-                Some(Termination::Hit) => {
-                    hits += 1;
-                    if let Some(g) = gradient {
-                        worst = worst.max(g[i]);
-                        if g[i] > OVERSTATED_GRADIENT {
-                            overstated += 1;
-                        }
-                    }
-                }
-                Some(Termination::OutOfSteps) => out_of_steps += 1,
-                Some(Termination::Miss)
-                    if residual.is_some_and(|r| r[i] < 10.0 * render.hit_epsilon) =>
-                {
-                    near_misses += 1;
-                }
-                _ => {}
-            }
-        }
-        let overshoots = frame
-            .channel("overshoot.Y")
-            .map(|o| o.iter().map(|v| *v as u64).sum());
-        let mut diagnostics = Self {
-            pixels,
-            hits,
-            out_of_steps_fraction: out_of_steps as f64 / pixels.max(1) as f64,
-            overstated_fraction: gradient.map(|_| overstated as f64 / hits.max(1) as f64),
-            worst_gradient: gradient.map(|_| worst),
-            overshoots,
-            near_misses,
-            advice: Vec::new(),
-        };
-        diagnostics.advice = diagnostics.advise(render);
-        diagnostics
+        let mut tally = DiagnosticsTally::new(render.clone());
+        tally.add(frame);
+        tally.finish()
     }
 
     fn advise(&self, render: &MarchSettings) -> Vec<String> {

@@ -22,6 +22,9 @@ pub enum Error {
     Validation(usize),
     #[error("{0}")]
     Settings(String),
+    /// An output writer stopped early; its own error is reported instead.
+    #[error("an output writer stopped")]
+    WriterStopped,
     /// A frame of a sequence failed; the frames before it were written.
     #[error("frame {frame} (t = {time} s)")]
     Frame {

@@ -6,10 +6,14 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crate::diagnostics::Diagnostics;
-use crate::film::{Aov, AovSet};
-use crate::output::{self, ExrFormat, ExrMetadata, StagedFile};
-use crate::render::{RenderOptions, Rendered, Renderer, Tile};
+use std::io::BufWriter;
+
+use crate::diagnostics::{Diagnostics, DiagnosticsTally, MarchSettings};
+use crate::film::{Aov, AovSet, Frame};
+use crate::output::{
+    self, patch_render_time, write_exr, ExrFormat, ExrLayout, ExrMetadata, StagedFile,
+};
+use crate::render::{RenderOptions, Renderer, Tile, Traced};
 use crate::scene::Scene;
 use crate::stats::RenderStats;
 use crate::vk::{Device, DeviceSelector, Instance, InstanceOptions};
@@ -23,6 +27,10 @@ pub const PNG_VIEWS: [Aov; 5] = [
     Aov::Depth,
     Aov::Termination,
 ];
+
+/// The most pixels an output that needs the whole frame may have (64 Mpix,
+/// about 5 GiB with every AOV); everything else streams.
+pub const WHOLE_FRAME_PIXELS: u64 = 64 * 1024 * 1024;
 
 /// What to render and where the files go.
 #[derive(Debug, Clone)]
@@ -101,6 +109,12 @@ impl RenderRequest {
         paths
     }
 
+    /// Whether an output needs the whole frame in memory: the PNG views
+    /// other than the beauty, and the contact sheet.
+    pub fn needs_whole_frame(&self) -> bool {
+        !self.png_views.is_empty() || self.contact_sheet.is_some()
+    }
+
     /// Checks settings and output paths without touching the GPU.
     pub fn check(&self) -> Result<(), Error> {
         if self.aovs.is_empty() {
@@ -126,6 +140,20 @@ impl RenderRequest {
                     region.y + region.height
                 )));
             }
+        }
+        let pixels = self.region.map_or_else(
+            || u64::from(self.scene.width()) * u64::from(self.scene.height()),
+            |r| u64::from(r.width) * u64::from(r.height),
+        );
+        if self.needs_whole_frame() && pixels > WHOLE_FRAME_PIXELS {
+            let flag = if self.contact_sheet.is_some() {
+                "--contact-sheet"
+            } else {
+                "--png-aov"
+            };
+            return Err(Error::Settings(format!(
+                "{flag}: needs the whole frame in memory, and {pixels} pixels is more than the {WHOLE_FRAME_PIXELS} allowed; render it with --region in parts, or leave it out (the EXR and the beauty PNG stream)"
+            )));
         }
         for aov in &self.exr_format.half {
             if !output::HALF_AOVS.contains(aov) {
@@ -205,6 +233,12 @@ impl Session {
 
     /// As `render_to_files`, telling `on_tile` of each finished tile as
     /// (tiles done, tiles in the frame).
+    ///
+    /// Each finished row of tiles goes at once to one writer thread per EXR
+    /// (and one for the beauty PNG), which compress it while the GPU traces
+    /// the next row, so the frame is never held whole; only the PNG views
+    /// other than the beauty and the contact sheet, which need the whole
+    /// frame, keep a copy of it.
     pub fn render_to_files_with(
         &mut self,
         request: &RenderRequest,
@@ -218,36 +252,126 @@ impl Session {
             width: request.scene.width(),
             height: request.scene.height(),
         });
-        let rendered =
-            self.renderer
-                .render_region(&request.scene, &request.aovs, region, on_tile)?;
+        let metadata = exr_metadata(request, self, Duration::ZERO);
+        let display = (request.scene.width(), request.scene.height());
+        let layout_of = |aov: Option<Aov>| ExrLayout {
+            width: region.width,
+            height: region.height,
+            origin: (region.x, region.y),
+            display,
+            aovs: request
+                .aovs
+                .iter()
+                .filter(|a| aov.is_none_or(|only| only == *a))
+                .collect(),
+        };
+        let mut whole = request.needs_whole_frame().then(|| {
+            let mut frame = Frame::zeroed(region.width, region.height, &request.aovs);
+            frame.origin = (region.x, region.y);
+            frame.display = display;
+            frame
+        });
+        let mut tally = DiagnosticsTally::new(MarchSettings::of(&request.scene));
+        let mut staged = Vec::new();
+        let mut exr_files = Vec::new();
+        for (path, aov) in request.exr_files() {
+            let (file, handle) = StagedFile::create(&path)?;
+            exr_files.push((layout_of(aov), handle, path, staged.len()));
+            staged.push(file);
+        }
+        let beauty_png = match &request.png {
+            Some(path) => {
+                let (file, handle) = StagedFile::create(path)?;
+                staged.push(file);
+                Some((handle, path.clone(), staged.len() - 1))
+            }
+            None => None,
+        };
+
+        let (traced, encode) = std::thread::scope(|scope| {
+            let mut senders = Vec::new();
+            let mut writers = Vec::new();
+            for (layout, handle, path, index) in exr_files {
+                let (sender, bands) = std::sync::mpsc::sync_channel::<Arc<Frame>>(1);
+                senders.push(sender);
+                let (metadata, format) = (&metadata, &request.exr_format);
+                writers.push(scope.spawn(move || {
+                    let busy = Instant::now();
+                    let mut out = BufWriter::new(handle);
+                    write_exr(&mut out, &layout, metadata, format, bands)?;
+                    let file = out
+                        .into_inner()
+                        .map_err(|e| io_error(&path, e.into_error()))?;
+                    Ok::<_, Error>((index, Some(file), busy.elapsed()))
+                }));
+            }
+            if let Some((handle, path, index)) = beauty_png {
+                let (sender, bands) = std::sync::mpsc::sync_channel::<Arc<Frame>>(1);
+                senders.push(sender);
+                let settings = &request.scene.file.output;
+                writers.push(scope.spawn(move || {
+                    let busy = Instant::now();
+                    let mut out = BufWriter::new(handle);
+                    let (width, height) = (region.width, region.height);
+                    output::write_beauty_png(&mut out, width, height, settings, bands)?;
+                    out.into_inner()
+                        .map_err(|e| io_error(&path, e.into_error()))?
+                        .sync_all()
+                        .map_err(|e| io_error(&path, e))?;
+                    Ok::<_, Error>((index, None, busy.elapsed()))
+                }));
+            }
+            let traced = self.renderer.render_strips(
+                &request.scene,
+                &request.aovs,
+                region,
+                on_tile,
+                |band| {
+                    tally.add(&band);
+                    if let Some(frame) = &mut whole {
+                        frame.paste_rows(&band);
+                    }
+                    let band = Arc::new(band);
+                    for sender in &senders {
+                        // A writer that stopped has failed; its join says why.
+                        if sender.send(Arc::clone(&band)).is_err() {
+                            return Err(Error::WriterStopped);
+                        }
+                    }
+                    Ok(())
+                },
+            );
+            drop(senders);
+            let mut encode = Duration::ZERO;
+            let mut finished = Vec::new();
+            let mut writer_error = None;
+            for writer in writers {
+                match writer.join().expect("an output writer thread panicked") {
+                    Ok((index, file, busy)) => {
+                        encode = encode.max(busy);
+                        finished.push((index, file));
+                    }
+                    Err(err) => writer_error = writer_error.or(Some(err)),
+                }
+            }
+            let traced = match (traced, writer_error) {
+                (Err(Error::WriterStopped), Some(err)) | (Ok(_), Some(err)) => Err(err),
+                (traced, _) => traced,
+            };
+            (traced.map(|t| (t, finished)), encode)
+        });
+        let (traced, finished) = traced?;
         self.check_validation()?;
+        for (index, file) in finished {
+            if let Some(mut file) = file {
+                patch_render_time(&mut file, traced.timings.total.as_secs_f32())?;
+                file.sync_all().map_err(|e| staged[index].io_error(e))?;
+            }
+        }
 
         let encode_started = Instant::now();
-        let metadata = exr_metadata(request, self, rendered.timings.total);
-        let frame = &rendered.frame;
-        let max_steps = request.scene.file.render.max_steps;
-        let png_settings = &request.scene.file.output;
-        let (exr, pngs) = std::thread::scope(|scope| {
-            let exr = scope.spawn(|| {
-                request
-                    .exr_files()
-                    .into_iter()
-                    .map(|(path, aov)| {
-                        let bytes = match aov {
-                            Some(aov) => {
-                                output::encode_exr(&frame.only(aov), &metadata, &request.exr_format)
-                            }
-                            None => output::encode_exr(frame, &metadata, &request.exr_format),
-                        };
-                        bytes.map(|b| (path, b))
-                    })
-                    .collect::<Result<Vec<_>, _>>()
-            });
-            let mut pngs = Vec::new();
-            if let Some(path) = &request.png {
-                pngs.push((path.clone(), output::encode_beauty_png(frame, png_settings)));
-            }
+        if let Some(frame) = &whole {
+            let max_steps = request.scene.file.render.max_steps;
             for aov in &request.png_views {
                 let bytes = match aov {
                     Aov::Steps => output::encode_steps_heatmap_png(frame, max_steps),
@@ -257,25 +381,17 @@ impl Session {
                     Aov::Termination => output::encode_termination_png(frame),
                     other => Err(output::OutputError::MissingAov(*other)),
                 };
-                pngs.push((request.view_path(*aov), bytes));
+                staged.push(StagedFile::write(&request.view_path(*aov), &bytes?)?);
             }
             if let Some(path) = &request.contact_sheet {
-                let sheet = output::encode_contact_sheet(frame, png_settings, max_steps);
-                pngs.push((path.clone(), sheet));
+                let settings = &request.scene.file.output;
+                let sheet = output::encode_contact_sheet(frame, settings, max_steps)?;
+                staged.push(StagedFile::write(path, &sheet)?);
             }
-            (exr.join().expect("EXR encoder thread panicked"), pngs)
-        });
-        let mut staged = Vec::new();
-        for (path, bytes) in exr? {
-            staged.push(StagedFile::write(&path, &bytes)?);
         }
-        for (path, bytes) in pngs {
-            staged.push(StagedFile::write(&path, &bytes?)?);
-        }
-        let encode = encode_started.elapsed();
+        let encode = encode + encode_started.elapsed();
 
-        let diagnostics = Diagnostics::of(&rendered.frame, &request.scene);
-        let mut stats = self.stats(request, &rendered, encode, diagnostics);
+        let mut stats = self.stats(request, &traced, encode, tally.finish());
         if let Some(path) = &request.stats {
             stats.total_ms = millis(started.elapsed());
             let json = serde_json::to_vec_pretty(&stats).expect("stats serialise");
@@ -291,11 +407,11 @@ impl Session {
     fn stats(
         &self,
         request: &RenderRequest,
-        rendered: &Rendered,
+        traced: &Traced,
         encode: Duration,
         diagnostics: Diagnostics,
     ) -> RenderStats {
-        let (summary, timings) = (&rendered.summary, &rendered.timings);
+        let (summary, timings) = (&traced.summary, &traced.timings);
         let info = self.renderer.device().info();
         RenderStats {
             vkmarch_version: env!("CARGO_PKG_VERSION"),
@@ -311,6 +427,7 @@ impl Session {
             startup_ms: millis(self.startup),
             gpu_ms: timings.gpu.map(millis),
             readback_ms: millis(timings.readback),
+            peak_resident_mb: peak_resident_mb(),
             encode_ms: millis(encode),
             total_ms: 0.0,
             mean_steps: summary.mean_steps(),
@@ -325,6 +442,21 @@ impl Session {
                 .collect(),
         }
     }
+}
+
+fn io_error(path: &Path, source: std::io::Error) -> Error {
+    Error::Output(output::OutputError::Io {
+        path: path.to_owned(),
+        source,
+    })
+}
+
+/// The most memory this process has held, from Linux's `VmHWM`.
+fn peak_resident_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
 }
 
 fn millis(duration: Duration) -> f64 {

@@ -353,7 +353,8 @@ pub fn patch_render_time<F: Read + Write + Seek>(
     file: &mut F,
     seconds: f32,
 ) -> Result<(), OutputError> {
-    let failed = |why: String| OutputError::Band(format!("patching {RENDER_TIME_ATTRIBUTE}: {why}"));
+    let failed =
+        |why: String| OutputError::Band(format!("patching {RENDER_TIME_ATTRIBUTE}: {why}"));
     let io = |err: std::io::Error| failed(err.to_string());
     let mut header = Vec::new();
     file.seek(SeekFrom::Start(0)).map_err(io)?;
@@ -422,7 +423,11 @@ mod tests {
             }
         }
         let metadata = ExrMetadata::default();
-        for compression in [ExrCompression::Zips, ExrCompression::Zip, ExrCompression::Piz] {
+        for compression in [
+            ExrCompression::Zips,
+            ExrCompression::Zip,
+            ExrCompression::Piz,
+        ] {
             let format = ExrFormat {
                 compression,
                 half: vec![Aov::Normal],
@@ -468,7 +473,11 @@ mod tests {
                 .unwrap_err()
                 .to_string()
         };
-        assert!(write(&short).contains("bands of 3 rows"), "{}", write(&short));
+        assert!(
+            write(&short).contains("bands of 3 rows"),
+            "{}",
+            write(&short)
+        );
         assert!(write(&narrow).contains("a band 3x4"), "{}", write(&narrow));
     }
 

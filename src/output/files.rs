@@ -64,19 +64,36 @@ pub struct StagedFile {
 
 impl StagedFile {
     pub fn write(dest: &Path, bytes: &[u8]) -> Result<Self, OutputError> {
+        let (staged, mut file) = Self::create(dest)?;
+        file.write_all(bytes).map_err(|e| staged.io_error(e))?;
+        file.sync_all().map_err(|e| staged.io_error(e))?;
+        Ok(staged)
+    }
+
+    /// Creates the temporary file to stream into; the caller syncs it
+    /// before committing.
+    pub fn create(dest: &Path) -> Result<(Self, File), OutputError> {
         let staged = Self {
             temporary: temporary_path(dest),
             dest: dest.to_owned(),
             committed: false,
         };
-        let io_error = |source| OutputError::Io {
-            path: dest.to_owned(),
+        let file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&staged.temporary)
+            .map_err(|e| staged.io_error(e))?;
+        Ok((staged, file))
+    }
+
+    /// An I/O failure on this file, named by its destination.
+    pub fn io_error(&self, source: std::io::Error) -> OutputError {
+        OutputError::Io {
+            path: self.dest.clone(),
             source,
-        };
-        let mut file = File::create(&staged.temporary).map_err(io_error)?;
-        file.write_all(bytes).map_err(io_error)?;
-        file.sync_all().map_err(io_error)?;
-        Ok(staged)
+        }
     }
 
     pub fn dest(&self) -> &Path {

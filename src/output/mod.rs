@@ -18,7 +18,8 @@ pub use files::{check_output_path, StagedFile};
 pub use inspect::{inspect, ChannelSummary, Inspection};
 pub use png_file::{
     encode_beauty_png, encode_cost_heatmap_png, encode_depth_png, encode_normals_png,
-    encode_steps_heatmap_png, encode_termination_png, srgb_encode, tone_map, TERMINATION_COLOURS,
+    encode_steps_heatmap_png, encode_termination_png, srgb_encode, tone_map, write_beauty_png,
+    TERMINATION_COLOURS,
 };
 
 use std::path::PathBuf;
@@ -38,7 +39,7 @@ pub enum OutputError {
     #[error("EXR encoding failed: {0}")]
     Exr(#[from] exr::error::Error),
     #[error("PNG encoding failed: {0}")]
-    Png(#[from] image::ImageError),
+    Png(#[from] png::EncodingError),
     #[error("the frame has no {0} AOV to write a PNG of; request it with --aov")]
     MissingAov(crate::film::Aov),
 }

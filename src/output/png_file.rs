@@ -2,8 +2,7 @@
 //! their legends, normals, depth and termination. PNGs are for looking at;
 //! the EXR holds the data.
 
-use image::codecs::png::PngEncoder;
-use image::{ExtendedColorType, ImageEncoder};
+use std::io::Write;
 
 use super::canvas::{Canvas, LEGEND};
 use super::{colormap, OutputError};
@@ -29,8 +28,60 @@ pub(super) fn quantize(value: f32) -> u8 {
 
 pub(super) fn encode_rgb8(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, OutputError> {
     let mut bytes = Vec::new();
-    PngEncoder::new(&mut bytes).write_image(rgb, width, height, ExtendedColorType::Rgb8)?;
+    write_rgb8_rows(&mut bytes, width, height, [rgb.to_vec()])?;
     Ok(bytes)
+}
+
+/// Writes an 8-bit RGB PNG to `out` from `bands` of whole rows, top first,
+/// each compressed as it comes (fdeflate's fast mode: PNGs here are for
+/// looking at, and the deflate would otherwise cost more than the trace).
+fn write_rgb8_rows<W: Write>(
+    out: W,
+    width: u32,
+    height: u32,
+    bands: impl IntoIterator<Item = Vec<u8>>,
+) -> Result<(), OutputError> {
+    let mut encoder = png::Encoder::new(out, width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(png::Compression::Fast);
+    let mut writer = encoder.write_header()?;
+    let mut rows = writer.stream_writer()?;
+    for band in bands {
+        rows.write_all(&band).map_err(png::EncodingError::from)?;
+    }
+    rows.finish()?;
+    Ok(())
+}
+
+/// Writes the beauty of `bands` (frames as wide as the image, top first,
+/// together `height` rows) as a PNG to `out`.
+pub fn write_beauty_png<W, B>(
+    out: W,
+    width: u32,
+    height: u32,
+    output: &OutputSection,
+    bands: impl IntoIterator<Item = B>,
+) -> Result<(), OutputError>
+where
+    W: Write,
+    B: std::ops::Deref<Target = Frame>,
+{
+    let mut missing = false;
+    let rows = bands
+        .into_iter()
+        .map_while(|band| match band.layer(Aov::Beauty) {
+            Some(layer) => Some(beauty_colours(layer, output).as_flattened().to_vec()),
+            None => {
+                missing = true;
+                None
+            }
+        });
+    let written = write_rgb8_rows(out, width, height, rows);
+    if missing {
+        return Err(OutputError::MissingAov(Aov::Beauty));
+    }
+    written
 }
 
 /// A scene-linear value after the tone curve, in [0, 1] for every curve but `None`.
@@ -115,10 +166,9 @@ fn encode_colours(frame: &Frame, colours: &[[u8; 3]]) -> Result<Vec<u8>, OutputE
 }
 
 pub fn encode_beauty_png(frame: &Frame, output: &OutputSection) -> Result<Vec<u8>, OutputError> {
-    let layer = frame
-        .layer(Aov::Beauty)
-        .ok_or(OutputError::MissingAov(Aov::Beauty))?;
-    encode_colours(frame, &beauty_colours(layer, output))
+    let mut bytes = Vec::new();
+    write_beauty_png(&mut bytes, frame.width, frame.height, output, [frame])?;
+    Ok(bytes)
 }
 
 pub fn encode_normals_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {

@@ -183,9 +183,9 @@ fn flag_errors() {
     let out = out.to_str().unwrap();
     let scene = "examples/seed/flat.toml";
     for (flag, value, expected) in [
-        ("--width", "0", "--width: must be between 1 and 16384"),
-        ("--width", "20000", "--width: must be between 1 and 16384"),
-        ("--height", "0", "--height: must be between 1 and 16384"),
+        ("--width", "0", "--width: must be between 1 and 65536"),
+        ("--width", "70000", "--width: must be between 1 and 65536"),
+        ("--height", "0", "--height: must be between 1 and 65536"),
         ("--aov", "steps,bogus", "--aov: unknown AOV \"bogus\""),
         ("--png-aov", "position", "no PNG view of position"),
         ("--tile", "0", "--tile: must be at least 1"),
@@ -215,7 +215,7 @@ fn flag_errors() {
     assert_fails(
         &dir,
         &[
-            "render", scene, "-o", out, "--width", "16384", "--height", "16384",
+            "render", scene, "-o", out, "--width", "65536", "--height", "65536",
         ],
         &["--width", "at most"],
     );

@@ -168,6 +168,9 @@ fn aov_groups(aovs: &AovSet) -> u32 {
     groups
 }
 
+/// The most bytes of AOVs one row of tiles (one band) may hold.
+pub const BAND_BYTES: u64 = 96 * 1024 * 1024;
+
 #[derive(Debug, Clone)]
 pub struct RenderOptions {
     /// The largest tile; each tile is one dispatch.
@@ -351,9 +354,18 @@ impl Renderer {
         &self.device
     }
 
-    /// The tiles covering a `width x height` image, row by row from the top.
-    pub fn tiles_for(&self, region: Tile) -> Vec<Tile> {
-        let size = self.tile_size();
+    /// The tiles covering `region`, row by row from the top. For an image so
+    /// wide that a row of full-height tiles would pass `BAND_BYTES` of
+    /// float32 AOVs, the tiles are made shorter (to a multiple of the
+    /// workgroup's height), which bounds a streamed render's memory.
+    pub fn tiles_for(&self, region: Tile, aovs: &AovSet) -> Vec<Tile> {
+        let mut size = self.tile_size();
+        let channels: usize = aovs.iter().map(|aov| aov.channels().len()).sum();
+        let row_bytes = u64::from(region.width) * channels as u64 * 4;
+        let rows = BAND_BYTES / row_bytes.max(1);
+        let step = u64::from(shaders::TRACE_WORKGROUP_SIZE[1]);
+        let rows = (rows / step * step).max(step);
+        size.height = size.height.min(u32::try_from(rows).unwrap_or(u32::MAX));
         let (right, bottom) = (region.x + region.width, region.y + region.height);
         let mut tiles = Vec::new();
         for y in (region.y..bottom).step_by(size.height as usize) {
@@ -427,9 +439,9 @@ impl Renderer {
     ) -> Result<Traced, E> {
         let started = Instant::now();
         let key = self.prepare(scene)?;
-        let tiles = self.tiles_for(region);
-        let size = self.tile_size();
-        let (tile_w, tile_h) = (size.width.min(region.width), size.height.min(region.height));
+        let tiles = self.tiles_for(region, aovs);
+        let tile_w = tiles.iter().map(|t| t.width).max().unwrap_or(1);
+        let tile_h = tiles.iter().map(|t| t.height).max().unwrap_or(1);
         let reuse = self
             .tiles
             .as_ref()

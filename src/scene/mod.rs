@@ -28,10 +28,12 @@ use crate::shader::{self, kernel, Segment};
 
 /// The scene-format version this build reads and writes.
 pub const FORMAT_VERSION: u32 = 1;
-/// Largest width or height accepted (lavapipe's and most GPUs' image limit).
-pub const MAX_SIDE: u32 = 16384;
-/// Largest pixel count accepted while whole frames are held in memory.
-pub const MAX_PIXELS: u64 = 64 * 1024 * 1024;
+/// Largest width or height accepted; past the device's image limit
+/// (16384 on lavapipe) the image renders through tiles.
+pub const MAX_SIDE: u32 = 65536;
+/// Largest pixel count accepted (2 Gpix): renders stream, so memory does
+/// not grow with it, but the EXR does.
+pub const MAX_PIXELS: u64 = 1 << 31;
 /// Largest step budget accepted; bounds every ray's loop.
 pub const MAX_STEPS_LIMIT: u32 = 100_000;
 

@@ -21,6 +21,7 @@ pub mod scene;
 pub mod sdf;
 pub mod sequence;
 pub mod shader;
+pub mod shard;
 pub mod stats;
 pub mod vk;
 

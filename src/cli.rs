@@ -1,14 +1,17 @@
-//! The command line: clap definitions, the step from raw arguments to a
-//! validated `RenderRequest` (or one per frame of a sequence), and the
-//! progress report of a sequence. Errors name the flag at fault.
+//! The command line: clap definitions, planning a render (raw arguments to
+//! validated `RenderRequest`s: one per frame of this shard that still needs
+//! rendering) and executing a plan in a `Session`, which `render` and
+//! `batch` share. Errors name the flag at fault.
 
-use std::io::IsTerminal as _;
+mod batch;
+mod progress;
+pub mod signals;
+
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context as _};
 use clap::{Parser, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
 
 use vkmarch::bench::{self, BenchOptions};
 use vkmarch::film::{Aov, AovSet};
@@ -17,7 +20,10 @@ use vkmarch::output::{ExrCompression, ExrFormat};
 use vkmarch::render::{RenderOptions, Tile, TileSize};
 use vkmarch::scene::{Filter, Scene, ToneMap};
 use vkmarch::sequence::{self, FrameRange, FrameRequest};
+use vkmarch::shard::{Shard, ShardSpec};
 use vkmarch::vk::{DeviceSelector, Instance, InstanceOptions};
+
+use progress::Progress;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -32,6 +38,9 @@ pub struct Cli {
     /// Device to use: an index or a name substring from `vkmarch devices`.
     #[arg(long, global = true, value_name = "INDEX|NAME")]
     pub device: Option<String>,
+    /// No progress and no summary lines; errors are still printed.
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
     #[command(subcommand)]
     pub command: Command,
 }
@@ -40,6 +49,9 @@ pub struct Cli {
 pub enum Command {
     /// Render a scene to EXR (and optionally PNG).
     Render(Box<RenderArgs>),
+    /// Render the jobs of a TOML manifest in one process, sharing one device
+    /// and its compiled pipelines; each job's keys are `render`'s flags.
+    Batch(BatchArgs),
     /// List Vulkan devices with their type, driver and API version.
     Devices,
     /// Benchmark the tutorial's displaced stage against the CPU reference.
@@ -49,6 +61,15 @@ pub enum Command {
     /// Describe an EXR: parts, channels and value ranges; for a vkmarch
     /// file, its settings and the diagnostics summary.
     Inspect(InspectArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct BatchArgs {
+    /// The manifest: `[[job]]` tables of `render` flags, and `[defaults]`.
+    pub manifest: PathBuf,
+    /// Write a JSON report of every job here (`-` for stdout).
+    #[arg(long, value_name = "REPORT.json")]
+    pub report: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -106,6 +127,20 @@ pub struct RenderArgs {
     /// Render a still this many seconds into the animation.
     #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
     pub time: Option<f32>,
+    /// Render part I of N (0-based) of --frames: the frame at position k of
+    /// the range goes to shard k mod N. `auto` takes the part from a Slurm
+    /// job array or a Kubernetes Indexed Job (with --shard-count). A still
+    /// counts as a range of one frame, which shard 0 renders.
+    #[arg(long, value_name = "I/N|auto")]
+    pub shard: Option<String>,
+    /// The number of shards of `--shard auto` in a Kubernetes Indexed Job:
+    /// the Job's completions.
+    #[arg(long, value_name = "N")]
+    pub shard_count: Option<u32>,
+    /// Skip frames (or the still) whose every output file already exists,
+    /// so that a rerun resumes where an earlier one stopped.
+    #[arg(long)]
+    pub skip_existing: bool,
     /// Largest tile, WxH or N for NxN pixels; each tile is one GPU dispatch.
     #[arg(long, default_value = "512", value_name = "WxH")]
     pub tile: String,
@@ -182,9 +217,16 @@ impl Cli {
     /// errors once every device object is gone.
     pub fn run(&self) -> anyhow::Result<()> {
         let instance = match &self.command {
-            Command::Render(args) => self.render(args)?,
-            Command::Devices => self.devices()?,
-            Command::Bench(args) => self.bench(args)?,
+            Command::Render(args) => {
+                signals::install()?;
+                self.render(args)?
+            }
+            Command::Batch(args) => {
+                signals::install()?;
+                batch::run(self, args)?
+            }
+            Command::Devices => Some(self.devices()?),
+            Command::Bench(args) => Some(self.bench(args)?),
             Command::Check(args) => return check(args),
             Command::Inspect(args) => {
                 let inspection = vkmarch::output::inspect(&args.file)?;
@@ -192,78 +234,29 @@ impl Cli {
                 return Ok(());
             }
         };
-        let errors = instance.validation_errors();
+        let errors = instance.map_or(0, |instance| instance.validation_errors());
         if errors > 0 {
             bail!("the Vulkan validation layer reported {errors} error(s)");
         }
         Ok(())
     }
 
-    fn render(&self, args: &RenderArgs) -> anyhow::Result<std::sync::Arc<Instance>> {
-        if args.time.is_some() && args.frames.is_some() {
-            bail!("--time: cannot be used with --frames, which sets each frame's time from --fps");
+    fn new_session(&self, options: RenderOptions) -> anyhow::Result<Session> {
+        Session::new(&self.instance_options(), &self.selector(), options)
+            .context("cannot start Vulkan")
+    }
+
+    /// Plans, then renders in a new session unless the plan is empty.
+    fn render(&self, args: &RenderArgs) -> anyhow::Result<Option<std::sync::Arc<Instance>>> {
+        let plan = plan_render(args, |name| std::env::var(name).ok())?;
+        let progress = Progress::new(self.quiet, plan.frame_count(), plan.range.is_some())?;
+        if plan.is_empty() {
+            progress.note(&plan.nothing_to_do());
+            return Ok(None);
         }
-        if args.fps.is_some() && args.frames.is_none() {
-            bail!("--fps: only applies to a sequence; add --frames");
-        }
-        let range = args
-            .frames
-            .as_deref()
-            .map(|text| {
-                text.parse::<FrameRange>()
-                    .map_err(|err| anyhow!("--frames: {err}"))
-            })
-            .transpose()?;
-        let mut request = render_request(args)?;
-        if let Some(time) = args.time {
-            if !time.is_finite() {
-                bail!("--time: must be a finite number of seconds, got {time}");
-            }
-            request.scene = request.scene.at_time(time)?;
-        }
-        let fps = args.fps.unwrap_or(sequence::DEFAULT_FPS);
-        let frames = match range {
-            Some(range) => Some(sequence::frame_requests(&request, range, fps)?),
-            None => {
-                request.check()?;
-                None
-            }
-        };
-        if !(args.timeout.is_finite() && args.timeout > 0.0) {
-            bail!(
-                "--timeout: must be a positive number of seconds, got {}",
-                args.timeout
-            );
-        }
-        let options = RenderOptions {
-            tile: parse_tile(&args.tile)?,
-            timeout: Duration::from_secs_f64(args.timeout),
-        };
-        let mut session = Session::new(&self.instance_options(), &self.selector(), options)
-            .context("cannot start Vulkan")?;
-        if let Some(frames) = frames {
-            render_frames(&mut session, &frames, fps)
-                .with_context(|| format!("rendering {}", args.scene.display()))?;
-            return Ok(session.instance);
-        }
-        let stats = session
-            .render_to_files(&request)
-            .with_context(|| format!("rendering {}", args.scene.display()))?;
-        let gpu = stats
-            .gpu_ms
-            .map_or_else(String::new, |ms| format!(", GPU {ms:.1} ms"));
-        eprintln!(
-            "vkmarch: rendered {}x{} on {} in {:.1} ms{gpu}: {}",
-            stats.width,
-            stats.height,
-            stats.device,
-            stats.total_ms,
-            stats.outputs.join(", ")
-        );
-        for line in stats.diagnostics.lines() {
-            eprintln!("vkmarch: {line}");
-        }
-        Ok(session.instance)
+        let mut session = self.new_session(plan.options.clone())?;
+        execute(&mut session, &plan, progress).map_err(|failed| failed.error)?;
+        Ok(Some(session.instance))
     }
 
     fn devices(&self) -> anyhow::Result<std::sync::Arc<Instance>> {
@@ -460,59 +453,250 @@ fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
     })
 }
 
-/// Renders a sequence, reporting progress on stderr: a bar on a terminal,
-/// otherwise a line at most about once a second and after the last frame.
-fn render_frames(session: &mut Session, frames: &[FrameRequest], fps: f32) -> anyhow::Result<()> {
-    let total = frames.len();
-    let started = Instant::now();
-    let bar = if std::io::stderr().is_terminal() {
-        let style = ProgressStyle::with_template("vkmarch: [{bar:30}] {pos}/{len} frames, {msg}")
-            .context("progress bar template")?
-            .progress_chars("=> ");
-        Some(ProgressBar::new(total as u64).with_style(style))
-    } else {
-        None
+/// A render with every input checked and every request built, before any
+/// GPU work: the frames (or the still) this process renders.
+pub struct RenderPlan {
+    pub scene: PathBuf,
+    pub options: RenderOptions,
+    /// The whole `--frames` range, for a sequence.
+    pub range: Option<FrameRange>,
+    pub fps: f32,
+    pub shard: Option<Shard>,
+    /// What to render, in order; a still is one request whose frame number
+    /// means nothing.
+    pub frames: Vec<FrameRequest>,
+    /// Frames (or the still) of this shard left out by `--skip-existing`.
+    pub skipped: usize,
+}
+
+impl RenderPlan {
+    pub fn frame_count(&self) -> usize {
+        self.frames.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// Why an empty plan renders nothing.
+    pub fn nothing_to_do(&self) -> String {
+        let what = match self.range {
+            Some(range) => format!("frames {range}"),
+            None => "the still".to_owned(),
+        };
+        if self.skipped > 0 {
+            return format!(
+                "nothing to render: every output of {} ({what}) exists; skipped {}",
+                self.scene.display(),
+                self.skipped
+            );
+        }
+        let shard = self
+            .shard
+            .map_or_else(String::new, |s| format!("shard {s} "));
+        format!("nothing to render: {shard}has none of {what}")
+    }
+}
+
+/// Turns `render`'s arguments into a plan; `env` reads the environment for
+/// `--shard auto`.
+pub fn plan_render(
+    args: &RenderArgs,
+    env: impl Fn(&str) -> Option<String>,
+) -> anyhow::Result<RenderPlan> {
+    if args.time.is_some() && args.frames.is_some() {
+        bail!("--time: cannot be used with --frames, which sets each frame's time from --fps");
+    }
+    if args.fps.is_some() && args.frames.is_none() {
+        bail!("--fps: only applies to a sequence; add --frames");
+    }
+    let range = args
+        .frames
+        .as_deref()
+        .map(|text| {
+            text.parse::<FrameRange>()
+                .map_err(|err| anyhow!("--frames: {err}"))
+        })
+        .transpose()?;
+    let spec = args
+        .shard
+        .as_deref()
+        .map(|text| {
+            text.parse::<ShardSpec>()
+                .map_err(|err| anyhow!("--shard: {err}"))
+        })
+        .transpose()?;
+    if args.shard_count.is_some() && spec != Some(ShardSpec::Auto) {
+        bail!("--shard-count: only applies to --shard auto; --shard I/N names its count");
+    }
+    let shard = spec
+        .map(|spec| {
+            spec.resolve(env, args.shard_count)
+                .map_err(|err| anyhow!("--shard: {err}"))
+        })
+        .transpose()?;
+    if !(args.timeout.is_finite() && args.timeout > 0.0) {
+        bail!(
+            "--timeout: must be a positive number of seconds, got {}",
+            args.timeout
+        );
+    }
+    let options = RenderOptions {
+        tile: parse_tile(&args.tile)?,
+        timeout: Duration::from_secs_f64(args.timeout),
     };
-    let mut last_line = started;
-    let mut gpu_ms = 0.0;
+    let mut request = render_request(args)?;
+    if let Some(time) = args.time {
+        if !time.is_finite() {
+            bail!("--time: must be a finite number of seconds, got {time}");
+        }
+        request.scene = request.scene.at_time(time)?;
+    }
+    let fps = args.fps.unwrap_or(sequence::DEFAULT_FPS);
+    let all = match range {
+        Some(range) => sequence::frame_requests(&request, range, fps)?,
+        None => {
+            request.check()?;
+            vec![FrameRequest { frame: 0, request }]
+        }
+    };
+    let mine = match shard {
+        Some(shard) => shard.select(all),
+        None => all,
+    };
+    let (skip, frames): (Vec<_>, Vec<_>) = mine.into_iter().partition(|frame| {
+        args.skip_existing
+            && frame
+                .request
+                .output_paths()
+                .iter()
+                .all(|path| path.exists())
+    });
+    Ok(RenderPlan {
+        scene: args.scene.clone(),
+        options,
+        range,
+        fps,
+        shard,
+        frames,
+        skipped: skip.len(),
+    })
+}
+
+/// What executing a plan did, as far as it got.
+#[derive(Debug, Default)]
+pub struct Outcome {
+    pub rendered: usize,
+    pub gpu_ms: f64,
+    pub wall: Duration,
+    /// Every file written.
+    pub outputs: Vec<PathBuf>,
+}
+
+/// A plan that failed part way, with what it had finished.
+pub struct Failed {
+    pub outcome: Outcome,
+    pub error: anyhow::Error,
+}
+
+/// Renders `plan` in `session`, reporting through `progress`: the tiles and
+/// frames, then a line of totals and the diagnostics of the frame with the
+/// most advice. An interrupted render's error says how many frames were
+/// finished; they stay written.
+pub fn execute(
+    session: &mut Session,
+    plan: &RenderPlan,
+    mut progress: Progress,
+) -> Result<Outcome, Failed> {
+    let started = Instant::now();
+    let mut outcome = Outcome::default();
     let mut device = String::new();
     // The frame whose diagnostics ask for the most changes, to print at the end.
     let mut worst: Option<(u32, vkmarch::diagnostics::Diagnostics)> = None;
-    sequence::render(session, frames, &mut |_, _| {}, |done, frame, stats| {
-        if worst
-            .as_ref()
-            .is_none_or(|(_, d)| stats.diagnostics.advice.len() > d.advice.len())
-        {
-            worst = Some((frame.frame, stats.diagnostics.clone()));
-        }
-        gpu_ms += stats.gpu_ms.unwrap_or(0.0);
-        device.clone_from(&stats.device);
-        let elapsed = started.elapsed().as_secs_f64();
-        let rate = done as f64 / elapsed.max(1e-9);
-        let eta = (total - done) as f64 / rate;
-        let progress = format!("{rate:.1} frames/s, ETA {eta:.0} s");
-        match &bar {
-            Some(bar) => {
-                bar.set_message(progress);
-                bar.set_position(done as u64);
-            }
-            None if done == total || last_line.elapsed() >= Duration::from_secs(1) => {
-                last_line = Instant::now();
-                eprintln!(
-                    "vkmarch: frame {done}/{total} ({:.0}%) {progress}",
-                    100.0 * done as f64 / total as f64
-                );
-            }
-            None => {}
-        }
-    })?;
-    if let Some(bar) = &bar {
-        bar.finish_and_clear();
-    }
-    let (Some(first), Some(last)) = (frames.first(), frames.last()) else {
-        return Ok(());
+    let result = if plan.range.is_some() {
+        sequence::render(
+            session,
+            &plan.frames,
+            &mut |done, total| progress.tile(done, total),
+            |done, frame, stats| {
+                if worst
+                    .as_ref()
+                    .is_none_or(|(_, d)| stats.diagnostics.advice.len() > d.advice.len())
+                {
+                    worst = Some((frame.frame, stats.diagnostics.clone()));
+                }
+                outcome.rendered = done;
+                outcome.gpu_ms += stats.gpu_ms.unwrap_or(0.0);
+                outcome.outputs.extend(frame.request.output_paths());
+                device.clone_from(&stats.device);
+                progress.frame(done);
+            },
+        )
+    } else {
+        let request = &plan.frames[0].request;
+        session
+            .render_to_files_with(request, &mut |done, total| progress.tile(done, total))
+            .map(|stats| {
+                outcome.rendered = 1;
+                outcome.gpu_ms = stats.gpu_ms.unwrap_or(0.0);
+                outcome.outputs = request.output_paths();
+                let gpu = stats
+                    .gpu_ms
+                    .map_or_else(String::new, |ms| format!(", GPU {ms:.1} ms"));
+                progress.finish();
+                progress.note(&format!(
+                    "rendered {}x{} on {} in {:.1} ms{gpu}: {}",
+                    stats.width,
+                    stats.height,
+                    stats.device,
+                    stats.total_ms,
+                    stats.outputs.join(", ")
+                ));
+                for line in stats.diagnostics.lines() {
+                    progress.note(&line);
+                }
+            })
     };
-    let seconds = started.elapsed().as_secs_f64();
+    progress.finish();
+    outcome.wall = started.elapsed();
+    if let Err(err) = result {
+        let interrupted = vkmarch::interrupt::requested();
+        let mut error =
+            anyhow::Error::new(err).context(format!("rendering {}", plan.scene.display()));
+        if interrupted {
+            let signal = signals::received().unwrap_or("a stop request");
+            error = error.context(format!(
+                "interrupted by {signal}: {} of {} frame(s) finished and written, the frame in flight discarded",
+                outcome.rendered,
+                plan.frames.len()
+            ));
+        }
+        return Err(Failed { outcome, error });
+    }
+    if plan.range.is_some() {
+        progress.note(&sequence_totals(plan, &outcome, &device));
+        if let Some((frame, diagnostics)) = worst {
+            let which = if diagnostics.advice.is_empty() {
+                "first frame; no frame needs changes"
+            } else {
+                "the frame with the most advice"
+            };
+            progress.note(&format!("frame {frame} ({which}):"));
+            for line in diagnostics.lines() {
+                progress.note(&line);
+            }
+        }
+    }
+    Ok(outcome)
+}
+
+/// The line of totals after a sequence.
+fn sequence_totals(plan: &RenderPlan, outcome: &Outcome, device: &str) -> String {
+    let (Some(first), Some(last)) = (plan.frames.first(), plan.frames.last()) else {
+        return plan.nothing_to_do();
+    };
+    let total = outcome.rendered;
+    let seconds = outcome.wall.as_secs_f64();
     let outputs = if total == 1 {
         first.request.output_paths()[0].display().to_string()
     } else {
@@ -522,25 +706,23 @@ fn render_frames(session: &mut Session, frames: &[FrameRequest], fps: f32) -> an
             last.request.output_paths()[0].display()
         )
     };
-    eprintln!(
-        "vkmarch: rendered {total} frame{} ({}..={} at {fps} fps) of {}x{} on {device} in {seconds:.1} s ({:.1} frames/s, GPU {gpu_ms:.1} ms in all): {outputs}",
+    let shard = plan
+        .shard
+        .map_or_else(String::new, |s| format!(", shard {s}"));
+    let skipped = if plan.skipped > 0 {
+        format!(", skipped {} existing", plan.skipped)
+    } else {
+        String::new()
+    };
+    format!(
+        "rendered {total} frame{} ({}..={} at {} fps{shard}{skipped}) of {}x{} on {device} in {seconds:.1} s ({:.1} frames/s, GPU {:.1} ms in all): {outputs}",
         if total == 1 { "" } else { "s" },
         first.frame,
         last.frame,
+        plan.fps,
         first.request.scene.width(),
         first.request.scene.height(),
         total as f64 / seconds.max(1e-9),
-    );
-    if let Some((frame, diagnostics)) = worst {
-        let which = if diagnostics.advice.is_empty() {
-            "first frame; no frame needs changes"
-        } else {
-            "the frame with the most advice"
-        };
-        eprintln!("vkmarch: frame {frame} ({which}):");
-        for line in diagnostics.lines() {
-            eprintln!("vkmarch: {line}");
-        }
-    }
-    Ok(())
+        outcome.gpu_ms,
+    )
 }

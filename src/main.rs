@@ -1,5 +1,6 @@
 //! The `vkmarch` binary: parse arguments, call the library, print the error
-//! chain on one line and exit non-zero on failure.
+//! chain on one line and exit non-zero on failure: 128 + the signal's number
+//! (130, 143) when SIGINT or SIGTERM stopped a render, else 1.
 
 mod cli;
 
@@ -13,7 +14,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("vkmarch: error: {err:#}");
-            ExitCode::FAILURE
+            cli::signals::exit_status().map_or(ExitCode::FAILURE, ExitCode::from)
         }
     }
 }

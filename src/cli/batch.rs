@@ -42,6 +42,7 @@ struct JobArgs {
 }
 
 /// One job of the manifest, ready to parse.
+#[derive(Debug)]
 struct Job {
     name: String,
     /// Line of the job's `[[job]]` table.

@@ -1,0 +1,672 @@
+//! The render-farm half of the command line, through the binary: shards
+//! that together equal one run, `--shard auto` from Slurm's and Kubernetes'
+//! variables, `--skip-existing` reruns, `--quiet`, SIGTERM part way through
+//! a sequence, the `batch` manifest, and the deploy files against `--help`.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant, SystemTime};
+
+/// The scheduler variables `--shard auto` reads, removed from every child
+/// so that a test run inside a real Slurm or Kubernetes job is unaffected.
+const SCHEDULER_VARIABLES: [&str; 5] = [
+    "SLURM_ARRAY_TASK_ID",
+    "SLURM_ARRAY_TASK_MIN",
+    "SLURM_ARRAY_TASK_COUNT",
+    "SLURM_ARRAY_TASK_STEP",
+    "JOB_COMPLETION_INDEX",
+];
+
+fn command(args: &[&str]) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_vkmarch"));
+    command
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env_remove("VKMARCH_VALIDATE");
+    for name in SCHEDULER_VARIABLES {
+        command.env_remove(name);
+    }
+    command
+}
+
+fn vkmarch(args: &[&str]) -> Output {
+    command(args).output().expect("the binary runs")
+}
+
+fn vulkan_available() -> bool {
+    common::session().is_some()
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+/// A small sequence of the orbit example into `dir`, plus `extra` flags.
+fn orbit(dir: &Path, frames: &str, extra: &[&str]) -> Output {
+    let exr = dir.join("orbit_####.exr");
+    let png = dir.join("orbit_####.png");
+    let mut args = vec![
+        "--validate",
+        "render",
+        "examples/orbit.toml",
+        "--frames",
+        frames,
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "-o",
+        exr.to_str().unwrap(),
+        "--png",
+        png.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    vkmarch(&args)
+}
+
+fn assert_ok(output: &Output) -> String {
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert!(output.status.success(), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
+fn frame_names(frames: impl IntoIterator<Item = u32>) -> Vec<String> {
+    let mut names: Vec<String> = frames
+        .into_iter()
+        .flat_map(|f| [format!("orbit_{f:04}.exr"), format!("orbit_{f:04}.png")])
+        .collect();
+    names.sort();
+    names
+}
+
+/// Every channel's samples (as bits) and every header attribute but the
+/// render's wall time, which differs from run to run.
+fn exr_content(path: &Path) -> (Vec<(String, Vec<u32>)>, String) {
+    use exr::prelude::*;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .from_file(path)
+        .unwrap_or_else(|err| panic!("{} does not read back: {err}", path.display()));
+    let layer = &image.layer_data[0];
+    let channels = layer
+        .channel_data
+        .list
+        .iter()
+        .map(|c| {
+            let bits = match &c.sample_data {
+                exr::image::FlatSamples::F32(v) => v.iter().map(|x| x.to_bits()).collect(),
+                other => panic!("{} is not float32: {other:?}", c.name),
+            };
+            (c.name.to_string(), bits)
+        })
+        .collect();
+    let mut attributes = layer.attributes.clone();
+    let timing = attributes.other.remove(&Text::from("renderTimeSeconds"));
+    assert!(
+        timing.is_some(),
+        "{} has no renderTimeSeconds",
+        path.display()
+    );
+    // `other` is a hash map: sorted, so that equal headers print equal.
+    let other: BTreeMap<String, String> = std::mem::take(&mut attributes.other)
+        .into_iter()
+        .map(|(name, value)| (name.to_string(), format!("{value:?}")))
+        .collect();
+    assert!(image.attributes.other.is_empty());
+    let header = format!("{:?} {attributes:?} {other:?}", image.attributes);
+    (channels, header)
+}
+
+/// Fails naming the first channel (or the header) that differs.
+fn assert_same_exr(a: &Path, b: &Path) {
+    let ((channels_a, header_a), (channels_b, header_b)) = (exr_content(a), exr_content(b));
+    let names = |c: &[(String, Vec<u32>)]| c.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&channels_a), names(&channels_b), "{}", a.display());
+    for ((name, x), (_, y)) in channels_a.iter().zip(&channels_b) {
+        let differing = x.iter().zip(y).filter(|(p, q)| p != q).count();
+        assert_eq!(
+            differing,
+            0,
+            "{}: {differing} pixel(s) of {name} differ",
+            a.display()
+        );
+    }
+    assert_eq!(header_a, header_b, "{}", a.display());
+}
+
+fn modified(path: &Path) -> SystemTime {
+    std::fs::metadata(path).unwrap().modified().unwrap()
+}
+
+#[test]
+fn three_shards_render_every_frame_once_and_match_one_run() {
+    if !vulkan_available() {
+        return;
+    }
+    let whole = common::scratch_dir("farm-whole");
+    assert_ok(&orbit(&whole, "0..8", &[]));
+    assert_eq!(files_in(&whole), frame_names(0..8));
+
+    let sharded = common::scratch_dir("farm-sharded");
+    let mut seen = Vec::new();
+    for index in 0..3 {
+        let part = common::scratch_dir(&format!("farm-shard-{index}"));
+        let shard = format!("{index}/3");
+        let stderr = assert_ok(&orbit(&part, "0..8", &["--shard", &shard]));
+        assert!(stderr.contains(&format!("shard {index}/3")), "{stderr}");
+        // Interleaved: position k of the range goes to shard k mod 3.
+        let expected: Vec<u32> = (0..8).filter(|k| k % 3 == index).collect();
+        assert_eq!(files_in(&part), frame_names(expected.iter().copied()));
+        for name in files_in(&part) {
+            assert!(!sharded.join(&name).exists(), "{name} rendered twice");
+            std::fs::rename(part.join(&name), sharded.join(&name)).unwrap();
+        }
+        seen.extend(expected);
+    }
+    seen.sort();
+    assert_eq!(seen, (0..8).collect::<Vec<_>>());
+    assert_eq!(files_in(&sharded), files_in(&whole));
+    for name in files_in(&whole) {
+        let (a, b) = (whole.join(&name), sharded.join(&name));
+        if name.ends_with(".png") {
+            assert_eq!(
+                std::fs::read(&a).unwrap(),
+                std::fs::read(&b).unwrap(),
+                "{name}"
+            );
+        } else {
+            assert_same_exr(&a, &b);
+        }
+    }
+}
+
+#[test]
+fn shard_auto_reads_slurm_and_kubernetes_variables() {
+    if !vulkan_available() {
+        return;
+    }
+    let render = |dir: &Path, vars: &[(&str, &str)], extra: &[&str]| {
+        let exr = dir.join("orbit_####.exr");
+        let mut args = vec![
+            "render",
+            "examples/orbit.toml",
+            "--frames",
+            "10..16",
+            "--width",
+            "32",
+            "--height",
+            "24",
+            "-o",
+            exr.to_str().unwrap(),
+            "--shard",
+            "auto",
+        ];
+        args.extend_from_slice(extra);
+        command(&args).envs(vars.iter().copied()).output().unwrap()
+    };
+    let exrs = |frames: &[u32]| -> Vec<String> {
+        frames.iter().map(|f| format!("orbit_{f:04}.exr")).collect()
+    };
+
+    // `--array=1-5:2`: tasks 1, 3, 5; task 3 is index 1 of 3.
+    let slurm = common::scratch_dir("farm-slurm");
+    let vars = [
+        ("SLURM_ARRAY_TASK_ID", "3"),
+        ("SLURM_ARRAY_TASK_MIN", "1"),
+        ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ("SLURM_ARRAY_TASK_STEP", "2"),
+    ];
+    assert_ok(&render(&slurm, &vars, &[]));
+    assert_eq!(files_in(&slurm), exrs(&[11, 14]));
+
+    let k8s = common::scratch_dir("farm-k8s");
+    let vars = [("JOB_COMPLETION_INDEX", "2")];
+    assert_ok(&render(&k8s, &vars, &["--shard-count", "4"]));
+    assert_eq!(files_in(&k8s), exrs(&[12]));
+
+    // An index past the count: an error naming the variable, no files.
+    let bad = common::scratch_dir("farm-k8s-bad");
+    let output = render(
+        &bad,
+        &[("JOB_COMPLETION_INDEX", "4")],
+        &["--shard-count", "4"],
+    );
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("--shard: JOB_COMPLETION_INDEX=4 is not below the shard count 4"),
+        "{stderr}"
+    );
+    assert_eq!(files_in(&bad), Vec::<String>::new());
+}
+
+#[test]
+fn shard_errors_name_the_flag_or_variable() {
+    let dir = common::scratch_dir("farm-shard-errors");
+    let out = dir.join("o_####.exr");
+    let out = out.to_str().unwrap();
+    let cases: &[(&[&str], &[(&str, &str)], &str)] = &[
+        (
+            &["--shard", "3/3"],
+            &[],
+            "--shard: index 3 is not below the shard count 3",
+        ),
+        (&["--shard", "1-3"], &[], "--shard: expected I/N"),
+        (
+            &["--shard", "0/0"],
+            &[],
+            "--shard: the shard count must be at least 1",
+        ),
+        (
+            &["--shard", "auto"],
+            &[],
+            "--shard: found neither SLURM_ARRAY_TASK_ID",
+        ),
+        (
+            &["--shard", "auto"],
+            &[("JOB_COMPLETION_INDEX", "0")],
+            "add --shard-count",
+        ),
+        (
+            &["--shard", "auto"],
+            &[("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_MIN", "0")],
+            "SLURM_ARRAY_TASK_COUNT",
+        ),
+        (
+            &["--shard", "auto"],
+            &[("JOB_COMPLETION_INDEX", "one")],
+            "JOB_COMPLETION_INDEX=\"one\" is not a whole number",
+        ),
+        (
+            &["--shard", "0/2", "--shard-count", "2"],
+            &[],
+            "--shard-count: only applies to --shard auto",
+        ),
+    ];
+    for (flags, vars, expected) in cases {
+        let mut args = vec![
+            "render",
+            "examples/orbit.toml",
+            "--frames",
+            "0..4",
+            "-o",
+            out,
+        ];
+        args.extend_from_slice(flags);
+        let output = command(&args).envs(vars.iter().copied()).output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(1), "{flags:?}: {stderr}");
+        assert!(
+            stderr.starts_with("vkmarch: error: "),
+            "{flags:?}: {stderr}"
+        );
+        assert_eq!(stderr.lines().count(), 1, "{flags:?}: {stderr}");
+        assert!(stderr.contains(expected), "{flags:?} {vars:?}: {stderr}");
+        assert_eq!(files_in(&dir), Vec::<String>::new());
+    }
+}
+
+#[test]
+fn skip_existing_reruns_render_only_what_is_missing() {
+    if !vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("farm-skip");
+    assert_ok(&orbit(&dir, "0..4", &["--skip-existing"]));
+    assert_eq!(files_in(&dir), frame_names(0..4));
+    let times: BTreeMap<String, SystemTime> = files_in(&dir)
+        .into_iter()
+        .map(|name| (name.clone(), modified(&dir.join(name))))
+        .collect();
+
+    let stderr = assert_ok(&orbit(&dir, "0..4", &["--skip-existing"]));
+    assert!(
+        stderr.contains("nothing to render") && stderr.contains("skipped 4"),
+        "{stderr}"
+    );
+    for (name, time) in &times {
+        assert_eq!(modified(&dir.join(name)), *time, "{name} was rewritten");
+    }
+
+    // A frame with one output missing is rendered again, whole.
+    std::fs::remove_file(dir.join("orbit_0002.png")).unwrap();
+    let stderr = assert_ok(&orbit(&dir, "0..4", &["--skip-existing"]));
+    assert!(
+        stderr.contains("rendered 1 frame (2..=2 at 24 fps, skipped 3 existing)"),
+        "{stderr}"
+    );
+    assert_eq!(files_in(&dir), frame_names(0..4));
+    for (name, time) in &times {
+        if !name.starts_with("orbit_0002.") {
+            assert_eq!(modified(&dir.join(name)), *time, "{name} was rewritten");
+        }
+    }
+    assert_ne!(
+        modified(&dir.join("orbit_0002.exr")),
+        times["orbit_0002.exr"]
+    );
+
+    // With a shard, only that shard's missing frames.
+    std::fs::remove_file(dir.join("orbit_0000.exr")).unwrap();
+    std::fs::remove_file(dir.join("orbit_0001.exr")).unwrap();
+    let stderr = assert_ok(&orbit(&dir, "0..4", &["--skip-existing", "--shard", "1/2"]));
+    assert!(stderr.contains("rendered 1 frame (1..=1"), "{stderr}");
+    assert!(!dir.join("orbit_0000.exr").exists());
+}
+
+#[test]
+fn quiet_prints_nothing_but_errors() {
+    if !vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("farm-quiet");
+    let output = orbit(&dir, "0..2", &["--quiet"]);
+    assert_ok(&output);
+    assert_eq!(String::from_utf8_lossy(&output.stderr), "");
+    assert_eq!(files_in(&dir), frame_names(0..2));
+    let output = vkmarch(&[
+        "--quiet",
+        "render",
+        "examples/orbit.toml",
+        "-o",
+        "x.exr",
+        "--width",
+        "0",
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(stderr.starts_with("vkmarch: error: --width"), "{stderr}");
+}
+
+#[test]
+fn sigterm_stops_a_sequence_keeping_only_whole_frames() {
+    if !vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("farm-sigterm");
+    let exr = dir.join("orbit_####.exr");
+    // Many small tiles: each frame takes a while, and the stop request is
+    // looked at before every tile.
+    let mut child = command(&[
+        "render",
+        "examples/orbit.toml",
+        "--frames",
+        "0..20",
+        "--width",
+        "128",
+        "--height",
+        "96",
+        "--tile",
+        "16",
+        "-o",
+        exr.to_str().unwrap(),
+    ])
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    let first = dir.join("orbit_0000.exr");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !first.exists() {
+        assert!(Instant::now() < deadline, "the first frame never appeared");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "exited before frame 0 was written"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(143), "{stderr}");
+    assert!(stderr.contains("interrupted by SIGTERM: "), "{stderr}");
+    let names = files_in(&dir);
+    assert!(
+        names
+            .iter()
+            .all(|n| !(n.starts_with('.') && n.ends_with(".tmp"))),
+        "temporaries left behind: {names:?}"
+    );
+    assert!(!names.is_empty() && names.len() < 20, "{names:?}");
+    assert!(
+        stderr.contains(&format!("{} of 20 frame(s) finished", names.len())),
+        "{names:?}: {stderr}"
+    );
+    for name in &names {
+        let (channels, _) = exr_content(&dir.join(name));
+        assert!(
+            channels.iter().all(|(_, bits)| bits.len() == 128 * 96),
+            "{name}"
+        );
+    }
+}
+
+fn write_manifest(dir: &Path, text: &str) -> PathBuf {
+    let path = dir.join("jobs.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn batch_runs_every_job_in_one_session_and_reports_each() {
+    if !vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("farm-batch");
+    let out = common::scratch_dir("farm-batch-out");
+    let o = |name: &str| out.join(name).display().to_string();
+    let manifest = write_manifest(
+        &dir,
+        &format!(
+            r#"[defaults]
+width = 32
+height = 24
+
+[[job]]
+name = "first"
+scene = "examples/seed/flat.toml"
+output = "{a}"
+
+[[job]]
+name = "broken"
+scene = "examples/seed/flat.toml"
+output = "{b}"
+png_aov = "nonsense"
+
+[[job]]
+name = "same-kernel"
+scene = "examples/seed/flat.toml"
+output = "{c}"
+height = 16
+
+[[job]]
+name = "sequence"
+scene = "examples/orbit.toml"
+output = "{d}"
+frames = "0..2"
+"#,
+            a = o("a.exr"),
+            b = o("b.exr"),
+            c = o("c.exr"),
+            d = o("d_#.exr"),
+        ),
+    );
+    let report = dir.join("report.json");
+    let output = vkmarch(&[
+        "--validate",
+        "batch",
+        manifest.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "vkmarch: error: {}:14: job 2 (broken): --png-aov",
+            manifest.display()
+        )),
+        "{stderr}"
+    );
+    assert!(stderr.contains("1 of 4 job(s) in"), "{stderr}");
+    assert_eq!(files_in(&out), ["a.exr", "c.exr", "d_0.exr", "d_1.exr"]);
+
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let jobs = report["jobs"].as_array().unwrap();
+    let field = |i: usize, key: &str| jobs[i][key].clone();
+    let names: Vec<&str> = jobs.iter().map(|j| j["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["first", "broken", "same-kernel", "sequence"]);
+    let statuses: Vec<&str> = jobs.iter().map(|j| j["status"].as_str().unwrap()).collect();
+    assert_eq!(statuses, ["ok", "failed", "ok", "ok"]);
+    assert!(field(1, "error").as_str().unwrap().contains("--png-aov"));
+    assert!(field(0, "error").is_null());
+    assert_eq!(field(0, "outputs"), serde_json::json!([o("a.exr")]));
+    assert_eq!(field(3, "frames_rendered"), 2);
+    // The first job compiled the flat kernel; the third, another size of
+    // the same scene, found it in the shared session's cache.
+    assert_eq!(field(0, "pipelines_compiled"), 1);
+    assert_eq!(field(2, "pipelines_compiled"), 0);
+    assert_eq!(field(3, "pipelines_compiled"), 1);
+    for i in [0, 2, 3] {
+        assert!(field(i, "gpu_ms").as_f64().unwrap() > 0.0, "job {i}");
+        assert!(field(i, "wall_s").as_f64().unwrap() > 0.0, "job {i}");
+    }
+    assert_eq!(
+        (report["ok"].clone(), report["failed"].clone()),
+        (3.into(), 1.into())
+    );
+
+    // Rerun with --skip-existing from the defaults and the report on stdout.
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    let rerun = write_manifest(
+        &dir,
+        &text
+            .replace("[defaults]\n", "[defaults]\nskip-existing = true\n")
+            .replace("png_aov = \"nonsense\"\n", ""),
+    );
+    let output = vkmarch(&["batch", rerun.to_str().unwrap(), "--report", "-"]);
+    assert_ok(&output);
+    let report: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let statuses: Vec<&str> = report["jobs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j["status"].as_str().unwrap())
+        .collect();
+    assert_eq!(statuses, ["skipped", "ok", "skipped", "skipped"]);
+    assert_eq!(report["jobs"][3]["frames_skipped"], 2);
+}
+
+#[test]
+fn batch_manifest_errors_name_the_file_and_line() {
+    let dir = common::scratch_dir("farm-batch-errors");
+    let cases = [
+        (
+            "[[job]]\nscene = \"s.toml\"\n\n[[jbo]]\n",
+            ":4: unknown field `jbo`",
+        ),
+        (
+            "[[job]]\noutput = \"o.exr\"\n",
+            ":1: job 1 (job 1) has no `scene`",
+        ),
+        (
+            "[[job]]\nscene = \"s.toml\"\nframes = 2020-01-01\n",
+            ":3: job 1 key `frames`",
+        ),
+        ("[[job]\n", ":1: "),
+    ];
+    for (text, expected) in cases {
+        let manifest = write_manifest(&dir, text);
+        let output = vkmarch(&["batch", manifest.to_str().unwrap()]);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(1), "{text}: {stderr}");
+        assert!(
+            stderr.starts_with(&format!("vkmarch: error: {}{expected}", manifest.display())),
+            "{text}: {stderr}"
+        );
+    }
+    let output = vkmarch(&["batch", "does-not-exist.toml"]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("cannot read the manifest does-not-exist.toml"),
+        "{stderr}"
+    );
+}
+
+/// The `--flags` a deploy file passes to vkmarch.
+fn flags_in(text: &str) -> Vec<String> {
+    let mut flags: Vec<String> = text
+        .lines()
+        .filter(|line| !line.trim_start().starts_with('#'))
+        .flat_map(|line| {
+            line.split(|c: char| c.is_whitespace() || c == '"' || c == '\'' || c == ',' || c == '=')
+                .filter(|word| word.starts_with("--") && word.len() > 2)
+                .map(str::to_owned)
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    flags.sort();
+    flags.dedup();
+    flags
+}
+
+#[test]
+fn deploy_files_use_only_flags_that_render_has() {
+    let help = vkmarch(&["render", "--help"]);
+    assert!(help.status.success());
+    let help = String::from_utf8_lossy(&help.stdout);
+    for file in [
+        "deploy/slurm/render-array.sbatch",
+        "deploy/k8s/render-job.yaml",
+    ] {
+        let text = std::fs::read_to_string(common::repo_path(file)).unwrap();
+        let flags = flags_in(&text);
+        for needed in ["--shard", "--skip-existing", "--frames"] {
+            assert!(
+                flags.iter().any(|f| f == needed),
+                "{file} lacks {needed}: {flags:?}"
+            );
+        }
+        for flag in &flags {
+            assert!(
+                help.contains(&format!("{flag} ")) || help.contains(&format!("{flag}\n")),
+                "{file} uses {flag}, which `vkmarch render --help` does not list"
+            );
+        }
+    }
+    // The Indexed Job's shard count must be its completions.
+    let job = std::fs::read_to_string(common::repo_path("deploy/k8s/render-job.yaml")).unwrap();
+    let value = |key: &str| -> String {
+        job.lines()
+            .find_map(|l| {
+                l.trim()
+                    .strip_prefix(key)
+                    .map(|v| v.trim().trim_matches('"').to_owned())
+            })
+            .unwrap_or_else(|| panic!("no {key} in the Job"))
+    };
+    assert_eq!(value("completions:"), value("- --shard-count="));
+    let containerfile = std::fs::read_to_string(common::repo_path("deploy/Containerfile")).unwrap();
+    assert!(
+        containerfile.contains("ENTRYPOINT [\"vkmarch\"]"),
+        "{containerfile}"
+    );
+}

@@ -253,12 +253,15 @@ fn shard_auto_reads_slurm_and_kubernetes_variables() {
     assert_eq!(files_in(&bad), Vec::<String>::new());
 }
 
+/// Environment variables for a child process.
+type Vars<'a> = &'a [(&'a str, &'a str)];
+
 #[test]
 fn shard_errors_name_the_flag_or_variable() {
     let dir = common::scratch_dir("farm-shard-errors");
     let out = dir.join("o_####.exr");
     let out = out.to_str().unwrap();
-    let cases: &[(&[&str], &[(&str, &str)], &str)] = &[
+    let cases: &[(&[&str], Vars, &str)] = &[
         (
             &["--shard", "3/3"],
             &[],

@@ -437,6 +437,23 @@ mod tests {
     }
 
     #[test]
+    fn the_deploy_manifest_parses_as_render_flags() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/jobs.toml");
+        let jobs = load(&path).unwrap();
+        assert_eq!(jobs.len(), 2);
+        for job in &jobs {
+            let args = JobArgs::try_parse_from(&job.argv)
+                .unwrap_or_else(|err| panic!("{}: {err}", job.name))
+                .render;
+            assert!(
+                args.skip_existing && args.width == Some(320),
+                "{}",
+                job.name
+            );
+        }
+    }
+
+    #[test]
     fn errors_point_at_the_line_of_the_flag_they_name() {
         let parsed = jobs("[[job]]\nscene = \"s\"\npng = \"a.png\"\npng-aov = \"x\"\n").unwrap();
         let job = &parsed[0];

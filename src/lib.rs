@@ -4,7 +4,7 @@
 //! Data flows one way: scene file -> [`scene::Scene`] -> push constants ->
 //! [`render::Renderer`] (tiles, dispatch, readback) -> [`film::Frame`] ->
 //! [`output`] encoders -> files; [`sequence`] repeats that for the frames of
-//! an animation. [`cpu`] is the reference tracer the tests
+//! an animation, and [`shard`] splits those frames between farm machines. [`cpu`] is the reference tracer the tests
 //! hold the GPU to; [`vk`] is the only module with `unsafe`.
 
 pub mod bench;

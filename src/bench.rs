@@ -1,9 +1,11 @@
 //! `vkmarch bench`: fixed scenes at a fixed size — the tutorial's displaced
-//! stage and 50 smooth-blended primitives — each timed on the GPU (timestamps,
-//! median of several runs after a warm-up), end to end (render, readback, EXR
-//! with the scene's default AOVs and PNG, encoded in memory), for its kernel's compile time
-//! (naga, then pipeline creation), and on the CPU reference tracer over every
-//! core, all in one run so ratios are fair.
+//! stage and 50 smooth-blended primitives — each timed on the GPU alone
+//! (timestamps, median of several runs after a warm-up, nothing else
+//! running), end to end as `vkmarch render` runs (the scene's default AOVs
+//! streamed into an EXR and the beauty PNG in a temporary folder, encoding
+//! overlapping the trace), for its kernel's compile time (naga, then
+//! pipeline creation), and on the CPU reference tracer over every core, all
+//! in one run so ratios are fair.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -11,8 +13,7 @@ use std::time::{Duration, Instant};
 use serde::Serialize;
 
 use crate::film::AovSet;
-use crate::job::Session;
-use crate::output::{self, ExrFormat, ExrMetadata};
+use crate::job::{RenderRequest, Session};
 use crate::scene::{Format, Scene};
 use crate::Error;
 
@@ -78,6 +79,8 @@ pub struct SceneBench {
     /// Median of render plus EXR (all AOVs) and PNG encoding, in memory.
     pub end_to_end_ms: f64,
     pub end_to_end_mpix_per_s: f64,
+    /// End to end over GPU alone: what the files cost beyond the trace.
+    pub end_to_end_over_gpu: Option<f64>,
     pub cpu_ms: Option<f64>,
     pub cpu_mpix_per_s: Option<f64>,
     /// CPU reference time over GPU time (or render wall time without timestamps).
@@ -153,21 +156,23 @@ fn bench_scene(
 
     // What `vkmarch render` writes by default: every AOV meaningful for the scene.
     let aovs = AovSet::defaults_for(scene);
+    let folder = std::env::temp_dir().join(format!("vkmarch-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&folder).map_err(|source| crate::output::OutputError::Io {
+        path: folder.clone(),
+        source,
+    })?;
+    let mut request = RenderRequest::new(scene.clone(), aovs.clone(), folder.join("bench.exr"));
+    request.png = Some(folder.join("bench.png"));
     let mut gpu = Vec::new();
     let mut render = Vec::new();
     let mut end_to_end = Vec::new();
     let mut mean_steps = 0.0;
     for run in 0..options.warmup + options.runs.max(1) {
-        let started = Instant::now();
         let rendered = session.renderer.render(scene, &aovs)?;
-        let exr = output::encode_exr(
-            &rendered.frame,
-            &ExrMetadata::default(),
-            &ExrFormat::default(),
-        )?;
-        let png = output::encode_beauty_png(&rendered.frame, &scene.file.output)?;
+        let started = Instant::now();
+        let written = session.render_to_files(&request);
         let elapsed = started.elapsed();
-        std::hint::black_box((exr.len(), png.len()));
+        written?;
         if run >= options.warmup {
             gpu.extend(rendered.timings.gpu.map(ms));
             render.push(ms(rendered.timings.total));
@@ -175,6 +180,7 @@ fn bench_scene(
             mean_steps = rendered.summary.mean_steps();
         }
     }
+    let _ = std::fs::remove_dir_all(&folder);
     let mut cpu = Vec::new();
     for _ in 0..options.cpu_runs {
         let started = Instant::now();
@@ -197,6 +203,7 @@ fn bench_scene(
         render_ms,
         end_to_end_ms,
         end_to_end_mpix_per_s: megapixels / (end_to_end_ms / 1e3),
+        end_to_end_over_gpu: gpu_ms.map(|g| end_to_end_ms / g),
         cpu_ms,
         cpu_mpix_per_s: cpu_ms.map(|t| megapixels / (t / 1e3)),
         gpu_speedup_over_cpu: cpu_ms.map(|c| c / gpu_ms.unwrap_or(render_ms)),
@@ -211,8 +218,8 @@ impl BenchReport {
         };
         let mut out = format!(
             "{w}x{h} on {device} ({driver}), median of {runs} runs, CPU reference on {threads} threads\n\n\
-             | scene | mean steps | naga ms | pipeline ms | GPU ms | GPU Mpix/s | render ms | end to end ms | CPU ms | GPU / CPU |\n\
-             | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+             | scene | mean steps | naga ms | pipeline ms | GPU ms | GPU Mpix/s | render ms | end to end ms | end to end / GPU | CPU ms | GPU / CPU |\n\
+             | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
             w = self.width,
             h = self.height,
             device = self.device,
@@ -222,7 +229,7 @@ impl BenchReport {
         );
         for s in &self.scenes {
             out.push_str(&format!(
-                "| {} | {:.2} | {:.1} | {:.1} | {} | {} | {:.1} | {:.1} | {} | {}x |\n",
+                "| {} | {:.2} | {:.1} | {:.1} | {} | {} | {:.1} | {:.1} | {} | {} | {} |\n",
                 s.scene,
                 s.mean_steps,
                 s.naga_ms,
@@ -231,8 +238,10 @@ impl BenchReport {
                 opt(s.gpu_mpix_per_s, 1),
                 s.render_ms,
                 s.end_to_end_ms,
+                opt(s.end_to_end_over_gpu, 2),
                 opt(s.cpu_ms, 1),
-                opt(s.gpu_speedup_over_cpu, 1),
+                s.gpu_speedup_over_cpu
+                    .map_or_else(|| "n/a".to_owned(), |v| format!("{v:.1}x")),
             ));
         }
         out

@@ -141,8 +141,9 @@ pub struct RenderArgs {
     /// so that a rerun resumes where an earlier one stopped.
     #[arg(long)]
     pub skip_existing: bool,
-    /// Largest tile, WxH or N for NxN pixels; each tile is one GPU dispatch.
-    #[arg(long, default_value = "512", value_name = "WxH")]
+    /// Largest tile, WxH or N for NxN pixels, each tile one GPU dispatch;
+    /// auto: 256 on a CPU driver (lavapipe), 512 on a GPU.
+    #[arg(long, default_value = "auto", value_name = "WxH")]
     pub tile: String,
     /// Seconds one tile may run on the GPU before the render fails.
     #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
@@ -195,8 +196,8 @@ pub struct BenchArgs {
     /// Also write the report as JSON.
     #[arg(long, value_name = "REPORT.json")]
     pub json: Option<PathBuf>,
-    /// Largest tile, WxH or N for NxN pixels, as for `render`.
-    #[arg(long, default_value = "512", value_name = "WxH")]
+    /// Largest tile, WxH or N for NxN pixels, or auto, as for `render`.
+    #[arg(long, default_value = "auto", value_name = "WxH")]
     pub tile: String,
 }
 
@@ -352,8 +353,14 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn parse_tile(text: &str) -> anyhow::Result<TileSize> {
-    text.parse().map_err(|err| anyhow!("--tile: {err}"))
+/// `auto` (the renderer picks by device) or a `TileSize`.
+fn parse_tile(text: &str) -> anyhow::Result<Option<TileSize>> {
+    if text.trim() == "auto" {
+        return Ok(None);
+    }
+    text.parse()
+        .map(Some)
+        .map_err(|err| anyhow!("--tile: {err}"))
 }
 
 /// `X0,Y0,X1,Y1` as a tile; the request checks it against the image.

@@ -210,7 +210,7 @@ fn tile_size_does_not_change_a_single_bit() {
         return;
     };
     let Some(mut tiled) = common::session_with(RenderOptions {
-        tile: vkmarch::render::TileSize::square(24),
+        tile: Some(vkmarch::render::TileSize::square(24)),
         ..RenderOptions::default()
     }) else {
         return;

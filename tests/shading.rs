@@ -347,7 +347,7 @@ fn every_feature_together_matches_the_cpu_and_renders_the_same_bits() {
         .frame;
     assert_eq!(gpu, again);
     let mut tiled = common::session_with(RenderOptions {
-        tile: vkmarch::render::TileSize::square(7),
+        tile: Some(vkmarch::render::TileSize::square(7)),
         ..RenderOptions::default()
     })
     .unwrap();

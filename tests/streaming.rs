@@ -14,10 +14,10 @@ use vkmarch::render::{RenderOptions, TileSize, BAND_BYTES};
 #[test]
 fn streamed_files_hold_the_frame_exactly_with_odd_tiles() {
     let Some(mut session) = common::session_with(RenderOptions {
-        tile: TileSize {
+        tile: Some(TileSize {
             width: 37,
             height: 13,
-        },
+        }),
         ..RenderOptions::default()
     }) else {
         return;

@@ -213,7 +213,7 @@ fn locate(path: &Path, job: &Job, index: usize, err: &str) -> String {
 }
 
 fn same_options(a: &RenderOptions, b: &RenderOptions) -> bool {
-    a.tile.width == b.tile.width && a.tile.height == b.tile.height && a.timeout == b.timeout
+    a.tile == b.tile && a.timeout == b.timeout
 }
 
 pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<Option<std::sync::Arc<Instance>>> {

@@ -16,8 +16,8 @@ use crate::scene::Scene;
 use crate::shader::{kernel as shaders, ShaderError};
 use crate::stats::TraceSummary;
 use crate::vk::{
-    Binding, Buffer, Commands, ComputePipeline, DescriptorSet, Device, GpuCommand, MemoryLocation,
-    PipelineLayout, StorageImage, VkError,
+    Binding, Buffer, Commands, ComputePipeline, DescriptorSet, Device, DeviceKind, GpuCommand,
+    MemoryLocation, PipelineLayout, StorageImage, VkError,
 };
 
 /// Why a render failed.
@@ -168,13 +168,22 @@ fn aov_groups(aovs: &AovSet) -> u32 {
     groups
 }
 
+/// The default tile on a CPU driver: the seed presets' costliest, 50
+/// smooth-blended primitives, trace at 0.4 Mpix/s on two cores with
+/// lavapipe, so a 256x256 dispatch takes about 0.16 s.
+pub const CPU_TILE: TileSize = TileSize::square(256);
+/// The default tile on a GPU: big enough to fill one.
+pub const GPU_TILE: TileSize = TileSize::square(512);
+
 /// The most bytes of AOVs one row of tiles (one band) may hold.
 pub const BAND_BYTES: u64 = 96 * 1024 * 1024;
 
 #[derive(Debug, Clone)]
 pub struct RenderOptions {
-    /// The largest tile; each tile is one dispatch.
-    pub tile: TileSize,
+    /// The largest tile; each tile is one dispatch. `None` picks one by
+    /// the device: `CPU_TILE` on a CPU driver such as lavapipe, where one
+    /// invocation is far slower, `GPU_TILE` on a GPU.
+    pub tile: Option<TileSize>,
     /// How long one tile may take on the GPU before the render fails.
     pub timeout: Duration,
 }
@@ -182,7 +191,7 @@ pub struct RenderOptions {
 impl Default for RenderOptions {
     fn default() -> Self {
         Self {
-            tile: TileSize::square(512),
+            tile: None,
             timeout: Duration::from_secs(60),
         }
     }
@@ -300,7 +309,7 @@ pub struct Renderer {
 
 impl Renderer {
     pub fn new(device: Arc<Device>, options: RenderOptions) -> Result<Self, VkError> {
-        if options.tile.width == 0 || options.tile.height == 0 {
+        if options.tile.is_some_and(|t| t.width == 0 || t.height == 0) {
             return Err(VkError::Unsupported("tile size must be at least 1".into()));
         }
         let layout = Arc::new(PipelineLayout::new(
@@ -383,10 +392,15 @@ impl Renderer {
 
     /// The tile size, within the device's image limit.
     fn tile_size(&self) -> TileSize {
-        let limit = self.device.info().max_image_dimension_2d;
+        let info = self.device.info();
+        let tile = self.options.tile.unwrap_or(match info.kind {
+            DeviceKind::Cpu => CPU_TILE,
+            _ => GPU_TILE,
+        });
+        let limit = info.max_image_dimension_2d;
         TileSize {
-            width: self.options.tile.width.min(limit),
-            height: self.options.tile.height.min(limit),
+            width: tile.width.min(limit),
+            height: tile.height.min(limit),
         }
     }
 

@@ -291,14 +291,6 @@ impl Frame {
         }
     }
 
-    /// A frame of `aov` alone (empty if this one lacks it).
-    pub fn only(&self, aov: Aov) -> Frame {
-        Frame {
-            layers: self.layer(aov).into_iter().cloned().collect(),
-            ..*self
-        }
-    }
-
     /// A channel by its EXR name, e.g. `"steps.Y"` or `"R"`.
     pub fn channel(&self, name: &str) -> Option<&[f32]> {
         self.layers.iter().find_map(|layer| {

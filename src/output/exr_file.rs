@@ -83,19 +83,14 @@ pub struct ExrLayout {
 }
 
 impl ExrLayout {
-    /// The layout of `frame` with the AOVs it holds, or only `aov`.
-    pub fn of(frame: &Frame, aov: Option<Aov>) -> Self {
+    /// The layout of `frame`, with every AOV it holds.
+    pub fn of(frame: &Frame) -> Self {
         Self {
             width: frame.width,
             height: frame.height,
             origin: frame.origin,
             display: frame.display,
-            aovs: frame
-                .layers
-                .iter()
-                .map(|layer| layer.aov)
-                .filter(|a| aov.is_none_or(|only| only == *a))
-                .collect(),
+            aovs: frame.layers.iter().map(|layer| layer.aov).collect(),
         }
     }
 }
@@ -188,8 +183,8 @@ fn header(layout: &ExrLayout, metadata: &ExrMetadata, format: &ExrFormat) -> Hea
 }
 
 /// Writes an EXR of `layout` to `out` from `bands`: frames as wide as the
-/// layout, top first, together as tall as it. Only one block's worth of rows
-/// is held back between bands.
+/// layout, top first, together as tall as it. Only a partial block's rows
+/// are held back between bands.
 pub fn write_exr<W, B>(
     out: W,
     layout: &ExrLayout,
@@ -207,8 +202,10 @@ where
     let (width, height) = (layout.width as usize, layout.height as usize);
     let mut failure = None;
     let written = exr::block::write(out, headers.clone(), true, |_, chunks| {
-        let mut held = Vec::new();
-        let (mut held_lines, mut first_line, mut next_block) = (0usize, 0usize, 0usize);
+        // Rows are gathered into whole blocks as they come; a band's whole
+        // blocks are compressed together, a partial one waits for the next band.
+        let (mut block_data, mut block_lines) = (Vec::new(), 0usize);
+        let (mut whole_blocks, mut first_line, mut next_block) = (Vec::new(), 0usize, 0usize);
         let mut write_blocks = |data: Vec<Vec<u8>>, first_line: usize| {
             let blocks: Vec<UncompressedBlock> = data
                 .into_iter()
@@ -233,47 +230,37 @@ where
             Ok::<(), exr::error::Error>(())
         };
         for band in bands {
-            if band.width != layout.width || first_line + held_lines + band.height as usize > height
-            {
+            let rows_so_far = first_line + block_lines;
+            if band.width != layout.width || rows_so_far + band.height as usize > height {
                 failure = Some(format!(
-                    "a band {}x{} after {} rows does not fit an EXR {}x{}",
-                    band.width,
-                    band.height,
-                    first_line + held_lines,
-                    layout.width,
-                    layout.height
+                    "a band {}x{} after {rows_so_far} rows does not fit an EXR {}x{}",
+                    band.width, band.height, layout.width, layout.height
                 ));
                 return Err(exr::error::Error::Aborted);
             }
             for row in 0..band.height as usize {
-                append_line(&mut held, &band, &sources, row);
+                append_line(&mut block_data, &band, &sources, row);
+                block_lines += 1;
+                if block_lines == lines_per_block {
+                    whole_blocks.push(std::mem::take(&mut block_data));
+                    block_lines = 0;
+                }
             }
-            held_lines += band.height as usize;
-            let whole_lines = held_lines / lines_per_block * lines_per_block;
-            if whole_lines == 0 {
-                continue;
+            if !whole_blocks.is_empty() {
+                let count = whole_blocks.len();
+                write_blocks(std::mem::take(&mut whole_blocks), first_line)?;
+                first_line += count * lines_per_block;
             }
-            let line_bytes = held.len() / held_lines;
-            let rest = held.split_off(whole_lines * line_bytes);
-            let data = held
-                .chunks(lines_per_block * line_bytes)
-                .map(<[u8]>::to_vec)
-                .collect();
-            held = rest;
-            write_blocks(data, first_line)?;
-            first_line += whole_lines;
-            held_lines -= whole_lines;
         }
-        if first_line + held_lines != height {
+        if first_line + block_lines != height {
             failure = Some(format!(
-                "bands of {} rows in all for an EXR {} tall",
-                first_line + held_lines,
-                height
+                "bands of {} rows in all for an EXR {height} tall",
+                first_line + block_lines
             ));
             return Err(exr::error::Error::Aborted);
         }
-        if held_lines > 0 {
-            write_blocks(vec![held], first_line)?;
+        if block_lines > 0 {
+            write_blocks(vec![block_data], first_line)?;
         }
         Ok(())
     });
@@ -387,7 +374,7 @@ pub fn encode_exr(
     format: &ExrFormat,
 ) -> Result<Vec<u8>, OutputError> {
     let mut bytes = Cursor::new(Vec::new());
-    let layout = ExrLayout::of(frame, None);
+    let layout = ExrLayout::of(frame);
     write_exr(&mut bytes, &layout, metadata, format, [frame])?;
     Ok(bytes.into_inner())
 }
@@ -498,7 +485,7 @@ mod tests {
                     })
                     .collect();
                 let mut streamed = Cursor::new(Vec::new());
-                let layout = ExrLayout::of(&frame, None);
+                let layout = ExrLayout::of(&frame);
                 write_exr(&mut streamed, &layout, &metadata, &format, &bands).unwrap();
                 assert_eq!(
                     streamed.into_inner(),
@@ -514,7 +501,7 @@ mod tests {
         let frame = Frame::zeroed(4, 4, &AovSet::new([Aov::Steps]));
         let short = Frame::zeroed(4, 3, &AovSet::new([Aov::Steps]));
         let narrow = Frame::zeroed(3, 4, &AovSet::new([Aov::Steps]));
-        let layout = ExrLayout::of(&frame, None);
+        let layout = ExrLayout::of(&frame);
         let (metadata, format) = (ExrMetadata::default(), ExrFormat::default());
         let write = |band: &Frame| {
             write_exr(Cursor::new(Vec::new()), &layout, &metadata, &format, [band])

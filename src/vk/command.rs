@@ -99,24 +99,6 @@ impl Commands {
         Ok(commands)
     }
 
-    /// Records `commands`, submits them and waits up to `timeout`. Returns the
-    /// GPU time of the dispatches where the queue has timestamps. `what` names
-    /// the work in a timeout error.
-    pub fn run(
-        &mut self,
-        commands: Vec<GpuCommand>,
-        timeout: Duration,
-        what: &str,
-    ) -> VkResult<Option<Duration>> {
-        self.submit(commands, what)?;
-        self.wait(timeout)
-    }
-
-    /// Whether a submission awaits its `wait`.
-    pub fn is_pending(&self) -> bool {
-        self.pending.is_some()
-    }
-
     /// Records `commands` and submits them without waiting; `wait` ends the
     /// submission. Fails if the previous one was not waited for.
     pub fn submit(&mut self, commands: Vec<GpuCommand>, what: &str) -> VkResult<()> {

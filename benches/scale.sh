@@ -24,11 +24,11 @@ side, aovs, out = int(sys.argv[1]), sys.argv[2], sys.argv[3]
 stats = json.load(open(f"{out}/stats.json"))
 time = open(f"{out}/time.txt").read()
 rss_kb = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", time).group(1))
-mpix = side * side / 2**20
+mpix = side * side / 1e6
 wall = stats["total_ms"] / 1e3
 gpu = (stats["gpu_ms"] or 0) / 1e3
 size = os.path.getsize(f"{out}/scale.exr") / 1e6
-print(f"| {side}x{side} | {mpix:.0f} | {aovs} | {wall:.1f} | {gpu:.1f} | {stats['total_ms'] / mpix:.0f} | {rss_kb / 1024:.0f} | {size:.0f} |")
+print(f"| {side}x{side} | {mpix:.1f} | {aovs} | {wall:.1f} | {gpu:.1f} | {stats['total_ms'] / mpix:.0f} | {rss_kb / 1024:.0f} | {size:.0f} |")
 PY
     rm -f "$out/scale.exr"
 }

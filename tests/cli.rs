@@ -338,6 +338,8 @@ fn a_tile_past_its_timeout_fails_clearly() {
             out.to_str().unwrap(),
             "--timeout",
             "0.000001",
+            "--tile",
+            "512",
         ],
         &[
             "did not finish tile 512x512+0+0 of 720x720 within 1µs",

@@ -85,6 +85,18 @@ fn wide_images_get_bands_that_fit_the_budget() {
         );
         let rows: u32 = tiles.iter().filter(|t| t.x == 0).map(|t| t.height).sum();
         assert_eq!(rows, 4096, "the bands cover every row once");
+        let pixels: u64 = tiles.iter().map(|t| u64::from(t.width * t.height)).sum();
+        assert_eq!(
+            pixels,
+            u64::from(width) * 4096,
+            "the tiles cover every pixel once"
+        );
+        let widest = tiles.iter().map(|t| t.width).max().unwrap();
+        let area = u64::from(widest) * u64::from(tallest);
+        assert!(
+            area >= 256 * 256 * 9 / 10,
+            "{width} wide: {widest}x{tallest} tiles keep a dispatch's size"
+        );
     }
 }
 

@@ -366,15 +366,23 @@ impl Renderer {
     /// The tiles covering `region`, row by row from the top. For an image so
     /// wide that a row of full-height tiles would pass `BAND_BYTES` of
     /// float32 AOVs, the tiles are made shorter (to a multiple of the
-    /// workgroup's height), which bounds a streamed render's memory.
+    /// workgroup's height), which bounds a streamed render's memory, and as
+    /// much wider as the device allows, so a dispatch keeps its size.
     pub fn tiles_for(&self, region: Tile, aovs: &AovSet) -> Vec<Tile> {
         let mut size = self.tile_size();
         let channels: usize = aovs.iter().map(|aov| aov.channels().len()).sum();
         let row_bytes = u64::from(region.width) * channels as u64 * 4;
         let rows = BAND_BYTES / row_bytes.max(1);
-        let step = u64::from(shaders::TRACE_WORKGROUP_SIZE[1]);
-        let rows = (rows / step * step).max(step);
-        size.height = size.height.min(u32::try_from(rows).unwrap_or(u32::MAX));
+        let [step_x, step_y] = [0, 1].map(|i| shaders::TRACE_WORKGROUP_SIZE[i]);
+        let rows = u32::try_from(rows).unwrap_or(u32::MAX) / step_y * step_y;
+        let rows = rows.max(step_y);
+        if rows < size.height {
+            let area = u64::from(size.width) * u64::from(size.height);
+            let wider = u32::try_from(area / u64::from(rows)).unwrap_or(u32::MAX);
+            let limit = self.device.info().max_image_dimension_2d;
+            size.width = (wider.min(limit) / step_x * step_x).max(size.width);
+            size.height = rows;
+        }
         let (right, bottom) = (region.x + region.width, region.y + region.height);
         let mut tiles = Vec::new();
         for y in (region.y..bottom).step_by(size.height as usize) {

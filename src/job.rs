@@ -296,13 +296,13 @@ impl Session {
                 senders.push(sender);
                 let (metadata, format) = (&metadata, &request.exr_format);
                 writers.push(scope.spawn(move || {
-                    let busy = Instant::now();
+                    let mut bands = Awaited::new(bands);
                     let mut out = BufWriter::new(handle);
-                    write_exr(&mut out, &layout, metadata, format, bands)?;
+                    write_exr(&mut out, &layout, metadata, format, &mut bands)?;
                     let file = out
                         .into_inner()
                         .map_err(|e| io_error(&path, e.into_error()))?;
-                    Ok::<_, Error>((index, Some(file), busy.elapsed()))
+                    Ok::<_, Error>((index, Some(file), bands.busy()))
                 }));
             }
             if let Some((handle, path, index)) = beauty_png {
@@ -310,15 +310,15 @@ impl Session {
                 senders.push(sender);
                 let settings = &request.scene.file.output;
                 writers.push(scope.spawn(move || {
-                    let busy = Instant::now();
+                    let mut bands = Awaited::new(bands);
                     let mut out = BufWriter::new(handle);
                     let (width, height) = (region.width, region.height);
-                    output::write_beauty_png(&mut out, width, height, settings, bands)?;
+                    output::write_beauty_png(&mut out, width, height, settings, &mut bands)?;
                     out.into_inner()
                         .map_err(|e| io_error(&path, e.into_error()))?
                         .sync_all()
                         .map_err(|e| io_error(&path, e))?;
-                    Ok::<_, Error>((index, None, busy.elapsed()))
+                    Ok::<_, Error>((index, None, bands.busy()))
                 }));
             }
             let traced = self.renderer.render_strips(
@@ -441,6 +441,40 @@ impl Session {
                 .map(|p| p.display().to_string())
                 .collect(),
         }
+    }
+}
+
+/// A writer's bands as they arrive, timing the waits between them, so
+/// its busy time can be told apart from the time it spent waiting.
+struct Awaited {
+    bands: std::sync::mpsc::IntoIter<Arc<Frame>>,
+    started: Instant,
+    waiting: Duration,
+}
+
+impl Awaited {
+    fn new(bands: std::sync::mpsc::Receiver<Arc<Frame>>) -> Self {
+        Self {
+            bands: bands.into_iter(),
+            started: Instant::now(),
+            waiting: Duration::ZERO,
+        }
+    }
+
+    /// Time since the writer started, less the waits for bands.
+    fn busy(&self) -> Duration {
+        self.started.elapsed().saturating_sub(self.waiting)
+    }
+}
+
+impl Iterator for Awaited {
+    type Item = Arc<Frame>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let asked = Instant::now();
+        let band = self.bands.next();
+        self.waiting += asked.elapsed();
+        band
     }
 }
 

@@ -80,7 +80,8 @@ pub struct RenderStats {
     pub readback_ms: f64,
     /// The most memory the process has held so far (Linux only).
     pub peak_resident_mb: Option<f64>,
-    /// The longest any output writer was busy, plus whole-frame views.
+    /// The longest any output writer was busy (not waiting for bands),
+    /// plus whole-frame views.
     pub encode_ms: f64,
     /// Render, readback, encoding and writing, end to end.
     pub total_ms: f64,

@@ -337,20 +337,20 @@ fn compress_block(block: UncompressedBlock, headers: &Headers) -> exr::error::Re
     let raw = block.data;
     let mut split = vec![0u8; raw.len()];
     let (even, odd) = split.split_at_mut(raw.len().div_ceil(2));
-    for (i, byte) in raw.iter().enumerate() {
-        if i % 2 == 0 {
-            even[i / 2] = *byte;
-        } else {
-            odd[i / 2] = *byte;
-        }
+    for (pair, (e, o)) in raw.chunks_exact(2).zip(even.iter_mut().zip(odd.iter_mut())) {
+        *e = pair[0];
+        *o = pair[1];
     }
-    let mut previous = split.first().copied().unwrap_or(0);
-    for byte in split.iter_mut().skip(1) {
-        let current = *byte;
-        *byte = current.wrapping_sub(previous).wrapping_add(128);
-        previous = current;
+    if raw.len() % 2 == 1 {
+        even[even.len() - 1] = raw[raw.len() - 1];
     }
-    let compressed = miniz_oxide::deflate::compress_to_vec_zlib(&split, 1);
+    // Each byte against its neighbour in `split`, so the loop has no carried
+    // dependency and vectorises.
+    let mut predicted = split.clone();
+    for ((out, current), previous) in predicted.iter_mut().skip(1).zip(&split[1..]).zip(&split) {
+        *out = current.wrapping_sub(*previous).wrapping_add(128);
+    }
+    let compressed = miniz_oxide::deflate::compress_to_vec_zlib(&predicted, 1);
     // OpenEXR stores a block raw when deflating does not make it smaller.
     let pixels = if compressed.len() < raw.len() {
         compressed

@@ -37,15 +37,8 @@ fn render(spp: u32, name: &str) -> Option<(Manifest, Channels)> {
     );
     session.render_to_files(&request).unwrap();
     common::assert_validation_clean(&session);
-    let image = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .first_valid_layer()
-        .all_attributes()
-        .from_file(&request.exr)
-        .unwrap();
-    let layer = &image.layer_data;
+    let image = common::read_exr(&request.exr);
+    let layer = &image.layer_data[0];
     let key = &format!("{:08x}", cryptomatte::murmur3_32(b"CryptoObject", 0))[..7];
     let text = |field: &str| match layer
         .attributes

@@ -91,15 +91,7 @@ fn frame_names(frames: impl IntoIterator<Item = u32>) -> Vec<String> {
 /// Every channel's samples (as bits) and every header attribute but the
 /// render's wall time, which differs from run to run.
 fn exr_content(path: &Path) -> (Vec<(String, Vec<u32>)>, String) {
-    use exr::prelude::*;
-    let image = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .all_layers()
-        .all_attributes()
-        .from_file(path)
-        .unwrap_or_else(|err| panic!("{} does not read back: {err}", path.display()));
+    let image = common::read_exr(path);
     let layer = &image.layer_data[0];
     let channels = layer
         .channel_data
@@ -114,7 +106,9 @@ fn exr_content(path: &Path) -> (Vec<(String, Vec<u32>)>, String) {
         })
         .collect();
     let mut attributes = layer.attributes.clone();
-    let timing = attributes.other.remove(&Text::from("renderTimeSeconds"));
+    let timing = attributes
+        .other
+        .remove(&exr::meta::attribute::Text::from("renderTimeSeconds"));
     assert!(
         timing.is_some(),
         "{} has no renderTimeSeconds",

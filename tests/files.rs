@@ -9,17 +9,6 @@ use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::RenderRequest;
 use vkmarch::output::colormap;
 
-fn read_exr(path: &std::path::Path) -> exr::image::FlatImage {
-    read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .all_layers()
-        .all_attributes()
-        .from_file(path)
-        .expect("EXR reads back")
-}
-
 #[test]
 fn exr_holds_every_aov_exactly() {
     let Some(mut session) = common::session() else {
@@ -43,7 +32,7 @@ fn exr_holds_every_aov_exactly() {
     let stats = session.render_to_files(&request).unwrap();
     common::assert_validation_clean(&session);
 
-    let image = read_exr(&request.exr);
+    let image = common::read_exr(&request.exr);
     assert_eq!(image.layer_data.len(), 1, "single part");
     let layer = &image.layer_data[0];
     assert_eq!(layer.size, Vec2(320, 200));
@@ -160,7 +149,7 @@ fn requested_aovs_only_reach_the_file() {
         dir.join("subset.exr"),
     );
     session.render_to_files(&request).unwrap();
-    let image = read_exr(&request.exr);
+    let image = common::read_exr(&request.exr);
     let names: Vec<String> = image.layer_data[0]
         .channel_data
         .list
@@ -214,7 +203,7 @@ fn camera_matrices_in_the_header_reproject_positions_onto_their_pixels() {
         dir.join("camera.exr"),
     );
     session.render_to_files(&request).unwrap();
-    let image = read_exr(&request.exr);
+    let image = common::read_exr(&request.exr);
     let layer = &image.layer_data[0];
     let to_ndc = layer
         .attributes
@@ -282,7 +271,7 @@ fn compression_half_floats_and_one_file_per_aov() {
     common::assert_validation_clean(&session);
     assert!(!request.exr.exists(), "no combined file");
     for aov in [Aov::Beauty, Aov::Normal, Aov::Steps, Aov::Position] {
-        let image = read_exr(&dir.join(format!("split.{}.exr", aov.name())));
+        let image = common::read_exr(&dir.join(format!("split.{}.exr", aov.name())));
         let layer = &image.layer_data[0];
         assert_eq!(layer.encoding.compression, Compression::PIZ);
         assert_eq!(layer.channel_data.list.len(), aov.channels().len());
@@ -350,7 +339,7 @@ fn region_renders_are_crops_with_their_data_window() {
             )
         };
         session.render_to_files(&request).unwrap();
-        let image = read_exr(&request.exr);
+        let image = common::read_exr(&request.exr);
         let display = image.attributes.display_window;
         assert_eq!((display.position, display.size), (Vec2(0, 0), Vec2(40, 24)));
         let layer = &image.layer_data[0];

@@ -33,15 +33,8 @@ fn streamed_files_hold_the_frame_exactly_with_odd_tiles() {
     let stats = session.render_to_files(&request).unwrap();
     assert_eq!(stats.tiles, 5 * 8, "150/37 -> 5 columns, 97/13 -> 8 rows");
 
-    let image = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .first_valid_layer()
-        .all_attributes()
-        .from_file(dir.join("out.exr"))
-        .unwrap();
-    let channels = &image.layer_data.channel_data.list;
+    let image = common::read_exr(&dir.join("out.exr"));
+    let channels = &image.layer_data[0].channel_data.list;
     let expected: Vec<_> = frame.named_channels().collect();
     assert_eq!(channels.len(), expected.len());
     for (name, samples) in expected {

@@ -45,6 +45,19 @@ pub fn assert_validation_clean(session: &Session) {
     );
 }
 
+/// An EXR read back through the exr crate: every part, channel and attribute.
+pub fn read_exr(path: &Path) -> exr::image::FlatImage {
+    use exr::prelude::*;
+    read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .from_file(path)
+        .unwrap_or_else(|err| panic!("{} does not read back: {err}", path.display()))
+}
+
 pub fn repo_path(relative: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(relative)
 }

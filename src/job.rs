@@ -1,5 +1,6 @@
-//! One render from scene to files: check every output path first, render,
-//! encode all outputs, and only then move them into place together, so a
+//! One render from scene to files: check every output path first, stream
+//! each band of the render to one writer thread per file while the next band
+//! traces, and only then move every output into place together, so a
 //! failure at any point leaves no output file behind.
 
 use std::path::{Path, PathBuf};

@@ -1,7 +1,9 @@
 //! The GPU renderer: compiles a scene's kernel (pipelines cached by the
 //! scene's structure, so new parameter values need no recompilation), splits
 //! the image into tiles, traces each with one dispatch (one invocation per
-//! pixel), reads the tile back and assembles a `Frame`. It never writes files.
+//! pixel) while the tile before is read back, and hands out each finished
+//! row of tiles as a band (or assembles them into one `Frame`), so an image
+//! of any size passes through bounded memory. It never writes files.
 
 mod params;
 

@@ -556,27 +556,7 @@ fn sequences_are_deterministic_and_compile_once() {
 }
 
 fn read_exr_channels(path: &std::path::Path) -> Vec<(String, Vec<u32>)> {
-    use exr::prelude::*;
-    let image = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .all_layers()
-        .all_attributes()
-        .from_file(path)
-        .expect("EXR reads back");
-    image.layer_data[0]
-        .channel_data
-        .list
-        .iter()
-        .map(|c| {
-            let bits = match &c.sample_data {
-                exr::image::FlatSamples::F32(v) => v.iter().map(|x| x.to_bits()).collect(),
-                other => panic!("{} is not float32: {other:?}", c.name),
-            };
-            (c.name.to_string(), bits)
-        })
-        .collect()
+    common::exr_channel_bits(&common::read_exr(path))
 }
 
 #[test]

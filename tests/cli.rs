@@ -15,19 +15,6 @@ fn vkmarch(args: &[&str]) -> Output {
         .expect("the binary runs")
 }
 
-fn files_in(dir: &Path) -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    names.sort();
-    names
-}
-
-fn vulkan_available() -> bool {
-    common::session().is_some()
-}
-
 /// Runs a failing command and checks its one-line error and the empty folder.
 fn assert_fails(dir: &Path, args: &[&str], expected: &[&str]) {
     let output = vkmarch(args);
@@ -49,7 +36,7 @@ fn assert_fails(dir: &Path, args: &[&str], expected: &[&str]) {
         assert!(stderr.contains(part), "{args:?}: {stderr:?} lacks {part:?}");
     }
     assert_eq!(
-        files_in(dir),
+        common::files_in(dir),
         Vec::<String>::new(),
         "{args:?} left files behind"
     );
@@ -63,7 +50,7 @@ fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
 
 #[test]
 fn renders_an_example_with_validation() {
-    if !vulkan_available() {
+    if !common::vulkan_available() {
         return;
     }
     let dir = common::scratch_dir("cli-ok");
@@ -91,7 +78,7 @@ fn renders_an_example_with_validation() {
     assert!(output.status.success(), "{stderr}");
     assert!(!stderr.contains("vulkan error"), "{stderr}");
     assert_eq!(
-        files_in(&dir),
+        common::files_in(&dir),
         ["flat.exr", "flat.png", "flat.steps.png", "stats.json"]
     );
     assert_eq!(image::open(&png).unwrap().to_rgb8().dimensions(), (96, 64));
@@ -99,7 +86,7 @@ fn renders_an_example_with_validation() {
 
 #[test]
 fn devices_lists_the_device() {
-    if !vulkan_available() {
+    if !common::vulkan_available() {
         return;
     }
     let output = vkmarch(&["devices"]);
@@ -263,7 +250,7 @@ fn output_path_errors() {
 
 #[test]
 fn unknown_device_is_named() {
-    if !vulkan_available() {
+    if !common::vulkan_available() {
         return;
     }
     let dir = common::scratch_dir("cli-device");
@@ -319,12 +306,12 @@ fn missing_driver_says_what_to_install() {
         stderr.contains("apt-get install mesa-vulkan-drivers"),
         "{stderr}"
     );
-    assert_eq!(files_in(&dir), Vec::<String>::new());
+    assert_eq!(common::files_in(&dir), Vec::<String>::new());
 }
 
 #[test]
 fn a_tile_past_its_timeout_fails_clearly() {
-    if !vulkan_available() {
+    if !common::vulkan_available() {
         return;
     }
     let dir = common::scratch_dir("cli-timeout");
@@ -350,7 +337,7 @@ fn a_tile_past_its_timeout_fails_clearly() {
 
 #[test]
 fn renders_a_sequence_with_padded_names() {
-    if !vulkan_available() {
+    if !common::vulkan_available() {
         return;
     }
     let dir = common::scratch_dir("cli-sequence");
@@ -377,7 +364,7 @@ fn renders_a_sequence_with_padded_names() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "{stderr}");
     assert_eq!(
-        files_in(&dir),
+        common::files_in(&dir),
         [
             "orbit_0000.exr",
             "orbit_0000.png",
@@ -431,7 +418,7 @@ fn renders_a_sequence_with_padded_names() {
         out.to_str().unwrap(),
     ]);
     assert!(output.status.success(), "{output:?}");
-    assert_eq!(files_in(&single), ["seven.exr"]);
+    assert_eq!(common::files_in(&single), ["seven.exr"]);
 }
 
 #[test]
@@ -536,7 +523,7 @@ fn sequence_flag_errors() {
 
 #[test]
 fn inspect_describes_a_render_and_refuses_other_files() {
-    if !vulkan_available() {
+    if !common::vulkan_available() {
         return;
     }
     let dir = common::scratch_dir("cli-inspect");

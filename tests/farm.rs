@@ -36,19 +36,6 @@ fn vkmarch(args: &[&str]) -> Output {
     command(args).output().expect("the binary runs")
 }
 
-fn vulkan_available() -> bool {
-    common::session().is_some()
-}
-
-fn files_in(dir: &Path) -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    names.sort();
-    names
-}
-
 /// A small sequence of the orbit example into `dir`, plus `extra` flags.
 fn orbit(dir: &Path, frames: &str, extra: &[&str]) -> Output {
     let exr = dir.join("orbit_####.exr");
@@ -93,18 +80,7 @@ fn frame_names(frames: impl IntoIterator<Item = u32>) -> Vec<String> {
 fn exr_content(path: &Path) -> (Vec<(String, Vec<u32>)>, String) {
     let image = common::read_exr(path);
     let layer = &image.layer_data[0];
-    let channels = layer
-        .channel_data
-        .list
-        .iter()
-        .map(|c| {
-            let bits = match &c.sample_data {
-                exr::image::FlatSamples::F32(v) => v.iter().map(|x| x.to_bits()).collect(),
-                other => panic!("{} is not float32: {other:?}", c.name),
-            };
-            (c.name.to_string(), bits)
-        })
-        .collect();
+    let channels = common::exr_channel_bits(&image);
     let mut attributes = layer.attributes.clone();
     let timing = attributes
         .other
@@ -147,12 +123,12 @@ fn modified(path: &Path) -> SystemTime {
 
 #[test]
 fn three_shards_render_every_frame_once_and_match_one_run() {
-    if !vulkan_available() {
+    if !common::vulkan_available() {
         return;
     }
     let whole = common::scratch_dir("farm-whole");
     assert_ok(&orbit(&whole, "0..8", &[]));
-    assert_eq!(files_in(&whole), frame_names(0..8));
+    assert_eq!(common::files_in(&whole), frame_names(0..8));
 
     let sharded = common::scratch_dir("farm-sharded");
     let mut seen = Vec::new();
@@ -163,8 +139,11 @@ fn three_shards_render_every_frame_once_and_match_one_run() {
         assert!(stderr.contains(&format!("shard {index}/3")), "{stderr}");
         // Interleaved: position k of the range goes to shard k mod 3.
         let expected: Vec<u32> = (0..8).filter(|k| k % 3 == index).collect();
-        assert_eq!(files_in(&part), frame_names(expected.iter().copied()));
-        for name in files_in(&part) {
+        assert_eq!(
+            common::files_in(&part),
+            frame_names(expected.iter().copied())
+        );
+        for name in common::files_in(&part) {
             assert!(!sharded.join(&name).exists(), "{name} rendered twice");
             std::fs::rename(part.join(&name), sharded.join(&name)).unwrap();
         }
@@ -172,8 +151,8 @@ fn three_shards_render_every_frame_once_and_match_one_run() {
     }
     seen.sort();
     assert_eq!(seen, (0..8).collect::<Vec<_>>());
-    assert_eq!(files_in(&sharded), files_in(&whole));
-    for name in files_in(&whole) {
+    assert_eq!(common::files_in(&sharded), common::files_in(&whole));
+    for name in common::files_in(&whole) {
         let (a, b) = (whole.join(&name), sharded.join(&name));
         if name.ends_with(".png") {
             assert_eq!(
@@ -189,7 +168,7 @@ fn three_shards_render_every_frame_once_and_match_one_run() {
 
 #[test]
 fn shard_auto_reads_slurm_and_kubernetes_variables() {
-    if !vulkan_available() {
+    if !common::vulkan_available() {
         return;
     }
     let render = |dir: &Path, vars: &[(&str, &str)], extra: &[&str]| {
@@ -224,12 +203,12 @@ fn shard_auto_reads_slurm_and_kubernetes_variables() {
         ("SLURM_ARRAY_TASK_STEP", "2"),
     ];
     assert_ok(&render(&slurm, &vars, &[]));
-    assert_eq!(files_in(&slurm), exrs(&[11, 14]));
+    assert_eq!(common::files_in(&slurm), exrs(&[11, 14]));
 
     let k8s = common::scratch_dir("farm-k8s");
     let vars = [("JOB_COMPLETION_INDEX", "2")];
     assert_ok(&render(&k8s, &vars, &["--shard-count", "4"]));
-    assert_eq!(files_in(&k8s), exrs(&[12]));
+    assert_eq!(common::files_in(&k8s), exrs(&[12]));
 
     // An index past the count: an error naming the variable, no files.
     let bad = common::scratch_dir("farm-k8s-bad");
@@ -244,7 +223,7 @@ fn shard_auto_reads_slurm_and_kubernetes_variables() {
         stderr.contains("--shard: JOB_COMPLETION_INDEX=4 is not below the shard count 4"),
         "{stderr}"
     );
-    assert_eq!(files_in(&bad), Vec::<String>::new());
+    assert_eq!(common::files_in(&bad), Vec::<String>::new());
 }
 
 /// Environment variables for a child process.
@@ -312,19 +291,19 @@ fn shard_errors_name_the_flag_or_variable() {
         );
         assert_eq!(stderr.lines().count(), 1, "{flags:?}: {stderr}");
         assert!(stderr.contains(expected), "{flags:?} {vars:?}: {stderr}");
-        assert_eq!(files_in(&dir), Vec::<String>::new());
+        assert_eq!(common::files_in(&dir), Vec::<String>::new());
     }
 }
 
 #[test]
 fn skip_existing_reruns_render_only_what_is_missing() {
-    if !vulkan_available() {
+    if !common::vulkan_available() {
         return;
     }
     let dir = common::scratch_dir("farm-skip");
     assert_ok(&orbit(&dir, "0..4", &["--skip-existing"]));
-    assert_eq!(files_in(&dir), frame_names(0..4));
-    let times: BTreeMap<String, SystemTime> = files_in(&dir)
+    assert_eq!(common::files_in(&dir), frame_names(0..4));
+    let times: BTreeMap<String, SystemTime> = common::files_in(&dir)
         .into_iter()
         .map(|name| (name.clone(), modified(&dir.join(name))))
         .collect();
@@ -345,7 +324,7 @@ fn skip_existing_reruns_render_only_what_is_missing() {
         stderr.contains("rendered 1 frame (2..=2 at 24 fps, skipped 3 existing)"),
         "{stderr}"
     );
-    assert_eq!(files_in(&dir), frame_names(0..4));
+    assert_eq!(common::files_in(&dir), frame_names(0..4));
     for (name, time) in &times {
         if !name.starts_with("orbit_0002.") {
             assert_eq!(modified(&dir.join(name)), *time, "{name} was rewritten");
@@ -366,14 +345,14 @@ fn skip_existing_reruns_render_only_what_is_missing() {
 
 #[test]
 fn quiet_prints_nothing_but_errors() {
-    if !vulkan_available() {
+    if !common::vulkan_available() {
         return;
     }
     let dir = common::scratch_dir("farm-quiet");
     let output = orbit(&dir, "0..2", &["--quiet"]);
     assert_ok(&output);
     assert_eq!(String::from_utf8_lossy(&output.stderr), "");
-    assert_eq!(files_in(&dir), frame_names(0..2));
+    assert_eq!(common::files_in(&dir), frame_names(0..2));
     let output = vkmarch(&[
         "--quiet",
         "render",
@@ -390,7 +369,7 @@ fn quiet_prints_nothing_but_errors() {
 
 #[test]
 fn sigterm_stops_a_sequence_keeping_only_whole_frames() {
-    if !vulkan_available() {
+    if !common::vulkan_available() {
         return;
     }
     let dir = common::scratch_dir("farm-sigterm");
@@ -433,7 +412,7 @@ fn sigterm_stops_a_sequence_keeping_only_whole_frames() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(143), "{stderr}");
     assert!(stderr.contains("interrupted by SIGTERM: "), "{stderr}");
-    let names = files_in(&dir);
+    let names = common::files_in(&dir);
     assert!(
         names
             .iter()
@@ -462,7 +441,7 @@ fn write_manifest(dir: &Path, text: &str) -> PathBuf {
 
 #[test]
 fn batch_runs_every_job_in_one_session_and_reports_each() {
-    if !vulkan_available() {
+    if !common::vulkan_available() {
         return;
     }
     let dir = common::scratch_dir("farm-batch");
@@ -523,7 +502,10 @@ frames = "0..2"
         "{stderr}"
     );
     assert!(stderr.contains("1 of 4 job(s) in"), "{stderr}");
-    assert_eq!(files_in(&out), ["a.exr", "c.exr", "d_0.exr", "d_1.exr"]);
+    assert_eq!(
+        common::files_in(&out),
+        ["a.exr", "c.exr", "d_0.exr", "d_1.exr"]
+    );
 
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();

@@ -58,6 +58,38 @@ pub fn read_exr(path: &Path) -> exr::image::FlatImage {
         .unwrap_or_else(|err| panic!("{} does not read back: {err}", path.display()))
 }
 
+/// The first part's channels as (name, sample bits), float32 only, for
+/// bit-exact comparisons of files.
+pub fn exr_channel_bits(image: &exr::image::FlatImage) -> Vec<(String, Vec<u32>)> {
+    image.layer_data[0]
+        .channel_data
+        .list
+        .iter()
+        .map(|c| {
+            let bits = match &c.sample_data {
+                exr::image::FlatSamples::F32(v) => v.iter().map(|x| x.to_bits()).collect(),
+                other => panic!("{} is not float32: {other:?}", c.name),
+            };
+            (c.name.to_string(), bits)
+        })
+        .collect()
+}
+
+/// The names of the files in `dir`, sorted.
+pub fn files_in(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+/// Whether Vulkan with validation is here (under `CI=true`, it must be).
+pub fn vulkan_available() -> bool {
+    session().is_some()
+}
+
 pub fn repo_path(relative: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(relative)
 }

@@ -158,9 +158,13 @@ struct March {
 }
 
 fn march(ray: Ray) -> March {
+    let max_steps = params.max_steps;
+    let hit_epsilon = params.hit_epsilon;
+    let max_distance = params.max_distance;
+    let step_scale = params.step_scale;
     var t = 0.0;
     var result = March(0.0, 0.0, 0u, TERMINATION_OUT_OF_STEPS, -1.0, 0u);
-    for (var i = 0u; i < params.max_steps; i += 1u) {
+    for (var i = 0u; i < max_steps; i += 1u) {
         let sample = scene_map(ray.origin + t * ray.direction);
         let d = sample.x;
         if (i > 0u && result.residual > 0.0 && d < 0.0) {
@@ -170,15 +174,15 @@ fn march(ray: Ray) -> March {
         result.steps = i + 1u;
         result.t = t;
         result.residual = d;
-        if (d < params.hit_epsilon) {
+        if (d < hit_epsilon) {
             result.termination = TERMINATION_HIT;
             break;
         }
-        if (t > params.max_distance) {
+        if (t > max_distance) {
             result.termination = TERMINATION_MISS;
             break;
         }
-        t += d * params.step_scale;
+        t += d * step_scale;
     }
     return result;
 }
@@ -400,6 +404,7 @@ fn sample_offset(pixel: vec2<u32>, k: u32) -> vec3<f32> {
 @compute @workgroup_size(8, 8, 1)
 fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
     scene_time = params.time;
+    scene_load_fields();
     let id = invocation.xy;
     if (id.x >= params.tile_size.x || id.y >= params.tile_size.y) {
         return;

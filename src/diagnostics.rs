@@ -50,6 +50,7 @@ pub struct DiagnosticsTally {
     worst: f32,
     has_gradient: bool,
     overshoots: Option<u64>,
+    sdf_evaluations: Option<u64>,
 }
 
 impl DiagnosticsTally {
@@ -64,6 +65,7 @@ impl DiagnosticsTally {
             worst: 0.0,
             has_gradient: false,
             overshoots: None,
+            sdf_evaluations: None,
         }
     }
 
@@ -99,6 +101,10 @@ impl DiagnosticsTally {
             let sum: u64 = band.iter().map(|v| *v as u64).sum();
             self.overshoots = Some(self.overshoots.unwrap_or(0) + sum);
         }
+        if let Some(band) = frame.channel("cost.Y") {
+            let sum: u64 = band.iter().map(|v| *v as u64).sum();
+            self.sdf_evaluations = Some(self.sdf_evaluations.unwrap_or(0) + sum);
+        }
     }
 
     pub fn finish(self) -> Diagnostics {
@@ -112,6 +118,7 @@ impl DiagnosticsTally {
             worst_gradient: self.has_gradient.then_some(self.worst),
             overshoots: self.overshoots,
             near_misses: self.near_misses,
+            sdf_evaluations: self.sdf_evaluations,
             advice: Vec::new(),
         };
         diagnostics.advice = diagnostics.advise(&self.render);
@@ -134,6 +141,9 @@ pub struct Diagnostics {
     pub overshoots: Option<u64>,
     /// Misses that passed the maximum distance still close to a surface.
     pub near_misses: u64,
+    /// SDF evaluations of every ray of every pixel (march, normals, shadow
+    /// rays, occlusion taps, every sample); absent without the `cost` AOV.
+    pub sdf_evaluations: Option<u64>,
     /// What to change, one line each; empty when nothing needs changing.
     pub advice: Vec<String>,
 }

@@ -428,7 +428,7 @@ impl Session {
             startup_ms: millis(self.startup),
             gpu_ms: timings.gpu.map(millis),
             readback_ms: millis(timings.readback),
-            peak_resident_mb: peak_resident_mb(),
+            peak_resident_mb: crate::stats::peak_resident_mb(),
             encode_ms: millis(encode),
             total_ms: 0.0,
             mean_steps: summary.mean_steps(),
@@ -484,14 +484,6 @@ fn io_error(path: &Path, source: std::io::Error) -> Error {
         path: path.to_owned(),
         source,
     })
-}
-
-/// The most memory this process has held, from Linux's `VmHWM`.
-fn peak_resident_mb() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
 }
 
 fn millis(duration: Duration) -> f64 {

@@ -59,6 +59,21 @@ impl TraceSummary {
     }
 }
 
+/// The most memory this process has held, from Linux's `VmHWM`.
+pub fn peak_resident_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+/// Starts `peak_resident_mb` again from what the process holds now (Linux's
+/// `clear_refs`), so that one benchmark's peak is not an earlier one's;
+/// false where the system does not allow it.
+pub fn reset_peak_resident() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
 /// The `--stats` JSON document.
 #[derive(Debug, Clone, Serialize)]
 pub struct RenderStats {

@@ -1,6 +1,7 @@
 // Stands in for the scene compiler's output when build.rs validates the kernel:
 // the tutorial's unit sphere, with a parameter block of the shape the compiler
 // declares, and every feature of the kernel on.
+const FEATURE_TRACER: u32 = 1u;
 const FEATURE_SHADING: u32 = 3u;
 const FEATURE_NORMALS: u32 = 0u;
 const FEATURE_SHADOWS: bool = true;

@@ -1,6 +1,8 @@
-// The sphere-tracing kernel: one invocation per pixel of a tile. It follows the
-// tutorial's loop exactly (hit test, then miss test, then step) and writes the
-// beauty to a storage image and the AOVs, packed in vec4s, to a storage buffer.
+// The sphere-tracing kernel: one invocation per pixel of a tile. It marches by
+// the tutorial's loop exactly (hit test, then miss test, then step) or by
+// enhanced sphere tracing (over-relaxed steps, a pixel-cone hit threshold),
+// and writes the beauty to a storage image and the AOVs, packed in vec4s, to a
+// storage buffer.
 // The scene's field, `scene_map(p) -> vec2(distance, object id)`, and its
 // parameter block come from the scene compiler (src/sdf/compile.rs) and are
 // compiled together with this file and shaders/lib/, after the scene's
@@ -18,6 +20,10 @@ struct Params {
     normal_epsilon: f32,
     // Multiplies every step: the scene's step scale over its Lipschitz bound.
     step_scale: f32,
+    // The enhanced tracer's: the over-relaxation factor, and how much its hit
+    // threshold grows per unit of t (pixel_cone times the camera's cone slope).
+    over_relaxation: f32,
+    hit_cone: f32,
     // Which optional AOV groups to write (AOV_GROUP_* bits).
     aov_groups: u32,
     // Seconds into the animation; user WGSL reads it as `scene_time`.
@@ -36,6 +42,9 @@ const SHADING_LIT: u32 = 3u;
 
 const NORMALS_TETRAHEDRON: u32 = 0u;
 const NORMALS_CENTRAL: u32 = 1u;
+
+const TRACER_EXACT: u32 = 0u;
+const TRACER_ENHANCED: u32 = 1u;
 
 const FILTER_BOX: u32 = 0u;
 const FILTER_GAUSSIAN: u32 = 1u;
@@ -158,6 +167,9 @@ struct March {
 }
 
 fn march(ray: Ray) -> March {
+    if (FEATURE_TRACER == TRACER_ENHANCED) {
+        return march_enhanced(ray);
+    }
     var t = 0.0;
     var result = March(0.0, 0.0, 0u, TERMINATION_OUT_OF_STEPS, -1.0, 0u);
     for (var i = 0u; i < params.max_steps; i += 1u) {
@@ -181,6 +193,64 @@ fn march(ray: Ray) -> March {
         t += d * params.step_scale;
     }
     return result;
+}
+
+// Enhanced sphere tracing (Keinert et al. 2014). Steps are over_relaxation
+// times the empty sphere's radius r = d * step_scale. Where a step's spheres
+// do not overlap (r_prev + r < step), the surface may lie in the gap: the
+// march goes back to the step's origin, takes the plain step r_prev, and keeps
+// over_relaxation = 1 for the rest of the ray. The field's sign is kept, so a
+// step that lands inside (r < 0) always falls back. The point that failed is
+// neither a hit nor a miss, but it counts as a step. The hit threshold grows
+// with t to the pixel's cone.
+fn march_enhanced(ray: Ray) -> March {
+    var t = 0.0;
+    var result = March(0.0, 0.0, 0u, TERMINATION_OUT_OF_STEPS, -1.0, 0u);
+    var omega = params.over_relaxation;
+    // Where the last step began, its sphere's radius, and its length.
+    var origin_t = 0.0;
+    var origin_radius = 0.0;
+    var step = 0.0;
+    for (var i = 0u; i < params.max_steps; i += 1u) {
+        let sample = scene_map(ray.origin + t * ray.direction);
+        let d = sample.x;
+        result.object = sample.y;
+        result.steps = i + 1u;
+        result.t = t;
+        result.residual = d;
+        let radius = d * params.step_scale;
+        if (omega > 1.0 && i > 0u && origin_radius + radius < step) {
+            t = origin_t + origin_radius;
+            omega = 1.0;
+            continue;
+        }
+        // Past the test above, a step landing inside was a plain one, from an
+        // origin outside: the field overstated the distance.
+        if (i > 0u && d < 0.0) {
+            result.overshoots += 1u;
+        }
+        if (d < max(params.hit_epsilon, params.hit_cone * t)) {
+            result.termination = TERMINATION_HIT;
+            break;
+        }
+        if (t > params.max_distance) {
+            result.termination = TERMINATION_MISS;
+            break;
+        }
+        origin_t = t;
+        origin_radius = radius;
+        step = radius * omega;
+        t += step;
+    }
+    return result;
+}
+
+// The hit threshold in force at ray parameter t.
+fn hit_threshold(t: f32) -> f32 {
+    if (FEATURE_TRACER == TRACER_ENHANCED) {
+        return max(params.hit_epsilon, params.hit_cone * t);
+    }
+    return params.hit_epsilon;
 }
 
 // The miss colour at `at`: flat, or a vertical gradient from the bottom row
@@ -491,7 +561,7 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
         aovs[aov_plane(AOV_GROUP_LIGHTING) * plane_size + index] = vec4<f32>(l.shadow, l.ao, l.shadow_steps, 0.0);
     }
     if ((params.aov_groups & AOV_GROUP_DIAGNOSTICS) != 0u) {
-        aovs[aov_plane(AOV_GROUP_DIAGNOSTICS) * plane_size + index] = vec4<f32>(centre.gradient, f32(m.overshoots), params.hit_epsilon, f32(cost));
+        aovs[aov_plane(AOV_GROUP_DIAGNOSTICS) * plane_size + index] = vec4<f32>(centre.gradient, f32(m.overshoots), hit_threshold(m.t), f32(cost));
     }
     if ((params.aov_groups & AOV_GROUP_CRYPTOMATTE) != 0u) {
         for (var i = mattes; i < MATTE_RANKS; i += 1u) {

@@ -1,12 +1,14 @@
 //! The reference tracer: the kernel's semantics written again in plain Rust
-//! with glam, independently of the shader, so tests can hold the GPU to it.
-//! It runs on every core with scoped threads, one band of rows per thread.
+//! with glam, independently of the shader, so tests can hold the GPU to it:
+//! both marches (the tutorial's exact loop and enhanced sphere tracing) in
+//! the kernel's order of f32 operations. It runs on every core with scoped
+//! threads, one band of rows per thread.
 
 use glam::{Vec2, Vec3, Vec4};
 
 use crate::film::{Aov, AovSet, Frame, Termination};
 use crate::render::strata_columns;
-use crate::scene::{Filter, NormalMethod, Scene, ShadingModel};
+use crate::scene::{Filter, NormalMethod, Scene, ShadingModel, Tracer};
 use crate::sdf::compile::CompiledScene;
 use crate::sdf::eval;
 use crate::shader::kernel as shaders;
@@ -218,6 +220,9 @@ struct March {
 }
 
 fn march(scene: &Scene, ray: Ray) -> March {
+    if scene.file.render.tracer == Tracer::Enhanced {
+        return march_enhanced(scene, ray);
+    }
     let render = &scene.file.render;
     let step_scale = scene.step_multiplier();
     let mut t = 0.0f32;
@@ -250,6 +255,73 @@ fn march(scene: &Scene, ray: Ray) -> March {
         t += d * step_scale;
     }
     result
+}
+
+/// Enhanced sphere tracing (Keinert et al. 2014), as trace.wgsl's
+/// `march_enhanced`: steps of `over_relaxation` times the empty sphere's
+/// radius `r = d * step_multiplier`; where a step's spheres stop overlapping
+/// (`r_prev + r < step`, signed, so landing inside always fails) the march
+/// goes back to the step's origin, takes the plain step `r_prev` and keeps
+/// the factor at 1 for the rest of the ray. The failed evaluation counts as
+/// a step but is neither hit nor miss. A hit is `d < hit_threshold(t)`.
+fn march_enhanced(scene: &Scene, ray: Ray) -> March {
+    let render = &scene.file.render;
+    let step_scale = scene.step_multiplier();
+    let hit_cone = scene.hit_cone();
+    let mut omega = render.over_relaxation;
+    let mut t = 0.0f32;
+    let (mut origin_t, mut origin_radius, mut step) = (0.0f32, 0.0f32, 0.0f32);
+    let mut result = March {
+        t: 0.0,
+        residual: 0.0,
+        steps: 0,
+        termination: Termination::OutOfSteps,
+        object: -1.0,
+        overshoots: 0,
+    };
+    for i in 0..render.max_steps {
+        let sample = map(&scene.compiled, ray.origin + t * ray.direction);
+        let d = sample.x;
+        result.object = sample.y;
+        result.steps = i + 1;
+        result.t = t;
+        result.residual = d;
+        let radius = d * step_scale;
+        if omega > 1.0 && i > 0 && origin_radius + radius < step {
+            t = origin_t + origin_radius;
+            omega = 1.0;
+            continue;
+        }
+        // Past the test above, a step landing inside was a plain one from an
+        // origin outside: the field overstated the distance.
+        if i > 0 && d < 0.0 {
+            result.overshoots += 1;
+        }
+        if d < render.hit_epsilon.max(hit_cone * t) {
+            result.termination = Termination::Hit;
+            break;
+        }
+        if t > render.max_distance {
+            result.termination = Termination::Miss;
+            break;
+        }
+        origin_t = t;
+        origin_radius = radius;
+        step = radius * omega;
+        t += step;
+    }
+    result
+}
+
+/// The hit threshold in force at ray parameter `t`, as trace.wgsl's
+/// `hit_threshold`: `hit_epsilon`, or for the enhanced tracer at least the
+/// pixel's cone.
+pub fn hit_threshold(scene: &Scene, t: f32) -> f32 {
+    let epsilon = scene.file.render.hit_epsilon;
+    match scene.file.render.tracer {
+        Tracer::Exact => epsilon,
+        Tracer::Enhanced => epsilon.max(scene.hit_cone() * t),
+    }
 }
 
 /// WGSL's `mix`, with its rounding: `a * (1 - t) + b * t`.
@@ -407,7 +479,7 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
         steps_max: m.steps,
         gradient: 0.0,
         overshoots: m.overshoots,
-        epsilon: scene.file.render.hit_epsilon,
+        epsilon: hit_threshold(scene, m.t),
         cost: m.steps,
         mattes: [(-1.0, 0.0); MATTE_RANKS],
     };
@@ -609,11 +681,141 @@ pub fn render(scene: &Scene, aovs: &AovSet, threads: usize) -> Result<Frame, Use
 mod tests {
     use super::*;
 
+    /// The unit sphere, marched by the tutorial's loop (these tests count
+    /// its steps).
     fn sphere_scene(width: u32, height: u32) -> Scene {
         let text = format!(
-            "version = 1\n[render]\nwidth = {width}\nheight = {height}\n[object]\ntype = \"sphere\"\nradius = 1.0\n"
+            "version = 1\n[render]\nwidth = {width}\nheight = {height}\ntracer = \"exact\"\n[object]\ntype = \"sphere\"\nradius = 1.0\n"
         );
         Scene::parse(&text, "t.toml").unwrap()
+    }
+
+    fn with_tracer(scene: &Scene, tracer: Tracer, omega: f32, cone: f32) -> Scene {
+        scene
+            .clone()
+            .with_tracer(Some(tracer), Some(omega), Some(cone))
+            .unwrap()
+    }
+
+    /// The half-space y <= -1 seen by rays from the origin.
+    fn floor_scene() -> Scene {
+        let text = "version = 1\n[render]\nmax_steps = 200\n[object]\ntype = \"plane\"\nnormal = [0.0, 1.0, 0.0]\noffset = 1.0\n";
+        Scene::parse(text, "t.toml").unwrap()
+    }
+
+    fn ray_down(slope: f32) -> Ray {
+        Ray {
+            origin: Vec3::ZERO,
+            direction: Vec3::new(1.0, -slope, 0.0).normalize(),
+        }
+    }
+
+    #[test]
+    fn over_relaxed_step_through_a_surface_falls_back() {
+        // Straight at the sphere: d = 4, a step of 6.4 lands 0.4 behind its
+        // far side, the spheres (radii 4 and 0.4) do not overlap, and the
+        // march goes back to t = 4, on the surface: one evaluation more than
+        // the exact loop, and the same hit.
+        let exact = sphere_scene(5, 5);
+        let enhanced = with_tracer(&exact, Tracer::Enhanced, 1.6, 0.0);
+        let (a, b) = (trace_pixel(&exact, 2, 2), trace_pixel(&enhanced, 2, 2));
+        assert_eq!((a.steps, b.steps), (2, 3));
+        assert_eq!(b.termination, Termination::Hit);
+        assert_eq!(b.t, a.t);
+        assert!((b.t - 4.0).abs() < 1e-3, "{b:?}");
+        assert_eq!(b.overshoots, 0);
+    }
+
+    #[test]
+    fn fallback_approaching_a_plane_at_an_angle_hits_it_analytically() {
+        // Along a ray at 30 degrees to the floor, d falls by half of each
+        // plain step: with omega = 1.6 the first relaxed step lands at d =
+        // 0.2 d0, 1.6 d0 from a sphere of radius d0: no overlap, so the
+        // march falls back and continues with plain steps.
+        let scene = floor_scene();
+        let slope = 30f32.to_radians().tan();
+        let ray = ray_down(slope);
+        let sin = 30f32.to_radians().sin();
+        let analytic = 1.0 / sin;
+        let exact = march(&with_tracer(&scene, Tracer::Exact, 1.6, 0.0), ray);
+        let enhanced = march(&with_tracer(&scene, Tracer::Enhanced, 1.6, 0.0), ray);
+        assert_eq!(exact.termination, Termination::Hit);
+        assert_eq!(enhanced.termination, Termination::Hit);
+        assert_eq!(enhanced.steps, exact.steps + 1);
+        assert_eq!(enhanced.t, exact.t);
+        // The march stops below epsilon, d = sin * (analytic - t).
+        assert!(
+            (0.0..=0.001 / sin + 1e-5).contains(&(analytic - enhanced.t)),
+            "t {} against {analytic}",
+            enhanced.t
+        );
+        assert_eq!(enhanced.overshoots, 0);
+    }
+
+    #[test]
+    fn grazing_rays_take_fewer_steps_over_relaxed() {
+        // At 5 degrees the spheres keep overlapping (omega (1 + sin) < 2),
+        // so every step is relaxed, and the hit is still within epsilon.
+        let scene = floor_scene();
+        let angle = 5f32.to_radians();
+        let ray = ray_down(angle.tan());
+        let analytic = 1.0 / angle.sin();
+        let exact = march(&with_tracer(&scene, Tracer::Exact, 1.6, 0.0), ray);
+        let enhanced = march(&with_tracer(&scene, Tracer::Enhanced, 1.6, 0.0), ray);
+        eprintln!(
+            "5 degrees: {} steps exact, {} relaxed",
+            exact.steps, enhanced.steps
+        );
+        assert_eq!(enhanced.termination, Termination::Hit);
+        let error = analytic - enhanced.t;
+        assert!(
+            (0.0..=0.001 / angle.sin() + 1e-4).contains(&error),
+            "t {} against {analytic}",
+            enhanced.t
+        );
+        assert!(
+            enhanced.steps * 10 < exact.steps * 7,
+            "{} steps relaxed, {} exact",
+            enhanced.steps,
+            exact.steps
+        );
+    }
+
+    #[test]
+    fn enhanced_without_relaxation_or_cone_is_the_exact_loop() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/examples/fifty-blend.toml"
+        ))
+        .unwrap();
+        let scene = Scene::parse(&text, "fifty-blend.toml")
+            .unwrap()
+            .with_resolution(Some(24), Some(16))
+            .unwrap();
+        let exact = with_tracer(&scene, Tracer::Exact, 1.6, 1.0);
+        let plain = with_tracer(&scene, Tracer::Enhanced, 1.0, 0.0);
+        let (a, b) = (
+            render(&exact, &AovSet::all(), 0).unwrap(),
+            render(&plain, &AovSet::all(), 0).unwrap(),
+        );
+        assert!(a == b, "the frames differ");
+    }
+
+    #[test]
+    fn the_pixel_cone_widens_the_hit_threshold_with_t() {
+        let scene = sphere_scene(5, 5);
+        let enhanced = with_tracer(&scene, Tracer::Enhanced, 1.6, 2.0);
+        // 5x5 tutorial camera: cone slope 1 / 5 per unit t, times 2.
+        assert_eq!(enhanced.hit_cone(), 0.4);
+        assert_eq!(hit_threshold(&enhanced, 1e-3), 0.001);
+        assert_eq!(hit_threshold(&enhanced, 4.0), 1.6);
+        assert_eq!(hit_threshold(&scene, 4.0), 0.001);
+        // The centre ray's relaxed step lands at t = 6.4, d = 0.4, under
+        // that point's threshold of 2.56; but the spheres do not overlap, so
+        // that is no hit, and the march falls back to t = 4.
+        let s = trace_pixel(&enhanced, 2, 2);
+        assert_eq!((s.steps, s.termination), (3, Termination::Hit));
+        assert_eq!(s.epsilon, hit_threshold(&enhanced, s.t));
     }
 
     #[test]

@@ -102,6 +102,8 @@ impl PushConstants {
         block.f32s("max_distance", &[file.render.max_distance]);
         block.f32s("normal_epsilon", &[file.shading.normal_epsilon]);
         block.f32s("step_scale", &[scene.step_multiplier()]);
+        block.f32s("over_relaxation", &[file.render.over_relaxation]);
+        block.f32s("hit_cone", &[scene.hit_cone()]);
         block.u32s("aov_groups", &[aov_groups]);
 
         block.f32s("time", &[scene.time]);
@@ -166,5 +168,8 @@ mod tests {
         assert_eq!(word(offset("tile_origin") + 4), 16);
         assert_eq!(word(offset("max_steps")), 32);
         assert_eq!(f32::from_bits(word(offset("max_distance"))), 1000.0);
+        assert_eq!(f32::from_bits(word(offset("over_relaxation"))), 1.6);
+        // The tutorial camera at 720x720: a pixel's half-width at t = 1.
+        assert_eq!(f32::from_bits(word(offset("hit_cone"))), 1.0 / 720.0);
     }
 }

@@ -1,12 +1,13 @@
-//! The kernel's feature constants: which shading model, normal estimate and
-//! optional passes (shadows, occlusion, fog, supersampling) a scene uses,
+//! The kernel's feature constants: which tracer, shading model, normal
+//! estimate and optional passes (shadows, occlusion, fog, supersampling) a
+//! scene uses,
 //! written as WGSL constants so the driver's compiler drops the code of every
 //! feature the scene leaves off. On lavapipe a kernel carrying all of it
 //! unused ran the tutorial's stage at a third of the speed.
 
 use std::fmt::Write as _;
 
-use super::{NormalMethod, Scene, ShadingModel};
+use super::{NormalMethod, Scene, ShadingModel, Tracer};
 use crate::shader::{kernel, Segment};
 
 impl Scene {
@@ -23,7 +24,12 @@ impl Scene {
             NormalMethod::Tetrahedron => kernel::TRACE_NORMALS_TETRAHEDRON,
             NormalMethod::Central => kernel::TRACE_NORMALS_CENTRAL,
         };
+        let tracer = match self.file.render.tracer {
+            Tracer::Exact => kernel::TRACE_TRACER_EXACT,
+            Tracer::Enhanced => kernel::TRACE_TRACER_ENHANCED,
+        };
         let mut text = String::new();
+        writeln!(text, "const FEATURE_TRACER: u32 = {tracer}u;").unwrap();
         writeln!(text, "const FEATURE_SHADING: u32 = {model}u;").unwrap();
         writeln!(text, "const FEATURE_NORMALS: u32 = {normals}u;").unwrap();
         for (name, on) in [
@@ -77,5 +83,25 @@ mod tests {
             .contains("FEATURE_SUPERSAMPLING: bool = true;"));
         let more = sampled.clone().with_sampling(Some(9), None).unwrap();
         assert_eq!(more.structure_key(), sampled.structure_key());
+
+        assert!(features.contains(&format!(
+            "FEATURE_TRACER: u32 = {}u",
+            kernel::TRACE_TRACER_ENHANCED
+        )));
+        let exact = scene
+            .clone()
+            .with_tracer(Some(Tracer::Exact), None, None)
+            .unwrap();
+        assert!(exact.kernel_features().text.contains(&format!(
+            "FEATURE_TRACER: u32 = {}u",
+            kernel::TRACE_TRACER_EXACT
+        )));
+        assert_ne!(exact.structure_key(), scene.structure_key());
+        // The tracer's numbers are push constants: no new kernel.
+        let relaxed = scene
+            .clone()
+            .with_tracer(None, Some(1.2), Some(0.0))
+            .unwrap();
+        assert_eq!(relaxed.structure_key(), scene.structure_key());
     }
 }

@@ -171,6 +171,50 @@ pub enum Filter {
 /// Most samples per pixel accepted.
 pub const MAX_SPP: u32 = 1024;
 
+/// How the primary ray marches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case", try_from = "String")]
+pub enum Tracer {
+    /// The tutorial's loop: a hit once the field is below `hit_epsilon`,
+    /// a miss past `max_distance`, else a step of the field's value.
+    Exact,
+    /// Keinert et al.'s enhanced sphere tracing: over-relaxed steps that
+    /// fall back where the empty spheres stop overlapping, and a hit
+    /// threshold that grows with the pixel's cone.
+    #[default]
+    Enhanced,
+}
+
+impl TryFrom<String> for Tracer {
+    type Error = String;
+
+    // By hand, so the message names the key (serde's names only the variants).
+    fn try_from(name: String) -> Result<Self, Self::Error> {
+        match name.as_str() {
+            "exact" => Ok(Tracer::Exact),
+            "enhanced" => Ok(Tracer::Enhanced),
+            _ => Err(format!(
+                "render.tracer: unknown variant `{name}`, expected `exact` or `enhanced`"
+            )),
+        }
+    }
+}
+
+impl Tracer {
+    /// The name scene files and flags use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Tracer::Exact => "exact",
+            Tracer::Enhanced => "enhanced",
+        }
+    }
+}
+
+/// The over-relaxation factor must stay below this: at 2 a step straight at
+/// a plane lands as far behind it as it started in front, and the march
+/// never converges without falling back.
+pub const MAX_OVER_RELAXATION: f32 = 2.0;
+
 /// Resolution and the march loop's limits.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -193,6 +237,14 @@ pub struct RenderSection {
     pub spp: u32,
     /// How the samples are weighted.
     pub filter: Filter,
+    /// How the primary ray marches; the tutorial presets say "exact".
+    pub tracer: Tracer,
+    /// The enhanced tracer's step factor, in [1, 2): each step is this times
+    /// the field's value until the empty spheres stop overlapping.
+    pub over_relaxation: f32,
+    /// The enhanced tracer's hit threshold is `max(hit_epsilon, pixel_cone *
+    /// cone_slope * t)`: this many of the pixel's cone radii; 0 turns it off.
+    pub pixel_cone: f32,
 }
 
 impl Default for RenderSection {
@@ -207,6 +259,9 @@ impl Default for RenderSection {
             lipschitz: None,
             spp: 1,
             filter: Filter::Box,
+            tracer: Tracer::Enhanced,
+            over_relaxation: 1.6,
+            pixel_cone: 1.0,
         }
     }
 }
@@ -929,6 +984,28 @@ impl Scene {
         Ok(self)
     }
 
+    /// Replaces the tracer and its settings, as `--tracer`,
+    /// `--over-relaxation` and `--pixel-cone` do, and re-validates them.
+    pub fn with_tracer(
+        mut self,
+        tracer: Option<Tracer>,
+        over_relaxation: Option<f32>,
+        pixel_cone: Option<f32>,
+    ) -> Result<Self, InvalidValue> {
+        let render = &mut self.file.render;
+        if let Some(tracer) = tracer {
+            render.tracer = tracer;
+        }
+        if let Some(over_relaxation) = over_relaxation {
+            render.over_relaxation = over_relaxation;
+        }
+        if let Some(pixel_cone) = pixel_cone {
+            render.pixel_cone = pixel_cone;
+        }
+        check_tracer(render)?;
+        Ok(self)
+    }
+
     /// Replaces the PNG's exposure and tone map, as `--exposure`/`--tone-map` do.
     pub fn with_png_settings(
         mut self,
@@ -1092,6 +1169,39 @@ impl Scene {
         self.file.render.step_scale / self.lipschitz()
     }
 
+    /// The radius of a pixel's cone per unit of the ray parameter `t`: half
+    /// the pixel's narrower side at `t = 1`, read from the camera's slots so
+    /// it follows resolution overrides and the orbit. Tutorial camera:
+    /// neighbouring rays' `rd = (uv, image_plane)` differ by 2 / width or
+    /// 2 / height in uv, so their points at `t` by `t` times that whatever
+    /// `|rd|` is: 1 / max(width, height); with `normalize`, `t` is a
+    /// distance and that is divided by `image_plane`. Perspective: the y
+    /// scale (tan of half the field of view) / height, x being the same for
+    /// square pixels. Orthographic: 0, as its rays do not spread. These are
+    /// the cone at the image's centre; off-axis the true cone is narrower.
+    pub fn cone_slope(&self) -> f32 {
+        let slot = |i: usize| self.compiled.params[self.compiled.camera_slot + i];
+        let (width, height) = (self.width() as f32, self.height() as f32);
+        match slot(0)[3] as u32 {
+            kernel::TRACE_CAMERA_TUTORIAL => {
+                let half = 1.0 / width.max(height);
+                if slot(2)[3] == 1.0 {
+                    half / slot(1)[3]
+                } else {
+                    half
+                }
+            }
+            kernel::TRACE_CAMERA_PERSPECTIVE => slot(2)[3] / height,
+            _ => 0.0,
+        }
+    }
+
+    /// What the enhanced tracer's hit threshold grows by per unit of `t`:
+    /// `pixel_cone * cone_slope`, for the push constants and the CPU alike.
+    pub fn hit_cone(&self) -> f32 {
+        self.file.render.pixel_cone * self.cone_slope()
+    }
+
     pub fn width(&self) -> u32 {
         self.file.render.width
     }
@@ -1194,6 +1304,7 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
         positive(&["render", "lipschitz"], lipschitz)?;
     }
     check_spp(render.spp)?;
+    check_tracer(render)?;
     file.camera.validate()?;
     check_shading(&file.shading)?;
     for (name, material) in &file.materials {
@@ -1230,6 +1341,17 @@ fn check_spp(spp: u32) -> Result<(), InvalidValue> {
             format!("must be between 1 and {MAX_SPP}, got {spp}"),
         ))
     }
+}
+
+fn check_tracer(render: &RenderSection) -> Result<(), InvalidValue> {
+    let w = render.over_relaxation;
+    if !(w.is_finite() && (1.0..MAX_OVER_RELAXATION).contains(&w)) {
+        return Err(InvalidValue::at(
+            &["render", "over_relaxation"],
+            format!("must be in [1, {MAX_OVER_RELAXATION}), got {w}"),
+        ));
+    }
+    non_negative(&["render", "pixel_cone"], render.pixel_cone)
 }
 
 fn check_exposure(exposure: f32) -> Result<(), InvalidValue> {

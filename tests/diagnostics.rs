@@ -29,7 +29,12 @@ fn a_true_distance_has_unit_gradient_and_no_overshoot() {
             let (alpha, cost) = (channel(frame, "A"), channel(frame, "cost.Y"));
             let mut hits = 0;
             for i in 0..frame.pixel_count() {
-                assert_eq!(channel(frame, "eps.Y")[i], 0.001);
+                // The default tracer's threshold: the pixel's cone at the last t.
+                let t = channel(frame, "t.Y")[i];
+                assert_eq!(
+                    channel(frame, "eps.Y")[i],
+                    0.001f32.max(scene.hit_cone() * t)
+                );
                 assert_eq!(channel(frame, "overshoot.Y")[i], 0.0);
                 if alpha[i] == 1.0 {
                     hits += 1;

@@ -1,5 +1,6 @@
 //! The GPU kernel against the CPU reference tracer and against analytic
-//! answers: ray-sphere depth, sphere normals, row order, tiling.
+//! answers: ray-sphere depth, sphere normals, row order, tiling, for the
+//! exact and the enhanced tracer.
 
 mod common;
 
@@ -7,6 +8,7 @@ use glam::{Vec2, Vec3};
 use vkmarch::cpu;
 use vkmarch::film::{Aov, AovSet, Termination};
 use vkmarch::render::RenderOptions;
+use vkmarch::scene::Tracer;
 
 const SPHERE: &str = r#"
 version = 1
@@ -61,12 +63,18 @@ fn gpu_matches_cpu_reference_on_every_aov() {
     common::assert_validation_clean(&session);
 }
 
+/// SPHERE marched by the tutorial's loop, whose hits are within
+/// hit_epsilon of the surface.
+fn exact_sphere() -> String {
+    SPHERE.replace("[shading]", "tracer = \"exact\"\n[shading]")
+}
+
 #[test]
 fn depth_and_normals_match_the_analytic_sphere() {
     let Some(mut session) = common::session() else {
         return;
     };
-    let scene = common::scene_from(SPHERE);
+    let scene = common::scene_from(&exact_sphere());
     let frame = session
         .renderer
         .render(&scene, &AovSet::all())
@@ -146,6 +154,140 @@ fn depth_and_normals_match_the_analytic_sphere() {
         checked > 1000 && checked == hits_expected,
         "{checked} pixels checked"
     );
+    common::assert_validation_clean(&session);
+}
+
+#[test]
+fn enhanced_gpu_matches_cpu_reference() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let displaced = common::load_scene("examples/seed/displaced.toml")
+        .with_tracer(Some(Tracer::Enhanced), None, None)
+        .unwrap();
+    for (name, scene) in [
+        (
+            "fifty-blend",
+            common::load_scene("examples/fifty-blend.toml"),
+        ),
+        (
+            "twisted-column",
+            common::load_scene("examples/twisted-column.toml"),
+        ),
+        ("displaced, enhanced", displaced),
+    ] {
+        let scene = scene.with_resolution(Some(160), Some(120)).unwrap();
+        assert_eq!(scene.file.render.tracer, Tracer::Enhanced, "{name}");
+        let (gpu, cpu) = common::render_both(&mut session, &scene);
+        let steps = common::agreement(&gpu, &cpu, &["steps.Y", "termination.Y"], 0.0);
+        let depth = common::agreement(&gpu, &cpu, &["Z"], 1e-3);
+        let beauty = common::agreement(&gpu, &cpu, &["R", "G", "B", "A"], 1e-3);
+        // A miss ends past t = 1000, where the two fields' last bits have
+        // added up to more than 1e-3 in t and the residual (for the exact
+        // loop too): those two are left out.
+        let channels: Vec<&str> = all_channels()
+            .into_iter()
+            .filter(|c| !["t.Y", "residual.Y"].contains(c))
+            .collect();
+        let everything = common::agreement(&gpu, &cpu, &channels, 1e-3);
+        eprintln!("{name}: steps {steps:.6}, depth {depth:.6}, beauty {beauty:.6}, other channels {everything:.6}");
+        assert!(steps >= 0.999, "{name}: step counts agree on {steps}");
+        assert!(depth >= 0.999, "{name}: depths agree on {depth}");
+        assert!(beauty >= 0.999, "{name}: beauty agrees on {beauty}");
+        assert!(everything >= 0.99, "{name}: all AOVs agree on {everything}");
+    }
+    common::assert_validation_clean(&session);
+}
+
+/// The nearest root t of |ro + t rd - centre| = radius, if the ray meets
+/// the sphere, else the ray's closest approach to the surface (world units)
+/// and the t it happens at.
+fn ray_sphere(ro: Vec3, rd: Vec3, centre: Vec3, radius: f32) -> Result<f32, (f32, f32)> {
+    let oc = ro - centre;
+    let (a, b, c) = (rd.dot(rd), 2.0 * oc.dot(rd), oc.dot(oc) - radius * radius);
+    let disc = b * b - 4.0 * a * c;
+    if disc < 0.0 {
+        let t = -oc.dot(rd) / a;
+        return Err(((oc + t * rd).length() - radius, t));
+    }
+    Ok((-b - disc.sqrt()) / (2.0 * a))
+}
+
+#[test]
+fn enhanced_hits_the_analytic_sphere_within_its_threshold() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let scene = common::scene_from(SPHERE);
+    assert_eq!(scene.file.render.tracer, Tracer::Enhanced);
+    // 256x160 tutorial camera: half a pixel is 1 / 256 at t = 1.
+    assert_eq!(scene.hit_cone(), 1.0 / 256.0);
+    let frame = session
+        .renderer
+        .render(&scene, &AovSet::all())
+        .unwrap()
+        .frame;
+    let channel = |name: &str, i: usize| frame.channel(name).unwrap()[i];
+    let (w, h) = (scene.width(), scene.height());
+    let centre = Vec3::new(0.2, -0.1, 0.5);
+    let radius = 1.2f32;
+    let ro = Vec3::new(0.0, 0.0, -5.0);
+    let (mut checked, mut widened) = (0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) as usize;
+            let rd = cpu::pixel_uv(x, y, w, h).extend(1.0);
+            let termination = Termination::from_code(channel("termination.Y", i));
+            let t = match ray_sphere(ro, rd, centre, radius) {
+                Ok(t) => t,
+                Err((gap, at)) => {
+                    // A miss may hit within the pixel's cone, never further.
+                    if termination == Some(Termination::Hit) {
+                        assert!(
+                            gap < 0.001f32.max(scene.hit_cone() * 1.5 * at),
+                            "pixel {x},{y}: {gap} off"
+                        );
+                        widened += 1;
+                    }
+                    continue;
+                }
+            };
+            let hit = ro + t * rd;
+            let cos = (hit - centre).normalize().dot(-rd.normalize());
+            if cos < 0.3 {
+                continue;
+            }
+            assert_eq!(termination, Some(Termination::Hit), "pixel {x},{y}");
+            // The threshold the march stopped under, and the same tolerance
+            // as the exact loop's with it in place of hit_epsilon.
+            let threshold = channel("eps.Y", i);
+            assert_eq!(
+                threshold,
+                0.001f32.max(scene.hit_cone() * channel("t.Y", i))
+            );
+            let overshoot = t * (rd.length() - 1.0) * rd.length();
+            let tolerance = (threshold / cos + overshoot) * rd.z / rd.length() + 1e-4;
+            let depth = channel("Z", i);
+            assert!(
+                (depth - t * rd.z).abs() <= tolerance,
+                "pixel {x},{y}: depth {depth} vs {}",
+                t * rd.z
+            );
+            let position = Vec3::new(channel("P.X", i), channel("P.Y", i), channel("P.Z", i));
+            let off_surface = (position - centre).length() - radius;
+            assert!(
+                (-overshoot - 1e-5..threshold + 1e-5).contains(&off_surface),
+                "pixel {x},{y}: {off_surface} off the surface"
+            );
+            let normal = Vec3::new(channel("N.X", i), channel("N.Y", i), channel("N.Z", i));
+            let expected = (position - centre).normalize();
+            assert!((normal - expected).length() < 1e-3, "pixel {x},{y}");
+            checked += 1;
+        }
+    }
+    eprintln!("{checked} hits checked, {widened} misses hit within the cone");
+    assert!(checked > 1000, "{checked} pixels checked");
+    assert!(widened > 0);
     common::assert_validation_clean(&session);
 }
 

@@ -203,9 +203,11 @@ fn occlusion_darkens_the_corner_by_the_analytic_amount() {
     let Some(mut session) = common::session() else {
         return;
     };
-    // A floor meeting a wall at x = 1; AO with 5 taps up to 0.5.
+    // A floor meeting a wall at x = 1; AO with 5 taps up to 0.5. The
+    // analytic values hold for hits on the floor, within hit_epsilon: no
+    // pixel cone, which would stop rays up to half a pixel (here ~0.05) off.
     let scene = common::scene_from(
-        "version = 1\n[render]\nwidth = 64\nheight = 48\nmax_steps = 200\nmax_distance = 50.0\n\
+        "version = 1\n[render]\nwidth = 64\nheight = 48\nmax_steps = 200\nmax_distance = 50.0\npixel_cone = 0.0\n\
          [camera]\ntype = \"look-at\"\nposition = [-3.0, 3.0, -4.0]\ntarget = [0.5, 0.0, 0.0]\nfov = 50.0\n\
          [shading]\nmodel = \"lit\"\nambient = [1.0, 1.0, 1.0]\nao = { taps = 5, radius = 0.5, strength = 1.0 }\n\
          [[lights]]\ntype = \"directional\"\ndirection = [0.0, -1.0, 0.0]\nintensity = 0.0\n\

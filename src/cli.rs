@@ -18,7 +18,7 @@ use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::{RenderRequest, Session};
 use vkmarch::output::{ExrCompression, ExrFormat};
 use vkmarch::render::{RenderOptions, Tile, TileSize};
-use vkmarch::scene::{Filter, Scene, ToneMap};
+use vkmarch::scene::{Filter, Scene, ToneMap, Tracer};
 use vkmarch::sequence::{self, FrameRange, FrameRequest};
 use vkmarch::shard::{Shard, ShardSpec};
 use vkmarch::vk::{DeviceSelector, Instance, InstanceOptions};
@@ -154,6 +154,17 @@ pub struct RenderArgs {
     /// How samples are weighted: box or gaussian (overrides render.filter).
     #[arg(long, value_name = "FILTER")]
     pub filter: Option<String>,
+    /// How primary rays march: exact (the tutorial's loop) or enhanced
+    /// (overrides render.tracer).
+    #[arg(long, value_name = "TRACER")]
+    pub tracer: Option<String>,
+    /// The enhanced tracer's step factor, in [1, 2) (overrides render.over_relaxation).
+    #[arg(long, value_name = "W", allow_negative_numbers = true)]
+    pub over_relaxation: Option<f32>,
+    /// The enhanced tracer's hit threshold in pixel cones, 0 for none
+    /// (overrides render.pixel_cone).
+    #[arg(long, value_name = "K", allow_negative_numbers = true)]
+    pub pixel_cone: Option<f32>,
     /// PNG exposure in stops (overrides output.exposure); the EXR stays scene-linear.
     #[arg(long, value_name = "STOPS", allow_hyphen_values = true)]
     pub exposure: Option<f32>,
@@ -346,6 +357,16 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
         compiled.lipschitz
     );
     println!("  step multiplier: {}", scene.step_multiplier());
+    let render = &scene.file.render;
+    match render.tracer {
+        Tracer::Exact => println!("  tracer: exact"),
+        Tracer::Enhanced => println!(
+            "  tracer: enhanced, over-relaxation {}, hit threshold max({}, {} * t)",
+            render.over_relaxation,
+            render.hit_epsilon,
+            scene.hit_cone()
+        ),
+    }
     println!(
         "  kernel compiled by naga in {compile_ms:.1} ms: {} SPIR-V words",
         kernel.words.len()
@@ -422,6 +443,17 @@ fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
         .map_err(|err| anyhow::anyhow!("--spp: {}", err.message))?
         .with_png_settings(args.exposure, tone_map)
         .map_err(|err| anyhow::anyhow!("--exposure: {}", err.message))?;
+    let tracer = choice::<Tracer>("--tracer", args.tracer.as_deref())?;
+    let scene = scene
+        .with_tracer(tracer, args.over_relaxation, args.pixel_cone)
+        .map_err(|err| {
+            let flag = if err.key.last().is_some_and(|k| k == "pixel_cone") {
+                "--pixel-cone"
+            } else {
+                "--over-relaxation"
+            };
+            anyhow::anyhow!("{flag}: {}", err.message)
+        })?;
     let aovs = match &args.aov {
         Some(list) => AovSet::parse_list(list, &AovSet::defaults_for(&scene)).context("--aov")?,
         None => AovSet::defaults_for(&scene),

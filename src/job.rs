@@ -15,7 +15,7 @@ use crate::output::{
     self, patch_render_time, write_exr, ExrFormat, ExrLayout, ExrMetadata, StagedFile,
 };
 use crate::render::{RenderOptions, Renderer, Tile, Traced};
-use crate::scene::Scene;
+use crate::scene::{Scene, Tracer};
 use crate::stats::RenderStats;
 use crate::vk::{Device, DeviceSelector, Instance, InstanceOptions};
 use crate::Error;
@@ -414,6 +414,8 @@ impl Session {
     ) -> RenderStats {
         let (summary, timings) = (&traced.summary, &traced.timings);
         let info = self.renderer.device().info();
+        let render = &request.scene.file.render;
+        let enhanced = render.tracer == Tracer::Enhanced;
         RenderStats {
             vkmarch_version: env!("CARGO_PKG_VERSION"),
             scene: request.scene.source.clone(),
@@ -425,6 +427,9 @@ impl Session {
             max_steps: request.scene.file.render.max_steps,
             lipschitz: request.scene.lipschitz(),
             compiler_lipschitz: request.scene.compiled.lipschitz,
+            tracer: render.tracer.name(),
+            over_relaxation: enhanced.then_some(render.over_relaxation),
+            pixel_cone: enhanced.then_some(render.pixel_cone),
             startup_ms: millis(self.startup),
             gpu_ms: timings.gpu.map(millis),
             readback_ms: millis(timings.readback),
@@ -505,37 +510,43 @@ fn exr_metadata(request: &RenderRequest, session: &Session, render_time: Duratio
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
+    let mut attributes = vec![
+        ("scene".into(), scene_name),
+        (
+            "sceneHash".into(),
+            format!("murmur3:{}", request.scene.content_hash()),
+        ),
+        ("lipschitz".into(), request.scene.lipschitz().to_string()),
+        ("stepScale".into(), render.step_scale.to_string()),
+        ("tracer".into(), render.tracer.name().to_owned()),
+        (
+            "shading".into(),
+            serde_json::to_string(&request.scene.file.shading.model)
+                .expect("an enum serialises")
+                .trim_matches('"')
+                .to_owned(),
+        ),
+        ("maxSteps".into(), render.max_steps.to_string()),
+        ("hitEpsilon".into(), render.hit_epsilon.to_string()),
+        ("maxDistance".into(), render.max_distance.to_string()),
+        ("samplesPerPixel".into(), render.spp.to_string()),
+        (
+            "filter".into(),
+            format!("{:?}", render.filter).to_lowercase(),
+        ),
+        ("time".into(), request.scene.time.to_string()),
+        (
+            "device".into(),
+            session.renderer.device().info().name.clone(),
+        ),
+    ];
+    if render.tracer == Tracer::Enhanced {
+        attributes.push(("overRelaxation".into(), render.over_relaxation.to_string()));
+        attributes.push(("pixelCone".into(), render.pixel_cone.to_string()));
+    }
     ExrMetadata {
         render_seconds: render_time.as_secs_f32(),
-        attributes: vec![
-            ("scene".into(), scene_name),
-            (
-                "sceneHash".into(),
-                format!("murmur3:{}", request.scene.content_hash()),
-            ),
-            ("lipschitz".into(), request.scene.lipschitz().to_string()),
-            ("stepScale".into(), render.step_scale.to_string()),
-            (
-                "shading".into(),
-                serde_json::to_string(&request.scene.file.shading.model)
-                    .expect("an enum serialises")
-                    .trim_matches('"')
-                    .to_owned(),
-            ),
-            ("maxSteps".into(), render.max_steps.to_string()),
-            ("hitEpsilon".into(), render.hit_epsilon.to_string()),
-            ("maxDistance".into(), render.max_distance.to_string()),
-            ("samplesPerPixel".into(), render.spp.to_string()),
-            (
-                "filter".into(),
-                format!("{:?}", render.filter).to_lowercase(),
-            ),
-            ("time".into(), request.scene.time.to_string()),
-            (
-                "device".into(),
-                session.renderer.device().info().name.clone(),
-            ),
-        ],
+        attributes,
         world_to_camera: Some(camera.world_to_camera.to_cols_array()),
         world_to_ndc: Some(camera.world_to_ndc.to_cols_array()),
         named_text: if request.aovs.contains(Aov::Cryptomatte) {

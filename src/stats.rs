@@ -73,6 +73,11 @@ pub struct RenderStats {
     /// The Lipschitz bound the steps were divided by, and the compiler's own.
     pub lipschitz: f32,
     pub compiler_lipschitz: f32,
+    /// "exact" or "enhanced", and the enhanced tracer's settings (null for
+    /// the exact one, which uses neither).
+    pub tracer: &'static str,
+    pub over_relaxation: Option<f32>,
+    pub pixel_cone: Option<f32>,
     /// Device, pipeline and resource creation before the render.
     pub startup_ms: f64,
     /// GPU time of the dispatches from timestamps; null where unsupported.

@@ -85,6 +85,79 @@ fn renders_an_example_with_validation() {
 }
 
 #[test]
+fn tracer_flags_override_the_scene_and_are_recorded() {
+    if !common::vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("cli-tracer");
+    let attribute = |image: &exr::image::FlatImage, name: &str| match image.layer_data[0]
+        .attributes
+        .other
+        .get(&exr::meta::attribute::Text::from(name))
+    {
+        Some(exr::meta::attribute::AttributeValue::Text(text)) => Some(text.to_string()),
+        _ => None,
+    };
+    for (name, flags, tracer, settings) in [
+        ("preset", &[][..], "exact", None),
+        (
+            "flags",
+            &[
+                "--tracer",
+                "enhanced",
+                "--over-relaxation",
+                "1.3",
+                "--pixel-cone",
+                "0.5",
+            ][..],
+            "enhanced",
+            Some(("1.3", "0.5")),
+        ),
+    ] {
+        let exr = dir.join(format!("{name}.exr"));
+        let stats = dir.join(format!("{name}.json"));
+        let mut args = vec![
+            "render",
+            "examples/seed/flat.toml",
+            "-o",
+            exr.to_str().unwrap(),
+            "--stats",
+            stats.to_str().unwrap(),
+            "--width",
+            "32",
+            "--height",
+            "24",
+        ];
+        args.extend_from_slice(flags);
+        let output = vkmarch(&args);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let image = common::read_exr(&exr);
+        assert_eq!(attribute(&image, "vkmarch/tracer").as_deref(), Some(tracer));
+        assert_eq!(
+            attribute(&image, "vkmarch/overRelaxation").zip(attribute(&image, "vkmarch/pixelCone")),
+            settings.map(|(w, k)| (w.to_owned(), k.to_owned())),
+        );
+        let json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+        assert_eq!(json["tracer"], tracer);
+        match settings {
+            Some(_) => {
+                assert_eq!(json["over_relaxation"], 1.3);
+                assert_eq!(json["pixel_cone"], 0.5);
+            }
+            None => {
+                assert!(json["over_relaxation"].is_null());
+                assert!(json["pixel_cone"].is_null());
+            }
+        }
+    }
+}
+
+#[test]
 fn devices_lists_the_device() {
     if !common::vulkan_available() {
         return;
@@ -191,6 +264,36 @@ fn flag_errors() {
             "--filter",
             "sinc",
             "--filter: unknown value \"sinc\"; expected one of box, gaussian",
+        ),
+        (
+            "--tracer",
+            "fast",
+            "--tracer: unknown value \"fast\"; expected one of exact, enhanced",
+        ),
+        (
+            "--over-relaxation",
+            "2",
+            "--over-relaxation: must be in [1, 2), got 2",
+        ),
+        (
+            "--over-relaxation",
+            "0.9",
+            "--over-relaxation: must be in [1, 2)",
+        ),
+        (
+            "--over-relaxation",
+            "nan",
+            "--over-relaxation: must be in [1, 2)",
+        ),
+        (
+            "--pixel-cone",
+            "-1",
+            "--pixel-cone: must be a finite number of at least 0, got -1",
+        ),
+        (
+            "--pixel-cone",
+            "inf",
+            "--pixel-cone: must be a finite number of at least 0",
         ),
     ] {
         assert_fails(

@@ -399,3 +399,43 @@ fn sampling_and_output_settings() {
         "expected one of `none`, `reinhard`, `aces`",
     );
 }
+
+#[test]
+fn tracer_settings() {
+    expect_error(
+        &format!("[render]\ntracer = \"fast\"\n{SPHERE}"),
+        None,
+        Some(3),
+        "render.tracer: unknown variant `fast`, expected `exact` or `enhanced`",
+    );
+    expect_error(
+        &format!("[render]\ntracer = \"exatc\"\n{SPHERE}"),
+        None,
+        Some(3),
+        "did you mean `exact`?",
+    );
+    for value in ["0.5", "2.0", "nan", "inf"] {
+        expect_error(
+            &format!("[render]\nwidth = 64\nover_relaxation = {value}\n{SPHERE}"),
+            Some("render.over_relaxation"),
+            Some(4),
+            "must be in [1, 2)",
+        );
+    }
+    for value in ["-0.5", "inf", "nan"] {
+        expect_error(
+            &format!("[render]\npixel_cone = {value}\n{SPHERE}"),
+            Some("render.pixel_cone"),
+            Some(3),
+            "finite number of at least 0",
+        );
+    }
+    // The edges of the ranges are accepted.
+    for render in [
+        "over_relaxation = 1.0",
+        "over_relaxation = 1.99",
+        "pixel_cone = 0.0",
+    ] {
+        parse(&format!("[render]\n{render}\n{SPHERE}")).unwrap();
+    }
+}

@@ -4,10 +4,13 @@
 //! Data flows one way: scene file -> [`scene::Scene`] -> push constants ->
 //! [`render::Renderer`] (tiles, dispatch, readback) -> [`film::Frame`] ->
 //! [`output`] encoders -> files; [`sequence`] repeats that for the frames of
-//! an animation, and [`shard`] splits those frames between farm machines. [`cpu`] is the reference tracer the tests
-//! hold the GPU to; [`vk`] is the only module with `unsafe`.
+//! an animation, and [`shard`] splits those frames between farm machines.
+//! [`cpu`] is the reference tracer the tests hold the GPU to, and
+//! [`compare`] measures how far two renders' beauties are apart; [`vk`] is
+//! the only module with `unsafe`.
 
 pub mod bench;
+pub mod compare;
 pub mod cpu;
 pub mod cryptomatte;
 pub mod diagnostics;

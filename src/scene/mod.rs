@@ -240,7 +240,8 @@ pub struct RenderSection {
     /// How the primary ray marches; the tutorial presets say "exact".
     pub tracer: Tracer,
     /// The enhanced tracer's step factor, in [1, 2): each step is this times
-    /// the field's value until the empty spheres stop overlapping.
+    /// the plain one (`d * step_multiplier`) until a step's empty spheres
+    /// stop overlapping; then 1 for the rest of the ray.
     pub over_relaxation: f32,
     /// The enhanced tracer's hit threshold is `max(hit_epsilon, pixel_cone *
     /// cone_slope * t)`: this many of the pixel's cone radii; 0 turns it off.

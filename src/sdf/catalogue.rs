@@ -18,7 +18,7 @@ const SQRT3_HALF: f32 = 0.8660254;
 const INV_SQRT3: f32 = 0.57735026;
 /// 1 / 1.0364, the largest magnitude of Perlin's 12-gradient noise (found
 /// numerically, at about (0.355, 0.481, 0.5) in a cell), rounded down.
-const NOISE_GRADIENT_SCALE: f32 = 0.96;
+pub(crate) const NOISE_GRADIENT_SCALE: f32 = 0.96;
 
 /// WGSL's `sign`: 0 for 0, unlike `f32::signum`.
 fn sign(x: f32) -> f32 {

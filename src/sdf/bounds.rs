@@ -594,7 +594,7 @@ mod tests {
     use super::*;
     use crate::scene::{Format, Scene};
     use crate::sdf::compile::CompiledScene;
-    use crate::sdf::eval::eval;
+    use crate::sdf::eval::{eval, has_user_code};
     use std::path::Path;
 
     /// A scene of one object, written as a TOML inline table.
@@ -1128,6 +1128,117 @@ mod tests {
             r#"{ type = "scale", factor = 0.5, child = { type = "smooth-union", radius = 0.6, children = [{ type = "pyramid", height = 1.5 }, { type = "link", length = 0.6, major_radius = 0.4, minor_radius = 0.1, center = [0.0, 1.0, 0.0] }, { type = "hex-prism", radius = 0.3, height = 1.0 }, { type = "displace", pattern = "fbm", frequency = 2.0, amplitude = 0.2, child = { type = "capped-torus", angle = 120.0, major_radius = 0.7, minor_radius = 0.1 } }] } }"#,
         ] {
             assert_contains(&compiled(object), object);
+        }
+    }
+
+    enum Expected {
+        /// A plane or the like.
+        Unbounded,
+        /// A radius worked by hand from the rules above.
+        ByHand(f32),
+        /// The rules' radius with the smallest ball holding the children's,
+        /// found apart from this code (200000 Bădoiu–Clarkson steps); the
+        /// 64 steps here may leave it up to 0.5% larger.
+        Near(f32),
+        /// A radius measured from this code, for a tree too large to work by
+        /// hand.
+        Measured(f32),
+    }
+
+    #[test]
+    fn example_scenes() {
+        use Expected::*;
+        let examples: &[(&str, Expected)] = &[
+            // Round box 2.6 x 0.4 x 0.4, r 0.1, centred: |(1.2, 0.1, 0.1)| + 0.1.
+            ("bent-bar.toml", ByHand(1.46f32.sqrt() + 0.1)),
+            // A link (0.2 + 0.3 + 0.08) 1.2 off the axis, swept around it.
+            ("chain.toml", ByHand(1.78)),
+            // Bars of |(1.1, 0.25, 0.25)|, three chamfered: + 0.25 (1/2 + 1/4).
+            ("chamfered-cross.toml", ByHand(1.335f32.sqrt() + 0.1875)),
+            // The intersection's sphere.
+            ("csg-classic.toml", ByHand(1.05)),
+            ("csg-classic.json", ByHand(1.05)),
+            // 2.33064 holds the children; 49 folds of k = 0.3 add 0.27849.
+            ("fifty-blend.toml", Near(2.60913)),
+            // The sphere the user's gyroid is intersected with.
+            ("gyroid.toml", ByHand(1.2)),
+            // A floor plane.
+            ("lit.toml", Unbounded),
+            // The blob's three spheres in 1.12920, + 0.15625 for two folds of
+            // k = 0.4, and the slab's ball |(1.5, 0.1, 1.5)| at y = -1.
+            ("orbit.toml", ByHand(2.25117)),
+            ("primitives.toml", Measured(3.65117)),
+            // Round box |(0.15, 0.3, 0.15)| + 0.1, copies 2 x 0.9 off on x and z.
+            (
+                "repetition.toml",
+                ByHand(0.135f32.sqrt() + 0.1 + 6.48f32.sqrt()),
+            ),
+            // Ellipsoid 1.2 (G = (1.2^2 + 0.9^2) / (2 1.2 0.9)) under fBm
+            // 0.35 x 1.44.
+            ("rock.toml", ByHand(1.2 + 0.35 * 1.44 * 2.25 / 2.16)),
+            // 1.49258 holds the children; 4 folds of k = 0.5 add 0.27508.
+            ("smooth-blob.toml", Near(1.76766)),
+            // Round box |(0.27, 1.42, 0.27)| + 0.08.
+            ("twisted-column.toml", ByHand(2.1622f32.sqrt() + 0.08)),
+            // Circle 0.7 at 0 and rounded rect |(0.2, 0.5)| + 0.1 at 0.8,
+            // melted (+ 0.3 / 4), onion 0.04.
+            (
+                "vase.toml",
+                ByHand(0.5 * (0.8 + 0.7 + 0.29f32.sqrt() + 0.1) + 0.075 + 0.04),
+            ),
+            ("seed/diffuse.toml", ByHand(1.0)),
+            ("seed/displaced.toml", ByHand(1.25)),
+            ("seed/flat.toml", ByHand(1.0)),
+            ("seed/normals.toml", ByHand(1.0)),
+        ];
+        let folder = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+        let mut listed: Vec<String> = examples.iter().map(|(f, _)| f.to_string()).collect();
+        listed.sort();
+        let mut found = Vec::new();
+        for dir in [folder.clone(), folder.join("seed")] {
+            for entry in std::fs::read_dir(&dir).unwrap() {
+                let path = entry.unwrap().path();
+                if matches!(
+                    path.extension().and_then(|e| e.to_str()),
+                    Some("toml" | "json")
+                ) {
+                    let relative = path.strip_prefix(&folder).unwrap();
+                    found.push(relative.to_str().unwrap().to_owned());
+                }
+            }
+        }
+        found.sort();
+        assert_eq!(found, listed, "every example is listed");
+        for (file, expected) in examples {
+            let scene = Scene::load(&folder.join(file)).unwrap().compiled;
+            let sphere = sphere_of(&scene, 0.0);
+            eprintln!("{file}: {sphere:?}");
+            match expected {
+                Unbounded => assert_eq!(sphere, None, "{file}"),
+                ByHand(radius) | Measured(radius) => {
+                    let (_, actual) = sphere.unwrap_or_else(|| panic!("{file}: no bound"));
+                    close(actual, *radius, 1e-4);
+                }
+                Near(radius) => {
+                    let (_, actual) = sphere.unwrap_or_else(|| panic!("{file}: no bound"));
+                    assert!(
+                        actual > radius - 1e-4 && actual < radius * 1.005,
+                        "{file}: {actual} against {radius}"
+                    );
+                }
+            }
+            // The user's WGSL evaluates to +inf on the CPU: nothing to check.
+            if sphere.is_some() && !has_user_code(&scene.ir) {
+                assert_contains(&scene, file);
+            }
+            if let Some(sphere) = sphere.filter(|_| !has_user_code(&scene.ir)) {
+                // The rock's fBm is bounded by the proven 1.44, not the 0.995
+                // it was seen to reach, and where the ellipsoid is longest it
+                // does not peak.
+                let least = if *file == "rock.toml" { 0.7 } else { 0.8 };
+                let fraction = reach(&scene, sphere);
+                assert!(fraction > least, "{file}: reaches {fraction} of the radius");
+            }
         }
     }
 }

@@ -32,6 +32,9 @@ struct Params {
     spp: u32,
     strata_columns: u32,
     pixel_filter: u32,
+    // The enhanced tracer's bounding sphere (centre, radius); radius <= 0 for
+    // none. Outside it no point is within a hit threshold of a surface.
+    bound: vec4<f32>,
 }
 
 // Shared with Rust through the constants build.rs reflects.
@@ -216,6 +219,26 @@ fn march_enhanced(ray: Ray) -> March {
     let max_distance = params.max_distance;
     let step_scale = params.step_scale;
     var omega = params.over_relaxation;
+    // Only the stretch of the ray inside the bounding sphere is marched; a
+    // ray that misses it evaluates nothing, and its residual is its gap to
+    // the sphere, a lower bound on its distance to any surface.
+    var far = max_distance;
+    let bound = params.bound;
+    if (bound.w > 0.0) {
+        let to_origin = ray.origin - bound.xyz;
+        let a = dot(ray.direction, ray.direction);
+        let b = dot(to_origin, ray.direction);
+        let closest = max(dot(to_origin, to_origin) - b * b / a, 0.0);
+        let half_chord = bound.w * bound.w - closest;
+        let exit = (sqrt(max(half_chord, 0.0)) - b) / a;
+        if (half_chord < 0.0 || exit < 0.0) {
+            result.termination = TERMINATION_MISS;
+            result.residual = max(sqrt(closest) - bound.w, 0.0);
+            return result;
+        }
+        t = max((-sqrt(half_chord) - b) / a, 0.0);
+        far = min(max_distance, exit);
+    }
     // Where the last step began, its sphere's radius, and its length.
     var origin_t = 0.0;
     var origin_radius = 0.0;
@@ -242,7 +265,7 @@ fn march_enhanced(ray: Ray) -> March {
             result.termination = TERMINATION_HIT;
             break;
         }
-        if (t > max_distance) {
+        if (t > far) {
             result.termination = TERMINATION_MISS;
             break;
         }
@@ -278,6 +301,8 @@ fn background_at(at: vec2<f32>) -> vec3<f32> {
 fn shadow_ray(p: vec3<f32>, l: vec3<f32>, max_t: f32) -> vec2<f32> {
     let settings = scene_params[SCENE_SHADING + 4u];
     let soft = u32(settings.x) == SHADOWS_SOFT;
+    let hit_epsilon = params.hit_epsilon;
+    let step_scale = params.step_scale;
     var visibility = 1.0;
     var t = settings.w;
     var steps = 0u;
@@ -287,14 +312,14 @@ fn shadow_ray(p: vec3<f32>, l: vec3<f32>, max_t: f32) -> vec2<f32> {
         }
         let h = map_the_world(p + l * t);
         steps += 1u;
-        if (h < params.hit_epsilon) {
+        if (h < hit_epsilon) {
             visibility = 0.0;
             break;
         }
         if (soft) {
             visibility = min(visibility, settings.y * h / t);
         }
-        t += h * params.step_scale;
+        t += h * step_scale;
     }
     return vec2<f32>(clamp(visibility, 0.0, 1.0), f32(steps));
 }

@@ -74,6 +74,7 @@ impl DiagnosticsTally {
         let termination = frame.channel("termination.Y");
         let residual = frame.channel("residual.Y");
         let gradient = frame.channel("grad.Y");
+        let t = frame.channel("t.Y");
         self.has_gradient |= gradient.is_some();
         self.pixels += frame.pixel_count() as u64;
         let code = |i: usize| termination.and_then(|t| Termination::from_code(t[i]));
@@ -89,8 +90,11 @@ impl DiagnosticsTally {
                     }
                 }
                 Some(Termination::OutOfSteps) => self.out_of_steps += 1,
+                // Only rays that passed max_distance: the enhanced tracer's
+                // misses also end where they leave the scene's bound.
                 Some(Termination::Miss)
-                    if residual.is_some_and(|r| r[i] < 10.0 * self.render.hit_epsilon) =>
+                    if residual.is_some_and(|r| r[i] < 10.0 * self.render.hit_epsilon)
+                        && t.is_none_or(|t| t[i] > self.render.max_distance) =>
                 {
                     self.near_misses += 1;
                 }

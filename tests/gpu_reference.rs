@@ -8,7 +8,7 @@ use glam::{Vec2, Vec3};
 use vkmarch::cpu;
 use vkmarch::film::{Aov, AovSet, Termination};
 use vkmarch::render::RenderOptions;
-use vkmarch::scene::Tracer;
+use vkmarch::scene::{Scene, Tracer};
 
 const SPHERE: &str = r#"
 version = 1
@@ -218,7 +218,9 @@ fn enhanced_hits_the_analytic_sphere_within_its_threshold() {
     let Some(mut session) = common::session() else {
         return;
     };
-    let scene = common::scene_from(SPHERE);
+    let scene = common::scene_from(SPHERE)
+        .with_tracer(None, None, Some(1.0))
+        .unwrap();
     assert_eq!(scene.file.render.tracer, Tracer::Enhanced);
     // 256x160 tutorial camera: half a pixel is 1 / 256 at t = 1.
     assert_eq!(scene.hit_cone(), 1.0 / 256.0);
@@ -296,22 +298,39 @@ fn misses_hold_the_documented_fill_values() {
     let Some(mut session) = common::session() else {
         return;
     };
-    let scene = common::scene_from(SPHERE);
-    let frame = session
-        .renderer
-        .render(&scene, &AovSet::all())
-        .unwrap()
-        .frame;
-    // The top-left corner ray misses: t passes max_distance.
-    assert_eq!(frame.channel("termination.Y").unwrap()[0], 0.0);
-    assert_eq!(frame.channel("Z").unwrap()[0], f32::INFINITY);
-    assert_eq!(frame.channel("object.Y").unwrap()[0], -1.0);
-    assert_eq!(frame.channel("A").unwrap()[0], 0.0);
-    for name in ["N.X", "N.Y", "N.Z", "P.X", "P.Y", "P.Z", "R", "G", "B"] {
-        assert_eq!(frame.channel(name).unwrap()[0], 0.0, "{name}");
+    let enhanced = common::scene_from(SPHERE);
+    let exact = enhanced.clone().with_tracer(Some(Tracer::Exact), None, None).unwrap();
+    for scene in [&exact, &enhanced] {
+        let frame = session
+            .renderer
+            .render(scene, &AovSet::all())
+            .unwrap()
+            .frame;
+        assert_eq!(frame.channel("termination.Y").unwrap()[0], 0.0);
+        assert_eq!(frame.channel("Z").unwrap()[0], f32::INFINITY);
+        assert_eq!(frame.channel("object.Y").unwrap()[0], -1.0);
+        assert_eq!(frame.channel("A").unwrap()[0], 0.0);
+        for name in ["N.X", "N.Y", "N.Z", "P.X", "P.Y", "P.Z", "R", "G", "B"] {
+            assert_eq!(frame.channel(name).unwrap()[0], 0.0, "{name}");
+        }
+        assert!(frame.channel("residual.Y").unwrap()[0] > 0.0);
     }
-    assert!(frame.channel("t.Y").unwrap()[0] > 1000.0);
-    assert!(frame.channel("residual.Y").unwrap()[0] > 0.0);
+    // The top-left corner ray misses: with the exact loop t passes
+    // max_distance; the enhanced tracer's ray misses the sphere's bound and
+    // evaluates nothing, its residual the gap between ray and bound.
+    let mut corner = |scene: &Scene, name: &str| {
+        let frame = session.renderer.render(scene, &AovSet::all()).unwrap().frame;
+        frame.channel(name).unwrap()[0]
+    };
+    assert!(corner(&exact, "t.Y") > 1000.0);
+    assert_eq!(corner(&enhanced, "t.Y"), 0.0);
+    assert_eq!(corner(&enhanced, "steps.Y"), 0.0);
+    let (ro, rd) = vkmarch::cpu::primary_ray(&enhanced, 0, 0);
+    let (centre, radius) = enhanced.march_bound().unwrap();
+    let oc = ro - centre;
+    let gap = (oc - rd * oc.dot(rd) / rd.dot(rd)).length() - radius;
+    assert!((corner(&enhanced, "residual.Y") - gap).abs() < 1e-4);
+    common::assert_validation_clean(&session);
 }
 
 #[test]

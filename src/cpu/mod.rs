@@ -146,12 +146,22 @@ struct Ray {
     direction: Vec3,
 }
 
-/// The scene's parameter block, read as the kernel reads it.
+/// The scene's parameter block and push constants, read as the kernel
+/// reads them.
 struct Block<'a> {
     scene: &'a Scene,
+    /// The enhanced tracer's bounding sphere, as in the push constants.
+    bound: Option<(Vec3, f32)>,
 }
 
-impl Block<'_> {
+impl<'a> Block<'a> {
+    fn of(scene: &'a Scene) -> Self {
+        Self {
+            scene,
+            bound: scene.march_bound(),
+        }
+    }
+
     fn slot(&self, index: usize) -> Vec4 {
         Vec4::from_array(self.scene.compiled.params[index])
     }
@@ -206,7 +216,9 @@ fn camera_ray(block: &Block<'_>, at: Vec2) -> Ray {
 
 /// The origin and direction of pixel (x, y)'s primary ray.
 pub fn primary_ray(scene: &Scene, x: u32, y: u32) -> (Vec3, Vec3) {
-    let ray = camera_ray(&Block { scene }, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+    // The camera needs no bound.
+    let block = Block { scene, bound: None };
+    let ray = camera_ray(&block, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
     (ray.origin, ray.direction)
 }
 
@@ -219,9 +231,10 @@ struct March {
     overshoots: u32,
 }
 
-fn march(scene: &Scene, ray: Ray) -> March {
+fn march(block: &Block<'_>, ray: Ray) -> March {
+    let scene = block.scene;
     if scene.file.render.tracer == Tracer::Enhanced {
-        return march_enhanced(scene, ray);
+        return march_enhanced(block, ray);
     }
     let render = &scene.file.render;
     let step_scale = scene.step_multiplier();
@@ -264,7 +277,8 @@ fn march(scene: &Scene, ray: Ray) -> March {
 /// goes back to the step's origin, takes the plain step `r_prev` and keeps
 /// the factor at 1 for the rest of the ray. The failed evaluation counts as
 /// a step but is neither hit nor miss. A hit is `d < hit_threshold(t)`.
-fn march_enhanced(scene: &Scene, ray: Ray) -> March {
+fn march_enhanced(block: &Block<'_>, ray: Ray) -> March {
+    let scene = block.scene;
     let render = &scene.file.render;
     let step_scale = scene.step_multiplier();
     let hit_cone = scene.hit_cone();
@@ -279,6 +293,22 @@ fn march_enhanced(scene: &Scene, ray: Ray) -> March {
         object: -1.0,
         overshoots: 0,
     };
+    let mut far = render.max_distance;
+    if let Some((centre, radius)) = block.bound {
+        let to_origin = ray.origin - centre;
+        let a = ray.direction.dot(ray.direction);
+        let b = to_origin.dot(ray.direction);
+        let closest = (to_origin.dot(to_origin) - b * b / a).max(0.0);
+        let half_chord = radius * radius - closest;
+        let exit = (half_chord.max(0.0).sqrt() - b) / a;
+        if half_chord < 0.0 || exit < 0.0 {
+            result.termination = Termination::Miss;
+            result.residual = (closest.sqrt() - radius).max(0.0);
+            return result;
+        }
+        t = ((-half_chord.sqrt() - b) / a).max(0.0);
+        far = render.max_distance.min(exit);
+    }
     for i in 0..render.max_steps {
         let sample = map(&scene.compiled, ray.origin + t * ray.direction);
         let d = sample.x;
@@ -301,7 +331,7 @@ fn march_enhanced(scene: &Scene, ray: Ray) -> March {
             result.termination = Termination::Hit;
             break;
         }
-        if t > render.max_distance {
+        if t > far {
             result.termination = Termination::Miss;
             break;
         }
@@ -461,7 +491,7 @@ fn shade(block: &Block<'_>, p: Vec3, n: Vec3, view: Vec3, object: f32) -> Lighti
 fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
     let scene = block.scene;
     let ray = camera_ray(block, at);
-    let m = march(scene, ray);
+    let m = march(block, ray);
     let mut sample = PixelSample {
         color: Vec4::ZERO,
         steps: m.steps,
@@ -553,9 +583,13 @@ pub fn sample_offset(scene: &Scene, x: u32, y: u32, k: u32) -> (Vec2, f32) {
 /// Traces pixel (x, y): the primary ray through its centre, and with
 /// `spp` > 1 that many more for the beauty.
 pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
-    let block = Block { scene };
+    trace_pixel_in(&Block::of(scene), x, y)
+}
+
+fn trace_pixel_in(block: &Block<'_>, x: u32, y: u32) -> PixelSample {
+    let scene = block.scene;
     let centre_at = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-    let mut centre = trace_sample(&block, centre_at);
+    let mut centre = trace_sample(block, centre_at);
     let spp = scene.file.render.spp;
     if spp > 1 {
         let mut color_sum = Vec4::ZERO;
@@ -567,7 +601,7 @@ pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
         };
         for k in 0..spp {
             let (offset, weight) = sample_offset(scene, x, y, k);
-            let sample = trace_sample(&block, centre_at + offset);
+            let sample = trace_sample(block, centre_at + offset);
             color_sum += weight * sample.color;
             weight_sum += weight;
             steps_sum += sample.steps as f32;
@@ -636,6 +670,8 @@ pub fn render(scene: &Scene, aovs: &AovSet, threads: usize) -> Result<Frame, Use
     };
     let rows_per_band = (height as usize).div_ceil(threads).max(1);
     let band_len = rows_per_band * width as usize;
+    let block = Block::of(scene);
+    let block = &block;
 
     // Split every channel into bands of rows, then hand band k of each to thread k.
     let mut bands: Vec<Band<'_>> = Vec::new();
@@ -665,7 +701,7 @@ pub fn render(scene: &Scene, aovs: &AovSet, threads: usize) -> Result<Frame, Use
                 let last_row = (first_row + rows_per_band).min(height as usize);
                 for y in first_row..last_row {
                     for x in 0..width as usize {
-                        let sample = trace_pixel(scene, x as u32, y as u32);
+                        let sample = trace_pixel_in(block, x as u32, y as u32);
                         let index = (y - first_row) * width as usize + x;
                         write_sample(&mut layers, index, &sample);
                     }
@@ -718,7 +754,11 @@ mod tests {
         // the exact loop, and the same hit.
         let exact = sphere_scene(5, 5);
         let enhanced = with_tracer(&exact, Tracer::Enhanced, 1.6, 0.0);
-        let (a, b) = (trace_pixel(&exact, 2, 2), trace_pixel(&enhanced, 2, 2));
+        let unbounded = Block {
+            scene: &enhanced,
+            bound: None,
+        };
+        let (a, b) = (trace_pixel(&exact, 2, 2), trace_pixel_in(&unbounded, 2, 2));
         assert_eq!((a.steps, b.steps), (2, 3));
         assert_eq!(b.termination, Termination::Hit);
         assert_eq!(b.t, a.t);
@@ -737,8 +777,8 @@ mod tests {
         let ray = ray_down(slope);
         let sin = 30f32.to_radians().sin();
         let analytic = 1.0 / sin;
-        let exact = march(&with_tracer(&scene, Tracer::Exact, 1.6, 0.0), ray);
-        let enhanced = march(&with_tracer(&scene, Tracer::Enhanced, 1.6, 0.0), ray);
+        let exact = march(&Block::of(&with_tracer(&scene, Tracer::Exact, 1.6, 0.0)), ray);
+        let enhanced = march(&Block::of(&with_tracer(&scene, Tracer::Enhanced, 1.6, 0.0)), ray);
         assert_eq!(exact.termination, Termination::Hit);
         assert_eq!(enhanced.termination, Termination::Hit);
         assert_eq!(enhanced.steps, exact.steps + 1);
@@ -760,8 +800,8 @@ mod tests {
         let angle = 5f32.to_radians();
         let ray = ray_down(angle.tan());
         let analytic = 1.0 / angle.sin();
-        let exact = march(&with_tracer(&scene, Tracer::Exact, 1.6, 0.0), ray);
-        let enhanced = march(&with_tracer(&scene, Tracer::Enhanced, 1.6, 0.0), ray);
+        let exact = march(&Block::of(&with_tracer(&scene, Tracer::Exact, 1.6, 0.0)), ray);
+        let enhanced = march(&Block::of(&with_tracer(&scene, Tracer::Enhanced, 1.6, 0.0)), ray);
         eprintln!(
             "5 degrees: {} steps exact, {} relaxed",
             exact.steps, enhanced.steps
@@ -781,24 +821,60 @@ mod tests {
         );
     }
 
-    #[test]
-    fn enhanced_without_relaxation_or_cone_is_the_exact_loop() {
+    fn fifty_blend(width: u32, height: u32) -> Scene {
         let text = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/examples/fifty-blend.toml"
         ))
         .unwrap();
-        let scene = Scene::parse(&text, "fifty-blend.toml")
+        Scene::parse(&text, "fifty-blend.toml")
             .unwrap()
-            .with_resolution(Some(24), Some(16))
-            .unwrap();
+            .with_resolution(Some(width), Some(height))
+            .unwrap()
+    }
+
+    #[test]
+    fn enhanced_without_relaxation_cone_or_bound_is_the_exact_loop() {
+        let scene = fifty_blend(24, 16);
         let exact = with_tracer(&scene, Tracer::Exact, 1.6, 1.0);
         let plain = with_tracer(&scene, Tracer::Enhanced, 1.0, 0.0);
-        let (a, b) = (
-            render(&exact, &AovSet::all(), 0).unwrap(),
-            render(&plain, &AovSet::all(), 0).unwrap(),
-        );
-        assert!(a == b, "the frames differ");
+        let unbounded = Block {
+            scene: &plain,
+            bound: None,
+        };
+        for (x, y) in (0..16).flat_map(|y| (0..24).map(move |x| (x, y))) {
+            assert_eq!(trace_pixel(&exact, x, y), trace_pixel_in(&unbounded, x, y));
+        }
+    }
+
+    #[test]
+    fn the_bound_saves_steps_and_changes_no_hit() {
+        // fifty-blend's bound has radius 2.6 and the camera stands 5 away:
+        // most rays miss it and evaluate nothing; the others start at it.
+        let scene = with_tracer(&fifty_blend(48, 27), Tracer::Enhanced, 1.0, 0.0);
+        let bounded = Block::of(&scene);
+        assert!(bounded.bound.is_some());
+        let unbounded = Block {
+            scene: &scene,
+            bound: None,
+        };
+        let (mut with, mut without, mut hits, mut shaded_apart) = (0, 0, 0, 0);
+        for (x, y) in (0..27).flat_map(|y| (0..48).map(move |x| (x, y))) {
+            let (a, b) = (trace_pixel_in(&bounded, x, y), trace_pixel_in(&unbounded, x, y));
+            assert_eq!(a.termination, b.termination, "({x}, {y})");
+            if a.termination == Termination::Hit {
+                // Both stop within hit_epsilon of the surface, from
+                // different starts; near the blends' creases the normal
+                // estimate at two such points can differ visibly.
+                assert!((a.t - b.t).abs() < 1e-3, "({x}, {y}): {a:?} {b:?}");
+                hits += 1;
+                shaded_apart += usize::from((a.color - b.color).abs().max_element() > 1e-2);
+            }
+            with += a.steps;
+            without += b.steps;
+        }
+        assert!(shaded_apart * 50 <= hits, "{shaded_apart} of {hits} hits shaded apart");
+        assert!(with * 3 < without, "{with} steps with the bound, {without} without");
     }
 
     #[test]

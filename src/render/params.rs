@@ -116,6 +116,8 @@ impl PushConstants {
                 Filter::Gaussian => shaders::TRACE_FILTER_GAUSSIAN,
             }],
         );
+        let (centre, radius) = scene.march_bound().unwrap_or((glam::Vec3::ZERO, -1.0));
+        block.f32s("bound", &[centre.x, centre.y, centre.z, radius]);
         debug_assert!(
             block.unwritten().is_empty(),
             "Params members left unset: {:?}",
@@ -145,7 +147,7 @@ mod tests {
     #[test]
     fn every_member_is_written() {
         let scene = Scene::parse(
-            "version = 1\n[object]\ntype = \"sphere\"\nradius = 1.0\n",
+            "version = 1\n[render]\npixel_cone = 1.0\n[object]\ntype = \"sphere\"\nradius = 1.0\n",
             "t.toml",
         )
         .unwrap();
@@ -168,8 +170,14 @@ mod tests {
         assert_eq!(word(offset("tile_origin") + 4), 16);
         assert_eq!(word(offset("max_steps")), 32);
         assert_eq!(f32::from_bits(word(offset("max_distance"))), 1000.0);
-        assert_eq!(f32::from_bits(word(offset("over_relaxation"))), 1.6);
+        assert_eq!(f32::from_bits(word(offset("over_relaxation"))), 1.4);
         // The tutorial camera at 720x720: a pixel's half-width at t = 1.
         assert_eq!(f32::from_bits(word(offset("hit_cone"))), 1.0 / 720.0);
+        // The unit sphere's bound, grown by the cone's threshold within it.
+        let bound: Vec<f32> = (0..4)
+            .map(|k| f32::from_bits(word(offset("bound") + 4 * k)))
+            .collect();
+        assert_eq!(bound[..3], [0.0; 3]);
+        assert!(bound[3] > 1.0 && bound[3] < 1.01, "{bound:?}");
     }
 }

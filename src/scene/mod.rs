@@ -261,8 +261,8 @@ impl Default for RenderSection {
             spp: 1,
             filter: Filter::Box,
             tracer: Tracer::Enhanced,
-            over_relaxation: 1.6,
-            pixel_cone: 1.0,
+            over_relaxation: 1.4,
+            pixel_cone: 0.0,
         }
     }
 }
@@ -1201,6 +1201,50 @@ impl Scene {
     /// `pixel_cone * cone_slope`, for the push constants and the CPU alike.
     pub fn hit_cone(&self) -> f32 {
         self.file.render.pixel_cone * self.cone_slope()
+    }
+
+    /// The sphere outside which the enhanced tracer's rays can meet no hit,
+    /// as (centre, radius): the field's bound (`sdf::bounds`) grown by the
+    /// largest hit threshold a ray can see inside it. Rays that miss it
+    /// evaluate nothing; the others start where they enter it and miss where
+    /// they leave it. None for the exact loop, which keeps the tutorial's
+    /// steps, and for fields with no finite bound.
+    pub fn march_bound(&self) -> Option<(Vec3, f32)> {
+        if self.file.render.tracer != Tracer::Enhanced {
+            return None;
+        }
+        let (ir, params) = (&self.compiled.ir, &self.compiled.params);
+        let epsilon = self.file.render.hit_epsilon;
+        let mut bound = crate::sdf::bounds::bounding_sphere(ir, params, epsilon)?;
+        let cone = self.hit_cone();
+        if cone == 0.0 {
+            return Some(bound);
+        }
+        // The threshold at t is cone * t, and inside the sphere t is at most
+        // the far side's distance over the shortest ray direction (|rd| >=
+        // image_plane for the tutorial camera, 1 for normalized rays). The
+        // margin grows the sphere, so iterate to a margin that covers it.
+        let camera = self.compiled.params[self.compiled.camera_slot];
+        let shortest = match camera[3] as u32 {
+            kernel::TRACE_CAMERA_TUTORIAL
+                if self.compiled.params[self.compiled.camera_slot + 2][3] != 1.0 =>
+            {
+                self.compiled.params[self.compiled.camera_slot + 1][3].min(1.0)
+            }
+            _ => 1.0,
+        };
+        let origin = Vec3::new(camera[0], camera[1], camera[2]);
+        for _ in 0..8 {
+            let reach = (origin.distance(bound.0) + bound.1) / shortest;
+            let margin = epsilon.max(cone * reach);
+            let grown = crate::sdf::bounds::bounding_sphere(ir, params, margin)?;
+            let settled = grown.1 <= bound.1 * (1.0 + 1e-6);
+            bound = grown;
+            if settled {
+                return Some(bound);
+            }
+        }
+        None
     }
 
     pub fn width(&self) -> u32 {

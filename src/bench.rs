@@ -1,113 +1,232 @@
-//! `vkmarch bench`: fixed scenes at a fixed size — the tutorial's displaced
-//! stage and 50 smooth-blended primitives — each timed on the GPU alone
-//! (timestamps, median of several runs after a warm-up, nothing else
-//! running), end to end as `vkmarch render` runs (the scene's default AOVs
-//! streamed into an EXR and the beauty PNG in a temporary folder, encoding
-//! overlapping the trace), for its kernel's compile time (naga, then
-//! pipeline creation), and on the CPU reference tracer over every core, all
-//! in one run so ratios are fair.
+//! `vkmarch bench`: the benchmark suite. Fixed cases (the tutorial's
+//! displaced stage at 1080p and 4K, 50 smooth-blended primitives, the lit
+//! headline scene at 1 and 4 samples, a stress case whose every ray runs all
+//! its steps, and a 16384x16384 render streamed in tiles), each timed on the
+//! GPU alone (timestamps, median of several runs after a warm-up), end to end
+//! as `vkmarch render` runs it (every AOV streamed into an EXR, and the
+//! beauty PNG), and against baselines measured in the same run: the CPU
+//! reference tracer on every core and, where the machine has Python's
+//! moderngl, the tutorial stage as a GLSL fragment shader on the same driver.
+//! Cases that can choose a tracer are also traced with the exact loop and the
+//! enhanced one, each compared with the exact loop at ten times the steps.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use crate::film::AovSet;
+use crate::film::{Aov, AovSet};
 use crate::job::{RenderRequest, Session};
-use crate::scene::{Format, Scene};
+use crate::scene::{Format, Scene, Tracer};
 use crate::Error;
 
-/// The scenes the benchmark renders: (path, contents).
-pub const SCENES: [(&str, &str); 2] = [
-    (
-        "examples/seed/displaced.toml",
-        include_str!("../examples/seed/displaced.toml"),
-    ),
-    (
-        "examples/fifty-blend.toml",
-        include_str!("../examples/fifty-blend.toml"),
-    ),
-];
+/// The GL fragment-shader peer, run with `python3` (or `$VKMARCH_PYTHON`).
+const GL_PEER_SCRIPT: &str = include_str!("../benches/gl_peer.py");
+
+/// One case of the suite.
+#[derive(Debug, Clone)]
+pub struct BenchCase {
+    pub name: &'static str,
+    /// The scene file the case renders, for the report.
+    pub source: &'static str,
+    text: &'static str,
+    pub width: u32,
+    pub height: u32,
+    spp: Option<u32>,
+    /// Too large to hold in memory: rendered only as `vkmarch render` does,
+    /// band by band into its files, so its GPU time is the timestamps of
+    /// that render (the encoders share the CPU with a CPU driver).
+    pub streamed: bool,
+    /// The tutorial stage the GL peer renders too.
+    pub gl_peer: bool,
+    /// Also traced with the exact and the enhanced tracer.
+    pub compare_tracers: bool,
+}
+
+const DISPLACED: (&str, &str) = (
+    "examples/seed/displaced.toml",
+    include_str!("../examples/seed/displaced.toml"),
+);
+const FIFTY_BLEND: (&str, &str) = (
+    "examples/fifty-blend.toml",
+    include_str!("../examples/fifty-blend.toml"),
+);
+const LIT: (&str, &str) = ("examples/lit.toml", include_str!("../examples/lit.toml"));
+const STRESS: (&str, &str) = (
+    "benches/stress.toml",
+    include_str!("../benches/stress.toml"),
+);
+
+/// The suite; `quick` shrinks every case to a few thousand pixels (the
+/// streamed one to a few tiles).
+pub fn cases(quick: bool) -> Vec<BenchCase> {
+    let case = |name, (source, text): (&'static str, &'static str), full: (u32, u32)| {
+        let (width, height) = if quick {
+            (full.0 / 30, full.1 / 30)
+        } else {
+            full
+        };
+        BenchCase {
+            name,
+            source,
+            text,
+            width,
+            height,
+            spp: None,
+            streamed: false,
+            gl_peer: false,
+            compare_tracers: false,
+        }
+    };
+    let tiled = case("tiled-16k", DISPLACED, (16_384, 16_384));
+    vec![
+        BenchCase {
+            gl_peer: true,
+            compare_tracers: true,
+            ..case("displaced-1080p", DISPLACED, (1920, 1080))
+        },
+        BenchCase {
+            gl_peer: true,
+            ..case("displaced-4k", DISPLACED, (3840, 2160))
+        },
+        BenchCase {
+            compare_tracers: true,
+            ..case("fifty-blend", FIFTY_BLEND, (960, 540))
+        },
+        BenchCase {
+            spp: Some(1),
+            compare_tracers: true,
+            ..case("lit-spp1", LIT, (960, 540))
+        },
+        BenchCase {
+            spp: Some(4),
+            ..case("lit-spp4", LIT, (960, 540))
+        },
+        case("stress", STRESS, (1920, 1080)),
+        BenchCase {
+            streamed: true,
+            width: if quick { 600 } else { tiled.width },
+            height: if quick { 600 } else { tiled.height },
+            ..tiled
+        },
+    ]
+}
 
 #[derive(Debug, Clone)]
 pub struct BenchOptions {
-    pub width: u32,
-    pub height: u32,
+    pub quick: bool,
     pub warmup: usize,
     pub runs: usize,
     /// CPU reference runs (0 skips the CPU baseline).
     pub cpu_runs: usize,
+    /// Run the GL peer where a case has one.
+    pub gl_peer: bool,
+    /// Only the cases with these names; empty, every case.
+    pub only: Vec<String>,
 }
 
 impl BenchOptions {
     pub fn full() -> Self {
         Self {
-            width: 1920,
-            height: 1080,
-            warmup: 2,
-            runs: 7,
-            cpu_runs: 3,
+            quick: false,
+            warmup: 1,
+            runs: 5,
+            cpu_runs: 1,
+            gl_peer: true,
+            only: Vec::new(),
         }
     }
 
-    /// A few seconds, so the bench code is exercised by the test suite.
+    /// A few seconds, so the bench code is exercised by the test suite; it
+    /// says nothing about speed.
     pub fn quick() -> Self {
         Self {
-            width: 160,
-            height: 90,
-            warmup: 1,
-            runs: 2,
+            quick: true,
+            warmup: 0,
+            runs: 1,
             cpu_runs: 1,
+            gl_peer: false,
+            only: Vec::new(),
         }
     }
 }
 
-/// One scene's figures.
+/// The GL peer's figure, or why there is none.
 #[derive(Debug, Clone, Serialize)]
-pub struct SceneBench {
-    pub scene: &'static str,
+pub struct GlPeer {
+    pub ms: Option<f64>,
+    pub renderer: Option<String>,
+    pub unavailable: Option<String>,
+}
+
+/// One tracer's figures on a case, beauty only.
+#[derive(Debug, Clone, Serialize)]
+pub struct TracerBench {
+    /// `exact`, `enhanced`, or `reference` (exact at ten times the steps).
+    pub tracer: &'static str,
+    pub max_steps: u32,
     pub mean_steps: f64,
+    pub gpu_ms: Option<f64>,
+    /// Of the beauty against the reference; null for the reference itself.
+    pub psnr_db: Option<f64>,
+    /// Of the beauty against the exact loop at the scene's own steps.
+    pub psnr_vs_exact_db: Option<f64>,
+}
+
+/// One case's figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct CaseBench {
+    pub case: &'static str,
+    pub scene: &'static str,
+    pub width: u32,
+    pub height: u32,
+    pub spp: u32,
+    pub tracer: &'static str,
+    pub mean_steps: f64,
+    /// Over every ray of every pixel: march, normals, shadows, occlusion.
+    pub sdf_evaluations: Option<u64>,
     /// naga: WGSL of the whole kernel to SPIR-V.
     pub naga_ms: f64,
     /// Shader module and compute pipeline creation by the driver.
     pub pipeline_ms: f64,
-    /// Median GPU time from timestamps; null without timestamp support.
+    /// Median GPU time from timestamps, every AOV; null without timestamps.
     pub gpu_ms: Option<f64>,
     pub gpu_mpix_per_s: Option<f64>,
-    /// Median wall time of `Renderer::render` (submit, wait, readback).
-    pub render_ms: f64,
-    /// Median of render plus EXR (all AOVs) and PNG encoding, in memory.
+    pub gpu_sdf_evaluations_per_s: Option<f64>,
+    /// The same with only the beauty and the step count, as the GL peer
+    /// writes only a colour; measured where the case has a GL peer.
+    pub gpu_beauty_ms: Option<f64>,
+    /// Median wall time of `vkmarch render`'s path: every AOV in one EXR and
+    /// the beauty PNG, written to a temporary folder.
     pub end_to_end_ms: f64,
-    pub end_to_end_mpix_per_s: f64,
-    /// End to end over GPU alone: what the files cost beyond the trace.
     pub end_to_end_over_gpu: Option<f64>,
+    /// The process's peak resident memory during the case.
+    pub peak_resident_mb: Option<f64>,
     pub cpu_ms: Option<f64>,
-    pub cpu_mpix_per_s: Option<f64>,
-    /// CPU reference time over GPU time (or render wall time without timestamps).
+    /// CPU reference time over GPU time.
     pub gpu_speedup_over_cpu: Option<f64>,
+    pub gl_peer: Option<GlPeer>,
+    /// GL peer time over the beauty-only GPU time.
+    pub gpu_speedup_over_gl: Option<f64>,
+    pub tracers: Vec<TracerBench>,
 }
 
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
     pub device: String,
     pub driver: String,
-    pub width: u32,
-    pub height: u32,
     pub runs: usize,
     pub cpu_threads: usize,
-    pub scenes: Vec<SceneBench>,
+    pub cases: Vec<CaseBench>,
 }
 
-fn median(mut values: Vec<f64>) -> f64 {
+fn median(mut values: Vec<f64>) -> Option<f64> {
     values.sort_by(f64::total_cmp);
     let n = values.len();
-    if n == 0 {
-        return f64::NAN;
-    }
-    if n % 2 == 1 {
-        values[n / 2]
-    } else {
-        (values[n / 2 - 1] + values[n / 2]) / 2.0
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(values[n / 2]),
+        _ => Some((values[n / 2 - 1] + values[n / 2]) / 2.0),
     }
 }
 
@@ -115,14 +234,40 @@ fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
 }
 
+fn ratio(numerator: Option<f64>, denominator: Option<f64>) -> Option<f64> {
+    Some(numerator? / denominator?)
+}
+
 pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport, Error> {
-    let mut scenes = Vec::new();
-    for (name, text) in SCENES {
-        let scene = Scene::parse_in(text, name, Format::Toml, Path::new("examples"))?
-            .with_resolution(Some(options.width), Some(options.height))
-            .map_err(|err| Error::Settings(err.to_string()))?;
-        scenes.push(bench_scene(session, options, name, &scene)?);
+    let all = cases(options.quick);
+    if let Some(unknown) = options
+        .only
+        .iter()
+        .find(|name| !all.iter().any(|c| c.name == name.as_str()))
+    {
+        let names: Vec<_> = all.iter().map(|c| c.name).collect();
+        return Err(Error::Settings(format!(
+            "--case: no case named {unknown:?}; the cases are {}",
+            names.join(", ")
+        )));
     }
+    let folder = std::env::temp_dir().join(format!("vkmarch-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&folder).map_err(|source| crate::output::OutputError::Io {
+        path: folder.clone(),
+        source,
+    })?;
+    let mut results = Vec::new();
+    for case in all
+        .iter()
+        .filter(|c| options.only.is_empty() || options.only.iter().any(|n| n == c.name))
+    {
+        let result = bench_case(session, options, case, &folder);
+        if result.is_err() {
+            let _ = std::fs::remove_dir_all(&folder);
+        }
+        results.push(result?);
+    }
+    let _ = std::fs::remove_dir_all(&folder);
     if session.instance.validation_errors() > 0 {
         return Err(Error::Validation(session.instance.validation_errors()));
     }
@@ -130,119 +275,336 @@ pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport,
     Ok(BenchReport {
         device: info.name.clone(),
         driver: info.driver.clone(),
-        width: options.width,
-        height: options.height,
         runs: options.runs.max(1),
         cpu_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
-        scenes,
+        cases: results,
     })
 }
 
-fn bench_scene(
+fn scene_of(case: &BenchCase) -> Result<Scene, Error> {
+    let settings = |err: crate::scene::InvalidValue| Error::Settings(err.to_string());
+    Scene::parse_in(case.text, case.source, Format::Toml, Path::new("examples"))?
+        .with_resolution(Some(case.width), Some(case.height))
+        .map_err(settings)?
+        .with_sampling(case.spp, None)
+        .map_err(settings)
+}
+
+/// Median GPU time and the last frame of `runs` renders after `warmup`.
+fn gpu_runs(
+    session: &mut Session,
+    scene: &Scene,
+    aovs: &AovSet,
+    warmup: usize,
+    runs: usize,
+) -> Result<(Option<f64>, crate::render::Rendered), Error> {
+    let mut times = Vec::new();
+    let mut last = None;
+    for run in 0..warmup + runs.max(1) {
+        let rendered = session.renderer.render(scene, aovs)?;
+        if run >= warmup {
+            times.extend(rendered.timings.gpu.map(ms));
+        }
+        last = Some(rendered);
+    }
+    Ok((median(times), last.expect("at least one run")))
+}
+
+fn bench_case(
     session: &mut Session,
     options: &BenchOptions,
-    name: &'static str,
-    scene: &Scene,
-) -> Result<SceneBench, Error> {
+    case: &BenchCase,
+    folder: &Path,
+) -> Result<CaseBench, Error> {
+    let scene = scene_of(case)?;
+    crate::stats::reset_peak_resident();
     let started = Instant::now();
     scene
         .compile_kernel()
         .map_err(crate::render::RenderError::Shader)?;
     let naga = started.elapsed();
     let started = Instant::now();
-    session.renderer.prepare(scene)?;
+    session.renderer.prepare(&scene)?;
     // prepare() compiles again with naga before creating the pipeline.
     let pipeline = started.elapsed().saturating_sub(naga);
 
-    // What `vkmarch render` writes by default: every AOV meaningful for the scene.
-    let aovs = AovSet::defaults_for(scene);
-    let folder = std::env::temp_dir().join(format!("vkmarch-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&folder).map_err(|source| crate::output::OutputError::Io {
-        path: folder.clone(),
-        source,
-    })?;
+    // Every AOV, but for the streamed case the default set: at 16384x16384
+    // Cryptomatte's twelve more channels would double a 2.3 GB file.
+    let aovs = if case.streamed {
+        AovSet::defaults_for(&scene)
+    } else {
+        AovSet::all()
+    };
     let mut request = RenderRequest::new(scene.clone(), aovs.clone(), folder.join("bench.exr"));
     request.png = Some(folder.join("bench.png"));
-    let mut gpu = Vec::new();
-    let mut render = Vec::new();
+    let (warmup, runs) = if case.streamed {
+        (0, 1)
+    } else {
+        (options.warmup, options.runs.max(1))
+    };
     let mut end_to_end = Vec::new();
-    let mut mean_steps = 0.0;
-    for run in 0..options.warmup + options.runs.max(1) {
-        let rendered = session.renderer.render(scene, &aovs)?;
+    let mut streamed_stats = None;
+    for run in 0..warmup + runs {
         let started = Instant::now();
-        let written = session.render_to_files(&request);
-        let elapsed = started.elapsed();
-        written?;
-        if run >= options.warmup {
-            gpu.extend(rendered.timings.gpu.map(ms));
-            render.push(ms(rendered.timings.total));
-            end_to_end.push(ms(elapsed));
-            mean_steps = rendered.summary.mean_steps();
+        let stats = session.render_to_files(&request)?;
+        if run >= warmup {
+            end_to_end.push(ms(started.elapsed()));
+        }
+        streamed_stats = Some(stats);
+    }
+    let streamed_stats = streamed_stats.expect("at least one run");
+
+    let (gpu_ms, mean_steps, sdf_evaluations, frame) = if case.streamed {
+        (
+            streamed_stats.gpu_ms,
+            streamed_stats.mean_steps,
+            streamed_stats.diagnostics.sdf_evaluations,
+            None,
+        )
+    } else {
+        let (gpu_ms, rendered) = gpu_runs(session, &scene, &aovs, options.warmup, options.runs)?;
+        let evaluations = rendered
+            .frame
+            .channel("cost.Y")
+            .map(|cost| cost.iter().map(|c| *c as u64).sum());
+        (
+            gpu_ms,
+            rendered.summary.mean_steps(),
+            evaluations,
+            Some(rendered.frame),
+        )
+    };
+    let peak_resident_mb = crate::stats::peak_resident_mb();
+    drop(frame);
+
+    let beauty_only = AovSet::new([Aov::Beauty, Aov::Steps]);
+    let gpu_beauty_ms = if case.gl_peer {
+        gpu_runs(session, &scene, &beauty_only, options.warmup, options.runs)?.0
+    } else {
+        None
+    };
+
+    let mut cpu = Vec::new();
+    if !case.streamed {
+        for _ in 0..options.cpu_runs {
+            let started = Instant::now();
+            std::hint::black_box(crate::cpu::render(&scene, &aovs, 0)?);
+            cpu.push(ms(started.elapsed()));
         }
     }
-    let _ = std::fs::remove_dir_all(&folder);
-    let mut cpu = Vec::new();
-    for _ in 0..options.cpu_runs {
-        let started = Instant::now();
-        std::hint::black_box(crate::cpu::render(scene, &aovs, 0)?);
-        cpu.push(ms(started.elapsed()));
-    }
+    let cpu_ms = median(cpu);
 
-    let megapixels = f64::from(options.width) * f64::from(options.height) / 1e6;
-    let gpu_ms = (!gpu.is_empty()).then(|| median(gpu));
-    let render_ms = median(render);
-    let end_to_end_ms = median(end_to_end);
-    let cpu_ms = (!cpu.is_empty()).then(|| median(cpu));
-    Ok(SceneBench {
-        scene: name,
+    let gl_peer = (case.gl_peer && options.gl_peer).then(|| gl_peer(case, folder));
+    let tracers = if case.compare_tracers {
+        compare_tracers(session, options, &scene, &beauty_only)?
+    } else {
+        Vec::new()
+    };
+
+    let megapixels = f64::from(case.width) * f64::from(case.height) / 1e6;
+    let end_to_end_ms = median(end_to_end).expect("at least one run");
+    Ok(CaseBench {
+        case: case.name,
+        scene: case.source,
+        width: case.width,
+        height: case.height,
+        spp: scene.file.render.spp,
+        tracer: scene.file.render.tracer.name(),
         mean_steps,
+        sdf_evaluations,
         naga_ms: ms(naga),
         pipeline_ms: ms(pipeline),
         gpu_ms,
         gpu_mpix_per_s: gpu_ms.map(|t| megapixels / (t / 1e3)),
-        render_ms,
+        gpu_sdf_evaluations_per_s: ratio(sdf_evaluations.map(|n| n as f64), gpu_ms)
+            .map(|per_ms| per_ms * 1e3),
+        gpu_beauty_ms,
         end_to_end_ms,
-        end_to_end_mpix_per_s: megapixels / (end_to_end_ms / 1e3),
         end_to_end_over_gpu: gpu_ms.map(|g| end_to_end_ms / g),
+        peak_resident_mb,
         cpu_ms,
-        cpu_mpix_per_s: cpu_ms.map(|t| megapixels / (t / 1e3)),
-        gpu_speedup_over_cpu: cpu_ms.map(|c| c / gpu_ms.unwrap_or(render_ms)),
+        gpu_speedup_over_cpu: ratio(cpu_ms, gpu_ms),
+        gpu_speedup_over_gl: ratio(gl_peer.as_ref().and_then(|g| g.ms), gpu_beauty_ms),
+        gl_peer,
+        tracers,
     })
 }
 
-impl BenchReport {
-    /// The report as a Markdown table.
-    pub fn markdown(&self) -> String {
-        let opt = |v: Option<f64>, digits: usize| {
-            v.map_or_else(|| "n/a".to_owned(), |v| format!("{v:.digits$}"))
+/// The exact loop, the enhanced tracer with its defaults, and the exact loop
+/// at ten times the steps that both are compared with.
+fn compare_tracers(
+    session: &mut Session,
+    options: &BenchOptions,
+    scene: &Scene,
+    aovs: &AovSet,
+) -> Result<Vec<TracerBench>, Error> {
+    let settings = |err: crate::scene::InvalidValue| Error::Settings(err.to_string());
+    let with = |tracer| {
+        scene
+            .clone()
+            .with_tracer(Some(tracer), None, None)
+            .map_err(settings)
+    };
+    let mut reference = with(Tracer::Exact)?;
+    reference.file.render.max_steps = (scene.file.render.max_steps * 10).min(100_000);
+    session.renderer.prepare(&reference)?;
+    let (reference_ms, reference_render) = gpu_runs(session, &reference, aovs, 0, 1)?;
+    let psnr = |a: &crate::film::Frame, b: &crate::film::Frame| {
+        crate::compare::beauty_psnr(a, b).map_err(|err| Error::Settings(err.to_string()))
+    };
+    let mut rows = Vec::new();
+    let mut exact_frame = None;
+    for (name, tracer) in [("exact", Tracer::Exact), ("enhanced", Tracer::Enhanced)] {
+        let variant = with(tracer)?;
+        session.renderer.prepare(&variant)?;
+        let (gpu_ms, rendered) = gpu_runs(session, &variant, aovs, options.warmup, options.runs)?;
+        let psnr_vs_exact_db = match &exact_frame {
+            Some(exact) => Some(psnr(exact, &rendered.frame)?),
+            None => None,
         };
+        rows.push(TracerBench {
+            tracer: name,
+            max_steps: variant.file.render.max_steps,
+            mean_steps: rendered.summary.mean_steps(),
+            gpu_ms,
+            psnr_db: Some(psnr(&reference_render.frame, &rendered.frame)?),
+            psnr_vs_exact_db,
+        });
+        exact_frame.get_or_insert(rendered.frame);
+    }
+    rows.push(TracerBench {
+        tracer: "reference",
+        max_steps: reference.file.render.max_steps,
+        mean_steps: reference_render.summary.mean_steps(),
+        gpu_ms: reference_ms,
+        psnr_db: None,
+        psnr_vs_exact_db: None,
+    });
+    Ok(rows)
+}
+
+/// Runs benches/gl_peer.py at the case's size; a missing Python or moderngl
+/// is reported, not an error.
+fn gl_peer(case: &BenchCase, folder: &Path) -> GlPeer {
+    let unavailable = |why: String| GlPeer {
+        ms: None,
+        renderer: None,
+        unavailable: Some(why),
+    };
+    let script = folder.join("gl_peer.py");
+    if let Err(err) = std::fs::write(&script, GL_PEER_SCRIPT) {
+        return unavailable(format!("cannot write {}: {err}", script.display()));
+    }
+    let python = std::env::var("VKMARCH_PYTHON").unwrap_or_else(|_| "python3".to_owned());
+    let output = match std::process::Command::new(&python)
+        .arg(&script)
+        .arg(case.width.to_string())
+        .arg(case.height.to_string())
+        .output()
+    {
+        Ok(output) => output,
+        Err(err) => return unavailable(format!("cannot run {python}: {err}")),
+    };
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    if !output.status.success() {
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        let last = stderr.lines().last().unwrap_or("no message").trim();
+        return unavailable(format!(
+            "{python} benches/gl_peer.py failed ({last}); run benches/setup.sh to install moderngl"
+        ));
+    }
+    let renderer = stdout.lines().next().map(str::to_owned);
+    let ms = stdout
+        .split("median ")
+        .nth(1)
+        .and_then(|rest| rest.split(" ms").next())
+        .and_then(|n| n.parse().ok());
+    match ms {
+        Some(ms) => GlPeer {
+            ms: Some(ms),
+            renderer,
+            unavailable: None,
+        },
+        None => unavailable(format!("unexpected output from gl_peer.py: {stdout:?}")),
+    }
+}
+
+fn cell(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "n/a".to_owned(), |v| format!("{v:.digits$}"))
+}
+
+fn times(v: Option<f64>) -> String {
+    v.map_or_else(|| "n/a".to_owned(), |v| format!("{v:.2}x"))
+}
+
+impl BenchReport {
+    /// The report as Markdown tables.
+    pub fn markdown(&self) -> String {
         let mut out = format!(
-            "{w}x{h} on {device} ({driver}), median of {runs} runs, CPU reference on {threads} threads\n\n\
-             | scene | mean steps | naga ms | pipeline ms | GPU ms | GPU Mpix/s | render ms | end to end ms | end to end / GPU | CPU ms | GPU / CPU |\n\
-             | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
-            w = self.width,
-            h = self.height,
+            "{device} ({driver}); medians of {runs} runs after a warm-up; CPU reference on {threads} threads\n\n\
+             | case | size | mean steps | GPU ms | Mpix/s | G SDF evals/s | end to end ms | end to end / GPU | peak MB | CPU ms | GPU vs CPU | beauty-only GPU ms | GL peer ms | GPU vs GL |\n\
+             | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
             device = self.device,
             driver = self.driver,
             runs = self.runs,
             threads = self.cpu_threads,
         );
-        for s in &self.scenes {
+        for c in &self.cases {
             out.push_str(&format!(
-                "| {} | {:.2} | {:.1} | {:.1} | {} | {} | {:.1} | {:.1} | {} | {} | {} |\n",
-                s.scene,
-                s.mean_steps,
-                s.naga_ms,
-                s.pipeline_ms,
-                opt(s.gpu_ms, 1),
-                opt(s.gpu_mpix_per_s, 1),
-                s.render_ms,
-                s.end_to_end_ms,
-                opt(s.end_to_end_over_gpu, 2),
-                opt(s.cpu_ms, 1),
-                s.gpu_speedup_over_cpu
-                    .map_or_else(|| "n/a".to_owned(), |v| format!("{v:.1}x")),
+                "| {} | {}x{} | {:.2} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} |\n",
+                c.case,
+                c.width,
+                c.height,
+                c.mean_steps,
+                cell(c.gpu_ms, 1),
+                cell(c.gpu_mpix_per_s, 1),
+                cell(c.gpu_sdf_evaluations_per_s.map(|r| r / 1e9), 3),
+                c.end_to_end_ms,
+                times(c.end_to_end_over_gpu),
+                cell(c.peak_resident_mb, 0),
+                cell(c.cpu_ms, 0),
+                times(c.gpu_speedup_over_cpu),
+                cell(c.gpu_beauty_ms, 1),
+                cell(c.gl_peer.as_ref().and_then(|g| g.ms), 1),
+                times(c.gpu_speedup_over_gl),
             ));
+        }
+        let unavailable: Vec<_> = self
+            .cases
+            .iter()
+            .filter_map(|c| c.gl_peer.as_ref()?.unavailable.as_deref())
+            .collect();
+        if let Some(why) = unavailable.first() {
+            out.push_str(&format!("\nGL peer: {why}\n"));
+        }
+        let compared: Vec<_> = self
+            .cases
+            .iter()
+            .filter(|c| !c.tracers.is_empty())
+            .collect();
+        if !compared.is_empty() {
+            out.push_str(
+                "\nTracers, beauty only: PSNR against the exact loop at ten times the steps, and against the exact loop:\n\n\
+                 | case | tracer | max steps | mean steps | GPU ms | PSNR dB | PSNR vs exact dB | GL peer ms / GPU ms |\n\
+                 | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+            );
+            for c in compared {
+                let gl = c.gl_peer.as_ref().and_then(|g| g.ms);
+                for t in &c.tracers {
+                    out.push_str(&format!(
+                        "| {} | {} | {} | {:.2} | {} | {} | {} | {} |\n",
+                        c.case,
+                        t.tracer,
+                        t.max_steps,
+                        t.mean_steps,
+                        cell(t.gpu_ms, 1),
+                        t.psnr_db
+                            .map_or_else(|| "reference".to_owned(), |p| format!("{p:.1}")),
+                        cell(t.psnr_vs_exact_db, 1),
+                        times(ratio(gl, t.gpu_ms)),
+                    ));
+                }
+            }
         }
         out
     }
@@ -250,11 +612,22 @@ impl BenchReport {
 
 #[cfg(test)]
 mod tests {
-    use super::median;
+    use super::*;
 
     #[test]
     fn median_of_odd_and_even_counts() {
-        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert_eq!(median(vec![3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), Some(2.5));
+        assert_eq!(median(Vec::new()), None);
+    }
+
+    #[test]
+    fn every_case_scene_parses_at_full_and_quick_size() {
+        for quick in [false, true] {
+            for case in cases(quick) {
+                let scene = scene_of(&case).unwrap();
+                assert_eq!((scene.width(), scene.height()), (case.width, case.height));
+            }
+        }
     }
 }

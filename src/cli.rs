@@ -54,7 +54,7 @@ pub enum Command {
     Batch(BatchArgs),
     /// List Vulkan devices with their type, driver and API version.
     Devices,
-    /// Benchmark the tutorial's displaced stage against the CPU reference.
+    /// Run the benchmark suite: fixed cases on the GPU, end to end, and against the CPU reference and the GL peer.
     Bench(BenchArgs),
     /// Parse a scene and compile its kernel, without a GPU.
     Check(CheckArgs),
@@ -191,22 +191,29 @@ pub struct RenderArgs {
 
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
-    #[arg(long, default_value_t = 1920)]
-    pub width: u32,
-    #[arg(long, default_value_t = 1080)]
-    pub height: u32,
+    /// Only these cases, comma-separated: displaced-1080p, displaced-4k,
+    /// fifty-blend, lit-spp1, lit-spp4, stress, tiled-16k.
+    #[arg(long, value_name = "CASE,...", value_delimiter = ',')]
+    pub case: Vec<String>,
     /// Timed runs (after the warm-up).
-    #[arg(long, default_value_t = 7)]
-    pub runs: usize,
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub runs: u32,
     /// CPU reference runs; 0 skips the CPU baseline.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 1)]
     pub cpu_runs: usize,
+    /// Skip the GL fragment-shader peer (benches/gl_peer.py, which needs
+    /// Python's moderngl: benches/setup.sh installs it).
+    #[arg(long)]
+    pub no_gl_peer: bool,
     /// A tiny, seconds-long run that only checks the bench works.
     #[arg(long)]
     pub quick: bool,
     /// Also write the report as JSON.
     #[arg(long, value_name = "REPORT.json")]
     pub json: Option<PathBuf>,
+    /// Also write the Markdown tables to this file.
+    #[arg(long, value_name = "REPORT.md")]
+    pub markdown: Option<PathBuf>,
     /// Largest tile, WxH or N for NxN pixels, or auto, as for `render`.
     #[arg(long, default_value = "auto", value_name = "WxH")]
     pub tile: String,
@@ -293,19 +300,21 @@ impl Cli {
     }
 
     fn bench(&self, args: &BenchArgs) -> anyhow::Result<std::sync::Arc<Instance>> {
-        let options = if args.quick {
+        let mut options = if args.quick {
             BenchOptions::quick()
         } else {
             BenchOptions {
-                width: args.width,
-                height: args.height,
-                warmup: 2,
-                runs: args.runs,
+                runs: args.runs as usize,
                 cpu_runs: args.cpu_runs,
+                gl_peer: !args.no_gl_peer,
+                ..BenchOptions::full()
             }
         };
-        if let Some(path) = &args.json {
-            vkmarch::output::check_output_path(path).context("--json")?;
+        options.only.clone_from(&args.case);
+        for (flag, path) in [("--json", &args.json), ("--markdown", &args.markdown)] {
+            if let Some(path) = path {
+                vkmarch::output::check_output_path(path).context(flag)?;
+            }
         }
         let render_options = RenderOptions {
             tile: parse_tile(&args.tile)?,
@@ -314,10 +323,14 @@ impl Cli {
         let mut session = Session::new(&self.instance_options(), &self.selector(), render_options)
             .context("cannot start Vulkan")?;
         let report = bench::run(&mut session, &options).context("benchmark")?;
-        print!("{}", report.markdown());
+        let markdown = report.markdown();
+        print!("{markdown}");
         if let Some(path) = &args.json {
             let json = serde_json::to_vec_pretty(&report)?;
             vkmarch::output::StagedFile::write(path, &json)?.commit()?;
+        }
+        if let Some(path) = &args.markdown {
+            vkmarch::output::StagedFile::write(path, markdown.as_bytes())?.commit()?;
         }
         Ok(session.instance)
     }
@@ -366,6 +379,15 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
             render.hit_epsilon,
             scene.hit_cone()
         ),
+    }
+    if render.tracer == Tracer::Enhanced {
+        match scene.march_bound() {
+            Some((centre, radius)) => println!(
+                "  bounding sphere: centre ({}, {}, {}), radius {radius}",
+                centre.x, centre.y, centre.z
+            ),
+            None => println!("  bounding sphere: none (the field is not bounded)"),
+        }
     }
     println!(
         "  kernel compiled by naga in {compile_ms:.1} ms: {} SPIR-V words",

@@ -160,26 +160,67 @@ fn requested_aovs_only_reach_the_file() {
 }
 
 #[test]
-fn bench_quick_mode_runs() {
+fn bench_quick_mode_runs_every_case() {
     let Some(mut session) = common::session() else {
         return;
     };
     let report = bench::run(&mut session, &BenchOptions::quick()).unwrap();
-    assert_eq!((report.width, report.height), (160, 90));
-    assert_eq!(report.scenes.len(), bench::SCENES.len());
-    for scene in &report.scenes {
+    let names: Vec<_> = report.cases.iter().map(|c| c.case).collect();
+    assert_eq!(
+        names,
+        bench::cases(true)
+            .iter()
+            .map(|c| c.name)
+            .collect::<Vec<_>>()
+    );
+    for case in &report.cases {
+        assert!(case.end_to_end_ms > 0.0 && case.naga_ms > 0.0, "{case:?}");
+        assert!(case.mean_steps >= 1.0, "{case:?}");
         assert!(
-            scene.end_to_end_ms > 0.0 && scene.render_ms > 0.0,
-            "{scene:?}"
+            case.sdf_evaluations.unwrap() as f64 >= case.mean_steps,
+            "{case:?}"
         );
-        assert!(
-            scene.cpu_ms.unwrap() > 0.0 && scene.naga_ms > 0.0,
-            "{scene:?}"
+        assert_eq!(case.cpu_ms.is_some(), case.case != "tiled-16k", "{case:?}");
+        assert_eq!(
+            !case.tracers.is_empty(),
+            matches!(case.case, "displaced-1080p" | "fifty-blend" | "lit-spp1"),
+            "{case:?}"
         );
-        assert!(scene.mean_steps > 1.0, "{scene:?}");
+        for tracer in &case.tracers {
+            assert_eq!(
+                tracer.psnr_db.is_none(),
+                tracer.tracer == "reference",
+                "{tracer:?}"
+            );
+        }
     }
-    assert!(report.scenes[0].mean_steps <= 32.0);
-    assert!(report.markdown().contains("| examples/fifty-blend.toml |"));
+    // The stress case's every ray runs all of its steps, and evaluates the
+    // field once per step: it hits nothing, so no normals.
+    let stress = report.cases.iter().find(|c| c.case == "stress").unwrap();
+    assert_eq!(stress.mean_steps, 256.0);
+    assert_eq!(
+        stress.sdf_evaluations,
+        Some(256 * u64::from(stress.width * stress.height))
+    );
+    // The tutorial stage keeps its exact loop; enhanced tracing takes fewer
+    // steps on the blend of fifty primitives.
+    let displaced = &report.cases[0];
+    assert_eq!(displaced.tracer, "exact");
+    let fifty = report
+        .cases
+        .iter()
+        .find(|c| c.case == "fifty-blend")
+        .unwrap();
+    assert!(
+        fifty.tracers[1].mean_steps < fifty.tracers[0].mean_steps,
+        "{fifty:?}"
+    );
+    let markdown = report.markdown();
+    assert!(markdown.contains("| tiled-16k | 600x600 |"), "{markdown}");
+    assert!(
+        markdown.contains("| fifty-blend | enhanced |"),
+        "{markdown}"
+    );
     common::assert_validation_clean(&session);
 }
 

@@ -299,7 +299,10 @@ fn misses_hold_the_documented_fill_values() {
         return;
     };
     let enhanced = common::scene_from(SPHERE);
-    let exact = enhanced.clone().with_tracer(Some(Tracer::Exact), None, None).unwrap();
+    let exact = enhanced
+        .clone()
+        .with_tracer(Some(Tracer::Exact), None, None)
+        .unwrap();
     for scene in [&exact, &enhanced] {
         let frame = session
             .renderer
@@ -319,7 +322,11 @@ fn misses_hold_the_documented_fill_values() {
     // max_distance; the enhanced tracer's ray misses the sphere's bound and
     // evaluates nothing, its residual the gap between ray and bound.
     let mut corner = |scene: &Scene, name: &str| {
-        let frame = session.renderer.render(scene, &AovSet::all()).unwrap().frame;
+        let frame = session
+            .renderer
+            .render(scene, &AovSet::all())
+            .unwrap()
+            .frame;
         frame.channel(name).unwrap()[0]
     };
     assert!(corner(&exact, "t.Y") > 1000.0);

@@ -777,8 +777,14 @@ mod tests {
         let ray = ray_down(slope);
         let sin = 30f32.to_radians().sin();
         let analytic = 1.0 / sin;
-        let exact = march(&Block::of(&with_tracer(&scene, Tracer::Exact, 1.6, 0.0)), ray);
-        let enhanced = march(&Block::of(&with_tracer(&scene, Tracer::Enhanced, 1.6, 0.0)), ray);
+        let exact = march(
+            &Block::of(&with_tracer(&scene, Tracer::Exact, 1.6, 0.0)),
+            ray,
+        );
+        let enhanced = march(
+            &Block::of(&with_tracer(&scene, Tracer::Enhanced, 1.6, 0.0)),
+            ray,
+        );
         assert_eq!(exact.termination, Termination::Hit);
         assert_eq!(enhanced.termination, Termination::Hit);
         assert_eq!(enhanced.steps, exact.steps + 1);
@@ -800,8 +806,14 @@ mod tests {
         let angle = 5f32.to_radians();
         let ray = ray_down(angle.tan());
         let analytic = 1.0 / angle.sin();
-        let exact = march(&Block::of(&with_tracer(&scene, Tracer::Exact, 1.6, 0.0)), ray);
-        let enhanced = march(&Block::of(&with_tracer(&scene, Tracer::Enhanced, 1.6, 0.0)), ray);
+        let exact = march(
+            &Block::of(&with_tracer(&scene, Tracer::Exact, 1.6, 0.0)),
+            ray,
+        );
+        let enhanced = march(
+            &Block::of(&with_tracer(&scene, Tracer::Enhanced, 1.6, 0.0)),
+            ray,
+        );
         eprintln!(
             "5 degrees: {} steps exact, {} relaxed",
             exact.steps, enhanced.steps
@@ -860,7 +872,10 @@ mod tests {
         };
         let (mut with, mut without, mut hits, mut shaded_apart) = (0, 0, 0, 0);
         for (x, y) in (0..27).flat_map(|y| (0..48).map(move |x| (x, y))) {
-            let (a, b) = (trace_pixel_in(&bounded, x, y), trace_pixel_in(&unbounded, x, y));
+            let (a, b) = (
+                trace_pixel_in(&bounded, x, y),
+                trace_pixel_in(&unbounded, x, y),
+            );
             assert_eq!(a.termination, b.termination, "({x}, {y})");
             if a.termination == Termination::Hit {
                 // Both stop within hit_epsilon of the surface, from
@@ -873,8 +888,14 @@ mod tests {
             with += a.steps;
             without += b.steps;
         }
-        assert!(shaded_apart * 50 <= hits, "{shaded_apart} of {hits} hits shaded apart");
-        assert!(with * 3 < without, "{with} steps with the bound, {without} without");
+        assert!(
+            shaded_apart * 50 <= hits,
+            "{shaded_apart} of {hits} hits shaded apart"
+        );
+        assert!(
+            with * 3 < without,
+            "{with} steps with the bound, {without} without"
+        );
     }
 
     #[test]

@@ -1066,7 +1066,9 @@ fn localise_fields(body: &str) -> (String, std::collections::BTreeSet<usize>) {
         out.push_str(&rest[..at]);
         let after = &rest[at + READ.len()..];
         let end = after.find(']').expect("the generator closes every index");
-        let slot: usize = after[..end].parse().expect("the generator indexes by literal");
+        let slot: usize = after[..end]
+            .parse()
+            .expect("the generator indexes by literal");
         fields.insert(slot);
         out.push_str(&format!("scene_field_{slot}"));
         rest = &after[end + 1..];

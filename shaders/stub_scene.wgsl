@@ -17,8 +17,6 @@ const SCENE_LIGHTS: u32 = 11u;
 const SCENE_LIGHT_COUNT: u32 = 1u;
 const SCENE_MATERIALS: u32 = 13u;
 
-fn scene_load_fields() {}
-
 fn scene_map(p: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(sd_sphere(p - scene_params[0].xyz, scene_params[0].w), 0.0);
 }

@@ -7,7 +7,7 @@ mod common;
 
 use vkmarch::cpu;
 use vkmarch::film::AovSet;
-use vkmarch::scene::Scene;
+use vkmarch::scene::{Scene, Tracer};
 
 /// One scene per node kind: (name, the [object] table's TOML).
 const KINDS: &[(&str, &str)] = &[
@@ -131,8 +131,14 @@ fn user_wgsl_traces_like_the_built_in_sphere() {
     let Some(mut session) = common::session() else {
         return;
     };
-    let user = user_scene("width = 96\nheight = 96\nmax_steps = 96", "user_sphere");
-    let builtin = scene_for("type = \"sphere\"\nradius = 1.0");
+    // The exact loop: the enhanced tracer bounds the built-in sphere but not
+    // user WGSL, which would change the steps of rays that miss.
+    let exact = |scene: Scene| scene.with_tracer(Some(Tracer::Exact), None, None).unwrap();
+    let user = exact(user_scene(
+        "width = 96\nheight = 96\nmax_steps = 96",
+        "user_sphere",
+    ));
+    let builtin = exact(scene_for("type = \"sphere\"\nradius = 1.0"));
     let a = session
         .renderer
         .render(&user, &AovSet::all())

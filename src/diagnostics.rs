@@ -49,6 +49,7 @@ pub struct DiagnosticsTally {
     overstated: u64,
     worst: f32,
     has_gradient: bool,
+    has_termination: bool,
     overshoots: Option<u64>,
     sdf_evaluations: Option<u64>,
 }
@@ -64,6 +65,7 @@ impl DiagnosticsTally {
             overstated: 0,
             worst: 0.0,
             has_gradient: false,
+            has_termination: false,
             overshoots: None,
             sdf_evaluations: None,
         }
@@ -76,6 +78,7 @@ impl DiagnosticsTally {
         let gradient = frame.channel("grad.Y");
         let t = frame.channel("t.Y");
         self.has_gradient |= gradient.is_some();
+        self.has_termination |= termination.is_some();
         self.pixels += frame.pixel_count() as u64;
         let code = |i: usize| termination.and_then(|t| Termination::from_code(t[i]));
         for i in 0..frame.pixel_count() {
@@ -109,6 +112,17 @@ impl DiagnosticsTally {
             let sum: u64 = band.iter().map(|v| *v as u64).sum();
             self.sdf_evaluations = Some(self.sdf_evaluations.unwrap_or(0) + sum);
         }
+    }
+
+    /// Takes hits and rays out of steps from `summary` (the kernel's own
+    /// counts, always written) when the frame had no termination AOV to
+    /// count them from.
+    pub fn with_summary(mut self, summary: &crate::stats::TraceSummary) -> Self {
+        if !self.has_termination {
+            self.hits = summary.hits;
+            self.out_of_steps = summary.out_of_steps;
+        }
+        self
     }
 
     pub fn finish(self) -> Diagnostics {
@@ -253,6 +267,32 @@ mod tests {
             "t.toml",
         )
         .unwrap()
+    }
+
+    #[test]
+    fn without_the_termination_aov_hits_come_from_the_kernels_summary() {
+        // --aov steps,beauty: no termination channel to count from.
+        let frame = Frame::zeroed(4, 1, &AovSet::new([Aov::Steps]));
+        let summary = crate::stats::TraceSummary::from_planes(&[3.0; 4], &[1.0, 1.0, 2.0, 0.0]);
+        let mut tally = DiagnosticsTally::new(MarchSettings::of(&scene("")));
+        tally.add(&frame);
+        let d = tally.with_summary(&summary).finish();
+        assert_eq!(d.hits, 2);
+        assert_eq!(d.out_of_steps_fraction, 0.25);
+        assert!(d.lines()[0].starts_with("diagnostics: 50.00% hits, 25.00% out of steps"));
+        // With it, the channel's counts stand.
+        let f = frame_with_termination(&[1.0, 0.0, 0.0, 0.0]);
+        let mut tally = DiagnosticsTally::new(MarchSettings::of(&scene("")));
+        tally.add(&f);
+        assert_eq!(tally.with_summary(&summary).finish().hits, 1);
+    }
+
+    fn frame_with_termination(termination: &[f32]) -> Frame {
+        frame(
+            termination,
+            &vec![1.0; termination.len()],
+            &vec![0.0; termination.len()],
+        )
     }
 
     #[test]

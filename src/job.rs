@@ -392,7 +392,8 @@ impl Session {
         }
         let encode = encode + encode_started.elapsed();
 
-        let mut stats = self.stats(request, &traced, encode, tally.finish());
+        let diagnostics = tally.with_summary(&traced.summary).finish();
+        let mut stats = self.stats(request, &traced, encode, diagnostics);
         if let Some(path) = &request.stats {
             stats.total_ms = millis(started.elapsed());
             let json = serde_json::to_vec_pretty(&stats).expect("stats serialise");

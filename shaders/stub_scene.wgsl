@@ -17,6 +17,13 @@ const SCENE_LIGHTS: u32 = 11u;
 const SCENE_LIGHT_COUNT: u32 = 1u;
 const SCENE_MATERIALS: u32 = 13u;
 
+@group(0) @binding(3) var<storage, read> scene_fields: array<vec4<f32>>;
+var<private> scene_field_0: vec4<f32>;
+
+fn scene_load_fields() {
+    scene_field_0 = scene_fields[0];
+}
+
 fn scene_map(p: vec3<f32>) -> vec2<f32> {
-    return vec2<f32>(sd_sphere(p - scene_params[0].xyz, scene_params[0].w), 0.0);
+    return vec2<f32>(sd_sphere(p - scene_field_0.xyz, scene_field_0.w), 0.0);
 }

@@ -504,6 +504,7 @@ fn sample_offset(pixel: vec2<u32>, k: u32) -> vec3<f32> {
 @compute @workgroup_size(8, 8, 1)
 fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
     scene_time = params.time;
+    scene_load_fields();
     let id = invocation.xy;
     if (id.x >= params.tile_size.x || id.y >= params.tile_size.y) {
         return;

@@ -231,6 +231,18 @@ struct March {
     overshoots: u32,
 }
 
+impl March {
+    /// Before the first evaluation: out of steps unless a test ends it.
+    const NOT_STARTED: Self = Self {
+        t: 0.0,
+        residual: 0.0,
+        steps: 0,
+        termination: Termination::OutOfSteps,
+        object: -1.0,
+        overshoots: 0,
+    };
+}
+
 fn march(block: &Block<'_>, ray: Ray) -> March {
     let scene = block.scene;
     if scene.file.render.tracer == Tracer::Enhanced {
@@ -239,14 +251,7 @@ fn march(block: &Block<'_>, ray: Ray) -> March {
     let render = &scene.file.render;
     let step_scale = scene.step_multiplier();
     let mut t = 0.0f32;
-    let mut result = March {
-        t: 0.0,
-        residual: 0.0,
-        steps: 0,
-        termination: Termination::OutOfSteps,
-        object: -1.0,
-        overshoots: 0,
-    };
+    let mut result = March::NOT_STARTED;
     for i in 0..render.max_steps {
         let sample = map(&scene.compiled, ray.origin + t * ray.direction);
         let d = sample.x;
@@ -285,14 +290,7 @@ fn march_enhanced(block: &Block<'_>, ray: Ray) -> March {
     let mut omega = render.over_relaxation;
     let mut t = 0.0f32;
     let (mut origin_t, mut origin_radius, mut step) = (0.0f32, 0.0f32, 0.0f32);
-    let mut result = March {
-        t: 0.0,
-        residual: 0.0,
-        steps: 0,
-        termination: Termination::OutOfSteps,
-        object: -1.0,
-        overshoots: 0,
-    };
+    let mut result = March::NOT_STARTED;
     let mut far = render.max_distance;
     if let Some((centre, radius)) = block.bound {
         let to_origin = ray.origin - centre;

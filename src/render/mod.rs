@@ -320,6 +320,9 @@ impl Renderer {
                 DescriptorType::STORAGE_IMAGE,
                 DescriptorType::STORAGE_BUFFER,
                 DescriptorType::UNIFORM_BUFFER,
+                // The same parameters, read as storage (see scene_fields in
+                // src/sdf/compile.rs).
+                DescriptorType::STORAGE_BUFFER,
             ],
             shaders::TRACE_IMMEDIATE_SIZE,
         )?);
@@ -492,6 +495,7 @@ impl Renderer {
                         Binding::StorageImage(Arc::clone(&slot.image)),
                         Binding::StorageBuffer(Arc::clone(&slot.aov_planes)),
                         Binding::UniformBuffer(Arc::clone(&parameters)),
+                        Binding::StorageBuffer(Arc::clone(&parameters)),
                     ],
                 )
                 .map_err(RenderError::from)?,
@@ -614,7 +618,7 @@ fn scene_parameters(device: &Arc<Device>, scene: &Scene) -> Result<Buffer, VkErr
     let mut buffer = Buffer::new(
         device,
         size,
-        BufferUsageFlags::UNIFORM_BUFFER,
+        BufferUsageFlags::UNIFORM_BUFFER | BufferUsageFlags::STORAGE_BUFFER,
         MemoryLocation::Upload,
     )?;
     if !buffer.write(&bytes) {

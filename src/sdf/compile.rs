@@ -1036,11 +1036,47 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout) -> String {
     writeln!(out, "const SCENE_LIGHTS: u32 = {lights}u;").unwrap();
     writeln!(out, "const SCENE_LIGHT_COUNT: u32 = {light_count}u;").unwrap();
     writeln!(out, "const SCENE_MATERIALS: u32 = {materials}u;\n").unwrap();
-    out.push_str("fn scene_map(p: vec3<f32>) -> vec2<f32> {\n");
-    out.push_str(&generator.body);
+    let (body, fields) = localise_fields(&generator.body);
+    // lavapipe (Mesa 22) loads a uniform lane by lane, bounds-checked, at
+    // every use: inside the march loop that cost more than the field itself.
+    // The kernel copies the slots the field reads into private variables
+    // once per invocation, from the same buffer bound as storage: a variable
+    // stored from uniform loads makes lavapipe recompile at every dispatch.
+    out.push_str("@group(0) @binding(3) var<storage, read> scene_fields: array<vec4<f32>>;\n\n");
+    for slot in &fields {
+        writeln!(out, "var<private> scene_field_{slot}: vec4<f32>;").unwrap();
+    }
+    out.push_str("\nfn scene_load_fields() {\n");
+    for slot in &fields {
+        writeln!(out, "    scene_field_{slot} = scene_fields[{slot}];").unwrap();
+    }
+    out.push_str("}\n\nfn scene_map(p: vec3<f32>) -> vec2<f32> {\n");
+    out.push_str(&body);
     writeln!(out, "    return {result};").unwrap();
     out.push_str("}\n");
     out
+}
+
+/// `body` with each `scene_params[N]` read as the private `scene_field_N`,
+/// and the slots it reads.
+fn localise_fields(body: &str) -> (String, std::collections::BTreeSet<usize>) {
+    const READ: &str = "scene_params[";
+    let mut fields = std::collections::BTreeSet::new();
+    let mut out = String::with_capacity(body.len());
+    let mut rest = body;
+    while let Some(at) = rest.find(READ) {
+        out.push_str(&rest[..at]);
+        let after = &rest[at + READ.len()..];
+        let end = after.find(']').expect("the generator closes every index");
+        let slot: usize = after[..end]
+            .parse()
+            .expect("the generator indexes by literal");
+        fields.insert(slot);
+        out.push_str(&format!("scene_field_{slot}"));
+        rest = &after[end + 1..];
+    }
+    out.push_str(rest);
+    (out, fields)
 }
 
 #[cfg(test)]

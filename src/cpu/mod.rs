@@ -731,6 +731,17 @@ mod tests {
             .unwrap()
     }
 
+    /// `ray` marched by the exact loop and by the enhanced tracer at omega
+    /// 1.6 with no cone.
+    fn march_exact_and_relaxed(scene: &Scene, ray: Ray) -> (March, March) {
+        let exact = with_tracer(scene, Tracer::Exact, 1.6, 0.0);
+        let enhanced = with_tracer(scene, Tracer::Enhanced, 1.6, 0.0);
+        (
+            march(&Block::of(&exact), ray),
+            march(&Block::of(&enhanced), ray),
+        )
+    }
+
     /// The half-space y <= -1 seen by rays from the origin.
     fn floor_scene() -> Scene {
         let text = "version = 1\n[render]\nmax_steps = 200\n[object]\ntype = \"plane\"\nnormal = [0.0, 1.0, 0.0]\noffset = 1.0\n";
@@ -775,14 +786,7 @@ mod tests {
         let ray = ray_down(slope);
         let sin = 30f32.to_radians().sin();
         let analytic = 1.0 / sin;
-        let exact = march(
-            &Block::of(&with_tracer(&scene, Tracer::Exact, 1.6, 0.0)),
-            ray,
-        );
-        let enhanced = march(
-            &Block::of(&with_tracer(&scene, Tracer::Enhanced, 1.6, 0.0)),
-            ray,
-        );
+        let (exact, enhanced) = march_exact_and_relaxed(&scene, ray);
         assert_eq!(exact.termination, Termination::Hit);
         assert_eq!(enhanced.termination, Termination::Hit);
         assert_eq!(enhanced.steps, exact.steps + 1);
@@ -804,14 +808,7 @@ mod tests {
         let angle = 5f32.to_radians();
         let ray = ray_down(angle.tan());
         let analytic = 1.0 / angle.sin();
-        let exact = march(
-            &Block::of(&with_tracer(&scene, Tracer::Exact, 1.6, 0.0)),
-            ray,
-        );
-        let enhanced = march(
-            &Block::of(&with_tracer(&scene, Tracer::Enhanced, 1.6, 0.0)),
-            ray,
-        );
+        let (exact, enhanced) = march_exact_and_relaxed(&scene, ray);
         eprintln!(
             "5 degrees: {} steps exact, {} relaxed",
             exact.steps, enhanced.steps

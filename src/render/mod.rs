@@ -504,6 +504,7 @@ impl Renderer {
 
         let groups = aov_groups(aovs);
         let planes = planes_written(groups);
+        let frame_constants = PushConstants::for_frame(scene, groups);
         let submit = |slot: &mut TileSlot, descriptors: &Arc<DescriptorSet>, tile: Tile| {
             let pixels = u64::from(tile.width) * u64::from(tile.height);
             let mut commands = vec![
@@ -511,9 +512,7 @@ impl Renderer {
                 GpuCommand::Dispatch {
                     pipeline: Arc::clone(pipeline),
                     descriptors: Arc::clone(descriptors),
-                    push_constants: PushConstants::for_tile(scene, tile, groups)
-                        .bytes()
-                        .to_vec(),
+                    push_constants: frame_constants.for_tile(tile).bytes().to_vec(),
                     workgroups: [
                         tile.width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
                         tile.height.div_ceil(shaders::TRACE_WORKGROUP_SIZE[1]),

@@ -54,6 +54,7 @@ impl std::str::FromStr for TileSize {
     }
 }
 
+#[derive(Clone)]
 pub struct PushConstants {
     bytes: Vec<u8>,
     written: Vec<bool>,
@@ -89,14 +90,13 @@ impl PushConstants {
         self.put(member, &words);
     }
 
-    /// The block for tracing `tile` of `scene`, writing the AOV groups in
-    /// `aov_groups` (the kernel's AOV_GROUP_* bits).
-    pub fn for_tile(scene: &Scene, tile: Tile, aov_groups: u32) -> Self {
+    /// Everything but the tile for tracing a frame of `scene`, writing the
+    /// AOV groups in `aov_groups` (the kernel's AOV_GROUP_* bits); made once
+    /// per frame, since the bound takes a walk of the scene's tree.
+    pub fn for_frame(scene: &Scene, aov_groups: u32) -> Self {
         let file = &scene.file;
         let mut block = Self::new();
         block.u32s("image_size", &[scene.width(), scene.height()]);
-        block.u32s("tile_origin", &[tile.x, tile.y]);
-        block.u32s("tile_size", &[tile.width, tile.height]);
         block.u32s("max_steps", &[file.render.max_steps]);
         block.f32s("hit_epsilon", &[file.render.hit_epsilon]);
         block.f32s("max_distance", &[file.render.max_distance]);
@@ -118,6 +118,14 @@ impl PushConstants {
         );
         let (centre, radius) = scene.march_bound().unwrap_or((glam::Vec3::ZERO, -1.0));
         block.f32s("bound", &[centre.x, centre.y, centre.z, radius]);
+        block
+    }
+
+    /// The frame's block for tracing `tile`.
+    pub fn for_tile(&self, tile: Tile) -> Self {
+        let mut block = self.clone();
+        block.u32s("tile_origin", &[tile.x, tile.y]);
+        block.u32s("tile_size", &[tile.width, tile.height]);
         debug_assert!(
             block.unwritten().is_empty(),
             "Params members left unset: {:?}",
@@ -157,7 +165,7 @@ mod tests {
             width: 4,
             height: 2,
         };
-        let block = PushConstants::for_tile(&scene, tile, 7);
+        let block = PushConstants::for_frame(&scene, 7).for_tile(tile);
         assert_eq!(block.unwritten(), Vec::<&str>::new());
         let offset = |name: &str| {
             shaders::TRACE_IMMEDIATE_MEMBERS

@@ -148,6 +148,10 @@ pub struct RenderArgs {
     /// Seconds one tile may run on the GPU before the render fails.
     #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
     pub timeout: f64,
+    /// The most device memory to allocate, in MiB; past it the render fails
+    /// as if the GPU were that small (for shared GPUs).
+    #[arg(long, value_name = "MIB")]
+    pub max_device_memory: Option<f64>,
     /// Beauty samples per pixel (overrides render.spp).
     #[arg(long, value_name = "N")]
     pub spp: Option<u32>,
@@ -253,7 +257,10 @@ impl Cli {
                 return Ok(());
             }
         };
-        let errors = instance.map_or(0, |instance| instance.validation_errors());
+        // Read after the instance is gone: leaks are reported as it is destroyed.
+        let log = instance.as_ref().map(|instance| instance.validation_log());
+        drop(instance);
+        let errors = log.map_or(0, |log| log.errors());
         if errors > 0 {
             bail!("the Vulkan validation layer reported {errors} error(s)");
         }
@@ -602,9 +609,23 @@ pub fn plan_render(
             args.timeout
         );
     }
+    let device_memory_limit = args
+        .max_device_memory
+        .map(|mib| {
+            if mib.is_finite() && mib > 0.0 && mib <= (1u64 << 40) as f64 {
+                Ok((mib * 1024.0 * 1024.0) as u64)
+            } else {
+                Err(anyhow!(
+                    "--max-device-memory: must be a positive number of MiB, got {mib}"
+                ))
+            }
+        })
+        .transpose()?;
     let options = RenderOptions {
         tile: parse_tile(&args.tile)?,
         timeout: Duration::from_secs_f64(args.timeout),
+        device_memory_limit,
+        ..RenderOptions::default()
     };
     let mut request = render_request(args)?;
     if let Some(time) = args.time {

@@ -34,3 +34,15 @@ pub enum Error {
         source: Box<Error>,
     },
 }
+
+impl Error {
+    /// Whether the device is gone (lost, or abandoned with work still
+    /// running), so that rendering again needs a new session.
+    pub fn loses_device(&self) -> bool {
+        match self {
+            Error::Vulkan(err) | Error::Render(RenderError::Vulkan(err)) => err.loses_device(),
+            Error::Frame { source, .. } => source.loses_device(),
+            _ => false,
+        }
+    }
+}

@@ -211,7 +211,11 @@ impl Session {
     ) -> Result<Self, Error> {
         let started = Instant::now();
         let instance = Instance::new(instance_options)?;
-        let device = Device::new(Arc::clone(&instance), selector)?;
+        let device = Device::new(
+            Arc::clone(&instance),
+            selector,
+            render_options.device_memory_limit,
+        )?;
         let renderer = Renderer::new(device, render_options)?;
         Ok(Self {
             renderer,

@@ -7,12 +7,14 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn vkmarch(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vkmarch"))
+    let output = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
         .args(args)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .env_remove("VKMARCH_VALIDATE")
         .output()
-        .expect("the binary runs")
+        .expect("the binary runs");
+    common::assert_no_validation_messages(args, &output);
+    output
 }
 
 /// Runs a failing command and checks its one-line error and the empty folder.

@@ -33,7 +33,9 @@ fn command(args: &[&str]) -> Command {
 }
 
 fn vkmarch(args: &[&str]) -> Output {
-    command(args).output().expect("the binary runs")
+    let output = command(args).output().expect("the binary runs");
+    common::assert_no_validation_messages(args, &output);
+    output
 }
 
 /// A small sequence of the orbit example into `dir`, plus `extra` flags.

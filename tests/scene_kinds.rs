@@ -112,6 +112,43 @@ fn parameter_changes_reuse_the_pipeline() {
     common::assert_validation_clean(&session);
 }
 
+#[test]
+fn the_pipeline_cache_keeps_the_most_recently_used_kernels() {
+    let Some(mut session) = common::session_with(vkmarch::render::RenderOptions {
+        pipeline_cache: 2,
+        ..Default::default()
+    }) else {
+        return;
+    };
+    let sphere = scene_for("type = \"sphere\"\nradius = 0.5");
+    let boxed = scene_for("type = \"box\"\nsize = [1.0, 1.0, 1.0]");
+    let octahedron = scene_for("type = \"octahedron\"\nsize = 1.0");
+    let first = session.renderer.render(&sphere, &AovSet::all()).unwrap();
+    session.renderer.render(&boxed, &AovSet::all()).unwrap();
+    // The sphere is used again, so the box is the one evicted by the third.
+    session.renderer.render(&sphere, &AovSet::all()).unwrap();
+    session
+        .renderer
+        .render(&octahedron, &AovSet::all())
+        .unwrap();
+    assert_eq!(session.renderer.cached_pipelines(), 2);
+    assert_eq!(session.renderer.compiled_pipelines(), 3);
+    let again = session.renderer.render(&sphere, &AovSet::all()).unwrap();
+    assert_eq!(
+        session.renderer.compiled_pipelines(),
+        3,
+        "the sphere stayed"
+    );
+    session.renderer.render(&boxed, &AovSet::all()).unwrap();
+    assert_eq!(
+        session.renderer.compiled_pipelines(),
+        4,
+        "the box was evicted"
+    );
+    assert_eq!(first.summary.hits, again.summary.hits);
+    common::assert_validation_clean(&session);
+}
+
 /// A scene whose object is `function` from tests/data/blob.wgsl.
 fn user_scene(render: &str, function: &str) -> Scene {
     let text = format!(

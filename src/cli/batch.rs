@@ -213,7 +213,7 @@ fn locate(path: &Path, job: &Job, index: usize, err: &str) -> String {
 }
 
 fn same_options(a: &RenderOptions, b: &RenderOptions) -> bool {
-    a.tile == b.tile && a.timeout == b.timeout
+    a.tile == b.tile && a.timeout == b.timeout && a.device_memory_limit == b.device_memory_limit
 }
 
 pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<Option<std::sync::Arc<Instance>>> {
@@ -287,7 +287,7 @@ pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<Option<std::sync::Arc<
             job.name,
             plan.scene.display()
         ));
-        // The renderer's tile size and timeout are fixed when it is made.
+        // The renderer's tile size, timeout and memory limit are fixed when it is made.
         if session
             .as_ref()
             .is_some_and(|(options, _)| !same_options(options, &plan.options))
@@ -308,19 +308,27 @@ pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<Option<std::sync::Arc<
                 }
             },
         };
-        let pipelines_before = current.renderer.cached_pipelines();
+        let pipelines_before = current.renderer.compiled_pipelines();
+        let mut lost_device = false;
         let outcome = match execute(current, &plan, progress) {
             Ok(outcome) => outcome,
             Err(failed) => {
                 let message = format!("job {} ({}): {:#}", index + 1, job.name, failed.error);
                 fail(&mut report, message);
+                if failed.error.chain().any(|e| {
+                    e.downcast_ref::<vkmarch::Error>()
+                        .is_some_and(vkmarch::Error::loses_device)
+                }) {
+                    lost_device = true;
+                }
                 failed.outcome
             }
         };
-        report.pipelines_compiled = current
-            .renderer
-            .cached_pipelines()
-            .saturating_sub(pipelines_before);
+        report.pipelines_compiled = current.renderer.compiled_pipelines() - pipelines_before;
+        if lost_device {
+            // The next job gets a new device rather than fail on this one.
+            session = None;
+        }
         report.wall_s = job_started.elapsed().as_secs_f64();
         report.gpu_ms = outcome.gpu_ms;
         report.frames_rendered = outcome.rendered;

@@ -188,6 +188,11 @@ pub struct RenderOptions {
     pub tile: Option<TileSize>,
     /// How long one tile may take on the GPU before the render fails.
     pub timeout: Duration,
+    /// The most device memory the session may allocate, in bytes; `None`
+    /// leaves it to the driver.
+    pub device_memory_limit: Option<u64>,
+    /// The most compiled kernels kept; the least recently used goes first.
+    pub pipeline_cache: usize,
 }
 
 impl Default for RenderOptions {
@@ -195,6 +200,8 @@ impl Default for RenderOptions {
         Self {
             tile: None,
             timeout: Duration::from_secs(60),
+            device_memory_limit: None,
+            pipeline_cache: 32,
         }
     }
 }
@@ -302,8 +309,12 @@ pub struct Traced {
 pub struct Renderer {
     // Field order is drop order: everything made from the device goes first.
     tiles: Option<TileResources>,
-    /// Compiled kernels by the scene structure they trace.
-    pipelines: HashMap<String, Arc<ComputePipeline>>,
+    /// Compiled kernels by the scene structure they trace, with when each
+    /// was last used (in `prepare` calls), for evicting the oldest.
+    pipelines: HashMap<String, (Arc<ComputePipeline>, u64)>,
+    /// `prepare` calls so far, and kernels compiled so far.
+    prepared: u64,
+    compiled: usize,
     layout: Arc<PipelineLayout>,
     device: Arc<Device>,
     options: RenderOptions,
@@ -329,21 +340,32 @@ impl Renderer {
         Ok(Self {
             tiles: None,
             pipelines: HashMap::new(),
+            prepared: 0,
+            compiled: 0,
             layout,
             device,
             options,
         })
     }
 
-    /// Kernels compiled so far (one per distinct scene structure).
+    /// Kernels held now (one per distinct scene structure, up to the option's
+    /// `pipeline_cache`).
     pub fn cached_pipelines(&self) -> usize {
         self.pipelines.len()
+    }
+
+    /// Kernels compiled over the renderer's life, evicted ones included.
+    pub fn compiled_pipelines(&self) -> usize {
+        self.compiled
     }
 
     /// Compiles (or finds) the kernel for `scene`; returns its cache key.
     pub fn prepare(&mut self, scene: &Scene) -> Result<String, RenderError> {
         let key = scene.structure_key();
-        if !self.pipelines.contains_key(&key) {
+        self.prepared += 1;
+        if let Some((_, last_used)) = self.pipelines.get_mut(&key) {
+            *last_used = self.prepared;
+        } else {
             let compiled = scene.compile_kernel().map_err(RenderError::Shader)?;
             if compiled.immediate_members.len() != shaders::TRACE_IMMEDIATE_MEMBERS.len()
                 || compiled.immediate_size != shaders::TRACE_IMMEDIATE_SIZE
@@ -359,7 +381,21 @@ impl Renderer {
             }
             let pipeline =
                 ComputePipeline::new(&self.layout, &compiled.words, &compiled.entry_point)?;
-            self.pipelines.insert(key.clone(), Arc::new(pipeline));
+            // A long batch of distinct scenes must not hold every kernel it
+            // ever compiled: JIT drivers keep megabytes of code per pipeline.
+            if self.pipelines.len() >= self.options.pipeline_cache.max(1) {
+                let oldest = self
+                    .pipelines
+                    .iter()
+                    .min_by_key(|(_, (_, last_used))| *last_used)
+                    .map(|(key, _)| key.clone());
+                if let Some(oldest) = oldest {
+                    self.pipelines.remove(&oldest);
+                }
+            }
+            self.pipelines
+                .insert(key.clone(), (Arc::new(pipeline), self.prepared));
+            self.compiled += 1;
         }
         Ok(key)
     }
@@ -483,7 +519,7 @@ impl Renderer {
         for slot in &mut resources.slots {
             slot.commands.wait(timeout).map_err(RenderError::from)?;
         }
-        let pipeline = &self.pipelines[&key];
+        let pipeline = &self.pipelines[&key].0;
         let parameters =
             Arc::new(scene_parameters(&self.device, scene).map_err(RenderError::from)?);
         let mut descriptors = Vec::new();

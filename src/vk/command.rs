@@ -47,6 +47,18 @@ struct Pending {
     timed: bool,
 }
 
+/// How long a submission past its timeout may go on before it is abandoned.
+fn abandon_after(timeout: Duration) -> Duration {
+    timeout.clamp(Duration::from_secs(1), Duration::from_secs(30))
+}
+
+/// A submission left pending by an error is waited for this long on drop.
+const DROP_TIMEOUT: Duration = Duration::from_secs(60);
+
+fn nanos(duration: Duration) -> u64 {
+    u64::try_from(duration.as_nanos()).unwrap_or(u64::MAX)
+}
+
 /// A command pool with one reusable command buffer, its fence, and a
 /// two-entry timestamp query pool.
 pub struct Commands {
@@ -56,13 +68,17 @@ pub struct Commands {
     fence: vk::Fence,
     timestamps: vk::QueryPool,
     pending: Option<Pending>,
+    /// A submission never finished, so its handles may still be in use and
+    /// are leaked rather than destroyed.
+    abandoned: bool,
 }
 
 impl Commands {
     pub fn new(device: &Arc<Device>) -> VkResult<Self> {
+        // The pool holds this one buffer, so it is reset as a whole.
         let pool_info = vk::CommandPoolCreateInfo::default()
             .queue_family_index(device.queue_family)
-            .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER);
+            .flags(vk::CommandPoolCreateFlags::TRANSIENT);
         // SAFETY: the device is alive; the queue family exists.
         let pool = unsafe { device.raw.create_command_pool(&pool_info, None) }
             .call("vkCreateCommandPool")?;
@@ -73,6 +89,7 @@ impl Commands {
             fence: vk::Fence::null(),
             timestamps: vk::QueryPool::null(),
             pending: None,
+            abandoned: false,
         };
         let alloc_info = vk::CommandBufferAllocateInfo::default()
             .command_pool(pool)
@@ -102,6 +119,9 @@ impl Commands {
     /// Records `commands` and submits them without waiting; `wait` ends the
     /// submission. Fails if the previous one was not waited for.
     pub fn submit(&mut self, commands: Vec<GpuCommand>, what: &str) -> VkResult<()> {
+        if self.abandoned {
+            return Err(VkError::Abandoned);
+        }
         if self.pending.is_some() {
             return Err(VkError::Unsupported(format!(
                 "{what}: submitted while the previous submission is still pending"
@@ -110,12 +130,12 @@ impl Commands {
         let device = &self.device.raw;
         let begin = vk::CommandBufferBeginInfo::default()
             .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
-        // SAFETY: the buffer is not pending (every earlier submission was waited
-        // for) and its pool allows resetting.
+        // SAFETY: the pool's only buffer is not pending (every earlier
+        // submission was waited for).
         unsafe {
             device
-                .reset_command_buffer(self.buffer, vk::CommandBufferResetFlags::empty())
-                .call("vkResetCommandBuffer")?;
+                .reset_command_pool(self.pool, vk::CommandPoolResetFlags::empty())
+                .call("vkResetCommandPool")?;
             device
                 .begin_command_buffer(self.buffer, &begin)
                 .call("vkBeginCommandBuffer")?;
@@ -171,13 +191,31 @@ impl Commands {
             return Ok(None);
         };
         let device = &self.device.raw;
-        let timeout_ns = u64::try_from(timeout.as_nanos()).unwrap_or(u64::MAX);
         // SAFETY: the fence is live and was just submitted.
-        let waited = unsafe { device.wait_for_fences(&[self.fence], true, timeout_ns) };
+        let waited = unsafe { device.wait_for_fences(&[self.fence], true, nanos(timeout)) };
         if let Err(result) = waited {
             // The borrowed resources must outlive the GPU's use of them, so even
-            // after a timeout wait for the queue (a driver watchdog ends a hung one).
-            // SAFETY: the queue belongs to this device.
+            // after a timeout give the GPU time to finish (a driver watchdog ends
+            // a hung dispatch with VK_ERROR_DEVICE_LOST).
+            let still_running = result == vk::Result::TIMEOUT
+                // SAFETY: as above.
+                && unsafe {
+                    device.wait_for_fences(&[self.fence], true, nanos(abandon_after(timeout)))
+                } == Err(vk::Result::TIMEOUT);
+            if still_running {
+                // Freeing what the GPU may still write would be undefined: leak
+                // the submission's resources, and through them the device and
+                // instance, and refuse further work.
+                self.abandoned = true;
+                std::mem::forget(pending.commands);
+                std::mem::forget(Arc::clone(&self.device));
+                return Err(VkError::Timeout {
+                    what: pending.what,
+                    timeout,
+                    abandoned: Some(abandon_after(timeout)),
+                });
+            }
+            // SAFETY: the queue belongs to this device; its work has ended.
             let _ = unsafe { device.queue_wait_idle(self.device.queue) };
             // SAFETY: nothing is pending on the fence any more.
             let _ = unsafe { device.reset_fences(&[self.fence]) };
@@ -185,6 +223,7 @@ impl Commands {
                 vk::Result::TIMEOUT => VkError::Timeout {
                     what: pending.what,
                     timeout,
+                    abandoned: None,
                 },
                 other => VkError::Call {
                     call: "vkWaitForFences",
@@ -375,7 +414,10 @@ impl Drop for Commands {
         if self.pending.is_some() {
             // A render that failed between submit and wait: the GPU must be done
             // with the buffer and the resources before they go.
-            let _ = self.wait(Duration::MAX);
+            let _ = self.wait(DROP_TIMEOUT);
+        }
+        if self.abandoned {
+            return;
         }
         // SAFETY: nothing is pending any more (waited above); null handles from
         // a failed construction are ignored.

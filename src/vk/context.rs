@@ -3,7 +3,7 @@
 
 use std::ffi::{c_void, CStr};
 use std::fmt;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::Arc;
 
 use ash::vk;
@@ -18,11 +18,31 @@ pub struct InstanceOptions {
     pub validate: bool,
 }
 
-/// Counts what the validation layer reported; read after a render.
+/// Counts what the validation layer reported. It is shared, so a caller can
+/// still read it after the instance is gone: leaks are reported while the
+/// device and the instance are destroyed.
 #[derive(Debug, Default)]
-struct ValidationLog {
+pub struct ValidationLog {
     errors: AtomicUsize,
     warnings: AtomicUsize,
+    benign_warnings: AtomicUsize,
+}
+
+impl ValidationLog {
+    /// Error-level messages reported so far.
+    pub fn errors(&self) -> usize {
+        self.errors.load(Ordering::Relaxed)
+    }
+
+    /// Warning-level messages reported so far, less the known-benign ones.
+    pub fn warnings(&self) -> usize {
+        self.warnings.load(Ordering::Relaxed)
+    }
+
+    /// Warnings on the known-benign list, which are not printed.
+    pub fn benign_warnings(&self) -> usize {
+        self.benign_warnings.load(Ordering::Relaxed)
+    }
 }
 
 pub struct Instance {
@@ -30,8 +50,9 @@ pub struct Instance {
     raw: ash::Instance,
     debug_utils: Option<ash::ext::debug_utils::Instance>,
     messenger: vk::DebugUtilsMessengerEXT,
-    // Boxed so the messenger's user-data pointer stays valid until it is destroyed.
-    log: Box<ValidationLog>,
+    // Shared so the messenger's user-data pointer stays valid until it is
+    // destroyed, and the counts readable after that.
+    log: Arc<ValidationLog>,
     api_version: u32,
 }
 
@@ -43,6 +64,23 @@ impl fmt::Debug for Instance {
     }
 }
 
+/// Best-practices warnings that are true of vkmarch by design, with the reason
+/// each is benign; they are counted but not printed (RELIABILITY.md lists them).
+const BENIGN_WARNINGS: [(&str, &str); 3] = [
+    (
+        "UNASSIGNED-BestPractices-vkCreateInstance-specialuse-extension-debugging",
+        "debug_utils and validation_features are enabled only when validating",
+    ),
+    (
+        "UNASSIGNED-BestPractices-vkAllocateMemory-small-allocation",
+        "a renderer holds a handful of long-lived buffers, each with its own allocation",
+    ),
+    (
+        "UNASSIGNED-BestPractices-vkBindMemory-small-dedicated-allocation",
+        "as above: there is nothing to sub-allocate from",
+    ),
+];
+
 /// # Safety
 /// Called by the validation layer with valid callback data, and with the
 /// `ValidationLog` pointer registered at creation as user data.
@@ -53,20 +91,25 @@ unsafe extern "system" fn debug_callback(
     user_data: *mut c_void,
 ) -> vk::Bool32 {
     // SAFETY: the layer passes either null or valid callback data.
-    let message = unsafe { data.as_ref().and_then(|d| d.message_as_c_str()) }
-        .map(|m| m.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    // SAFETY: user_data is the boxed ValidationLog, alive as long as the messenger.
-    let log = unsafe { (user_data as *const ValidationLog).as_ref() };
+    let data = unsafe { data.as_ref() };
+    // SAFETY: the strings of valid callback data are null or valid C strings.
+    let text = |name: Option<&CStr>| name.map(|m| m.to_string_lossy().into_owned());
+    // SAFETY: as above.
+    let message = text(data.and_then(|d| unsafe { d.message_as_c_str() })).unwrap_or_default();
+    // SAFETY: as above.
+    let id = text(data.and_then(|d| unsafe { d.message_id_name_as_c_str() })).unwrap_or_default();
+    // SAFETY: user_data is the instance's ValidationLog, alive as long as the messenger.
+    let Some(log) = (unsafe { (user_data as *const ValidationLog).as_ref() }) else {
+        return vk::FALSE;
+    };
     let level = if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) {
-        if let Some(log) = log {
-            log.errors.fetch_add(1, Ordering::Relaxed);
-        }
+        log.errors.fetch_add(1, Ordering::Relaxed);
         "error"
+    } else if BENIGN_WARNINGS.iter().any(|(benign, _)| *benign == id) {
+        log.benign_warnings.fetch_add(1, Ordering::Relaxed);
+        return vk::FALSE;
     } else {
-        if let Some(log) = log {
-            log.warnings.fetch_add(1, Ordering::Relaxed);
-        }
+        log.warnings.fetch_add(1, Ordering::Relaxed);
         "warning"
     };
     eprintln!("vulkan {level} ({kind:?}): {message}");
@@ -120,9 +163,20 @@ impl Instance {
             }
             enabled_layers.push(VALIDATION_LAYER.as_ptr());
             enabled_extensions.push(ash::ext::debug_utils::NAME.as_ptr());
+            // SAFETY: entry is a loaded loader and the layer name is a valid C string.
+            let layer_extensions =
+                unsafe { entry.enumerate_instance_extension_properties(Some(VALIDATION_LAYER)) }
+                    .call("vkEnumerateInstanceExtensionProperties")?;
+            if !layer_extensions.iter().any(|e| {
+                e.extension_name_as_c_str()
+                    .is_ok_and(|n| n == ash::ext::validation_features::NAME)
+            }) {
+                return Err(VkError::NoValidationFeatures);
+            }
+            enabled_extensions.push(ash::ext::validation_features::NAME.as_ptr());
         }
 
-        let log = Box::<ValidationLog>::default();
+        let log = Arc::<ValidationLog>::default();
         let mut messenger_info = vk::DebugUtilsMessengerCreateInfoEXT::default()
             .message_severity(
                 vk::DebugUtilsMessageSeverityFlagsEXT::WARNING
@@ -134,7 +188,15 @@ impl Instance {
                     | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
             )
             .pfn_user_callback(Some(debug_callback))
-            .user_data(&*log as *const ValidationLog as *mut c_void);
+            .user_data(Arc::as_ptr(&log) as *mut c_void);
+        // Core checks are on by default; synchronization hazards and
+        // best-practice warnings are what a render farm's driver would not forgive.
+        let validation_checks = [
+            vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION,
+            vk::ValidationFeatureEnableEXT::BEST_PRACTICES,
+        ];
+        let mut validation_features =
+            vk::ValidationFeaturesEXT::default().enabled_validation_features(&validation_checks);
         let app_info = vk::ApplicationInfo::default()
             .application_name(c"vkmarch")
             .application_version(0)
@@ -147,7 +209,9 @@ impl Instance {
             .flags(flags);
         if options.validate {
             // Also reports problems inside vkCreateInstance/vkDestroyInstance.
-            create_info = create_info.push_next(&mut messenger_info);
+            create_info = create_info
+                .push_next(&mut messenger_info)
+                .push_next(&mut validation_features);
         }
         // SAFETY: every pointer in create_info refers to locals that outlive the call.
         let raw = unsafe { entry.create_instance(&create_info, None) }.call("vkCreateInstance")?;
@@ -161,7 +225,7 @@ impl Instance {
         };
         if options.validate {
             let debug_utils = ash::ext::debug_utils::Instance::new(&instance.entry, &instance.raw);
-            // SAFETY: the extension is enabled; the user data (the boxed log) lives in
+            // SAFETY: the extension is enabled; the user data (the shared log) lives in
             // `instance` and is dropped only after the messenger is destroyed.
             instance.messenger =
                 unsafe { debug_utils.create_debug_utils_messenger(&messenger_info, None) }
@@ -178,12 +242,17 @@ impl Instance {
 
     /// Error-level messages the validation layer has reported so far.
     pub fn validation_errors(&self) -> usize {
-        self.log.errors.load(Ordering::Relaxed)
+        self.log.errors()
     }
 
     /// Warning-level messages the validation layer has reported so far.
     pub fn validation_warnings(&self) -> usize {
-        self.log.warnings.load(Ordering::Relaxed)
+        self.log.warnings()
+    }
+
+    /// The validation counts, readable after the instance is destroyed.
+    pub fn validation_log(&self) -> Arc<ValidationLog> {
+        Arc::clone(&self.log)
     }
 
     /// Every physical device, in the driver's order (the order `--device N` uses).
@@ -380,6 +449,8 @@ pub struct Device {
     pub(super) queue: vk::Queue,
     pub(super) queue_family: u32,
     pub(super) memory_properties: vk::PhysicalDeviceMemoryProperties,
+    memory_limit: Option<u64>,
+    memory_in_use: AtomicU64,
     info: DeviceInfo,
     instance: Arc<Instance>,
 }
@@ -393,7 +464,14 @@ impl fmt::Debug for Device {
 }
 
 impl Device {
-    pub fn new(instance: Arc<Instance>, selector: &DeviceSelector) -> VkResult<Arc<Self>> {
+    /// Opens the chosen device. With `memory_limit`, allocations past that
+    /// many bytes in all fail as the driver's own out-of-memory would, so a
+    /// shared GPU can be capped and the failure path tested on any device.
+    pub fn new(
+        instance: Arc<Instance>,
+        selector: &DeviceSelector,
+        memory_limit: Option<u64>,
+    ) -> VkResult<Arc<Self>> {
         let info = selector.choose(instance.devices()?)?;
         let queue_family = info.compute_queue_family.ok_or(VkError::NoDevice)?;
         let priorities = [1.0f32];
@@ -418,9 +496,36 @@ impl Device {
             queue,
             queue_family,
             memory_properties,
+            memory_limit,
+            memory_in_use: AtomicU64::new(0),
             info,
             instance,
         }))
+    }
+
+    /// Bytes of device memory allocated now.
+    pub fn memory_in_use(&self) -> u64 {
+        self.memory_in_use.load(Ordering::Relaxed)
+    }
+
+    pub fn memory_limit(&self) -> Option<u64> {
+        self.memory_limit
+    }
+
+    /// Counts `bytes` as allocated, unless that would pass the limit.
+    pub(super) fn reserve_memory(&self, bytes: u64) -> bool {
+        self.memory_in_use
+            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |in_use| {
+                let total = in_use.checked_add(bytes)?;
+                self.memory_limit
+                    .is_none_or(|limit| total <= limit)
+                    .then_some(total)
+            })
+            .is_ok()
+    }
+
+    pub(super) fn release_memory(&self, bytes: u64) {
+        self.memory_in_use.fetch_sub(bytes, Ordering::Relaxed);
     }
 
     pub fn info(&self) -> &DeviceInfo {

@@ -20,6 +20,8 @@ pub enum MemoryLocation {
     Upload,
 }
 
+/// Allocates memory for one resource and counts it against the device's
+/// limit; `release` gives the bytes back when the memory is freed.
 fn allocate(
     device: &Device,
     requirements: vk::MemoryRequirements,
@@ -57,17 +59,39 @@ fn allocate(
                 .flatten()
         })
         .ok_or(VkError::NoMemoryType { wanted })?;
+    let bytes = requirements.size;
+    let out_of_memory = |result| VkError::OutOfMemory {
+        bytes,
+        in_use: device.memory_in_use(),
+        limit: device.memory_limit(),
+        result,
+    };
+    if !device.reserve_memory(bytes) {
+        return Err(out_of_memory(vk::Result::ERROR_OUT_OF_DEVICE_MEMORY));
+    }
     let info = vk::MemoryAllocateInfo::default()
-        .allocation_size(requirements.size)
+        .allocation_size(bytes)
         .memory_type_index(type_index);
     // SAFETY: the device is alive and the type index is one of its memory types.
-    unsafe { device.raw.allocate_memory(&info, None) }.call("vkAllocateMemory")
+    unsafe { device.raw.allocate_memory(&info, None) }.map_err(|result| {
+        device.release_memory(bytes);
+        match result {
+            vk::Result::ERROR_OUT_OF_DEVICE_MEMORY | vk::Result::ERROR_OUT_OF_HOST_MEMORY => {
+                out_of_memory(result)
+            }
+            result => VkError::Call {
+                call: "vkAllocateMemory",
+                result,
+            },
+        }
+    })
 }
 
 pub struct Buffer {
     device: Arc<Device>,
     pub(super) raw: vk::Buffer,
     memory: vk::DeviceMemory,
+    memory_bytes: u64,
     size: u64,
     mapped: Option<NonNull<u8>>,
 }
@@ -96,12 +120,14 @@ impl Buffer {
             device: Arc::clone(device),
             raw,
             memory: vk::DeviceMemory::null(),
+            memory_bytes: 0,
             size,
             mapped: None,
         };
         // SAFETY: raw is a live buffer of this device.
         let requirements = unsafe { device.raw.get_buffer_memory_requirements(raw) };
         buffer.memory = allocate(device, requirements, location)?;
+        buffer.memory_bytes = requirements.size;
         // SAFETY: the memory was allocated for this buffer's requirements and is unbound.
         unsafe { device.raw.bind_buffer_memory(raw, buffer.memory, 0) }
             .call("vkBindBufferMemory")?;
@@ -163,6 +189,7 @@ impl Drop for Buffer {
             self.device.raw.destroy_buffer(self.raw, None);
             self.device.raw.free_memory(self.memory, None);
         }
+        self.device.release_memory(self.memory_bytes);
     }
 }
 
@@ -171,6 +198,7 @@ pub struct StorageImage {
     device: Arc<Device>,
     pub(super) raw: vk::Image,
     memory: vk::DeviceMemory,
+    memory_bytes: u64,
     pub(super) view: vk::ImageView,
     width: u32,
     height: u32,
@@ -202,6 +230,7 @@ impl StorageImage {
             device: Arc::clone(device),
             raw,
             memory: vk::DeviceMemory::null(),
+            memory_bytes: 0,
             view: vk::ImageView::null(),
             width,
             height,
@@ -209,6 +238,7 @@ impl StorageImage {
         // SAFETY: raw is a live image of this device.
         let requirements = unsafe { device.raw.get_image_memory_requirements(raw) };
         image.memory = allocate(device, requirements, MemoryLocation::Device)?;
+        image.memory_bytes = requirements.size;
         // SAFETY: the memory was allocated for this image's requirements and is unbound.
         unsafe { device.raw.bind_image_memory(raw, image.memory, 0) }.call("vkBindImageMemory")?;
         let view_info = vk::ImageViewCreateInfo::default()
@@ -249,5 +279,6 @@ impl Drop for StorageImage {
             self.device.raw.destroy_image(self.raw, None);
             self.device.raw.free_memory(self.memory, None);
         }
+        self.device.release_memory(self.memory_bytes);
     }
 }

@@ -14,7 +14,9 @@ mod pipeline;
 use ash::vk;
 
 pub use command::{Commands, GpuCommand};
-pub use context::{Device, DeviceInfo, DeviceKind, DeviceSelector, Instance, InstanceOptions};
+pub use context::{
+    Device, DeviceInfo, DeviceKind, DeviceSelector, Instance, InstanceOptions, ValidationLog,
+};
 pub use memory::{Buffer, MemoryLocation, StorageImage};
 pub use pipeline::{Binding, ComputePipeline, DescriptorSet, PipelineLayout};
 
@@ -45,20 +47,72 @@ pub enum VkError {
     NoValidationLayer,
     #[error("validation needs VK_EXT_debug_utils, which this Vulkan loader does not offer")]
     NoDebugUtils,
+    #[error(
+        "the validation layer offers no VK_EXT_validation_features, needed for synchronization \
+         and best-practices checks; install vulkan-validationlayers 1.2.135 or newer"
+    )]
+    NoValidationFeatures,
     #[error("no memory type of the device is {wanted}; the driver cannot hold this buffer")]
     NoMemoryType { wanted: &'static str },
     #[error(
-        "the GPU did not finish {what} within {timeout:?}; render smaller tiles \
-         (--tile), use fewer steps, or raise --timeout"
+        "the GPU did not finish {what} within {timeout:?}{}; render smaller tiles \
+         (--tile), use fewer steps, or raise --timeout",
+        abandoned.map(|grace| format!(
+            " and was still running {grace:?} later, so the device was abandoned \
+             with its memory (rendering again needs a new device: a new process, or \
+             batch's next job)"
+        )).unwrap_or_default()
     )]
     Timeout {
         what: String,
         timeout: std::time::Duration,
+        /// How much longer the submission was given before it was abandoned.
+        abandoned: Option<std::time::Duration>,
+    },
+    #[error(
+        "the device was abandoned after a submission that never finished; \
+         start a new session (a new vkmarch process) to render again"
+    )]
+    Abandoned,
+    #[error(
+        "out of device memory: vkAllocateMemory of {} returned {result:?} with {} in use{}; \
+         render smaller tiles (--tile), fewer AOVs or a smaller image",
+        mib(*bytes), mib(*in_use),
+        limit.map(|l| format!(" (the limit is {}, set by --max-device-memory)", mib(l))).unwrap_or_default()
+    )]
+    OutOfMemory {
+        bytes: u64,
+        in_use: u64,
+        limit: Option<u64>,
+        result: vk::Result,
     },
     #[error("invalid SPIR-V: {0}")]
     Spirv(String),
     #[error("{0}")]
     Unsupported(String),
+}
+
+impl VkError {
+    /// Whether the device can take no more work: lost, or abandoned with a
+    /// submission still running.
+    pub fn loses_device(&self) -> bool {
+        matches!(
+            self,
+            VkError::Abandoned
+                | VkError::Timeout {
+                    abandoned: Some(_),
+                    ..
+                }
+                | VkError::Call {
+                    result: vk::Result::ERROR_DEVICE_LOST,
+                    ..
+                }
+        )
+    }
+}
+
+fn mib(bytes: u64) -> String {
+    format!("{:.1} MiB", bytes as f64 / (1024.0 * 1024.0))
 }
 
 fn hint(result: vk::Result) -> &'static str {

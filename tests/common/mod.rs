@@ -35,13 +35,28 @@ pub fn session() -> Option<Session> {
     session_with(RenderOptions::default())
 }
 
-/// Fails the test if the validation layer reported any error.
+/// Fails the test if the validation layer (core, synchronization and
+/// best-practices checks) reported any error, or any warning not on the
+/// documented benign list.
 pub fn assert_validation_clean(session: &Session) {
     assert!(session.instance.validating(), "validation layer not active");
     assert_eq!(
-        session.instance.validation_errors(),
-        0,
-        "the validation layer reported errors (see stderr)"
+        (
+            session.instance.validation_errors(),
+            session.instance.validation_warnings()
+        ),
+        (0, 0),
+        "the validation layer reported errors or warnings (see stderr)"
+    );
+}
+
+/// Fails if the binary's stderr holds any validation message (the binary
+/// fails on errors itself; warnings not on the benign list must fail too).
+pub fn assert_no_validation_messages(args: &[&str], output: &std::process::Output) {
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        !stderr.contains("vulkan warning") && !stderr.contains("vulkan error"),
+        "{args:?}: the validation layer spoke:\n{stderr}"
     );
 }
 

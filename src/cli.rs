@@ -61,6 +61,23 @@ pub enum Command {
     /// Describe an EXR: parts, channels and value ranges; for a vkmarch
     /// file, its settings and the diagnostics summary.
     Inspect(InspectArgs),
+    /// Check that two EXRs of one scene (say, from two devices) agree within
+    /// the cross-device tolerance; exits 1 where they do not.
+    Compare(CompareArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct CompareArgs {
+    /// The first EXR, with the steps, termination and beauty AOVs.
+    pub first: PathBuf,
+    /// The second EXR, of the same scene and size.
+    pub second: PathBuf,
+    /// The largest share of pixels whose step count or termination may differ.
+    #[arg(long, default_value_t = 0.005, value_name = "SHARE")]
+    pub steps_share: f64,
+    /// The largest beauty difference where the rays agree.
+    #[arg(long, default_value_t = 1e-3, value_name = "DIFFERENCE")]
+    pub beauty: f32,
 }
 
 #[derive(Debug, clap::Args)]
@@ -256,6 +273,7 @@ impl Cli {
                 print!("{}", inspection.report);
                 return Ok(());
             }
+            Command::Compare(args) => return compare(args),
         };
         // Read after the instance is gone: leaks are reported as it is destroyed.
         let log = instance.as_ref().map(|instance| instance.validation_log());
@@ -666,6 +684,46 @@ pub fn plan_render(
 }
 
 /// What executing a plan did, as far as it got.
+
+fn compare(args: &CompareArgs) -> anyhow::Result<()> {
+    if !(0.0..=1.0).contains(&args.steps_share) {
+        bail!(
+            "--steps-share: must be between 0 and 1, got {}",
+            args.steps_share
+        );
+    }
+    if !(args.beauty.is_finite() && args.beauty >= 0.0) {
+        bail!(
+            "--beauty: must be a finite difference of at least 0, got {}",
+            args.beauty
+        );
+    }
+    let tolerance = vkmarch::compare::Tolerance {
+        steps_share: args.steps_share,
+        beauty: args.beauty,
+    };
+    let agreement = vkmarch::compare::file_agreement(&args.first, &args.second, &tolerance)?;
+    println!(
+        "{} pixels: step counts differ on {} ({:.3}%, at most {:.3}% allowed); where rays agree, \
+         the beauty differs by at most {:.3e} ({} pixel(s) over {:.0e})",
+        agreement.pixels,
+        agreement.steps_differ,
+        100.0 * agreement.steps_share(),
+        100.0 * tolerance.steps_share,
+        agreement.beauty_max,
+        agreement.beauty_over,
+        tolerance.beauty,
+    );
+    if !agreement.within(&tolerance) {
+        bail!(
+            "{} and {} differ by more than the tolerance",
+            args.first.display(),
+            args.second.display()
+        );
+    }
+    Ok(())
+}
+
 #[derive(Debug, Default)]
 pub struct Outcome {
     pub rendered: usize,

@@ -1,5 +1,10 @@
 //! Image comparison: how far one render's beauty is from another's, as PSNR,
-//! for tests and benchmarks that trade tracer accuracy for steps.
+//! for tests and benchmarks that trade tracer accuracy for steps; and whether
+//! two renders of one scene agree within the tolerance vkmarch promises
+//! across devices (`vkmarch compare`, RELIABILITY.md).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 
 use crate::film::{Aov, Frame};
 
@@ -10,6 +15,195 @@ pub enum CompareError {
     NoBeauty(&'static str),
     #[error("the frames differ in size: {0}x{1} against {2}x{3}")]
     SizeDiffers(u32, u32, u32, u32),
+    #[error("the {which} frame has no channel {channel}")]
+    NoChannel {
+        which: &'static str,
+        channel: &'static str,
+    },
+    #[error("{path}: not a readable EXR file: {message}")]
+    Unreadable { path: PathBuf, message: String },
+    #[error(
+        "{path}: no channel {channel}; compare needs the steps, termination and beauty AOVs \
+         in one file (render without --split-aovs, with --aov including steps,termination,beauty)"
+    )]
+    MissingChannel {
+        path: PathBuf,
+        channel: &'static str,
+    },
+}
+
+/// How far two renders of one scene on different devices may differ: step
+/// counts on at most `steps_share` of the pixels, and, where the step count
+/// and termination agree, every beauty channel by at most `beauty`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerance {
+    pub steps_share: f64,
+    pub beauty: f32,
+}
+
+impl Default for Tolerance {
+    fn default() -> Self {
+        Self {
+            steps_share: 0.005,
+            beauty: 1e-3,
+        }
+    }
+}
+
+/// How two renders differ, by the measures of `Tolerance`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Agreement {
+    pub pixels: usize,
+    /// Pixels whose step count or termination differ.
+    pub steps_differ: usize,
+    /// The largest beauty difference over pixels whose rays agree.
+    pub beauty_max: f32,
+    /// Pixels whose rays agree but whose beauty differs by more than the tolerance.
+    pub beauty_over: usize,
+}
+
+impl Agreement {
+    pub fn steps_share(&self) -> f64 {
+        self.steps_differ as f64 / self.pixels.max(1) as f64
+    }
+
+    pub fn within(&self, tolerance: &Tolerance) -> bool {
+        self.steps_share() <= tolerance.steps_share && self.beauty_over == 0
+    }
+}
+
+/// The channels `agreement` compares, as vkmarch names them.
+const COMPARED: [&str; 6] = ["steps.Y", "termination.Y", "R", "G", "B", "A"];
+
+/// Compares the channels of two renders the same size, looked up by name.
+fn agreement_of<'a>(
+    pixels: usize,
+    a: impl Fn(&'static str) -> &'a [f32],
+    b: impl Fn(&'static str) -> &'a [f32],
+    tolerance: &Tolerance,
+) -> Agreement {
+    let [(steps_a, steps_b), (end_a, end_b), beauty @ ..] = COMPARED.map(|name| (a(name), b(name)));
+    let mut result = Agreement {
+        pixels,
+        steps_differ: 0,
+        beauty_max: 0.0,
+        beauty_over: 0,
+    };
+    for i in 0..pixels {
+        if steps_a[i].to_bits() != steps_b[i].to_bits() || end_a[i].to_bits() != end_b[i].to_bits()
+        {
+            result.steps_differ += 1;
+            continue;
+        }
+        let worst = beauty
+            .iter()
+            .map(|(x, y)| (x[i] - y[i]).abs())
+            .fold(
+                0.0f32,
+                |m, d| if d.is_nan() { f32::INFINITY } else { m.max(d) },
+            );
+        result.beauty_max = result.beauty_max.max(worst);
+        if worst > tolerance.beauty {
+            result.beauty_over += 1;
+        }
+    }
+    result
+}
+
+/// How two frames of one scene agree (see `Tolerance`).
+pub fn frame_agreement(
+    a: &Frame,
+    b: &Frame,
+    tolerance: &Tolerance,
+) -> Result<Agreement, CompareError> {
+    if (a.width, a.height) != (b.width, b.height) {
+        return Err(CompareError::SizeDiffers(
+            a.width, a.height, b.width, b.height,
+        ));
+    }
+    for (frame, which) in [(a, "first"), (b, "second")] {
+        if let Some(channel) = COMPARED.into_iter().find(|c| frame.channel(c).is_none()) {
+            return Err(CompareError::NoChannel { which, channel });
+        }
+    }
+    Ok(agreement_of(
+        a.pixel_count(),
+        |name| a.channel(name).unwrap_or_default(),
+        |name| b.channel(name).unwrap_or_default(),
+        tolerance,
+    ))
+}
+
+/// The first part of an EXR: its size and float channels by name.
+struct ExrChannels {
+    width: u32,
+    height: u32,
+    channels: HashMap<String, Vec<f32>>,
+}
+
+fn read_channels(path: &Path) -> Result<ExrChannels, CompareError> {
+    use exr::prelude::*;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|err| CompareError::Unreadable {
+            path: path.to_owned(),
+            message: err.to_string(),
+        })?;
+    let size = image.layer_data.size;
+    let channels = image
+        .layer_data
+        .channel_data
+        .list
+        .into_iter()
+        .map(|c| {
+            let values = c.sample_data.values_as_f32().collect();
+            (c.name.to_string(), values)
+        })
+        .collect();
+    Ok(ExrChannels {
+        width: size.width() as u32,
+        height: size.height() as u32,
+        channels,
+    })
+}
+
+/// How the renders in two EXR files agree (see `Tolerance`).
+pub fn file_agreement(
+    a: &Path,
+    b: &Path,
+    tolerance: &Tolerance,
+) -> Result<Agreement, CompareError> {
+    let (first, second) = (read_channels(a)?, read_channels(b)?);
+    if (first.width, first.height) != (second.width, second.height) {
+        return Err(CompareError::SizeDiffers(
+            first.width,
+            first.height,
+            second.width,
+            second.height,
+        ));
+    }
+    for (file, path) in [(&first, a), (&second, b)] {
+        if let Some(channel) = COMPARED
+            .into_iter()
+            .find(|c| !file.channels.contains_key(*c))
+        {
+            return Err(CompareError::MissingChannel {
+                path: path.to_owned(),
+                channel,
+            });
+        }
+    }
+    Ok(agreement_of(
+        first.width as usize * first.height as usize,
+        |name| first.channels[name].as_slice(),
+        |name| second.channels[name].as_slice(),
+        tolerance,
+    ))
 }
 
 /// The peak signal-to-noise ratio of `b`'s beauty against `a`'s, in dB:

@@ -685,3 +685,69 @@ fn inspect_describes_a_render_and_refuses_other_files() {
         &["missing.exr: not a readable EXR file"],
     );
 }
+
+#[test]
+fn compare_accepts_equal_renders_and_refuses_different_ones() {
+    if !common::vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("cli-compare");
+    let path = |name: &str| dir.join(name).to_str().unwrap().to_owned();
+    let render = |name: &str, extra: &[&str]| {
+        let mut args = vec!["--validate", "render", "--width", "64", "--height", "48"];
+        args.extend_from_slice(extra);
+        let out = path(name);
+        args.extend_from_slice(&["-o", &out]);
+        let output = vkmarch(&args);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    };
+    let lit = "examples/lit.toml";
+    render("a.exr", &[lit, "--tile", "16"]);
+    render("b.exr", &[lit, "--tile", "40x24"]);
+    render("steps.exr", &[lit, "--tracer", "exact"]);
+    let flat = std::fs::read_to_string("examples/seed/flat.toml").unwrap();
+    let green = write(
+        &dir,
+        "green.toml",
+        flat.replace("color = [1.0, 0.0, 0.0]", "color = [0.0, 1.0, 0.0]")
+            .as_bytes(),
+    );
+    render("red.exr", &["examples/seed/flat.toml"]);
+    render("green.exr", &[green.to_str().unwrap()]);
+    let output = vkmarch(&["compare", &path("a.exr"), &path("b.exr")]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{stdout}");
+    assert!(
+        stdout.contains("3072 pixels: step counts differ on 0 (0.000%"),
+        "{stdout}"
+    );
+    // The exact loop takes other step counts than the enhanced one.
+    assert_fails_with(
+        &path("a.exr"),
+        &path("steps.exr"),
+        "differ by more than the tolerance",
+    );
+    // Every ray agrees, but the colour does not.
+    let output = vkmarch(&["compare", &path("red.exr"), &path("green.exr")]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("step counts differ on 0 (0.000%"),
+        "{stdout}"
+    );
+    assert_fails_with(
+        &path("red.exr"),
+        &path("green.exr"),
+        "differ by more than the tolerance",
+    );
+}
+
+fn assert_fails_with(first: &str, second: &str, expected: &str) {
+    let output = vkmarch(&["compare", first, second]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains(expected), "{stderr}");
+}

@@ -420,3 +420,31 @@ fn gpu_timestamps_are_reported() {
         assert!(gpu > std::time::Duration::ZERO && gpu <= rendered.timings.total);
     }
 }
+
+/// The cross-device tolerance `vkmarch compare` checks (RELIABILITY.md)
+/// holds between the GPU and the CPU reference, the most different
+/// "device" there is, on scenes of every kind of shading.
+#[test]
+fn gpu_and_cpu_reference_agree_within_the_cross_device_tolerance() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let tolerance = vkmarch::compare::Tolerance::default();
+    for example in [
+        "examples/seed/displaced.toml",
+        "examples/lit.toml",
+        "examples/smooth-blob.toml",
+        "examples/csg-classic.toml",
+        "examples/twisted-column.toml",
+    ] {
+        let scene = common::load_scene(example)
+            .with_resolution(Some(96), Some(64))
+            .unwrap();
+        let gpu = session.renderer.render(&scene, &AovSet::all()).unwrap();
+        let cpu = cpu::render(&scene, &AovSet::all(), 0).unwrap();
+        let agreement = vkmarch::compare::frame_agreement(&gpu.frame, &cpu, &tolerance).unwrap();
+        eprintln!("{example}: {agreement:?}");
+        assert!(agreement.within(&tolerance), "{example}: {agreement:?}");
+    }
+    common::assert_validation_clean(&session);
+}

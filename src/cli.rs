@@ -683,8 +683,6 @@ pub fn plan_render(
     })
 }
 
-/// What executing a plan did, as far as it got.
-
 fn compare(args: &CompareArgs) -> anyhow::Result<()> {
     if !(0.0..=1.0).contains(&args.steps_share) {
         bail!(
@@ -724,6 +722,7 @@ fn compare(args: &CompareArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// What executing a plan did, as far as it got.
 #[derive(Debug, Default)]
 pub struct Outcome {
     pub rendered: usize,

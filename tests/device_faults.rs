@@ -222,3 +222,40 @@ fn batch_gives_the_job_after_a_hung_one_a_new_device() {
         ["after.exr", "jobs.toml", "slow.toml"]
     );
 }
+
+#[test]
+fn a_user_function_that_never_returns_times_out_and_the_process_exits() {
+    if !common::vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("faults-spin");
+    let scene = dir.join("spin.toml");
+    std::fs::write(
+        &scene,
+        format!(
+            "version = 1\n\n[object]\ntype = \"wgsl\"\nfile = \"{}\"\nfunction = \"spin_sdf\"\n",
+            common::repo_path("tests/data/spin.wgsl").display()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("spin.exr");
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_vkmarch"))
+        .args(["--validate", "render"])
+        .arg(&scene)
+        .arg("-o")
+        .arg(&out)
+        .args(["--width", "128", "--height", "128", "--timeout", "0.2"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    for expected in [
+        "did not finish tile 128x128+0+0 of 128x128 within 200ms",
+        "the device was abandoned",
+        "--tile",
+    ] {
+        assert!(stderr.contains(expected), "{stderr}");
+    }
+    assert_eq!(common::files_in(&dir), ["spin.toml"]);
+}

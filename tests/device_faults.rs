@@ -259,3 +259,47 @@ fn a_user_function_that_never_returns_times_out_and_the_process_exits() {
     }
     assert_eq!(common::files_in(&dir), ["spin.toml"]);
 }
+
+/// lavapipe ends an invocation's loops after 65535 iterations in all and
+/// reports the cut ray as a miss; a scene that could reach that is refused
+/// there, and traced whole elsewhere.
+#[test]
+fn rays_the_driver_would_cut_short_are_refused_on_lavapipe() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let steps = |max_steps: u32| {
+        common::scene_from(
+            &SLOW_SCENE
+                .replace("max_steps = 16384", &format!("max_steps = {max_steps}"))
+                .replace("width = 256", "width = 1")
+                .replace("height = 256", "height = 1"),
+        )
+    };
+    // The one ray goes straight at the sphere and needs about 83000 steps.
+    assert_eq!(
+        vkmarch::render::loop_iterations_bound(&steps(70_000)),
+        70_073
+    );
+    let within = session
+        .renderer
+        .render(&steps(60_000), &AovSet::all())
+        .unwrap();
+    assert_eq!(within.frame.channel("steps.Y").unwrap(), [60_000.0]);
+    assert_eq!(within.frame.channel("termination.Y").unwrap(), [2.0]);
+    let beyond = session.renderer.render(&steps(70_000), &AovSet::all());
+    if session.renderer.device().info().name.contains("llvmpipe") {
+        let message = beyond.expect_err("lavapipe must refuse").to_string();
+        for expected in [
+            "up to 70073 loop iterations",
+            "after 65535",
+            "render.max_steps",
+        ] {
+            assert!(message.contains(expected), "{message}");
+        }
+    } else {
+        let frame = beyond.unwrap().frame;
+        assert_eq!(frame.channel("steps.Y").unwrap(), [70_000.0]);
+    }
+    common::assert_validation_clean(&session);
+}

@@ -31,6 +31,15 @@ pub enum RenderError {
     /// error, located in their file; for generated code it is a bug.
     #[error("the scene's shader does not compile: {0}")]
     Shader(ShaderError),
+    /// The driver would cut the scene's rays short (see `LAVAPIPE_LOOP_LIMIT`).
+    #[error(
+        "this scene's rays may run up to {bound} loop iterations in one shader invocation \
+         ((1 + spp) x (max_steps + lights x (1 + shadow max_steps) + AO taps)), but {device} \
+         ends every invocation's loops after {LAVAPIPE_LOOP_LIMIT} in all and would report \
+         the cut rays as misses: lower render.max_steps, render.spp or \
+         shading.shadows.max_steps, or render on a GPU"
+    )]
+    LoopLimit { bound: u64, device: String },
     /// A stop was requested (SIGINT or SIGTERM) before the tile `done + 1`.
     #[error("interrupted after {done} of {total} tiles")]
     Interrupted { done: usize, total: usize },
@@ -176,6 +185,32 @@ fn aov_groups(aovs: &AovSet) -> u32 {
 pub const CPU_TILE: TileSize = TileSize::square(256);
 /// The default tile on a GPU: big enough to fill one.
 pub const GPU_TILE: TileSize = TileSize::square(512);
+
+/// Mesa's llvmpipe (lavapipe) ends the loops of one shader invocation after
+/// this many iterations in all (`LP_MAX_TGSI_LOOP_ITERATIONS`), silently.
+pub const LAVAPIPE_LOOP_LIMIT: u64 = 65535;
+
+/// The most loop iterations one invocation of `scene`'s kernel can run,
+/// user WGSL loops aside: per sample, the march, the shading's light loop
+/// with a shadow march per light, and the AO taps, with a margin for the
+/// cryptomatte bookkeeping.
+pub fn loop_iterations_bound(scene: &Scene) -> u64 {
+    let render = &scene.file.render;
+    let shading = &scene.file.shading;
+    let lights = scene.file.lights.len() as u64;
+    let shadow_steps = shading
+        .shadows
+        .as_ref()
+        .map_or(0, |s| u64::from(s.max_steps));
+    let ao_taps = shading.ao.as_ref().map_or(0, |ao| u64::from(ao.taps));
+    let samples = 1 + if render.spp > 1 {
+        u64::from(render.spp)
+    } else {
+        0
+    };
+    let per_sample = u64::from(render.max_steps) + lights * (1 + shadow_steps) + ao_taps + 8;
+    samples * per_sample + 64
+}
 
 /// The most bytes of AOVs one row of tiles (one band) may hold.
 pub const BAND_BYTES: u64 = 96 * 1024 * 1024;
@@ -501,6 +536,17 @@ impl Renderer {
         mut on_strip: impl FnMut(Frame) -> Result<(), E>,
     ) -> Result<Traced, E> {
         let started = Instant::now();
+        let info = self.device.info();
+        if info.kind == DeviceKind::Cpu && info.name.contains("llvmpipe") {
+            let bound = loop_iterations_bound(scene);
+            if bound > LAVAPIPE_LOOP_LIMIT {
+                return Err(RenderError::LoopLimit {
+                    bound,
+                    device: info.name.clone(),
+                }
+                .into());
+            }
+        }
         let key = self.prepare(scene)?;
         let tiles = self.tiles_for(region, aovs);
         let tile_w = tiles.iter().map(|t| t.width).max().unwrap_or(1);

@@ -11,9 +11,7 @@ use std::io::BufWriter;
 
 use crate::diagnostics::{Diagnostics, DiagnosticsTally, MarchSettings};
 use crate::film::{Aov, AovSet, Frame};
-use crate::output::{
-    self, patch_render_time, write_exr, ExrFormat, ExrLayout, ExrMetadata, StagedFile,
-};
+use crate::output::{self, write_exr, ExrFormat, ExrLayout, ExrMetadata, StagedFile};
 use crate::render::{RenderOptions, Renderer, Tile, Traced};
 use crate::scene::{Scene, Tracer};
 use crate::stats::RenderStats;
@@ -253,7 +251,7 @@ impl Session {
             width: request.scene.width(),
             height: request.scene.height(),
         });
-        let metadata = exr_metadata(request, self, Duration::ZERO);
+        let metadata = exr_metadata(request, self);
         let display = (request.scene.width(), request.scene.height());
         let layout_of = |aov: Option<Aov>| ExrLayout {
             width: region.width,
@@ -277,14 +275,14 @@ impl Session {
         let mut exr_files = Vec::new();
         for (path, aov) in request.exr_files() {
             let (file, handle) = StagedFile::create(&path)?;
-            exr_files.push((layout_of(aov), handle, path, staged.len()));
+            exr_files.push((layout_of(aov), handle, path));
             staged.push(file);
         }
         let beauty_png = match &request.png {
             Some(path) => {
                 let (file, handle) = StagedFile::create(path)?;
                 staged.push(file);
-                Some((handle, path.clone(), staged.len() - 1))
+                Some((handle, path.clone()))
             }
             None => None,
         };
@@ -292,7 +290,7 @@ impl Session {
         let (traced, encode) = std::thread::scope(|scope| {
             let mut senders = Vec::new();
             let mut writers = Vec::new();
-            for (layout, handle, path, index) in exr_files {
+            for (layout, handle, path) in exr_files {
                 let (sender, bands) = std::sync::mpsc::sync_channel::<Arc<Frame>>(1);
                 senders.push(sender);
                 let (metadata, format) = (&metadata, &request.exr_format);
@@ -300,13 +298,14 @@ impl Session {
                     let mut bands = Awaited::new(bands);
                     let mut out = BufWriter::new(handle);
                     write_exr(&mut out, &layout, metadata, format, &mut bands)?;
-                    let file = out
-                        .into_inner()
-                        .map_err(|e| io_error(&path, e.into_error()))?;
-                    Ok::<_, Error>((index, Some(file), bands.busy()))
+                    out.into_inner()
+                        .map_err(|e| io_error(&path, e.into_error()))?
+                        .sync_all()
+                        .map_err(|e| io_error(&path, e))?;
+                    Ok::<_, Error>(bands.busy())
                 }));
             }
-            if let Some((handle, path, index)) = beauty_png {
+            if let Some((handle, path)) = beauty_png {
                 let (sender, bands) = std::sync::mpsc::sync_channel::<Arc<Frame>>(1);
                 senders.push(sender);
                 let settings = &request.scene.file.output;
@@ -319,7 +318,7 @@ impl Session {
                         .map_err(|e| io_error(&path, e.into_error()))?
                         .sync_all()
                         .map_err(|e| io_error(&path, e))?;
-                    Ok::<_, Error>((index, None, bands.busy()))
+                    Ok::<_, Error>(bands.busy())
                 }));
             }
             let traced = self.renderer.render_strips(
@@ -344,14 +343,10 @@ impl Session {
             );
             drop(senders);
             let mut encode = Duration::ZERO;
-            let mut finished = Vec::new();
             let mut writer_error = None;
             for writer in writers {
                 match writer.join().expect("an output writer thread panicked") {
-                    Ok((index, file, busy)) => {
-                        encode = encode.max(busy);
-                        finished.push((index, file));
-                    }
+                    Ok(busy) => encode = encode.max(busy),
                     Err(err) => writer_error = writer_error.or(Some(err)),
                 }
             }
@@ -359,16 +354,10 @@ impl Session {
                 (Err(Error::WriterStopped), Some(err)) | (Ok(_), Some(err)) => Err(err),
                 (traced, _) => traced,
             };
-            (traced.map(|t| (t, finished)), encode)
+            (traced, encode)
         });
-        let (traced, finished) = traced?;
+        let traced = traced?;
         self.check_validation()?;
-        for (index, file) in finished {
-            if let Some(mut file) = file {
-                patch_render_time(&mut file, traced.timings.total.as_secs_f32())?;
-                file.sync_all().map_err(|e| staged[index].io_error(e))?;
-            }
-        }
 
         let encode_started = Instant::now();
         if let Some(frame) = &whole {
@@ -496,7 +485,7 @@ fn millis(duration: Duration) -> f64 {
     duration.as_secs_f64() * 1e3
 }
 
-fn exr_metadata(request: &RenderRequest, session: &Session, render_time: Duration) -> ExrMetadata {
+fn exr_metadata(request: &RenderRequest, session: &Session) -> ExrMetadata {
     let render = &request.scene.file.render;
     let camera = request.scene.camera_matrices();
     let scene_name = Path::new(&request.scene.source)
@@ -538,7 +527,6 @@ fn exr_metadata(request: &RenderRequest, session: &Session, render_time: Duratio
         attributes.push(("pixelCone".into(), render.pixel_cone.to_string()));
     }
     ExrMetadata {
-        render_seconds: render_time.as_secs_f32(),
         attributes,
         world_to_camera: Some(camera.world_to_camera.to_cols_array()),
         world_to_ndc: Some(camera.world_to_ndc.to_cols_array()),

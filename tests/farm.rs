@@ -75,21 +75,12 @@ fn frame_names(frames: impl IntoIterator<Item = u32>) -> Vec<String> {
     names
 }
 
-/// Every channel's samples (as bits) and every header attribute but the
-/// render's wall time, which differs from run to run.
+/// Every channel's samples (as bits) and every header attribute.
 fn exr_content(path: &Path) -> (Vec<(String, Vec<u32>)>, String) {
     let image = common::read_exr(path);
     let layer = &image.layer_data[0];
     let channels = common::exr_channel_bits(&image);
     let mut attributes = layer.attributes.clone();
-    let timing = attributes
-        .other
-        .remove(&exr::meta::attribute::Text::from("renderTimeSeconds"));
-    assert!(
-        timing.is_some(),
-        "{} has no renderTimeSeconds",
-        path.display()
-    );
     // `other` is a hash map: sorted, so that equal headers print equal.
     let other: BTreeMap<String, String> = std::mem::take(&mut attributes.other)
         .into_iter()

@@ -73,10 +73,8 @@ fn exr_holds_every_aov_exactly() {
         .unwrap()
         .to_string()
         .starts_with("vkmarch "));
-    assert!(matches!(
-        attributes.other.get(&Text::from("renderTimeSeconds")),
-        Some(AttributeValue::F32(s)) if *s > 0.0
-    ));
+    // No wall time in the file: the same render makes the same bytes.
+    assert_eq!(attributes.other.get(&Text::from("renderTimeSeconds")), None);
     assert_eq!(
         attributes.other.get(&Text::from("vkmarch/maxSteps")),
         Some(&AttributeValue::Text(Text::from("32")))

@@ -130,9 +130,12 @@ fn a_large_render_streams_in_bounded_memory() {
     let header = &header.headers[0];
     assert_eq!(header.layer_size, Vec2(2560, 2560));
     assert_eq!(header.channels.list.len(), channels as usize);
-    assert!(matches!(
-        header.own_attributes.other.get(&Text::from("renderTimeSeconds")),
-        Some(AttributeValue::F32(seconds)) if *seconds > 0.0
-    ));
+    assert_eq!(
+        header
+            .own_attributes
+            .other
+            .get(&Text::from("renderTimeSeconds")),
+        None
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -4,7 +4,7 @@
 //! block by block on every core and written as soon as it is done, so an
 //! image far larger than memory can be written while it is being traced.
 
-use std::io::{Cursor, Read, Seek, SeekFrom, Write};
+use std::io::{Cursor, Seek, SeekFrom, Write};
 
 use exr::block::chunk::{Chunk, CompressedBlock, CompressedScanLineBlock};
 use exr::block::writer::ChunksWriter as _;
@@ -58,8 +58,6 @@ pub const HALF_AOVS: [Aov; 2] = [Aov::Beauty, Aov::Normal];
 /// Header attributes beside the pixels.
 #[derive(Debug, Clone, Default)]
 pub struct ExrMetadata {
-    /// Wall time of the render, written as `renderTimeSeconds` (as pbrt does).
-    pub render_seconds: f32,
     /// Further `vkmarch/<name>` text attributes (settings, device, scene).
     pub attributes: Vec<(String, String)>,
     /// OpenEXR's standard `worldToCamera` and `worldToNDC`, 16 floats each
@@ -143,10 +141,6 @@ fn header(layout: &ExrLayout, metadata: &ExrMetadata, format: &ExrFormat) -> Hea
         )),
         ..LayerAttributes::default()
     };
-    attributes.other.insert(
-        Text::from(RENDER_TIME_ATTRIBUTE),
-        AttributeValue::F32(metadata.render_seconds),
-    );
     for (name, value) in &metadata.attributes {
         attributes.other.insert(
             Text::from(format!("vkmarch/{name}").as_str()),
@@ -201,6 +195,7 @@ where
     let lines_per_block = format.compression.codec().scan_lines_per_block();
     let (width, height) = (layout.width as usize, layout.height as usize);
     let mut failure = None;
+    let out = FixedHeader::new(out, &headers[0])?;
     let written = exr::block::write(out, headers.clone(), true, |_, chunks| {
         // Rows are gathered into whole blocks as they come; a band's whole
         // blocks are compressed together, a partial one waits for the next band.
@@ -268,6 +263,92 @@ where
         Some(message) => OutputError::Band(message),
         None => OutputError::Exr(err),
     })
+}
+
+/// Where a single-part file's attributes start: after the magic number and
+/// the version field.
+const ATTRIBUTES_START: u64 = 8;
+
+/// `W` with the header's attributes replaced, as the exr crate writes them,
+/// by the same attributes in a fixed order: the crate writes the ones it
+/// has no field for (every `vkmarch/*` one) from a `HashMap`, whose order
+/// changes from process to process, so the same render made different
+/// bytes each time. An attribute's bytes do not depend on where it stands,
+/// so the header keeps its length and everything after it its offset.
+struct FixedHeader<W> {
+    inner: W,
+    attributes: Vec<u8>,
+    position: u64,
+}
+
+impl<W> FixedHeader<W> {
+    fn new(inner: W, header: &Header) -> Result<Self, OutputError> {
+        let is_other = |name: &[u8]| {
+            header
+                .own_attributes
+                .other
+                .keys()
+                .chain(header.shared_attributes.other.keys())
+                .any(|key| key.as_slice() == name)
+        };
+        let mut named: Vec<_> = header.all_named_attributes().collect();
+        // Stable: the crate's own attributes keep its order, the others
+        // follow by name.
+        named.sort_by(|(a, _), (b, _)| match (is_other(a), is_other(b)) {
+            (true, true) => a.cmp(b),
+            (x, y) => x.cmp(&y),
+        });
+        let mut attributes = Vec::new();
+        for (name, value) in &named {
+            exr::meta::attribute::write(name, value, &mut attributes)?;
+        }
+        Ok(Self {
+            inner,
+            attributes,
+            position: 0,
+        })
+    }
+}
+
+impl<W: Write> Write for FixedHeader<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let (start, end) = (self.position, self.position + buf.len() as u64);
+        let (from, to) = (
+            ATTRIBUTES_START,
+            ATTRIBUTES_START + self.attributes.len() as u64,
+        );
+        if end <= from || start > to {
+            let written = self.inner.write(buf)?;
+            self.position += written as u64;
+            return Ok(written);
+        }
+        let mut fixed = buf.to_vec();
+        let (lo, hi) = (start.max(from), end.min(to));
+        if hi > lo {
+            fixed[(lo - start) as usize..(hi - start) as usize]
+                .copy_from_slice(&self.attributes[(lo - from) as usize..(hi - from) as usize]);
+        }
+        // The header's closing null must follow the attributes exactly.
+        if (start..end).contains(&to) && buf[(to - start) as usize] != 0 {
+            return Err(std::io::Error::other(
+                "the EXR header is not as long as its attributes",
+            ));
+        }
+        self.inner.write_all(&fixed)?;
+        self.position = end;
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+impl<W: Seek> Seek for FixedHeader<W> {
+    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
+        self.position = self.inner.seek(to)?;
+        Ok(self.position)
+    }
 }
 
 /// Appends row `row` of `band` as OpenEXR lays out a scanline: each
@@ -379,57 +460,6 @@ pub fn encode_exr(
     Ok(bytes.into_inner())
 }
 
-const RENDER_TIME_ATTRIBUTE: &str = "renderTimeSeconds";
-
-/// Rewrites the `renderTimeSeconds` value in the header of the EXR in
-/// `file`, in place: a streamed file's header is written before its render
-/// is done. Walks the attributes (name, type, size, value) from the start.
-pub fn patch_render_time<F: Read + Write + Seek>(
-    file: &mut F,
-    seconds: f32,
-) -> Result<(), OutputError> {
-    let failed =
-        |why: String| OutputError::Band(format!("patching {RENDER_TIME_ATTRIBUTE}: {why}"));
-    let io = |err: std::io::Error| failed(err.to_string());
-    let mut header = Vec::new();
-    file.seek(SeekFrom::Start(0)).map_err(io)?;
-    let mut at = 8usize;
-    loop {
-        // Read more of the file whenever the walk gets near the end of what is held.
-        while header.len() < at + 4096 {
-            let mut more = vec![0u8; 64 * 1024];
-            let n = file.read(&mut more).map_err(io)?;
-            if n == 0 {
-                break;
-            }
-            header.extend_from_slice(&more[..n]);
-        }
-        let text = |from: usize| -> Result<(&[u8], usize), OutputError> {
-            let len = header
-                .get(from..)
-                .and_then(|rest| rest.iter().position(|b| *b == 0))
-                .ok_or_else(|| failed("the header ends early".into()))?;
-            Ok((&header[from..from + len], from + len + 1))
-        };
-        let (name, after_name) = text(at)?;
-        if name.is_empty() {
-            return Err(failed("the header has no such attribute".into()));
-        }
-        let (kind, after_kind) = text(after_name)?;
-        let size_bytes = header
-            .get(after_kind..after_kind + 4)
-            .ok_or_else(|| failed("the header ends early".into()))?;
-        let size = u32::from_le_bytes(size_bytes.try_into().expect("4 bytes")) as usize;
-        let value_at = after_kind + 4;
-        if name == RENDER_TIME_ATTRIBUTE.as_bytes() && kind == b"float" && size == 4 {
-            file.seek(SeekFrom::Start(value_at as u64)).map_err(io)?;
-            file.write_all(&seconds.to_le_bytes()).map_err(io)?;
-            return Ok(());
-        }
-        at = value_at + size;
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -516,22 +546,55 @@ mod tests {
         assert!(write(&narrow).contains("a band 3x4"), "{}", write(&narrow));
     }
 
+    /// The attribute names of a single-part file's header, in file order.
+    fn header_names(bytes: &[u8]) -> Vec<String> {
+        let mut names = Vec::new();
+        let mut at = ATTRIBUTES_START as usize;
+        while bytes[at] != 0 {
+            let name_end = at + bytes[at..].iter().position(|b| *b == 0).unwrap();
+            let kind_end =
+                name_end + 1 + bytes[name_end + 1..].iter().position(|b| *b == 0).unwrap();
+            let size = u32::from_le_bytes(bytes[kind_end + 1..kind_end + 5].try_into().unwrap());
+            names.push(String::from_utf8(bytes[at..name_end].to_vec()).unwrap());
+            at = kind_end + 5 + size as usize;
+        }
+        names
+    }
+
     #[test]
-    fn the_render_time_is_patched_in_place() {
-        let frame = Frame::zeroed(2, 2, &AovSet::new([Aov::Steps]));
+    fn the_same_frame_makes_the_same_bytes_every_time() {
+        let frame = Frame::zeroed(4, 3, &AovSet::new([Aov::Beauty, Aov::Steps]));
         let metadata = ExrMetadata {
-            attributes: vec![("scene".into(), "x.toml".into())],
+            attributes: (0..12)
+                .map(|i| (format!("setting{i:02}"), i.to_string()))
+                .collect(),
+            named_text: vec![("cryptomatte/abc/name".into(), "CryptoObject".into())],
+            world_to_camera: Some([1.0; 16]),
             ..ExrMetadata::default()
         };
-        let bytes = encode_exr(&frame, &metadata, &ExrFormat::default()).unwrap();
-        let mut file = Cursor::new(bytes);
-        let before = file.get_ref().len();
-        patch_render_time(&mut file, 2.5).unwrap();
-        assert_eq!(file.get_ref().len(), before);
-        let layer = read_back(file.into_inner()).layer_data;
+        // Each encoding fills a new HashMap, seeded anew: before the header
+        // was put in order, 12 attributes came out in a different order
+        // almost every time.
+        let first = encode_exr(&frame, &metadata, &ExrFormat::default()).unwrap();
+        for _ in 0..8 {
+            assert!(encode_exr(&frame, &metadata, &ExrFormat::default()).unwrap() == first);
+        }
+        let names = header_names(&first);
+        let others = &names[names.len() - 13..];
+        let mut sorted = others.to_vec();
+        sorted.sort();
+        assert_eq!(others, sorted, "{names:?}");
+        assert_eq!(others[0], "cryptomatte/abc/name");
         assert_eq!(
-            layer.attributes.other.get(&Text::from("renderTimeSeconds")),
-            Some(&AttributeValue::F32(2.5))
+            &names[..3],
+            ["chunkCount", "channels", "compression"],
+            "{names:?}"
+        );
+        let other = read_back(first).layer_data.attributes.other;
+        assert_eq!(other.len(), 13);
+        assert_eq!(
+            other.get(&Text::from("vkmarch/setting07")),
+            Some(&AttributeValue::Text(Text::from("7")))
         );
     }
 
@@ -541,7 +604,6 @@ mod tests {
         frame.layer_mut(Aov::Steps).unwrap().channels[0] = vec![1.0, 2.0, 3.0, 4.0, 5.0, 32.0];
         frame.layer_mut(Aov::Beauty).unwrap().channels[3][4] = 1.0;
         let metadata = ExrMetadata {
-            render_seconds: 0.5,
             attributes: vec![("maxSteps".into(), "32".into())],
             world_to_camera: Some(std::array::from_fn(|i| i as f32)),
             world_to_ndc: None,
@@ -598,7 +660,8 @@ mod tests {
         ));
         assert_eq!(
             other.get(&Text::from("renderTimeSeconds")),
-            Some(&AttributeValue::F32(0.5))
+            None,
+            "no wall time: the same render makes the same bytes"
         );
     }
 }

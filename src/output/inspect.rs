@@ -150,12 +150,6 @@ pub fn inspect(path: &Path) -> std::result::Result<Inspection, OutputError> {
         for (key, value) in &settings {
             writeln!(report, "  {key} = {value}").unwrap();
         }
-        if let Some(seconds) = match attributes.other.get(&Text::from("renderTimeSeconds")) {
-            Some(AttributeValue::F32(s)) => Some(*s),
-            _ => None,
-        } {
-            writeln!(report, "  render time = {seconds:.3} s").unwrap();
-        }
         let frame = frame_of(layer);
         let number = |key: &str| {
             text_attribute(attributes, &format!("vkmarch/{key}"))?

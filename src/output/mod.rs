@@ -11,8 +11,7 @@ mod png_file;
 
 pub use contact_sheet::encode_contact_sheet;
 pub use exr_file::{
-    encode_exr, patch_render_time, write_exr, ExrCompression, ExrFormat, ExrLayout, ExrMetadata,
-    HALF_AOVS,
+    encode_exr, write_exr, ExrCompression, ExrFormat, ExrLayout, ExrMetadata, HALF_AOVS,
 };
 pub use files::{check_output_path, StagedFile};
 pub use inspect::{inspect, ChannelSummary, Inspection};

@@ -252,10 +252,8 @@ pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport,
         )));
     }
     let folder = std::env::temp_dir().join(format!("vkmarch-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&folder).map_err(|source| crate::output::OutputError::Io {
-        path: folder.clone(),
-        source,
-    })?;
+    std::fs::create_dir_all(&folder)
+        .map_err(|source| crate::output::OutputError::io(&folder, source))?;
     let mut results = Vec::new();
     for case in all
         .iter()

@@ -295,14 +295,18 @@ impl Session {
                 senders.push(sender);
                 let (metadata, format) = (&metadata, &request.exr_format);
                 writers.push(scope.spawn(move || {
-                    let mut bands = Awaited::new(bands);
-                    let mut out = BufWriter::new(handle);
-                    write_exr(&mut out, &layout, metadata, format, &mut bands)?;
-                    out.into_inner()
-                        .map_err(|e| io_error(&path, e.into_error()))?
-                        .sync_all()
-                        .map_err(|e| io_error(&path, e))?;
-                    Ok::<_, Error>(bands.busy())
+                    let mut bands = Awaited::new(bands, region.height);
+                    let write = || {
+                        let mut out = BufWriter::new(handle);
+                        write_exr(&mut out, &layout, metadata, format, &mut bands)
+                            .map_err(|e| e.writing(&path))?;
+                        out.into_inner()
+                            .map_err(|e| io_error(&path, e.into_error()))?
+                            .sync_all()
+                            .map_err(|e| io_error(&path, e))
+                    };
+                    let result = write();
+                    bands.finish(result)
                 }));
             }
             if let Some((handle, path)) = beauty_png {
@@ -310,15 +314,19 @@ impl Session {
                 senders.push(sender);
                 let settings = &request.scene.file.output;
                 writers.push(scope.spawn(move || {
-                    let mut bands = Awaited::new(bands);
-                    let mut out = BufWriter::new(handle);
-                    let (width, height) = (region.width, region.height);
-                    output::write_beauty_png(&mut out, width, height, settings, &mut bands)?;
-                    out.into_inner()
-                        .map_err(|e| io_error(&path, e.into_error()))?
-                        .sync_all()
-                        .map_err(|e| io_error(&path, e))?;
-                    Ok::<_, Error>(bands.busy())
+                    let mut bands = Awaited::new(bands, region.height);
+                    let write = || {
+                        let mut out = BufWriter::new(handle);
+                        let (width, height) = (region.width, region.height);
+                        output::write_beauty_png(&mut out, width, height, settings, &mut bands)
+                            .map_err(|e| e.writing(&path))?;
+                        out.into_inner()
+                            .map_err(|e| io_error(&path, e.into_error()))?
+                            .sync_all()
+                            .map_err(|e| io_error(&path, e))
+                    };
+                    let result = write();
+                    bands.finish(result)
                 }));
             }
             let traced = self.renderer.render_strips(
@@ -343,13 +351,23 @@ impl Session {
             );
             drop(senders);
             let mut encode = Duration::ZERO;
-            let mut writer_error = None;
+            // A writer whose bands stopped coming fails only because another
+            // writer (or the render) did: the first failure of its own is
+            // the one to report, whichever thread it was on.
+            let (mut writer_error, mut starved_error) = (None, None);
             for writer in writers {
-                match writer.join().expect("an output writer thread panicked") {
-                    Ok(busy) => encode = encode.max(busy),
-                    Err(err) => writer_error = writer_error.or(Some(err)),
+                let written = writer.join().expect("an output writer thread panicked");
+                encode = encode.max(written.busy);
+                if let Err(err) = written.result {
+                    let slot = if written.starved {
+                        &mut starved_error
+                    } else {
+                        &mut writer_error
+                    };
+                    slot.get_or_insert(err);
                 }
             }
+            let writer_error = writer_error.or(starved_error);
             let traced = match (traced, writer_error) {
                 (Err(Error::WriterStopped), Some(err)) | (Ok(_), Some(err)) => Err(err),
                 (traced, _) => traced,
@@ -441,25 +459,46 @@ impl Session {
 }
 
 /// A writer's bands as they arrive, timing the waits between them, so
-/// its busy time can be told apart from the time it spent waiting.
+/// its busy time can be told apart from the time it spent waiting, and
+/// counting their rows, so a writer whose bands stopped coming early can
+/// be told from one that failed by itself.
 struct Awaited {
     bands: std::sync::mpsc::IntoIter<Arc<Frame>>,
     started: Instant,
     waiting: Duration,
+    rows: u32,
+    height: u32,
+    ended: bool,
+}
+
+/// What a writer thread did.
+struct Written {
+    result: Result<(), Error>,
+    busy: Duration,
+    /// Its bands ended before all its rows came.
+    starved: bool,
 }
 
 impl Awaited {
-    fn new(bands: std::sync::mpsc::Receiver<Arc<Frame>>) -> Self {
+    fn new(bands: std::sync::mpsc::Receiver<Arc<Frame>>, height: u32) -> Self {
         Self {
             bands: bands.into_iter(),
             started: Instant::now(),
             waiting: Duration::ZERO,
+            rows: 0,
+            height,
+            ended: false,
         }
     }
 
-    /// Time since the writer started, less the waits for bands.
-    fn busy(&self) -> Duration {
-        self.started.elapsed().saturating_sub(self.waiting)
+    /// The writer's `result`, with its time since it started less the
+    /// waits for bands.
+    fn finish(self, result: Result<(), Error>) -> Written {
+        Written {
+            result,
+            busy: self.started.elapsed().saturating_sub(self.waiting),
+            starved: self.ended && self.rows < self.height,
+        }
     }
 }
 
@@ -470,15 +509,16 @@ impl Iterator for Awaited {
         let asked = Instant::now();
         let band = self.bands.next();
         self.waiting += asked.elapsed();
+        match &band {
+            Some(band) => self.rows += band.height,
+            None => self.ended = true,
+        }
         band
     }
 }
 
 fn io_error(path: &Path, source: std::io::Error) -> Error {
-    Error::Output(output::OutputError::Io {
-        path: path.to_owned(),
-        source,
-    })
+    Error::Output(output::OutputError::io(path, source))
 }
 
 fn millis(duration: Duration) -> f64 {

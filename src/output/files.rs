@@ -4,7 +4,7 @@
 //! removes its temporary.
 
 use std::fs::{self, File, OpenOptions};
-use std::io::Write;
+use std::io::{ErrorKind, Write};
 use std::path::{Path, PathBuf};
 
 use super::OutputError;
@@ -46,6 +46,14 @@ pub fn check_output_path(path: &Path) -> Result<(), OutputError> {
         Ok(_) => {
             let _ = fs::remove_file(&probe);
             Ok(())
+        }
+        Err(err)
+            if matches!(
+                err.kind(),
+                ErrorKind::StorageFull | ErrorKind::QuotaExceeded
+            ) =>
+        {
+            Err(OutputError::io(path, err))
         }
         Err(err) => Err(fail(format!(
             "the folder {} is not writable: {err}",
@@ -90,10 +98,7 @@ impl StagedFile {
 
     /// An I/O failure on this file, named by its destination.
     pub fn io_error(&self, source: std::io::Error) -> OutputError {
-        OutputError::Io {
-            path: self.dest.clone(),
-            source,
-        }
+        OutputError::io(&self.dest, source)
     }
 
     pub fn dest(&self) -> &Path {
@@ -102,10 +107,7 @@ impl StagedFile {
 
     /// Renames the file into place and syncs its folder.
     pub fn commit(mut self) -> Result<PathBuf, OutputError> {
-        fs::rename(&self.temporary, &self.dest).map_err(|source| OutputError::Io {
-            path: self.dest.clone(),
-            source,
-        })?;
+        fs::rename(&self.temporary, &self.dest).map_err(|source| self.io_error(source))?;
         self.committed = true;
         // The rename is durable once the folder's entry is; not every
         // filesystem supports syncing a folder, so a failure here is ignored.

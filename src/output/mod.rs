@@ -21,24 +21,115 @@ pub use png_file::{
     TERMINATION_COLOURS,
 };
 
-use std::path::PathBuf;
+use std::io::ErrorKind;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
     #[error("{path}: {message}")]
     Path { path: PathBuf, message: String },
-    #[error("cannot write {path}: {source}")]
+    // Shown rather than chained as a source, which would print it twice.
+    #[error("cannot write {path}: {error}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
+    /// The disk (or the user's quota on it) is full: said in words, with
+    /// what to do, since the OS's own message names neither file nor remedy.
+    #[error("cannot write {path}: {reason}; free some space there, or write the outputs to another disk")]
+    NoSpace { path: PathBuf, reason: &'static str },
     /// Rows streamed into a file did not fit it: a bug in the caller.
     #[error("EXR streaming failed: {0}")]
     Band(String),
+    // The encoders' errors are shown, not chained as sources: theirs repeat
+    // their own message as their source, which printed it three times.
     #[error("EXR encoding failed: {0}")]
-    Exr(#[from] exr::error::Error),
+    Exr(exr::error::Error),
     #[error("PNG encoding failed: {0}")]
-    Png(#[from] png::EncodingError),
+    Png(png::EncodingError),
     #[error("the frame has no {0} AOV to write a PNG of; request it with --aov")]
     MissingAov(crate::film::Aov),
+}
+
+impl From<exr::error::Error> for OutputError {
+    fn from(err: exr::error::Error) -> Self {
+        Self::Exr(err)
+    }
+}
+
+impl From<png::EncodingError> for OutputError {
+    fn from(err: png::EncodingError) -> Self {
+        Self::Png(err)
+    }
+}
+
+impl OutputError {
+    /// A failure to write `path`; a full disk or quota gets its own message.
+    pub fn io(path: &Path, source: std::io::Error) -> Self {
+        let reason = match source.kind() {
+            ErrorKind::StorageFull => "no space left on the device",
+            ErrorKind::QuotaExceeded => "the disk quota is exceeded",
+            _ => {
+                return Self::Io {
+                    path: path.to_owned(),
+                    error: source,
+                }
+            }
+        };
+        Self::NoSpace {
+            path: path.to_owned(),
+            reason,
+        }
+    }
+
+    /// Names `path` in an I/O failure that an encoder, which writes to a
+    /// stream and knows no path, reported.
+    pub fn writing(self, path: &Path) -> Self {
+        match self {
+            Self::Exr(exr::error::Error::Io(source))
+            | Self::Png(png::EncodingError::IoError(source)) => Self::io(path, source),
+            other => other,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::error::Error as _;
+
+    #[test]
+    fn a_full_disk_is_said_in_words_naming_the_file() {
+        let full = std::io::Error::from(ErrorKind::StorageFull);
+        let err = OutputError::Exr(exr::error::Error::Io(full)).writing(Path::new("out/a.exr"));
+        assert_eq!(
+            err.to_string(),
+            "cannot write out/a.exr: no space left on the device; free some space there, or write the outputs to another disk"
+        );
+        let quota = std::io::Error::from(ErrorKind::QuotaExceeded);
+        let err = OutputError::Png(png::EncodingError::IoError(quota)).writing(Path::new("b.png"));
+        assert!(err
+            .to_string()
+            .starts_with("cannot write b.png: the disk quota is exceeded;"));
+        let denied = std::io::Error::from(ErrorKind::PermissionDenied);
+        let err = OutputError::io(Path::new("c.json"), denied);
+        assert!(matches!(err, OutputError::Io { .. }), "{err}");
+        assert!(
+            err.to_string().starts_with("cannot write c.json: "),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn io_failures_are_told_once_not_again_as_sources() {
+        let errors = [
+            OutputError::io(Path::new("a"), ErrorKind::StorageFull.into()),
+            OutputError::io(Path::new("a"), ErrorKind::PermissionDenied.into()),
+            OutputError::Exr(exr::error::Error::Io(ErrorKind::Other.into())),
+            OutputError::Png(png::EncodingError::IoError(ErrorKind::Other.into())),
+        ];
+        for err in errors {
+            assert!(err.source().is_none(), "{err}");
+        }
+    }
 }

@@ -41,17 +41,60 @@ fn write_rgb8_rows<W: Write>(
     height: u32,
     bands: impl IntoIterator<Item = Vec<u8>>,
 ) -> Result<(), OutputError> {
-    let mut encoder = png::Encoder::new(out, width, height);
-    encoder.set_color(png::ColorType::Rgb);
-    encoder.set_depth(png::BitDepth::Eight);
-    encoder.set_compression(png::Compression::Fast);
-    let mut writer = encoder.write_header()?;
-    let mut rows = writer.stream_writer()?;
-    for band in bands {
-        rows.write_all(&band).map_err(png::EncodingError::from)?;
+    let mut failure = None;
+    let written = (|| {
+        let out = Failures {
+            inner: out,
+            first: &mut failure,
+        };
+        let mut encoder = png::Encoder::new(out, width, height);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder.set_compression(png::Compression::Fast);
+        let mut writer = encoder.write_header()?;
+        let mut rows = writer.stream_writer()?;
+        for band in bands {
+            rows.write_all(&band).map_err(png::EncodingError::from)?;
+        }
+        rows.finish()
+    })();
+    match (written, failure) {
+        (Err(_), Some(err)) => Err(OutputError::Png(png::EncodingError::IoError(err))),
+        (written, _) => Ok(written?),
     }
-    rows.finish()?;
-    Ok(())
+}
+
+/// A writer that keeps what its first failure was: the png crate's stream
+/// writer hands I/O errors on as text, which loses their kind (a full
+/// disk among them).
+struct Failures<'a, W> {
+    inner: W,
+    first: &'a mut Option<std::io::Error>,
+}
+
+impl<W> Failures<'_, W> {
+    fn keep<T>(&mut self, result: std::io::Result<T>) -> std::io::Result<T> {
+        result.inspect_err(|err| {
+            if self.first.is_none() {
+                *self.first = Some(match err.raw_os_error() {
+                    Some(code) => std::io::Error::from_raw_os_error(code),
+                    None => std::io::Error::new(err.kind(), err.to_string()),
+                });
+            }
+        })
+    }
+}
+
+impl<W: Write> Write for Failures<'_, W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let result = self.inner.write(buf);
+        self.keep(result)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        let result = self.inner.flush();
+        self.keep(result)
+    }
 }
 
 /// Writes the beauty of `bands` (frames as wide as the image, top first,
@@ -261,6 +304,31 @@ fn encode_heatmap(
 mod tests {
     use super::*;
     use crate::film::AovSet;
+
+    /// A disk with `0` bytes free.
+    struct Full(usize);
+
+    impl Write for Full {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            if buf.len() > self.0 {
+                return Err(std::io::ErrorKind::StorageFull.into());
+            }
+            self.0 -= buf.len();
+            Ok(buf.len())
+        }
+
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_full_disk_under_the_stream_writer_is_still_a_full_disk() {
+        let rgb: Vec<u8> = (0..64 * 64 * 3).map(|i| (i * 31 % 251) as u8).collect();
+        let err = write_rgb8_rows(Full(100), 64, 64, [rgb]).unwrap_err();
+        let err = err.writing(std::path::Path::new("x.png"));
+        assert!(matches!(err, OutputError::NoSpace { .. }), "{err}");
+    }
 
     #[test]
     fn srgb_curve_known_values() {

@@ -1,7 +1,8 @@
 //! Files that appear complete or not at all: bytes go to a hidden temporary
 //! file in the target folder, are synced, and are renamed into place only when
 //! every output of a render is ready. A staged file that is dropped uncommitted
-//! removes its temporary.
+//! removes its temporary; one left by a killed process is removed by the next
+//! process that writes the same destination.
 
 use std::fs::{self, File, OpenOptions};
 use std::io::{ErrorKind, Write};
@@ -9,12 +10,70 @@ use std::path::{Path, PathBuf};
 
 use super::OutputError;
 
-fn temporary_path(dest: &Path) -> PathBuf {
-    let name = dest
-        .file_name()
+fn file_name(dest: &Path) -> String {
+    dest.file_name()
         .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    dest.with_file_name(format!(".{name}.vkmarch-{}.tmp", std::process::id()))
+        .unwrap_or_default()
+}
+
+fn temporary_name(name: &str, pid: u32) -> String {
+    format!(".{name}.vkmarch-{pid}.tmp")
+}
+
+fn temporary_path(dest: &Path) -> PathBuf {
+    dest.with_file_name(temporary_name(&file_name(dest), std::process::id()))
+}
+
+/// The process id in `entry` if it is the temporary name of `name`.
+fn temporary_pid(entry: &str, name: &str) -> Option<u32> {
+    let digits = entry
+        .strip_prefix('.')?
+        .strip_prefix(name)?
+        .strip_prefix(".vkmarch-")?
+        .strip_suffix(".tmp")?;
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    let pid: u32 = digits.parse().ok()?;
+    // Only the spelling this module writes, so no other file can match.
+    (temporary_name(name, pid) == entry).then_some(pid)
+}
+
+/// Whether the writer of a temporary is gone. This process writes each
+/// destination through one `StagedFile` at a time, and checks and cleans
+/// before it creates, so a temporary bearing its own id was left by an
+/// earlier process that had the same id (containers reuse ids, starting
+/// from the same one on every restart). Elsewhere only Linux's `/proc`
+/// says; without it no process counts as gone.
+fn writer_gone(pid: u32) -> bool {
+    if pid == std::process::id() {
+        return true;
+    }
+    let proc = Path::new("/proc");
+    proc.join("self").exists() && !proc.join(pid.to_string()).exists()
+}
+
+/// Removes the temporaries of `dest` whose writers are gone (killed before
+/// they could remove them); returns how many. Only names of exactly this
+/// module's pattern for `dest` are touched, and failures are ignored: the
+/// write that follows does not depend on them.
+pub fn remove_stale_temporaries(dest: &Path) -> usize {
+    let name = file_name(dest);
+    let Ok(entries) = fs::read_dir(parent_dir(dest)) else {
+        return 0;
+    };
+    entries
+        .filter_map(Result::ok)
+        .filter(|entry| {
+            let entry_name = entry.file_name();
+            let Some(pid) = entry_name.to_str().and_then(|e| temporary_pid(e, &name)) else {
+                return false;
+            };
+            writer_gone(pid)
+                && entry.file_type().is_ok_and(|t| t.is_file())
+                && fs::remove_file(entry.path()).is_ok()
+        })
+        .count()
 }
 
 fn parent_dir(path: &Path) -> &Path {
@@ -42,7 +101,16 @@ pub fn check_output_path(path: &Path) -> Result<(), OutputError> {
         return Err(fail(format!("the folder {} does not exist", dir.display())));
     }
     let probe = temporary_path(path);
-    match OpenOptions::new().write(true).create_new(true).open(&probe) {
+    let create = || OpenOptions::new().write(true).create_new(true).open(&probe);
+    let created = match create() {
+        // An earlier process with this one's id left it.
+        Err(err) if err.kind() == ErrorKind::AlreadyExists => {
+            remove_stale_temporaries(path);
+            create()
+        }
+        other => other,
+    };
+    match created {
         Ok(_) => {
             let _ = fs::remove_file(&probe);
             Ok(())
@@ -81,6 +149,7 @@ impl StagedFile {
     /// Creates the temporary file to stream into; the caller syncs it
     /// before committing.
     pub fn create(dest: &Path) -> Result<(Self, File), OutputError> {
+        remove_stale_temporaries(dest);
         let staged = Self {
             temporary: temporary_path(dest),
             dest: dest.to_owned(),
@@ -153,6 +222,70 @@ mod tests {
         let dir = scratch("drop");
         drop(StagedFile::write(&dir.join("out.png"), b"data").unwrap());
         assert_eq!(fs::read_dir(&dir).unwrap().count(), 0);
+    }
+
+    /// Above Linux's largest possible process id (`PID_MAX_LIMIT`, 2^22),
+    /// so never a live process.
+    const DEAD_PID: u32 = (1 << 22) + 1;
+
+    #[test]
+    #[cfg(target_os = "linux")]
+    fn temporaries_of_dead_writers_are_removed_by_the_next_writer() {
+        let dir = scratch("stale");
+        let dest = dir.join("out.exr");
+        let own = std::process::id();
+        // The parent (cargo's test harness or a shell) is alive while this runs.
+        let live = std::os::unix::process::parent_id();
+        let stale = [
+            temporary_name("out.exr", DEAD_PID),
+            temporary_name("out.exr", DEAD_PID + 7),
+        ];
+        let kept = [
+            temporary_name("out.exr", live),
+            temporary_name("other.exr", DEAD_PID),
+            format!(".out.exr.vkmarch-{DEAD_PID}.tmp.bak"),
+            format!("out.exr.vkmarch-{DEAD_PID}.tmp"),
+            ".out.exr.vkmarch-.tmp".into(),
+            ".out.exr.vkmarch-12a.tmp".into(),
+            format!(".out.exr.vkmarch-0{DEAD_PID}.tmp"),
+            "out.exr.bak".into(),
+        ];
+        for name in stale.iter().chain(&kept) {
+            fs::write(dir.join(name), b"partial").unwrap();
+        }
+        assert_eq!(remove_stale_temporaries(&dest), 2);
+        let mut left = fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect::<Vec<_>>();
+        left.sort();
+        let mut want = kept.to_vec();
+        want.sort();
+        assert_eq!(left, want);
+
+        // A write of the destination cleans as it starts; its own
+        // temporary is the only one of its name while it writes.
+        fs::write(dir.join(&stale[0]), b"partial").unwrap();
+        let (staged, _file) = StagedFile::create(&dest).unwrap();
+        assert!(!dir.join(&stale[0]).exists());
+        assert!(dir.join(temporary_name("out.exr", own)).exists());
+        assert!(dir.join(&kept[0]).exists(), "a live writer's file is kept");
+        drop(staged);
+        assert!(!dir.join(temporary_name("out.exr", own)).exists());
+    }
+
+    #[test]
+    fn a_temporary_left_under_this_process_id_does_not_block_the_check() {
+        // A killed run in a restarted container had the same id as this one.
+        let dir = scratch("reused-pid");
+        let dest = dir.join("out.exr");
+        fs::write(temporary_path(&dest), b"partial").unwrap();
+        check_output_path(&dest).unwrap();
+        assert_eq!(fs::read_dir(&dir).unwrap().count(), 0, "stale file removed");
+        fs::write(temporary_path(&dest), b"partial").unwrap();
+        StagedFile::write(&dest, b"data").unwrap().commit().unwrap();
+        assert_eq!(fs::read(&dest).unwrap(), b"data");
+        assert_eq!(fs::read_dir(&dir).unwrap().count(), 1);
     }
 
     #[test]

@@ -625,6 +625,13 @@ pub fn plan_render(
         Some(shard) => shard.select(all),
         None => all,
     };
+    // Before anything is skipped, so that temporaries killed runs left of
+    // frames that are whole by now go too, and a rerun leaves a clean folder.
+    let outputs: Vec<PathBuf> = mine
+        .iter()
+        .flat_map(|frame| frame.request.output_paths())
+        .collect();
+    vkmarch::output::remove_stale_temporaries(outputs.iter().map(PathBuf::as_path));
     let (skip, frames): (Vec<_>, Vec<_>) = mine.into_iter().partition(|frame| {
         args.skip_existing
             && frame

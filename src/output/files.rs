@@ -4,6 +4,7 @@
 //! removes its temporary; one left by a killed process is removed by the next
 //! process that writes the same destination.
 
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs::{self, File, OpenOptions};
 use std::io::{ErrorKind, Write};
 use std::path::{Path, PathBuf};
@@ -53,27 +54,45 @@ fn writer_gone(pid: u32) -> bool {
     proc.join("self").exists() && !proc.join(pid.to_string()).exists()
 }
 
-/// Removes the temporaries of `dest` whose writers are gone (killed before
-/// they could remove them); returns how many. Only names of exactly this
-/// module's pattern for `dest` are touched, and failures are ignored: the
-/// write that follows does not depend on them.
-pub fn remove_stale_temporaries(dest: &Path) -> usize {
-    let name = file_name(dest);
-    let Ok(entries) = fs::read_dir(parent_dir(dest)) else {
-        return 0;
-    };
-    entries
-        .filter_map(Result::ok)
-        .filter(|entry| {
+/// Removes the temporaries of `dests` whose writers are gone (killed before
+/// they could remove them); returns how many. Each folder is read once; only
+/// names of exactly this module's pattern for one of `dests` are touched,
+/// and failures are ignored: nothing that follows depends on them.
+pub fn remove_stale_temporaries<'a>(dests: impl IntoIterator<Item = &'a Path>) -> usize {
+    let mut folders: BTreeMap<&Path, BTreeSet<String>> = BTreeMap::new();
+    for dest in dests {
+        folders
+            .entry(parent_dir(dest))
+            .or_default()
+            .insert(file_name(dest));
+    }
+    let mut removed = 0;
+    for (folder, names) in folders {
+        let Ok(entries) = fs::read_dir(folder) else {
+            continue;
+        };
+        for entry in entries.filter_map(Result::ok) {
             let entry_name = entry.file_name();
-            let Some(pid) = entry_name.to_str().and_then(|e| temporary_pid(e, &name)) else {
-                return false;
+            let Some(entry_name) = entry_name.to_str() else {
+                continue;
             };
-            writer_gone(pid)
-                && entry.file_type().is_ok_and(|t| t.is_file())
-                && fs::remove_file(entry.path()).is_ok()
-        })
-        .count()
+            // The destination's name is what lies between the leading dot
+            // and the last ".vkmarch-".
+            let Some((name, _)) = entry_name
+                .strip_prefix('.')
+                .and_then(|rest| rest.rsplit_once(".vkmarch-"))
+            else {
+                continue;
+            };
+            let stale = names.contains(name)
+                && temporary_pid(entry_name, name).is_some_and(writer_gone)
+                && entry.file_type().is_ok_and(|t| t.is_file());
+            if stale && fs::remove_file(entry.path()).is_ok() {
+                removed += 1;
+            }
+        }
+    }
+    removed
 }
 
 fn parent_dir(path: &Path) -> &Path {
@@ -105,7 +124,7 @@ pub fn check_output_path(path: &Path) -> Result<(), OutputError> {
     let created = match create() {
         // An earlier process with this one's id left it.
         Err(err) if err.kind() == ErrorKind::AlreadyExists => {
-            remove_stale_temporaries(path);
+            remove_stale_temporaries([path]);
             create()
         }
         other => other,
@@ -149,7 +168,7 @@ impl StagedFile {
     /// Creates the temporary file to stream into; the caller syncs it
     /// before committing.
     pub fn create(dest: &Path) -> Result<(Self, File), OutputError> {
-        remove_stale_temporaries(dest);
+        remove_stale_temporaries([dest]);
         let staged = Self {
             temporary: temporary_path(dest),
             dest: dest.to_owned(),
@@ -253,7 +272,7 @@ mod tests {
         for name in stale.iter().chain(&kept) {
             fs::write(dir.join(name), b"partial").unwrap();
         }
-        assert_eq!(remove_stale_temporaries(&dest), 2);
+        assert_eq!(remove_stale_temporaries([dest.as_path()]), 2);
         let mut left = fs::read_dir(&dir)
             .unwrap()
             .map(|e| e.unwrap().file_name().into_string().unwrap())
@@ -272,6 +291,26 @@ mod tests {
         assert!(dir.join(&kept[0]).exists(), "a live writer's file is kept");
         drop(staged);
         assert!(!dir.join(temporary_name("out.exr", own)).exists());
+
+        // Many destinations in two folders at once.
+        let other = scratch("stale-other");
+        let dests = [dir.join("a.png"), dir.join("b.json"), other.join("c.exr")];
+        for dest in &dests {
+            fs::write(
+                temporary_path(dest).with_file_name(temporary_name(&file_name(dest), DEAD_PID)),
+                b"x",
+            )
+            .unwrap();
+        }
+        fs::write(other.join(temporary_name("d.exr", DEAD_PID)), b"x").unwrap();
+        assert_eq!(
+            remove_stale_temporaries(dests.iter().map(PathBuf::as_path)),
+            3
+        );
+        assert!(
+            other.join(temporary_name("d.exr", DEAD_PID)).exists(),
+            "not asked for"
+        );
     }
 
     #[test]

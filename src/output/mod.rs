@@ -13,7 +13,7 @@ pub use contact_sheet::encode_contact_sheet;
 pub use exr_file::{
     encode_exr, write_exr, ExrCompression, ExrFormat, ExrLayout, ExrMetadata, HALF_AOVS,
 };
-pub use files::{check_output_path, StagedFile};
+pub use files::{check_output_path, remove_stale_temporaries, StagedFile};
 pub use inspect::{inspect, ChannelSummary, Inspection};
 pub use png_file::{
     encode_beauty_png, encode_cost_heatmap_png, encode_depth_png, encode_normals_png,

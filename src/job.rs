@@ -11,9 +11,7 @@ use std::io::BufWriter;
 
 use crate::diagnostics::{Diagnostics, DiagnosticsTally, MarchSettings};
 use crate::film::{Aov, AovSet, Frame};
-use crate::output::{
-    self, patch_render_time, write_exr, ExrFormat, ExrLayout, ExrMetadata, StagedFile,
-};
+use crate::output::{self, write_exr, ExrFormat, ExrLayout, ExrMetadata, StagedFile};
 use crate::render::{RenderOptions, Renderer, Tile, Traced};
 use crate::scene::{Scene, Tracer};
 use crate::stats::RenderStats;
@@ -257,7 +255,7 @@ impl Session {
             width: request.scene.width(),
             height: request.scene.height(),
         });
-        let metadata = exr_metadata(request, self, Duration::ZERO);
+        let metadata = exr_metadata(request, self);
         let display = (request.scene.width(), request.scene.height());
         let layout_of = |aov: Option<Aov>| ExrLayout {
             width: region.width,
@@ -281,14 +279,14 @@ impl Session {
         let mut exr_files = Vec::new();
         for (path, aov) in request.exr_files() {
             let (file, handle) = StagedFile::create(&path)?;
-            exr_files.push((layout_of(aov), handle, path, staged.len()));
+            exr_files.push((layout_of(aov), handle, path));
             staged.push(file);
         }
         let beauty_png = match &request.png {
             Some(path) => {
                 let (file, handle) = StagedFile::create(path)?;
                 staged.push(file);
-                Some((handle, path.clone(), staged.len() - 1))
+                Some((handle, path.clone()))
             }
             None => None,
         };
@@ -296,34 +294,43 @@ impl Session {
         let (traced, encode) = std::thread::scope(|scope| {
             let mut senders = Vec::new();
             let mut writers = Vec::new();
-            for (layout, handle, path, index) in exr_files {
+            for (layout, handle, path) in exr_files {
                 let (sender, bands) = std::sync::mpsc::sync_channel::<Arc<Frame>>(1);
                 senders.push(sender);
                 let (metadata, format) = (&metadata, &request.exr_format);
                 writers.push(scope.spawn(move || {
-                    let mut bands = Awaited::new(bands);
-                    let mut out = BufWriter::new(handle);
-                    write_exr(&mut out, &layout, metadata, format, &mut bands)?;
-                    let file = out
-                        .into_inner()
-                        .map_err(|e| io_error(&path, e.into_error()))?;
-                    Ok::<_, Error>((index, Some(file), bands.busy()))
+                    let mut bands = Awaited::new(bands, region.height);
+                    let write = || {
+                        let mut out = BufWriter::new(handle);
+                        write_exr(&mut out, &layout, metadata, format, &mut bands)
+                            .map_err(|e| e.writing(&path))?;
+                        out.into_inner()
+                            .map_err(|e| io_error(&path, e.into_error()))?
+                            .sync_all()
+                            .map_err(|e| io_error(&path, e))
+                    };
+                    let result = write();
+                    bands.finish(result)
                 }));
             }
-            if let Some((handle, path, index)) = beauty_png {
+            if let Some((handle, path)) = beauty_png {
                 let (sender, bands) = std::sync::mpsc::sync_channel::<Arc<Frame>>(1);
                 senders.push(sender);
                 let settings = &request.scene.file.output;
                 writers.push(scope.spawn(move || {
-                    let mut bands = Awaited::new(bands);
-                    let mut out = BufWriter::new(handle);
-                    let (width, height) = (region.width, region.height);
-                    output::write_beauty_png(&mut out, width, height, settings, &mut bands)?;
-                    out.into_inner()
-                        .map_err(|e| io_error(&path, e.into_error()))?
-                        .sync_all()
-                        .map_err(|e| io_error(&path, e))?;
-                    Ok::<_, Error>((index, None, bands.busy()))
+                    let mut bands = Awaited::new(bands, region.height);
+                    let write = || {
+                        let mut out = BufWriter::new(handle);
+                        let (width, height) = (region.width, region.height);
+                        output::write_beauty_png(&mut out, width, height, settings, &mut bands)
+                            .map_err(|e| e.writing(&path))?;
+                        out.into_inner()
+                            .map_err(|e| io_error(&path, e.into_error()))?
+                            .sync_all()
+                            .map_err(|e| io_error(&path, e))
+                    };
+                    let result = write();
+                    bands.finish(result)
                 }));
             }
             let traced = self.renderer.render_strips(
@@ -348,31 +355,31 @@ impl Session {
             );
             drop(senders);
             let mut encode = Duration::ZERO;
-            let mut finished = Vec::new();
-            let mut writer_error = None;
+            // A writer whose bands stopped coming fails only because another
+            // writer (or the render) did: the first failure of its own is
+            // the one to report, whichever thread it was on.
+            let (mut writer_error, mut starved_error) = (None, None);
             for writer in writers {
-                match writer.join().expect("an output writer thread panicked") {
-                    Ok((index, file, busy)) => {
-                        encode = encode.max(busy);
-                        finished.push((index, file));
-                    }
-                    Err(err) => writer_error = writer_error.or(Some(err)),
+                let written = writer.join().expect("an output writer thread panicked");
+                encode = encode.max(written.busy);
+                if let Err(err) = written.result {
+                    let slot = if written.starved {
+                        &mut starved_error
+                    } else {
+                        &mut writer_error
+                    };
+                    slot.get_or_insert(err);
                 }
             }
+            let writer_error = writer_error.or(starved_error);
             let traced = match (traced, writer_error) {
                 (Err(Error::WriterStopped), Some(err)) | (Ok(_), Some(err)) => Err(err),
                 (traced, _) => traced,
             };
-            (traced.map(|t| (t, finished)), encode)
+            (traced, encode)
         });
-        let (traced, finished) = traced?;
+        let traced = traced?;
         self.check_validation()?;
-        for (index, file) in finished {
-            if let Some(mut file) = file {
-                patch_render_time(&mut file, traced.timings.total.as_secs_f32())?;
-                file.sync_all().map_err(|e| staged[index].io_error(e))?;
-            }
-        }
 
         let encode_started = Instant::now();
         if let Some(frame) = &whole {
@@ -456,25 +463,46 @@ impl Session {
 }
 
 /// A writer's bands as they arrive, timing the waits between them, so
-/// its busy time can be told apart from the time it spent waiting.
+/// its busy time can be told apart from the time it spent waiting, and
+/// counting their rows, so a writer whose bands stopped coming early can
+/// be told from one that failed by itself.
 struct Awaited {
     bands: std::sync::mpsc::IntoIter<Arc<Frame>>,
     started: Instant,
     waiting: Duration,
+    rows: u32,
+    height: u32,
+    ended: bool,
+}
+
+/// What a writer thread did.
+struct Written {
+    result: Result<(), Error>,
+    busy: Duration,
+    /// Its bands ended before all its rows came.
+    starved: bool,
 }
 
 impl Awaited {
-    fn new(bands: std::sync::mpsc::Receiver<Arc<Frame>>) -> Self {
+    fn new(bands: std::sync::mpsc::Receiver<Arc<Frame>>, height: u32) -> Self {
         Self {
             bands: bands.into_iter(),
             started: Instant::now(),
             waiting: Duration::ZERO,
+            rows: 0,
+            height,
+            ended: false,
         }
     }
 
-    /// Time since the writer started, less the waits for bands.
-    fn busy(&self) -> Duration {
-        self.started.elapsed().saturating_sub(self.waiting)
+    /// The writer's `result`, with its time since it started less the
+    /// waits for bands.
+    fn finish(self, result: Result<(), Error>) -> Written {
+        Written {
+            result,
+            busy: self.started.elapsed().saturating_sub(self.waiting),
+            starved: self.ended && self.rows < self.height,
+        }
     }
 }
 
@@ -485,22 +513,23 @@ impl Iterator for Awaited {
         let asked = Instant::now();
         let band = self.bands.next();
         self.waiting += asked.elapsed();
+        match &band {
+            Some(band) => self.rows += band.height,
+            None => self.ended = true,
+        }
         band
     }
 }
 
 fn io_error(path: &Path, source: std::io::Error) -> Error {
-    Error::Output(output::OutputError::Io {
-        path: path.to_owned(),
-        source,
-    })
+    Error::Output(output::OutputError::io(path, source))
 }
 
 fn millis(duration: Duration) -> f64 {
     duration.as_secs_f64() * 1e3
 }
 
-fn exr_metadata(request: &RenderRequest, session: &Session, render_time: Duration) -> ExrMetadata {
+fn exr_metadata(request: &RenderRequest, session: &Session) -> ExrMetadata {
     let render = &request.scene.file.render;
     let camera = request.scene.camera_matrices();
     let scene_name = Path::new(&request.scene.source)
@@ -542,7 +571,6 @@ fn exr_metadata(request: &RenderRequest, session: &Session, render_time: Duratio
         attributes.push(("pixelCone".into(), render.pixel_cone.to_string()));
     }
     ExrMetadata {
-        render_seconds: render_time.as_secs_f32(),
         attributes,
         world_to_camera: Some(camera.world_to_camera.to_cols_array()),
         world_to_ndc: Some(camera.world_to_ndc.to_cols_array()),

@@ -78,6 +78,28 @@ fn main() {
         compiled.immediate_members
     )
     .unwrap();
+    // The names the tracer and the stand-in scene declare: a user's WGSL
+    // file, compiled into the same module, must not declare them again.
+    let library_names: Vec<String> = naga_compile::validate(&segments[..2])
+        .map(|(module, _)| naga_compile::global_names(&module))
+        .unwrap_or_default()
+        .into_iter()
+        .map(|(name, _)| name)
+        .collect();
+    let mut kernel_names: Vec<String> = naga_compile::validate(&segments)
+        .map(|(module, _)| naga_compile::global_names(&module))
+        .unwrap_or_default()
+        .into_iter()
+        .map(|(name, _)| name)
+        .filter(|name| !library_names.contains(name))
+        .collect();
+    kernel_names.sort();
+    kernel_names.dedup();
+    writeln!(
+        out,
+        "pub const TRACE_KERNEL_NAMES: &[&str] = &{kernel_names:?};"
+    )
+    .unwrap();
     for (name, value) in &compiled.constants {
         writeln!(out, "pub const TRACE_{name}: u32 = {value};").unwrap();
     }

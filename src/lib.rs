@@ -16,6 +16,7 @@ pub mod cryptomatte;
 pub mod diagnostics;
 mod error;
 pub mod film;
+pub mod input;
 pub mod interrupt;
 pub mod job;
 pub mod output;

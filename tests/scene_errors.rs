@@ -101,20 +101,20 @@ fn empty_combinations_are_refused() {
 fn unknown_node_kinds_get_a_suggestion() {
     expect_error(
         "[object]\ntype = \"smooth-unoin\"\nradius = 0.2\nchildren = []",
-        None,
+        Some("object.type"),
         Some(3),
         "did you mean `smooth-union`?",
     );
     expect_error(
         "[object]\ntype = \"teapot\"",
-        None,
+        Some("object.type"),
         Some(3),
         "unknown variant `teapot`",
     );
     expect_error(
         "[object]\ntype = \"sphere\"\nradius = 1.0\ncentre = [0.0, 0.0, 0.0]",
-        None,
-        Some(2),
+        Some("object.centre"),
+        Some(5),
         "did you mean `center`?",
     );
 }
@@ -296,7 +296,7 @@ fn shading_settings() {
     );
     expect_error(
         &format!("[shading]\nmodel = \"lit\"\nshadows = {{ mode = \"fuzzy\" }}\n{SPHERE}"),
-        None,
+        Some("shading.shadows.mode"),
         Some(4),
         "unknown variant `fuzzy`, expected `hard` or `soft`",
     );
@@ -354,7 +354,7 @@ fn lights_and_materials() {
     );
     expect_error(
         &format!("[[lights]]\ntype = \"spot\"\nposition = [0.0, 1.0, 0.0]\n{SPHERE}"),
-        None,
+        Some("lights.0.type"),
         Some(3),
         "expected `point` or `directional`",
     );
@@ -382,7 +382,7 @@ fn sampling_and_output_settings() {
     );
     expect_error(
         &format!("[render]\nfilter = \"lanczos\"\n{SPHERE}"),
-        None,
+        Some("render.filter"),
         Some(3),
         "expected `box` or `gaussian`",
     );
@@ -394,7 +394,7 @@ fn sampling_and_output_settings() {
     );
     expect_error(
         &format!("[output]\ntone_map = \"filmic\"\n{SPHERE}"),
-        None,
+        Some("output.tone_map"),
         Some(3),
         "expected one of `none`, `reinhard`, `aces`",
     );
@@ -404,13 +404,13 @@ fn sampling_and_output_settings() {
 fn tracer_settings() {
     expect_error(
         &format!("[render]\ntracer = \"fast\"\n{SPHERE}"),
-        None,
+        Some("render.tracer"),
         Some(3),
         "render.tracer: unknown variant `fast`, expected `exact` or `enhanced`",
     );
     expect_error(
         &format!("[render]\ntracer = \"exatc\"\n{SPHERE}"),
-        None,
+        Some("render.tracer"),
         Some(3),
         "did you mean `exact`?",
     );

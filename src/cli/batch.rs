@@ -171,7 +171,7 @@ fn job_from(
 }
 
 fn load(path: &Path) -> anyhow::Result<Vec<Job>> {
-    let text = std::fs::read_to_string(path)
+    let text = vkmarch::input::read_bounded_text(path, vkmarch::scene::MAX_SCENE_BYTES)
         .with_context(|| format!("cannot read the manifest {}", path.display()))?;
     let manifest: Manifest = toml::from_str(&text).map_err(|err| {
         let line = err.span().map_or_else(String::new, |span| {

@@ -37,6 +37,51 @@ pub fn key_position(text: &str, key: &[String]) -> Option<(usize, usize)> {
     found.map(|span| line_column(text, span.start))
 }
 
+/// The key path of the innermost key or value at byte `offset`, for errors
+/// whose position is all a parser gives; `None` outside every key.
+pub fn key_at(text: &str, offset: usize) -> Option<Vec<String>> {
+    let document = DeTable::parse(text).ok()?;
+    let mut path = Vec::new();
+    find(&entries_of(document.get_ref()), offset, &mut path).then_some(path)
+}
+
+type Entry<'a, 'i> = (
+    String,
+    std::ops::Range<usize>,
+    &'a toml::Spanned<DeValue<'i>>,
+);
+
+fn entries_of<'a, 'i>(table: &'a DeTable<'i>) -> Vec<Entry<'a, 'i>> {
+    table
+        .iter()
+        .map(|(k, v)| (k.get_ref().to_string(), k.span(), v))
+        .collect()
+}
+
+/// Depth first, since a table under a `[header]` spans only its header.
+fn find(entries: &[Entry<'_, '_>], offset: usize, path: &mut Vec<String>) -> bool {
+    for (key, key_span, value) in entries {
+        path.push(key.clone());
+        let inner: Vec<Entry<'_, '_>> = match value.get_ref() {
+            DeValue::Table(table) => entries_of(table),
+            DeValue::Array(items) => items
+                .iter()
+                .enumerate()
+                .map(|(i, v)| (i.to_string(), v.span(), v))
+                .collect(),
+            _ => Vec::new(),
+        };
+        if find(&inner, offset, path)
+            || key_span.contains(&offset)
+            || value.span().contains(&offset)
+        {
+            return true;
+        }
+        path.pop();
+    }
+    false
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -59,5 +104,16 @@ mod tests {
             key_position(text, &path(&["o", "children", "1", "r"])),
             Some((5, 5))
         );
+    }
+
+    #[test]
+    fn offsets_become_key_paths() {
+        let text = "a = 1\n[b]\nc = { d = [1, 2, \"x\"] }\n";
+        let offset = text.find("\"x\"").unwrap();
+        assert_eq!(
+            key_at(text, offset),
+            Some(vec!["b".into(), "c".into(), "d".into(), "2".into()])
+        );
+        assert_eq!(key_at(text, 4), Some(vec!["a".into()]));
     }
 }

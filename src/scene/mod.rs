@@ -6,6 +6,7 @@
 //! hand.
 
 pub mod animate;
+mod blame;
 mod features;
 mod locate;
 pub mod node;
@@ -34,6 +35,11 @@ pub const MAX_SIDE: u32 = 65536;
 /// Largest pixel count accepted (2 Gpix): renders stream, so memory does
 /// not grow with it, but the EXR does.
 pub const MAX_PIXELS: u64 = 1 << 31;
+/// Largest scene file read: far more than 4096 parameter slots of nodes
+/// need, and a bound on the memory and time a runaway file can take.
+pub const MAX_SCENE_BYTES: u64 = 16 << 20;
+/// Largest user WGSL file read.
+pub const MAX_WGSL_BYTES: u64 = 1 << 20;
 /// Largest step budget accepted; bounds every ray's loop.
 pub const MAX_STEPS_LIMIT: u32 = 100_000;
 
@@ -855,13 +861,14 @@ impl Scene {
     /// Reads, validates and compiles a scene file (TOML, or JSON for `.json`).
     pub fn load(path: &Path) -> Result<Self, SceneError> {
         let source_name = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|err| SceneError {
-            source_name: source_name.clone(),
-            line: None,
-            column: None,
-            key: None,
-            message: format!("cannot read the scene file: {err}"),
-        })?;
+        let bytes =
+            crate::input::read_bounded(path, MAX_SCENE_BYTES).map_err(|err| SceneError {
+                source_name: source_name.clone(),
+                line: None,
+                column: None,
+                key: None,
+                message: format!("cannot read the scene file: {err}"),
+            })?;
         let text = String::from_utf8(bytes).map_err(|err| {
             let (line, column) = locate::line_column(
                 &String::from_utf8_lossy(err.as_bytes()),
@@ -892,20 +899,59 @@ impl Scene {
         format: Format,
         base: &Path,
     ) -> Result<Self, SceneError> {
-        let syntax_error = |line: Option<usize>, column: Option<usize>, message: &str| SceneError {
-            source_name: source_name.to_owned(),
-            line,
-            column,
-            key: None,
-            message: suggest::with_suggestion(message.trim()).replace('\n', " "),
+        let syntax_error = |line: Option<usize>,
+                            column: Option<usize>,
+                            key: Option<Vec<String>>,
+                            message: &str| {
+            let mut message = suggest::with_suggestion(message.trim()).replace('\n', " ");
+            let key = key.filter(|k| !k.is_empty()).map(|k| k.join("."));
+            if let Some(stripped) = key
+                .as_ref()
+                .and_then(|k| message.strip_prefix(&format!("{k}: ")))
+            {
+                message = stripped.to_owned();
+            }
+            if message.contains("recurs") {
+                message.push_str(&format!(
+                    "; the document nests too deeply (an object tree may nest at most {} levels)",
+                    node::MAX_DEPTH
+                ));
+            }
+            SceneError {
+                source_name: source_name.to_owned(),
+                line,
+                column,
+                key,
+                message,
+            }
         };
+        // serde names the variants but not the key of an unknown one.
+        let about_variant = |message: &str| message.contains("variant");
         let file: SceneFile = match format {
             Format::Toml => toml::from_str(text).map_err(|err| {
-                let (line, column) = err
-                    .span()
-                    .map(|span| locate::line_column(text, span.start))
+                let at = err.span().map(|span| span.start);
+                let mut message = err.message().to_owned();
+                if let Some(span) = err.span().filter(|_| message == "duplicate key") {
+                    let name = text.get(span).unwrap_or_default().trim();
+                    if !name.is_empty() && name.len() <= 64 && !name.contains('\n') {
+                        message = format!("duplicate key `{name}`");
+                    }
+                }
+                // Blame needs the text as a tree; where it is not one (a
+                // number too large for it), the position names the key.
+                let key = match toml::from_str::<toml::Value>(text)
+                    .ok()
+                    .and_then(|tree| blame::culprit::<SceneFile, _>(tree, about_variant(&message)))
+                {
+                    Some(key) => Some(key).filter(|key| !key.is_empty()),
+                    None => at.and_then(|offset| locate::key_at(text, offset)),
+                };
+                let (line, column) = key
+                    .as_deref()
+                    .and_then(|key| locate::key_position(text, key))
+                    .or_else(|| at.map(|offset| locate::line_column(text, offset)))
                     .unzip();
-                syntax_error(line, column, err.message())
+                syntax_error(line, column, key, &message)
             })?,
             Format::Json => serde_json::from_str(text).map_err(|err| {
                 let message = err.to_string();
@@ -913,7 +959,12 @@ impl Scene {
                 let message = message
                     .rsplit_once(" at line ")
                     .map_or(message.as_str(), |(m, _)| m);
-                syntax_error(Some(err.line()), Some(err.column()), message)
+                let key = err
+                    .is_data()
+                    .then(|| serde_json::from_str::<serde_json::Value>(text).ok())
+                    .flatten()
+                    .and_then(|tree| blame::culprit::<SceneFile, _>(tree, about_variant(message)));
+                syntax_error(Some(err.line()), Some(err.column()), key, message)
             })?,
         };
         let origin = Arc::new(Origin {
@@ -1047,6 +1098,17 @@ impl Scene {
         }
         if file.animate.is_empty() {
             return Self::compile_file(file, &doc, &origin, time);
+        }
+        // JSON, which the animation works on, has no NaN or infinity: such a
+        // value would turn into null and be blamed on the animation.
+        if let Some(key) = toml::Value::try_from(&file)
+            .ok()
+            .and_then(|tree| first_non_finite(&tree, &mut Vec::new()))
+        {
+            return Err(doc.error(
+                &key,
+                "must be a finite number (nan and inf are refused in a scene with [[animate]])",
+            ));
         }
         let not_serializable =
             |err: serde_json::Error| doc.error(&["animate".into()], err.to_string());
@@ -1253,6 +1315,25 @@ impl Scene {
 
     pub fn height(&self) -> u32 {
         self.file.render.height
+    }
+}
+
+/// The key path of the first NaN or infinite number in `value`.
+fn first_non_finite(value: &toml::Value, path: &mut Vec<String>) -> Option<Vec<String>> {
+    let mut descend = |key: String, inner: &toml::Value| {
+        path.push(key);
+        let found = first_non_finite(inner, path);
+        path.pop();
+        found
+    };
+    match value {
+        toml::Value::Float(x) if !x.is_finite() => Some(path.clone()),
+        toml::Value::Table(table) => table.iter().find_map(|(k, v)| descend(k.clone(), v)),
+        toml::Value::Array(items) => items
+            .iter()
+            .enumerate()
+            .find_map(|(i, v)| descend(i.to_string(), v)),
+        _ => None,
     }
 }
 
@@ -1532,10 +1613,9 @@ fn load_user_code(
     }
     let library: Vec<String> = shader::validate(&shader::library())
         .map(|(module, _)| {
-            module
-                .functions
-                .iter()
-                .filter_map(|(_, f)| f.name.clone())
+            shader::global_names(&module)
+                .into_iter()
+                .map(|(name, _)| name)
                 .collect()
         })
         .unwrap_or_default();
@@ -1554,7 +1634,7 @@ fn load_user_code(
             key
         };
         if !sources.iter().any(|s| s.name == name) {
-            let text = std::fs::read_to_string(&resolved)
+            let text = crate::input::read_bounded_text(&resolved, MAX_WGSL_BYTES)
                 .map_err(|err| doc.error(&key("file"), format!("cannot read {name}: {err}")))?;
             let mut segments = shader::library();
             segments.push(Segment {
@@ -1568,6 +1648,7 @@ fn load_user_code(
                 key: None,
                 message: err.message.clone(),
             })?;
+            check_user_module(&module, &segments, &library)?;
             for (_, f) in module.functions.iter() {
                 let Some(fname) = &f.name else { continue };
                 if library.contains(fname) {
@@ -1615,6 +1696,83 @@ fn load_user_code(
         .filter_map(|(f, is_distance)| is_distance.then_some(f))
         .collect();
     Ok((sources, distances))
+}
+
+/// A user file is compiled into the kernel's module, so it must leave the
+/// kernel's names, bindings and entry point alone: it may declare functions,
+/// types, constants, overrides and `var<private>` globals of its own. (A
+/// `var<workgroup>` would also be shared between pixels, and lavapipe takes
+/// many minutes to compile a large one.)
+fn check_user_module(
+    module: &naga::Module,
+    segments: &[Segment],
+    library: &[String],
+) -> Result<(), SceneError> {
+    let fail = |offset: Option<usize>, message: String| {
+        let err = match offset {
+            Some(offset) => shader::error_at(segments, offset, message),
+            None => shader::ShaderError {
+                file: segments.last().map(|s| s.name.clone()).unwrap_or_default(),
+                line: 0,
+                column: 0,
+                message,
+                source_line: String::new(),
+            },
+        };
+        SceneError {
+            source_name: err.file,
+            line: (err.line > 0).then_some(err.line),
+            column: (err.line > 0).then_some(err.column),
+            key: None,
+            message: err.message,
+        }
+    };
+    if let Some(entry) = module.entry_points.first() {
+        return Err(fail(
+            None,
+            format!(
+                "declares the entry point {}; the kernel has its own, and a user file may only define functions for it to call",
+                entry.name
+            ),
+        ));
+    }
+    for (handle, var) in module.global_variables.iter() {
+        if var.space != naga::AddressSpace::Private {
+            let name = var.name.clone().unwrap_or_default();
+            let offset = module.global_variables.get_span(handle).to_range();
+            let kind = match var.space {
+                naga::AddressSpace::Uniform => "a var<uniform>".to_owned(),
+                naga::AddressSpace::Storage { .. } => "a var<storage>".to_owned(),
+                naga::AddressSpace::Handle => "a texture or sampler".to_owned(),
+                naga::AddressSpace::WorkGroup => "a var<workgroup>".to_owned(),
+                naga::AddressSpace::Immediate => "a var<immediate>".to_owned(),
+                other => format!("a {other:?} variable"),
+            };
+            return Err(fail(
+                offset.map(|r| r.start),
+                format!(
+                    "`{name}` is {kind}; a user file may only declare var<private> globals (the kernel owns every binding and the workgroup memory)"
+                ),
+            ));
+        }
+    }
+    for (name, offset) in shader::global_names(module) {
+        if library.contains(&name) {
+            continue;
+        }
+        let generated = ["scene_", "SCENE_", "FEATURE_"]
+            .iter()
+            .any(|prefix| name.starts_with(prefix));
+        if generated || kernel::TRACE_KERNEL_NAMES.contains(&name.as_str()) {
+            return Err(fail(
+                offset,
+                format!(
+                    "`{name}` is a name the kernel declares (shaders/trace.wgsl, or the generated scene_*, SCENE_* and FEATURE_* names); rename it"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Every `material = "NAME"` must name a `[materials.NAME]` table.

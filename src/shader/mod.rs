@@ -4,7 +4,7 @@
 
 mod naga_compile;
 
-pub use naga_compile::{compile, validate, Compiled, Segment, ShaderError};
+pub use naga_compile::{compile, error_at, global_names, validate, Compiled, Segment, ShaderError};
 
 /// Reflection of the kernel written by build.rs: entry point, workgroup size,
 /// push-constant layout and the WGSL's named `u32` constants.

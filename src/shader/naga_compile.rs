@@ -113,6 +113,57 @@ fn locate(
     }
 }
 
+/// A diagnostic at byte `offset` of `segments` joined as `validate` joins
+/// them (a span of the module it returned), located in its segment.
+pub fn error_at(segments: &[Segment], offset: usize, message: String) -> ShaderError {
+    locate(segments, &join(segments), Some(offset), message)
+}
+
+/// Every name `module` declares at module scope (functions, entry points,
+/// structs, constants, overrides and variables), with the byte offset of
+/// its declaration where naga keeps one.
+pub fn global_names(module: &naga::Module) -> Vec<(String, Option<usize>)> {
+    let start = |span: naga::Span| span.to_range().map(|r| r.start);
+    let mut names = Vec::new();
+    for (handle, f) in module.functions.iter() {
+        names.extend(
+            f.name
+                .clone()
+                .map(|n| (n, start(module.functions.get_span(handle)))),
+        );
+    }
+    names.extend(module.entry_points.iter().map(|e| (e.name.clone(), None)));
+    for (handle, t) in module.types.iter() {
+        names.extend(
+            t.name
+                .clone()
+                .map(|n| (n, start(module.types.get_span(handle)))),
+        );
+    }
+    for (handle, c) in module.constants.iter() {
+        names.extend(
+            c.name
+                .clone()
+                .map(|n| (n, start(module.constants.get_span(handle)))),
+        );
+    }
+    for (handle, o) in module.overrides.iter() {
+        names.extend(
+            o.name
+                .clone()
+                .map(|n| (n, start(module.overrides.get_span(handle)))),
+        );
+    }
+    for (handle, v) in module.global_variables.iter() {
+        names.extend(
+            v.name
+                .clone()
+                .map(|n| (n, start(module.global_variables.get_span(handle)))),
+        );
+    }
+    names
+}
+
 /// Parses and validates `segments` as one module, without writing SPIR-V.
 pub fn validate(
     segments: &[Segment],

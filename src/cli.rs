@@ -25,6 +25,29 @@ use vkmarch::vk::{DeviceSelector, Instance, InstanceOptions};
 
 use progress::Progress;
 
+/// `writeln!` into a `String`, which cannot fail.
+macro_rules! outln {
+    ($out:expr, $($arg:tt)*) => {{
+        use std::fmt::Write as _;
+        let _ = writeln!($out, $($arg)*);
+    }};
+}
+
+/// Writes `text` to stdout. A reader that has gone away (`vkmarch check
+/// scene.toml | head -1`) ends the output quietly, as it would a C program
+/// killed by SIGPIPE, instead of making `println!` panic.
+pub fn print_out(text: &str) -> anyhow::Result<()> {
+    use std::io::Write as _;
+    let mut stdout = std::io::stdout().lock();
+    match stdout
+        .write_all(text.as_bytes())
+        .and_then(|()| stdout.flush())
+    {
+        Err(err) if err.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => other.context("writing to stdout"),
+    }
+}
+
 #[derive(Debug, Parser)]
 #[command(
     name = "vkmarch",
@@ -249,8 +272,7 @@ impl Cli {
             Command::Check(args) => return check(args),
             Command::Inspect(args) => {
                 let inspection = vkmarch::output::inspect(&args.file)?;
-                print!("{}", inspection.report);
-                return Ok(());
+                return print_out(&inspection.report);
             }
         };
         let errors = instance.map_or(0, |instance| instance.validation_errors());
@@ -284,6 +306,7 @@ impl Cli {
         if devices.is_empty() {
             bail!("no Vulkan device found; install a driver (apt-get install mesa-vulkan-drivers)");
         }
+        let mut out = String::new();
         for d in devices {
             let (major, minor, patch) = d.api_version;
             let compute = if d.compute_queue_family.is_some() {
@@ -291,11 +314,16 @@ impl Cli {
             } else {
                 " (no compute queue: unusable)"
             };
-            println!(
+            outln!(
+                out,
                 "{}: {} [{}] driver {} Vulkan {major}.{minor}.{patch}{compute}",
-                d.index, d.name, d.kind, d.driver
+                d.index,
+                d.name,
+                d.kind,
+                d.driver
             );
         }
+        print_out(&out)?;
         Ok(instance)
     }
 
@@ -324,7 +352,7 @@ impl Cli {
             .context("cannot start Vulkan")?;
         let report = bench::run(&mut session, &options).context("benchmark")?;
         let markdown = report.markdown();
-        print!("{markdown}");
+        print_out(&markdown)?;
         if let Some(path) = &args.json {
             let json = serde_json::to_vec_pretty(&report)?;
             vkmarch::output::StagedFile::write(path, &json)?.commit()?;
@@ -348,32 +376,36 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
         vkmarch::output::check_output_path(path).context("--emit-spirv")?;
         vkmarch::output::StagedFile::write(path, &bytes)?.commit()?;
     }
+    let mut out = String::new();
     if args.emit_wgsl {
         for segment in scene.kernel_segments() {
-            println!("// ---- {} ----", segment.name);
-            println!("{}", segment.text.trim_end());
+            outln!(out, "// ---- {} ----", segment.name);
+            outln!(out, "{}", segment.text.trim_end());
         }
-        return Ok(());
+        return print_out(&out);
     }
     let compiled = &scene.compiled;
-    println!("{}: ok", args.scene.display());
-    println!("  nodes: {}", scene.file.object.count());
-    println!("  objects: {}", compiled.objects.join(", "));
-    println!(
+    outln!(out, "{}: ok", args.scene.display());
+    outln!(out, "  nodes: {}", scene.file.object.count());
+    outln!(out, "  objects: {}", compiled.objects.join(", "));
+    outln!(
+        out,
         "  parameter slots: {} of {}",
         compiled.params.len(),
         vkmarch::sdf::compile::MAX_PARAM_SLOTS
     );
-    println!(
+    outln!(
+        out,
         "  lipschitz bound: {} (compiler: {})",
         scene.lipschitz(),
         compiled.lipschitz
     );
-    println!("  step multiplier: {}", scene.step_multiplier());
+    outln!(out, "  step multiplier: {}", scene.step_multiplier());
     let render = &scene.file.render;
     match render.tracer {
-        Tracer::Exact => println!("  tracer: exact"),
-        Tracer::Enhanced => println!(
+        Tracer::Exact => outln!(out, "  tracer: exact"),
+        Tracer::Enhanced => outln!(
+            out,
             "  tracer: enhanced, over-relaxation {}, hit threshold max({}, {} * t)",
             render.over_relaxation,
             render.hit_epsilon,
@@ -382,18 +414,22 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     }
     if render.tracer == Tracer::Enhanced {
         match scene.march_bound() {
-            Some((centre, radius)) => println!(
+            Some((centre, radius)) => outln!(
+                out,
                 "  bounding sphere: centre ({}, {}, {}), radius {radius}",
-                centre.x, centre.y, centre.z
+                centre.x,
+                centre.y,
+                centre.z
             ),
-            None => println!("  bounding sphere: none (the field is not bounded)"),
+            None => outln!(out, "  bounding sphere: none (the field is not bounded)"),
         }
     }
-    println!(
+    outln!(
+        out,
         "  kernel compiled by naga in {compile_ms:.1} ms: {} SPIR-V words",
         kernel.words.len()
     );
-    Ok(())
+    print_out(&out)
 }
 
 /// `auto` (the renderer picks by device) or a `TileSize`.
@@ -602,9 +638,16 @@ pub fn plan_render(
             args.timeout
         );
     }
+    // Past Duration's range (about 5.8e11 years) from_secs_f64 would panic.
+    let timeout = Duration::try_from_secs_f64(args.timeout).map_err(|_| {
+        anyhow!(
+            "--timeout: {:?} seconds is more than any wait can be",
+            args.timeout
+        )
+    })?;
     let options = RenderOptions {
         tile: parse_tile(&args.tile)?,
-        timeout: Duration::from_secs_f64(args.timeout),
+        timeout,
     };
     let mut request = render_request(args)?;
     if let Some(time) = args.time {

@@ -102,11 +102,24 @@ impl RenderRequest {
 
     /// Every file the request will write.
     pub fn output_paths(&self) -> Vec<PathBuf> {
-        let mut paths: Vec<PathBuf> = self.exr_files().into_iter().map(|(p, _)| p).collect();
-        paths.extend(self.png.clone());
-        paths.extend(self.png_views.iter().map(|aov| self.view_path(*aov)));
-        paths.extend(self.contact_sheet.clone());
-        paths.extend(self.stats.clone());
+        self.outputs_by_flag().into_iter().map(|(_, p)| p).collect()
+    }
+
+    /// Every file the request will write, with the flag that asks for it.
+    fn outputs_by_flag(&self) -> Vec<(&'static str, PathBuf)> {
+        let mut paths: Vec<(&str, PathBuf)> = self
+            .exr_files()
+            .into_iter()
+            .map(|(p, _)| ("-o/--output", p))
+            .collect();
+        paths.extend(self.png.clone().map(|p| ("--png", p)));
+        paths.extend(
+            self.png_views
+                .iter()
+                .map(|aov| ("--png-aov", self.view_path(*aov))),
+        );
+        paths.extend(self.contact_sheet.clone().map(|p| ("--contact-sheet", p)));
+        paths.extend(self.stats.clone().map(|p| ("--stats", p)));
         paths
     }
 
@@ -182,15 +195,35 @@ impl RenderRequest {
                 )));
             }
         }
-        let paths = self.output_paths();
-        for (i, path) in paths.iter().enumerate() {
-            if paths[..i].contains(path) {
+        let paths = self.outputs_by_flag();
+        for (i, (flag, path)) in paths.iter().enumerate() {
+            if let Some((first, _)) = paths[..i].iter().find(|(_, p)| p == path) {
                 return Err(Error::Settings(format!(
-                    "{} is named as two different outputs",
+                    "{flag}: {} is named as two different outputs (also by {first})",
                     path.display()
                 )));
             }
-            output::check_output_path(path)?;
+            output::check_output_path(path)
+                .map_err(|err| Error::Settings(format!("{flag}: {err}")))?;
+        }
+        // Readers (Nuke, OIIO, browsers) go by the extension: an EXR named
+        // .png would be taken for a broken PNG.
+        let formats = [
+            ("-o/--output", Some(&self.exr), "exr", "OpenEXR"),
+            ("--png", self.png.as_ref(), "png", "PNG"),
+            ("--contact-sheet", self.contact_sheet.as_ref(), "png", "PNG"),
+        ];
+        for (flag, path, extension, format) in formats {
+            let Some(path) = path else { continue };
+            let matches = path
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case(extension));
+            if !matches {
+                return Err(Error::Settings(format!(
+                    "{flag}: {} must end in .{extension}: vkmarch writes {format} there",
+                    path.display()
+                )));
+            }
         }
         Ok(())
     }

@@ -17,6 +17,12 @@ use crate::Error;
 /// Frames rendered when no rate is given.
 pub const DEFAULT_FPS: f32 = 24.0;
 
+/// Most frames one sequence may have (69 minutes at 24 fps). Every frame's
+/// request is built and checked before the first is rendered, which takes
+/// time and memory for each, so `--frames 0..4294967295` must be refused
+/// rather than planned for days.
+pub const MAX_FRAMES: usize = 100_000;
+
 /// Frames `start..end`, half-open as in Rust.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FrameRange {
@@ -129,6 +135,11 @@ pub fn frame_requests(
         )));
     }
     let count = frames.frames().len();
+    if count > MAX_FRAMES {
+        return Err(Error::Settings(format!(
+            "--frames: {frames} is {count} frames; at most {MAX_FRAMES} are rendered by one run (split the range, e.g. between --shard runs of smaller ranges)"
+        )));
+    }
     if count > 1 {
         let outputs = [
             ("-o/--output", Some(&template.exr)),

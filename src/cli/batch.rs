@@ -343,7 +343,9 @@ pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<Option<std::sync::Arc<
     };
     let json = serde_json::to_vec_pretty(&report).context("the batch report")?;
     match &args.report {
-        Some(path) if path == Path::new("-") => println!("{}", String::from_utf8_lossy(&json)),
+        Some(path) if path == Path::new("-") => {
+            super::print_out(&format!("{}\n", String::from_utf8_lossy(&json)))?;
+        }
         Some(path) => {
             vkmarch::output::StagedFile::write(path, &json)?.commit()?;
         }

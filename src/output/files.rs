@@ -37,6 +37,24 @@ pub fn check_output_path(path: &Path) -> Result<(), OutputError> {
     if path.is_dir() {
         return Err(fail("is a folder, not a file".into()));
     }
+    // `out.exr/` has a file name, but no file can be renamed onto it.
+    if path
+        .as_os_str()
+        .to_string_lossy()
+        .ends_with(std::path::MAIN_SEPARATOR)
+    {
+        return Err(fail(
+            "ends with a path separator, so it names a folder".into(),
+        ));
+    }
+    // The output is renamed into place, which would replace a device, pipe
+    // or socket (run as root, `-o /dev/null` would delete /dev/null).
+    if path.exists() && !path.is_file() {
+        return Err(fail(
+            "exists and is not a regular file (a device, pipe or socket), which writing the output would replace"
+                .into(),
+        ));
+    }
     let dir = parent_dir(path);
     if !dir.is_dir() {
         return Err(fail(format!("the folder {} does not exist", dir.display())));

@@ -28,7 +28,8 @@ use std::path::PathBuf;
 pub enum OutputError {
     #[error("{path}: {message}")]
     Path { path: PathBuf, message: String },
-    #[error("cannot write {path}: {source}")]
+    // The source is not repeated here: error chains print it after this.
+    #[error("cannot write {path}")]
     Io {
         path: PathBuf,
         source: std::io::Error,

@@ -104,13 +104,19 @@ impl DiagnosticsTally {
                 _ => {}
             }
         }
+        // Saturating: `inspect` feeds these from files, whose values may be
+        // anything (a float as u64 saturates, and a sum of those overflows).
+        let total = |band: &[f32]| {
+            band.iter()
+                .fold(0u64, |sum, v| sum.saturating_add(*v as u64))
+        };
         if let Some(band) = frame.channel("overshoot.Y") {
-            let sum: u64 = band.iter().map(|v| *v as u64).sum();
-            self.overshoots = Some(self.overshoots.unwrap_or(0) + sum);
+            let sum = total(band);
+            self.overshoots = Some(self.overshoots.unwrap_or(0).saturating_add(sum));
         }
         if let Some(band) = frame.channel("cost.Y") {
-            let sum: u64 = band.iter().map(|v| *v as u64).sum();
-            self.sdf_evaluations = Some(self.sdf_evaluations.unwrap_or(0) + sum);
+            let sum = total(band);
+            self.sdf_evaluations = Some(self.sdf_evaluations.unwrap_or(0).saturating_add(sum));
         }
     }
 

@@ -16,6 +16,8 @@ pub mod cryptomatte;
 pub mod diagnostics;
 mod error;
 pub mod film;
+#[doc(hidden)]
+pub mod fuzz_entry;
 pub mod input;
 pub mod interrupt;
 pub mod job;

@@ -59,25 +59,68 @@ fn text_attribute(attributes: &LayerAttributes, name: &str) -> Option<String> {
     }
 }
 
+/// Most samples `inspect` reads into memory (4 GiB of float32): every
+/// channel of every part is held at once to find its range.
+pub const MAX_INSPECT_SAMPLES: u64 = 1 << 30;
+
 /// Reads and describes the EXR at `path`.
 pub fn inspect(path: &Path) -> std::result::Result<Inspection, OutputError> {
+    let file = std::fs::File::open(path).map_err(|err| OutputError::Path {
+        path: path.to_owned(),
+        message: format!("not a readable EXR file: {err}"),
+    })?;
+    inspect_reader(std::io::BufReader::new(file), &path.display().to_string())
+}
+
+/// Describes the EXR held in `bytes`; `name` stands for its path in the report.
+pub fn inspect_bytes(bytes: &[u8], name: &str) -> std::result::Result<Inspection, OutputError> {
+    inspect_reader(std::io::Cursor::new(bytes), name)
+}
+
+/// Describes the EXR `reader` yields; `name` stands for its path in the
+/// report and in errors.
+pub fn inspect_reader(
+    mut reader: impl std::io::Read + std::io::Seek + Send,
+    name: &str,
+) -> std::result::Result<Inspection, OutputError> {
+    let fail = |message: String| OutputError::Path {
+        path: name.into(),
+        message,
+    };
+    // The header says how much the pixels will take; a file that claims
+    // more than can be held is refused before any of it is allocated.
+    let meta = exr::meta::MetaData::read_from_buffered(&mut reader, false)
+        .map_err(|err| fail(format!("not a readable EXR file: {err}")))?;
+    let samples: u64 = meta
+        .headers
+        .iter()
+        .map(|h| {
+            let size = h.layer_size;
+            size.0 as u64 * size.1 as u64 * h.channels.list.len() as u64
+        })
+        .sum();
+    if samples > MAX_INSPECT_SAMPLES {
+        return Err(fail(format!(
+            "holds {samples} samples; inspect reads at most {MAX_INSPECT_SAMPLES} into memory"
+        )));
+    }
+    reader
+        .seek(std::io::SeekFrom::Start(0))
+        .map_err(|err| fail(format!("not a readable EXR file: {err}")))?;
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
         .all_channels()
         .all_layers()
         .all_attributes()
-        .from_file(path)
-        .map_err(|err| OutputError::Path {
-            path: path.to_owned(),
-            message: format!("not a readable EXR file: {err}"),
-        })?;
+        .from_buffered(reader)
+        .map_err(|err| fail(format!("not a readable EXR file: {err}")))?;
     let mut report = String::new();
     let display = image.attributes.display_window;
     writeln!(
         report,
         "{}: {} part(s), display window {}x{} at ({}, {})",
-        path.display(),
+        name,
         image.layer_data.len(),
         display.size.0,
         display.size.1,

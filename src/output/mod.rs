@@ -15,7 +15,9 @@ pub use exr_file::{
     HALF_AOVS,
 };
 pub use files::{check_output_path, StagedFile};
-pub use inspect::{inspect, ChannelSummary, Inspection};
+pub use inspect::{
+    inspect, inspect_bytes, inspect_reader, ChannelSummary, Inspection, MAX_INSPECT_SAMPLES,
+};
 pub use png_file::{
     encode_beauty_png, encode_cost_heatmap_png, encode_depth_png, encode_normals_png,
     encode_steps_heatmap_png, encode_termination_png, srgb_encode, tone_map, write_beauty_png,

@@ -204,7 +204,7 @@ fn rows() -> Vec<Row> {
         "scene/unknown: misspelt key",
         "version = 1\n[object]\ntype = \"sphere\"\nradius = 1.0\ncentre = [0.0, 0.0, 0.0]\n",
         &[
-            "scene.toml:5:10: object.centre: unknown field `centre`",
+            "scene.toml:5:1: object.centre: unknown field `centre`",
             "did you mean `center`?",
         ],
     ));
@@ -217,7 +217,7 @@ fn rows() -> Vec<Row> {
         "scene/unknown: misspelt section",
         format!("version = 1\n[rendr]\nwidth = 8\n{SPHERE}"),
         &[
-            "scene.toml:2:1: rendr: unknown field `rendr`",
+            "scene.toml:2:2: rendr: unknown field `rendr`",
             "did you mean `render`?",
         ],
     ));

@@ -19,22 +19,42 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
 /// Line and column of the value at `key` (a path of table keys and array
 /// indices), or of the deepest part of the path that exists.
 pub fn key_position(text: &str, key: &[String]) -> Option<(usize, usize)> {
+    spans(text, key).map(|(_, value)| line_column(text, value))
+}
+
+/// As `key_position`, but of the key itself where the path ends in one (an
+/// unknown key is at fault for its name, not its value).
+pub fn key_name_position(text: &str, key: &[String]) -> Option<(usize, usize)> {
+    spans(text, key).map(|(name, value)| line_column(text, name.unwrap_or(value)))
+}
+
+/// Where the deepest part of `key` that exists starts: its name (for a
+/// table key) and its value.
+fn spans(text: &str, key: &[String]) -> Option<(Option<usize>, usize)> {
     let document = DeTable::parse(text).ok()?;
     let root = document.get_ref();
     let mut value: Option<&DeValue<'_>> = None;
     let mut found = None;
     for part in key {
         let next = match value {
-            None => root.get_key_value(part.as_str()).map(|(_, v)| v),
-            Some(DeValue::Table(table)) => table.get_key_value(part.as_str()).map(|(_, v)| v),
-            Some(DeValue::Array(items)) => part.parse::<usize>().ok().and_then(|i| items.get(i)),
+            None => root
+                .get_key_value(part.as_str())
+                .map(|(k, v)| (Some(k.span().start), v)),
+            Some(DeValue::Table(table)) => table
+                .get_key_value(part.as_str())
+                .map(|(k, v)| (Some(k.span().start), v)),
+            Some(DeValue::Array(items)) => part
+                .parse::<usize>()
+                .ok()
+                .and_then(|i| items.get(i))
+                .map(|v| (None, v)),
             Some(_) => None,
         };
-        let Some(next) = next else { break };
-        found = Some(next.span());
+        let Some((name, next)) = next else { break };
+        found = Some((name, next.span().start));
         value = Some(next.get_ref());
     }
-    found.map(|span| line_column(text, span.start))
+    found
 }
 
 /// The key path of the innermost key or value at byte `offset`, for errors

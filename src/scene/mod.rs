@@ -946,9 +946,14 @@ impl Scene {
                     Some(key) => Some(key).filter(|key| !key.is_empty()),
                     None => at.and_then(|offset| locate::key_at(text, offset)),
                 };
+                let position = if message.starts_with("unknown field") {
+                    locate::key_name_position
+                } else {
+                    locate::key_position
+                };
                 let (line, column) = key
                     .as_deref()
-                    .and_then(|key| locate::key_position(text, key))
+                    .and_then(|key| position(text, key))
                     .or_else(|| at.map(|offset| locate::line_column(text, offset)))
                     .unzip();
                 syntax_error(line, column, key, &message)

@@ -141,6 +141,29 @@ fn exr_seed() -> Vec<u8> {
     .unwrap()
 }
 
+/// The seed EXR with its windows claiming 100,000 x 100,000 pixels (and
+/// the chunk count to match, so the header is consistent).
+fn exr_claiming_ten_gigapixels() -> Vec<u8> {
+    let mut bytes = exr_seed();
+    let mut patch = |attribute: &[u8], value: &[u8]| {
+        let at = bytes
+            .windows(attribute.len())
+            .position(|w| w == attribute)
+            .unwrap()
+            + attribute.len()
+            + 4;
+        bytes[at..at + value.len()].copy_from_slice(value);
+    };
+    let window: Vec<u8> = [0i32, 0, 99_999, 99_999]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    patch(b"dataWindow\0box2i\0", &window);
+    patch(b"displayWindow\0box2i\0", &window);
+    patch(b"chunkCount\0int\0", &100_000i32.to_le_bytes());
+    bytes
+}
+
 fn rows() -> Vec<Row> {
     let mut rows = Vec::new();
 
@@ -864,6 +887,15 @@ fn rows() -> Vec<Row> {
             bytes.extend(garbage(2000));
             bytes
         }),
+    );
+
+    rows.push(
+        row(
+            "inspect/enormous: a header claiming 100,000 x 100,000 pixels",
+            &["inspect", "{in}/huge.exr"],
+            &["huge.exr: holds 370000000000 samples; inspect reads at most 1073741824"],
+        )
+        .file("huge.exr", exr_claiming_ten_gigapixels()),
     );
 
     // ---- batch manifests ----

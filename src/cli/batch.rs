@@ -171,7 +171,7 @@ fn job_from(
 }
 
 fn load(path: &Path) -> anyhow::Result<Vec<Job>> {
-    let text = std::fs::read_to_string(path)
+    let text = vkmarch::input::read_bounded_text(path, vkmarch::scene::MAX_SCENE_BYTES)
         .with_context(|| format!("cannot read the manifest {}", path.display()))?;
     let manifest: Manifest = toml::from_str(&text).map_err(|err| {
         let line = err.span().map_or_else(String::new, |span| {
@@ -351,7 +351,9 @@ pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<Option<std::sync::Arc<
     };
     let json = serde_json::to_vec_pretty(&report).context("the batch report")?;
     match &args.report {
-        Some(path) if path == Path::new("-") => println!("{}", String::from_utf8_lossy(&json)),
+        Some(path) if path == Path::new("-") => {
+            super::print_out(&format!("{}\n", String::from_utf8_lossy(&json)))?;
+        }
         Some(path) => {
             vkmarch::output::StagedFile::write(path, &json)?.commit()?;
         }

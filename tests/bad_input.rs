@@ -898,6 +898,21 @@ fn rows() -> Vec<Row> {
         .file("huge.exr", exr_claiming_ten_gigapixels()),
     );
 
+    rows.push(
+        row(
+            "inspect/enormous: a 4 KB file declaring 2.5 GB of samples (found by cargo fuzz)",
+            &["inspect", "{in}/block.exr"],
+            &["block.exr: declares 2558530560 bytes of samples, more than 4321 bytes can hold"],
+        )
+        .file(
+            "block.exr",
+            std::fs::read(common::repo_path(
+                "fuzz/regressions/exr_inspect/zip-block-larger-than-file.exr",
+            ))
+            .unwrap(),
+        ),
+    );
+
     // ---- batch manifests ----
     rows.push(
         row(

@@ -1,9 +1,9 @@
 //! The fuzz targets' bodies (`vkmarch::fuzz_entry`) in the test suite: run
-//! over the stored corpus (every EXR seed, an evenly spaced sample of the
-//! thousands of scene inputs), over every crash found before
-//! (fuzz/regressions/), and for about three seconds per target over byte
-//! mutations of those inputs from a fixed seed. cargo-fuzz explores far
-//! more; this catches a change that breaks an input of the kind it found.
+//! over an evenly spaced sample of the stored corpus (hundreds of EXRs,
+//! thousands of scenes), over every crash found before (fuzz/regressions/),
+//! and for about three seconds per target over byte mutations of those
+//! inputs from a fixed seed. cargo-fuzz explores far more; this catches a
+//! change that breaks an input of the kind it found.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};

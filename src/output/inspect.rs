@@ -63,6 +63,11 @@ fn text_attribute(attributes: &LayerAttributes, name: &str) -> Option<String> {
 /// channel of every part is held at once to find its range.
 pub const MAX_INSPECT_SAMPLES: u64 = 1 << 30;
 
+/// Most bytes of samples per byte of file: deflate (ZIP, ZIPS) expands at
+/// most 1032 times, RLE 64 and PIZ some 450, so a file declaring more is
+/// malformed.
+const MAX_EXPANSION: u64 = 4096;
+
 /// Reads and describes the EXR at `path`.
 pub fn inspect(path: &Path) -> std::result::Result<Inspection, OutputError> {
     let file = std::fs::File::open(path).map_err(|err| OutputError::Path {
@@ -88,20 +93,33 @@ pub fn inspect_reader(
         message,
     };
     // The header says how much the pixels will take; a file that claims
-    // more than can be held is refused before any of it is allocated.
+    // more than can be held, or than its own bytes could expand to, is
+    // refused before any of it is allocated (the decoder sizes each block's
+    // buffer by what the header says, whatever the file holds).
     let meta = exr::meta::MetaData::read_from_buffered(&mut reader, false)
         .map_err(|err| fail(format!("not a readable EXR file: {err}")))?;
-    let samples: u64 = meta
-        .headers
-        .iter()
-        .map(|h| {
-            let size = h.layer_size;
-            size.0 as u64 * size.1 as u64 * h.channels.list.len() as u64
-        })
-        .sum();
+    let file_bytes = reader
+        .seek(std::io::SeekFrom::End(0))
+        .map_err(|err| fail(format!("not a readable EXR file: {err}")))?;
+    let (mut samples, mut sample_bytes) = (0u64, 0u64);
+    for header in &meta.headers {
+        let (width, height) = (header.layer_size.0 as u64, header.layer_size.1 as u64);
+        for channel in &header.channels.list {
+            let (sx, sy) = (channel.sampling.0.max(1), channel.sampling.1.max(1));
+            let count = width.div_ceil(sx as u64) * height.div_ceil(sy as u64);
+            samples = samples.saturating_add(count);
+            sample_bytes =
+                sample_bytes.saturating_add(count * channel.sample_type.bytes_per_sample() as u64);
+        }
+    }
     if samples > MAX_INSPECT_SAMPLES {
         return Err(fail(format!(
             "holds {samples} samples; inspect reads at most {MAX_INSPECT_SAMPLES} into memory"
+        )));
+    }
+    if sample_bytes > file_bytes.saturating_mul(MAX_EXPANSION) {
+        return Err(fail(format!(
+            "declares {sample_bytes} bytes of samples, more than {file_bytes} bytes can hold under any EXR compression (at most {MAX_EXPANSION} times their size)"
         )));
     }
     reader

@@ -1105,11 +1105,14 @@ impl Scene {
             return Self::compile_file(file, &doc, &origin, time);
         }
         // JSON, which the animation works on, has no NaN or infinity: such a
-        // value would turn into null and be blamed on the animation.
-        if let Some(key) = toml::Value::try_from(&file)
-            .ok()
-            .and_then(|tree| first_non_finite(&tree, &mut Vec::new()))
-        {
+        // value would turn into null and be blamed on the animation. (The
+        // keyframes themselves are checked by animate::check.)
+        if let Some(key) = toml::Value::try_from(&file).ok().and_then(|mut tree| {
+            if let Some(table) = tree.as_table_mut() {
+                table.remove("animate");
+            }
+            first_non_finite(&tree, &mut Vec::new())
+        }) {
             return Err(doc.error(
                 &key,
                 "must be a finite number (nan and inf are refused in a scene with [[animate]])",

@@ -25,6 +25,8 @@ enum Needs {
     /// A Vulkan device whose storage buffers hold at most this many bytes
     /// (the row asks for a tile larger than that).
     BufferLimitBelow(u64),
+    /// A Vulkan device: the row renders.
+    Vulkan,
 }
 
 struct Row {
@@ -517,6 +519,22 @@ fn rows() -> Vec<Row> {
         "shape",
         &["shape.wgsl: declares the entry point main"],
     ));
+    // lavapipe ends an invocation's loops after 65535 iterations, so on it
+    // the tile takes about a second rather than forever; either way it
+    // times out (and a GPU's would be abandoned: tests/device_faults.rs).
+    let mut spin = wgsl_row(
+        "wgsl/loop: a function that never returns",
+        &std::fs::read_to_string(common::repo_path("tests/data/spin.wgsl")).unwrap(),
+        "spin_sdf",
+        &[
+            "did not finish tile 128x128+0+0 of 128x128 within 200ms",
+            "--tile",
+        ],
+    )
+    .needs(Needs::Vulkan);
+    spin.args
+        .extend(["--width", "128", "--height", "128", "--timeout", "0.2"].map(String::from));
+    rows.push(spin);
     rows.push(wgsl_row(
         "wgsl/recursion: a function calling itself",
         "fn shape(p: vec3<f32>) -> f32 { return shape(p * 0.5); }\n",
@@ -1036,6 +1054,10 @@ fn every_bad_input_fails_cleanly() {
     let mut skipped = Vec::new();
     let started = Instant::now();
     for (index, row) in rows.iter().enumerate() {
+        if row.needs == Needs::Vulkan && !common::vulkan_available() {
+            skipped.push(format!("{}: no Vulkan device", row.name));
+            continue;
+        }
         if let Needs::BufferLimitBelow(bytes) = row.needs {
             let limit = *limit.get_or_insert_with(buffer_limit);
             match limit {

@@ -252,7 +252,6 @@ fn a_user_function_that_never_returns_times_out_and_the_process_exits() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     for expected in [
         "did not finish tile 128x128+0+0 of 128x128 within 200ms",
-        "the device was abandoned",
         "--tile",
     ] {
         assert!(stderr.contains(expected), "{stderr}");

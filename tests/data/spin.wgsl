@@ -1,7 +1,7 @@
 // A user distance function that never returns: its loop's exit condition
 // can never hold (fract stays below 1). A GPU would hang on it; lavapipe ends
-// the loop after 65535 iterations per invocation, which for a whole tile is
-// still hours.
+// an invocation's loops after 65535 iterations in all, which for a 128x128
+// tile still takes about a second.
 fn spin_sdf(p: vec3<f32>) -> f32 {
     var x = p.x;
     loop {

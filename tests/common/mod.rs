@@ -129,8 +129,23 @@ pub fn render_both(session: &mut Session, scene: &Scene) -> (Frame, Frame) {
 }
 
 /// A fresh, empty folder for a test's files.
+/// Folders of earlier runs, whose test process is gone, are removed, so
+/// runs do not pile up in the temporary folder.
 pub fn scratch_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("vkmarch-test-{name}-{}", std::process::id()));
+    let prefix = format!("vkmarch-test-{name}-");
+    if let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) {
+        for entry in entries.flatten() {
+            let file_name = entry.file_name();
+            let pid = file_name
+                .to_str()
+                .and_then(|n| n.strip_prefix(&prefix))
+                .and_then(|pid| pid.parse::<u32>().ok());
+            if pid.is_some_and(|pid| !Path::new(&format!("/proc/{pid}")).exists()) {
+                let _ = std::fs::remove_dir_all(entry.path());
+            }
+        }
+    }
+    let dir = std::env::temp_dir().join(format!("{prefix}{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir

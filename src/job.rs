@@ -332,18 +332,10 @@ impl Session {
                 senders.push(sender);
                 let (metadata, format) = (&metadata, &request.exr_format);
                 writers.push(scope.spawn(move || {
-                    let mut bands = Awaited::new(bands, region.height);
-                    let write = || {
-                        let mut out = BufWriter::new(handle);
-                        write_exr(&mut out, &layout, metadata, format, &mut bands)
-                            .map_err(|e| e.writing(&path))?;
-                        out.into_inner()
-                            .map_err(|e| io_error(&path, e.into_error()))?
-                            .sync_all()
-                            .map_err(|e| io_error(&path, e))
-                    };
-                    let result = write();
-                    bands.finish(result)
+                    let bands = Awaited::new(bands, region.height);
+                    stream_into(handle, &path, bands, |out, bands| {
+                        write_exr(out, &layout, metadata, format, bands)
+                    })
                 }));
             }
             if let Some((handle, path)) = beauty_png {
@@ -351,19 +343,11 @@ impl Session {
                 senders.push(sender);
                 let settings = &request.scene.file.output;
                 writers.push(scope.spawn(move || {
-                    let mut bands = Awaited::new(bands, region.height);
-                    let write = || {
-                        let mut out = BufWriter::new(handle);
-                        let (width, height) = (region.width, region.height);
-                        output::write_beauty_png(&mut out, width, height, settings, &mut bands)
-                            .map_err(|e| e.writing(&path))?;
-                        out.into_inner()
-                            .map_err(|e| io_error(&path, e.into_error()))?
-                            .sync_all()
-                            .map_err(|e| io_error(&path, e))
-                    };
-                    let result = write();
-                    bands.finish(result)
+                    let bands = Awaited::new(bands, region.height);
+                    let (width, height) = (region.width, region.height);
+                    stream_into(handle, &path, bands, |out, bands| {
+                        output::write_beauty_png(out, width, height, settings, bands)
+                    })
                 }));
             }
             let traced = self.renderer.render_strips(
@@ -506,6 +490,26 @@ struct Awaited {
     rows: u32,
     height: u32,
     ended: bool,
+}
+
+/// Streams `bands` into the staged `file` with `encode`, then syncs it;
+/// errors name `path`.
+fn stream_into(
+    file: std::fs::File,
+    path: &Path,
+    mut bands: Awaited,
+    encode: impl FnOnce(&mut BufWriter<std::fs::File>, &mut Awaited) -> Result<(), output::OutputError>,
+) -> Written {
+    let write = || {
+        let mut out = BufWriter::new(file);
+        encode(&mut out, &mut bands).map_err(|e| e.writing(path))?;
+        out.into_inner()
+            .map_err(|e| io_error(path, e.into_error()))?
+            .sync_all()
+            .map_err(|e| io_error(path, e))
+    };
+    let result = write();
+    bands.finish(result)
 }
 
 /// What a writer thread did.

@@ -44,6 +44,18 @@ fn path_arg(dir: &Path, name: &str) -> String {
 }
 
 /// The destination and writer of a hidden temporary, `.NAME.vkmarch-PID.tmp`.
+/// `render` with `flags`, then each output flag with its file in `dir`.
+fn render_args(flags: &[&str], dir: &Path, outputs: &[(&str, &str)]) -> Vec<String> {
+    let mut args: Vec<String> = std::iter::once("render")
+        .chain(flags.iter().copied())
+        .map(String::from)
+        .collect();
+    for (flag, name) in outputs {
+        args.extend([(*flag).to_owned(), path_arg(dir, name)]);
+    }
+    args
+}
+
 fn temporary_of(entry: &str) -> Option<(String, u32)> {
     let rest = entry.strip_prefix('.')?.strip_suffix(".tmp")?;
     let (name, pid) = rest.rsplit_once(".vkmarch-")?;
@@ -243,54 +255,48 @@ fn sigkill_at_any_point_leaves_only_whole_files() {
     // into one EXR per AOV with a contact sheet. Encoding and writing are
     // most of either run, so most kills land while files are being written.
     let sequence = Case::new("sequence", |dir| {
-        let mut args: Vec<String> = [
-            "render",
-            "examples/orbit.toml",
-            "--frames",
-            "0..3",
-            "--width",
-            "160",
-            "--height",
-            "120",
-            "--aov",
-            "all",
-            "--png-aov",
-            "steps,normal",
-        ]
-        .map(String::from)
-        .into();
-        for (flag, name) in [
-            ("-o", "f_####.exr"),
-            ("--png", "f_####.png"),
-            ("--stats", "f_####.json"),
-        ] {
-            args.extend([flag.to_owned(), path_arg(dir, name)]);
-        }
-        args
+        render_args(
+            &[
+                "examples/orbit.toml",
+                "--frames",
+                "0..3",
+                "--width",
+                "160",
+                "--height",
+                "120",
+                "--aov",
+                "all",
+                "--png-aov",
+                "steps,normal",
+            ],
+            dir,
+            &[
+                ("-o", "f_####.exr"),
+                ("--png", "f_####.png"),
+                ("--stats", "f_####.json"),
+            ],
+        )
     });
     let still = Case::new("still", |dir| {
-        let mut args: Vec<String> = [
-            "render",
-            "examples/lit.toml",
-            "--width",
-            "192",
-            "--height",
-            "108",
-            "--aov",
-            "all",
-            "--split-aovs",
-        ]
-        .map(String::from)
-        .into();
-        for (flag, name) in [
-            ("-o", "still.exr"),
-            ("--png", "still.png"),
-            ("--contact-sheet", "sheet.png"),
-            ("--stats", "still.json"),
-        ] {
-            args.extend([flag.to_owned(), path_arg(dir, name)]);
-        }
-        args
+        render_args(
+            &[
+                "examples/lit.toml",
+                "--width",
+                "192",
+                "--height",
+                "108",
+                "--aov",
+                "all",
+                "--split-aovs",
+            ],
+            dir,
+            &[
+                ("-o", "still.exr"),
+                ("--png", "still.png"),
+                ("--contact-sheet", "sheet.png"),
+                ("--stats", "still.json"),
+            ],
+        )
     });
     assert!(sequence.reference.files.len() >= 15);
     assert!(still.reference.files.len() >= 20);

@@ -32,6 +32,8 @@ struct Params {
     spp: u32,
     strata_columns: u32,
     pixel_filter: u32,
+    // The depth AOV of a miss.
+    miss_depth: f32,
     // The enhanced tracer's bounding sphere (centre, radius); radius <= 0 for
     // none. Outside it no point is within a hit threshold of a surface.
     bound: vec4<f32>,
@@ -430,7 +432,7 @@ fn trace_sample(at: vec2<f32>) -> Sample {
     var result = Sample(
         vec4<f32>(0.0),
         vec3<f32>(0.0),
-        bitcast<f32>(0x7f800000u),
+        params.miss_depth,
         vec3<f32>(0.0),
         -1.0,
         m,
@@ -470,7 +472,8 @@ fn trace_sample(at: vec2<f32>) -> Sample {
         result.depth = dot(m.t * ray.direction, scene_params[SCENE_CAMERA + 3u].xyz);
         result.object = m.object;
     } else {
-        result.color = vec4<f32>(background_at(at), 0.0);
+        // Premultiplied: a transparent background is RGB 0, A 0.
+        result.color = vec4<f32>(background_at(at), scene_params[SCENE_SHADING + 1u].w);
     }
     return result;
 }

@@ -572,6 +572,7 @@ fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
         split_aovs: args.split_aovs,
         contact_sheet: args.contact_sheet.clone(),
         region: args.region.as_deref().map(parse_region).transpose()?,
+        frame: None,
     })
 }
 

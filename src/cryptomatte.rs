@@ -3,9 +3,11 @@
 //! `CryptoObject00`..`02`, and the header attributes that let compositors
 //! (Nuke, Blender, Fusion) turn a click into a matte.
 
+use std::collections::HashSet;
 use std::fmt::Write as _;
 
 use crate::film::Frame;
+use crate::output::NamedText;
 
 /// The layer's type name, whose hash keys its header attributes.
 pub const LAYER: &str = "CryptoObject";
@@ -55,13 +57,15 @@ pub fn name_id(name: &str) -> f32 {
     f32::from_bits(name_hash(name))
 }
 
-/// The `cryptomatte/<key>/...` header attributes for `objects`.
-pub fn header(objects: &[String]) -> Vec<(String, String)> {
+/// The `cryptomatte/<key>/...` header attributes for `objects`; the
+/// manifest names each distinct name once.
+pub fn header(objects: &[String]) -> Vec<NamedText> {
     let key = format!("{:08x}", murmur3_32(LAYER.as_bytes(), 0));
     let key = &key[..7];
     let mut manifest = String::from("{");
-    for (i, name) in objects.iter().enumerate() {
-        if i > 0 {
+    let mut seen = HashSet::new();
+    for name in objects.iter().filter(|name| seen.insert(name.as_str())) {
+        if manifest.len() > 1 {
             manifest.push(',');
         }
         let quoted = serde_json::to_string(name).expect("a string serialises");
@@ -75,25 +79,56 @@ pub fn header(objects: &[String]) -> Vec<(String, String)> {
         ("manifest", manifest),
     ]
     .into_iter()
-    .map(|(field, value)| (format!("cryptomatte/{key}/{field}"), value))
+    .map(|(field, value)| NamedText {
+        name: format!("cryptomatte/{key}/{field}"),
+        value,
+        channel_prefix: LAYER,
+    })
     .collect()
 }
 
 /// Replaces the object indices the kernel ranks by the ids of their names
-/// (0 for an empty rank), as the files carry them.
+/// (0 for an empty rank), as the files carry them. Objects that share a
+/// name are one matte, as the spec has it: their coverage is summed into
+/// one rank and the ranks are put in order again.
 pub fn index_to_ids(frame: &mut Frame, objects: &[String]) {
     let Some(layer) = frame.layer_mut(crate::film::Aov::Cryptomatte) else {
         return;
     };
     let ids: Vec<f32> = objects.iter().map(|name| name_id(name)).collect();
+    let shared_names = {
+        let mut seen = HashSet::new();
+        !objects.iter().all(|name| seen.insert(name))
+    };
+    let id_of = |index: f32| {
+        if index >= 0.0 {
+            ids.get(index as usize).copied().unwrap_or(0.0)
+        } else {
+            0.0
+        }
+    };
     // Channels alternate id, coverage: R G B A of each of the three layers.
-    for channel in layer.channels.iter_mut().step_by(2) {
-        for value in channel.iter_mut() {
-            *value = if *value >= 0.0 {
-                ids.get(*value as usize).copied().unwrap_or(0.0)
-            } else {
-                0.0
-            };
+    let pixels = layer.channels[0].len();
+    let ranks = layer.channels.len() / 2;
+    let mut mattes: Vec<(f32, f32)> = Vec::with_capacity(ranks);
+    for pixel in 0..pixels {
+        mattes.clear();
+        for rank in 0..ranks {
+            let id = id_of(layer.channels[2 * rank][pixel]);
+            let coverage = layer.channels[2 * rank + 1][pixel];
+            match mattes.iter_mut().find(|(seen, _)| *seen == id && id != 0.0) {
+                Some((_, sum)) => *sum += coverage,
+                None => mattes.push((id, coverage)),
+            }
+        }
+        if shared_names {
+            // Stable: ties keep the order the kernel ranked them in.
+            mattes.sort_by(|a, b| b.1.total_cmp(&a.1));
+        }
+        for rank in 0..ranks {
+            let (id, coverage) = mattes.get(rank).copied().unwrap_or((0.0, 0.0));
+            layer.channels[2 * rank][pixel] = id;
+            layer.channels[2 * rank + 1][pixel] = coverage;
         }
     }
 }
@@ -122,7 +157,11 @@ mod tests {
         }
         // An exponent of all ones or zeros gets its lowest bit flipped.
         let header = header(&["floor".to_owned()]);
-        assert_eq!(header[0].0.len(), "cryptomatte/0000000/name".len());
-        assert!(header[3].1.starts_with("{\"floor\":\""), "{}", header[3].1);
+        assert_eq!(header[0].name.len(), "cryptomatte/0000000/name".len());
+        assert!(
+            header[3].value.starts_with("{\"floor\":\""),
+            "{}",
+            header[3].value
+        );
     }
 }

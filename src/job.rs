@@ -11,7 +11,9 @@ use std::io::BufWriter;
 
 use crate::diagnostics::{Diagnostics, DiagnosticsTally, MarchSettings};
 use crate::film::{Aov, AovSet, Frame};
-use crate::output::{self, write_exr, ExrFormat, ExrLayout, ExrMetadata, StagedFile};
+use crate::output::{
+    self, write_exr, ExrFormat, ExrLayout, ExrMetadata, HeaderValue, SequenceFrame, StagedFile,
+};
 use crate::render::{RenderOptions, Renderer, Tile, Traced};
 use crate::scene::{Scene, Tracer};
 use crate::stats::RenderStats;
@@ -49,6 +51,9 @@ pub struct RenderRequest {
     pub contact_sheet: Option<PathBuf>,
     /// Render only these pixels of the image (`--region`).
     pub region: Option<Tile>,
+    /// The frame of a sequence this is, for the EXR's `framesPerSecond`
+    /// and `timeCode`; `None` for a still.
+    pub frame: Option<SequenceFrame>,
 }
 
 impl RenderRequest {
@@ -66,6 +71,7 @@ impl RenderRequest {
             split_aovs: false,
             contact_sheet: None,
             region: None,
+            frame: None,
         }
     }
 
@@ -401,12 +407,13 @@ impl Session {
         let encode_started = Instant::now();
         if let Some(frame) = &whole {
             let max_steps = request.scene.file.render.max_steps;
+            let miss_depth = request.scene.file.render.miss_depth;
             for aov in &request.png_views {
                 let bytes = match aov {
                     Aov::Steps => output::encode_steps_heatmap_png(frame, max_steps),
                     Aov::Cost => output::encode_cost_heatmap_png(frame),
                     Aov::Normal => output::encode_normals_png(frame),
-                    Aov::Depth => output::encode_depth_png(frame),
+                    Aov::Depth => output::encode_depth_png(frame, miss_depth),
                     Aov::Termination => output::encode_termination_png(frame),
                     other => Err(output::OutputError::MissingAov(*other)),
                 };
@@ -414,7 +421,7 @@ impl Session {
             }
             if let Some(path) = &request.contact_sheet {
                 let settings = &request.scene.file.output;
-                let sheet = output::encode_contact_sheet(frame, settings, max_steps)?;
+                let sheet = output::encode_contact_sheet(frame, settings, max_steps, miss_depth)?;
                 staged.push(StagedFile::write(path, &sheet)?);
             }
         }
@@ -573,44 +580,47 @@ fn exr_metadata(request: &RenderRequest, session: &Session) -> ExrMetadata {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let mut attributes = vec![
-        ("scene".into(), scene_name),
+    let mut attributes: Vec<(String, HeaderValue)> = vec![
+        ("scene".into(), scene_name.into()),
         (
             "sceneHash".into(),
-            format!("murmur3:{}", request.scene.content_hash()),
+            format!("murmur3:{}", request.scene.content_hash()).into(),
         ),
-        ("lipschitz".into(), request.scene.lipschitz().to_string()),
-        ("stepScale".into(), render.step_scale.to_string()),
-        ("tracer".into(), render.tracer.name().to_owned()),
+        ("lipschitz".into(), request.scene.lipschitz().into()),
+        ("stepScale".into(), render.step_scale.into()),
+        ("tracer".into(), render.tracer.name().into()),
         (
             "shading".into(),
             serde_json::to_string(&request.scene.file.shading.model)
                 .expect("an enum serialises")
                 .trim_matches('"')
-                .to_owned(),
+                .into(),
         ),
-        ("maxSteps".into(), render.max_steps.to_string()),
-        ("hitEpsilon".into(), render.hit_epsilon.to_string()),
-        ("maxDistance".into(), render.max_distance.to_string()),
-        ("samplesPerPixel".into(), render.spp.to_string()),
+        ("maxSteps".into(), render.max_steps.into()),
+        ("hitEpsilon".into(), render.hit_epsilon.into()),
+        ("maxDistance".into(), render.max_distance.into()),
+        ("samplesPerPixel".into(), render.spp.into()),
         (
             "filter".into(),
-            format!("{:?}", render.filter).to_lowercase(),
+            format!("{:?}", render.filter).to_lowercase().into(),
         ),
-        ("time".into(), request.scene.time.to_string()),
+        ("time".into(), request.scene.time.into()),
         (
             "device".into(),
-            session.renderer.device().info().name.clone(),
+            session.renderer.device().info().name.as_str().into(),
         ),
     ];
     if render.tracer == Tracer::Enhanced {
-        attributes.push(("overRelaxation".into(), render.over_relaxation.to_string()));
-        attributes.push(("pixelCone".into(), render.pixel_cone.to_string()));
+        attributes.push(("overRelaxation".into(), render.over_relaxation.into()));
+        attributes.push(("pixelCone".into(), render.pixel_cone.into()));
     }
     ExrMetadata {
         attributes,
         world_to_camera: Some(camera.world_to_camera.to_cols_array()),
         world_to_ndc: Some(camera.world_to_ndc.to_cols_array()),
+        screen_window_width: Some(camera.screen_window_width),
+        pixel_aspect: Some(camera.pixel_aspect),
+        frame: request.frame,
         named_text: if request.aovs.contains(Aov::Cryptomatte) {
             crate::cryptomatte::header(&request.scene.compiled.objects)
         } else {

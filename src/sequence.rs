@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
 use crate::job::{RenderRequest, Session};
+use crate::output::SequenceFrame;
 use crate::stats::RenderStats;
 use crate::Error;
 
@@ -174,6 +175,7 @@ pub fn frame_requests(
                     .as_deref()
                     .map(|p| frame_path(p, frame)),
                 region: template.region,
+                frame: Some(SequenceFrame { number: frame, fps }),
             };
             request.check()?;
             for path in request.output_paths() {

@@ -98,6 +98,7 @@ fn tracer_flags_override_the_scene_and_are_recorded() {
         .get(&exr::meta::attribute::Text::from(name))
     {
         Some(exr::meta::attribute::AttributeValue::Text(text)) => Some(text.to_string()),
+        Some(exr::meta::attribute::AttributeValue::F32(value)) => Some(value.to_string()),
         _ => None,
     };
     for (name, flags, tracer, settings) in [

@@ -95,15 +95,15 @@ fn cost_counts_shadow_and_occlusion_evaluations() {
         .unwrap();
     let (gpu, cpu) = common::render_both(&mut session, &scene);
     for frame in [&gpu, &cpu] {
-        let (alpha, steps, cost) = (
-            channel(frame, "A"),
+        let (termination, steps, cost) = (
+            channel(frame, "termination.Y"),
             channel(frame, "steps.Y"),
             channel(frame, "cost.Y"),
         );
         let shadow_steps = channel(frame, "shadow_steps.Y");
         for i in 0..frame.pixel_count() {
             // Tetrahedron normals and 5 AO taps on every hit.
-            let expected = if alpha[i] == 1.0 {
+            let expected = if termination[i] == 1.0 {
                 steps[i] + 4.0 + 5.0 + shadow_steps[i]
             } else {
                 steps[i]

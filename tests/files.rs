@@ -77,7 +77,7 @@ fn exr_holds_every_aov_exactly() {
     assert_eq!(attributes.other.get(&Text::from("renderTimeSeconds")), None);
     assert_eq!(
         attributes.other.get(&Text::from("vkmarch/maxSteps")),
-        Some(&AttributeValue::Text(Text::from("32")))
+        Some(&AttributeValue::I32(32))
     );
 
     let beauty = image::open(request.png.as_ref().unwrap())
@@ -267,7 +267,7 @@ fn camera_matrices_in_the_header_reproject_positions_onto_their_pixels() {
     for y in 0..27usize {
         for x in 0..48usize {
             let i = y * 48 + x;
-            if depth[i].is_infinite() {
+            if depth[i] == vkmarch::scene::DEFAULT_MISS_DEPTH {
                 continue;
             }
             hits += 1;

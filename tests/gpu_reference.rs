@@ -310,7 +310,10 @@ fn misses_hold_the_documented_fill_values() {
             .unwrap()
             .frame;
         assert_eq!(frame.channel("termination.Y").unwrap()[0], 0.0);
-        assert_eq!(frame.channel("Z").unwrap()[0], f32::INFINITY);
+        assert_eq!(
+            frame.channel("Z").unwrap()[0],
+            vkmarch::scene::DEFAULT_MISS_DEPTH
+        );
         assert_eq!(frame.channel("object.Y").unwrap()[0], -1.0);
         assert_eq!(frame.channel("A").unwrap()[0], 0.0);
         for name in ["N.X", "N.Y", "N.Z", "P.X", "P.Y", "P.Z", "R", "G", "B"] {

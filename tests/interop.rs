@@ -1,8 +1,10 @@
-//! The files as other tools see them: OpenEXR's `exrinfo --strict` accepts
-//! them, OpenImageIO's `oiiotool` decodes every channel, and an integer AOV
-//! read back through OpenImageIO keeps its integer values. `.ci/run`
-//! installs both tools (Debian `openexr`, `openimageio-tools`); without them
-//! the test fails under `CI=true` and is skipped loudly elsewhere.
+//! The files as other tools see them: OpenEXR's `exrheader` reads the
+//! header, OpenImageIO's `oiiotool` decodes every channel and filters depth
+//! without a NaN, and an integer AOV read back through OpenImageIO keeps
+//! its integer values. `.ci/run` installs both tools (Debian `openexr`,
+//! `openimageio-tools`); without them the test fails under `CI=true` and is
+//! skipped loudly elsewhere. Debian 12's `exrinfo` (OpenEXR 3.1.5) is not
+//! used: it exits non-zero at random, about one run in four, on any file.
 
 mod common;
 
@@ -32,8 +34,8 @@ fn run(command: &mut Command) -> String {
 }
 
 #[test]
-fn exrinfo_and_oiiotool_read_every_channel() {
-    if !(tool("exrinfo") && tool("oiiotool")) {
+fn exrheader_and_oiiotool_read_every_channel() {
+    if !(tool("exrheader") && tool("oiiotool")) {
         return;
     }
     let Some(mut session) = common::session() else {
@@ -52,11 +54,32 @@ fn exrinfo_and_oiiotool_read_every_channel() {
         .frame;
     common::assert_validation_clean(&session);
 
-    run(Command::new("exrinfo").arg("--strict").arg(&request.exr));
+    let header = run(Command::new("exrheader").arg(&request.exr));
+    for (name, _) in frame.named_channels() {
+        assert!(header.contains(&format!("{name}, 32-bit floating-point")), "{name}:\n{header}");
+    }
+    for attribute in ["worldToCamera", "worldToNDC", "chromaticities", "screenWindowWidth"] {
+        assert!(header.contains(attribute), "{attribute}:\n{header}");
+    }
     let stats = run(Command::new("oiiotool").arg("--stats").arg(&request.exr));
     let channels = frame.named_channels().count();
     assert!(stats.contains(&format!("{channels} channel")), "{stats}");
     assert!(!stats.to_lowercase().contains("error"), "{stats}");
+
+    // A compositor's filter keeps the misses' depth a number: resized,
+    // `Z` has no NaN (with +inf on misses, most pixels became NaN).
+    let resized = dir.join("resized.exr");
+    run(Command::new("oiiotool")
+        .arg(&request.exr)
+        .args(["--ch", "Z", "--resize", "50%", "-o"])
+        .arg(&resized));
+    let image = common::read_exr(&resized);
+    let depth: Vec<f32> = image.layer_data[0].channel_data.list[0]
+        .sample_data
+        .values_as_f32()
+        .collect();
+    assert_eq!(depth.len(), 12 * 7);
+    assert!(depth.iter().all(|z| z.is_finite()), "{depth:?}");
 
     // The README's assembly of region renders: `--add` of parts whose data
     // windows tile the image is the whole image.

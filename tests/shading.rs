@@ -259,14 +259,15 @@ fn occlusion_darkens_the_corner_by_the_analytic_amount() {
     common::assert_validation_clean(&session);
 }
 
-/// An orthographic view of a box whose left face, x = 0.0625, passes
-/// through the centres of pixel column 8 of a 16x16 image.
+/// An orthographic view of a box whose face at x = -0.0625 passes through
+/// the centres of pixel column 8 of a 16x16 image, covering the columns to
+/// its right (looking down +z, world -x is on the image's right).
 fn half_covered(sampling: &str) -> Scene {
     common::scene_from(&format!(
         "version = 1\n[render]\nwidth = 16\nheight = 16\nmax_steps = 64\n{sampling}\n\
          [camera]\ntype = \"orthographic\"\nposition = [0.0, 0.0, -5.0]\ntarget = [0.0, 0.0, 0.0]\nheight = 2.0\n\
          [shading]\nmodel = \"flat\"\n\
-         [object]\ntype = \"box\"\nsize = [4.0, 4.0, 1.0]\ncenter = [2.0625, 0.0, 0.0]\n"
+         [object]\ntype = \"box\"\nsize = [4.0, 4.0, 1.0]\ncenter = [-2.0625, 0.0, 0.0]\n"
     ))
 }
 
@@ -385,7 +386,8 @@ fn fog_and_the_background_gradient_have_their_closed_forms() {
             let expected =
                 [0, 1, 2].map(|i| [0.0, 0.2, 0.4][i] * (1.0 - v) + [1.0, 0.6, 0.0][i] * v);
             assert_close(rgb(frame, 0, y), expected, 1e-5, "gradient");
-            assert_eq!(pixel(frame, "A", 0, y), 0.0);
+            // A drawn background is opaque.
+            assert_eq!(pixel(frame, "A", 0, y), 1.0);
         }
     }
     common::assert_validation_clean(&session);

@@ -493,7 +493,7 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
     let mut sample = PixelSample {
         color: Vec4::ZERO,
         steps: m.steps,
-        depth: f32::INFINITY,
+        depth: scene.file.render.miss_depth,
         t: m.t,
         normal: Vec3::ZERO,
         position: Vec3::ZERO,
@@ -546,7 +546,7 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
             sample.cost += ao.taps;
         }
     } else {
-        sample.color = background_at(block, at).extend(0.0);
+        sample.color = background_at(block, at).extend(block.shading(1).w);
     }
     sample
 }
@@ -934,7 +934,7 @@ mod tests {
         let s = trace_pixel(&sphere_scene(4, 4), 0, 0);
         assert_eq!(s.termination, Termination::Miss);
         assert!(s.t > 1000.0);
-        assert_eq!(s.depth, f32::INFINITY);
+        assert_eq!(s.depth, crate::scene::DEFAULT_MISS_DEPTH);
         assert_eq!(s.color, Vec4::ZERO);
     }
 

@@ -28,7 +28,13 @@ struct View {
     key: Option<&'static [([u8; 3], &'static str)]>,
 }
 
-fn view(frame: &Frame, aov: Aov, output: &OutputSection, max_steps: u32) -> Option<View> {
+fn view(
+    frame: &Frame,
+    aov: Aov,
+    output: &OutputSection,
+    max_steps: u32,
+    miss_depth: f32,
+) -> Option<View> {
     let layer = frame.layer(aov)?;
     let n = frame.pixel_count();
     let label = aov.name().to_owned();
@@ -58,6 +64,21 @@ fn view(frame: &Frame, aov: Aov, output: &OutputSection, max_steps: u32) -> Opti
             legend: Some((0.0, max_steps as f32)),
             key: None,
         },
+        Aov::Depth => {
+            // Misses (at the miss depth) are left out of the range, black.
+            let hits: Vec<f32> = channels[0]
+                .iter()
+                .map(|d| if *d < miss_depth { *d } else { f32::NAN })
+                .collect();
+            let (lo, hi) = finite_range(&hits);
+            let (lo, hi) = if lo <= hi { (lo, hi) } else { (0.0, 0.0) };
+            View {
+                label,
+                pixels: heatmap_colours(&hits, lo, hi),
+                legend: Some((lo, hi)),
+                key: None,
+            }
+        }
         Aov::Cryptomatte => View {
             label: "cryptomatte rank 0".into(),
             // The id's own bits as a colour, as compositors preview mattes.
@@ -106,11 +127,12 @@ pub fn encode_contact_sheet(
     frame: &Frame,
     output: &OutputSection,
     max_steps: u32,
+    miss_depth: f32,
 ) -> Result<Vec<u8>, OutputError> {
     let views: Vec<View> = frame
         .layers
         .iter()
-        .filter_map(|layer| view(frame, layer.aov, output, max_steps))
+        .filter_map(|layer| view(frame, layer.aov, output, max_steps, miss_depth))
         .collect();
     let stride = frame.width.div_ceil(TILE_WIDTH).max(1);
     let (tile_w, tile_h) = (frame.width.div_ceil(stride), frame.height.div_ceil(stride));
@@ -154,7 +176,7 @@ mod tests {
         let mut frame = Frame::zeroed(16, 8, &AovSet::new([Aov::Steps, Aov::Depth]));
         frame.layer_mut(Aov::Steps).unwrap().channels[0] = vec![32.0; 128];
         frame.layer_mut(Aov::Depth).unwrap().channels[0] = (0..128).map(|i| i as f32).collect();
-        let png = encode_contact_sheet(&frame, &OutputSection::default(), 32).unwrap();
+        let png = encode_contact_sheet(&frame, &OutputSection::default(), 32, 1e10).unwrap();
         let sheet = image::load_from_memory(&png).unwrap().to_rgb8();
         let cell_w = 8 * 20 + GAP;
         assert_eq!(sheet.width(), 2 * cell_w + GAP);

@@ -9,6 +9,7 @@ use std::io::{Cursor, Seek, SeekFrom, Write};
 use exr::block::chunk::{Chunk, CompressedBlock, CompressedScanLineBlock};
 use exr::block::writer::ChunksWriter as _;
 use exr::block::{BlockIndex, UncompressedBlock};
+use exr::meta::attribute::{Chromaticities, TimeCode};
 use exr::meta::header::Header;
 use exr::meta::{BlockDescription, Headers};
 use exr::prelude::*;
@@ -58,15 +59,142 @@ pub const HALF_AOVS: [Aov; 2] = [Aov::Beauty, Aov::Normal];
 /// Header attributes beside the pixels.
 #[derive(Debug, Clone, Default)]
 pub struct ExrMetadata {
-    /// Further `vkmarch/<name>` text attributes (settings, device, scene).
-    pub attributes: Vec<(String, String)>,
+    /// Further `vkmarch/<name>` attributes (settings, device, scene).
+    pub attributes: Vec<(String, HeaderValue)>,
     /// OpenEXR's standard `worldToCamera` and `worldToNDC`, 16 floats each
     /// in OpenEXR's (row-vector) order.
     pub world_to_camera: Option<[f32; 16]>,
     pub world_to_ndc: Option<[f32; 16]>,
-    /// Text attributes under their own names, such as Cryptomatte's.
-    pub named_text: Vec<(String, String)>,
+    /// The standard `screenWindowWidth`: the display window's width on the
+    /// plane at distance 1 (perspective) or in world units (orthographic).
+    /// Absent, OpenEXR's default of 1.
+    pub screen_window_width: Option<f32>,
+    /// The standard `pixelAspectRatio`: a pixel's width over its height.
+    /// Absent, 1.
+    pub pixel_aspect: Option<f32>,
+    /// A sequence frame's number and rate, for `framesPerSecond` and
+    /// `timeCode`.
+    pub frame: Option<SequenceFrame>,
+    /// Attributes under their own names, written only with the channels
+    /// they describe, such as Cryptomatte's.
+    pub named_text: Vec<NamedText>,
 }
+
+/// An attribute that describes some of the file's channels: written only
+/// when a channel whose name starts with `channel_prefix` is in the file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NamedText {
+    pub name: String,
+    pub value: String,
+    pub channel_prefix: &'static str,
+}
+
+/// A header value, typed as compositors read it: numbers as numbers.
+#[derive(Debug, Clone, PartialEq)]
+pub enum HeaderValue {
+    Text(String),
+    Int(i32),
+    Float(f32),
+}
+
+impl std::fmt::Display for HeaderValue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            HeaderValue::Text(text) => f.write_str(text),
+            HeaderValue::Int(value) => write!(f, "{value}"),
+            HeaderValue::Float(value) => write!(f, "{value}"),
+        }
+    }
+}
+
+impl From<&str> for HeaderValue {
+    fn from(text: &str) -> Self {
+        HeaderValue::Text(text.to_owned())
+    }
+}
+
+impl From<String> for HeaderValue {
+    fn from(text: String) -> Self {
+        HeaderValue::Text(text)
+    }
+}
+
+impl From<f32> for HeaderValue {
+    fn from(value: f32) -> Self {
+        HeaderValue::Float(value)
+    }
+}
+
+impl From<u32> for HeaderValue {
+    fn from(value: u32) -> Self {
+        i32::try_from(value).map_or(HeaderValue::Float(value as f32), HeaderValue::Int)
+    }
+}
+
+/// One frame of a sequence: its number and the sequence's rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SequenceFrame {
+    pub number: u32,
+    pub fps: f32,
+}
+
+impl SequenceFrame {
+    /// The rate as OpenEXR's rational: whole rates over 1, NTSC's
+    /// 24000/1001 family exactly, anything else to a thousandth.
+    pub fn rate(&self) -> (i32, u32) {
+        let whole = self.fps.round();
+        if (self.fps - whole).abs() < 1e-4 {
+            return (whole as i32, 1);
+        }
+        let ntsc = (self.fps * 1.001).round();
+        if (ntsc * 1000.0 / 1001.0 - self.fps).abs() < 1e-3 {
+            return ((ntsc * 1000.0) as i32, 1001);
+        }
+        ((self.fps * 1000.0).round() as i32, 1000)
+    }
+
+    /// SMPTE non-drop-frame time code at the rate rounded to whole frames,
+    /// hours wrapping at 24; `None` above 30 frames a second, which the
+    /// time code's frame field cannot count.
+    pub fn time_code(&self) -> Option<TimeCode> {
+        let nominal = self.fps.round() as u32;
+        if !(1..=30).contains(&nominal) {
+            return None;
+        }
+        let seconds = self.number / nominal;
+        Some(TimeCode {
+            hours: ((seconds / 3600) % 24) as u8,
+            minutes: ((seconds / 60) % 60) as u8,
+            seconds: (seconds % 60) as u8,
+            frame: (self.number % nominal) as u8,
+            drop_frame: false,
+            color_frame: false,
+            field_phase: false,
+            binary_group_flags: [false; 3],
+            binary_groups: [0; 8],
+        })
+    }
+}
+
+/// A string as OpenEXR text: its UTF-8 bytes, as the OpenEXR and
+/// Cryptomatte specifications say (the exr crate's `Text::from` panics past
+/// U+00FF and writes U+0080..U+00FF as Latin-1).
+pub fn utf8_text(text: &str) -> Text {
+    Text::from_slice_unchecked(text.as_bytes())
+}
+
+/// OpenEXR text read back as UTF-8 (invalid bytes replaced).
+pub fn text_string(text: &Text) -> String {
+    String::from_utf8_lossy(text.as_slice()).into_owned()
+}
+
+/// Rec. ITU-R BT.709 primaries and D65 white: the beauty's linear colours.
+pub const REC709: Chromaticities = Chromaticities {
+    red: Vec2(0.64, 0.33),
+    green: Vec2(0.30, 0.60),
+    blue: Vec2(0.15, 0.06),
+    white: Vec2(0.3127, 0.3290),
+};
 
 /// What an EXR holds and where: the bands streamed into it must be as wide
 /// as its data window and come top first.
@@ -136,32 +264,58 @@ fn header(layout: &ExrLayout, metadata: &ExrMetadata, format: &ExrFormat) -> Hea
         })
         .collect();
     let mut attributes = LayerAttributes {
-        software_name: Some(Text::from(
-            format!("vkmarch {}", env!("CARGO_PKG_VERSION")).as_str(),
-        )),
+        software_name: Some(utf8_text(&format!(
+            "vkmarch {}",
+            env!("CARGO_PKG_VERSION")
+        ))),
         ..LayerAttributes::default()
     };
     for (name, value) in &metadata.attributes {
-        attributes.other.insert(
-            Text::from(format!("vkmarch/{name}").as_str()),
-            AttributeValue::Text(Text::from(value.as_str())),
-        );
+        let value = match value {
+            HeaderValue::Text(text) => AttributeValue::Text(utf8_text(text)),
+            HeaderValue::Int(value) => AttributeValue::I32(*value),
+            HeaderValue::Float(value) => AttributeValue::F32(*value),
+        };
+        attributes
+            .other
+            .insert(utf8_text(&format!("vkmarch/{name}")), value);
     }
-    for (name, value) in &metadata.named_text {
-        attributes.other.insert(
-            Text::from(name.as_str()),
-            AttributeValue::Text(Text::from(value.as_str())),
-        );
+    let channel_names: Vec<&str> = channel_sources(layout, format)
+        .iter()
+        .map(|source| source.name)
+        .collect();
+    for named in &metadata.named_text {
+        if channel_names
+            .iter()
+            .any(|name| name.starts_with(named.channel_prefix))
+        {
+            attributes.other.insert(
+                utf8_text(&named.name),
+                AttributeValue::Text(utf8_text(&named.value)),
+            );
+        }
     }
     attributes.layer_position = Vec2(layout.origin.0 as i32, layout.origin.1 as i32);
     attributes.world_to_camera = metadata.world_to_camera;
     attributes.world_to_normalized_device = metadata.world_to_ndc;
+    if let Some(width) = metadata.screen_window_width {
+        attributes.screen_window_width = width;
+    }
+    attributes.frames_per_second = metadata.frame.map(|frame| frame.rate());
     // A region render is the data window inside the whole image's display
     // window, so parts from many machines line up in any EXR tool.
     let display = IntegerBounds::new(
         (0, 0),
         (layout.display.0 as usize, layout.display.1 as usize),
     );
+    let mut shared = ImageAttributes::new(display);
+    if let Some(aspect) = metadata.pixel_aspect {
+        shared.pixel_aspect = aspect;
+    }
+    shared.time_code = metadata.frame.and_then(|frame| frame.time_code());
+    if layout.aovs.contains(&Aov::Beauty) {
+        shared.chromaticities = Some(REC709);
+    }
     Header::new(
         Text::from(""),
         (layout.width as usize, layout.height as usize),
@@ -173,7 +327,7 @@ fn header(layout: &ExrLayout, metadata: &ExrMetadata, format: &ExrFormat) -> Hea
         LineOrder::Increasing,
     )
     .with_attributes(attributes)
-    .with_shared_attributes(ImageAttributes::new(display))
+    .with_shared_attributes(shared)
 }
 
 /// Writes an EXR of `layout` to `out` from `bands`: frames as wide as the
@@ -566,9 +720,13 @@ mod tests {
         let frame = Frame::zeroed(4, 3, &AovSet::new([Aov::Beauty, Aov::Steps]));
         let metadata = ExrMetadata {
             attributes: (0..12)
-                .map(|i| (format!("setting{i:02}"), i.to_string()))
+                .map(|i| (format!("setting{i:02}"), i.to_string().into()))
                 .collect(),
-            named_text: vec![("cryptomatte/abc/name".into(), "CryptoObject".into())],
+            named_text: vec![NamedText {
+                name: "cryptomatte/abc/name".into(),
+                value: "CryptoObject".into(),
+                channel_prefix: "",
+            }],
             world_to_camera: Some([1.0; 16]),
             ..ExrMetadata::default()
         };
@@ -604,10 +762,17 @@ mod tests {
         frame.layer_mut(Aov::Steps).unwrap().channels[0] = vec![1.0, 2.0, 3.0, 4.0, 5.0, 32.0];
         frame.layer_mut(Aov::Beauty).unwrap().channels[3][4] = 1.0;
         let metadata = ExrMetadata {
-            attributes: vec![("maxSteps".into(), "32".into())],
+            attributes: vec![
+                ("maxSteps".into(), 32u32.into()),
+                ("scene".into(), "scène 名前.toml".into()),
+            ],
             world_to_camera: Some(std::array::from_fn(|i| i as f32)),
-            world_to_ndc: None,
-            named_text: vec![],
+            named_text: vec![NamedText {
+                name: "cryptomatte/abc/manifest".into(),
+                value: "{\"ραβ\":\"00000000\"}".into(),
+                channel_prefix: "CryptoObject",
+            }],
+            ..ExrMetadata::default()
         };
         let bytes = encode_exr(&frame, &metadata, &ExrFormat::default()).unwrap();
         let image = read_back(bytes);
@@ -634,8 +799,18 @@ mod tests {
         let other = &layer.attributes.other;
         assert_eq!(
             other.get(&Text::from("vkmarch/maxSteps")),
-            Some(&AttributeValue::Text(Text::from("32")))
+            Some(&AttributeValue::I32(32))
         );
+        let Some(AttributeValue::Text(scene)) = other.get(&Text::from("vkmarch/scene")) else {
+            panic!("no scene attribute: {other:?}");
+        };
+        assert_eq!(scene.as_slice(), "scène 名前.toml".as_bytes());
+        assert_eq!(text_string(scene), "scène 名前.toml");
+        // Without Cryptomatte channels, no Cryptomatte attributes.
+        assert!(!other.contains_key(&Text::from("cryptomatte/abc/manifest")));
+        assert_eq!(image.attributes.chromaticities, Some(REC709));
+        assert_eq!(layer.attributes.frames_per_second, None);
+        assert_eq!(image.attributes.time_code, None);
         assert_eq!(
             layer.attributes.world_to_camera,
             Some(std::array::from_fn(|i| i as f32))

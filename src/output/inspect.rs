@@ -8,7 +8,7 @@ use std::path::Path;
 
 use exr::prelude::*;
 
-use super::OutputError;
+use super::{text_string, OutputError};
 use crate::diagnostics::{Diagnostics, MarchSettings};
 use crate::film::{Aov, AovSet, Frame};
 
@@ -19,7 +19,10 @@ pub struct ChannelSummary {
     pub sample_type: &'static str,
     /// Smallest and largest finite value; `None` when no value is finite.
     pub range: Option<(f32, f32)>,
-    pub non_finite: usize,
+    /// Counted apart, so an expected infinity (a miss depth of `inf`) does
+    /// not hide a NaN.
+    pub nan: usize,
+    pub infinite: usize,
 }
 
 /// A file's description, ready to print.
@@ -36,25 +39,33 @@ fn summarise(name: String, samples: &FlatSamples) -> ChannelSummary {
         FlatSamples::U32(_) => "uint",
     };
     let mut range: Option<(f32, f32)> = None;
-    let mut non_finite = 0;
+    let (mut nan, mut infinite) = (0, 0);
     for v in samples.values_as_f32() {
         if v.is_finite() {
             range = Some(range.map_or((v, v), |(lo, hi)| (lo.min(v), hi.max(v))));
+        } else if v.is_nan() {
+            nan += 1;
         } else {
-            non_finite += 1;
+            infinite += 1;
         }
     }
     ChannelSummary {
         name,
         sample_type,
         range,
-        non_finite,
+        nan,
+        infinite,
     }
 }
 
-fn text_attribute(attributes: &LayerAttributes, name: &str) -> Option<String> {
-    match attributes.other.get(&Text::from(name)) {
-        Some(AttributeValue::Text(text)) => Some(text.to_string()),
+/// A `vkmarch/*` setting as text: typed numbers, or text (files written
+/// before the settings were typed hold text).
+fn setting(value: &AttributeValue) -> Option<String> {
+    match value {
+        AttributeValue::Text(text) => Some(text_string(text)),
+        AttributeValue::I32(value) => Some(value.to_string()),
+        AttributeValue::F32(value) => Some(value.to_string()),
+        AttributeValue::F64(value) => Some(value.to_string()),
         _ => None,
     }
 }
@@ -152,7 +163,7 @@ pub fn inspect_reader(
         let name = attributes
             .layer_name
             .as_ref()
-            .map_or_else(|| "(unnamed)".to_owned(), |n| n.to_string());
+            .map_or_else(|| "(unnamed)".to_owned(), text_string);
         writeln!(
             report,
             "part {index} {name}: {}x{} at ({}, {}), {:?}, {} channel(s)",
@@ -168,18 +179,20 @@ pub fn inspect_reader(
             .channel_data
             .list
             .iter()
-            .map(|c| summarise(c.name.to_string(), &c.sample_data))
+            .map(|c| summarise(text_string(&c.name), &c.sample_data))
             .collect();
         for c in &channels {
             let range = c.range.map_or_else(
                 || "no finite value".to_owned(),
                 |(lo, hi)| format!("{lo} .. {hi}"),
             );
-            let non_finite = if c.non_finite > 0 {
-                format!(", {} non-finite", c.non_finite)
-            } else {
-                String::new()
-            };
+            let mut non_finite = String::new();
+            if c.nan > 0 {
+                write!(non_finite, ", {} NaN", c.nan).unwrap();
+            }
+            if c.infinite > 0 {
+                write!(non_finite, ", {} infinite", c.infinite).unwrap();
+            }
             writeln!(
                 report,
                 "  {:<18} {:<5} {range}{non_finite}",
@@ -191,12 +204,9 @@ pub fn inspect_reader(
             .other
             .iter()
             .filter_map(|(key, value)| {
-                let key = key.to_string();
+                let key = text_string(key);
                 let name = key.strip_prefix("vkmarch/")?.to_owned();
-                match value {
-                    AttributeValue::Text(text) => Some((name, text.to_string())),
-                    _ => None,
-                }
+                Some((name, setting(value)?))
             })
             .collect();
         if settings.is_empty() {
@@ -206,14 +216,17 @@ pub fn inspect_reader(
         let software = attributes
             .software_name
             .as_ref()
-            .map_or_else(String::new, |s| s.to_string());
+            .map_or_else(String::new, text_string);
         writeln!(report, "rendered by {software} with:").unwrap();
         for (key, value) in &settings {
             writeln!(report, "  {key} = {value}").unwrap();
         }
         let frame = frame_of(layer);
         let number = |key: &str| {
-            text_attribute(attributes, &format!("vkmarch/{key}"))?
+            settings
+                .iter()
+                .find(|(name, _)| name == key)?
+                .1
                 .parse()
                 .ok()
         };
@@ -253,7 +266,7 @@ fn frame_of(layer: &Layer<AnyChannels<FlatSamples>>) -> Option<Frame> {
             .channel_data
             .list
             .iter()
-            .find(|c| c.name.to_string() == name)
+            .find(|c| c.name.as_slice() == name.as_bytes())
             .map(|c| c.sample_data.values_as_f32().collect::<Vec<f32>>())
     };
     let wanted = [Aov::Termination, Aov::Residual, Aov::Grad, Aov::Overshoot];
@@ -274,4 +287,23 @@ fn frame_of(layer: &Layer<AnyChannels<FlatSamples>>) -> Option<Frame> {
         frame.layer_mut(aov).expect("in the set").channels[0] = samples;
     }
     Some(frame)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::output::{encode_exr, ExrFormat, ExrMetadata};
+
+    #[test]
+    fn nan_and_infinity_are_counted_apart() {
+        let mut frame = Frame::zeroed(4, 1, &AovSet::new([Aov::Depth]));
+        frame.layer_mut(Aov::Depth).unwrap().channels[0] =
+            vec![1.0, f32::NAN, f32::INFINITY, f32::INFINITY];
+        let bytes = encode_exr(&frame, &ExrMetadata::default(), &ExrFormat::default()).unwrap();
+        let report = inspect_bytes(&bytes, "z.exr").unwrap().report;
+        assert!(
+            report.contains("Z                  float 1 .. 1, 1 NaN, 2 infinite"),
+            "{report}"
+        );
+    }
 }

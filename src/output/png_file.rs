@@ -222,25 +222,35 @@ pub fn encode_normals_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
 }
 
 /// Depth as grey, white at the nearest hit and black at the farthest;
-/// misses (infinite depth) black.
-pub fn encode_depth_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
+/// misses (depth `miss_depth` or beyond, or not finite) black.
+pub fn encode_depth_png(frame: &Frame, miss_depth: f32) -> Result<Vec<u8>, OutputError> {
     let depth = frame
         .channel("Z")
         .ok_or(OutputError::MissingAov(Aov::Depth))?;
-    let (near, far) = finite_range(depth);
+    encode_colours(frame, &depth_colours(depth, miss_depth))
+}
+
+fn depth_colours(depth: &[f32], miss_depth: f32) -> Vec<[u8; 3]> {
+    let is_hit = |d: f32| d.is_finite() && d < miss_depth;
+    let (near, far) = depth
+        .iter()
+        .copied()
+        .filter(|d| is_hit(*d))
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), d| {
+            (lo.min(d), hi.max(d))
+        });
     let span = (far - near).max(f32::MIN_POSITIVE);
-    let colours: Vec<[u8; 3]> = depth
+    depth
         .iter()
         .map(|d| {
-            let grey = if d.is_finite() {
+            let grey = if is_hit(*d) {
                 quantize(1.0 - (d - near) / span)
             } else {
                 0
             };
             [grey; 3]
         })
-        .collect();
-    encode_colours(frame, &colours)
+        .collect()
 }
 
 /// The termination view, with its key under it.
@@ -345,13 +355,16 @@ mod tests {
             &AovSet::new([Aov::Normal, Aov::Depth, Aov::Termination]),
         );
         frame.layer_mut(Aov::Normal).unwrap().channels[0] = vec![1.0, -1.0, 0.0];
-        frame.layer_mut(Aov::Depth).unwrap().channels[0] = vec![2.0, 4.0, f32::INFINITY];
+        frame.layer_mut(Aov::Depth).unwrap().channels[0] = vec![2.0, 4.0, 1e10];
         frame.layer_mut(Aov::Termination).unwrap().channels[0] = vec![0.0, 1.0, 2.0];
         let decode = |png: Vec<u8>| image::load_from_memory(&png).unwrap().to_rgb8();
         let normals = decode(encode_normals_png(&frame).unwrap());
         assert_eq!(normals.get_pixel(0, 0).0, [255, 128, 128]);
         assert_eq!(normals.get_pixel(1, 0).0, [0, 128, 128]);
-        let depth = decode(encode_depth_png(&frame).unwrap());
+        let depth = decode(encode_depth_png(&frame, 1e10).unwrap());
+        assert_eq!([0, 1, 2].map(|x| depth.get_pixel(x, 0).0[0]), [255, 0, 0]);
+        frame.layer_mut(Aov::Depth).unwrap().channels[0][2] = f32::INFINITY;
+        let depth = decode(encode_depth_png(&frame, f32::INFINITY).unwrap());
         assert_eq!([0, 1, 2].map(|x| depth.get_pixel(x, 0).0[0]), [255, 0, 0]);
         let termination = decode(encode_termination_png(&frame).unwrap());
         for x in 0..3 {

@@ -116,6 +116,7 @@ impl PushConstants {
                 Filter::Gaussian => shaders::TRACE_FILTER_GAUSSIAN,
             }],
         );
+        block.f32s("miss_depth", &[file.render.miss_depth]);
         let (centre, radius) = scene.march_bound().unwrap_or((glam::Vec3::ZERO, -1.0));
         block.f32s("bound", &[centre.x, centre.y, centre.z, radius]);
         block

@@ -252,7 +252,19 @@ pub struct RenderSection {
     /// The enhanced tracer's hit threshold is `max(hit_epsilon, pixel_cone *
     /// cone_slope * t)`: this many of the pixel's cone radii; 0 turns it off.
     pub pixel_cone: f32,
+    /// Whether misses show the background (RGB, A = 1) or nothing (RGB 0,
+    /// A 0). Absent: a background with a colour is drawn, a flat black one
+    /// (the default) is not, so A is then the coverage.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub transparent_background: Option<bool>,
+    /// The depth AOV (`Z`) where a ray misses: finite by default, since a
+    /// compositor's filter turns an infinity into NaN; `inf` in TOML for +inf.
+    pub miss_depth: f32,
 }
+
+/// The default depth of a miss, as Blender writes for its background: far
+/// beyond any scene yet finite, so filtered depth stays a number.
+pub const DEFAULT_MISS_DEPTH: f32 = 1e10;
 
 impl Default for RenderSection {
     fn default() -> Self {
@@ -269,7 +281,18 @@ impl Default for RenderSection {
             tracer: Tracer::Enhanced,
             over_relaxation: 1.4,
             pixel_cone: 0.0,
+            transparent_background: None,
+            miss_depth: DEFAULT_MISS_DEPTH,
         }
+    }
+}
+
+impl RenderSection {
+    /// Whether misses are transparent under `shading`'s background.
+    pub fn background_is_transparent(&self, shading: &Shading) -> bool {
+        self.transparent_background.unwrap_or_else(|| {
+            shading.background == [0.0; 3] && shading.background_top.is_none()
+        })
     }
 }
 
@@ -334,11 +357,13 @@ const CAMERA_PERSPECTIVE: f32 = kernel::TRACE_CAMERA_PERSPECTIVE as f32;
 const CAMERA_ORTHOGRAPHIC: f32 = kernel::TRACE_CAMERA_ORTHOGRAPHIC as f32;
 
 impl Camera {
-    /// The right, up and forward unit vectors of a look-at frame.
+    /// The right, up and forward unit vectors of a look-at frame in the
+    /// right-handed world, as `gluLookAt` and Quilez's `setCamera` build
+    /// them: looking down +z with +y up, world +x is on the image's left.
     fn basis(position: &[f32; 3], target: &[f32; 3], up: &[f32; 3]) -> (Vec3, Vec3, Vec3) {
         let forward = (Vec3::from_array(*target) - Vec3::from_array(*position)).normalize();
-        let right = Vec3::from_array(*up).cross(forward).normalize();
-        let up = forward.cross(right);
+        let right = forward.cross(Vec3::from_array(*up)).normalize();
+        let up = right.cross(forward);
         (right, up, forward)
     }
 
@@ -664,12 +689,21 @@ const SHADOWS_SOFT: f32 = kernel::TRACE_SHADOWS_SOFT as f32;
 
 impl Shading {
     /// The shading slots of the parameter block, as trace.wgsl reads them:
-    /// [background, gradient?], [background top, 0], [ambient, 0],
-    /// [fog colour, density], [shadow mode, k, steps, start],
-    /// [AO taps, radius, strength, shadow distance].
-    fn slots(&self) -> Vec<[f32; 4]> {
+    /// [background, gradient?], [background top, background alpha],
+    /// [ambient, 0], [fog colour, density], [shadow mode, k, steps, start],
+    /// [AO taps, radius, strength, shadow distance]. A transparent
+    /// background is RGB 0, A 0, so every pixel stays premultiplied.
+    fn slots(&self, transparent_background: bool) -> Vec<[f32; 4]> {
         let with = |v: [f32; 3], w: f32| [v[0], v[1], v[2], w];
-        let top = self.background_top.unwrap_or(self.background);
+        let (background, top, alpha) = if transparent_background {
+            ([0.0; 3], [0.0; 3], 0.0)
+        } else {
+            (
+                self.background,
+                self.background_top.unwrap_or(self.background),
+                1.0,
+            )
+        };
         let fog = self.fog.clone().unwrap_or(Fog {
             color: [0.0; 3],
             density: 0.0,
@@ -684,14 +718,14 @@ impl Shading {
         let ao = self.ao.clone().unwrap_or_default();
         vec![
             with(
-                self.background,
+                background,
                 if self.background_top.is_some() {
                     1.0
                 } else {
                     0.0
                 },
             ),
-            with(top, 0.0),
+            with(top, alpha),
             with(self.ambient, 0.0),
             with(fog.color, fog.density),
             [
@@ -1180,7 +1214,9 @@ impl Scene {
             camera: file
                 .camera
                 .slots(file.render.width, file.render.height, time),
-            settings: file.shading.slots(),
+            settings: file
+                .shading
+                .slots(file.render.background_is_transparent(&file.shading)),
             default_material: Material {
                 color: file.shading.color,
                 specular: 0.0,
@@ -1428,6 +1464,15 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     }
     positive(&["render", "hit_epsilon"], render.hit_epsilon)?;
     positive(&["render", "max_distance"], render.max_distance)?;
+    if !(render.miss_depth > 0.0) {
+        return Err(InvalidValue::at(
+            &["render", "miss_depth"],
+            format!(
+                "must be above 0 (inf for +infinity), got {}",
+                render.miss_depth
+            ),
+        ));
+    }
     if !(render.step_scale.is_finite() && render.step_scale > 0.0 && render.step_scale <= 1.0) {
         return Err(InvalidValue::at(
             &["render", "step_scale"],

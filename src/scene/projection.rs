@@ -17,6 +17,12 @@ pub struct CameraMatrices {
     /// To normalized device coordinates after the homogeneous divide: (0, 0)
     /// the display window's top-left corner, (1, 1) its bottom-right.
     pub world_to_ndc: Mat4,
+    /// OpenEXR's `screenWindowWidth`: the image's width on the plane at
+    /// camera-space z = 1 (perspective), or in world units (orthographic).
+    pub screen_window_width: f32,
+    /// OpenEXR's `pixelAspectRatio`: 1 but for the tutorial camera, which
+    /// stretches a non-square image (height / width).
+    pub pixel_aspect: f32,
 }
 
 impl Scene {
@@ -53,9 +59,12 @@ impl Scene {
                 Vec4::new(0.0, 0.0, 1.0, 0.0),
             )
         };
+        let (width, height) = (self.width() as f32, self.height() as f32);
         CameraMatrices {
             world_to_camera,
             world_to_ndc: camera_to_ndc * world_to_camera,
+            screen_window_width: 2.0 * x_scale,
+            pixel_aspect: (x_scale / width) / (y_scale / height),
         }
     }
 }
@@ -120,8 +129,68 @@ mod tests {
         ));
     }
 
+    /// The orbit's documented direction, seen through a right-handed top
+    /// view (+x on the image's right, -z at its top): clockwise.
     #[test]
-    fn world_to_camera_is_a_rigid_motion_into_a_left_handed_view() {
+    fn a_positive_period_turns_the_orbit_clockwise_seen_from_above() {
+        let top = scene(
+            "type = \"look-at\"\nposition = [0.0, 10.0, 0.0]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 0.0, -1.0]\nfov = 60.0",
+            64,
+            64,
+        )
+        .camera_matrices();
+        assert!(top.project(Vec3::X).x > 0.55 && top.project(Vec3::NEG_Z).y < 0.45);
+        let orbit = super::super::Camera::Orbit {
+            target: [0.0; 3],
+            radius: 3.0,
+            elevation: 0.0,
+            fov: 45.0,
+            up: [0.0, 1.0, 0.0],
+            period: 4.0,
+            start_angle: 0.0,
+        };
+        let on_screen = |time: f32| match orbit.at_time(time) {
+            super::super::Camera::LookAt { position, .. } => {
+                top.project(Vec3::from_array(position)) - glam::Vec2::splat(0.5)
+            }
+            other => panic!("{other:?}"),
+        };
+        // a = 0 at the top of the image (-z), a = 90 on its right (+x).
+        assert!(on_screen(0.0).y < -0.2 && on_screen(1.0).x > 0.2);
+        for step in 0..16 {
+            let (a, b) = (on_screen(step as f32 * 0.25), on_screen(step as f32 * 0.25 + 0.1));
+            // x right, y down: a positive cross product turns clockwise.
+            assert!(a.perp_dot(b) > 0.0, "{a} -> {b}");
+        }
+    }
+
+    #[test]
+    fn the_screen_window_is_the_image_on_the_plane_at_distance_one() {
+        let look_at = scene(
+            "type = \"look-at\"\nposition = [0.0, 0.0, -5.0]\ntarget = [0.0, 0.0, 0.0]\nfov = 90.0",
+            64,
+            32,
+        )
+        .camera_matrices();
+        // tan(45 degrees) = 1 above and below the axis, twice that across.
+        assert!((look_at.screen_window_width - 4.0).abs() < 1e-5);
+        assert_eq!(look_at.pixel_aspect, 1.0);
+        let tutorial = scene("type = \"tutorial\"\nimage_plane = 2.0", 64, 32).camera_matrices();
+        // uv in [-1, 1] over image_plane: 1 across at z = 1, whatever the size.
+        assert!((tutorial.screen_window_width - 1.0).abs() < 1e-6);
+        assert!((tutorial.pixel_aspect - 0.5).abs() < 1e-6);
+        let orthographic = scene(
+            "type = \"orthographic\"\nposition = [0.0, 5.0, -5.0]\ntarget = [0.0, 0.0, 0.0]\nheight = 3.0",
+            30,
+            20,
+        )
+        .camera_matrices();
+        assert!((orthographic.screen_window_width - 4.5).abs() < 1e-5);
+        assert!((orthographic.pixel_aspect - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn world_to_camera_is_openexrs_left_handed_view_of_a_right_handed_world() {
         let s = scene(
             "type = \"look-at\"\nposition = [0.0, 0.0, -5.0]\ntarget = [0.0, 0.0, 0.0]\nfov = 60.0",
             8,
@@ -131,10 +200,14 @@ mod tests {
         // The target is 5 units straight ahead: +z in camera space.
         let target = m * Vec4::new(0.0, 0.0, 0.0, 1.0);
         assert!((target - Vec4::new(0.0, 0.0, 5.0, 1.0)).length() < 1e-6);
-        // World +y stays up; world +x is to the right of a camera looking down +z.
+        // World +y stays up; in a right-handed world, world +x is to the
+        // left of a camera looking down +z.
         assert!(
-            (m * Vec4::new(1.0, 1.0, -5.0, 1.0) - Vec4::new(1.0, 1.0, 0.0, 1.0)).length() < 1e-6
+            (m * Vec4::new(1.0, 1.0, -5.0, 1.0) - Vec4::new(-1.0, 1.0, 0.0, 1.0)).length() < 1e-6
         );
-        assert!((Mat3::from_mat4(m).determinant() - 1.0).abs() < 1e-6);
+        assert!((Mat3::from_mat4(m).determinant() + 1.0).abs() < 1e-6);
+        // The tutorial camera keeps the world's axes: a mirror camera.
+        let tutorial = scene("type = \"tutorial\"", 8, 8).camera_matrices();
+        assert!((Mat3::from_mat4(tutorial.world_to_camera).determinant() - 1.0).abs() < 1e-6);
     }
 }

@@ -1149,6 +1149,8 @@ mod tests {
     fn example_scenes() {
         use Expected::*;
         let examples: &[(&str, Expected)] = &[
+            // Three axes of 1.5 with tip balls of 0.12 and a ball at the origin.
+            ("axes.toml", Measured(1.4230402)),
             // Round box 2.6 x 0.4 x 0.4, r 0.1, centred: |(1.2, 0.1, 0.1)| + 0.1.
             ("bent-bar.toml", ByHand(1.46f32.sqrt() + 0.1)),
             // A link (0.2 + 0.3 + 0.08) 1.2 off the axis, swept around it.

@@ -315,3 +315,21 @@ fn blender_reads_passes_and_pulls_mattes_by_name() {
         );
     }
 }
+
+/// Object names are UTF-8, and so is a Cryptomatte manifest (JSON): a
+/// compositor must find `Kugel-ü` under that name.
+#[test]
+#[ignore = "vkmarch writes EXR text byte per char: `Kugel-ü` goes into the manifest as Latin-1 (0xFC), which Blender's picker cannot decode, and a name past U+00FF (`Kiste ∂`) panics the EXR writer"]
+fn blender_reads_utf8_object_names() {
+    let scene = SCENE
+        .replace("\"ball\"", "\"Kugel-ü\"")
+        .replace("\"crate\"", "\"Kiste ∂\"");
+    let mattes = [("Kugel-ü", 1.0), ("Kiste ∂", 2.0)];
+    let names = mattes.map(|(name, _)| name);
+    let Some(run) = render_through_blender("blender-utf8", &scene, &names) else {
+        return;
+    };
+    assert_ids_are_the_manifests(&run, &names);
+    assert_picks_find_the_manifests_names(&run);
+    assert_mattes_are_the_objects(&run, &mattes);
+}

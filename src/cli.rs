@@ -209,6 +209,14 @@ pub struct RenderArgs {
     /// (overrides render.pixel_cone).
     #[arg(long, value_name = "K", allow_negative_numbers = true)]
     pub pixel_cone: Option<f32>,
+    /// Misses are RGB 0, A 0 whatever the background (sets
+    /// render.transparent_background): a plate to composite over.
+    #[arg(long)]
+    pub transparent_background: bool,
+    /// The depth (Z) of misses, or inf (overrides render.miss_depth; 1e10
+    /// by default, finite so that filtered depth stays a number).
+    #[arg(long, value_name = "DEPTH", allow_negative_numbers = true)]
+    pub miss_depth: Option<f32>,
     /// PNG exposure in stops (overrides output.exposure); the EXR stays scene-linear.
     #[arg(long, value_name = "STOPS", allow_hyphen_values = true)]
     pub exposure: Option<f32>,
@@ -525,7 +533,9 @@ fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
         .with_sampling(args.spp, filter)
         .map_err(|err| anyhow::anyhow!("--spp: {}", err.message))?
         .with_png_settings(args.exposure, tone_map)
-        .map_err(|err| anyhow::anyhow!("--exposure: {}", err.message))?;
+        .map_err(|err| anyhow::anyhow!("--exposure: {}", err.message))?
+        .with_misses(args.transparent_background.then_some(true), args.miss_depth)
+        .map_err(|err| anyhow::anyhow!("--miss-depth: {}", err.message))?;
     let tracer = choice::<Tracer>("--tracer", args.tracer.as_deref())?;
     let scene = scene
         .with_tracer(tracer, args.over_relaxation, args.pixel_cone)

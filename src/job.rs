@@ -605,6 +605,16 @@ fn exr_metadata(request: &RenderRequest, session: &Session) -> ExrMetadata {
             format!("{:?}", render.filter).to_lowercase().into(),
         ),
         ("time".into(), request.scene.time.into()),
+        ("missDepth".into(), render.miss_depth.into()),
+        (
+            "background".into(),
+            if render.background_is_transparent(&request.scene.file.shading) {
+                "transparent"
+            } else {
+                "opaque"
+            }
+            .into(),
+        ),
         (
             "device".into(),
             session.renderer.device().info().name.as_str().into(),

@@ -115,7 +115,7 @@ fn manifest(path: &Path) -> BTreeMap<String, String> {
     let key = &format!("{:08x}", cryptomatte::murmur3_32(b"CryptoObject", 0))[..7];
     let attribute = Text::from(format!("cryptomatte/{key}/manifest").as_str());
     match image.layer_data[0].attributes.other.get(&attribute) {
-        Some(AttributeValue::Text(text)) => serde_json::from_str(&text.to_string()).unwrap(),
+        Some(AttributeValue::Text(text)) => serde_json::from_slice(text.as_slice()).unwrap(),
         other => panic!("{attribute}: {other:?}"),
     }
 }
@@ -319,7 +319,6 @@ fn blender_reads_passes_and_pulls_mattes_by_name() {
 /// Object names are UTF-8, and so is a Cryptomatte manifest (JSON): a
 /// compositor must find `Kugel-ü` under that name.
 #[test]
-#[ignore = "vkmarch writes EXR text byte per char: `Kugel-ü` goes into the manifest as Latin-1 (0xFC), which Blender's picker cannot decode, and a name past U+00FF (`Kiste ∂`) panics the EXR writer"]
 fn blender_reads_utf8_object_names() {
     let scene = SCENE
         .replace("\"ball\"", "\"Kugel-ü\"")

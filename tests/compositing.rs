@@ -70,7 +70,11 @@ fn cameras_see_the_world_as_glu_look_at_does() {
         assert!(plus.0 < 24 && minus.0 > 40, "{camera}: {plus:?} {minus:?}");
         for frame in [&gpu, &cpu] {
             assert_eq!(object_at(frame, plus), 0.0, "{camera}: +x ball at {plus:?}");
-            assert_eq!(object_at(frame, minus), 1.0, "{camera}: -x ball at {minus:?}");
+            assert_eq!(
+                object_at(frame, minus),
+                1.0,
+                "{camera}: -x ball at {minus:?}"
+            );
             // The mirror image of each ball's pixel is empty or the other ball.
             let mirrored = (63 - plus.0, plus.1);
             assert_ne!(object_at(frame, mirrored), 0.0, "{camera}: mirrored");
@@ -200,7 +204,10 @@ fn text_beyond_ascii_is_utf8_everywhere() {
     let object = &channels["object.Y"];
     for (index, name) in names.iter().enumerate() {
         // The hash of the name's UTF-8 bytes, as the pixels carry it.
-        assert_eq!(manifest[*name], format!("{:08x}", cryptomatte::name_hash(name)));
+        assert_eq!(
+            manifest[*name],
+            format!("{:08x}", cryptomatte::name_hash(name))
+        );
         let id = cryptomatte::name_id(name);
         let covered = (0..object.len())
             .filter(|&i| channels["CryptoObject00.R"][i] == id)
@@ -276,7 +283,11 @@ fn cryptomatte_ranks_names_not_objects() {
         let expected = coverage(&apart_ranks, left) + coverage(&apart_ranks, right);
         for frame in [&twins_frame, &cpu_frame] {
             let twin_ranks = ranks(frame, pixel);
-            let ids: Vec<f32> = twin_ranks.iter().map(|r| r.0).filter(|id| *id != 0.0).collect();
+            let ids: Vec<f32> = twin_ranks
+                .iter()
+                .map(|r| r.0)
+                .filter(|id| *id != 0.0)
+                .collect();
             let mut unique = ids.clone();
             unique.dedup();
             assert_eq!(ids.len(), unique.len(), "pixel {pixel}: {twin_ranks:?}");
@@ -317,10 +328,9 @@ fn beauty_is_premultiplied_over_a_drawn_or_transparent_background() {
     };
     let aovs = AovSet::new([Aov::Beauty, Aov::Termination]);
     let opaque = common::scene_from(FLAT_SKY);
-    let transparent = common::scene_from(&FLAT_SKY.replace(
-        "spp = 9\n",
-        "spp = 9\ntransparent_background = true\n",
-    ));
+    let transparent = common::scene_from(
+        &FLAT_SKY.replace("spp = 9\n", "spp = 9\ntransparent_background = true\n"),
+    );
     let background = [0.25f32, 0.5, 0.75];
     for (gpu, label) in [(true, "gpu"), (false, "cpu")] {
         let mut render = |scene| {
@@ -347,7 +357,10 @@ fn beauty_is_premultiplied_over_a_drawn_or_transparent_background() {
                 }
             }
         }
-        assert!(empty > 300 && edges > 30, "{label}: {empty} empty, {edges} edge");
+        assert!(
+            empty > 300 && edges > 30,
+            "{label}: {empty} empty, {edges} edge"
+        );
     }
     common::assert_validation_clean(&session);
 }
@@ -359,7 +372,9 @@ fn misses_have_a_finite_depth_and_a_mask() {
     let Some(mut session) = common::session() else {
         return;
     };
-    let base = two_balls("type = \"look-at\"\nposition = [0.0, 0.0, -6.0]\ntarget = [0.0, 0.0, 0.0]\nfov = 40.0");
+    let base = two_balls(
+        "type = \"look-at\"\nposition = [0.0, 0.0, -6.0]\ntarget = [0.0, 0.0, 0.0]\nfov = 40.0",
+    );
     for (scene, miss) in [
         (base.clone(), 1e10),
         (
@@ -412,7 +427,14 @@ fn standard_attributes_describe_the_camera_and_the_sequence() {
         .arg(&tutorial)
         .arg("-o")
         .arg(dir.join("f_###.exr"))
-        .args(["--frames", "48..=49", "--fps", "24", "--aov", "beauty,steps"])
+        .args([
+            "--frames",
+            "48..=49",
+            "--fps",
+            "24",
+            "--aov",
+            "beauty,steps",
+        ])
         .args(["--width", "8", "--height", "4"]));
     let image = common::read_exr(&dir.join("f_049.exr"));
     let shared = &image.attributes;
@@ -420,7 +442,12 @@ fn standard_attributes_describe_the_camera_and_the_sequence() {
     assert_eq!(layer.frames_per_second, Some((24, 1)));
     let time_code = shared.time_code.expect("a time code");
     assert_eq!(
-        (time_code.hours, time_code.minutes, time_code.seconds, time_code.frame),
+        (
+            time_code.hours,
+            time_code.minutes,
+            time_code.seconds,
+            time_code.frame
+        ),
         (0, 0, 2, 1)
     );
     assert_eq!(shared.chromaticities, Some(vkmarch::output::REC709));
@@ -459,11 +486,83 @@ fn standard_attributes_describe_the_camera_and_the_sequence() {
             .keys()
             .filter(|key| key.as_slice().starts_with(b"cryptomatte/"))
             .count();
-        assert_eq!(cryptomatte_attributes, if has_manifest { 4 } else { 0 }, "{aov}");
+        assert_eq!(
+            cryptomatte_attributes,
+            if has_manifest { 4 } else { 0 },
+            "{aov}"
+        );
         assert_eq!(
             image.attributes.chromaticities.is_some(),
             aov == "beauty",
             "{aov}"
         );
     }
+}
+
+/// `--transparent-background` and `--miss-depth` override the scene, are
+/// recorded in the header, and a bad depth names its flag.
+#[test]
+fn flags_set_what_misses_hold() {
+    if !common::vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("compositing-flags");
+    let scene = dir.join("sky.toml");
+    std::fs::write(&scene, FLAT_SKY).unwrap();
+    let exr = dir.join("plate.exr");
+    let binary = env!("CARGO_BIN_EXE_vkmarch");
+    run(Command::new(binary)
+        .arg("render")
+        .arg(&scene)
+        .arg("-o")
+        .arg(&exr)
+        .args(["--transparent-background", "--miss-depth", "inf"])
+        .args(["--aov", "beauty,depth,termination"]));
+    let image = common::read_exr(&exr);
+    let layer = &image.layer_data[0];
+    let channel = |name: &str| -> Vec<f32> {
+        let c = layer
+            .channel_data
+            .list
+            .iter()
+            .find(|c| c.name.to_string() == name)
+            .unwrap();
+        c.sample_data.values_as_f32().collect()
+    };
+    let (alpha, red, depth, termination) = (
+        channel("A"),
+        channel("R"),
+        channel("Z"),
+        channel("termination.Y"),
+    );
+    let misses = (0..alpha.len()).filter(|&i| termination[i] == 0.0).count();
+    assert!(misses > 300, "{misses}");
+    for i in (0..alpha.len()).filter(|&i| termination[i] == 0.0) {
+        assert_eq!(depth[i], f32::INFINITY);
+        // With 9 samples an edge pixel's centre may miss while others hit.
+        if alpha[i] == 0.0 {
+            assert_eq!(red[i], 0.0);
+        }
+    }
+    let other = &layer.attributes.other;
+    assert_eq!(
+        other.get(&Text::from("vkmarch/missDepth")),
+        Some(&AttributeValue::F32(f32::INFINITY))
+    );
+    assert_eq!(
+        other.get(&Text::from("vkmarch/background")),
+        Some(&AttributeValue::Text(Text::from("transparent")))
+    );
+    let output = Command::new(binary)
+        .arg("render")
+        .arg(&scene)
+        .arg("-o")
+        .arg(dir.join("bad.exr"))
+        .args(["--miss-depth", "-1"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(stderr.contains("--miss-depth: must be above 0"), "{stderr}");
+    assert!(!dir.join("bad.exr").exists());
 }

@@ -45,7 +45,7 @@ fn render(spp: u32, name: &str) -> Option<(Manifest, Channels)> {
         .other
         .get(&Text::from(format!("cryptomatte/{key}/{field}").as_str()))
     {
-        Some(AttributeValue::Text(t)) => t.to_string(),
+        Some(AttributeValue::Text(t)) => vkmarch::output::text_string(t),
         other => panic!("cryptomatte/{key}/{field}: {other:?}"),
     };
     assert_eq!(text("name"), "CryptoObject");

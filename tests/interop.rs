@@ -56,9 +56,17 @@ fn exrheader_and_oiiotool_read_every_channel() {
 
     let header = run(Command::new("exrheader").arg(&request.exr));
     for (name, _) in frame.named_channels() {
-        assert!(header.contains(&format!("{name}, 32-bit floating-point")), "{name}:\n{header}");
+        assert!(
+            header.contains(&format!("{name}, 32-bit floating-point")),
+            "{name}:\n{header}"
+        );
     }
-    for attribute in ["worldToCamera", "worldToNDC", "chromaticities", "screenWindowWidth"] {
+    for attribute in [
+        "worldToCamera",
+        "worldToNDC",
+        "chromaticities",
+        "screenWindowWidth",
+    ] {
         assert!(header.contains(attribute), "{attribute}:\n{header}");
     }
     let stats = run(Command::new("oiiotool").arg("--stats").arg(&request.exr));

@@ -264,10 +264,7 @@ fn header(layout: &ExrLayout, metadata: &ExrMetadata, format: &ExrFormat) -> Hea
         })
         .collect();
     let mut attributes = LayerAttributes {
-        software_name: Some(utf8_text(&format!(
-            "vkmarch {}",
-            env!("CARGO_PKG_VERSION")
-        ))),
+        software_name: Some(utf8_text(&format!("vkmarch {}", env!("CARGO_PKG_VERSION")))),
         ..LayerAttributes::default()
     };
     for (name, value) in &metadata.attributes {

@@ -290,9 +290,8 @@ impl Default for RenderSection {
 impl RenderSection {
     /// Whether misses are transparent under `shading`'s background.
     pub fn background_is_transparent(&self, shading: &Shading) -> bool {
-        self.transparent_background.unwrap_or_else(|| {
-            shading.background == [0.0; 3] && shading.background_top.is_none()
-        })
+        self.transparent_background
+            .unwrap_or_else(|| shading.background == [0.0; 3] && shading.background_top.is_none())
     }
 }
 
@@ -1097,6 +1096,30 @@ impl Scene {
         Ok(self)
     }
 
+    /// Replaces what misses hold, as `--transparent-background` and
+    /// `--miss-depth` do, and re-validates the depth.
+    pub fn with_misses(
+        mut self,
+        transparent_background: Option<bool>,
+        miss_depth: Option<f32>,
+    ) -> Result<Self, InvalidValue> {
+        if let Some(transparent) = transparent_background {
+            self.file.render.transparent_background = Some(transparent);
+        }
+        if let Some(depth) = miss_depth {
+            check_miss_depth(depth)?;
+            self.file.render.miss_depth = depth;
+        }
+        let transparent = self
+            .file
+            .render
+            .background_is_transparent(&self.file.shading);
+        let slots = self.file.shading.slots(transparent);
+        let first = self.compiled.shading_slot;
+        self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
+        Ok(self)
+    }
+
     /// Replaces the PNG's exposure and tone map, as `--exposure`/`--tone-map` do.
     pub fn with_png_settings(
         mut self,
@@ -1450,6 +1473,17 @@ fn non_negative3(key: &[&str], value: &[f32; 3]) -> Result<(), InvalidValue> {
     }
 }
 
+fn check_miss_depth(depth: f32) -> Result<(), InvalidValue> {
+    if depth > 0.0 {
+        Ok(())
+    } else {
+        Err(InvalidValue::at(
+            &["render", "miss_depth"],
+            format!("must be above 0 (inf for +infinity), got {depth}"),
+        ))
+    }
+}
+
 fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     let render = &file.render;
     check_resolution(render.width, render.height)?;
@@ -1464,15 +1498,7 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     }
     positive(&["render", "hit_epsilon"], render.hit_epsilon)?;
     positive(&["render", "max_distance"], render.max_distance)?;
-    if !(render.miss_depth > 0.0) {
-        return Err(InvalidValue::at(
-            &["render", "miss_depth"],
-            format!(
-                "must be above 0 (inf for +infinity), got {}",
-                render.miss_depth
-            ),
-        ));
-    }
+    check_miss_depth(render.miss_depth)?;
     if !(render.step_scale.is_finite() && render.step_scale > 0.0 && render.step_scale <= 1.0) {
         return Err(InvalidValue::at(
             &["render", "step_scale"],

@@ -158,7 +158,10 @@ mod tests {
         // a = 0 at the top of the image (-z), a = 90 on its right (+x).
         assert!(on_screen(0.0).y < -0.2 && on_screen(1.0).x > 0.2);
         for step in 0..16 {
-            let (a, b) = (on_screen(step as f32 * 0.25), on_screen(step as f32 * 0.25 + 0.1));
+            let (a, b) = (
+                on_screen(step as f32 * 0.25),
+                on_screen(step as f32 * 0.25 + 0.1),
+            );
             // x right, y down: a positive cross product turns clockwise.
             assert!(a.perp_dot(b) > 0.0, "{a} -> {b}");
         }

@@ -9,6 +9,13 @@
 //! moderngl, the tutorial stage as a GLSL fragment shader on the same driver.
 //! Cases that can choose a tracer are also traced with the exact loop and the
 //! enhanced one, each compared with the exact loop at ten times the steps.
+//! Floor kernels ([`floors`]) measure what the driver can do: vkmarch's
+//! fixed cost (the `null` case, whose rays all miss) and its tutorial stage
+//! are timed alternately with the floor that does the same work.
+
+mod floors;
+
+pub use floors::{FloorKernel, Floors};
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -21,7 +28,7 @@ use crate::scene::{Format, Scene, Tracer};
 use crate::Error;
 
 /// The GL fragment-shader peer, run with `python3` (or `$VKMARCH_PYTHON`).
-const GL_PEER_SCRIPT: &str = include_str!("../benches/gl_peer.py");
+const GL_PEER_SCRIPT: &str = include_str!("../../benches/gl_peer.py");
 
 /// One case of the suite.
 #[derive(Debug, Clone)]
@@ -41,20 +48,23 @@ pub struct BenchCase {
     pub gl_peer: bool,
     /// Also traced with the exact and the enhanced tracer.
     pub compare_tracers: bool,
+    /// Timed, beauty only, alternately with this floor kernel.
+    pub floor: Option<FloorKernel>,
 }
 
 const DISPLACED: (&str, &str) = (
     "examples/seed/displaced.toml",
-    include_str!("../examples/seed/displaced.toml"),
+    include_str!("../../examples/seed/displaced.toml"),
 );
 const FIFTY_BLEND: (&str, &str) = (
     "examples/fifty-blend.toml",
-    include_str!("../examples/fifty-blend.toml"),
+    include_str!("../../examples/fifty-blend.toml"),
 );
-const LIT: (&str, &str) = ("examples/lit.toml", include_str!("../examples/lit.toml"));
+const LIT: (&str, &str) = ("examples/lit.toml", include_str!("../../examples/lit.toml"));
+const NULL: (&str, &str) = ("benches/null.toml", include_str!("../../benches/null.toml"));
 const STRESS: (&str, &str) = (
     "benches/stress.toml",
-    include_str!("../benches/stress.toml"),
+    include_str!("../../benches/stress.toml"),
 );
 
 /// The suite; `quick` shrinks every case to a few thousand pixels (the
@@ -76,13 +86,19 @@ pub fn cases(quick: bool) -> Vec<BenchCase> {
             streamed: false,
             gl_peer: false,
             compare_tracers: false,
+            floor: None,
         }
     };
     let tiled = case("tiled-16k", DISPLACED, (16_384, 16_384));
     vec![
         BenchCase {
+            floor: Some(FloorKernel::Store),
+            ..case("null", NULL, (1920, 1080))
+        },
+        BenchCase {
             gl_peer: true,
             compare_tracers: true,
+            floor: Some(FloorKernel::TutorialLiteral),
             ..case("displaced-1080p", DISPLACED, (1920, 1080))
         },
         BenchCase {
@@ -151,6 +167,28 @@ impl BenchOptions {
     }
 }
 
+/// One floor kernel's median GPU time at the floors' size.
+#[derive(Debug, Clone, Serialize)]
+pub struct FloorBench {
+    pub kernel: &'static str,
+    pub width: u32,
+    pub height: u32,
+    pub gpu_ms: Option<f64>,
+    pub ns_per_pixel: Option<f64>,
+}
+
+/// A case's beauty-only GPU time against a floor kernel's, measured
+/// alternately (floor, case, floor, case, ...) so drift cancels.
+#[derive(Debug, Clone, Serialize)]
+pub struct FloorRatio {
+    pub kernel: &'static str,
+    pub floor_ms: Option<f64>,
+    pub case_ms: Option<f64>,
+    /// Case over floor.
+    pub ratio: Option<f64>,
+    pub case_ns_per_pixel: Option<f64>,
+}
+
 /// The GL peer's figure, or why there is none.
 #[derive(Debug, Clone, Serialize)]
 pub struct GlPeer {
@@ -205,9 +243,14 @@ pub struct CaseBench {
     pub cpu_ms: Option<f64>,
     /// CPU reference time over GPU time.
     pub gpu_speedup_over_cpu: Option<f64>,
+    /// The tutorial's GLSL verbatim: normal and shading inside the loop.
     pub gl_peer: Option<GlPeer>,
     /// GL peer time over the beauty-only GPU time.
     pub gpu_speedup_over_gl: Option<f64>,
+    /// The same GLSL with the shading after the loop, as an expert writes it.
+    pub gl_peer_after_loop: Option<GlPeer>,
+    pub gpu_speedup_over_gl_after_loop: Option<f64>,
+    pub floor: Option<FloorRatio>,
     pub tracers: Vec<TracerBench>,
 }
 
@@ -217,6 +260,7 @@ pub struct BenchReport {
     pub driver: String,
     pub runs: usize,
     pub cpu_threads: usize,
+    pub floors: Vec<FloorBench>,
     pub cases: Vec<CaseBench>,
 }
 
@@ -251,6 +295,7 @@ pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport,
             names.join(", ")
         )));
     }
+    let floors = bench_floors(session, options)?;
     let folder = std::env::temp_dir().join(format!("vkmarch-bench-{}", std::process::id()));
     std::fs::create_dir_all(&folder)
         .map_err(|source| crate::output::OutputError::io(&folder, source))?;
@@ -275,7 +320,76 @@ pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport,
         driver: info.driver.clone(),
         runs: options.runs.max(1),
         cpu_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        floors,
         cases: results,
+    })
+}
+
+/// The size the floors run at: the 1080p cases', or quick mode's.
+fn floor_size(quick: bool) -> (u32, u32) {
+    if quick {
+        (1920 / 30, 1080 / 30)
+    } else {
+        (1920, 1080)
+    }
+}
+
+/// Every floor kernel, one dispatch each in turn per run, after the warm-up.
+fn bench_floors(session: &Session, options: &BenchOptions) -> Result<Vec<FloorBench>, Error> {
+    let (width, height) = floor_size(options.quick);
+    let mut floors = Floors::new(session.renderer.device(), width, height)?;
+    let mut times: Vec<Vec<f64>> = vec![Vec::new(); FloorKernel::ALL.len()];
+    for run in 0..options.warmup + options.runs.max(1) {
+        for (k, kernel) in FloorKernel::ALL.iter().enumerate() {
+            let time = floors.time(*kernel)?;
+            if run >= options.warmup {
+                times[k].extend(time.map(ms));
+            }
+        }
+    }
+    let pixels = f64::from(width) * f64::from(height);
+    Ok(FloorKernel::ALL
+        .iter()
+        .zip(times)
+        .map(|(kernel, times)| {
+            let gpu_ms = median(times);
+            FloorBench {
+                kernel: kernel.name(),
+                width,
+                height,
+                gpu_ms,
+                ns_per_pixel: gpu_ms.map(|t| t * 1e6 / pixels),
+            }
+        })
+        .collect())
+}
+
+/// `scene`, beauty only, and `kernel` at its size, timed alternately.
+fn against_floor(
+    session: &mut Session,
+    options: &BenchOptions,
+    scene: &Scene,
+    kernel: FloorKernel,
+) -> Result<FloorRatio, Error> {
+    let (width, height) = (scene.width(), scene.height());
+    let mut floors = Floors::new(session.renderer.device(), width, height)?;
+    let beauty = AovSet::new([Aov::Beauty]);
+    let (mut floor_times, mut case_times) = (Vec::new(), Vec::new());
+    for run in 0..options.warmup + options.runs.max(1) {
+        let floor = floors.time(kernel)?;
+        let case = session.renderer.render(scene, &beauty)?.timings.gpu;
+        if run >= options.warmup {
+            floor_times.extend(floor.map(ms));
+            case_times.extend(case.map(ms));
+        }
+    }
+    let (floor_ms, case_ms) = (median(floor_times), median(case_times));
+    Ok(FloorRatio {
+        kernel: kernel.name(),
+        floor_ms,
+        case_ms,
+        ratio: ratio(case_ms, floor_ms),
+        case_ns_per_pixel: case_ms.map(|t| t * 1e6 / (f64::from(width) * f64::from(height))),
     })
 }
 
@@ -392,7 +506,13 @@ fn bench_case(
     }
     let cpu_ms = median(cpu);
 
-    let gl_peer = (case.gl_peer && options.gl_peer).then(|| gl_peer(case, folder));
+    let run_peer = case.gl_peer && options.gl_peer;
+    let gl_peer_after_loop = run_peer.then(|| run_gl_peer(case, folder, "after-loop"));
+    let gl_peer = run_peer.then(|| run_gl_peer(case, folder, "verbatim"));
+    let floor = match case.floor {
+        Some(kernel) => Some(against_floor(session, options, &scene, kernel)?),
+        None => None,
+    };
     let tracers = if case.compare_tracers {
         compare_tracers(session, options, &scene, &beauty_only)?
     } else {
@@ -424,6 +544,12 @@ fn bench_case(
         gpu_speedup_over_cpu: ratio(cpu_ms, gpu_ms),
         gpu_speedup_over_gl: ratio(gl_peer.as_ref().and_then(|g| g.ms), gpu_beauty_ms),
         gl_peer,
+        gpu_speedup_over_gl_after_loop: ratio(
+            gl_peer_after_loop.as_ref().and_then(|g| g.ms),
+            gpu_beauty_ms,
+        ),
+        gl_peer_after_loop,
+        floor,
         tracers,
     })
 }
@@ -481,9 +607,10 @@ fn compare_tracers(
     Ok(rows)
 }
 
-/// Runs benches/gl_peer.py at the case's size; a missing Python or moderngl
-/// is reported, not an error.
-fn gl_peer(case: &BenchCase, folder: &Path) -> GlPeer {
+/// Runs benches/gl_peer.py at the case's size, the tutorial's GLSL
+/// `verbatim` or with its shading `after-loop`; a missing Python or
+/// moderngl is reported, not an error.
+fn run_gl_peer(case: &BenchCase, folder: &Path, variant: &str) -> GlPeer {
     let unavailable = |why: String| GlPeer {
         ms: None,
         renderer: None,
@@ -498,6 +625,7 @@ fn gl_peer(case: &BenchCase, folder: &Path) -> GlPeer {
         .arg(&script)
         .arg(case.width.to_string())
         .arg(case.height.to_string())
+        .arg(variant)
         .output()
     {
         Ok(output) => output,
@@ -574,6 +702,48 @@ impl BenchReport {
             .collect();
         if let Some(why) = unavailable.first() {
             out.push_str(&format!("\nGL peer: {why}\n"));
+        }
+        if let Some(first) = self.floors.first() {
+            out.push_str(&format!(
+                "\nFloor kernels ({}x{}, shaders/floors/), one dispatch of one invocation per pixel:\n\n\
+                 | floor | GPU ms | ns per pixel |\n| --- | ---: | ---: |\n",
+                first.width, first.height
+            ));
+            for f in &self.floors {
+                out.push_str(&format!(
+                    "| {} | {} | {} |\n",
+                    f.kernel,
+                    cell(f.gpu_ms, 2),
+                    cell(f.ns_per_pixel, 1)
+                ));
+            }
+        }
+        let against: Vec<_> = self
+            .cases
+            .iter()
+            .filter_map(|c| Some((c, c.floor.as_ref()?)))
+            .collect();
+        if !against.is_empty() {
+            out.push_str(
+                "\nBeauty only, timed alternately with the floor that does the same work, and against the GL peers (the tutorial's GLSL verbatim, and with its shading after the loop):\n\n\
+                 | case | floor | floor ms | vkmarch ms | vkmarch / floor | ns per pixel | GL verbatim ms | GL after-loop ms | vs GL after-loop |\n\
+                 | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+            );
+            for (c, f) in against {
+                let after = c.gl_peer_after_loop.as_ref().and_then(|g| g.ms);
+                out.push_str(&format!(
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                    c.case,
+                    f.kernel,
+                    cell(f.floor_ms, 2),
+                    cell(f.case_ms, 1),
+                    times(f.ratio),
+                    cell(f.case_ns_per_pixel, 1),
+                    cell(c.gl_peer.as_ref().and_then(|g| g.ms), 1),
+                    cell(after, 1),
+                    times(ratio(after, f.case_ms)),
+                ));
+            }
         }
         let compared: Vec<_> = self
             .cases

@@ -11,6 +11,10 @@ const FEATURE_SUPERSAMPLING: bool = true;
 
 @group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, 15>;
 
+fn scene_param_at(slot: u32) -> vec4<f32> {
+    return scene_params[slot];
+}
+
 const SCENE_CAMERA: u32 = 1u;
 const SCENE_SHADING: u32 = 5u;
 const SCENE_LIGHTS: u32 = 11u;

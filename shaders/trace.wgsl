@@ -349,7 +349,7 @@ struct Lighting {
 
 fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
     let material = SCENE_MATERIALS + 2u * u32(object);
-    let albedo = scene_params[material].xyz;
+    let albedo = scene_param_at(material).xyz;
     var result = Lighting(albedo, 1.0, 1.0, 0.0);
     switch FEATURE_SHADING {
         case SHADING_NORMALS: {
@@ -358,8 +358,8 @@ fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
         case SHADING_TUTORIAL_DIFFUSE: {
             var light_sum = vec3<f32>(0.0);
             for (var i = 0u; i < SCENE_LIGHT_COUNT; i += 1u) {
-                let light = scene_params[SCENE_LIGHTS + 2u * i];
-                let radiance = scene_params[SCENE_LIGHTS + 2u * i + 1u].xyz;
+                let light = scene_param_at(SCENE_LIGHTS + 2u * i);
+                let radiance = scene_param_at(SCENE_LIGHTS + 2u * i + 1u).xyz;
                 var direction_to_light = light.xyz;
                 if (u32(light.w) == LIGHT_POINT) {
                     direction_to_light = normalize(p - light.xyz);
@@ -369,8 +369,8 @@ fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
             result.color = albedo * light_sum;
         }
         case SHADING_LIT: {
-            let specular = scene_params[material].w;
-            let exponent = scene_params[material + 1u].x;
+            let specular = scene_param_at(material).w;
+            let exponent = scene_param_at(material + 1u).x;
             let directional_reach = scene_params[SCENE_SHADING + 5u].w;
             if (FEATURE_AO) {
                 result.ao = ambient_occlusion(p, n);
@@ -378,8 +378,8 @@ fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
             var color = scene_params[SCENE_SHADING + 2u].xyz * albedo * result.ao;
             var visible = 0.0;
             for (var i = 0u; i < SCENE_LIGHT_COUNT; i += 1u) {
-                let light = scene_params[SCENE_LIGHTS + 2u * i];
-                var radiance = scene_params[SCENE_LIGHTS + 2u * i + 1u].xyz;
+                let light = scene_param_at(SCENE_LIGHTS + 2u * i);
+                var radiance = scene_param_at(SCENE_LIGHTS + 2u * i + 1u).xyz;
                 var l = -light.xyz;
                 var reach = directional_reach;
                 if (u32(light.w) == LIGHT_POINT) {

@@ -18,7 +18,7 @@ use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::{RenderRequest, Session};
 use vkmarch::output::{ExrCompression, ExrFormat};
 use vkmarch::render::{RenderOptions, Tile, TileSize};
-use vkmarch::scene::{Filter, Scene, ToneMap, Tracer};
+use vkmarch::scene::{Filter, Scene, Specialize, ToneMap, Tracer};
 use vkmarch::sequence::{self, FrameRange, FrameRequest};
 use vkmarch::shard::{Shard, ShardSpec};
 use vkmarch::vk::{DeviceSelector, Instance, InstanceOptions};
@@ -209,6 +209,11 @@ pub struct RenderArgs {
     /// (overrides render.pixel_cone).
     #[arg(long, value_name = "K", allow_negative_numbers = true)]
     pub pixel_cone: Option<f32>,
+    /// Bake the scene's values into the kernel as constants: auto (for a
+    /// still, not for an animated scene), always or never (overrides
+    /// render.specialize).
+    #[arg(long, value_name = "WHEN")]
+    pub specialize: Option<String>,
     /// Misses are RGB 0, A 0 whatever the background (sets
     /// render.transparent_background): a plate to composite over.
     #[arg(long)]
@@ -269,6 +274,10 @@ pub struct BenchArgs {
     /// Largest tile, WxH or N for NxN pixels, or auto, as for `render`.
     #[arg(long, default_value = "auto", value_name = "WxH")]
     pub tile: String,
+    /// Every case's kernel: auto (each scene's own choice), always or never,
+    /// as `render --specialize`; to compare the generic kernel.
+    #[arg(long, value_name = "WHEN")]
+    pub specialize: Option<String>,
 }
 
 impl Cli {
@@ -372,6 +381,7 @@ impl Cli {
             }
         };
         options.only.clone_from(&args.case);
+        options.specialize = choice::<Specialize>("--specialize", args.specialize.as_deref())?;
         for (flag, path) in [("--json", &args.json), ("--markdown", &args.markdown)] {
             if let Some(path) = path {
                 vkmarch::output::check_output_path(path).context(flag)?;
@@ -535,7 +545,11 @@ fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
         .with_png_settings(args.exposure, tone_map)
         .map_err(|err| anyhow::anyhow!("--exposure: {}", err.message))?
         .with_misses(args.transparent_background.then_some(true), args.miss_depth)
-        .map_err(|err| anyhow::anyhow!("--miss-depth: {}", err.message))?;
+        .map_err(|err| anyhow::anyhow!("--miss-depth: {}", err.message))?
+        .with_specialize(choice::<Specialize>(
+            "--specialize",
+            args.specialize.as_deref(),
+        )?);
     let tracer = choice::<Tracer>("--tracer", args.tracer.as_deref())?;
     let scene = scene
         .with_tracer(tracer, args.over_relaxation, args.pixel_cone)

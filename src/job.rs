@@ -467,6 +467,9 @@ impl Session {
             over_relaxation: enhanced.then_some(render.over_relaxation),
             pixel_cone: enhanced.then_some(render.pixel_cone),
             startup_ms: millis(self.startup),
+            kernel: kernel_name(traced.kernel.specialized),
+            naga_ms: traced.kernel.compile.map(|(naga, _)| millis(naga)),
+            pipeline_ms: traced.kernel.compile.map(|(_, pipeline)| millis(pipeline)),
             gpu_ms: timings.gpu.map(millis),
             readback_ms: millis(timings.readback),
             peak_resident_mb: crate::stats::peak_resident_mb(),
@@ -569,6 +572,15 @@ fn io_error(path: &Path, source: std::io::Error) -> Error {
     Error::Output(output::OutputError::io(path, source))
 }
 
+/// How `--stats` and the EXR header name the kernel a render used.
+fn kernel_name(specialized: bool) -> &'static str {
+    if specialized {
+        "specialized"
+    } else {
+        "generic"
+    }
+}
+
 fn millis(duration: Duration) -> f64 {
     duration.as_secs_f64() * 1e3
 }
@@ -606,6 +618,10 @@ fn exr_metadata(request: &RenderRequest, session: &Session) -> ExrMetadata {
         ),
         ("time".into(), request.scene.time.into()),
         ("missDepth".into(), render.miss_depth.into()),
+        (
+            "kernel".into(),
+            kernel_name(request.scene.specializes()).into(),
+        ),
         (
             "background".into(),
             if render.background_is_transparent(&request.scene.file.shading) {

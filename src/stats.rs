@@ -95,6 +95,12 @@ pub struct RenderStats {
     pub pixel_cone: Option<f32>,
     /// Device, pipeline and resource creation before the render.
     pub startup_ms: f64,
+    /// "specialized" (the scene's values baked into the kernel) or "generic".
+    pub kernel: &'static str,
+    /// naga's WGSL-to-SPIR-V time and the driver's pipeline creation for
+    /// this render's kernel; null when it came from the cache.
+    pub naga_ms: Option<f64>,
+    pub pipeline_ms: Option<f64>,
     /// GPU time of the dispatches from timestamps; null where unsupported.
     pub gpu_ms: Option<f64>,
     pub readback_ms: f64,

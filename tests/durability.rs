@@ -71,6 +71,8 @@ fn stats_content(bytes: &[u8], what: &str) -> serde_json::Value {
     let object = stats.as_object_mut().expect("stats are an object");
     for timing in [
         "startup_ms",
+        "naga_ms",
+        "pipeline_ms",
         "gpu_ms",
         "readback_ms",
         "encode_ms",

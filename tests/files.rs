@@ -171,8 +171,20 @@ fn bench_quick_mode_runs_every_case() {
             .map(|c| c.name)
             .collect::<Vec<_>>()
     );
+    assert_eq!(report.floors.len(), bench::FloorKernel::ALL.len());
+    assert!(report
+        .floors
+        .iter()
+        .all(|f| f.gpu_ms.is_some_and(|ms| ms > 0.0)));
     for case in &report.cases {
         assert!(case.end_to_end_ms > 0.0 && case.naga_ms > 0.0, "{case:?}");
+        if case.case == "null" {
+            // Every ray misses the bound: nothing is evaluated.
+            assert_eq!((case.mean_steps, case.sdf_evaluations), (0.0, Some(0)));
+            let floor = case.floor.as_ref().expect("timed against a floor");
+            assert!(floor.ratio.is_some_and(|r| r > 0.0), "{floor:?}");
+            continue;
+        }
         assert!(case.mean_steps >= 1.0, "{case:?}");
         assert!(
             case.sdf_evaluations.unwrap() as f64 >= case.mean_steps,
@@ -202,7 +214,11 @@ fn bench_quick_mode_runs_every_case() {
     );
     // The tutorial stage keeps its exact loop; enhanced tracing takes fewer
     // steps on the blend of fifty primitives.
-    let displaced = &report.cases[0];
+    let displaced = report
+        .cases
+        .iter()
+        .find(|c| c.case == "displaced-1080p")
+        .unwrap();
     assert_eq!(displaced.tracer, "exact");
     let fifty = report
         .cases

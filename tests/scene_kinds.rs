@@ -96,9 +96,13 @@ fn parameter_changes_reuse_the_pipeline() {
     let Some(mut session) = common::session() else {
         return;
     };
-    let small = scene_for("type = \"sphere\"\nradius = 0.5");
-    let large = scene_for("type = \"sphere\"\nradius = 1.5");
-    let boxed = scene_for("type = \"box\"\nsize = [1.0, 1.0, 1.0]");
+    // The generic kernel reads its values from buffers (a specialised one
+    // bakes them in: tests/specialize.rs).
+    let generic =
+        |node: &str| scene_for(node).with_specialize(Some(vkmarch::scene::Specialize::Never));
+    let small = generic("type = \"sphere\"\nradius = 0.5");
+    let large = generic("type = \"sphere\"\nradius = 1.5");
+    let boxed = generic("type = \"box\"\nsize = [1.0, 1.0, 1.0]");
     let a = session.renderer.render(&small, &AovSet::all()).unwrap();
     let b = session.renderer.render(&large, &AovSet::all()).unwrap();
     assert_eq!(

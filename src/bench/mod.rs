@@ -24,7 +24,7 @@ use serde::Serialize;
 
 use crate::film::{Aov, AovSet};
 use crate::job::{RenderRequest, Session};
-use crate::scene::{Format, Scene, Tracer};
+use crate::scene::{Format, Scene, Specialize, Tracer};
 use crate::Error;
 
 /// The GL fragment-shader peer, run with `python3` (or `$VKMARCH_PYTHON`).
@@ -139,6 +139,8 @@ pub struct BenchOptions {
     pub gl_peer: bool,
     /// Only the cases with these names; empty, every case.
     pub only: Vec<String>,
+    /// Overrides every case's `render.specialize`.
+    pub specialize: Option<Specialize>,
 }
 
 impl BenchOptions {
@@ -150,6 +152,7 @@ impl BenchOptions {
             cpu_runs: 1,
             gl_peer: true,
             only: Vec::new(),
+            specialize: None,
         }
     }
 
@@ -163,6 +166,7 @@ impl BenchOptions {
             cpu_runs: 1,
             gl_peer: false,
             only: Vec::new(),
+            specialize: None,
         }
     }
 }
@@ -393,13 +397,16 @@ fn against_floor(
     })
 }
 
-fn scene_of(case: &BenchCase) -> Result<Scene, Error> {
+fn scene_of(case: &BenchCase, specialize: Option<Specialize>) -> Result<Scene, Error> {
     let settings = |err: crate::scene::InvalidValue| Error::Settings(err.to_string());
-    Scene::parse_in(case.text, case.source, Format::Toml, Path::new("examples"))?
-        .with_resolution(Some(case.width), Some(case.height))
-        .map_err(settings)?
-        .with_sampling(case.spp, None)
-        .map_err(settings)
+    Ok(
+        Scene::parse_in(case.text, case.source, Format::Toml, Path::new("examples"))?
+            .with_resolution(Some(case.width), Some(case.height))
+            .map_err(settings)?
+            .with_sampling(case.spp, None)
+            .map_err(settings)?
+            .with_specialize(specialize),
+    )
 }
 
 /// Median GPU time and the last frame of `runs` renders after `warmup`.
@@ -428,7 +435,7 @@ fn bench_case(
     case: &BenchCase,
     folder: &Path,
 ) -> Result<CaseBench, Error> {
-    let scene = scene_of(case)?;
+    let scene = scene_of(case, options.specialize)?;
     crate::stats::reset_peak_resident();
     let started = Instant::now();
     scene
@@ -793,7 +800,7 @@ mod tests {
     fn every_case_scene_parses_at_full_and_quick_size() {
         for quick in [false, true] {
             for case in cases(quick) {
-                let scene = scene_of(&case).unwrap();
+                let scene = scene_of(&case, None).unwrap();
                 assert_eq!((scene.width(), scene.height()), (case.width, case.height));
             }
         }

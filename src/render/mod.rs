@@ -241,6 +241,16 @@ impl Default for RenderOptions {
     }
 }
 
+/// Which kernel traced a render, and what compiling it took.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct KernelReport {
+    /// The scene's values baked in (`render.specialize`), or read from buffers.
+    pub specialized: bool,
+    /// naga's WGSL-to-SPIR-V time and the driver's pipeline creation, or
+    /// `None` when the kernel came from the cache.
+    pub compile: Option<(Duration, Duration)>,
+}
+
 /// Time spent, summed over tiles.
 #[derive(Debug, Clone, Default)]
 pub struct RenderTimings {
@@ -257,6 +267,7 @@ pub struct RenderTimings {
 pub struct Rendered {
     pub frame: Frame,
     pub timings: RenderTimings,
+    pub kernel: KernelReport,
     /// Over every primary ray, whichever AOVs were requested.
     pub summary: TraceSummary,
 }
@@ -337,6 +348,7 @@ impl TileResources {
 #[derive(Debug, Clone, Default)]
 pub struct Traced {
     pub timings: RenderTimings,
+    pub kernel: KernelReport,
     /// Over every primary ray, whichever AOVs were requested.
     pub summary: TraceSummary,
 }
@@ -394,45 +406,94 @@ impl Renderer {
         self.compiled
     }
 
-    /// Compiles (or finds) the kernel for `scene`; returns its cache key.
+    /// Compiles (or finds) the generic kernel for `scene`, which reads its
+    /// values from buffers; returns its cache key.
     pub fn prepare(&mut self, scene: &Scene) -> Result<String, RenderError> {
         let key = scene.structure_key();
+        self.prepare_kernel(key, || scene.kernel_segments())
+            .map(|(key, _)| key)
+    }
+
+    /// The kernel for a frame of `scene` with `frame`'s push constants:
+    /// specialised or generic as the scene says.
+    fn prepare_frame(
+        &mut self,
+        scene: &Scene,
+        frame: &PushConstants,
+    ) -> Result<(String, KernelReport), RenderError> {
+        let (constructor, members) = frame.baked();
+        let specialized = scene
+            .specializes()
+            .then(|| scene.specialized_kernel_segments(&constructor, &members))
+            .flatten();
+        let report_specialized = specialized.is_some();
+        let (key, compile) = if let Some(segments) = specialized {
+            // The tracer's text follows from the baked members; the rest and
+            // the members key it.
+            let mut key: String = segments[..segments.len() - 1]
+                .iter()
+                .map(|s| format!("// {}\n{}", s.name, s.text))
+                .collect();
+            key.push_str(&members.join(","));
+            self.prepare_kernel(key, || segments)?
+        } else {
+            let key = scene.structure_key();
+            self.prepare_kernel(key, || scene.kernel_segments())?
+        };
+        Ok((
+            key,
+            KernelReport {
+                specialized: report_specialized,
+                compile,
+            },
+        ))
+    }
+
+    /// Finds the kernel cached under `key` or compiles `segments`; returns
+    /// the key and, if it compiled, naga's and the driver's times.
+    fn prepare_kernel(
+        &mut self,
+        key: String,
+        segments: impl FnOnce() -> Vec<crate::shader::Segment>,
+    ) -> Result<(String, Option<(Duration, Duration)>), RenderError> {
         self.prepared += 1;
         if let Some((_, last_used)) = self.pipelines.get_mut(&key) {
             *last_used = self.prepared;
-        } else {
-            let compiled = scene.compile_kernel().map_err(RenderError::Shader)?;
-            if compiled.immediate_members.len() != shaders::TRACE_IMMEDIATE_MEMBERS.len()
-                || compiled.immediate_size != shaders::TRACE_IMMEDIATE_SIZE
-            {
-                return Err(RenderError::Shader(ShaderError {
-                    file: "shaders/trace.wgsl".into(),
-                    line: 0,
-                    column: 0,
-                    message: "the kernel's push constants differ from the build's reflection"
-                        .into(),
-                    source_line: String::new(),
-                }));
-            }
-            let pipeline =
-                ComputePipeline::new(&self.layout, &compiled.words, &compiled.entry_point)?;
-            // A long batch of distinct scenes must not hold every kernel it
-            // ever compiled: JIT drivers keep megabytes of code per pipeline.
-            if self.pipelines.len() >= self.options.pipeline_cache.max(1) {
-                let oldest = self
-                    .pipelines
-                    .iter()
-                    .min_by_key(|(_, (_, last_used))| *last_used)
-                    .map(|(key, _)| key.clone());
-                if let Some(oldest) = oldest {
-                    self.pipelines.remove(&oldest);
-                }
-            }
-            self.pipelines
-                .insert(key.clone(), (Arc::new(pipeline), self.prepared));
-            self.compiled += 1;
+            return Ok((key, None));
         }
-        Ok(key)
+        let started = Instant::now();
+        let compiled = crate::shader::compile(&segments()).map_err(RenderError::Shader)?;
+        let naga = started.elapsed();
+        if compiled.immediate_members.len() != shaders::TRACE_IMMEDIATE_MEMBERS.len()
+            || compiled.immediate_size != shaders::TRACE_IMMEDIATE_SIZE
+        {
+            return Err(RenderError::Shader(ShaderError {
+                file: "shaders/trace.wgsl".into(),
+                line: 0,
+                column: 0,
+                message: "the kernel's push constants differ from the build's reflection".into(),
+                source_line: String::new(),
+            }));
+        }
+        let started = Instant::now();
+        let pipeline = ComputePipeline::new(&self.layout, &compiled.words, &compiled.entry_point)?;
+        let creation = started.elapsed();
+        // A long batch of distinct scenes must not hold every kernel it
+        // ever compiled: JIT drivers keep megabytes of code per pipeline.
+        if self.pipelines.len() >= self.options.pipeline_cache.max(1) {
+            let oldest = self
+                .pipelines
+                .iter()
+                .min_by_key(|(_, (_, last_used))| *last_used)
+                .map(|(key, _)| key.clone());
+            if let Some(oldest) = oldest {
+                self.pipelines.remove(&oldest);
+            }
+        }
+        self.pipelines
+            .insert(key.clone(), (Arc::new(pipeline), self.prepared));
+        self.compiled += 1;
+        Ok((key, Some((naga, creation))))
     }
 
     pub fn device(&self) -> &Arc<Device> {
@@ -519,6 +580,7 @@ impl Renderer {
         Ok(Rendered {
             frame,
             timings: traced.timings,
+            kernel: traced.kernel,
             summary: traced.summary,
         })
     }
@@ -547,7 +609,9 @@ impl Renderer {
                 .into());
             }
         }
-        let key = self.prepare(scene)?;
+        let groups = aov_groups(aovs);
+        let frame_constants = PushConstants::for_frame(scene, groups);
+        let (key, kernel) = self.prepare_frame(scene, &frame_constants)?;
         let tiles = self.tiles_for(region, aovs);
         let tile_w = tiles.iter().map(|t| t.width).max().unwrap_or(1);
         let tile_h = tiles.iter().map(|t| t.height).max().unwrap_or(1);
@@ -584,9 +648,7 @@ impl Renderer {
             ));
         }
 
-        let groups = aov_groups(aovs);
         let planes = planes_written(groups);
-        let frame_constants = PushConstants::for_frame(scene, groups);
         let submit = |slot: &mut TileSlot, descriptors: &Arc<DescriptorSet>, tile: Tile| {
             let pixels = u64::from(tile.width) * u64::from(tile.height);
             let mut commands = vec![
@@ -622,7 +684,10 @@ impl Renderer {
             slot.commands.submit(commands, &what)
         };
 
-        let mut traced = Traced::default();
+        let mut traced = Traced {
+            kernel,
+            ..Traced::default()
+        };
         traced.timings.tiles = tiles.len();
         let mut gpu_total = Some(Duration::ZERO);
         let new_strip = |y: u32, height: u32| {

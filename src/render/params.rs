@@ -58,6 +58,11 @@ impl std::str::FromStr for TileSize {
 pub struct PushConstants {
     bytes: Vec<u8>,
     written: Vec<bool>,
+    /// Each member's value as a WGSL expression, for a specialised kernel;
+    /// `None` where a value has no literal (an infinite miss depth).
+    literals: Vec<Option<String>>,
+    /// A zero of each member's type, standing in for those left unbaked.
+    zeros: Vec<String>,
 }
 
 impl PushConstants {
@@ -65,14 +70,60 @@ impl PushConstants {
         Self {
             bytes: vec![0; shaders::TRACE_IMMEDIATE_SIZE as usize],
             written: vec![false; shaders::TRACE_IMMEDIATE_MEMBERS.len()],
+            literals: vec![None; shaders::TRACE_IMMEDIATE_MEMBERS.len()],
+            zeros: vec![String::new(); shaders::TRACE_IMMEDIATE_MEMBERS.len()],
         }
     }
 
-    fn put(&mut self, member: &str, words: &[[u8; 4]]) {
-        let index = shaders::TRACE_IMMEDIATE_MEMBERS
+    fn index(member: &str) -> usize {
+        shaders::TRACE_IMMEDIATE_MEMBERS
             .iter()
             .position(|(name, _)| *name == member)
-            .unwrap_or_else(|| panic!("trace.wgsl has no Params member {member}"));
+            .unwrap_or_else(|| panic!("trace.wgsl has no Params member {member}"))
+    }
+
+    fn literal(&mut self, member: &str, scalar: &str, values: Vec<Option<String>>) {
+        let index = Self::index(member);
+        self.zeros[index] = match values.len() {
+            1 => format!("{scalar}()"),
+            n => format!("vec{n}<{scalar}>()"),
+        };
+        let values: Option<Vec<String>> = values.into_iter().collect();
+        self.literals[index] = values.map(|values| match values.len() {
+            1 => values[0].clone(),
+            n => format!("vec{n}<{scalar}>({})", values.join(", ")),
+        });
+    }
+
+    /// The frame's values as trace.wgsl's `Params(...)` and the members a
+    /// specialised kernel reads from it. The tile's origin and size change
+    /// with every dispatch; the image size and the time stay push constants
+    /// too, so renders of one still at other sizes or times (a preview, a
+    /// user function of `scene_time`) share a kernel; a value without a
+    /// literal (an infinite miss depth) stays one as well.
+    pub fn baked(&self) -> (String, Vec<&'static str>) {
+        const KEPT: [&str; 4] = ["tile_origin", "tile_size", "image_size", "time"];
+        let mut members = Vec::new();
+        let mut values = Vec::new();
+        for (((name, _), literal), zero) in shaders::TRACE_IMMEDIATE_MEMBERS
+            .iter()
+            .zip(&self.literals)
+            .zip(&self.zeros)
+        {
+            match literal.as_ref().filter(|_| !KEPT.contains(name)) {
+                Some(literal) => {
+                    members.push(*name);
+                    values.push(literal.clone());
+                }
+                // Read from the push constants: any value of its type will do.
+                None => values.push(zero.clone()),
+            }
+        }
+        (format!("Params({})", values.join(", ")), members)
+    }
+
+    fn put(&mut self, member: &str, words: &[[u8; 4]]) {
+        let index = Self::index(member);
         let offset = shaders::TRACE_IMMEDIATE_MEMBERS[index].1 as usize;
         for (i, word) in words.iter().enumerate() {
             self.bytes[offset + 4 * i..offset + 4 * i + 4].copy_from_slice(word);
@@ -83,11 +134,18 @@ impl PushConstants {
     fn u32s(&mut self, member: &str, values: &[u32]) {
         let words: Vec<[u8; 4]> = values.iter().map(|v| v.to_le_bytes()).collect();
         self.put(member, &words);
+        self.literal(
+            member,
+            "u32",
+            values.iter().map(|v| Some(format!("{v}u"))).collect(),
+        );
     }
 
     fn f32s(&mut self, member: &str, values: &[f32]) {
         let words: Vec<[u8; 4]> = values.iter().map(|v| v.to_le_bytes()).collect();
         self.put(member, &words);
+        let literals = values.iter().map(|v| crate::sdf::compile::wgsl_f32(*v));
+        self.literal(member, "f32", literals.collect());
     }
 
     /// Everything but the tile for tracing a frame of `scene`, writing the
@@ -96,6 +154,9 @@ impl PushConstants {
     pub fn for_frame(scene: &Scene, aov_groups: u32) -> Self {
         let file = &scene.file;
         let mut block = Self::new();
+        // Written per tile; zero in a specialised kernel's constants.
+        block.u32s("tile_origin", &[0, 0]);
+        block.u32s("tile_size", &[0, 0]);
         block.u32s("image_size", &[scene.width(), scene.height()]);
         block.u32s("max_steps", &[file.render.max_steps]);
         block.f32s("hit_epsilon", &[file.render.hit_epsilon]);

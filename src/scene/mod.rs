@@ -260,6 +260,24 @@ pub struct RenderSection {
     /// The depth AOV (`Z`) where a ray misses: finite by default, since a
     /// compositor's filter turns an infinity into NaN; `inf` in TOML for +inf.
     pub miss_depth: f32,
+    /// Whether the kernel bakes the frame's values in as constants.
+    pub specialize: Specialize,
+}
+
+/// Whether a render's kernel has the scene's values baked in as WGSL
+/// constants (a specialised kernel: no parameter reads, code the values
+/// make dead compiled out, but a compile for every new set of values) or
+/// reads them from buffers (the generic kernel: one compile for every frame
+/// of an animation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Specialize {
+    /// Specialised for a still (no `[[animate]]`): it compiles once either
+    /// way; generic for an animated scene, whose frames share one kernel.
+    #[default]
+    Auto,
+    Always,
+    Never,
 }
 
 /// The default depth of a miss, as Blender writes for its background: far
@@ -283,6 +301,7 @@ impl Default for RenderSection {
             pixel_cone: 0.0,
             transparent_background: None,
             miss_depth: DEFAULT_MISS_DEPTH,
+            specialize: Specialize::Auto,
         }
     }
 }
@@ -1096,6 +1115,14 @@ impl Scene {
         Ok(self)
     }
 
+    /// Replaces `render.specialize`, as `--specialize` does.
+    pub fn with_specialize(mut self, specialize: Option<Specialize>) -> Self {
+        if let Some(specialize) = specialize {
+            self.file.render.specialize = specialize;
+        }
+        self
+    }
+
     /// Replaces what misses hold, as `--transparent-background` and
     /// `--miss-depth` do, and re-validates the depth.
     pub fn with_misses(
@@ -1275,6 +1302,46 @@ impl Scene {
     /// Compiles the whole kernel for this scene, as `vkmarch check` does.
     pub fn compile_kernel(&self) -> Result<shader::Compiled, shader::ShaderError> {
         shader::compile(&self.kernel_segments())
+    }
+
+    /// Whether its renders get a specialised kernel (`render.specialize`):
+    /// `auto` keeps scenes whose values change with time (keyframes, an
+    /// orbit camera) on the generic kernel, which every frame shares. A
+    /// parameter without a WGSL literal (a subnormal) keeps any scene on it.
+    pub fn specializes(&self) -> bool {
+        let writable = self
+            .compiled
+            .params
+            .iter()
+            .flatten()
+            .all(|v| crate::sdf::compile::wgsl_f32(*v).is_some());
+        writable
+            && match self.file.render.specialize {
+                Specialize::Always => true,
+                Specialize::Never => false,
+                Specialize::Auto => {
+                    self.file.animate.is_empty()
+                        && !matches!(self.file.camera, Camera::Orbit { .. })
+                }
+            }
+    }
+
+    /// The kernel's segments with this scene's parameters and the frame's
+    /// push-constant `members` (as `constructor`, see
+    /// `render::PushConstants::baked`) baked in; `None` if a parameter has
+    /// no WGSL literal.
+    pub fn specialized_kernel_segments(
+        &self,
+        constructor: &str,
+        members: &[&str],
+    ) -> Option<Vec<Segment>> {
+        let mut scene = vec![self.kernel_features()];
+        scene.extend(self.compiled.specialized_segments()?);
+        Some(shader::specialized_kernel_segments(
+            scene,
+            constructor,
+            members,
+        ))
     }
 
     /// MurmurHash3 of the scene file's text, as hex: tells renders of

@@ -184,6 +184,31 @@ impl CompiledScene {
         segments
     }
 
+    /// The same segments with every parameter slot a WGSL constant instead
+    /// of a buffer read: the code of a specialised kernel, which bakes a
+    /// still's values in as the GL peer writes its constants. `None` if a
+    /// value has no WGSL literal (a subnormal).
+    pub fn specialized_segments(&self) -> Option<Vec<Segment>> {
+        if self.params.iter().flatten().any(|v| wgsl_f32(*v).is_none()) {
+            return None;
+        }
+        let mut segments = self.segments();
+        let generated = segments.last_mut().expect("the generated code is last");
+        generated.text = generate(
+            &self.ir,
+            self.params.len(),
+            SceneLayout {
+                camera: self.camera_slot,
+                shading: self.shading_slot,
+                lights: self.lights_slot,
+                light_count: (self.materials_slot - self.lights_slot) / 2,
+                materials: self.materials_slot,
+            },
+            Some(&self.params),
+        );
+        Some(segments)
+    }
+
     /// What pipelines are cached by: every source that depends on the scene.
     pub fn structure_key(&self) -> String {
         self.segments()
@@ -735,6 +760,7 @@ pub fn compile(
             light_count: shading.lights.len(),
             materials: materials_slot,
         },
+        None,
     );
     Ok(CompiledScene {
         ir,
@@ -1007,21 +1033,64 @@ fn profile_call(profile: ProfileShape, q: &str, a: &str, b: &str) -> String {
     }
 }
 
+/// A WGSL literal of exactly `value`'s bits; `None` for an infinity, a NaN
+/// or a subnormal, which WGSL's constant expressions cannot write (naga
+/// evaluates no `bitcast` in them).
+pub fn wgsl_f32(value: f32) -> Option<String> {
+    let decimal = format!("{value:?}");
+    ((value == 0.0 || value.is_normal()) && decimal.parse::<f32>() == Ok(value))
+        .then(|| format!("{decimal}f"))
+}
+
+fn wgsl_vec4(values: &[f32; 4]) -> String {
+    let [x, y, z, w] = values.map(|v| wgsl_f32(v).expect("checked by the caller"));
+    format!("vec4<f32>({x}, {y}, {z}, {w})")
+}
+
 /// The parameter block's declaration, the shading layout's constants and
-/// `scene_map`.
-fn generate(ir: &Ir, slots: usize, layout: SceneLayout) -> String {
+/// `scene_map`. With `baked` values the block is a WGSL constant and the
+/// field reads them as literals.
+fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<&[[f32; 4]]>) -> String {
     let mut generator = Generator {
         body: String::new(),
         next: 0,
     };
     let result = generator.emit(ir, "p");
     let mut out = String::new();
-    writeln!(
-        out,
-        "@group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, {}>;\n",
-        slots.max(1)
-    )
-    .unwrap();
+    match baked {
+        Some(values) => {
+            writeln!(
+                out,
+                "const scene_params = array<vec4<f32>, {}>(",
+                slots.max(1)
+            )
+            .unwrap();
+            for value in values {
+                writeln!(out, "    {},", wgsl_vec4(value)).unwrap();
+            }
+            if values.is_empty() {
+                writeln!(out, "    vec4<f32>(),").unwrap();
+            }
+            out.push_str(");\n\n");
+            // A constant array read at a run-time index (a light, a
+            // material) becomes a copy of the whole array in every
+            // invocation's scratch memory: those reads stay buffer reads.
+            writeln!(
+                out,
+                "@group(0) @binding(2) var<uniform> scene_params_buffer: array<vec4<f32>, {}>;\n\n\
+                 fn scene_param_at(slot: u32) -> vec4<f32> {{\n    return scene_params_buffer[slot];\n}}\n",
+                slots.max(1)
+            )
+            .unwrap();
+        }
+        None => writeln!(
+            out,
+            "@group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, {}>;\n\n\
+             fn scene_param_at(slot: u32) -> vec4<f32> {{\n    return scene_params[slot];\n}}\n",
+            slots.max(1)
+        )
+        .unwrap(),
+    }
     // Where the kernel finds the camera, the shading settings, the lights
     // and each object's material in the block.
     let SceneLayout {
@@ -1037,20 +1106,36 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout) -> String {
     writeln!(out, "const SCENE_LIGHT_COUNT: u32 = {light_count}u;").unwrap();
     writeln!(out, "const SCENE_MATERIALS: u32 = {materials}u;\n").unwrap();
     let (body, fields) = localise_fields(&generator.body);
-    // lavapipe (Mesa 22) loads a uniform lane by lane, bounds-checked, at
-    // every use: inside the march loop that cost more than the field itself.
-    // The kernel copies the slots the field reads into private variables
-    // once per invocation, from the same buffer bound as storage: a variable
-    // stored from uniform loads makes lavapipe recompile at every dispatch.
-    out.push_str("@group(0) @binding(3) var<storage, read> scene_fields: array<vec4<f32>>;\n\n");
-    for slot in &fields {
-        writeln!(out, "var<private> scene_field_{slot}: vec4<f32>;").unwrap();
+    if let Some(values) = baked {
+        for slot in &fields {
+            writeln!(
+                out,
+                "const scene_field_{slot} = {};",
+                wgsl_vec4(&values[*slot])
+            )
+            .unwrap();
+        }
+        out.push_str("\nfn scene_load_fields() {}\n");
+    } else {
+        // lavapipe (Mesa 22) loads a uniform lane by lane, bounds-checked, at
+        // every use: inside the march loop that cost more than the field
+        // itself. The kernel copies the slots the field reads into private
+        // variables once per invocation, from the same buffer bound as
+        // storage: a variable stored from uniform loads makes lavapipe
+        // recompile at every dispatch.
+        out.push_str(
+            "@group(0) @binding(3) var<storage, read> scene_fields: array<vec4<f32>>;\n\n",
+        );
+        for slot in &fields {
+            writeln!(out, "var<private> scene_field_{slot}: vec4<f32>;").unwrap();
+        }
+        out.push_str("\nfn scene_load_fields() {\n");
+        for slot in &fields {
+            writeln!(out, "    scene_field_{slot} = scene_fields[{slot}];").unwrap();
+        }
+        out.push_str("}\n");
     }
-    out.push_str("\nfn scene_load_fields() {\n");
-    for slot in &fields {
-        writeln!(out, "    scene_field_{slot} = scene_fields[{slot}];").unwrap();
-    }
-    out.push_str("}\n\nfn scene_map(p: vec3<f32>) -> vec2<f32> {\n");
+    out.push_str("\nfn scene_map(p: vec3<f32>) -> vec2<f32> {\n");
     out.push_str(&body);
     writeln!(out, "    return {result};").unwrap();
     out.push_str("}\n");

@@ -49,3 +49,50 @@ pub fn kernel_segments(scene: Vec<Segment>) -> Vec<Segment> {
     segments.push(segment(TRACE));
     segments
 }
+
+/// The whole kernel with a frame's push-constant values baked in: every
+/// read of `params.M` for M in `members` reads the constant `baked_params`,
+/// `constructor` (a `Params(...)` expression), so the driver sees literals
+/// and folds what depends on them.
+pub fn specialized_kernel_segments(
+    scene: Vec<Segment>,
+    constructor: &str,
+    members: &[&str],
+) -> Vec<Segment> {
+    let mut segments = library();
+    segments.extend(scene);
+    segments.push(Segment {
+        name: "<baked frame constants>".into(),
+        text: format!("const baked_params = {constructor};\n"),
+    });
+    segments.push(Segment {
+        name: TRACE.0.to_owned(),
+        text: bake_params(TRACE.1, members),
+    });
+    segments
+}
+
+/// `trace` with `params.M` read from `baked_params` for M in `members`.
+fn bake_params(trace: &str, members: &[&str]) -> String {
+    const READ: &str = "params.";
+    let mut out = String::with_capacity(trace.len());
+    let mut rest = trace;
+    while let Some(at) = rest.find(READ) {
+        let before = rest[..at].chars().next_back();
+        let identifier = before.is_some_and(|c| c.is_alphanumeric() || c == '_');
+        let after = &rest[at + READ.len()..];
+        let member: String = after
+            .chars()
+            .take_while(|c| c.is_alphanumeric() || *c == '_')
+            .collect();
+        out.push_str(&rest[..at]);
+        if !identifier && members.contains(&member.as_str()) {
+            out.push_str("baked_params.");
+        } else {
+            out.push_str(READ);
+        }
+        rest = after;
+    }
+    out.push_str(rest);
+    out
+}

@@ -248,7 +248,7 @@ pub struct RenderArgs {
 
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
-    /// Only these cases, comma-separated: displaced-1080p, displaced-4k,
+    /// Only these cases, comma-separated: null, displaced-1080p, displaced-4k,
     /// fifty-blend, lit-spp1, lit-spp4, stress, tiled-16k.
     #[arg(long, value_name = "CASE,...", value_delimiter = ',')]
     pub case: Vec<String>,

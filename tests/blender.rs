@@ -17,8 +17,6 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use exr::prelude::*;
-use vkmarch::cryptomatte;
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::RenderRequest;
 
@@ -100,24 +98,20 @@ fn run_blender(dir: &Path, args: &[String]) {
 fn channels(path: &Path) -> (BTreeMap<String, Vec<f32>>, (usize, usize)) {
     let image = common::read_exr(path);
     let layer = &image.layer_data[0];
-    let channels = layer
-        .channel_data
-        .list
-        .iter()
-        .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
-        .collect();
-    (channels, (layer.size.width(), layer.size.height()))
+    (
+        common::channels_by_name(layer),
+        (layer.size.width(), layer.size.height()),
+    )
 }
 
 /// The manifest of the file's CryptoObject layer: object name to hex id.
 fn manifest(path: &Path) -> BTreeMap<String, String> {
     let image = common::read_exr(path);
-    let key = &format!("{:08x}", cryptomatte::murmur3_32(b"CryptoObject", 0))[..7];
-    let attribute = Text::from(format!("cryptomatte/{key}/manifest").as_str());
-    match image.layer_data[0].attributes.other.get(&attribute) {
-        Some(AttributeValue::Text(text)) => serde_json::from_slice(text.as_slice()).unwrap(),
-        other => panic!("{attribute}: {other:?}"),
-    }
+    serde_json::from_str(&common::cryptomatte_attribute(
+        &image.layer_data[0],
+        "manifest",
+    ))
+    .unwrap()
 }
 
 fn id_of_hex(hex: &str) -> f32 {

@@ -124,45 +124,10 @@ fn exr_camera_matrices_rebuild_a_proper_rotation() {
 fn manifest_and_channels(path: &Path) -> (String, BTreeMap<String, Vec<f32>>) {
     let image = common::read_exr(path);
     let layer = &image.layer_data[0];
-    let key = &format!("{:08x}", cryptomatte::murmur3_32(b"CryptoObject", 0))[..7];
-    let manifest = match layer
-        .attributes
-        .other
-        .get(&Text::from(format!("cryptomatte/{key}/manifest").as_str()))
-    {
-        Some(AttributeValue::Text(text)) => String::from_utf8(text.as_slice().to_vec())
-            .unwrap_or_else(|err| panic!("the manifest is not UTF-8: {err}")),
-        other => panic!("no manifest: {other:?}"),
-    };
-    let channels = layer
-        .channel_data
-        .list
-        .iter()
-        .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
-        .collect();
-    (manifest, channels)
-}
-
-fn run(command: &mut Command) -> String {
-    let output = command
-        .output()
-        .unwrap_or_else(|err| panic!("{command:?}: {err}"));
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
-    assert!(output.status.success(), "{command:?} failed:\n{text}");
-    text
-}
-
-fn tool(name: &str) -> bool {
-    let found = Command::new(name).arg("--help").output().is_ok();
-    if !found {
-        assert!(!common::in_ci(), "CI=true but {name} is not installed");
-        eprintln!("SKIPPED: {name} is not installed");
-    }
-    found
+    (
+        common::cryptomatte_attribute(layer, "manifest"),
+        common::channels_by_name(layer),
+    )
 }
 
 /// Names beyond ASCII, in objects and in the scene's file name, go through
@@ -191,13 +156,15 @@ fn text_beyond_ascii_is_utf8_everywhere() {
     .unwrap();
     let exr = dir.join("名前.exr");
     let binary = env!("CARGO_BIN_EXE_vkmarch");
-    run(Command::new(binary)
-        .arg("--validate")
-        .arg("render")
-        .arg(&scene)
-        .arg("-o")
-        .arg(&exr)
-        .args(["--aov", "beauty,object,cryptomatte"]));
+    common::run_tool(
+        Command::new(binary)
+            .arg("--validate")
+            .arg("render")
+            .arg(&scene)
+            .arg("-o")
+            .arg(&exr)
+            .args(["--aov", "beauty,object,cryptomatte"]),
+    );
     let (manifest, channels) = manifest_and_channels(&exr);
     let manifest: BTreeMap<String, String> = serde_json::from_str(&manifest).unwrap();
     assert_eq!(manifest.len(), 3, "{manifest:?}");
@@ -224,10 +191,10 @@ fn text_beyond_ascii_is_utf8_everywhere() {
         Some(AttributeValue::Text(text)) => assert_eq!(text.as_slice(), "scène.toml".as_bytes()),
         other => panic!("vkmarch/scene: {other:?}"),
     }
-    let inspect = run(Command::new(binary).arg("inspect").arg(&exr));
+    let inspect = common::run_tool(Command::new(binary).arg("inspect").arg(&exr));
     assert!(inspect.contains("scene = scène.toml"), "{inspect}");
-    if tool("exrheader") {
-        let header = run(Command::new("exrheader").arg(&exr));
+    if common::tool_installed("exrheader") {
+        let header = common::run_tool(Command::new("exrheader").arg(&exr));
         assert!(header.contains("scène.toml"), "{header}");
         for name in names {
             assert!(header.contains(name), "{name} not in:\n{header}");
@@ -422,20 +389,22 @@ fn standard_attributes_describe_the_camera_and_the_sequence() {
     )
     .unwrap();
     let binary = env!("CARGO_BIN_EXE_vkmarch");
-    run(Command::new(binary)
-        .arg("render")
-        .arg(&tutorial)
-        .arg("-o")
-        .arg(dir.join("f_###.exr"))
-        .args([
-            "--frames",
-            "48..=49",
-            "--fps",
-            "24",
-            "--aov",
-            "beauty,steps",
-        ])
-        .args(["--width", "8", "--height", "4"]));
+    common::run_tool(
+        Command::new(binary)
+            .arg("render")
+            .arg(&tutorial)
+            .arg("-o")
+            .arg(dir.join("f_###.exr"))
+            .args([
+                "--frames",
+                "48..=49",
+                "--fps",
+                "24",
+                "--aov",
+                "beauty,steps",
+            ])
+            .args(["--width", "8", "--height", "4"]),
+    );
     let image = common::read_exr(&dir.join("f_049.exr"));
     let shared = &image.attributes;
     let layer = &image.layer_data[0].attributes;
@@ -470,12 +439,14 @@ fn standard_attributes_describe_the_camera_and_the_sequence() {
 
     // A still has neither rate nor time code; split files carry
     // Cryptomatte's attributes only beside its channels.
-    run(Command::new(binary)
-        .arg("render")
-        .arg(&tutorial)
-        .arg("-o")
-        .arg(dir.join("split.exr"))
-        .args(["--aov", "beauty,object,cryptomatte", "--split-aovs"]));
+    common::run_tool(
+        Command::new(binary)
+            .arg("render")
+            .arg(&tutorial)
+            .arg("-o")
+            .arg(dir.join("split.exr"))
+            .args(["--aov", "beauty,object,cryptomatte", "--split-aovs"]),
+    );
     for (aov, has_manifest) in [("beauty", false), ("object", false), ("cryptomatte", true)] {
         let image = common::read_exr(&dir.join(format!("split.{aov}.exr")));
         let layer = &image.layer_data[0].attributes;
@@ -511,29 +482,23 @@ fn flags_set_what_misses_hold() {
     std::fs::write(&scene, FLAT_SKY).unwrap();
     let exr = dir.join("plate.exr");
     let binary = env!("CARGO_BIN_EXE_vkmarch");
-    run(Command::new(binary)
-        .arg("render")
-        .arg(&scene)
-        .arg("-o")
-        .arg(&exr)
-        .args(["--transparent-background", "--miss-depth", "inf"])
-        .args(["--aov", "beauty,depth,termination"]));
+    common::run_tool(
+        Command::new(binary)
+            .arg("render")
+            .arg(&scene)
+            .arg("-o")
+            .arg(&exr)
+            .args(["--transparent-background", "--miss-depth", "inf"])
+            .args(["--aov", "beauty,depth,termination"]),
+    );
     let image = common::read_exr(&exr);
     let layer = &image.layer_data[0];
-    let channel = |name: &str| -> Vec<f32> {
-        let c = layer
-            .channel_data
-            .list
-            .iter()
-            .find(|c| c.name.to_string() == name)
-            .unwrap();
-        c.sample_data.values_as_f32().collect()
-    };
+    let channels = common::channels_by_name(layer);
     let (alpha, red, depth, termination) = (
-        channel("A"),
-        channel("R"),
-        channel("Z"),
-        channel("termination.Y"),
+        &channels["A"],
+        &channels["R"],
+        &channels["Z"],
+        &channels["termination.Y"],
     );
     let misses = (0..alpha.len()).filter(|&i| termination[i] == 0.0).count();
     assert!(misses > 300, "{misses}");

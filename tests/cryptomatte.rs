@@ -5,7 +5,6 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use exr::prelude::*;
 use vkmarch::cryptomatte;
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::RenderRequest;
@@ -39,25 +38,12 @@ fn render(spp: u32, name: &str) -> Option<(Manifest, Channels)> {
     common::assert_validation_clean(&session);
     let image = common::read_exr(&request.exr);
     let layer = &image.layer_data[0];
-    let key = &format!("{:08x}", cryptomatte::murmur3_32(b"CryptoObject", 0))[..7];
-    let text = |field: &str| match layer
-        .attributes
-        .other
-        .get(&Text::from(format!("cryptomatte/{key}/{field}").as_str()))
-    {
-        Some(AttributeValue::Text(t)) => vkmarch::output::text_string(t),
-        other => panic!("cryptomatte/{key}/{field}: {other:?}"),
-    };
+    let text = |field: &str| common::cryptomatte_attribute(layer, field);
     assert_eq!(text("name"), "CryptoObject");
     assert_eq!(text("hash"), "MurmurHash3_32");
     assert_eq!(text("conversion"), "uint32_to_float32");
     let manifest: Manifest = serde_json::from_str(&text("manifest")).unwrap();
-    let channels = layer
-        .channel_data
-        .list
-        .iter()
-        .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
-        .collect();
+    let channels = common::channels_by_name(layer);
     Some((manifest, channels))
 }
 

@@ -13,29 +13,9 @@ use std::process::Command;
 use vkmarch::film::AovSet;
 use vkmarch::job::RenderRequest;
 
-fn tool(name: &str) -> bool {
-    let found = Command::new(name).arg("--help").output().is_ok();
-    if !found {
-        assert!(!common::in_ci(), "CI=true but {name} is not installed");
-        eprintln!("SKIPPED: {name} is not installed");
-    }
-    found
-}
-
-fn run(command: &mut Command) -> String {
-    let output = command.output().unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
-    assert!(output.status.success(), "{command:?} failed:\n{text}");
-    text
-}
-
 #[test]
 fn exrheader_and_oiiotool_read_every_channel() {
-    if !(tool("exrheader") && tool("oiiotool")) {
+    if !(common::tool_installed("exrheader") && common::tool_installed("oiiotool")) {
         return;
     }
     let Some(mut session) = common::session() else {
@@ -54,7 +34,7 @@ fn exrheader_and_oiiotool_read_every_channel() {
         .frame;
     common::assert_validation_clean(&session);
 
-    let header = run(Command::new("exrheader").arg(&request.exr));
+    let header = common::run_tool(Command::new("exrheader").arg(&request.exr));
     for (name, _) in frame.named_channels() {
         assert!(
             header.contains(&format!("{name}, 32-bit floating-point")),
@@ -69,7 +49,7 @@ fn exrheader_and_oiiotool_read_every_channel() {
     ] {
         assert!(header.contains(attribute), "{attribute}:\n{header}");
     }
-    let stats = run(Command::new("oiiotool").arg("--stats").arg(&request.exr));
+    let stats = common::run_tool(Command::new("oiiotool").arg("--stats").arg(&request.exr));
     let channels = frame.named_channels().count();
     assert!(stats.contains(&format!("{channels} channel")), "{stats}");
     assert!(!stats.to_lowercase().contains("error"), "{stats}");
@@ -77,10 +57,12 @@ fn exrheader_and_oiiotool_read_every_channel() {
     // A compositor's filter keeps the misses' depth a number: resized,
     // `Z` has no NaN (with +inf on misses, most pixels became NaN).
     let resized = dir.join("resized.exr");
-    run(Command::new("oiiotool")
-        .arg(&request.exr)
-        .args(["--ch", "Z", "--resize", "50%", "-o"])
-        .arg(&resized));
+    common::run_tool(
+        Command::new("oiiotool")
+            .arg(&request.exr)
+            .args(["--ch", "Z", "--resize", "50%", "-o"])
+            .arg(&resized),
+    );
     let image = common::read_exr(&resized);
     let depth: Vec<f32> = image.layer_data[0].channel_data.list[0]
         .sample_data
@@ -110,22 +92,28 @@ fn exrheader_and_oiiotool_read_every_channel() {
         parts.push(request.exr);
     }
     let assembled = dir.join("assembled.exr");
-    run(Command::new("oiiotool")
-        .args(&parts)
-        .args(["--add", "-o"])
-        .arg(&assembled));
-    let diff = run(Command::new("oiiotool")
-        .arg(&assembled)
-        .arg(&request.exr)
-        .args(["--fail", "0", "--diff"]));
+    common::run_tool(
+        Command::new("oiiotool")
+            .args(&parts)
+            .args(["--add", "-o"])
+            .arg(&assembled),
+    );
+    let diff = common::run_tool(
+        Command::new("oiiotool")
+            .arg(&assembled)
+            .arg(&request.exr)
+            .args(["--fail", "0", "--diff"]),
+    );
     assert!(diff.contains("PASS"), "{diff}");
 
     let steps_file = dir.join("steps.exr");
-    run(Command::new("oiiotool")
-        .arg(&request.exr)
-        .args(["--ch", "steps.Y", "-o"])
-        .arg(&steps_file));
-    let dump = run(Command::new("oiiotool").arg("--dumpdata").arg(&steps_file));
+    common::run_tool(
+        Command::new("oiiotool")
+            .arg(&request.exr)
+            .args(["--ch", "steps.Y", "-o"])
+            .arg(&steps_file),
+    );
+    let dump = common::run_tool(Command::new("oiiotool").arg("--dumpdata").arg(&steps_file));
     let values: Vec<f64> = dump
         .lines()
         .filter_map(|line| line.trim().strip_prefix("Pixel ("))

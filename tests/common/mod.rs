@@ -175,3 +175,62 @@ pub fn agreement(a: &Frame, b: &Frame, channels: &[&str], tolerance: f32) -> f64
         .count();
     agreeing as f64 / pixels as f64
 }
+
+/// Every channel of an EXR part, by name.
+pub fn channels_by_name(
+    layer: &exr::image::Layer<exr::image::AnyChannels<exr::image::FlatSamples>>,
+) -> std::collections::BTreeMap<String, Vec<f32>> {
+    layer
+        .channel_data
+        .list
+        .iter()
+        .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
+        .collect()
+}
+
+/// The `cryptomatte/<key>/<field>` text attribute of the CryptoObject
+/// layer, which must be UTF-8 (as the Cryptomatte specification says).
+pub fn cryptomatte_attribute(
+    layer: &exr::image::Layer<exr::image::AnyChannels<exr::image::FlatSamples>>,
+    field: &str,
+) -> String {
+    use exr::meta::attribute::{AttributeValue, Text};
+    let key = &format!(
+        "{:08x}",
+        vkmarch::cryptomatte::murmur3_32(b"CryptoObject", 0)
+    )[..7];
+    let name = format!("cryptomatte/{key}/{field}");
+    match layer.attributes.other.get(&Text::from(name.as_str())) {
+        Some(AttributeValue::Text(text)) => String::from_utf8(text.as_slice().to_vec())
+            .unwrap_or_else(|err| panic!("{name} is not UTF-8: {err}")),
+        other => panic!("{name}: {other:?}"),
+    }
+}
+
+/// Whether the command-line tool `name` is installed; under `CI=true` it
+/// must be, elsewhere its test is skipped loudly.
+pub fn tool_installed(name: &str) -> bool {
+    let found = std::process::Command::new(name)
+        .arg("--help")
+        .output()
+        .is_ok();
+    if !found {
+        assert!(!in_ci(), "CI=true but {name} is not installed");
+        eprintln!("SKIPPED: {name} is not installed");
+    }
+    found
+}
+
+/// Runs `command`, which must succeed; its stdout and stderr together.
+pub fn run_tool(command: &mut std::process::Command) -> String {
+    let output = command
+        .output()
+        .unwrap_or_else(|err| panic!("{command:?}: {err}"));
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(output.status.success(), "{command:?} failed:\n{text}");
+    text
+}

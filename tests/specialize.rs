@@ -175,3 +175,31 @@ fn stills_are_specialised_and_animations_generic_and_the_files_say_so() {
         "{stderr}"
     );
 }
+
+/// A block over naga's 2047-element array constructor, or a subnormal
+/// parameter, cannot be baked in: such scenes keep the generic kernel.
+#[test]
+fn scenes_that_cannot_be_baked_keep_the_generic_kernel() {
+    let spheres: Vec<String> = (0..700)
+        .map(|i| {
+            format!(
+                "{{ type = \"sphere\", radius = 0.1, center = [{}.0, 0.0, 0.0] }}",
+                i
+            )
+        })
+        .collect();
+    let large = common::scene_from(&format!(
+        "version = 1\n[render]\nspecialize = \"always\"\n[object]\ntype = \"union\"\nchildren = [{}]\n",
+        spheres.join(", ")
+    ));
+    assert!(large.compiled.params.len() > vkmarch::sdf::compile::MAX_BAKED_SLOTS);
+    assert!(!large.specializes());
+    let tiny = common::scene_from(
+        "version = 1\n[render]\nspecialize = \"always\"\n[object]\ntype = \"sphere\"\nradius = 1e-40\n",
+    );
+    assert!(!tiny.specializes());
+    let plain = common::scene_from(
+        "version = 1\n[render]\nspecialize = \"always\"\n[object]\ntype = \"sphere\"\nradius = 1.0\n",
+    );
+    assert!(plain.specializes());
+}

@@ -1307,15 +1307,10 @@ impl Scene {
     /// Whether its renders get a specialised kernel (`render.specialize`):
     /// `auto` keeps scenes whose values change with time (keyframes, an
     /// orbit camera) on the generic kernel, which every frame shares. A
-    /// parameter without a WGSL literal (a subnormal) keeps any scene on it.
+    /// block too large for one WGSL array (over 2047 slots) or a parameter
+    /// without a WGSL literal (a subnormal) keeps any scene on it.
     pub fn specializes(&self) -> bool {
-        let writable = self
-            .compiled
-            .params
-            .iter()
-            .flatten()
-            .all(|v| crate::sdf::compile::wgsl_f32(*v).is_some());
-        writable
+        self.compiled.bakes()
             && match self.file.render.specialize {
                 Specialize::Always => true,
                 Specialize::Never => false,

@@ -189,7 +189,7 @@ impl CompiledScene {
     /// still's values in as the GL peer writes its constants. `None` if a
     /// value has no WGSL literal (a subnormal).
     pub fn specialized_segments(&self) -> Option<Vec<Segment>> {
-        if self.params.iter().flatten().any(|v| wgsl_f32(*v).is_none()) {
+        if !self.bakes() {
             return None;
         }
         let mut segments = self.segments();
@@ -1030,6 +1030,19 @@ fn profile_call(profile: ProfileShape, q: &str, a: &str, b: &str) -> String {
         ProfileShape::Rect => format!("sd2_box({q}, {a}.zw)"),
         ProfileShape::RoundedRect => format!("sd2_rounded_box({q}, {a}.zw, {b}.x)"),
         ProfileShape::Hexagon => format!("sd2_hexagon({q}, {a}.z)"),
+    }
+}
+
+/// The most slots a WGSL array constructor may hold (naga's limit), and so
+/// the largest parameter block a specialised kernel can bake in.
+pub const MAX_BAKED_SLOTS: usize = 2047;
+
+impl CompiledScene {
+    /// Whether the parameter block can be baked in: small enough for one
+    /// array constructor, and every value a WGSL literal.
+    pub fn bakes(&self) -> bool {
+        self.params.len() <= MAX_BAKED_SLOTS
+            && self.params.iter().flatten().all(|v| wgsl_f32(*v).is_some())
     }
 }
 

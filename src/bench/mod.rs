@@ -227,9 +227,11 @@ pub struct CaseBench {
     pub mean_steps: f64,
     /// Over every ray of every pixel: march, normals, shadows, occlusion.
     pub sdf_evaluations: Option<u64>,
-    /// naga: WGSL of the whole kernel to SPIR-V.
+    /// naga: WGSL of the scene's generic kernel to SPIR-V (`render
+    /// --stats` reports it for the kernel each render uses).
     pub naga_ms: f64,
-    /// Shader module and compute pipeline creation by the driver.
+    /// Shader module and compute pipeline creation by the driver for the
+    /// kernel the case renders; 0 when an earlier case left it in the cache.
     pub pipeline_ms: f64,
     /// Median GPU time from timestamps, every AOV; null without timestamps.
     pub gpu_ms: Option<f64>,
@@ -442,10 +444,6 @@ fn bench_case(
         .compile_kernel()
         .map_err(crate::render::RenderError::Shader)?;
     let naga = started.elapsed();
-    let started = Instant::now();
-    session.renderer.prepare(&scene)?;
-    // prepare() compiles again with naga before creating the pipeline.
-    let pipeline = started.elapsed().saturating_sub(naga);
 
     // Every AOV, but for the streamed case the default set: at 16384x16384
     // Cryptomatte's twelve more channels would double a 2.3 GB file.
@@ -454,6 +452,11 @@ fn bench_case(
     } else {
         AovSet::all()
     };
+    let pipeline = session
+        .renderer
+        .prepare_render(&scene, &aovs)?
+        .compile
+        .map_or(Duration::ZERO, |(_, pipeline)| pipeline);
     let mut request = RenderRequest::new(scene.clone(), aovs.clone(), folder.join("bench.exr"));
     request.png = Some(folder.join("bench.png"));
     let (warmup, runs) = if case.streamed {
@@ -578,7 +581,7 @@ fn compare_tracers(
     };
     let mut reference = with(Tracer::Exact)?;
     reference.file.render.max_steps = (scene.file.render.max_steps * 10).min(100_000);
-    session.renderer.prepare(&reference)?;
+    session.renderer.prepare_render(&reference, aovs)?;
     let (reference_ms, reference_render) = gpu_runs(session, &reference, aovs, 0, 1)?;
     let psnr = |a: &crate::film::Frame, b: &crate::film::Frame| {
         crate::compare::beauty_psnr(a, b).map_err(|err| Error::Settings(err.to_string()))
@@ -587,7 +590,7 @@ fn compare_tracers(
     let mut exact_frame = None;
     for (name, tracer) in [("exact", Tracer::Exact), ("enhanced", Tracer::Enhanced)] {
         let variant = with(tracer)?;
-        session.renderer.prepare(&variant)?;
+        session.renderer.prepare_render(&variant, aovs)?;
         let (gpu_ms, rendered) = gpu_runs(session, &variant, aovs, options.warmup, options.runs)?;
         let psnr_vs_exact_db = match &exact_frame {
             Some(exact) => Some(psnr(exact, &rendered.frame)?),

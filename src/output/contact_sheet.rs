@@ -5,8 +5,8 @@
 
 use super::canvas::{Canvas, LEGEND};
 use super::png_file::{
-    beauty_colours, encode_rgb8, finite_range, heatmap_colours, normal_colours, quantize,
-    termination_colours, TERMINATION_KEY,
+    beauty_colours, encode_rgb8, finite_range, heatmap_colours, hit_depths, normal_colours,
+    quantize, termination_colours, TERMINATION_KEY,
 };
 use super::OutputError;
 use crate::film::{Aov, Frame};
@@ -65,11 +65,7 @@ fn view(
             key: None,
         },
         Aov::Depth => {
-            // Misses (at the miss depth) are left out of the range, black.
-            let hits: Vec<f32> = channels[0]
-                .iter()
-                .map(|d| if *d < miss_depth { *d } else { f32::NAN })
-                .collect();
+            let hits = hit_depths(&channels[0], miss_depth);
             let (lo, hi) = finite_range(&hits);
             let (lo, hi) = if lo <= hi { (lo, hi) } else { (0.0, 0.0) };
             View {

@@ -97,16 +97,6 @@ pub enum HeaderValue {
     Float(f32),
 }
 
-impl std::fmt::Display for HeaderValue {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            HeaderValue::Text(text) => f.write_str(text),
-            HeaderValue::Int(value) => write!(f, "{value}"),
-            HeaderValue::Float(value) => write!(f, "{value}"),
-        }
-    }
-}
-
 impl From<&str> for HeaderValue {
     fn from(text: &str) -> Self {
         HeaderValue::Text(text.to_owned())

@@ -227,29 +227,29 @@ pub fn encode_depth_png(frame: &Frame, miss_depth: f32) -> Result<Vec<u8>, Outpu
     let depth = frame
         .channel("Z")
         .ok_or(OutputError::MissingAov(Aov::Depth))?;
-    encode_colours(frame, &depth_colours(depth, miss_depth))
-}
-
-fn depth_colours(depth: &[f32], miss_depth: f32) -> Vec<[u8; 3]> {
-    let is_hit = |d: f32| d.is_finite() && d < miss_depth;
-    let (near, far) = depth
-        .iter()
-        .copied()
-        .filter(|d| is_hit(*d))
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), d| {
-            (lo.min(d), hi.max(d))
-        });
+    let hits = hit_depths(depth, miss_depth);
+    let (near, far) = finite_range(&hits);
     let span = (far - near).max(f32::MIN_POSITIVE);
-    depth
+    let colours: Vec<[u8; 3]> = hits
         .iter()
         .map(|d| {
-            let grey = if is_hit(*d) {
+            let grey = if d.is_finite() {
                 quantize(1.0 - (d - near) / span)
             } else {
                 0
             };
             [grey; 3]
         })
+        .collect();
+    encode_colours(frame, &colours)
+}
+
+/// Depths with misses (at `miss_depth` or beyond) as NaN, so the views
+/// leave them out of their range and draw them black.
+pub(super) fn hit_depths(depth: &[f32], miss_depth: f32) -> Vec<f32> {
+    depth
+        .iter()
+        .map(|d| if *d < miss_depth { *d } else { f32::NAN })
         .collect()
 }
 

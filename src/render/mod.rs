@@ -406,39 +406,45 @@ impl Renderer {
         self.compiled
     }
 
-    /// Compiles (or finds) the generic kernel for `scene`, which reads its
-    /// values from buffers; returns its cache key.
-    pub fn prepare(&mut self, scene: &Scene) -> Result<String, RenderError> {
-        let key = scene.structure_key();
-        self.prepare_kernel(key, || scene.kernel_segments())
-            .map(|(key, _)| key)
+    /// Compiles (or finds) the kernel a render of `aovs` of `scene` uses,
+    /// so that a later render's timings leave the compile out.
+    pub fn prepare_render(
+        &mut self,
+        scene: &Scene,
+        aovs: &AovSet,
+    ) -> Result<KernelReport, RenderError> {
+        let frame = PushConstants::for_frame(scene, aov_groups(aovs));
+        self.prepare_frame(scene, &frame).map(|(_, report)| report)
     }
 
     /// The kernel for a frame of `scene` with `frame`'s push constants:
-    /// specialised or generic as the scene says.
+    /// specialised or generic as the scene says; returns its cache key.
     fn prepare_frame(
         &mut self,
         scene: &Scene,
         frame: &PushConstants,
     ) -> Result<(String, KernelReport), RenderError> {
-        let (constructor, members) = frame.baked();
         let specialized = scene
             .specializes()
-            .then(|| scene.specialized_kernel_segments(&constructor, &members))
+            .then(|| scene.specialized_segments())
             .flatten();
         let report_specialized = specialized.is_some();
-        let (key, compile) = if let Some(segments) = specialized {
-            // The tracer's text follows from the baked members; the rest and
-            // the members key it.
-            let mut key: String = segments[..segments.len() - 1]
-                .iter()
-                .map(|s| format!("// {}\n{}", s.name, s.text))
-                .collect();
-            key.push_str(&members.join(","));
-            self.prepare_kernel(key, || segments)?
-        } else {
-            let key = scene.structure_key();
-            self.prepare_kernel(key, || scene.kernel_segments())?
+        let (key, compile) = match specialized {
+            Some(segments) => {
+                // The scene's code and the baked frame values key it; the
+                // tracer's text follows from them.
+                let (constructor, members) = frame.baked();
+                let mut key = crate::shader::segments_key(&segments);
+                key.push_str(&constructor);
+                key.push_str(&members.join(","));
+                self.prepare_kernel(key, || {
+                    crate::shader::specialized_kernel_segments(segments, &constructor, &members)
+                })?
+            }
+            None => {
+                let key = scene.structure_key();
+                self.prepare_kernel(key, || scene.kernel_segments())?
+            }
         };
         Ok((
             key,

@@ -1321,22 +1321,13 @@ impl Scene {
             }
     }
 
-    /// The kernel's segments with this scene's parameters and the frame's
-    /// push-constant `members` (as `constructor`, see
-    /// `render::PushConstants::baked`) baked in; `None` if a parameter has
-    /// no WGSL literal.
-    pub fn specialized_kernel_segments(
-        &self,
-        constructor: &str,
-        members: &[&str],
-    ) -> Option<Vec<Segment>> {
+    /// The scene's segments (features, user files, generated code) with
+    /// its parameters baked in, for `shader::specialized_kernel_segments`;
+    /// `None` if the block cannot be baked.
+    pub fn specialized_segments(&self) -> Option<Vec<Segment>> {
         let mut scene = vec![self.kernel_features()];
         scene.extend(self.compiled.specialized_segments()?);
-        Some(shader::specialized_kernel_segments(
-            scene,
-            constructor,
-            members,
-        ))
+        Some(scene)
     }
 
     /// MurmurHash3 of the scene file's text, as hex: tells renders of

@@ -211,10 +211,7 @@ impl CompiledScene {
 
     /// What pipelines are cached by: every source that depends on the scene.
     pub fn structure_key(&self) -> String {
-        self.segments()
-            .iter()
-            .map(|s| format!("// {}\n{}", s.name, s.text))
-            .collect()
+        crate::shader::segments_key(&self.segments())
     }
 }
 
@@ -1070,14 +1067,14 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<&[[f32; 4]
     };
     let result = generator.emit(ir, "p");
     let mut out = String::new();
-    match baked {
+    let slots = slots.max(1);
+    // Baked, `scene_params` is a constant and the block's buffer is read
+    // only at a run-time index (a light, a material): a constant array
+    // read that way becomes a copy of the whole array in every
+    // invocation's scratch memory.
+    let buffer = match baked {
         Some(values) => {
-            writeln!(
-                out,
-                "const scene_params = array<vec4<f32>, {}>(",
-                slots.max(1)
-            )
-            .unwrap();
+            writeln!(out, "const scene_params = array<vec4<f32>, {slots}>(").unwrap();
             for value in values {
                 writeln!(out, "    {},", wgsl_vec4(value)).unwrap();
             }
@@ -1085,25 +1082,16 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<&[[f32; 4]
                 writeln!(out, "    vec4<f32>(),").unwrap();
             }
             out.push_str(");\n\n");
-            // A constant array read at a run-time index (a light, a
-            // material) becomes a copy of the whole array in every
-            // invocation's scratch memory: those reads stay buffer reads.
-            writeln!(
-                out,
-                "@group(0) @binding(2) var<uniform> scene_params_buffer: array<vec4<f32>, {}>;\n\n\
-                 fn scene_param_at(slot: u32) -> vec4<f32> {{\n    return scene_params_buffer[slot];\n}}\n",
-                slots.max(1)
-            )
-            .unwrap();
+            "scene_params_buffer"
         }
-        None => writeln!(
-            out,
-            "@group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, {}>;\n\n\
-             fn scene_param_at(slot: u32) -> vec4<f32> {{\n    return scene_params[slot];\n}}\n",
-            slots.max(1)
-        )
-        .unwrap(),
-    }
+        None => "scene_params",
+    };
+    writeln!(
+        out,
+        "@group(0) @binding(2) var<uniform> {buffer}: array<vec4<f32>, {slots}>;\n\n\
+         fn scene_param_at(slot: u32) -> vec4<f32> {{\n    return {buffer}[slot];\n}}\n"
+    )
+    .unwrap();
     // Where the kernel finds the camera, the shading settings, the lights
     // and each object's material in the block.
     let SceneLayout {

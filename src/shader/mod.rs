@@ -50,6 +50,14 @@ pub fn kernel_segments(scene: Vec<Segment>) -> Vec<Segment> {
     segments
 }
 
+/// One text of `segments`, names and all: what pipelines are cached by.
+pub fn segments_key(segments: &[Segment]) -> String {
+    segments
+        .iter()
+        .map(|s| format!("// {}\n{}", s.name, s.text))
+        .collect()
+}
+
 /// The whole kernel with a frame's push-constant values baked in: every
 /// read of `params.M` for M in `members` reads the constant `baked_params`,
 /// `constructor` (a `Params(...)` expression), so the driver sees literals

@@ -2,8 +2,9 @@
 //! render what the generic kernel renders: the same step counts, ray ends
 //! and objects on every pixel, and floats within rounding (the driver folds
 //! constants and fuses operations the generic kernel leaves apart, so low
-//! bits differ); a still gets one by default and an animated scene the
-//! generic one, and `--stats` and the EXR header say which.
+//! bits differ); by default an animated scene bakes in what its animation
+//! leaves alone, so its frames share one kernel; `--stats` and the EXR
+//! header say which kernel rendered.
 
 mod common;
 
@@ -35,6 +36,7 @@ fn specialised_kernels_render_the_generic_kernels_pixels() {
     .iter()
     .map(|path| (path.to_string(), example(path)))
     .collect();
+    scenes.push(("a keyframed radius and light".into(), keyframed(48, 32)));
     scenes.push((
         "lit, transparent, inf depth".into(),
         example("examples/lit.toml")
@@ -42,9 +44,19 @@ fn specialised_kernels_render_the_generic_kernels_pixels() {
             .unwrap(),
     ));
     let mut failures = Vec::new();
-    for (name, scene) in scenes {
-        let generic = scene.clone().with_specialize(Some(Specialize::Never));
+    let variants = scenes.into_iter().flat_map(|(name, scene)| {
+        // An animated scene's default bakes in part of its values only.
+        let partly = scene.is_animated().then(|| {
+            (
+                format!("{name} (auto)"),
+                scene.clone().with_specialize(Some(Specialize::Auto)),
+            )
+        });
         let special = scene.with_specialize(Some(Specialize::Always));
+        std::iter::once((name, special)).chain(partly)
+    });
+    for (name, special) in variants {
+        let generic = special.clone().with_specialize(Some(Specialize::Never));
         let a = session.renderer.render(&generic, &AovSet::all()).unwrap();
         let b = session.renderer.render(&special, &AovSet::all()).unwrap();
         assert!(!a.kernel.specialized && b.kernel.specialized, "{name}");
@@ -70,6 +82,112 @@ fn specialised_kernels_render_the_generic_kernels_pixels() {
     }
     common::assert_validation_clean(&session);
     assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// A sphere whose radius and a light whose position are keyframed, at t = 0.4.
+fn keyframed(width: u32, height: u32) -> Scene {
+    common::scene_from(&format!(
+        "version = 1\n[render]\nwidth = {width}\nheight = {height}\nmax_steps = 96\n\
+         [camera]\ntype = \"look-at\"\nposition = [0.0, 1.0, -4.0]\ntarget = [0.0, 0.0, 0.0]\nfov = 50.0\n\
+         [shading]\nmodel = \"lit\"\n[[lights]]\nposition = [2.0, 2.0, -2.0]\nintensity = 6.0\n\
+         [object]\ntype = \"union\"\n\
+         [[object.children]]\ntype = \"sphere\"\nradius = 0.8\n\
+         [[object.children]]\ntype = \"box\"\nsize = [3.0, 0.2, 3.0]\ncenter = [0.0, -1.0, 0.0]\n\
+         [[animate]]\npath = \"object.children.0.radius\"\nkeys = [[0.0, 0.8], [1.0, 1.1]]\n\
+         [[animate]]\npath = \"lights.0.position\"\nkeys = [[0.0, [2.0, 2.0, -2.0]], [1.0, [-2.0, 2.0, -2.0]]]\n"
+    ))
+    .at_time(0.4)
+    .unwrap()
+}
+
+/// Under `auto` the slots an animation changes, and only those, stay
+/// buffer reads, so a sequence compiles one kernel for all its frames; the
+/// choice depends on the file alone, so a frame rendered on its own (a
+/// farm's shard) is the sequence's frame byte for byte. `always` bakes in
+/// each frame's values and compiles per frame.
+#[test]
+fn an_animation_bakes_what_it_leaves_alone_into_one_kernel() {
+    let scene = keyframed(32, 24);
+    let varying = scene.varying_slots();
+    let changed: Vec<usize> = (0..scene.compiled.params.len())
+        .filter(|slot| {
+            let later = scene.at_time(0.9).unwrap();
+            scene.compiled.params[*slot] != later.compiled.params[*slot]
+        })
+        .collect();
+    let marked: Vec<usize> = (0..varying.len()).filter(|slot| varying[*slot]).collect();
+    // The sphere's slot and the light's position; nothing else.
+    assert_eq!(marked.len(), 2, "{marked:?}");
+    assert_eq!(marked, changed);
+    // The orbit's camera moves; its blob's other spheres, the slab and
+    // the sun do not.
+    let orbit = example("examples/orbit.toml").at_time(1.0).unwrap();
+    let varying = orbit.varying_slots();
+    let camera = orbit.compiled.camera_slot;
+    assert!((camera..camera + 4).all(|slot| varying[slot]));
+    let unbaked = varying.iter().filter(|v| **v).count();
+    assert!(
+        unbaked < orbit.compiled.params.len() / 2,
+        "{unbaked} of {}",
+        varying.len()
+    );
+    assert!(example("examples/lit.toml")
+        .varying_slots()
+        .iter()
+        .all(|v| !v));
+
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let aovs = AovSet::all();
+    let times = [0.0, 0.25, 0.5, 1.5];
+    let frames: Vec<_> = times
+        .iter()
+        .map(|t| {
+            let frame = scene.at_time(*t).unwrap();
+            session.renderer.render(&frame, &aovs).unwrap()
+        })
+        .collect();
+    assert!(frames.iter().all(|f| f.kernel.specialized));
+    assert!(frames[0].kernel.compile.is_some());
+    assert!(
+        frames[1..].iter().all(|f| f.kernel.compile.is_none()),
+        "one kernel for the sequence"
+    );
+    // The same frame in a renderer of its own, from the file again.
+    let Some(mut alone) = common::session() else {
+        return;
+    };
+    let again = alone
+        .renderer
+        .render(&keyframed(32, 24).at_time(0.5).unwrap(), &aovs)
+        .unwrap();
+    for ((name, x), (_, y)) in frames[2]
+        .frame
+        .named_channels()
+        .zip(again.frame.named_channels())
+    {
+        let same = x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits());
+        assert!(same, "{name} differs from the sequence's frame");
+    }
+    // The radius moves the sphere's silhouette: the frames differ.
+    assert_ne!(
+        frames[0].frame.named_channels().next(),
+        frames[3].frame.named_channels().next()
+    );
+
+    let compiled = session.renderer.compiled_pipelines();
+    for t in times {
+        let frame = scene
+            .at_time(t)
+            .unwrap()
+            .with_specialize(Some(Specialize::Always));
+        session.renderer.render(&frame, &aovs).unwrap();
+    }
+    // 0.0, 0.25, 0.5 and 1.5 (past the last key, as 1.0) are four sets of values.
+    assert_eq!(session.renderer.compiled_pipelines(), compiled + 4);
+    common::assert_validation_clean(&session);
+    common::assert_validation_clean(&alone);
 }
 
 #[test]
@@ -103,7 +221,7 @@ fn a_specialised_kernel_is_cached_by_its_values() {
 }
 
 #[test]
-fn stills_are_specialised_and_animations_generic_and_the_files_say_so() {
+fn the_kernel_choice_is_in_the_stats_and_the_header() {
     if !common::vulkan_available() {
         return;
     }
@@ -152,13 +270,16 @@ fn stills_are_specialised_and_animations_generic_and_the_files_say_so() {
         render("examples/seed/flat.toml", &["--specialize", "never"]),
         "generic"
     );
-    assert_eq!(render("examples/orbit.toml", &["--time", "1"]), "generic");
+    assert_eq!(
+        render("examples/orbit.toml", &["--time", "1"]),
+        "specialized"
+    );
     assert_eq!(
         render(
             "examples/orbit.toml",
-            &["--time", "1", "--specialize", "always"]
+            &["--time", "1", "--specialize", "never"]
         ),
-        "specialized"
+        "generic"
     );
     let output = Command::new(binary)
         .args(["render", "examples/seed/flat.toml", "-o"])

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use ash::vk::{BufferUsageFlags, DescriptorType};
 
 use crate::film::{Aov, AovSet, Frame};
-use crate::scene::Scene;
+use crate::scene::{Scene, Specialize};
 use crate::shader::{kernel as shaders, ShaderError};
 use crate::stats::TraceSummary;
 use crate::vk::{
@@ -424,21 +424,44 @@ impl Renderer {
         scene: &Scene,
         frame: &PushConstants,
     ) -> Result<(String, KernelReport), RenderError> {
+        let varying = scene.varying_slots();
         let specialized = scene
             .specializes()
-            .then(|| scene.specialized_segments())
+            .then(|| scene.specialized_segments(&varying))
             .flatten();
         let report_specialized = specialized.is_some();
         let (key, compile) = match specialized {
             Some(segments) => {
                 // The scene's code and the baked frame values key it; the
                 // tracer's text follows from them.
-                let (constructor, members) = frame.baked();
+                let varying_members = match scene.file.render.specialize {
+                    Specialize::Auto => {
+                        let samples: Vec<PushConstants> = scene
+                            .animation_samples()
+                            .iter()
+                            .map(|sample| PushConstants::for_frame(sample, 0))
+                            .collect();
+                        PushConstants::varying_members(&samples)
+                    }
+                    _ => Vec::new(),
+                };
+                let (constructor, members) = frame.baked(&varying_members);
                 let mut key = crate::shader::segments_key(&segments);
                 key.push_str(&constructor);
                 key.push_str(&members.join(","));
+                let varies = |index: &str| {
+                    scene
+                        .compiled
+                        .header_slot(index)
+                        .is_some_and(|slot| varying.get(slot).copied().unwrap_or(false))
+                };
                 self.prepare_kernel(key, || {
-                    crate::shader::specialized_kernel_segments(segments, &constructor, &members)
+                    crate::shader::specialized_kernel_segments(
+                        segments,
+                        &constructor,
+                        &members,
+                        varies,
+                    )
                 })?
             }
             None => {

@@ -100,8 +100,9 @@ impl PushConstants {
     /// with every dispatch; the image size and the time stay push constants
     /// too, so renders of one still at other sizes or times (a preview, a
     /// user function of `scene_time`) share a kernel; a value without a
-    /// literal (an infinite miss depth) stays one as well.
-    pub fn baked(&self) -> (String, Vec<&'static str>) {
+    /// literal (an infinite miss depth) stays one as well, and so do the
+    /// `varying` members (those an animation changes).
+    pub fn baked(&self, varying: &[&str]) -> (String, Vec<&'static str>) {
         const KEPT: [&str; 4] = ["tile_origin", "tile_size", "image_size", "time"];
         let mut members = Vec::new();
         let mut values = Vec::new();
@@ -110,7 +111,10 @@ impl PushConstants {
             .zip(&self.literals)
             .zip(&self.zeros)
         {
-            match literal.as_ref().filter(|_| !KEPT.contains(name)) {
+            match literal
+                .as_ref()
+                .filter(|_| !KEPT.contains(name) && !varying.contains(name))
+            {
                 Some(literal) => {
                     members.push(*name);
                     values.push(literal.clone());
@@ -181,6 +185,23 @@ impl PushConstants {
         let (centre, radius) = scene.march_bound().unwrap_or((glam::Vec3::ZERO, -1.0));
         block.f32s("bound", &[centre.x, centre.y, centre.z, radius]);
         block
+    }
+
+    /// The members whose values differ between the frame blocks `frames`.
+    pub fn varying_members(frames: &[Self]) -> Vec<&'static str> {
+        let Some(first) = frames.first() else {
+            return Vec::new();
+        };
+        shaders::TRACE_IMMEDIATE_MEMBERS
+            .iter()
+            .enumerate()
+            .filter(|(index, _)| {
+                frames
+                    .iter()
+                    .any(|frame| frame.literals[*index] != first.literals[*index])
+            })
+            .map(|(_, (name, _))| *name)
+            .collect()
     }
 
     /// The frame's block for tracing `tile`.

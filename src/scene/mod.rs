@@ -267,18 +267,27 @@ pub struct RenderSection {
 /// Whether a render's kernel has the scene's values baked in as WGSL
 /// constants (a specialised kernel: no parameter reads, code the values
 /// make dead compiled out, but a compile for every new set of values) or
-/// reads them from buffers (the generic kernel: one compile for every frame
-/// of an animation).
+/// reads them from buffers (the generic kernel: one compile for every set
+/// of values of one structure, as a parameter sweep makes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Specialize {
-    /// Specialised for a still (no `[[animate]]`): it compiles once either
-    /// way; generic for an animated scene, whose frames share one kernel.
+    /// Bake in every value the scene's animation leaves alone (all of a
+    /// still's); the values it changes are read from the block, so every
+    /// frame of a sequence shares one kernel.
     #[default]
     Auto,
+    /// Bake in every value of each frame, animated ones too: a compile per
+    /// frame of a sequence, for frames that cost far more than that.
     Always,
+    /// The generic kernel: nothing baked in.
     Never,
 }
+
+/// The most times an animated scene is evaluated at to find the values a
+/// specialised kernel leaves unbaked (each is a compile of the scene on the
+/// host, about a millisecond for the bench's scenes).
+const MAX_ANIMATION_SAMPLES: usize = 64;
 
 /// The default depth of a miss, as Blender writes for its background: far
 /// beyond any scene yet finite, so filtered depth stays a number.
@@ -828,6 +837,10 @@ pub struct Scene {
     /// Seconds into the animation that `compiled` was evaluated at.
     pub time: f32,
     origin: Arc<Origin>,
+    /// The scene at the times `sample_times` picks, made once and shared by
+    /// every frame: what a specialised kernel of an animated scene leaves
+    /// unbaked is what differs among them.
+    samples: Arc<OnceLock<Vec<Scene>>>,
 }
 
 /// What `Scene::at_time` needs to evaluate the file again: its text, for
@@ -1046,12 +1059,14 @@ impl Scene {
                 message: format!("the time must be a finite number of seconds, got {time}"),
             });
         }
-        Self::from_file(
+        let mut scene = Self::from_file(
             self.file.clone(),
             &self.source,
             Arc::clone(&self.origin),
             time,
-        )
+        )?;
+        scene.samples = Arc::clone(&self.samples);
+        Ok(scene)
     }
 
     /// Replaces the resolution, as `--width`/`--height` do, and re-validates it.
@@ -1288,6 +1303,7 @@ impl Scene {
             compiled,
             time,
             origin: Arc::clone(origin),
+            samples: Arc::default(),
         })
     }
 
@@ -1304,29 +1320,106 @@ impl Scene {
         shader::compile(&self.kernel_segments())
     }
 
-    /// Whether its renders get a specialised kernel (`render.specialize`):
-    /// `auto` keeps scenes whose values change with time (keyframes, an
-    /// orbit camera) on the generic kernel, which every frame shares. A
-    /// block too large for one WGSL array (over 2047 slots) or a parameter
-    /// without a WGSL literal (a subnormal) keeps any scene on it.
+    /// Whether its values change with time: keyframes or an orbit camera.
+    pub fn is_animated(&self) -> bool {
+        !self.file.animate.is_empty() || matches!(self.file.camera, Camera::Orbit { .. })
+    }
+
+    /// Whether its renders get a specialised kernel (`render.specialize`
+    /// is not `never`, and the values it bakes in can be: see
+    /// `CompiledScene::bakes`).
     pub fn specializes(&self) -> bool {
-        self.compiled.bakes()
-            && match self.file.render.specialize {
-                Specialize::Always => true,
-                Specialize::Never => false,
-                Specialize::Auto => {
-                    self.file.animate.is_empty()
-                        && !matches!(self.file.camera, Camera::Orbit { .. })
-                }
+        self.file.render.specialize != Specialize::Never
+            && self.compiled.bakes(&self.varying_slots())
+    }
+
+    /// The parameter slots a specialised kernel of this scene reads from the
+    /// block rather than bakes in: none for a still, or with `always`; for
+    /// `auto`, those whose values differ across the animation's samples.
+    pub fn varying_slots(&self) -> Vec<bool> {
+        if self.file.render.specialize != Specialize::Auto {
+            return Vec::new();
+        }
+        let mut varying = vec![false; self.compiled.params.len()];
+        for sample in self.animation_samples() {
+            for (slot, (a, b)) in sample
+                .compiled
+                .params
+                .iter()
+                .zip(&self.compiled.params)
+                .enumerate()
+            {
+                varying[slot] |= a.map(f32::to_bits) != b.map(f32::to_bits);
             }
+        }
+        varying
+    }
+
+    /// The scene at each of `sample_times` (those where it is valid): empty
+    /// for a still. Made once per scene file and shared by its frames.
+    pub fn animation_samples(&self) -> &[Scene] {
+        self.samples.get_or_init(|| {
+            self.sample_times()
+                .into_iter()
+                .filter_map(|time| {
+                    let mut sample = Self::from_file(
+                        self.file.clone(),
+                        &self.source,
+                        Arc::clone(&self.origin),
+                        time,
+                    )
+                    .ok()?;
+                    sample.samples = Arc::default();
+                    Some(sample)
+                })
+                .collect()
+        })
+    }
+
+    /// Times that tell the values an animation changes from those it does
+    /// not: every key, points between keys at fractions no period shares
+    /// with a whole turn, and an orbit's period likewise; at most
+    /// `MAX_ANIMATION_SAMPLES` of them. They depend on the file alone, so
+    /// every frame of a sequence, on any machine, makes the same kernel.
+    fn sample_times(&self) -> Vec<f32> {
+        if !self.is_animated() {
+            return Vec::new();
+        }
+        const FRACTIONS: [f64; 2] = [0.318_309_886, 0.707_106_781];
+        let mut keys: Vec<f64> = self
+            .file
+            .animate
+            .iter()
+            .flat_map(|animation| animation.keys.iter().map(|key| f64::from(key.0)))
+            .chain([0.0])
+            .collect();
+        keys.sort_by(f64::total_cmp);
+        keys.dedup();
+        let mut times = keys.clone();
+        for pair in keys.windows(2) {
+            times.extend(FRACTIONS.map(|f| pair[0] + (pair[1] - pair[0]) * f));
+        }
+        if let Camera::Orbit { period, .. } = self.file.camera {
+            times.extend(FRACTIONS.map(|f| f64::from(period) * f));
+        }
+        if times.len() > MAX_ANIMATION_SAMPLES {
+            let stride = times.len().div_ceil(MAX_ANIMATION_SAMPLES);
+            times = times.into_iter().step_by(stride).collect();
+        }
+        times
+            .into_iter()
+            .map(|t| t as f32)
+            .filter(|t| t.is_finite())
+            .collect()
     }
 
     /// The scene's segments (features, user files, generated code) with
-    /// its parameters baked in, for `shader::specialized_kernel_segments`;
-    /// `None` if the block cannot be baked.
-    pub fn specialized_segments(&self) -> Option<Vec<Segment>> {
+    /// its parameters baked in but for the `varying` slots, for
+    /// `shader::specialized_kernel_segments`; `None` if the block cannot be
+    /// baked.
+    pub fn specialized_segments(&self, varying: &[bool]) -> Option<Vec<Segment>> {
         let mut scene = vec![self.kernel_features()];
-        scene.extend(self.compiled.specialized_segments()?);
+        scene.extend(self.compiled.specialized_segments(varying)?);
         Some(scene)
     }
 

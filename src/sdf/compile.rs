@@ -184,12 +184,14 @@ impl CompiledScene {
         segments
     }
 
-    /// The same segments with every parameter slot a WGSL constant instead
-    /// of a buffer read: the code of a specialised kernel, which bakes a
-    /// still's values in as the GL peer writes its constants. `None` if a
-    /// value has no WGSL literal (a subnormal).
-    pub fn specialized_segments(&self) -> Option<Vec<Segment>> {
-        if !self.bakes() {
+    /// The same segments with every parameter slot that `varying` does not
+    /// mark a WGSL constant instead of a buffer read: the code of a
+    /// specialised kernel, which bakes a frame's values in as the GL peer
+    /// writes its constants, while the slots an animation changes are still
+    /// read from the block (a slot past `varying`'s end is baked). `None` if
+    /// the block cannot be baked (`bakes`).
+    pub fn specialized_segments(&self, varying: &[bool]) -> Option<Vec<Segment>> {
+        if !self.bakes(varying) {
             return None;
         }
         let mut segments = self.segments();
@@ -197,16 +199,40 @@ impl CompiledScene {
         generated.text = generate(
             &self.ir,
             self.params.len(),
-            SceneLayout {
-                camera: self.camera_slot,
-                shading: self.shading_slot,
-                lights: self.lights_slot,
-                light_count: (self.materials_slot - self.lights_slot) / 2,
-                materials: self.materials_slot,
-            },
-            Some(&self.params),
+            self.layout(),
+            Some(Baked {
+                values: &self.params,
+                varying,
+            }),
         );
         Some(segments)
+    }
+
+    fn layout(&self) -> SceneLayout {
+        SceneLayout {
+            camera: self.camera_slot,
+            shading: self.shading_slot,
+            lights: self.lights_slot,
+            light_count: (self.materials_slot - self.lights_slot) / 2,
+            materials: self.materials_slot,
+        }
+    }
+
+    /// The slot a constant index of the kernel's (`SCENE_CAMERA + 1u`)
+    /// names, for the tracer's reads of the camera and shading settings.
+    pub fn header_slot(&self, index: &str) -> Option<usize> {
+        let (name, offset) = match index.split_once('+') {
+            Some((name, offset)) => (name.trim(), offset.trim().strip_suffix('u')?.parse().ok()?),
+            None => (index.trim(), 0),
+        };
+        let first = match name {
+            "SCENE_CAMERA" => self.camera_slot,
+            "SCENE_SHADING" => self.shading_slot,
+            "SCENE_LIGHTS" => self.lights_slot,
+            "SCENE_MATERIALS" => self.materials_slot,
+            _ => return None,
+        };
+        Some(first + offset)
     }
 
     /// What pipelines are cached by: every source that depends on the scene.
@@ -1036,11 +1062,18 @@ pub const MAX_BAKED_SLOTS: usize = 2047;
 
 impl CompiledScene {
     /// Whether the parameter block can be baked in: small enough for one
-    /// array constructor, and every value a WGSL literal.
-    pub fn bakes(&self) -> bool {
+    /// array constructor, and every value of the slots
+    /// whose values are baked (those `varying` does not mark) a WGSL literal.
+    pub fn bakes(&self, varying: &[bool]) -> bool {
         self.params.len() <= MAX_BAKED_SLOTS
-            && self.params.iter().flatten().all(|v| wgsl_f32(*v).is_some())
+            && self.params.iter().enumerate().all(|(slot, values)| {
+                varies(varying, slot) || values.iter().all(|v| wgsl_f32(*v).is_some())
+            })
     }
+}
+
+fn varies(varying: &[bool], slot: usize) -> bool {
+    varying.get(slot).copied().unwrap_or(false)
 }
 
 /// A WGSL literal of exactly `value`'s bits; `None` for an infinity, a NaN
@@ -1057,10 +1090,18 @@ fn wgsl_vec4(values: &[f32; 4]) -> String {
     format!("vec4<f32>({x}, {y}, {z}, {w})")
 }
 
+/// A frame's parameter values for a specialised kernel, and the slots among
+/// them that it still reads from the block.
+#[derive(Clone, Copy)]
+struct Baked<'a> {
+    values: &'a [[f32; 4]],
+    varying: &'a [bool],
+}
+
 /// The parameter block's declaration, the shading layout's constants and
 /// `scene_map`. With `baked` values the block is a WGSL constant and the
-/// field reads them as literals.
-fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<&[[f32; 4]]>) -> String {
+/// field reads them as literals, but for the varying slots.
+fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<Baked<'_>>) -> String {
     let mut generator = Generator {
         body: String::new(),
         next: 0,
@@ -1069,14 +1110,19 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<&[[f32; 4]
     let mut out = String::new();
     let slots = slots.max(1);
     // Baked, `scene_params` is a constant and the block's buffer is read
-    // only at a run-time index (a light, a material): a constant array
-    // read that way becomes a copy of the whole array in every
-    // invocation's scratch memory.
+    // only at a run-time index (a light, a material) or for a varying slot:
+    // a constant array read at a run-time index becomes a copy of the whole
+    // array in every invocation's scratch memory.
     let buffer = match baked {
-        Some(values) => {
+        Some(Baked { values, varying }) => {
             writeln!(out, "const scene_params = array<vec4<f32>, {slots}>(").unwrap();
-            for value in values {
-                writeln!(out, "    {},", wgsl_vec4(value)).unwrap();
+            for (slot, value) in values.iter().enumerate() {
+                if varies(varying, slot) {
+                    // Read from the buffer (see bake_header_reads).
+                    writeln!(out, "    vec4<f32>(),").unwrap();
+                } else {
+                    writeln!(out, "    {},", wgsl_vec4(value)).unwrap();
+                }
             }
             if values.is_empty() {
                 writeln!(out, "    vec4<f32>(),").unwrap();
@@ -1107,8 +1153,11 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<&[[f32; 4]
     writeln!(out, "const SCENE_LIGHT_COUNT: u32 = {light_count}u;").unwrap();
     writeln!(out, "const SCENE_MATERIALS: u32 = {materials}u;\n").unwrap();
     let (body, fields) = localise_fields(&generator.body);
-    if let Some(values) = baked {
-        for slot in &fields {
+    let (constant, loaded): (Vec<usize>, Vec<usize>) = fields
+        .iter()
+        .partition(|slot| baked.is_some_and(|baked| !varies(baked.varying, **slot)));
+    if let Some(Baked { values, .. }) = baked {
+        for slot in &constant {
             writeln!(
                 out,
                 "const scene_field_{slot} = {};",
@@ -1116,26 +1165,25 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<&[[f32; 4]
             )
             .unwrap();
         }
-        out.push_str("\nfn scene_load_fields() {}\n");
-    } else {
-        // lavapipe (Mesa 22) loads a uniform lane by lane, bounds-checked, at
-        // every use: inside the march loop that cost more than the field
-        // itself. The kernel copies the slots the field reads into private
-        // variables once per invocation, from the same buffer bound as
-        // storage: a variable stored from uniform loads makes lavapipe
-        // recompile at every dispatch.
+    }
+    // lavapipe (Mesa 22) loads a uniform lane by lane, bounds-checked, at
+    // every use: inside the march loop that cost more than the field itself.
+    // The kernel copies the slots the field reads into private variables
+    // once per invocation, from the same buffer bound as storage: a variable
+    // stored from uniform loads makes lavapipe recompile at every dispatch.
+    if !loaded.is_empty() || baked.is_none() {
         out.push_str(
             "@group(0) @binding(3) var<storage, read> scene_fields: array<vec4<f32>>;\n\n",
         );
-        for slot in &fields {
-            writeln!(out, "var<private> scene_field_{slot}: vec4<f32>;").unwrap();
-        }
-        out.push_str("\nfn scene_load_fields() {\n");
-        for slot in &fields {
-            writeln!(out, "    scene_field_{slot} = scene_fields[{slot}];").unwrap();
-        }
-        out.push_str("}\n");
     }
+    for slot in &loaded {
+        writeln!(out, "var<private> scene_field_{slot}: vec4<f32>;").unwrap();
+    }
+    out.push_str("\nfn scene_load_fields() {\n");
+    for slot in &loaded {
+        writeln!(out, "    scene_field_{slot} = scene_fields[{slot}];").unwrap();
+    }
+    out.push_str("}\n");
     out.push_str("\nfn scene_map(p: vec3<f32>) -> vec2<f32> {\n");
     out.push_str(&body);
     writeln!(out, "    return {result};").unwrap();

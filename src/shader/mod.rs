@@ -61,11 +61,14 @@ pub fn segments_key(segments: &[Segment]) -> String {
 /// The whole kernel with a frame's push-constant values baked in: every
 /// read of `params.M` for M in `members` reads the constant `baked_params`,
 /// `constructor` (a `Params(...)` expression), so the driver sees literals
-/// and folds what depends on them.
+/// and folds what depends on them. The tracer's reads of the scene's
+/// constant block at an index for which `varies` holds (`SCENE_CAMERA + 1u`,
+/// a slot an animation changes) read the buffer instead.
 pub fn specialized_kernel_segments(
     scene: Vec<Segment>,
     constructor: &str,
     members: &[&str],
+    varies: impl FnMut(&str) -> bool,
 ) -> Vec<Segment> {
     let mut segments = library();
     segments.extend(scene);
@@ -75,9 +78,32 @@ pub fn specialized_kernel_segments(
     });
     segments.push(Segment {
         name: TRACE.0.to_owned(),
-        text: bake_params(TRACE.1, members),
+        text: bake_header_reads(&bake_params(TRACE.1, members), varies),
     });
     segments
+}
+
+/// `trace` with each `scene_params[INDEX]` for which `varies(INDEX)` holds
+/// read through `scene_param_at`, from the block's buffer.
+fn bake_header_reads(trace: &str, mut varies: impl FnMut(&str) -> bool) -> String {
+    const READ: &str = "scene_params[";
+    let mut out = String::with_capacity(trace.len());
+    let mut rest = trace;
+    while let Some(at) = rest.find(READ) {
+        out.push_str(&rest[..at]);
+        let after = &rest[at + READ.len()..];
+        let end = after.find(']').unwrap_or(after.len());
+        let index = &after[..end];
+        if varies(index) {
+            out.push_str(&format!("scene_param_at({index})"));
+            rest = &after[(end + 1).min(after.len())..];
+        } else {
+            out.push_str(READ);
+            rest = after;
+        }
+    }
+    out.push_str(rest);
+    out
 }
 
 /// `trace` with `params.M` read from `baked_params` for M in `members`.
@@ -103,4 +129,36 @@ fn bake_params(trace: &str, members: &[&str]) -> String {
     }
     out.push_str(rest);
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A specialised kernel of an animated scene reads the varying camera
+    /// and shading slots from the buffer only if every constant-block read
+    /// of the tracer names its slot in a way `header_slot` resolves.
+    #[test]
+    fn every_header_read_of_the_tracer_resolves_to_a_slot() {
+        let scene = crate::scene::Scene::parse(
+            "version = 1\n[object]\ntype = \"sphere\"\nradius = 1.0\n",
+            "t.toml",
+        )
+        .unwrap();
+        let mut indices = Vec::new();
+        bake_header_reads(TRACE.1, |index| {
+            indices.push(index.to_owned());
+            false
+        });
+        assert!(indices.len() >= 10, "{indices:?}");
+        for index in &indices {
+            assert!(
+                scene.compiled.header_slot(index).is_some(),
+                "trace.wgsl reads scene_params[{index}]"
+            );
+        }
+        let all = bake_header_reads(TRACE.1, |_| true);
+        assert!(!all.contains("scene_params["));
+        assert!(all.contains("scene_param_at(SCENE_CAMERA + 1u)"));
+    }
 }

@@ -191,6 +191,12 @@ pub struct FloorRatio {
     /// Case over floor.
     pub ratio: Option<f64>,
     pub case_ns_per_pixel: Option<f64>,
+    /// What the scene's default AOV set adds to the beauty-only time, timed
+    /// in the same alternation, against the floor that writes 4 planes.
+    pub aovs_added_ms: Option<f64>,
+    pub planes_floor_ms: Option<f64>,
+    /// AOVs added over the planes floor.
+    pub aovs_over_planes: Option<f64>,
 }
 
 /// The GL peer's figure, or why there is none.
@@ -380,22 +386,30 @@ fn against_floor(
     let (width, height) = (scene.width(), scene.height());
     let mut floors = Floors::new(session.renderer.device(), width, height)?;
     let beauty = AovSet::new([Aov::Beauty]);
-    let (mut floor_times, mut case_times) = (Vec::new(), Vec::new());
+    let defaults = AovSet::defaults_for(scene);
+    let mut times: [Vec<f64>; 4] = Default::default();
     for run in 0..options.warmup + options.runs.max(1) {
         let floor = floors.time(kernel)?;
         let case = session.renderer.render(scene, &beauty)?.timings.gpu;
+        let planes = floors.time(FloorKernel::Planes)?;
+        let with_aovs = session.renderer.render(scene, &defaults)?.timings.gpu;
         if run >= options.warmup {
-            floor_times.extend(floor.map(ms));
-            case_times.extend(case.map(ms));
+            for (list, time) in times.iter_mut().zip([floor, case, planes, with_aovs]) {
+                list.extend(time.map(ms));
+            }
         }
     }
-    let (floor_ms, case_ms) = (median(floor_times), median(case_times));
+    let [floor_ms, case_ms, planes_floor_ms, defaults_ms] = times.map(median);
+    let aovs_added_ms = defaults_ms.zip(case_ms).map(|(all, beauty)| all - beauty);
     Ok(FloorRatio {
         kernel: kernel.name(),
         floor_ms,
         case_ms,
         ratio: ratio(case_ms, floor_ms),
         case_ns_per_pixel: case_ms.map(|t| t * 1e6 / (f64::from(width) * f64::from(height))),
+        aovs_added_ms,
+        planes_floor_ms,
+        aovs_over_planes: ratio(aovs_added_ms, planes_floor_ms),
     })
 }
 
@@ -736,13 +750,13 @@ impl BenchReport {
         if !against.is_empty() {
             out.push_str(
                 "\nBeauty only, timed alternately with the floor that does the same work, and against the GL peers (the tutorial's GLSL verbatim, and with its shading after the loop):\n\n\
-                 | case | floor | floor ms | vkmarch ms | vkmarch / floor | ns per pixel | GL verbatim ms | GL after-loop ms | vs GL after-loop |\n\
-                 | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+                 | case | floor | floor ms | vkmarch ms | vkmarch / floor | ns per pixel | GL verbatim ms | GL after-loop ms | vs GL after-loop | default AOVs add ms | 4-plane floor ms | added / 4 planes |\n\
+                 | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
             );
             for (c, f) in against {
                 let after = c.gl_peer_after_loop.as_ref().and_then(|g| g.ms);
                 out.push_str(&format!(
-                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                     c.case,
                     f.kernel,
                     cell(f.floor_ms, 2),
@@ -752,6 +766,9 @@ impl BenchReport {
                     cell(c.gl_peer.as_ref().and_then(|g| g.ms), 1),
                     cell(after, 1),
                     times(ratio(after, f.case_ms)),
+                    cell(f.aovs_added_ms, 1),
+                    cell(f.planes_floor_ms, 1),
+                    times(f.aovs_over_planes),
                 ));
             }
         }

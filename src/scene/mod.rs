@@ -1385,7 +1385,7 @@ impl Scene {
         if !self.is_animated() {
             return Vec::new();
         }
-        const FRACTIONS: [f64; 2] = [0.318_309_886, 0.707_106_781];
+        const FRACTIONS: [f64; 2] = [std::f64::consts::FRAC_1_PI, std::f64::consts::FRAC_1_SQRT_2];
         let mut keys: Vec<f64> = self
             .file
             .animate

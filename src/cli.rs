@@ -209,15 +209,21 @@ pub struct RenderArgs {
     /// (overrides render.pixel_cone).
     #[arg(long, value_name = "K", allow_negative_numbers = true)]
     pub pixel_cone: Option<f32>,
-    /// Bake the scene's values into the kernel as constants: auto (for a
-    /// still, not for an animated scene), always or never (overrides
-    /// render.specialize).
+    /// Bake the scene's values into the kernel as constants: auto (every
+    /// value the animation leaves alone, so a sequence compiles once),
+    /// always (animated values too: a compile per frame) or never
+    /// (overrides render.specialize).
     #[arg(long, value_name = "WHEN")]
     pub specialize: Option<String>,
     /// Misses are RGB 0, A 0 whatever the background (sets
     /// render.transparent_background): a plate to composite over.
     #[arg(long)]
     pub transparent_background: bool,
+    /// Set a scene value by its dotted path, typed and checked as the
+    /// file's own value (repeatable): --set render.max_steps=128 --set
+    /// object.children.0.radius=0.5; VALUE is TOML, or else a string.
+    #[arg(long = "set", value_name = "KEY=VALUE", allow_hyphen_values = true)]
+    pub set: Vec<String>,
     /// The depth (Z) of misses, or inf (overrides render.miss_depth; 1e10
     /// by default, finite so that filtered depth stays a number).
     #[arg(long, value_name = "DEPTH", allow_negative_numbers = true)]
@@ -526,7 +532,15 @@ fn choice<T: clap::ValueEnum>(flag: &str, value: Option<&str>) -> anyhow::Result
 }
 
 fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
-    let scene = Scene::load(&args.scene)?;
+    let overrides = args
+        .set
+        .iter()
+        .map(|text| {
+            text.parse::<vkmarch::scene::overrides::Override>()
+                .map_err(|err| anyhow::anyhow!("--set {text}: {err}"))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let scene = Scene::load(&args.scene)?.with_overrides(&overrides)?;
     let scene = scene
         .with_resolution(args.width, args.height)
         .map_err(|err| {

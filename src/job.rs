@@ -455,6 +455,7 @@ impl Session {
         RenderStats {
             vkmarch_version: env!("CARGO_PKG_VERSION"),
             scene: request.scene.source.clone(),
+            overrides: request.scene.overrides().to_vec(),
             width: request.scene.width(),
             height: request.scene.height(),
             device: info.name.clone(),
@@ -636,6 +637,11 @@ fn exr_metadata(request: &RenderRequest, session: &Session) -> ExrMetadata {
             session.renderer.device().info().name.as_str().into(),
         ),
     ];
+    // Only where there are some, so other files keep their bytes.
+    if !request.scene.overrides().is_empty() {
+        let overrides = request.scene.overrides().join("; ");
+        attributes.push(("overrides".into(), overrides.into()));
+    }
     if render.tracer == Tracer::Enhanced {
         attributes.push(("overRelaxation".into(), render.over_relaxation.into()));
         attributes.push(("pixelCone".into(), render.pixel_cone.into()));

@@ -79,6 +79,8 @@ pub fn reset_peak_resident() -> bool {
 pub struct RenderStats {
     pub vkmarch_version: &'static str,
     pub scene: String,
+    /// The `--set KEY=VALUE` overrides applied to the scene, as given.
+    pub overrides: Vec<String>,
     pub width: u32,
     pub height: u32,
     pub device: String,

@@ -117,6 +117,17 @@ fn job_from(
                 index + 1
             )
         };
+        // Each override is a flag of its own: a value may hold commas.
+        if let ("set", toml::Value::Array(items)) = (key.as_str(), value.get_ref()) {
+            for item in items {
+                let toml::Value::String(text) = item else {
+                    bail!("{}: each override is a \"KEY=VALUE\" string", at());
+                };
+                flags.push(("--set".into(), *key_line));
+                argv.push(format!("--set={text}"));
+            }
+            continue;
+        }
         let text = match value.get_ref() {
             toml::Value::String(s) => s.clone(),
             toml::Value::Integer(n) => n.to_string(),

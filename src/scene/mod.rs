@@ -10,6 +10,7 @@ mod blame;
 mod features;
 mod locate;
 pub mod node;
+pub mod overrides;
 mod projection;
 mod suggest;
 
@@ -853,6 +854,8 @@ struct Origin {
     format: Format,
     base: PathBuf,
     user_code: OnceLock<(Vec<UserSource>, Vec<String>)>,
+    /// The `--set` overrides applied to the text, as given.
+    overrides: Vec<String>,
 }
 
 /// Why a scene could not be used, with where in which file.
@@ -1042,6 +1045,7 @@ impl Scene {
             format,
             base: base.to_owned(),
             user_code: OnceLock::new(),
+            overrides: Vec::new(),
         });
         Self::from_file(file, source_name, origin, 0.0)
     }
@@ -1067,6 +1071,68 @@ impl Scene {
         )?;
         scene.samples = Arc::clone(&self.samples);
         Ok(scene)
+    }
+
+    /// Replaces values by their dotted paths, as `--set` does: each is typed
+    /// and validated exactly as the file's own value would be, and an error
+    /// it causes names the override (`--set KEY=VALUE: ...`).
+    pub fn with_overrides(self, overrides: &[overrides::Override]) -> Result<Self, SceneError> {
+        if overrides.is_empty() {
+            return Ok(self);
+        }
+        let named = |o: &overrides::Override, message: String| SceneError {
+            source_name: format!("--set {}", o.text),
+            line: None,
+            column: None,
+            key: Some(o.key.clone()),
+            message,
+        };
+        let mut document = toml::Value::try_from(&self.file).map_err(|err| SceneError {
+            source_name: self.source.clone(),
+            line: None,
+            column: None,
+            key: None,
+            message: format!("the scene cannot be edited by --set: {err}"),
+        })?;
+        let mut file = self.file.clone();
+        for o in overrides {
+            overrides::apply(&mut document, &o.key, o.value.clone()).map_err(|m| named(o, m))?;
+            file = document
+                .clone()
+                .try_into()
+                .map_err(|err: toml::de::Error| {
+                    named(o, suggest::with_suggestion(err.message().trim()))
+                })?;
+        }
+        let origin = Arc::new(Origin {
+            text: self.origin.text.clone(),
+            format: self.origin.format,
+            base: self.origin.base.clone(),
+            user_code: OnceLock::new(),
+            overrides: overrides.iter().map(|o| o.text.clone()).collect(),
+        });
+        Self::from_file(file, &self.source, origin, self.time).map_err(|err| {
+            let culprit = err.key.as_deref().and_then(|key| {
+                overrides
+                    .iter()
+                    .rev()
+                    .find(|o| overrides::concerns(&o.key, key))
+            });
+            match culprit {
+                Some(o) => SceneError {
+                    source_name: format!("--set {}", o.text),
+                    line: None,
+                    column: None,
+                    ..err
+                },
+                None => err,
+            }
+        })
+    }
+
+    /// The `--set` overrides this scene was made with, as given.
+    pub fn overrides(&self) -> &[String] {
+        &self.origin.overrides
     }
 
     /// Replaces the resolution, as `--width`/`--height` do, and re-validates it.
@@ -1423,12 +1489,17 @@ impl Scene {
         Some(scene)
     }
 
-    /// MurmurHash3 of the scene file's text, as hex: tells renders of
-    /// different versions of a file apart.
+    /// MurmurHash3 of the scene file's text and its `--set` overrides, as
+    /// hex: tells renders of different versions of a scene apart.
     pub fn content_hash(&self) -> String {
+        let mut content = self.origin.text.clone();
+        for text in &self.origin.overrides {
+            content.push_str("\n--set ");
+            content.push_str(text);
+        }
         format!(
             "{:08x}",
-            crate::cryptomatte::murmur3_32(self.origin.text.as_bytes(), 0)
+            crate::cryptomatte::murmur3_32(content.as_bytes(), 0)
         )
     }
 

@@ -15,6 +15,12 @@ use serde::de::DeserializeOwned;
 /// moment even for an enormous document (each try parses all of it).
 const MAX_TRIES: usize = 400;
 
+/// Values deserialized at most over all tries (a try of a document of `n`
+/// values costs `n`): large documents get fewer tries, so that finding the
+/// culprit costs a bounded multiple of one parse, however many keys the
+/// document has. 400 tries of a 5,000-value scene; 9 of one of 200,000.
+const MAX_WORK: usize = 2_000_000;
+
 /// A parsed document as a plain tree of maps, arrays and values.
 pub(super) trait Tree: Clone {
     /// The error of deserializing the whole document as `T`, if any.
@@ -29,6 +35,79 @@ pub(super) trait Tree: Clone {
     fn element(&self, index: usize) -> Option<&Self>;
     fn element_mut(&mut self, index: usize) -> Option<&mut Self>;
     fn keep(&mut self, range: Range<usize>);
+}
+
+/// How many values (tables, arrays and scalars) `document` holds.
+fn size<V: Tree>(document: &V) -> usize {
+    let mut count = 0;
+    let mut pending = vec![document];
+    while let Some(value) = pending.pop() {
+        count += 1;
+        if let Some(keys) = value.keys() {
+            pending.extend(keys.iter().filter_map(|key| value.child(key)));
+        } else {
+            pending.extend((0..).map_while(|i| value.element(i)));
+        }
+    }
+    count
+}
+
+/// The path of the one key called `name` in `document`, or `None` when
+/// there is none or more than one. One walk over the document: an unknown
+/// key that occurs once needs no tries at all.
+fn only_key_named<V: Tree>(document: &V, name: &str) -> Option<Vec<String>> {
+    let mut found = None;
+    let mut pending: Vec<(&V, Vec<String>)> = vec![(document, Vec::new())];
+    while let Some((value, path)) = pending.pop() {
+        if let Some(keys) = value.keys() {
+            for key in keys {
+                let Some(child) = value.child(&key) else {
+                    continue;
+                };
+                let mut at = path.clone();
+                at.push(key.clone());
+                if key == name {
+                    if found.is_some() {
+                        return None;
+                    }
+                    found = Some(at.clone());
+                }
+                if child.keys().is_some() || child.element(0).is_some() {
+                    pending.push((child, at));
+                }
+            }
+        } else {
+            for (i, item) in (0..)
+                .map_while(|i| value.element(i).map(|v| (i, v)))
+                .collect::<Vec<_>>()
+            {
+                if item.keys().is_some() || item.element(0).is_some() {
+                    let mut at = path.clone();
+                    at.push(i.to_string());
+                    pending.push((item, at));
+                }
+            }
+        }
+    }
+    found
+}
+
+/// The key path a deserialization `message` about `document` is about: for
+/// an unknown field whose name occurs once in the document, that key (found
+/// in one walk); otherwise what `culprit` finds.
+pub(super) fn blame<T: DeserializeOwned, V: Tree>(
+    document: V,
+    message: &str,
+    unknown_variant: bool,
+) -> Option<Vec<String>> {
+    let unknown = message
+        .strip_prefix("unknown field `")
+        .and_then(|rest| rest.split_once('`'))
+        .map(|(name, _)| name);
+    if let Some(path) = unknown.and_then(|name| only_key_named(&document, name)) {
+        return Some(path);
+    }
+    culprit::<T, V>(document, unknown_variant)
 }
 
 #[derive(Clone)]
@@ -60,12 +139,13 @@ pub(super) fn culprit<T: DeserializeOwned, V: Tree>(
     mut document: V,
     unknown_variant: bool,
 ) -> Option<Vec<String>> {
+    let max_tries = MAX_TRIES.min((MAX_WORK / size(&document)).max(2));
     let target = document.error::<T>()?;
     let missing = target.starts_with("missing field");
     let mut tries = 1;
     let mut still_fails = |document: &V| {
         tries += 1;
-        (tries <= MAX_TRIES).then(|| document.error::<T>().as_deref() == Some(target.as_str()))
+        (tries <= max_tries).then(|| document.error::<T>().as_deref() == Some(target.as_str()))
     };
     let mut path: Vec<Step> = Vec::new();
     let mut shown: Vec<String> = Vec::new();

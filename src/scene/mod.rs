@@ -991,10 +991,9 @@ impl Scene {
                 }
                 // Blame needs the text as a tree; where it is not one (a
                 // number too large for it), the position names the key.
-                let key = match toml::from_str::<toml::Value>(text)
-                    .ok()
-                    .and_then(|tree| blame::culprit::<SceneFile, _>(tree, about_variant(&message)))
-                {
+                let key = match toml::from_str::<toml::Value>(text).ok().and_then(|tree| {
+                    blame::blame::<SceneFile, _>(tree, &message, about_variant(&message))
+                }) {
                     Some(key) => Some(key).filter(|key| !key.is_empty()),
                     None => at.and_then(|offset| locate::key_at(text, offset)),
                 };
@@ -1020,7 +1019,9 @@ impl Scene {
                     .is_data()
                     .then(|| serde_json::from_str::<serde_json::Value>(text).ok())
                     .flatten()
-                    .and_then(|tree| blame::culprit::<SceneFile, _>(tree, about_variant(message)));
+                    .and_then(|tree| {
+                        blame::blame::<SceneFile, _>(tree, message, about_variant(message))
+                    });
                 syntax_error(Some(err.line()), Some(err.column()), key, message)
             })?,
         };

@@ -11,8 +11,10 @@ use crate::scene::Scene;
 /// A gradient this far above 1 counts as the field overstating distances.
 pub const OVERSTATED_GRADIENT: f32 = 1.05;
 
-/// Shares below this are not worth a line of advice.
-const NOTICEABLE: f64 = 0.001;
+/// Shares at or below this are not worth a line of advice: 0.1% of the
+/// pixels (of the hits, for the gradient), so one stray pixel in a
+/// 480x360 frame (1 in 172,800) says nothing, while 173 would.
+pub const NOTICEABLE: f64 = 0.001;
 
 /// The march settings the advice refers to, from a scene or read back from
 /// a file's header.
@@ -51,6 +53,7 @@ pub struct DiagnosticsTally {
     has_gradient: bool,
     has_termination: bool,
     overshoots: Option<u64>,
+    overshot_pixels: u64,
     sdf_evaluations: Option<u64>,
 }
 
@@ -67,6 +70,7 @@ impl DiagnosticsTally {
             has_gradient: false,
             has_termination: false,
             overshoots: None,
+            overshot_pixels: 0,
             sdf_evaluations: None,
         }
     }
@@ -111,6 +115,7 @@ impl DiagnosticsTally {
                 .fold(0u64, |sum, v| sum.saturating_add(*v as u64))
         };
         if let Some(band) = frame.channel("overshoot.Y") {
+            self.overshot_pixels += band.iter().filter(|v| **v > 0.0).count() as u64;
             let sum = total(band);
             self.overshoots = Some(self.overshoots.unwrap_or(0).saturating_add(sum));
         }
@@ -141,6 +146,9 @@ impl DiagnosticsTally {
                 .then(|| self.overstated as f64 / self.hits.max(1) as f64),
             worst_gradient: self.has_gradient.then_some(self.worst),
             overshoots: self.overshoots,
+            overshot_fraction: self
+                .overshoots
+                .map(|_| self.overshot_pixels as f64 / self.pixels.max(1) as f64),
             near_misses: self.near_misses,
             sdf_evaluations: self.sdf_evaluations,
             advice: Vec::new(),
@@ -163,6 +171,9 @@ pub struct Diagnostics {
     /// Steps from outside a surface to inside it, over every primary ray;
     /// absent without the `overshoot` AOV.
     pub overshoots: Option<u64>,
+    /// Share of pixels whose primary ray stepped through a surface at least
+    /// once; absent without the `overshoot` AOV.
+    pub overshot_fraction: Option<f64>,
     /// Misses that passed the maximum distance still close to a surface.
     pub near_misses: u64,
     /// SDF evaluations of every ray of every pixel (march, normals, shadow
@@ -213,11 +224,14 @@ impl Diagnostics {
                 ));
             }
         }
-        if let Some(overshoots) = self.overshoots.filter(|n| *n > 0) {
-            advice.push(format!(
-                "{overshoots} step(s) went through a surface: lower render.step_scale (now {})",
-                render.step_scale
-            ));
+        if let (Some(overshoots), Some(share)) = (self.overshoots, self.overshot_fraction) {
+            if share > NOTICEABLE {
+                advice.push(format!(
+                    "{overshoots} step(s) went through a surface ({} of pixels): lower render.step_scale (now {})",
+                    percent(share),
+                    render.step_scale
+                ));
+            }
         }
         if self.near_misses as f64 > NOTICEABLE * self.pixels as f64 {
             advice.push(format!(
@@ -328,7 +342,7 @@ mod tests {
         assert_eq!(d.out_of_steps_fraction, 0.25);
         let advice = d.advice.join("\n");
         assert!(
-            advice.contains("25.00% of pixels ran out of steps: raise render.max_steps (now 32)"),
+            advice.contains("25.00% of pixels ran out of steps: raise render.max_steps (now 256)"),
             "{advice}"
         );
         assert!(
@@ -336,11 +350,101 @@ mod tests {
             "{advice}"
         );
         assert!(
-            advice.contains("1 step(s) went through a surface"),
+            advice.contains("1 step(s) went through a surface (25.00% of pixels)"),
             "{advice}"
         );
         // A tracer that already divides by 2 needs no lipschitz advice.
         let d = Diagnostics::of(&f, &scene("lipschitz = 2.0"));
         assert!(!d.advice.join("\n").contains("lipschitz"), "{:?}", d.advice);
+    }
+
+    /// A frame of 480x360 pixels (172,800), `bad` of them showing every
+    /// problem at once: out of steps, a gradient of 2 (hits), a step
+    /// through the surface, a near miss past the maximum distance.
+    fn frame_with_bad_pixels(bad: usize) -> Frame {
+        let pixels = 480 * 360;
+        let aovs = AovSet::new([
+            Aov::Termination,
+            Aov::Residual,
+            Aov::T,
+            Aov::Grad,
+            Aov::Overshoot,
+        ]);
+        let mut frame = Frame::zeroed(480, 360, &aovs);
+        let mut set = |aov: Aov, value: &dyn Fn(usize) -> f32| {
+            frame.layer_mut(aov).unwrap().channels[0] = (0..pixels).map(value).collect();
+        };
+        // Pixels 0..bad ran out of steps, bad..2 bad are near misses, the
+        // rest hit, and of those 2 bad..3 bad overstate and overshoot.
+        let (a, b, c) = (bad, 2 * bad, 3 * bad);
+        set(Aov::Termination, &|i| match i {
+            i if i < a => 2.0,
+            i if i < b => 0.0,
+            _ => 1.0,
+        });
+        set(Aov::Residual, &|i| {
+            if (a..b).contains(&i) {
+                0.002
+            } else {
+                0.0
+            }
+        });
+        set(Aov::T, &|i| if (a..b).contains(&i) { 2000.0 } else { 1.0 });
+        set(Aov::Grad, &|i| if (b..c).contains(&i) { 2.0 } else { 1.0 });
+        set(Aov::Overshoot, &|i| {
+            if (b..c).contains(&i) {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        frame
+    }
+
+    #[test]
+    fn one_pixel_in_172800_gives_no_advice_and_one_percent_does() {
+        let settings = scene("lipschitz = 1.0");
+        let d = Diagnostics::of(&frame_with_bad_pixels(1), &settings);
+        assert_eq!(d.pixels, 172_800);
+        assert_eq!(d.overshoots, Some(1));
+        assert_eq!(d.near_misses, 1);
+        assert_eq!(d.out_of_steps_fraction, 1.0 / 172_800.0);
+        assert_eq!(d.overshot_fraction, Some(1.0 / 172_800.0));
+        assert_eq!(d.overstated_fraction, Some(1.0 / 172_798.0));
+        assert_eq!(d.advice, Vec::<String>::new());
+
+        // 1728 pixels (1%) of each: every line of advice, with its share.
+        let d = Diagnostics::of(&frame_with_bad_pixels(1728), &settings);
+        assert_eq!(d.advice.len(), 4, "{:?}", d.advice);
+        assert!(
+            d.advice[0].starts_with("1.00% of pixels ran out of steps"),
+            "{:?}",
+            d.advice
+        );
+        assert!(
+            d.advice[1].starts_with("1.02% of hits see a gradient above 1.05 (worst 2.000)"),
+            "{:?}",
+            d.advice
+        );
+        assert_eq!(
+            d.advice[2],
+            "1728 step(s) went through a surface (1.00% of pixels): lower render.step_scale (now 1)"
+        );
+        assert!(
+            d.advice[3].starts_with("1728 rays passed render.max_distance"),
+            "{:?}",
+            d.advice
+        );
+
+        // Just at the threshold (0.1%, 172.8 pixels): 172 say nothing, 174 do.
+        assert!(Diagnostics::of(&frame_with_bad_pixels(172), &settings)
+            .advice
+            .is_empty());
+        assert_eq!(
+            Diagnostics::of(&frame_with_bad_pixels(174), &settings)
+                .advice
+                .len(),
+            4
+        );
     }
 }

@@ -238,7 +238,7 @@ mod tests {
         };
         let word = |at: usize| u32::from_le_bytes(block.bytes()[at..at + 4].try_into().unwrap());
         assert_eq!(word(offset("tile_origin") + 4), 16);
-        assert_eq!(word(offset("max_steps")), 32);
+        assert_eq!(word(offset("max_steps")), crate::scene::DEFAULT_MAX_STEPS);
         assert_eq!(f32::from_bits(word(offset("max_distance"))), 1000.0);
         assert_eq!(f32::from_bits(word(offset("over_relaxation"))), 1.4);
         // The tutorial camera at 720x720: a pixel's half-width at t = 1.

@@ -280,6 +280,23 @@ pub enum Specialize {
     Never,
 }
 
+/// March iterations of a scene that does not say (`render.max_steps`):
+/// enough that the examples, stripped of their own setting, render at
+/// 160x120 with no ray out of steps (at 128, `lit`, `fifty-blend` and
+/// `rock` still leave 0.005%, 0.005% and 0.14%; at the tutorial's 32, up to
+/// 23%). A ray stops at its hit or miss, so the budget costs only the rays
+/// that need it. The seed presets say 32, the tutorial's, explicitly.
+pub const DEFAULT_MAX_STEPS: u32 = 256;
+
+/// The vertical field of view, in degrees, of a `look-at` or `orbit`
+/// camera that does not say: a normal lens (about 43 mm on 35 mm film),
+/// as in the format's examples.
+pub const DEFAULT_FOV: f32 = 45.0;
+
+fn default_fov() -> f32 {
+    DEFAULT_FOV
+}
+
 /// The default depth of a miss, as Blender writes for its background: far
 /// beyond any scene yet finite, so filtered depth stays a number.
 pub const DEFAULT_MISS_DEPTH: f32 = 1e10;
@@ -289,7 +306,7 @@ impl Default for RenderSection {
         Self {
             width: 720,
             height: 720,
-            max_steps: 32,
+            max_steps: DEFAULT_MAX_STEPS,
             hit_epsilon: 0.001,
             max_distance: 1000.0,
             step_scale: 1.0,
@@ -336,6 +353,7 @@ pub enum Camera {
         target: [f32; 3],
         #[serde(default = "y_up")]
         up: [f32; 3],
+        #[serde(default = "default_fov")]
         fov: f32,
     },
     /// Parallel rays along the view direction; `height` world units fill the
@@ -356,6 +374,7 @@ pub enum Camera {
         radius: f32,
         #[serde(default)]
         elevation: f32,
+        #[serde(default = "default_fov")]
         fov: f32,
         #[serde(default = "y_up")]
         up: [f32; 3],
@@ -1960,6 +1979,28 @@ fn collect_wgsl<'a>(node: &'a Node, path: Vec<String>, out: &mut Vec<(Vec<String
 mod tests {
     use super::*;
 
+    #[test]
+    fn a_look_at_or_orbit_camera_without_fov_sees_45_degrees() {
+        let sphere = "[object]\ntype = \"sphere\"\nradius = 1.0\n";
+        let look_at = "version = 1\n[camera]\ntype = \"look-at\"\nposition = [0.0, 0.0, -5.0]\ntarget = [0.0, 0.0, 0.0]\n";
+        let scene = Scene::parse(&format!("{look_at}{sphere}"), "s.toml").unwrap();
+        assert_eq!(
+            scene.file.camera,
+            Camera::LookAt {
+                position: [0.0, 0.0, -5.0],
+                target: [0.0; 3],
+                up: [0.0, 1.0, 0.0],
+                fov: 45.0
+            }
+        );
+        // Same slots as a camera that says 45.
+        let said = Scene::parse(&format!("{look_at}fov = 45.0\n{sphere}"), "s.toml").unwrap();
+        assert_eq!(scene.compiled.params, said.compiled.params);
+        let orbit = "version = 1\n[camera]\ntype = \"orbit\"\ntarget = [0.0, 0.0, 0.0]\nradius = 5.0\nperiod = 4.0\n";
+        let scene = Scene::parse(&format!("{orbit}{sphere}"), "s.toml").unwrap();
+        assert!(matches!(scene.file.camera, Camera::Orbit { fov, .. } if fov == 45.0));
+    }
+
     const DISPLACED: &str = r#"
 version = 1
 [object]
@@ -1973,10 +2014,10 @@ radius = 1.0
 "#;
 
     #[test]
-    fn defaults_are_the_tutorial() {
+    fn defaults_are_the_tutorial_but_for_the_step_budget() {
         let scene = Scene::parse(DISPLACED, "s.toml").unwrap();
         assert_eq!(scene.file.render, RenderSection::default());
-        assert_eq!(scene.file.render.max_steps, 32);
+        assert_eq!(scene.file.render.max_steps, 256);
         // sines displacement: 1 + amplitude * frequency * sqrt(3)
         let expected = 1.0 + 0.25 * 5.0 * 3f32.sqrt();
         assert!((scene.lipschitz() - expected).abs() < 1e-6);

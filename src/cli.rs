@@ -417,7 +417,10 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     if let Some(path) = &args.emit_spirv {
         let bytes: Vec<u8> = kernel.words.iter().flat_map(|w| w.to_le_bytes()).collect();
         vkmarch::output::check_output_path(path).context("--emit-spirv")?;
+        let folders =
+            vkmarch::output::OutputFolders::create([path.as_path()]).context("--emit-spirv")?;
         vkmarch::output::StagedFile::write(path, &bytes)?.commit()?;
+        folders.keep();
     }
     let mut out = String::new();
     if args.emit_wgsl {

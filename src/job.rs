@@ -314,6 +314,10 @@ impl Session {
             frame
         });
         let mut tally = DiagnosticsTally::new(MarchSettings::of(&request.scene));
+        // Before the staged files, so that it drops after them: a failure
+        // removes the temporaries, then the folders made for them.
+        let folders =
+            output::OutputFolders::create(request.output_paths().iter().map(PathBuf::as_path))?;
         let mut staged = Vec::new();
         let mut exr_files = Vec::new();
         for (path, aov) in request.exr_files() {
@@ -437,6 +441,7 @@ impl Session {
         for file in staged {
             file.commit()?;
         }
+        folders.keep();
         stats.total_ms = millis(started.elapsed());
         Ok(stats)
     }

@@ -796,18 +796,40 @@ fn rows() -> Vec<Row> {
     ));
 
     // ---- output paths ----
-    rows.push(flag_row(
-        "output/path: missing folder",
-        &["--stats", "{out}/no/such/stats.json"],
-        &["--stats: ", "the folder ", "no/such does not exist"],
-    ));
+    // Missing folders are made (tests/cli.rs), but not through a file.
+    rows.push(
+        flag_row(
+            "output/path: a folder that cannot be made (a file is in the way)",
+            &["--stats", "{out}/file/no/such/stats.json"],
+            &[
+                "--stats: ",
+                "/out/file/no/such: cannot create this folder: ",
+                "/out/file is a file, not a folder",
+            ],
+        )
+        .setup(|_, out| std::fs::write(out.join("file"), b"x").unwrap()),
+    );
     rows.push(
         row(
-            "output/path: missing folder for -o",
-            &["render", "{in}/scene.toml", "-o", "{out}/missing/out.exr"],
-            &["-o/--output: ", "missing does not exist"],
+            "output/path: -o in a file, not a folder",
+            &["render", "{in}/scene.toml", "-o", "{out}/file/out.exr"],
+            &[
+                "-o/--output: ",
+                "/out/file: cannot create this folder: ",
+                "is a file, not a folder",
+            ],
         )
-        .file("scene.toml", small_scene()),
+        .file("scene.toml", small_scene())
+        .setup(|_, out| std::fs::write(out.join("file"), b"x").unwrap()),
+    );
+    rows.push(
+        row(
+            "output/path: a folder even root cannot make (sysfs)",
+            &["render", "{in}/scene.toml", "-o", "/sys/vkmarch-no/out.exr"],
+            &["-o/--output: /sys/vkmarch-no: cannot create this folder: /sys is not writable"],
+        )
+        .file("scene.toml", small_scene())
+        .setup(|_, _| assert!(std::fs::create_dir("/sys/vkmarch-probe").is_err())),
     );
     rows.push(
         row(
@@ -900,11 +922,12 @@ fn rows() -> Vec<Row> {
                 "check",
                 "{in}/scene.toml",
                 "--emit-spirv",
-                "{out}/no/kernel.spv",
+                "{out}/file/kernel.spv",
             ],
-            &["--emit-spirv: ", "does not exist"],
+            &["--emit-spirv: ", "is a file, not a folder"],
         )
-        .file("scene.toml", small_scene()),
+        .file("scene.toml", small_scene())
+        .setup(|_, out| std::fs::write(out.join("file"), b"x").unwrap()),
     );
 
     // ---- EXR files for inspect ----

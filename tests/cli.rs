@@ -318,11 +318,18 @@ fn flag_errors() {
 fn output_path_errors() {
     let dir = common::scratch_dir("cli-outputs");
     let scene = "examples/seed/flat.toml";
-    let nested = dir.join("no/such/folder/out.exr");
+    // Missing folders are made, but not through a file.
+    let blocked = common::scratch_dir("cli-outputs-blocked");
+    std::fs::write(blocked.join("file"), b"x").unwrap();
+    let nested = blocked.join("file/such/folder/out.exr");
     assert_fails(
         &dir,
         &["render", scene, "-o", nested.to_str().unwrap()],
-        &["does not exist"],
+        &[&format!(
+            "-o/--output: {}: cannot create this folder: {} is a file, not a folder",
+            blocked.join("file/such/folder").display(),
+            blocked.join("file").display()
+        )],
     );
     assert_fails(
         &dir,
@@ -330,7 +337,7 @@ fn output_path_errors() {
         &["is a folder"],
     );
     let out = dir.join("out.exr");
-    let png_missing = dir.join("missing/out.png");
+    let png_blocked = blocked.join("file/out.png");
     assert_fails(
         &dir,
         &[
@@ -339,10 +346,11 @@ fn output_path_errors() {
             "-o",
             out.to_str().unwrap(),
             "--png",
-            png_missing.to_str().unwrap(),
+            png_blocked.to_str().unwrap(),
         ],
-        &["out.png", "does not exist"],
+        &["--png: ", "is a file, not a folder"],
     );
+    assert_eq!(common::files_in(&blocked), ["file"]);
     // A folder that refuses new files even to root (sysfs), where there is one.
     let locked = Path::new("/sys/vkmarch-probe");
     if std::fs::File::create(locked).is_err() {
@@ -352,6 +360,146 @@ fn output_path_errors() {
             &["/sys", "not writable"],
         );
     }
+}
+
+/// Every file under `dir`, relative to it, folders left out.
+fn files_under(dir: &Path) -> Vec<String> {
+    let mut found = Vec::new();
+    let mut pending = vec![dir.to_owned()];
+    while let Some(folder) = pending.pop() {
+        for entry in std::fs::read_dir(&folder).unwrap().flatten() {
+            if entry.file_type().unwrap().is_dir() {
+                pending.push(entry.path());
+            } else {
+                let path = entry.path();
+                found.push(path.strip_prefix(dir).unwrap().display().to_string());
+            }
+        }
+    }
+    found.sort();
+    found
+}
+
+#[test]
+fn missing_output_folders_are_made_for_every_output() {
+    if !common::vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("cli-folders");
+    let at = |p: &str| dir.join(p).display().to_string();
+    let (exr, png, sheet, stats) = (
+        at("renders/exr/x.exr"),
+        at("renders/png/x.png"),
+        at("sheets/deep/er/sheet.png"),
+        at("stats/x.json"),
+    );
+    let output = vkmarch(&[
+        "render",
+        "examples/seed/flat.toml",
+        "--width",
+        "16",
+        "--height",
+        "16",
+        "-o",
+        &exr,
+        "--png",
+        &png,
+        "--png-aov",
+        "steps",
+        "--contact-sheet",
+        &sheet,
+        "--stats",
+        &stats,
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert_eq!(
+        files_under(&dir),
+        [
+            "renders/exr/x.exr",
+            "renders/png/x.png",
+            "renders/png/x.steps.png",
+            "sheets/deep/er/sheet.png",
+            "stats/x.json",
+        ]
+    );
+    // A sequence with --split-aovs.
+    let frames = at("seq/deep/f_#.exr");
+    let output = vkmarch(&[
+        "render",
+        "examples/orbit.toml",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--frames",
+        "0..2",
+        "--aov",
+        "beauty,steps",
+        "--split-aovs",
+        "-o",
+        &frames,
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let seq: Vec<String> = files_under(&dir)
+        .into_iter()
+        .filter(|f| f.starts_with("seq/"))
+        .collect();
+    assert_eq!(
+        seq,
+        [
+            "seq/deep/f_0.beauty.exr",
+            "seq/deep/f_0.steps.exr",
+            "seq/deep/f_1.beauty.exr",
+            "seq/deep/f_1.steps.exr"
+        ]
+    );
+    // A render that fails on the device leaves no folder it made behind.
+    let failed = common::scratch_dir("cli-folders-failed");
+    let output = vkmarch(&[
+        "render",
+        "examples/seed/flat.toml",
+        "--width",
+        "16",
+        "--height",
+        "16",
+        "--max-device-memory",
+        "0.001",
+        "-o",
+        &failed.join("new/folder/x.exr").display().to_string(),
+    ]);
+    assert!(!output.status.success());
+    assert_eq!(
+        std::fs::read_dir(&failed).unwrap().count(),
+        0,
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    // Batch outputs and the batch's report.
+    let manifest = write(
+        &failed,
+        "jobs.toml",
+        format!(
+            "[[job]]\nscene = \"examples/seed/flat.toml\"\nwidth = 8\nheight = 8\noutput = \"{}\"\n",
+            at("batch/a/x.exr")
+        )
+        .as_bytes(),
+    );
+    let report = at("batch/report/r.json");
+    let output = vkmarch(&["batch", manifest.to_str().unwrap(), "--report", &report]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(dir.join("batch/a/x.exr").is_file() && dir.join("batch/report/r.json").is_file());
 }
 
 #[test]
@@ -579,8 +727,10 @@ fn sequence_flag_errors() {
         args.extend_from_slice(flags);
         assert_fails(&dir, &args, &[expected]);
     }
-    // A frame whose output folder is missing fails before the first frame.
-    let missing = dir.join("no/such/f_#.exr");
+    // A frame whose output folder cannot be made fails before the first frame.
+    let blocked = common::scratch_dir("cli-sequence-blocked");
+    std::fs::write(blocked.join("file"), b"x").unwrap();
+    let missing = blocked.join("file/such/f_#.exr");
     assert_fails(
         &dir,
         &[
@@ -591,8 +741,9 @@ fn sequence_flag_errors() {
             "-o",
             missing.to_str().unwrap(),
         ],
-        &["does not exist"],
+        &["cannot create this folder", "is a file, not a folder"],
     );
+    assert_eq!(common::files_in(&blocked), ["file"]);
     // A value that goes bad late in the sequence fails before any frame.
     let valid = std::fs::read_to_string(common::repo_path("examples/orbit.toml")).unwrap();
     let shrinking = write(

@@ -355,7 +355,10 @@ pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<Option<std::sync::Arc<
             super::print_out(&format!("{}\n", String::from_utf8_lossy(&json)))?;
         }
         Some(path) => {
+            let folders =
+                vkmarch::output::OutputFolders::create([path.as_path()]).context("--report")?;
             vkmarch::output::StagedFile::write(path, &json)?.commit()?;
+            folders.keep();
         }
         None => {}
     }

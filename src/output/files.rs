@@ -135,7 +135,14 @@ pub fn check_output_path(path: &Path) -> Result<(), OutputError> {
     }
     let dir = parent_dir(path);
     if !dir.is_dir() {
-        return Err(fail(format!("the folder {} does not exist", dir.display())));
+        // Missing folders are made when the render writes (see
+        // `OutputFolders`): here the nearest one that exists must be a
+        // folder that accepts new entries.
+        let existing = nearest_existing(dir).map_err(|message| OutputError::Path {
+            path: dir.to_owned(),
+            message,
+        })?;
+        return probe_folder(path, &existing, dir);
     }
     let probe = temporary_path(path);
     let create = || OpenOptions::new().write(true).create_new(true).open(&probe);
@@ -164,6 +171,122 @@ pub fn check_output_path(path: &Path) -> Result<(), OutputError> {
             "the folder {} is not writable: {err}",
             dir.display()
         ))),
+    }
+}
+
+/// The deepest of `dir` and its ancestors that exists, which must be a
+/// folder: the folder every missing one below it is made in.
+fn nearest_existing(dir: &Path) -> Result<PathBuf, String> {
+    let mut at = dir;
+    loop {
+        match fs::metadata(at) {
+            Ok(meta) if meta.is_dir() => return Ok(at.to_owned()),
+            Ok(_) => {
+                return Err(format!(
+                    "cannot create this folder: {} is a file, not a folder",
+                    at.display()
+                ))
+            }
+            // Not there, or below a file: the file is found further up.
+            Err(err)
+                if matches!(err.kind(), ErrorKind::NotFound | ErrorKind::NotADirectory)
+                    && at != Path::new(".") => {}
+            Err(err) => {
+                return Err(format!(
+                    "cannot create this folder: cannot read {}: {err}",
+                    at.display()
+                ))
+            }
+        }
+        at = match at.parent() {
+            Some(parent) if !parent.as_os_str().is_empty() => parent,
+            _ => Path::new("."),
+        };
+    }
+}
+
+/// Checks that a folder can be made in `existing` (for `missing`, which
+/// `path` is written in): a probe file is made there and removed.
+fn probe_folder(path: &Path, existing: &Path, missing: &Path) -> Result<(), OutputError> {
+    let probe = existing.join(temporary_name(&file_name(path), std::process::id()));
+    match OpenOptions::new().write(true).create_new(true).open(&probe) {
+        Ok(_) => {
+            let _ = fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(err) if err.kind() == ErrorKind::AlreadyExists => Ok(()),
+        Err(err) => Err(OutputError::Path {
+            path: missing.to_owned(),
+            message: format!(
+                "cannot create this folder: {} is not writable: {err}",
+                existing.display()
+            ),
+        }),
+    }
+}
+
+/// The folders made for a render's outputs, as Blender makes them: every
+/// missing folder above each output, outermost first. Unless `keep` is
+/// called, the folders it made are removed again when it is dropped (those
+/// still empty, innermost first), so a render that fails leaves nothing,
+/// not even an empty folder.
+#[derive(Debug, Default)]
+pub struct OutputFolders {
+    made: Vec<PathBuf>,
+    kept: bool,
+}
+
+impl OutputFolders {
+    /// Makes the missing folders of every path in `outputs`; an error names
+    /// the folder that could not be made.
+    pub fn create<'a>(outputs: impl IntoIterator<Item = &'a Path>) -> Result<Self, OutputError> {
+        let mut folders = Self::default();
+        for output in outputs {
+            let dir = parent_dir(output);
+            if dir.is_dir() {
+                continue;
+            }
+            let mut missing: Vec<&Path> = dir
+                .ancestors()
+                .take_while(|d| !d.as_os_str().is_empty() && !d.is_dir())
+                .collect();
+            missing.reverse();
+            for folder in missing {
+                match fs::create_dir(folder) {
+                    Ok(()) => folders.made.push(folder.to_owned()),
+                    // Made meanwhile by another render of the same folder.
+                    Err(err) if err.kind() == ErrorKind::AlreadyExists && folder.is_dir() => {}
+                    Err(err) => {
+                        return Err(OutputError::Path {
+                            path: folder.to_owned(),
+                            message: format!("cannot create this folder: {err}"),
+                        })
+                    }
+                }
+            }
+        }
+        Ok(folders)
+    }
+
+    /// The folders made, outermost first.
+    pub fn made(&self) -> &[PathBuf] {
+        &self.made
+    }
+
+    /// Keeps the folders: the outputs are in them.
+    pub fn keep(mut self) {
+        self.kept = true;
+    }
+}
+
+impl Drop for OutputFolders {
+    fn drop(&mut self) {
+        if !self.kept {
+            for folder in self.made.iter().rev() {
+                // Only an empty folder goes; anything else put there stays.
+                let _ = fs::remove_dir(folder);
+            }
+        }
     }
 }
 
@@ -346,10 +469,73 @@ mod tests {
     }
 
     #[test]
-    fn missing_folder_and_folder_as_file_are_refused() {
+    fn missing_folders_are_made_and_removed_again_unless_kept() {
+        let dir = scratch("folders");
+        let outputs = [
+            dir.join("a/b/out.exr"),
+            dir.join("a/c/out.png"),
+            dir.join("top.json"),
+        ];
+        for output in &outputs {
+            check_output_path(output).unwrap();
+        }
+        assert_eq!(
+            fs::read_dir(&dir).unwrap().count(),
+            0,
+            "checking makes nothing"
+        );
+        let folders = OutputFolders::create(outputs.iter().map(PathBuf::as_path)).unwrap();
+        assert_eq!(
+            folders.made(),
+            [dir.join("a"), dir.join("a/b"), dir.join("a/c")]
+        );
+        drop(folders);
+        assert_eq!(
+            fs::read_dir(&dir).unwrap().count(),
+            0,
+            "a failed render leaves none"
+        );
+        let folders = OutputFolders::create(outputs.iter().map(PathBuf::as_path)).unwrap();
+        folders.keep();
+        assert!(dir.join("a/b").is_dir() && dir.join("a/c").is_dir());
+        // Made already: nothing to make.
+        let again = OutputFolders::create(outputs.iter().map(PathBuf::as_path)).unwrap();
+        assert!(again.made().is_empty());
+    }
+
+    #[test]
+    fn a_folder_that_cannot_be_made_is_named() {
+        let dir = scratch("blocked");
+        fs::write(dir.join("file"), b"x").unwrap();
+        let blocked = dir.join("file/sub/out.exr");
+        let err = check_output_path(&blocked).unwrap_err().to_string();
+        assert_eq!(
+            err,
+            format!(
+                "{}: cannot create this folder: {} is a file, not a folder",
+                dir.join("file/sub").display(),
+                dir.join("file").display()
+            )
+        );
+        let err = check_output_path(&dir.join("file/out.png"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.ends_with("is a file, not a folder"), "{err}");
+        let err = OutputFolders::create([blocked.as_path()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with(&format!(
+                "{}: cannot create this folder: ",
+                dir.join("file").display()
+            )),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn folder_as_file_is_refused() {
         let dir = scratch("check");
-        let err = check_output_path(&dir.join("nope/out.exr")).unwrap_err();
-        assert!(err.to_string().contains("does not exist"), "{err}");
         let err = check_output_path(&dir).unwrap_err();
         assert!(err.to_string().contains("is a folder"), "{err}");
         check_output_path(&dir.join("fine.exr")).unwrap();

@@ -14,7 +14,7 @@ pub use exr_file::{
     encode_exr, text_string, utf8_text, write_exr, ExrCompression, ExrFormat, ExrLayout,
     ExrMetadata, HeaderValue, NamedText, SequenceFrame, HALF_AOVS, REC709,
 };
-pub use files::{check_output_path, remove_stale_temporaries, StagedFile};
+pub use files::{check_output_path, remove_stale_temporaries, OutputFolders, StagedFile};
 pub use inspect::{
     inspect, inspect_bytes, inspect_reader, ChannelSummary, Inspection, MAX_INSPECT_SAMPLES,
 };

@@ -617,6 +617,9 @@ pub struct RenderPlan {
     pub frames: Vec<FrameRequest>,
     /// Frames (or the still) of this shard left out by `--skip-existing`.
     pub skipped: usize,
+    /// With `--skip-existing`, why each frame to render is rendered: its
+    /// number and what is missing, unreadable or different.
+    pub stale: Vec<(u32, vkmarch::job::Stale)>,
 }
 
 impl RenderPlan {
@@ -628,6 +631,66 @@ impl RenderPlan {
         self.frames.is_empty()
     }
 
+    /// What `--skip-existing` found, for the progress output: how many
+    /// frames are skipped and how many rendered again and why, the first
+    /// of each reason named.
+    pub fn skip_summary(&self) -> Option<String> {
+        if self.stale.is_empty() {
+            return None;
+        }
+        let frame = |f: u32| match self.range {
+            Some(_) => format!("frame {f}: "),
+            None => String::new(),
+        };
+        let mut parts = Vec::new();
+        for (kind, what) in [
+            ("missing", "with an output missing"),
+            (
+                "unreadable",
+                "with an output that cannot be trusted (torn or foreign)",
+            ),
+            (
+                "differs",
+                "rendered from another scene or with other settings",
+            ),
+        ] {
+            let of_kind: Vec<_> = self
+                .stale
+                .iter()
+                .filter(|(_, stale)| {
+                    kind == match stale {
+                        vkmarch::job::Stale::Missing(_) => "missing",
+                        vkmarch::job::Stale::Unreadable(_) => "unreadable",
+                        vkmarch::job::Stale::Differs(_) => "differs",
+                    }
+                })
+                .collect();
+            if let Some((f, first)) = of_kind.first() {
+                let first_of = if of_kind.len() > 1 { "first " } else { "" };
+                parts.push(format!(
+                    "{} {what} ({first_of}{}{first})",
+                    of_kind.len(),
+                    frame(*f)
+                ));
+            }
+        }
+        Some(format!(
+            "--skip-existing: skipped {} up to date, re-rendering {}: {}",
+            self.skipped,
+            self.stale.len(),
+            parts.join("; ")
+        ))
+    }
+
+    /// Frames rendered again although every output existed: torn, foreign
+    /// or rendered with other settings.
+    pub fn rendered_again(&self) -> usize {
+        self.stale
+            .iter()
+            .filter(|(_, s)| !matches!(s, vkmarch::job::Stale::Missing(_)))
+            .count()
+    }
+
     /// Why an empty plan renders nothing.
     pub fn nothing_to_do(&self) -> String {
         let what = match self.range {
@@ -636,7 +699,7 @@ impl RenderPlan {
         };
         if self.skipped > 0 {
             return format!(
-                "nothing to render: every output of {} ({what}) exists; skipped {}",
+                "nothing to render: every output of {} ({what}) exists and records this scene and these settings; skipped {}",
                 self.scene.display(),
                 self.skipped
             );
@@ -742,14 +805,29 @@ pub fn plan_render(
         .flat_map(|frame| frame.request.output_paths())
         .collect();
     vkmarch::output::remove_stale_temporaries(outputs.iter().map(PathBuf::as_path));
-    let (skip, frames): (Vec<_>, Vec<_>) = mine.into_iter().partition(|frame| {
-        args.skip_existing
-            && frame
-                .request
-                .output_paths()
-                .iter()
-                .all(|path| path.exists())
-    });
+    // A frame is skipped only when its files record this scene and these
+    // settings (see `RenderRequest::up_to_date`); any other is rendered
+    // again, whole, and the reason kept for the progress output.
+    let (mut frames, mut skipped, mut stale) = (Vec::new(), 0, Vec::new());
+    for frame in mine {
+        if !args.skip_existing {
+            frames.push(frame);
+            continue;
+        }
+        match frame.request.up_to_date() {
+            Ok(()) => skipped += 1,
+            // Nothing of it there yet: a new frame, not one rendered again.
+            Err(vkmarch::job::Stale::Missing(_))
+                if !frame.request.output_paths().iter().any(|p| p.exists()) =>
+            {
+                frames.push(frame);
+            }
+            Err(why) => {
+                stale.push((frame.frame, why));
+                frames.push(frame);
+            }
+        }
+    }
     Ok(RenderPlan {
         scene: args.scene.clone(),
         options,
@@ -757,7 +835,8 @@ pub fn plan_render(
         fps,
         shard,
         frames,
-        skipped: skip.len(),
+        skipped,
+        stale,
     })
 }
 
@@ -826,6 +905,9 @@ pub fn execute(
     mut progress: Progress,
 ) -> Result<Outcome, Failed> {
     let started = Instant::now();
+    if let Some(summary) = plan.skip_summary() {
+        progress.note(&summary);
+    }
     let mut outcome = Outcome::default();
     let mut device = String::new();
     // The frame whose diagnostics ask for the most changes, to print at the end.
@@ -926,10 +1008,10 @@ fn sequence_totals(plan: &RenderPlan, outcome: &Outcome, device: &str) -> String
     let shard = plan
         .shard
         .map_or_else(String::new, |s| format!(", shard {s}"));
-    let skipped = if plan.skipped > 0 {
-        format!(", skipped {} existing", plan.skipped)
-    } else {
-        String::new()
+    let skipped = match (plan.skipped, plan.rendered_again()) {
+        (0, 0) => String::new(),
+        (skipped, 0) => format!(", skipped {skipped} existing"),
+        (skipped, again) => format!(", skipped {skipped} existing, {again} rendered again"),
     };
     format!(
         "rendered {total} frame{} ({}..={} at {} fps{shard}{skipped}) of {}x{} on {device} in {seconds:.1} s ({:.1} frames/s, GPU {:.1} ms in all): {outputs}",

@@ -127,6 +127,73 @@ impl RenderRequest {
         paths
     }
 
+    /// Whether the files this request would write exist and were rendered
+    /// from the same scene with the same settings, so `--skip-existing` may
+    /// keep them; otherwise why not. Each EXR's header must record the same
+    /// scene hash (the scene file and its WGSL files), vkmarch version, size,
+    /// region, channels (AOVs, half), compression, frame rate and every
+    /// `vkmarch/*` setting (tracer, steps, samples, time, PNG exposure and
+    /// tone curve...) but the device, and be whole. PNGs and the stats JSON
+    /// record no settings: they are written and renamed into place with the
+    /// EXR, which vouches for them; each must still be a whole PNG (or a
+    /// JSON naming the same outputs).
+    pub fn up_to_date(&self) -> Result<(), Stale> {
+        let name = |path: &Path| path.display().to_string();
+        for path in self.output_paths() {
+            if !path.is_file() {
+                return Err(Stale::Missing(name(&path)));
+            }
+        }
+        let metadata = settings_metadata(self);
+        let region = self.region.unwrap_or(Tile {
+            x: 0,
+            y: 0,
+            width: self.scene.width(),
+            height: self.scene.height(),
+        });
+        for (path, only) in self.exr_files() {
+            let layout = ExrLayout {
+                width: region.width,
+                height: region.height,
+                origin: (region.x, region.y),
+                display: (self.scene.width(), self.scene.height()),
+                aovs: self
+                    .aovs
+                    .iter()
+                    .filter(|a| only.is_none_or(|o| o == *a))
+                    .collect(),
+            };
+            let want = output::RecordedHeader::of(&layout, &metadata, &self.exr_format);
+            let found = output::RecordedHeader::read(&path)
+                .map_err(|why| Stale::Unreadable(format!("{} {why}", name(&path))))?;
+            if let Some(what) = header_difference(&want, &found) {
+                return Err(Stale::Differs(format!("{}: {what}", name(&path))));
+            }
+        }
+        let pngs = self
+            .png
+            .iter()
+            .cloned()
+            .chain(self.png_views.iter().map(|aov| self.view_path(*aov)))
+            .chain(self.contact_sheet.iter().cloned());
+        for path in pngs {
+            whole_png(&path).map_err(|why| Stale::Unreadable(format!("{} {why}", name(&path))))?;
+        }
+        if let Some(path) = &self.stats {
+            let outputs: Vec<String> = self.output_paths().iter().map(|p| name(p)).collect();
+            let json: Option<serde_json::Value> = std::fs::read(path)
+                .ok()
+                .and_then(|bytes| serde_json::from_slice(&bytes).ok());
+            if json.as_ref().and_then(|j| j.get("outputs")) != Some(&serde_json::json!(outputs)) {
+                return Err(Stale::Unreadable(format!(
+                    "{} is not the stats of these outputs",
+                    name(path)
+                )));
+            }
+        }
+        Ok(())
+    }
+
     /// Whether an output needs the whole frame in memory: the PNG views
     /// other than the beauty, and the contact sheet.
     pub fn needs_whole_frame(&self) -> bool {
@@ -231,6 +298,139 @@ impl RenderRequest {
         }
         Ok(())
     }
+}
+
+/// Why `--skip-existing` renders a request again.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Stale {
+    /// An output does not exist.
+    Missing(String),
+    /// An output cannot be trusted: torn, foreign, not what vkmarch writes.
+    Unreadable(String),
+    /// An EXR records another scene or other settings: what differs.
+    Differs(String),
+}
+
+impl std::fmt::Display for Stale {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Stale::Missing(path) => write!(f, "{path} is missing"),
+            Stale::Unreadable(why) | Stale::Differs(why) => f.write_str(why),
+        }
+    }
+}
+
+fn describe(value: &HeaderValue) -> String {
+    match value {
+        HeaderValue::Text(text) => text.clone(),
+        HeaderValue::Int(v) => v.to_string(),
+        HeaderValue::Float(v) => v.to_string(),
+    }
+}
+
+/// The first way `found` differs from `want`, in words; `None` if the
+/// file records what a render now would (the device aside).
+fn header_difference(
+    want: &output::RecordedHeader,
+    found: &output::RecordedHeader,
+) -> Option<String> {
+    let changed = |what: &str, was: String, now: String| Some(format!("{what} {was}, now {now}"));
+    if let (Some(HeaderValue::Text(now)), was) = (
+        want.attributes.get("sceneHash"),
+        found.attributes.get("sceneHash"),
+    ) {
+        match was {
+            Some(HeaderValue::Text(was)) if was == now => {}
+            Some(was) => {
+                return changed("the scene changed: sceneHash", describe(was), now.clone())
+            }
+            None => return Some("records no vkmarch/sceneHash (not a vkmarch render)".into()),
+        }
+    }
+    if want.software != found.software {
+        return changed(
+            "rendered by",
+            found
+                .software
+                .clone()
+                .unwrap_or_else(|| "another program".into()),
+            want.software.clone().unwrap_or_default(),
+        );
+    }
+    if (want.size, want.origin, want.display) != (found.size, found.origin, found.display) {
+        let window = |h: &output::RecordedHeader| {
+            let (w, ht) = h.display;
+            if h.size == h.display && h.origin == (0, 0) {
+                format!("{w}x{ht}")
+            } else {
+                format!(
+                    "{w}x{ht} region {}x{} at {},{}",
+                    h.size.0, h.size.1, h.origin.0, h.origin.1
+                )
+            }
+        };
+        return changed("size", window(found), window(want));
+    }
+    for (name, now) in &want.attributes {
+        match found.attributes.get(name) {
+            Some(was) if was == now => {}
+            Some(was) => return changed(name, describe(was), describe(now)),
+            None => return changed(name, "not recorded".into(), describe(now)),
+        }
+    }
+    if want.channels != found.channels {
+        let list = |h: &output::RecordedHeader| {
+            h.channels
+                .iter()
+                .map(|(n, half)| {
+                    if *half {
+                        format!("{n} (half)")
+                    } else {
+                        n.clone()
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        return changed("channels", list(found), list(want));
+    }
+    if want.compression != found.compression {
+        return changed(
+            "compression",
+            output::compression_name(found.compression),
+            output::compression_name(want.compression),
+        );
+    }
+    if want.frames_per_second != found.frames_per_second {
+        let rate = |r: Option<(i32, u32)>| r.map_or("none".into(), |(n, d)| format!("{n}/{d}"));
+        return changed(
+            "framesPerSecond",
+            rate(found.frames_per_second),
+            rate(want.frames_per_second),
+        );
+    }
+    None
+}
+
+/// Checks that `path` is a whole PNG: its signature first, its IEND chunk last.
+fn whole_png(path: &Path) -> Result<(), String> {
+    use std::io::{Read, Seek, SeekFrom};
+    const SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
+    const IEND: [u8; 12] = [0, 0, 0, 0, b'I', b'E', b'N', b'D', 0xae, 0x42, 0x60, 0x82];
+    let mut file = std::fs::File::open(path).map_err(|err| format!("cannot be read: {err}"))?;
+    let (mut start, mut end) = ([0u8; 8], [0u8; 12]);
+    file.read_exact(&mut start)
+        .map_err(|_| "is not a PNG".to_owned())?;
+    if start != SIGNATURE {
+        return Err("is not a PNG".into());
+    }
+    file.seek(SeekFrom::End(-12))
+        .and_then(|_| file.read_exact(&mut end))
+        .map_err(|_| "is not a whole PNG (cut short)".to_owned())?;
+    if end != IEND {
+        return Err("is not a whole PNG (cut short)".into());
+    }
+    Ok(())
 }
 
 /// An instance, a device and a renderer, made once and reused across renders.
@@ -591,6 +791,17 @@ fn millis(duration: Duration) -> f64 {
 }
 
 fn exr_metadata(request: &RenderRequest, session: &Session) -> ExrMetadata {
+    let mut metadata = settings_metadata(request);
+    metadata.attributes.push((
+        "device".into(),
+        session.renderer.device().info().name.as_str().into(),
+    ));
+    metadata
+}
+
+/// The EXR's metadata but for the device: everything that decides what
+/// the outputs hold.
+fn settings_metadata(request: &RenderRequest) -> ExrMetadata {
     let render = &request.scene.file.render;
     let camera = request.scene.camera_matrices();
     let scene_name = Path::new(&request.scene.source)
@@ -636,9 +847,15 @@ fn exr_metadata(request: &RenderRequest, session: &Session) -> ExrMetadata {
             }
             .into(),
         ),
+        // The PNGs' settings, which flags can change: the EXR vouches
+        // for the PNGs written beside it (see `RenderRequest::up_to_date`).
+        ("exposure".into(), request.scene.file.output.exposure.into()),
         (
-            "device".into(),
-            session.renderer.device().info().name.as_str().into(),
+            "toneMap".into(),
+            serde_json::to_string(&request.scene.file.output.tone_map)
+                .expect("an enum serialises")
+                .trim_matches('"')
+                .into(),
         ),
     ];
     if render.tracer == Tracer::Enhanced {

@@ -336,6 +336,222 @@ fn skip_existing_reruns_render_only_what_is_missing() {
     assert!(!dir.join("orbit_0000.exr").exists());
 }
 
+/// `render` of `scene` (a still) into `dir/x.exr` and `x.png` with
+/// `--skip-existing` and `extra`; its stderr.
+fn skipping_still(dir: &Path, scene: &Path, extra: &[&str]) -> String {
+    let (exr, png) = (dir.join("x.exr"), dir.join("x.png"));
+    let mut args = vec![
+        "render",
+        scene.to_str().unwrap(),
+        "-o",
+        exr.to_str().unwrap(),
+        "--png",
+        png.to_str().unwrap(),
+        "--skip-existing",
+    ];
+    args.extend_from_slice(extra);
+    assert_ok(&vkmarch(&args))
+}
+
+#[test]
+fn skip_existing_renders_again_what_another_scene_or_other_settings_made() {
+    if !common::vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("farm-skip-checked");
+    let scene = dir.join("scene.toml");
+    let wgsl = dir.join("shape.wgsl");
+    std::fs::write(
+        &scene,
+        "version = 1\n[camera]\ntype = \"look-at\"\nposition = [0.0, 0.0, -4.0]\ntarget = [0.0, 0.0, 0.0]\n\
+         [object]\ntype = \"union\"\nchildren = [\n  { type = \"sphere\", radius = 0.5 },\n  \
+         { type = \"wgsl\", file = \"shape.wgsl\", function = \"shape\" },\n]\n",
+    )
+    .unwrap();
+    std::fs::write(
+        &wgsl,
+        "fn shape(p: vec3<f32>) -> f32 { return length(p - vec3(1.0, 0.0, 0.0)) - 0.5; }\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let size = ["--width", "24", "--height", "16"];
+    let stderr = skipping_still(&out, &scene, &size);
+    assert!(
+        !stderr.contains("--skip-existing:"),
+        "a new render is not a re-render: {stderr}"
+    );
+    let unchanged = |extra: &[&str]| {
+        let times = [modified(&out.join("x.exr")), modified(&out.join("x.png"))];
+        let stderr = skipping_still(&out, &scene, extra);
+        assert!(
+            stderr.contains("nothing to render") && stderr.contains("skipped 1"),
+            "{extra:?}: {stderr}"
+        );
+        assert_eq!(
+            [modified(&out.join("x.exr")), modified(&out.join("x.png"))],
+            times
+        );
+    };
+    unchanged(&size);
+    // Each setting that changes the output, one after the other: the file
+    // is rendered again, saying why, and then stands for that setting.
+    let again = "--skip-existing: skipped 0 up to date, re-rendering 1: 1 rendered from another scene or with other settings (";
+    let mut flags: Vec<&str> = size.to_vec();
+    let x = out.join("x.exr").display().to_string();
+    for (flag, value, why) in [
+        ("--spp", "4", "samplesPerPixel 1, now 4"),
+        ("--filter", "gaussian", "filter box, now gaussian"),
+        ("--tracer", "exact", "tracer enhanced, now exact"),
+        ("--time", "0.5", "time 0, now 0.5"),
+        ("--exposure", "1.5", "exposure 0, now 1.5"),
+        ("--tone-map", "aces", "toneMap none, now aces"),
+        ("--miss-depth", "inf", "missDepth 10000000000, now inf"),
+        ("--specialize", "never", "kernel specialized, now generic"),
+        ("--exr-compression", "piz", "compression zips, now piz"),
+        ("--aov", "beauty,steps", "channels A B G N.X"),
+        (
+            "--half",
+            "beauty",
+            "channels A B G R steps.Y, now A (half) B (half)",
+        ),
+        (
+            "--region",
+            "0,0,12,16",
+            "size 24x16, now 24x16 region 12x16 at 0,0",
+        ),
+    ] {
+        flags.extend([flag, value]);
+        let stderr = skipping_still(&out, &scene, &flags);
+        assert!(
+            stderr.contains(&format!("{again}{x}: {why}")),
+            "{flag}: {stderr}"
+        );
+        unchanged(&flags);
+    }
+    // The scene file, a WGSL file it names, and the width.
+    let text = std::fs::read_to_string(&scene).unwrap();
+    std::fs::write(&scene, text.replace("radius = 0.5", "radius = 0.6")).unwrap();
+    let stderr = skipping_still(&out, &scene, &flags);
+    assert!(
+        stderr.contains(&format!(
+            "{again}{x}: the scene changed: sceneHash murmur3:"
+        )),
+        "{stderr}"
+    );
+    unchanged(&flags);
+    let code = std::fs::read_to_string(&wgsl).unwrap();
+    std::fs::write(&wgsl, code.replace("- 0.5", "- 0.4")).unwrap();
+    let stderr = skipping_still(&out, &scene, &flags);
+    assert!(
+        stderr.contains(&format!("{again}{x}: the scene changed")),
+        "{stderr}"
+    );
+    unchanged(&flags);
+    let wider: Vec<&str> = flags
+        .iter()
+        .map(|f| if *f == "24" { "30" } else { f })
+        .collect();
+    let stderr = skipping_still(&out, &scene, &wider);
+    assert!(
+        stderr.contains(&format!(
+            "{again}{x}: size 24x16 region 12x16 at 0,0, now 30x16 region 12x16 at 0,0"
+        )),
+        "{stderr}"
+    );
+    // What it kept is what a fresh render makes, byte for byte.
+    let fresh = dir.join("fresh");
+    skipping_still(&fresh, &scene, &wider);
+    for name in ["x.exr", "x.png"] {
+        assert!(
+            std::fs::read(out.join(name)).unwrap() == std::fs::read(fresh.join(name)).unwrap(),
+            "{name} differs from a fresh render's"
+        );
+    }
+
+    // Files that cannot be trusted are rendered again, never kept.
+    let untrusted = "1 with an output that cannot be trusted (torn or foreign) (";
+    let exr_bytes = std::fs::read(out.join("x.exr")).unwrap();
+    let png_bytes = std::fs::read(out.join("x.png")).unwrap();
+    let cases: [(&str, Vec<u8>, &str); 4] = [
+        (
+            "x.exr",
+            exr_bytes[..exr_bytes.len() - 7].to_vec(),
+            "x.exr is not whole (its last block ends at byte",
+        ),
+        (
+            "x.exr",
+            b"not an EXR at all".to_vec(),
+            "x.exr not a readable EXR",
+        ),
+        (
+            "x.png",
+            png_bytes[..png_bytes.len() / 2].to_vec(),
+            "x.png is not a whole PNG (cut short)",
+        ),
+        ("x.png", b"GIF89a".to_vec(), "x.png is not a PNG"),
+    ];
+    for (name, bytes, why) in cases {
+        std::fs::write(out.join(name), bytes).unwrap();
+        let stderr = skipping_still(&out, &scene, &wider);
+        assert!(
+            stderr.contains(&format!(
+                "re-rendering 1: {untrusted}{}",
+                out.join(why).display()
+            )),
+            "{why}: {stderr}"
+        );
+        assert!(std::fs::read(out.join(name)).unwrap() == std::fs::read(fresh.join(name)).unwrap());
+    }
+    // A foreign EXR, whole but with no vkmarch settings (oiiotool's, say).
+    std::fs::copy(
+        common::repo_path("fuzz/corpus/exr_inspect/flat-all-zips.exr"),
+        out.join("x.exr"),
+    )
+    .unwrap();
+    let stderr = skipping_still(&out, &scene, &wider);
+    assert!(
+        stderr.contains("re-rendering 1: 1 rendered from another scene or with other settings ("),
+        "{stderr}"
+    );
+
+    // A sequence after an edit: every frame again, and the totals say so.
+    let frames = dir.join("frames");
+    let sequence = |extra: &[&str]| {
+        let exr = frames.join("f_#.exr");
+        let mut args = vec![
+            "render",
+            scene.to_str().unwrap(),
+            "--frames",
+            "0..3",
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "-o",
+            exr.to_str().unwrap(),
+            "--skip-existing",
+        ];
+        args.extend_from_slice(extra);
+        assert_ok(&vkmarch(&args))
+    };
+    sequence(&[]);
+    std::fs::write(&scene, text.replace("radius = 0.5", "radius = 0.7")).unwrap();
+    let stderr = sequence(&[]);
+    assert!(stderr.contains("--skip-existing: skipped 0 up to date, re-rendering 3: 3 rendered from another scene or with other settings (first frame 0: "), "{stderr}");
+    assert!(
+        stderr
+            .contains("rendered 3 frames (0..=2 at 24 fps, skipped 0 existing, 3 rendered again)"),
+        "{stderr}"
+    );
+    std::fs::remove_file(frames.join("f_1.exr")).unwrap();
+    let stderr = sequence(&[]);
+    assert!(
+        stderr.contains("rendered 1 frame (1..=1 at 24 fps, skipped 2 existing)"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn quiet_prints_nothing_but_errors() {
     if !common::vulkan_available() {

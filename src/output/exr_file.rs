@@ -33,7 +33,7 @@ pub enum ExrCompression {
 }
 
 impl ExrCompression {
-    fn codec(self) -> Compression {
+    pub(crate) fn codec(self) -> Compression {
         match self {
             ExrCompression::None => Compression::Uncompressed,
             ExrCompression::Rle => Compression::RLE,
@@ -826,4 +826,197 @@ mod tests {
             "no wall time: the same render makes the same bytes"
         );
     }
+}
+
+/// What an EXR's header records about how it was rendered, as
+/// `--skip-existing` compares it: read from the header alone, after a
+/// check that the file holds every block its offset table names.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordedHeader {
+    /// `software`, e.g. `vkmarch 0.1.0`.
+    pub software: Option<String>,
+    /// The `vkmarch/<name>` attributes, by name.
+    pub attributes: std::collections::BTreeMap<String, HeaderValue>,
+    /// The data window's size and origin, and the display window's size.
+    pub size: (u32, u32),
+    pub origin: (i32, i32),
+    pub display: (u32, u32),
+    /// Channel names, sorted, each with whether it is half.
+    pub channels: Vec<(String, bool)>,
+    pub compression: Compression,
+    /// `framesPerSecond`, for a frame of a sequence.
+    pub frames_per_second: Option<(i32, u32)>,
+}
+
+/// A compression by the name `--exr-compression` gives it (OpenEXR's
+/// for the ones vkmarch does not write).
+pub fn compression_name(compression: Compression) -> String {
+    match compression {
+        Compression::Uncompressed => "none".into(),
+        Compression::RLE => "rle".into(),
+        Compression::ZIP1 => "zips".into(),
+        Compression::ZIP16 => "zip".into(),
+        Compression::PIZ => "piz".into(),
+        other => format!("{other:?}"),
+    }
+}
+
+impl RecordedHeader {
+    /// What a file of `layout`, `metadata` and `format` written now records.
+    pub fn of(layout: &ExrLayout, metadata: &ExrMetadata, format: &ExrFormat) -> Self {
+        Self {
+            software: Some(format!("vkmarch {}", env!("CARGO_PKG_VERSION"))),
+            attributes: metadata.attributes.iter().cloned().collect(),
+            size: (layout.width, layout.height),
+            origin: (layout.origin.0 as i32, layout.origin.1 as i32),
+            display: layout.display,
+            channels: channel_sources(layout, format)
+                .iter()
+                .map(|source| (source.name.to_owned(), source.half))
+                .collect(),
+            compression: format.compression.codec(),
+            frames_per_second: metadata.frame.map(|frame| frame.rate()),
+        }
+    }
+
+    /// Reads the header of the EXR at `path`; a file that is not a whole
+    /// single-part scanline EXR (torn, foreign, not an EXR) is an error
+    /// saying why.
+    pub fn read(path: &std::path::Path) -> Result<Self, String> {
+        let meta = exr::meta::MetaData::read_from_file(path, false)
+            .map_err(|err| format!("not a readable EXR: {err}"))?;
+        let [header] = meta.headers.as_slice() else {
+            return Err(format!(
+                "has {} parts; vkmarch writes one",
+                meta.headers.len()
+            ));
+        };
+        if header.blocks != BlockDescription::ScanLines || header.deep {
+            return Err("is not a flat scanline EXR, which vkmarch writes".into());
+        }
+        check_whole(path, header.chunk_count)?;
+        let attributes = header
+            .own_attributes
+            .other
+            .iter()
+            .filter_map(|(name, value)| {
+                let name = text_string(name).strip_prefix("vkmarch/")?.to_owned();
+                let value = match value {
+                    AttributeValue::Text(text) => HeaderValue::Text(text_string(text)),
+                    AttributeValue::I32(v) => HeaderValue::Int(*v),
+                    AttributeValue::F32(v) => HeaderValue::Float(*v),
+                    _ => return None,
+                };
+                Some((name, value))
+            })
+            .collect();
+        let display = header.shared_attributes.display_window.size;
+        Ok(Self {
+            software: header
+                .own_attributes
+                .software_name
+                .as_ref()
+                .map(text_string),
+            attributes,
+            size: (header.layer_size.0 as u32, header.layer_size.1 as u32),
+            origin: (
+                header.own_attributes.layer_position.0,
+                header.own_attributes.layer_position.1,
+            ),
+            display: (display.0 as u32, display.1 as u32),
+            channels: header
+                .channels
+                .list
+                .iter()
+                .map(|c| (text_string(&c.name), c.sample_type == SampleType::F16))
+                .collect(),
+            compression: header.compression,
+            frames_per_second: header.own_attributes.frames_per_second,
+        })
+    }
+}
+
+/// Checks that a single-part scanline EXR holds every block its offset
+/// table names: each offset inside the file, and the last block ending
+/// where the file ends (a file cut short loses its last blocks first).
+fn check_whole(path: &std::path::Path, chunk_count: usize) -> Result<(), String> {
+    use std::io::{BufReader, Read};
+    let torn = |what: &str| format!("is not whole ({what})");
+    let file = std::fs::File::open(path).map_err(|err| format!("cannot be read: {err}"))?;
+    let length = file
+        .metadata()
+        .map_err(|err| format!("cannot be read: {err}"))?
+        .len();
+    let mut reader = BufReader::new(file);
+    fn read(reader: &mut impl Read, bytes: &mut [u8]) -> Result<(), String> {
+        reader
+            .read_exact(bytes)
+            .map_err(|_| "is not whole (it ends in its header)".to_owned())
+    }
+    let mut word = [0u8; 4];
+    read(&mut reader, &mut [0u8; 8])?;
+    // Attributes: name, type (both NUL-terminated), size, value; an empty
+    // name ends the header.
+    let mut header_bytes = 8u64;
+    loop {
+        let mut name_length = 0;
+        loop {
+            let mut byte = [0u8; 1];
+            read(&mut reader, &mut byte)?;
+            header_bytes += 1;
+            if byte[0] == 0 {
+                break;
+            }
+            name_length += 1;
+        }
+        if name_length == 0 {
+            break;
+        }
+        loop {
+            let mut byte = [0u8; 1];
+            read(&mut reader, &mut byte)?;
+            header_bytes += 1;
+            if byte[0] == 0 {
+                break;
+            }
+        }
+        read(&mut reader, &mut word)?;
+        let size = i32::from_le_bytes(word);
+        let size = u64::try_from(size).map_err(|_| torn("an attribute's size is negative"))?;
+        if header_bytes + 4 + size > length {
+            return Err(torn("it ends in its header"));
+        }
+        std::io::copy(&mut (&mut reader).take(size), &mut std::io::sink())
+            .map_err(|err| format!("cannot be read: {err}"))?;
+        header_bytes += 4 + size;
+    }
+    let table_end = header_bytes + 8 * chunk_count as u64;
+    if table_end > length {
+        return Err(torn("it ends in its offset table"));
+    }
+    let mut last = 0u64;
+    for _ in 0..chunk_count {
+        let mut offset = [0u8; 8];
+        reader
+            .read_exact(&mut offset)
+            .map_err(|_| torn("it ends in its offset table"))?;
+        let offset = u64::from_le_bytes(offset);
+        if offset < table_end || offset + 8 > length {
+            return Err(torn("a block lies past its end"));
+        }
+        last = last.max(offset);
+    }
+    let mut file = reader.into_inner();
+    file.seek(SeekFrom::Start(last + 4))
+        .map_err(|err| format!("cannot be read: {err}"))?;
+    file.read_exact(&mut word)
+        .map_err(|_| torn("its last block is cut"))?;
+    let size = u64::from(u32::from_le_bytes(word));
+    if last + 8 + size != length {
+        return Err(torn(&format!(
+            "its last block ends at byte {}, the file at {length}",
+            last + 8 + size
+        )));
+    }
+    Ok(())
 }

@@ -11,8 +11,9 @@ mod png_file;
 
 pub use contact_sheet::encode_contact_sheet;
 pub use exr_file::{
-    encode_exr, text_string, utf8_text, write_exr, ExrCompression, ExrFormat, ExrLayout,
-    ExrMetadata, HeaderValue, NamedText, SequenceFrame, HALF_AOVS, REC709,
+    compression_name, encode_exr, text_string, utf8_text, write_exr, ExrCompression, ExrFormat,
+    ExrLayout, ExrMetadata, HeaderValue, NamedText, RecordedHeader, SequenceFrame, HALF_AOVS,
+    REC709,
 };
 pub use files::{check_output_path, remove_stale_temporaries, OutputFolders, StagedFile};
 pub use inspect::{

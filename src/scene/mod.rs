@@ -1350,13 +1350,20 @@ impl Scene {
         Some(scene)
     }
 
-    /// MurmurHash3 of the scene file's text, as hex: tells renders of
-    /// different versions of a file apart.
+    /// MurmurHash3 of the scene file's text, followed (where it names any)
+    /// by each WGSL file's name and text, as hex: tells renders of
+    /// different versions of a scene apart, an edited WGSL file included.
     pub fn content_hash(&self) -> String {
-        format!(
-            "{:08x}",
-            crate::cryptomatte::murmur3_32(self.origin.text.as_bytes(), 0)
-        )
+        let mut bytes = self.origin.text.as_bytes().to_vec();
+        if let Some((sources, _)) = self.origin.user_code.get() {
+            for source in sources {
+                bytes.push(0);
+                bytes.extend_from_slice(source.name.as_bytes());
+                bytes.push(0);
+                bytes.extend_from_slice(source.text.as_bytes());
+            }
+        }
+        format!("{:08x}", crate::cryptomatte::murmur3_32(&bytes, 0))
     }
 
     /// The Lipschitz bound the tracer divides its steps by.

@@ -426,7 +426,9 @@ fn standard_attributes_describe_the_camera_and_the_sequence() {
     let other = &layer.other;
     assert_eq!(
         other.get(&Text::from("vkmarch/maxSteps")),
-        Some(&AttributeValue::I32(32))
+        Some(&AttributeValue::I32(
+            vkmarch::scene::DEFAULT_MAX_STEPS as i32
+        ))
     );
     assert_eq!(
         other.get(&Text::from("vkmarch/time")),

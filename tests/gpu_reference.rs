@@ -10,11 +10,15 @@ use vkmarch::film::{Aov, AovSet, Termination};
 use vkmarch::render::RenderOptions;
 use vkmarch::scene::{Scene, Tracer};
 
+// The tutorial's 32 steps, said since the default is 256: a ray grazing
+// the sphere within hit_epsilon has the steps to hit it, where the
+// analytic test below says it misses.
 const SPHERE: &str = r#"
 version = 1
 [render]
 width = 256
 height = 160
+max_steps = 32
 [shading]
 model = "normals"
 [object]

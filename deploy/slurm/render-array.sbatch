@@ -13,10 +13,13 @@
 #SBATCH --gpus-per-task=1
 #SBATCH --time=02:00:00
 #SBATCH --requeue
-# Slurm sends SIGTERM before killing a preempted or timed-out task: vkmarch
-# then finishes the tile in flight, removes its temporaries and exits 143;
-# the frames already written are whole.
-#SBATCH --signal=TERM@60
+# SIGTERM 60 s before the time limit: vkmarch then finishes the tile in
+# flight, removes its temporaries and exits 143; the frames already written
+# are whole. `B:` sends it to the batch step, where vkmarch runs (exec, no
+# srun): without it Slurm signals job steps only, and vkmarch would hear
+# nothing until the limit itself. To stop a task by hand, likewise:
+#   scancel --batch --signal=TERM JOBID_TASK
+#SBATCH --signal=B:TERM@60
 #SBATCH --output=vkmarch-%A_%a.log
 set -euo pipefail
 

@@ -455,3 +455,43 @@ fn gpu_and_cpu_reference_agree_within_the_cross_device_tolerance() {
     }
     common::assert_validation_clean(&session);
 }
+
+/// The frame's step summary (mean and most steps, hits, rays out of steps)
+/// comes from the kernel's per-workgroup counters, whatever AOVs are asked
+/// for: it equals the CPU reference's, counted from its planes, with only
+/// the beauty requested and with every AOV, on tiles that the workgroups do
+/// not divide evenly.
+#[test]
+fn the_step_summary_is_the_cpu_references_with_or_without_aovs() {
+    let Some(mut session) = common::session_with(RenderOptions {
+        tile: Some(vkmarch::render::TileSize {
+            width: 20,
+            height: 13,
+        }),
+        ..RenderOptions::default()
+    }) else {
+        return;
+    };
+    for path in ["examples/lit.toml", "examples/seed/displaced.toml"] {
+        // Few steps, so that some rays run out of them.
+        let scene = common::load_scene(path)
+            .with_resolution(Some(45), Some(31))
+            .unwrap()
+            .with_overrides(&["render.max_steps=24".parse().unwrap()])
+            .unwrap();
+        let cpu = cpu::render(&scene, &AovSet::all(), 0).unwrap();
+        let expected = vkmarch::stats::TraceSummary::from_planes(
+            cpu.channel("steps.Y").unwrap(),
+            cpu.channel("termination.Y").unwrap(),
+        );
+        assert!(
+            expected.out_of_steps > 0 && expected.hits > 0,
+            "{path}: {expected:?}"
+        );
+        for aovs in [AovSet::new([Aov::Beauty]), AovSet::all()] {
+            let gpu = session.renderer.render(&scene, &aovs).unwrap();
+            assert_eq!(gpu.summary, expected, "{path} with {aovs:?}");
+        }
+    }
+    common::assert_validation_clean(&session);
+}

@@ -31,6 +31,9 @@ pub enum GpuCommand {
         width: u32,
         height: u32,
     },
+    /// Fills the first `size` bytes with zeros before compute reads and
+    /// writes them.
+    ZeroBuffer { buffer: Arc<Buffer>, size: u64 },
     /// Copies the first `size` bytes after compute writes.
     CopyBuffer {
         src: Arc<Buffer>,
@@ -378,6 +381,26 @@ impl Commands {
                     vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
                     buffer.raw,
                     &[region],
+                );
+            },
+            GpuCommand::ZeroBuffer { buffer, size } => unsafe {
+                device.cmd_fill_buffer(cmd, buffer.raw, 0, *size, 0);
+                let barrier = vk::BufferMemoryBarrier::default()
+                    .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
+                    .dst_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE)
+                    .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .buffer(buffer.raw)
+                    .offset(0)
+                    .size(*size);
+                device.cmd_pipeline_barrier(
+                    cmd,
+                    vk::PipelineStageFlags::TRANSFER,
+                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                    vk::DependencyFlags::empty(),
+                    &[],
+                    &[barrier],
+                    &[],
                 );
             },
             GpuCommand::CopyBuffer { src, dst, size } => unsafe {

@@ -132,7 +132,7 @@ pub struct CheckArgs {
 
 #[derive(Debug, clap::Args)]
 pub struct RenderArgs {
-    /// Scene file (TOML).
+    /// Scene file (TOML, or JSON for a .json file).
     pub scene: PathBuf,
     /// Output EXR file.
     #[arg(short, long, value_name = "OUT.exr")]

@@ -659,7 +659,8 @@ impl Session {
         let enhanced = render.tracer == Tracer::Enhanced;
         RenderStats {
             vkmarch_version: env!("CARGO_PKG_VERSION"),
-            scene: request.scene.source.clone(),
+            scene: scene_file_name(&request.scene),
+            scene_path: request.scene.source.clone(),
             overrides: request.scene.overrides().to_vec(),
             width: request.scene.width(),
             height: request.scene.height(),
@@ -791,6 +792,15 @@ fn millis(duration: Duration) -> f64 {
     duration.as_secs_f64() * 1e3
 }
 
+/// The scene's file name, as the EXR header records it: the same on every
+/// machine of a farm, wherever the file lies.
+fn scene_file_name(scene: &Scene) -> String {
+    Path::new(&scene.source)
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
 fn exr_metadata(request: &RenderRequest, session: &Session) -> ExrMetadata {
     let mut metadata = settings_metadata(request);
     metadata.attributes.push((
@@ -805,10 +815,7 @@ fn exr_metadata(request: &RenderRequest, session: &Session) -> ExrMetadata {
 fn settings_metadata(request: &RenderRequest) -> ExrMetadata {
     let render = &request.scene.file.render;
     let camera = request.scene.camera_matrices();
-    let scene_name = Path::new(&request.scene.source)
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let scene_name = scene_file_name(&request.scene);
     let mut attributes: Vec<(String, HeaderValue)> = vec![
         ("scene".into(), scene_name.into()),
         (

@@ -78,7 +78,10 @@ pub fn reset_peak_resident() -> bool {
 #[derive(Debug, Clone, Serialize)]
 pub struct RenderStats {
     pub vkmarch_version: &'static str,
+    /// The scene's file name, as the EXR header's `vkmarch/scene` and
+    /// `inspect` give it, and its path as given on the command line.
     pub scene: String,
+    pub scene_path: String,
     /// The `--set KEY=VALUE` overrides applied to the scene, as given.
     pub overrides: Vec<String>,
     pub width: u32,

@@ -172,6 +172,14 @@ fn bench_quick_mode_runs_every_case() {
             .collect::<Vec<_>>()
     );
     assert_eq!(report.floors.len(), bench::FloorKernel::ALL.len());
+    // The cases with a GL peer say why it has no figure.
+    assert!(
+        report
+            .markdown()
+            .contains("GL peer: not run: bench --quick runs no GL peer"),
+        "{}",
+        report.markdown()
+    );
     assert!(report
         .floors
         .iter()

@@ -530,9 +530,26 @@ fn bench_case(
     }
     let cpu_ms = median(cpu);
 
-    let run_peer = case.gl_peer && options.gl_peer;
-    let gl_peer_after_loop = run_peer.then(|| run_gl_peer(case, folder, "after-loop"));
-    let gl_peer = run_peer.then(|| run_gl_peer(case, folder, "verbatim"));
+    // A case with a GL peer always says why it has no figure.
+    let peer = |variant: &str| {
+        case.gl_peer.then(|| {
+            if options.gl_peer {
+                run_gl_peer(case, folder, variant)
+            } else {
+                GlPeer {
+                    ms: None,
+                    renderer: None,
+                    unavailable: Some(if options.quick {
+                        "not run: bench --quick runs no GL peer".into()
+                    } else {
+                        "not run: --no-gl-peer".into()
+                    }),
+                }
+            }
+        })
+    };
+    let gl_peer_after_loop = peer("after-loop");
+    let gl_peer = peer("verbatim");
     let floor = match case.floor {
         Some(kernel) => Some(against_floor(session, options, &scene, kernel)?),
         None => None,

@@ -22,6 +22,7 @@ pub mod input;
 pub mod interrupt;
 pub mod job;
 pub mod output;
+pub mod progress;
 pub mod render;
 pub mod scene;
 pub mod sdf;

@@ -474,7 +474,8 @@ impl Session {
     }
 
     /// As `render_to_files`, telling `on_tile` of each finished tile as
-    /// (tiles done, tiles in the frame).
+    /// (tiles done, tiles in the frame), and first as (0, tiles in the
+    /// frame) when the tiles begin, after the kernel is ready.
     ///
     /// Each finished row of tiles goes at once to one writer thread per EXR
     /// (and one for the beauty PNG), which compress it while the GPU traces

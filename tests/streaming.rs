@@ -30,8 +30,15 @@ fn streamed_files_hold_the_frame_exactly_with_odd_tiles() {
     let frame = session.renderer.render(&scene, &aovs).unwrap().frame;
     let mut request = RenderRequest::new(scene.clone(), aovs, dir.join("out.exr"));
     request.png = Some(dir.join("out.png"));
-    let stats = session.render_to_files(&request).unwrap();
+    let mut heard = Vec::new();
+    let stats = session
+        .render_to_files_with(&request, &mut |done, total| heard.push((done, total)))
+        .unwrap();
     assert_eq!(stats.tiles, 5 * 8, "150/37 -> 5 columns, 97/13 -> 8 rows");
+    // The tiles' beginning (0 done, after the kernel is ready: what the
+    // progress estimate times them from), then every tile in order.
+    let expected: Vec<_> = (0..=40).map(|done| (done, 40)).collect();
+    assert_eq!(heard, expected);
 
     let image = common::read_exr(&dir.join("out.exr"));
     let channels = &image.layer_data[0].channel_data.list;

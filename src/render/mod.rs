@@ -591,7 +591,8 @@ impl Renderer {
 
     /// Traces the pixels of `region` (inside the scene's image) only; the
     /// frame records where they sit in the whole image. `on_tile` hears of
-    /// each finished tile as (tiles done, tiles in all).
+    /// each finished tile as (tiles done, tiles in all), and first as
+    /// (0, tiles in all) when the first tile is submitted.
     pub fn render_region(
         &mut self,
         scene: &Scene,
@@ -735,6 +736,9 @@ impl Renderer {
             }
             .into());
         }
+        // (0, tiles): the tiles begin now, the kernel ready, so a progress
+        // estimate can time them apart from its compilation.
+        on_tile(0, tiles.len());
         submit(&mut resources.slots[0], &descriptors[0], *first).map_err(RenderError::from)?;
         let mut strip = new_strip(first.y, first.height);
         for (index, tile) in tiles.iter().enumerate() {

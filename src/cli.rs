@@ -955,14 +955,14 @@ pub fn execute(
                 outcome.outputs = request.output_paths();
                 let gpu = stats
                     .gpu_ms
-                    .map_or_else(String::new, |ms| format!(", GPU {ms:.1} ms"));
+                    .map_or_else(String::new, |ms| format!(", GPU {}", millis(ms)));
                 progress.finish();
                 progress.note(&format!(
-                    "rendered {}x{} on {} in {:.1} ms{gpu}: {}",
+                    "rendered {}x{} on {} in {}{gpu}: {}",
                     stats.width,
                     stats.height,
                     stats.device,
-                    stats.total_ms,
+                    millis(stats.total_ms),
                     stats.outputs.join(", ")
                 ));
                 for line in stats.diagnostics.lines() {
@@ -1009,7 +1009,6 @@ fn sequence_totals(plan: &RenderPlan, outcome: &Outcome, device: &str) -> String
         return plan.nothing_to_do();
     };
     let total = outcome.rendered;
-    let seconds = outcome.wall.as_secs_f64();
     let outputs = if total == 1 {
         first.request.output_paths()[0].display().to_string()
     } else {
@@ -1028,14 +1027,22 @@ fn sequence_totals(plan: &RenderPlan, outcome: &Outcome, device: &str) -> String
         (skipped, again) => format!(", skipped {skipped} existing, {again} rendered again"),
     };
     format!(
-        "rendered {total} frame{} ({}..={} at {} fps{shard}{skipped}) of {}x{} on {device} in {seconds:.1} s ({:.1} frames/s, GPU {:.1} ms in all): {outputs}",
+        "rendered {total} frame{} ({}..={} at {} fps{shard}{skipped}) of {}x{} on {device} in {} ({}GPU {} in all): {outputs}",
         if total == 1 { "" } else { "s" },
         first.frame,
         last.frame,
         plan.fps,
         first.request.scene.width(),
         first.request.scene.height(),
-        total as f64 / seconds.max(1e-9),
-        outcome.gpu_ms,
+        vkmarch::progress::duration(outcome.wall),
+        vkmarch::progress::rate(total as f64, outcome.wall, "frame")
+            .map_or_else(String::new, |rate| format!("{rate}, ")),
+        millis(outcome.gpu_ms),
     )
+}
+
+/// Milliseconds as a summary line reads them: "850 ms", "36.4 s".
+pub(crate) fn millis(ms: f64) -> String {
+    let ms = if ms.is_finite() { ms.max(0.0) } else { 0.0 };
+    vkmarch::progress::duration(Duration::from_secs_f64(ms / 1e3))
 }

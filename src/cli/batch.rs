@@ -375,13 +375,13 @@ pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<Option<std::sync::Arc<
     }
     if !cli.quiet {
         eprintln!(
-            "vkmarch: batch {}: {} job(s) ok, {} failed, {} skipped in {:.1} s (GPU {:.1} ms in all)",
+            "vkmarch: batch {}: {} job(s) ok, {} failed, {} skipped in {} (GPU {} in all)",
             args.manifest.display(),
             report.ok,
             report.failed,
             report.skipped,
-            report.wall_s,
-            report.gpu_ms
+            super::millis(report.wall_s * 1e3),
+            super::millis(report.gpu_ms)
         );
     }
     let instance = session.map(|(_, s)| s.instance);

@@ -25,14 +25,17 @@ pub fn install() -> anyhow::Result<()> {
                     .compare_exchange(0, signal, Ordering::SeqCst, Ordering::SeqCst)
                     .is_err()
                 {
-                    eprintln!("vkmarch: {}: exiting now", name(signal));
+                    super::progress::notice(&format!("vkmarch: {}: exiting now", name(signal)));
+                    super::progress::abandon();
                     std::process::exit(128 + signal);
                 }
                 vkmarch::interrupt::request();
-                eprintln!(
+                // Above the bars, if any, so that they neither draw over
+                // it nor stay behind.
+                super::progress::notice(&format!(
                     "vkmarch: {}: stopping after the tile in flight (send it again to exit at once)",
                     name(signal)
-                );
+                ));
             }
         })
         .context("starting the signal thread")?;

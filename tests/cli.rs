@@ -646,6 +646,20 @@ fn renders_a_sequence_with_padded_names() {
         .iter()
         .position(|l| l.starts_with("vkmarch: rendered 3 frames (0..=2 at 30 fps) of 32x24"))
         .unwrap_or_else(|| panic!("{stderr}"));
+    // "... in 113 ms (26.5 frames/s, GPU 11.4 ms in all): ..."
+    let (_, timing) = lines[totals].split_once(" in ").unwrap();
+    let (wall, timing) = timing.split_once(" (").unwrap();
+    let (rate, timing) = timing.split_once(", GPU ").unwrap();
+    let (gpu, _) = timing.split_once(" in all): ").unwrap();
+    assert!(common::readable_time(wall), "{stderr}");
+    let readable_rate = match rate.strip_suffix(" frames/s") {
+        Some(number) => common::readable_number(number),
+        None => rate
+            .strip_suffix("/frame")
+            .is_some_and(common::readable_time),
+    };
+    assert!(readable_rate, "{stderr}");
+    assert!(common::readable_time(gpu), "{stderr}");
     assert!(
         lines[totals + 1].starts_with("vkmarch: frame 0 ("),
         "{stderr}"

@@ -209,45 +209,19 @@ fn bar_texts(raw: &str, what: &str) -> Vec<String> {
         .collect()
 }
 
-/// Whether `text` is a number with at most three significant digits that
-/// has no more decimals than it needs ("1.85", "36.4", "850", "0.54").
-fn readable_number(text: &str) -> bool {
-    if text.is_empty() || !text.chars().all(|c| c.is_ascii_digit() || c == '.') {
-        return false;
-    }
-    let digits: String = text.chars().filter(char::is_ascii_digit).collect();
-    let significant = digits.trim_start_matches('0');
-    let (_, decimals) = text.split_once('.').unwrap_or((text, ""));
-    !(text.contains('.') && (significant.len() > 3 || decimals.ends_with('0')))
-}
-
-/// Whether `text` is a time as people write it: "850 ms", "36.4 s",
-/// "1 min 12 s", "2 h 5 min".
-fn readable_time(text: &str) -> bool {
-    let words: Vec<&str> = text.split(' ').collect();
-    match words.as_slice() {
-        [n, "ms" | "s"] => readable_number(n),
-        [m, "min"] | [m, "h"] => m.parse::<u64>().is_ok(),
-        [m, "min", s, "s"] | [m, "h", s, "min"] => {
-            m.parse::<u64>().is_ok() && s.parse::<u64>().is_ok_and(|s| s < 60)
-        }
-        _ => false,
-    }
-}
-
 #[test]
 fn readable_numbers_and_times_are_told_apart() {
     for good in ["1.85", "36.4", "850", "0.54", "47", "0.4", "1235"] {
-        assert!(readable_number(good), "{good}");
+        assert!(common::readable_number(good), "{good}");
     }
     for bad in ["1.8461", "36441.0", "2.50", "", "1e3"] {
-        assert!(!readable_number(bad), "{bad}");
+        assert!(!common::readable_number(bad), "{bad}");
     }
     for good in ["850 ms", "36.4 s", "1 min 12 s", "2 h 5 min", "1 min"] {
-        assert!(readable_time(good), "{good}");
+        assert!(common::readable_time(good), "{good}");
     }
     for bad in ["36441.0 ms", "1.8461 s", "72s", "1 min 75 s"] {
-        assert!(!readable_time(bad), "{bad}");
+        assert!(!common::readable_time(bad), "{bad}");
     }
 }
 
@@ -260,14 +234,14 @@ fn assert_readable_bar(line: &str, unit: &str) {
         .split_once(", ETA ")
         .unwrap_or_else(|| panic!("no ETA in {line:?}"));
     let rate_ok = if let Some(n) = rate.strip_suffix(&format!(" {unit}s/s")) {
-        readable_number(n)
+        common::readable_number(n)
     } else if let Some(time) = rate.strip_suffix(&format!("/{unit}")) {
-        readable_time(time)
+        common::readable_time(time)
     } else {
         false
     };
     assert!(rate_ok, "rate {rate:?} in {line:?}");
-    assert!(readable_time(eta.trim()), "ETA {eta:?} in {line:?}");
+    assert!(common::readable_time(eta.trim()), "ETA {eta:?} in {line:?}");
 }
 
 /// The output of `script` running `command` in a pseudo-terminal of
@@ -431,6 +405,6 @@ fn a_finished_still_on_a_terminal_leaves_its_summary_only() {
     let (_, after) = summary.split_once(" in ").unwrap();
     let (total, rest) = after.split_once(", GPU ").unwrap();
     let (gpu, _) = rest.split_once(": ").unwrap();
-    assert!(readable_time(total), "{summary}");
-    assert!(readable_time(gpu), "{summary}");
+    assert!(common::readable_time(total), "{summary}");
+    assert!(common::readable_time(gpu), "{summary}");
 }

@@ -234,3 +234,29 @@ pub fn run_tool(command: &mut std::process::Command) -> String {
     assert!(output.status.success(), "{command:?} failed:\n{text}");
     text
 }
+
+/// Whether `text` is a number with at most three significant digits that
+/// has no more decimals than it needs ("1.85", "36.4", "850", "0.54").
+pub fn readable_number(text: &str) -> bool {
+    if text.is_empty() || !text.chars().all(|c| c.is_ascii_digit() || c == '.') {
+        return false;
+    }
+    let digits: String = text.chars().filter(char::is_ascii_digit).collect();
+    let significant = digits.trim_start_matches('0');
+    let (_, decimals) = text.split_once('.').unwrap_or((text, ""));
+    !(text.contains('.') && (significant.len() > 3 || decimals.ends_with('0')))
+}
+
+/// Whether `text` is a time as people write it: "850 ms", "36.4 s",
+/// "1 min 12 s", "2 h 5 min".
+pub fn readable_time(text: &str) -> bool {
+    let words: Vec<&str> = text.split(' ').collect();
+    match words.as_slice() {
+        [n, "ms" | "s"] => readable_number(n),
+        [m, "min"] | [m, "h"] => m.parse::<u64>().is_ok(),
+        [m, "min", s, "s"] | [m, "h", s, "min"] => {
+            m.parse::<u64>().is_ok() && s.parse::<u64>().is_ok_and(|s| s < 60)
+        }
+        _ => false,
+    }
+}

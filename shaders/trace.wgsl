@@ -69,8 +69,8 @@ const TERMINATION_HIT: f32 = 1.0;
 const TERMINATION_OUT_OF_STEPS: f32 = 2.0;
 
 // The AOVs are planes of one vec4 per pixel of the tile, laid out as
-// `render::AOV_PLANES`: [steps, termination, t, residual] first if its group
-// is requested, then a plane for each requested group in the order of its bit:
+// `render::AOV_PLANES`: [steps, termination, t, residual] (always written)
+// first, then a plane for each requested group in the order of its bit:
 // [N.xyz, depth], [P.xyz, object], [shadow, ao, shadow steps, 0],
 // [steps mean, steps max, 0, 0], [gradient, overshoots, epsilon, cost] and
 // three planes of Cryptomatte ranks, (object, coverage) pairs by decreasing
@@ -80,11 +80,9 @@ const TERMINATION_OUT_OF_STEPS: f32 = 2.0;
 // every store lane by lane.
 const AOV_PLANES: u32 = 9u;
 
-// The first plane of `group` (an AOV_GROUP_* bit but the march's, whose
-// plane is the first) for this dispatch.
+// The first plane of `group` (an AOV_GROUP_* bit) for this dispatch.
 fn aov_plane(group: u32) -> u32 {
-    let march = select(0u, 1u, (params.aov_groups & AOV_GROUP_MARCH) != 0u);
-    return march + countOneBits(params.aov_groups & ~AOV_GROUP_BEAUTY & (group - 1u));
+    return 1u + countOneBits(params.aov_groups & ~AOV_GROUP_BEAUTY & (group - 1u));
 }
 const AOV_GROUP_SURFACE: u32 = 1u;
 const AOV_GROUP_POSITION: u32 = 2u;
@@ -93,7 +91,6 @@ const AOV_GROUP_LIGHTING: u32 = 8u;
 const AOV_GROUP_SAMPLES: u32 = 16u;
 const AOV_GROUP_DIAGNOSTICS: u32 = 32u;
 const AOV_GROUP_CRYPTOMATTE: u32 = 64u;
-const AOV_GROUP_MARCH: u32 = 128u;
 
 const MATTE_RANKS: u32 = 6u;
 
@@ -101,13 +98,6 @@ var<immediate> params: Params;
 
 @group(0) @binding(0) var beauty: texture_storage_2d<rgba32float, write>;
 @group(0) @binding(1) var<storage, read_write> aovs: array<vec4<f32>>;
-
-// The frame's step summary, four counters per workgroup (steps, most steps,
-// hits, rays out of steps), zeroed before each dispatch: what the summary
-// and the advice need without a plane of 16 bytes a pixel. Each subgroup
-// adds its sums with one lane.
-@group(0) @binding(4) var<storage, read_write> trace_summary: array<atomic<u32>>;
-const SUMMARY_COUNTERS: u32 = 4u;
 
 fn map_the_world(p: vec3<f32>) -> f32 {
     return scene_map(p).x;
@@ -515,12 +505,7 @@ fn sample_offset(pixel: vec2<u32>, k: u32) -> vec3<f32> {
 }
 
 @compute @workgroup_size(8, 8, 1)
-fn trace(
-    @builtin(global_invocation_id) invocation: vec3<u32>,
-    @builtin(workgroup_id) workgroup: vec3<u32>,
-    @builtin(num_workgroups) workgroups: vec3<u32>,
-    @builtin(local_invocation_index) local_index: u32,
-) {
+fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
     scene_time = params.time;
     scene_load_fields();
     let id = invocation.xy;
@@ -602,21 +587,7 @@ fn trace(
     let index = id.y * params.tile_size.x + id.x;
     let plane_size = params.tile_size.x * params.tile_size.y;
     let m = centre.march;
-    let steps_total = subgroupAdd(m.steps);
-    let steps_most = subgroupMax(m.steps);
-    let hits = subgroupAdd(select(0u, 1u, m.termination == TERMINATION_HIT));
-    let out_of_steps = subgroupAdd(select(0u, 1u, m.termination == TERMINATION_OUT_OF_STEPS));
-    // One lane (the first active one) adds the subgroup's sums.
-    if (subgroupMin(local_index) == local_index) {
-        let counters = SUMMARY_COUNTERS * (workgroup.y * workgroups.x + workgroup.x);
-        atomicAdd(&trace_summary[counters], steps_total);
-        atomicMax(&trace_summary[counters + 1u], steps_most);
-        atomicAdd(&trace_summary[counters + 2u], hits);
-        atomicAdd(&trace_summary[counters + 3u], out_of_steps);
-    }
-    if ((params.aov_groups & AOV_GROUP_MARCH) != 0u) {
-        aovs[index] = vec4<f32>(f32(m.steps), m.termination, m.t, m.residual);
-    }
+    aovs[index] = vec4<f32>(f32(m.steps), m.termination, m.t, m.residual);
     if ((params.aov_groups & AOV_GROUP_SURFACE) != 0u) {
         aovs[aov_plane(AOV_GROUP_SURFACE) * plane_size + index] = vec4<f32>(centre.normal, centre.depth);
     }

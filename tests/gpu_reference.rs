@@ -457,10 +457,9 @@ fn gpu_and_cpu_reference_agree_within_the_cross_device_tolerance() {
 }
 
 /// The frame's step summary (mean and most steps, hits, rays out of steps)
-/// comes from the kernel's per-workgroup counters, whatever AOVs are asked
-/// for: it equals the CPU reference's, counted from its planes, with only
-/// the beauty requested and with every AOV, on tiles that the workgroups do
-/// not divide evenly.
+/// equals the CPU reference's, counted from its planes, whatever AOVs are
+/// asked for: with only the beauty requested and with every AOV, on tiles
+/// that the workgroups do not divide evenly.
 #[test]
 fn the_step_summary_is_the_cpu_references_with_or_without_aovs() {
     let Some(mut session) = common::session_with(RenderOptions {

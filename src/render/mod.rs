@@ -49,7 +49,7 @@ use params::PushConstants;
 pub use params::{strata_columns, Tile, TileSize};
 
 /// One vec4 plane of the kernel's AOV output: the group bit that asks for
-/// it and what each float holds, as (AOV,
+/// it (0 for the plane always written) and what each float holds, as (AOV,
 /// channel index), `None` for padding. Must match the layout comment in
 /// trace.wgsl; the beauty lives in the image.
 struct AovPlane {
@@ -61,11 +61,11 @@ const fn plane(group: u32, floats: [Option<(Aov, usize)>; 4]) -> AovPlane {
     AovPlane { group, floats }
 }
 
-/// Every plane in the kernel's order; a dispatch writes those of its
-/// requested groups, packed in this order.
+/// Every plane in the kernel's order; a dispatch writes the first and those
+/// of its requested groups, packed in this order.
 const AOV_PLANES: [AovPlane; 9] = [
     plane(
-        shaders::TRACE_AOV_GROUP_MARCH,
+        0,
         [
             Some((Aov::Steps, 0)),
             Some((Aov::Termination, 0)),
@@ -149,23 +149,14 @@ const AOV_PLANES: [AovPlane; 9] = [
 const _: () = assert!(AOV_PLANES.len() == shaders::TRACE_AOV_PLANES as usize);
 /// Bytes of one pixel in one plane.
 const PLANE_TEXEL_BYTES: u64 = 16;
-
-/// The kernel's step summary: `SUMMARY_COUNTERS` u32s per workgroup.
-const SUMMARY_BYTES_PER_WORKGROUP: u64 = 4 * shaders::TRACE_SUMMARY_COUNTERS as u64;
-
-/// Workgroups of a dispatch over a `width x height` tile.
-fn workgroups(width: u32, height: u32) -> [u32; 2] {
-    [
-        width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
-        height.div_ceil(shaders::TRACE_WORKGROUP_SIZE[1]),
-    ]
-}
+const STEPS_FLOAT: usize = 0;
+const TERMINATION_FLOAT: usize = 1;
 
 /// The planes a dispatch with `groups` writes, in buffer order.
 fn planes_written(groups: u32) -> Vec<&'static AovPlane> {
     AOV_PLANES
         .iter()
-        .filter(|plane| groups & plane.group != 0)
+        .filter(|plane| plane.group == 0 || groups & plane.group != 0)
         .collect()
 }
 
@@ -175,7 +166,7 @@ fn aov_groups(aovs: &AovSet) -> u32 {
     if aovs.contains(Aov::Beauty) {
         groups |= shaders::TRACE_AOV_GROUP_BEAUTY;
     }
-    for plane in &AOV_PLANES {
+    for plane in &AOV_PLANES[1..] {
         if plane
             .floats
             .iter()
@@ -289,10 +280,8 @@ struct TileSlot {
     commands: Commands,
     image: Arc<StorageImage>,
     aov_planes: Arc<Buffer>,
-    summary: Arc<Buffer>,
     beauty_readback: Arc<Buffer>,
     aov_readback: Arc<Buffer>,
-    summary_readback: Arc<Buffer>,
 }
 
 impl TileSlot {
@@ -325,30 +314,12 @@ impl TileSlot {
             BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::Readback,
         )?);
-        let [groups_x, groups_y] = workgroups(width, height);
-        let summary_bytes = u64::from(groups_x) * u64::from(groups_y) * SUMMARY_BYTES_PER_WORKGROUP;
-        let summary = Arc::new(Buffer::new(
-            device,
-            summary_bytes,
-            BufferUsageFlags::STORAGE_BUFFER
-                | BufferUsageFlags::TRANSFER_SRC
-                | BufferUsageFlags::TRANSFER_DST,
-            MemoryLocation::Device,
-        )?);
-        let summary_readback = Arc::new(Buffer::new(
-            device,
-            summary_bytes,
-            BufferUsageFlags::TRANSFER_DST,
-            MemoryLocation::Readback,
-        )?);
         Ok(Self {
             commands,
             image,
             aov_planes,
-            summary,
             beauty_readback,
             aov_readback,
-            summary_readback,
         })
     }
 }
@@ -401,12 +372,6 @@ impl Renderer {
         if options.tile.is_some_and(|t| t.width == 0 || t.height == 0) {
             return Err(VkError::Unsupported("tile size must be at least 1".into()));
         }
-        if !device.info().subgroup_arithmetic {
-            return Err(VkError::Unsupported(format!(
-                "{} has no subgroup arithmetic in compute shaders (Vulkan 1.1), which the kernel's step summary needs: pick another device with --device",
-                device.info().name
-            )));
-        }
         let layout = Arc::new(PipelineLayout::new(
             &device,
             &[
@@ -415,7 +380,6 @@ impl Renderer {
                 DescriptorType::UNIFORM_BUFFER,
                 // The same parameters, read as storage (see scene_fields in
                 // src/sdf/compile.rs).
-                DescriptorType::STORAGE_BUFFER,
                 DescriptorType::STORAGE_BUFFER,
             ],
             shaders::TRACE_IMMEDIATE_SIZE,
@@ -708,7 +672,6 @@ impl Renderer {
                         Binding::StorageBuffer(Arc::clone(&slot.aov_planes)),
                         Binding::UniformBuffer(Arc::clone(&parameters)),
                         Binding::StorageBuffer(Arc::clone(&parameters)),
-                        Binding::StorageBuffer(Arc::clone(&slot.summary)),
                     ],
                 )
                 .map_err(RenderError::from)?,
@@ -718,34 +681,24 @@ impl Renderer {
         let planes = planes_written(groups);
         let submit = |slot: &mut TileSlot, descriptors: &Arc<DescriptorSet>, tile: Tile| {
             let pixels = u64::from(tile.width) * u64::from(tile.height);
-            let [groups_x, groups_y] = workgroups(tile.width, tile.height);
-            let summary_bytes =
-                u64::from(groups_x) * u64::from(groups_y) * SUMMARY_BYTES_PER_WORKGROUP;
             let mut commands = vec![
-                GpuCommand::ZeroBuffer {
-                    buffer: Arc::clone(&slot.summary),
-                    size: summary_bytes,
-                },
                 GpuCommand::PrepareStorageImage(Arc::clone(&slot.image)),
                 GpuCommand::Dispatch {
                     pipeline: Arc::clone(pipeline),
                     descriptors: Arc::clone(descriptors),
                     push_constants: frame_constants.for_tile(tile).bytes().to_vec(),
-                    workgroups: [groups_x, groups_y, 1],
+                    workgroups: [
+                        tile.width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
+                        tile.height.div_ceil(shaders::TRACE_WORKGROUP_SIZE[1]),
+                        1,
+                    ],
                 },
                 GpuCommand::CopyBuffer {
-                    src: Arc::clone(&slot.summary),
-                    dst: Arc::clone(&slot.summary_readback),
-                    size: summary_bytes,
-                },
-            ];
-            if !planes.is_empty() {
-                commands.push(GpuCommand::CopyBuffer {
                     src: Arc::clone(&slot.aov_planes),
                     dst: Arc::clone(&slot.aov_readback),
                     size: pixels * PLANE_TEXEL_BYTES * planes.len() as u64,
-                });
-            }
+                },
+            ];
             if aovs.contains(Aov::Beauty) {
                 commands.push(GpuCommand::CopyImageToBuffer {
                     image: Arc::clone(&slot.image),
@@ -882,25 +835,20 @@ fn copy_tile(
             }
         }
     }
-    let counters = readback_contents(&mut slot.summary_readback);
-    let [groups_x, groups_y] = workgroups(tile.width, tile.height);
-    let mut summary = TraceSummary {
-        pixels: tile_pixels as u64,
-        ..TraceSummary::default()
-    };
-    for workgroup in counters
-        .chunks_exact(SUMMARY_BYTES_PER_WORKGROUP as usize)
-        .take(groups_x as usize * groups_y as usize)
-    {
-        let counter =
-            |i: usize| u32::from_le_bytes(workgroup[4 * i..4 * i + 4].try_into().expect("4 bytes"));
-        summary.total_steps += u64::from(counter(0));
-        summary.max_steps_used = summary.max_steps_used.max(counter(1));
-        summary.hits += u64::from(counter(2));
-        summary.out_of_steps += u64::from(counter(3));
-    }
     let bytes = readback_contents(&mut slot.aov_readback);
     let plane_bytes = tile_pixels * PLANE_TEXEL_BYTES as usize;
+    let first_plane = &bytes[..plane_bytes];
+    let float_at = |pixel: usize, index: usize| {
+        let at = pixel * 16 + index * 4;
+        f32::from_le_bytes(first_plane[at..at + 4].try_into().expect("4 bytes"))
+    };
+    let mut summary = TraceSummary::default();
+    for pixel in 0..tile_pixels {
+        summary.add(
+            float_at(pixel, STEPS_FLOAT),
+            float_at(pixel, TERMINATION_FLOAT),
+        );
+    }
     for (plane_index, plane) in planes.iter().enumerate() {
         let texels = &bytes[plane_index * plane_bytes..(plane_index + 1) * plane_bytes];
         for (component, entry) in plane.floats.iter().enumerate() {

@@ -5,7 +5,7 @@
 //! they came from. Depends on naga and std only.
 
 use naga::back::spv;
-use naga::valid::{Capabilities, SubgroupOperationSet, ValidationFlags, Validator};
+use naga::valid::{Capabilities, ValidationFlags, Validator};
 
 /// One named piece of a shader's source.
 #[derive(Debug, Clone)]
@@ -176,13 +176,7 @@ pub fn validate(
             .map(|(span, _)| span.to_range().unwrap_or_default().start);
         locate(segments, &joined, offset, err.message().to_owned())
     })?;
-    let mut validator = Validator::new(
-        ValidationFlags::all(),
-        Capabilities::IMMEDIATES | Capabilities::SUBGROUP,
-    );
-    validator
-        .subgroup_stages(naga::valid::ShaderStages::COMPUTE)
-        .subgroup_operations(SubgroupOperationSet::BASIC | SubgroupOperationSet::ARITHMETIC);
+    let mut validator = Validator::new(ValidationFlags::all(), Capabilities::IMMEDIATES);
     let info = validator.validate(&module).map_err(|err| {
         let offset = err
             .spans()
@@ -261,10 +255,7 @@ pub fn compile(segments: &[Segment]) -> Result<Compiled, ShaderError> {
         capabilities: None,
         bounds_check_policies: naga::proc::BoundsCheckPolicies {
             index: naga::proc::BoundsCheckPolicy::ReadZeroSkipWrite,
-            // Clamped rather than skipped: naga writes no atomic with a
-            // skipped store (the step summary's counters), and every buffer
-            // index the kernel makes is in range by construction.
-            buffer: naga::proc::BoundsCheckPolicy::Restrict,
+            buffer: naga::proc::BoundsCheckPolicy::ReadZeroSkipWrite,
             image_load: naga::proc::BoundsCheckPolicy::ReadZeroSkipWrite,
             binding_array: naga::proc::BoundsCheckPolicy::ReadZeroSkipWrite,
         },

@@ -31,9 +31,6 @@ pub enum GpuCommand {
         width: u32,
         height: u32,
     },
-    /// Fills the first `size` bytes with zeros before compute reads and
-    /// writes them.
-    ZeroBuffer { buffer: Arc<Buffer>, size: u64 },
     /// Copies the first `size` bytes after compute writes.
     CopyBuffer {
         src: Arc<Buffer>,
@@ -383,33 +380,23 @@ impl Commands {
                     &[region],
                 );
             },
-            GpuCommand::ZeroBuffer { buffer, size } => unsafe {
-                device.cmd_fill_buffer(cmd, buffer.raw, 0, *size, 0);
-                self.buffer_barrier(
-                    buffer,
-                    *size,
-                    (
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::AccessFlags::TRANSFER_WRITE,
-                    ),
-                    (
-                        vk::PipelineStageFlags::COMPUTE_SHADER,
-                        vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
-                    ),
-                );
-            },
             GpuCommand::CopyBuffer { src, dst, size } => unsafe {
-                self.buffer_barrier(
-                    src,
-                    *size,
-                    (
-                        vk::PipelineStageFlags::COMPUTE_SHADER,
-                        vk::AccessFlags::SHADER_WRITE,
-                    ),
-                    (
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::AccessFlags::TRANSFER_READ,
-                    ),
+                let barrier = vk::BufferMemoryBarrier::default()
+                    .src_access_mask(vk::AccessFlags::SHADER_WRITE)
+                    .dst_access_mask(vk::AccessFlags::TRANSFER_READ)
+                    .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .buffer(src.raw)
+                    .offset(0)
+                    .size(*size);
+                device.cmd_pipeline_barrier(
+                    cmd,
+                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                    vk::PipelineStageFlags::TRANSFER,
+                    vk::DependencyFlags::empty(),
+                    &[],
+                    &[barrier],
+                    &[],
                 );
                 let region = vk::BufferCopy {
                     src_offset: 0,
@@ -419,40 +406,6 @@ impl Commands {
                 device.cmd_copy_buffer(cmd, src.raw, dst.raw, &[region]);
             },
         }
-    }
-
-    /// Records a barrier making `buffer`'s first `size` bytes, as written
-    /// by `src` (stage, access), visible to `dst`.
-    ///
-    /// # Safety
-    /// As for `record`: the command buffer is recording and `buffer` is alive.
-    unsafe fn buffer_barrier(
-        &self,
-        buffer: &Buffer,
-        size: u64,
-        src: (vk::PipelineStageFlags, vk::AccessFlags),
-        dst: (vk::PipelineStageFlags, vk::AccessFlags),
-    ) {
-        let barrier = vk::BufferMemoryBarrier::default()
-            .src_access_mask(src.1)
-            .dst_access_mask(dst.1)
-            .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-            .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-            .buffer(buffer.raw)
-            .offset(0)
-            .size(size);
-        // SAFETY: guaranteed by this function's contract.
-        unsafe {
-            self.device.raw.cmd_pipeline_barrier(
-                self.buffer,
-                src.0,
-                dst.0,
-                vk::DependencyFlags::empty(),
-                &[],
-                &[barrier],
-                &[],
-            )
-        };
     }
 }
 

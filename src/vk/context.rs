@@ -290,24 +290,6 @@ impl Instance {
         } else {
             format!("driver version {:#x}", properties.driver_version)
         };
-        let mut subgroups = vk::PhysicalDeviceSubgroupProperties::default();
-        let subgroup_arithmetic = properties.api_version >= vk::API_VERSION_1_1
-            && self.api_version >= vk::API_VERSION_1_1
-            && {
-                let mut properties2 =
-                    vk::PhysicalDeviceProperties2::default().push_next(&mut subgroups);
-                // SAFETY: both instance and device support Vulkan 1.1, which has this query.
-                unsafe {
-                    self.raw
-                        .get_physical_device_properties2(handle, &mut properties2)
-                };
-                subgroups
-                    .supported_stages
-                    .contains(vk::ShaderStageFlags::COMPUTE)
-                    && subgroups.supported_operations.contains(
-                        vk::SubgroupFeatureFlags::BASIC | vk::SubgroupFeatureFlags::ARITHMETIC,
-                    )
-            };
         // SAFETY: handle was enumerated from this instance.
         let families = unsafe { self.raw.get_physical_device_queue_family_properties(handle) };
         let compute_family = families
@@ -335,7 +317,6 @@ impl Instance {
             max_storage_buffer_range: limits.max_storage_buffer_range,
             max_push_constants_size: limits.max_push_constants_size,
             max_compute_workgroup_count: limits.max_compute_work_group_count,
-            subgroup_arithmetic,
             handle,
         }
     }
@@ -413,9 +394,6 @@ pub struct DeviceInfo {
     pub max_storage_buffer_range: u32,
     pub max_push_constants_size: u32,
     pub max_compute_workgroup_count: [u32; 3],
-    /// Subgroup sums in compute shaders (Vulkan 1.1's basic and arithmetic
-    /// operations), which the kernel's step summary uses.
-    pub subgroup_arithmetic: bool,
     handle: vk::PhysicalDevice,
 }
 

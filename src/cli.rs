@@ -140,10 +140,18 @@ pub struct RenderArgs {
     /// Also write the beauty as an 8-bit PNG.
     #[arg(long, value_name = "OUT.png")]
     pub png: Option<PathBuf>,
-    /// PNG views of AOVs, written as <base>.<aov>.png: steps (a Turbo heatmap),
-    /// normal, depth, termination.
-    #[arg(long, value_name = "AOV,...", value_delimiter = ',')]
+    #[arg(long, value_name = "VIEW,...", value_delimiter = ',', help = vkmarch::output::views::png_aov_help())]
     pub png_aov: Vec<String>,
+    /// Also write each view's legend (colour bar or key, and its range in
+    /// words) as <base>.<aov>.legend.png, as wide as the view.
+    #[arg(long)]
+    pub png_legend: bool,
+    /// Range of the step-count heatmaps (steps, steps_mean, steps_max), in
+    /// the views and the contact sheet: auto (the frame's 1st to 99th
+    /// percentile over every pixel, the default) or A..B steps (e.g. 0..256,
+    /// the same colours in every frame).
+    #[arg(long, value_name = "auto|A..B", allow_hyphen_values = true)]
+    pub heatmap_range: Option<String>,
     /// Override the scene's width in pixels.
     #[arg(long)]
     pub width: Option<u32>,
@@ -586,15 +594,21 @@ fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
         .png_aov
         .iter()
         .filter(|name| !name.trim().is_empty())
-        .map(|name| name.trim().parse::<Aov>())
+        .map(|name| vkmarch::output::views::parse_view(name.trim()))
         .collect::<Result<Vec<_>, _>>()
         .context("--png-aov")?;
+    let heatmap_range = match &args.heatmap_range {
+        Some(text) => text.parse().context("--heatmap-range")?,
+        None => vkmarch::output::HeatmapRange::Auto,
+    };
     Ok(RenderRequest {
         scene,
         aovs,
         exr: args.output.clone(),
         png: args.png.clone(),
         png_views,
+        png_legend: args.png_legend,
+        heatmap_range,
         stats: args.stats.clone(),
         exr_format: ExrFormat {
             compression: choice::<ExrCompression>(

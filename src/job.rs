@@ -20,15 +20,6 @@ use crate::stats::RenderStats;
 use crate::vk::{Device, DeviceSelector, Instance, InstanceOptions};
 use crate::Error;
 
-/// PNG views other than the beauty that `--png-aov` can ask for.
-pub const PNG_VIEWS: [Aov; 5] = [
-    Aov::Steps,
-    Aov::Cost,
-    Aov::Normal,
-    Aov::Depth,
-    Aov::Termination,
-];
-
 /// The most pixels an output that needs the whole frame may have (64 Mpix,
 /// about 5 GiB with every AOV); everything else streams.
 pub const WHOLE_FRAME_PIXELS: u64 = 64 * 1024 * 1024;
@@ -43,6 +34,10 @@ pub struct RenderRequest {
     pub png: Option<PathBuf>,
     /// Extra PNG views, written as `<base>.<aov>.png` beside the PNG (or EXR).
     pub png_views: Vec<Aov>,
+    /// Each view's legend too, as `<base>.<aov>.legend.png` (`--png-legend`).
+    pub png_legend: bool,
+    /// The step-count views' range (`--heatmap-range`), on the contact sheet too.
+    pub heatmap_range: output::HeatmapRange,
     pub stats: Option<PathBuf>,
     pub exr_format: ExrFormat,
     /// One EXR per AOV, `<base>.<aov>.exr`, instead of one with them all.
@@ -66,6 +61,8 @@ impl RenderRequest {
             exr,
             png: None,
             png_views: Vec::new(),
+            png_legend: false,
+            heatmap_range: output::HeatmapRange::Auto,
             stats: None,
             exr_format: ExrFormat::default(),
             split_aovs: false,
@@ -83,6 +80,31 @@ impl RenderRequest {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
         base.with_file_name(format!("{stem}.{}.png", aov.name()))
+    }
+
+    /// Where the legend of the view of `aov` goes (`--png-legend`).
+    pub fn legend_path(&self, aov: Aov) -> PathBuf {
+        let view = self.view_path(aov);
+        view.with_extension("legend.png")
+    }
+
+    /// The PNG views and, with `--png-legend`, their legends.
+    fn view_files(&self) -> Vec<PathBuf> {
+        self.png_views
+            .iter()
+            .flat_map(|aov| {
+                let legend = self.png_legend.then(|| self.legend_path(*aov));
+                std::iter::once(self.view_path(*aov)).chain(legend)
+            })
+            .collect()
+    }
+
+    /// What the views and the contact sheet need besides the frame.
+    pub fn view_settings(&self) -> output::ViewSettings {
+        output::ViewSettings {
+            heatmap_range: self.heatmap_range,
+            miss_depth: self.scene.file.render.miss_depth,
+        }
     }
 
     /// The EXR files and the AOVs each holds.
@@ -117,11 +139,7 @@ impl RenderRequest {
             .map(|(p, _)| ("-o/--output", p))
             .collect();
         paths.extend(self.png.clone().map(|p| ("--png", p)));
-        paths.extend(
-            self.png_views
-                .iter()
-                .map(|aov| ("--png-aov", self.view_path(*aov))),
-        );
+        paths.extend(self.view_files().into_iter().map(|p| ("--png-aov", p)));
         paths.extend(self.contact_sheet.clone().map(|p| ("--contact-sheet", p)));
         paths.extend(self.stats.clone().map(|p| ("--stats", p)));
         paths
@@ -174,7 +192,7 @@ impl RenderRequest {
             .png
             .iter()
             .cloned()
-            .chain(self.png_views.iter().map(|aov| self.view_path(*aov)))
+            .chain(self.view_files())
             .chain(self.contact_sheet.iter().cloned());
         for path in pngs {
             whole_png(&path).map_err(|why| Stale::Unreadable(format!("{} {why}", name(&path))))?;
@@ -253,11 +271,17 @@ impl RenderRequest {
                 )));
             }
         }
+        if self.png_legend && self.png_views.is_empty() {
+            return Err(Error::Settings(
+                "--png-legend writes the legends of the --png-aov views, and none is asked for"
+                    .into(),
+            ));
+        }
         for aov in &self.png_views {
-            if !PNG_VIEWS.contains(aov) {
+            if !output::views::has_view(*aov) {
                 return Err(Error::Settings(format!(
-                    "--png-aov: there is no PNG view of {aov}; available: {}",
-                    PNG_VIEWS.map(Aov::name).join(", ")
+                    "--png-aov: there is no PNG view of {aov}; the views are: {}",
+                    output::views::view_names()
                 )));
             }
             if !self.aovs.contains(*aov) {
@@ -610,22 +634,18 @@ impl Session {
 
         let encode_started = Instant::now();
         if let Some(frame) = &whole {
-            let max_steps = request.scene.file.render.max_steps;
-            let miss_depth = request.scene.file.render.miss_depth;
+            let views = request.view_settings();
             for aov in &request.png_views {
-                let bytes = match aov {
-                    Aov::Steps => output::encode_steps_heatmap_png(frame, max_steps),
-                    Aov::Cost => output::encode_cost_heatmap_png(frame),
-                    Aov::Normal => output::encode_normals_png(frame),
-                    Aov::Depth => output::encode_depth_png(frame, miss_depth),
-                    Aov::Termination => output::encode_termination_png(frame),
-                    other => Err(output::OutputError::MissingAov(*other)),
-                };
-                staged.push(StagedFile::write(&request.view_path(*aov), &bytes?)?);
+                let (view, legend) =
+                    output::encode_view_png(frame, *aov, &views, request.png_legend)?;
+                staged.push(StagedFile::write(&request.view_path(*aov), &view)?);
+                if let Some(legend) = legend {
+                    staged.push(StagedFile::write(&request.legend_path(*aov), &legend)?);
+                }
             }
             if let Some(path) = &request.contact_sheet {
                 let settings = &request.scene.file.output;
-                let sheet = output::encode_contact_sheet(frame, settings, max_steps, miss_depth)?;
+                let sheet = output::encode_contact_sheet(frame, settings, &views)?;
                 staged.push(StagedFile::write(path, &sheet)?);
             }
         }
@@ -859,6 +879,13 @@ fn settings_metadata(request: &RenderRequest) -> ExrMetadata {
                 .into(),
         ),
     ];
+    // Only where views are drawn, so other files keep their bytes.
+    if request.needs_whole_frame() {
+        attributes.push((
+            "heatmapRange".into(),
+            request.heatmap_range.to_string().into(),
+        ));
+    }
     // Only where there are some, so other files keep their bytes.
     if !request.scene.overrides().is_empty() {
         let overrides = request.scene.overrides().join("; ");

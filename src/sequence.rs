@@ -167,6 +167,8 @@ pub fn frame_requests(
                 exr: frame_path(&template.exr, frame),
                 png: template.png.as_deref().map(|p| frame_path(p, frame)),
                 png_views: template.png_views.clone(),
+                png_legend: template.png_legend,
+                heatmap_range: template.heatmap_range,
                 stats: template.stats.as_deref().map(|p| frame_path(p, frame)),
                 exr_format: template.exr_format.clone(),
                 split_aovs: template.split_aovs,

@@ -658,8 +658,18 @@ fn rows() -> Vec<Row> {
     ));
     rows.push(flag_row(
         "cli/unknown: a PNG view",
-        &["--png-aov", "position"],
-        &["--png-aov: there is no PNG view of position"],
+        &["--png-aov", "beuaty"],
+        &["--png-aov: unknown view \"beuaty\"; the views are: steps, depth"],
+    ));
+    rows.push(flag_row(
+        "cli/range: a heatmap range",
+        &["--png-aov", "steps", "--heatmap-range", "0..-5"],
+        &["--heatmap-range: \"0..-5\" is not auto or A..B"],
+    ));
+    rows.push(flag_row(
+        "cli/conflict: a legend without views",
+        &["--png-legend"],
+        &["--png-legend writes the legends of the --png-aov views"],
     ));
     rows.push(flag_row(
         "cli/unknown: a half AOV",

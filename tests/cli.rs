@@ -250,7 +250,16 @@ fn flag_errors() {
         ("--width", "70000", "--width: must be between 1 and 65536"),
         ("--height", "0", "--height: must be between 1 and 65536"),
         ("--aov", "steps,bogus", "--aov: unknown AOV \"bogus\""),
-        ("--png-aov", "position", "no PNG view of position"),
+        (
+            "--png-aov",
+            "nromal",
+            "--png-aov: unknown view \"nromal\"; the views are: steps, depth, t, normal,",
+        ),
+        (
+            "--heatmap-range",
+            "9..3",
+            "--heatmap-range: \"9..3\" is not auto or A..B with numbers A < B",
+        ),
         ("--tile", "0", "--tile: must be at least 1"),
         ("--tile", "64x0", "--tile: must be at least 1"),
         ("--tile", "wide", "--tile: expected WxH or N"),

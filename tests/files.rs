@@ -7,7 +7,7 @@ use exr::prelude::*;
 use vkmarch::bench::{self, BenchOptions};
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::RenderRequest;
-use vkmarch::output::colormap;
+use vkmarch::output::{colormap, HeatmapRange};
 
 #[test]
 fn exr_holds_every_aov_exactly() {
@@ -26,6 +26,7 @@ fn exr_holds_every_aov_exactly() {
     let request = RenderRequest {
         png: Some(dir.join("out.png")),
         png_views: vec![Aov::Steps],
+        heatmap_range: HeatmapRange::Fixed(0.0, 32.0),
         stats: Some(dir.join("stats.json")),
         ..RenderRequest::new(scene, AovSet::all(), dir.join("out.exr"))
     };
@@ -93,9 +94,9 @@ fn exr_holds_every_aov_exactly() {
         .unwrap()
         .to_rgb8();
     let steps = expected.channel("steps.Y").unwrap();
-    // The image, then its legend's rows.
-    assert_eq!(heatmap.dimensions(), (320, 200 + 18));
-    for (i, pixel) in heatmap.pixels().take(320 * 200).enumerate() {
+    // The render's size: the legend is a file of its own (--png-legend).
+    assert_eq!(heatmap.dimensions(), (320, 200));
+    for (i, pixel) in heatmap.pixels().enumerate() {
         assert_eq!(pixel.0, colormap::turbo_rgb8(steps[i] / 32.0));
     }
 

@@ -1,10 +1,22 @@
 //! A small RGB drawing surface for PNG views: pixels, text in the
 //! public-domain 8x8 bitmap font of `font8x8`, and colour-map legends.
 
-use super::colormap;
-
-/// Rows a legend takes under a heatmap: its bar and a line of text.
+/// Rows a legend takes under a heatmap at font scale 1: its bar and a
+/// line of text.
 pub const LEGEND: u32 = 18;
+
+/// Rows a legend takes with text `scale` times the 8-pixel font.
+pub fn legend_height(scale: u32) -> u32 {
+    LEGEND * scale.max(1)
+}
+
+/// The font scale for text across `width` pixels: the 8-pixel font grown
+/// by whole steps so a line of text is about 1/80 of the width (16 pixels
+/// on a 1280-pixel-wide sheet), never less than 1.
+pub fn font_scale(width: u32) -> u32 {
+    ((width as f32 / 80.0 / 8.0).round() as u32).max(1)
+}
+
 /// The colour of text.
 pub const TEXT: [u8; 3] = [235, 235, 235];
 
@@ -24,15 +36,6 @@ impl Canvas {
         }
     }
 
-    /// An image of `colours`, row by row `width` wide, with `extra_rows`
-    /// blank rows under it for a legend or key.
-    pub fn with_colours(width: u32, colours: &[[u8; 3]], extra_rows: u32) -> Self {
-        let height = colours.len() as u32 / width.max(1);
-        let mut canvas = Self::new(width, height + extra_rows);
-        canvas.rgb[..colours.len() * 3].copy_from_slice(colours.as_flattened());
-        canvas
-    }
-
     pub fn put(&mut self, x: u32, y: u32, colour: [u8; 3]) {
         if x < self.width && y < self.height {
             let at = ((y * self.width + x) * 3) as usize;
@@ -40,7 +43,9 @@ impl Canvas {
         }
     }
 
-    pub fn text(&mut self, x: u32, y: u32, text: &str) {
+    /// `text` with each font pixel drawn as a `scale` x `scale` square.
+    pub fn text_scaled(&mut self, x: u32, y: u32, text: &str, scale: u32) {
+        let s = scale.max(1);
         for (i, c) in text.chars().enumerate() {
             let glyph = font8x8::legacy::BASIC_LEGACY
                 .get(c as usize)
@@ -49,7 +54,12 @@ impl Canvas {
             for (row, bits) in glyph.iter().enumerate() {
                 for column in 0..8 {
                     if bits & (1 << column) != 0 {
-                        self.put(x + 8 * i as u32 + column, y + row as u32, TEXT);
+                        let (px, py) = (x + (8 * i as u32 + column) * s, y + row as u32 * s);
+                        for dy in 0..s {
+                            for dx in 0..s {
+                                self.put(px + dx, py + dy, TEXT);
+                            }
+                        }
                     }
                 }
             }
@@ -57,34 +67,60 @@ impl Canvas {
     }
 
     /// A colour key `width` wide at (x, y): a swatch and a word per entry,
-    /// as far as they fit; `LEGEND` rows in all.
-    pub fn key(&mut self, x: u32, y: u32, width: u32, entries: &[([u8; 3], &str)]) {
+    /// as far as they fit; `legend_height(scale)` rows in all.
+    pub fn key(&mut self, x: u32, y: u32, width: u32, entries: &[([u8; 3], &str)], scale: u32) {
+        let width_at = |s: u32| {
+            entries
+                .iter()
+                .map(|(_, word)| (10 + 8 * word.len() as u32 + 8) * s)
+                .sum::<u32>()
+        };
+        // The largest font up to `scale` at which the whole key fits.
+        let s = (1..=scale.max(1))
+            .rev()
+            .find(|s| width_at(*s) <= width + 8 * s)
+            .unwrap_or(1);
         let mut at = x;
         for (colour, word) in entries {
-            let needed = 10 + 8 * word.len() as u32 + 8;
-            if at + needed > x + width {
+            let needed = (10 + 8 * word.len() as u32 + 8) * s;
+            if at + needed > x + width + 8 * s {
                 break;
             }
-            for dy in 2..10 {
-                for dx in 0..8 {
+            for dy in 2 * s..10 * s {
+                for dx in 0..8 * s {
                     self.put(at + dx, y + dy, *colour);
                 }
             }
-            self.text(at + 10, y + 2, word);
+            self.text_scaled(at + 10 * s, y + 2 * s, word, s);
             at += needed;
         }
     }
 
-    /// A Turbo bar `width` wide at (x, y), with `text` (cut to fit) under it:
-    /// `LEGEND` rows in all.
-    pub fn legend(&mut self, x: u32, y: u32, width: u32, text: &str) {
+    /// A bar `width` wide at (x, y) coloured by `colour` from 0 at its left
+    /// to 1 at its right, with `text` (cut to fit) under it:
+    /// `legend_height(scale)` rows in all.
+    pub fn legend_bar(
+        &mut self,
+        x: u32,
+        y: u32,
+        width: u32,
+        text: &str,
+        colour: fn(f32) -> [u8; 3],
+        scale: u32,
+    ) {
+        let s = scale.max(1);
         for dx in 0..width {
-            let colour = colormap::turbo_rgb8(dx as f32 / (width - 1).max(1) as f32);
-            for dy in 2..7 {
-                self.put(x + dx, y + dy, colour);
+            let c = colour(dx as f32 / (width - 1).max(1) as f32);
+            for dy in 2 * s..7 * s {
+                self.put(x + dx, y + dy, c);
             }
         }
-        let fits = (width / 8).max(1) as usize;
-        self.text(x, y + 9, &text.chars().take(fits).collect::<String>());
+        self.line(x, y + 9 * s, width, text, s);
+    }
+
+    /// `text` cut to what fits in `width` at (x, y).
+    pub fn line(&mut self, x: u32, y: u32, width: u32, text: &str, scale: u32) {
+        let fits = (width / (8 * scale.max(1))).max(1) as usize;
+        self.text_scaled(x, y, &text.chars().take(fits).collect::<String>(), scale);
     }
 }

@@ -8,6 +8,7 @@ mod exr_file;
 mod files;
 mod inspect;
 mod png_file;
+pub mod views;
 
 pub use contact_sheet::encode_contact_sheet;
 pub use exr_file::{
@@ -20,10 +21,9 @@ pub use inspect::{
     inspect, inspect_bytes, inspect_reader, ChannelSummary, Inspection, MAX_INSPECT_SAMPLES,
 };
 pub use png_file::{
-    encode_beauty_png, encode_cost_heatmap_png, encode_depth_png, encode_normals_png,
-    encode_steps_heatmap_png, encode_termination_png, srgb_encode, tone_map, write_beauty_png,
-    TERMINATION_COLOURS,
+    encode_beauty_png, encode_view_png, srgb_encode, tone_map, write_beauty_png, MIN_LEGEND_WIDTH,
 };
+pub use views::{HeatmapRange, ViewSettings, PNG_VIEWS, TERMINATION_COLOURS};
 
 use std::io::ErrorKind;
 use std::path::{Path, PathBuf};

@@ -1,11 +1,12 @@
-//! 8-bit PNG views of a frame: the beauty, step-count and cost heatmaps with
-//! their legends, normals, depth and termination. PNGs are for looking at;
-//! the EXR holds the data.
+//! 8-bit PNGs of a frame: the beauty, and the views of `views` at the
+//! render's size with their legends apart. PNGs are for looking at; the
+//! EXR holds the data.
 
 use std::io::Write;
 
-use super::canvas::{Canvas, LEGEND};
-use super::{colormap, OutputError};
+use super::canvas::{font_scale, Canvas};
+use super::views::{self, Picture, Scale, ViewSettings};
+use super::OutputError;
 use crate::film::{Aov, AovLayer, Frame};
 use crate::scene::{OutputSection, PngTransfer, ToneMap};
 
@@ -32,13 +33,24 @@ pub(super) fn encode_rgb8(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>
     Ok(bytes)
 }
 
-/// Writes an 8-bit RGB PNG to `out` from `bands` of whole rows, top first,
-/// each compressed as it comes (fdeflate's fast mode: PNGs here are for
-/// looking at, and the deflate would otherwise cost more than the trace).
 fn write_rgb8_rows<W: Write>(
     out: W,
     width: u32,
     height: u32,
+    bands: impl IntoIterator<Item = Vec<u8>>,
+) -> Result<(), OutputError> {
+    write_rgb8_rows_with(out, width, height, None, bands)
+}
+
+/// Writes an 8-bit RGB PNG to `out` from `bands` of whole rows, top first,
+/// each compressed as it comes (fdeflate's fast mode: PNGs here are for
+/// looking at, and the deflate would otherwise cost more than the trace),
+/// with `description` as its `Description` text.
+fn write_rgb8_rows_with<W: Write>(
+    out: W,
+    width: u32,
+    height: u32,
+    description: Option<&str>,
     bands: impl IntoIterator<Item = Vec<u8>>,
 ) -> Result<(), OutputError> {
     let mut failure = None;
@@ -51,6 +63,9 @@ fn write_rgb8_rows<W: Write>(
         encoder.set_color(png::ColorType::Rgb);
         encoder.set_depth(png::BitDepth::Eight);
         encoder.set_compression(png::Compression::Fast);
+        if let Some(text) = description {
+            encoder.add_text_chunk("Description".into(), text.into())?;
+        }
         let mut writer = encoder.write_header()?;
         let mut rows = writer.stream_writer()?;
         for band in bands {
@@ -149,9 +164,6 @@ fn beauty_encoder(output: &OutputSection) -> impl Fn(f32) -> u8 + '_ {
     }
 }
 
-// The colour of every pixel of each view, shared by the PNG views and the
-// contact sheet.
-
 /// The beauty's RGB (alpha dropped, as the tutorial shows it): scaled by the
 /// exposure, tone-mapped, then linear or sRGB-encoded.
 pub(super) fn beauty_colours(layer: &AovLayer, output: &OutputSection) -> Vec<[u8; 3]> {
@@ -162,158 +174,100 @@ pub(super) fn beauty_colours(layer: &AovLayer, output: &OutputSection) -> Vec<[u
         .collect()
 }
 
-/// Normals as colours, `n * 0.5 + 0.5` (misses, whose normal is 0, grey).
-pub(super) fn normal_colours(layer: &AovLayer) -> Vec<[u8; 3]> {
-    let [x, y, z] = [0, 1, 2].map(|c| &layer.channels[c]);
-    let encode = |v: f32| quantize(v * 0.5 + 0.5);
-    (0..x.len())
-        .map(|i| [encode(x[i]), encode(y[i]), encode(z[i])])
-        .collect()
-}
-
-/// How each ray ended, as `TERMINATION_COLOURS`.
-pub(super) fn termination_colours(codes: &[f32]) -> Vec<[u8; 3]> {
-    codes
-        .iter()
-        .map(|c| TERMINATION_COLOURS[(*c as usize).min(2)])
-        .collect()
-}
-
-/// `turbo((v - lo) / (hi - lo))`, black where `v` is not finite.
-pub(super) fn heatmap_colours(values: &[f32], lo: f32, hi: f32) -> Vec<[u8; 3]> {
-    let span = (hi - lo).max(f32::MIN_POSITIVE);
-    values
-        .iter()
-        .map(|v| {
-            if v.is_finite() {
-                colormap::turbo_rgb8((v - lo) / span)
-            } else {
-                [0, 0, 0]
-            }
-        })
-        .collect()
-}
-
-/// The smallest and largest finite value; (inf, -inf) when there is none.
-pub(super) fn finite_range(values: &[f32]) -> (f32, f32) {
-    values
-        .iter()
-        .filter(|v| v.is_finite())
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {
-            (lo.min(*v), hi.max(*v))
-        })
-}
-
-fn encode_colours(frame: &Frame, colours: &[[u8; 3]]) -> Result<Vec<u8>, OutputError> {
-    encode_rgb8(frame.width, frame.height, colours.as_flattened())
-}
-
 pub fn encode_beauty_png(frame: &Frame, output: &OutputSection) -> Result<Vec<u8>, OutputError> {
     let mut bytes = Vec::new();
     write_beauty_png(&mut bytes, frame.width, frame.height, output, [frame])?;
     Ok(bytes)
 }
 
-pub fn encode_normals_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
-    let layer = frame
-        .layer(Aov::Normal)
-        .ok_or(OutputError::MissingAov(Aov::Normal))?;
-    encode_colours(frame, &normal_colours(layer))
-}
-
-/// Depth as grey, white at the nearest hit and black at the farthest;
-/// misses (depth `miss_depth` or beyond, or not finite) black.
-pub fn encode_depth_png(frame: &Frame, miss_depth: f32) -> Result<Vec<u8>, OutputError> {
-    let depth = frame
-        .channel("Z")
-        .ok_or(OutputError::MissingAov(Aov::Depth))?;
-    let hits = hit_depths(depth, miss_depth);
-    let (near, far) = finite_range(&hits);
-    let span = (far - near).max(f32::MIN_POSITIVE);
-    let colours: Vec<[u8; 3]> = hits
-        .iter()
-        .map(|d| {
-            let grey = if d.is_finite() {
-                quantize(1.0 - (d - near) / span)
-            } else {
-                0
-            };
-            [grey; 3]
-        })
-        .collect();
-    encode_colours(frame, &colours)
-}
-
-/// Depths with misses (at `miss_depth` or beyond) as NaN, so the views
-/// leave them out of their range and draw them black.
-pub(super) fn hit_depths(depth: &[f32], miss_depth: f32) -> Vec<f32> {
-    depth
-        .iter()
-        .map(|d| if *d < miss_depth { *d } else { f32::NAN })
-        .collect()
-}
-
-/// The termination view, with its key under it.
-pub fn encode_termination_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
-    let codes = frame
-        .channel("termination.Y")
-        .ok_or(OutputError::MissingAov(Aov::Termination))?;
-    let mut canvas = Canvas::with_colours(frame.width, &termination_colours(codes), LEGEND);
-    canvas.key(0, frame.height, frame.width, &TERMINATION_KEY);
-    encode_rgb8(canvas.width, canvas.height, &canvas.rgb)
-}
-
-/// The termination view's key: each colour and what it means.
-pub const TERMINATION_KEY: [([u8; 3], &str); 3] = [
-    (TERMINATION_COLOURS[0], "miss"),
-    (TERMINATION_COLOURS[1], "hit"),
-    (TERMINATION_COLOURS[2], "out of steps"),
-];
-
-/// Miss (past the maximum distance): dark blue; hit: light grey; out of
-/// steps: red, the pixels that need attention.
-pub const TERMINATION_COLOURS: [[u8; 3]; 3] = [[20, 30, 80], [200, 200, 200], [230, 30, 30]];
-
-/// Step counts as Turbo colours: `turbo(steps / max_steps)`, so 0 is dark blue
-/// and a ray that used its whole budget is dark red; a legend under the image.
-pub fn encode_steps_heatmap_png(frame: &Frame, max_steps: u32) -> Result<Vec<u8>, OutputError> {
-    let steps = frame
-        .channel("steps.Y")
-        .ok_or(OutputError::MissingAov(Aov::Steps))?;
-    encode_heatmap(
-        frame,
-        steps,
-        max_steps as f32,
-        &format!("steps 0 .. {max_steps}"),
-    )
-}
-
-/// SDF evaluations per pixel as Turbo colours from 0 to the frame's largest.
-pub fn encode_cost_heatmap_png(frame: &Frame) -> Result<Vec<u8>, OutputError> {
-    let cost = frame
-        .channel("cost.Y")
-        .ok_or(OutputError::MissingAov(Aov::Cost))?;
-    let most = cost.iter().copied().fold(0.0f32, f32::max);
-    encode_heatmap(frame, cost, most, &format!("cost 0 .. {most}"))
-}
-
-/// `values` as `turbo(value / top)` over `LEGEND` more rows with its legend.
-fn encode_heatmap(
+/// The PNG view of `aov`, exactly the frame's size so it overlays the
+/// render, its legend's words in the PNG's `Description` text; and, with
+/// `legend`, the legend as a PNG of its own (see `encode_legend`).
+pub fn encode_view_png(
     frame: &Frame,
-    values: &[f32],
-    top: f32,
-    legend: &str,
-) -> Result<Vec<u8>, OutputError> {
-    let colours = heatmap_colours(values, 0.0, top.max(1.0));
-    let mut canvas = Canvas::with_colours(frame.width, &colours, LEGEND);
-    canvas.legend(0, frame.height, frame.width, legend);
-    encode_rgb8(canvas.width, canvas.height, &canvas.rgb)
+    aov: Aov,
+    settings: &ViewSettings,
+    legend: bool,
+) -> Result<(Vec<u8>, Option<Vec<u8>>), OutputError> {
+    let picture = views::picture(frame, aov, settings).ok_or(OutputError::MissingAov(aov))?;
+    let mut view = Vec::new();
+    write_rgb8_rows_with(
+        &mut view,
+        frame.width,
+        frame.height,
+        Some(&picture.legend),
+        [picture.pixels.as_flattened().to_vec()],
+    )?;
+    let legend = legend
+        .then(|| {
+            let canvas = legend_canvas(&picture, frame.width);
+            encode_rgb8(canvas.width, canvas.height, &canvas.rgb)
+        })
+        .transpose()?;
+    Ok((view, legend))
+}
+
+/// A view's legend, as wide as the view (at least `MIN_LEGEND_WIDTH`): its
+/// colour bar or key, then its words, wrapped, in a font that grows with
+/// the width.
+pub(super) fn legend_canvas(picture: &Picture, view_width: u32) -> Canvas {
+    let width = view_width.max(MIN_LEGEND_WIDTH);
+    let s = font_scale(width);
+    let per_line = (width.saturating_sub(4 * s) / (8 * s)).max(1) as usize;
+    let lines = wrap(&picture.legend, per_line);
+    let scale_rows = match picture.scale {
+        Some(Scale::Bar(_)) => 7 * s,
+        Some(Scale::Key(_)) => 12 * s,
+        None => 0,
+    };
+    let height = 2 * s + scale_rows + 10 * s * lines.len() as u32 + s;
+    let mut canvas = Canvas::new(width, height);
+    let (x, mut y) = (2 * s, 2 * s);
+    match picture.scale {
+        Some(Scale::Bar(colour)) => {
+            for dx in 0..width - 4 * s {
+                let c = colour(dx as f32 / (width - 4 * s - 1).max(1) as f32);
+                for dy in 0..5 * s {
+                    canvas.put(x + dx, y + dy, c);
+                }
+            }
+        }
+        Some(Scale::Key(entries)) => canvas.key(x, y - 2 * s, width - 4 * s, entries, s),
+        None => {}
+    }
+    y += scale_rows;
+    for line in lines {
+        canvas.text_scaled(x, y, &line, s);
+        y += 10 * s;
+    }
+    canvas
+}
+
+/// The narrowest legend, so a small view's legend still says something.
+pub const MIN_LEGEND_WIDTH: u32 = 320;
+
+/// `text` broken at spaces into lines of at most `width` characters.
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines = vec![String::new()];
+    for word in text.split(' ') {
+        let line = lines.last_mut().expect("one line at least");
+        if !line.is_empty() && line.len() + 1 + word.len() > width {
+            lines.push(word.to_owned());
+        } else {
+            if !line.is_empty() {
+                line.push(' ');
+            }
+            line.push_str(word);
+        }
+    }
+    lines
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::film::AovSet;
+    use crate::output::colormap;
 
     /// A disk with `0` bytes free.
     struct Full(usize);
@@ -347,47 +301,70 @@ mod tests {
         assert!((srgb_encode(0.18) - 0.4614).abs() < 1e-3);
     }
 
-    #[test]
-    fn normal_depth_and_termination_views() {
-        let mut frame = Frame::zeroed(
-            3,
-            1,
-            &AovSet::new([Aov::Normal, Aov::Depth, Aov::Termination]),
-        );
-        frame.layer_mut(Aov::Normal).unwrap().channels[0] = vec![1.0, -1.0, 0.0];
-        frame.layer_mut(Aov::Depth).unwrap().channels[0] = vec![2.0, 4.0, 1e10];
-        frame.layer_mut(Aov::Termination).unwrap().channels[0] = vec![0.0, 1.0, 2.0];
-        let decode = |png: Vec<u8>| image::load_from_memory(&png).unwrap().to_rgb8();
-        let normals = decode(encode_normals_png(&frame).unwrap());
-        assert_eq!(normals.get_pixel(0, 0).0, [255, 128, 128]);
-        assert_eq!(normals.get_pixel(1, 0).0, [0, 128, 128]);
-        let depth = decode(encode_depth_png(&frame, 1e10).unwrap());
-        assert_eq!([0, 1, 2].map(|x| depth.get_pixel(x, 0).0[0]), [255, 0, 0]);
-        frame.layer_mut(Aov::Depth).unwrap().channels[0][2] = f32::INFINITY;
-        let depth = decode(encode_depth_png(&frame, f32::INFINITY).unwrap());
-        assert_eq!([0, 1, 2].map(|x| depth.get_pixel(x, 0).0[0]), [255, 0, 0]);
-        let termination = decode(encode_termination_png(&frame).unwrap());
-        for x in 0..3 {
-            assert_eq!(
-                termination.get_pixel(x, 0).0,
-                TERMINATION_COLOURS[x as usize]
-            );
-        }
+    fn decode(png: &[u8]) -> (image::RgbImage, Option<String>) {
+        let decoder = png::Decoder::new(std::io::Cursor::new(png));
+        let reader = decoder.read_info().unwrap();
+        let text = reader
+            .info()
+            .uncompressed_latin1_text
+            .iter()
+            .find(|t| t.keyword == "Description")
+            .map(|t| t.text.clone());
+        (image::load_from_memory(png).unwrap().to_rgb8(), text)
     }
 
     #[test]
-    fn heatmap_pixels_are_the_colour_map() {
-        let mut frame = Frame::zeroed(3, 1, &AovSet::new([Aov::Steps]));
+    fn views_keep_the_render_size_and_put_the_legend_apart() {
+        let mut frame = Frame::zeroed(
+            3,
+            1,
+            &AovSet::new([Aov::Steps, Aov::Normal, Aov::Depth, Aov::Termination]),
+        );
         frame.layer_mut(Aov::Steps).unwrap().channels[0] = vec![0.0, 16.0, 32.0];
-        let png = encode_steps_heatmap_png(&frame, 32).unwrap();
-        let decoded = image::load_from_memory(&png).unwrap().to_rgb8();
-        assert_eq!(decoded.get_pixel(0, 0).0, colormap::turbo_rgb8(0.0));
-        assert_eq!(decoded.get_pixel(1, 0).0, colormap::turbo_rgb8(0.5));
-        assert_eq!(decoded.get_pixel(2, 0).0, colormap::turbo_rgb8(1.0));
-        // The legend: the bar from dark blue to dark red under the image.
-        assert_eq!(decoded.height(), 1 + LEGEND);
-        assert_eq!(decoded.get_pixel(0, 1 + 3).0, colormap::turbo_rgb8(0.0));
-        assert_eq!(decoded.get_pixel(2, 1 + 3).0, colormap::turbo_rgb8(1.0));
+        frame.layer_mut(Aov::Normal).unwrap().channels[0] = vec![1.0, -1.0, 0.0];
+        frame.layer_mut(Aov::Depth).unwrap().channels[0] = vec![2.0, 4.0, 1e10];
+        frame.layer_mut(Aov::Termination).unwrap().channels[0] = vec![0.0, 1.0, 2.0];
+        let settings = ViewSettings::default();
+        for aov in [Aov::Steps, Aov::Normal, Aov::Depth, Aov::Termination] {
+            let (view, legend) = encode_view_png(&frame, aov, &settings, true).unwrap();
+            let (view, text) = decode(&view);
+            assert_eq!(view.dimensions(), (3, 1), "{aov}");
+            assert!(text.unwrap().starts_with(aov.name()), "{aov}");
+            let (legend, _) = decode(&legend.unwrap());
+            assert_eq!(legend.width(), MIN_LEGEND_WIDTH, "{aov}");
+            assert!(legend.height() >= 10, "{aov}");
+            let (_, none) = encode_view_png(&frame, aov, &settings, false).unwrap();
+            assert!(none.is_none());
+        }
+        let view = |aov| decode(&encode_view_png(&frame, aov, &settings, false).unwrap().0).0;
+        let normals = view(Aov::Normal);
+        assert_eq!(normals.get_pixel(0, 0).0, [255, 128, 128]);
+        assert_eq!(normals.get_pixel(1, 0).0, [0, 128, 128]);
+        let depth = view(Aov::Depth);
+        assert_eq!(depth.get_pixel(0, 0).0, [255; 3]);
+        assert_eq!(depth.get_pixel(1, 0).0, [40; 3]);
+        assert_eq!(depth.get_pixel(2, 0).0, views::DEPTH_MISS);
+        let termination = view(Aov::Termination);
+        for x in 0..3 {
+            assert_eq!(
+                termination.get_pixel(x, 0).0,
+                views::TERMINATION_COLOURS[x as usize]
+            );
+        }
+        let steps = view(Aov::Steps);
+        assert_eq!(steps.get_pixel(0, 0).0, colormap::turbo_rgb8(0.0));
+        assert_eq!(steps.get_pixel(2, 0).0, colormap::turbo_rgb8(1.0));
+    }
+
+    #[test]
+    fn a_wide_views_legend_is_wide_with_a_bigger_font() {
+        let frame = Frame::zeroed(960, 1, &AovSet::new([Aov::Steps]));
+        let (_, legend) =
+            encode_view_png(&frame, Aov::Steps, &ViewSettings::default(), true).unwrap();
+        let (legend, _) = decode(&legend.unwrap());
+        assert_eq!(legend.width(), 960);
+        // The bar (5 rows per scale step) then a line of 16-pixel text.
+        assert_eq!(legend.height(), 2 * 2 + 7 * 2 + 10 * 2 + 2);
     }
 
     fn first_pixel(red: f32, output: &OutputSection) -> [u8; 3] {

@@ -5,13 +5,15 @@ Run from the repository root after `cargo build --release`:
 
     python3 docs/render-images.py
 
-It calls the release binary for every picture and OpenImageIO's `oiiotool`
-for single-channel views of the EXR; Pillow (Debian's `python3-pil`) only
-pastes the panels together and writes their labels. The seed presets'
-pictures (flat, normals, diffuse, displaced and its steps) are left alone:
-they are the tutorial's, and the tests compare them with it.
+It calls the release binary (or `$VKMARCH_BINARY`) for every picture and
+its PNG views; Pillow (Debian's `python3-pil`) only pastes the panels
+together and writes their labels. The seed presets'
+pictures (flat, normals, diffuse, displaced) are left alone: they are the
+tutorial's, and the tests compare them with it. Pass picture names
+(`displaced-steps`, `lit`, `gallery`, `orbit`...) to render only those.
 """
 
+import os
 import subprocess
 import sys
 import tempfile
@@ -19,7 +21,7 @@ from pathlib import Path
 
 from PIL import Image, ImageDraw
 
-BINARY = Path("target/release/vkmarch")
+BINARY = Path(os.environ.get("VKMARCH_BINARY", "target/release/vkmarch"))
 IMAGES = Path("docs/images")
 GALLERY = [
     "csg-classic", "smooth-blob", "repetition", "twisted-column",
@@ -47,44 +49,68 @@ def labelled(panels, columns, label_height=18, gap=0):
     return sheet
 
 
+def gallery(scratch):
+    for name in GALLERY:
+        render(f"examples/{name}.toml", "-o", scratch / f"{name}.exr",
+               "--png", IMAGES / "examples" / f"{name}.png",
+               "--width", 240, "--height", 240)
+    render("examples/axes.toml", "-o", scratch / "axes.exr", "--png", IMAGES / "axes.png")
+
+
+def displaced_steps(scratch):
+    """The displaced stage's step view over the tutorial's 0 .. 32, its legend under it."""
+    render("examples/seed/displaced.toml", "-o", scratch / "displaced.exr",
+           "--png-aov", "steps", "--heatmap-range", "0..32", "--png-legend")
+    view = Image.open(scratch / "displaced.steps.png")
+    legend = Image.open(scratch / "displaced.steps.legend.png")
+    both = Image.new("RGB", (view.width, view.height + legend.height))
+    both.paste(view, (0, 0))
+    both.paste(legend, (0, view.height))
+    both.save(IMAGES / "displaced-steps.png")
+
+
+def lit(scratch):
+    exr = scratch / "lit.exr"
+    render("examples/lit.toml", "-o", exr, "--png", IMAGES / "lit.png",
+           "--aov", "default,shadow,ao", "--png-aov", "shadow,ao,steps")
+    panels = [("beauty", Image.open(IMAGES / "lit.png"))]
+    # Views are the render's size; the steps' range is the frame's own (auto).
+    for name, label in [("shadow", "shadow.Y"), ("ao", "ao.Y"), ("steps", "steps (turbo, auto range)")]:
+        view = IMAGES / f"lit.{name}.png"
+        panels.append((label, Image.open(view).convert("RGB")))
+        view.unlink()
+    half = [(label, image.resize((480, 270), Image.LANCZOS)) for label, image in panels]
+    labelled(half, 2).save(IMAGES / "lit-aovs.png")
+
+    render("examples/lit.toml", "-o", scratch / "sheet.exr", "--aov", "all",
+           "--width", 240, "--height", 135,
+           "--contact-sheet", IMAGES / "lit-contact-sheet.png")
+
+
+def orbit(scratch):
+    render("examples/orbit.toml", "--frames", "0..4", "--fps", 1,
+           "--width", 240, "--height", 180,
+           "-o", scratch / "strip_#.exr", "--png", scratch / "strip_#.png")
+    frames = [Image.open(scratch / f"strip_{i}.png") for i in range(4)]
+    strip = Image.new("RGB", (4 * 240 + 3 * 4, 180), "white")
+    for i, frame in enumerate(frames):
+        strip.paste(frame, (i * 244, 0))
+    strip.save(IMAGES / "orbit-strip.png")
+
+
+PICTURES = {"gallery": gallery, "displaced-steps": displaced_steps, "lit": lit, "orbit": orbit}
+
+
 def main():
     if not BINARY.exists():
         sys.exit(f"{BINARY} not found: run `cargo build --release` first")
+    names = sys.argv[1:] or list(PICTURES)
+    unknown = [n for n in names if n not in PICTURES]
+    if unknown:
+        sys.exit(f"unknown pictures {unknown}; the pictures are: {', '.join(PICTURES)}")
     with tempfile.TemporaryDirectory() as scratch:
-        scratch = Path(scratch)
-        for name in GALLERY:
-            render(f"examples/{name}.toml", "-o", scratch / f"{name}.exr",
-                   "--png", IMAGES / "examples" / f"{name}.png",
-                   "--width", 240, "--height", 240)
-        render("examples/axes.toml", "-o", scratch / "axes.exr", "--png", IMAGES / "axes.png")
-
-        lit = scratch / "lit.exr"
-        render("examples/lit.toml", "-o", lit, "--png", IMAGES / "lit.png",
-               "--aov", "default,shadow,ao", "--png-aov", "steps")
-        panels = [("beauty", Image.open(IMAGES / "lit.png"))]
-        for channel in ["shadow.Y", "ao.Y"]:
-            view = scratch / f"{channel}.png"
-            subprocess.run(["oiiotool", str(lit), "--ch", channel, "-d", "uint8",
-                            "-o", str(view)], check=True)
-            panels.append((channel, Image.open(view).convert("RGB")))
-        steps = Image.open(IMAGES / "lit.steps.png")
-        panels.append(("steps (turbo)", steps.crop((0, 0, 960, 540))))
-        half = [(label, image.resize((480, 270), Image.LANCZOS)) for label, image in panels]
-        labelled(half, 2).save(IMAGES / "lit-aovs.png")
-        (IMAGES / "lit.steps.png").unlink()
-
-        render("examples/lit.toml", "-o", scratch / "sheet.exr", "--aov", "all",
-               "--width", 240, "--height", 135,
-               "--contact-sheet", IMAGES / "lit-contact-sheet.png")
-
-        render("examples/orbit.toml", "--frames", "0..4", "--fps", 1,
-               "--width", 240, "--height", 180,
-               "-o", scratch / "strip_#.exr", "--png", scratch / "strip_#.png")
-        frames = [Image.open(scratch / f"strip_{i}.png") for i in range(4)]
-        strip = Image.new("RGB", (4 * 240 + 3 * 4, 180), "white")
-        for i, frame in enumerate(frames):
-            strip.paste(frame, (i * 244, 0))
-        strip.save(IMAGES / "orbit-strip.png")
+        for name in names:
+            PICTURES[name](Path(scratch))
 
 
 if __name__ == "__main__":

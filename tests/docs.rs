@@ -101,3 +101,37 @@ fn readme_aov_table_matches_the_channels() {
     }
     assert_eq!(rows.len(), Aov::ALL.len());
 }
+
+#[test]
+fn the_views_are_one_list_in_the_readme_help_and_errors() {
+    use vkmarch::output::views::{view_names, PNG_VIEWS};
+    let readme = std::fs::read_to_string(repo("README.md")).unwrap();
+    let table = readme
+        .split("<!-- views -->")
+        .nth(1)
+        .and_then(|rest| rest.split("<!-- /views -->").next())
+        .expect("README.md has the views table");
+    let listed: Vec<&str> = table
+        .lines()
+        .filter_map(|line| line.strip_prefix("| `"))
+        .filter_map(|line| line.split('`').next())
+        .collect();
+    let names: Vec<&str> = PNG_VIEWS.iter().map(|v| v.aov.name()).collect();
+    assert_eq!(listed, names);
+    let help = std::process::Command::new(env!("CARGO_BIN_EXE_vkmarch"))
+        .args(["render", "--help"])
+        .output()
+        .unwrap();
+    let help = String::from_utf8(help.stdout).unwrap();
+    assert!(
+        help.contains(&format!("(the beauty is --png): {}", view_names())),
+        "{help}"
+    );
+    let error = vkmarch::output::views::parse_view("bogus")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        error.contains(&format!("the views are: {} (", view_names())),
+        "{error}"
+    );
+}

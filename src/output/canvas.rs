@@ -97,13 +97,13 @@ impl Canvas {
     }
 
     /// A bar `width` wide at (x, y) coloured by `colour` from 0 at its left
-    /// to 1 at its right, with `text` (cut to fit) under it:
+    /// to 1 at its right, with `text` (cut to `text_width`) under it:
     /// `legend_height(scale)` rows in all.
     pub fn legend_bar(
         &mut self,
         x: u32,
         y: u32,
-        width: u32,
+        (width, text_width): (u32, u32),
         text: &str,
         colour: fn(f32) -> [u8; 3],
         scale: u32,
@@ -115,7 +115,7 @@ impl Canvas {
                 self.put(x + dx, y + dy, c);
             }
         }
-        self.line(x, y + 9 * s, width, text, s);
+        self.line(x, y + 9 * s, text_width.max(width), text, s);
     }
 
     /// `text` cut to what fits in `width` at (x, y).

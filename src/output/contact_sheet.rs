@@ -93,7 +93,7 @@ pub fn encode_contact_sheet(
         let under = y0 + label + tile_h;
         match &tile.scale {
             Some((Scale::Bar(colour), words)) => {
-                canvas.legend_bar(x0, under, tile_w, words, *colour, s)
+                canvas.legend_bar(x0, under, (tile_w, cell_w - GAP), words, *colour, s)
             }
             Some((Scale::Key(key), _)) => canvas.key(x0, under, cell_w - GAP, key, s),
             None => {}

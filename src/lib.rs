@@ -7,7 +7,10 @@
 //! an animation, and [`shard`] splits those frames between farm machines.
 //! [`cpu`] is the reference tracer the tests hold the GPU to, and
 //! [`compare`] measures how far two renders' beauties are apart; [`vk`] is
-//! the only module with `unsafe`.
+//! the only module with `unsafe`, and the lint below holds every other one
+//! to that.
+
+#![deny(unsafe_code)]
 
 pub mod bench;
 pub mod compare;

@@ -2,6 +2,8 @@
 //! chain on one line and exit non-zero on failure: 128 + the signal's number
 //! (130, 143) when SIGINT or SIGTERM stopped a render, else 1.
 
+#![deny(unsafe_code)]
+
 mod cli;
 
 use std::process::ExitCode;

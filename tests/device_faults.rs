@@ -302,3 +302,76 @@ fn rays_the_driver_would_cut_short_are_refused_on_lavapipe() {
     }
     common::assert_validation_clean(&session);
 }
+
+/// One device, two renderers on two threads submitting at once render the
+/// one image, validation clean. (The queue lock that Vulkan's external
+/// synchronisation rule asks for is not what this proves: without it the
+/// race was not caught here in three runs.)
+#[test]
+fn two_threads_share_one_device() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let scene = common::load_scene("examples/lit.toml")
+        .with_resolution(Some(64), Some(48))
+        .unwrap();
+    let options = RenderOptions {
+        tile: Some(TileSize::square(8)),
+        ..RenderOptions::default()
+    };
+    let device = Arc::clone(session.renderer.device());
+    let frames: Vec<_> = std::thread::scope(|threads| {
+        let workers: Vec<_> = (0..2)
+            .map(|_| {
+                let (device, scene, options) =
+                    (Arc::clone(&device), scene.clone(), options.clone());
+                threads.spawn(move || {
+                    let mut renderer = vkmarch::render::Renderer::new(device, options).unwrap();
+                    (0..3)
+                        .map(|_| {
+                            renderer
+                                .render(&scene, &AovSet::new([Aov::Beauty]))
+                                .unwrap()
+                                .frame
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().unwrap())
+            .collect()
+    });
+    // Every render of the one scene is the same image.
+    let first = frames[0].channel("R").unwrap().to_vec();
+    assert!(frames
+        .iter()
+        .all(|f| f.channel("R").unwrap() == first.as_slice()));
+    let alone = session
+        .renderer
+        .render(&scene, &AovSet::new([Aov::Beauty]))
+        .unwrap();
+    assert_eq!(alone.frame.channel("R").unwrap(), first.as_slice());
+    common::assert_validation_clean(&session);
+}
+
+/// A buffer of 0 bytes is refused before Vulkan sees it.
+#[test]
+fn a_zero_sized_buffer_is_an_error() {
+    let Some(session) = common::session() else {
+        return;
+    };
+    let result = vkmarch::vk::Buffer::new(
+        session.renderer.device(),
+        0,
+        ash::vk::BufferUsageFlags::STORAGE_BUFFER,
+        vkmarch::vk::MemoryLocation::Device,
+    );
+    assert!(
+        matches!(&result, Err(VkError::Unsupported(m)) if m.contains("0 bytes")),
+        "{:?}",
+        result.err()
+    );
+    common::assert_validation_clean(&session);
+}

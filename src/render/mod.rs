@@ -794,6 +794,14 @@ fn scene_parameters(device: &Arc<Device>, scene: &Scene) -> Result<Buffer, VkErr
         .collect();
     // An empty block still needs one slot: the kernel declares at least one.
     let size = (bytes.len() as u64).max(16);
+    let limit = u64::from(device.info().max_uniform_buffer_range);
+    if size > limit {
+        return Err(VkError::Unsupported(format!(
+            "the scene's parameter block is {size} bytes ({} slots), but {} reads at most {limit} bytes from a uniform buffer: use fewer nodes or another device",
+            params.len(),
+            device.info().name
+        )));
+    }
     let mut buffer = Buffer::new(
         device,
         size,

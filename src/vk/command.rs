@@ -68,6 +68,9 @@ pub struct Commands {
     fence: vk::Fence,
     timestamps: vk::QueryPool,
     pending: Option<Pending>,
+    /// The fence may still be signalled: its reset after a wait failed, so
+    /// the next submission resets it first.
+    fence_signalled: bool,
     /// A submission never finished, so its handles may still be in use and
     /// are leaked rather than destroyed.
     abandoned: bool,
@@ -89,6 +92,7 @@ impl Commands {
             fence: vk::Fence::null(),
             timestamps: vk::QueryPool::null(),
             pending: None,
+            fence_signalled: false,
             abandoned: false,
         };
         let alloc_info = vk::CommandBufferAllocateInfo::default()
@@ -171,10 +175,16 @@ impl Commands {
 
         let buffers = [self.buffer];
         let submit = vk::SubmitInfo::default().command_buffers(&buffers);
-        // SAFETY: the buffer is fully recorded, the fence unsignalled (reset after
-        // each wait), and the queue belongs to this device.
-        unsafe { device.queue_submit(self.device.queue, &[submit], self.fence) }
-            .call("vkQueueSubmit")?;
+        if self.fence_signalled {
+            // A reset that failed after the last wait: the fence must not go
+            // to a new submission signalled.
+            // SAFETY: nothing is pending on the fence.
+            unsafe { device.reset_fences(&[self.fence]) }.call("vkResetFences")?;
+            self.fence_signalled = false;
+        }
+        // SAFETY: the buffer is fully recorded and the fence unsignalled
+        // (reset after each wait, or just above).
+        unsafe { self.device.submit(&[submit], self.fence) }?;
         self.pending = Some(Pending {
             commands,
             what: what.to_owned(),
@@ -215,10 +225,9 @@ impl Commands {
                     abandoned: Some(abandon_after(timeout)),
                 });
             }
-            // SAFETY: the queue belongs to this device; its work has ended.
-            let _ = unsafe { device.queue_wait_idle(self.device.queue) };
+            let _ = self.device.wait_queue_idle();
             // SAFETY: nothing is pending on the fence any more.
-            let _ = unsafe { device.reset_fences(&[self.fence]) };
+            self.fence_signalled = unsafe { device.reset_fences(&[self.fence]) }.is_err();
             return Err(match result {
                 vk::Result::TIMEOUT => VkError::Timeout {
                     what: pending.what,
@@ -232,7 +241,9 @@ impl Commands {
             });
         }
         // SAFETY: the fence is signalled and no longer in use.
+        self.fence_signalled = true;
         unsafe { device.reset_fences(&[self.fence]) }.call("vkResetFences")?;
+        self.fence_signalled = false;
 
         drop(pending.commands);
         if !pending.timed {

@@ -315,6 +315,7 @@ impl Instance {
             timestamp_valid_bits,
             max_image_dimension_2d: limits.max_image_dimension2_d,
             max_storage_buffer_range: limits.max_storage_buffer_range,
+            max_uniform_buffer_range: limits.max_uniform_buffer_range,
             max_push_constants_size: limits.max_push_constants_size,
             max_compute_workgroup_count: limits.max_compute_work_group_count,
             handle,
@@ -392,6 +393,10 @@ pub struct DeviceInfo {
     pub timestamp_valid_bits: u32,
     pub max_image_dimension_2d: u32,
     pub max_storage_buffer_range: u32,
+    /// The largest uniform buffer a binding may read: the scene's
+    /// parameter block must fit (the spec guarantees 16 KiB, most devices
+    /// 64 KiB).
+    pub max_uniform_buffer_range: u32,
     pub max_push_constants_size: u32,
     pub max_compute_workgroup_count: [u32; 3],
     handle: vk::PhysicalDevice,
@@ -446,7 +451,10 @@ impl DeviceSelector {
 /// The logical device and its compute queue.
 pub struct Device {
     pub(super) raw: ash::Device,
-    pub(super) queue: vk::Queue,
+    /// Vulkan requires submissions to one queue to be externally
+    /// synchronised; `Device` is shared across threads, so the queue is only
+    /// reached through this lock (`submit`, `wait_queue_idle`).
+    queue: std::sync::Mutex<vk::Queue>,
     pub(super) queue_family: u32,
     pub(super) memory_properties: vk::PhysicalDeviceMemoryProperties,
     memory_limit: Option<u64>,
@@ -493,7 +501,7 @@ impl Device {
         };
         Ok(Arc::new(Self {
             raw,
-            queue,
+            queue: std::sync::Mutex::new(queue),
             queue_family,
             memory_properties,
             memory_limit,
@@ -562,6 +570,37 @@ impl Device {
             fallback.get_or_insert(i);
         }
         fallback
+    }
+}
+
+impl Device {
+    /// Submits `submits` to the compute queue, signalling `fence`.
+    ///
+    /// # Safety
+    /// Each command buffer is fully recorded and not pending, and `fence`
+    /// (if not null) is unsignalled and not in use; all are of this device.
+    pub(super) unsafe fn submit(
+        &self,
+        submits: &[vk::SubmitInfo],
+        fence: vk::Fence,
+    ) -> VkResult<()> {
+        let queue = self
+            .queue
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        // SAFETY: the queue is this device's and held under the lock; the
+        // rest is the caller's contract.
+        unsafe { self.raw.queue_submit(*queue, submits, fence) }.call("vkQueueSubmit")
+    }
+
+    /// Waits until the compute queue has no work left.
+    pub(super) fn wait_queue_idle(&self) -> VkResult<()> {
+        let queue = self
+            .queue
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        // SAFETY: the queue is this device's and held under the lock.
+        unsafe { self.raw.queue_wait_idle(*queue) }.call("vkQueueWaitIdle")
     }
 }
 

@@ -109,6 +109,12 @@ impl Buffer {
         usage: vk::BufferUsageFlags,
         location: MemoryLocation,
     ) -> VkResult<Self> {
+        if size == 0 {
+            // vkCreateBuffer's size must be above 0.
+            return Err(VkError::Unsupported(
+                "a buffer of 0 bytes cannot be created".into(),
+            ));
+        }
         let info = vk::BufferCreateInfo::default()
             .size(size)
             .usage(usage)

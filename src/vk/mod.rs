@@ -6,6 +6,8 @@
 //! order, and a half-built owner starts from null handles, which Vulkan's
 //! destroy calls accept, so an error midway through construction leaks nothing.
 
+#![allow(unsafe_code)]
+
 mod command;
 mod context;
 mod memory;

@@ -429,7 +429,11 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
         .with_context(|| format!("compiling the kernel for {}", args.scene.display()))?;
     let compile_ms = started.elapsed().as_secs_f64() * 1e3;
     if let Some(path) = &args.emit_spirv {
-        let bytes: Vec<u8> = kernel.words.iter().flat_map(|w| w.to_le_bytes()).collect();
+        let bytes: Vec<u8> = kernel
+            .words()
+            .iter()
+            .flat_map(|w| w.to_le_bytes())
+            .collect();
         vkmarch::output::check_output_path(path).context("--emit-spirv")?;
         let folders =
             vkmarch::output::OutputFolders::create([path.as_path()]).context("--emit-spirv")?;
@@ -487,7 +491,7 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     outln!(
         out,
         "  kernel compiled by naga in {compile_ms:.1} ms: {} SPIR-V words",
-        kernel.words.len()
+        kernel.words().len()
     );
     print_out(&out)
 }

@@ -41,7 +41,11 @@ fn every_example_kernel_passes_spirv_val() {
     for scene in &scenes {
         let kernel = common::load_scene(scene).compile_kernel().unwrap();
         let path = dir.join("kernel.spv");
-        let bytes: Vec<u8> = kernel.words.iter().flat_map(|w| w.to_le_bytes()).collect();
+        let bytes: Vec<u8> = kernel
+            .words()
+            .iter()
+            .flat_map(|w| w.to_le_bytes())
+            .collect();
         std::fs::write(&path, bytes).unwrap();
         let output = Command::new("spirv-val")
             .args(["--target-env", TARGET_ENV])

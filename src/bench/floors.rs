@@ -159,7 +159,7 @@ impl Floors {
                 text: text.to_owned(),
             }])
             .map_err(crate::render::RenderError::Shader)?;
-            let pipeline = ComputePipeline::new(&layout, &compiled.words, &compiled.entry_point)?;
+            let pipeline = ComputePipeline::new(&layout, &compiled)?;
             pipelines.push((kernel, Arc::new(pipeline)));
         }
         let readback = Arc::new(Buffer::new(

@@ -505,7 +505,7 @@ impl Renderer {
             }));
         }
         let started = Instant::now();
-        let pipeline = ComputePipeline::new(&self.layout, &compiled.words, &compiled.entry_point)?;
+        let pipeline = ComputePipeline::new(&self.layout, &compiled)?;
         let creation = started.elapsed();
         // A long batch of distinct scenes must not hold every kernel it
         // ever compiled: JIT drivers keep megabytes of code per pipeline.

@@ -44,7 +44,9 @@ impl std::error::Error for ShaderError {}
 /// A compiled compute shader and what the host needs to know about it.
 #[derive(Debug, Clone)]
 pub struct Compiled {
-    pub words: Vec<u32>,
+    /// Private, so that a `Compiled` (and the pipeline made from it) only
+    /// ever holds SPIR-V that naga wrote from a module its validator passed.
+    words: Vec<u32>,
     pub entry_point: String,
     pub workgroup_size: [u32; 3],
     pub immediate_size: u32,
@@ -52,6 +54,13 @@ pub struct Compiled {
     pub immediate_members: Vec<(String, u32)>,
     /// Named `u32` constants of the module.
     pub constants: Vec<(String, u32)>,
+}
+
+impl Compiled {
+    /// The SPIR-V words: naga's output for a validated module.
+    pub fn words(&self) -> &[u32] {
+        &self.words
+    }
 }
 
 struct Joined {

@@ -116,11 +116,13 @@ pub struct ComputePipeline {
 }
 
 impl ComputePipeline {
-    /// Builds a pipeline from SPIR-V words whose entry point `entry` uses
+    /// Builds a pipeline from a kernel naga compiled and validated (the only
+    /// SPIR-V a safe caller can hand the driver), whose entry point uses
     /// `layout`'s bindings and push constants.
-    pub fn new(layout: &Arc<PipelineLayout>, words: &[u32], entry: &str) -> VkResult<Self> {
+    pub fn new(layout: &Arc<PipelineLayout>, kernel: &crate::shader::Compiled) -> VkResult<Self> {
         let device = &layout.device;
-        let entry = std::ffi::CString::new(entry)
+        let words = kernel.words();
+        let entry = std::ffi::CString::new(kernel.entry_point.as_str())
             .map_err(|_| VkError::Spirv("entry point name contains NUL".into()))?;
         if words.first() != Some(&0x0723_0203) {
             return Err(VkError::Spirv("missing the SPIR-V magic number".into()));

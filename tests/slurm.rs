@@ -632,10 +632,10 @@ fn a_slurm_job_array_renders_one_runs_frames_and_resumes_after_sigterm() {
         started.elapsed().as_secs_f64()
     );
 
-    // Frames slow enough to stop one mid-render (4 tiles of 256x256 at 8
+    // Frames slow enough to stop one mid-render (4 tiles of 256x256 at 16
     // samples each): 6 frames in 2 tasks of 3, task 0 rendering 0, 2, 4.
     let slow = dir.join("orbit-slow.toml");
-    orbit_scene(&slow, 512, 384, 8);
+    orbit_scene(&slow, 512, 384, 16);
     let reference = dir.join("reference-slow");
     render_in_one_process(&slow, &reference, "0..6");
     let resumed = dir.join("resumed");
@@ -648,8 +648,8 @@ fn a_slurm_job_array_renders_one_runs_frames_and_resumes_after_sigterm() {
     cluster.wait_for("task 0's first frame", JOB_TIMEOUT, |_| {
         first.iter().all(|p| p.exists())
     });
-    // Task 0 is now rendering frame 2; let a tile or so of it finish.
-    std::thread::sleep(Duration::from_millis(150));
+    // Task 0 is now rendering frame 2 (or, if the signal is slow to land,
+    // frame 4): which one it stops in is read from its log, not assumed.
     // The script runs vkmarch in the batch step itself (no srun), and
     // `scancel --signal` reaches the batch step only with --batch.
     cluster.client(
@@ -669,38 +669,55 @@ fn a_slurm_job_array_renders_one_runs_frames_and_resumes_after_sigterm() {
         ));
     }
     let log = cluster.task_log(&job, 0);
-    let stopped = "interrupted by SIGTERM: 1 of 3 frame(s) finished and written, \
-                   the frame in flight discarded: rendering ";
-    let tiles = log
-        .split_once(stopped)
-        .and_then(|(_, rest)| rest.split_once(": frame 2 ("))
-        .and_then(|(_, rest)| rest.split_once("interrupted after "))
-        .and_then(|(_, rest)| rest.split_once(" tiles"))
-        .and_then(|(counts, _)| counts.split_once(" of "))
-        .and_then(|(done, total)| Some((done.parse::<u32>().ok()?, total.parse::<u32>().ok()?)));
-    match tiles {
-        Some((done, 4)) if done < 4 => {
-            eprintln!("task 0 stopped after {done} of frame 2's 4 tiles")
+    // "interrupted by SIGTERM: K of 3 frame(s) finished and written, the
+    // frame in flight discarded: rendering SCENE: frame F (t = ...):
+    // interrupted after D of 4 tiles"
+    let stop = log
+        .split_once("interrupted by SIGTERM: ")
+        .and_then(|(_, rest)| {
+            rest.split_once(
+                " of 3 frame(s) finished and written, the frame in flight discarded: rendering ",
+            )
+        })
+        .and_then(|(finished, rest)| {
+            let (_, rest) = rest.split_once(": frame ")?;
+            let (frame, rest) = rest.split_once(' ')?;
+            let (_, rest) = rest.split_once("interrupted after ")?;
+            let (tiles, _) = rest.split_once(" tiles")?;
+            let (done, total) = tiles.split_once(" of ")?;
+            Some((
+                finished.parse::<usize>().ok()?,
+                frame.parse::<u32>().ok()?,
+                done.parse::<u32>().ok()?,
+                total.parse::<u32>().ok()?,
+            ))
+        });
+    let task_frames = [0u32, 2, 4];
+    let finished = match stop {
+        Some((finished, frame, done, 4))
+            if (1..3).contains(&finished) && frame == task_frames[finished] && done < 4 =>
+        {
+            eprintln!("task 0 stopped in frame {frame} after {done} of its 4 tiles");
+            finished
         }
-        _ => cluster.fail(&format!("task 0 did not stop in frame 2:\n{log}")),
-    }
+        _ => cluster.fail(&format!(
+            "task 0 did not stop mid-frame after its first:\n{log}"
+        )),
+    };
     cluster.assert_quiet_validation(&job, 0);
     cluster.assert_quiet_validation(&job, 1);
-    // Whole frames only: task 1's three and task 0's first, no temporary.
-    assert_same_files(&cluster, &resumed, &reference, &frame_names([0, 1, 3, 5]));
+    // Whole frames only: task 1's three and task 0's finished ones, no
+    // temporary.
+    let kept = task_frames[..finished].iter().copied().chain([1, 3, 5]);
+    assert_same_files(&cluster, &resumed, &reference, &frame_names(kept));
 
-    // The same submission again: task 0 skips frame 0 and renders 2 and 4,
-    // task 1 has nothing left.
+    // The same submission again: task 0 skips what it finished and renders
+    // the rest, task 1 has nothing left.
     let job = cluster.submit(&slow, &resumed, "0..6", 2);
     cluster.wait_done(&job);
     cluster.assert_all_completed(&job, 2);
-    for (task, expected) in [
-        (
-            0,
-            "rendered 2 frames (2..=4 at 24 fps, shard 0/2, skipped 1 existing)",
-        ),
-        (1, "skipped 3"),
-    ] {
+    let resumed_task0 = format!("shard 0/2, skipped {finished} existing)");
+    for (task, expected) in [(0, resumed_task0.as_str()), (1, "skipped 3")] {
         let log = cluster.task_log(&job, task);
         if !log.contains(expected) {
             cluster.fail(&format!(

@@ -1064,3 +1064,43 @@ pub(crate) fn millis(ms: f64) -> String {
     let ms = if ms.is_finite() { ms.max(0.0) } else { 0.0 };
     vkmarch::progress::duration(Duration::from_secs_f64(ms / 1e3))
 }
+
+/// The flags that change what a device error is about, which the library's
+/// messages describe in its own terms (tiles, timeout, the memory limit).
+pub fn flag_hint(err: &anyhow::Error) -> Option<&'static str> {
+    use vkmarch::render::RenderError;
+    use vkmarch::vk::VkError;
+    // Transparent wrappers hide the device error from `chain`: unwrap them.
+    fn device_error(error: &vkmarch::Error) -> Option<&VkError> {
+        match error {
+            vkmarch::Error::Vulkan(vk) | vkmarch::Error::Render(RenderError::Vulkan(vk)) => {
+                Some(vk)
+            }
+            vkmarch::Error::Frame { source, .. } => device_error(source),
+            _ => None,
+        }
+    }
+    err.chain().find_map(|cause| {
+        let vk = cause
+            .downcast_ref::<VkError>()
+            .or_else(|| match cause.downcast_ref::<RenderError>() {
+                Some(RenderError::Vulkan(vk)) => Some(vk),
+                _ => None,
+            })
+            .or_else(|| {
+                cause
+                    .downcast_ref::<vkmarch::Error>()
+                    .and_then(device_error)
+            })?;
+        Some(match vk {
+            VkError::NoValidationLayer => "validation is on through --validate or VKMARCH_VALIDATE",
+            VkError::Timeout { .. } => "smaller tiles: --tile; a longer timeout: --timeout",
+            VkError::OutOfMemory { limit: Some(_), .. } => {
+                "smaller tiles: --tile; fewer AOVs: --aov; the limit: --max-device-memory"
+            }
+            VkError::OutOfMemory { limit: None, .. } => "smaller tiles: --tile; fewer AOVs: --aov",
+            VkError::Unsupported(message) if message.contains("smaller tiles") => "--tile",
+            _ => return None,
+        })
+    })
+}

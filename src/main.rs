@@ -15,7 +15,10 @@ fn main() -> ExitCode {
     match cli.run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("vkmarch: error: {err:#}");
+            match cli::flag_hint(&err) {
+                Some(hint) => eprintln!("vkmarch: error: {err:#} ({hint})"),
+                None => eprintln!("vkmarch: error: {err:#}"),
+            }
             cli::signals::exit_status().map_or(ExitCode::FAILURE, ExitCode::from)
         }
     }

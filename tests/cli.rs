@@ -485,6 +485,15 @@ fn missing_output_folders_are_made_for_every_output() {
         &failed.join("new/folder/x.exr").display().to_string(),
     ]);
     assert!(!output.status.success());
+    // The library's message names no flag; the binary adds those that help.
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("out of device memory")
+            && stderr.contains(
+                "(smaller tiles: --tile; fewer AOVs: --aov; the limit: --max-device-memory)"
+            ),
+        "{stderr}"
+    );
     assert_eq!(
         std::fs::read_dir(&failed).unwrap().count(),
         0,

@@ -115,8 +115,8 @@ fn a_memory_limit_fails_like_the_driver_and_the_session_recovers() {
     for expected in [
         "out of device memory",
         "ERROR_OUT_OF_DEVICE_MEMORY",
-        "the limit is 12.0 MiB, set by --max-device-memory",
-        "--tile",
+        "the session's limit is 12.0 MiB",
+        "smaller tiles",
     ] {
         assert!(message.contains(expected), "{message}");
     }
@@ -166,7 +166,7 @@ fn a_tile_that_never_finishes_abandons_the_device_without_hanging() {
     for expected in [
         "did not finish tile 256x256+0+0 of 256x256 within 10ms",
         "the device was abandoned",
-        "--tile",
+        "smaller tiles",
         "fewer steps",
     ] {
         assert!(message.contains(expected), "{message}");

@@ -291,7 +291,7 @@ impl TileSlot {
         let limit = u64::from(device.info().max_storage_buffer_range);
         if plane_bytes > limit {
             return Err(VkError::Unsupported(format!(
-                "a {width}x{height} tile needs {plane_bytes} bytes of AOV storage; the device allows {limit}: use a smaller --tile"
+                "a {width}x{height} tile needs {plane_bytes} bytes of AOV storage; the device allows {limit}: use smaller tiles"
             )));
         }
         let commands = Commands::new(device)?;

@@ -44,7 +44,7 @@ pub enum VkError {
     UnknownDevice(String),
     #[error(
         "validation was requested but the layer VK_LAYER_KHRONOS_validation is not installed; \
-         install it (`apt-get install vulkan-validationlayers`) or render without --validate"
+         install it (`apt-get install vulkan-validationlayers`) or render without validation"
     )]
     NoValidationLayer,
     #[error("validation needs VK_EXT_debug_utils, which this Vulkan loader does not offer")]
@@ -57,8 +57,8 @@ pub enum VkError {
     #[error("no memory type of the device is {wanted}; the driver cannot hold this buffer")]
     NoMemoryType { wanted: &'static str },
     #[error(
-        "the GPU did not finish {what} within {timeout:?}{}; render smaller tiles \
-         (--tile), use fewer steps, or raise --timeout",
+        "the GPU did not finish {what} within {timeout:?}{}; render smaller tiles, \
+         use fewer steps, or allow a longer timeout",
         abandoned.map(|grace| format!(
             " and was still running {grace:?} later, so the device was abandoned \
              with its memory (rendering again needs a new device: a new process, or \
@@ -78,9 +78,9 @@ pub enum VkError {
     Abandoned,
     #[error(
         "out of device memory: vkAllocateMemory of {} returned {result:?} with {} in use{}; \
-         render smaller tiles (--tile), fewer AOVs or a smaller image",
+         render smaller tiles, fewer AOVs or a smaller image",
         mib(*bytes), mib(*in_use),
-        limit.map(|l| format!(" (the limit is {}, set by --max-device-memory)", mib(l))).unwrap_or_default()
+        limit.map(|l| format!(" (the session's limit is {})", mib(l))).unwrap_or_default()
     )]
     OutOfMemory {
         bytes: u64,

@@ -27,18 +27,6 @@ const SCENE: &str = "version = 1\n\
     [[object.children]]\ntype = \"sphere\"\nradius = 1.0\n\
     [[object.children]]\ntype = \"box\"\nsize = [3.0, 0.2, 3.0]\ncenter = [0.0, -1.2, 0.0]\n";
 
-fn header_text(path: &Path, name: &str) -> Option<String> {
-    let image = common::read_exr(path);
-    match image.layer_data[0]
-        .attributes
-        .other
-        .get(&exr::meta::attribute::Text::from(name))
-    {
-        Some(exr::meta::attribute::AttributeValue::Text(t)) => Some(t.to_string()),
-        _ => None,
-    }
-}
-
 #[test]
 fn an_override_renders_what_the_edited_file_renders() {
     if !common::vulkan_available() {
@@ -83,16 +71,16 @@ fn an_override_renders_what_the_edited_file_renders() {
 
     let recorded = "object.children.0.radius=0.6; camera.fov=35; render.max_steps=100";
     assert_eq!(
-        header_text(&dir.join("set.exr"), "vkmarch/overrides").as_deref(),
+        common::header_text(&dir.join("set.exr"), "vkmarch/overrides").as_deref(),
         Some(recorded)
     );
     assert_eq!(
-        header_text(&dir.join("plain.exr"), "vkmarch/overrides"),
+        common::header_text(&dir.join("plain.exr"), "vkmarch/overrides"),
         None
     );
     assert_ne!(
-        header_text(&dir.join("set.exr"), "vkmarch/sceneHash"),
-        header_text(&dir.join("plain.exr"), "vkmarch/sceneHash"),
+        common::header_text(&dir.join("set.exr"), "vkmarch/sceneHash"),
+        common::header_text(&dir.join("plain.exr"), "vkmarch/sceneHash"),
         "the scene hash covers the overrides"
     );
     let stats: serde_json::Value =
@@ -175,7 +163,7 @@ fn a_batch_manifest_sweeps_a_value() {
     );
     for (i, radius) in ["0.5", "0.8"].iter().enumerate() {
         assert_eq!(
-            header_text(&dir.join(format!("r{i}.exr")), "vkmarch/overrides"),
+            common::header_text(&dir.join(format!("r{i}.exr")), "vkmarch/overrides"),
             Some(format!(
                 "object.children.0.radius={radius}; camera.position=[0.0, 1.5, -4.5]"
             ))

@@ -245,15 +245,7 @@ fn the_kernel_choice_is_in_the_stats_and_the_header() {
         );
         let json: serde_json::Value =
             serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
-        let image = common::read_exr(&exr);
-        let header = match image.layer_data[0]
-            .attributes
-            .other
-            .get(&exr::meta::attribute::Text::from("vkmarch/kernel"))
-        {
-            Some(exr::meta::attribute::AttributeValue::Text(t)) => t.to_string(),
-            other => panic!("vkmarch/kernel: {other:?}"),
-        };
+        let header = common::header_text(&exr, "vkmarch/kernel").expect("vkmarch/kernel is set");
         assert_eq!(json["kernel"], header.as_str());
         assert!(
             json["naga_ms"].as_f64().is_some_and(|ms| ms > 0.0),

@@ -260,3 +260,16 @@ pub fn readable_time(text: &str) -> bool {
         _ => false,
     }
 }
+
+/// The text attribute `name` of the first part of the EXR at `path`, if set.
+pub fn header_text(path: &Path, name: &str) -> Option<String> {
+    use exr::meta::attribute::{AttributeValue, Text};
+    match read_exr(path).layer_data[0]
+        .attributes
+        .other
+        .get(&Text::from(name))
+    {
+        Some(AttributeValue::Text(text)) => Some(text.to_string()),
+        _ => None,
+    }
+}

@@ -7,6 +7,8 @@ mod batch;
 mod progress;
 pub mod signals;
 
+pub use progress::install_logger;
+
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 

@@ -191,7 +191,6 @@ impl Floors {
             .flat_map(|v| v.to_le_bytes())
             .collect();
         let mut commands = vec![
-            GpuCommand::PrepareStorageImage(Arc::clone(&self.image)),
             GpuCommand::Dispatch {
                 pipeline,
                 descriptors: Arc::clone(&self.descriptors),

@@ -33,6 +33,37 @@ pub fn notice(line: &str) {
     }
 }
 
+/// Prints the library's `log` records — the validation layer's messages —
+/// as `vulkan error (VALIDATION): …`, through [`notice`] so that they never
+/// tear a bar.
+struct StderrLogger;
+
+impl log::Log for StderrLogger {
+    fn enabled(&self, metadata: &log::Metadata<'_>) -> bool {
+        metadata.target() == vkmarch::vk::LOG_TARGET && metadata.level() <= log::Level::Warn
+    }
+
+    fn log(&self, record: &log::Record<'_>) {
+        if self.enabled(record.metadata()) {
+            let level = match record.level() {
+                log::Level::Error => "error",
+                _ => "warning",
+            };
+            notice(&format!("{} {level} {}", record.target(), record.args()));
+        }
+    }
+
+    fn flush(&self) {}
+}
+
+/// Installs the logger that prints the validation layer's messages.
+pub fn install_logger() {
+    static LOGGER: StderrLogger = StderrLogger;
+    if log::set_logger(&LOGGER).is_ok() {
+        log::set_max_level(log::LevelFilter::Warn);
+    }
+}
+
 /// Clears the bars off the screen before the process exits without
 /// unwinding (a second signal).
 pub fn abandon() {

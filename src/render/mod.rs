@@ -682,7 +682,6 @@ impl Renderer {
         let submit = |slot: &mut TileSlot, descriptors: &Arc<DescriptorSet>, tile: Tile| {
             let pixels = u64::from(tile.width) * u64::from(tile.height);
             let mut commands = vec![
-                GpuCommand::PrepareStorageImage(Arc::clone(&slot.image)),
                 GpuCommand::Dispatch {
                     pipeline: Arc::clone(pipeline),
                     descriptors: Arc::clone(descriptors),

@@ -1,5 +1,7 @@
 //! One-shot submissions: record a short list of commands, submit, and later
-//! wait on a fence with a timeout. A submission holds a reference to every
+//! wait on a fence with a timeout. Each command says how it uses its
+//! resources, and the barriers between commands follow from those uses
+//! (`sync`), not from the order the list happens to have. A submission holds a reference to every
 //! resource it names until its wait (or the drop of its `Commands`) has seen
 //! the GPU finish, so no resource can be freed, or mapped memory read, while
 //! still in use; meanwhile the host is free to work on something else.
@@ -9,14 +11,16 @@ use std::time::Duration;
 
 use ash::vk;
 
+use super::sync::{CommandBarriers, Hazards, Resource, Use};
 use super::{
-    Buffer, Call, ComputePipeline, DescriptorSet, Device, StorageImage, VkError, VkResult,
+    Binding, Buffer, Call, ComputePipeline, DescriptorSet, Device, StorageImage, VkError,
+    VkResult,
 };
 
-/// A command of a submission, with the barriers it needs built in.
+/// A command of a submission. The barriers before it come from the last use
+/// of each resource it names; a storage image's contents start undefined in
+/// each submission.
 pub enum GpuCommand {
-    /// Makes a storage image writable by compute shaders (its old contents are discarded).
-    PrepareStorageImage(Arc<StorageImage>),
     /// Binds, pushes constants and dispatches, between two timestamps.
     Dispatch {
         pipeline: Arc<ComputePipeline>,
@@ -24,14 +28,14 @@ pub enum GpuCommand {
         push_constants: Vec<u8>,
         workgroups: [u32; 3],
     },
-    /// Copies the top-left `width x height` texels after compute writes.
+    /// Copies the top-left `width x height` texels.
     CopyImageToBuffer {
         image: Arc<StorageImage>,
         buffer: Arc<Buffer>,
         width: u32,
         height: u32,
     },
-    /// Copies the first `size` bytes after compute writes.
+    /// Copies the first `size` bytes.
     CopyBuffer {
         src: Arc<Buffer>,
         dst: Arc<Buffer>,
@@ -45,6 +49,66 @@ struct Pending {
     commands: Vec<GpuCommand>,
     what: String,
     timed: bool,
+}
+
+impl GpuCommand {
+    /// How the command uses each resource it names.
+    fn uses(&self) -> Vec<(Resource, Use)> {
+        type Stage = vk::PipelineStageFlags;
+        type Access = vk::AccessFlags;
+        match self {
+            GpuCommand::Dispatch { descriptors, .. } => descriptors
+                .bindings
+                .iter()
+                .map(|binding| match binding {
+                    Binding::StorageImage(image) => (
+                        Resource::Image(image.raw),
+                        Use::image(
+                            Stage::COMPUTE_SHADER,
+                            Access::SHADER_WRITE,
+                            vk::ImageLayout::GENERAL,
+                        ),
+                    ),
+                    // A storage buffer may be written: nothing says which a kernel does.
+                    Binding::StorageBuffer(buffer) => (
+                        Resource::Buffer(buffer.raw),
+                        Use::buffer(
+                            Stage::COMPUTE_SHADER,
+                            Access::SHADER_READ | Access::SHADER_WRITE,
+                        ),
+                    ),
+                    Binding::UniformBuffer(buffer) => (
+                        Resource::Buffer(buffer.raw),
+                        Use::buffer(Stage::COMPUTE_SHADER, Access::UNIFORM_READ),
+                    ),
+                })
+                .collect(),
+            GpuCommand::CopyImageToBuffer { image, buffer, .. } => vec![
+                (
+                    Resource::Image(image.raw),
+                    Use::image(
+                        Stage::TRANSFER,
+                        Access::TRANSFER_READ,
+                        vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                    ),
+                ),
+                (
+                    Resource::Buffer(buffer.raw),
+                    Use::buffer(Stage::TRANSFER, Access::TRANSFER_WRITE),
+                ),
+            ],
+            GpuCommand::CopyBuffer { src, dst, .. } => vec![
+                (
+                    Resource::Buffer(src.raw),
+                    Use::buffer(Stage::TRANSFER, Access::TRANSFER_READ),
+                ),
+                (
+                    Resource::Buffer(dst.raw),
+                    Use::buffer(Stage::TRANSFER, Access::TRANSFER_WRITE),
+                ),
+            ],
+        }
+    }
 }
 
 /// How long a submission past its timeout may go on before it is abandoned.
@@ -131,6 +195,16 @@ impl Commands {
                 "{what}: submitted while the previous submission is still pending"
             )));
         }
+        let mut hazards = Hazards::default();
+        let barriers = commands
+            .iter()
+            .map(|command| hazards.before(&command.uses()))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|_| {
+                VkError::Unsupported(format!(
+                    "{what}: a command reads a storage image that no earlier command of the submission wrote"
+                ))
+            })?;
         let device = &self.device.raw;
         let begin = vk::CommandBufferBeginInfo::default()
             .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
@@ -150,24 +224,32 @@ impl Commands {
             unsafe { device.cmd_reset_query_pool(self.buffer, self.timestamps, 0, 2) };
         }
         let mut wrote_timestamps = false;
-        for command in &commands {
+        for (command, barriers) in commands.iter().zip(&barriers) {
             // SAFETY: recording; every handle is live, held by `commands`.
-            unsafe { self.record(command, &mut wrote_timestamps) };
+            unsafe {
+                self.record_barriers(barriers);
+                self.record(command, &mut wrote_timestamps);
+            }
         }
-        let host_barrier = vk::MemoryBarrier::default()
-            .src_access_mask(vk::AccessFlags::TRANSFER_WRITE | vk::AccessFlags::SHADER_WRITE)
-            .dst_access_mask(vk::AccessFlags::HOST_READ);
-        // SAFETY: recording; makes every write visible to host reads after the fence.
+        if let Some((stages, writes)) = hazards.host_reads_after() {
+            let host_barrier = vk::MemoryBarrier::default()
+                .src_access_mask(writes)
+                .dst_access_mask(vk::AccessFlags::HOST_READ);
+            // SAFETY: recording; makes the buffer writes visible to host reads after the fence.
+            unsafe {
+                device.cmd_pipeline_barrier(
+                    self.buffer,
+                    stages,
+                    vk::PipelineStageFlags::HOST,
+                    vk::DependencyFlags::empty(),
+                    &[host_barrier],
+                    &[],
+                    &[],
+                )
+            };
+        }
+        // SAFETY: recording.
         unsafe {
-            device.cmd_pipeline_barrier(
-                self.buffer,
-                vk::PipelineStageFlags::TRANSFER | vk::PipelineStageFlags::COMPUTE_SHADER,
-                vk::PipelineStageFlags::HOST,
-                vk::DependencyFlags::empty(),
-                &[host_barrier],
-                &[],
-                &[],
-            );
             device
                 .end_command_buffer(self.buffer)
                 .call("vkEndCommandBuffer")?;
@@ -272,6 +354,53 @@ impl Commands {
     }
 
     /// # Safety
+    /// `self.buffer` must be recording and every resource in `barriers` live.
+    unsafe fn record_barriers(&self, barriers: &CommandBarriers) {
+        if barriers.barriers.is_empty() {
+            return;
+        }
+        let mut buffer_barriers = Vec::new();
+        let mut image_barriers = Vec::new();
+        for barrier in &barriers.barriers {
+            match barrier.resource {
+                Resource::Buffer(buffer) => buffer_barriers.push(
+                    vk::BufferMemoryBarrier::default()
+                        .src_access_mask(barrier.src_access)
+                        .dst_access_mask(barrier.dst_access)
+                        .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                        .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                        .buffer(buffer)
+                        .offset(0)
+                        .size(vk::WHOLE_SIZE),
+                ),
+                Resource::Image(image) => image_barriers.push(
+                    vk::ImageMemoryBarrier::default()
+                        .src_access_mask(barrier.src_access)
+                        .dst_access_mask(barrier.dst_access)
+                        .old_layout(barrier.old_layout)
+                        .new_layout(barrier.new_layout)
+                        .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                        .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                        .image(image)
+                        .subresource_range(StorageImage::subresource_range()),
+                ),
+            }
+        }
+        // SAFETY: guaranteed by this function's contract.
+        unsafe {
+            self.device.raw.cmd_pipeline_barrier(
+                self.buffer,
+                barriers.src_stages,
+                barriers.dst_stages,
+                vk::DependencyFlags::empty(),
+                &[],
+                &buffer_barriers,
+                &image_barriers,
+            )
+        };
+    }
+
+    /// # Safety
     /// `self.buffer` must be recording and every handle in `command` live.
     unsafe fn record(&self, command: &GpuCommand, wrote_timestamps: &mut bool) {
         let device = &self.device.raw;
@@ -279,28 +408,6 @@ impl Commands {
         let timed = self.timestamps != vk::QueryPool::null() && !*wrote_timestamps;
         // SAFETY (all blocks below): guaranteed by this function's contract.
         match command {
-            GpuCommand::PrepareStorageImage(image) => {
-                let barrier = vk::ImageMemoryBarrier::default()
-                    .src_access_mask(vk::AccessFlags::empty())
-                    .dst_access_mask(vk::AccessFlags::SHADER_WRITE)
-                    .old_layout(vk::ImageLayout::UNDEFINED)
-                    .new_layout(vk::ImageLayout::GENERAL)
-                    .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                    .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                    .image(image.raw)
-                    .subresource_range(StorageImage::subresource_range());
-                unsafe {
-                    device.cmd_pipeline_barrier(
-                        cmd,
-                        vk::PipelineStageFlags::TOP_OF_PIPE,
-                        vk::PipelineStageFlags::COMPUTE_SHADER,
-                        vk::DependencyFlags::empty(),
-                        &[],
-                        &[],
-                        &[barrier],
-                    )
-                };
-            }
             GpuCommand::Dispatch {
                 pipeline,
                 descriptors,
@@ -350,24 +457,6 @@ impl Commands {
                 width,
                 height,
             } => unsafe {
-                let barrier = vk::ImageMemoryBarrier::default()
-                    .src_access_mask(vk::AccessFlags::SHADER_WRITE)
-                    .dst_access_mask(vk::AccessFlags::TRANSFER_READ)
-                    .old_layout(vk::ImageLayout::GENERAL)
-                    .new_layout(vk::ImageLayout::TRANSFER_SRC_OPTIMAL)
-                    .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                    .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                    .image(image.raw)
-                    .subresource_range(StorageImage::subresource_range());
-                device.cmd_pipeline_barrier(
-                    cmd,
-                    vk::PipelineStageFlags::COMPUTE_SHADER,
-                    vk::PipelineStageFlags::TRANSFER,
-                    vk::DependencyFlags::empty(),
-                    &[],
-                    &[],
-                    &[barrier],
-                );
                 let region = vk::BufferImageCopy::default()
                     .buffer_offset(0)
                     .buffer_row_length(0)
@@ -392,23 +481,6 @@ impl Commands {
                 );
             },
             GpuCommand::CopyBuffer { src, dst, size } => unsafe {
-                let barrier = vk::BufferMemoryBarrier::default()
-                    .src_access_mask(vk::AccessFlags::SHADER_WRITE)
-                    .dst_access_mask(vk::AccessFlags::TRANSFER_READ)
-                    .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                    .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                    .buffer(src.raw)
-                    .offset(0)
-                    .size(*size);
-                device.cmd_pipeline_barrier(
-                    cmd,
-                    vk::PipelineStageFlags::COMPUTE_SHADER,
-                    vk::PipelineStageFlags::TRANSFER,
-                    vk::DependencyFlags::empty(),
-                    &[],
-                    &[barrier],
-                    &[],
-                );
                 let region = vk::BufferCopy {
                     src_offset: 0,
                     dst_offset: 0,

@@ -81,6 +81,10 @@ const BENIGN_WARNINGS: [(&str, &str); 3] = [
     ),
 ];
 
+/// The `log` target of the validation layer's messages. They are counted in
+/// the instance's [`ValidationLog`] whether or not a logger prints them.
+pub const LOG_TARGET: &str = "vulkan";
+
 /// # Safety
 /// Called by the validation layer with valid callback data, and with the
 /// `ValidationLog` pointer registered at creation as user data.
@@ -104,15 +108,15 @@ unsafe extern "system" fn debug_callback(
     };
     let level = if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) {
         log.errors.fetch_add(1, Ordering::Relaxed);
-        "error"
+        log::Level::Error
     } else if BENIGN_WARNINGS.iter().any(|(benign, _)| *benign == id) {
         log.benign_warnings.fetch_add(1, Ordering::Relaxed);
         return vk::FALSE;
     } else {
         log.warnings.fetch_add(1, Ordering::Relaxed);
-        "warning"
+        log::Level::Warn
     };
-    eprintln!("vulkan {level} ({kind:?}): {message}");
+    log::log!(target: LOG_TARGET, level, "({kind:?}): {message}");
     vk::FALSE
 }
 

@@ -12,12 +12,14 @@ mod command;
 mod context;
 mod memory;
 mod pipeline;
+mod sync;
 
 use ash::vk;
 
 pub use command::{Commands, GpuCommand};
 pub use context::{
     Device, DeviceInfo, DeviceKind, DeviceSelector, Instance, InstanceOptions, ValidationLog,
+    LOG_TARGET,
 };
 pub use memory::{Buffer, MemoryLocation, StorageImage};
 pub use pipeline::{Binding, ComputePipeline, DescriptorSet, PipelineLayout};

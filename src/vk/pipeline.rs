@@ -170,7 +170,7 @@ pub struct DescriptorSet {
     layout: Arc<PipelineLayout>,
     pool: vk::DescriptorPool,
     pub(super) raw: vk::DescriptorSet,
-    _bindings: Vec<Binding>,
+    pub(super) bindings: Vec<Binding>,
 }
 
 impl DescriptorSet {
@@ -200,7 +200,7 @@ impl DescriptorSet {
             layout: Arc::clone(layout),
             pool,
             raw: vk::DescriptorSet::null(),
-            _bindings: Vec::new(),
+            bindings: Vec::new(),
         };
         let layouts = [layout.set_layout];
         let alloc_info = vk::DescriptorSetAllocateInfo::default()
@@ -254,7 +254,7 @@ impl DescriptorSet {
         // SAFETY: the set is freshly allocated and unused; every resource is live
         // and kept alive by `set` from here on.
         unsafe { device.raw.update_descriptor_sets(&writes, &[]) };
-        set._bindings = bindings;
+        set.bindings = bindings;
         Ok(set)
     }
 }

@@ -14,9 +14,35 @@ pub fn in_ci() -> bool {
     std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
 }
 
+/// Prints the validation layer's messages (the library's `log` records) on
+/// the test's stderr, which the harness shows when the test fails.
+struct TestLogger;
+
+impl log::Log for TestLogger {
+    fn enabled(&self, metadata: &log::Metadata<'_>) -> bool {
+        metadata.target() == vkmarch::vk::LOG_TARGET
+    }
+
+    fn log(&self, record: &log::Record<'_>) {
+        if self.enabled(record.metadata()) {
+            eprintln!("vulkan {} {}", record.level(), record.args());
+        }
+    }
+
+    fn flush(&self) {}
+}
+
+pub fn install_logger() {
+    static LOGGER: TestLogger = TestLogger;
+    if log::set_logger(&LOGGER).is_ok() {
+        log::set_max_level(log::LevelFilter::Warn);
+    }
+}
+
 /// A session with the Khronos validation layer on. Without Vulkan the test
 /// fails under `CI=true`, and elsewhere says loudly that it is skipped.
 pub fn session_with(options: RenderOptions) -> Option<Session> {
+    install_logger();
     match Session::new(
         &InstanceOptions { validate: true },
         &DeviceSelector::Best,

@@ -127,7 +127,9 @@ pub struct CheckArgs {
     /// Print the whole generated kernel (WGSL) to stdout.
     #[arg(long)]
     pub emit_wgsl: bool,
-    /// Write the kernel's SPIR-V, as the driver receives it, to this file.
+    /// Write the kernel's SPIR-V to this file, with debug info: OpName for
+    /// the WGSL's names, OpLine for the lines `--emit-wgsl` prints (the
+    /// driver gets the same code without them unless `render --debug-info`).
     #[arg(long, value_name = "KERNEL.spv")]
     pub emit_spirv: Option<PathBuf>,
 }
@@ -426,8 +428,15 @@ impl Cli {
 fn check(args: &CheckArgs) -> anyhow::Result<()> {
     let scene = Scene::load(&args.scene)?;
     let started = std::time::Instant::now();
-    let kernel = scene
-        .compile_kernel()
+    // SPIR-V written out is for reading: it names things and cites the lines
+    // of the WGSL that `--emit-wgsl` prints.
+    let options = vkmarch::shader::CompileOptions {
+        debug_info: args
+            .emit_spirv
+            .as_ref()
+            .map(|_| vkmarch::shader::debug_file_name(&scene.source)),
+    };
+    let kernel = vkmarch::shader::compile_with(&scene.kernel_segments(), &options)
         .with_context(|| format!("compiling the kernel for {}", args.scene.display()))?;
     let compile_ms = started.elapsed().as_secs_f64() * 1e3;
     if let Some(path) = &args.emit_spirv {
@@ -444,11 +453,7 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     }
     let mut out = String::new();
     if args.emit_wgsl {
-        for segment in scene.kernel_segments() {
-            outln!(out, "// ---- {} ----", segment.name);
-            outln!(out, "{}", segment.text.trim_end());
-        }
-        return print_out(&out);
+        return print_out(&vkmarch::shader::source(&scene.kernel_segments()));
     }
     let compiled = &scene.compiled;
     outln!(out, "{}: ok", args.scene.display());

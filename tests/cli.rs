@@ -686,7 +686,15 @@ fn renders_a_sequence_with_padded_names() {
         lines[totals + 2].starts_with("vkmarch: diagnostics: "),
         "{stderr}"
     );
-    assert!(stderr.lines().count() <= 4, "{stderr}");
+    // Progress lines come at most once a second, so how many there are
+    // before the last depends on the machine's load; the rest is exact.
+    let progress = |l: &&str| l.starts_with("vkmarch: frame ") && l.contains("/3 (");
+    assert!(lines.iter().filter(progress).count() <= 3, "{stderr}");
+    assert_eq!(
+        lines.iter().filter(|l| !progress(l)).count(),
+        3,
+        "{stderr}"
+    );
 
     // A single frame needs no # and writes exactly that name.
     let single = common::scratch_dir("cli-sequence-single");

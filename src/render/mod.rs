@@ -228,6 +228,9 @@ pub struct RenderOptions {
     pub device_memory_limit: Option<u64>,
     /// The most compiled kernels kept; the least recently used goes first.
     pub pipeline_cache: usize,
+    /// Compile kernels with SPIR-V debug info (names and WGSL lines), for
+    /// capture tools and validation messages.
+    pub debug_info: bool,
 }
 
 impl Default for RenderOptions {
@@ -237,6 +240,7 @@ impl Default for RenderOptions {
             timeout: Duration::from_secs(60),
             device_memory_limit: None,
             pipeline_cache: 32,
+            debug_info: false,
         }
     }
 }
@@ -285,7 +289,7 @@ struct TileSlot {
 }
 
 impl TileSlot {
-    fn new(device: &Arc<Device>, width: u32, height: u32) -> Result<Self, VkError> {
+    fn new(device: &Arc<Device>, slot: usize, width: u32, height: u32) -> Result<Self, VkError> {
         let pixels = u64::from(width) * u64::from(height);
         let plane_bytes = pixels * PLANE_TEXEL_BYTES * AOV_PLANES.len() as u64;
         let limit = u64::from(device.info().max_storage_buffer_range);
@@ -294,26 +298,36 @@ impl TileSlot {
                 "a {width}x{height} tile needs {plane_bytes} bytes of AOV storage; the device allows {limit}: use smaller tiles"
             )));
         }
-        let commands = Commands::new(device)?;
-        let image = Arc::new(StorageImage::new(device, width, height)?);
-        let aov_planes = Arc::new(Buffer::new(
-            device,
-            plane_bytes,
-            BufferUsageFlags::STORAGE_BUFFER | BufferUsageFlags::TRANSFER_SRC,
-            MemoryLocation::Device,
-        )?);
-        let beauty_readback = Arc::new(Buffer::new(
-            device,
-            pixels * StorageImage::BYTES_PER_PIXEL,
-            BufferUsageFlags::TRANSFER_DST,
-            MemoryLocation::Readback,
-        )?);
-        let aov_readback = Arc::new(Buffer::new(
-            device,
-            plane_bytes,
-            BufferUsageFlags::TRANSFER_DST,
-            MemoryLocation::Readback,
-        )?);
+        let name = |what: &str| format!("tile slot {slot} {what} ({width}x{height})");
+        let commands = Commands::new(device)?.named(&name("submissions"));
+        let image = Arc::new(StorageImage::new(device, width, height)?.named(&name("beauty")));
+        let aov_planes = Arc::new(
+            Buffer::new(
+                device,
+                plane_bytes,
+                BufferUsageFlags::STORAGE_BUFFER | BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::Device,
+            )?
+            .named(&name("AOV planes")),
+        );
+        let beauty_readback = Arc::new(
+            Buffer::new(
+                device,
+                pixels * StorageImage::BYTES_PER_PIXEL,
+                BufferUsageFlags::TRANSFER_DST,
+                MemoryLocation::Readback,
+            )?
+            .named(&name("beauty readback")),
+        );
+        let aov_readback = Arc::new(
+            Buffer::new(
+                device,
+                plane_bytes,
+                BufferUsageFlags::TRANSFER_DST,
+                MemoryLocation::Readback,
+            )?
+            .named(&name("AOV readback")),
+        );
         Ok(Self {
             commands,
             image,
@@ -337,8 +351,8 @@ impl TileResources {
             width,
             height,
             slots: [
-                TileSlot::new(device, width, height)?,
-                TileSlot::new(device, width, height)?,
+                TileSlot::new(device, 0, width, height)?,
+                TileSlot::new(device, 1, width, height)?,
             ],
         })
     }
@@ -383,7 +397,8 @@ impl Renderer {
                 DescriptorType::STORAGE_BUFFER,
             ],
             shaders::TRACE_IMMEDIATE_SIZE,
-        )?);
+        )?
+        .named("trace kernel layout"));
         Ok(Self {
             tiles: None,
             pipelines: HashMap::new(),
@@ -455,7 +470,7 @@ impl Renderer {
                         .header_slot(index)
                         .is_some_and(|slot| varying.get(slot).copied().unwrap_or(false))
                 };
-                self.prepare_kernel(key, || {
+                self.prepare_kernel(key, scene, || {
                     crate::shader::specialized_kernel_segments(
                         segments,
                         &constructor,
@@ -466,7 +481,7 @@ impl Renderer {
             }
             None => {
                 let key = scene.structure_key();
-                self.prepare_kernel(key, || scene.kernel_segments())?
+                self.prepare_kernel(key, scene, || scene.kernel_segments())?
             }
         };
         Ok((
@@ -478,11 +493,13 @@ impl Renderer {
         ))
     }
 
-    /// Finds the kernel cached under `key` or compiles `segments`; returns
-    /// the key and, if it compiled, naga's and the driver's times.
+    /// Finds the kernel cached under `key` or compiles `segments` of
+    /// `scene`; returns the key and, if it compiled, naga's and the driver's
+    /// times.
     fn prepare_kernel(
         &mut self,
         key: String,
+        scene: &Scene,
         segments: impl FnOnce() -> Vec<crate::shader::Segment>,
     ) -> Result<(String, Option<(Duration, Duration)>), RenderError> {
         self.prepared += 1;
@@ -491,7 +508,14 @@ impl Renderer {
             return Ok((key, None));
         }
         let started = Instant::now();
-        let compiled = crate::shader::compile(&segments()).map_err(RenderError::Shader)?;
+        let options = crate::shader::CompileOptions {
+            debug_info: self
+                .options
+                .debug_info
+                .then(|| crate::shader::debug_file_name(&scene.source)),
+        };
+        let compiled =
+            crate::shader::compile_with(&segments(), &options).map_err(RenderError::Shader)?;
         let naga = started.elapsed();
         if compiled.immediate_members.len() != shaders::TRACE_IMMEDIATE_MEMBERS.len()
             || compiled.immediate_size != shaders::TRACE_IMMEDIATE_SIZE
@@ -505,7 +529,8 @@ impl Renderer {
             }));
         }
         let started = Instant::now();
-        let pipeline = ComputePipeline::new(&self.layout, &compiled)?;
+        let pipeline = ComputePipeline::new(&self.layout, &compiled)?
+            .named(&format!("{} kernel {}", scene.source, self.compiled + 1));
         let creation = started.elapsed();
         // A long batch of distinct scenes must not hold every kernel it
         // ever compiled: JIT drivers keep megabytes of code per pipeline.
@@ -663,7 +688,7 @@ impl Renderer {
         let parameters =
             Arc::new(scene_parameters(&self.device, scene).map_err(RenderError::from)?);
         let mut descriptors = Vec::new();
-        for slot in &resources.slots {
+        for (index, slot) in resources.slots.iter().enumerate() {
             descriptors.push(Arc::new(
                 DescriptorSet::new(
                     &self.layout,
@@ -674,7 +699,8 @@ impl Renderer {
                         Binding::StorageBuffer(Arc::clone(&parameters)),
                     ],
                 )
-                .map_err(RenderError::from)?,
+                .map_err(RenderError::from)?
+                .named(&format!("{} descriptors, tile slot {index}", scene.source)),
             ));
         }
 
@@ -806,7 +832,8 @@ fn scene_parameters(device: &Arc<Device>, scene: &Scene) -> Result<Buffer, VkErr
         size,
         BufferUsageFlags::UNIFORM_BUFFER | BufferUsageFlags::STORAGE_BUFFER,
         MemoryLocation::Upload,
-    )?;
+    )?
+    .named(&format!("{} parameters", scene.source));
     if !buffer.write(&bytes) {
         return Err(VkError::Unsupported(
             "the scene's parameter buffer could not be written".into(),

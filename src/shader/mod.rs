@@ -4,7 +4,10 @@
 
 mod naga_compile;
 
-pub use naga_compile::{compile, error_at, global_names, validate, Compiled, Segment, ShaderError};
+pub use naga_compile::{
+    compile, compile_with, error_at, global_names, source, validate, CompileOptions, Compiled,
+    Segment, ShaderError,
+};
 
 /// Reflection of the kernel written by build.rs: entry point, workgroup size,
 /// push-constant layout and the WGSL's named `u32` constants.
@@ -34,6 +37,16 @@ fn segment((name, text): (&str, &str)) -> Segment {
         name: name.to_owned(),
         text: text.to_owned(),
     }
+}
+
+/// The file name SPIR-V debug info gives the kernel of the scene read from
+/// `scene_source`: the name to save `check --emit-wgsl`'s output under, so
+/// that the lines `spirv-dis` shows are that file's.
+pub fn debug_file_name(scene_source: &str) -> String {
+    let stem = std::path::Path::new(scene_source)
+        .file_stem()
+        .map_or_else(|| "scene".into(), |s| s.to_string_lossy());
+    format!("{stem}.kernel.wgsl")
 }
 
 /// The library segments, for validating scene code on its own.

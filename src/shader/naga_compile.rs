@@ -68,10 +68,14 @@ struct Joined {
     starts: Vec<usize>,
 }
 
+/// The segments as one WGSL text, each after a `// ---- name ----` line:
+/// what naga parses, what `check --emit-wgsl` prints, and the source that
+/// SPIR-V debug info quotes, so that their line numbers agree.
 fn join(segments: &[Segment]) -> Joined {
     let mut text = String::new();
     let mut starts = Vec::new();
     for segment in segments {
+        text.push_str(&format!("// ---- {} ----\n", segment.name));
         starts.push(text.len());
         text.push_str(&segment.text);
         if !segment.text.ends_with('\n') {
@@ -120,6 +124,11 @@ fn locate(
         message,
         source_line,
     }
+}
+
+/// The one WGSL text `segments` compile as (see `join`).
+pub fn source(segments: &[Segment]) -> String {
+    join(segments).text
 }
 
 /// A diagnostic at byte `offset` of `segments` joined as `validate` joins
@@ -204,9 +213,26 @@ pub fn validate(
     Ok((module, info))
 }
 
+/// What SPIR-V to write besides the code.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Hash)]
+pub struct CompileOptions {
+    /// Names (OpName) and source lines (OpLine into an OpSource quoting the
+    /// joined WGSL under this file name), for `spirv-dis`, RenderDoc and
+    /// validation messages; `None` writes neither.
+    pub debug_info: Option<String>,
+}
+
 /// Compiles `segments` (which must hold exactly one compute entry point) to
 /// SPIR-V 1.3 for Vulkan 1.1, with every writer option set explicitly.
 pub fn compile(segments: &[Segment]) -> Result<Compiled, ShaderError> {
+    compile_with(segments, &CompileOptions::default())
+}
+
+/// [`compile`], with debug info where `options` asks for it.
+pub fn compile_with(
+    segments: &[Segment],
+    options: &CompileOptions,
+) -> Result<Compiled, ShaderError> {
     let (module, info) = validate(segments)?;
     let fail = |message: String| ShaderError {
         file: segments.last().map(|s| s.name.clone()).unwrap_or_default(),
@@ -256,9 +282,26 @@ pub fn compile(segments: &[Segment]) -> Result<Compiled, ShaderError> {
             (binding, info)
         })
         .collect();
+    let source = options.debug_info.as_ref().map(|_| join(segments).text);
+    let debug_info = options
+        .debug_info
+        .as_deref()
+        .zip(source.as_deref())
+        .map(|(file_name, source_code)| spv::DebugInfo {
+            source_code,
+            file_name,
+            // WGSL's own value (10) is newer than the spirv-val and
+            // spirv-dis of Debian 12 (SPIRV-Tools 2023.1), which reject it.
+            language: spv::SourceLanguage::Unknown,
+        });
+    let flags = if debug_info.is_some() {
+        spv::WriterFlags::DEBUG
+    } else {
+        spv::WriterFlags::empty()
+    };
     let options = spv::Options {
         lang_version: (1, 3),
-        flags: spv::WriterFlags::empty(),
+        flags,
         fake_missing_bindings: false,
         binding_map,
         capabilities: None,
@@ -273,7 +316,7 @@ pub fn compile(segments: &[Segment]) -> Result<Compiled, ShaderError> {
         ray_query_initialization_tracking: false,
         trace_ray_argument_validation: false,
         use_storage_input_output_16: false,
-        debug_info: None,
+        debug_info,
         task_dispatch_limits: None,
         mesh_shader_primitive_indices_clamp: false,
         emit_int_div_checks: true,

@@ -52,6 +52,15 @@ struct Pending {
 }
 
 impl GpuCommand {
+    /// The command-buffer region's label.
+    fn label(&self) -> &'static str {
+        match self {
+            GpuCommand::Dispatch { .. } => "dispatch",
+            GpuCommand::CopyImageToBuffer { .. } => "copy image to buffer",
+            GpuCommand::CopyBuffer { .. } => "copy buffer",
+        }
+    }
+
     /// How the command uses each resource it names.
     fn uses(&self) -> Vec<(Resource, Use)> {
         type Stage = vk::PipelineStageFlags;
@@ -184,6 +193,19 @@ impl Commands {
         Ok(commands)
     }
 
+    /// Names the pool, buffer, fence and query pool for validation messages
+    /// and capture tools.
+    pub fn named(self, name: &str) -> Self {
+        let device = &self.device;
+        device.set_name(self.pool, &format!("{name} (command pool)"));
+        device.set_name(self.buffer, &format!("{name} (command buffer)"));
+        device.set_name(self.fence, &format!("{name} (fence)"));
+        if self.timestamps != vk::QueryPool::null() {
+            device.set_name(self.timestamps, &format!("{name} (timestamps)"));
+        }
+        self
+    }
+
     /// Records `commands` and submits them without waiting; `wait` ends the
     /// submission. Fails if the previous one was not waited for.
     pub fn submit(&mut self, commands: Vec<GpuCommand>, what: &str) -> VkResult<()> {
@@ -224,13 +246,19 @@ impl Commands {
             unsafe { device.cmd_reset_query_pool(self.buffer, self.timestamps, 0, 2) };
         }
         let mut wrote_timestamps = false;
+        // SAFETY (labels): recording; each region is closed below.
+        unsafe { self.device.begin_label(self.buffer, what) };
         for (command, barriers) in commands.iter().zip(&barriers) {
             // SAFETY: recording; every handle is live, held by `commands`.
             unsafe {
+                self.device.begin_label(self.buffer, command.label());
                 self.record_barriers(barriers);
                 self.record(command, &mut wrote_timestamps);
+                self.device.end_label(self.buffer);
             }
         }
+        // SAFETY: the region opened above.
+        unsafe { self.device.end_label(self.buffer) };
         if let Some((stages, writes)) = hazards.host_reads_after() {
             let host_barrier = vk::MemoryBarrier::default()
                 .src_access_mask(writes)

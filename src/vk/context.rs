@@ -59,7 +59,7 @@ pub struct Instance {
 impl fmt::Debug for Instance {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Instance")
-            .field("validation", &self.debug_utils.is_some())
+            .field("validation", &self.validating())
             .finish_non_exhaustive()
     }
 }
@@ -102,6 +102,23 @@ unsafe extern "system" fn debug_callback(
     let message = text(data.and_then(|d| unsafe { d.message_as_c_str() })).unwrap_or_default();
     // SAFETY: as above.
     let id = text(data.and_then(|d| unsafe { d.message_id_name_as_c_str() })).unwrap_or_default();
+    // SAFETY: the layer's object list holds `object_count` entries.
+    let objects: &[vk::DebugUtilsObjectNameInfoEXT<'_>] = match data {
+        Some(d) if !d.p_objects.is_null() && d.object_count > 0 => unsafe {
+            std::slice::from_raw_parts(d.p_objects, d.object_count as usize)
+        },
+        _ => &[],
+    };
+    // SAFETY: as above, the names are null or valid C strings.
+    let names: Vec<String> = objects
+        .iter()
+        .filter_map(|o| text(unsafe { o.object_name_as_c_str() }))
+        .collect();
+    let named = if names.is_empty() {
+        String::new()
+    } else {
+        format!(" [objects: {}]", names.join(", "))
+    };
     // SAFETY: user_data is the instance's ValidationLog, alive as long as the messenger.
     let Some(log) = (unsafe { (user_data as *const ValidationLog).as_ref() }) else {
         return vk::FALSE;
@@ -111,12 +128,12 @@ unsafe extern "system" fn debug_callback(
         log::Level::Error
     } else if BENIGN_WARNINGS.iter().any(|(benign, _)| *benign == id) {
         log.benign_warnings.fetch_add(1, Ordering::Relaxed);
-        return vk::FALSE;
+        log::Level::Debug
     } else {
         log.warnings.fetch_add(1, Ordering::Relaxed);
         log::Level::Warn
     };
-    log::log!(target: LOG_TARGET, level, "({kind:?}): {message}");
+    log::log!(target: LOG_TARGET, level, "({kind:?}): {message}{named}");
     vk::FALSE
 }
 
@@ -151,6 +168,12 @@ impl Instance {
             enabled_extensions.push(ash::khr::portability_enumeration::NAME.as_ptr());
             flags |= vk::InstanceCreateFlags::ENUMERATE_PORTABILITY_KHR;
         }
+        // Object names and command labels, for validation messages and for
+        // capture tools (RenderDoc offers the extension itself).
+        let debug_utils = has_extension(ash::ext::debug_utils::NAME);
+        if debug_utils {
+            enabled_extensions.push(ash::ext::debug_utils::NAME.as_ptr());
+        }
         let mut enabled_layers = Vec::new();
         if options.validate {
             // SAFETY: entry is a loaded loader.
@@ -166,7 +189,6 @@ impl Instance {
                 return Err(VkError::NoDebugUtils);
             }
             enabled_layers.push(VALIDATION_LAYER.as_ptr());
-            enabled_extensions.push(ash::ext::debug_utils::NAME.as_ptr());
             // SAFETY: entry is a loaded loader and the layer name is a valid C string.
             let layer_extensions =
                 unsafe { entry.enumerate_instance_extension_properties(Some(VALIDATION_LAYER)) }
@@ -227,21 +249,25 @@ impl Instance {
             log,
             api_version,
         };
-        if options.validate {
-            let debug_utils = ash::ext::debug_utils::Instance::new(&instance.entry, &instance.raw);
+        if debug_utils {
+            instance.debug_utils = Some(ash::ext::debug_utils::Instance::new(
+                &instance.entry,
+                &instance.raw,
+            ));
+        }
+        if let (true, Some(debug_utils)) = (options.validate, &instance.debug_utils) {
             // SAFETY: the extension is enabled; the user data (the shared log) lives in
             // `instance` and is dropped only after the messenger is destroyed.
             instance.messenger =
                 unsafe { debug_utils.create_debug_utils_messenger(&messenger_info, None) }
                     .call("vkCreateDebugUtilsMessengerEXT")?;
-            instance.debug_utils = Some(debug_utils);
         }
         Ok(Arc::new(instance))
     }
 
     /// Whether the validation layer is active.
     pub fn validating(&self) -> bool {
-        self.debug_utils.is_some()
+        self.messenger != vk::DebugUtilsMessengerEXT::null()
     }
 
     /// Error-level messages the validation layer has reported so far.
@@ -464,6 +490,9 @@ pub struct Device {
     memory_limit: Option<u64>,
     memory_in_use: AtomicU64,
     info: DeviceInfo,
+    /// Names objects and labels command buffers where the instance has
+    /// VK_EXT_debug_utils.
+    debug_utils: Option<ash::ext::debug_utils::Device>,
     instance: Arc<Instance>,
 }
 
@@ -503,7 +532,11 @@ impl Device {
                 .raw
                 .get_physical_device_memory_properties(info.handle)
         };
-        Ok(Arc::new(Self {
+        let debug_utils = instance
+            .debug_utils
+            .as_ref()
+            .map(|_| ash::ext::debug_utils::Device::new(&instance.raw, &raw));
+        let device = Self {
             raw,
             queue: std::sync::Mutex::new(queue),
             queue_family,
@@ -511,8 +544,51 @@ impl Device {
             memory_limit,
             memory_in_use: AtomicU64::new(0),
             info,
+            debug_utils,
             instance,
-        }))
+        };
+        device.set_name(device.raw.handle(), "vkmarch device");
+        device.set_name(queue, "vkmarch compute queue");
+        Ok(Arc::new(device))
+    }
+
+    /// Gives `handle`, an object of this device, a name that validation
+    /// messages and capture tools show; nothing without VK_EXT_debug_utils.
+    pub(super) fn set_name(&self, handle: impl vk::Handle, name: &str) {
+        let Some(debug_utils) = &self.debug_utils else {
+            return;
+        };
+        let name = std::ffi::CString::new(name.replace('\0', " ")).unwrap_or_default();
+        let info = vk::DebugUtilsObjectNameInfoEXT::default()
+            .object_handle(handle)
+            .object_name(&name);
+        // SAFETY: the handle is a live object of this device and the name a
+        // valid C string; a failure only loses the name.
+        let _ = unsafe { debug_utils.set_debug_utils_object_name(&info) };
+    }
+
+    /// Opens a labelled region of `buffer`, for capture tools.
+    ///
+    /// # Safety
+    /// `buffer` must be a command buffer of this device that is recording.
+    pub(super) unsafe fn begin_label(&self, buffer: vk::CommandBuffer, label: &str) {
+        if let Some(debug_utils) = &self.debug_utils {
+            let label = std::ffi::CString::new(label.replace('\0', " ")).unwrap_or_default();
+            let info = vk::DebugUtilsLabelEXT::default().label_name(&label);
+            // SAFETY: the caller's contract.
+            unsafe { debug_utils.cmd_begin_debug_utils_label(buffer, &info) };
+        }
+    }
+
+    /// Closes the region `begin_label` opened last.
+    ///
+    /// # Safety
+    /// `buffer` must be recording, with a region open.
+    pub(super) unsafe fn end_label(&self, buffer: vk::CommandBuffer) {
+        if let Some(debug_utils) = &self.debug_utils {
+            // SAFETY: the caller's contract.
+            unsafe { debug_utils.cmd_end_debug_utils_label(buffer) };
+        }
     }
 
     /// Bytes of device memory allocated now.
@@ -616,5 +692,74 @@ impl Drop for Device {
             let _ = self.raw.device_wait_idle();
             self.raw.destroy_device(None);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Mutex;
+
+    use ash::vk::Handle as _;
+
+    use super::*;
+
+    /// Keeps the records of the `vulkan` target.
+    struct Capture(Mutex<Vec<(log::Level, String)>>);
+
+    impl log::Log for Capture {
+        fn enabled(&self, metadata: &log::Metadata<'_>) -> bool {
+            metadata.target() == LOG_TARGET
+        }
+
+        fn log(&self, record: &log::Record<'_>) {
+            if self.enabled(record.metadata()) {
+                let mut records = self.0.lock().unwrap();
+                records.push((record.level(), record.args().to_string()));
+            }
+        }
+
+        fn flush(&self) {}
+    }
+
+    static CAPTURE: Capture = Capture(Mutex::new(Vec::new()));
+
+    fn message(id: &CStr, text: &CStr, objects: &[vk::DebugUtilsObjectNameInfoEXT<'_>]) {
+        let data = vk::DebugUtilsMessengerCallbackDataEXT::default()
+            .message_id_name(id)
+            .message(text)
+            .objects(objects);
+        let log = ValidationLog::default();
+        // SAFETY: the data and the log outlive the call, as the layer's would.
+        unsafe {
+            debug_callback(
+                vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
+                vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION,
+                &data,
+                &log as *const ValidationLog as *mut c_void,
+            )
+        };
+        assert_eq!(log.errors(), 1);
+    }
+
+    #[test]
+    fn a_validation_message_goes_to_the_log_facade_with_its_objects_names() {
+        let _ = log::set_logger(&CAPTURE);
+        log::set_max_level(log::LevelFilter::Debug);
+        let objects = [
+            vk::DebugUtilsObjectNameInfoEXT::default()
+                .object_handle(vk::Buffer::from_raw(1))
+                .object_name(c"tile slot 0 AOV planes (64x64)"),
+            vk::DebugUtilsObjectNameInfoEXT::default().object_handle(vk::Device::from_raw(2)),
+        ];
+        message(c"VUID-test", c"something is wrong", &objects);
+        let records = CAPTURE.0.lock().unwrap();
+        assert_eq!(
+            records.as_slice(),
+            [(
+                log::Level::Error,
+                "(VALIDATION): something is wrong [objects: tile slot 0 AOV planes (64x64)]"
+                    .to_owned()
+            )]
+        );
     }
 }

@@ -153,6 +153,13 @@ impl Buffer {
         Ok(buffer)
     }
 
+    /// Names the buffer and its memory for validation messages and capture tools.
+    pub fn named(self, name: &str) -> Self {
+        self.device.set_name(self.raw, name);
+        self.device.set_name(self.memory, &format!("{name} (memory)"));
+        self
+    }
+
     pub fn size(&self) -> u64 {
         self.size
     }
@@ -256,6 +263,15 @@ impl StorageImage {
         image.view =
             unsafe { device.raw.create_image_view(&view_info, None) }.call("vkCreateImageView")?;
         Ok(image)
+    }
+
+    /// Names the image, its view and its memory for validation messages
+    /// and capture tools.
+    pub fn named(self, name: &str) -> Self {
+        self.device.set_name(self.raw, name);
+        self.device.set_name(self.view, &format!("{name} (view)"));
+        self.device.set_name(self.memory, &format!("{name} (memory)"));
+        self
     }
 
     pub fn width(&self) -> u32 {

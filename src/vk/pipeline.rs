@@ -92,6 +92,14 @@ impl PipelineLayout {
         Ok(pipeline)
     }
 
+    /// Names the layout and its set layout for validation messages and capture tools.
+    pub fn named(self, name: &str) -> Self {
+        self.device.set_name(self.raw, name);
+        self.device
+            .set_name(self.set_layout, &format!("{name} (descriptor set layout)"));
+        self
+    }
+
     pub fn push_constant_size(&self) -> u32 {
         self.push_constant_size
     }
@@ -157,6 +165,14 @@ impl ComputePipeline {
     }
 }
 
+impl ComputePipeline {
+    /// Names the pipeline for validation messages and capture tools.
+    pub fn named(self, name: &str) -> Self {
+        self.layout.device.set_name(self.raw, name);
+        self
+    }
+}
+
 impl Drop for ComputePipeline {
     fn drop(&mut self) {
         // SAFETY: an owned handle of this device, not in use (submissions are
@@ -174,6 +190,14 @@ pub struct DescriptorSet {
 }
 
 impl DescriptorSet {
+    /// Names the set and its pool for validation messages and capture tools.
+    pub fn named(self, name: &str) -> Self {
+        let device = &self.layout.device;
+        device.set_name(self.raw, name);
+        device.set_name(self.pool, &format!("{name} (pool)"));
+        self
+    }
+
     pub fn new(layout: &Arc<PipelineLayout>, bindings: Vec<Binding>) -> VkResult<Self> {
         let device = &layout.device;
         let types: Vec<_> = bindings.iter().map(Binding::descriptor_type).collect();

@@ -688,8 +688,8 @@ fn renders_a_sequence_with_padded_names() {
     );
     // Progress lines come at most once a second, so how many there are
     // before the last depends on the machine's load; the rest is exact.
-    let progress = |l: &&str| l.starts_with("vkmarch: frame ") && l.contains("/3 (");
-    assert!(lines.iter().filter(progress).count() <= 3, "{stderr}");
+    let progress = |l: &str| l.starts_with("vkmarch: frame ") && l.contains("/3 (");
+    assert!(lines.iter().filter(|l| progress(l)).count() <= 3, "{stderr}");
     assert_eq!(
         lines.iter().filter(|l| !progress(l)).count(),
         3,

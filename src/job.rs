@@ -699,6 +699,8 @@ impl Session {
             naga_ms: traced.kernel.compile.map(|(naga, _)| millis(naga)),
             pipeline_ms: traced.kernel.compile.map(|(_, pipeline)| millis(pipeline)),
             gpu_ms: timings.gpu.map(millis),
+            tile_gpu_ms: crate::stats::Spread::of_millis(&timings.tile_gpu),
+            compute_invocations: timings.invocations,
             readback_ms: millis(timings.readback),
             peak_resident_mb: crate::stats::peak_resident_mb(),
             encode_ms: millis(encode),

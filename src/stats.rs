@@ -108,6 +108,13 @@ pub struct RenderStats {
     pub pipeline_ms: Option<f64>,
     /// GPU time of the dispatches from timestamps; null where unsupported.
     pub gpu_ms: Option<f64>,
+    /// How the tiles' dispatch times spread (from the same timestamps);
+    /// null where unsupported.
+    pub tile_gpu_ms: Option<Spread>,
+    /// Compute shader invocations of every dispatch (a pipeline statistics
+    /// query): the pixels padded to whole workgroups; null where the
+    /// device cannot count them.
+    pub compute_invocations: Option<u64>,
     pub readback_ms: f64,
     /// The most memory the process has held so far (Linux only).
     pub peak_resident_mb: Option<f64>,
@@ -125,9 +132,53 @@ pub struct RenderStats {
     pub outputs: Vec<String>,
 }
 
+/// The least, median, mean and greatest of some timings, in milliseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spread {
+    pub min: f64,
+    pub median: f64,
+    pub mean: f64,
+    pub max: f64,
+}
+
+impl Spread {
+    /// `None` for no timings.
+    pub fn of_millis(timings: &[std::time::Duration]) -> Option<Spread> {
+        let mut ms: Vec<f64> = timings.iter().map(|t| t.as_secs_f64() * 1e3).collect();
+        ms.sort_by(f64::total_cmp);
+        let n = ms.len();
+        let median = match n {
+            0 => return None,
+            _ if n % 2 == 1 => ms[n / 2],
+            _ => (ms[n / 2 - 1] + ms[n / 2]) / 2.0,
+        };
+        Some(Spread {
+            min: ms[0],
+            median,
+            mean: ms.iter().sum::<f64>() / n as f64,
+            max: ms[n - 1],
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_spread_has_the_median_of_an_even_count_between_the_middle_two() {
+        let ms = |v: u64| std::time::Duration::from_millis(v);
+        assert_eq!(Spread::of_millis(&[]), None);
+        assert_eq!(
+            Spread::of_millis(&[ms(4), ms(1), ms(3), ms(8)]),
+            Some(Spread {
+                min: 1.0,
+                median: 3.5,
+                mean: 4.0,
+                max: 8.0
+            })
+        );
+    }
 
     #[test]
     fn summary_counts_hits_and_budget_exhaustion() {

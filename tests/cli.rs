@@ -689,12 +689,11 @@ fn renders_a_sequence_with_padded_names() {
     // Progress lines come at most once a second, so how many there are
     // before the last depends on the machine's load; the rest is exact.
     let progress = |l: &str| l.starts_with("vkmarch: frame ") && l.contains("/3 (");
-    assert!(lines.iter().filter(|l| progress(l)).count() <= 3, "{stderr}");
-    assert_eq!(
-        lines.iter().filter(|l| !progress(l)).count(),
-        3,
+    assert!(
+        lines.iter().filter(|l| progress(l)).count() <= 3,
         "{stderr}"
     );
+    assert_eq!(lines.iter().filter(|l| !progress(l)).count(), 3, "{stderr}");
 
     // A single frame needs no # and writes exactly that name.
     let single = common::scratch_dir("cli-sequence-single");
@@ -942,4 +941,46 @@ fn assert_fails_with(first: &str, second: &str, expected: &str) {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains(expected), "{stderr}");
+}
+
+/// `--stats` counts the invocations (each tile's pixels rounded up to whole
+/// workgroups) and spreads the tiles' own GPU times.
+#[test]
+fn stats_count_invocations_and_spread_tile_times() {
+    let dir = common::scratch_dir("cli-invocations");
+    let stats = dir.join("s.json");
+    let output = vkmarch(&[
+        "--validate",
+        "render",
+        "examples/seed/flat.toml",
+        "--width",
+        "20",
+        "--height",
+        "12",
+        "--tile",
+        "16x16",
+        "-o",
+        dir.join("flat.exr").to_str().unwrap(),
+        "--stats",
+        stats.to_str().unwrap(),
+    ]);
+    assert!(output.status.success(), "{output:?}");
+    let stats: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    assert_eq!(stats["tiles"], 2);
+    let [wx, wy] = [8u64, 8];
+    let padded = |w: u64, h: u64| w.div_ceil(wx) * wx * h.div_ceil(wy) * wy;
+    assert_eq!(
+        stats["compute_invocations"].as_u64(),
+        Some(padded(16, 12) + padded(4, 12)),
+        "{stats}"
+    );
+    let spread = &stats["tile_gpu_ms"];
+    let [min, median, mean, max] =
+        ["min", "median", "mean", "max"].map(|k| spread[k].as_f64().unwrap());
+    assert!(0.0 < min && min <= median && median <= max && min <= mean && mean <= max);
+    // Two tiles: the median is their mean, and the total is their sum.
+    assert!((median - mean).abs() < 1e-9);
+    let gpu = stats["gpu_ms"].as_f64().unwrap();
+    assert!((gpu - 2.0 * mean).abs() < 1e-3 * gpu.max(1.0), "{stats}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -87,7 +87,12 @@ fn emitted_spirv_names_the_wgsl_and_cites_the_emitted_lines() {
         assert!(output.status.success(), "{args:?}: {output:?}");
         String::from_utf8(output.stdout).unwrap()
     };
-    vkmarch(&["check", "examples/lit.toml", "--emit-spirv", spv.to_str().unwrap()]);
+    vkmarch(&[
+        "check",
+        "examples/lit.toml",
+        "--emit-spirv",
+        spv.to_str().unwrap(),
+    ]);
     let wgsl = vkmarch(&["check", "examples/lit.toml", "--emit-wgsl"]);
     let text = spirv_dis(&spv);
     assert!(text.contains("OpString \"lit.kernel.wgsl\""), "no OpString");
@@ -115,9 +120,9 @@ fn emitted_spirv_names_the_wgsl_and_cites_the_emitted_lines() {
         .expect("the emitted WGSL marks the tracer's segment");
     assert!(cited.iter().any(|&line| line > trace_start + 1));
     for &line in &cited {
-        let source = lines.get(line - 1).unwrap_or_else(|| {
-            panic!("OpLine {line} is past the {} emitted lines", lines.len())
-        });
+        let source = lines
+            .get(line - 1)
+            .unwrap_or_else(|| panic!("OpLine {line} is past the {} emitted lines", lines.len()));
         let code = source.trim();
         assert!(
             !code.is_empty() && !code.starts_with("//"),
@@ -135,7 +140,11 @@ fn emitted_spirv_names_the_wgsl_and_cites_the_emitted_lines() {
     let kernel = common::load_scene("examples/lit.toml")
         .compile_kernel()
         .unwrap();
-    let bytes: Vec<u8> = kernel.words().iter().flat_map(|w| w.to_le_bytes()).collect();
+    let bytes: Vec<u8> = kernel
+        .words()
+        .iter()
+        .flat_map(|w| w.to_le_bytes())
+        .collect();
     std::fs::write(&plain, bytes).unwrap();
     let text = spirv_dis(&plain);
     assert!(!text.contains("OpLine") && !text.contains("OpString"));

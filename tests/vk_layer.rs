@@ -42,7 +42,10 @@ fn dependent_commands_in_one_submission_are_ordered_without_hazards() {
     let layout = Arc::new(
         PipelineLayout::new(
             device,
-            &[DescriptorType::STORAGE_BUFFER, DescriptorType::STORAGE_IMAGE],
+            &[
+                DescriptorType::STORAGE_BUFFER,
+                DescriptorType::STORAGE_IMAGE,
+            ],
             0,
         )
         .unwrap(),
@@ -176,6 +179,9 @@ fn a_copy_from_an_image_nothing_wrote_is_refused_before_recording() {
         "{err}"
     );
     // Nothing was submitted, so the next submission goes ahead.
-    assert_eq!(commands.wait(Duration::from_secs(1)).unwrap(), None);
+    assert_eq!(
+        commands.wait(Duration::from_secs(1)).unwrap(),
+        vkmarch::vk::Finished::default()
+    );
     common::assert_validation_clean(&session);
 }

@@ -190,14 +190,12 @@ impl Floors {
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect();
-        let mut commands = vec![
-            GpuCommand::Dispatch {
-                pipeline,
-                descriptors: Arc::clone(&self.descriptors),
-                push_constants: size,
-                workgroups: [self.width.div_ceil(8), self.height.div_ceil(8), 1],
-            },
-        ];
+        let mut commands = vec![GpuCommand::Dispatch {
+            pipeline,
+            descriptors: Arc::clone(&self.descriptors),
+            push_constants: size,
+            workgroups: [self.width.div_ceil(8), self.height.div_ceil(8), 1],
+        }];
         if read_back {
             commands.push(GpuCommand::CopyImageToBuffer {
                 image: Arc::clone(&self.image),
@@ -207,7 +205,7 @@ impl Floors {
             });
         }
         self.commands.submit(commands, kernel.name())?;
-        Ok(self.commands.wait(TIMEOUT)?)
+        Ok(self.commands.wait(TIMEOUT)?.gpu)
     }
 
     /// One dispatch of `kernel` over the whole image: its GPU time from

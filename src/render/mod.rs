@@ -260,6 +260,11 @@ pub struct KernelReport {
 pub struct RenderTimings {
     /// From GPU timestamps around the dispatches; `None` without timestamp support.
     pub gpu: Option<Duration>,
+    /// Each tile's dispatch, from the same timestamps, in tile order.
+    pub tile_gpu: Vec<Duration>,
+    /// Compute shader invocations of every dispatch, from a pipeline
+    /// statistics query; `None` where the device has none.
+    pub invocations: Option<u64>,
     /// Host time copying tiles out of mapped memory into the frame.
     pub readback: Duration,
     /// Wall time of the whole render call.
@@ -386,19 +391,21 @@ impl Renderer {
         if options.tile.is_some_and(|t| t.width == 0 || t.height == 0) {
             return Err(VkError::Unsupported("tile size must be at least 1".into()));
         }
-        let layout = Arc::new(PipelineLayout::new(
-            &device,
-            &[
-                DescriptorType::STORAGE_IMAGE,
-                DescriptorType::STORAGE_BUFFER,
-                DescriptorType::UNIFORM_BUFFER,
-                // The same parameters, read as storage (see scene_fields in
-                // src/sdf/compile.rs).
-                DescriptorType::STORAGE_BUFFER,
-            ],
-            shaders::TRACE_IMMEDIATE_SIZE,
-        )?
-        .named("trace kernel layout"));
+        let layout = Arc::new(
+            PipelineLayout::new(
+                &device,
+                &[
+                    DescriptorType::STORAGE_IMAGE,
+                    DescriptorType::STORAGE_BUFFER,
+                    DescriptorType::UNIFORM_BUFFER,
+                    // The same parameters, read as storage (see scene_fields in
+                    // src/sdf/compile.rs).
+                    DescriptorType::STORAGE_BUFFER,
+                ],
+                shaders::TRACE_IMMEDIATE_SIZE,
+            )?
+            .named("trace kernel layout"),
+        );
         Ok(Self {
             tiles: None,
             pipelines: HashMap::new(),
@@ -529,8 +536,11 @@ impl Renderer {
             }));
         }
         let started = Instant::now();
-        let pipeline = ComputePipeline::new(&self.layout, &compiled)?
-            .named(&format!("{} kernel {}", scene.source, self.compiled + 1));
+        let pipeline = ComputePipeline::new(&self.layout, &compiled)?.named(&format!(
+            "{} kernel {}",
+            scene.source,
+            self.compiled + 1
+        ));
         let creation = started.elapsed();
         // A long batch of distinct scenes must not hold every kernel it
         // ever compiled: JIT drivers keep megabytes of code per pipeline.
@@ -745,6 +755,7 @@ impl Renderer {
         };
         traced.timings.tiles = tiles.len();
         let mut gpu_total = Some(Duration::ZERO);
+        let mut invocations = self.device.counts_invocations().then_some(0u64);
         let new_strip = |y: u32, height: u32| {
             let mut strip = Frame::zeroed(region.width, height, aovs);
             strip.origin = (region.x, y);
@@ -784,8 +795,12 @@ impl Renderer {
                     .map_err(RenderError::from)?;
             }
             let slot = &mut resources.slots[index % 2];
-            let gpu = slot.commands.wait(timeout).map_err(RenderError::from)?;
-            gpu_total = gpu_total.zip(gpu).map(|(sum, t)| sum + t);
+            let finished = slot.commands.wait(timeout).map_err(RenderError::from)?;
+            gpu_total = gpu_total.zip(finished.gpu).map(|(sum, t)| sum + t);
+            invocations = invocations
+                .zip(finished.invocations)
+                .map(|(sum, n)| sum + n);
+            traced.timings.tile_gpu.extend(finished.gpu);
 
             let copy_started = Instant::now();
             traced
@@ -804,6 +819,7 @@ impl Renderer {
             }
         }
         traced.timings.gpu = gpu_total;
+        traced.timings.invocations = invocations;
         traced.timings.total = started.elapsed();
         Ok(traced)
     }

@@ -283,17 +283,18 @@ pub fn compile_with(
         })
         .collect();
     let source = options.debug_info.as_ref().map(|_| join(segments).text);
-    let debug_info = options
-        .debug_info
-        .as_deref()
-        .zip(source.as_deref())
-        .map(|(file_name, source_code)| spv::DebugInfo {
-            source_code,
-            file_name,
-            // WGSL's own value (10) is newer than the spirv-val and
-            // spirv-dis of Debian 12 (SPIRV-Tools 2023.1), which reject it.
-            language: spv::SourceLanguage::Unknown,
-        });
+    let debug_info =
+        options
+            .debug_info
+            .as_deref()
+            .zip(source.as_deref())
+            .map(|(file_name, source_code)| spv::DebugInfo {
+                source_code,
+                file_name,
+                // WGSL's own value (10) is newer than the spirv-val and
+                // spirv-dis of Debian 12 (SPIRV-Tools 2023.1), which reject it.
+                language: spv::SourceLanguage::Unknown,
+            });
     let flags = if debug_info.is_some() {
         spv::WriterFlags::DEBUG
     } else {

@@ -13,8 +13,7 @@ use ash::vk;
 
 use super::sync::{CommandBarriers, Hazards, Resource, Use};
 use super::{
-    Binding, Buffer, Call, ComputePipeline, DescriptorSet, Device, StorageImage, VkError,
-    VkResult,
+    Binding, Buffer, Call, ComputePipeline, DescriptorSet, Device, StorageImage, VkError, VkResult,
 };
 
 /// A command of a submission. The barriers before it come from the last use
@@ -49,6 +48,17 @@ struct Pending {
     commands: Vec<GpuCommand>,
     what: String,
     timed: bool,
+    counted: bool,
+}
+
+/// What the GPU measured of a finished submission, where the device can.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Finished {
+    /// Timestamps around the first dispatch.
+    pub gpu: Option<Duration>,
+    /// Compute shader invocations of all its dispatches (a pipeline
+    /// statistics query).
+    pub invocations: Option<u64>,
 }
 
 impl GpuCommand {
@@ -132,14 +142,15 @@ fn nanos(duration: Duration) -> u64 {
     u64::try_from(duration.as_nanos()).unwrap_or(u64::MAX)
 }
 
-/// A command pool with one reusable command buffer, its fence, and a
-/// two-entry timestamp query pool.
+/// A command pool with one reusable command buffer, its fence, a
+/// two-entry timestamp query pool and a pipeline statistics query.
 pub struct Commands {
     device: Arc<Device>,
     pool: vk::CommandPool,
     buffer: vk::CommandBuffer,
     fence: vk::Fence,
     timestamps: vk::QueryPool,
+    statistics: vk::QueryPool,
     pending: Option<Pending>,
     /// The fence may still be signalled: its reset after a wait failed, so
     /// the next submission resets it first.
@@ -164,6 +175,7 @@ impl Commands {
             buffer: vk::CommandBuffer::null(),
             fence: vk::Fence::null(),
             timestamps: vk::QueryPool::null(),
+            statistics: vk::QueryPool::null(),
             pending: None,
             fence_signalled: false,
             abandoned: false,
@@ -190,6 +202,15 @@ impl Commands {
             commands.timestamps = unsafe { device.raw.create_query_pool(&query_info, None) }
                 .call("vkCreateQueryPool")?;
         }
+        if device.pipeline_statistics {
+            let query_info = vk::QueryPoolCreateInfo::default()
+                .query_type(vk::QueryType::PIPELINE_STATISTICS)
+                .pipeline_statistics(vk::QueryPipelineStatisticFlags::COMPUTE_SHADER_INVOCATIONS)
+                .query_count(1);
+            // SAFETY: the device is alive with pipelineStatisticsQuery enabled.
+            commands.statistics = unsafe { device.raw.create_query_pool(&query_info, None) }
+                .call("vkCreateQueryPool")?;
+        }
         Ok(commands)
     }
 
@@ -202,6 +223,9 @@ impl Commands {
         device.set_name(self.fence, &format!("{name} (fence)"));
         if self.timestamps != vk::QueryPool::null() {
             device.set_name(self.timestamps, &format!("{name} (timestamps)"));
+        }
+        if self.statistics != vk::QueryPool::null() {
+            device.set_name(self.statistics, &format!("{name} (pipeline statistics)"));
         }
         self
     }
@@ -246,14 +270,42 @@ impl Commands {
             unsafe { device.cmd_reset_query_pool(self.buffer, self.timestamps, 0, 2) };
         }
         let mut wrote_timestamps = false;
-        // SAFETY (labels): recording; each region is closed below.
-        unsafe { self.device.begin_label(self.buffer, what) };
+        let dispatches = commands
+            .iter()
+            .filter(|c| matches!(c, GpuCommand::Dispatch { .. }))
+            .count();
+        let counted = self.statistics != vk::QueryPool::null() && dispatches > 0;
+        // SAFETY (labels and query): recording; each region and the query
+        // are closed below.
+        unsafe {
+            self.device.begin_label(self.buffer, what);
+            if counted {
+                device.cmd_reset_query_pool(self.buffer, self.statistics, 0, 1);
+            }
+        }
+        let mut dispatched = 0;
         for (command, barriers) in commands.iter().zip(&barriers) {
-            // SAFETY: recording; every handle is live, held by `commands`.
+            let dispatch = matches!(command, GpuCommand::Dispatch { .. });
+            // SAFETY: recording; every handle is live, held by `commands`;
+            // the query spans the first dispatch to the last.
             unsafe {
                 self.device.begin_label(self.buffer, command.label());
                 self.record_barriers(barriers);
+                if counted && dispatch && dispatched == 0 {
+                    device.cmd_begin_query(
+                        self.buffer,
+                        self.statistics,
+                        0,
+                        vk::QueryControlFlags::empty(),
+                    );
+                }
                 self.record(command, &mut wrote_timestamps);
+                if dispatch {
+                    dispatched += 1;
+                    if counted && dispatched == dispatches {
+                        device.cmd_end_query(self.buffer, self.statistics, 0);
+                    }
+                }
                 self.device.end_label(self.buffer);
             }
         }
@@ -299,16 +351,17 @@ impl Commands {
             commands,
             what: what.to_owned(),
             timed: timed && wrote_timestamps,
+            counted,
         });
         Ok(())
     }
 
     /// Waits up to `timeout` for the pending submission and releases its
-    /// resources; returns the GPU time of its dispatches where the queue has
-    /// timestamps. With nothing pending, returns at once.
-    pub fn wait(&mut self, timeout: Duration) -> VkResult<Option<Duration>> {
+    /// resources; returns what the GPU measured of it. With nothing
+    /// pending, returns at once.
+    pub fn wait(&mut self, timeout: Duration) -> VkResult<Finished> {
         let Some(pending) = self.pending.take() else {
-            return Ok(None);
+            return Ok(Finished::default());
         };
         let device = &self.device.raw;
         // SAFETY: the fence is live and was just submitted.
@@ -356,8 +409,27 @@ impl Commands {
         self.fence_signalled = false;
 
         drop(pending.commands);
+        let invocations = if pending.counted {
+            let mut counts = [0u64; 1];
+            // SAFETY: the query was written by the finished submission.
+            unsafe {
+                device.get_query_pool_results(
+                    self.statistics,
+                    0,
+                    &mut counts,
+                    vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
+                )
+            }
+            .call("vkGetQueryPoolResults")?;
+            Some(counts[0])
+        } else {
+            None
+        };
         if !pending.timed {
-            return Ok(None);
+            return Ok(Finished {
+                gpu: None,
+                invocations,
+            });
         }
         let mut ticks = [0u64; 2];
         // SAFETY: both queries were written by the finished submission.
@@ -378,7 +450,10 @@ impl Commands {
         };
         let elapsed_ticks = (ticks[1] & mask).wrapping_sub(ticks[0] & mask) & mask;
         let nanos = elapsed_ticks as f64 * info.timestamp_period_ns;
-        Ok(Some(Duration::from_nanos(nanos as u64)))
+        Ok(Finished {
+            gpu: Some(Duration::from_nanos(nanos as u64)),
+            invocations,
+        })
     }
 
     /// # Safety
@@ -534,6 +609,7 @@ impl Drop for Commands {
         // a failed construction are ignored.
         unsafe {
             let device = &self.device.raw;
+            device.destroy_query_pool(self.statistics, None);
             device.destroy_query_pool(self.timestamps, None);
             device.destroy_fence(self.fence, None);
             device.free_command_buffers(self.pool, &[self.buffer]);

@@ -493,6 +493,10 @@ pub struct Device {
     /// Names objects and labels command buffers where the instance has
     /// VK_EXT_debug_utils.
     debug_utils: Option<ash::ext::debug_utils::Device>,
+    /// Pipeline statistics queries (compute invocations) are enabled.
+    pub(super) pipeline_statistics: bool,
+    /// VK_KHR_pipeline_executable_properties, where the device has it.
+    pub(super) executables: Option<ash::khr::pipeline_executable_properties::Device>,
     instance: Arc<Instance>,
 }
 
@@ -519,7 +523,47 @@ impl Device {
         let queue_infos = [vk::DeviceQueueCreateInfo::default()
             .queue_family_index(queue_family)
             .queue_priorities(&priorities)];
-        let create_info = vk::DeviceCreateInfo::default().queue_create_infos(&queue_infos);
+        // Counting invocations and reading the driver's view of a pipeline
+        // are for experimenters; both are enabled wherever the device has them.
+        // SAFETY: the physical device belongs to this instance.
+        let features = unsafe { instance.raw.get_physical_device_features(info.handle) };
+        // SAFETY: as above.
+        let extensions = unsafe {
+            instance
+                .raw
+                .enumerate_device_extension_properties(info.handle)
+        }
+        .call("vkEnumerateDeviceExtensionProperties")?;
+        let mut executable_features =
+            vk::PhysicalDevicePipelineExecutablePropertiesFeaturesKHR::default();
+        if extensions.iter().any(|e| {
+            e.extension_name_as_c_str()
+                .is_ok_and(|n| n == ash::khr::pipeline_executable_properties::NAME)
+        }) {
+            let mut features2 =
+                vk::PhysicalDeviceFeatures2::default().push_next(&mut executable_features);
+            // SAFETY: Vulkan 1.1 (required above) has this query.
+            unsafe {
+                instance
+                    .raw
+                    .get_physical_device_features2(info.handle, &mut features2)
+            };
+        }
+        let executables = executable_features.pipeline_executable_info == vk::TRUE;
+        let enabled_features = vk::PhysicalDeviceFeatures::default()
+            .pipeline_statistics_query(features.pipeline_statistics_query == vk::TRUE);
+        let enabled_extensions = if executables {
+            vec![ash::khr::pipeline_executable_properties::NAME.as_ptr()]
+        } else {
+            Vec::new()
+        };
+        let mut create_info = vk::DeviceCreateInfo::default()
+            .queue_create_infos(&queue_infos)
+            .enabled_features(&enabled_features)
+            .enabled_extension_names(&enabled_extensions);
+        if executables {
+            create_info = create_info.push_next(&mut executable_features);
+        }
         // SAFETY: the physical device belongs to this instance; create_info's
         // pointers refer to locals that outlive the call.
         let raw = unsafe { instance.raw.create_device(info.handle, &create_info, None) }
@@ -536,7 +580,11 @@ impl Device {
             .debug_utils
             .as_ref()
             .map(|_| ash::ext::debug_utils::Device::new(&instance.raw, &raw));
+        let executables = executables
+            .then(|| ash::khr::pipeline_executable_properties::Device::new(&instance.raw, &raw));
         let device = Self {
+            pipeline_statistics: enabled_features.pipeline_statistics_query == vk::TRUE,
+            executables,
             raw,
             queue: std::sync::Mutex::new(queue),
             queue_family,
@@ -614,6 +662,17 @@ impl Device {
 
     pub(super) fn release_memory(&self, bytes: u64) {
         self.memory_in_use.fetch_sub(bytes, Ordering::Relaxed);
+    }
+
+    /// Whether submissions count the compute invocations they ran.
+    pub fn counts_invocations(&self) -> bool {
+        self.pipeline_statistics
+    }
+
+    /// Whether the driver describes its pipelines' executables
+    /// (VK_KHR_pipeline_executable_properties).
+    pub fn describes_executables(&self) -> bool {
+        self.executables.is_some()
     }
 
     pub fn info(&self) -> &DeviceInfo {

@@ -156,7 +156,8 @@ impl Buffer {
     /// Names the buffer and its memory for validation messages and capture tools.
     pub fn named(self, name: &str) -> Self {
         self.device.set_name(self.raw, name);
-        self.device.set_name(self.memory, &format!("{name} (memory)"));
+        self.device
+            .set_name(self.memory, &format!("{name} (memory)"));
         self
     }
 
@@ -270,7 +271,8 @@ impl StorageImage {
     pub fn named(self, name: &str) -> Self {
         self.device.set_name(self.raw, name);
         self.device.set_name(self.view, &format!("{name} (view)"));
-        self.device.set_name(self.memory, &format!("{name} (memory)"));
+        self.device
+            .set_name(self.memory, &format!("{name} (memory)"));
         self
     }
 

@@ -16,7 +16,7 @@ mod sync;
 
 use ash::vk;
 
-pub use command::{Commands, GpuCommand};
+pub use command::{Commands, Finished, GpuCommand};
 pub use context::{
     Device, DeviceInfo, DeviceKind, DeviceSelector, Instance, InstanceOptions, ValidationLog,
     LOG_TARGET,

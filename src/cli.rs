@@ -132,6 +132,12 @@ pub struct CheckArgs {
     /// driver gets the same code without them unless `render --debug-info`).
     #[arg(long, value_name = "KERNEL.spv")]
     pub emit_spirv: Option<PathBuf>,
+    /// Build the kernel on the device and print what its driver made of it
+    /// (VK_KHR_pipeline_executable_properties): each executable's
+    /// statistics and internal representations (lavapipe: NIR, LLVM IR).
+    /// Needs Vulkan.
+    #[arg(long, conflicts_with = "emit_wgsl")]
+    pub executables: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -325,6 +331,7 @@ impl Cli {
             }
             Command::Devices => Some(self.devices()?),
             Command::Bench(args) => Some(self.bench(args)?),
+            Command::Check(args) if args.executables => Some(self.executables(args)?),
             Command::Check(args) => return check(args),
             Command::Inspect(args) => {
                 let inspection = vkmarch::output::inspect(&args.file)?;
@@ -421,6 +428,63 @@ impl Cli {
         if let Some(path) = &args.markdown {
             vkmarch::output::StagedFile::write(path, markdown.as_bytes())?.commit()?;
         }
+        Ok(session.instance)
+    }
+}
+
+impl Cli {
+    fn executables(&self, args: &CheckArgs) -> anyhow::Result<std::sync::Arc<Instance>> {
+        let scene = Scene::load(&args.scene)?;
+        let options = RenderOptions {
+            capture_executables: true,
+            ..RenderOptions::default()
+        };
+        let mut session = Session::new(&self.instance_options(), &self.selector(), options)
+            .context("cannot start Vulkan")?;
+        let executables = session
+            .renderer
+            .executables(&scene, &AovSet::defaults_for(&scene))
+            .with_context(|| format!("building the kernel for {}", args.scene.display()))?;
+        let mut out = String::new();
+        outln!(
+            out,
+            "{}: {} executable(s) on {}",
+            args.scene.display(),
+            executables.len(),
+            session.renderer.device().info().name
+        );
+        for (index, executable) in executables.iter().enumerate() {
+            outln!(
+                out,
+                "executable {index}: {} ({}), subgroup size {}",
+                executable.name,
+                executable.description,
+                executable.subgroup_size
+            );
+            for statistic in &executable.statistics {
+                outln!(
+                    out,
+                    "  statistic {}: {} ({})",
+                    statistic.name,
+                    statistic.value,
+                    statistic.description
+                );
+            }
+            for representation in &executable.representations {
+                outln!(
+                    out,
+                    "  representation {} ({}), {} lines:",
+                    representation.name,
+                    representation.description,
+                    representation.text.lines().count()
+                );
+                for line in representation.text.lines() {
+                    outln!(out, "    {line}");
+                }
+            }
+        }
+        print_out(&out)?;
+        drop(session.renderer);
         Ok(session.instance)
     }
 }

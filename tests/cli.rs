@@ -984,3 +984,34 @@ fn stats_count_invocations_and_spread_tile_times() {
     assert!((gpu - 2.0 * mean).abs() < 1e-3 * gpu.max(1.0), "{stats}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `check --executables` prints the driver's view of the kernel where the
+/// device has VK_KHR_pipeline_executable_properties, and otherwise says
+/// which extension the device lacks. Neither Mesa 22.3's lavapipe nor
+/// 25.0's exposes it, so on lavapipe this checks the refusal.
+#[test]
+fn check_executables_prints_the_drivers_view_or_names_the_missing_extension() {
+    let args = [
+        "--validate",
+        "check",
+        "examples/seed/flat.toml",
+        "--executables",
+    ];
+    let output = vkmarch(&args);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    if output.status.success() {
+        assert!(stdout.contains("executable 0: "), "{stdout}");
+        assert!(stdout.contains("  statistic "), "{stdout}");
+        assert!(stdout.contains("  representation "), "{stdout}");
+    } else {
+        assert_eq!(output.status.code(), Some(1), "{stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.starts_with("vkmarch: error: building the kernel for examples/seed/flat.toml: ")
+                && stderr.contains("lacks VK_KHR_pipeline_executable_properties"),
+            "{stderr}"
+        );
+        assert!(stdout.is_empty(), "{stdout}");
+    }
+}

@@ -231,6 +231,9 @@ pub struct RenderOptions {
     /// Compile kernels with SPIR-V debug info (names and WGSL lines), for
     /// capture tools and validation messages.
     pub debug_info: bool,
+    /// Ask the driver to keep each kernel's statistics and internal
+    /// representations, for [`Renderer::executables`].
+    pub capture_executables: bool,
 }
 
 impl Default for RenderOptions {
@@ -241,6 +244,7 @@ impl Default for RenderOptions {
             device_memory_limit: None,
             pipeline_cache: 32,
             debug_info: false,
+            capture_executables: false,
         }
     }
 }
@@ -439,6 +443,19 @@ impl Renderer {
         self.prepare_frame(scene, &frame).map(|(_, report)| report)
     }
 
+    /// What the driver made of the kernel a render of `aovs` of `scene`
+    /// uses; the renderer must have been made with
+    /// `RenderOptions::capture_executables`.
+    pub fn executables(
+        &mut self,
+        scene: &Scene,
+        aovs: &AovSet,
+    ) -> Result<Vec<crate::vk::Executable>, RenderError> {
+        let frame = PushConstants::for_frame(scene, aov_groups(aovs));
+        let (key, _) = self.prepare_frame(scene, &frame)?;
+        Ok(self.pipelines[&key].0.executables()?)
+    }
+
     /// The kernel for a frame of `scene` with `frame`'s push constants:
     /// specialised or generic as the scene says; returns its cache key.
     fn prepare_frame(
@@ -536,11 +553,12 @@ impl Renderer {
             }));
         }
         let started = Instant::now();
-        let pipeline = ComputePipeline::new(&self.layout, &compiled)?.named(&format!(
-            "{} kernel {}",
-            scene.source,
-            self.compiled + 1
-        ));
+        let pipeline = if self.options.capture_executables {
+            ComputePipeline::capturing_executables(&self.layout, &compiled)?
+        } else {
+            ComputePipeline::new(&self.layout, &compiled)?
+        }
+        .named(&format!("{} kernel {}", scene.source, self.compiled + 1));
         let creation = started.elapsed();
         // A long batch of distinct scenes must not hold every kernel it
         // ever compiled: JIT drivers keep megabytes of code per pipeline.

@@ -22,7 +22,10 @@ pub use context::{
     LOG_TARGET,
 };
 pub use memory::{Buffer, MemoryLocation, StorageImage};
-pub use pipeline::{Binding, ComputePipeline, DescriptorSet, PipelineLayout};
+pub use pipeline::{
+    Binding, ComputePipeline, DescriptorSet, Executable, ExecutableStatistic, PipelineLayout,
+    Representation,
+};
 
 /// Errors from the Vulkan layer, each naming what failed and what to try.
 #[derive(Debug, thiserror::Error)]

@@ -128,6 +128,34 @@ impl ComputePipeline {
     /// SPIR-V a safe caller can hand the driver), whose entry point uses
     /// `layout`'s bindings and push constants.
     pub fn new(layout: &Arc<PipelineLayout>, kernel: &crate::shader::Compiled) -> VkResult<Self> {
+        Self::create(layout, kernel, vk::PipelineCreateFlags::empty())
+    }
+
+    /// [`new`](Self::new), asking the driver to keep its statistics and
+    /// internal representations of the pipeline for [`executables`](Self::executables).
+    pub fn capturing_executables(
+        layout: &Arc<PipelineLayout>,
+        kernel: &crate::shader::Compiled,
+    ) -> VkResult<Self> {
+        if !layout.device.describes_executables() {
+            return Err(VkError::Unsupported(format!(
+                "{} lacks VK_KHR_pipeline_executable_properties, so its driver cannot describe its pipelines",
+                layout.device.info().name
+            )));
+        }
+        Self::create(
+            layout,
+            kernel,
+            vk::PipelineCreateFlags::CAPTURE_STATISTICS_KHR
+                | vk::PipelineCreateFlags::CAPTURE_INTERNAL_REPRESENTATIONS_KHR,
+        )
+    }
+
+    fn create(
+        layout: &Arc<PipelineLayout>,
+        kernel: &crate::shader::Compiled,
+        flags: vk::PipelineCreateFlags,
+    ) -> VkResult<Self> {
         let device = &layout.device;
         let words = kernel.words();
         let entry = std::ffi::CString::new(kernel.entry_point.as_str())
@@ -148,6 +176,7 @@ impl ComputePipeline {
             .module(module)
             .name(&entry);
         let infos = [vk::ComputePipelineCreateInfo::default()
+            .flags(flags)
             .stage(stage)
             .layout(layout.raw)];
         // SAFETY: module and layout are live; the info points at locals.
@@ -165,7 +194,149 @@ impl ComputePipeline {
     }
 }
 
+/// One executable of a pipeline as the driver describes it
+/// (VK_KHR_pipeline_executable_properties): its statistics, and its
+/// internal representations (for lavapipe, NIR and LLVM IR).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Executable {
+    pub name: String,
+    pub description: String,
+    pub subgroup_size: u32,
+    pub statistics: Vec<ExecutableStatistic>,
+    pub representations: Vec<Representation>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExecutableStatistic {
+    pub name: String,
+    pub description: String,
+    /// The value as the driver typed it, printed.
+    pub value: String,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Representation {
+    pub name: String,
+    pub description: String,
+    /// Text, or a note of how many bytes of binary data the driver gave.
+    pub text: String,
+}
+
+fn c_text(bytes: &[std::ffi::c_char]) -> String {
+    // The driver's fixed-size arrays are NUL-terminated.
+    let bytes: Vec<u8> = bytes
+        .iter()
+        .take_while(|&&c| c != 0)
+        .map(|&c| c as u8)
+        .collect();
+    String::from_utf8_lossy(&bytes).into_owned()
+}
+
 impl ComputePipeline {
+    /// What the driver made of the pipeline, which must have been created
+    /// with [`capturing_executables`](Self::capturing_executables).
+    pub fn executables(&self) -> VkResult<Vec<Executable>> {
+        let device = &self.layout.device;
+        let Some(loader) = &device.executables else {
+            return Err(VkError::Unsupported(
+                "the device lacks VK_KHR_pipeline_executable_properties".into(),
+            ));
+        };
+        let pipeline_info = vk::PipelineInfoKHR::default().pipeline(self.raw);
+        // SAFETY: the pipeline is live and the extension enabled.
+        let properties = unsafe { loader.get_pipeline_executable_properties(&pipeline_info) }
+            .call("vkGetPipelineExecutablePropertiesKHR")?;
+        let mut executables = Vec::new();
+        for (index, property) in properties.iter().enumerate() {
+            let info = vk::PipelineExecutableInfoKHR::default()
+                .pipeline(self.raw)
+                .executable_index(index as u32);
+            // SAFETY: as above; `index` is one of the pipeline's executables.
+            let statistics = unsafe { loader.get_pipeline_executable_statistics(&info) }
+                .call("vkGetPipelineExecutableStatisticsKHR")?
+                .iter()
+                .map(|statistic| ExecutableStatistic {
+                    name: c_text(&statistic.name),
+                    description: c_text(&statistic.description),
+                    // SAFETY: the union member read is the one `format` names.
+                    value: unsafe {
+                        match statistic.format {
+                            vk::PipelineExecutableStatisticFormatKHR::BOOL32 => {
+                                (statistic.value.b32 == vk::TRUE).to_string()
+                            }
+                            vk::PipelineExecutableStatisticFormatKHR::INT64 => {
+                                statistic.value.i64.to_string()
+                            }
+                            vk::PipelineExecutableStatisticFormatKHR::UINT64 => {
+                                statistic.value.u64.to_string()
+                            }
+                            _ => statistic.value.f64.to_string(),
+                        }
+                    },
+                })
+                .collect();
+            executables.push(Executable {
+                name: c_text(&property.name),
+                description: c_text(&property.description),
+                subgroup_size: property.subgroup_size,
+                statistics,
+                representations: self.representations(loader, &info)?,
+            });
+        }
+        Ok(executables)
+    }
+
+    /// The driver's internal representations of one executable: a first
+    /// call for their sizes, a second into buffers of those sizes.
+    fn representations(
+        &self,
+        loader: &ash::khr::pipeline_executable_properties::Device,
+        info: &vk::PipelineExecutableInfoKHR<'_>,
+    ) -> VkResult<Vec<Representation>> {
+        // SAFETY: as in `executables`; the data pointers are null, so the
+        // driver writes only the sizes.
+        let mut sized = unsafe { loader.get_pipeline_executable_internal_representations(info) }
+            .call("vkGetPipelineExecutableInternalRepresentationsKHR")?;
+        let mut buffers: Vec<Vec<u8>> = sized.iter().map(|r| vec![0; r.data_size]).collect();
+        for (representation, buffer) in sized.iter_mut().zip(&mut buffers) {
+            representation.p_data = buffer.as_mut_ptr().cast();
+        }
+        let mut count = sized.len() as u32;
+        // SAFETY: `sized` holds `count` structures, each pointing at a live
+        // buffer of the size the driver gave for it.
+        unsafe {
+            (loader
+                .fp()
+                .get_pipeline_executable_internal_representations_khr)(
+                loader.device(),
+                info,
+                &mut count,
+                sized.as_mut_ptr(),
+            )
+        }
+        .result()
+        .call("vkGetPipelineExecutableInternalRepresentationsKHR")?;
+        Ok(sized
+            .iter()
+            .zip(&buffers)
+            .take(count as usize)
+            .map(|(representation, buffer)| {
+                let data = &buffer[..representation.data_size.min(buffer.len())];
+                let text = if representation.is_text == vk::TRUE {
+                    let end = data.iter().position(|&b| b == 0).unwrap_or(data.len());
+                    String::from_utf8_lossy(&data[..end]).into_owned()
+                } else {
+                    format!("({} bytes of binary data)", data.len())
+                };
+                Representation {
+                    name: c_text(&representation.name),
+                    description: c_text(&representation.description),
+                    text,
+                }
+            })
+            .collect())
+    }
+
     /// Names the pipeline for validation messages and capture tools.
     pub fn named(self, name: &str) -> Self {
         self.layout.device.set_name(self.raw, name);

@@ -9,6 +9,54 @@
 //! [`compare`] measures how far two renders' beauties are apart; [`vk`] is
 //! the only module with `unsafe`, and the lint below holds every other one
 //! to that.
+//!
+//! A scene rendered in-process, its step counts read from the frame:
+//!
+//! ```
+//! use vkmarch::film::{Aov, AovSet};
+//! use vkmarch::job::Session;
+//! use vkmarch::render::RenderOptions;
+//! use vkmarch::scene::Scene;
+//! use vkmarch::vk::{DeviceSelector, InstanceOptions};
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let scene = Scene::parse(
+//!     r#"
+//!     version = 1
+//!     [render]
+//!     width = 32
+//!     height = 24
+//!     [object]
+//!     type = "sphere"
+//!     radius = 1.0
+//!     "#,
+//!     "inline.toml",
+//! )?;
+//! let session = Session::new(
+//!     &InstanceOptions::default(),
+//!     &DeviceSelector::Best,
+//!     RenderOptions::default(),
+//! );
+//! # // Without Vulkan, as the test suite does: fail under CI=true, else skip.
+//! # let session = match session {
+//! #     Err(err) if std::env::var("CI").as_deref() != Ok("true") => {
+//! #         eprintln!("SKIPPED: no Vulkan here: {err}");
+//! #         return Ok(());
+//! #     }
+//! #     session => session,
+//! # };
+//! let mut session = session?;
+//! let rendered = session
+//!     .renderer
+//!     .render(&scene, &AovSet::new([Aov::Beauty, Aov::Steps]))?;
+//! let steps = rendered.frame.channel("steps.Y").expect("steps were asked for");
+//! assert_eq!(steps.len(), 32 * 24);
+//! // The sphere fills the middle of the image; rays there hit it.
+//! assert!(rendered.summary.hit_fraction() > 0.0);
+//! println!("mean steps {}", rendered.summary.mean_steps());
+//! # Ok(())
+//! # }
+//! ```
 
 #![deny(unsafe_code)]
 

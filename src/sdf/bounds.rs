@@ -19,7 +19,8 @@
 use glam::{DMat3, DVec2, DVec3, Vec3};
 
 use super::catalogue::NOISE_GRADIENT_SCALE;
-use super::compile::{Combine, Ir, ProfileShape, Shape, Shell, Warp};
+use super::compile::{Combine, Ir, Shape, Shell, Warp};
+use super::shapes::Param;
 
 /// The largest |noise_gradient|, so also of fBm (a weighted mean of it).
 /// The noise interpolates its corner values g . d (g has two entries ±1, one
@@ -52,14 +53,14 @@ pub fn bounding_sphere(ir: &Ir, params: &[[f32; 4]], margin: f32) -> Option<(Vec
 
 /// A node's ball and growth factor (see the module doc).
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Bound {
+pub(crate) struct Bound {
     centre: DVec3,
     radius: f64,
     growth: f64,
 }
 
 impl Bound {
-    fn new(centre: DVec3, radius: f64, growth: f64) -> Option<Self> {
+    pub(crate) fn new(centre: DVec3, radius: f64, growth: f64) -> Option<Self> {
         // A larger growth only weakens the promise, so G >= 1 costs nothing
         // and elongation relies on it.
         let valid = centre.is_finite()
@@ -74,7 +75,7 @@ impl Bound {
         })
     }
 
-    fn exact(centre: DVec3, radius: f64) -> Option<Self> {
+    pub(crate) fn exact(centre: DVec3, radius: f64) -> Option<Self> {
         Self::new(centre, radius, 1.0)
     }
 
@@ -94,7 +95,7 @@ impl Bound {
 }
 
 /// The parameter block, read as finite f64s.
-struct Params<'a>(&'a [[f32; 4]]);
+pub(crate) struct Params<'a>(&'a [[f32; 4]]);
 
 impl Params<'_> {
     fn lane(&self, slot: usize, lane: usize) -> Option<f64> {
@@ -125,203 +126,104 @@ fn bound(ir: &Ir, params: &Params) -> Option<Bound> {
     }
 }
 
-/// Primitives whose catalogue field is exact get G = 1: their field is the
-/// distance to a solid inside the ball, at least s - R outside it. Each ball
-/// is the smallest one about the shape's symmetry axis unless noted.
+/// A primitive's bound, from its row of the table of shapes.
 fn primitive(shape: &Shape, slot: usize, params: &Params) -> Option<Bound> {
-    let lane = |k: usize, lane: usize| params.lane(slot + k, lane);
-    let size = |k: usize, lane: usize| params.size(slot + k, lane);
-    let centre = || params.v3(slot);
-    let half_extents = || Some(DVec3::new(size(1, 0)?, size(1, 1)?, size(1, 2)?));
     match shape {
-        Shape::Sphere => Bound::exact(centre()?, size(0, 3)?),
-        Shape::Box => Bound::exact(centre()?, half_extents()?.length()),
-        Shape::RoundBox => {
-            // A box of the half extents less the rounding, grown by it (the
-            // field is monotonic in the extents, so clamping them at 0 keeps
-            // the bound if the rounding exceeds one).
-            let rounding = size(1, 3)?;
-            let core = (half_extents()? - rounding).max(DVec3::ZERO);
-            Bound::exact(centre()?, core.length() + rounding)
-        }
-        Shape::BoxFrame => {
-            // The bars are flush with the box's faces.
-            size(1, 3)?;
-            Bound::exact(centre()?, half_extents()?.length())
-        }
-        Shape::Torus => Bound::exact(centre()?, size(1, 0)? + size(1, 1)?),
-        Shape::CappedTorus => {
-            let (sin, cos) = (lane(1, 0)?, lane(1, 1)?);
-            let (major, minor) = (size(1, 2)?, size(1, 3)?);
-            let norm = DVec2::new(sin, cos).length();
-            if !(sin >= 0.0 && (norm - 1.0).abs() < 1e-3) {
-                return None;
-            }
-            // The arc spans the angles up to a = atan2(sin, cos) either side
-            // of +y. Up to a quarter turn the ball on its chord holds it: an
-            // arc point at angle t lies R sqrt(1 - 2 cos t cos a + cos^2 a)
-            // <= R sin a from (0, R cos a). Beyond, the whole circle's ball.
-            // The slack covers (sin, cos) being a unit vector only to f32.
-            let slack = major * (norm - 1.0).abs();
-            if cos >= 0.0 {
-                let chord = DVec3::new(0.0, major * cos / norm, 0.0);
-                Bound::exact(centre()? + chord, major * sin / norm + slack + minor)
-            } else {
-                Bound::exact(centre()?, major + slack + minor)
-            }
-        }
-        Shape::Link => {
-            // Its centre line: two half circles of radius R about (0, ±l)
-            // joined by straight bars, all within l + R of the centre.
-            Bound::exact(centre()?, size(1, 0)? + size(1, 1)? + size(1, 2)?)
-        }
-        Shape::Cylinder | Shape::Plane | Shape::User(_) => None,
-        Shape::CappedCylinder => {
-            Bound::exact(centre()?, DVec2::new(size(1, 0)?, size(1, 1)?).length())
-        }
-        Shape::RoundedCylinder => {
-            let (radius, rounding, half_height) = (size(1, 0)?, size(1, 1)?, size(1, 2)?);
-            let core = DVec2::new(radius - rounding, half_height - rounding).max(DVec2::ZERO);
-            Bound::exact(centre()?, core.length() + rounding)
-        }
-        Shape::Cone => {
-            // The tip at the centre, the base disk of radius h tan a at depth
-            // h. A base wider than the height holds the tip in the base
-            // disk's ball; otherwise the ball through the tip and the rim,
-            // whose centre then lies within the height.
-            let (sin, cos, height) = (size(1, 0)?, lane(1, 1)?, size(1, 2)?);
-            if cos <= 0.0 {
-                return None;
-            }
-            let base = height * sin / cos;
-            if base >= height {
-                Bound::exact(centre()? - DVec3::Y * height, base)
-            } else {
-                let radius = (base * base + height * height) / (2.0 * height);
-                Bound::exact(centre()? - DVec3::Y * radius, radius)
-            }
-        }
-        Shape::CappedCone => {
-            // The ball through both rims, its centre on the axis where they
-            // are equally far, held within the cone's height; both rims in a
-            // ball put their disks' hull, the solid, in it.
-            let (half, bottom, top) = (size(1, 0)?, size(1, 1)?, size(1, 2)?);
-            let y = if half > 0.0 {
-                ((top * top - bottom * bottom) / (4.0 * half)).clamp(-half, half)
-            } else {
-                0.0
-            };
-            let radius = DVec2::new(bottom, y + half)
-                .length()
-                .max(DVec2::new(top, half - y).length());
-            Bound::exact(centre()? + DVec3::Y * y, radius)
-        }
-        Shape::Capsule => {
-            let (a, b, radius) = (params.v3(slot)?, params.v3(slot + 1)?, size(0, 3)?);
-            Bound::exact(0.5 * (a + b), 0.5 * (b - a).length() + radius)
-        }
-        Shape::HexPrism => {
-            // `radius` is the apothem; the corners are 2 / sqrt(3) of it out.
-            let corner = size(1, 0)? * 2.0 / 3f64.sqrt();
-            Bound::exact(centre()?, DVec2::new(corner, size(1, 1)?).length())
-        }
-        Shape::TriPrism => {
-            // Not exact, but a maximum of plane distances, so convex. A
-            // convex f with f(c) = -d < 0 whose zero set lies within R of c
-            // satisfies, along each ray from c, f >= d (s - R) / R for
-            // s >= R: its slope past the zero crossing (at most R out) is at
-            // least the secant's d / R. At the centroid the field is
-            // -min(half height, circumradius / 2).
-            let (circumradius, half_height) = (size(1, 0)?, size(1, 1)?);
-            let radius = DVec2::new(circumradius, half_height).length();
-            let depth = half_height.min(0.5 * circumradius);
-            if depth <= 0.0 {
-                return None;
-            }
-            Bound::new(centre()?, radius, radius / depth)
-        }
-        Shape::Octahedron => Bound::exact(centre()?, size(0, 3)?),
-        Shape::Pyramid => {
-            // Base corners sqrt(1/2) from the base's centre, the apex h above
-            // it: the ball through all five, or the base's if that holds the
-            // apex.
-            let height = size(0, 3)?;
-            let y = if height * height > 0.5 {
-                (height * height - 0.5) / (2.0 * height)
-            } else {
-                0.0
-            };
-            let radius = (0.5 + y * y).sqrt().max(height - y);
-            Bound::exact(centre()? + DVec3::Y * y, radius)
-        }
-        Shape::Ellipsoid => {
-            // Along a ray p = s u, k0 = s a and k1 = s b with a = |u / r| and
-            // b = |u / r^2|, so f = (a^2 / b) (s - 1 / a): linear, with
-            // 1 / a <= r_max and b / a^2 = sqrt(E[x^2]) / E[x] for x = 1 / r_i^2
-            // weighted by u_i^2. Kantorovich's inequality bounds that by
-            // (M + m) / 2 sqrt(M m) for x in [m, M], which is
-            // (r_max^2 + r_min^2) / (2 r_max r_min).
-            let radii = half_extents()?;
-            let (small, large) = (radii.min_element(), radii.max_element());
-            if small <= 0.0 {
-                return None;
-            }
-            let growth = (large * large + small * small) / (2.0 * large * small);
-            Bound::new(centre()?, large, growth)
-        }
+        Shape::Catalogue(spec) => (spec.bound)(&Named::new(params, slot, spec.params)),
         Shape::Revolve(profile) => {
             // The profile's field at w = (|p.xz|, p.y) - (offset + cx, cy) is
             // exact, so at least |w + (offset + cx, 0)| - R with R the
             // profile's farthest point from (-(offset + cx), 0); that norm is
             // s, the distance from (0, cy, 0).
-            let offset = lane(0, 3)?;
-            let (profile_centre, _) = profile_disk(*profile, params, slot + 1)?;
+            let offset = params.lane(slot, 3)?;
+            let profile_centre = profile_centre(params, slot + 1)?;
             let out = (offset + profile_centre.x).abs();
-            let radius = profile_reach(*profile, params, slot + 1, out)?;
-            Bound::exact(centre()? + DVec3::Y * profile_centre.y, radius)
+            let radius = (profile.reach)(&Named::new(params, slot + 1, profile.params), out)?;
+            Bound::exact(params.v3(slot)? + DVec3::Y * profile_centre.y, radius)
         }
         Shape::Extrude(profile) => {
             // op_extrude is monotonic in the profile's distance, which is at
-            // least that of the profile's disk; with it, op_extrude is the
-            // exact distance to a capped cylinder of that disk.
-            let half_depth = size(0, 3)?;
-            let (profile_centre, rho) = profile_disk(*profile, params, slot + 1)?;
+            // least that of the profile's disk (every profile's field is
+            // exact, so at least |q - centre| - reach); with it, op_extrude
+            // is the exact distance to a capped cylinder of that disk.
+            let half_depth = params.size(slot, 3)?;
+            let profile_centre = profile_centre(params, slot + 1)?;
+            let rho = (profile.reach)(&Named::new(params, slot + 1, profile.params), 0.0)?;
             Bound::exact(
-                centre()? + profile_centre.extend(0.0),
+                params.v3(slot)? + profile_centre.extend(0.0),
                 DVec2::new(rho, half_depth).length(),
             )
         }
+        Shape::User(_) => None,
     }
 }
 
-/// The disk (centre, radius) of a profile whose slots start at `slot`. Every
-/// profile's field is exact, so at least |q - centre| - radius everywhere: a
-/// solid inside the disk is no deeper than the disk.
-fn profile_disk(profile: ProfileShape, params: &Params, slot: usize) -> Option<(DVec2, f64)> {
-    let centre = DVec2::new(params.lane(slot, 0)?, params.lane(slot, 1)?);
-    Some((centre, profile_reach(profile, params, slot, 0.0)?))
+/// The centre of a profile whose slots start at `slot`.
+fn profile_centre(params: &Params, slot: usize) -> Option<DVec2> {
+    Some(DVec2::new(params.lane(slot, 0)?, params.lane(slot, 1)?))
 }
 
-/// The farthest point of a profile (about its centre) from (-out, 0), for
-/// out >= 0. All profiles are symmetric about both axes and convex, so it is
-/// a corner's, or the circle's point on the axis.
-fn profile_reach(profile: ProfileShape, params: &Params, slot: usize, out: f64) -> Option<f64> {
-    let half = || Some(DVec2::new(params.size(slot, 2)?, params.size(slot, 3)?));
-    let corner = |half: DVec2| DVec2::new(out + half.x, half.y).length();
-    Some(match profile {
-        ProfileShape::Circle => out + params.size(slot, 2)?,
-        ProfileShape::Rect => corner(half()?),
-        ProfileShape::RoundedRect => {
-            let rounding = params.size(slot + 1, 0)?;
-            corner((half()? - rounding).max(DVec2::ZERO)) + rounding
+/// A node's parameters read by the names its row of the table of shapes
+/// gives them, as finite f64s.
+pub(crate) struct Named<'a> {
+    params: &'a Params<'a>,
+    slot: usize,
+    names: &'static [Param],
+}
+
+impl<'a> Named<'a> {
+    fn new(params: &'a Params<'a>, slot: usize, names: &'static [Param]) -> Self {
+        Self {
+            params,
+            slot,
+            names,
         }
-        ProfileShape::Hexagon => {
-            // Apothem a: corners at (±2a / sqrt 3, 0) and (±a / sqrt 3, ±a).
-            let apothem = params.size(slot, 2)?;
-            let side = apothem / 3f64.sqrt();
-            (out + 2.0 * side).max(corner(DVec2::new(side, apothem)))
-        }
-    })
+    }
+
+    fn lanes(&self, name: &str, width: usize) -> Option<Vec<f64>> {
+        let param = self
+            .names
+            .iter()
+            .find(|p| p.name == name)
+            .unwrap_or_else(|| panic!("no parameter {name}"));
+        assert_eq!(param.lanes.width(), width, "lanes of {name}");
+        (param.lanes.first()..param.lanes.first() + width)
+            .map(|lane| self.params.lane(self.slot + param.slot, lane))
+            .collect()
+    }
+
+    /// The centre of a shape evaluated in its local frame.
+    pub fn centre(&self) -> Option<DVec3> {
+        self.params.v3(self.slot)
+    }
+
+    /// A one-lane parameter.
+    pub fn value(&self, name: &str) -> Option<f64> {
+        self.lanes(name, 1).map(|v| v[0])
+    }
+
+    /// A length, which validation keeps at or above 0.
+    pub fn size(&self, name: &str) -> Option<f64> {
+        self.value(name).filter(|v| *v >= 0.0)
+    }
+
+    pub fn pair(&self, name: &str) -> Option<DVec2> {
+        self.lanes(name, 2).map(|v| DVec2::new(v[0], v[1]))
+    }
+
+    /// Two lengths.
+    pub fn sizes2(&self, name: &str) -> Option<DVec2> {
+        self.pair(name).filter(|v| v.min_element() >= 0.0)
+    }
+
+    pub fn vector(&self, name: &str) -> Option<DVec3> {
+        self.lanes(name, 3).map(|v| DVec3::new(v[0], v[1], v[2]))
+    }
+
+    /// Three lengths.
+    pub fn sizes(&self, name: &str) -> Option<DVec3> {
+        self.vector(name).filter(|v| v.min_element() >= 0.0)
+    }
 }
 
 fn combine(op: Combine, slot: usize, children: &[Ir], params: &Params) -> Option<Bound> {

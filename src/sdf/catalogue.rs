@@ -622,7 +622,7 @@ pub fn noise_fbm(p: Vec3, octaves: u32, frequency: f32) -> f32 {
 mod tests {
     use super::*;
     use glam::{DVec2, DVec3};
-    use std::collections::HashSet;
+    use std::collections::{HashMap, HashSet};
     use std::f32::consts::{FRAC_PI_2, FRAC_PI_3, FRAC_PI_4, FRAC_PI_6, PI};
 
     const TOL: f32 = 1e-5;
@@ -1725,9 +1725,9 @@ mod tests {
 
     // --- The WGSL twin -------------------------------------------------------------
 
-    /// The argument names of each `pub fn` with a library prefix in this file.
-    fn rust_signatures() -> Vec<(String, Vec<String>)> {
-        let source = include_str!("catalogue.rs");
+    /// The argument names of each `pub fn` of `source` whose name starts
+    /// with one of `prefixes`.
+    fn rust_signatures(source: &str, prefixes: &[&str]) -> Vec<(String, Vec<String>)> {
         let mut signatures = Vec::new();
         for (start, _) in source.match_indices("\npub fn ") {
             let rest = &source[start + "\npub fn ".len()..];
@@ -1735,7 +1735,7 @@ mod tests {
                 .chars()
                 .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
                 .collect();
-            if !PREFIXES.iter().any(|prefix| name.starts_with(prefix)) {
+            if !prefixes.iter().any(|prefix| name.starts_with(prefix)) {
                 continue;
             }
             let open = rest.find('(').expect("a parameter list");
@@ -1775,7 +1775,7 @@ mod tests {
         );
 
         let prefixed = |name: &str| PREFIXES.iter().any(|prefix| name.starts_with(prefix));
-        let mut wgsl = std::collections::HashMap::new();
+        let mut wgsl = HashMap::new();
         for (_, function) in module.functions.iter() {
             let name = function.name.clone().expect("named functions");
             assert!(
@@ -1797,9 +1797,15 @@ mod tests {
             );
         }
 
-        let rust = rust_signatures();
+        let rust = rust_signatures(include_str!("catalogue.rs"), &PREFIXES);
         assert!(rust.len() >= 50, "found only {} Rust functions", rust.len());
-        for (name, arguments) in &rust {
+        assert_twins(&rust, &wgsl);
+    }
+
+    /// Every Rust function has a WGSL twin of the same argument names, and
+    /// every WGSL function a Rust twin.
+    fn assert_twins(rust: &[(String, Vec<String>)], wgsl: &HashMap<String, Vec<String>>) {
+        for (name, arguments) in rust {
             let twin = wgsl
                 .get(name)
                 .unwrap_or_else(|| panic!("no WGSL twin of {name}"));
@@ -1811,6 +1817,84 @@ mod tests {
                 rust_names.contains(name.as_str()),
                 "no Rust twin of WGSL {name}"
             );
+        }
+    }
+
+    /// `sdf.wgsl` and `scene_ops.wgsl` parsed and validated together (the
+    /// second calls the first), as the kernel includes them.
+    fn library_module() -> naga::Module {
+        let source = [
+            include_str!("../../shaders/lib/sdf.wgsl"),
+            include_str!("../../shaders/lib/scene_ops.wgsl"),
+        ]
+        .join("\n");
+        let module = naga::front::wgsl::parse_str(&source)
+            .unwrap_or_else(|err| panic!("{}", err.emit_to_string(&source)));
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::empty(),
+        )
+        .validate(&module)
+        .unwrap_or_else(|err| panic!("{}", err.emit_to_string(&source)));
+        module
+    }
+
+    /// Each function's arguments: (name, lanes: 1 for a scalar, n for vecn).
+    fn wgsl_arguments(module: &naga::Module) -> HashMap<String, Vec<(String, usize)>> {
+        module
+            .functions
+            .iter()
+            .map(|(_, function)| {
+                let arguments = function
+                    .arguments
+                    .iter()
+                    .map(|argument| {
+                        let lanes = match module.types[argument.ty].inner {
+                            naga::TypeInner::Vector { size, .. } => size as usize,
+                            _ => 1,
+                        };
+                        (argument.name.clone().unwrap_or_default(), lanes)
+                    })
+                    .collect();
+                (function.name.clone().unwrap_or_default(), arguments)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn scene_ops_wgsl_mirrors_scene_ops_rs() {
+        let wgsl: HashMap<String, Vec<String>> = wgsl_arguments(&library_module())
+            .into_iter()
+            .filter(|(name, _)| name.starts_with("vkm_"))
+            .map(|(name, arguments)| (name, arguments.into_iter().map(|(n, _)| n).collect()))
+            .collect();
+        let rust = rust_signatures(include_str!("scene_ops.rs"), &["vkm_"]);
+        assert_eq!(rust.len(), 11, "{rust:?}");
+        assert_twins(&rust, &wgsl);
+        for op in super::super::compile::Combine::ALL {
+            assert!(wgsl.contains_key(op.function()), "{op:?}");
+        }
+    }
+
+    #[test]
+    fn the_table_of_shapes_matches_the_wgsl_signatures() {
+        use super::super::shapes::{Param, PROFILES, SHAPES};
+        let wgsl = wgsl_arguments(&library_module());
+        let check = |function: &str, params: &[Param]| {
+            let arguments = wgsl
+                .get(function)
+                .unwrap_or_else(|| panic!("no WGSL function {function}"));
+            let expected: Vec<(String, usize)> = params
+                .iter()
+                .map(|p| (p.name.to_owned(), p.lanes.width()))
+                .collect();
+            assert_eq!(arguments[1..], expected, "{function}");
+        };
+        for shape in SHAPES {
+            check(shape.function, shape.params);
+        }
+        for profile in PROFILES {
+            check(profile.function, profile.params);
         }
     }
 }

@@ -10,9 +10,11 @@
 
 use std::fmt::Write as _;
 
-use glam::{Mat3, Vec3};
+use glam::{Mat3, Vec2, Vec3};
 
 use crate::scene::node::{DisplacePattern, Node, Profile, ScaleFactor};
+use crate::sdf::scene_ops::*;
+use crate::sdf::shapes::{self, Frame, Param, ProfileSpec, ShapeSpec};
 use crate::shader::Segment;
 
 /// Parameter slots (vec4s) a scene may use: the 64 KiB every Vulkan device
@@ -22,40 +24,44 @@ pub const MAX_PARAM_SLOTS: usize = 4096;
 /// Gradient bound of `noise_gradient`, used for fBm's Lipschitz factor.
 pub const NOISE_GRADIENT_BOUND: f32 = 3.0;
 
-/// A primitive's shape; its parameters sit in the slots given with it.
-#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+/// A primitive's shape; its parameters sit in the slots given with it, as
+/// its row of the table of shapes lays them out.
+#[derive(Clone)]
 pub enum Shape {
-    Sphere,
-    Box,
-    RoundBox,
-    BoxFrame,
-    Torus,
-    CappedTorus,
-    Link,
-    Cylinder,
-    CappedCylinder,
-    RoundedCylinder,
-    Cone,
-    CappedCone,
-    Capsule,
-    Plane,
-    HexPrism,
-    TriPrism,
-    Octahedron,
-    Pyramid,
-    Ellipsoid,
-    Revolve(ProfileShape),
-    Extrude(ProfileShape),
+    /// A catalogue primitive.
+    Catalogue(&'static ShapeSpec),
+    /// A profile revolved around y: the centre and offset in the first slot,
+    /// the profile's slots after it.
+    Revolve(&'static ProfileSpec),
+    /// A profile extruded along z: the centre and half depth in the first
+    /// slot, the profile's slots after it.
+    Extrude(&'static ProfileSpec),
     /// The user's WGSL function of this name.
     User(String),
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum ProfileShape {
-    Circle,
-    Rect,
-    RoundedRect,
-    Hexagon,
+impl Shape {
+    fn name(&self) -> (&'static str, &str) {
+        match self {
+            Shape::Catalogue(spec) => ("", spec.kind),
+            Shape::Revolve(profile) => ("revolve ", profile.kind),
+            Shape::Extrude(profile) => ("extrude ", profile.kind),
+            Shape::User(function) => ("wgsl ", function),
+        }
+    }
+}
+
+impl PartialEq for Shape {
+    fn eq(&self, other: &Self) -> bool {
+        self.name() == other.name()
+    }
+}
+
+impl std::fmt::Debug for Shape {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (prefix, name) = self.name();
+        write!(f, "{prefix}{name}")
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -70,6 +76,74 @@ pub enum Combine {
     ChamferUnion,
     ChamferIntersection,
     ChamferSubtraction,
+}
+
+impl Combine {
+    pub const ALL: [Combine; 10] = [
+        Combine::Union,
+        Combine::Intersection,
+        Combine::Subtraction,
+        Combine::Xor,
+        Combine::SmoothUnion,
+        Combine::SmoothIntersection,
+        Combine::SmoothSubtraction,
+        Combine::ChamferUnion,
+        Combine::ChamferIntersection,
+        Combine::ChamferSubtraction,
+    ];
+
+    /// The `scene_ops.wgsl` function that folds two children, and its Rust
+    /// twin of `scene_ops.rs`.
+    pub fn function(self) -> &'static str {
+        match self {
+            Combine::Union => "vkm_union",
+            Combine::Intersection => "vkm_intersection",
+            Combine::Subtraction => "vkm_subtraction",
+            Combine::Xor => "vkm_xor",
+            Combine::SmoothUnion => "vkm_smooth_union",
+            Combine::SmoothIntersection => "vkm_smooth_intersection",
+            Combine::SmoothSubtraction => "vkm_smooth_subtraction",
+            Combine::ChamferUnion => "vkm_chamfer_union",
+            Combine::ChamferIntersection => "vkm_chamfer_intersection",
+            Combine::ChamferSubtraction => "vkm_chamfer_subtraction",
+        }
+    }
+
+    /// Whether the function takes the node's blend radius (slot .x).
+    pub fn blends(self) -> bool {
+        !matches!(
+            self,
+            Combine::Union | Combine::Intersection | Combine::Subtraction | Combine::Xor
+        )
+    }
+
+    /// The Rust twin of [`Combine::function`]; `k` is ignored unless it blends.
+    pub fn apply(self, a: Vec2, b: Vec2, k: f32) -> Vec2 {
+        match self {
+            Combine::Union => vkm_union(a, b),
+            Combine::Intersection => vkm_intersection(a, b),
+            Combine::Subtraction => vkm_subtraction(a, b),
+            Combine::Xor => vkm_xor(a, b),
+            Combine::SmoothUnion => vkm_smooth_union(a, b, k),
+            Combine::SmoothIntersection => vkm_smooth_intersection(a, b, k),
+            Combine::SmoothSubtraction => vkm_smooth_subtraction(a, b, k),
+            Combine::ChamferUnion => vkm_chamfer_union(a, b, k),
+            Combine::ChamferIntersection => vkm_chamfer_intersection(a, b, k),
+            Combine::ChamferSubtraction => vkm_chamfer_subtraction(a, b, k),
+        }
+    }
+
+    /// How much folding two children may raise the larger of their
+    /// Lipschitz bounds: a 45-degree chamfer's gradient reaches sqrt(2)
+    /// where the operands' gradients are not perpendicular.
+    pub fn lipschitz_factor(self) -> f32 {
+        match self {
+            Combine::ChamferUnion | Combine::ChamferIntersection | Combine::ChamferSubtraction => {
+                std::f32::consts::SQRT_2
+            }
+            _ => 1.0,
+        }
+    }
 }
 
 /// Operations on the point a child is evaluated at.
@@ -291,47 +365,40 @@ impl Lowering<'_> {
         )
     }
 
+    /// A primitive of the table of shapes, of the values its row lays out.
+    fn shape(&mut self, node: &Node, values: &[&[f32]]) -> (Ir, f32) {
+        let spec = shapes::shape(node.kind()).expect("every catalogue primitive has a row");
+        let (ir, _) = self.primitive(node, Shape::Catalogue(spec), &spec.pack(values));
+        (ir, spec.lipschitz)
+    }
+
     fn lower(&mut self, node: &Node) -> Result<(Ir, f32), CompileError> {
         let c = |center: &[f32; 3], w: f32| [center[0], center[1], center[2], w];
         let v3 = |v: &[f32; 3], w: f32| [v[0], v[1], v[2], w];
-        let half = |v: &[f32; 3], w: f32| [0.5 * v[0], 0.5 * v[1], 0.5 * v[2], w];
+        let half = |v: &[f32; 3]| v.map(|x| 0.5 * x);
         Ok(match node {
-            Node::Sphere { center, radius, .. } => {
-                self.primitive(node, Shape::Sphere, &[c(center, *radius)])
+            Node::Sphere { center, radius, .. } | Node::Cylinder { center, radius, .. } => {
+                self.shape(node, &[center, &[*radius]])
             }
-            Node::Box { center, size, .. } => {
-                self.primitive(node, Shape::Box, &[c(center, 0.0), half(size, 0.0)])
-            }
+            Node::Box { center, size, .. } => self.shape(node, &[center, &half(size)]),
             Node::RoundBox {
                 center,
                 size,
                 radius,
                 ..
-            } => self.primitive(
-                node,
-                Shape::RoundBox,
-                &[c(center, 0.0), half(size, *radius)],
-            ),
+            } => self.shape(node, &[center, &half(size), &[*radius]]),
             Node::BoxFrame {
                 center,
                 size,
                 thickness,
                 ..
-            } => self.primitive(
-                node,
-                Shape::BoxFrame,
-                &[c(center, 0.0), half(size, *thickness)],
-            ),
+            } => self.shape(node, &[center, &half(size), &[*thickness]]),
             Node::Torus {
                 center,
                 major_radius,
                 minor_radius,
                 ..
-            } => self.primitive(
-                node,
-                Shape::Torus,
-                &[c(center, 0.0), [*major_radius, *minor_radius, 0.0, 0.0]],
-            ),
+            } => self.shape(node, &[center, &[*major_radius], &[*minor_radius]]),
             Node::CappedTorus {
                 center,
                 angle,
@@ -340,18 +407,10 @@ impl Lowering<'_> {
                 ..
             } => {
                 let half_angle = (0.5 * angle).to_radians();
-                self.primitive(
+                let sin_cos = [half_angle.sin(), half_angle.cos()];
+                self.shape(
                     node,
-                    Shape::CappedTorus,
-                    &[
-                        c(center, 0.0),
-                        [
-                            half_angle.sin(),
-                            half_angle.cos(),
-                            *major_radius,
-                            *minor_radius,
-                        ],
-                    ],
+                    &[center, &sin_cos, &[*major_radius], &[*minor_radius]],
                 )
             }
             Node::Link {
@@ -360,38 +419,35 @@ impl Lowering<'_> {
                 major_radius,
                 minor_radius,
                 ..
-            } => self.primitive(
+            } => self.shape(
                 node,
-                Shape::Link,
-                &[
-                    c(center, 0.0),
-                    [0.5 * length, *major_radius, *minor_radius, 0.0],
-                ],
+                &[center, &[0.5 * length], &[*major_radius], &[*minor_radius]],
             ),
-            Node::Cylinder { center, radius, .. } => {
-                self.primitive(node, Shape::Cylinder, &[c(center, *radius)])
-            }
             Node::CappedCylinder {
                 center,
                 radius,
                 height,
                 ..
-            } => self.primitive(
-                node,
-                Shape::CappedCylinder,
-                &[c(center, 0.0), [*radius, 0.5 * height, 0.0, 0.0]],
-            ),
+            }
+            | Node::HexPrism {
+                center,
+                radius,
+                height,
+                ..
+            }
+            | Node::TriPrism {
+                center,
+                radius,
+                height,
+                ..
+            } => self.shape(node, &[center, &[*radius], &[0.5 * height]]),
             Node::RoundedCylinder {
                 center,
                 radius,
                 rounding,
                 height,
                 ..
-            } => self.primitive(
-                node,
-                Shape::RoundedCylinder,
-                &[c(center, 0.0), [*radius, *rounding, 0.5 * height, 0.0]],
-            ),
+            } => self.shape(node, &[center, &[*radius], &[*rounding], &[0.5 * height]]),
             Node::Cone {
                 center,
                 angle,
@@ -399,11 +455,7 @@ impl Lowering<'_> {
                 ..
             } => {
                 let angle = angle.to_radians();
-                self.primitive(
-                    node,
-                    Shape::Cone,
-                    &[c(center, 0.0), [angle.sin(), angle.cos(), *height, 0.0]],
-                )
+                self.shape(node, &[center, &[angle.sin(), angle.cos()], &[*height]])
             }
             Node::CappedCone {
                 center,
@@ -411,58 +463,26 @@ impl Lowering<'_> {
                 bottom_radius,
                 top_radius,
                 ..
-            } => self.primitive(
+            } => self.shape(
                 node,
-                Shape::CappedCone,
-                &[
-                    c(center, 0.0),
-                    [0.5 * height, *bottom_radius, *top_radius, 0.0],
-                ],
+                &[center, &[0.5 * height], &[*bottom_radius], &[*top_radius]],
             ),
-            Node::Capsule { a, b, radius, .. } => {
-                self.primitive(node, Shape::Capsule, &[v3(a, *radius), v3(b, 0.0)])
-            }
+            Node::Capsule { a, b, radius, .. } => self.shape(node, &[a, b, &[*radius]]),
             Node::Plane { normal, offset, .. } => {
                 let n = Vec3::from_array(*normal).normalize();
-                self.primitive(node, Shape::Plane, &[[n.x, n.y, n.z, *offset]])
+                self.shape(node, &[&n.to_array(), &[*offset]])
             }
-            Node::HexPrism {
-                center,
-                radius,
-                height,
-                ..
-            } => self.primitive(
-                node,
-                Shape::HexPrism,
-                &[c(center, 0.0), [*radius, 0.5 * height, 0.0, 0.0]],
-            ),
-            Node::TriPrism {
-                center,
-                radius,
-                height,
-                ..
-            } => self.primitive(
-                node,
-                Shape::TriPrism,
-                &[c(center, 0.0), [*radius, 0.5 * height, 0.0, 0.0]],
-            ),
-            Node::Octahedron { center, size, .. } => {
-                self.primitive(node, Shape::Octahedron, &[c(center, *size)])
-            }
-            Node::Pyramid { center, height, .. } => {
-                self.primitive(node, Shape::Pyramid, &[c(center, *height)])
-            }
-            Node::Ellipsoid { center, radii, .. } => {
-                self.primitive(node, Shape::Ellipsoid, &[c(center, 0.0), v3(radii, 0.0)])
-            }
+            Node::Octahedron { center, size, .. } => self.shape(node, &[center, &[*size]]),
+            Node::Pyramid { center, height, .. } => self.shape(node, &[center, &[*height]]),
+            Node::Ellipsoid { center, radii, .. } => self.shape(node, &[center, radii]),
             Node::Revolve {
                 center,
                 offset,
                 profile,
                 ..
             } => {
-                let (shape, [a, b]) = lower_profile(profile);
-                self.primitive(node, Shape::Revolve(shape), &[c(center, *offset), a, b])
+                let (spec, [a, b]) = lower_profile(profile);
+                self.primitive(node, Shape::Revolve(spec), &[c(center, *offset), a, b])
             }
             Node::Extrude {
                 center,
@@ -470,8 +490,9 @@ impl Lowering<'_> {
                 profile,
                 ..
             } => {
-                let (shape, [a, b]) = lower_profile(profile);
-                self.primitive(node, Shape::Extrude(shape), &[c(center, 0.5 * depth), a, b])
+                let (spec, [a, b]) = lower_profile(profile);
+                let first = c(center, 0.5 * depth);
+                self.primitive(node, Shape::Extrude(spec), &[first, a, b])
             }
             Node::Wgsl {
                 function,
@@ -546,7 +567,7 @@ impl Lowering<'_> {
                 }
             },
             Node::Elongate { length, child } => {
-                self.warp(Warp::Elongate, &[half(length, 0.0)], child, 1.0)?
+                self.warp(Warp::Elongate, &[v3(&half(length), 0.0)], child, 1.0)?
             }
             Node::Translate { offset, child } => {
                 self.warp(Warp::Translate, &[v3(offset, 0.0)], child, 1.0)?
@@ -648,14 +669,8 @@ impl Lowering<'_> {
             lipschitz = lipschitz.max(l);
             lowered.push(ir);
         }
-        // A 45-degree chamfer's gradient reaches sqrt(2) where the operands'
-        // gradients are not perpendicular.
-        if matches!(
-            op,
-            Combine::ChamferUnion | Combine::ChamferIntersection | Combine::ChamferSubtraction
-        ) && children.len() > 1
-        {
-            lipschitz *= std::f32::consts::SQRT_2;
+        if children.len() > 1 {
+            lipschitz *= op.lipschitz_factor();
         }
         Ok((
             Ir::Combine {
@@ -706,35 +721,25 @@ impl Lowering<'_> {
     }
 }
 
-/// A profile's two slots: [centre.xy, a, b] and [c, 0, 0, 0].
-fn lower_profile(profile: &Profile) -> (ProfileShape, [[f32; 4]; 2]) {
+/// A profile's row and its slots.
+fn lower_profile(profile: &Profile) -> (&'static ProfileSpec, [[f32; 4]; shapes::PROFILE_SLOTS]) {
+    let pack = |kind: &str, center: &[f32; 2], values: &[&[f32]]| {
+        let spec = shapes::profile(kind).expect("every profile has a row");
+        (spec, spec.pack(center, values))
+    };
     match profile {
-        Profile::Circle { center, radius } => (
-            ProfileShape::Circle,
-            [[center[0], center[1], *radius, 0.0], [0.0; 4]],
-        ),
-        Profile::Rect { center, size } => (
-            ProfileShape::Rect,
-            [
-                [center[0], center[1], 0.5 * size[0], 0.5 * size[1]],
-                [0.0; 4],
-            ],
-        ),
+        Profile::Circle { center, radius } => pack("circle", center, &[&[*radius]]),
+        Profile::Rect { center, size } => pack("rect", center, &[&size.map(|x| 0.5 * x)]),
         Profile::RoundedRect {
             center,
             size,
             radius,
-        } => (
-            ProfileShape::RoundedRect,
-            [
-                [center[0], center[1], 0.5 * size[0], 0.5 * size[1]],
-                [*radius, 0.0, 0.0, 0.0],
-            ],
+        } => pack(
+            "rounded-rect",
+            center,
+            &[&size.map(|x| 0.5 * x), &[*radius]],
         ),
-        Profile::Hexagon { center, radius } => (
-            ProfileShape::Hexagon,
-            [[center[0], center[1], *radius, 0.0], [0.0; 4]],
-        ),
+        Profile::Hexagon { center, radius } => pack("hexagon", center, &[&[*radius]]),
     }
 }
 
@@ -842,79 +847,12 @@ impl Generator {
                     q
                 };
                 let expr = match shape {
-                    Shape::Sphere => {
-                        let q = local(self);
-                        format!("sd_sphere({q}, {}.w)", s(slot, 0))
-                    }
-                    Shape::Box => {
-                        let q = local(self);
-                        format!("sd_box({q}, {}.xyz)", s(slot, 1))
-                    }
-                    Shape::RoundBox => {
-                        let q = local(self);
-                        format!("sd_round_box({q}, {0}.xyz, {0}.w)", s(slot, 1))
-                    }
-                    Shape::BoxFrame => {
-                        let q = local(self);
-                        format!("sd_box_frame({q}, {0}.xyz, {0}.w)", s(slot, 1))
-                    }
-                    Shape::Torus => {
-                        let q = local(self);
-                        format!("sd_torus({q}, {0}.x, {0}.y)", s(slot, 1))
-                    }
-                    Shape::CappedTorus => {
-                        let q = local(self);
-                        format!("sd_capped_torus({q}, {0}.xy, {0}.z, {0}.w)", s(slot, 1))
-                    }
-                    Shape::Link => {
-                        let q = local(self);
-                        format!("sd_link({q}, {0}.x, {0}.y, {0}.z)", s(slot, 1))
-                    }
-                    Shape::Cylinder => {
-                        let q = local(self);
-                        format!("sd_infinite_cylinder({q}, {}.w)", s(slot, 0))
-                    }
-                    Shape::CappedCylinder => {
-                        let q = local(self);
-                        format!("sd_capped_cylinder({q}, {0}.x, {0}.y)", s(slot, 1))
-                    }
-                    Shape::RoundedCylinder => {
-                        let q = local(self);
-                        format!("sd_rounded_cylinder({q}, {0}.x, {0}.y, {0}.z)", s(slot, 1))
-                    }
-                    Shape::Cone => {
-                        let q = local(self);
-                        format!("sd_cone({q}, {0}.xy, {0}.z)", s(slot, 1))
-                    }
-                    Shape::CappedCone => {
-                        let q = local(self);
-                        format!("sd_capped_cone({q}, {0}.x, {0}.y, {0}.z)", s(slot, 1))
-                    }
-                    Shape::Capsule => format!(
-                        "sd_capsule({p}, {0}.xyz, {1}.xyz, {0}.w)",
-                        s(slot, 0),
-                        s(slot, 1)
-                    ),
-                    Shape::Plane => format!("sd_plane({p}, {0}.xyz, {0}.w)", s(slot, 0)),
-                    Shape::HexPrism => {
-                        let q = local(self);
-                        format!("sd_hex_prism({q}, {0}.x, {0}.y)", s(slot, 1))
-                    }
-                    Shape::TriPrism => {
-                        let q = local(self);
-                        format!("sd_tri_prism({q}, {0}.x, {0}.y)", s(slot, 1))
-                    }
-                    Shape::Octahedron => {
-                        let q = local(self);
-                        format!("sd_octahedron({q}, {}.w)", s(slot, 0))
-                    }
-                    Shape::Pyramid => {
-                        let q = local(self);
-                        format!("sd_pyramid({q}, {}.w)", s(slot, 0))
-                    }
-                    Shape::Ellipsoid => {
-                        let q = local(self);
-                        format!("sd_ellipsoid({q}, {}.xyz)", s(slot, 1))
+                    Shape::Catalogue(spec) => {
+                        let point = match spec.frame {
+                            Frame::Local => local(self),
+                            Frame::World => p.to_owned(),
+                        };
+                        call(spec.function, &point, spec.params, slot)
                     }
                     Shape::Revolve(profile) => {
                         let q = local(self);
@@ -924,21 +862,14 @@ impl Generator {
                             s(slot, 0),
                             s(slot, 1)
                         ));
-                        profile_call(*profile, &r, &s(slot, 1), &s(slot, 2))
+                        call(profile.function, &r, profile.params, slot + 1)
                     }
                     Shape::Extrude(profile) => {
                         let q = local(self);
                         let e = self.fresh("e");
-                        let profile_point = format!("{q}.xy - {}.xy", s(slot, 1));
-                        self.line(&format!(
-                            "let {e} = {};",
-                            profile_call(
-                                *profile,
-                                &format!("({profile_point})"),
-                                &s(slot, 1),
-                                &s(slot, 2)
-                            )
-                        ));
+                        let profile_point = format!("({q}.xy - {}.xy)", s(slot, 1));
+                        let distance = call(profile.function, &profile_point, profile.params, slot + 1);
+                        self.line(&format!("let {e} = {distance};"));
                         format!("op_extrude({q}, {e}, {}.w)", s(slot, 0))
                     }
                     Shape::User(function) => format!("{function}({p})"),
@@ -952,25 +883,11 @@ impl Generator {
                 let mut acc = results[0].clone();
                 for next in &results[1..] {
                     let combined = self.fresh("d");
-                    let call = match op {
-                        Combine::Union => format!("vkm_union({acc}, {next})"),
-                        Combine::Intersection => format!("vkm_intersection({acc}, {next})"),
-                        Combine::Subtraction => format!("vkm_subtraction({acc}, {next})"),
-                        Combine::Xor => format!("vkm_xor({acc}, {next})"),
-                        Combine::SmoothUnion => format!("vkm_smooth_union({acc}, {next}, {k})"),
-                        Combine::SmoothIntersection => {
-                            format!("vkm_smooth_intersection({acc}, {next}, {k})")
-                        }
-                        Combine::SmoothSubtraction => {
-                            format!("vkm_smooth_subtraction({acc}, {next}, {k})")
-                        }
-                        Combine::ChamferUnion => format!("vkm_chamfer_union({acc}, {next}, {k})"),
-                        Combine::ChamferIntersection => {
-                            format!("vkm_chamfer_intersection({acc}, {next}, {k})")
-                        }
-                        Combine::ChamferSubtraction => {
-                            format!("vkm_chamfer_subtraction({acc}, {next}, {k})")
-                        }
+                    let function = op.function();
+                    let call = if op.blends() {
+                        format!("{function}({acc}, {next}, {k})")
+                    } else {
+                        format!("{function}({acc}, {next})")
                     };
                     self.line(&format!("let {combined} = {call};"));
                     acc = combined;
@@ -1047,13 +964,16 @@ impl Generator {
     }
 }
 
-fn profile_call(profile: ProfileShape, q: &str, a: &str, b: &str) -> String {
-    match profile {
-        ProfileShape::Circle => format!("sd2_circle({q}, {a}.z)"),
-        ProfileShape::Rect => format!("sd2_box({q}, {a}.zw)"),
-        ProfileShape::RoundedRect => format!("sd2_rounded_box({q}, {a}.zw, {b}.x)"),
-        ProfileShape::Hexagon => format!("sd2_hexagon({q}, {a}.z)"),
+/// The call of a catalogue `function` at `point`, its `params` read from
+/// the block at `slot`.
+fn call(function: &str, point: &str, params: &[Param], slot: usize) -> String {
+    let mut call = format!("{function}({point}");
+    for param in params {
+        let swizzle = param.lanes.swizzle();
+        write!(call, ", scene_params[{}].{swizzle}", slot + param.slot).unwrap();
     }
+    call.push(')');
+    call
 }
 
 /// The most slots a WGSL array constructor may hold (naga's limit), and so

@@ -5,39 +5,8 @@
 use glam::{Mat3, Vec2, Vec3, Vec3Swizzles, Vec4Swizzles};
 
 use super::catalogue::*;
-use super::compile::{Combine, Ir, ProfileShape, Shape, Shell, Warp};
-
-fn union(a: Vec2, b: Vec2) -> Vec2 {
-    if b.x < a.x {
-        b
-    } else {
-        a
-    }
-}
-
-fn intersection(a: Vec2, b: Vec2) -> Vec2 {
-    if b.x > a.x {
-        b
-    } else {
-        a
-    }
-}
-
-fn subtraction(a: Vec2, b: Vec2) -> Vec2 {
-    if -b.x > a.x {
-        Vec2::new(-b.x, b.y)
-    } else {
-        a
-    }
-}
-
-fn nearer(a: Vec2, b: Vec2) -> f32 {
-    if b.x.abs() < a.x.abs() {
-        b.y
-    } else {
-        a.y
-    }
-}
+use super::compile::{Ir, Shape, Shell, Warp};
+use super::shapes::{Args, Frame};
 
 /// Whether the tree calls user WGSL, which only the GPU can evaluate.
 pub fn has_user_code(ir: &Ir) -> bool {
@@ -45,15 +14,6 @@ pub fn has_user_code(ir: &Ir) -> bool {
         Ir::Primitive { shape, .. } => matches!(shape, Shape::User(_)),
         Ir::Combine { children, .. } => children.iter().any(has_user_code),
         Ir::Warp { child, .. } | Ir::Shell { child, .. } => has_user_code(child),
-    }
-}
-
-fn profile(shape: ProfileShape, q: Vec2, a: [f32; 4], b: [f32; 4]) -> f32 {
-    match shape {
-        ProfileShape::Circle => sd2_circle(q, a[2]),
-        ProfileShape::Rect => sd2_box(q, Vec2::new(a[2], a[3])),
-        ProfileShape::RoundedRect => sd2_rounded_box(q, Vec2::new(a[2], a[3]), b[0]),
-        ProfileShape::Hexagon => sd2_hexagon(q, a[2]),
     }
 }
 
@@ -70,36 +30,23 @@ pub fn eval(ir: &Ir, params: &[[f32; 4]], p: Vec3) -> Vec2 {
         } => {
             let s = *slot;
             let q = || p - v3(s);
-            let x = |k: usize| params[s + 1][k];
+            let profile_centre = |slot: usize| Vec2::new(params[slot][0], params[slot][1]);
             let d = match shape {
-                Shape::Sphere => sd_sphere(q(), w(s)),
-                Shape::Box => sd_box(q(), v3(s + 1)),
-                Shape::RoundBox => sd_round_box(q(), v3(s + 1), w(s + 1)),
-                Shape::BoxFrame => sd_box_frame(q(), v3(s + 1), w(s + 1)),
-                Shape::Torus => sd_torus(q(), x(0), x(1)),
-                Shape::CappedTorus => sd_capped_torus(q(), Vec2::new(x(0), x(1)), x(2), x(3)),
-                Shape::Link => sd_link(q(), x(0), x(1), x(2)),
-                Shape::Cylinder => sd_infinite_cylinder(q(), w(s)),
-                Shape::CappedCylinder => sd_capped_cylinder(q(), x(0), x(1)),
-                Shape::RoundedCylinder => sd_rounded_cylinder(q(), x(0), x(1), x(2)),
-                Shape::Cone => sd_cone(q(), Vec2::new(x(0), x(1)), x(2)),
-                Shape::CappedCone => sd_capped_cone(q(), x(0), x(1), x(2)),
-                Shape::Capsule => sd_capsule(p, v3(s), v3(s + 1), w(s)),
-                Shape::Plane => sd_plane(p, v3(s), w(s)),
-                Shape::HexPrism => sd_hex_prism(q(), x(0), x(1)),
-                Shape::TriPrism => sd_tri_prism(q(), x(0), x(1)),
-                Shape::Octahedron => sd_octahedron(q(), w(s)),
-                Shape::Pyramid => sd_pyramid(q(), w(s)),
-                Shape::Ellipsoid => sd_ellipsoid(q(), v3(s + 1)),
-                Shape::Revolve(shape) => {
-                    let a = params[s + 1];
-                    let r = dom_revolve(q(), w(s)) - Vec2::new(a[0], a[1]);
-                    profile(*shape, r, a, params[s + 2])
+                Shape::Catalogue(spec) => {
+                    let point = match spec.frame {
+                        Frame::Local => q(),
+                        Frame::World => p,
+                    };
+                    (spec.eval)(point, &mut Args::new(params, s, spec.params))
                 }
-                Shape::Extrude(shape) => {
-                    let a = params[s + 1];
+                Shape::Revolve(profile) => {
+                    let r = dom_revolve(q(), w(s)) - profile_centre(s + 1);
+                    (profile.eval)(r, &mut Args::new(params, s + 1, profile.params))
+                }
+                Shape::Extrude(profile) => {
                     let q = q();
-                    let e = profile(*shape, q.xy() - Vec2::new(a[0], a[1]), a, params[s + 2]);
+                    let at = q.xy() - profile_centre(s + 1);
+                    let e = (profile.eval)(at, &mut Args::new(params, s + 1, profile.params));
                     op_extrude(q, e, w(s))
                 }
                 Shape::User(_) => f32::INFINITY,
@@ -110,31 +57,7 @@ pub fn eval(ir: &Ir, params: &[[f32; 4]], p: Vec3) -> Vec2 {
             let k = params[*slot][0];
             let mut acc = eval(&children[0], params, p);
             for child in &children[1..] {
-                let next = eval(child, params, p);
-                acc = match op {
-                    Combine::Union => union(acc, next),
-                    Combine::Intersection => intersection(acc, next),
-                    Combine::Subtraction => subtraction(acc, next),
-                    Combine::Xor => Vec2::new(op_xor(acc.x, next.x), nearer(acc, next)),
-                    Combine::SmoothUnion => {
-                        Vec2::new(op_smooth_union(acc.x, next.x, k), nearer(acc, next))
-                    }
-                    Combine::SmoothIntersection => {
-                        Vec2::new(op_smooth_intersection(acc.x, next.x, k), nearer(acc, next))
-                    }
-                    Combine::SmoothSubtraction => {
-                        Vec2::new(op_smooth_subtraction(acc.x, next.x, k), nearer(acc, next))
-                    }
-                    Combine::ChamferUnion => {
-                        Vec2::new(op_chamfer_union(acc.x, next.x, k), nearer(acc, next))
-                    }
-                    Combine::ChamferIntersection => {
-                        Vec2::new(op_chamfer_intersection(acc.x, next.x, k), nearer(acc, next))
-                    }
-                    Combine::ChamferSubtraction => {
-                        Vec2::new(op_chamfer_subtraction(acc.x, next.x, k), nearer(acc, next))
-                    }
-                };
+                acc = op.apply(acc, eval(child, params, p), k);
             }
             acc
         }

@@ -5,3 +5,5 @@ pub mod bounds;
 pub mod catalogue;
 pub mod compile;
 pub mod eval;
+pub mod scene_ops;
+pub mod shapes;

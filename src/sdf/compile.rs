@@ -868,7 +868,8 @@ impl Generator {
                         let q = local(self);
                         let e = self.fresh("e");
                         let profile_point = format!("({q}.xy - {}.xy)", s(slot, 1));
-                        let distance = call(profile.function, &profile_point, profile.params, slot + 1);
+                        let distance =
+                            call(profile.function, &profile_point, profile.params, slot + 1);
                         self.line(&format!("let {e} = {distance};"));
                         format!("op_extrude({q}, {e}, {}.w)", s(slot, 0))
                     }

@@ -444,7 +444,11 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "capsule",
         function: "sd_capsule",
         frame: Frame::World,
-        params: &[param("a", 0, Xyz), param("b", 1, Xyz), param("radius", 0, W)],
+        params: &[
+            param("a", 0, Xyz),
+            param("b", 1, Xyz),
+            param("radius", 0, W),
+        ],
         eval: |p, a| sd_capsule(p, a.arg(), a.arg(), a.arg()),
         lipschitz: 1.0,
         bound: |a| {
@@ -634,8 +638,18 @@ mod tests {
     fn rows_do_not_overlap_and_kinds_are_unique() {
         for (kind, params, centre) in SHAPES
             .iter()
-            .map(|s| (s.kind, s.params, (s.frame == Frame::Local).then_some(CENTRE)))
-            .chain(PROFILES.iter().map(|p| (p.kind, p.params, Some(PROFILE_CENTRE))))
+            .map(|s| {
+                (
+                    s.kind,
+                    s.params,
+                    (s.frame == Frame::Local).then_some(CENTRE),
+                )
+            })
+            .chain(
+                PROFILES
+                    .iter()
+                    .map(|p| (p.kind, p.params, Some(PROFILE_CENTRE))),
+            )
         {
             let mut used = vec![[false; 4]; slots_of(params)];
             for p in centre.iter().chain(params) {
@@ -644,7 +658,12 @@ mod tests {
                     used[p.slot][lane] = true;
                 }
             }
-            assert_eq!(shape(kind).map(|s| s.kind).or(profile(kind).map(|p| p.kind)), Some(kind));
+            assert_eq!(
+                shape(kind)
+                    .map(|s| s.kind)
+                    .or(profile(kind).map(|p| p.kind)),
+                Some(kind)
+            );
         }
         assert!(PROFILES.iter().all(|p| slots_of(p.params) <= PROFILE_SLOTS));
     }

@@ -402,11 +402,11 @@ fn kernel(cases: &[Case]) -> String {
             arguments.join(", ")
         );
         let swizzles = ["x", "y", "z", "w"];
-        for l in 0..case.result.lanes {
+        for (l, swizzle) in swizzles.iter().enumerate().take(case.result.lanes) {
             let value = if case.result.lanes == 1 {
                 "r".to_owned()
             } else {
-                format!("r.{}", swizzles[l])
+                format!("r.{swizzle}")
             };
             let bits = if case.result.float {
                 format!("bitcast<u32>({value})")

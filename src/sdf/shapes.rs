@@ -653,10 +653,9 @@ mod tests {
         {
             let mut used = vec![[false; 4]; slots_of(params)];
             for p in centre.iter().chain(params) {
-                for lane in p.lanes.first()..p.lanes.first() + p.lanes.width() {
-                    assert!(!used[p.slot][lane], "{kind}: {} overlaps", p.name);
-                    used[p.slot][lane] = true;
-                }
+                let lanes = &mut used[p.slot][p.lanes.first()..][..p.lanes.width()];
+                assert!(lanes.iter().all(|u| !u), "{kind}: {} overlaps", p.name);
+                lanes.fill(true);
             }
             assert_eq!(
                 shape(kind)

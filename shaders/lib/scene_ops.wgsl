@@ -1,5 +1,5 @@
 // Combinators over (distance, object id) pairs, used by the code the scene
-// compiler generates; mirrored in src/sdf/eval.rs. On a tie the left operand
+// compiler generates; mirrored in src/sdf/scene_ops.rs. On a tie the left operand
 // wins, so ids are deterministic.
 
 fn vkm_union(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {

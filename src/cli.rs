@@ -6,6 +6,7 @@
 mod batch;
 mod progress;
 pub mod signals;
+mod spec;
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -130,7 +131,11 @@ pub struct CheckArgs {
     pub emit_spirv: Option<PathBuf>,
 }
 
-#[derive(Debug, clap::Args)]
+/// One render job: `render`'s flags, and a `[[job]]` of a batch manifest,
+/// which deserialises into the same type (keys are the flags' long names,
+/// defaults are the flags' defaults).
+#[derive(Debug, clap::Args, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RenderArgs {
     /// Scene file (TOML, or JSON for a .json file).
     pub scene: PathBuf,
@@ -141,16 +146,19 @@ pub struct RenderArgs {
     #[arg(long, value_name = "OUT.png")]
     pub png: Option<PathBuf>,
     #[arg(long, value_name = "VIEW,...", value_delimiter = ',', help = vkmarch::output::views::png_aov_help())]
+    #[serde(default, deserialize_with = "spec::comma_list")]
     pub png_aov: Vec<String>,
     /// Also write each view's legend (colour bar or key, and its range in
     /// words) as <base>.<aov>.legend.png, as wide as the view.
     #[arg(long)]
+    #[serde(default)]
     pub png_legend: bool,
     /// Range of the step-count heatmaps (steps, steps_mean, steps_max), in
     /// the views and the contact sheet: auto (the frame's 1st to 99th
     /// percentile over every pixel, the default) or A..B steps (e.g. 0..256,
     /// the same colours in every frame).
     #[arg(long, value_name = "auto|A..B", allow_hyphen_values = true)]
+    #[serde(default, deserialize_with = "spec::text")]
     pub heatmap_range: Option<String>,
     /// Override the scene's width in pixels.
     #[arg(long)]
@@ -160,6 +168,7 @@ pub struct RenderArgs {
     pub height: Option<u32>,
     /// AOVs to write, comma-separated; `default` is the usual set, `all` every AOV.
     #[arg(long, value_name = "AOV,...")]
+    #[serde(default, deserialize_with = "spec::text")]
     pub aov: Option<String>,
     /// Write render statistics as JSON.
     #[arg(long, value_name = "STATS.json")]
@@ -168,6 +177,7 @@ pub struct RenderArgs {
     /// frame f at f/fps seconds; each run of # in an output file name
     /// becomes the zero-padded frame number (out_####.exr -> out_0007.exr).
     #[arg(long, value_name = "A..B")]
+    #[serde(default, deserialize_with = "spec::text")]
     pub frames: Option<String>,
     /// Frames per second of --frames [default: 24].
     #[arg(long, value_name = "FPS", allow_negative_numbers = true)]
@@ -180,6 +190,7 @@ pub struct RenderArgs {
     /// job array or a Kubernetes Indexed Job (with --shard-count). A still
     /// counts as a range of one frame, which shard 0 renders.
     #[arg(long, value_name = "I/N|auto")]
+    #[serde(default, deserialize_with = "spec::text")]
     pub shard: Option<String>,
     /// The number of shards of `--shard auto` in a Kubernetes Indexed Job:
     /// the Job's completions.
@@ -188,13 +199,16 @@ pub struct RenderArgs {
     /// Skip frames (or the still) whose every output file already exists,
     /// so that a rerun resumes where an earlier one stopped.
     #[arg(long)]
+    #[serde(default)]
     pub skip_existing: bool,
     /// Largest tile, WxH or N for NxN pixels, each tile one GPU dispatch;
     /// auto: 256 on a CPU driver (lavapipe), 512 on a GPU.
-    #[arg(long, default_value = "auto", value_name = "WxH")]
+    #[arg(long, default_value = spec::DEFAULT_TILE, value_name = "WxH")]
+    #[serde(default = "spec::default_tile", deserialize_with = "spec::required_text")]
     pub tile: String,
     /// Seconds one tile may run on the GPU before the render fails.
-    #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
+    #[arg(long, default_value_t = spec::DEFAULT_TIMEOUT, value_name = "SECONDS")]
+    #[serde(default = "spec::default_timeout")]
     pub timeout: f64,
     /// The most device memory to allocate, in MiB; past it the render fails
     /// as if the GPU were that small (for shared GPUs).
@@ -205,10 +219,12 @@ pub struct RenderArgs {
     pub spp: Option<u32>,
     /// How samples are weighted: box or gaussian (overrides render.filter).
     #[arg(long, value_name = "FILTER")]
+    #[serde(default, deserialize_with = "spec::text")]
     pub filter: Option<String>,
     /// How primary rays march: exact (the tutorial's loop) or enhanced
     /// (overrides render.tracer).
     #[arg(long, value_name = "TRACER")]
+    #[serde(default, deserialize_with = "spec::text")]
     pub tracer: Option<String>,
     /// The enhanced tracer's step factor, in [1, 2) (overrides render.over_relaxation).
     #[arg(long, value_name = "W", allow_negative_numbers = true)]
@@ -222,15 +238,18 @@ pub struct RenderArgs {
     /// always (animated values too: a compile per frame) or never
     /// (overrides render.specialize).
     #[arg(long, value_name = "WHEN")]
+    #[serde(default, deserialize_with = "spec::text")]
     pub specialize: Option<String>,
     /// Misses are RGB 0, A 0 whatever the background (sets
     /// render.transparent_background): a plate to composite over.
     #[arg(long)]
+    #[serde(default)]
     pub transparent_background: bool,
     /// Set a scene value by its dotted path, typed and checked as the
     /// file's own value (repeatable): --set render.max_steps=128 --set
     /// object.children.0.radius=0.5; VALUE is TOML, or else a string.
     #[arg(long = "set", value_name = "KEY=VALUE", allow_hyphen_values = true)]
+    #[serde(default, deserialize_with = "spec::list")]
     pub set: Vec<String>,
     /// The depth (Z) of misses, or inf (overrides render.miss_depth; 1e10
     /// by default, finite so that filtered depth stays a number).
@@ -241,12 +260,15 @@ pub struct RenderArgs {
     pub exposure: Option<f32>,
     /// EXR compression: none, rle, zips (the default), zip or piz.
     #[arg(long, value_name = "CODEC")]
+    #[serde(default, deserialize_with = "spec::text")]
     pub exr_compression: Option<String>,
     /// Store these AOVs as 16-bit half floats (beauty, normal); data stays float32.
     #[arg(long, value_name = "AOV,...", value_delimiter = ',')]
+    #[serde(default, deserialize_with = "spec::comma_list")]
     pub half: Vec<String>,
     /// One EXR per AOV, <base>.<aov>.exr, instead of one holding them all.
     #[arg(long)]
+    #[serde(default)]
     pub split_aovs: bool,
     /// Every AOV side by side in one labelled PNG.
     #[arg(long, value_name = "SHEET.png")]
@@ -254,9 +276,11 @@ pub struct RenderArgs {
     /// Render only the pixels from (X0, Y0) up to, not including, (X1, Y1):
     /// an EXR whose data window is that region of the whole image.
     #[arg(long, value_name = "X0,Y0,X1,Y1")]
+    #[serde(default, deserialize_with = "spec::text")]
     pub region: Option<String>,
     /// The PNG's tone curve: none, reinhard or aces (overrides output.tone_map).
     #[arg(long, value_name = "CURVE")]
+    #[serde(default, deserialize_with = "spec::text")]
     pub tone_map: Option<String>,
 }
 
@@ -317,7 +341,9 @@ impl Cli {
             }
             Command::Batch(args) => {
                 signals::install()?;
-                batch::run(self, args)?
+                // Checks the validation of each of its sessions itself.
+                batch::run(self, args)?;
+                None
             }
             Command::Devices => Some(self.devices()?),
             Command::Bench(args) => Some(self.bench(args)?),
@@ -346,6 +372,7 @@ impl Cli {
     /// Plans, then renders in a new session unless the plan is empty.
     fn render(&self, args: &RenderArgs) -> anyhow::Result<Option<std::sync::Arc<Instance>>> {
         let plan = plan_render(args, |name| std::env::var(name).ok())?;
+        plan.remove_stale_temporaries();
         let progress = Progress::new(self.quiet, plan.frame_count(), plan.range.is_some())?;
         if plan.is_empty() {
             progress.note(&plan.nothing_to_do());
@@ -652,9 +679,19 @@ pub struct RenderPlan {
     /// With `--skip-existing`, why each frame to render is rendered: its
     /// number and what is missing, unreadable or different.
     pub stale: Vec<(u32, vkmarch::job::Stale)>,
+    /// Every output of this shard's frames, skipped ones included.
+    outputs: Vec<PathBuf>,
 }
 
 impl RenderPlan {
+    /// Removes the temporaries that killed runs left beside this plan's
+    /// outputs, skipped frames' included, so a rerun leaves a clean folder:
+    /// the first thing executing a plan does, empty or not; planning itself
+    /// touches no file.
+    pub fn remove_stale_temporaries(&self) {
+        vkmarch::output::remove_stale_temporaries(self.outputs.iter().map(PathBuf::as_path));
+    }
+
     pub fn frame_count(&self) -> usize {
         self.frames.len()
     }
@@ -830,13 +867,12 @@ pub fn plan_render(
         Some(shard) => shard.select(all),
         None => all,
     };
-    // Before anything is skipped, so that temporaries killed runs left of
-    // frames that are whole by now go too, and a rerun leaves a clean folder.
+    // Before anything is skipped, so that the execution stage also clears
+    // the temporaries killed runs left of frames that are whole by now.
     let outputs: Vec<PathBuf> = mine
         .iter()
         .flat_map(|frame| frame.request.output_paths())
         .collect();
-    vkmarch::output::remove_stale_temporaries(outputs.iter().map(PathBuf::as_path));
     // A frame is skipped only when its files record this scene and these
     // settings (see `RenderRequest::up_to_date`); any other is rendered
     // again, whole, and the reason kept for the progress output.
@@ -869,6 +905,7 @@ pub fn plan_render(
         frames,
         skipped,
         stale,
+        outputs,
     })
 }
 

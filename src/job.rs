@@ -163,24 +163,9 @@ impl RenderRequest {
             }
         }
         let metadata = settings_metadata(self);
-        let region = self.region.unwrap_or(Tile {
-            x: 0,
-            y: 0,
-            width: self.scene.width(),
-            height: self.scene.height(),
-        });
+        let region = self.region_or_whole();
         for (path, only) in self.exr_files() {
-            let layout = ExrLayout {
-                width: region.width,
-                height: region.height,
-                origin: (region.x, region.y),
-                display: (self.scene.width(), self.scene.height()),
-                aovs: self
-                    .aovs
-                    .iter()
-                    .filter(|a| only.is_none_or(|o| o == *a))
-                    .collect(),
-            };
+            let layout = self.exr_layout(region, only);
             let want = output::RecordedHeader::of(&layout, &metadata, &self.exr_format);
             let found = output::RecordedHeader::read(&path)
                 .map_err(|why| Stale::Unreadable(format!("{} {why}", name(&path))))?;
@@ -210,6 +195,40 @@ impl RenderRequest {
             }
         }
         Ok(())
+    }
+
+    /// The pixels to render: `--region`, or the whole image.
+    pub fn region_or_whole(&self) -> Tile {
+        self.region.unwrap_or(Tile {
+            x: 0,
+            y: 0,
+            width: self.scene.width(),
+            height: self.scene.height(),
+        })
+    }
+
+    /// The layout of the EXR of `region` holding `only` that AOV, or all.
+    fn exr_layout(&self, region: Tile, only: Option<Aov>) -> ExrLayout {
+        ExrLayout {
+            width: region.width,
+            height: region.height,
+            origin: (region.x, region.y),
+            display: (self.scene.width(), self.scene.height()),
+            aovs: self
+                .aovs
+                .iter()
+                .filter(|a| only.is_none_or(|o| o == *a))
+                .collect(),
+        }
+    }
+
+    /// An empty frame of `region` with every AOV, for the outputs that
+    /// need the whole frame.
+    fn whole_frame(&self, region: Tile) -> Frame {
+        let mut frame = Frame::zeroed(region.width, region.height, &self.aovs);
+        frame.origin = (region.x, region.y);
+        frame.display = (self.scene.width(), self.scene.height());
+        frame
     }
 
     /// Whether an output needs the whole frame in memory: the PNG views
@@ -513,59 +532,75 @@ impl Session {
     ) -> Result<RenderStats, Error> {
         let started = Instant::now();
         request.check()?;
-        let region = request.region.unwrap_or(Tile {
-            x: 0,
-            y: 0,
-            width: request.scene.width(),
-            height: request.scene.height(),
-        });
+        let region = request.region_or_whole();
         let metadata = exr_metadata(request, self);
-        let display = (request.scene.width(), request.scene.height());
-        let layout_of = |aov: Option<Aov>| ExrLayout {
-            width: region.width,
-            height: region.height,
-            origin: (region.x, region.y),
-            display,
-            aovs: request
-                .aovs
-                .iter()
-                .filter(|a| aov.is_none_or(|only| only == *a))
-                .collect(),
-        };
-        let mut whole = request.needs_whole_frame().then(|| {
-            let mut frame = Frame::zeroed(region.width, region.height, &request.aovs);
-            frame.origin = (region.x, region.y);
-            frame.display = display;
-            frame
-        });
+        let mut whole = request.needs_whole_frame().then(|| request.whole_frame(region));
         let mut tally = DiagnosticsTally::new(MarchSettings::of(&request.scene));
-        // Before the staged files, so that it drops after them: a failure
-        // removes the temporaries, then the folders made for them.
-        let folders =
-            output::OutputFolders::create(request.output_paths().iter().map(PathBuf::as_path))?;
-        let mut staged = Vec::new();
-        let mut exr_files = Vec::new();
-        for (path, aov) in request.exr_files() {
-            let (file, handle) = StagedFile::create(&path)?;
-            exr_files.push((layout_of(aov), handle, path));
-            staged.push(file);
+        let StagedOutputs {
+            mut staged,
+            folders,
+            exr_files,
+            beauty_png,
+        } = StagedOutputs::create(request, region)?;
+        let streamed = self.trace_streaming(
+            request,
+            region,
+            &metadata,
+            Streams {
+                exr_files,
+                beauty_png,
+            },
+            on_tile,
+            |band| {
+                tally.add(band);
+                if let Some(frame) = &mut whole {
+                    frame.paste_rows(band);
+                }
+            },
+        );
+        let (traced, stream_encode) = streamed;
+        let traced = traced?;
+        self.check_validation()?;
+        let encode_started = Instant::now();
+        if let Some(frame) = &whole {
+            staged.extend(encode_whole_frame_outputs(request, frame)?);
         }
-        let beauty_png = match &request.png {
-            Some(path) => {
-                let (file, handle) = StagedFile::create(path)?;
-                staged.push(file);
-                Some((handle, path.clone()))
-            }
-            None => None,
-        };
+        let encode = stream_encode + encode_started.elapsed();
+        let diagnostics = tally.with_summary(&traced.summary).finish();
+        let mut stats = self.stats(request, &traced, encode, diagnostics);
+        if let Some(path) = &request.stats {
+            stats.total_ms = millis(started.elapsed());
+            let json = serde_json::to_vec_pretty(&stats).expect("stats serialise");
+            staged.push(StagedFile::write(path, &json)?);
+        }
+        for file in staged {
+            file.commit()?;
+        }
+        folders.keep();
+        stats.total_ms = millis(started.elapsed());
+        Ok(stats)
+    }
 
-        let (traced, encode) = std::thread::scope(|scope| {
+    /// Traces `region` in bands, handing each to `on_band` and then to one
+    /// writer thread per streamed file, which encode it while the next band
+    /// traces; returns the trace's result, or the first writer failure, and
+    /// the longest a writer was busy.
+    fn trace_streaming(
+        &mut self,
+        request: &RenderRequest,
+        region: Tile,
+        metadata: &ExrMetadata,
+        streams: Streams,
+        on_tile: &mut dyn FnMut(usize, usize),
+        mut on_band: impl FnMut(&Frame),
+    ) -> (Result<Traced, Error>, Duration) {
+        std::thread::scope(|scope| {
             let mut senders = Vec::new();
             let mut writers = Vec::new();
-            for (layout, handle, path) in exr_files {
+            for (layout, handle, path) in streams.exr_files {
                 let (sender, bands) = std::sync::mpsc::sync_channel::<Arc<Frame>>(1);
                 senders.push(sender);
-                let (metadata, format) = (&metadata, &request.exr_format);
+                let format = &request.exr_format;
                 writers.push(scope.spawn(move || {
                     let bands = Awaited::new(bands, region.height);
                     stream_into(handle, &path, bands, |out, bands| {
@@ -573,7 +608,7 @@ impl Session {
                     })
                 }));
             }
-            if let Some((handle, path)) = beauty_png {
+            if let Some((handle, path)) = streams.beauty_png {
                 let (sender, bands) = std::sync::mpsc::sync_channel::<Arc<Frame>>(1);
                 senders.push(sender);
                 let settings = &request.scene.file.output;
@@ -591,10 +626,7 @@ impl Session {
                 region,
                 on_tile,
                 |band| {
-                    tally.add(&band);
-                    if let Some(frame) = &mut whole {
-                        frame.paste_rows(&band);
-                    }
+                    on_band(&band);
                     let band = Arc::new(band);
                     for sender in &senders {
                         // A writer that stopped has failed; its join says why.
@@ -606,65 +638,13 @@ impl Session {
                 },
             );
             drop(senders);
-            let mut encode = Duration::ZERO;
-            // A writer whose bands stopped coming fails only because another
-            // writer (or the render) did: the first failure of its own is
-            // the one to report, whichever thread it was on.
-            let (mut writer_error, mut starved_error) = (None, None);
-            for writer in writers {
-                let written = writer.join().expect("an output writer thread panicked");
-                encode = encode.max(written.busy);
-                if let Err(err) = written.result {
-                    let slot = if written.starved {
-                        &mut starved_error
-                    } else {
-                        &mut writer_error
-                    };
-                    slot.get_or_insert(err);
-                }
-            }
-            let writer_error = writer_error.or(starved_error);
+            let (writer_error, encode) = join_writers(writers);
             let traced = match (traced, writer_error) {
                 (Err(Error::WriterStopped), Some(err)) | (Ok(_), Some(err)) => Err(err),
                 (traced, _) => traced,
             };
             (traced, encode)
-        });
-        let traced = traced?;
-        self.check_validation()?;
-
-        let encode_started = Instant::now();
-        if let Some(frame) = &whole {
-            let views = request.view_settings();
-            for aov in &request.png_views {
-                let (view, legend) =
-                    output::encode_view_png(frame, *aov, &views, request.png_legend)?;
-                staged.push(StagedFile::write(&request.view_path(*aov), &view)?);
-                if let Some(legend) = legend {
-                    staged.push(StagedFile::write(&request.legend_path(*aov), &legend)?);
-                }
-            }
-            if let Some(path) = &request.contact_sheet {
-                let settings = &request.scene.file.output;
-                let sheet = output::encode_contact_sheet(frame, settings, &views)?;
-                staged.push(StagedFile::write(path, &sheet)?);
-            }
-        }
-        let encode = encode + encode_started.elapsed();
-
-        let diagnostics = tally.with_summary(&traced.summary).finish();
-        let mut stats = self.stats(request, &traced, encode, diagnostics);
-        if let Some(path) = &request.stats {
-            stats.total_ms = millis(started.elapsed());
-            let json = serde_json::to_vec_pretty(&stats).expect("stats serialise");
-            staged.push(StagedFile::write(path, &json)?);
-        }
-        for file in staged {
-            file.commit()?;
-        }
-        folders.keep();
-        stats.total_ms = millis(started.elapsed());
-        Ok(stats)
+        })
     }
 
     fn stats(
@@ -715,6 +695,99 @@ impl Session {
                 .collect(),
         }
     }
+}
+
+/// The files a render streams into as it traces: each EXR with its
+/// layout, and the beauty PNG, each staged and opened.
+struct Streams {
+    exr_files: Vec<(ExrLayout, std::fs::File, PathBuf)>,
+    beauty_png: Option<(std::fs::File, PathBuf)>,
+}
+
+/// Every streamed output of a request, staged beside its destination.
+struct StagedOutputs {
+    // Before the folders, so that it drops first: a failure removes the
+    // temporaries, then the folders made for them.
+    staged: Vec<StagedFile>,
+    folders: output::OutputFolders,
+    exr_files: Vec<(ExrLayout, std::fs::File, PathBuf)>,
+    beauty_png: Option<(std::fs::File, PathBuf)>,
+}
+
+impl StagedOutputs {
+    /// Makes the output folders and stages the EXRs and the beauty PNG.
+    fn create(request: &RenderRequest, region: Tile) -> Result<Self, Error> {
+        let folders =
+            output::OutputFolders::create(request.output_paths().iter().map(PathBuf::as_path))?;
+        let mut staged = Vec::new();
+        let mut exr_files = Vec::new();
+        for (path, aov) in request.exr_files() {
+            let (file, handle) = StagedFile::create(&path)?;
+            exr_files.push((request.exr_layout(region, aov), handle, path));
+            staged.push(file);
+        }
+        let beauty_png = match &request.png {
+            Some(path) => {
+                let (file, handle) = StagedFile::create(path)?;
+                staged.push(file);
+                Some((handle, path.clone()))
+            }
+            None => None,
+        };
+        Ok(Self {
+            staged,
+            folders,
+            exr_files,
+            beauty_png,
+        })
+    }
+}
+
+/// The PNG views (and legends) and the contact sheet, drawn from the
+/// whole `frame` once it is traced, staged.
+fn encode_whole_frame_outputs(
+    request: &RenderRequest,
+    frame: &Frame,
+) -> Result<Vec<StagedFile>, Error> {
+    let mut staged = Vec::new();
+    let views = request.view_settings();
+    for aov in &request.png_views {
+        let (view, legend) = output::encode_view_png(frame, *aov, &views, request.png_legend)?;
+        staged.push(StagedFile::write(&request.view_path(*aov), &view)?);
+        if let Some(legend) = legend {
+            staged.push(StagedFile::write(&request.legend_path(*aov), &legend)?);
+        }
+    }
+    if let Some(path) = &request.contact_sheet {
+        let settings = &request.scene.file.output;
+        let sheet = output::encode_contact_sheet(frame, settings, &views)?;
+        staged.push(StagedFile::write(path, &sheet)?);
+    }
+    Ok(staged)
+}
+
+/// Waits for every writer; returns the failure to report, if any, and
+/// the longest a writer was busy. A writer whose bands stopped coming
+/// fails only because another writer (or the render) did: the first
+/// failure of its own is the one to report, whichever thread it was on.
+fn join_writers(
+    writers: Vec<std::thread::ScopedJoinHandle<'_, Written>>,
+) -> (Option<Error>, Duration) {
+    let mut encode = Duration::ZERO;
+    let (mut writer_error, mut starved_error) = (None, None);
+    for writer in writers {
+        let written = writer.join().expect("an output writer thread panicked");
+        encode = encode.max(written.busy);
+        if let Err(err) = written.result {
+            let slot = if written.starved {
+                &mut starved_error
+            } else {
+                &mut writer_error
+            };
+            slot.get_or_insert(err);
+        }
+    }
+    (writer_error.or(starved_error), encode)
 }
 
 /// A writer's bands as they arrive, timing the waits between them, so

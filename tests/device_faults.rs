@@ -223,6 +223,49 @@ fn batch_gives_the_job_after_a_hung_one_a_new_device() {
     );
 }
 
+/// A batch that makes three sessions (the second job needs another
+/// timeout, the third a new device after the second hangs) reports each
+/// session's validation counts, read once its instance is gone, and not
+/// only the last one's.
+#[test]
+fn batch_reports_the_validation_of_every_session() {
+    if !common::vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("faults-batch-sessions");
+    let path = |name: &str| dir.join(name).to_str().unwrap().to_owned();
+    std::fs::write(dir.join("slow.toml"), SLOW_SCENE).unwrap();
+    let flat = common::repo_path("examples/seed/flat.toml");
+    let manifest = format!(
+        "[[job]]\nname = \"first\"\nscene = \"{flat}\"\noutput = \"{}\"\nwidth = 16\nheight = 16\n\n\
+         [[job]]\nname = \"hung\"\nscene = \"{}\"\noutput = \"{}\"\naov = \"steps\"\ntimeout = 0.3\n\n\
+         [[job]]\nname = \"after\"\nscene = \"{flat}\"\noutput = \"{}\"\nwidth = 16\nheight = 16\ntimeout = 0.3\n",
+        path("first.exr"),
+        path("slow.toml"),
+        path("hung.exr"),
+        path("after.exr"),
+        flat = flat.display(),
+    );
+    std::fs::write(dir.join("jobs.toml"), manifest).unwrap();
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_vkmarch"))
+        .args(["--validate", "batch", &path("jobs.toml"), "--report", "-"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("2 job(s) ok, 1 failed"), "{stderr}");
+    let report: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(
+        report["sessions"],
+        serde_json::json!([
+            {"jobs": ["first"], "validation_errors": 0, "validation_warnings": 0, "leak_checked": true},
+            {"jobs": ["hung"], "validation_errors": 0, "validation_warnings": 0, "leak_checked": false},
+            {"jobs": ["after"], "validation_errors": 0, "validation_warnings": 0, "leak_checked": true},
+        ]),
+        "{stderr}"
+    );
+}
+
 #[test]
 fn a_user_function_that_never_returns_times_out_and_the_process_exits() {
     if !common::vulkan_available() {

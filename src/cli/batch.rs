@@ -11,44 +11,36 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{bail, Context as _};
-use clap::Parser;
 use serde::{Deserialize, Serialize};
+use toml::de::{DeString, DeTable, DeValue, ValueDeserializer};
 use toml::Spanned;
 
 use vkmarch::job::Session;
 use vkmarch::render::RenderOptions;
-use vkmarch::vk::Instance;
 
 use super::progress::Progress;
 use super::{execute, plan_render, BatchArgs, Cli, RenderArgs};
 
-type Keys = BTreeMap<Spanned<String>, Spanned<toml::Value>>;
-
+/// The manifest's shape; the jobs' keys are read with their spans apart.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Manifest {
+    #[serde(default, rename = "defaults")]
+    _defaults: toml::Table,
     #[serde(default)]
-    defaults: Keys,
-    #[serde(default)]
-    job: Vec<Spanned<Keys>>,
+    job: Vec<toml::Table>,
 }
 
-/// A job's flags as `render` parses them.
-#[derive(Parser)]
-#[command(name = "render", no_binary_name = true)]
-struct JobArgs {
-    #[command(flatten)]
-    render: RenderArgs,
-}
-
-/// One job of the manifest, ready to parse.
+/// One job of the manifest, its keys over the defaults deserialised into
+/// `render`'s own arguments.
 #[derive(Debug)]
 struct Job {
     name: String,
     /// Line of the job's `[[job]]` table.
     line: usize,
-    argv: Vec<String>,
-    /// Each key's long flag (`--png-aov`) and the line it is on.
+    spec: RenderArgs,
+    /// Each key's long flag (`--png-aov`) and the line it is on, for the
+    /// errors of planning, which name the flag.
     flags: Vec<(String, usize)>,
 }
 
@@ -83,6 +75,8 @@ struct Report {
     skipped: usize,
     wall_s: f64,
     gpu_ms: f64,
+    /// Every session the batch made, in order, with its validation counts.
+    sessions: Vec<SessionReport>,
 }
 
 /// 1-based line of byte `offset` in `text`.
@@ -90,93 +84,79 @@ fn line_of(text: &str, offset: usize) -> usize {
     text[..offset.min(text.len())].matches('\n').count() + 1
 }
 
-/// The argument list of one job's keys: `scene` is the positional scene
-/// file, `true` a bare flag, `false` leaves it out, arrays join with commas.
-fn job_from(
+/// One job: its keys over the defaults' (with `-` or `_`), deserialised
+/// straight into `RenderArgs`; an error names the manifest, the line of
+/// the key at fault (found by its span) and the job.
+fn job_from<'i>(
     path: &Path,
-    text: &str,
+    text: &'i str,
     index: usize,
-    defaults: &Keys,
-    table: &Spanned<Keys>,
+    defaults: &DeTable<'i>,
+    table: &Spanned<DeValue<'i>>,
 ) -> anyhow::Result<Job> {
     let line = line_of(text, table.span().start);
-    let mut merged: BTreeMap<String, (&Spanned<toml::Value>, usize)> = BTreeMap::new();
-    for (key, value) in defaults.iter().chain(table.get_ref()) {
-        let name = key.get_ref().replace('_', "-");
-        merged.insert(name, (value, line_of(text, key.span().start)));
+    let DeValue::Table(keys) = table.get_ref() else {
+        bail!("{}:{line}: job {} is not a table", path.display(), index + 1);
+    };
+    let mut merged: BTreeMap<String, (Spanned<DeString<'i>>, Spanned<DeValue<'i>>)> =
+        BTreeMap::new();
+    for (key, value) in defaults.iter().chain(keys.iter()) {
+        let name = key.get_ref().replace('-', "_");
+        let renamed = Spanned::new(key.span(), DeString::Owned(name.clone()));
+        merged.insert(name, (renamed, value.clone()));
     }
-    let mut job_name = format!("job {}", index + 1);
-    let mut positional = None;
-    let mut argv = Vec::new();
-    let mut flags = Vec::new();
-    for (key, (value, key_line)) in &merged {
-        let at = || {
-            format!(
-                "{}:{key_line}: job {} key `{key}`",
-                path.display(),
-                index + 1
-            )
-        };
-        // Each override is a flag of its own: a value may hold commas.
-        if let ("set", toml::Value::Array(items)) = (key.as_str(), value.get_ref()) {
-            for item in items {
-                let toml::Value::String(text) = item else {
-                    bail!("{}: each override is a \"KEY=VALUE\" string", at());
-                };
-                flags.push(("--set".into(), *key_line));
-                argv.push(format!("--set={text}"));
-            }
-            continue;
-        }
-        let text = match value.get_ref() {
-            toml::Value::String(s) => s.clone(),
-            toml::Value::Integer(n) => n.to_string(),
-            toml::Value::Float(x) => x.to_string(),
-            toml::Value::Boolean(_) if key == "name" || key == "scene" => {
-                bail!("{}: expected a string", at())
-            }
-            toml::Value::Boolean(true) => {
-                flags.push((format!("--{key}"), *key_line));
-                argv.push(format!("--{key}"));
-                continue;
-            }
-            toml::Value::Boolean(false) => continue,
-            toml::Value::Array(items) => items
-                .iter()
-                .map(|item| match item {
-                    toml::Value::String(s) => Ok(s.clone()),
-                    toml::Value::Integer(n) => Ok(n.to_string()),
-                    toml::Value::Float(x) => Ok(x.to_string()),
-                    _ => bail!("{}: array items must be strings or numbers", at()),
-                })
-                .collect::<anyhow::Result<Vec<_>>>()?
-                .join(","),
-            toml::Value::Table(_) | toml::Value::Datetime(_) => bail!(
-                "{}: expected a string, number, boolean or array of `render`'s --{key}",
-                at()
-            ),
-        };
-        match key.as_str() {
-            "name" => job_name = text,
-            "scene" => positional = Some(text),
-            _ => {
-                flags.push((format!("--{key}"), *key_line));
-                argv.push(format!("--{key}={text}"));
-            }
-        }
-    }
-    let Some(scene) = positional else {
+    let key_line = |key: &Spanned<DeString<'_>>| line_of(text, key.span().start);
+    let at = |key: &str, key_line: usize| {
+        format!("{}:{key_line}: job {} key `{key}`", path.display(), index + 1)
+    };
+    let name = match merged.remove("name") {
+        Some((key, value)) => match value.get_ref() {
+            DeValue::String(name) => name.to_string(),
+            _ => bail!("{}: expected a string", at("name", key_line(&key))),
+        },
+        None => format!("job {}", index + 1),
+    };
+    if !merged.contains_key("scene") {
         bail!(
-            "{}:{line}: job {} ({job_name}) has no `scene`",
+            "{}:{line}: job {} ({name}) has no `scene`",
             path.display(),
             index + 1
         );
-    };
-    argv.insert(0, scene);
+    }
+    let flags = merged
+        .iter()
+        .filter(|(key, _)| key.as_str() != "scene")
+        .map(|(key, (span, _))| (format!("--{}", key.replace('_', "-")), key_line(span)))
+        .collect();
+    let mut keys = DeTable::new();
+    for (key, value) in merged.values() {
+        keys.insert(key.clone(), value.clone());
+    }
+    let deserializer = ValueDeserializer::from(Spanned::new(table.span(), DeValue::Table(keys)));
+    let spec = RenderArgs::deserialize(deserializer).map_err(|err| {
+        // The key whose name or value the error's span falls in.
+        let span = err.span().unwrap_or(table.span());
+        let key = merged.iter().find(|(_, (key, value))| {
+            let (key, value) = (key.span(), value.span());
+            (key.start <= span.start && span.start < key.end.max(key.start + 1))
+                || (value.start <= span.start && span.end <= value.end)
+        });
+        match key {
+            Some((name, (key, _))) => {
+                anyhow::anyhow!("{}: {}", at(name, key_line(key)), err.message())
+            }
+            None => anyhow::anyhow!(
+                "{}:{line}: job {} ({name}): {}",
+                path.display(),
+                index + 1,
+                err.message()
+            ),
+        }
+    })?;
     Ok(Job {
-        name: job_name,
+        name,
         line,
-        argv,
+        spec,
         flags,
     })
 }
@@ -184,20 +164,29 @@ fn job_from(
 fn load(path: &Path) -> anyhow::Result<Vec<Job>> {
     let text = vkmarch::input::read_bounded_text(path, vkmarch::scene::MAX_SCENE_BYTES)
         .with_context(|| format!("cannot read the manifest {}", path.display()))?;
-    let manifest: Manifest = toml::from_str(&text).map_err(|err| {
+    let syntax_error = |err: toml::de::Error| {
         let line = err.span().map_or_else(String::new, |span| {
             format!(":{}", line_of(&text, span.start))
         });
         anyhow::anyhow!("{}{line}: {}", path.display(), err.message())
-    })?;
+    };
+    // The shape first (only `[defaults]` and `[[job]]`, each a table),
+    // then each job's keys with their spans.
+    let manifest: Manifest = toml::from_str(&text).map_err(syntax_error)?;
     if manifest.job.is_empty() {
         bail!("{}: no [[job]] tables", path.display());
     }
-    manifest
-        .job
-        .iter()
+    let root = DeTable::parse(&text).map_err(syntax_error)?.into_inner();
+    let defaults = match root.get("defaults").map(Spanned::get_ref) {
+        Some(DeValue::Table(defaults)) => defaults.clone(),
+        _ => DeTable::new(),
+    };
+    let Some(DeValue::Array(jobs)) = root.get("job").map(Spanned::get_ref) else {
+        bail!("{}: no [[job]] tables", path.display());
+    };
+    jobs.iter()
         .enumerate()
-        .map(|(index, table)| job_from(path, &text, index, &manifest.defaults, table))
+        .map(|(index, table)| job_from(path, &text, index, &defaults, table))
         .collect()
 }
 
@@ -227,19 +216,106 @@ fn same_options(a: &RenderOptions, b: &RenderOptions) -> bool {
     a.tile == b.tile && a.timeout == b.timeout && a.device_memory_limit == b.device_memory_limit
 }
 
-pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<Option<std::sync::Arc<Instance>>> {
-    let started = Instant::now();
-    let jobs = load(&args.manifest)?;
-    let report_file = args.report.as_deref().filter(|p| *p != Path::new("-"));
-    if let Some(path) = report_file {
-        vkmarch::output::check_output_path(path).context("--report")?;
+/// What the validation layer said of one session of the batch, read once
+/// its instance is gone so that the leak checks have run.
+#[derive(Serialize, Debug, Clone, PartialEq, Eq)]
+struct SessionReport {
+    /// The jobs that ran in the session, by name.
+    jobs: Vec<String>,
+    validation_errors: usize,
+    validation_warnings: usize,
+    /// Whether the instance was destroyed, so the layer checked for leaks:
+    /// not after an abandoned device, whose objects are leaked on purpose.
+    leak_checked: bool,
+}
+
+/// The session the batch renders in, made again when a job needs other
+/// renderer options or the device is lost, and the reports of those it
+/// has closed: every session's validation counts reach the batch report.
+struct Sessions<'a> {
+    cli: &'a Cli,
+    open: Option<OpenSession>,
+    closed: Vec<SessionReport>,
+}
+
+struct OpenSession {
+    options: RenderOptions,
+    session: Session,
+    jobs: Vec<String>,
+}
+
+impl<'a> Sessions<'a> {
+    fn new(cli: &'a Cli) -> Self {
+        Self {
+            cli,
+            open: None,
+            closed: Vec::new(),
+        }
     }
-    let mut session: Option<(RenderOptions, Session)> = None;
-    let mut reports = Vec::new();
-    for (index, job) in jobs.iter().enumerate() {
-        let job_started = Instant::now();
-        let mut report = JobReport {
-            name: job.name.clone(),
+
+    /// A session with `options` for the job `name`: the open one if its
+    /// options match, else a new one (the old one is closed first).
+    fn for_job(&mut self, options: &RenderOptions, name: &str) -> anyhow::Result<&mut Session> {
+        if self
+            .open
+            .as_ref()
+            .is_some_and(|open| !same_options(&open.options, options))
+        {
+            self.close();
+        }
+        if self.open.is_none() {
+            self.open = Some(OpenSession {
+                options: options.clone(),
+                session: self.cli.new_session(options.clone())?,
+                jobs: Vec::new(),
+            });
+        }
+        let open = self.open.as_mut().expect("a session was opened above");
+        open.jobs.push(name.to_owned());
+        Ok(&mut open.session)
+    }
+
+    /// Destroys the open session, if any, and keeps its validation report.
+    fn close(&mut self) {
+        let Some(open) = self.open.take() else {
+            return;
+        };
+        let log = open.session.instance.validation_log();
+        let instance = std::sync::Arc::downgrade(&open.session.instance);
+        drop(open.session);
+        self.closed.push(SessionReport {
+            jobs: open.jobs,
+            validation_errors: log.errors(),
+            validation_warnings: log.warnings(),
+            leak_checked: instance.upgrade().is_none(),
+        });
+    }
+
+    /// Closes the open session and returns every session's report.
+    fn finish(mut self) -> Vec<SessionReport> {
+        self.close();
+        self.closed
+    }
+}
+
+/// Why the validation layer fails the batch, if it does: errors in any
+/// session, not only the last.
+fn validation_failure(sessions: &[SessionReport]) -> Option<String> {
+    let errors: usize = sessions.iter().map(|s| s.validation_errors).sum();
+    if errors == 0 {
+        return None;
+    }
+    let with_errors = sessions.iter().filter(|s| s.validation_errors > 0).count();
+    Some(format!(
+        "the Vulkan validation layer reported {errors} error(s), in {with_errors} of {} session(s)",
+        sessions.len()
+    ))
+}
+
+impl JobReport {
+    fn new(name: &str) -> Self {
+        Self {
+            name: name.to_owned(),
             status: Status::Ok,
             error: None,
             wall_s: 0.0,
@@ -248,119 +324,183 @@ pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<Option<std::sync::Arc<
             frames_skipped: 0,
             pipelines_compiled: 0,
             outputs: Vec::new(),
-        };
-        let fail = |report: &mut JobReport, message: String| {
-            eprintln!("vkmarch: error: {message}");
-            report.status = Status::Failed;
-            report.error = Some(message);
-        };
-        if vkmarch::interrupt::requested() {
-            report.status = Status::Skipped;
-            report.error = Some("not started: the batch was interrupted".into());
-            reports.push(report);
-            continue;
         }
-        let planned = JobArgs::try_parse_from(&job.argv)
-            .map_err(|err| {
-                let text = err.render().to_string();
-                let first = text.lines().next().unwrap_or_default();
-                first.trim_start_matches("error: ").to_owned()
-            })
-            .and_then(|parsed| {
-                plan_render(&parsed.render, |name| std::env::var(name).ok())
-                    .map_err(|err| format!("{err:#}"))
-            });
-        let plan = match planned {
-            Ok(plan) => plan,
-            Err(err) => {
-                fail(&mut report, locate(&args.manifest, job, index, &err));
-                report.wall_s = job_started.elapsed().as_secs_f64();
-                reports.push(report);
-                continue;
-            }
-        };
-        let progress = Progress::new(cli.quiet, plan.frame_count(), plan.range.is_some())?;
-        report.frames_skipped = plan.skipped;
-        if plan.is_empty() {
-            progress.note(&format!(
-                "job {} ({}): {}",
-                index + 1,
-                job.name,
-                plan.nothing_to_do()
-            ));
-            report.status = Status::Skipped;
-            reports.push(report);
-            continue;
-        }
-        progress.note(&format!(
-            "job {} ({}): rendering {}",
-            index + 1,
-            job.name,
-            plan.scene.display()
-        ));
-        // The renderer's tile size, timeout and memory limit are fixed when it is made.
-        if session
-            .as_ref()
-            .is_some_and(|(options, _)| !same_options(options, &plan.options))
-        {
-            session = None;
-        }
-        let current = match session.as_mut() {
-            Some((_, current)) => current,
-            None => match cli.new_session(plan.options.clone()) {
-                Ok(new) => &mut session.insert((plan.options.clone(), new)).1,
-                Err(err) => {
-                    fail(
-                        &mut report,
-                        format!("job {} ({}): {err:#}", index + 1, job.name),
-                    );
-                    reports.push(report);
-                    continue;
-                }
-            },
-        };
-        let pipelines_before = current.renderer.compiled_pipelines();
-        let mut lost_device = false;
-        let outcome = match execute(current, &plan, progress) {
-            Ok(outcome) => outcome,
-            Err(failed) => {
-                let message = format!("job {} ({}): {:#}", index + 1, job.name, failed.error);
-                fail(&mut report, message);
-                if failed.error.chain().any(|e| {
-                    e.downcast_ref::<vkmarch::Error>()
-                        .is_some_and(vkmarch::Error::loses_device)
-                }) {
-                    lost_device = true;
-                }
-                failed.outcome
-            }
-        };
-        report.pipelines_compiled = current.renderer.compiled_pipelines() - pipelines_before;
-        if lost_device {
-            // The next job gets a new device rather than fail on this one.
-            session = None;
-        }
-        report.wall_s = job_started.elapsed().as_secs_f64();
-        report.gpu_ms = outcome.gpu_ms;
-        report.frames_rendered = outcome.rendered;
-        report.outputs = outcome
-            .outputs
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect();
-        reports.push(report);
     }
-    let count = |status| reports.iter().filter(|r| r.status == status).count();
-    let report = Report {
-        manifest: args.manifest.display().to_string(),
-        ok: count(Status::Ok),
-        failed: count(Status::Failed),
-        skipped: count(Status::Skipped),
-        wall_s: started.elapsed().as_secs_f64(),
-        gpu_ms: reports.iter().map(|r| r.gpu_ms).sum(),
-        jobs: reports,
+
+    fn fail(&mut self, message: String) {
+        eprintln!("vkmarch: error: {message}");
+        self.status = Status::Failed;
+        self.error = Some(message);
+    }
+}
+
+/// Whether `error` left the device unable to take more work.
+fn loses_device(error: &anyhow::Error) -> bool {
+    error.chain().any(|e| {
+        e.downcast_ref::<vkmarch::Error>()
+            .is_some_and(vkmarch::Error::loses_device)
+    })
+}
+
+/// Runs every job of the manifest: load it, run each job in turn in the
+/// batch's sessions, report, then decide the exit.
+pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let jobs = load(&args.manifest)?;
+    let report_file = args.report.as_deref().filter(|p| *p != Path::new("-"));
+    if let Some(path) = report_file {
+        vkmarch::output::check_output_path(path).context("--report")?;
+    }
+    let mut sessions = Sessions::new(cli);
+    let reports: Vec<JobReport> = jobs
+        .iter()
+        .enumerate()
+        .map(|(index, job)| run_job(cli, &args.manifest, &mut sessions, index, job))
+        .collect::<anyhow::Result<_>>()?;
+    let sessions = sessions.finish();
+    let report = Report::new(&args.manifest, reports, sessions, started);
+    write_report(args, &report)?;
+    if !cli.quiet {
+        eprintln!("vkmarch: batch {}: {}", args.manifest.display(), report.summary());
+    }
+    report.verdict()
+}
+
+/// Plans and renders one job, in the batch's session; a failure is
+/// printed and kept in the job's report, and the batch goes on.
+fn run_job(
+    cli: &Cli,
+    manifest: &Path,
+    sessions: &mut Sessions<'_>,
+    index: usize,
+    job: &Job,
+) -> anyhow::Result<JobReport> {
+    let started = Instant::now();
+    let mut report = JobReport::new(&job.name);
+    let title = format!("job {} ({})", index + 1, job.name);
+    if vkmarch::interrupt::requested() {
+        report.status = Status::Skipped;
+        report.error = Some("not started: the batch was interrupted".into());
+        return Ok(report);
+    }
+    let plan = match plan_job(job) {
+        Ok(plan) => plan,
+        Err(err) => {
+            report.fail(locate(manifest, job, index, &err));
+            report.wall_s = started.elapsed().as_secs_f64();
+            return Ok(report);
+        }
     };
-    let json = serde_json::to_vec_pretty(&report).context("the batch report")?;
+    plan.remove_stale_temporaries();
+    let progress = Progress::new(cli.quiet, plan.frame_count(), plan.range.is_some())?;
+    report.frames_skipped = plan.skipped;
+    if plan.is_empty() {
+        progress.note(&format!("{title}: {}", plan.nothing_to_do()));
+        report.status = Status::Skipped;
+        return Ok(report);
+    }
+    progress.note(&format!("{title}: rendering {}", plan.scene.display()));
+    let session = match sessions.for_job(&plan.options, &job.name) {
+        Ok(session) => session,
+        Err(err) => {
+            report.fail(format!("{title}: {err:#}"));
+            return Ok(report);
+        }
+    };
+    let pipelines_before = session.renderer.compiled_pipelines();
+    let executed = execute(session, &plan, progress);
+    report.pipelines_compiled = session.renderer.compiled_pipelines() - pipelines_before;
+    let outcome = match executed {
+        Ok(outcome) => outcome,
+        Err(failed) => {
+            report.fail(format!("{title}: {:#}", failed.error));
+            if loses_device(&failed.error) {
+                // The next job gets a new device rather than fail on this one.
+                sessions.close();
+            }
+            failed.outcome
+        }
+    };
+    report.wall_s = started.elapsed().as_secs_f64();
+    report.gpu_ms = outcome.gpu_ms;
+    report.frames_rendered = outcome.rendered;
+    report.outputs = outcome
+        .outputs
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect();
+    Ok(report)
+}
+
+/// The job planned as `render` plans its flags; an error's text as the
+/// job's report gives it.
+fn plan_job(job: &Job) -> Result<super::RenderPlan, String> {
+    plan_render(&job.spec, |name| std::env::var(name).ok()).map_err(|err| format!("{err:#}"))
+}
+
+impl Report {
+    fn new(
+        manifest: &Path,
+        jobs: Vec<JobReport>,
+        sessions: Vec<SessionReport>,
+        started: Instant,
+    ) -> Self {
+        let count = |status| jobs.iter().filter(|r| r.status == status).count();
+        Self {
+            manifest: manifest.display().to_string(),
+            ok: count(Status::Ok),
+            failed: count(Status::Failed),
+            skipped: count(Status::Skipped),
+            wall_s: started.elapsed().as_secs_f64(),
+            gpu_ms: jobs.iter().map(|r| r.gpu_ms).sum(),
+            jobs,
+            sessions,
+        }
+    }
+
+    /// The line printed after the batch.
+    fn summary(&self) -> String {
+        format!(
+            "{} job(s) ok, {} failed, {} skipped in {} (GPU {} in all)",
+            self.ok,
+            self.failed,
+            self.skipped,
+            super::millis(self.wall_s * 1e3),
+            super::millis(self.gpu_ms)
+        )
+    }
+
+    /// The batch's exit: an error if it was interrupted, a job failed or
+    /// the validation layer reported errors in any session.
+    fn verdict(&self) -> anyhow::Result<()> {
+        let validation = validation_failure(&self.sessions);
+        if vkmarch::interrupt::requested() {
+            let signal = super::signals::received().unwrap_or("a stop request");
+            bail!(
+                "interrupted by {signal}: {} of {} job(s) finished",
+                self.ok,
+                self.jobs.len()
+            );
+        }
+        if self.failed > 0 {
+            let validation = validation.map_or_else(String::new, |v| format!("; {v}"));
+            bail!(
+                "{} of {} job(s) in {} failed{validation}",
+                self.failed,
+                self.jobs.len(),
+                self.manifest
+            );
+        }
+        match validation {
+            Some(message) => Err(anyhow::anyhow!(message)),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Writes the report where `--report` says: a file, or stdout for `-`.
+fn write_report(args: &BatchArgs, report: &Report) -> anyhow::Result<()> {
+    let json = serde_json::to_vec_pretty(report).context("the batch report")?;
     match &args.report {
         Some(path) if path == Path::new("-") => {
             super::print_out(&format!("{}\n", String::from_utf8_lossy(&json)))?;
@@ -373,35 +513,7 @@ pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<Option<std::sync::Arc<
         }
         None => {}
     }
-    if !cli.quiet {
-        eprintln!(
-            "vkmarch: batch {}: {} job(s) ok, {} failed, {} skipped in {} (GPU {} in all)",
-            args.manifest.display(),
-            report.ok,
-            report.failed,
-            report.skipped,
-            super::millis(report.wall_s * 1e3),
-            super::millis(report.gpu_ms)
-        );
-    }
-    let instance = session.map(|(_, s)| s.instance);
-    if vkmarch::interrupt::requested() {
-        let signal = super::signals::received().unwrap_or("a stop request");
-        bail!(
-            "interrupted by {signal}: {} of {} job(s) finished",
-            report.ok,
-            report.jobs.len()
-        );
-    }
-    if report.failed > 0 {
-        bail!(
-            "{} of {} job(s) in {} failed",
-            report.failed,
-            report.jobs.len(),
-            args.manifest.display()
-        );
-    }
-    Ok(instance)
+    Ok(())
 }
 
 #[cfg(test)]
@@ -425,21 +537,43 @@ mod tests {
         assert_eq!(parsed.len(), 1);
         assert_eq!(parsed[0].name, "a");
         assert_eq!(parsed[0].line, 6);
-        assert_eq!(
-            parsed[0].argv,
-            [
-                "s.toml",
-                "--exposure=-1.5",
-                "--output=a.exr",
-                "--png-aov=steps,normal",
-                "--skip-existing",
-                "--width=64"
-            ]
-        );
-        let args = JobArgs::try_parse_from(&parsed[0].argv).unwrap().render;
+        let args = &parsed[0].spec;
+        assert_eq!(args.scene, Path::new("s.toml"));
+        assert_eq!(args.output, Path::new("a.exr"));
+        assert_eq!(args.exposure, Some(-1.5));
         assert_eq!(args.width, Some(64));
         assert_eq!(args.png_aov, ["steps", "normal"]);
         assert!(args.skip_existing && !args.split_aovs);
+        // The flags' defaults, as `render` has them.
+        assert_eq!((args.tile.as_str(), args.timeout), ("auto", 60.0));
+        let flags: Vec<_> = parsed[0].flags.iter().map(|(f, l)| (f.as_str(), *l)).collect();
+        assert_eq!(
+            flags,
+            [
+                ("--exposure", 12),
+                ("--output", 9),
+                ("--png-aov", 10),
+                ("--skip-existing", 3),
+                ("--split-aovs", 4),
+                ("--width", 11)
+            ]
+        );
+    }
+
+    #[test]
+    fn text_flags_take_numbers_and_arrays_as_the_command_line_writes_them() {
+        let parsed = jobs(
+            "[[job]]\nscene = \"s\"\noutput = \"o.exr\"\nframes = 3\ntile = 64\nregion = [0, 0, 8, 4]\naov = [\"beauty\", \"steps\"]\nhalf = \"beauty,normal\"\nset = \"render.spp=2\"\nmiss-depth = inf\n",
+        )
+        .unwrap();
+        let args = &parsed[0].spec;
+        assert_eq!(args.frames.as_deref(), Some("3"));
+        assert_eq!(args.tile, "64");
+        assert_eq!(args.region.as_deref(), Some("0,0,8,4"));
+        assert_eq!(args.aov.as_deref(), Some("beauty,steps"));
+        assert_eq!(args.half, ["beauty", "normal"]);
+        assert_eq!(args.set, ["render.spp=2"]);
+        assert_eq!(args.miss_depth, Some(f32::INFINITY));
     }
 
     #[test]
@@ -458,6 +592,19 @@ mod tests {
         assert!(err.contains(":3: unknown field `jobs`"), "{err}");
         let err = jobs("[defaults]\n").unwrap_err().to_string();
         assert!(err.ends_with(": no [[job]] tables"), "{err}");
+        // Serde's own errors, placed by the span of the key at fault.
+        let err = jobs("[[job]]\nscene = \"s\"\noutput = \"o.exr\"\nwidht = 3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(":4: job 1 key `widht`: unknown field `widht`"), "{err}");
+        let err = jobs("[defaults]\nwidth = -3\n[[job]]\nscene = \"s\"\noutput = \"o.exr\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(":2: job 1 key `width`: invalid value"), "{err}");
+        let err = jobs("[[job]]\nname = \"n\"\nscene = \"s\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(":1: job 1 (n): missing field `output`"), "{err}");
     }
 
     #[test]
@@ -466,9 +613,7 @@ mod tests {
         let jobs = load(&path).unwrap();
         assert_eq!(jobs.len(), 2);
         for job in &jobs {
-            let args = JobArgs::try_parse_from(&job.argv)
-                .unwrap_or_else(|err| panic!("{}: {err}", job.name))
-                .render;
+            let args = &job.spec;
             assert!(
                 args.skip_existing && args.width == Some(320),
                 "{}",
@@ -479,7 +624,9 @@ mod tests {
 
     #[test]
     fn errors_point_at_the_line_of_the_flag_they_name() {
-        let parsed = jobs("[[job]]\nscene = \"s\"\npng = \"a.png\"\npng-aov = \"x\"\n").unwrap();
+        let parsed =
+            jobs("[[job]]\nscene = \"s\"\npng = \"a.png\"\npng-aov = \"x\"\noutput = \"o.exr\"\n")
+                .unwrap();
         let job = &parsed[0];
         let path = Path::new("m.toml");
         assert_eq!(
@@ -488,5 +635,23 @@ mod tests {
         );
         assert!(locate(path, job, 0, "--png: no beauty").starts_with("m.toml:3:"));
         assert!(locate(path, job, 0, "s: no such file").starts_with("m.toml:1:"));
+    }
+
+    #[test]
+    fn validation_errors_of_any_session_fail_the_batch() {
+        let session = |jobs: &[&str], errors: usize| SessionReport {
+            jobs: jobs.iter().map(|j| (*j).to_owned()).collect(),
+            validation_errors: errors,
+            validation_warnings: 0,
+            leak_checked: true,
+        };
+        // The session replaced after its first job had the errors, the last none.
+        let sessions = [session(&["a"], 2), session(&["b", "c"], 0)];
+        assert_eq!(
+            validation_failure(&sessions).as_deref(),
+            Some("the Vulkan validation layer reported 2 error(s), in 1 of 2 session(s)")
+        );
+        assert_eq!(validation_failure(&sessions[1..]), None);
+        assert_eq!(validation_failure(&[]), None);
     }
 }

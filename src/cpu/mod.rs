@@ -1,8 +1,8 @@
 //! The reference tracer: the kernel's semantics written again in plain Rust
 //! with glam, independently of the shader, so tests can hold the GPU to it:
 //! both marches (the tutorial's exact loop and enhanced sphere tracing) in
-//! the kernel's order of f32 operations. It runs on every core with scoped
-//! threads, one band of rows per thread.
+//! the kernel's order of f32 operations. It runs on every core, each row a
+//! task for rayon's work stealing.
 
 use glam::{Vec2, Vec3, Vec4};
 
@@ -617,10 +617,10 @@ fn trace_pixel_in(block: &Block<'_>, x: u32, y: u32) -> PixelSample {
     centre
 }
 
-/// One band of rows of every channel of a frame, as handed to one thread.
-type Band<'a> = Vec<(Aov, Vec<&'a mut [f32]>)>;
+/// One row of every channel of a frame: the unit of work a thread takes.
+type Row<'a> = Vec<(Aov, Vec<&'a mut [f32]>)>;
 
-fn write_sample(frame_layers: &mut Band<'_>, index: usize, s: &PixelSample) {
+fn write_sample(frame_layers: &mut Row<'_>, index: usize, s: &PixelSample) {
     for (aov, channels) in frame_layers.iter_mut() {
         let values: &[f32] = match aov {
             Aov::Beauty => &s.color.to_array(),
@@ -655,58 +655,54 @@ fn write_sample(frame_layers: &mut Band<'_>, index: usize, s: &PixelSample) {
 pub struct UserCodeScene(pub String);
 
 /// Renders the whole frame on `threads` threads (0 = every core).
+///
+/// Each row is a task of its own for rayon's work stealing: rows of sky
+/// cost a few steps a pixel and rows through geometry hundreds, so fixed
+/// bands of rows leave the threads that drew the sky idle.
 pub fn render(scene: &Scene, aovs: &AovSet, threads: usize) -> Result<Frame, UserCodeScene> {
+    use rayon::prelude::*;
     if eval::has_user_code(&scene.compiled.ir) {
         return Err(UserCodeScene(scene.source.clone()));
     }
-    let (width, height) = (scene.width(), scene.height());
-    let mut frame = Frame::zeroed(width, height, aovs);
-    let threads = if threads == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        threads
-    };
-    let rows_per_band = (height as usize).div_ceil(threads).max(1);
-    let band_len = rows_per_band * width as usize;
+    let (width, height) = (scene.width() as usize, scene.height() as usize);
+    let mut frame = Frame::zeroed(scene.width(), scene.height(), aovs);
     let block = Block::of(scene);
     let block = &block;
 
-    // Split every channel into bands of rows, then hand band k of each to thread k.
-    let mut bands: Vec<Band<'_>> = Vec::new();
+    // Every channel split into rows, then row y of each gathered into one task.
+    let mut rows: Vec<Row<'_>> = (0..height).map(|_| Vec::new()).collect();
     for layer in frame.layers.iter_mut() {
         let aov = layer.aov;
         let mut per_channel: Vec<std::slice::ChunksMut<'_, f32>> = layer
             .channels
             .iter_mut()
-            .map(|c| c.chunks_mut(band_len))
+            .map(|c| c.chunks_mut(width.max(1)))
             .collect();
-        let band_count = (height as usize).div_ceil(rows_per_band);
-        for band in 0..band_count {
-            if bands.len() <= band {
-                bands.push(Vec::new());
-            }
+        for row in rows.iter_mut() {
             let channels = per_channel
                 .iter_mut()
-                .map(|chunks| chunks.next().expect("one chunk per band"))
+                .map(|chunks| chunks.next().expect("one chunk per row"))
                 .collect();
-            bands[band].push((aov, channels));
+            row.push((aov, channels));
         }
     }
-    std::thread::scope(|scope| {
-        for (band_index, mut layers) in bands.into_iter().enumerate() {
-            scope.spawn(move || {
-                let first_row = band_index * rows_per_band;
-                let last_row = (first_row + rows_per_band).min(height as usize);
-                for y in first_row..last_row {
-                    for x in 0..width as usize {
-                        let sample = trace_pixel_in(block, x as u32, y as u32);
-                        let index = (y - first_row) * width as usize + x;
-                        write_sample(&mut layers, index, &sample);
-                    }
-                }
-            });
-        }
-    });
+    let trace_rows = || {
+        rows.into_par_iter().enumerate().for_each(|(y, mut layers)| {
+            for x in 0..width {
+                let sample = trace_pixel_in(block, x as u32, y as u32);
+                write_sample(&mut layers, x, &sample);
+            }
+        });
+    };
+    if threads == 0 {
+        trace_rows();
+    } else {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a thread pool of a few threads can be made")
+            .install(trace_rows);
+    }
     crate::cryptomatte::index_to_ids(&mut frame, &scene.compiled.objects);
     Ok(frame)
 }

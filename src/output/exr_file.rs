@@ -509,37 +509,18 @@ fn append_line(out: &mut Vec<u8>, band: &Frame, sources: &[ChannelSource], row: 
     }
 }
 
-/// Compresses blocks on every core, returning the chunks in block order.
+/// Compresses blocks on every core, returning the chunks in block order;
+/// each block is a task for rayon's work stealing, so blocks that deflate
+/// slowly (noisy AOVs) do not hold up a thread's fixed share.
 fn compress_in_parallel(
     blocks: Vec<UncompressedBlock>,
     headers: &Headers,
 ) -> Vec<exr::error::Result<Chunk>> {
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let per_thread = blocks.len().div_ceil(threads).max(1);
-    let mut groups: Vec<Vec<UncompressedBlock>> = Vec::new();
-    let mut blocks = blocks.into_iter().peekable();
-    while blocks.peek().is_some() {
-        groups.push(blocks.by_ref().take(per_thread).collect());
-    }
-    let compress = |group: Vec<UncompressedBlock>| -> Vec<_> {
-        group
-            .into_iter()
-            .map(|block| compress_block(block, headers))
-            .collect()
-    };
-    if groups.len() <= 1 {
-        return groups.into_iter().flat_map(compress).collect();
-    }
-    std::thread::scope(|scope| {
-        let workers: Vec<_> = groups
-            .into_iter()
-            .map(|group| scope.spawn(move || compress(group)))
-            .collect();
-        workers
-            .into_iter()
-            .flat_map(|worker| worker.join().expect("an EXR compression thread panicked"))
-            .collect()
-    })
+    use rayon::prelude::*;
+    blocks
+        .into_par_iter()
+        .map(|block| compress_block(block, headers))
+        .collect()
 }
 
 /// One block as a chunk. ZIP is done here rather than by the exr crate,

@@ -204,7 +204,10 @@ pub struct RenderArgs {
     /// Largest tile, WxH or N for NxN pixels, each tile one GPU dispatch;
     /// auto: 256 on a CPU driver (lavapipe), 512 on a GPU.
     #[arg(long, default_value = spec::DEFAULT_TILE, value_name = "WxH")]
-    #[serde(default = "spec::default_tile", deserialize_with = "spec::required_text")]
+    #[serde(
+        default = "spec::default_tile",
+        deserialize_with = "spec::required_text"
+    )]
     pub tile: String,
     /// Seconds one tile may run on the GPU before the render fails.
     #[arg(long, default_value_t = spec::DEFAULT_TIMEOUT, value_name = "SECONDS")]

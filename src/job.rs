@@ -534,22 +534,16 @@ impl Session {
         request.check()?;
         let region = request.region_or_whole();
         let metadata = exr_metadata(request, self);
-        let mut whole = request.needs_whole_frame().then(|| request.whole_frame(region));
+        let mut whole = request
+            .needs_whole_frame()
+            .then(|| request.whole_frame(region));
         let mut tally = DiagnosticsTally::new(MarchSettings::of(&request.scene));
-        let StagedOutputs {
-            mut staged,
-            folders,
-            exr_files,
-            beauty_png,
-        } = StagedOutputs::create(request, region)?;
+        let (mut staged, streams) = StagedOutputs::create(request, region)?;
         let streamed = self.trace_streaming(
             request,
             region,
             &metadata,
-            Streams {
-                exr_files,
-                beauty_png,
-            },
+            streams,
             on_tile,
             |band| {
                 tally.add(band);
@@ -563,7 +557,7 @@ impl Session {
         self.check_validation()?;
         let encode_started = Instant::now();
         if let Some(frame) = &whole {
-            staged.extend(encode_whole_frame_outputs(request, frame)?);
+            staged.files.extend(encode_whole_frame_outputs(request, frame)?);
         }
         let encode = stream_encode + encode_started.elapsed();
         let diagnostics = tally.with_summary(&traced.summary).finish();
@@ -571,12 +565,9 @@ impl Session {
         if let Some(path) = &request.stats {
             stats.total_ms = millis(started.elapsed());
             let json = serde_json::to_vec_pretty(&stats).expect("stats serialise");
-            staged.push(StagedFile::write(path, &json)?);
+            staged.files.push(StagedFile::write(path, &json)?);
         }
-        for file in staged {
-            file.commit()?;
-        }
-        folders.keep();
+        staged.commit()?;
         stats.total_ms = millis(started.elapsed());
         Ok(stats)
     }
@@ -704,42 +695,53 @@ struct Streams {
     beauty_png: Option<(std::fs::File, PathBuf)>,
 }
 
-/// Every streamed output of a request, staged beside its destination.
+/// Every output of a request, staged beside its destination, and the
+/// folders made for them: dropped uncommitted, it removes both.
 struct StagedOutputs {
     // Before the folders, so that it drops first: a failure removes the
     // temporaries, then the folders made for them.
-    staged: Vec<StagedFile>,
+    files: Vec<StagedFile>,
     folders: output::OutputFolders,
-    exr_files: Vec<(ExrLayout, std::fs::File, PathBuf)>,
-    beauty_png: Option<(std::fs::File, PathBuf)>,
 }
 
 impl StagedOutputs {
-    /// Makes the output folders and stages the EXRs and the beauty PNG.
-    fn create(request: &RenderRequest, region: Tile) -> Result<Self, Error> {
+    /// Makes the output folders and stages the EXRs and the beauty PNG,
+    /// which the render streams into.
+    fn create(request: &RenderRequest, region: Tile) -> Result<(Self, Streams), Error> {
         let folders =
             output::OutputFolders::create(request.output_paths().iter().map(PathBuf::as_path))?;
-        let mut staged = Vec::new();
+        let mut staged = Self {
+            files: Vec::new(),
+            folders,
+        };
         let mut exr_files = Vec::new();
         for (path, aov) in request.exr_files() {
             let (file, handle) = StagedFile::create(&path)?;
             exr_files.push((request.exr_layout(region, aov), handle, path));
-            staged.push(file);
+            staged.files.push(file);
         }
         let beauty_png = match &request.png {
             Some(path) => {
                 let (file, handle) = StagedFile::create(path)?;
-                staged.push(file);
+                staged.files.push(file);
                 Some((handle, path.clone()))
             }
             None => None,
         };
-        Ok(Self {
-            staged,
-            folders,
+        let streams = Streams {
             exr_files,
             beauty_png,
-        })
+        };
+        Ok((staged, streams))
+    }
+
+    /// Moves every file into place, and keeps the folders.
+    fn commit(self) -> Result<(), Error> {
+        for file in self.files {
+            file.commit()?;
+        }
+        self.folders.keep();
+        Ok(())
     }
 }
 

@@ -2,9 +2,11 @@
 //! Vulkan device and its compiled pipelines, which a farm node would
 //! otherwise pay for in every process. Each `[[job]]` table holds `render`'s
 //! flags by their long names (with `-` or `_`) plus an optional `name`,
-//! over an optional `[defaults]` table; a job becomes an argument list that
-//! the same clap `RenderArgs` parses, so a job accepts exactly what `render`
-//! does. A failing job is reported and the rest still run.
+//! over an optional `[defaults]` table; a job deserialises (serde) into the
+//! `RenderArgs` that clap parses `render`'s flags into, so a job accepts
+//! exactly what `render` does, and its errors are placed by the spans of
+//! its keys. A failing job is reported and the rest still run. Every
+//! session the batch makes has its validation counts in the report.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -96,7 +98,11 @@ fn job_from<'i>(
 ) -> anyhow::Result<Job> {
     let line = line_of(text, table.span().start);
     let DeValue::Table(keys) = table.get_ref() else {
-        bail!("{}:{line}: job {} is not a table", path.display(), index + 1);
+        bail!(
+            "{}:{line}: job {} is not a table",
+            path.display(),
+            index + 1
+        );
     };
     let mut merged: BTreeMap<String, (Spanned<DeString<'i>>, Spanned<DeValue<'i>>)> =
         BTreeMap::new();
@@ -107,7 +113,11 @@ fn job_from<'i>(
     }
     let key_line = |key: &Spanned<DeString<'_>>| line_of(text, key.span().start);
     let at = |key: &str, key_line: usize| {
-        format!("{}:{key_line}: job {} key `{key}`", path.display(), index + 1)
+        format!(
+            "{}:{key_line}: job {} key `{key}`",
+            path.display(),
+            index + 1
+        )
     };
     let name = match merged.remove("name") {
         Some((key, value)) => match value.get_ref() {
@@ -361,7 +371,11 @@ pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<()> {
     let report = Report::new(&args.manifest, reports, sessions, started);
     write_report(args, &report)?;
     if !cli.quiet {
-        eprintln!("vkmarch: batch {}: {}", args.manifest.display(), report.summary());
+        eprintln!(
+            "vkmarch: batch {}: {}",
+            args.manifest.display(),
+            report.summary()
+        );
     }
     report.verdict()
 }
@@ -546,7 +560,11 @@ mod tests {
         assert!(args.skip_existing && !args.split_aovs);
         // The flags' defaults, as `render` has them.
         assert_eq!((args.tile.as_str(), args.timeout), ("auto", 60.0));
-        let flags: Vec<_> = parsed[0].flags.iter().map(|(f, l)| (f.as_str(), *l)).collect();
+        let flags: Vec<_> = parsed[0]
+            .flags
+            .iter()
+            .map(|(f, l)| (f.as_str(), *l))
+            .collect();
         assert_eq!(
             flags,
             [
@@ -596,15 +614,24 @@ mod tests {
         let err = jobs("[[job]]\nscene = \"s\"\noutput = \"o.exr\"\nwidht = 3\n")
             .unwrap_err()
             .to_string();
-        assert!(err.contains(":4: job 1 key `widht`: unknown field `widht`"), "{err}");
+        assert!(
+            err.contains(":4: job 1 key `widht`: unknown field `widht`"),
+            "{err}"
+        );
         let err = jobs("[defaults]\nwidth = -3\n[[job]]\nscene = \"s\"\noutput = \"o.exr\"\n")
             .unwrap_err()
             .to_string();
-        assert!(err.contains(":2: job 1 key `width`: invalid value"), "{err}");
+        assert!(
+            err.contains(":2: job 1 key `width`: invalid value"),
+            "{err}"
+        );
         let err = jobs("[[job]]\nname = \"n\"\nscene = \"s\"\n")
             .unwrap_err()
             .to_string();
-        assert!(err.contains(":1: job 1 (n): missing field `output`"), "{err}");
+        assert!(
+            err.contains(":1: job 1 (n): missing field `output`"),
+            "{err}"
+        );
     }
 
     #[test]

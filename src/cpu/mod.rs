@@ -687,12 +687,14 @@ pub fn render(scene: &Scene, aovs: &AovSet, threads: usize) -> Result<Frame, Use
         }
     }
     let trace_rows = || {
-        rows.into_par_iter().enumerate().for_each(|(y, mut layers)| {
-            for x in 0..width {
-                let sample = trace_pixel_in(block, x as u32, y as u32);
-                write_sample(&mut layers, x, &sample);
-            }
-        });
+        rows.into_par_iter()
+            .enumerate()
+            .for_each(|(y, mut layers)| {
+                for x in 0..width {
+                    let sample = trace_pixel_in(block, x as u32, y as u32);
+                    write_sample(&mut layers, x, &sample);
+                }
+            });
     };
     if threads == 0 {
         trace_rows();

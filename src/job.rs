@@ -539,25 +539,20 @@ impl Session {
             .then(|| request.whole_frame(region));
         let mut tally = DiagnosticsTally::new(MarchSettings::of(&request.scene));
         let (mut staged, streams) = StagedOutputs::create(request, region)?;
-        let streamed = self.trace_streaming(
-            request,
-            region,
-            &metadata,
-            streams,
-            on_tile,
-            |band| {
+        let (traced, stream_encode) =
+            self.trace_streaming(request, region, &metadata, streams, on_tile, |band| {
                 tally.add(band);
                 if let Some(frame) = &mut whole {
                     frame.paste_rows(band);
                 }
-            },
-        );
-        let (traced, stream_encode) = streamed;
+            });
         let traced = traced?;
         self.check_validation()?;
         let encode_started = Instant::now();
         if let Some(frame) = &whole {
-            staged.files.extend(encode_whole_frame_outputs(request, frame)?);
+            staged
+                .files
+                .extend(encode_whole_frame_outputs(request, frame)?);
         }
         let encode = stream_encode + encode_started.elapsed();
         let diagnostics = tally.with_summary(&traced.summary).finish();

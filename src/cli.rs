@@ -227,6 +227,12 @@ pub struct RenderArgs {
     /// as if the GPU were that small (for shared GPUs).
     #[arg(long, value_name = "MIB")]
     pub max_device_memory: Option<f64>,
+    /// Compile kernels with SPIR-V debug info (OpName, OpLine into the WGSL
+    /// `check --emit-wgsl` prints), for RenderDoc captures and validation
+    /// messages.
+    #[arg(long)]
+    #[serde(default)]
+    pub debug_info: bool,
     /// Beauty samples per pixel (overrides render.spp).
     #[arg(long, value_name = "N")]
     pub spp: Option<u32>,
@@ -920,6 +926,7 @@ pub fn plan_render(
         tile: parse_tile(&args.tile)?,
         timeout,
         device_memory_limit,
+        debug_info: args.debug_info,
         ..RenderOptions::default()
     };
     let mut request = render_request(args)?;

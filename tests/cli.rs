@@ -1015,3 +1015,33 @@ fn check_executables_prints_the_drivers_view_or_names_the_missing_extension() {
         assert!(stdout.is_empty(), "{stdout}");
     }
 }
+
+/// `--debug-info` gives the driver SPIR-V with names and lines and changes
+/// nothing else: the files are the same bytes, and validation stays quiet.
+#[test]
+fn debug_info_changes_no_output() {
+    let dir = common::scratch_dir("cli-debug-info");
+    let render = |name: &str, extra: &[&str]| {
+        let exr = dir.join(name);
+        let mut args = vec![
+            "--validate",
+            "render",
+            "examples/lit.toml",
+            "--width",
+            "24",
+            "--height",
+            "16",
+            "-o",
+            exr.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let output = vkmarch(&args);
+        assert!(output.status.success(), "{output:?}");
+        std::fs::read(&exr).unwrap()
+    };
+    assert_eq!(
+        render("plain.exr", &[]),
+        render("debug.exr", &["--debug-info"])
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

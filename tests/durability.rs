@@ -74,6 +74,7 @@ fn stats_content(bytes: &[u8], what: &str) -> serde_json::Value {
         "naga_ms",
         "pipeline_ms",
         "gpu_ms",
+        "tile_gpu_ms",
         "readback_ms",
         "encode_ms",
         "total_ms",

@@ -222,10 +222,6 @@ fn locate(path: &Path, job: &Job, index: usize, err: &str) -> String {
     )
 }
 
-fn same_options(a: &RenderOptions, b: &RenderOptions) -> bool {
-    a.tile == b.tile && a.timeout == b.timeout && a.device_memory_limit == b.device_memory_limit
-}
-
 /// What the validation layer said of one session of the batch, read once
 /// its instance is gone so that the leak checks have run.
 #[derive(Serialize, Debug, Clone, PartialEq, Eq)]
@@ -269,7 +265,7 @@ impl<'a> Sessions<'a> {
         if self
             .open
             .as_ref()
-            .is_some_and(|open| !same_options(&open.options, options))
+            .is_some_and(|open| open.options != *options)
         {
             self.close();
         }

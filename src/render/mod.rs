@@ -215,7 +215,7 @@ pub fn loop_iterations_bound(scene: &Scene) -> u64 {
 /// The most bytes of AOVs one row of tiles (one band) may hold.
 pub const BAND_BYTES: u64 = 96 * 1024 * 1024;
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RenderOptions {
     /// The largest tile; each tile is one dispatch. `None` picks one by
     /// the device: `CPU_TILE` on a CPU driver such as lavapipe, where one

@@ -7,7 +7,9 @@
 // parameter block come from the scene compiler (src/sdf/compile.rs) and are
 // compiled together with this file and shaders/lib/, after the scene's
 // FEATURE_* constants (src/scene/features.rs), which let the driver drop the
-// code of every feature the scene leaves off. src/cpu/mod.rs is its Rust
+// code of every feature the scene leaves off. The camera, shading, lights
+// and materials in that block are the headers of shaders/interface.wgsl,
+// read through the loaders build.rs writes. src/cpu/mod.rs is its Rust
 // twin: change both together.
 
 struct Params {
@@ -54,7 +56,7 @@ const TRACER_ENHANCED: u32 = 1u;
 const FILTER_BOX: u32 = 0u;
 const FILTER_GAUSSIAN: u32 = 1u;
 
-// Codes stored as floats in the parameter block (see src/scene/mod.rs).
+// Codes stored as floats in the headers (shaders/interface.wgsl).
 const CAMERA_TUTORIAL: u32 = 0u;
 const CAMERA_PERSPECTIVE: u32 = 1u;
 const CAMERA_ORTHOGRAPHIC: u32 = 2u;
@@ -135,25 +137,21 @@ struct Ray {
 fn camera_ray(at: vec2<f32>) -> Ray {
     let size = vec2<f32>(params.image_size);
     let uv = vec2<f32>(at.x / size.x * 2.0 - 1.0, 1.0 - at.y / size.y * 2.0);
-    // The camera's slots: [origin, kind], [right, x scale], [up, y scale],
-    // [forward, 0]; the tutorial camera keeps its own exact arithmetic.
-    let camera = scene_params[SCENE_CAMERA];
-    let right = scene_params[SCENE_CAMERA + 1u];
-    let up = scene_params[SCENE_CAMERA + 2u];
-    let forward = scene_params[SCENE_CAMERA + 3u].xyz;
-    var ray = Ray(camera.xyz, forward);
-    switch u32(camera.w) {
+    // The tutorial camera keeps its own exact arithmetic.
+    let camera = scene_camera();
+    var ray = Ray(camera.origin, camera.forward);
+    switch u32(camera.kind) {
         case CAMERA_TUTORIAL: {
-            ray.direction = vec3<f32>(uv, right.w);
-            if (up.w == 1.0) {
+            ray.direction = vec3<f32>(uv, camera.x_scale);
+            if (camera.y_scale == 1.0) {
                 ray.direction = normalize(ray.direction);
             }
         }
         case CAMERA_PERSPECTIVE: {
-            ray.direction = normalize(forward + right.xyz * (uv.x * right.w) + up.xyz * (uv.y * up.w));
+            ray.direction = normalize(camera.forward + camera.right * (uv.x * camera.x_scale) + camera.up * (uv.y * camera.y_scale));
         }
         case CAMERA_ORTHOGRAPHIC, default: {
-            ray.origin = ray.origin + right.xyz * (uv.x * right.w) + up.xyz * (uv.y * up.w);
+            ray.origin = ray.origin + camera.right * (uv.x * camera.x_scale) + camera.up * (uv.y * camera.y_scale);
         }
     }
     return ray;
@@ -290,25 +288,24 @@ fn hit_threshold(t: f32) -> f32 {
 // The miss colour at `at`: flat, or a vertical gradient from the bottom row
 // to the top.
 fn background_at(at: vec2<f32>) -> vec3<f32> {
-    let bottom = scene_params[SCENE_SHADING];
-    if (bottom.w == 1.0) {
-        let top = scene_params[SCENE_SHADING + 1u].xyz;
-        return mix(bottom.xyz, top, 1.0 - at.y / f32(params.image_size.y));
+    let shading = scene_shading();
+    if (shading.background_gradient == 1.0) {
+        return mix(shading.background, shading.background_top, 1.0 - at.y / f32(params.image_size.y));
     }
-    return bottom.xyz;
+    return shading.background;
 }
 
 // Marches from `p` towards a light up to `max_t`: (visibility, evaluations).
 // Hard shadows are 0 or 1; soft ones keep Quilez's min(k * h / t) penumbra.
 fn shadow_ray(p: vec3<f32>, l: vec3<f32>, max_t: f32) -> vec2<f32> {
-    let settings = scene_params[SCENE_SHADING + 4u];
-    let soft = u32(settings.x) == SHADOWS_SOFT;
+    let shading = scene_shading();
+    let soft = u32(shading.shadow_mode) == SHADOWS_SOFT;
     let hit_epsilon = params.hit_epsilon;
     let step_scale = params.step_scale;
     var visibility = 1.0;
-    var t = settings.w;
+    var t = shading.shadow_start;
     var steps = 0u;
-    for (var i = 0u; i < u32(settings.z); i += 1u) {
+    for (var i = 0u; i < u32(shading.shadow_max_steps); i += 1u) {
         if (t >= max_t) {
             break;
         }
@@ -319,7 +316,7 @@ fn shadow_ray(p: vec3<f32>, l: vec3<f32>, max_t: f32) -> vec2<f32> {
             break;
         }
         if (soft) {
-            visibility = min(visibility, settings.y * h / t);
+            visibility = min(visibility, shading.shadow_sharpness * h / t);
         }
         t += h * step_scale;
     }
@@ -329,15 +326,15 @@ fn shadow_ray(p: vec3<f32>, l: vec3<f32>, max_t: f32) -> vec2<f32> {
 // Taps evenly spaced along the normal up to the radius; each tap the field
 // says is closer to a surface than its height occludes.
 fn ambient_occlusion(p: vec3<f32>, n: vec3<f32>) -> f32 {
-    let settings = scene_params[SCENE_SHADING + 5u];
-    let taps = u32(settings.x);
+    let shading = scene_shading();
+    let taps = u32(shading.ao_taps);
     var occlusion = 0.0;
     for (var i = 0u; i < taps; i += 1u) {
-        let h = settings.y * f32(i + 1u) / f32(taps);
+        let h = shading.ao_radius * f32(i + 1u) / f32(taps);
         let d = map_the_world(p + n * h);
         occlusion += clamp((h - d) / h, 0.0, 1.0);
     }
-    return clamp(1.0 - settings.z * occlusion / f32(taps), 0.0, 1.0);
+    return clamp(1.0 - shading.ao_strength * occlusion / f32(taps), 0.0, 1.0);
 }
 
 struct Lighting {
@@ -348,8 +345,8 @@ struct Lighting {
 }
 
 fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
-    let material = SCENE_MATERIALS + 2u * u32(object);
-    let albedo = scene_param_at(material).xyz;
+    let material = scene_material(u32(object));
+    let albedo = material.albedo;
     var result = Lighting(albedo, 1.0, 1.0, 0.0);
     switch FEATURE_SHADING {
         case SHADING_NORMALS: {
@@ -358,32 +355,32 @@ fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
         case SHADING_TUTORIAL_DIFFUSE: {
             var light_sum = vec3<f32>(0.0);
             for (var i = 0u; i < SCENE_LIGHT_COUNT; i += 1u) {
-                let light = scene_param_at(SCENE_LIGHTS + 2u * i);
-                let radiance = scene_param_at(SCENE_LIGHTS + 2u * i + 1u).xyz;
-                var direction_to_light = light.xyz;
-                if (u32(light.w) == LIGHT_POINT) {
-                    direction_to_light = normalize(p - light.xyz);
+                let light = scene_light(i);
+                var direction_to_light = light.position_or_direction;
+                if (u32(light.kind) == LIGHT_POINT) {
+                    direction_to_light = normalize(p - light.position_or_direction);
                 }
-                light_sum += radiance * max(0.0, dot(n, direction_to_light));
+                light_sum += light.radiance * max(0.0, dot(n, direction_to_light));
             }
             result.color = albedo * light_sum;
         }
         case SHADING_LIT: {
-            let specular = scene_param_at(material).w;
-            let exponent = scene_param_at(material + 1u).x;
-            let directional_reach = scene_params[SCENE_SHADING + 5u].w;
+            let specular = material.specular;
+            let exponent = material.exponent;
+            let shading = scene_shading();
+            let directional_reach = shading.shadow_max_distance;
             if (FEATURE_AO) {
                 result.ao = ambient_occlusion(p, n);
             }
-            var color = scene_params[SCENE_SHADING + 2u].xyz * albedo * result.ao;
+            var color = shading.ambient * albedo * result.ao;
             var visible = 0.0;
             for (var i = 0u; i < SCENE_LIGHT_COUNT; i += 1u) {
-                let light = scene_param_at(SCENE_LIGHTS + 2u * i);
-                var radiance = scene_param_at(SCENE_LIGHTS + 2u * i + 1u).xyz;
-                var l = -light.xyz;
+                let light = scene_light(i);
+                var radiance = light.radiance;
+                var l = -light.position_or_direction;
                 var reach = directional_reach;
-                if (u32(light.w) == LIGHT_POINT) {
-                    let to_light = light.xyz - p;
+                if (u32(light.kind) == LIGHT_POINT) {
+                    let to_light = light.position_or_direction - p;
                     reach = length(to_light);
                     l = to_light / reach;
                     radiance = radiance / (reach * reach);
@@ -457,23 +454,23 @@ fn trace_sample(at: vec2<f32>) -> Sample {
         result.gradient = length(differences) / spacing;
         result.lighting = shade(p, n, normalize(ray.direction), m.object);
         result.cost += u32(result.lighting.shadow_steps);
+        let shading = scene_shading();
         if (FEATURE_AO) {
-            result.cost += u32(scene_params[SCENE_SHADING + 5u].x);
+            result.cost += u32(shading.ao_taps);
         }
         var color = result.lighting.color;
         if (FEATURE_FOG) {
-            let fog = scene_params[SCENE_SHADING + 3u];
-            color = mix(fog.xyz, color, exp(-fog.w * length(p - ray.origin)));
+            color = mix(shading.fog_color, color, exp(-shading.fog_density * length(p - ray.origin)));
         }
         result.color = vec4<f32>(color, 1.0);
         result.normal = n;
         result.position = p;
         // Along the view axis (+z for the tutorial camera, so t * rd.z).
-        result.depth = dot(m.t * ray.direction, scene_params[SCENE_CAMERA + 3u].xyz);
+        result.depth = dot(m.t * ray.direction, scene_camera().forward);
         result.object = m.object;
     } else {
         // Premultiplied: a transparent background is RGB 0, A 0.
-        result.color = vec4<f32>(background_at(at), scene_params[SCENE_SHADING + 1u].w);
+        result.color = vec4<f32>(background_at(at), scene_shading().background_alpha);
     }
     return result;
 }

@@ -424,8 +424,7 @@ impl Cli {
 fn check(args: &CheckArgs) -> anyhow::Result<()> {
     let scene = Scene::load(&args.scene)?;
     let started = std::time::Instant::now();
-    let kernel = scene
-        .compile_kernel()
+    let kernel = vkmarch::assembly::compile(&scene)
         .with_context(|| format!("compiling the kernel for {}", args.scene.display()))?;
     let compile_ms = started.elapsed().as_secs_f64() * 1e3;
     if let Some(path) = &args.emit_spirv {
@@ -442,7 +441,7 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     }
     let mut out = String::new();
     if args.emit_wgsl {
-        for segment in scene.kernel_segments() {
+        for segment in vkmarch::assembly::segments(&scene) {
             outln!(out, "// ---- {} ----", segment.name);
             outln!(out, "{}", segment.text.trim_end());
         }

@@ -17,7 +17,7 @@ pub fn scene(data: &[u8]) {
     for format in [Format::Toml, Format::Json] {
         // User WGSL files resolve against a folder that does not exist.
         if let Ok(scene) = Scene::parse_in(text, "fuzz", format, Path::new("/nonexistent")) {
-            if let Err(err) = scene.compile_kernel() {
+            if let Err(err) = crate::assembly::compile(&scene) {
                 panic!(
                     "a scene that loads must compile: {err}\n{}",
                     scene.compiled.wgsl

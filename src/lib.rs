@@ -12,6 +12,7 @@
 
 #![deny(unsafe_code)]
 
+pub mod assembly;
 pub mod bench;
 pub mod compare;
 pub mod cpu;

@@ -27,9 +27,7 @@ fn check_examples(doc: &str) -> usize {
             &repo("examples"),
         )
         .unwrap_or_else(|err| panic!("{err}\n{text}"));
-        scene
-            .compile_kernel()
-            .unwrap_or_else(|err| panic!("{err}\n{text}"));
+        vkmarch::assembly::compile(&scene).unwrap_or_else(|err| panic!("{err}\n{text}"));
         count += 1;
     }
     count
@@ -57,8 +55,7 @@ fn every_example_scene_compiles() {
                 Some("toml" | "json")
             ) {
                 let scene = Scene::load(&path).unwrap_or_else(|err| panic!("{err}"));
-                scene
-                    .compile_kernel()
+                vkmarch::assembly::compile(&scene)
                     .unwrap_or_else(|err| panic!("{}: {err}", path.display()));
                 count += 1;
             }

@@ -292,7 +292,7 @@ fn random_trees_of_every_kind_compile_and_validate() {
         let text = format!("version = 1\nobject = {tree}\n");
         let scene = Scene::parse(&text, "random.toml")
             .unwrap_or_else(|err| panic!("case {case} does not load: {err}\n{text}"));
-        if let Err(err) = scene.compile_kernel() {
+        if let Err(err) = vkmarch::assembly::compile(&scene) {
             panic!(
                 "case {case}: generated code does not compile: {err}\n{}",
                 scene.compiled.wgsl

@@ -39,7 +39,7 @@ fn every_example_kernel_passes_spirv_val() {
     scenes.push("benches/stress.toml".into());
     assert!(scenes.len() > 15, "{scenes:?}");
     for scene in &scenes {
-        let kernel = common::load_scene(scene).compile_kernel().unwrap();
+        let kernel = vkmarch::assembly::compile(&common::load_scene(scene)).unwrap();
         let path = dir.join("kernel.spv");
         let bytes: Vec<u8> = kernel
             .words()

@@ -454,9 +454,7 @@ fn bench_case(
     let scene = scene_of(case, options.specialize)?;
     crate::stats::reset_peak_resident();
     let started = Instant::now();
-    scene
-        .compile_kernel()
-        .map_err(crate::render::RenderError::Shader)?;
+    crate::assembly::compile(&scene).map_err(crate::render::RenderError::Shader)?;
     let naga = started.elapsed();
 
     // Every AOV, but for the streamed case the default set: at 16384x16384

@@ -11,7 +11,8 @@ use crate::render::strata_columns;
 use crate::scene::{Filter, NormalMethod, Scene, ShadingModel, Tracer};
 use crate::sdf::compile::CompiledScene;
 use crate::sdf::eval;
-use crate::shader::kernel as shaders;
+use crate::shader::kernel::shading_header as shading_field;
+use crate::shader::kernel::{self as shaders, camera_header, light_header, material_header};
 
 /// The scene's (distance, object id) at `p`.
 pub fn map(scene: &CompiledScene, p: Vec3) -> glam::Vec2 {
@@ -162,53 +163,48 @@ impl<'a> Block<'a> {
         }
     }
 
-    fn slot(&self, index: usize) -> Vec4 {
-        Vec4::from_array(self.scene.compiled.params[index])
+    fn camera(&self) -> &[[f32; 4]] {
+        self.scene.compiled.camera_header()
     }
 
-    fn camera(&self, i: usize) -> Vec4 {
-        self.slot(self.scene.compiled.camera_slot + i)
+    fn shading(&self) -> &[[f32; 4]] {
+        self.scene.compiled.shading_header()
     }
 
-    fn shading(&self, i: usize) -> Vec4 {
-        self.slot(self.scene.compiled.shading_slot + i)
+    fn light(&self, i: usize) -> &[[f32; 4]] {
+        self.scene.compiled.light_header(i)
     }
 
-    fn light(&self, i: usize) -> (Vec4, Vec4) {
-        let first = self.scene.compiled.lights_slot + 2 * i;
-        (self.slot(first), self.slot(first + 1))
-    }
-
-    fn material(&self, object: f32) -> (Vec4, Vec4) {
-        let first = self.scene.compiled.materials_slot + 2 * object as usize;
-        (self.slot(first), self.slot(first + 1))
+    fn material(&self, object: f32) -> &[[f32; 4]] {
+        self.scene.compiled.material_header(object as usize)
     }
 }
 
 fn camera_ray(block: &Block<'_>, at: Vec2) -> Ray {
     let scene = block.scene;
     let uv = uv_at(at, scene.width() as f32, scene.height() as f32);
-    let (camera, right, up) = (block.camera(0), block.camera(1), block.camera(2));
-    let forward = block.camera(3).truncate();
+    use camera_header as field;
+    let camera = block.camera();
+    let (right, x_scale) = (field::RIGHT.get(camera), field::X_SCALE.get(camera));
+    let (up, y_scale) = (field::UP.get(camera), field::Y_SCALE.get(camera));
+    let forward = field::FORWARD.get(camera);
     let mut ray = Ray {
-        origin: camera.truncate(),
+        origin: field::ORIGIN.get(camera),
         direction: forward,
     };
-    match camera.w as u32 {
+    match field::KIND.get(camera) as u32 {
         shaders::TRACE_CAMERA_TUTORIAL => {
-            ray.direction = Vec3::new(uv.x, uv.y, right.w);
-            if up.w == 1.0 {
+            ray.direction = Vec3::new(uv.x, uv.y, x_scale);
+            if y_scale == 1.0 {
                 ray.direction = ray.direction.normalize();
             }
         }
         shaders::TRACE_CAMERA_PERSPECTIVE => {
             ray.direction =
-                (forward + right.truncate() * (uv.x * right.w) + up.truncate() * (uv.y * up.w))
-                    .normalize();
+                (forward + right * (uv.x * x_scale) + up * (uv.y * y_scale)).normalize();
         }
         _ => {
-            ray.origin =
-                ray.origin + right.truncate() * (uv.x * right.w) + up.truncate() * (uv.y * up.w);
+            ray.origin = ray.origin + right * (uv.x * x_scale) + up * (uv.y * y_scale);
         }
     }
     ray
@@ -358,28 +354,26 @@ fn mix(a: Vec3, b: Vec3, t: f32) -> Vec3 {
 }
 
 fn background_at(block: &Block<'_>, at: Vec2) -> Vec3 {
-    let bottom = block.shading(0);
-    if bottom.w == 1.0 {
-        let top = block.shading(1).truncate();
-        return mix(
-            bottom.truncate(),
-            top,
-            1.0 - at.y / block.scene.height() as f32,
-        );
+    let shading = block.shading();
+    let bottom = shading_field::BACKGROUND.get(shading);
+    if shading_field::BACKGROUND_GRADIENT.get(shading) == 1.0 {
+        let top = shading_field::BACKGROUND_TOP.get(shading);
+        return mix(bottom, top, 1.0 - at.y / block.scene.height() as f32);
     }
-    bottom.truncate()
+    bottom
 }
 
 /// (visibility, evaluations) of the shadow ray from `p` along `l` up to `max_t`.
 fn shadow_ray(block: &Block<'_>, p: Vec3, l: Vec3, max_t: f32) -> (f32, u32) {
     let scene = block.scene;
-    let settings = block.shading(4);
-    let soft = settings.x as u32 == shaders::TRACE_SHADOWS_SOFT;
+    let shading = block.shading();
+    let soft = shading_field::SHADOW_MODE.get(shading) as u32 == shaders::TRACE_SHADOWS_SOFT;
+    let sharpness = shading_field::SHADOW_SHARPNESS.get(shading);
     let step_scale = scene.step_multiplier();
     let mut visibility = 1.0f32;
-    let mut t = settings.w;
+    let mut t = shading_field::SHADOW_START.get(shading);
     let mut steps = 0;
-    for _ in 0..settings.z as u32 {
+    for _ in 0..shading_field::SHADOW_MAX_STEPS.get(shading) as u32 {
         if t >= max_t {
             break;
         }
@@ -390,7 +384,7 @@ fn shadow_ray(block: &Block<'_>, p: Vec3, l: Vec3, max_t: f32) -> (f32, u32) {
             break;
         }
         if soft {
-            visibility = visibility.min(settings.y * h / t);
+            visibility = visibility.min(sharpness * h / t);
         }
         t += h * step_scale;
     }
@@ -398,18 +392,19 @@ fn shadow_ray(block: &Block<'_>, p: Vec3, l: Vec3, max_t: f32) -> (f32, u32) {
 }
 
 fn ambient_occlusion(block: &Block<'_>, p: Vec3, n: Vec3) -> f32 {
-    let settings = block.shading(5);
-    let taps = settings.x as u32;
+    let shading = block.shading();
+    let taps = shading_field::AO_TAPS.get(shading) as u32;
     if taps == 0 {
         return 1.0;
     }
+    let radius = shading_field::AO_RADIUS.get(shading);
     let mut occlusion = 0.0f32;
     for i in 0..taps {
-        let h = settings.y * (i + 1) as f32 / taps as f32;
+        let h = radius * (i + 1) as f32 / taps as f32;
         let d = distance(&block.scene.compiled, p + n * h);
         occlusion += ((h - d) / h).clamp(0.0, 1.0);
     }
-    (1.0 - settings.z * occlusion / taps as f32).clamp(0.0, 1.0)
+    (1.0 - shading_field::AO_STRENGTH.get(shading) * occlusion / taps as f32).clamp(0.0, 1.0)
 }
 
 struct Lighting {
@@ -421,8 +416,8 @@ struct Lighting {
 
 fn shade(block: &Block<'_>, p: Vec3, n: Vec3, view: Vec3, object: f32) -> Lighting {
     let scene = block.scene;
-    let (surface, finish) = block.material(object);
-    let albedo = surface.truncate();
+    let material = block.material(object);
+    let albedo = material_header::ALBEDO.get(material);
     let mut result = Lighting {
         color: albedo,
         shadow: 1.0,
@@ -436,28 +431,34 @@ fn shade(block: &Block<'_>, p: Vec3, n: Vec3, view: Vec3, object: f32) -> Lighti
         ShadingModel::TutorialDiffuse => {
             let mut light_sum = Vec3::ZERO;
             for i in 0..light_count {
-                let (light, radiance) = block.light(i);
-                let mut direction_to_light = light.truncate();
-                if light.w as u32 == shaders::TRACE_LIGHT_POINT {
-                    direction_to_light = (p - light.truncate()).normalize();
+                let light = block.light(i);
+                let vector = light_header::POSITION_OR_DIRECTION.get(light);
+                let mut direction_to_light = vector;
+                if light_header::KIND.get(light) as u32 == shaders::TRACE_LIGHT_POINT {
+                    direction_to_light = (p - vector).normalize();
                 }
-                light_sum += radiance.truncate() * n.dot(direction_to_light).max(0.0);
+                light_sum += light_header::RADIANCE.get(light) * n.dot(direction_to_light).max(0.0);
             }
             result.color = albedo * light_sum;
         }
         ShadingModel::Lit => {
-            let shadows = block.shading(4).x as u32 != shaders::TRACE_SHADOWS_NONE;
-            let directional_reach = block.shading(5).w;
+            let shading = block.shading();
+            let shadows =
+                shading_field::SHADOW_MODE.get(shading) as u32 != shaders::TRACE_SHADOWS_NONE;
+            let directional_reach = shading_field::SHADOW_MAX_DISTANCE.get(shading);
+            let specular = material_header::SPECULAR.get(material);
+            let exponent = material_header::EXPONENT.get(material);
             result.ao = ambient_occlusion(block, p, n);
-            let mut color = block.shading(2).truncate() * albedo * result.ao;
+            let mut color = shading_field::AMBIENT.get(shading) * albedo * result.ao;
             let mut visible = 0.0f32;
             for i in 0..light_count {
-                let (light, radiance) = block.light(i);
-                let mut radiance = radiance.truncate();
-                let mut l = -light.truncate();
+                let light = block.light(i);
+                let vector = light_header::POSITION_OR_DIRECTION.get(light);
+                let mut radiance = light_header::RADIANCE.get(light);
+                let mut l = -vector;
                 let mut reach = directional_reach;
-                if light.w as u32 == shaders::TRACE_LIGHT_POINT {
-                    let to_light = light.truncate() - p;
+                if light_header::KIND.get(light) as u32 == shaders::TRACE_LIGHT_POINT {
+                    let to_light = vector - p;
                     reach = to_light.length();
                     l = to_light / reach;
                     radiance /= reach * reach;
@@ -472,7 +473,7 @@ fn shade(block: &Block<'_>, p: Vec3, n: Vec3, view: Vec3, object: f32) -> Lighti
                     }
                     visible += visibility;
                     let h = (l - view).normalize();
-                    let lobe = surface.w * n.dot(h).max(0.0).powf(finish.x);
+                    let lobe = specular * n.dot(h).max(0.0).powf(exponent);
                     color += radiance * (visibility * n_dot_l) * (albedo + lobe);
                 }
             }
@@ -524,18 +525,18 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
         };
         let lighting = shade(block, p, n, ray.direction.normalize(), m.object);
         let mut color = lighting.color;
-        let fog = block.shading(3);
-        if fog.w > 0.0 {
+        let density = shading_field::FOG_DENSITY.get(block.shading());
+        if density > 0.0 {
             color = mix(
-                fog.truncate(),
+                shading_field::FOG_COLOR.get(block.shading()),
                 color,
-                (-fog.w * (p - ray.origin).length()).exp(),
+                (-density * (p - ray.origin).length()).exp(),
             );
         }
         sample.color = color.extend(1.0);
         sample.normal = n;
         sample.position = p;
-        sample.depth = (m.t * ray.direction).dot(block.camera(3).truncate());
+        sample.depth = (m.t * ray.direction).dot(camera_header::FORWARD.get(block.camera()));
         sample.object = m.object;
         sample.mattes[0] = (m.object, 1.0);
         sample.shadow = lighting.shadow;
@@ -546,7 +547,8 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
             sample.cost += ao.taps;
         }
     } else {
-        sample.color = background_at(block, at).extend(block.shading(1).w);
+        sample.color =
+            background_at(block, at).extend(shading_field::BACKGROUND_ALPHA.get(block.shading()));
     }
     sample
 }

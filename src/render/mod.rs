@@ -427,7 +427,7 @@ impl Renderer {
         let varying = scene.varying_slots();
         let specialized = scene
             .specializes()
-            .then(|| scene.specialized_segments(&varying))
+            .then(|| crate::assembly::specialized_scene_segments(scene, &varying))
             .flatten();
         let report_specialized = specialized.is_some();
         let (key, compile) = match specialized {
@@ -449,24 +449,13 @@ impl Renderer {
                 let mut key = crate::shader::segments_key(&segments);
                 key.push_str(&constructor);
                 key.push_str(&members.join(","));
-                let varies = |index: &str| {
-                    scene
-                        .compiled
-                        .header_slot(index)
-                        .is_some_and(|slot| varying.get(slot).copied().unwrap_or(false))
-                };
                 self.prepare_kernel(key, || {
-                    crate::shader::specialized_kernel_segments(
-                        segments,
-                        &constructor,
-                        &members,
-                        varies,
-                    )
+                    crate::assembly::specialized(scene, segments, &varying, &constructor, &members)
                 })?
             }
             None => {
-                let key = scene.structure_key();
-                self.prepare_kernel(key, || scene.kernel_segments())?
+                let key = crate::assembly::structure_key(scene);
+                self.prepare_kernel(key, || crate::assembly::segments(scene))?
             }
         };
         Ok((

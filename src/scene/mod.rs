@@ -7,7 +7,6 @@
 
 pub mod animate;
 mod blame;
-mod features;
 mod locate;
 pub mod node;
 pub mod overrides;
@@ -26,7 +25,8 @@ pub use node::Node;
 pub use projection::CameraMatrices;
 
 use crate::sdf::compile::{self, CompiledScene, UserSource};
-use crate::shader::{self, kernel, Segment};
+use crate::shader::kernel::{self, camera_header, light_header, material_header, shading_header};
+use crate::shader::{self, Segment};
 
 /// The scene-format version this build reads and writes.
 pub const FORMAT_VERSION: u32 = 1;
@@ -86,10 +86,13 @@ fn default_exponent() -> f32 {
 }
 
 impl Material {
-    /// The material's two parameter slots: [albedo, specular], [exponent, 0, 0, 0].
-    fn slots(&self) -> [[f32; 4]; 2] {
-        let [r, g, b] = self.color;
-        [[r, g, b, self.specular], [self.exponent, 0.0, 0.0, 0.0]]
+    /// The material's header (`MaterialHeader`).
+    fn slots(&self) -> [[f32; 4]; material_header::SLOTS] {
+        let mut header = [[0.0; 4]; material_header::SLOTS];
+        material_header::ALBEDO.set(&mut header, self.color);
+        material_header::SPECULAR.set(&mut header, self.specular);
+        material_header::EXPONENT.set(&mut header, self.exponent);
+        header
     }
 }
 
@@ -140,9 +143,8 @@ fn tutorial_lights() -> Vec<Light> {
 }
 
 impl Light {
-    /// The light's two parameter slots: [position or direction, kind],
-    /// [colour * intensity, intensity].
-    fn slots(&self) -> [[f32; 4]; 2] {
+    /// The light's header (`LightHeader`).
+    fn slots(&self) -> [[f32; 4]; light_header::SLOTS] {
         let (vector, kind) = match self.kind {
             LightKind::Point => (self.position.unwrap_or_default(), LIGHT_POINT),
             LightKind::Directional => (
@@ -152,11 +154,12 @@ impl Light {
                 LIGHT_DIRECTIONAL,
             ),
         };
-        let c = self.color.map(|c| c * self.intensity);
-        [
-            [vector[0], vector[1], vector[2], kind],
-            [c[0], c[1], c[2], self.intensity],
-        ]
+        let mut header = [[0.0; 4]; light_header::SLOTS];
+        light_header::POSITION_OR_DIRECTION.set(&mut header, vector);
+        light_header::KIND.set(&mut header, kind);
+        light_header::RADIANCE.set(&mut header, self.color.map(|c| c * self.intensity));
+        light_header::INTENSITY.set(&mut header, self.intensity);
+        header
     }
 }
 
@@ -460,54 +463,56 @@ impl Camera {
         }
     }
 
-    /// The camera's four parameter slots for a `width x height` image at
-    /// `time`: [origin, kind], [right, x scale], [up, y scale], [forward, flag].
-    pub fn slots(&self, width: u32, height: u32, time: f32) -> [[f32; 4]; 4] {
+    /// The camera's header (`CameraHeader`) for a `width x height` image
+    /// at `time`.
+    pub fn slots(&self, width: u32, height: u32, time: f32) -> [[f32; 4]; camera_header::SLOTS] {
+        use camera_header as field;
         let aspect = width as f32 / height as f32;
-        let with = |v: Vec3, w: f32| [v.x, v.y, v.z, w];
+        let mut header = [[0.0; 4]; camera_header::SLOTS];
+        // A look-at frame with half extents `half * aspect` by `half`.
+        let mut frame = |kind: f32, position: &[f32; 3], target, up, half: f32| {
+            let (right, up, forward) = Self::basis(position, target, up);
+            field::ORIGIN.set(&mut header, *position);
+            field::KIND.set(&mut header, kind);
+            field::RIGHT.set(&mut header, right);
+            field::X_SCALE.set(&mut header, half * aspect);
+            field::UP.set(&mut header, up);
+            field::Y_SCALE.set(&mut header, half);
+            field::FORWARD.set(&mut header, forward);
+        };
         match self {
             Camera::Tutorial {
                 position,
                 image_plane,
                 normalize,
-            } => [
-                with(Vec3::from_array(*position), CAMERA_TUTORIAL),
-                [0.0, 0.0, 0.0, *image_plane],
-                [0.0, 0.0, 0.0, if *normalize { 1.0 } else { 0.0 }],
-                [0.0, 0.0, 1.0, 0.0],
-            ],
+            } => {
+                field::ORIGIN.set(&mut header, *position);
+                field::KIND.set(&mut header, CAMERA_TUTORIAL);
+                field::X_SCALE.set(&mut header, *image_plane);
+                field::Y_SCALE.set(&mut header, if *normalize { 1.0 } else { 0.0 });
+                field::FORWARD.set(&mut header, Vec3::Z);
+            }
             Camera::LookAt {
                 position,
                 target,
                 up,
                 fov,
-            } => {
-                let (right, up, forward) = Self::basis(position, target, up);
-                let half = (0.5 * fov).to_radians().tan();
-                [
-                    with(Vec3::from_array(*position), CAMERA_PERSPECTIVE),
-                    with(right, half * aspect),
-                    with(up, half),
-                    with(forward, 0.0),
-                ]
-            }
+            } => frame(
+                CAMERA_PERSPECTIVE,
+                position,
+                target,
+                up,
+                (0.5 * fov).to_radians().tan(),
+            ),
             Camera::Orthographic {
                 position,
                 target,
                 up,
                 height: view_height,
-            } => {
-                let (right, up, forward) = Self::basis(position, target, up);
-                let half = 0.5 * view_height;
-                [
-                    with(Vec3::from_array(*position), CAMERA_ORTHOGRAPHIC),
-                    with(right, half * aspect),
-                    with(up, half),
-                    with(forward, 0.0),
-                ]
-            }
-            Camera::Orbit { .. } => self.at_time(time).slots(width, height, time),
+            } => frame(CAMERA_ORTHOGRAPHIC, position, target, up, 0.5 * view_height),
+            Camera::Orbit { .. } => return self.at_time(time).slots(width, height, time),
         }
+        header
     }
 
     fn validate(&self) -> Result<(), InvalidValue> {
@@ -735,13 +740,10 @@ const SHADOWS_HARD: f32 = kernel::TRACE_SHADOWS_HARD as f32;
 const SHADOWS_SOFT: f32 = kernel::TRACE_SHADOWS_SOFT as f32;
 
 impl Shading {
-    /// The shading slots of the parameter block, as trace.wgsl reads them:
-    /// [background, gradient?], [background top, background alpha],
-    /// [ambient, 0], [fog colour, density], [shadow mode, k, steps, start],
-    /// [AO taps, radius, strength, shadow distance]. A transparent
-    /// background is RGB 0, A 0, so every pixel stays premultiplied.
-    fn slots(&self, transparent_background: bool) -> Vec<[f32; 4]> {
-        let with = |v: [f32; 3], w: f32| [v[0], v[1], v[2], w];
+    /// The shading header (`ShadingHeader`). A transparent background is
+    /// RGB 0, A 0, so every pixel stays premultiplied.
+    fn slots(&self, transparent_background: bool) -> [[f32; 4]; shading_header::SLOTS] {
+        use shading_header as field;
         let (background, top, alpha) = if transparent_background {
             ([0.0; 3], [0.0; 3], 0.0)
         } else {
@@ -763,26 +765,28 @@ impl Shading {
         };
         let ao_taps = self.ao.as_ref().map_or(0, |ao| ao.taps);
         let ao = self.ao.clone().unwrap_or_default();
-        vec![
-            with(
-                background,
-                if self.background_top.is_some() {
-                    1.0
-                } else {
-                    0.0
-                },
-            ),
-            with(top, alpha),
-            with(self.ambient, 0.0),
-            with(fog.color, fog.density),
-            [
-                mode,
-                shadows.sharpness,
-                shadows.max_steps as f32,
-                shadows.start,
-            ],
-            [ao_taps as f32, ao.radius, ao.strength, shadows.max_distance],
-        ]
+        let gradient = if self.background_top.is_some() {
+            1.0
+        } else {
+            0.0
+        };
+        let mut header = [[0.0; 4]; shading_header::SLOTS];
+        field::BACKGROUND.set(&mut header, background);
+        field::BACKGROUND_GRADIENT.set(&mut header, gradient);
+        field::BACKGROUND_TOP.set(&mut header, top);
+        field::BACKGROUND_ALPHA.set(&mut header, alpha);
+        field::AMBIENT.set(&mut header, self.ambient);
+        field::FOG_COLOR.set(&mut header, fog.color);
+        field::FOG_DENSITY.set(&mut header, fog.density);
+        field::SHADOW_MODE.set(&mut header, mode);
+        field::SHADOW_SHARPNESS.set(&mut header, shadows.sharpness);
+        field::SHADOW_MAX_STEPS.set(&mut header, shadows.max_steps as f32);
+        field::SHADOW_START.set(&mut header, shadows.start);
+        field::AO_TAPS.set(&mut header, ao_taps as f32);
+        field::AO_RADIUS.set(&mut header, ao.radius);
+        field::AO_STRENGTH.set(&mut header, ao.strength);
+        field::SHADOW_MAX_DISTANCE.set(&mut header, shadows.max_distance);
+        header
     }
 }
 
@@ -1174,7 +1178,7 @@ impl Scene {
                 .camera
                 .slots(self.file.render.width, self.file.render.height, self.time);
         let first = self.compiled.camera_slot;
-        self.compiled.params[first..first + 4].copy_from_slice(&slots);
+        self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
         Ok(self)
     }
 
@@ -1367,7 +1371,8 @@ impl Scene {
                 .slots(file.render.width, file.render.height, time),
             settings: file
                 .shading
-                .slots(file.render.background_is_transparent(&file.shading)),
+                .slots(file.render.background_is_transparent(&file.shading))
+                .to_vec(),
             default_material: Material {
                 color: file.shading.color,
                 specular: 0.0,
@@ -1391,19 +1396,6 @@ impl Scene {
             origin: Arc::clone(origin),
             samples: Arc::default(),
         })
-    }
-
-    /// Every shader segment of this scene, ready for naga: library, scene
-    /// code and user files, tracer.
-    pub fn kernel_segments(&self) -> Vec<Segment> {
-        let mut scene = vec![self.kernel_features()];
-        scene.extend(self.compiled.segments());
-        shader::kernel_segments(scene)
-    }
-
-    /// Compiles the whole kernel for this scene, as `vkmarch check` does.
-    pub fn compile_kernel(&self) -> Result<shader::Compiled, shader::ShaderError> {
-        shader::compile(&self.kernel_segments())
     }
 
     /// Whether its values change with time: keyframes or an orbit camera.
@@ -1499,16 +1491,6 @@ impl Scene {
             .collect()
     }
 
-    /// The scene's segments (features, user files, generated code) with
-    /// its parameters baked in but for the `varying` slots, for
-    /// `shader::specialized_kernel_segments`; `None` if the block cannot be
-    /// baked.
-    pub fn specialized_segments(&self, varying: &[bool]) -> Option<Vec<Segment>> {
-        let mut scene = vec![self.kernel_features()];
-        scene.extend(self.compiled.specialized_segments(varying)?);
-        Some(scene)
-    }
-
     /// MurmurHash3 of the scene file's text, followed (where it names any)
     /// by each WGSL file's name and text and then by its `--set`
     /// overrides, as hex: tells renders of different versions of a scene
@@ -1554,18 +1536,18 @@ impl Scene {
     /// square pixels. Orthographic: 0, as its rays do not spread. These are
     /// the cone at the image's centre; off-axis the true cone is narrower.
     pub fn cone_slope(&self) -> f32 {
-        let slot = |i: usize| self.compiled.params[self.compiled.camera_slot + i];
+        let camera = self.compiled.camera_header();
         let (width, height) = (self.width() as f32, self.height() as f32);
-        match slot(0)[3] as u32 {
+        match camera_header::KIND.get(camera) as u32 {
             kernel::TRACE_CAMERA_TUTORIAL => {
                 let half = 1.0 / width.max(height);
-                if slot(2)[3] == 1.0 {
-                    half / slot(1)[3]
+                if camera_header::Y_SCALE.get(camera) == 1.0 {
+                    half / camera_header::X_SCALE.get(camera)
                 } else {
                     half
                 }
             }
-            kernel::TRACE_CAMERA_PERSPECTIVE => slot(2)[3] / height,
+            kernel::TRACE_CAMERA_PERSPECTIVE => camera_header::Y_SCALE.get(camera) / height,
             _ => 0.0,
         }
     }
@@ -1597,16 +1579,14 @@ impl Scene {
         // the far side's distance over the shortest ray direction (|rd| >=
         // image_plane for the tutorial camera, 1 for normalized rays). The
         // margin grows the sphere, so iterate to a margin that covers it.
-        let camera = self.compiled.params[self.compiled.camera_slot];
-        let shortest = match camera[3] as u32 {
-            kernel::TRACE_CAMERA_TUTORIAL
-                if self.compiled.params[self.compiled.camera_slot + 2][3] != 1.0 =>
-            {
-                self.compiled.params[self.compiled.camera_slot + 1][3].min(1.0)
+        let camera = self.compiled.camera_header();
+        let shortest = match camera_header::KIND.get(camera) as u32 {
+            kernel::TRACE_CAMERA_TUTORIAL if camera_header::Y_SCALE.get(camera) != 1.0 => {
+                camera_header::X_SCALE.get(camera).min(1.0)
             }
             _ => 1.0,
         };
-        let origin = Vec3::new(camera[0], camera[1], camera[2]);
+        let origin = camera_header::ORIGIN.get(camera);
         for _ in 0..8 {
             let reach = (origin.distance(bound.0) + bound.1) / shortest;
             let margin = epsilon.max(cone * reach);

@@ -27,19 +27,28 @@ pub struct CameraMatrices {
 
 impl Scene {
     pub fn camera_matrices(&self) -> CameraMatrices {
-        let slot = |i: usize| Vec4::from_array(self.compiled.params[self.compiled.camera_slot + i]);
-        let (origin, right, up, forward) = (slot(0), slot(1), slot(2), slot(3));
-        let kind = origin.w as u32;
+        use kernel::camera_header as field;
+        let camera = self.compiled.camera_header();
+        let kind = field::KIND.get(camera) as u32;
         // The tutorial camera keeps world axes and puts its image plane at
         // z = image_plane: uv = x * image_plane / z.
         let (basis, x_scale, y_scale) = if kind == kernel::TRACE_CAMERA_TUTORIAL {
-            (Mat3::IDENTITY, 1.0 / right.w, 1.0 / right.w)
+            let image_plane = field::X_SCALE.get(camera);
+            (Mat3::IDENTITY, 1.0 / image_plane, 1.0 / image_plane)
         } else {
-            let basis = Mat3::from_cols(right.truncate(), up.truncate(), forward.truncate());
-            (basis, right.w, up.w)
+            let basis = Mat3::from_cols(
+                field::RIGHT.get(camera),
+                field::UP.get(camera),
+                field::FORWARD.get(camera),
+            );
+            (
+                basis,
+                field::X_SCALE.get(camera),
+                field::Y_SCALE.get(camera),
+            )
         };
         let world_to_camera =
-            Mat4::from_mat3(basis.transpose()) * Mat4::from_translation(-origin.truncate());
+            Mat4::from_mat3(basis.transpose()) * Mat4::from_translation(-field::ORIGIN.get(camera));
         // uv = (x / x_scale, y / y_scale) (over z for perspective), then
         // ndc = ((u + 1) / 2, (1 - v) / 2).
         let (sx, sy) = (0.5 / x_scale, -0.5 / y_scale);

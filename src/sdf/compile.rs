@@ -13,6 +13,7 @@ use std::fmt::Write as _;
 use glam::{Mat3, Vec3};
 
 use crate::scene::node::{DisplacePattern, Node, Profile, ScaleFactor};
+use crate::shader::kernel::{camera_header, light_header, material_header, shading_header};
 use crate::shader::Segment;
 
 /// Parameter slots (vec4s) a scene may use: the 64 KiB every Vulkan device
@@ -130,18 +131,19 @@ pub struct UserSource {
     pub text: String,
 }
 
-/// What shading needs from the scene, packed after the tree's parameters.
+/// What shading needs from the scene, packed after the tree's parameters:
+/// the headers of shaders/interface.wgsl.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ShadingInputs {
-    /// The camera's four slots (see `Camera::slots`).
-    pub camera: [[f32; 4]; 4],
+    /// The camera's header (see `Camera::slots`).
+    pub camera: [[f32; 4]; camera_header::SLOTS],
     /// Background, ambient, fog, shadow and AO settings (see `Shading::slots`).
     pub settings: Vec<[f32; 4]>,
-    /// The two material slots of primitives that name no material.
-    pub default_material: [[f32; 4]; 2],
-    pub materials: Vec<(String, [[f32; 4]; 2])>,
-    /// Two slots per light (see `Light::slots`).
-    pub lights: Vec<[[f32; 4]; 2]>,
+    /// The material header of primitives that name no material.
+    pub default_material: [[f32; 4]; material_header::SLOTS],
+    pub materials: Vec<(String, [[f32; 4]; material_header::SLOTS])>,
+    /// A header per light (see `Light::slots`).
+    pub lights: Vec<[[f32; 4]; light_header::SLOTS]>,
 }
 
 /// A compiled scene: what the kernel needs beside its fixed sources.
@@ -152,8 +154,8 @@ pub struct CompiledScene {
     /// Object names by id (primitives in tree order; unnamed ones get
     /// `<type><index>`).
     pub objects: Vec<String>,
-    /// First slot of the camera, the shading settings, the lights and the
-    /// per-object materials (two slots each).
+    /// First slot of the camera's header, the shading header, the lights'
+    /// and the per-object materials' headers.
     pub camera_slot: usize,
     pub shading_slot: usize,
     pub lights_slot: usize,
@@ -213,7 +215,7 @@ impl CompiledScene {
             camera: self.camera_slot,
             shading: self.shading_slot,
             lights: self.lights_slot,
-            light_count: (self.materials_slot - self.lights_slot) / 2,
+            light_count: (self.materials_slot - self.lights_slot) / light_header::SLOTS,
             materials: self.materials_slot,
         }
     }
@@ -233,6 +235,27 @@ impl CompiledScene {
             _ => return None,
         };
         Some(first + offset)
+    }
+
+    /// The camera's header in the block.
+    pub fn camera_header(&self) -> &[[f32; 4]] {
+        &self.params[self.camera_slot..][..camera_header::SLOTS]
+    }
+
+    /// The shading header in the block.
+    pub fn shading_header(&self) -> &[[f32; 4]] {
+        &self.params[self.shading_slot..][..shading_header::SLOTS]
+    }
+
+    /// Light `index`'s header in the block.
+    pub fn light_header(&self, index: usize) -> &[[f32; 4]] {
+        &self.params[self.lights_slot + light_header::SLOTS * index..][..light_header::SLOTS]
+    }
+
+    /// The material header of object `object`.
+    pub fn material_header(&self, object: usize) -> &[[f32; 4]] {
+        &self.params[self.materials_slot + material_header::SLOTS * object..]
+            [..material_header::SLOTS]
     }
 
     /// What pipelines are cached by: every source that depends on the scene.

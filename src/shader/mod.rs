@@ -1,15 +1,55 @@
-//! The kernel's WGSL sources, embedded, and their assembly with a compiled
-//! scene into one module for naga. build.rs validates the same sources with a
-//! stand-in scene, so a kernel that does not compile never ships.
+//! The kernel's WGSL sources, embedded, their reflection (build.rs's), the
+//! typed fields of the scene headers they declare, and their assembly with
+//! a scene's segments into one module for naga. build.rs validates the same
+//! sources with a stand-in scene, so a kernel that does not compile never
+//! ships.
 
 mod naga_compile;
 
 pub use naga_compile::{compile, error_at, global_names, validate, Compiled, Segment, ShaderError};
 
 /// Reflection of the kernel written by build.rs: entry point, workgroup size,
-/// push-constant layout and the WGSL's named `u32` constants.
+/// push-constant layout, the WGSL's named `u32` constants, the header
+/// loaders and one module per header of shaders/interface.wgsl
+/// (`camera_header`, `shading_header`, `light_header`, `material_header`)
+/// with a typed field per member and the header's size in slots.
 pub mod kernel {
     include!(concat!(env!("OUT_DIR"), "/shaders.rs"));
+}
+
+/// An `f32` member of a scene header: its vec4 slot in the header and its
+/// component there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ScalarField {
+    pub slot: usize,
+    pub component: usize,
+}
+
+impl ScalarField {
+    pub fn get(self, header: &[[f32; 4]]) -> f32 {
+        header[self.slot][self.component]
+    }
+
+    pub fn set(self, header: &mut [[f32; 4]], value: f32) {
+        header[self.slot][self.component] = value;
+    }
+}
+
+/// A `vec3<f32>` member of a scene header: its slot and first component.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Vec3Field {
+    pub slot: usize,
+    pub component: usize,
+}
+
+impl Vec3Field {
+    pub fn get(self, header: &[[f32; 4]]) -> glam::Vec3 {
+        glam::Vec3::from_slice(&header[self.slot][self.component..self.component + 3])
+    }
+
+    pub fn set(self, header: &mut [[f32; 4]], value: impl Into<[f32; 3]>) {
+        header[self.slot][self.component..self.component + 3].copy_from_slice(&value.into());
+    }
 }
 
 /// The SDF catalogue and combinators, ahead of the scene's code.
@@ -23,6 +63,13 @@ const LIBRARY: [(&str, &str); 2] = [
         include_str!("../../shaders/lib/scene_ops.wgsl"),
     ),
 ];
+
+const INTERFACE: (&str, &str) = (
+    "shaders/interface.wgsl",
+    include_str!("../../shaders/interface.wgsl"),
+);
+
+const LOADERS: (&str, &str) = ("<header loaders>", kernel::TRACE_HEADER_LOADERS);
 
 const TRACE: (&str, &str) = (
     "shaders/trace.wgsl",
@@ -42,11 +89,11 @@ pub fn library() -> Vec<Segment> {
 }
 
 /// The whole kernel: library, then `scene` (the compiler's output and any user
-/// files), then the tracer.
+/// files), then the headers, their loaders and the tracer.
 pub fn kernel_segments(scene: Vec<Segment>) -> Vec<Segment> {
     let mut segments = library();
     segments.extend(scene);
-    segments.push(segment(TRACE));
+    segments.extend([INTERFACE, LOADERS, TRACE].map(segment));
     segments
 }
 
@@ -61,9 +108,10 @@ pub fn segments_key(segments: &[Segment]) -> String {
 /// The whole kernel with a frame's push-constant values baked in: every
 /// read of `params.M` for M in `members` reads the constant `baked_params`,
 /// `constructor` (a `Params(...)` expression), so the driver sees literals
-/// and folds what depends on them. The tracer's reads of the scene's
-/// constant block at an index for which `varies` holds (`SCENE_CAMERA + 1u`,
-/// a slot an animation changes) read the buffer instead.
+/// and folds what depends on them. The header loaders' reads of the
+/// scene's constant block at an index for which `varies` holds
+/// (`SCENE_CAMERA + 1u`, a slot an animation changes) read the buffer
+/// instead.
 pub fn specialized_kernel_segments(
     scene: Vec<Segment>,
     constructor: &str,
@@ -76,19 +124,24 @@ pub fn specialized_kernel_segments(
         name: "<baked frame constants>".into(),
         text: format!("const baked_params = {constructor};\n"),
     });
+    segments.push(segment(INTERFACE));
+    segments.push(Segment {
+        name: LOADERS.0.to_owned(),
+        text: bake_header_reads(LOADERS.1, varies),
+    });
     segments.push(Segment {
         name: TRACE.0.to_owned(),
-        text: bake_header_reads(&bake_params(TRACE.1, members), varies),
+        text: bake_params(TRACE.1, members),
     });
     segments
 }
 
-/// `trace` with each `scene_params[INDEX]` for which `varies(INDEX)` holds
+/// `loaders` with each `scene_params[INDEX]` for which `varies(INDEX)` holds
 /// read through `scene_param_at`, from the block's buffer.
-fn bake_header_reads(trace: &str, mut varies: impl FnMut(&str) -> bool) -> String {
+fn bake_header_reads(loaders: &str, mut varies: impl FnMut(&str) -> bool) -> String {
     const READ: &str = "scene_params[";
-    let mut out = String::with_capacity(trace.len());
-    let mut rest = trace;
+    let mut out = String::with_capacity(loaders.len());
+    let mut rest = loaders;
     while let Some(at) = rest.find(READ) {
         out.push_str(&rest[..at]);
         let after = &rest[at + READ.len()..];
@@ -137,16 +190,18 @@ mod tests {
 
     /// A specialised kernel of an animated scene reads the varying camera
     /// and shading slots from the buffer only if every constant-block read
-    /// of the tracer names its slot in a way `header_slot` resolves.
+    /// of the header loaders names its slot in a way `header_slot` resolves,
+    /// and the tracer reads the block through them alone.
     #[test]
     fn every_header_read_of_the_tracer_resolves_to_a_slot() {
+        assert!(!TRACE.1.contains("scene_params"));
         let scene = crate::scene::Scene::parse(
             "version = 1\n[object]\ntype = \"sphere\"\nradius = 1.0\n",
             "t.toml",
         )
         .unwrap();
         let mut indices = Vec::new();
-        bake_header_reads(TRACE.1, |index| {
+        bake_header_reads(LOADERS.1, |index| {
             indices.push(index.to_owned());
             false
         });
@@ -154,10 +209,10 @@ mod tests {
         for index in &indices {
             assert!(
                 scene.compiled.header_slot(index).is_some(),
-                "trace.wgsl reads scene_params[{index}]"
+                "the loaders read scene_params[{index}]"
             );
         }
-        let all = bake_header_reads(TRACE.1, |_| true);
+        let all = bake_header_reads(LOADERS.1, |_| true);
         assert!(!all.contains("scene_params["));
         assert!(all.contains("scene_param_at(SCENE_CAMERA + 1u)"));
     }

@@ -1,0 +1,155 @@
+//! Kernel assembly: a scene's WGSL — its feature constants, its user files
+//! and the code sdf/compile.rs generates for its field — put together with
+//! the kernel's fixed sources (shader/) into the one module naga compiles,
+//! generic or specialised with a frame's values baked in. The scene
+//! describes; this is where the kernel is built from that description, so
+//! scene/ knows nothing of the kernel's segments and shader/ nothing of
+//! scenes (build.rs shares shader/'s naga code, which must not depend on them).
+
+use std::fmt::Write as _;
+
+use crate::scene::{NormalMethod, Scene, ShadingModel, Tracer};
+use crate::shader::{self, kernel, Compiled, Segment, ShaderError};
+
+/// The segment declaring the `FEATURE_*` constants trace.wgsl reads: which
+/// tracer, shading model, normal estimate and optional passes (shadows,
+/// occlusion, fog, supersampling) the scene uses, as WGSL constants so the
+/// driver's compiler drops the code of every feature the scene leaves off.
+/// On lavapipe a kernel carrying all of it unused ran the tutorial's stage
+/// at a third of the speed.
+pub fn features(scene: &Scene) -> Segment {
+    let shading = &scene.file.shading;
+    let model = match shading.model {
+        ShadingModel::Flat => kernel::TRACE_SHADING_FLAT,
+        ShadingModel::Normals => kernel::TRACE_SHADING_NORMALS,
+        ShadingModel::TutorialDiffuse => kernel::TRACE_SHADING_TUTORIAL_DIFFUSE,
+        ShadingModel::Lit => kernel::TRACE_SHADING_LIT,
+    };
+    let normals = match shading.normals {
+        NormalMethod::Tetrahedron => kernel::TRACE_NORMALS_TETRAHEDRON,
+        NormalMethod::Central => kernel::TRACE_NORMALS_CENTRAL,
+    };
+    let tracer = match scene.file.render.tracer {
+        Tracer::Exact => kernel::TRACE_TRACER_EXACT,
+        Tracer::Enhanced => kernel::TRACE_TRACER_ENHANCED,
+    };
+    let mut text = String::new();
+    writeln!(text, "const FEATURE_TRACER: u32 = {tracer}u;").unwrap();
+    writeln!(text, "const FEATURE_SHADING: u32 = {model}u;").unwrap();
+    writeln!(text, "const FEATURE_NORMALS: u32 = {normals}u;").unwrap();
+    for (name, on) in [
+        ("SHADOWS", shading.shadows.is_some()),
+        ("AO", shading.ao.is_some()),
+        ("FOG", shading.fog.is_some()),
+        ("SUPERSAMPLING", scene.file.render.spp > 1),
+    ] {
+        writeln!(text, "const FEATURE_{name}: bool = {on};").unwrap();
+    }
+    Segment {
+        name: "<kernel features>".into(),
+        text,
+    }
+}
+
+/// What compiled kernels are cached by: every source that depends on the
+/// scene, so scenes differing only in numbers share one.
+pub fn structure_key(scene: &Scene) -> String {
+    let features = features(scene);
+    format!(
+        "// {}\n{}{}",
+        features.name,
+        features.text,
+        scene.compiled.structure_key()
+    )
+}
+
+/// Every shader segment of `scene`'s kernel, ready for naga: library,
+/// features, user files and generated code, headers, tracer.
+pub fn segments(scene: &Scene) -> Vec<Segment> {
+    let mut segments = vec![features(scene)];
+    segments.extend(scene.compiled.segments());
+    shader::kernel_segments(segments)
+}
+
+/// Compiles the whole kernel for `scene`, as `vkmarch check` does.
+pub fn compile(scene: &Scene) -> Result<Compiled, ShaderError> {
+    shader::compile(&segments(scene))
+}
+
+/// The scene's segments (features, user files, generated code) with its
+/// parameters baked in but for the `varying` slots; `None` if the block
+/// cannot be baked. With the frame's push constants they key a
+/// specialised kernel, which `specialized` builds.
+pub fn specialized_scene_segments(scene: &Scene, varying: &[bool]) -> Option<Vec<Segment>> {
+    let mut segments = vec![features(scene)];
+    segments.extend(scene.compiled.specialized_segments(varying)?);
+    Some(segments)
+}
+
+/// The whole specialised kernel of `scene` from its `specialized_scene_segments`:
+/// the push-constant `members` read from `constructor` (a `Params(...)`
+/// expression), and the header slots that `varying` marks read from the
+/// block's buffer.
+pub fn specialized(
+    scene: &Scene,
+    scene_segments: Vec<Segment>,
+    varying: &[bool],
+    constructor: &str,
+    members: &[&str],
+) -> Vec<Segment> {
+    let varies = |index: &str| {
+        scene
+            .compiled
+            .header_slot(index)
+            .is_some_and(|slot| varying.get(slot).copied().unwrap_or(false))
+    };
+    shader::specialized_kernel_segments(scene_segments, constructor, members, varies)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Tracer;
+    use crate::shader::kernel;
+
+    #[test]
+    fn features_follow_the_scene_and_key_the_cache() {
+        let text = "version = 1\n[shading]\nmodel = \"lit\"\nao = { taps = 3 }\n[object]\ntype = \"sphere\"\nradius = 1.0\n";
+        let scene = Scene::parse(text, "t.toml").unwrap();
+        let text = features(&scene).text;
+        assert!(text.contains(&format!(
+            "FEATURE_SHADING: u32 = {}u",
+            kernel::TRACE_SHADING_LIT
+        )));
+        assert!(text.contains("FEATURE_AO: bool = true;"));
+        assert!(text.contains("FEATURE_SHADOWS: bool = false;"));
+        assert!(text.contains("FEATURE_SUPERSAMPLING: bool = false;"));
+        let sampled = scene.clone().with_sampling(Some(4), None).unwrap();
+        assert_ne!(structure_key(&scene), structure_key(&sampled));
+        assert!(features(&sampled)
+            .text
+            .contains("FEATURE_SUPERSAMPLING: bool = true;"));
+        let more = sampled.clone().with_sampling(Some(9), None).unwrap();
+        assert_eq!(structure_key(&more), structure_key(&sampled));
+
+        assert!(text.contains(&format!(
+            "FEATURE_TRACER: u32 = {}u",
+            kernel::TRACE_TRACER_ENHANCED
+        )));
+        let exact = scene
+            .clone()
+            .with_tracer(Some(Tracer::Exact), None, None)
+            .unwrap();
+        assert!(features(&exact).text.contains(&format!(
+            "FEATURE_TRACER: u32 = {}u",
+            kernel::TRACE_TRACER_EXACT
+        )));
+        assert_ne!(structure_key(&exact), structure_key(&scene));
+        // The tracer's numbers are push constants: no new kernel.
+        let relaxed = scene
+            .clone()
+            .with_tracer(None, Some(1.2), Some(0.0))
+            .unwrap();
+        assert_eq!(structure_key(&relaxed), structure_key(&scene));
+    }
+}

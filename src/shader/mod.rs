@@ -108,10 +108,11 @@ pub fn segments_key(segments: &[Segment]) -> String {
 /// The whole kernel with a frame's push-constant values baked in: every
 /// read of `params.M` for M in `members` reads the constant `baked_params`,
 /// `constructor` (a `Params(...)` expression), so the driver sees literals
-/// and folds what depends on them. The header loaders' reads of the
-/// scene's constant block at an index for which `varies` holds
-/// (`SCENE_CAMERA + 1u`, a slot an animation changes) read the buffer
-/// instead.
+/// and folds what depends on them. The tracer's calls of the single
+/// headers' loaders (`scene_camera()`) become the constructors they return,
+/// reading the scene's constant block in place, and its reads at an index
+/// for which `varies` holds (`SCENE_CAMERA + 1u`, a slot an animation
+/// changes) read the buffer instead.
 pub fn specialized_kernel_segments(
     scene: Vec<Segment>,
     constructor: &str,
@@ -124,24 +125,30 @@ pub fn specialized_kernel_segments(
         name: "<baked frame constants>".into(),
         text: format!("const baked_params = {constructor};\n"),
     });
-    segments.push(segment(INTERFACE));
-    segments.push(Segment {
-        name: LOADERS.0.to_owned(),
-        text: bake_header_reads(LOADERS.1, varies),
-    });
+    segments.extend([INTERFACE, LOADERS].map(segment));
     segments.push(Segment {
         name: TRACE.0.to_owned(),
-        text: bake_params(TRACE.1, members),
+        text: bake_header_reads(&inline_loaders(&bake_params(TRACE.1, members)), varies),
     });
     segments
 }
 
-/// `loaders` with each `scene_params[INDEX]` for which `varies(INDEX)` holds
+/// `trace` with each call of a single header's loader replaced by the
+/// constructor it returns.
+fn inline_loaders(trace: &str) -> String {
+    kernel::TRACE_INLINE_LOADERS
+        .iter()
+        .fold(trace.to_owned(), |text, (call, read)| {
+            text.replace(call, read)
+        })
+}
+
+/// `trace` with each `scene_params[INDEX]` for which `varies(INDEX)` holds
 /// read through `scene_param_at`, from the block's buffer.
-fn bake_header_reads(loaders: &str, mut varies: impl FnMut(&str) -> bool) -> String {
+fn bake_header_reads(trace: &str, mut varies: impl FnMut(&str) -> bool) -> String {
     const READ: &str = "scene_params[";
-    let mut out = String::with_capacity(loaders.len());
-    let mut rest = loaders;
+    let mut out = String::with_capacity(trace.len());
+    let mut rest = trace;
     while let Some(at) = rest.find(READ) {
         out.push_str(&rest[..at]);
         let after = &rest[at + READ.len()..];
@@ -190,18 +197,20 @@ mod tests {
 
     /// A specialised kernel of an animated scene reads the varying camera
     /// and shading slots from the buffer only if every constant-block read
-    /// of the header loaders names its slot in a way `header_slot` resolves,
-    /// and the tracer reads the block through them alone.
+    /// of the tracer (its header loaders inlined) names its slot in a way
+    /// `header_slot` resolves, and the tracer reads the block through the
+    /// loaders alone.
     #[test]
     fn every_header_read_of_the_tracer_resolves_to_a_slot() {
         assert!(!TRACE.1.contains("scene_params"));
+        let trace = inline_loaders(TRACE.1);
         let scene = crate::scene::Scene::parse(
             "version = 1\n[object]\ntype = \"sphere\"\nradius = 1.0\n",
             "t.toml",
         )
         .unwrap();
         let mut indices = Vec::new();
-        bake_header_reads(LOADERS.1, |index| {
+        bake_header_reads(&trace, |index| {
             indices.push(index.to_owned());
             false
         });
@@ -209,10 +218,10 @@ mod tests {
         for index in &indices {
             assert!(
                 scene.compiled.header_slot(index).is_some(),
-                "the loaders read scene_params[{index}]"
+                "trace.wgsl reads scene_params[{index}]"
             );
         }
-        let all = bake_header_reads(LOADERS.1, |_| true);
+        let all = bake_header_reads(&trace, |_| true);
         assert!(!all.contains("scene_params["));
         assert!(all.contains("scene_param_at(SCENE_CAMERA + 1u)"));
     }

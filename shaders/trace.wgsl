@@ -6,7 +6,7 @@
 // The scene's field, `scene_map(p) -> vec2(distance, object id)`, and its
 // parameter block come from the scene compiler (src/sdf/compile.rs) and are
 // compiled together with this file and shaders/lib/, after the scene's
-// FEATURE_* constants (src/scene/features.rs), which let the driver drop the
+// FEATURE_* constants (src/assembly.rs), which let the driver drop the
 // code of every feature the scene leaves off. The camera, shading, lights
 // and materials in that block are the headers of shaders/interface.wgsl,
 // read through the loaders build.rs writes. src/cpu/mod.rs is its Rust

@@ -536,7 +536,7 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
             .as_ref()
             .map(|_| vkmarch::shader::debug_file_name(&scene.source)),
     };
-    let kernel = vkmarch::shader::compile_with(&scene.kernel_segments(), &options)
+    let kernel = vkmarch::shader::compile_with(&vkmarch::assembly::segments(&scene), &options)
         .with_context(|| format!("compiling the kernel for {}", args.scene.display()))?;
     let compile_ms = started.elapsed().as_secs_f64() * 1e3;
     if let Some(path) = &args.emit_spirv {
@@ -553,7 +553,7 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     }
     let mut out = String::new();
     if args.emit_wgsl {
-        return print_out(&vkmarch::shader::source(&scene.kernel_segments()));
+        return print_out(&vkmarch::shader::source(&vkmarch::assembly::segments(&scene)));
     }
     let compiled = &scene.compiled;
     outln!(out, "{}: ok", args.scene.display());

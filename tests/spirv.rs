@@ -39,7 +39,7 @@ fn every_example_kernel_passes_spirv_val() {
     scenes.push("benches/stress.toml".into());
     assert!(scenes.len() > 15, "{scenes:?}");
     for scene in &scenes {
-        let kernel = common::load_scene(scene).compile_kernel().unwrap();
+        let kernel = vkmarch::assembly::compile(&common::load_scene(scene)).unwrap();
         let path = dir.join("kernel.spv");
         let bytes: Vec<u8> = kernel
             .words()
@@ -137,9 +137,7 @@ fn emitted_spirv_names_the_wgsl_and_cites_the_emitted_lines() {
     assert!(output.status.success(), "{output:?}");
 
     let plain = dir.join("plain.spv");
-    let kernel = common::load_scene("examples/lit.toml")
-        .compile_kernel()
-        .unwrap();
+    let kernel = vkmarch::assembly::compile(&common::load_scene("examples/lit.toml")).unwrap();
     let bytes: Vec<u8> = kernel
         .words()
         .iter()

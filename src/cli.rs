@@ -33,6 +33,10 @@ macro_rules! outln {
     }};
 }
 
+// After the macro, which they use.
+mod devices;
+mod watch;
+
 /// Writes `text` to stdout. A reader that has gone away (`vkmarch check
 /// scene.toml | head -1`) ends the output quietly, as it would a C program
 /// killed by SIGPIPE, instead of making `println!` panic.
@@ -75,8 +79,12 @@ pub enum Command {
     /// Render the jobs of a TOML manifest in one process, sharing one device
     /// and its compiled pipelines; each job's keys are `render`'s flags.
     Batch(BatchArgs),
-    /// List Vulkan devices with their type, driver and API version.
-    Devices,
+    /// List Vulkan devices with their type, driver and API version; with
+    /// --verbose or --json, their compute limits, memory and extensions.
+    Devices(devices::DevicesArgs),
+    /// Render a scene, then render it again whenever the scene or its WGSL
+    /// files change, until Ctrl-C; the output is replaced only by a good render.
+    Watch(Box<watch::WatchArgs>),
     /// Run the benchmark suite: fixed cases on the GPU, end to end, and against the CPU reference and the GL peer.
     Bench(BenchArgs),
     /// Parse a scene and compile its kernel, without a GPU.
@@ -319,7 +327,8 @@ impl Cli {
                 signals::install()?;
                 batch::run(self, args)?
             }
-            Command::Devices => Some(self.devices()?),
+            Command::Devices(args) => Some(devices::run(self, args)?),
+            Command::Watch(args) => Some(watch::run(self, args)?),
             Command::Bench(args) => Some(self.bench(args)?),
             Command::Check(args) => return check(args),
             Command::Inspect(args) => {
@@ -354,33 +363,6 @@ impl Cli {
         let mut session = self.new_session(plan.options.clone())?;
         execute(&mut session, &plan, progress).map_err(|failed| failed.error)?;
         Ok(Some(session.instance))
-    }
-
-    fn devices(&self) -> anyhow::Result<std::sync::Arc<Instance>> {
-        let instance = Instance::new(&self.instance_options()).context("cannot start Vulkan")?;
-        let devices = instance.devices().context("listing devices")?;
-        if devices.is_empty() {
-            bail!("no Vulkan device found; install a driver (apt-get install mesa-vulkan-drivers)");
-        }
-        let mut out = String::new();
-        for d in devices {
-            let (major, minor, patch) = d.api_version;
-            let compute = if d.compute_queue_family.is_some() {
-                ""
-            } else {
-                " (no compute queue: unusable)"
-            };
-            outln!(
-                out,
-                "{}: {} [{}] driver {} Vulkan {major}.{minor}.{patch}{compute}",
-                d.index,
-                d.name,
-                d.kind,
-                d.driver
-            );
-        }
-        print_out(&out)?;
-        Ok(instance)
     }
 
     fn bench(&self, args: &BenchArgs) -> anyhow::Result<std::sync::Arc<Instance>> {

@@ -17,7 +17,9 @@ use ash::vk;
 
 pub use command::{Commands, GpuCommand};
 pub use context::{
-    Device, DeviceInfo, DeviceKind, DeviceSelector, Instance, InstanceOptions, ValidationLog,
+    ComputeLimits, Device, DeviceDetails, DeviceInfo, DeviceKind, DeviceSelector, ExtensionSupport,
+    FeatureDetails, Instance, InstanceOptions, MemoryHeapDetails, MemoryTypeDetails,
+    QueueFamilyDetails, SubgroupDetails, ValidationLog,
 };
 pub use memory::{Buffer, MemoryLocation, StorageImage};
 pub use pipeline::{Binding, ComputePipeline, DescriptorSet, PipelineLayout};

@@ -10,7 +10,10 @@
 //! The files are watched through `notify` on their parent folders, not on
 //! the files: editors save by writing a new file and renaming it over the
 //! old one, which a watch on the old file's inode would miss. Events are
-//! debounced (a burst of writes on save is one change).
+//! debounced here, on notify's channel (a burst of writes on save is one
+//! change): notify-debouncer-mini would do it but drops the events' kinds,
+//! and the render's own reads of the scene (inotify's open and close
+//! events) must be told from writes.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -19,8 +22,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context as _};
-use notify_debouncer_mini::notify::{RecommendedWatcher, RecursiveMode};
-use notify_debouncer_mini::{new_debouncer, DebounceEventResult, Debouncer};
+use notify::{Event, EventKind, RecommendedWatcher, RecursiveMode, Watcher as _};
 
 use vkmarch::diagnostics::{Diagnostics, DiagnosticsTally, MarchSettings};
 use vkmarch::film::{Aov, AovSet};
@@ -222,19 +224,19 @@ fn absolute(path: &Path) -> PathBuf {
     std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf())
 }
 
-/// The parent folders of the inputs, watched through one debouncer.
+/// The parent folders of the inputs, watched through one `notify` watcher.
 struct FolderWatch {
-    debouncer: Debouncer<RecommendedWatcher>,
-    events: mpsc::Receiver<DebounceEventResult>,
+    watcher: RecommendedWatcher,
+    events: mpsc::Receiver<notify::Result<Event>>,
     folders: BTreeSet<PathBuf>,
 }
 
 impl FolderWatch {
     fn new() -> anyhow::Result<Self> {
         let (sender, events) = mpsc::channel();
-        let debouncer = new_debouncer(QUIET_PERIOD, sender).context("starting the file watcher")?;
+        let watcher = notify::recommended_watcher(sender).context("starting the file watcher")?;
         Ok(Self {
-            debouncer,
+            watcher,
             events,
             folders: BTreeSet::new(),
         })
@@ -244,11 +246,10 @@ impl FolderWatch {
     fn watch(&mut self, folders: BTreeSet<PathBuf>) -> anyhow::Result<()> {
         for gone in self.folders.difference(&folders) {
             // A folder deleted meanwhile is no longer watched anyway.
-            let _ = self.debouncer.watcher().unwatch(gone);
+            let _ = self.watcher.unwatch(gone);
         }
         for new in folders.difference(&self.folders) {
-            self.debouncer
-                .watcher()
+            self.watcher
                 .watch(new, RecursiveMode::NonRecursive)
                 .with_context(|| format!("watching {}", new.display()))?;
         }
@@ -256,30 +257,46 @@ impl FolderWatch {
         Ok(())
     }
 
-    /// Waits until a file of `inputs` changes (true) or a stop is asked
-    /// for (false).
+    /// Waits until a file of `inputs` changes and then stays unchanged for
+    /// `QUIET_PERIOD` (true), or a stop is asked for (false). Events that
+    /// arrived during the render count: a save then is not lost.
     fn changed(&self, inputs: &Inputs) -> anyhow::Result<bool> {
+        let mut last_change: Option<Instant> = None;
         loop {
             if vkmarch::interrupt::requested() {
                 return Ok(false);
             }
-            match self.events.recv_timeout(STOP_POLL) {
-                Ok(Ok(events)) => {
-                    if events.iter().any(|event| inputs.contains(&event.path)) {
-                        return Ok(true);
+            let wait = match last_change {
+                Some(at) => match QUIET_PERIOD.checked_sub(at.elapsed()) {
+                    Some(left) if !left.is_zero() => left.min(STOP_POLL),
+                    _ => return Ok(true),
+                },
+                None => STOP_POLL,
+            };
+            match self.events.recv_timeout(wait) {
+                Ok(Ok(event)) => {
+                    if changes(&event, inputs) {
+                        last_change = Some(Instant::now());
                     }
                 }
                 // The watcher lost events (an overflowed queue): render
                 // again rather than miss a change.
                 Ok(Err(err)) => {
                     progress::notice(&format!("vkmarch: watch: {err}; rendering again"));
-                    return Ok(true);
+                    last_change = Some(Instant::now());
                 }
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => bail!("the file watcher stopped"),
             }
         }
     }
+}
+
+/// Whether `event` changed a file of `inputs`. Reads are events too
+/// (inotify's open and close): the render's own reads of the scene must
+/// not start the next render.
+fn changes(event: &Event, inputs: &Inputs) -> bool {
+    !matches!(event.kind, EventKind::Access(_)) && event.paths.iter().any(|p| inputs.contains(p))
 }
 
 /// What one successful render did, for its summary line.

@@ -14,7 +14,7 @@ use std::process::Command;
 const DOCS: [&str; 3] = ["README.md", "RELIABILITY.md", "docs/scene-format.md"];
 
 /// Commands the docs show that this test does not run, by how they start.
-const NOT_RUN: [(&str, &str); 8] = [
+const NOT_RUN: [(&str, &str); 9] = [
     ("apt-get ", "installs packages (.ci/run does)"),
     ("cargo test", "the test suite itself"),
     ("cargo install ", "installs a tool"),
@@ -29,6 +29,10 @@ const NOT_RUN: [(&str, &str); 8] = [
         "joins the parts of a sharded render with another tool",
     ),
     ("sbatch ", "needs a Slurm cluster (tests/slurm.rs runs one)"),
+    (
+        "vkmarch watch ",
+        "runs until stopped (tests/watch.rs starts it, edits files and stops it)",
+    ),
 ];
 
 fn repo(path: &str) -> PathBuf {

@@ -154,13 +154,15 @@ fn every_documented_command_runs() {
         for (line, block) in shell_blocks(doc) {
             for command in commands(&block) {
                 let command = command.replace("cargo run --release -- ", "vkmarch ");
+                // First: `vkmarch watch` is a vkmarch command that never exits.
+                if NOT_RUN.iter().any(|(start, _)| command.starts_with(start)) {
+                    continue;
+                }
                 let runs = command.starts_with("vkmarch ")
                     || ((command.starts_with("for ") || command.starts_with("while "))
                         && command.contains("vkmarch "));
                 if !runs {
-                    if !NOT_RUN.iter().any(|(start, _)| command.starts_with(start)) {
-                        unclassified.push(format!("{doc}:{line}: {command}"));
-                    }
+                    unclassified.push(format!("{doc}:{line}: {command}"));
                     continue;
                 }
                 let output = Command::new("bash")

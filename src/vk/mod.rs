@@ -18,8 +18,9 @@ use ash::vk;
 
 pub use command::{Commands, Finished, GpuCommand};
 pub use context::{
-    Device, DeviceInfo, DeviceKind, DeviceSelector, Instance, InstanceOptions, ValidationLog,
-    LOG_TARGET,
+    ComputeLimits, Device, DeviceDetails, DeviceInfo, DeviceKind, DeviceSelector, ExtensionSupport,
+    FeatureDetails, Instance, InstanceOptions, MemoryHeapDetails, MemoryTypeDetails,
+    QueueFamilyDetails, SubgroupDetails, ValidationLog, LOG_TARGET,
 };
 pub use memory::{Buffer, MemoryLocation, StorageImage};
 pub use pipeline::{

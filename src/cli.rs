@@ -535,7 +535,9 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     }
     let mut out = String::new();
     if args.emit_wgsl {
-        return print_out(&vkmarch::shader::source(&vkmarch::assembly::segments(&scene)));
+        return print_out(&vkmarch::shader::source(&vkmarch::assembly::segments(
+            &scene,
+        )));
     }
     let compiled = &scene.compiled;
     outln!(out, "{}: ok", args.scene.display());

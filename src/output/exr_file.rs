@@ -19,7 +19,8 @@ use super::OutputError;
 use crate::film::{Aov, Frame};
 
 /// The EXR compressions `--exr-compression` offers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum ExrCompression {
     None,
     Rle,

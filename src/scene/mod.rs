@@ -167,7 +167,8 @@ const LIGHT_POINT: f32 = kernel::TRACE_LIGHT_POINT as f32;
 const LIGHT_DIRECTIONAL: f32 = kernel::TRACE_LIGHT_DIRECTIONAL as f32;
 
 /// How pixel samples are weighted into the pixel.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Filter {
     /// Samples spread over the pixel's square, weighted equally.
@@ -182,7 +183,8 @@ pub enum Filter {
 pub const MAX_SPP: u32 = 1024;
 
 /// How the primary ray marches.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case", try_from = "String")]
 pub enum Tracer {
     /// The tutorial's loop: a hit once the field is below `hit_epsilon`,
@@ -273,7 +275,8 @@ pub struct RenderSection {
 /// make dead compiled out, but a compile for every new set of values) or
 /// reads them from buffers (the generic kernel: one compile for every set
 /// of values of one structure, as a parameter sweep makes).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Specialize {
     /// Bake in every value the scene's animation leaves alone (all of a
@@ -830,7 +833,8 @@ pub enum PngTransfer {
 }
 
 /// How the beauty PNG compresses scene-linear values into [0, 1].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum ToneMap {
     /// Clipped at 1.

@@ -241,6 +241,13 @@ pub struct RenderArgs {
     #[arg(long)]
     #[serde(default)]
     pub debug_info: bool,
+    /// Trace with this WGSL kernel: a whole module as `check --emit-wgsl`
+    /// prints it (edited or not), or a tracer compiled in place of
+    /// shaders/trace.wgsl with the library and the scene's code. Its
+    /// interface must be the renderer's; only the AOVs it writes are
+    /// written (see README.md, "Command line").
+    #[arg(long, value_name = "KERNEL.wgsl")]
+    pub kernel: Option<PathBuf>,
     /// Beauty samples per pixel (overrides render.spp).
     #[arg(long, value_name = "N")]
     pub spp: Option<u32>,
@@ -403,6 +410,9 @@ impl Cli {
         let plan = plan_render(args, |name| std::env::var(name).ok())?;
         plan.remove_stale_temporaries();
         let progress = Progress::new(self.quiet, plan.frame_count(), plan.range.is_some())?;
+        for note in &plan.notes {
+            progress.note(note);
+        }
         if plan.is_empty() {
             progress.note(&plan.nothing_to_do());
             return Ok(None);
@@ -535,7 +545,9 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     }
     let mut out = String::new();
     if args.emit_wgsl {
-        return print_out(&vkmarch::shader::source(&vkmarch::assembly::segments(&scene)));
+        return print_out(&vkmarch::shader::source(&vkmarch::assembly::segments(
+            &scene,
+        )));
     }
     let compiled = &scene.compiled;
     outln!(out, "{}: ok", args.scene.display());
@@ -741,6 +753,9 @@ pub struct RenderPlan {
     /// With `--skip-existing`, why each frame to render is rendered: its
     /// number and what is missing, unreadable or different.
     pub stale: Vec<(u32, vkmarch::job::Stale)>,
+    /// What the progress output should say before rendering (AOVs a
+    /// `--kernel` does not write).
+    pub notes: Vec<String>,
     /// Every output of this shard's frames, skipped ones included.
     outputs: Vec<PathBuf>,
 }
@@ -904,7 +919,7 @@ pub fn plan_render(
             }
         })
         .transpose()?;
-    let options = RenderOptions {
+    let mut options = RenderOptions {
         tile: parse_tile(&args.tile)?,
         timeout,
         device_memory_limit,
@@ -912,6 +927,12 @@ pub fn plan_render(
         ..RenderOptions::default()
     };
     let mut request = render_request(args)?;
+    let mut notes = Vec::new();
+    if let Some(path) = &args.kernel {
+        let (kernel, note) = user_kernel(path, &mut request)?;
+        notes.extend(note);
+        options.kernel = Some(kernel);
+    }
     if let Some(time) = args.time {
         if !time.is_finite() {
             bail!("--time: must be a finite number of seconds, got {time}");
@@ -969,7 +990,46 @@ pub fn plan_render(
         skipped,
         stale,
         outputs,
+        notes,
     })
+}
+
+/// Reads `--kernel`'s file, compiles it for `request`'s scene and checks
+/// its interface before any device is touched, and narrows the request to
+/// the AOVs it writes; returns the kernel and, if it left AOVs out, a note
+/// saying which.
+fn user_kernel(
+    path: &std::path::Path,
+    request: &mut RenderRequest,
+) -> anyhow::Result<(vkmarch::render::UserKernel, Option<String>)> {
+    let kernel = vkmarch::render::UserKernel::read(path)
+        .with_context(|| format!("--kernel: cannot read {}", path.display()))?;
+    let compiled = vkmarch::shader::compile(&kernel.segments(&request.scene))
+        .map_err(|err| anyhow!("--kernel: {err}"))?;
+    vkmarch::render::check_interface(&compiled, &kernel.path).map_err(|err| anyhow!("{err}"))?;
+    let written = vkmarch::render::written_aovs(&compiled, &request.aovs);
+    let dropped: Vec<&str> = request
+        .aovs
+        .iter()
+        .filter(|aov| !written.contains(*aov))
+        .map(|aov| aov.name())
+        .collect();
+    if written.is_empty() {
+        bail!(
+            "{}: writes none of the AOVs asked for ({})",
+            kernel.path,
+            dropped.join(", ")
+        );
+    }
+    let note = (!dropped.is_empty()).then(|| {
+        format!(
+            "{} does not write {}: left out of the output",
+            kernel.path,
+            dropped.join(", ")
+        )
+    });
+    request.aovs = written;
+    Ok((kernel, note))
 }
 
 fn compare(args: &CompareArgs) -> anyhow::Result<()> {

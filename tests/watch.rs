@@ -283,3 +283,46 @@ fn watch_renders_an_exr_again_when_a_wgsl_file_changes_and_names_its_compile_err
     watch.stop();
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn watch_renders_again_when_its_kernel_changes() {
+    if !common::vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("watch-kernel");
+    std::fs::write(dir.join("scene.toml"), sphere("1.0")).unwrap();
+    let emitted = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
+        .args(["check", "scene.toml", "--emit-wgsl"])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert!(emitted.status.success());
+    let text = String::from_utf8(emitted.stdout).unwrap();
+    let kernel = dir.join("kernel.wgsl");
+    std::fs::write(&kernel, &text).unwrap();
+    let args = ["--aov", "beauty,steps", "--kernel", "kernel.wgsl"];
+    let mut watch_args = vec!["scene.toml", "-o", "out.exr"];
+    watch_args.extend(args);
+    let mut watch = Watch::start(&dir, &watch_args);
+    watch.wait_for("render 1: ", "out.exr");
+    let out = dir.join("out.exr");
+    let channels = |path: &Path| common::exr_channel_bits(&common::read_exr(path));
+    let (exr, _) = reference(&dir, "scene.toml", &args);
+    let before = channels(&out);
+    assert_eq!(before, channels(&exr), "watch's EXR differs from render's");
+
+    // Misses draw blue: the kernel compiles anew and renders again.
+    let blue = text.replace(
+        "    return shading.background;\n",
+        "    return vec3<f32>(0.0, 0.0, 1.0);\n",
+    );
+    assert_ne!(blue, text);
+    save_by_rename(&kernel, &blue);
+    watch.wait_for("render 2: ", "out.exr");
+    let after = channels(&out);
+    let (exr, _) = reference(&dir, "scene.toml", &args);
+    assert_eq!(after, channels(&exr), "watch's EXR differs from render's");
+    assert_ne!(before, after, "the edited kernel rendered the same");
+    watch.stop();
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -410,6 +410,9 @@ fn run_job(
         return Ok(report);
     }
     progress.note(&format!("{title}: rendering {}", plan.scene.display()));
+    for note in &plan.notes {
+        progress.note(&format!("{title}: {note}"));
+    }
     let session = match sessions.for_job(&plan.options, &job.name) {
         Ok(session) => session,
         Err(err) => {

@@ -32,7 +32,9 @@ use vkmarch::render::RenderOptions;
 use vkmarch::scene::SceneError;
 use vkmarch::vk::Instance;
 
-use super::{millis, parse_tile, progress, render_request, signals, Cli, RenderArgs};
+use super::{
+    millis, parse_tile, progress, render_request, signals, user_kernel, Cli, RenderArgs,
+};
 
 /// How long the files must be quiet after a change before the render
 /// starts: one editor save (write, fsync, rename) is one render.
@@ -87,6 +89,9 @@ pub struct WatchArgs {
     /// Seconds one tile may run on the GPU before that render fails.
     #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
     pub timeout: f64,
+    /// Trace with this WGSL kernel, as `render --kernel`; it is watched too.
+    #[arg(long, value_name = "KERNEL.wgsl")]
+    pub kernel: Option<PathBuf>,
 }
 
 impl WatchArgs {
@@ -114,6 +119,7 @@ impl WatchArgs {
             timeout: self.timeout,
             max_device_memory: None,
             debug_info: false,
+            kernel: self.kernel.clone(),
             spp: self.spp,
             filter: None,
             tracer: self.tracer.clone(),
@@ -176,8 +182,7 @@ fn has_extension(path: &Path, extension: &str) -> bool {
 }
 
 /// The files a render read, whose change means rendering again. Every
-/// input a render can take is added here, and only here (a `--kernel`
-/// file would be one more line in `inputs`).
+/// input a render can take is added here, and only here.
 #[derive(Debug, Default, PartialEq)]
 struct Inputs {
     files: BTreeSet<PathBuf>,
@@ -190,6 +195,7 @@ impl Inputs {
     fn of(args: &WatchArgs, last_good: &Inputs, render: &Result<Rendered, anyhow::Error>) -> Self {
         let mut files = BTreeSet::new();
         files.insert(absolute(&args.scene));
+        files.extend(args.kernel.iter().map(|kernel| absolute(kernel)));
         match render {
             Ok(rendered) => files.extend(rendered.wgsl_files.iter().map(|f| absolute(f))),
             Err(err) => {
@@ -380,6 +386,18 @@ fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Render
         }
         request.scene = request.scene.at_time(time)?;
     }
+    // Read again each time: its text keys the pipeline, so an edit compiles anew.
+    let kernel = match &args.kernel {
+        Some(path) => {
+            let (kernel, note) = user_kernel(path, &mut request)?;
+            if let Some(note) = note {
+                progress::notice(&note);
+            }
+            Some(kernel)
+        }
+        None => None,
+    };
+    session.renderer.set_kernel(kernel);
     let wgsl_files = request
         .scene
         .compiled

@@ -5,6 +5,7 @@
 //! row of tiles as a band (or assembles them into one `Frame`), so an image
 //! of any size passes through bounded memory. It never writes files.
 
+mod kernel;
 mod params;
 
 use std::collections::HashMap;
@@ -40,11 +41,17 @@ pub enum RenderError {
          shading.shadows.max_steps, or render on a GPU"
     )]
     LoopLimit { bound: u64, device: String },
+    /// A user's kernel (`RenderOptions::kernel`) declares another interface
+    /// than the renderer binds; the sentence names its file and the first
+    /// difference.
+    #[error("{0}")]
+    Interface(String),
     /// A stop was requested (SIGINT or SIGTERM) before the tile `done + 1`.
     #[error("interrupted after {done} of {total} tiles")]
     Interrupted { done: usize, total: usize },
 }
 
+pub use kernel::{check_interface, written_aovs, UserKernel, AOV_GROUPS_CONSTANT};
 use params::PushConstants;
 pub use params::{strata_columns, Tile, TileSize};
 
@@ -234,6 +241,11 @@ pub struct RenderOptions {
     /// Ask the driver to keep each kernel's statistics and internal
     /// representations, for [`Renderer::executables`].
     pub capture_executables: bool,
+    /// The user's kernel to trace with in place of shaders/trace.wgsl
+    /// (never specialised); it must match the renderer's interface
+    /// ([`check_interface`]), and a render should ask only for the AOVs it
+    /// writes ([`written_aovs`]).
+    pub kernel: Option<UserKernel>,
 }
 
 impl Default for RenderOptions {
@@ -245,6 +257,7 @@ impl Default for RenderOptions {
             pipeline_cache: 32,
             debug_info: false,
             capture_executables: false,
+            kernel: None,
         }
     }
 }
@@ -463,6 +476,23 @@ impl Renderer {
         scene: &Scene,
         frame: &PushConstants,
     ) -> Result<(String, KernelReport), RenderError> {
+        if let Some(kernel) = self.options.kernel.clone() {
+            // The kernel's text keys its pipeline, so an edited file compiles anew.
+            let key = format!(
+                "// user kernel {}\n{}{}",
+                kernel.path,
+                kernel.text,
+                crate::assembly::structure_key(scene)
+            );
+            let (key, compile) = self.prepare_kernel(key, scene, || kernel.segments(scene))?;
+            return Ok((
+                key,
+                KernelReport {
+                    specialized: false,
+                    compile,
+                },
+            ));
+        }
         let varying = scene.varying_slots();
         let specialized = scene
             .specializes()
@@ -530,6 +560,9 @@ impl Renderer {
         let compiled =
             crate::shader::compile_with(&segments(), &options).map_err(RenderError::Shader)?;
         let naga = started.elapsed();
+        if let Some(kernel) = &self.options.kernel {
+            check_interface(&compiled, &kernel.path).map_err(RenderError::Interface)?;
+        }
         if compiled.immediate_members.len() != shaders::TRACE_IMMEDIATE_MEMBERS.len()
             || compiled.immediate_size != shaders::TRACE_IMMEDIATE_SIZE
         {
@@ -565,6 +598,11 @@ impl Renderer {
             .insert(key.clone(), (Arc::new(pipeline), self.prepared));
         self.compiled += 1;
         Ok((key, Some((naga, creation))))
+    }
+
+    /// Traces later renders with `kernel` (see `RenderOptions::kernel`).
+    pub fn set_kernel(&mut self, kernel: Option<UserKernel>) {
+        self.options.kernel = kernel;
     }
 
     pub fn device(&self) -> &Arc<Device> {

@@ -8,7 +8,7 @@ mod naga_compile;
 
 pub use naga_compile::{
     compile, compile_with, error_at, global_names, source, validate, CompileOptions, Compiled,
-    Segment, ShaderError,
+    ResourceBinding, ResourceKind, Segment, ShaderError,
 };
 
 /// Reflection of the kernel written by build.rs: entry point, workgroup size,

@@ -54,6 +54,121 @@ pub struct Compiled {
     pub immediate_members: Vec<(String, u32)>,
     /// Named `u32` constants of the module.
     pub constants: Vec<(String, u32)>,
+    /// Every resource the module declares, in declaration order.
+    pub bindings: Vec<ResourceBinding>,
+    /// The global images some `textureStore` writes, by name.
+    pub stored_images: Vec<String>,
+}
+
+/// What kind of descriptor a module's resource needs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ResourceKind {
+    StorageImage,
+    StorageBuffer,
+    UniformBuffer,
+    /// Anything else (sampled images, samplers, ...), which no part of
+    /// vkmarch binds.
+    Other,
+}
+
+impl std::fmt::Display for ResourceKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::StorageImage => "a storage image",
+            Self::StorageBuffer => "a storage buffer",
+            Self::UniformBuffer => "a uniform buffer",
+            Self::Other => "a resource other than a storage image or buffer or a uniform buffer",
+        })
+    }
+}
+
+/// One `@group(G) @binding(B)` resource a module declares.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ResourceBinding {
+    pub group: u32,
+    pub binding: u32,
+    pub name: String,
+    pub kind: ResourceKind,
+}
+
+fn resource_bindings(module: &naga::Module) -> Vec<ResourceBinding> {
+    module
+        .global_variables
+        .iter()
+        .filter_map(|(_, var)| {
+            let binding = var.binding.as_ref()?;
+            let kind = match (var.space, &module.types[var.ty].inner) {
+                (naga::AddressSpace::Uniform, _) => ResourceKind::UniformBuffer,
+                (naga::AddressSpace::Storage { .. }, _) => ResourceKind::StorageBuffer,
+                (
+                    naga::AddressSpace::Handle,
+                    naga::TypeInner::Image {
+                        class: naga::ImageClass::Storage { .. },
+                        ..
+                    },
+                ) => ResourceKind::StorageImage,
+                _ => ResourceKind::Other,
+            };
+            Some(ResourceBinding {
+                group: binding.group,
+                binding: binding.binding,
+                name: var.name.clone().unwrap_or_default(),
+                kind,
+            })
+        })
+        .collect()
+}
+
+/// The names of the global images that an `ImageStore` of any function of
+/// `module` writes.
+fn stored_images(module: &naga::Module) -> Vec<String> {
+    fn visit(
+        block: &naga::Block,
+        function: &naga::Function,
+        module: &naga::Module,
+        out: &mut Vec<String>,
+    ) {
+        for statement in block.iter() {
+            match statement {
+                naga::Statement::ImageStore { image, .. } => {
+                    if let naga::Expression::GlobalVariable(var) = function.expressions[*image] {
+                        if let Some(name) = &module.global_variables[var].name {
+                            if !out.contains(name) {
+                                out.push(name.clone());
+                            }
+                        }
+                    }
+                }
+                naga::Statement::Block(inner) => visit(inner, function, module, out),
+                naga::Statement::If { accept, reject, .. } => {
+                    visit(accept, function, module, out);
+                    visit(reject, function, module, out);
+                }
+                naga::Statement::Switch { cases, .. } => {
+                    for case in cases {
+                        visit(&case.body, function, module, out);
+                    }
+                }
+                naga::Statement::Loop {
+                    body, continuing, ..
+                } => {
+                    visit(body, function, module, out);
+                    visit(continuing, function, module, out);
+                }
+                _ => {}
+            }
+        }
+    }
+    let mut out = Vec::new();
+    let functions = module
+        .functions
+        .iter()
+        .map(|(_, f)| f)
+        .chain(module.entry_points.iter().map(|e| &e.function));
+    for function in functions {
+        visit(&function.body, function, module, &mut out);
+    }
+    out
 }
 
 impl Compiled {
@@ -258,6 +373,8 @@ pub fn compile_with(
             }
         })
         .collect();
+    let bindings = resource_bindings(&module);
+    let stored_images = stored_images(&module);
     let (module, info) = naga::back::pipeline_constants::process_overrides(
         &module,
         &info,
@@ -360,5 +477,7 @@ pub fn compile_with(
         immediate_size,
         immediate_members,
         constants,
+        bindings,
+        stored_images,
     })
 }

@@ -1,0 +1,231 @@
+//! A user's kernel in place of shaders/trace.wgsl (`render --kernel`), and
+//! the check, by reflection of what it declares, that its interface is the
+//! one the renderer binds: a kernel that reads a buffer the renderer does
+//! not bind, or a push-constant block of another layout, would read garbage
+//! or be refused by the driver, so it is refused here with the first
+//! mismatch named.
+
+use crate::film::AovSet;
+use crate::scene::Scene;
+use crate::shader::{kernel as shaders, Compiled, ResourceKind, Segment};
+
+/// The constant a kernel may declare to say which AOV groups it writes
+/// (`AOV_GROUP_*` bits of trace.wgsl); absent, it writes every group.
+pub const AOV_GROUPS_CONSTANT: &str = "KERNEL_AOV_GROUPS";
+
+/// What the renderer binds, as (group, binding, kind, trace.wgsl's name).
+const RENDERER_BINDINGS: [(u32, u32, ResourceKind, &str); 4] = [
+    (0, 0, ResourceKind::StorageImage, "beauty"),
+    (0, 1, ResourceKind::StorageBuffer, "aovs"),
+    (0, 2, ResourceKind::UniformBuffer, "scene_params"),
+    (0, 3, ResourceKind::StorageBuffer, "scene_fields"),
+];
+
+/// A kernel read from a user's file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UserKernel {
+    /// The file it was read from, for messages.
+    pub path: String,
+    pub text: String,
+}
+
+impl UserKernel {
+    pub fn read(path: &std::path::Path) -> std::io::Result<Self> {
+        Ok(Self {
+            path: path.display().to_string(),
+            text: std::fs::read_to_string(path)?,
+        })
+    }
+
+    /// Whether the file is a whole module as `check --emit-wgsl` prints it
+    /// (it opens with a `// ---- NAME ----` segment line), compiled as it
+    /// is; otherwise it is a tracer, compiled in place of shaders/trace.wgsl
+    /// after the library, the scene's code, the headers and their loaders.
+    pub fn is_whole_module(&self) -> bool {
+        self.text.starts_with("// ---- ")
+    }
+
+    /// The segments naga compiles for a render of `scene`.
+    pub fn segments(&self, scene: &Scene) -> Vec<Segment> {
+        let own = Segment {
+            name: self.path.clone(),
+            text: self.text.clone(),
+        };
+        if self.is_whole_module() {
+            return vec![own];
+        }
+        let mut segments = crate::assembly::segments(scene);
+        let trace = segments
+            .last_mut()
+            .expect("a kernel's segments end with the tracer");
+        *trace = own;
+        segments
+    }
+}
+
+/// The first way `compiled` (read from `file`) differs from the interface
+/// the renderer binds and pushes, as a sentence naming `file`.
+pub fn check_interface(compiled: &Compiled, file: &str) -> Result<(), String> {
+    if compiled.entry_point != shaders::TRACE_ENTRY_POINT {
+        return Err(format!(
+            "{file}: the entry point is {:?}; the renderer dispatches {:?}",
+            compiled.entry_point,
+            shaders::TRACE_ENTRY_POINT
+        ));
+    }
+    if compiled.workgroup_size != shaders::TRACE_WORKGROUP_SIZE {
+        let [x, y, z] = compiled.workgroup_size;
+        let [ex, ey, ez] = shaders::TRACE_WORKGROUP_SIZE;
+        return Err(format!(
+            "{file}: the workgroup size is ({x}, {y}, {z}); the renderer dispatches ({ex}, {ey}, {ez})"
+        ));
+    }
+    for binding in &compiled.bindings {
+        let expected = RENDERER_BINDINGS
+            .iter()
+            .find(|(group, index, _, _)| *group == binding.group && *index == binding.binding);
+        let Some((_, _, kind, name)) = expected else {
+            return Err(format!(
+                "{file}: binding {} of group {} ({}) is not one the renderer binds",
+                binding.binding, binding.group, binding.name
+            ));
+        };
+        if *kind != binding.kind {
+            return Err(format!(
+                "{file}: binding {} of group {} is {}; the renderer binds {kind} ({name})",
+                binding.binding, binding.group, binding.kind
+            ));
+        }
+    }
+    if compiled.immediate_size != shaders::TRACE_IMMEDIATE_SIZE {
+        return Err(format!(
+            "{file}: the var<immediate> block is {} bytes; the renderer pushes {}",
+            compiled.immediate_size,
+            shaders::TRACE_IMMEDIATE_SIZE
+        ));
+    }
+    let expected = shaders::TRACE_IMMEDIATE_MEMBERS;
+    for (index, (name, offset)) in expected.iter().enumerate() {
+        match compiled.immediate_members.get(index) {
+            Some((member, at)) if member == name && at == offset => {}
+            Some((member, at)) => {
+                return Err(format!(
+                    "{file}: member {index} of the var<immediate> block is {member} at byte {at}; the renderer pushes {name} at byte {offset}"
+                ))
+            }
+            None => {
+                return Err(format!(
+                    "{file}: the var<immediate> block ends before member {index}; the renderer pushes {name} at byte {offset}"
+                ))
+            }
+        }
+    }
+    if compiled.immediate_members.len() != expected.len() {
+        return Err(format!(
+            "{file}: the var<immediate> block has {} members; the renderer pushes {}",
+            compiled.immediate_members.len(),
+            expected.len()
+        ));
+    }
+    Ok(())
+}
+
+/// The AOV groups `compiled` writes: its `KERNEL_AOV_GROUPS`, or every
+/// group; the beauty only if it stores into the `beauty` image.
+fn written_groups(compiled: &Compiled) -> u32 {
+    let declared = compiled
+        .constants
+        .iter()
+        .find(|(name, _)| name == AOV_GROUPS_CONSTANT)
+        .map_or(u32::MAX, |(_, bits)| *bits);
+    let beauty = if compiled.stored_images.iter().any(|name| name == "beauty") {
+        shaders::TRACE_AOV_GROUP_BEAUTY
+    } else {
+        0
+    };
+    (declared & !shaders::TRACE_AOV_GROUP_BEAUTY) | (declared & beauty)
+}
+
+/// Of `requested`, the AOVs `compiled` writes: those of the first plane
+/// (steps, termination, t, residual), which every kernel must write, and
+/// those of the groups it writes.
+pub fn written_aovs(compiled: &Compiled, requested: &AovSet) -> AovSet {
+    let groups = written_groups(compiled);
+    AovSet::new(requested.iter().filter(|aov| {
+        let group = super::aov_groups(&AovSet::new([*aov]));
+        group & groups == group
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::film::Aov;
+
+    const TRACE: &str = include_str!("../../shaders/trace.wgsl");
+
+    fn kernel(source: &str) -> Compiled {
+        let scene = Scene::parse(
+            "version = 1\n[object]\ntype = \"sphere\"\nradius = 1.0\n",
+            "t.toml",
+        )
+        .unwrap();
+        let user = UserKernel {
+            path: "KERNEL.wgsl".into(),
+            text: source.into(),
+        };
+        assert!(!user.is_whole_module());
+        crate::shader::compile(&user.segments(&scene)).unwrap()
+    }
+
+    #[test]
+    fn the_shipped_tracer_matches_and_writes_everything() {
+        let compiled = kernel(TRACE);
+        check_interface(&compiled, "KERNEL.wgsl").unwrap();
+        assert_eq!(written_aovs(&compiled, &AovSet::all()), AovSet::all());
+    }
+
+    #[test]
+    fn the_first_mismatch_is_named() {
+        let unknown = kernel(&TRACE.replace("@binding(1)", "@binding(5)"));
+        assert_eq!(
+            check_interface(&unknown, "KERNEL.wgsl").unwrap_err(),
+            "KERNEL.wgsl: binding 5 of group 0 (aovs) is not one the renderer binds"
+        );
+        let swapped = kernel(
+            &TRACE
+                .replace("@binding(0)", "@binding(X)")
+                .replace("@binding(1)", "@binding(0)")
+                .replace("@binding(X)", "@binding(1)"),
+        );
+        assert_eq!(
+            check_interface(&swapped, "KERNEL.wgsl").unwrap_err(),
+            "KERNEL.wgsl: binding 1 of group 0 is a storage image; the renderer binds a storage buffer (aovs)"
+        );
+        let wide = kernel(&TRACE.replace("@workgroup_size(8, 8, 1)", "@workgroup_size(16, 8, 1)"));
+        assert_eq!(
+            check_interface(&wide, "KERNEL.wgsl").unwrap_err(),
+            "KERNEL.wgsl: the workgroup size is (16, 8, 1); the renderer dispatches (8, 8, 1)"
+        );
+    }
+
+    #[test]
+    fn a_kernel_writes_the_groups_it_declares_and_the_beauty_it_stores() {
+        let fewer = format!(
+            "const KERNEL_AOV_GROUPS: u32 = AOV_GROUP_SURFACE | AOV_GROUP_BEAUTY;\n{}",
+            TRACE.replace("textureStore(beauty, vec2<i32>(id), color);", "_ = color;")
+        );
+        let compiled = kernel(&fewer);
+        assert!(compiled.stored_images.is_empty());
+        let written = written_aovs(&compiled, &AovSet::all());
+        assert!(written.contains(Aov::Normal) && written.contains(Aov::Steps));
+        assert!(written.contains(Aov::Depth) && written.contains(Aov::Residual));
+        assert!(!written.contains(Aov::Beauty) && !written.contains(Aov::Position));
+        assert!(!written.contains(Aov::Cryptomatte));
+        let beauty_only = kernel(&format!(
+            "const KERNEL_AOV_GROUPS: u32 = AOV_GROUP_BEAUTY;\n{TRACE}"
+        ));
+        let written = written_aovs(&beauty_only, &AovSet::new([Aov::Beauty, Aov::Normal]));
+        assert_eq!(written, AovSet::new([Aov::Beauty]));
+    }
+}

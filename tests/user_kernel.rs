@@ -1,0 +1,166 @@
+//! `render --kernel`: the module `check --emit-wgsl` prints, fed back
+//! unedited, renders the very file a plain render writes; edited, it
+//! renders what the edit says; a kernel whose interface differs from the
+//! renderer's fails on one line naming the file and the first mismatch.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+const SCENE: &str = "examples/seed/flat.toml";
+const SIZE: &[&str] = &["--width", "48", "--height", "32"];
+
+fn vkmarch(args: &[&str]) -> Output {
+    let output = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env_remove("VKMARCH_VALIDATE")
+        .output()
+        .expect("the binary runs");
+    common::assert_no_validation_messages(args, &output);
+    output
+}
+
+fn render(out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["--validate", "render", SCENE, "-o", out.to_str().unwrap()];
+    args.extend(SIZE);
+    args.extend(extra);
+    vkmarch(&args)
+}
+
+fn emitted(dir: &Path) -> String {
+    let output = vkmarch(&["check", SCENE, "--emit-wgsl"]);
+    assert!(output.status.success());
+    let text = String::from_utf8(output.stdout).unwrap();
+    std::fs::write(dir.join("emitted.wgsl"), &text).unwrap();
+    text
+}
+
+fn channel<'a>(channels: &'a [(String, Vec<u32>)], name: &str) -> &'a [u32] {
+    &channels.iter().find(|(n, _)| n == name).unwrap().1
+}
+
+#[test]
+fn an_emitted_kernel_renders_as_is_and_as_edited() {
+    if !common::vulkan_available() {
+        assert!(!common::in_ci(), "CI=true but no Vulkan");
+        return;
+    }
+    let dir = common::scratch_dir("user_kernel_round_trip");
+    let text = emitted(&dir);
+    let plain = dir.join("plain.exr");
+    // The kernel a plain render of this scene compiles is the generic one.
+    let output = render(&plain, &["--specialize", "never"]);
+    assert!(output.status.success(), "{output:?}");
+
+    let same = dir.join("same.exr");
+    let kernel = dir.join("emitted.wgsl");
+    let output = render(&same, &["--kernel", kernel.to_str().unwrap()]);
+    assert!(output.status.success(), "{output:?}");
+    assert_eq!(
+        std::fs::read(&plain).unwrap(),
+        std::fs::read(&same).unwrap()
+    );
+
+    // The edit: misses draw blue instead of the scene's background.
+    let trace = text.find("// ---- shaders/trace.wgsl ----").unwrap();
+    let (head, tail) = text.split_at(trace);
+    let original = "    return shading.background;\n";
+    assert_eq!(tail.matches(original).count(), 1);
+    let edited = format!(
+        "{head}{}",
+        tail.replace(original, "    return vec3<f32>(0.0, 0.0, 1.0);\n")
+    );
+    let kernel = dir.join("blue.wgsl");
+    std::fs::write(&kernel, edited).unwrap();
+    let blue = dir.join("blue.exr");
+    let output = render(&blue, &["--kernel", kernel.to_str().unwrap()]);
+    assert!(output.status.success(), "{output:?}");
+
+    let plain = common::exr_channel_bits(&common::read_exr(&plain));
+    let blue = common::exr_channel_bits(&common::read_exr(&blue));
+    let termination = channel(&plain, "termination.Y");
+    assert_eq!(termination, channel(&blue, "termination.Y"));
+    let (one, zero) = (1.0f32.to_bits(), 0.0f32.to_bits());
+    let misses = termination.iter().filter(|t| **t == zero).count();
+    let hits = termination.iter().filter(|t| **t == one).count();
+    assert!(misses > 100 && hits > 100, "{misses} misses, {hits} hits");
+    for (pixel, t) in termination.iter().enumerate() {
+        if *t == zero {
+            assert_eq!(channel(&plain, "B")[pixel], zero);
+            assert_eq!(channel(&blue, "B")[pixel], one, "pixel {pixel}");
+            assert_eq!(channel(&blue, "R")[pixel], zero);
+        } else {
+            for name in ["R", "G", "B", "A"] {
+                assert_eq!(channel(&plain, name)[pixel], channel(&blue, name)[pixel]);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_kernel_that_writes_fewer_aovs_writes_only_those() {
+    if !common::vulkan_available() {
+        assert!(!common::in_ci(), "CI=true but no Vulkan");
+        return;
+    }
+    let dir = common::scratch_dir("user_kernel_fewer");
+    let text = emitted(&dir);
+    let trace = text.find("// ---- shaders/trace.wgsl ----").unwrap();
+    let (head, tail) = text.split_at(trace);
+    let kernel = dir.join("surface.wgsl");
+    std::fs::write(
+        &kernel,
+        format!("{head}const KERNEL_AOV_GROUPS: u32 = AOV_GROUP_SURFACE;\n{tail}"),
+    )
+    .unwrap();
+    let out = dir.join("surface.exr");
+    let output = render(
+        &out,
+        &[
+            "--aov",
+            "beauty,steps,normal,position",
+            "--kernel",
+            kernel.to_str().unwrap(),
+        ],
+    );
+    assert!(output.status.success(), "{output:?}");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("surface.wgsl does not write beauty, position: left out of the output"),
+        "{stderr}"
+    );
+    let names: Vec<String> = common::exr_channel_bits(&common::read_exr(&out))
+        .into_iter()
+        .map(|(name, _)| name)
+        .collect();
+    assert_eq!(names, ["N.X", "N.Y", "N.Z", "steps.Y"]);
+}
+
+#[test]
+fn a_mismatched_binding_fails_on_one_line_naming_it() {
+    let dir = common::scratch_dir("user_kernel_mismatch");
+    let text = emitted(&dir);
+    let wrong = text.replace(
+        "@group(0) @binding(1) var<storage, read_write> aovs",
+        "@group(0) @binding(7) var<storage, read_write> aovs",
+    );
+    assert_ne!(wrong, text);
+    let kernel = dir.join("wrong.wgsl");
+    std::fs::write(&kernel, wrong).unwrap();
+    let out = dir.join("wrong.exr");
+    let output = render(&out, &["--kernel", kernel.to_str().unwrap()]);
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "{stderr}");
+    assert!(
+        lines[0].contains(&format!(
+            "{}: binding 7 of group 0 (aovs) is not one the renderer binds",
+            kernel.display()
+        )),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+}

@@ -1029,6 +1029,11 @@ fn user_kernel(
         )
     });
     request.aovs = written;
+    // A user kernel is never specialised; the files' metadata says so.
+    request.scene = request
+        .scene
+        .clone()
+        .with_specialize(Some(Specialize::Never));
     Ok((kernel, note))
 }
 

@@ -9,7 +9,7 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 const SCENE: &str = "examples/seed/flat.toml";
-const SIZE: &[&str] = &["--width", "48", "--height", "32"];
+const SIZE: &[&str] = &["--width", "64", "--height", "64"];
 
 fn vkmarch(args: &[&str]) -> Output {
     let output = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
@@ -83,18 +83,18 @@ fn an_emitted_kernel_renders_as_is_and_as_edited() {
     let termination = channel(&plain, "termination.Y");
     assert_eq!(termination, channel(&blue, "termination.Y"));
     let (one, zero) = (1.0f32.to_bits(), 0.0f32.to_bits());
-    let misses = termination.iter().filter(|t| **t == zero).count();
+    // Misses and rays out of steps draw the background; hits are as they were.
     let hits = termination.iter().filter(|t| **t == one).count();
-    assert!(misses > 100 && hits > 100, "{misses} misses, {hits} hits");
+    assert!(hits > 50 && hits < termination.len() / 2, "{hits} hits");
     for (pixel, t) in termination.iter().enumerate() {
-        if *t == zero {
-            assert_eq!(channel(&plain, "B")[pixel], zero);
-            assert_eq!(channel(&blue, "B")[pixel], one, "pixel {pixel}");
-            assert_eq!(channel(&blue, "R")[pixel], zero);
-        } else {
+        if *t == one {
             for name in ["R", "G", "B", "A"] {
                 assert_eq!(channel(&plain, name)[pixel], channel(&blue, name)[pixel]);
             }
+        } else {
+            assert_eq!(channel(&plain, "B")[pixel], zero);
+            assert_eq!(channel(&blue, "B")[pixel], one, "pixel {pixel}");
+            assert_eq!(channel(&blue, "R")[pixel], zero);
         }
     }
 }

@@ -32,9 +32,7 @@ use vkmarch::render::RenderOptions;
 use vkmarch::scene::SceneError;
 use vkmarch::vk::Instance;
 
-use super::{
-    millis, parse_tile, progress, render_request, signals, user_kernel, Cli, RenderArgs,
-};
+use super::{millis, parse_tile, progress, render_request, signals, user_kernel, Cli, RenderArgs};
 
 /// How long the files must be quiet after a change before the render
 /// starts: one editor save (write, fsync, rename) is one render.

@@ -869,6 +869,11 @@ pub fn plan_render(
     if args.fps.is_some() && args.frames.is_none() {
         bail!("--fps: only applies to a sequence; add --frames");
     }
+    if args.skip_existing && args.kernel.is_some() {
+        // The files record the scene and settings, not the kernel's text,
+        // so a frame of an edited kernel would pass for up to date.
+        bail!("--skip-existing: cannot be used with --kernel, whose edits the existing files do not record");
+    }
     let range = args
         .frames
         .as_deref()

@@ -618,6 +618,11 @@ fn rows() -> Vec<Row> {
         &["--fps: only applies to a sequence"],
     ));
     rows.push(flag_row(
+        "cli/conflict: --skip-existing with --kernel",
+        &["--skip-existing", "--kernel", "shaders/trace.wgsl"],
+        &["--skip-existing: cannot be used with --kernel"],
+    ));
+    rows.push(flag_row(
         "cli/conflict: --shard-count without --shard auto",
         &["--shard", "0/2", "--shard-count", "2"],
         &["--shard-count: only applies to --shard auto"],

@@ -14,7 +14,7 @@ use std::process::Command;
 const DOCS: [&str; 3] = ["README.md", "RELIABILITY.md", "docs/scene-format.md"];
 
 /// Commands the docs show that this test does not run, by how they start.
-const NOT_RUN: [(&str, &str); 9] = [
+const NOT_RUN: [(&str, &str); 10] = [
     ("apt-get ", "installs packages (.ci/run does)"),
     ("cargo test", "the test suite itself"),
     ("cargo install ", "installs a tool"),
@@ -22,6 +22,10 @@ const NOT_RUN: [(&str, &str); 9] = [
     (
         "cargo run --release --example soak",
         "a 1000-render soak (RELIABILITY.md)",
+    ),
+    (
+        "cargo run --release --example ",
+        "a release build of an example (tests/examples.rs runs each)",
     ),
     ("cd fuzz && ", "minutes of fuzzing"),
     (

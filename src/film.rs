@@ -6,6 +6,9 @@ use std::fmt;
 use std::str::FromStr;
 
 use crate::scene::Scene;
+use crate::shader::kernel as shaders;
+use MissValue::{Background, Fill, MissDepth, Traced};
+use SampleFilter::{Centre, Coverage, Filtered, Max, Mean, Sum};
 
 /// How a ray's march ended, stored in the `termination` AOV as 0, 1 or 2.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -53,91 +56,306 @@ pub enum Aov {
     Cryptomatte,
 }
 
+/// What an AOV holds where the centre ray misses or runs out of steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MissValue {
+    /// The march's own value, as on a hit.
+    Traced,
+    /// This value in every channel.
+    Fill(f32),
+    /// `render.miss_depth`.
+    MissDepth,
+    /// The background: drawn (opaque) or transparent black.
+    Background,
+}
+
+/// How an AOV comes from the pixel's samples when `spp` > 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SampleFilter {
+    /// Weighted by the pixel filter over every sample.
+    Filtered,
+    /// The primary ray's through the pixel's centre, never averaged.
+    Centre,
+    /// The mean over the samples.
+    Mean,
+    /// The largest over the samples.
+    Max,
+    /// The sum over the centre ray and every sample.
+    Sum,
+    /// Each object's filtered share of the samples.
+    Coverage,
+}
+
+/// Where the kernel writes an AOV: its first vec4 plane, in the kernel's
+/// order (trace.wgsl's layout comment), and its first float there; the
+/// channels follow, four to a plane.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PlaneSlot {
+    pub plane: usize,
+    pub float: usize,
+}
+
+/// Everything about one AOV, in one row of `AOVS`: the film, the
+/// renderer's planes, the EXR writer and the README's table all read it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AovSpec {
+    pub aov: Aov,
+    /// The name used by `--aov`.
+    pub name: &'static str,
+    /// EXR channel names, `layer.channel` as compositors read them.
+    pub channels: &'static [&'static str],
+    /// The kernel's AOV group (an AOV_GROUP_* bit) that asks for it; 0 for
+    /// the plane every dispatch writes.
+    pub group: u32,
+    /// Where the kernel writes it; `None` for the beauty, in its image.
+    pub plane: Option<PlaneSlot>,
+    pub miss: MissValue,
+    pub samples: SampleFilter,
+    /// Whether `--half` may store it as 16-bit floats: its precision is a
+    /// matter of taste, where every other AOV is data (counts, ids,
+    /// positions) and stays float32.
+    pub half: bool,
+}
+
+const fn at(plane: usize, float: usize) -> Option<PlaneSlot> {
+    Some(PlaneSlot { plane, float })
+}
+
+/// One AOV's row of `AOVS`.
+#[allow(clippy::too_many_arguments)]
+const fn spec(
+    aov: Aov,
+    name: &'static str,
+    channels: &'static [&'static str],
+    group: u32,
+    plane: Option<PlaneSlot>,
+    miss: MissValue,
+    samples: SampleFilter,
+) -> AovSpec {
+    AovSpec {
+        aov,
+        name,
+        channels,
+        group,
+        plane,
+        miss,
+        samples,
+        half: false,
+    }
+}
+
+/// Every AOV, in `Aov` order, which is the order of a `Frame`'s layers.
+pub const AOVS: [AovSpec; 19] = [
+    AovSpec {
+        half: true,
+        ..spec(
+            Aov::Beauty,
+            "beauty",
+            &["R", "G", "B", "A"],
+            shaders::TRACE_AOV_GROUP_BEAUTY,
+            None,
+            Background,
+            Filtered,
+        )
+    },
+    spec(
+        Aov::Steps,
+        "steps",
+        &["steps.Y"],
+        0,
+        at(0, 0),
+        Traced,
+        Centre,
+    ),
+    spec(
+        Aov::Depth,
+        "depth",
+        &["Z"],
+        shaders::TRACE_AOV_GROUP_SURFACE,
+        at(1, 3),
+        MissDepth,
+        Centre,
+    ),
+    spec(Aov::T, "t", &["t.Y"], 0, at(0, 2), Traced, Centre),
+    AovSpec {
+        half: true,
+        ..spec(
+            Aov::Normal,
+            "normal",
+            &["N.X", "N.Y", "N.Z"],
+            shaders::TRACE_AOV_GROUP_SURFACE,
+            at(1, 0),
+            Fill(0.0),
+            Centre,
+        )
+    },
+    spec(
+        Aov::Position,
+        "position",
+        &["P.X", "P.Y", "P.Z"],
+        shaders::TRACE_AOV_GROUP_POSITION,
+        at(2, 0),
+        Fill(0.0),
+        Centre,
+    ),
+    spec(
+        Aov::Object,
+        "object",
+        &["object.Y"],
+        shaders::TRACE_AOV_GROUP_POSITION,
+        at(2, 3),
+        Fill(-1.0),
+        Centre,
+    ),
+    spec(
+        Aov::Residual,
+        "residual",
+        &["residual.Y"],
+        0,
+        at(0, 3),
+        Traced,
+        Centre,
+    ),
+    spec(
+        Aov::Termination,
+        "termination",
+        &["termination.Y"],
+        0,
+        at(0, 1),
+        Traced,
+        Centre,
+    ),
+    spec(
+        Aov::Shadow,
+        "shadow",
+        &["shadow.Y"],
+        shaders::TRACE_AOV_GROUP_LIGHTING,
+        at(3, 0),
+        Fill(0.0),
+        Centre,
+    ),
+    spec(
+        Aov::Ao,
+        "ao",
+        &["ao.Y"],
+        shaders::TRACE_AOV_GROUP_LIGHTING,
+        at(3, 1),
+        Fill(0.0),
+        Centre,
+    ),
+    spec(
+        Aov::ShadowSteps,
+        "shadow_steps",
+        &["shadow_steps.Y"],
+        shaders::TRACE_AOV_GROUP_LIGHTING,
+        at(3, 2),
+        Fill(0.0),
+        Centre,
+    ),
+    spec(
+        Aov::StepsMean,
+        "steps_mean",
+        &["steps_mean.Y"],
+        shaders::TRACE_AOV_GROUP_SAMPLES,
+        at(4, 0),
+        Traced,
+        Mean,
+    ),
+    spec(
+        Aov::StepsMax,
+        "steps_max",
+        &["steps_max.Y"],
+        shaders::TRACE_AOV_GROUP_SAMPLES,
+        at(4, 1),
+        Traced,
+        Max,
+    ),
+    spec(
+        Aov::Grad,
+        "grad",
+        &["grad.Y"],
+        shaders::TRACE_AOV_GROUP_DIAGNOSTICS,
+        at(5, 0),
+        Fill(0.0),
+        Centre,
+    ),
+    spec(
+        Aov::Overshoot,
+        "overshoot",
+        &["overshoot.Y"],
+        shaders::TRACE_AOV_GROUP_DIAGNOSTICS,
+        at(5, 1),
+        Traced,
+        Centre,
+    ),
+    spec(
+        Aov::Eps,
+        "eps",
+        &["eps.Y"],
+        shaders::TRACE_AOV_GROUP_DIAGNOSTICS,
+        at(5, 2),
+        Traced,
+        Centre,
+    ),
+    spec(
+        Aov::Cost,
+        "cost",
+        &["cost.Y"],
+        shaders::TRACE_AOV_GROUP_DIAGNOSTICS,
+        at(5, 3),
+        Traced,
+        Sum,
+    ),
+    spec(
+        Aov::Cryptomatte,
+        "cryptomatte",
+        &[
+            "CryptoObject00.R",
+            "CryptoObject00.G",
+            "CryptoObject00.B",
+            "CryptoObject00.A",
+            "CryptoObject01.R",
+            "CryptoObject01.G",
+            "CryptoObject01.B",
+            "CryptoObject01.A",
+            "CryptoObject02.R",
+            "CryptoObject02.G",
+            "CryptoObject02.B",
+            "CryptoObject02.A",
+        ],
+        shaders::TRACE_AOV_GROUP_CRYPTOMATTE,
+        at(6, 0),
+        Fill(0.0),
+        Coverage,
+    ),
+];
+
 impl Aov {
     /// Every AOV, in the order layers are stored in a `Frame`.
-    pub const ALL: [Aov; 19] = [
-        Aov::Beauty,
-        Aov::Steps,
-        Aov::Depth,
-        Aov::T,
-        Aov::Normal,
-        Aov::Position,
-        Aov::Object,
-        Aov::Residual,
-        Aov::Termination,
-        Aov::Shadow,
-        Aov::Ao,
-        Aov::ShadowSteps,
-        Aov::StepsMean,
-        Aov::StepsMax,
-        Aov::Grad,
-        Aov::Overshoot,
-        Aov::Eps,
-        Aov::Cost,
-        Aov::Cryptomatte,
-    ];
+    pub const ALL: [Aov; 19] = {
+        let mut all = [Aov::Beauty; 19];
+        let mut i = 0;
+        while i < all.len() {
+            all[i] = AOVS[i].aov;
+            i += 1;
+        }
+        all
+    };
+
+    /// Its row of `AOVS`.
+    pub fn spec(self) -> &'static AovSpec {
+        const TABLE: &[AovSpec] = &AOVS;
+        &TABLE[self as usize]
+    }
 
     /// The name used by `--aov`.
     pub fn name(self) -> &'static str {
-        match self {
-            Aov::Beauty => "beauty",
-            Aov::Steps => "steps",
-            Aov::Depth => "depth",
-            Aov::T => "t",
-            Aov::Normal => "normal",
-            Aov::Position => "position",
-            Aov::Object => "object",
-            Aov::Residual => "residual",
-            Aov::Termination => "termination",
-            Aov::Shadow => "shadow",
-            Aov::Ao => "ao",
-            Aov::ShadowSteps => "shadow_steps",
-            Aov::StepsMean => "steps_mean",
-            Aov::StepsMax => "steps_max",
-            Aov::Grad => "grad",
-            Aov::Overshoot => "overshoot",
-            Aov::Eps => "eps",
-            Aov::Cost => "cost",
-            Aov::Cryptomatte => "cryptomatte",
-        }
+        self.spec().name
     }
 
     /// EXR channel names, `layer.channel` as compositors read them.
     pub fn channels(self) -> &'static [&'static str] {
-        match self {
-            Aov::Beauty => &["R", "G", "B", "A"],
-            Aov::Steps => &["steps.Y"],
-            Aov::Depth => &["Z"],
-            Aov::T => &["t.Y"],
-            Aov::Normal => &["N.X", "N.Y", "N.Z"],
-            Aov::Position => &["P.X", "P.Y", "P.Z"],
-            Aov::Object => &["object.Y"],
-            Aov::Residual => &["residual.Y"],
-            Aov::Termination => &["termination.Y"],
-            Aov::Shadow => &["shadow.Y"],
-            Aov::Ao => &["ao.Y"],
-            Aov::ShadowSteps => &["shadow_steps.Y"],
-            Aov::StepsMean => &["steps_mean.Y"],
-            Aov::StepsMax => &["steps_max.Y"],
-            Aov::Grad => &["grad.Y"],
-            Aov::Overshoot => &["overshoot.Y"],
-            Aov::Eps => &["eps.Y"],
-            Aov::Cost => &["cost.Y"],
-            Aov::Cryptomatte => &[
-                "CryptoObject00.R",
-                "CryptoObject00.G",
-                "CryptoObject00.B",
-                "CryptoObject00.A",
-                "CryptoObject01.R",
-                "CryptoObject01.G",
-                "CryptoObject01.B",
-                "CryptoObject01.A",
-                "CryptoObject02.R",
-                "CryptoObject02.G",
-                "CryptoObject02.B",
-                "CryptoObject02.A",
-            ],
-        }
+        self.spec().channels
     }
 }
 
@@ -184,8 +402,8 @@ impl AovSet {
         Self::new(Aov::ALL.into_iter().filter(|aov| match aov {
             Aov::Shadow | Aov::ShadowSteps => shading.shadows.is_some(),
             Aov::Ao => shading.ao.is_some(),
-            Aov::StepsMean | Aov::StepsMax => scene.file.render.spp > 1,
             Aov::Cryptomatte => false,
+            _ if matches!(aov.spec().samples, Mean | Max) => scene.file.render.spp > 1,
             _ => true,
         }))
     }
@@ -350,5 +568,12 @@ mod tests {
         frame.layer_mut(Aov::Normal).unwrap().channels[1][1] = 0.5;
         assert_eq!(frame.channel("N.Y"), Some(&[0.0, 0.5][..]));
         assert_eq!(frame.named_channels().count(), 37);
+    }
+
+    #[test]
+    fn every_row_of_the_table_is_its_aov() {
+        for (index, spec) in AOVS.iter().enumerate() {
+            assert_eq!(spec.aov as usize, index, "{}", spec.name);
+        }
     }
 }

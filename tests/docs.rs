@@ -67,7 +67,7 @@ fn every_example_scene_compiles() {
 /// The README's AOV table names every AOV with the channels the files carry.
 #[test]
 fn readme_aov_table_matches_the_channels() {
-    use vkmarch::film::Aov;
+    use vkmarch::film::{Aov, MissValue};
     let readme = std::fs::read_to_string(repo("README.md")).unwrap();
     let table = readme
         .split("| `--aov` | EXR channels |")
@@ -81,12 +81,37 @@ fn readme_aov_table_matches_the_channels() {
             .split('`')
             .next()
             .unwrap();
-        rows.insert(name.to_owned(), cells[1].replace('`', ""));
+        let miss = cells[3].trim_end_matches(" |").to_owned();
+        rows.insert(name.to_owned(), (cells[1].replace('`', ""), miss));
     }
     for aov in Aov::ALL {
-        let listed = rows
+        let (listed, miss) = rows
             .get(aov.name())
             .unwrap_or_else(|| panic!("README's AOV table lacks {aov}"));
+        // The miss column against the table's fill: "same" for the march's
+        // own value (termination's lists its codes instead), the fill in
+        // each channel (cryptomatte's per rank), or where the value comes from.
+        match aov.spec().miss {
+            MissValue::Traced if aov == Aov::Termination => {
+                assert!(miss.starts_with("0 = "), "{aov}: {miss}")
+            }
+            MissValue::Traced => assert!(miss.starts_with("same"), "{aov}: {miss}"),
+            MissValue::Fill(fill) => {
+                let values: Vec<f32> = miss.split(", ").map(|v| v.parse().unwrap()).collect();
+                let width = if aov == Aov::Cryptomatte {
+                    2
+                } else {
+                    aov.channels().len()
+                };
+                assert_eq!(values, vec![fill; width], "{aov}: {miss}");
+            }
+            MissValue::MissDepth => {
+                assert!(miss.starts_with("`render.miss_depth`"), "{aov}: {miss}")
+            }
+            MissValue::Background => {
+                assert!(miss.starts_with("a drawn background"), "{aov}: {miss}")
+            }
+        }
         let channels = aov.channels();
         if aov == Aov::Cryptomatte {
             assert_eq!(listed, "CryptoObject00..02 .R .G .B .A");

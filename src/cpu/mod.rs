@@ -969,4 +969,30 @@ mod tests {
             }
         }
     }
+
+    /// Every pixel whose centre ray does not hit holds the AOV table's fill
+    /// values, the ones the README lists and the kernel writes.
+    #[test]
+    fn a_miss_holds_the_tables_fill_values() {
+        use crate::film::MissValue;
+        let scene = sphere_scene(24, 24);
+        let frame = render(&scene, &AovSet::all(), 1).unwrap();
+        let termination = frame.channel("termination.Y").unwrap();
+        let misses: Vec<usize> = (0..frame.pixel_count())
+            .filter(|&pixel| termination[pixel] != Termination::Hit as u8 as f32)
+            .collect();
+        assert!(!misses.is_empty() && misses.len() < frame.pixel_count());
+        for layer in &frame.layers {
+            let fill = match layer.aov.spec().miss {
+                MissValue::Fill(fill) => fill,
+                MissValue::MissDepth => scene.file.render.miss_depth,
+                MissValue::Traced | MissValue::Background => continue,
+            };
+            for (name, channel) in layer.aov.channels().iter().zip(&layer.channels) {
+                for &pixel in &misses {
+                    assert_eq!(channel[pixel], fill, "{name} at pixel {pixel}");
+                }
+            }
+        }
+    }
 }

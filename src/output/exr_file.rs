@@ -16,7 +16,7 @@ use exr::prelude::*;
 use std::result::Result;
 
 use super::OutputError;
-use crate::film::{Aov, Frame};
+use crate::film::{Aov, Frame, AOVS};
 
 /// The EXR compressions `--exr-compression` offers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
@@ -52,9 +52,30 @@ pub struct ExrFormat {
     pub half: Vec<Aov>,
 }
 
-/// The AOVs whose precision is a matter of taste: every other channel is
-/// data (counts, ids, positions) and stays float32.
-pub const HALF_AOVS: [Aov; 2] = [Aov::Beauty, Aov::Normal];
+/// The AOVs whose precision is a matter of taste (the AOV table's `half`
+/// flag): every other channel is data (counts, ids, positions) and stays
+/// float32.
+pub const HALF_AOVS: [Aov; half_count()] = {
+    let mut half = [Aov::Beauty; half_count()];
+    let (mut row, mut found) = (0, 0);
+    while row < AOVS.len() {
+        if AOVS[row].half {
+            half[found] = AOVS[row].aov;
+            found += 1;
+        }
+        row += 1;
+    }
+    half
+};
+
+const fn half_count() -> usize {
+    let (mut row, mut count) = (0, 0);
+    while row < AOVS.len() {
+        count += AOVS[row].half as usize;
+        row += 1;
+    }
+    count
+}
 
 /// Header attributes beside the pixels.
 #[derive(Debug, Clone, Default)]

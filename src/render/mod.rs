@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use ash::vk::{BufferUsageFlags, DescriptorType};
 
-use crate::film::{Aov, AovSet, Frame};
+use crate::film::{Aov, AovSet, Frame, PlaneSlot, AOVS};
 use crate::scene::{Scene, Specialize};
 use crate::shader::{kernel as shaders, ShaderError};
 use crate::stats::TraceSummary;
@@ -50,107 +50,70 @@ pub use params::{strata_columns, Tile, TileSize};
 
 /// One vec4 plane of the kernel's AOV output: the group bit that asks for
 /// it (0 for the plane always written) and what each float holds, as (AOV,
-/// channel index), `None` for padding. Must match the layout comment in
-/// trace.wgsl; the beauty lives in the image.
+/// channel index), `None` for padding; laid out from the AOV table's
+/// `plane` slots, which must match the layout comment in trace.wgsl. The
+/// beauty lives in the image.
+#[derive(Clone, Copy)]
 struct AovPlane {
     group: u32,
     floats: [Option<(Aov, usize)>; 4],
 }
 
-const fn plane(group: u32, floats: [Option<(Aov, usize)>; 4]) -> AovPlane {
-    AovPlane { group, floats }
-}
+const PLANE_COUNT: usize = shaders::TRACE_AOV_PLANES as usize;
 
 /// Every plane in the kernel's order; a dispatch writes the first and those
 /// of its requested groups, packed in this order.
-const AOV_PLANES: [AovPlane; 9] = [
-    plane(
-        0,
-        [
-            Some((Aov::Steps, 0)),
-            Some((Aov::Termination, 0)),
-            Some((Aov::T, 0)),
-            Some((Aov::Residual, 0)),
-        ],
-    ),
-    plane(
-        shaders::TRACE_AOV_GROUP_SURFACE,
-        [
-            Some((Aov::Normal, 0)),
-            Some((Aov::Normal, 1)),
-            Some((Aov::Normal, 2)),
-            Some((Aov::Depth, 0)),
-        ],
-    ),
-    plane(
-        shaders::TRACE_AOV_GROUP_POSITION,
-        [
-            Some((Aov::Position, 0)),
-            Some((Aov::Position, 1)),
-            Some((Aov::Position, 2)),
-            Some((Aov::Object, 0)),
-        ],
-    ),
-    plane(
-        shaders::TRACE_AOV_GROUP_LIGHTING,
-        [
-            Some((Aov::Shadow, 0)),
-            Some((Aov::Ao, 0)),
-            Some((Aov::ShadowSteps, 0)),
-            None,
-        ],
-    ),
-    plane(
-        shaders::TRACE_AOV_GROUP_SAMPLES,
-        [
-            Some((Aov::StepsMean, 0)),
-            Some((Aov::StepsMax, 0)),
-            None,
-            None,
-        ],
-    ),
-    plane(
-        shaders::TRACE_AOV_GROUP_DIAGNOSTICS,
-        [
-            Some((Aov::Grad, 0)),
-            Some((Aov::Overshoot, 0)),
-            Some((Aov::Eps, 0)),
-            Some((Aov::Cost, 0)),
-        ],
-    ),
-    plane(
-        shaders::TRACE_AOV_GROUP_CRYPTOMATTE,
-        [
-            Some((Aov::Cryptomatte, 0)),
-            Some((Aov::Cryptomatte, 1)),
-            Some((Aov::Cryptomatte, 2)),
-            Some((Aov::Cryptomatte, 3)),
-        ],
-    ),
-    plane(
-        shaders::TRACE_AOV_GROUP_CRYPTOMATTE,
-        [
-            Some((Aov::Cryptomatte, 4)),
-            Some((Aov::Cryptomatte, 5)),
-            Some((Aov::Cryptomatte, 6)),
-            Some((Aov::Cryptomatte, 7)),
-        ],
-    ),
-    plane(
-        shaders::TRACE_AOV_GROUP_CRYPTOMATTE,
-        [
-            Some((Aov::Cryptomatte, 8)),
-            Some((Aov::Cryptomatte, 9)),
-            Some((Aov::Cryptomatte, 10)),
-            Some((Aov::Cryptomatte, 11)),
-        ],
-    ),
-];
-const _: () = assert!(AOV_PLANES.len() == shaders::TRACE_AOV_PLANES as usize);
+const AOV_PLANES: [AovPlane; PLANE_COUNT] = aov_planes();
+
+/// Lays each AOV's channels out from its slot, four floats to a plane;
+/// fails the build where two channels share a float or a plane mixes groups.
+const fn aov_planes() -> [AovPlane; PLANE_COUNT] {
+    const UNSET: u32 = u32::MAX;
+    let mut planes = [AovPlane {
+        group: UNSET,
+        floats: [None; 4],
+    }; PLANE_COUNT];
+    let mut row = 0;
+    while row < AOVS.len() {
+        let spec = AOVS[row];
+        if let Some(slot) = spec.plane {
+            let mut channel = 0;
+            while channel < spec.channels.len() {
+                let float = slot.float + channel;
+                let plane = &mut planes[slot.plane + float / 4];
+                assert!(plane.floats[float % 4].is_none(), "two AOVs share a float");
+                assert!(
+                    plane.group == UNSET || plane.group == spec.group,
+                    "a plane mixes AOV groups"
+                );
+                plane.group = spec.group;
+                plane.floats[float % 4] = Some((spec.aov, channel));
+                channel += 1;
+            }
+        }
+        row += 1;
+    }
+    let mut plane = 0;
+    while plane < PLANE_COUNT {
+        assert!(planes[plane].group != UNSET, "a plane holds no AOV");
+        plane += 1;
+    }
+    planes
+}
+
 /// Bytes of one pixel in one plane.
 const PLANE_TEXEL_BYTES: u64 = 16;
-const STEPS_FLOAT: usize = 0;
-const TERMINATION_FLOAT: usize = 1;
+/// Where the step count and termination code sit in the first plane, the
+/// one every dispatch writes (the trace summary reads them).
+const STEPS_FLOAT: usize = first_plane_float(Aov::Steps);
+const TERMINATION_FLOAT: usize = first_plane_float(Aov::Termination);
+
+const fn first_plane_float(aov: Aov) -> usize {
+    match AOVS[aov as usize].plane {
+        Some(PlaneSlot { plane: 0, float }) => float,
+        _ => panic!("the trace summary reads an AOV of the first plane"),
+    }
+}
 
 /// The planes a dispatch with `groups` writes, in buffer order.
 fn planes_written(groups: u32) -> Vec<&'static AovPlane> {
@@ -162,21 +125,7 @@ fn planes_written(groups: u32) -> Vec<&'static AovPlane> {
 
 /// The kernel's `aov_groups` bits (AOV_GROUP_* in trace.wgsl) for a request.
 fn aov_groups(aovs: &AovSet) -> u32 {
-    let mut groups = 0;
-    if aovs.contains(Aov::Beauty) {
-        groups |= shaders::TRACE_AOV_GROUP_BEAUTY;
-    }
-    for plane in &AOV_PLANES[1..] {
-        if plane
-            .floats
-            .iter()
-            .flatten()
-            .any(|(aov, _)| aovs.contains(*aov))
-        {
-            groups |= plane.group;
-        }
-    }
-    groups
+    aovs.iter().fold(0, |groups, aov| groups | aov.spec().group)
 }
 
 /// The default tile on a CPU driver: the seed presets' costliest, 50

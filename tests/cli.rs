@@ -3,19 +3,10 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use common::vkmarch;
 
-fn vkmarch(args: &[&str]) -> Output {
-    let output = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env_remove("VKMARCH_VALIDATE")
-        .output()
-        .expect("the binary runs");
-    common::assert_no_validation_messages(args, &output);
-    output
-}
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 /// Runs a failing command and checks its one-line error and the empty folder.
 fn assert_fails(dir: &Path, args: &[&str], expected: &[&str]) {

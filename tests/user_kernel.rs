@@ -5,22 +5,13 @@
 
 mod common;
 
+use common::vkmarch;
+
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 const SCENE: &str = "examples/seed/flat.toml";
 const SIZE: &[&str] = &["--width", "64", "--height", "64"];
-
-fn vkmarch(args: &[&str]) -> Output {
-    let output = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env_remove("VKMARCH_VALIDATE")
-        .output()
-        .expect("the binary runs");
-    common::assert_no_validation_messages(args, &output);
-    output
-}
 
 fn render(out: &Path, extra: &[&str]) -> Output {
     let mut args = vec!["--validate", "render", SCENE, "-o", out.to_str().unwrap()];

@@ -4,7 +4,7 @@
 
 mod common;
 
-use std::process::Command;
+use common::vkmarch;
 
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::output::views::{self, HeatmapRange, ViewSettings, STEP_VIEWS};
@@ -67,17 +67,6 @@ fn the_lit_step_map_spans_the_colour_map() {
             "{legend}"
         );
     }
-}
-
-fn vkmarch(args: &[&str]) -> std::process::Output {
-    let output = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env_remove("VKMARCH_VALIDATE")
-        .output()
-        .expect("the binary runs");
-    common::assert_no_validation_messages(args, &output);
-    output
 }
 
 #[test]

@@ -32,7 +32,9 @@ use vkmarch::render::RenderOptions;
 use vkmarch::scene::SceneError;
 use vkmarch::vk::Instance;
 
-use super::{millis, parse_tile, progress, render_request, signals, user_kernel, Cli, RenderArgs};
+use super::{
+    millis, parse_tile, progress, render_request, signals, spec, user_kernel, Cli, RenderArgs,
+};
 
 /// How long the files must be quiet after a change before the render
 /// starts: one editor save (write, fsync, rename) is one render.
@@ -82,10 +84,10 @@ pub struct WatchArgs {
     #[arg(long, value_name = "CURVE")]
     pub tone_map: Option<String>,
     /// Largest tile, WxH or N for NxN pixels, or auto, as for `render`.
-    #[arg(long, default_value = "auto", value_name = "WxH")]
+    #[arg(long, default_value = spec::DEFAULT_TILE, value_name = "WxH")]
     pub tile: String,
     /// Seconds one tile may run on the GPU before that render fails.
-    #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
+    #[arg(long, default_value_t = spec::DEFAULT_TIMEOUT, value_name = "SECONDS")]
     pub timeout: f64,
     /// Trace with this WGSL kernel, as `render --kernel`; it is watched too.
     #[arg(long, value_name = "KERNEL.wgsl")]

@@ -76,6 +76,19 @@ pub fn assert_validation_clean(session: &Session) {
     );
 }
 
+/// Runs the binary from the repository's root, with validation as `args`
+/// say (not as the environment does), and fails on any validation message.
+pub fn vkmarch(args: &[&str]) -> std::process::Output {
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_vkmarch"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env_remove("VKMARCH_VALIDATE")
+        .output()
+        .expect("the binary runs");
+    assert_no_validation_messages(args, &output);
+    output
+}
+
 /// Fails if the binary's stderr holds any validation message (the binary
 /// fails on errors itself; warnings not on the benign list must fail too).
 pub fn assert_no_validation_messages(args: &[&str], output: &std::process::Output) {

@@ -248,6 +248,11 @@ pub struct RenderArgs {
     /// written (see README.md, "Command line").
     #[arg(long, value_name = "KERNEL.wgsl")]
     pub kernel: Option<PathBuf>,
+    /// Trace with this SPIR-V module as it is (from `check --emit-spirv`,
+    /// edited or built by another compiler): naga validates it and its
+    /// interface is checked as --kernel's; it writes every AOV group.
+    #[arg(long, value_name = "KERNEL.spv")]
+    pub spirv: Option<PathBuf>,
     /// Beauty samples per pixel (overrides render.spp).
     #[arg(long, value_name = "N")]
     pub spp: Option<u32>,
@@ -869,10 +874,15 @@ pub fn plan_render(
     if args.fps.is_some() && args.frames.is_none() {
         bail!("--fps: only applies to a sequence; add --frames");
     }
-    if args.skip_existing && args.kernel.is_some() {
-        // The files record the scene and settings, not the kernel's text,
-        // so a frame of an edited kernel would pass for up to date.
-        bail!("--skip-existing: cannot be used with --kernel, whose edits the existing files do not record");
+    for (flag, given) in [
+        ("--kernel", args.kernel.is_some()),
+        ("--spirv", args.spirv.is_some()),
+    ] {
+        if args.skip_existing && given {
+            // The files record the scene and settings, not the kernel's
+            // code, so a frame of an edited kernel would pass for up to date.
+            bail!("--skip-existing: cannot be used with {flag}, whose edits the existing files do not record");
+        }
     }
     let range = args
         .frames
@@ -933,8 +943,9 @@ pub fn plan_render(
     };
     let mut request = render_request(args)?;
     let mut notes = Vec::new();
-    if let Some(path) = &args.kernel {
-        let (kernel, note) = user_kernel(path, &mut request)?;
+    if let Some((kernel, note)) =
+        user_kernel(args.kernel.as_deref(), args.spirv.as_deref(), &mut request)?
+    {
         notes.extend(note);
         options.kernel = Some(kernel);
     }
@@ -999,18 +1010,33 @@ pub fn plan_render(
     })
 }
 
-/// Reads `--kernel`'s file, compiles it for `request`'s scene and checks
-/// its interface before any device is touched, and narrows the request to
-/// the AOVs it writes; returns the kernel and, if it left AOVs out, a note
-/// saying which.
-fn user_kernel(
-    path: &std::path::Path,
+/// Reads `--kernel`'s (WGSL) or `--spirv`'s file, if either is given,
+/// compiles it for `request`'s scene and checks its interface before any
+/// device is touched, and narrows the request to the AOVs it writes;
+/// returns the kernel and, if it left AOVs out, a note saying which.
+pub(crate) fn user_kernel(
+    wgsl: Option<&std::path::Path>,
+    spirv: Option<&std::path::Path>,
     request: &mut RenderRequest,
-) -> anyhow::Result<(vkmarch::render::UserKernel, Option<String>)> {
-    let kernel = vkmarch::render::UserKernel::read(path)
-        .with_context(|| format!("--kernel: cannot read {}", path.display()))?;
-    let compiled = vkmarch::shader::compile(&kernel.segments(&request.scene))
-        .map_err(|err| anyhow!("--kernel: {err}"))?;
+) -> anyhow::Result<Option<(vkmarch::render::UserKernel, Option<String>)>> {
+    use vkmarch::render::UserKernel;
+    let (flag, kernel) = match (wgsl, spirv) {
+        (None, None) => return Ok(None),
+        (Some(path), None) => (
+            "--kernel",
+            UserKernel::read(path)
+                .with_context(|| format!("--kernel: cannot read {}", path.display()))?,
+        ),
+        (None, Some(path)) => (
+            "--spirv",
+            UserKernel::read_spirv(path)
+                .with_context(|| format!("--spirv: cannot read {}", path.display()))?,
+        ),
+        (Some(_), Some(_)) => bail!("--spirv: cannot be used with --kernel; give one kernel"),
+    };
+    let compiled = kernel
+        .compile(&request.scene, &vkmarch::shader::CompileOptions::default())
+        .map_err(|err| anyhow!("{flag}: {err}"))?;
     vkmarch::render::check_interface(&compiled, &kernel.path).map_err(|err| anyhow!("{err}"))?;
     let written = vkmarch::render::written_aovs(&compiled, &request.aovs);
     let dropped: Vec<&str> = request
@@ -1039,7 +1065,7 @@ fn user_kernel(
         .scene
         .clone()
         .with_specialize(Some(Specialize::Never));
-    Ok((kernel, note))
+    Ok(Some((kernel, note)))
 }
 
 fn compare(args: &CompareArgs) -> anyhow::Result<()> {

@@ -1,7 +1,8 @@
-//! `render --kernel`: the module `check --emit-wgsl` prints, fed back
-//! unedited, renders the very file a plain render writes; edited, it
-//! renders what the edit says; a kernel whose interface differs from the
-//! renderer's fails on one line naming the file and the first mismatch.
+//! `render --kernel` and `--spirv`: the module `check --emit-wgsl` prints
+//! (or the SPIR-V `check --emit-spirv` writes), fed back unedited, renders
+//! the very file a plain render writes; edited, it renders what the edit
+//! says; a kernel whose interface differs from the renderer's fails on one
+//! line naming the file and the first mismatch.
 
 mod common;
 
@@ -154,4 +155,86 @@ fn a_mismatched_binding_fails_on_one_line_naming_it() {
         "{stderr}"
     );
     assert!(!out.exists());
+}
+
+/// The SPIR-V `check --emit-spirv` writes for the scene, as words.
+fn emitted_spirv(dir: &Path) -> Vec<u32> {
+    let file = dir.join("emitted.spv");
+    let output = vkmarch(&["check", SCENE, "--emit-spirv", file.to_str().unwrap()]);
+    assert!(output.status.success(), "{output:?}");
+    let bytes = std::fs::read(&file).unwrap();
+    bytes
+        .chunks_exact(4)
+        .map(|w| u32::from_le_bytes(w.try_into().unwrap()))
+        .collect()
+}
+
+fn write_spirv(path: &Path, words: &[u32]) {
+    let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_le_bytes()).collect();
+    std::fs::write(path, bytes).unwrap();
+}
+
+#[test]
+fn emitted_spirv_renders_as_is() {
+    if !common::vulkan_available() {
+        assert!(!common::in_ci(), "CI=true but no Vulkan");
+        return;
+    }
+    let dir = common::scratch_dir("user_kernel_spirv");
+    emitted_spirv(&dir);
+    let plain = dir.join("plain.exr");
+    let output = render(&plain, &["--specialize", "never"]);
+    assert!(output.status.success(), "{output:?}");
+    let same = dir.join("same.exr");
+    let module = dir.join("emitted.spv");
+    let output = render(&same, &["--spirv", module.to_str().unwrap()]);
+    assert!(output.status.success(), "{output:?}");
+    assert_eq!(
+        std::fs::read(&plain).unwrap(),
+        std::fs::read(&same).unwrap()
+    );
+}
+
+#[test]
+fn spirv_with_a_mismatched_binding_or_none_at_all_fails_on_one_line() {
+    let dir = common::scratch_dir("user_kernel_spirv_mismatch");
+    let mut words = emitted_spirv(&dir);
+    // OpDecorate (opcode 71, 4 words) TARGET Binding (33) 1 -> 7: the aovs buffer.
+    let at = (5..words.len() - 3)
+        .find(|&i| words[i] == (4 << 16 | 71) && words[i + 2] == 33 && words[i + 3] == 1)
+        .expect("a resource at binding 1");
+    words[at + 3] = 7;
+    let module = dir.join("wrong.spv");
+    write_spirv(&module, &words);
+    let not_spirv = dir.join("kernel.spv");
+    std::fs::write(
+        &not_spirv,
+        "@compute @workgroup_size(8, 8, 1)\nfn main() { }\n",
+    )
+    .unwrap();
+    for (file, message) in [
+        (
+            &module,
+            format!(
+                "{}: binding 7 of group 0 (aovs) is not one the renderer binds",
+                module.display()
+            ),
+        ),
+        (
+            &not_spirv,
+            format!(
+                "--spirv: {}: not SPIR-V: the first word is 0x6d6f6340, not the magic number 0x07230203",
+                not_spirv.display()
+            ),
+        ),
+    ] {
+        let out = dir.join("wrong.exr");
+        let output = render(&out, &["--spirv", file.to_str().unwrap()]);
+        assert!(!output.status.success());
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+        assert_eq!(lines.len(), 1, "{stderr}");
+        assert!(lines[0].contains(&message), "{stderr}");
+        assert!(!out.exists());
+    }
 }

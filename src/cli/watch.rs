@@ -92,6 +92,9 @@ pub struct WatchArgs {
     /// Trace with this WGSL kernel, as `render --kernel`; it is watched too.
     #[arg(long, value_name = "KERNEL.wgsl")]
     pub kernel: Option<PathBuf>,
+    /// Trace with this SPIR-V module, as `render --spirv`; it is watched too.
+    #[arg(long, value_name = "KERNEL.spv")]
+    pub spirv: Option<PathBuf>,
 }
 
 impl WatchArgs {
@@ -120,6 +123,7 @@ impl WatchArgs {
             max_device_memory: None,
             debug_info: false,
             kernel: self.kernel.clone(),
+            spirv: self.spirv.clone(),
             spp: self.spp,
             filter: None,
             tracer: self.tracer.clone(),
@@ -195,7 +199,12 @@ impl Inputs {
     fn of(args: &WatchArgs, last_good: &Inputs, render: &Result<Rendered, anyhow::Error>) -> Self {
         let mut files = BTreeSet::new();
         files.insert(absolute(&args.scene));
-        files.extend(args.kernel.iter().map(|kernel| absolute(kernel)));
+        files.extend(
+            args.kernel
+                .iter()
+                .chain(&args.spirv)
+                .map(|kernel| absolute(kernel)),
+        );
         match render {
             Ok(rendered) => files.extend(rendered.wgsl_files.iter().map(|f| absolute(f))),
             Err(err) => {
@@ -386,17 +395,15 @@ fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Render
         }
         request.scene = request.scene.at_time(time)?;
     }
-    // Read again each time: its text keys the pipeline, so an edit compiles anew.
-    let kernel = match &args.kernel {
-        Some(path) => {
-            let (kernel, note) = user_kernel(path, &mut request)?;
+    // Read again each time: its code keys the pipeline, so an edit compiles anew.
+    let kernel = user_kernel(args.kernel.as_deref(), args.spirv.as_deref(), &mut request)?.map(
+        |(kernel, note)| {
             if let Some(note) = note {
                 progress::notice(&note);
             }
-            Some(kernel)
-        }
-        None => None,
-    };
+            kernel
+        },
+    );
     session.renderer.set_kernel(kernel);
     let wgsl_files = request
         .scene

@@ -7,7 +7,9 @@
 
 use crate::film::AovSet;
 use crate::scene::Scene;
-use crate::shader::{kernel as shaders, Compiled, ResourceKind, Segment};
+use crate::shader::{
+    kernel as shaders, CompileOptions, Compiled, ResourceKind, Segment, ShaderError,
+};
 
 /// The constant a kernel may declare to say which AOV groups it writes
 /// (`AOV_GROUP_*` bits of trace.wgsl); absent, it writes every group.
@@ -26,40 +28,106 @@ const RENDERER_BINDINGS: [(u32, u32, ResourceKind, &str); 4] = [
 pub struct UserKernel {
     /// The file it was read from, for messages.
     pub path: String,
-    pub text: String,
+    pub code: KernelCode,
+}
+
+/// What a user's kernel file holds.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum KernelCode {
+    /// WGSL (`render --kernel`): a whole module or a tracer.
+    Wgsl(String),
+    /// A SPIR-V module's bytes (`render --spirv`), run as they are.
+    Spirv(Vec<u8>),
 }
 
 impl UserKernel {
+    /// Reads a WGSL kernel.
     pub fn read(path: &std::path::Path) -> std::io::Result<Self> {
         Ok(Self {
             path: path.display().to_string(),
-            text: std::fs::read_to_string(path)?,
+            code: KernelCode::Wgsl(std::fs::read_to_string(path)?),
         })
     }
 
-    /// Whether the file is a whole module as `check --emit-wgsl` prints it
-    /// (it opens with a `// ---- NAME ----` segment line), compiled as it
-    /// is; otherwise it is a tracer, compiled in place of shaders/trace.wgsl
-    /// after the library, the scene's code, the headers and their loaders.
-    pub fn is_whole_module(&self) -> bool {
-        self.text.starts_with("// ---- ")
+    /// Reads a SPIR-V kernel; [`UserKernel::compile`] checks that it is one.
+    pub fn read_spirv(path: &std::path::Path) -> std::io::Result<Self> {
+        Ok(Self {
+            path: path.display().to_string(),
+            code: KernelCode::Spirv(std::fs::read(path)?),
+        })
     }
 
-    /// The segments naga compiles for a render of `scene`.
-    pub fn segments(&self, scene: &Scene) -> Vec<Segment> {
+    /// Whether the file is a whole WGSL module as `check --emit-wgsl`
+    /// prints it (it opens with a `// ---- NAME ----` segment line),
+    /// compiled as it is; otherwise it is a tracer, compiled in place of
+    /// shaders/trace.wgsl after the library, the scene's code, the headers
+    /// and their loaders.
+    pub fn is_whole_module(&self) -> bool {
+        match &self.code {
+            KernelCode::Wgsl(text) => text.starts_with("// ---- "),
+            KernelCode::Spirv(_) => true,
+        }
+    }
+
+    /// The segments naga compiles for a render of `scene`, for WGSL.
+    pub fn segments(&self, scene: &Scene) -> Option<Vec<Segment>> {
+        let KernelCode::Wgsl(text) = &self.code else {
+            return None;
+        };
         let own = Segment {
             name: self.path.clone(),
-            text: self.text.clone(),
+            text: text.clone(),
         };
         if self.is_whole_module() {
-            return vec![own];
+            return Some(vec![own]);
         }
         let mut segments = crate::assembly::segments(scene);
         let trace = segments
             .last_mut()
             .expect("a kernel's segments end with the tracer");
         *trace = own;
-        segments
+        Some(segments)
+    }
+
+    /// The kernel for a render of `scene`: WGSL compiled with `options`
+    /// (and the scene's code, for a tracer), or SPIR-V parsed, validated
+    /// and kept word for word. Its interface is not checked here.
+    pub fn compile(
+        &self,
+        scene: &Scene,
+        options: &CompileOptions,
+    ) -> Result<Compiled, ShaderError> {
+        match (&self.code, self.segments(scene)) {
+            (KernelCode::Spirv(bytes), _) => crate::shader::load_spirv(bytes, &self.path),
+            (KernelCode::Wgsl(_), Some(segments)) => {
+                crate::shader::compile_with(&segments, options)
+            }
+            (KernelCode::Wgsl(_), None) => unreachable!("WGSL kernels have segments"),
+        }
+    }
+
+    /// What keys this kernel's pipeline for `scene`: its code, so that an
+    /// edited file compiles anew, and for WGSL the scene's structure, whose
+    /// code a tracer is compiled with.
+    pub fn cache_key(&self, scene: &Scene) -> String {
+        match &self.code {
+            KernelCode::Wgsl(text) => format!(
+                "// user kernel {}\n{text}{}",
+                self.path,
+                crate::assembly::structure_key(scene)
+            ),
+            KernelCode::Spirv(bytes) => {
+                use std::hash::{Hash, Hasher};
+                let mut hasher = std::collections::hash_map::DefaultHasher::new();
+                bytes.hash(&mut hasher);
+                format!(
+                    "// user SPIR-V {} of {} bytes, hash {:016x}",
+                    self.path,
+                    bytes.len(),
+                    hasher.finish()
+                )
+            }
+        }
     }
 }
 
@@ -85,9 +153,14 @@ pub fn check_interface(compiled: &Compiled, file: &str) -> Result<(), String> {
             .iter()
             .find(|(group, index, _, _)| *group == binding.group && *index == binding.binding);
         let Some((_, _, kind, name)) = expected else {
+            // SPIR-V without debug info names nothing.
+            let named = match binding.name.as_str() {
+                "" => String::new(),
+                name => format!(" ({name})"),
+            };
             return Err(format!(
-                "{file}: binding {} of group {} ({}) is not one the renderer binds",
-                binding.binding, binding.group, binding.name
+                "{file}: binding {} of group {}{named} is not one the renderer binds",
+                binding.binding, binding.group
             ));
         };
         if *kind != binding.kind {
@@ -107,7 +180,8 @@ pub fn check_interface(compiled: &Compiled, file: &str) -> Result<(), String> {
     let expected = shaders::TRACE_IMMEDIATE_MEMBERS;
     for (index, (name, offset)) in expected.iter().enumerate() {
         match compiled.immediate_members.get(index) {
-            Some((member, at)) if member == name && at == offset => {}
+            // SPIR-V without debug info names no member: offsets must do.
+            Some((member, at)) if (member == name || member.is_empty()) && at == offset => {}
             Some((member, at)) => {
                 return Err(format!(
                     "{file}: member {index} of the var<immediate> block is {member} at byte {at}; the renderer pushes {name} at byte {offset}"
@@ -138,7 +212,8 @@ fn written_groups(compiled: &Compiled) -> u32 {
         .iter()
         .find(|(name, _)| name == AOV_GROUPS_CONSTANT)
         .map_or(u32::MAX, |(_, bits)| *bits);
-    let beauty = if compiled.stored_images.iter().any(|name| name == "beauty") {
+    let (group, binding, ..) = RENDERER_BINDINGS[0];
+    let beauty = if compiled.stored_images.contains(&(group, binding)) {
         shaders::TRACE_AOV_GROUP_BEAUTY
     } else {
         0
@@ -172,10 +247,10 @@ mod tests {
         .unwrap();
         let user = UserKernel {
             path: "KERNEL.wgsl".into(),
-            text: source.into(),
+            code: KernelCode::Wgsl(source.into()),
         };
         assert!(!user.is_whole_module());
-        crate::shader::compile(&user.segments(&scene)).unwrap()
+        user.compile(&scene, &CompileOptions::default()).unwrap()
     }
 
     #[test]

@@ -16,7 +16,7 @@ use ash::vk::{BufferUsageFlags, DescriptorType};
 
 use crate::film::{Aov, AovSet, Frame, PlaneSlot, AOVS};
 use crate::scene::{Scene, Specialize};
-use crate::shader::{kernel as shaders, ShaderError};
+use crate::shader::{kernel as shaders, Compiled, ShaderError};
 use crate::stats::TraceSummary;
 use crate::vk::{
     Binding, Buffer, Commands, ComputePipeline, DescriptorSet, Device, DeviceKind, GpuCommand,
@@ -51,7 +51,7 @@ pub enum RenderError {
     Interrupted { done: usize, total: usize },
 }
 
-pub use kernel::{check_interface, written_aovs, UserKernel, AOV_GROUPS_CONSTANT};
+pub use kernel::{check_interface, written_aovs, KernelCode, UserKernel, AOV_GROUPS_CONSTANT};
 use params::PushConstants;
 pub use params::{strata_columns, Tile, TileSize};
 
@@ -426,14 +426,14 @@ impl Renderer {
         frame: &PushConstants,
     ) -> Result<(String, KernelReport), RenderError> {
         if let Some(kernel) = self.options.kernel.clone() {
-            // The kernel's text keys its pipeline, so an edited file compiles anew.
-            let key = format!(
-                "// user kernel {}\n{}{}",
-                kernel.path,
-                kernel.text,
-                crate::assembly::structure_key(scene)
-            );
-            let (key, compile) = self.prepare_kernel(key, scene, || kernel.segments(scene))?;
+            let (key, compile) =
+                self.prepare_kernel(kernel.cache_key(scene), scene, |options| {
+                    let compiled = kernel
+                        .compile(scene, options)
+                        .map_err(RenderError::Shader)?;
+                    check_interface(&compiled, &kernel.path).map_err(RenderError::Interface)?;
+                    Ok(compiled)
+                })?;
             return Ok((
                 key,
                 KernelReport {
@@ -467,13 +467,23 @@ impl Renderer {
                 let mut key = crate::shader::segments_key(&segments);
                 key.push_str(&constructor);
                 key.push_str(&members.join(","));
-                self.prepare_kernel(key, scene, || {
-                    crate::assembly::specialized(scene, segments, &varying, &constructor, &members)
+                self.prepare_kernel(key, scene, |options| {
+                    let segments = crate::assembly::specialized(
+                        scene,
+                        segments,
+                        &varying,
+                        &constructor,
+                        &members,
+                    );
+                    crate::shader::compile_with(&segments, options).map_err(RenderError::Shader)
                 })?
             }
             None => {
                 let key = crate::assembly::structure_key(scene);
-                self.prepare_kernel(key, scene, || crate::assembly::segments(scene))?
+                self.prepare_kernel(key, scene, |options| {
+                    crate::shader::compile_with(&crate::assembly::segments(scene), options)
+                        .map_err(RenderError::Shader)
+                })?
             }
         };
         Ok((
@@ -485,14 +495,14 @@ impl Renderer {
         ))
     }
 
-    /// Finds the kernel cached under `key` or compiles `segments` of
-    /// `scene`; returns the key and, if it compiled, naga's and the driver's
-    /// times.
+    /// Finds the kernel cached under `key` or builds it for `scene` with
+    /// `compile`; returns the key and, if it compiled, naga's and the
+    /// driver's times.
     fn prepare_kernel(
         &mut self,
         key: String,
         scene: &Scene,
-        segments: impl FnOnce() -> Vec<crate::shader::Segment>,
+        compile: impl FnOnce(&crate::shader::CompileOptions) -> Result<Compiled, RenderError>,
     ) -> Result<(String, Option<(Duration, Duration)>), RenderError> {
         self.prepared += 1;
         if let Some((_, last_used)) = self.pipelines.get_mut(&key) {
@@ -506,12 +516,8 @@ impl Renderer {
                 .debug_info
                 .then(|| crate::shader::debug_file_name(&scene.source)),
         };
-        let compiled =
-            crate::shader::compile_with(&segments(), &options).map_err(RenderError::Shader)?;
+        let compiled = compile(&options)?;
         let naga = started.elapsed();
-        if let Some(kernel) = &self.options.kernel {
-            check_interface(&compiled, &kernel.path).map_err(RenderError::Interface)?;
-        }
         if compiled.immediate_members.len() != shaders::TRACE_IMMEDIATE_MEMBERS.len()
             || compiled.immediate_size != shaders::TRACE_IMMEDIATE_SIZE
         {

@@ -5,11 +5,13 @@
 //! ships.
 
 mod naga_compile;
+mod spirv;
 
 pub use naga_compile::{
     compile, compile_with, error_at, global_names, source, validate, CompileOptions, Compiled,
     ResourceBinding, ResourceKind, Segment, ShaderError,
 };
+pub use spirv::load as load_spirv;
 
 /// Reflection of the kernel written by build.rs: entry point, workgroup size,
 /// push-constant layout, the WGSL's named `u32` constants, the header

@@ -41,6 +41,19 @@ impl std::fmt::Display for ShaderError {
 
 impl std::error::Error for ShaderError {}
 
+impl ShaderError {
+    /// A diagnostic about `file` as a whole, at no line.
+    fn in_file(file: &str, message: String) -> Self {
+        Self {
+            file: file.to_owned(),
+            line: 0,
+            column: 0,
+            message,
+            source_line: String::new(),
+        }
+    }
+}
+
 /// A compiled compute shader and what the host needs to know about it.
 #[derive(Debug, Clone)]
 pub struct Compiled {
@@ -56,8 +69,8 @@ pub struct Compiled {
     pub constants: Vec<(String, u32)>,
     /// Every resource the module declares, in declaration order.
     pub bindings: Vec<ResourceBinding>,
-    /// The global images some `textureStore` writes, by name.
-    pub stored_images: Vec<String>,
+    /// The `(group, binding)` of each global image some `textureStore` writes.
+    pub stored_images: Vec<(u32, u32)>,
 }
 
 /// What kind of descriptor a module's resource needs.
@@ -119,22 +132,22 @@ fn resource_bindings(module: &naga::Module) -> Vec<ResourceBinding> {
         .collect()
 }
 
-/// The names of the global images that an `ImageStore` of any function of
-/// `module` writes.
-fn stored_images(module: &naga::Module) -> Vec<String> {
+/// The `(group, binding)` of each global image that an `ImageStore` of any
+/// function of `module` writes.
+fn stored_images(module: &naga::Module) -> Vec<(u32, u32)> {
     fn visit(
         block: &naga::Block,
         function: &naga::Function,
         module: &naga::Module,
-        out: &mut Vec<String>,
+        out: &mut Vec<(u32, u32)>,
     ) {
         for statement in block.iter() {
             match statement {
                 naga::Statement::ImageStore { image, .. } => {
                     if let naga::Expression::GlobalVariable(var) = function.expressions[*image] {
-                        if let Some(name) = &module.global_variables[var].name {
-                            if !out.contains(name) {
-                                out.push(name.clone());
+                        if let Some(at) = &module.global_variables[var].binding {
+                            if !out.contains(&(at.group, at.binding)) {
+                                out.push((at.group, at.binding));
                             }
                         }
                     }
@@ -349,36 +362,13 @@ pub fn compile_with(
     options: &CompileOptions,
 ) -> Result<Compiled, ShaderError> {
     let (module, info) = validate(segments)?;
-    let fail = |message: String| ShaderError {
-        file: segments.last().map(|s| s.name.clone()).unwrap_or_default(),
-        line: 0,
-        column: 0,
-        message,
-        source_line: String::new(),
-    };
-    let [entry] = module.entry_points.as_slice() else {
-        return Err(fail("expected exactly one entry point".into()));
-    };
-    if entry.stage != naga::ShaderStage::Compute {
-        return Err(fail("the entry point must be a compute shader".into()));
-    }
-    let constants = module
-        .constants
-        .iter()
-        .filter_map(|(_, constant)| {
-            let name = constant.name.clone()?;
-            match module.global_expressions[constant.init] {
-                naga::Expression::Literal(naga::Literal::U32(value)) => Some((name, value)),
-                _ => None,
-            }
-        })
-        .collect();
-    let bindings = resource_bindings(&module);
-    let stored_images = stored_images(&module);
+    let file = segments.last().map(|s| s.name.clone()).unwrap_or_default();
+    let fail = |message: String| ShaderError::in_file(&file, message);
+    let mut compiled = reflect(&module, &file)?;
     let (module, info) = naga::back::pipeline_constants::process_overrides(
         &module,
         &info,
-        Some((entry.stage, &entry.name)),
+        Some((naga::ShaderStage::Compute, &compiled.entry_point)),
         &naga::back::PipelineConstants::default(),
     )
     .map_err(|err| fail(format!("baking overrides: {err}")))?;
@@ -440,12 +430,50 @@ pub fn compile_with(
         emit_int_div_checks: true,
     };
     let pipeline_options = spv::PipelineOptions {
-        shader_stage: entry.stage,
-        entry_point: entry.name.clone(),
+        shader_stage: naga::ShaderStage::Compute,
+        entry_point: compiled.entry_point.clone(),
     };
-    let words = spv::write_vec(&module, &info, &options, Some(&pipeline_options))
+    compiled.words = spv::write_vec(&module, &info, &options, Some(&pipeline_options))
         .map_err(|err| fail(format!("SPIR-V output: {err}")))?;
+    Ok(compiled)
+}
 
+/// A `Compiled` of `words`, SPIR-V that naga parsed into `module` and
+/// validated, reflected from that module: the driver gets the words as they
+/// are, and the host's checks see what they declare.
+pub fn from_validated_spirv(
+    words: Vec<u32>,
+    module: &naga::Module,
+    file: &str,
+) -> Result<Compiled, ShaderError> {
+    Ok(Compiled {
+        words,
+        ..reflect(module, file)?
+    })
+}
+
+/// What the host needs to know of a validated `module` (from `file`):
+/// its one compute entry point, named constants, resources and push-constant
+/// block; `words` is left empty for the caller.
+fn reflect(module: &naga::Module, file: &str) -> Result<Compiled, ShaderError> {
+    let fail = |message: String| ShaderError::in_file(file, message);
+    let [entry] = module.entry_points.as_slice() else {
+        return Err(fail("expected exactly one entry point".into()));
+    };
+    if entry.stage != naga::ShaderStage::Compute {
+        return Err(fail("the entry point must be a compute shader".into()));
+    }
+    let constants = module
+        .constants
+        .iter()
+        .filter_map(|(_, constant)| {
+            let name = constant.name.clone()?;
+            match module.global_expressions[constant.init] {
+                naga::Expression::Literal(naga::Literal::U32(value)) => Some((name, value)),
+                _ => None,
+            }
+        })
+        .collect();
     let mut layouter = naga::proc::Layouter::default();
     layouter
         .update(module.to_ctx())
@@ -459,7 +487,24 @@ pub fn compile_with(
     let (immediate_size, immediate_members) = match immediates.as_slice() {
         [] => (0, Vec::new()),
         [ty] => {
-            let members = match &module.types[*ty].inner {
+            // SPIR-V needs a Block-decorated struct, so naga's writer wraps
+            // a block in a struct of one member, and its reader sees that.
+            let mut block = *ty;
+            while let naga::TypeInner::Struct { members, .. } = &module.types[block].inner {
+                match members.as_slice() {
+                    [only]
+                        if only.offset == 0
+                            && matches!(
+                                module.types[only.ty].inner,
+                                naga::TypeInner::Struct { .. }
+                            ) =>
+                    {
+                        block = only.ty;
+                    }
+                    _ => break,
+                }
+            }
+            let members = match &module.types[block].inner {
                 naga::TypeInner::Struct { members, .. } => members
                     .iter()
                     .map(|m| (m.name.clone().unwrap_or_default(), m.offset))
@@ -471,13 +516,13 @@ pub fn compile_with(
         _ => return Err(fail("expected at most one var<immediate>".into())),
     };
     Ok(Compiled {
-        words,
+        words: Vec::new(),
         entry_point: entry.name.clone(),
         workgroup_size: entry.workgroup_size,
         immediate_size,
         immediate_members,
         constants,
-        bindings,
-        stored_images,
+        bindings: resource_bindings(module),
+        stored_images: stored_images(module),
     })
 }

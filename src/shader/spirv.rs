@@ -20,7 +20,7 @@ pub fn load(bytes: &[u8], file: &str) -> Result<Compiled, ShaderError> {
         message,
         source_line: String::new(),
     };
-    if bytes.len() % 4 != 0 || bytes.len() < 20 {
+    if !bytes.len().is_multiple_of(4) || bytes.len() < 20 {
         return Err(fail(format!(
             "{} bytes is not a SPIR-V module (a header of 5 words, then whole 4-byte words)",
             bytes.len()

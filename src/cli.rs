@@ -4,6 +4,7 @@
 //! `batch` share. Errors name the flag at fault.
 
 mod batch;
+mod bench;
 mod progress;
 pub mod signals;
 mod spec;
@@ -16,7 +17,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context as _};
 use clap::{Parser, Subcommand};
 
-use vkmarch::bench::{self, BenchOptions};
+use bench::BenchOptions;
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::{RenderRequest, Session};
 use vkmarch::output::{ExrCompression, ExrFormat};

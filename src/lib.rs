@@ -61,15 +61,12 @@
 #![deny(unsafe_code)]
 
 pub mod assembly;
-pub mod bench;
 pub mod compare;
 pub mod cpu;
 pub mod cryptomatte;
 pub mod diagnostics;
 mod error;
 pub mod film;
-#[doc(hidden)]
-pub mod fuzz_entry;
 pub mod input;
 pub mod interrupt;
 pub mod job;

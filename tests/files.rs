@@ -1,10 +1,9 @@
 //! Files on disk: the EXR read back through the `exr` crate channel by channel,
-//! the PNGs decoded, the stats JSON parsed; and the `bench` quick mode.
+//! the PNGs decoded, the stats JSON parsed.
 
 mod common;
 
 use exr::prelude::*;
-use vkmarch::bench::{self, BenchOptions};
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::RenderRequest;
 use vkmarch::output::{colormap, HeatmapRange};
@@ -156,95 +155,6 @@ fn requested_aovs_only_reach_the_file() {
         .map(|c| c.name.to_string())
         .collect();
     assert_eq!(names, ["steps.Y", "termination.Y"]);
-}
-
-#[test]
-fn bench_quick_mode_runs_every_case() {
-    let Some(mut session) = common::session() else {
-        return;
-    };
-    let report = bench::run(&mut session, &BenchOptions::quick()).unwrap();
-    let names: Vec<_> = report.cases.iter().map(|c| c.case).collect();
-    assert_eq!(
-        names,
-        bench::cases(true)
-            .iter()
-            .map(|c| c.name)
-            .collect::<Vec<_>>()
-    );
-    assert_eq!(report.floors.len(), bench::FloorKernel::ALL.len());
-    // The cases with a GL peer say why it has no figure.
-    assert!(
-        report
-            .markdown()
-            .contains("GL peer: not run: bench --quick runs no GL peer"),
-        "{}",
-        report.markdown()
-    );
-    assert!(report
-        .floors
-        .iter()
-        .all(|f| f.gpu_ms.is_some_and(|ms| ms > 0.0)));
-    for case in &report.cases {
-        assert!(case.end_to_end_ms > 0.0 && case.naga_ms > 0.0, "{case:?}");
-        if case.case == "null" {
-            // Every ray misses the bound: nothing is evaluated.
-            assert_eq!((case.mean_steps, case.sdf_evaluations), (0.0, Some(0)));
-            let floor = case.floor.as_ref().expect("timed against a floor");
-            assert!(floor.ratio.is_some_and(|r| r > 0.0), "{floor:?}");
-            continue;
-        }
-        assert!(case.mean_steps >= 1.0, "{case:?}");
-        assert!(
-            case.sdf_evaluations.unwrap() as f64 >= case.mean_steps,
-            "{case:?}"
-        );
-        assert_eq!(case.cpu_ms.is_some(), case.case != "tiled-16k", "{case:?}");
-        assert_eq!(
-            !case.tracers.is_empty(),
-            matches!(case.case, "displaced-1080p" | "fifty-blend" | "lit-spp1"),
-            "{case:?}"
-        );
-        for tracer in &case.tracers {
-            assert_eq!(
-                tracer.psnr_db.is_none(),
-                tracer.tracer == "reference",
-                "{tracer:?}"
-            );
-        }
-    }
-    // The stress case's every ray runs all of its steps, and evaluates the
-    // field once per step: it hits nothing, so no normals.
-    let stress = report.cases.iter().find(|c| c.case == "stress").unwrap();
-    assert_eq!(stress.mean_steps, 256.0);
-    assert_eq!(
-        stress.sdf_evaluations,
-        Some(256 * u64::from(stress.width * stress.height))
-    );
-    // The tutorial stage keeps its exact loop; enhanced tracing takes fewer
-    // steps on the blend of fifty primitives.
-    let displaced = report
-        .cases
-        .iter()
-        .find(|c| c.case == "displaced-1080p")
-        .unwrap();
-    assert_eq!(displaced.tracer, "exact");
-    let fifty = report
-        .cases
-        .iter()
-        .find(|c| c.case == "fifty-blend")
-        .unwrap();
-    assert!(
-        fifty.tracers[1].mean_steps < fifty.tracers[0].mean_steps,
-        "{fifty:?}"
-    );
-    let markdown = report.markdown();
-    assert!(markdown.contains("| tiled-16k | 600x600 |"), "{markdown}");
-    assert!(
-        markdown.contains("| fifty-blend | enhanced |"),
-        "{markdown}"
-    );
-    common::assert_validation_clean(&session);
 }
 
 /// A compositor rebuilding the camera from the header's `worldToNDC` (an

@@ -1,9 +1,12 @@
-//! The fuzz targets' bodies (`vkmarch::fuzz_entry`) in the test suite: run
+//! The fuzz targets' bodies (fuzz/bodies.rs) in the test suite: run
 //! over an evenly spaced sample of the stored corpus (hundreds of EXRs,
 //! thousands of scenes), over every crash found before (fuzz/regressions/),
 //! and for about three seconds per target over byte mutations of those
 //! inputs from a fixed seed. cargo-fuzz explores far more; this catches a
 //! change that breaks an input of the kind it found.
+
+#[path = "../fuzz/bodies.rs"]
+mod bodies;
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
@@ -167,10 +170,10 @@ fn check(target: &str, seed: u64, body: fn(&[u8])) {
 
 #[test]
 fn scene_inputs_never_panic() {
-    check("scene", 0x5ce7e, vkmarch::fuzz_entry::scene);
+    check("scene", 0x5ce7e, bodies::scene);
 }
 
 #[test]
 fn exr_inputs_never_panic() {
-    check("exr_inspect", 0xe8a, vkmarch::fuzz_entry::exr_inspect);
+    check("exr_inspect", 0xe8a, bodies::exr_inspect);
 }

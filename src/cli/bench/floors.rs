@@ -10,12 +10,12 @@ use std::time::Duration;
 
 use ash::vk::{BufferUsageFlags, DescriptorType};
 
-use crate::shader::{self, Segment};
-use crate::vk::{
+use vkmarch::shader::{self, Segment};
+use vkmarch::vk::{
     Binding, Buffer, Commands, ComputePipeline, DescriptorSet, Device, GpuCommand, MemoryLocation,
     PipelineLayout, StorageImage,
 };
-use crate::Error;
+use vkmarch::Error;
 
 /// One floor kernel (`shaders/floors/*.wgsl`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -55,23 +55,23 @@ impl FloorKernel {
         match self {
             FloorKernel::Noop => (
                 "shaders/floors/noop.wgsl",
-                include_str!("../../shaders/floors/noop.wgsl"),
+                include_str!("../../../shaders/floors/noop.wgsl"),
             ),
             FloorKernel::Store => (
                 "shaders/floors/store.wgsl",
-                include_str!("../../shaders/floors/store.wgsl"),
+                include_str!("../../../shaders/floors/store.wgsl"),
             ),
             FloorKernel::Planes => (
                 "shaders/floors/planes.wgsl",
-                include_str!("../../shaders/floors/planes.wgsl"),
+                include_str!("../../../shaders/floors/planes.wgsl"),
             ),
             FloorKernel::TutorialLiteral => (
                 "shaders/floors/tutorial_literal.wgsl",
-                include_str!("../../shaders/floors/tutorial_literal.wgsl"),
+                include_str!("../../../shaders/floors/tutorial_literal.wgsl"),
             ),
             FloorKernel::TutorialUniform => (
                 "shaders/floors/tutorial_uniform.wgsl",
-                include_str!("../../shaders/floors/tutorial_uniform.wgsl"),
+                include_str!("../../../shaders/floors/tutorial_uniform.wgsl"),
             ),
         }
     }
@@ -158,7 +158,7 @@ impl Floors {
                 name: name.to_owned(),
                 text: text.to_owned(),
             }])
-            .map_err(crate::render::RenderError::Shader)?;
+            .map_err(vkmarch::render::RenderError::Shader)?;
             let pipeline = ComputePipeline::new(&layout, &compiled)?;
             pipelines.push((kernel, Arc::new(pipeline)));
         }
@@ -215,6 +215,7 @@ impl Floors {
     }
 
     /// The image `kernel` stores, row 0 first, as RGBA.
+    #[cfg(test)]
     pub fn image(&mut self, kernel: FloorKernel) -> Result<Vec<[f32; 4]>, Error> {
         self.submit(kernel, true)?;
         let readback =
@@ -228,5 +229,69 @@ impl Floors {
                 })
             })
             .collect())
+    }
+}
+
+/// The floor kernels do the work they stand for: the tutorial floors render
+/// the displaced preset's pixels, with literal and with uniform constants
+/// alike, and every floor runs and is timed under the validation layer.
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vkmarch::film::{Aov, AovSet};
+    use vkmarch::scene::Scene;
+
+    #[test]
+    fn tutorial_floors_render_the_displaced_preset() {
+        let Some(mut session) = super::super::validating_session() else {
+            return;
+        };
+        let (width, height) = (72, 64);
+        let scene = Scene::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/seed/displaced.toml"),
+        )
+        .unwrap()
+        .with_resolution(Some(width), Some(height))
+        .unwrap();
+        let frame = session
+            .renderer
+            .render(&scene, &AovSet::new([Aov::Beauty]))
+            .unwrap()
+            .frame;
+        let mut floors = Floors::new(session.renderer.device(), width, height).unwrap();
+        for kernel in [FloorKernel::TutorialLiteral, FloorKernel::TutorialUniform] {
+            let image = floors.image(kernel).unwrap();
+            assert_eq!(image.len(), frame.pixel_count());
+            let mut lit = 0;
+            let agreeing = (0..image.len())
+                .filter(|&i| {
+                    lit += usize::from(image[i][0] > 0.0);
+                    ["R", "G", "B"].iter().enumerate().all(|(c, name)| {
+                        (image[i][c] - frame.channel(name).unwrap()[i]).abs() < 1e-3
+                    })
+                })
+                .count();
+            assert!(lit > 100, "{kernel:?}: {lit} lit pixels");
+            assert!(
+                agreeing as f64 >= 0.999 * image.len() as f64,
+                "{kernel:?}: {agreeing} of {} pixels agree",
+                image.len()
+            );
+        }
+        // The store floor writes each pixel's own coordinates: row 0 first.
+        let stored = floors.image(FloorKernel::Store).unwrap();
+        assert_eq!(
+            stored[width as usize * 3 + 5],
+            [5.0 / 72.0, 3.0 / 64.0, 0.0, 1.0]
+        );
+        for kernel in FloorKernel::ALL {
+            let time = floors.time(kernel).unwrap();
+            assert!(
+                time.is_some_and(|t| t.as_nanos() > 0),
+                "{kernel:?}: {time:?}"
+            );
+        }
+        drop(floors);
+        super::super::assert_validation_clean(&session);
     }
 }

@@ -22,13 +22,13 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use crate::film::{Aov, AovSet};
-use crate::job::{RenderRequest, Session};
-use crate::scene::{Format, Scene, Specialize, Tracer};
-use crate::Error;
+use vkmarch::film::{Aov, AovSet};
+use vkmarch::job::{RenderRequest, Session};
+use vkmarch::scene::{Format, Scene, Specialize, Tracer};
+use vkmarch::Error;
 
 /// The GL fragment-shader peer, run with `python3` (or `$VKMARCH_PYTHON`).
-const GL_PEER_SCRIPT: &str = include_str!("../../benches/gl_peer.py");
+const GL_PEER_SCRIPT: &str = include_str!("../../../benches/gl_peer.py");
 
 /// One case of the suite.
 #[derive(Debug, Clone)]
@@ -54,17 +54,23 @@ pub struct BenchCase {
 
 const DISPLACED: (&str, &str) = (
     "examples/seed/displaced.toml",
-    include_str!("../../examples/seed/displaced.toml"),
+    include_str!("../../../examples/seed/displaced.toml"),
 );
 const FIFTY_BLEND: (&str, &str) = (
     "examples/fifty-blend.toml",
-    include_str!("../../examples/fifty-blend.toml"),
+    include_str!("../../../examples/fifty-blend.toml"),
 );
-const LIT: (&str, &str) = ("examples/lit.toml", include_str!("../../examples/lit.toml"));
-const NULL: (&str, &str) = ("benches/null.toml", include_str!("../../benches/null.toml"));
+const LIT: (&str, &str) = (
+    "examples/lit.toml",
+    include_str!("../../../examples/lit.toml"),
+);
+const NULL: (&str, &str) = (
+    "benches/null.toml",
+    include_str!("../../../benches/null.toml"),
+);
 const STRESS: (&str, &str) = (
     "benches/stress.toml",
-    include_str!("../../benches/stress.toml"),
+    include_str!("../../../benches/stress.toml"),
 );
 
 /// The suite; `quick` shrinks every case to a few thousand pixels (the
@@ -310,7 +316,7 @@ pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport,
     let floors = bench_floors(session, options)?;
     let folder = std::env::temp_dir().join(format!("vkmarch-bench-{}", std::process::id()));
     std::fs::create_dir_all(&folder)
-        .map_err(|source| crate::output::OutputError::io(&folder, source))?;
+        .map_err(|source| vkmarch::output::OutputError::io(&folder, source))?;
     let mut results = Vec::new();
     for case in all
         .iter()
@@ -414,7 +420,7 @@ fn against_floor(
 }
 
 fn scene_of(case: &BenchCase, specialize: Option<Specialize>) -> Result<Scene, Error> {
-    let settings = |err: crate::scene::InvalidValue| Error::Settings(err.to_string());
+    let settings = |err: vkmarch::scene::InvalidValue| Error::Settings(err.to_string());
     Ok(
         Scene::parse_in(case.text, case.source, Format::Toml, Path::new("examples"))?
             .with_resolution(Some(case.width), Some(case.height))
@@ -432,7 +438,7 @@ fn gpu_runs(
     aovs: &AovSet,
     warmup: usize,
     runs: usize,
-) -> Result<(Option<f64>, crate::render::Rendered), Error> {
+) -> Result<(Option<f64>, vkmarch::render::Rendered), Error> {
     let mut times = Vec::new();
     let mut last = None;
     for run in 0..warmup + runs.max(1) {
@@ -452,9 +458,9 @@ fn bench_case(
     folder: &Path,
 ) -> Result<CaseBench, Error> {
     let scene = scene_of(case, options.specialize)?;
-    crate::stats::reset_peak_resident();
+    vkmarch::stats::reset_peak_resident();
     let started = Instant::now();
-    crate::assembly::compile(&scene).map_err(crate::render::RenderError::Shader)?;
+    vkmarch::assembly::compile(&scene).map_err(vkmarch::render::RenderError::Shader)?;
     let naga = started.elapsed();
 
     // Every AOV, but for the streamed case the default set: at 16384x16384
@@ -508,7 +514,7 @@ fn bench_case(
             Some(rendered.frame),
         )
     };
-    let peak_resident_mb = crate::stats::peak_resident_mb();
+    let peak_resident_mb = vkmarch::stats::peak_resident_mb();
     drop(frame);
 
     let beauty_only = AovSet::new([Aov::Beauty, Aov::Steps]);
@@ -522,7 +528,7 @@ fn bench_case(
     if !case.streamed {
         for _ in 0..options.cpu_runs {
             let started = Instant::now();
-            std::hint::black_box(crate::cpu::render(&scene, &aovs, 0)?);
+            std::hint::black_box(vkmarch::cpu::render(&scene, &aovs, 0)?);
             cpu.push(ms(started.elapsed()));
         }
     }
@@ -601,7 +607,7 @@ fn compare_tracers(
     scene: &Scene,
     aovs: &AovSet,
 ) -> Result<Vec<TracerBench>, Error> {
-    let settings = |err: crate::scene::InvalidValue| Error::Settings(err.to_string());
+    let settings = |err: vkmarch::scene::InvalidValue| Error::Settings(err.to_string());
     let with = |tracer| {
         scene
             .clone()
@@ -612,8 +618,8 @@ fn compare_tracers(
     reference.file.render.max_steps = (scene.file.render.max_steps * 10).min(100_000);
     session.renderer.prepare_render(&reference, aovs)?;
     let (reference_ms, reference_render) = gpu_runs(session, &reference, aovs, 0, 1)?;
-    let psnr = |a: &crate::film::Frame, b: &crate::film::Frame| {
-        crate::compare::beauty_psnr(a, b).map_err(|err| Error::Settings(err.to_string()))
+    let psnr = |a: &vkmarch::film::Frame, b: &vkmarch::film::Frame| {
+        vkmarch::compare::beauty_psnr(a, b).map_err(|err| Error::Settings(err.to_string()))
     };
     let mut rows = Vec::new();
     let mut exact_frame = None;
@@ -820,6 +826,42 @@ impl BenchReport {
     }
 }
 
+/// A session with the validation layer on, for the bench's own tests: as
+/// the integration tests' (tests/common), it fails under CI=true when there
+/// is no Vulkan, else the test is skipped.
+#[cfg(test)]
+pub(crate) fn validating_session() -> Option<Session> {
+    crate::cli::install_logger();
+    match Session::new(
+        &vkmarch::vk::InstanceOptions { validate: true },
+        &vkmarch::vk::DeviceSelector::Best,
+        vkmarch::render::RenderOptions::default(),
+    ) {
+        Ok(session) => Some(session),
+        Err(err) if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") => {
+            panic!("CI=true but Vulkan with validation is unavailable: {err}")
+        }
+        Err(err) => {
+            eprintln!("SKIPPED: Vulkan with validation is unavailable here: {err}");
+            None
+        }
+    }
+}
+
+/// Fails the test if the validation layer reported anything.
+#[cfg(test)]
+pub(crate) fn assert_validation_clean(session: &Session) {
+    assert!(session.instance.validating(), "validation layer not active");
+    assert_eq!(
+        (
+            session.instance.validation_errors(),
+            session.instance.validation_warnings()
+        ),
+        (0, 0),
+        "the validation layer reported errors or warnings (see stderr)"
+    );
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -839,5 +881,91 @@ mod tests {
                 assert_eq!((scene.width(), scene.height()), (case.width, case.height));
             }
         }
+    }
+
+    #[test]
+    fn bench_quick_mode_runs_every_case() {
+        let Some(mut session) = validating_session() else {
+            return;
+        };
+        let report = run(&mut session, &BenchOptions::quick()).unwrap();
+        let names: Vec<_> = report.cases.iter().map(|c| c.case).collect();
+        assert_eq!(
+            names,
+            cases(true).iter().map(|c| c.name).collect::<Vec<_>>()
+        );
+        assert_eq!(report.floors.len(), FloorKernel::ALL.len());
+        // The cases with a GL peer say why it has no figure.
+        assert!(
+            report
+                .markdown()
+                .contains("GL peer: not run: bench --quick runs no GL peer"),
+            "{}",
+            report.markdown()
+        );
+        assert!(report
+            .floors
+            .iter()
+            .all(|f| f.gpu_ms.is_some_and(|ms| ms > 0.0)));
+        for case in &report.cases {
+            assert!(case.end_to_end_ms > 0.0 && case.naga_ms > 0.0, "{case:?}");
+            if case.case == "null" {
+                // Every ray misses the bound: nothing is evaluated.
+                assert_eq!((case.mean_steps, case.sdf_evaluations), (0.0, Some(0)));
+                let floor = case.floor.as_ref().expect("timed against a floor");
+                assert!(floor.ratio.is_some_and(|r| r > 0.0), "{floor:?}");
+                continue;
+            }
+            assert!(case.mean_steps >= 1.0, "{case:?}");
+            assert!(
+                case.sdf_evaluations.unwrap() as f64 >= case.mean_steps,
+                "{case:?}"
+            );
+            assert_eq!(case.cpu_ms.is_some(), case.case != "tiled-16k", "{case:?}");
+            assert_eq!(
+                !case.tracers.is_empty(),
+                matches!(case.case, "displaced-1080p" | "fifty-blend" | "lit-spp1"),
+                "{case:?}"
+            );
+            for tracer in &case.tracers {
+                assert_eq!(
+                    tracer.psnr_db.is_none(),
+                    tracer.tracer == "reference",
+                    "{tracer:?}"
+                );
+            }
+        }
+        // The stress case's every ray runs all of its steps, and evaluates the
+        // field once per step: it hits nothing, so no normals.
+        let stress = report.cases.iter().find(|c| c.case == "stress").unwrap();
+        assert_eq!(stress.mean_steps, 256.0);
+        assert_eq!(
+            stress.sdf_evaluations,
+            Some(256 * u64::from(stress.width * stress.height))
+        );
+        // The tutorial stage keeps its exact loop; enhanced tracing takes fewer
+        // steps on the blend of fifty primitives.
+        let displaced = report
+            .cases
+            .iter()
+            .find(|c| c.case == "displaced-1080p")
+            .unwrap();
+        assert_eq!(displaced.tracer, "exact");
+        let fifty = report
+            .cases
+            .iter()
+            .find(|c| c.case == "fifty-blend")
+            .unwrap();
+        assert!(
+            fifty.tracers[1].mean_steps < fifty.tracers[0].mean_steps,
+            "{fifty:?}"
+        );
+        let markdown = report.markdown();
+        assert!(markdown.contains("| tiled-16k | 600x600 |"), "{markdown}");
+        assert!(
+            markdown.contains("| fifty-blend | enhanced |"),
+            "{markdown}"
+        );
+        assert_validation_clean(&session);
     }
 }

@@ -1,7 +1,8 @@
-//! The command line: clap definitions, planning a render (raw arguments to
-//! validated `RenderRequest`s: one per frame of this shard that still needs
-//! rendering) and executing a plan in a `Session`, which `render` and
-//! `batch` share. Errors name the flag at fault.
+//! The command line: clap definitions, `render`'s flags turned into the
+//! library's `RenderJob` (which `vkmarch::plan` plans: one `RenderRequest`
+//! per frame of this shard that still needs rendering) and executing a
+//! plan in a `Session`, which `render` and `batch` share. Errors name the
+//! flag at fault.
 
 mod batch;
 mod progress;
@@ -13,17 +14,16 @@ pub use progress::install_logger;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, bail, Context as _};
+use anyhow::{bail, Context as _};
 use clap::{Parser, Subcommand};
 
 use vkmarch::bench::{self, BenchOptions};
-use vkmarch::film::{Aov, AovSet};
-use vkmarch::job::{RenderRequest, Session};
-use vkmarch::output::{ExrCompression, ExrFormat};
-use vkmarch::render::{RenderOptions, Tile, TileSize};
-use vkmarch::scene::{Filter, Scene, Specialize, ToneMap, Tracer};
-use vkmarch::sequence::{self, FrameRange, FrameRequest};
-use vkmarch::shard::{Shard, ShardSpec};
+use vkmarch::film::AovSet;
+use vkmarch::job::Session;
+use vkmarch::plan::{self, Field, PlanError, RenderJob, RenderPlan};
+use vkmarch::render::RenderOptions;
+use vkmarch::scene::{Scene, Specialize, Tracer};
+use vkmarch::sequence;
 use vkmarch::vk::{DeviceSelector, Instance, InstanceOptions};
 
 use progress::Progress;
@@ -434,14 +434,14 @@ impl Cli {
             }
         };
         options.only.clone_from(&args.case);
-        options.specialize = choice::<Specialize>("--specialize", args.specialize.as_deref())?;
+        options.specialize = choice::<Specialize>(Field::Specialize, args.specialize.as_deref())?;
         for (flag, path) in [("--json", &args.json), ("--markdown", &args.markdown)] {
             if let Some(path) = path {
                 vkmarch::output::check_output_path(path).context(flag)?;
             }
         }
         let render_options = RenderOptions {
-            tile: parse_tile(&args.tile)?,
+            tile: plan::tile(&args.tile)?,
             ..RenderOptions::default()
         };
         let mut session = Session::new(&self.instance_options(), &self.selector(), render_options)
@@ -597,41 +597,8 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     print_out(&out)
 }
 
-/// `auto` (the renderer picks by device) or a `TileSize`.
-fn parse_tile(text: &str) -> anyhow::Result<Option<TileSize>> {
-    if text.trim() == "auto" {
-        return Ok(None);
-    }
-    text.parse()
-        .map(Some)
-        .map_err(|err| anyhow!("--tile: {err}"))
-}
-
-/// `X0,Y0,X1,Y1` as a tile; the request checks it against the image.
-fn parse_region(text: &str) -> anyhow::Result<Tile> {
-    let numbers: Vec<u32> = text
-        .split(',')
-        .map(|n| n.trim().parse::<u32>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| {
-            anyhow::anyhow!("--region: expected X0,Y0,X1,Y1 in whole pixels, got {text:?}")
-        })?;
-    let [x0, y0, x1, y1] = numbers[..] else {
-        bail!("--region: expected four numbers X0,Y0,X1,Y1, got {text:?}");
-    };
-    if x1 <= x0 || y1 <= y0 {
-        bail!("--region: X1 and Y1 must be greater than X0 and Y0, got {text:?}");
-    }
-    Ok(Tile {
-        x: x0,
-        y: y0,
-        width: x1 - x0,
-        height: y1 - y0,
-    })
-}
-
 /// One of a `ValueEnum`'s names, with an error on one line that lists them.
-fn choice<T: clap::ValueEnum>(flag: &str, value: Option<&str>) -> anyhow::Result<Option<T>> {
+fn choice<T: clap::ValueEnum>(field: Field, value: Option<&str>) -> Result<Option<T>, PlanError> {
     let Some(value) = value else {
         return Ok(None);
     };
@@ -640,220 +607,59 @@ fn choice<T: clap::ValueEnum>(flag: &str, value: Option<&str>) -> anyhow::Result
             .iter()
             .filter_map(|v| v.to_possible_value().map(|p| p.get_name().to_owned()))
             .collect();
-        anyhow::anyhow!(
-            "{flag}: unknown value {value:?}; expected one of {}",
-            names.join(", ")
+        PlanError::invalid(
+            field,
+            format!(
+                "unknown value {value:?}; expected one of {}",
+                names.join(", ")
+            ),
         )
     })
 }
 
-fn render_request(args: &RenderArgs) -> anyhow::Result<RenderRequest> {
-    let overrides = args
-        .set
-        .iter()
-        .map(|text| {
-            text.parse::<vkmarch::scene::overrides::Override>()
-                .map_err(|err| anyhow::anyhow!("--set {text}: {err}"))
+impl RenderArgs {
+    /// The library's description of this render: the flags as given, but
+    /// for the choices among clap's values, which are parsed here.
+    pub fn job(&self) -> Result<RenderJob, PlanError> {
+        Ok(RenderJob {
+            scene: self.scene.clone(),
+            output: self.output.clone(),
+            png: self.png.clone(),
+            png_aov: self.png_aov.clone(),
+            png_legend: self.png_legend,
+            heatmap_range: self.heatmap_range.clone(),
+            width: self.width,
+            height: self.height,
+            aov: self.aov.clone(),
+            stats: self.stats.clone(),
+            frames: self.frames.clone(),
+            fps: self.fps,
+            time: self.time,
+            shard: self.shard.clone(),
+            shard_count: self.shard_count,
+            skip_existing: self.skip_existing,
+            tile: self.tile.clone(),
+            timeout: self.timeout,
+            max_device_memory: self.max_device_memory,
+            debug_info: self.debug_info,
+            kernel: self.kernel.clone(),
+            spp: self.spp,
+            filter: choice(Field::Filter, self.filter.as_deref())?,
+            tracer: choice(Field::Tracer, self.tracer.as_deref())?,
+            over_relaxation: self.over_relaxation,
+            pixel_cone: self.pixel_cone,
+            specialize: choice(Field::Specialize, self.specialize.as_deref())?,
+            transparent_background: self.transparent_background,
+            set: self.set.clone(),
+            miss_depth: self.miss_depth,
+            exposure: self.exposure,
+            exr_compression: choice(Field::ExrCompression, self.exr_compression.as_deref())?,
+            half: self.half.clone(),
+            split_aovs: self.split_aovs,
+            contact_sheet: self.contact_sheet.clone(),
+            region: self.region.clone(),
+            tone_map: choice(Field::ToneMap, self.tone_map.as_deref())?,
         })
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    let scene = Scene::load(&args.scene)?.with_overrides(&overrides)?;
-    let scene = scene
-        .with_resolution(args.width, args.height)
-        .map_err(|err| {
-            let flag = if err.key.last().is_some_and(|k| k == "height") {
-                "--height"
-            } else {
-                "--width"
-            };
-            anyhow::anyhow!("{flag}: {}", err.message)
-        })?;
-    let filter = choice::<Filter>("--filter", args.filter.as_deref())?;
-    let tone_map = choice::<ToneMap>("--tone-map", args.tone_map.as_deref())?;
-    let scene = scene
-        .with_sampling(args.spp, filter)
-        .map_err(|err| anyhow::anyhow!("--spp: {}", err.message))?
-        .with_png_settings(args.exposure, tone_map)
-        .map_err(|err| anyhow::anyhow!("--exposure: {}", err.message))?
-        .with_misses(args.transparent_background.then_some(true), args.miss_depth)
-        .map_err(|err| anyhow::anyhow!("--miss-depth: {}", err.message))?
-        .with_specialize(choice::<Specialize>(
-            "--specialize",
-            args.specialize.as_deref(),
-        )?);
-    let tracer = choice::<Tracer>("--tracer", args.tracer.as_deref())?;
-    let scene = scene
-        .with_tracer(tracer, args.over_relaxation, args.pixel_cone)
-        .map_err(|err| {
-            let flag = if err.key.last().is_some_and(|k| k == "pixel_cone") {
-                "--pixel-cone"
-            } else {
-                "--over-relaxation"
-            };
-            anyhow::anyhow!("{flag}: {}", err.message)
-        })?;
-    let aovs = match &args.aov {
-        Some(list) => AovSet::parse_list(list, &AovSet::defaults_for(&scene)).context("--aov")?,
-        None => AovSet::defaults_for(&scene),
-    };
-    let png_views = args
-        .png_aov
-        .iter()
-        .filter(|name| !name.trim().is_empty())
-        .map(|name| vkmarch::output::views::parse_view(name.trim()))
-        .collect::<Result<Vec<_>, _>>()
-        .context("--png-aov")?;
-    let heatmap_range = match &args.heatmap_range {
-        Some(text) => text.parse().context("--heatmap-range")?,
-        None => vkmarch::output::HeatmapRange::Auto,
-    };
-    Ok(RenderRequest {
-        scene,
-        aovs,
-        exr: args.output.clone(),
-        png: args.png.clone(),
-        png_views,
-        png_legend: args.png_legend,
-        heatmap_range,
-        stats: args.stats.clone(),
-        exr_format: ExrFormat {
-            compression: choice::<ExrCompression>(
-                "--exr-compression",
-                args.exr_compression.as_deref(),
-            )?
-            .unwrap_or_default(),
-            half: args
-                .half
-                .iter()
-                .filter(|name| !name.trim().is_empty())
-                .map(|name| name.trim().parse::<Aov>())
-                .collect::<Result<Vec<_>, _>>()
-                .context("--half")?,
-        },
-        split_aovs: args.split_aovs,
-        contact_sheet: args.contact_sheet.clone(),
-        region: args.region.as_deref().map(parse_region).transpose()?,
-        frame: None,
-    })
-}
-
-/// A render with every input checked and every request built, before any
-/// GPU work: the frames (or the still) this process renders.
-pub struct RenderPlan {
-    pub scene: PathBuf,
-    pub options: RenderOptions,
-    /// The whole `--frames` range, for a sequence.
-    pub range: Option<FrameRange>,
-    pub fps: f32,
-    pub shard: Option<Shard>,
-    /// What to render, in order; a still is one request whose frame number
-    /// means nothing.
-    pub frames: Vec<FrameRequest>,
-    /// Frames (or the still) of this shard left out by `--skip-existing`.
-    pub skipped: usize,
-    /// With `--skip-existing`, why each frame to render is rendered: its
-    /// number and what is missing, unreadable or different.
-    pub stale: Vec<(u32, vkmarch::job::Stale)>,
-    /// What the progress output should say before rendering (AOVs a
-    /// `--kernel` does not write).
-    pub notes: Vec<String>,
-    /// Every output of this shard's frames, skipped ones included.
-    outputs: Vec<PathBuf>,
-}
-
-impl RenderPlan {
-    /// Removes the temporaries that killed runs left beside this plan's
-    /// outputs, skipped frames' included, so a rerun leaves a clean folder:
-    /// the first thing executing a plan does, empty or not; planning itself
-    /// touches no file.
-    pub fn remove_stale_temporaries(&self) {
-        vkmarch::output::remove_stale_temporaries(self.outputs.iter().map(PathBuf::as_path));
-    }
-
-    pub fn frame_count(&self) -> usize {
-        self.frames.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.frames.is_empty()
-    }
-
-    /// What `--skip-existing` found, for the progress output: how many
-    /// frames are skipped and how many rendered again and why, the first
-    /// of each reason named.
-    pub fn skip_summary(&self) -> Option<String> {
-        if self.stale.is_empty() {
-            return None;
-        }
-        let frame = |f: u32| match self.range {
-            Some(_) => format!("frame {f}: "),
-            None => String::new(),
-        };
-        let mut parts = Vec::new();
-        for (kind, what) in [
-            ("missing", "with an output missing"),
-            (
-                "unreadable",
-                "with an output that cannot be trusted (torn or foreign)",
-            ),
-            (
-                "differs",
-                "rendered from another scene or with other settings",
-            ),
-        ] {
-            let of_kind: Vec<_> = self
-                .stale
-                .iter()
-                .filter(|(_, stale)| {
-                    kind == match stale {
-                        vkmarch::job::Stale::Missing(_) => "missing",
-                        vkmarch::job::Stale::Unreadable(_) => "unreadable",
-                        vkmarch::job::Stale::Differs(_) => "differs",
-                    }
-                })
-                .collect();
-            if let Some((f, first)) = of_kind.first() {
-                let first_of = if of_kind.len() > 1 { "first " } else { "" };
-                parts.push(format!(
-                    "{} {what} ({first_of}{}{first})",
-                    of_kind.len(),
-                    frame(*f)
-                ));
-            }
-        }
-        Some(format!(
-            "--skip-existing: skipped {} up to date, re-rendering {}: {}",
-            self.skipped,
-            self.stale.len(),
-            parts.join("; ")
-        ))
-    }
-
-    /// Frames rendered again although every output existed: torn, foreign
-    /// or rendered with other settings.
-    pub fn rendered_again(&self) -> usize {
-        self.stale
-            .iter()
-            .filter(|(_, s)| !matches!(s, vkmarch::job::Stale::Missing(_)))
-            .count()
-    }
-
-    /// Why an empty plan renders nothing.
-    pub fn nothing_to_do(&self) -> String {
-        let what = match self.range {
-            Some(range) => format!("frames {range}"),
-            None => "the still".to_owned(),
-        };
-        if self.skipped > 0 {
-            return format!(
-                "nothing to render: every output of {} ({what}) exists and records this scene and these settings; skipped {}",
-                self.scene.display(),
-                self.skipped
-            );
-        }
-        let shard = self
-            .shard
-            .map_or_else(String::new, |s| format!("shard {s} "));
-        format!("nothing to render: {shard}has none of {what}")
     }
 }
 
@@ -862,184 +668,8 @@ impl RenderPlan {
 pub fn plan_render(
     args: &RenderArgs,
     env: impl Fn(&str) -> Option<String>,
-) -> anyhow::Result<RenderPlan> {
-    if args.time.is_some() && args.frames.is_some() {
-        bail!("--time: cannot be used with --frames, which sets each frame's time from --fps");
-    }
-    if args.fps.is_some() && args.frames.is_none() {
-        bail!("--fps: only applies to a sequence; add --frames");
-    }
-    if args.skip_existing && args.kernel.is_some() {
-        // The files record the scene and settings, not the kernel's text,
-        // so a frame of an edited kernel would pass for up to date.
-        bail!("--skip-existing: cannot be used with --kernel, whose edits the existing files do not record");
-    }
-    let range = args
-        .frames
-        .as_deref()
-        .map(|text| {
-            text.parse::<FrameRange>()
-                .map_err(|err| anyhow!("--frames: {err}"))
-        })
-        .transpose()?;
-    let spec = args
-        .shard
-        .as_deref()
-        .map(|text| {
-            text.parse::<ShardSpec>()
-                .map_err(|err| anyhow!("--shard: {err}"))
-        })
-        .transpose()?;
-    if args.shard_count.is_some() && spec != Some(ShardSpec::Auto) {
-        bail!("--shard-count: only applies to --shard auto; --shard I/N names its count");
-    }
-    let shard = spec
-        .map(|spec| {
-            spec.resolve(env, args.shard_count)
-                .map_err(|err| anyhow!("--shard: {err}"))
-        })
-        .transpose()?;
-    if !(args.timeout.is_finite() && args.timeout > 0.0) {
-        bail!(
-            "--timeout: must be a positive number of seconds, got {}",
-            args.timeout
-        );
-    }
-    // Past Duration's range (about 5.8e11 years) from_secs_f64 would panic.
-    let timeout = Duration::try_from_secs_f64(args.timeout).map_err(|_| {
-        anyhow!(
-            "--timeout: {:?} seconds is more than any wait can be",
-            args.timeout
-        )
-    })?;
-    let device_memory_limit = args
-        .max_device_memory
-        .map(|mib| {
-            if mib.is_finite() && mib > 0.0 && mib <= (1u64 << 40) as f64 {
-                Ok((mib * 1024.0 * 1024.0) as u64)
-            } else {
-                Err(anyhow!(
-                    "--max-device-memory: must be a positive number of MiB, got {mib}"
-                ))
-            }
-        })
-        .transpose()?;
-    let mut options = RenderOptions {
-        tile: parse_tile(&args.tile)?,
-        timeout,
-        device_memory_limit,
-        debug_info: args.debug_info,
-        ..RenderOptions::default()
-    };
-    let mut request = render_request(args)?;
-    let mut notes = Vec::new();
-    if let Some(path) = &args.kernel {
-        let (kernel, note) = user_kernel(path, &mut request)?;
-        notes.extend(note);
-        options.kernel = Some(kernel);
-    }
-    if let Some(time) = args.time {
-        if !time.is_finite() {
-            bail!("--time: must be a finite number of seconds, got {time}");
-        }
-        request.scene = request.scene.at_time(time)?;
-    }
-    let fps = args.fps.unwrap_or(sequence::DEFAULT_FPS);
-    let all = match range {
-        Some(range) => sequence::frame_requests(&request, range, fps)?,
-        None => {
-            request.check()?;
-            vec![FrameRequest { frame: 0, request }]
-        }
-    };
-    let mine = match shard {
-        Some(shard) => shard.select(all),
-        None => all,
-    };
-    // Before anything is skipped, so that the execution stage also clears
-    // the temporaries killed runs left of frames that are whole by now.
-    let outputs: Vec<PathBuf> = mine
-        .iter()
-        .flat_map(|frame| frame.request.output_paths())
-        .collect();
-    // A frame is skipped only when its files record this scene and these
-    // settings (see `RenderRequest::up_to_date`); any other is rendered
-    // again, whole, and the reason kept for the progress output.
-    let (mut frames, mut skipped, mut stale) = (Vec::new(), 0, Vec::new());
-    for frame in mine {
-        if !args.skip_existing {
-            frames.push(frame);
-            continue;
-        }
-        match frame.request.up_to_date() {
-            Ok(()) => skipped += 1,
-            // Nothing of it there yet: a new frame, not one rendered again.
-            Err(vkmarch::job::Stale::Missing(_))
-                if !frame.request.output_paths().iter().any(|p| p.exists()) =>
-            {
-                frames.push(frame);
-            }
-            Err(why) => {
-                stale.push((frame.frame, why));
-                frames.push(frame);
-            }
-        }
-    }
-    Ok(RenderPlan {
-        scene: args.scene.clone(),
-        options,
-        range,
-        fps,
-        shard,
-        frames,
-        skipped,
-        stale,
-        outputs,
-        notes,
-    })
-}
-
-/// Reads `--kernel`'s file, compiles it for `request`'s scene and checks
-/// its interface before any device is touched, and narrows the request to
-/// the AOVs it writes; returns the kernel and, if it left AOVs out, a note
-/// saying which.
-fn user_kernel(
-    path: &std::path::Path,
-    request: &mut RenderRequest,
-) -> anyhow::Result<(vkmarch::render::UserKernel, Option<String>)> {
-    let kernel = vkmarch::render::UserKernel::read(path)
-        .with_context(|| format!("--kernel: cannot read {}", path.display()))?;
-    let compiled = vkmarch::shader::compile(&kernel.segments(&request.scene))
-        .map_err(|err| anyhow!("--kernel: {err}"))?;
-    vkmarch::render::check_interface(&compiled, &kernel.path).map_err(|err| anyhow!("{err}"))?;
-    let written = vkmarch::render::written_aovs(&compiled, &request.aovs);
-    let dropped: Vec<&str> = request
-        .aovs
-        .iter()
-        .filter(|aov| !written.contains(*aov))
-        .map(|aov| aov.name())
-        .collect();
-    if written.is_empty() {
-        bail!(
-            "{}: writes none of the AOVs asked for ({})",
-            kernel.path,
-            dropped.join(", ")
-        );
-    }
-    let note = (!dropped.is_empty()).then(|| {
-        format!(
-            "{} does not write {}: left out of the output",
-            kernel.path,
-            dropped.join(", ")
-        )
-    });
-    request.aovs = written;
-    // A user kernel is never specialised; the files' metadata says so.
-    request.scene = request
-        .scene
-        .clone()
-        .with_specialize(Some(Specialize::Never));
-    Ok((kernel, note))
+) -> Result<RenderPlan, PlanError> {
+    plan::plan(&args.job()?, env)
 }
 
 fn compare(args: &CompareArgs) -> anyhow::Result<()> {
@@ -1273,4 +903,35 @@ pub fn flag_hint(err: &anyhow::Error) -> Option<&'static str> {
             _ => return None,
         })
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory as _;
+
+    /// The library's fields and `render`'s arguments are one list: each
+    /// field is an argument by its key (its serde name) and its flag, and
+    /// each argument is a field.
+    #[test]
+    fn every_field_is_a_render_flag_and_every_render_flag_a_field() {
+        let command = Cli::command();
+        let render = command.find_subcommand("render").unwrap();
+        let arguments: Vec<(String, Option<String>)> = render
+            .get_arguments()
+            .filter(|arg| !arg.is_global_set() && arg.get_id() != "help")
+            .map(|arg| {
+                let long = arg.get_long().map(|long| format!("--{long}"));
+                (arg.get_id().to_string(), long)
+            })
+            .collect();
+        let fields: Vec<(String, Option<String>)> = Field::ALL
+            .iter()
+            .map(|field| {
+                let long = (*field != Field::Scene).then(|| field.flag().to_owned());
+                (field.key().to_owned(), long)
+            })
+            .collect();
+        assert_eq!(fields, arguments);
+    }
 }

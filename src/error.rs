@@ -2,6 +2,7 @@
 
 use crate::cpu::UserCodeScene;
 use crate::output::OutputError;
+use crate::plan::PlanError;
 use crate::render::RenderError;
 use crate::scene::SceneError;
 use crate::vk::VkError;
@@ -22,6 +23,9 @@ pub enum Error {
     Validation(usize),
     #[error("{0}")]
     Settings(String),
+    /// A request that cannot be rendered as asked; it names the field.
+    #[error(transparent)]
+    Plan(#[from] PlanError),
     /// An output writer stopped early; its own error is reported instead.
     #[error("an output writer stopped")]
     WriterStopped,

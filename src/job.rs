@@ -14,6 +14,7 @@ use crate::film::{Aov, AovSet, Frame};
 use crate::output::{
     self, write_exr, ExrFormat, ExrLayout, ExrMetadata, HeaderValue, SequenceFrame, StagedFile,
 };
+use crate::plan::{Field, PlanError};
 use crate::render::{RenderOptions, Renderer, Tile, Traced};
 use crate::scene::{Scene, Tracer};
 use crate::stats::RenderStats;
@@ -128,20 +129,23 @@ impl RenderRequest {
 
     /// Every file the request will write.
     pub fn output_paths(&self) -> Vec<PathBuf> {
-        self.outputs_by_flag().into_iter().map(|(_, p)| p).collect()
+        self.outputs_by_field()
+            .into_iter()
+            .map(|(_, p)| p)
+            .collect()
     }
 
-    /// Every file the request will write, with the flag that asks for it.
-    fn outputs_by_flag(&self) -> Vec<(&'static str, PathBuf)> {
-        let mut paths: Vec<(&str, PathBuf)> = self
+    /// Every file the request will write, with the field that asks for it.
+    pub(crate) fn outputs_by_field(&self) -> Vec<(Field, PathBuf)> {
+        let mut paths: Vec<(Field, PathBuf)> = self
             .exr_files()
             .into_iter()
-            .map(|(p, _)| ("-o/--output", p))
+            .map(|(p, _)| (Field::Output, p))
             .collect();
-        paths.extend(self.png.clone().map(|p| ("--png", p)));
-        paths.extend(self.view_files().into_iter().map(|p| ("--png-aov", p)));
-        paths.extend(self.contact_sheet.clone().map(|p| ("--contact-sheet", p)));
-        paths.extend(self.stats.clone().map(|p| ("--stats", p)));
+        paths.extend(self.png.clone().map(|p| (Field::Png, p)));
+        paths.extend(self.view_files().into_iter().map(|p| (Field::PngAov, p)));
+        paths.extend(self.contact_sheet.clone().map(|p| (Field::ContactSheet, p)));
+        paths.extend(self.stats.clone().map(|p| (Field::Stats, p)));
         paths
     }
 
@@ -237,13 +241,23 @@ impl RenderRequest {
         !self.png_views.is_empty() || self.contact_sheet.is_some()
     }
 
-    /// Checks settings and output paths without touching the GPU.
-    pub fn check(&self) -> Result<(), Error> {
+    /// Checks settings and output paths without touching the GPU; an
+    /// error names the field of the render job at fault.
+    pub fn check(&self) -> Result<(), PlanError> {
+        self.check_aovs()?;
+        self.check_half()?;
+        self.check_views()?;
+        self.check_outputs()
+    }
+
+    /// The AOVs, and the pixels: the region, and the outputs' memory.
+    fn check_aovs(&self) -> Result<(), PlanError> {
         if self.aovs.is_empty() {
-            return Err(Error::Settings("--aov names no AOV".into()));
+            return Err(PlanError::sentence(Field::Aov, "--aov names no AOV".into()));
         }
         if self.png.is_some() && !self.aovs.contains(Aov::Beauty) {
-            return Err(Error::Settings(
+            return Err(PlanError::sentence(
+                Field::Png,
                 "--png writes the beauty, which --aov leaves out; add beauty to --aov".into(),
             ));
         }
@@ -254,13 +268,16 @@ impl RenderRequest {
                 || region.x + region.width > width
                 || region.y + region.height > height
             {
-                return Err(Error::Settings(format!(
-                    "--region: {},{},{},{} is not a non-empty part of the {width}x{height} image",
-                    region.x,
-                    region.y,
-                    region.x + region.width,
-                    region.y + region.height
-                )));
+                return Err(PlanError::invalid(
+                    Field::Region,
+                    format!(
+                        "{},{},{},{} is not a non-empty part of the {width}x{height} image",
+                        region.x,
+                        region.y,
+                        region.x + region.width,
+                        region.y + region.height
+                    ),
+                ));
             }
         }
         let pixels = self.region.map_or_else(
@@ -268,75 +285,110 @@ impl RenderRequest {
             |r| u64::from(r.width) * u64::from(r.height),
         );
         if self.needs_whole_frame() && pixels > WHOLE_FRAME_PIXELS {
-            let flag = if self.contact_sheet.is_some() {
-                "--contact-sheet"
+            let field = if self.contact_sheet.is_some() {
+                Field::ContactSheet
             } else {
-                "--png-aov"
+                Field::PngAov
             };
-            return Err(Error::Settings(format!(
-                "{flag}: needs the whole frame in memory, and {pixels} pixels is more than the {WHOLE_FRAME_PIXELS} allowed; render it with --region in parts, or leave it out (the EXR and the beauty PNG stream)"
-            )));
+            return Err(PlanError::invalid(
+                field,
+                format!("needs the whole frame in memory, and {pixels} pixels is more than the {WHOLE_FRAME_PIXELS} allowed; render it with --region in parts, or leave it out (the EXR and the beauty PNG stream)"),
+            ));
         }
+        Ok(())
+    }
+
+    /// The AOVs stored as half floats.
+    fn check_half(&self) -> Result<(), PlanError> {
         for aov in &self.exr_format.half {
             if !output::HALF_AOVS.contains(aov) {
-                return Err(Error::Settings(format!(
-                    "--half: {aov} is data and stays float32; only {} can be half",
-                    output::HALF_AOVS.map(Aov::name).join(" and ")
-                )));
+                return Err(PlanError::invalid(
+                    Field::Half,
+                    format!(
+                        "{aov} is data and stays float32; only {} can be half",
+                        output::HALF_AOVS.map(Aov::name).join(" and ")
+                    ),
+                ));
             }
             if !self.aovs.contains(*aov) {
-                return Err(Error::Settings(format!(
-                    "--half {aov}: the {aov} AOV is not being written (see --aov)"
-                )));
+                return Err(PlanError::sentence(
+                    Field::Half,
+                    format!("--half {aov}: the {aov} AOV is not being written (see --aov)"),
+                ));
             }
         }
+        Ok(())
+    }
+
+    /// The PNG views and their legends.
+    fn check_views(&self) -> Result<(), PlanError> {
         if self.png_legend && self.png_views.is_empty() {
-            return Err(Error::Settings(
+            return Err(PlanError::sentence(
+                Field::PngLegend,
                 "--png-legend writes the legends of the --png-aov views, and none is asked for"
                     .into(),
             ));
         }
         for aov in &self.png_views {
             if !output::views::has_view(*aov) {
-                return Err(Error::Settings(format!(
-                    "--png-aov: there is no PNG view of {aov}; the views are: {}",
-                    output::views::view_names()
-                )));
+                return Err(PlanError::invalid(
+                    Field::PngAov,
+                    format!(
+                        "there is no PNG view of {aov}; the views are: {}",
+                        output::views::view_names()
+                    ),
+                ));
             }
             if !self.aovs.contains(*aov) {
-                return Err(Error::Settings(format!(
-                    "--png-aov {aov} needs the {aov} AOV, which --aov leaves out"
-                )));
+                return Err(PlanError::sentence(
+                    Field::PngAov,
+                    format!("--png-aov {aov} needs the {aov} AOV, which --aov leaves out"),
+                ));
             }
         }
-        let paths = self.outputs_by_flag();
-        for (i, (flag, path)) in paths.iter().enumerate() {
+        Ok(())
+    }
+
+    /// Every output path: named once, writable, with its format's extension.
+    fn check_outputs(&self) -> Result<(), PlanError> {
+        let paths = self.outputs_by_field();
+        for (i, (field, path)) in paths.iter().enumerate() {
             if let Some((first, _)) = paths[..i].iter().find(|(_, p)| p == path) {
-                return Err(Error::Settings(format!(
-                    "{flag}: {} is named as two different outputs (also by {first})",
-                    path.display()
-                )));
+                return Err(PlanError::invalid(
+                    *field,
+                    format!(
+                        "{} is named as two different outputs (also by {first})",
+                        path.display()
+                    ),
+                ));
             }
-            output::check_output_path(path)
-                .map_err(|err| Error::Settings(format!("{flag}: {err}")))?;
+            output::check_output_path(path).map_err(|err| PlanError::invalid(*field, err))?;
         }
         // Readers (Nuke, OIIO, browsers) go by the extension: an EXR named
         // .png would be taken for a broken PNG.
         let formats = [
-            ("-o/--output", Some(&self.exr), "exr", "OpenEXR"),
-            ("--png", self.png.as_ref(), "png", "PNG"),
-            ("--contact-sheet", self.contact_sheet.as_ref(), "png", "PNG"),
+            (Field::Output, Some(&self.exr), "exr", "OpenEXR"),
+            (Field::Png, self.png.as_ref(), "png", "PNG"),
+            (
+                Field::ContactSheet,
+                self.contact_sheet.as_ref(),
+                "png",
+                "PNG",
+            ),
         ];
-        for (flag, path, extension, format) in formats {
+        for (field, path, extension, format) in formats {
             let Some(path) = path else { continue };
             let matches = path
                 .extension()
                 .is_some_and(|e| e.eq_ignore_ascii_case(extension));
             if !matches {
-                return Err(Error::Settings(format!(
-                    "{flag}: {} must end in .{extension}: vkmarch writes {format} there",
-                    path.display()
-                )));
+                return Err(PlanError::invalid(
+                    field,
+                    format!(
+                        "{} must end in .{extension}: vkmarch writes {format} there",
+                        path.display()
+                    ),
+                ));
             }
         }
         Ok(())

@@ -74,6 +74,7 @@ pub mod input;
 pub mod interrupt;
 pub mod job;
 pub mod output;
+pub mod plan;
 pub mod progress;
 pub mod render;
 pub mod scene;

@@ -12,6 +12,7 @@ use std::str::FromStr;
 
 use crate::job::{RenderRequest, Session};
 use crate::output::SequenceFrame;
+use crate::plan::{Field, PlanError};
 use crate::stats::RenderStats;
 use crate::Error;
 
@@ -124,73 +125,105 @@ pub struct FrameRequest {
 
 /// The requests of `frames` at `fps`: `template`'s scene at each frame's
 /// time and its output paths with the frame number. Every frame's scene is
-/// evaluated and every path checked here, before anything is rendered.
+/// evaluated and every path checked here, before anything is rendered; an
+/// error names the field of the render job at fault.
 pub fn frame_requests(
     template: &RenderRequest,
     frames: FrameRange,
     fps: f32,
-) -> Result<Vec<FrameRequest>, Error> {
-    if !(fps.is_finite() && fps > 0.0) {
-        return Err(Error::Settings(format!(
-            "--fps: must be a positive number of frames per second, got {fps}"
-        )));
-    }
-    let count = frames.frames().len();
-    if count > MAX_FRAMES {
-        return Err(Error::Settings(format!(
-            "--frames: {frames} is {count} frames; at most {MAX_FRAMES} are rendered by one run (split the range, e.g. between --shard runs of smaller ranges)"
-        )));
-    }
-    if count > 1 {
-        let outputs = [
-            ("-o/--output", Some(&template.exr)),
-            ("--png", template.png.as_ref()),
-            ("--stats", template.stats.as_ref()),
-        ];
-        for (flag, path) in outputs {
-            if let Some(path) = path.filter(|p| !has_frame_number(p)) {
-                return Err(Error::Settings(format!(
-                    "{flag}: {} frames would all write {}; put a run of # in the file name for the frame number, e.g. out_####.exr",
-                    count,
-                    path.display()
-                )));
-            }
-        }
-    }
+) -> Result<Vec<FrameRequest>, PlanError> {
+    check_sequence(template, frames, fps)?;
     let mut seen = HashSet::new();
     frames
         .frames()
         .map(|frame| {
-            let request = RenderRequest {
-                scene: template.scene.at_time(frame_time(frame, fps))?,
-                aovs: template.aovs.clone(),
-                exr: frame_path(&template.exr, frame),
-                png: template.png.as_deref().map(|p| frame_path(p, frame)),
-                png_views: template.png_views.clone(),
-                png_legend: template.png_legend,
-                heatmap_range: template.heatmap_range,
-                stats: template.stats.as_deref().map(|p| frame_path(p, frame)),
-                exr_format: template.exr_format.clone(),
-                split_aovs: template.split_aovs,
-                contact_sheet: template
-                    .contact_sheet
-                    .as_deref()
-                    .map(|p| frame_path(p, frame)),
-                region: template.region,
-                frame: Some(SequenceFrame { number: frame, fps }),
-            };
+            let request = frame_request(template, frame, fps)?;
             request.check()?;
-            for path in request.output_paths() {
+            for (field, path) in request.outputs_by_field() {
                 if !seen.insert(path.clone()) {
-                    return Err(Error::Settings(format!(
-                        "frame {frame} would overwrite {}, written by an earlier frame",
-                        path.display()
-                    )));
+                    return Err(PlanError::sentence(
+                        field,
+                        format!(
+                            "frame {frame} would overwrite {}, written by an earlier frame",
+                            path.display()
+                        ),
+                    ));
                 }
             }
             Ok(FrameRequest { frame, request })
         })
         .collect()
+}
+
+/// The rate, the number of frames and, for more than one, a frame number
+/// in every output's name.
+fn check_sequence(template: &RenderRequest, frames: FrameRange, fps: f32) -> Result<(), PlanError> {
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(PlanError::invalid(
+            Field::Fps,
+            format!("must be a positive number of frames per second, got {fps}"),
+        ));
+    }
+    let count = frames.frames().len();
+    if count > MAX_FRAMES {
+        return Err(PlanError::invalid(
+            Field::Frames,
+            format!("{frames} is {count} frames; at most {MAX_FRAMES} are rendered by one run (split the range, e.g. between --shard runs of smaller ranges)"),
+        ));
+    }
+    if count > 1 {
+        let outputs = [
+            (Field::Output, Some(&template.exr)),
+            (Field::Png, template.png.as_ref()),
+            (Field::Stats, template.stats.as_ref()),
+        ];
+        for (field, path) in outputs {
+            if let Some(path) = path.filter(|p| !has_frame_number(p)) {
+                return Err(PlanError::invalid(
+                    field,
+                    format!(
+                        "{count} frames would all write {}; put a run of # in the file name for the frame number, e.g. out_####.exr",
+                        path.display()
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `template` as frame `frame` at `fps`: the scene at its time, the frame
+/// number in the output paths.
+fn frame_request(
+    template: &RenderRequest,
+    frame: u32,
+    fps: f32,
+) -> Result<RenderRequest, PlanError> {
+    let scene = template
+        .scene
+        .at_time(frame_time(frame, fps))
+        .map_err(|error| PlanError::Scene {
+            field: Field::Frames,
+            error,
+        })?;
+    Ok(RenderRequest {
+        scene,
+        aovs: template.aovs.clone(),
+        exr: frame_path(&template.exr, frame),
+        png: template.png.as_deref().map(|p| frame_path(p, frame)),
+        png_views: template.png_views.clone(),
+        png_legend: template.png_legend,
+        heatmap_range: template.heatmap_range,
+        stats: template.stats.as_deref().map(|p| frame_path(p, frame)),
+        exr_format: template.exr_format.clone(),
+        split_aovs: template.split_aovs,
+        contact_sheet: template
+            .contact_sheet
+            .as_deref()
+            .map(|p| frame_path(p, frame)),
+        region: template.region,
+        frame: Some(SequenceFrame { number: frame, fps }),
+    })
 }
 
 /// Renders `frames` in order in `session`, calling `on_tile` after each

@@ -4,8 +4,9 @@
 //! flags by their long names (with `-` or `_`) plus an optional `name`,
 //! over an optional `[defaults]` table; a job deserialises (serde) into the
 //! `RenderArgs` that clap parses `render`'s flags into, so a job accepts
-//! exactly what `render` does, and its errors are placed by the spans of
-//! its keys. A failing job is reported and the rest still run. Every
+//! exactly what `render` does. Its errors are placed by the spans of its
+//! keys: serde's by the span they carry, planning's by the key of the
+//! field they name. A failing job is reported and the rest still run. Every
 //! session the batch makes has its validation counts in the report.
 
 use std::collections::BTreeMap;
@@ -18,10 +19,11 @@ use toml::de::{DeString, DeTable, DeValue, ValueDeserializer};
 use toml::Spanned;
 
 use vkmarch::job::Session;
+use vkmarch::plan::{Field, PlanError};
 use vkmarch::render::RenderOptions;
 
 use super::progress::Progress;
-use super::{execute, plan_render, BatchArgs, Cli, RenderArgs};
+use super::{execute, plan_render, BatchArgs, Cli, RenderArgs, RenderPlan};
 
 /// The manifest's shape; the jobs' keys are read with their spans apart.
 #[derive(Deserialize)]
@@ -41,9 +43,17 @@ struct Job {
     /// Line of the job's `[[job]]` table.
     line: usize,
     spec: RenderArgs,
-    /// Each key's long flag (`--png-aov`) and the line it is on, for the
-    /// errors of planning, which name the flag.
-    flags: Vec<(String, usize)>,
+    /// The line of each of its keys (with `_`: `png_aov`), its own or the
+    /// defaults', where the errors of planning are placed by their field.
+    keys: BTreeMap<String, usize>,
+}
+
+impl Job {
+    /// The line of `field`'s key, or of the job's table where it has none
+    /// (a field left at its default).
+    fn line_of(&self, field: Field) -> usize {
+        self.keys.get(field.key()).copied().unwrap_or(self.line)
+    }
 }
 
 #[derive(Serialize, Clone, Copy, PartialEq, Eq)]
@@ -86,6 +96,10 @@ fn line_of(text: &str, offset: usize) -> usize {
     text[..offset.min(text.len())].matches('\n').count() + 1
 }
 
+/// A job's keys (with `_` for `-`) over the defaults', each with the span
+/// of its name and its value.
+type Keys<'i> = BTreeMap<String, (Spanned<DeString<'i>>, Spanned<DeValue<'i>>)>;
+
 /// One job: its keys over the defaults' (with `-` or `_`), deserialised
 /// straight into `RenderArgs`; an error names the manifest, the line of
 /// the key at fault (found by its span) and the job.
@@ -104,8 +118,7 @@ fn job_from<'i>(
             index + 1
         );
     };
-    let mut merged: BTreeMap<String, (Spanned<DeString<'i>>, Spanned<DeValue<'i>>)> =
-        BTreeMap::new();
+    let mut merged: Keys<'i> = BTreeMap::new();
     for (key, value) in defaults.iter().chain(keys.iter()) {
         let name = key.get_ref().replace('-', "_");
         let renamed = Spanned::new(key.span(), DeString::Owned(name.clone()));
@@ -133,26 +146,11 @@ fn job_from<'i>(
             index + 1
         );
     }
-    let flags = merged
-        .iter()
-        .filter(|(key, _)| key.as_str() != "scene")
-        .map(|(key, (span, _))| (format!("--{}", key.replace('_', "-")), key_line(span)))
-        .collect();
-    let mut keys = DeTable::new();
-    for (key, value) in merged.values() {
-        keys.insert(key.clone(), value.clone());
-    }
-    let deserializer = ValueDeserializer::from(Spanned::new(table.span(), DeValue::Table(keys)));
-    let spec = RenderArgs::deserialize(deserializer).map_err(|err| {
+    let spec = render_args(&merged, table.span()).map_err(|err| {
         // The key whose name or value the error's span falls in.
         let span = err.span().unwrap_or(table.span());
-        let key = merged.iter().find(|(_, (key, value))| {
-            let (key, value) = (key.span(), value.span());
-            (key.start <= span.start && span.start < key.end.max(key.start + 1))
-                || (value.start <= span.start && span.end <= value.end)
-        });
-        match key {
-            Some((name, (key, _))) => {
+        match key_at(&merged, span) {
+            Some((name, key)) => {
                 anyhow::anyhow!("{}: {}", at(name, key_line(key)), err.message())
             }
             None => anyhow::anyhow!(
@@ -163,11 +161,45 @@ fn job_from<'i>(
             ),
         }
     })?;
+    let keys = merged
+        .iter()
+        .map(|(name, (key, _))| (name.clone(), key_line(key)))
+        .collect();
     Ok(Job {
         name,
         line,
         spec,
-        flags,
+        keys,
+    })
+}
+
+/// The job's keys deserialised into `render`'s arguments, as one table
+/// spanning the job's.
+fn render_args(
+    keys: &Keys<'_>,
+    span: std::ops::Range<usize>,
+) -> Result<RenderArgs, toml::de::Error> {
+    let mut table = DeTable::new();
+    for (key, value) in keys.values() {
+        table.insert(key.clone(), value.clone());
+    }
+    RenderArgs::deserialize(ValueDeserializer::from(Spanned::new(
+        span,
+        DeValue::Table(table),
+    )))
+}
+
+/// The key whose name, or whose value, `span` falls in.
+fn key_at<'k, 'i>(
+    keys: &'k Keys<'i>,
+    span: std::ops::Range<usize>,
+) -> Option<(&'k str, &'k Spanned<DeString<'i>>)> {
+    keys.iter().find_map(|(name, (key, value))| {
+        let (key_span, value) = (key.span(), value.span());
+        let in_key =
+            key_span.start <= span.start && span.start < key_span.end.max(key_span.start + 1);
+        let in_value = value.start <= span.start && span.end <= value.end;
+        (in_key || in_value).then_some((name.as_str(), key))
     })
 }
 
@@ -200,23 +232,13 @@ fn load(path: &Path) -> anyhow::Result<Vec<Job>> {
         .collect()
 }
 
-/// `err` prefixed with the manifest's file and the line of the key it
-/// names (`--width: ...`), else of the job's table.
-fn locate(path: &Path, job: &Job, index: usize, err: &str) -> String {
-    let line = job
-        .flags
-        .iter()
-        .filter_map(|(flag, line)| {
-            let at = err.find(flag.as_str())?;
-            let after = err[at + flag.len()..].chars().next();
-            // `--png` is not `--png-aov`.
-            (!after.is_some_and(|c| c.is_alphanumeric() || c == '-')).then_some((at, *line))
-        })
-        .min()
-        .map_or(job.line, |(_, line)| line);
+/// `err` prefixed with the manifest's file and the line of the key of the
+/// field it names, else of the job's table.
+fn place(path: &Path, job: &Job, index: usize, err: &PlanError) -> String {
     format!(
-        "{}:{line}: job {} ({}): {err}",
+        "{}:{}: job {} ({}): {err}",
         path.display(),
+        job.line_of(err.field()),
         index + 1,
         job.name
     )
@@ -387,41 +409,55 @@ fn run_job(
 ) -> anyhow::Result<JobReport> {
     let started = Instant::now();
     let mut report = JobReport::new(&job.name);
-    let title = format!("job {} ({})", index + 1, job.name);
     if vkmarch::interrupt::requested() {
         report.status = Status::Skipped;
         report.error = Some("not started: the batch was interrupted".into());
         return Ok(report);
     }
-    let plan = match plan_job(job) {
-        Ok(plan) => plan,
-        Err(err) => {
-            report.fail(locate(manifest, job, index, &err));
-            report.wall_s = started.elapsed().as_secs_f64();
-            return Ok(report);
+    match plan_render(&job.spec, |name| std::env::var(name).ok()) {
+        Ok(plan) => {
+            let title = format!("job {} ({})", index + 1, job.name);
+            render_job(cli, sessions, &title, &plan, started, &mut report)?;
         }
-    };
+        Err(err) => {
+            report.fail(place(manifest, job, index, &err));
+            report.wall_s = started.elapsed().as_secs_f64();
+        }
+    }
+    Ok(report)
+}
+
+/// Renders a job's `plan` in the batch's session, into its `report`; a
+/// failure is kept there, and a lost device closes the session.
+fn render_job(
+    cli: &Cli,
+    sessions: &mut Sessions<'_>,
+    title: &str,
+    plan: &RenderPlan,
+    started: Instant,
+    report: &mut JobReport,
+) -> anyhow::Result<()> {
     plan.remove_stale_temporaries();
     let progress = Progress::new(cli.quiet, plan.frame_count(), plan.range.is_some())?;
     report.frames_skipped = plan.skipped;
     if plan.is_empty() {
         progress.note(&format!("{title}: {}", plan.nothing_to_do()));
         report.status = Status::Skipped;
-        return Ok(report);
+        return Ok(());
     }
     progress.note(&format!("{title}: rendering {}", plan.scene.display()));
     for note in &plan.notes {
         progress.note(&format!("{title}: {note}"));
     }
-    let session = match sessions.for_job(&plan.options, &job.name) {
+    let session = match sessions.for_job(&plan.options, &report.name) {
         Ok(session) => session,
         Err(err) => {
             report.fail(format!("{title}: {err:#}"));
-            return Ok(report);
+            return Ok(());
         }
     };
     let pipelines_before = session.renderer.compiled_pipelines();
-    let executed = execute(session, &plan, progress);
+    let executed = execute(session, plan, progress);
     report.pipelines_compiled = session.renderer.compiled_pipelines() - pipelines_before;
     let outcome = match executed {
         Ok(outcome) => outcome,
@@ -442,13 +478,7 @@ fn run_job(
         .iter()
         .map(|p| p.display().to_string())
         .collect();
-    Ok(report)
-}
-
-/// The job planned as `render` plans its flags; an error's text as the
-/// job's report gives it.
-fn plan_job(job: &Job) -> Result<super::RenderPlan, String> {
-    plan_render(&job.spec, |name| std::env::var(name).ok()).map_err(|err| format!("{err:#}"))
+    Ok(())
 }
 
 impl Report {
@@ -559,20 +589,21 @@ mod tests {
         assert!(args.skip_existing && !args.split_aovs);
         // The flags' defaults, as `render` has them.
         assert_eq!((args.tile.as_str(), args.timeout), ("auto", 60.0));
-        let flags: Vec<_> = parsed[0]
-            .flags
+        let keys: Vec<_> = parsed[0]
+            .keys
             .iter()
-            .map(|(f, l)| (f.as_str(), *l))
+            .map(|(key, line)| (key.as_str(), *line))
             .collect();
         assert_eq!(
-            flags,
+            keys,
             [
-                ("--exposure", 12),
-                ("--output", 9),
-                ("--png-aov", 10),
-                ("--skip-existing", 3),
-                ("--split-aovs", 4),
-                ("--width", 11)
+                ("exposure", 12),
+                ("output", 9),
+                ("png_aov", 10),
+                ("scene", 8),
+                ("skip_existing", 3),
+                ("split_aovs", 4),
+                ("width", 11)
             ]
         );
     }
@@ -648,19 +679,61 @@ mod tests {
         }
     }
 
+    /// The error of planning the only job of `manifest`, placed.
+    fn planning_error(manifest: &str) -> String {
+        let parsed = jobs(manifest).unwrap();
+        let err = plan_render(&parsed[0].spec, |_| None).unwrap_err();
+        place(Path::new("m.toml"), &parsed[0], 0, &err)
+    }
+
     #[test]
-    fn errors_point_at_the_line_of_the_flag_they_name() {
-        let parsed =
-            jobs("[[job]]\nscene = \"s\"\npng = \"a.png\"\npng-aov = \"x\"\noutput = \"o.exr\"\n")
-                .unwrap();
-        let job = &parsed[0];
-        let path = Path::new("m.toml");
+    fn planning_errors_point_at_the_line_of_their_fields_key() {
+        let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/seed/flat.toml");
+        let out = std::env::temp_dir().join("vkmarch-batch-unit-place.exr");
+        let job = |keys: &str| {
+            format!(
+                "[[job]]\nscene = \"{}\"\noutput = \"{}\"\n{keys}",
+                scene.display(),
+                out.display()
+            )
+        };
+        // A bad value in [defaults] is placed on the defaults' line ...
         assert_eq!(
-            locate(path, job, 0, "--png-aov: unknown AOV x"),
-            "m.toml:4: job 1 (job 1): --png-aov: unknown AOV x"
+            planning_error(&format!(
+                "[defaults]\nwidth = 8\nframes = \"5..2\"\n\n{}",
+                job("")
+            )),
+            "m.toml:3: job 1 (job 1): --frames: 5..2 has no frames: the end must be past the start (A..B excludes B)"
         );
-        assert!(locate(path, job, 0, "--png: no beauty").starts_with("m.toml:3:"));
-        assert!(locate(path, job, 0, "s: no such file").starts_with("m.toml:1:"));
+        // ... and in the job's table on its key's line, whatever the
+        // message says: `--png` names --aov too.
+        assert_eq!(
+            planning_error(&job("width = 8\nframes = \"5..2\"\n")),
+            "m.toml:5: job 1 (job 1): --frames: 5..2 has no frames: the end must be past the start (A..B excludes B)"
+        );
+        let err = planning_error(&job("aov = \"steps\"\npng = \"a.png\"\n"));
+        assert!(
+            err.starts_with("m.toml:5: job 1 (job 1): --png writes the beauty, which --aov"),
+            "{err}"
+        );
+        // The scene's errors are the scene key's, which leads the table here.
+        let err =
+            planning_error("[[job]]\nname = \"n\"\nscene = \"no-such.toml\"\noutput = \"o.exr\"\n");
+        assert!(
+            err.starts_with("m.toml:3: job 1 (n): no-such.toml: cannot read the scene file"),
+            "{err}"
+        );
+        // A field the job does not set is placed on the job's table.
+        let parsed = jobs(&format!("\n\n{}", job(""))).unwrap();
+        assert_eq!(
+            place(
+                Path::new("m.toml"),
+                &parsed[0],
+                0,
+                &PlanError::invalid(Field::Tile, "x")
+            ),
+            "m.toml:3: job 1 (job 1): --tile: x"
+        );
     }
 
     #[test]

@@ -8,9 +8,9 @@ use serde::de::{Deserializer, Error as _, SeqAccess, Visitor};
 use std::fmt;
 
 /// `--tile`'s default.
-pub const DEFAULT_TILE: &str = "auto";
+pub const DEFAULT_TILE: &str = vkmarch::plan::DEFAULT_TILE;
 /// `--timeout`'s default, in seconds.
-pub const DEFAULT_TIMEOUT: f64 = 60.0;
+pub const DEFAULT_TIMEOUT: f64 = vkmarch::plan::DEFAULT_TIMEOUT;
 
 pub fn default_tile() -> String {
     DEFAULT_TILE.to_owned()

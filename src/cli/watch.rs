@@ -32,9 +32,7 @@ use vkmarch::render::RenderOptions;
 use vkmarch::scene::SceneError;
 use vkmarch::vk::Instance;
 
-use super::{
-    millis, parse_tile, progress, render_request, signals, spec, user_kernel, Cli, RenderArgs,
-};
+use super::{millis, progress, signals, spec, Cli, RenderArgs};
 
 /// How long the files must be quiet after a change before the render
 /// starts: one editor save (write, fsync, rename) is one render.
@@ -169,7 +167,7 @@ impl WatchArgs {
         })?;
         output::check_output_path(&self.output).context("-o/--output")?;
         Ok(RenderOptions {
-            tile: parse_tile(&self.tile)?,
+            tile: vkmarch::plan::tile(&self.tile)?,
             timeout,
             ..RenderOptions::default()
         })
@@ -379,7 +377,7 @@ pub fn run(cli: &Cli, args: &WatchArgs) -> anyhow::Result<Arc<Instance>> {
 
 /// Loads the scene as it is now and renders it into the output.
 fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Rendered> {
-    let mut request = render_request(&args.render_args())?;
+    let mut request = vkmarch::plan::request(&args.render_args().job()?)?;
     if let Some(time) = args.time {
         if !time.is_finite() {
             bail!("--time: must be a finite number of seconds, got {time}");
@@ -389,7 +387,7 @@ fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Render
     // Read again each time: its text keys the pipeline, so an edit compiles anew.
     let kernel = match &args.kernel {
         Some(path) => {
-            let (kernel, note) = user_kernel(path, &mut request)?;
+            let (kernel, note) = vkmarch::plan::user_kernel(path, &mut request)?;
             if let Some(note) = note {
                 progress::notice(&note);
             }

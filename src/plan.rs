@@ -1,0 +1,956 @@
+//! Planning a render job: the one description of a render that `render`'s
+//! flags and a batch manifest's `[[job]]` tables both become
+//! ([`RenderJob`]), checked whole and turned into the requests this process
+//! renders ([`RenderPlan`]) before any device is touched. Planning reads
+//! files (the scene, a kernel, the outputs `skip_existing` compares) and
+//! writes none. An error names the field at fault as data ([`Field`]), so
+//! that the command line can name its flag and a manifest the line of its
+//! key, without reading the message.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use crate::film::{Aov, AovSet};
+use crate::job::{RenderRequest, Stale};
+use crate::output::{ExrCompression, ExrFormat, HeatmapRange};
+use crate::render::{RenderOptions, Tile, TileSize, UserKernel};
+use crate::scene::{Filter, Scene, SceneError, Specialize, ToneMap, Tracer};
+use crate::sequence::{self, FrameRange, FrameRequest};
+use crate::shard::{Shard, ShardSpec};
+
+/// `tile`'s default: the renderer picks by device.
+pub const DEFAULT_TILE: &str = "auto";
+/// `timeout`'s default, in seconds.
+pub const DEFAULT_TIMEOUT: f64 = 60.0;
+
+/// Declares `Field` from one row per field of a render job: its variant,
+/// its manifest key and its command-line flag.
+macro_rules! fields {
+    ($($(#[$doc:meta])* $variant:ident => $key:literal, $flag:literal;)*) => {
+        /// A field of a [`RenderJob`]: what a [`PlanError`] names.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        pub enum Field {
+            $($(#[$doc])* $variant,)*
+        }
+
+        impl Field {
+            /// Every field, in the order of `render --help`.
+            pub const ALL: &[Field] = &[$(Field::$variant,)*];
+
+            /// Its key in a batch manifest, with `_` (a manifest may also
+            /// write `-`): `frames`, `png_aov`.
+            pub fn key(self) -> &'static str {
+                match self {
+                    $(Field::$variant => $key,)*
+                }
+            }
+
+            /// Its name on `render`'s command line: the long flag
+            /// (`--frames`), or `SCENE` for the scene file, which is
+            /// positional.
+            pub fn flag(self) -> &'static str {
+                match self {
+                    $(Field::$variant => $flag,)*
+                }
+            }
+        }
+    };
+}
+
+fields! {
+    /// The scene file.
+    Scene => "scene", "SCENE";
+    Output => "output", "--output";
+    Png => "png", "--png";
+    PngAov => "png_aov", "--png-aov";
+    PngLegend => "png_legend", "--png-legend";
+    HeatmapRange => "heatmap_range", "--heatmap-range";
+    Width => "width", "--width";
+    Height => "height", "--height";
+    Aov => "aov", "--aov";
+    Stats => "stats", "--stats";
+    Frames => "frames", "--frames";
+    Fps => "fps", "--fps";
+    Time => "time", "--time";
+    Shard => "shard", "--shard";
+    ShardCount => "shard_count", "--shard-count";
+    SkipExisting => "skip_existing", "--skip-existing";
+    Tile => "tile", "--tile";
+    Timeout => "timeout", "--timeout";
+    MaxDeviceMemory => "max_device_memory", "--max-device-memory";
+    DebugInfo => "debug_info", "--debug-info";
+    Kernel => "kernel", "--kernel";
+    Spp => "spp", "--spp";
+    Filter => "filter", "--filter";
+    Tracer => "tracer", "--tracer";
+    OverRelaxation => "over_relaxation", "--over-relaxation";
+    PixelCone => "pixel_cone", "--pixel-cone";
+    Specialize => "specialize", "--specialize";
+    TransparentBackground => "transparent_background", "--transparent-background";
+    Set => "set", "--set";
+    MissDepth => "miss_depth", "--miss-depth";
+    Exposure => "exposure", "--exposure";
+    ExrCompression => "exr_compression", "--exr-compression";
+    Half => "half", "--half";
+    SplitAovs => "split_aovs", "--split-aovs";
+    ContactSheet => "contact_sheet", "--contact-sheet";
+    Region => "region", "--region";
+    ToneMap => "tone_map", "--tone-map";
+}
+
+impl Field {
+    /// The field as messages name it: its flag, with the short one where
+    /// it has one (`-o/--output`).
+    pub fn flags(self) -> &'static str {
+        match self {
+            Field::Output => "-o/--output",
+            other => other.flag(),
+        }
+    }
+}
+
+impl fmt::Display for Field {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.flags())
+    }
+}
+
+/// Why a render job cannot be planned. Each names its field; its message
+/// is the whole sentence a user reads, naming the field by its flag.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// The field's value does not parse, is out of range, or is not what
+    /// the scene and the other fields allow.
+    #[error("{message}")]
+    Invalid { field: Field, message: String },
+    /// The field is given with `other`, which it cannot go with, or
+    /// without `other`, which it needs.
+    #[error("{message}")]
+    Conflict {
+        field: Field,
+        other: Field,
+        message: String,
+    },
+    /// The scene cannot be loaded (`Scene`), or cannot be changed as the
+    /// field asks (`Set`, `Time`, `Frames`).
+    #[error("{error}")]
+    Scene { field: Field, error: SceneError },
+}
+
+impl PlanError {
+    /// `field`'s value is wrong: `--flag: {detail}`.
+    pub fn invalid(field: Field, detail: impl fmt::Display) -> Self {
+        PlanError::Invalid {
+            field,
+            message: format!("{}: {detail}", field.flags()),
+        }
+    }
+
+    /// `field`'s value is wrong, in a sentence of its own.
+    pub(crate) fn sentence(field: Field, message: String) -> Self {
+        PlanError::Invalid { field, message }
+    }
+
+    fn conflict(field: Field, other: Field, detail: &str) -> Self {
+        PlanError::Conflict {
+            field,
+            other,
+            message: format!("{}: {detail}", field.flags()),
+        }
+    }
+
+    /// The field at fault.
+    pub fn field(&self) -> Field {
+        match self {
+            PlanError::Invalid { field, .. }
+            | PlanError::Conflict { field, .. }
+            | PlanError::Scene { field, .. } => *field,
+        }
+    }
+}
+
+/// `err` and its causes on one line, `a: b: c`, as the binary prints an
+/// error chain.
+fn with_causes(err: &dyn std::error::Error) -> String {
+    let mut text = err.to_string();
+    let mut cause = err.source();
+    while let Some(next) = cause {
+        text.push_str(": ");
+        text.push_str(&next.to_string());
+        cause = next.source();
+    }
+    text
+}
+
+/// One render job: a scene, its outputs and every setting `render` takes,
+/// as given. Text fields are parsed and every value checked by [`plan`],
+/// whose errors name the field; a field left `None` (or empty, or false)
+/// leaves the scene's own setting.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderJob {
+    pub scene: PathBuf,
+    /// The EXR, or with `#` in its name each frame's.
+    pub output: PathBuf,
+    /// The beauty as an 8-bit PNG.
+    pub png: Option<PathBuf>,
+    /// PNG views by name (`steps`, `normal`...).
+    pub png_aov: Vec<String>,
+    pub png_legend: bool,
+    /// `auto` or `A..B` steps.
+    pub heatmap_range: Option<String>,
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+    /// AOVs by name, comma-separated; `default`, `all`.
+    pub aov: Option<String>,
+    pub stats: Option<PathBuf>,
+    /// `A..B`, `A..=B` or `N`: a sequence.
+    pub frames: Option<String>,
+    pub fps: Option<f32>,
+    pub time: Option<f32>,
+    /// `I/N` or `auto`.
+    pub shard: Option<String>,
+    pub shard_count: Option<u32>,
+    pub skip_existing: bool,
+    /// `auto`, `WxH` or `N`.
+    pub tile: String,
+    /// Seconds one tile may run.
+    pub timeout: f64,
+    /// MiB.
+    pub max_device_memory: Option<f64>,
+    pub debug_info: bool,
+    /// A WGSL kernel to trace with.
+    pub kernel: Option<PathBuf>,
+    pub spp: Option<u32>,
+    pub filter: Option<Filter>,
+    pub tracer: Option<Tracer>,
+    pub over_relaxation: Option<f32>,
+    pub pixel_cone: Option<f32>,
+    pub specialize: Option<Specialize>,
+    pub transparent_background: bool,
+    /// `KEY=VALUE` overrides of scene values, in order.
+    pub set: Vec<String>,
+    pub miss_depth: Option<f32>,
+    pub exposure: Option<f32>,
+    pub exr_compression: Option<ExrCompression>,
+    /// AOVs stored as half floats, by name.
+    pub half: Vec<String>,
+    pub split_aovs: bool,
+    pub contact_sheet: Option<PathBuf>,
+    /// `X0,Y0,X1,Y1`.
+    pub region: Option<String>,
+    pub tone_map: Option<ToneMap>,
+}
+
+impl RenderJob {
+    /// `scene` into the EXR `output`, every other field at its default.
+    pub fn new(scene: impl Into<PathBuf>, output: impl Into<PathBuf>) -> Self {
+        Self {
+            scene: scene.into(),
+            output: output.into(),
+            png: None,
+            png_aov: Vec::new(),
+            png_legend: false,
+            heatmap_range: None,
+            width: None,
+            height: None,
+            aov: None,
+            stats: None,
+            frames: None,
+            fps: None,
+            time: None,
+            shard: None,
+            shard_count: None,
+            skip_existing: false,
+            tile: DEFAULT_TILE.to_owned(),
+            timeout: DEFAULT_TIMEOUT,
+            max_device_memory: None,
+            debug_info: false,
+            kernel: None,
+            spp: None,
+            filter: None,
+            tracer: None,
+            over_relaxation: None,
+            pixel_cone: None,
+            specialize: None,
+            transparent_background: false,
+            set: Vec::new(),
+            miss_depth: None,
+            exposure: None,
+            exr_compression: None,
+            half: Vec::new(),
+            split_aovs: false,
+            contact_sheet: None,
+            region: None,
+            tone_map: None,
+        }
+    }
+}
+
+/// A render with every input checked and every request built, before any
+/// GPU work: the frames (or the still) this process renders.
+#[derive(Debug)]
+pub struct RenderPlan {
+    pub scene: PathBuf,
+    pub options: RenderOptions,
+    /// The whole `frames` range, for a sequence.
+    pub range: Option<FrameRange>,
+    pub fps: f32,
+    pub shard: Option<Shard>,
+    /// What to render, in order; a still is one request whose frame number
+    /// means nothing.
+    pub frames: Vec<FrameRequest>,
+    /// Frames (or the still) of this shard left out by `skip_existing`.
+    pub skipped: usize,
+    /// With `skip_existing`, why each frame to render is rendered: its
+    /// number and what is missing, unreadable or different.
+    pub stale: Vec<(u32, Stale)>,
+    /// What the progress output should say before rendering (AOVs a
+    /// `kernel` does not write).
+    pub notes: Vec<String>,
+    /// Every output of this shard's frames, skipped ones included.
+    outputs: Vec<PathBuf>,
+}
+
+/// Turns `job` into a plan: every field checked, the scene loaded and
+/// changed as asked, this shard's frames chosen and, with `skip_existing`,
+/// those whose files are up to date left out. `env` reads the environment
+/// for `shard = "auto"`. Reads files, writes none.
+pub fn plan(
+    job: &RenderJob,
+    env: impl Fn(&str) -> Option<String>,
+) -> Result<RenderPlan, PlanError> {
+    check_combinations(job)?;
+    let range = job
+        .frames
+        .as_deref()
+        .map(|text| {
+            text.parse::<FrameRange>()
+                .map_err(|err| PlanError::invalid(Field::Frames, err))
+        })
+        .transpose()?;
+    let shard = shard(job, env)?;
+    let mut options = render_options(job)?;
+    let mut request = request(job)?;
+    let mut notes = Vec::new();
+    if let Some(path) = &job.kernel {
+        let (kernel, note) = user_kernel(path, &mut request)?;
+        notes.extend(note);
+        options.kernel = Some(kernel);
+    }
+    if let Some(time) = job.time {
+        if !time.is_finite() {
+            return Err(PlanError::invalid(
+                Field::Time,
+                format!("must be a finite number of seconds, got {time}"),
+            ));
+        }
+        request.scene = request
+            .scene
+            .at_time(time)
+            .map_err(|error| PlanError::Scene {
+                field: Field::Time,
+                error,
+            })?;
+    }
+    let fps = job.fps.unwrap_or(sequence::DEFAULT_FPS);
+    let all = match range {
+        Some(range) => sequence::frame_requests(&request, range, fps)?,
+        None => {
+            request.check()?;
+            vec![FrameRequest { frame: 0, request }]
+        }
+    };
+    let mine = match shard {
+        Some(shard) => shard.select(all),
+        None => all,
+    };
+    // Before anything is skipped, so that the execution stage also clears
+    // the temporaries killed runs left of frames that are whole by now.
+    let outputs = mine
+        .iter()
+        .flat_map(|frame| frame.request.output_paths())
+        .collect();
+    let (frames, skipped, stale) = if job.skip_existing {
+        skip_up_to_date(mine)
+    } else {
+        (mine, 0, Vec::new())
+    };
+    Ok(RenderPlan {
+        scene: job.scene.clone(),
+        options,
+        range,
+        fps,
+        shard,
+        frames,
+        skipped,
+        stale,
+        outputs,
+        notes,
+    })
+}
+
+/// The fields that exclude, or need, one another.
+fn check_combinations(job: &RenderJob) -> Result<(), PlanError> {
+    if job.time.is_some() && job.frames.is_some() {
+        return Err(PlanError::conflict(
+            Field::Time,
+            Field::Frames,
+            "cannot be used with --frames, which sets each frame's time from --fps",
+        ));
+    }
+    if job.fps.is_some() && job.frames.is_none() {
+        return Err(PlanError::conflict(
+            Field::Fps,
+            Field::Frames,
+            "only applies to a sequence; add --frames",
+        ));
+    }
+    if job.skip_existing && job.kernel.is_some() {
+        // The files record the scene and settings, not the kernel's text,
+        // so a frame of an edited kernel would pass for up to date.
+        return Err(PlanError::conflict(
+            Field::SkipExisting,
+            Field::Kernel,
+            "cannot be used with --kernel, whose edits the existing files do not record",
+        ));
+    }
+    Ok(())
+}
+
+/// The shard this process renders, if the job names one.
+fn shard(
+    job: &RenderJob,
+    env: impl Fn(&str) -> Option<String>,
+) -> Result<Option<Shard>, PlanError> {
+    let spec = job
+        .shard
+        .as_deref()
+        .map(|text| {
+            text.parse::<ShardSpec>()
+                .map_err(|err| PlanError::invalid(Field::Shard, err))
+        })
+        .transpose()?;
+    if job.shard_count.is_some() && spec != Some(ShardSpec::Auto) {
+        return Err(PlanError::conflict(
+            Field::ShardCount,
+            Field::Shard,
+            "only applies to --shard auto; --shard I/N names its count",
+        ));
+    }
+    spec.map(|spec| {
+        spec.resolve(env, job.shard_count)
+            .map_err(|err| PlanError::invalid(Field::Shard, err))
+    })
+    .transpose()
+}
+
+/// The renderer's options: tiles, the timeout, the memory limit.
+fn render_options(job: &RenderJob) -> Result<RenderOptions, PlanError> {
+    if !(job.timeout.is_finite() && job.timeout > 0.0) {
+        return Err(PlanError::invalid(
+            Field::Timeout,
+            format!("must be a positive number of seconds, got {}", job.timeout),
+        ));
+    }
+    // Past Duration's range (about 5.8e11 years) from_secs_f64 would panic.
+    let timeout = Duration::try_from_secs_f64(job.timeout).map_err(|_| {
+        PlanError::invalid(
+            Field::Timeout,
+            format!("{:?} seconds is more than any wait can be", job.timeout),
+        )
+    })?;
+    let device_memory_limit = job
+        .max_device_memory
+        .map(|mib| {
+            if mib.is_finite() && mib > 0.0 && mib <= (1u64 << 40) as f64 {
+                Ok((mib * 1024.0 * 1024.0) as u64)
+            } else {
+                Err(PlanError::invalid(
+                    Field::MaxDeviceMemory,
+                    format!("must be a positive number of MiB, got {mib}"),
+                ))
+            }
+        })
+        .transpose()?;
+    Ok(RenderOptions {
+        tile: tile(&job.tile)?,
+        timeout,
+        device_memory_limit,
+        debug_info: job.debug_info,
+        ..RenderOptions::default()
+    })
+}
+
+/// `auto` (the renderer picks by device) or a `TileSize`.
+pub fn tile(text: &str) -> Result<Option<TileSize>, PlanError> {
+    if text.trim() == "auto" {
+        return Ok(None);
+    }
+    text.parse()
+        .map(Some)
+        .map_err(|err| PlanError::invalid(Field::Tile, err))
+}
+
+/// `X0,Y0,X1,Y1` as a tile; the request checks it against the image.
+fn region(text: &str) -> Result<Tile, PlanError> {
+    let numbers: Vec<u32> = text
+        .split(',')
+        .map(|n| n.trim().parse::<u32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| {
+            PlanError::invalid(
+                Field::Region,
+                format!("expected X0,Y0,X1,Y1 in whole pixels, got {text:?}"),
+            )
+        })?;
+    let [x0, y0, x1, y1] = numbers[..] else {
+        return Err(PlanError::invalid(
+            Field::Region,
+            format!("expected four numbers X0,Y0,X1,Y1, got {text:?}"),
+        ));
+    };
+    if x1 <= x0 || y1 <= y0 {
+        return Err(PlanError::invalid(
+            Field::Region,
+            format!("X1 and Y1 must be greater than X0 and Y0, got {text:?}"),
+        ));
+    }
+    Ok(Tile {
+        x: x0,
+        y: y0,
+        width: x1 - x0,
+        height: y1 - y0,
+    })
+}
+
+/// The job's scene, loaded and changed by its fields (overrides,
+/// resolution, sampling, PNG settings, misses, tracer), and its outputs:
+/// the request of a still, or the template of a sequence's. Unlike
+/// [`plan`], it neither applies `time` nor checks the outputs.
+pub fn request(job: &RenderJob) -> Result<RenderRequest, PlanError> {
+    let scene = scene(job)?;
+    let aovs = match &job.aov {
+        Some(list) => AovSet::parse_list(list, &AovSet::defaults_for(&scene))
+            .map_err(|err| PlanError::invalid(Field::Aov, with_causes(&err)))?,
+        None => AovSet::defaults_for(&scene),
+    };
+    let png_views = job
+        .png_aov
+        .iter()
+        .filter(|name| !name.trim().is_empty())
+        .map(|name| crate::output::views::parse_view(name.trim()))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|err| PlanError::invalid(Field::PngAov, with_causes(&err)))?;
+    let heatmap_range = match &job.heatmap_range {
+        Some(text) => text
+            .parse()
+            .map_err(|err| PlanError::invalid(Field::HeatmapRange, with_causes(&err)))?,
+        None => HeatmapRange::Auto,
+    };
+    let half = job
+        .half
+        .iter()
+        .filter(|name| !name.trim().is_empty())
+        .map(|name| name.trim().parse::<Aov>())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|err| PlanError::invalid(Field::Half, with_causes(&err)))?;
+    Ok(RenderRequest {
+        scene,
+        aovs,
+        exr: job.output.clone(),
+        png: job.png.clone(),
+        png_views,
+        png_legend: job.png_legend,
+        heatmap_range,
+        stats: job.stats.clone(),
+        exr_format: ExrFormat {
+            compression: job.exr_compression.unwrap_or_default(),
+            half,
+        },
+        split_aovs: job.split_aovs,
+        contact_sheet: job.contact_sheet.clone(),
+        region: job.region.as_deref().map(region).transpose()?,
+        frame: None,
+    })
+}
+
+/// The scene file loaded, its values overridden by `set` and then by the
+/// fields that override the scene's settings.
+fn scene(job: &RenderJob) -> Result<Scene, PlanError> {
+    let overrides = job
+        .set
+        .iter()
+        .map(|text| {
+            text.parse::<crate::scene::overrides::Override>()
+                .map_err(|err| PlanError::sentence(Field::Set, format!("--set {text}: {err}")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let scene = Scene::load(&job.scene).map_err(|error| PlanError::Scene {
+        field: Field::Scene,
+        error,
+    })?;
+    let scene = scene
+        .with_overrides(&overrides)
+        .map_err(|error| PlanError::Scene {
+            field: Field::Set,
+            error,
+        })?;
+    let scene = scene
+        .with_resolution(job.width, job.height)
+        .map_err(|err| {
+            let field = if err.key.last().is_some_and(|k| k == "height") {
+                Field::Height
+            } else {
+                Field::Width
+            };
+            PlanError::invalid(field, err.message)
+        })?;
+    let scene = scene
+        .with_sampling(job.spp, job.filter)
+        .map_err(|err| PlanError::invalid(Field::Spp, err.message))?
+        .with_png_settings(job.exposure, job.tone_map)
+        .map_err(|err| PlanError::invalid(Field::Exposure, err.message))?
+        .with_misses(job.transparent_background.then_some(true), job.miss_depth)
+        .map_err(|err| PlanError::invalid(Field::MissDepth, err.message))?
+        .with_specialize(job.specialize);
+    scene
+        .with_tracer(job.tracer, job.over_relaxation, job.pixel_cone)
+        .map_err(|err| {
+            let field = if err.key.last().is_some_and(|k| k == "pixel_cone") {
+                Field::PixelCone
+            } else {
+                Field::OverRelaxation
+            };
+            PlanError::invalid(field, err.message)
+        })
+}
+
+/// Reads the kernel file at `path`, compiles it for `request`'s scene and
+/// checks its interface before any device is touched, and narrows the
+/// request to the AOVs it writes; returns the kernel and, if it left AOVs
+/// out, a note saying which.
+pub fn user_kernel(
+    path: &Path,
+    request: &mut RenderRequest,
+) -> Result<(UserKernel, Option<String>), PlanError> {
+    let kernel = UserKernel::read(path).map_err(|err| {
+        PlanError::invalid(
+            Field::Kernel,
+            format!("cannot read {}: {}", path.display(), with_causes(&err)),
+        )
+    })?;
+    let compiled = crate::shader::compile(&kernel.segments(&request.scene))
+        .map_err(|err| PlanError::invalid(Field::Kernel, err))?;
+    crate::render::check_interface(&compiled, &kernel.path)
+        .map_err(|message| PlanError::sentence(Field::Kernel, message))?;
+    let written = crate::render::written_aovs(&compiled, &request.aovs);
+    let dropped: Vec<&str> = request
+        .aovs
+        .iter()
+        .filter(|aov| !written.contains(*aov))
+        .map(|aov| aov.name())
+        .collect();
+    if written.is_empty() {
+        return Err(PlanError::sentence(
+            Field::Kernel,
+            format!(
+                "{}: writes none of the AOVs asked for ({})",
+                kernel.path,
+                dropped.join(", ")
+            ),
+        ));
+    }
+    let note = (!dropped.is_empty()).then(|| {
+        format!(
+            "{} does not write {}: left out of the output",
+            kernel.path,
+            dropped.join(", ")
+        )
+    });
+    request.aovs = written;
+    // A user kernel is never specialised; the files' metadata says so.
+    request.scene = request
+        .scene
+        .clone()
+        .with_specialize(Some(Specialize::Never));
+    Ok((kernel, note))
+}
+
+/// `frames` less those whose files record this scene and these settings
+/// (see `RenderRequest::up_to_date`), how many those were, and why each
+/// left in is rendered: any other frame is rendered again, whole.
+fn skip_up_to_date(frames: Vec<FrameRequest>) -> (Vec<FrameRequest>, usize, Vec<(u32, Stale)>) {
+    let (mut render, mut skipped, mut stale) = (Vec::new(), 0, Vec::new());
+    for frame in frames {
+        match frame.request.up_to_date() {
+            Ok(()) => skipped += 1,
+            // Nothing of it there yet: a new frame, not one rendered again.
+            Err(Stale::Missing(_)) if !frame.request.output_paths().iter().any(|p| p.exists()) => {
+                render.push(frame);
+            }
+            Err(why) => {
+                stale.push((frame.frame, why));
+                render.push(frame);
+            }
+        }
+    }
+    (render, skipped, stale)
+}
+
+impl RenderPlan {
+    /// Removes the temporaries that killed runs left beside this plan's
+    /// outputs, skipped frames' included, so a rerun leaves a clean folder:
+    /// the first thing executing a plan does, empty or not; planning itself
+    /// touches no file.
+    pub fn remove_stale_temporaries(&self) {
+        crate::output::remove_stale_temporaries(self.outputs.iter().map(PathBuf::as_path));
+    }
+
+    pub fn frame_count(&self) -> usize {
+        self.frames.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// What `skip_existing` found, for the progress output: how many
+    /// frames are skipped and how many rendered again and why, the first
+    /// of each reason named.
+    pub fn skip_summary(&self) -> Option<String> {
+        if self.stale.is_empty() {
+            return None;
+        }
+        let frame = |f: u32| match self.range {
+            Some(_) => format!("frame {f}: "),
+            None => String::new(),
+        };
+        let mut parts = Vec::new();
+        for (kind, what) in [
+            ("missing", "with an output missing"),
+            (
+                "unreadable",
+                "with an output that cannot be trusted (torn or foreign)",
+            ),
+            (
+                "differs",
+                "rendered from another scene or with other settings",
+            ),
+        ] {
+            let of_kind: Vec<_> = self
+                .stale
+                .iter()
+                .filter(|(_, stale)| {
+                    kind == match stale {
+                        Stale::Missing(_) => "missing",
+                        Stale::Unreadable(_) => "unreadable",
+                        Stale::Differs(_) => "differs",
+                    }
+                })
+                .collect();
+            if let Some((f, first)) = of_kind.first() {
+                let first_of = if of_kind.len() > 1 { "first " } else { "" };
+                parts.push(format!(
+                    "{} {what} ({first_of}{}{first})",
+                    of_kind.len(),
+                    frame(*f)
+                ));
+            }
+        }
+        Some(format!(
+            "--skip-existing: skipped {} up to date, re-rendering {}: {}",
+            self.skipped,
+            self.stale.len(),
+            parts.join("; ")
+        ))
+    }
+
+    /// Frames rendered again although every output existed: torn, foreign
+    /// or rendered with other settings.
+    pub fn rendered_again(&self) -> usize {
+        self.stale
+            .iter()
+            .filter(|(_, s)| !matches!(s, Stale::Missing(_)))
+            .count()
+    }
+
+    /// Why an empty plan renders nothing.
+    pub fn nothing_to_do(&self) -> String {
+        let what = match self.range {
+            Some(range) => format!("frames {range}"),
+            None => "the still".to_owned(),
+        };
+        if self.skipped > 0 {
+            return format!(
+                "nothing to render: every output of {} ({what}) exists and records this scene and these settings; skipped {}",
+                self.scene.display(),
+                self.skipped
+            );
+        }
+        let shard = self
+            .shard
+            .map_or_else(String::new, |s| format!("shard {s} "));
+        format!("nothing to render: {shard}has none of {what}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn job() -> RenderJob {
+        let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/seed/flat.toml");
+        let dir = std::env::temp_dir().join(format!("vkmarch-plan-unit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        RenderJob::new(scene, dir.join("out.exr"))
+    }
+
+    fn error(job: &RenderJob) -> PlanError {
+        plan(job, |_| None).unwrap_err()
+    }
+
+    #[test]
+    fn fields_name_their_flag_and_their_manifest_key() {
+        assert_eq!(
+            (Field::Frames.flag(), Field::Frames.key()),
+            ("--frames", "frames")
+        );
+        assert_eq!(
+            (Field::PngAov.flag(), Field::PngAov.key()),
+            ("--png-aov", "png_aov")
+        );
+        assert_eq!(Field::Output.to_string(), "-o/--output");
+        assert_eq!(Field::Scene.flag(), "SCENE");
+        for field in &Field::ALL[1..] {
+            assert_eq!(field.flag(), format!("--{}", field.key().replace('_', "-")));
+        }
+    }
+
+    #[test]
+    fn a_bad_value_is_invalid_and_names_its_field() {
+        let mut bad = job();
+        bad.frames = Some("5..2".into());
+        assert_eq!(
+            error(&bad),
+            PlanError::Invalid {
+                field: Field::Frames,
+                message:
+                    "--frames: 5..2 has no frames: the end must be past the start (A..B excludes B)"
+                        .into()
+            }
+        );
+        let mut bad = job();
+        bad.timeout = 0.0;
+        assert_eq!(error(&bad).field(), Field::Timeout);
+        let mut bad = job();
+        bad.region = Some("0,0,8".into());
+        assert_eq!(
+            error(&bad).to_string(),
+            "--region: expected four numbers X0,Y0,X1,Y1, got \"0,0,8\""
+        );
+        // Found by the request's own check: a PNG of a beauty not rendered.
+        let mut bad = job();
+        bad.aov = Some("steps".into());
+        bad.png = Some(bad.output.with_extension("png"));
+        let err = error(&bad);
+        assert_eq!(err.field(), Field::Png);
+        assert!(
+            err.to_string().starts_with("--png writes the beauty"),
+            "{err}"
+        );
+        // Found by the sequence: every frame into one file.
+        let mut bad = job();
+        bad.frames = Some("0..3".into());
+        let err = error(&bad);
+        assert_eq!(err.field(), Field::Output);
+        assert!(
+            err.to_string()
+                .starts_with("-o/--output: 3 frames would all write"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn fields_that_exclude_or_need_one_another_conflict() {
+        let mut bad = job();
+        bad.time = Some(1.0);
+        bad.frames = Some("0..2".into());
+        assert_eq!(
+            error(&bad),
+            PlanError::Conflict {
+                field: Field::Time,
+                other: Field::Frames,
+                message:
+                    "--time: cannot be used with --frames, which sets each frame's time from --fps"
+                        .into()
+            }
+        );
+        let mut bad = job();
+        bad.shard = Some("0/2".into());
+        bad.shard_count = Some(2);
+        assert!(matches!(
+            error(&bad),
+            PlanError::Conflict {
+                field: Field::ShardCount,
+                other: Field::Shard,
+                ..
+            }
+        ));
+    }
+
+    #[test]
+    fn scene_errors_name_the_field_that_loads_or_changes_the_scene() {
+        let mut bad = job();
+        bad.scene = bad.output.with_file_name("no-such-scene.toml");
+        let err = error(&bad);
+        assert!(
+            matches!(&err, PlanError::Scene { field: Field::Scene, error } if error.message.starts_with("cannot read the scene file")),
+            "{err:?}"
+        );
+        let mut bad = job();
+        bad.set = vec!["render.width=0".into()];
+        let err = error(&bad);
+        assert!(
+            matches!(
+                &err,
+                PlanError::Scene {
+                    field: Field::Set,
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        assert!(
+            err.to_string().starts_with("--set render.width=0: "),
+            "{err}"
+        );
+        // An override that does not parse is the field's value.
+        let mut bad = job();
+        bad.set = vec!["no-equals-sign".into()];
+        let err = error(&bad);
+        assert!(
+            matches!(&err, PlanError::Invalid { field: Field::Set, message } if message.starts_with("--set no-equals-sign: ")),
+            "{err:?}"
+        );
+    }
+
+    #[test]
+    fn a_sequence_plans_its_shards_frames() {
+        let mut sequence = job();
+        sequence.output = sequence.output.with_file_name("frame_##.exr");
+        sequence.frames = Some("0..5".into());
+        sequence.fps = Some(10.0);
+        sequence.shard = Some("1/2".into());
+        let plan = plan(&sequence, |_| None).unwrap();
+        let frames: Vec<u32> = plan.frames.iter().map(|f| f.frame).collect();
+        assert_eq!(frames, [1, 3]);
+        assert_eq!(plan.frames[1].request.scene.time, 0.3);
+        assert_eq!(
+            plan.frames[1].request.exr,
+            sequence.output.with_file_name("frame_03.exr")
+        );
+        assert_eq!((plan.fps, plan.skipped, plan.frame_count()), (10.0, 0, 2));
+        assert_eq!(plan.outputs.len(), 2);
+    }
+}

@@ -4,7 +4,9 @@
 //! Data flows one way: scene file -> [`scene::Scene`] -> push constants ->
 //! [`render::Renderer`] (tiles, dispatch, readback) -> [`film::Frame`] ->
 //! [`output`] encoders -> files; [`sequence`] repeats that for the frames of
-//! an animation, and [`shard`] splits those frames between farm machines.
+//! an animation, and [`shard`] splits those frames between farm machines;
+//! [`plan`] turns a render job (`render`'s flags, a batch manifest's job)
+//! into the requests those render, naming the field of any bad input.
 //! [`cpu`] is the reference tracer the tests hold the GPU to, and
 //! [`compare`] measures how far two renders' beauties are apart; [`vk`] is
 //! the only module with `unsafe`, and the lint below holds every other one

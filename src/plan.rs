@@ -331,28 +331,7 @@ pub fn plan(
         .transpose()?;
     let shard = shard(job, env)?;
     let mut options = render_options(job)?;
-    let mut request = request(job)?;
-    let mut notes = Vec::new();
-    if let Some(path) = &job.kernel {
-        let (kernel, note) = user_kernel(path, &mut request)?;
-        notes.extend(note);
-        options.kernel = Some(kernel);
-    }
-    if let Some(time) = job.time {
-        if !time.is_finite() {
-            return Err(PlanError::invalid(
-                Field::Time,
-                format!("must be a finite number of seconds, got {time}"),
-            ));
-        }
-        request.scene = request
-            .scene
-            .at_time(time)
-            .map_err(|error| PlanError::Scene {
-                field: Field::Time,
-                error,
-            })?;
-    }
+    let (request, notes) = kernel_and_time(job, request(job)?, &mut options)?;
     let fps = job.fps.unwrap_or(sequence::DEFAULT_FPS);
     let all = match range {
         Some(range) => sequence::frame_requests(&request, range, fps)?,
@@ -388,6 +367,37 @@ pub fn plan(
         outputs,
         notes,
     })
+}
+
+/// `request` with the job's kernel, which goes into `options`, and at its
+/// time; and the notes the kernel leaves (AOVs it does not write).
+fn kernel_and_time(
+    job: &RenderJob,
+    mut request: RenderRequest,
+    options: &mut RenderOptions,
+) -> Result<(RenderRequest, Vec<String>), PlanError> {
+    let mut notes = Vec::new();
+    if let Some(path) = &job.kernel {
+        let (kernel, note) = user_kernel(path, &mut request)?;
+        notes.extend(note);
+        options.kernel = Some(kernel);
+    }
+    if let Some(time) = job.time {
+        if !time.is_finite() {
+            return Err(PlanError::invalid(
+                Field::Time,
+                format!("must be a finite number of seconds, got {time}"),
+            ));
+        }
+        request.scene = request
+            .scene
+            .at_time(time)
+            .map_err(|error| PlanError::Scene {
+                field: Field::Time,
+                error,
+            })?;
+    }
+    Ok((request, notes))
 }
 
 /// The fields that exclude, or need, one another.

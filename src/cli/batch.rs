@@ -118,12 +118,7 @@ fn job_from<'i>(
             index + 1
         );
     };
-    let mut merged: Keys<'i> = BTreeMap::new();
-    for (key, value) in defaults.iter().chain(keys.iter()) {
-        let name = key.get_ref().replace('-', "_");
-        let renamed = Spanned::new(key.span(), DeString::Owned(name.clone()));
-        merged.insert(name, (renamed, value.clone()));
-    }
+    let mut merged = merged_keys(defaults, keys);
     let key_line = |key: &Spanned<DeString<'_>>| line_of(text, key.span().start);
     let at = |key: &str, key_line: usize| {
         format!(
@@ -171,6 +166,17 @@ fn job_from<'i>(
         spec,
         keys,
     })
+}
+
+/// The job's `keys` over the `defaults`, each named with `_` for `-`.
+fn merged_keys<'i>(defaults: &DeTable<'i>, keys: &DeTable<'i>) -> Keys<'i> {
+    let mut merged = BTreeMap::new();
+    for (key, value) in defaults.iter().chain(keys.iter()) {
+        let name = key.get_ref().replace('-', "_");
+        let renamed = Spanned::new(key.span(), DeString::Owned(name.clone()));
+        merged.insert(name, (renamed, value.clone()));
+    }
+    merged
 }
 
 /// The job's keys deserialised into `render`'s arguments, as one table

@@ -28,6 +28,7 @@ use vkmarch::diagnostics::{Diagnostics, DiagnosticsTally, MarchSettings};
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::{RenderRequest, Session, WHOLE_FRAME_PIXELS};
 use vkmarch::output::{self, StagedFile};
+use vkmarch::plan::PlanError;
 use vkmarch::render::RenderOptions;
 use vkmarch::scene::SceneError;
 use vkmarch::vk::Instance;
@@ -174,6 +175,15 @@ impl WatchArgs {
     }
 }
 
+/// The scene's error `cause` is, or holds (planning names the field that
+/// loaded the scene with it).
+fn scene_error<'e>(cause: &'e (dyn std::error::Error + 'static)) -> Option<&'e SceneError> {
+    match cause.downcast_ref::<PlanError>() {
+        Some(PlanError::Scene { error, .. }) => Some(error),
+        _ => cause.downcast_ref::<SceneError>(),
+    }
+}
+
 fn has_extension(path: &Path, extension: &str) -> bool {
     path.extension()
         .is_some_and(|e| e.eq_ignore_ascii_case(extension))
@@ -198,8 +208,7 @@ impl Inputs {
             Ok(rendered) => files.extend(rendered.wgsl_files.iter().map(|f| absolute(f))),
             Err(err) => {
                 files.extend(last_good.files.iter().cloned());
-                if let Some(scene_error) = err.chain().find_map(|c| c.downcast_ref::<SceneError>())
-                {
+                if let Some(scene_error) = err.chain().find_map(scene_error) {
                     let named = Path::new(&scene_error.source_name);
                     if named.is_file() {
                         files.insert(absolute(named));
@@ -559,4 +568,32 @@ fn summary(number: usize, rendered: &Rendered, wall: Duration) -> Vec<String> {
             .map(|advice| format!("render {number}: advice: {advice}")),
     );
     lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The file a broken scene's error is in is watched, whether the scene
+    /// failed in planning or anywhere else.
+    #[test]
+    fn the_scene_error_is_found_in_a_planning_error_too() {
+        let error = SceneError {
+            source_name: "wgsl/field.wgsl".into(),
+            line: Some(3),
+            column: None,
+            key: None,
+            message: "expected an expression".into(),
+        };
+        let planned = anyhow::Error::new(PlanError::Scene {
+            field: vkmarch::plan::Field::Scene,
+            error: error.clone(),
+        })
+        .context("rendering scene.toml");
+        assert_eq!(planned.chain().find_map(scene_error), Some(&error));
+        let loaded = anyhow::Error::new(error.clone()).context("rendering scene.toml");
+        assert_eq!(loaded.chain().find_map(scene_error), Some(&error));
+        let other = anyhow::anyhow!("--tile: expected WxH or N");
+        assert_eq!(other.chain().find_map(scene_error), None);
+    }
 }

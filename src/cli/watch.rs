@@ -28,13 +28,12 @@ use vkmarch::diagnostics::{Diagnostics, DiagnosticsTally, MarchSettings};
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::{RenderRequest, Session, WHOLE_FRAME_PIXELS};
 use vkmarch::output::{self, StagedFile};
+use vkmarch::plan::PlanError;
 use vkmarch::render::RenderOptions;
 use vkmarch::scene::SceneError;
 use vkmarch::vk::Instance;
 
-use super::{
-    millis, parse_tile, progress, render_request, signals, spec, user_kernel, Cli, RenderArgs,
-};
+use super::{millis, progress, signals, spec, Cli, RenderArgs};
 
 /// How long the files must be quiet after a change before the render
 /// starts: one editor save (write, fsync, rename) is one render.
@@ -93,7 +92,7 @@ pub struct WatchArgs {
     #[arg(long, value_name = "KERNEL.wgsl")]
     pub kernel: Option<PathBuf>,
     /// Trace with this SPIR-V module, as `render --spirv`; it is watched too.
-    #[arg(long, value_name = "KERNEL.spv")]
+    #[arg(long, value_name = "KERNEL.spv", conflicts_with = "kernel")]
     pub spirv: Option<PathBuf>,
 }
 
@@ -173,10 +172,19 @@ impl WatchArgs {
         })?;
         output::check_output_path(&self.output).context("-o/--output")?;
         Ok(RenderOptions {
-            tile: parse_tile(&self.tile)?,
+            tile: vkmarch::plan::tile(&self.tile)?,
             timeout,
             ..RenderOptions::default()
         })
+    }
+}
+
+/// The scene's error `cause` is, or holds (planning names the field that
+/// loaded the scene with it).
+fn scene_error<'e>(cause: &'e (dyn std::error::Error + 'static)) -> Option<&'e SceneError> {
+    match cause.downcast_ref::<PlanError>() {
+        Some(PlanError::Scene { error, .. }) => Some(error),
+        _ => cause.downcast_ref::<SceneError>(),
     }
 }
 
@@ -209,8 +217,7 @@ impl Inputs {
             Ok(rendered) => files.extend(rendered.wgsl_files.iter().map(|f| absolute(f))),
             Err(err) => {
                 files.extend(last_good.files.iter().cloned());
-                if let Some(scene_error) = err.chain().find_map(|c| c.downcast_ref::<SceneError>())
-                {
+                if let Some(scene_error) = err.chain().find_map(scene_error) {
                     let named = Path::new(&scene_error.source_name);
                     if named.is_file() {
                         files.insert(absolute(named));
@@ -388,7 +395,7 @@ pub fn run(cli: &Cli, args: &WatchArgs) -> anyhow::Result<Arc<Instance>> {
 
 /// Loads the scene as it is now and renders it into the output.
 fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Rendered> {
-    let mut request = render_request(&args.render_args())?;
+    let mut request = vkmarch::plan::request(&args.render_args().job()?)?;
     if let Some(time) = args.time {
         if !time.is_finite() {
             bail!("--time: must be a finite number of seconds, got {time}");
@@ -396,14 +403,14 @@ fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Render
         request.scene = request.scene.at_time(time)?;
     }
     // Read again each time: its code keys the pipeline, so an edit compiles anew.
-    let kernel = user_kernel(args.kernel.as_deref(), args.spirv.as_deref(), &mut request)?.map(
-        |(kernel, note)| {
-            if let Some(note) = note {
-                progress::notice(&note);
-            }
-            kernel
-        },
-    );
+    let kernel =
+        vkmarch::plan::user_kernel(args.kernel.as_deref(), args.spirv.as_deref(), &mut request)?
+            .map(|(kernel, note)| {
+                if let Some(note) = note {
+                    progress::notice(&note);
+                }
+                kernel
+            });
     session.renderer.set_kernel(kernel);
     let wgsl_files = request
         .scene
@@ -568,4 +575,32 @@ fn summary(number: usize, rendered: &Rendered, wall: Duration) -> Vec<String> {
             .map(|advice| format!("render {number}: advice: {advice}")),
     );
     lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The file a broken scene's error is in is watched, whether the scene
+    /// failed in planning or anywhere else.
+    #[test]
+    fn the_scene_error_is_found_in_a_planning_error_too() {
+        let error = SceneError {
+            source_name: "wgsl/field.wgsl".into(),
+            line: Some(3),
+            column: None,
+            key: None,
+            message: "expected an expression".into(),
+        };
+        let planned = anyhow::Error::new(PlanError::Scene {
+            field: vkmarch::plan::Field::Scene,
+            error: error.clone(),
+        })
+        .context("rendering scene.toml");
+        assert_eq!(planned.chain().find_map(scene_error), Some(&error));
+        let loaded = anyhow::Error::new(error.clone()).context("rendering scene.toml");
+        assert_eq!(loaded.chain().find_map(scene_error), Some(&error));
+        let other = anyhow::anyhow!("--tile: expected WxH or N");
+        assert_eq!(other.chain().find_map(scene_error), None);
+    }
 }

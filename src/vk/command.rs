@@ -22,22 +22,33 @@ use super::{
 pub enum GpuCommand {
     /// Binds, pushes constants and dispatches, between two timestamps.
     Dispatch {
+        /// The pipeline to bind.
         pipeline: Arc<ComputePipeline>,
+        /// Its descriptor set, bound at set 0.
         descriptors: Arc<DescriptorSet>,
+        /// Bytes for the pipeline's push-constant range, from offset 0.
         push_constants: Vec<u8>,
+        /// Workgroups to dispatch along x, y and z.
         workgroups: [u32; 3],
     },
     /// Copies the top-left `width x height` texels.
     CopyImageToBuffer {
+        /// The image read, as an earlier command of the submission wrote it.
         image: Arc<StorageImage>,
+        /// The destination, packed rows of [`StorageImage::BYTES_PER_PIXEL`] texels, top row first.
         buffer: Arc<Buffer>,
+        /// Texels per row to copy.
         width: u32,
+        /// Rows to copy.
         height: u32,
     },
     /// Copies the first `size` bytes.
     CopyBuffer {
+        /// The buffer read.
         src: Arc<Buffer>,
+        /// The buffer written.
         dst: Arc<Buffer>,
+        /// Bytes to copy, from offset 0 of both.
         size: u64,
     },
 }
@@ -161,6 +172,8 @@ pub struct Commands {
 }
 
 impl Commands {
+    /// A command pool and buffer for `device`'s compute queue, with their fence
+    /// and query pools. Fails only as the Vulkan calls do.
     pub fn new(device: &Arc<Device>) -> VkResult<Self> {
         // The pool holds this one buffer, so it is reset as a whole.
         let pool_info = vk::CommandPoolCreateInfo::default()

@@ -12,6 +12,7 @@ use super::{Call, VkError, VkResult};
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
 
+/// How to create an [`Instance`].
 #[derive(Debug, Clone, Default)]
 pub struct InstanceOptions {
     /// Enable the Khronos validation layer and report its messages.
@@ -45,6 +46,9 @@ impl ValidationLog {
     }
 }
 
+/// The Vulkan loader and instance, with the validation layer's messenger
+/// when [`InstanceOptions::validate`] asks for it. Devices hold an `Arc` of
+/// it, so it outlives them; `Drop` destroys the messenger, then the instance.
 pub struct Instance {
     entry: ash::Entry,
     raw: ash::Instance,
@@ -138,6 +142,12 @@ unsafe extern "system" fn debug_callback(
 }
 
 impl Instance {
+    /// Loads the system's Vulkan loader and creates an instance of Vulkan 1.1
+    /// to 1.3 (as much as the loader offers). Fails with [`VkError::Loader`]
+    /// without a loader, [`VkError::Unsupported`] when it offers only 1.0, and
+    /// [`VkError::NoValidationLayer`], [`VkError::NoDebugUtils`] or
+    /// [`VkError::NoValidationFeatures`] when validation is asked for and the
+    /// layer or its extensions are missing.
     pub fn new(options: &InstanceOptions) -> VkResult<Arc<Self>> {
         // SAFETY: loading the system's Vulkan loader; no other Vulkan state exists yet.
         let entry =
@@ -660,12 +670,18 @@ impl Drop for Instance {
     }
 }
 
+/// `VkPhysicalDeviceType`: what kind of device a physical device is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DeviceKind {
+    /// A GPU of its own (`DISCRETE_GPU`).
     Discrete,
+    /// A GPU sharing the host's memory (`INTEGRATED_GPU`).
     Integrated,
+    /// A GPU of a virtual machine (`VIRTUAL_GPU`).
     Virtual,
+    /// A software rasteriser on the host, such as lavapipe (`CPU`).
     Cpu,
+    /// Any other type the driver reports.
     Other,
 }
 
@@ -709,21 +725,34 @@ impl fmt::Display for DeviceKind {
 /// What `vkmarch devices` shows, and what device choice looks at.
 #[derive(Debug, Clone)]
 pub struct DeviceInfo {
+    /// Position in the instance's device list: what `--device 3` selects.
     pub index: usize,
+    /// `deviceName`, as the driver reports it.
     pub name: String,
+    /// `deviceType`.
     pub kind: DeviceKind,
+    /// Driver name and info (`VkPhysicalDeviceDriverProperties`, Vulkan 1.2),
+    /// else `driver version 0x..` with the raw number.
     pub driver: String,
+    /// Vulkan version the device supports: (major, minor, patch).
     pub api_version: (u32, u32, u32),
+    /// First queue family with compute; `None`: the device cannot run vkmarch.
     pub compute_queue_family: Option<u32>,
+    /// Nanoseconds per timestamp tick (`timestampPeriod`).
     pub timestamp_period_ns: f64,
+    /// Meaningful bits of a timestamp on the compute queue; 0: no timestamps.
     pub timestamp_valid_bits: u32,
+    /// Largest width or height of a 2D image, in pixels.
     pub max_image_dimension_2d: u32,
+    /// Largest storage buffer a binding may read, in bytes.
     pub max_storage_buffer_range: u32,
     /// The largest uniform buffer a binding may read: the scene's
     /// parameter block must fit (the spec guarantees 16 KiB, most devices
     /// 64 KiB).
     pub max_uniform_buffer_range: u32,
+    /// Bytes of push constants a pipeline may use.
     pub max_push_constants_size: u32,
+    /// Most workgroups one dispatch may launch along x, y and z.
     pub max_compute_workgroup_count: [u32; 3],
     handle: vk::PhysicalDevice,
 }
@@ -735,23 +764,31 @@ pub struct DeviceInfo {
 #[derive(Debug, Clone, serde::Serialize)]
 #[serde(rename_all = "camelCase")]
 pub struct DeviceDetails {
+    /// PCI vendor id (`vendorID`).
     #[serde(rename = "vendorID")]
     pub vendor_id: u32,
+    /// Vendor-specific device id (`deviceID`).
     #[serde(rename = "deviceID")]
     pub device_id: u32,
     /// In the vendor's encoding (see `driver_version_raw` for the number).
     pub driver_version: String,
+    /// `driverVersion` as the driver reports it.
     pub driver_version_raw: u32,
     /// The Vulkan conformance test suite version the driver passed (Vulkan 1.2).
     pub conformance_version: Option<String>,
+    /// The limits a compute dispatch meets.
     pub limits: ComputeLimits,
     /// The queue family vkmarch submits to; `None` without a compute queue.
     pub compute_queue: Option<QueueFamilyDetails>,
     /// `None` on a Vulkan 1.0 device, which has no subgroup query.
     pub subgroup: Option<SubgroupDetails>,
+    /// The device's memory heaps, by index.
     pub memory_heaps: Vec<MemoryHeapDetails>,
+    /// The device's memory types, by index.
     pub memory_types: Vec<MemoryTypeDetails>,
+    /// Optional features a compute kernel may use.
     pub features: FeatureDetails,
+    /// The device extensions vkmarch uses or can use.
     pub extensions: Vec<ExtensionSupport>,
 }
 
@@ -759,27 +796,40 @@ pub struct DeviceDetails {
 #[derive(Debug, Clone, serde::Serialize)]
 #[serde(rename_all = "camelCase")]
 pub struct ComputeLimits {
+    /// Most invocations of a workgroup along x, y and z.
     pub max_compute_work_group_size: [u32; 3],
+    /// Most invocations in one workgroup.
     pub max_compute_work_group_invocations: u32,
+    /// Most workgroups of one dispatch along x, y and z.
     pub max_compute_work_group_count: [u32; 3],
     /// Bytes of workgroup (shared) memory.
     pub max_compute_shared_memory_size: u32,
+    /// Bytes a storage buffer binding may read.
     pub max_storage_buffer_range: u32,
+    /// Bytes a uniform buffer binding may read.
     pub max_uniform_buffer_range: u32,
+    /// Bytes of push constants.
     pub max_push_constants_size: u32,
+    /// Descriptor sets a pipeline may bind at once.
     pub max_bound_descriptor_sets: u32,
+    /// Largest width or height of a 2D image, in pixels.
     #[serde(rename = "maxImageDimension2D")]
     pub max_image_dimension_2d: u32,
     /// Nanoseconds per timestamp tick.
     pub timestamp_period: f32,
+    /// Whether every compute and graphics queue supports timestamps.
     pub timestamp_compute_and_graphics: bool,
 }
 
+/// One queue family (`VkQueueFamilyProperties`).
 #[derive(Debug, Clone, serde::Serialize)]
 #[serde(rename_all = "camelCase")]
 pub struct QueueFamilyDetails {
+    /// Index of the family.
     pub family: u32,
+    /// Queues the family has.
     pub queue_count: u32,
+    /// `VkQueueFlags` names (`COMPUTE`, `TRANSFER`, ..).
     pub queue_flags: Vec<String>,
     /// Meaningful bits of a timestamp written on this queue; 0: none.
     pub timestamp_valid_bits: u32,
@@ -789,26 +839,37 @@ pub struct QueueFamilyDetails {
 #[derive(Debug, Clone, serde::Serialize)]
 #[serde(rename_all = "camelCase")]
 pub struct SubgroupDetails {
+    /// Invocations per subgroup.
     pub subgroup_size: u32,
+    /// Shader stages with subgroup operations (`VkShaderStageFlags` names).
     pub supported_stages: Vec<String>,
+    /// Subgroup operation classes (`VkSubgroupFeatureFlags` names).
     pub supported_operations: Vec<String>,
+    /// Whether quad operations work in every stage, not only fragment and compute.
     pub quad_operations_in_all_stages: bool,
 }
 
+/// One memory heap (`VkMemoryHeap`).
 #[derive(Debug, Clone, serde::Serialize)]
 #[serde(rename_all = "camelCase")]
 pub struct MemoryHeapDetails {
+    /// Index of the heap.
     pub index: usize,
     /// Bytes.
     pub size: u64,
+    /// `VkMemoryHeapFlags` names (`DEVICE_LOCAL`, ..).
     pub flags: Vec<String>,
 }
 
+/// One memory type (`VkMemoryType`).
 #[derive(Debug, Clone, serde::Serialize)]
 #[serde(rename_all = "camelCase")]
 pub struct MemoryTypeDetails {
+    /// Index of the type.
     pub index: usize,
+    /// The heap its memory comes from.
     pub heap_index: u32,
+    /// `VkMemoryPropertyFlags` names (`HOST_VISIBLE`, ..).
     pub flags: Vec<String>,
 }
 
@@ -818,8 +879,11 @@ pub struct MemoryTypeDetails {
 pub struct FeatureDetails {
     /// Pipeline statistics queries (compute shader invocations).
     pub pipeline_statistics_query: bool,
+    /// `f64` in shaders.
     pub shader_float64: bool,
+    /// `i64`/`u64` in shaders.
     pub shader_int64: bool,
+    /// `i16`/`u16` in shaders.
     pub shader_int16: bool,
 }
 
@@ -827,8 +891,11 @@ pub struct FeatureDetails {
 #[derive(Debug, Clone, serde::Serialize)]
 #[serde(rename_all = "camelCase")]
 pub struct ExtensionSupport {
+    /// The extension's name (`VK_KHR_...`).
     pub name: String,
+    /// Whether the device or instance offers it.
     pub present: bool,
+    /// What vkmarch uses it for.
     pub used_for: &'static str,
 }
 
@@ -1044,6 +1111,8 @@ impl Device {
         self.memory_in_use.load(Ordering::Relaxed)
     }
 
+    /// The cap on device memory given to [`Device::new`], in bytes; `None`: only
+    /// the driver's.
     pub fn memory_limit(&self) -> Option<u64> {
         self.memory_limit
     }
@@ -1075,10 +1144,12 @@ impl Device {
         self.executables.is_some()
     }
 
+    /// The physical device this device was opened on.
     pub fn info(&self) -> &DeviceInfo {
         &self.info
     }
 
+    /// The instance the device was created from.
     pub fn instance(&self) -> &Arc<Instance> {
         &self.instance
     }

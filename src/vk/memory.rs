@@ -87,6 +87,9 @@ fn allocate(
     })
 }
 
+/// A buffer and the memory bound to it, mapped for its lifetime unless it
+/// lives in [`MemoryLocation::Device`]. `Drop` unmaps, destroys the buffer and
+/// frees the memory, and gives the bytes back to the device's count.
 pub struct Buffer {
     device: Arc<Device>,
     pub(super) raw: vk::Buffer,
@@ -103,6 +106,11 @@ unsafe impl Send for Buffer {}
 unsafe impl Sync for Buffer {}
 
 impl Buffer {
+    /// A buffer of `size` bytes (above 0) for `usage`, its memory allocated from
+    /// `location` and counted against the device's memory limit. Fails with
+    /// [`VkError::Unsupported`] for 0 bytes, [`VkError::NoMemoryType`] when no
+    /// memory type suits, [`VkError::OutOfMemory`] when the driver or the limit
+    /// refuses.
     pub fn new(
         device: &Arc<Device>,
         size: u64,
@@ -161,6 +169,7 @@ impl Buffer {
         self
     }
 
+    /// The size asked for, in bytes (the allocation may be larger).
     pub fn size(&self) -> u64 {
         self.size
     }
@@ -219,9 +228,13 @@ pub struct StorageImage {
 }
 
 impl StorageImage {
+    /// Each texel is four `f32`s: WGSL's `texture_storage_2d<rgba32float, write>`.
     pub const FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
+    /// Bytes per texel of [`Self::FORMAT`].
     pub const BYTES_PER_PIXEL: u64 = 16;
 
+    /// A `width` x `height` image in device-local memory, with a view, for
+    /// storage writes and copies out. Errors as for [`Buffer::new`].
     pub fn new(device: &Arc<Device>, width: u32, height: u32) -> VkResult<Self> {
         let info = vk::ImageCreateInfo::default()
             .image_type(vk::ImageType::TYPE_2D)
@@ -276,10 +289,12 @@ impl StorageImage {
         self
     }
 
+    /// Width in pixels.
     pub fn width(&self) -> u32 {
         self.width
     }
 
+    /// Height in pixels.
     pub fn height(&self) -> u32 {
         self.height
     }

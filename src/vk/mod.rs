@@ -35,33 +35,46 @@ pub enum VkError {
         "cannot load the Vulkan loader (libvulkan.so.1): {0}; install a Vulkan loader and driver, \
          e.g. `apt-get install libvulkan1 mesa-vulkan-drivers` on Debian"
     )]
+    /// The system's Vulkan loader could not be loaded; the loader's message.
     Loader(String),
+    /// A Vulkan call returned an error code.
     #[error("{call} failed: {result}{}", hint(*result))]
     Call {
+        /// The Vulkan function, e.g. `vkQueueSubmit`.
         call: &'static str,
+        /// What it returned.
         result: vk::Result,
     },
     #[error(
         "no Vulkan device with a compute queue was found; install a driver \
          (`apt-get install mesa-vulkan-drivers` gives the lavapipe CPU device)"
     )]
+    /// No physical device has a compute queue.
     NoDevice,
+    /// [`DeviceSelector`] named an index or name no device has; the selector as given.
     #[error("no Vulkan device matches {0:?}; `vkmarch devices` lists them")]
     UnknownDevice(String),
     #[error(
         "validation was requested but the layer VK_LAYER_KHRONOS_validation is not installed; \
          install it (`apt-get install vulkan-validationlayers`) or render without validation"
     )]
+    /// Validation was asked for and `VK_LAYER_KHRONOS_validation` is not installed.
     NoValidationLayer,
+    /// Validation was asked for and the loader lacks `VK_EXT_debug_utils`.
     #[error("validation needs VK_EXT_debug_utils, which this Vulkan loader does not offer")]
     NoDebugUtils,
     #[error(
         "the validation layer offers no VK_EXT_validation_features, needed for synchronization \
          and best-practices checks; install vulkan-validationlayers 1.2.135 or newer"
     )]
+    /// Validation was asked for and the layer lacks `VK_EXT_validation_features`.
     NoValidationFeatures,
+    /// No memory type of the device has the properties a buffer needs.
     #[error("no memory type of the device is {wanted}; the driver cannot hold this buffer")]
-    NoMemoryType { wanted: &'static str },
+    NoMemoryType {
+        /// The memory properties asked for, e.g. "host-visible".
+        wanted: &'static str,
+    },
     #[error(
         "the GPU did not finish {what} within {timeout:?}{}; render smaller tiles, \
          use fewer steps, or allow a longer timeout",
@@ -71,8 +84,11 @@ pub enum VkError {
              batch's next job)"
         )).unwrap_or_default()
     )]
+    /// A fence wait passed its timeout; with `abandoned`, the device is unusable.
     Timeout {
+        /// The submission that was waited for.
         what: String,
+        /// How long it was waited for.
         timeout: std::time::Duration,
         /// How much longer the submission was given before it was abandoned.
         abandoned: Option<std::time::Duration>,
@@ -81,6 +97,7 @@ pub enum VkError {
         "the device was abandoned after a submission that never finished; \
          start a new session (a new vkmarch process) to render again"
     )]
+    /// An earlier submission never finished, so the device takes no more work.
     Abandoned,
     #[error(
         "out of device memory: vkAllocateMemory of {} returned {result:?} with {} in use{}; \
@@ -88,14 +105,23 @@ pub enum VkError {
         mib(*bytes), mib(*in_use),
         limit.map(|l| format!(" (the session's limit is {})", mib(l))).unwrap_or_default()
     )]
+    /// An allocation failed: the driver is out of memory, or the device's
+    /// [`memory_limit`](Device::memory_limit) would be passed.
     OutOfMemory {
+        /// Bytes asked for.
         bytes: u64,
+        /// Bytes of device memory allocated by this device then.
         in_use: u64,
+        /// The device's cap on memory, if any.
         limit: Option<u64>,
+        /// The driver's result (`ERROR_OUT_OF_DEVICE_MEMORY` also when the cap refused).
         result: vk::Result,
     },
+    /// A kernel that cannot become a shader module (no SPIR-V magic number, a NUL in
+    /// its entry point name).
     #[error("invalid SPIR-V: {0}")]
     Spirv(String),
+    /// The loader or device lacks something vkmarch needs; the message says what.
     #[error("{0}")]
     Unsupported(String),
 }
@@ -147,6 +173,7 @@ fn hint(result: vk::Result) -> &'static str {
     }
 }
 
+/// A result whose error is [`VkError`].
 pub type VkResult<T> = Result<T, VkError>;
 
 /// Attaches the name of the Vulkan call to its error code.

@@ -10,8 +10,12 @@ use super::{Buffer, Call, Device, StorageImage, VkError, VkResult};
 
 /// A resource bound at the binding of the same index.
 pub enum Binding {
+    /// A storage image (`texture_storage_2d<rgba32float, write>`).
     StorageImage(Arc<StorageImage>),
+    /// A storage buffer (`var<storage>`).
     StorageBuffer(Arc<Buffer>),
+    /// A uniform buffer (`var<uniform>`); it must fit the device's
+    /// [`max_uniform_buffer_range`](crate::vk::DeviceInfo::max_uniform_buffer_range).
     UniformBuffer(Arc<Buffer>),
 }
 
@@ -35,6 +39,9 @@ pub struct PipelineLayout {
 }
 
 impl PipelineLayout {
+    /// Bindings 0.. of set 0 of types `bindings`, visible to compute, and
+    /// `push_constant_size` bytes of push constants. Fails with
+    /// [`VkError::Unsupported`] when the device allows fewer push-constant bytes.
     pub fn new(
         device: &Arc<Device>,
         bindings: &[vk::DescriptorType],
@@ -100,6 +107,7 @@ impl PipelineLayout {
         self
     }
 
+    /// Bytes of push constants the layout declares.
     pub fn push_constant_size(&self) -> u32 {
         self.push_constant_size
     }
@@ -118,6 +126,7 @@ impl Drop for PipelineLayout {
     }
 }
 
+/// A compute pipeline made with a [`PipelineLayout`], which it keeps alive.
 pub struct ComputePipeline {
     pub(super) layout: Arc<PipelineLayout>,
     pub(super) raw: vk::Pipeline,
@@ -199,24 +208,35 @@ impl ComputePipeline {
 /// internal representations (for lavapipe, NIR and LLVM IR).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Executable {
+    /// The driver's name for the executable.
     pub name: String,
+    /// The driver's description of it.
     pub description: String,
+    /// Invocations per subgroup the executable runs with.
     pub subgroup_size: u32,
+    /// What the driver counted (registers, instructions, ..).
     pub statistics: Vec<ExecutableStatistic>,
+    /// Internal representations the driver kept (IR, assembly).
     pub representations: Vec<Representation>,
 }
 
+/// One statistic of an [`Executable`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExecutableStatistic {
+    /// The driver's name for it.
     pub name: String,
+    /// What it counts.
     pub description: String,
     /// The value as the driver typed it, printed.
     pub value: String,
 }
 
+/// One internal representation of an [`Executable`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Representation {
+    /// The driver's name for it (`NIR`, `LLVM IR`, ..).
     pub name: String,
+    /// What it is.
     pub description: String,
     /// Text, or a note of how many bytes of binary data the driver gave.
     pub text: String,
@@ -369,6 +389,8 @@ impl DescriptorSet {
         self
     }
 
+    /// A set from its own pool, binding `bindings[i]` at binding i. Fails with
+    /// [`VkError::Unsupported`] when their types differ from the layout's.
     pub fn new(layout: &Arc<PipelineLayout>, bindings: Vec<Binding>) -> VkResult<Self> {
         let device = &layout.device;
         let types: Vec<_> = bindings.iter().map(Binding::descriptor_type).collect();

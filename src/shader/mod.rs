@@ -24,15 +24,19 @@ pub mod kernel {
 /// component there.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ScalarField {
+    /// The vec4 slot, counted from the header's first.
     pub slot: usize,
+    /// The component within the slot, 0..4.
     pub component: usize,
 }
 
 impl ScalarField {
+    /// The member's value in `header`, the header's slots.
     pub fn get(self, header: &[[f32; 4]]) -> f32 {
         header[self.slot][self.component]
     }
 
+    /// Writes the member's value into `header`.
     pub fn set(self, header: &mut [[f32; 4]], value: f32) {
         header[self.slot][self.component] = value;
     }
@@ -41,15 +45,19 @@ impl ScalarField {
 /// A `vec3<f32>` member of a scene header: its slot and first component.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Vec3Field {
+    /// The vec4 slot, counted from the header's first.
     pub slot: usize,
+    /// The first component within the slot, 0..4.
     pub component: usize,
 }
 
 impl Vec3Field {
+    /// The member's value in `header`, the header's slots.
     pub fn get(self, header: &[[f32; 4]]) -> glam::Vec3 {
         glam::Vec3::from_slice(&header[self.slot][self.component..self.component + 3])
     }
 
+    /// Writes the member's value into `header`.
     pub fn set(self, header: &mut [[f32; 4]], value: impl Into<[f32; 3]>) {
         header[self.slot][self.component..self.component + 3].copy_from_slice(&value.into());
     }

@@ -10,16 +10,22 @@ use naga::valid::{Capabilities, ValidationFlags, Validator};
 /// One named piece of a shader's source.
 #[derive(Debug, Clone)]
 pub struct Segment {
+    /// What diagnostics call it: a path, or `<generated>`-style name.
     pub name: String,
+    /// Its WGSL.
     pub text: String,
 }
 
 /// A diagnostic, located in the segment it points into.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ShaderError {
+    /// The segment's name.
     pub file: String,
+    /// 1-based line in the segment; 0 when the error has no location.
     pub line: usize,
+    /// 1-based column (in characters); 0 when the error has no location.
     pub column: usize,
+    /// naga's message.
     pub message: String,
     /// The offending source line, for context.
     pub source_line: String,
@@ -47,8 +53,11 @@ pub struct Compiled {
     /// Private, so that a `Compiled` (and the pipeline made from it) only
     /// ever holds SPIR-V that naga wrote from a module its validator passed.
     words: Vec<u32>,
+    /// The compute entry point's name.
     pub entry_point: String,
+    /// Its `@workgroup_size` (x, y, z).
     pub workgroup_size: [u32; 3],
+    /// Bytes of push constants (`var<immediate>`); 0 without any.
     pub immediate_size: u32,
     /// Name and byte offset of each member of the immediate-data struct.
     pub immediate_members: Vec<(String, u32)>,
@@ -63,8 +72,11 @@ pub struct Compiled {
 /// What kind of descriptor a module's resource needs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ResourceKind {
+    /// A `texture_storage_2d`.
     StorageImage,
+    /// A `var<storage>` buffer.
     StorageBuffer,
+    /// A `var<uniform>` buffer.
     UniformBuffer,
     /// Anything else (sampled images, samplers, ...), which no part of
     /// vkmarch binds.
@@ -85,9 +97,13 @@ impl std::fmt::Display for ResourceKind {
 /// One `@group(G) @binding(B)` resource a module declares.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ResourceBinding {
+    /// `@group(G)`: the descriptor set.
     pub group: u32,
+    /// `@binding(B)`.
     pub binding: u32,
+    /// The global's name.
     pub name: String,
+    /// The descriptor it needs.
     pub kind: ResourceKind,
 }
 

@@ -11,23 +11,37 @@ use crate::film::{Aov, Frame};
 /// Why two frames cannot be compared.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum CompareError {
+    /// A frame without a beauty; which one ("first", "second", ..).
     #[error("the {0} frame has no beauty AOV")]
     NoBeauty(&'static str),
+    /// The first frame's width and height, then the second's.
     #[error("the frames differ in size: {0}x{1} against {2}x{3}")]
     SizeDiffers(u32, u32, u32, u32),
+    /// A frame lacks a channel the comparison reads.
     #[error("the {which} frame has no channel {channel}")]
     NoChannel {
+        /// Which frame.
         which: &'static str,
+        /// The EXR channel name.
         channel: &'static str,
     },
+    /// A file that is not an EXR the exr crate can read.
     #[error("{path}: not a readable EXR file: {message}")]
-    Unreadable { path: PathBuf, message: String },
+    Unreadable {
+        /// The file.
+        path: PathBuf,
+        /// The exr crate's error.
+        message: String,
+    },
+    /// A file without a channel the comparison reads.
     #[error(
         "{path}: no channel {channel}; compare needs the steps, termination and beauty AOVs \
          in one file (render without --split-aovs, with --aov including steps,termination,beauty)"
     )]
     MissingChannel {
+        /// The file.
         path: PathBuf,
+        /// The EXR channel name.
         channel: &'static str,
     },
 }
@@ -37,7 +51,9 @@ pub enum CompareError {
 /// and termination agree, every beauty channel by at most `beauty`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tolerance {
+    /// The share of pixels, 0..1, whose step count or termination may differ.
     pub steps_share: f64,
+    /// The largest difference of a beauty channel (linear) where the rays agree.
     pub beauty: f32,
 }
 
@@ -53,6 +69,7 @@ impl Default for Tolerance {
 /// How two renders differ, by the measures of `Tolerance`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Agreement {
+    /// Pixels compared.
     pub pixels: usize,
     /// Pixels whose step count or termination differ.
     pub steps_differ: usize,
@@ -63,10 +80,12 @@ pub struct Agreement {
 }
 
 impl Agreement {
+    /// The share of pixels, 0..1, whose step count or termination differ.
     pub fn steps_share(&self) -> f64 {
         self.steps_differ as f64 / self.pixels.max(1) as f64
     }
 
+    /// Whether the two renders agree within `tolerance`.
     pub fn within(&self, tolerance: &Tolerance) -> bool {
         self.steps_share() <= tolerance.steps_share && self.beauty_over == 0
     }

@@ -20,14 +20,20 @@ pub const NOTICEABLE: f64 = 0.001;
 /// a file's header.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MarchSettings {
+    /// The primary ray's step budget (`render.max_steps`).
     pub max_steps: u32,
+    /// The hit threshold (`render.hit_epsilon`).
     pub hit_epsilon: f32,
+    /// The distance past which a ray misses (`render.max_distance`).
     pub max_distance: f32,
+    /// The factor each step is scaled by (`render.step_scale`).
     pub step_scale: f32,
+    /// The Lipschitz bound the steps are divided by.
     pub lipschitz: f32,
 }
 
 impl MarchSettings {
+    /// The settings `scene` renders with.
     pub fn of(scene: &Scene) -> Self {
         let render = &scene.file.render;
         Self {
@@ -58,6 +64,7 @@ pub struct DiagnosticsTally {
 }
 
 impl DiagnosticsTally {
+    /// Nothing counted yet, for a render with `render`.
     pub fn new(render: MarchSettings) -> Self {
         Self {
             render,
@@ -136,6 +143,7 @@ impl DiagnosticsTally {
         self
     }
 
+    /// The summary of everything counted, with its advice.
     pub fn finish(self) -> Diagnostics {
         let mut diagnostics = Diagnostics {
             pixels: self.pixels,
@@ -158,15 +166,20 @@ impl DiagnosticsTally {
     }
 }
 
+/// The lint's findings over a frame, as printed after a render and written
+/// to the stats JSON.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Diagnostics {
+    /// Pixels counted.
     pub pixels: u64,
+    /// Pixels whose primary ray hit a surface.
     pub hits: u64,
     /// Share of pixels whose primary ray used its whole step budget.
     pub out_of_steps_fraction: f64,
-    /// Share of hits whose gradient is above `OVERSTATED_GRADIENT`, and the
-    /// largest gradient of any hit; absent without the `grad` AOV.
+    /// Share of hits whose gradient is above [`OVERSTATED_GRADIENT`];
+    /// absent without the `grad` AOV.
     pub overstated_fraction: Option<f64>,
+    /// The largest gradient of any hit; absent without the `grad` AOV.
     pub worst_gradient: Option<f32>,
     /// Steps from outside a surface to inside it, over every primary ray;
     /// absent without the `overshoot` AOV.

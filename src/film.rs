@@ -22,6 +22,8 @@ pub enum Termination {
 }
 
 impl Termination {
+    /// The termination a `termination` AOV sample holds; `None` for any code
+    /// but 0, 1 and 2.
     pub fn from_code(code: f32) -> Option<Self> {
         match code as i32 {
             0 => Some(Self::Miss),
@@ -35,24 +37,44 @@ impl Termination {
 /// An arbitrary output variable: one named layer of the EXR.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Aov {
+    /// `R G B A`: linear shaded colour premultiplied by A, the coverage.
     Beauty,
+    /// `steps.Y`: SDF evaluations of the primary ray's march (an integer).
     Steps,
+    /// `Z`: camera-space depth of the hit along the view axis.
     Depth,
+    /// `t.Y`: the ray parameter at the last evaluation.
     T,
+    /// `N.X N.Y N.Z`: world-space unit normal at the hit.
     Normal,
+    /// `P.X P.Y P.Z`: world-space point where the march stopped.
     Position,
+    /// `object.Y`: id of the primitive hit, in tree order; -1 on a miss.
     Object,
+    /// `residual.Y`: SDF value at the last evaluation.
     Residual,
+    /// `termination.Y`: how the march ended, a [`Termination`] code.
     Termination,
+    /// `shadow.Y`: mean visibility of the lights, 0..1.
     Shadow,
+    /// `ao.Y`: ambient occlusion, 0 (enclosed) to 1 (open).
     Ao,
+    /// `shadow_steps.Y`: SDF evaluations of all the pixel's shadow rays.
     ShadowSteps,
+    /// `steps_mean.Y`: mean step count over the pixel's samples.
     StepsMean,
+    /// `steps_max.Y`: largest step count over the pixel's samples.
     StepsMax,
+    /// `grad.Y`: length of the field's gradient at the hit; above 1 where the
+    /// field overstates distances.
     Grad,
+    /// `overshoot.Y`: steps of the primary ray from outside a surface to inside it.
     Overshoot,
+    /// `eps.Y`: the hit threshold in force at the last evaluation.
     Eps,
+    /// `cost.Y`: every SDF evaluation of the pixel (marches, normals, shadows, AO).
     Cost,
+    /// `CryptoObject00`..`02`: Cryptomatte v1.1 (id, coverage) ranks.
     Cryptomatte,
 }
 
@@ -91,7 +113,9 @@ pub enum SampleFilter {
 /// channels follow, four to a plane.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PlaneSlot {
+    /// Index of the first vec4 plane.
     pub plane: usize,
+    /// Index of the first float within that plane, 0..4.
     pub float: usize,
 }
 
@@ -99,6 +123,7 @@ pub struct PlaneSlot {
 /// renderer's planes, the EXR writer and the README's table all read it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AovSpec {
+    /// The AOV the row describes.
     pub aov: Aov,
     /// The name used by `--aov`.
     pub name: &'static str,
@@ -109,7 +134,9 @@ pub struct AovSpec {
     pub group: u32,
     /// Where the kernel writes it; `None` for the beauty, in its image.
     pub plane: Option<PlaneSlot>,
+    /// What it holds where the centre ray misses or runs out of steps.
     pub miss: MissValue,
+    /// How the pixel's samples combine into it.
     pub samples: SampleFilter,
     /// Whether `--half` may store it as 16-bit floats: its precision is a
     /// matter of taste, where every other AOV is data (counts, ids,
@@ -365,9 +392,11 @@ impl fmt::Display for Aov {
     }
 }
 
+/// An AOV name that `--aov` does not know; its message lists the valid ones.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("unknown AOV {name:?}; valid AOVs are: {} (or default, all)", Aov::ALL.map(Aov::name).join(", "))]
 pub struct UnknownAov {
+    /// The name as given.
     pub name: String,
 }
 
@@ -389,6 +418,7 @@ impl FromStr for Aov {
 pub struct AovSet(Vec<Aov>);
 
 impl AovSet {
+    /// Every AOV.
     pub fn all() -> Self {
         Self(Aov::ALL.to_vec())
     }
@@ -408,6 +438,7 @@ impl AovSet {
         }))
     }
 
+    /// The set of `aovs`, sorted, each once.
     pub fn new(aovs: impl IntoIterator<Item = Aov>) -> Self {
         let mut list: Vec<Aov> = aovs.into_iter().collect();
         list.sort();
@@ -430,14 +461,17 @@ impl AovSet {
         Ok(Self::new(aovs))
     }
 
+    /// Whether `aov` is in the set.
     pub fn contains(&self, aov: Aov) -> bool {
         self.0.contains(&aov)
     }
 
+    /// The AOVs in `Aov::ALL` order.
     pub fn iter(&self) -> impl Iterator<Item = Aov> + '_ {
         self.0.iter().copied()
     }
 
+    /// Whether the set holds no AOV.
     pub fn is_empty(&self) -> bool {
         self.0.is_empty()
     }
@@ -446,19 +480,26 @@ impl AovSet {
 /// One AOV's channels, each `width * height` samples, row-major from the top row.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AovLayer {
+    /// The AOV; its channels are [`Aov::channels`].
     pub aov: Aov,
+    /// One `Vec` per channel, in [`Aov::channels`] order.
     pub channels: Vec<Vec<f32>>,
 }
 
 /// A rendered image: every requested AOV at full resolution.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
+    /// One layer per requested AOV, in `Aov::ALL` order.
     pub layers: Vec<AovLayer>,
     /// Where the frame sits in the whole image: a region render's top-left
-    /// pixel and the whole image's size (the EXR's data and display windows).
+    /// pixel, x from the left and y from the top (the EXR's data window).
     pub origin: (u32, u32),
+    /// The whole image's width and height (the EXR's display window); `(width,
+    /// height)` unless this is a region.
     pub display: (u32, u32),
 }
 
@@ -482,14 +523,17 @@ impl Frame {
         }
     }
 
+    /// `width * height`.
     pub fn pixel_count(&self) -> usize {
         self.width as usize * self.height as usize
     }
 
+    /// The layer of `aov`, if the frame holds it.
     pub fn layer(&self, aov: Aov) -> Option<&AovLayer> {
         self.layers.iter().find(|layer| layer.aov == aov)
     }
 
+    /// The layer of `aov`, mutably.
     pub fn layer_mut(&mut self, aov: Aov) -> Option<&mut AovLayer> {
         self.layers.iter_mut().find(|layer| layer.aov == aov)
     }

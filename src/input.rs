@@ -9,10 +9,15 @@ use std::path::Path;
 /// Why a file could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {
+    /// Opening or reading failed, or the text is not UTF-8.
     #[error("{0}")]
     Io(#[from] std::io::Error),
+    /// The file holds more than `limit` bytes.
     #[error("is larger than {limit} bytes, the most vkmarch reads from such a file")]
-    TooLarge { limit: u64 },
+    TooLarge {
+        /// The most bytes read, as given.
+        limit: u64,
+    },
 }
 
 /// The bytes of the file at `path`, if it holds at most `limit` of them.

@@ -111,6 +111,7 @@ pub struct Eta {
 }
 
 impl Eta {
+    /// An estimate for `frames` frames (0 counts as 1), nothing done yet.
     pub fn new(frames: usize) -> Self {
         Self {
             frames: frames.max(1),

@@ -27,7 +27,9 @@ pub const MAX_FRAMES: usize = 100_000;
 /// Frames `start..end`, half-open as in Rust.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FrameRange {
+    /// The first frame.
     pub start: u32,
+    /// One past the last frame.
     pub end: u32,
 }
 
@@ -76,6 +78,7 @@ impl fmt::Display for FrameRange {
 }
 
 impl FrameRange {
+    /// The frame numbers, in order.
     pub fn frames(&self) -> std::ops::Range<u32> {
         self.start..self.end
     }
@@ -118,7 +121,9 @@ pub fn frame_path(template: &Path, frame: u32) -> PathBuf {
 /// One frame of a sequence and what rendering it writes.
 #[derive(Debug, Clone)]
 pub struct FrameRequest {
+    /// The frame number.
     pub frame: u32,
+    /// The scene at that frame's time and the files it writes.
     pub request: RenderRequest,
 }
 

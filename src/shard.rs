@@ -13,55 +13,96 @@ use std::str::FromStr;
 /// One part of N: `index` in `0..count`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Shard {
+    /// This shard's position, 0-based.
     pub index: u32,
+    /// How many shards share the range, at least 1.
     pub count: u32,
 }
 
 /// `--shard` as written: a fixed `I/N`, or `auto` from the environment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ShardSpec {
+    /// `I/N`.
     Fixed(Shard),
+    /// `auto`: [`Shard::from_env`].
     Auto,
 }
 
 /// Why a shard could not be worked out; each names the value or variable.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ShardError {
+    /// The text is neither `I/N` nor `auto`; the text.
     #[error("expected I/N (0 <= I < N, e.g. 0/4) or auto, got {0:?}")]
     Syntax(String),
+    /// `I/N` with I >= N.
     #[error("index {index} is not below the shard count {count} (shards are 0-based: 0..{count})")]
-    IndexOutOfRange { index: u32, count: u32 },
-    #[error("the shard count must be at least 1")]
-    ZeroCount,
-    #[error("SLURM_ARRAY_TASK_STEP=0: an array's step is at least 1")]
-    ZeroStep,
-    #[error("{variable}={value:?} is not a whole number")]
-    NotANumber {
-        variable: &'static str,
-        value: String,
-    },
-    #[error("{variable} is set but {missing} is not; is this a Slurm job array?")]
-    MissingVariable {
-        variable: &'static str,
-        missing: &'static str,
-    },
-    #[error("SLURM_ARRAY_TASK_ID={id} is not SLURM_ARRAY_TASK_MIN={min} plus a multiple of SLURM_ARRAY_TASK_STEP={step}")]
-    OffGrid { id: u32, min: u32, step: u32 },
-    #[error("{variable}={index} is not below the shard count {count}")]
-    VariableOutOfRange {
-        variable: &'static str,
+    IndexOutOfRange {
+        /// I.
         index: u32,
+        /// N.
         count: u32,
     },
+    /// N = 0, given or from the scheduler.
+    #[error("the shard count must be at least 1")]
+    ZeroCount,
+    /// `SLURM_ARRAY_TASK_STEP` is 0.
+    #[error("SLURM_ARRAY_TASK_STEP=0: an array's step is at least 1")]
+    ZeroStep,
+    /// A scheduler variable that does not parse as a `u32`.
+    #[error("{variable}={value:?} is not a whole number")]
+    NotANumber {
+        /// The environment variable.
+        variable: &'static str,
+        /// Its value.
+        value: String,
+    },
+    /// A Slurm array variable without its companions.
+    #[error("{variable} is set but {missing} is not; is this a Slurm job array?")]
+    MissingVariable {
+        /// The variable that is set.
+        variable: &'static str,
+        /// The one that is not.
+        missing: &'static str,
+    },
+    /// A Slurm task id outside the array's `min + k * step` grid.
+    #[error("SLURM_ARRAY_TASK_ID={id} is not SLURM_ARRAY_TASK_MIN={min} plus a multiple of SLURM_ARRAY_TASK_STEP={step}")]
+    OffGrid {
+        /// `SLURM_ARRAY_TASK_ID`.
+        id: u32,
+        /// `SLURM_ARRAY_TASK_MIN`.
+        min: u32,
+        /// `SLURM_ARRAY_TASK_STEP`.
+        step: u32,
+    },
+    /// The scheduler's index is not below the shard count.
+    #[error("{variable}={index} is not below the shard count {count}")]
+    VariableOutOfRange {
+        /// The variable the index came from.
+        variable: &'static str,
+        /// The 0-based index it gives.
+        index: u32,
+        /// The shard count.
+        count: u32,
+    },
+    /// The count given disagrees with the Slurm array's.
     #[error("--shard-count {given} disagrees with SLURM_ARRAY_TASK_COUNT={slurm}")]
-    CountMismatch { given: u32, slurm: u32 },
+    CountMismatch {
+        /// The count given.
+        given: u32,
+        /// `SLURM_ARRAY_TASK_COUNT`.
+        slurm: u32,
+    },
+    /// A Kubernetes Indexed Job, whose completions only the caller can give.
     #[error("JOB_COMPLETION_INDEX is set (a Kubernetes Indexed Job) but the shard count is not: add --shard-count with the Job's completions")]
     CountRequired,
+    /// Neither scheduler's variables are set.
     #[error("found neither SLURM_ARRAY_TASK_ID (a Slurm job array) nor JOB_COMPLETION_INDEX (a Kubernetes Indexed Job); use --shard I/N elsewhere")]
     NoScheduler,
 }
 
 impl Shard {
+    /// Shard `index` of `count`; fails with [`ShardError::ZeroCount`] or
+    /// [`ShardError::IndexOutOfRange`].
     pub fn new(index: u32, count: u32) -> Result<Self, ShardError> {
         if count == 0 {
             return Err(ShardError::ZeroCount);

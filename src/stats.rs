@@ -9,15 +9,21 @@ use crate::film::Termination;
 /// Step and termination totals over every primary ray of a render.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct TraceSummary {
+    /// Primary rays counted: one per pixel.
     pub pixels: u64,
+    /// Their step counts, summed.
     pub total_steps: u64,
+    /// The largest step count of any of them.
     pub max_steps_used: u32,
+    /// Rays that hit a surface.
     pub hits: u64,
+    /// Rays that ran out of steps.
     pub out_of_steps: u64,
 }
 
 impl TraceSummary {
-    pub fn add(&mut self, steps: f32, termination: f32) {
+    /// Counts one ray from its `steps` and `termination` AOV samples.
+    pub(crate) fn add(&mut self, steps: f32, termination: f32) {
         let steps = steps as u32;
         self.pixels += 1;
         self.total_steps += u64::from(steps);
@@ -38,7 +44,8 @@ impl TraceSummary {
         summary
     }
 
-    pub fn merge(&mut self, other: &Self) {
+    /// Adds `other`'s rays, e.g. another tile's.
+    pub(crate) fn merge(&mut self, other: &Self) {
         self.pixels += other.pixels;
         self.total_steps += other.total_steps;
         self.max_steps_used = self.max_steps_used.max(other.max_steps_used);
@@ -46,20 +53,24 @@ impl TraceSummary {
         self.out_of_steps += other.out_of_steps;
     }
 
+    /// Mean step count per ray; 0 for no rays.
     pub fn mean_steps(&self) -> f64 {
         self.total_steps as f64 / self.pixels.max(1) as f64
     }
 
+    /// The share of rays that hit, 0..1.
     pub fn hit_fraction(&self) -> f64 {
         self.hits as f64 / self.pixels.max(1) as f64
     }
 
+    /// The share of rays that ran out of steps, 0..1.
     pub fn out_of_steps_fraction(&self) -> f64 {
         self.out_of_steps as f64 / self.pixels.max(1) as f64
     }
 }
 
-/// The most memory this process has held, from Linux's `VmHWM`.
+/// The most memory this process has held, in MiB, from Linux's `VmHWM`;
+/// `None` elsewhere.
 pub fn peak_resident_mb() -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
@@ -74,37 +85,51 @@ pub fn reset_peak_resident() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
-/// The `--stats` JSON document.
+/// The `--stats` JSON document. Times are wall-clock milliseconds unless
+/// they say otherwise; they vary between runs, so they live here and never
+/// in the EXR header.
 #[derive(Debug, Clone, Serialize)]
 pub struct RenderStats {
+    /// The crate version that rendered.
     pub vkmarch_version: &'static str,
     /// The scene's file name, as the EXR header's `vkmarch/scene` and
-    /// `inspect` give it, and its path as given on the command line.
+    /// `inspect` give it.
     pub scene: String,
+    /// The scene's path as given on the command line.
     pub scene_path: String,
     /// The `--set KEY=VALUE` overrides applied to the scene, as given.
     pub overrides: Vec<String>,
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
+    /// The Vulkan device's name.
     pub device: String,
+    /// Its driver, as [`DeviceInfo::driver`](crate::vk::DeviceInfo::driver).
     pub driver: String,
+    /// Dispatches the image was split into.
     pub tiles: usize,
+    /// The primary ray's step budget.
     pub max_steps: u32,
-    /// The Lipschitz bound the steps were divided by, and the compiler's own.
+    /// The Lipschitz bound the steps were divided by.
     pub lipschitz: f32,
+    /// The Lipschitz bound the scene compiler derived for the field.
     pub compiler_lipschitz: f32,
-    /// "exact" or "enhanced", and the enhanced tracer's settings (null for
-    /// the exact one, which uses neither).
+    /// "exact" or "enhanced".
     pub tracer: &'static str,
+    /// The enhanced tracer's over-relaxation; null for the exact one.
     pub over_relaxation: Option<f32>,
+    /// The enhanced tracer's pixel cone; null for the exact one.
     pub pixel_cone: Option<f32>,
     /// Device, pipeline and resource creation before the render.
     pub startup_ms: f64,
     /// "specialized" (the scene's values baked into the kernel) or "generic".
     pub kernel: &'static str,
-    /// naga's WGSL-to-SPIR-V time and the driver's pipeline creation for
-    /// this render's kernel; null when it came from the cache.
+    /// naga's WGSL-to-SPIR-V time for this render's kernel; null when it
+    /// came from the cache.
     pub naga_ms: Option<f64>,
+    /// The driver's pipeline creation for this render's kernel; null when
+    /// it came from the cache.
     pub pipeline_ms: Option<f64>,
     /// GPU time of the dispatches from timestamps; null where unsupported.
     pub gpu_ms: Option<f64>,
@@ -115,29 +140,39 @@ pub struct RenderStats {
     /// query): the pixels padded to whole workgroups; null where the
     /// device cannot count them.
     pub compute_invocations: Option<u64>,
+    /// Host time copying tiles out of mapped memory into the frame.
     pub readback_ms: f64,
-    /// The most memory the process has held so far (Linux only).
+    /// The most memory the process has held so far, in MiB (Linux only).
     pub peak_resident_mb: Option<f64>,
     /// The longest any output writer was busy (not waiting for bands),
     /// plus whole-frame views.
     pub encode_ms: f64,
     /// Render, readback, encoding and writing, end to end.
     pub total_ms: f64,
+    /// [`TraceSummary::mean_steps`].
     pub mean_steps: f64,
+    /// [`TraceSummary::max_steps_used`].
     pub max_steps_used: u32,
+    /// [`TraceSummary::hit_fraction`].
     pub hit_fraction: f64,
+    /// [`TraceSummary::out_of_steps_fraction`].
     pub out_of_steps_fraction: f64,
     /// The lint: where the field is not a distance and what to change.
     pub diagnostics: Diagnostics,
+    /// The files written, as paths.
     pub outputs: Vec<String>,
 }
 
 /// The least, median, mean and greatest of some timings, in milliseconds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Spread {
+    /// The least.
     pub min: f64,
+    /// The middle one, or the mean of the middle two.
     pub median: f64,
+    /// The mean.
     pub mean: f64,
+    /// The greatest.
     pub max: f64,
 }
 

@@ -82,21 +82,35 @@ fn uv_at(at: Vec2, width: f32, height: f32) -> Vec2 {
 pub struct PixelSample {
     /// The beauty, filtered over every sample.
     pub color: Vec4,
+    /// The primary ray's step count.
     pub steps: u32,
+    /// Camera-space depth of the hit along the view axis; the miss depth on a miss.
     pub depth: f32,
+    /// Ray parameter at the last evaluation.
     pub t: f32,
+    /// World-space unit normal at the hit; zero on a miss.
     pub normal: Vec3,
+    /// World-space point where the march stopped; zero on a miss.
     pub position: Vec3,
+    /// Id of the primitive hit, in tree order; -1 on a miss.
     pub object: f32,
+    /// SDF value at the last evaluation.
     pub residual: f32,
+    /// How the primary ray's march ended.
     pub termination: Termination,
+    /// Mean visibility of the lights at the hit, 0..1.
     pub shadow: f32,
+    /// Ambient occlusion at the hit, 0 (enclosed) to 1 (open).
     pub ao: f32,
+    /// SDF evaluations of all the pixel's shadow rays.
     pub shadow_steps: u32,
+    /// Mean step count over the pixel's samples.
     pub steps_mean: f32,
+    /// Largest step count over the pixel's samples.
     pub steps_max: u32,
     /// Length of the field's gradient at the hit (0 on a miss).
     pub gradient: f32,
+    /// Steps of the primary ray from outside a surface to inside it.
     pub overshoots: u32,
     /// The hit threshold in force at the last evaluation.
     pub epsilon: f32,

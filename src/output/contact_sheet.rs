@@ -58,7 +58,7 @@ pub(super) fn sheet_font_scale(tile_w: u32, tile_h: u32, columns: u32) -> u32 {
 }
 
 /// Every AOV of `frame` in a grid of labelled tiles, as PNG bytes.
-pub fn encode_contact_sheet(
+pub(crate) fn encode_contact_sheet(
     frame: &Frame,
     output: &OutputSection,
     settings: &ViewSettings,

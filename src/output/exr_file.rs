@@ -22,7 +22,9 @@ use crate::film::{Aov, Frame, AOVS};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum ExrCompression {
+    /// Uncompressed.
     None,
+    /// Run-length encoding, one block per scanline.
     Rle,
     /// Zlib, one scanline per block: the default, fast to read back in parts.
     #[default]
@@ -48,15 +50,17 @@ impl ExrCompression {
 /// How the pixels are stored.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ExrFormat {
+    /// The block compression.
     pub compression: ExrCompression,
-    /// AOVs stored as 16-bit half floats; only `HALF_AOVS` may be.
+    /// AOVs stored as 16-bit half floats; only those whose
+    /// [`AovSpec::half`](crate::film::AovSpec::half) is set may be.
     pub half: Vec<Aov>,
 }
 
 /// The AOVs whose precision is a matter of taste (the AOV table's `half`
 /// flag): every other channel is data (counts, ids, positions) and stays
 /// float32.
-pub const HALF_AOVS: [Aov; half_count()] = {
+pub(crate) const HALF_AOVS: [Aov; half_count()] = {
     let mut half = [Aov::Beauty; half_count()];
     let (mut row, mut found) = (0, 0);
     while row < AOVS.len() {
@@ -83,9 +87,10 @@ const fn half_count() -> usize {
 pub struct ExrMetadata {
     /// Further `vkmarch/<name>` attributes (settings, device, scene).
     pub attributes: Vec<(String, HeaderValue)>,
-    /// OpenEXR's standard `worldToCamera` and `worldToNDC`, 16 floats each
-    /// in OpenEXR's (row-vector) order.
+    /// OpenEXR's standard `worldToCamera` (RenderMan camera space, +z the
+    /// viewing direction), 16 floats in OpenEXR's (row-vector) order.
     pub world_to_camera: Option<[f32; 16]>,
+    /// OpenEXR's `worldToNDC` (to [0,1]², y down), in the same order.
     pub world_to_ndc: Option<[f32; 16]>,
     /// The standard `screenWindowWidth`: the display window's width on the
     /// plane at distance 1 (perspective) or in world units (orthographic).
@@ -106,16 +111,22 @@ pub struct ExrMetadata {
 /// when a channel whose name starts with `channel_prefix` is in the file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NamedText {
+    /// The attribute's name, e.g. `cryptomatte/<key>/name`.
     pub name: String,
+    /// Its text.
     pub value: String,
+    /// Written only when a channel name starts with this.
     pub channel_prefix: &'static str,
 }
 
 /// A header value, typed as compositors read it: numbers as numbers.
 #[derive(Debug, Clone, PartialEq)]
 pub enum HeaderValue {
+    /// An OpenEXR `string`.
     Text(String),
+    /// An OpenEXR `int`.
     Int(i32),
+    /// An OpenEXR `float`.
     Float(f32),
 }
 
@@ -146,7 +157,9 @@ impl From<u32> for HeaderValue {
 /// One frame of a sequence: its number and the sequence's rate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SequenceFrame {
+    /// The frame number.
     pub number: u32,
+    /// Frames per second of the sequence.
     pub fps: f32,
 }
 
@@ -191,12 +204,12 @@ impl SequenceFrame {
 /// A string as OpenEXR text: its UTF-8 bytes, as the OpenEXR and
 /// Cryptomatte specifications say (the exr crate's `Text::from` panics past
 /// U+00FF and writes U+0080..U+00FF as Latin-1).
-pub fn utf8_text(text: &str) -> Text {
+pub(crate) fn utf8_text(text: &str) -> Text {
     Text::from_slice_unchecked(text.as_bytes())
 }
 
 /// OpenEXR text read back as UTF-8 (invalid bytes replaced).
-pub fn text_string(text: &Text) -> String {
+pub(crate) fn text_string(text: &Text) -> String {
     String::from_utf8_lossy(text.as_slice()).into_owned()
 }
 
@@ -211,7 +224,7 @@ pub const REC709: Chromaticities = Chromaticities {
 /// What an EXR holds and where: the bands streamed into it must be as wide
 /// as its data window and come top first.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ExrLayout {
+pub(crate) struct ExrLayout {
     pub width: u32,
     pub height: u32,
     /// The data window's top-left pixel inside the display window.
@@ -342,7 +355,7 @@ fn header(layout: &ExrLayout, metadata: &ExrMetadata, format: &ExrFormat) -> Hea
 /// Writes an EXR of `layout` to `out` from `bands`: frames as wide as the
 /// layout, top first, together as tall as it. Only a partial block's rows
 /// are held back between bands.
-pub fn write_exr<W, B>(
+pub(crate) fn write_exr<W, B>(
     out: W,
     layout: &ExrLayout,
     metadata: &ExrMetadata,
@@ -835,7 +848,7 @@ mod tests {
 /// `--skip-existing` compares it: read from the header alone, after a
 /// check that the file holds every block its offset table names.
 #[derive(Debug, Clone, PartialEq)]
-pub struct RecordedHeader {
+pub(crate) struct RecordedHeader {
     /// `software`, e.g. `vkmarch 0.1.0`.
     pub software: Option<String>,
     /// The `vkmarch/<name>` attributes, by name.
@@ -853,7 +866,7 @@ pub struct RecordedHeader {
 
 /// A compression by the name `--exr-compression` gives it (OpenEXR's
 /// for the ones vkmarch does not write).
-pub fn compression_name(compression: Compression) -> String {
+pub(crate) fn compression_name(compression: Compression) -> String {
     match compression {
         Compression::Uncompressed => "none".into(),
         Compression::RLE => "rle".into(),

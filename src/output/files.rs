@@ -299,6 +299,8 @@ pub struct StagedFile {
 }
 
 impl StagedFile {
+    /// Writes `bytes` to a temporary beside `dest` and syncs it; the file
+    /// appears at `dest` only on [`commit`](Self::commit).
     pub fn write(dest: &Path, bytes: &[u8]) -> Result<Self, OutputError> {
         let (staged, mut file) = Self::create(dest)?;
         file.write_all(bytes).map_err(|e| staged.io_error(e))?;
@@ -330,6 +332,7 @@ impl StagedFile {
         OutputError::io(&self.dest, source)
     }
 
+    /// Where the file goes on commit.
     pub fn dest(&self) -> &Path {
         &self.dest
     }

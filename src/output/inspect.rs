@@ -14,21 +14,27 @@ use crate::film::{Aov, AovSet, Frame};
 
 /// One channel's name, sample type and range.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ChannelSummary {
-    pub name: String,
-    pub sample_type: &'static str,
+struct ChannelSummary {
+    name: String,
+    /// `half`, `float` or `uint`.
+    sample_type: &'static str,
     /// Smallest and largest finite value; `None` when no value is finite.
-    pub range: Option<(f32, f32)>,
+    range: Option<(f32, f32)>,
     /// Counted apart, so an expected infinity (a miss depth of `inf`) does
     /// not hide a NaN.
-    pub nan: usize,
-    pub infinite: usize,
+    nan: usize,
+    infinite: usize,
 }
 
 /// A file's description, ready to print.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Inspection {
+    /// The text `vkmarch inspect` prints: header attributes, then each
+    /// channel's type, range and NaN and infinity counts.
     pub report: String,
+    /// The lint of the file's `termination`, `residual`, `grad` and
+    /// `overshoot` channels; `None` without a termination channel or the
+    /// march settings vkmarch records in the header.
     pub diagnostics: Option<Diagnostics>,
 }
 
@@ -89,13 +95,16 @@ pub fn inspect(path: &Path) -> std::result::Result<Inspection, OutputError> {
 }
 
 /// Describes the EXR held in `bytes`; `name` stands for its path in the report.
-pub fn inspect_bytes(bytes: &[u8], name: &str) -> std::result::Result<Inspection, OutputError> {
+pub(crate) fn inspect_bytes(
+    bytes: &[u8],
+    name: &str,
+) -> std::result::Result<Inspection, OutputError> {
     inspect_reader(std::io::Cursor::new(bytes), name)
 }
 
 /// Describes the EXR `reader` yields; `name` stands for its path in the
 /// report and in errors.
-pub fn inspect_reader(
+fn inspect_reader(
     mut reader: impl std::io::Read + std::io::Seek + Send,
     name: &str,
 ) -> std::result::Result<Inspection, OutputError> {

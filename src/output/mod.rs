@@ -10,47 +10,66 @@ mod inspect;
 mod png_file;
 pub mod views;
 
-pub use contact_sheet::encode_contact_sheet;
+pub(crate) use contact_sheet::encode_contact_sheet;
+pub(crate) use exr_file::{
+    compression_name, text_string, write_exr, ExrLayout, RecordedHeader, HALF_AOVS,
+};
 pub use exr_file::{
-    compression_name, encode_exr, text_string, utf8_text, write_exr, ExrCompression, ExrFormat,
-    ExrLayout, ExrMetadata, HeaderValue, NamedText, RecordedHeader, SequenceFrame, HALF_AOVS,
+    encode_exr, ExrCompression, ExrFormat, ExrMetadata, HeaderValue, NamedText, SequenceFrame,
     REC709,
 };
 pub use files::{check_output_path, remove_stale_temporaries, OutputFolders, StagedFile};
-pub use inspect::{
-    inspect, inspect_bytes, inspect_reader, ChannelSummary, Inspection, MAX_INSPECT_SAMPLES,
-};
-pub use png_file::{
-    encode_beauty_png, encode_view_png, srgb_encode, tone_map, write_beauty_png, MIN_LEGEND_WIDTH,
-};
+pub(crate) use inspect::inspect_bytes;
+pub use inspect::{inspect, Inspection, MAX_INSPECT_SAMPLES};
+pub(crate) use png_file::write_beauty_png;
+pub use png_file::{encode_beauty_png, encode_view_png, tone_map, MIN_LEGEND_WIDTH};
 pub use views::{HeatmapRange, ViewSettings, PNG_VIEWS, TERMINATION_COLOURS};
 
 use std::io::ErrorKind;
 use std::path::{Path, PathBuf};
 
+/// Why a file could not be encoded, written or read.
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
+    /// A path that cannot be used: its folder is a file, it is not a
+    /// readable EXR, ...
     #[error("{path}: {message}")]
-    Path { path: PathBuf, message: String },
+    Path {
+        /// The path.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// An I/O error writing a file.
     // Shown rather than chained as a source, which would print it twice.
     #[error("cannot write {path}: {error}")]
     Io {
+        /// The file.
         path: PathBuf,
+        /// The OS's error.
         error: std::io::Error,
     },
     /// The disk (or the user's quota on it) is full: said in words, with
     /// what to do, since the OS's own message names neither file nor remedy.
     #[error("cannot write {path}: {reason}; free some space there, or write the outputs to another disk")]
-    NoSpace { path: PathBuf, reason: &'static str },
+    NoSpace {
+        /// The file.
+        path: PathBuf,
+        /// "no space left on the device" or "the disk quota is exceeded".
+        reason: &'static str,
+    },
     /// Rows streamed into a file did not fit it: a bug in the caller.
     #[error("EXR streaming failed: {0}")]
     Band(String),
     // The encoders' errors are shown, not chained as sources: theirs repeat
     // their own message as their source, which printed it three times.
+    /// The exr crate failed to encode or decode.
     #[error("EXR encoding failed: {0}")]
     Exr(exr::error::Error),
+    /// The png crate failed to encode.
     #[error("PNG encoding failed: {0}")]
     Png(png::EncodingError),
+    /// A PNG of an AOV the frame does not hold.
     #[error("the frame has no {0} AOV to write a PNG of; request it with --aov")]
     MissingAov(crate::film::Aov),
 }

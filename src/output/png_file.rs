@@ -11,7 +11,7 @@ use crate::film::{Aov, AovLayer, Frame};
 use crate::scene::{OutputSection, PngTransfer, ToneMap};
 
 /// The sRGB transfer curve (IEC 61966-2-1) for a linear value.
-pub fn srgb_encode(linear: f32) -> f32 {
+fn srgb_encode(linear: f32) -> f32 {
     if linear <= 0.003_130_8 {
         12.92 * linear
     } else {
@@ -114,7 +114,7 @@ impl<W: Write> Write for Failures<'_, W> {
 
 /// Writes the beauty of `bands` (frames as wide as the image, top first,
 /// together `height` rows) as a PNG to `out`.
-pub fn write_beauty_png<W, B>(
+pub(crate) fn write_beauty_png<W, B>(
     out: W,
     width: u32,
     height: u32,
@@ -174,6 +174,9 @@ pub(super) fn beauty_colours(layer: &AovLayer, output: &OutputSection) -> Vec<[u
         .collect()
 }
 
+/// The beauty as an 8-bit RGB PNG, as [`OutputSection`]'s exposure, tone
+/// curve and transfer say; fails with [`OutputError::MissingAov`] without a
+/// beauty.
 pub fn encode_beauty_png(frame: &Frame, output: &OutputSection) -> Result<Vec<u8>, OutputError> {
     let mut bytes = Vec::new();
     write_beauty_png(&mut bytes, frame.width, frame.height, output, [frame])?;

@@ -13,7 +13,9 @@ use crate::film::{Aov, Frame};
 /// One `--png-aov` view: its AOV and, in a few words, its picture.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ViewSpec {
+    /// The AOV drawn.
     pub aov: Aov,
+    /// How it is drawn, for `--help` and the README.
     pub picture: &'static str,
 }
 
@@ -73,7 +75,9 @@ pub fn has_view(aov: Aov) -> bool {
     "unknown view {name:?}; the views are: {} (the beauty is --png)",
     view_names()
 )]
+/// A `--png-aov` name that is no view; its message lists the views.
 pub struct UnknownView {
+    /// The name as given.
     pub name: String,
 }
 
@@ -110,6 +114,7 @@ impl fmt::Display for HeatmapRange {
     }
 }
 
+/// A `--heatmap-range` that is neither `auto` nor `A..B`; the text as given.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{0:?} is not auto or A..B with numbers A < B (e.g. 0..256)")]
 pub struct BadHeatmapRange(pub String);
@@ -146,6 +151,7 @@ pub fn step_limits(values: &[f32], range: HeatmapRange) -> (f32, f32) {
 /// What the views need besides the frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViewSettings {
+    /// The range of the step-count heatmaps.
     pub heatmap_range: HeatmapRange,
     /// Depth at or beyond which a pixel is a miss (`render.miss_depth`).
     pub miss_depth: f32,
@@ -164,17 +170,21 @@ impl Default for ViewSettings {
 /// or a key of colours and words.
 #[derive(Debug, Clone, Copy)]
 pub enum Scale {
+    /// A colour ramp: value 0..1 to sRGB bytes.
     Bar(fn(f32) -> [u8; 3]),
+    /// Discrete colours, each with what it means.
     Key(&'static [([u8; 3], &'static str)]),
 }
 
 /// A view's pixels and its legend.
 pub struct Picture {
+    /// sRGB bytes per pixel, row 0 at the top.
     pub pixels: Vec<[u8; 3]>,
     /// The mapping in words, with the numbers of this frame.
     pub legend: String,
     /// The range alone, for a contact sheet's tile (empty without one).
     pub range: String,
+    /// The legend's bar or key; `None` where the view has neither.
     pub scale: Option<Scale>,
 }
 

@@ -23,12 +23,12 @@ use crate::shader::Segment;
 pub const MAX_PARAM_SLOTS: usize = 4096;
 
 /// Gradient bound of `noise_gradient`, used for fBm's Lipschitz factor.
-pub const NOISE_GRADIENT_BOUND: f32 = 3.0;
+pub(crate) const NOISE_GRADIENT_BOUND: f32 = 3.0;
 
 /// A primitive's shape; its parameters sit in the slots given with it, as
 /// its row of the table of shapes lays them out.
 #[derive(Clone)]
-pub enum Shape {
+pub(crate) enum Shape {
     /// A catalogue primitive.
     Catalogue(&'static ShapeSpec),
     /// A profile revolved around y: the centre and offset in the first slot,
@@ -65,8 +65,9 @@ impl std::fmt::Debug for Shape {
     }
 }
 
+/// Operations that fold two children's distances into one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Combine {
+pub(crate) enum Combine {
     Union,
     Intersection,
     Subtraction,
@@ -80,6 +81,8 @@ pub enum Combine {
 }
 
 impl Combine {
+    /// Every combinator, for the test that holds each to its WGSL twin.
+    #[cfg(test)]
     pub const ALL: [Combine; 10] = [
         Combine::Union,
         Combine::Intersection,
@@ -149,7 +152,7 @@ impl Combine {
 
 /// Operations on the point a child is evaluated at.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Warp {
+pub(crate) enum Warp {
     Translate,
     Rotate,
     ScaleUniform,
@@ -165,7 +168,7 @@ pub enum Warp {
 
 /// Operations on a child's distance.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Shell {
+pub(crate) enum Shell {
     Round,
     Onion,
     Sines,
@@ -174,7 +177,7 @@ pub enum Shell {
 
 /// The lowered tree: structure, and where each node's parameters are.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Ir {
+pub(crate) enum Ir {
     Primitive {
         shape: Shape,
         slot: usize,
@@ -202,13 +205,14 @@ pub enum Ir {
 pub struct UserSource {
     /// As written in messages: the path the scene names, resolved.
     pub name: String,
+    /// The file's WGSL.
     pub text: String,
 }
 
 /// What shading needs from the scene, packed after the tree's parameters:
 /// the headers of shaders/interface.wgsl.
 #[derive(Debug, Clone, Default, PartialEq)]
-pub struct ShadingInputs {
+pub(crate) struct ShadingInputs {
     /// The camera's header (see `Camera::slots`).
     pub camera: [[f32; 4]; camera_header::SLOTS],
     /// Background, ambient, fog, shadow and AO settings (see `Shading::slots`).
@@ -223,21 +227,26 @@ pub struct ShadingInputs {
 /// A compiled scene: what the kernel needs beside its fixed sources.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CompiledScene {
-    pub ir: Ir,
+    pub(crate) ir: Ir,
+    /// The parameter block: every node's values and the shading headers,
+    /// one `vec4<f32>` per slot, as the kernel's `scene_params` reads them.
     pub params: Vec<[f32; 4]>,
     /// Object names by id (primitives in tree order; unnamed ones get
     /// `<type><index>`).
     pub objects: Vec<String>,
-    /// First slot of the camera's header, the shading header, the lights'
-    /// and the per-object materials' headers.
+    /// First slot of the camera's header in `params`.
     pub camera_slot: usize,
+    /// First slot of the shading header.
     pub shading_slot: usize,
+    /// First slot of the lights' headers, one after another.
     pub lights_slot: usize,
+    /// First slot of the materials' headers, one per object id.
     pub materials_slot: usize,
     /// The field's Lipschitz bound as the compiler derived it.
     pub lipschitz: f32,
     /// The generated WGSL: the parameter block and `scene_map`.
     pub wgsl: String,
+    /// The user WGSL files the scene refers to, compiled ahead of `wgsl`.
     pub user_sources: Vec<UserSource>,
 }
 
@@ -340,7 +349,7 @@ impl CompiledScene {
 
 /// Why a tree cannot be compiled (its values were validated already).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum CompileError {
+pub(crate) enum CompileError {
     #[error(
         "the scene needs {needed} parameter slots; at most {MAX_PARAM_SLOTS} fit the parameter buffer (64 KiB): use fewer nodes"
     )]
@@ -768,7 +777,7 @@ fn lower_profile(profile: &Profile) -> (&'static ProfileSpec, [[f32; 4]; shapes:
 
 /// Lowers and generates code for `root`. `user_functions` are the functions
 /// the scene's WGSL files define.
-pub fn compile(
+pub(crate) fn compile(
     root: &Node,
     user_sources: Vec<UserSource>,
     user_functions: &[String],
@@ -1023,7 +1032,7 @@ fn varies(varying: &[bool], slot: usize) -> bool {
 /// A WGSL literal of exactly `value`'s bits; `None` for an infinity, a NaN
 /// or a subnormal, which WGSL's constant expressions cannot write (naga
 /// evaluates no `bitcast` in them).
-pub fn wgsl_f32(value: f32) -> Option<String> {
+pub(crate) fn wgsl_f32(value: f32) -> Option<String> {
     let decimal = format!("{value:?}");
     ((value == 0.0 || value.is_normal()) && decimal.parse::<f32>() == Ok(value))
         .then(|| format!("{decimal}f"))

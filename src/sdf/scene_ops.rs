@@ -8,6 +8,8 @@ use glam::Vec2;
 
 use super::catalogue::*;
 
+/// The nearer of `a` and `b` (distance, object id): `min` by distance,
+/// `a` on a tie.
 pub fn vkm_union(a: Vec2, b: Vec2) -> Vec2 {
     if b.x < a.x {
         b
@@ -16,6 +18,7 @@ pub fn vkm_union(a: Vec2, b: Vec2) -> Vec2 {
     }
 }
 
+/// The farther of `a` and `b`: `max` by distance, `a` on a tie.
 pub fn vkm_intersection(a: Vec2, b: Vec2) -> Vec2 {
     if b.x > a.x {
         b
@@ -33,6 +36,7 @@ pub fn vkm_subtraction(a: Vec2, b: Vec2) -> Vec2 {
     }
 }
 
+/// Inside exactly one of `a` and `b`; the nearer operand's id.
 pub fn vkm_xor(a: Vec2, b: Vec2) -> Vec2 {
     Vec2::new(op_xor(a.x, b.x), vkm_nearer(a, b))
 }
@@ -46,26 +50,32 @@ pub fn vkm_nearer(a: Vec2, b: Vec2) -> f32 {
     }
 }
 
+/// Union blended over radius `k` (the quadratic polynomial smooth minimum).
 pub fn vkm_smooth_union(a: Vec2, b: Vec2, k: f32) -> Vec2 {
     Vec2::new(op_smooth_union(a.x, b.x, k), vkm_nearer(a, b))
 }
 
+/// Intersection blended over radius `k`.
 pub fn vkm_smooth_intersection(a: Vec2, b: Vec2, k: f32) -> Vec2 {
     Vec2::new(op_smooth_intersection(a.x, b.x, k), vkm_nearer(a, b))
 }
 
+/// `a` minus `b`, blended over radius `k`.
 pub fn vkm_smooth_subtraction(a: Vec2, b: Vec2, k: f32) -> Vec2 {
     Vec2::new(op_smooth_subtraction(a.x, b.x, k), vkm_nearer(a, b))
 }
 
+/// Union with a 45° chamfer of size `r` along the seam.
 pub fn vkm_chamfer_union(a: Vec2, b: Vec2, r: f32) -> Vec2 {
     Vec2::new(op_chamfer_union(a.x, b.x, r), vkm_nearer(a, b))
 }
 
+/// Intersection with a 45° chamfer of size `r`.
 pub fn vkm_chamfer_intersection(a: Vec2, b: Vec2, r: f32) -> Vec2 {
     Vec2::new(op_chamfer_intersection(a.x, b.x, r), vkm_nearer(a, b))
 }
 
+/// `a` minus `b` with a 45° chamfer of size `r`.
 pub fn vkm_chamfer_subtraction(a: Vec2, b: Vec2, r: f32) -> Vec2 {
     Vec2::new(op_chamfer_subtraction(a.x, b.x, r), vkm_nearer(a, b))
 }

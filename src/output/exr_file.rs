@@ -90,7 +90,7 @@ pub struct ExrMetadata {
     /// OpenEXR's standard `worldToCamera` (RenderMan camera space, +z the
     /// viewing direction), 16 floats in OpenEXR's (row-vector) order.
     pub world_to_camera: Option<[f32; 16]>,
-    /// OpenEXR's `worldToNDC` (to [0,1]², y down), in the same order.
+    /// OpenEXR's `worldToNDC` (to `[0, 1]²`, y down), in the same order.
     pub world_to_ndc: Option<[f32; 16]>,
     /// The standard `screenWindowWidth`: the display window's width on the
     /// plane at distance 1 (perspective) or in world units (orthographic).

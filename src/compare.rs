@@ -11,7 +11,7 @@ use crate::film::{Aov, Frame};
 /// Why two frames cannot be compared.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum CompareError {
-    /// A frame without a beauty; which one ("first", "second", ..).
+    /// A frame without a beauty: the "first" or the "second".
     #[error("the {0} frame has no beauty AOV")]
     NoBeauty(&'static str),
     /// The first frame's width and height, then the second's.
@@ -20,7 +20,7 @@ pub enum CompareError {
     /// A frame lacks a channel the comparison reads.
     #[error("the {which} frame has no channel {channel}")]
     NoChannel {
-        /// Which frame.
+        /// "first" or "second".
         which: &'static str,
         /// The EXR channel name.
         channel: &'static str,

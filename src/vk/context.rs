@@ -829,7 +829,7 @@ pub struct QueueFamilyDetails {
     pub family: u32,
     /// Queues the family has.
     pub queue_count: u32,
-    /// `VkQueueFlags` names (`COMPUTE`, `TRANSFER`, ..).
+    /// Its `VkQueueFlags`, camel-cased as in `--json` (`compute`, `transfer`, ..).
     pub queue_flags: Vec<String>,
     /// Meaningful bits of a timestamp written on this queue; 0: none.
     pub timestamp_valid_bits: u32,
@@ -841,9 +841,9 @@ pub struct QueueFamilyDetails {
 pub struct SubgroupDetails {
     /// Invocations per subgroup.
     pub subgroup_size: u32,
-    /// Shader stages with subgroup operations (`VkShaderStageFlags` names).
+    /// Shader stages with subgroup operations (`VkShaderStageFlags`, camel-cased).
     pub supported_stages: Vec<String>,
-    /// Subgroup operation classes (`VkSubgroupFeatureFlags` names).
+    /// Subgroup operation classes (`VkSubgroupFeatureFlags`: `basic`, `vote`, ..).
     pub supported_operations: Vec<String>,
     /// Whether quad operations work in every stage, not only fragment and compute.
     pub quad_operations_in_all_stages: bool,
@@ -857,7 +857,7 @@ pub struct MemoryHeapDetails {
     pub index: usize,
     /// Bytes.
     pub size: u64,
-    /// `VkMemoryHeapFlags` names (`DEVICE_LOCAL`, ..).
+    /// Its `VkMemoryHeapFlags`, camel-cased (`deviceLocal`, ..).
     pub flags: Vec<String>,
 }
 
@@ -869,7 +869,7 @@ pub struct MemoryTypeDetails {
     pub index: usize,
     /// The heap its memory comes from.
     pub heap_index: u32,
-    /// `VkMemoryPropertyFlags` names (`HOST_VISIBLE`, ..).
+    /// Its `VkMemoryPropertyFlags`, camel-cased (`deviceLocal`, `hostVisible`, ..).
     pub flags: Vec<String>,
 }
 

@@ -10,7 +10,7 @@ use crate::film::Frame;
 use crate::output::NamedText;
 
 /// The layer's type name, whose hash keys its header attributes.
-pub const LAYER: &str = "CryptoObject";
+const LAYER: &str = "CryptoObject";
 
 /// MurmurHash3, x86 32-bit variant, as the spec requires (seed 0).
 pub fn murmur3_32(bytes: &[u8], seed: u32) -> u32 {
@@ -59,7 +59,7 @@ pub fn name_id(name: &str) -> f32 {
 
 /// The `cryptomatte/<key>/...` header attributes for `objects`; the
 /// manifest names each distinct name once.
-pub fn header(objects: &[String]) -> Vec<NamedText> {
+pub(crate) fn header(objects: &[String]) -> Vec<NamedText> {
     let key = format!("{:08x}", murmur3_32(LAYER.as_bytes(), 0));
     let key = &key[..7];
     let mut manifest = String::from("{");
@@ -91,7 +91,7 @@ pub fn header(objects: &[String]) -> Vec<NamedText> {
 /// (0 for an empty rank), as the files carry them. Objects that share a
 /// name are one matte, as the spec has it: their coverage is summed into
 /// one rank and the ranks are put in order again.
-pub fn index_to_ids(frame: &mut Frame, objects: &[String]) {
+pub(crate) fn index_to_ids(frame: &mut Frame, objects: &[String]) {
     let Some(layer) = frame.layer_mut(crate::film::Aov::Cryptomatte) else {
         return;
     };

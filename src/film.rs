@@ -112,7 +112,7 @@ pub enum SampleFilter {
 /// order (trace.wgsl's layout comment), and its first float there; the
 /// channels follow, four to a plane.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct PlaneSlot {
+pub(crate) struct PlaneSlot {
     /// Index of the first vec4 plane.
     pub plane: usize,
     /// Index of the first float within that plane, 0..4.
@@ -131,9 +131,9 @@ pub struct AovSpec {
     pub channels: &'static [&'static str],
     /// The kernel's AOV group (an AOV_GROUP_* bit) that asks for it; 0 for
     /// the plane every dispatch writes.
-    pub group: u32,
+    pub(crate) group: u32,
     /// Where the kernel writes it; `None` for the beauty, in its image.
-    pub plane: Option<PlaneSlot>,
+    pub(crate) plane: Option<PlaneSlot>,
     /// What it holds where the centre ray misses or runs out of steps.
     pub miss: MissValue,
     /// How the pixel's samples combine into it.
@@ -540,7 +540,7 @@ impl Frame {
 
     /// Copies `strip`, a band of rows as wide as this frame (its origin in
     /// the same image), into place; AOVs this frame lacks are skipped.
-    pub fn paste_rows(&mut self, strip: &Frame) {
+    pub(crate) fn paste_rows(&mut self, strip: &Frame) {
         debug_assert_eq!((strip.width, strip.origin.0), (self.width, self.origin.0));
         let start = (strip.origin.1 - self.origin.1) as usize * self.width as usize;
         for layer in &strip.layers {

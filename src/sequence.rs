@@ -90,7 +90,7 @@ pub fn frame_time(frame: u32, fps: f32) -> f32 {
 }
 
 /// Whether the file name of `path` has a `#` run for the frame number.
-pub fn has_frame_number(path: &Path) -> bool {
+fn has_frame_number(path: &Path) -> bool {
     path.file_name()
         .and_then(|n| n.to_str())
         .is_some_and(|n| n.contains('#'))
@@ -98,7 +98,7 @@ pub fn has_frame_number(path: &Path) -> bool {
 
 /// `template` with each run of `#` in its file name replaced by `frame`,
 /// zero-padded to the run's length (`out_####.exr` -> `out_0007.exr`).
-pub fn frame_path(template: &Path, frame: u32) -> PathBuf {
+fn frame_path(template: &Path, frame: u32) -> PathBuf {
     let Some(name) = template.file_name().and_then(|n| n.to_str()) else {
         return template.to_owned();
     };

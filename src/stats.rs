@@ -81,7 +81,7 @@ pub fn peak_resident_mb() -> Option<f64> {
 /// Starts `peak_resident_mb` again from what the process holds now (Linux's
 /// `clear_refs`), so that one benchmark's peak is not an earlier one's;
 /// false where the system does not allow it.
-pub fn reset_peak_resident() -> bool {
+pub(crate) fn reset_peak_resident() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
@@ -178,7 +178,7 @@ pub struct Spread {
 
 impl Spread {
     /// `None` for no timings.
-    pub fn of_millis(timings: &[std::time::Duration]) -> Option<Spread> {
+    pub(crate) fn of_millis(timings: &[std::time::Duration]) -> Option<Spread> {
         let mut ms: Vec<f64> = timings.iter().map(|t| t.as_secs_f64() * 1e3).collect();
         ms.sort_by(f64::total_cmp);
         let n = ms.len();

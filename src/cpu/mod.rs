@@ -40,7 +40,7 @@ fn differences(scene: &CompiledScene, p: Vec3, h: f32, method: NormalMethod) -> 
 
 /// Quilez's tetrahedron: four evaluations at the corners (+-h, +-h, +-h),
 /// weighted by their corners: 4h times the gradient.
-pub fn tetrahedron_differences(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
+fn tetrahedron_differences(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
     let corners = [
         Vec3::new(1.0, -1.0, -1.0),
         Vec3::new(-1.0, -1.0, 1.0),
@@ -52,7 +52,7 @@ pub fn tetrahedron_differences(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
 }
 
 /// Central differences with offset `h`: 2h times the gradient.
-pub fn central_differences(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
+fn central_differences(scene: &CompiledScene, p: Vec3, h: f32) -> Vec3 {
     let dx = Vec3::new(h, 0.0, 0.0);
     let dy = Vec3::new(0.0, h, 0.0);
     let dz = Vec3::new(0.0, 0.0, h);
@@ -79,50 +79,50 @@ fn uv_at(at: Vec2, width: f32, height: f32) -> Vec2 {
 
 /// Everything the tracer knows about one pixel.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PixelSample {
+struct PixelSample {
     /// The beauty, filtered over every sample.
-    pub color: Vec4,
+    color: Vec4,
     /// The primary ray's step count.
-    pub steps: u32,
+    steps: u32,
     /// Camera-space depth of the hit along the view axis; the miss depth on a miss.
-    pub depth: f32,
+    depth: f32,
     /// Ray parameter at the last evaluation.
-    pub t: f32,
+    t: f32,
     /// World-space unit normal at the hit; zero on a miss.
-    pub normal: Vec3,
+    normal: Vec3,
     /// World-space point where the march stopped; zero on a miss.
-    pub position: Vec3,
+    position: Vec3,
     /// Id of the primitive hit, in tree order; -1 on a miss.
-    pub object: f32,
+    object: f32,
     /// SDF value at the last evaluation.
-    pub residual: f32,
+    residual: f32,
     /// How the primary ray's march ended.
-    pub termination: Termination,
+    termination: Termination,
     /// Mean visibility of the lights at the hit, 0..1.
-    pub shadow: f32,
+    shadow: f32,
     /// Ambient occlusion at the hit, 0 (enclosed) to 1 (open).
-    pub ao: f32,
+    ao: f32,
     /// SDF evaluations of all the pixel's shadow rays.
-    pub shadow_steps: u32,
+    shadow_steps: u32,
     /// Mean step count over the pixel's samples.
-    pub steps_mean: f32,
+    steps_mean: f32,
     /// Largest step count over the pixel's samples.
-    pub steps_max: u32,
+    steps_max: u32,
     /// Length of the field's gradient at the hit (0 on a miss).
-    pub gradient: f32,
+    gradient: f32,
     /// Steps of the primary ray from outside a surface to inside it.
-    pub overshoots: u32,
+    overshoots: u32,
     /// The hit threshold in force at the last evaluation.
-    pub epsilon: f32,
+    epsilon: f32,
     /// SDF evaluations of every ray of the pixel.
-    pub cost: u32,
+    cost: u32,
     /// Cryptomatte ranks: (object index, coverage) by decreasing coverage,
     /// (-1, 0) when empty.
-    pub mattes: [(f32, f32); MATTE_RANKS],
+    mattes: [(f32, f32); MATTE_RANKS],
 }
 
 /// Cryptomatte ranks per pixel, as trace.wgsl's `MATTE_RANKS`.
-pub const MATTE_RANKS: usize = 6;
+const MATTE_RANKS: usize = 6;
 
 /// Accumulates the samples' objects as trace.wgsl does: in the order first
 /// seen, at most `MATTE_RANKS`, then ranked by decreasing weight.
@@ -354,7 +354,7 @@ fn march_enhanced(block: &Block<'_>, ray: Ray) -> March {
 /// The hit threshold in force at ray parameter `t`, as trace.wgsl's
 /// `hit_threshold`: `hit_epsilon`, or for the enhanced tracer at least the
 /// pixel's cone.
-pub fn hit_threshold(scene: &Scene, t: f32) -> f32 {
+fn hit_threshold(scene: &Scene, t: f32) -> f32 {
     let epsilon = scene.file.render.hit_epsilon;
     match scene.file.render.tracer {
         Tracer::Exact => epsilon,
@@ -568,7 +568,7 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
 }
 
 /// PCG's output permutation, as trace.wgsl's `hash_u32`.
-pub fn hash_u32(x: u32) -> u32 {
+fn hash_u32(x: u32) -> u32 {
     let state = x.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
     let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277_803_737);
     (word >> 22) ^ word
@@ -576,7 +576,7 @@ pub fn hash_u32(x: u32) -> u32 {
 
 /// Sample k of pixel (x, y): its offset from the centre in pixels and its
 /// filter weight, as trace.wgsl's `sample_offset`.
-pub fn sample_offset(scene: &Scene, x: u32, y: u32, k: u32) -> (Vec2, f32) {
+fn sample_offset(scene: &Scene, x: u32, y: u32, k: u32) -> (Vec2, f32) {
     let render = &scene.file.render;
     let a = hash_u32(x ^ hash_u32(y ^ hash_u32(k)));
     let b = hash_u32(a);
@@ -594,12 +594,14 @@ pub fn sample_offset(scene: &Scene, x: u32, y: u32, k: u32) -> (Vec2, f32) {
     }
 }
 
-/// Traces pixel (x, y): the primary ray through its centre, and with
-/// `spp` > 1 that many more for the beauty.
-pub fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
+/// [`trace_pixel_in`] with the scene's block, for the tests' single pixels.
+#[cfg(test)]
+fn trace_pixel(scene: &Scene, x: u32, y: u32) -> PixelSample {
     trace_pixel_in(&Block::of(scene), x, y)
 }
 
+/// Traces pixel (x, y): the primary ray through its centre, and with
+/// `spp` > 1 that many more for the beauty.
 fn trace_pixel_in(block: &Block<'_>, x: u32, y: u32) -> PixelSample {
     let scene = block.scene;
     let centre_at = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);

@@ -193,20 +193,20 @@ pub struct Picture {
 pub const TERMINATION_COLOURS: [[u8; 3]; 3] = [[20, 30, 80], [200, 200, 200], [230, 30, 30]];
 
 /// The termination view's key: each colour and what it means.
-pub const TERMINATION_KEY: [([u8; 3], &str); 3] = [
+const TERMINATION_KEY: [([u8; 3], &str); 3] = [
     (TERMINATION_COLOURS[0], "miss"),
     (TERMINATION_COLOURS[1], "hit"),
     (TERMINATION_COLOURS[2], "out of steps"),
 ];
 
 /// Depth's miss colour: the termination view's.
-pub const DEPTH_MISS: [u8; 3] = TERMINATION_COLOURS[0];
+pub(crate) const DEPTH_MISS: [u8; 3] = TERMINATION_COLOURS[0];
 /// Depth's grey at the far limit (white at the near one), kept off black.
 const DEPTH_FAR_GREY: f32 = 40.0 / 255.0;
 
 /// The 1st and 99th percentile of `values` (nearest rank); `None` when
 /// there are none.
-pub fn robust_range(mut values: Vec<f32>) -> Option<(f32, f32)> {
+fn robust_range(mut values: Vec<f32>) -> Option<(f32, f32)> {
     values.retain(|v| v.is_finite());
     if values.is_empty() {
         return None;
@@ -264,7 +264,7 @@ fn heatmap(values: &[f32], draw: &[bool], lo: f32, hi: f32) -> Vec<[u8; 3]> {
 }
 
 /// `v` for a legend: whole numbers as such, others to 4 significant digits.
-pub fn num(v: f32) -> String {
+fn num(v: f32) -> String {
     if !v.is_finite() {
         return v.to_string();
     }
@@ -299,7 +299,7 @@ fn some_width((lo, hi): (f32, f32)) -> (f32, f32) {
 /// times the golden ratio, mod 1), so neighbouring ids get far-apart hues,
 /// and one of three brightnesses; a function of the id alone, so the same
 /// in every frame. Misses (-1) are black.
-pub fn object_colour(id: f32) -> [u8; 3] {
+fn object_colour(id: f32) -> [u8; 3] {
     if !id.is_finite() || id < 0.0 {
         return [0, 0, 0];
     }

@@ -111,7 +111,7 @@ pub fn library() -> Vec<Segment> {
 
 /// The whole kernel: library, then `scene` (the compiler's output and any user
 /// files), then the headers, their loaders and the tracer.
-pub fn kernel_segments(scene: Vec<Segment>) -> Vec<Segment> {
+pub(crate) fn kernel_segments(scene: Vec<Segment>) -> Vec<Segment> {
     let mut segments = library();
     segments.extend(scene);
     segments.extend([INTERFACE, LOADERS, TRACE].map(segment));
@@ -119,7 +119,7 @@ pub fn kernel_segments(scene: Vec<Segment>) -> Vec<Segment> {
 }
 
 /// One text of `segments`, names and all: what pipelines are cached by.
-pub fn segments_key(segments: &[Segment]) -> String {
+pub(crate) fn segments_key(segments: &[Segment]) -> String {
     segments
         .iter()
         .map(|s| format!("// {}\n{}", s.name, s.text))
@@ -134,7 +134,7 @@ pub fn segments_key(segments: &[Segment]) -> String {
 /// reading the scene's constant block in place, and its reads at an index
 /// for which `varies` holds (`SCENE_CAMERA + 1u`, a slot an animation
 /// changes) read the buffer instead.
-pub fn specialized_kernel_segments(
+pub(crate) fn specialized_kernel_segments(
     scene: Vec<Segment>,
     constructor: &str,
     members: &[&str],

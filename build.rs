@@ -309,9 +309,9 @@ fn main() {
     kernel_names.dedup();
     writeln!(
         out,
-        "/// The module-scope names the tracer declares beyond the SDF library and the\n\
-         /// scene (sorted): a user's WGSL, compiled into the same module, must not\n\
-         /// declare them.\n\
+        "/// The module-scope names the kernel declares beyond the SDF library (the\n\
+         /// tracer's, the headers' and the scene code's), sorted: a user's WGSL,\n\
+         /// compiled into the same module, must not declare them.\n\
          pub const TRACE_KERNEL_NAMES: &[&str] = &{kernel_names:?};"
     )
     .unwrap();

@@ -10,7 +10,8 @@ use naga::valid::{Capabilities, ValidationFlags, Validator};
 /// One named piece of a shader's source.
 #[derive(Debug, Clone)]
 pub struct Segment {
-    /// What diagnostics call it: a path, or `<generated>`-style name.
+    /// The name diagnostics give it: a path, or for generated code a name
+    /// in angle brackets (`<header loaders>`).
     pub name: String,
     /// Its WGSL.
     pub text: String,

@@ -28,7 +28,9 @@ pub const MAX_FRAMES: usize = 100_000;
 /// Frames `start..end`, half-open as in Rust.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FrameRange {
+    /// The first frame.
     pub start: u32,
+    /// One past the last frame.
     pub end: u32,
 }
 
@@ -77,6 +79,7 @@ impl fmt::Display for FrameRange {
 }
 
 impl FrameRange {
+    /// The frame numbers, in order.
     pub fn frames(&self) -> std::ops::Range<u32> {
         self.start..self.end
     }
@@ -88,7 +91,7 @@ pub fn frame_time(frame: u32, fps: f32) -> f32 {
 }
 
 /// Whether the file name of `path` has a `#` run for the frame number.
-pub fn has_frame_number(path: &Path) -> bool {
+fn has_frame_number(path: &Path) -> bool {
     path.file_name()
         .and_then(|n| n.to_str())
         .is_some_and(|n| n.contains('#'))
@@ -96,7 +99,7 @@ pub fn has_frame_number(path: &Path) -> bool {
 
 /// `template` with each run of `#` in its file name replaced by `frame`,
 /// zero-padded to the run's length (`out_####.exr` -> `out_0007.exr`).
-pub fn frame_path(template: &Path, frame: u32) -> PathBuf {
+fn frame_path(template: &Path, frame: u32) -> PathBuf {
     let Some(name) = template.file_name().and_then(|n| n.to_str()) else {
         return template.to_owned();
     };
@@ -119,7 +122,9 @@ pub fn frame_path(template: &Path, frame: u32) -> PathBuf {
 /// One frame of a sequence and what rendering it writes.
 #[derive(Debug, Clone)]
 pub struct FrameRequest {
+    /// The frame number.
     pub frame: u32,
+    /// The scene at that frame's time and the files it writes.
     pub request: RenderRequest,
 }
 

@@ -13,7 +13,9 @@ use crate::film::{Aov, Frame};
 /// One `--png-aov` view: its AOV and, in a few words, its picture.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ViewSpec {
+    /// The AOV drawn.
     pub aov: Aov,
+    /// How it is drawn, for `--help` and the README.
     pub picture: &'static str,
 }
 
@@ -73,7 +75,9 @@ pub fn has_view(aov: Aov) -> bool {
     "unknown view {name:?}; the views are: {} (the beauty is --png)",
     view_names()
 )]
+/// A `--png-aov` name that is no view; its message lists the views.
 pub struct UnknownView {
+    /// The name as given.
     pub name: String,
 }
 
@@ -110,6 +114,7 @@ impl fmt::Display for HeatmapRange {
     }
 }
 
+/// A `--heatmap-range` that is neither `auto` nor `A..B`; the text as given.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{0:?} is not auto or A..B with numbers A < B (e.g. 0..256)")]
 pub struct BadHeatmapRange(pub String);
@@ -146,6 +151,7 @@ pub fn step_limits(values: &[f32], range: HeatmapRange) -> (f32, f32) {
 /// What the views need besides the frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViewSettings {
+    /// The range of the step-count heatmaps.
     pub heatmap_range: HeatmapRange,
     /// Depth at or beyond which a pixel is a miss (`render.miss_depth`).
     pub miss_depth: f32,
@@ -164,17 +170,21 @@ impl Default for ViewSettings {
 /// or a key of colours and words.
 #[derive(Debug, Clone, Copy)]
 pub enum Scale {
+    /// A colour ramp: value 0..1 to sRGB bytes.
     Bar(fn(f32) -> [u8; 3]),
+    /// Discrete colours, each with what it means.
     Key(&'static [([u8; 3], &'static str)]),
 }
 
 /// A view's pixels and its legend.
 pub struct Picture {
+    /// sRGB bytes per pixel, row 0 at the top.
     pub pixels: Vec<[u8; 3]>,
     /// The mapping in words, with the numbers of this frame.
     pub legend: String,
     /// The range alone, for a contact sheet's tile (empty without one).
     pub range: String,
+    /// The legend's bar or key; `None` where the view has neither.
     pub scale: Option<Scale>,
 }
 
@@ -183,20 +193,20 @@ pub struct Picture {
 pub const TERMINATION_COLOURS: [[u8; 3]; 3] = [[20, 30, 80], [200, 200, 200], [230, 30, 30]];
 
 /// The termination view's key: each colour and what it means.
-pub const TERMINATION_KEY: [([u8; 3], &str); 3] = [
+const TERMINATION_KEY: [([u8; 3], &str); 3] = [
     (TERMINATION_COLOURS[0], "miss"),
     (TERMINATION_COLOURS[1], "hit"),
     (TERMINATION_COLOURS[2], "out of steps"),
 ];
 
 /// Depth's miss colour: the termination view's.
-pub const DEPTH_MISS: [u8; 3] = TERMINATION_COLOURS[0];
+pub(crate) const DEPTH_MISS: [u8; 3] = TERMINATION_COLOURS[0];
 /// Depth's grey at the far limit (white at the near one), kept off black.
 const DEPTH_FAR_GREY: f32 = 40.0 / 255.0;
 
 /// The 1st and 99th percentile of `values` (nearest rank); `None` when
 /// there are none.
-pub fn robust_range(mut values: Vec<f32>) -> Option<(f32, f32)> {
+fn robust_range(mut values: Vec<f32>) -> Option<(f32, f32)> {
     values.retain(|v| v.is_finite());
     if values.is_empty() {
         return None;
@@ -254,7 +264,7 @@ fn heatmap(values: &[f32], draw: &[bool], lo: f32, hi: f32) -> Vec<[u8; 3]> {
 }
 
 /// `v` for a legend: whole numbers as such, others to 4 significant digits.
-pub fn num(v: f32) -> String {
+fn num(v: f32) -> String {
     if !v.is_finite() {
         return v.to_string();
     }
@@ -289,7 +299,7 @@ fn some_width((lo, hi): (f32, f32)) -> (f32, f32) {
 /// times the golden ratio, mod 1), so neighbouring ids get far-apart hues,
 /// and one of three brightnesses; a function of the id alone, so the same
 /// in every frame. Misses (-1) are black.
-pub fn object_colour(id: f32) -> [u8; 3] {
+fn object_colour(id: f32) -> [u8; 3] {
     if !id.is_finite() || id < 0.0 {
         return [0, 0, 0];
     }

@@ -26,15 +26,19 @@ pub mod kernel {
 /// component there.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ScalarField {
+    /// The vec4 slot, counted from the header's first.
     pub slot: usize,
+    /// The component within the slot, 0..4.
     pub component: usize,
 }
 
 impl ScalarField {
+    /// The member's value in `header`, the header's slots.
     pub fn get(self, header: &[[f32; 4]]) -> f32 {
         header[self.slot][self.component]
     }
 
+    /// Writes the member's value into `header`.
     pub fn set(self, header: &mut [[f32; 4]], value: f32) {
         header[self.slot][self.component] = value;
     }
@@ -43,15 +47,19 @@ impl ScalarField {
 /// A `vec3<f32>` member of a scene header: its slot and first component.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Vec3Field {
+    /// The vec4 slot, counted from the header's first.
     pub slot: usize,
+    /// The first component within the slot, 0..4.
     pub component: usize,
 }
 
 impl Vec3Field {
+    /// The member's value in `header`, the header's slots.
     pub fn get(self, header: &[[f32; 4]]) -> glam::Vec3 {
         glam::Vec3::from_slice(&header[self.slot][self.component..self.component + 3])
     }
 
+    /// Writes the member's value into `header`.
     pub fn set(self, header: &mut [[f32; 4]], value: impl Into<[f32; 3]>) {
         header[self.slot][self.component..self.component + 3].copy_from_slice(&value.into());
     }
@@ -105,7 +113,7 @@ pub fn library() -> Vec<Segment> {
 
 /// The whole kernel: library, then `scene` (the compiler's output and any user
 /// files), then the headers, their loaders and the tracer.
-pub fn kernel_segments(scene: Vec<Segment>) -> Vec<Segment> {
+pub(crate) fn kernel_segments(scene: Vec<Segment>) -> Vec<Segment> {
     let mut segments = library();
     segments.extend(scene);
     segments.extend([INTERFACE, LOADERS, TRACE].map(segment));
@@ -113,7 +121,7 @@ pub fn kernel_segments(scene: Vec<Segment>) -> Vec<Segment> {
 }
 
 /// One text of `segments`, names and all: what pipelines are cached by.
-pub fn segments_key(segments: &[Segment]) -> String {
+pub(crate) fn segments_key(segments: &[Segment]) -> String {
     segments
         .iter()
         .map(|s| format!("// {}\n{}", s.name, s.text))
@@ -128,7 +136,7 @@ pub fn segments_key(segments: &[Segment]) -> String {
 /// reading the scene's constant block in place, and its reads at an index
 /// for which `varies` holds (`SCENE_CAMERA + 1u`, a slot an animation
 /// changes) read the buffer instead.
-pub fn specialized_kernel_segments(
+pub(crate) fn specialized_kernel_segments(
     scene: Vec<Segment>,
     constructor: &str,
     members: &[&str],

@@ -81,7 +81,7 @@ pub fn peak_resident_mb() -> Option<f64> {
 /// Starts `peak_resident_mb` again from what the process holds now (Linux's
 /// `clear_refs`), so that one benchmark's peak is not an earlier one's;
 /// false where the system does not allow it.
-pub(crate) fn reset_peak_resident() -> bool {
+pub fn reset_peak_resident() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 

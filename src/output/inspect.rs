@@ -95,7 +95,7 @@ pub fn inspect(path: &Path) -> std::result::Result<Inspection, OutputError> {
 }
 
 /// Describes the EXR held in `bytes`; `name` stands for its path in the report.
-pub(crate) fn inspect_bytes(
+pub fn inspect_bytes(
     bytes: &[u8],
     name: &str,
 ) -> std::result::Result<Inspection, OutputError> {

@@ -19,7 +19,7 @@ pub use exr_file::{
     REC709,
 };
 pub use files::{check_output_path, remove_stale_temporaries, OutputFolders, StagedFile};
-pub(crate) use inspect::inspect_bytes;
+pub use inspect::inspect_bytes;
 pub use inspect::{inspect, Inspection, MAX_INSPECT_SAMPLES};
 pub(crate) use png_file::write_beauty_png;
 pub use png_file::{encode_beauty_png, encode_view_png, tone_map, MIN_LEGEND_WIDTH};

@@ -28,8 +28,11 @@ pub const WHOLE_FRAME_PIXELS: u64 = 64 * 1024 * 1024;
 /// What to render and where the files go.
 #[derive(Debug, Clone)]
 pub struct RenderRequest {
+    /// The scene, at the time to render.
     pub scene: Scene,
+    /// The AOVs the EXR holds (the views and the contact sheet draw from them).
     pub aovs: AovSet,
+    /// The EXR file (for split AOVs, the base of each AOV's file name).
     pub exr: PathBuf,
     /// The beauty as PNG.
     pub png: Option<PathBuf>,
@@ -39,7 +42,9 @@ pub struct RenderRequest {
     pub png_legend: bool,
     /// The step-count views' range (`--heatmap-range`), on the contact sheet too.
     pub heatmap_range: output::HeatmapRange,
+    /// Where to write the render statistics as JSON.
     pub stats: Option<PathBuf>,
+    /// Compression and half-float channels of the EXR.
     pub exr_format: ExrFormat,
     /// One EXR per AOV, `<base>.<aov>.exr`, instead of one with them all.
     pub split_aovs: bool,
@@ -530,12 +535,17 @@ fn whole_png(path: &Path) -> Result<(), String> {
 
 /// An instance, a device and a renderer, made once and reused across renders.
 pub struct Session {
+    /// The renderer on the chosen device, with its pipeline cache.
     pub renderer: Renderer,
+    /// The instance, for its validation counts.
     pub instance: Arc<Instance>,
+    /// How long making the instance, the device and the renderer took.
     pub startup: Duration,
 }
 
 impl Session {
+    /// Makes the instance with `instance_options`, picks the device
+    /// `selector` names and makes a renderer on it with `render_options`.
     pub fn new(
         instance_options: &InstanceOptions,
         selector: &DeviceSelector,

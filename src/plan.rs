@@ -31,7 +31,11 @@ macro_rules! fields {
         /// A field of a [`RenderJob`]: what a [`PlanError`] names.
         #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
         pub enum Field {
-            $($(#[$doc])* $variant,)*
+            $(
+                $(#[$doc])*
+                #[doc = concat!("`", $flag, "` on the command line, `", $key, "` in a manifest.")]
+                $variant,
+            )*
         }
 
         impl Field {
@@ -124,19 +128,32 @@ pub enum PlanError {
     /// The field's value does not parse, is out of range, or is not what
     /// the scene and the other fields allow.
     #[error("{message}")]
-    Invalid { field: Field, message: String },
+    Invalid {
+        /// The field whose value is wrong.
+        field: Field,
+        /// The sentence, `--flag: what is wrong`.
+        message: String,
+    },
     /// The field is given with `other`, which it cannot go with, or
     /// without `other`, which it needs.
     #[error("{message}")]
     Conflict {
+        /// The field that cannot be given so.
         field: Field,
+        /// The field it clashes with or needs.
         other: Field,
+        /// The sentence, `--flag: why`.
         message: String,
     },
     /// The scene cannot be loaded (`Scene`), or cannot be changed as the
     /// field asks (`Set`, `Time`, `Frames`).
     #[error("{error}")]
-    Scene { field: Field, error: SceneError },
+    Scene {
+        /// The field that loads or changes the scene.
+        field: Field,
+        /// Where in which file, and what.
+        error: SceneError,
+    },
 }
 
 impl PlanError {
@@ -190,6 +207,7 @@ fn with_causes(err: &dyn std::error::Error) -> String {
 /// leaves the scene's own setting.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RenderJob {
+    /// The scene file (TOML or JSON).
     pub scene: PathBuf,
     /// The EXR, or with `#` in its name each frame's.
     pub output: PathBuf,
@@ -197,21 +215,29 @@ pub struct RenderJob {
     pub png: Option<PathBuf>,
     /// PNG views by name (`steps`, `normal`...).
     pub png_aov: Vec<String>,
+    /// A legend strip under each PNG view.
     pub png_legend: bool,
     /// `auto` or `A..B` steps.
     pub heatmap_range: Option<String>,
+    /// The image width in pixels, over the scene's.
     pub width: Option<u32>,
+    /// The image height in pixels, over the scene's.
     pub height: Option<u32>,
     /// AOVs by name, comma-separated; `default`, `all`.
     pub aov: Option<String>,
+    /// Where to write the render statistics as JSON.
     pub stats: Option<PathBuf>,
     /// `A..B`, `A..=B` or `N`: a sequence.
     pub frames: Option<String>,
+    /// Frames per second of `frames`.
     pub fps: Option<f32>,
+    /// Seconds into the animation, for a still.
     pub time: Option<f32>,
     /// `I/N` or `auto`.
     pub shard: Option<String>,
+    /// The shard count of `shard = auto` in a Kubernetes Indexed Job.
     pub shard_count: Option<u32>,
+    /// Leave out frames whose every output exists and records this job.
     pub skip_existing: bool,
     /// `auto`, `WxH` or `N`.
     pub tile: String,
@@ -219,29 +245,43 @@ pub struct RenderJob {
     pub timeout: f64,
     /// MiB.
     pub max_device_memory: Option<f64>,
+    /// SPIR-V with names and WGSL lines.
     pub debug_info: bool,
     /// A WGSL kernel to trace with.
     pub kernel: Option<PathBuf>,
     /// A SPIR-V kernel to trace with, as it is.
     pub spirv: Option<PathBuf>,
+    /// Beauty samples per pixel.
     pub spp: Option<u32>,
+    /// How samples are weighted.
     pub filter: Option<Filter>,
+    /// How primary rays march.
     pub tracer: Option<Tracer>,
+    /// The enhanced tracer's step factor, in [1, 2).
     pub over_relaxation: Option<f32>,
+    /// The enhanced tracer's hit threshold in pixel cones.
     pub pixel_cone: Option<f32>,
+    /// When to bake the scene's values into the kernel.
     pub specialize: Option<Specialize>,
+    /// Misses are RGBA 0 whatever the background.
     pub transparent_background: bool,
     /// `KEY=VALUE` overrides of scene values, in order.
     pub set: Vec<String>,
+    /// The depth (Z) of misses.
     pub miss_depth: Option<f32>,
+    /// PNG exposure in stops.
     pub exposure: Option<f32>,
+    /// The EXR codec.
     pub exr_compression: Option<ExrCompression>,
     /// AOVs stored as half floats, by name.
     pub half: Vec<String>,
+    /// One EXR per AOV beside the output instead of one multi-channel file.
     pub split_aovs: bool,
+    /// A PNG of every AOV view side by side.
     pub contact_sheet: Option<PathBuf>,
     /// `X0,Y0,X1,Y1`.
     pub region: Option<String>,
+    /// The PNG tone curve.
     pub tone_map: Option<ToneMap>,
 }
 
@@ -295,11 +335,15 @@ impl RenderJob {
 /// GPU work: the frames (or the still) this process renders.
 #[derive(Debug)]
 pub struct RenderPlan {
+    /// The scene file, for messages.
     pub scene: PathBuf,
+    /// What the renderer is made with: tiles, timeout, memory, kernel.
     pub options: RenderOptions,
     /// The whole `frames` range, for a sequence.
     pub range: Option<FrameRange>,
+    /// Frames per second of the sequence (frame f at f / fps seconds).
     pub fps: f32,
+    /// The part of the frames this process renders.
     pub shard: Option<Shard>,
     /// What to render, in order; a still is one request whose frame number
     /// means nothing.
@@ -746,10 +790,12 @@ impl RenderPlan {
         crate::output::remove_stale_temporaries(self.outputs.iter().map(PathBuf::as_path));
     }
 
+    /// How many frames (or stills) are to be rendered.
     pub fn frame_count(&self) -> usize {
         self.frames.len()
     }
 
+    /// Whether nothing is left to render ([`RenderPlan::nothing_to_do`] says why).
     pub fn is_empty(&self) -> bool {
         self.frames.is_empty()
     }

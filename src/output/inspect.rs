@@ -95,10 +95,7 @@ pub fn inspect(path: &Path) -> std::result::Result<Inspection, OutputError> {
 }
 
 /// Describes the EXR held in `bytes`; `name` stands for its path in the report.
-pub fn inspect_bytes(
-    bytes: &[u8],
-    name: &str,
-) -> std::result::Result<Inspection, OutputError> {
+pub fn inspect_bytes(bytes: &[u8], name: &str) -> std::result::Result<Inspection, OutputError> {
     inspect_reader(std::io::Cursor::new(bytes), name)
 }
 

@@ -55,6 +55,11 @@ pub struct RenderRequest {
     /// The frame of a sequence this is, for the EXR's `framesPerSecond`
     /// and `timeCode`; `None` for a still.
     pub frame: Option<SequenceFrame>,
+    /// The [`UserKernel::content_hash`](crate::render::UserKernel::content_hash)
+    /// of the user kernel the renderer traces with (`--kernel`, `--spirv`),
+    /// which the EXR records as `vkmarch/userKernelHash`; `None` for
+    /// shaders/trace.wgsl.
+    pub user_kernel_hash: Option<String>,
 }
 
 impl RenderRequest {
@@ -75,6 +80,7 @@ impl RenderRequest {
             contact_sheet: None,
             region: None,
             frame: None,
+            user_kernel_hash: None,
         }
     }
 
@@ -470,6 +476,20 @@ fn header_difference(
             }
         };
         return changed("size", window(found), window(want));
+    }
+    // Checked both ways: a file traced with a user kernel is not what the
+    // shipped tracer renders now, though a render without one records none.
+    let kernel = |h: &output::RecordedHeader| {
+        h.attributes
+            .get(USER_KERNEL_HASH)
+            .map_or("none (shaders/trace.wgsl)".into(), describe)
+    };
+    if kernel(want) != kernel(found) {
+        return changed(
+            "the kernel changed: userKernelHash",
+            kernel(found),
+            kernel(want),
+        );
     }
     for (name, now) in &want.attributes {
         match found.attributes.get(name) {
@@ -967,6 +987,9 @@ fn exr_metadata(request: &RenderRequest, session: &Session) -> ExrMetadata {
 
 /// The EXR's metadata but for the device: everything that decides what
 /// the outputs hold.
+/// The `vkmarch/*` attribute that records a user kernel's content hash.
+const USER_KERNEL_HASH: &str = "userKernelHash";
+
 fn settings_metadata(request: &RenderRequest) -> ExrMetadata {
     let render = &request.scene.file.render;
     let camera = request.scene.camera_matrices();
@@ -1032,6 +1055,9 @@ fn settings_metadata(request: &RenderRequest) -> ExrMetadata {
     if !request.scene.overrides().is_empty() {
         let overrides = request.scene.overrides().join("; ");
         attributes.push(("overrides".into(), overrides.into()));
+    }
+    if let Some(hash) = &request.user_kernel_hash {
+        attributes.push((USER_KERNEL_HASH.into(), hash.clone().into()));
     }
     if render.tracer == Tracer::Enhanced {
         attributes.push(("overRelaxation".into(), render.over_relaxation.into()));

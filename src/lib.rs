@@ -1,16 +1,20 @@
 //! vkmarch sphere-traces signed distance fields in a Vulkan compute shader and
 //! writes EXR and PNG files with per-pixel AOVs (step counts, depth, normals…).
 //!
-//! Data flows one way: scene file -> [`scene::Scene`] -> push constants ->
+//! Data flows one way, and the modules follow it: a scene file ->
+//! [`scene::Scene`] (parsed, validated, animated) -> [`sdf`] (the field as
+//! an IR, then WGSL) -> [`assembly`] (the kernel's segments) -> [`shader`]
+//! (naga: WGSL to validated SPIR-V) -> [`vk`] (the pipeline) ->
 //! [`render::Renderer`] (tiles, dispatch, readback) -> [`film::Frame`] ->
-//! [`output`] encoders -> files; [`sequence`] repeats that for the frames of
-//! an animation, and [`shard`] splits those frames between farm machines;
-//! [`plan`] turns a render job (`render`'s flags, a batch manifest's job)
-//! into the requests those render, naming the field of any bad input.
-//! [`cpu`] is the reference tracer the tests hold the GPU to, and
-//! [`compare`] measures how far two renders' beauties are apart; [`vk`] is
-//! the only module with `unsafe`, and the lint below holds every other one
-//! to that.
+//! [`output`] encoders -> files. [`job`] runs one render from request to
+//! files, [`sequence`] repeats it for the frames of an animation, [`shard`]
+//! splits those frames between farm machines, and [`plan`] turns a render
+//! job (`render`'s flags, a batch manifest's job) into the requests those
+//! render, naming the field of any bad input. [`cpu`] is the reference
+//! tracer the tests hold the GPU to, and [`compare`] measures how far two
+//! renders' beauties are apart. [`vk`] is the only module with `unsafe`:
+//! the lint below holds every other one to that, and another holds every
+//! public item to a doc comment.
 //!
 //! A scene rendered in-process, its step counts read from the frame:
 //!

@@ -465,23 +465,6 @@ fn check_combinations(job: &RenderJob) -> Result<(), PlanError> {
             "only applies to a sequence; add --frames",
         ));
     }
-    for (field, given) in [
-        (Field::Kernel, job.kernel.is_some()),
-        (Field::Spirv, job.spirv.is_some()),
-    ] {
-        if job.skip_existing && given {
-            // The files record the scene and settings, not the kernel's
-            // code, so a frame of an edited kernel would pass for up to date.
-            return Err(PlanError::conflict(
-                Field::SkipExisting,
-                field,
-                &format!(
-                    "cannot be used with {}, whose edits the existing files do not record",
-                    field.flag()
-                ),
-            ));
-        }
-    }
     if job.kernel.is_some() && job.spirv.is_some() {
         return Err(PlanError::conflict(
             Field::Spirv,
@@ -646,6 +629,7 @@ pub fn request(job: &RenderJob) -> Result<RenderRequest, PlanError> {
         contact_sheet: job.contact_sheet.clone(),
         region: job.region.as_deref().map(region).transpose()?,
         frame: None,
+        user_kernel_hash: None,
     })
 }
 
@@ -752,6 +736,7 @@ pub fn user_kernel(
         )
     });
     request.aovs = written;
+    request.user_kernel_hash = Some(kernel.content_hash());
     // A user kernel is never specialised; the files' metadata says so.
     request.scene = request
         .scene

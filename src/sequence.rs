@@ -228,6 +228,7 @@ fn frame_request(
             .map(|p| frame_path(p, frame)),
         region: template.region,
         frame: Some(SequenceFrame { number: frame, fps }),
+        user_kernel_hash: template.user_kernel_hash.clone(),
     })
 }
 

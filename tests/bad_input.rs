@@ -618,9 +618,9 @@ fn rows() -> Vec<Row> {
         &["--fps: only applies to a sequence"],
     ));
     rows.push(flag_row(
-        "cli/conflict: --skip-existing with --kernel",
-        &["--skip-existing", "--kernel", "shaders/trace.wgsl"],
-        &["--skip-existing: cannot be used with --kernel"],
+        "cli/conflict: --spirv with --kernel",
+        &["--spirv", "k.spv", "--kernel", "shaders/trace.wgsl"],
+        &["--spirv: cannot be used with --kernel; give one kernel"],
     ));
     rows.push(flag_row(
         "cli/conflict: --shard-count without --shard auto",

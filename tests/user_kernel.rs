@@ -29,6 +29,26 @@ fn emitted(dir: &Path) -> String {
     text
 }
 
+/// The files at `plain` and `kernel` hold the same channels bit for bit and
+/// the same header, but for the user kernel's hash, which only `kernel`
+/// records.
+fn same_but_for_the_kernel_hash(plain: &Path, kernel: &Path) {
+    use exr::prelude::{AttributeValue, Text};
+    let (plain, kernel) = (common::read_exr(plain), common::read_exr(kernel));
+    assert_eq!(
+        common::exr_channel_bits(&plain),
+        common::exr_channel_bits(&kernel)
+    );
+    assert_eq!(plain.attributes, kernel.attributes);
+    let mut attributes = kernel.layer_data[0].attributes.other.clone();
+    let hash = attributes.remove(&Text::from("vkmarch/userKernelHash"));
+    assert!(
+        matches!(&hash, Some(AttributeValue::Text(t)) if t.to_string().starts_with("murmur3:")),
+        "{hash:?}"
+    );
+    assert_eq!(plain.layer_data[0].attributes.other, attributes);
+}
+
 fn channel<'a>(channels: &'a [(String, Vec<u32>)], name: &str) -> &'a [u32] {
     &channels.iter().find(|(n, _)| n == name).unwrap().1
 }
@@ -50,10 +70,7 @@ fn an_emitted_kernel_renders_as_is_and_as_edited() {
     let kernel = dir.join("emitted.wgsl");
     let output = render(&same, &["--kernel", kernel.to_str().unwrap()]);
     assert!(output.status.success(), "{output:?}");
-    assert_eq!(
-        std::fs::read(&plain).unwrap(),
-        std::fs::read(&same).unwrap()
-    );
+    same_but_for_the_kernel_hash(&plain, &same);
 
     // The edit: misses draw blue instead of the scene's background.
     let trace = text.find("// ---- shaders/trace.wgsl ----").unwrap();
@@ -189,10 +206,7 @@ fn emitted_spirv_renders_as_is() {
     let module = dir.join("emitted.spv");
     let output = render(&same, &["--spirv", module.to_str().unwrap()]);
     assert!(output.status.success(), "{output:?}");
-    assert_eq!(
-        std::fs::read(&plain).unwrap(),
-        std::fs::read(&same).unwrap()
-    );
+    same_but_for_the_kernel_hash(&plain, &same);
 }
 
 #[test]
@@ -237,4 +251,43 @@ fn spirv_with_a_mismatched_binding_or_none_at_all_fails_on_one_line() {
         assert!(lines[0].contains(&message), "{stderr}");
         assert!(!out.exists());
     }
+}
+
+#[test]
+fn skip_existing_tells_an_edited_kernel_apart() {
+    if !common::vulkan_available() {
+        assert!(!common::in_ci(), "CI=true but no Vulkan");
+        return;
+    }
+    let dir = common::scratch_dir("user_kernel_skip_existing");
+    emitted(&dir);
+    let kernel = dir.join("emitted.wgsl");
+    let kernel_flag = ["--kernel", kernel.to_str().unwrap(), "--skip-existing"];
+    let out = dir.join("out.exr");
+    let stderr = |output: &Output| String::from_utf8_lossy(&output.stderr).into_owned();
+    let output = render(&out, &kernel_flag);
+    assert!(output.status.success(), "{output:?}");
+    let output = render(&out, &kernel_flag);
+    assert!(output.status.success(), "{output:?}");
+    assert!(
+        stderr(&output).contains("nothing to render"),
+        "{}",
+        stderr(&output)
+    );
+
+    let edited = std::fs::read_to_string(&kernel).unwrap() + "// an edit\n";
+    std::fs::write(&kernel, edited).unwrap();
+    let output = render(&out, &kernel_flag);
+    assert!(output.status.success(), "{output:?}");
+    let said = stderr(&output);
+    assert!(
+        said.contains("re-rendering 1")
+            && said.contains("the kernel changed: userKernelHash murmur3:"),
+        "{said}"
+    );
+    // The shipped tracer does not pass for the user's kernel either.
+    let output = render(&out, &["--skip-existing", "--specialize", "never"]);
+    assert!(output.status.success(), "{output:?}");
+    let said = stderr(&output);
+    assert!(said.contains(", now none (shaders/trace.wgsl)"), "{said}");
 }

@@ -106,6 +106,17 @@ impl UserKernel {
         }
     }
 
+    /// MurmurHash3 of the file's bytes, as `murmur3:` and hex: what an EXR
+    /// rendered with this kernel records, so that `--skip-existing` tells
+    /// the frames of an edited kernel apart.
+    pub fn content_hash(&self) -> String {
+        let bytes = match &self.code {
+            KernelCode::Wgsl(text) => text.as_bytes(),
+            KernelCode::Spirv(bytes) => bytes,
+        };
+        format!("murmur3:{:08x}", crate::cryptomatte::murmur3_32(bytes, 0))
+    }
+
     /// What keys this kernel's pipeline for `scene`: its code, so that an
     /// edited file compiles anew, and for WGSL the scene's structure, whose
     /// code a tracer is compiled with.

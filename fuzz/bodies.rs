@@ -22,7 +22,7 @@ pub fn scene(data: &[u8]) {
             if let Err(err) = vkmarch::assembly::compile(&scene) {
                 panic!(
                     "a scene that loads must compile: {err}\n{}",
-                    scene.compiled.wgsl
+                    scene.compiled().wgsl
                 );
             }
         }

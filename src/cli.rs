@@ -532,7 +532,7 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
         debug_info: args
             .emit_spirv
             .as_ref()
-            .map(|_| vkmarch::shader::debug_file_name(&scene.source)),
+            .map(|_| vkmarch::shader::debug_file_name(scene.source_name())),
     };
     let kernel = vkmarch::shader::compile_with(&vkmarch::assembly::segments(&scene), &options)
         .with_context(|| format!("compiling the kernel for {}", args.scene.display()))?;
@@ -555,9 +555,9 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
             &scene,
         )));
     }
-    let compiled = &scene.compiled;
+    let compiled = scene.compiled();
     outln!(out, "{}: ok", args.scene.display());
-    outln!(out, "  nodes: {}", scene.file.object.count());
+    outln!(out, "  nodes: {}", scene.file().object.count());
     outln!(out, "  objects: {}", compiled.objects.join(", "));
     outln!(
         out,
@@ -572,7 +572,7 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
         compiled.lipschitz
     );
     outln!(out, "  step multiplier: {}", scene.step_multiplier());
-    let render = &scene.file.render;
+    let render = &scene.file().render;
     match render.tracer {
         Tracer::Exact => outln!(out, "  tracer: exact"),
         Tracer::Enhanced => outln!(

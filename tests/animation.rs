@@ -191,10 +191,10 @@ keys = [[0.0, [0.0, 0.0, 0.0]], [2.0, [0.2, 0.4, 0.6]]]
 "#,
     )
     .unwrap();
-    assert_eq!(scene.time, 0.0);
+    assert_eq!(scene.time(), 0.0);
     let at = scene.at_time(1.0).unwrap();
-    assert_eq!(at.time, 1.0);
-    let file = &at.file;
+    assert_eq!(at.time(), 1.0);
+    let file = at.file();
     assert_eq!(
         file.camera,
         Camera::LookAt {
@@ -214,11 +214,14 @@ keys = [[0.0, [0.0, 0.0, 0.0]], [2.0, [0.2, 0.4, 0.6]]]
     assert_eq!(file.materials["red"].color, [0.5, 0.0, 0.5]);
     assert_eq!(file.shading.background, [0.1, 0.2, 0.3]);
     // The camera's origin slot follows the animated position.
-    let origin = at.compiled.params[at.compiled.camera_slot];
+    let origin = at.compiled().params[at.compiled().camera_slot];
     assert_eq!(&origin[..3], &[0.0, 1.0, -5.0]);
     // Numbers only: the compiled kernel is the same, so is the pipeline.
-    assert_eq!(at.compiled.structure_key(), scene.compiled.structure_key());
-    assert_ne!(at.compiled.params, scene.compiled.params);
+    assert_eq!(
+        at.compiled().structure_key(),
+        scene.compiled().structure_key()
+    );
+    assert_ne!(at.compiled().params, scene.compiled().params);
     // Evaluating from an evaluated scene gives the same scene.
     assert_eq!(at.at_time(0.0).unwrap(), scene);
     assert_eq!(scene.at_time(1.0).unwrap(), at);
@@ -233,7 +236,7 @@ fn at_time_keeps_resolution_overrides() {
     let at = scene.at_time(0.5).unwrap();
     assert_eq!((at.width(), at.height()), (17, 9));
     // x scale = tan(fov / 2) * aspect at fov 50
-    let slot = at.compiled.params[at.compiled.camera_slot + 1];
+    let slot = at.compiled().params[at.compiled().camera_slot + 1];
     let expected = 25f32.to_radians().tan() * 17.0 / 9.0;
     assert!((slot[3] - expected).abs() < 1e-6, "{slot:?}");
     assert!(scene.at_time(f32::NAN).is_err());
@@ -396,7 +399,7 @@ fn orbit(extra: &str) -> String {
 }
 
 fn camera_origin(scene: &Scene) -> [f32; 3] {
-    let slot = scene.compiled.params[scene.compiled.camera_slot];
+    let slot = scene.compiled().params[scene.compiled().camera_slot];
     assert_eq!(slot[3], 1.0, "a perspective camera");
     [slot[0], slot[1], slot[2]]
 }
@@ -421,7 +424,7 @@ fn orbit_camera_positions() {
     assert_close(camera_origin(&scene.at_time(2.0).unwrap()), quarter);
     let Camera::LookAt {
         position, target, ..
-    } = scene.file.camera.at_time(2.0)
+    } = scene.file().camera.at_time(2.0)
     else {
         panic!("an orbit is a look-at camera at each time");
     };
@@ -437,7 +440,7 @@ fn orbit_camera_positions() {
     assert_close(camera_origin(&turned), quarter);
     // It looks at the target: the forward slot points from origin to target.
     let at = scene.at_time(2.0).unwrap();
-    let forward = at.compiled.params[at.compiled.camera_slot + 3];
+    let forward = at.compiled().params[at.compiled().camera_slot + 3];
     let expected = glam::Vec3::from_array([1.0, 0.5, -2.0]) - glam::Vec3::from_array(quarter);
     assert_close(
         [forward[0], forward[1], forward[2]],
@@ -451,31 +454,34 @@ fn json_scenes_animate_the_same_way() {
         "[[animate]]\npath = \"camera.radius\"\nkeys = [[0.0, 4.0], [1.0, 6.0]]",
     ))
     .unwrap();
-    let json = serde_json::to_string(&toml.file).unwrap();
+    let json = serde_json::to_string(toml.file()).unwrap();
     assert!(
         json.contains("\"animate\":[{\"path\":\"camera.radius\""),
         "{json}"
     );
     let from_json =
         Scene::parse_in(&json, "anim.json", Format::Json, std::path::Path::new(".")).unwrap();
-    assert_eq!(from_json.file, toml.file);
+    assert_eq!(from_json.file(), toml.file());
     assert_eq!(
-        from_json.at_time(0.5).unwrap().compiled.params,
-        toml.at_time(0.5).unwrap().compiled.params
+        from_json.at_time(0.5).unwrap().compiled().params,
+        toml.at_time(0.5).unwrap().compiled().params
     );
     // Without animations the file serialises as before: no `animate` key.
-    let still = serde_json::to_string(&parse(&orbit("")).unwrap().file).unwrap();
+    let still = serde_json::to_string(parse(&orbit("")).unwrap().file()).unwrap();
     assert!(!still.contains("animate"), "{still}");
 }
 
 #[test]
 fn the_orbit_example_compiles_once() {
     let scene = common::load_scene("examples/orbit.toml");
-    assert!(!scene.file.animate.is_empty());
+    assert!(!scene.file().animate.is_empty());
     for time in [0.7, 2.0, 3.9, 100.0] {
         let at = scene.at_time(time).unwrap();
-        assert_eq!(at.compiled.structure_key(), scene.compiled.structure_key());
-        assert_ne!(at.compiled.params, scene.compiled.params, "t = {time}");
+        assert_eq!(
+            at.compiled().structure_key(),
+            scene.compiled().structure_key()
+        );
+        assert_ne!(at.compiled().params, scene.compiled().params, "t = {time}");
     }
 }
 
@@ -583,7 +589,7 @@ fn a_sequence_frame_is_the_still_at_its_time() {
         })
         .collect();
     assert_eq!(names, ["f_00.exr", "f_01.exr", "f_02.exr"]);
-    assert_eq!(frames[2].request.scene.time, 2.0 / 12.0);
+    assert_eq!(frames[2].request.scene.time(), 2.0 / 12.0);
     let mut done = Vec::new();
     sequence::render(&mut session, &frames, &mut |_, _| {}, |n, f, _| {
         done.push((n, f.frame))

@@ -66,8 +66,10 @@ fn displaced_stage(size: u32) -> [(f64, f64); 2] {
     let scene = common::load_scene("examples/seed/displaced.toml")
         .with_resolution(Some(size), Some(size))
         .unwrap();
-    let mut reference = scene.clone();
-    reference.file.render.max_steps *= 10;
+    let reference = scene
+        .clone()
+        .with_max_steps(scene.file().render.max_steps * 10)
+        .unwrap();
     let (reference_frame, _) = traced(&reference);
     let enhanced = scene
         .clone()

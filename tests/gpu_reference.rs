@@ -181,7 +181,7 @@ fn enhanced_gpu_matches_cpu_reference() {
         ("displaced, enhanced", displaced),
     ] {
         let scene = scene.with_resolution(Some(160), Some(120)).unwrap();
-        assert_eq!(scene.file.render.tracer, Tracer::Enhanced, "{name}");
+        assert_eq!(scene.file().render.tracer, Tracer::Enhanced, "{name}");
         let (gpu, cpu) = common::render_both(&mut session, &scene);
         let steps = common::agreement(&gpu, &cpu, &["steps.Y", "termination.Y"], 0.0);
         let depth = common::agreement(&gpu, &cpu, &["Z"], 1e-3);
@@ -225,7 +225,7 @@ fn enhanced_hits_the_analytic_sphere_within_its_threshold() {
     let scene = common::scene_from(SPHERE)
         .with_tracer(None, None, Some(1.0))
         .unwrap();
-    assert_eq!(scene.file.render.tracer, Tracer::Enhanced);
+    assert_eq!(scene.file().render.tracer, Tracer::Enhanced);
     // 256x160 tutorial camera: half a pixel is 1 / 256 at t = 1.
     assert_eq!(scene.hit_cone(), 1.0 / 256.0);
     let frame = session

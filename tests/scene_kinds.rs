@@ -295,7 +295,7 @@ fn random_trees_of_every_kind_compile_and_validate() {
         if let Err(err) = vkmarch::assembly::compile(&scene) {
             panic!(
                 "case {case}: generated code does not compile: {err}\n{}",
-                scene.compiled.wgsl
+                scene.compiled().wgsl
             );
         }
     }

@@ -109,10 +109,10 @@ fn keyframed(width: u32, height: u32) -> Scene {
 fn an_animation_bakes_what_it_leaves_alone_into_one_kernel() {
     let scene = keyframed(32, 24);
     let varying = scene.varying_slots();
-    let changed: Vec<usize> = (0..scene.compiled.params.len())
+    let changed: Vec<usize> = (0..scene.compiled().params.len())
         .filter(|slot| {
             let later = scene.at_time(0.9).unwrap();
-            scene.compiled.params[*slot] != later.compiled.params[*slot]
+            scene.compiled().params[*slot] != later.compiled().params[*slot]
         })
         .collect();
     let marked: Vec<usize> = (0..varying.len()).filter(|slot| varying[*slot]).collect();
@@ -123,11 +123,11 @@ fn an_animation_bakes_what_it_leaves_alone_into_one_kernel() {
     // the sun do not.
     let orbit = example("examples/orbit.toml").at_time(1.0).unwrap();
     let varying = orbit.varying_slots();
-    let camera = orbit.compiled.camera_slot;
+    let camera = orbit.compiled().camera_slot;
     assert!((camera..camera + 4).all(|slot| varying[slot]));
     let unbaked = varying.iter().filter(|v| **v).count();
     assert!(
-        unbaked < orbit.compiled.params.len() / 2,
+        unbaked < orbit.compiled().params.len() / 2,
         "{unbaked} of {}",
         varying.len()
     );
@@ -305,7 +305,7 @@ fn scenes_that_cannot_be_baked_keep_the_generic_kernel() {
         "version = 1\n[render]\nspecialize = \"always\"\n[object]\ntype = \"union\"\nchildren = [{}]\n",
         spheres.join(", ")
     ));
-    assert!(large.compiled.params.len() > vkmarch::sdf::compile::MAX_BAKED_SLOTS);
+    assert!(large.compiled().params.len() > vkmarch::sdf::compile::MAX_BAKED_SLOTS);
     assert!(!large.specializes());
     let tiny = common::scene_from(
         "version = 1\n[render]\nspecialize = \"always\"\n[object]\ntype = \"sphere\"\nradius = 1e-40\n",

@@ -57,7 +57,7 @@ fn streamed_files_hold_the_frame_exactly_with_odd_tiles() {
         assert!(same, "{name} differs from the in-memory frame");
     }
     let png = std::fs::read(dir.join("out.png")).unwrap();
-    let expected_png = vkmarch::output::encode_beauty_png(&frame, &scene.file.output).unwrap();
+    let expected_png = vkmarch::output::encode_beauty_png(&frame, &scene.file().output).unwrap();
     assert_eq!(png, expected_png, "the streamed PNG is the whole-frame PNG");
     common::assert_validation_clean(&session);
 }

@@ -407,7 +407,7 @@ fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Render
     session.renderer.set_kernel(kernel);
     let wgsl_files = request
         .scene
-        .compiled
+        .compiled()
         .user_sources
         .iter()
         .map(|source| PathBuf::from(&source.name))
@@ -481,7 +481,7 @@ fn render_png(
     let frame = &rendered.frame;
     let mut files = vec![(
         path.to_path_buf(),
-        output::encode_beauty_png(frame, &request.scene.file.output)?,
+        output::encode_beauty_png(frame, &request.scene.file().output)?,
     )];
     let views = request.view_settings();
     for aov in &request.png_views {
@@ -509,7 +509,7 @@ fn render_png(
             .map(|(naga, pipeline)| (seconds(naga), seconds(pipeline))),
         mean_steps: summary.mean_steps(),
         max_steps_used: summary.max_steps_used,
-        max_steps: request.scene.file.render.max_steps,
+        max_steps: request.scene.file().render.max_steps,
         hit_fraction: summary.hit_fraction(),
         out_of_steps_fraction: summary.out_of_steps_fraction(),
         diagnostics: {

@@ -859,11 +859,12 @@ pub struct OutputSection {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scene {
     /// Where it was read from, for messages and metadata.
-    pub source: String,
-    pub file: SceneFile,
-    pub compiled: CompiledScene,
+    pub(crate) source: String,
+    /// The document, overrides applied and animated values at `time`.
+    pub(crate) file: SceneFile,
+    pub(crate) compiled: CompiledScene,
     /// Seconds into the animation that `compiled` was evaluated at.
-    pub time: f32,
+    pub(crate) time: f32,
     origin: Arc<Origin>,
     /// The scene at the times `sample_times` picks, made once and shared by
     /// every frame: what a specialised kernel of an animated scene leaves
@@ -953,6 +954,32 @@ impl Document<'_> {
 }
 
 impl Scene {
+    /// The name it was read under (its path, or the name given to
+    /// [`Scene::parse`]), as errors and file metadata show it.
+    pub fn source_name(&self) -> &str {
+        &self.source
+    }
+
+    /// The scene file's settings and object tree as rendered: every `--set`
+    /// override and `with_*` replacement applied, and every `[[animate]]`
+    /// value (the `animate` entries themselves kept) at [`Scene::time`].
+    pub fn file(&self) -> &SceneFile {
+        &self.file
+    }
+
+    /// The kernel's view of the scene: the field's IR and generated WGSL,
+    /// the parameter slots (headers included) at [`Scene::time`], the
+    /// objects and the compiler's Lipschitz bound.
+    pub fn compiled(&self) -> &CompiledScene {
+        &self.compiled
+    }
+
+    /// Seconds into the animation its values were evaluated at (0 for a
+    /// scene just loaded; see [`Scene::at_time`]).
+    pub fn time(&self) -> f32 {
+        self.time
+    }
+
     /// Reads, validates and compiles a scene file (TOML, or JSON for `.json`).
     pub fn load(path: &Path) -> Result<Self, SceneError> {
         let source_name = path.display().to_string();
@@ -1183,6 +1210,17 @@ impl Scene {
                 .slots(self.file.render.width, self.file.render.height, self.time);
         let first = self.compiled.camera_slot;
         self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
+        // Samples made before hold the old camera slots.
+        self.samples = Arc::default();
+        Ok(self)
+    }
+
+    /// Replaces the march's step budget (`render.max_steps`), as a
+    /// reference render with more steps than the file's needs, and
+    /// re-validates it.
+    pub fn with_max_steps(mut self, max_steps: u32) -> Result<Self, InvalidValue> {
+        check_max_steps(max_steps)?;
+        self.file.render.max_steps = max_steps;
         Ok(self)
     }
 
@@ -1253,6 +1291,8 @@ impl Scene {
         let slots = self.file.shading.slots(transparent);
         let first = self.compiled.shading_slot;
         self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
+        // Samples made before hold the old shading slots.
+        self.samples = Arc::default();
         Ok(self)
     }
 
@@ -1715,15 +1755,7 @@ fn check_miss_depth(depth: f32) -> Result<(), InvalidValue> {
 fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     let render = &file.render;
     check_resolution(render.width, render.height)?;
-    if !(1..=MAX_STEPS_LIMIT).contains(&render.max_steps) {
-        return Err(InvalidValue::at(
-            &["render", "max_steps"],
-            format!(
-                "must be between 1 and {MAX_STEPS_LIMIT}, got {}",
-                render.max_steps
-            ),
-        ));
-    }
+    check_max_steps(render.max_steps)?;
     positive(&["render", "hit_epsilon"], render.hit_epsilon)?;
     positive(&["render", "max_distance"], render.max_distance)?;
     check_miss_depth(render.miss_depth)?;
@@ -1763,6 +1795,17 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
         check_light(light, &i.to_string())?;
     }
     check_exposure(file.output.exposure)
+}
+
+fn check_max_steps(max_steps: u32) -> Result<(), InvalidValue> {
+    if (1..=MAX_STEPS_LIMIT).contains(&max_steps) {
+        Ok(())
+    } else {
+        Err(InvalidValue::at(
+            &["render", "max_steps"],
+            format!("must be between 1 and {MAX_STEPS_LIMIT}, got {max_steps}"),
+        ))
+    }
 }
 
 fn check_spp(spp: u32) -> Result<(), InvalidValue> {

@@ -571,8 +571,8 @@ fn bench_case(
         scene: case.source,
         width: case.width,
         height: case.height,
-        spp: scene.file.render.spp,
-        tracer: scene.file.render.tracer.name(),
+        spp: scene.file().render.spp,
+        tracer: scene.file().render.tracer.name(),
         mean_steps,
         sdf_evaluations,
         naga_ms: ms(naga),
@@ -614,8 +614,9 @@ fn compare_tracers(
             .with_tracer(Some(tracer), None, None)
             .map_err(settings)
     };
-    let mut reference = with(Tracer::Exact)?;
-    reference.file.render.max_steps = (scene.file.render.max_steps * 10).min(100_000);
+    let reference = with(Tracer::Exact)?
+        .with_max_steps((scene.file().render.max_steps * 10).min(100_000))
+        .map_err(settings)?;
     session.renderer.prepare_render(&reference, aovs)?;
     let (reference_ms, reference_render) = gpu_runs(session, &reference, aovs, 0, 1)?;
     let psnr = |a: &vkmarch::film::Frame, b: &vkmarch::film::Frame| {
@@ -633,7 +634,7 @@ fn compare_tracers(
         };
         rows.push(TracerBench {
             tracer: name,
-            max_steps: variant.file.render.max_steps,
+            max_steps: variant.file().render.max_steps,
             mean_steps: rendered.summary.mean_steps(),
             gpu_ms,
             psnr_db: Some(psnr(&reference_render.frame, &rendered.frame)?),
@@ -643,7 +644,7 @@ fn compare_tracers(
     }
     rows.push(TracerBench {
         tracer: "reference",
-        max_steps: reference.file.render.max_steps,
+        max_steps: reference.file().render.max_steps,
         mean_steps: reference_render.summary.mean_steps(),
         gpu_ms: reference_ms,
         psnr_db: None,

@@ -17,7 +17,7 @@ use crate::shader::{self, kernel, Compiled, Segment, ShaderError};
 /// driver's compiler drops the code of every feature the scene leaves off.
 /// On lavapipe a kernel carrying all of it unused ran the tutorial's stage
 /// at a third of the speed.
-pub fn features(scene: &Scene) -> Segment {
+fn features(scene: &Scene) -> Segment {
     let shading = &scene.file.shading;
     let model = match shading.model {
         ShadingModel::Flat => kernel::TRACE_SHADING_FLAT,
@@ -53,7 +53,7 @@ pub fn features(scene: &Scene) -> Segment {
 
 /// What compiled kernels are cached by: every source that depends on the
 /// scene, so scenes differing only in numbers share one.
-pub fn structure_key(scene: &Scene) -> String {
+pub(crate) fn structure_key(scene: &Scene) -> String {
     let features = features(scene);
     format!(
         "// {}\n{}{}",
@@ -80,7 +80,7 @@ pub fn compile(scene: &Scene) -> Result<Compiled, ShaderError> {
 /// parameters baked in but for the `varying` slots; `None` if the block
 /// cannot be baked. With the frame's push constants they key a
 /// specialised kernel, which `specialized` builds.
-pub fn specialized_scene_segments(scene: &Scene, varying: &[bool]) -> Option<Vec<Segment>> {
+pub(crate) fn specialized_scene_segments(scene: &Scene, varying: &[bool]) -> Option<Vec<Segment>> {
     let mut segments = vec![features(scene)];
     segments.extend(scene.compiled.specialized_segments(varying)?);
     Some(segments)
@@ -90,7 +90,7 @@ pub fn specialized_scene_segments(scene: &Scene, varying: &[bool]) -> Option<Vec
 /// the push-constant `members` read from `constructor` (a `Params(...)`
 /// expression), and the header slots that `varying` marks read from the
 /// block's buffer.
-pub fn specialized(
+pub(crate) fn specialized(
     scene: &Scene,
     scene_segments: Vec<Segment>,
     varying: &[bool],

@@ -13,7 +13,7 @@ use crate::shader::{
 
 /// The constant a kernel may declare to say which AOV groups it writes
 /// (`AOV_GROUP_*` bits of trace.wgsl); absent, it writes every group.
-pub const AOV_GROUPS_CONSTANT: &str = "KERNEL_AOV_GROUPS";
+const AOV_GROUPS_CONSTANT: &str = "KERNEL_AOV_GROUPS";
 
 /// What the renderer binds, as (group, binding, kind, trace.wgsl's name).
 const RENDERER_BINDINGS: [(u32, u32, ResourceKind, &str); 4] = [
@@ -28,12 +28,12 @@ const RENDERER_BINDINGS: [(u32, u32, ResourceKind, &str); 4] = [
 pub struct UserKernel {
     /// The file it was read from, for messages.
     pub path: String,
-    pub code: KernelCode,
+    code: KernelCode,
 }
 
 /// What a user's kernel file holds.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub enum KernelCode {
+enum KernelCode {
     /// WGSL (`render --kernel`): a whole module or a tracer.
     Wgsl(String),
     /// A SPIR-V module's bytes (`render --spirv`), run as they are.
@@ -62,7 +62,7 @@ impl UserKernel {
     /// compiled as it is; otherwise it is a tracer, compiled in place of
     /// shaders/trace.wgsl after the library, the scene's code, the headers
     /// and their loaders.
-    pub fn is_whole_module(&self) -> bool {
+    pub(crate) fn is_whole_module(&self) -> bool {
         match &self.code {
             KernelCode::Wgsl(text) => text.starts_with("// ---- "),
             KernelCode::Spirv(_) => true,
@@ -70,7 +70,7 @@ impl UserKernel {
     }
 
     /// The segments naga compiles for a render of `scene`, for WGSL.
-    pub fn segments(&self, scene: &Scene) -> Option<Vec<Segment>> {
+    pub(crate) fn segments(&self, scene: &Scene) -> Option<Vec<Segment>> {
         let KernelCode::Wgsl(text) = &self.code else {
             return None;
         };
@@ -109,7 +109,7 @@ impl UserKernel {
     /// What keys this kernel's pipeline for `scene`: its code, so that an
     /// edited file compiles anew, and for WGSL the scene's structure, whose
     /// code a tracer is compiled with.
-    pub fn cache_key(&self, scene: &Scene) -> String {
+    pub(crate) fn cache_key(&self, scene: &Scene) -> String {
         match &self.code {
             KernelCode::Wgsl(text) => format!(
                 "// user kernel {}\n{text}{}",

@@ -51,9 +51,10 @@ pub enum RenderError {
     Interrupted { done: usize, total: usize },
 }
 
-pub use kernel::{check_interface, written_aovs, KernelCode, UserKernel, AOV_GROUPS_CONSTANT};
+pub use kernel::{check_interface, written_aovs, UserKernel};
+pub(crate) use params::strata_columns;
 use params::PushConstants;
-pub use params::{strata_columns, Tile, TileSize};
+pub use params::{Tile, TileSize};
 
 /// One vec4 plane of the kernel's AOV output: the group bit that asks for
 /// it (0 for the plane always written) and what each float holds, as (AOV,
@@ -138,13 +139,13 @@ fn aov_groups(aovs: &AovSet) -> u32 {
 /// The default tile on a CPU driver: the seed presets' costliest, 50
 /// smooth-blended primitives, trace at 0.4 Mpix/s on two cores with
 /// lavapipe, so a 256x256 dispatch takes about 0.16 s.
-pub const CPU_TILE: TileSize = TileSize::square(256);
+pub(crate) const CPU_TILE: TileSize = TileSize::square(256);
 /// The default tile on a GPU: big enough to fill one.
-pub const GPU_TILE: TileSize = TileSize::square(512);
+pub(crate) const GPU_TILE: TileSize = TileSize::square(512);
 
 /// Mesa's llvmpipe (lavapipe) ends the loops of one shader invocation after
 /// this many iterations in all (`LP_MAX_TGSI_LOOP_ITERATIONS`), silently.
-pub const LAVAPIPE_LOOP_LIMIT: u64 = 65535;
+pub(crate) const LAVAPIPE_LOOP_LIMIT: u64 = 65535;
 
 /// The most loop iterations one invocation of `scene`'s kernel can run,
 /// user WGSL loops aside: per sample, the march, the shading's light loop
@@ -331,11 +332,11 @@ impl TileResources {
 
 /// What tracing a region returns besides its pixels.
 #[derive(Debug, Clone, Default)]
-pub struct Traced {
-    pub timings: RenderTimings,
-    pub kernel: KernelReport,
+pub(crate) struct Traced {
+    pub(crate) timings: RenderTimings,
+    pub(crate) kernel: KernelReport,
     /// Over every primary ray, whichever AOVs were requested.
-    pub summary: TraceSummary,
+    pub(crate) summary: TraceSummary,
 }
 
 pub struct Renderer {
@@ -628,7 +629,7 @@ impl Renderer {
     /// frame records where they sit in the whole image. `on_tile` hears of
     /// each finished tile as (tiles done, tiles in all), and first as
     /// (0, tiles in all) when the first tile is submitted.
-    pub fn render_region(
+    pub(crate) fn render_region(
         &mut self,
         scene: &Scene,
         aovs: &AovSet,
@@ -654,7 +655,7 @@ impl Renderer {
     /// to `on_strip` as a frame as wide as the region and as tall as a tile,
     /// top first; only two tiles and one strip are held at once. While the
     /// host copies one tile out (and `on_strip` runs), the GPU traces the next.
-    pub fn render_strips<E: From<RenderError>>(
+    pub(crate) fn render_strips<E: From<RenderError>>(
         &mut self,
         scene: &Scene,
         aovs: &AovSet,

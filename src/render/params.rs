@@ -5,7 +5,7 @@ use crate::scene::{Filter, Scene};
 use crate::shader::kernel as shaders;
 
 /// Columns of the grid of `spp` strata: as square as the count allows.
-pub fn strata_columns(spp: u32) -> u32 {
+pub(crate) fn strata_columns(spp: u32) -> u32 {
     (spp as f64).sqrt().ceil().max(1.0) as u32
 }
 
@@ -55,7 +55,7 @@ impl std::str::FromStr for TileSize {
 }
 
 #[derive(Clone)]
-pub struct PushConstants {
+pub(crate) struct PushConstants {
     bytes: Vec<u8>,
     written: Vec<bool>,
     /// Each member's value as a WGSL expression, for a specialised kernel;
@@ -102,7 +102,7 @@ impl PushConstants {
     /// user function of `scene_time`) share a kernel; a value without a
     /// literal (an infinite miss depth) stays one as well, and so do the
     /// `varying` members (those an animation changes).
-    pub fn baked(&self, varying: &[&str]) -> (String, Vec<&'static str>) {
+    pub(crate) fn baked(&self, varying: &[&str]) -> (String, Vec<&'static str>) {
         const KEPT: [&str; 4] = ["tile_origin", "tile_size", "image_size", "time"];
         let mut members = Vec::new();
         let mut values = Vec::new();
@@ -155,7 +155,7 @@ impl PushConstants {
     /// Everything but the tile for tracing a frame of `scene`, writing the
     /// AOV groups in `aov_groups` (the kernel's AOV_GROUP_* bits); made once
     /// per frame, since the bound takes a walk of the scene's tree.
-    pub fn for_frame(scene: &Scene, aov_groups: u32) -> Self {
+    pub(crate) fn for_frame(scene: &Scene, aov_groups: u32) -> Self {
         let file = &scene.file;
         let mut block = Self::new();
         // Written per tile; zero in a specialised kernel's constants.
@@ -188,7 +188,7 @@ impl PushConstants {
     }
 
     /// The members whose values differ between the frame blocks `frames`.
-    pub fn varying_members(frames: &[Self]) -> Vec<&'static str> {
+    pub(crate) fn varying_members(frames: &[Self]) -> Vec<&'static str> {
         let Some(first) = frames.first() else {
             return Vec::new();
         };
@@ -205,7 +205,7 @@ impl PushConstants {
     }
 
     /// The frame's block for tracing `tile`.
-    pub fn for_tile(&self, tile: Tile) -> Self {
+    pub(crate) fn for_tile(&self, tile: Tile) -> Self {
         let mut block = self.clone();
         block.u32s("tile_origin", &[tile.x, tile.y]);
         block.u32s("tile_size", &[tile.width, tile.height]);
@@ -217,7 +217,7 @@ impl PushConstants {
         block
     }
 
-    pub fn bytes(&self) -> &[u8] {
+    pub(crate) fn bytes(&self) -> &[u8] {
         &self.bytes
     }
 

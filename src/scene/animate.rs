@@ -12,7 +12,7 @@ use super::{suggest, InvalidValue};
 
 /// The top-level sections whose values may be animated. The others (render
 /// settings, version, output, the animations) fix what a sequence is.
-pub const ANIMATABLE: [&str; 5] = ["camera", "lights", "object", "materials", "shading"];
+pub(crate) const ANIMATABLE: [&str; 5] = ["camera", "lights", "object", "materials", "shading"];
 
 /// One animated value.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -128,7 +128,7 @@ fn parts(path: &str) -> Vec<&str> {
 /// Checks every animation against `document` (the scene file serialized):
 /// the path names a number or an array of numbers there, and the keys are
 /// finite, of that shape and in strictly increasing time.
-pub fn check(animations: &[Animation], document: &Value) -> Result<(), InvalidValue> {
+pub(crate) fn check(animations: &[Animation], document: &Value) -> Result<(), InvalidValue> {
     for (i, animation) in animations.iter().enumerate() {
         let index = i.to_string();
         let at = |key: &[&str], message: String| {
@@ -251,7 +251,7 @@ fn target_shape(document: &Value, path: &str) -> Result<Shape, String> {
 
 /// Sets every animated value of `document` to its value at `time`; the
 /// animations must have passed `check` against it.
-pub fn apply(animations: &[Animation], document: &mut Value, time: f32) {
+pub(crate) fn apply(animations: &[Animation], document: &mut Value, time: f32) {
     for animation in animations {
         let (Some(value), Some(target)) = (
             animation.value_at(time),
@@ -275,7 +275,7 @@ fn target_mut<'a>(document: &'a mut Value, path: &str) -> Option<&'a mut Value> 
 
 /// The animations that could have made the value at `key` what it is:
 /// those animating it, a part of it, or a table holding it.
-pub fn responsible(animations: &[Animation], key: &str) -> Vec<usize> {
+pub(crate) fn responsible(animations: &[Animation], key: &str) -> Vec<usize> {
     let within = |inner: &str, outer: &str| {
         inner == outer
             || inner

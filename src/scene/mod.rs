@@ -22,27 +22,26 @@ use serde::{Deserialize, Serialize};
 
 pub use animate::Animation;
 pub use node::Node;
-pub use projection::CameraMatrices;
 
 use crate::sdf::compile::{self, CompiledScene, UserSource};
 use crate::shader::kernel::{self, camera_header, light_header, material_header, shading_header};
 use crate::shader::{self, Segment};
 
 /// The scene-format version this build reads and writes.
-pub const FORMAT_VERSION: u32 = 1;
+pub(crate) const FORMAT_VERSION: u32 = 1;
 /// Largest width or height accepted; past the device's image limit
 /// (16384 on lavapipe) the image renders through tiles.
-pub const MAX_SIDE: u32 = 65536;
+pub(crate) const MAX_SIDE: u32 = 65536;
 /// Largest pixel count accepted (2 Gpix): renders stream, so memory does
 /// not grow with it, but the EXR does.
-pub const MAX_PIXELS: u64 = 1 << 31;
+pub(crate) const MAX_PIXELS: u64 = 1 << 31;
 /// Largest scene file read: far more than 4096 parameter slots of nodes
 /// need, and a bound on the memory and time a runaway file can take.
 pub const MAX_SCENE_BYTES: u64 = 16 << 20;
 /// Largest user WGSL file read.
-pub const MAX_WGSL_BYTES: u64 = 1 << 20;
+pub(crate) const MAX_WGSL_BYTES: u64 = 1 << 20;
 /// Largest step budget accepted; bounds every ray's loop.
-pub const MAX_STEPS_LIMIT: u32 = 100_000;
+pub(crate) const MAX_STEPS_LIMIT: u32 = 100_000;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -130,7 +129,7 @@ fn white() -> [f32; 3] {
 }
 
 /// Most lights a scene may have.
-pub const MAX_LIGHTS: usize = 64;
+pub(crate) const MAX_LIGHTS: usize = 64;
 
 fn tutorial_lights() -> Vec<Light> {
     vec![Light {
@@ -180,7 +179,7 @@ pub enum Filter {
 }
 
 /// Most samples per pixel accepted.
-pub const MAX_SPP: u32 = 1024;
+pub(crate) const MAX_SPP: u32 = 1024;
 
 /// How the primary ray marches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -225,7 +224,7 @@ impl Tracer {
 /// The over-relaxation factor must stay below this: at 2 a step straight at
 /// a plane lands as far behind it as it started in front, and the march
 /// never converges without falling back.
-pub const MAX_OVER_RELAXATION: f32 = 2.0;
+pub(crate) const MAX_OVER_RELAXATION: f32 = 2.0;
 
 /// Resolution and the march loop's limits.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -307,7 +306,7 @@ pub const DEFAULT_MAX_STEPS: u32 = 256;
 /// The vertical field of view, in degrees, of a `look-at` or `orbit`
 /// camera that does not say: a normal lens (about 43 mm on 35 mm film),
 /// as in the format's examples.
-pub const DEFAULT_FOV: f32 = 45.0;
+pub(crate) const DEFAULT_FOV: f32 = 45.0;
 
 fn default_fov() -> f32 {
     DEFAULT_FOV
@@ -341,7 +340,7 @@ impl Default for RenderSection {
 
 impl RenderSection {
     /// Whether misses are transparent under `shading`'s background.
-    pub fn background_is_transparent(&self, shading: &Shading) -> bool {
+    pub(crate) fn background_is_transparent(&self, shading: &Shading) -> bool {
         self.transparent_background
             .unwrap_or_else(|| shading.background == [0.0; 3] && shading.background_top.is_none())
     }
@@ -468,7 +467,12 @@ impl Camera {
 
     /// The camera's header (`CameraHeader`) for a `width x height` image
     /// at `time`.
-    pub fn slots(&self, width: u32, height: u32, time: f32) -> [[f32; 4]; camera_header::SLOTS] {
+    pub(crate) fn slots(
+        &self,
+        width: u32,
+        height: u32,
+        time: f32,
+    ) -> [[f32; 4]; camera_header::SLOTS] {
         use camera_header as field;
         let aspect = width as f32 / height as f32;
         let mut header = [[0.0; 4]; camera_header::SLOTS];
@@ -735,8 +739,8 @@ pub struct Fog {
 }
 
 /// Most evaluations per shadow ray, and AO taps, accepted.
-pub const MAX_SHADOW_STEPS: u32 = 10_000;
-pub const MAX_AO_TAPS: u32 = 64;
+pub(crate) const MAX_SHADOW_STEPS: u32 = 10_000;
+pub(crate) const MAX_AO_TAPS: u32 = 64;
 
 const SHADOWS_NONE: f32 = kernel::TRACE_SHADOWS_NONE as f32;
 const SHADOWS_HARD: f32 = kernel::TRACE_SHADOWS_HARD as f32;
@@ -922,7 +926,7 @@ pub enum Format {
 
 impl Format {
     /// JSON for a `.json` file, TOML otherwise.
-    pub fn of(path: &Path) -> Self {
+    pub(crate) fn of(path: &Path) -> Self {
         match path.extension().and_then(|e| e.to_str()) {
             Some(ext) if ext.eq_ignore_ascii_case("json") => Format::Json,
             _ => Format::Toml,
@@ -1186,7 +1190,7 @@ impl Scene {
     }
 
     /// The `--set` overrides this scene was made with, as given.
-    pub fn overrides(&self) -> &[String] {
+    pub(crate) fn overrides(&self) -> &[String] {
         &self.origin.overrides
     }
 
@@ -1479,7 +1483,7 @@ impl Scene {
 
     /// The scene at each of `sample_times` (those where it is valid): empty
     /// for a still. Made once per scene file and shared by its frames.
-    pub fn animation_samples(&self) -> &[Scene] {
+    pub(crate) fn animation_samples(&self) -> &[Scene] {
         self.samples.get_or_init(|| {
             self.sample_times()
                 .into_iter()
@@ -1539,7 +1543,7 @@ impl Scene {
     /// by each WGSL file's name and text and then by its `--set`
     /// overrides, as hex: tells renders of different versions of a scene
     /// apart, an edited WGSL file or another override included.
-    pub fn content_hash(&self) -> String {
+    pub(crate) fn content_hash(&self) -> String {
         let mut bytes = self.origin.text.as_bytes().to_vec();
         if let Some((sources, _)) = self.origin.user_code.get() {
             for source in sources {
@@ -1579,7 +1583,7 @@ impl Scene {
     /// scale (tan of half the field of view) / height, x being the same for
     /// square pixels. Orthographic: 0, as its rays do not spread. These are
     /// the cone at the image's centre; off-axis the true cone is narrower.
-    pub fn cone_slope(&self) -> f32 {
+    pub(crate) fn cone_slope(&self) -> f32 {
         let camera = self.compiled.camera_header();
         let (width, height) = (self.width() as f32, self.height() as f32);
         match camera_header::KIND.get(camera) as u32 {

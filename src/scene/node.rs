@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 /// How deep an object tree may nest.
-pub const MAX_DEPTH: usize = 64;
+pub(crate) const MAX_DEPTH: usize = 64;
 
 /// A node of the object tree.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -414,11 +414,11 @@ pub enum Profile {
 
 /// A value in the tree that cannot be used, with the path to it.
 #[derive(Debug, Clone, PartialEq)]
-pub struct NodeError {
+pub(crate) struct NodeError {
     /// Keys and array indices from the node the error is in, e.g.
     /// `["children", "2", "radius"]`.
-    pub path: Vec<String>,
-    pub message: String,
+    pub(crate) path: Vec<String>,
+    pub(crate) message: String,
 }
 
 impl NodeError {
@@ -494,7 +494,7 @@ impl Checker<'_> {
 
 impl Node {
     /// The `type` name, as written in scene files.
-    pub fn kind(&self) -> &'static str {
+    pub(crate) fn kind(&self) -> &'static str {
         match self {
             Node::Sphere { .. } => "sphere",
             Node::Box { .. } => "box",
@@ -544,7 +544,7 @@ impl Node {
     }
 
     /// Child nodes with the key path to each, in evaluation order.
-    pub fn children(&self) -> Vec<(Vec<String>, &Node)> {
+    pub(crate) fn children(&self) -> Vec<(Vec<String>, &Node)> {
         match self {
             Node::Union { children }
             | Node::Intersection { children }
@@ -578,7 +578,7 @@ impl Node {
 
     /// Checks every value of this node and, recursively, of its children.
     /// `path` is this node's key path in the document.
-    pub fn validate(&self, path: &[String]) -> Result<(), NodeError> {
+    pub(crate) fn validate(&self, path: &[String]) -> Result<(), NodeError> {
         if path
             .iter()
             .filter(|k| *k == "child" || *k == "children")
@@ -889,7 +889,7 @@ impl Node {
     }
 
     /// The `center` of a primitive that has one.
-    pub fn center(&self) -> Option<&[f32; 3]> {
+    pub(crate) fn center(&self) -> Option<&[f32; 3]> {
         match self {
             Node::Sphere { center, .. }
             | Node::Box { center, .. }
@@ -915,7 +915,7 @@ impl Node {
     }
 
     /// The user-given name of a primitive.
-    pub fn name(&self) -> Option<&str> {
+    pub(crate) fn name(&self) -> Option<&str> {
         match self {
             Node::Sphere { name, .. }
             | Node::Box { name, .. }
@@ -944,7 +944,7 @@ impl Node {
     }
 
     /// The material a primitive names, if any.
-    pub fn material(&self) -> Option<&str> {
+    pub(crate) fn material(&self) -> Option<&str> {
         match self {
             Node::Sphere { material, .. }
             | Node::Box { material, .. }

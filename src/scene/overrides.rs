@@ -12,10 +12,10 @@ use super::suggest;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Override {
     /// The dotted path, e.g. `object.children.0.radius`.
-    pub key: String,
-    pub value: Value,
+    pub(crate) key: String,
+    pub(crate) value: Value,
     /// `KEY=VALUE` as the user wrote it, for messages and the file header.
-    pub text: String,
+    pub(crate) text: String,
 }
 
 impl std::str::FromStr for Override {
@@ -51,7 +51,7 @@ impl std::str::FromStr for Override {
 /// JSON holds an infinite miss depth) to `value`. A table may gain its last
 /// key (the typed scene then says whether it exists); arrays are indexed
 /// from 0 and do not grow.
-pub fn apply(document: &mut Value, key: &str, value: Value) -> Result<(), String> {
+pub(crate) fn apply(document: &mut Value, key: &str, value: Value) -> Result<(), String> {
     let parts: Vec<&str> = key.split('.').collect();
     let mut target = document;
     for (depth, part) in parts.iter().enumerate() {
@@ -95,7 +95,7 @@ pub fn apply(document: &mut Value, key: &str, value: Value) -> Result<(), String
 
 /// Whether an error about `error_key` may come from overriding `key`: one
 /// holds the other.
-pub fn concerns(key: &str, error_key: &str) -> bool {
+pub(crate) fn concerns(key: &str, error_key: &str) -> bool {
     let within = |inner: &str, outer: &str| {
         inner == outer
             || inner

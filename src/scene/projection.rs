@@ -3,7 +3,7 @@
 //! the camera's parameter slots, so they describe exactly what the kernel
 //! traced, animated cameras included.
 
-use glam::{Mat3, Mat4, Vec3, Vec4};
+use glam::{Mat3, Mat4, Vec4};
 
 use super::Scene;
 use crate::shader::kernel;
@@ -11,22 +11,24 @@ use crate::shader::kernel;
 /// Column-vector matrices (`p' = M * p`); OpenEXR's row-vector `M44f` is
 /// their transpose, which `to_cols_array` writes in its row-major order.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CameraMatrices {
+pub(crate) struct CameraMatrices {
     /// To OpenEXR's camera space: +x right, +y up, +z along the view.
-    pub world_to_camera: Mat4,
+    pub(crate) world_to_camera: Mat4,
     /// To normalized device coordinates after the homogeneous divide: (0, 0)
     /// the display window's top-left corner, (1, 1) its bottom-right.
-    pub world_to_ndc: Mat4,
+    pub(crate) world_to_ndc: Mat4,
     /// OpenEXR's `screenWindowWidth`: the image's width on the plane at
     /// camera-space z = 1 (perspective), or in world units (orthographic).
-    pub screen_window_width: f32,
+    pub(crate) screen_window_width: f32,
     /// OpenEXR's `pixelAspectRatio`: 1 but for the tutorial camera, which
     /// stretches a non-square image (height / width).
-    pub pixel_aspect: f32,
+    pub(crate) pixel_aspect: f32,
 }
 
 impl Scene {
-    pub fn camera_matrices(&self) -> CameraMatrices {
+    /// The matrices of the camera the kernel traces with, read from its
+    /// slots (so at this scene's time and resolution).
+    pub(crate) fn camera_matrices(&self) -> CameraMatrices {
         use kernel::camera_header as field;
         let camera = self.compiled.camera_header();
         let kind = field::KIND.get(camera) as u32;
@@ -78,17 +80,18 @@ impl Scene {
     }
 }
 
-impl CameraMatrices {
-    /// Where `p` lands in NDC (x right, y down, both in [0, 1] on screen).
-    pub fn project(&self, p: Vec3) -> glam::Vec2 {
-        let h = self.world_to_ndc * p.extend(1.0);
-        glam::Vec2::new(h.x / h.w, h.y / h.w)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::Vec3;
+
+    impl CameraMatrices {
+        /// Where `p` lands in NDC (x right, y down, both in [0, 1] on screen).
+        fn project(&self, p: Vec3) -> glam::Vec2 {
+            let h = self.world_to_ndc * p.extend(1.0);
+            glam::Vec2::new(h.x / h.w, h.y / h.w)
+        }
+    }
 
     fn scene(camera: &str, width: u32, height: u32) -> Scene {
         Scene::parse(

@@ -26,6 +26,8 @@ use crate::vk::{
 /// Why a render failed.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
+    /// A Vulkan call failed: out of device memory, a lost device, a tile
+    /// past `RenderOptions::timeout`, or a limit the device cannot meet.
     #[error(transparent)]
     Vulkan(#[from] VkError),
     /// The scene's kernel did not compile. For user WGSL this is the user's
@@ -40,7 +42,13 @@ pub enum RenderError {
          the cut rays as misses: lower render.max_steps, render.spp or \
          shading.shadows.max_steps, or render on a GPU"
     )]
-    LoopLimit { bound: u64, device: String },
+    LoopLimit {
+        /// The most loop iterations one invocation of the scene may run
+        /// ([`loop_iterations_bound`]).
+        bound: u64,
+        /// The device's name, as the driver reports it.
+        device: String,
+    },
     /// A user's kernel (`RenderOptions::kernel`) declares another interface
     /// than the renderer binds; the sentence names its file and the first
     /// difference.
@@ -48,7 +56,12 @@ pub enum RenderError {
     Interface(String),
     /// A stop was requested (SIGINT or SIGTERM) before the tile `done + 1`.
     #[error("interrupted after {done} of {total} tiles")]
-    Interrupted { done: usize, total: usize },
+    Interrupted {
+        /// Tiles finished before the stop.
+        done: usize,
+        /// Tiles of the whole render.
+        total: usize,
+    },
 }
 
 pub use kernel::{check_interface, written_aovs, UserKernel};
@@ -172,6 +185,8 @@ pub fn loop_iterations_bound(scene: &Scene) -> u64 {
 /// The most bytes of AOVs one row of tiles (one band) may hold.
 pub const BAND_BYTES: u64 = 96 * 1024 * 1024;
 
+/// How a [`Renderer`] tiles, bounds and compiles its renders; the
+/// defaults suit both lavapipe and a GPU.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RenderOptions {
     /// The largest tile; each tile is one dispatch. `None` picks one by
@@ -236,13 +251,18 @@ pub struct RenderTimings {
     pub readback: Duration,
     /// Wall time of the whole render call.
     pub total: Duration,
+    /// Tiles dispatched (one dispatch each).
     pub tiles: usize,
 }
 
+/// A finished render: its pixels and what making them took.
 #[derive(Debug)]
 pub struct Rendered {
+    /// The requested AOVs of every pixel traced.
     pub frame: Frame,
+    /// GPU, readback and wall time, summed over the tiles.
     pub timings: RenderTimings,
+    /// Which kernel traced it, and its compile time if it was compiled now.
     pub kernel: KernelReport,
     /// Over every primary ray, whichever AOVs were requested.
     pub summary: TraceSummary,
@@ -339,6 +359,9 @@ pub(crate) struct Traced {
     pub(crate) summary: TraceSummary,
 }
 
+/// Traces scenes on one Vulkan device. It keeps what renders share: the
+/// compiled kernels (by scene structure, so new values of the same scene
+/// reuse one) and the tile buffers, which grow to the largest tile seen.
 pub struct Renderer {
     // Field order is drop order: everything made from the device goes first.
     tiles: Option<TileResources>,
@@ -354,6 +377,9 @@ pub struct Renderer {
 }
 
 impl Renderer {
+    /// A renderer on `device`; compiles nothing yet. Fails with
+    /// [`VkError::Unsupported`] for a tile of zero width or height, or with
+    /// the driver's error if the pipeline layout cannot be made.
     pub fn new(device: Arc<Device>, options: RenderOptions) -> Result<Self, VkError> {
         if options.tile.is_some_and(|t| t.width == 0 || t.height == 0) {
             return Err(VkError::Unsupported("tile size must be at least 1".into()));
@@ -561,6 +587,7 @@ impl Renderer {
         self.options.kernel = kernel;
     }
 
+    /// The device it renders on.
     pub fn device(&self) -> &Arc<Device> {
         &self.device
     }

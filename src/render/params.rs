@@ -12,20 +12,27 @@ pub(crate) fn strata_columns(spp: u32) -> u32 {
 /// A tile of the image: origin and size in pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Tile {
+    /// Column of its left edge, from the image's left.
     pub x: u32,
+    /// Row of its top edge, from the image's top (row 0).
     pub y: u32,
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
 }
 
 /// The largest tile, in pixels; each tile is one dispatch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct TileSize {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
 }
 
 impl TileSize {
+    /// A `side x side` tile.
     pub const fn square(side: u32) -> Self {
         Self {
             width: side,

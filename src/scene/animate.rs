@@ -22,6 +22,7 @@ pub struct Animation {
     pub path: String,
     /// `[time_seconds, value]` pairs, strictly increasing in time.
     pub keys: Vec<Key>,
+    /// How values between keys are found; linear unless the file says.
     #[serde(default)]
     pub interpolation: Interpolation,
 }
@@ -35,7 +36,9 @@ pub struct Key(pub f32, pub KeyValue);
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged, expecting = "a number or an array of numbers")]
 pub enum KeyValue {
+    /// A number, for a path that names one (`camera.fov`).
     Number(f32),
+    /// As many numbers as the array the path names (`camera.position`).
     Array(Vec<f32>),
 }
 

@@ -43,30 +43,41 @@ pub(crate) const MAX_WGSL_BYTES: u64 = 1 << 20;
 /// Largest step budget accepted; bounds every ray's loop.
 pub(crate) const MAX_STEPS_LIMIT: u32 = 100_000;
 
+/// A scene file as written (docs/scene-format.md), before validation:
+/// every section but `version` and `object` may be left out.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SceneFile {
+    /// The format version the file is written in; this build reads 1.
     pub version: u32,
+    /// `[render]`: resolution, the march's limits, sampling and the tracer.
     #[serde(default)]
     pub render: RenderSection,
+    /// `[camera]`; absent, the tutorial's camera at (0, 0, -5).
     #[serde(default)]
     pub camera: Camera,
+    /// `[shading]`: the shading model, colours, normals and optional passes.
     #[serde(default)]
     pub shading: Shading,
+    /// `[output]`: how the beauty PNG encodes the linear values.
     #[serde(default)]
     pub output: OutputSection,
     /// Named materials that primitives refer to with `material = "NAME"`.
     #[serde(default)]
     pub materials: std::collections::BTreeMap<String, Material>,
-    /// Point lights; absent, the tutorial's one light at (2, -5, 3).
+    /// `[[lights]]`, at most 64; absent, the tutorial's one point light at
+    /// (2, -5, 3).
     #[serde(default = "tutorial_lights")]
     pub lights: Vec<Light>,
+    /// `[object]`: the root of the object tree, whose distance field is
+    /// the scene's.
     pub object: Node,
     /// Keyframed values; `Scene::at_time` evaluates them.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub animate: Vec<Animation>,
 }
 
+/// `[materials.NAME]`: a surface that primitives name with `material = "NAME"`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Material {
@@ -95,6 +106,7 @@ impl Material {
     }
 }
 
+/// A light's `type`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum LightKind {
@@ -106,9 +118,12 @@ pub enum LightKind {
     Directional,
 }
 
+/// One `[[lights]]` entry: a point light needs a `position`, a
+/// directional one a `direction`, and neither may have the other.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Light {
+    /// `type`: `"point"` (the default) or `"directional"`.
     #[serde(rename = "type", default)]
     pub kind: LightKind,
     /// Where a point light is.
@@ -120,6 +135,8 @@ pub struct Light {
     /// Linear colour, multiplied by `intensity`.
     #[serde(default = "white")]
     pub color: [f32; 3],
+    /// Scale of `color`, at least 0 (1 by default); a point light's falls
+    /// off with the inverse square of the distance in the `lit` model.
     #[serde(default = "one")]
     pub intensity: f32,
 }
@@ -226,11 +243,14 @@ impl Tracer {
 /// never converges without falling back.
 pub(crate) const MAX_OVER_RELAXATION: f32 = 2.0;
 
-/// Resolution and the march loop's limits.
+/// `[render]`: resolution, the march loop's limits, sampling and the tracer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RenderSection {
+    /// Image width in pixels, 1 to 65536 (720 by default).
     pub width: u32,
+    /// Image height in pixels, 1 to 65536 (720 by default); at most 2^31
+    /// pixels in all.
     pub height: u32,
     /// Iterations of the march loop, i.e. SDF evaluations per primary ray at most.
     pub max_steps: u32,
@@ -346,6 +366,8 @@ impl RenderSection {
     }
 }
 
+/// `[camera]`, chosen by its `type`. Positions are world coordinates
+/// (right-handed, +y up); angles are degrees.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Camera {
@@ -354,30 +376,41 @@ pub enum Camera {
     /// normalized unless `normalize` is true: then `t` is a world distance
     /// and steps cannot overshoot off-axis.
     Tutorial {
+        /// The rays' origin `ro`; (0, 0, -5) by default.
         #[serde(default = "tutorial_camera_position")]
         position: [f32; 3],
+        /// The z of `rd`, above 0 (1 by default): larger is a narrower view.
         #[serde(default = "one")]
         image_plane: f32,
+        /// Whether `rd` is normalized (false by default, as in the tutorial).
         #[serde(default)]
         normalize: bool,
     },
     /// A pinhole camera at `position` looking at `target`, `fov` degrees
     /// vertically, aspect-correct for any resolution.
     LookAt {
+        /// Where the camera is.
         position: [f32; 3],
+        /// The point at the image's centre; not the position.
         target: [f32; 3],
+        /// Which way is up in the image; +y by default, not along the view.
         #[serde(default = "y_up")]
         up: [f32; 3],
+        /// Vertical field of view in degrees, in (0, 180); 45 by default.
         #[serde(default = "default_fov")]
         fov: f32,
     },
     /// Parallel rays along the view direction; `height` world units fill the
     /// image vertically.
     Orthographic {
+        /// Where the image plane's centre is.
         position: [f32; 3],
+        /// A point along the view direction; not the position.
         target: [f32; 3],
+        /// Which way is up in the image; +y by default, not along the view.
         #[serde(default = "y_up")]
         up: [f32; 3],
+        /// World units the image spans vertically, above 0.
         height: f32,
     },
     /// A look-at camera circling `target` at `radius`, `elevation` degrees
@@ -385,15 +418,23 @@ pub enum Camera {
     /// `period` seconds (a negative period turns the other way); see
     /// `Camera::at_time` for the angle convention.
     Orbit {
+        /// The point circled and looked at.
         target: [f32; 3],
+        /// Distance from the target, above 0.
         radius: f32,
+        /// Degrees above the target's horizontal plane, in (-90, 90); 0 by
+        /// default.
         #[serde(default)]
         elevation: f32,
+        /// Vertical field of view in degrees, as for `look-at`; 45 by default.
         #[serde(default = "default_fov")]
         fov: f32,
+        /// The axis circled around; +y by default.
         #[serde(default = "y_up")]
         up: [f32; 3],
+        /// Seconds per revolution, not 0; a negative period turns the other way.
         period: f32,
+        /// The angle in degrees at time 0 (0, the default, looks from -z).
         #[serde(default)]
         start_angle: f32,
     },
@@ -630,6 +671,7 @@ impl Default for Camera {
     }
 }
 
+/// `shading.model`: how a hit is coloured.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ShadingModel {
@@ -646,9 +688,12 @@ pub enum ShadingModel {
     Lit,
 }
 
+/// `[shading]`: how hits and misses are coloured. Colours are linear RGB,
+/// each channel at least 0.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Shading {
+    /// The shading model; `"tutorial-diffuse"` by default.
     pub model: ShadingModel,
     /// The albedo of primitives that name no material.
     pub color: [f32; 3],
@@ -674,6 +719,7 @@ pub struct Shading {
     pub fog: Option<Fog>,
 }
 
+/// `shadows.mode`: how a shadow ray's result becomes visibility.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum ShadowMode {
@@ -684,9 +730,12 @@ pub enum ShadowMode {
     Soft,
 }
 
+/// `[shading.shadows]` (the `lit` model only): a shadow ray from each hit
+/// towards each light.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Shadows {
+    /// Hard or soft (the default) shadows.
     pub mode: ShadowMode,
     /// The penumbra's `k`: larger is sharper.
     pub sharpness: f32,
@@ -710,11 +759,14 @@ impl Default for Shadows {
     }
 }
 
+/// `[shading.ao]` (the `lit` model only): ambient occlusion from the
+/// field's values along the normal.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AmbientOcclusion {
     /// Evaluations along the normal, evenly spaced up to `radius`.
     pub taps: u32,
+    /// How far along the normal the last tap is, above 0.
     pub radius: f32,
     /// 1 makes a fully enclosed point black.
     pub strength: f32,
@@ -730,9 +782,12 @@ impl Default for AmbientOcclusion {
     }
 }
 
+/// `[shading.fog]`: hits blend towards `color` with their distance from
+/// the ray's origin; misses keep the background.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Fog {
+    /// The colour a hit infinitely far away takes.
     pub color: [f32; 3],
     /// Per world unit: a hit at distance d keeps `exp(-density * d)` of its colour.
     pub density: f32,
@@ -850,12 +905,16 @@ pub enum ToneMap {
     Aces,
 }
 
+/// `[output]`: how the beauty PNG is made from the linear beauty (the EXR
+/// stays scene-linear).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSection {
+    /// The beauty PNG's transfer curve; sRGB by default.
     pub png_transfer: PngTransfer,
     /// Stops: the PNG's values are multiplied by 2^exposure before the tone map.
     pub exposure: f32,
+    /// The beauty PNG's tone curve; none (clipped at 1) by default.
     pub tone_map: ToneMap,
 }
 
@@ -893,11 +952,17 @@ struct Origin {
 /// Why a scene could not be used, with where in which file.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub struct SceneError {
+    /// The file the error is in (a scene or WGSL file), or `--set KEY=VALUE`
+    /// for an override.
     pub source_name: String,
+    /// 1-based line, where known: not for overrides, for values of a JSON
+    /// file that parse but fail validation, or for the file as a whole.
     pub line: Option<usize>,
+    /// 1-based column on that line, in characters.
     pub column: Option<usize>,
     /// The dotted key path, e.g. `object.child.radius`.
     pub key: Option<String>,
+    /// What is wrong, with the nearest valid name for a misspelt one.
     pub message: String,
 }
 
@@ -920,7 +985,9 @@ impl fmt::Display for SceneError {
 /// The syntax a scene file is written in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
+    /// TOML, the format's own syntax.
     Toml,
+    /// JSON with the same structure (the extension `.json`).
     Json,
 }
 
@@ -1648,10 +1715,12 @@ impl Scene {
         None
     }
 
+    /// Image width in pixels.
     pub fn width(&self) -> u32 {
         self.file.render.width
     }
 
+    /// Image height in pixels.
     pub fn height(&self) -> u32 {
         self.file.render.height
     }
@@ -1680,7 +1749,10 @@ fn first_non_finite(value: &toml::Value, path: &mut Vec<String>) -> Option<Vec<S
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{}: {message}", key.join("."))]
 pub struct InvalidValue {
+    /// The value's key path, one entry per key or array index, e.g.
+    /// `["render", "spp"]`.
     pub key: Vec<String>,
+    /// What is wrong with it and what would be accepted.
     pub message: String,
 }
 

@@ -12,355 +12,526 @@ pub(crate) const MAX_DEPTH: usize = 64;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Node {
+    /// A sphere.
     Sphere {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Radius, above 0.
         radius: f32,
     },
+    /// An axis-aligned box.
     Box {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Full extents along x, y and z, each above 0.
         size: [f32; 3],
     },
+    /// A box with rounded edges and corners, within its size.
     RoundBox {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Full extents along x, y and z, each above 0, rounding included.
         size: [f32; 3],
+        /// Radius of the rounded edges, above 0 and at most half the smallest size.
         radius: f32,
     },
+    /// The edges of a box: twelve square bars.
     BoxFrame {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Full extents along x, y and z, each above 0.
         size: [f32; 3],
+        /// Half a bar's width, above 0.
         thickness: f32,
     },
     /// A ring in the xz plane.
     Torus {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// From the centre to the middle of the tube, above 0.
         major_radius: f32,
+        /// The tube's radius, above 0.
         minor_radius: f32,
     },
     /// A torus cut to an arc of `angle` degrees, symmetric about +y.
     CappedTorus {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Degrees of arc kept, in (0, 360], centred on +y.
         angle: f32,
+        /// From the centre to the middle of the tube, above 0.
         major_radius: f32,
+        /// The tube's radius, above 0.
         minor_radius: f32,
     },
     /// A chain link: a torus stretched by `length` along y.
     Link {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Length of the straight parts, along y, at least 0.
         length: f32,
+        /// From each end's centre to the middle of the tube, above 0.
         major_radius: f32,
+        /// The tube's radius, above 0.
         minor_radius: f32,
     },
     /// An infinite cylinder along y.
     Cylinder {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Radius, above 0.
         radius: f32,
     },
+    /// A cylinder along y with flat ends.
     CappedCylinder {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Radius, above 0.
         radius: f32,
+        /// Full height along y, above 0.
         height: f32,
     },
+    /// A capped cylinder along y with rounded rims.
     RoundedCylinder {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Radius, above 0, rounding included.
         radius: f32,
+        /// Radius of the rounded rims, at least 0, inside the radius and height.
         rounding: f32,
+        /// Full height along y, above 0, rounding included.
         height: f32,
     },
     /// A cone with its tip at the centre, opening downwards (-y) at
     /// `angle` degrees from its axis, `height` tall.
     Cone {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Degrees between the axis and the side, in (0, 90).
         angle: f32,
+        /// From the tip to the base, above 0.
         height: f32,
     },
+    /// A cone cut to a frustum along y, flat at both ends.
     CappedCone {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Full height along y, above 0.
         height: f32,
+        /// Radius at y = -height/2, at least 0.
         bottom_radius: f32,
+        /// Radius at y = +height/2, at least 0; not both radii 0.
         top_radius: f32,
     },
+    /// A segment from `a` to `b` grown by `radius`; it has no `center`.
     Capsule {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// One end of the segment at the capsule's core.
         a: [f32; 3],
+        /// The other end.
         b: [f32; 3],
+        /// Distance from the segment to the surface, above 0.
         radius: f32,
     },
     /// The half-space `dot(p, normal) + offset <= 0`.
     Plane {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Points out of the solid side; any non-zero length (normalised).
         normal: [f32; 3],
+        /// The solid is `dot(p, n) + offset <= 0`, `n` the unit normal; 0 by default.
         #[serde(default)]
         offset: f32,
     },
     /// A hexagonal prism along z.
     HexPrism {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// From the axis to the middle of a side, above 0.
         radius: f32,
+        /// Full length along z, above 0.
         height: f32,
     },
     /// A triangular prism along z (a distance bound).
     TriPrism {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Circumradius of the triangle, above 0.
         radius: f32,
+        /// Full length along z, above 0.
         height: f32,
     },
+    /// A regular octahedron, its corners on the axes.
     Octahedron {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// From the centre to each corner, above 0.
         size: f32,
     },
     /// A pyramid on a square base of side 1 in the xz plane at the centre.
     Pyramid {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// From the base to the apex, above 0.
         height: f32,
     },
     /// An ellipsoid (a distance bound).
     Ellipsoid {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Semi-axes along x, y and z, each above 0.
         radii: [f32; 3],
     },
     /// A 2D profile in the (r, y) half-plane revolved around the y axis,
     /// `offset` out from it.
     Revolve {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Distance of the profile's origin from the y axis, at least 0; 0 by default.
         #[serde(default)]
         offset: f32,
+        /// The 2D shape revolved, in the (r, y) half-plane.
         profile: Profile,
     },
     /// A 2D profile in the xy plane extruded along z, `depth` deep.
     Extrude {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// Where its centre is; the origin by default.
         #[serde(default)]
         center: [f32; 3],
+        /// Full length along z, above 0.
         depth: f32,
+        /// The 2D shape extruded, in the xy plane.
         profile: Profile,
     },
     /// A distance from the user's own WGSL function `fn NAME(p: vec3<f32>) -> f32`.
     Wgsl {
+        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
         #[serde(default)]
         name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
         #[serde(default)]
         material: Option<String>,
+        /// The WGSL file defining the function, relative to the scene file.
         file: String,
+        /// The function called, `fn NAME(p: vec3<f32>) -> f32`; not a reserved prefix.
         function: String,
         /// The function's Lipschitz bound, if it is not a true distance.
         #[serde(default = "one")]
         lipschitz: f32,
     },
 
+    /// Inside any child: the nearest surface wins.
     Union {
+        /// The nodes combined, at least one.
         children: Vec<Node>,
     },
+    /// Inside every child.
     Intersection {
+        /// The nodes combined, at least one.
         children: Vec<Node>,
     },
     /// The first child minus every other child.
     Subtraction {
+        /// The nodes combined, at least one.
         children: Vec<Node>,
     },
     /// Inside exactly one of the children.
     Xor {
+        /// The nodes combined, at least one.
         children: Vec<Node>,
     },
+    /// A union whose seams blend, by a polynomial smooth minimum.
     SmoothUnion {
+        /// Blend radius, above 0: how far from the seam the surfaces blend.
         radius: f32,
+        /// The nodes combined, at least one.
         children: Vec<Node>,
     },
+    /// An intersection whose seams blend.
     SmoothIntersection {
+        /// Blend radius, above 0.
         radius: f32,
+        /// The nodes combined, at least one.
         children: Vec<Node>,
     },
+    /// A subtraction whose seams blend.
     SmoothSubtraction {
+        /// Blend radius, above 0.
         radius: f32,
+        /// The nodes combined, at least one.
         children: Vec<Node>,
     },
+    /// A union with a 45-degree chamfer along its seams.
     ChamferUnion {
+        /// Chamfer size, above 0: a 45-degree bevel along the seam.
         radius: f32,
+        /// The nodes combined, at least one.
         children: Vec<Node>,
     },
+    /// An intersection with a 45-degree chamfer along its seams.
     ChamferIntersection {
+        /// Chamfer size, above 0.
         radius: f32,
+        /// The nodes combined, at least one.
         children: Vec<Node>,
     },
+    /// A subtraction with a 45-degree chamfer along its seams.
     ChamferSubtraction {
+        /// Chamfer size, above 0.
         radius: f32,
+        /// The nodes combined, at least one.
         children: Vec<Node>,
     },
     /// Inflates the child by `radius`.
     Round {
+        /// How far the surface moves out, above 0.
         radius: f32,
+        /// The node it modifies.
         child: Box<Node>,
     },
     /// Hollows the child into a shell `thickness` thick (nestable).
     Onion {
+        /// The shell's thickness, above 0.
         thickness: f32,
+        /// The node it modifies.
         child: Box<Node>,
     },
     /// Stretches the child by `length` along each axis, keeping its ends.
     Elongate {
+        /// Length inserted along x, y and z, each at least 0.
         length: [f32; 3],
+        /// The node it modifies.
         child: Box<Node>,
     },
+    /// Moves the child by `offset`.
     Translate {
+        /// How far the child moves.
         offset: [f32; 3],
+        /// The node it modifies.
         child: Box<Node>,
     },
     /// Euler angles in degrees (`euler`, applied x then y then z), or an
     /// `axis` and an `angle` in degrees.
     Rotate {
+        /// Angles in degrees about x, then y, then z; not with `axis`.
         #[serde(default)]
         euler: Option<[f32; 3]>,
+        /// The axis to turn about (any non-zero length), with `angle`.
         #[serde(default)]
         axis: Option<[f32; 3]>,
+        /// Degrees about `axis`.
         #[serde(default)]
         angle: Option<f32>,
+        /// The node it modifies.
         child: Box<Node>,
     },
     /// Uniform (a number, exact) or non-uniform (three numbers, a bound) scale.
     Scale {
+        /// A number (exact) or three, one per axis (a bound); each above 0.
         factor: ScaleFactor,
+        /// The node it modifies.
         child: Box<Node>,
     },
     /// Copies of the child every `period` (0 on an axis: no repetition there),
     /// infinitely or `count` times on each side of the original.
     Repeat {
+        /// Spacing of the copies along x, y and z, at least 0; 0: none on that axis.
         period: [f32; 3],
+        /// Copies on each side of the original per axis; absent, infinitely many.
         #[serde(default)]
         count: Option<[u32; 3]>,
+        /// The node it modifies.
         child: Box<Node>,
     },
     /// Mirrors the child about the planes x = 0, y = 0, z = 0 named in `axes`.
     Mirror {
+        /// Some of `x`, `y` and `z`, e.g. `"xz"`.
         axes: String,
+        /// The node it modifies.
         child: Box<Node>,
     },
     /// `count` copies of the child around the y axis.
     PolarRepeat {
+        /// Copies around the circle, 1 to 10000.
         count: u32,
+        /// The node it modifies.
         child: Box<Node>,
     },
     /// Twists the child around y by `rate` degrees per unit of height. The
     /// distance bound assumes the child lies within `extent` of the axis.
     Twist {
+        /// Degrees of twist per unit of y.
         rate: f32,
+        /// How far from the y axis the child reaches, above 0; 1 by default.
         #[serde(default = "one")]
         extent: f32,
+        /// The node it modifies.
         child: Box<Node>,
     },
     /// Bends the child in the xy plane by `rate` degrees per unit along x. The
     /// distance bound assumes the child lies within `extent` of the origin.
     Bend {
+        /// Degrees of bend per unit of x.
         rate: f32,
+        /// How far from the origin the child reaches, above 0; 1 by default.
         #[serde(default = "one")]
         extent: f32,
+        /// The node it modifies.
         child: Box<Node>,
     },
     /// Adds a displacement field to the child's distance.
     Displace {
+        /// The displacement field.
         pattern: DisplacePattern,
+        /// Spatial frequency of the pattern, per world unit.
         frequency: f32,
+        /// Scale of the displacement, in world units (any sign).
         amplitude: f32,
         /// fBm octaves (the `fbm` pattern only).
         #[serde(default)]
         octaves: Option<u32>,
+        /// The node it modifies.
         child: Box<Node>,
     },
 }
@@ -369,6 +540,7 @@ fn one() -> f32 {
     1.0
 }
 
+/// `displace`'s `pattern`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum DisplacePattern {
@@ -378,10 +550,13 @@ pub enum DisplacePattern {
     Fbm,
 }
 
+/// `scale`'s `factor`: one number or three.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum ScaleFactor {
+    /// The same factor on every axis: the distance stays exact.
     Uniform(f32),
+    /// A factor per axis: the distance is divided by the smallest, a bound.
     PerAxis([f32; 3]),
 }
 
@@ -389,25 +564,38 @@ pub enum ScaleFactor {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Profile {
+    /// A disc.
     Circle {
+        /// Where its centre is in the profile's plane; the origin by default.
         #[serde(default)]
         center: [f32; 2],
+        /// Radius, above 0.
         radius: f32,
     },
+    /// An axis-aligned rectangle.
     Rect {
+        /// Where its centre is in the profile's plane; the origin by default.
         #[serde(default)]
         center: [f32; 2],
+        /// Full extents along the plane's two axes, each above 0.
         size: [f32; 2],
     },
+    /// A rectangle with rounded corners, within its size.
     RoundedRect {
+        /// Where its centre is in the profile's plane; the origin by default.
         #[serde(default)]
         center: [f32; 2],
+        /// Full extents along the plane's two axes, each above 0.
         size: [f32; 2],
+        /// Radius of the corners, above 0 and at most half the smaller size.
         radius: f32,
     },
+    /// A regular hexagon.
     Hexagon {
+        /// Where its centre is in the profile's plane; the origin by default.
         #[serde(default)]
         center: [f32; 2],
+        /// From its centre to the middle of a side, above 0.
         radius: f32,
     },
 }

@@ -14,7 +14,8 @@ pub(crate) const MAX_DEPTH: usize = 64;
 pub enum Node {
     /// A sphere.
     Sphere {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -28,7 +29,8 @@ pub enum Node {
     },
     /// An axis-aligned box.
     Box {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -42,7 +44,8 @@ pub enum Node {
     },
     /// A box with rounded edges and corners, within its size.
     RoundBox {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -58,7 +61,8 @@ pub enum Node {
     },
     /// The edges of a box: twelve square bars.
     BoxFrame {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -74,7 +78,8 @@ pub enum Node {
     },
     /// A ring in the xz plane.
     Torus {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -90,7 +95,8 @@ pub enum Node {
     },
     /// A torus cut to an arc of `angle` degrees, symmetric about +y.
     CappedTorus {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -108,7 +114,8 @@ pub enum Node {
     },
     /// A chain link: a torus stretched by `length` along y.
     Link {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -126,7 +133,8 @@ pub enum Node {
     },
     /// An infinite cylinder along y.
     Cylinder {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -140,7 +148,8 @@ pub enum Node {
     },
     /// A cylinder along y with flat ends.
     CappedCylinder {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -156,7 +165,8 @@ pub enum Node {
     },
     /// A capped cylinder along y with rounded rims.
     RoundedCylinder {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -175,7 +185,8 @@ pub enum Node {
     /// A cone with its tip at the centre, opening downwards (-y) at
     /// `angle` degrees from its axis, `height` tall.
     Cone {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -191,7 +202,8 @@ pub enum Node {
     },
     /// A cone cut to a frustum along y, flat at both ends.
     CappedCone {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -209,7 +221,8 @@ pub enum Node {
     },
     /// A segment from `a` to `b` grown by `radius`; it has no `center`.
     Capsule {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -224,7 +237,8 @@ pub enum Node {
     },
     /// The half-space `dot(p, normal) + offset <= 0`.
     Plane {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -238,7 +252,8 @@ pub enum Node {
     },
     /// A hexagonal prism along z.
     HexPrism {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -254,7 +269,8 @@ pub enum Node {
     },
     /// A triangular prism along z (a distance bound).
     TriPrism {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -270,7 +286,8 @@ pub enum Node {
     },
     /// A regular octahedron, its corners on the axes.
     Octahedron {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -284,7 +301,8 @@ pub enum Node {
     },
     /// A pyramid on a square base of side 1 in the xz plane at the centre.
     Pyramid {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -298,7 +316,8 @@ pub enum Node {
     },
     /// An ellipsoid (a distance bound).
     Ellipsoid {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -313,7 +332,8 @@ pub enum Node {
     /// A 2D profile in the (r, y) half-plane revolved around the y axis,
     /// `offset` out from it.
     Revolve {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -330,7 +350,8 @@ pub enum Node {
     },
     /// A 2D profile in the xy plane extruded along z, `depth` deep.
     Extrude {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -346,7 +367,8 @@ pub enum Node {
     },
     /// A distance from the user's own WGSL function `fn NAME(p: vec3<f32>) -> f32`.
     Wgsl {
-        /// Its object name in the cryptomatte manifest; absent, `<type><id>`.
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
         #[serde(default)]
         name: Option<String>,
         /// The `[materials.NAME]` it is made of; absent, `shading.color`.
@@ -354,7 +376,8 @@ pub enum Node {
         material: Option<String>,
         /// The WGSL file defining the function, relative to the scene file.
         file: String,
-        /// The function called, `fn NAME(p: vec3<f32>) -> f32`; not a reserved prefix.
+        /// The function called, `fn NAME(p: vec3<f32>) -> f32`, its name free of
+        /// vkmarch's reserved prefixes (`sd_`, `sd2_`, `op_`, `dom_`, `noise_`, `vkm_`).
         function: String,
         /// The function's Lipschitz bound, if it is not a true distance.
         #[serde(default = "one")]

@@ -22,52 +22,62 @@ use serde::{Deserialize, Serialize};
 
 pub use animate::Animation;
 pub use node::Node;
-pub use projection::CameraMatrices;
 
 use crate::sdf::compile::{self, CompiledScene, UserSource};
 use crate::shader::kernel::{self, camera_header, light_header, material_header, shading_header};
 use crate::shader::{self, Segment};
 
 /// The scene-format version this build reads and writes.
-pub const FORMAT_VERSION: u32 = 1;
+pub(crate) const FORMAT_VERSION: u32 = 1;
 /// Largest width or height accepted; past the device's image limit
 /// (16384 on lavapipe) the image renders through tiles.
-pub const MAX_SIDE: u32 = 65536;
+pub(crate) const MAX_SIDE: u32 = 65536;
 /// Largest pixel count accepted (2 Gpix): renders stream, so memory does
 /// not grow with it, but the EXR does.
-pub const MAX_PIXELS: u64 = 1 << 31;
+pub(crate) const MAX_PIXELS: u64 = 1 << 31;
 /// Largest scene file read: far more than 4096 parameter slots of nodes
 /// need, and a bound on the memory and time a runaway file can take.
 pub const MAX_SCENE_BYTES: u64 = 16 << 20;
 /// Largest user WGSL file read.
-pub const MAX_WGSL_BYTES: u64 = 1 << 20;
+pub(crate) const MAX_WGSL_BYTES: u64 = 1 << 20;
 /// Largest step budget accepted; bounds every ray's loop.
-pub const MAX_STEPS_LIMIT: u32 = 100_000;
+pub(crate) const MAX_STEPS_LIMIT: u32 = 100_000;
 
+/// A scene file as written (docs/scene-format.md), before validation:
+/// every section but `version` and `object` may be left out.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SceneFile {
+    /// The format version the file is written in; this build reads 1.
     pub version: u32,
+    /// `[render]`: resolution, the march's limits, sampling and the tracer.
     #[serde(default)]
     pub render: RenderSection,
+    /// `[camera]`; absent, the tutorial's camera at (0, 0, -5).
     #[serde(default)]
     pub camera: Camera,
+    /// `[shading]`: the shading model, colours, normals and optional passes.
     #[serde(default)]
     pub shading: Shading,
+    /// `[output]`: how the beauty PNG encodes the linear values.
     #[serde(default)]
     pub output: OutputSection,
     /// Named materials that primitives refer to with `material = "NAME"`.
     #[serde(default)]
     pub materials: std::collections::BTreeMap<String, Material>,
-    /// Point lights; absent, the tutorial's one light at (2, -5, 3).
+    /// `[[lights]]`, at most 64; absent, the tutorial's one point light at
+    /// (2, -5, 3).
     #[serde(default = "tutorial_lights")]
     pub lights: Vec<Light>,
+    /// `[object]`: the root of the object tree, whose distance field is
+    /// the scene's.
     pub object: Node,
     /// Keyframed values; `Scene::at_time` evaluates them.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub animate: Vec<Animation>,
 }
 
+/// `[materials.NAME]`: a surface that primitives name with `material = "NAME"`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Material {
@@ -96,6 +106,7 @@ impl Material {
     }
 }
 
+/// A light's `type`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum LightKind {
@@ -107,9 +118,12 @@ pub enum LightKind {
     Directional,
 }
 
+/// One `[[lights]]` entry: a point light needs a `position`, a
+/// directional one a `direction`, and neither may have the other.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Light {
+    /// `type`: `"point"` (the default) or `"directional"`.
     #[serde(rename = "type", default)]
     pub kind: LightKind,
     /// Where a point light is.
@@ -121,6 +135,8 @@ pub struct Light {
     /// Linear colour, multiplied by `intensity`.
     #[serde(default = "white")]
     pub color: [f32; 3],
+    /// Scale of `color`, at least 0 (1 by default); a point light's falls
+    /// off with the inverse square of the distance in the `lit` model.
     #[serde(default = "one")]
     pub intensity: f32,
 }
@@ -130,7 +146,7 @@ fn white() -> [f32; 3] {
 }
 
 /// Most lights a scene may have.
-pub const MAX_LIGHTS: usize = 64;
+pub(crate) const MAX_LIGHTS: usize = 64;
 
 fn tutorial_lights() -> Vec<Light> {
     vec![Light {
@@ -180,7 +196,7 @@ pub enum Filter {
 }
 
 /// Most samples per pixel accepted.
-pub const MAX_SPP: u32 = 1024;
+pub(crate) const MAX_SPP: u32 = 1024;
 
 /// How the primary ray marches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -225,13 +241,16 @@ impl Tracer {
 /// The over-relaxation factor must stay below this: at 2 a step straight at
 /// a plane lands as far behind it as it started in front, and the march
 /// never converges without falling back.
-pub const MAX_OVER_RELAXATION: f32 = 2.0;
+pub(crate) const MAX_OVER_RELAXATION: f32 = 2.0;
 
-/// Resolution and the march loop's limits.
+/// `[render]`: resolution, the march loop's limits, sampling and the tracer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RenderSection {
+    /// Image width in pixels, 1 to 65536 (720 by default).
     pub width: u32,
+    /// Image height in pixels, 1 to 65536 (720 by default); at most 2^31
+    /// pixels in all.
     pub height: u32,
     /// Iterations of the march loop, i.e. SDF evaluations per primary ray at most.
     pub max_steps: u32,
@@ -307,7 +326,7 @@ pub const DEFAULT_MAX_STEPS: u32 = 256;
 /// The vertical field of view, in degrees, of a `look-at` or `orbit`
 /// camera that does not say: a normal lens (about 43 mm on 35 mm film),
 /// as in the format's examples.
-pub const DEFAULT_FOV: f32 = 45.0;
+pub(crate) const DEFAULT_FOV: f32 = 45.0;
 
 fn default_fov() -> f32 {
     DEFAULT_FOV
@@ -341,12 +360,14 @@ impl Default for RenderSection {
 
 impl RenderSection {
     /// Whether misses are transparent under `shading`'s background.
-    pub fn background_is_transparent(&self, shading: &Shading) -> bool {
+    pub(crate) fn background_is_transparent(&self, shading: &Shading) -> bool {
         self.transparent_background
             .unwrap_or_else(|| shading.background == [0.0; 3] && shading.background_top.is_none())
     }
 }
 
+/// `[camera]`, chosen by its `type`. Positions are world coordinates
+/// (right-handed, +y up); angles are degrees.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Camera {
@@ -355,30 +376,41 @@ pub enum Camera {
     /// normalized unless `normalize` is true: then `t` is a world distance
     /// and steps cannot overshoot off-axis.
     Tutorial {
+        /// The rays' origin `ro`; (0, 0, -5) by default.
         #[serde(default = "tutorial_camera_position")]
         position: [f32; 3],
+        /// The z of `rd`, above 0 (1 by default): larger is a narrower view.
         #[serde(default = "one")]
         image_plane: f32,
+        /// Whether `rd` is normalized (false by default, as in the tutorial).
         #[serde(default)]
         normalize: bool,
     },
     /// A pinhole camera at `position` looking at `target`, `fov` degrees
     /// vertically, aspect-correct for any resolution.
     LookAt {
+        /// Where the camera is.
         position: [f32; 3],
+        /// The point at the image's centre; not the position.
         target: [f32; 3],
+        /// Which way is up in the image; +y by default, not along the view.
         #[serde(default = "y_up")]
         up: [f32; 3],
+        /// Vertical field of view in degrees, in (0, 180); 45 by default.
         #[serde(default = "default_fov")]
         fov: f32,
     },
     /// Parallel rays along the view direction; `height` world units fill the
     /// image vertically.
     Orthographic {
+        /// Where the image plane's centre is.
         position: [f32; 3],
+        /// A point along the view direction; not the position.
         target: [f32; 3],
+        /// Which way is up in the image; +y by default, not along the view.
         #[serde(default = "y_up")]
         up: [f32; 3],
+        /// World units the image spans vertically, above 0.
         height: f32,
     },
     /// A look-at camera circling `target` at `radius`, `elevation` degrees
@@ -386,15 +418,23 @@ pub enum Camera {
     /// `period` seconds (a negative period turns the other way); see
     /// `Camera::at_time` for the angle convention.
     Orbit {
+        /// The point circled and looked at.
         target: [f32; 3],
+        /// Distance from the target, above 0.
         radius: f32,
+        /// Degrees above the target's horizontal plane, in (-90, 90); 0 by
+        /// default.
         #[serde(default)]
         elevation: f32,
+        /// Vertical field of view in degrees, as for `look-at`; 45 by default.
         #[serde(default = "default_fov")]
         fov: f32,
+        /// The axis circled around; +y by default.
         #[serde(default = "y_up")]
         up: [f32; 3],
+        /// Seconds per revolution, not 0; a negative period turns the other way.
         period: f32,
+        /// The angle in degrees at time 0 (0, the default, looks from -z).
         #[serde(default)]
         start_angle: f32,
     },
@@ -468,7 +508,12 @@ impl Camera {
 
     /// The camera's header (`CameraHeader`) for a `width x height` image
     /// at `time`.
-    pub fn slots(&self, width: u32, height: u32, time: f32) -> [[f32; 4]; camera_header::SLOTS] {
+    pub(crate) fn slots(
+        &self,
+        width: u32,
+        height: u32,
+        time: f32,
+    ) -> [[f32; 4]; camera_header::SLOTS] {
         use camera_header as field;
         let aspect = width as f32 / height as f32;
         let mut header = [[0.0; 4]; camera_header::SLOTS];
@@ -626,6 +671,7 @@ impl Default for Camera {
     }
 }
 
+/// `shading.model`: how a hit is coloured.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ShadingModel {
@@ -642,9 +688,12 @@ pub enum ShadingModel {
     Lit,
 }
 
+/// `[shading]`: how hits and misses are coloured. Colours are linear RGB,
+/// each channel at least 0.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Shading {
+    /// The shading model; `"tutorial-diffuse"` by default.
     pub model: ShadingModel,
     /// The albedo of primitives that name no material.
     pub color: [f32; 3],
@@ -670,6 +719,7 @@ pub struct Shading {
     pub fog: Option<Fog>,
 }
 
+/// `shadows.mode`: how a shadow ray's result becomes visibility.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum ShadowMode {
@@ -680,9 +730,12 @@ pub enum ShadowMode {
     Soft,
 }
 
+/// `[shading.shadows]` (the `lit` model only): a shadow ray from each hit
+/// towards each light.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Shadows {
+    /// Hard or soft (the default) shadows.
     pub mode: ShadowMode,
     /// The penumbra's `k`: larger is sharper.
     pub sharpness: f32,
@@ -706,11 +759,14 @@ impl Default for Shadows {
     }
 }
 
+/// `[shading.ao]` (the `lit` model only): ambient occlusion from the
+/// field's values along the normal.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AmbientOcclusion {
     /// Evaluations along the normal, evenly spaced up to `radius`.
     pub taps: u32,
+    /// How far along the normal the last tap is, above 0.
     pub radius: f32,
     /// 1 makes a fully enclosed point black.
     pub strength: f32,
@@ -726,17 +782,20 @@ impl Default for AmbientOcclusion {
     }
 }
 
+/// `[shading.fog]`: hits blend towards `color` with their distance from
+/// the ray's origin; misses keep the background.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Fog {
+    /// The colour a hit infinitely far away takes.
     pub color: [f32; 3],
     /// Per world unit: a hit at distance d keeps `exp(-density * d)` of its colour.
     pub density: f32,
 }
 
 /// Most evaluations per shadow ray, and AO taps, accepted.
-pub const MAX_SHADOW_STEPS: u32 = 10_000;
-pub const MAX_AO_TAPS: u32 = 64;
+pub(crate) const MAX_SHADOW_STEPS: u32 = 10_000;
+pub(crate) const MAX_AO_TAPS: u32 = 64;
 
 const SHADOWS_NONE: f32 = kernel::TRACE_SHADOWS_NONE as f32;
 const SHADOWS_HARD: f32 = kernel::TRACE_SHADOWS_HARD as f32;
@@ -846,12 +905,16 @@ pub enum ToneMap {
     Aces,
 }
 
+/// `[output]`: how the beauty PNG is made from the linear beauty (the EXR
+/// stays scene-linear).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSection {
+    /// The beauty PNG's transfer curve; sRGB by default.
     pub png_transfer: PngTransfer,
     /// Stops: the PNG's values are multiplied by 2^exposure before the tone map.
     pub exposure: f32,
+    /// The beauty PNG's tone curve; none (clipped at 1) by default.
     pub tone_map: ToneMap,
 }
 
@@ -859,11 +922,12 @@ pub struct OutputSection {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scene {
     /// Where it was read from, for messages and metadata.
-    pub source: String,
-    pub file: SceneFile,
-    pub compiled: CompiledScene,
+    pub(crate) source: String,
+    /// The document, overrides applied and animated values at `time`.
+    pub(crate) file: SceneFile,
+    pub(crate) compiled: CompiledScene,
     /// Seconds into the animation that `compiled` was evaluated at.
-    pub time: f32,
+    pub(crate) time: f32,
     origin: Arc<Origin>,
     /// The scene at the times `sample_times` picks, made once and shared by
     /// every frame: what a specialised kernel of an animated scene leaves
@@ -888,11 +952,17 @@ struct Origin {
 /// Why a scene could not be used, with where in which file.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub struct SceneError {
+    /// The file the error is in (a scene or WGSL file), or `--set KEY=VALUE`
+    /// for an override.
     pub source_name: String,
+    /// 1-based line, where known: not for overrides, for values of a JSON
+    /// file that parse but fail validation, or for the file as a whole.
     pub line: Option<usize>,
+    /// 1-based column on that line, in characters.
     pub column: Option<usize>,
     /// The dotted key path, e.g. `object.child.radius`.
     pub key: Option<String>,
+    /// What is wrong, with the nearest valid name for a misspelt one.
     pub message: String,
 }
 
@@ -915,13 +985,15 @@ impl fmt::Display for SceneError {
 /// The syntax a scene file is written in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
+    /// TOML, the format's own syntax.
     Toml,
+    /// JSON with the same structure (the extension `.json`).
     Json,
 }
 
 impl Format {
     /// JSON for a `.json` file, TOML otherwise.
-    pub fn of(path: &Path) -> Self {
+    pub(crate) fn of(path: &Path) -> Self {
         match path.extension().and_then(|e| e.to_str()) {
             Some(ext) if ext.eq_ignore_ascii_case("json") => Format::Json,
             _ => Format::Toml,
@@ -953,6 +1025,32 @@ impl Document<'_> {
 }
 
 impl Scene {
+    /// The name it was read under (its path, or the name given to
+    /// [`Scene::parse`]), as errors and file metadata show it.
+    pub fn source_name(&self) -> &str {
+        &self.source
+    }
+
+    /// The scene file's settings and object tree as rendered: every `--set`
+    /// override and `with_*` replacement applied, and every `[[animate]]`
+    /// value (the `animate` entries themselves kept) at [`Scene::time`].
+    pub fn file(&self) -> &SceneFile {
+        &self.file
+    }
+
+    /// The kernel's view of the scene: the field's IR and generated WGSL,
+    /// the parameter slots (headers included) at [`Scene::time`], the
+    /// objects and the compiler's Lipschitz bound.
+    pub fn compiled(&self) -> &CompiledScene {
+        &self.compiled
+    }
+
+    /// Seconds into the animation its values were evaluated at (0 for a
+    /// scene just loaded; see [`Scene::at_time`]).
+    pub fn time(&self) -> f32 {
+        self.time
+    }
+
     /// Reads, validates and compiles a scene file (TOML, or JSON for `.json`).
     pub fn load(path: &Path) -> Result<Self, SceneError> {
         let source_name = path.display().to_string();
@@ -1159,7 +1257,7 @@ impl Scene {
     }
 
     /// The `--set` overrides this scene was made with, as given.
-    pub fn overrides(&self) -> &[String] {
+    pub(crate) fn overrides(&self) -> &[String] {
         &self.origin.overrides
     }
 
@@ -1183,6 +1281,17 @@ impl Scene {
                 .slots(self.file.render.width, self.file.render.height, self.time);
         let first = self.compiled.camera_slot;
         self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
+        // Samples made before hold the old camera slots.
+        self.samples = Arc::default();
+        Ok(self)
+    }
+
+    /// Replaces the march's step budget (`render.max_steps`), as a
+    /// reference render with more steps than the file's needs, and
+    /// re-validates it.
+    pub fn with_max_steps(mut self, max_steps: u32) -> Result<Self, InvalidValue> {
+        check_max_steps(max_steps)?;
+        self.file.render.max_steps = max_steps;
         Ok(self)
     }
 
@@ -1253,6 +1362,8 @@ impl Scene {
         let slots = self.file.shading.slots(transparent);
         let first = self.compiled.shading_slot;
         self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
+        // Samples made before hold the old shading slots.
+        self.samples = Arc::default();
         Ok(self)
     }
 
@@ -1439,7 +1550,7 @@ impl Scene {
 
     /// The scene at each of `sample_times` (those where it is valid): empty
     /// for a still. Made once per scene file and shared by its frames.
-    pub fn animation_samples(&self) -> &[Scene] {
+    pub(crate) fn animation_samples(&self) -> &[Scene] {
         self.samples.get_or_init(|| {
             self.sample_times()
                 .into_iter()
@@ -1499,7 +1610,7 @@ impl Scene {
     /// by each WGSL file's name and text and then by its `--set`
     /// overrides, as hex: tells renders of different versions of a scene
     /// apart, an edited WGSL file or another override included.
-    pub fn content_hash(&self) -> String {
+    pub(crate) fn content_hash(&self) -> String {
         let mut bytes = self.origin.text.as_bytes().to_vec();
         if let Some((sources, _)) = self.origin.user_code.get() {
             for source in sources {
@@ -1539,7 +1650,7 @@ impl Scene {
     /// scale (tan of half the field of view) / height, x being the same for
     /// square pixels. Orthographic: 0, as its rays do not spread. These are
     /// the cone at the image's centre; off-axis the true cone is narrower.
-    pub fn cone_slope(&self) -> f32 {
+    pub(crate) fn cone_slope(&self) -> f32 {
         let camera = self.compiled.camera_header();
         let (width, height) = (self.width() as f32, self.height() as f32);
         match camera_header::KIND.get(camera) as u32 {
@@ -1604,10 +1715,12 @@ impl Scene {
         None
     }
 
+    /// Image width in pixels.
     pub fn width(&self) -> u32 {
         self.file.render.width
     }
 
+    /// Image height in pixels.
     pub fn height(&self) -> u32 {
         self.file.render.height
     }
@@ -1636,7 +1749,10 @@ fn first_non_finite(value: &toml::Value, path: &mut Vec<String>) -> Option<Vec<S
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{}: {message}", key.join("."))]
 pub struct InvalidValue {
+    /// The value's key path, one entry per key or array index, e.g.
+    /// `["render", "spp"]`.
     pub key: Vec<String>,
+    /// What is wrong with it and what would be accepted.
     pub message: String,
 }
 
@@ -1715,15 +1831,7 @@ fn check_miss_depth(depth: f32) -> Result<(), InvalidValue> {
 fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     let render = &file.render;
     check_resolution(render.width, render.height)?;
-    if !(1..=MAX_STEPS_LIMIT).contains(&render.max_steps) {
-        return Err(InvalidValue::at(
-            &["render", "max_steps"],
-            format!(
-                "must be between 1 and {MAX_STEPS_LIMIT}, got {}",
-                render.max_steps
-            ),
-        ));
-    }
+    check_max_steps(render.max_steps)?;
     positive(&["render", "hit_epsilon"], render.hit_epsilon)?;
     positive(&["render", "max_distance"], render.max_distance)?;
     check_miss_depth(render.miss_depth)?;
@@ -1763,6 +1871,17 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
         check_light(light, &i.to_string())?;
     }
     check_exposure(file.output.exposure)
+}
+
+fn check_max_steps(max_steps: u32) -> Result<(), InvalidValue> {
+    if (1..=MAX_STEPS_LIMIT).contains(&max_steps) {
+        Ok(())
+    } else {
+        Err(InvalidValue::at(
+            &["render", "max_steps"],
+            format!("must be between 1 and {MAX_STEPS_LIMIT}, got {max_steps}"),
+        ))
+    }
 }
 
 fn check_spp(spp: u32) -> Result<(), InvalidValue> {

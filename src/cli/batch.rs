@@ -570,9 +570,13 @@ mod tests {
     use super::*;
 
     fn jobs(text: &str) -> anyhow::Result<Vec<Job>> {
+        // One file per call: tests run in parallel, and two manifests of
+        // one length once shared a name and read each other half-written.
+        static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let dir = std::env::temp_dir().join(format!("vkmarch-batch-unit-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join(format!("m{}.toml", text.len()));
+        let path = dir.join(format!("m{call}.toml"));
         std::fs::write(&path, text).unwrap();
         load(&path)
     }

@@ -69,24 +69,23 @@ impl UserKernel {
         }
     }
 
-    /// The segments naga compiles for a render of `scene`, for WGSL.
-    pub(crate) fn segments(&self, scene: &Scene) -> Option<Vec<Segment>> {
-        let KernelCode::Wgsl(text) = &self.code else {
-            return None;
-        };
+    /// The segments naga compiles for a render of `scene` from the WGSL
+    /// `text`: the text alone for a whole module, else the kernel's
+    /// segments with `text` in place of the tracer.
+    fn wgsl_segments(&self, text: &str, scene: &Scene) -> Vec<Segment> {
         let own = Segment {
             name: self.path.clone(),
-            text: text.clone(),
+            text: text.to_owned(),
         };
         if self.is_whole_module() {
-            return Some(vec![own]);
+            return vec![own];
         }
         let mut segments = crate::assembly::segments(scene);
         let trace = segments
             .last_mut()
             .expect("a kernel's segments end with the tracer");
         *trace = own;
-        Some(segments)
+        segments
     }
 
     /// The kernel for a render of `scene`: WGSL compiled with `options`
@@ -97,12 +96,11 @@ impl UserKernel {
         scene: &Scene,
         options: &CompileOptions,
     ) -> Result<Compiled, ShaderError> {
-        match (&self.code, self.segments(scene)) {
-            (KernelCode::Spirv(bytes), _) => crate::shader::load_spirv(bytes, &self.path),
-            (KernelCode::Wgsl(_), Some(segments)) => {
-                crate::shader::compile_with(&segments, options)
+        match &self.code {
+            KernelCode::Wgsl(text) => {
+                crate::shader::compile_with(&self.wgsl_segments(text, scene), options)
             }
-            (KernelCode::Wgsl(_), None) => unreachable!("WGSL kernels have segments"),
+            KernelCode::Spirv(bytes) => crate::shader::load_spirv(bytes, &self.path),
         }
     }
 
@@ -127,17 +125,12 @@ impl UserKernel {
                 self.path,
                 crate::assembly::structure_key(scene)
             ),
-            KernelCode::Spirv(bytes) => {
-                use std::hash::{Hash, Hasher};
-                let mut hasher = std::collections::hash_map::DefaultHasher::new();
-                bytes.hash(&mut hasher);
-                format!(
-                    "// user SPIR-V {} of {} bytes, hash {:016x}",
-                    self.path,
-                    bytes.len(),
-                    hasher.finish()
-                )
-            }
+            KernelCode::Spirv(bytes) => format!(
+                "// user SPIR-V {} of {} bytes, {}",
+                self.path,
+                bytes.len(),
+                self.content_hash()
+            ),
         }
     }
 }

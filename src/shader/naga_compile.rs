@@ -50,7 +50,7 @@ impl std::error::Error for ShaderError {}
 
 impl ShaderError {
     /// A diagnostic about `file` as a whole, at no line.
-    fn in_file(file: &str, message: String) -> Self {
+    pub(crate) fn in_file(file: &str, message: String) -> Self {
         Self {
             file: file.to_owned(),
             line: 0,
@@ -237,14 +237,8 @@ fn locate(
     message: String,
 ) -> ShaderError {
     let Some(offset) = offset else {
-        let file = segments.last().map(|s| s.name.clone()).unwrap_or_default();
-        return ShaderError {
-            file,
-            line: 0,
-            column: 0,
-            message,
-            source_line: String::new(),
-        };
+        let file = segments.last().map_or("", |s| s.name.as_str());
+        return ShaderError::in_file(file, message);
     };
     let index = joined
         .starts
@@ -327,6 +321,19 @@ pub fn global_names(module: &naga::Module) -> Vec<(String, Option<usize>)> {
     names
 }
 
+/// `error` and each error under it, joined by `: ` (naga's validation
+/// errors say what is wrong only in their sources).
+pub(crate) fn with_sources(error: &dyn std::error::Error) -> String {
+    let mut message = error.to_string();
+    let mut source = error;
+    while let Some(inner) = source.source() {
+        message.push_str(": ");
+        message.push_str(&inner.to_string());
+        source = inner;
+    }
+    message
+}
+
 /// Parses and validates `segments` as one module, without writing SPIR-V.
 pub fn validate(
     segments: &[Segment],
@@ -346,14 +353,7 @@ pub fn validate(
             .next()
             .and_then(|(span, _)| span.to_range())
             .map(|r| r.start);
-        let mut message = err.as_inner().to_string();
-        let mut source: &dyn std::error::Error = err.as_inner();
-        while let Some(inner) = source.source() {
-            message.push_str(": ");
-            message.push_str(&inner.to_string());
-            source = inner;
-        }
-        locate(segments, &joined, offset, message)
+        locate(segments, &joined, offset, with_sources(err.as_inner()))
     })?;
     Ok((module, info))
 }

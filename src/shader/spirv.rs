@@ -13,13 +13,7 @@ const MAGIC: u32 = 0x0723_0203;
 /// Reads `bytes` (the file `file`) as a SPIR-V module, in either byte
 /// order; the words kept are the file's own.
 pub fn load(bytes: &[u8], file: &str) -> Result<Compiled, ShaderError> {
-    let fail = |message: String| ShaderError {
-        file: file.to_owned(),
-        line: 0,
-        column: 0,
-        message,
-        source_line: String::new(),
-    };
+    let fail = |message: String| ShaderError::in_file(file, message);
     if !bytes.len().is_multiple_of(4) || bytes.len() < 20 {
         return Err(fail(format!(
             "{} bytes is not a SPIR-V module (a header of 5 words, then whole 4-byte words)",
@@ -51,14 +45,10 @@ pub fn load(bytes: &[u8], file: &str) -> Result<Compiled, ShaderError> {
         .map_err(|err| fail(format!("naga cannot read it: {err}")))?;
     let mut validator = Validator::new(ValidationFlags::all(), Capabilities::IMMEDIATES);
     validator.validate(&module).map_err(|err| {
-        let mut message = format!("invalid: {}", err.as_inner());
-        let mut source: &dyn std::error::Error = err.as_inner();
-        while let Some(inner) = source.source() {
-            message.push_str(": ");
-            message.push_str(&inner.to_string());
-            source = inner;
-        }
-        fail(message)
+        fail(format!(
+            "invalid: {}",
+            super::naga_compile::with_sources(err.as_inner())
+        ))
     })?;
     super::naga_compile::from_validated_spirv(words, &module, file)
 }

@@ -7,6 +7,7 @@
 
 pub mod animate;
 mod blame;
+pub(crate) mod check;
 mod locate;
 pub mod node;
 pub mod overrides;
@@ -26,6 +27,7 @@ pub use node::Node;
 use crate::sdf::compile::{self, CompiledScene, UserSource};
 use crate::shader::kernel::{self, camera_header, light_header, material_header, shading_header};
 use crate::shader::{self, Segment};
+use check::Check;
 
 /// The scene-format version this build reads and writes.
 pub(crate) const FORMAT_VERSION: u32 = 1;
@@ -1785,36 +1787,22 @@ fn check_resolution(width: u32, height: u32) -> Result<(), InvalidValue> {
 }
 
 fn positive(key: &[&str], value: f32) -> Result<(), InvalidValue> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(InvalidValue::at(
-            key,
-            format!("must be a finite number above 0, got {value}"),
-        ))
-    }
+    checked(key, Check::Positive, &[value])
+}
+
+/// `value` against `check`, blamed on `key`.
+fn checked(key: &[&str], check: Check, value: &[f32]) -> Result<(), InvalidValue> {
+    check
+        .apply(value)
+        .map_err(|message| InvalidValue::at(key, message))
 }
 
 fn finite3(key: &[&str], value: &[f32; 3]) -> Result<(), InvalidValue> {
-    if value.iter().all(|v| v.is_finite()) {
-        Ok(())
-    } else {
-        Err(InvalidValue::at(
-            key,
-            format!("must be finite numbers, got {value:?}"),
-        ))
-    }
+    checked(key, Check::Finite, value)
 }
 
 fn non_negative3(key: &[&str], value: &[f32; 3]) -> Result<(), InvalidValue> {
-    if value.iter().all(|v| v.is_finite() && *v >= 0.0) {
-        Ok(())
-    } else {
-        Err(InvalidValue::at(
-            key,
-            format!("must be finite numbers of at least 0, got {value:?}"),
-        ))
-    }
+    checked(key, Check::NonNegativeAll, value)
 }
 
 fn check_miss_depth(depth: f32) -> Result<(), InvalidValue> {
@@ -1918,14 +1906,7 @@ fn check_exposure(exposure: f32) -> Result<(), InvalidValue> {
 }
 
 fn non_negative(key: &[&str], value: f32) -> Result<(), InvalidValue> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(InvalidValue::at(
-            key,
-            format!("must be a finite number of at least 0, got {value}"),
-        ))
-    }
+    checked(key, Check::NonNegative, &[value])
 }
 
 fn check_shading(shading: &Shading) -> Result<(), InvalidValue> {

@@ -5,6 +5,11 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::check::Check::{
+    self, Finite, NonNegative, NonNegativeAll, NonZero, Positive, PositiveAll,
+};
+use crate::sdf::shapes::{self, KeyFailure, ProfileSpec, ShapeSpec};
+
 /// How deep an object tree may nest.
 pub(crate) const MAX_DEPTH: usize = 64;
 
@@ -650,52 +655,14 @@ struct Checker<'a> {
 }
 
 impl Checker<'_> {
-    fn positive(&self, key: &str, value: f32) -> Result<(), NodeError> {
-        if value.is_finite() && value > 0.0 {
-            Ok(())
-        } else {
-            Err(NodeError::new(
-                self.path,
-                key,
-                format!("must be a finite number above 0, got {value}"),
-            ))
-        }
+    fn check(&self, key: &str, check: Check, value: &[f32]) -> Result<(), NodeError> {
+        check
+            .apply(value)
+            .map_err(|message| self.fail(key, message))
     }
 
-    fn non_negative(&self, key: &str, value: f32) -> Result<(), NodeError> {
-        if value.is_finite() && value >= 0.0 {
-            Ok(())
-        } else {
-            Err(NodeError::new(
-                self.path,
-                key,
-                format!("must be a finite number of at least 0, got {value}"),
-            ))
-        }
-    }
-
-    fn finite(&self, key: &str, values: &[f32]) -> Result<(), NodeError> {
-        if values.iter().all(|v| v.is_finite()) {
-            Ok(())
-        } else {
-            Err(NodeError::new(
-                self.path,
-                key,
-                format!("must be finite, got {values:?}"),
-            ))
-        }
-    }
-
-    fn positive_all(&self, key: &str, values: &[f32]) -> Result<(), NodeError> {
-        if values.iter().all(|v| v.is_finite() && *v > 0.0) {
-            Ok(())
-        } else {
-            Err(NodeError::new(
-                self.path,
-                key,
-                format!("must all be finite numbers above 0, got {values:?}"),
-            ))
-        }
+    fn table(&self, checked: Result<(), KeyFailure>) -> Result<(), NodeError> {
+        checked.map_err(|failure| self.fail(failure.key, failure.message))
     }
 
     fn fail(&self, key: &str, message: impl Into<String>) -> NodeError {
@@ -811,135 +778,122 @@ impl Node {
         Ok(())
     }
 
-    fn validate_own(&self, c: &Checker<'_>) -> Result<(), NodeError> {
-        if let Some(center) = self.center() {
-            c.finite("center", center)?;
-        }
-        match self {
-            Node::Sphere { radius, .. } => c.positive("radius", *radius),
-            Node::Box { size, .. } => c.positive_all("size", size),
-            Node::RoundBox { size, radius, .. } => {
-                c.positive_all("size", size)?;
-                c.positive("radius", *radius)?;
-                let smallest = size.iter().copied().fold(f32::INFINITY, f32::min);
-                if *radius > 0.5 * smallest {
-                    return Err(c.fail(
-                        "radius",
-                        format!(
-                            "must be at most half the smallest size ({}), got {radius}",
-                            0.5 * smallest
-                        ),
-                    ));
-                }
-                Ok(())
+    /// A primitive of the table of shapes: its row, and its scene values in
+    /// the order of the row's keys ([`ShapeSpec::scene_keys`]). The row
+    /// checks them and turns them into parameters.
+    pub(crate) fn shape(&self) -> Option<(&'static ShapeSpec, Vec<&[f32]>)> {
+        use std::slice::from_ref as one;
+        let values: Vec<&[f32]> = match self {
+            Node::Sphere { center, radius, .. } | Node::Cylinder { center, radius, .. } => {
+                vec![center, one(radius)]
             }
+            Node::Box { center, size, .. } => vec![center, size],
+            Node::RoundBox {
+                center,
+                size,
+                radius,
+                ..
+            } => vec![center, size, one(radius)],
             Node::BoxFrame {
-                size, thickness, ..
-            } => {
-                c.positive_all("size", size)?;
-                c.positive("thickness", *thickness)
-            }
+                center,
+                size,
+                thickness,
+                ..
+            } => vec![center, size, one(thickness)],
             Node::Torus {
+                center,
                 major_radius,
                 minor_radius,
                 ..
-            }
-            | Node::Link {
-                major_radius,
-                minor_radius,
-                ..
-            } => {
-                c.positive("major_radius", *major_radius)?;
-                c.positive("minor_radius", *minor_radius)?;
-                if let Node::Link { length, .. } = self {
-                    c.non_negative("length", *length)?;
-                }
-                Ok(())
-            }
+            } => vec![center, one(major_radius), one(minor_radius)],
             Node::CappedTorus {
+                center,
                 angle,
                 major_radius,
                 minor_radius,
                 ..
-            } => {
-                c.positive("major_radius", *major_radius)?;
-                c.positive("minor_radius", *minor_radius)?;
-                if !(angle.is_finite() && *angle > 0.0 && *angle <= 360.0) {
-                    return Err(
-                        c.fail("angle", format!("must be in (0, 360] degrees, got {angle}"))
-                    );
-                }
-                Ok(())
+            } => vec![center, one(major_radius), one(minor_radius), one(angle)],
+            Node::Link {
+                center,
+                length,
+                major_radius,
+                minor_radius,
+                ..
+            } => vec![center, one(major_radius), one(minor_radius), one(length)],
+            Node::CappedCylinder {
+                center,
+                radius,
+                height,
+                ..
             }
-            Node::Cylinder { radius, .. } => c.positive("radius", *radius),
-            Node::CappedCylinder { radius, height, .. } => {
-                c.positive("radius", *radius)?;
-                c.positive("height", *height)
+            | Node::HexPrism {
+                center,
+                radius,
+                height,
+                ..
             }
+            | Node::TriPrism {
+                center,
+                radius,
+                height,
+                ..
+            } => vec![center, one(radius), one(height)],
             Node::RoundedCylinder {
+                center,
                 radius,
                 rounding,
                 height,
                 ..
-            } => {
-                c.positive("radius", *radius)?;
-                c.non_negative("rounding", *rounding)?;
-                c.positive("height", *height)
-            }
-            Node::Cone { angle, height, .. } => {
-                if !(angle.is_finite() && *angle > 0.0 && *angle < 90.0) {
-                    return Err(c.fail("angle", format!("must be in (0, 90) degrees, got {angle}")));
-                }
-                c.positive("height", *height)
-            }
+            } => vec![center, one(radius), one(rounding), one(height)],
+            Node::Cone {
+                center,
+                angle,
+                height,
+                ..
+            } => vec![center, one(angle), one(height)],
             Node::CappedCone {
+                center,
                 height,
                 bottom_radius,
                 top_radius,
                 ..
-            } => {
-                c.positive("height", *height)?;
-                c.non_negative("bottom_radius", *bottom_radius)?;
-                c.non_negative("top_radius", *top_radius)?;
-                if *bottom_radius == 0.0 && *top_radius == 0.0 {
-                    return Err(c.fail(
-                        "bottom_radius",
-                        "bottom_radius and top_radius cannot both be 0",
-                    ));
-                }
-                Ok(())
-            }
-            Node::Capsule { a, b, radius, .. } => {
-                c.finite("a", a)?;
-                c.finite("b", b)?;
-                c.positive("radius", *radius)
-            }
-            Node::Plane { normal, offset, .. } => {
-                c.finite("normal", normal)?;
-                c.finite("offset", &[*offset])?;
-                let length = normal.iter().map(|v| v * v).sum::<f32>().sqrt();
-                if !(length > 1e-6 && length.is_finite()) {
-                    return Err(c.fail("normal", "must not be the zero vector"));
-                }
-                Ok(())
-            }
-            Node::HexPrism { radius, height, .. } | Node::TriPrism { radius, height, .. } => {
-                c.positive("radius", *radius)?;
-                c.positive("height", *height)
-            }
-            Node::Octahedron { size, .. } => c.positive("size", *size),
-            Node::Pyramid { height, .. } => c.positive("height", *height),
-            Node::Ellipsoid { radii, .. } => c.positive_all("radii", radii),
+            } => vec![center, one(height), one(bottom_radius), one(top_radius)],
+            Node::Capsule { a, b, radius, .. } => vec![a, b, one(radius)],
+            Node::Plane { normal, offset, .. } => vec![normal, one(offset)],
+            Node::Octahedron { center, size, .. } => vec![center, one(size)],
+            Node::Pyramid { center, height, .. } => vec![center, one(height)],
+            Node::Ellipsoid { center, radii, .. } => vec![center, radii],
+            _ => return None,
+        };
+        let row = shapes::shape(self.kind()).expect("a primitive with shape values has a row");
+        Some((row, values))
+    }
+
+    fn validate_own(&self, c: &Checker<'_>) -> Result<(), NodeError> {
+        if let Some((row, values)) = self.shape() {
+            return c.table(row.check(&values));
+        }
+        match self {
             Node::Revolve {
-                offset, profile, ..
+                center,
+                offset,
+                profile,
+                ..
             } => {
-                c.non_negative("offset", *offset)?;
+                c.check("center", Finite, center)?;
+                c.check("offset", NonNegative, &[*offset])?;
                 profile.validate(&Checker {
                     path: &extend(c.path, "profile"),
                 })
             }
-            Node::Extrude { depth, profile, .. } => {
-                c.positive("depth", *depth)?;
+            Node::Extrude {
+                center,
+                depth,
+                profile,
+                ..
+            } => {
+                c.check("center", Finite, center)?;
+                c.check("depth", Positive, &[*depth])?;
                 profile.validate(&Checker {
                     path: &extend(c.path, "profile"),
                 })
@@ -995,35 +949,21 @@ impl Node {
             | Node::ChamferUnion { radius, children }
             | Node::ChamferIntersection { radius, children }
             | Node::ChamferSubtraction { radius, children } => {
-                c.positive("radius", *radius)?;
+                c.check("radius", Positive, &[*radius])?;
                 non_empty(c, children)
             }
-            Node::Round { radius, .. } => c.positive("radius", *radius),
-            Node::Onion { thickness, .. } => c.positive("thickness", *thickness),
-            Node::Elongate { length, .. } => {
-                if length.iter().all(|v| v.is_finite() && *v >= 0.0) {
-                    Ok(())
-                } else {
-                    Err(c.fail(
-                        "length",
-                        format!("must be finite numbers of at least 0, got {length:?}"),
-                    ))
-                }
-            }
-            Node::Translate { offset, .. } => c.finite("offset", offset),
+            Node::Round { radius, .. } => c.check("radius", Positive, &[*radius]),
+            Node::Onion { thickness, .. } => c.check("thickness", Positive, &[*thickness]),
+            Node::Elongate { length, .. } => c.check("length", NonNegativeAll, length),
+            Node::Translate { offset, .. } => c.check("offset", Finite, offset),
             Node::Rotate {
                 euler, axis, angle, ..
             } => match (euler, axis, angle) {
-                (Some(euler), None, None) => c.finite("euler", euler),
+                (Some(euler), None, None) => c.check("euler", Finite, euler),
                 (None, Some(axis), Some(angle)) => {
-                    c.finite("axis", axis)?;
-                    c.finite("angle", &[*angle])?;
-                    let length = axis.iter().map(|v| v * v).sum::<f32>().sqrt();
-                    if length > 1e-6 && length.is_finite() {
-                        Ok(())
-                    } else {
-                        Err(c.fail("axis", "must not be the zero vector"))
-                    }
+                    c.check("axis", Finite, axis)?;
+                    c.check("angle", Finite, &[*angle])?;
+                    c.check("axis", NonZero, axis)
                 }
                 _ => Err(c.fail(
                     "",
@@ -1031,16 +971,11 @@ impl Node {
                 )),
             },
             Node::Scale { factor, .. } => match factor {
-                ScaleFactor::Uniform(s) => c.positive("factor", *s),
-                ScaleFactor::PerAxis(s) => c.positive_all("factor", s),
+                ScaleFactor::Uniform(s) => c.check("factor", Positive, &[*s]),
+                ScaleFactor::PerAxis(s) => c.check("factor", PositiveAll, s),
             },
             Node::Repeat { period, count, .. } => {
-                if !period.iter().all(|v| v.is_finite() && *v >= 0.0) {
-                    return Err(c.fail(
-                        "period",
-                        format!("must be finite numbers of at least 0, got {period:?}"),
-                    ));
-                }
+                c.check("period", NonNegativeAll, period)?;
                 if period.iter().all(|v| *v == 0.0) {
                     return Err(c.fail(
                         "period",
@@ -1074,8 +1009,8 @@ impl Node {
                 }
             }
             Node::Twist { rate, extent, .. } | Node::Bend { rate, extent, .. } => {
-                c.finite("rate", &[*rate])?;
-                c.positive("extent", *extent)
+                c.check("rate", Finite, &[*rate])?;
+                c.check("extent", Positive, &[*extent])
             }
             Node::Displace {
                 pattern,
@@ -1084,8 +1019,8 @@ impl Node {
                 octaves,
                 ..
             } => {
-                c.finite("frequency", &[*frequency])?;
-                c.finite("amplitude", &[*amplitude])?;
+                c.check("frequency", Finite, &[*frequency])?;
+                c.check("amplitude", Finite, &[*amplitude])?;
                 match (pattern, octaves) {
                     (DisplacePattern::Sines, Some(_)) => {
                         Err(c.fail("octaves", "only the fbm pattern has octaves"))
@@ -1096,32 +1031,8 @@ impl Node {
                     _ => Ok(()),
                 }
             }
-        }
-    }
-
-    /// The `center` of a primitive that has one.
-    pub(crate) fn center(&self) -> Option<&[f32; 3]> {
-        match self {
-            Node::Sphere { center, .. }
-            | Node::Box { center, .. }
-            | Node::RoundBox { center, .. }
-            | Node::BoxFrame { center, .. }
-            | Node::Torus { center, .. }
-            | Node::CappedTorus { center, .. }
-            | Node::Link { center, .. }
-            | Node::Cylinder { center, .. }
-            | Node::CappedCylinder { center, .. }
-            | Node::RoundedCylinder { center, .. }
-            | Node::Cone { center, .. }
-            | Node::CappedCone { center, .. }
-            | Node::HexPrism { center, .. }
-            | Node::TriPrism { center, .. }
-            | Node::Octahedron { center, .. }
-            | Node::Pyramid { center, .. }
-            | Node::Ellipsoid { center, .. }
-            | Node::Revolve { center, .. }
-            | Node::Extrude { center, .. } => Some(center),
-            _ => None,
+            // The table of shapes checked its primitives above.
+            _ => Ok(()),
         }
     }
 
@@ -1208,27 +1119,81 @@ fn non_empty(c: &Checker<'_>, children: &[Node]) -> Result<(), NodeError> {
 }
 
 impl Profile {
-    fn validate(&self, c: &Checker<'_>) -> Result<(), NodeError> {
-        let center = match self {
-            Profile::Circle { center, .. }
-            | Profile::Rect { center, .. }
-            | Profile::RoundedRect { center, .. }
-            | Profile::Hexagon { center, .. } => center,
+    /// The profile's row, and its scene values in the order of the row's
+    /// keys ([`ProfileSpec::scene_keys`]).
+    pub(crate) fn shape(&self) -> (&'static ProfileSpec, Vec<&[f32]>) {
+        use std::slice::from_ref as one;
+        let (kind, values): (_, Vec<&[f32]>) = match self {
+            Profile::Circle { center, radius } => ("circle", vec![center, one(radius)]),
+            Profile::Rect { center, size } => ("rect", vec![center, size]),
+            Profile::RoundedRect {
+                center,
+                size,
+                radius,
+            } => ("rounded-rect", vec![center, size, one(radius)]),
+            Profile::Hexagon { center, radius } => ("hexagon", vec![center, one(radius)]),
         };
-        c.finite("center", center)?;
-        match self {
-            Profile::Circle { radius, .. } | Profile::Hexagon { radius, .. } => {
-                c.positive("radius", *radius)
-            }
-            Profile::Rect { size, .. } => c.positive_all("size", size),
-            Profile::RoundedRect { size, radius, .. } => {
-                c.positive_all("size", size)?;
-                c.positive("radius", *radius)?;
-                if *radius > 0.5 * size[0].min(size[1]) {
-                    return Err(c.fail("radius", "must be at most half the smaller size"));
-                }
-                Ok(())
-            }
+        (
+            shapes::profile(kind).expect("every profile has a row"),
+            values,
+        )
+    }
+
+    fn validate(&self, c: &Checker<'_>) -> Result<(), NodeError> {
+        let (row, values) = self.shape();
+        c.table(row.check(&values))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A scene file's keys, each with distinct numbers, and those numbers.
+    fn distinct_values(keys: &[&shapes::Key], widths: &[usize]) -> (String, Vec<Vec<f32>>) {
+        let values: Vec<Vec<f32>> = widths
+            .iter()
+            .enumerate()
+            .map(|(i, width)| (0..*width).map(|lane| (10 * i + lane + 1) as f32).collect())
+            .collect();
+        let toml = keys
+            .iter()
+            .zip(&values)
+            .map(|(key, value)| match value.as_slice() {
+                [scalar] => format!("{} = {scalar:?}\n", key.name),
+                vector => format!("{} = {vector:?}\n", key.name),
+            })
+            .collect();
+        (toml, values)
+    }
+
+    /// Each row's keys, parsed from a scene file, reach its row in its order:
+    /// a variant whose shape arm lists its values out of order fails here.
+    #[test]
+    fn every_row_reads_its_keys_from_its_node() {
+        for row in shapes::SHAPES {
+            let (keys, widths) = (row.scene_keys(), row.scene_widths());
+            let (toml, expected) = distinct_values(&keys, &widths);
+            let node: Node = toml::from_str(&format!("type = {:?}\n{toml}", row.kind))
+                .unwrap_or_else(|e| panic!("{}: {e}", row.kind));
+            let (found, values) = node.shape().expect("a row's node has shape values");
+            assert_eq!(found.kind, row.kind);
+            assert_eq!(values, expected, "{}", row.kind);
+        }
+        for row in shapes::PROFILES {
+            let (keys, widths) = (row.scene_keys(), row.scene_widths());
+            let (toml, expected) = distinct_values(&keys, &widths);
+            let text = format!(
+                "type = \"extrude\"\ndepth = 1.0\n[profile]\ntype = {:?}\n{toml}",
+                row.kind
+            );
+            let node: Node = toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", row.kind));
+            let Node::Extrude { profile, .. } = node else {
+                unreachable!("parsed as an extrude")
+            };
+            let (found, values) = profile.shape();
+            assert_eq!(found.kind, row.kind);
+            assert_eq!(values, expected, "{}", row.kind);
         }
     }
 }

@@ -397,116 +397,19 @@ impl Lowering<'_> {
         )
     }
 
-    /// A primitive of the table of shapes, of the values its row lays out.
-    fn shape(&mut self, node: &Node, values: &[&[f32]]) -> (Ir, f32) {
-        let spec = shapes::shape(node.kind()).expect("every catalogue primitive has a row");
-        let (ir, _) = self.primitive(node, Shape::Catalogue(spec), &spec.pack(values));
+    /// A primitive of the table of shapes: its row packs its scene values.
+    fn shape(&mut self, node: &Node) -> (Ir, f32) {
+        let (spec, values) = node
+            .shape()
+            .expect("every primitive lower does not match has a row");
+        let (ir, _) = self.primitive(node, Shape::Catalogue(spec), &spec.pack(&values));
         (ir, spec.lipschitz)
     }
 
     fn lower(&mut self, node: &Node) -> Result<(Ir, f32), CompileError> {
         let c = |center: &[f32; 3], w: f32| [center[0], center[1], center[2], w];
         let v3 = |v: &[f32; 3], w: f32| [v[0], v[1], v[2], w];
-        let half = |v: &[f32; 3]| v.map(|x| 0.5 * x);
         Ok(match node {
-            Node::Sphere { center, radius, .. } | Node::Cylinder { center, radius, .. } => {
-                self.shape(node, &[center, &[*radius]])
-            }
-            Node::Box { center, size, .. } => self.shape(node, &[center, &half(size)]),
-            Node::RoundBox {
-                center,
-                size,
-                radius,
-                ..
-            } => self.shape(node, &[center, &half(size), &[*radius]]),
-            Node::BoxFrame {
-                center,
-                size,
-                thickness,
-                ..
-            } => self.shape(node, &[center, &half(size), &[*thickness]]),
-            Node::Torus {
-                center,
-                major_radius,
-                minor_radius,
-                ..
-            } => self.shape(node, &[center, &[*major_radius], &[*minor_radius]]),
-            Node::CappedTorus {
-                center,
-                angle,
-                major_radius,
-                minor_radius,
-                ..
-            } => {
-                let half_angle = (0.5 * angle).to_radians();
-                let sin_cos = [half_angle.sin(), half_angle.cos()];
-                self.shape(
-                    node,
-                    &[center, &sin_cos, &[*major_radius], &[*minor_radius]],
-                )
-            }
-            Node::Link {
-                center,
-                length,
-                major_radius,
-                minor_radius,
-                ..
-            } => self.shape(
-                node,
-                &[center, &[0.5 * length], &[*major_radius], &[*minor_radius]],
-            ),
-            Node::CappedCylinder {
-                center,
-                radius,
-                height,
-                ..
-            }
-            | Node::HexPrism {
-                center,
-                radius,
-                height,
-                ..
-            }
-            | Node::TriPrism {
-                center,
-                radius,
-                height,
-                ..
-            } => self.shape(node, &[center, &[*radius], &[0.5 * height]]),
-            Node::RoundedCylinder {
-                center,
-                radius,
-                rounding,
-                height,
-                ..
-            } => self.shape(node, &[center, &[*radius], &[*rounding], &[0.5 * height]]),
-            Node::Cone {
-                center,
-                angle,
-                height,
-                ..
-            } => {
-                let angle = angle.to_radians();
-                self.shape(node, &[center, &[angle.sin(), angle.cos()], &[*height]])
-            }
-            Node::CappedCone {
-                center,
-                height,
-                bottom_radius,
-                top_radius,
-                ..
-            } => self.shape(
-                node,
-                &[center, &[0.5 * height], &[*bottom_radius], &[*top_radius]],
-            ),
-            Node::Capsule { a, b, radius, .. } => self.shape(node, &[a, b, &[*radius]]),
-            Node::Plane { normal, offset, .. } => {
-                let n = Vec3::from_array(*normal).normalize();
-                self.shape(node, &[&n.to_array(), &[*offset]])
-            }
-            Node::Octahedron { center, size, .. } => self.shape(node, &[center, &[*size]]),
-            Node::Pyramid { center, height, .. } => self.shape(node, &[center, &[*height]]),
-            Node::Ellipsoid { center, radii, .. } => self.shape(node, &[center, radii]),
             Node::Revolve {
                 center,
                 offset,
@@ -598,9 +501,12 @@ impl Lowering<'_> {
                     )?
                 }
             },
-            Node::Elongate { length, child } => {
-                self.warp(Warp::Elongate, &[v3(&half(length), 0.0)], child, 1.0)?
-            }
+            Node::Elongate { length, child } => self.warp(
+                Warp::Elongate,
+                &[v3(&length.map(|x| 0.5 * x), 0.0)],
+                child,
+                1.0,
+            )?,
             Node::Translate { offset, child } => {
                 self.warp(Warp::Translate, &[v3(offset, 0.0)], child, 1.0)?
             }
@@ -684,6 +590,7 @@ impl Lowering<'_> {
                 let factor = (1.0 + (rate * extent).powi(2)).sqrt();
                 self.warp(Warp::Bend, &[[rate, 0.0, 0.0, 0.0]], child, factor)?
             }
+            primitive => self.shape(primitive),
         })
     }
 
@@ -755,24 +662,8 @@ impl Lowering<'_> {
 
 /// A profile's row and its slots.
 fn lower_profile(profile: &Profile) -> (&'static ProfileSpec, [[f32; 4]; shapes::PROFILE_SLOTS]) {
-    let pack = |kind: &str, center: &[f32; 2], values: &[&[f32]]| {
-        let spec = shapes::profile(kind).expect("every profile has a row");
-        (spec, spec.pack(center, values))
-    };
-    match profile {
-        Profile::Circle { center, radius } => pack("circle", center, &[&[*radius]]),
-        Profile::Rect { center, size } => pack("rect", center, &[&size.map(|x| 0.5 * x)]),
-        Profile::RoundedRect {
-            center,
-            size,
-            radius,
-        } => pack(
-            "rounded-rect",
-            center,
-            &[&size.map(|x| 0.5 * x), &[*radius]],
-        ),
-        Profile::Hexagon { center, radius } => pack("hexagon", center, &[&[*radius]]),
-    }
+    let (spec, values) = profile.shape();
+    (spec, spec.pack(&values))
 }
 
 /// Lowers and generates code for `root`. `user_functions` are the functions

@@ -1,10 +1,16 @@
 //! The table of shapes: each primitive and each 2D profile described once —
-//! its parameters and where they sit in the parameter block, the catalogue
-//! function that both the generated WGSL and the CPU evaluation call, its
-//! Lipschitz factor and its bounding ball. The compiler packs values by this
-//! table, the WGSL generator writes the call from it, the CPU evaluator and
-//! the bounding spheres read the block through it, so a shape's slot layout
-//! is written nowhere else.
+//! its scene keys with the rule each must meet and the parameter each
+//! becomes, its parameters and where they sit in the parameter block, the
+//! catalogue function that both the generated WGSL and the CPU evaluation
+//! call, its Lipschitz factor and its bounding ball. Validation checks a
+//! scene's values by this table, the compiler packs them by it, the WGSL
+//! generator writes the call from it, the CPU evaluator and the bounding
+//! spheres read the block through it, so neither a shape's rules nor its
+//! slot layout is written anywhere else.
+//!
+//! A row's `keys` are in the order they are checked, which is the order
+//! `Node::shape` hands their values over (a test in `node.rs` parses every
+//! row's keys and checks it).
 //!
 //! A row's `params` are the catalogue function's arguments after the point,
 //! in order and under the names the function gives them (the twin test in
@@ -16,6 +22,7 @@ use glam::{DVec2, DVec3, Vec2, Vec3};
 
 use super::bounds::{Bound, Named};
 use super::catalogue::*;
+use crate::scene::check::Check;
 
 /// The lanes of a slot that a parameter fills.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -83,6 +90,101 @@ pub enum Frame {
     World,
 }
 
+/// How a scene value becomes the parameter it fills.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ToParam {
+    /// As it is.
+    Same(&'static str),
+    /// Halved, lane by lane: full extents to half extents.
+    Half(&'static str),
+    /// Divided by its length.
+    Unit(&'static str),
+    /// An angle in degrees to its (sine, cosine).
+    SinCos(&'static str),
+    /// An angle in degrees to the (sine, cosine) of its half.
+    HalfSinCos(&'static str),
+}
+
+impl ToParam {
+    /// The parameter filled.
+    pub fn param(self) -> &'static str {
+        match self {
+            ToParam::Same(name)
+            | ToParam::Half(name)
+            | ToParam::Unit(name)
+            | ToParam::SinCos(name)
+            | ToParam::HalfSinCos(name) => name,
+        }
+    }
+
+    fn convert(self, value: &[f32]) -> Vec<f32> {
+        let sin_cos = |degrees: f32| {
+            let radians = degrees.to_radians();
+            vec![radians.sin(), radians.cos()]
+        };
+        match self {
+            ToParam::Same(_) => value.to_vec(),
+            ToParam::Half(_) => value.iter().map(|x| 0.5 * x).collect(),
+            ToParam::Unit(_) => {
+                let v = Vec3::from_slice(value).normalize();
+                v.to_array().to_vec()
+            }
+            ToParam::SinCos(_) => sin_cos(value[0]),
+            ToParam::HalfSinCos(_) => sin_cos(0.5 * value[0]),
+        }
+    }
+
+    /// Numbers the scene gives for a parameter `lanes` wide.
+    pub(crate) fn scene_width(self, lanes: Lanes) -> usize {
+        match self {
+            ToParam::SinCos(_) | ToParam::HalfSinCos(_) => 1,
+            _ => lanes.width(),
+        }
+    }
+}
+
+/// A key of a scene file's primitive: the rule its value must meet, and the
+/// parameter it becomes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Key {
+    pub name: &'static str,
+    pub(crate) check: Check,
+    pub to: ToParam,
+}
+
+const fn key(name: &'static str, check: Check, to: ToParam) -> Key {
+    Key { name, check, to }
+}
+
+/// A broken rule: the key to blame, and what is wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct KeyFailure {
+    pub key: &'static str,
+    pub message: String,
+}
+
+/// A primitive's scene values, by key name.
+pub(crate) struct SceneValues<'a> {
+    keys: Vec<&'static Key>,
+    values: &'a [&'a [f32]],
+}
+
+impl SceneValues<'_> {
+    /// The first number of the value of `key`.
+    pub(crate) fn scalar(&self, key: &str) -> f32 {
+        self.vector(key)[0]
+    }
+
+    /// The value of `key`.
+    pub(crate) fn vector(&self, key: &str) -> &[f32] {
+        let index = self.keys.iter().position(|k| k.name == key);
+        self.values[index.unwrap_or_else(|| panic!("a relation names its row's key {key}"))]
+    }
+}
+
+/// A rule across a primitive's keys, checked once each key meets its own.
+pub(crate) type Relation = fn(&SceneValues) -> Result<(), KeyFailure>;
+
 /// One primitive of the catalogue.
 pub struct ShapeSpec {
     /// The scene file's `type`.
@@ -90,6 +192,9 @@ pub struct ShapeSpec {
     /// The catalogue function (WGSL and Rust alike).
     pub function: &'static str,
     pub frame: Frame,
+    /// The scene file's keys after `center`, in the order they are checked.
+    pub keys: &'static [Key],
+    pub(crate) relation: Option<Relation>,
     /// The function's arguments after the point.
     pub params: &'static [Param],
     /// The Rust twin's call at the (local) point.
@@ -107,6 +212,9 @@ pub struct ShapeSpec {
 pub struct ProfileSpec {
     pub kind: &'static str,
     pub function: &'static str,
+    /// The scene file's keys after `center`, in the order they are checked.
+    pub keys: &'static [Key],
+    pub(crate) relation: Option<Relation>,
     pub params: &'static [Param],
     pub eval: fn(Vec2, &mut Args) -> f32,
     /// The profile's farthest point (about its centre) from (-out, 0), for
@@ -123,39 +231,119 @@ impl ShapeSpec {
         slots_of(self.params)
     }
 
-    /// The parameter block of `values`: the centre first in the local frame,
-    /// then one value per parameter, in order. Lanes no parameter fills are 0.
+    /// The scene file's keys, `center` first in the local frame.
+    pub fn scene_keys(&self) -> Vec<&'static Key> {
+        let centre = (self.frame == Frame::Local).then_some(&CENTRE_KEY);
+        centre.into_iter().chain(self.keys).collect()
+    }
+
+    /// The parameters, `center` first in the local frame.
+    fn all_params(&self) -> Vec<&'static Param> {
+        let centre = (self.frame == Frame::Local).then_some(&CENTRE);
+        centre.into_iter().chain(self.params).collect()
+    }
+
+    /// How many numbers the scene gives for each of [`Self::scene_keys`].
+    #[cfg(test)]
+    pub(crate) fn scene_widths(&self) -> Vec<usize> {
+        scene_widths(&self.scene_keys(), &self.all_params())
+    }
+
+    /// Checks a primitive's scene values, given in [`Self::scene_keys`]'
+    /// order: each key's rule in turn, then the row's relation.
+    pub(crate) fn check(&self, values: &[&[f32]]) -> Result<(), KeyFailure> {
+        check(self.scene_keys(), self.relation, values)
+    }
+
+    /// The parameter block of a primitive's scene values, given in
+    /// [`Self::scene_keys`]' order. Lanes no parameter fills are 0.
     pub fn pack(&self, values: &[&[f32]]) -> Vec<[f32; 4]> {
         let mut slots = vec![[0.0; 4]; self.slots()];
-        let values = match self.frame {
-            Frame::Local => {
-                put(&mut slots, &CENTRE, values[0]);
-                &values[1..]
-            }
-            Frame::World => values,
-        };
-        assert_eq!(values.len(), self.params.len(), "values of {}", self.kind);
-        for (param, value) in self.params.iter().zip(values) {
-            put(&mut slots, param, value);
-        }
+        pack(&mut slots, &self.scene_keys(), &self.all_params(), values);
         slots
     }
 }
 
 impl ProfileSpec {
-    /// The profile's [`PROFILE_SLOTS`] slots: its 2D centre, then one value
-    /// per parameter.
-    pub fn pack(&self, centre: &[f32; 2], values: &[&[f32]]) -> [[f32; 4]; PROFILE_SLOTS] {
+    /// The scene file's keys, `center` first.
+    pub fn scene_keys(&self) -> Vec<&'static Key> {
+        std::iter::once(&CENTRE_KEY).chain(self.keys).collect()
+    }
+
+    fn all_params(&self) -> Vec<&'static Param> {
+        std::iter::once(&PROFILE_CENTRE)
+            .chain(self.params)
+            .collect()
+    }
+
+    /// How many numbers the scene gives for each of [`Self::scene_keys`].
+    #[cfg(test)]
+    pub(crate) fn scene_widths(&self) -> Vec<usize> {
+        scene_widths(&self.scene_keys(), &self.all_params())
+    }
+
+    /// Checks a profile's scene values, given in [`Self::scene_keys`]' order.
+    pub(crate) fn check(&self, values: &[&[f32]]) -> Result<(), KeyFailure> {
+        check(self.scene_keys(), self.relation, values)
+    }
+
+    /// The profile's [`PROFILE_SLOTS`] slots of its scene values, given in
+    /// [`Self::scene_keys`]' order.
+    pub fn pack(&self, values: &[&[f32]]) -> [[f32; 4]; PROFILE_SLOTS] {
         let mut slots = [[0.0; 4]; PROFILE_SLOTS];
-        put(&mut slots, &PROFILE_CENTRE, centre);
-        assert_eq!(values.len(), self.params.len(), "values of {}", self.kind);
-        for (param, value) in self.params.iter().zip(values) {
-            put(&mut slots, param, value);
-        }
+        pack(&mut slots, &self.scene_keys(), &self.all_params(), values);
         slots
     }
 }
 
+fn check(
+    keys: Vec<&'static Key>,
+    relation: Option<Relation>,
+    values: &[&[f32]],
+) -> Result<(), KeyFailure> {
+    assert_eq!(keys.len(), values.len(), "one value per key");
+    for (key, value) in keys.iter().zip(values) {
+        key.check.apply(value).map_err(|message| KeyFailure {
+            key: key.name,
+            message,
+        })?;
+    }
+    match relation {
+        Some(relation) => relation(&SceneValues { keys, values }),
+        None => Ok(()),
+    }
+}
+
+/// The parameter `key` becomes.
+fn filled<'p>(key: &Key, params: &[&'p Param]) -> &'p Param {
+    params
+        .iter()
+        .find(|p| p.name == key.to.param())
+        .unwrap_or_else(|| panic!("{} becomes a parameter of its row", key.name))
+}
+
+#[cfg(test)]
+fn scene_widths(keys: &[&Key], params: &[&Param]) -> Vec<usize> {
+    keys.iter()
+        .map(|key| key.to.scene_width(filled(key, params).lanes))
+        .collect()
+}
+
+fn pack(slots: &mut [[f32; 4]], keys: &[&Key], params: &[&Param], values: &[&[f32]]) {
+    assert_eq!(keys.len(), values.len(), "one value per key");
+    for (key, value) in keys.iter().zip(values) {
+        let param = filled(key, params);
+        assert_eq!(
+            value.len(),
+            key.to.scene_width(param.lanes),
+            "width of {}",
+            key.name
+        );
+        put(slots, param, &key.to.convert(value));
+    }
+}
+
+const CENTRE_KEY: Key = key("center", Check::Finite, ToParam::Same("center"));
 const CENTRE: Param = param("center", 0, Lanes::Xyz);
 const PROFILE_CENTRE: Param = param("center", 0, Lanes::Xy);
 
@@ -234,7 +422,60 @@ pub fn profile(kind: &str) -> Option<&'static ProfileSpec> {
     PROFILES.iter().find(|s| s.kind == kind)
 }
 
+use Check::{Finite, NonNegative, NonZero, Positive, PositiveAll};
 use Lanes::{Xy, Xyz, Zw, W, X, Y, Z};
+use ToParam::{Half, HalfSinCos, Same, SinCos, Unit};
+
+/// A capped torus's arc.
+const ARC: Check = Check::Degrees {
+    max: 360.0,
+    inclusive: true,
+};
+/// A cone's opening from its axis.
+const OPENING: Check = Check::Degrees {
+    max: 90.0,
+    inclusive: false,
+};
+
+fn round_box_fits(v: &SceneValues) -> Result<(), KeyFailure> {
+    let smallest = v
+        .vector("size")
+        .iter()
+        .copied()
+        .fold(f32::INFINITY, f32::min);
+    let radius = v.scalar("radius");
+    if radius > 0.5 * smallest {
+        return Err(KeyFailure {
+            key: "radius",
+            message: format!(
+                "must be at most half the smallest size ({}), got {radius}",
+                0.5 * smallest
+            ),
+        });
+    }
+    Ok(())
+}
+
+fn capped_cone_has_a_rim(v: &SceneValues) -> Result<(), KeyFailure> {
+    if v.scalar("bottom_radius") == 0.0 && v.scalar("top_radius") == 0.0 {
+        return Err(KeyFailure {
+            key: "bottom_radius",
+            message: "bottom_radius and top_radius cannot both be 0".to_owned(),
+        });
+    }
+    Ok(())
+}
+
+fn rounded_rect_fits(v: &SceneValues) -> Result<(), KeyFailure> {
+    let size = v.vector("size");
+    if v.scalar("radius") > 0.5 * size[0].min(size[1]) {
+        return Err(KeyFailure {
+            key: "radius",
+            message: "must be at most half the smaller size".to_owned(),
+        });
+    }
+    Ok(())
+}
 
 /// Primitives whose catalogue field is exact are bounded with G = 1: their
 /// field is the distance to a solid inside the ball, at least s - R outside
@@ -245,6 +486,8 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "sphere",
         function: "sd_sphere",
         frame: Frame::Local,
+        keys: &[key("radius", Positive, Same("radius"))],
+        relation: None,
         params: &[param("radius", 0, W)],
         eval: |q, a| sd_sphere(q, a.arg()),
         lipschitz: 1.0,
@@ -254,6 +497,8 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "box",
         function: "sd_box",
         frame: Frame::Local,
+        keys: &[key("size", PositiveAll, Half("half_size"))],
+        relation: None,
         params: &[param("half_size", 1, Xyz)],
         eval: |q, a| sd_box(q, a.arg()),
         lipschitz: 1.0,
@@ -263,6 +508,11 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "round-box",
         function: "sd_round_box",
         frame: Frame::Local,
+        keys: &[
+            key("size", PositiveAll, Half("half_size")),
+            key("radius", Positive, Same("radius")),
+        ],
+        relation: Some(round_box_fits),
         params: &[param("half_size", 1, Xyz), param("radius", 1, W)],
         eval: |q, a| sd_round_box(q, a.arg(), a.arg()),
         lipschitz: 1.0,
@@ -279,6 +529,11 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "box-frame",
         function: "sd_box_frame",
         frame: Frame::Local,
+        keys: &[
+            key("size", PositiveAll, Half("half_size")),
+            key("thickness", Positive, Same("thickness")),
+        ],
+        relation: None,
         params: &[param("half_size", 1, Xyz), param("thickness", 1, W)],
         eval: |q, a| sd_box_frame(q, a.arg(), a.arg()),
         lipschitz: 1.0,
@@ -292,6 +547,11 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "torus",
         function: "sd_torus",
         frame: Frame::Local,
+        keys: &[
+            key("major_radius", Positive, Same("major")),
+            key("minor_radius", Positive, Same("minor")),
+        ],
+        relation: None,
         params: &[param("major", 1, X), param("minor", 1, Y)],
         eval: |q, a| sd_torus(q, a.arg(), a.arg()),
         lipschitz: 1.0,
@@ -301,6 +561,12 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "capped-torus",
         function: "sd_capped_torus",
         frame: Frame::Local,
+        keys: &[
+            key("major_radius", Positive, Same("major")),
+            key("minor_radius", Positive, Same("minor")),
+            key("angle", ARC, HalfSinCos("half_angle_sin_cos")),
+        ],
+        relation: None,
         params: &[
             param("half_angle_sin_cos", 1, Xy),
             param("major", 1, Z),
@@ -333,6 +599,12 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "link",
         function: "sd_link",
         frame: Frame::Local,
+        keys: &[
+            key("major_radius", Positive, Same("major")),
+            key("minor_radius", Positive, Same("minor")),
+            key("length", NonNegative, Half("half_length")),
+        ],
+        relation: None,
         params: &[
             param("half_length", 1, X),
             param("major", 1, Y),
@@ -351,6 +623,8 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "cylinder",
         function: "sd_infinite_cylinder",
         frame: Frame::Local,
+        keys: &[key("radius", Positive, Same("radius"))],
+        relation: None,
         params: &[param("radius", 0, W)],
         eval: |q, a| sd_infinite_cylinder(q, a.arg()),
         lipschitz: 1.0,
@@ -360,6 +634,11 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "capped-cylinder",
         function: "sd_capped_cylinder",
         frame: Frame::Local,
+        keys: &[
+            key("radius", Positive, Same("radius")),
+            key("height", Positive, Half("half_height")),
+        ],
+        relation: None,
         params: &[param("radius", 1, X), param("half_height", 1, Y)],
         eval: |q, a| sd_capped_cylinder(q, a.arg(), a.arg()),
         lipschitz: 1.0,
@@ -372,6 +651,12 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "rounded-cylinder",
         function: "sd_rounded_cylinder",
         frame: Frame::Local,
+        keys: &[
+            key("radius", Positive, Same("radius")),
+            key("rounding", NonNegative, Same("rounding")),
+            key("height", Positive, Half("half_height")),
+        ],
+        relation: None,
         params: &[
             param("radius", 1, X),
             param("rounding", 1, Y),
@@ -390,6 +675,11 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "cone",
         function: "sd_cone",
         frame: Frame::Local,
+        keys: &[
+            key("angle", OPENING, SinCos("angle_sin_cos")),
+            key("height", Positive, Same("height")),
+        ],
+        relation: None,
         params: &[param("angle_sin_cos", 1, Xy), param("height", 1, Z)],
         eval: |q, a| sd_cone(q, a.arg(), a.arg()),
         lipschitz: 1.0,
@@ -416,6 +706,12 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "capped-cone",
         function: "sd_capped_cone",
         frame: Frame::Local,
+        keys: &[
+            key("height", Positive, Half("half_height")),
+            key("bottom_radius", NonNegative, Same("radius_bottom")),
+            key("top_radius", NonNegative, Same("radius_top")),
+        ],
+        relation: Some(capped_cone_has_a_rim),
         params: &[
             param("half_height", 1, X),
             param("radius_bottom", 1, Y),
@@ -444,6 +740,12 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "capsule",
         function: "sd_capsule",
         frame: Frame::World,
+        keys: &[
+            key("a", Finite, Same("a")),
+            key("b", Finite, Same("b")),
+            key("radius", Positive, Same("radius")),
+        ],
+        relation: None,
         params: &[
             param("a", 0, Xyz),
             param("b", 1, Xyz),
@@ -461,6 +763,11 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "plane",
         function: "sd_plane",
         frame: Frame::World,
+        keys: &[
+            key("normal", NonZero, Unit("unit_normal")),
+            key("offset", Finite, Same("offset")),
+        ],
+        relation: None,
         params: &[param("unit_normal", 0, Xyz), param("offset", 0, W)],
         eval: |p, a| sd_plane(p, a.arg(), a.arg()),
         lipschitz: 1.0,
@@ -470,6 +777,11 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "hex-prism",
         function: "sd_hex_prism",
         frame: Frame::Local,
+        keys: &[
+            key("radius", Positive, Same("radius")),
+            key("height", Positive, Half("half_height")),
+        ],
+        relation: None,
         params: &[param("radius", 1, X), param("half_height", 1, Y)],
         eval: |q, a| sd_hex_prism(q, a.arg(), a.arg()),
         lipschitz: 1.0,
@@ -484,6 +796,11 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "tri-prism",
         function: "sd_tri_prism",
         frame: Frame::Local,
+        keys: &[
+            key("radius", Positive, Same("radius")),
+            key("height", Positive, Half("half_height")),
+        ],
+        relation: None,
         params: &[param("radius", 1, X), param("half_height", 1, Y)],
         eval: |q, a| sd_tri_prism(q, a.arg(), a.arg()),
         lipschitz: 1.0,
@@ -507,6 +824,8 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "octahedron",
         function: "sd_octahedron",
         frame: Frame::Local,
+        keys: &[key("size", Positive, Same("size"))],
+        relation: None,
         params: &[param("size", 0, W)],
         eval: |q, a| sd_octahedron(q, a.arg()),
         lipschitz: 1.0,
@@ -516,6 +835,8 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "pyramid",
         function: "sd_pyramid",
         frame: Frame::Local,
+        keys: &[key("height", Positive, Same("height"))],
+        relation: None,
         params: &[param("height", 0, W)],
         eval: |q, a| sd_pyramid(q, a.arg()),
         lipschitz: 1.0,
@@ -537,6 +858,8 @@ pub static SHAPES: &[ShapeSpec] = &[
         kind: "ellipsoid",
         function: "sd_ellipsoid",
         frame: Frame::Local,
+        keys: &[key("radii", PositiveAll, Same("radii"))],
+        relation: None,
         params: &[param("radii", 1, Xyz)],
         eval: |q, a| sd_ellipsoid(q, a.arg()),
         lipschitz: 1.0,
@@ -564,6 +887,8 @@ pub static PROFILES: &[ProfileSpec] = &[
     ProfileSpec {
         kind: "circle",
         function: "sd2_circle",
+        keys: &[key("radius", Positive, Same("radius"))],
+        relation: None,
         params: &[param("radius", 0, Z)],
         eval: |q, a| sd2_circle(q, a.arg()),
         reach: |a, out| Some(out + a.size("radius")?),
@@ -571,6 +896,8 @@ pub static PROFILES: &[ProfileSpec] = &[
     ProfileSpec {
         kind: "rect",
         function: "sd2_box",
+        keys: &[key("size", PositiveAll, Half("half_size"))],
+        relation: None,
         params: &[param("half_size", 0, Zw)],
         eval: |q, a| sd2_box(q, a.arg()),
         reach: |a, out| Some(corner(a.sizes2("half_size")?, out)),
@@ -578,6 +905,11 @@ pub static PROFILES: &[ProfileSpec] = &[
     ProfileSpec {
         kind: "rounded-rect",
         function: "sd2_rounded_box",
+        keys: &[
+            key("size", PositiveAll, Half("half_size")),
+            key("radius", Positive, Same("radius")),
+        ],
+        relation: Some(rounded_rect_fits),
         params: &[param("half_size", 0, Zw), param("radius", 1, X)],
         eval: |q, a| sd2_rounded_box(q, a.arg(), a.arg()),
         reach: |a, out| {
@@ -589,6 +921,8 @@ pub static PROFILES: &[ProfileSpec] = &[
     ProfileSpec {
         kind: "hexagon",
         function: "sd2_hexagon",
+        keys: &[key("radius", Positive, Same("radius"))],
+        relation: None,
         params: &[param("radius", 0, Z)],
         eval: |q, a| sd2_hexagon(q, a.arg()),
         reach: |a, out| {
@@ -631,6 +965,25 @@ mod tests {
             reads_in_order(profile.kind, profile.params, |a| {
                 (profile.eval)(Vec2::new(0.3, -0.2), a);
             });
+        }
+    }
+
+    #[test]
+    fn every_parameter_is_filled_by_one_key() {
+        let rows = SHAPES
+            .iter()
+            .map(|s| (s.kind, s.scene_keys(), s.all_params()))
+            .chain(
+                PROFILES
+                    .iter()
+                    .map(|p| (p.kind, p.scene_keys(), p.all_params())),
+            );
+        for (kind, keys, params) in rows {
+            let mut filled_by: Vec<_> = keys.iter().map(|k| k.to.param()).collect();
+            filled_by.sort_unstable();
+            let mut names: Vec<_> = params.iter().map(|p| p.name).collect();
+            names.sort_unstable();
+            assert_eq!(filled_by, names, "{kind}");
         }
     }
 

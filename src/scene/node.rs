@@ -1179,6 +1179,11 @@ mod tests {
             let (found, values) = node.shape().expect("a row's node has shape values");
             assert_eq!(found.kind, row.kind);
             assert_eq!(values, expected, "{}", row.kind);
+            // The values meet every key's rule, so only the row's relation
+            // may refuse them; it panics if it names a key the row lacks.
+            if let Err(failure) = found.check(&values) {
+                assert!(row.relation.is_some(), "{}: {failure:?}", row.kind);
+            }
         }
         for row in shapes::PROFILES {
             let (keys, widths) = (row.scene_keys(), row.scene_widths());
@@ -1194,6 +1199,9 @@ mod tests {
             let (found, values) = profile.shape();
             assert_eq!(found.kind, row.kind);
             assert_eq!(values, expected, "{}", row.kind);
+            if let Err(failure) = found.check(&values) {
+                assert!(row.relation.is_some(), "{}: {failure:?}", row.kind);
+            }
         }
     }
 }

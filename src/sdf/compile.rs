@@ -511,7 +511,10 @@ impl Lowering<'_> {
                 self.warp(Warp::Translate, &[v3(offset, 0.0)], child, 1.0)?
             }
             Node::Rotate {
-                euler, axis, angle, ..
+                euler,
+                axis,
+                angle,
+                child,
             } => {
                 let rotation = match (euler, axis, angle) {
                     (Some(e), _, _) => Mat3::from_euler(
@@ -530,9 +533,6 @@ impl Lowering<'_> {
                 let to_local = rotation.transpose();
                 let columns = [to_local.x_axis, to_local.y_axis, to_local.z_axis]
                     .map(|col| [col.x, col.y, col.z, 0.0]);
-                let Node::Rotate { child, .. } = node else {
-                    unreachable!()
-                };
                 self.warp(Warp::Rotate, &columns, child, 1.0)?
             }
             Node::Scale { factor, child } => match factor {

@@ -16,9 +16,6 @@ use std::time::{Duration, Instant};
 /// A row that takes longer than this has hung.
 const ROW_TIMEOUT: Duration = Duration::from_secs(60);
 
-/// Runs of a row with a time bound, and of its reference; the fastest counts.
-const TIMED_RUNS: usize = 3;
-
 const SPHERE: &str = "[object]\ntype = \"sphere\"\nradius = 1.0\n";
 
 /// What a row needs beyond the binary.
@@ -44,10 +41,6 @@ struct Row {
     /// Extra preparation in the row's folder (`in`, `out`).
     setup: Option<fn(&Path, &Path)>,
     env: Vec<(String, String)>,
-    /// A time bound as a ratio: the row may take at most this many times
-    /// as long as `check` of the valid scene held here (a file of about
-    /// the same size), each the fastest of `TIMED_RUNS` runs.
-    within: Option<(f64, String)>,
 }
 
 fn row(name: &str, args: &[&str], expect: &[&str]) -> Row {
@@ -59,7 +52,6 @@ fn row(name: &str, args: &[&str], expect: &[&str]) -> Row {
         needs: Needs::Nothing,
         setup: None,
         env: Vec::new(),
-        within: None,
     }
 }
 
@@ -76,12 +68,6 @@ impl Row {
 
     fn setup(mut self, setup: fn(&Path, &Path)) -> Self {
         self.setup = Some(setup);
-        self
-    }
-
-    /// At most `ratio` times the time `check` takes on the valid `reference`.
-    fn within(mut self, ratio: f64, reference: String) -> Self {
-        self.within = Some((ratio, reference));
         self
     }
 
@@ -362,28 +348,20 @@ fn rows() -> Vec<Row> {
     ));
     // Error positions and suggestions cost one walk over the document, not
     // a try per key: 200,000 unknown keys (3 MB) once took 26 s to report
-    // the first, against 0.5 s to check a valid file of their size.
-    rows.push(
-        scene_row(
-            "scene/enormous: 200,000 unknown keys",
-            format!(
-                "version = 1\n{}{SPHERE}",
-                (0..200_000)
-                    .map(|i| format!("key_{i:06} = 1\n"))
-                    .collect::<String>()
-            ),
-            &["scene.toml:2:1: key_000000: unknown field `key_000000`, expected one of `version`"],
-        )
-        .within(
-            5.0,
-            format!(
-                "version = 1\n{SPHERE}[[animate]]\npath = \"object.radius\"\nkeys = [\n{}]\n",
-                (0..200_000)
-                    .map(|i| format!("[{}, 1.0],\n", f64::from(i) * 1e-3))
-                    .collect::<String>()
-            ),
+    // the first, against 0.5 s to check a valid file of their size. That
+    // cost is held by counting deserializations in `scene::blame`'s unit
+    // tests (none for this file), not by timing it here under a shared
+    // machine's load.
+    rows.push(scene_row(
+        "scene/enormous: 200,000 unknown keys",
+        format!(
+            "version = 1\n{}{SPHERE}",
+            (0..200_000)
+                .map(|i| format!("key_{i:06} = 1\n"))
+                .collect::<String>()
         ),
-    );
+        &["scene.toml:2:1: key_000000: unknown field `key_000000`, expected one of `version`"],
+    ));
     rows.push(scene_row(
         "scene/enormous: a file past 16 MiB",
         format!("version = 1\n{SPHERE}{}", "# padding\n".repeat(1_700_000)),
@@ -1200,39 +1178,6 @@ fn every_bad_input_fails_cleanly() {
             if stderr.contains(banned) {
                 problems.push(format!("stderr has {banned:?}"));
             }
-        }
-        if let Some((ratio, reference)) = &row.within {
-            let scene = input.join("reference.toml");
-            std::fs::write(&scene, reference).unwrap();
-            let check = vec!["check".to_owned(), scene.display().to_string()];
-            let fastest = |args: &[String], ok: bool| {
-                (0..TIMED_RUNS)
-                    .map(|_| {
-                        let started = Instant::now();
-                        let output = run(args, &row.env).expect("finishes");
-                        assert_eq!(output.status.success(), ok, "{args:?}: {output:?}");
-                        started.elapsed()
-                    })
-                    .min()
-                    .unwrap()
-            };
-            let (bad, good) = (fastest(&args, false), fastest(&check, true));
-            eprintln!(
-                "{}: {:.3} s, against {:.3} s for a valid file of {} bytes ({:.2}x, at most {ratio}x)",
-                row.name,
-                bad.as_secs_f64(),
-                good.as_secs_f64(),
-                reference.len(),
-                bad.as_secs_f64() / good.as_secs_f64()
-            );
-            if bad.as_secs_f64() > ratio * good.as_secs_f64() {
-                problems.push(format!(
-                    "took {:.3} s, more than {ratio} times the {:.3} s of checking a valid file of its size",
-                    bad.as_secs_f64(),
-                    good.as_secs_f64()
-                ));
-            }
-            std::fs::remove_file(&scene).unwrap();
         }
         let after = tree(&dir);
         let new: Vec<String> = after

@@ -316,8 +316,79 @@ impl Tree for serde_json::Value {
 
 #[cfg(test)]
 mod tests {
+    use std::cell::Cell;
+
     use super::*;
     use crate::scene::SceneFile;
+
+    thread_local! {
+        static DESERIALIZED: Cell<usize> = const { Cell::new(0) };
+    }
+
+    /// A scene file that counts its deserializations, on this thread: the
+    /// cost of blaming a key, in the unit that makes it (each try parses
+    /// the whole document), whatever else the machine is doing.
+    struct Counted;
+
+    impl<'de> serde::Deserialize<'de> for Counted {
+        fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            DESERIALIZED.with(|n| n.set(n.get() + 1));
+            SceneFile::deserialize(d).map(|_| Counted)
+        }
+    }
+
+    fn counted(blame: impl FnOnce() -> Option<Vec<String>>) -> (Option<String>, usize) {
+        DESERIALIZED.with(|n| n.set(0));
+        let path = blame().map(|p| p.join("."));
+        (path, DESERIALIZED.with(Cell::get))
+    }
+
+    #[test]
+    fn an_unknown_key_that_occurs_once_costs_no_try() {
+        let text = format!(
+            "version = 1\n{}[object]\ntype = \"sphere\"\nradius = 1.0\n",
+            (0..200_000)
+                .map(|i| format!("key_{i:06} = 1\n"))
+                .collect::<String>()
+        );
+        let document: toml::Value = toml::from_str(&text).unwrap();
+        let message = "unknown field `key_000000`, expected one of `version`";
+        let (path, tries) = counted(|| blame::<Counted, _>(document, message, false));
+        assert_eq!(path.as_deref(), Some("key_000000"));
+        assert_eq!(tries, 0);
+    }
+
+    #[test]
+    fn tries_cost_at_most_the_work_bound() {
+        // A wrong type in one of many children: found by halving the list
+        // while the budget lasts, and given up on (no key, the error
+        // still said) once a try would pass MAX_WORK values in all.
+        for (children, bad, found) in [
+            (100, 61, true),
+            (10_000, 6543, true),
+            (200_000, 176_543, false),
+        ] {
+            let mut items = vec!["{\"type\":\"sphere\",\"radius\":1.0}"; children];
+            items[bad] = "{\"type\":\"sphere\",\"radius\":[1.0]}";
+            let text = format!(
+                "{{\"version\":1,\"object\":{{\"type\":\"union\",\"children\":[{}]}}}}",
+                items.join(",")
+            );
+            let document: serde_json::Value = serde_json::from_str(&text).unwrap();
+            let budget = MAX_TRIES.min((MAX_WORK / size(&document)).max(2));
+            let (path, tries) = counted(|| culprit::<Counted, _>(document, false));
+            assert!(
+                tries <= budget,
+                "{children} children: {tries} deserializations, budget {budget}"
+            );
+            let expected = format!("object.children.{bad}.radius");
+            assert_eq!(
+                path.as_deref() == Some(expected.as_str()),
+                found,
+                "{children} children: {path:?} in {tries} of {budget}"
+            );
+        }
+    }
 
     fn toml_culprit(text: &str) -> Option<String> {
         let value: toml::Value = toml::from_str(text).unwrap();

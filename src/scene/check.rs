@@ -28,48 +28,51 @@ pub(crate) enum Check {
 }
 
 impl Check {
-    /// Whether `value` meets the rule; if not, what is wrong with it.
+    /// Whether `value` meets the rule; if not, what is wrong with it. The
+    /// message is written only on failure: scenes are checked again at
+    /// every frame's time.
     pub(crate) fn apply(self, value: &[f32]) -> Result<(), String> {
-        let all = |rule: &dyn Fn(f32) -> bool| value.iter().all(|v| v.is_finite() && rule(*v));
-        let scalar = value.first().copied().unwrap_or(f32::NAN);
-        let (met, message) = match self {
-            Check::Finite => (all(&|_| true), format!("must be finite, got {value:?}")),
-            Check::Positive => (
-                all(&|v| v > 0.0),
-                format!("must be a finite number above 0, got {scalar}"),
-            ),
-            Check::NonNegative => (
-                all(&|v| v >= 0.0),
-                format!("must be a finite number of at least 0, got {scalar}"),
-            ),
-            Check::PositiveAll => (
-                all(&|v| v > 0.0),
-                format!("must all be finite numbers above 0, got {value:?}"),
-            ),
-            Check::NonNegativeAll => (
-                all(&|v| v >= 0.0),
-                format!("must be finite numbers of at least 0, got {value:?}"),
-            ),
-            Check::Degrees { max, inclusive } => {
-                let close = if inclusive { ']' } else { ')' };
-                (
-                    all(&|v| v > 0.0 && (v < max || (inclusive && v == max))),
-                    format!("must be in (0, {max}{close} degrees, got {scalar}"),
-                )
-            }
-            Check::NonZero => {
-                Check::Finite.apply(value)?;
-                let length = value.iter().map(|v| v * v).sum::<f32>().sqrt();
-                (
-                    length > 1e-6 && length.is_finite(),
-                    "must not be the zero vector".to_owned(),
-                )
-            }
-        };
-        if met {
+        if self == Check::NonZero {
+            Check::Finite.apply(value)?;
+        }
+        if self.holds(value) {
             Ok(())
         } else {
-            Err(message)
+            Err(self.message(value))
+        }
+    }
+
+    fn holds(self, value: &[f32]) -> bool {
+        let all = |rule: &dyn Fn(f32) -> bool| value.iter().all(|v| v.is_finite() && rule(*v));
+        match self {
+            Check::Finite => all(&|_| true),
+            Check::Positive | Check::PositiveAll => all(&|v| v > 0.0),
+            Check::NonNegative | Check::NonNegativeAll => all(&|v| v >= 0.0),
+            Check::Degrees { max, inclusive } => {
+                all(&|v| v > 0.0 && (v < max || (inclusive && v == max)))
+            }
+            Check::NonZero => {
+                let length = value.iter().map(|v| v * v).sum::<f32>().sqrt();
+                length > 1e-6 && length.is_finite()
+            }
+        }
+    }
+
+    fn message(self, value: &[f32]) -> String {
+        let scalar = value.first().copied().unwrap_or(f32::NAN);
+        match self {
+            Check::Finite => format!("must be finite, got {value:?}"),
+            Check::Positive => format!("must be a finite number above 0, got {scalar}"),
+            Check::NonNegative => format!("must be a finite number of at least 0, got {scalar}"),
+            Check::PositiveAll => format!("must all be finite numbers above 0, got {value:?}"),
+            Check::NonNegativeAll => {
+                format!("must be finite numbers of at least 0, got {value:?}")
+            }
+            Check::Degrees { max, inclusive } => {
+                let close = if inclusive { ']' } else { ')' };
+                format!("must be in (0, {max}{close} degrees, got {scalar}")
+            }
+            Check::NonZero => "must not be the zero vector".to_owned(),
         }
     }
 }

@@ -92,8 +92,10 @@ pub enum ResourceKind {
     StorageBuffer,
     /// A `var<uniform>` buffer.
     UniformBuffer,
-    /// Anything else (sampled images, samplers, ...), which no part of
-    /// vkmarch binds.
+    /// A `texture_2d<f32>` (sampled, not multisampled, not depth).
+    SampledImage,
+    /// Anything else (samplers, depth or cube textures, ...), which no part
+    /// of vkmarch binds.
     Other,
 }
 
@@ -103,7 +105,10 @@ impl std::fmt::Display for ResourceKind {
             Self::StorageImage => "a storage image",
             Self::StorageBuffer => "a storage buffer",
             Self::UniformBuffer => "a uniform buffer",
-            Self::Other => "a resource other than a storage image or buffer or a uniform buffer",
+            Self::SampledImage => "a sampled image",
+            Self::Other => {
+                "a resource other than a storage image or buffer, a uniform buffer or a sampled image"
+            }
         })
     }
 }
@@ -137,6 +142,18 @@ fn resource_bindings(module: &naga::Module) -> Vec<ResourceBinding> {
                         ..
                     },
                 ) => ResourceKind::StorageImage,
+                (
+                    naga::AddressSpace::Handle,
+                    naga::TypeInner::Image {
+                        dim: naga::ImageDimension::D2,
+                        arrayed: false,
+                        class:
+                            naga::ImageClass::Sampled {
+                                kind: naga::ScalarKind::Float,
+                                multi: false,
+                            },
+                    },
+                ) => ResourceKind::SampledImage,
                 _ => ResourceKind::Other,
             };
             Some(ResourceBinding {

@@ -13,7 +13,8 @@ use ash::vk;
 
 use super::sync::{CommandBarriers, Hazards, Resource, Use};
 use super::{
-    Binding, Buffer, Call, ComputePipeline, DescriptorSet, Device, StorageImage, VkError, VkResult,
+    Binding, Buffer, Call, ComputePipeline, DescriptorSet, Device, SampledImage, StorageImage,
+    UploadRegion, VkError, VkResult,
 };
 
 /// A command of a submission. The barriers before it come from the last use
@@ -41,6 +42,16 @@ pub enum GpuCommand {
         width: u32,
         /// Rows to copy.
         height: u32,
+    },
+    /// Copies a staging buffer into every level of a sampled image and
+    /// leaves it ready for compute reads (see [`SampledImage`]).
+    UploadImage {
+        /// The texels, each level at its region's offset.
+        staging: Arc<Buffer>,
+        /// The image written, fresh.
+        image: Arc<SampledImage>,
+        /// One region per level.
+        regions: Vec<UploadRegion>,
     },
     /// Copies the first `size` bytes.
     CopyBuffer {
@@ -78,6 +89,7 @@ impl GpuCommand {
         match self {
             GpuCommand::Dispatch { .. } => "dispatch",
             GpuCommand::CopyImageToBuffer { .. } => "copy image to buffer",
+            GpuCommand::UploadImage { .. } => "upload image",
             GpuCommand::CopyBuffer { .. } => "copy buffer",
         }
     }
@@ -90,32 +102,35 @@ impl GpuCommand {
             GpuCommand::Dispatch { descriptors, .. } => descriptors
                 .bindings
                 .iter()
-                .map(|binding| match binding {
-                    Binding::StorageImage(image) => (
-                        Resource::Image(image.raw),
+                .filter_map(|binding| match binding {
+                    Binding::StorageImage(image) => Some((
+                        Resource::Image(image.raw, 1),
                         Use::image(
                             Stage::COMPUTE_SHADER,
                             Access::SHADER_WRITE,
                             vk::ImageLayout::GENERAL,
                         ),
-                    ),
+                    )),
                     // A storage buffer may be written: nothing says which a kernel does.
-                    Binding::StorageBuffer(buffer) => (
+                    Binding::StorageBuffer(buffer) => Some((
                         Resource::Buffer(buffer.raw),
                         Use::buffer(
                             Stage::COMPUTE_SHADER,
                             Access::SHADER_READ | Access::SHADER_WRITE,
                         ),
-                    ),
-                    Binding::UniformBuffer(buffer) => (
+                    )),
+                    Binding::UniformBuffer(buffer) => Some((
                         Resource::Buffer(buffer.raw),
                         Use::buffer(Stage::COMPUTE_SHADER, Access::UNIFORM_READ),
-                    ),
+                    )),
+                    // Written once, by its upload, which ends with the
+                    // barrier every later read needs.
+                    Binding::SampledImage(_) => None,
                 })
                 .collect(),
             GpuCommand::CopyImageToBuffer { image, buffer, .. } => vec![
                 (
-                    Resource::Image(image.raw),
+                    Resource::Image(image.raw, 1),
                     Use::image(
                         Stage::TRANSFER,
                         Access::TRANSFER_READ,
@@ -125,6 +140,20 @@ impl GpuCommand {
                 (
                     Resource::Buffer(buffer.raw),
                     Use::buffer(Stage::TRANSFER, Access::TRANSFER_WRITE),
+                ),
+            ],
+            GpuCommand::UploadImage { staging, image, .. } => vec![
+                (
+                    Resource::Buffer(staging.raw),
+                    Use::buffer(Stage::TRANSFER, Access::TRANSFER_READ),
+                ),
+                (
+                    Resource::Image(image.raw, image.levels()),
+                    Use::image(
+                        Stage::TRANSFER,
+                        Access::TRANSFER_WRITE,
+                        vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                    ),
                 ),
             ],
             GpuCommand::CopyBuffer { src, dst, .. } => vec![
@@ -489,7 +518,7 @@ impl Commands {
                         .offset(0)
                         .size(vk::WHOLE_SIZE),
                 ),
-                Resource::Image(image) => image_barriers.push(
+                Resource::Image(image, levels) => image_barriers.push(
                     vk::ImageMemoryBarrier::default()
                         .src_access_mask(barrier.src_access)
                         .dst_access_mask(barrier.dst_access)
@@ -498,7 +527,10 @@ impl Commands {
                         .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
                         .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
                         .image(image)
-                        .subresource_range(StorageImage::subresource_range()),
+                        .subresource_range(vk::ImageSubresourceRange {
+                            level_count: levels,
+                            ..StorageImage::subresource_range()
+                        }),
                 ),
             }
         }
@@ -594,6 +626,57 @@ impl Commands {
                     vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
                     buffer.raw,
                     &[region],
+                );
+            },
+            GpuCommand::UploadImage {
+                staging,
+                image,
+                regions,
+            } => unsafe {
+                let copies: Vec<_> = regions
+                    .iter()
+                    .map(|region| {
+                        vk::BufferImageCopy::default()
+                            .buffer_offset(region.offset)
+                            .image_subresource(vk::ImageSubresourceLayers {
+                                aspect_mask: vk::ImageAspectFlags::COLOR,
+                                mip_level: region.level,
+                                base_array_layer: 0,
+                                layer_count: 1,
+                            })
+                            .image_extent(vk::Extent3D {
+                                width: region.width,
+                                height: region.height,
+                                depth: 1,
+                            })
+                    })
+                    .collect();
+                device.cmd_copy_buffer_to_image(
+                    cmd,
+                    staging.raw,
+                    image.raw,
+                    vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                    &copies,
+                );
+                // The layout every later submission reads it in, with the
+                // copy made visible to their compute shaders.
+                let ready = vk::ImageMemoryBarrier::default()
+                    .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
+                    .dst_access_mask(vk::AccessFlags::SHADER_READ)
+                    .old_layout(vk::ImageLayout::TRANSFER_DST_OPTIMAL)
+                    .new_layout(vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL)
+                    .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                    .image(image.raw)
+                    .subresource_range(image.subresource_range());
+                device.cmd_pipeline_barrier(
+                    cmd,
+                    vk::PipelineStageFlags::TRANSFER,
+                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                    vk::DependencyFlags::empty(),
+                    &[],
+                    &[],
+                    &[ready],
                 );
             },
             GpuCommand::CopyBuffer { src, dst, size } => unsafe {

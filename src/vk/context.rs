@@ -746,9 +746,9 @@ pub struct DeviceInfo {
     pub max_image_dimension_2d: u32,
     /// Largest storage buffer a binding may read, in bytes.
     pub max_storage_buffer_range: u32,
-    /// The largest uniform buffer a binding may read: the scene's
-    /// parameter block must fit (the spec guarantees 16 KiB, most devices
-    /// 64 KiB).
+    /// The largest uniform buffer a binding may read (the spec guarantees
+    /// 16 KiB, most devices 64 KiB): a larger parameter block is read as
+    /// storage.
     pub max_uniform_buffer_range: u32,
     /// Bytes of push constants a pipeline may use.
     pub max_push_constants_size: u32,

@@ -1,6 +1,6 @@
-//! Buffers and the storage image, each with its own dedicated allocation: the
-//! renderer holds a handful of long-lived resources, so a general-purpose
-//! allocator would add nothing but code.
+//! Buffers, the storage image and sampled images, each with its own
+//! dedicated allocation: the renderer holds a handful of long-lived
+//! resources, so a general-purpose allocator would add nothing but code.
 
 use std::ptr::NonNull;
 use std::sync::Arc;
@@ -311,6 +311,230 @@ impl StorageImage {
 }
 
 impl Drop for StorageImage {
+    fn drop(&mut self) {
+        // SAFETY: as for Buffer: owned handles, idle, null ones ignored.
+        unsafe {
+            self.device.raw.destroy_image_view(self.view, None);
+            self.device.raw.destroy_image(self.raw, None);
+            self.device.raw.free_memory(self.memory, None);
+        }
+        self.device.release_memory(self.memory_bytes);
+    }
+}
+
+/// An image the kernel only reads (`texture_2d<f32>` through `textureLoad`
+/// or a sampler), uploaded once through a staging buffer and then left in
+/// `SHADER_READ_ONLY_OPTIMAL` for every later submission: its upload ends
+/// with the barrier that makes the copy visible to compute reads, so the
+/// submissions that read it need none.
+pub struct SampledImage {
+    device: Arc<Device>,
+    pub(super) raw: vk::Image,
+    memory: vk::DeviceMemory,
+    memory_bytes: u64,
+    pub(super) view: vk::ImageView,
+    width: u32,
+    height: u32,
+    levels: u32,
+}
+
+/// One mip level of a [`SampledImage`]'s upload: its texels, rows top first.
+pub struct ImageLevel<'a> {
+    /// Width in texels.
+    pub width: u32,
+    /// Height in texels.
+    pub height: u32,
+    /// `width * height` texels of the image's format, packed.
+    pub texels: &'a [u8],
+}
+
+impl SampledImage {
+    /// A `format` image of `levels` (level 0 first, each half the size of
+    /// the one before, as Vulkan's mip chain), uploaded through a staging
+    /// buffer in one submission that is waited for up to `timeout`. Fails
+    /// with [`VkError::Unsupported`] for an empty chain, a level of the
+    /// wrong size or an image past the device's dimension limit, and as
+    /// [`Buffer::new`] and the submission do.
+    pub fn upload(
+        device: &Arc<Device>,
+        format: vk::Format,
+        bytes_per_texel: u64,
+        levels: &[ImageLevel<'_>],
+        timeout: std::time::Duration,
+    ) -> VkResult<Arc<Self>> {
+        let Some(first) = levels.first() else {
+            return Err(VkError::Unsupported(
+                "a sampled image needs at least one level".into(),
+            ));
+        };
+        let (width, height) = (first.width, first.height);
+        let limit = device.info().max_image_dimension_2d;
+        if width == 0 || height == 0 || width > limit || height > limit {
+            return Err(VkError::Unsupported(format!(
+                "a {width}x{height} image does not fit this device, whose images are at most {limit}x{limit}"
+            )));
+        }
+        let mut offsets = Vec::with_capacity(levels.len());
+        let mut staged = 0u64;
+        for (index, level) in levels.iter().enumerate() {
+            let expected = ((width >> index).max(1), (height >> index).max(1));
+            let bytes = u64::from(level.width) * u64::from(level.height) * bytes_per_texel;
+            if (level.width, level.height) != expected || level.texels.len() as u64 != bytes {
+                return Err(VkError::Unsupported(format!(
+                    "mip level {index} is {}x{} with {} bytes; the chain needs {}x{} with {bytes}",
+                    level.width,
+                    level.height,
+                    level.texels.len(),
+                    expected.0,
+                    expected.1,
+                )));
+            }
+            offsets.push(staged);
+            // Copies out of a buffer start at multiples of the texel size.
+            staged += bytes.next_multiple_of(16);
+        }
+        let mut staging = Buffer::new(
+            device,
+            staged,
+            vk::BufferUsageFlags::TRANSFER_SRC,
+            MemoryLocation::Upload,
+        )?
+        .named("sampled image upload");
+        let mut bytes = vec![0u8; staged as usize];
+        for (level, offset) in levels.iter().zip(&offsets) {
+            bytes[*offset as usize..][..level.texels.len()].copy_from_slice(level.texels);
+        }
+        if !staging.write(&bytes) {
+            return Err(VkError::Unsupported(
+                "the staging buffer could not be written".into(),
+            ));
+        }
+        let image = Arc::new(Self::new(device, format, width, height, levels.len() as u32)?);
+        let regions = levels
+            .iter()
+            .zip(offsets)
+            .enumerate()
+            .map(|(index, (level, offset))| UploadRegion {
+                offset,
+                level: index as u32,
+                width: level.width,
+                height: level.height,
+            })
+            .collect();
+        let mut commands = super::Commands::new(device)?.named("sampled image upload");
+        commands.submit(
+            vec![super::GpuCommand::UploadImage {
+                staging: Arc::new(staging),
+                image: Arc::clone(&image),
+                regions,
+            }],
+            "upload a sampled image",
+        )?;
+        commands.wait(timeout)?;
+        Ok(image)
+    }
+
+    fn new(
+        device: &Arc<Device>,
+        format: vk::Format,
+        width: u32,
+        height: u32,
+        levels: u32,
+    ) -> VkResult<Self> {
+        let info = vk::ImageCreateInfo::default()
+            .image_type(vk::ImageType::TYPE_2D)
+            .format(format)
+            .extent(vk::Extent3D {
+                width,
+                height,
+                depth: 1,
+            })
+            .mip_levels(levels)
+            .array_layers(1)
+            .samples(vk::SampleCountFlags::TYPE_1)
+            .tiling(vk::ImageTiling::OPTIMAL)
+            .usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE)
+            .initial_layout(vk::ImageLayout::UNDEFINED);
+        // SAFETY: the device is alive and `info` is fully initialised.
+        let raw = unsafe { device.raw.create_image(&info, None) }.call("vkCreateImage")?;
+        let mut image = Self {
+            device: Arc::clone(device),
+            raw,
+            memory: vk::DeviceMemory::null(),
+            memory_bytes: 0,
+            view: vk::ImageView::null(),
+            width,
+            height,
+            levels,
+        };
+        // SAFETY: raw is a live image of this device.
+        let requirements = unsafe { device.raw.get_image_memory_requirements(raw) };
+        image.memory = allocate(device, requirements, MemoryLocation::Device)?;
+        image.memory_bytes = requirements.size;
+        // SAFETY: the memory was allocated for this image's requirements and is unbound.
+        unsafe { device.raw.bind_image_memory(raw, image.memory, 0) }.call("vkBindImageMemory")?;
+        let view_info = vk::ImageViewCreateInfo::default()
+            .image(raw)
+            .view_type(vk::ImageViewType::TYPE_2D)
+            .format(format)
+            .subresource_range(image.subresource_range());
+        // SAFETY: the image is live and bound to memory.
+        image.view =
+            unsafe { device.raw.create_image_view(&view_info, None) }.call("vkCreateImageView")?;
+        Ok(image)
+    }
+
+    /// Names the image, its view and its memory for validation messages
+    /// and capture tools.
+    pub fn named(self: Arc<Self>, name: &str) -> Arc<Self> {
+        self.device.set_name(self.raw, name);
+        self.device.set_name(self.view, &format!("{name} (view)"));
+        self.device
+            .set_name(self.memory, &format!("{name} (memory)"));
+        self
+    }
+
+    /// Width of level 0 in texels.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    /// Height of level 0 in texels.
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    /// Mip levels.
+    pub fn levels(&self) -> u32 {
+        self.levels
+    }
+
+    pub(super) fn subresource_range(&self) -> vk::ImageSubresourceRange {
+        vk::ImageSubresourceRange {
+            aspect_mask: vk::ImageAspectFlags::COLOR,
+            base_mip_level: 0,
+            level_count: self.levels,
+            base_array_layer: 0,
+            layer_count: 1,
+        }
+    }
+}
+
+/// Where one mip level of an upload lies in its staging buffer.
+#[derive(Debug, Clone, Copy)]
+pub struct UploadRegion {
+    /// Byte offset in the staging buffer.
+    pub offset: u64,
+    /// The mip level written.
+    pub level: u32,
+    /// Its width in texels.
+    pub width: u32,
+    /// Its height in texels.
+    pub height: u32,
+}
+
+impl Drop for SampledImage {
     fn drop(&mut self) {
         // SAFETY: as for Buffer: owned handles, idle, null ones ignored.
         unsafe {

@@ -22,7 +22,7 @@ pub use context::{
     FeatureDetails, Instance, InstanceOptions, MemoryHeapDetails, MemoryTypeDetails,
     QueueFamilyDetails, SubgroupDetails, ValidationLog, LOG_TARGET,
 };
-pub use memory::{Buffer, MemoryLocation, StorageImage};
+pub use memory::{Buffer, ImageLevel, MemoryLocation, SampledImage, StorageImage, UploadRegion};
 pub use pipeline::{
     Binding, ComputePipeline, DescriptorSet, Executable, ExecutableStatistic, PipelineLayout,
     Representation,

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use ash::vk;
 
-use super::{Buffer, Call, Device, StorageImage, VkError, VkResult};
+use super::{Buffer, Call, Device, SampledImage, StorageImage, VkError, VkResult};
 
 /// A resource bound at the binding of the same index.
 pub enum Binding {
@@ -14,9 +14,12 @@ pub enum Binding {
     StorageImage(Arc<StorageImage>),
     /// A storage buffer (`var<storage>`).
     StorageBuffer(Arc<Buffer>),
-    /// A uniform buffer (`var<uniform>`); it must fit the device's
-    /// [`max_uniform_buffer_range`](crate::vk::DeviceInfo::max_uniform_buffer_range).
+    /// A uniform buffer (`var<uniform>`): its first
+    /// [`max_uniform_buffer_range`](crate::vk::DeviceInfo::max_uniform_buffer_range)
+    /// bytes, all a shader may declare.
     UniformBuffer(Arc<Buffer>),
+    /// A sampled image (`texture_2d<f32>`), read with `textureLoad`.
+    SampledImage(Arc<SampledImage>),
 }
 
 impl Binding {
@@ -25,6 +28,7 @@ impl Binding {
             Binding::StorageImage(_) => vk::DescriptorType::STORAGE_IMAGE,
             Binding::StorageBuffer(_) => vk::DescriptorType::STORAGE_BUFFER,
             Binding::UniformBuffer(_) => vk::DescriptorType::UNIFORM_BUFFER,
+            Binding::SampledImage(_) => vk::DescriptorType::SAMPLED_IMAGE,
         }
     }
 }
@@ -433,6 +437,9 @@ impl DescriptorSet {
                 Binding::StorageImage(image) => vk::DescriptorImageInfo::default()
                     .image_view(image.view)
                     .image_layout(vk::ImageLayout::GENERAL),
+                Binding::SampledImage(image) => vk::DescriptorImageInfo::default()
+                    .image_view(image.view)
+                    .image_layout(vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL),
                 Binding::StorageBuffer(_) | Binding::UniformBuffer(_) => {
                     vk::DescriptorImageInfo::default()
                 }
@@ -441,13 +448,19 @@ impl DescriptorSet {
         let buffer_infos: Vec<_> = bindings
             .iter()
             .map(|b| match b {
-                Binding::StorageBuffer(buffer) | Binding::UniformBuffer(buffer) => {
+                Binding::StorageBuffer(buffer) => vk::DescriptorBufferInfo::default()
+                    .buffer(buffer.raw)
+                    .offset(0)
+                    .range(vk::WHOLE_SIZE),
+                Binding::UniformBuffer(buffer) => vk::DescriptorBufferInfo::default()
+                    .buffer(buffer.raw)
+                    .offset(0)
+                    .range(buffer.size().min(u64::from(
+                        device.info().max_uniform_buffer_range,
+                    ))),
+                Binding::StorageImage(_) | Binding::SampledImage(_) => {
                     vk::DescriptorBufferInfo::default()
-                        .buffer(buffer.raw)
-                        .offset(0)
-                        .range(vk::WHOLE_SIZE)
                 }
-                Binding::StorageImage(_) => vk::DescriptorBufferInfo::default(),
             })
             .collect();
         let writes: Vec<_> = bindings
@@ -459,7 +472,7 @@ impl DescriptorSet {
                     .dst_binding(i as u32)
                     .descriptor_type(b.descriptor_type());
                 match b {
-                    Binding::StorageImage(_) => {
+                    Binding::StorageImage(_) | Binding::SampledImage(_) => {
                         write.image_info(std::slice::from_ref(&image_infos[i]))
                     }
                     Binding::StorageBuffer(_) | Binding::UniformBuffer(_) => {

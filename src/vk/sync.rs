@@ -23,11 +23,11 @@ const WRITES: vk::AccessFlags = vk::AccessFlags::from_raw(
         | vk::AccessFlags::MEMORY_WRITE.as_raw(),
 );
 
-/// A buffer or image, by handle.
+/// A buffer or image (with its mip levels), by handle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub(super) enum Resource {
     Buffer(vk::Buffer),
-    Image(vk::Image),
+    Image(vk::Image, u32),
 }
 
 /// How one command uses one resource.
@@ -148,7 +148,7 @@ impl Hazards {
         resource: Resource,
         next: Use,
     ) -> Result<Option<Barrier>, ReadsUndefinedImage> {
-        let image = matches!(resource, Resource::Image(_));
+        let image = matches!(resource, Resource::Image(..));
         let previous = self.last.get(&resource).copied();
         let barrier = match &previous {
             None if image && !next.writes() => return Err(ReadsUndefinedImage),
@@ -230,7 +230,7 @@ mod tests {
     }
 
     fn image(n: u64) -> Resource {
-        Resource::Image(vk::Image::from_raw(n))
+        Resource::Image(vk::Image::from_raw(n), 1)
     }
 
     fn shader_write_image() -> Use {

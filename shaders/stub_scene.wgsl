@@ -28,6 +28,9 @@ fn scene_load_fields() {
     scene_field_0 = scene_fields[0];
 }
 
+var<private> scene_evals: u32;
+
 fn scene_map(p: vec3<f32>) -> vec2<f32> {
+    scene_evals += 1u;
     return vec2<f32>(sd_sphere(p - scene_field_0.xyz, scene_field_0.w), 0.0);
 }

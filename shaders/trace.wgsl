@@ -74,7 +74,7 @@ const TERMINATION_OUT_OF_STEPS: f32 = 2.0;
 // `render::AOV_PLANES`: [steps, termination, t, residual] (always written)
 // first, then a plane for each requested group in the order of its bit:
 // [N.xyz, depth], [P.xyz, object], [shadow, ao, shadow steps, 0],
-// [steps mean, steps max, 0, 0], [gradient, overshoots, epsilon, cost] and
+// [steps mean, steps max, evals, 0], [gradient, overshoots, epsilon, cost] and
 // three planes of Cryptomatte ranks, (object, coverage) pairs by decreasing
 // coverage, object -1 for an empty rank. Only requested planes exist, so the
 // readback copies nothing unused; neighbouring invocations write neighbouring
@@ -167,6 +167,9 @@ struct March {
     // Steps from outside a surface to inside it: the field overstated the
     // distance.
     overshoots: u32,
+    // Leaf primitives the march's evaluations evaluated (the scene code
+    // counts them in scene_evals).
+    evals: u32,
 }
 
 fn march(ray: Ray) -> March {
@@ -178,7 +181,8 @@ fn march(ray: Ray) -> March {
     let max_distance = params.max_distance;
     let step_scale = params.step_scale;
     var t = 0.0;
-    var result = March(0.0, 0.0, 0u, TERMINATION_OUT_OF_STEPS, -1.0, 0u);
+    var result = March(0.0, 0.0, 0u, TERMINATION_OUT_OF_STEPS, -1.0, 0u, 0u);
+    scene_evals = 0u;
     for (var i = 0u; i < max_steps; i += 1u) {
         let sample = scene_map(ray.origin + t * ray.direction);
         let d = sample.x;
@@ -199,6 +203,7 @@ fn march(ray: Ray) -> March {
         }
         t += d * step_scale;
     }
+    result.evals = scene_evals;
     return result;
 }
 
@@ -212,7 +217,8 @@ fn march(ray: Ray) -> March {
 // with t to the pixel's cone.
 fn march_enhanced(ray: Ray) -> March {
     var t = 0.0;
-    var result = March(0.0, 0.0, 0u, TERMINATION_OUT_OF_STEPS, -1.0, 0u);
+    var result = March(0.0, 0.0, 0u, TERMINATION_OUT_OF_STEPS, -1.0, 0u, 0u);
+    scene_evals = 0u;
     let max_steps = params.max_steps;
     let hit_epsilon = params.hit_epsilon;
     let hit_cone = params.hit_cone;
@@ -274,6 +280,7 @@ fn march_enhanced(ray: Ray) -> March {
         step = radius * omega;
         t += step;
     }
+    result.evals = scene_evals;
     return result;
 }
 
@@ -612,6 +619,6 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
         }
     }
     if ((params.aov_groups & AOV_GROUP_SAMPLES) != 0u) {
-        aovs[aov_plane(AOV_GROUP_SAMPLES) * plane_size + index] = vec4<f32>(steps_mean, steps_max, 0.0, 0.0);
+        aovs[aov_plane(AOV_GROUP_SAMPLES) * plane_size + index] = vec4<f32>(steps_mean, steps_max, f32(m.evals), 0.0);
     }
 }

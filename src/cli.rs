@@ -327,7 +327,8 @@ pub struct RenderArgs {
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// Only these cases, comma-separated: null, displaced-1080p, displaced-4k,
-    /// fifty-blend, lit-spp1, lit-spp4, stress, tiled-16k.
+    /// fifty-blend, lit-spp1, lit-spp4, stress, tiled-16k, grid (1 to 4096
+    /// objects, culled and in straight code).
     #[arg(long, value_name = "CASE,...", value_delimiter = ',')]
     pub case: Vec<String>,
     /// Timed runs (after the warm-up).
@@ -349,6 +350,9 @@ pub struct BenchArgs {
     /// Also write the Markdown tables to this file.
     #[arg(long, value_name = "REPORT.md")]
     pub markdown: Option<PathBuf>,
+    /// Also draw the grid case's GPU time against its object count, log-log.
+    #[arg(long, value_name = "PLOT.png")]
+    pub plot: Option<PathBuf>,
     /// Largest tile, WxH or N for NxN pixels, or auto, as for `render`.
     #[arg(long, default_value = "auto", value_name = "WxH")]
     pub tile: String,
@@ -441,7 +445,11 @@ impl Cli {
         };
         options.only.clone_from(&args.case);
         options.specialize = choice::<Specialize>(Field::Specialize, args.specialize.as_deref())?;
-        for (flag, path) in [("--json", &args.json), ("--markdown", &args.markdown)] {
+        for (flag, path) in [
+            ("--json", &args.json),
+            ("--markdown", &args.markdown),
+            ("--plot", &args.plot),
+        ] {
             if let Some(path) = path {
                 vkmarch::output::check_output_path(path).context(flag)?;
             }
@@ -461,6 +469,13 @@ impl Cli {
         }
         if let Some(path) = &args.markdown {
             vkmarch::output::StagedFile::write(path, markdown.as_bytes())?.commit()?;
+        }
+        if let Some(path) = &args.plot {
+            let grid = report
+                .grid
+                .as_ref()
+                .context("--plot: the grid case did not run (add it to --case)")?;
+            vkmarch::output::StagedFile::write(path, &grid.plot_png())?.commit()?;
         }
         Ok(session.instance)
     }
@@ -561,10 +576,20 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     outln!(out, "  objects: {}", compiled.objects.join(", "));
     outln!(
         out,
-        "  parameter slots: {} of {}",
+        "  parameter slots: {} (the field's code reads {} of at most {})",
         compiled.params.len(),
+        compiled.field_code_slots(),
         vkmarch::sdf::compile::MAX_PARAM_SLOTS
     );
+    if compiled.culled.is_empty() {
+        outln!(
+            out,
+            "  field: straight code, every node at every evaluation"
+        );
+    }
+    for union in &compiled.culled {
+        outln!(out, "  field: {}", union);
+    }
     outln!(
         out,
         "  lipschitz bound: {} (compiler: {})",

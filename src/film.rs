@@ -74,6 +74,9 @@ pub enum Aov {
     Eps,
     /// `cost.Y`: every SDF evaluation of the pixel (marches, normals, shadows, AO).
     Cost,
+    /// `evals.Y`: leaf primitives evaluated over the primary ray's march:
+    /// what its steps cost, where a culled union evaluates a few children.
+    Evals,
     /// `CryptoObject00`..`02`: Cryptomatte v1.1 (id, coverage) ranks.
     Cryptomatte,
 }
@@ -172,7 +175,7 @@ const fn spec(
 }
 
 /// Every AOV, in `Aov` order, which is the order of a `Frame`'s layers.
-pub const AOVS: [AovSpec; 19] = [
+pub const AOVS: [AovSpec; 20] = [
     AovSpec {
         half: true,
         ..spec(
@@ -334,6 +337,15 @@ pub const AOVS: [AovSpec; 19] = [
         Sum,
     ),
     spec(
+        Aov::Evals,
+        "evals",
+        &["evals.Y"],
+        shaders::TRACE_AOV_GROUP_SAMPLES,
+        at(4, 2),
+        Traced,
+        Centre,
+    ),
+    spec(
         Aov::Cryptomatte,
         "cryptomatte",
         &[
@@ -359,8 +371,8 @@ pub const AOVS: [AovSpec; 19] = [
 
 impl Aov {
     /// Every AOV, in the order layers are stored in a `Frame`.
-    pub const ALL: [Aov; 19] = {
-        let mut all = [Aov::Beauty; 19];
+    pub const ALL: [Aov; 20] = {
+        let mut all = [Aov::Beauty; 20];
         let mut i = 0;
         while i < all.len() {
             all[i] = AOVS[i].aov;
@@ -432,7 +444,9 @@ impl AovSet {
         Self::new(Aov::ALL.into_iter().filter(|aov| match aov {
             Aov::Shadow | Aov::ShadowSteps => shading.shadows.is_some(),
             Aov::Ao => shading.ao.is_some(),
-            Aov::Cryptomatte => false,
+            // Opt-in: it adds a plane of stores for the cost of a scene
+            // whose field is culled.
+            Aov::Cryptomatte | Aov::Evals => false,
             _ if matches!(aov.spec().samples, Mean | Max) => scene.file.render.spp > 1,
             _ => true,
         }))
@@ -611,7 +625,7 @@ mod tests {
         let mut frame = Frame::zeroed(2, 1, &AovSet::all());
         frame.layer_mut(Aov::Normal).unwrap().channels[1][1] = 0.5;
         assert_eq!(frame.channel("N.Y"), Some(&[0.0, 0.5][..]));
-        assert_eq!(frame.named_channels().count(), 37);
+        assert_eq!(frame.named_channels().count(), 38);
     }
 
     #[test]

@@ -739,6 +739,7 @@ impl Session {
             max_steps: request.scene.file.render.max_steps,
             lipschitz: request.scene.lipschitz(),
             compiler_lipschitz: request.scene.compiled.lipschitz,
+            culled_unions: request.scene.compiled.culled.clone(),
             tracer: render.tracer.name(),
             over_relaxation: enhanced.then_some(render.over_relaxation),
             pixel_cone: enhanced.then_some(render.pixel_cone),

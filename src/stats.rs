@@ -115,6 +115,9 @@ pub struct RenderStats {
     pub lipschitz: f32,
     /// The Lipschitz bound the scene compiler derived for the field.
     pub compiler_lipschitz: f32,
+    /// The unions compiled to data (`render.cull`), in tree order; empty
+    /// where the whole field is straight code.
+    pub culled_unions: Vec<crate::sdf::cull::Summary>,
     /// "exact" or "enhanced".
     pub tracer: &'static str,
     /// The enhanced tracer's over-relaxation; null for the exact one.

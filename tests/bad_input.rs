@@ -339,12 +339,12 @@ fn rows() -> Vec<Row> {
         &["scene.toml:2:", "the document nests too deeply"],
     ));
     rows.push(scene_row(
-        "scene/enormous: 100,000 objects",
+        "scene/enormous: 100,000 smoothly blended objects",
         format!(
-            "version = 1\n[object]\ntype = \"union\"\n{}",
+            "version = 1\n[object]\ntype = \"smooth-union\"\nradius = 0.1\n{}",
             "[[object.children]]\ntype = \"sphere\"\nradius = 1.0\n".repeat(100_000)
         ),
-        &["scene.toml:2:1: object: the scene needs 300013 parameter slots; at most 4096"],
+        &["scene.toml:2:1: object: the scene needs 300013 parameter slots of straight code; at most 4096"],
     ));
     // Error positions and suggestions cost one walk over the document, not
     // a try per key: 200,000 unknown keys (3 MB) once took 26 s to report

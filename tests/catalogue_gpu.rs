@@ -234,6 +234,9 @@ fn twins() -> Vec<(&'static str, Twin)> {
         ("noise_gradient", |r| noise_gradient(r.arg()).bits()),
         ("noise_fbm", |r| noise_fbm(r.arg(), r.arg(), r.arg()).bits()),
         ("vkm_union", |r| vkm_union(r.arg(), r.arg()).bits()),
+        ("vkm_union_by_id", |r| {
+            vkm_union_by_id(r.arg(), r.arg()).bits()
+        }),
         ("vkm_intersection", |r| {
             vkm_intersection(r.arg(), r.arg()).bits()
         }),

@@ -185,7 +185,7 @@ fn recursion_past_the_depth_limit() {
 fn trees_too_large_for_the_parameter_buffer() {
     let children = vec!["{ type = \"sphere\", radius = 1.0 }"; 5000].join(", ");
     let err = parse(&format!(
-        "object = {{ type = \"union\", children = [{children}] }}"
+        "object = {{ type = \"smooth-union\", radius = 0.1, children = [{children}] }}"
     ))
     .unwrap_err();
     assert!(err.to_string().contains("parameter slots"), "{err}");

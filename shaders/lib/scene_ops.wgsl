@@ -6,6 +6,12 @@ fn vkm_union(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
     return select(a, b, b.x < a.x);
 }
 
+// min by distance, the lower id on a tie: folding in any order gives what
+// vkm_union folding left to right gives, ids growing in tree order.
+fn vkm_union_by_id(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
+    return select(a, b, b.x < a.x || (b.x == a.x && b.y < a.y));
+}
+
 fn vkm_intersection(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
     return select(a, b, b.x > a.x);
 }

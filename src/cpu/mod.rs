@@ -16,7 +16,12 @@ use crate::shader::kernel::{self as shaders, camera_header, light_header, materi
 
 /// The scene's (distance, object id) at `p`.
 pub fn map(scene: &CompiledScene, p: Vec3) -> glam::Vec2 {
-    eval::eval(&scene.ir, &scene.params, p)
+    eval::eval(&scene.ir, scene.field(), p)
+}
+
+/// [`map`], adding the leaf primitives evaluated to `evals`.
+fn map_counting(scene: &CompiledScene, p: Vec3, evals: &mut u32) -> glam::Vec2 {
+    eval::eval_counting(&scene.ir, scene.field(), p, evals)
 }
 
 /// The value of the scene's field at `p`.
@@ -116,6 +121,8 @@ struct PixelSample {
     epsilon: f32,
     /// SDF evaluations of every ray of the pixel.
     cost: u32,
+    /// Leaf primitives the primary ray's march evaluated.
+    evals: u32,
     /// Cryptomatte ranks: (object index, coverage) by decreasing coverage,
     /// (-1, 0) when empty.
     mattes: [(f32, f32); MATTE_RANKS],
@@ -239,6 +246,8 @@ struct March {
     termination: Termination,
     object: f32,
     overshoots: u32,
+    /// Leaf primitives the march's evaluations evaluated.
+    evals: u32,
 }
 
 impl March {
@@ -250,6 +259,7 @@ impl March {
         termination: Termination::OutOfSteps,
         object: -1.0,
         overshoots: 0,
+        evals: 0,
     };
 }
 
@@ -263,7 +273,11 @@ fn march(block: &Block<'_>, ray: Ray) -> March {
     let mut t = 0.0f32;
     let mut result = March::NOT_STARTED;
     for i in 0..render.max_steps {
-        let sample = map(&scene.compiled, ray.origin + t * ray.direction);
+        let sample = map_counting(
+            &scene.compiled,
+            ray.origin + t * ray.direction,
+            &mut result.evals,
+        );
         let d = sample.x;
         if i > 0 && result.residual > 0.0 && d < 0.0 {
             result.overshoots += 1;
@@ -318,7 +332,11 @@ fn march_enhanced(block: &Block<'_>, ray: Ray) -> March {
         far = render.max_distance.min(exit);
     }
     for i in 0..render.max_steps {
-        let sample = map(&scene.compiled, ray.origin + t * ray.direction);
+        let sample = map_counting(
+            &scene.compiled,
+            ray.origin + t * ray.direction,
+            &mut result.evals,
+        );
         let d = sample.x;
         result.object = sample.y;
         result.steps = i + 1;
@@ -524,6 +542,7 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
         overshoots: m.overshoots,
         epsilon: hit_threshold(scene, m.t),
         cost: m.steps,
+        evals: m.evals,
         mattes: [(-1.0, 0.0); MATTE_RANKS],
     };
     if m.termination == Termination::Hit {
@@ -659,6 +678,7 @@ fn write_sample(frame_layers: &mut Row<'_>, index: usize, s: &PixelSample) {
             Aov::Overshoot => &[s.overshoots as f32],
             Aov::Eps => &[s.epsilon],
             Aov::Cost => &[s.cost as f32],
+            Aov::Evals => &[s.evals as f32],
             Aov::Cryptomatte => &s.mattes.map(|(o, c)| [o, c]).concat(),
         };
         for (channel, value) in channels.iter_mut().zip(values) {

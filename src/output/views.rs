@@ -21,7 +21,7 @@ pub struct ViewSpec {
 
 /// Every AOV `--png-aov` draws, in `Aov::ALL` order: all but the beauty,
 /// which is `--png`.
-pub const PNG_VIEWS: [ViewSpec; 18] = [
+pub const PNG_VIEWS: [ViewSpec; 19] = [
     view(Aov::Steps, "Turbo heatmap over --heatmap-range"),
     view(
         Aov::Depth,
@@ -45,6 +45,7 @@ pub const PNG_VIEWS: [ViewSpec; 18] = [
     view(Aov::Overshoot, "Turbo heatmap over the frame's range"),
     view(Aov::Eps, "Turbo heatmap over the hits' range"),
     view(Aov::Cost, "Turbo heatmap over the frame's range"),
+    view(Aov::Evals, "Turbo heatmap over the frame's range"),
     view(Aov::Cryptomatte, "rank 0's object id as a colour"),
 ];
 
@@ -369,7 +370,7 @@ pub fn picture(frame: &Frame, aov: Aov, settings: &ViewSettings) -> Option<Pictu
                 scale: Some(Scale::Bar(turbo_bar)),
             }
         }
-        Aov::Cost | Aov::ShadowSteps | Aov::Overshoot => {
+        Aov::Cost | Aov::Evals | Aov::ShadowSteps | Aov::Overshoot => {
             let (lo, hi) = whole_range(robust_range(channels[0].clone()).unwrap_or((0.0, 1.0)));
             Picture {
                 pixels: heatmap(&channels[0], &every, lo, hi),

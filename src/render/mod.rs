@@ -12,15 +12,16 @@ use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use ash::vk::{BufferUsageFlags, DescriptorType};
+use ash::vk::{self, BufferUsageFlags, DescriptorType};
 
 use crate::film::{Aov, AovSet, Frame, PlaneSlot, AOVS};
 use crate::scene::{Scene, Specialize};
+use crate::sdf::cull::DATA_WIDTH;
 use crate::shader::{kernel as shaders, Compiled, ShaderError};
 use crate::stats::TraceSummary;
 use crate::vk::{
     Binding, Buffer, Commands, ComputePipeline, DescriptorSet, Device, DeviceKind, GpuCommand,
-    MemoryLocation, PipelineLayout, StorageImage, VkError,
+    ImageLevel, MemoryLocation, PipelineLayout, SampledImage, StorageImage, VkError,
 };
 
 /// Why a render failed.
@@ -371,6 +372,9 @@ pub struct Renderer {
     /// `prepare` calls so far, and kernels compiled so far.
     prepared: u64,
     compiled: usize,
+    /// The scene-data image of the last render's scene, and the texels it
+    /// was made from, so frames with the same data upload nothing.
+    scene_data: Option<(Arc<SampledImage>, Vec<[f32; 4]>)>,
     layout: Arc<PipelineLayout>,
     device: Arc<Device>,
     options: RenderOptions,
@@ -394,6 +398,8 @@ impl Renderer {
                     // The same parameters, read as storage (see scene_fields in
                     // src/sdf/compile.rs).
                     DescriptorType::STORAGE_BUFFER,
+                    // The culled unions' children (src/sdf/cull.rs).
+                    DescriptorType::SAMPLED_IMAGE,
                 ],
                 shaders::TRACE_IMMEDIATE_SIZE,
             )?
@@ -401,6 +407,7 @@ impl Renderer {
         );
         Ok(Self {
             tiles: None,
+            scene_data: None,
             pipelines: HashMap::new(),
             prepared: 0,
             compiled: 0,
@@ -582,6 +589,51 @@ impl Renderer {
         Ok((key, Some((naga, creation))))
     }
 
+    /// The scene-data image of `scene` (one texel for a scene without
+    /// culled unions, which reads none), uploaded unless the last render's
+    /// held the same texels.
+    fn scene_data(&mut self, scene: &Scene) -> Result<Arc<SampledImage>, RenderError> {
+        let texels: &[[f32; 4]] = match scene.compiled.data.as_slice() {
+            [] => &[[0.0; 4]],
+            data => data,
+        };
+        if let Some((image, held)) = &self.scene_data {
+            if held.as_slice() == texels {
+                return Ok(Arc::clone(image));
+            }
+        }
+        self.scene_data = None;
+        let width = texels.len().min(DATA_WIDTH);
+        let height = texels.len().div_ceil(DATA_WIDTH);
+        let mut bytes: Vec<u8> = texels
+            .iter()
+            .flatten()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        bytes.resize(width * height * 16, 0);
+        let image = SampledImage::upload(
+            &self.device,
+            vk::Format::R32G32B32A32_SFLOAT,
+            16,
+            &[ImageLevel {
+                width: width as u32,
+                height: height as u32,
+                texels: &bytes,
+            }],
+            self.options.timeout,
+        )
+        .map_err(|err| match err {
+            VkError::Unsupported(why) => VkError::Unsupported(format!(
+                "the scene's culled unions need {} texels of scene data ({width}x{height}): {why}",
+                texels.len()
+            )),
+            other => other,
+        })?
+        .named(&format!("{} scene data", scene.source));
+        self.scene_data = Some((Arc::clone(&image), texels.to_vec()));
+        Ok(image)
+    }
+
     /// Traces later renders with `kernel` (see `RenderOptions::kernel`).
     pub fn set_kernel(&mut self, kernel: Option<UserKernel>) {
         self.options.kernel = kernel;
@@ -717,6 +769,7 @@ impl Renderer {
             self.tiles =
                 Some(TileResources::new(&self.device, tile_w, tile_h).map_err(RenderError::from)?);
         }
+        let scene_data = self.scene_data(scene)?;
         let resources = self.tiles.as_mut().expect("tile resources were just made");
         let timeout = self.options.timeout;
         for slot in &mut resources.slots {
@@ -735,6 +788,7 @@ impl Renderer {
                         Binding::StorageBuffer(Arc::clone(&slot.aov_planes)),
                         Binding::UniformBuffer(Arc::clone(&parameters)),
                         Binding::StorageBuffer(Arc::clone(&parameters)),
+                        Binding::SampledImage(Arc::clone(&scene_data)),
                     ],
                 )
                 .map_err(RenderError::from)?
@@ -853,7 +907,7 @@ impl Renderer {
     }
 }
 
-/// The scene's parameter block in a uniform buffer.
+/// The scene's parameter block, bound as uniform and as storage buffer.
 fn scene_parameters(device: &Arc<Device>, scene: &Scene) -> Result<Buffer, VkError> {
     let params = &scene.compiled.params;
     let bytes: Vec<u8> = params
@@ -863,10 +917,10 @@ fn scene_parameters(device: &Arc<Device>, scene: &Scene) -> Result<Buffer, VkErr
         .collect();
     // An empty block still needs one slot: the kernel declares at least one.
     let size = (bytes.len() as u64).max(16);
-    let limit = u64::from(device.info().max_uniform_buffer_range);
+    let limit = u64::from(device.info().max_storage_buffer_range);
     if size > limit {
         return Err(VkError::Unsupported(format!(
-            "the scene's parameter block is {size} bytes ({} slots), but {} reads at most {limit} bytes from a uniform buffer: use fewer nodes or another device",
+            "the scene's parameter block is {size} bytes ({} slots), but {} reads at most {limit} bytes from a storage buffer: use fewer objects or another device",
             params.len(),
             device.info().name
         )));

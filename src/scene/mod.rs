@@ -289,6 +289,39 @@ pub struct RenderSection {
     pub miss_depth: f32,
     /// Whether the kernel bakes the frame's values in as constants.
     pub specialize: Specialize,
+    /// Whether a union of many children that share a few structures is
+    /// compiled to data and culled (see `sdf::cull`).
+    pub cull: Cull,
+}
+
+/// Whether a union's children are culled: evaluated as data, only those
+/// that may decide the union at a point (`auto` for unions large enough
+/// that this is faster, `always` for any union whose children share
+/// structures), or every one at every evaluation in straight code
+/// (`never`). Culling changes no value; `always` and `never` are for
+/// measuring what it saves and for comparing against it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Cull {
+    /// Cull unions of at least `sdf::cull::MIN_DATA_CHILDREN` children of
+    /// a few shared structures.
+    #[default]
+    Auto,
+    /// Cull every union of at least two children that share structures.
+    Always,
+    /// Straight code for every union.
+    Never,
+}
+
+impl Cull {
+    /// The fewest data children a culled union has.
+    pub(crate) fn min_data_children(self) -> Option<usize> {
+        match self {
+            Self::Auto => Some(crate::sdf::cull::MIN_DATA_CHILDREN),
+            Self::Always => Some(2),
+            Self::Never => None,
+        }
+    }
 }
 
 /// Whether a render's kernel has the scene's values baked in as WGSL
@@ -356,6 +389,7 @@ impl Default for RenderSection {
             transparent_background: None,
             miss_depth: DEFAULT_MISS_DEPTH,
             specialize: Specialize::Auto,
+            cull: Cull::Auto,
         }
     }
 }
@@ -1503,8 +1537,14 @@ impl Scene {
                 .collect(),
             lights: file.lights.iter().map(Light::slots).collect(),
         };
-        let compiled = compile::compile(&file.object, user_sources, &user_functions, &shading)
-            .map_err(|err| doc.error(&object_path, err.to_string()))?;
+        let compiled = compile::compile(
+            &file.object,
+            user_sources,
+            &user_functions,
+            &shading,
+            file.render.cull.min_data_children(),
+        )
+        .map_err(|err| doc.error(&object_path, err.to_string()))?;
         Ok(Self {
             source: doc.source_name.to_owned(),
             file,

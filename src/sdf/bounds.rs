@@ -79,6 +79,21 @@ impl Bound {
         Self::new(centre, radius, 1.0)
     }
 
+    /// The ball's centre.
+    pub(crate) fn centre(&self) -> DVec3 {
+        self.centre
+    }
+
+    /// The ball's radius R.
+    pub(crate) fn radius(&self) -> f64 {
+        self.radius
+    }
+
+    /// The growth factor G (at least 1).
+    pub(crate) fn growth(&self) -> f64 {
+        self.growth
+    }
+
     /// The bound of the field minus `level`: for s >= R + G t,
     /// f - t >= (s - R) / G - t = (s - (R + G t)) / G. A negative level only
     /// raises the field, so the ball stays.
@@ -97,7 +112,11 @@ impl Bound {
 /// The parameter block, read as finite f64s.
 pub(crate) struct Params<'a>(&'a [[f32; 4]]);
 
-impl Params<'_> {
+impl<'a> Params<'a> {
+    pub(crate) fn new(block: &'a [[f32; 4]]) -> Self {
+        Self(block)
+    }
+
     fn lane(&self, slot: usize, lane: usize) -> Option<f64> {
         let value = f64::from(*self.0.get(slot)?.get(lane)?);
         value.is_finite().then_some(value)
@@ -117,10 +136,14 @@ impl Params<'_> {
     }
 }
 
-fn bound(ir: &Ir, params: &Params) -> Option<Bound> {
+/// The ball and growth of `ir`'s field (see the module doc), `None` where
+/// none is derived.
+pub(crate) fn bound(ir: &Ir, params: &Params) -> Option<Bound> {
     match ir {
         Ir::Primitive { shape, slot, .. } => primitive(shape, *slot, params),
-        Ir::Combine { op, slot, children } => combine(*op, *slot, children, params),
+        Ir::Combine {
+            op, slot, children, ..
+        } => combine(*op, *slot, children, params),
         Ir::Warp { op, slot, child } => warp(*op, *slot, child, params),
         Ir::Shell { op, slot, child } => shell(*op, *slot, child, params),
     }
@@ -555,7 +578,7 @@ mod tests {
                     continue;
                 }
                 outside += 1;
-                let d = eval(&scene.ir, &scene.params, p).x;
+                let d = eval(&scene.ir, scene.field(), p).x;
                 assert!(
                     d > margin,
                     "{name}: field {d} at {p}, outside ({centre}, {radius}) for margin {margin}"
@@ -573,7 +596,7 @@ mod tests {
         let mut farthest = 0.0f32;
         for _ in 0..20_000 {
             let p = centre + rng.point() * radius;
-            if eval(&scene.ir, &scene.params, p).x <= 0.0 {
+            if eval(&scene.ir, scene.field(), p).x <= 0.0 {
                 farthest = farthest.max((p - centre).length());
             }
         }
@@ -861,14 +884,14 @@ mod tests {
         close3(centre, Vec3::ZERO, 1e-6);
         close(radius, 1.0 + deficit, 1e-5);
         let just_inside = Vec3::X * (radius - 1e-3);
-        assert!(eval(&scene.ir, &scene.params, just_inside).x <= 0.0);
+        assert!(eval(&scene.ir, scene.field(), just_inside).x <= 0.0);
         // So do two chamfered ones: (2x - r) / sqrt 2 <= 0 out to x = r / 2.
         let two = vec![r#"{ type = "sphere", radius = 1.0 }"#; 2];
         let scene = compiled(&combination("chamfer-union", &two));
         let (_, radius) = assert_contains(&scene, "two chamfered spheres");
         close(radius, 1.2, 1e-5);
         let just_inside = Vec3::Y * (radius - 1e-3);
-        assert!(eval(&scene.ir, &scene.params, just_inside).x <= 0.0);
+        assert!(eval(&scene.ir, scene.field(), just_inside).x <= 0.0);
         // The ball is no fold of pairs: four unit spheres on a square's
         // corners, which folding pairs would bound by 3.51.
         let square = [

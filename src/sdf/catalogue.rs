@@ -1869,7 +1869,7 @@ mod tests {
             .map(|(name, arguments)| (name, arguments.into_iter().map(|(n, _)| n).collect()))
             .collect();
         let rust = rust_signatures(include_str!("scene_ops.rs"), &["vkm_"]);
-        assert_eq!(rust.len(), 11, "{rust:?}");
+        assert_eq!(rust.len(), 12, "{rust:?}");
         assert_twins(&rust, &wgsl);
         for op in super::super::compile::Combine::ALL {
             assert!(wgsl.contains_key(op.function()), "{op:?}");

@@ -13,14 +13,24 @@ use std::fmt::Write as _;
 use glam::{Mat3, Vec2, Vec3};
 
 use crate::scene::node::{DisplacePattern, Node, Profile, ScaleFactor};
+use crate::sdf::bounds::{self, Params};
+use crate::sdf::cull::{self, CullPlan, DataChild, Structure};
+use crate::sdf::eval::{self, Field};
 use crate::sdf::scene_ops::*;
 use crate::sdf::shapes::{self, Frame, Param, ProfileSpec, ShapeSpec};
 use crate::shader::kernel::{camera_header, light_header, material_header, shading_header};
 use crate::shader::Segment;
 
-/// Parameter slots (vec4s) a scene may use: the 64 KiB every Vulkan device
-/// allows a uniform buffer.
+/// Parameter slots (vec4s) the straight code of a scene's field may read:
+/// past the 64 KiB every Vulkan device allows a uniform buffer the kernel
+/// itself grows past what a driver compiles in reasonable time. Children
+/// of a culled union are data, read from the scene-data image, and do not
+/// count.
 pub const MAX_PARAM_SLOTS: usize = 4096;
+
+/// The slots every Vulkan device lets a uniform buffer hold; a larger block
+/// is read through the storage binding alone.
+pub const MAX_UNIFORM_SLOTS: usize = 4096;
 
 /// Gradient bound of `noise_gradient`, used for fBm's Lipschitz factor.
 pub(crate) const NOISE_GRADIENT_BOUND: f32 = 3.0;
@@ -187,6 +197,9 @@ pub(crate) enum Ir {
         op: Combine,
         slot: usize,
         children: Vec<Ir>,
+        /// How a culled union reaches its children (see `cull.rs`); `None`
+        /// for straight code folding every child.
+        cull: Option<Box<CullPlan>>,
     },
     Warp {
         op: Warp,
@@ -248,6 +261,16 @@ pub struct CompiledScene {
     pub wgsl: String,
     /// The user WGSL files the scene refers to, compiled ahead of `wgsl`.
     pub user_sources: Vec<UserSource>,
+    /// The scene-data image's texels, [`cull::DATA_WIDTH`] to a row: the
+    /// records, grids and walks of the culled unions. Empty without one.
+    pub data: Vec<[f32; 4]>,
+    /// The slots the field's straight code and the shading headers use;
+    /// past them the block holds the data children's parameters, which
+    /// only the host and the CPU reference read.
+    pub(crate) code_slots: usize,
+    /// Each culled union, in tree order (inner ones first): how the field
+    /// reaches its children.
+    pub culled: Vec<cull::Summary>,
 }
 
 impl CompiledScene {
@@ -283,7 +306,7 @@ impl CompiledScene {
         let generated = segments.last_mut().expect("the generated code is last");
         generated.text = generate(
             &self.ir,
-            self.params.len(),
+            self.code_slots,
             self.layout(),
             Some(Baked {
                 values: &self.params,
@@ -320,6 +343,20 @@ impl CompiledScene {
         Some(first + offset)
     }
 
+    /// The slots of the tree's straight code: the part of the block the
+    /// field's code reads, which [`MAX_PARAM_SLOTS`] bounds.
+    pub fn field_code_slots(&self) -> usize {
+        self.camera_slot
+    }
+
+    /// What its field reads: the block and the scene data.
+    pub(crate) fn field(&self) -> Field<'_> {
+        Field {
+            params: &self.params,
+            data: &self.data,
+        }
+    }
+
     /// The camera's header in the block.
     pub fn camera_header(&self) -> &[[f32; 4]] {
         &self.params[self.camera_slot..][..camera_header::SLOTS]
@@ -351,7 +388,8 @@ impl CompiledScene {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub(crate) enum CompileError {
     #[error(
-        "the scene needs {needed} parameter slots; at most {MAX_PARAM_SLOTS} fit the parameter buffer (64 KiB): use fewer nodes"
+        "the scene needs {needed} parameter slots of straight code; at most {MAX_PARAM_SLOTS} fit: use fewer nodes, or put repeated objects in one union, whose children become data when {} or more share a few structures",
+        cull::MIN_DATA_CHILDREN
     )]
     TooManyParameters { needed: usize },
     #[error("the user function {function:?} is not defined by any WGSL file of the scene")]
@@ -359,10 +397,94 @@ pub(crate) enum CompileError {
 }
 
 struct Lowering<'a> {
+    /// The fewest data children of a union compiled to data, if any is.
+    min_data_children: Option<usize>,
     params: Vec<[f32; 4]>,
+    /// The parameters of culled unions' data children, placed after the
+    /// shading headers once the tree is lowered.
+    data_params: Vec<[f32; 4]>,
     objects: Vec<String>,
     object_materials: Vec<Option<String>>,
     user_functions: &'a [String],
+}
+
+/// A union's child lowered on its own, its slots counted from 0, before the
+/// union decides where its parameters go.
+struct Detached {
+    ir: Ir,
+    params: Vec<[f32; 4]>,
+    lipschitz: f32,
+    first_object: u32,
+}
+
+impl Detached {
+    /// Its structure (leaf code and primitive count) if it can be data:
+    /// bounded, no user WGSL, no culled union inside.
+    fn structure(&self) -> Option<(String, u32)> {
+        let bounded = bounds::bound(&self.ir, &Params::new(&self.params)).is_some();
+        (bounded && !eval::has_user_code(&self.ir) && !contains_cull(&self.ir))
+            .then(|| leaf_code(&self.ir, self.first_object))
+    }
+}
+
+fn contains_cull(ir: &Ir) -> bool {
+    match ir {
+        Ir::Primitive { .. } => false,
+        Ir::Combine { children, cull, .. } => cull.is_some() || children.iter().any(contains_cull),
+        Ir::Warp { child, .. } | Ir::Shell { child, .. } => contains_cull(child),
+    }
+}
+
+/// Adds `delta` to every slot of `ir`, but a culled union's data children,
+/// whose slots are placed with the data parameters.
+fn relocate(ir: &mut Ir, delta: usize) {
+    match ir {
+        Ir::Primitive { slot, .. } => *slot += delta,
+        Ir::Combine {
+            slot,
+            children,
+            cull,
+            ..
+        } => {
+            *slot += delta;
+            if let Some(plan) = cull {
+                plan.header += delta;
+            }
+            for (index, child) in children.iter_mut().enumerate() {
+                // The data children are in child order.
+                let data = cull.as_ref().is_some_and(|plan| {
+                    plan.data.binary_search_by_key(&index, |d| d.child).is_ok()
+                });
+                if !data {
+                    relocate(child, delta);
+                }
+            }
+        }
+        Ir::Warp { slot, child, .. } | Ir::Shell { slot, child, .. } => {
+            *slot += delta;
+            relocate(child, delta);
+        }
+    }
+}
+
+/// Places every culled union's data children at `base`, where the data
+/// parameters start in the final block.
+fn place_data(ir: &mut Ir, base: usize) {
+    match ir {
+        Ir::Primitive { .. } => {}
+        Ir::Combine { children, cull, .. } => {
+            if let Some(plan) = cull {
+                for data in &mut plan.data {
+                    relocate(&mut children[data.child], base);
+                    data.first_slot += base;
+                }
+            }
+            for child in children {
+                place_data(child, base);
+            }
+        }
+        Ir::Warp { child, .. } | Ir::Shell { child, .. } => place_data(child, base),
+    }
 }
 
 impl Lowering<'_> {
@@ -601,24 +723,124 @@ impl Lowering<'_> {
         children: &[Node],
     ) -> Result<(Ir, f32), CompileError> {
         let slot = self.slots(&[[radius, 0.0, 0.0, 0.0]]);
+        let culls = op == Combine::Union
+            && self
+                .min_data_children
+                .is_some_and(|least| children.len() >= least);
         let mut lowered = Vec::with_capacity(children.len());
+        let mut detached = Vec::new();
         let mut lipschitz = 1.0f32;
         for child in children {
-            let (ir, l) = self.lower(child)?;
-            lipschitz = lipschitz.max(l);
-            lowered.push(ir);
+            if culls {
+                let first_object = self.objects.len() as u32;
+                let outer = std::mem::take(&mut self.params);
+                let result = self.lower(child);
+                let params = std::mem::replace(&mut self.params, outer);
+                let (ir, l) = result?;
+                lipschitz = lipschitz.max(l);
+                detached.push(Detached {
+                    ir,
+                    params,
+                    lipschitz: l,
+                    first_object,
+                });
+            } else {
+                let (ir, l) = self.lower(child)?;
+                lipschitz = lipschitz.max(l);
+                lowered.push(ir);
+            }
         }
         if children.len() > 1 {
             lipschitz *= op.lipschitz_factor();
         }
+        let cull = self.place(detached, &mut lowered);
         Ok((
             Ir::Combine {
                 op,
                 slot,
                 children: lowered,
+                cull,
             },
             lipschitz,
         ))
+    }
+
+    /// Places a union's detached children: the most common structures as
+    /// data where enough children share them (see `cull.rs`), the rest as
+    /// straight code in child order, whose slots then fall where lowering
+    /// in place would have put them.
+    fn place(&mut self, detached: Vec<Detached>, lowered: &mut Vec<Ir>) -> Option<Box<CullPlan>> {
+        let structures: Vec<Option<(String, u32)>> =
+            detached.iter().map(Detached::structure).collect();
+        let mut counts: Vec<(&str, usize, usize)> = Vec::new();
+        for (index, key) in structures.iter().enumerate() {
+            if let Some((code, _)) = key {
+                match counts.iter_mut().find(|(c, _, _)| *c == code.as_str()) {
+                    Some((_, n, _)) => *n += 1,
+                    None => counts.push((code, 1, index)),
+                }
+            }
+        }
+        // The most common structures, ties to the first seen.
+        counts.sort_by(|a, b| b.1.cmp(&a.1).then(a.2.cmp(&b.2)));
+        counts.truncate(cull::MAX_STRUCTURES);
+        let chosen: Vec<String> = counts.iter().map(|(c, _, _)| (*c).to_owned()).collect();
+        let data_children = counts.iter().map(|(_, n, _)| n).sum::<usize>();
+        let culled = self
+            .min_data_children
+            .is_some_and(|least| data_children >= least);
+        let mut plan = CullPlan {
+            header: 0,
+            always: Vec::new(),
+            data: Vec::new(),
+            structures: chosen
+                .iter()
+                .map(|code| {
+                    let (index, _) = structures
+                        .iter()
+                        .enumerate()
+                        .find(|(_, key)| key.as_ref().is_some_and(|(c, _)| c == code))
+                        .expect("a chosen structure has a child");
+                    Structure {
+                        code: code.clone(),
+                        slots: detached[index].params.len(),
+                        primitives: structures[index].as_ref().map_or(0, |(_, n)| *n),
+                    }
+                })
+                .collect(),
+            always_lipschitz: 1.0,
+        };
+        for (index, (mut child, key)) in detached.into_iter().zip(&structures).enumerate() {
+            let structure = culled
+                .then_some(key.as_ref())
+                .flatten()
+                .and_then(|(code, _)| chosen.iter().position(|c| c == code));
+            match structure {
+                Some(structure) => {
+                    plan.data.push(DataChild {
+                        child: index,
+                        structure,
+                        first_slot: self.data_params.len(),
+                        first_object: child.first_object,
+                        lipschitz: child.lipschitz,
+                    });
+                    relocate(&mut child.ir, self.data_params.len());
+                    self.data_params.extend_from_slice(&child.params);
+                }
+                None => {
+                    plan.always.push(index);
+                    plan.always_lipschitz = plan.always_lipschitz.max(child.lipschitz);
+                    relocate(&mut child.ir, self.params.len());
+                    self.params.extend_from_slice(&child.params);
+                }
+            }
+            lowered.push(child.ir);
+        }
+        if !culled {
+            return None;
+        }
+        plan.header = self.slots(&[[0.0; 4]; cull::HEADER_SLOTS]);
+        Some(Box::new(plan))
     }
 
     fn warp(
@@ -667,22 +889,33 @@ fn lower_profile(profile: &Profile) -> (&'static ProfileSpec, [[f32; 4]; shapes:
 }
 
 /// Lowers and generates code for `root`. `user_functions` are the functions
-/// the scene's WGSL files define.
+/// the scene's WGSL files define; unions of `min_data_children` or more
+/// children of shared structures compile to data.
 pub(crate) fn compile(
     root: &Node,
     user_sources: Vec<UserSource>,
     user_functions: &[String],
     shading: &ShadingInputs,
+    min_data_children: Option<usize>,
 ) -> Result<CompiledScene, CompileError> {
     let mut lowering = Lowering {
+        min_data_children,
         params: Vec::new(),
+        data_params: Vec::new(),
         objects: Vec::new(),
         object_materials: Vec::new(),
         user_functions,
     };
-    let (ir, lipschitz) = lowering.lower(root)?;
+    let (mut ir, lipschitz) = lowering.lower(root)?;
     let camera_slot = lowering.slots(&shading.camera);
     let shading_slot = lowering.slots(&shading.settings);
+    // The tracer reads the camera and shading headers from the uniform
+    // buffer at constant indices.
+    if lowering.params.len() > MAX_PARAM_SLOTS {
+        return Err(CompileError::TooManyParameters {
+            needed: lowering.params.len(),
+        });
+    }
     let lights: Vec<[f32; 4]> = shading.lights.iter().flatten().copied().collect();
     let lights_slot = lowering.slots(&lights);
     let materials: Vec<[f32; 4]> = lowering
@@ -696,14 +929,16 @@ pub(crate) fn compile(
         })
         .collect();
     let materials_slot = lowering.slots(&materials);
-    if lowering.params.len() > MAX_PARAM_SLOTS {
-        return Err(CompileError::TooManyParameters {
-            needed: lowering.params.len(),
-        });
-    }
+    let code_slots = lowering.params.len();
+    let mut params = lowering.params;
+    place_data(&mut ir, code_slots);
+    params.extend_from_slice(&lowering.data_params);
+    let mut data = Vec::new();
+    let mut culled = Vec::new();
+    build_culls(&ir, &mut params, &mut data, &mut culled);
     let wgsl = generate(
         &ir,
-        lowering.params.len(),
+        code_slots,
         SceneLayout {
             camera: camera_slot,
             shading: shading_slot,
@@ -715,7 +950,7 @@ pub(crate) fn compile(
     );
     Ok(CompiledScene {
         ir,
-        params: lowering.params,
+        params,
         objects: lowering.objects,
         camera_slot,
         shading_slot,
@@ -724,7 +959,63 @@ pub(crate) fn compile(
         lipschitz,
         wgsl,
         user_sources,
+        data,
+        code_slots,
+        culled,
     })
+}
+
+/// Builds the scene-data texels of every culled union of `ir`, inner ones
+/// first (an outer union's estimate evaluates them), and writes their
+/// headers into the block.
+fn build_culls(
+    ir: &Ir,
+    params: &mut [[f32; 4]],
+    data: &mut Vec<[f32; 4]>,
+    summaries: &mut Vec<cull::Summary>,
+) {
+    match ir {
+        Ir::Primitive { .. } => {}
+        Ir::Warp { child, .. } | Ir::Shell { child, .. } => {
+            build_culls(child, params, data, summaries)
+        }
+        Ir::Combine { children, cull, .. } => {
+            for child in children {
+                build_culls(child, params, data, summaries);
+            }
+            let Some(plan) = cull else {
+                return;
+            };
+            let bounds: Vec<cull::ChildBound> = plan
+                .data
+                .iter()
+                .map(|d| {
+                    let child = &children[d.child];
+                    let bound = bounds::bound(child, &Params::new(params));
+                    let field = Field { params, data };
+                    cull::ChildBound {
+                        value_at_centre: bound.map_or(f32::INFINITY, |b| {
+                            eval::eval(child, field, b.centre().as_vec3()).x
+                        }),
+                        bound,
+                    }
+                })
+                .collect();
+            let built = {
+                let field = Field { params, data };
+                let always = |p: Vec3| {
+                    plan.always
+                        .iter()
+                        .map(|&i| eval::eval(&children[i], field, p).x)
+                        .fold(f32::INFINITY, f32::min)
+                };
+                cull::build(plan, params, &bounds, &always, data.len())
+            };
+            params[plan.header..plan.header + cull::HEADER_SLOTS].copy_from_slice(&built.header);
+            data.extend(built.texels);
+            summaries.push(built.summary);
+        }
+    }
 }
 
 /// First slots of the shading data in the parameter block.
@@ -739,9 +1030,48 @@ struct SceneLayout {
 struct Generator {
     body: String,
     next: usize,
+    /// Leaf primitives the body evaluates, for the `evals` count.
+    primitives: u32,
+    /// For a data child's leaf function, the child's first object: its
+    /// parameters are the function's arguments `t0`.. and its ids count
+    /// from 0. `None` for code reading the block.
+    leaf: Option<u32>,
+    /// The functions the code calls (culled unions, their leaves), in the
+    /// order they were made.
+    functions: Vec<String>,
 }
 
 impl Generator {
+    fn new(leaf: Option<u32>) -> Self {
+        Self {
+            body: String::new(),
+            next: 0,
+            primitives: 0,
+            leaf,
+            functions: Vec::new(),
+        }
+    }
+
+    /// How the code reads parameter slot `slot`.
+    fn param(&self, slot: usize) -> String {
+        match self.leaf {
+            Some(_) => format!("t{slot}"),
+            None => format!("scene_params[{slot}]"),
+        }
+    }
+
+    /// The call of a catalogue `function` at `point`, its `params` read
+    /// from slot `slot` on.
+    fn call(&self, function: &str, point: &str, params: &[Param], slot: usize) -> String {
+        let mut call = format!("{function}({point}");
+        for param in params {
+            let swizzle = param.lanes.swizzle();
+            write!(call, ", {}.{swizzle}", self.param(slot + param.slot)).unwrap();
+        }
+        call.push(')');
+        call
+    }
+
     fn fresh(&mut self, prefix: &str) -> String {
         self.next += 1;
         format!("{prefix}{}", self.next)
@@ -755,7 +1085,7 @@ impl Generator {
 
     /// Emits `ir` evaluated at the point `p`; returns the vec2 (distance, id).
     fn emit(&mut self, ir: &Ir, p: &str) -> String {
-        let s = |slot: usize, k: usize| format!("scene_params[{}]", slot + k);
+        let s = |this: &Self, slot: usize, k: usize| this.param(slot + k);
         match ir {
             Ir::Primitive {
                 shape,
@@ -766,7 +1096,7 @@ impl Generator {
                 let d = self.fresh("d");
                 let local = |this: &mut Self| {
                     let q = this.fresh("q");
-                    this.line(&format!("let {q} = {p} - {}.xyz;", s(slot, 0)));
+                    this.line(&format!("let {q} = {p} - {}.xyz;", s(this, slot, 0)));
                     q
                 };
                 let expr = match shape {
@@ -775,35 +1105,53 @@ impl Generator {
                             Frame::Local => local(self),
                             Frame::World => p.to_owned(),
                         };
-                        call(spec.function, &point, spec.params, slot)
+                        self.call(spec.function, &point, spec.params, slot)
                     }
                     Shape::Revolve(profile) => {
                         let q = local(self);
                         let r = self.fresh("r");
                         self.line(&format!(
                             "let {r} = dom_revolve({q}, {}.w) - {}.xy;",
-                            s(slot, 0),
-                            s(slot, 1)
+                            s(self, slot, 0),
+                            s(self, slot, 1)
                         ));
-                        call(profile.function, &r, profile.params, slot + 1)
+                        self.call(profile.function, &r, profile.params, slot + 1)
                     }
                     Shape::Extrude(profile) => {
                         let q = local(self);
                         let e = self.fresh("e");
-                        let profile_point = format!("({q}.xy - {}.xy)", s(slot, 1));
+                        let profile_point = format!("({q}.xy - {}.xy)", s(self, slot, 1));
                         let distance =
-                            call(profile.function, &profile_point, profile.params, slot + 1);
+                            self.call(profile.function, &profile_point, profile.params, slot + 1);
                         self.line(&format!("let {e} = {distance};"));
-                        format!("op_extrude({q}, {e}, {}.w)", s(slot, 0))
+                        format!("op_extrude({q}, {e}, {}.w)", s(self, slot, 0))
                     }
                     Shape::User(function) => format!("{function}({p})"),
                 };
+                let object = object - self.leaf.unwrap_or(0);
+                self.primitives += 1;
                 self.line(&format!("let {d} = vec2<f32>({expr}, {object}.0);"));
                 d
             }
-            Ir::Combine { op, slot, children } => {
+            Ir::Combine {
+                slot,
+                children,
+                cull: Some(plan),
+                ..
+            } => {
+                let function = self.culled_union(*slot, children, plan);
+                let d = self.fresh("d");
+                self.line(&format!("let {d} = {function}({p});"));
+                d
+            }
+            Ir::Combine {
+                op,
+                slot,
+                children,
+                cull: None,
+            } => {
                 let results: Vec<String> = children.iter().map(|c| self.emit(c, p)).collect();
-                let k = format!("{}.x", s(*slot, 0));
+                let k = format!("{}.x", s(self, *slot, 0));
                 let mut acc = results[0].clone();
                 for next in &results[1..] {
                     let combined = self.fresh("d");
@@ -820,19 +1168,22 @@ impl Generator {
             }
             Ir::Warp { op, slot, child } => {
                 let q = self.fresh("p");
-                let a = s(*slot, 0);
+                let a = s(self, *slot, 0);
                 let point = match op {
                     Warp::Translate => format!("{p} - {a}.xyz"),
                     Warp::Rotate => format!(
                         "dom_rotate({p}, mat3x3<f32>({a}.xyz, {}.xyz, {}.xyz))",
-                        s(*slot, 1),
-                        s(*slot, 2)
+                        s(self, *slot, 1),
+                        s(self, *slot, 2)
                     ),
                     Warp::ScaleUniform => format!("dom_scale({p}, {a}.x)"),
                     Warp::ScaleAxes => format!("{p} / {a}.xyz"),
                     Warp::Repeat => format!("dom_repeat({p}, {a}.xyz)"),
                     Warp::RepeatLimited => {
-                        format!("dom_repeat_limited({p}, {a}.xyz, {}.xyz)", s(*slot, 1))
+                        format!(
+                            "dom_repeat_limited({p}, {a}.xyz, {}.xyz)",
+                            s(self, *slot, 1)
+                        )
                     }
                     Warp::Mirror => format!("dom_mirror({p}, {a}.xyz)"),
                     Warp::Polar => format!("dom_polar_repeat({p}, {a}.x)"),
@@ -871,7 +1222,7 @@ impl Generator {
             }
             Ir::Shell { op, slot, child } => {
                 let inner = self.emit(child, p);
-                let a = s(*slot, 0);
+                let a = s(self, *slot, 0);
                 let d = self.fresh("d");
                 let distance = match op {
                     Shell::Round => format!("op_round({inner}.x, {a}.x)"),
@@ -886,18 +1237,134 @@ impl Generator {
             }
         }
     }
-}
 
-/// The call of a catalogue `function` at `point`, its `params` read from
-/// the block at `slot`.
-fn call(function: &str, point: &str, params: &[Param], slot: usize) -> String {
-    let mut call = format!("{function}({point}");
-    for param in params {
-        let swizzle = param.lanes.swizzle();
-        write!(call, ", scene_params[{}].{swizzle}", slot + param.slot).unwrap();
+    /// The function evaluating a culled union at slot `slot` (see
+    /// `cull.rs`), made with its leaves' functions; returns its name.
+    fn culled_union(&mut self, slot: usize, children: &[Ir], plan: &CullPlan) -> String {
+        let name = format!("scene_cull_{slot}");
+        let mut code = Generator::new(self.leaf);
+        let always: Vec<String> = plan
+            .always
+            .iter()
+            .map(|&i| code.emit(&children[i], "p"))
+            .collect();
+        let mut acc = always
+            .first()
+            .cloned()
+            .unwrap_or_else(|| "vec2<f32>(bitcast<f32>(0x7f800000u), -1.0)".into());
+        for next in always.iter().skip(1) {
+            let folded = code.fresh("d");
+            code.line(&format!("let {folded} = vkm_union_by_id({acc}, {next});"));
+            acc = folded;
+        }
+        let [h0, h1, h2, h3] = [0, 1, 2, 3].map(|k| code.param(plan.header + k));
+        let leaves = self.leaves(slot, plan);
+        let (n, m) = (cull::SUBCELLS, cull::SUBCELLS - 1);
+        let mut text = format!("fn {name}(p: vec3<f32>) -> vec2<f32> {{\n");
+        writeln!(text, "    scene_evals += {}u;", code.primitives).unwrap();
+        text.push_str(&code.body);
+        write!(
+            text,
+            "    var acc = {acc};
+    let h0 = {h0};
+    let h1 = {h1};
+    let h2 = {h2};
+    let h3 = {h3};
+    let q = clamp(p, h0.xyz, h2.xyz);
+    let at = (q - h0.xyz) * h0.w;
+    let cell = min(vec3<u32>(max(at, vec3<f32>(0.0))), vec3<u32>(h1.xyz) - vec3<u32>(1u));
+    let top = scene_data_at(u32(h1.w) + (cell.z * u32(h1.y) + cell.y) * u32(h1.x) + cell.x);
+    // A split cell's sub-cell (it names the first of its {n}^3 in w).
+    let sub = min(vec3<u32>(max((at - vec3<f32>(cell)) * {n}.0, vec3<f32>(0.0))), vec3<u32>({m}u));
+    let fine = scene_data_at(u32(max(top.w, 0.0)) + (sub.z * {n}u + sub.y) * {n}u + sub.x);
+    let record = select(top, fine, top.w >= 0.0);
+    // Outside the grid's box the cell's bound grows with the distance.
+    let out = length(p - q) / h3.y;
+    let certificate = select(record.x, sqrt(out * out + record.x * record.x) - h3.w, record.x > 0.0 && out > 0.0);
+    // One loop over the cell's list and, where its certificate fails, the
+    // walk of every child; the exit test comes last, as a loop whose test
+    // comes first runs one more (masked) pass on a device that runs a row
+    // of invocations together.
+    var i = u32(record.y);
+    var end = i + u32(record.z);
+    var walking = false;
+    loop {{
+        if (i < end) {{
+            let a = scene_data_at(i);
+            let b = scene_data_at(i + 1u);
+            let s = length(p - a.xyz);
+            let ball = select(-3.4028235e38, (s - a.w) * b.x, s >= a.w);
+            let gap = length(max(max(a.xyz - p, p - b.xyz), vec3<f32>(0.0)));
+            let box = select(-3.4028235e38, gap * -a.w, gap > 0.0);
+            let leaf = !walking || a.w >= 0.0;
+            let pruned = walking && select(box, ball, a.w >= 0.0) - h3.w > acc.x;
+            if (leaf && !pruned) {{
+                acc = vkm_union_by_id(acc, {leaves}(p, select(a, b, walking)));
+            }}
+            i = select(i + select(1u, 2u, walking), u32(b.w), walking && pruned && !leaf);
+        }}
+        if (i >= end) {{
+            if (walking || acc.x < certificate) {{
+                break;
+            }}
+            walking = true;
+            i = u32(h2.w);
+            end = u32(h3.x);
+        }}
+    }}
+    return acc;
+}}
+"
+        )
+        .unwrap();
+        self.functions.append(&mut code.functions);
+        self.functions.push(text);
+        name
     }
-    call.push(')');
-    call
+
+    /// The functions evaluating a culled union's data children: one per
+    /// structure, and the one that takes an entry (1/growth, structure,
+    /// record, object), loads the record and calls its structure's; returns
+    /// the latter's name.
+    fn leaves(&mut self, slot: usize, plan: &CullPlan) -> String {
+        let mut calls = Vec::new();
+        for (index, structure) in plan.structures.iter().enumerate() {
+            let name = format!("scene_leaf_{slot}_{index}");
+            let arguments: String = (0..structure.slots)
+                .map(|t| format!(", t{t}: vec4<f32>"))
+                .collect();
+            self.functions.push(format!(
+                "fn {name}(p: vec3<f32>{arguments}) -> vec2<f32> {{\n{}}}\n",
+                structure.code
+            ));
+            let passed: String = (0..structure.slots).map(|t| format!(", t{t}")).collect();
+            calls.push(format!("{name}(p{passed})"));
+        }
+        let name = format!("scene_leaves_{slot}");
+        let mut text = format!(
+            "fn {name}(p: vec3<f32>, entry: vec4<f32>) -> vec2<f32> {{\n    let record = u32(entry.z);\n"
+        );
+        for t in 0..plan.record_texels() {
+            writeln!(text, "    let t{t} = scene_data_at(record + {t}u);").unwrap();
+        }
+        match calls.as_slice() {
+            [only] => writeln!(text, "    let d = {only};").unwrap(),
+            _ => {
+                text.push_str("    var d: vec2<f32>;\n    switch u32(entry.y) {\n");
+                for (index, call) in calls.iter().enumerate() {
+                    if index + 1 == calls.len() {
+                        writeln!(text, "        default: {{ d = {call}; }}").unwrap();
+                    } else {
+                        writeln!(text, "        case {index}u: {{ d = {call}; }}").unwrap();
+                    }
+                }
+                text.push_str("    }\n");
+            }
+        }
+        text.push_str("    return vec2<f32>(d.x, d.y + entry.w);\n}\n");
+        self.functions.push(text);
+        name
+    }
 }
 
 /// The most slots a WGSL array constructor may hold (naga's limit), and so
@@ -905,14 +1372,19 @@ fn call(function: &str, point: &str, params: &[Param], slot: usize) -> String {
 pub const MAX_BAKED_SLOTS: usize = 2047;
 
 impl CompiledScene {
-    /// Whether the parameter block can be baked in: small enough for one
-    /// array constructor, and every value of the slots
+    /// Whether the parameter block can be baked in: the slots before the
+    /// lights few enough for one array constructor, and every value of those
     /// whose values are baked (those `varying` does not mark) a WGSL literal.
     pub fn bakes(&self, varying: &[bool]) -> bool {
-        self.params.len() <= MAX_BAKED_SLOTS
-            && self.params.iter().enumerate().all(|(slot, values)| {
-                varies(varying, slot) || values.iter().all(|v| wgsl_f32(*v).is_some())
-            })
+        // The constant ends before the lights: lights and materials are read
+        // at a run-time index, from the buffer (see `generate`).
+        self.lights_slot <= MAX_BAKED_SLOTS
+            && self.params[..self.lights_slot]
+                .iter()
+                .enumerate()
+                .all(|(slot, values)| {
+                    varies(varying, slot) || values.iter().all(|v| wgsl_f32(*v).is_some())
+                })
     }
 }
 
@@ -946,21 +1418,22 @@ struct Baked<'a> {
 /// `scene_map`. With `baked` values the block is a WGSL constant and the
 /// field reads them as literals, but for the varying slots.
 fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<Baked<'_>>) -> String {
-    let mut generator = Generator {
-        body: String::new(),
-        next: 0,
-    };
+    let mut generator = Generator::new(None);
     let result = generator.emit(ir, "p");
     let mut out = String::new();
     let slots = slots.max(1);
+    // Past what a uniform buffer holds, the block is read as storage alone.
+    let uniform = slots <= MAX_UNIFORM_SLOTS;
     // Baked, `scene_params` is a constant and the block's buffer is read
     // only at a run-time index (a light, a material) or for a varying slot:
     // a constant array read at a run-time index becomes a copy of the whole
-    // array in every invocation's scratch memory.
+    // array in every invocation's scratch memory. Nothing reads the
+    // constant past the camera and shading headers, so it ends there.
     let buffer = match baked {
         Some(Baked { values, varying }) => {
-            writeln!(out, "const scene_params = array<vec4<f32>, {slots}>(").unwrap();
-            for (slot, value) in values.iter().enumerate() {
+            let baked_slots = layout.lights.max(1);
+            writeln!(out, "const scene_params = array<vec4<f32>, {baked_slots}>(").unwrap();
+            for (slot, value) in values.iter().enumerate().take(layout.lights) {
                 if varies(varying, slot) {
                     // Read from the buffer (see bake_header_reads).
                     writeln!(out, "    vec4<f32>(),").unwrap();
@@ -968,7 +1441,7 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<Baked<'_>>
                     writeln!(out, "    {},", wgsl_vec4(value)).unwrap();
                 }
             }
-            if values.is_empty() {
+            if layout.lights == 0 {
                 writeln!(out, "    vec4<f32>(),").unwrap();
             }
             out.push_str(");\n\n");
@@ -976,10 +1449,18 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<Baked<'_>>
         }
         None => "scene_params",
     };
+    // The camera and shading headers always fit the uniform buffer (see
+    // `compile`); lights and materials past it are read as storage.
     writeln!(
         out,
-        "@group(0) @binding(2) var<uniform> {buffer}: array<vec4<f32>, {slots}>;\n\n\
-         fn scene_param_at(slot: u32) -> vec4<f32> {{\n    return {buffer}[slot];\n}}\n"
+        "@group(0) @binding(2) var<uniform> {buffer}: array<vec4<f32>, {}>;\n",
+        slots.min(MAX_UNIFORM_SLOTS)
+    )
+    .unwrap();
+    let read_at = if uniform { buffer } else { "scene_fields" };
+    writeln!(
+        out,
+        "fn scene_param_at(slot: u32) -> vec4<f32> {{\n    return {read_at}[slot];\n}}\n"
     )
     .unwrap();
     // Where the kernel finds the camera, the shading settings, the lights
@@ -996,7 +1477,15 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<Baked<'_>>
     writeln!(out, "const SCENE_LIGHTS: u32 = {lights}u;").unwrap();
     writeln!(out, "const SCENE_LIGHT_COUNT: u32 = {light_count}u;").unwrap();
     writeln!(out, "const SCENE_MATERIALS: u32 = {materials}u;\n").unwrap();
-    let (body, fields) = localise_fields(&generator.body);
+    // The leaf evaluations of the primary march, for the `evals` AOV.
+    out.push_str("var<private> scene_evals: u32;\n\n");
+    let mut code = format!("    scene_evals += {}u;\n", generator.primitives);
+    code.push_str(&generator.body);
+    let functions = generator.functions.concat();
+    let (localised, fields) = localise_fields(&format!("{functions}\u{0}{code}"));
+    let (functions, body) = localised
+        .split_once('\u{0}')
+        .expect("the separator survives localising");
     let (constant, loaded): (Vec<usize>, Vec<usize>) = fields
         .iter()
         .partition(|slot| baked.is_some_and(|baked| !varies(baked.varying, **slot)));
@@ -1015,10 +1504,23 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<Baked<'_>>
     // The kernel copies the slots the field reads into private variables
     // once per invocation, from the same buffer bound as storage: a variable
     // stored from uniform loads makes lavapipe recompile at every dispatch.
-    if !loaded.is_empty() || baked.is_none() {
+    if !loaded.is_empty() || baked.is_none() || !uniform {
         out.push_str(
             "@group(0) @binding(3) var<storage, read> scene_fields: array<vec4<f32>>;\n\n",
         );
+    }
+    if !functions.is_empty() {
+        // Culled unions read their children from an image: its texel loads
+        // are vector gathers on lavapipe, where a storage buffer's are a
+        // loop over the lanes.
+        writeln!(
+            out,
+            "@group(0) @binding(4) var scene_data: texture_2d<f32>;\n\n\
+             fn scene_data_at(i: u32) -> vec4<f32> {{\n    \
+             return textureLoad(scene_data, vec2<u32>(i % {w}u, i / {w}u), 0);\n}}\n",
+            w = cull::DATA_WIDTH
+        )
+        .unwrap();
     }
     for slot in &loaded {
         writeln!(out, "var<private> scene_field_{slot}: vec4<f32>;").unwrap();
@@ -1027,12 +1529,26 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<Baked<'_>>
     for slot in &loaded {
         writeln!(out, "    scene_field_{slot} = scene_fields[{slot}];").unwrap();
     }
-    out.push_str("}\n");
+    out.push_str("}\n\n");
+    out.push_str(functions);
     out.push_str("\nfn scene_map(p: vec3<f32>) -> vec2<f32> {\n");
-    out.push_str(&body);
+    out.push_str(body);
     writeln!(out, "    return {result};").unwrap();
     out.push_str("}\n");
     out
+}
+
+/// The body of a data child's leaf function, whose arguments `t0`.. are its
+/// record (its slots counted from 0) and whose ids count from its first
+/// object, and the leaf primitives one evaluation evaluates.
+fn leaf_code(ir: &Ir, first_object: u32) -> (String, u32) {
+    let mut generator = Generator::new(Some(first_object));
+    let result = generator.emit(ir, "p");
+    let text = format!(
+        "    scene_evals += {}u;\n{}    return {result};\n",
+        generator.primitives, generator.body
+    );
+    (text, generator.primitives)
 }
 
 /// `body` with each `scene_params[N]` read as the private `scene_field_N`,
@@ -1104,6 +1620,7 @@ mod tests {
             vec![],
             &[],
             &ShadingInputs::default(),
+            Some(cull::MIN_DATA_CHILDREN),
         )
         .unwrap();
         let b = compile(
@@ -1111,6 +1628,7 @@ mod tests {
             vec![],
             &[],
             &ShadingInputs::default(),
+            Some(cull::MIN_DATA_CHILDREN),
         )
         .unwrap();
         assert_eq!(a.wgsl, b.wgsl);
@@ -1128,6 +1646,7 @@ mod tests {
             vec![],
             &[],
             &ShadingInputs::default(),
+            Some(cull::MIN_DATA_CHILDREN),
         )
         .unwrap();
         // rate is 1 radian per unit: sqrt(1 + (1 * 2)^2)
@@ -1141,6 +1660,7 @@ mod tests {
             vec![],
             &[],
             &ShadingInputs::default(),
+            Some(cull::MIN_DATA_CHILDREN),
         )
         .unwrap();
         assert!((union.lipschitz - (1.0 + 3f32.sqrt())).abs() < 1e-5);
@@ -1153,24 +1673,49 @@ mod tests {
             vec![],
             &[],
             &ShadingInputs::default(),
+            Some(cull::MIN_DATA_CHILDREN),
         )
         .unwrap();
         assert_eq!(scene.objects, ["ball", "box1"]);
     }
 
     #[test]
-    fn too_many_parameters_is_an_error() {
+    fn too_much_straight_code_is_an_error_and_a_union_of_it_is_data() {
         let children: Vec<String> = (0..MAX_PARAM_SLOTS)
             .map(|_| "{ type = \"sphere\", radius = 1.0 }".to_owned())
             .collect();
-        let text = format!(
-            "object = {{ type = \"union\", children = [{}] }}",
-            children.join(", ")
-        );
-        let err = compile(&tree(&text), vec![], &[], &ShadingInputs::default()).unwrap_err();
+        let tree_of = |keys: &str| {
+            tree(&format!(
+                "object = {{ {keys}, children = [{}] }}",
+                children.join(", ")
+            ))
+        };
+        let smooth = tree_of("type = \"smooth-union\", radius = 0.1");
+        let err = compile(
+            &smooth,
+            vec![],
+            &[],
+            &ShadingInputs::default(),
+            Some(cull::MIN_DATA_CHILDREN),
+        )
+        .unwrap_err();
+        // one slot per sphere, the union's, then the camera's four
         assert!(
-            // one slot per sphere, the union's, the camera's, two material slots per sphere
-            matches!(err, CompileError::TooManyParameters { needed } if needed == 3 * MAX_PARAM_SLOTS + 5)
+            matches!(err, CompileError::TooManyParameters { needed } if needed == MAX_PARAM_SLOTS + 5),
+            "{err:?}"
         );
+        let union = tree_of("type = \"union\"");
+        let union = compile(
+            &union,
+            vec![],
+            &[],
+            &ShadingInputs::default(),
+            Some(cull::MIN_DATA_CHILDREN),
+        )
+        .unwrap();
+        assert_eq!(union.culled.len(), 1);
+        assert_eq!(union.culled[0].children, MAX_PARAM_SLOTS);
+        // the union's slot and header, then the camera's
+        assert_eq!(union.field_code_slots(), 1 + cull::HEADER_SLOTS);
     }
 }

@@ -9,6 +9,7 @@
 pub(crate) mod bounds;
 pub mod catalogue;
 pub mod compile;
+pub mod cull;
 pub(crate) mod eval;
 pub mod scene_ops;
 pub(crate) mod shapes;

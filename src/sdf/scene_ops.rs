@@ -18,6 +18,18 @@ pub fn vkm_union(a: Vec2, b: Vec2) -> Vec2 {
     }
 }
 
+/// `min` by distance, the lower object id on a tie: the same as folding
+/// children left to right with [`vkm_union`] (ids grow in tree order),
+/// whatever order they come in, which is what lets a culled union visit
+/// its children in any order.
+pub fn vkm_union_by_id(a: Vec2, b: Vec2) -> Vec2 {
+    if b.x < a.x || (b.x == a.x && b.y < a.y) {
+        b
+    } else {
+        a
+    }
+}
+
 /// The farther of `a` and `b`: `max` by distance, `a` on a tie.
 pub fn vkm_intersection(a: Vec2, b: Vec2) -> Vec2 {
     if b.x > a.x {

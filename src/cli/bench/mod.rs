@@ -14,6 +14,7 @@
 //! are timed alternately with the floor that does the same work.
 
 mod floors;
+pub mod grid;
 
 pub use floors::{FloorKernel, Floors};
 
@@ -280,6 +281,8 @@ pub struct BenchReport {
     pub cpu_threads: usize,
     pub floors: Vec<FloorBench>,
     pub cases: Vec<CaseBench>,
+    /// The `grid` case's curve, when it ran.
+    pub grid: Option<grid::GridBench>,
 }
 
 fn median(mut values: Vec<f64>) -> Option<f64> {
@@ -305,9 +308,10 @@ pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport,
     if let Some(unknown) = options
         .only
         .iter()
-        .find(|name| !all.iter().any(|c| c.name == name.as_str()))
+        .find(|name| *name != GRID && !all.iter().any(|c| c.name == name.as_str()))
     {
-        let names: Vec<_> = all.iter().map(|c| c.name).collect();
+        let mut names: Vec<_> = all.iter().map(|c| c.name).collect();
+        names.push(GRID);
         return Err(Error::Settings(format!(
             "--case: no case named {unknown:?}; the cases are {}",
             names.join(", ")
@@ -329,6 +333,17 @@ pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport,
         results.push(result?);
     }
     let _ = std::fs::remove_dir_all(&folder);
+    let grid = if options.only.is_empty() || options.only.iter().any(|n| n == GRID) {
+        Some(grid::run(
+            session,
+            options.quick,
+            options.warmup,
+            options.runs,
+            options.specialize,
+        )?)
+    } else {
+        None
+    };
     if session.instance.validation_errors() > 0 {
         return Err(Error::Validation(session.instance.validation_errors()));
     }
@@ -340,8 +355,12 @@ pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport,
         cpu_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         floors,
         cases: results,
+        grid,
     })
 }
+
+/// The name of the object-count curve among `--case`'s names.
+const GRID: &str = "grid";
 
 /// The size the floors run at: the 1080p cases', or quick mode's.
 fn floor_size(quick: bool) -> (u32, u32) {
@@ -822,6 +841,9 @@ impl BenchReport {
                     ));
                 }
             }
+        }
+        if let Some(grid) = &self.grid {
+            out.push_str(&grid.markdown());
         }
         out
     }

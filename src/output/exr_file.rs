@@ -562,8 +562,7 @@ fn compress_in_parallel(
 /// which deflates at level 4: level 1 is 2.3 times faster on vkmarch's AOVs
 /// for 3% more bytes (1080p, default AOVs: 1.08 s against 2.55 s on one
 /// core), and deflating is what bounds a streamed render. The format is
-/// OpenEXR's: little-endian samples, bytes split into even and odd halves,
-/// each byte stored as its difference from the one before plus 128, zlib.
+/// OpenEXR's (see `exr_codec`), over little-endian samples.
 fn compress_block(block: UncompressedBlock, headers: &Headers) -> exr::error::Result<Chunk> {
     let header = &headers[block.index.layer];
     // Native byte order is the file's little-endian order only on
@@ -573,22 +572,7 @@ fn compress_block(block: UncompressedBlock, headers: &Headers) -> exr::error::Re
         return block.compress_to_chunk(headers);
     }
     let raw = block.data;
-    let mut split = vec![0u8; raw.len()];
-    let (even, odd) = split.split_at_mut(raw.len().div_ceil(2));
-    for (pair, (e, o)) in raw.chunks_exact(2).zip(even.iter_mut().zip(odd.iter_mut())) {
-        *e = pair[0];
-        *o = pair[1];
-    }
-    if raw.len() % 2 == 1 {
-        even[even.len() - 1] = raw[raw.len() - 1];
-    }
-    // Each byte against its neighbour in `split`, so the loop has no carried
-    // dependency and vectorises.
-    let mut predicted = split.clone();
-    for ((out, current), previous) in predicted.iter_mut().skip(1).zip(&split[1..]).zip(&split) {
-        *out = current.wrapping_sub(*previous).wrapping_add(128);
-    }
-    let compressed = miniz_oxide::deflate::compress_to_vec_zlib(&predicted, 1);
+    let compressed = super::exr_codec::zip(&raw);
     // OpenEXR stores a block raw when deflating does not make it smaller.
     let pixels = if compressed.len() < raw.len() {
         compressed

@@ -8,6 +8,7 @@ const FEATURE_SHADOWS: bool = true;
 const FEATURE_AO: bool = true;
 const FEATURE_FOG: bool = true;
 const FEATURE_SUPERSAMPLING: bool = true;
+const FEATURE_MARCH_LOG: bool = true;
 
 @group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, 15>;
 

@@ -96,6 +96,36 @@ const AOV_GROUP_CRYPTOMATTE: u32 = 64u;
 
 const MATTE_RANKS: u32 = 6u;
 
+// With a deep output (FEATURE_MARCH_LOG), the march of every beauty sample
+// follows the AOV_PLANES planes in `aovs`: for each pixel of the tile and
+// each sample, MARCH_LOG_HEADER vec4s (the sample's premultiplied colour;
+// its filter weight, steps, termination and object) and then its
+// evaluations, (t, field value) two to a vec4, room for max_steps of them.
+// src/render/mod.rs reads it back into a march::MarchBand.
+const MARCH_LOG_HEADER: u32 = 2u;
+
+// Where the sample being traced logs its march.
+var<private> march_log_at: u32;
+
+fn march_log_record(index: u32, sample: u32) -> u32 {
+    let samples = select(1u, params.spp, FEATURE_SUPERSAMPLING);
+    let record = MARCH_LOG_HEADER + (params.max_steps + 1u) / 2u;
+    let planes = AOV_PLANES * params.tile_size.x * params.tile_size.y;
+    return planes + (index * samples + sample) * record;
+}
+
+fn log_march_step(i: u32, t: f32, d: f32) {
+    let at = march_log_at + MARCH_LOG_HEADER + i / 2u;
+    let lane = (i % 2u) * 2u;
+    aovs[at][lane] = t;
+    aovs[at][lane + 1u] = d;
+}
+
+fn log_march_sample(color: vec4<f32>, weight: f32, m: March, object: f32) {
+    aovs[march_log_at] = color;
+    aovs[march_log_at + 1u] = vec4<f32>(weight, f32(m.steps), m.termination, object);
+}
+
 var<immediate> params: Params;
 
 @group(0) @binding(0) var beauty: texture_storage_2d<rgba32float, write>;
@@ -182,6 +212,9 @@ fn march(ray: Ray) -> March {
     for (var i = 0u; i < max_steps; i += 1u) {
         let sample = scene_map(ray.origin + t * ray.direction);
         let d = sample.x;
+        if (FEATURE_MARCH_LOG) {
+            log_march_step(i, t, d);
+        }
         if (i > 0u && result.residual > 0.0 && d < 0.0) {
             result.overshoots += 1u;
         }
@@ -246,6 +279,9 @@ fn march_enhanced(ray: Ray) -> March {
     for (var i = 0u; i < max_steps; i += 1u) {
         let sample = scene_map(ray.origin + t * ray.direction);
         let d = sample.x;
+        if (FEATURE_MARCH_LOG) {
+            log_march_step(i, t, d);
+        }
         result.object = sample.y;
         result.steps = i + 1u;
         result.t = t;
@@ -513,8 +549,16 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
     let centre_at = vec2<f32>(f32(pixel.x) + 0.5, f32(pixel.y) + 0.5);
 
     // The primary ray through the centre describes every AOV but the beauty;
-    // with supersampling the beauty comes from spp more rays.
+    // with supersampling the beauty comes from spp more rays. The centre's
+    // march goes to sample 0's record, which sample 0 then writes over.
+    let index = id.y * params.tile_size.x + id.x;
+    if (FEATURE_MARCH_LOG) {
+        march_log_at = march_log_record(index, 0u);
+    }
     let centre = trace_sample(centre_at);
+    if (FEATURE_MARCH_LOG && !FEATURE_SUPERSAMPLING) {
+        log_march_sample(centre.color, 1.0, centre.march, centre.object);
+    }
     var color = centre.color;
     var steps_mean = f32(centre.march.steps);
     var steps_max = steps_mean;
@@ -536,7 +580,13 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
         steps_max = 0.0;
         for (var k = 0u; k < params.spp; k += 1u) {
             let offset = sample_offset(pixel, k);
+            if (FEATURE_MARCH_LOG) {
+                march_log_at = march_log_record(index, k);
+            }
             let s = trace_sample(centre_at + offset.xy);
+            if (FEATURE_MARCH_LOG) {
+                log_march_sample(s.color, offset.z, s.march, s.object);
+            }
             color_sum += offset.z * s.color;
             weight_sum += offset.z;
             steps_sum += f32(s.march.steps);
@@ -581,7 +631,6 @@ fn trace(@builtin(global_invocation_id) invocation: vec3<u32>) {
     if ((params.aov_groups & AOV_GROUP_BEAUTY) != 0u) {
         textureStore(beauty, vec2<i32>(id), color);
     }
-    let index = id.y * params.tile_size.x + id.x;
     let plane_size = params.tile_size.x * params.tile_size.y;
     let m = centre.march;
     aovs[index] = vec4<f32>(f32(m.steps), m.termination, m.t, m.residual);

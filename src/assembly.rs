@@ -13,8 +13,9 @@ use crate::shader::{self, kernel, Compiled, Segment, ShaderError};
 
 /// The segment declaring the `FEATURE_*` constants trace.wgsl reads: which
 /// tracer, shading model, normal estimate and optional passes (shadows,
-/// occlusion, fog, supersampling) the scene uses, as WGSL constants so the
-/// driver's compiler drops the code of every feature the scene leaves off.
+/// occlusion, fog, supersampling, the march log of a deep output) the scene
+/// uses, as WGSL constants so the driver's compiler drops the code of every
+/// feature the scene leaves off.
 /// On lavapipe a kernel carrying all of it unused ran the tutorial's stage
 /// at a third of the speed.
 fn features(scene: &Scene) -> Segment {
@@ -42,6 +43,7 @@ fn features(scene: &Scene) -> Segment {
         ("AO", shading.ao.is_some()),
         ("FOG", shading.fog.is_some()),
         ("SUPERSAMPLING", scene.file.render.spp > 1),
+        ("MARCH_LOG", scene.logs_march()),
     ] {
         writeln!(text, "const FEATURE_{name}: bool = {on};").unwrap();
     }

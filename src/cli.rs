@@ -161,6 +161,11 @@ pub struct RenderArgs {
     /// Output EXR file.
     #[arg(short, long, value_name = "OUT.exr")]
     pub output: PathBuf,
+    /// Also write a deep EXR of every beauty sample's march: a point sample
+    /// per step (Z = t, the field value, the step), the colour at the hit;
+    /// it flattens to the beauty (overrides output.deep).
+    #[arg(long, value_name = "OUT.deep.exr")]
+    pub deep: Option<PathBuf>,
     /// Also write the beauty as an 8-bit PNG.
     #[arg(long, value_name = "OUT.png")]
     pub png: Option<PathBuf>,
@@ -630,6 +635,7 @@ impl RenderArgs {
         Ok(RenderJob {
             scene: self.scene.clone(),
             output: self.output.clone(),
+            deep: self.deep.clone(),
             png: self.png.clone(),
             png_aov: self.png_aov.clone(),
             png_legend: self.png_legend,

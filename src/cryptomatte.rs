@@ -62,16 +62,7 @@ pub fn name_id(name: &str) -> f32 {
 pub(crate) fn header(objects: &[String]) -> Vec<NamedText> {
     let key = format!("{:08x}", murmur3_32(LAYER.as_bytes(), 0));
     let key = &key[..7];
-    let mut manifest = String::from("{");
-    let mut seen = HashSet::new();
-    for name in objects.iter().filter(|name| seen.insert(name.as_str())) {
-        if manifest.len() > 1 {
-            manifest.push(',');
-        }
-        let quoted = serde_json::to_string(name).expect("a string serialises");
-        write!(manifest, "{quoted}:\"{:08x}\"", name_hash(name)).unwrap();
-    }
-    manifest.push('}');
+    let manifest = manifest(objects);
     [
         ("name", LAYER.to_owned()),
         ("hash", "MurmurHash3_32".to_owned()),
@@ -85,6 +76,22 @@ pub(crate) fn header(objects: &[String]) -> Vec<NamedText> {
         channel_prefix: LAYER,
     })
     .collect()
+}
+
+/// The manifest of `objects`' ids, as JSON `{"name": "id in hex"}`, each
+/// distinct name once: Cryptomatte's, and the deep file's.
+pub(crate) fn manifest(objects: &[String]) -> String {
+    let mut manifest = String::from("{");
+    let mut seen = HashSet::new();
+    for name in objects.iter().filter(|name| seen.insert(name.as_str())) {
+        if manifest.len() > 1 {
+            manifest.push(',');
+        }
+        let quoted = serde_json::to_string(name).expect("a string serialises");
+        write!(manifest, "{quoted}:\"{:08x}\"", name_hash(name)).unwrap();
+    }
+    manifest.push('}');
+    manifest
 }
 
 /// Replaces the object indices the kernel ranks by the ids of their names

@@ -11,13 +11,14 @@ use std::io::BufWriter;
 
 use crate::diagnostics::{Diagnostics, DiagnosticsTally, MarchSettings};
 use crate::film::{Aov, AovSet, Frame};
+use crate::march::MarchBand;
 use crate::output::{
     self, write_exr, ExrFormat, ExrLayout, ExrMetadata, HeaderValue, SequenceFrame, StagedFile,
 };
 use crate::plan::{Field, PlanError};
 use crate::render::{RenderOptions, Renderer, Tile, Traced};
 use crate::scene::{Scene, Tracer};
-use crate::stats::RenderStats;
+use crate::stats::{DeepStats, RenderStats};
 use crate::vk::{Device, DeviceSelector, Instance, InstanceOptions};
 use crate::Error;
 
@@ -138,6 +139,12 @@ impl RenderRequest {
             .collect()
     }
 
+    /// The deep march file, the scene's `output.deep` (which `--deep`
+    /// sets): it asks the kernel to log every beauty sample's march.
+    pub fn deep(&self) -> Option<&Path> {
+        self.scene.deep_output()
+    }
+
     /// Every file the request will write.
     pub fn output_paths(&self) -> Vec<PathBuf> {
         self.outputs_by_field()
@@ -153,6 +160,7 @@ impl RenderRequest {
             .into_iter()
             .map(|(p, _)| (Field::Output, p))
             .collect();
+        paths.extend(self.deep().map(|p| (Field::Deep, p.to_owned())));
         paths.extend(self.png.clone().map(|p| (Field::Png, p)));
         paths.extend(self.view_files().into_iter().map(|p| (Field::PngAov, p)));
         paths.extend(self.contact_sheet.clone().map(|p| (Field::ContactSheet, p)));
@@ -258,7 +266,25 @@ impl RenderRequest {
         self.check_aovs()?;
         self.check_half()?;
         self.check_views()?;
+        self.check_deep()?;
         self.check_outputs()
+    }
+
+    /// A deep output's codec: OpenEXR's deep data takes three of them.
+    fn check_deep(&self) -> Result<(), PlanError> {
+        if self.deep().is_some() && self.deep_compression().is_none() {
+            return Err(PlanError::conflict(
+                Field::ExrCompression,
+                Field::Deep,
+                "the deep file shares the flat one's codec, and the OpenEXR library reads deep data compressed with none, rle or zips only; pick one of those",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The deep file's codec: the flat file's, where deep data may use it.
+    fn deep_compression(&self) -> Option<output::DeepCompression> {
+        output::deep_compression(self.exr_format.compression)
     }
 
     /// The AOVs, and the pixels: the region, and the outputs' memory.
@@ -379,6 +405,12 @@ impl RenderRequest {
         // .png would be taken for a broken PNG.
         let formats = [
             (Field::Output, Some(&self.exr), "exr", "OpenEXR"),
+            (
+                Field::Deep,
+                self.scene.file.output.deep.as_ref(),
+                "exr",
+                "a deep OpenEXR",
+            ),
             (Field::Png, self.png.as_ref(), "png", "PNG"),
             (
                 Field::ContactSheet,
@@ -621,7 +653,7 @@ impl Session {
             .then(|| request.whole_frame(region));
         let mut tally = DiagnosticsTally::new(MarchSettings::of(&request.scene));
         let (mut staged, streams) = StagedOutputs::create(request, region)?;
-        let (traced, stream_encode) =
+        let (traced, stream_encode, deep_samples) =
             self.trace_streaming(request, region, &metadata, streams, on_tile, |band| {
                 tally.add(band);
                 if let Some(frame) = &mut whole {
@@ -639,6 +671,16 @@ impl Session {
         let encode = stream_encode + encode_started.elapsed();
         let diagnostics = tally.with_summary(&traced.summary).finish();
         let mut stats = self.stats(request, &traced, encode, diagnostics);
+        stats.deep = request.deep().map(|path| {
+            let pixels = u64::from(region.width) * u64::from(region.height);
+            DeepStats {
+                path: path.display().to_string(),
+                samples: deep_samples,
+                samples_per_pixel: deep_samples as f64 / pixels.max(1) as f64,
+                bytes: staged.size_of(path),
+                tile_log_mb: traced.march_log_tile_bytes as f64 / (1024.0 * 1024.0),
+            }
+        });
         if let Some(path) = &request.stats {
             stats.total_ms = millis(started.elapsed());
             let json = serde_json::to_vec_pretty(&stats).expect("stats serialise");
@@ -661,10 +703,43 @@ impl Session {
         streams: Streams,
         on_tile: &mut dyn FnMut(usize, usize),
         mut on_band: impl FnMut(&Frame),
-    ) -> (Result<Traced, Error>, Duration) {
+    ) -> (Result<Traced, Error>, Duration, u64) {
+        let deep_samples = std::sync::atomic::AtomicU64::new(0);
         std::thread::scope(|scope| {
             let mut senders = Vec::new();
             let mut writers = Vec::new();
+            let mut march_sender = None;
+            if let Some((handle, path)) = streams.deep {
+                let (sender, bands) = std::sync::mpsc::sync_channel::<Arc<MarchBand>>(1);
+                march_sender = Some(sender);
+                let header = output::deep_header(
+                    &request.exr_layout(region, None),
+                    metadata,
+                    request
+                        .deep_compression()
+                        .expect("checked with the request"),
+                    crate::cryptomatte::manifest(&request.scene.compiled.objects),
+                );
+                let settings = output::MarchSamples {
+                    ids: request
+                        .scene
+                        .compiled
+                        .objects
+                        .iter()
+                        .map(|name| crate::cryptomatte::name_hash(name))
+                        .collect(),
+                    max_distance: request.scene.file.render.max_distance,
+                };
+                let deep_samples = &deep_samples;
+                writers.push(scope.spawn(move || {
+                    let bands = Awaited::new(bands, region.height);
+                    stream_into(handle, &path, bands, |out, bands| {
+                        let samples = output::write_deep_march(out, header, &settings, bands)?;
+                        deep_samples.store(samples, std::sync::atomic::Ordering::Relaxed);
+                        Ok(())
+                    })
+                }));
+            }
             for (layout, handle, path) in streams.exr_files {
                 let (sender, bands) = std::sync::mpsc::sync_channel::<Arc<Frame>>(1);
                 senders.push(sender);
@@ -693,12 +768,17 @@ impl Session {
                 &request.aovs,
                 region,
                 on_tile,
-                |band| {
+                |band, march| {
                     on_band(&band);
                     let band = Arc::new(band);
+                    // A writer that stopped has failed; its join says why.
                     for sender in &senders {
-                        // A writer that stopped has failed; its join says why.
                         if sender.send(Arc::clone(&band)).is_err() {
+                            return Err(Error::WriterStopped);
+                        }
+                    }
+                    if let (Some(sender), Some(march)) = (&march_sender, march) {
+                        if sender.send(Arc::new(march)).is_err() {
                             return Err(Error::WriterStopped);
                         }
                     }
@@ -706,12 +786,14 @@ impl Session {
                 },
             );
             drop(senders);
+            drop(march_sender);
             let (writer_error, encode) = join_writers(writers);
             let traced = match (traced, writer_error) {
                 (Err(Error::WriterStopped), Some(err)) | (Ok(_), Some(err)) => Err(err),
                 (traced, _) => traced,
             };
-            (traced, encode)
+            let samples = deep_samples.load(std::sync::atomic::Ordering::Relaxed);
+            (traced, encode, samples)
         })
     }
 
@@ -763,6 +845,7 @@ impl Session {
                 .iter()
                 .map(|p| p.display().to_string())
                 .collect(),
+            deep: None,
         }
     }
 }
@@ -771,6 +854,7 @@ impl Session {
 /// layout, and the beauty PNG, each staged and opened.
 struct Streams {
     exr_files: Vec<(ExrLayout, std::fs::File, PathBuf)>,
+    deep: Option<(std::fs::File, PathBuf)>,
     beauty_png: Option<(std::fs::File, PathBuf)>,
 }
 
@@ -799,19 +883,28 @@ impl StagedOutputs {
             exr_files.push((request.exr_layout(region, aov), handle, path));
             staged.files.push(file);
         }
-        let beauty_png = match &request.png {
-            Some(path) => {
-                let (file, handle) = StagedFile::create(path)?;
-                staged.files.push(file);
-                Some((handle, path.clone()))
-            }
-            None => None,
+        let mut stage = |path: Option<&Path>| -> Result<_, Error> {
+            let Some(path) = path else { return Ok(None) };
+            let (file, handle) = StagedFile::create(path)?;
+            staged.files.push(file);
+            Ok(Some((handle, path.to_owned())))
         };
+        let deep = stage(request.deep())?;
+        let beauty_png = stage(request.png.as_deref())?;
         let streams = Streams {
             exr_files,
+            deep,
             beauty_png,
         };
         Ok((staged, streams))
+    }
+
+    /// The bytes written so far to the staged file for `dest`; 0 if none.
+    fn size_of(&self, dest: &Path) -> u64 {
+        self.files
+            .iter()
+            .find(|file| file.dest() == dest)
+            .map_or(0, StagedFile::bytes_written)
     }
 
     /// Moves every file into place, and keeps the folders.
@@ -875,8 +968,8 @@ fn join_writers(
 /// its busy time can be told apart from the time it spent waiting, and
 /// counting their rows, so a writer whose bands stopped coming early can
 /// be told from one that failed by itself.
-struct Awaited {
-    bands: std::sync::mpsc::IntoIter<Arc<Frame>>,
+struct Awaited<T> {
+    bands: std::sync::mpsc::IntoIter<Arc<T>>,
     started: Instant,
     waiting: Duration,
     rows: u32,
@@ -886,11 +979,14 @@ struct Awaited {
 
 /// Streams `bands` into the staged `file` with `encode`, then syncs it;
 /// errors name `path`.
-fn stream_into(
+fn stream_into<T: Rows>(
     file: std::fs::File,
     path: &Path,
-    mut bands: Awaited,
-    encode: impl FnOnce(&mut BufWriter<std::fs::File>, &mut Awaited) -> Result<(), output::OutputError>,
+    mut bands: Awaited<T>,
+    encode: impl FnOnce(
+        &mut BufWriter<std::fs::File>,
+        &mut Awaited<T>,
+    ) -> Result<(), output::OutputError>,
 ) -> Written {
     let write = || {
         let mut out = BufWriter::new(file);
@@ -912,8 +1008,25 @@ struct Written {
     starved: bool,
 }
 
-impl Awaited {
-    fn new(bands: std::sync::mpsc::Receiver<Arc<Frame>>, height: u32) -> Self {
+/// A band of rows a writer receives.
+trait Rows {
+    fn rows(&self) -> u32;
+}
+
+impl Rows for Frame {
+    fn rows(&self) -> u32 {
+        self.height
+    }
+}
+
+impl Rows for MarchBand {
+    fn rows(&self) -> u32 {
+        self.height
+    }
+}
+
+impl<T: Rows> Awaited<T> {
+    fn new(bands: std::sync::mpsc::Receiver<Arc<T>>, height: u32) -> Self {
         Self {
             bands: bands.into_iter(),
             started: Instant::now(),
@@ -935,15 +1048,15 @@ impl Awaited {
     }
 }
 
-impl Iterator for Awaited {
-    type Item = Arc<Frame>;
+impl<T: Rows> Iterator for Awaited<T> {
+    type Item = Arc<T>;
 
     fn next(&mut self) -> Option<Self::Item> {
         let asked = Instant::now();
         let band = self.bands.next();
         self.waiting += asked.elapsed();
         match &band {
-            Some(band) => self.rows += band.height,
+            Some(band) => self.rows += band.rows(),
             None => self.ended = true,
         }
         band

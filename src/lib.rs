@@ -77,6 +77,7 @@ pub mod film;
 pub mod input;
 pub mod interrupt;
 pub mod job;
+pub mod march;
 pub mod output;
 pub mod plan;
 pub mod progress;

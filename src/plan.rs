@@ -66,6 +66,8 @@ fields! {
     /// The scene file.
     Scene => "scene", "SCENE";
     Output => "output", "--output";
+    /// The deep march file, or the scene's `output.deep`.
+    Deep => "deep", "--deep";
     Png => "png", "--png";
     PngAov => "png_aov", "--png-aov";
     PngLegend => "png_legend", "--png-legend";
@@ -110,6 +112,7 @@ impl Field {
     pub fn flags(self) -> &'static str {
         match self {
             Field::Output => "-o/--output",
+            Field::Deep => "--deep/output.deep",
             other => other.flag(),
         }
     }
@@ -170,7 +173,7 @@ impl PlanError {
         PlanError::Invalid { field, message }
     }
 
-    fn conflict(field: Field, other: Field, detail: &str) -> Self {
+    pub(crate) fn conflict(field: Field, other: Field, detail: &str) -> Self {
         PlanError::Conflict {
             field,
             other,
@@ -211,6 +214,9 @@ pub struct RenderJob {
     pub scene: PathBuf,
     /// The EXR, or with `#` in its name each frame's.
     pub output: PathBuf,
+    /// The deep march file beside it (over the scene's `output.deep`),
+    /// with `#` for a sequence's frame number as `output`.
+    pub deep: Option<PathBuf>,
     /// The beauty as an 8-bit PNG.
     pub png: Option<PathBuf>,
     /// PNG views by name (`steps`, `normal`...).
@@ -291,6 +297,7 @@ impl RenderJob {
         Self {
             scene: scene.into(),
             output: output.into(),
+            deep: None,
             png: None,
             png_aov: Vec::new(),
             png_legend: false,
@@ -380,6 +387,7 @@ pub fn plan(
     let shard = shard(job, env)?;
     let mut options = render_options(job)?;
     let (request, notes) = kernel_and_time(job, request(job)?, &mut options)?;
+    check_march_log(&request, &options)?;
     let fps = job.fps.unwrap_or(sequence::DEFAULT_FPS);
     let all = match range {
         Some(range) => sequence::frame_requests(&request, range, fps)?,
@@ -447,6 +455,34 @@ fn kernel_and_time(
             })?;
     }
     Ok((request, notes))
+}
+
+/// That a deep output's march log fits the smallest tiles: in a buffer
+/// every device binds, and two in flight within `--max-device-memory`.
+fn check_march_log(request: &RenderRequest, options: &RenderOptions) -> Result<(), PlanError> {
+    if !request.scene.logs_march() {
+        return Ok(());
+    }
+    if options.kernel.is_some() {
+        return Err(PlanError::sentence(
+            Field::Deep,
+            "--deep: a --kernel or --spirv kernel writes no march log; the deep file needs shaders/trace.wgsl"
+                .into(),
+        ));
+    }
+    crate::render::march_tile_area(
+        &request.scene,
+        crate::render::MIN_STORAGE_BUFFER_RANGE,
+        options.device_memory_limit,
+    )
+    .map(|_| ())
+    .map_err(|err| {
+        let field = match err {
+            crate::render::MarchLogTooLarge::Tile { .. } => Field::Deep,
+            crate::render::MarchLogTooLarge::Budget { .. } => Field::MaxDeviceMemory,
+        };
+        PlanError::sentence(field, err.to_string())
+    })
 }
 
 /// The fields that exclude, or need, one another.
@@ -672,6 +708,12 @@ fn scene(job: &RenderJob) -> Result<Scene, PlanError> {
         .with_misses(job.transparent_background.then_some(true), job.miss_depth)
         .map_err(|err| PlanError::invalid(Field::MissDepth, err.message))?
         .with_specialize(job.specialize);
+    let scene = match &job.deep {
+        Some(path) => scene
+            .with_deep_output(Some(path.clone()))
+            .map_err(|err| PlanError::invalid(Field::Deep, err.message))?,
+        None => scene,
+    };
     scene
         .with_tracer(job.tracer, job.over_relaxation, job.pixel_cone)
         .map_err(|err| {

@@ -177,8 +177,10 @@ fn check_sequence(template: &RenderRequest, frames: FrameRange, fps: f32) -> Res
         ));
     }
     if count > 1 {
+        let deep = template.deep().map(Path::to_path_buf);
         let outputs = [
             (Field::Output, Some(&template.exr)),
+            (Field::Deep, deep.as_ref()),
             (Field::Png, template.png.as_ref()),
             (Field::Stats, template.stats.as_ref()),
         ];
@@ -211,6 +213,10 @@ fn frame_request(
             field: Field::Frames,
             error,
         })?;
+    let deep = template.deep().map(|p| frame_path(p, frame));
+    let scene = scene
+        .with_deep_output(deep)
+        .map_err(|err| PlanError::invalid(Field::Deep, err.message))?;
     Ok(RenderRequest {
         scene,
         aovs: template.aovs.clone(),

@@ -161,6 +161,26 @@ pub struct RenderStats {
     pub diagnostics: Diagnostics,
     /// The files written, as paths.
     pub outputs: Vec<String>,
+    /// The deep march file (`--deep`); null without one.
+    pub deep: Option<DeepStats>,
+}
+
+/// What a deep march file holds and what its march log took.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DeepStats {
+    /// The file, as a path.
+    pub path: String,
+    /// Deep samples written: one per evaluation of every beauty sample's
+    /// march, and one per colour.
+    pub samples: u64,
+    /// Mean samples per pixel.
+    pub samples_per_pixel: f64,
+    /// The file's size in bytes.
+    pub bytes: u64,
+    /// Device memory the largest tile's march log took (in each of its
+    /// device and readback buffers, for each of the two tiles in flight),
+    /// in MiB.
+    pub tile_log_mb: f64,
 }
 
 /// The least, median, mean and greatest of some timings, in milliseconds.

@@ -103,6 +103,7 @@ impl WatchArgs {
         RenderArgs {
             scene: self.scene.clone(),
             output: self.output.clone(),
+            deep: None,
             png: None,
             png_aov: self.png_aov.clone(),
             png_legend: false,
@@ -396,6 +397,8 @@ pub fn run(cli: &Cli, args: &WatchArgs) -> anyhow::Result<Arc<Instance>> {
 /// Loads the scene as it is now and renders it into the output.
 fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Rendered> {
     let mut request = vkmarch::plan::request(&args.render_args().job()?)?;
+    // A watched scene's output.deep is not written: watch is for looking.
+    request.scene = request.scene.with_deep_output(None)?;
     if let Some(time) = args.time {
         if !time.is_finite() {
             bail!("--time: must be a finite number of seconds, got {time}");

@@ -337,6 +337,12 @@ impl StagedFile {
         &self.dest
     }
 
+    /// The size of what has been written to it so far, in bytes (0 if
+    /// it cannot be read).
+    pub fn bytes_written(&self) -> u64 {
+        fs::metadata(&self.temporary).map_or(0, |m| m.len())
+    }
+
     /// Renames the file into place and syncs its folder.
     pub fn commit(mut self) -> Result<PathBuf, OutputError> {
         fs::rename(&self.temporary, &self.dest).map_err(|source| self.io_error(source))?;

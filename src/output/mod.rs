@@ -4,6 +4,9 @@
 mod canvas;
 pub mod colormap;
 mod contact_sheet;
+mod deep_exr;
+mod deep_march;
+mod exr_codec;
 mod exr_file;
 mod files;
 mod inspect;
@@ -11,6 +14,8 @@ mod png_file;
 pub mod views;
 
 pub(crate) use contact_sheet::encode_contact_sheet;
+pub(crate) use deep_exr::DeepCompression;
+pub(crate) use deep_march::{deep_compression, deep_header, write_deep_march, MarchSamples};
 pub(crate) use exr_file::{
     compression_name, text_string, write_exr, ExrLayout, RecordedHeader, HALF_AOVS,
 };
@@ -69,6 +74,13 @@ pub enum OutputError {
     /// The png crate failed to encode.
     #[error("PNG encoding failed: {0}")]
     Png(png::EncodingError),
+    /// A deep EXR's stream failed; [`OutputError::writing`] names the file.
+    #[error("cannot write the deep EXR: {0}")]
+    DeepIo(std::io::Error),
+    /// A deep EXR does not fit what was streamed into it, or one read is
+    /// not a deep scanline file vkmarch can read: what is wrong.
+    #[error("deep EXR: {0}")]
+    Deep(String),
     /// A PNG of an AOV the frame does not hold.
     #[error("the frame has no {0} AOV to write a PNG of; request it with --aov")]
     MissingAov(crate::film::Aov),
@@ -77,6 +89,15 @@ pub enum OutputError {
 impl From<exr::error::Error> for OutputError {
     fn from(err: exr::error::Error) -> Self {
         Self::Exr(err)
+    }
+}
+
+impl From<deep_exr::DeepError> for OutputError {
+    fn from(err: deep_exr::DeepError) -> Self {
+        match err {
+            deep_exr::DeepError::Io(source) => Self::DeepIo(source),
+            deep_exr::DeepError::Format(message) => Self::Deep(message),
+        }
     }
 }
 
@@ -110,7 +131,8 @@ impl OutputError {
     pub fn writing(self, path: &Path) -> Self {
         match self {
             Self::Exr(exr::error::Error::Io(source))
-            | Self::Png(png::EncodingError::IoError(source)) => Self::io(path, source),
+            | Self::Png(png::EncodingError::IoError(source))
+            | Self::DeepIo(source) => Self::io(path, source),
             other => other,
         }
     }

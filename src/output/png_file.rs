@@ -397,6 +397,7 @@ mod tests {
             png_transfer: PngTransfer::Linear,
             exposure,
             tone_map,
+            deep: None,
         };
         // One stop doubles: 0.25 -> 0.5.
         assert_eq!(first_pixel(0.25, &output(1.0, ToneMap::None)), [128, 0, 0]);

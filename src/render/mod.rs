@@ -14,7 +14,8 @@ use std::time::{Duration, Instant};
 
 use ash::vk::{BufferUsageFlags, DescriptorType};
 
-use crate::film::{Aov, AovSet, Frame, PlaneSlot, AOVS};
+use crate::film::{Aov, AovSet, Frame, PlaneSlot, Termination, AOVS};
+use crate::march::{Evaluation, MarchBand, SampleMarch};
 use crate::scene::{Scene, Specialize};
 use crate::shader::{kernel as shaders, Compiled, ShaderError};
 use crate::stats::TraceSummary;
@@ -54,6 +55,10 @@ pub enum RenderError {
     /// difference.
     #[error("{0}")]
     Interface(String),
+    /// A deep output's march log does not fit the device even in the
+    /// smallest tile.
+    #[error("{0}")]
+    MarchLog(#[from] MarchLogTooLarge),
     /// A stop was requested (SIGINT or SIGTERM) before the tile `done + 1`.
     #[error("interrupted after {done} of {total} tiles")]
     Interrupted {
@@ -281,9 +286,16 @@ struct TileSlot {
 }
 
 impl TileSlot {
-    fn new(device: &Arc<Device>, slot: usize, width: u32, height: u32) -> Result<Self, VkError> {
+    /// A slot for tiles up to `width` x `height`, with `log_bytes` of march
+    /// log per pixel after the AOV planes (0 without a deep output).
+    fn new(
+        device: &Arc<Device>,
+        slot: usize,
+        (width, height): (u32, u32),
+        log_bytes: u64,
+    ) -> Result<Self, VkError> {
         let pixels = u64::from(width) * u64::from(height);
-        let plane_bytes = pixels * PLANE_TEXEL_BYTES * AOV_PLANES.len() as u64;
+        let plane_bytes = pixels * (PLANE_TEXEL_BYTES * AOV_PLANES.len() as u64 + log_bytes);
         let limit = u64::from(device.info().max_storage_buffer_range);
         if plane_bytes > limit {
             return Err(VkError::Unsupported(format!(
@@ -330,24 +342,152 @@ impl TileSlot {
     }
 }
 
-/// The two tile slots, sized for the largest tile and reused.
+/// The two tile slots, sized for the largest tile (and its march log) and
+/// reused.
 struct TileResources {
     width: u32,
     height: u32,
+    log_bytes: u64,
+    /// Device memory the slots took, for a budget to count as free again
+    /// when they are replaced.
+    memory: u64,
     slots: [TileSlot; 2],
 }
 
 impl TileResources {
-    fn new(device: &Arc<Device>, width: u32, height: u32) -> Result<Self, VkError> {
+    fn new(device: &Arc<Device>, width: u32, height: u32, log_bytes: u64) -> Result<Self, VkError> {
+        let before = device.memory_in_use();
+        let size = (width, height);
+        let slots = [
+            TileSlot::new(device, 0, size, log_bytes)?,
+            TileSlot::new(device, 1, size, log_bytes)?,
+        ];
         Ok(Self {
             width,
             height,
-            slots: [
-                TileSlot::new(device, 0, width, height)?,
-                TileSlot::new(device, 1, width, height)?,
-            ],
+            log_bytes,
+            memory: device.memory_in_use().saturating_sub(before),
+            slots,
         })
     }
+
+    fn holds(&self, width: u32, height: u32, log_bytes: u64) -> bool {
+        self.width >= width && self.height >= height && self.log_bytes >= log_bytes
+    }
+}
+
+/// The most bytes one tile's march log may take, in each of its device and
+/// readback buffers (a deep output's log grows with steps and samples).
+pub const MARCH_LOG_TILE_BYTES: u64 = 64 * 1024 * 1024;
+
+/// The largest storage buffer every Vulkan device binds
+/// (`maxStorageBufferRange` is at least 2^27 bytes).
+pub const MIN_STORAGE_BUFFER_RANGE: u64 = 1 << 27;
+
+/// Bytes of one pixel's march log in a tile's buffer: for each beauty
+/// sample, its header and room for `max_steps` evaluations, two to a vec4
+/// (trace.wgsl's `march_log_record`).
+pub fn march_log_pixel_bytes(scene: &Scene) -> u64 {
+    let render = &scene.file.render;
+    let samples = if render.spp > 1 { render.spp } else { 1 };
+    let record =
+        u64::from(shaders::TRACE_MARCH_LOG_HEADER) + u64::from(render.max_steps).div_ceil(2);
+    u64::from(samples) * record * PLANE_TEXEL_BYTES
+}
+
+/// Device memory the two tile slots take per pixel of a tile with `log`
+/// bytes of march log per pixel: each slot's beauty image and readback,
+/// and its planes buffer and readback.
+fn slots_pixel_bytes(log: u64) -> u64 {
+    let planes = PLANE_TEXEL_BYTES * PLANE_COUNT as u64 + log;
+    2 * (2 * StorageImage::BYTES_PER_PIXEL + 2 * planes)
+}
+
+/// Device memory kept free of a deep output's tiles for what else a render
+/// allocates and for the driver's rounding of each allocation.
+const MARCH_LOG_MARGIN: u64 = 1024 * 1024;
+
+/// The side of the smallest tile: one workgroup.
+const SMALLEST_TILE: u32 = shaders::TRACE_WORKGROUP_SIZE[0];
+
+/// Why a deep output's march log cannot be traced: even the smallest tile
+/// (one 8x8 workgroup, two in flight) needs more than there is.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MarchLogTooLarge {
+    /// One pixel's march (every sample's `max_steps` evaluations) is too
+    /// large for a tile's buffer.
+    #[error(
+        "--deep: a pixel's march log takes {pixel_bytes} bytes ({samples} sample(s) of up to {max_steps} steps), so the smallest tile ({SMALLEST_TILE}x{SMALLEST_TILE} pixels) needs {tile_bytes} bytes in one buffer, more than the {limit} a tile's march log may take: lower render.max_steps or render.spp"
+    )]
+    Tile {
+        /// Log bytes per pixel.
+        pixel_bytes: u64,
+        /// Beauty samples per pixel.
+        samples: u32,
+        /// The step budget.
+        max_steps: u32,
+        /// What the smallest tile's buffer needs.
+        tile_bytes: u64,
+        /// What one buffer may hold.
+        limit: u64,
+    },
+    /// The device memory budget cannot hold a band of the smallest tiles.
+    #[error(
+        "--max-device-memory: {available_mib:.1} MiB cannot hold a band of the deep output's march log: its smallest tiles ({SMALLEST_TILE}x{SMALLEST_TILE} pixels, two in flight) need {needed_mib:.1} MiB; raise --max-device-memory or lower render.max_steps or render.spp"
+    )]
+    Budget {
+        /// What the two smallest tile slots need, in MiB.
+        needed_mib: f64,
+        /// What the budget leaves for them, in MiB.
+        available_mib: f64,
+    },
+}
+
+/// The most pixels a tile may have with `log` bytes of march log per pixel:
+/// its buffers within `MARCH_LOG_TILE_BYTES` and the device's
+/// `storage_range`, and the two slots within `available` device memory
+/// (`None`: no budget). At least the smallest tile, or an error.
+pub fn march_tile_area(
+    scene: &Scene,
+    storage_range: u64,
+    available: Option<u64>,
+) -> Result<u64, MarchLogTooLarge> {
+    let log = march_log_pixel_bytes(scene);
+    let planes = PLANE_TEXEL_BYTES * PLANE_COUNT as u64 + log;
+    let buffer = MARCH_LOG_TILE_BYTES.min(storage_range);
+    let mut area = (buffer / log.max(1)).min(storage_range / planes);
+    let smallest = u64::from(SMALLEST_TILE * SMALLEST_TILE);
+    if area < smallest {
+        let render = &scene.file.render;
+        return Err(MarchLogTooLarge::Tile {
+            pixel_bytes: log,
+            samples: render.spp,
+            max_steps: render.max_steps,
+            tile_bytes: smallest * log,
+            limit: buffer,
+        });
+    }
+    if let Some(available) = available {
+        area = area.min(available / slots_pixel_bytes(log));
+        if area < smallest {
+            let mib = |bytes: u64| bytes as f64 / (1024.0 * 1024.0);
+            return Err(MarchLogTooLarge::Budget {
+                needed_mib: mib(smallest * slots_pixel_bytes(log)),
+                available_mib: mib(available),
+            });
+        }
+    }
+    Ok(area)
+}
+
+/// Worst-case host bytes of one pixel's march in a band: every sample out
+/// of steps.
+fn march_band_pixel_bytes(scene: &Scene) -> u64 {
+    let render = &scene.file.render;
+    let samples = u64::from(render.spp.max(1));
+    let sample = std::mem::size_of::<SampleMarch>() as u64;
+    let evaluation = std::mem::size_of::<Evaluation>() as u64;
+    samples * (sample + u64::from(render.max_steps) * evaluation)
 }
 
 /// What tracing a region returns besides its pixels.
@@ -357,6 +497,8 @@ pub(crate) struct Traced {
     pub(crate) kernel: KernelReport,
     /// Over every primary ray, whichever AOVs were requested.
     pub(crate) summary: TraceSummary,
+    /// Bytes of the largest tile's march log (0 without one).
+    pub(crate) march_log_tile_bytes: u64,
 }
 
 /// Traces scenes on one Vulkan device. It keeps what renders share: the
@@ -598,9 +740,23 @@ impl Renderer {
     /// workgroup's height), which bounds a streamed render's memory, and as
     /// much wider as the device allows, so a dispatch keeps its size.
     pub fn tiles_for(&self, region: Tile, aovs: &AovSet) -> Vec<Tile> {
+        self.tiles_sized(region, aovs, 0, None)
+    }
+
+    /// As `tiles_for`, with `march_bytes` of march per pixel in a band
+    /// counted against `BAND_BYTES` too, and the tile's area at most
+    /// `max_area` pixels (the tile made shorter first, then narrower, in
+    /// whole workgroups).
+    fn tiles_sized(
+        &self,
+        region: Tile,
+        aovs: &AovSet,
+        march_bytes: u64,
+        max_area: Option<u64>,
+    ) -> Vec<Tile> {
         let mut size = self.tile_size();
         let channels: usize = aovs.iter().map(|aov| aov.channels().len()).sum();
-        let row_bytes = u64::from(region.width) * channels as u64 * 4;
+        let row_bytes = u64::from(region.width) * (channels as u64 * 4 + march_bytes);
         let rows = BAND_BYTES / row_bytes.max(1);
         let [step_x, step_y] = [0, 1].map(|i| shaders::TRACE_WORKGROUP_SIZE[i]);
         let rows = u32::try_from(rows).unwrap_or(u32::MAX) / step_y * step_y;
@@ -611,6 +767,18 @@ impl Renderer {
             let limit = self.device.info().max_image_dimension_2d;
             size.width = (wider.min(limit) / step_x * step_x).max(size.width);
             size.height = rows;
+        }
+        if let Some(area) = max_area {
+            let area = u32::try_from(area).unwrap_or(u32::MAX);
+            if u64::from(size.width) * u64::from(size.height) > u64::from(area) {
+                let rows = (area / size.width.max(1)) / step_y * step_y;
+                if rows >= step_y {
+                    size.height = size.height.min(rows);
+                } else {
+                    size.height = step_y;
+                    size.width = (area / step_y / step_x * step_x).max(step_x);
+                }
+            }
         }
         let (right, bottom) = (region.x + region.width, region.y + region.height);
         let mut tiles = Vec::new();
@@ -666,7 +834,7 @@ impl Renderer {
         let mut frame = Frame::zeroed(region.width, region.height, aovs);
         frame.origin = (region.x, region.y);
         frame.display = (scene.width(), scene.height());
-        let traced = self.render_strips(scene, aovs, region, on_tile, |strip| {
+        let traced = self.render_strips(scene, aovs, region, on_tile, |strip, _| {
             frame.paste_rows(&strip);
             Ok::<(), RenderError>(())
         })?;
@@ -688,7 +856,7 @@ impl Renderer {
         aovs: &AovSet,
         region: Tile,
         on_tile: &mut dyn FnMut(usize, usize),
-        mut on_strip: impl FnMut(Frame) -> Result<(), E>,
+        mut on_strip: impl FnMut(Frame, Option<MarchBand>) -> Result<(), E>,
     ) -> Result<Traced, E> {
         let started = Instant::now();
         let info = self.device.info();
@@ -705,17 +873,39 @@ impl Renderer {
         let groups = aov_groups(aovs);
         let frame_constants = PushConstants::for_frame(scene, groups);
         let (key, kernel) = self.prepare_frame(scene, &frame_constants)?;
-        let tiles = self.tiles_for(region, aovs);
+        let log_bytes = if scene.logs_march() {
+            march_log_pixel_bytes(scene)
+        } else {
+            0
+        };
+        let tiles = if scene.logs_march() {
+            // What the budget leaves once these slots replace the ones held.
+            let held = self.tiles.as_ref().map_or(0, |t| t.memory);
+            let in_use = self.device.memory_in_use().saturating_sub(held);
+            let parameters = (scene.compiled.params.len() as u64 * 16).max(16);
+            let available = self
+                .device
+                .memory_limit()
+                .map(|limit| limit.saturating_sub(in_use + parameters + MARCH_LOG_MARGIN));
+            let storage_range = u64::from(self.device.info().max_storage_buffer_range);
+            let area =
+                march_tile_area(scene, storage_range, available).map_err(RenderError::from)?;
+            self.tiles_sized(region, aovs, march_band_pixel_bytes(scene), Some(area))
+        } else {
+            self.tiles_for(region, aovs)
+        };
         let tile_w = tiles.iter().map(|t| t.width).max().unwrap_or(1);
         let tile_h = tiles.iter().map(|t| t.height).max().unwrap_or(1);
         let reuse = self
             .tiles
             .as_ref()
-            .is_some_and(|t| t.width >= tile_w && t.height >= tile_h);
+            .is_some_and(|t| t.holds(tile_w, tile_h, log_bytes));
         if !reuse {
             self.tiles = None;
-            self.tiles =
-                Some(TileResources::new(&self.device, tile_w, tile_h).map_err(RenderError::from)?);
+            self.tiles = Some(
+                TileResources::new(&self.device, tile_w, tile_h, log_bytes)
+                    .map_err(RenderError::from)?,
+            );
         }
         let resources = self.tiles.as_mut().expect("tile resources were just made");
         let timeout = self.options.timeout;
@@ -743,6 +933,12 @@ impl Renderer {
         }
 
         let planes = planes_written(groups);
+        // With a march log, every plane is copied: the log follows them all.
+        let copied_pixel_bytes = if scene.logs_march() {
+            PLANE_TEXEL_BYTES * PLANE_COUNT as u64 + log_bytes
+        } else {
+            PLANE_TEXEL_BYTES * planes.len() as u64
+        };
         let submit = |slot: &mut TileSlot, descriptors: &Arc<DescriptorSet>, tile: Tile| {
             let pixels = u64::from(tile.width) * u64::from(tile.height);
             let mut commands = vec![
@@ -759,7 +955,7 @@ impl Renderer {
                 GpuCommand::CopyBuffer {
                     src: Arc::clone(&slot.aov_planes),
                     dst: Arc::clone(&slot.aov_readback),
-                    size: pixels * PLANE_TEXEL_BYTES * planes.len() as u64,
+                    size: pixels * copied_pixel_bytes,
                 },
             ];
             if aovs.contains(Aov::Beauty) {
@@ -779,6 +975,7 @@ impl Renderer {
 
         let mut traced = Traced {
             kernel,
+            march_log_tile_bytes: u64::from(tile_w) * u64::from(tile_h) * log_bytes,
             ..Traced::default()
         };
         traced.timings.tiles = tiles.len();
@@ -789,6 +986,16 @@ impl Renderer {
             strip.origin = (region.x, y);
             strip.display = (scene.width(), scene.height());
             strip
+        };
+        let logged_samples = if scene.file.render.spp > 1 {
+            scene.file.render.spp
+        } else {
+            1
+        };
+        let new_march = |y: u32, height: u32| {
+            scene
+                .logs_march()
+                .then(|| MarchBand::new(region.width, height, (region.x, y), logged_samples))
         };
         let Some(first) = tiles.first() else {
             return Ok(traced);
@@ -805,6 +1012,7 @@ impl Renderer {
         on_tile(0, tiles.len());
         submit(&mut resources.slots[0], &descriptors[0], *first).map_err(RenderError::from)?;
         let mut strip = new_strip(first.y, first.height);
+        let mut march = new_march(first.y, first.height);
         for (index, tile) in tiles.iter().enumerate() {
             if let Some(next) = tiles.get(index + 1) {
                 if crate::interrupt::requested() {
@@ -834,16 +1042,22 @@ impl Renderer {
             traced
                 .summary
                 .merge(&copy_tile(&mut strip, slot, &planes, *tile));
+            if let Some(band) = &mut march {
+                copy_march(band, slot, *tile, scene.file.render.max_steps);
+            }
             traced.timings.readback += copy_started.elapsed();
             on_tile(index + 1, tiles.len());
             let row_ends = tiles.get(index + 1).is_none_or(|next| next.y != tile.y);
             if row_ends {
                 crate::cryptomatte::index_to_ids(&mut strip, &scene.compiled.objects);
-                let next = tiles.get(index + 1).map_or_else(
-                    || new_strip(region.y + region.height, 0),
-                    |next| new_strip(next.y, next.height),
-                );
-                on_strip(std::mem::replace(&mut strip, next))?;
+                let (next_y, next_height) = tiles
+                    .get(index + 1)
+                    .map_or((region.y + region.height, 0), |next| (next.y, next.height));
+                let band = std::mem::replace(&mut march, new_march(next_y, next_height));
+                on_strip(
+                    std::mem::replace(&mut strip, new_strip(next_y, next_height)),
+                    band,
+                )?;
             }
         }
         traced.timings.gpu = gpu_total;
@@ -945,6 +1159,47 @@ fn copy_tile(
         }
     }
     summary
+}
+
+/// Copies one tile's march log, which follows every AOV plane in its
+/// readback buffer, into its place in `band`: each sample's header and the
+/// evaluations its march made (trace.wgsl's `march_log_record`).
+fn copy_march(band: &mut MarchBand, slot: &mut TileSlot, tile: Tile, max_steps: u32) {
+    let bytes = readback_contents(&mut slot.aov_readback);
+    let tile_pixels = tile.width as usize * tile.height as usize;
+    let texel = PLANE_TEXEL_BYTES as usize;
+    let log = &bytes[tile_pixels * texel * PLANE_COUNT..];
+    let header = shaders::TRACE_MARCH_LOG_HEADER as usize;
+    let record = (header + (max_steps as usize).div_ceil(2)) * texel;
+    let float = |at: usize| f32::from_le_bytes(log[at..at + 4].try_into().expect("4 bytes"));
+    let samples = band.samples_per_pixel as usize;
+    for row in 0..tile.height {
+        for column in 0..tile.width {
+            let index = (row * tile.width + column) as usize;
+            let (x, y) = (
+                tile.x - band.origin.0 + column,
+                tile.y - band.origin.1 + row,
+            );
+            for k in 0..samples {
+                let at = (index * samples + k) * record;
+                let [weight, steps, termination, object] =
+                    [0, 1, 2, 3].map(|i| float(at + 16 + 4 * i));
+                let sample = SampleMarch::new(
+                    [0, 1, 2, 3].map(|i| float(at + 4 * i)),
+                    weight,
+                    Termination::from_code(termination).unwrap_or(Termination::Miss),
+                    (object >= 0.0).then_some(object as u32),
+                );
+                let steps = (steps.max(0.0) as u32).min(max_steps) as usize;
+                let first = at + header * texel;
+                let evaluations = (0..steps).map(|i| Evaluation {
+                    t: float(first + 8 * i),
+                    field: float(first + 8 * i + 4),
+                });
+                band.record((x, y, k as u32), sample, evaluations);
+            }
+        }
+    }
 }
 
 /// A readback buffer's bytes: only once its submission was waited for does

@@ -908,7 +908,7 @@ pub enum ToneMap {
 }
 
 /// `[output]`: how the beauty PNG is made from the linear beauty (the EXR
-/// stays scene-linear).
+/// stays scene-linear), and where a deep march file goes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSection {
@@ -918,6 +918,10 @@ pub struct OutputSection {
     pub exposure: f32,
     /// The beauty PNG's tone curve; none (clipped at 1) by default.
     pub tone_map: ToneMap,
+    /// A deep EXR of every beauty sample's march, beside the flat one
+    /// (`--deep` overrides it); relative to the working directory, as
+    /// `-o` is, with `#` runs for a sequence's frame number.
+    pub deep: Option<PathBuf>,
 }
 
 /// A validated, compiled scene, ready to render.
@@ -1515,6 +1519,28 @@ impl Scene {
         })
     }
 
+    /// Whether its kernel logs every beauty sample's march, for a deep
+    /// output (`output.deep`): the renderer then hands each band's march
+    /// beside its AOVs.
+    pub fn logs_march(&self) -> bool {
+        self.file.output.deep.is_some()
+    }
+
+    /// The deep output's path (`output.deep`), `None` for none.
+    pub fn deep_output(&self) -> Option<&Path> {
+        self.file.output.deep.as_deref()
+    }
+
+    /// Sets or clears the deep output, as `--deep` does: a scene with one
+    /// logs its march. The path must end in `.exr`.
+    pub fn with_deep_output(mut self, deep: Option<PathBuf>) -> Result<Self, InvalidValue> {
+        if let Some(path) = &deep {
+            check_deep(path)?;
+        }
+        self.file.output.deep = deep;
+        Ok(self)
+    }
+
     /// Whether its values change with time: keyframes or an orbit camera.
     pub fn is_animated(&self) -> bool {
         !self.file.animate.is_empty() || matches!(self.file.camera, Camera::Orbit { .. })
@@ -1858,7 +1884,29 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     for (i, light) in file.lights.iter().enumerate() {
         check_light(light, &i.to_string())?;
     }
-    check_exposure(file.output.exposure)
+    check_exposure(file.output.exposure)?;
+    match &file.output.deep {
+        Some(path) => check_deep(path),
+        None => Ok(()),
+    }
+}
+
+/// A deep output is an EXR: readers go by the extension.
+fn check_deep(path: &Path) -> Result<(), InvalidValue> {
+    let is_exr = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
+    if is_exr {
+        Ok(())
+    } else {
+        Err(InvalidValue::at(
+            &["output", "deep"],
+            format!(
+                "{} must end in .exr: vkmarch writes a deep OpenEXR there",
+                path.display()
+            ),
+        ))
+    }
 }
 
 fn check_max_steps(max_steps: u32) -> Result<(), InvalidValue> {

@@ -126,8 +126,20 @@ pub struct BatchArgs {
 
 #[derive(Debug, clap::Args)]
 pub struct InspectArgs {
-    /// The EXR file.
+    /// The EXR file (flat or deep).
     pub file: PathBuf,
+    /// Print this pixel's march from a deep march file (render --deep) as a
+    /// table: each beauty sample's steps with t, the field's value and the
+    /// running overshoot count; --png adds its march profile.
+    #[arg(long, value_name = "X,Y", conflicts_with = "row")]
+    pub pixel: Option<String>,
+    /// Draw this row's march profile from a deep march file into --png: t
+    /// (down) against x, each evaluation coloured by the field's value.
+    #[arg(long, value_name = "Y", requires = "png")]
+    pub row: Option<u32>,
+    /// Where --pixel or --row writes its march profile.
+    #[arg(long, value_name = "PROFILE.png")]
+    pub png: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -395,10 +407,7 @@ impl Cli {
             Command::Bench(args) => Some(self.bench(args)?),
             Command::Check(args) if args.executables => Some(self.executables(args)?),
             Command::Check(args) => return check(args),
-            Command::Inspect(args) => {
-                let inspection = vkmarch::output::inspect(&args.file)?;
-                return print_out(&inspection.report);
-            }
+            Command::Inspect(args) => return inspect(args),
             Command::Compare(args) => return compare(args),
         };
         // Read after the instance is gone: leaks are reported as it is destroyed.
@@ -683,6 +692,48 @@ pub fn plan_render(
     env: impl Fn(&str) -> Option<String>,
 ) -> Result<RenderPlan, PlanError> {
     plan::plan(&args.job()?, env)
+}
+
+/// `inspect`: a file's description, or a pixel's or a row's march from a
+/// deep march file, with its profile PNG.
+fn inspect(args: &InspectArgs) -> anyhow::Result<()> {
+    use vkmarch::output::{self, StagedFile};
+    let file = args.file.display().to_string();
+    let profile = match (&args.pixel, args.row) {
+        (None, None) => {
+            if args.png.is_some() {
+                bail!("--png: draws the march profile of --pixel X,Y or --row Y; give one");
+            }
+            let inspection = output::inspect(&args.file)?;
+            return print_out(&inspection.report);
+        }
+        (Some(text), _) => {
+            let (x, y) = text
+                .split_once(',')
+                .and_then(|(x, y)| Some((x.trim().parse().ok()?, y.trim().parse().ok()?)))
+                .with_context(|| format!("--pixel: expected X,Y in whole pixels, got {text:?}"))?;
+            let march = output::pixel_march(&args.file, x, y)?;
+            print_out(&march.table(&file))?;
+            match &args.png {
+                Some(_) => output::pixel_profile_png(&march, &file)?,
+                None => return Ok(()),
+            }
+        }
+        (None, Some(y)) => output::row_profile_png(&args.file, y)?,
+    };
+    let path = args.png.as_deref().expect("a profile is drawn for --png");
+    let is_png = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    if !is_png {
+        bail!(
+            "--png: {} must end in .png: the profile is a PNG",
+            path.display()
+        );
+    }
+    output::check_output_path(path).context("--png")?;
+    StagedFile::write(path, &profile)?.commit()?;
+    Ok(())
 }
 
 fn compare(args: &CompareArgs) -> anyhow::Result<()> {

@@ -602,6 +602,8 @@ const MAX_HEADER_BYTES: u64 = 16 * 1024 * 1024;
 /// The most bytes one chunk may unpack to: a scanline of 16384 pixels of
 /// 1000 samples of 40 bytes is 655 MB.
 const MAX_CHUNK_BYTES: u64 = 1 << 30;
+/// The most one packed byte unpacks to (deflate: 1032; RLE: 64).
+const MAX_EXPANSION: u64 = 1100;
 
 /// A deep scanline file opened for reading: its header and offset table;
 /// chunks are read on demand.
@@ -847,8 +849,13 @@ impl<R: Read + Seek> DeepReader<R> {
             return format_error(format!("chunk {index} runs past the end of the file"));
         }
         let width = self.header.width as usize;
-        // A block is stored raw where packing would not shrink it.
-        if unpacked > MAX_CHUNK_BYTES || data_size > unpacked || table_size > (width * 4) as u64 {
+        // A block is stored raw where packing would not shrink it, and no
+        // codec expands a byte more than deflate's 1032 times.
+        if unpacked > MAX_CHUNK_BYTES
+            || data_size > unpacked
+            || unpacked > data_size.saturating_mul(MAX_EXPANSION)
+            || table_size > (width * 4) as u64
+        {
             return format_error(format!(
                 "chunk {index}'s sizes ({table_size} and {data_size} bytes packed, {unpacked} unpacked) are not those of a deep chunk"
             ));

@@ -109,6 +109,12 @@ fn inspect_reader(
         path: name.into(),
         message,
     };
+    if is_deep(&mut reader) {
+        return Ok(Inspection {
+            report: super::march_view::describe_deep(reader, name)?,
+            diagnostics: None,
+        });
+    }
     // The header says how much the pixels will take; a file that claims
     // more than can be held, or than its own bytes could expand to, is
     // refused before any of it is allocated (the decoder sizes each block's
@@ -262,6 +268,17 @@ fn inspect_reader(
         report,
         diagnostics,
     })
+}
+
+/// Whether `reader` holds an OpenEXR file with deep data: its version
+/// field's non-image bit; the reader is left at the start.
+fn is_deep(reader: &mut (impl std::io::Read + std::io::Seek)) -> bool {
+    let mut start = [0u8; 8];
+    let deep = reader.read_exact(&mut start).is_ok()
+        && start[..4] == [0x76, 0x2f, 0x31, 0x01]
+        && start[5] & 0x08 != 0;
+    let _ = reader.seek(std::io::SeekFrom::Start(0));
+    deep
 }
 
 /// The AOVs of `layer` that the diagnostics read, as a frame; `None` without

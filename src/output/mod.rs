@@ -10,6 +10,7 @@ mod exr_codec;
 mod exr_file;
 mod files;
 mod inspect;
+mod march_view;
 mod png_file;
 pub mod views;
 
@@ -26,6 +27,9 @@ pub use exr_file::{
 pub use files::{check_output_path, remove_stale_temporaries, OutputFolders, StagedFile};
 pub use inspect::inspect_bytes;
 pub use inspect::{inspect, Inspection, MAX_INSPECT_SAMPLES};
+pub use march_view::{
+    pixel_march, pixel_profile_png, row_profile_png, MarchColour, MarchStep, PixelMarch, RayMarch,
+};
 pub(crate) use png_file::write_beauty_png;
 pub use png_file::{encode_beauty_png, encode_view_png, tone_map, MIN_LEGEND_WIDTH};
 pub use views::{HeatmapRange, ViewSettings, PNG_VIEWS, TERMINATION_COLOURS};

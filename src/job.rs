@@ -174,7 +174,8 @@ impl RenderRequest {
     /// scene hash (the scene file and its WGSL files), vkmarch version, size,
     /// region, channels (AOVs, half), compression, frame rate and every
     /// `vkmarch/*` setting (tracer, steps, samples, time, PNG exposure and
-    /// tone curve...) but the device, and be whole. PNGs and the stats JSON
+    /// tone curve...) but the device, and be whole; so must the deep march
+    /// file's, with its own channels. PNGs and the stats JSON
     /// record no settings: they are written and renamed into place with the
     /// EXR, which vouches for them; each must still be a whole PNG (or a
     /// JSON naming the same outputs).
@@ -194,6 +195,15 @@ impl RenderRequest {
                 .map_err(|why| Stale::Unreadable(format!("{} {why}", name(&path))))?;
             if let Some(what) = header_difference(&want, &found) {
                 return Err(Stale::Differs(format!("{}: {what}", name(&path))));
+            }
+        }
+        if let (Some(path), Some(compression)) = (self.deep(), self.deep_compression()) {
+            let layout = self.exr_layout(region, None);
+            let want = output::RecordedHeader::of_deep(&layout, &metadata, compression);
+            let found = output::RecordedHeader::read_deep(path)
+                .map_err(|why| Stale::Unreadable(format!("{} {why}", name(path))))?;
+            if let Some(what) = header_difference(&want, &found) {
+                return Err(Stale::Differs(format!("{}: {what}", name(path))));
             }
         }
         let pngs = self

@@ -825,6 +825,28 @@ impl<R: Read + Seek> DeepReader<R> {
         })
     }
 
+    /// Whether the last chunk ends where the file does: a file cut short
+    /// loses its last chunks first, and one appended to is not vkmarch's.
+    pub fn check_whole(&mut self) -> Result<(), DeepError> {
+        let Some(&last) = self.offsets.iter().max() else {
+            return Ok(());
+        };
+        self.input.seek(SeekFrom::Start(last))?;
+        let fixed = read_exact(&mut self.input, 28)?;
+        let size = |i: usize| {
+            u64::from_le_bytes(fixed[4 + 8 * i..12 + 8 * i].try_into().expect("8 bytes"))
+        };
+        let end = last
+            .checked_add(28 + size(0))
+            .and_then(|e| e.checked_add(size(1)));
+        if end != Some(self.len) {
+            return format_error(
+                "the file is not whole: its last chunk does not end where the file does",
+            );
+        }
+        Ok(())
+    }
+
     /// Scanline `y`, counted from the data window's top.
     pub fn read_line(&mut self, y: u32) -> Result<DeepLine, DeepError> {
         if y >= self.header.height {

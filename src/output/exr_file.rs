@@ -936,6 +936,86 @@ impl RecordedHeader {
     }
 }
 
+impl RecordedHeader {
+    /// What the deep march file of `layout`, `metadata` and `compression`
+    /// written now records.
+    pub fn of_deep(
+        layout: &ExrLayout,
+        metadata: &ExrMetadata,
+        compression: super::DeepCompression,
+    ) -> Self {
+        let header = super::deep_header(layout, metadata, compression, String::new());
+        Self {
+            channels: header
+                .channels
+                .iter()
+                .map(|c| (c.name.clone(), false))
+                .collect(),
+            compression: deep_codec(compression),
+            ..Self::of(layout, metadata, &ExrFormat::default())
+        }
+    }
+
+    /// Reads the header of the deep EXR at `path`; a file that is not a
+    /// whole single-part deep scanline EXR is an error saying why.
+    pub fn read_deep(path: &std::path::Path) -> Result<Self, String> {
+        use super::deep_exr::{Attribute, DeepReader};
+        let file = std::fs::File::open(path).map_err(|err| format!("cannot be read: {err}"))?;
+        let mut reader = DeepReader::open(std::io::BufReader::new(file))
+            .map_err(|err| format!("is not a readable deep EXR: {err}"))?;
+        reader.check_whole().map_err(|err| err.to_string())?;
+        let header = &reader.header;
+        let mut recorded = Self {
+            software: None,
+            attributes: std::collections::BTreeMap::new(),
+            size: (header.width, header.height),
+            origin: header.origin,
+            display: header.display,
+            channels: header
+                .channels
+                .iter()
+                .map(|c| {
+                    (
+                        c.name.clone(),
+                        c.sample_type == super::deep_exr::SampleType::Half,
+                    )
+                })
+                .collect(),
+            compression: deep_codec(header.compression),
+            frames_per_second: None,
+        };
+        for (name, value) in &header.attributes {
+            match (name.as_str(), value) {
+                ("software", Attribute::Text(text)) => recorded.software = Some(text.clone()),
+                ("framesPerSecond", Attribute::Rational(n, d)) => {
+                    recorded.frames_per_second = Some((*n, *d));
+                }
+                _ => {}
+            }
+            let Some(setting) = name.strip_prefix("vkmarch/") else {
+                continue;
+            };
+            let value = match value {
+                Attribute::Text(text) => HeaderValue::Text(text.clone()),
+                Attribute::Int(v) => HeaderValue::Int(*v),
+                Attribute::Float(v) => HeaderValue::Float(*v),
+                _ => continue,
+            };
+            recorded.attributes.insert(setting.to_owned(), value);
+        }
+        Ok(recorded)
+    }
+}
+
+/// The flat codec of the same name as a deep one.
+fn deep_codec(compression: super::DeepCompression) -> Compression {
+    match compression {
+        super::DeepCompression::None => Compression::Uncompressed,
+        super::DeepCompression::Rle => Compression::RLE,
+        super::DeepCompression::Zips => Compression::ZIP1,
+    }
+}
+
 /// Checks that a single-part scanline EXR holds every block its offset
 /// table names: each offset inside the file, and the last block ending
 /// where the file ends (a file cut short loses its last blocks first).

@@ -239,7 +239,16 @@ impl MarchFile {
             .collect();
         let enhanced = text_attribute(header, "vkmarch/tracer") == Some("enhanced");
         let relaxed = float_attribute(header, "vkmarch/overRelaxation").is_some_and(|w| w > 1.0);
-        let mut rays: Vec<RayMarch> = Vec::new();
+        // A ray that evaluated nothing and drew nothing left no sample.
+        let spp =
+            float_attribute(header, "vkmarch/samplesPerPixel").map_or(1, |n| n.max(1.0) as u32);
+        let mut rays: Vec<RayMarch> = (0..spp)
+            .map(|ray| RayMarch {
+                ray,
+                steps: Vec::new(),
+                colour: None,
+            })
+            .collect();
         for s in 0..z.len().min(ray.len()) {
             let index = ray[s].max(0.0) as u32;
             let at = match rays.iter().position(|r| r.ray == index) {

@@ -98,7 +98,17 @@ def orbit(scratch):
     strip.save(IMAGES / "orbit-strip.png")
 
 
-PICTURES = {"gallery": gallery, "displaced-steps": displaced_steps, "lit": lit, "orbit": orbit}
+def deep(scratch):
+    """The displaced stage's march profiles from its deep file: a grazing pixel, the middle row."""
+    march = scratch / "displaced.deep.exr"
+    render("examples/seed/displaced.toml", "-o", scratch / "displaced.exr", "--deep", march,
+           "--width", 160, "--height", 120)
+    for args, name in [(["--pixel", "92,53"], "march-pixel.png"), (["--row", "60"], "march-row.png")]:
+        command = [str(BINARY), "inspect", march, *args, "--png", IMAGES / name]
+        subprocess.run(list(map(str, command)), check=True, stdout=subprocess.DEVNULL)
+
+
+PICTURES = {"gallery": gallery, "displaced-steps": displaced_steps, "lit": lit, "orbit": orbit, "deep": deep}
 
 
 def main():

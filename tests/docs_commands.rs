@@ -14,8 +14,9 @@ use std::process::Command;
 const DOCS: [&str; 3] = ["README.md", "RELIABILITY.md", "docs/scene-format.md"];
 
 /// Commands the docs show that this test does not run, by how they start.
-const NOT_RUN: [(&str, &str); 10] = [
+const NOT_RUN: [(&str, &str); 11] = [
     ("apt-get ", "installs packages (.ci/run does)"),
+    ("pip install ", "installs a Python package (.ci/run does)"),
     ("cargo test", "the test suite itself"),
     ("cargo install ", "installs a tool"),
     ("cargo build ", "builds what the test already runs"),

@@ -38,11 +38,9 @@ pub(crate) fn unpredict(predicted: &[u8]) -> Vec<u8> {
     let half = split.len().div_ceil(2);
     let (even, odd) = split.split_at(half);
     let mut raw = Vec::with_capacity(split.len());
-    for i in 0..half {
-        raw.push(even[i]);
-        if let Some(byte) = odd.get(i) {
-            raw.push(*byte);
-        }
+    for (i, byte) in even.iter().enumerate() {
+        raw.push(*byte);
+        raw.extend(odd.get(i));
     }
     raw
 }

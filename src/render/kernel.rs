@@ -152,7 +152,11 @@ pub fn check_interface(compiled: &Compiled, file: &str) -> Result<(), String> {
             "{file}: the workgroup size is ({x}, {y}, {z}); the renderer dispatches ({ex}, {ey}, {ez})"
         ));
     }
-    for binding in &compiled.bindings {
+    // In binding order, so that the first mismatch does not depend on
+    // where in the code a resource is first used.
+    let mut bindings: Vec<_> = compiled.bindings.iter().collect();
+    bindings.sort_by_key(|b| (b.group, b.binding));
+    for binding in bindings {
         let expected = RENDERER_BINDINGS
             .iter()
             .find(|(group, index, _, _)| *group == binding.group && *index == binding.binding);
@@ -279,7 +283,7 @@ mod tests {
         );
         assert_eq!(
             check_interface(&swapped, "KERNEL.wgsl").unwrap_err(),
-            "KERNEL.wgsl: binding 1 of group 0 is a storage image; the renderer binds a storage buffer (aovs)"
+            "KERNEL.wgsl: binding 0 of group 0 is a storage buffer; the renderer binds a storage image (beauty)"
         );
         let wide = kernel(&TRACE.replace("@workgroup_size(8, 8, 1)", "@workgroup_size(16, 8, 1)"));
         assert_eq!(

@@ -5,7 +5,8 @@
 //! [`scene::Scene`] (parsed, validated, animated) -> [`sdf`] (the field as
 //! an IR, then WGSL) -> [`assembly`] (the kernel's segments) -> [`shader`]
 //! (naga: WGSL to validated SPIR-V) -> [`vk`] (the pipeline) ->
-//! [`render::Renderer`] (tiles, dispatch, readback) -> [`film::Frame`] ->
+//! [`render::Renderer`] (tiles, dispatch, readback) -> [`film::Frame`] (and,
+//! for a deep output, a [`march::MarchBand`] of every sample's march) ->
 //! [`output`] encoders -> files. [`job`] runs one render from request to
 //! files, [`sequence`] repeats it for the frames of an animation, [`shard`]
 //! splits those frames between farm machines, and [`plan`] turns a render

@@ -293,7 +293,9 @@ fn the_kernel_choice_is_in_the_stats_and_the_header() {
 /// parameter, cannot be baked in: such scenes keep the generic kernel.
 #[test]
 fn scenes_that_cannot_be_baked_keep_the_generic_kernel() {
-    let spheres: Vec<String> = (0..700)
+    // More slots of straight code before the lights than one WGSL array
+    // constructor holds.
+    let spheres: Vec<String> = (0..2100)
         .map(|i| {
             format!(
                 "{{ type = \"sphere\", radius = 0.1, center = [{}.0, 0.0, 0.0] }}",
@@ -301,12 +303,17 @@ fn scenes_that_cannot_be_baked_keep_the_generic_kernel() {
             )
         })
         .collect();
-    let large = common::scene_from(&format!(
-        "version = 1\n[render]\nspecialize = \"always\"\n[object]\ntype = \"union\"\nchildren = [{}]\n",
-        spheres.join(", ")
-    ));
+    let union = |cull: &str| {
+        common::scene_from(&format!(
+            "version = 1\n[render]\nspecialize = \"always\"\ncull = \"{cull}\"\n[object]\ntype = \"union\"\nchildren = [{}]\n",
+            spheres.join(", ")
+        ))
+    };
+    let large = union("never");
     assert!(large.compiled().params.len() > vkmarch::sdf::compile::MAX_BAKED_SLOTS);
     assert!(!large.specializes());
+    // Culled, the children are data: only the union's header is baked.
+    assert!(union("auto").specializes());
     let tiny = common::scene_from(
         "version = 1\n[render]\nspecialize = \"always\"\n[object]\ntype = \"sphere\"\nradius = 1e-40\n",
     );

@@ -188,6 +188,10 @@ pub fn loop_iterations_bound(scene: &Scene) -> u64 {
     samples * per_sample + 64
 }
 
+/// How long the scene-data image's upload may take, whatever `--timeout`
+/// says of a tile.
+const UPLOAD_TIMEOUT: Duration = Duration::from_secs(60);
+
 /// The most bytes of AOVs one row of tiles (one band) may hold.
 pub const BAND_BYTES: u64 = 96 * 1024 * 1024;
 
@@ -762,7 +766,8 @@ impl Renderer {
                 height: height as u32,
                 texels: &bytes,
             }],
-            self.options.timeout,
+            // `--timeout` bounds a tile's trace; an upload is no tile.
+            self.options.timeout.max(UPLOAD_TIMEOUT),
         )
         .map_err(|err| match err {
             VkError::Unsupported(why) => VkError::Unsupported(format!(

@@ -128,8 +128,9 @@ struct PixelSample {
     mattes: [(f32, f32); MATTE_RANKS],
 }
 
-/// Cryptomatte ranks per pixel, as trace.wgsl's `MATTE_RANKS`.
-const MATTE_RANKS: usize = 6;
+/// Cryptomatte ranks per pixel: trace.wgsl's `MATTE_RANKS`, as build.rs
+/// reflects it.
+const MATTE_RANKS: usize = shaders::TRACE_MATTE_RANKS as usize;
 
 /// Accumulates the samples' objects as trace.wgsl does: in the order first
 /// seen, at most `MATTE_RANKS`, then ranked by decreasing weight.

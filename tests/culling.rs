@@ -100,6 +100,36 @@ fn a_culled_union_renders_what_every_child_in_straight_code_renders() {
 }
 
 #[test]
+fn shadows_and_occlusion_march_the_culled_field() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let text = grid(120, "specialize = \"never\"\ncull = \"always\"").replace(
+        "model = \"normals\"",
+        "model = \"lit\"\nambient = [0.2, 0.2, 0.2]\n\
+         shadows = { mode = \"soft\", sharpness = 16.0, max_steps = 64, start = 0.01, max_distance = 100.0 }\n\
+         ao = { taps = 5, radius = 0.5, strength = 1.0 }\n\
+         [[lights]]\ntype = \"directional\"\ndirection = [-0.4, -1.0, 0.3]",
+    );
+    let culled = common::scene_from(&text);
+    assert_eq!(culled.compiled().culled.len(), 1);
+    let straight = common::scene_from(&text.replace("\"always\"", "\"never\""));
+    let aovs = AovSet::new([Aov::Beauty, Aov::Shadow, Aov::Ao, Aov::ShadowSteps]);
+    let a = session.renderer.render(&culled, &aovs).unwrap().frame;
+    let b = session.renderer.render(&straight, &aovs).unwrap().frame;
+    let shadowed = a
+        .channel("shadow.Y")
+        .unwrap()
+        .iter()
+        .filter(|&&s| s < 0.5)
+        .count();
+    assert!(shadowed > 100, "{shadowed} pixels in shadow");
+    let channels = ["R", "G", "B", "shadow.Y", "ao.Y", "shadow_steps.Y"];
+    assert_eq!(common::agreement(&a, &b, &channels, 0.0), 1.0);
+    common::assert_validation_clean(&session);
+}
+
+#[test]
 fn a_specialised_culled_kernel_agrees_with_straight_code() {
     let Some(mut session) = common::session() else {
         return;

@@ -10,38 +10,9 @@ use vkmarch::cpu;
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::scene::Scene;
 
-/// A square grid of `n` spheres, boxes and tori on a ground plane, one
-/// union, seen from above at an angle.
-fn grid(n: usize, extra: &str) -> String {
-    let side = (n as f64).sqrt().ceil() as usize;
-    let cell = 8.0 / side as f64;
-    let r = 0.35 * cell;
-    let mut children =
-        vec!["{ type = \"plane\", normal = [0.0, 1.0, 0.0], offset = 0.0 }".to_owned()];
-    for i in 0..n {
-        let x = -4.0 + ((i % side) as f64 + 0.5) * cell;
-        let z = -4.0 + ((i / side) as f64 + 0.5) * cell;
-        children.push(match i % 3 {
-            0 => format!("{{ type = \"sphere\", radius = {r}, center = [{x}, {r}, {z}] }}"),
-            1 => format!(
-                "{{ type = \"box\", size = [{s}, {s}, {s}], center = [{x}, {h}, {z}] }}",
-                s = 1.4 * r,
-                h = 0.7 * r
-            ),
-            _ => format!(
-                "{{ type = \"torus\", major_radius = {}, minor_radius = {}, center = [{x}, {}, {z}] }}",
-                0.7 * r,
-                0.3 * r,
-                0.3 * r
-            ),
-        });
-    }
-    format!(
-        "version = 1\n[render]\nwidth = 192\nheight = 108\nmax_steps = 128\nmax_distance = 40.0\n{extra}\n\
-         [camera]\ntype = \"look-at\"\nposition = [0.0, 7.0, -9.0]\ntarget = [0.0, 0.0, 0.0]\nfov = 50.0\n\
-         [shading]\nmodel = \"normals\"\n[object]\ntype = \"union\"\nchildren = [\n{}\n]\n",
-        children.join(",\n")
-    )
+/// The bench's grid of `n` objects at 192x108, with more render keys.
+fn grid(n: usize, render_keys: &str) -> String {
+    vkmarch::scene::object_grid(n, 192, 108, render_keys)
 }
 
 fn aovs() -> AovSet {

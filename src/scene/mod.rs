@@ -10,7 +10,9 @@ mod blame;
 pub(crate) mod check;
 mod locate;
 pub mod node;
+mod object_grid;
 pub mod overrides;
+pub use object_grid::object_grid;
 mod projection;
 mod suggest;
 

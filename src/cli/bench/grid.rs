@@ -13,46 +13,13 @@ use serde::Serialize;
 
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::Session;
-use vkmarch::scene::{Format, Scene, Specialize};
+use vkmarch::scene::{object_grid, Format, Scene, Specialize};
 use vkmarch::Error;
 
 /// Object counts of the curve.
 pub const COUNTS: [usize; 7] = [1, 4, 16, 64, 256, 1024, 4096];
 /// Straight code past this many objects compiles for minutes.
 const STRAIGHT_UP_TO: usize = 256;
-
-/// The scene of `n` objects at `width` x `height`.
-pub fn scene_text(n: usize, width: u32, height: u32) -> String {
-    let side = (n as f64).sqrt().ceil().max(1.0) as usize;
-    let cell = 8.0 / side as f64;
-    let r = 0.35 * cell;
-    let mut children =
-        vec!["{ type = \"plane\", normal = [0.0, 1.0, 0.0], offset = 0.0 }".to_owned()];
-    for i in 0..n {
-        let x = -4.0 + ((i % side) as f64 + 0.5) * cell;
-        let z = -4.0 + ((i / side) as f64 + 0.5) * cell;
-        children.push(match i % 3 {
-            0 => format!("{{ type = \"sphere\", radius = {r:.5}, center = [{x:.5}, {r:.5}, {z:.5}] }}"),
-            1 => format!(
-                "{{ type = \"box\", size = [{s:.5}, {s:.5}, {s:.5}], center = [{x:.5}, {h:.5}, {z:.5}] }}",
-                s = 1.4 * r,
-                h = 0.7 * r
-            ),
-            _ => format!(
-                "{{ type = \"torus\", major_radius = {:.5}, minor_radius = {:.5}, center = [{x:.5}, {:.5}, {z:.5}] }}",
-                0.7 * r,
-                0.3 * r,
-                0.3 * r
-            ),
-        });
-    }
-    format!(
-        "version = 1\n\n[render]\nwidth = {width}\nheight = {height}\nmax_steps = 128\nmax_distance = 40.0\n\n\
-         [camera]\ntype = \"look-at\"\nposition = [0.0, 7.0, -9.0]\ntarget = [0.0, 0.0, 0.0]\nfov = 50.0\n\n\
-         [shading]\nmodel = \"normals\"\n\n[object]\ntype = \"union\"\nchildren = [\n  {}\n]\n",
-        children.join(",\n  ")
-    )
-}
 
 /// One way of rendering one N.
 #[derive(Debug, Clone, Serialize)]
@@ -106,16 +73,14 @@ pub fn run(
     let aovs = AovSet::new([Aov::Beauty, Aov::Steps, Aov::Evals]);
     let mut rows = Vec::new();
     for &objects in counts {
-        let text = scene_text(objects, width, height);
+        let text = |cull: &str| object_grid(objects, width, height, &format!("cull = \"{cull}\""));
         let parse = |text: &str| {
             Scene::parse_in(text, "grid.toml", Format::Toml, std::path::Path::new("."))
                 .map(|scene| scene.with_specialize(specialize))
         };
-        let with_cull =
-            |cull: &str| text.replace("[camera]", &format!("cull = \"{cull}\"\n\n[camera]"));
-        let culled = parse(&with_cull("always"))?;
+        let culled = parse(&text("always"))?;
         let straight = (objects <= STRAIGHT_UP_TO)
-            .then(|| parse(&with_cull("never")))
+            .then(|| parse(&text("never")))
             .transpose()?;
         let mut ways: Vec<(&Scene, Vec<f64>, (f64, f64))> = Vec::new();
         for scene in std::iter::once(&culled).chain(straight.as_ref()) {

@@ -63,6 +63,100 @@ pub(crate) fn structure_key(scene: &Scene) -> String {
     )
 }
 
+/// What an emitted kernel (`check --emit-wgsl`, `--emit-spirv`) was
+/// emitted for: the scene's structure (a hash of every source its kernel
+/// is built from, values aside) and the layout of its parameter block.
+/// A kernel reads the block at the offsets it was compiled with, so the
+/// same kernel over another scene's block renders that scene wrong (black,
+/// for another scene's field) and says nothing; the record lets the render
+/// refuse it, naming both.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct KernelRecord {
+    /// The scene's file name, as the EXR header gives it.
+    pub scene: String,
+    /// `murmur3:` and the hash of the scene's kernel structure.
+    pub structure: String,
+    /// Slots of the parameter block and where its headers start.
+    pub layout: String,
+}
+
+/// How a record line starts, in a WGSL comment and in SPIR-V's
+/// `OpSourceExtension`.
+pub const KERNEL_RECORD_PREFIX: &str = "vkmarch kernel record: ";
+
+impl KernelRecord {
+    /// The record of `scene`'s generic kernel.
+    pub fn of(scene: &Scene) -> Self {
+        let compiled = &scene.compiled;
+        let lights = (compiled.materials_slot - compiled.lights_slot)
+            / crate::shader::kernel::light_header::SLOTS;
+        Self {
+            scene: std::path::Path::new(&scene.source).file_name().map_or_else(
+                || scene.source.clone(),
+                |n| n.to_string_lossy().into_owned(),
+            ),
+            structure: format!(
+                "murmur3:{:08x}",
+                crate::cryptomatte::murmur3_32(structure_key(scene).as_bytes(), 0)
+            ),
+            layout: format!(
+                "{} slots, camera {}, shading {}, {lights} light(s) at {}, materials {}",
+                compiled.params.len(),
+                compiled.camera_slot,
+                compiled.shading_slot,
+                compiled.lights_slot,
+                compiled.materials_slot
+            ),
+        }
+    }
+
+    /// The record as one line, `KERNEL_RECORD_PREFIX` first.
+    pub fn line(&self) -> String {
+        format!(
+            "{KERNEL_RECORD_PREFIX}scene {}; structure {}; layout {}",
+            self.scene, self.structure, self.layout
+        )
+    }
+
+    /// The record a line written by [`KernelRecord::line`] holds (any text
+    /// before the prefix, such as `// `, is skipped).
+    pub fn parse(line: &str) -> Option<Self> {
+        let (_, rest) = line.split_once(KERNEL_RECORD_PREFIX)?;
+        let mut fields = rest.trim_end().split("; ");
+        let mut field = |name: &str| {
+            fields
+                .next()
+                .and_then(|f| f.strip_prefix(name))
+                .map(str::to_owned)
+        };
+        Some(Self {
+            scene: field("scene ")?,
+            structure: field("structure ")?,
+            layout: field("layout ")?,
+        })
+    }
+
+    /// Whether a kernel with this record renders a scene with `other`.
+    pub fn matches(&self, other: &Self) -> bool {
+        self.structure == other.structure && self.layout == other.layout
+    }
+}
+
+/// The segments `check` emits for `scene`: the kernel's, after a comment
+/// holding its [`KernelRecord`], so that the file a user saves (and the
+/// SPIR-V's debug lines into it) carries what it was emitted for.
+pub fn emitted_segments(scene: &Scene) -> Vec<Segment> {
+    let mut segments = vec![Segment {
+        name: "<kernel record>".into(),
+        text: format!(
+            "// {}\n// A render of another scene structure or parameter layout refuses this kernel.\n",
+            KernelRecord::of(scene).line()
+        ),
+    }];
+    segments.extend(self::segments(scene));
+    segments
+}
+
 /// Every shader segment of `scene`'s kernel, ready for naga: library,
 /// features, user files and generated code, headers, tracer.
 pub fn segments(scene: &Scene) -> Vec<Segment> {
@@ -151,5 +245,42 @@ mod tests {
             .with_tracer(None, Some(1.2), Some(0.0))
             .unwrap();
         assert_eq!(structure_key(&relaxed), structure_key(&scene));
+    }
+
+    #[test]
+    fn a_record_reads_back_and_tells_structures_and_layouts_apart() {
+        let sphere = Scene::parse(
+            "version = 1\n[object]\ntype = \"sphere\"\nradius = 1.0\n",
+            "dir/s.toml",
+        )
+        .unwrap();
+        let record = KernelRecord::of(&sphere);
+        assert_eq!(record.scene, "s.toml");
+        assert_eq!(
+            KernelRecord::parse(&format!("// {}", record.line())),
+            Some(record.clone())
+        );
+        // Values are not structure: a larger sphere takes the same kernel.
+        let larger = Scene::parse(
+            "version = 1\n[object]\ntype = \"sphere\"\nradius = 2.0\n",
+            "t.toml",
+        )
+        .unwrap();
+        assert!(record.matches(&KernelRecord::of(&larger)));
+        // A box has the sphere's layout but another field.
+        let cube = Scene::parse(
+            "version = 1\n[object]\ntype = \"box\"\nsize = [1.0, 1.0, 1.0]\n",
+            "t.toml",
+        )
+        .unwrap();
+        let other = KernelRecord::of(&cube);
+        assert_ne!(record.structure, other.structure);
+        assert!(!record.matches(&other));
+        let emitted = crate::shader::source(&emitted_segments(&sphere));
+        assert!(emitted.starts_with("// ---- <kernel record> ----\n// vkmarch kernel record: "));
+        assert_eq!(
+            KernelRecord::parse(emitted.lines().nth(1).unwrap()),
+            Some(record)
+        );
     }
 }

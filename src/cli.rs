@@ -534,12 +534,13 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
             .as_ref()
             .map(|_| vkmarch::shader::debug_file_name(scene.source_name())),
     };
-    let kernel = vkmarch::shader::compile_with(&vkmarch::assembly::segments(&scene), &options)
+    let emitted = vkmarch::assembly::emitted_segments(&scene);
+    let kernel = vkmarch::shader::compile_with(&emitted, &options)
         .with_context(|| format!("compiling the kernel for {}", args.scene.display()))?;
     let compile_ms = started.elapsed().as_secs_f64() * 1e3;
     if let Some(path) = &args.emit_spirv {
-        let bytes: Vec<u8> = kernel
-            .words()
+        let record = vkmarch::assembly::KernelRecord::of(&scene).line();
+        let bytes: Vec<u8> = vkmarch::shader::with_source_extension(kernel.words(), &record)
             .iter()
             .flat_map(|w| w.to_le_bytes())
             .collect();
@@ -551,9 +552,7 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     }
     let mut out = String::new();
     if args.emit_wgsl {
-        return print_out(&vkmarch::shader::source(&vkmarch::assembly::segments(
-            &scene,
-        )));
+        return print_out(&vkmarch::shader::source(&emitted));
     }
     let compiled = scene.compiled();
     outln!(out, "{}: ok", args.scene.display());

@@ -710,6 +710,7 @@ pub fn user_kernel(
         .compile(&request.scene, &crate::shader::CompileOptions::default())
         .map_err(|err| PlanError::invalid(field, err))?;
     crate::render::check_interface(&compiled, &kernel.path)
+        .and_then(|()| kernel.check_record(&request.scene))
         .map_err(|message| PlanError::sentence(field, message))?;
     let written = crate::render::written_aovs(&compiled, &request.aovs);
     let dropped: Vec<&str> = request

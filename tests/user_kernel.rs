@@ -291,3 +291,62 @@ fn skip_existing_tells_an_edited_kernel_apart() {
     let said = stderr(&output);
     assert!(said.contains(", now none (shaders/trace.wgsl)"), "{said}");
 }
+
+/// A kernel records what it was emitted for, and a render of another
+/// scene refuses it before any device is touched, naming both records,
+/// where it once rendered black with status 0; a render of the scene it
+/// was emitted for, with other values, takes it.
+#[test]
+fn a_kernel_emitted_for_another_scene_is_refused_naming_both() {
+    let dir = common::scratch_dir("user_kernel_record");
+    let text = emitted(&dir);
+    assert!(
+        text.lines().nth(1).is_some_and(
+            |l| l.starts_with("// vkmarch kernel record: scene flat.toml; structure murmur3:")
+        ),
+        "{}",
+        text.lines().take(3).collect::<Vec<_>>().join("\n")
+    );
+    emitted_spirv(&dir);
+    let lit = vkmarch(&["check", "examples/lit.toml", "--emit-wgsl"]);
+    let lit = String::from_utf8(lit.stdout).unwrap();
+    let lit_record = lit.lines().nth(1).unwrap().trim_start_matches("// ");
+    let lit_record = vkmarch::assembly::KernelRecord::parse(lit_record).unwrap();
+    for (flag, file) in [("--kernel", "emitted.wgsl"), ("--spirv", "emitted.spv")] {
+        let file = dir.join(file);
+        let out = dir.join("lit.exr");
+        let mut args = vec!["render", "examples/lit.toml", "-o", out.to_str().unwrap()];
+        args.extend([flag, file.to_str().unwrap()]);
+        let output = vkmarch(&args);
+        assert!(!output.status.success(), "{flag}: {output:?}");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        for needle in [
+            format!(
+                "{}: emitted for another scene: it records scene flat.toml",
+                file.display()
+            ),
+            format!(
+                "examples/lit.toml has structure {}, layout {}",
+                lit_record.structure, lit_record.layout
+            ),
+            "vkmarch check examples/lit.toml --emit-".to_owned(),
+        ] {
+            assert!(stderr.contains(&needle), "{flag}: {needle:?} in {stderr}");
+        }
+        assert!(!out.exists());
+    }
+    if !common::vulkan_available() {
+        assert!(!common::in_ci(), "CI=true but no Vulkan");
+        return;
+    }
+    for (flag, file) in [("--kernel", "emitted.wgsl"), ("--spirv", "emitted.spv")] {
+        let file = dir.join(file);
+        let out = dir.join("flat.exr");
+        let output = render(
+            &out,
+            &[flag, file.to_str().unwrap(), "--set", "object.radius=0.5"],
+        );
+        assert!(output.status.success(), "{flag}: {output:?}");
+    }
+}

@@ -104,6 +104,59 @@ impl UserKernel {
         }
     }
 
+    /// What the file records it was emitted for (see
+    /// [`KernelRecord`](crate::assembly::KernelRecord)): in a comment of
+    /// WGSL, in an `OpSourceExtension` of SPIR-V; `None` for a hand-written
+    /// kernel, which carries none.
+    pub fn record(&self) -> Option<crate::assembly::KernelRecord> {
+        use crate::assembly::{KernelRecord, KERNEL_RECORD_PREFIX};
+        match &self.code {
+            KernelCode::Wgsl(text) => text
+                .lines()
+                .take_while(|line| line.starts_with("//"))
+                .find(|line| line.contains(KERNEL_RECORD_PREFIX))
+                .and_then(KernelRecord::parse),
+            KernelCode::Spirv(bytes) => {
+                let words = crate::shader::spirv_words(bytes)?;
+                crate::shader::source_extensions(&words)
+                    .iter()
+                    .find_map(|text| KernelRecord::parse(text))
+            }
+        }
+    }
+
+    /// Refuses a kernel emitted for another scene structure or parameter
+    /// layout than `scene`'s, naming both; a kernel with no record passes.
+    pub fn check_record(&self, scene: &Scene) -> Result<(), String> {
+        let Some(record) = self.record() else {
+            return Ok(());
+        };
+        let wanted = crate::assembly::KernelRecord::of(scene);
+        if record.matches(&wanted) {
+            return Ok(());
+        }
+        let flag = match self.code {
+            KernelCode::Wgsl(_) => "--emit-wgsl > KERNEL.wgsl",
+            KernelCode::Spirv(_) => "--emit-spirv KERNEL.spv",
+        };
+        let why = if record.layout == wanted.layout {
+            "its field and shading are the other scene's"
+        } else {
+            "it would read the parameter block at the other scene's offsets"
+        };
+        Err(format!(
+            "{}: emitted for another scene: it records scene {}, structure {}, layout {}; {} has structure {}, layout {}: {why}; emit the kernel from the scene you render (vkmarch check {} {flag})",
+            self.path,
+            record.scene,
+            record.structure,
+            record.layout,
+            scene.source,
+            wanted.structure,
+            wanted.layout,
+            scene.source,
+        ))
+    }
+
     /// MurmurHash3 of the file's bytes, as `murmur3:` and hex: what an EXR
     /// rendered with this kernel records, so that `--skip-existing` tells
     /// the frames of an edited kernel apart.

@@ -458,7 +458,9 @@ impl Renderer {
                     let compiled = kernel
                         .compile(scene, options)
                         .map_err(RenderError::Shader)?;
-                    check_interface(&compiled, &kernel.path).map_err(RenderError::Interface)?;
+                    check_interface(&compiled, &kernel.path)
+                        .and_then(|()| kernel.check_record(scene))
+                        .map_err(RenderError::Interface)?;
                     Ok(compiled)
                 })?;
             return Ok((

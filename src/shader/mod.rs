@@ -11,7 +11,9 @@ pub use naga_compile::{
     compile, compile_with, error_at, global_names, source, validate, CompileOptions, Compiled,
     ResourceBinding, ResourceKind, Segment, ShaderError,
 };
-pub use spirv::load as load_spirv;
+pub use spirv::{
+    load as load_spirv, source_extensions, with_source_extension, words as spirv_words,
+};
 
 /// Reflection of the kernel written by build.rs: entry point, workgroup size,
 /// push-constant layout, the WGSL's named `u32` constants, the header

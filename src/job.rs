@@ -746,6 +746,7 @@ impl Session {
             kernel: kernel_name(traced.kernel.specialized),
             naga_ms: traced.kernel.compile.map(|(naga, _)| millis(naga)),
             pipeline_ms: traced.kernel.compile.map(|(_, pipeline)| millis(pipeline)),
+            jit_ms: traced.kernel.first_dispatch.map(millis),
             gpu_ms: timings.gpu.map(millis),
             tile_gpu_ms: crate::stats::Spread::of_millis(&timings.tile_gpu),
             compute_invocations: timings.invocations,

@@ -131,7 +131,13 @@ pub struct RenderStats {
     /// The driver's pipeline creation for this render's kernel; null when
     /// it came from the cache.
     pub pipeline_ms: Option<f64>,
-    /// GPU time of the dispatches from timestamps; null where unsupported.
+    /// The wall time of a one-workgroup warm-up dispatch before the first
+    /// tile of a kernel never dispatched before: the driver's deferred
+    /// compile (lavapipe JITs at a pipeline's first dispatch), kept out of
+    /// `gpu_ms`; null when the kernel had been dispatched already.
+    pub jit_ms: Option<f64>,
+    /// GPU time of the tiles' dispatches from timestamps (the trace, the
+    /// deferred compile apart in `jit_ms`); null where unsupported.
     pub gpu_ms: Option<f64>,
     /// How the tiles' dispatch times spread (from the same timestamps);
     /// null where unsupported.

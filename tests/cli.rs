@@ -647,6 +647,19 @@ fn renders_a_sequence_with_padded_names() {
             .dimensions(),
         (32, 24)
     );
+    // The kernel is compiled for frame 0 and its deferred compile timed
+    // there, apart from the GPU time; later frames reuse it.
+    let jit: Vec<Option<f64>> = ["s_00.json", "s_01.json", "s_02.json"]
+        .iter()
+        .map(|name| {
+            let json: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(dir.join(name)).unwrap()).unwrap();
+            assert!(json["gpu_ms"].as_f64().is_some(), "{json}");
+            json["jit_ms"].as_f64()
+        })
+        .collect();
+    assert!(jit[0].is_some_and(|ms| ms > 0.0), "{jit:?}");
+    assert_eq!(jit[1..], [None, None]);
     // Not a terminal: a plain line for the last frame, the totals, then the
     // diagnostics of the frame that needs the most changes.
     assert!(stderr.contains("vkmarch: frame 3/3 (100%)"), "{stderr}");

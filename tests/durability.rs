@@ -73,6 +73,7 @@ fn stats_content(bytes: &[u8], what: &str) -> serde_json::Value {
         "startup_ms",
         "naga_ms",
         "pipeline_ms",
+        "jit_ms",
         "gpu_ms",
         "tile_gpu_ms",
         "readback_ms",

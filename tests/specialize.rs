@@ -255,6 +255,9 @@ fn the_kernel_choice_is_in_the_stats_and_the_header() {
             json["pipeline_ms"].as_f64().is_some_and(|ms| ms > 0.0),
             "{json}"
         );
+        // A new process's kernel was never dispatched: the warm-up times
+        // the driver's deferred compile apart from the tiles.
+        assert!(json["jit_ms"].as_f64().is_some_and(|ms| ms > 0.0), "{json}");
         header
     };
     assert_eq!(render("examples/seed/flat.toml", &[]), "specialized");

@@ -329,6 +329,8 @@ struct Rendered {
     gpu_ms: Option<f64>,
     /// naga's and the driver's time, when the kernel was compiled anew.
     compile_ms: Option<(f64, f64)>,
+    /// The driver's deferred compile at the kernel's first dispatch.
+    jit_ms: Option<f64>,
     mean_steps: f64,
     max_steps_used: u32,
     max_steps: u32,
@@ -440,6 +442,7 @@ fn render_exr(session: &mut Session, request: &RenderRequest) -> anyhow::Result<
         height: stats.height,
         gpu_ms: stats.gpu_ms,
         compile_ms: stats.naga_ms.zip(stats.pipeline_ms),
+        jit_ms: stats.jit_ms,
         mean_steps: stats.mean_steps,
         max_steps_used: stats.max_steps_used,
         max_steps: stats.max_steps,
@@ -514,6 +517,7 @@ fn render_png(
             .kernel
             .compile
             .map(|(naga, pipeline)| (seconds(naga), seconds(pipeline))),
+        jit_ms: rendered.kernel.first_dispatch.map(seconds),
         mean_steps: summary.mean_steps(),
         max_steps_used: summary.max_steps_used,
         max_steps: request.scene.file().render.max_steps,
@@ -538,8 +542,11 @@ fn summary(number: usize, rendered: &Rendered, wall: Duration) -> Vec<String> {
     let compile = rendered
         .compile_ms
         .map_or_else(String::new, |(naga, driver)| {
+            let jit = rendered
+                .jit_ms
+                .map_or_else(String::new, |ms| format!(", first dispatch {}", millis(ms)));
             format!(
-                ", kernel compiled (naga {}, driver {})",
+                ", kernel compiled (naga {}, driver {}{jit})",
                 millis(naga),
                 millis(driver)
             )

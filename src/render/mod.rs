@@ -235,6 +235,12 @@ pub struct KernelReport {
     /// naga's WGSL-to-SPIR-V time and the driver's pipeline creation, or
     /// `None` when the kernel came from the cache.
     pub compile: Option<(Duration, Duration)>,
+    /// The wall time of a one-workgroup dispatch made before a kernel's
+    /// first tile, or `None` when the kernel had been dispatched before:
+    /// drivers that compile at the first dispatch (lavapipe JITs there, up
+    /// to hundreds of milliseconds) pay it here, so the tiles' GPU time is
+    /// the trace's.
+    pub first_dispatch: Option<Duration>,
 }
 
 /// Time spent, summed over tiles.
@@ -368,6 +374,9 @@ pub struct Renderer {
     /// Compiled kernels by the scene structure they trace, with when each
     /// was last used (in `prepare` calls), for evicting the oldest.
     pipelines: HashMap<String, (Arc<ComputePipeline>, u64)>,
+    /// Kernels compiled but never dispatched: their first render makes a
+    /// warm-up dispatch first (see `KernelReport::first_dispatch`).
+    undispatched: std::collections::HashSet<String>,
     /// `prepare` calls so far, and kernels compiled so far.
     prepared: u64,
     compiled: usize,
@@ -402,6 +411,7 @@ impl Renderer {
         Ok(Self {
             tiles: None,
             pipelines: HashMap::new(),
+            undispatched: std::collections::HashSet::new(),
             prepared: 0,
             compiled: 0,
             layout,
@@ -468,6 +478,7 @@ impl Renderer {
                 KernelReport {
                     specialized: false,
                     compile,
+                    first_dispatch: None,
                 },
             ));
         }
@@ -520,6 +531,7 @@ impl Renderer {
             KernelReport {
                 specialized: report_specialized,
                 compile,
+                first_dispatch: None,
             },
         ))
     }
@@ -576,10 +588,12 @@ impl Renderer {
                 .map(|(key, _)| key.clone());
             if let Some(oldest) = oldest {
                 self.pipelines.remove(&oldest);
+                self.undispatched.remove(&oldest);
             }
         }
         self.pipelines
             .insert(key.clone(), (Arc::new(pipeline), self.prepared));
+        self.undispatched.insert(key.clone());
         self.compiled += 1;
         Ok((key, Some((naga, creation))))
     }
@@ -801,6 +815,20 @@ impl Renderer {
                 total: tiles.len(),
             }
             .into());
+        }
+        if self.undispatched.remove(&key) {
+            let started = Instant::now();
+            let probe = Tile {
+                width: 1,
+                height: 1,
+                ..*first
+            };
+            submit(&mut resources.slots[0], &descriptors[0], probe).map_err(RenderError::from)?;
+            resources.slots[0]
+                .commands
+                .wait(timeout)
+                .map_err(RenderError::from)?;
+            traced.kernel.first_dispatch = Some(started.elapsed());
         }
         // (0, tiles): the tiles begin now, the kernel ready, so a progress
         // estimate can time them apart from its compilation.

@@ -245,6 +245,10 @@ pub struct CaseBench {
     /// Shader module and compute pipeline creation by the driver for the
     /// kernel the case renders; 0 when an earlier case left it in the cache.
     pub pipeline_ms: f64,
+    /// The driver's deferred compile: a one-workgroup dispatch before the
+    /// kernel's first tile (lavapipe JITs there), apart from every GPU
+    /// time below; null when an earlier case had dispatched the kernel.
+    pub jit_ms: Option<f64>,
     /// Median GPU time from timestamps, every AOV; null without timestamps.
     pub gpu_ms: Option<f64>,
     pub gpu_mpix_per_s: Option<f64>,
@@ -484,9 +488,11 @@ fn bench_case(
     };
     let mut end_to_end = Vec::new();
     let mut streamed_stats = None;
+    let mut jit_ms = None;
     for run in 0..warmup + runs {
         let started = Instant::now();
         let stats = session.render_to_files(&request)?;
+        jit_ms = jit_ms.or(stats.jit_ms);
         if run >= warmup {
             end_to_end.push(ms(started.elapsed()));
         }
@@ -577,6 +583,7 @@ fn bench_case(
         sdf_evaluations,
         naga_ms: ms(naga),
         pipeline_ms: ms(pipeline),
+        jit_ms,
         gpu_ms,
         gpu_mpix_per_s: gpu_ms.map(|t| megapixels / (t / 1e3)),
         gpu_sdf_evaluations_per_s: ratio(sdf_evaluations.map(|n| n as f64), gpu_ms)
@@ -714,8 +721,8 @@ impl BenchReport {
     pub fn markdown(&self) -> String {
         let mut out = format!(
             "{device} ({driver}); medians of {runs} runs after a warm-up; CPU reference on {threads} threads\n\n\
-             | case | size | mean steps | GPU ms | Mpix/s | G SDF evals/s | end to end ms | end to end / GPU | peak MB | CPU ms | GPU vs CPU | beauty-only GPU ms | GL peer ms | GPU vs GL |\n\
-             | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+             | case | size | mean steps | GPU ms | first dispatch ms | Mpix/s | G SDF evals/s | end to end ms | end to end / GPU | peak MB | CPU ms | GPU vs CPU | beauty-only GPU ms | GL peer ms | GPU vs GL |\n\
+             | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
             device = self.device,
             driver = self.driver,
             runs = self.runs,
@@ -723,12 +730,13 @@ impl BenchReport {
         );
         for c in &self.cases {
             out.push_str(&format!(
-                "| {} | {}x{} | {:.2} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {}x{} | {:.2} | {} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} |\n",
                 c.case,
                 c.width,
                 c.height,
                 c.mean_steps,
                 cell(c.gpu_ms, 1),
+                cell(c.jit_ms, 1),
                 cell(c.gpu_mpix_per_s, 1),
                 cell(c.gpu_sdf_evaluations_per_s.map(|r| r / 1e9), 3),
                 c.end_to_end_ms,

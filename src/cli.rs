@@ -153,7 +153,7 @@ pub struct CheckArgs {
 /// One render job: `render`'s flags, and a `[[job]]` of a batch manifest,
 /// which deserialises into the same type (keys are the flags' long names,
 /// defaults are the flags' defaults).
-#[derive(Debug, clap::Args, serde::Deserialize)]
+#[derive(Debug, Clone, clap::Args, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RenderArgs {
     /// Scene file (TOML, or JSON for a .json file).

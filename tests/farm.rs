@@ -729,7 +729,8 @@ frames = "0..2"
     assert_eq!(field(0, "outputs"), serde_json::json!([o("a.exr")]));
     assert_eq!(field(3, "frames_rendered"), 2);
     // The first job compiled the flat kernel; the third, another size of
-    // the same scene, found it in the shared session's cache.
+    // the same scene, found it in the shared session's cache: both render
+    // the generic kernel, as jobs sharing a scene do.
     assert_eq!(field(0, "pipelines_compiled"), 1);
     assert_eq!(field(2, "pipelines_compiled"), 0);
     assert_eq!(field(3, "pipelines_compiled"), 1);
@@ -763,6 +764,109 @@ frames = "0..2"
     assert_eq!(report["jobs"][3]["frames_skipped"], 2);
 }
 
+/// A sweep of values compiles one kernel: jobs of one scene that differ
+/// by `set` only, and the jobs a `sweep` expands into, render with the
+/// generic kernel, which reads the values from the parameter block, so
+/// every job after the first compiles nothing (the README says so).
+#[test]
+fn a_sweep_of_values_in_a_batch_compiles_nothing_after_its_first_job() {
+    if !common::vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("farm-batch-sweep");
+    let o = |name: &str| dir.join(name).display().to_string();
+    let manifest = write_manifest(
+        &dir,
+        &format!(
+            r#"[defaults]
+width = 32
+height = 24
+scene = "examples/smooth-blob.toml"
+
+[[job]]
+name = "set-a"
+output = "{a}"
+set = ["object.children.0.radius=0.5"]
+
+[[job]]
+name = "set-b"
+output = "{b}"
+set = ["object.children.0.radius=0.9"]
+
+[[job]]
+name = "swept"
+output = "{swept}"
+png = "{swept_png}"
+sweep = {{ "object.children.0.radius" = {{ from = 0.4, to = 0.8, count = 3 }} }}
+
+[[job]]
+name = "listed"
+output = "{listed}"
+sweep = {{ "object.children.1.center" = [[0.5, 0.5, 0.2], [0.75, 0.5, 0.2]] }}
+"#,
+            a = o("a.exr"),
+            b = o("b.exr"),
+            swept = o("swept_{index}.exr"),
+            swept_png = o("swept_{value}.png"),
+            listed = o("listed_{value}.exr"),
+        ),
+    );
+    let output = vkmarch(&[
+        "--validate",
+        "batch",
+        manifest.to_str().unwrap(),
+        "--report",
+        "-",
+    ]);
+    assert_ok(&output);
+    let report: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let jobs = report["jobs"].as_array().unwrap();
+    let names: Vec<&str> = jobs.iter().map(|j| j["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "set-a",
+            "set-b",
+            "swept [object.children.0.radius=0.4]",
+            "swept [object.children.0.radius=0.6]",
+            "swept [object.children.0.radius=0.8]",
+            "listed [object.children.1.center=0.5_0.5_0.2]",
+            "listed [object.children.1.center=0.75_0.5_0.2]",
+        ]
+    );
+    let compiled: Vec<u64> = jobs
+        .iter()
+        .map(|j| j["pipelines_compiled"].as_u64().unwrap())
+        .collect();
+    assert_eq!(compiled, [1, 0, 0, 0, 0, 0, 0], "{report:#}");
+    assert_eq!(
+        common::files_in(&dir)
+            .into_iter()
+            .filter(|f| f != "jobs.toml")
+            .collect::<Vec<_>>(),
+        [
+            "a.exr",
+            "b.exr",
+            "listed_0.5_0.5_0.2.exr",
+            "listed_0.75_0.5_0.2.exr",
+            "swept_0.4.png",
+            "swept_0.6.png",
+            "swept_0.8.png",
+            "swept_0.exr",
+            "swept_1.exr",
+            "swept_2.exr",
+        ]
+    );
+    // The values reach the field: the frames differ, as render's do.
+    let beauty = |name: &str| common::exr_channel_bits(&common::read_exr(&dir.join(name)));
+    assert_ne!(beauty("swept_0.exr"), beauty("swept_2.exr"));
+    assert_ne!(beauty("a.exr"), beauty("b.exr"));
+    assert_eq!(
+        common::header_text(&dir.join("a.exr"), "vkmarch/kernel").as_deref(),
+        Some("generic")
+    );
+}
+
 #[test]
 fn batch_manifest_errors_name_the_file_and_line() {
     let dir = common::scratch_dir("farm-batch-errors");
@@ -780,6 +884,18 @@ fn batch_manifest_errors_name_the_file_and_line() {
             ":3: job 1 key `frames`",
         ),
         ("[[job]\n", ":1: "),
+        (
+            "[[job]]\nscene = \"s.toml\"\nout = \"o.exr\"\n",
+            ":3: job 1 key `out`: unknown field `out`, expected one of `name`, `sweep`, `scene`, `output`,",
+        ),
+        (
+            "[[job]]\nscene = \"s.toml\"\noutput = \"o.exr\"\nsweep = { \"object.radius\" = [1, 2] }\n",
+            ":4: job 1 key `sweep`: 2 values of object.radius would all write o.exr: put {index} or {value} in its name",
+        ),
+        (
+            "[[job]]\nscene = \"s.toml\"\noutput = \"o_{index}.exr\"\nsweep = { \"object.radius\" = { from = 1, to = 2, cuont = 3 } }\n",
+            ":4: job 1 key `sweep`: unknown field `cuont` of a range, expected one of `from`, `to`, `count`; did you mean `count`?",
+        ),
     ];
     for (text, expected) in cases {
         let manifest = write_manifest(&dir, text);
@@ -790,6 +906,12 @@ fn batch_manifest_errors_name_the_file_and_line() {
             stderr.starts_with(&format!("vkmarch: error: {}{expected}", manifest.display())),
             "{text}: {stderr}"
         );
+        if expected.contains("`out`") {
+            assert!(
+                stderr.trim_end().ends_with("; did you mean `output`?"),
+                "{stderr}"
+            );
+        }
     }
     let output = vkmarch(&["batch", "does-not-exist.toml"]);
     let stderr = String::from_utf8_lossy(&output.stderr);

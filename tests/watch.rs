@@ -132,6 +132,8 @@ fn reference(dir: &Path, scene: &str, extra: &[&str]) -> (PathBuf, PathBuf) {
     let (exr, png) = (dir.join("ref.exr"), dir.join("ref.png"));
     let output = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
         .args(["render", scene, "-o", "ref.exr", "--png", "ref.png"])
+        // What watch renders by default: the values read from the block.
+        .args(["--specialize", "never"])
         .args(extra)
         .current_dir(dir)
         .env_remove("VKMARCH_VALIDATE")
@@ -185,9 +187,12 @@ fn watch_renders_a_png_again_on_each_save_and_keeps_the_last_good_one_on_an_erro
     let (_, png) = reference(&dir, "scene.toml", &["--set", "render.max_steps=64"]);
     assert_eq!(big, pixels(&png), "watch's PNG differs from render's");
 
-    // A smaller sphere, saved by rename: fewer pixels covered.
+    assert!(first.contains("kernel compiled"), "{first}");
+    // A smaller sphere, saved by rename: fewer pixels covered, and nothing
+    // compiled, since only a value changed.
     save_by_rename(&scene, &sphere("0.5"));
-    watch.wait_for("render 2: ", "out.png");
+    let second = watch.wait_for("render 2: ", "out.png");
+    assert!(!second.contains("compiled"), "{second}");
     let small = pixels(&out);
     let (_, png) = reference(&dir, "scene.toml", &["--set", "render.max_steps=64"]);
     assert_eq!(small, pixels(&png), "watch's PNG differs from render's");

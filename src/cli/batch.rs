@@ -29,8 +29,8 @@ use super::{execute, plan_render, BatchArgs, Cli, RenderArgs, RenderPlan};
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Manifest {
-    #[serde(default, rename = "defaults")]
-    _defaults: toml::Table,
+    #[serde(default)]
+    defaults: toml::Table,
     #[serde(default)]
     job: Vec<toml::Table>,
 }
@@ -40,6 +40,9 @@ struct Manifest {
 #[derive(Debug)]
 struct Job {
     name: String,
+    /// 1-based number of its `[[job]]` table (the jobs a sweep expands
+    /// into share it).
+    number: usize,
     /// Line of the job's `[[job]]` table.
     line: usize,
     spec: RenderArgs,
@@ -109,7 +112,8 @@ fn job_from<'i>(
     index: usize,
     defaults: &DeTable<'i>,
     table: &Spanned<DeValue<'i>>,
-) -> anyhow::Result<Job> {
+    sweep: Option<&toml::Value>,
+) -> anyhow::Result<Vec<Job>> {
     let line = line_of(text, table.span().start);
     let DeValue::Table(keys) = table.get_ref() else {
         bail!(
@@ -134,6 +138,7 @@ fn job_from<'i>(
         },
         None => format!("job {}", index + 1),
     };
+    let sweep_line = merged.remove("sweep").map(|(key, _)| key_line(&key));
     if !merged.contains_key("scene") {
         bail!(
             "{}:{line}: job {} ({name}) has no `scene`",
@@ -144,15 +149,15 @@ fn job_from<'i>(
     let spec = render_args(&merged, table.span()).map_err(|err| {
         // The key whose name or value the error's span falls in.
         let span = err.span().unwrap_or(table.span());
+        let message = job_key_message(err.message());
         match key_at(&merged, span) {
             Some((name, key)) => {
-                anyhow::anyhow!("{}: {}", at(name, key_line(key)), err.message())
+                anyhow::anyhow!("{}: {message}", at(name, key_line(key)))
             }
             None => anyhow::anyhow!(
-                "{}:{line}: job {} ({name}): {}",
+                "{}:{line}: job {} ({name}): {message}",
                 path.display(),
                 index + 1,
-                err.message()
             ),
         }
     })?;
@@ -160,12 +165,174 @@ fn job_from<'i>(
         .iter()
         .map(|(name, (key, _))| (name.clone(), key_line(key)))
         .collect();
-    Ok(Job {
+    let job = Job {
         name,
+        number: index + 1,
         line,
         spec,
         keys,
-    })
+    };
+    match (sweep, sweep_line) {
+        (Some(sweep), Some(sweep_line)) => Sweep::parse(sweep)
+            .and_then(|sweep| sweep.expand(&job))
+            .map_err(|message| anyhow::anyhow!("{}: {message}", at("sweep", sweep_line))),
+        _ => Ok(vec![job]),
+    }
+}
+
+/// serde's message about a job's keys, with `name` and `sweep` (read
+/// apart from `render`'s flags) among the keys it expects, and the
+/// nearest of them suggested for a misspelt one.
+fn job_key_message(message: &str) -> String {
+    let message = message.replacen("expected one of ", "expected one of `name`, `sweep`, ", 1);
+    vkmarch::scene::suggest::with_suggestion(&message)
+}
+
+/// A job's `sweep = { "KEY" = [V, ...] }` (or `{ from = A, to = B, count
+/// = N }` for N evenly spaced numbers from A to B): one job per value, each
+/// with `--set KEY=V` after the job's own `set`.
+#[derive(Debug, Clone, PartialEq)]
+struct Sweep {
+    key: String,
+    values: Vec<toml::Value>,
+}
+
+impl Sweep {
+    fn parse(value: &toml::Value) -> Result<Self, String> {
+        let toml::Value::Table(table) = value else {
+            return Err(format!(
+                "expected a table of one scene key and its values, as sweep = {{ \"object.radius\" = [0.5, 1.0] }}, got {value}"
+            ));
+        };
+        let mut entries = table.iter();
+        let (Some((key, values)), None) = (entries.next(), entries.next()) else {
+            return Err(format!(
+                "sweeps one scene key, got {}; for a grid of values, write a job per value of the other keys",
+                table.len()
+            ));
+        };
+        let values = match values {
+            toml::Value::Array(values) => values.clone(),
+            toml::Value::Table(range) => Self::range(range)?,
+            other => {
+                return Err(format!(
+                    "{key}: expected an array of values or {{ from = A, to = B, count = N }}, got {other}"
+                ))
+            }
+        };
+        if values.is_empty() {
+            return Err(format!("{key}: no values to sweep"));
+        }
+        Ok(Self {
+            key: key.clone(),
+            values,
+        })
+    }
+
+    /// `{ from = A, to = B, count = N }`: N numbers from A to B, both
+    /// included, evenly spaced.
+    fn range(range: &toml::Table) -> Result<Vec<toml::Value>, String> {
+        let number = |name: &str| match range.get(name) {
+            Some(toml::Value::Float(v)) if v.is_finite() => Ok(*v),
+            Some(toml::Value::Integer(v)) => Ok(*v as f64),
+            Some(other) => Err(format!("`{name}` must be a finite number, got {other}")),
+            None => Err(format!(
+                "a range needs `from`, `to` and `count`; `{name}` is missing"
+            )),
+        };
+        if let Some(unknown) = range
+            .keys()
+            .find(|k| !["from", "to", "count"].contains(&k.as_str()))
+        {
+            return Err(vkmarch::scene::suggest::with_suggestion(&format!(
+                "unknown field `{unknown}` of a range, expected one of `from`, `to`, `count`"
+            )));
+        }
+        let (from, to) = (number("from")?, number("to")?);
+        let count = match range.get("count") {
+            Some(toml::Value::Integer(n)) if (2..=100_000).contains(n) => *n as usize,
+            Some(other) => {
+                return Err(format!(
+                    "`count` must be a whole number from 2 to 100000, got {other}"
+                ))
+            }
+            None => return Err("a range needs `from`, `to` and `count`; `count` is missing".into()),
+        };
+        // Scene values are f32: each value as the shortest decimal of its
+        // f32, so that 0.3 is not written 0.30000000000000004.
+        let value = |i: usize| {
+            let exact = from + (to - from) * i as f64 / (count - 1) as f64;
+            (exact as f32).to_string().parse().unwrap_or(exact)
+        };
+        Ok((0..count).map(|i| toml::Value::Float(value(i))).collect())
+    }
+
+    /// The jobs of `job` swept: one per value, named by it, its outputs'
+    /// `{index}` (zero-padded to the count's width) and `{value}`
+    /// replaced, which every output path must use where there is more
+    /// than one value.
+    fn expand(&self, job: &Job) -> Result<Vec<Job>, String> {
+        let spec = &job.spec;
+        let paths = || {
+            std::iter::once(&spec.output)
+                .chain(&spec.png)
+                .chain(&spec.stats)
+                .chain(&spec.contact_sheet)
+        };
+        if self.values.len() > 1 {
+            if let Some(same) = paths().find(|path| {
+                let text = path.to_string_lossy();
+                !text.contains("{index}") && !text.contains("{value}")
+            }) {
+                return Err(format!(
+                    "{} values of {} would all write {}: put {{index}} or {{value}} in its name",
+                    self.values.len(),
+                    self.key,
+                    same.display()
+                ));
+            }
+        }
+        let width = (self.values.len() - 1).to_string().len();
+        Ok(self
+            .values
+            .iter()
+            .enumerate()
+            .map(|(index, value)| {
+                let (index, text) = (format!("{index:0width$}"), path_text(value));
+                let fill = |path: &std::path::Path| {
+                    std::path::PathBuf::from(
+                        path.to_string_lossy()
+                            .replace("{index}", &index)
+                            .replace("{value}", &text),
+                    )
+                };
+                let mut spec = RenderArgs {
+                    output: fill(&spec.output),
+                    png: spec.png.as_deref().map(fill),
+                    stats: spec.stats.as_deref().map(fill),
+                    contact_sheet: spec.contact_sheet.as_deref().map(fill),
+                    ..spec.clone()
+                };
+                spec.set.push(format!("{}={value}", self.key));
+                Job {
+                    name: format!("{} [{}={text}]", job.name, self.key),
+                    spec,
+                    keys: job.keys.clone(),
+                    ..*job
+                }
+            })
+            .collect())
+    }
+}
+
+/// A swept value as it goes into a file name: a string as it is, an array's
+/// items joined by `_`, anything else as TOML writes it.
+fn path_text(value: &toml::Value) -> String {
+    match value {
+        toml::Value::String(text) => text.clone(),
+        toml::Value::Array(items) => items.iter().map(path_text).collect::<Vec<_>>().join("_"),
+        other => other.to_string(),
+    }
 }
 
 /// The job's `keys` over the `defaults`, each named with `_` for `-`.
@@ -232,20 +399,24 @@ fn load(path: &Path) -> anyhow::Result<Vec<Job>> {
     let Some(DeValue::Array(jobs)) = root.get("job").map(Spanned::get_ref) else {
         bail!("{}: no [[job]] tables", path.display());
     };
-    jobs.iter()
-        .enumerate()
-        .map(|(index, table)| job_from(path, &text, index, &defaults, table))
-        .collect()
+    let mut expanded = Vec::new();
+    for (index, table) in jobs.iter().enumerate() {
+        let sweep = manifest.job[index]
+            .get("sweep")
+            .or_else(|| manifest.defaults.get("sweep"));
+        expanded.extend(job_from(path, &text, index, &defaults, table, sweep)?);
+    }
+    Ok(expanded)
 }
 
 /// `err` prefixed with the manifest's file and the line of the key of the
 /// field it names, else of the job's table.
-fn place(path: &Path, job: &Job, index: usize, err: &PlanError) -> String {
+fn place(path: &Path, job: &Job, err: &PlanError) -> String {
     format!(
         "{}:{}: job {} ({}): {err}",
         path.display(),
         job.line_of(err.field()),
-        index + 1,
+        job.number,
         job.name
     )
 }
@@ -385,11 +556,11 @@ pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<()> {
     if let Some(path) = report_file {
         vkmarch::output::check_output_path(path).context("--report")?;
     }
+    let jobs = generic_for_sweeps(jobs);
     let mut sessions = Sessions::new(cli);
     let reports: Vec<JobReport> = jobs
         .iter()
-        .enumerate()
-        .map(|(index, job)| run_job(cli, &args.manifest, &mut sessions, index, job))
+        .map(|job| run_job(cli, &args.manifest, &mut sessions, job))
         .collect::<anyhow::Result<_>>()?;
     let sessions = sessions.finish();
     let report = Report::new(&args.manifest, reports, sessions, started);
@@ -404,13 +575,34 @@ pub fn run(cli: &Cli, args: &BatchArgs) -> anyhow::Result<()> {
     report.verdict()
 }
 
+/// `jobs` with the generic kernel for every job whose scene file another
+/// job renders too, unless it says `specialize`: those jobs are a sweep of
+/// the scene's values, which the generic kernel reads from the parameter
+/// block, so the sweep compiles one kernel where a specialised one per
+/// value would each pay naga, the driver and its first-dispatch compile
+/// (BENCHMARKS.md, "Sweeps").
+fn generic_for_sweeps(mut jobs: Vec<Job>) -> Vec<Job> {
+    let file = |job: &Job| {
+        std::fs::canonicalize(&job.spec.scene).unwrap_or_else(|_| job.spec.scene.clone())
+    };
+    let mut renders: BTreeMap<std::path::PathBuf, usize> = BTreeMap::new();
+    for job in &jobs {
+        *renders.entry(file(job)).or_default() += 1;
+    }
+    for job in &mut jobs {
+        if job.spec.specialize.is_none() && renders[&file(job)] > 1 {
+            job.spec.specialize = Some("never".into());
+        }
+    }
+    jobs
+}
+
 /// Plans and renders one job, in the batch's session; a failure is
 /// printed and kept in the job's report, and the batch goes on.
 fn run_job(
     cli: &Cli,
     manifest: &Path,
     sessions: &mut Sessions<'_>,
-    index: usize,
     job: &Job,
 ) -> anyhow::Result<JobReport> {
     let started = Instant::now();
@@ -422,11 +614,11 @@ fn run_job(
     }
     match plan_render(&job.spec, |name| std::env::var(name).ok()) {
         Ok(plan) => {
-            let title = format!("job {} ({})", index + 1, job.name);
+            let title = format!("job {} ({})", job.number, job.name);
             render_job(cli, sessions, &title, &plan, started, &mut report)?;
         }
         Err(err) => {
-            report.fail(place(manifest, job, index, &err));
+            report.fail(place(manifest, job, &err));
             report.wall_s = started.elapsed().as_secs_f64();
         }
     }

@@ -88,6 +88,11 @@ pub struct WatchArgs {
     /// Seconds one tile may run on the GPU before that render fails.
     #[arg(long, default_value_t = spec::DEFAULT_TIMEOUT, value_name = "SECONDS")]
     pub timeout: f64,
+    /// Bake the scene's values into the kernel: never (the default here:
+    /// values stay in the parameter block, so an edit that changes only
+    /// values compiles nothing), auto or always, as `render --specialize`.
+    #[arg(long, value_name = "WHEN", default_value = "never")]
+    pub specialize: String,
     /// Trace with this WGSL kernel, as `render --kernel`; it is watched too.
     #[arg(long, value_name = "KERNEL.wgsl")]
     pub kernel: Option<PathBuf>,
@@ -128,7 +133,7 @@ impl WatchArgs {
             tracer: self.tracer.clone(),
             over_relaxation: None,
             pixel_cone: None,
-            specialize: None,
+            specialize: Some(self.specialize.clone()),
             transparent_background: false,
             set: self.set.clone(),
             miss_depth: None,

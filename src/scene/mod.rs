@@ -12,7 +12,7 @@ mod locate;
 pub mod node;
 pub mod overrides;
 mod projection;
-mod suggest;
+pub mod suggest;
 
 use std::fmt;
 use std::path::{Path, PathBuf};

@@ -5,7 +5,7 @@
 
 use serde::Serialize;
 
-use crate::film::{Frame, Termination};
+use crate::film::{Aov, Frame, Termination};
 use crate::scene::Scene;
 
 /// A gradient this far above 1 counts as the field overstating distances.
@@ -15,6 +15,25 @@ pub const OVERSTATED_GRADIENT: f32 = 1.05;
 /// pixels (of the hits, for the gradient), so one stray pixel in a
 /// 480x360 frame (1 in 172,800) says nothing, while 173 would.
 pub const NOTICEABLE: f64 = 0.001;
+
+/// The AOVs the diagnostics read. Every render traces them, asked for or
+/// not (the first four are the plane every kernel writes; the rest one
+/// more plane), so the lint speaks whatever a file holds; only those asked
+/// for reach a file.
+pub const LINT_AOVS: [Aov; 8] = [
+    Aov::Steps,
+    Aov::T,
+    Aov::Residual,
+    Aov::Termination,
+    Aov::Grad,
+    Aov::Overshoot,
+    Aov::Eps,
+    Aov::Cost,
+];
+
+/// A ray out of steps whose last distance is more than this many times the
+/// hit threshold was not closing in on a surface.
+pub const FAR_FROM_A_SURFACE: f32 = 10.0;
 
 /// The march settings the advice refers to, from a scene or read back from
 /// a file's header.
@@ -53,6 +72,11 @@ pub struct DiagnosticsTally {
     pixels: u64,
     hits: u64,
     out_of_steps: u64,
+    /// Rays out of steps far from any surface, and their `t` range.
+    far_out_of_steps: u64,
+    far_t: Option<(f32, f32)>,
+    has_residual: bool,
+    farthest_hit: Option<f32>,
     near_misses: u64,
     overstated: u64,
     worst: f32,
@@ -71,6 +95,10 @@ impl DiagnosticsTally {
             pixels: 0,
             hits: 0,
             out_of_steps: 0,
+            far_out_of_steps: 0,
+            far_t: None,
+            has_residual: false,
+            farthest_hit: None,
             near_misses: 0,
             overstated: 0,
             worst: 0.0,
@@ -88,14 +116,25 @@ impl DiagnosticsTally {
         let residual = frame.channel("residual.Y");
         let gradient = frame.channel("grad.Y");
         let t = frame.channel("t.Y");
+        let eps = frame.channel("eps.Y");
         self.has_gradient |= gradient.is_some();
         self.has_termination |= termination.is_some();
+        self.has_residual |= residual.is_some() && termination.is_some();
         self.pixels += frame.pixel_count() as u64;
         let code = |i: usize| termination.and_then(|t| Termination::from_code(t[i]));
+        let widen = |range: Option<(f32, f32)>, v: f32| match range {
+            _ if !v.is_finite() => range,
+            Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
+            None => Some((v, v)),
+        };
         for i in 0..frame.pixel_count() {
             match code(i) {
                 Some(Termination::Hit) => {
                     self.hits += 1;
+                    if let Some(t) = t {
+                        self.farthest_hit =
+                            widen(self.farthest_hit.map(|f| (f, f)), t[i]).map(|(_, hi)| hi);
+                    }
                     if let Some(g) = gradient {
                         self.worst = self.worst.max(g[i]);
                         if g[i] > OVERSTATED_GRADIENT {
@@ -103,7 +142,18 @@ impl DiagnosticsTally {
                         }
                     }
                 }
-                Some(Termination::OutOfSteps) => self.out_of_steps += 1,
+                Some(Termination::OutOfSteps) => {
+                    self.out_of_steps += 1;
+                    // Far from any surface: the last distance well above
+                    // the hit threshold in force there.
+                    let threshold = eps.map_or(self.render.hit_epsilon, |e| e[i]);
+                    if residual.is_some_and(|r| r[i] > FAR_FROM_A_SURFACE * threshold) {
+                        self.far_out_of_steps += 1;
+                        if let Some(t) = t {
+                            self.far_t = widen(self.far_t, t[i]);
+                        }
+                    }
+                }
                 // Only rays that passed max_distance: the enhanced tracer's
                 // misses also end where they leave the scene's bound.
                 Some(Termination::Miss)
@@ -145,10 +195,14 @@ impl DiagnosticsTally {
 
     /// The summary of everything counted, with its advice.
     pub fn finish(self) -> Diagnostics {
+        let share = |n: u64| n as f64 / self.pixels.max(1) as f64;
         let mut diagnostics = Diagnostics {
             pixels: self.pixels,
             hits: self.hits,
-            out_of_steps_fraction: self.out_of_steps as f64 / self.pixels.max(1) as f64,
+            out_of_steps_fraction: share(self.out_of_steps),
+            far_out_of_steps_fraction: self.has_residual.then(|| share(self.far_out_of_steps)),
+            far_out_of_steps_t: self.far_t.map(|(lo, hi)| [lo, hi]),
+            farthest_hit_t: self.farthest_hit,
             overstated_fraction: self
                 .has_gradient
                 .then(|| self.overstated as f64 / self.hits.max(1) as f64),
@@ -176,6 +230,16 @@ pub struct Diagnostics {
     pub hits: u64,
     /// Share of pixels whose primary ray used its whole step budget.
     pub out_of_steps_fraction: f64,
+    /// Of those, the share of pixels whose ray ran out of steps far from
+    /// any surface (its last distance over [`FAR_FROM_A_SURFACE`] times the
+    /// hit threshold): marching through empty space, as rays that graze a
+    /// floor toward the horizon do; absent without the `residual` and
+    /// `termination` AOVs.
+    pub far_out_of_steps_fraction: Option<f64>,
+    /// The least and greatest `t` those rays had reached.
+    pub far_out_of_steps_t: Option<[f32; 2]>,
+    /// The greatest `t` of any hit.
+    pub farthest_hit_t: Option<f32>,
     /// Share of hits whose gradient is above [`OVERSTATED_GRADIENT`];
     /// absent without the `grad` AOV.
     pub overstated_fraction: Option<f64>,
@@ -200,6 +264,15 @@ fn percent(share: f64) -> String {
     format!("{:.2}%", share * 100.0)
 }
 
+/// A distance to three significant digits, as advice quotes it.
+fn short(v: f32) -> String {
+    if !v.is_finite() || v == 0.0 {
+        return v.to_string();
+    }
+    let digits = (2 - v.abs().log10().floor() as i32).max(0) as usize;
+    format!("{v:.digits$}")
+}
+
 impl Diagnostics {
     /// Summarises `frame`, rendered from `scene`; uses the diagnostics AOVs
     /// where the frame has them.
@@ -216,12 +289,39 @@ impl Diagnostics {
 
     fn advise(&self, render: &MarchSettings) -> Vec<String> {
         let mut advice = Vec::new();
-        if self.out_of_steps_fraction > NOTICEABLE {
+        let far = self.far_out_of_steps_fraction.unwrap_or(0.0);
+        let near = self.out_of_steps_fraction - far;
+        if near > NOTICEABLE {
+            let which = if self.far_out_of_steps_fraction.is_some() {
+                " close to a surface"
+            } else {
+                ""
+            };
             advice.push(format!(
-                "{} of pixels ran out of steps: raise render.max_steps (now {}) or render.hit_epsilon (now {})",
-                percent(self.out_of_steps_fraction),
+                "{} of pixels ran out of steps{which}: raise render.max_steps (now {}) or render.hit_epsilon (now {})",
+                percent(near),
                 render.max_steps,
                 render.hit_epsilon
+            ));
+        }
+        if far > NOTICEABLE {
+            let farthest = self.farthest_hit_t.map_or_else(String::new, |t| {
+                format!(" toward the farthest hit, t = {}", short(t))
+            });
+            let reached = self
+                .far_out_of_steps_t
+                .map_or_else(String::new, |[lo, hi]| {
+                    format!(
+                        " (these rays had reached t = {} .. {})",
+                        short(lo),
+                        short(hi)
+                    )
+                });
+            advice.push(format!(
+                "{} of pixels ran out of steps far from any surface, their steps shrinking slowly as rays grazing a floor toward the horizon do: lower render.max_distance (now {}){farthest}{reached}, or raise render.max_steps (now {})",
+                percent(far),
+                render.max_distance,
+                render.max_steps
             ));
         }
         if let (Some(share), Some(worst)) = (self.overstated_fraction, self.worst_gradient) {
@@ -354,8 +454,10 @@ mod tests {
         assert_eq!(d.worst_gradient, Some(2.0));
         assert_eq!(d.out_of_steps_fraction, 0.25);
         let advice = d.advice.join("\n");
+        // Its last distance (1) is far above the threshold (0.001); the
+        // frame has no t to say how far it went.
         assert!(
-            advice.contains("25.00% of pixels ran out of steps: raise render.max_steps (now 256)"),
+            advice.contains("25.00% of pixels ran out of steps far from any surface, their steps shrinking slowly as rays grazing a floor toward the horizon do: lower render.max_distance (now 1000), or raise render.max_steps (now 256)"),
             "{advice}"
         );
         assert!(
@@ -369,6 +471,38 @@ mod tests {
         // A tracer that already divides by 2 needs no lipschitz advice.
         let d = Diagnostics::of(&f, &scene("lipschitz = 2.0"));
         assert!(!d.advice.join("\n").contains("lipschitz"), "{:?}", d.advice);
+    }
+
+    /// Rays out of steps close to a surface want more steps; those far
+    /// from any (their last distance over ten thresholds) want a nearer
+    /// max_distance, and the advice says how far the hits and they went.
+    #[test]
+    fn rays_out_of_steps_far_from_a_surface_are_told_apart() {
+        let aovs = AovSet::new([Aov::Termination, Aov::Residual, Aov::T]);
+        let mut f = Frame::zeroed(1000, 1, &aovs);
+        let mut set = |aov: Aov, value: &dyn Fn(usize) -> f32| {
+            f.layer_mut(aov).unwrap().channels[0] = (0..1000).map(value).collect();
+        };
+        // 0..10 near a surface, 10..30 far from any, the rest hits.
+        set(Aov::Termination, &|i| if i < 30 { 2.0 } else { 1.0 });
+        set(Aov::Residual, &|i| match i {
+            i if i < 10 => 0.005,
+            i if i < 30 => 0.5,
+            _ => 0.0,
+        });
+        set(Aov::T, &|i| if i < 30 { 40.0 + i as f32 } else { 12.5 });
+        let d = Diagnostics::of(&f, &scene(""));
+        assert_eq!(d.out_of_steps_fraction, 0.03);
+        assert_eq!(d.far_out_of_steps_fraction, Some(0.02));
+        assert_eq!(d.far_out_of_steps_t, Some([50.0, 69.0]));
+        assert_eq!(d.farthest_hit_t, Some(12.5));
+        assert_eq!(
+            d.advice,
+            [
+                "1.00% of pixels ran out of steps close to a surface: raise render.max_steps (now 256) or render.hit_epsilon (now 0.001)",
+                "2.00% of pixels ran out of steps far from any surface, their steps shrinking slowly as rays grazing a floor toward the horizon do: lower render.max_distance (now 1000) toward the farthest hit, t = 12.5 (these rays had reached t = 50.0 .. 69.0), or raise render.max_steps (now 256)",
+            ]
+        );
     }
 
     /// A frame of 480x360 pixels (172,800), `bad` of them showing every

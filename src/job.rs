@@ -116,6 +116,7 @@ impl RenderRequest {
         output::ViewSettings {
             heatmap_range: self.heatmap_range,
             miss_depth: self.scene.file.render.miss_depth,
+            objects: self.scene.compiled.objects.clone(),
         }
     }
 
@@ -237,10 +238,25 @@ impl RenderRequest {
         }
     }
 
+    /// The AOVs traced for it: its own and those the diagnostics read
+    /// ([`crate::diagnostics::LINT_AOVS`]), which reach the lint and the
+    /// views' masks but no file, so every render gets the lint whatever AOVs
+    /// it writes. With a user's kernel, only the first plane's (which every
+    /// kernel writes) are added.
+    pub fn traced_aovs(&self, user_kernel: bool) -> AovSet {
+        let lint = crate::diagnostics::LINT_AOVS
+            .into_iter()
+            .filter(|aov| !user_kernel || aov.spec().group == 0);
+        AovSet::new(self.aovs.iter().chain(lint))
+    }
+
     /// An empty frame of `region` with every AOV, for the outputs that
-    /// need the whole frame.
+    /// need the whole frame, and the termination codes (traced whether
+    /// asked for or not), which the views mask misses and rays out of
+    /// steps by.
     fn whole_frame(&self, region: Tile) -> Frame {
-        let mut frame = Frame::zeroed(region.width, region.height, &self.aovs);
+        let aovs = AovSet::new(self.aovs.iter().chain([Aov::Termination]));
+        let mut frame = Frame::zeroed(region.width, region.height, &aovs);
         frame.origin = (region.x, region.y);
         frame.display = (self.scene.width(), self.scene.height());
         frame
@@ -690,7 +706,7 @@ impl Session {
             }
             let traced = self.renderer.render_strips(
                 &request.scene,
-                &request.aovs,
+                &request.traced_aovs(self.renderer.has_user_kernel()),
                 region,
                 on_tile,
                 |band| {
@@ -842,7 +858,7 @@ fn encode_whole_frame_outputs(
     }
     if let Some(path) = &request.contact_sheet {
         let settings = &request.scene.file.output;
-        let sheet = output::encode_contact_sheet(frame, settings, &views)?;
+        let sheet = output::encode_contact_sheet(frame, &request.aovs, settings, &views)?;
         staged.push(StagedFile::write(path, &sheet)?);
     }
     Ok(staged)

@@ -123,3 +123,88 @@ fn cost_counts_shadow_and_occlusion_evaluations() {
     assert!(single.iter().zip(four).all(|(a, b)| b >= &(a + 4.0)));
     common::assert_validation_clean(&session);
 }
+
+/// A floor seen by a look-at camera: the rays that graze it toward the
+/// horizon run out of steps far from any surface, and the advice names
+/// render.max_distance and the farthest hit, where raising max_steps was
+/// once all it said; taking the advice leaves no ray out of steps worth
+/// a line. The step view's automatic range comes from the rays that hit
+/// or missed, and the rays out of steps are drawn in one colour of their
+/// own, which the legend names.
+#[test]
+fn rays_grazing_a_floor_get_advice_that_names_max_distance() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let floor = |max_distance: f32| {
+        common::scene_from(&format!(
+            "version = 1\n[render]\nwidth = 160\nheight = 90\nmax_distance = {max_distance}\n\
+             [camera]\ntype = \"look-at\"\nposition = [0.0, 1.0, -5.0]\ntarget = [0.0, 0.5, 0.0]\n\
+             [shading]\nmodel = \"normals\"\n[object]\ntype = \"union\"\nchildren = [\n\
+             {{ type = \"plane\", normal = [0.0, 1.0, 0.0], offset = 0.0 }},\n\
+             {{ type = \"sphere\", radius = 1.0, center = [0.0, 1.0, 0.0] }},\n]\n"
+        ))
+    };
+    let aovs = vkmarch::film::AovSet::new(vkmarch::diagnostics::LINT_AOVS);
+    let far = session
+        .renderer
+        .render(&floor(1000.0), &aovs)
+        .unwrap()
+        .frame;
+    let summary = Diagnostics::of(&far, &floor(1000.0));
+    let grazing = summary.far_out_of_steps_fraction.unwrap();
+    assert!(grazing > 0.01, "{summary:?}");
+    let farthest = summary.farthest_hit_t.unwrap();
+    let advice = summary
+        .advice
+        .iter()
+        .find(|a| a.contains("far from any surface"))
+        .unwrap_or_else(|| panic!("{:?}", summary.advice));
+    assert!(
+        advice.contains("lower render.max_distance (now 1000) toward the farthest hit, t = "),
+        "{advice}"
+    );
+    let near = floor(farthest.ceil());
+    let frame = session.renderer.render(&near, &aovs).unwrap().frame;
+    let taken = Diagnostics::of(&frame, &near);
+    assert!(
+        taken.out_of_steps_fraction < vkmarch::diagnostics::NOTICEABLE,
+        "{taken:?}"
+    );
+    assert!(taken.advice.is_empty(), "{:?}", taken.advice);
+
+    // The step view over the frame with rays out of steps.
+    let picture =
+        vkmarch::output::views::picture(&far, vkmarch::film::Aov::Steps, &Default::default())
+            .unwrap();
+    let codes = channel(&far, "termination.Y");
+    let steps = channel(&far, "steps.Y");
+    for (i, code) in codes.iter().enumerate() {
+        let magenta = picture.pixels[i] == vkmarch::output::views::OUT_OF_STEPS;
+        assert_eq!(magenta, *code == 2.0, "pixel {i}");
+    }
+    let ended: Vec<f32> = steps
+        .iter()
+        .zip(codes)
+        .filter(|(_, c)| **c != 2.0)
+        .map(|(s, _)| *s)
+        .collect();
+    let (lo, hi) = vkmarch::output::views::step_limits(
+        steps,
+        Some(codes),
+        vkmarch::output::HeatmapRange::Auto,
+    );
+    assert!(
+        hi < 256.0 && hi <= ended.iter().copied().fold(0.0, f32::max),
+        "{lo}..{hi}"
+    );
+    assert!(
+        picture
+            .legend
+            .contains("1st-99th pct of rays that hit or missed")
+            && picture.legend.contains("out of steps"),
+        "{}",
+        picture.legend
+    );
+    common::assert_validation_clean(&session);
+}

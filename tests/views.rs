@@ -36,7 +36,7 @@ fn the_lit_step_map_spans_the_colour_map() {
 
     // The old rule, 0 .. max_steps (256): most pixels in the bottom tenth.
     let old = tenths(steps, (0.0, 256.0));
-    let auto = views::step_limits(steps, HeatmapRange::Auto);
+    let auto = views::step_limits(steps, frame.channel("termination.Y"), HeatmapRange::Auto);
     let new = tenths(steps, auto);
     let used = |bins: &[f64; 10]| bins.iter().filter(|b| **b >= 0.01).count();
     assert!(old[0] > 0.6, "{old:?}");
@@ -60,7 +60,8 @@ fn the_lit_step_map_spans_the_colour_map() {
     }
     for aov in STEP_VIEWS {
         let values = frame.layer(aov).unwrap().channels[0].clone();
-        let limits = views::step_limits(&values, HeatmapRange::Auto);
+        let limits =
+            views::step_limits(&values, frame.channel("termination.Y"), HeatmapRange::Auto);
         let legend = views::picture(&frame, aov, &settings).unwrap().legend;
         assert!(
             legend.contains(&format!("{} .. {} (auto", limits.0, limits.1)),

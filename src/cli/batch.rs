@@ -885,7 +885,7 @@ mod tests {
     fn planning_error(manifest: &str) -> String {
         let parsed = jobs(manifest).unwrap();
         let err = plan_render(&parsed[0].spec, |_| None).unwrap_err();
-        place(Path::new("m.toml"), &parsed[0], 0, &err)
+        place(Path::new("m.toml"), &parsed[0], &err)
     }
 
     #[test]
@@ -931,7 +931,6 @@ mod tests {
             place(
                 Path::new("m.toml"),
                 &parsed[0],
-                0,
                 &PlanError::invalid(Field::Tile, "x")
             ),
             "m.toml:3: job 1 (job 1): --tile: x"

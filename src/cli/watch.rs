@@ -488,7 +488,8 @@ fn render_png(
         }
     }
     let errors_before = session.instance.validation_errors();
-    let rendered = session.renderer.render(&request.scene, &request.aovs)?;
+    let traced = request.traced_aovs(session.renderer.has_user_kernel());
+    let rendered = session.renderer.render(&request.scene, &traced)?;
     let errors = session.instance.validation_errors() - errors_before;
     if errors > 0 {
         return Err(vkmarch::Error::Validation(errors).into());

@@ -68,7 +68,7 @@ impl Canvas {
 
     /// A colour key `width` wide at (x, y): a swatch and a word per entry,
     /// as far as they fit; `legend_height(scale)` rows in all.
-    pub fn key(&mut self, x: u32, y: u32, width: u32, entries: &[([u8; 3], &str)], scale: u32) {
+    pub fn key(&mut self, x: u32, y: u32, width: u32, entries: &[([u8; 3], String)], scale: u32) {
         let width_at = |s: u32| {
             entries
                 .iter()
@@ -93,6 +93,33 @@ impl Canvas {
             }
             self.text_scaled(at + 10 * s, y + 2 * s, word, s);
             at += needed;
+        }
+    }
+
+    /// A colour key `width` wide at (x, y) at font `scale`, a swatch and a
+    /// word per entry, on as many lines of 12 * `scale` rows as it needs
+    /// (`key_lines` of them).
+    pub fn wrapped_key(
+        &mut self,
+        x: u32,
+        y: u32,
+        width: u32,
+        entries: &[([u8; 3], String)],
+        scale: u32,
+    ) {
+        let s = scale.max(1);
+        for (line, entries) in key_lines(width, entries, s).into_iter().enumerate() {
+            let y = y + line as u32 * 12 * s;
+            let mut at = x;
+            for (colour, word) in entries {
+                for dy in 2 * s..10 * s {
+                    for dx in 0..8 * s {
+                        self.put(at + dx, y + dy, *colour);
+                    }
+                }
+                self.text_scaled(at + 10 * s, y + 2 * s, word, s);
+                at += (10 + 8 * word.chars().count() as u32 + 8) * s;
+            }
         }
     }
 
@@ -123,4 +150,28 @@ impl Canvas {
         let fits = (width / (8 * scale.max(1))).max(1) as usize;
         self.text_scaled(x, y, &text.chars().take(fits).collect::<String>(), scale);
     }
+}
+
+/// `entries` broken into lines of a key `width` wide at font `scale`: as
+/// many entries to a line as fit, and always one.
+pub fn key_lines(
+    width: u32,
+    entries: &[([u8; 3], String)],
+    scale: u32,
+) -> Vec<&[([u8; 3], String)]> {
+    let s = scale.max(1);
+    let mut lines = Vec::new();
+    let (mut start, mut used) = (0, 0);
+    for (index, (_, word)) in entries.iter().enumerate() {
+        let needed = (10 + 8 * word.chars().count() as u32 + 8) * s;
+        if index > start && used + needed > width + 8 * s {
+            lines.push(&entries[start..index]);
+            (start, used) = (index, 0);
+        }
+        used += needed;
+    }
+    if start < entries.len() {
+        lines.push(&entries[start..]);
+    }
+    lines
 }

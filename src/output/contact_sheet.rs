@@ -8,7 +8,7 @@ use super::canvas::{font_scale, legend_height, Canvas};
 use super::png_file::{beauty_colours, encode_rgb8};
 use super::views::{self, Scale, ViewSettings};
 use super::OutputError;
-use crate::film::{Aov, Frame};
+use crate::film::{Aov, AovSet, Frame};
 use crate::scene::OutputSection;
 
 /// Widest a tile gets; larger frames are shown at every n-th pixel.
@@ -57,23 +57,30 @@ pub(super) fn sheet_font_scale(tile_w: u32, tile_h: u32, columns: u32) -> u32 {
     font_scale(columns * (tile_w + GAP)).max((tile_h * 2).div_ceil(100 * 8))
 }
 
-/// Every AOV of `frame` in a grid of labelled tiles, as PNG bytes.
+/// Each AOV of `aovs` in `frame` in a grid of labelled tiles, as PNG bytes.
 pub(crate) fn encode_contact_sheet(
     frame: &Frame,
+    aovs: &AovSet,
     output: &OutputSection,
     settings: &ViewSettings,
 ) -> Result<Vec<u8>, OutputError> {
-    let tiles: Vec<Tile> = frame
-        .layers
+    let tiles: Vec<Tile> = aovs
         .iter()
-        .filter_map(|layer| tile(frame, layer.aov, output, settings))
+        .filter_map(|aov| tile(frame, aov, output, settings))
         .collect();
     let stride = frame.width.div_ceil(TILE_WIDTH).max(1);
     let (tile_w, tile_h) = (frame.width.div_ceil(stride), frame.height.div_ceil(stride));
     let columns = COLUMNS.min(tiles.len() as u32).max(1);
     let rows = (tiles.len() as u32).div_ceil(columns).max(1);
     let s = sheet_font_scale(tile_w, tile_h, columns);
-    let (label, legend) = (label_height(s), legend_height(s));
+    // A bar with a key beside it (rays out of steps) takes a line more.
+    let keyed = tiles
+        .iter()
+        .any(|t| matches!(&t.scale, Some((Scale::BarAndKey(..), _))));
+    let (label, legend) = (
+        label_height(s),
+        legend_height(s) + if keyed { 12 * s } else { 0 },
+    );
     let cell_w = tile_w.max(8 * s * 20) + GAP;
     let cell_h = label + tile_h + legend + GAP;
     let mut canvas = Canvas::new(columns * cell_w + GAP, rows * cell_h + GAP);
@@ -92,10 +99,13 @@ pub(crate) fn encode_contact_sheet(
         }
         let under = y0 + label + tile_h;
         match &tile.scale {
-            Some((Scale::Bar(colour), words)) => {
-                canvas.legend_bar(x0, under, (tile_w, cell_w - GAP), words, *colour, s)
-            }
             Some((Scale::Key(key), _)) => canvas.key(x0, under, cell_w - GAP, key, s),
+            Some((scale, words)) => {
+                let colour = scale.bar().expect("a scale other than a key has a bar");
+                canvas.legend_bar(x0, under, (tile_w, cell_w - GAP), words, colour, s);
+                // A key beside the bar goes on the line under its words.
+                canvas.key(x0, under + legend_height(s), cell_w - GAP, scale.key(), s);
+            }
             None => {}
         }
     }
@@ -105,7 +115,6 @@ pub(crate) fn encode_contact_sheet(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::film::AovSet;
     use crate::output::colormap;
 
     #[test]
@@ -117,7 +126,9 @@ mod tests {
             heatmap_range: views::HeatmapRange::Fixed(0.0, 32.0),
             ..ViewSettings::default()
         };
-        let png = encode_contact_sheet(&frame, &OutputSection::default(), &settings).unwrap();
+        let aovs = AovSet::new([Aov::Steps, Aov::Depth]);
+        let png =
+            encode_contact_sheet(&frame, &aovs, &OutputSection::default(), &settings).unwrap();
         let sheet = image::load_from_memory(&png).unwrap().to_rgb8();
         let cell_w = 8 * 20 + GAP;
         assert_eq!(sheet.width(), 2 * cell_w + GAP);
@@ -149,8 +160,13 @@ mod tests {
     fn a_large_sheets_labels_are_bigger_than_the_8_pixel_font() {
         let aovs = AovSet::new([Aov::Steps, Aov::Depth, Aov::Normal, Aov::Termination]);
         let frame = Frame::zeroed(1280, 720, &aovs);
-        let png = encode_contact_sheet(&frame, &OutputSection::default(), &ViewSettings::default())
-            .unwrap();
+        let png = encode_contact_sheet(
+            &frame,
+            &aovs,
+            &OutputSection::default(),
+            &ViewSettings::default(),
+        )
+        .unwrap();
         let sheet = image::load_from_memory(&png).unwrap().to_rgb8();
         let s = sheet_font_scale(320, 180, 4);
         assert_eq!(s, 2);

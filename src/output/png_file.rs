@@ -218,27 +218,25 @@ pub(super) fn legend_canvas(picture: &Picture, view_width: u32) -> Canvas {
     let s = font_scale(width);
     let per_line = (width.saturating_sub(4 * s) / (8 * s)).max(1) as usize;
     let lines = wrap(&picture.legend, per_line);
-    let scale_rows = match picture.scale {
-        Some(Scale::Bar(_)) => 7 * s,
-        Some(Scale::Key(_)) => 12 * s,
-        None => 0,
-    };
-    let height = 2 * s + scale_rows + 10 * s * lines.len() as u32 + s;
+    let bar = picture.scale.as_ref().and_then(Scale::bar);
+    let key = picture.scale.as_ref().map_or(&[][..], Scale::key);
+    let key_width = width - 4 * s;
+    let key_rows = 12 * s * super::canvas::key_lines(key_width, key, s).len() as u32;
+    let bar_rows = if bar.is_some() { 7 * s } else { 0 };
+    let height = 2 * s + bar_rows + key_rows + 10 * s * lines.len() as u32 + s;
     let mut canvas = Canvas::new(width, height);
     let (x, mut y) = (2 * s, 2 * s);
-    match picture.scale {
-        Some(Scale::Bar(colour)) => {
-            for dx in 0..width - 4 * s {
-                let c = colour(dx as f32 / (width - 4 * s - 1).max(1) as f32);
-                for dy in 0..5 * s {
-                    canvas.put(x + dx, y + dy, c);
-                }
+    if let Some(colour) = bar {
+        for dx in 0..width - 4 * s {
+            let c = colour(dx as f32 / (width - 4 * s - 1).max(1) as f32);
+            for dy in 0..5 * s {
+                canvas.put(x + dx, y + dy, c);
             }
         }
-        Some(Scale::Key(entries)) => canvas.key(x, y - 2 * s, width - 4 * s, entries, s),
-        None => {}
+        y += bar_rows;
     }
-    y += scale_rows;
+    canvas.wrapped_key(x, y - 2 * s, key_width, key, s);
+    y += key_rows;
     for line in lines {
         canvas.text_scaled(x, y, &line, s);
         y += 10 * s;
@@ -354,9 +352,12 @@ mod tests {
                 views::TERMINATION_COLOURS[x as usize]
             );
         }
+        // The range is the rays' that ended (0 .. 16); the ray out of
+        // steps has its own colour.
         let steps = view(Aov::Steps);
         assert_eq!(steps.get_pixel(0, 0).0, colormap::turbo_rgb8(0.0));
-        assert_eq!(steps.get_pixel(2, 0).0, colormap::turbo_rgb8(1.0));
+        assert_eq!(steps.get_pixel(1, 0).0, colormap::turbo_rgb8(1.0));
+        assert_eq!(steps.get_pixel(2, 0).0, views::OUT_OF_STEPS);
     }
 
     #[test]

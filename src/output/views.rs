@@ -22,7 +22,10 @@ pub struct ViewSpec {
 /// Every AOV `--png-aov` draws, in `Aov::ALL` order: all but the beauty,
 /// which is `--png`.
 pub const PNG_VIEWS: [ViewSpec; 18] = [
-    view(Aov::Steps, "Turbo heatmap over --heatmap-range"),
+    view(
+        Aov::Steps,
+        "Turbo heatmap over --heatmap-range, out of steps magenta",
+    ),
     view(
         Aov::Depth,
         "grey by inverse depth, white near, misses dark blue",
@@ -39,13 +42,22 @@ pub const PNG_VIEWS: [ViewSpec; 18] = [
     view(Aov::Shadow, "grey, black 0 .. white 1"),
     view(Aov::Ao, "grey, black 0 .. white 1"),
     view(Aov::ShadowSteps, "Turbo heatmap over the frame's range"),
-    view(Aov::StepsMean, "Turbo heatmap over --heatmap-range"),
-    view(Aov::StepsMax, "Turbo heatmap over --heatmap-range"),
+    view(
+        Aov::StepsMean,
+        "Turbo heatmap over --heatmap-range, out of steps magenta",
+    ),
+    view(
+        Aov::StepsMax,
+        "Turbo heatmap over --heatmap-range, out of steps magenta",
+    ),
     view(Aov::Grad, "Turbo heatmap over the hits' range"),
     view(Aov::Overshoot, "Turbo heatmap over the frame's range"),
     view(Aov::Eps, "Turbo heatmap over the hits' range"),
     view(Aov::Cost, "Turbo heatmap over the frame's range"),
-    view(Aov::Cryptomatte, "rank 0's object id as a colour"),
+    view(
+        Aov::Cryptomatte,
+        "rank 0's object in its object-view colour",
+    ),
 ];
 
 const fn view(aov: Aov, picture: &'static str) -> ViewSpec {
@@ -139,22 +151,34 @@ impl FromStr for HeatmapRange {
 
 /// The step counts that the first and last colour of a step-count view
 /// (`STEP_VIEWS`) stand for: `range`'s, or with `Auto` the 1st and 99th
-/// percentile of every pixel's count (misses too: their steps are spent
-/// as well), widened to whole steps, at least one apart.
-pub fn step_limits(values: &[f32], range: HeatmapRange) -> (f32, f32) {
+/// percentile of the counts of the rays that ended by a hit or a miss
+/// (misses too: their steps are spent as well), widened to whole steps, at
+/// least one apart. Rays out of steps (termination 2, where `termination`
+/// is given) are left out: they all sit at the budget, and a floor's
+/// grazing rays would otherwise stretch the range over the whole budget.
+pub fn step_limits(values: &[f32], termination: Option<&[f32]>, range: HeatmapRange) -> (f32, f32) {
     match range {
         HeatmapRange::Fixed(a, b) => (a, b),
-        HeatmapRange::Auto => whole_range(robust_range(values.to_vec()).unwrap_or((0.0, 1.0))),
+        HeatmapRange::Auto => {
+            let ended = match termination {
+                Some(codes) => masked(values, &codes.iter().map(|c| *c != 2.0).collect::<Vec<_>>()),
+                None => values.to_vec(),
+            };
+            whole_range(robust_range(ended).unwrap_or((0.0, 1.0)))
+        }
     }
 }
 
 /// What the views need besides the frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ViewSettings {
     /// The range of the step-count heatmaps.
     pub heatmap_range: HeatmapRange,
     /// Depth at or beyond which a pixel is a miss (`render.miss_depth`).
     pub miss_depth: f32,
+    /// The scene's object names by id, for the object and Cryptomatte
+    /// views' keys; empty, the keys give ids.
+    pub objects: Vec<String>,
 }
 
 impl Default for ViewSettings {
@@ -162,18 +186,39 @@ impl Default for ViewSettings {
         Self {
             heatmap_range: HeatmapRange::Auto,
             miss_depth: 1e10,
+            objects: Vec::new(),
         }
     }
 }
 
 /// How a legend shows its mapping: a bar from the colour at 0 to that at 1,
-/// or a key of colours and words.
-#[derive(Debug, Clone, Copy)]
+/// a key of colours and words, or both.
+#[derive(Debug, Clone)]
 pub enum Scale {
     /// A colour ramp: value 0..1 to sRGB bytes.
     Bar(fn(f32) -> [u8; 3]),
+    /// A ramp, then colours outside it, each with what it means.
+    BarAndKey(fn(f32) -> [u8; 3], Vec<([u8; 3], String)>),
     /// Discrete colours, each with what it means.
-    Key(&'static [([u8; 3], &'static str)]),
+    Key(Vec<([u8; 3], String)>),
+}
+
+impl Scale {
+    /// Its key's entries (none for a bar alone).
+    pub fn key(&self) -> &[([u8; 3], String)] {
+        match self {
+            Self::Bar(_) => &[],
+            Self::BarAndKey(_, key) | Self::Key(key) => key,
+        }
+    }
+
+    /// Its ramp, if it has one.
+    pub fn bar(&self) -> Option<fn(f32) -> [u8; 3]> {
+        match self {
+            Self::Bar(bar) | Self::BarAndKey(bar, _) => Some(*bar),
+            Self::Key(_) => None,
+        }
+    }
 }
 
 /// A view's pixels and its legend.
@@ -198,6 +243,32 @@ const TERMINATION_KEY: [([u8; 3], &str); 3] = [
     (TERMINATION_COLOURS[1], "hit"),
     (TERMINATION_COLOURS[2], "out of steps"),
 ];
+
+/// The step views' colour for rays out of steps: magenta, which the Turbo
+/// map never reaches, so they stand apart from the counts of every ray
+/// that ended.
+pub const OUT_OF_STEPS: [u8; 3] = [255, 0, 255];
+
+fn key_of(entries: &[([u8; 3], &str)]) -> Vec<([u8; 3], String)> {
+    entries.iter().map(|(c, w)| (*c, (*w).to_owned())).collect()
+}
+
+/// The words of a range `lo .. hi` of `values`, or `= v` for a constant one
+/// (all of `values` one number), so that a flat AOV does not read as a
+/// range invented to draw it.
+fn range_words(lo: f32, hi: f32, constant: Option<f32>) -> String {
+    match constant {
+        Some(v) => format!("= {}", num(v)),
+        None => format!("{} .. {}", num(lo), num(hi)),
+    }
+}
+
+/// The one finite value of `values`, if they hold exactly one.
+fn constant(values: &[f32]) -> Option<f32> {
+    let mut finite = values.iter().filter(|v| v.is_finite());
+    let first = *finite.next()?;
+    finite.all(|v| *v == first).then_some(first)
+}
 
 /// Depth's miss colour: the termination view's.
 pub(crate) const DEPTH_MISS: [u8; 3] = TERMINATION_COLOURS[0];
@@ -309,6 +380,26 @@ fn object_colour(id: f32) -> [u8; 3] {
     hsv(hue, 0.75, value)
 }
 
+/// The key of the object and Cryptomatte views: each object's colour and
+/// name (its id where the names are unknown), for the ids in `ids`.
+fn object_key(ids: impl IntoIterator<Item = f32>, objects: &[String]) -> Vec<([u8; 3], String)> {
+    let mut seen: Vec<u32> = ids
+        .into_iter()
+        .filter(|id| id.is_finite() && *id >= 0.0)
+        .map(|id| id as u32)
+        .collect();
+    seen.sort_unstable();
+    seen.dedup();
+    seen.into_iter()
+        .map(|id| {
+            let name = objects
+                .get(id as usize)
+                .map_or_else(|| format!("id {id}"), |name| format!("{id} {name}"));
+            (object_colour(id as f32), name)
+        })
+        .collect()
+}
+
 /// HSV (each in [0, 1]) to 8-bit RGB.
 fn hsv(hue: f64, saturation: f64, value: f64) -> [u8; 3] {
     let h = hue.fract() * 6.0;
@@ -354,42 +445,73 @@ pub fn picture(frame: &Frame, aov: Aov, settings: &ViewSettings) -> Option<Pictu
                 .collect(),
             legend: "termination".into(),
             range: String::new(),
-            scale: Some(Scale::Key(&TERMINATION_KEY)),
+            scale: Some(Scale::Key(key_of(&TERMINATION_KEY))),
         },
         Aov::Steps | Aov::StepsMean | Aov::StepsMax => {
-            let (lo, hi) = step_limits(&channels[0], settings.heatmap_range);
-            let how = match settings.heatmap_range {
-                HeatmapRange::Fixed(..) => "--heatmap-range",
-                HeatmapRange::Auto => "auto: 1st-99th pct",
+            let termination = frame.channel("termination.Y");
+            let (lo, hi) = step_limits(&channels[0], termination, settings.heatmap_range);
+            let how = match (settings.heatmap_range, termination) {
+                (HeatmapRange::Fixed(..), _) => "--heatmap-range",
+                (HeatmapRange::Auto, Some(_)) => "auto: 1st-99th pct of rays that hit or missed",
+                (HeatmapRange::Auto, None) => "auto: 1st-99th pct",
+            };
+            let mut pixels = heatmap(&channels[0], &every, lo, hi);
+            let out_of_steps = termination.map_or(0, |codes| {
+                let mut count = 0;
+                for (pixel, code) in pixels.iter_mut().zip(codes) {
+                    if *code == 2.0 {
+                        *pixel = OUT_OF_STEPS;
+                        count += 1;
+                    }
+                }
+                count
+            });
+            let ended = match termination {
+                Some(codes) => masked(
+                    &channels[0],
+                    &codes.iter().map(|c| *c != 2.0).collect::<Vec<_>>(),
+                ),
+                None => channels[0].clone(),
+            };
+            let words = match settings.heatmap_range {
+                HeatmapRange::Auto => range_words(lo, hi, constant(&ended)),
+                HeatmapRange::Fixed(..) => range_words(lo, hi, None),
+            };
+            let (legend, scale) = if termination.is_some() {
+                (
+                    format!("{name} {words} ({how}); out of steps ({out_of_steps} px) magenta"),
+                    Scale::BarAndKey(turbo_bar, vec![(OUT_OF_STEPS, "out of steps".into())]),
+                )
+            } else {
+                (format!("{name} {words} ({how})"), Scale::Bar(turbo_bar))
             };
             Picture {
-                pixels: heatmap(&channels[0], &every, lo, hi),
-                legend: format!("{name} {} .. {} ({how})", num(lo), num(hi)),
-                range: format!("{} .. {}", num(lo), num(hi)),
-                scale: Some(Scale::Bar(turbo_bar)),
+                pixels,
+                legend,
+                range: words,
+                scale: Some(scale),
             }
         }
         Aov::Cost | Aov::ShadowSteps | Aov::Overshoot => {
             let (lo, hi) = whole_range(robust_range(channels[0].clone()).unwrap_or((0.0, 1.0)));
+            let words = range_words(lo, hi, constant(&channels[0]));
             Picture {
                 pixels: heatmap(&channels[0], &every, lo, hi),
-                legend: format!("{name} {} .. {} (1st-99th pct)", num(lo), num(hi)),
-                range: format!("{} .. {}", num(lo), num(hi)),
+                legend: format!("{name} {words} (1st-99th pct)"),
+                range: words,
                 scale: Some(Scale::Bar(turbo_bar)),
             }
         }
         Aov::T | Aov::Residual | Aov::Grad | Aov::Eps => {
             let (draw, hits) = (drawn_mask(frame), hit_mask(frame));
             let of_hits = masked(&channels[0], &hits);
+            let words = constant(&of_hits);
             let (lo, hi) = some_width(robust_range(of_hits).unwrap_or((0.0, 1.0)));
+            let words = range_words(lo, hi, words);
             Picture {
                 pixels: heatmap(&channels[0], &draw, lo, hi),
-                legend: format!(
-                    "{name} {} .. {} (1st-99th pct of hits; misses black)",
-                    num(lo),
-                    num(hi)
-                ),
-                range: format!("{} .. {}", num(lo), num(hi)),
+                legend: format!("{name} {words} (1st-99th pct of hits; misses black)"),
+                range: words,
                 scale: Some(Scale::Bar(turbo_bar)),
             }
         }
@@ -438,21 +560,48 @@ pub fn picture(frame: &Frame, aov: Aov, settings: &ViewSettings) -> Option<Pictu
             legend: "object: a colour per id (a hash of it, the same in every frame); misses black"
                 .into(),
             range: String::new(),
-            scale: None,
+            scale: Some(Scale::Key(object_key(
+                channels[0].iter().copied(),
+                &settings.objects,
+            ))),
         },
-        Aov::Cryptomatte => Picture {
-            // The id's own bits as a colour, as compositors preview mattes.
-            pixels: channels[0]
+        Aov::Cryptomatte => {
+            // Rank 0's id names an object: drawn in that object's colour
+            // of the object view; an id no object has, by its own bits.
+            let by_hash: std::collections::HashMap<u32, usize> = settings
+                .objects
                 .iter()
-                .map(|id| {
-                    let bits = id.to_bits();
-                    [(bits >> 16) as u8, (bits >> 8) as u8, bits as u8]
-                })
-                .collect(),
-            legend: "cryptomatte rank 0: the id's bits as RGB".into(),
-            range: String::new(),
-            scale: None,
-        },
+                .enumerate()
+                .map(|(index, name)| (crate::cryptomatte::name_hash(name), index))
+                .collect();
+            let index = |id: &f32| by_hash.get(&id.to_bits()).copied();
+            Picture {
+                pixels: channels[0]
+                    .iter()
+                    .zip(&channels[1])
+                    .map(|(id, coverage)| match index(id) {
+                        _ if *coverage == 0.0 => [0, 0, 0],
+                        Some(object) => object_colour(object as f32),
+                        None => {
+                            let bits = id.to_bits();
+                            [(bits >> 16) as u8, (bits >> 8) as u8, bits as u8]
+                        }
+                    })
+                    .collect(),
+                legend:
+                    "cryptomatte rank 0: each object in its object-view colour; no coverage black"
+                        .into(),
+                range: String::new(),
+                scale: Some(Scale::Key(object_key(
+                    channels[0]
+                        .iter()
+                        .zip(&channels[1])
+                        .filter(|(_, coverage)| **coverage > 0.0)
+                        .filter_map(|(id, _)| index(id).map(|i| i as f32)),
+                    &settings.objects,
+                ))),
+            }
+        }
     };
     Some(picture)
 }
@@ -613,7 +762,7 @@ mod tests {
             heatmap_range: HeatmapRange::Fixed(0.0, 198.0),
             ..ViewSettings::default()
         };
-        for settings in [ViewSettings::default(), fixed] {
+        for settings in [ViewSettings::default(), fixed.clone()] {
             let pictures: Vec<Picture> = STEP_VIEWS
                 .iter()
                 .map(|aov| picture(&frame, *aov, &settings).unwrap())

@@ -598,6 +598,11 @@ impl Renderer {
         Ok((key, Some((naga, creation))))
     }
 
+    /// Whether it traces with a user's kernel (`RenderOptions::kernel`).
+    pub fn has_user_kernel(&self) -> bool {
+        self.options.kernel.is_some()
+    }
+
     /// Traces later renders with `kernel` (see `RenderOptions::kernel`).
     pub fn set_kernel(&mut self, kernel: Option<UserKernel>) {
         self.options.kernel = kernel;

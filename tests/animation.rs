@@ -379,6 +379,40 @@ fn a_value_invalid_at_some_time_names_the_animation() {
     assert!(err.to_string().contains("at t = 0 s, camera.fov"), "{err}");
 }
 
+/// A value no entry animates, bad in the file as written (or by an
+/// override), is the file's error alone: no animation is named for it,
+/// where every entry once was; a value made bad through another key names
+/// the entries of that key's section only.
+#[test]
+fn an_error_names_only_the_animations_that_touch_its_key() {
+    let entries = "[[animate]]\npath = \"object.children.0.radius\"\nkeys = [[0.0, 1.0], [2.0, 1.5]]\n[[animate]]\npath = \"lights.0.position\"\nkeys = [[0.0, [2.0, 2.0, -2.0]], [1.0, [-2.0, 2.0, -2.0]]]\n";
+    let scene = animated(entries).unwrap();
+    let fov: vkmarch::scene::overrides::Override = "camera.fov=500".parse().unwrap();
+    let err = scene.with_overrides(&[fov]).unwrap_err();
+    let shown = err.to_string();
+    assert_eq!(
+        shown,
+        "--set camera.fov=500: camera.fov: must be between 0 and 180 degrees (exclusive), got 500"
+    );
+    assert!(!shown.contains("animate"), "{shown}");
+    // Two camera entries and one on the object: a camera that reaches its
+    // target names the camera's entries, not the object's.
+    let err = animated(
+        "[[animate]]\npath = \"camera.position\"\nkeys = [[0.0, [0.0, 0.0, -5.0]], [1.0, [0.0, 0.0, 0.0]]]\n\
+         [[animate]]\npath = \"camera.fov\"\nkeys = [[0.0, 40.0], [1.0, 50.0]]\n\
+         [[animate]]\npath = \"object.children.0.radius\"\nkeys = [[0.0, 1.0], [1.0, 1.2]]\n",
+    )
+    .unwrap()
+    .at_time(1.0)
+    .unwrap_err();
+    let shown = err.to_string();
+    assert!(
+        shown.contains("(animated by animate.0, animate.1): must differ"),
+        "{shown}"
+    );
+    assert!(!shown.contains("animate.2"), "{shown}");
+}
+
 #[test]
 fn the_same_path_twice_is_rejected() {
     let entries = "[[animate]]\npath = \"camera.fov\"\nkeys = [[0.0, 40.0]]\n[[animate]]\npath = \"camera.fov\"\nkeys = [[0.0, 50.0]]\n";

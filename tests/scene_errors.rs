@@ -137,6 +137,17 @@ fn missing_and_invalid_wgsl_files() {
             .unwrap_err();
     assert!(err.source_name.ends_with("wrong_type.wgsl"), "{err}");
     assert_eq!(err.line, Some(4), "{err}");
+    // A validation error: at the expression, in WGSL's words, with no
+    // arena handles (`Expression [227] is invalid`).
+    let err =
+        parse("[object]\ntype = \"wgsl\"\nfile = \"mixed_vectors.wgsl\"\nfunction = \"mixed_sdf\"")
+            .unwrap_err();
+    assert!(err.source_name.ends_with("mixed_vectors.wgsl"), "{err}");
+    assert_eq!((err.line, err.column), (Some(3), Some(13)), "{err}");
+    assert_eq!(
+        err.message,
+        "in fn mixed_sdf: `p.xy + p`: Operation Add can't work with vec2<f32> and vec3<f32>"
+    );
     expect_error(
         "[object]\ntype = \"wgsl\"\nfile = \"blob.wgsl\"\nfunction = \"missing\"",
         Some("object.function"),

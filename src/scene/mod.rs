@@ -1436,9 +1436,21 @@ impl Scene {
             };
             let mut culprits = animate::responsible(&file.animate, &key);
             if culprits.is_empty() {
+                // No entry animates the key: if the file's own values fail
+                // the same way (a bad value, an override's), the animation
+                // has nothing to do with it.
+                let still = Self::compile_file(file.clone(), &doc, &origin, time);
+                if still.is_err_and(|still| still.key.as_ref() == Some(&key)) {
+                    return err;
+                }
                 // A value made invalid by another one (a camera position
-                // reaching its target): any animation may be the cause.
-                culprits = (0..file.animate.len()).collect();
+                // reaching its target): the entries animating its section,
+                // or any entry where none does.
+                let section = key.split('.').next().unwrap_or_default();
+                culprits = animate::responsible(&file.animate, section);
+                if culprits.is_empty() {
+                    culprits = (0..file.animate.len()).collect();
+                }
             }
             if let [one] = culprits.as_slice() {
                 return doc.error(

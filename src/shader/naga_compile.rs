@@ -348,14 +348,106 @@ pub fn validate(
     })?;
     let mut validator = Validator::new(ValidationFlags::all(), Capabilities::IMMEDIATES);
     let info = validator.validate(&module).map_err(|err| {
-        let offset = err
-            .spans()
-            .next()
-            .and_then(|(span, _)| span.to_range())
-            .map(|r| r.start);
-        locate(segments, &joined, offset, with_sources(err.as_inner()))
+        // The spans go from the outside in (the function, then the
+        // expression in it): the last is where the error is.
+        let range = err.spans().filter_map(|(span, _)| span.to_range()).last();
+        let quoted = range
+            .clone()
+            .and_then(|r| joined.text.get(r))
+            .filter(|text| !text.contains('\n') && text.chars().count() <= 60)
+            .map_or_else(String::new, |text| format!("`{text}`: "));
+        let message = readable(&with_sources(err.as_inner()));
+        let message = match message
+            .strip_prefix("in fn ")
+            .and_then(|rest| rest.split_once(": "))
+        {
+            Some((function, rest)) => format!("in fn {function}: {quoted}{rest}"),
+            None => format!("{quoted}{message}"),
+        };
+        locate(segments, &joined, range.map(|r| r.start), message)
     })?;
     Ok((module, info))
+}
+
+/// naga's validation message as a WGSL writer reads it: without the
+/// arena handles (`Function [64] 'f' is invalid: Expression [5] is
+/// invalid: `, `[3] (of type ...)`) and with WGSL's names for naga's
+/// types (`Vector { size: Bi, scalar: Scalar { kind: Float, width: 4 } }`
+/// is `vec2<f32>`).
+fn readable(message: &str) -> String {
+    let mut text = message.to_owned();
+    for (ir, wgsl) in [
+        ("Scalar { kind: Float, width: 4 }", "f32"),
+        ("Scalar { kind: Float, width: 2 }", "f16"),
+        ("Scalar { kind: Float, width: 8 }", "f64"),
+        ("Scalar { kind: Sint, width: 4 }", "i32"),
+        ("Scalar { kind: Uint, width: 4 }", "u32"),
+        ("Scalar { kind: Bool, width: 1 }", "bool"),
+        (
+            "Scalar { kind: AbstractFloat, width: 8 }",
+            "an abstract float",
+        ),
+        ("Scalar { kind: AbstractInt, width: 8 }", "an abstract int"),
+    ] {
+        text = text.replace(ir, wgsl);
+    }
+    for scalar in ["f32", "f16", "f64", "i32", "u32", "bool"] {
+        text = text.replace(&format!("Scalar({scalar})"), scalar);
+        for (size, n) in [("Bi", 2), ("Tri", 3), ("Quad", 4)] {
+            text = text.replace(
+                &format!("Vector {{ size: {size}, scalar: {scalar} }}"),
+                &format!("vec{n}<{scalar}>"),
+            );
+        }
+    }
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text.as_str();
+    while let Some(at) = rest.find('[') {
+        let (before, after) = rest.split_at(at);
+        let digits = after[1..].chars().take_while(char::is_ascii_digit).count();
+        let handle = digits > 0 && after[1 + digits..].starts_with(']');
+        if !handle {
+            out.push_str(before);
+            out.push('[');
+            rest = &after[1..];
+            continue;
+        }
+        let tail = &after[2 + digits..];
+        // `Expression [5] is invalid: ` and `Function [64] 'f' is invalid: `
+        // say where, which the position says better.
+        let kind = ["Function ", "Expression "]
+            .into_iter()
+            .find(|kind| before.ends_with(kind));
+        if let Some((kind, (name, more))) = kind.zip(
+            tail.split_once(" is invalid: ")
+                .filter(|(name, _)| !name.contains(':')),
+        ) {
+            out.push_str(&before[..before.len() - kind.len()]);
+            if kind == "Function " {
+                let name = name.trim().trim_matches('\'');
+                out.push_str(&format!("in fn {name}: "));
+            }
+            rest = more;
+            continue;
+        }
+        out.push_str(before);
+        // `[3] (of type T)` is T.
+        match tail
+            .strip_prefix(" (of type ")
+            .and_then(|t| t.split_once(')'))
+        {
+            Some((ty, more)) if !ty.contains('(') => {
+                out.push_str(ty);
+                rest = more;
+            }
+            _ => {
+                out.push_str(&after[..2 + digits]);
+                rest = tail;
+            }
+        }
+    }
+    out.push_str(rest);
+    out
 }
 
 /// What SPIR-V to write besides the code.

@@ -215,8 +215,14 @@ pub struct RenderArgs {
     /// the Job's completions.
     #[arg(long, value_name = "N")]
     pub shard_count: Option<u32>,
-    /// Skip frames (or the still) whose every output file already exists,
-    /// so that a rerun resumes where an earlier one stopped.
+    /// Skip frames (or the still) whose every output file already exists
+    /// and was made from this scene with these settings, so that a rerun
+    /// resumes where an earlier one stopped. The EXR's header is compared:
+    /// the scene as parsed (a hash of its values, comments and layout
+    /// aside, of the WGSL files it names and of --set), vkmarch's
+    /// version, size and region, channels, compression, frame rate and
+    /// every vkmarch/* setting but the device; the EXR must be whole, and
+    /// the PNGs and stats beside it too. Anything else is rendered again.
     #[arg(long)]
     #[serde(default)]
     pub skip_existing: bool,

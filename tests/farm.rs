@@ -428,8 +428,18 @@ fn skip_existing_renders_again_what_another_scene_or_other_settings_made() {
         );
         unchanged(&flags);
     }
-    // The scene file, a WGSL file it names, and the width.
+    // The scene as parsed is compared, not its text: a comment, another
+    // layout and a default written out leave the file as it is ...
     let text = std::fs::read_to_string(&scene).unwrap();
+    let same = format!(
+        "# the same scene\n{}",
+        text.replace("[object]", "[render]\nmax_steps = 256\n\n[object]")
+            .replace("radius = 0.5 },", "radius = 0.50 }, # a sphere")
+    );
+    assert_ne!(same, text);
+    std::fs::write(&scene, same).unwrap();
+    unchanged(&flags);
+    // ... and the scene file, a WGSL file it names, and the width do not.
     std::fs::write(&scene, text.replace("radius = 0.5", "radius = 0.6")).unwrap();
     let stderr = skipping_still(&out, &scene, &flags);
     assert!(

@@ -944,6 +944,9 @@ pub struct Scene {
 #[derive(Debug, PartialEq)]
 struct Origin {
     text: String,
+    /// The document as parsed, in one canonical TOML form (see
+    /// `canonical_form`): what `content_hash` hashes.
+    canonical: String,
     format: Format,
     base: PathBuf,
     user_code: OnceLock<(Vec<UserSource>, Vec<String>)>,
@@ -1001,6 +1004,14 @@ impl Format {
             _ => Format::Toml,
         }
     }
+}
+
+/// `file` as one canonical TOML text: every value as parsed, defaults
+/// written out, keys in the format's order, no comments or layout, so two
+/// files that parse alike (TOML or JSON) have one form. `text` where the
+/// document cannot be written as TOML.
+fn canonical_form(file: &SceneFile, text: &str) -> String {
+    toml::to_string(file).unwrap_or_else(|_| text.to_owned())
 }
 
 /// The text being read, for turning key paths into positions.
@@ -1170,6 +1181,7 @@ impl Scene {
         };
         let origin = Arc::new(Origin {
             text: text.to_owned(),
+            canonical: canonical_form(&file, text),
             format,
             base: base.to_owned(),
             user_code: OnceLock::new(),
@@ -1234,6 +1246,7 @@ impl Scene {
         }
         let origin = Arc::new(Origin {
             text: self.origin.text.clone(),
+            canonical: self.origin.canonical.clone(),
             format: self.origin.format,
             base: self.origin.base.clone(),
             user_code: OnceLock::new(),
@@ -1620,12 +1633,14 @@ impl Scene {
             .collect()
     }
 
-    /// MurmurHash3 of the scene file's text, followed (where it names any)
-    /// by each WGSL file's name and text and then by its `--set`
-    /// overrides, as hex: tells renders of different versions of a scene
-    /// apart, an edited WGSL file or another override included.
+    /// MurmurHash3 of the scene as parsed (its canonical form, so that a
+    /// comment, the layout or a default written out changes nothing),
+    /// followed (where it names any) by each WGSL file's name and text and
+    /// then by its `--set` overrides, as hex: tells renders of different
+    /// versions of a scene apart, an edited WGSL file or another override
+    /// included.
     pub(crate) fn content_hash(&self) -> String {
-        let mut bytes = self.origin.text.as_bytes().to_vec();
+        let mut bytes = self.origin.canonical.as_bytes().to_vec();
         if let Some((sources, _)) = self.origin.user_code.get() {
             for source in sources {
                 bytes.push(0);

@@ -192,10 +192,14 @@ pub struct RenderArgs {
     /// Write render statistics as JSON.
     #[arg(long, value_name = "STATS.json")]
     pub stats: Option<PathBuf>,
-    /// Render the frames A..B (B excluded), A..=B or N of the animation,
-    /// frame f at f/fps seconds; each run of # in an output file name
-    /// becomes the zero-padded frame number (out_####.exr -> out_0007.exr).
-    #[arg(long, value_name = "A..B")]
+    /// Render the frames A..B of the animation: B is excluded (0..24 is
+    /// frames 0 to 23; Blender's ranges include their end), A..=B includes
+    /// it, N is one frame, and :S renders every S-th (0..=24:2 is 0, 2 ..
+    /// 24). Frame f is at f/fps seconds, so at 24 fps 0..24 ends at
+    /// 0.958 s, short of a key at 1 s: 0..=24 reaches it. Each run of # in
+    /// an output file name becomes the zero-padded frame number
+    /// (out_####.exr -> out_0007.exr).
+    #[arg(long, value_name = "A..B[:S]")]
     #[serde(default, deserialize_with = "spec::text")]
     pub frames: Option<String>,
     /// Frames per second of --frames [default: 24].

@@ -379,8 +379,11 @@ pub fn plan(
         .transpose()?;
     let shard = shard(job, env)?;
     let mut options = render_options(job)?;
-    let (request, notes) = kernel_and_time(job, request(job)?, &mut options)?;
+    let (request, mut notes) = kernel_and_time(job, request(job)?, &mut options)?;
     let fps = job.fps.unwrap_or(sequence::DEFAULT_FPS);
+    if let Some(range) = range.filter(|_| fps.is_finite() && fps > 0.0) {
+        notes.push(sequence_note(range, fps));
+    }
     let all = match range {
         Some(range) => sequence::frame_requests(&request, range, fps)?,
         None => {
@@ -415,6 +418,35 @@ pub fn plan(
         outputs,
         notes,
     })
+}
+
+/// What a sequence spans, said before it renders: its frames and the time
+/// of the last, since a range excludes its end (a key at 1 s is past the
+/// last frame of 0..24 at 24 fps).
+fn sequence_note(range: FrameRange, fps: f32) -> String {
+    let count = range.frames().len();
+    let last = range.frames().last().unwrap_or(range.start);
+    let seconds = |frame: u32| {
+        format!(
+            "{} s",
+            crate::progress::significant(f64::from(sequence::frame_time(frame, fps)))
+        )
+    };
+    let end = if range.step == 1 {
+        format!(
+            "; the range excludes its end: {}..={} would end at t = {}",
+            range.start,
+            range.end,
+            seconds(range.end)
+        )
+    } else {
+        String::new()
+    };
+    let frames = if count == 1 { "frame" } else { "frames" };
+    format!(
+        "frames {range} at {fps} fps: {count} {frames}, the last ({last}) at t = {}{end}",
+        seconds(last)
+    )
 }
 
 /// `request` with the job's kernel, which goes into `options`, and at its

@@ -25,13 +25,15 @@ pub const DEFAULT_FPS: f32 = 24.0;
 /// rather than planned for days.
 pub const MAX_FRAMES: usize = 100_000;
 
-/// Frames `start..end`, half-open as in Rust.
+/// Frames `start..end`, half-open as in Rust, every `step`th.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FrameRange {
     /// The first frame.
     pub start: u32,
     /// One past the last frame.
     pub end: u32,
+    /// Frames from one rendered to the next: 1 for every frame.
+    pub step: u32,
 }
 
 /// Why a `--frames` value was refused.
@@ -42,14 +44,29 @@ pub struct FrameRangeError(String);
 impl FromStr for FrameRange {
     type Err = FrameRangeError;
 
-    /// `A..B` (half-open), `A..=B` (inclusive) or a single frame `N`.
+    /// `A..B` (half-open), `A..=B` (inclusive) or a single frame `N`;
+    /// either range with `:S` renders every S-th frame from A.
     fn from_str(text: &str) -> Result<Self, Self::Err> {
         let number = |s: &str| {
             s.trim().parse::<u32>().map_err(|_| {
                 FrameRangeError(format!(
-                    "expected A..B, A..=B or N with whole frame numbers, got {text:?}"
+                    "expected A..B, A..=B or N with whole frame numbers, and :S for every S-th frame (0..24:2), got {text:?}"
                 ))
             })
+        };
+        let whole = text;
+        let (text, step) = match text.split_once(':') {
+            Some((range, step)) if range.contains("..") => {
+                let step = number(step)?;
+                if step == 0 {
+                    return Err(FrameRangeError(format!(
+                        "{whole}: the step must be at least 1 frame"
+                    )));
+                }
+                (range, step)
+            }
+            Some(_) => return Err(number("x").unwrap_err()),
+            None => (text, 1),
         };
         let (start, end) = if let Some((a, b)) = text.split_once("..=") {
             let (start, last) = (number(a)?, number(b)?);
@@ -65,23 +82,26 @@ impl FromStr for FrameRange {
         };
         if end <= start {
             return Err(FrameRangeError(format!(
-                "{text} has no frames: the end must be past the start (A..B excludes B)"
+                "{whole} has no frames: the end must be past the start (A..B excludes B)"
             )));
         }
-        Ok(Self { start, end })
+        Ok(Self { start, end, step })
     }
 }
 
 impl fmt::Display for FrameRange {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}..{}", self.start, self.end)
+        match self.frames().last() {
+            Some(last) if self.step > 1 => write!(f, "{}..={last}:{}", self.start, self.step),
+            _ => write!(f, "{}..{}", self.start, self.end),
+        }
     }
 }
 
 impl FrameRange {
     /// The frame numbers, in order.
-    pub fn frames(&self) -> std::ops::Range<u32> {
-        self.start..self.end
+    pub fn frames(&self) -> std::iter::StepBy<std::ops::Range<u32>> {
+        (self.start..self.end).step_by(self.step.max(1) as usize)
     }
 }
 
@@ -263,6 +283,24 @@ mod tests {
         text.parse::<FrameRange>()
             .map(|r| (r.start, r.end))
             .map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn a_step_renders_every_nth_frame_from_the_start() {
+        let frames =
+            |text: &str| -> Vec<u32> { text.parse::<FrameRange>().unwrap().frames().collect() };
+        assert_eq!(frames("0..24:6"), [0, 6, 12, 18]);
+        assert_eq!(frames("0..=24:6"), [0, 6, 12, 18, 24]);
+        assert_eq!(frames("3..10:3"), [3, 6, 9]);
+        assert_eq!(frames("0..4:1"), [0, 1, 2, 3]);
+        assert_eq!("0..24:2".parse::<FrameRange>().unwrap().frames().len(), 12);
+        assert_eq!(
+            "0..24:2".parse::<FrameRange>().unwrap().to_string(),
+            "0..=22:2"
+        );
+        assert!(range("0..24:0").unwrap_err().contains("at least 1"));
+        assert!(range("0..24:x").is_err());
+        assert!(range("5:2").is_err());
     }
 
     #[test]

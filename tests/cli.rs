@@ -598,6 +598,45 @@ fn a_tile_past_its_timeout_fails_clearly() {
     );
 }
 
+/// `--frames A..=B:S` renders every S-th frame from A, B included, each
+/// at its own time.
+#[test]
+fn a_frame_step_renders_every_nth_frame() {
+    if !common::vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("cli-frame-step");
+    let path = |name: &str| dir.join(name).to_str().unwrap().to_owned();
+    let output = vkmarch(&[
+        "render",
+        "examples/orbit.toml",
+        "--frames",
+        "0..=8:4",
+        "--width",
+        "16",
+        "--height",
+        "12",
+        "-o",
+        &path("f_#.exr"),
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert_eq!(common::files_in(&dir), ["f_0.exr", "f_4.exr", "f_8.exr"]);
+    assert!(
+        stderr.contains("frames 0..=8:4 at 24 fps: 3 frames, the last (8) at t = 0.333 s"),
+        "{stderr}"
+    );
+    let image = common::read_exr(&dir.join("f_4.exr"));
+    let time = image.layer_data[0]
+        .attributes
+        .other
+        .get(&exr::prelude::Text::from("vkmarch/time"));
+    assert!(
+        matches!(time, Some(exr::prelude::AttributeValue::F32(t)) if *t == 4.0 / 24.0),
+        "{time:?}"
+    );
+}
+
 #[test]
 fn renders_a_sequence_with_padded_names() {
     if !common::vulkan_available() {
@@ -660,6 +699,11 @@ fn renders_a_sequence_with_padded_names() {
         .collect();
     assert!(jit[0].is_some_and(|ms| ms > 0.0), "{jit:?}");
     assert_eq!(jit[1..], [None, None]);
+    // Before rendering, what the range spans: its end is excluded.
+    assert!(
+        stderr.contains("vkmarch: frames 0..3 at 30 fps: 3 frames, the last (2) at t = 0.0667 s; the range excludes its end: 0..=3 would end at t = 0.1 s"),
+        "{stderr}"
+    );
     // Not a terminal: a plain line for the last frame, the totals, then the
     // diagnostics of the frame that needs the most changes.
     assert!(stderr.contains("vkmarch: frame 3/3 (100%)"), "{stderr}");
@@ -697,7 +741,8 @@ fn renders_a_sequence_with_padded_names() {
         lines.iter().filter(|l| progress(l)).count() <= 3,
         "{stderr}"
     );
-    assert_eq!(lines.iter().filter(|l| !progress(l)).count(), 3, "{stderr}");
+    // The range's note, the totals, the frame and its diagnostics.
+    assert_eq!(lines.iter().filter(|l| !progress(l)).count(), 4, "{stderr}");
 
     // A single frame needs no # and writes exactly that name.
     let single = common::scratch_dir("cli-sequence-single");
@@ -843,11 +888,12 @@ fn inspect_describes_a_render_and_refuses_other_files() {
         sheet.to_str().unwrap(),
     ]);
     assert!(render.status.success(), "{render:?}");
-    // 13 default AOVs: 4 columns of 160-pixel cells (the label width), 4 rows.
+    // 13 default AOVs: 4 columns of 160-pixel cells (the label width), 4
+    // rows, each legend a line taller for the steps' out-of-steps key.
     let sheet = image::open(&sheet).unwrap();
     assert_eq!(
         (sheet.width(), sheet.height()),
-        (4 * 166 + 6, 4 * (12 + 96 + 18 + 6) + 6)
+        (4 * 166 + 6, 4 * (12 + 96 + 18 + 12 + 6) + 6)
     );
     let stderr = String::from_utf8_lossy(&render.stderr);
     assert!(stderr.contains("vkmarch: advice: "), "{stderr}");

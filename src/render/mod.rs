@@ -182,6 +182,11 @@ pub fn loop_iterations_bound(scene: &Scene) -> u64 {
     samples * per_sample + 64
 }
 
+/// The least a kernel's first dispatch (one workgroup) may take: where the
+/// driver compiles the kernel (lavapipe's JIT took up to 3 s here), which
+/// `RenderOptions::timeout`, a bound on tracing a tile, is not about.
+pub const FIRST_DISPATCH_TIMEOUT: Duration = Duration::from_secs(60);
+
 /// The most bytes of AOVs one row of tiles (one band) may hold.
 pub const BAND_BYTES: u64 = 96 * 1024 * 1024;
 
@@ -193,7 +198,9 @@ pub struct RenderOptions {
     /// the device: `CPU_TILE` on a CPU driver such as lavapipe, where one
     /// invocation is far slower, `GPU_TILE` on a GPU.
     pub tile: Option<TileSize>,
-    /// How long one tile may take on the GPU before the render fails.
+    /// How long one tile may take on the GPU before the render fails (a
+    /// kernel's first dispatch, one workgroup where the driver may compile
+    /// it, waits at least `FIRST_DISPATCH_TIMEOUT`).
     pub timeout: Duration,
     /// The most device memory the session may allocate, in bytes; `None`
     /// leaves it to the driver.
@@ -764,38 +771,41 @@ impl Renderer {
         }
 
         let planes = planes_written(groups);
-        let submit = |slot: &mut TileSlot, descriptors: &Arc<DescriptorSet>, tile: Tile| {
-            let pixels = u64::from(tile.width) * u64::from(tile.height);
-            let mut commands = vec![
-                GpuCommand::Dispatch {
-                    pipeline: Arc::clone(pipeline),
-                    descriptors: Arc::clone(descriptors),
-                    push_constants: frame_constants.for_tile(tile).bytes().to_vec(),
-                    workgroups: [
-                        tile.width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
-                        tile.height.div_ceil(shaders::TRACE_WORKGROUP_SIZE[1]),
-                        1,
-                    ],
-                },
-                GpuCommand::CopyBuffer {
-                    src: Arc::clone(&slot.aov_planes),
-                    dst: Arc::clone(&slot.aov_readback),
-                    size: pixels * PLANE_TEXEL_BYTES * planes.len() as u64,
-                },
-            ];
-            if aovs.contains(Aov::Beauty) {
-                commands.push(GpuCommand::CopyImageToBuffer {
-                    image: Arc::clone(&slot.image),
-                    buffer: Arc::clone(&slot.beauty_readback),
-                    width: tile.width,
-                    height: tile.height,
-                });
-            }
-            let what = format!(
+        let submit =
+            |slot: &mut TileSlot, descriptors: &Arc<DescriptorSet>, tile: Tile, what: &str| {
+                let pixels = u64::from(tile.width) * u64::from(tile.height);
+                let mut commands = vec![
+                    GpuCommand::Dispatch {
+                        pipeline: Arc::clone(pipeline),
+                        descriptors: Arc::clone(descriptors),
+                        push_constants: frame_constants.for_tile(tile).bytes().to_vec(),
+                        workgroups: [
+                            tile.width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
+                            tile.height.div_ceil(shaders::TRACE_WORKGROUP_SIZE[1]),
+                            1,
+                        ],
+                    },
+                    GpuCommand::CopyBuffer {
+                        src: Arc::clone(&slot.aov_planes),
+                        dst: Arc::clone(&slot.aov_readback),
+                        size: pixels * PLANE_TEXEL_BYTES * planes.len() as u64,
+                    },
+                ];
+                if aovs.contains(Aov::Beauty) {
+                    commands.push(GpuCommand::CopyImageToBuffer {
+                        image: Arc::clone(&slot.image),
+                        buffer: Arc::clone(&slot.beauty_readback),
+                        width: tile.width,
+                        height: tile.height,
+                    });
+                }
+                slot.commands.submit(commands, what)
+            };
+        let name = |tile: &Tile| {
+            format!(
                 "tile {}x{}+{}+{} of {}x{}",
                 tile.width, tile.height, tile.x, tile.y, region.width, region.height
-            );
-            slot.commands.submit(commands, &what)
+            )
         };
 
         let mut traced = Traced {
@@ -828,17 +838,28 @@ impl Renderer {
                 height: 1,
                 ..*first
             };
-            submit(&mut resources.slots[0], &descriptors[0], probe).map_err(RenderError::from)?;
+            let what = format!(
+                "the kernel's first dispatch (one workgroup, before {})",
+                name(first)
+            );
+            submit(&mut resources.slots[0], &descriptors[0], probe, &what)
+                .map_err(RenderError::from)?;
             resources.slots[0]
                 .commands
-                .wait(timeout)
+                .wait(timeout.max(FIRST_DISPATCH_TIMEOUT))
                 .map_err(RenderError::from)?;
             traced.kernel.first_dispatch = Some(started.elapsed());
         }
         // (0, tiles): the tiles begin now, the kernel ready, so a progress
         // estimate can time them apart from its compilation.
         on_tile(0, tiles.len());
-        submit(&mut resources.slots[0], &descriptors[0], *first).map_err(RenderError::from)?;
+        submit(
+            &mut resources.slots[0],
+            &descriptors[0],
+            *first,
+            &name(first),
+        )
+        .map_err(RenderError::from)?;
         let mut strip = new_strip(first.y, first.height);
         for (index, tile) in tiles.iter().enumerate() {
             if let Some(next) = tiles.get(index + 1) {
@@ -854,8 +875,13 @@ impl Renderer {
                     .into());
                 }
                 let slot = (index + 1) % 2;
-                submit(&mut resources.slots[slot], &descriptors[slot], *next)
-                    .map_err(RenderError::from)?;
+                submit(
+                    &mut resources.slots[slot],
+                    &descriptors[slot],
+                    *next,
+                    &name(next),
+                )
+                .map_err(RenderError::from)?;
             }
             let slot = &mut resources.slots[index % 2];
             let finished = slot.commands.wait(timeout).map_err(RenderError::from)?;

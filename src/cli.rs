@@ -113,6 +113,11 @@ pub struct CompareArgs {
     /// The largest beauty difference where the rays agree.
     #[arg(long, default_value_t = 1e-3, value_name = "DIFFERENCE")]
     pub beauty: f32,
+    /// Also write a map of where they differ: the beauty's difference per
+    /// pixel (or, without a beauty, the first layer's) as a heat map, its
+    /// legend under it.
+    #[arg(long, value_name = "OUT.png")]
+    pub diff: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -701,21 +706,43 @@ fn compare(args: &CompareArgs) -> anyhow::Result<()> {
             args.beauty
         );
     }
+    if let Some(path) = &args.diff {
+        if !path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+        {
+            bail!("--diff: {} must end in .png", path.display());
+        }
+        vkmarch::output::check_output_path(path).context("--diff")?;
+    }
     let tolerance = vkmarch::compare::Tolerance {
         steps_share: args.steps_share,
         beauty: args.beauty,
     };
+    let differences = vkmarch::compare::file_differences(&args.first, &args.second)?;
+    print_out(&explain(&differences, &args.first, &args.second))?;
+    if let (Some(path), Some((what, per_pixel))) = (&args.diff, &differences.picture) {
+        let png = vkmarch::output::encode_difference_png(
+            differences.width,
+            differences.height,
+            what,
+            per_pixel,
+        )?;
+        let folders = vkmarch::output::OutputFolders::create([path.as_path()]).context("--diff")?;
+        vkmarch::output::StagedFile::write(path, &png)?.commit()?;
+        folders.keep();
+    }
     let agreement = vkmarch::compare::file_agreement(&args.first, &args.second, &tolerance)?;
     println!(
         "{} pixels: step counts differ on {} ({:.3}%, at most {:.3}% allowed); where rays agree, \
-         the beauty differs by at most {:.3e} ({} pixel(s) over {:.0e})",
+         the beauty differs by at most {} ({} pixel(s) over {})",
         agreement.pixels,
         agreement.steps_differ,
         100.0 * agreement.steps_share(),
         100.0 * tolerance.steps_share,
-        agreement.beauty_max,
+        readable(f64::from(agreement.beauty_max)),
         agreement.beauty_over,
-        tolerance.beauty,
+        readable(f64::from(tolerance.beauty)),
     );
     if !agreement.within(&tolerance) {
         bail!(
@@ -725,6 +752,75 @@ fn compare(args: &CompareArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// A difference as people read it: `0`, `0.0123`, `12`, `3.5e-7`.
+fn readable(value: f64) -> String {
+    match value {
+        0.0 => "0".into(),
+        v if !v.is_finite() => v.to_string(),
+        v if v.abs() >= 1e-3 => vkmarch::progress::significant(v),
+        v => {
+            let text = format!("{v:.2e}");
+            text.replace(".00e", "e").replace("0e", "e")
+        }
+    }
+}
+
+/// `compare`'s explanation: each layer's largest and mean difference and
+/// the pixels that differ (the beauty's PSNR), the channels one file lacks,
+/// the header attributes that differ.
+fn explain(
+    d: &vkmarch::compare::Differences,
+    first: &std::path::Path,
+    second: &std::path::Path,
+) -> String {
+    let mut out = String::new();
+    outln!(
+        out,
+        "{} against {}: {}x{}",
+        first.display(),
+        second.display(),
+        d.width,
+        d.height
+    );
+    for layer in &d.layers {
+        let psnr = layer.psnr.map_or_else(String::new, |db| {
+            if db.is_infinite() {
+                ", PSNR inf (identical)".to_owned()
+            } else {
+                format!(", PSNR {db:.1} dB")
+            }
+        });
+        outln!(
+            out,
+            "  {:<14} max {:<10} mean {:<10} {} pixel(s) differ{psnr}",
+            layer.name,
+            readable(layer.max),
+            readable(layer.mean),
+            layer.pixels
+        );
+    }
+    for (file, only) in [first, second].iter().zip(&d.only) {
+        if !only.is_empty() {
+            outln!(out, "  only in {}: {}", file.display(), only.join(", "));
+        }
+    }
+    if d.attributes.is_empty() {
+        outln!(out, "header attributes: the same");
+    } else {
+        outln!(out, "header attributes that differ:");
+        let none = "(none)".to_owned();
+        for (key, a, b) in &d.attributes {
+            outln!(
+                out,
+                "  {key}: {} | {}",
+                a.as_ref().unwrap_or(&none),
+                b.as_ref().unwrap_or(&none)
+            );
+        }
+    }
+    out
 }
 
 /// What executing a plan did, as far as it got.

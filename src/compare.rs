@@ -153,11 +153,25 @@ pub fn frame_agreement(
     ))
 }
 
-/// The first part of an EXR: its size and float channels by name.
+/// The first part of an EXR: its size, float channels by name and header
+/// attributes as text.
 struct ExrChannels {
     width: u32,
     height: u32,
     channels: HashMap<String, Vec<f32>>,
+    attributes: std::collections::BTreeMap<String, String>,
+}
+
+/// A header attribute's value as `inspect` and `compare` show it.
+fn attribute_text(value: &exr::meta::attribute::AttributeValue) -> String {
+    use exr::meta::attribute::AttributeValue;
+    match value {
+        AttributeValue::Text(text) => crate::output::text_string(text),
+        AttributeValue::I32(v) => v.to_string(),
+        AttributeValue::F32(v) => v.to_string(),
+        AttributeValue::F64(v) => v.to_string(),
+        other => format!("{other:?}"),
+    }
 }
 
 fn read_channels(path: &Path) -> Result<ExrChannels, CompareError> {
@@ -174,6 +188,19 @@ fn read_channels(path: &Path) -> Result<ExrChannels, CompareError> {
             message: err.to_string(),
         })?;
     let size = image.layer_data.size;
+    let layer = &image.layer_data.attributes;
+    let mut attributes: std::collections::BTreeMap<String, String> = layer
+        .other
+        .iter()
+        .map(|(key, value)| (crate::output::text_string(key), attribute_text(value)))
+        .collect();
+    if let Some(software) = &layer.software_name {
+        attributes.insert("software".into(), crate::output::text_string(software));
+    }
+    attributes.insert(
+        "compression".into(),
+        crate::output::compression_name(image.layer_data.encoding.compression),
+    );
     let channels = image
         .layer_data
         .channel_data
@@ -188,6 +215,210 @@ fn read_channels(path: &Path) -> Result<ExrChannels, CompareError> {
         width: size.width() as u32,
         height: size.height() as u32,
         channels,
+        attributes,
+    })
+}
+
+/// How one AOV (or another layer: channels named `layer.x`) differs between
+/// two files, over the channels both have.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LayerDifference {
+    /// The AOV's name (`beauty`, `steps`), or the layer's.
+    pub name: String,
+    /// Its channels, as the files name them.
+    pub channels: Vec<String>,
+    /// The largest difference of any channel at any pixel.
+    pub max: f64,
+    /// The mean difference over its channels and the pixels.
+    pub mean: f64,
+    /// Pixels where any of its channels differs (NaN against a number too).
+    pub pixels: usize,
+    /// For the beauty, the PSNR of the second's R G B against the first's
+    /// (see [`beauty_psnr`]).
+    pub psnr: Option<f64>,
+}
+
+/// What differs between two EXR files of one size: each layer's values,
+/// the channels only one holds, the header attributes, and per pixel the
+/// difference `--diff` draws.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Differences {
+    /// The files' width and height.
+    pub width: u32,
+    /// The files' height.
+    pub height: u32,
+    /// Each layer both files have, in the AOV table's order then by name.
+    pub layers: Vec<LayerDifference>,
+    /// Channels only the first file has, and only the second.
+    pub only: [Vec<String>; 2],
+    /// Header attributes whose values differ, with the first's and the
+    /// second's (`None` where one file has none).
+    pub attributes: Vec<(String, Option<String>, Option<String>)>,
+    /// What the picture shows: the beauty's (R G B), or else the first
+    /// layer's; and per pixel its largest channel difference.
+    pub picture: Option<(String, Vec<f32>)>,
+}
+
+/// The layer a channel belongs to: its AOV's name, or what comes before
+/// its last `.`.
+fn layer_of(channel: &str) -> String {
+    Aov::ALL
+        .into_iter()
+        .find(|aov| aov.channels().contains(&channel))
+        .map_or_else(
+            || {
+                channel
+                    .rsplit_once('.')
+                    .map_or(channel, |(layer, _)| layer)
+                    .to_owned()
+            },
+            |aov| aov.name().to_owned(),
+        )
+}
+
+/// Reads two EXRs and says how they differ (see [`Differences`]).
+pub fn file_differences(a: &Path, b: &Path) -> Result<Differences, CompareError> {
+    let (first, second) = (read_channels(a)?, read_channels(b)?);
+    if (first.width, first.height) != (second.width, second.height) {
+        return Err(CompareError::SizeDiffers(
+            first.width,
+            first.height,
+            second.width,
+            second.height,
+        ));
+    }
+    let pixels = first.width as usize * first.height as usize;
+    let sorted = |names: Vec<&String>| {
+        let mut names: Vec<String> = names.into_iter().cloned().collect();
+        names.sort();
+        names
+    };
+    let only = [
+        sorted(
+            first
+                .channels
+                .keys()
+                .filter(|c| !second.channels.contains_key(*c))
+                .collect(),
+        ),
+        sorted(
+            second
+                .channels
+                .keys()
+                .filter(|c| !first.channels.contains_key(*c))
+                .collect(),
+        ),
+    ];
+    let mut grouped: std::collections::BTreeMap<(usize, String), Vec<String>> = Default::default();
+    for name in first
+        .channels
+        .keys()
+        .filter(|c| second.channels.contains_key(*c))
+    {
+        let layer = layer_of(name);
+        let order = Aov::ALL
+            .iter()
+            .position(|aov| aov.name() == layer)
+            .unwrap_or(Aov::ALL.len());
+        grouped
+            .entry((order, layer))
+            .or_default()
+            .push(name.clone());
+    }
+    let mut layers = Vec::new();
+    let mut picture = None;
+    for ((_, name), mut channels) in grouped {
+        channels.sort_by_key(|c| {
+            // R G B A in that order, as the beauty is read.
+            ["R", "G", "B", "A"]
+                .iter()
+                .position(|k| k == c)
+                .map_or_else(|| c.clone(), |i| i.to_string())
+        });
+        let mut per_pixel = vec![0.0f32; pixels];
+        let (mut max, mut sum) = (0.0f64, 0.0f64);
+        for channel in &channels {
+            let (x, y) = (&first.channels[channel], &second.channels[channel]);
+            for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                let d = if p.to_bits() == q.to_bits() {
+                    0.0
+                } else if p.is_nan() || q.is_nan() || p.is_infinite() || q.is_infinite() {
+                    f64::INFINITY
+                } else {
+                    (f64::from(*p) - f64::from(*q)).abs()
+                };
+                max = max.max(d);
+                if d.is_finite() {
+                    sum += d;
+                }
+                per_pixel[i] = per_pixel[i].max(d as f32);
+            }
+        }
+        let differing = per_pixel.iter().filter(|d| **d != 0.0).count();
+        let psnr = (name == "beauty").then(|| {
+            let squared: f64 = ["R", "G", "B"]
+                .iter()
+                .filter(|c| channels.iter().any(|n| n == *c))
+                .flat_map(|c| {
+                    first.channels[*c]
+                        .iter()
+                        .zip(&second.channels[*c])
+                        .map(|(p, q)| (f64::from(*p) - f64::from(*q)).powi(2))
+                })
+                .sum();
+            10.0 * (1.0 / (squared / (3 * pixels).max(1) as f64)).log10()
+        });
+        if picture.is_none() || name == "beauty" {
+            let rgb: Vec<f32> = if name == "beauty" {
+                // The colour, alpha aside.
+                let mut rgb = vec![0.0f32; pixels];
+                for c in ["R", "G", "B"]
+                    .iter()
+                    .filter(|c| channels.iter().any(|n| n == *c))
+                {
+                    for (i, (p, q)) in first.channels[*c]
+                        .iter()
+                        .zip(&second.channels[*c])
+                        .enumerate()
+                    {
+                        let d = (p - q).abs();
+                        rgb[i] = rgb[i].max(if d.is_nan() { f32::INFINITY } else { d });
+                    }
+                }
+                rgb
+            } else {
+                per_pixel.clone()
+            };
+            picture = Some((name.clone(), rgb));
+        }
+        layers.push(LayerDifference {
+            mean: sum / (pixels * channels.len()).max(1) as f64,
+            name,
+            channels,
+            max,
+            pixels: differing,
+            psnr,
+        });
+    }
+    let keys: std::collections::BTreeSet<&String> = first
+        .attributes
+        .keys()
+        .chain(second.attributes.keys())
+        .collect();
+    let attributes = keys
+        .into_iter()
+        .filter_map(|key| {
+            let (x, y) = (first.attributes.get(key), second.attributes.get(key));
+            (x != y).then(|| (key.clone(), x.cloned(), y.cloned()))
+        })
+        .collect();
+    Ok(Differences {
+        width: first.width,
+        height: first.height,
+        layers,
+        only,
+        attributes,
+        picture,
     })
 }
 

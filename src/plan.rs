@@ -425,7 +425,7 @@ pub fn plan(
 /// last frame of 0..24 at 24 fps).
 fn sequence_note(range: FrameRange, fps: f32) -> String {
     let count = range.frames().len();
-    let last = range.frames().last().unwrap_or(range.start);
+    let last = range.frames().next_back().unwrap_or(range.start);
     let seconds = |frame: u32| {
         format!(
             "{} s",

@@ -91,7 +91,7 @@ impl FromStr for FrameRange {
 
 impl fmt::Display for FrameRange {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self.frames().last() {
+        match self.frames().next_back() {
             Some(last) if self.step > 1 => write!(f, "{}..={last}:{}", self.start, self.step),
             _ => write!(f, "{}..{}", self.start, self.end),
         }

@@ -966,12 +966,50 @@ fn compare_accepts_equal_renders_and_refuses_different_ones() {
         stdout.contains("3072 pixels: step counts differ on 0 (0.000%"),
         "{stdout}"
     );
+    assert!(
+        !stdout.contains("e0"),
+        "numbers as people read them: {stdout}"
+    );
+    assert!(stdout.contains("header attributes: the same"), "{stdout}");
     // The exact loop takes other step counts than the enhanced one.
     assert_fails_with(
         &path("a.exr"),
         &path("steps.exr"),
         "differ by more than the tolerance",
     );
+    // compare explains: each AOV's differences, the beauty's PSNR, the
+    // header attributes that differ, and a map of where.
+    let diff = path("diff.png");
+    let output = vkmarch(&[
+        "compare",
+        &path("a.exr"),
+        &path("steps.exr"),
+        "--diff",
+        &diff,
+    ]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let line = |name: &str| {
+        stdout
+            .lines()
+            .find(|l| l.trim_start().starts_with(&format!("{name} ")))
+            .unwrap_or_else(|| panic!("no {name} line in {stdout}"))
+            .to_owned()
+    };
+    assert!(line("beauty").contains(" dB"), "{stdout}");
+    assert!(line("steps").contains("pixel(s) differ"), "{stdout}");
+    assert!(
+        line("termination").contains("max 0          mean 0          0 pixel(s) differ"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("  vkmarch/tracer: enhanced | exact"),
+        "{stdout}"
+    );
+    let map = image::open(&diff).unwrap();
+    // The map at the renders' size, its legend under it (as wide as a legend).
+    assert_eq!(map.width(), vkmarch::output::MIN_LEGEND_WIDTH);
+    assert!(map.height() > 48, "{}", map.height());
+    assert_eq!(map.to_rgb8().get_pixel(0, 0).0, [0, 0, 0], "the sky agrees");
     // Every ray agrees, but the colour does not.
     let output = vkmarch(&["compare", &path("red.exr"), &path("green.exr")]);
     let stdout = String::from_utf8_lossy(&output.stdout);

@@ -24,6 +24,11 @@ type Channels = BTreeMap<String, Vec<f32>>;
 
 /// (manifest, channels) of the file `spp` renders.
 fn render(spp: u32, name: &str) -> Option<(Manifest, Channels)> {
+    render_file(spp, name).map(|(manifest, channels, _)| (manifest, channels))
+}
+
+/// As `render`, with the file's path.
+fn render_file(spp: u32, name: &str) -> Option<(Manifest, Channels, std::path::PathBuf)> {
     let mut session = common::session()?;
     let dir = common::scratch_dir(name);
     let scene = common::scene_from(SCENE)
@@ -44,7 +49,7 @@ fn render(spp: u32, name: &str) -> Option<(Manifest, Channels)> {
     assert_eq!(text("conversion"), "uint32_to_float32");
     let manifest: Manifest = serde_json::from_str(&text("manifest")).unwrap();
     let channels = common::channels_by_name(layer);
-    Some((manifest, channels))
+    Some((manifest, channels, request.exr))
 }
 
 /// Each object's matte: the coverage of every rank whose id is its hash.
@@ -146,4 +151,36 @@ fn gpu_and_cpu_rank_the_same_objects() {
     let names: Vec<&str> = Aov::Cryptomatte.channels().to_vec();
     assert!(common::agreement(&gpu, &cpu, &names, 1e-3) >= 0.99);
     common::assert_validation_clean(&session);
+}
+
+/// `inspect` reads the Cryptomatte as a compositor would: each id as hex
+/// with its name from the manifest, the pixels where it is rank 0 and its
+/// coverage, and the id channels as ids, not as floats.
+#[test]
+fn inspect_lists_each_object_of_the_manifest_with_its_id_and_pixels() {
+    let Some((_, channels, exr)) = render_file(1, "crypto-inspect") else {
+        return;
+    };
+    let report = vkmarch::output::inspect(&exr).unwrap().report;
+    assert!(
+        report.contains("cryptomatte CryptoObject (key ")
+            && report.contains(
+                ", MurmurHash3_32, uint32_to_float32): 6 rank(s), 3 object(s) in the manifest"
+            ),
+        "{report}"
+    );
+    let object = &channels["object.Y"];
+    for (index, name) in ["floor", "ball", "crate"].iter().enumerate() {
+        let pixels = object.iter().filter(|o| **o == index as f32).count();
+        let line = format!(
+            "  {:08x} {name:<20} {pixels} px as rank 0, coverage {pixels} px",
+            cryptomatte::name_hash(name)
+        );
+        assert!(report.contains(&line), "{line:?} in {report}");
+    }
+    assert!(
+        report.contains("CryptoObject00.R   float 3 distinct id(s)"),
+        "{report}"
+    );
+    assert!(report.contains("zips compression"), "{report}");
 }

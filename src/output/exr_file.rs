@@ -873,7 +873,12 @@ pub(crate) fn compression_name(compression: Compression) -> String {
         Compression::ZIP1 => "zips".into(),
         Compression::ZIP16 => "zip".into(),
         Compression::PIZ => "piz".into(),
-        other => format!("{other:?}"),
+        Compression::PXR24 => "pxr24".into(),
+        Compression::B44 => "b44".into(),
+        Compression::B44A => "b44a".into(),
+        Compression::DWAA(_) => "dwaa".into(),
+        Compression::DWAB(_) => "dwab".into(),
+        other => format!("{other:?}").to_lowercase(),
     }
 }
 

@@ -172,26 +172,41 @@ fn inspect_reader(
             .map_or_else(|| "(unnamed)".to_owned(), text_string);
         writeln!(
             report,
-            "part {index} {name}: {}x{} at ({}, {}), {:?}, {} channel(s)",
+            "part {index} {name}: {}x{} at ({}, {}), {} compression, {} channel(s)",
             layer.size.0,
             layer.size.1,
             attributes.layer_position.0,
             attributes.layer_position.1,
-            layer.encoding.compression,
+            super::compression_name(layer.encoding.compression),
             layer.channel_data.list.len()
         )
         .unwrap();
+        let mattes = cryptomattes(attributes);
         let channels: Vec<ChannelSummary> = layer
             .channel_data
             .list
             .iter()
             .map(|c| summarise(text_string(&c.name), &c.sample_data))
             .collect();
-        for c in &channels {
-            let range = c.range.map_or_else(
-                || "no finite value".to_owned(),
-                |(lo, hi)| format!("{lo} .. {hi}"),
-            );
+        for (c, data) in channels.iter().zip(&layer.channel_data.list) {
+            let range = match mattes.iter().find(|m| m.is_id_channel(&c.name)) {
+                // A Cryptomatte id is a hash's bits: its float value says nothing.
+                Some(_) => {
+                    let mut ids: Vec<u32> =
+                        data.sample_data.values_as_f32().map(f32::to_bits).collect();
+                    ids.sort_unstable();
+                    ids.dedup();
+                    ids.retain(|id| *id != 0);
+                    format!(
+                        "{} distinct id(s), as hex in the cryptomatte section",
+                        ids.len()
+                    )
+                }
+                None => c.range.map_or_else(
+                    || "no finite value".to_owned(),
+                    |(lo, hi)| format!("{} .. {}", number(lo), number(hi)),
+                ),
+            };
             let mut non_finite = String::new();
             if c.nan > 0 {
                 write!(non_finite, ", {} NaN", c.nan).unwrap();
@@ -205,6 +220,9 @@ fn inspect_reader(
                 c.name, c.sample_type
             )
             .unwrap();
+        }
+        for matte in &mattes {
+            matte.describe(layer, &mut report);
         }
         let mut settings: Vec<(String, String)> = attributes
             .other
@@ -262,6 +280,160 @@ fn inspect_reader(
         report,
         diagnostics,
     })
+}
+
+/// A number as people read it: `0`, `1`, `0.5`, `1e10`, `1.2345679e-5`;
+/// the shortest text that reads back as the same float.
+fn number(v: f32) -> String {
+    if v == v.trunc() && v.abs() < 1e7 {
+        format!("{v:.0}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// One Cryptomatte layer a part's header declares (the spec's
+/// `cryptomatte/<key>/name` and `manifest`).
+struct Cryptomatte {
+    key: String,
+    /// The layer's name: its channels are `<name>00.R` .. `<name>NN.A`.
+    name: String,
+    hash: String,
+    conversion: String,
+    /// (object name, id) from the manifest, in its order.
+    manifest: Vec<(String, u32)>,
+}
+
+/// The Cryptomatte layers of a part, from its header.
+fn cryptomattes(attributes: &LayerAttributes) -> Vec<Cryptomatte> {
+    let text = |key: &str| {
+        attributes
+            .other
+            .get(&Text::from(key))
+            .and_then(|value| match value {
+                AttributeValue::Text(text) => Some(text_string(text)),
+                _ => None,
+            })
+    };
+    let mut mattes: Vec<Cryptomatte> = attributes
+        .other
+        .keys()
+        .filter_map(|key| {
+            let key = text_string(key);
+            let id = key.strip_prefix("cryptomatte/")?.strip_suffix("/name")?;
+            let name = text(&key)?;
+            let manifest = text(&format!("cryptomatte/{id}/manifest")).unwrap_or_default();
+            let manifest =
+                serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(&manifest)
+                    .map(|map| {
+                        map.into_iter()
+                            .filter_map(|(object, hex)| {
+                                let id = u32::from_str_radix(hex.as_str()?, 16).ok()?;
+                                Some((object, id))
+                            })
+                            .collect()
+                    })
+                    .unwrap_or_default();
+            Some(Cryptomatte {
+                key: id.to_owned(),
+                hash: text(&format!("cryptomatte/{id}/hash")).unwrap_or_default(),
+                conversion: text(&format!("cryptomatte/{id}/conversion")).unwrap_or_default(),
+                name,
+                manifest,
+            })
+        })
+        .collect();
+    mattes.sort_by(|a, b| a.key.cmp(&b.key));
+    mattes
+}
+
+impl Cryptomatte {
+    /// The rank channels of `layer`, as (id, coverage) pairs: `<name>00.R`
+    /// and `.G`, `.B` and `.A`, then `<name>01.R` ...
+    fn ranks<'a>(
+        &self,
+        layer: &'a Layer<AnyChannels<FlatSamples>>,
+    ) -> Vec<(&'a FlatSamples, &'a FlatSamples)> {
+        let channel = |name: String| {
+            layer
+                .channel_data
+                .list
+                .iter()
+                .find(|c| text_string(&c.name) == name)
+                .map(|c| &c.sample_data)
+        };
+        let mut ranks = Vec::new();
+        for level in 0..100 {
+            let prefix = format!("{}{level:02}", self.name);
+            for (id, coverage) in [("R", "G"), ("B", "A")] {
+                match (
+                    channel(format!("{prefix}.{id}")),
+                    channel(format!("{prefix}.{coverage}")),
+                ) {
+                    (Some(id), Some(coverage)) => ranks.push((id, coverage)),
+                    _ => return ranks,
+                }
+            }
+        }
+        ranks
+    }
+
+    fn is_id_channel(&self, channel: &str) -> bool {
+        channel
+            .strip_prefix(&self.name)
+            .and_then(|rest| rest.get(2..))
+            .is_some_and(|suffix| suffix == ".R" || suffix == ".B")
+            && channel
+                .get(self.name.len()..self.name.len() + 2)
+                .is_some_and(|d| d.bytes().all(|b| b.is_ascii_digit()))
+    }
+
+    /// The layer's section of the report: each id as hex with the
+    /// manifest's name, the pixels where it is rank 0 and its coverage
+    /// summed over every rank, in pixels.
+    fn describe(&self, layer: &Layer<AnyChannels<FlatSamples>>, report: &mut String) {
+        let ranks = self.ranks(layer);
+        let mut rank0: std::collections::BTreeMap<u32, usize> = Default::default();
+        let mut coverage: std::collections::BTreeMap<u32, f64> = Default::default();
+        for (level, (ids, covers)) in ranks.iter().enumerate() {
+            for (id, cover) in ids.values_as_f32().zip(covers.values_as_f32()) {
+                if cover <= 0.0 {
+                    continue;
+                }
+                let id = id.to_bits();
+                if level == 0 {
+                    *rank0.entry(id).or_default() += 1;
+                }
+                *coverage.entry(id).or_default() += f64::from(cover);
+            }
+        }
+        writeln!(
+            report,
+            "cryptomatte {} (key {}, {}, {}): {} rank(s), {} object(s) in the manifest",
+            self.name,
+            self.key,
+            self.hash,
+            self.conversion,
+            ranks.len(),
+            self.manifest.len()
+        )
+        .unwrap();
+        let mut listed: Vec<(String, u32)> = self.manifest.clone();
+        for id in coverage.keys() {
+            if !listed.iter().any(|(_, known)| known == id) {
+                listed.push(("(not in the manifest)".into(), *id));
+            }
+        }
+        for (object, id) in listed {
+            writeln!(
+                report,
+                "  {id:08x} {object:<20} {} px as rank 0, coverage {} px",
+                rank0.get(&id).copied().unwrap_or(0),
+                number(coverage.get(&id).copied().unwrap_or(0.0) as f32)
+            )
+            .unwrap();
+        }
+    }
 }
 
 /// The AOVs of `layer` that the diagnostics read, as a frame; `None` without

@@ -22,7 +22,9 @@ pub use files::{check_output_path, remove_stale_temporaries, OutputFolders, Stag
 pub use inspect::inspect_bytes;
 pub use inspect::{inspect, Inspection, MAX_INSPECT_SAMPLES};
 pub(crate) use png_file::write_beauty_png;
-pub use png_file::{encode_beauty_png, encode_view_png, tone_map, MIN_LEGEND_WIDTH};
+pub use png_file::{
+    encode_beauty_png, encode_difference_png, encode_view_png, tone_map, MIN_LEGEND_WIDTH,
+};
 pub use views::{HeatmapRange, ViewSettings, PNG_VIEWS, TERMINATION_COLOURS};
 
 use std::io::ErrorKind;

@@ -244,6 +244,78 @@ pub(super) fn legend_canvas(picture: &Picture, view_width: u32) -> Canvas {
     canvas
 }
 
+/// A difference map of two renders (`vkmarch compare --diff`): per pixel,
+/// `difference` (of the layer `what`) on the Turbo map from 0 to the
+/// largest, black where they are identical, white where one is not a
+/// number; its legend under it, in the same PNG, and in its Description.
+pub fn encode_difference_png(
+    width: u32,
+    height: u32,
+    what: &str,
+    difference: &[f32],
+) -> Result<Vec<u8>, OutputError> {
+    const IDENTICAL: [u8; 3] = [0, 0, 0];
+    const NOT_FINITE: [u8; 3] = [255, 255, 255];
+    let largest = difference
+        .iter()
+        .copied()
+        .filter(|d| d.is_finite())
+        .fold(0.0f32, f32::max);
+    let pixels: Vec<[u8; 3]> = difference
+        .iter()
+        .map(|d| match *d {
+            0.0 => IDENTICAL,
+            d if !d.is_finite() => NOT_FINITE,
+            d => super::colormap::turbo_rgb8(d / largest.max(f32::MIN_POSITIVE)),
+        })
+        .collect();
+    let differing = difference.iter().filter(|d| **d != 0.0).count();
+    let picture = Picture {
+        legend: format!(
+            "{what}: |first - second|, the largest over its channels, 0 .. {}; black where identical, white where not a finite number ({differing} of {} pixels differ)",
+            views::num(largest),
+            difference.len()
+        ),
+        range: String::new(),
+        scale: Some(Scale::BarAndKey(
+            super::colormap::turbo_rgb8,
+            vec![
+                (IDENTICAL, "identical".into()),
+                (NOT_FINITE, "NaN or infinite".into()),
+            ],
+        )),
+        pixels,
+    };
+    let legend = legend_canvas(&picture, width);
+    let mut rgb = picture.pixels.as_flattened().to_vec();
+    // The legend, as wide as the map or wider: the map padded to it.
+    let total_width = width.max(legend.width);
+    if total_width > width {
+        rgb = rgb
+            .chunks(width as usize * 3)
+            .flat_map(|row| {
+                let mut row = row.to_vec();
+                row.resize(total_width as usize * 3, 24);
+                row
+            })
+            .collect();
+    }
+    for row in legend.rgb.chunks(legend.width as usize * 3) {
+        let mut row = row.to_vec();
+        row.resize(total_width as usize * 3, 24);
+        rgb.extend(row);
+    }
+    let mut bytes = Vec::new();
+    write_rgb8_rows_with(
+        &mut bytes,
+        total_width,
+        height + legend.height,
+        Some(&picture.legend),
+        [rgb],
+    )?;
+    Ok(bytes)
+}
+
 /// The narrowest legend, so a small view's legend still says something.
 pub const MIN_LEGEND_WIDTH: u32 = 320;
 

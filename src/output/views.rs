@@ -335,7 +335,7 @@ fn heatmap(values: &[f32], draw: &[bool], lo: f32, hi: f32) -> Vec<[u8; 3]> {
 }
 
 /// `v` for a legend: whole numbers as such, others to 4 significant digits.
-fn num(v: f32) -> String {
+pub(crate) fn num(v: f32) -> String {
     if !v.is_finite() {
         return v.to_string();
     }

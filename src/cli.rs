@@ -572,7 +572,13 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     let compiled = scene.compiled();
     outln!(out, "{}: ok", args.scene.display());
     outln!(out, "  nodes: {}", scene.file().object.count());
-    outln!(out, "  objects: {}", compiled.objects.join(", "));
+    let objects: Vec<String> = compiled
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(id, name)| format!("{id} {name}"))
+        .collect();
+    outln!(out, "  objects by id: {}", objects.join(", "));
     outln!(
         out,
         "  parameter slots: {} of {}",

@@ -392,12 +392,20 @@ impl fmt::Display for Aov {
     }
 }
 
-/// An AOV name that `--aov` does not know; its message lists the valid ones.
+/// An AOV name that `--aov` does not know; its message lists the valid
+/// ones and suggests the nearest.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown AOV {name:?}; valid AOVs are: {} (or default, all)", Aov::ALL.map(Aov::name).join(", "))]
+#[error("unknown AOV {name:?}; valid AOVs are: {} (or default, all){}", Aov::ALL.map(Aov::name).join(", "), suggestion(name, Aov::ALL.map(Aov::name).into_iter().chain(["default", "all"])))]
 pub struct UnknownAov {
     /// The name as given.
     pub name: String,
+}
+
+/// `; did you mean `x`?` for the name among `names` nearest `name`, or
+/// nothing where none is near.
+pub(crate) fn suggestion<'a>(name: &str, names: impl IntoIterator<Item = &'a str>) -> String {
+    crate::scene::suggest::nearest(name, names)
+        .map_or_else(String::new, |near| format!("; did you mean `{near}`?"))
 }
 
 impl FromStr for Aov {

@@ -204,10 +204,17 @@ fn check_sequence(template: &RenderRequest, frames: FrameRange, fps: f32) -> Res
         ];
         for (field, path) in outputs {
             if let Some(path) = path.filter(|p| !has_frame_number(p)) {
+                let stem = path
+                    .file_stem()
+                    .map_or_else(|| "out".into(), |stem| stem.to_string_lossy().into_owned());
+                let example = match path.extension() {
+                    Some(ext) => format!("{stem}_####.{}", ext.to_string_lossy()),
+                    None => format!("{stem}_####"),
+                };
                 return Err(PlanError::invalid(
                     field,
                     format!(
-                        "{count} frames would all write {}; put a run of # in the file name for the frame number, e.g. out_####.exr",
+                        "{count} frames would all write {}; put a run of # in the file name for the frame number, e.g. {example}",
                         path.display()
                     ),
                 ));

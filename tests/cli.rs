@@ -242,9 +242,19 @@ fn flag_errors() {
         ("--height", "0", "--height: must be between 1 and 65536"),
         ("--aov", "steps,bogus", "--aov: unknown AOV \"bogus\""),
         (
+            "--aov",
+            "beuaty",
+            "(or default, all); did you mean `beauty`?",
+        ),
+        (
             "--png-aov",
             "nromal",
             "--png-aov: unknown view \"nromal\"; the views are: steps, depth, t, normal,",
+        ),
+        (
+            "--png-aov",
+            "nromal",
+            "(the beauty is --png); did you mean `normal`?",
         ),
         (
             "--heatmap-range",
@@ -772,7 +782,7 @@ fn sequence_flag_errors() {
     let plain = dir.join("out.exr");
     let plain = plain.to_str().unwrap();
     let scene = "examples/orbit.toml";
-    let cases: [(&[&str], &str); 9] = [
+    let cases: [(&[&str], &str); 10] = [
         (
             &["--frames", "5..2", "-o", out],
             "--frames: 5..2 has no frames",
@@ -788,6 +798,17 @@ fn sequence_flag_errors() {
         (
             &["--frames", "0..3", "-o", out, "--png", plain],
             "--png: 3 frames would all write",
+        ),
+        (
+            &[
+                "--frames",
+                "0..3",
+                "-o",
+                out,
+                "--png",
+                &plain.replace(".exr", ".png"),
+            ],
+            "put a run of # in the file name for the frame number, e.g. out_####.png",
         ),
         (
             &["--frames", "0..3", "--fps", "0", "-o", out],
@@ -1132,4 +1153,26 @@ fn debug_info_changes_no_output() {
         render("debug.exr", &["--debug-info"])
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `check` lists the objects by id, as object.Y holds them and the object
+/// view's key names them.
+#[test]
+fn check_lists_the_objects_with_their_ids() {
+    let output = vkmarch(&["check", "examples/csg-classic.toml"]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{output:?}");
+    let scene = common::load_scene("examples/csg-classic.toml");
+    let listed: Vec<String> = scene
+        .compiled()
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(id, name)| format!("{id} {name}"))
+        .collect();
+    assert!(
+        stdout.contains(&format!("  objects by id: {}\n", listed.join(", "))),
+        "{stdout}"
+    );
+    assert!(stdout.contains("0 block, 1 ball"), "{stdout}");
 }

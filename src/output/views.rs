@@ -84,8 +84,9 @@ pub fn has_view(aov: Aov) -> bool {
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error(
-    "unknown view {name:?}; the views are: {} (the beauty is --png)",
-    view_names()
+    "unknown view {name:?}; the views are: {} (the beauty is --png){}",
+    view_names(),
+    crate::film::suggestion(name, PNG_VIEWS.map(|v| v.aov.name()))
 )]
 /// A `--png-aov` name that is no view; its message lists the views.
 pub struct UnknownView {

@@ -92,6 +92,45 @@ fn diffuse_follows_lambert_and_the_inverse_square_law() {
     common::assert_validation_clean(&session);
 }
 
+/// A lit scene that names no light gets a sun and a sky: the centre of a
+/// sphere seen head-on is Lambert's term of the sun plus the sky's ambient,
+/// GPU and CPU alike, where it once was lit by the tutorial's light below
+/// and nearly black; a scene with lights of its own keeps them.
+#[test]
+fn a_lit_scene_without_lights_gets_a_sun_and_a_sky() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let scene = lit_sphere("", "");
+    let file = scene.file();
+    assert!(file.lights.is_empty());
+    let sun = file.lights_in_use()[0].clone();
+    assert_eq!(sun.kind, vkmarch::scene::LightKind::Directional);
+    assert_eq!(file.ambient_in_use(), vkmarch::scene::DEFAULT_SKY);
+    let (gpu, cpu) = common::render_both(&mut session, &scene);
+    // The normal at the centre is (0, 0, -1); the sun's rays travel along
+    // its direction, so it lights the surface by -n . d.
+    let direction = glam::Vec3::from(sun.direction.unwrap()).normalize();
+    let lambert = glam::Vec3::new(0.0, 0.0, -1.0).dot(-direction).max(0.0);
+    let expected = [0, 1, 2].map(|i| {
+        ALBEDO[i] * (sun.color[i] * sun.intensity * lambert + vkmarch::scene::DEFAULT_SKY[i])
+    });
+    for frame in [&gpu, &cpu] {
+        assert_close(rgb(frame, 16, 16), expected, 2e-3, "the sphere's centre");
+        // Lit from above: its top brighter than its bottom, which the sky lights.
+        let (top, bottom) = (rgb(frame, 16, 7)[0], rgb(frame, 16, 25)[0]);
+        assert!(top > bottom + 0.1, "top {top}, bottom {bottom}");
+        assert!(bottom > 0.05, "the sky lights the bottom: {bottom}");
+    }
+    let own = lit_sphere(
+        "",
+        "[[lights]]\nposition = [0.0, 0.0, -3.0]\nintensity = 4.0",
+    );
+    assert_eq!(own.file().lights_in_use().len(), 1);
+    assert_eq!(own.file().ambient_in_use(), [0.0; 3]);
+    common::assert_validation_clean(&session);
+}
+
 #[test]
 fn specular_peaks_where_the_half_vector_is_the_normal() {
     let Some(mut session) = common::session() else {

@@ -438,7 +438,7 @@ fn shade(block: &Block<'_>, p: Vec3, n: Vec3, view: Vec3, object: f32) -> Lighti
         ao: 1.0,
         shadow_steps: 0,
     };
-    let light_count = scene.file.lights.len();
+    let light_count = scene.file.lights_in_use().len();
     match scene.file.shading.model {
         ShadingModel::Flat => {}
         ShadingModel::Normals => result.color = n * 0.5 + 0.5,

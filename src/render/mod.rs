@@ -167,7 +167,7 @@ pub(crate) const LAVAPIPE_LOOP_LIMIT: u64 = 65535;
 pub fn loop_iterations_bound(scene: &Scene) -> u64 {
     let render = &scene.file.render;
     let shading = &scene.file.shading;
-    let lights = scene.file.lights.len() as u64;
+    let lights = scene.file.lights_in_use().len() as u64;
     let shadow_steps = shading
         .shadows
         .as_ref()

@@ -67,9 +67,9 @@ pub struct SceneFile {
     /// Named materials that primitives refer to with `material = "NAME"`.
     #[serde(default)]
     pub materials: std::collections::BTreeMap<String, Material>,
-    /// `[[lights]]`, at most 64; absent, the tutorial's one point light at
-    /// (2, -5, 3).
-    #[serde(default = "tutorial_lights")]
+    /// `[[lights]]`, at most 64; absent (empty), the shading model's own
+    /// (see [`SceneFile::lights_in_use`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub lights: Vec<Light>,
     /// `[object]`: the root of the object tree, whose distance field is
     /// the scene's.
@@ -158,6 +158,48 @@ fn tutorial_lights() -> Vec<Light> {
         color: white(),
         intensity: 1.0,
     }]
+}
+
+/// The sun of a `lit` scene that names no light: warm, from above, a
+/// little to the right and behind a camera looking down +z, so tops and
+/// fronts are lit and the sides fall off.
+fn default_sun() -> Light {
+    Light {
+        kind: LightKind::Directional,
+        position: None,
+        direction: Some([-0.5, -0.8, 0.6]),
+        color: [1.0, 0.95, 0.85],
+        intensity: 0.8,
+    }
+}
+
+/// The sky of a `lit` scene that names no light and leaves
+/// `shading.ambient` black: a cool ambient, so the faces the sun leaves
+/// out still show their shape (and occlusion, where it is on).
+pub const DEFAULT_SKY: [f32; 3] = [0.12, 0.14, 0.2];
+
+impl SceneFile {
+    /// The lights the scene is lit by: its own; where it names none, for
+    /// the `lit` model a sun (`default_sun`), for the others the tutorial's
+    /// point light at (2, -5, 3).
+    pub fn lights_in_use(&self) -> std::borrow::Cow<'_, [Light]> {
+        match (self.lights.is_empty(), self.shading.model) {
+            (false, _) => std::borrow::Cow::Borrowed(&self.lights),
+            (true, ShadingModel::Lit) => std::borrow::Cow::Owned(vec![default_sun()]),
+            (true, _) => std::borrow::Cow::Owned(tutorial_lights()),
+        }
+    }
+
+    /// The ambient light: `shading.ambient`, or for a `lit` scene that
+    /// names no light and leaves it black, [`DEFAULT_SKY`].
+    pub fn ambient_in_use(&self) -> [f32; 3] {
+        let unlit = self.lights.is_empty() && self.shading.model == ShadingModel::Lit;
+        if unlit && self.shading.ambient == [0.0; 3] {
+            DEFAULT_SKY
+        } else {
+            self.shading.ambient
+        }
+    }
 }
 
 impl Light {
@@ -806,7 +848,11 @@ const SHADOWS_SOFT: f32 = kernel::TRACE_SHADOWS_SOFT as f32;
 impl Shading {
     /// The shading header (`ShadingHeader`). A transparent background is
     /// RGB 0, A 0, so every pixel stays premultiplied.
-    fn slots(&self, transparent_background: bool) -> [[f32; 4]; shading_header::SLOTS] {
+    fn slots(
+        &self,
+        transparent_background: bool,
+        ambient: [f32; 3],
+    ) -> [[f32; 4]; shading_header::SLOTS] {
         use shading_header as field;
         let (background, top, alpha) = if transparent_background {
             ([0.0; 3], [0.0; 3], 0.0)
@@ -839,7 +885,7 @@ impl Shading {
         field::BACKGROUND_GRADIENT.set(&mut header, gradient);
         field::BACKGROUND_TOP.set(&mut header, top);
         field::BACKGROUND_ALPHA.set(&mut header, alpha);
-        field::AMBIENT.set(&mut header, self.ambient);
+        field::AMBIENT.set(&mut header, ambient);
         field::FOG_COLOR.set(&mut header, fog.color);
         field::FOG_DENSITY.set(&mut header, fog.density);
         field::SHADOW_MODE.set(&mut header, mode);
@@ -1374,7 +1420,10 @@ impl Scene {
             .file
             .render
             .background_is_transparent(&self.file.shading);
-        let slots = self.file.shading.slots(transparent);
+        let slots = self
+            .file
+            .shading
+            .slots(transparent, self.file.ambient_in_use());
         let first = self.compiled.shading_slot;
         self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
         // Samples made before hold the old shading slots.
@@ -1513,7 +1562,10 @@ impl Scene {
                 .slots(file.render.width, file.render.height, time),
             settings: file
                 .shading
-                .slots(file.render.background_is_transparent(&file.shading))
+                .slots(
+                    file.render.background_is_transparent(&file.shading),
+                    file.ambient_in_use(),
+                )
                 .to_vec(),
             default_material: Material {
                 color: file.shading.color,
@@ -1526,7 +1578,7 @@ impl Scene {
                 .iter()
                 .map(|(name, m)| (name.clone(), m.slots()))
                 .collect(),
-            lights: file.lights.iter().map(Light::slots).collect(),
+            lights: file.lights_in_use().iter().map(Light::slots).collect(),
         };
         let compiled = compile::compile(&file.object, user_sources, &user_functions, &shading)
             .map_err(|err| doc.error(&object_path, err.to_string()))?;

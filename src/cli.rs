@@ -131,8 +131,20 @@ pub struct BatchArgs {
 
 #[derive(Debug, clap::Args)]
 pub struct InspectArgs {
-    /// The EXR file.
+    /// The EXR file (flat or deep).
     pub file: PathBuf,
+    /// Print this pixel's march from a deep march file (render --deep) as a
+    /// table: each beauty sample's steps with t, the field's value and the
+    /// running overshoot count; --png adds its march profile.
+    #[arg(long, value_name = "X,Y", conflicts_with = "row")]
+    pub pixel: Option<String>,
+    /// Draw this row's march profile from a deep march file into --png: t
+    /// (down) against x, each evaluation coloured by the field's value.
+    #[arg(long, value_name = "Y", requires = "png")]
+    pub row: Option<u32>,
+    /// Where --pixel or --row writes its march profile.
+    #[arg(long, value_name = "PROFILE.png")]
+    pub png: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -166,6 +178,11 @@ pub struct RenderArgs {
     /// Output EXR file.
     #[arg(short, long, value_name = "OUT.exr")]
     pub output: PathBuf,
+    /// Also write a deep EXR of every beauty sample's march: a point sample
+    /// per step (Z = t, the field value, the step), the colour at the hit;
+    /// it flattens to the beauty (overrides output.deep).
+    #[arg(long, value_name = "OUT.deep.exr")]
+    pub deep: Option<PathBuf>,
     /// Also write the beauty as an 8-bit PNG.
     #[arg(long, value_name = "OUT.png")]
     pub png: Option<PathBuf>,
@@ -342,7 +359,8 @@ pub struct RenderArgs {
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// Only these cases, comma-separated: null, displaced-1080p, displaced-4k,
-    /// fifty-blend, lit-spp1, lit-spp4, stress, tiled-16k.
+    /// fifty-blend, lit-spp1, lit-spp4, stress, tiled-16k, grid (1 to 4096
+    /// objects, culled and in straight code).
     #[arg(long, value_name = "CASE,...", value_delimiter = ',')]
     pub case: Vec<String>,
     /// Timed runs (after the warm-up).
@@ -364,6 +382,9 @@ pub struct BenchArgs {
     /// Also write the Markdown tables to this file.
     #[arg(long, value_name = "REPORT.md")]
     pub markdown: Option<PathBuf>,
+    /// Also draw the grid case's GPU time against its object count, log-log.
+    #[arg(long, value_name = "PLOT.png")]
+    pub plot: Option<PathBuf>,
     /// Largest tile, WxH or N for NxN pixels, or auto, as for `render`.
     #[arg(long, default_value = "auto", value_name = "WxH")]
     pub tile: String,
@@ -405,10 +426,7 @@ impl Cli {
             Command::Bench(args) => Some(self.bench(args)?),
             Command::Check(args) if args.executables => Some(self.executables(args)?),
             Command::Check(args) => return check(args),
-            Command::Inspect(args) => {
-                let inspection = vkmarch::output::inspect(&args.file)?;
-                return print_out(&inspection.report);
-            }
+            Command::Inspect(args) => return inspect(args),
             Command::Compare(args) => return compare(args),
         };
         // Read after the instance is gone: leaks are reported as it is destroyed.
@@ -456,7 +474,11 @@ impl Cli {
         };
         options.only.clone_from(&args.case);
         options.specialize = choice::<Specialize>(Field::Specialize, args.specialize.as_deref())?;
-        for (flag, path) in [("--json", &args.json), ("--markdown", &args.markdown)] {
+        for (flag, path) in [
+            ("--json", &args.json),
+            ("--markdown", &args.markdown),
+            ("--plot", &args.plot),
+        ] {
             if let Some(path) = path {
                 vkmarch::output::check_output_path(path).context(flag)?;
             }
@@ -476,6 +498,13 @@ impl Cli {
         }
         if let Some(path) = &args.markdown {
             vkmarch::output::StagedFile::write(path, markdown.as_bytes())?.commit()?;
+        }
+        if let Some(path) = &args.plot {
+            let grid = report
+                .grid
+                .as_ref()
+                .context("--plot: the grid case did not run (add it to --case)")?;
+            vkmarch::output::StagedFile::write(path, &grid.plot_png())?.commit()?;
         }
         Ok(session.instance)
     }
@@ -581,10 +610,20 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     outln!(out, "  objects by id: {}", objects.join(", "));
     outln!(
         out,
-        "  parameter slots: {} of {}",
+        "  parameter slots: {} (the field's code reads {} of at most {})",
         compiled.params.len(),
+        compiled.field_code_slots(),
         vkmarch::sdf::compile::MAX_PARAM_SLOTS
     );
+    if compiled.culled.is_empty() {
+        outln!(
+            out,
+            "  field: straight code, every node at every evaluation"
+        );
+    }
+    for union in &compiled.culled {
+        outln!(out, "  field: {}", union);
+    }
     outln!(
         out,
         "  lipschitz bound: {} (compiler: {})",
@@ -650,6 +689,7 @@ impl RenderArgs {
         Ok(RenderJob {
             scene: self.scene.clone(),
             output: self.output.clone(),
+            deep: self.deep.clone(),
             png: self.png.clone(),
             png_aov: self.png_aov.clone(),
             png_legend: self.png_legend,
@@ -697,6 +737,48 @@ pub fn plan_render(
     env: impl Fn(&str) -> Option<String>,
 ) -> Result<RenderPlan, PlanError> {
     plan::plan(&args.job()?, env)
+}
+
+/// `inspect`: a file's description, or a pixel's or a row's march from a
+/// deep march file, with its profile PNG.
+fn inspect(args: &InspectArgs) -> anyhow::Result<()> {
+    use vkmarch::output::{self, StagedFile};
+    let file = args.file.display().to_string();
+    let profile = match (&args.pixel, args.row) {
+        (None, None) => {
+            if args.png.is_some() {
+                bail!("--png: draws the march profile of --pixel X,Y or --row Y; give one");
+            }
+            let inspection = output::inspect(&args.file)?;
+            return print_out(&inspection.report);
+        }
+        (Some(text), _) => {
+            let (x, y) = text
+                .split_once(',')
+                .and_then(|(x, y)| Some((x.trim().parse().ok()?, y.trim().parse().ok()?)))
+                .with_context(|| format!("--pixel: expected X,Y in whole pixels, got {text:?}"))?;
+            let march = output::pixel_march(&args.file, x, y)?;
+            print_out(&march.table(&file))?;
+            match &args.png {
+                Some(_) => output::pixel_profile_png(&march, &file)?,
+                None => return Ok(()),
+            }
+        }
+        (None, Some(y)) => output::row_profile_png(&args.file, y)?,
+    };
+    let path = args.png.as_deref().expect("a profile is drawn for --png");
+    let is_png = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    if !is_png {
+        bail!(
+            "--png: {} must end in .png: the profile is a PNG",
+            path.display()
+        );
+    }
+    output::check_output_path(path).context("--png")?;
+    StagedFile::write(path, &profile)?.commit()?;
+    Ok(())
 }
 
 fn compare(args: &CompareArgs) -> anyhow::Result<()> {

@@ -21,7 +21,7 @@ pub struct ViewSpec {
 
 /// Every AOV `--png-aov` draws, in `Aov::ALL` order: all but the beauty,
 /// which is `--png`.
-pub const PNG_VIEWS: [ViewSpec; 18] = [
+pub const PNG_VIEWS: [ViewSpec; 19] = [
     view(
         Aov::Steps,
         "Turbo heatmap over --heatmap-range, out of steps magenta",
@@ -54,6 +54,7 @@ pub const PNG_VIEWS: [ViewSpec; 18] = [
     view(Aov::Overshoot, "Turbo heatmap over the frame's range"),
     view(Aov::Eps, "Turbo heatmap over the hits' range"),
     view(Aov::Cost, "Turbo heatmap over the frame's range"),
+    view(Aov::Evals, "Turbo heatmap over the frame's range"),
     view(
         Aov::Cryptomatte,
         "rank 0's object in its object-view colour",
@@ -493,7 +494,7 @@ pub fn picture(frame: &Frame, aov: Aov, settings: &ViewSettings) -> Option<Pictu
                 scale: Some(scale),
             }
         }
-        Aov::Cost | Aov::ShadowSteps | Aov::Overshoot => {
+        Aov::Cost | Aov::Evals | Aov::ShadowSteps | Aov::Overshoot => {
             let (lo, hi) = whole_range(robust_range(channels[0].clone()).unwrap_or((0.0, 1.0)));
             let words = range_words(lo, hi, constant(&channels[0]));
             Picture {

@@ -16,11 +16,12 @@ use crate::shader::{
 const AOV_GROUPS_CONSTANT: &str = "KERNEL_AOV_GROUPS";
 
 /// What the renderer binds, as (group, binding, kind, trace.wgsl's name).
-const RENDERER_BINDINGS: [(u32, u32, ResourceKind, &str); 4] = [
+const RENDERER_BINDINGS: [(u32, u32, ResourceKind, &str); 5] = [
     (0, 0, ResourceKind::StorageImage, "beauty"),
     (0, 1, ResourceKind::StorageBuffer, "aovs"),
     (0, 2, ResourceKind::UniformBuffer, "scene_params"),
     (0, 3, ResourceKind::StorageBuffer, "scene_fields"),
+    (0, 4, ResourceKind::SampledImage, "scene_data"),
 ];
 
 /// A kernel read from a user's file.
@@ -205,7 +206,11 @@ pub fn check_interface(compiled: &Compiled, file: &str) -> Result<(), String> {
             "{file}: the workgroup size is ({x}, {y}, {z}); the renderer dispatches ({ex}, {ey}, {ez})"
         ));
     }
-    for binding in &compiled.bindings {
+    // In binding order, so that the first mismatch does not depend on
+    // where in the code a resource is first used.
+    let mut bindings: Vec<_> = compiled.bindings.iter().collect();
+    bindings.sort_by_key(|b| (b.group, b.binding));
+    for binding in bindings {
         let expected = RENDERER_BINDINGS
             .iter()
             .find(|(group, index, _, _)| *group == binding.group && *index == binding.binding);
@@ -332,7 +337,7 @@ mod tests {
         );
         assert_eq!(
             check_interface(&swapped, "KERNEL.wgsl").unwrap_err(),
-            "KERNEL.wgsl: binding 1 of group 0 is a storage image; the renderer binds a storage buffer (aovs)"
+            "KERNEL.wgsl: binding 0 of group 0 is a storage buffer; the renderer binds a storage image (beauty)"
         );
         let wide = kernel(&TRACE.replace("@workgroup_size(8, 8, 1)", "@workgroup_size(16, 8, 1)"));
         assert_eq!(

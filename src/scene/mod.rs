@@ -331,6 +331,39 @@ pub struct RenderSection {
     pub miss_depth: f32,
     /// Whether the kernel bakes the frame's values in as constants.
     pub specialize: Specialize,
+    /// Whether a union of many children that share a few structures is
+    /// compiled to data and culled (see `sdf::cull`).
+    pub cull: Cull,
+}
+
+/// Whether a union's children are culled: evaluated as data, only those
+/// that may decide the union at a point (`auto` for unions large enough
+/// that this is faster, `always` for any union whose children share
+/// structures), or every one at every evaluation in straight code
+/// (`never`). Culling changes no value; `always` and `never` are for
+/// measuring what it saves and for comparing against it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Cull {
+    /// Cull unions of at least `sdf::cull::MIN_DATA_CHILDREN` children of
+    /// a few shared structures.
+    #[default]
+    Auto,
+    /// Cull every union of at least two children that share structures.
+    Always,
+    /// Straight code for every union.
+    Never,
+}
+
+impl Cull {
+    /// The fewest data children a culled union has.
+    pub(crate) fn min_data_children(self) -> Option<usize> {
+        match self {
+            Self::Auto => Some(crate::sdf::cull::MIN_DATA_CHILDREN),
+            Self::Always => Some(2),
+            Self::Never => None,
+        }
+    }
 }
 
 /// Whether a render's kernel has the scene's values baked in as WGSL
@@ -398,6 +431,7 @@ impl Default for RenderSection {
             transparent_background: None,
             miss_depth: DEFAULT_MISS_DEPTH,
             specialize: Specialize::Auto,
+            cull: Cull::Auto,
         }
     }
 }
@@ -954,7 +988,7 @@ pub enum ToneMap {
 }
 
 /// `[output]`: how the beauty PNG is made from the linear beauty (the EXR
-/// stays scene-linear).
+/// stays scene-linear), and where a deep march file goes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSection {
@@ -964,6 +998,10 @@ pub struct OutputSection {
     pub exposure: f32,
     /// The beauty PNG's tone curve; none (clipped at 1) by default.
     pub tone_map: ToneMap,
+    /// A deep EXR of every beauty sample's march, beside the flat one
+    /// (`--deep` overrides it); relative to the working directory, as
+    /// `-o` is, with `#` runs for a sequence's frame number.
+    pub deep: Option<PathBuf>,
 }
 
 /// A validated, compiled scene, ready to render.
@@ -1580,8 +1618,14 @@ impl Scene {
                 .collect(),
             lights: file.lights_in_use().iter().map(Light::slots).collect(),
         };
-        let compiled = compile::compile(&file.object, user_sources, &user_functions, &shading)
-            .map_err(|err| doc.error(&object_path, err.to_string()))?;
+        let compiled = compile::compile(
+            &file.object,
+            user_sources,
+            &user_functions,
+            &shading,
+            file.render.cull.min_data_children(),
+        )
+        .map_err(|err| doc.error(&object_path, err.to_string()))?;
         Ok(Self {
             source: doc.source_name.to_owned(),
             file,
@@ -1590,6 +1634,28 @@ impl Scene {
             origin: Arc::clone(origin),
             samples: Arc::default(),
         })
+    }
+
+    /// Whether its kernel logs every beauty sample's march, for a deep
+    /// output (`output.deep`): the renderer then hands each band's march
+    /// beside its AOVs.
+    pub fn logs_march(&self) -> bool {
+        self.file.output.deep.is_some()
+    }
+
+    /// The deep output's path (`output.deep`), `None` for none.
+    pub fn deep_output(&self) -> Option<&Path> {
+        self.file.output.deep.as_deref()
+    }
+
+    /// Sets or clears the deep output, as `--deep` does: a scene with one
+    /// logs its march. The path must end in `.exr`.
+    pub fn with_deep_output(mut self, deep: Option<PathBuf>) -> Result<Self, InvalidValue> {
+        if let Some(path) = &deep {
+            check_deep(path)?;
+        }
+        self.file.output.deep = deep;
+        Ok(self)
     }
 
     /// Whether its values change with time: keyframes or an orbit camera.
@@ -1937,7 +2003,29 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     for (i, light) in file.lights.iter().enumerate() {
         check_light(light, &i.to_string())?;
     }
-    check_exposure(file.output.exposure)
+    check_exposure(file.output.exposure)?;
+    match &file.output.deep {
+        Some(path) => check_deep(path),
+        None => Ok(()),
+    }
+}
+
+/// A deep output is an EXR: readers go by the extension.
+fn check_deep(path: &Path) -> Result<(), InvalidValue> {
+    let is_exr = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
+    if is_exr {
+        Ok(())
+    } else {
+        Err(InvalidValue::at(
+            &["output", "deep"],
+            format!(
+                "{} must end in .exr: vkmarch writes a deep OpenEXR there",
+                path.display()
+            ),
+        ))
+    }
 }
 
 fn check_max_steps(max_steps: u32) -> Result<(), InvalidValue> {

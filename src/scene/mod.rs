@@ -200,6 +200,19 @@ impl SceneFile {
             self.shading.ambient
         }
     }
+
+    /// The file with the lights it is lit by written out (and the ambient
+    /// in use with them) where one of `paths` edits `lights`: so that an
+    /// animation or `--set` can reach the default light's values, as the
+    /// docs promise, and the scene renders as before where none does.
+    fn lights_written_out<'a>(&self, mut paths: impl Iterator<Item = &'a str>) -> SceneFile {
+        let mut file = self.clone();
+        if self.lights.is_empty() && paths.any(|path| path.split('.').next() == Some("lights")) {
+            file.shading.ambient = self.ambient_in_use();
+            file.lights = self.lights_in_use().into_owned();
+        }
+        file
+    }
 }
 
 impl Light {
@@ -1311,7 +1324,10 @@ impl Scene {
             key: Some(o.key.clone()),
             message,
         };
-        let mut document = toml::Value::try_from(&self.file).map_err(|err| SceneError {
+        let written_out = self
+            .file
+            .lights_written_out(overrides.iter().map(|o| o.key.as_str()));
+        let mut document = toml::Value::try_from(&written_out).map_err(|err| SceneError {
             source_name: self.source.clone(),
             line: None,
             column: None,
@@ -1526,7 +1542,8 @@ impl Scene {
         }
         let not_serializable =
             |err: serde_json::Error| doc.error(&["animate".into()], err.to_string());
-        let mut document = serde_json::to_value(&file).map_err(not_serializable)?;
+        let written_out = file.lights_written_out(file.animate.iter().map(|a| a.path.as_str()));
+        let mut document = serde_json::to_value(&written_out).map_err(not_serializable)?;
         animate::check(&file.animate, &document).map_err(invalid)?;
         animate::apply(&file.animate, &mut document, time);
         let animated = serde_json::from_value(document).map_err(not_serializable)?;

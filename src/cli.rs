@@ -6,6 +6,7 @@
 
 mod batch;
 mod bench;
+mod movie;
 mod progress;
 pub mod signals;
 mod spec;
@@ -354,6 +355,11 @@ pub struct RenderArgs {
     #[arg(long, value_name = "CURVE")]
     #[serde(default, deserialize_with = "spec::text")]
     pub tone_map: Option<String>,
+    /// Once every frame is written, a preview movie of the sequence's
+    /// beauty PNGs (--png OUT_####.png), MP4 (H.264) or GIF, at --fps over
+    /// the frame step; made by ffmpeg (Debian's package `ffmpeg`).
+    #[arg(long, value_name = "OUT.mp4|OUT.gif")]
+    pub movie: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -452,12 +458,21 @@ impl Cli {
         for note in &plan.notes {
             progress.note(note);
         }
+        if plan.movie.is_some() {
+            movie::check_ffmpeg().context("--movie")?;
+        }
         if plan.is_empty() {
             progress.note(&plan.nothing_to_do());
+            if let Some(movie) = &plan.movie {
+                movie::make(movie, self.quiet)?;
+            }
             return Ok(None);
         }
         let mut session = self.new_session(plan.options.clone())?;
         execute(&mut session, &plan, progress).map_err(|failed| failed.error)?;
+        if let Some(movie) = &plan.movie {
+            movie::make(movie, self.quiet)?;
+        }
         Ok(Some(session.instance))
     }
 
@@ -726,6 +741,7 @@ impl RenderArgs {
             contact_sheet: self.contact_sheet.clone(),
             region: self.region.clone(),
             tone_map: choice(Field::ToneMap, self.tone_map.as_deref())?,
+            movie: self.movie.clone(),
         })
     }
 }

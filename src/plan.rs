@@ -104,6 +104,7 @@ fields! {
     ContactSheet => "contact_sheet", "--contact-sheet";
     Region => "region", "--region";
     ToneMap => "tone_map", "--tone-map";
+    Movie => "movie", "--movie";
 }
 
 impl Field {
@@ -289,6 +290,9 @@ pub struct RenderJob {
     pub region: Option<String>,
     /// The PNG tone curve.
     pub tone_map: Option<ToneMap>,
+    /// A preview movie of the sequence's beauty PNGs (`.mp4` or `.gif`),
+    /// made once every frame is written.
+    pub movie: Option<PathBuf>,
 }
 
 impl RenderJob {
@@ -334,6 +338,7 @@ impl RenderJob {
             contact_sheet: None,
             region: None,
             tone_map: None,
+            movie: None,
         }
     }
 }
@@ -363,8 +368,86 @@ pub struct RenderPlan {
     /// What the progress output should say before rendering (AOVs a
     /// `kernel` does not write).
     pub notes: Vec<String>,
+    /// The preview movie to make once the frames are written.
+    pub movie: Option<Movie>,
     /// Every output of this shard's frames, skipped ones included.
     outputs: Vec<PathBuf>,
+}
+
+/// A preview movie of a sequence: its beauty PNGs in order, played at a
+/// rate that keeps the animation's time (`fps` over the frame step).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Movie {
+    /// The movie file, `.mp4` or `.gif`.
+    pub path: PathBuf,
+    /// Every frame's beauty PNG, skipped frames' included, in order.
+    pub frames: Vec<PathBuf>,
+    /// Frames per second of the movie.
+    pub fps: f32,
+}
+
+impl Movie {
+    /// Whether it is a GIF (else an MP4).
+    pub fn is_gif(&self) -> bool {
+        self.path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("gif"))
+    }
+}
+
+/// The job's movie: `.mp4` or `.gif`, of a sequence's beauty PNGs, made by
+/// the process that renders every frame (not a shard).
+fn movie(
+    job: &RenderJob,
+    range: Option<FrameRange>,
+    fps: f32,
+    frames: &[FrameRequest],
+) -> Result<Option<Movie>, PlanError> {
+    let Some(path) = &job.movie else {
+        return Ok(None);
+    };
+    let kind = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    if !matches!(kind.as_deref(), Some("mp4" | "gif")) {
+        return Err(PlanError::invalid(
+            Field::Movie,
+            format!("{} must end in .mp4 or .gif", path.display()),
+        ));
+    }
+    let Some(range) = range else {
+        return Err(PlanError::conflict(
+            Field::Movie,
+            Field::Frames,
+            "makes a movie of a sequence's frames; add --frames A..B",
+        ));
+    };
+    if job.shard.is_some() {
+        return Err(PlanError::conflict(
+            Field::Movie,
+            Field::Shard,
+            "needs every frame, and a shard renders some: make the movie in a run without --shard once the shards are done (with --skip-existing it renders nothing again)",
+        ));
+    }
+    let frames: Vec<PathBuf> = frames
+        .iter()
+        .filter_map(|frame| frame.request.png.clone())
+        .collect();
+    if frames.is_empty() {
+        return Err(PlanError::conflict(
+            Field::Movie,
+            Field::Png,
+            "is made of the sequence's beauty PNGs; add --png OUT_####.png",
+        ));
+    }
+    crate::output::check_output_path(path)
+        .map_err(|err| PlanError::invalid(Field::Movie, with_causes(&err)))?;
+    Ok(Some(Movie {
+        path: path.clone(),
+        frames,
+        fps: fps / range.step as f32,
+    }))
 }
 
 /// Turns `job` into a plan: every field checked, the scene loaded and
@@ -403,6 +486,7 @@ pub fn plan(
         Some(shard) => shard.select(all),
         None => all,
     };
+    let movie = movie(job, range, fps, &mine)?;
     // Before anything is skipped, so that the execution stage also clears
     // the temporaries killed runs left of frames that are whole by now.
     let outputs = mine
@@ -425,6 +509,7 @@ pub fn plan(
         stale,
         outputs,
         notes,
+        movie,
     })
 }
 

@@ -596,6 +596,46 @@ fn rows() -> Vec<Row> {
         &["--fps: only applies to a sequence"],
     ));
     rows.push(flag_row(
+        "cli/conflict: --movie without --frames",
+        &["--png", "{out}/f.png", "--movie", "{out}/m.mp4"],
+        &["--movie: makes a movie of a sequence's frames; add --frames A..B"],
+    ));
+    // A sequence, so that the movie is what is wrong.
+    let sequence_row = |name: &str, flags: &[&str], expect: &[&str]| {
+        let mut args = vec![
+            "render",
+            "{in}/scene.toml",
+            "-o",
+            "{out}/o_#.exr",
+            "--frames",
+            "0..2",
+        ];
+        args.extend_from_slice(flags);
+        row(name, &args, expect).file("scene.toml", small_scene())
+    };
+    rows.push(sequence_row(
+        "cli/conflict: --movie without --png",
+        &["--movie", "{out}/m.gif"],
+        &["--movie: is made of the sequence's beauty PNGs; add --png OUT_####.png"],
+    ));
+    rows.push(sequence_row(
+        "cli/conflict: --movie with --shard",
+        &[
+            "--png",
+            "{out}/f_#.png",
+            "--movie",
+            "{out}/m.gif",
+            "--shard",
+            "0/2",
+        ],
+        &["--movie: needs every frame, and a shard renders some"],
+    ));
+    rows.push(sequence_row(
+        "cli/value: --movie of another kind",
+        &["--png", "{out}/f_#.png", "--movie", "{out}/m.avi"],
+        &["--movie: ", "m.avi must end in .mp4 or .gif"],
+    ));
+    rows.push(flag_row(
         "cli/conflict: --spirv with --kernel",
         &["--spirv", "k.spv", "--kernel", "shaders/trace.wgsl"],
         &["--spirv: cannot be used with --kernel; give one kernel"],

@@ -137,6 +137,14 @@ exec "$VKMARCH_REAL" "${out[@]}"
     bin
 }
 
+/// Whether ffmpeg (Debian's package, which `render --movie` runs) runs here.
+fn ffmpeg_runs() -> bool {
+    Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
 #[test]
 fn every_documented_command_runs() {
     if !common::vulkan_available() {
@@ -168,6 +176,11 @@ fn every_documented_command_runs() {
                         && command.contains("vkmarch "));
                 if !runs {
                     unclassified.push(format!("{doc}:{line}: {command}"));
+                    continue;
+                }
+                if command.contains("--movie ") && !ffmpeg_runs() {
+                    assert!(!common::in_ci(), "CI=true but ffmpeg cannot run: {command}");
+                    eprintln!("SKIPPED: ffmpeg is not installed: {doc}:{line}: {command}");
                     continue;
                 }
                 let output = Command::new("bash")

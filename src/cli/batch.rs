@@ -278,6 +278,7 @@ impl Sweep {
                 .chain(&spec.png)
                 .chain(&spec.stats)
                 .chain(&spec.contact_sheet)
+                .chain(&spec.movie)
         };
         if self.values.len() > 1 {
             if let Some(same) = paths().find(|path| {
@@ -311,6 +312,7 @@ impl Sweep {
                     png: spec.png.as_deref().map(fill),
                     stats: spec.stats.as_deref().map(fill),
                     contact_sheet: spec.contact_sheet.as_deref().map(fill),
+                    movie: spec.movie.as_deref().map(fill),
                     ..spec.clone()
                 };
                 spec.set.push(format!("{}={value}", self.key));
@@ -638,9 +640,20 @@ fn render_job(
     plan.remove_stale_temporaries();
     let progress = Progress::new(cli.quiet, plan.frame_count(), plan.range.is_some())?;
     report.frames_skipped = plan.skipped;
+    if plan.movie.is_some() {
+        if let Err(err) = super::movie::check_ffmpeg() {
+            report.fail(format!("{title}: --movie: {err:#}"));
+            return Ok(());
+        }
+    }
     if plan.is_empty() {
         progress.note(&format!("{title}: {}", plan.nothing_to_do()));
         report.status = Status::Skipped;
+        if let Some(movie) = &plan.movie {
+            if let Err(err) = super::movie::make(movie, cli.quiet) {
+                report.fail(format!("{title}: {err:#}"));
+            }
+        }
         return Ok(());
     }
     progress.note(&format!("{title}: rendering {}", plan.scene.display()));
@@ -668,14 +681,20 @@ fn render_job(
             failed.outcome
         }
     };
-    report.wall_s = started.elapsed().as_secs_f64();
-    report.gpu_ms = outcome.gpu_ms;
-    report.frames_rendered = outcome.rendered;
     report.outputs = outcome
         .outputs
         .iter()
         .map(|p| p.display().to_string())
         .collect();
+    if let (Some(movie), Status::Ok) = (&plan.movie, report.status) {
+        match super::movie::make(movie, cli.quiet) {
+            Ok(()) => report.outputs.push(movie.path.display().to_string()),
+            Err(err) => report.fail(format!("{title}: {err:#}")),
+        }
+    }
+    report.wall_s = started.elapsed().as_secs_f64();
+    report.gpu_ms = outcome.gpu_ms;
+    report.frames_rendered = outcome.rendered;
     Ok(())
 }
 

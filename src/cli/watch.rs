@@ -145,6 +145,7 @@ impl WatchArgs {
             contact_sheet: None,
             region: None,
             tone_map: self.tone_map.clone(),
+            movie: None,
         }
     }
 

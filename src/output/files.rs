@@ -343,6 +343,12 @@ impl StagedFile {
         fs::metadata(&self.temporary).map_or(0, |m| m.len())
     }
 
+    /// The temporary it is written under, for a program that writes the
+    /// file itself (ffmpeg, for `render --movie`).
+    pub fn temporary(&self) -> &Path {
+        &self.temporary
+    }
+
     /// Renames the file into place and syncs its folder.
     pub fn commit(mut self) -> Result<PathBuf, OutputError> {
         fs::rename(&self.temporary, &self.dest).map_err(|source| self.io_error(source))?;

@@ -208,7 +208,9 @@ pub struct RenderArgs {
     /// Override the scene's height in pixels.
     #[arg(long)]
     pub height: Option<u32>,
-    /// AOVs to write, comma-separated; `default` is the usual set, `all` every AOV.
+    /// AOVs to write, comma-separated; `default` is the set written without
+    /// --aov (beauty, steps, depth, normal, object, termination,
+    /// cryptomatte), `all` every AOV.
     #[arg(long, value_name = "AOV,...")]
     #[serde(default, deserialize_with = "spec::text")]
     pub aov: Option<String>,
@@ -536,7 +538,7 @@ impl Cli {
             .context("cannot start Vulkan")?;
         let executables = session
             .renderer
-            .executables(&scene, &AovSet::defaults_for(&scene))
+            .executables(&scene, &AovSet::defaults())
             .with_context(|| format!("building the kernel for {}", args.scene.display()))?;
         let mut out = String::new();
         outln!(

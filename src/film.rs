@@ -5,7 +5,6 @@
 use std::fmt;
 use std::str::FromStr;
 
-use crate::scene::Scene;
 use crate::shader::kernel as shaders;
 use MissValue::{Background, Fill, MissDepth, Traced};
 use SampleFilter::{Centre, Coverage, Filtered, Max, Mean, Sum};
@@ -433,6 +432,17 @@ impl FromStr for Aov {
     }
 }
 
+/// The AOVs a render writes unless `--aov` says otherwise.
+pub const DEFAULT_AOVS: [Aov; 7] = [
+    Aov::Beauty,
+    Aov::Steps,
+    Aov::Depth,
+    Aov::Normal,
+    Aov::Object,
+    Aov::Termination,
+    Aov::Cryptomatte,
+];
+
 /// A set of requested AOVs, kept in `Aov::ALL` order without repeats.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct AovSet(Vec<Aov>);
@@ -443,21 +453,15 @@ impl AovSet {
         Self(Aov::ALL.to_vec())
     }
 
-    /// What a render writes unless told otherwise: every AOV that carries
-    /// information for `scene` — shadows and AO only where they are on, the
-    /// sample statistics only with more than one sample — but Cryptomatte,
-    /// twelve channels that renderers write on request.
-    pub fn defaults_for(scene: &Scene) -> Self {
-        let shading = &scene.file.shading;
-        Self::new(Aov::ALL.into_iter().filter(|aov| match aov {
-            Aov::Shadow | Aov::ShadowSteps => shading.shadows.is_some(),
-            Aov::Ao => shading.ao.is_some(),
-            // Opt-in: it adds a plane of stores for the cost of a scene
-            // whose field is culled.
-            Aov::Cryptomatte | Aov::Evals => false,
-            _ if matches!(aov.spec().samples, Mean | Max) => scene.file.render.spp > 1,
-            _ => true,
-        }))
+    /// What a render writes unless told otherwise, small for batch frames:
+    /// the beauty, the step count, depth, normals, object ids, how each ray
+    /// ended (the mask of the pixels whose surface AOVs come from a hit)
+    /// and Cryptomatte: 8.2 MB for `examples/lit.toml` at 960x540, where
+    /// every AOV the scene gives meaning to took 17.0 MB (BENCHMARKS.md,
+    /// "The default AOVs"). The diagnostics trace their own AOVs whatever a
+    /// file holds; `all` asks for every AOV.
+    pub fn defaults() -> Self {
+        Self::new(DEFAULT_AOVS)
     }
 
     /// The set of `aovs`, sorted, each once.

@@ -741,9 +741,9 @@ fn region(text: &str) -> Result<Tile, PlanError> {
 pub fn request(job: &RenderJob) -> Result<RenderRequest, PlanError> {
     let scene = scene(job)?;
     let aovs = match &job.aov {
-        Some(list) => AovSet::parse_list(list, &AovSet::defaults_for(&scene))
+        Some(list) => AovSet::parse_list(list, &AovSet::defaults())
             .map_err(|err| PlanError::invalid(Field::Aov, with_causes(&err)))?,
-        None => AovSet::defaults_for(&scene),
+        None => AovSet::defaults(),
     };
     let png_views = job
         .png_aov

@@ -909,12 +909,12 @@ fn inspect_describes_a_render_and_refuses_other_files() {
         sheet.to_str().unwrap(),
     ]);
     assert!(render.status.success(), "{render:?}");
-    // 13 default AOVs: 4 columns of 160-pixel cells (the label width), 4
+    // 7 default AOVs: 4 columns of 160-pixel cells (the label width), 2
     // rows, each legend a line taller for the steps' out-of-steps key.
     let sheet = image::open(&sheet).unwrap();
     assert_eq!(
         (sheet.width(), sheet.height()),
-        (4 * 166 + 6, 4 * (12 + 96 + 18 + 12 + 6) + 6)
+        (4 * 166 + 6, 2 * (12 + 96 + 18 + 12 + 6) + 6)
     );
     let stderr = String::from_utf8_lossy(&render.stderr);
     assert!(stderr.contains("vkmarch: advice: "), "{stderr}");
@@ -928,10 +928,31 @@ fn inspect_describes_a_render_and_refuses_other_files() {
         "maxSteps = 32",
         "sceneHash = murmur3:",
         "diagnostics: ",
-        "set render.lipschitz = ",
     ] {
         assert!(report.contains(expected), "{report}\nlacks {expected:?}");
     }
+    // The Lipschitz advice reads grad and overshoot, which the default set
+    // leaves out: a file that holds them gets it.
+    let full = dir.join("full.exr");
+    let full = full.to_str().unwrap();
+    let render = vkmarch(&[
+        "render",
+        "examples/seed/displaced.toml",
+        "-o",
+        full,
+        "--width",
+        "96",
+        "--height",
+        "96",
+        "--aov",
+        "default,grad,overshoot",
+    ]);
+    assert!(render.status.success(), "{render:?}");
+    let output = vkmarch(&["inspect", full]);
+    let report = String::from_utf8_lossy(&output.stdout);
+    assert!(report.contains("set render.lipschitz = "), "{report}");
+    let report = String::from_utf8_lossy(&vkmarch(&["inspect", exr]).stdout).into_owned();
+    assert!(!report.contains("set render.lipschitz"), "{report}");
     let not_exr = write(&dir, "notes.exr", b"not an EXR");
     let output = vkmarch(&["inspect", not_exr.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&output.stderr);

@@ -82,7 +82,7 @@ fn check_deep_file(name: &str, scene: &str, spp: u32, extra: &[&str]) -> serde_j
         "--spp",
         &spp_text,
         "--aov",
-        "default,steps_mean",
+        "default,t,overshoot,steps_mean",
         "--quiet",
     ];
     args.extend_from_slice(extra);
@@ -248,6 +248,9 @@ fn displaced(dir: &Path, extra: &[&str]) -> (std::path::PathBuf, std::path::Path
         flat.to_str().unwrap(),
         "--deep",
         deep.to_str().unwrap(),
+        // The march's own AOVs beside the default set, to check the log by.
+        "--aov",
+        "default,t,overshoot",
         "--quiet",
     ];
     args.extend_from_slice(extra);

@@ -74,6 +74,7 @@ fn readme_aov_table_matches_the_channels() {
         .nth(1)
         .expect("the AOV table");
     let mut rows = std::collections::BTreeMap::new();
+    let mut marked_default = Vec::new();
     for line in table.lines().skip(2).take_while(|l| l.starts_with("| `")) {
         let cells: Vec<&str> = line.split(" | ").collect();
         let name = cells[0]
@@ -83,7 +84,16 @@ fn readme_aov_table_matches_the_channels() {
             .unwrap();
         let miss = cells[3].trim_end_matches(" |").to_owned();
         rows.insert(name.to_owned(), (cells[1].replace('`', ""), miss));
+        if cells[0].ends_with("(default)") {
+            marked_default.push(name.to_owned());
+        }
     }
+    // "(default)" marks exactly the set a render writes without --aov.
+    let defaults: Vec<String> = vkmarch::film::AovSet::defaults()
+        .iter()
+        .map(|aov| aov.name().to_owned())
+        .collect();
+    assert_eq!(marked_default, defaults);
     for aov in Aov::ALL {
         let (listed, miss) = rows
             .get(aov.name())

@@ -95,8 +95,18 @@ fn exr_holds_every_aov_exactly() {
     let steps = expected.channel("steps.Y").unwrap();
     // The render's size: the legend is a file of its own (--png-legend).
     assert_eq!(heatmap.dimensions(), (320, 200));
+    // Rays out of steps in the key's colour, every other on the Turbo bar.
+    let termination = expected.channel("termination.Y").unwrap();
+    assert!(
+        termination.contains(&2.0),
+        "the stage has rays out of steps"
+    );
     for (i, pixel) in heatmap.pixels().enumerate() {
-        assert_eq!(pixel.0, colormap::turbo_rgb8(steps[i] / 32.0));
+        if termination[i] == 2.0 {
+            assert_eq!(pixel.0, vkmarch::output::views::OUT_OF_STEPS);
+        } else {
+            assert_eq!(pixel.0, colormap::turbo_rgb8(steps[i] / 32.0));
+        }
     }
 
     let json: serde_json::Value =
@@ -293,7 +303,7 @@ fn region_renders_are_crops_with_their_data_window() {
         .unwrap()
         .with_sampling(Some(4), None)
         .unwrap();
-    let aovs = AovSet::defaults_for(&scene);
+    let aovs = AovSet::defaults();
     let whole = session.renderer.render(&scene, &aovs).unwrap().frame;
     let parts = [(0, 0, 17, 24), (17, 0, 40, 10), (17, 10, 40, 24)];
     let mut assembled = vkmarch::film::Frame::zeroed(40, 24, &aovs);

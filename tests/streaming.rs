@@ -26,7 +26,7 @@ fn streamed_files_hold_the_frame_exactly_with_odd_tiles() {
     let scene = common::load_scene("examples/lit.toml")
         .with_resolution(Some(150), Some(97))
         .unwrap();
-    let aovs = AovSet::defaults_for(&scene);
+    let aovs = AovSet::defaults();
     let frame = session.renderer.render(&scene, &aovs).unwrap().frame;
     let mut request = RenderRequest::new(scene.clone(), aovs, dir.join("out.exr"));
     request.png = Some(dir.join("out.png"));
@@ -100,15 +100,16 @@ fn wide_images_get_bands_that_fit_the_budget() {
     }
 }
 
-/// A render whose whole frame would take 500 MB stays far below that: only
-/// a few bands of 32 rows are held at once.
+/// A render whose whole frame would take 600 MB (the default AOVs' 23
+/// channels) stays far below that: only a few bands of 32 rows are held at
+/// once.
 #[test]
 fn a_large_render_streams_in_bounded_memory() {
     if common::session().is_none() {
         return;
     }
     let dir = common::scratch_dir("streaming-large");
-    let (side, channels) = (2560u64, 20u64);
+    let (side, channels) = (2560u64, 23u64);
     let output = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
         .args(["render", "examples/seed/diffuse.toml", "--width", "2560"])
         .args(["--height", "2560", "--tile", "512x32", "--stats"])

@@ -415,7 +415,7 @@ fn against_floor(
     let (width, height) = (scene.width(), scene.height());
     let mut floors = Floors::new(session.renderer.device(), width, height)?;
     let beauty = AovSet::new([Aov::Beauty]);
-    let defaults = AovSet::defaults_for(scene);
+    let defaults = AovSet::defaults();
     let mut times: [Vec<f64>; 4] = Default::default();
     for run in 0..options.warmup + options.runs.max(1) {
         let floor = floors.time(kernel)?;
@@ -486,10 +486,10 @@ fn bench_case(
     vkmarch::assembly::compile(&scene).map_err(vkmarch::render::RenderError::Shader)?;
     let naga = started.elapsed();
 
-    // Every AOV, but for the streamed case the default set: at 16384x16384
-    // Cryptomatte's twelve more channels would double a 2.3 GB file.
+    // Every AOV, but for the streamed case the default set, as a farm's
+    // frames are written.
     let aovs = if case.streamed {
-        AovSet::defaults_for(&scene)
+        AovSet::defaults()
     } else {
         AovSet::all()
     };

@@ -7,6 +7,11 @@
 //! ```text
 //! cargo run --release --example custom_kernel -- 1000
 //! ```
+//!
+//! `vkmarch::vk` takes and returns `ash` types (`BufferUsageFlags`,
+//! `DescriptorType` below): a program of your own must depend on the `ash`
+//! version vkmarch's Cargo.toml names, `ash = "0.38"` today, since types
+//! of two `ash` versions are different types to the compiler.
 
 use std::sync::Arc;
 use std::time::Duration;

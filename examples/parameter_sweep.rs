@@ -9,6 +9,9 @@
 //!
 //! The generic kernel reads every value from the buffer; a specialised one
 //! (the default for a still) bakes the values in and would compile per frame.
+//!
+//! It uses no `ash` type; a program that does must depend on the `ash`
+//! version vkmarch's Cargo.toml names (0.38; see `custom_kernel`).
 
 use anyhow::Context as _;
 use vkmarch::film::{Aov, AovSet};

@@ -8,6 +8,9 @@
 //!
 //! `VKMARCH_VALIDATE=1` turns on the Khronos validation layer, as for the
 //! binary.
+//!
+//! It uses no `ash` type; a program that does must depend on the `ash`
+//! version vkmarch's Cargo.toml names (0.38; see `custom_kernel`).
 
 use anyhow::Context as _;
 use vkmarch::film::{Aov, AovSet};
@@ -57,7 +60,8 @@ fn main() -> anyhow::Result<()> {
         rendered.timings.gpu,
     );
 
-    // The frame as an EXR, every channel float32, no vkmarch header.
+    // The frame as an EXR, every channel float32, no vkmarch header (the
+    // CLI's EXR, header and all: the render_like_the_cli example).
     let bytes = encode_exr(frame, &ExrMetadata::default(), &ExrFormat::default())?;
     std::fs::write(exr_path, bytes).with_context(|| format!("writing {exr_path}"))?;
     println!("wrote {exr_path}");

@@ -112,3 +112,48 @@ fn custom_kernel_squares_every_number() {
         "{stdout}"
     );
 }
+
+#[test]
+fn render_like_the_cli_writes_the_clis_bytes() {
+    let dir = common::scratch_dir("example-like-cli");
+    let (example_exr, cli_exr) = (dir.join("example.exr"), dir.join("cli.exr"));
+    let Some(stdout) = run(
+        "render_like_the_cli",
+        &[
+            "examples/lit.toml",
+            example_exr.to_str().unwrap(),
+            "48",
+            "32",
+        ],
+    ) else {
+        return;
+    };
+    assert!(stdout.starts_with("48x32 on "), "{stdout}");
+    let output = common::vkmarch(&[
+        "--quiet",
+        "render",
+        "examples/lit.toml",
+        "--width",
+        "48",
+        "--height",
+        "32",
+        "-o",
+        cli_exr.to_str().unwrap(),
+    ]);
+    assert!(output.status.success(), "{output:?}");
+    let (example, cli) = (
+        std::fs::read(&example_exr).unwrap(),
+        std::fs::read(&cli_exr).unwrap(),
+    );
+    // Cryptomatte's channels and manifest, as the CLI writes by default.
+    let image = common::read_exr(&example_exr);
+    let manifest = common::cryptomatte_attribute(&image.layer_data[0], "manifest");
+    assert!(manifest.starts_with('{'), "{manifest}");
+    assert!(image.layer_data[0]
+        .channel_data
+        .list
+        .iter()
+        .any(|c| c.name.to_string() == "CryptoObject00.R"));
+    assert!(example == cli, "the example's EXR differs from the CLI's");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -64,11 +64,12 @@ fn every_example_scene_compiles() {
     assert!(count >= 14, "{count}");
 }
 
-/// The README's AOV table names every AOV with the channels the files carry.
+/// The AOV table (docs/outputs.md) names every AOV with the channels the
+/// files carry.
 #[test]
 fn readme_aov_table_matches_the_channels() {
     use vkmarch::film::{Aov, MissValue};
-    let readme = std::fs::read_to_string(repo("README.md")).unwrap();
+    let readme = std::fs::read_to_string(repo("docs/outputs.md")).unwrap();
     let table = readme
         .split("| `--aov` | EXR channels |")
         .nth(1)
@@ -137,12 +138,12 @@ fn readme_aov_table_matches_the_channels() {
 #[test]
 fn the_views_are_one_list_in_the_readme_help_and_errors() {
     use vkmarch::output::views::{view_names, PNG_VIEWS};
-    let readme = std::fs::read_to_string(repo("README.md")).unwrap();
+    let readme = std::fs::read_to_string(repo("docs/outputs.md")).unwrap();
     let table = readme
         .split("<!-- views -->")
         .nth(1)
         .and_then(|rest| rest.split("<!-- /views -->").next())
-        .expect("README.md has the views table");
+        .expect("docs/outputs.md has the views table");
     let listed: Vec<&str> = table
         .lines()
         .filter_map(|line| line.strip_prefix("| `"))

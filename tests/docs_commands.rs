@@ -11,11 +11,24 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const DOCS: [&str; 3] = ["README.md", "RELIABILITY.md", "docs/scene-format.md"];
+/// README.md, RELIABILITY.md and every Markdown file of docs/.
+fn docs() -> Vec<String> {
+    let mut docs = vec!["README.md".to_owned(), "RELIABILITY.md".to_owned()];
+    let mut more: Vec<String> = std::fs::read_dir(repo("docs"))
+        .unwrap()
+        .map(|entry| entry.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|name| name.ends_with(".md"))
+        .map(|name| format!("docs/{name}"))
+        .collect();
+    more.sort();
+    docs.extend(more);
+    docs
+}
 
 /// Commands the docs show that this test does not run, by how they start.
-const NOT_RUN: [(&str, &str); 11] = [
+const NOT_RUN: [(&str, &str); 12] = [
     ("apt-get ", "installs packages (.ci/run does)"),
+    ("CI=true cargo test", "the test suite itself, as .ci/run runs it"),
     ("pip install ", "installs a Python package (.ci/run does)"),
     ("cargo test", "the test suite itself"),
     ("cargo install ", "installs a tool"),
@@ -163,7 +176,8 @@ fn every_documented_command_runs() {
     let mut ran = 0;
     let mut failures = Vec::new();
     let mut unclassified = Vec::new();
-    for doc in DOCS {
+    for doc in docs() {
+        let doc = doc.as_str();
         for (line, block) in shell_blocks(doc) {
             for command in commands(&block) {
                 let command = command.replace("cargo run --release -- ", "vkmarch ");
@@ -331,4 +345,37 @@ fn inspect_and_stats_name_the_scene_alike() {
         .unwrap();
     let report = String::from_utf8_lossy(&inspect.stdout);
     assert!(report.contains("scene = flat.toml"), "{report}");
+}
+
+/// The README's quick start installs every package `.ci/run` does and runs
+/// the suite as it does (`CI=true cargo test`).
+#[test]
+fn the_quick_start_agrees_with_ci() {
+    let ci = std::fs::read_to_string(repo(".ci/run")).unwrap();
+    let packages = ci
+        .split("packages=(")
+        .nth(1)
+        .and_then(|rest| rest.split(')').next())
+        .expect(".ci/run lists its packages");
+    let readme = std::fs::read_to_string(repo("README.md")).unwrap();
+    let quick_start = readme
+        .split("## Quick start")
+        .nth(1)
+        .and_then(|rest| rest.split("\n## ").next())
+        .unwrap();
+    let installed: Vec<&str> = quick_start
+        .lines()
+        .filter(|line| line.contains("apt-get install"))
+        .flat_map(|line| line.split_whitespace())
+        .collect();
+    for package in packages.split_whitespace() {
+        assert!(
+            installed.contains(&package),
+            "the quick start does not install {package}"
+        );
+    }
+    assert!(ci.contains("export CI=true\ncargo test\n"), "{ci}");
+    assert!(quick_start.contains("\nCI=true cargo test\n"), "{quick_start}");
+    assert!(ci.contains("pip install --quiet \"OpenEXR>=3.3\""));
+    assert!(quick_start.contains("pip install \"OpenEXR>=3.3\""));
 }

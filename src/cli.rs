@@ -281,7 +281,7 @@ pub struct RenderArgs {
     /// prints it (edited or not), or a tracer compiled in place of
     /// shaders/trace.wgsl with the library and the scene's code. Its
     /// interface must be the renderer's; only the AOVs it writes are
-    /// written (see README.md, "Command line").
+    /// written (see docs/command-line.md).
     #[arg(long, value_name = "KERNEL.wgsl")]
     pub kernel: Option<PathBuf>,
     /// Trace with this SPIR-V module as it is (from `check --emit-spirv`,

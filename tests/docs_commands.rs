@@ -28,7 +28,10 @@ fn docs() -> Vec<String> {
 /// Commands the docs show that this test does not run, by how they start.
 const NOT_RUN: [(&str, &str); 12] = [
     ("apt-get ", "installs packages (.ci/run does)"),
-    ("CI=true cargo test", "the test suite itself, as .ci/run runs it"),
+    (
+        "CI=true cargo test",
+        "the test suite itself, as .ci/run runs it",
+    ),
     ("pip install ", "installs a Python package (.ci/run does)"),
     ("cargo test", "the test suite itself"),
     ("cargo install ", "installs a tool"),
@@ -375,7 +378,71 @@ fn the_quick_start_agrees_with_ci() {
         );
     }
     assert!(ci.contains("export CI=true\ncargo test\n"), "{ci}");
-    assert!(quick_start.contains("\nCI=true cargo test\n"), "{quick_start}");
+    assert!(
+        quick_start.contains("\nCI=true cargo test\n"),
+        "{quick_start}"
+    );
     assert!(ci.contains("pip install --quiet \"OpenEXR>=3.3\""));
     assert!(quick_start.contains("pip install \"OpenEXR>=3.3\""));
+}
+
+/// The long flags of `vkmarch ARGS --help`, in order.
+fn help_flags(args: &[&str]) -> Vec<String> {
+    let output = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
+        .args(args)
+        .output()
+        .unwrap();
+    String::from_utf8(output.stdout)
+        .unwrap()
+        .lines()
+        .map(str::trim_start)
+        .filter(|line| line.starts_with('-'))
+        .filter_map(|line| line.split_whitespace().find(|w| w.starts_with("--")))
+        .map(|word| word.trim_end_matches(',').to_owned())
+        .collect()
+}
+
+/// docs/command-line.md has a table per subcommand naming exactly the
+/// flags its `--help` lists (the global ones in a table of their own).
+#[test]
+fn the_command_line_tables_name_every_flag() {
+    let doc = std::fs::read_to_string(repo("docs/command-line.md")).unwrap();
+    let table = |name: &str| -> Vec<String> {
+        let body = doc
+            .split(&format!("<!-- flags {name} -->"))
+            .nth(1)
+            .and_then(|rest| rest.split("<!-- /flags -->").next())
+            .unwrap_or_else(|| panic!("docs/command-line.md has no table for {name}"));
+        body.lines()
+            .filter_map(|line| line.strip_prefix("| `"))
+            .filter_map(|line| line.split('`').next())
+            .map(|flags| flags.rsplit(", ").next().unwrap().to_owned())
+            .collect()
+    };
+    let global = ["--validate", "--device", "--quiet", "--help"];
+    assert_eq!(table("global"), global);
+    let top = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
+        .arg("--help")
+        .output()
+        .unwrap();
+    let top = String::from_utf8(top.stdout).unwrap();
+    let subcommands: Vec<&str> = top
+        .split("Commands:")
+        .nth(1)
+        .unwrap()
+        .split("Options:")
+        .next()
+        .unwrap()
+        .lines()
+        .filter_map(|line| line.split_whitespace().next())
+        .filter(|name| *name != "help")
+        .collect();
+    assert!(subcommands.len() >= 8, "{subcommands:?}");
+    for sub in subcommands {
+        let own: Vec<String> = help_flags(&[sub, "--help"])
+            .into_iter()
+            .filter(|flag| !global.contains(&flag.as_str()))
+            .collect();
+        assert_eq!(table(sub), own, "vkmarch {sub}: the table against --help");
+    }
 }

@@ -408,7 +408,7 @@ fn skip_existing_renders_again_what_another_scene_or_other_settings_made() {
         ("--miss-depth", "inf", "missDepth 10000000000, now inf"),
         ("--specialize", "never", "kernel specialized, now generic"),
         ("--exr-compression", "piz", "compression zips, now piz"),
-        ("--aov", "beauty,steps", "channels A B G N.X"),
+        ("--aov", "beauty,steps", "channels A B CryptoObject00.A"),
         (
             "--half",
             "beauty",

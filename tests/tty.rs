@@ -204,7 +204,8 @@ fn bar_texts(raw: &str, what: &str) -> Vec<String> {
         .lines()
         .flat_map(|l| l.split("  "))
         .map(str::trim)
-        .filter(|l| l.contains(what))
+        // Notes (a sequence's frame count and last time) are not bars.
+        .filter(|l| l.contains(what) && !l.starts_with("vkmarch: "))
         .map(str::to_owned)
         .collect()
 }
@@ -363,9 +364,18 @@ fn a_sequence_interrupted_on_a_terminal_leaves_a_clean_screen() {
         .iter()
         .position(|l| l.starts_with("vkmarch: error: interrupted by SIGINT: "))
         .unwrap_or_else(|| panic!("no error line:\n{shown}"));
-    // Nothing but a "^C" echo before the notice, the error right after it
-    // (wrapped at the terminal's width).
-    assert!(lines[..at].iter().all(|l| l == "^C"), "{shown}\n{raw:?}");
+    // Nothing but the sequence's note (wrapped at the terminal's width)
+    // and a "^C" echo before the notice, the error right after it.
+    let before: Vec<&str> = lines[..at]
+        .iter()
+        .filter(|l| *l != "^C")
+        .map(|l| l.trim())
+        .collect();
+    assert_eq!(
+        before.join(" "),
+        "vkmarch: frames 0..400 at 24 fps: 400 frames, the last (399) at t = 16.6 s; the range excludes its end: 0..=400 would end at t = 16.7 s",
+        "{shown}\n{raw:?}"
+    );
     assert_eq!(error, at + 1, "{shown}");
     assert!(
         lines.iter().all(|l| !l.contains("vkmarch: [")),

@@ -6,6 +6,7 @@
 
 mod batch;
 mod bench;
+mod movie;
 mod progress;
 pub mod signals;
 mod spec;
@@ -113,6 +114,11 @@ pub struct CompareArgs {
     /// The largest beauty difference where the rays agree.
     #[arg(long, default_value_t = 1e-3, value_name = "DIFFERENCE")]
     pub beauty: f32,
+    /// Also write a map of where they differ: the beauty's difference per
+    /// pixel (or, without a beauty, the first layer's) as a heat map, its
+    /// legend under it.
+    #[arg(long, value_name = "OUT.png")]
+    pub diff: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -165,7 +171,7 @@ pub struct CheckArgs {
 /// One render job: `render`'s flags, and a `[[job]]` of a batch manifest,
 /// which deserialises into the same type (keys are the flags' long names,
 /// defaults are the flags' defaults).
-#[derive(Debug, clap::Args, serde::Deserialize)]
+#[derive(Debug, Clone, clap::Args, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RenderArgs {
     /// Scene file (TOML, or JSON for a .json file).
@@ -202,17 +208,23 @@ pub struct RenderArgs {
     /// Override the scene's height in pixels.
     #[arg(long)]
     pub height: Option<u32>,
-    /// AOVs to write, comma-separated; `default` is the usual set, `all` every AOV.
+    /// AOVs to write, comma-separated; `default` is the set written without
+    /// --aov (beauty, steps, depth, normal, object, termination,
+    /// cryptomatte), `all` every AOV.
     #[arg(long, value_name = "AOV,...")]
     #[serde(default, deserialize_with = "spec::text")]
     pub aov: Option<String>,
     /// Write render statistics as JSON.
     #[arg(long, value_name = "STATS.json")]
     pub stats: Option<PathBuf>,
-    /// Render the frames A..B (B excluded), A..=B or N of the animation,
-    /// frame f at f/fps seconds; each run of # in an output file name
-    /// becomes the zero-padded frame number (out_####.exr -> out_0007.exr).
-    #[arg(long, value_name = "A..B")]
+    /// Render the frames A..B of the animation: B is excluded (0..24 is
+    /// frames 0 to 23; Blender's ranges include their end), A..=B includes
+    /// it, N is one frame, and :S renders every S-th (0..=24:2 is 0, 2 ..
+    /// 24). Frame f is at f/fps seconds, so at 24 fps 0..24 ends at
+    /// 0.958 s, short of a key at 1 s: 0..=24 reaches it. Each run of # in
+    /// an output file name becomes the zero-padded frame number
+    /// (out_####.exr -> out_0007.exr).
+    #[arg(long, value_name = "A..B[:S]")]
     #[serde(default, deserialize_with = "spec::text")]
     pub frames: Option<String>,
     /// Frames per second of --frames [default: 24].
@@ -232,8 +244,14 @@ pub struct RenderArgs {
     /// the Job's completions.
     #[arg(long, value_name = "N")]
     pub shard_count: Option<u32>,
-    /// Skip frames (or the still) whose every output file already exists,
-    /// so that a rerun resumes where an earlier one stopped.
+    /// Skip frames (or the still) whose every output file already exists
+    /// and was made from this scene with these settings, so that a rerun
+    /// resumes where an earlier one stopped. The EXR's header is compared:
+    /// the scene as parsed (a hash of its values, comments and layout
+    /// aside, of the WGSL files it names and of --set), vkmarch's
+    /// version, size and region, channels, compression, frame rate and
+    /// every vkmarch/* setting but the device; the EXR must be whole, and
+    /// the PNGs and stats beside it too. Anything else is rendered again.
     #[arg(long)]
     #[serde(default)]
     pub skip_existing: bool,
@@ -263,7 +281,7 @@ pub struct RenderArgs {
     /// prints it (edited or not), or a tracer compiled in place of
     /// shaders/trace.wgsl with the library and the scene's code. Its
     /// interface must be the renderer's; only the AOVs it writes are
-    /// written (see README.md, "Command line").
+    /// written (see docs/command-line.md).
     #[arg(long, value_name = "KERNEL.wgsl")]
     pub kernel: Option<PathBuf>,
     /// Trace with this SPIR-V module as it is (from `check --emit-spirv`,
@@ -339,6 +357,11 @@ pub struct RenderArgs {
     #[arg(long, value_name = "CURVE")]
     #[serde(default, deserialize_with = "spec::text")]
     pub tone_map: Option<String>,
+    /// Once every frame is written, a preview movie of the sequence's
+    /// beauty PNGs (--png OUT_####.png), MP4 (H.264) or GIF, at --fps over
+    /// the frame step; made by ffmpeg (Debian's package `ffmpeg`).
+    #[arg(long, value_name = "OUT.mp4|OUT.gif")]
+    pub movie: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -437,12 +460,21 @@ impl Cli {
         for note in &plan.notes {
             progress.note(note);
         }
+        if plan.movie.is_some() {
+            movie::check_ffmpeg().context("--movie")?;
+        }
         if plan.is_empty() {
             progress.note(&plan.nothing_to_do());
+            if let Some(movie) = &plan.movie {
+                movie::make(movie, self.quiet)?;
+            }
             return Ok(None);
         }
         let mut session = self.new_session(plan.options.clone())?;
         execute(&mut session, &plan, progress).map_err(|failed| failed.error)?;
+        if let Some(movie) = &plan.movie {
+            movie::make(movie, self.quiet)?;
+        }
         Ok(Some(session.instance))
     }
 
@@ -506,7 +538,7 @@ impl Cli {
             .context("cannot start Vulkan")?;
         let executables = session
             .renderer
-            .executables(&scene, &AovSet::defaults_for(&scene))
+            .executables(&scene, &AovSet::defaults())
             .with_context(|| format!("building the kernel for {}", args.scene.display()))?;
         let mut out = String::new();
         outln!(
@@ -563,12 +595,13 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
             .as_ref()
             .map(|_| vkmarch::shader::debug_file_name(scene.source_name())),
     };
-    let kernel = vkmarch::shader::compile_with(&vkmarch::assembly::segments(&scene), &options)
+    let emitted = vkmarch::assembly::emitted_segments(&scene);
+    let kernel = vkmarch::shader::compile_with(&emitted, &options)
         .with_context(|| format!("compiling the kernel for {}", args.scene.display()))?;
     let compile_ms = started.elapsed().as_secs_f64() * 1e3;
     if let Some(path) = &args.emit_spirv {
-        let bytes: Vec<u8> = kernel
-            .words()
+        let record = vkmarch::assembly::KernelRecord::of(&scene).line();
+        let bytes: Vec<u8> = vkmarch::shader::with_source_extension(kernel.words(), &record)
             .iter()
             .flat_map(|w| w.to_le_bytes())
             .collect();
@@ -580,14 +613,18 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     }
     let mut out = String::new();
     if args.emit_wgsl {
-        return print_out(&vkmarch::shader::source(&vkmarch::assembly::segments(
-            &scene,
-        )));
+        return print_out(&vkmarch::shader::source(&emitted));
     }
     let compiled = scene.compiled();
     outln!(out, "{}: ok", args.scene.display());
     outln!(out, "  nodes: {}", scene.file().object.count());
-    outln!(out, "  objects: {}", compiled.objects.join(", "));
+    let objects: Vec<String> = compiled
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(id, name)| format!("{id} {name}"))
+        .collect();
+    outln!(out, "  objects by id: {}", objects.join(", "));
     outln!(
         out,
         "  parameter slots: {} (the field's code reads {} of at most {})",
@@ -706,6 +743,7 @@ impl RenderArgs {
             contact_sheet: self.contact_sheet.clone(),
             region: self.region.clone(),
             tone_map: choice(Field::ToneMap, self.tone_map.as_deref())?,
+            movie: self.movie.clone(),
         })
     }
 }
@@ -774,21 +812,43 @@ fn compare(args: &CompareArgs) -> anyhow::Result<()> {
             args.beauty
         );
     }
+    if let Some(path) = &args.diff {
+        if !path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+        {
+            bail!("--diff: {} must end in .png", path.display());
+        }
+        vkmarch::output::check_output_path(path).context("--diff")?;
+    }
     let tolerance = vkmarch::compare::Tolerance {
         steps_share: args.steps_share,
         beauty: args.beauty,
     };
+    let differences = vkmarch::compare::file_differences(&args.first, &args.second)?;
+    print_out(&explain(&differences, &args.first, &args.second))?;
+    if let (Some(path), Some((what, per_pixel))) = (&args.diff, &differences.picture) {
+        let png = vkmarch::output::encode_difference_png(
+            differences.width,
+            differences.height,
+            what,
+            per_pixel,
+        )?;
+        let folders = vkmarch::output::OutputFolders::create([path.as_path()]).context("--diff")?;
+        vkmarch::output::StagedFile::write(path, &png)?.commit()?;
+        folders.keep();
+    }
     let agreement = vkmarch::compare::file_agreement(&args.first, &args.second, &tolerance)?;
     println!(
         "{} pixels: step counts differ on {} ({:.3}%, at most {:.3}% allowed); where rays agree, \
-         the beauty differs by at most {:.3e} ({} pixel(s) over {:.0e})",
+         the beauty differs by at most {} ({} pixel(s) over {})",
         agreement.pixels,
         agreement.steps_differ,
         100.0 * agreement.steps_share(),
         100.0 * tolerance.steps_share,
-        agreement.beauty_max,
+        readable(f64::from(agreement.beauty_max)),
         agreement.beauty_over,
-        tolerance.beauty,
+        readable(f64::from(tolerance.beauty)),
     );
     if !agreement.within(&tolerance) {
         bail!(
@@ -798,6 +858,75 @@ fn compare(args: &CompareArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// A difference as people read it: `0`, `0.0123`, `12`, `3.5e-7`.
+fn readable(value: f64) -> String {
+    match value {
+        0.0 => "0".into(),
+        v if !v.is_finite() => v.to_string(),
+        v if v.abs() >= 1e-3 => vkmarch::progress::significant(v),
+        v => {
+            let text = format!("{v:.2e}");
+            text.replace(".00e", "e").replace("0e", "e")
+        }
+    }
+}
+
+/// `compare`'s explanation: each layer's largest and mean difference and
+/// the pixels that differ (the beauty's PSNR), the channels one file lacks,
+/// the header attributes that differ.
+fn explain(
+    d: &vkmarch::compare::Differences,
+    first: &std::path::Path,
+    second: &std::path::Path,
+) -> String {
+    let mut out = String::new();
+    outln!(
+        out,
+        "{} against {}: {}x{}",
+        first.display(),
+        second.display(),
+        d.width,
+        d.height
+    );
+    for layer in &d.layers {
+        let psnr = layer.psnr.map_or_else(String::new, |db| {
+            if db.is_infinite() {
+                ", PSNR inf (identical)".to_owned()
+            } else {
+                format!(", PSNR {db:.1} dB")
+            }
+        });
+        outln!(
+            out,
+            "  {:<14} max {:<10} mean {:<10} {} pixel(s) differ{psnr}",
+            layer.name,
+            readable(layer.max),
+            readable(layer.mean),
+            layer.pixels
+        );
+    }
+    for (file, only) in [first, second].iter().zip(&d.only) {
+        if !only.is_empty() {
+            outln!(out, "  only in {}: {}", file.display(), only.join(", "));
+        }
+    }
+    if d.attributes.is_empty() {
+        outln!(out, "header attributes: the same");
+    } else {
+        outln!(out, "header attributes that differ:");
+        let none = "(none)".to_owned();
+        for (key, a, b) in &d.attributes {
+            outln!(
+                out,
+                "  {key}: {} | {}",
+                a.as_ref().unwrap_or(&none),
+                b.as_ref().unwrap_or(&none)
+            );
+        }
+    }
+    out
 }
 
 /// What executing a plan did, as far as it got.

@@ -104,6 +104,7 @@ fields! {
     ContactSheet => "contact_sheet", "--contact-sheet";
     Region => "region", "--region";
     ToneMap => "tone_map", "--tone-map";
+    Movie => "movie", "--movie";
 }
 
 impl Field {
@@ -289,6 +290,9 @@ pub struct RenderJob {
     pub region: Option<String>,
     /// The PNG tone curve.
     pub tone_map: Option<ToneMap>,
+    /// A preview movie of the sequence's beauty PNGs (`.mp4` or `.gif`),
+    /// made once every frame is written.
+    pub movie: Option<PathBuf>,
 }
 
 impl RenderJob {
@@ -334,6 +338,7 @@ impl RenderJob {
             contact_sheet: None,
             region: None,
             tone_map: None,
+            movie: None,
         }
     }
 }
@@ -363,8 +368,86 @@ pub struct RenderPlan {
     /// What the progress output should say before rendering (AOVs a
     /// `kernel` does not write).
     pub notes: Vec<String>,
+    /// The preview movie to make once the frames are written.
+    pub movie: Option<Movie>,
     /// Every output of this shard's frames, skipped ones included.
     outputs: Vec<PathBuf>,
+}
+
+/// A preview movie of a sequence: its beauty PNGs in order, played at a
+/// rate that keeps the animation's time (`fps` over the frame step).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Movie {
+    /// The movie file, `.mp4` or `.gif`.
+    pub path: PathBuf,
+    /// Every frame's beauty PNG, skipped frames' included, in order.
+    pub frames: Vec<PathBuf>,
+    /// Frames per second of the movie.
+    pub fps: f32,
+}
+
+impl Movie {
+    /// Whether it is a GIF (else an MP4).
+    pub fn is_gif(&self) -> bool {
+        self.path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("gif"))
+    }
+}
+
+/// The job's movie: `.mp4` or `.gif`, of a sequence's beauty PNGs, made by
+/// the process that renders every frame (not a shard).
+fn movie(
+    job: &RenderJob,
+    range: Option<FrameRange>,
+    fps: f32,
+    frames: &[FrameRequest],
+) -> Result<Option<Movie>, PlanError> {
+    let Some(path) = &job.movie else {
+        return Ok(None);
+    };
+    let kind = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    if !matches!(kind.as_deref(), Some("mp4" | "gif")) {
+        return Err(PlanError::invalid(
+            Field::Movie,
+            format!("{} must end in .mp4 or .gif", path.display()),
+        ));
+    }
+    let Some(range) = range else {
+        return Err(PlanError::conflict(
+            Field::Movie,
+            Field::Frames,
+            "makes a movie of a sequence's frames; add --frames A..B",
+        ));
+    };
+    if job.shard.is_some() {
+        return Err(PlanError::conflict(
+            Field::Movie,
+            Field::Shard,
+            "needs every frame, and a shard renders some: make the movie in a run without --shard once the shards are done (with --skip-existing it renders nothing again)",
+        ));
+    }
+    let frames: Vec<PathBuf> = frames
+        .iter()
+        .filter_map(|frame| frame.request.png.clone())
+        .collect();
+    if frames.is_empty() {
+        return Err(PlanError::conflict(
+            Field::Movie,
+            Field::Png,
+            "is made of the sequence's beauty PNGs; add --png OUT_####.png",
+        ));
+    }
+    crate::output::check_output_path(path)
+        .map_err(|err| PlanError::invalid(Field::Movie, with_causes(&err)))?;
+    Ok(Some(Movie {
+        path: path.clone(),
+        frames,
+        fps: fps / range.step as f32,
+    }))
 }
 
 /// Turns `job` into a plan: every field checked, the scene loaded and
@@ -386,9 +469,12 @@ pub fn plan(
         .transpose()?;
     let shard = shard(job, env)?;
     let mut options = render_options(job)?;
-    let (request, notes) = kernel_and_time(job, request(job)?, &mut options)?;
+    let (request, mut notes) = kernel_and_time(job, request(job)?, &mut options)?;
     check_march_log(&request, &options)?;
     let fps = job.fps.unwrap_or(sequence::DEFAULT_FPS);
+    if let Some(range) = range.filter(|_| fps.is_finite() && fps > 0.0) {
+        notes.push(sequence_note(range, fps));
+    }
     let all = match range {
         Some(range) => sequence::frame_requests(&request, range, fps)?,
         None => {
@@ -400,6 +486,7 @@ pub fn plan(
         Some(shard) => shard.select(all),
         None => all,
     };
+    let movie = movie(job, range, fps, &mine)?;
     // Before anything is skipped, so that the execution stage also clears
     // the temporaries killed runs left of frames that are whole by now.
     let outputs = mine
@@ -422,7 +509,37 @@ pub fn plan(
         stale,
         outputs,
         notes,
+        movie,
     })
+}
+
+/// What a sequence spans, said before it renders: its frames and the time
+/// of the last, since a range excludes its end (a key at 1 s is past the
+/// last frame of 0..24 at 24 fps).
+fn sequence_note(range: FrameRange, fps: f32) -> String {
+    let count = range.frames().len();
+    let last = range.frames().next_back().unwrap_or(range.start);
+    let seconds = |frame: u32| {
+        format!(
+            "{} s",
+            crate::progress::significant(f64::from(sequence::frame_time(frame, fps)))
+        )
+    };
+    let end = if range.step == 1 {
+        format!(
+            "; the range excludes its end: {}..={} would end at t = {}",
+            range.start,
+            range.end,
+            seconds(range.end)
+        )
+    } else {
+        String::new()
+    };
+    let frames = if count == 1 { "frame" } else { "frames" };
+    format!(
+        "frames {range} at {fps} fps: {count} {frames}, the last ({last}) at t = {}{end}",
+        seconds(last)
+    )
 }
 
 /// `request` with the job's kernel, which goes into `options`, and at its
@@ -624,9 +741,9 @@ fn region(text: &str) -> Result<Tile, PlanError> {
 pub fn request(job: &RenderJob) -> Result<RenderRequest, PlanError> {
     let scene = scene(job)?;
     let aovs = match &job.aov {
-        Some(list) => AovSet::parse_list(list, &AovSet::defaults_for(&scene))
+        Some(list) => AovSet::parse_list(list, &AovSet::defaults())
             .map_err(|err| PlanError::invalid(Field::Aov, with_causes(&err)))?,
-        None => AovSet::defaults_for(&scene),
+        None => AovSet::defaults(),
     };
     let png_views = job
         .png_aov
@@ -752,6 +869,7 @@ pub fn user_kernel(
         .compile(&request.scene, &crate::shader::CompileOptions::default())
         .map_err(|err| PlanError::invalid(field, err))?;
     crate::render::check_interface(&compiled, &kernel.path)
+        .and_then(|()| kernel.check_record(&request.scene))
         .map_err(|message| PlanError::sentence(field, message))?;
     let written = crate::render::written_aovs(&compiled, &request.aovs);
     let dropped: Vec<&str> = request

@@ -242,9 +242,19 @@ fn flag_errors() {
         ("--height", "0", "--height: must be between 1 and 65536"),
         ("--aov", "steps,bogus", "--aov: unknown AOV \"bogus\""),
         (
+            "--aov",
+            "beuaty",
+            "(or default, all); did you mean `beauty`?",
+        ),
+        (
             "--png-aov",
             "nromal",
             "--png-aov: unknown view \"nromal\"; the views are: steps, depth, t, normal,",
+        ),
+        (
+            "--png-aov",
+            "nromal",
+            "(the beauty is --png); did you mean `normal`?",
         ),
         (
             "--heatmap-range",
@@ -598,6 +608,45 @@ fn a_tile_past_its_timeout_fails_clearly() {
     );
 }
 
+/// `--frames A..=B:S` renders every S-th frame from A, B included, each
+/// at its own time.
+#[test]
+fn a_frame_step_renders_every_nth_frame() {
+    if !common::vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("cli-frame-step");
+    let path = |name: &str| dir.join(name).to_str().unwrap().to_owned();
+    let output = vkmarch(&[
+        "render",
+        "examples/orbit.toml",
+        "--frames",
+        "0..=8:4",
+        "--width",
+        "16",
+        "--height",
+        "12",
+        "-o",
+        &path("f_#.exr"),
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert_eq!(common::files_in(&dir), ["f_0.exr", "f_4.exr", "f_8.exr"]);
+    assert!(
+        stderr.contains("frames 0..=8:4 at 24 fps: 3 frames, the last (8) at t = 0.333 s"),
+        "{stderr}"
+    );
+    let image = common::read_exr(&dir.join("f_4.exr"));
+    let time = image.layer_data[0]
+        .attributes
+        .other
+        .get(&exr::prelude::Text::from("vkmarch/time"));
+    assert!(
+        matches!(time, Some(exr::prelude::AttributeValue::F32(t)) if *t == 4.0 / 24.0),
+        "{time:?}"
+    );
+}
+
 #[test]
 fn renders_a_sequence_with_padded_names() {
     if !common::vulkan_available() {
@@ -647,6 +696,24 @@ fn renders_a_sequence_with_padded_names() {
             .dimensions(),
         (32, 24)
     );
+    // The kernel is compiled for frame 0 and its deferred compile timed
+    // there, apart from the GPU time; later frames reuse it.
+    let jit: Vec<Option<f64>> = ["s_00.json", "s_01.json", "s_02.json"]
+        .iter()
+        .map(|name| {
+            let json: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(dir.join(name)).unwrap()).unwrap();
+            assert!(json["gpu_ms"].as_f64().is_some(), "{json}");
+            json["jit_ms"].as_f64()
+        })
+        .collect();
+    assert!(jit[0].is_some_and(|ms| ms > 0.0), "{jit:?}");
+    assert_eq!(jit[1..], [None, None]);
+    // Before rendering, what the range spans: its end is excluded.
+    assert!(
+        stderr.contains("vkmarch: frames 0..3 at 30 fps: 3 frames, the last (2) at t = 0.0667 s; the range excludes its end: 0..=3 would end at t = 0.1 s"),
+        "{stderr}"
+    );
     // Not a terminal: a plain line for the last frame, the totals, then the
     // diagnostics of the frame that needs the most changes.
     assert!(stderr.contains("vkmarch: frame 3/3 (100%)"), "{stderr}");
@@ -684,7 +751,8 @@ fn renders_a_sequence_with_padded_names() {
         lines.iter().filter(|l| progress(l)).count() <= 3,
         "{stderr}"
     );
-    assert_eq!(lines.iter().filter(|l| !progress(l)).count(), 3, "{stderr}");
+    // The range's note, the totals, the frame and its diagnostics.
+    assert_eq!(lines.iter().filter(|l| !progress(l)).count(), 4, "{stderr}");
 
     // A single frame needs no # and writes exactly that name.
     let single = common::scratch_dir("cli-sequence-single");
@@ -714,7 +782,7 @@ fn sequence_flag_errors() {
     let plain = dir.join("out.exr");
     let plain = plain.to_str().unwrap();
     let scene = "examples/orbit.toml";
-    let cases: [(&[&str], &str); 9] = [
+    let cases: [(&[&str], &str); 10] = [
         (
             &["--frames", "5..2", "-o", out],
             "--frames: 5..2 has no frames",
@@ -730,6 +798,17 @@ fn sequence_flag_errors() {
         (
             &["--frames", "0..3", "-o", out, "--png", plain],
             "--png: 3 frames would all write",
+        ),
+        (
+            &[
+                "--frames",
+                "0..3",
+                "-o",
+                out,
+                "--png",
+                &plain.replace(".exr", ".png"),
+            ],
+            "put a run of # in the file name for the frame number, e.g. out_####.png",
         ),
         (
             &["--frames", "0..3", "--fps", "0", "-o", out],
@@ -830,11 +909,12 @@ fn inspect_describes_a_render_and_refuses_other_files() {
         sheet.to_str().unwrap(),
     ]);
     assert!(render.status.success(), "{render:?}");
-    // 13 default AOVs: 4 columns of 160-pixel cells (the label width), 4 rows.
+    // 7 default AOVs: 4 columns of 160-pixel cells (the label width), 2
+    // rows, each legend a line taller for the steps' out-of-steps key.
     let sheet = image::open(&sheet).unwrap();
     assert_eq!(
         (sheet.width(), sheet.height()),
-        (4 * 166 + 6, 4 * (12 + 96 + 18 + 6) + 6)
+        (4 * 166 + 6, 2 * (12 + 96 + 18 + 12 + 6) + 6)
     );
     let stderr = String::from_utf8_lossy(&render.stderr);
     assert!(stderr.contains("vkmarch: advice: "), "{stderr}");
@@ -848,10 +928,31 @@ fn inspect_describes_a_render_and_refuses_other_files() {
         "maxSteps = 32",
         "sceneHash = murmur3:",
         "diagnostics: ",
-        "set render.lipschitz = ",
     ] {
         assert!(report.contains(expected), "{report}\nlacks {expected:?}");
     }
+    // The Lipschitz advice reads grad and overshoot, which the default set
+    // leaves out: a file that holds them gets it.
+    let full = dir.join("full.exr");
+    let full = full.to_str().unwrap();
+    let render = vkmarch(&[
+        "render",
+        "examples/seed/displaced.toml",
+        "-o",
+        full,
+        "--width",
+        "96",
+        "--height",
+        "96",
+        "--aov",
+        "default,grad,overshoot",
+    ]);
+    assert!(render.status.success(), "{render:?}");
+    let output = vkmarch(&["inspect", full]);
+    let report = String::from_utf8_lossy(&output.stdout);
+    assert!(report.contains("set render.lipschitz = "), "{report}");
+    let report = String::from_utf8_lossy(&vkmarch(&["inspect", exr]).stdout).into_owned();
+    assert!(!report.contains("set render.lipschitz"), "{report}");
     let not_exr = write(&dir, "notes.exr", b"not an EXR");
     let output = vkmarch(&["inspect", not_exr.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&output.stderr);
@@ -907,12 +1008,50 @@ fn compare_accepts_equal_renders_and_refuses_different_ones() {
         stdout.contains("3072 pixels: step counts differ on 0 (0.000%"),
         "{stdout}"
     );
+    assert!(
+        !stdout.contains("e0"),
+        "numbers as people read them: {stdout}"
+    );
+    assert!(stdout.contains("header attributes: the same"), "{stdout}");
     // The exact loop takes other step counts than the enhanced one.
     assert_fails_with(
         &path("a.exr"),
         &path("steps.exr"),
         "differ by more than the tolerance",
     );
+    // compare explains: each AOV's differences, the beauty's PSNR, the
+    // header attributes that differ, and a map of where.
+    let diff = path("diff.png");
+    let output = vkmarch(&[
+        "compare",
+        &path("a.exr"),
+        &path("steps.exr"),
+        "--diff",
+        &diff,
+    ]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let line = |name: &str| {
+        stdout
+            .lines()
+            .find(|l| l.trim_start().starts_with(&format!("{name} ")))
+            .unwrap_or_else(|| panic!("no {name} line in {stdout}"))
+            .to_owned()
+    };
+    assert!(line("beauty").contains(" dB"), "{stdout}");
+    assert!(line("steps").contains("pixel(s) differ"), "{stdout}");
+    assert!(
+        line("termination").contains("max 0          mean 0          0 pixel(s) differ"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("  vkmarch/tracer: enhanced | exact"),
+        "{stdout}"
+    );
+    let map = image::open(&diff).unwrap();
+    // The map at the renders' size, its legend under it (as wide as a legend).
+    assert_eq!(map.width(), vkmarch::output::MIN_LEGEND_WIDTH);
+    assert!(map.height() > 48, "{}", map.height());
+    assert_eq!(map.to_rgb8().get_pixel(0, 0).0, [0, 0, 0], "the sky agrees");
     // Every ray agrees, but the colour does not.
     let output = vkmarch(&["compare", &path("red.exr"), &path("green.exr")]);
     let stdout = String::from_utf8_lossy(&output.stdout);
@@ -1035,4 +1174,26 @@ fn debug_info_changes_no_output() {
         render("debug.exr", &["--debug-info"])
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `check` lists the objects by id, as object.Y holds them and the object
+/// view's key names them.
+#[test]
+fn check_lists_the_objects_with_their_ids() {
+    let output = vkmarch(&["check", "examples/csg-classic.toml"]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{output:?}");
+    let scene = common::load_scene("examples/csg-classic.toml");
+    let listed: Vec<String> = scene
+        .compiled()
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(id, name)| format!("{id} {name}"))
+        .collect();
+    assert!(
+        stdout.contains(&format!("  objects by id: {}\n", listed.join(", "))),
+        "{stdout}"
+    );
+    assert!(stdout.contains("0 block, 1 ball"), "{stdout}");
 }

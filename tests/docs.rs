@@ -64,16 +64,18 @@ fn every_example_scene_compiles() {
     assert!(count >= 14, "{count}");
 }
 
-/// The README's AOV table names every AOV with the channels the files carry.
+/// The AOV table (docs/outputs.md) names every AOV with the channels the
+/// files carry.
 #[test]
 fn readme_aov_table_matches_the_channels() {
     use vkmarch::film::{Aov, MissValue};
-    let readme = std::fs::read_to_string(repo("README.md")).unwrap();
+    let readme = std::fs::read_to_string(repo("docs/outputs.md")).unwrap();
     let table = readme
         .split("| `--aov` | EXR channels |")
         .nth(1)
         .expect("the AOV table");
     let mut rows = std::collections::BTreeMap::new();
+    let mut marked_default = Vec::new();
     for line in table.lines().skip(2).take_while(|l| l.starts_with("| `")) {
         let cells: Vec<&str> = line.split(" | ").collect();
         let name = cells[0]
@@ -83,7 +85,16 @@ fn readme_aov_table_matches_the_channels() {
             .unwrap();
         let miss = cells[3].trim_end_matches(" |").to_owned();
         rows.insert(name.to_owned(), (cells[1].replace('`', ""), miss));
+        if cells[0].ends_with("(default)") {
+            marked_default.push(name.to_owned());
+        }
     }
+    // "(default)" marks exactly the set a render writes without --aov.
+    let defaults: Vec<String> = vkmarch::film::AovSet::defaults()
+        .iter()
+        .map(|aov| aov.name().to_owned())
+        .collect();
+    assert_eq!(marked_default, defaults);
     for aov in Aov::ALL {
         let (listed, miss) = rows
             .get(aov.name())
@@ -127,12 +138,12 @@ fn readme_aov_table_matches_the_channels() {
 #[test]
 fn the_views_are_one_list_in_the_readme_help_and_errors() {
     use vkmarch::output::views::{view_names, PNG_VIEWS};
-    let readme = std::fs::read_to_string(repo("README.md")).unwrap();
+    let readme = std::fs::read_to_string(repo("docs/outputs.md")).unwrap();
     let table = readme
         .split("<!-- views -->")
         .nth(1)
         .and_then(|rest| rest.split("<!-- /views -->").next())
-        .expect("README.md has the views table");
+        .expect("docs/outputs.md has the views table");
     let listed: Vec<&str> = table
         .lines()
         .filter_map(|line| line.strip_prefix("| `"))

@@ -11,11 +11,27 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const DOCS: [&str; 3] = ["README.md", "RELIABILITY.md", "docs/scene-format.md"];
+/// README.md, RELIABILITY.md and every Markdown file of docs/.
+fn docs() -> Vec<String> {
+    let mut docs = vec!["README.md".to_owned(), "RELIABILITY.md".to_owned()];
+    let mut more: Vec<String> = std::fs::read_dir(repo("docs"))
+        .unwrap()
+        .map(|entry| entry.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|name| name.ends_with(".md"))
+        .map(|name| format!("docs/{name}"))
+        .collect();
+    more.sort();
+    docs.extend(more);
+    docs
+}
 
 /// Commands the docs show that this test does not run, by how they start.
-const NOT_RUN: [(&str, &str); 11] = [
+const NOT_RUN: [(&str, &str); 12] = [
     ("apt-get ", "installs packages (.ci/run does)"),
+    (
+        "CI=true cargo test",
+        "the test suite itself, as .ci/run runs it",
+    ),
     ("pip install ", "installs a Python package (.ci/run does)"),
     ("cargo test", "the test suite itself"),
     ("cargo install ", "installs a tool"),
@@ -137,6 +153,14 @@ exec "$VKMARCH_REAL" "${out[@]}"
     bin
 }
 
+/// Whether ffmpeg (Debian's package, which `render --movie` runs) runs here.
+fn ffmpeg_runs() -> bool {
+    Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
 #[test]
 fn every_documented_command_runs() {
     if !common::vulkan_available() {
@@ -155,7 +179,8 @@ fn every_documented_command_runs() {
     let mut ran = 0;
     let mut failures = Vec::new();
     let mut unclassified = Vec::new();
-    for doc in DOCS {
+    for doc in docs() {
+        let doc = doc.as_str();
         for (line, block) in shell_blocks(doc) {
             for command in commands(&block) {
                 let command = command.replace("cargo run --release -- ", "vkmarch ");
@@ -168,6 +193,11 @@ fn every_documented_command_runs() {
                         && command.contains("vkmarch "));
                 if !runs {
                     unclassified.push(format!("{doc}:{line}: {command}"));
+                    continue;
+                }
+                if command.contains("--movie ") && !ffmpeg_runs() {
+                    assert!(!common::in_ci(), "CI=true but ffmpeg cannot run: {command}");
+                    eprintln!("SKIPPED: ffmpeg is not installed: {doc}:{line}: {command}");
                     continue;
                 }
                 let output = Command::new("bash")
@@ -318,4 +348,101 @@ fn inspect_and_stats_name_the_scene_alike() {
         .unwrap();
     let report = String::from_utf8_lossy(&inspect.stdout);
     assert!(report.contains("scene = flat.toml"), "{report}");
+}
+
+/// The README's quick start installs every package `.ci/run` does and runs
+/// the suite as it does (`CI=true cargo test`).
+#[test]
+fn the_quick_start_agrees_with_ci() {
+    let ci = std::fs::read_to_string(repo(".ci/run")).unwrap();
+    let packages = ci
+        .split("packages=(")
+        .nth(1)
+        .and_then(|rest| rest.split(')').next())
+        .expect(".ci/run lists its packages");
+    let readme = std::fs::read_to_string(repo("README.md")).unwrap();
+    let quick_start = readme
+        .split("## Quick start")
+        .nth(1)
+        .and_then(|rest| rest.split("\n## ").next())
+        .unwrap();
+    let installed: Vec<&str> = quick_start
+        .lines()
+        .filter(|line| line.contains("apt-get install"))
+        .flat_map(|line| line.split_whitespace())
+        .collect();
+    for package in packages.split_whitespace() {
+        assert!(
+            installed.contains(&package),
+            "the quick start does not install {package}"
+        );
+    }
+    assert!(ci.contains("export CI=true\ncargo test\n"), "{ci}");
+    assert!(
+        quick_start.contains("\nCI=true cargo test\n"),
+        "{quick_start}"
+    );
+    assert!(ci.contains("pip install --quiet \"OpenEXR>=3.3\""));
+    assert!(quick_start.contains("pip install \"OpenEXR>=3.3\""));
+}
+
+/// The long flags of `vkmarch ARGS --help`, in order.
+fn help_flags(args: &[&str]) -> Vec<String> {
+    let output = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
+        .args(args)
+        .output()
+        .unwrap();
+    String::from_utf8(output.stdout)
+        .unwrap()
+        .lines()
+        .map(str::trim_start)
+        .filter(|line| line.starts_with('-'))
+        .filter_map(|line| line.split_whitespace().find(|w| w.starts_with("--")))
+        .map(|word| word.trim_end_matches(',').to_owned())
+        .collect()
+}
+
+/// docs/command-line.md has a table per subcommand naming exactly the
+/// flags its `--help` lists (the global ones in a table of their own).
+#[test]
+fn the_command_line_tables_name_every_flag() {
+    let doc = std::fs::read_to_string(repo("docs/command-line.md")).unwrap();
+    let table = |name: &str| -> Vec<String> {
+        let body = doc
+            .split(&format!("<!-- flags {name} -->"))
+            .nth(1)
+            .and_then(|rest| rest.split("<!-- /flags -->").next())
+            .unwrap_or_else(|| panic!("docs/command-line.md has no table for {name}"));
+        body.lines()
+            .filter_map(|line| line.strip_prefix("| `"))
+            .filter_map(|line| line.split('`').next())
+            .map(|flags| flags.rsplit(", ").next().unwrap().to_owned())
+            .collect()
+    };
+    let global = ["--validate", "--device", "--quiet", "--help"];
+    assert_eq!(table("global"), global);
+    let top = Command::new(env!("CARGO_BIN_EXE_vkmarch"))
+        .arg("--help")
+        .output()
+        .unwrap();
+    let top = String::from_utf8(top.stdout).unwrap();
+    let subcommands: Vec<&str> = top
+        .split("Commands:")
+        .nth(1)
+        .unwrap()
+        .split("Options:")
+        .next()
+        .unwrap()
+        .lines()
+        .filter_map(|line| line.split_whitespace().next())
+        .filter(|name| *name != "help")
+        .collect();
+    assert!(subcommands.len() >= 8, "{subcommands:?}");
+    for sub in subcommands {
+        let own: Vec<String> = help_flags(&[sub, "--help"])
+            .into_iter()
+            .filter(|flag| !global.contains(&flag.as_str()))
+            .collect();
+        assert_eq!(table(sub), own, "vkmarch {sub}: the table against --help");
+    }
 }

@@ -88,6 +88,11 @@ pub struct WatchArgs {
     /// Seconds one tile may run on the GPU before that render fails.
     #[arg(long, default_value_t = spec::DEFAULT_TIMEOUT, value_name = "SECONDS")]
     pub timeout: f64,
+    /// Bake the scene's values into the kernel: never (the default here:
+    /// values stay in the parameter block, so an edit that changes only
+    /// values compiles nothing), auto or always, as `render --specialize`.
+    #[arg(long, value_name = "WHEN", default_value = "never")]
+    pub specialize: String,
     /// Trace with this WGSL kernel, as `render --kernel`; it is watched too.
     #[arg(long, value_name = "KERNEL.wgsl")]
     pub kernel: Option<PathBuf>,
@@ -129,7 +134,7 @@ impl WatchArgs {
             tracer: self.tracer.clone(),
             over_relaxation: None,
             pixel_cone: None,
-            specialize: None,
+            specialize: Some(self.specialize.clone()),
             transparent_background: false,
             set: self.set.clone(),
             miss_depth: None,
@@ -140,6 +145,7 @@ impl WatchArgs {
             contact_sheet: None,
             region: None,
             tone_map: self.tone_map.clone(),
+            movie: None,
         }
     }
 
@@ -330,6 +336,8 @@ struct Rendered {
     gpu_ms: Option<f64>,
     /// naga's and the driver's time, when the kernel was compiled anew.
     compile_ms: Option<(f64, f64)>,
+    /// The driver's deferred compile at the kernel's first dispatch.
+    jit_ms: Option<f64>,
     mean_steps: f64,
     max_steps_used: u32,
     max_steps: u32,
@@ -443,6 +451,7 @@ fn render_exr(session: &mut Session, request: &RenderRequest) -> anyhow::Result<
         height: stats.height,
         gpu_ms: stats.gpu_ms,
         compile_ms: stats.naga_ms.zip(stats.pipeline_ms),
+        jit_ms: stats.jit_ms,
         mean_steps: stats.mean_steps,
         max_steps_used: stats.max_steps_used,
         max_steps: stats.max_steps,
@@ -483,7 +492,8 @@ fn render_png(
         }
     }
     let errors_before = session.instance.validation_errors();
-    let rendered = session.renderer.render(&request.scene, &request.aovs)?;
+    let traced = request.traced_aovs(session.renderer.has_user_kernel());
+    let rendered = session.renderer.render(&request.scene, &traced)?;
     let errors = session.instance.validation_errors() - errors_before;
     if errors > 0 {
         return Err(vkmarch::Error::Validation(errors).into());
@@ -517,6 +527,7 @@ fn render_png(
             .kernel
             .compile
             .map(|(naga, pipeline)| (seconds(naga), seconds(pipeline))),
+        jit_ms: rendered.kernel.first_dispatch.map(seconds),
         mean_steps: summary.mean_steps(),
         max_steps_used: summary.max_steps_used,
         max_steps: request.scene.file().render.max_steps,
@@ -541,8 +552,11 @@ fn summary(number: usize, rendered: &Rendered, wall: Duration) -> Vec<String> {
     let compile = rendered
         .compile_ms
         .map_or_else(String::new, |(naga, driver)| {
+            let jit = rendered
+                .jit_ms
+                .map_or_else(String::new, |ms| format!(", first dispatch {}", millis(ms)));
             format!(
-                ", kernel compiled (naga {}, driver {})",
+                ", kernel compiled (naga {}, driver {}{jit})",
                 millis(naga),
                 millis(driver)
             )

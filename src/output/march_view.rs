@@ -573,10 +573,10 @@ pub fn pixel_profile_png(march: &PixelMarch, file: &str) -> Result<Vec<u8>, Outp
         bottom as u32 + 6 + 2 * line,
         text_width,
         &[
-            ([210, 210, 210], "evaluation"),
-            (OVERSHOOT, "overshoot"),
-            (FALLBACK, "fallback"),
-            (HIT, "hit"),
+            ([210, 210, 210], "evaluation".into()),
+            (OVERSHOOT, "overshoot".into()),
+            (FALLBACK, "fallback".into()),
+            (HIT, "hit".into()),
         ],
         scale,
     );

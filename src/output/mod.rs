@@ -31,7 +31,9 @@ pub use march_view::{
     pixel_march, pixel_profile_png, row_profile_png, MarchColour, MarchStep, PixelMarch, RayMarch,
 };
 pub(crate) use png_file::write_beauty_png;
-pub use png_file::{encode_beauty_png, encode_view_png, tone_map, MIN_LEGEND_WIDTH};
+pub use png_file::{
+    encode_beauty_png, encode_difference_png, encode_view_png, tone_map, MIN_LEGEND_WIDTH,
+};
 pub use views::{HeatmapRange, ViewSettings, PNG_VIEWS, TERMINATION_COLOURS};
 
 use std::io::ErrorKind;

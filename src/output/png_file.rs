@@ -218,32 +218,102 @@ pub(super) fn legend_canvas(picture: &Picture, view_width: u32) -> Canvas {
     let s = font_scale(width);
     let per_line = (width.saturating_sub(4 * s) / (8 * s)).max(1) as usize;
     let lines = wrap(&picture.legend, per_line);
-    let scale_rows = match picture.scale {
-        Some(Scale::Bar(_)) => 7 * s,
-        Some(Scale::Key(_)) => 12 * s,
-        None => 0,
-    };
-    let height = 2 * s + scale_rows + 10 * s * lines.len() as u32 + s;
+    let bar = picture.scale.as_ref().and_then(Scale::bar);
+    let key = picture.scale.as_ref().map_or(&[][..], Scale::key);
+    let key_width = width - 4 * s;
+    let key_rows = 12 * s * super::canvas::key_lines(key_width, key, s).len() as u32;
+    let bar_rows = if bar.is_some() { 7 * s } else { 0 };
+    let height = 2 * s + bar_rows + key_rows + 10 * s * lines.len() as u32 + s;
     let mut canvas = Canvas::new(width, height);
     let (x, mut y) = (2 * s, 2 * s);
-    match picture.scale {
-        Some(Scale::Bar(colour)) => {
-            for dx in 0..width - 4 * s {
-                let c = colour(dx as f32 / (width - 4 * s - 1).max(1) as f32);
-                for dy in 0..5 * s {
-                    canvas.put(x + dx, y + dy, c);
-                }
+    if let Some(colour) = bar {
+        for dx in 0..width - 4 * s {
+            let c = colour(dx as f32 / (width - 4 * s - 1).max(1) as f32);
+            for dy in 0..5 * s {
+                canvas.put(x + dx, y + dy, c);
             }
         }
-        Some(Scale::Key(entries)) => canvas.key(x, y - 2 * s, width - 4 * s, entries, s),
-        None => {}
+        y += bar_rows;
     }
-    y += scale_rows;
+    canvas.wrapped_key(x, y - 2 * s, key_width, key, s);
+    y += key_rows;
     for line in lines {
         canvas.text_scaled(x, y, &line, s);
         y += 10 * s;
     }
     canvas
+}
+
+/// A difference map of two renders (`vkmarch compare --diff`): per pixel,
+/// `difference` (of the layer `what`) on the Turbo map from 0 to the
+/// largest, black where they are identical, white where one is not a
+/// number; its legend under it, in the same PNG, and in its Description.
+pub fn encode_difference_png(
+    width: u32,
+    height: u32,
+    what: &str,
+    difference: &[f32],
+) -> Result<Vec<u8>, OutputError> {
+    const IDENTICAL: [u8; 3] = [0, 0, 0];
+    const NOT_FINITE: [u8; 3] = [255, 255, 255];
+    let largest = difference
+        .iter()
+        .copied()
+        .filter(|d| d.is_finite())
+        .fold(0.0f32, f32::max);
+    let pixels: Vec<[u8; 3]> = difference
+        .iter()
+        .map(|d| match *d {
+            0.0 => IDENTICAL,
+            d if !d.is_finite() => NOT_FINITE,
+            d => super::colormap::turbo_rgb8(d / largest.max(f32::MIN_POSITIVE)),
+        })
+        .collect();
+    let differing = difference.iter().filter(|d| **d != 0.0).count();
+    let picture = Picture {
+        legend: format!(
+            "{what}: |first - second|, the largest over its channels, 0 .. {}; black where identical, white where not a finite number ({differing} of {} pixels differ)",
+            views::num(largest),
+            difference.len()
+        ),
+        range: String::new(),
+        scale: Some(Scale::BarAndKey(
+            super::colormap::turbo_rgb8,
+            vec![
+                (IDENTICAL, "identical".into()),
+                (NOT_FINITE, "NaN or infinite".into()),
+            ],
+        )),
+        pixels,
+    };
+    let legend = legend_canvas(&picture, width);
+    let mut rgb = picture.pixels.as_flattened().to_vec();
+    // The legend, as wide as the map or wider: the map padded to it.
+    let total_width = width.max(legend.width);
+    if total_width > width {
+        rgb = rgb
+            .chunks(width as usize * 3)
+            .flat_map(|row| {
+                let mut row = row.to_vec();
+                row.resize(total_width as usize * 3, 24);
+                row
+            })
+            .collect();
+    }
+    for row in legend.rgb.chunks(legend.width as usize * 3) {
+        let mut row = row.to_vec();
+        row.resize(total_width as usize * 3, 24);
+        rgb.extend(row);
+    }
+    let mut bytes = Vec::new();
+    write_rgb8_rows_with(
+        &mut bytes,
+        total_width,
+        height + legend.height,
+        Some(&picture.legend),
+        [rgb],
+    )?;
+    Ok(bytes)
 }
 
 /// The narrowest legend, so a small view's legend still says something.
@@ -354,9 +424,12 @@ mod tests {
                 views::TERMINATION_COLOURS[x as usize]
             );
         }
+        // The range is the rays' that ended (0 .. 16); the ray out of
+        // steps has its own colour.
         let steps = view(Aov::Steps);
         assert_eq!(steps.get_pixel(0, 0).0, colormap::turbo_rgb8(0.0));
-        assert_eq!(steps.get_pixel(2, 0).0, colormap::turbo_rgb8(1.0));
+        assert_eq!(steps.get_pixel(1, 0).0, colormap::turbo_rgb8(1.0));
+        assert_eq!(steps.get_pixel(2, 0).0, views::OUT_OF_STEPS);
     }
 
     #[test]

@@ -173,7 +173,7 @@ pub(crate) const LAVAPIPE_LOOP_LIMIT: u64 = 65535;
 pub fn loop_iterations_bound(scene: &Scene) -> u64 {
     let render = &scene.file.render;
     let shading = &scene.file.shading;
-    let lights = scene.file.lights.len() as u64;
+    let lights = scene.file.lights_in_use().len() as u64;
     let shadow_steps = shading
         .shadows
         .as_ref()
@@ -187,6 +187,11 @@ pub fn loop_iterations_bound(scene: &Scene) -> u64 {
     let per_sample = u64::from(render.max_steps) + lights * (1 + shadow_steps) + ao_taps + 8;
     samples * per_sample + 64
 }
+
+/// The least a kernel's first dispatch (one workgroup) may take: where the
+/// driver compiles the kernel (lavapipe's JIT took up to 3 s here), which
+/// `RenderOptions::timeout`, a bound on tracing a tile, is not about.
+pub const FIRST_DISPATCH_TIMEOUT: Duration = Duration::from_secs(60);
 
 /// How long the scene-data image's upload may take, whatever `--timeout`
 /// says of a tile.
@@ -203,7 +208,9 @@ pub struct RenderOptions {
     /// the device: `CPU_TILE` on a CPU driver such as lavapipe, where one
     /// invocation is far slower, `GPU_TILE` on a GPU.
     pub tile: Option<TileSize>,
-    /// How long one tile may take on the GPU before the render fails.
+    /// How long one tile may take on the GPU before the render fails (a
+    /// kernel's first dispatch, one workgroup where the driver may compile
+    /// it, waits at least `FIRST_DISPATCH_TIMEOUT`).
     pub timeout: Duration,
     /// The most device memory the session may allocate, in bytes; `None`
     /// leaves it to the driver.
@@ -245,6 +252,12 @@ pub struct KernelReport {
     /// naga's WGSL-to-SPIR-V time and the driver's pipeline creation, or
     /// `None` when the kernel came from the cache.
     pub compile: Option<(Duration, Duration)>,
+    /// The wall time of a one-workgroup dispatch made before a kernel's
+    /// first tile, or `None` when the kernel had been dispatched before:
+    /// drivers that compile at the first dispatch (lavapipe JITs there, up
+    /// to hundreds of milliseconds) pay it here, so the tiles' GPU time is
+    /// the trace's.
+    pub first_dispatch: Option<Duration>,
 }
 
 /// Time spent, summed over tiles.
@@ -515,6 +528,9 @@ pub struct Renderer {
     /// Compiled kernels by the scene structure they trace, with when each
     /// was last used (in `prepare` calls), for evicting the oldest.
     pipelines: HashMap<String, (Arc<ComputePipeline>, u64)>,
+    /// Kernels compiled but never dispatched: their first render makes a
+    /// warm-up dispatch first (see `KernelReport::first_dispatch`).
+    undispatched: std::collections::HashSet<String>,
     /// `prepare` calls so far, and kernels compiled so far.
     prepared: u64,
     compiled: usize,
@@ -555,6 +571,7 @@ impl Renderer {
             tiles: None,
             scene_data: None,
             pipelines: HashMap::new(),
+            undispatched: std::collections::HashSet::new(),
             prepared: 0,
             compiled: 0,
             layout,
@@ -611,7 +628,9 @@ impl Renderer {
                     let compiled = kernel
                         .compile(scene, options)
                         .map_err(RenderError::Shader)?;
-                    check_interface(&compiled, &kernel.path).map_err(RenderError::Interface)?;
+                    check_interface(&compiled, &kernel.path)
+                        .and_then(|()| kernel.check_record(scene))
+                        .map_err(RenderError::Interface)?;
                     Ok(compiled)
                 })?;
             return Ok((
@@ -619,6 +638,7 @@ impl Renderer {
                 KernelReport {
                     specialized: false,
                     compile,
+                    first_dispatch: None,
                 },
             ));
         }
@@ -671,6 +691,7 @@ impl Renderer {
             KernelReport {
                 specialized: report_specialized,
                 compile,
+                first_dispatch: None,
             },
         ))
     }
@@ -727,12 +748,19 @@ impl Renderer {
                 .map(|(key, _)| key.clone());
             if let Some(oldest) = oldest {
                 self.pipelines.remove(&oldest);
+                self.undispatched.remove(&oldest);
             }
         }
         self.pipelines
             .insert(key.clone(), (Arc::new(pipeline), self.prepared));
+        self.undispatched.insert(key.clone());
         self.compiled += 1;
         Ok((key, Some((naga, creation))))
+    }
+
+    /// Whether it traces with a user's kernel (`RenderOptions::kernel`).
+    pub fn has_user_kernel(&self) -> bool {
+        self.options.kernel.is_some()
     }
 
     /// The scene-data image of `scene` (one texel for a scene without
@@ -998,38 +1026,41 @@ impl Renderer {
         } else {
             PLANE_TEXEL_BYTES * planes.len() as u64
         };
-        let submit = |slot: &mut TileSlot, descriptors: &Arc<DescriptorSet>, tile: Tile| {
-            let pixels = u64::from(tile.width) * u64::from(tile.height);
-            let mut commands = vec![
-                GpuCommand::Dispatch {
-                    pipeline: Arc::clone(pipeline),
-                    descriptors: Arc::clone(descriptors),
-                    push_constants: frame_constants.for_tile(tile).bytes().to_vec(),
-                    workgroups: [
-                        tile.width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
-                        tile.height.div_ceil(shaders::TRACE_WORKGROUP_SIZE[1]),
-                        1,
-                    ],
-                },
-                GpuCommand::CopyBuffer {
-                    src: Arc::clone(&slot.aov_planes),
-                    dst: Arc::clone(&slot.aov_readback),
-                    size: pixels * copied_pixel_bytes,
-                },
-            ];
-            if aovs.contains(Aov::Beauty) {
-                commands.push(GpuCommand::CopyImageToBuffer {
-                    image: Arc::clone(&slot.image),
-                    buffer: Arc::clone(&slot.beauty_readback),
-                    width: tile.width,
-                    height: tile.height,
-                });
-            }
-            let what = format!(
+        let submit =
+            |slot: &mut TileSlot, descriptors: &Arc<DescriptorSet>, tile: Tile, what: &str| {
+                let pixels = u64::from(tile.width) * u64::from(tile.height);
+                let mut commands = vec![
+                    GpuCommand::Dispatch {
+                        pipeline: Arc::clone(pipeline),
+                        descriptors: Arc::clone(descriptors),
+                        push_constants: frame_constants.for_tile(tile).bytes().to_vec(),
+                        workgroups: [
+                            tile.width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
+                            tile.height.div_ceil(shaders::TRACE_WORKGROUP_SIZE[1]),
+                            1,
+                        ],
+                    },
+                    GpuCommand::CopyBuffer {
+                        src: Arc::clone(&slot.aov_planes),
+                        dst: Arc::clone(&slot.aov_readback),
+                        size: pixels * copied_pixel_bytes,
+                    },
+                ];
+                if aovs.contains(Aov::Beauty) {
+                    commands.push(GpuCommand::CopyImageToBuffer {
+                        image: Arc::clone(&slot.image),
+                        buffer: Arc::clone(&slot.beauty_readback),
+                        width: tile.width,
+                        height: tile.height,
+                    });
+                }
+                slot.commands.submit(commands, what)
+            };
+        let name = |tile: &Tile| {
+            format!(
                 "tile {}x{}+{}+{} of {}x{}",
                 tile.width, tile.height, tile.x, tile.y, region.width, region.height
-            );
-            slot.commands.submit(commands, &what)
+            )
         };
 
         let mut traced = Traced {
@@ -1066,10 +1097,35 @@ impl Renderer {
             }
             .into());
         }
+        if self.undispatched.remove(&key) {
+            let started = Instant::now();
+            let probe = Tile {
+                width: 1,
+                height: 1,
+                ..*first
+            };
+            let what = format!(
+                "the kernel's first dispatch (one workgroup, before {})",
+                name(first)
+            );
+            submit(&mut resources.slots[0], &descriptors[0], probe, &what)
+                .map_err(RenderError::from)?;
+            resources.slots[0]
+                .commands
+                .wait(timeout.max(FIRST_DISPATCH_TIMEOUT))
+                .map_err(RenderError::from)?;
+            traced.kernel.first_dispatch = Some(started.elapsed());
+        }
         // (0, tiles): the tiles begin now, the kernel ready, so a progress
         // estimate can time them apart from its compilation.
         on_tile(0, tiles.len());
-        submit(&mut resources.slots[0], &descriptors[0], *first).map_err(RenderError::from)?;
+        submit(
+            &mut resources.slots[0],
+            &descriptors[0],
+            *first,
+            &name(first),
+        )
+        .map_err(RenderError::from)?;
         let mut strip = new_strip(first.y, first.height);
         let mut march = new_march(first.y, first.height);
         for (index, tile) in tiles.iter().enumerate() {
@@ -1086,8 +1142,13 @@ impl Renderer {
                     .into());
                 }
                 let slot = (index + 1) % 2;
-                submit(&mut resources.slots[slot], &descriptors[slot], *next)
-                    .map_err(RenderError::from)?;
+                submit(
+                    &mut resources.slots[slot],
+                    &descriptors[slot],
+                    *next,
+                    &name(next),
+                )
+                .map_err(RenderError::from)?;
             }
             let slot = &mut resources.slots[index % 2];
             let finished = slot.commands.wait(timeout).map_err(RenderError::from)?;

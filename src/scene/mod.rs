@@ -14,7 +14,7 @@ mod object_grid;
 pub mod overrides;
 pub use object_grid::object_grid;
 mod projection;
-mod suggest;
+pub mod suggest;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -69,9 +69,9 @@ pub struct SceneFile {
     /// Named materials that primitives refer to with `material = "NAME"`.
     #[serde(default)]
     pub materials: std::collections::BTreeMap<String, Material>,
-    /// `[[lights]]`, at most 64; absent, the tutorial's one point light at
-    /// (2, -5, 3).
-    #[serde(default = "tutorial_lights")]
+    /// `[[lights]]`, at most 64; absent (empty), the shading model's own
+    /// (see [`SceneFile::lights_in_use`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub lights: Vec<Light>,
     /// `[object]`: the root of the object tree, whose distance field is
     /// the scene's.
@@ -160,6 +160,61 @@ fn tutorial_lights() -> Vec<Light> {
         color: white(),
         intensity: 1.0,
     }]
+}
+
+/// The sun of a `lit` scene that names no light: warm, from above, a
+/// little to the right and behind a camera looking down +z, so tops and
+/// fronts are lit and the sides fall off.
+fn default_sun() -> Light {
+    Light {
+        kind: LightKind::Directional,
+        position: None,
+        direction: Some([-0.5, -0.8, 0.6]),
+        color: [1.0, 0.95, 0.85],
+        intensity: 0.8,
+    }
+}
+
+/// The sky of a `lit` scene that names no light and leaves
+/// `shading.ambient` black: a cool ambient, so the faces the sun leaves
+/// out still show their shape (and occlusion, where it is on).
+pub const DEFAULT_SKY: [f32; 3] = [0.12, 0.14, 0.2];
+
+impl SceneFile {
+    /// The lights the scene is lit by: its own; where it names none, for
+    /// the `lit` model a sun (`default_sun`), for the others the tutorial's
+    /// point light at (2, -5, 3).
+    pub fn lights_in_use(&self) -> std::borrow::Cow<'_, [Light]> {
+        match (self.lights.is_empty(), self.shading.model) {
+            (false, _) => std::borrow::Cow::Borrowed(&self.lights),
+            (true, ShadingModel::Lit) => std::borrow::Cow::Owned(vec![default_sun()]),
+            (true, _) => std::borrow::Cow::Owned(tutorial_lights()),
+        }
+    }
+
+    /// The ambient light: `shading.ambient`, or for a `lit` scene that
+    /// names no light and leaves it black, [`DEFAULT_SKY`].
+    pub fn ambient_in_use(&self) -> [f32; 3] {
+        let unlit = self.lights.is_empty() && self.shading.model == ShadingModel::Lit;
+        if unlit && self.shading.ambient == [0.0; 3] {
+            DEFAULT_SKY
+        } else {
+            self.shading.ambient
+        }
+    }
+
+    /// The file with the lights it is lit by written out (and the ambient
+    /// in use with them) where one of `paths` edits `lights`: so that an
+    /// animation or `--set` can reach the default light's values, as the
+    /// docs promise, and the scene renders as before where none does.
+    fn lights_written_out<'a>(&self, mut paths: impl Iterator<Item = &'a str>) -> SceneFile {
+        let mut file = self.clone();
+        if self.lights.is_empty() && paths.any(|path| path.split('.').next() == Some("lights")) {
+            file.shading.ambient = self.ambient_in_use();
+            file.lights = self.lights_in_use().into_owned();
+        }
+        file
+    }
 }
 
 impl Light {
@@ -842,7 +897,11 @@ const SHADOWS_SOFT: f32 = kernel::TRACE_SHADOWS_SOFT as f32;
 impl Shading {
     /// The shading header (`ShadingHeader`). A transparent background is
     /// RGB 0, A 0, so every pixel stays premultiplied.
-    fn slots(&self, transparent_background: bool) -> [[f32; 4]; shading_header::SLOTS] {
+    fn slots(
+        &self,
+        transparent_background: bool,
+        ambient: [f32; 3],
+    ) -> [[f32; 4]; shading_header::SLOTS] {
         use shading_header as field;
         let (background, top, alpha) = if transparent_background {
             ([0.0; 3], [0.0; 3], 0.0)
@@ -875,7 +934,7 @@ impl Shading {
         field::BACKGROUND_GRADIENT.set(&mut header, gradient);
         field::BACKGROUND_TOP.set(&mut header, top);
         field::BACKGROUND_ALPHA.set(&mut header, alpha);
-        field::AMBIENT.set(&mut header, self.ambient);
+        field::AMBIENT.set(&mut header, ambient);
         field::FOG_COLOR.set(&mut header, fog.color);
         field::FOG_DENSITY.set(&mut header, fog.density);
         field::SHADOW_MODE.set(&mut header, mode);
@@ -984,6 +1043,9 @@ pub struct Scene {
 #[derive(Debug, PartialEq)]
 struct Origin {
     text: String,
+    /// The document as parsed, in one canonical TOML form (see
+    /// `canonical_form`): what `content_hash` hashes.
+    canonical: String,
     format: Format,
     base: PathBuf,
     user_code: OnceLock<(Vec<UserSource>, Vec<String>)>,
@@ -1041,6 +1103,14 @@ impl Format {
             _ => Format::Toml,
         }
     }
+}
+
+/// `file` as one canonical TOML text: every value as parsed, defaults
+/// written out, keys in the format's order, no comments or layout, so two
+/// files that parse alike (TOML or JSON) have one form. `text` where the
+/// document cannot be written as TOML.
+fn canonical_form(file: &SceneFile, text: &str) -> String {
+    toml::to_string(file).unwrap_or_else(|_| text.to_owned())
 }
 
 /// The text being read, for turning key paths into positions.
@@ -1210,6 +1280,7 @@ impl Scene {
         };
         let origin = Arc::new(Origin {
             text: text.to_owned(),
+            canonical: canonical_form(&file, text),
             format,
             base: base.to_owned(),
             user_code: OnceLock::new(),
@@ -1255,7 +1326,10 @@ impl Scene {
             key: Some(o.key.clone()),
             message,
         };
-        let mut document = toml::Value::try_from(&self.file).map_err(|err| SceneError {
+        let written_out = self
+            .file
+            .lights_written_out(overrides.iter().map(|o| o.key.as_str()));
+        let mut document = toml::Value::try_from(&written_out).map_err(|err| SceneError {
             source_name: self.source.clone(),
             line: None,
             column: None,
@@ -1274,6 +1348,7 @@ impl Scene {
         }
         let origin = Arc::new(Origin {
             text: self.origin.text.clone(),
+            canonical: self.origin.canonical.clone(),
             format: self.origin.format,
             base: self.origin.base.clone(),
             user_code: OnceLock::new(),
@@ -1401,7 +1476,10 @@ impl Scene {
             .file
             .render
             .background_is_transparent(&self.file.shading);
-        let slots = self.file.shading.slots(transparent);
+        let slots = self
+            .file
+            .shading
+            .slots(transparent, self.file.ambient_in_use());
         let first = self.compiled.shading_slot;
         self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
         // Samples made before hold the old shading slots.
@@ -1466,7 +1544,8 @@ impl Scene {
         }
         let not_serializable =
             |err: serde_json::Error| doc.error(&["animate".into()], err.to_string());
-        let mut document = serde_json::to_value(&file).map_err(not_serializable)?;
+        let written_out = file.lights_written_out(file.animate.iter().map(|a| a.path.as_str()));
+        let mut document = serde_json::to_value(&written_out).map_err(not_serializable)?;
         animate::check(&file.animate, &document).map_err(invalid)?;
         animate::apply(&file.animate, &mut document, time);
         let animated = serde_json::from_value(document).map_err(not_serializable)?;
@@ -1476,9 +1555,21 @@ impl Scene {
             };
             let mut culprits = animate::responsible(&file.animate, &key);
             if culprits.is_empty() {
+                // No entry animates the key: if the file's own values fail
+                // the same way (a bad value, an override's), the animation
+                // has nothing to do with it.
+                let still = Self::compile_file(file.clone(), &doc, &origin, time);
+                if still.is_err_and(|still| still.key.as_ref() == Some(&key)) {
+                    return err;
+                }
                 // A value made invalid by another one (a camera position
-                // reaching its target): any animation may be the cause.
-                culprits = (0..file.animate.len()).collect();
+                // reaching its target): the entries animating its section,
+                // or any entry where none does.
+                let section = key.split('.').next().unwrap_or_default();
+                culprits = animate::responsible(&file.animate, section);
+                if culprits.is_empty() {
+                    culprits = (0..file.animate.len()).collect();
+                }
             }
             if let [one] = culprits.as_slice() {
                 return doc.error(
@@ -1528,7 +1619,10 @@ impl Scene {
                 .slots(file.render.width, file.render.height, time),
             settings: file
                 .shading
-                .slots(file.render.background_is_transparent(&file.shading))
+                .slots(
+                    file.render.background_is_transparent(&file.shading),
+                    file.ambient_in_use(),
+                )
                 .to_vec(),
             default_material: Material {
                 color: file.shading.color,
@@ -1541,7 +1635,7 @@ impl Scene {
                 .iter()
                 .map(|(name, m)| (name.clone(), m.slots()))
                 .collect(),
-            lights: file.lights.iter().map(Light::slots).collect(),
+            lights: file.lights_in_use().iter().map(Light::slots).collect(),
         };
         let compiled = compile::compile(
             &file.object,
@@ -1676,12 +1770,14 @@ impl Scene {
             .collect()
     }
 
-    /// MurmurHash3 of the scene file's text, followed (where it names any)
-    /// by each WGSL file's name and text and then by its `--set`
-    /// overrides, as hex: tells renders of different versions of a scene
-    /// apart, an edited WGSL file or another override included.
+    /// MurmurHash3 of the scene as parsed (its canonical form, so that a
+    /// comment, the layout or a default written out changes nothing),
+    /// followed (where it names any) by each WGSL file's name and text and
+    /// then by its `--set` overrides, as hex: tells renders of different
+    /// versions of a scene apart, an edited WGSL file or another override
+    /// included.
     pub(crate) fn content_hash(&self) -> String {
-        let mut bytes = self.origin.text.as_bytes().to_vec();
+        let mut bytes = self.origin.canonical.as_bytes().to_vec();
         if let Some((sources, _)) = self.origin.user_code.get() {
             for source in sources {
                 bytes.push(0);

@@ -246,6 +246,10 @@ pub struct CaseBench {
     /// Shader module and compute pipeline creation by the driver for the
     /// kernel the case renders; 0 when an earlier case left it in the cache.
     pub pipeline_ms: f64,
+    /// The driver's deferred compile: a one-workgroup dispatch before the
+    /// kernel's first tile (lavapipe JITs there), apart from every GPU
+    /// time below; null when an earlier case had dispatched the kernel.
+    pub jit_ms: Option<f64>,
     /// Median GPU time from timestamps, every AOV; null without timestamps.
     pub gpu_ms: Option<f64>,
     pub gpu_mpix_per_s: Option<f64>,
@@ -411,7 +415,7 @@ fn against_floor(
     let (width, height) = (scene.width(), scene.height());
     let mut floors = Floors::new(session.renderer.device(), width, height)?;
     let beauty = AovSet::new([Aov::Beauty]);
-    let defaults = AovSet::defaults_for(scene);
+    let defaults = AovSet::defaults();
     let mut times: [Vec<f64>; 4] = Default::default();
     for run in 0..options.warmup + options.runs.max(1) {
         let floor = floors.time(kernel)?;
@@ -482,10 +486,10 @@ fn bench_case(
     vkmarch::assembly::compile(&scene).map_err(vkmarch::render::RenderError::Shader)?;
     let naga = started.elapsed();
 
-    // Every AOV, but for the streamed case the default set: at 16384x16384
-    // Cryptomatte's twelve more channels would double a 2.3 GB file.
+    // Every AOV, but for the streamed case the default set, as a farm's
+    // frames are written.
     let aovs = if case.streamed {
-        AovSet::defaults_for(&scene)
+        AovSet::defaults()
     } else {
         AovSet::all()
     };
@@ -503,9 +507,11 @@ fn bench_case(
     };
     let mut end_to_end = Vec::new();
     let mut streamed_stats = None;
+    let mut jit_ms = None;
     for run in 0..warmup + runs {
         let started = Instant::now();
         let stats = session.render_to_files(&request)?;
+        jit_ms = jit_ms.or(stats.jit_ms);
         if run >= warmup {
             end_to_end.push(ms(started.elapsed()));
         }
@@ -596,6 +602,7 @@ fn bench_case(
         sdf_evaluations,
         naga_ms: ms(naga),
         pipeline_ms: ms(pipeline),
+        jit_ms,
         gpu_ms,
         gpu_mpix_per_s: gpu_ms.map(|t| megapixels / (t / 1e3)),
         gpu_sdf_evaluations_per_s: ratio(sdf_evaluations.map(|n| n as f64), gpu_ms)
@@ -733,8 +740,8 @@ impl BenchReport {
     pub fn markdown(&self) -> String {
         let mut out = format!(
             "{device} ({driver}); medians of {runs} runs after a warm-up; CPU reference on {threads} threads\n\n\
-             | case | size | mean steps | GPU ms | Mpix/s | G SDF evals/s | end to end ms | end to end / GPU | peak MB | CPU ms | GPU vs CPU | beauty-only GPU ms | GL peer ms | GPU vs GL |\n\
-             | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+             | case | size | mean steps | GPU ms | first dispatch ms | Mpix/s | G SDF evals/s | end to end ms | end to end / GPU | peak MB | CPU ms | GPU vs CPU | beauty-only GPU ms | GL peer ms | GPU vs GL |\n\
+             | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
             device = self.device,
             driver = self.driver,
             runs = self.runs,
@@ -742,12 +749,13 @@ impl BenchReport {
         );
         for c in &self.cases {
             out.push_str(&format!(
-                "| {} | {}x{} | {:.2} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {}x{} | {:.2} | {} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} |\n",
                 c.case,
                 c.width,
                 c.height,
                 c.mean_steps,
                 cell(c.gpu_ms, 1),
+                cell(c.jit_ms, 1),
                 cell(c.gpu_mpix_per_s, 1),
                 cell(c.gpu_sdf_evaluations_per_s.map(|r| r / 1e9), 3),
                 c.end_to_end_ms,

@@ -8,6 +8,7 @@ const FEATURE_SHADOWS: bool = true;
 const FEATURE_AO: bool = true;
 const FEATURE_FOG: bool = true;
 const FEATURE_SUPERSAMPLING: bool = true;
+const FEATURE_MARCH_LOG: bool = true;
 
 @group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, 15>;
 
@@ -28,6 +29,9 @@ fn scene_load_fields() {
     scene_field_0 = scene_fields[0];
 }
 
+var<private> scene_evals: u32;
+
 fn scene_map(p: vec3<f32>) -> vec2<f32> {
+    scene_evals += 1u;
     return vec2<f32>(sd_sphere(p - scene_field_0.xyz, scene_field_0.w), 0.0);
 }

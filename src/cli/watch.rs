@@ -103,6 +103,7 @@ impl WatchArgs {
         RenderArgs {
             scene: self.scene.clone(),
             output: self.output.clone(),
+            deep: None,
             png: None,
             png_aov: self.png_aov.clone(),
             png_legend: false,
@@ -214,7 +215,7 @@ impl Inputs {
                 .map(|kernel| absolute(kernel)),
         );
         match render {
-            Ok(rendered) => files.extend(rendered.wgsl_files.iter().map(|f| absolute(f))),
+            Ok(rendered) => files.extend(rendered.read_files.iter().map(|f| absolute(f))),
             Err(err) => {
                 files.extend(last_good.files.iter().cloned());
                 if let Some(scene_error) = err.chain().find_map(scene_error) {
@@ -336,7 +337,7 @@ struct Rendered {
     out_of_steps_fraction: f64,
     diagnostics: Diagnostics,
     outputs: Vec<PathBuf>,
-    wgsl_files: Vec<PathBuf>,
+    read_files: Vec<PathBuf>,
 }
 
 /// Runs `watch` until SIGINT or SIGTERM; returns the instance for its
@@ -396,6 +397,8 @@ pub fn run(cli: &Cli, args: &WatchArgs) -> anyhow::Result<Arc<Instance>> {
 /// Loads the scene as it is now and renders it into the output.
 fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Rendered> {
     let mut request = vkmarch::plan::request(&args.render_args().job()?)?;
+    // A watched scene's output.deep is not written: watch is for looking.
+    request.scene = request.scene.with_deep_output(None)?;
     if let Some(time) = args.time {
         if !time.is_finite() {
             bail!("--time: must be a finite number of seconds, got {time}");
@@ -412,12 +415,20 @@ fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Render
                 kernel
             });
     session.renderer.set_kernel(kernel);
-    let wgsl_files = request
+    let read_files = request
         .scene
         .compiled()
         .user_sources
         .iter()
         .map(|source| PathBuf::from(&source.name))
+        .chain(
+            request
+                .scene
+                .compiled()
+                .heightfields
+                .iter()
+                .map(|field| PathBuf::from(&field.image)),
+        )
         .collect();
     let rendered = if args.writes_png() {
         render_png(session, request, &args.output)
@@ -426,7 +437,7 @@ fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Render
     };
     rendered
         .map(|rendered| Rendered {
-            wgsl_files,
+            read_files,
             ..rendered
         })
         .with_context(|| format!("rendering {}", args.scene.display()))
@@ -447,7 +458,7 @@ fn render_exr(session: &mut Session, request: &RenderRequest) -> anyhow::Result<
         out_of_steps_fraction: stats.out_of_steps_fraction,
         diagnostics: stats.diagnostics,
         outputs: request.output_paths(),
-        wgsl_files: Vec::new(),
+        read_files: Vec::new(),
     })
 }
 
@@ -525,7 +536,7 @@ fn render_png(
             tally.with_summary(summary).finish()
         },
         outputs: files.into_iter().map(|(p, _)| p).collect(),
-        wgsl_files: Vec::new(),
+        read_files: Vec::new(),
     })
 }
 

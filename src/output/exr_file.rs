@@ -562,8 +562,7 @@ fn compress_in_parallel(
 /// which deflates at level 4: level 1 is 2.3 times faster on vkmarch's AOVs
 /// for 3% more bytes (1080p, default AOVs: 1.08 s against 2.55 s on one
 /// core), and deflating is what bounds a streamed render. The format is
-/// OpenEXR's: little-endian samples, bytes split into even and odd halves,
-/// each byte stored as its difference from the one before plus 128, zlib.
+/// OpenEXR's (see `exr_codec`), over little-endian samples.
 fn compress_block(block: UncompressedBlock, headers: &Headers) -> exr::error::Result<Chunk> {
     let header = &headers[block.index.layer];
     // Native byte order is the file's little-endian order only on
@@ -573,22 +572,7 @@ fn compress_block(block: UncompressedBlock, headers: &Headers) -> exr::error::Re
         return block.compress_to_chunk(headers);
     }
     let raw = block.data;
-    let mut split = vec![0u8; raw.len()];
-    let (even, odd) = split.split_at_mut(raw.len().div_ceil(2));
-    for (pair, (e, o)) in raw.chunks_exact(2).zip(even.iter_mut().zip(odd.iter_mut())) {
-        *e = pair[0];
-        *o = pair[1];
-    }
-    if raw.len() % 2 == 1 {
-        even[even.len() - 1] = raw[raw.len() - 1];
-    }
-    // Each byte against its neighbour in `split`, so the loop has no carried
-    // dependency and vectorises.
-    let mut predicted = split.clone();
-    for ((out, current), previous) in predicted.iter_mut().skip(1).zip(&split[1..]).zip(&split) {
-        *out = current.wrapping_sub(*previous).wrapping_add(128);
-    }
-    let compressed = miniz_oxide::deflate::compress_to_vec_zlib(&predicted, 1);
+    let compressed = super::exr_codec::zip(&raw);
     // OpenEXR stores a block raw when deflating does not make it smaller.
     let pixels = if compressed.len() < raw.len() {
         compressed
@@ -949,6 +933,86 @@ impl RecordedHeader {
             compression: header.compression,
             frames_per_second: header.own_attributes.frames_per_second,
         })
+    }
+}
+
+impl RecordedHeader {
+    /// What the deep march file of `layout`, `metadata` and `compression`
+    /// written now records.
+    pub fn of_deep(
+        layout: &ExrLayout,
+        metadata: &ExrMetadata,
+        compression: super::DeepCompression,
+    ) -> Self {
+        let header = super::deep_header(layout, metadata, compression, String::new());
+        Self {
+            channels: header
+                .channels
+                .iter()
+                .map(|c| (c.name.clone(), false))
+                .collect(),
+            compression: deep_codec(compression),
+            ..Self::of(layout, metadata, &ExrFormat::default())
+        }
+    }
+
+    /// Reads the header of the deep EXR at `path`; a file that is not a
+    /// whole single-part deep scanline EXR is an error saying why.
+    pub fn read_deep(path: &std::path::Path) -> Result<Self, String> {
+        use super::deep_exr::{Attribute, DeepReader};
+        let file = std::fs::File::open(path).map_err(|err| format!("cannot be read: {err}"))?;
+        let mut reader = DeepReader::open(std::io::BufReader::new(file))
+            .map_err(|err| format!("is not a readable deep EXR: {err}"))?;
+        reader.check_whole().map_err(|err| err.to_string())?;
+        let header = &reader.header;
+        let mut recorded = Self {
+            software: None,
+            attributes: std::collections::BTreeMap::new(),
+            size: (header.width, header.height),
+            origin: header.origin,
+            display: header.display,
+            channels: header
+                .channels
+                .iter()
+                .map(|c| {
+                    (
+                        c.name.clone(),
+                        c.sample_type == super::deep_exr::SampleType::Half,
+                    )
+                })
+                .collect(),
+            compression: deep_codec(header.compression),
+            frames_per_second: None,
+        };
+        for (name, value) in &header.attributes {
+            match (name.as_str(), value) {
+                ("software", Attribute::Text(text)) => recorded.software = Some(text.clone()),
+                ("framesPerSecond", Attribute::Rational(n, d)) => {
+                    recorded.frames_per_second = Some((*n, *d));
+                }
+                _ => {}
+            }
+            let Some(setting) = name.strip_prefix("vkmarch/") else {
+                continue;
+            };
+            let value = match value {
+                Attribute::Text(text) => HeaderValue::Text(text.clone()),
+                Attribute::Int(v) => HeaderValue::Int(*v),
+                Attribute::Float(v) => HeaderValue::Float(*v),
+                _ => continue,
+            };
+            recorded.attributes.insert(setting.to_owned(), value);
+        }
+        Ok(recorded)
+    }
+}
+
+/// The flat codec of the same name as a deep one.
+fn deep_codec(compression: super::DeepCompression) -> Compression {
+    match compression {
+        super::DeepCompression::None => Compression::Uncompressed,
+        super::DeepCompression::Rle => Compression::RLE,
+        super::DeepCompression::Zips => Compression::ZIP1,
     }
 }
 

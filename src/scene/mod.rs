@@ -24,7 +24,8 @@ use serde::{Deserialize, Serialize};
 pub use animate::Animation;
 pub use node::Node;
 
-use crate::sdf::compile::{self, CompiledScene, UserSource};
+use crate::sdf::compile::{self, CompiledScene, HeightImage, UserSource};
+use crate::sdf::heightfield::{self, HeightMap};
 use crate::shader::kernel::{self, camera_header, light_header, material_header, shading_header};
 use crate::shader::{self, Segment};
 use check::Check;
@@ -289,6 +290,39 @@ pub struct RenderSection {
     pub miss_depth: f32,
     /// Whether the kernel bakes the frame's values in as constants.
     pub specialize: Specialize,
+    /// Whether a union of many children that share a few structures is
+    /// compiled to data and culled (see `sdf::cull`).
+    pub cull: Cull,
+}
+
+/// Whether a union's children are culled: evaluated as data, only those
+/// that may decide the union at a point (`auto` for unions large enough
+/// that this is faster, `always` for any union whose children share
+/// structures), or every one at every evaluation in straight code
+/// (`never`). Culling changes no value; `always` and `never` are for
+/// measuring what it saves and for comparing against it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Cull {
+    /// Cull unions of at least `sdf::cull::MIN_DATA_CHILDREN` children of
+    /// a few shared structures.
+    #[default]
+    Auto,
+    /// Cull every union of at least two children that share structures.
+    Always,
+    /// Straight code for every union.
+    Never,
+}
+
+impl Cull {
+    /// The fewest data children a culled union has.
+    pub(crate) fn min_data_children(self) -> Option<usize> {
+        match self {
+            Self::Auto => Some(crate::sdf::cull::MIN_DATA_CHILDREN),
+            Self::Always => Some(2),
+            Self::Never => None,
+        }
+    }
 }
 
 /// Whether a render's kernel has the scene's values baked in as WGSL
@@ -356,6 +390,7 @@ impl Default for RenderSection {
             transparent_background: None,
             miss_depth: DEFAULT_MISS_DEPTH,
             specialize: Specialize::Auto,
+            cull: Cull::Auto,
         }
     }
 }
@@ -908,7 +943,7 @@ pub enum ToneMap {
 }
 
 /// `[output]`: how the beauty PNG is made from the linear beauty (the EXR
-/// stays scene-linear).
+/// stays scene-linear), and where a deep march file goes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSection {
@@ -918,6 +953,10 @@ pub struct OutputSection {
     pub exposure: f32,
     /// The beauty PNG's tone curve; none (clipped at 1) by default.
     pub tone_map: ToneMap,
+    /// A deep EXR of every beauty sample's march, beside the flat one
+    /// (`--deep` overrides it); relative to the working directory, as
+    /// `-o` is, with `#` runs for a sequence's frame number.
+    pub deep: Option<PathBuf>,
 }
 
 /// A validated, compiled scene, ready to render.
@@ -947,6 +986,8 @@ struct Origin {
     format: Format,
     base: PathBuf,
     user_code: OnceLock<(Vec<UserSource>, Vec<String>)>,
+    /// The height images the tree names, each with its file's MurmurHash3.
+    height_images: OnceLock<Vec<(HeightImage, u32)>>,
     /// The `--set` overrides applied to the text, as given.
     overrides: Vec<String>,
 }
@@ -1173,6 +1214,7 @@ impl Scene {
             format,
             base: base.to_owned(),
             user_code: OnceLock::new(),
+            height_images: OnceLock::new(),
             overrides: Vec::new(),
         });
         Self::from_file(file, source_name, origin, 0.0)
@@ -1237,6 +1279,7 @@ impl Scene {
             format: self.origin.format,
             base: self.origin.base.clone(),
             user_code: OnceLock::new(),
+            height_images: OnceLock::new(),
             overrides: overrides.iter().map(|o| o.text.clone()).collect(),
         });
         Self::from_file(file, &self.source, origin, self.time).map_err(|err| {
@@ -1482,6 +1525,15 @@ impl Scene {
                 code
             }
         };
+        let height_images: Vec<HeightImage> = match origin.height_images.get() {
+            Some(images) => images.iter().map(|(image, _)| image.clone()).collect(),
+            None => {
+                let images = load_height_images(&file.object, &object_path, doc, base)?;
+                let loaded = images.iter().map(|(image, _)| image.clone()).collect();
+                origin.height_images.get_or_init(|| images);
+                loaded
+            }
+        };
         let shading = compile::ShadingInputs {
             camera: file
                 .camera
@@ -1503,8 +1555,15 @@ impl Scene {
                 .collect(),
             lights: file.lights.iter().map(Light::slots).collect(),
         };
-        let compiled = compile::compile(&file.object, user_sources, &user_functions, &shading)
-            .map_err(|err| doc.error(&object_path, err.to_string()))?;
+        let compiled = compile::compile(
+            &file.object,
+            user_sources,
+            &user_functions,
+            &height_images,
+            &shading,
+            file.render.cull.min_data_children(),
+        )
+        .map_err(|err| doc.error(&object_path, err.to_string()))?;
         Ok(Self {
             source: doc.source_name.to_owned(),
             file,
@@ -1513,6 +1572,28 @@ impl Scene {
             origin: Arc::clone(origin),
             samples: Arc::default(),
         })
+    }
+
+    /// Whether its kernel logs every beauty sample's march, for a deep
+    /// output (`output.deep`): the renderer then hands each band's march
+    /// beside its AOVs.
+    pub fn logs_march(&self) -> bool {
+        self.file.output.deep.is_some()
+    }
+
+    /// The deep output's path (`output.deep`), `None` for none.
+    pub fn deep_output(&self) -> Option<&Path> {
+        self.file.output.deep.as_deref()
+    }
+
+    /// Sets or clears the deep output, as `--deep` does: a scene with one
+    /// logs its march. The path must end in `.exr`.
+    pub fn with_deep_output(mut self, deep: Option<PathBuf>) -> Result<Self, InvalidValue> {
+        if let Some(path) = &deep {
+            check_deep(path)?;
+        }
+        self.file.output.deep = deep;
+        Ok(self)
     }
 
     /// Whether its values change with time: keyframes or an orbit camera.
@@ -1620,6 +1701,14 @@ impl Scene {
                 bytes.extend_from_slice(source.name.as_bytes());
                 bytes.push(0);
                 bytes.extend_from_slice(source.text.as_bytes());
+            }
+        }
+        if let Some(images) = self.origin.height_images.get() {
+            for (image, file_hash) in images {
+                bytes.push(0);
+                bytes.extend_from_slice(image.name.as_bytes());
+                bytes.push(0);
+                bytes.extend_from_slice(&file_hash.to_le_bytes());
             }
         }
         for text in &self.origin.overrides {
@@ -1858,7 +1947,29 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     for (i, light) in file.lights.iter().enumerate() {
         check_light(light, &i.to_string())?;
     }
-    check_exposure(file.output.exposure)
+    check_exposure(file.output.exposure)?;
+    match &file.output.deep {
+        Some(path) => check_deep(path),
+        None => Ok(()),
+    }
+}
+
+/// A deep output is an EXR: readers go by the extension.
+fn check_deep(path: &Path) -> Result<(), InvalidValue> {
+    let is_exr = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
+    if is_exr {
+        Ok(())
+    } else {
+        Err(InvalidValue::at(
+            &["output", "deep"],
+            format!(
+                "{} must end in .exr: vkmarch writes a deep OpenEXR there",
+                path.display()
+            ),
+        ))
+    }
 }
 
 fn check_max_steps(max_steps: u32) -> Result<(), InvalidValue> {
@@ -2014,7 +2125,9 @@ fn load_user_code(
     base: &Path,
 ) -> Result<(Vec<UserSource>, Vec<String>), SceneError> {
     let mut wgsl_nodes = Vec::new();
-    collect_wgsl(root, root_path.to_vec(), &mut wgsl_nodes);
+    collect_nodes(root, root_path.to_vec(), &mut wgsl_nodes, &|node| {
+        matches!(node, Node::Wgsl { .. })
+    });
     if wgsl_nodes.is_empty() {
         return Ok((Vec::new(), Vec::new()));
     }
@@ -2219,14 +2332,61 @@ fn check_materials(
     Ok(())
 }
 
-fn collect_wgsl<'a>(node: &'a Node, path: Vec<String>, out: &mut Vec<(Vec<String>, &'a Node)>) {
-    if matches!(node, Node::Wgsl { .. }) {
+/// Reads and decodes every height image the tree names, each once, with
+/// its file's MurmurHash3 (for `sceneHash`). An image that cannot be read,
+/// decoded or used is an error at the node's `image` key.
+fn load_height_images(
+    root: &Node,
+    root_path: &[String],
+    doc: &Document<'_>,
+    base: &Path,
+) -> Result<Vec<(HeightImage, u32)>, SceneError> {
+    let mut nodes = Vec::new();
+    collect_nodes(root, root_path.to_vec(), &mut nodes, &|node| {
+        matches!(node, Node::Heightfield { .. })
+    });
+    let mut images: Vec<(HeightImage, u32)> = Vec::new();
+    for (path, node) in nodes {
+        let Node::Heightfield { image, .. } = node else {
+            continue;
+        };
+        if images.iter().any(|(loaded, _)| loaded.key == *image) {
+            continue;
+        }
+        let resolved = base.join(image);
+        let name = resolved.display().to_string();
+        let mut key = path.clone();
+        key.push("image".to_owned());
+        let fail =
+            |why: String| doc.error(&key, format!("cannot use the height image {name}: {why}"));
+        let bytes = crate::input::read_bounded(&resolved, heightfield::MAX_FILE_BYTES)
+            .map_err(|err| fail(err.to_string()))?;
+        let map = HeightMap::decode(&bytes).map_err(|err| fail(err.to_string()))?;
+        images.push((
+            HeightImage {
+                key: image.clone(),
+                name,
+                map: Arc::new(map),
+            },
+            crate::cryptomatte::murmur3_32(&bytes, 0),
+        ));
+    }
+    Ok(images)
+}
+
+fn collect_nodes<'a>(
+    node: &'a Node,
+    path: Vec<String>,
+    out: &mut Vec<(Vec<String>, &'a Node)>,
+    wanted: &dyn Fn(&Node) -> bool,
+) {
+    if wanted(node) {
         out.push((path.clone(), node));
     }
     for (key, child) in node.children() {
         let mut child_path = path.clone();
         child_path.extend(key);
-        collect_wgsl(child, child_path, out);
+        collect_nodes(child, child_path, out, wanted);
     }
 }
 

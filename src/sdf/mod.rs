@@ -9,6 +9,8 @@
 pub(crate) mod bounds;
 pub mod catalogue;
 pub mod compile;
+pub mod cull;
 pub(crate) mod eval;
+pub mod heightfield;
 pub mod scene_ops;
 pub(crate) mod shapes;

@@ -1119,6 +1119,13 @@ mod tests {
             ("rock.toml", ByHand(1.2 + 0.35 * 1.44 * 2.25 / 2.16)),
             // 1.49258 holds the children; 4 folds of k = 0.5 add 0.27508.
             ("smooth-blob.toml", Near(1.76766)),
+            // The heightfield's box 8 x 1.6 x 8 (its image reaches value 1)
+            // at y = 0.8, |(4, 0.8, 4)|, and the water's |(4, 0.35, 4)| at
+            // y = 0.35: the ball holding both, (0.45 + r1 + r2) / 2.
+            (
+                "terrain.toml",
+                ByHand(0.5 * (0.45 + 32.64f32.sqrt() + 32.1225f32.sqrt())),
+            ),
             // Round box |(0.27, 1.42, 0.27)| + 0.08.
             ("twisted-column.toml", ByHand(2.1622f32.sqrt() + 0.08)),
             // Circle 0.7 at 0 and rounded rect |(0.2, 0.5)| + 0.1 at 0.8,

@@ -1738,6 +1738,7 @@ mod tests {
             &tree("object = { type = \"sphere\", radius = 1.0 }"),
             vec![],
             &[],
+            &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),
         )
@@ -1745,6 +1746,7 @@ mod tests {
         let b = compile(
             &tree("object = { type = \"sphere\", radius = 2.0, center = [1.0, 0.0, 0.0] }"),
             vec![],
+            &[],
             &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),
@@ -1764,6 +1766,7 @@ mod tests {
             &tree("object = { type = \"twist\", rate = 57.29578, extent = 2.0, child = { type = \"box\", size = [1.0, 1.0, 1.0] } }"),
             vec![],
             &[],
+            &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),
         )
@@ -1778,6 +1781,7 @@ mod tests {
             &tree("object = { type = \"union\", children = [{ type = \"sphere\", radius = 1.0 }, { type = \"displace\", pattern = \"sines\", frequency = 2.0, amplitude = 0.5, child = { type = \"sphere\", radius = 1.0 } }] }"),
             vec![],
             &[],
+            &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),
         )
@@ -1790,6 +1794,7 @@ mod tests {
         let scene = compile(
             &tree("object = { type = \"union\", children = [{ type = \"sphere\", radius = 1.0, name = \"ball\" }, { type = \"box\", size = [1.0, 1.0, 1.0] }] }"),
             vec![],
+            &[],
             &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),
@@ -1814,6 +1819,7 @@ mod tests {
             &smooth,
             vec![],
             &[],
+            &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),
         )
@@ -1827,6 +1833,7 @@ mod tests {
         let union = compile(
             &union,
             vec![],
+            &[],
             &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),

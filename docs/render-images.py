@@ -108,7 +108,13 @@ def deep(scratch):
         subprocess.run(list(map(str, command)), check=True, stdout=subprocess.DEVNULL)
 
 
-PICTURES = {"gallery": gallery, "displaced-steps": displaced_steps, "lit": lit, "orbit": orbit, "deep": deep}
+def terrain(scratch):
+    """The heightfield example at half its size."""
+    render("examples/terrain.toml", "-o", scratch / "terrain.exr", "--png", IMAGES / "terrain.png",
+           "--width", 480, "--height", 270)
+
+
+PICTURES = {"gallery": gallery, "terrain": terrain, "displaced-steps": displaced_steps, "lit": lit, "orbit": orbit, "deep": deep}
 
 
 def main():

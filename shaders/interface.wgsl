@@ -43,6 +43,24 @@ struct ShadingHeader {
     ao_strength: f32,
     // How far a directional light's shadow ray looks for occluders.
     shadow_max_distance: f32,
+    // 1 where an environment's irradiance replaces `ambient` (lit), and 1
+    // where misses show it (not with a transparent background).
+    environment_light: f32,
+    environment_background: f32,
+    // The environment's turn about +y, as its sine and cosine.
+    environment_sin: f32,
+    environment_cos: f32,
+    // Its irradiance over pi: 9 spherical-harmonic coefficients (the basis
+    // of src/environment.rs).
+    environment_sh0: vec3<f32>,
+    environment_sh1: vec3<f32>,
+    environment_sh2: vec3<f32>,
+    environment_sh3: vec3<f32>,
+    environment_sh4: vec3<f32>,
+    environment_sh5: vec3<f32>,
+    environment_sh6: vec3<f32>,
+    environment_sh7: vec3<f32>,
+    environment_sh8: vec3<f32>,
 }
 
 // One per light, SCENE_LIGHT_COUNT of them.

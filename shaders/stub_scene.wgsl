@@ -10,7 +10,7 @@ const FEATURE_FOG: bool = true;
 const FEATURE_SUPERSAMPLING: bool = true;
 const FEATURE_MARCH_LOG: bool = true;
 
-@group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, 15>;
+@group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, 25>;
 
 fn scene_param_at(slot: u32) -> vec4<f32> {
     return scene_params[slot];
@@ -18,9 +18,9 @@ fn scene_param_at(slot: u32) -> vec4<f32> {
 
 const SCENE_CAMERA: u32 = 1u;
 const SCENE_SHADING: u32 = 5u;
-const SCENE_LIGHTS: u32 = 11u;
+const SCENE_LIGHTS: u32 = 21u;
 const SCENE_LIGHT_COUNT: u32 = 1u;
-const SCENE_MATERIALS: u32 = 13u;
+const SCENE_MATERIALS: u32 = 23u;
 
 @group(0) @binding(3) var<storage, read> scene_fields: array<vec4<f32>>;
 var<private> scene_field_0: vec4<f32>;

@@ -328,10 +328,73 @@ fn hit_threshold(t: f32) -> f32 {
     return params.hit_epsilon;
 }
 
-// The miss colour at `at`: flat, or a vertical gradient from the bottom row
-// to the top.
-fn background_at(at: vec2<f32>) -> vec3<f32> {
+@group(0) @binding(6) var environment: texture_2d<f32>;
+
+// f32's nearest to pi, as Rust's std::f32::consts::PI.
+const ENVIRONMENT_PI: f32 = 3.14159265358979;
+
+// The world direction `d` in the environment's own frame: turned back by
+// its rotation about +y.
+fn environment_frame(d: vec3<f32>) -> vec3<f32> {
+    let s = scene_shading();
+    return vec3<f32>(s.environment_cos * d.x - s.environment_sin * d.z, d.y, s.environment_sin * d.x + s.environment_cos * d.z);
+}
+
+// The environment's radiance along the unit direction `d`: u = 0.5 +
+// atan2(d.x, -d.z) / 2 pi, v = acos(d.y) / pi, bilinear between texel
+// centres, wrapping in u and clamped in v (src/environment.rs does the same).
+fn environment_at(world: vec3<f32>) -> vec3<f32> {
+    let d = environment_frame(world);
+    let size = textureDimensions(environment);
+    let w = f32(size.x);
+    let h = f32(size.y);
+    let u = 0.5 + atan2(d.x, -d.z) / (2.0 * ENVIRONMENT_PI);
+    let v = acos(clamp(d.y, -1.0, 1.0)) / ENVIRONMENT_PI;
+    let s = u * w - 0.5;
+    let t = min(max(v * h - 0.5, 0.0), h - 1.0);
+    let s0 = floor(s);
+    let t0 = floor(t);
+    let fs = s - s0;
+    let ft = t - t0;
+    let wi = i32(size.x);
+    let x0 = ((i32(s0) % wi) + wi) % wi;
+    let x1 = ((i32(s0 + 1.0) % wi) + wi) % wi;
+    let y0 = min(i32(t0), i32(size.y) - 1);
+    let y1 = min(y0 + 1, i32(size.y) - 1);
+    let a = textureLoad(environment, vec2<i32>(x0, y0), 0).xyz;
+    let b = textureLoad(environment, vec2<i32>(x1, y0), 0).xyz;
+    let c = textureLoad(environment, vec2<i32>(x0, y1), 0).xyz;
+    let e = textureLoad(environment, vec2<i32>(x1, y1), 0).xyz;
+    let top = a + (b - a) * fs;
+    let bottom = c + (e - c) * fs;
+    return top + (bottom - top) * ft;
+}
+
+// The environment's irradiance over pi at the unit normal (world).
+fn environment_irradiance(world: vec3<f32>) -> vec3<f32> {
+    let n = environment_frame(world);
+    let s = scene_shading();
+    let e = vec3<f32>(0.0)
+        + s.environment_sh0 * 0.282095
+        + s.environment_sh1 * (0.488603 * n.y)
+        + s.environment_sh2 * (0.488603 * n.z)
+        + s.environment_sh3 * (0.488603 * n.x)
+        + s.environment_sh4 * (1.092548 * n.x * n.y)
+        + s.environment_sh5 * (1.092548 * n.y * n.z)
+        + s.environment_sh6 * (0.315392 * (3.0 * n.z * n.z - 1.0))
+        + s.environment_sh7 * (1.092548 * n.x * n.z)
+        + s.environment_sh8 * (0.546274 * (n.x * n.x - n.y * n.y))
+    ;
+    return max(e, vec3<f32>(0.0));
+}
+
+// The miss colour at `at` along `direction`: the environment, or flat, or a
+// vertical gradient from the bottom row to the top.
+fn background_at(at: vec2<f32>, direction: vec3<f32>) -> vec3<f32> {
     let shading = scene_shading();
+    if (shading.environment_background == 1.0) {
+        return environment_at(normalize(direction));
+    }
     if (shading.background_gradient == 1.0) {
         return mix(shading.background, shading.background_top, 1.0 - at.y / f32(params.image_size.y));
     }
@@ -415,7 +478,11 @@ fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
             if (FEATURE_AO) {
                 result.ao = ambient_occlusion(p, n);
             }
-            var color = shading.ambient * albedo * result.ao;
+            var ambient = shading.ambient;
+            if (shading.environment_light == 1.0) {
+                ambient = environment_irradiance(n);
+            }
+            var color = ambient * albedo * result.ao;
             var visible = 0.0;
             for (var i = 0u; i < SCENE_LIGHT_COUNT; i += 1u) {
                 let light = scene_light(i);
@@ -513,7 +580,7 @@ fn trace_sample(at: vec2<f32>) -> Sample {
         result.object = m.object;
     } else {
         // Premultiplied: a transparent background is RGB 0, A 0.
-        result.color = vec4<f32>(background_at(at), scene_shading().background_alpha);
+        result.color = vec4<f32>(background_at(at, ray.direction), scene_shading().background_alpha);
     }
     return result;
 }

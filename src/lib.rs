@@ -73,6 +73,7 @@ pub mod compare;
 pub mod cpu;
 pub mod cryptomatte;
 pub mod diagnostics;
+pub mod environment;
 mod error;
 pub mod film;
 pub mod input;

@@ -6,6 +6,7 @@
 
 use glam::{Vec2, Vec3, Vec4};
 
+use crate::environment;
 use crate::film::{Aov, AovSet, Frame, Termination};
 use crate::render::strata_columns;
 use crate::scene::{Filter, NormalMethod, Scene, ShadingModel, Tracer};
@@ -385,8 +386,42 @@ fn mix(a: Vec3, b: Vec3, t: f32) -> Vec3 {
     a * (1.0 - t) + b * t
 }
 
-fn background_at(block: &Block<'_>, at: Vec2) -> Vec3 {
+/// The world direction `d` in the environment's own frame.
+fn environment_frame(block: &Block<'_>, d: Vec3) -> Vec3 {
     let shading = block.shading();
+    environment::unrotate(
+        d,
+        shading_field::ENVIRONMENT_SIN.get(shading),
+        shading_field::ENVIRONMENT_COS.get(shading),
+    )
+}
+
+/// The environment's irradiance over pi at the world normal `n`, from the
+/// header's coefficients as the kernel reads them.
+fn environment_irradiance(block: &Block<'_>, n: Vec3) -> Vec3 {
+    let shading = block.shading();
+    let sh = [
+        shading_field::ENVIRONMENT_SH0,
+        shading_field::ENVIRONMENT_SH1,
+        shading_field::ENVIRONMENT_SH2,
+        shading_field::ENVIRONMENT_SH3,
+        shading_field::ENVIRONMENT_SH4,
+        shading_field::ENVIRONMENT_SH5,
+        shading_field::ENVIRONMENT_SH6,
+        shading_field::ENVIRONMENT_SH7,
+        shading_field::ENVIRONMENT_SH8,
+    ]
+    .map(|field| field.get(shading));
+    environment::irradiance(&sh, environment_frame(block, n))
+}
+
+fn background_at(block: &Block<'_>, at: Vec2, direction: Vec3) -> Vec3 {
+    let shading = block.shading();
+    if shading_field::ENVIRONMENT_BACKGROUND.get(shading) == 1.0 {
+        if let Some((environment, _)) = block.scene.environment() {
+            return environment.radiance(environment_frame(block, direction.normalize()));
+        }
+    }
     let bottom = shading_field::BACKGROUND.get(shading);
     if shading_field::BACKGROUND_GRADIENT.get(shading) == 1.0 {
         let top = shading_field::BACKGROUND_TOP.get(shading);
@@ -481,7 +516,11 @@ fn shade(block: &Block<'_>, p: Vec3, n: Vec3, view: Vec3, object: f32) -> Lighti
             let specular = material_header::SPECULAR.get(material);
             let exponent = material_header::EXPONENT.get(material);
             result.ao = ambient_occlusion(block, p, n);
-            let mut color = shading_field::AMBIENT.get(shading) * albedo * result.ao;
+            let mut ambient = shading_field::AMBIENT.get(shading);
+            if shading_field::ENVIRONMENT_LIGHT.get(shading) == 1.0 {
+                ambient = environment_irradiance(block, n);
+            }
+            let mut color = ambient * albedo * result.ao;
             let mut visible = 0.0f32;
             for i in 0..light_count {
                 let light = block.light(i);
@@ -580,8 +619,8 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
             sample.cost += ao.taps;
         }
     } else {
-        sample.color =
-            background_at(block, at).extend(shading_field::BACKGROUND_ALPHA.get(block.shading()));
+        sample.color = background_at(block, at, ray.direction)
+            .extend(shading_field::BACKGROUND_ALPHA.get(block.shading()));
     }
     sample
 }

@@ -14,6 +14,7 @@ use std::time::{Duration, Instant};
 
 use ash::vk::{self, BufferUsageFlags, DescriptorType};
 
+use crate::environment::Environment;
 use crate::film::{Aov, AovSet, Frame, PlaneSlot, Termination, AOVS};
 use crate::march::{Evaluation, MarchBand, SampleMarch};
 use crate::scene::{Scene, Specialize};
@@ -522,6 +523,9 @@ pub struct Renderer {
     /// values it was made from, so frames and jobs with the same height
     /// images upload nothing.
     heights: Option<(Arc<SampledImage>, Arc<[f32]>)>,
+    /// The environment image of the last render's scene (a black texel
+    /// for none), and the environment it was made from.
+    environment: Option<(Arc<SampledImage>, Option<Arc<Environment>>)>,
     layout: Arc<PipelineLayout>,
     device: Arc<Device>,
     options: RenderOptions,
@@ -549,6 +553,8 @@ impl Renderer {
                     DescriptorType::SAMPLED_IMAGE,
                     // The heightfields' values (src/sdf/heightfield.rs).
                     DescriptorType::SAMPLED_IMAGE,
+                    // The environment (src/environment.rs).
+                    DescriptorType::SAMPLED_IMAGE,
                 ],
                 shaders::TRACE_IMMEDIATE_SIZE,
             )?
@@ -558,6 +564,7 @@ impl Renderer {
             tiles: None,
             scene_data: None,
             heights: None,
+            environment: None,
             pipelines: HashMap::new(),
             prepared: 0,
             compiled: 0,
@@ -825,6 +832,53 @@ impl Renderer {
         Ok(image)
     }
 
+    /// The environment image of `scene` (one black texel without one),
+    /// uploaded unless the last render's was made from the same.
+    fn environment(&mut self, scene: &Scene) -> Result<Arc<SampledImage>, RenderError> {
+        let wanted = scene.environment().map(|(e, _)| Arc::clone(e));
+        if let Some((image, held)) = &self.environment {
+            let same = match (held, &wanted) {
+                (None, None) => true,
+                (Some(a), Some(b)) => Arc::ptr_eq(a, b) || a == b,
+                _ => false,
+            };
+            if same {
+                return Ok(Arc::clone(image));
+            }
+        }
+        self.environment = None;
+        let black = [[0.0f32; 4]];
+        let (width, height, texels) = match &wanted {
+            Some(e) => (e.width, e.height, e.texels.as_slice()),
+            None => (1, 1, &black[..]),
+        };
+        let bytes: Vec<u8> = texels
+            .iter()
+            .flatten()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let image = SampledImage::upload(
+            &self.device,
+            vk::Format::R32G32B32A32_SFLOAT,
+            16,
+            &[ImageLevel {
+                width,
+                height,
+                texels: &bytes,
+            }],
+            self.options.timeout,
+        )
+        .map_err(|err| match err {
+            VkError::Unsupported(why) => {
+                VkError::Unsupported(format!("the scene's {width}x{height} environment: {why}"))
+            }
+            other => other,
+        })?
+        .named(&format!("{} environment", scene.source));
+        self.environment = Some((Arc::clone(&image), wanted));
+        Ok(image)
+    }
+
     /// Traces later renders with `kernel` (see `RenderOptions::kernel`).
     pub fn set_kernel(&mut self, kernel: Option<UserKernel>) {
         self.options.kernel = kernel;
@@ -1010,6 +1064,7 @@ impl Renderer {
         }
         let scene_data = self.scene_data(scene)?;
         let heights = self.heights(scene)?;
+        let environment = self.environment(scene)?;
         let resources = self.tiles.as_mut().expect("tile resources were just made");
         let timeout = self.options.timeout;
         for slot in &mut resources.slots {
@@ -1030,6 +1085,7 @@ impl Renderer {
                         Binding::StorageBuffer(Arc::clone(&parameters)),
                         Binding::SampledImage(Arc::clone(&scene_data)),
                         Binding::SampledImage(Arc::clone(&heights)),
+                        Binding::SampledImage(Arc::clone(&environment)),
                     ],
                 )
                 .map_err(RenderError::from)?

@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 pub use animate::Animation;
 pub use node::Node;
 
+use crate::environment::Environment;
 use crate::sdf::compile::{self, CompiledScene, HeightImage, UserSource};
 use crate::sdf::heightfield::{self, HeightMap};
 use crate::shader::kernel::{self, camera_header, light_header, material_header, shading_header};
@@ -398,8 +399,11 @@ impl Default for RenderSection {
 impl RenderSection {
     /// Whether misses are transparent under `shading`'s background.
     pub(crate) fn background_is_transparent(&self, shading: &Shading) -> bool {
-        self.transparent_background
-            .unwrap_or_else(|| shading.background == [0.0; 3] && shading.background_top.is_none())
+        self.transparent_background.unwrap_or_else(|| {
+            shading.background == [0.0; 3]
+                && shading.background_top.is_none()
+                && shading.environment.is_none()
+        })
     }
 }
 
@@ -754,6 +758,12 @@ pub struct Shading {
     /// Exponential distance fog over hits; absent, none.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fog: Option<Fog>,
+    /// An equirectangular image, relative to the scene file, behind the
+    /// misses; in the lit model its irradiance replaces `ambient`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub environment: Option<String>,
+    /// Degrees the environment turns about +y.
+    pub environment_rotation: f32,
 }
 
 /// `shadows.mode`: how a shadow ray's result becomes visibility.
@@ -841,7 +851,11 @@ const SHADOWS_SOFT: f32 = kernel::TRACE_SHADOWS_SOFT as f32;
 impl Shading {
     /// The shading header (`ShadingHeader`). A transparent background is
     /// RGB 0, A 0, so every pixel stays premultiplied.
-    fn slots(&self, transparent_background: bool) -> [[f32; 4]; shading_header::SLOTS] {
+    fn slots(
+        &self,
+        transparent_background: bool,
+        environment: Option<&Environment>,
+    ) -> [[f32; 4]; shading_header::SLOTS] {
         use shading_header as field;
         let (background, top, alpha) = if transparent_background {
             ([0.0; 3], [0.0; 3], 0.0)
@@ -885,6 +899,28 @@ impl Shading {
         field::AO_RADIUS.set(&mut header, ao.radius);
         field::AO_STRENGTH.set(&mut header, ao.strength);
         field::SHADOW_MAX_DISTANCE.set(&mut header, shadows.max_distance);
+        let turn = self.environment_rotation.to_radians();
+        field::ENVIRONMENT_SIN.set(&mut header, turn.sin());
+        field::ENVIRONMENT_COS.set(&mut header, turn.cos());
+        if let Some(environment) = environment {
+            field::ENVIRONMENT_LIGHT.set(&mut header, 1.0);
+            let background = if transparent_background { 0.0 } else { 1.0 };
+            field::ENVIRONMENT_BACKGROUND.set(&mut header, background);
+            let sh = [
+                field::ENVIRONMENT_SH0,
+                field::ENVIRONMENT_SH1,
+                field::ENVIRONMENT_SH2,
+                field::ENVIRONMENT_SH3,
+                field::ENVIRONMENT_SH4,
+                field::ENVIRONMENT_SH5,
+                field::ENVIRONMENT_SH6,
+                field::ENVIRONMENT_SH7,
+                field::ENVIRONMENT_SH8,
+            ];
+            for (slot, value) in sh.iter().zip(environment.irradiance_sh) {
+                slot.set(&mut header, value.to_array());
+            }
+        }
         header
     }
 }
@@ -913,6 +949,8 @@ impl Default for Shading {
             shadows: None,
             ao: None,
             fog: None,
+            environment: None,
+            environment_rotation: 0.0,
         }
     }
 }
@@ -988,6 +1026,8 @@ struct Origin {
     user_code: OnceLock<(Vec<UserSource>, Vec<String>)>,
     /// The height images the tree names, each with its file's MurmurHash3.
     height_images: OnceLock<Vec<(HeightImage, u32)>>,
+    /// The environment, with its path and its file's MurmurHash3.
+    environment: OnceLock<Option<(Arc<Environment>, String, u32)>>,
     /// The `--set` overrides applied to the text, as given.
     overrides: Vec<String>,
 }
@@ -1215,6 +1255,7 @@ impl Scene {
             base: base.to_owned(),
             user_code: OnceLock::new(),
             height_images: OnceLock::new(),
+            environment: OnceLock::new(),
             overrides: Vec::new(),
         });
         Self::from_file(file, source_name, origin, 0.0)
@@ -1280,6 +1321,7 @@ impl Scene {
             base: self.origin.base.clone(),
             user_code: OnceLock::new(),
             height_images: OnceLock::new(),
+            environment: OnceLock::new(),
             overrides: overrides.iter().map(|o| o.text.clone()).collect(),
         });
         Self::from_file(file, &self.source, origin, self.time).map_err(|err| {
@@ -1404,7 +1446,8 @@ impl Scene {
             .file
             .render
             .background_is_transparent(&self.file.shading);
-        let slots = self.file.shading.slots(transparent);
+        let environment = self.environment().map(|(e, _)| Arc::clone(e));
+        let slots = self.file.shading.slots(transparent, environment.as_deref());
         let first = self.compiled.shading_slot;
         self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
         // Samples made before hold the old shading slots.
@@ -1534,13 +1577,24 @@ impl Scene {
                 loaded
             }
         };
+        let environment = match origin.environment.get() {
+            Some(loaded) => loaded.clone(),
+            None => {
+                let loaded = load_environment(&file.shading, doc, base)?;
+                origin.environment.get_or_init(|| loaded.clone());
+                loaded
+            }
+        };
         let shading = compile::ShadingInputs {
             camera: file
                 .camera
                 .slots(file.render.width, file.render.height, time),
             settings: file
                 .shading
-                .slots(file.render.background_is_transparent(&file.shading))
+                .slots(
+                    file.render.background_is_transparent(&file.shading),
+                    environment.as_ref().map(|(e, _, _)| &**e),
+                )
                 .to_vec(),
             default_material: Material {
                 color: file.shading.color,
@@ -1711,11 +1765,27 @@ impl Scene {
                 bytes.extend_from_slice(&file_hash.to_le_bytes());
             }
         }
+        if let Some(Some((_, name, file_hash))) = self.origin.environment.get() {
+            bytes.push(0);
+            bytes.extend_from_slice(name.as_bytes());
+            bytes.push(0);
+            bytes.extend_from_slice(&file_hash.to_le_bytes());
+        }
         for text in &self.origin.overrides {
             bytes.extend_from_slice(b"\n--set ");
             bytes.extend_from_slice(text.as_bytes());
         }
         format!("{:08x}", crate::cryptomatte::murmur3_32(&bytes, 0))
+    }
+
+    /// The environment `[shading] environment` names, decoded, and its
+    /// path as resolved.
+    pub fn environment(&self) -> Option<(&Arc<Environment>, &str)> {
+        self.origin
+            .environment
+            .get()
+            .and_then(Option::as_ref)
+            .map(|(environment, name, _)| (environment, name.as_str()))
     }
 
     /// The Lipschitz bound the tracer divides its steps by.
@@ -2027,6 +2097,22 @@ fn check_shading(shading: &Shading) -> Result<(), InvalidValue> {
         non_negative3(&["shading", "background_top"], top)?;
     }
     non_negative3(&["shading", "ambient"], &shading.ambient)?;
+    if shading
+        .environment
+        .as_ref()
+        .is_some_and(|e| e.trim().is_empty())
+    {
+        return Err(InvalidValue::at(
+            &["shading", "environment"],
+            "names no file".to_owned(),
+        ));
+    }
+    if !shading.environment_rotation.is_finite() {
+        return Err(InvalidValue::at(
+            &["shading", "environment_rotation"],
+            format!("must be finite, got {}", shading.environment_rotation),
+        ));
+    }
     positive(&["shading", "normal_epsilon"], shading.normal_epsilon)?;
     let lit_only = |key: &str, what: &str| {
         InvalidValue::at(
@@ -2330,6 +2416,27 @@ fn check_materials(
         check_materials(child, &child_path, materials)?;
     }
     Ok(())
+}
+
+/// Reads and decodes the environment `shading` names, with its path as
+/// resolved and its file's MurmurHash3; an error at `shading.environment`.
+fn load_environment(
+    shading: &Shading,
+    doc: &Document<'_>,
+    base: &Path,
+) -> Result<Option<(Arc<Environment>, String, u32)>, SceneError> {
+    let Some(image) = &shading.environment else {
+        return Ok(None);
+    };
+    let resolved = base.join(image);
+    let name = resolved.display().to_string();
+    let key = ["shading".to_owned(), "environment".to_owned()];
+    let fail = |why: String| doc.error(&key, format!("cannot use the environment {name}: {why}"));
+    let bytes = crate::input::read_bounded(&resolved, crate::environment::MAX_FILE_BYTES)
+        .map_err(|err| fail(err.to_string()))?;
+    let environment = Environment::decode(&bytes).map_err(|err| fail(err.to_string()))?;
+    let hash = crate::cryptomatte::murmur3_32(&bytes, 0);
+    Ok(Some((Arc::new(environment), name, hash)))
 }
 
 /// Reads and decodes every height image the tree names, each once, with

@@ -202,7 +202,7 @@ struct Inputs {
 }
 
 impl Inputs {
-    /// The scene file, the WGSL files of the last scene that loaded, and
+    /// The scene file, the WGSL and image files of the last scene that loaded, and
     /// the file the last error is in: a broken WGSL file that the scene
     /// has just started to name is watched from its first error on.
     fn of(args: &WatchArgs, last_good: &Inputs, render: &Result<Rendered, anyhow::Error>) -> Self {
@@ -428,6 +428,12 @@ fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Render
                 .heightfields
                 .iter()
                 .map(|field| PathBuf::from(&field.image)),
+        )
+        .chain(
+            request
+                .scene
+                .environment()
+                .map(|(_, name)| PathBuf::from(name)),
         )
         .collect();
     let rendered = if args.writes_png() {

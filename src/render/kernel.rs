@@ -273,10 +273,10 @@ mod tests {
 
     #[test]
     fn the_first_mismatch_is_named() {
-        let unknown = kernel(&TRACE.replace("@binding(1)", "@binding(5)"));
+        let unknown = kernel(&TRACE.replace("@binding(1)", "@binding(9)"));
         assert_eq!(
             check_interface(&unknown, "KERNEL.wgsl").unwrap_err(),
-            "KERNEL.wgsl: binding 5 of group 0 (aovs) is not one the renderer binds"
+            "KERNEL.wgsl: binding 9 of group 0 (aovs) is not one the renderer binds"
         );
         let swapped = kernel(
             &TRACE

@@ -2545,7 +2545,8 @@ radius = 1.0
         assert!((scene.lipschitz() - expected).abs() < 1e-6);
         // displacement, sphere, the tutorial camera (origin and kind, image
         // plane, normalize flag, +z), black background, no ambient, fog,
-        // shadows or AO, the tutorial's white point light, the red material
+        // shadows, AO or environment, the tutorial's white point light, the
+        // red material
         assert_eq!(
             scene.compiled.params,
             vec![
@@ -2561,6 +2562,17 @@ radius = 1.0
                 [0.0, 0.0, 0.0, 0.0],
                 [0.0, 16.0, 64.0, 0.01],
                 [0.0, 0.5, 1.0, 100.0],
+                // No environment, turned by 0 degrees (cosine 1).
+                [0.0, 0.0, 0.0, 1.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
                 [2.0, -5.0, 3.0, 0.0],
                 [1.0, 1.0, 1.0, 1.0],
                 [1.0, 0.0, 0.0, 0.0],

@@ -10,38 +10,9 @@ use vkmarch::cpu;
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::scene::Scene;
 
-/// A square grid of `n` spheres, boxes and tori on a ground plane, one
-/// union, seen from above at an angle.
-fn grid(n: usize, extra: &str) -> String {
-    let side = (n as f64).sqrt().ceil() as usize;
-    let cell = 8.0 / side as f64;
-    let r = 0.35 * cell;
-    let mut children =
-        vec!["{ type = \"plane\", normal = [0.0, 1.0, 0.0], offset = 0.0 }".to_owned()];
-    for i in 0..n {
-        let x = -4.0 + ((i % side) as f64 + 0.5) * cell;
-        let z = -4.0 + ((i / side) as f64 + 0.5) * cell;
-        children.push(match i % 3 {
-            0 => format!("{{ type = \"sphere\", radius = {r}, center = [{x}, {r}, {z}] }}"),
-            1 => format!(
-                "{{ type = \"box\", size = [{s}, {s}, {s}], center = [{x}, {h}, {z}] }}",
-                s = 1.4 * r,
-                h = 0.7 * r
-            ),
-            _ => format!(
-                "{{ type = \"torus\", major_radius = {}, minor_radius = {}, center = [{x}, {}, {z}] }}",
-                0.7 * r,
-                0.3 * r,
-                0.3 * r
-            ),
-        });
-    }
-    format!(
-        "version = 1\n[render]\nwidth = 192\nheight = 108\nmax_steps = 128\nmax_distance = 40.0\n{extra}\n\
-         [camera]\ntype = \"look-at\"\nposition = [0.0, 7.0, -9.0]\ntarget = [0.0, 0.0, 0.0]\nfov = 50.0\n\
-         [shading]\nmodel = \"normals\"\n[object]\ntype = \"union\"\nchildren = [\n{}\n]\n",
-        children.join(",\n")
-    )
+/// The bench's grid of `n` objects at 192x108, with more render keys.
+fn grid(n: usize, render_keys: &str) -> String {
+    vkmarch::scene::object_grid(n, 192, 108, render_keys)
 }
 
 fn aovs() -> AovSet {
@@ -96,6 +67,36 @@ fn a_culled_union_renders_what_every_child_in_straight_code_renders() {
             "{tracer}: {few} evaluations against {all}"
         );
     }
+    common::assert_validation_clean(&session);
+}
+
+#[test]
+fn shadows_and_occlusion_march_the_culled_field() {
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let text = grid(120, "specialize = \"never\"\ncull = \"always\"").replace(
+        "model = \"normals\"",
+        "model = \"lit\"\nambient = [0.2, 0.2, 0.2]\n\
+         shadows = { mode = \"soft\", sharpness = 16.0, max_steps = 64, start = 0.01, max_distance = 100.0 }\n\
+         ao = { taps = 5, radius = 0.5, strength = 1.0 }\n\
+         [[lights]]\ntype = \"directional\"\ndirection = [-0.4, -1.0, 0.3]",
+    );
+    let culled = common::scene_from(&text);
+    assert_eq!(culled.compiled().culled.len(), 1);
+    let straight = common::scene_from(&text.replace("\"always\"", "\"never\""));
+    let aovs = AovSet::new([Aov::Beauty, Aov::Shadow, Aov::Ao, Aov::ShadowSteps]);
+    let a = session.renderer.render(&culled, &aovs).unwrap().frame;
+    let b = session.renderer.render(&straight, &aovs).unwrap().frame;
+    let shadowed = a
+        .channel("shadow.Y")
+        .unwrap()
+        .iter()
+        .filter(|&&s| s < 0.5)
+        .count();
+    assert!(shadowed > 100, "{shadowed} pixels in shadow");
+    let channels = ["R", "G", "B", "shadow.Y", "ao.Y", "shadow_steps.Y"];
+    assert_eq!(common::agreement(&a, &b, &channels, 0.0), 1.0);
     common::assert_validation_clean(&session);
 }
 

@@ -53,15 +53,6 @@ pub enum GpuCommand {
         /// One region per level.
         regions: Vec<UploadRegion>,
     },
-    /// Copies a staging buffer into level 0 of a sampled image, blits each
-    /// level below from the one above with a linear filter, and leaves the
-    /// image ready for compute reads (see [`SampledImage`]).
-    UploadImageGeneratingMips {
-        /// Level 0's texels.
-        staging: Arc<Buffer>,
-        /// The image written, fresh, made with TRANSFER_SRC usage.
-        image: Arc<SampledImage>,
-    },
     /// Copies the first `size` bytes.
     CopyBuffer {
         /// The buffer read.
@@ -99,7 +90,6 @@ impl GpuCommand {
             GpuCommand::Dispatch { .. } => "dispatch",
             GpuCommand::CopyImageToBuffer { .. } => "copy image to buffer",
             GpuCommand::UploadImage { .. } => "upload image",
-            GpuCommand::UploadImageGeneratingMips { .. } => "upload image and blit its mips",
             GpuCommand::CopyBuffer { .. } => "copy buffer",
         }
     }
@@ -135,9 +125,7 @@ impl GpuCommand {
                     )),
                     // Written once, by its upload, which ends with the
                     // barrier every later read needs.
-                    Binding::SampledImage(_) | Binding::SampledImages(_) | Binding::Sampler(_) => {
-                        None
-                    }
+                    Binding::SampledImage(_) => None,
                 })
                 .collect(),
             GpuCommand::CopyImageToBuffer { image, buffer, .. } => vec![
@@ -154,8 +142,7 @@ impl GpuCommand {
                     Use::buffer(Stage::TRANSFER, Access::TRANSFER_WRITE),
                 ),
             ],
-            GpuCommand::UploadImage { staging, image, .. }
-            | GpuCommand::UploadImageGeneratingMips { staging, image } => vec![
+            GpuCommand::UploadImage { staging, image, .. } => vec![
                 (
                     Resource::Buffer(staging.raw),
                     Use::buffer(Stage::TRANSFER, Access::TRANSFER_READ),
@@ -690,130 +677,6 @@ impl Commands {
                     &[],
                     &[],
                     &[ready],
-                );
-            },
-            GpuCommand::UploadImageGeneratingMips { staging, image } => unsafe {
-                let level = |mip_level: u32| vk::ImageSubresourceLayers {
-                    aspect_mask: vk::ImageAspectFlags::COLOR,
-                    mip_level,
-                    base_array_layer: 0,
-                    layer_count: 1,
-                };
-                let size = |mip_level: u32| {
-                    (
-                        (image.width() >> mip_level).max(1) as i32,
-                        (image.height() >> mip_level).max(1) as i32,
-                    )
-                };
-                let barrier = |mip_level: u32, count: u32, from, to, src_access, dst_access| {
-                    vk::ImageMemoryBarrier::default()
-                        .src_access_mask(src_access)
-                        .dst_access_mask(dst_access)
-                        .old_layout(from)
-                        .new_layout(to)
-                        .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                        .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                        .image(image.raw)
-                        .subresource_range(vk::ImageSubresourceRange {
-                            base_mip_level: mip_level,
-                            level_count: count,
-                            ..image.subresource_range()
-                        })
-                };
-                let (width, height) = size(0);
-                let copy = vk::BufferImageCopy::default()
-                    .image_subresource(level(0))
-                    .image_extent(vk::Extent3D {
-                        width: width as u32,
-                        height: height as u32,
-                        depth: 1,
-                    });
-                device.cmd_copy_buffer_to_image(
-                    cmd,
-                    staging.raw,
-                    image.raw,
-                    vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                    &[copy],
-                );
-                let levels = image.levels();
-                for below in 1..levels {
-                    // The level above, written, becomes the blit's source.
-                    let source = barrier(
-                        below - 1,
-                        1,
-                        vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                        vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-                        vk::AccessFlags::TRANSFER_WRITE,
-                        vk::AccessFlags::TRANSFER_READ,
-                    );
-                    device.cmd_pipeline_barrier(
-                        cmd,
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::DependencyFlags::empty(),
-                        &[],
-                        &[],
-                        &[source],
-                    );
-                    let (from, to) = (size(below - 1), size(below));
-                    let blit = vk::ImageBlit::default()
-                        .src_subresource(level(below - 1))
-                        .src_offsets([
-                            vk::Offset3D::default(),
-                            vk::Offset3D {
-                                x: from.0,
-                                y: from.1,
-                                z: 1,
-                            },
-                        ])
-                        .dst_subresource(level(below))
-                        .dst_offsets([
-                            vk::Offset3D::default(),
-                            vk::Offset3D {
-                                x: to.0,
-                                y: to.1,
-                                z: 1,
-                            },
-                        ]);
-                    device.cmd_blit_image(
-                        cmd,
-                        image.raw,
-                        vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-                        image.raw,
-                        vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                        &[blit],
-                        vk::Filter::LINEAR,
-                    );
-                }
-                // Every level but the last was a blit's source; the last
-                // was only written. Both become what later reads expect.
-                let read = vk::AccessFlags::SHADER_READ;
-                let mut ready = vec![barrier(
-                    levels - 1,
-                    1,
-                    vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                    vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-                    vk::AccessFlags::TRANSFER_WRITE,
-                    read,
-                )];
-                if levels > 1 {
-                    ready.push(barrier(
-                        0,
-                        levels - 1,
-                        vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-                        vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-                        vk::AccessFlags::TRANSFER_READ,
-                        read,
-                    ));
-                }
-                device.cmd_pipeline_barrier(
-                    cmd,
-                    vk::PipelineStageFlags::TRANSFER,
-                    vk::PipelineStageFlags::COMPUTE_SHADER,
-                    vk::DependencyFlags::empty(),
-                    &[],
-                    &[],
-                    &ready,
                 );
             },
             GpuCommand::CopyBuffer { src, dst, size } => unsafe {

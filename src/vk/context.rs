@@ -1203,27 +1203,6 @@ impl Device {
         unsafe { self.raw.queue_submit(*queue, submits, fence) }.call("vkQueueSubmit")
     }
 
-    /// Whether the device's shaders can read sampled images of `format`
-    /// (optimally tiled), and with `filtered` also filter them linearly.
-    pub fn can_sample(&self, format: vk::Format, filtered: bool) -> bool {
-        let mut needed = vk::FormatFeatureFlags::SAMPLED_IMAGE;
-        if filtered {
-            needed |= vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR;
-        }
-        self.optimal_tiling_features(format).contains(needed)
-    }
-
-    /// What the device can do with optimally tiled images of `format`.
-    pub(super) fn optimal_tiling_features(&self, format: vk::Format) -> vk::FormatFeatureFlags {
-        // SAFETY: the physical device belongs to the instance, which is alive.
-        unsafe {
-            self.instance
-                .raw
-                .get_physical_device_format_properties(self.info.handle, format)
-        }
-        .optimal_tiling_features
-    }
-
     /// Waits until the compute queue has no work left.
     pub(super) fn wait_queue_idle(&self) -> VkResult<()> {
         let queue = self

@@ -409,14 +409,7 @@ impl SampledImage {
                 "the staging buffer could not be written".into(),
             ));
         }
-        let image = Arc::new(Self::new(
-            device,
-            format,
-            width,
-            height,
-            levels.len() as u32,
-            vk::ImageUsageFlags::empty(),
-        )?);
+        let image = Arc::new(Self::new(device, format, width, height, levels.len() as u32)?);
         let regions = levels
             .iter()
             .zip(offsets)
@@ -441,82 +434,12 @@ impl SampledImage {
         Ok(image)
     }
 
-    /// A `format` image of `level0` with every level of its mip chain
-    /// below it (down to 1x1) made on the device: level 0 is uploaded
-    /// through a staging buffer and each level blitted, linearly filtered,
-    /// from the one above, in one submission waited for up to `timeout`.
-    /// Fails with [`VkError::Unsupported`] where the device cannot blit
-    /// and filter `format`, and as [`SampledImage::upload`] does.
-    pub fn upload_generating_mips(
-        device: &Arc<Device>,
-        format: vk::Format,
-        bytes_per_texel: u64,
-        level0: &ImageLevel<'_>,
-        timeout: std::time::Duration,
-    ) -> VkResult<Arc<Self>> {
-        let (width, height) = (level0.width, level0.height);
-        let limit = device.info().max_image_dimension_2d;
-        if width == 0 || height == 0 || width > limit || height > limit {
-            return Err(VkError::Unsupported(format!(
-                "a {width}x{height} image does not fit this device, whose images are at most {limit}x{limit}"
-            )));
-        }
-        let needed = vk::FormatFeatureFlags::BLIT_SRC
-            | vk::FormatFeatureFlags::BLIT_DST
-            | vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR;
-        if !device.optimal_tiling_features(format).contains(needed) {
-            return Err(VkError::Unsupported(format!(
-                "{} cannot blit {format:?} images with a linear filter",
-                device.info().name
-            )));
-        }
-        let bytes = u64::from(width) * u64::from(height) * bytes_per_texel;
-        if level0.texels.len() as u64 != bytes {
-            return Err(VkError::Unsupported(format!(
-                "level 0 is {width}x{height} with {} bytes; it needs {bytes}",
-                level0.texels.len()
-            )));
-        }
-        let mut staging = Buffer::new(
-            device,
-            bytes,
-            vk::BufferUsageFlags::TRANSFER_SRC,
-            MemoryLocation::Upload,
-        )?
-        .named("sampled image upload");
-        if !staging.write(level0.texels) {
-            return Err(VkError::Unsupported(
-                "the staging buffer could not be written".into(),
-            ));
-        }
-        let levels = 32 - width.max(height).leading_zeros();
-        let image = Arc::new(Self::new(
-            device,
-            format,
-            width,
-            height,
-            levels,
-            vk::ImageUsageFlags::TRANSFER_SRC,
-        )?);
-        let mut commands = super::Commands::new(device)?.named("sampled image upload");
-        commands.submit(
-            vec![super::GpuCommand::UploadImageGeneratingMips {
-                staging: Arc::new(staging),
-                image: Arc::clone(&image),
-            }],
-            "upload a sampled image and blit its mip chain",
-        )?;
-        commands.wait(timeout)?;
-        Ok(image)
-    }
-
     fn new(
         device: &Arc<Device>,
         format: vk::Format,
         width: u32,
         height: u32,
         levels: u32,
-        extra_usage: vk::ImageUsageFlags,
     ) -> VkResult<Self> {
         let info = vk::ImageCreateInfo::default()
             .image_type(vk::ImageType::TYPE_2D)
@@ -530,7 +453,7 @@ impl SampledImage {
             .array_layers(1)
             .samples(vk::SampleCountFlags::TYPE_1)
             .tiling(vk::ImageTiling::OPTIMAL)
-            .usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST | extra_usage)
+            .usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST)
             .sharing_mode(vk::SharingMode::EXCLUSIVE)
             .initial_layout(vk::ImageLayout::UNDEFINED);
         // SAFETY: the device is alive and `info` is fully initialised.

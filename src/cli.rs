@@ -641,6 +641,16 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     for union in &compiled.culled {
         outln!(out, "  field: {}", union);
     }
+    for field in &compiled.heightfields {
+        outln!(
+            out,
+            "  heightfield: {} ({}x{}), lipschitz factor {} from its largest slope",
+            field.image,
+            field.width,
+            field.height,
+            field.lipschitz
+        );
+    }
     outln!(
         out,
         "  lipschitz bound: {} (compiler: {})",

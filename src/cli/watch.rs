@@ -208,7 +208,7 @@ struct Inputs {
 }
 
 impl Inputs {
-    /// The scene file, the WGSL files of the last scene that loaded, and
+    /// The scene file, the WGSL and image files of the last scene that loaded, and
     /// the file the last error is in: a broken WGSL file that the scene
     /// has just started to name is watched from its first error on.
     fn of(args: &WatchArgs, last_good: &Inputs, render: &Result<Rendered, anyhow::Error>) -> Self {
@@ -221,7 +221,7 @@ impl Inputs {
                 .map(|kernel| absolute(kernel)),
         );
         match render {
-            Ok(rendered) => files.extend(rendered.wgsl_files.iter().map(|f| absolute(f))),
+            Ok(rendered) => files.extend(rendered.read_files.iter().map(|f| absolute(f))),
             Err(err) => {
                 files.extend(last_good.files.iter().cloned());
                 if let Some(scene_error) = err.chain().find_map(scene_error) {
@@ -345,7 +345,7 @@ struct Rendered {
     out_of_steps_fraction: f64,
     diagnostics: Diagnostics,
     outputs: Vec<PathBuf>,
-    wgsl_files: Vec<PathBuf>,
+    read_files: Vec<PathBuf>,
 }
 
 /// Runs `watch` until SIGINT or SIGTERM; returns the instance for its
@@ -423,12 +423,26 @@ fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Render
                 kernel
             });
     session.renderer.set_kernel(kernel);
-    let wgsl_files = request
+    let read_files = request
         .scene
         .compiled()
         .user_sources
         .iter()
         .map(|source| PathBuf::from(&source.name))
+        .chain(
+            request
+                .scene
+                .compiled()
+                .heightfields
+                .iter()
+                .map(|field| PathBuf::from(&field.image)),
+        )
+        .chain(
+            request
+                .scene
+                .environment()
+                .map(|(_, name)| PathBuf::from(name)),
+        )
         .collect();
     let rendered = if args.writes_png() {
         render_png(session, request, &args.output)
@@ -437,7 +451,7 @@ fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Render
     };
     rendered
         .map(|rendered| Rendered {
-            wgsl_files,
+            read_files,
             ..rendered
         })
         .with_context(|| format!("rendering {}", args.scene.display()))
@@ -459,7 +473,7 @@ fn render_exr(session: &mut Session, request: &RenderRequest) -> anyhow::Result<
         out_of_steps_fraction: stats.out_of_steps_fraction,
         diagnostics: stats.diagnostics,
         outputs: request.output_paths(),
-        wgsl_files: Vec::new(),
+        read_files: Vec::new(),
     })
 }
 
@@ -539,7 +553,7 @@ fn render_png(
             tally.with_summary(summary).finish()
         },
         outputs: files.into_iter().map(|(p, _)| p).collect(),
-        wgsl_files: Vec::new(),
+        read_files: Vec::new(),
     })
 }
 

@@ -14,10 +14,12 @@ use std::time::{Duration, Instant};
 
 use ash::vk::{self, BufferUsageFlags, DescriptorType};
 
+use crate::environment::Environment;
 use crate::film::{Aov, AovSet, Frame, PlaneSlot, Termination, AOVS};
 use crate::march::{Evaluation, MarchBand, SampleMarch};
 use crate::scene::{Scene, Specialize};
 use crate::sdf::cull::DATA_WIDTH;
+use crate::sdf::heightfield;
 use crate::shader::{kernel as shaders, Compiled, ShaderError};
 use crate::stats::TraceSummary;
 use crate::vk::{
@@ -537,6 +539,13 @@ pub struct Renderer {
     /// The scene-data image of the last render's scene, and the texels it
     /// was made from, so frames with the same data upload nothing.
     scene_data: Option<(Arc<SampledImage>, Vec<[f32; 4]>)>,
+    /// The heightfield-data image of the last render's scene, and the
+    /// values it was made from, so frames and jobs with the same height
+    /// images upload nothing.
+    heights: Option<(Arc<SampledImage>, Arc<[f32]>)>,
+    /// The environment image of the last render's scene (a black texel
+    /// for none), and the environment it was made from.
+    environment: Option<(Arc<SampledImage>, Option<Arc<Environment>>)>,
     layout: Arc<PipelineLayout>,
     device: Arc<Device>,
     options: RenderOptions,
@@ -562,6 +571,10 @@ impl Renderer {
                     DescriptorType::STORAGE_BUFFER,
                     // The culled unions' children (src/sdf/cull.rs).
                     DescriptorType::SAMPLED_IMAGE,
+                    // The heightfields' values (src/sdf/heightfield.rs).
+                    DescriptorType::SAMPLED_IMAGE,
+                    // The environment (src/environment.rs).
+                    DescriptorType::SAMPLED_IMAGE,
                 ],
                 shaders::TRACE_IMMEDIATE_SIZE,
             )?
@@ -570,6 +583,8 @@ impl Renderer {
         Ok(Self {
             tiles: None,
             scene_data: None,
+            heights: None,
+            environment: None,
             pipelines: HashMap::new(),
             undispatched: std::collections::HashSet::new(),
             prepared: 0,
@@ -809,6 +824,94 @@ impl Renderer {
         Ok(image)
     }
 
+    /// The heightfield-data image of `scene` (one texel for a scene without
+    /// heightfields, which reads none), uploaded unless the last render's
+    /// held the same values.
+    fn heights(&mut self, scene: &Scene) -> Result<Arc<SampledImage>, RenderError> {
+        let values: &[f32] = match &*scene.compiled.heights {
+            [] => &[0.0],
+            values => values,
+        };
+        if let Some((image, held)) = &self.heights {
+            if **held == *values {
+                return Ok(Arc::clone(image));
+            }
+        }
+        self.heights = None;
+        let width = values.len().min(heightfield::DATA_WIDTH);
+        let height = values.len().div_ceil(heightfield::DATA_WIDTH);
+        let mut bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        bytes.resize(width * height * 4, 0);
+        let image = SampledImage::upload(
+            &self.device,
+            vk::Format::R32_SFLOAT,
+            4,
+            &[ImageLevel {
+                width: width as u32,
+                height: height as u32,
+                texels: &bytes,
+            }],
+            self.options.timeout,
+        )
+        .map_err(|err| match err {
+            VkError::Unsupported(why) => VkError::Unsupported(format!(
+                "the scene's heightfields need {} values of height data ({width}x{height}): {why}",
+                values.len()
+            )),
+            other => other,
+        })?
+        .named(&format!("{} heightfield data", scene.source));
+        self.heights = Some((Arc::clone(&image), Arc::from(values)));
+        Ok(image)
+    }
+
+    /// The environment image of `scene` (one black texel without one),
+    /// uploaded unless the last render's was made from the same.
+    fn environment(&mut self, scene: &Scene) -> Result<Arc<SampledImage>, RenderError> {
+        let wanted = scene.environment().map(|(e, _)| Arc::clone(e));
+        if let Some((image, held)) = &self.environment {
+            let same = match (held, &wanted) {
+                (None, None) => true,
+                (Some(a), Some(b)) => Arc::ptr_eq(a, b) || a == b,
+                _ => false,
+            };
+            if same {
+                return Ok(Arc::clone(image));
+            }
+        }
+        self.environment = None;
+        let black = [[0.0f32; 4]];
+        let (width, height, texels) = match &wanted {
+            Some(e) => (e.width, e.height, e.texels.as_slice()),
+            None => (1, 1, &black[..]),
+        };
+        let bytes: Vec<u8> = texels
+            .iter()
+            .flatten()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let image = SampledImage::upload(
+            &self.device,
+            vk::Format::R32G32B32A32_SFLOAT,
+            16,
+            &[ImageLevel {
+                width,
+                height,
+                texels: &bytes,
+            }],
+            self.options.timeout,
+        )
+        .map_err(|err| match err {
+            VkError::Unsupported(why) => {
+                VkError::Unsupported(format!("the scene's {width}x{height} environment: {why}"))
+            }
+            other => other,
+        })?
+        .named(&format!("{} environment", scene.source));
+        self.environment = Some((Arc::clone(&image), wanted));
+        Ok(image)
+    }
+
     /// Traces later renders with `kernel` (see `RenderOptions::kernel`).
     pub fn set_kernel(&mut self, kernel: Option<UserKernel>) {
         self.options.kernel = kernel;
@@ -993,6 +1096,8 @@ impl Renderer {
             );
         }
         let scene_data = self.scene_data(scene)?;
+        let heights = self.heights(scene)?;
+        let environment = self.environment(scene)?;
         let resources = self.tiles.as_mut().expect("tile resources were just made");
         let timeout = self.options.timeout;
         for slot in &mut resources.slots {
@@ -1012,6 +1117,8 @@ impl Renderer {
                         Binding::UniformBuffer(Arc::clone(&parameters)),
                         Binding::StorageBuffer(Arc::clone(&parameters)),
                         Binding::SampledImage(Arc::clone(&scene_data)),
+                        Binding::SampledImage(Arc::clone(&heights)),
+                        Binding::SampledImage(Arc::clone(&environment)),
                     ],
                 )
                 .map_err(RenderError::from)?

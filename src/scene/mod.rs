@@ -26,7 +26,9 @@ use serde::{Deserialize, Serialize};
 pub use animate::Animation;
 pub use node::Node;
 
-use crate::sdf::compile::{self, CompiledScene, UserSource};
+use crate::environment::Environment;
+use crate::sdf::compile::{self, CompiledScene, HeightImage, UserSource};
+use crate::sdf::heightfield::{self, HeightMap};
 use crate::shader::kernel::{self, camera_header, light_header, material_header, shading_header};
 use crate::shader::{self, Segment};
 use check::Check;
@@ -454,8 +456,11 @@ impl Default for RenderSection {
 impl RenderSection {
     /// Whether misses are transparent under `shading`'s background.
     pub(crate) fn background_is_transparent(&self, shading: &Shading) -> bool {
-        self.transparent_background
-            .unwrap_or_else(|| shading.background == [0.0; 3] && shading.background_top.is_none())
+        self.transparent_background.unwrap_or_else(|| {
+            shading.background == [0.0; 3]
+                && shading.background_top.is_none()
+                && shading.environment.is_none()
+        })
     }
 }
 
@@ -810,6 +815,12 @@ pub struct Shading {
     /// Exponential distance fog over hits; absent, none.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fog: Option<Fog>,
+    /// An equirectangular image, relative to the scene file, behind the
+    /// misses; in the lit model its irradiance replaces `ambient`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub environment: Option<String>,
+    /// Degrees the environment turns about +y.
+    pub environment_rotation: f32,
 }
 
 /// `shadows.mode`: how a shadow ray's result becomes visibility.
@@ -901,6 +912,7 @@ impl Shading {
         &self,
         transparent_background: bool,
         ambient: [f32; 3],
+        environment: Option<&Environment>,
     ) -> [[f32; 4]; shading_header::SLOTS] {
         use shading_header as field;
         let (background, top, alpha) = if transparent_background {
@@ -945,6 +957,28 @@ impl Shading {
         field::AO_RADIUS.set(&mut header, ao.radius);
         field::AO_STRENGTH.set(&mut header, ao.strength);
         field::SHADOW_MAX_DISTANCE.set(&mut header, shadows.max_distance);
+        let turn = self.environment_rotation.to_radians();
+        field::ENVIRONMENT_SIN.set(&mut header, turn.sin());
+        field::ENVIRONMENT_COS.set(&mut header, turn.cos());
+        if let Some(environment) = environment {
+            field::ENVIRONMENT_LIGHT.set(&mut header, 1.0);
+            let background = if transparent_background { 0.0 } else { 1.0 };
+            field::ENVIRONMENT_BACKGROUND.set(&mut header, background);
+            let sh = [
+                field::ENVIRONMENT_SH0,
+                field::ENVIRONMENT_SH1,
+                field::ENVIRONMENT_SH2,
+                field::ENVIRONMENT_SH3,
+                field::ENVIRONMENT_SH4,
+                field::ENVIRONMENT_SH5,
+                field::ENVIRONMENT_SH6,
+                field::ENVIRONMENT_SH7,
+                field::ENVIRONMENT_SH8,
+            ];
+            for (slot, value) in sh.iter().zip(environment.irradiance_sh) {
+                slot.set(&mut header, value.to_array());
+            }
+        }
         header
     }
 }
@@ -973,6 +1007,8 @@ impl Default for Shading {
             shadows: None,
             ao: None,
             fog: None,
+            environment: None,
+            environment_rotation: 0.0,
         }
     }
 }
@@ -1049,6 +1085,10 @@ struct Origin {
     format: Format,
     base: PathBuf,
     user_code: OnceLock<(Vec<UserSource>, Vec<String>)>,
+    /// The height images the tree names, each with its file's MurmurHash3.
+    height_images: OnceLock<Vec<(HeightImage, u32)>>,
+    /// The environment, with its path and its file's MurmurHash3.
+    environment: OnceLock<Option<(Arc<Environment>, String, u32)>>,
     /// The `--set` overrides applied to the text, as given.
     overrides: Vec<String>,
 }
@@ -1284,6 +1324,8 @@ impl Scene {
             format,
             base: base.to_owned(),
             user_code: OnceLock::new(),
+            height_images: OnceLock::new(),
+            environment: OnceLock::new(),
             overrides: Vec::new(),
         });
         Self::from_file(file, source_name, origin, 0.0)
@@ -1352,6 +1394,8 @@ impl Scene {
             format: self.origin.format,
             base: self.origin.base.clone(),
             user_code: OnceLock::new(),
+            height_images: OnceLock::new(),
+            environment: OnceLock::new(),
             overrides: overrides.iter().map(|o| o.text.clone()).collect(),
         });
         Self::from_file(file, &self.source, origin, self.time).map_err(|err| {
@@ -1476,10 +1520,12 @@ impl Scene {
             .file
             .render
             .background_is_transparent(&self.file.shading);
-        let slots = self
-            .file
-            .shading
-            .slots(transparent, self.file.ambient_in_use());
+        let environment = self.environment().map(|(e, _)| Arc::clone(e));
+        let slots = self.file.shading.slots(
+            transparent,
+            self.file.ambient_in_use(),
+            environment.as_deref(),
+        );
         let first = self.compiled.shading_slot;
         self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
         // Samples made before hold the old shading slots.
@@ -1613,6 +1659,23 @@ impl Scene {
                 code
             }
         };
+        let height_images: Vec<HeightImage> = match origin.height_images.get() {
+            Some(images) => images.iter().map(|(image, _)| image.clone()).collect(),
+            None => {
+                let images = load_height_images(&file.object, &object_path, doc, base)?;
+                let loaded = images.iter().map(|(image, _)| image.clone()).collect();
+                origin.height_images.get_or_init(|| images);
+                loaded
+            }
+        };
+        let environment = match origin.environment.get() {
+            Some(loaded) => loaded.clone(),
+            None => {
+                let loaded = load_environment(&file.shading, doc, base)?;
+                origin.environment.get_or_init(|| loaded.clone());
+                loaded
+            }
+        };
         let shading = compile::ShadingInputs {
             camera: file
                 .camera
@@ -1622,6 +1685,7 @@ impl Scene {
                 .slots(
                     file.render.background_is_transparent(&file.shading),
                     file.ambient_in_use(),
+                    environment.as_ref().map(|(e, _, _)| &**e),
                 )
                 .to_vec(),
             default_material: Material {
@@ -1641,6 +1705,7 @@ impl Scene {
             &file.object,
             user_sources,
             &user_functions,
+            &height_images,
             &shading,
             file.render.cull.min_data_children(),
         )
@@ -1786,11 +1851,35 @@ impl Scene {
                 bytes.extend_from_slice(source.text.as_bytes());
             }
         }
+        if let Some(images) = self.origin.height_images.get() {
+            for (image, file_hash) in images {
+                bytes.push(0);
+                bytes.extend_from_slice(image.name.as_bytes());
+                bytes.push(0);
+                bytes.extend_from_slice(&file_hash.to_le_bytes());
+            }
+        }
+        if let Some(Some((_, name, file_hash))) = self.origin.environment.get() {
+            bytes.push(0);
+            bytes.extend_from_slice(name.as_bytes());
+            bytes.push(0);
+            bytes.extend_from_slice(&file_hash.to_le_bytes());
+        }
         for text in &self.origin.overrides {
             bytes.extend_from_slice(b"\n--set ");
             bytes.extend_from_slice(text.as_bytes());
         }
         format!("{:08x}", crate::cryptomatte::murmur3_32(&bytes, 0))
+    }
+
+    /// The environment `[shading] environment` names, decoded, and its
+    /// path as resolved.
+    pub fn environment(&self) -> Option<(&Arc<Environment>, &str)> {
+        self.origin
+            .environment
+            .get()
+            .and_then(Option::as_ref)
+            .map(|(environment, name, _)| (environment, name.as_str()))
     }
 
     /// The Lipschitz bound the tracer divides its steps by.
@@ -2102,6 +2191,22 @@ fn check_shading(shading: &Shading) -> Result<(), InvalidValue> {
         non_negative3(&["shading", "background_top"], top)?;
     }
     non_negative3(&["shading", "ambient"], &shading.ambient)?;
+    if shading
+        .environment
+        .as_ref()
+        .is_some_and(|e| e.trim().is_empty())
+    {
+        return Err(InvalidValue::at(
+            &["shading", "environment"],
+            "names no file".to_owned(),
+        ));
+    }
+    if !shading.environment_rotation.is_finite() {
+        return Err(InvalidValue::at(
+            &["shading", "environment_rotation"],
+            format!("must be finite, got {}", shading.environment_rotation),
+        ));
+    }
     positive(&["shading", "normal_epsilon"], shading.normal_epsilon)?;
     let lit_only = |key: &str, what: &str| {
         InvalidValue::at(
@@ -2200,7 +2305,9 @@ fn load_user_code(
     base: &Path,
 ) -> Result<(Vec<UserSource>, Vec<String>), SceneError> {
     let mut wgsl_nodes = Vec::new();
-    collect_wgsl(root, root_path.to_vec(), &mut wgsl_nodes);
+    collect_nodes(root, root_path.to_vec(), &mut wgsl_nodes, &|node| {
+        matches!(node, Node::Wgsl { .. })
+    });
     if wgsl_nodes.is_empty() {
         return Ok((Vec::new(), Vec::new()));
     }
@@ -2405,14 +2512,82 @@ fn check_materials(
     Ok(())
 }
 
-fn collect_wgsl<'a>(node: &'a Node, path: Vec<String>, out: &mut Vec<(Vec<String>, &'a Node)>) {
-    if matches!(node, Node::Wgsl { .. }) {
+/// Reads and decodes the environment `shading` names, with its path as
+/// resolved and its file's MurmurHash3; an error at `shading.environment`.
+fn load_environment(
+    shading: &Shading,
+    doc: &Document<'_>,
+    base: &Path,
+) -> Result<Option<(Arc<Environment>, String, u32)>, SceneError> {
+    let Some(image) = &shading.environment else {
+        return Ok(None);
+    };
+    let resolved = base.join(image);
+    let name = resolved.display().to_string();
+    let key = ["shading".to_owned(), "environment".to_owned()];
+    let fail = |why: String| doc.error(&key, format!("cannot use the environment {name}: {why}"));
+    let bytes = crate::input::read_bounded(&resolved, crate::environment::MAX_FILE_BYTES)
+        .map_err(|err| fail(err.to_string()))?;
+    let environment = Environment::decode(&bytes).map_err(|err| fail(err.to_string()))?;
+    let hash = crate::cryptomatte::murmur3_32(&bytes, 0);
+    Ok(Some((Arc::new(environment), name, hash)))
+}
+
+/// Reads and decodes every height image the tree names, each once, with
+/// its file's MurmurHash3 (for `sceneHash`). An image that cannot be read,
+/// decoded or used is an error at the node's `image` key.
+fn load_height_images(
+    root: &Node,
+    root_path: &[String],
+    doc: &Document<'_>,
+    base: &Path,
+) -> Result<Vec<(HeightImage, u32)>, SceneError> {
+    let mut nodes = Vec::new();
+    collect_nodes(root, root_path.to_vec(), &mut nodes, &|node| {
+        matches!(node, Node::Heightfield { .. })
+    });
+    let mut images: Vec<(HeightImage, u32)> = Vec::new();
+    for (path, node) in nodes {
+        let Node::Heightfield { image, .. } = node else {
+            continue;
+        };
+        if images.iter().any(|(loaded, _)| loaded.key == *image) {
+            continue;
+        }
+        let resolved = base.join(image);
+        let name = resolved.display().to_string();
+        let mut key = path.clone();
+        key.push("image".to_owned());
+        let fail =
+            |why: String| doc.error(&key, format!("cannot use the height image {name}: {why}"));
+        let bytes = crate::input::read_bounded(&resolved, heightfield::MAX_FILE_BYTES)
+            .map_err(|err| fail(err.to_string()))?;
+        let map = HeightMap::decode(&bytes).map_err(|err| fail(err.to_string()))?;
+        images.push((
+            HeightImage {
+                key: image.clone(),
+                name,
+                map: Arc::new(map),
+            },
+            crate::cryptomatte::murmur3_32(&bytes, 0),
+        ));
+    }
+    Ok(images)
+}
+
+fn collect_nodes<'a>(
+    node: &'a Node,
+    path: Vec<String>,
+    out: &mut Vec<(Vec<String>, &'a Node)>,
+    wanted: &dyn Fn(&Node) -> bool,
+) {
+    if wanted(node) {
         out.push((path.clone(), node));
     }
     for (key, child) in node.children() {
         let mut child_path = path.clone();
         child_path.extend(key);
-        collect_wgsl(child, child_path, out);
+        collect_nodes(child, child_path, out, wanted);
     }
 }
 
@@ -2464,7 +2639,8 @@ radius = 1.0
         assert!((scene.lipschitz() - expected).abs() < 1e-6);
         // displacement, sphere, the tutorial camera (origin and kind, image
         // plane, normalize flag, +z), black background, no ambient, fog,
-        // shadows or AO, the tutorial's white point light, the red material
+        // shadows, AO or environment, the tutorial's white point light, the
+        // red material
         assert_eq!(
             scene.compiled.params,
             vec![
@@ -2480,6 +2656,17 @@ radius = 1.0
                 [0.0, 0.0, 0.0, 0.0],
                 [0.0, 16.0, 64.0, 0.01],
                 [0.0, 0.5, 1.0, 100.0],
+                // No environment, turned by 0 degrees (cosine 1).
+                [0.0, 0.0, 0.0, 1.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0],
                 [2.0, -5.0, 3.0, 0.0],
                 [1.0, 1.0, 1.0, 1.0],
                 [1.0, 0.0, 0.0, 0.0],

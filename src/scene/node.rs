@@ -388,6 +388,25 @@ pub enum Node {
         #[serde(default = "one")]
         lipschitz: f32,
     },
+    /// A terrain: below the bilinear surface between a height image's texel
+    /// centres, columns towards +x and rows towards +z.
+    Heightfield {
+        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+        /// counting primitives in tree order.
+        #[serde(default)]
+        name: Option<String>,
+        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
+        #[serde(default)]
+        material: Option<String>,
+        /// The height image, relative to the scene file: raw samples over
+        /// 255 or 65535 (floats as they are), RGB by luminance.
+        image: String,
+        /// Extent along x, the height of value 1, extent along z; each above 0.
+        size: [f32; 3],
+        /// The centre of its base; the origin by default.
+        #[serde(default)]
+        center: [f32; 3],
+    },
 
     /// Inside any child: the nearest surface wins.
     Union {
@@ -696,6 +715,7 @@ impl Node {
             Node::Revolve { .. } => "revolve",
             Node::Extrude { .. } => "extrude",
             Node::Wgsl { .. } => "wgsl",
+            Node::Heightfield { .. } => "heightfield",
             Node::Union { .. } => "union",
             Node::Intersection { .. } => "intersection",
             Node::Subtraction { .. } => "subtraction",
@@ -898,6 +918,18 @@ impl Node {
                     path: &extend(c.path, "profile"),
                 })
             }
+            Node::Heightfield {
+                image,
+                size,
+                center,
+                ..
+            } => {
+                if image.trim().is_empty() {
+                    return Err(c.fail("image", "names no file"));
+                }
+                c.check("size", PositiveAll, size)?;
+                c.check("center", Finite, center)
+            }
             Node::Wgsl {
                 file,
                 function,
@@ -1060,7 +1092,8 @@ impl Node {
             | Node::Ellipsoid { name, .. }
             | Node::Revolve { name, .. }
             | Node::Extrude { name, .. }
-            | Node::Wgsl { name, .. } => name.as_deref(),
+            | Node::Wgsl { name, .. }
+            | Node::Heightfield { name, .. } => name.as_deref(),
             _ => None,
         }
     }
@@ -1089,7 +1122,8 @@ impl Node {
             | Node::Ellipsoid { material, .. }
             | Node::Revolve { material, .. }
             | Node::Extrude { material, .. }
-            | Node::Wgsl { material, .. } => material.as_deref(),
+            | Node::Wgsl { material, .. }
+            | Node::Heightfield { material, .. } => material.as_deref(),
             _ => None,
         }
     }

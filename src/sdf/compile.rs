@@ -16,6 +16,7 @@ use crate::scene::node::{DisplacePattern, Node, Profile, ScaleFactor};
 use crate::sdf::bounds::{self, Params};
 use crate::sdf::cull::{self, CullPlan, DataChild, Structure};
 use crate::sdf::eval::{self, Field};
+use crate::sdf::heightfield::{self, HeightMap, HeightfieldRef};
 use crate::sdf::scene_ops::*;
 use crate::sdf::shapes::{self, Frame, Param, ProfileSpec, ShapeSpec};
 use crate::shader::kernel::{camera_header, light_header, material_header, shading_header};
@@ -49,6 +50,9 @@ pub(crate) enum Shape {
     Extrude(&'static ProfileSpec),
     /// The user's WGSL function of this name.
     User(String),
+    /// A heightfield: its base's centre in the first slot, its size in the
+    /// second, its values where the reference says.
+    Heightfield(HeightfieldRef),
 }
 
 impl Shape {
@@ -58,13 +62,17 @@ impl Shape {
             Shape::Revolve(profile) => ("revolve ", profile.kind),
             Shape::Extrude(profile) => ("extrude ", profile.kind),
             Shape::User(function) => ("wgsl ", function),
+            Shape::Heightfield(_) => ("", "heightfield"),
         }
     }
 }
 
 impl PartialEq for Shape {
     fn eq(&self, other: &Self) -> bool {
-        self.name() == other.name()
+        match (self, other) {
+            (Shape::Heightfield(a), Shape::Heightfield(b)) => a == b,
+            _ => self.name() == other.name(),
+        }
     }
 }
 
@@ -213,6 +221,30 @@ pub(crate) enum Ir {
     },
 }
 
+/// A height image a scene refers to, already decoded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeightImage {
+    /// As the scene's `image` key writes it.
+    pub key: String,
+    /// As written in messages: the path resolved.
+    pub name: String,
+    /// Its values.
+    pub map: std::sync::Arc<HeightMap>,
+}
+
+/// A heightfield of the compiled tree, as `check` reports it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeightfieldSummary {
+    /// The image's path, resolved.
+    pub image: String,
+    /// The image's width in texels.
+    pub width: u32,
+    /// The image's height in texels.
+    pub height: u32,
+    /// The Lipschitz factor its largest slope gives its field.
+    pub lipschitz: f32,
+}
+
 /// A user WGSL file a scene refers to, already read.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UserSource {
@@ -264,6 +296,11 @@ pub struct CompiledScene {
     /// The scene-data image's texels, [`cull::DATA_WIDTH`] to a row: the
     /// records, grids and walks of the culled unions. Empty without one.
     pub data: Vec<[f32; 4]>,
+    /// The heightfield-data image's values, [`heightfield::DATA_WIDTH`] to a
+    /// row: every height image of the scene, once each. Empty without one.
+    pub heights: std::sync::Arc<[f32]>,
+    /// Each heightfield, in tree order.
+    pub heightfields: Vec<HeightfieldSummary>,
     /// The slots the field's straight code and the shading headers use;
     /// past them the block holds the data children's parameters, which
     /// only the host and the CPU reference read.
@@ -354,6 +391,7 @@ impl CompiledScene {
         Field {
             params: &self.params,
             data: &self.data,
+            heights: &self.heights,
         }
     }
 
@@ -394,6 +432,8 @@ pub(crate) enum CompileError {
     TooManyParameters { needed: usize },
     #[error("the user function {function:?} is not defined by any WGSL file of the scene")]
     MissingUserFunction { function: String },
+    #[error("the height image {image:?} was not loaded")]
+    MissingHeightImage { image: String },
 }
 
 struct Lowering<'a> {
@@ -406,6 +446,9 @@ struct Lowering<'a> {
     objects: Vec<String>,
     object_materials: Vec<Option<String>>,
     user_functions: &'a [String],
+    /// The scene's height images with where each one's values start.
+    height_images: &'a [(HeightImage, u32)],
+    heightfields: Vec<HeightfieldSummary>,
 }
 
 /// A union's child lowered on its own, its slots counted from 0, before the
@@ -424,6 +467,14 @@ impl Detached {
         let bounded = bounds::bound(&self.ir, &Params::new(&self.params)).is_some();
         (bounded && !eval::has_user_code(&self.ir) && !contains_cull(&self.ir))
             .then(|| leaf_code(&self.ir, self.first_object))
+    }
+}
+
+fn contains_heightfield(ir: &Ir) -> bool {
+    match ir {
+        Ir::Primitive { shape, .. } => matches!(shape, Shape::Heightfield(_)),
+        Ir::Combine { children, .. } => children.iter().any(contains_heightfield),
+        Ir::Warp { child, .. } | Ir::Shell { child, .. } => contains_heightfield(child),
     }
 }
 
@@ -550,6 +601,40 @@ impl Lowering<'_> {
                 let (spec, [a, b]) = lower_profile(profile);
                 let first = c(center, 0.5 * depth);
                 self.primitive(node, Shape::Extrude(spec), &[first, a, b])
+            }
+            Node::Heightfield {
+                image,
+                size,
+                center,
+                ..
+            } => {
+                let (height_image, first) = self
+                    .height_images
+                    .iter()
+                    .find(|(h, _)| h.key == *image)
+                    .ok_or_else(|| CompileError::MissingHeightImage {
+                        image: image.clone(),
+                    })?;
+                let map = &height_image.map;
+                let reference = HeightfieldRef {
+                    first: *first,
+                    width: map.width,
+                    height: map.height,
+                    max_value_bits: map.max_value.to_bits(),
+                };
+                let lipschitz = map.lipschitz(Vec3::from(*size));
+                self.heightfields.push(HeightfieldSummary {
+                    image: height_image.name.clone(),
+                    width: map.width,
+                    height: map.height,
+                    lipschitz,
+                });
+                let (ir, _) = self.primitive(
+                    node,
+                    Shape::Heightfield(reference),
+                    &[c(center, 0.0), v3(size, 0.0)],
+                );
+                (ir, lipschitz)
             }
             Node::Wgsl {
                 function,
@@ -895,10 +980,19 @@ pub(crate) fn compile(
     root: &Node,
     user_sources: Vec<UserSource>,
     user_functions: &[String],
+    height_images: &[HeightImage],
     shading: &ShadingInputs,
     min_data_children: Option<usize>,
 ) -> Result<CompiledScene, CompileError> {
+    let mut heights = Vec::new();
+    let mut placed = Vec::new();
+    for image in height_images {
+        placed.push((image.clone(), heights.len() as u32));
+        heights.extend_from_slice(&image.map.values);
+    }
     let mut lowering = Lowering {
+        height_images: &placed,
+        heightfields: Vec::new(),
         min_data_children,
         params: Vec::new(),
         data_params: Vec::new(),
@@ -935,7 +1029,7 @@ pub(crate) fn compile(
     params.extend_from_slice(&lowering.data_params);
     let mut data = Vec::new();
     let mut culled = Vec::new();
-    build_culls(&ir, &mut params, &mut data, &mut culled);
+    build_culls(&ir, &mut params, &mut data, &heights, &mut culled);
     let wgsl = generate(
         &ir,
         code_slots,
@@ -960,6 +1054,8 @@ pub(crate) fn compile(
         wgsl,
         user_sources,
         data,
+        heights: heights.into(),
+        heightfields: lowering.heightfields,
         code_slots,
         culled,
     })
@@ -972,16 +1068,17 @@ fn build_culls(
     ir: &Ir,
     params: &mut [[f32; 4]],
     data: &mut Vec<[f32; 4]>,
+    heights: &[f32],
     summaries: &mut Vec<cull::Summary>,
 ) {
     match ir {
         Ir::Primitive { .. } => {}
         Ir::Warp { child, .. } | Ir::Shell { child, .. } => {
-            build_culls(child, params, data, summaries)
+            build_culls(child, params, data, heights, summaries)
         }
         Ir::Combine { children, cull, .. } => {
             for child in children {
-                build_culls(child, params, data, summaries);
+                build_culls(child, params, data, heights, summaries);
             }
             let Some(plan) = cull else {
                 return;
@@ -992,7 +1089,11 @@ fn build_culls(
                 .map(|d| {
                     let child = &children[d.child];
                     let bound = bounds::bound(child, &Params::new(params));
-                    let field = Field { params, data };
+                    let field = Field {
+                        params,
+                        data,
+                        heights,
+                    };
                     cull::ChildBound {
                         value_at_centre: bound.map_or(f32::INFINITY, |b| {
                             eval::eval(child, field, b.centre().as_vec3()).x
@@ -1002,7 +1103,11 @@ fn build_culls(
                 })
                 .collect();
             let built = {
-                let field = Field { params, data };
+                let field = Field {
+                    params,
+                    data,
+                    heights,
+                };
                 let always = |p: Vec3| {
                     plan.always
                         .iter()
@@ -1127,6 +1232,17 @@ impl Generator {
                         format!("op_extrude({q}, {e}, {}.w)", s(self, slot, 0))
                     }
                     Shape::User(function) => format!("{function}({p})"),
+                    Shape::Heightfield(map) => {
+                        let q = local(self);
+                        format!(
+                            "vkm_heightfield({q}, {}.xyz, {}u, {}u, {}u, bitcast<f32>({}u))",
+                            s(self, slot, 1),
+                            map.first,
+                            map.width,
+                            map.height,
+                            map.max_value_bits
+                        )
+                    }
                 };
                 let object = object - self.leaf.unwrap_or(0);
                 self.primitives += 1;
@@ -1522,6 +1638,9 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<Baked<'_>>
         )
         .unwrap();
     }
+    if contains_heightfield(ir) {
+        out.push_str(&heightfield::wgsl());
+    }
     for slot in &loaded {
         writeln!(out, "var<private> scene_field_{slot}: vec4<f32>;").unwrap();
     }
@@ -1619,6 +1738,7 @@ mod tests {
             &tree("object = { type = \"sphere\", radius = 1.0 }"),
             vec![],
             &[],
+            &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),
         )
@@ -1626,6 +1746,7 @@ mod tests {
         let b = compile(
             &tree("object = { type = \"sphere\", radius = 2.0, center = [1.0, 0.0, 0.0] }"),
             vec![],
+            &[],
             &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),
@@ -1645,6 +1766,7 @@ mod tests {
             &tree("object = { type = \"twist\", rate = 57.29578, extent = 2.0, child = { type = \"box\", size = [1.0, 1.0, 1.0] } }"),
             vec![],
             &[],
+            &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),
         )
@@ -1659,6 +1781,7 @@ mod tests {
             &tree("object = { type = \"union\", children = [{ type = \"sphere\", radius = 1.0 }, { type = \"displace\", pattern = \"sines\", frequency = 2.0, amplitude = 0.5, child = { type = \"sphere\", radius = 1.0 } }] }"),
             vec![],
             &[],
+            &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),
         )
@@ -1671,6 +1794,7 @@ mod tests {
         let scene = compile(
             &tree("object = { type = \"union\", children = [{ type = \"sphere\", radius = 1.0, name = \"ball\" }, { type = \"box\", size = [1.0, 1.0, 1.0] }] }"),
             vec![],
+            &[],
             &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),
@@ -1695,6 +1819,7 @@ mod tests {
             &smooth,
             vec![],
             &[],
+            &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),
         )
@@ -1708,6 +1833,7 @@ mod tests {
         let union = compile(
             &union,
             vec![],
+            &[],
             &[],
             &ShadingInputs::default(),
             Some(cull::MIN_DATA_CHILDREN),

@@ -8,6 +8,7 @@ use glam::{Mat3, Vec2, Vec3, Vec3Swizzles, Vec4Swizzles};
 use super::catalogue::*;
 use super::compile::{Ir, Shape, Shell, Warp};
 use super::cull;
+use super::heightfield::heightfield;
 use super::scene_ops::vkm_union_by_id;
 use super::shapes::{Args, Frame};
 
@@ -19,6 +20,8 @@ pub struct Field<'a> {
     pub params: &'a [[f32; 4]],
     /// The scene-data texels (`CompiledScene::data`).
     pub data: &'a [[f32; 4]],
+    /// The heightfield-data values (`CompiledScene::heights`).
+    pub heights: &'a [f32],
 }
 
 /// Whether the tree calls user WGSL, which only the GPU can evaluate.
@@ -70,6 +73,7 @@ pub fn eval_counting(ir: &Ir, field: Field<'_>, p: Vec3, evals: &mut u32) -> Vec
                     op_extrude(q, e, w(s))
                 }
                 Shape::User(_) => f32::INFINITY,
+                Shape::Heightfield(map) => heightfield(q(), v3(s + 1), map, field.heights),
             };
             *evals += 1;
             Vec2::new(d, *object as f32)

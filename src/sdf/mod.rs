@@ -11,5 +11,6 @@ pub mod catalogue;
 pub mod compile;
 pub mod cull;
 pub(crate) mod eval;
+pub mod heightfield;
 pub mod scene_ops;
 pub(crate) mod shapes;

@@ -409,7 +409,13 @@ impl SampledImage {
                 "the staging buffer could not be written".into(),
             ));
         }
-        let image = Arc::new(Self::new(device, format, width, height, levels.len() as u32)?);
+        let image = Arc::new(Self::new(
+            device,
+            format,
+            width,
+            height,
+            levels.len() as u32,
+        )?);
         let regions = levels
             .iter()
             .zip(offsets)

@@ -455,9 +455,11 @@ impl DescriptorSet {
                 Binding::UniformBuffer(buffer) => vk::DescriptorBufferInfo::default()
                     .buffer(buffer.raw)
                     .offset(0)
-                    .range(buffer.size().min(u64::from(
-                        device.info().max_uniform_buffer_range,
-                    ))),
+                    .range(
+                        buffer
+                            .size()
+                            .min(u64::from(device.info().max_uniform_buffer_range)),
+                    ),
                 Binding::StorageImage(_) | Binding::SampledImage(_) => {
                     vk::DescriptorBufferInfo::default()
                 }

@@ -344,7 +344,7 @@ fn rows() -> Vec<Row> {
             "version = 1\n[object]\ntype = \"smooth-union\"\nradius = 0.1\n{}",
             "[[object.children]]\ntype = \"sphere\"\nradius = 1.0\n".repeat(100_000)
         ),
-        &["scene.toml:2:1: object: the scene needs 100011 parameter slots of straight code; at most 4096"],
+        &["scene.toml:2:1: object: the scene needs 100021 parameter slots of straight code; at most 4096"],
     ));
     // Error positions and suggestions cost one walk over the document, not
     // a try per key: 200,000 unknown keys (3 MB) once took 26 s to report

@@ -195,8 +195,8 @@ pub fn loop_iterations_bound(scene: &Scene) -> u64 {
 /// `RenderOptions::timeout`, a bound on tracing a tile, is not about.
 pub const FIRST_DISPATCH_TIMEOUT: Duration = Duration::from_secs(60);
 
-/// How long the scene-data image's upload may take, whatever `--timeout`
-/// says of a tile.
+/// How long an image's upload (scene data, height images, the environment)
+/// may take, whatever `--timeout` says of a tile.
 const UPLOAD_TIMEOUT: Duration = Duration::from_secs(60);
 
 /// The most bytes of AOVs one row of tiles (one band) may hold.
@@ -851,7 +851,7 @@ impl Renderer {
                 height: height as u32,
                 texels: &bytes,
             }],
-            self.options.timeout,
+            self.options.timeout.max(UPLOAD_TIMEOUT),
         )
         .map_err(|err| match err {
             VkError::Unsupported(why) => VkError::Unsupported(format!(
@@ -899,7 +899,7 @@ impl Renderer {
                 height,
                 texels: &bytes,
             }],
-            self.options.timeout,
+            self.options.timeout.max(UPLOAD_TIMEOUT),
         )
         .map_err(|err| match err {
             VkError::Unsupported(why) => {

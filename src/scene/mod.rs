@@ -184,11 +184,14 @@ pub const DEFAULT_SKY: [f32; 3] = [0.12, 0.14, 0.2];
 
 impl SceneFile {
     /// The lights the scene is lit by: its own; where it names none, for
-    /// the `lit` model a sun (`default_sun`), for the others the tutorial's
-    /// point light at (2, -5, 3).
+    /// the `lit` model a sun (`default_sun`) unless an environment lights
+    /// it, for the others the tutorial's point light at (2, -5, 3).
     pub fn lights_in_use(&self) -> std::borrow::Cow<'_, [Light]> {
         match (self.lights.is_empty(), self.shading.model) {
             (false, _) => std::borrow::Cow::Borrowed(&self.lights),
+            (true, ShadingModel::Lit) if self.shading.environment.is_some() => {
+                std::borrow::Cow::Owned(Vec::new())
+            }
             (true, ShadingModel::Lit) => std::borrow::Cow::Owned(vec![default_sun()]),
             (true, _) => std::borrow::Cow::Owned(tutorial_lights()),
         }

@@ -199,6 +199,12 @@ pub const FIRST_DISPATCH_TIMEOUT: Duration = Duration::from_secs(60);
 /// may take, whatever `--timeout` says of a tile.
 const UPLOAD_TIMEOUT: Duration = Duration::from_secs(60);
 
+/// The width and height of an image holding `count` texels in rows of at
+/// most `row`.
+fn rows_of(count: usize, row: usize) -> (usize, usize) {
+    (count.min(row), count.div_ceil(row))
+}
+
 /// The most bytes of AOVs one row of tiles (one band) may hold.
 pub const BAND_BYTES: u64 = 96 * 1024 * 1024;
 
@@ -778,6 +784,39 @@ impl Renderer {
         self.options.kernel.is_some()
     }
 
+    /// Uploads one level of `width` x `height` texels of `format`
+    /// (`texel_bytes` each, rows padded with zeros to whole rows), named
+    /// `name`; an image the device cannot hold is an error that begins with
+    /// what it was for.
+    fn upload_image(
+        &self,
+        format: vk::Format,
+        texel_bytes: u64,
+        (width, height): (usize, usize),
+        mut bytes: Vec<u8>,
+        what: &str,
+        name: &str,
+    ) -> Result<Arc<SampledImage>, RenderError> {
+        bytes.resize(width * height * texel_bytes as usize, 0);
+        let image = SampledImage::upload(
+            &self.device,
+            format,
+            texel_bytes,
+            &[ImageLevel {
+                width: width as u32,
+                height: height as u32,
+                texels: &bytes,
+            }],
+            // `--timeout` bounds a tile's trace; an upload is no tile.
+            self.options.timeout.max(UPLOAD_TIMEOUT),
+        )
+        .map_err(|err| match err {
+            VkError::Unsupported(why) => VkError::Unsupported(format!("{what}: {why}")),
+            other => other,
+        })?;
+        Ok(image.named(name))
+    }
+
     /// The scene-data image of `scene` (one texel for a scene without
     /// culled unions, which reads none), uploaded unless the last render's
     /// held the same texels.
@@ -792,34 +831,23 @@ impl Renderer {
             }
         }
         self.scene_data = None;
-        let width = texels.len().min(DATA_WIDTH);
-        let height = texels.len().div_ceil(DATA_WIDTH);
-        let mut bytes: Vec<u8> = texels
+        let (width, height) = rows_of(texels.len(), DATA_WIDTH);
+        let bytes: Vec<u8> = texels
             .iter()
             .flatten()
             .flat_map(|v| v.to_le_bytes())
             .collect();
-        bytes.resize(width * height * 16, 0);
-        let image = SampledImage::upload(
-            &self.device,
+        let image = self.upload_image(
             vk::Format::R32G32B32A32_SFLOAT,
             16,
-            &[ImageLevel {
-                width: width as u32,
-                height: height as u32,
-                texels: &bytes,
-            }],
-            // `--timeout` bounds a tile's trace; an upload is no tile.
-            self.options.timeout.max(UPLOAD_TIMEOUT),
-        )
-        .map_err(|err| match err {
-            VkError::Unsupported(why) => VkError::Unsupported(format!(
-                "the scene's culled unions need {} texels of scene data ({width}x{height}): {why}",
+            (width, height),
+            bytes,
+            &format!(
+                "the scene's culled unions need {} texels of scene data ({width}x{height})",
                 texels.len()
-            )),
-            other => other,
-        })?
-        .named(&format!("{} scene data", scene.source));
+            ),
+            &format!("{} scene data", scene.source),
+        )?;
         self.scene_data = Some((Arc::clone(&image), texels.to_vec()));
         Ok(image)
     }
@@ -838,29 +866,19 @@ impl Renderer {
             }
         }
         self.heights = None;
-        let width = values.len().min(heightfield::DATA_WIDTH);
-        let height = values.len().div_ceil(heightfield::DATA_WIDTH);
-        let mut bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
-        bytes.resize(width * height * 4, 0);
-        let image = SampledImage::upload(
-            &self.device,
+        let (width, height) = rows_of(values.len(), heightfield::DATA_WIDTH);
+        let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let image = self.upload_image(
             vk::Format::R32_SFLOAT,
             4,
-            &[ImageLevel {
-                width: width as u32,
-                height: height as u32,
-                texels: &bytes,
-            }],
-            self.options.timeout.max(UPLOAD_TIMEOUT),
-        )
-        .map_err(|err| match err {
-            VkError::Unsupported(why) => VkError::Unsupported(format!(
-                "the scene's heightfields need {} values of height data ({width}x{height}): {why}",
+            (width, height),
+            bytes,
+            &format!(
+                "the scene's heightfields need {} values of height data ({width}x{height})",
                 values.len()
-            )),
-            other => other,
-        })?
-        .named(&format!("{} heightfield data", scene.source));
+            ),
+            &format!("{} heightfield data", scene.source),
+        )?;
         self.heights = Some((Arc::clone(&image), Arc::from(values)));
         Ok(image)
     }
@@ -890,24 +908,14 @@ impl Renderer {
             .flatten()
             .flat_map(|v| v.to_le_bytes())
             .collect();
-        let image = SampledImage::upload(
-            &self.device,
+        let image = self.upload_image(
             vk::Format::R32G32B32A32_SFLOAT,
             16,
-            &[ImageLevel {
-                width,
-                height,
-                texels: &bytes,
-            }],
-            self.options.timeout.max(UPLOAD_TIMEOUT),
-        )
-        .map_err(|err| match err {
-            VkError::Unsupported(why) => {
-                VkError::Unsupported(format!("the scene's {width}x{height} environment: {why}"))
-            }
-            other => other,
-        })?
-        .named(&format!("{} environment", scene.source));
+            (width as usize, height as usize),
+            bytes,
+            &format!("the scene's {width}x{height} environment"),
+            &format!("{} environment", scene.source),
+        )?;
         self.environment = Some((Arc::clone(&image), wanted));
         Ok(image)
     }

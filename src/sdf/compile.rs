@@ -1732,25 +1732,25 @@ mod tests {
             .unwrap()
     }
 
+    /// `root` compiled with no user files or heightfields, default shading
+    /// and `render.cull = "auto"`.
+    fn compiled(root: &Node) -> Result<CompiledScene, CompileError> {
+        compile(
+            root,
+            vec![],
+            &[],
+            &[],
+            &ShadingInputs::default(),
+            Some(cull::MIN_DATA_CHILDREN),
+        )
+    }
+
     #[test]
     fn values_live_in_the_parameter_block_not_the_source() {
-        let a = compile(
-            &tree("object = { type = \"sphere\", radius = 1.0 }"),
-            vec![],
-            &[],
-            &[],
-            &ShadingInputs::default(),
-            Some(cull::MIN_DATA_CHILDREN),
-        )
-        .unwrap();
-        let b = compile(
-            &tree("object = { type = \"sphere\", radius = 2.0, center = [1.0, 0.0, 0.0] }"),
-            vec![],
-            &[],
-            &[],
-            &ShadingInputs::default(),
-            Some(cull::MIN_DATA_CHILDREN),
-        )
+        let a = compiled(&tree("object = { type = \"sphere\", radius = 1.0 }")).unwrap();
+        let b = compiled(&tree(
+            "object = { type = \"sphere\", radius = 2.0, center = [1.0, 0.0, 0.0] }",
+        ))
         .unwrap();
         assert_eq!(a.wgsl, b.wgsl);
         assert_ne!(a.params, b.params);
@@ -1762,14 +1762,7 @@ mod tests {
 
     #[test]
     fn lipschitz_factors_compose() {
-        let twist = compile(
-            &tree("object = { type = \"twist\", rate = 57.29578, extent = 2.0, child = { type = \"box\", size = [1.0, 1.0, 1.0] } }"),
-            vec![],
-            &[],
-            &[],
-            &ShadingInputs::default(),
-            Some(cull::MIN_DATA_CHILDREN),
-        )
+        let twist = compiled(&tree("object = { type = \"twist\", rate = 57.29578, extent = 2.0, child = { type = \"box\", size = [1.0, 1.0, 1.0] } }"))
         .unwrap();
         // rate is 1 radian per unit: sqrt(1 + (1 * 2)^2)
         assert!(
@@ -1777,28 +1770,14 @@ mod tests {
             "{}",
             twist.lipschitz
         );
-        let union = compile(
-            &tree("object = { type = \"union\", children = [{ type = \"sphere\", radius = 1.0 }, { type = \"displace\", pattern = \"sines\", frequency = 2.0, amplitude = 0.5, child = { type = \"sphere\", radius = 1.0 } }] }"),
-            vec![],
-            &[],
-            &[],
-            &ShadingInputs::default(),
-            Some(cull::MIN_DATA_CHILDREN),
-        )
+        let union = compiled(&tree("object = { type = \"union\", children = [{ type = \"sphere\", radius = 1.0 }, { type = \"displace\", pattern = \"sines\", frequency = 2.0, amplitude = 0.5, child = { type = \"sphere\", radius = 1.0 } }] }"))
         .unwrap();
         assert!((union.lipschitz - (1.0 + 3f32.sqrt())).abs() < 1e-5);
     }
 
     #[test]
     fn object_ids_follow_tree_order_and_names() {
-        let scene = compile(
-            &tree("object = { type = \"union\", children = [{ type = \"sphere\", radius = 1.0, name = \"ball\" }, { type = \"box\", size = [1.0, 1.0, 1.0] }] }"),
-            vec![],
-            &[],
-            &[],
-            &ShadingInputs::default(),
-            Some(cull::MIN_DATA_CHILDREN),
-        )
+        let scene = compiled(&tree("object = { type = \"union\", children = [{ type = \"sphere\", radius = 1.0, name = \"ball\" }, { type = \"box\", size = [1.0, 1.0, 1.0] }] }"))
         .unwrap();
         assert_eq!(scene.objects, ["ball", "box1"]);
     }
@@ -1815,30 +1794,14 @@ mod tests {
             ))
         };
         let smooth = tree_of("type = \"smooth-union\", radius = 0.1");
-        let err = compile(
-            &smooth,
-            vec![],
-            &[],
-            &[],
-            &ShadingInputs::default(),
-            Some(cull::MIN_DATA_CHILDREN),
-        )
-        .unwrap_err();
+        let err = compiled(&smooth).unwrap_err();
         // one slot per sphere, the union's, then the camera's four
         assert!(
             matches!(err, CompileError::TooManyParameters { needed } if needed == MAX_PARAM_SLOTS + 5),
             "{err:?}"
         );
         let union = tree_of("type = \"union\"");
-        let union = compile(
-            &union,
-            vec![],
-            &[],
-            &[],
-            &ShadingInputs::default(),
-            Some(cull::MIN_DATA_CHILDREN),
-        )
-        .unwrap();
+        let union = compiled(&union).unwrap();
         assert_eq!(union.culled.len(), 1);
         assert_eq!(union.culled[0].children, MAX_PARAM_SLOTS);
         // the union's slot and header, then the camera's

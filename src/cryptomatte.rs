@@ -103,10 +103,6 @@ pub(crate) fn index_to_ids(frame: &mut Frame, objects: &[String]) {
         return;
     };
     let ids: Vec<f32> = objects.iter().map(|name| name_id(name)).collect();
-    let shared_names = {
-        let mut seen = HashSet::new();
-        !objects.iter().all(|name| seen.insert(name))
-    };
     let id_of = |index: f32| {
         if index >= 0.0 {
             ids.get(index as usize).copied().unwrap_or(0.0)
@@ -117,6 +113,24 @@ pub(crate) fn index_to_ids(frame: &mut Frame, objects: &[String]) {
     // Channels alternate id, coverage: R G B A of each of the three layers.
     let pixels = layer.channels[0].len();
     let ranks = layer.channels.len() / 2;
+    let shared_ids = {
+        let mut seen = HashSet::new();
+        !ids.iter().all(|id| seen.insert(id.to_bits()))
+    };
+    if !shared_ids {
+        // The kernel ranks each object once, so where no two objects share
+        // an id no ranks merge and none move: each id channel maps alone.
+        for rank in 0..ranks {
+            for value in &mut layer.channels[2 * rank] {
+                *value = id_of(*value);
+            }
+        }
+        return;
+    }
+    let shared_names = {
+        let mut seen = HashSet::new();
+        !objects.iter().all(|name| seen.insert(name))
+    };
     let mut mattes: Vec<(f32, f32)> = Vec::with_capacity(ranks);
     for pixel in 0..pixels {
         mattes.clear();

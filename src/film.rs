@@ -537,7 +537,11 @@ impl Frame {
             .iter()
             .map(|aov| AovLayer {
                 aov,
-                channels: vec![vec![0.0; pixels]; aov.channels().len()],
+                // Each channel its own zeroed allocation: cloning one (as
+                // `vec![vec![0.0; n]; k]` does) writes every page of the copies.
+                channels: (0..aov.channels().len())
+                    .map(|_| vec![0.0; pixels])
+                    .collect(),
             })
             .collect();
         Self {

@@ -796,7 +796,6 @@ impl Session {
                 on_tile,
                 |band, march| {
                     on_band(&band);
-                    let band = Arc::new(band);
                     // A writer that stopped has failed; its join says why.
                     for sender in &senders {
                         if sender.send(Arc::clone(&band)).is_err() {
@@ -1012,16 +1011,16 @@ fn stream_into<T: Rows>(
     path: &Path,
     mut bands: Awaited<T>,
     encode: impl FnOnce(
-        &mut BufWriter<std::fs::File>,
+        &mut BufWriter<output::SyncingAhead>,
         &mut Awaited<T>,
     ) -> Result<(), output::OutputError>,
 ) -> Written {
     let write = || {
-        let mut out = BufWriter::new(file);
+        let mut out = BufWriter::new(output::SyncingAhead::new(file));
         encode(&mut out, &mut bands).map_err(|e| e.writing(path))?;
         out.into_inner()
             .map_err(|e| io_error(path, e.into_error()))?
-            .sync_all()
+            .finish()
             .map_err(|e| io_error(path, e))
     };
     let result = write();

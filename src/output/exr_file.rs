@@ -375,7 +375,13 @@ where
     let written = exr::block::write(out, headers.clone(), true, |_, chunks| {
         // Rows are gathered into whole blocks as they come; a band's whole
         // blocks are compressed together, a partial one waits for the next band.
-        let (mut block_data, mut block_lines) = (Vec::new(), 0usize);
+        let line_bytes: usize = sources
+            .iter()
+            .map(|source| if source.half { 2 } else { 4 })
+            .sum::<usize>()
+            * width;
+        let block_bytes = line_bytes * lines_per_block;
+        let (mut block_data, mut block_lines) = (Vec::with_capacity(block_bytes), 0usize);
         let (mut whole_blocks, mut first_line, mut next_block) = (Vec::new(), 0usize, 0usize);
         let mut write_blocks = |data: Vec<Vec<u8>>, first_line: usize| {
             let blocks: Vec<UncompressedBlock> = data
@@ -413,7 +419,10 @@ where
                 append_line(&mut block_data, &band, &sources, row);
                 block_lines += 1;
                 if block_lines == lines_per_block {
-                    whole_blocks.push(std::mem::take(&mut block_data));
+                    whole_blocks.push(std::mem::replace(
+                        &mut block_data,
+                        Vec::with_capacity(block_bytes),
+                    ));
                     block_lines = 0;
                 }
             }
@@ -536,10 +545,19 @@ fn append_line(out: &mut Vec<u8>, band: &Frame, sources: &[ChannelSource], row: 
             .layer(source.aov)
             .expect("bands hold every AOV of the layout");
         let samples = &layer.channels[source.index][row * width..(row + 1) * width];
+        // Sized once and filled in place: extending byte by byte from an
+        // iterator ran at a fifth of memory speed.
+        let start = out.len();
         if source.half {
-            out.extend(samples.iter().flat_map(|v| f16::from_f32(*v).to_ne_bytes()));
+            out.resize(start + 2 * width, 0);
+            for (bytes, v) in out[start..].chunks_exact_mut(2).zip(samples) {
+                bytes.copy_from_slice(&f16::from_f32(*v).to_ne_bytes());
+            }
         } else {
-            out.extend(samples.iter().flat_map(|v| v.to_ne_bytes()));
+            out.resize(start + 4 * width, 0);
+            for (bytes, v) in out[start..].chunks_exact_mut(4).zip(samples) {
+                bytes.copy_from_slice(&v.to_ne_bytes());
+            }
         }
     }
 }

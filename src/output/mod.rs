@@ -24,7 +24,9 @@ pub use exr_file::{
     encode_exr, ExrCompression, ExrFormat, ExrMetadata, HeaderValue, NamedText, SequenceFrame,
     REC709,
 };
-pub use files::{check_output_path, remove_stale_temporaries, OutputFolders, StagedFile};
+pub use files::{
+    check_output_path, remove_stale_temporaries, OutputFolders, StagedFile, SyncingAhead,
+};
 pub use inspect::inspect_bytes;
 pub use inspect::{inspect, Inspection, MAX_INSPECT_SAMPLES};
 pub use march_view::{

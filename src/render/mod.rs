@@ -308,7 +308,9 @@ struct TileSlot {
     image: Arc<StorageImage>,
     aov_planes: Arc<Buffer>,
     beauty_readback: Arc<Buffer>,
-    aov_readback: Arc<Buffer>,
+    /// The planes' host copy, on a device whose memory the host cannot
+    /// read in place (`None`: the host reads `aov_planes` itself).
+    aov_readback: Option<Arc<Buffer>>,
 }
 
 impl TileSlot {
@@ -331,12 +333,20 @@ impl TileSlot {
         let name = |what: &str| format!("tile slot {slot} {what} ({width}x{height})");
         let commands = Commands::new(device)?.named(&name("submissions"));
         let image = Arc::new(StorageImage::new(device, width, height)?.named(&name("beauty")));
+        // Where the host reads device memory in place, it reads the planes
+        // the kernel wrote: a copy of them would cost as much as the stores.
+        let shared = device.shares_memory();
+        let (planes_location, readback_location) = if shared {
+            (MemoryLocation::Shared, MemoryLocation::Shared)
+        } else {
+            (MemoryLocation::Device, MemoryLocation::Readback)
+        };
         let aov_planes = Arc::new(
             Buffer::new(
                 device,
                 plane_bytes,
                 BufferUsageFlags::STORAGE_BUFFER | BufferUsageFlags::TRANSFER_SRC,
-                MemoryLocation::Device,
+                planes_location,
             )?
             .named(&name("AOV planes")),
         );
@@ -345,19 +355,23 @@ impl TileSlot {
                 device,
                 pixels * StorageImage::BYTES_PER_PIXEL,
                 BufferUsageFlags::TRANSFER_DST,
-                MemoryLocation::Readback,
+                readback_location,
             )?
             .named(&name("beauty readback")),
         );
-        let aov_readback = Arc::new(
-            Buffer::new(
-                device,
-                plane_bytes,
-                BufferUsageFlags::TRANSFER_DST,
-                MemoryLocation::Readback,
-            )?
-            .named(&name("AOV readback")),
-        );
+        let aov_readback = if shared {
+            None
+        } else {
+            Some(Arc::new(
+                Buffer::new(
+                    device,
+                    plane_bytes,
+                    BufferUsageFlags::TRANSFER_DST,
+                    MemoryLocation::Readback,
+                )?
+                .named(&name("AOV readback")),
+            ))
+        };
         Ok(Self {
             commands,
             image,
@@ -365,6 +379,11 @@ impl TileSlot {
             beauty_readback,
             aov_readback,
         })
+    }
+
+    /// The buffer the host reads the planes from once the tile is done.
+    fn aov_output(&mut self) -> &mut Arc<Buffer> {
+        self.aov_readback.as_mut().unwrap_or(&mut self.aov_planes)
     }
 }
 
@@ -1044,15 +1063,18 @@ impl Renderer {
 
     /// Traces `region` a row of tiles at a time, handing each finished row
     /// to `on_strip` as a frame as wide as the region and as tall as a tile,
-    /// top first; only two tiles and one strip are held at once. While the
-    /// host copies one tile out (and `on_strip` runs), the GPU traces the next.
+    /// top first; only two tiles and the strips `on_strip` still holds are
+    /// held at once. While the host copies one tile out (and `on_strip` runs),
+    /// the GPU traces the next. A strip whose every holder has let go is
+    /// filled again for a later row, so its memory is touched once per
+    /// render, not once per row.
     pub(crate) fn render_strips<E: From<RenderError>>(
         &mut self,
         scene: &Scene,
         aovs: &AovSet,
         region: Tile,
         on_tile: &mut dyn FnMut(usize, usize),
-        mut on_strip: impl FnMut(Frame, Option<MarchBand>) -> Result<(), E>,
+        mut on_strip: impl FnMut(Arc<Frame>, Option<MarchBand>) -> Result<(), E>,
     ) -> Result<Traced, E> {
         let started = Instant::now();
         let info = self.device.info();
@@ -1114,25 +1136,24 @@ impl Renderer {
         let pipeline = &self.pipelines[&key].0;
         let parameters =
             Arc::new(scene_parameters(&self.device, scene).map_err(RenderError::from)?);
-        let mut descriptors = Vec::new();
-        for (index, slot) in resources.slots.iter().enumerate() {
-            descriptors.push(Arc::new(
-                DescriptorSet::new(
-                    &self.layout,
-                    vec![
-                        Binding::StorageImage(Arc::clone(&slot.image)),
-                        Binding::StorageBuffer(Arc::clone(&slot.aov_planes)),
-                        Binding::UniformBuffer(Arc::clone(&parameters)),
-                        Binding::StorageBuffer(Arc::clone(&parameters)),
-                        Binding::SampledImage(Arc::clone(&scene_data)),
-                        Binding::SampledImage(Arc::clone(&heights)),
-                        Binding::SampledImage(Arc::clone(&environment)),
-                    ],
-                )
-                .map_err(RenderError::from)?
-                .named(&format!("{} descriptors, tile slot {index}", scene.source)),
-            ));
-        }
+        // A set per submission, dropped with it: once a tile is waited for,
+        // the slot alone holds its planes, and the host may read them.
+        let layout = &self.layout;
+        let descriptors_for = |slot: &TileSlot, tile: &str| {
+            DescriptorSet::new(
+                layout,
+                vec![
+                    Binding::StorageImage(Arc::clone(&slot.image)),
+                    Binding::StorageBuffer(Arc::clone(&slot.aov_planes)),
+                    Binding::UniformBuffer(Arc::clone(&parameters)),
+                    Binding::StorageBuffer(Arc::clone(&parameters)),
+                    Binding::SampledImage(Arc::clone(&scene_data)),
+                    Binding::SampledImage(Arc::clone(&heights)),
+                    Binding::SampledImage(Arc::clone(&environment)),
+                ],
+            )
+            .map(|set| Arc::new(set.named(&format!("{} descriptors, {tile}", scene.source))))
+        };
 
         let planes = planes_written(groups);
         // With a march log, every plane is copied: the log follows them all.
@@ -1141,36 +1162,35 @@ impl Renderer {
         } else {
             PLANE_TEXEL_BYTES * planes.len() as u64
         };
-        let submit =
-            |slot: &mut TileSlot, descriptors: &Arc<DescriptorSet>, tile: Tile, what: &str| {
-                let pixels = u64::from(tile.width) * u64::from(tile.height);
-                let mut commands = vec![
-                    GpuCommand::Dispatch {
-                        pipeline: Arc::clone(pipeline),
-                        descriptors: Arc::clone(descriptors),
-                        push_constants: frame_constants.for_tile(tile).bytes().to_vec(),
-                        workgroups: [
-                            tile.width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
-                            tile.height.div_ceil(shaders::TRACE_WORKGROUP_SIZE[1]),
-                            1,
-                        ],
-                    },
-                    GpuCommand::CopyBuffer {
-                        src: Arc::clone(&slot.aov_planes),
-                        dst: Arc::clone(&slot.aov_readback),
-                        size: pixels * copied_pixel_bytes,
-                    },
-                ];
-                if aovs.contains(Aov::Beauty) {
-                    commands.push(GpuCommand::CopyImageToBuffer {
-                        image: Arc::clone(&slot.image),
-                        buffer: Arc::clone(&slot.beauty_readback),
-                        width: tile.width,
-                        height: tile.height,
-                    });
-                }
-                slot.commands.submit(commands, what)
-            };
+        let submit = |slot: &mut TileSlot, tile: Tile, what: &str| {
+            let pixels = u64::from(tile.width) * u64::from(tile.height);
+            let mut commands = vec![GpuCommand::Dispatch {
+                pipeline: Arc::clone(pipeline),
+                descriptors: descriptors_for(slot, what)?,
+                push_constants: frame_constants.for_tile(tile).bytes().to_vec(),
+                workgroups: [
+                    tile.width.div_ceil(shaders::TRACE_WORKGROUP_SIZE[0]),
+                    tile.height.div_ceil(shaders::TRACE_WORKGROUP_SIZE[1]),
+                    1,
+                ],
+            }];
+            if let Some(readback) = &slot.aov_readback {
+                commands.push(GpuCommand::CopyBuffer {
+                    src: Arc::clone(&slot.aov_planes),
+                    dst: Arc::clone(readback),
+                    size: pixels * copied_pixel_bytes,
+                });
+            }
+            if aovs.contains(Aov::Beauty) {
+                commands.push(GpuCommand::CopyImageToBuffer {
+                    image: Arc::clone(&slot.image),
+                    buffer: Arc::clone(&slot.beauty_readback),
+                    width: tile.width,
+                    height: tile.height,
+                });
+            }
+            slot.commands.submit(commands, what)
+        };
         let name = |tile: &Tile| {
             format!(
                 "tile {}x{}+{}+{} of {}x{}",
@@ -1186,8 +1206,17 @@ impl Renderer {
         traced.timings.tiles = tiles.len();
         let mut gpu_total = Some(Duration::ZERO);
         let mut invocations = self.device.counts_invocations().then_some(0u64);
-        let new_strip = |y: u32, height: u32| {
-            let mut strip = Frame::zeroed(region.width, height, aovs);
+        // Strips handed out; one nothing else holds is reused for a row as
+        // tall. Each copy_tile overwrites a row's every traced channel, and
+        // channels no plane writes stay zero in every strip alike.
+        let mut strips: Vec<Arc<Frame>> = Vec::new();
+        let new_strip = |strips: &mut Vec<Arc<Frame>>, y: u32, height: u32| {
+            let free = strips
+                .iter()
+                .position(|strip| strip.height == height && Arc::strong_count(strip) == 1);
+            let mut strip = free
+                .and_then(|index| Arc::try_unwrap(strips.swap_remove(index)).ok())
+                .unwrap_or_else(|| Frame::zeroed(region.width, height, aovs));
             strip.origin = (region.x, y);
             strip.display = (scene.width(), scene.height());
             strip
@@ -1223,8 +1252,7 @@ impl Renderer {
                 "the kernel's first dispatch (one workgroup, before {})",
                 name(first)
             );
-            submit(&mut resources.slots[0], &descriptors[0], probe, &what)
-                .map_err(RenderError::from)?;
+            submit(&mut resources.slots[0], probe, &what).map_err(RenderError::from)?;
             resources.slots[0]
                 .commands
                 .wait(timeout.max(FIRST_DISPATCH_TIMEOUT))
@@ -1234,14 +1262,8 @@ impl Renderer {
         // (0, tiles): the tiles begin now, the kernel ready, so a progress
         // estimate can time them apart from its compilation.
         on_tile(0, tiles.len());
-        submit(
-            &mut resources.slots[0],
-            &descriptors[0],
-            *first,
-            &name(first),
-        )
-        .map_err(RenderError::from)?;
-        let mut strip = new_strip(first.y, first.height);
+        submit(&mut resources.slots[0], *first, &name(first)).map_err(RenderError::from)?;
+        let mut strip = new_strip(&mut strips, first.y, first.height);
         let mut march = new_march(first.y, first.height);
         for (index, tile) in tiles.iter().enumerate() {
             if let Some(next) = tiles.get(index + 1) {
@@ -1257,13 +1279,8 @@ impl Renderer {
                     .into());
                 }
                 let slot = (index + 1) % 2;
-                submit(
-                    &mut resources.slots[slot],
-                    &descriptors[slot],
-                    *next,
-                    &name(next),
-                )
-                .map_err(RenderError::from)?;
+                submit(&mut resources.slots[slot], *next, &name(next))
+                    .map_err(RenderError::from)?;
             }
             let slot = &mut resources.slots[index % 2];
             let finished = slot.commands.wait(timeout).map_err(RenderError::from)?;
@@ -1289,10 +1306,10 @@ impl Renderer {
                     .get(index + 1)
                     .map_or((region.y + region.height, 0), |next| (next.y, next.height));
                 let band = std::mem::replace(&mut march, new_march(next_y, next_height));
-                on_strip(
-                    std::mem::replace(&mut strip, new_strip(next_y, next_height)),
-                    band,
-                )?;
+                let next_strip = new_strip(&mut strips, next_y, next_height);
+                let done = Arc::new(std::mem::replace(&mut strip, next_strip));
+                strips.push(Arc::clone(&done));
+                on_strip(done, band)?;
             }
         }
         traced.timings.gpu = gpu_total;
@@ -1362,7 +1379,7 @@ fn copy_tile(
             }
         }
     }
-    let bytes = readback_contents(&mut slot.aov_readback);
+    let bytes = readback_contents(slot.aov_output());
     let plane_bytes = tile_pixels * PLANE_TEXEL_BYTES as usize;
     let first_plane = &bytes[..plane_bytes];
     let float_at = |pixel: usize, index: usize| {
@@ -1400,7 +1417,7 @@ fn copy_tile(
 /// readback buffer, into its place in `band`: each sample's header and the
 /// evaluations its march made (trace.wgsl's `march_log_record`).
 fn copy_march(band: &mut MarchBand, slot: &mut TileSlot, tile: Tile, max_steps: u32) {
-    let bytes = readback_contents(&mut slot.aov_readback);
+    let bytes = readback_contents(slot.aov_output());
     let tile_pixels = tile.width as usize * tile.height as usize;
     let texel = PLANE_TEXEL_BYTES as usize;
     let log = &bytes[tile_pixels * texel * PLANE_COUNT..];

@@ -513,7 +513,7 @@ const INSTANCE_EXTENSIONS: [(&CStr, &str); 3] = [
 
 /// The device extensions a compute experimenter asks about: those vkmarch
 /// uses or is to use, and why.
-const DEVICE_EXTENSIONS: [(&CStr, &str); 5] = [
+const DEVICE_EXTENSIONS: [(&CStr, &str); 6] = [
     (
         ash::khr::pipeline_executable_properties::NAME,
         "the driver's statistics and internal representations of the kernel",
@@ -533,6 +533,10 @@ const DEVICE_EXTENSIONS: [(&CStr, &str); 5] = [
     (
         ash::ext::calibrated_timestamps::NAME,
         "GPU timestamps correlated with the host clock",
+    ),
+    (
+        ash::ext::external_memory_host::NAME,
+        "the kernel writes into host memory vkmarch maps itself (on a device that computes in host memory)",
     ),
 ];
 
@@ -945,6 +949,35 @@ impl DeviceSelector {
     }
 }
 
+/// The properties of memory the device computes in and the host reads at
+/// full speed.
+pub(super) const SHARED_MEMORY: vk::MemoryPropertyFlags = vk::MemoryPropertyFlags::from_raw(
+    vk::MemoryPropertyFlags::DEVICE_LOCAL.as_raw()
+        | vk::MemoryPropertyFlags::HOST_VISIBLE.as_raw()
+        | vk::MemoryPropertyFlags::HOST_COHERENT.as_raw()
+        | vk::MemoryPropertyFlags::HOST_CACHED.as_raw(),
+);
+
+/// Whether `info`'s device has a [`SHARED_MEMORY`] type.
+fn shares_memory(instance: &Instance, info: &DeviceInfo) -> bool {
+    // SAFETY: the physical device belongs to this instance.
+    let memory = unsafe {
+        instance
+            .raw
+            .get_physical_device_memory_properties(info.handle)
+    };
+    memory.memory_types[..memory.memory_type_count as usize]
+        .iter()
+        .any(|t| t.property_flags.contains(SHARED_MEMORY))
+}
+
+/// VK_EXT_external_memory_host's entry point and the alignment an imported
+/// pointer and size need.
+pub(super) struct HostImport {
+    pub(super) loader: ash::ext::external_memory_host::Device,
+    pub(super) alignment: u64,
+}
+
 /// The logical device and its compute queue.
 pub struct Device {
     pub(super) raw: ash::Device,
@@ -964,6 +997,9 @@ pub struct Device {
     pub(super) pipeline_statistics: bool,
     /// VK_KHR_pipeline_executable_properties, where the device has it.
     pub(super) executables: Option<ash::khr::pipeline_executable_properties::Device>,
+    /// VK_EXT_external_memory_host, where the device has it and computes in
+    /// host memory (see [`Device::shares_memory`]).
+    pub(super) host_import: Option<HostImport>,
     instance: Arc<Instance>,
 }
 
@@ -1019,11 +1055,31 @@ impl Device {
         let executables = executable_features.pipeline_executable_info == vk::TRUE;
         let enabled_features = vk::PhysicalDeviceFeatures::default()
             .pipeline_statistics_query(features.pipeline_statistics_query == vk::TRUE);
-        let enabled_extensions = if executables {
-            vec![ash::khr::pipeline_executable_properties::NAME.as_ptr()]
-        } else {
-            Vec::new()
-        };
+        let mut enabled_extensions = Vec::new();
+        if executables {
+            enabled_extensions.push(ash::khr::pipeline_executable_properties::NAME.as_ptr());
+        }
+        // Host memory is imported only where the device computes in it: a
+        // discrete GPU could import it too, but would read it over the bus.
+        let host_import_alignment = (shares_memory(&instance, &info)
+            && extensions.iter().any(|e| {
+                e.extension_name_as_c_str()
+                    .is_ok_and(|n| n == ash::ext::external_memory_host::NAME)
+            }))
+        .then(|| {
+            let mut host = vk::PhysicalDeviceExternalMemoryHostPropertiesEXT::default();
+            let mut properties = vk::PhysicalDeviceProperties2::default().push_next(&mut host);
+            // SAFETY: Vulkan 1.1 (required above) has this query; the device has the extension.
+            unsafe {
+                instance
+                    .raw
+                    .get_physical_device_properties2(info.handle, &mut properties)
+            };
+            host.min_imported_host_pointer_alignment
+        });
+        if host_import_alignment.is_some() {
+            enabled_extensions.push(ash::ext::external_memory_host::NAME.as_ptr());
+        }
         let mut create_info = vk::DeviceCreateInfo::default()
             .queue_create_infos(&queue_infos)
             .enabled_features(&enabled_features)
@@ -1049,9 +1105,14 @@ impl Device {
             .map(|_| ash::ext::debug_utils::Device::new(&instance.raw, &raw));
         let executables = executables
             .then(|| ash::khr::pipeline_executable_properties::Device::new(&instance.raw, &raw));
+        let host_import = host_import_alignment.map(|alignment| HostImport {
+            loader: ash::ext::external_memory_host::Device::new(&instance.raw, &raw),
+            alignment,
+        });
         let device = Self {
             pipeline_statistics: enabled_features.pipeline_statistics_query == vk::TRUE,
             executables,
+            host_import,
             raw,
             queue: std::sync::Mutex::new(queue),
             queue_family,
@@ -1156,6 +1217,22 @@ impl Device {
 
     /// Finds a memory type allowed by `type_bits` with all of `required`,
     /// preferring one that also has `preferred`.
+    /// Whether the device computes in memory the host reads at full speed:
+    /// a memory type both device-local and host-visible, coherent and cached
+    /// (a CPU device, an integrated GPU). There the kernel's output is read
+    /// where it was written ([`super::MemoryLocation::Shared`]); a discrete
+    /// GPU copies it to host memory first.
+    pub fn shares_memory(&self) -> bool {
+        self.memory_type(u32::MAX, SHARED_MEMORY, SHARED_MEMORY)
+            .is_some()
+    }
+
+    /// Whether shared buffers are host memory the crate maps itself
+    /// (VK_EXT_external_memory_host), faulted in and on huge pages.
+    pub fn imports_host_memory(&self) -> bool {
+        self.host_import.is_some()
+    }
+
     pub(super) fn memory_type(
         &self,
         type_bits: u32,

@@ -7,6 +7,8 @@ use std::sync::Arc;
 
 use ash::vk;
 
+use super::context::SHARED_MEMORY;
+use super::host_memory::HostAllocation;
 use super::{Call, Device, VkError, VkResult};
 
 /// Where a buffer's memory lives.
@@ -18,6 +20,13 @@ pub enum MemoryLocation {
     Readback,
     /// Host-visible and coherent (device-local where possible), mapped for writing.
     Upload,
+    /// Device-local, host-visible, coherent and cached at once, mapped: the
+    /// GPU writes and the host reads the same memory, with no copy between.
+    /// Host memory the crate maps itself where the device imports it
+    /// (VK_EXT_external_memory_host: faulted in, on huge pages), else such a
+    /// memory type. Only devices for which [`Device::shares_memory`] holds
+    /// have it; elsewhere the allocation fails with [`VkError::NoMemoryType`].
+    Shared,
 }
 
 /// Allocates memory for one resource and counts it against the device's
@@ -43,6 +52,11 @@ fn allocate(
             vk::MemoryPropertyFlags::DEVICE_LOCAL,
             "host-visible and coherent",
         ),
+        MemoryLocation::Shared => (
+            SHARED_MEMORY,
+            SHARED_MEMORY,
+            "device-local, host-visible, coherent and cached",
+        ),
     };
     let type_index = device
         .memory_type(requirements.memory_type_bits, required, preferred)
@@ -59,7 +73,18 @@ fn allocate(
                 .flatten()
         })
         .ok_or(VkError::NoMemoryType { wanted })?;
-    let bytes = requirements.size;
+    let info = vk::MemoryAllocateInfo::default()
+        .allocation_size(requirements.size)
+        .memory_type_index(type_index);
+    allocate_counted(device, &info)
+}
+
+/// `vkAllocateMemory` of `info`, its bytes counted against the device's limit.
+fn allocate_counted(
+    device: &Device,
+    info: &vk::MemoryAllocateInfo<'_>,
+) -> VkResult<vk::DeviceMemory> {
+    let bytes = info.allocation_size;
     let out_of_memory = |result| VkError::OutOfMemory {
         bytes,
         in_use: device.memory_in_use(),
@@ -69,11 +94,9 @@ fn allocate(
     if !device.reserve_memory(bytes) {
         return Err(out_of_memory(vk::Result::ERROR_OUT_OF_DEVICE_MEMORY));
     }
-    let info = vk::MemoryAllocateInfo::default()
-        .allocation_size(bytes)
-        .memory_type_index(type_index);
-    // SAFETY: the device is alive and the type index is one of its memory types.
-    unsafe { device.raw.allocate_memory(&info, None) }.map_err(|result| {
+    // SAFETY: the device is alive, and `info` names one of its memory types
+    // and any import the caller keeps alive beyond the memory.
+    unsafe { device.raw.allocate_memory(info, None) }.map_err(|result| {
         device.release_memory(bytes);
         match result {
             vk::Result::ERROR_OUT_OF_DEVICE_MEMORY | vk::Result::ERROR_OUT_OF_HOST_MEMORY => {
@@ -87,6 +110,59 @@ fn allocate(
     })
 }
 
+/// Device memory made from `host`, for a resource with `requirements`; the
+/// caller keeps `host` alive until the memory is freed.
+fn import_host_memory(
+    device: &Device,
+    host: &HostAllocation,
+    requirements: vk::MemoryRequirements,
+) -> VkResult<vk::DeviceMemory> {
+    let import = device
+        .host_import
+        .as_ref()
+        .expect("only devices with the extension import host memory");
+    if host.pointer() as u64 % import.alignment != 0 || host.bytes() % import.alignment != 0 {
+        return Err(VkError::Unsupported(format!(
+            "host memory at {:p} ({} bytes) is not aligned to the {} bytes the device imports at",
+            host.pointer(),
+            host.bytes(),
+            import.alignment
+        )));
+    }
+    let handle_type = vk::ExternalMemoryHandleTypeFlags::HOST_ALLOCATION_EXT;
+    let mut properties = vk::MemoryHostPointerPropertiesEXT::default();
+    // SAFETY: the extension is enabled on this device, the pointer is a
+    // live host allocation aligned as the device asks, and `properties` is
+    // a valid output structure.
+    unsafe {
+        (import.loader.fp().get_memory_host_pointer_properties_ext)(
+            device.raw.handle(),
+            handle_type,
+            host.pointer().cast_const().cast(),
+            &mut properties,
+        )
+    }
+    .result()
+    .call("vkGetMemoryHostPointerPropertiesEXT")?;
+    let type_index = device
+        .memory_type(
+            requirements.memory_type_bits & properties.memory_type_bits,
+            SHARED_MEMORY,
+            SHARED_MEMORY,
+        )
+        .ok_or(VkError::NoMemoryType {
+            wanted: "device-local, host-visible, coherent and cached, importable from host memory",
+        })?;
+    let mut imported = vk::ImportMemoryHostPointerInfoEXT::default()
+        .handle_type(handle_type)
+        .host_pointer(host.pointer().cast());
+    let info = vk::MemoryAllocateInfo::default()
+        .allocation_size(host.bytes())
+        .memory_type_index(type_index)
+        .push_next(&mut imported);
+    allocate_counted(device, &info)
+}
+
 /// A buffer and the memory bound to it, mapped for its lifetime unless it
 /// lives in [`MemoryLocation::Device`]. `Drop` unmaps, destroys the buffer and
 /// frees the memory, and gives the bytes back to the device's count.
@@ -97,6 +173,9 @@ pub struct Buffer {
     memory_bytes: u64,
     size: u64,
     mapped: Option<NonNull<u8>>,
+    /// The host memory `memory` was imported from: a field drops after
+    /// `Drop::drop` has freed the device memory, as the import requires.
+    host: Option<HostAllocation>,
 }
 
 // SAFETY: the mapped pointer is only dereferenced through `&mut self`, and
@@ -123,10 +202,16 @@ impl Buffer {
                 "a buffer of 0 bytes cannot be created".into(),
             ));
         }
-        let info = vk::BufferCreateInfo::default()
+        let import = location == MemoryLocation::Shared && device.host_import.is_some();
+        let mut external = vk::ExternalMemoryBufferCreateInfo::default()
+            .handle_types(vk::ExternalMemoryHandleTypeFlags::HOST_ALLOCATION_EXT);
+        let mut info = vk::BufferCreateInfo::default()
             .size(size)
             .usage(usage)
             .sharing_mode(vk::SharingMode::EXCLUSIVE);
+        if import {
+            info = info.push_next(&mut external);
+        }
         // SAFETY: the device is alive and `info` is fully initialised.
         let raw = unsafe { device.raw.create_buffer(&info, None) }.call("vkCreateBuffer")?;
         // From here on `Drop` frees whatever has been created.
@@ -137,11 +222,19 @@ impl Buffer {
             memory_bytes: 0,
             size,
             mapped: None,
+            host: None,
         };
         // SAFETY: raw is a live buffer of this device.
         let requirements = unsafe { device.raw.get_buffer_memory_requirements(raw) };
-        buffer.memory = allocate(device, requirements, location)?;
-        buffer.memory_bytes = requirements.size;
+        if import {
+            let host = HostAllocation::new(requirements.size)?;
+            buffer.memory = import_host_memory(device, &host, requirements)?;
+            buffer.memory_bytes = host.bytes();
+            buffer.host = Some(host);
+        } else {
+            buffer.memory = allocate(device, requirements, location)?;
+            buffer.memory_bytes = requirements.size;
+        }
         // SAFETY: the memory was allocated for this buffer's requirements and is unbound.
         unsafe { device.raw.bind_buffer_memory(raw, buffer.memory, 0) }
             .call("vkBindBufferMemory")?;

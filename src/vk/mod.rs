@@ -10,6 +10,7 @@
 
 mod command;
 mod context;
+mod host_memory;
 mod memory;
 mod pipeline;
 mod sync;

@@ -490,6 +490,7 @@ impl Cli {
             }
         };
         options.only.clone_from(&args.case);
+        options.render_exe = std::env::current_exe().ok();
         options.specialize = choice::<Specialize>(Field::Specialize, args.specialize.as_deref())?;
         for (flag, path) in [
             ("--json", &args.json),

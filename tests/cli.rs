@@ -1197,3 +1197,50 @@ fn check_lists_the_objects_with_their_ids() {
     );
     assert!(stdout.contains("0 block, 1 ball"), "{stdout}");
 }
+
+/// The bench times a one-shot still as a user gets it, a `vkmarch render`
+/// process of its own, apart from the warm frame of its session, and sets
+/// each alternated floor beside the same floor measured alone.
+#[test]
+fn bench_reports_one_shot_stills_and_floor_agreement() {
+    if !common::vulkan_available() {
+        return;
+    }
+    let dir = common::scratch_dir("cli-bench");
+    let json = dir.join("bench.json");
+    let output = vkmarch(&[
+        "--validate",
+        "bench",
+        "--quick",
+        "--case",
+        "null",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    common::assert_no_validation_messages(&["bench"], &output);
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let case = &report["cases"][0];
+    assert_eq!(case["case"], "null");
+    let one_shot = case["one_shot_ms"].as_f64().unwrap();
+    let one_shot_gpu = case["one_shot_gpu_ms"].as_f64().unwrap();
+    assert!(one_shot_gpu > 0.0 && one_shot > one_shot_gpu, "{case}");
+    assert!(
+        (case["one_shot_over_gpu"].as_f64().unwrap() - one_shot / one_shot_gpu).abs() < 1e-9,
+        "{case}"
+    );
+    let floor = &case["floor"];
+    let (alternated, alone) = (
+        floor["floor_ms"].as_f64().unwrap(),
+        floor["standalone_floor_ms"].as_f64().unwrap(),
+    );
+    assert!(alternated > 0.0 && alone > 0.0, "{floor}");
+    assert!(
+        (floor["floor_agreement"].as_f64().unwrap() - alternated / alone).abs() < 1e-9,
+        "{floor}"
+    );
+}

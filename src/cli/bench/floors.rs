@@ -118,13 +118,19 @@ impl Floors {
         let pixels = u64::from(width) * u64::from(height);
         let image = Arc::new(StorageImage::new(device, width, height)?);
         // One buffer a plane: four planes of a 1080p frame pass the 128 MiB
-        // a storage binding may span on lavapipe.
+        // a storage binding may span on lavapipe. They live where the
+        // renderer's planes do, so floor and case pay the same for memory.
+        let planes_location = if device.shares_memory() {
+            MemoryLocation::Shared
+        } else {
+            MemoryLocation::Device
+        };
         let plane = || {
             Buffer::new(
                 device,
                 pixels * 16,
                 BufferUsageFlags::STORAGE_BUFFER,
-                MemoryLocation::Device,
+                planes_location,
             )
             .map(|b| Binding::StorageBuffer(Arc::new(b)))
         };

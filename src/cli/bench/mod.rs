@@ -148,6 +148,10 @@ pub struct BenchOptions {
     pub only: Vec<String>,
     /// Overrides every case's `render.specialize`.
     pub specialize: Option<Specialize>,
+    /// The `vkmarch` binary that renders each case's one-shot still in a
+    /// process of its own; `None` skips them (the bench's unit tests run
+    /// inside the test harness, which is no such binary).
+    pub render_exe: Option<std::path::PathBuf>,
 }
 
 impl BenchOptions {
@@ -160,6 +164,7 @@ impl BenchOptions {
             gl_peer: true,
             only: Vec::new(),
             specialize: None,
+            render_exe: None,
         }
     }
 
@@ -174,6 +179,7 @@ impl BenchOptions {
             gl_peer: false,
             only: Vec::new(),
             specialize: None,
+            render_exe: None,
         }
     }
 }
@@ -189,11 +195,18 @@ pub struct FloorBench {
 }
 
 /// A case's beauty-only GPU time against a floor kernel's, measured
-/// alternately (floor, case, floor, case, ...) so drift cancels.
+/// alternately (floor, case, floor, case, ...) so drift cancels. Each timed
+/// dispatch or render follows an untimed one of the same work, so floor and
+/// case are both measured warm, as the standalone floors are.
 #[derive(Debug, Clone, Serialize)]
 pub struct FloorRatio {
     pub kernel: &'static str,
     pub floor_ms: Option<f64>,
+    /// The same floor in the standalone table of the same run.
+    pub standalone_floor_ms: Option<f64>,
+    /// The alternated floor over the standalone one: near 1 when the
+    /// alternation measures the floor as it runs alone.
+    pub floor_agreement: Option<f64>,
     pub case_ms: Option<f64>,
     /// Case over floor.
     pub ratio: Option<f64>,
@@ -257,10 +270,18 @@ pub struct CaseBench {
     /// The same with only the beauty and the step count, as the GL peer
     /// writes only a colour; measured where the case has a GL peer.
     pub gpu_beauty_ms: Option<f64>,
-    /// Median wall time of `vkmarch render`'s path: every AOV in one EXR and
-    /// the beauty PNG, written to a temporary folder.
+    /// Median wall time of `vkmarch render`'s path in a warm session (a
+    /// frame of a sequence): every AOV in one EXR and the beauty PNG,
+    /// written to a temporary folder.
     pub end_to_end_ms: f64,
     pub end_to_end_over_gpu: Option<f64>,
+    /// Median `total_ms` of one `vkmarch render` process per run (a
+    /// still, as a user runs it: startup, compile, trace and files), with
+    /// the default AOVs, uncompressed, and the beauty PNG; null for the
+    /// streamed case.
+    pub one_shot_ms: Option<f64>,
+    pub one_shot_gpu_ms: Option<f64>,
+    pub one_shot_over_gpu: Option<f64>,
     /// The process's peak resident memory during the case.
     pub peak_resident_mb: Option<f64>,
     pub cpu_ms: Option<f64>,
@@ -337,6 +358,16 @@ pub fn run(session: &mut Session, options: &BenchOptions) -> Result<BenchReport,
         results.push(result?);
     }
     let _ = std::fs::remove_dir_all(&folder);
+    for case in &mut results {
+        let Some(floor) = &mut case.floor else {
+            continue;
+        };
+        floor.standalone_floor_ms = floors
+            .iter()
+            .find(|f| f.kernel == floor.kernel && (f.width, f.height) == (case.width, case.height))
+            .and_then(|f| f.gpu_ms);
+        floor.floor_agreement = ratio(floor.floor_ms, floor.standalone_floor_ms);
+    }
     let grid = if options.only.is_empty() || options.only.iter().any(|n| n == GRID) {
         Some(grid::run(
             session,
@@ -382,6 +413,8 @@ fn bench_floors(session: &Session, options: &BenchOptions) -> Result<Vec<FloorBe
     let mut times: Vec<Vec<f64>> = vec![Vec::new(); FloorKernel::ALL.len()];
     for run in 0..options.warmup + options.runs.max(1) {
         for (k, kernel) in FloorKernel::ALL.iter().enumerate() {
+            // As in the alternation: each timed dispatch follows one of the same kernel.
+            floors.time(*kernel)?;
             let time = floors.time(*kernel)?;
             if run >= options.warmup {
                 times[k].extend(time.map(ms));
@@ -418,9 +451,13 @@ fn against_floor(
     let defaults = AovSet::defaults();
     let mut times: [Vec<f64>; 4] = Default::default();
     for run in 0..options.warmup + options.runs.max(1) {
+        floors.time(kernel)?;
         let floor = floors.time(kernel)?;
+        session.renderer.render(scene, &beauty)?;
         let case = session.renderer.render(scene, &beauty)?.timings.gpu;
+        floors.time(FloorKernel::Planes)?;
         let planes = floors.time(FloorKernel::Planes)?;
+        session.renderer.render(scene, &defaults)?;
         let with_aovs = session.renderer.render(scene, &defaults)?.timings.gpu;
         if run >= options.warmup {
             for (list, time) in times.iter_mut().zip([floor, case, planes, with_aovs]) {
@@ -433,6 +470,8 @@ fn against_floor(
     Ok(FloorRatio {
         kernel: kernel.name(),
         floor_ms,
+        standalone_floor_ms: None,
+        floor_agreement: None,
         case_ms,
         ratio: ratio(case_ms, floor_ms),
         case_ns_per_pixel: case_ms.map(|t| t * 1e6 / (f64::from(width) * f64::from(height))),
@@ -518,6 +557,10 @@ fn bench_case(
         streamed_stats = Some(stats);
     }
     let streamed_stats = streamed_stats.expect("at least one run");
+    let one_shot = match (&options.render_exe, case.streamed) {
+        (Some(exe), false) => Some(one_shot_stills(exe, options, case, folder)?),
+        _ => None,
+    };
 
     let (gpu_ms, mean_steps, sdf_evaluations, frame) = if case.streamed {
         (
@@ -610,6 +653,9 @@ fn bench_case(
         gpu_beauty_ms,
         end_to_end_ms,
         end_to_end_over_gpu: gpu_ms.map(|g| end_to_end_ms / g),
+        one_shot_ms: one_shot.map(|(total, _)| total),
+        one_shot_gpu_ms: one_shot.and_then(|(_, gpu)| gpu),
+        one_shot_over_gpu: one_shot.and_then(|(total, gpu)| Some(total / gpu?)),
         peak_resident_mb,
         cpu_ms,
         gpu_speedup_over_cpu: ratio(cpu_ms, gpu_ms),
@@ -623,6 +669,69 @@ fn bench_case(
         floor,
         tracers,
     })
+}
+
+/// Median `total_ms` and `gpu_ms` of `runs` `vkmarch render` processes of
+/// `case`, each a still as a user renders one: a fresh process that starts
+/// the device, compiles the kernel, traces and writes the default AOVs
+/// uncompressed with the beauty PNG, as its `--stats` report them.
+fn one_shot_stills(
+    exe: &Path,
+    options: &BenchOptions,
+    case: &BenchCase,
+    folder: &Path,
+) -> Result<(f64, Option<f64>), Error> {
+    let scene = folder.join(format!("{}.toml", case.name));
+    let io = |path: &Path| {
+        let path = path.to_owned();
+        move |source| Error::from(vkmarch::output::OutputError::io(&path, source))
+    };
+    std::fs::write(&scene, case.text).map_err(io(&scene))?;
+    let stats = folder.join("one-shot.json");
+    let (mut totals, mut gpus) = (Vec::new(), Vec::new());
+    for _ in 0..options.runs.max(1) {
+        let mut command = std::process::Command::new(exe);
+        command
+            .arg("render")
+            .arg(&scene)
+            .args(["--width", &case.width.to_string()])
+            .args(["--height", &case.height.to_string()])
+            .args(["--exr-compression", "none", "--quiet"])
+            .arg("--output")
+            .arg(folder.join("one-shot.exr"))
+            .arg("--png")
+            .arg(folder.join("one-shot.png"))
+            .arg("--stats")
+            .arg(&stats);
+        if let Some(spp) = case.spp {
+            command.args(["--spp", &spp.to_string()]);
+        }
+        if let Some(specialize) = options.specialize {
+            let name = match specialize {
+                Specialize::Auto => "auto",
+                Specialize::Always => "always",
+                Specialize::Never => "never",
+            };
+            command.args(["--specialize", name]);
+        }
+        let output = command.output().map_err(io(exe))?;
+        if !output.status.success() {
+            return Err(Error::Settings(format!(
+                "the one-shot still of {} failed ({}): {}",
+                case.name,
+                output.status,
+                String::from_utf8_lossy(&output.stderr).trim()
+            )));
+        }
+        let text = std::fs::read(&stats).map_err(io(&stats))?;
+        let report: serde_json::Value = serde_json::from_slice(&text)
+            .map_err(|err| Error::Settings(format!("{}: {err}", stats.display())))?;
+        totals.extend(report["total_ms"].as_f64());
+        gpus.extend(report["gpu_ms"].as_f64());
+    }
+    let total = median(totals)
+        .ok_or_else(|| Error::Settings(format!("{}: no total_ms in the stats", stats.display())))?;
+    Ok((total, median(gpus)))
 }
 
 /// The exact loop, the enhanced tracer with its defaults, and the exact loop
@@ -740,8 +849,8 @@ impl BenchReport {
     pub fn markdown(&self) -> String {
         let mut out = format!(
             "{device} ({driver}); medians of {runs} runs after a warm-up; CPU reference on {threads} threads\n\n\
-             | case | size | mean steps | GPU ms | first dispatch ms | Mpix/s | G SDF evals/s | end to end ms | end to end / GPU | peak MB | CPU ms | GPU vs CPU | beauty-only GPU ms | GL peer ms | GPU vs GL |\n\
-             | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+             | case | size | mean steps | GPU ms | first dispatch ms | Mpix/s | G SDF evals/s | warm frame ms | warm frame / GPU | one-shot still ms | one-shot / its GPU | peak MB | CPU ms | GPU vs CPU | beauty-only GPU ms | GL peer ms | GPU vs GL |\n\
+             | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
             device = self.device,
             driver = self.driver,
             runs = self.runs,
@@ -749,7 +858,7 @@ impl BenchReport {
         );
         for c in &self.cases {
             out.push_str(&format!(
-                "| {} | {}x{} | {:.2} | {} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {}x{} | {:.2} | {} | {} | {} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 c.case,
                 c.width,
                 c.height,
@@ -760,6 +869,8 @@ impl BenchReport {
                 cell(c.gpu_sdf_evaluations_per_s.map(|r| r / 1e9), 3),
                 c.end_to_end_ms,
                 times(c.end_to_end_over_gpu),
+                cell(c.one_shot_ms, 0),
+                times(c.one_shot_over_gpu),
                 cell(c.peak_resident_mb, 0),
                 cell(c.cpu_ms, 0),
                 times(c.gpu_speedup_over_cpu),
@@ -799,16 +910,18 @@ impl BenchReport {
         if !against.is_empty() {
             out.push_str(
                 "\nBeauty only, timed alternately with the floor that does the same work, and against the GL peers (the tutorial's GLSL verbatim, and with its shading after the loop):\n\n\
-                 | case | floor | floor ms | vkmarch ms | vkmarch / floor | ns per pixel | GL verbatim ms | GL after-loop ms | vs GL after-loop | default AOVs add ms | 4-plane floor ms | added / 4 planes |\n\
-                 | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+                 | case | floor | floor ms | standalone floor ms | alternated / standalone | vkmarch ms | vkmarch / floor | ns per pixel | GL verbatim ms | GL after-loop ms | vs GL after-loop | default AOVs add ms | 4-plane floor ms | added / 4 planes |\n\
+                 | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
             );
             for (c, f) in against {
                 let after = c.gl_peer_after_loop.as_ref().and_then(|g| g.ms);
                 out.push_str(&format!(
-                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                     c.case,
                     f.kernel,
                     cell(f.floor_ms, 2),
+                    cell(f.standalone_floor_ms, 2),
+                    times(f.floor_agreement),
                     cell(f.case_ms, 1),
                     times(f.ratio),
                     cell(f.case_ns_per_pixel, 1),

@@ -256,7 +256,8 @@ pub struct RenderArgs {
     #[serde(default)]
     pub skip_existing: bool,
     /// Largest tile, WxH or N for NxN pixels, each tile one GPU dispatch;
-    /// auto: 256 on a CPU driver (lavapipe), 512 on a GPU.
+    /// auto: on a CPU driver (lavapipe) a band as wide as the image (up to
+    /// 8192) of about 65,536 pixels (1920x32 at 1080p), 512 on a GPU.
     #[arg(long, default_value = spec::DEFAULT_TILE, value_name = "WxH")]
     #[serde(
         default = "spec::default_tile",

@@ -157,10 +157,13 @@ fn aov_groups(aovs: &AovSet) -> u32 {
     aovs.iter().fold(0, |groups, aov| groups | aov.spec().group)
 }
 
-/// The default tile on a CPU driver: the seed presets' costliest, 50
-/// smooth-blended primitives, trace at 0.4 Mpix/s on two cores with
-/// lavapipe, so a 256x256 dispatch takes about 0.16 s.
-pub(crate) const CPU_TILE: TileSize = TileSize::square(256);
+/// The default tile's pixels on a CPU driver: the seed presets' costliest,
+/// 50 smooth-blended primitives, trace at 0.4 Mpix/s on two cores with
+/// lavapipe, so a 65,536-pixel dispatch takes about 0.16 s.
+pub(crate) const CPU_TILE_PIXELS: u32 = 256 * 256;
+/// The widest default tile on a CPU driver: a row of an image up to this
+/// wide is one tile.
+pub(crate) const CPU_TILE_WIDTH: u32 = 8192;
 /// The default tile on a GPU: big enough to fill one.
 pub(crate) const GPU_TILE: TileSize = TileSize::square(512);
 
@@ -213,8 +216,9 @@ pub const BAND_BYTES: u64 = 96 * 1024 * 1024;
 #[derive(Debug, Clone, PartialEq)]
 pub struct RenderOptions {
     /// The largest tile; each tile is one dispatch. `None` picks one by
-    /// the device: `CPU_TILE` on a CPU driver such as lavapipe, where one
-    /// invocation is far slower, `GPU_TILE` on a GPU.
+    /// the device: on a CPU driver such as lavapipe, where one invocation
+    /// is far slower, a band as wide as the image (up to `CPU_TILE_WIDTH`)
+    /// of about `CPU_TILE_PIXELS`; `GPU_TILE` on a GPU.
     pub tile: Option<TileSize>,
     /// How long one tile may take on the GPU before the render fails (a
     /// kernel's first dispatch, one workgroup where the driver may compile
@@ -969,7 +973,7 @@ impl Renderer {
         march_bytes: u64,
         max_area: Option<u64>,
     ) -> Vec<Tile> {
-        let mut size = self.tile_size();
+        let mut size = self.tile_size(region.width);
         let channels: usize = aovs.iter().map(|aov| aov.channels().len()).sum();
         let row_bytes = u64::from(region.width) * (channels as u64 * 4 + march_bytes);
         let rows = BAND_BYTES / row_bytes.max(1);
@@ -1010,11 +1014,24 @@ impl Renderer {
         tiles
     }
 
-    /// The tile size, within the device's image limit.
-    fn tile_size(&self) -> TileSize {
+    /// The tile size for a region `width` wide, within the device's image
+    /// limit. A CPU device's default tile is a band across the region: the
+    /// host then copies out and encodes strips a few rows tall, which it
+    /// reuses down the image, where square tiles made every strip fresh
+    /// memory (1080p, default AOVs, uncompressed: the copy-out 0.34x the
+    /// trace in 256x256 tiles, 0.09x in 1920x32 bands; peak memory 278
+    /// against 136 MB; BENCHMARKS.md "The frame as the user gets it").
+    fn tile_size(&self, width: u32) -> TileSize {
         let info = self.device.info();
+        let step_y = shaders::TRACE_WORKGROUP_SIZE[1];
         let tile = self.options.tile.unwrap_or(match info.kind {
-            DeviceKind::Cpu => CPU_TILE,
+            DeviceKind::Cpu => {
+                let width = width.clamp(1, CPU_TILE_WIDTH);
+                TileSize {
+                    width,
+                    height: (CPU_TILE_PIXELS / width / step_y * step_y).max(step_y),
+                }
+            }
             _ => GPU_TILE,
         });
         let limit = info.max_image_dimension_2d;

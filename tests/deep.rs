@@ -426,8 +426,9 @@ fn the_march_log_streams_within_the_memory_budget() {
     let stats = dir.join("stats.json");
     let (_, deep) = displaced(&dir, &["--stats", stats.to_str().unwrap()]);
     let whole: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
-    // 8 MiB holds two tiles of 64x8 with this 288-byte-a-pixel log: more
-    // tiles, and the same file byte for byte.
+    // 4 MiB is too little for the whole 64x48 log in one tile (lavapipe
+    // reads the planes and the log in place, with no readback copy, so 8
+    // MiB now holds it): more tiles, and the same file byte for byte.
     let small = dir.join("small");
     std::fs::create_dir_all(&small).unwrap();
     let stats_small = small.join("stats.json");
@@ -435,7 +436,7 @@ fn the_march_log_streams_within_the_memory_budget() {
         &small,
         &[
             "--max-device-memory",
-            "8",
+            "4",
             "--stats",
             stats_small.to_str().unwrap(),
         ],

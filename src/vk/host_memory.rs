@@ -14,10 +14,15 @@ use super::{VkError, VkResult};
 
 /// The size of a transparent huge page on x86-64 and most aarch64 kernels.
 const HUGE_PAGE: usize = 2 << 20;
+/// The smallest page on every platform vkmarch runs on.
+const PAGE: usize = 4096;
 
-/// An anonymous private mapping, aligned to [`HUGE_PAGE`] and a whole
-/// number of them long, unmapped on drop. Whoever imports it must release
-/// the device memory made from it first (the spec's rule for host pointers).
+/// An anonymous private mapping, unmapped on drop: whole pages of the
+/// import's alignment, and from one huge page up aligned to [`HUGE_PAGE`], so
+/// that every whole 2 MiB of it can be a huge page (a smaller one is not
+/// rounded up to one: a budget of a few MiB must hold many small buffers).
+/// Whoever imports it must release the device memory made from it first
+/// (the spec's rule for host pointers).
 pub(super) struct HostAllocation {
     pointer: NonNull<u8>,
     bytes: usize,
@@ -30,24 +35,30 @@ unsafe impl Send for HostAllocation {}
 unsafe impl Sync for HostAllocation {}
 
 impl HostAllocation {
-    /// At least `bytes`, rounded up to whole huge pages (a multiple of any
-    /// power-of-two import alignment up to 2 MiB), advised for huge pages
-    /// and faulted in. Fails with [`VkError::OutOfMemory`]'s host form when
-    /// the kernel refuses the mapping.
-    pub(super) fn new(bytes: u64) -> VkResult<Self> {
+    /// At least `bytes`, rounded up to a multiple of `alignment` (a power
+    /// of two) and of the page size, advised for huge pages and faulted in.
+    /// Fails with [`VkError::OutOfMemory`]'s host form when the kernel
+    /// refuses the mapping.
+    pub(super) fn new(bytes: u64, alignment: u64) -> VkResult<Self> {
         let out_of_memory = || VkError::OutOfMemory {
             bytes,
             in_use: 0,
             limit: None,
             result: vk::Result::ERROR_OUT_OF_HOST_MEMORY,
         };
+        let unit = usize::try_from(alignment.max(PAGE as u64)).map_err(|_| out_of_memory())?;
         let wanted = usize::try_from(bytes)
             .ok()
-            .and_then(|b| b.checked_next_multiple_of(HUGE_PAGE))
+            .and_then(|b| b.checked_next_multiple_of(unit))
             .filter(|&b| b > 0)
             .ok_or_else(out_of_memory)?;
-        // Over-map by one huge page and trim, so the start is 2 MiB aligned.
-        let mapped = wanted + HUGE_PAGE;
+        let start_alignment = if wanted >= HUGE_PAGE {
+            HUGE_PAGE.max(unit)
+        } else {
+            unit
+        };
+        // Over-map and trim, so the start is aligned as chosen.
+        let mapped = wanted + start_alignment;
         // SAFETY: an anonymous private mapping at an address the kernel
         // picks touches no existing memory.
         let start = unsafe {
@@ -63,11 +74,11 @@ impl HostAllocation {
         if start == libc::MAP_FAILED {
             return Err(out_of_memory());
         }
-        let head = (start as usize).next_multiple_of(HUGE_PAGE) - start as usize;
+        let head = (start as usize).next_multiple_of(start_alignment) - start as usize;
         let tail = mapped - head - wanted;
         // SAFETY: both ranges lie inside the mapping just made, page aligned
-        // (mmap's start is, and HUGE_PAGE is a multiple of the page size);
-        // a zero-length range is skipped.
+        // (mmap's start is, and both alignments are multiples of the page
+        // size); a zero-length range is skipped.
         unsafe {
             if head > 0 {
                 libc::munmap(start, head);
@@ -98,7 +109,7 @@ impl HostAllocation {
             libc::madvise(start.cast(), self.bytes, libc::MADV_POPULATE_WRITE) == 0
         };
         if !populated {
-            for page in (0..self.bytes).step_by(4096) {
+            for page in (0..self.bytes).step_by(PAGE) {
                 // SAFETY: `page` is inside the mapping, which nothing else uses yet.
                 unsafe { start.add(page).write_volatile(0) };
             }
@@ -110,7 +121,7 @@ impl HostAllocation {
         self.pointer.as_ptr()
     }
 
-    /// The mapping's length: a whole number of huge pages.
+    /// The mapping's length.
     pub(super) fn bytes(&self) -> u64 {
         self.bytes as u64
     }
@@ -166,10 +177,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn allocations_are_huge_page_aligned_whole_and_writable() {
-        let allocation = HostAllocation::new(3 * 1024 * 1024 + 5).unwrap();
+    fn allocations_are_aligned_whole_and_writable() {
+        let small = HostAllocation::new(10_000, 4096).unwrap();
+        assert_eq!(small.pointer() as usize % PAGE, 0);
+        assert_eq!(small.bytes(), 3 * 4096);
+        let allocation = HostAllocation::new(3 * 1024 * 1024 + 5, 4096).unwrap();
         assert_eq!(allocation.pointer() as usize % HUGE_PAGE, 0);
-        assert_eq!(allocation.bytes(), 4 << 20);
+        assert_eq!(allocation.bytes(), 3 * 1024 * 1024 + 4096);
         // SAFETY: the whole range is mapped and only this test uses it.
         let bytes = unsafe {
             std::slice::from_raw_parts_mut(allocation.pointer(), allocation.bytes() as usize)

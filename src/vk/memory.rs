@@ -227,7 +227,8 @@ impl Buffer {
         // SAFETY: raw is a live buffer of this device.
         let requirements = unsafe { device.raw.get_buffer_memory_requirements(raw) };
         if import {
-            let host = HostAllocation::new(requirements.size)?;
+            let alignment = device.host_import.as_ref().map_or(1, |i| i.alignment);
+            let host = HostAllocation::new(requirements.size.max(size), alignment)?;
             buffer.memory = import_host_memory(device, &host, requirements)?;
             buffer.memory_bytes = host.bytes();
             buffer.host = Some(host);

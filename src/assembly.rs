@@ -99,7 +99,7 @@ impl KernelRecord {
             ),
             structure: format!(
                 "murmur3:{:08x}",
-                crate::cryptomatte::murmur3_32(structure_key(scene).as_bytes(), 0)
+                crate::hash::murmur3_32(structure_key(scene).as_bytes(), 0)
             ),
             layout: format!(
                 "{} slots, camera {}, shading {}, {lights} light(s) at {}, materials {}",

@@ -415,7 +415,7 @@ pub struct UnknownAov {
 /// `; did you mean `x`?` for the name among `names` nearest `name`, or
 /// nothing where none is near.
 pub(crate) fn suggestion<'a>(name: &str, names: impl IntoIterator<Item = &'a str>) -> String {
-    crate::scene::suggest::nearest(name, names)
+    crate::suggest::nearest(name, names)
         .map_or_else(String::new, |near| format!("; did you mean `{near}`?"))
 }
 

@@ -76,6 +76,7 @@ pub mod diagnostics;
 pub mod environment;
 mod error;
 pub mod film;
+pub mod hash;
 pub mod input;
 pub mod interrupt;
 pub mod job;
@@ -90,6 +91,7 @@ pub mod sequence;
 pub mod shader;
 pub mod shard;
 pub mod stats;
+pub mod suggest;
 pub mod vk;
 
 pub use error::Error;

@@ -185,7 +185,7 @@ fn job_from<'i>(
 /// nearest of them suggested for a misspelt one.
 fn job_key_message(message: &str) -> String {
     let message = message.replacen("expected one of ", "expected one of `name`, `sweep`, ", 1);
-    vkmarch::scene::suggest::with_suggestion(&message)
+    vkmarch::suggest::with_suggestion(&message)
 }
 
 /// A job's `sweep = { "KEY" = [V, ...] }` (or `{ from = A, to = B, count
@@ -244,7 +244,7 @@ impl Sweep {
             .keys()
             .find(|k| !["from", "to", "count"].contains(&k.as_str()))
         {
-            return Err(vkmarch::scene::suggest::with_suggestion(&format!(
+            return Err(vkmarch::suggest::with_suggestion(&format!(
                 "unknown field `{unknown}` of a range, expected one of `from`, `to`, `count`"
             )));
         }

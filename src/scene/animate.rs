@@ -8,7 +8,8 @@
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-use super::{suggest, InvalidValue};
+use super::InvalidValue;
+use crate::suggest;
 
 /// The top-level sections whose values may be animated. The others (render
 /// settings, version, output, the animations) fix what a sequence is.

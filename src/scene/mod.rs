@@ -14,7 +14,6 @@ mod object_grid;
 pub mod overrides;
 pub use object_grid::object_grid;
 mod projection;
-pub mod suggest;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -31,6 +30,7 @@ use crate::sdf::compile::{self, CompiledScene, HeightImage, UserSource};
 use crate::sdf::heightfield::{self, HeightMap};
 use crate::shader::kernel::{self, camera_header, light_header, material_header, shading_header};
 use crate::shader::{self, Segment};
+use crate::suggest;
 use check::Check;
 
 /// The scene-format version this build reads and writes.
@@ -1872,7 +1872,7 @@ impl Scene {
             bytes.extend_from_slice(b"\n--set ");
             bytes.extend_from_slice(text.as_bytes());
         }
-        format!("{:08x}", crate::cryptomatte::murmur3_32(&bytes, 0))
+        format!("{:08x}", crate::hash::murmur3_32(&bytes, 0))
     }
 
     /// The environment `[shading] environment` names, decoded, and its
@@ -2532,7 +2532,7 @@ fn load_environment(
     let bytes = crate::input::read_bounded(&resolved, crate::environment::MAX_FILE_BYTES)
         .map_err(|err| fail(err.to_string()))?;
     let environment = Environment::decode(&bytes).map_err(|err| fail(err.to_string()))?;
-    let hash = crate::cryptomatte::murmur3_32(&bytes, 0);
+    let hash = crate::hash::murmur3_32(&bytes, 0);
     Ok(Some((Arc::new(environment), name, hash)))
 }
 
@@ -2572,7 +2572,7 @@ fn load_height_images(
                 name,
                 map: Arc::new(map),
             },
-            crate::cryptomatte::murmur3_32(&bytes, 0),
+            crate::hash::murmur3_32(&bytes, 0),
         ));
     }
     Ok(images)

@@ -6,7 +6,7 @@
 
 use toml::Value;
 
-use super::suggest;
+use crate::suggest;
 
 /// One `KEY=VALUE`, as given.
 #[derive(Debug, Clone, PartialEq)]

@@ -7,9 +7,7 @@
 
 pub mod animate;
 mod blame;
-pub(crate) mod check;
 mod locate;
-pub mod node;
 mod object_grid;
 pub mod overrides;
 pub use object_grid::object_grid;
@@ -22,16 +20,17 @@ use std::sync::{Arc, OnceLock};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+pub use crate::sdf::node::Node;
 pub use animate::Animation;
-pub use node::Node;
 
 use crate::environment::Environment;
+use crate::sdf::check::Check;
 use crate::sdf::compile::{self, CompiledScene, HeightImage, UserSource};
 use crate::sdf::heightfield::{self, HeightMap};
+use crate::sdf::node;
 use crate::shader::kernel::{self, camera_header, light_header, material_header, shading_header};
 use crate::shader::{self, Segment};
 use crate::suggest;
-use check::Check;
 
 /// The scene-format version this build reads and writes.
 pub(crate) const FORMAT_VERSION: u32 = 1;

@@ -12,11 +12,11 @@ use std::fmt::Write as _;
 
 use glam::{Mat3, Vec2, Vec3};
 
-use crate::scene::node::{DisplacePattern, Node, Profile, ScaleFactor};
 use crate::sdf::bounds::{self, Params};
 use crate::sdf::cull::{self, CullPlan, DataChild, Structure};
 use crate::sdf::eval::{self, Field};
 use crate::sdf::heightfield::{self, HeightMap, HeightfieldRef};
+use crate::sdf::node::{DisplacePattern, Node, Profile, ScaleFactor};
 use crate::sdf::scene_ops::*;
 use crate::sdf::shapes::{self, Frame, Param, ProfileSpec, ShapeSpec};
 use crate::shader::kernel::{camera_header, light_header, material_header, shading_header};

@@ -22,7 +22,7 @@ use glam::{DVec2, DVec3, Vec2, Vec3};
 
 use super::bounds::{Bound, Named};
 use super::catalogue::*;
-use crate::scene::check::Check;
+use crate::sdf::check::Check;
 
 /// The lanes of a slot that a parameter fills.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

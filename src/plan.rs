@@ -13,9 +13,9 @@ use std::time::Duration;
 
 use crate::film::{Aov, AovSet};
 use crate::job::{RenderRequest, Stale};
-use crate::output::{ExrCompression, ExrFormat, HeatmapRange};
+use crate::output::{ExrCompression, ExrFormat, HeatmapRange, ToneMap};
 use crate::render::{RenderOptions, Tile, TileSize, UserKernel};
-use crate::scene::{Filter, Scene, SceneError, Specialize, ToneMap, Tracer};
+use crate::scene::{Filter, Scene, SceneError, Specialize, Tracer};
 use crate::sequence::{self, FrameRange, FrameRequest};
 use crate::shard::{Shard, ShardSpec};
 

@@ -8,8 +8,8 @@ use super::canvas::{font_scale, legend_height, Canvas};
 use super::png_file::{beauty_colours, encode_rgb8};
 use super::views::{self, Scale, ViewSettings};
 use super::OutputError;
+use super::OutputSection;
 use crate::film::{Aov, AovSet, Frame};
-use crate::scene::OutputSection;
 
 /// Widest a tile gets; larger frames are shown at every n-th pixel.
 const TILE_WIDTH: u32 = 320;

@@ -12,6 +12,7 @@ mod files;
 mod inspect;
 mod march_view;
 mod png_file;
+mod settings;
 pub mod views;
 
 pub(crate) use contact_sheet::encode_contact_sheet;
@@ -34,6 +35,7 @@ pub(crate) use png_file::write_beauty_png;
 pub use png_file::{
     encode_beauty_png, encode_difference_png, encode_view_png, tone_map, MIN_LEGEND_WIDTH,
 };
+pub use settings::{OutputSection, PngTransfer, ToneMap};
 pub use views::{HeatmapRange, ViewSettings, PNG_VIEWS, TERMINATION_COLOURS};
 
 use std::io::ErrorKind;

@@ -7,8 +7,8 @@ use std::io::Write;
 use super::canvas::{font_scale, Canvas};
 use super::views::{self, Picture, Scale, ViewSettings};
 use super::OutputError;
+use super::{OutputSection, PngTransfer, ToneMap};
 use crate::film::{Aov, AovLayer, Frame};
-use crate::scene::{OutputSection, PngTransfer, ToneMap};
 
 /// The sRGB transfer curve (IEC 61966-2-1) for a linear value.
 fn srgb_encode(linear: f32) -> f32 {

@@ -8,10 +8,19 @@ use std::fmt::Write as _;
 
 use crate::film::Frame;
 pub use crate::hash::murmur3_32;
-use crate::output::NamedText;
 
-/// The layer's type name, whose hash keys its header attributes.
-const LAYER: &str = "CryptoObject";
+/// The layer's type name, whose hash keys its header attributes; its
+/// channels' names start with it.
+pub(crate) const LAYER: &str = "CryptoObject";
+
+/// A header attribute of the layer, written only with the layer's channels.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Attribute {
+    /// `cryptomatte/<key>/<field>`.
+    pub(crate) name: String,
+    /// Its text.
+    pub(crate) value: String,
+}
 
 /// The hash of `name` with its exponent kept off 0 and 255, so that the
 /// float it becomes is neither denormal, infinite nor NaN.
@@ -32,7 +41,7 @@ pub fn name_id(name: &str) -> f32 {
 
 /// The `cryptomatte/<key>/...` header attributes for `objects`; the
 /// manifest names each distinct name once.
-pub(crate) fn header(objects: &[String]) -> Vec<NamedText> {
+pub(crate) fn header(objects: &[String]) -> Vec<Attribute> {
     let key = format!("{:08x}", murmur3_32(LAYER.as_bytes(), 0));
     let key = &key[..7];
     let manifest = manifest(objects);
@@ -43,10 +52,9 @@ pub(crate) fn header(objects: &[String]) -> Vec<NamedText> {
         ("manifest", manifest),
     ]
     .into_iter()
-    .map(|(field, value)| NamedText {
+    .map(|(field, value)| Attribute {
         name: format!("cryptomatte/{key}/{field}"),
         value,
-        channel_prefix: LAYER,
     })
     .collect()
 }

@@ -13,7 +13,8 @@ use crate::diagnostics::{Diagnostics, DiagnosticsTally, MarchSettings};
 use crate::film::{Aov, AovSet, Frame};
 use crate::march::MarchBand;
 use crate::output::{
-    self, write_exr, ExrFormat, ExrLayout, ExrMetadata, HeaderValue, SequenceFrame, StagedFile,
+    self, write_exr, ExrFormat, ExrLayout, ExrMetadata, HeaderValue, NamedText, SequenceFrame,
+    StagedFile,
 };
 use crate::plan::{Field, PlanError};
 use crate::render::{RenderOptions, Renderer, Tile, Traced};
@@ -1213,6 +1214,13 @@ fn settings_metadata(request: &RenderRequest) -> ExrMetadata {
         frame: request.frame,
         named_text: if request.aovs.contains(Aov::Cryptomatte) {
             crate::cryptomatte::header(&request.scene.compiled.objects)
+                .into_iter()
+                .map(|attribute| NamedText {
+                    name: attribute.name,
+                    value: attribute.value,
+                    channel_prefix: crate::cryptomatte::LAYER,
+                })
+                .collect()
         } else {
             Vec::new()
         },

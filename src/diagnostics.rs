@@ -35,6 +35,69 @@ pub const LINT_AOVS: [Aov; 8] = [
 /// hit threshold was not closing in on a surface.
 pub const FAR_FROM_A_SURFACE: f32 = 10.0;
 
+/// Step and termination totals over every primary ray of a render.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TraceSummary {
+    /// Primary rays counted: one per pixel.
+    pub pixels: u64,
+    /// Their step counts, summed.
+    pub total_steps: u64,
+    /// The largest step count of any of them.
+    pub max_steps_used: u32,
+    /// Rays that hit a surface.
+    pub hits: u64,
+    /// Rays that ran out of steps.
+    pub out_of_steps: u64,
+}
+
+impl TraceSummary {
+    /// Counts one ray from its `steps` and `termination` AOV samples.
+    pub(crate) fn add(&mut self, steps: f32, termination: f32) {
+        let steps = steps as u32;
+        self.pixels += 1;
+        self.total_steps += u64::from(steps);
+        self.max_steps_used = self.max_steps_used.max(steps);
+        match Termination::from_code(termination) {
+            Some(Termination::Hit) => self.hits += 1,
+            Some(Termination::OutOfSteps) => self.out_of_steps += 1,
+            _ => {}
+        }
+    }
+
+    /// Summarises planes of step counts and termination codes.
+    pub fn from_planes(steps: &[f32], termination: &[f32]) -> Self {
+        let mut summary = Self::default();
+        for (s, t) in steps.iter().zip(termination) {
+            summary.add(*s, *t);
+        }
+        summary
+    }
+
+    /// Adds `other`'s rays, e.g. another tile's.
+    pub(crate) fn merge(&mut self, other: &Self) {
+        self.pixels += other.pixels;
+        self.total_steps += other.total_steps;
+        self.max_steps_used = self.max_steps_used.max(other.max_steps_used);
+        self.hits += other.hits;
+        self.out_of_steps += other.out_of_steps;
+    }
+
+    /// Mean step count per ray; 0 for no rays.
+    pub fn mean_steps(&self) -> f64 {
+        self.total_steps as f64 / self.pixels.max(1) as f64
+    }
+
+    /// The share of rays that hit, 0..1.
+    pub fn hit_fraction(&self) -> f64 {
+        self.hits as f64 / self.pixels.max(1) as f64
+    }
+
+    /// The share of rays that ran out of steps, 0..1.
+    pub fn out_of_steps_fraction(&self) -> f64 {
+        self.out_of_steps as f64 / self.pixels.max(1) as f64
+    }
+}
+
 /// The march settings the advice refers to, from a scene or read back from
 /// a file's header.
 #[derive(Debug, Clone, PartialEq)]
@@ -185,7 +248,7 @@ impl DiagnosticsTally {
     /// Takes hits and rays out of steps from `summary` (the kernel's own
     /// counts, always written) when the frame had no termination AOV to
     /// count them from.
-    pub fn with_summary(mut self, summary: &crate::stats::TraceSummary) -> Self {
+    pub fn with_summary(mut self, summary: &TraceSummary) -> Self {
         if !self.has_termination {
             self.hits = summary.hits;
             self.out_of_steps = summary.out_of_steps;
@@ -406,7 +469,7 @@ mod tests {
     fn without_the_termination_aov_hits_come_from_the_kernels_summary() {
         // --aov steps,beauty: no termination channel to count from.
         let frame = Frame::zeroed(4, 1, &AovSet::new([Aov::Steps]));
-        let summary = crate::stats::TraceSummary::from_planes(&[3.0; 4], &[1.0, 1.0, 2.0, 0.0]);
+        let summary = TraceSummary::from_planes(&[3.0; 4], &[1.0, 1.0, 2.0, 0.0]);
         let mut tally = DiagnosticsTally::new(MarchSettings::of(&scene("")));
         tally.add(&frame);
         let d = tally.with_summary(&summary).finish();
@@ -593,5 +656,15 @@ mod tests {
                 .len(),
             4
         );
+    }
+
+    #[test]
+    fn summary_counts_hits_and_budget_exhaustion() {
+        let s = TraceSummary::from_planes(&[2.0, 32.0, 7.0, 32.0], &[1.0, 2.0, 0.0, 1.0]);
+        assert_eq!(s.pixels, 4);
+        assert_eq!(s.max_steps_used, 32);
+        assert_eq!(s.mean_steps(), 73.0 / 4.0);
+        assert_eq!(s.hit_fraction(), 0.5);
+        assert_eq!(s.out_of_steps_fraction(), 0.25);
     }
 }

@@ -4,70 +4,7 @@
 use serde::Serialize;
 
 use crate::diagnostics::Diagnostics;
-use crate::film::Termination;
-
-/// Step and termination totals over every primary ray of a render.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct TraceSummary {
-    /// Primary rays counted: one per pixel.
-    pub pixels: u64,
-    /// Their step counts, summed.
-    pub total_steps: u64,
-    /// The largest step count of any of them.
-    pub max_steps_used: u32,
-    /// Rays that hit a surface.
-    pub hits: u64,
-    /// Rays that ran out of steps.
-    pub out_of_steps: u64,
-}
-
-impl TraceSummary {
-    /// Counts one ray from its `steps` and `termination` AOV samples.
-    pub(crate) fn add(&mut self, steps: f32, termination: f32) {
-        let steps = steps as u32;
-        self.pixels += 1;
-        self.total_steps += u64::from(steps);
-        self.max_steps_used = self.max_steps_used.max(steps);
-        match Termination::from_code(termination) {
-            Some(Termination::Hit) => self.hits += 1,
-            Some(Termination::OutOfSteps) => self.out_of_steps += 1,
-            _ => {}
-        }
-    }
-
-    /// Summarises planes of step counts and termination codes.
-    pub fn from_planes(steps: &[f32], termination: &[f32]) -> Self {
-        let mut summary = Self::default();
-        for (s, t) in steps.iter().zip(termination) {
-            summary.add(*s, *t);
-        }
-        summary
-    }
-
-    /// Adds `other`'s rays, e.g. another tile's.
-    pub(crate) fn merge(&mut self, other: &Self) {
-        self.pixels += other.pixels;
-        self.total_steps += other.total_steps;
-        self.max_steps_used = self.max_steps_used.max(other.max_steps_used);
-        self.hits += other.hits;
-        self.out_of_steps += other.out_of_steps;
-    }
-
-    /// Mean step count per ray; 0 for no rays.
-    pub fn mean_steps(&self) -> f64 {
-        self.total_steps as f64 / self.pixels.max(1) as f64
-    }
-
-    /// The share of rays that hit, 0..1.
-    pub fn hit_fraction(&self) -> f64 {
-        self.hits as f64 / self.pixels.max(1) as f64
-    }
-
-    /// The share of rays that ran out of steps, 0..1.
-    pub fn out_of_steps_fraction(&self) -> f64 {
-        self.out_of_steps as f64 / self.pixels.max(1) as f64
-    }
-}
+pub use crate::diagnostics::TraceSummary;
 
 /// The most memory this process has held, in MiB, from Linux's `VmHWM`;
 /// `None` elsewhere.
@@ -242,15 +179,5 @@ mod tests {
                 max: 8.0
             })
         );
-    }
-
-    #[test]
-    fn summary_counts_hits_and_budget_exhaustion() {
-        let s = TraceSummary::from_planes(&[2.0, 32.0, 7.0, 32.0], &[1.0, 2.0, 0.0, 1.0]);
-        assert_eq!(s.pixels, 4);
-        assert_eq!(s.max_steps_used, 32);
-        assert_eq!(s.mean_steps(), 73.0 / 4.0);
-        assert_eq!(s.hit_fraction(), 0.5);
-        assert_eq!(s.out_of_steps_fraction(), 0.25);
     }
 }

@@ -6,7 +6,6 @@
 use serde::Serialize;
 
 use crate::film::{Aov, Frame, Termination};
-use crate::scene::Scene;
 
 /// A gradient this far above 1 counts as the field overstating distances.
 pub const OVERSTATED_GRADIENT: f32 = 1.05;
@@ -112,20 +111,6 @@ pub struct MarchSettings {
     pub step_scale: f32,
     /// The Lipschitz bound the steps are divided by.
     pub lipschitz: f32,
-}
-
-impl MarchSettings {
-    /// The settings `scene` renders with.
-    pub fn of(scene: &Scene) -> Self {
-        let render = &scene.file.render;
-        Self {
-            max_steps: render.max_steps,
-            hit_epsilon: render.hit_epsilon,
-            max_distance: render.max_distance,
-            step_scale: render.step_scale,
-            lipschitz: scene.lipschitz(),
-        }
-    }
 }
 
 /// Diagnostics counted band by band, for renders that never hold the whole frame.
@@ -337,10 +322,11 @@ fn short(v: f32) -> String {
 }
 
 impl Diagnostics {
-    /// Summarises `frame`, rendered from `scene`; uses the diagnostics AOVs
-    /// where the frame has them.
-    pub fn of(frame: &Frame, scene: &Scene) -> Self {
-        Self::with_settings(frame, &MarchSettings::of(scene))
+    /// Summarises `frame`, rendered with `render` (a
+    /// [`Scene`](crate::scene::Scene) converts into the settings it renders
+    /// with); uses the diagnostics AOVs where the frame has them.
+    pub fn of(frame: &Frame, render: impl Into<MarchSettings>) -> Self {
+        Self::with_settings(frame, &render.into())
     }
 
     /// Summarises `frame`, rendered with `render`.
@@ -444,6 +430,7 @@ impl Diagnostics {
 mod tests {
     use super::*;
     use crate::film::{Aov, AovSet};
+    use crate::scene::Scene;
 
     fn frame(termination: &[f32], gradient: &[f32], overshoot: &[f32]) -> Frame {
         let aovs = AovSet::new([Aov::Termination, Aov::Residual, Aov::Grad, Aov::Overshoot]);
@@ -470,7 +457,7 @@ mod tests {
         // --aov steps,beauty: no termination channel to count from.
         let frame = Frame::zeroed(4, 1, &AovSet::new([Aov::Steps]));
         let summary = TraceSummary::from_planes(&[3.0; 4], &[1.0, 1.0, 2.0, 0.0]);
-        let mut tally = DiagnosticsTally::new(MarchSettings::of(&scene("")));
+        let mut tally = DiagnosticsTally::new(MarchSettings::from(&scene("")));
         tally.add(&frame);
         let d = tally.with_summary(&summary).finish();
         assert_eq!(d.hits, 2);
@@ -478,7 +465,7 @@ mod tests {
         assert!(d.lines()[0].starts_with("diagnostics: 50.00% hits, 25.00% out of steps"));
         // With it, the channel's counts stand.
         let f = frame_with_termination(&[1.0, 0.0, 0.0, 0.0]);
-        let mut tally = DiagnosticsTally::new(MarchSettings::of(&scene("")));
+        let mut tally = DiagnosticsTally::new(MarchSettings::from(&scene("")));
         tally.add(&f);
         assert_eq!(tally.with_summary(&summary).finish().hits, 1);
     }

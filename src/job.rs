@@ -678,7 +678,7 @@ impl Session {
         let mut whole = request
             .needs_whole_frame()
             .then(|| request.whole_frame(region));
-        let mut tally = DiagnosticsTally::new(MarchSettings::of(&request.scene));
+        let mut tally = DiagnosticsTally::new(MarchSettings::from(&request.scene));
         let (mut staged, streams) = StagedOutputs::create(request, region)?;
         let (traced, stream_encode, deep_samples) =
             self.trace_streaming(request, region, &metadata, streams, on_tile, |band| {

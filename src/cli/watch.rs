@@ -548,7 +548,7 @@ fn render_png(
         hit_fraction: summary.hit_fraction(),
         out_of_steps_fraction: summary.out_of_steps_fraction(),
         diagnostics: {
-            let mut tally = DiagnosticsTally::new(MarchSettings::of(&request.scene));
+            let mut tally = DiagnosticsTally::new(MarchSettings::from(&request.scene));
             tally.add(frame);
             tally.with_summary(summary).finish()
         },

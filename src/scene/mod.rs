@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 pub use crate::sdf::node::Node;
 pub use animate::Animation;
 
+use crate::diagnostics::MarchSettings;
 use crate::environment::Environment;
 use crate::output::{OutputSection, ToneMap};
 use crate::sdf::check::Check;
@@ -1052,6 +1053,21 @@ struct Origin {
     environment: OnceLock<Option<(Arc<Environment>, String, u32)>>,
     /// The `--set` overrides applied to the text, as given.
     overrides: Vec<String>,
+}
+
+impl From<&Scene> for MarchSettings {
+    /// The march settings `scene` renders with, as the diagnostics' advice
+    /// names them.
+    fn from(scene: &Scene) -> Self {
+        let render = &scene.file.render;
+        Self {
+            max_steps: render.max_steps,
+            hit_epsilon: render.hit_epsilon,
+            max_distance: render.max_distance,
+            step_scale: render.step_scale,
+            lipschitz: scene.lipschitz(),
+        }
+    }
 }
 
 /// Why a scene could not be used, with where in which file.

@@ -1,8 +1,8 @@
 //! The library's error: one variant per stage a render goes through.
 
 use crate::cpu::UserCodeScene;
+use crate::job_field::PlanError;
 use crate::output::OutputError;
-use crate::plan::PlanError;
 use crate::render::RenderError;
 use crate::scene::SceneError;
 use crate::vk::VkError;

@@ -11,12 +11,12 @@ use std::io::BufWriter;
 
 use crate::diagnostics::{Diagnostics, DiagnosticsTally, MarchSettings};
 use crate::film::{Aov, AovSet, Frame};
+use crate::job_field::{Field, PlanError};
 use crate::march::MarchBand;
 use crate::output::{
     self, write_exr, ExrFormat, ExrLayout, ExrMetadata, HeaderValue, NamedText, SequenceFrame,
     StagedFile,
 };
-use crate::plan::{Field, PlanError};
 use crate::render::{RenderOptions, Renderer, Tile, Traced};
 use crate::scene::{Scene, Tracer};
 use crate::stats::{DeepStats, RenderStats};

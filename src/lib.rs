@@ -80,6 +80,7 @@ pub mod hash;
 pub mod input;
 pub mod interrupt;
 pub mod job;
+pub mod job_field;
 pub mod march;
 pub mod output;
 pub mod plan;

@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
 use crate::job::{RenderRequest, Session};
+use crate::job_field::{Field, PlanError};
 use crate::output::SequenceFrame;
-use crate::plan::{Field, PlanError};
 use crate::stats::RenderStats;
 use crate::Error;
 

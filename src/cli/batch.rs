@@ -19,7 +19,7 @@ use toml::de::{DeString, DeTable, DeValue, ValueDeserializer};
 use toml::Spanned;
 
 use vkmarch::job::Session;
-use vkmarch::plan::{Field, PlanError};
+use vkmarch::job_field::{Field, PlanError};
 use vkmarch::render::RenderOptions;
 
 use super::progress::Progress;

@@ -27,8 +27,8 @@ use notify::{Event, EventKind, RecommendedWatcher, RecursiveMode, Watcher as _};
 use vkmarch::diagnostics::{Diagnostics, DiagnosticsTally, MarchSettings};
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::{RenderRequest, Session, WHOLE_FRAME_PIXELS};
+use vkmarch::job_field::PlanError;
 use vkmarch::output::{self, StagedFile};
-use vkmarch::plan::PlanError;
 use vkmarch::render::RenderOptions;
 use vkmarch::scene::SceneError;
 use vkmarch::vk::Instance;
@@ -624,7 +624,7 @@ mod tests {
             message: "expected an expression".into(),
         };
         let planned = anyhow::Error::new(PlanError::Scene {
-            field: vkmarch::plan::Field::Scene,
+            field: vkmarch::job_field::Field::Scene,
             error: error.clone(),
         })
         .context("rendering scene.toml");

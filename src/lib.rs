@@ -17,6 +17,38 @@
 //! the lint below holds every other one to that, and another holds every
 //! public item to a doc comment.
 //!
+//! # Layers
+//!
+//! The imports run one way too. The modules stand in layers, lowest first;
+//! a module's code outside its tests imports only from layers below its
+//! own, never from its own layer or above, so no two modules import each
+//! other, however indirectly. `tests/layers.rs` reads every `crate::` and
+//! `super::` path under `src/` and holds the build to this list; a new
+//! module needs a place in it.
+//!
+//! 1. [`input`], [`interrupt`], [`progress`], [`hash`], [`suggest`],
+//!    [`shard`]: import nothing of the crate
+//! 2. [`shader`]: naga, and the kernel's interface reflected by build.rs
+//! 3. [`vk`], [`sdf`], [`environment`], [`film`]: the device, the field
+//!    (its table of shapes, its tree of nodes and their compiler), the
+//!    environment image, the frame and its AOVs
+//! 4. [`march`], [`cryptomatte`], [`diagnostics`]: what a frame carries
+//!    and what it says about the march
+//! 5. [`output`], [`stats`]: files from frames (with their own settings,
+//!    tone mapping among them), and what a render reports
+//! 6. [`scene`], [`compare`]: the document (which embeds the field's tree
+//!    and the output settings and compiles to the program the renderer
+//!    runs); two renders' distance
+//! 7. [`assembly`], [`job_field`]: a scene's kernel; the fields of a
+//!    render job and the error that names one
+//! 8. [`render`]: the renderer
+//! 9. [`cpu`]: the reference tracer, which lays out the renderer's sample
+//!    strata as the kernel does
+//! 10. `error`: the crate's [`Error`], one variant per stage
+//! 11. [`job`]: one request from scene to files
+//! 12. [`sequence`]: a request repeated over an animation's frames
+//! 13. [`plan`]: a render job turned into its requests
+//!
 //! A scene rendered in-process, its step counts read from the frame:
 //!
 //! ```

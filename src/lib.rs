@@ -32,8 +32,9 @@
 //! 3. [`vk`], [`sdf`], [`environment`], [`film`]: the device, the field
 //!    (its table of shapes, its tree of nodes and their compiler), the
 //!    environment image, the frame and its AOVs
-//! 4. [`march`], [`cryptomatte`], [`diagnostics`]: what a frame carries
-//!    and what it says about the march
+//! 4. [`march`], [`cryptomatte`], [`diagnostics`], [`devices`]: what a
+//!    frame carries and what it says about the march; what a device offers
+//!    a compute kernel, named (the vk layer queries it)
 //! 5. [`output`], [`stats`]: files from frames (with their own settings,
 //!    tone mapping among them), and what a render reports
 //! 6. [`scene`], [`compare`]: the document (which embeds the field's tree
@@ -104,6 +105,7 @@ pub mod assembly;
 pub mod compare;
 pub mod cpu;
 pub mod cryptomatte;
+pub mod devices;
 pub mod diagnostics;
 pub mod environment;
 mod error;

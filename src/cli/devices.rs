@@ -9,7 +9,8 @@ use std::sync::Arc;
 use anyhow::{bail, Context as _};
 use serde::Serialize;
 
-use vkmarch::vk::{DeviceDetails, DeviceInfo, ExtensionSupport, Instance};
+use vkmarch::devices::{DeviceDetails, ExtensionSupport};
+use vkmarch::vk::{DeviceInfo, Instance};
 
 use super::{print_out, Cli};
 
@@ -62,14 +63,12 @@ pub fn run(cli: &Cli, args: &DevicesArgs) -> anyhow::Result<Arc<Instance>> {
     let details = devices
         .iter()
         .map(|d| {
-            instance
-                .device_details(d)
+            vkmarch::devices::details(&instance, d)
                 .with_context(|| format!("querying device {} ({})", d.index, d.name))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let instance_extensions = instance
-        .instance_extensions()
-        .context("listing instance extensions")?;
+    let instance_extensions =
+        vkmarch::devices::instance_extensions(&instance).context("listing instance extensions")?;
     if args.json {
         let report = Report {
             instance_extensions,

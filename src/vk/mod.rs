@@ -18,9 +18,8 @@ use ash::vk;
 
 pub use command::{Commands, Finished, GpuCommand};
 pub use context::{
-    ComputeLimits, Device, DeviceDetails, DeviceInfo, DeviceKind, DeviceSelector, ExtensionSupport,
-    FeatureDetails, Instance, InstanceOptions, MemoryHeapDetails, MemoryTypeDetails,
-    QueueFamilyDetails, SubgroupDetails, ValidationLog, LOG_TARGET,
+    Device, DeviceInfo, DeviceKind, DeviceSelector, Instance, InstanceOptions, ValidationLog,
+    LOG_TARGET,
 };
 pub use memory::{Buffer, ImageLevel, MemoryLocation, SampledImage, StorageImage, UploadRegion};
 pub use pipeline::{

@@ -580,8 +580,16 @@ impl Lowering<'_> {
     }
 
     fn lower(&mut self, node: &Node) -> Result<(Ir, f32), CompileError> {
+        if let Some((op, radius, children)) = combination(node) {
+            return self.combine(op, radius, children);
+        }
+        if let Some((op, values, child, added)) = shell_of(node) {
+            return self.shell(op, values, child, added);
+        }
+        if let Some((op, values, child, factor)) = warp_of(node) {
+            return self.warp(op, &values, child, factor);
+        }
         let c = |center: &[f32; 3], w: f32| [center[0], center[1], center[2], w];
-        let v3 = |v: &[f32; 3], w: f32| [v[0], v[1], v[2], w];
         Ok(match node {
             Node::Revolve {
                 center,
@@ -607,35 +615,7 @@ impl Lowering<'_> {
                 size,
                 center,
                 ..
-            } => {
-                let (height_image, first) = self
-                    .height_images
-                    .iter()
-                    .find(|(h, _)| h.key == *image)
-                    .ok_or_else(|| CompileError::MissingHeightImage {
-                        image: image.clone(),
-                    })?;
-                let map = &height_image.map;
-                let reference = HeightfieldRef {
-                    first: *first,
-                    width: map.width,
-                    height: map.height,
-                    max_value_bits: map.max_value.to_bits(),
-                };
-                let lipschitz = map.lipschitz(Vec3::from(*size));
-                self.heightfields.push(HeightfieldSummary {
-                    image: height_image.name.clone(),
-                    width: map.width,
-                    height: map.height,
-                    lipschitz,
-                });
-                let (ir, _) = self.primitive(
-                    node,
-                    Shape::Heightfield(reference),
-                    &[c(center, 0.0), v3(size, 0.0)],
-                );
-                (ir, lipschitz)
-            }
+            } => self.heightfield(node, image, size, center)?,
             Node::Wgsl {
                 function,
                 lipschitz,
@@ -649,156 +629,49 @@ impl Lowering<'_> {
                 let (ir, _) = self.primitive(node, Shape::User(function.clone()), &[]);
                 (ir, *lipschitz)
             }
-            Node::Union { children } => self.combine(Combine::Union, 0.0, children)?,
-            Node::Intersection { children } => {
-                self.combine(Combine::Intersection, 0.0, children)?
-            }
-            Node::Subtraction { children } => self.combine(Combine::Subtraction, 0.0, children)?,
-            Node::Xor { children } => self.combine(Combine::Xor, 0.0, children)?,
-            Node::SmoothUnion { radius, children } => {
-                self.combine(Combine::SmoothUnion, *radius, children)?
-            }
-            Node::SmoothIntersection { radius, children } => {
-                self.combine(Combine::SmoothIntersection, *radius, children)?
-            }
-            Node::SmoothSubtraction { radius, children } => {
-                self.combine(Combine::SmoothSubtraction, *radius, children)?
-            }
-            Node::ChamferUnion { radius, children } => {
-                self.combine(Combine::ChamferUnion, *radius, children)?
-            }
-            Node::ChamferIntersection { radius, children } => {
-                self.combine(Combine::ChamferIntersection, *radius, children)?
-            }
-            Node::ChamferSubtraction { radius, children } => {
-                self.combine(Combine::ChamferSubtraction, *radius, children)?
-            }
-            Node::Round { radius, child } => {
-                self.shell(Shell::Round, [*radius, 0.0, 0.0, 0.0], child, 0.0)?
-            }
-            Node::Onion { thickness, child } => {
-                self.shell(Shell::Onion, [*thickness, 0.0, 0.0, 0.0], child, 0.0)?
-            }
-            Node::Displace {
-                pattern,
-                frequency,
-                amplitude,
-                octaves,
-                child,
-            } => match pattern {
-                DisplacePattern::Sines => self.shell(
-                    Shell::Sines,
-                    [*frequency, *amplitude, 0.0, 0.0],
-                    child,
-                    amplitude.abs() * frequency.abs() * 3f32.sqrt(),
-                )?,
-                DisplacePattern::Fbm => {
-                    let octaves = octaves.unwrap_or(4);
-                    // Octave i has amplitude 0.5^i and frequency 2^i; the sum is
-                    // normalised by the amplitudes' total.
-                    let total: f32 = (0..octaves).map(|i| 0.5f32.powi(i as i32)).sum();
-                    let gradient =
-                        amplitude.abs() * frequency.abs() * NOISE_GRADIENT_BOUND * octaves as f32
-                            / total;
-                    self.shell(
-                        Shell::Fbm,
-                        [*frequency, *amplitude, octaves as f32, 0.0],
-                        child,
-                        gradient,
-                    )?
-                }
-            },
-            Node::Elongate { length, child } => self.warp(
-                Warp::Elongate,
-                &[v3(&length.map(|x| 0.5 * x), 0.0)],
-                child,
-                1.0,
-            )?,
-            Node::Translate { offset, child } => {
-                self.warp(Warp::Translate, &[v3(offset, 0.0)], child, 1.0)?
-            }
-            Node::Rotate {
-                euler,
-                axis,
-                angle,
-                child,
-            } => {
-                let rotation = match (euler, axis, angle) {
-                    (Some(e), _, _) => Mat3::from_euler(
-                        glam::EulerRot::ZYX,
-                        e[2].to_radians(),
-                        e[1].to_radians(),
-                        e[0].to_radians(),
-                    ),
-                    (None, Some(axis), Some(angle)) => Mat3::from_axis_angle(
-                        Vec3::from_array(*axis).normalize(),
-                        angle.to_radians(),
-                    ),
-                    _ => Mat3::IDENTITY,
-                };
-                // The child is evaluated in its own frame: the inverse rotation.
-                let to_local = rotation.transpose();
-                let columns = [to_local.x_axis, to_local.y_axis, to_local.z_axis]
-                    .map(|col| [col.x, col.y, col.z, 0.0]);
-                self.warp(Warp::Rotate, &columns, child, 1.0)?
-            }
-            Node::Scale { factor, child } => match factor {
-                ScaleFactor::Uniform(s) => {
-                    self.warp(Warp::ScaleUniform, &[[*s, 0.0, 0.0, 0.0]], child, 1.0)?
-                }
-                ScaleFactor::PerAxis(f) => {
-                    let smallest = f[0].min(f[1]).min(f[2]);
-                    self.warp(Warp::ScaleAxes, &[v3(f, smallest)], child, 1.0)?
-                }
-            },
-            Node::Repeat {
-                period,
-                count,
-                child,
-            } => match count {
-                None => self.warp(Warp::Repeat, &[v3(period, 0.0)], child, 1.0)?,
-                Some(n) => self.warp(
-                    Warp::RepeatLimited,
-                    &[
-                        v3(period, 0.0),
-                        [n[0] as f32, n[1] as f32, n[2] as f32, 0.0],
-                    ],
-                    child,
-                    1.0,
-                )?,
-            },
-            Node::Mirror { axes, child } => {
-                let on = |axis: char| if axes.contains(axis) { 1.0 } else { 0.0 };
-                self.warp(
-                    Warp::Mirror,
-                    &[[on('x'), on('y'), on('z'), 0.0]],
-                    child,
-                    1.0,
-                )?
-            }
-            Node::PolarRepeat { count, child } => {
-                self.warp(Warp::Polar, &[[*count as f32, 0.0, 0.0, 0.0]], child, 1.0)?
-            }
-            Node::Twist {
-                rate,
-                extent,
-                child,
-            } => {
-                let rate = rate.to_radians();
-                let factor = (1.0 + (rate * extent).powi(2)).sqrt();
-                self.warp(Warp::Twist, &[[rate, 0.0, 0.0, 0.0]], child, factor)?
-            }
-            Node::Bend {
-                rate,
-                extent,
-                child,
-            } => {
-                let rate = rate.to_radians();
-                let factor = (1.0 + (rate * extent).powi(2)).sqrt();
-                self.warp(Warp::Bend, &[[rate, 0.0, 0.0, 0.0]], child, factor)?
-            }
             primitive => self.shape(primitive),
         })
+    }
+
+    /// A heightfield: its image's place in the heights buffer, and the
+    /// Lipschitz factor its slopes give it.
+    fn heightfield(
+        &mut self,
+        node: &Node,
+        image: &str,
+        size: &[f32; 3],
+        center: &[f32; 3],
+    ) -> Result<(Ir, f32), CompileError> {
+        let (height_image, first) = self
+            .height_images
+            .iter()
+            .find(|(h, _)| h.key == *image)
+            .ok_or_else(|| CompileError::MissingHeightImage {
+                image: image.to_owned(),
+            })?;
+        let map = &height_image.map;
+        let reference = HeightfieldRef {
+            first: *first,
+            width: map.width,
+            height: map.height,
+            max_value_bits: map.max_value.to_bits(),
+        };
+        let lipschitz = map.lipschitz(Vec3::from(*size));
+        self.heightfields.push(HeightfieldSummary {
+            image: height_image.name.clone(),
+            width: map.width,
+            height: map.height,
+            lipschitz,
+        });
+        let (ir, _) = self.primitive(
+            node,
+            Shape::Heightfield(reference),
+            &[
+                [center[0], center[1], center[2], 0.0],
+                [size[0], size[1], size[2], 0.0],
+            ],
+        );
+        Ok((ir, lipschitz))
     }
 
     fn combine(
@@ -965,6 +838,166 @@ impl Lowering<'_> {
             l + added,
         ))
     }
+}
+
+/// A combination of distances: its operator, radius and children.
+fn combination(node: &Node) -> Option<(Combine, f32, &[Node])> {
+    Some(match node {
+        Node::Union { children } => (Combine::Union, 0.0, children),
+        Node::Intersection { children } => (Combine::Intersection, 0.0, children),
+        Node::Subtraction { children } => (Combine::Subtraction, 0.0, children),
+        Node::Xor { children } => (Combine::Xor, 0.0, children),
+        Node::SmoothUnion { radius, children } => (Combine::SmoothUnion, *radius, children),
+        Node::SmoothIntersection { radius, children } => {
+            (Combine::SmoothIntersection, *radius, children)
+        }
+        Node::SmoothSubtraction { radius, children } => {
+            (Combine::SmoothSubtraction, *radius, children)
+        }
+        Node::ChamferUnion { radius, children } => (Combine::ChamferUnion, *radius, children),
+        Node::ChamferIntersection { radius, children } => {
+            (Combine::ChamferIntersection, *radius, children)
+        }
+        Node::ChamferSubtraction { radius, children } => {
+            (Combine::ChamferSubtraction, *radius, children)
+        }
+        _ => return None,
+    })
+}
+
+/// An operation on one child's distance: its operator, values, child and
+/// what it adds to the child's Lipschitz bound.
+fn shell_of(node: &Node) -> Option<(Shell, [f32; 4], &Node, f32)> {
+    Some(match node {
+        Node::Round { radius, child } => (Shell::Round, [*radius, 0.0, 0.0, 0.0], child, 0.0),
+        Node::Onion { thickness, child } => (Shell::Onion, [*thickness, 0.0, 0.0, 0.0], child, 0.0),
+        Node::Displace {
+            pattern,
+            frequency,
+            amplitude,
+            octaves,
+            child,
+        } => match pattern {
+            DisplacePattern::Sines => (
+                Shell::Sines,
+                [*frequency, *amplitude, 0.0, 0.0],
+                child,
+                amplitude.abs() * frequency.abs() * 3f32.sqrt(),
+            ),
+            DisplacePattern::Fbm => {
+                let octaves = octaves.unwrap_or(4);
+                // Octave i has amplitude 0.5^i and frequency 2^i; the sum is
+                // normalised by the amplitudes' total.
+                let total: f32 = (0..octaves).map(|i| 0.5f32.powi(i as i32)).sum();
+                let gradient =
+                    amplitude.abs() * frequency.abs() * NOISE_GRADIENT_BOUND * octaves as f32
+                        / total;
+                (
+                    Shell::Fbm,
+                    [*frequency, *amplitude, octaves as f32, 0.0],
+                    child,
+                    gradient,
+                )
+            }
+        },
+        _ => return None,
+    })
+}
+
+/// An operation on space: its operator, values, child and the factor it
+/// multiplies the child's Lipschitz bound by.
+fn warp_of(node: &Node) -> Option<(Warp, Vec<[f32; 4]>, &Node, f32)> {
+    let v3 = |v: &[f32; 3], w: f32| [v[0], v[1], v[2], w];
+    Some(match node {
+        Node::Elongate { length, child } => (
+            Warp::Elongate,
+            vec![v3(&length.map(|x| 0.5 * x), 0.0)],
+            child,
+            1.0,
+        ),
+        Node::Translate { offset, child } => (Warp::Translate, vec![v3(offset, 0.0)], child, 1.0),
+        Node::Rotate {
+            euler,
+            axis,
+            angle,
+            child,
+        } => {
+            let rotation = match (euler, axis, angle) {
+                (Some(e), _, _) => Mat3::from_euler(
+                    glam::EulerRot::ZYX,
+                    e[2].to_radians(),
+                    e[1].to_radians(),
+                    e[0].to_radians(),
+                ),
+                (None, Some(axis), Some(angle)) => {
+                    Mat3::from_axis_angle(Vec3::from_array(*axis).normalize(), angle.to_radians())
+                }
+                _ => Mat3::IDENTITY,
+            };
+            // The child is evaluated in its own frame: the inverse rotation.
+            let to_local = rotation.transpose();
+            let columns = [to_local.x_axis, to_local.y_axis, to_local.z_axis]
+                .map(|col| [col.x, col.y, col.z, 0.0]);
+            (Warp::Rotate, columns.to_vec(), child, 1.0)
+        }
+        Node::Scale { factor, child } => match factor {
+            ScaleFactor::Uniform(s) => (Warp::ScaleUniform, vec![[*s, 0.0, 0.0, 0.0]], child, 1.0),
+            ScaleFactor::PerAxis(f) => {
+                let smallest = f[0].min(f[1]).min(f[2]);
+                (Warp::ScaleAxes, vec![v3(f, smallest)], child, 1.0)
+            }
+        },
+        Node::Repeat {
+            period,
+            count,
+            child,
+        } => match count {
+            None => (Warp::Repeat, vec![v3(period, 0.0)], child, 1.0),
+            Some(n) => (
+                Warp::RepeatLimited,
+                vec![
+                    v3(period, 0.0),
+                    [n[0] as f32, n[1] as f32, n[2] as f32, 0.0],
+                ],
+                child,
+                1.0,
+            ),
+        },
+        Node::Mirror { axes, child } => {
+            let on = |axis: char| if axes.contains(axis) { 1.0 } else { 0.0 };
+            (
+                Warp::Mirror,
+                vec![[on('x'), on('y'), on('z'), 0.0]],
+                child,
+                1.0,
+            )
+        }
+        Node::PolarRepeat { count, child } => (
+            Warp::Polar,
+            vec![[*count as f32, 0.0, 0.0, 0.0]],
+            child,
+            1.0,
+        ),
+        Node::Twist {
+            rate,
+            extent,
+            child,
+        } => {
+            let rate = rate.to_radians();
+            let factor = (1.0 + (rate * extent).powi(2)).sqrt();
+            (Warp::Twist, vec![[rate, 0.0, 0.0, 0.0]], child, factor)
+        }
+        Node::Bend {
+            rate,
+            extent,
+            child,
+        } => {
+            let rate = rate.to_radians();
+            let factor = (1.0 + (rate * extent).powi(2)).sqrt();
+            (Warp::Bend, vec![[rate, 0.0, 0.0, 0.0]], child, factor)
+        }
+        _ => return None,
+    })
 }
 
 /// A profile's row and its slots.

@@ -935,42 +935,7 @@ impl Node {
                 function,
                 lipschitz,
                 ..
-            } => {
-                if file.trim().is_empty() {
-                    return Err(c.fail("file", "names no file"));
-                }
-                let valid_identifier = function
-                    .chars()
-                    .next()
-                    .is_some_and(|ch| ch.is_ascii_alphabetic() || ch == '_')
-                    && function
-                        .chars()
-                        .all(|ch| ch.is_ascii_alphanumeric() || ch == '_');
-                if !valid_identifier {
-                    return Err(
-                        c.fail("function", format!("{function:?} is not a WGSL identifier"))
-                    );
-                }
-                if function.starts_with("vkm_")
-                    || function.starts_with("sd_")
-                    || function.starts_with("op_")
-                    || function.starts_with("dom_")
-                    || function.starts_with("noise_")
-                    || function.starts_with("sd2_")
-                {
-                    return Err(c.fail(
-                        "function",
-                        "names starting with vkm_, sd_, sd2_, op_, dom_ or noise_ are reserved for vkmarch's own library",
-                    ));
-                }
-                if !(lipschitz.is_finite() && *lipschitz >= 1.0) {
-                    return Err(c.fail(
-                        "lipschitz",
-                        format!("must be a finite number of at least 1, got {lipschitz}"),
-                    ));
-                }
-                Ok(())
-            }
+            } => check_wgsl(c, file, function, *lipschitz),
             Node::Union { children }
             | Node::Intersection { children }
             | Node::Subtraction { children }
@@ -1006,33 +971,8 @@ impl Node {
                 ScaleFactor::Uniform(s) => c.check("factor", Positive, &[*s]),
                 ScaleFactor::PerAxis(s) => c.check("factor", PositiveAll, s),
             },
-            Node::Repeat { period, count, .. } => {
-                c.check("period", NonNegativeAll, period)?;
-                if period.iter().all(|v| *v == 0.0) {
-                    return Err(c.fail(
-                        "period",
-                        "repeats along no axis: give at least one period above 0",
-                    ));
-                }
-                if let Some(count) = count {
-                    if count.iter().any(|n| *n > 1_000_000) {
-                        return Err(c.fail(
-                            "count",
-                            format!("at most 1000000 copies per side, got {count:?}"),
-                        ));
-                    }
-                }
-                Ok(())
-            }
-            Node::Mirror { axes, .. } => {
-                if axes.is_empty() || !axes.chars().all(|ch| matches!(ch, 'x' | 'y' | 'z')) {
-                    return Err(c.fail(
-                        "axes",
-                        format!("must name axes among x, y and z, like \"xz\"; got {axes:?}"),
-                    ));
-                }
-                Ok(())
-            }
+            Node::Repeat { period, count, .. } => check_repeat(c, period, count.as_ref()),
+            Node::Mirror { axes, .. } => check_mirror(c, axes),
             Node::PolarRepeat { count, .. } => {
                 if (1..=10_000).contains(count) {
                     Ok(())
@@ -1050,19 +990,7 @@ impl Node {
                 amplitude,
                 octaves,
                 ..
-            } => {
-                c.check("frequency", Finite, &[*frequency])?;
-                c.check("amplitude", Finite, &[*amplitude])?;
-                match (pattern, octaves) {
-                    (DisplacePattern::Sines, Some(_)) => {
-                        Err(c.fail("octaves", "only the fbm pattern has octaves"))
-                    }
-                    (DisplacePattern::Fbm, Some(n)) if !(1..=16).contains(n) => {
-                        Err(c.fail("octaves", format!("must be between 1 and 16, got {n}")))
-                    }
-                    _ => Ok(()),
-                }
-            }
+            } => check_displace(c, *pattern, *frequency, *amplitude, *octaves),
             // The table of shapes checked its primitives above.
             _ => Ok(()),
         }
@@ -1176,6 +1104,104 @@ impl Profile {
     fn validate(&self, c: &Checker<'_>) -> Result<(), NodeError> {
         let (row, values) = self.shape();
         c.table(row.check(&values))
+    }
+}
+
+/// A `wgsl` node: a file, a WGSL identifier not in vkmarch's own namespaces,
+/// and a Lipschitz bound of at least 1.
+fn check_wgsl(
+    c: &Checker<'_>,
+    file: &str,
+    function: &str,
+    lipschitz: f32,
+) -> Result<(), NodeError> {
+    if file.trim().is_empty() {
+        return Err(c.fail("file", "names no file"));
+    }
+    let valid_identifier = function
+        .chars()
+        .next()
+        .is_some_and(|ch| ch.is_ascii_alphabetic() || ch == '_')
+        && function
+            .chars()
+            .all(|ch| ch.is_ascii_alphanumeric() || ch == '_');
+    if !valid_identifier {
+        return Err(c.fail("function", format!("{function:?} is not a WGSL identifier")));
+    }
+    if function.starts_with("vkm_")
+        || function.starts_with("sd_")
+        || function.starts_with("op_")
+        || function.starts_with("dom_")
+        || function.starts_with("noise_")
+        || function.starts_with("sd2_")
+    {
+        return Err(c.fail(
+                "function",
+                "names starting with vkm_, sd_, sd2_, op_, dom_ or noise_ are reserved for vkmarch's own library",
+            ));
+    }
+    if !(lipschitz.is_finite() && lipschitz >= 1.0) {
+        return Err(c.fail(
+            "lipschitz",
+            format!("must be a finite number of at least 1, got {lipschitz}"),
+        ));
+    }
+    Ok(())
+}
+
+/// `repeat`: a period along at least one axis, and a bounded count.
+fn check_repeat(
+    c: &Checker<'_>,
+    period: &[f32; 3],
+    count: Option<&[u32; 3]>,
+) -> Result<(), NodeError> {
+    c.check("period", NonNegativeAll, period)?;
+    if period.iter().all(|v| *v == 0.0) {
+        return Err(c.fail(
+            "period",
+            "repeats along no axis: give at least one period above 0",
+        ));
+    }
+    if let Some(count) = count {
+        if count.iter().any(|n| *n > 1_000_000) {
+            return Err(c.fail(
+                "count",
+                format!("at most 1000000 copies per side, got {count:?}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `mirror`: axes among x, y and z.
+fn check_mirror(c: &Checker<'_>, axes: &str) -> Result<(), NodeError> {
+    if axes.is_empty() || !axes.chars().all(|ch| matches!(ch, 'x' | 'y' | 'z')) {
+        return Err(c.fail(
+            "axes",
+            format!("must name axes among x, y and z, like \"xz\"; got {axes:?}"),
+        ));
+    }
+    Ok(())
+}
+
+/// `displace`: finite values, and octaves only for fbm, 1 to 16 of them.
+fn check_displace(
+    c: &Checker<'_>,
+    pattern: DisplacePattern,
+    frequency: f32,
+    amplitude: f32,
+    octaves: Option<u32>,
+) -> Result<(), NodeError> {
+    c.check("frequency", Finite, &[frequency])?;
+    c.check("amplitude", Finite, &[amplitude])?;
+    match (pattern, octaves) {
+        (DisplacePattern::Sines, Some(_)) => {
+            Err(c.fail("octaves", "only the fbm pattern has octaves"))
+        }
+        (DisplacePattern::Fbm, Some(n)) if !(1..=16).contains(&n) => {
+            Err(c.fail("octaves", format!("must be between 1 and 16, got {n}")))
+        }
+        _ => Ok(()),
     }
 }
 

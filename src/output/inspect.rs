@@ -115,36 +115,7 @@ fn inspect_reader(
             diagnostics: None,
         });
     }
-    // The header says how much the pixels will take; a file that claims
-    // more than can be held, or than its own bytes could expand to, is
-    // refused before any of it is allocated (the decoder sizes each block's
-    // buffer by what the header says, whatever the file holds).
-    let meta = exr::meta::MetaData::read_from_buffered(&mut reader, false)
-        .map_err(|err| fail(format!("not a readable EXR file: {err}")))?;
-    let file_bytes = reader
-        .seek(std::io::SeekFrom::End(0))
-        .map_err(|err| fail(format!("not a readable EXR file: {err}")))?;
-    let (mut samples, mut sample_bytes) = (0u64, 0u64);
-    for header in &meta.headers {
-        let (width, height) = (header.layer_size.0 as u64, header.layer_size.1 as u64);
-        for channel in &header.channels.list {
-            let (sx, sy) = (channel.sampling.0.max(1), channel.sampling.1.max(1));
-            let count = width.div_ceil(sx as u64) * height.div_ceil(sy as u64);
-            samples = samples.saturating_add(count);
-            sample_bytes =
-                sample_bytes.saturating_add(count * channel.sample_type.bytes_per_sample() as u64);
-        }
-    }
-    if samples > MAX_INSPECT_SAMPLES {
-        return Err(fail(format!(
-            "holds {samples} samples; inspect reads at most {MAX_INSPECT_SAMPLES} into memory"
-        )));
-    }
-    if sample_bytes > file_bytes.saturating_mul(MAX_EXPANSION) {
-        return Err(fail(format!(
-            "declares {sample_bytes} bytes of samples, more than {file_bytes} bytes can hold under any EXR compression (at most {MAX_EXPANSION} times their size)"
-        )));
-    }
+    check_size(&mut reader, &fail)?;
     reader
         .seek(std::io::SeekFrom::Start(0))
         .map_err(|err| fail(format!("not a readable EXR file: {err}")))?;
@@ -188,97 +159,11 @@ fn inspect_reader(
         )
         .unwrap();
         let mattes = cryptomattes(attributes);
-        let channels: Vec<ChannelSummary> = layer
-            .channel_data
-            .list
-            .iter()
-            .map(|c| summarise(text_string(&c.name), &c.sample_data))
-            .collect();
-        for (c, data) in channels.iter().zip(&layer.channel_data.list) {
-            let range = match mattes.iter().find(|m| m.is_id_channel(&c.name)) {
-                // A Cryptomatte id is a hash's bits: its float value says nothing.
-                Some(_) => {
-                    let mut ids: Vec<u32> =
-                        data.sample_data.values_as_f32().map(f32::to_bits).collect();
-                    ids.sort_unstable();
-                    ids.dedup();
-                    ids.retain(|id| *id != 0);
-                    format!(
-                        "{} distinct id(s), as hex in the cryptomatte section",
-                        ids.len()
-                    )
-                }
-                None => c.range.map_or_else(
-                    || "no finite value".to_owned(),
-                    |(lo, hi)| format!("{} .. {}", number(lo), number(hi)),
-                ),
-            };
-            let mut non_finite = String::new();
-            if c.nan > 0 {
-                write!(non_finite, ", {} NaN", c.nan).unwrap();
-            }
-            if c.infinite > 0 {
-                write!(non_finite, ", {} infinite", c.infinite).unwrap();
-            }
-            writeln!(
-                report,
-                "  {:<18} {:<5} {range}{non_finite}",
-                c.name, c.sample_type
-            )
-            .unwrap();
-        }
+        describe_channels(layer, &mattes, &mut report);
         for matte in &mattes {
             matte.describe(layer, &mut report);
         }
-        let mut settings: Vec<(String, String)> = attributes
-            .other
-            .iter()
-            .filter_map(|(key, value)| {
-                let key = text_string(key);
-                let name = key.strip_prefix("vkmarch/")?.to_owned();
-                Some((name, setting(value)?))
-            })
-            .collect();
-        if settings.is_empty() {
-            continue;
-        }
-        settings.sort();
-        let software = attributes
-            .software_name
-            .as_ref()
-            .map_or_else(String::new, text_string);
-        writeln!(report, "rendered by {software} with:").unwrap();
-        for (key, value) in &settings {
-            writeln!(report, "  {key} = {value}").unwrap();
-        }
-        let frame = frame_of(layer);
-        let number = |key: &str| {
-            settings
-                .iter()
-                .find(|(name, _)| name == key)?
-                .1
-                .parse()
-                .ok()
-        };
-        if let (Some(frame), Some(max_steps), Some(hit_epsilon), Some(max_distance)) = (
-            frame,
-            number("maxSteps").map(|v: f32| v as u32),
-            number("hitEpsilon"),
-            number("maxDistance"),
-        ) {
-            let summary = Diagnostics::with_settings(
-                &frame,
-                &MarchSettings {
-                    max_steps,
-                    hit_epsilon,
-                    max_distance,
-                    step_scale: number("stepScale").unwrap_or(1.0),
-                    lipschitz: number("lipschitz").unwrap_or(1.0),
-                },
-            );
-            for line in summary.lines() {
-                writeln!(report, "{line}").unwrap();
-            }
+        if let Some(summary) = describe_settings(layer, &mut report) {
             diagnostics = Some(summary);
         }
     }
@@ -286,6 +171,153 @@ fn inspect_reader(
         report,
         diagnostics,
     })
+}
+
+/// Refuses, from its header, a file whose pixels would take more than can
+/// be held, or more than its own bytes could expand to (the decoder sizes
+/// each block's buffer by what the header says, whatever the file holds),
+/// before any of them is allocated.
+fn check_size(
+    reader: &mut (impl std::io::Read + std::io::Seek),
+    fail: &impl Fn(String) -> OutputError,
+) -> std::result::Result<(), OutputError> {
+    let meta = exr::meta::MetaData::read_from_buffered(&mut *reader, false)
+        .map_err(|err| fail(format!("not a readable EXR file: {err}")))?;
+    let file_bytes = reader
+        .seek(std::io::SeekFrom::End(0))
+        .map_err(|err| fail(format!("not a readable EXR file: {err}")))?;
+    let (mut samples, mut sample_bytes) = (0u64, 0u64);
+    for header in &meta.headers {
+        let (width, height) = (header.layer_size.0 as u64, header.layer_size.1 as u64);
+        for channel in &header.channels.list {
+            let (sx, sy) = (channel.sampling.0.max(1), channel.sampling.1.max(1));
+            let count = width.div_ceil(sx as u64) * height.div_ceil(sy as u64);
+            samples = samples.saturating_add(count);
+            sample_bytes =
+                sample_bytes.saturating_add(count * channel.sample_type.bytes_per_sample() as u64);
+        }
+    }
+    if samples > MAX_INSPECT_SAMPLES {
+        return Err(fail(format!(
+            "holds {samples} samples; inspect reads at most {MAX_INSPECT_SAMPLES} into memory"
+        )));
+    }
+    if sample_bytes > file_bytes.saturating_mul(MAX_EXPANSION) {
+        return Err(fail(format!(
+        "declares {sample_bytes} bytes of samples, more than {file_bytes} bytes can hold under any EXR compression (at most {MAX_EXPANSION} times their size)"
+    )));
+    }
+    Ok(())
+}
+
+/// A line per channel of `layer`: its type and range, or for a
+/// Cryptomatte id channel the count of distinct ids.
+fn describe_channels(
+    layer: &Layer<AnyChannels<FlatSamples>>,
+    mattes: &[Cryptomatte],
+    report: &mut String,
+) {
+    let channels: Vec<ChannelSummary> = layer
+        .channel_data
+        .list
+        .iter()
+        .map(|c| summarise(text_string(&c.name), &c.sample_data))
+        .collect();
+    for (c, data) in channels.iter().zip(&layer.channel_data.list) {
+        let range = match mattes.iter().find(|m| m.is_id_channel(&c.name)) {
+            // A Cryptomatte id is a hash's bits: its float value says nothing.
+            Some(_) => {
+                let mut ids: Vec<u32> =
+                    data.sample_data.values_as_f32().map(f32::to_bits).collect();
+                ids.sort_unstable();
+                ids.dedup();
+                ids.retain(|id| *id != 0);
+                format!(
+                    "{} distinct id(s), as hex in the cryptomatte section",
+                    ids.len()
+                )
+            }
+            None => c.range.map_or_else(
+                || "no finite value".to_owned(),
+                |(lo, hi)| format!("{} .. {}", number(lo), number(hi)),
+            ),
+        };
+        let mut non_finite = String::new();
+        if c.nan > 0 {
+            write!(non_finite, ", {} NaN", c.nan).unwrap();
+        }
+        if c.infinite > 0 {
+            write!(non_finite, ", {} infinite", c.infinite).unwrap();
+        }
+        writeln!(
+            report,
+            "  {:<18} {:<5} {range}{non_finite}",
+            c.name, c.sample_type
+        )
+        .unwrap();
+    }
+}
+
+/// The `vkmarch/` settings `layer` was rendered with, and the diagnostics
+/// summary recomputed from its channels where the settings and channels
+/// allow; `None` for a layer vkmarch did not write.
+fn describe_settings(
+    layer: &Layer<AnyChannels<FlatSamples>>,
+    report: &mut String,
+) -> Option<Diagnostics> {
+    let attributes = &layer.attributes;
+    let mut settings: Vec<(String, String)> = attributes
+        .other
+        .iter()
+        .filter_map(|(key, value)| {
+            let key = text_string(key);
+            let name = key.strip_prefix("vkmarch/")?.to_owned();
+            Some((name, setting(value)?))
+        })
+        .collect();
+    if settings.is_empty() {
+        return None;
+    }
+    settings.sort();
+    let software = attributes
+        .software_name
+        .as_ref()
+        .map_or_else(String::new, text_string);
+    writeln!(report, "rendered by {software} with:").unwrap();
+    for (key, value) in &settings {
+        writeln!(report, "  {key} = {value}").unwrap();
+    }
+    let frame = frame_of(layer);
+    let number = |key: &str| {
+        settings
+            .iter()
+            .find(|(name, _)| name == key)?
+            .1
+            .parse()
+            .ok()
+    };
+    if let (Some(frame), Some(max_steps), Some(hit_epsilon), Some(max_distance)) = (
+        frame,
+        number("maxSteps").map(|v: f32| v as u32),
+        number("hitEpsilon"),
+        number("maxDistance"),
+    ) {
+        let summary = Diagnostics::with_settings(
+            &frame,
+            &MarchSettings {
+                max_steps,
+                hit_epsilon,
+                max_distance,
+                step_scale: number("stepScale").unwrap_or(1.0),
+                lipschitz: number("lipschitz").unwrap_or(1.0),
+            },
+        );
+        for line in summary.lines() {
+            writeln!(report, "{line}").unwrap();
+        }
+        return Some(summary);
+    }
+    None
 }
 
 /// A number as people read it: `0`, `1`, `0.5`, `1e10`, `1.2345679e-5`;

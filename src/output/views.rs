@@ -450,49 +450,7 @@ pub fn picture(frame: &Frame, aov: Aov, settings: &ViewSettings) -> Option<Pictu
             scale: Some(Scale::Key(key_of(&TERMINATION_KEY))),
         },
         Aov::Steps | Aov::StepsMean | Aov::StepsMax => {
-            let termination = frame.channel("termination.Y");
-            let (lo, hi) = step_limits(&channels[0], termination, settings.heatmap_range);
-            let how = match (settings.heatmap_range, termination) {
-                (HeatmapRange::Fixed(..), _) => "--heatmap-range",
-                (HeatmapRange::Auto, Some(_)) => "auto: 1st-99th pct of rays that hit or missed",
-                (HeatmapRange::Auto, None) => "auto: 1st-99th pct",
-            };
-            let mut pixels = heatmap(&channels[0], &every, lo, hi);
-            let out_of_steps = termination.map_or(0, |codes| {
-                let mut count = 0;
-                for (pixel, code) in pixels.iter_mut().zip(codes) {
-                    if *code == 2.0 {
-                        *pixel = OUT_OF_STEPS;
-                        count += 1;
-                    }
-                }
-                count
-            });
-            let ended = match termination {
-                Some(codes) => masked(
-                    &channels[0],
-                    &codes.iter().map(|c| *c != 2.0).collect::<Vec<_>>(),
-                ),
-                None => channels[0].clone(),
-            };
-            let words = match settings.heatmap_range {
-                HeatmapRange::Auto => range_words(lo, hi, constant(&ended)),
-                HeatmapRange::Fixed(..) => range_words(lo, hi, None),
-            };
-            let (legend, scale) = if termination.is_some() {
-                (
-                    format!("{name} {words} ({how}); out of steps ({out_of_steps} px) magenta"),
-                    Scale::BarAndKey(turbo_bar, vec![(OUT_OF_STEPS, "out of steps".into())]),
-                )
-            } else {
-                (format!("{name} {words} ({how})"), Scale::Bar(turbo_bar))
-            };
-            Picture {
-                pixels,
-                legend,
-                range: words,
-                scale: Some(scale),
-            }
+            steps_picture(frame, &channels[0], name, settings)
         }
         Aov::Cost | Aov::Evals | Aov::ShadowSteps | Aov::Overshoot => {
             let (lo, hi) = whole_range(robust_range(channels[0].clone()).unwrap_or((0.0, 1.0)));
@@ -524,39 +482,7 @@ pub fn picture(frame: &Frame, aov: Aov, settings: &ViewSettings) -> Option<Pictu
             scale: Some(Scale::Bar(grey_bar)),
         },
         Aov::Depth => depth_picture(&channels[0], settings.miss_depth),
-        Aov::Position => {
-            let hits = hit_mask(frame);
-            let ranges: Vec<(f32, f32)> = (0..3)
-                .map(|c| {
-                    some_width(robust_range(masked(&channels[c], &hits)).unwrap_or((0.0, 1.0)))
-                })
-                .collect();
-            let draw = drawn_mask(frame);
-            Picture {
-                pixels: (0..n)
-                    .map(|i| {
-                        if !draw[i] {
-                            return [0, 0, 0];
-                        }
-                        [0, 1, 2].map(|c| {
-                            let (lo, hi) = ranges[c];
-                            quantize((channels[c][i] - lo) / (hi - lo))
-                        })
-                    })
-                    .collect(),
-                legend: format!(
-                    "position: R = X {} .. {}, G = Y {} .. {}, B = Z {} .. {} (misses black)",
-                    num(ranges[0].0),
-                    num(ranges[0].1),
-                    num(ranges[1].0),
-                    num(ranges[1].1),
-                    num(ranges[2].0),
-                    num(ranges[2].1)
-                ),
-                range: String::new(),
-                scale: None,
-            }
-        }
+        Aov::Position => position_picture(frame, channels),
         Aov::Object => Picture {
             pixels: channels[0].iter().map(|id| object_colour(*id)).collect(),
             legend: "object: a colour per id (a hash of it, the same in every frame); misses black"
@@ -567,45 +493,128 @@ pub fn picture(frame: &Frame, aov: Aov, settings: &ViewSettings) -> Option<Pictu
                 &settings.objects,
             ))),
         },
-        Aov::Cryptomatte => {
-            // Rank 0's id names an object: drawn in that object's colour
-            // of the object view; an id no object has, by its own bits.
-            let by_hash: std::collections::HashMap<u32, usize> = settings
-                .objects
-                .iter()
-                .enumerate()
-                .map(|(index, name)| (crate::cryptomatte::name_hash(name), index))
-                .collect();
-            let index = |id: &f32| by_hash.get(&id.to_bits()).copied();
-            Picture {
-                pixels: channels[0]
-                    .iter()
-                    .zip(&channels[1])
-                    .map(|(id, coverage)| match index(id) {
-                        _ if *coverage == 0.0 => [0, 0, 0],
-                        Some(object) => object_colour(object as f32),
-                        None => {
-                            let bits = id.to_bits();
-                            [(bits >> 16) as u8, (bits >> 8) as u8, bits as u8]
-                        }
-                    })
-                    .collect(),
-                legend:
-                    "cryptomatte rank 0: each object in its object-view colour; no coverage black"
-                        .into(),
-                range: String::new(),
-                scale: Some(Scale::Key(object_key(
-                    channels[0]
-                        .iter()
-                        .zip(&channels[1])
-                        .filter(|(_, coverage)| **coverage > 0.0)
-                        .filter_map(|(id, _)| index(id).map(|i| i as f32)),
-                    &settings.objects,
-                ))),
-            }
-        }
+        Aov::Cryptomatte => cryptomatte_picture(channels, settings),
     };
     Some(picture)
+}
+
+/// A step count's heat map, rays out of steps in magenta where the frame
+/// says which they are.
+fn steps_picture(frame: &Frame, steps: &[f32], name: &str, settings: &ViewSettings) -> Picture {
+    let n = frame.pixel_count();
+    let every = vec![true; n];
+    let termination = frame.channel("termination.Y");
+    let (lo, hi) = step_limits(steps, termination, settings.heatmap_range);
+    let how = match (settings.heatmap_range, termination) {
+        (HeatmapRange::Fixed(..), _) => "--heatmap-range",
+        (HeatmapRange::Auto, Some(_)) => "auto: 1st-99th pct of rays that hit or missed",
+        (HeatmapRange::Auto, None) => "auto: 1st-99th pct",
+    };
+    let mut pixels = heatmap(steps, &every, lo, hi);
+    let out_of_steps = termination.map_or(0, |codes| {
+        let mut count = 0;
+        for (pixel, code) in pixels.iter_mut().zip(codes) {
+            if *code == 2.0 {
+                *pixel = OUT_OF_STEPS;
+                count += 1;
+            }
+        }
+        count
+    });
+    let ended = match termination {
+        Some(codes) => masked(steps, &codes.iter().map(|c| *c != 2.0).collect::<Vec<_>>()),
+        None => steps.to_vec(),
+    };
+    let words = match settings.heatmap_range {
+        HeatmapRange::Auto => range_words(lo, hi, constant(&ended)),
+        HeatmapRange::Fixed(..) => range_words(lo, hi, None),
+    };
+    let (legend, scale) = if termination.is_some() {
+        (
+            format!("{name} {words} ({how}); out of steps ({out_of_steps} px) magenta"),
+            Scale::BarAndKey(turbo_bar, vec![(OUT_OF_STEPS, "out of steps".into())]),
+        )
+    } else {
+        (format!("{name} {words} ({how})"), Scale::Bar(turbo_bar))
+    };
+    Picture {
+        pixels,
+        legend,
+        range: words,
+        scale: Some(scale),
+    }
+}
+
+/// Hit positions, each axis over its robust range of the hits.
+fn position_picture(frame: &Frame, channels: &[Vec<f32>]) -> Picture {
+    let n = frame.pixel_count();
+    let hits = hit_mask(frame);
+    let ranges: Vec<(f32, f32)> = (0..3)
+        .map(|c| some_width(robust_range(masked(&channels[c], &hits)).unwrap_or((0.0, 1.0))))
+        .collect();
+    let draw = drawn_mask(frame);
+    Picture {
+        pixels: (0..n)
+            .map(|i| {
+                if !draw[i] {
+                    return [0, 0, 0];
+                }
+                [0, 1, 2].map(|c| {
+                    let (lo, hi) = ranges[c];
+                    quantize((channels[c][i] - lo) / (hi - lo))
+                })
+            })
+            .collect(),
+        legend: format!(
+            "position: R = X {} .. {}, G = Y {} .. {}, B = Z {} .. {} (misses black)",
+            num(ranges[0].0),
+            num(ranges[0].1),
+            num(ranges[1].0),
+            num(ranges[1].1),
+            num(ranges[2].0),
+            num(ranges[2].1)
+        ),
+        range: String::new(),
+        scale: None,
+    }
+}
+
+/// Rank 0's id, in the colour of the object it names.
+fn cryptomatte_picture(channels: &[Vec<f32>], settings: &ViewSettings) -> Picture {
+    // Rank 0's id names an object: drawn in that object's colour
+    // of the object view; an id no object has, by its own bits.
+    let by_hash: std::collections::HashMap<u32, usize> = settings
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(index, name)| (crate::cryptomatte::name_hash(name), index))
+        .collect();
+    let index = |id: &f32| by_hash.get(&id.to_bits()).copied();
+    Picture {
+        pixels: channels[0]
+            .iter()
+            .zip(&channels[1])
+            .map(|(id, coverage)| match index(id) {
+                _ if *coverage == 0.0 => [0, 0, 0],
+                Some(object) => object_colour(object as f32),
+                None => {
+                    let bits = id.to_bits();
+                    [(bits >> 16) as u8, (bits >> 8) as u8, bits as u8]
+                }
+            })
+            .collect(),
+        legend: "cryptomatte rank 0: each object in its object-view colour; no coverage black"
+            .into(),
+        range: String::new(),
+        scale: Some(Scale::Key(object_key(
+            channels[0]
+                .iter()
+                .zip(&channels[1])
+                .filter(|(_, coverage)| **coverage > 0.0)
+                .filter_map(|(id, _)| index(id).map(|i| i as f32)),
+            &settings.objects,
+        ))),
+    }
 }
 
 /// `values` where `keep`, the rest left out.

@@ -327,78 +327,17 @@ pub fn file_differences(a: &Path, b: &Path) -> Result<Differences, CompareError>
     }
     let mut layers = Vec::new();
     let mut picture = None;
-    for ((_, name), mut channels) in grouped {
-        channels.sort_by_key(|c| {
-            // R G B A in that order, as the beauty is read.
-            ["R", "G", "B", "A"]
-                .iter()
-                .position(|k| k == c)
-                .map_or_else(|| c.clone(), |i| i.to_string())
-        });
-        let mut per_pixel = vec![0.0f32; pixels];
-        let (mut max, mut sum) = (0.0f64, 0.0f64);
-        for channel in &channels {
-            let (x, y) = (&first.channels[channel], &second.channels[channel]);
-            for (i, (p, q)) in x.iter().zip(y).enumerate() {
-                let d = if p.to_bits() == q.to_bits() {
-                    0.0
-                } else if p.is_nan() || q.is_nan() || p.is_infinite() || q.is_infinite() {
-                    f64::INFINITY
-                } else {
-                    (f64::from(*p) - f64::from(*q)).abs()
-                };
-                max = max.max(d);
-                if d.is_finite() {
-                    sum += d;
-                }
-                per_pixel[i] = per_pixel[i].max(d as f32);
-            }
-        }
-        let differing = per_pixel.iter().filter(|d| **d != 0.0).count();
-        let psnr = (name == "beauty").then(|| {
-            let squared: f64 = ["R", "G", "B"]
-                .iter()
-                .filter(|c| channels.iter().any(|n| n == *c))
-                .flat_map(|c| {
-                    first.channels[*c]
-                        .iter()
-                        .zip(&second.channels[*c])
-                        .map(|(p, q)| (f64::from(*p) - f64::from(*q)).powi(2))
-                })
-                .sum();
-            10.0 * (1.0 / (squared / (3 * pixels).max(1) as f64)).log10()
-        });
-        if picture.is_none() || name == "beauty" {
-            let rgb: Vec<f32> = if name == "beauty" {
-                // The colour, alpha aside.
-                let mut rgb = vec![0.0f32; pixels];
-                for c in ["R", "G", "B"]
-                    .iter()
-                    .filter(|c| channels.iter().any(|n| n == *c))
-                {
-                    for (i, (p, q)) in first.channels[*c]
-                        .iter()
-                        .zip(&second.channels[*c])
-                        .enumerate()
-                    {
-                        let d = (p - q).abs();
-                        rgb[i] = rgb[i].max(if d.is_nan() { f32::INFINITY } else { d });
-                    }
-                }
-                rgb
+    for ((_, name), channels) in grouped {
+        let (layer, per_pixel) = layer_difference(&first, &second, name, channels, pixels);
+        if picture.is_none() || layer.name == "beauty" {
+            let rgb = if layer.name == "beauty" {
+                beauty_difference(&first, &second, &layer.channels, pixels)
             } else {
-                per_pixel.clone()
+                per_pixel
             };
-            picture = Some((name.clone(), rgb));
+            picture = Some((layer.name.clone(), rgb));
         }
-        layers.push(LayerDifference {
-            mean: sum / (pixels * channels.len()).max(1) as f64,
-            name,
-            channels,
-            max,
-            pixels: differing,
-            psnr,
-        });
+        layers.push(layer);
     }
     let keys: std::collections::BTreeSet<&String> = first
         .attributes
@@ -420,6 +359,90 @@ pub fn file_differences(a: &Path, b: &Path) -> Result<Differences, CompareError>
         attributes,
         picture,
     })
+}
+
+/// How one layer's channels differ between the files, and per pixel the
+/// largest difference of any of them.
+fn layer_difference(
+    first: &ExrChannels,
+    second: &ExrChannels,
+    name: String,
+    mut channels: Vec<String>,
+    pixels: usize,
+) -> (LayerDifference, Vec<f32>) {
+    channels.sort_by_key(|c| {
+        // R G B A in that order, as the beauty is read.
+        ["R", "G", "B", "A"]
+            .iter()
+            .position(|k| k == c)
+            .map_or_else(|| c.clone(), |i| i.to_string())
+    });
+    let mut per_pixel = vec![0.0f32; pixels];
+    let (mut max, mut sum) = (0.0f64, 0.0f64);
+    for channel in &channels {
+        let (x, y) = (&first.channels[channel], &second.channels[channel]);
+        for (i, (p, q)) in x.iter().zip(y).enumerate() {
+            let d = if p.to_bits() == q.to_bits() {
+                0.0
+            } else if p.is_nan() || q.is_nan() || p.is_infinite() || q.is_infinite() {
+                f64::INFINITY
+            } else {
+                (f64::from(*p) - f64::from(*q)).abs()
+            };
+            max = max.max(d);
+            if d.is_finite() {
+                sum += d;
+            }
+            per_pixel[i] = per_pixel[i].max(d as f32);
+        }
+    }
+    let differing = per_pixel.iter().filter(|d| **d != 0.0).count();
+    let psnr = (name == "beauty").then(|| {
+        let squared: f64 = ["R", "G", "B"]
+            .iter()
+            .filter(|c| channels.iter().any(|n| n == *c))
+            .flat_map(|c| {
+                first.channels[*c]
+                    .iter()
+                    .zip(&second.channels[*c])
+                    .map(|(p, q)| (f64::from(*p) - f64::from(*q)).powi(2))
+            })
+            .sum();
+        10.0 * (1.0 / (squared / (3 * pixels).max(1) as f64)).log10()
+    });
+    let layer = LayerDifference {
+        mean: sum / (pixels * channels.len()).max(1) as f64,
+        name,
+        channels,
+        max,
+        pixels: differing,
+        psnr,
+    };
+    (layer, per_pixel)
+}
+
+/// Per pixel, the beauty's largest difference in R, G or B (alpha aside).
+fn beauty_difference(
+    first: &ExrChannels,
+    second: &ExrChannels,
+    channels: &[String],
+    pixels: usize,
+) -> Vec<f32> {
+    let mut rgb = vec![0.0f32; pixels];
+    for c in ["R", "G", "B"]
+        .iter()
+        .filter(|c| channels.iter().any(|n| n == *c))
+    {
+        for (i, (p, q)) in first.channels[*c]
+            .iter()
+            .zip(&second.channels[*c])
+            .enumerate()
+        {
+            let d = (p - q).abs();
+            rgb[i] = rgb[i].max(if d.is_nan() { f32::INFINITY } else { d });
+        }
+    }
+    rgb
 }
 
 /// How the renders in two EXR files agree (see `Tolerance`).

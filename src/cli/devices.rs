@@ -9,7 +9,7 @@ use std::sync::Arc;
 use anyhow::{bail, Context as _};
 use serde::Serialize;
 
-use vkmarch::devices::{DeviceDetails, ExtensionSupport};
+use vkmarch::devices::{ComputeLimits, DeviceDetails, ExtensionSupport};
 use vkmarch::vk::{DeviceInfo, Instance};
 
 use super::{print_out, Cli};
@@ -159,8 +159,6 @@ fn flags(names: &[String]) -> String {
 
 /// Everything about one device, in Vulkan's names, one fact a line.
 fn verbose(out: &mut String, d: &DeviceInfo, details: &DeviceDetails) {
-    let limits = &details.limits;
-    let triple = |v: [u32; 3]| format!("{} x {} x {}", v[0], v[1], v[2]);
     outln!(out, "{}", headline(d));
     outln!(
         out,
@@ -174,58 +172,7 @@ fn verbose(out: &mut String, d: &DeviceInfo, details: &DeviceDetails) {
             .as_ref()
             .map_or_else(String::new, |c| format!(", conformance {c}"))
     );
-    outln!(out, "  compute limits:");
-    outln!(
-        out,
-        "    maxComputeWorkGroupSize: {}",
-        triple(limits.max_compute_work_group_size)
-    );
-    outln!(
-        out,
-        "    maxComputeWorkGroupInvocations: {}",
-        limits.max_compute_work_group_invocations
-    );
-    outln!(
-        out,
-        "    maxComputeWorkGroupCount: {}",
-        triple(limits.max_compute_work_group_count)
-    );
-    outln!(
-        out,
-        "    maxComputeSharedMemorySize: {}",
-        bytes(limits.max_compute_shared_memory_size.into())
-    );
-    outln!(
-        out,
-        "    maxStorageBufferRange: {}",
-        bytes(limits.max_storage_buffer_range.into())
-    );
-    outln!(
-        out,
-        "    maxUniformBufferRange: {}",
-        bytes(limits.max_uniform_buffer_range.into())
-    );
-    outln!(
-        out,
-        "    maxPushConstantsSize: {}",
-        bytes(limits.max_push_constants_size.into())
-    );
-    outln!(
-        out,
-        "    maxBoundDescriptorSets: {}",
-        limits.max_bound_descriptor_sets
-    );
-    outln!(
-        out,
-        "    maxImageDimension2D: {}",
-        limits.max_image_dimension_2d
-    );
-    outln!(
-        out,
-        "    timestampPeriod: {} ns, timestampComputeAndGraphics: {}",
-        limits.timestamp_period,
-        limits.timestamp_compute_and_graphics
-    );
+    compute_limits(out, &details.limits);
     match &details.compute_queue {
         Some(queue) => outln!(
             out,
@@ -291,4 +238,61 @@ fn verbose(out: &mut String, d: &DeviceInfo, details: &DeviceDetails) {
     outln!(out, "    shaderInt16: {}", features.shader_int16);
     outln!(out, "  device extensions:");
     extensions(out, &details.extensions);
+}
+
+/// The limits a compute dispatch meets, one a line.
+fn compute_limits(out: &mut String, limits: &ComputeLimits) {
+    let triple = |v: [u32; 3]| format!("{} x {} x {}", v[0], v[1], v[2]);
+    outln!(out, "  compute limits:");
+    outln!(
+        out,
+        "    maxComputeWorkGroupSize: {}",
+        triple(limits.max_compute_work_group_size)
+    );
+    outln!(
+        out,
+        "    maxComputeWorkGroupInvocations: {}",
+        limits.max_compute_work_group_invocations
+    );
+    outln!(
+        out,
+        "    maxComputeWorkGroupCount: {}",
+        triple(limits.max_compute_work_group_count)
+    );
+    outln!(
+        out,
+        "    maxComputeSharedMemorySize: {}",
+        bytes(limits.max_compute_shared_memory_size.into())
+    );
+    outln!(
+        out,
+        "    maxStorageBufferRange: {}",
+        bytes(limits.max_storage_buffer_range.into())
+    );
+    outln!(
+        out,
+        "    maxUniformBufferRange: {}",
+        bytes(limits.max_uniform_buffer_range.into())
+    );
+    outln!(
+        out,
+        "    maxPushConstantsSize: {}",
+        bytes(limits.max_push_constants_size.into())
+    );
+    outln!(
+        out,
+        "    maxBoundDescriptorSets: {}",
+        limits.max_bound_descriptor_sets
+    );
+    outln!(
+        out,
+        "    maxImageDimension2D: {}",
+        limits.max_image_dimension_2d
+    );
+    outln!(
+        out,
+        "    timestampPeriod: {} ns, timestampComputeAndGraphics: {}",
+        limits.timestamp_period,
+        limits.timestamp_compute_and_graphics
+    );
 }

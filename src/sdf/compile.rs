@@ -1229,59 +1229,7 @@ impl Generator {
                 shape,
                 slot,
                 object,
-            } => {
-                let slot = *slot;
-                let d = self.fresh("d");
-                let local = |this: &mut Self| {
-                    let q = this.fresh("q");
-                    this.line(&format!("let {q} = {p} - {}.xyz;", s(this, slot, 0)));
-                    q
-                };
-                let expr = match shape {
-                    Shape::Catalogue(spec) => {
-                        let point = match spec.frame {
-                            Frame::Local => local(self),
-                            Frame::World => p.to_owned(),
-                        };
-                        self.call(spec.function, &point, spec.params, slot)
-                    }
-                    Shape::Revolve(profile) => {
-                        let q = local(self);
-                        let r = self.fresh("r");
-                        self.line(&format!(
-                            "let {r} = dom_revolve({q}, {}.w) - {}.xy;",
-                            s(self, slot, 0),
-                            s(self, slot, 1)
-                        ));
-                        self.call(profile.function, &r, profile.params, slot + 1)
-                    }
-                    Shape::Extrude(profile) => {
-                        let q = local(self);
-                        let e = self.fresh("e");
-                        let profile_point = format!("({q}.xy - {}.xy)", s(self, slot, 1));
-                        let distance =
-                            self.call(profile.function, &profile_point, profile.params, slot + 1);
-                        self.line(&format!("let {e} = {distance};"));
-                        format!("op_extrude({q}, {e}, {}.w)", s(self, slot, 0))
-                    }
-                    Shape::User(function) => format!("{function}({p})"),
-                    Shape::Heightfield(map) => {
-                        let q = local(self);
-                        format!(
-                            "vkm_heightfield({q}, {}.xyz, {}u, {}u, {}u, bitcast<f32>({}u))",
-                            s(self, slot, 1),
-                            map.first,
-                            map.width,
-                            map.height,
-                            map.max_value_bits
-                        )
-                    }
-                };
-                let object = object - self.leaf.unwrap_or(0);
-                self.primitives += 1;
-                self.line(&format!("let {d} = vec2<f32>({expr}, {object}.0);"));
-                d
-            }
+            } => self.emit_primitive(shape, *slot, *object, p),
             Ir::Combine {
                 slot,
                 children,
@@ -1315,60 +1263,7 @@ impl Generator {
                 }
                 acc
             }
-            Ir::Warp { op, slot, child } => {
-                let q = self.fresh("p");
-                let a = s(self, *slot, 0);
-                let point = match op {
-                    Warp::Translate => format!("{p} - {a}.xyz"),
-                    Warp::Rotate => format!(
-                        "dom_rotate({p}, mat3x3<f32>({a}.xyz, {}.xyz, {}.xyz))",
-                        s(self, *slot, 1),
-                        s(self, *slot, 2)
-                    ),
-                    Warp::ScaleUniform => format!("dom_scale({p}, {a}.x)"),
-                    Warp::ScaleAxes => format!("{p} / {a}.xyz"),
-                    Warp::Repeat => format!("dom_repeat({p}, {a}.xyz)"),
-                    Warp::RepeatLimited => {
-                        format!(
-                            "dom_repeat_limited({p}, {a}.xyz, {}.xyz)",
-                            s(self, *slot, 1)
-                        )
-                    }
-                    Warp::Mirror => format!("dom_mirror({p}, {a}.xyz)"),
-                    Warp::Polar => format!("dom_polar_repeat({p}, {a}.x)"),
-                    Warp::Twist => format!("dom_twist({p}, {a}.x)"),
-                    Warp::Bend => format!("dom_bend({p}, {a}.x)"),
-                    Warp::Elongate => {
-                        let e = self.fresh("e");
-                        self.line(&format!("let {e} = dom_elongate({p}, {a}.xyz);"));
-                        let inner = self.emit(child, &format!("{e}.xyz"));
-                        let d = self.fresh("d");
-                        self.line(&format!(
-                            "let {d} = vec2<f32>({inner}.x + {e}.w, {inner}.y);"
-                        ));
-                        return d;
-                    }
-                };
-                self.line(&format!("let {q} = {point};"));
-                let inner = self.emit(child, &q);
-                match op {
-                    Warp::ScaleUniform => {
-                        let d = self.fresh("d");
-                        self.line(&format!(
-                            "let {d} = vec2<f32>({inner}.x * {a}.x, {inner}.y);"
-                        ));
-                        d
-                    }
-                    Warp::ScaleAxes => {
-                        let d = self.fresh("d");
-                        self.line(&format!(
-                            "let {d} = vec2<f32>({inner}.x * {a}.w, {inner}.y);"
-                        ));
-                        d
-                    }
-                    _ => inner,
-                }
-            }
+            Ir::Warp { op, slot, child } => self.emit_warp(*op, *slot, child, p),
             Ir::Shell { op, slot, child } => {
                 let inner = self.emit(child, p);
                 let a = s(self, *slot, 0);
@@ -1384,6 +1279,117 @@ impl Generator {
                 self.line(&format!("let {d} = vec2<f32>({distance}, {inner}.y);"));
                 d
             }
+        }
+    }
+
+    /// A primitive's distance and object id, its point moved into the
+    /// primitive's frame where its row asks.
+    fn emit_primitive(&mut self, shape: &Shape, slot: usize, object: u32, p: &str) -> String {
+        let s = |this: &Self, slot: usize, k: usize| this.param(slot + k);
+        let d = self.fresh("d");
+        let local = |this: &mut Self| {
+            let q = this.fresh("q");
+            this.line(&format!("let {q} = {p} - {}.xyz;", s(this, slot, 0)));
+            q
+        };
+        let expr = match shape {
+            Shape::Catalogue(spec) => {
+                let point = match spec.frame {
+                    Frame::Local => local(self),
+                    Frame::World => p.to_owned(),
+                };
+                self.call(spec.function, &point, spec.params, slot)
+            }
+            Shape::Revolve(profile) => {
+                let q = local(self);
+                let r = self.fresh("r");
+                self.line(&format!(
+                    "let {r} = dom_revolve({q}, {}.w) - {}.xy;",
+                    s(self, slot, 0),
+                    s(self, slot, 1)
+                ));
+                self.call(profile.function, &r, profile.params, slot + 1)
+            }
+            Shape::Extrude(profile) => {
+                let q = local(self);
+                let e = self.fresh("e");
+                let profile_point = format!("({q}.xy - {}.xy)", s(self, slot, 1));
+                let distance =
+                    self.call(profile.function, &profile_point, profile.params, slot + 1);
+                self.line(&format!("let {e} = {distance};"));
+                format!("op_extrude({q}, {e}, {}.w)", s(self, slot, 0))
+            }
+            Shape::User(function) => format!("{function}({p})"),
+            Shape::Heightfield(map) => {
+                let q = local(self);
+                format!(
+                    "vkm_heightfield({q}, {}.xyz, {}u, {}u, {}u, bitcast<f32>({}u))",
+                    s(self, slot, 1),
+                    map.first,
+                    map.width,
+                    map.height,
+                    map.max_value_bits
+                )
+            }
+        };
+        let object = object - self.leaf.unwrap_or(0);
+        self.primitives += 1;
+        self.line(&format!("let {d} = vec2<f32>({expr}, {object}.0);"));
+        d
+    }
+
+    /// An operation on space: the child at the moved point, its distance
+    /// scaled back where the operation scales.
+    fn emit_warp(&mut self, op: Warp, slot: usize, child: &Ir, p: &str) -> String {
+        let s = |this: &Self, slot: usize, k: usize| this.param(slot + k);
+        let q = self.fresh("p");
+        let a = s(self, slot, 0);
+        let point = match op {
+            Warp::Translate => format!("{p} - {a}.xyz"),
+            Warp::Rotate => format!(
+                "dom_rotate({p}, mat3x3<f32>({a}.xyz, {}.xyz, {}.xyz))",
+                s(self, slot, 1),
+                s(self, slot, 2)
+            ),
+            Warp::ScaleUniform => format!("dom_scale({p}, {a}.x)"),
+            Warp::ScaleAxes => format!("{p} / {a}.xyz"),
+            Warp::Repeat => format!("dom_repeat({p}, {a}.xyz)"),
+            Warp::RepeatLimited => {
+                format!("dom_repeat_limited({p}, {a}.xyz, {}.xyz)", s(self, slot, 1))
+            }
+            Warp::Mirror => format!("dom_mirror({p}, {a}.xyz)"),
+            Warp::Polar => format!("dom_polar_repeat({p}, {a}.x)"),
+            Warp::Twist => format!("dom_twist({p}, {a}.x)"),
+            Warp::Bend => format!("dom_bend({p}, {a}.x)"),
+            Warp::Elongate => {
+                let e = self.fresh("e");
+                self.line(&format!("let {e} = dom_elongate({p}, {a}.xyz);"));
+                let inner = self.emit(child, &format!("{e}.xyz"));
+                let d = self.fresh("d");
+                self.line(&format!(
+                    "let {d} = vec2<f32>({inner}.x + {e}.w, {inner}.y);"
+                ));
+                return d;
+            }
+        };
+        self.line(&format!("let {q} = {point};"));
+        let inner = self.emit(child, &q);
+        match op {
+            Warp::ScaleUniform => {
+                let d = self.fresh("d");
+                self.line(&format!(
+                    "let {d} = vec2<f32>({inner}.x * {a}.x, {inner}.y);"
+                ));
+                d
+            }
+            Warp::ScaleAxes => {
+                let d = self.fresh("d");
+                self.line(&format!(
+                    "let {d} = vec2<f32>({inner}.x * {a}.w, {inner}.y);"
+                ));
+                d
+            }
+            _ => inner,
         }
     }
 
@@ -1573,59 +1579,7 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<Baked<'_>>
     let slots = slots.max(1);
     // Past what a uniform buffer holds, the block is read as storage alone.
     let uniform = slots <= MAX_UNIFORM_SLOTS;
-    // Baked, `scene_params` is a constant and the block's buffer is read
-    // only at a run-time index (a light, a material) or for a varying slot:
-    // a constant array read at a run-time index becomes a copy of the whole
-    // array in every invocation's scratch memory. Nothing reads the
-    // constant past the camera and shading headers, so it ends there.
-    let buffer = match baked {
-        Some(Baked { values, varying }) => {
-            let baked_slots = layout.lights.max(1);
-            writeln!(out, "const scene_params = array<vec4<f32>, {baked_slots}>(").unwrap();
-            for (slot, value) in values.iter().enumerate().take(layout.lights) {
-                if varies(varying, slot) {
-                    // Read from the buffer (see bake_header_reads).
-                    writeln!(out, "    vec4<f32>(),").unwrap();
-                } else {
-                    writeln!(out, "    {},", wgsl_vec4(value)).unwrap();
-                }
-            }
-            if layout.lights == 0 {
-                writeln!(out, "    vec4<f32>(),").unwrap();
-            }
-            out.push_str(");\n\n");
-            "scene_params_buffer"
-        }
-        None => "scene_params",
-    };
-    // The camera and shading headers always fit the uniform buffer (see
-    // `compile`); lights and materials past it are read as storage.
-    writeln!(
-        out,
-        "@group(0) @binding(2) var<uniform> {buffer}: array<vec4<f32>, {}>;\n",
-        slots.min(MAX_UNIFORM_SLOTS)
-    )
-    .unwrap();
-    let read_at = if uniform { buffer } else { "scene_fields" };
-    writeln!(
-        out,
-        "fn scene_param_at(slot: u32) -> vec4<f32> {{\n    return {read_at}[slot];\n}}\n"
-    )
-    .unwrap();
-    // Where the kernel finds the camera, the shading settings, the lights
-    // and each object's material in the block.
-    let SceneLayout {
-        camera,
-        shading,
-        lights,
-        light_count,
-        materials,
-    } = layout;
-    writeln!(out, "const SCENE_CAMERA: u32 = {camera}u;").unwrap();
-    writeln!(out, "const SCENE_SHADING: u32 = {shading}u;").unwrap();
-    writeln!(out, "const SCENE_LIGHTS: u32 = {lights}u;").unwrap();
-    writeln!(out, "const SCENE_LIGHT_COUNT: u32 = {light_count}u;").unwrap();
-    writeln!(out, "const SCENE_MATERIALS: u32 = {materials}u;\n").unwrap();
+    write_parameter_block(&mut out, slots, uniform, layout, baked);
     // The leaf evaluations of the primary march, for the `evals` AOV.
     out.push_str("var<private> scene_evals: u32;\n\n");
     let mut code = format!("    scene_evals += {}u;\n", generator.primitives);
@@ -1688,6 +1642,70 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<Baked<'_>>
     writeln!(out, "    return {result};").unwrap();
     out.push_str("}\n");
     out
+}
+
+/// The parameter block's declarations: the baked constant (specialised),
+/// the uniform binding, `scene_param_at` and where the headers start.
+fn write_parameter_block(
+    out: &mut String,
+    slots: usize,
+    uniform: bool,
+    layout: SceneLayout,
+    baked: Option<Baked<'_>>,
+) {
+    // Baked, `scene_params` is a constant and the block's buffer is read
+    // only at a run-time index (a light, a material) or for a varying slot:
+    // a constant array read at a run-time index becomes a copy of the whole
+    // array in every invocation's scratch memory. Nothing reads the
+    // constant past the camera and shading headers, so it ends there.
+    let buffer = match baked {
+        Some(Baked { values, varying }) => {
+            let baked_slots = layout.lights.max(1);
+            writeln!(out, "const scene_params = array<vec4<f32>, {baked_slots}>(").unwrap();
+            for (slot, value) in values.iter().enumerate().take(layout.lights) {
+                if varies(varying, slot) {
+                    // Read from the buffer (see bake_header_reads).
+                    writeln!(out, "    vec4<f32>(),").unwrap();
+                } else {
+                    writeln!(out, "    {},", wgsl_vec4(value)).unwrap();
+                }
+            }
+            if layout.lights == 0 {
+                writeln!(out, "    vec4<f32>(),").unwrap();
+            }
+            out.push_str(");\n\n");
+            "scene_params_buffer"
+        }
+        None => "scene_params",
+    };
+    // The camera and shading headers always fit the uniform buffer (see
+    // `compile`); lights and materials past it are read as storage.
+    writeln!(
+        out,
+        "@group(0) @binding(2) var<uniform> {buffer}: array<vec4<f32>, {}>;\n",
+        slots.min(MAX_UNIFORM_SLOTS)
+    )
+    .unwrap();
+    let read_at = if uniform { buffer } else { "scene_fields" };
+    writeln!(
+        out,
+        "fn scene_param_at(slot: u32) -> vec4<f32> {{\n    return {read_at}[slot];\n}}\n"
+    )
+    .unwrap();
+    // Where the kernel finds the camera, the shading settings, the lights
+    // and each object's material in the block.
+    let SceneLayout {
+        camera,
+        shading,
+        lights,
+        light_count,
+        materials,
+    } = layout;
+    writeln!(out, "const SCENE_CAMERA: u32 = {camera}u;").unwrap();
+    writeln!(out, "const SCENE_SHADING: u32 = {shading}u;").unwrap();
+    writeln!(out, "const SCENE_LIGHTS: u32 = {lights}u;").unwrap();
+    writeln!(out, "const SCENE_LIGHT_COUNT: u32 = {light_count}u;").unwrap();
+    writeln!(out, "const SCENE_MATERIALS: u32 = {materials}u;\n").unwrap();
 }
 
 /// The body of a data child's leaf function, whose arguments `t0`.. are its

@@ -688,25 +688,57 @@ fn read_exact(input: &mut impl Read, n: usize) -> Result<Vec<u8>, DeepError> {
     Ok(bytes)
 }
 
+/// Refuses a file whose first 8 bytes are not those of a single-part deep
+/// scanline OpenEXR file.
+fn check_start(start: &[u8]) -> Result<(), DeepError> {
+    if start[..4] != MAGIC {
+        return format_error("not an OpenEXR file");
+    }
+    let version = u32::from_le_bytes(start[4..8].try_into().expect("4 bytes"));
+    if version & NON_IMAGE == 0 {
+        return format_error("not a deep OpenEXR file (it holds flat images)");
+    }
+    if version & TILED_OR_MULTIPART != 0 {
+        return format_error(
+            "a multi-part or tiled deep file: only single-part deep scanline files are read",
+        );
+    }
+    Ok(())
+}
+
+/// The offset table after the header (which ends at `header_end`): one
+/// offset per chunk, each inside the file of `len` bytes.
+fn read_offsets(
+    input: &mut (impl Read + Seek),
+    header_end: u64,
+    chunks: u32,
+    len: u64,
+) -> Result<Vec<u64>, DeepError> {
+    if header_end + u64::from(chunks) * 8 > len {
+        return format_error("the file is cut short (in its offset table)");
+    }
+    input.seek(SeekFrom::Start(header_end))?;
+    let table = read_exact(input, chunks as usize * 8)?;
+    let offsets: Vec<u64> = table
+        .chunks_exact(8)
+        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+        .collect();
+    let table_end = header_end + table.len() as u64;
+    if let Some(bad) = offsets.iter().position(|&o| o < table_end || o + 28 > len) {
+        return format_error(format!(
+            "the file is not whole: chunk {bad} of {chunks} lies outside it"
+        ));
+    }
+    Ok(offsets)
+}
+
 impl<R: Read + Seek> DeepReader<R> {
     /// Reads the header and the offset table of the deep scanline file at
     /// the start of `input`; every offset must lie inside the file.
     pub fn open(mut input: R) -> Result<Self, DeepError> {
         let len = input.seek(SeekFrom::End(0))?;
         input.seek(SeekFrom::Start(0))?;
-        let start = read_exact(&mut input, 8)?;
-        if start[..4] != MAGIC {
-            return format_error("not an OpenEXR file");
-        }
-        let version = u32::from_le_bytes(start[4..8].try_into().expect("4 bytes"));
-        if version & NON_IMAGE == 0 {
-            return format_error("not a deep OpenEXR file (it holds flat images)");
-        }
-        if version & TILED_OR_MULTIPART != 0 {
-            return format_error(
-                "a multi-part or tiled deep file: only single-part deep scanline files are read",
-            );
-        }
+        check_start(&read_exact(&mut input, 8)?)?;
         let header_len = (len - 8).min(MAX_HEADER_BYTES) as usize;
         let bytes = read_exact(&mut input, header_len)?;
         let mut cursor = Bytes {
@@ -801,21 +833,7 @@ impl<R: Read + Seek> DeepReader<R> {
                 chunk_count.unwrap_or_default()
             ));
         }
-        if header_end + u64::from(chunks) * 8 > len {
-            return format_error("the file is cut short (in its offset table)");
-        }
-        input.seek(SeekFrom::Start(header_end))?;
-        let table = read_exact(&mut input, chunks as usize * 8)?;
-        let offsets: Vec<u64> = table
-            .chunks_exact(8)
-            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
-            .collect();
-        let table_end = header_end + table.len() as u64;
-        if let Some(bad) = offsets.iter().position(|&o| o < table_end || o + 28 > len) {
-            return format_error(format!(
-                "the file is not whole: chunk {bad} of {chunks} lies outside it"
-            ));
-        }
+        let offsets = read_offsets(&mut input, header_end, chunks, len)?;
         Ok(Self {
             header,
             max_samples_per_pixel: max_samples,

@@ -1,7 +1,7 @@
 //! Instance (with the optional validation layer and its messenger), physical
 //! device choice, and the logical device with its compute queue.
 
-use std::ffi::{c_void, CStr};
+use std::ffi::{c_char, c_void, CStr};
 use std::fmt;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -141,6 +141,41 @@ unsafe extern "system" fn debug_callback(
     vk::FALSE
 }
 
+/// Checks that the validation layer and the extensions it needs are
+/// installed, and adds them to the layers and extensions to enable.
+fn enable_validation(
+    entry: &ash::Entry,
+    has_debug_utils: bool,
+    layers: &mut Vec<*const c_char>,
+    extensions: &mut Vec<*const c_char>,
+) -> VkResult<()> {
+    // SAFETY: entry is a loaded loader.
+    let offered_layers = unsafe { entry.enumerate_instance_layer_properties() }
+        .call("vkEnumerateInstanceLayerProperties")?;
+    if !offered_layers
+        .iter()
+        .any(|l| l.layer_name_as_c_str().is_ok_and(|n| n == VALIDATION_LAYER))
+    {
+        return Err(VkError::NoValidationLayer);
+    }
+    if !has_debug_utils {
+        return Err(VkError::NoDebugUtils);
+    }
+    layers.push(VALIDATION_LAYER.as_ptr());
+    // SAFETY: entry is a loaded loader and the layer name is a valid C string.
+    let layer_extensions =
+        unsafe { entry.enumerate_instance_extension_properties(Some(VALIDATION_LAYER)) }
+            .call("vkEnumerateInstanceExtensionProperties")?;
+    if !layer_extensions.iter().any(|e| {
+        e.extension_name_as_c_str()
+            .is_ok_and(|n| n == ash::ext::validation_features::NAME)
+    }) {
+        return Err(VkError::NoValidationFeatures);
+    }
+    extensions.push(ash::ext::validation_features::NAME.as_ptr());
+    Ok(())
+}
+
 impl Instance {
     /// Loads the system's Vulkan loader and creates an instance of Vulkan 1.1
     /// to 1.3 (as much as the loader offers). Fails with [`VkError::Loader`]
@@ -186,30 +221,12 @@ impl Instance {
         }
         let mut enabled_layers = Vec::new();
         if options.validate {
-            // SAFETY: entry is a loaded loader.
-            let layers = unsafe { entry.enumerate_instance_layer_properties() }
-                .call("vkEnumerateInstanceLayerProperties")?;
-            if !layers
-                .iter()
-                .any(|l| l.layer_name_as_c_str().is_ok_and(|n| n == VALIDATION_LAYER))
-            {
-                return Err(VkError::NoValidationLayer);
-            }
-            if !has_extension(ash::ext::debug_utils::NAME) {
-                return Err(VkError::NoDebugUtils);
-            }
-            enabled_layers.push(VALIDATION_LAYER.as_ptr());
-            // SAFETY: entry is a loaded loader and the layer name is a valid C string.
-            let layer_extensions =
-                unsafe { entry.enumerate_instance_extension_properties(Some(VALIDATION_LAYER)) }
-                    .call("vkEnumerateInstanceExtensionProperties")?;
-            if !layer_extensions.iter().any(|e| {
-                e.extension_name_as_c_str()
-                    .is_ok_and(|n| n == ash::ext::validation_features::NAME)
-            }) {
-                return Err(VkError::NoValidationFeatures);
-            }
-            enabled_extensions.push(ash::ext::validation_features::NAME.as_ptr());
+            enable_validation(
+                &entry,
+                debug_utils,
+                &mut enabled_layers,
+                &mut enabled_extensions,
+            )?;
         }
 
         let log = Arc::<ValidationLog>::default();

@@ -233,32 +233,7 @@ pub(crate) fn build(
     let cells_base = base + texels.len();
     let cell_count = grid.cell_count();
     let mut cells: Vec<CellList> = (0..cell_count).map(|i| list(grid.cell_box(i))).collect();
-    // Split cells by index, with their sub-cells' lists.
-    let mut refined: Vec<(usize, Vec<CellList>)> = Vec::new();
-    for (index, (listed, _)) in cells.iter_mut().enumerate() {
-        // Only cells among the children: far from them a point's nearest
-        // few change slowly, and finer cells would only repeat the lists.
-        let (low, high) = grid.cell_box(index);
-        let among = listed
-            .iter()
-            .any(|&i| balls[i].lowest_over(low, high) == f64::NEG_INFINITY);
-        if listed.len() > REFINE_ABOVE && among {
-            // Children piled in one place list as many in every sub-cell:
-            // a split that does not shorten the diagonal's lists is none.
-            let diagonal = 1 + SUBCELLS + SUBCELLS * SUBCELLS;
-            let probed: usize = (0..SUBCELLS)
-                .map(|i| list(grid.subcell_box(index, i * diagonal)).0.len())
-                .sum();
-            if 4 * probed >= 3 * SUBCELLS * listed.len() {
-                continue;
-            }
-            let subcells = (0..SUBCELLS.pow(3))
-                .map(|k| list(grid.subcell_box(index, k)))
-                .collect();
-            listed.clear();
-            refined.push((index, subcells));
-        }
-    }
+    let refined = refine(&mut cells, &grid, &balls, &list);
     texels.resize(texels.len() + cell_count, [0.0; 4]);
     let mut lists: Vec<[f32; 4]> = Vec::new();
     let mut subcell_texels: Vec<[f32; 4]> = Vec::new();
@@ -325,6 +300,43 @@ pub(crate) fn build(
         texels,
         summary,
     }
+}
+
+/// The cells to split, by index, with their sub-cells' lists: cells among
+/// the children that list more than a few of them, where splitting shortens
+/// the lists. A split cell's own list is emptied.
+fn refine(
+    cells: &mut [CellList],
+    grid: &Grid,
+    balls: &[Ball],
+    list: &impl Fn((DVec3, DVec3)) -> CellList,
+) -> Vec<(usize, Vec<CellList>)> {
+    let mut refined: Vec<(usize, Vec<CellList>)> = Vec::new();
+    for (index, (listed, _)) in cells.iter_mut().enumerate() {
+        // Only cells among the children: far from them a point's nearest
+        // few change slowly, and finer cells would only repeat the lists.
+        let (low, high) = grid.cell_box(index);
+        let among = listed
+            .iter()
+            .any(|&i| balls[i].lowest_over(low, high) == f64::NEG_INFINITY);
+        if listed.len() > REFINE_ABOVE && among {
+            // Children piled in one place list as many in every sub-cell:
+            // a split that does not shorten the diagonal's lists is none.
+            let diagonal = 1 + SUBCELLS + SUBCELLS * SUBCELLS;
+            let probed: usize = (0..SUBCELLS)
+                .map(|i| list(grid.subcell_box(index, i * diagonal)).0.len())
+                .sum();
+            if 4 * probed >= 3 * SUBCELLS * listed.len() {
+                continue;
+            }
+            let subcells = (0..SUBCELLS.pow(3))
+                .map(|k| list(grid.subcell_box(index, k)))
+                .collect();
+            listed.clear();
+            refined.push((index, subcells));
+        }
+    }
+    refined
 }
 
 /// `value` rounded towards -inf to an f32 (a certificate may only shrink).

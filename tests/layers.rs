@@ -3,7 +3,8 @@
 //! in the library's code outside tests must name a module of a lower layer
 //! than its own. The order is read from lib.rs's `# Layers` list, so the doc
 //! and the check cannot drift apart; every module lib.rs declares must
-//! stand in exactly one layer.
+//! stand in exactly one layer. And no function outside tests runs past
+//! [`MAX_FUNCTION_LINES`].
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -523,4 +524,104 @@ fn the_order_is_read_from_the_doc() {
         .map(|(m, l)| (m.to_owned(), l))
         .into();
     assert_eq!(layers(lib), expected);
+}
+
+/// The longest a function outside tests may be, from its `fn` line to its
+/// closing brace.
+const MAX_FUNCTION_LINES: usize = 120;
+
+/// Files whose long functions are another change's to split (the
+/// renderer's strips, the bench's cases, the command buffer's recording and
+/// submission), left out until it lands.
+const LONG_FUNCTIONS_ELSEWHERE: &[&str] = &[
+    "src/render/mod.rs",
+    "src/cli/bench/mod.rs",
+    "src/vk/command.rs",
+];
+
+/// Every function in `text` outside tests, as (name, first line, lines).
+fn functions(text: &str) -> Vec<(String, usize, usize)> {
+    let code = code_only(text);
+    let tests = test_items(&code);
+    let line_of = |at: usize| code[..at].iter().filter(|b| **b == b'\n').count() + 1;
+    let mut found = Vec::new();
+    for i in 0..code.len() {
+        if !word_at(&code, i, "fn") || tests.iter().any(|(s, e)| (*s..*e).contains(&i)) {
+            continue;
+        }
+        let name_at = skip_space(&code, i + 2);
+        let name = ident_at(&code, name_at);
+        if name.is_empty() {
+            continue; // a function pointer type, `fn(u32) -> u32`
+        }
+        // The body opens at the first `{` outside the signature's brackets
+        // (an array type's `;` or a closure type's parentheses); a `;`
+        // there instead ends a declaration without a body.
+        let mut depth = 0i32;
+        let mut j = name_at + name.len();
+        let open = loop {
+            match code.get(j) {
+                None => break None,
+                Some(b'(' | b'[') => depth += 1,
+                Some(b')' | b']') => depth -= 1,
+                Some(b';') if depth == 0 => break None,
+                Some(b'{') if depth == 0 => break Some(j),
+                _ => {}
+            }
+            j += 1;
+        };
+        if let Some(open) = open {
+            let lines = line_of(closing(&code, open) - 1) - line_of(i) + 1;
+            found.push((name.to_owned(), line_of(i), lines));
+        }
+    }
+    found
+}
+
+#[test]
+fn no_function_outside_tests_is_longer_than_the_limit() {
+    fn walk(dir: &Path, files: &mut Vec<PathBuf>) {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                walk(&path, files);
+            } else if path.extension().is_some_and(|e| e == "rs") {
+                files.push(path);
+            }
+        }
+    }
+    let mut files = Vec::new();
+    walk(&repo("src"), &mut files);
+    files.sort();
+    let mut long = Vec::new();
+    for path in files {
+        let relative = path.strip_prefix(repo("")).unwrap().display().to_string();
+        if LONG_FUNCTIONS_ELSEWHERE.contains(&relative.as_str()) {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        for (name, line, lines) in functions(&text) {
+            if lines > MAX_FUNCTION_LINES {
+                long.push(format!(
+                    "{relative}:{line}: fn {name} is {lines} lines, over {MAX_FUNCTION_LINES}"
+                ));
+            }
+        }
+    }
+    assert!(long.is_empty(), "{}", long.join("\n"));
+}
+
+#[test]
+fn functions_are_measured_from_fn_to_their_closing_brace() {
+    let text = "fn short(a: [f32; 3], f: fn(u32) -> u32) -> u32 {\n    f(a.len() as u32)\n}\n\
+                trait T {\n    fn declared(&self);\n}\n\
+                fn braces_in_strings() {\n    let s = \"}}}\";\n    let c = '}';\n}\n\
+                #[cfg(test)]\nmod tests {\n    fn long_test() {\n    }\n}\n";
+    assert_eq!(
+        functions(text),
+        [
+            ("short".to_owned(), 1, 3),
+            ("braces_in_strings".to_owned(), 7, 4)
+        ]
+    );
 }

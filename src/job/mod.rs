@@ -3,6 +3,11 @@
 //! traces, and only then move every output into place together, so a
 //! failure at any point leaves no output file behind.
 
+mod metadata;
+mod stale;
+
+pub use stale::Stale;
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -14,14 +19,15 @@ use crate::film::{Aov, AovSet, Frame};
 use crate::job_field::{Field, PlanError};
 use crate::march::MarchBand;
 use crate::output::{
-    self, write_exr, ExrFormat, ExrLayout, ExrMetadata, HeaderValue, NamedText, SequenceFrame,
-    StagedFile,
+    self, write_exr, ExrFormat, ExrLayout, ExrMetadata, SequenceFrame, StagedFile,
 };
 use crate::render::{RenderOptions, Renderer, Tile, Traced};
 use crate::scene::{Scene, Tracer};
 use crate::stats::{DeepStats, RenderStats};
 use crate::vk::{Device, DeviceSelector, Instance, InstanceOptions};
 use crate::Error;
+use metadata::{exr_metadata, scene_file_name, settings_metadata};
+use stale::{header_difference, whole_png};
 
 /// The most pixels an output that needs the whole frame may have (64 Mpix,
 /// about 5 GiB with every AOV); everything else streams.
@@ -463,153 +469,6 @@ impl RenderRequest {
         }
         Ok(())
     }
-}
-
-/// Why `--skip-existing` renders a request again.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Stale {
-    /// An output does not exist.
-    Missing(String),
-    /// An output cannot be trusted: torn, foreign, not what vkmarch writes.
-    Unreadable(String),
-    /// An EXR records another scene or other settings: what differs.
-    Differs(String),
-}
-
-impl std::fmt::Display for Stale {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Stale::Missing(path) => write!(f, "{path} is missing"),
-            Stale::Unreadable(why) | Stale::Differs(why) => f.write_str(why),
-        }
-    }
-}
-
-fn describe(value: &HeaderValue) -> String {
-    match value {
-        HeaderValue::Text(text) => text.clone(),
-        HeaderValue::Int(v) => v.to_string(),
-        HeaderValue::Float(v) => v.to_string(),
-    }
-}
-
-/// The first way `found` differs from `want`, in words; `None` if the
-/// file records what a render now would (the device aside).
-fn header_difference(
-    want: &output::RecordedHeader,
-    found: &output::RecordedHeader,
-) -> Option<String> {
-    let changed = |what: &str, was: String, now: String| Some(format!("{what} {was}, now {now}"));
-    if let (Some(HeaderValue::Text(now)), was) = (
-        want.attributes.get("sceneHash"),
-        found.attributes.get("sceneHash"),
-    ) {
-        match was {
-            Some(HeaderValue::Text(was)) if was == now => {}
-            Some(was) => {
-                return changed("the scene changed: sceneHash", describe(was), now.clone())
-            }
-            None => return Some("records no vkmarch/sceneHash (not a vkmarch render)".into()),
-        }
-    }
-    if want.software != found.software {
-        return changed(
-            "rendered by",
-            found
-                .software
-                .clone()
-                .unwrap_or_else(|| "another program".into()),
-            want.software.clone().unwrap_or_default(),
-        );
-    }
-    if (want.size, want.origin, want.display) != (found.size, found.origin, found.display) {
-        let window = |h: &output::RecordedHeader| {
-            let (w, ht) = h.display;
-            if h.size == h.display && h.origin == (0, 0) {
-                format!("{w}x{ht}")
-            } else {
-                format!(
-                    "{w}x{ht} region {}x{} at {},{}",
-                    h.size.0, h.size.1, h.origin.0, h.origin.1
-                )
-            }
-        };
-        return changed("size", window(found), window(want));
-    }
-    // Checked both ways: a file traced with a user kernel is not what the
-    // shipped tracer renders now, though a render without one records none.
-    let kernel = |h: &output::RecordedHeader| {
-        h.attributes
-            .get(USER_KERNEL_HASH)
-            .map_or("none (shaders/trace.wgsl)".into(), describe)
-    };
-    if kernel(want) != kernel(found) {
-        return changed(
-            "the kernel changed: userKernelHash",
-            kernel(found),
-            kernel(want),
-        );
-    }
-    for (name, now) in &want.attributes {
-        match found.attributes.get(name) {
-            Some(was) if was == now => {}
-            Some(was) => return changed(name, describe(was), describe(now)),
-            None => return changed(name, "not recorded".into(), describe(now)),
-        }
-    }
-    if want.channels != found.channels {
-        let list = |h: &output::RecordedHeader| {
-            h.channels
-                .iter()
-                .map(|(n, half)| {
-                    if *half {
-                        format!("{n} (half)")
-                    } else {
-                        n.clone()
-                    }
-                })
-                .collect::<Vec<_>>()
-                .join(" ")
-        };
-        return changed("channels", list(found), list(want));
-    }
-    if want.compression != found.compression {
-        return changed(
-            "compression",
-            output::compression_name(found.compression),
-            output::compression_name(want.compression),
-        );
-    }
-    if want.frames_per_second != found.frames_per_second {
-        let rate = |r: Option<(i32, u32)>| r.map_or("none".into(), |(n, d)| format!("{n}/{d}"));
-        return changed(
-            "framesPerSecond",
-            rate(found.frames_per_second),
-            rate(want.frames_per_second),
-        );
-    }
-    None
-}
-
-/// Checks that `path` is a whole PNG: its signature first, its IEND chunk last.
-fn whole_png(path: &Path) -> Result<(), String> {
-    use std::io::{Read, Seek, SeekFrom};
-    const SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
-    const IEND: [u8; 12] = [0, 0, 0, 0, b'I', b'E', b'N', b'D', 0xae, 0x42, 0x60, 0x82];
-    let mut file = std::fs::File::open(path).map_err(|err| format!("cannot be read: {err}"))?;
-    let (mut start, mut end) = ([0u8; 8], [0u8; 12]);
-    file.read_exact(&mut start)
-        .map_err(|_| "is not a PNG".to_owned())?;
-    if start != SIGNATURE {
-        return Err("is not a PNG".into());
-    }
-    file.seek(SeekFrom::End(-12))
-        .and_then(|_| file.read_exact(&mut end))
-        .map_err(|_| "is not a whole PNG (cut short)".to_owned())?;
-    if end != IEND {
-        return Err("is not a whole PNG (cut short)".into());
-    }
-    Ok(())
 }
 
 /// An instance, a device and a renderer, made once and reused across renders.
@@ -1107,122 +966,4 @@ fn kernel_name(specialized: bool) -> &'static str {
 
 fn millis(duration: Duration) -> f64 {
     duration.as_secs_f64() * 1e3
-}
-
-/// The scene's file name, as the EXR header records it: the same on every
-/// machine of a farm, wherever the file lies.
-fn scene_file_name(scene: &Scene) -> String {
-    Path::new(&scene.source)
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default()
-}
-
-fn exr_metadata(request: &RenderRequest, session: &Session) -> ExrMetadata {
-    let mut metadata = settings_metadata(request);
-    metadata.attributes.push((
-        "device".into(),
-        session.renderer.device().info().name.as_str().into(),
-    ));
-    metadata
-}
-
-/// The EXR's metadata but for the device: everything that decides what
-/// the outputs hold.
-/// The `vkmarch/*` attribute that records a user kernel's content hash.
-const USER_KERNEL_HASH: &str = "userKernelHash";
-
-fn settings_metadata(request: &RenderRequest) -> ExrMetadata {
-    let render = &request.scene.file.render;
-    let camera = request.scene.camera_matrices();
-    let scene_name = scene_file_name(&request.scene);
-    let mut attributes: Vec<(String, HeaderValue)> = vec![
-        ("scene".into(), scene_name.into()),
-        (
-            "sceneHash".into(),
-            format!("murmur3:{}", request.scene.content_hash()).into(),
-        ),
-        ("lipschitz".into(), request.scene.lipschitz().into()),
-        ("stepScale".into(), render.step_scale.into()),
-        ("tracer".into(), render.tracer.name().into()),
-        (
-            "shading".into(),
-            serde_json::to_string(&request.scene.file.shading.model)
-                .expect("an enum serialises")
-                .trim_matches('"')
-                .into(),
-        ),
-        ("maxSteps".into(), render.max_steps.into()),
-        ("hitEpsilon".into(), render.hit_epsilon.into()),
-        ("maxDistance".into(), render.max_distance.into()),
-        ("samplesPerPixel".into(), render.spp.into()),
-        (
-            "filter".into(),
-            format!("{:?}", render.filter).to_lowercase().into(),
-        ),
-        ("time".into(), request.scene.time.into()),
-        ("missDepth".into(), render.miss_depth.into()),
-        (
-            "kernel".into(),
-            kernel_name(request.scene.specializes()).into(),
-        ),
-        (
-            "background".into(),
-            if render.background_is_transparent(&request.scene.file.shading) {
-                "transparent"
-            } else {
-                "opaque"
-            }
-            .into(),
-        ),
-        // The PNGs' settings, which flags can change: the EXR vouches
-        // for the PNGs written beside it (see `RenderRequest::up_to_date`).
-        ("exposure".into(), request.scene.file.output.exposure.into()),
-        (
-            "toneMap".into(),
-            serde_json::to_string(&request.scene.file.output.tone_map)
-                .expect("an enum serialises")
-                .trim_matches('"')
-                .into(),
-        ),
-    ];
-    // Only where views are drawn, so other files keep their bytes.
-    if request.needs_whole_frame() {
-        attributes.push((
-            "heatmapRange".into(),
-            request.heatmap_range.to_string().into(),
-        ));
-    }
-    // Only where there are some, so other files keep their bytes.
-    if !request.scene.overrides().is_empty() {
-        let overrides = request.scene.overrides().join("; ");
-        attributes.push(("overrides".into(), overrides.into()));
-    }
-    if let Some(hash) = &request.user_kernel_hash {
-        attributes.push((USER_KERNEL_HASH.into(), hash.clone().into()));
-    }
-    if render.tracer == Tracer::Enhanced {
-        attributes.push(("overRelaxation".into(), render.over_relaxation.into()));
-        attributes.push(("pixelCone".into(), render.pixel_cone.into()));
-    }
-    ExrMetadata {
-        attributes,
-        world_to_camera: Some(camera.world_to_camera.to_cols_array()),
-        world_to_ndc: Some(camera.world_to_ndc.to_cols_array()),
-        screen_window_width: Some(camera.screen_window_width),
-        pixel_aspect: Some(camera.pixel_aspect),
-        frame: request.frame,
-        named_text: if request.aovs.contains(Aov::Cryptomatte) {
-            crate::cryptomatte::header(&request.scene.compiled.objects)
-                .into_iter()
-                .map(|attribute| NamedText {
-                    name: attribute.name,
-                    value: attribute.value,
-                    channel_prefix: crate::cryptomatte::LAYER,
-                })
-                .collect()
-        } else {
-            Vec::new()
-        },
-    }
 }

@@ -7,37 +7,19 @@ use std::collections::HashSet;
 use std::fmt::Write as _;
 
 use crate::film::Frame;
-use crate::output::NamedText;
+pub use crate::hash::murmur3_32;
 
-/// The layer's type name, whose hash keys its header attributes.
-const LAYER: &str = "CryptoObject";
+/// The layer's type name, whose hash keys its header attributes; its
+/// channels' names start with it.
+pub(crate) const LAYER: &str = "CryptoObject";
 
-/// MurmurHash3, x86 32-bit variant, as the spec requires (seed 0).
-pub fn murmur3_32(bytes: &[u8], seed: u32) -> u32 {
-    const C1: u32 = 0xcc9e_2d51;
-    const C2: u32 = 0x1b87_3593;
-    let mut h = seed;
-    let mut chunks = bytes.chunks_exact(4);
-    for chunk in &mut chunks {
-        let mut k = u32::from_le_bytes(chunk.try_into().expect("4 bytes"));
-        k = k.wrapping_mul(C1).rotate_left(15).wrapping_mul(C2);
-        h ^= k;
-        h = h.rotate_left(13).wrapping_mul(5).wrapping_add(0xe654_6b64);
-    }
-    let tail = chunks.remainder();
-    if !tail.is_empty() {
-        let mut k = 0u32;
-        for (i, byte) in tail.iter().enumerate() {
-            k |= u32::from(*byte) << (8 * i);
-        }
-        h ^= k.wrapping_mul(C1).rotate_left(15).wrapping_mul(C2);
-    }
-    h ^= bytes.len() as u32;
-    h ^= h >> 16;
-    h = h.wrapping_mul(0x85eb_ca6b);
-    h ^= h >> 13;
-    h = h.wrapping_mul(0xc2b2_ae35);
-    h ^ (h >> 16)
+/// A header attribute of the layer, written only with the layer's channels.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Attribute {
+    /// `cryptomatte/<key>/<field>`.
+    pub(crate) name: String,
+    /// Its text.
+    pub(crate) value: String,
 }
 
 /// The hash of `name` with its exponent kept off 0 and 255, so that the
@@ -59,7 +41,7 @@ pub fn name_id(name: &str) -> f32 {
 
 /// The `cryptomatte/<key>/...` header attributes for `objects`; the
 /// manifest names each distinct name once.
-pub(crate) fn header(objects: &[String]) -> Vec<NamedText> {
+pub(crate) fn header(objects: &[String]) -> Vec<Attribute> {
     let key = format!("{:08x}", murmur3_32(LAYER.as_bytes(), 0));
     let key = &key[..7];
     let manifest = manifest(objects);
@@ -70,10 +52,9 @@ pub(crate) fn header(objects: &[String]) -> Vec<NamedText> {
         ("manifest", manifest),
     ]
     .into_iter()
-    .map(|(field, value)| NamedText {
+    .map(|(field, value)| Attribute {
         name: format!("cryptomatte/{key}/{field}"),
         value,
-        channel_prefix: LAYER,
     })
     .collect()
 }
@@ -157,18 +138,6 @@ pub(crate) fn index_to_ids(frame: &mut Frame, objects: &[String]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn murmur3_matches_the_reference_vectors() {
-        assert_eq!(murmur3_32(b"", 0), 0);
-        assert_eq!(murmur3_32(b"", 1), 0x514e_28b7);
-        assert_eq!(murmur3_32(b"hello", 0), 0x248b_fa47);
-        assert_eq!(murmur3_32(b"Hello, world!", 1234), 0xfaf6_cdb3);
-        assert_eq!(
-            murmur3_32(b"The quick brown fox jumps over the lazy dog", 0),
-            0x2e4f_f723
-        );
-    }
 
     #[test]
     fn ids_are_ordinary_floats() {

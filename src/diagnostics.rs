@@ -6,7 +6,6 @@
 use serde::Serialize;
 
 use crate::film::{Aov, Frame, Termination};
-use crate::scene::Scene;
 
 /// A gradient this far above 1 counts as the field overstating distances.
 pub const OVERSTATED_GRADIENT: f32 = 1.05;
@@ -35,6 +34,69 @@ pub const LINT_AOVS: [Aov; 8] = [
 /// hit threshold was not closing in on a surface.
 pub const FAR_FROM_A_SURFACE: f32 = 10.0;
 
+/// Step and termination totals over every primary ray of a render.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TraceSummary {
+    /// Primary rays counted: one per pixel.
+    pub pixels: u64,
+    /// Their step counts, summed.
+    pub total_steps: u64,
+    /// The largest step count of any of them.
+    pub max_steps_used: u32,
+    /// Rays that hit a surface.
+    pub hits: u64,
+    /// Rays that ran out of steps.
+    pub out_of_steps: u64,
+}
+
+impl TraceSummary {
+    /// Counts one ray from its `steps` and `termination` AOV samples.
+    pub(crate) fn add(&mut self, steps: f32, termination: f32) {
+        let steps = steps as u32;
+        self.pixels += 1;
+        self.total_steps += u64::from(steps);
+        self.max_steps_used = self.max_steps_used.max(steps);
+        match Termination::from_code(termination) {
+            Some(Termination::Hit) => self.hits += 1,
+            Some(Termination::OutOfSteps) => self.out_of_steps += 1,
+            _ => {}
+        }
+    }
+
+    /// Summarises planes of step counts and termination codes.
+    pub fn from_planes(steps: &[f32], termination: &[f32]) -> Self {
+        let mut summary = Self::default();
+        for (s, t) in steps.iter().zip(termination) {
+            summary.add(*s, *t);
+        }
+        summary
+    }
+
+    /// Adds `other`'s rays, e.g. another tile's.
+    pub(crate) fn merge(&mut self, other: &Self) {
+        self.pixels += other.pixels;
+        self.total_steps += other.total_steps;
+        self.max_steps_used = self.max_steps_used.max(other.max_steps_used);
+        self.hits += other.hits;
+        self.out_of_steps += other.out_of_steps;
+    }
+
+    /// Mean step count per ray; 0 for no rays.
+    pub fn mean_steps(&self) -> f64 {
+        self.total_steps as f64 / self.pixels.max(1) as f64
+    }
+
+    /// The share of rays that hit, 0..1.
+    pub fn hit_fraction(&self) -> f64 {
+        self.hits as f64 / self.pixels.max(1) as f64
+    }
+
+    /// The share of rays that ran out of steps, 0..1.
+    pub fn out_of_steps_fraction(&self) -> f64 {
+        self.out_of_steps as f64 / self.pixels.max(1) as f64
+    }
+}
+
 /// The march settings the advice refers to, from a scene or read back from
 /// a file's header.
 #[derive(Debug, Clone, PartialEq)]
@@ -49,20 +111,6 @@ pub struct MarchSettings {
     pub step_scale: f32,
     /// The Lipschitz bound the steps are divided by.
     pub lipschitz: f32,
-}
-
-impl MarchSettings {
-    /// The settings `scene` renders with.
-    pub fn of(scene: &Scene) -> Self {
-        let render = &scene.file.render;
-        Self {
-            max_steps: render.max_steps,
-            hit_epsilon: render.hit_epsilon,
-            max_distance: render.max_distance,
-            step_scale: render.step_scale,
-            lipschitz: scene.lipschitz(),
-        }
-    }
 }
 
 /// Diagnostics counted band by band, for renders that never hold the whole frame.
@@ -185,7 +233,7 @@ impl DiagnosticsTally {
     /// Takes hits and rays out of steps from `summary` (the kernel's own
     /// counts, always written) when the frame had no termination AOV to
     /// count them from.
-    pub fn with_summary(mut self, summary: &crate::stats::TraceSummary) -> Self {
+    pub fn with_summary(mut self, summary: &TraceSummary) -> Self {
         if !self.has_termination {
             self.hits = summary.hits;
             self.out_of_steps = summary.out_of_steps;
@@ -274,10 +322,11 @@ fn short(v: f32) -> String {
 }
 
 impl Diagnostics {
-    /// Summarises `frame`, rendered from `scene`; uses the diagnostics AOVs
-    /// where the frame has them.
-    pub fn of(frame: &Frame, scene: &Scene) -> Self {
-        Self::with_settings(frame, &MarchSettings::of(scene))
+    /// Summarises `frame`, rendered with `render` (a
+    /// [`Scene`](crate::scene::Scene) converts into the settings it renders
+    /// with); uses the diagnostics AOVs where the frame has them.
+    pub fn of(frame: &Frame, render: impl Into<MarchSettings>) -> Self {
+        Self::with_settings(frame, &render.into())
     }
 
     /// Summarises `frame`, rendered with `render`.
@@ -381,6 +430,7 @@ impl Diagnostics {
 mod tests {
     use super::*;
     use crate::film::{Aov, AovSet};
+    use crate::scene::Scene;
 
     fn frame(termination: &[f32], gradient: &[f32], overshoot: &[f32]) -> Frame {
         let aovs = AovSet::new([Aov::Termination, Aov::Residual, Aov::Grad, Aov::Overshoot]);
@@ -406,8 +456,8 @@ mod tests {
     fn without_the_termination_aov_hits_come_from_the_kernels_summary() {
         // --aov steps,beauty: no termination channel to count from.
         let frame = Frame::zeroed(4, 1, &AovSet::new([Aov::Steps]));
-        let summary = crate::stats::TraceSummary::from_planes(&[3.0; 4], &[1.0, 1.0, 2.0, 0.0]);
-        let mut tally = DiagnosticsTally::new(MarchSettings::of(&scene("")));
+        let summary = TraceSummary::from_planes(&[3.0; 4], &[1.0, 1.0, 2.0, 0.0]);
+        let mut tally = DiagnosticsTally::new(MarchSettings::from(&scene("")));
         tally.add(&frame);
         let d = tally.with_summary(&summary).finish();
         assert_eq!(d.hits, 2);
@@ -415,7 +465,7 @@ mod tests {
         assert!(d.lines()[0].starts_with("diagnostics: 50.00% hits, 25.00% out of steps"));
         // With it, the channel's counts stand.
         let f = frame_with_termination(&[1.0, 0.0, 0.0, 0.0]);
-        let mut tally = DiagnosticsTally::new(MarchSettings::of(&scene("")));
+        let mut tally = DiagnosticsTally::new(MarchSettings::from(&scene("")));
         tally.add(&f);
         assert_eq!(tally.with_summary(&summary).finish().hits, 1);
     }
@@ -593,5 +643,15 @@ mod tests {
                 .len(),
             4
         );
+    }
+
+    #[test]
+    fn summary_counts_hits_and_budget_exhaustion() {
+        let s = TraceSummary::from_planes(&[2.0, 32.0, 7.0, 32.0], &[1.0, 2.0, 0.0, 1.0]);
+        assert_eq!(s.pixels, 4);
+        assert_eq!(s.max_steps_used, 32);
+        assert_eq!(s.mean_steps(), 73.0 / 4.0);
+        assert_eq!(s.hit_fraction(), 0.5);
+        assert_eq!(s.out_of_steps_fraction(), 0.25);
     }
 }

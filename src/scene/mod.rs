@@ -7,14 +7,11 @@
 
 pub mod animate;
 mod blame;
-pub(crate) mod check;
 mod locate;
-pub mod node;
 mod object_grid;
 pub mod overrides;
 pub use object_grid::object_grid;
 mod projection;
-pub mod suggest;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -23,15 +20,19 @@ use std::sync::{Arc, OnceLock};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+pub use crate::sdf::node::Node;
 pub use animate::Animation;
-pub use node::Node;
 
+use crate::diagnostics::MarchSettings;
 use crate::environment::Environment;
+use crate::output::{OutputSection, ToneMap};
+use crate::sdf::check::Check;
 use crate::sdf::compile::{self, CompiledScene, HeightImage, UserSource};
 use crate::sdf::heightfield::{self, HeightMap};
+use crate::sdf::node;
 use crate::shader::kernel::{self, camera_header, light_header, material_header, shading_header};
 use crate::shader::{self, Segment};
-use check::Check;
+use crate::suggest;
 
 /// The scene-format version this build reads and writes.
 pub(crate) const FORMAT_VERSION: u32 = 1;
@@ -1016,48 +1017,6 @@ impl Default for Shading {
     }
 }
 
-/// How the beauty PNG encodes linear values.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum PngTransfer {
-    /// Values written as they are (what the tutorial displays).
-    Linear,
-    /// The sRGB transfer curve.
-    #[default]
-    Srgb,
-}
-
-/// How the beauty PNG compresses scene-linear values into [0, 1].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
-#[serde(rename_all = "kebab-case")]
-pub enum ToneMap {
-    /// Clipped at 1.
-    #[default]
-    None,
-    /// `x / (1 + x)` per channel.
-    Reinhard,
-    /// Narkowicz's fit of the ACES filmic curve.
-    Aces,
-}
-
-/// `[output]`: how the beauty PNG is made from the linear beauty (the EXR
-/// stays scene-linear), and where a deep march file goes.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields, default)]
-pub struct OutputSection {
-    /// The beauty PNG's transfer curve; sRGB by default.
-    pub png_transfer: PngTransfer,
-    /// Stops: the PNG's values are multiplied by 2^exposure before the tone map.
-    pub exposure: f32,
-    /// The beauty PNG's tone curve; none (clipped at 1) by default.
-    pub tone_map: ToneMap,
-    /// A deep EXR of every beauty sample's march, beside the flat one
-    /// (`--deep` overrides it); relative to the working directory, as
-    /// `-o` is, with `#` runs for a sequence's frame number.
-    pub deep: Option<PathBuf>,
-}
-
 /// A validated, compiled scene, ready to render.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scene {
@@ -1094,6 +1053,21 @@ struct Origin {
     environment: OnceLock<Option<(Arc<Environment>, String, u32)>>,
     /// The `--set` overrides applied to the text, as given.
     overrides: Vec<String>,
+}
+
+impl From<&Scene> for MarchSettings {
+    /// The march settings `scene` renders with, as the diagnostics' advice
+    /// names them.
+    fn from(scene: &Scene) -> Self {
+        let render = &scene.file.render;
+        Self {
+            max_steps: render.max_steps,
+            hit_epsilon: render.hit_epsilon,
+            max_distance: render.max_distance,
+            step_scale: render.step_scale,
+            lipschitz: scene.lipschitz(),
+        }
+    }
 }
 
 /// Why a scene could not be used, with where in which file.
@@ -1872,7 +1846,7 @@ impl Scene {
             bytes.extend_from_slice(b"\n--set ");
             bytes.extend_from_slice(text.as_bytes());
         }
-        format!("{:08x}", crate::cryptomatte::murmur3_32(&bytes, 0))
+        format!("{:08x}", crate::hash::murmur3_32(&bytes, 0))
     }
 
     /// The environment `[shading] environment` names, decoded, and its
@@ -2532,7 +2506,7 @@ fn load_environment(
     let bytes = crate::input::read_bounded(&resolved, crate::environment::MAX_FILE_BYTES)
         .map_err(|err| fail(err.to_string()))?;
     let environment = Environment::decode(&bytes).map_err(|err| fail(err.to_string()))?;
-    let hash = crate::cryptomatte::murmur3_32(&bytes, 0);
+    let hash = crate::hash::murmur3_32(&bytes, 0);
     Ok(Some((Arc::new(environment), name, hash)))
 }
 
@@ -2572,7 +2546,7 @@ fn load_height_images(
                 name,
                 map: Arc::new(map),
             },
-            crate::cryptomatte::murmur3_32(&bytes, 0),
+            crate::hash::murmur3_32(&bytes, 0),
         ));
     }
     Ok(images)

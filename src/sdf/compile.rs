@@ -12,11 +12,11 @@ use std::fmt::Write as _;
 
 use glam::{Mat3, Vec2, Vec3};
 
-use crate::scene::node::{DisplacePattern, Node, Profile, ScaleFactor};
 use crate::sdf::bounds::{self, Params};
 use crate::sdf::cull::{self, CullPlan, DataChild, Structure};
 use crate::sdf::eval::{self, Field};
 use crate::sdf::heightfield::{self, HeightMap, HeightfieldRef};
+use crate::sdf::node::{DisplacePattern, Node, Profile, ScaleFactor};
 use crate::sdf::scene_ops::*;
 use crate::sdf::shapes::{self, Frame, Param, ProfileSpec, ShapeSpec};
 use crate::shader::kernel::{camera_header, light_header, material_header, shading_header};
@@ -580,8 +580,16 @@ impl Lowering<'_> {
     }
 
     fn lower(&mut self, node: &Node) -> Result<(Ir, f32), CompileError> {
+        if let Some((op, radius, children)) = combination(node) {
+            return self.combine(op, radius, children);
+        }
+        if let Some((op, values, child, added)) = shell_of(node) {
+            return self.shell(op, values, child, added);
+        }
+        if let Some((op, values, child, factor)) = warp_of(node) {
+            return self.warp(op, &values, child, factor);
+        }
         let c = |center: &[f32; 3], w: f32| [center[0], center[1], center[2], w];
-        let v3 = |v: &[f32; 3], w: f32| [v[0], v[1], v[2], w];
         Ok(match node {
             Node::Revolve {
                 center,
@@ -607,35 +615,7 @@ impl Lowering<'_> {
                 size,
                 center,
                 ..
-            } => {
-                let (height_image, first) = self
-                    .height_images
-                    .iter()
-                    .find(|(h, _)| h.key == *image)
-                    .ok_or_else(|| CompileError::MissingHeightImage {
-                        image: image.clone(),
-                    })?;
-                let map = &height_image.map;
-                let reference = HeightfieldRef {
-                    first: *first,
-                    width: map.width,
-                    height: map.height,
-                    max_value_bits: map.max_value.to_bits(),
-                };
-                let lipschitz = map.lipschitz(Vec3::from(*size));
-                self.heightfields.push(HeightfieldSummary {
-                    image: height_image.name.clone(),
-                    width: map.width,
-                    height: map.height,
-                    lipschitz,
-                });
-                let (ir, _) = self.primitive(
-                    node,
-                    Shape::Heightfield(reference),
-                    &[c(center, 0.0), v3(size, 0.0)],
-                );
-                (ir, lipschitz)
-            }
+            } => self.heightfield(node, image, size, center)?,
             Node::Wgsl {
                 function,
                 lipschitz,
@@ -649,156 +629,49 @@ impl Lowering<'_> {
                 let (ir, _) = self.primitive(node, Shape::User(function.clone()), &[]);
                 (ir, *lipschitz)
             }
-            Node::Union { children } => self.combine(Combine::Union, 0.0, children)?,
-            Node::Intersection { children } => {
-                self.combine(Combine::Intersection, 0.0, children)?
-            }
-            Node::Subtraction { children } => self.combine(Combine::Subtraction, 0.0, children)?,
-            Node::Xor { children } => self.combine(Combine::Xor, 0.0, children)?,
-            Node::SmoothUnion { radius, children } => {
-                self.combine(Combine::SmoothUnion, *radius, children)?
-            }
-            Node::SmoothIntersection { radius, children } => {
-                self.combine(Combine::SmoothIntersection, *radius, children)?
-            }
-            Node::SmoothSubtraction { radius, children } => {
-                self.combine(Combine::SmoothSubtraction, *radius, children)?
-            }
-            Node::ChamferUnion { radius, children } => {
-                self.combine(Combine::ChamferUnion, *radius, children)?
-            }
-            Node::ChamferIntersection { radius, children } => {
-                self.combine(Combine::ChamferIntersection, *radius, children)?
-            }
-            Node::ChamferSubtraction { radius, children } => {
-                self.combine(Combine::ChamferSubtraction, *radius, children)?
-            }
-            Node::Round { radius, child } => {
-                self.shell(Shell::Round, [*radius, 0.0, 0.0, 0.0], child, 0.0)?
-            }
-            Node::Onion { thickness, child } => {
-                self.shell(Shell::Onion, [*thickness, 0.0, 0.0, 0.0], child, 0.0)?
-            }
-            Node::Displace {
-                pattern,
-                frequency,
-                amplitude,
-                octaves,
-                child,
-            } => match pattern {
-                DisplacePattern::Sines => self.shell(
-                    Shell::Sines,
-                    [*frequency, *amplitude, 0.0, 0.0],
-                    child,
-                    amplitude.abs() * frequency.abs() * 3f32.sqrt(),
-                )?,
-                DisplacePattern::Fbm => {
-                    let octaves = octaves.unwrap_or(4);
-                    // Octave i has amplitude 0.5^i and frequency 2^i; the sum is
-                    // normalised by the amplitudes' total.
-                    let total: f32 = (0..octaves).map(|i| 0.5f32.powi(i as i32)).sum();
-                    let gradient =
-                        amplitude.abs() * frequency.abs() * NOISE_GRADIENT_BOUND * octaves as f32
-                            / total;
-                    self.shell(
-                        Shell::Fbm,
-                        [*frequency, *amplitude, octaves as f32, 0.0],
-                        child,
-                        gradient,
-                    )?
-                }
-            },
-            Node::Elongate { length, child } => self.warp(
-                Warp::Elongate,
-                &[v3(&length.map(|x| 0.5 * x), 0.0)],
-                child,
-                1.0,
-            )?,
-            Node::Translate { offset, child } => {
-                self.warp(Warp::Translate, &[v3(offset, 0.0)], child, 1.0)?
-            }
-            Node::Rotate {
-                euler,
-                axis,
-                angle,
-                child,
-            } => {
-                let rotation = match (euler, axis, angle) {
-                    (Some(e), _, _) => Mat3::from_euler(
-                        glam::EulerRot::ZYX,
-                        e[2].to_radians(),
-                        e[1].to_radians(),
-                        e[0].to_radians(),
-                    ),
-                    (None, Some(axis), Some(angle)) => Mat3::from_axis_angle(
-                        Vec3::from_array(*axis).normalize(),
-                        angle.to_radians(),
-                    ),
-                    _ => Mat3::IDENTITY,
-                };
-                // The child is evaluated in its own frame: the inverse rotation.
-                let to_local = rotation.transpose();
-                let columns = [to_local.x_axis, to_local.y_axis, to_local.z_axis]
-                    .map(|col| [col.x, col.y, col.z, 0.0]);
-                self.warp(Warp::Rotate, &columns, child, 1.0)?
-            }
-            Node::Scale { factor, child } => match factor {
-                ScaleFactor::Uniform(s) => {
-                    self.warp(Warp::ScaleUniform, &[[*s, 0.0, 0.0, 0.0]], child, 1.0)?
-                }
-                ScaleFactor::PerAxis(f) => {
-                    let smallest = f[0].min(f[1]).min(f[2]);
-                    self.warp(Warp::ScaleAxes, &[v3(f, smallest)], child, 1.0)?
-                }
-            },
-            Node::Repeat {
-                period,
-                count,
-                child,
-            } => match count {
-                None => self.warp(Warp::Repeat, &[v3(period, 0.0)], child, 1.0)?,
-                Some(n) => self.warp(
-                    Warp::RepeatLimited,
-                    &[
-                        v3(period, 0.0),
-                        [n[0] as f32, n[1] as f32, n[2] as f32, 0.0],
-                    ],
-                    child,
-                    1.0,
-                )?,
-            },
-            Node::Mirror { axes, child } => {
-                let on = |axis: char| if axes.contains(axis) { 1.0 } else { 0.0 };
-                self.warp(
-                    Warp::Mirror,
-                    &[[on('x'), on('y'), on('z'), 0.0]],
-                    child,
-                    1.0,
-                )?
-            }
-            Node::PolarRepeat { count, child } => {
-                self.warp(Warp::Polar, &[[*count as f32, 0.0, 0.0, 0.0]], child, 1.0)?
-            }
-            Node::Twist {
-                rate,
-                extent,
-                child,
-            } => {
-                let rate = rate.to_radians();
-                let factor = (1.0 + (rate * extent).powi(2)).sqrt();
-                self.warp(Warp::Twist, &[[rate, 0.0, 0.0, 0.0]], child, factor)?
-            }
-            Node::Bend {
-                rate,
-                extent,
-                child,
-            } => {
-                let rate = rate.to_radians();
-                let factor = (1.0 + (rate * extent).powi(2)).sqrt();
-                self.warp(Warp::Bend, &[[rate, 0.0, 0.0, 0.0]], child, factor)?
-            }
             primitive => self.shape(primitive),
         })
+    }
+
+    /// A heightfield: its image's place in the heights buffer, and the
+    /// Lipschitz factor its slopes give it.
+    fn heightfield(
+        &mut self,
+        node: &Node,
+        image: &str,
+        size: &[f32; 3],
+        center: &[f32; 3],
+    ) -> Result<(Ir, f32), CompileError> {
+        let (height_image, first) = self
+            .height_images
+            .iter()
+            .find(|(h, _)| h.key == *image)
+            .ok_or_else(|| CompileError::MissingHeightImage {
+                image: image.to_owned(),
+            })?;
+        let map = &height_image.map;
+        let reference = HeightfieldRef {
+            first: *first,
+            width: map.width,
+            height: map.height,
+            max_value_bits: map.max_value.to_bits(),
+        };
+        let lipschitz = map.lipschitz(Vec3::from(*size));
+        self.heightfields.push(HeightfieldSummary {
+            image: height_image.name.clone(),
+            width: map.width,
+            height: map.height,
+            lipschitz,
+        });
+        let (ir, _) = self.primitive(
+            node,
+            Shape::Heightfield(reference),
+            &[
+                [center[0], center[1], center[2], 0.0],
+                [size[0], size[1], size[2], 0.0],
+            ],
+        );
+        Ok((ir, lipschitz))
     }
 
     fn combine(
@@ -965,6 +838,166 @@ impl Lowering<'_> {
             l + added,
         ))
     }
+}
+
+/// A combination of distances: its operator, radius and children.
+fn combination(node: &Node) -> Option<(Combine, f32, &[Node])> {
+    Some(match node {
+        Node::Union { children } => (Combine::Union, 0.0, children),
+        Node::Intersection { children } => (Combine::Intersection, 0.0, children),
+        Node::Subtraction { children } => (Combine::Subtraction, 0.0, children),
+        Node::Xor { children } => (Combine::Xor, 0.0, children),
+        Node::SmoothUnion { radius, children } => (Combine::SmoothUnion, *radius, children),
+        Node::SmoothIntersection { radius, children } => {
+            (Combine::SmoothIntersection, *radius, children)
+        }
+        Node::SmoothSubtraction { radius, children } => {
+            (Combine::SmoothSubtraction, *radius, children)
+        }
+        Node::ChamferUnion { radius, children } => (Combine::ChamferUnion, *radius, children),
+        Node::ChamferIntersection { radius, children } => {
+            (Combine::ChamferIntersection, *radius, children)
+        }
+        Node::ChamferSubtraction { radius, children } => {
+            (Combine::ChamferSubtraction, *radius, children)
+        }
+        _ => return None,
+    })
+}
+
+/// An operation on one child's distance: its operator, values, child and
+/// what it adds to the child's Lipschitz bound.
+fn shell_of(node: &Node) -> Option<(Shell, [f32; 4], &Node, f32)> {
+    Some(match node {
+        Node::Round { radius, child } => (Shell::Round, [*radius, 0.0, 0.0, 0.0], child, 0.0),
+        Node::Onion { thickness, child } => (Shell::Onion, [*thickness, 0.0, 0.0, 0.0], child, 0.0),
+        Node::Displace {
+            pattern,
+            frequency,
+            amplitude,
+            octaves,
+            child,
+        } => match pattern {
+            DisplacePattern::Sines => (
+                Shell::Sines,
+                [*frequency, *amplitude, 0.0, 0.0],
+                child,
+                amplitude.abs() * frequency.abs() * 3f32.sqrt(),
+            ),
+            DisplacePattern::Fbm => {
+                let octaves = octaves.unwrap_or(4);
+                // Octave i has amplitude 0.5^i and frequency 2^i; the sum is
+                // normalised by the amplitudes' total.
+                let total: f32 = (0..octaves).map(|i| 0.5f32.powi(i as i32)).sum();
+                let gradient =
+                    amplitude.abs() * frequency.abs() * NOISE_GRADIENT_BOUND * octaves as f32
+                        / total;
+                (
+                    Shell::Fbm,
+                    [*frequency, *amplitude, octaves as f32, 0.0],
+                    child,
+                    gradient,
+                )
+            }
+        },
+        _ => return None,
+    })
+}
+
+/// An operation on space: its operator, values, child and the factor it
+/// multiplies the child's Lipschitz bound by.
+fn warp_of(node: &Node) -> Option<(Warp, Vec<[f32; 4]>, &Node, f32)> {
+    let v3 = |v: &[f32; 3], w: f32| [v[0], v[1], v[2], w];
+    Some(match node {
+        Node::Elongate { length, child } => (
+            Warp::Elongate,
+            vec![v3(&length.map(|x| 0.5 * x), 0.0)],
+            child,
+            1.0,
+        ),
+        Node::Translate { offset, child } => (Warp::Translate, vec![v3(offset, 0.0)], child, 1.0),
+        Node::Rotate {
+            euler,
+            axis,
+            angle,
+            child,
+        } => {
+            let rotation = match (euler, axis, angle) {
+                (Some(e), _, _) => Mat3::from_euler(
+                    glam::EulerRot::ZYX,
+                    e[2].to_radians(),
+                    e[1].to_radians(),
+                    e[0].to_radians(),
+                ),
+                (None, Some(axis), Some(angle)) => {
+                    Mat3::from_axis_angle(Vec3::from_array(*axis).normalize(), angle.to_radians())
+                }
+                _ => Mat3::IDENTITY,
+            };
+            // The child is evaluated in its own frame: the inverse rotation.
+            let to_local = rotation.transpose();
+            let columns = [to_local.x_axis, to_local.y_axis, to_local.z_axis]
+                .map(|col| [col.x, col.y, col.z, 0.0]);
+            (Warp::Rotate, columns.to_vec(), child, 1.0)
+        }
+        Node::Scale { factor, child } => match factor {
+            ScaleFactor::Uniform(s) => (Warp::ScaleUniform, vec![[*s, 0.0, 0.0, 0.0]], child, 1.0),
+            ScaleFactor::PerAxis(f) => {
+                let smallest = f[0].min(f[1]).min(f[2]);
+                (Warp::ScaleAxes, vec![v3(f, smallest)], child, 1.0)
+            }
+        },
+        Node::Repeat {
+            period,
+            count,
+            child,
+        } => match count {
+            None => (Warp::Repeat, vec![v3(period, 0.0)], child, 1.0),
+            Some(n) => (
+                Warp::RepeatLimited,
+                vec![
+                    v3(period, 0.0),
+                    [n[0] as f32, n[1] as f32, n[2] as f32, 0.0],
+                ],
+                child,
+                1.0,
+            ),
+        },
+        Node::Mirror { axes, child } => {
+            let on = |axis: char| if axes.contains(axis) { 1.0 } else { 0.0 };
+            (
+                Warp::Mirror,
+                vec![[on('x'), on('y'), on('z'), 0.0]],
+                child,
+                1.0,
+            )
+        }
+        Node::PolarRepeat { count, child } => (
+            Warp::Polar,
+            vec![[*count as f32, 0.0, 0.0, 0.0]],
+            child,
+            1.0,
+        ),
+        Node::Twist {
+            rate,
+            extent,
+            child,
+        } => {
+            let rate = rate.to_radians();
+            let factor = (1.0 + (rate * extent).powi(2)).sqrt();
+            (Warp::Twist, vec![[rate, 0.0, 0.0, 0.0]], child, factor)
+        }
+        Node::Bend {
+            rate,
+            extent,
+            child,
+        } => {
+            let rate = rate.to_radians();
+            let factor = (1.0 + (rate * extent).powi(2)).sqrt();
+            (Warp::Bend, vec![[rate, 0.0, 0.0, 0.0]], child, factor)
+        }
+        _ => return None,
+    })
 }
 
 /// A profile's row and its slots.
@@ -1196,59 +1229,7 @@ impl Generator {
                 shape,
                 slot,
                 object,
-            } => {
-                let slot = *slot;
-                let d = self.fresh("d");
-                let local = |this: &mut Self| {
-                    let q = this.fresh("q");
-                    this.line(&format!("let {q} = {p} - {}.xyz;", s(this, slot, 0)));
-                    q
-                };
-                let expr = match shape {
-                    Shape::Catalogue(spec) => {
-                        let point = match spec.frame {
-                            Frame::Local => local(self),
-                            Frame::World => p.to_owned(),
-                        };
-                        self.call(spec.function, &point, spec.params, slot)
-                    }
-                    Shape::Revolve(profile) => {
-                        let q = local(self);
-                        let r = self.fresh("r");
-                        self.line(&format!(
-                            "let {r} = dom_revolve({q}, {}.w) - {}.xy;",
-                            s(self, slot, 0),
-                            s(self, slot, 1)
-                        ));
-                        self.call(profile.function, &r, profile.params, slot + 1)
-                    }
-                    Shape::Extrude(profile) => {
-                        let q = local(self);
-                        let e = self.fresh("e");
-                        let profile_point = format!("({q}.xy - {}.xy)", s(self, slot, 1));
-                        let distance =
-                            self.call(profile.function, &profile_point, profile.params, slot + 1);
-                        self.line(&format!("let {e} = {distance};"));
-                        format!("op_extrude({q}, {e}, {}.w)", s(self, slot, 0))
-                    }
-                    Shape::User(function) => format!("{function}({p})"),
-                    Shape::Heightfield(map) => {
-                        let q = local(self);
-                        format!(
-                            "vkm_heightfield({q}, {}.xyz, {}u, {}u, {}u, bitcast<f32>({}u))",
-                            s(self, slot, 1),
-                            map.first,
-                            map.width,
-                            map.height,
-                            map.max_value_bits
-                        )
-                    }
-                };
-                let object = object - self.leaf.unwrap_or(0);
-                self.primitives += 1;
-                self.line(&format!("let {d} = vec2<f32>({expr}, {object}.0);"));
-                d
-            }
+            } => self.emit_primitive(shape, *slot, *object, p),
             Ir::Combine {
                 slot,
                 children,
@@ -1282,60 +1263,7 @@ impl Generator {
                 }
                 acc
             }
-            Ir::Warp { op, slot, child } => {
-                let q = self.fresh("p");
-                let a = s(self, *slot, 0);
-                let point = match op {
-                    Warp::Translate => format!("{p} - {a}.xyz"),
-                    Warp::Rotate => format!(
-                        "dom_rotate({p}, mat3x3<f32>({a}.xyz, {}.xyz, {}.xyz))",
-                        s(self, *slot, 1),
-                        s(self, *slot, 2)
-                    ),
-                    Warp::ScaleUniform => format!("dom_scale({p}, {a}.x)"),
-                    Warp::ScaleAxes => format!("{p} / {a}.xyz"),
-                    Warp::Repeat => format!("dom_repeat({p}, {a}.xyz)"),
-                    Warp::RepeatLimited => {
-                        format!(
-                            "dom_repeat_limited({p}, {a}.xyz, {}.xyz)",
-                            s(self, *slot, 1)
-                        )
-                    }
-                    Warp::Mirror => format!("dom_mirror({p}, {a}.xyz)"),
-                    Warp::Polar => format!("dom_polar_repeat({p}, {a}.x)"),
-                    Warp::Twist => format!("dom_twist({p}, {a}.x)"),
-                    Warp::Bend => format!("dom_bend({p}, {a}.x)"),
-                    Warp::Elongate => {
-                        let e = self.fresh("e");
-                        self.line(&format!("let {e} = dom_elongate({p}, {a}.xyz);"));
-                        let inner = self.emit(child, &format!("{e}.xyz"));
-                        let d = self.fresh("d");
-                        self.line(&format!(
-                            "let {d} = vec2<f32>({inner}.x + {e}.w, {inner}.y);"
-                        ));
-                        return d;
-                    }
-                };
-                self.line(&format!("let {q} = {point};"));
-                let inner = self.emit(child, &q);
-                match op {
-                    Warp::ScaleUniform => {
-                        let d = self.fresh("d");
-                        self.line(&format!(
-                            "let {d} = vec2<f32>({inner}.x * {a}.x, {inner}.y);"
-                        ));
-                        d
-                    }
-                    Warp::ScaleAxes => {
-                        let d = self.fresh("d");
-                        self.line(&format!(
-                            "let {d} = vec2<f32>({inner}.x * {a}.w, {inner}.y);"
-                        ));
-                        d
-                    }
-                    _ => inner,
-                }
-            }
+            Ir::Warp { op, slot, child } => self.emit_warp(*op, *slot, child, p),
             Ir::Shell { op, slot, child } => {
                 let inner = self.emit(child, p);
                 let a = s(self, *slot, 0);
@@ -1351,6 +1279,117 @@ impl Generator {
                 self.line(&format!("let {d} = vec2<f32>({distance}, {inner}.y);"));
                 d
             }
+        }
+    }
+
+    /// A primitive's distance and object id, its point moved into the
+    /// primitive's frame where its row asks.
+    fn emit_primitive(&mut self, shape: &Shape, slot: usize, object: u32, p: &str) -> String {
+        let s = |this: &Self, slot: usize, k: usize| this.param(slot + k);
+        let d = self.fresh("d");
+        let local = |this: &mut Self| {
+            let q = this.fresh("q");
+            this.line(&format!("let {q} = {p} - {}.xyz;", s(this, slot, 0)));
+            q
+        };
+        let expr = match shape {
+            Shape::Catalogue(spec) => {
+                let point = match spec.frame {
+                    Frame::Local => local(self),
+                    Frame::World => p.to_owned(),
+                };
+                self.call(spec.function, &point, spec.params, slot)
+            }
+            Shape::Revolve(profile) => {
+                let q = local(self);
+                let r = self.fresh("r");
+                self.line(&format!(
+                    "let {r} = dom_revolve({q}, {}.w) - {}.xy;",
+                    s(self, slot, 0),
+                    s(self, slot, 1)
+                ));
+                self.call(profile.function, &r, profile.params, slot + 1)
+            }
+            Shape::Extrude(profile) => {
+                let q = local(self);
+                let e = self.fresh("e");
+                let profile_point = format!("({q}.xy - {}.xy)", s(self, slot, 1));
+                let distance =
+                    self.call(profile.function, &profile_point, profile.params, slot + 1);
+                self.line(&format!("let {e} = {distance};"));
+                format!("op_extrude({q}, {e}, {}.w)", s(self, slot, 0))
+            }
+            Shape::User(function) => format!("{function}({p})"),
+            Shape::Heightfield(map) => {
+                let q = local(self);
+                format!(
+                    "vkm_heightfield({q}, {}.xyz, {}u, {}u, {}u, bitcast<f32>({}u))",
+                    s(self, slot, 1),
+                    map.first,
+                    map.width,
+                    map.height,
+                    map.max_value_bits
+                )
+            }
+        };
+        let object = object - self.leaf.unwrap_or(0);
+        self.primitives += 1;
+        self.line(&format!("let {d} = vec2<f32>({expr}, {object}.0);"));
+        d
+    }
+
+    /// An operation on space: the child at the moved point, its distance
+    /// scaled back where the operation scales.
+    fn emit_warp(&mut self, op: Warp, slot: usize, child: &Ir, p: &str) -> String {
+        let s = |this: &Self, slot: usize, k: usize| this.param(slot + k);
+        let q = self.fresh("p");
+        let a = s(self, slot, 0);
+        let point = match op {
+            Warp::Translate => format!("{p} - {a}.xyz"),
+            Warp::Rotate => format!(
+                "dom_rotate({p}, mat3x3<f32>({a}.xyz, {}.xyz, {}.xyz))",
+                s(self, slot, 1),
+                s(self, slot, 2)
+            ),
+            Warp::ScaleUniform => format!("dom_scale({p}, {a}.x)"),
+            Warp::ScaleAxes => format!("{p} / {a}.xyz"),
+            Warp::Repeat => format!("dom_repeat({p}, {a}.xyz)"),
+            Warp::RepeatLimited => {
+                format!("dom_repeat_limited({p}, {a}.xyz, {}.xyz)", s(self, slot, 1))
+            }
+            Warp::Mirror => format!("dom_mirror({p}, {a}.xyz)"),
+            Warp::Polar => format!("dom_polar_repeat({p}, {a}.x)"),
+            Warp::Twist => format!("dom_twist({p}, {a}.x)"),
+            Warp::Bend => format!("dom_bend({p}, {a}.x)"),
+            Warp::Elongate => {
+                let e = self.fresh("e");
+                self.line(&format!("let {e} = dom_elongate({p}, {a}.xyz);"));
+                let inner = self.emit(child, &format!("{e}.xyz"));
+                let d = self.fresh("d");
+                self.line(&format!(
+                    "let {d} = vec2<f32>({inner}.x + {e}.w, {inner}.y);"
+                ));
+                return d;
+            }
+        };
+        self.line(&format!("let {q} = {point};"));
+        let inner = self.emit(child, &q);
+        match op {
+            Warp::ScaleUniform => {
+                let d = self.fresh("d");
+                self.line(&format!(
+                    "let {d} = vec2<f32>({inner}.x * {a}.x, {inner}.y);"
+                ));
+                d
+            }
+            Warp::ScaleAxes => {
+                let d = self.fresh("d");
+                self.line(&format!(
+                    "let {d} = vec2<f32>({inner}.x * {a}.w, {inner}.y);"
+                ));
+                d
+            }
+            _ => inner,
         }
     }
 
@@ -1540,59 +1579,7 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<Baked<'_>>
     let slots = slots.max(1);
     // Past what a uniform buffer holds, the block is read as storage alone.
     let uniform = slots <= MAX_UNIFORM_SLOTS;
-    // Baked, `scene_params` is a constant and the block's buffer is read
-    // only at a run-time index (a light, a material) or for a varying slot:
-    // a constant array read at a run-time index becomes a copy of the whole
-    // array in every invocation's scratch memory. Nothing reads the
-    // constant past the camera and shading headers, so it ends there.
-    let buffer = match baked {
-        Some(Baked { values, varying }) => {
-            let baked_slots = layout.lights.max(1);
-            writeln!(out, "const scene_params = array<vec4<f32>, {baked_slots}>(").unwrap();
-            for (slot, value) in values.iter().enumerate().take(layout.lights) {
-                if varies(varying, slot) {
-                    // Read from the buffer (see bake_header_reads).
-                    writeln!(out, "    vec4<f32>(),").unwrap();
-                } else {
-                    writeln!(out, "    {},", wgsl_vec4(value)).unwrap();
-                }
-            }
-            if layout.lights == 0 {
-                writeln!(out, "    vec4<f32>(),").unwrap();
-            }
-            out.push_str(");\n\n");
-            "scene_params_buffer"
-        }
-        None => "scene_params",
-    };
-    // The camera and shading headers always fit the uniform buffer (see
-    // `compile`); lights and materials past it are read as storage.
-    writeln!(
-        out,
-        "@group(0) @binding(2) var<uniform> {buffer}: array<vec4<f32>, {}>;\n",
-        slots.min(MAX_UNIFORM_SLOTS)
-    )
-    .unwrap();
-    let read_at = if uniform { buffer } else { "scene_fields" };
-    writeln!(
-        out,
-        "fn scene_param_at(slot: u32) -> vec4<f32> {{\n    return {read_at}[slot];\n}}\n"
-    )
-    .unwrap();
-    // Where the kernel finds the camera, the shading settings, the lights
-    // and each object's material in the block.
-    let SceneLayout {
-        camera,
-        shading,
-        lights,
-        light_count,
-        materials,
-    } = layout;
-    writeln!(out, "const SCENE_CAMERA: u32 = {camera}u;").unwrap();
-    writeln!(out, "const SCENE_SHADING: u32 = {shading}u;").unwrap();
-    writeln!(out, "const SCENE_LIGHTS: u32 = {lights}u;").unwrap();
-    writeln!(out, "const SCENE_LIGHT_COUNT: u32 = {light_count}u;").unwrap();
-    writeln!(out, "const SCENE_MATERIALS: u32 = {materials}u;\n").unwrap();
+    write_parameter_block(&mut out, slots, uniform, layout, baked);
     // The leaf evaluations of the primary march, for the `evals` AOV.
     out.push_str("var<private> scene_evals: u32;\n\n");
     let mut code = format!("    scene_evals += {}u;\n", generator.primitives);
@@ -1655,6 +1642,70 @@ fn generate(ir: &Ir, slots: usize, layout: SceneLayout, baked: Option<Baked<'_>>
     writeln!(out, "    return {result};").unwrap();
     out.push_str("}\n");
     out
+}
+
+/// The parameter block's declarations: the baked constant (specialised),
+/// the uniform binding, `scene_param_at` and where the headers start.
+fn write_parameter_block(
+    out: &mut String,
+    slots: usize,
+    uniform: bool,
+    layout: SceneLayout,
+    baked: Option<Baked<'_>>,
+) {
+    // Baked, `scene_params` is a constant and the block's buffer is read
+    // only at a run-time index (a light, a material) or for a varying slot:
+    // a constant array read at a run-time index becomes a copy of the whole
+    // array in every invocation's scratch memory. Nothing reads the
+    // constant past the camera and shading headers, so it ends there.
+    let buffer = match baked {
+        Some(Baked { values, varying }) => {
+            let baked_slots = layout.lights.max(1);
+            writeln!(out, "const scene_params = array<vec4<f32>, {baked_slots}>(").unwrap();
+            for (slot, value) in values.iter().enumerate().take(layout.lights) {
+                if varies(varying, slot) {
+                    // Read from the buffer (see bake_header_reads).
+                    writeln!(out, "    vec4<f32>(),").unwrap();
+                } else {
+                    writeln!(out, "    {},", wgsl_vec4(value)).unwrap();
+                }
+            }
+            if layout.lights == 0 {
+                writeln!(out, "    vec4<f32>(),").unwrap();
+            }
+            out.push_str(");\n\n");
+            "scene_params_buffer"
+        }
+        None => "scene_params",
+    };
+    // The camera and shading headers always fit the uniform buffer (see
+    // `compile`); lights and materials past it are read as storage.
+    writeln!(
+        out,
+        "@group(0) @binding(2) var<uniform> {buffer}: array<vec4<f32>, {}>;\n",
+        slots.min(MAX_UNIFORM_SLOTS)
+    )
+    .unwrap();
+    let read_at = if uniform { buffer } else { "scene_fields" };
+    writeln!(
+        out,
+        "fn scene_param_at(slot: u32) -> vec4<f32> {{\n    return {read_at}[slot];\n}}\n"
+    )
+    .unwrap();
+    // Where the kernel finds the camera, the shading settings, the lights
+    // and each object's material in the block.
+    let SceneLayout {
+        camera,
+        shading,
+        lights,
+        light_count,
+        materials,
+    } = layout;
+    writeln!(out, "const SCENE_CAMERA: u32 = {camera}u;").unwrap();
+    writeln!(out, "const SCENE_SHADING: u32 = {shading}u;").unwrap();
+    writeln!(out, "const SCENE_LIGHTS: u32 = {lights}u;").unwrap();
+    writeln!(out, "const SCENE_LIGHT_COUNT: u32 = {light_count}u;").unwrap();
+    writeln!(out, "const SCENE_MATERIALS: u32 = {materials}u;\n").unwrap();
 }
 
 /// The body of a data child's leaf function, whose arguments `t0`.. are its

@@ -632,8 +632,9 @@ fn a_slurm_job_array_renders_one_runs_frames_and_resumes_after_sigterm() {
         started.elapsed().as_secs_f64()
     );
 
-    // Frames slow enough to stop one mid-render (4 tiles of 256x256 at 16
-    // samples each): 6 frames in 2 tasks of 3, task 0 rendering 0, 2, 4.
+    // Frames slow enough to stop one mid-render (3 tiles, bands of 512x128
+    // on a CPU device, at 16 samples each): 6 frames in 2 tasks of 3, task 0
+    // rendering 0, 2, 4.
     let slow = dir.join("orbit-slow.toml");
     orbit_scene(&slow, 512, 384, 16);
     let reference = dir.join("reference-slow");
@@ -671,7 +672,7 @@ fn a_slurm_job_array_renders_one_runs_frames_and_resumes_after_sigterm() {
     let log = cluster.task_log(&job, 0);
     // "interrupted by SIGTERM: K of 3 frame(s) finished and written, the
     // frame in flight discarded: rendering SCENE: frame F (t = ...):
-    // interrupted after D of 4 tiles"
+    // interrupted after D of T tiles"
     let stop = log
         .split_once("interrupted by SIGTERM: ")
         .and_then(|(_, rest)| {
@@ -694,10 +695,10 @@ fn a_slurm_job_array_renders_one_runs_frames_and_resumes_after_sigterm() {
         });
     let task_frames = [0u32, 2, 4];
     let finished = match stop {
-        Some((finished, frame, done, 4))
-            if (1..3).contains(&finished) && frame == task_frames[finished] && done < 4 =>
+        Some((finished, frame, done, tiles))
+            if (1..3).contains(&finished) && frame == task_frames[finished] && done < tiles =>
         {
-            eprintln!("task 0 stopped in frame {frame} after {done} of its 4 tiles");
+            eprintln!("task 0 stopped in frame {frame} after {done} of its {tiles} tiles");
             finished
         }
         _ => cluster.fail(&format!(

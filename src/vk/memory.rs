@@ -121,7 +121,9 @@ fn import_host_memory(
         .host_import
         .as_ref()
         .expect("only devices with the extension import host memory");
-    if host.pointer() as u64 % import.alignment != 0 || host.bytes() % import.alignment != 0 {
+    if !(host.pointer() as u64).is_multiple_of(import.alignment)
+        || !host.bytes().is_multiple_of(import.alignment)
+    {
         return Err(VkError::Unsupported(format!(
             "host memory at {:p} ({} bytes) is not aligned to the {} bytes the device imports at",
             host.pointer(),

@@ -166,6 +166,10 @@ pub struct CheckArgs {
     /// Needs Vulkan.
     #[arg(long, conflicts_with = "emit_wgsl")]
     pub executables: bool,
+    /// Let the scene read only files inside its own folder, after symbolic
+    /// links, as `render --confine`.
+    #[arg(long)]
+    pub confine: bool,
 }
 
 /// One render job: `render`'s flags, and a `[[job]]` of a batch manifest,
@@ -362,6 +366,12 @@ pub struct RenderArgs {
     /// the frame step; made by ffmpeg (Debian's package `ffmpeg`).
     #[arg(long, value_name = "OUT.mp4|OUT.gif")]
     pub movie: Option<PathBuf>,
+    /// Let the scene read only files inside its own folder, after symbolic
+    /// links: every WGSL file and image it names must resolve there, or the
+    /// scene is refused (for scenes from others, as on a render farm).
+    #[arg(long)]
+    #[serde(default)]
+    pub confine: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -529,7 +539,7 @@ impl Cli {
 
 impl Cli {
     fn executables(&self, args: &CheckArgs) -> anyhow::Result<std::sync::Arc<Instance>> {
-        let scene = Scene::load(&args.scene)?;
+        let scene = Scene::load_reading(&args.scene, scene_files(args.confine))?;
         let options = RenderOptions {
             capture_executables: true,
             ..RenderOptions::default()
@@ -584,8 +594,17 @@ impl Cli {
     }
 }
 
+/// The files a scene may read, by `--confine`.
+fn scene_files(confine: bool) -> vkmarch::scene::SceneFiles {
+    if confine {
+        vkmarch::scene::SceneFiles::Confined
+    } else {
+        vkmarch::scene::SceneFiles::Anywhere
+    }
+}
+
 fn check(args: &CheckArgs) -> anyhow::Result<()> {
-    let scene = Scene::load(&args.scene)?;
+    let scene = Scene::load_reading(&args.scene, scene_files(args.confine))?;
     let started = std::time::Instant::now();
     // SPIR-V written out is for reading: it names things and cites the lines
     // of the WGSL that `--emit-wgsl` prints.
@@ -754,6 +773,7 @@ impl RenderArgs {
             region: self.region.clone(),
             tone_map: choice(Field::ToneMap, self.tone_map.as_deref())?,
             movie: self.movie.clone(),
+            confine: self.confine,
         })
     }
 }

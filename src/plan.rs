@@ -105,6 +105,7 @@ fields! {
     Region => "region", "--region";
     ToneMap => "tone_map", "--tone-map";
     Movie => "movie", "--movie";
+    Confine => "confine", "--confine";
 }
 
 impl Field {
@@ -293,6 +294,9 @@ pub struct RenderJob {
     /// A preview movie of the sequence's beauty PNGs (`.mp4` or `.gif`),
     /// made once every frame is written.
     pub movie: Option<PathBuf>,
+    /// The scene may read only files inside its own folder, after symbolic
+    /// links (`--confine`).
+    pub confine: bool,
 }
 
 impl RenderJob {
@@ -339,6 +343,7 @@ impl RenderJob {
             region: None,
             tone_map: None,
             movie: None,
+            confine: false,
         }
     }
 }
@@ -797,7 +802,12 @@ fn scene(job: &RenderJob) -> Result<Scene, PlanError> {
                 .map_err(|err| PlanError::sentence(Field::Set, format!("--set {text}: {err}")))
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let scene = Scene::load(&job.scene).map_err(|error| PlanError::Scene {
+    let files = if job.confine {
+        crate::scene::SceneFiles::Confined
+    } else {
+        crate::scene::SceneFiles::Anywhere
+    };
+    let scene = Scene::load_reading(&job.scene, files).map_err(|error| PlanError::Scene {
         field: Field::Scene,
         error,
     })?;

@@ -99,6 +99,10 @@ pub struct WatchArgs {
     /// Trace with this SPIR-V module, as `render --spirv`; it is watched too.
     #[arg(long, value_name = "KERNEL.spv", conflicts_with = "kernel")]
     pub spirv: Option<PathBuf>,
+    /// Let the scene read only files inside its own folder, after symbolic
+    /// links, as `render --confine`.
+    #[arg(long)]
+    pub confine: bool,
 }
 
 impl WatchArgs {
@@ -146,6 +150,7 @@ impl WatchArgs {
             region: None,
             tone_map: self.tone_map.clone(),
             movie: None,
+            confine: self.confine,
         }
     }
 

@@ -1086,7 +1086,7 @@ struct Origin {
     /// `canonical_form`): what `content_hash` hashes.
     canonical: String,
     format: Format,
-    base: PathBuf,
+    folder: SceneFolder,
     user_code: OnceLock<(Vec<UserSource>, Vec<String>)>,
     /// The height images the tree names, each with its file's MurmurHash3.
     height_images: OnceLock<Vec<(HeightImage, u32)>>,
@@ -1094,6 +1094,86 @@ struct Origin {
     environment: OnceLock<Option<(Arc<Environment>, String, u32)>>,
     /// The `--set` overrides applied to the text, as given.
     overrides: Vec<String>,
+}
+
+/// The folder a scene's files (WGSL, images) are relative to, and with
+/// `--confine` the folder they must resolve inside, after symbolic links:
+/// a scene received from someone else (a farm's submitted scenes) must not
+/// read other files of the machine into the render it sends back.
+#[derive(Debug, Clone, PartialEq)]
+struct SceneFolder {
+    base: PathBuf,
+    /// The base folder made canonical, with `--confine`.
+    confined_to: Option<PathBuf>,
+}
+
+impl SceneFolder {
+    /// Files relative to `base`, read wherever they lead.
+    fn anywhere(base: &Path) -> Self {
+        Self {
+            base: base.to_owned(),
+            confined_to: None,
+        }
+    }
+
+    /// Files relative to `base`, which they must resolve inside.
+    fn confined(base: &Path) -> std::io::Result<Self> {
+        let folder = if base.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            base
+        };
+        Ok(Self {
+            base: base.to_owned(),
+            confined_to: Some(std::fs::canonicalize(folder)?),
+        })
+    }
+
+    /// The file a scene names as `named`: the path as messages show it,
+    /// and the path to read. Under `--confine` an absolute path or a `..`
+    /// that leaves the folder is refused before anything is looked up, and
+    /// the rest are read through their canonical path, which must lie in
+    /// the folder; the error says why, for a message about the key.
+    fn resolve(&self, named: &Path) -> (String, Result<PathBuf, String>) {
+        let joined = self.base.join(named);
+        let name = joined.display().to_string();
+        let Some(root) = &self.confined_to else {
+            return (name, Ok(joined));
+        };
+        let outside = || {
+            format!(
+                "--confine: it is outside the scene's folder {}, the only folder a confined scene may read",
+                root.display()
+            )
+        };
+        if leaves_its_folder(named) {
+            return (name, Err(outside()));
+        }
+        let read = match std::fs::canonicalize(&joined) {
+            Ok(real) if real.starts_with(root) => Ok(real),
+            Ok(_) => Err(format!("{} (through a symbolic link)", outside())),
+            Err(err) => Err(err.to_string()),
+        };
+        (name, read)
+    }
+}
+
+/// Whether the relative path `named`, taken as written, is absolute or
+/// climbs out of the folder it is relative to with `..`.
+fn leaves_its_folder(named: &Path) -> bool {
+    let mut depth = 0usize;
+    for component in named.components() {
+        match component {
+            std::path::Component::Normal(_) => depth += 1,
+            std::path::Component::CurDir => {}
+            std::path::Component::ParentDir => match depth.checked_sub(1) {
+                Some(up) => depth = up,
+                None => return true,
+            },
+            std::path::Component::RootDir | std::path::Component::Prefix(_) => return true,
+        }
+    }
+    false
 }
 
 /// Why a scene could not be used, with where in which file.
@@ -1127,6 +1207,17 @@ impl fmt::Display for SceneError {
         }
         write!(f, ": {}", self.message)
     }
+}
+
+/// Which files a scene may read (WGSL, images).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SceneFiles {
+    /// Any path it names, relative to its folder.
+    #[default]
+    Anywhere,
+    /// Only files that resolve, after symbolic links, inside the scene
+    /// file's folder (`--confine`).
+    Confined,
 }
 
 /// The syntax a scene file is written in.
@@ -1208,6 +1299,12 @@ impl Scene {
 
     /// Reads, validates and compiles a scene file (TOML, or JSON for `.json`).
     pub fn load(path: &Path) -> Result<Self, SceneError> {
+        Self::load_reading(path, SceneFiles::Anywhere)
+    }
+
+    /// As [`Scene::load`], the files the scene names read as `files` says
+    /// (`--confine`: only inside the scene file's folder).
+    pub fn load_reading(path: &Path, files: SceneFiles) -> Result<Self, SceneError> {
         let source_name = path.display().to_string();
         let bytes =
             crate::input::read_bounded(path, MAX_SCENE_BYTES).map_err(|err| SceneError {
@@ -1231,7 +1328,20 @@ impl Scene {
             }
         })?;
         let base = path.parent().unwrap_or(Path::new("."));
-        Self::parse_in(&text, &source_name, Format::of(path), base)
+        let folder = match files {
+            SceneFiles::Anywhere => SceneFolder::anywhere(base),
+            SceneFiles::Confined => SceneFolder::confined(base).map_err(|err| SceneError {
+                source_name: source_name.clone(),
+                line: None,
+                column: None,
+                key: None,
+                message: format!(
+                    "--confine: cannot resolve the scene's folder {}: {err}",
+                    base.display()
+                ),
+            })?,
+        };
+        Self::parse_with(&text, &source_name, Format::of(path), folder)
     }
 
     /// Parses TOML text whose WGSL files, if any, are relative to the
@@ -1246,6 +1356,15 @@ impl Scene {
         source_name: &str,
         format: Format,
         base: &Path,
+    ) -> Result<Self, SceneError> {
+        Self::parse_with(text, source_name, format, SceneFolder::anywhere(base))
+    }
+
+    fn parse_with(
+        text: &str,
+        source_name: &str,
+        format: Format,
+        folder: SceneFolder,
     ) -> Result<Self, SceneError> {
         let syntax_error = |line: Option<usize>,
                             column: Option<usize>,
@@ -1325,7 +1444,7 @@ impl Scene {
             text: text.to_owned(),
             canonical: canonical_form(&file, text),
             format,
-            base: base.to_owned(),
+            folder,
             user_code: OnceLock::new(),
             height_images: OnceLock::new(),
             environment: OnceLock::new(),
@@ -1395,7 +1514,7 @@ impl Scene {
             text: self.origin.text.clone(),
             canonical: self.origin.canonical.clone(),
             format: self.origin.format,
-            base: self.origin.base.clone(),
+            folder: self.origin.folder.clone(),
             user_code: OnceLock::new(),
             height_images: OnceLock::new(),
             environment: OnceLock::new(),
@@ -1646,7 +1765,7 @@ impl Scene {
         time: f32,
     ) -> Result<Self, SceneError> {
         let invalid = |err: InvalidValue| doc.error(&err.key, err.message);
-        let base: &Path = &origin.base;
+        let base = &origin.folder;
         check_settings(&file).map_err(invalid)?;
         let object_path = vec!["object".to_owned()];
         file.object
@@ -2305,7 +2424,7 @@ fn load_user_code(
     root: &Node,
     root_path: &[String],
     doc: &Document<'_>,
-    base: &Path,
+    base: &SceneFolder,
 ) -> Result<(Vec<UserSource>, Vec<String>), SceneError> {
     let mut wgsl_nodes = Vec::new();
     collect_nodes(root, root_path.to_vec(), &mut wgsl_nodes, &|node| {
@@ -2329,27 +2448,40 @@ fn load_user_code(
         let Node::Wgsl { file, function, .. } = node else {
             continue;
         };
-        let resolved: PathBuf = base.join(file);
-        let name = resolved.display().to_string();
+        let (name, resolved) = base.resolve(Path::new(file));
         let key = |k: &str| {
             let mut key = path.clone();
             key.push(k.to_owned());
             key
         };
         if !sources.iter().any(|s| s.name == name) {
-            let text = crate::input::read_bounded_text(&resolved, MAX_WGSL_BYTES)
+            let text = resolved
+                .and_then(|resolved| {
+                    crate::input::read_bounded_text(&resolved, MAX_WGSL_BYTES)
+                        .map_err(|err| err.to_string())
+                })
                 .map_err(|err| doc.error(&key("file"), format!("cannot read {name}: {err}")))?;
             let mut segments = shader::library();
             segments.push(Segment {
                 name: name.clone(),
                 text: text.clone(),
             });
-            let (module, _) = shader::validate(&segments).map_err(|err| SceneError {
-                source_name: err.file.clone(),
-                line: (err.line > 0).then_some(err.line),
-                column: (err.line > 0).then_some(err.column),
-                key: None,
-                message: err.message.clone(),
+            let (module, _) = shader::validate(&segments).map_err(|err| {
+                // A file that is not WGSL may be any file of the machine:
+                // where it does not parse, the error points at the line and
+                // column but quotes none of its text.
+                let message = if err.file == name && !shader::parses(&segments) {
+                    without_quotes_of(&err.message, &err.source_line)
+                } else {
+                    err.message.clone()
+                };
+                SceneError {
+                    source_name: err.file.clone(),
+                    line: (err.line > 0).then_some(err.line),
+                    column: (err.line > 0).then_some(err.column),
+                    key: None,
+                    message,
+                }
             })?;
             check_user_module(&module, &segments, &library)?;
             for (_, f) in module.functions.iter() {
@@ -2399,6 +2531,31 @@ fn load_user_code(
         .filter_map(|(f, is_distance)| is_distance.then_some(f))
         .collect();
     Ok((sources, distances))
+}
+
+/// `message` with every fragment it quotes (in "", '' or ``) that is text
+/// of `line` replaced by an ellipsis.
+fn without_quotes_of(message: &str, line: &str) -> String {
+    let mut out = String::with_capacity(message.len());
+    let mut rest = message;
+    while let Some(start) = rest.find(['"', '\'', '`']) {
+        let quote = rest[start..].chars().next().expect("a quote was found");
+        let after = &rest[start + 1..];
+        let Some(length) = after.find(quote) else {
+            break;
+        };
+        let quoted = &after[..length];
+        let unescaped = quoted.replace("\\\"", "\"").replace("\\\\", "\\");
+        out.push_str(&rest[..start]);
+        if !quoted.is_empty() && (line.contains(quoted) || line.contains(unescaped.as_str())) {
+            out.push('…');
+        } else {
+            out.push_str(&rest[start..start + 1 + length + 1]);
+        }
+        rest = &after[length + 1..];
+    }
+    out.push_str(rest);
+    out
 }
 
 /// A user file is compiled into the kernel's module, so it must leave the
@@ -2520,17 +2677,17 @@ fn check_materials(
 fn load_environment(
     shading: &Shading,
     doc: &Document<'_>,
-    base: &Path,
+    base: &SceneFolder,
 ) -> Result<Option<(Arc<Environment>, String, u32)>, SceneError> {
     let Some(image) = &shading.environment else {
         return Ok(None);
     };
-    let resolved = base.join(image);
-    let name = resolved.display().to_string();
+    let (name, resolved) = base.resolve(Path::new(image));
     let key = ["shading".to_owned(), "environment".to_owned()];
     let fail = |why: String| doc.error(&key, format!("cannot use the environment {name}: {why}"));
-    let bytes = crate::input::read_bounded(&resolved, crate::environment::MAX_FILE_BYTES)
-        .map_err(|err| fail(err.to_string()))?;
+    let bytes =
+        crate::input::read_bounded(&resolved.map_err(fail)?, crate::environment::MAX_FILE_BYTES)
+            .map_err(|err| fail(err.to_string()))?;
     let environment = Environment::decode(&bytes).map_err(|err| fail(err.to_string()))?;
     let hash = crate::cryptomatte::murmur3_32(&bytes, 0);
     Ok(Some((Arc::new(environment), name, hash)))
@@ -2543,7 +2700,7 @@ fn load_height_images(
     root: &Node,
     root_path: &[String],
     doc: &Document<'_>,
-    base: &Path,
+    base: &SceneFolder,
 ) -> Result<Vec<(HeightImage, u32)>, SceneError> {
     let mut nodes = Vec::new();
     collect_nodes(root, root_path.to_vec(), &mut nodes, &|node| {
@@ -2557,14 +2714,14 @@ fn load_height_images(
         if images.iter().any(|(loaded, _)| loaded.key == *image) {
             continue;
         }
-        let resolved = base.join(image);
-        let name = resolved.display().to_string();
+        let (name, resolved) = base.resolve(Path::new(image));
         let mut key = path.clone();
         key.push("image".to_owned());
         let fail =
             |why: String| doc.error(&key, format!("cannot use the height image {name}: {why}"));
-        let bytes = crate::input::read_bounded(&resolved, heightfield::MAX_FILE_BYTES)
-            .map_err(|err| fail(err.to_string()))?;
+        let bytes =
+            crate::input::read_bounded(&resolved.map_err(fail)?, heightfield::MAX_FILE_BYTES)
+                .map_err(|err| fail(err.to_string()))?;
         let map = HeightMap::decode(&bytes).map_err(|err| fail(err.to_string()))?;
         images.push((
             HeightImage {

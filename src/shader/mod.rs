@@ -8,8 +8,8 @@ mod naga_compile;
 mod spirv;
 
 pub use naga_compile::{
-    compile, compile_with, error_at, global_names, source, validate, CompileOptions, Compiled,
-    ResourceBinding, ResourceKind, Segment, ShaderError,
+    compile, compile_with, error_at, global_names, parses, source, validate, CompileOptions,
+    Compiled, ResourceBinding, ResourceKind, Segment, ShaderError,
 };
 pub use spirv::{
     load as load_spirv, source_extensions, with_source_extension, words as spirv_words,

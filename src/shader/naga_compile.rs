@@ -351,6 +351,11 @@ pub(crate) fn with_sources(error: &dyn std::error::Error) -> String {
     message
 }
 
+/// Whether `segments` joined parse as WGSL (validation aside).
+pub fn parses(segments: &[Segment]) -> bool {
+    naga::front::wgsl::parse_str(&join(segments).text).is_ok()
+}
+
 /// Parses and validates `segments` as one module, without writing SPIR-V.
 pub fn validate(
     segments: &[Segment],

@@ -114,7 +114,13 @@ def terrain(scratch):
            "--width", 480, "--height", 270)
 
 
-PICTURES = {"gallery": gallery, "terrain": terrain, "displaced-steps": displaced_steps, "lit": lit, "orbit": orbit, "deep": deep}
+def textured(scratch):
+    """The textured-materials example at three quarters of its size."""
+    render("examples/textured.toml", "-o", scratch / "textured.exr", "--png", IMAGES / "textured.png",
+           "--width", 480, "--height", 300)
+
+
+PICTURES = {"gallery": gallery, "terrain": terrain, "textured": textured, "displaced-steps": displaced_steps, "lit": lit, "orbit": orbit, "deep": deep}
 
 
 def main():

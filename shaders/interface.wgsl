@@ -80,4 +80,11 @@ struct MaterialHeader {
     // The Blinn-Phong lobe's weight and exponent.
     specular: f32,
     exponent: f32,
+    // 1 + the index of its albedo map in the material-map array (binding
+    // 7), 0 for none; the map's PROJECTION_*, repeats per world unit and
+    // triplanar exponent.
+    albedo_map: f32,
+    map_projection: f32,
+    map_scale: f32,
+    map_sharpness: f32,
 }

@@ -10,7 +10,7 @@ const FEATURE_FOG: bool = true;
 const FEATURE_SUPERSAMPLING: bool = true;
 const FEATURE_MARCH_LOG: bool = true;
 
-@group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, 25>;
+@group(0) @binding(2) var<uniform> scene_params: array<vec4<f32>, 26>;
 
 fn scene_param_at(slot: u32) -> vec4<f32> {
     return scene_params[slot];
@@ -30,6 +30,11 @@ fn scene_load_fields() {
 }
 
 var<private> scene_evals: u32;
+
+// A scene without material maps: every albedo its material's colour.
+fn scene_albedo(material: MaterialHeader, p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+    return material.albedo;
+}
 
 fn scene_map(p: vec3<f32>) -> vec2<f32> {
     scene_evals += 1u;

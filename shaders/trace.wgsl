@@ -65,6 +65,11 @@ const LIGHT_DIRECTIONAL: u32 = 1u;
 const SHADOWS_NONE: u32 = 0u;
 const SHADOWS_HARD: u32 = 1u;
 const SHADOWS_SOFT: u32 = 2u;
+// A material map's projection (src/texture.rs samples by it).
+const PROJECTION_TRIPLANAR: u32 = 0u;
+const PROJECTION_PLANAR_XY: u32 = 1u;
+const PROJECTION_PLANAR_XZ: u32 = 2u;
+const PROJECTION_PLANAR_YZ: u32 = 3u;
 
 const TERMINATION_MISS: f32 = 0.0;
 const TERMINATION_HIT: f32 = 1.0;
@@ -452,7 +457,8 @@ struct Lighting {
 
 fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
     let material = scene_material(u32(object));
-    let albedo = material.albedo;
+    // The material's colour, or its map's at p (the scene's code).
+    let albedo = scene_albedo(material, p, n);
     var result = Lighting(albedo, 1.0, 1.0, 0.0);
     switch FEATURE_SHADING {
         case SHADING_NORMALS: {

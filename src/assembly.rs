@@ -53,14 +53,24 @@ fn features(scene: &Scene) -> Segment {
     }
 }
 
+/// The segment defining `scene_albedo`, which trace.wgsl's shading calls:
+/// the material's colour, or with material maps their lookup.
+fn material_maps(scene: &Scene) -> Segment {
+    Segment {
+        name: "<material maps>".into(),
+        text: crate::texture::wgsl(scene.has_material_maps()),
+    }
+}
+
 /// What compiled kernels are cached by: every source that depends on the
 /// scene, so scenes differing only in numbers share one.
 pub(crate) fn structure_key(scene: &Scene) -> String {
     let features = features(scene);
     format!(
-        "// {}\n{}{}",
+        "// {}\n{}// material maps: {}\n{}",
         features.name,
         features.text,
+        scene.has_material_maps(),
         scene.compiled.structure_key()
     )
 }
@@ -164,6 +174,7 @@ pub fn emitted_segments(scene: &Scene) -> Vec<Segment> {
 pub fn segments(scene: &Scene) -> Vec<Segment> {
     let mut segments = vec![features(scene)];
     segments.extend(scene.compiled.segments());
+    segments.push(material_maps(scene));
     shader::kernel_segments(segments)
 }
 
@@ -179,6 +190,7 @@ pub fn compile(scene: &Scene) -> Result<Compiled, ShaderError> {
 pub(crate) fn specialized_scene_segments(scene: &Scene, varying: &[bool]) -> Option<Vec<Segment>> {
     let mut segments = vec![features(scene)];
     segments.extend(scene.compiled.specialized_segments(varying)?);
+    segments.push(material_maps(scene));
     Some(segments)
 }
 

@@ -90,6 +90,7 @@ pub mod sequence;
 pub mod shader;
 pub mod shard;
 pub mod stats;
+pub mod texture;
 pub mod vk;
 
 pub use error::Error;

@@ -211,7 +211,7 @@ keys = [[0.0, [0.0, 0.0, 0.0]], [2.0, [0.2, 0.4, 0.6]]]
         json["children"][1]["center"],
         serde_json::json!([1.0, 0.0, 0.0])
     );
-    assert_eq!(file.materials["red"].color, [0.5, 0.0, 0.5]);
+    assert_eq!(file.materials["red"].color, Some([0.5, 0.0, 0.5]));
     assert_eq!(file.shading.background, [0.1, 0.2, 0.3]);
     // The camera's origin slot follows the animated position.
     let origin = at.compiled().params[at.compiled().camera_slot];

@@ -153,7 +153,7 @@ fn a_mismatched_binding_fails_on_one_line_naming_it() {
     let text = emitted(&dir);
     let wrong = text.replace(
         "@group(0) @binding(1) var<storage, read_write> aovs",
-        "@group(0) @binding(7) var<storage, read_write> aovs",
+        "@group(0) @binding(9) var<storage, read_write> aovs",
     );
     assert_ne!(wrong, text);
     let kernel = dir.join("wrong.wgsl");
@@ -166,7 +166,7 @@ fn a_mismatched_binding_fails_on_one_line_naming_it() {
     assert_eq!(lines.len(), 1, "{stderr}");
     assert!(
         lines[0].contains(&format!(
-            "{}: binding 7 of group 0 (aovs) is not one the renderer binds",
+            "{}: binding 9 of group 0 (aovs) is not one the renderer binds",
             kernel.display()
         )),
         "{stderr}"
@@ -213,11 +213,11 @@ fn emitted_spirv_renders_as_is() {
 fn spirv_with_a_mismatched_binding_or_none_at_all_fails_on_one_line() {
     let dir = common::scratch_dir("user_kernel_spirv_mismatch");
     let mut words = emitted_spirv(&dir);
-    // OpDecorate (opcode 71, 4 words) TARGET Binding (33) 1 -> 7: the aovs buffer.
+    // OpDecorate (opcode 71, 4 words) TARGET Binding (33) 1 -> 9: the aovs buffer.
     let at = (5..words.len() - 3)
         .find(|&i| words[i] == (4 << 16 | 71) && words[i + 2] == 33 && words[i + 3] == 1)
         .expect("a resource at binding 1");
-    words[at + 3] = 7;
+    words[at + 3] = 9;
     let module = dir.join("wrong.spv");
     write_spirv(&module, &words);
     let not_spirv = dir.join("kernel.spv");
@@ -230,7 +230,7 @@ fn spirv_with_a_mismatched_binding_or_none_at_all_fails_on_one_line() {
         (
             &module,
             format!(
-                "{}: binding 7 of group 0 (aovs) is not one the renderer binds",
+                "{}: binding 9 of group 0 (aovs) is not one the renderer binds",
                 module.display()
             ),
         ),

@@ -448,6 +448,12 @@ fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Render
                 .environment()
                 .map(|(_, name)| PathBuf::from(name)),
         )
+        .chain(
+            request
+                .scene
+                .material_maps()
+                .map(|map| PathBuf::from(&map.name)),
+        )
         .collect();
     let rendered = if args.writes_png() {
         render_png(session, request, &args.output)

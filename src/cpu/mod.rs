@@ -176,6 +176,8 @@ struct Block<'a> {
     scene: &'a Scene,
     /// The enhanced tracer's bounding sphere, as in the push constants.
     bound: Option<(Vec3, f32)>,
+    /// The scene's material maps, by their index in its materials' headers.
+    maps: Vec<&'a crate::texture::Texture>,
 }
 
 impl<'a> Block<'a> {
@@ -183,6 +185,7 @@ impl<'a> Block<'a> {
         Self {
             scene,
             bound: scene.march_bound(),
+            maps: scene.material_maps().map(|map| &*map.texture).collect(),
         }
     }
 
@@ -235,8 +238,12 @@ fn camera_ray(block: &Block<'_>, at: Vec2) -> Ray {
 
 /// The origin and direction of pixel (x, y)'s primary ray.
 pub fn primary_ray(scene: &Scene, x: u32, y: u32) -> (Vec3, Vec3) {
-    // The camera needs no bound.
-    let block = Block { scene, bound: None };
+    // The camera needs no bound, nor maps.
+    let block = Block {
+        scene,
+        bound: None,
+        maps: Vec::new(),
+    };
     let ray = camera_ray(&block, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
     (ray.origin, ray.direction)
 }
@@ -485,7 +492,7 @@ struct Lighting {
 fn shade(block: &Block<'_>, p: Vec3, n: Vec3, view: Vec3, object: f32) -> Lighting {
     let scene = block.scene;
     let material = block.material(object);
-    let albedo = material_header::ALBEDO.get(material);
+    let albedo = crate::texture::albedo(material, &block.maps, p, n);
     let mut result = Lighting {
         color: albedo,
         shadow: 1.0,
@@ -840,8 +847,8 @@ mod tests {
         let exact = sphere_scene(5, 5);
         let enhanced = with_tracer(&exact, Tracer::Enhanced, 1.6, 0.0);
         let unbounded = Block {
-            scene: &enhanced,
             bound: None,
+            ..Block::of(&enhanced)
         };
         let (a, b) = (trace_pixel(&exact, 2, 2), trace_pixel_in(&unbounded, 2, 2));
         assert_eq!((a.steps, b.steps), (2, 3));
@@ -922,8 +929,8 @@ mod tests {
         let exact = with_tracer(&scene, Tracer::Exact, 1.6, 1.0);
         let plain = with_tracer(&scene, Tracer::Enhanced, 1.0, 0.0);
         let unbounded = Block {
-            scene: &plain,
             bound: None,
+            ..Block::of(&plain)
         };
         for (x, y) in (0..16).flat_map(|y| (0..24).map(move |x| (x, y))) {
             assert_eq!(trace_pixel(&exact, x, y), trace_pixel_in(&unbounded, x, y));
@@ -938,8 +945,8 @@ mod tests {
         let bounded = Block::of(&scene);
         assert!(bounded.bound.is_some());
         let unbounded = Block {
-            scene: &scene,
             bound: None,
+            ..Block::of(&scene)
         };
         let (mut with, mut without, mut hits, mut shaded_apart) = (0, 0, 0, 0);
         for (x, y) in (0..27).flat_map(|y| (0..48).map(move |x| (x, y))) {

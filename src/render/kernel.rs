@@ -16,7 +16,7 @@ use crate::shader::{
 const AOV_GROUPS_CONSTANT: &str = "KERNEL_AOV_GROUPS";
 
 /// What the renderer binds, as (group, binding, kind, trace.wgsl's name).
-const RENDERER_BINDINGS: [(u32, u32, ResourceKind, &str); 7] = [
+const RENDERER_BINDINGS: [(u32, u32, ResourceKind, &str); 9] = [
     (0, 0, ResourceKind::StorageImage, "beauty"),
     (0, 1, ResourceKind::StorageBuffer, "aovs"),
     (0, 2, ResourceKind::UniformBuffer, "scene_params"),
@@ -24,6 +24,8 @@ const RENDERER_BINDINGS: [(u32, u32, ResourceKind, &str); 7] = [
     (0, 4, ResourceKind::SampledImage, "scene_data"),
     (0, 5, ResourceKind::SampledImage, "heightfield_data"),
     (0, 6, ResourceKind::SampledImage, "environment"),
+    (0, 7, ResourceKind::SampledImages, "material_maps"),
+    (0, 8, ResourceKind::Sampler, "material_sampler"),
 ];
 
 /// A kernel read from a user's file.

@@ -22,10 +22,18 @@ use crate::sdf::cull::DATA_WIDTH;
 use crate::sdf::heightfield;
 use crate::shader::{kernel as shaders, Compiled, ShaderError};
 use crate::stats::TraceSummary;
+use crate::texture::{self, Texture};
 use crate::vk::{
-    Binding, Buffer, Commands, ComputePipeline, DescriptorSet, Device, DeviceKind, GpuCommand,
-    ImageLevel, MemoryLocation, PipelineLayout, SampledImage, StorageImage, VkError,
+    AddressMode, Binding, Buffer, Commands, ComputePipeline, DescriptorSet, Device, DeviceKind,
+    GpuCommand, ImageLevel, LayoutBinding, MemoryLocation, PipelineLayout, SampledImage, Sampler,
+    StorageImage, VkError,
 };
+
+/// The kernel's binding of the material-map array (src/texture.rs).
+const MATERIAL_MAPS_BINDING: usize = 7;
+
+/// The material-map array as uploaded, and the maps it was made from.
+type HeldMaps = (Vec<Arc<SampledImage>>, Vec<Arc<Texture>>);
 
 /// Why a render failed.
 #[derive(Debug, thiserror::Error)]
@@ -552,6 +560,11 @@ pub struct Renderer {
     /// The environment image of the last render's scene (a black texel
     /// for none), and the environment it was made from.
     environment: Option<(Arc<SampledImage>, Option<Arc<Environment>>)>,
+    /// The material-map images of the last render's scene, the array's
+    /// unused elements one white texel, and the maps they were made from,
+    /// so frames and jobs with the same maps upload nothing.
+    material_maps: Option<HeldMaps>,
+    material_sampler: Arc<Sampler>,
     layout: Arc<PipelineLayout>,
     device: Arc<Device>,
     options: RenderOptions,
@@ -565,32 +578,51 @@ impl Renderer {
         if options.tile.is_some_and(|t| t.width == 0 || t.height == 0) {
             return Err(VkError::Unsupported("tile size must be at least 1".into()));
         }
+        let types = [
+            DescriptorType::STORAGE_IMAGE,
+            DescriptorType::STORAGE_BUFFER,
+            DescriptorType::UNIFORM_BUFFER,
+            // The same parameters, read as storage (see scene_fields in
+            // src/sdf/compile.rs).
+            DescriptorType::STORAGE_BUFFER,
+            // The culled unions' children (src/sdf/cull.rs).
+            DescriptorType::SAMPLED_IMAGE,
+            // The heightfields' values (src/sdf/heightfield.rs).
+            DescriptorType::SAMPLED_IMAGE,
+            // The environment (src/environment.rs).
+            DescriptorType::SAMPLED_IMAGE,
+            // The material maps, an array (src/texture.rs), and their sampler.
+            DescriptorType::SAMPLED_IMAGE,
+            DescriptorType::SAMPLER,
+        ];
+        let bindings: Vec<LayoutBinding> = types
+            .iter()
+            .enumerate()
+            .map(|(binding, ty)| LayoutBinding {
+                binding: binding as u32,
+                ty: *ty,
+                count: if binding == MATERIAL_MAPS_BINDING {
+                    texture::MAX_MAPS as u32
+                } else {
+                    1
+                },
+            })
+            .collect();
         let layout = Arc::new(
-            PipelineLayout::new(
-                &device,
-                &[
-                    DescriptorType::STORAGE_IMAGE,
-                    DescriptorType::STORAGE_BUFFER,
-                    DescriptorType::UNIFORM_BUFFER,
-                    // The same parameters, read as storage (see scene_fields in
-                    // src/sdf/compile.rs).
-                    DescriptorType::STORAGE_BUFFER,
-                    // The culled unions' children (src/sdf/cull.rs).
-                    DescriptorType::SAMPLED_IMAGE,
-                    // The heightfields' values (src/sdf/heightfield.rs).
-                    DescriptorType::SAMPLED_IMAGE,
-                    // The environment (src/environment.rs).
-                    DescriptorType::SAMPLED_IMAGE,
-                ],
-                shaders::TRACE_IMMEDIATE_SIZE,
-            )?
-            .named("trace kernel layout"),
+            PipelineLayout::with_bindings(&device, &bindings, shaders::TRACE_IMMEDIATE_SIZE)?
+                .named("trace kernel layout"),
+        );
+        let material_sampler = Arc::new(
+            Sampler::linear(&device, AddressMode::Repeat, AddressMode::Repeat)?
+                .named("material map sampler"),
         );
         Ok(Self {
             tiles: None,
             scene_data: None,
             heights: None,
             environment: None,
+            material_maps: None,
+            material_sampler,
             pipelines: HashMap::new(),
             undispatched: std::collections::HashSet::new(),
             prepared: 0,
@@ -920,6 +952,56 @@ impl Renderer {
         Ok(image)
     }
 
+    /// The material-map array of `scene` ([`texture::MAX_MAPS`] images, a
+    /// white texel for each the scene leaves unused), uploaded unless the
+    /// last render's was made from the same maps.
+    fn material_maps(&mut self, scene: &Scene) -> Result<Vec<Arc<SampledImage>>, RenderError> {
+        let wanted: Vec<Arc<Texture>> = scene
+            .material_maps()
+            .map(|map| Arc::clone(&map.texture))
+            .collect();
+        if let Some((images, held)) = &self.material_maps {
+            let same = held.len() == wanted.len()
+                && held
+                    .iter()
+                    .zip(&wanted)
+                    .all(|(a, b)| Arc::ptr_eq(a, b) || a == b);
+            if same {
+                return Ok(images.clone());
+            }
+        }
+        self.material_maps = None;
+        let white = Texture::from_linear(1, 1, &[[1.0; 4]]).expect("white is a texel");
+        let mut images = Vec::with_capacity(texture::MAX_MAPS);
+        for (index, map) in scene.material_maps().enumerate() {
+            let texture = &map.texture;
+            images.push(self.upload_image(
+                vk::Format::R16G16B16A16_SFLOAT,
+                8,
+                (texture.width as usize, texture.height as usize),
+                texture.half_bytes(),
+                &format!(
+                    "the material map {} ({}x{})",
+                    map.name, texture.width, texture.height
+                ),
+                &format!("{} material map {index}", scene.source),
+            )?);
+        }
+        if images.len() < texture::MAX_MAPS {
+            let unused = self.upload_image(
+                vk::Format::R16G16B16A16_SFLOAT,
+                8,
+                (1, 1),
+                white.half_bytes(),
+                "an unused material map",
+                &format!("{} unused material maps", scene.source),
+            )?;
+            images.resize(texture::MAX_MAPS, unused);
+        }
+        self.material_maps = Some((images.clone(), wanted));
+        Ok(images)
+    }
+
     /// Traces later renders with `kernel` (see `RenderOptions::kernel`).
     pub fn set_kernel(&mut self, kernel: Option<UserKernel>) {
         self.options.kernel = kernel;
@@ -1106,6 +1188,7 @@ impl Renderer {
         let scene_data = self.scene_data(scene)?;
         let heights = self.heights(scene)?;
         let environment = self.environment(scene)?;
+        let material_maps = self.material_maps(scene)?;
         let resources = self.tiles.as_mut().expect("tile resources were just made");
         let timeout = self.options.timeout;
         for slot in &mut resources.slots {
@@ -1127,6 +1210,8 @@ impl Renderer {
                         Binding::SampledImage(Arc::clone(&scene_data)),
                         Binding::SampledImage(Arc::clone(&heights)),
                         Binding::SampledImage(Arc::clone(&environment)),
+                        Binding::SampledImages(material_maps.clone()),
+                        Binding::Sampler(Arc::clone(&self.material_sampler)),
                     ],
                 )
                 .map_err(RenderError::from)?

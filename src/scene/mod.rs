@@ -31,6 +31,7 @@ use crate::sdf::compile::{self, CompiledScene, HeightImage, UserSource};
 use crate::sdf::heightfield::{self, HeightMap};
 use crate::shader::kernel::{self, camera_header, light_header, material_header, shading_header};
 use crate::shader::{self, Segment};
+use crate::texture::{self, Texture};
 use check::Check;
 
 /// The scene-format version this build reads and writes.
@@ -87,27 +88,89 @@ pub struct SceneFile {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Material {
-    /// Linear albedo.
-    pub color: [f32; 3],
+    /// Linear albedo; with an `albedo_map`, the tint the map's colour is
+    /// multiplied by (white when left out). Required without a map.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub color: Option<[f32; 3]>,
     /// Weight of the Blinn-Phong specular lobe (the `lit` model only).
     #[serde(default)]
     pub specular: f32,
     /// Blinn-Phong exponent: higher is a smaller, sharper highlight.
     #[serde(default = "default_exponent")]
     pub exponent: f32,
+    /// An image whose linear colour is the albedo, relative to the scene
+    /// file, looked up by `projection`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub albedo_map: Option<String>,
+    /// How a point becomes the map's texture coordinates; triplanar by
+    /// default. Only with a map.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub projection: Option<Projection>,
+    /// Repeats of the map per world unit; 1 by default. Only with a map.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f32>,
+    /// The triplanar blend's exponent: each axis weighs |n|^sharpness,
+    /// normalised; 4 by default. Only with a triplanar map.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sharpness: Option<f32>,
 }
+
+/// A material map's `projection`: which world axes are its texture
+/// coordinates (u along the image's columns, v down its rows), times the
+/// material's `scale`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Projection {
+    /// Each of the three planar projections, weighed by the normal.
+    #[default]
+    Triplanar,
+    /// (x, y): along z.
+    PlanarXy,
+    /// (x, z): along y.
+    PlanarXz,
+    /// (y, z): along x.
+    PlanarYz,
+}
+
+impl Projection {
+    /// The kernel's `PROJECTION_*` constant.
+    fn kernel_value(self) -> u32 {
+        match self {
+            Projection::Triplanar => kernel::TRACE_PROJECTION_TRIPLANAR,
+            Projection::PlanarXy => kernel::TRACE_PROJECTION_PLANAR_XY,
+            Projection::PlanarXz => kernel::TRACE_PROJECTION_PLANAR_XZ,
+            Projection::PlanarYz => kernel::TRACE_PROJECTION_PLANAR_YZ,
+        }
+    }
+}
+
+/// A material's `scale` left out.
+pub const DEFAULT_MAP_SCALE: f32 = 1.0;
+
+/// A material's `sharpness` left out.
+pub const DEFAULT_MAP_SHARPNESS: f32 = 4.0;
 
 fn default_exponent() -> f32 {
     32.0
 }
 
 impl Material {
-    /// The material's header (`MaterialHeader`).
-    fn slots(&self) -> [[f32; 4]; material_header::SLOTS] {
+    /// The material's header (`MaterialHeader`); `map` is the descriptor
+    /// array index of its albedo map.
+    fn slots(&self, map: Option<usize>) -> [[f32; 4]; material_header::SLOTS] {
         let mut header = [[0.0; 4]; material_header::SLOTS];
-        material_header::ALBEDO.set(&mut header, self.color);
+        let white = [1.0; 3];
+        material_header::ALBEDO.set(&mut header, self.color.unwrap_or(white));
         material_header::SPECULAR.set(&mut header, self.specular);
         material_header::EXPONENT.set(&mut header, self.exponent);
+        material_header::ALBEDO_MAP.set(&mut header, map.map_or(0.0, |i| i as f32 + 1.0));
+        material_header::MAP_PROJECTION.set(
+            &mut header,
+            self.projection.unwrap_or_default().kernel_value() as f32,
+        );
+        material_header::MAP_SCALE.set(&mut header, self.scale.unwrap_or(DEFAULT_MAP_SCALE));
+        material_header::MAP_SHARPNESS
+            .set(&mut header, self.sharpness.unwrap_or(DEFAULT_MAP_SHARPNESS));
         header
     }
 }
@@ -1092,6 +1155,9 @@ struct Origin {
     height_images: OnceLock<Vec<(HeightImage, u32)>>,
     /// The environment, with its path and its file's MurmurHash3.
     environment: OnceLock<Option<(Arc<Environment>, String, u32)>>,
+    /// The material maps the materials name, each with its file's
+    /// MurmurHash3, in descriptor array order.
+    material_maps: OnceLock<Vec<(MaterialMap, u32)>>,
     /// The `--set` overrides applied to the text, as given.
     overrides: Vec<String>,
 }
@@ -1448,6 +1514,7 @@ impl Scene {
             user_code: OnceLock::new(),
             height_images: OnceLock::new(),
             environment: OnceLock::new(),
+            material_maps: OnceLock::new(),
             overrides: Vec::new(),
         });
         Self::from_file(file, source_name, origin, 0.0)
@@ -1518,6 +1585,7 @@ impl Scene {
             user_code: OnceLock::new(),
             height_images: OnceLock::new(),
             environment: OnceLock::new(),
+            material_maps: OnceLock::new(),
             overrides: overrides.iter().map(|o| o.text.clone()).collect(),
         });
         Self::from_file(file, &self.source, origin, self.time).map_err(|err| {
@@ -1798,6 +1866,15 @@ impl Scene {
                 loaded
             }
         };
+        let material_maps: Vec<MaterialMap> = match origin.material_maps.get() {
+            Some(maps) => maps.iter().map(|(map, _)| map.clone()).collect(),
+            None => {
+                let maps = load_material_maps(&file.materials, doc, base)?;
+                let loaded = maps.iter().map(|(map, _)| map.clone()).collect();
+                origin.material_maps.get_or_init(|| maps);
+                loaded
+            }
+        };
         let shading = compile::ShadingInputs {
             camera: file
                 .camera
@@ -1811,15 +1888,27 @@ impl Scene {
                 )
                 .to_vec(),
             default_material: Material {
-                color: file.shading.color,
+                color: Some(file.shading.color),
                 specular: 0.0,
                 exponent: default_exponent(),
+                albedo_map: None,
+                projection: None,
+                scale: None,
+                sharpness: None,
             }
-            .slots(),
+            .slots(None),
             materials: file
                 .materials
                 .iter()
-                .map(|(name, m)| (name.clone(), m.slots()))
+                .map(|(name, m)| {
+                    let map = m.albedo_map.as_ref().map(|key| {
+                        material_maps
+                            .iter()
+                            .position(|loaded| loaded.key == *key)
+                            .expect("every material's map is loaded")
+                    });
+                    (name.clone(), m.slots(map))
+                })
                 .collect(),
             lights: file.lights_in_use().iter().map(Light::slots).collect(),
         };
@@ -1987,11 +2076,33 @@ impl Scene {
             bytes.push(0);
             bytes.extend_from_slice(&file_hash.to_le_bytes());
         }
+        for (map, file_hash) in self.origin.material_maps.get().into_iter().flatten() {
+            bytes.push(0);
+            bytes.extend_from_slice(map.name.as_bytes());
+            bytes.push(0);
+            bytes.extend_from_slice(&file_hash.to_le_bytes());
+        }
         for text in &self.origin.overrides {
             bytes.extend_from_slice(b"\n--set ");
             bytes.extend_from_slice(text.as_bytes());
         }
         format!("{:08x}", crate::cryptomatte::murmur3_32(&bytes, 0))
+    }
+
+    /// The images the materials name (`albedo_map`), decoded, in the order
+    /// of the kernel's descriptor array of them.
+    pub fn material_maps(&self) -> impl Iterator<Item = &MaterialMap> {
+        self.origin
+            .material_maps
+            .get()
+            .into_iter()
+            .flatten()
+            .map(|(map, _)| map)
+    }
+
+    /// Whether a material of the scene has a map.
+    pub fn has_material_maps(&self) -> bool {
+        self.material_maps().next().is_some()
     }
 
     /// The environment `[shading] environment` names, decoded, and its
@@ -2212,7 +2323,10 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     file.camera.validate()?;
     check_shading(&file.shading)?;
     for (name, material) in &file.materials {
-        non_negative3(&["materials", name, "color"], &material.color)?;
+        check_material_map(name, material)?;
+        if let Some(color) = &material.color {
+            non_negative3(&["materials", name, "color"], color)?;
+        }
         non_negative(&["materials", name, "specular"], material.specular)?;
         if !(material.exponent.is_finite() && material.exponent >= 1.0) {
             return Err(InvalidValue::at(
@@ -2635,6 +2749,59 @@ fn check_user_module(
     Ok(())
 }
 
+/// A material without a map needs a colour, and the map's settings need a
+/// map (sharpness a triplanar one); scale and sharpness are positive.
+fn check_material_map(name: &str, material: &Material) -> Result<(), InvalidValue> {
+    let key = |k: &'static str| ["materials", name, k];
+    if material.albedo_map.is_none() {
+        if material.color.is_none() {
+            return Err(InvalidValue::at(
+                &["materials", name],
+                "needs a color (or an albedo_map)",
+            ));
+        }
+        for (field, given) in [
+            ("projection", material.projection.is_some()),
+            ("scale", material.scale.is_some()),
+            ("sharpness", material.sharpness.is_some()),
+        ] {
+            if given {
+                return Err(InvalidValue::at(
+                    &key(field),
+                    format!("{field} places an albedo_map, and the material has none"),
+                ));
+            }
+        }
+    }
+    if material.sharpness.is_some()
+        && material
+            .projection
+            .is_some_and(|p| p != Projection::Triplanar)
+    {
+        return Err(InvalidValue::at(
+            &key("sharpness"),
+            "sharpness weighs the projections of a triplanar map only",
+        ));
+    }
+    if let Some(scale) = material.scale {
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(InvalidValue::at(
+                &key("scale"),
+                format!("must be a finite number above 0 (repeats per world unit), got {scale}"),
+            ));
+        }
+    }
+    if let Some(sharpness) = material.sharpness {
+        if !(sharpness.is_finite() && (1.0..=64.0).contains(&sharpness)) {
+            return Err(InvalidValue::at(
+                &key("sharpness"),
+                format!("must be a number from 1 to 64, got {sharpness}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Every `material = "NAME"` must name a `[materials.NAME]` table.
 fn check_materials(
     node: &Node,
@@ -2691,6 +2858,63 @@ fn load_environment(
     let environment = Environment::decode(&bytes).map_err(|err| fail(err.to_string()))?;
     let hash = crate::cryptomatte::murmur3_32(&bytes, 0);
     Ok(Some((Arc::new(environment), name, hash)))
+}
+
+/// An image a material names, decoded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MaterialMap {
+    /// As the material's key writes it.
+    pub key: String,
+    /// As written in messages: the path resolved.
+    pub name: String,
+    /// Its texels.
+    pub texture: Arc<Texture>,
+}
+
+/// Reads and decodes every image the materials name, each once, with its
+/// file's MurmurHash3 (for `sceneHash`), at most [`texture::MAX_MAPS`]; an
+/// image that cannot be read, decoded or used is an error at the
+/// material's `albedo_map` key.
+fn load_material_maps(
+    materials: &std::collections::BTreeMap<String, Material>,
+    doc: &Document<'_>,
+    base: &SceneFolder,
+) -> Result<Vec<(MaterialMap, u32)>, SceneError> {
+    let mut maps: Vec<(MaterialMap, u32)> = Vec::new();
+    for (material, settings) in materials {
+        let Some(image) = &settings.albedo_map else {
+            continue;
+        };
+        if maps.iter().any(|(loaded, _)| loaded.key == *image) {
+            continue;
+        }
+        let (name, resolved) = base.resolve(Path::new(image));
+        let key = [
+            "materials".to_owned(),
+            material.clone(),
+            "albedo_map".to_owned(),
+        ];
+        let fail =
+            |why: String| doc.error(&key, format!("cannot use the material map {name}: {why}"));
+        if maps.len() == texture::MAX_MAPS {
+            return Err(fail(format!(
+                "a scene may name at most {} material maps",
+                texture::MAX_MAPS
+            )));
+        }
+        let bytes = crate::input::read_bounded(&resolved.map_err(fail)?, texture::MAX_FILE_BYTES)
+            .map_err(|err| fail(err.to_string()))?;
+        let decoded = Texture::decode(&bytes).map_err(|err| fail(err.to_string()))?;
+        maps.push((
+            MaterialMap {
+                key: image.clone(),
+                name,
+                texture: Arc::new(decoded),
+            },
+            crate::cryptomatte::murmur3_32(&bytes, 0),
+        ));
+    }
+    Ok(maps)
 }
 
 /// Reads and decodes every height image the tree names, each once, with
@@ -2830,7 +3054,10 @@ radius = 1.0
                 [2.0, -5.0, 3.0, 0.0],
                 [1.0, 1.0, 1.0, 1.0],
                 [1.0, 0.0, 0.0, 0.0],
-                [32.0, 0.0, 0.0, 0.0]
+                // No albedo map (so projection 0, triplanar), scale 1,
+                // sharpness 4.
+                [32.0, 0.0, 0.0, 1.0],
+                [4.0, 0.0, 0.0, 0.0]
             ]
         );
     }

@@ -1126,6 +1126,8 @@ mod tests {
                 "terrain.toml",
                 ByHand(0.5 * (0.45 + 32.64f32.sqrt() + 32.1225f32.sqrt())),
             ),
+            // A floor plane under the textured block.
+            ("textured.toml", Unbounded),
             // Round box |(0.27, 1.42, 0.27)| + 0.08.
             ("twisted-column.toml", ByHand(2.1622f32.sqrt() + 0.08)),
             // Circle 0.7 at 0 and rounded rect |(0.2, 0.5)| + 0.1 at 0.8,

@@ -1754,9 +1754,9 @@ mod tests {
         .unwrap();
         assert_eq!(a.wgsl, b.wgsl);
         assert_ne!(a.params, b.params);
-        // the sphere's slot, the camera's four, then its two material slots
-        // (no shading settings or lights here)
-        assert_eq!(b.params.len(), 7);
+        // the sphere's slot, the camera's four, then its three material
+        // slots (no shading settings or lights here)
+        assert_eq!(b.params.len(), 8);
         assert_eq!(b.params[0], [1.0, 0.0, 0.0, 2.0]);
     }
 

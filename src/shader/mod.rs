@@ -84,6 +84,11 @@ const INTERFACE: (&str, &str) = (
     include_str!("../../shaders/interface.wgsl"),
 );
 
+/// The module's directives, which must precede every declaration: naga's
+/// WGSL front end takes the material maps' `binding_array` (src/texture.rs)
+/// only with this extension enabled.
+const DIRECTIVES: (&str, &str) = ("<directives>", "enable wgpu_binding_array;\n");
+
 const LOADERS: (&str, &str) = ("<header loaders>", kernel::TRACE_HEADER_LOADERS);
 
 const TRACE: (&str, &str) = (
@@ -113,10 +118,11 @@ pub fn library() -> Vec<Segment> {
     LIBRARY.into_iter().map(segment).collect()
 }
 
-/// The whole kernel: library, then `scene` (the compiler's output and any user
+/// The whole kernel: directives, library, then `scene` (the compiler's output and any user
 /// files), then the headers, their loaders and the tracer.
 pub(crate) fn kernel_segments(scene: Vec<Segment>) -> Vec<Segment> {
-    let mut segments = library();
+    let mut segments = vec![segment(DIRECTIVES)];
+    segments.extend(library());
     segments.extend(scene);
     segments.extend([INTERFACE, LOADERS, TRACE].map(segment));
     segments
@@ -144,7 +150,8 @@ pub(crate) fn specialized_kernel_segments(
     members: &[&str],
     varies: impl FnMut(&str) -> bool,
 ) -> Vec<Segment> {
-    let mut segments = library();
+    let mut segments = vec![segment(DIRECTIVES)];
+    segments.extend(library());
     segments.extend(scene);
     segments.push(Segment {
         name: "<baked frame constants>".into(),

@@ -94,8 +94,12 @@ pub enum ResourceKind {
     UniformBuffer,
     /// A `texture_2d<f32>` (sampled, not multisampled, not depth).
     SampledImage,
-    /// Anything else (samplers, depth or cube textures, ...), which no part
-    /// of vkmarch binds.
+    /// A `binding_array<texture_2d<f32>, N>`.
+    SampledImages,
+    /// A `sampler` (not a comparison sampler).
+    Sampler,
+    /// Anything else (depth or cube textures, ...), which no part of
+    /// vkmarch binds.
     Other,
 }
 
@@ -106,8 +110,10 @@ impl std::fmt::Display for ResourceKind {
             Self::StorageBuffer => "a storage buffer",
             Self::UniformBuffer => "a uniform buffer",
             Self::SampledImage => "a sampled image",
+            Self::SampledImages => "an array of sampled images",
+            Self::Sampler => "a sampler",
             Self::Other => {
-                "a resource other than a storage image or buffer, a uniform buffer or a sampled image"
+                "a resource other than a storage image or buffer, a uniform buffer, a sampled image (or an array of them) or a sampler"
             }
         })
     }
@@ -132,7 +138,28 @@ fn resource_bindings(module: &naga::Module) -> Vec<ResourceBinding> {
         .iter()
         .filter_map(|(_, var)| {
             let binding = var.binding.as_ref()?;
+            let sampled_2d = |inner: &naga::TypeInner| {
+                matches!(
+                    inner,
+                    naga::TypeInner::Image {
+                        dim: naga::ImageDimension::D2,
+                        arrayed: false,
+                        class: naga::ImageClass::Sampled {
+                            kind: naga::ScalarKind::Float,
+                            multi: false,
+                        },
+                    }
+                )
+            };
             let kind = match (var.space, &module.types[var.ty].inner) {
+                (naga::AddressSpace::Handle, naga::TypeInner::BindingArray { base, .. })
+                    if sampled_2d(&module.types[*base].inner) =>
+                {
+                    ResourceKind::SampledImages
+                }
+                (naga::AddressSpace::Handle, naga::TypeInner::Sampler { comparison: false }) => {
+                    ResourceKind::Sampler
+                }
                 (naga::AddressSpace::Uniform, _) => ResourceKind::UniformBuffer,
                 (naga::AddressSpace::Storage { .. }, _) => ResourceKind::StorageBuffer,
                 (
@@ -368,7 +395,11 @@ pub fn validate(
             .map(|(span, _)| span.to_range().unwrap_or_default().start);
         locate(segments, &joined, offset, err.message().to_owned())
     })?;
-    let mut validator = Validator::new(ValidationFlags::all(), Capabilities::IMMEDIATES);
+    // Material maps are an array of sampled images (indexed by constants).
+    let mut validator = Validator::new(
+        ValidationFlags::all(),
+        Capabilities::IMMEDIATES | Capabilities::TEXTURE_AND_SAMPLER_BINDING_ARRAY,
+    );
     let info = validator.validate(&module).map_err(|err| {
         // The spans go from the outside in (the function, then the
         // expression in it): the last is where the error is.

@@ -50,7 +50,10 @@ pub fn load(bytes: &[u8], file: &str) -> Result<Compiled, ShaderError> {
     let module = naga::front::spv::Frontend::new(words.iter().copied(), &options)
         .parse()
         .map_err(|err| fail(format!("naga cannot read it: {err}")))?;
-    let mut validator = Validator::new(ValidationFlags::all(), Capabilities::IMMEDIATES);
+    let mut validator = Validator::new(
+        ValidationFlags::all(),
+        Capabilities::IMMEDIATES | Capabilities::TEXTURE_AND_SAMPLER_BINDING_ARRAY,
+    );
     validator.validate(&module).map_err(|err| {
         fail(format!(
             "invalid: {}",

@@ -125,7 +125,9 @@ impl GpuCommand {
                     )),
                     // Written once, by its upload, which ends with the
                     // barrier every later read needs.
-                    Binding::SampledImage(_) => None,
+                    Binding::SampledImage(_) | Binding::SampledImages(_) | Binding::Sampler(_) => {
+                        None
+                    }
                 })
                 .collect(),
             GpuCommand::CopyImageToBuffer { image, buffer, .. } => vec![

@@ -12,6 +12,7 @@ mod command;
 mod context;
 mod memory;
 mod pipeline;
+mod sampler;
 mod sync;
 
 use ash::vk;
@@ -24,9 +25,10 @@ pub use context::{
 };
 pub use memory::{Buffer, ImageLevel, MemoryLocation, SampledImage, StorageImage, UploadRegion};
 pub use pipeline::{
-    Binding, ComputePipeline, DescriptorSet, Executable, ExecutableStatistic, PipelineLayout,
-    Representation,
+    Binding, ComputePipeline, DescriptorSet, Executable, ExecutableStatistic, LayoutBinding,
+    PipelineLayout, Representation,
 };
+pub use sampler::{AddressMode, Sampler};
 
 /// Errors from the Vulkan layer, each naming what failed and what to try.
 #[derive(Debug, thiserror::Error)]

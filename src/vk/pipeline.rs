@@ -6,9 +6,10 @@ use std::sync::Arc;
 
 use ash::vk;
 
-use super::{Buffer, Call, Device, SampledImage, StorageImage, VkError, VkResult};
+use super::{Buffer, Call, Device, SampledImage, Sampler, StorageImage, VkError, VkResult};
 
-/// A resource bound at the binding of the same index.
+/// A resource bound at the binding its layout gives it (see
+/// [`DescriptorSet::new`]).
 pub enum Binding {
     /// A storage image (`texture_storage_2d<rgba32float, write>`).
     StorageImage(Arc<StorageImage>),
@@ -20,6 +21,11 @@ pub enum Binding {
     UniformBuffer(Arc<Buffer>),
     /// A sampled image (`texture_2d<f32>`), read with `textureLoad`.
     SampledImage(Arc<SampledImage>),
+    /// An array of sampled images (`binding_array<texture_2d<f32>, N>`),
+    /// element i the i-th image.
+    SampledImages(Vec<Arc<SampledImage>>),
+    /// A sampler (`sampler`).
+    Sampler(Arc<Sampler>),
 }
 
 impl Binding {
@@ -28,27 +34,71 @@ impl Binding {
             Binding::StorageImage(_) => vk::DescriptorType::STORAGE_IMAGE,
             Binding::StorageBuffer(_) => vk::DescriptorType::STORAGE_BUFFER,
             Binding::UniformBuffer(_) => vk::DescriptorType::UNIFORM_BUFFER,
-            Binding::SampledImage(_) => vk::DescriptorType::SAMPLED_IMAGE,
+            Binding::SampledImage(_) | Binding::SampledImages(_) => {
+                vk::DescriptorType::SAMPLED_IMAGE
+            }
+            Binding::Sampler(_) => vk::DescriptorType::SAMPLER,
+        }
+    }
+
+    /// Descriptors it fills: an array's length, else 1.
+    fn count(&self) -> u32 {
+        match self {
+            Binding::SampledImages(images) => images.len() as u32,
+            _ => 1,
         }
     }
 }
 
-/// Bindings 0.. of set 0 with the given types, plus push constants.
+/// One binding of set 0 in a [`PipelineLayout`]: its number, its
+/// descriptor type, and how many descriptors (above 1 for an array).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LayoutBinding {
+    /// The binding number, WGSL's `@binding(N)`.
+    pub binding: u32,
+    /// What it binds.
+    pub ty: vk::DescriptorType,
+    /// Descriptors in it: the array's length, 1 for a single resource.
+    pub count: u32,
+}
+
+/// Bindings of set 0 with the given numbers, types and counts, plus push
+/// constants.
 pub struct PipelineLayout {
     device: Arc<Device>,
     set_layout: vk::DescriptorSetLayout,
     pub(super) raw: vk::PipelineLayout,
-    bindings: Vec<vk::DescriptorType>,
+    bindings: Vec<LayoutBinding>,
     push_constant_size: u32,
 }
 
 impl PipelineLayout {
-    /// Bindings 0.. of set 0 of types `bindings`, visible to compute, and
-    /// `push_constant_size` bytes of push constants. Fails with
-    /// [`VkError::Unsupported`] when the device allows fewer push-constant bytes.
+    /// Bindings 0.. of set 0 of types `bindings`, one descriptor each,
+    /// visible to compute, and `push_constant_size` bytes of push
+    /// constants. Fails with [`VkError::Unsupported`] when the device
+    /// allows fewer push-constant bytes.
     pub fn new(
         device: &Arc<Device>,
         bindings: &[vk::DescriptorType],
+        push_constant_size: u32,
+    ) -> VkResult<Self> {
+        let bindings: Vec<LayoutBinding> = bindings
+            .iter()
+            .enumerate()
+            .map(|(i, ty)| LayoutBinding {
+                binding: i as u32,
+                ty: *ty,
+                count: 1,
+            })
+            .collect();
+        Self::with_bindings(device, &bindings, push_constant_size)
+    }
+
+    /// As [`new`](Self::new), with each binding's number and count given:
+    /// numbers may leave gaps, and arrays hold several descriptors.
+    pub fn with_bindings(
+        device: &Arc<Device>,
+        bindings: &[LayoutBinding],
         push_constant_size: u32,
     ) -> VkResult<Self> {
         let limit = device.info().max_push_constants_size;
@@ -66,12 +116,11 @@ impl PipelineLayout {
         };
         let layout_bindings: Vec<_> = bindings
             .iter()
-            .enumerate()
-            .map(|(i, ty)| {
+            .map(|b| {
                 vk::DescriptorSetLayoutBinding::default()
-                    .binding(i as u32)
-                    .descriptor_type(*ty)
-                    .descriptor_count(1)
+                    .binding(b.binding)
+                    .descriptor_type(b.ty)
+                    .descriptor_count(b.count)
                     .stage_flags(vk::ShaderStageFlags::COMPUTE)
             })
             .collect();
@@ -393,22 +442,27 @@ impl DescriptorSet {
         self
     }
 
-    /// A set from its own pool, binding `bindings[i]` at binding i. Fails with
-    /// [`VkError::Unsupported`] when their types differ from the layout's.
+    /// A set from its own pool, binding `bindings[i]` at the layout's i-th
+    /// binding. Fails with [`VkError::Unsupported`] when their types or
+    /// counts differ from the layout's.
     pub fn new(layout: &Arc<PipelineLayout>, bindings: Vec<Binding>) -> VkResult<Self> {
         let device = &layout.device;
-        let types: Vec<_> = bindings.iter().map(Binding::descriptor_type).collect();
-        if types != layout.bindings {
+        let given: Vec<_> = bindings
+            .iter()
+            .map(|b| (b.descriptor_type(), b.count()))
+            .collect();
+        let expected: Vec<_> = layout.bindings.iter().map(|b| (b.ty, b.count)).collect();
+        if given != expected {
             return Err(VkError::Unsupported(format!(
-                "descriptor types {types:?} do not match the pipeline layout's {:?}",
-                layout.bindings
+                "descriptor types and counts {given:?} do not match the pipeline layout's {expected:?}"
             )));
         }
-        let sizes: Vec<_> = types
+        let sizes: Vec<_> = given
             .iter()
-            .map(|ty| vk::DescriptorPoolSize {
+            .filter(|(_, count)| *count > 0)
+            .map(|(ty, count)| vk::DescriptorPoolSize {
                 ty: *ty,
-                descriptor_count: 1,
+                descriptor_count: *count,
             })
             .collect();
         let pool_info = vk::DescriptorPoolCreateInfo::default()
@@ -431,18 +485,27 @@ impl DescriptorSet {
         set.raw = unsafe { device.raw.allocate_descriptor_sets(&alloc_info) }
             .call("vkAllocateDescriptorSets")?[0];
 
-        let image_infos: Vec<_> = bindings
+        let image_infos: Vec<Vec<vk::DescriptorImageInfo>> = bindings
             .iter()
             .map(|b| match b {
-                Binding::StorageImage(image) => vk::DescriptorImageInfo::default()
+                Binding::StorageImage(image) => vec![vk::DescriptorImageInfo::default()
                     .image_view(image.view)
-                    .image_layout(vk::ImageLayout::GENERAL),
-                Binding::SampledImage(image) => vk::DescriptorImageInfo::default()
+                    .image_layout(vk::ImageLayout::GENERAL)],
+                Binding::SampledImage(image) => vec![vk::DescriptorImageInfo::default()
                     .image_view(image.view)
-                    .image_layout(vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL),
-                Binding::StorageBuffer(_) | Binding::UniformBuffer(_) => {
-                    vk::DescriptorImageInfo::default()
+                    .image_layout(vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL)],
+                Binding::SampledImages(images) => images
+                    .iter()
+                    .map(|image| {
+                        vk::DescriptorImageInfo::default()
+                            .image_view(image.view)
+                            .image_layout(vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL)
+                    })
+                    .collect(),
+                Binding::Sampler(sampler) => {
+                    vec![vk::DescriptorImageInfo::default().sampler(sampler.raw)]
                 }
+                Binding::StorageBuffer(_) | Binding::UniformBuffer(_) => Vec::new(),
             })
             .collect();
         let buffer_infos: Vec<_> = bindings
@@ -460,23 +523,27 @@ impl DescriptorSet {
                             .size()
                             .min(u64::from(device.info().max_uniform_buffer_range)),
                     ),
-                Binding::StorageImage(_) | Binding::SampledImage(_) => {
-                    vk::DescriptorBufferInfo::default()
-                }
+                Binding::StorageImage(_)
+                | Binding::SampledImage(_)
+                | Binding::SampledImages(_)
+                | Binding::Sampler(_) => vk::DescriptorBufferInfo::default(),
             })
             .collect();
         let writes: Vec<_> = bindings
             .iter()
+            .zip(&layout.bindings)
             .enumerate()
-            .map(|(i, b)| {
+            .filter(|(_, (b, _))| b.count() > 0)
+            .map(|(i, (b, at))| {
                 let write = vk::WriteDescriptorSet::default()
                     .dst_set(set.raw)
-                    .dst_binding(i as u32)
+                    .dst_binding(at.binding)
                     .descriptor_type(b.descriptor_type());
                 match b {
-                    Binding::StorageImage(_) | Binding::SampledImage(_) => {
-                        write.image_info(std::slice::from_ref(&image_infos[i]))
-                    }
+                    Binding::StorageImage(_)
+                    | Binding::SampledImage(_)
+                    | Binding::SampledImages(_)
+                    | Binding::Sampler(_) => write.image_info(&image_infos[i]),
                     Binding::StorageBuffer(_) | Binding::UniformBuffer(_) => {
                         write.buffer_info(std::slice::from_ref(&buffer_infos[i]))
                     }

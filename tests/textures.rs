@@ -1,0 +1,355 @@
+//! Textured materials against numbers: a textured plane in the `flat`
+//! model shows the linear texture colour at P.xz times the scale (bilinear
+//! between texel centres, repeating) on the GPU and the CPU reference, a
+//! triplanar map on an axis-aligned face is that face's planar projection,
+//! the GPU agrees with the CPU reference on a lit textured CSG object, and
+//! bad images or keys are clear errors that leave no output.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use vkmarch::film::{AovSet, Frame};
+use vkmarch::scene::Scene;
+
+const W: u32 = 5;
+const H: u32 = 4;
+
+/// An 8-bit RGB image whose every texel differs from its neighbours.
+fn texels() -> Vec<[u8; 3]> {
+    (0..W * H)
+        .map(|i| {
+            let (c, r) = (i % W, i / W);
+            [
+                (40 * c + 30) as u8,
+                (60 * r + 20) as u8,
+                ((c * 7 + r * 13) * 9 % 256) as u8,
+            ]
+        })
+        .collect()
+}
+
+fn write_png(path: &Path) {
+    let bytes: Vec<u8> = texels().into_iter().flatten().collect();
+    image::RgbImage::from_raw(W, H, bytes)
+        .unwrap()
+        .save(path)
+        .unwrap();
+}
+
+fn srgb_to_linear(c: u8) -> f64 {
+    let c = f64::from(c) / 255.0;
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// What the issue specifies at texture coordinates (u, v): the linear
+/// colour, bilinear between texel centres, repeating, in f64.
+fn expected(u: f64, v: f64) -> [f64; 3] {
+    let texels = texels();
+    let at = |c: i64, r: i64| {
+        let c = c.rem_euclid(i64::from(W)) as u32;
+        let r = r.rem_euclid(i64::from(H)) as u32;
+        texels[(r * W + c) as usize].map(srgb_to_linear)
+    };
+    let s = u * f64::from(W) - 0.5;
+    let t = v * f64::from(H) - 0.5;
+    let (c, r) = (s.floor() as i64, t.floor() as i64);
+    let (fs, ft) = (s - s.floor(), t - t.floor());
+    std::array::from_fn(|k| {
+        let top = at(c, r)[k] * (1.0 - fs) + at(c + 1, r)[k] * fs;
+        let bottom = at(c, r + 1)[k] * (1.0 - fs) + at(c + 1, r + 1)[k] * fs;
+        top * (1.0 - ft) + bottom * ft
+    })
+}
+
+const SCALE: f64 = 0.7;
+
+/// A plane y = 0 seen from straight above, its material `bark` made of
+/// "tex.png" as `projection` says.
+fn plane_scene(projection: &str) -> String {
+    format!(
+        r#"version = 1
+[render]
+width = 96
+height = 64
+tracer = "exact"
+[camera]
+type = "orthographic"
+position = [0.3, 5.0, 0.2]
+target = [0.3, 0.0, 0.2]
+up = [0.0, 0.0, -1.0]
+height = 5.0
+[shading]
+model = "flat"
+[materials.bark]
+albedo_map = "tex.png"
+projection = "{projection}"
+scale = {SCALE}
+[object]
+type = "plane"
+normal = [0.0, 1.0, 0.0]
+offset = 0.0
+material = "bark"
+"#
+    )
+}
+
+fn scene_dir(name: &str, scene: &str) -> PathBuf {
+    let dir = common::scratch_dir(name);
+    write_png(&dir.join("tex.png"));
+    std::fs::write(dir.join("scene.toml"), scene).unwrap();
+    dir
+}
+
+/// The largest difference between the beauty and the texture at each
+/// hit's P.xz times the scale, and the hits.
+fn worst_against_the_texture(frame: &Frame) -> (f64, usize) {
+    let (px, pz) = (frame.channel("P.X").unwrap(), frame.channel("P.Z").unwrap());
+    let rgb = [
+        frame.channel("R").unwrap(),
+        frame.channel("G").unwrap(),
+        frame.channel("B").unwrap(),
+    ];
+    let object = frame.channel("object.Y").unwrap();
+    let mut worst = 0.0f64;
+    let mut hits = 0;
+    for i in 0..px.len() {
+        if object[i] < 0.0 {
+            continue;
+        }
+        hits += 1;
+        let want = expected(f64::from(px[i]) * SCALE, f64::from(pz[i]) * SCALE);
+        for k in 0..3 {
+            worst = worst.max((f64::from(rgb[k][i]) - want[k]).abs());
+        }
+    }
+    (worst, hits)
+}
+
+#[test]
+fn a_flat_textured_plane_shows_the_linear_texture_at_p_xz_times_the_scale() {
+    let dir = scene_dir("textures-plane", &plane_scene("planar-xz"));
+    let scene = Scene::load(&dir.join("scene.toml")).unwrap();
+    let cpu = vkmarch::cpu::render(&scene, &AovSet::all(), 0).unwrap();
+    let (worst, hits) = worst_against_the_texture(&cpu);
+    eprintln!("cpu: worst {worst:e} over {hits} hits");
+    assert_eq!(hits, 96 * 64);
+    // Half floats hold the linear values to 2^-11 of themselves.
+    assert!(worst < 1e-3, "cpu: {worst}");
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let gpu = session
+        .renderer
+        .render(&scene, &AovSet::all())
+        .unwrap()
+        .frame;
+    let (worst, hits) = worst_against_the_texture(&gpu);
+    eprintln!("gpu: worst {worst:e} over {hits} hits");
+    assert_eq!(hits, 96 * 64);
+    assert!(worst < 1e-3, "gpu: {worst}");
+    let beauty = common::agreement(&gpu, &cpu, &["R", "G", "B", "A"], 1e-4);
+    assert!(beauty >= 0.999, "GPU and CPU agree on {beauty}");
+    common::assert_validation_clean(&session);
+}
+
+#[test]
+fn triplanar_on_an_axis_aligned_face_is_that_faces_projection() {
+    let dir = scene_dir("textures-triplanar", &plane_scene("triplanar"));
+    let planar = dir.join("planar.toml");
+    std::fs::write(&planar, plane_scene("planar-xz")).unwrap();
+    let triplanar = Scene::load(&dir.join("scene.toml")).unwrap();
+    let planar = Scene::load(&planar).unwrap();
+    let beauty = ["R", "G", "B"];
+    let cpu = |scene: &Scene| vkmarch::cpu::render(scene, &AovSet::all(), 0).unwrap();
+    let (a, b) = (cpu(&triplanar), cpu(&planar));
+    assert_eq!(common::agreement(&a, &b, &beauty, 1e-6), 1.0);
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let mut gpu = |scene: &Scene| {
+        session
+            .renderer
+            .render(scene, &AovSet::all())
+            .unwrap()
+            .frame
+    };
+    let (a, b) = (gpu(&triplanar), gpu(&planar));
+    assert_eq!(common::agreement(&a, &b, &beauty, 1e-6), 1.0);
+    common::assert_validation_clean(&session);
+}
+
+#[test]
+fn gpu_matches_cpu_on_a_lit_textured_csg_object() {
+    let scene_text = r#"version = 1
+[render]
+width = 128
+height = 96
+[camera]
+type = "look-at"
+position = [2.4, 1.8, 3.0]
+target = [0.0, 0.0, 0.0]
+[shading]
+model = "lit"
+shadows = { mode = "soft", sharpness = 8.0, max_steps = 64 }
+[materials.bark]
+albedo_map = "tex.png"
+scale = 1.3
+sharpness = 6.0
+[materials.tinted]
+albedo_map = "tex.png"
+color = [1.0, 0.5, 0.25]
+projection = "planar-xy"
+scale = 2.0
+specular = 0.3
+[[lights]]
+type = "directional"
+direction = [-0.5, -0.7, -0.4]
+[object]
+type = "union"
+children = [
+  { type = "subtraction", children = [
+    { type = "round-box", size = [1.6, 1.6, 1.6], radius = 0.1, material = "bark" },
+    { type = "sphere", radius = 1.0, material = "tinted" },
+  ] },
+  { type = "plane", normal = [0.0, 1.0, 0.0], offset = 0.8, material = "bark" },
+]
+"#;
+    let dir = scene_dir("textures-parity", scene_text);
+    let scene = Scene::load(&dir.join("scene.toml")).unwrap();
+    assert_eq!(scene.material_maps().count(), 1, "one image, loaded once");
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let (gpu, cpu) = common::render_both(&mut session, &scene);
+    let steps = common::agreement(&gpu, &cpu, &["steps.Y", "termination.Y"], 0.0);
+    let beauty = common::agreement(&gpu, &cpu, &["R", "G", "B", "A"], 1e-3);
+    eprintln!("steps {steps:.6}, beauty {beauty:.6}");
+    assert!(steps >= 0.99, "step counts agree on {steps}");
+    assert!(beauty >= 0.99, "beauty agrees on {beauty}");
+    // A second render with the same maps uploads nothing and agrees.
+    let again = session
+        .renderer
+        .render(&scene, &AovSet::all())
+        .unwrap()
+        .frame;
+    assert_eq!(common::agreement(&gpu, &again, &["R", "G", "B"], 0.0), 1.0);
+    common::assert_validation_clean(&session);
+}
+
+#[test]
+fn bad_maps_and_keys_are_clear_errors_that_write_nothing() {
+    let dir = scene_dir("textures-bad", &plane_scene("planar-xz"));
+    std::fs::write(dir.join("text.png"), "not an image at all").unwrap();
+    image::GrayImage::new(8193, 1)
+        .save(dir.join("wide.png"))
+        .unwrap();
+    let text = plane_scene("planar-xz");
+    let cases = [
+        (
+            text.replace("tex.png", "missing.png"),
+            "materials.bark.albedo_map",
+            "No such file",
+        ),
+        (
+            text.replace("tex.png", "text.png"),
+            "materials.bark.albedo_map",
+            "not an image vkmarch can decode",
+        ),
+        (
+            text.replace("tex.png", "wide.png"),
+            "materials.bark.albedo_map",
+            "it is 8193x1; a material map is at most 8192x8192",
+        ),
+        (
+            text.replace("albedo_map", "albedo_mapp"),
+            "materials.bark",
+            "albedo_map",
+        ),
+        (
+            text.replace("albedo_map = \"tex.png\"\n", "color = [1.0, 1.0, 1.0]\n"),
+            "materials.bark.projection",
+            "the material has none",
+        ),
+        (
+            text.replace("scale = 0.7", "scale = -1.0"),
+            "materials.bark.scale",
+            "above 0",
+        ),
+        (
+            text.replace("projection = \"planar-xz\"", "projection = \"cubic\""),
+            "materials.bark.projection",
+            "triplanar",
+        ),
+    ];
+    for (index, (text, key, why)) in cases.into_iter().enumerate() {
+        let scene = dir.join(format!("bad-{index}.toml"));
+        std::fs::write(&scene, &text).unwrap();
+        let err = Scene::load(&scene).unwrap_err();
+        let shown = err.to_string();
+        assert!(shown.contains(why), "{shown:?} lacks {why:?}");
+        assert!(
+            err.key.as_deref().is_some_and(|k| k.starts_with(key)),
+            "{shown}"
+        );
+        let line = err.line.unwrap_or_else(|| panic!("no line: {shown}"));
+        let named = text.lines().nth(line - 1).unwrap();
+        let last = key.rsplit('.').next().unwrap();
+        assert!(
+            named.contains(last) || named.contains("albedo_mapp"),
+            "line {line} ({named:?}) is not {key}'s: {shown}"
+        );
+        let out = dir.join(format!("bad-{index}.exr"));
+        let output = common::vkmarch(&[
+            "render",
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(1), "{stderr}");
+        assert!(
+            stderr.contains(&format!("{}:{line}", scene.display())),
+            "{stderr}"
+        );
+        assert!(!out.exists(), "{index}: no output");
+    }
+}
+
+#[test]
+fn an_edited_map_changes_the_scene_hash() {
+    let dir = scene_dir("textures-hash", &plane_scene("planar-xz"));
+    let scene = dir.join("scene.toml");
+    let out = dir.join("frame.exr");
+    let render = || {
+        common::vkmarch(&[
+            "render",
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--width",
+            "16",
+            "--height",
+            "8",
+            "--skip-existing",
+        ])
+    };
+    if !common::vulkan_available() {
+        return;
+    }
+    assert!(render().status.success());
+    let again = render();
+    let said = String::from_utf8_lossy(&again.stderr).into_owned();
+    assert!(again.status.success() && said.contains("skip"), "{said}");
+    image::RgbImage::from_pixel(W, H, image::Rgb([1, 2, 3]))
+        .save(dir.join("tex.png"))
+        .unwrap();
+    let edited = render();
+    let said = String::from_utf8_lossy(&edited.stderr).into_owned();
+    assert!(edited.status.success(), "{said}");
+    assert!(said.contains("sceneHash"), "the edit is seen: {said}");
+}

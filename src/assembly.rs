@@ -58,7 +58,7 @@ fn features(scene: &Scene) -> Segment {
 fn material_maps(scene: &Scene) -> Segment {
     Segment {
         name: "<material maps>".into(),
-        text: crate::texture::wgsl(scene.has_material_maps()),
+        text: crate::texture::wgsl(scene.material_maps().count()),
     }
 }
 
@@ -70,7 +70,7 @@ pub(crate) fn structure_key(scene: &Scene) -> String {
         "// {}\n{}// material maps: {}\n{}",
         features.name,
         features.text,
-        scene.has_material_maps(),
+        scene.material_maps().count(),
         scene.compiled.structure_key()
     )
 }

@@ -262,13 +262,14 @@ fn scene_albedo(material: MaterialHeader, p: vec3<f32>, n: vec3<f32>) -> vec3<f3
 }
 ";
 
-/// [`WGSL`] with its constants and cases filled in, or [`PLAIN_WGSL`]
-/// for a scene without maps.
-pub fn wgsl(has_maps: bool) -> String {
-    if !has_maps {
+/// [`WGSL`] with its constants filled in and a case for each of the
+/// scene's `maps` (lavapipe runs the lookup at half the speed with a case
+/// for every element of the array), or [`PLAIN_WGSL`] for none.
+pub fn wgsl(maps: usize) -> String {
+    if maps == 0 {
         return PLAIN_WGSL.to_owned();
     }
-    let cases: String = (0..MAX_MAPS)
+    let cases: String = (0..maps.min(MAX_MAPS))
         .map(|i| {
             format!(
                 "        case {i}u: {{\n            return textureSampleLevel(material_maps[{i}], material_sampler, uv, 0.0).xyz;\n        }}\n"

@@ -249,7 +249,14 @@ fn bad_maps_and_keys_are_clear_errors_that_write_nothing() {
         .save(dir.join("wide.png"))
         .unwrap();
     let text = plane_scene("planar-xz");
+    // Nine more materials of nine maps: m7's is the ninth, one too many.
+    let mut nine = text.clone();
+    for i in 0..9 {
+        std::fs::copy(dir.join("tex.png"), dir.join(format!("t{i}.png"))).unwrap();
+        nine.push_str(&format!("[materials.m{i}]\nalbedo_map = \"t{i}.png\"\n"));
+    }
     let cases = [
+        (nine, "materials.m7.albedo_map", "at most 8 material maps"),
         (
             text.replace("tex.png", "missing.png"),
             "materials.bark.albedo_map",

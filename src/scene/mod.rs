@@ -2100,11 +2100,6 @@ impl Scene {
             .map(|(map, _)| map)
     }
 
-    /// Whether a material of the scene has a map.
-    pub fn has_material_maps(&self) -> bool {
-        self.material_maps().next().is_some()
-    }
-
     /// The environment `[shading] environment` names, decoded, and its
     /// path as resolved.
     pub fn environment(&self) -> Option<(&Arc<Environment>, &str)> {

@@ -2577,9 +2577,13 @@ fn load_user_code(
             });
             let (module, _) = shader::validate(&segments).map_err(|err| {
                 // A file that is not WGSL may be any file of the machine:
-                // where it does not parse, the error points at the line and
-                // column but quotes none of its text.
-                let message = if err.file == name && !shader::parses(&segments) {
+                // where its parse stops at a token it cannot take ("...,
+                // found X"), the error points at the line and column but
+                // quotes none of its text. Errors about the names of a
+                // file that parses as far as declarations (a redefinition,
+                // a recursion) keep the names.
+                let unexpected = err.message.contains(", found ");
+                let message = if err.file == name && unexpected && !shader::parses(&segments) {
                     without_quotes_of(&err.message, &err.source_line)
                 } else {
                     err.message.clone()

@@ -90,6 +90,7 @@ fields! {
     Region => "region", "--region";
     ToneMap => "tone_map", "--tone-map";
     Movie => "movie", "--movie";
+    Confine => "confine", "--confine";
 }
 
 impl Field {

@@ -29,9 +29,10 @@
 //! 1. [`input`], [`interrupt`], [`progress`], [`hash`], [`suggest`],
 //!    [`shard`]: import nothing of the crate
 //! 2. [`shader`]: naga, and the kernel's interface reflected by build.rs
-//! 3. [`vk`], [`sdf`], [`environment`], [`film`]: the device, the field
-//!    (its table of shapes, its tree of nodes and their compiler), the
-//!    environment image, the frame and its AOVs
+//! 3. [`vk`], [`sdf`], [`environment`], [`texture`], [`film`]: the device,
+//!    the field (its table of shapes, its tree of nodes and their
+//!    compiler), the environment image, the material maps, the frame and
+//!    its AOVs
 //! 4. [`march`], [`cryptomatte`], [`diagnostics`], [`devices`]: what a
 //!    frame carries and what it says about the march; what a device offers
 //!    a compute kernel, named (the vk layer queries it)
@@ -127,6 +128,7 @@ pub mod shader;
 pub mod shard;
 pub mod stats;
 pub mod suggest;
+pub mod texture;
 pub mod vk;
 
 pub use error::Error;

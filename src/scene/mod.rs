@@ -33,6 +33,7 @@ use crate::sdf::node;
 use crate::shader::kernel::{self, camera_header, light_header, material_header, shading_header};
 use crate::shader::{self, Segment};
 use crate::suggest;
+use crate::texture::{self, Texture};
 
 /// The scene-format version this build reads and writes.
 pub(crate) const FORMAT_VERSION: u32 = 1;
@@ -88,27 +89,89 @@ pub struct SceneFile {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Material {
-    /// Linear albedo.
-    pub color: [f32; 3],
+    /// Linear albedo; with an `albedo_map`, the tint the map's colour is
+    /// multiplied by (white when left out). Required without a map.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub color: Option<[f32; 3]>,
     /// Weight of the Blinn-Phong specular lobe (the `lit` model only).
     #[serde(default)]
     pub specular: f32,
     /// Blinn-Phong exponent: higher is a smaller, sharper highlight.
     #[serde(default = "default_exponent")]
     pub exponent: f32,
+    /// An image whose linear colour is the albedo, relative to the scene
+    /// file, looked up by `projection`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub albedo_map: Option<String>,
+    /// How a point becomes the map's texture coordinates; triplanar by
+    /// default. Only with a map.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub projection: Option<Projection>,
+    /// Repeats of the map per world unit; 1 by default. Only with a map.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f32>,
+    /// The triplanar blend's exponent: each axis weighs |n|^sharpness,
+    /// normalised; 4 by default. Only with a triplanar map.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sharpness: Option<f32>,
 }
+
+/// A material map's `projection`: which world axes are its texture
+/// coordinates (u along the image's columns, v down its rows), times the
+/// material's `scale`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Projection {
+    /// Each of the three planar projections, weighed by the normal.
+    #[default]
+    Triplanar,
+    /// (x, y): along z.
+    PlanarXy,
+    /// (x, z): along y.
+    PlanarXz,
+    /// (y, z): along x.
+    PlanarYz,
+}
+
+impl Projection {
+    /// The kernel's `PROJECTION_*` constant.
+    fn kernel_value(self) -> u32 {
+        match self {
+            Projection::Triplanar => kernel::TRACE_PROJECTION_TRIPLANAR,
+            Projection::PlanarXy => kernel::TRACE_PROJECTION_PLANAR_XY,
+            Projection::PlanarXz => kernel::TRACE_PROJECTION_PLANAR_XZ,
+            Projection::PlanarYz => kernel::TRACE_PROJECTION_PLANAR_YZ,
+        }
+    }
+}
+
+/// A material's `scale` left out.
+pub const DEFAULT_MAP_SCALE: f32 = 1.0;
+
+/// A material's `sharpness` left out.
+pub const DEFAULT_MAP_SHARPNESS: f32 = 4.0;
 
 fn default_exponent() -> f32 {
     32.0
 }
 
 impl Material {
-    /// The material's header (`MaterialHeader`).
-    fn slots(&self) -> [[f32; 4]; material_header::SLOTS] {
+    /// The material's header (`MaterialHeader`); `map` is the descriptor
+    /// array index of its albedo map.
+    fn slots(&self, map: Option<usize>) -> [[f32; 4]; material_header::SLOTS] {
         let mut header = [[0.0; 4]; material_header::SLOTS];
-        material_header::ALBEDO.set(&mut header, self.color);
+        let white = [1.0; 3];
+        material_header::ALBEDO.set(&mut header, self.color.unwrap_or(white));
         material_header::SPECULAR.set(&mut header, self.specular);
         material_header::EXPONENT.set(&mut header, self.exponent);
+        material_header::ALBEDO_MAP.set(&mut header, map.map_or(0.0, |i| i as f32 + 1.0));
+        material_header::MAP_PROJECTION.set(
+            &mut header,
+            self.projection.unwrap_or_default().kernel_value() as f32,
+        );
+        material_header::MAP_SCALE.set(&mut header, self.scale.unwrap_or(DEFAULT_MAP_SCALE));
+        material_header::MAP_SHARPNESS
+            .set(&mut header, self.sharpness.unwrap_or(DEFAULT_MAP_SHARPNESS));
         header
     }
 }
@@ -1045,12 +1108,15 @@ struct Origin {
     /// `canonical_form`): what `content_hash` hashes.
     canonical: String,
     format: Format,
-    base: PathBuf,
+    folder: SceneFolder,
     user_code: OnceLock<(Vec<UserSource>, Vec<String>)>,
     /// The height images the tree names, each with its file's MurmurHash3.
     height_images: OnceLock<Vec<(HeightImage, u32)>>,
     /// The environment, with its path and its file's MurmurHash3.
     environment: OnceLock<Option<(Arc<Environment>, String, u32)>>,
+    /// The material maps the materials name, each with its file's
+    /// MurmurHash3, in descriptor array order.
+    material_maps: OnceLock<Vec<(MaterialMap, u32)>>,
     /// The `--set` overrides applied to the text, as given.
     overrides: Vec<String>,
 }
@@ -1068,6 +1134,86 @@ impl From<&Scene> for MarchSettings {
             lipschitz: scene.lipschitz(),
         }
     }
+}
+
+/// The folder a scene's files (WGSL, images) are relative to, and with
+/// `--confine` the folder they must resolve inside, after symbolic links:
+/// a scene received from someone else (a farm's submitted scenes) must not
+/// read other files of the machine into the render it sends back.
+#[derive(Debug, Clone, PartialEq)]
+struct SceneFolder {
+    base: PathBuf,
+    /// The base folder made canonical, with `--confine`.
+    confined_to: Option<PathBuf>,
+}
+
+impl SceneFolder {
+    /// Files relative to `base`, read wherever they lead.
+    fn anywhere(base: &Path) -> Self {
+        Self {
+            base: base.to_owned(),
+            confined_to: None,
+        }
+    }
+
+    /// Files relative to `base`, which they must resolve inside.
+    fn confined(base: &Path) -> std::io::Result<Self> {
+        let folder = if base.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            base
+        };
+        Ok(Self {
+            base: base.to_owned(),
+            confined_to: Some(std::fs::canonicalize(folder)?),
+        })
+    }
+
+    /// The file a scene names as `named`: the path as messages show it,
+    /// and the path to read. Under `--confine` an absolute path or a `..`
+    /// that leaves the folder is refused before anything is looked up, and
+    /// the rest are read through their canonical path, which must lie in
+    /// the folder; the error says why, for a message about the key.
+    fn resolve(&self, named: &Path) -> (String, Result<PathBuf, String>) {
+        let joined = self.base.join(named);
+        let name = joined.display().to_string();
+        let Some(root) = &self.confined_to else {
+            return (name, Ok(joined));
+        };
+        let outside = || {
+            format!(
+                "--confine: it is outside the scene's folder {}, the only folder a confined scene may read",
+                root.display()
+            )
+        };
+        if leaves_its_folder(named) {
+            return (name, Err(outside()));
+        }
+        let read = match std::fs::canonicalize(&joined) {
+            Ok(real) if real.starts_with(root) => Ok(real),
+            Ok(_) => Err(format!("{} (through a symbolic link)", outside())),
+            Err(err) => Err(err.to_string()),
+        };
+        (name, read)
+    }
+}
+
+/// Whether the relative path `named`, taken as written, is absolute or
+/// climbs out of the folder it is relative to with `..`.
+fn leaves_its_folder(named: &Path) -> bool {
+    let mut depth = 0usize;
+    for component in named.components() {
+        match component {
+            std::path::Component::Normal(_) => depth += 1,
+            std::path::Component::CurDir => {}
+            std::path::Component::ParentDir => match depth.checked_sub(1) {
+                Some(up) => depth = up,
+                None => return true,
+            },
+            std::path::Component::RootDir | std::path::Component::Prefix(_) => return true,
+        }
+    }
+    false
 }
 
 /// Why a scene could not be used, with where in which file.
@@ -1101,6 +1247,17 @@ impl fmt::Display for SceneError {
         }
         write!(f, ": {}", self.message)
     }
+}
+
+/// Which files a scene may read (WGSL, images).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SceneFiles {
+    /// Any path it names, relative to its folder.
+    #[default]
+    Anywhere,
+    /// Only files that resolve, after symbolic links, inside the scene
+    /// file's folder (`--confine`).
+    Confined,
 }
 
 /// The syntax a scene file is written in.
@@ -1182,6 +1339,12 @@ impl Scene {
 
     /// Reads, validates and compiles a scene file (TOML, or JSON for `.json`).
     pub fn load(path: &Path) -> Result<Self, SceneError> {
+        Self::load_reading(path, SceneFiles::Anywhere)
+    }
+
+    /// As [`Scene::load`], the files the scene names read as `files` says
+    /// (`--confine`: only inside the scene file's folder).
+    pub fn load_reading(path: &Path, files: SceneFiles) -> Result<Self, SceneError> {
         let source_name = path.display().to_string();
         let bytes =
             crate::input::read_bounded(path, MAX_SCENE_BYTES).map_err(|err| SceneError {
@@ -1205,7 +1368,20 @@ impl Scene {
             }
         })?;
         let base = path.parent().unwrap_or(Path::new("."));
-        Self::parse_in(&text, &source_name, Format::of(path), base)
+        let folder = match files {
+            SceneFiles::Anywhere => SceneFolder::anywhere(base),
+            SceneFiles::Confined => SceneFolder::confined(base).map_err(|err| SceneError {
+                source_name: source_name.clone(),
+                line: None,
+                column: None,
+                key: None,
+                message: format!(
+                    "--confine: cannot resolve the scene's folder {}: {err}",
+                    base.display()
+                ),
+            })?,
+        };
+        Self::parse_with(&text, &source_name, Format::of(path), folder)
     }
 
     /// Parses TOML text whose WGSL files, if any, are relative to the
@@ -1220,6 +1396,15 @@ impl Scene {
         source_name: &str,
         format: Format,
         base: &Path,
+    ) -> Result<Self, SceneError> {
+        Self::parse_with(text, source_name, format, SceneFolder::anywhere(base))
+    }
+
+    fn parse_with(
+        text: &str,
+        source_name: &str,
+        format: Format,
+        folder: SceneFolder,
     ) -> Result<Self, SceneError> {
         let syntax_error = |line: Option<usize>,
                             column: Option<usize>,
@@ -1299,10 +1484,11 @@ impl Scene {
             text: text.to_owned(),
             canonical: canonical_form(&file, text),
             format,
-            base: base.to_owned(),
+            folder,
             user_code: OnceLock::new(),
             height_images: OnceLock::new(),
             environment: OnceLock::new(),
+            material_maps: OnceLock::new(),
             overrides: Vec::new(),
         });
         Self::from_file(file, source_name, origin, 0.0)
@@ -1369,10 +1555,11 @@ impl Scene {
             text: self.origin.text.clone(),
             canonical: self.origin.canonical.clone(),
             format: self.origin.format,
-            base: self.origin.base.clone(),
+            folder: self.origin.folder.clone(),
             user_code: OnceLock::new(),
             height_images: OnceLock::new(),
             environment: OnceLock::new(),
+            material_maps: OnceLock::new(),
             overrides: overrides.iter().map(|o| o.text.clone()).collect(),
         });
         Self::from_file(file, &self.source, origin, self.time).map_err(|err| {
@@ -1620,7 +1807,7 @@ impl Scene {
         time: f32,
     ) -> Result<Self, SceneError> {
         let invalid = |err: InvalidValue| doc.error(&err.key, err.message);
-        let base: &Path = &origin.base;
+        let base = &origin.folder;
         check_settings(&file).map_err(invalid)?;
         let object_path = vec!["object".to_owned()];
         file.object
@@ -1653,6 +1840,15 @@ impl Scene {
                 loaded
             }
         };
+        let material_maps: Vec<MaterialMap> = match origin.material_maps.get() {
+            Some(maps) => maps.iter().map(|(map, _)| map.clone()).collect(),
+            None => {
+                let maps = load_material_maps(&file.materials, doc, base)?;
+                let loaded = maps.iter().map(|(map, _)| map.clone()).collect();
+                origin.material_maps.get_or_init(|| maps);
+                loaded
+            }
+        };
         let shading = compile::ShadingInputs {
             camera: file
                 .camera
@@ -1666,15 +1862,27 @@ impl Scene {
                 )
                 .to_vec(),
             default_material: Material {
-                color: file.shading.color,
+                color: Some(file.shading.color),
                 specular: 0.0,
                 exponent: default_exponent(),
+                albedo_map: None,
+                projection: None,
+                scale: None,
+                sharpness: None,
             }
-            .slots(),
+            .slots(None),
             materials: file
                 .materials
                 .iter()
-                .map(|(name, m)| (name.clone(), m.slots()))
+                .map(|(name, m)| {
+                    let map = m.albedo_map.as_ref().map(|key| {
+                        material_maps
+                            .iter()
+                            .position(|loaded| loaded.key == *key)
+                            .expect("every material's map is loaded")
+                    });
+                    (name.clone(), m.slots(map))
+                })
                 .collect(),
             lights: file.lights_in_use().iter().map(Light::slots).collect(),
         };
@@ -1842,11 +2050,28 @@ impl Scene {
             bytes.push(0);
             bytes.extend_from_slice(&file_hash.to_le_bytes());
         }
+        for (map, file_hash) in self.origin.material_maps.get().into_iter().flatten() {
+            bytes.push(0);
+            bytes.extend_from_slice(map.name.as_bytes());
+            bytes.push(0);
+            bytes.extend_from_slice(&file_hash.to_le_bytes());
+        }
         for text in &self.origin.overrides {
             bytes.extend_from_slice(b"\n--set ");
             bytes.extend_from_slice(text.as_bytes());
         }
         format!("{:08x}", crate::hash::murmur3_32(&bytes, 0))
+    }
+
+    /// The images the materials name (`albedo_map`), decoded, in the order
+    /// of the kernel's descriptor array of them.
+    pub fn material_maps(&self) -> impl Iterator<Item = &MaterialMap> {
+        self.origin
+            .material_maps
+            .get()
+            .into_iter()
+            .flatten()
+            .map(|(map, _)| map)
     }
 
     /// The environment `[shading] environment` names, decoded, and its
@@ -2067,7 +2292,10 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     file.camera.validate()?;
     check_shading(&file.shading)?;
     for (name, material) in &file.materials {
-        non_negative3(&["materials", name, "color"], &material.color)?;
+        check_material_map(name, material)?;
+        if let Some(color) = &material.color {
+            non_negative3(&["materials", name, "color"], color)?;
+        }
         non_negative(&["materials", name, "specular"], material.specular)?;
         if !(material.exponent.is_finite() && material.exponent >= 1.0) {
             return Err(InvalidValue::at(
@@ -2279,7 +2507,7 @@ fn load_user_code(
     root: &Node,
     root_path: &[String],
     doc: &Document<'_>,
-    base: &Path,
+    base: &SceneFolder,
 ) -> Result<(Vec<UserSource>, Vec<String>), SceneError> {
     let mut wgsl_nodes = Vec::new();
     collect_nodes(root, root_path.to_vec(), &mut wgsl_nodes, &|node| {
@@ -2303,27 +2531,44 @@ fn load_user_code(
         let Node::Wgsl { file, function, .. } = node else {
             continue;
         };
-        let resolved: PathBuf = base.join(file);
-        let name = resolved.display().to_string();
+        let (name, resolved) = base.resolve(Path::new(file));
         let key = |k: &str| {
             let mut key = path.clone();
             key.push(k.to_owned());
             key
         };
         if !sources.iter().any(|s| s.name == name) {
-            let text = crate::input::read_bounded_text(&resolved, MAX_WGSL_BYTES)
+            let text = resolved
+                .and_then(|resolved| {
+                    crate::input::read_bounded_text(&resolved, MAX_WGSL_BYTES)
+                        .map_err(|err| err.to_string())
+                })
                 .map_err(|err| doc.error(&key("file"), format!("cannot read {name}: {err}")))?;
             let mut segments = shader::library();
             segments.push(Segment {
                 name: name.clone(),
                 text: text.clone(),
             });
-            let (module, _) = shader::validate(&segments).map_err(|err| SceneError {
-                source_name: err.file.clone(),
-                line: (err.line > 0).then_some(err.line),
-                column: (err.line > 0).then_some(err.column),
-                key: None,
-                message: err.message.clone(),
+            let (module, _) = shader::validate(&segments).map_err(|err| {
+                // A file that is not WGSL may be any file of the machine:
+                // where its parse stops at a token it cannot take ("...,
+                // found X"), the error points at the line and column but
+                // quotes none of its text. Errors about the names of a
+                // file that parses as far as declarations (a redefinition,
+                // a recursion) keep the names.
+                let unexpected = err.message.contains(", found ");
+                let message = if err.file == name && unexpected && !shader::parses(&segments) {
+                    without_quotes_of(&err.message, &err.source_line)
+                } else {
+                    err.message.clone()
+                };
+                SceneError {
+                    source_name: err.file.clone(),
+                    line: (err.line > 0).then_some(err.line),
+                    column: (err.line > 0).then_some(err.column),
+                    key: None,
+                    message,
+                }
             })?;
             check_user_module(&module, &segments, &library)?;
             for (_, f) in module.functions.iter() {
@@ -2373,6 +2618,31 @@ fn load_user_code(
         .filter_map(|(f, is_distance)| is_distance.then_some(f))
         .collect();
     Ok((sources, distances))
+}
+
+/// `message` with every fragment it quotes (in "", '' or ``) that is text
+/// of `line` replaced by an ellipsis.
+fn without_quotes_of(message: &str, line: &str) -> String {
+    let mut out = String::with_capacity(message.len());
+    let mut rest = message;
+    while let Some(start) = rest.find(['"', '\'', '`']) {
+        let quote = rest[start..].chars().next().expect("a quote was found");
+        let after = &rest[start + 1..];
+        let Some(length) = after.find(quote) else {
+            break;
+        };
+        let quoted = &after[..length];
+        let unescaped = quoted.replace("\\\"", "\"").replace("\\\\", "\\");
+        out.push_str(&rest[..start]);
+        if !quoted.is_empty() && (line.contains(quoted) || line.contains(unescaped.as_str())) {
+            out.push('…');
+        } else {
+            out.push_str(&rest[start..start + 1 + length + 1]);
+        }
+        rest = &after[length + 1..];
+    }
+    out.push_str(rest);
+    out
 }
 
 /// A user file is compiled into the kernel's module, so it must leave the
@@ -2452,6 +2722,59 @@ fn check_user_module(
     Ok(())
 }
 
+/// A material without a map needs a colour, and the map's settings need a
+/// map (sharpness a triplanar one); scale and sharpness are positive.
+fn check_material_map(name: &str, material: &Material) -> Result<(), InvalidValue> {
+    let key = |k: &'static str| ["materials", name, k];
+    if material.albedo_map.is_none() {
+        if material.color.is_none() {
+            return Err(InvalidValue::at(
+                &["materials", name],
+                "needs a color (or an albedo_map)",
+            ));
+        }
+        for (field, given) in [
+            ("projection", material.projection.is_some()),
+            ("scale", material.scale.is_some()),
+            ("sharpness", material.sharpness.is_some()),
+        ] {
+            if given {
+                return Err(InvalidValue::at(
+                    &key(field),
+                    format!("{field} places an albedo_map, and the material has none"),
+                ));
+            }
+        }
+    }
+    if material.sharpness.is_some()
+        && material
+            .projection
+            .is_some_and(|p| p != Projection::Triplanar)
+    {
+        return Err(InvalidValue::at(
+            &key("sharpness"),
+            "sharpness weighs the projections of a triplanar map only",
+        ));
+    }
+    if let Some(scale) = material.scale {
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(InvalidValue::at(
+                &key("scale"),
+                format!("must be a finite number above 0 (repeats per world unit), got {scale}"),
+            ));
+        }
+    }
+    if let Some(sharpness) = material.sharpness {
+        if !(sharpness.is_finite() && (1.0..=64.0).contains(&sharpness)) {
+            return Err(InvalidValue::at(
+                &key("sharpness"),
+                format!("must be a number from 1 to 64, got {sharpness}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Every `material = "NAME"` must name a `[materials.NAME]` table.
 fn check_materials(
     node: &Node,
@@ -2494,20 +2817,77 @@ fn check_materials(
 fn load_environment(
     shading: &Shading,
     doc: &Document<'_>,
-    base: &Path,
+    base: &SceneFolder,
 ) -> Result<Option<(Arc<Environment>, String, u32)>, SceneError> {
     let Some(image) = &shading.environment else {
         return Ok(None);
     };
-    let resolved = base.join(image);
-    let name = resolved.display().to_string();
+    let (name, resolved) = base.resolve(Path::new(image));
     let key = ["shading".to_owned(), "environment".to_owned()];
     let fail = |why: String| doc.error(&key, format!("cannot use the environment {name}: {why}"));
-    let bytes = crate::input::read_bounded(&resolved, crate::environment::MAX_FILE_BYTES)
-        .map_err(|err| fail(err.to_string()))?;
+    let bytes =
+        crate::input::read_bounded(&resolved.map_err(fail)?, crate::environment::MAX_FILE_BYTES)
+            .map_err(|err| fail(err.to_string()))?;
     let environment = Environment::decode(&bytes).map_err(|err| fail(err.to_string()))?;
     let hash = crate::hash::murmur3_32(&bytes, 0);
     Ok(Some((Arc::new(environment), name, hash)))
+}
+
+/// An image a material names, decoded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MaterialMap {
+    /// As the material's key writes it.
+    pub key: String,
+    /// As written in messages: the path resolved.
+    pub name: String,
+    /// Its texels.
+    pub texture: Arc<Texture>,
+}
+
+/// Reads and decodes every image the materials name, each once, with its
+/// file's MurmurHash3 (for `sceneHash`), at most [`texture::MAX_MAPS`]; an
+/// image that cannot be read, decoded or used is an error at the
+/// material's `albedo_map` key.
+fn load_material_maps(
+    materials: &std::collections::BTreeMap<String, Material>,
+    doc: &Document<'_>,
+    base: &SceneFolder,
+) -> Result<Vec<(MaterialMap, u32)>, SceneError> {
+    let mut maps: Vec<(MaterialMap, u32)> = Vec::new();
+    for (material, settings) in materials {
+        let Some(image) = &settings.albedo_map else {
+            continue;
+        };
+        if maps.iter().any(|(loaded, _)| loaded.key == *image) {
+            continue;
+        }
+        let (name, resolved) = base.resolve(Path::new(image));
+        let key = [
+            "materials".to_owned(),
+            material.clone(),
+            "albedo_map".to_owned(),
+        ];
+        let fail =
+            |why: String| doc.error(&key, format!("cannot use the material map {name}: {why}"));
+        if maps.len() == texture::MAX_MAPS {
+            return Err(fail(format!(
+                "a scene may name at most {} material maps",
+                texture::MAX_MAPS
+            )));
+        }
+        let bytes = crate::input::read_bounded(&resolved.map_err(fail)?, texture::MAX_FILE_BYTES)
+            .map_err(|err| fail(err.to_string()))?;
+        let decoded = Texture::decode(&bytes).map_err(|err| fail(err.to_string()))?;
+        maps.push((
+            MaterialMap {
+                key: image.clone(),
+                name,
+                texture: Arc::new(decoded),
+            },
+            crate::cryptomatte::murmur3_32(&bytes, 0),
+        ));
+    }
+    Ok(maps)
 }
 
 /// Reads and decodes every height image the tree names, each once, with
@@ -2517,7 +2897,7 @@ fn load_height_images(
     root: &Node,
     root_path: &[String],
     doc: &Document<'_>,
-    base: &Path,
+    base: &SceneFolder,
 ) -> Result<Vec<(HeightImage, u32)>, SceneError> {
     let mut nodes = Vec::new();
     collect_nodes(root, root_path.to_vec(), &mut nodes, &|node| {
@@ -2531,14 +2911,14 @@ fn load_height_images(
         if images.iter().any(|(loaded, _)| loaded.key == *image) {
             continue;
         }
-        let resolved = base.join(image);
-        let name = resolved.display().to_string();
+        let (name, resolved) = base.resolve(Path::new(image));
         let mut key = path.clone();
         key.push("image".to_owned());
         let fail =
             |why: String| doc.error(&key, format!("cannot use the height image {name}: {why}"));
-        let bytes = crate::input::read_bounded(&resolved, heightfield::MAX_FILE_BYTES)
-            .map_err(|err| fail(err.to_string()))?;
+        let bytes =
+            crate::input::read_bounded(&resolved.map_err(fail)?, heightfield::MAX_FILE_BYTES)
+                .map_err(|err| fail(err.to_string()))?;
         let map = HeightMap::decode(&bytes).map_err(|err| fail(err.to_string()))?;
         images.push((
             HeightImage {
@@ -2647,7 +3027,10 @@ radius = 1.0
                 [2.0, -5.0, 3.0, 0.0],
                 [1.0, 1.0, 1.0, 1.0],
                 [1.0, 0.0, 0.0, 0.0],
-                [32.0, 0.0, 0.0, 0.0]
+                // No albedo map (so projection 0, triplanar), scale 1,
+                // sharpness 4.
+                [32.0, 0.0, 0.0, 1.0],
+                [4.0, 0.0, 0.0, 0.0]
             ]
         );
     }

@@ -7,11 +7,10 @@
 //! precision.
 
 use std::f32::consts::PI;
-use std::io::Cursor;
 
 use glam::Vec3;
 
-use crate::input::ReadError;
+use crate::input::{decode_linear_image, ImageDecodeError, ReadError};
 
 /// The widest (and tallest) environment image read.
 pub const MAX_SIDE: u32 = 8192;
@@ -48,6 +47,15 @@ pub enum EnvironmentError {
     },
 }
 
+impl From<ImageDecodeError> for EnvironmentError {
+    fn from(error: ImageDecodeError) -> Self {
+        match error {
+            ImageDecodeError::Decode(message) => Self::Decode(message),
+            ImageDecodeError::TooLarge { width, height } => Self::TooLarge { width, height },
+        }
+    }
+}
+
 /// A decoded environment: linear RGB radiance, row 0 straight up.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Environment {
@@ -61,16 +69,6 @@ pub struct Environment {
     /// The irradiance over pi (the term that scales albedo) as 9 real
     /// spherical-harmonic coefficients, bands 0 to 2, by [`sh_basis`]'s order.
     pub irradiance_sh: [Vec3; 9],
-}
-
-/// sRGB's decoding of an 8-bit value.
-fn srgb_to_linear(c: u8) -> f32 {
-    let c = f32::from(c) / 255.0;
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
 }
 
 /// The real spherical harmonics of bands 0 to 2 at the unit vector `d`.
@@ -107,29 +105,9 @@ impl Environment {
     /// Decodes an image file's bytes: 8-bit images are sRGB and decoded to
     /// linear; 16-bit, Radiance HDR and EXR values are linear as they are.
     pub fn decode(bytes: &[u8]) -> Result<Self, EnvironmentError> {
-        let decode_error = |err: image::ImageError| EnvironmentError::Decode(err.to_string());
-        let reader = || {
-            image::ImageReader::new(Cursor::new(bytes))
-                .with_guessed_format()
-                .map_err(|err| EnvironmentError::Decode(err.to_string()))
-        };
-        let (width, height) = reader()?.into_dimensions().map_err(decode_error)?;
-        if width > MAX_SIDE || height > MAX_SIDE {
-            return Err(EnvironmentError::TooLarge { width, height });
-        }
-        let image = reader()?.decode().map_err(decode_error)?;
-        let rgb: Vec<[f32; 3]> = match &image {
-            image::DynamicImage::ImageLuma8(_)
-            | image::DynamicImage::ImageLumaA8(_)
-            | image::DynamicImage::ImageRgb8(_)
-            | image::DynamicImage::ImageRgba8(_) => image
-                .to_rgb8()
-                .pixels()
-                .map(|p| p.0.map(srgb_to_linear))
-                .collect(),
-            _ => image.to_rgb32f().pixels().map(|p| p.0).collect(),
-        };
-        Self::from_rgb(width, height, &rgb)
+        let image = decode_linear_image(bytes, MAX_SIDE)?;
+        let rgb: Vec<[f32; 3]> = image.rgba.iter().map(|&[r, g, b, _]| [r, g, b]).collect();
+        Self::from_rgb(image.width, image.height, &rgb)
     }
 
     /// An environment of linear `rgb` texels, `width` to a row.
@@ -311,8 +289,11 @@ mod tests {
     fn eight_bit_images_are_srgb_and_bad_ones_refused() {
         let rgb = image::RgbImage::from_pixel(1, 1, image::Rgb([188, 0, 255]));
         let mut bytes = Vec::new();
-        rgb.write_to(&mut Cursor::new(&mut bytes), image::ImageFormat::Png)
-            .unwrap();
+        rgb.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
+        .unwrap();
         let env = Environment::decode(&bytes).unwrap();
         let [r, g, b, a] = env.texels[0];
         assert!(

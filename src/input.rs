@@ -60,3 +60,79 @@ mod tests {
         std::fs::remove_file(&path).unwrap();
     }
 }
+
+/// Why an image file's bytes gave no image.
+#[derive(Debug)]
+pub enum ImageDecodeError {
+    /// No decoder knows the bytes, or they are damaged: the decoder's words.
+    Decode(String),
+    /// The image is wider or taller than the caller's limit.
+    TooLarge {
+        /// Its width in texels.
+        width: u32,
+        /// Its height in texels.
+        height: u32,
+    },
+}
+
+/// An image decoded to linear RGBA, row 0 at the top.
+pub struct LinearImage {
+    /// Texels per row.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// `width * height` texels.
+    pub rgba: Vec<[f32; 4]>,
+}
+
+/// sRGB's decoding of an 8-bit value.
+fn srgb_to_linear(c: u8) -> f32 {
+    let c = f32::from(c) / 255.0;
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Decodes an image file's bytes (PNG, JPEG, TGA, TIFF, Radiance HDR or
+/// EXR), refusing one wider or taller than `max_side` before decoding its
+/// texels: 8-bit colour is sRGB and decoded to linear (alpha is linear);
+/// 16-bit, HDR and EXR values are linear as they are.
+pub fn decode_linear_image(bytes: &[u8], max_side: u32) -> Result<LinearImage, ImageDecodeError> {
+    let decode_error = |err: image::ImageError| ImageDecodeError::Decode(err.to_string());
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|err| ImageDecodeError::Decode(err.to_string()))
+    };
+    let (width, height) = reader()?.into_dimensions().map_err(decode_error)?;
+    if width > max_side || height > max_side {
+        return Err(ImageDecodeError::TooLarge { width, height });
+    }
+    let image = reader()?.decode().map_err(decode_error)?;
+    let rgba = match &image {
+        image::DynamicImage::ImageLuma8(_)
+        | image::DynamicImage::ImageLumaA8(_)
+        | image::DynamicImage::ImageRgb8(_)
+        | image::DynamicImage::ImageRgba8(_) => image
+            .to_rgba8()
+            .pixels()
+            .map(|p| {
+                let [r, g, b, a] = p.0;
+                [
+                    srgb_to_linear(r),
+                    srgb_to_linear(g),
+                    srgb_to_linear(b),
+                    f32::from(a) / 255.0,
+                ]
+            })
+            .collect(),
+        _ => image.to_rgba32f().pixels().map(|p| p.0).collect(),
+    };
+    Ok(LinearImage {
+        width,
+        height,
+        rgba,
+    })
+}

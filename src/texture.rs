@@ -10,11 +10,9 @@
 //! sRGB image decoded on the host needs no `_SRGB` format, whose decode
 //! the CPU reference would have to match bit for bit.
 
-use std::io::Cursor;
-
 use glam::{Vec2, Vec3, Vec4};
 
-use crate::input::ReadError;
+use crate::input::{decode_linear_image, ImageDecodeError, ReadError};
 
 /// The widest (and tallest) material map read.
 pub const MAX_SIDE: u32 = 8192;
@@ -58,6 +56,15 @@ pub enum TextureError {
     },
 }
 
+impl From<ImageDecodeError> for TextureError {
+    fn from(error: ImageDecodeError) -> Self {
+        match error {
+            ImageDecodeError::Decode(message) => Self::Decode(message),
+            ImageDecodeError::TooLarge { width, height } => Self::TooLarge { width, height },
+        }
+    }
+}
+
 /// A decoded material map: linear RGBA, row 0 at the top, each value a
 /// half float (held as the f32 it is exactly).
 #[derive(Debug, Clone, PartialEq)]
@@ -70,52 +77,13 @@ pub struct Texture {
     pub texels: Vec<[f32; 4]>,
 }
 
-/// sRGB's decoding of an 8-bit value.
-fn srgb_to_linear(c: u8) -> f32 {
-    let c = f32::from(c) / 255.0;
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
-}
-
 impl Texture {
     /// Decodes an image file's bytes: 8-bit colour is sRGB and decoded to
     /// linear (alpha is linear), 16-bit, Radiance HDR and EXR values are
     /// linear as they are.
     pub fn decode(bytes: &[u8]) -> Result<Self, TextureError> {
-        let decode_error = |err: image::ImageError| TextureError::Decode(err.to_string());
-        let reader = || {
-            image::ImageReader::new(Cursor::new(bytes))
-                .with_guessed_format()
-                .map_err(|err| TextureError::Decode(err.to_string()))
-        };
-        let (width, height) = reader()?.into_dimensions().map_err(decode_error)?;
-        if width > MAX_SIDE || height > MAX_SIDE {
-            return Err(TextureError::TooLarge { width, height });
-        }
-        let image = reader()?.decode().map_err(decode_error)?;
-        let rgba: Vec<[f32; 4]> = match &image {
-            image::DynamicImage::ImageLuma8(_)
-            | image::DynamicImage::ImageLumaA8(_)
-            | image::DynamicImage::ImageRgb8(_)
-            | image::DynamicImage::ImageRgba8(_) => image
-                .to_rgba8()
-                .pixels()
-                .map(|p| {
-                    let [r, g, b, a] = p.0;
-                    [
-                        srgb_to_linear(r),
-                        srgb_to_linear(g),
-                        srgb_to_linear(b),
-                        f32::from(a) / 255.0,
-                    ]
-                })
-                .collect(),
-            _ => image.to_rgba32f().pixels().map(|p| p.0).collect(),
-        };
-        Self::from_linear(width, height, &rgba)
+        let image = decode_linear_image(bytes, MAX_SIDE)?;
+        Self::from_linear(image.width, image.height, &image.rgba)
     }
 
     /// A map of linear `rgba` texels, `width` to a row, rounded to half
@@ -287,7 +255,10 @@ mod tests {
     fn png(image: image::DynamicImage) -> Vec<u8> {
         let mut bytes = Vec::new();
         image
-            .write_to(&mut Cursor::new(&mut bytes), image::ImageFormat::Png)
+            .write_to(
+                &mut std::io::Cursor::new(&mut bytes),
+                image::ImageFormat::Png,
+            )
             .unwrap();
         bytes
     }

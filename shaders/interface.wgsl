@@ -21,6 +21,10 @@ struct CameraHeader {
     up: vec3<f32>,
     y_scale: f32,
     forward: vec3<f32>,
+    // How wide a pixel is at the hit, in world units, per unit of the ray
+    // parameter t (for the orthographic camera, whatever t is): what picks
+    // a material map's mip level.
+    pixel_footprint: f32,
 }
 
 struct ShadingHeader {
@@ -87,4 +91,7 @@ struct MaterialHeader {
     map_projection: f32,
     map_scale: f32,
     map_sharpness: f32,
+    // 1 + the index of its specular map, whose luma scales `specular`, 0
+    // for none; placed as the albedo map is.
+    specular_map: f32,
 }

@@ -31,9 +31,14 @@ fn scene_load_fields() {
 
 var<private> scene_evals: u32;
 
-// A scene without material maps: every albedo its material's colour.
-fn scene_albedo(material: MaterialHeader, p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+// A scene without material maps: every albedo and specular weight its
+// material's.
+fn scene_albedo(material: MaterialHeader, p: vec3<f32>, n: vec3<f32>, footprint: f32) -> vec3<f32> {
     return material.albedo;
+}
+
+fn scene_specular(material: MaterialHeader, p: vec3<f32>, n: vec3<f32>, footprint: f32) -> f32 {
+    return material.specular;
 }
 
 fn scene_map(p: vec3<f32>) -> vec2<f32> {

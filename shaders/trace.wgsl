@@ -455,10 +455,11 @@ struct Lighting {
     shadow_steps: f32,
 }
 
-fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
+// `footprint`: how wide the pixel is at p, in world units.
+fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32, footprint: f32) -> Lighting {
     let material = scene_material(u32(object));
     // The material's colour, or its map's at p (the scene's code).
-    let albedo = scene_albedo(material, p, n);
+    let albedo = scene_albedo(material, p, n, footprint);
     var result = Lighting(albedo, 1.0, 1.0, 0.0);
     switch FEATURE_SHADING {
         case SHADING_NORMALS: {
@@ -477,7 +478,7 @@ fn shade(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, object: f32) -> Lighting {
             result.color = albedo * light_sum;
         }
         case SHADING_LIT: {
-            let specular = material.specular;
+            let specular = scene_specular(material, p, n, footprint);
             let exponent = material.exponent;
             let shading = scene_shading();
             let directional_reach = shading.shadow_max_distance;
@@ -568,7 +569,12 @@ fn trace_sample(at: vec2<f32>) -> Sample {
         }
         let n = normalize(differences);
         result.gradient = length(differences) / spacing;
-        result.lighting = shade(p, n, normalize(ray.direction), m.object);
+        let camera = scene_camera();
+        var footprint = camera.pixel_footprint;
+        if (u32(camera.kind) != CAMERA_ORTHOGRAPHIC) {
+            footprint *= m.t;
+        }
+        result.lighting = shade(p, n, normalize(ray.direction), m.object, footprint);
         result.cost += u32(result.lighting.shadow_steps);
         let shading = scene_shading();
         if (FEATURE_AO) {

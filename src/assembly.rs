@@ -53,8 +53,9 @@ fn features(scene: &Scene) -> Segment {
     }
 }
 
-/// The segment defining `scene_albedo`, which trace.wgsl's shading calls:
-/// the material's colour, or with material maps their lookup.
+/// The segment defining `scene_albedo` and `scene_specular`, which
+/// trace.wgsl's shading calls: the material's colour and specular weight,
+/// or with material maps their lookups.
 fn material_maps(scene: &Scene) -> Segment {
     Segment {
         name: "<material maps>".into(),

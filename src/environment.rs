@@ -10,7 +10,7 @@ use std::f32::consts::PI;
 
 use glam::Vec3;
 
-use crate::input::{decode_linear_image, ImageDecodeError, ReadError};
+use crate::input::{decode_linear_image, Encoding, ImageDecodeError, ReadError};
 
 /// The widest (and tallest) environment image read.
 pub const MAX_SIDE: u32 = 8192;
@@ -105,7 +105,7 @@ impl Environment {
     /// Decodes an image file's bytes: 8-bit images are sRGB and decoded to
     /// linear; 16-bit, Radiance HDR and EXR values are linear as they are.
     pub fn decode(bytes: &[u8]) -> Result<Self, EnvironmentError> {
-        let image = decode_linear_image(bytes, MAX_SIDE)?;
+        let image = decode_linear_image(bytes, MAX_SIDE, Encoding::Colour)?;
         let rgb: Vec<[f32; 3]> = image.rgba.iter().map(|&[r, g, b, _]| [r, g, b]).collect();
         Self::from_rgb(image.width, image.height, &rgb)
     }

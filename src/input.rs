@@ -95,11 +95,25 @@ fn srgb_to_linear(c: u8) -> f32 {
     }
 }
 
+/// What an image's 8-bit values stand for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Encoding {
+    /// Colour: sRGB-encoded, decoded to linear (alpha is linear).
+    Colour,
+    /// Data (a specular weight, a height): the value over 255, with no
+    /// colour decoding.
+    Data,
+}
+
 /// Decodes an image file's bytes (PNG, JPEG, TGA, TIFF, Radiance HDR or
 /// EXR), refusing one wider or taller than `max_side` before decoding its
-/// texels: 8-bit colour is sRGB and decoded to linear (alpha is linear);
-/// 16-bit, HDR and EXR values are linear as they are.
-pub fn decode_linear_image(bytes: &[u8], max_side: u32) -> Result<LinearImage, ImageDecodeError> {
+/// texels: 8-bit values as `encoding` says; 16-bit, HDR and EXR values are
+/// linear as they are.
+pub fn decode_linear_image(
+    bytes: &[u8],
+    max_side: u32,
+    encoding: Encoding,
+) -> Result<LinearImage, ImageDecodeError> {
     let decode_error = |err: image::ImageError| ImageDecodeError::Decode(err.to_string());
     let reader = || {
         image::ImageReader::new(std::io::Cursor::new(bytes))
@@ -120,6 +134,9 @@ pub fn decode_linear_image(bytes: &[u8], max_side: u32) -> Result<LinearImage, I
             .pixels()
             .map(|p| {
                 let [r, g, b, a] = p.0;
+                if encoding == Encoding::Data {
+                    return p.0.map(|v| f32::from(v) / 255.0);
+                }
                 [
                     srgb_to_linear(r),
                     srgb_to_linear(g),

@@ -1,7 +1,8 @@
 //! Material maps: the images a `[materials.NAME]` table names
-//! (`albedo_map`), decoded once per scene to linear RGBA and rounded to
-//! the half floats the device holds them in, and the bilinear, repeating
-//! lookup at level 0 that the kernel's `textureSampleLevel` makes through
+//! (`albedo_map`, `specular_map`), decoded once per scene to linear RGBA,
+//! rounded to the half floats the device holds them in, with their mip
+//! chain; and the trilinear, repeating lookup at a level chosen from the
+//! pixel's footprint that the kernel's `textureSampleLevel` makes through
 //! its sampler, which the CPU reference repeats on the same halves.
 //!
 //! The device's image is `R16G16B16A16_SFLOAT`: linear filtering of it is
@@ -9,10 +10,15 @@
 //! one format takes 8-bit, 16-bit and HDR images alike, and an 8-bit
 //! sRGB image decoded on the host needs no `_SRGB` format, whose decode
 //! the CPU reference would have to match bit for bit.
+//!
+//! Each mip level is the one above it sampled bilinearly at its texel
+//! centres, clamped at the edges: for an even side the mean of 2x2 texels,
+//! and exactly what `vkCmdBlitImage` with a linear filter computes, so the
+//! chain means the same whether the host or the device makes it.
 
 use glam::{Vec2, Vec3, Vec4};
 
-use crate::input::{decode_linear_image, ImageDecodeError, ReadError};
+use crate::input::{decode_linear_image, Encoding, ImageDecodeError, ReadError};
 
 /// The widest (and tallest) material map read.
 pub const MAX_SIDE: u32 = 8192;
@@ -26,6 +32,14 @@ pub const MAX_MAPS: usize = 8;
 
 /// The largest value a half float holds.
 const HALF_MAX: f32 = 65504.0;
+
+/// How far an oblique view stretches a pixel's footprint on a projection's
+/// plane at most: beyond it the level stops rising, as an isotropic
+/// filter's would without bound until the map is one colour.
+pub const MAX_STRETCH: f32 = 8.0;
+
+/// Rec. 709 luma weights: how a specular map's colour becomes its weight.
+pub const LUMA: Vec3 = Vec3::new(0.2126, 0.7152, 0.0722);
 
 /// Why a material map cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -65,10 +79,10 @@ impl From<ImageDecodeError> for TextureError {
     }
 }
 
-/// A decoded material map: linear RGBA, row 0 at the top, each value a
-/// half float (held as the f32 it is exactly).
+/// One mip level: linear RGBA half floats (held as the f32s they are
+/// exactly), row 0 at the top.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Texture {
+pub struct Level {
     /// Texels per row.
     pub width: u32,
     /// Rows.
@@ -77,17 +91,97 @@ pub struct Texture {
     pub texels: Vec<[f32; 4]>,
 }
 
+impl Level {
+    fn at(&self, x: u32, y: u32) -> Vec4 {
+        Vec4::from_array(self.texels[(y * self.width + x) as usize])
+    }
+
+    /// Bilinear between texel centres at texel coordinates (`s`, `t`) (the
+    /// texture coordinate times the size, less one half), its neighbours
+    /// found by `index` along each axis.
+    fn bilinear(&self, s: f32, t: f32, index: impl Fn(i64, u32) -> u32) -> Vec4 {
+        let (s0, t0) = (s.floor(), t.floor());
+        let (fs, ft) = (s - s0, t - t0);
+        let (x0, x1) = (
+            index(s0 as i64, self.width),
+            index(s0 as i64 + 1, self.width),
+        );
+        let (y0, y1) = (
+            index(t0 as i64, self.height),
+            index(t0 as i64 + 1, self.height),
+        );
+        let top = self.at(x0, y0) * (1.0 - fs) + self.at(x1, y0) * fs;
+        let bottom = self.at(x0, y1) * (1.0 - fs) + self.at(x1, y1) * fs;
+        top * (1.0 - ft) + bottom * ft
+    }
+
+    /// The level at texture coordinates `uv`, repeating (Vulkan's
+    /// arithmetic: i = floor(u w - 1/2) and its neighbour, wrapped, weighted
+    /// by the fraction).
+    fn sample(&self, uv: Vec2) -> Vec4 {
+        // Wrapped first, then scaled, as lavapipe's sampler does.
+        let s = (uv.x - uv.x.floor()) * self.width as f32 - 0.5;
+        let t = (uv.y - uv.y.floor()) * self.height as f32 - 0.5;
+        self.bilinear(s, t, |i, n| i.rem_euclid(i64::from(n)) as u32)
+    }
+
+    /// The next level down: half the size (at least 1), each texel this one
+    /// sampled bilinearly at its centre, clamped at the edges, rounded to
+    /// half floats.
+    fn halved(&self) -> Level {
+        let (width, height) = ((self.width / 2).max(1), (self.height / 2).max(1));
+        let (sx, sy) = (
+            self.width as f32 / width as f32,
+            self.height as f32 / height as f32,
+        );
+        let clamp = |i: i64, n: u32| i.clamp(0, i64::from(n) - 1) as u32;
+        let texels = (0..height)
+            .flat_map(|y| (0..width).map(move |x| (x, y)))
+            .map(|(x, y)| {
+                let s = (x as f32 + 0.5) * sx - 0.5;
+                let t = (y as f32 + 0.5) * sy - 0.5;
+                self.bilinear(s, t, clamp)
+                    .to_array()
+                    .map(|v| half::f16::from_f32(v).to_f32())
+            })
+            .collect();
+        Level {
+            width,
+            height,
+            texels,
+        }
+    }
+
+    /// The texels as `R16G16B16A16_SFLOAT` bytes, row by row.
+    pub fn half_bytes(&self) -> Vec<u8> {
+        self.texels
+            .iter()
+            .flatten()
+            .flat_map(|v| half::f16::from_f32(*v).to_le_bytes())
+            .collect()
+    }
+}
+
+/// A decoded material map and its mip chain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Texture {
+    /// Level 0 first, each half the size of the one before (at least 1),
+    /// down to 1x1: Vulkan's full chain.
+    pub levels: Vec<Level>,
+}
+
 impl Texture {
-    /// Decodes an image file's bytes: 8-bit colour is sRGB and decoded to
-    /// linear (alpha is linear), 16-bit, Radiance HDR and EXR values are
-    /// linear as they are.
-    pub fn decode(bytes: &[u8]) -> Result<Self, TextureError> {
-        let image = decode_linear_image(bytes, MAX_SIDE)?;
+    /// Decodes an image file's bytes: 8-bit values as `encoding` says
+    /// (colour is sRGB, decoded to linear, alpha linear; data is the value
+    /// over 255), 16-bit, Radiance HDR and EXR values are linear as they
+    /// are.
+    pub fn decode(bytes: &[u8], encoding: Encoding) -> Result<Self, TextureError> {
+        let image = decode_linear_image(bytes, MAX_SIDE, encoding)?;
         Self::from_linear(image.width, image.height, &image.rgba)
     }
 
     /// A map of linear `rgba` texels, `width` to a row, rounded to half
-    /// floats.
+    /// floats, with its chain.
     pub fn from_linear(width: u32, height: u32, rgba: &[[f32; 4]]) -> Result<Self, TextureError> {
         assert_eq!(rgba.len(), width as usize * height as usize);
         if width > MAX_SIDE || height > MAX_SIDE {
@@ -106,94 +200,142 @@ impl Texture {
             .iter()
             .map(|c| c.map(|v| half::f16::from_f32(v).to_f32()))
             .collect();
-        Ok(Self {
+        let mut levels = vec![Level {
             width,
             height,
             texels,
-        })
+        }];
+        while let Some(last) = levels.last().filter(|l| l.width > 1 || l.height > 1) {
+            levels.push(last.halved());
+        }
+        Ok(Self { levels })
     }
 
-    /// The texels as `R16G16B16A16_SFLOAT` bytes, row by row.
-    pub fn half_bytes(&self) -> Vec<u8> {
-        self.texels
-            .iter()
-            .flatten()
-            .flat_map(|v| half::f16::from_f32(*v).to_le_bytes())
-            .collect()
+    /// Level 0's width in texels.
+    pub fn width(&self) -> u32 {
+        self.levels[0].width
+    }
+
+    /// Level 0's height in texels.
+    pub fn height(&self) -> u32 {
+        self.levels[0].height
+    }
+
+    /// The level of detail for a footprint `spread` texture-coordinate
+    /// units wide: log2 of the texels it covers along the longer side, 0
+    /// at least (magnified, level 0).
+    pub fn lod(&self, spread: f32) -> f32 {
+        (spread * self.width().max(self.height()) as f32)
+            .log2()
+            .max(0.0)
     }
 
     /// The map at texture coordinates `uv` (u along the columns, v down the
-    /// rows, one repeat per unit): bilinear between texel centres at level
-    /// 0, repeating in both directions, as a linear, repeating sampler
-    /// filters it (Vulkan's arithmetic: i = floor(u w - 1/2) and its
-    /// neighbour, wrapped, weighted by the fraction).
-    pub fn sample(&self, uv: Vec2) -> Vec4 {
-        let (w, h) = (self.width, self.height);
-        // Wrapped first, then scaled, as lavapipe's sampler does.
-        let s = (uv.x - uv.x.floor()) * w as f32 - 0.5;
-        let t = (uv.y - uv.y.floor()) * h as f32 - 0.5;
-        let (s0, t0) = (s.floor(), t.floor());
-        let (fs, ft) = (s - s0, t - t0);
-        let wrap = |x: f32, n: u32| (x as i64).rem_euclid(i64::from(n)) as u32;
-        let (x0, x1) = (wrap(s0, w), wrap(s0 + 1.0, w));
-        let (y0, y1) = (wrap(t0, h), wrap(t0 + 1.0, h));
-        let at = |x: u32, y: u32| Vec4::from_array(self.texels[(y * w + x) as usize]);
-        let top = at(x0, y0) * (1.0 - fs) + at(x1, y0) * fs;
-        let bottom = at(x0, y1) * (1.0 - fs) + at(x1, y1) * fs;
-        top * (1.0 - ft) + bottom * ft
+    /// rows, one repeat per unit) and level of detail `lod`: bilinear
+    /// between texel centres, repeating in both directions, and linear
+    /// between the two levels around `lod` (clamped to the chain), as a
+    /// linear, repeating sampler's `textureSampleLevel` filters it.
+    pub fn sample(&self, uv: Vec2, lod: f32) -> Vec4 {
+        let last = (self.levels.len() - 1) as f32;
+        let d = lod.clamp(0.0, last);
+        let below = d.floor();
+        let fraction = d - below;
+        let near = self.levels[below as usize].sample(uv);
+        if fraction == 0.0 {
+            return near;
+        }
+        let far = self.levels[(below as usize + 1).min(last as usize)].sample(uv);
+        near * (1.0 - fraction) + far * fraction
     }
 }
 
-/// The albedo of `material` (its [`MaterialHeader`] slots) at `p` with
-/// unit normal `n`: its colour times its map's where it has one, looked up
-/// as [`WGSL`]'s `scene_albedo` does, in the same order of operations.
-///
-/// [`MaterialHeader`]: crate::shader::kernel::material_header
-pub fn albedo(material: &[[f32; 4]], maps: &[&Texture], p: Vec3, n: Vec3) -> Vec3 {
+/// The map `map` placed on a surface as `material`'s projection, scale and
+/// sharpness say, at `p` with unit normal `n`, for a pixel `footprint`
+/// world units wide there; as [`WGSL`]'s `vkm_projected`, in the same
+/// order of operations.
+fn projected(material: &[[f32; 4]], map: &Texture, p: Vec3, n: Vec3, footprint: f32) -> Vec3 {
     use crate::shader::kernel::{self as shaders, material_header as field};
-    let color = field::ALBEDO.get(material);
-    let map = field::ALBEDO_MAP.get(material);
-    if map == 0.0 {
-        return color;
-    }
-    let map = maps[map as usize - 1];
-    let lookup = |uv: Vec2| map.sample(uv).truncate();
-    let q = p * field::MAP_SCALE.get(material);
-    let projected = match field::MAP_PROJECTION.get(material) as u32 {
-        shaders::TRACE_PROJECTION_PLANAR_XY => lookup(Vec2::new(q.x, q.y)),
-        shaders::TRACE_PROJECTION_PLANAR_XZ => lookup(Vec2::new(q.x, q.z)),
-        shaders::TRACE_PROJECTION_PLANAR_YZ => lookup(Vec2::new(q.y, q.z)),
+    let scale = field::MAP_SCALE.get(material);
+    let spread = footprint * scale;
+    let lookup = |uv: Vec2, facing: f32| {
+        let lod = map.lod(spread / facing.abs().max(1.0 / MAX_STRETCH));
+        map.sample(uv, lod).truncate()
+    };
+    let q = p * scale;
+    match field::MAP_PROJECTION.get(material) as u32 {
+        shaders::TRACE_PROJECTION_PLANAR_XY => lookup(Vec2::new(q.x, q.y), n.z),
+        shaders::TRACE_PROJECTION_PLANAR_XZ => lookup(Vec2::new(q.x, q.z), n.y),
+        shaders::TRACE_PROJECTION_PLANAR_YZ => lookup(Vec2::new(q.y, q.z), n.x),
         _ => {
             let sharpness = field::MAP_SHARPNESS.get(material);
             let w = n.abs().powf(sharpness);
             let total = w.x + w.y + w.z;
-            (lookup(Vec2::new(q.y, q.z)) * w.x
-                + lookup(Vec2::new(q.x, q.z)) * w.y
-                + lookup(Vec2::new(q.x, q.y)) * w.z)
+            (lookup(Vec2::new(q.y, q.z), n.x) * w.x
+                + lookup(Vec2::new(q.x, q.z), n.y) * w.y
+                + lookup(Vec2::new(q.x, q.y), n.z) * w.z)
                 / total
         }
-    };
-    color * projected
+    }
 }
 
-/// The kernel's `scene_albedo` for a scene without material maps.
+/// The albedo of `material` (its [`MaterialHeader`] slots) at `p` with
+/// unit normal `n`, for a pixel `footprint` world units wide: its colour
+/// times its albedo map's where it has one, as [`WGSL`]'s `scene_albedo`.
+///
+/// [`MaterialHeader`]: crate::shader::kernel::material_header
+pub fn albedo(material: &[[f32; 4]], maps: &[&Texture], p: Vec3, n: Vec3, footprint: f32) -> Vec3 {
+    use crate::shader::kernel::material_header as field;
+    let color = field::ALBEDO.get(material);
+    match field::ALBEDO_MAP.get(material) {
+        0.0 => color,
+        map => color * projected(material, maps[map as usize - 1], p, n, footprint),
+    }
+}
+
+/// The Blinn-Phong lobe's weight of `material` at `p`: its `specular`
+/// times the luma of its specular map where it has one, as [`WGSL`]'s
+/// `scene_specular`.
+pub fn specular(material: &[[f32; 4]], maps: &[&Texture], p: Vec3, n: Vec3, footprint: f32) -> f32 {
+    use crate::shader::kernel::material_header as field;
+    let weight = field::SPECULAR.get(material);
+    match field::SPECULAR_MAP.get(material) {
+        0.0 => weight,
+        map => weight * projected(material, maps[map as usize - 1], p, n, footprint).dot(LUMA),
+    }
+}
+
+/// The kernel's `scene_albedo` and `scene_specular` for a scene without
+/// material maps.
 pub const PLAIN_WGSL: &str =
-    "fn scene_albedo(material: MaterialHeader, p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+    "fn scene_albedo(material: MaterialHeader, p: vec3<f32>, n: vec3<f32>, footprint: f32) -> vec3<f32> {
     return material.albedo;
+}
+
+fn scene_specular(material: MaterialHeader, p: vec3<f32>, n: vec3<f32>, footprint: f32) -> f32 {
+    return material.specular;
 }
 ";
 
-/// The kernel's `scene_albedo` for a scene with material maps: the maps
-/// are binding 7, an array of [`MAX_MAPS`] sampled images indexed by
-/// constants (a material's index varies from pixel to pixel, and a
-/// non-constant index into a descriptor array needs a device feature),
-/// sampled at level 0 through the linear, repeating sampler of binding 8.
-/// [`albedo`] is the same arithmetic.
+/// The kernel's `scene_albedo` and `scene_specular` for a scene with
+/// material maps: the maps are binding 7, an array of [`MAX_MAPS`] sampled
+/// images indexed by constants (a material's index varies from pixel to
+/// pixel, and a non-constant index into a descriptor array needs a device
+/// feature), sampled through the trilinear, repeating sampler of binding 8
+/// at the level [`Texture::lod`] gives. [`albedo`] and [`specular`] are
+/// the same arithmetic.
 pub const WGSL: &str =
     "@group(0) @binding(7) var material_maps: binding_array<texture_2d<f32>, MAX_MAPS>;
 @group(0) @binding(8) var material_sampler: sampler;
 
-fn vkm_material_map(map: u32, uv: vec2<f32>) -> vec3<f32> {
+// The level of detail of a footprint `spread` texture-coordinate units wide.
+fn vkm_lod(spread: f32, size: vec2<u32>) -> f32 {
+    return max(log2(spread * f32(max(size.x, size.y))), 0.0);
+}
+
+// Map `map` at `uv`, for a footprint `spread` wide on a plane whose normal's
+// component along the view of it is `facing`.
+fn vkm_material_map(map: u32, uv: vec2<f32>, spread: f32, facing: f32) -> vec3<f32> {
+    let stretched = spread / max(abs(facing), 1.0 / MAX_STRETCH);
     switch map {
 CASES        default: {
             return vec3<f32>(1.0);
@@ -201,32 +343,42 @@ CASES        default: {
     }
 }
 
-fn scene_albedo(material: MaterialHeader, p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
-    if (material.albedo_map == 0.0) {
-        return material.albedo;
-    }
-    let map = u32(material.albedo_map) - 1u;
+fn vkm_projected(map: u32, material: MaterialHeader, p: vec3<f32>, n: vec3<f32>, footprint: f32) -> vec3<f32> {
+    let spread = footprint * material.map_scale;
     let q = p * material.map_scale;
-    var projected: vec3<f32>;
     switch u32(material.map_projection) {
         case PROJECTION_PLANAR_XY: {
-            projected = vkm_material_map(map, q.xy);
+            return vkm_material_map(map, q.xy, spread, n.z);
         }
         case PROJECTION_PLANAR_XZ: {
-            projected = vkm_material_map(map, q.xz);
+            return vkm_material_map(map, q.xz, spread, n.y);
         }
         case PROJECTION_PLANAR_YZ: {
-            projected = vkm_material_map(map, q.yz);
+            return vkm_material_map(map, q.yz, spread, n.x);
         }
         default: {
             let w = pow(abs(n), vec3<f32>(material.map_sharpness));
             let total = w.x + w.y + w.z;
-            projected = (vkm_material_map(map, q.yz) * w.x
-                + vkm_material_map(map, q.xz) * w.y
-                + vkm_material_map(map, q.xy) * w.z) / total;
+            return (vkm_material_map(map, q.yz, spread, n.x) * w.x
+                + vkm_material_map(map, q.xz, spread, n.y) * w.y
+                + vkm_material_map(map, q.xy, spread, n.z) * w.z) / total;
         }
     }
-    return material.albedo * projected;
+}
+
+fn scene_albedo(material: MaterialHeader, p: vec3<f32>, n: vec3<f32>, footprint: f32) -> vec3<f32> {
+    if (material.albedo_map == 0.0) {
+        return material.albedo;
+    }
+    return material.albedo * vkm_projected(u32(material.albedo_map) - 1u, material, p, n, footprint);
+}
+
+fn scene_specular(material: MaterialHeader, p: vec3<f32>, n: vec3<f32>, footprint: f32) -> f32 {
+    if (material.specular_map == 0.0) {
+        return material.specular;
+    }
+    let map = vkm_projected(u32(material.specular_map) - 1u, material, p, n, footprint);
+    return material.specular * dot(map, vec3<f32>(LUMA));
 }
 ";
 
@@ -240,11 +392,13 @@ pub fn wgsl(maps: usize) -> String {
     let cases: String = (0..maps.min(MAX_MAPS))
         .map(|i| {
             format!(
-                "        case {i}u: {{\n            return textureSampleLevel(material_maps[{i}], material_sampler, uv, 0.0).xyz;\n        }}\n"
+                "        case {i}u: {{\n            let lod = vkm_lod(stretched, textureDimensions(material_maps[{i}], 0));\n            return textureSampleLevel(material_maps[{i}], material_sampler, uv, lod).xyz;\n        }}\n"
             )
         })
         .collect();
     WGSL.replace("MAX_MAPS", &MAX_MAPS.to_string())
+        .replace("MAX_STRETCH", &format!("{MAX_STRETCH:?}"))
+        .replace("LUMA", &format!("{:?}, {:?}, {:?}", LUMA.x, LUMA.y, LUMA.z))
         .replace("CASES", &cases)
 }
 
@@ -266,8 +420,8 @@ mod tests {
     #[test]
     fn eight_bit_colour_is_srgb_alpha_and_sixteen_bit_are_linear() {
         let rgba = image::RgbaImage::from_pixel(1, 1, image::Rgba([188, 0, 255, 51]));
-        let map = Texture::decode(&png(rgba.into())).unwrap();
-        let [r, g, b, a] = map.texels[0];
+        let map = Texture::decode(&png(rgba.into()), Encoding::Colour).unwrap();
+        let [r, g, b, a] = map.levels[0].texels[0];
         assert!((r - 0.5029).abs() < 5e-4, "{r}");
         assert_eq!((g, b), (0.0, 1.0));
         assert!((a - 0.2).abs() < 1e-3, "{a}");
@@ -276,35 +430,84 @@ mod tests {
             1,
             image::Luma([32768]),
         );
-        let map = Texture::decode(&png(grey.into())).unwrap();
-        assert!((map.texels[0][0] - 0.5).abs() < 1e-3);
-        assert_eq!(map.texels[0][3], 1.0);
+        let map = Texture::decode(&png(grey.into()), Encoding::Colour).unwrap();
+        assert!((map.levels[0].texels[0][0] - 0.5).abs() < 1e-3);
+        assert_eq!(map.levels[0].texels[0][3], 1.0);
     }
 
     #[test]
     fn the_lookup_is_bilinear_between_texel_centres_and_repeats() {
         // Two columns, 0 and 1, one row: centres at u = 0.25 and 0.75.
         let map = Texture::from_linear(2, 1, &[[0.0; 4], [1.0; 4]]).unwrap();
-        assert_eq!(map.sample(Vec2::new(0.25, 0.5)).x, 0.0);
-        assert_eq!(map.sample(Vec2::new(0.75, 0.5)).x, 1.0);
-        assert_eq!(map.sample(Vec2::new(0.5, 0.5)).x, 0.5);
+        assert_eq!(map.sample(Vec2::new(0.25, 0.5), 0.0).x, 0.0);
+        assert_eq!(map.sample(Vec2::new(0.75, 0.5), 0.0).x, 1.0);
+        assert_eq!(map.sample(Vec2::new(0.5, 0.5), 0.0).x, 0.5);
         // Past the last centre it blends back towards the first.
-        assert_eq!(map.sample(Vec2::new(1.0, 0.5)).x, 0.5);
-        assert_eq!(map.sample(Vec2::new(-0.25, 7.5)).x, 1.0);
-        assert_eq!(map.sample(Vec2::new(3.25, -2.5)).x, 0.0);
+        assert_eq!(map.sample(Vec2::new(1.0, 0.5), 0.0).x, 0.5);
+        assert_eq!(map.sample(Vec2::new(-0.25, 7.5), 0.0).x, 1.0);
+        assert_eq!(map.sample(Vec2::new(3.25, -2.5), 0.0).x, 0.0);
     }
 
     #[test]
     fn values_are_half_floats_and_bad_ones_refused() {
         let map = Texture::from_linear(1, 1, &[[0.1, 1.0, 2.0, 1.0]]).unwrap();
-        assert_eq!(map.texels[0][0], half::f16::from_f32(0.1).to_f32());
-        assert_eq!(map.half_bytes().len(), 8);
+        assert_eq!(
+            map.levels[0].texels[0][0],
+            half::f16::from_f32(0.1).to_f32()
+        );
+        assert_eq!(map.levels[0].half_bytes().len(), 8);
         assert!(Texture::from_linear(1, 1, &[[-1.0, 0.0, 0.0, 1.0]]).is_err());
         assert!(Texture::from_linear(1, 1, &[[1e6, 0.0, 0.0, 1.0]]).is_err());
-        let err = Texture::decode(b"nothing").unwrap_err();
+        let err = Texture::decode(b"nothing", Encoding::Colour).unwrap_err();
         assert!(err.to_string().contains("not an image"), "{err}");
         let wide = image::GrayImage::new(MAX_SIDE + 1, 1);
-        let err = Texture::decode(&png(wide.into())).unwrap_err();
+        let err = Texture::decode(&png(wide.into()), Encoding::Colour).unwrap_err();
         assert!(err.to_string().contains("8193x1"), "{err}");
+    }
+    #[test]
+    fn data_maps_are_the_value_over_255() {
+        let rgba = image::RgbaImage::from_pixel(1, 1, image::Rgba([188, 0, 255, 51]));
+        let map = Texture::decode(&png(rgba.into()), Encoding::Data).unwrap();
+        let [r, g, b, a] = map.levels[0].texels[0];
+        assert!((r - 188.0 / 255.0).abs() < 5e-4, "{r}");
+        assert_eq!((g, b), (0.0, 1.0));
+        assert!((a - 0.2).abs() < 1e-3, "{a}");
+    }
+
+    #[test]
+    fn the_chain_halves_down_to_one_texel_averaging_even_sides() {
+        // A 4x2 map: 4x2, 2x1, 1x1.
+        let values = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+        let rgba: Vec<[f32; 4]> = values.iter().map(|&v| [v, v, v, 1.0]).collect();
+        let map = Texture::from_linear(4, 2, &rgba).unwrap();
+        let sizes: Vec<_> = map.levels.iter().map(|l| (l.width, l.height)).collect();
+        assert_eq!(sizes, [(4, 2), (2, 1), (1, 1)]);
+        let red =
+            |level: usize| -> Vec<f32> { map.levels[level].texels.iter().map(|t| t[0]).collect() };
+        // Each texel the mean of the 2x2 above it.
+        assert_eq!(red(1), [2.5, 4.5]);
+        assert_eq!(red(2), [3.5]);
+        // An odd side samples bilinearly at the centres, clamped: 3 -> 1
+        // reads the middle texel.
+        let row = Texture::from_linear(3, 1, &[[0.0; 4], [1.0; 4], [5.0; 4]]).unwrap();
+        assert_eq!(row.levels[1].texels, [[1.0; 4]]);
+    }
+
+    #[test]
+    fn the_level_follows_the_footprint_and_blends_between_levels() {
+        // Columns 0 and 1 of a 2x2 checker: level 0 alternates, level 1 is
+        // their mean.
+        let rgba = [[0.0; 4], [1.0; 4], [1.0; 4], [0.0; 4]];
+        let map = Texture::from_linear(2, 2, &rgba).unwrap();
+        // A footprint of one texel or less is level 0; of two texels level 1.
+        assert_eq!(map.lod(0.25), 0.0);
+        assert_eq!(map.lod(0.5), 0.0);
+        assert_eq!(map.lod(1.0), 1.0);
+        let centre = Vec2::new(0.25, 0.25);
+        assert_eq!(map.sample(centre, 0.0).x, 0.0);
+        assert_eq!(map.sample(centre, 1.0).x, 0.5);
+        assert_eq!(map.sample(centre, 0.5).x, 0.25);
+        // Past the chain's end, its last level.
+        assert_eq!(map.sample(centre, 7.0).x, 0.5);
     }
 }

@@ -2,8 +2,10 @@
 //! model shows the linear texture colour at P.xz times the scale (bilinear
 //! between texel centres, repeating) on the GPU and the CPU reference, a
 //! triplanar map on an axis-aligned face is that face's planar projection,
-//! the GPU agrees with the CPU reference on a lit textured CSG object, and
-//! bad images or keys are clear errors that leave no output.
+//! the GPU agrees with the CPU reference on a lit textured CSG object, a
+//! minified map shows the mip level (or the blend of two) that the
+//! pixel's footprint picks, a specular map scales the specular weight by
+//! its luma, and bad images or keys are clear errors that leave no output.
 
 mod common;
 
@@ -241,6 +243,189 @@ children = [
     common::assert_validation_clean(&session);
 }
 
+/// A 4x4 map of 16-bit values (linear as they are): level 1 is its 2x2
+/// means, level 2 their mean.
+fn sixteen_bit_levels() -> [Vec<[f64; 3]>; 3] {
+    let level0: Vec<[f64; 3]> = (0..16u32)
+        .map(|i| {
+            let (c, r) = (i % 4, i / 4);
+            [
+                f64::from(4000 * c + 1000 * r),
+                f64::from(64000 - 3000 * (c * r)),
+                f64::from((c * 7 + r * 5) % 16 * 4000),
+            ]
+            .map(|v| v / 65535.0)
+        })
+        .collect();
+    let halve = |level: &[[f64; 3]], side: usize| -> Vec<[f64; 3]> {
+        let half = side / 2;
+        (0..half * half)
+            .map(|i| {
+                let (c, r) = (i % half * 2, i / half * 2);
+                std::array::from_fn(|k| {
+                    (level[r * side + c][k]
+                        + level[r * side + c + 1][k]
+                        + level[(r + 1) * side + c][k]
+                        + level[(r + 1) * side + c + 1][k])
+                        / 4.0
+                })
+            })
+            .collect()
+    };
+    let level1 = halve(&level0, 4);
+    let level2 = halve(&level1, 2);
+    [level0, level1, level2]
+}
+
+/// `level` (`side` x `side`) at (u, v): bilinear between texel centres,
+/// repeating.
+fn bilinear(level: &[[f64; 3]], side: usize, u: f64, v: f64) -> [f64; 3] {
+    let n = side as i64;
+    let at = |c: i64, r: i64| level[(r.rem_euclid(n) * n + c.rem_euclid(n)) as usize];
+    let (s, t) = (u * side as f64 - 0.5, v * side as f64 - 0.5);
+    let (c, r) = (s.floor() as i64, t.floor() as i64);
+    let (fs, ft) = (s - s.floor(), t - t.floor());
+    std::array::from_fn(|k| {
+        let top = at(c, r)[k] * (1.0 - fs) + at(c + 1, r)[k] * fs;
+        let bottom = at(c, r + 1)[k] * (1.0 - fs) + at(c + 1, r + 1)[k] * fs;
+        top * (1.0 - ft) + bottom * ft
+    })
+}
+
+#[test]
+fn a_minified_map_shows_the_mip_level_its_footprint_picks() {
+    let levels = sixteen_bit_levels();
+    let dir = common::scratch_dir("textures-mips");
+    let bytes: Vec<u16> = levels[0]
+        .iter()
+        .flat_map(|texel| texel.map(|v| (v * 65535.0).round() as u16))
+        .collect();
+    image::ImageBuffer::<image::Rgb<u16>, Vec<u16>>::from_raw(4, 4, bytes)
+        .unwrap()
+        .save(dir.join("mips.png"))
+        .unwrap();
+    let mut session = common::session();
+    // An orthographic pixel is `height / 64` wide everywhere; with scale 1
+    // a 4-texel map's level of detail is log2(4 * height / 64).
+    for lod in [1.0f64, 1.5, 2.0, 3.0] {
+        let height = 16.0 * 2f64.powf(lod);
+        let text = plane_scene("planar-xz")
+            .replace("tex.png", "mips.png")
+            .replace("scale = 0.7", "scale = 1.0")
+            .replace("height = 5.0", &format!("height = {height}"))
+            .replace("width = 96\nheight = 64", "width = 64\nheight = 64");
+        let path = dir.join(format!("lod-{lod}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let scene = Scene::load(&path).unwrap();
+        let expected = |u: f64, v: f64| -> [f64; 3] {
+            let d = lod.min(2.0);
+            let below = d.floor() as usize;
+            let fraction = d - d.floor();
+            let near = bilinear(&levels[below], 4 >> below, u, v);
+            if fraction == 0.0 {
+                return near;
+            }
+            let far = bilinear(&levels[below + 1], 4 >> (below + 1), u, v);
+            std::array::from_fn(|k| near[k] * (1.0 - fraction) + far[k] * fraction)
+        };
+        let worst = |frame: &Frame| {
+            let (px, pz) = (frame.channel("P.X").unwrap(), frame.channel("P.Z").unwrap());
+            let rgb = ["R", "G", "B"].map(|c| frame.channel(c).unwrap());
+            (0..px.len())
+                .flat_map(|i| {
+                    let want = expected(f64::from(px[i]), f64::from(pz[i]));
+                    (0..3).map(move |k| (f64::from(rgb[k][i]) - want[k]).abs())
+                })
+                .fold(0.0f64, f64::max)
+        };
+        let cpu = vkmarch::cpu::render(&scene, &AovSet::all(), 0).unwrap();
+        // Each level is rounded to half floats from the one above.
+        let cpu_worst = worst(&cpu);
+        assert!(cpu_worst < 2e-3, "lod {lod}: cpu {cpu_worst}");
+        let Some(session) = session.as_mut() else {
+            continue;
+        };
+        let gpu = session
+            .renderer
+            .render(&scene, &AovSet::all())
+            .unwrap()
+            .frame;
+        let gpu_worst = worst(&gpu);
+        eprintln!("lod {lod}: cpu {cpu_worst:e}, gpu {gpu_worst:e}");
+        assert!(gpu_worst < 2e-3, "lod {lod}: gpu {gpu_worst}");
+        let beauty = common::agreement(&gpu, &cpu, &["R", "G", "B"], 1e-4);
+        assert!(beauty >= 0.999, "lod {lod}: GPU and CPU agree on {beauty}");
+    }
+    if let Some(session) = &session {
+        common::assert_validation_clean(session);
+    }
+}
+
+#[test]
+fn a_specular_map_scales_the_specular_weight_by_its_luma() {
+    let dir = common::scratch_dir("textures-specular");
+    // 8-bit data: 153 is 0.6 with no colour decoding.
+    image::RgbImage::from_pixel(3, 2, image::Rgb([153, 153, 153]))
+        .save(dir.join("grey.png"))
+        .unwrap();
+    write_png(&dir.join("tex.png"));
+    let scene = |material: &str| {
+        format!(
+            r#"version = 1
+[render]
+width = 96
+height = 64
+[camera]
+type = "look-at"
+position = [0.0, 1.5, 3.0]
+target = [0.0, 0.0, 0.0]
+[shading]
+model = "lit"
+[materials.shiny]
+color = [0.4, 0.5, 0.6]
+exponent = 24.0
+{material}
+[[lights]]
+type = "directional"
+direction = [-0.3, -1.0, -0.6]
+[object]
+type = "sphere"
+radius = 1.0
+material = "shiny"
+"#
+        )
+    };
+    let load = |name: &str, material: &str| {
+        let path = dir.join(format!("{name}.toml"));
+        std::fs::write(&path, scene(material)).unwrap();
+        Scene::load(&path).unwrap()
+    };
+    let mapped = load("mapped", "specular = 0.9\nspecular_map = \"grey.png\"");
+    let plain = load("plain", "specular = 0.54");
+    let varied = load(
+        "varied",
+        "specular = 0.9\nspecular_map = \"tex.png\"\nscale = 2.0",
+    );
+    let beauty = ["R", "G", "B"];
+    let cpu = |scene: &Scene| vkmarch::cpu::render(scene, &AovSet::all(), 0).unwrap();
+    // 0.6 is 0.6001 as a half float.
+    let (a, b) = (cpu(&mapped), cpu(&plain));
+    assert_eq!(common::agreement(&a, &b, &beauty, 1e-3), 1.0);
+    assert!(
+        common::agreement(&a, &cpu(&varied), &beauty, 1e-3) < 0.999,
+        "a varying map changes the highlight"
+    );
+    let Some(mut session) = common::session() else {
+        return;
+    };
+    let (gpu, cpu_frame) = common::render_both(&mut session, &mapped);
+    assert!(common::agreement(&gpu, &cpu_frame, &beauty, 1e-3) >= 0.999);
+    let (gpu, cpu_frame) = common::render_both(&mut session, &varied);
+    let agreed = common::agreement(&gpu, &cpu_frame, &beauty, 1e-3);
+    assert!(agreed >= 0.99, "GPU and CPU agree on {agreed}");
+    common::assert_validation_clean(&session);
+}
+
 #[test]
 fn bad_maps_and_keys_are_clear_errors_that_write_nothing() {
     let dir = scene_dir("textures-bad", &plane_scene("planar-xz"));
@@ -281,6 +466,11 @@ fn bad_maps_and_keys_are_clear_errors_that_write_nothing() {
             text.replace("albedo_map = \"tex.png\"\n", "color = [1.0, 1.0, 1.0]\n"),
             "materials.bark.projection",
             "the material has none",
+        ),
+        (
+            text.replace("scale = 0.7", "scale = 0.7\nspecular_map = \"tex.png\""),
+            "materials.bark.specular_map",
+            "specular weight, which is 0",
         ),
         (
             text.replace("scale = 0.7", "scale = -1.0"),

@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Writes the textured example's material maps, small sRGB PNGs made here
 from numbers so that they can be made again: bricks.png (64x64, rows of
-bricks in running bond, each its own shade, in grey mortar) and tiles.png
-(32x32, two stones in a checker with dark grout).
+bricks in running bond, each its own shade, in grey mortar), tiles.png
+(32x32, two stones in a checker with dark grout) and tiles-gloss.png, the
+tiles' specular map (data, not colour: polished stones, matte grout).
 
     python3 examples/images/textures.py
 """
@@ -61,6 +62,14 @@ def tiles(x, y):
     return tuple(min(255, int(c * grain)) for c in base)
 
 
+def tiles_gloss(x, y):
+    if x % 16 == 0 or y % 16 == 0:
+        return (12, 12, 12)
+    g = int(200 + 40 * noise(x // 16, y // 16, 5) - 30 * noise(x, y, 6))
+    return (g, g, g)
+
+
 if __name__ == "__main__":
     png(HERE / "bricks.png", 64, 64, bricks)
     png(HERE / "tiles.png", 32, 32, tiles)
+    png(HERE / "tiles-gloss.png", 32, 32, tiles_gloss)

@@ -489,10 +489,11 @@ struct Lighting {
     shadow_steps: u32,
 }
 
-fn shade(block: &Block<'_>, p: Vec3, n: Vec3, view: Vec3, object: f32) -> Lighting {
+/// `footprint`: how wide the pixel is at `p`, in world units.
+fn shade(block: &Block<'_>, p: Vec3, n: Vec3, view: Vec3, object: f32, footprint: f32) -> Lighting {
     let scene = block.scene;
     let material = block.material(object);
-    let albedo = crate::texture::albedo(material, &block.maps, p, n);
+    let albedo = crate::texture::albedo(material, &block.maps, p, n, footprint);
     let mut result = Lighting {
         color: albedo,
         shadow: 1.0,
@@ -521,7 +522,7 @@ fn shade(block: &Block<'_>, p: Vec3, n: Vec3, view: Vec3, object: f32) -> Lighti
             let shadows =
                 shading_field::SHADOW_MODE.get(shading) as u32 != shaders::TRACE_SHADOWS_NONE;
             let directional_reach = shading_field::SHADOW_MAX_DISTANCE.get(shading);
-            let specular = material_header::SPECULAR.get(material);
+            let specular = crate::texture::specular(material, &block.maps, p, n, footprint);
             let exponent = material_header::EXPONENT.get(material);
             result.ao = ambient_occlusion(block, p, n);
             let mut ambient = shading_field::AMBIENT.get(shading);
@@ -603,7 +604,12 @@ fn trace_sample(block: &Block<'_>, at: Vec2) -> PixelSample {
             NormalMethod::Central => 6,
             NormalMethod::Tetrahedron => 4,
         };
-        let lighting = shade(block, p, n, ray.direction.normalize(), m.object);
+        let camera = block.camera();
+        let mut footprint = camera_header::PIXEL_FOOTPRINT.get(camera);
+        if camera_header::KIND.get(camera) as u32 != shaders::TRACE_CAMERA_ORTHOGRAPHIC {
+            footprint *= m.t;
+        }
+        let lighting = shade(block, p, n, ray.direction.normalize(), m.object, footprint);
         let mut color = lighting.color;
         let density = shading_field::FOG_DENSITY.get(block.shading());
         if density > 0.0 {

@@ -853,15 +853,49 @@ impl Renderer {
         name: &str,
     ) -> Result<Arc<SampledImage>, RenderError> {
         bytes.resize(width * height * texel_bytes as usize, 0);
+        let level = ImageLevel {
+            width: width as u32,
+            height: height as u32,
+            texels: &bytes,
+        };
+        self.upload_levels(format, texel_bytes, &[level], what, name)
+    }
+
+    /// A material map and its mip chain, as [`Self::upload_image`] names
+    /// and fails.
+    fn upload_texture(
+        &self,
+        texture: &Texture,
+        what: &str,
+        name: &str,
+    ) -> Result<Arc<SampledImage>, RenderError> {
+        let bytes: Vec<Vec<u8>> = texture.levels.iter().map(|l| l.half_bytes()).collect();
+        let levels: Vec<ImageLevel<'_>> = texture
+            .levels
+            .iter()
+            .zip(&bytes)
+            .map(|(level, texels)| ImageLevel {
+                width: level.width,
+                height: level.height,
+                texels,
+            })
+            .collect();
+        self.upload_levels(vk::Format::R16G16B16A16_SFLOAT, 8, &levels, what, name)
+    }
+
+    fn upload_levels(
+        &self,
+        format: vk::Format,
+        texel_bytes: u64,
+        levels: &[ImageLevel<'_>],
+        what: &str,
+        name: &str,
+    ) -> Result<Arc<SampledImage>, RenderError> {
         let image = SampledImage::upload(
             &self.device,
             format,
             texel_bytes,
-            &[ImageLevel {
-                width: width as u32,
-                height: height as u32,
-                texels: &bytes,
-            }],
+            levels,
             // `--timeout` bounds a tile's trace; an upload is no tile.
             self.options.timeout.max(UPLOAD_TIMEOUT),
         )
@@ -998,24 +1032,20 @@ impl Renderer {
         let mut images = Vec::with_capacity(texture::MAX_MAPS);
         for (index, map) in scene.material_maps().enumerate() {
             let texture = &map.texture;
-            images.push(self.upload_image(
-                vk::Format::R16G16B16A16_SFLOAT,
-                8,
-                (texture.width as usize, texture.height as usize),
-                texture.half_bytes(),
+            images.push(self.upload_texture(
+                texture,
                 &format!(
                     "the material map {} ({}x{})",
-                    map.name, texture.width, texture.height
+                    map.name,
+                    texture.width(),
+                    texture.height()
                 ),
                 &format!("{} material map {index}", scene.source),
             )?);
         }
         if images.len() < texture::MAX_MAPS {
-            let unused = self.upload_image(
-                vk::Format::R16G16B16A16_SFLOAT,
-                8,
-                (1, 1),
-                white.half_bytes(),
+            let unused = self.upload_texture(
+                &white,
                 "an unused material map",
                 &format!("{} unused material maps", scene.source),
             )?;

@@ -25,6 +25,7 @@ pub use animate::Animation;
 
 use crate::diagnostics::MarchSettings;
 use crate::environment::Environment;
+use crate::input::Encoding;
 use crate::output::{OutputSection, ToneMap};
 use crate::sdf::check::Check;
 use crate::sdf::compile::{self, CompiledScene, HeightImage, UserSource};
@@ -103,6 +104,11 @@ pub struct Material {
     /// file, looked up by `projection`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub albedo_map: Option<String>,
+    /// An image whose values (8-bit ones over 255, with no colour
+    /// decoding), by their luma, scale `specular`, placed as the albedo map
+    /// is (by the same `projection`, `scale` and `sharpness`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub specular_map: Option<String>,
     /// How a point becomes the map's texture coordinates; triplanar by
     /// default. Only with a map.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -156,15 +162,17 @@ fn default_exponent() -> f32 {
 }
 
 impl Material {
-    /// The material's header (`MaterialHeader`); `map` is the descriptor
-    /// array index of its albedo map.
-    fn slots(&self, map: Option<usize>) -> [[f32; 4]; material_header::SLOTS] {
+    /// The material's header (`MaterialHeader`); `maps` are the descriptor
+    /// array indices of its albedo and specular maps.
+    fn slots(&self, maps: [Option<usize>; 2]) -> [[f32; 4]; material_header::SLOTS] {
+        let index = |map: Option<usize>| map.map_or(0.0, |i| i as f32 + 1.0);
         let mut header = [[0.0; 4]; material_header::SLOTS];
         let white = [1.0; 3];
         material_header::ALBEDO.set(&mut header, self.color.unwrap_or(white));
         material_header::SPECULAR.set(&mut header, self.specular);
         material_header::EXPONENT.set(&mut header, self.exponent);
-        material_header::ALBEDO_MAP.set(&mut header, map.map_or(0.0, |i| i as f32 + 1.0));
+        material_header::ALBEDO_MAP.set(&mut header, index(maps[0]));
+        material_header::SPECULAR_MAP.set(&mut header, index(maps[1]));
         material_header::MAP_PROJECTION.set(
             &mut header,
             self.projection.unwrap_or_default().kernel_value() as f32,
@@ -692,6 +700,8 @@ impl Camera {
             field::UP.set(&mut header, up);
             field::Y_SCALE.set(&mut header, half);
             field::FORWARD.set(&mut header, forward);
+            // A pixel's side on the plane at distance 1 (or in world units).
+            field::PIXEL_FOOTPRINT.set(&mut header, 2.0 * half / height as f32);
         };
         match self {
             Camera::Tutorial {
@@ -704,6 +714,17 @@ impl Camera {
                 field::X_SCALE.set(&mut header, *image_plane);
                 field::Y_SCALE.set(&mut header, if *normalize { 1.0 } else { 0.0 });
                 field::FORWARD.set(&mut header, Vec3::Z);
+                // uv spans 2 across each side: the wider pixel side, at
+                // distance `image_plane` where rays are normalized.
+                let side = 2.0 / width.min(height) as f32;
+                field::PIXEL_FOOTPRINT.set(
+                    &mut header,
+                    if *normalize {
+                        side / *image_plane
+                    } else {
+                        side
+                    },
+                );
             }
             Camera::LookAt {
                 position,
@@ -1866,22 +1887,31 @@ impl Scene {
                 specular: 0.0,
                 exponent: default_exponent(),
                 albedo_map: None,
+                specular_map: None,
                 projection: None,
                 scale: None,
                 sharpness: None,
             }
-            .slots(None),
+            .slots([None, None]),
             materials: file
                 .materials
                 .iter()
                 .map(|(name, m)| {
-                    let map = m.albedo_map.as_ref().map(|key| {
-                        material_maps
-                            .iter()
-                            .position(|loaded| loaded.key == *key)
-                            .expect("every material's map is loaded")
-                    });
-                    (name.clone(), m.slots(map))
+                    let index = |key: &Option<String>, encoding| {
+                        key.as_ref().map(|key| {
+                            material_maps
+                                .iter()
+                                .position(|loaded| {
+                                    loaded.key == *key && loaded.encoding == encoding
+                                })
+                                .expect("every material's map is loaded")
+                        })
+                    };
+                    let maps = [
+                        index(&m.albedo_map, Encoding::Colour),
+                        index(&m.specular_map, Encoding::Data),
+                    ];
+                    (name.clone(), m.slots(maps))
                 })
                 .collect(),
             lights: file.lights_in_use().iter().map(Light::slots).collect(),
@@ -2063,7 +2093,8 @@ impl Scene {
         format!("{:08x}", crate::hash::murmur3_32(&bytes, 0))
     }
 
-    /// The images the materials name (`albedo_map`), decoded, in the order
+    /// The images the materials name (`albedo_map`, `specular_map`),
+    /// decoded, in the order
     /// of the kernel's descriptor array of them.
     pub fn material_maps(&self) -> impl Iterator<Item = &MaterialMap> {
         self.origin
@@ -2722,17 +2753,24 @@ fn check_user_module(
     Ok(())
 }
 
-/// A material without a map needs a colour, and the map's settings need a
-/// map (sharpness a triplanar one); scale and sharpness are positive.
+/// A material without an albedo map needs a colour, a specular map a
+/// specular weight to scale, and the maps' settings need a map (sharpness
+/// a triplanar one); scale and sharpness are positive.
 fn check_material_map(name: &str, material: &Material) -> Result<(), InvalidValue> {
     let key = |k: &'static str| ["materials", name, k];
-    if material.albedo_map.is_none() {
-        if material.color.is_none() {
-            return Err(InvalidValue::at(
-                &["materials", name],
-                "needs a color (or an albedo_map)",
-            ));
-        }
+    if material.albedo_map.is_none() && material.color.is_none() {
+        return Err(InvalidValue::at(
+            &["materials", name],
+            "needs a color (or an albedo_map)",
+        ));
+    }
+    if material.specular_map.is_some() && material.specular <= 0.0 {
+        return Err(InvalidValue::at(
+            &key("specular_map"),
+            "scales the material's specular weight, which is 0: give `specular` (its weight where the map is 1)",
+        ));
+    }
+    if material.albedo_map.is_none() && material.specular_map.is_none() {
         for (field, given) in [
             ("projection", material.projection.is_some()),
             ("scale", material.scale.is_some()),
@@ -2838,35 +2876,54 @@ fn load_environment(
 pub struct MaterialMap {
     /// As the material's key writes it.
     pub key: String,
+    /// What its 8-bit values stand for: colour for an albedo map, data for
+    /// a specular map.
+    pub encoding: Encoding,
     /// As written in messages: the path resolved.
     pub name: String,
     /// Its texels.
     pub texture: Arc<Texture>,
 }
 
-/// Reads and decodes every image the materials name, each once, with its
+/// Reads and decodes every image the materials name, each once per
+/// encoding (an albedo map is colour, a specular map data), with its
 /// file's MurmurHash3 (for `sceneHash`), at most [`texture::MAX_MAPS`]; an
 /// image that cannot be read, decoded or used is an error at the
-/// material's `albedo_map` key.
+/// material's `albedo_map` or `specular_map` key.
 fn load_material_maps(
     materials: &std::collections::BTreeMap<String, Material>,
     doc: &Document<'_>,
     base: &SceneFolder,
 ) -> Result<Vec<(MaterialMap, u32)>, SceneError> {
     let mut maps: Vec<(MaterialMap, u32)> = Vec::new();
-    for (material, settings) in materials {
-        let Some(image) = &settings.albedo_map else {
+    let named = materials.iter().flat_map(|(material, settings)| {
+        [
+            (
+                material,
+                "albedo_map",
+                &settings.albedo_map,
+                Encoding::Colour,
+            ),
+            (
+                material,
+                "specular_map",
+                &settings.specular_map,
+                Encoding::Data,
+            ),
+        ]
+    });
+    for (material, field, image, encoding) in named {
+        let Some(image) = image else {
             continue;
         };
-        if maps.iter().any(|(loaded, _)| loaded.key == *image) {
+        if maps
+            .iter()
+            .any(|(loaded, _)| loaded.key == *image && loaded.encoding == encoding)
+        {
             continue;
         }
         let (name, resolved) = base.resolve(Path::new(image));
-        let key = [
-            "materials".to_owned(),
-            material.clone(),
-            "albedo_map".to_owned(),
-        ];
+        let key = ["materials".to_owned(), material.clone(), field.to_owned()];
         let fail =
             |why: String| doc.error(&key, format!("cannot use the material map {name}: {why}"));
         if maps.len() == texture::MAX_MAPS {
@@ -2877,10 +2934,11 @@ fn load_material_maps(
         }
         let bytes = crate::input::read_bounded(&resolved.map_err(fail)?, texture::MAX_FILE_BYTES)
             .map_err(|err| fail(err.to_string()))?;
-        let decoded = Texture::decode(&bytes).map_err(|err| fail(err.to_string()))?;
+        let decoded = Texture::decode(&bytes, encoding).map_err(|err| fail(err.to_string()))?;
         maps.push((
             MaterialMap {
                 key: image.clone(),
+                encoding,
                 name,
                 texture: Arc::new(decoded),
             },
@@ -2995,7 +3053,8 @@ radius = 1.0
         let expected = 1.0 + 0.25 * 5.0 * 3f32.sqrt();
         assert!((scene.lipschitz() - expected).abs() < 1e-6);
         // displacement, sphere, the tutorial camera (origin and kind, image
-        // plane, normalize flag, +z), black background, no ambient, fog,
+        // plane, normalize flag, +z and a pixel's width per unit of t: 2
+        // over the 720 rows), black background, no ambient, fog,
         // shadows, AO or environment, the tutorial's white point light, the
         // red material
         assert_eq!(
@@ -3006,7 +3065,7 @@ radius = 1.0
                 [0.0, 0.0, -5.0, 0.0],
                 [0.0, 0.0, 0.0, 1.0],
                 [0.0, 0.0, 0.0, 0.0],
-                [0.0, 0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0, 2.0 / 720.0],
                 [0.0, 0.0, 0.0, 0.0],
                 [0.0, 0.0, 0.0, 0.0],
                 [0.0, 0.0, 0.0, 0.0],

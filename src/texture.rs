@@ -162,12 +162,21 @@ impl Level {
     }
 }
 
-/// A decoded material map and its mip chain.
-#[derive(Debug, Clone, PartialEq)]
+/// A decoded material map and its mip chain, made on the host when first
+/// asked for (a renderer that makes it on the device never asks).
+#[derive(Debug, Clone)]
 pub struct Texture {
-    /// Level 0 first, each half the size of the one before (at least 1),
+    base: Level,
+    /// Levels 1 and on, each half the size of the one before (at least 1),
     /// down to 1x1: Vulkan's full chain.
-    pub levels: Vec<Level>,
+    below: std::sync::OnceLock<Vec<Level>>,
+}
+
+/// The chain is a function of level 0.
+impl PartialEq for Texture {
+    fn eq(&self, other: &Self) -> bool {
+        self.base == other.base
+    }
 }
 
 impl Texture {
@@ -200,25 +209,49 @@ impl Texture {
             .iter()
             .map(|c| c.map(|v| half::f16::from_f32(v).to_f32()))
             .collect();
-        let mut levels = vec![Level {
-            width,
-            height,
-            texels,
-        }];
-        while let Some(last) = levels.last().filter(|l| l.width > 1 || l.height > 1) {
-            levels.push(last.halved());
-        }
-        Ok(Self { levels })
+        Ok(Self {
+            base: Level {
+                width,
+                height,
+                texels,
+            },
+            below: std::sync::OnceLock::new(),
+        })
     }
 
     /// Level 0's width in texels.
     pub fn width(&self) -> u32 {
-        self.levels[0].width
+        self.base.width
     }
 
     /// Level 0's height in texels.
     pub fn height(&self) -> u32 {
-        self.levels[0].height
+        self.base.height
+    }
+
+    /// Levels in the full chain: down to 1x1.
+    pub fn level_count(&self) -> usize {
+        self.width().max(self.height()).ilog2() as usize + 1
+    }
+
+    /// Level `index` of the chain (0 is the image), below level 0 made on
+    /// the first call.
+    pub fn level(&self, index: usize) -> &Level {
+        match index {
+            0 => &self.base,
+            _ => &self.below()[index - 1],
+        }
+    }
+
+    fn below(&self) -> &[Level] {
+        self.below.get_or_init(|| {
+            let mut below: Vec<Level> = Vec::with_capacity(self.level_count() - 1);
+            while below.len() + 1 < self.level_count() {
+                let next = below.last().unwrap_or(&self.base).halved();
+                below.push(next);
+            }
+            below
+        })
     }
 
     /// The level of detail for a footprint `spread` texture-coordinate
@@ -236,15 +269,17 @@ impl Texture {
     /// between the two levels around `lod` (clamped to the chain), as a
     /// linear, repeating sampler's `textureSampleLevel` filters it.
     pub fn sample(&self, uv: Vec2, lod: f32) -> Vec4 {
-        let last = (self.levels.len() - 1) as f32;
+        let last = (self.level_count() - 1) as f32;
         let d = lod.clamp(0.0, last);
         let below = d.floor();
         let fraction = d - below;
-        let near = self.levels[below as usize].sample(uv);
+        let near = self.level(below as usize).sample(uv);
         if fraction == 0.0 {
             return near;
         }
-        let far = self.levels[(below as usize + 1).min(last as usize)].sample(uv);
+        let far = self
+            .level((below as usize + 1).min(last as usize))
+            .sample(uv);
         near * (1.0 - fraction) + far * fraction
     }
 }
@@ -421,7 +456,7 @@ mod tests {
     fn eight_bit_colour_is_srgb_alpha_and_sixteen_bit_are_linear() {
         let rgba = image::RgbaImage::from_pixel(1, 1, image::Rgba([188, 0, 255, 51]));
         let map = Texture::decode(&png(rgba.into()), Encoding::Colour).unwrap();
-        let [r, g, b, a] = map.levels[0].texels[0];
+        let [r, g, b, a] = map.level(0).texels[0];
         assert!((r - 0.5029).abs() < 5e-4, "{r}");
         assert_eq!((g, b), (0.0, 1.0));
         assert!((a - 0.2).abs() < 1e-3, "{a}");
@@ -431,8 +466,8 @@ mod tests {
             image::Luma([32768]),
         );
         let map = Texture::decode(&png(grey.into()), Encoding::Colour).unwrap();
-        assert!((map.levels[0].texels[0][0] - 0.5).abs() < 1e-3);
-        assert_eq!(map.levels[0].texels[0][3], 1.0);
+        assert!((map.level(0).texels[0][0] - 0.5).abs() < 1e-3);
+        assert_eq!(map.level(0).texels[0][3], 1.0);
     }
 
     #[test]
@@ -451,11 +486,8 @@ mod tests {
     #[test]
     fn values_are_half_floats_and_bad_ones_refused() {
         let map = Texture::from_linear(1, 1, &[[0.1, 1.0, 2.0, 1.0]]).unwrap();
-        assert_eq!(
-            map.levels[0].texels[0][0],
-            half::f16::from_f32(0.1).to_f32()
-        );
-        assert_eq!(map.levels[0].half_bytes().len(), 8);
+        assert_eq!(map.level(0).texels[0][0], half::f16::from_f32(0.1).to_f32());
+        assert_eq!(map.level(0).half_bytes().len(), 8);
         assert!(Texture::from_linear(1, 1, &[[-1.0, 0.0, 0.0, 1.0]]).is_err());
         assert!(Texture::from_linear(1, 1, &[[1e6, 0.0, 0.0, 1.0]]).is_err());
         let err = Texture::decode(b"nothing", Encoding::Colour).unwrap_err();
@@ -468,7 +500,7 @@ mod tests {
     fn data_maps_are_the_value_over_255() {
         let rgba = image::RgbaImage::from_pixel(1, 1, image::Rgba([188, 0, 255, 51]));
         let map = Texture::decode(&png(rgba.into()), Encoding::Data).unwrap();
-        let [r, g, b, a] = map.levels[0].texels[0];
+        let [r, g, b, a] = map.level(0).texels[0];
         assert!((r - 188.0 / 255.0).abs() < 5e-4, "{r}");
         assert_eq!((g, b), (0.0, 1.0));
         assert!((a - 0.2).abs() < 1e-3, "{a}");
@@ -480,17 +512,19 @@ mod tests {
         let values = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
         let rgba: Vec<[f32; 4]> = values.iter().map(|&v| [v, v, v, 1.0]).collect();
         let map = Texture::from_linear(4, 2, &rgba).unwrap();
-        let sizes: Vec<_> = map.levels.iter().map(|l| (l.width, l.height)).collect();
+        let sizes: Vec<_> = (0..map.level_count())
+            .map(|i| (map.level(i).width, map.level(i).height))
+            .collect();
         assert_eq!(sizes, [(4, 2), (2, 1), (1, 1)]);
         let red =
-            |level: usize| -> Vec<f32> { map.levels[level].texels.iter().map(|t| t[0]).collect() };
+            |level: usize| -> Vec<f32> { map.level(level).texels.iter().map(|t| t[0]).collect() };
         // Each texel the mean of the 2x2 above it.
         assert_eq!(red(1), [2.5, 4.5]);
         assert_eq!(red(2), [3.5]);
         // An odd side samples bilinearly at the centres, clamped: 3 -> 1
         // reads the middle texel.
         let row = Texture::from_linear(3, 1, &[[0.0; 4], [1.0; 4], [5.0; 4]]).unwrap();
-        assert_eq!(row.levels[1].texels, [[1.0; 4]]);
+        assert_eq!(row.level(1).texels, [[1.0; 4]]);
     }
 
     #[test]

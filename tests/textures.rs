@@ -12,7 +12,9 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use vkmarch::film::{AovSet, Frame};
+use vkmarch::render::RenderOptions;
 use vkmarch::scene::Scene;
+use vkmarch::vk::MipChain;
 
 const W: u32 = 5;
 const H: u32 = 4;
@@ -304,7 +306,17 @@ fn a_minified_map_shows_the_mip_level_its_footprint_picks() {
         .unwrap()
         .save(dir.join("mips.png"))
         .unwrap();
-    let mut session = common::session();
+    // The chain made on the host and uploaded, and blitted on the device.
+    let mut sessions: Vec<_> = [MipChain::Uploaded, MipChain::Blitted]
+        .into_iter()
+        .filter_map(|mip_chain| {
+            let options = RenderOptions {
+                mip_chain,
+                ..RenderOptions::default()
+            };
+            common::session_with(options).map(|session| (mip_chain, session))
+        })
+        .collect();
     // An orthographic pixel is `height / 64` wide everywhere; with scale 1
     // a 4-texel map's level of detail is log2(4 * height / 64).
     for lod in [1.0f64, 1.5, 2.0, 3.0] {
@@ -342,21 +354,43 @@ fn a_minified_map_shows_the_mip_level_its_footprint_picks() {
         // Each level is rounded to half floats from the one above.
         let cpu_worst = worst(&cpu);
         assert!(cpu_worst < 2e-3, "lod {lod}: cpu {cpu_worst}");
-        let Some(session) = session.as_mut() else {
-            continue;
-        };
+        for (chain, session) in &mut sessions {
+            let gpu = session
+                .renderer
+                .render(&scene, &AovSet::all())
+                .unwrap()
+                .frame;
+            let gpu_worst = worst(&gpu);
+            eprintln!("lod {lod}: cpu {cpu_worst:e}, gpu ({chain:?}) {gpu_worst:e}");
+            assert!(gpu_worst < 2e-3, "lod {lod}: gpu ({chain:?}) {gpu_worst}");
+            let beauty = common::agreement(&gpu, &cpu, &["R", "G", "B"], 1e-4);
+            assert!(
+                beauty >= 0.999,
+                "lod {lod}: GPU ({chain:?}) and CPU agree on {beauty}"
+            );
+        }
+    }
+    // An odd side: 5x4 texels make a 2x2 level 1, each texel the 5x4
+    // sampled bilinearly at its centre, by the host and by the blit alike.
+    write_png(&dir.join("tex.png"));
+    let path = dir.join("odd.toml");
+    let text = plane_scene("planar-xz").replace("height = 5.0", "height = 27.0");
+    std::fs::write(&path, text).unwrap();
+    let scene = Scene::load(&path).unwrap();
+    let cpu = vkmarch::cpu::render(&scene, &AovSet::all(), 0).unwrap();
+    for (chain, session) in &mut sessions {
         let gpu = session
             .renderer
             .render(&scene, &AovSet::all())
             .unwrap()
             .frame;
-        let gpu_worst = worst(&gpu);
-        eprintln!("lod {lod}: cpu {cpu_worst:e}, gpu {gpu_worst:e}");
-        assert!(gpu_worst < 2e-3, "lod {lod}: gpu {gpu_worst}");
-        let beauty = common::agreement(&gpu, &cpu, &["R", "G", "B"], 1e-4);
-        assert!(beauty >= 0.999, "lod {lod}: GPU and CPU agree on {beauty}");
+        let beauty = common::agreement(&gpu, &cpu, &["R", "G", "B"], 1e-3);
+        assert!(
+            beauty >= 0.999,
+            "odd sides: GPU ({chain:?}) and CPU agree on {beauty}"
+        );
     }
-    if let Some(session) = &session {
+    for (_, session) in &sessions {
         common::assert_validation_clean(session);
     }
 }

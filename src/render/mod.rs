@@ -25,8 +25,8 @@ use crate::stats::TraceSummary;
 use crate::texture::{self, Texture};
 use crate::vk::{
     AddressMode, Binding, Buffer, Commands, ComputePipeline, DescriptorSet, Device, DeviceKind,
-    GpuCommand, ImageLevel, LayoutBinding, MemoryLocation, PipelineLayout, SampledImage, Sampler,
-    StorageImage, VkError,
+    GpuCommand, ImageLevel, LayoutBinding, MemoryLocation, MipChain, PipelineLayout, SampledImage,
+    Sampler, StorageImage, VkError,
 };
 
 /// The kernel's binding of the material-map array (src/texture.rs).
@@ -248,6 +248,12 @@ pub struct RenderOptions {
     /// ([`check_interface`]), and a render should ask only for the AOVs it
     /// writes ([`written_aovs`]).
     pub kernel: Option<UserKernel>,
+    /// Where material maps' mip levels are made: by blits on the device
+    /// from level 0 alone (the default: 0.68-0.73x the time on lavapipe,
+    /// BENCHMARKS.md "Mip chains", and less to upload on any device) or on
+    /// the host (the CPU reference's own chain, uploaded with level 0).
+    /// Both compute the same levels, to half-float rounding.
+    pub mip_chain: MipChain,
 }
 
 impl Default for RenderOptions {
@@ -260,6 +266,7 @@ impl Default for RenderOptions {
             debug_info: false,
             capture_executables: false,
             kernel: None,
+            mip_chain: MipChain::Blitted,
         }
     }
 }
@@ -858,7 +865,14 @@ impl Renderer {
             height: height as u32,
             texels: &bytes,
         };
-        self.upload_levels(format, texel_bytes, &[level], what, name)
+        self.upload_levels(
+            format,
+            texel_bytes,
+            &[level],
+            MipChain::Uploaded,
+            what,
+            name,
+        )
     }
 
     /// A material map and its mip chain, as [`Self::upload_image`] names
@@ -869,18 +883,29 @@ impl Renderer {
         what: &str,
         name: &str,
     ) -> Result<Arc<SampledImage>, RenderError> {
-        let bytes: Vec<Vec<u8>> = texture.levels.iter().map(|l| l.half_bytes()).collect();
-        let levels: Vec<ImageLevel<'_>> = texture
-            .levels
+        let chain = self.options.mip_chain;
+        let given = match chain {
+            MipChain::Uploaded => texture.level_count(),
+            MipChain::Blitted => 1,
+        };
+        let bytes: Vec<Vec<u8>> = (0..given).map(|i| texture.level(i).half_bytes()).collect();
+        let levels: Vec<ImageLevel<'_>> = bytes
             .iter()
-            .zip(&bytes)
-            .map(|(level, texels)| ImageLevel {
-                width: level.width,
-                height: level.height,
+            .enumerate()
+            .map(|(i, texels)| ImageLevel {
+                width: texture.level(i).width,
+                height: texture.level(i).height,
                 texels,
             })
             .collect();
-        self.upload_levels(vk::Format::R16G16B16A16_SFLOAT, 8, &levels, what, name)
+        self.upload_levels(
+            vk::Format::R16G16B16A16_SFLOAT,
+            8,
+            &levels,
+            chain,
+            what,
+            name,
+        )
     }
 
     fn upload_levels(
@@ -888,6 +913,7 @@ impl Renderer {
         format: vk::Format,
         texel_bytes: u64,
         levels: &[ImageLevel<'_>],
+        chain: MipChain,
         what: &str,
         name: &str,
     ) -> Result<Arc<SampledImage>, RenderError> {
@@ -896,6 +922,7 @@ impl Renderer {
             format,
             texel_bytes,
             levels,
+            chain,
             // `--timeout` bounds a tile's trace; an upload is no tile.
             self.options.timeout.max(UPLOAD_TIMEOUT),
         )

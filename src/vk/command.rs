@@ -43,15 +43,19 @@ pub enum GpuCommand {
         /// Rows to copy.
         height: u32,
     },
-    /// Copies a staging buffer into every level of a sampled image and
-    /// leaves it ready for compute reads (see [`SampledImage`]).
+    /// Copies a staging buffer into the levels of a sampled image, blits
+    /// the rest where asked, and leaves it ready for compute reads (see
+    /// [`SampledImage`]).
     UploadImage {
         /// The texels, each level at its region's offset.
         staging: Arc<Buffer>,
         /// The image written, fresh.
         image: Arc<SampledImage>,
-        /// One region per level.
+        /// One region per level given.
         regions: Vec<UploadRegion>,
+        /// Every level after the given ones is blitted, linearly, from the
+        /// one above it (`MipChain::Blitted`).
+        blit_below: bool,
     },
     /// Copies the first `size` bytes.
     CopyBuffer {
@@ -634,6 +638,7 @@ impl Commands {
                 staging,
                 image,
                 regions,
+                blit_below,
             } => unsafe {
                 let copies: Vec<_> = regions
                     .iter()
@@ -660,17 +665,45 @@ impl Commands {
                     vk::ImageLayout::TRANSFER_DST_OPTIMAL,
                     &copies,
                 );
+                let given = regions.len() as u32;
+                let blitted = if *blit_below {
+                    image.levels() - given
+                } else {
+                    0
+                };
+                record_mip_blits(device, cmd, image, given, blitted);
                 // The layout every later submission reads it in, with the
-                // copy made visible to their compute shaders.
-                let ready = vk::ImageMemoryBarrier::default()
-                    .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
-                    .dst_access_mask(vk::AccessFlags::SHADER_READ)
-                    .old_layout(vk::ImageLayout::TRANSFER_DST_OPTIMAL)
-                    .new_layout(vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL)
-                    .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                    .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                    .image(image.raw)
-                    .subresource_range(image.subresource_range());
+                // writes made visible to their compute shaders: the levels
+                // blitted from are in TRANSFER_SRC_OPTIMAL, the last one
+                // written in TRANSFER_DST_OPTIMAL.
+                let ready = |old_layout, base_mip_level, level_count| {
+                    // A blit's source was made visible before it was read.
+                    let src_access = match old_layout {
+                        vk::ImageLayout::TRANSFER_SRC_OPTIMAL => vk::AccessFlags::TRANSFER_READ,
+                        _ => vk::AccessFlags::TRANSFER_WRITE,
+                    };
+                    vk::ImageMemoryBarrier::default()
+                        .src_access_mask(src_access)
+                        .dst_access_mask(vk::AccessFlags::SHADER_READ)
+                        .old_layout(old_layout)
+                        .new_layout(vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL)
+                        .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                        .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                        .image(image.raw)
+                        .subresource_range(vk::ImageSubresourceRange {
+                            base_mip_level,
+                            level_count,
+                            ..image.subresource_range()
+                        })
+                };
+                let levels = image.levels();
+                let mut barriers = vec![ready(vk::ImageLayout::TRANSFER_DST_OPTIMAL, 0, levels)];
+                if blitted > 0 {
+                    barriers = vec![
+                        ready(vk::ImageLayout::TRANSFER_SRC_OPTIMAL, 0, levels - 1),
+                        ready(vk::ImageLayout::TRANSFER_DST_OPTIMAL, levels - 1, 1),
+                    ];
+                }
                 device.cmd_pipeline_barrier(
                     cmd,
                     vk::PipelineStageFlags::TRANSFER,
@@ -678,7 +711,7 @@ impl Commands {
                     vk::DependencyFlags::empty(),
                     &[],
                     &[],
-                    &[ready],
+                    &barriers,
                 );
             },
             GpuCommand::CopyBuffer { src, dst, size } => unsafe {
@@ -689,6 +722,84 @@ impl Commands {
                 };
                 device.cmd_copy_buffer(cmd, src.raw, dst.raw, &[region]);
             },
+        }
+    }
+}
+
+/// Records blits making levels `given..given + blitted` of `image`, each
+/// from the one above with a linear filter. Every level is in
+/// TRANSFER_DST_OPTIMAL with its copy recorded before; each level blitted
+/// from is left in TRANSFER_SRC_OPTIMAL.
+///
+/// # Safety
+///
+/// `cmd` is recording, on `device`, and `image` lives until it completes.
+unsafe fn record_mip_blits(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    image: &SampledImage,
+    given: u32,
+    blitted: u32,
+) {
+    let extent = |level: u32| {
+        let side = |n: u32| ((n >> level).max(1)) as i32;
+        [
+            vk::Offset3D::default(),
+            vk::Offset3D {
+                x: side(image.width()),
+                y: side(image.height()),
+                z: 1,
+            },
+        ]
+    };
+    let layers = |mip_level| vk::ImageSubresourceLayers {
+        aspect_mask: vk::ImageAspectFlags::COLOR,
+        mip_level,
+        base_array_layer: 0,
+        layer_count: 1,
+    };
+    for level in given..given + blitted {
+        let source = level - 1;
+        // The level above, written, becomes the blit's source.
+        let readable = vk::ImageMemoryBarrier::default()
+            .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
+            .dst_access_mask(vk::AccessFlags::TRANSFER_READ)
+            .old_layout(vk::ImageLayout::TRANSFER_DST_OPTIMAL)
+            .new_layout(vk::ImageLayout::TRANSFER_SRC_OPTIMAL)
+            .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .image(image.raw)
+            .subresource_range(vk::ImageSubresourceRange {
+                base_mip_level: source,
+                level_count: 1,
+                ..image.subresource_range()
+            });
+        let blit = vk::ImageBlit::default()
+            .src_subresource(layers(source))
+            .src_offsets(extent(source))
+            .dst_subresource(layers(level))
+            .dst_offsets(extent(level));
+        // SAFETY: recording (the caller's promise); both levels exist and
+        // are in the layouts named, the source's writes made visible above.
+        unsafe {
+            device.cmd_pipeline_barrier(
+                cmd,
+                vk::PipelineStageFlags::TRANSFER,
+                vk::PipelineStageFlags::TRANSFER,
+                vk::DependencyFlags::empty(),
+                &[],
+                &[],
+                &[readable],
+            );
+            device.cmd_blit_image(
+                cmd,
+                image.raw,
+                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                image.raw,
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                &[blit],
+                vk::Filter::LINEAR,
+            );
         }
     }
 }

@@ -895,6 +895,17 @@ impl Device {
             .is_some()
     }
 
+    /// What the device can do with optimally tiled images of `format`.
+    pub fn optimal_features(&self, format: vk::Format) -> vk::FormatFeatureFlags {
+        // SAFETY: the physical device belongs to the live instance.
+        unsafe {
+            self.instance
+                .raw
+                .get_physical_device_format_properties(self.info.handle, format)
+        }
+        .optimal_tiling_features
+    }
+
     /// Whether shared buffers are host memory the crate maps itself
     /// (VK_EXT_external_memory_host), faulted in and on huge pages.
     pub fn imports_host_memory(&self) -> bool {

@@ -434,6 +434,17 @@ pub struct SampledImage {
     levels: u32,
 }
 
+/// Where a [`SampledImage`]'s levels below level 0 come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MipChain {
+    /// The upload gives every level.
+    Uploaded,
+    /// The upload gives level 0 and the device makes the full chain below
+    /// it, down to 1x1, each level blitted from the one above with a linear
+    /// filter (half the size: the mean of 2x2 texels for an even side).
+    Blitted,
+}
+
 /// One mip level of a [`SampledImage`]'s upload: its texels, rows top first.
 pub struct ImageLevel<'a> {
     /// Width in texels.
@@ -447,15 +458,18 @@ pub struct ImageLevel<'a> {
 impl SampledImage {
     /// A `format` image of `levels` (level 0 first, each half the size of
     /// the one before, as Vulkan's mip chain), uploaded through a staging
-    /// buffer in one submission that is waited for up to `timeout`. Fails
-    /// with [`VkError::Unsupported`] for an empty chain, a level of the
-    /// wrong size or an image past the device's dimension limit, and as
-    /// [`Buffer::new`] and the submission do.
+    /// buffer in one submission that is waited for up to `timeout`; with
+    /// [`MipChain::Blitted`] `levels` is level 0 alone and the device makes
+    /// the rest. Fails with [`VkError::Unsupported`] for an empty chain, a
+    /// level of the wrong size, an image past the device's dimension limit
+    /// or a chain to blit in a format the device cannot blit linearly, and
+    /// as [`Buffer::new`] and the submission do.
     pub fn upload(
         device: &Arc<Device>,
         format: vk::Format,
         bytes_per_texel: u64,
         levels: &[ImageLevel<'_>],
+        chain: MipChain,
         timeout: std::time::Duration,
     ) -> VkResult<Arc<Self>> {
         let Some(first) = levels.first() else {
@@ -470,6 +484,21 @@ impl SampledImage {
                 "a {width}x{height} image does not fit this device, whose images are at most {limit}x{limit}"
             )));
         }
+        let image_levels = match chain {
+            MipChain::Uploaded => levels.len() as u32,
+            MipChain::Blitted => {
+                let blits = vk::FormatFeatureFlags::BLIT_SRC
+                    | vk::FormatFeatureFlags::BLIT_DST
+                    | vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR;
+                if levels.len() != 1 || !device.optimal_features(format).contains(blits) {
+                    return Err(VkError::Unsupported(format!(
+                        "a {format:?} mip chain cannot be blitted from {} given levels on this device",
+                        levels.len()
+                    )));
+                }
+                width.max(height).ilog2() + 1
+            }
+        };
         let mut offsets = Vec::with_capacity(levels.len());
         let mut staged = 0u64;
         for (index, level) in levels.iter().enumerate() {
@@ -505,13 +534,7 @@ impl SampledImage {
                 "the staging buffer could not be written".into(),
             ));
         }
-        let image = Arc::new(Self::new(
-            device,
-            format,
-            width,
-            height,
-            levels.len() as u32,
-        )?);
+        let image = Arc::new(Self::new(device, format, width, height, image_levels)?);
         let regions = levels
             .iter()
             .zip(offsets)
@@ -529,6 +552,7 @@ impl SampledImage {
                 staging: Arc::new(staging),
                 image: Arc::clone(&image),
                 regions,
+                blit_below: chain == MipChain::Blitted,
             }],
             "upload a sampled image",
         )?;
@@ -555,7 +579,11 @@ impl SampledImage {
             .array_layers(1)
             .samples(vk::SampleCountFlags::TYPE_1)
             .tiling(vk::ImageTiling::OPTIMAL)
-            .usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST)
+            .usage(
+                vk::ImageUsageFlags::SAMPLED
+                    | vk::ImageUsageFlags::TRANSFER_DST
+                    | vk::ImageUsageFlags::TRANSFER_SRC,
+            )
             .sharing_mode(vk::SharingMode::EXCLUSIVE)
             .initial_layout(vk::ImageLayout::UNDEFINED);
         // SAFETY: the device is alive and `info` is fully initialised.

@@ -23,7 +23,9 @@ pub use context::{
     Device, DeviceInfo, DeviceKind, DeviceSelector, Instance, InstanceOptions, ValidationLog,
     LOG_TARGET,
 };
-pub use memory::{Buffer, ImageLevel, MemoryLocation, SampledImage, StorageImage, UploadRegion};
+pub use memory::{
+    Buffer, ImageLevel, MemoryLocation, MipChain, SampledImage, StorageImage, UploadRegion,
+};
 pub use pipeline::{
     Binding, ComputePipeline, DescriptorSet, Executable, ExecutableStatistic, LayoutBinding,
     PipelineLayout, Representation,

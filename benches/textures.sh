@@ -2,7 +2,8 @@
 # What material maps cost per pixel: a floor filling a 1280x720 frame in the
 # flat model with a plain colour, a planar-xz map (one sample per pixel) and
 # a triplanar one (three), then examples/textured.toml (lit, soft shadows,
-# AO, spp 2) as it is and with every albedo_map replaced by a plain colour;
+# AO, spp 2) as it is and with every albedo_map replaced by a plain colour
+# and its specular maps removed;
 # ROUNDS rounds, the variants alternated, GPU ms from --stats, medians.
 # Needs the release binary.
 #
@@ -47,9 +48,10 @@ cp examples/images/*.png examples/images/sky.hdr "$out/images/"
 python3 - "$out" <<'PY'
 import re, sys
 text = open(f"{sys.argv[1]}/lit-textured.toml").read()
-# Every map's line becomes a colour, its placement keys go.
+# Every albedo map's line becomes a colour; specular maps and the maps'
+# placement keys go.
 text = re.sub(r'(?m)^albedo_map = "[^"]*"\n', 'color = [0.6, 0.5, 0.4]\n', text)
-text = re.sub(r'(?m)^(projection|scale|sharpness) = [^\n]*\n', '', text)
+text = re.sub(r'(?m)^(projection|scale|sharpness|specular_map) = [^\n]*\n', '', text)
 text = re.sub(r'(?m)^(color = [^\n]*\n)(color = [^\n]*\n)', r'\1', text)
 open(f"{sys.argv[1]}/lit-plain.toml", "w").write(text)
 PY

@@ -249,7 +249,7 @@ pub struct RenderOptions {
     /// writes ([`written_aovs`]).
     pub kernel: Option<UserKernel>,
     /// Where material maps' mip levels are made: by blits on the device
-    /// from level 0 alone (the default: 0.68-0.73x the time on lavapipe,
+    /// from level 0 alone (the default: 0.45-0.76x the time on lavapipe,
     /// BENCHMARKS.md "Mip chains", and less to upload on any device) or on
     /// the host (the CPU reference's own chain, uploaded with level 0).
     /// Both compute the same levels, to half-float rounding.

@@ -21,6 +21,7 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 pub use crate::sdf::node::Node;
+use crate::sdf::node::SerdeNode;
 pub use animate::Animation;
 
 use crate::diagnostics::MarchSettings;
@@ -2511,7 +2512,7 @@ fn load_user_code(
 ) -> Result<(Vec<UserSource>, Vec<String>), SceneError> {
     let mut wgsl_nodes = Vec::new();
     collect_nodes(root, root_path.to_vec(), &mut wgsl_nodes, &|node| {
-        matches!(node, Node::Wgsl { .. })
+        matches!(node, Node::Serde(SerdeNode::Wgsl { .. }))
     });
     if wgsl_nodes.is_empty() {
         return Ok((Vec::new(), Vec::new()));
@@ -2528,7 +2529,7 @@ fn load_user_code(
     // Every user function, and whether it has the signature of a distance.
     let mut functions: Vec<(String, bool)> = Vec::new();
     for (path, node) in wgsl_nodes {
-        let Node::Wgsl { file, function, .. } = node else {
+        let Node::Serde(SerdeNode::Wgsl { file, function, .. }) = node else {
             continue;
         };
         let (name, resolved) = base.resolve(Path::new(file));
@@ -2901,11 +2902,11 @@ fn load_height_images(
 ) -> Result<Vec<(HeightImage, u32)>, SceneError> {
     let mut nodes = Vec::new();
     collect_nodes(root, root_path.to_vec(), &mut nodes, &|node| {
-        matches!(node, Node::Heightfield { .. })
+        matches!(node, Node::Serde(SerdeNode::Heightfield { .. }))
     });
     let mut images: Vec<(HeightImage, u32)> = Vec::new();
     for (path, node) in nodes {
-        let Node::Heightfield { image, .. } = node else {
+        let Node::Serde(SerdeNode::Heightfield { image, .. }) = node else {
             continue;
         };
         if images.iter().any(|(loaded, _)| loaded.key == *image) {

@@ -16,7 +16,7 @@ use crate::sdf::bounds::{self, Params};
 use crate::sdf::cull::{self, CullPlan, DataChild, Structure};
 use crate::sdf::eval::{self, Field};
 use crate::sdf::heightfield::{self, HeightMap, HeightfieldRef};
-use crate::sdf::node::{DisplacePattern, Node, Profile, ScaleFactor};
+use crate::sdf::node::{DisplacePattern, Node, Profile, ScaleFactor, SerdeNode};
 use crate::sdf::scene_ops::*;
 use crate::sdf::shapes::{self, Frame, Param, ProfileSpec, ShapeSpec};
 use crate::shader::kernel::{camera_header, light_header, material_header, shading_header};
@@ -590,8 +590,11 @@ impl Lowering<'_> {
             return self.warp(op, &values, child, factor);
         }
         let c = |center: &[f32; 3], w: f32| [center[0], center[1], center[2], w];
-        Ok(match node {
-            Node::Revolve {
+        let Node::Serde(leaf) = node else {
+            return Ok(self.shape(node));
+        };
+        Ok(match leaf {
+            SerdeNode::Revolve {
                 center,
                 offset,
                 profile,
@@ -600,7 +603,7 @@ impl Lowering<'_> {
                 let (spec, [a, b]) = lower_profile(profile);
                 self.primitive(node, Shape::Revolve(spec), &[c(center, *offset), a, b])
             }
-            Node::Extrude {
+            SerdeNode::Extrude {
                 center,
                 depth,
                 profile,
@@ -610,13 +613,13 @@ impl Lowering<'_> {
                 let first = c(center, 0.5 * depth);
                 self.primitive(node, Shape::Extrude(spec), &[first, a, b])
             }
-            Node::Heightfield {
+            SerdeNode::Heightfield {
                 image,
                 size,
                 center,
                 ..
             } => self.heightfield(node, image, size, center)?,
-            Node::Wgsl {
+            SerdeNode::Wgsl {
                 function,
                 lipschitz,
                 ..
@@ -629,7 +632,7 @@ impl Lowering<'_> {
                 let (ir, _) = self.primitive(node, Shape::User(function.clone()), &[]);
                 (ir, *lipschitz)
             }
-            primitive => self.shape(primitive),
+            _ => unreachable!("combinations, shells and warps are lowered above"),
         })
     }
 
@@ -842,23 +845,26 @@ impl Lowering<'_> {
 
 /// A combination of distances: its operator, radius and children.
 fn combination(node: &Node) -> Option<(Combine, f32, &[Node])> {
+    let Node::Serde(node) = node else {
+        return None;
+    };
     Some(match node {
-        Node::Union { children } => (Combine::Union, 0.0, children),
-        Node::Intersection { children } => (Combine::Intersection, 0.0, children),
-        Node::Subtraction { children } => (Combine::Subtraction, 0.0, children),
-        Node::Xor { children } => (Combine::Xor, 0.0, children),
-        Node::SmoothUnion { radius, children } => (Combine::SmoothUnion, *radius, children),
-        Node::SmoothIntersection { radius, children } => {
+        SerdeNode::Union { children } => (Combine::Union, 0.0, children),
+        SerdeNode::Intersection { children } => (Combine::Intersection, 0.0, children),
+        SerdeNode::Subtraction { children } => (Combine::Subtraction, 0.0, children),
+        SerdeNode::Xor { children } => (Combine::Xor, 0.0, children),
+        SerdeNode::SmoothUnion { radius, children } => (Combine::SmoothUnion, *radius, children),
+        SerdeNode::SmoothIntersection { radius, children } => {
             (Combine::SmoothIntersection, *radius, children)
         }
-        Node::SmoothSubtraction { radius, children } => {
+        SerdeNode::SmoothSubtraction { radius, children } => {
             (Combine::SmoothSubtraction, *radius, children)
         }
-        Node::ChamferUnion { radius, children } => (Combine::ChamferUnion, *radius, children),
-        Node::ChamferIntersection { radius, children } => {
+        SerdeNode::ChamferUnion { radius, children } => (Combine::ChamferUnion, *radius, children),
+        SerdeNode::ChamferIntersection { radius, children } => {
             (Combine::ChamferIntersection, *radius, children)
         }
-        Node::ChamferSubtraction { radius, children } => {
+        SerdeNode::ChamferSubtraction { radius, children } => {
             (Combine::ChamferSubtraction, *radius, children)
         }
         _ => return None,
@@ -868,10 +874,15 @@ fn combination(node: &Node) -> Option<(Combine, f32, &[Node])> {
 /// An operation on one child's distance: its operator, values, child and
 /// what it adds to the child's Lipschitz bound.
 fn shell_of(node: &Node) -> Option<(Shell, [f32; 4], &Node, f32)> {
+    let Node::Serde(node) = node else {
+        return None;
+    };
     Some(match node {
-        Node::Round { radius, child } => (Shell::Round, [*radius, 0.0, 0.0, 0.0], child, 0.0),
-        Node::Onion { thickness, child } => (Shell::Onion, [*thickness, 0.0, 0.0, 0.0], child, 0.0),
-        Node::Displace {
+        SerdeNode::Round { radius, child } => (Shell::Round, [*radius, 0.0, 0.0, 0.0], child, 0.0),
+        SerdeNode::Onion { thickness, child } => {
+            (Shell::Onion, [*thickness, 0.0, 0.0, 0.0], child, 0.0)
+        }
+        SerdeNode::Displace {
             pattern,
             frequency,
             amplitude,
@@ -908,15 +919,20 @@ fn shell_of(node: &Node) -> Option<(Shell, [f32; 4], &Node, f32)> {
 /// multiplies the child's Lipschitz bound by.
 fn warp_of(node: &Node) -> Option<(Warp, Vec<[f32; 4]>, &Node, f32)> {
     let v3 = |v: &[f32; 3], w: f32| [v[0], v[1], v[2], w];
+    let Node::Serde(node) = node else {
+        return None;
+    };
     Some(match node {
-        Node::Elongate { length, child } => (
+        SerdeNode::Elongate { length, child } => (
             Warp::Elongate,
             vec![v3(&length.map(|x| 0.5 * x), 0.0)],
             child,
             1.0,
         ),
-        Node::Translate { offset, child } => (Warp::Translate, vec![v3(offset, 0.0)], child, 1.0),
-        Node::Rotate {
+        SerdeNode::Translate { offset, child } => {
+            (Warp::Translate, vec![v3(offset, 0.0)], child, 1.0)
+        }
+        SerdeNode::Rotate {
             euler,
             axis,
             angle,
@@ -940,14 +956,14 @@ fn warp_of(node: &Node) -> Option<(Warp, Vec<[f32; 4]>, &Node, f32)> {
                 .map(|col| [col.x, col.y, col.z, 0.0]);
             (Warp::Rotate, columns.to_vec(), child, 1.0)
         }
-        Node::Scale { factor, child } => match factor {
+        SerdeNode::Scale { factor, child } => match factor {
             ScaleFactor::Uniform(s) => (Warp::ScaleUniform, vec![[*s, 0.0, 0.0, 0.0]], child, 1.0),
             ScaleFactor::PerAxis(f) => {
                 let smallest = f[0].min(f[1]).min(f[2]);
                 (Warp::ScaleAxes, vec![v3(f, smallest)], child, 1.0)
             }
         },
-        Node::Repeat {
+        SerdeNode::Repeat {
             period,
             count,
             child,
@@ -963,7 +979,7 @@ fn warp_of(node: &Node) -> Option<(Warp, Vec<[f32; 4]>, &Node, f32)> {
                 1.0,
             ),
         },
-        Node::Mirror { axes, child } => {
+        SerdeNode::Mirror { axes, child } => {
             let on = |axis: char| if axes.contains(axis) { 1.0 } else { 0.0 };
             (
                 Warp::Mirror,
@@ -972,13 +988,13 @@ fn warp_of(node: &Node) -> Option<(Warp, Vec<[f32; 4]>, &Node, f32)> {
                 1.0,
             )
         }
-        Node::PolarRepeat { count, child } => (
+        SerdeNode::PolarRepeat { count, child } => (
             Warp::Polar,
             vec![[*count as f32, 0.0, 0.0, 0.0]],
             child,
             1.0,
         ),
-        Node::Twist {
+        SerdeNode::Twist {
             rate,
             extent,
             child,
@@ -987,7 +1003,7 @@ fn warp_of(node: &Node) -> Option<(Warp, Vec<[f32; 4]>, &Node, f32)> {
             let factor = (1.0 + (rate * extent).powi(2)).sqrt();
             (Warp::Twist, vec![[rate, 0.0, 0.0, 0.0]], child, factor)
         }
-        Node::Bend {
+        SerdeNode::Bend {
             rate,
             extent,
             child,

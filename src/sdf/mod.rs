@@ -16,6 +16,8 @@ pub mod compile;
 pub mod cull;
 pub(crate) mod eval;
 pub mod heightfield;
+pub(crate) mod keys;
 pub mod node;
 pub mod scene_ops;
 pub(crate) mod shapes;
+pub(crate) mod value;

@@ -1,587 +1,563 @@
 //! The object tree of a scene file: primitives, operations on distances and
-//! operations on space, as serde types (TOML or JSON, `type = "..."` tags,
-//! unknown keys rejected), and their validation. Sizes are full extents (a box
-//! of size 2 is 2 wide); angles are in degrees.
+//! operations on space (TOML or JSON, `type = "..."` tags, unknown keys
+//! rejected), and their validation. Sizes are full extents (a box of size 2
+//! is 2 wide); angles are in degrees.
+//!
+//! A primitive of the table of shapes, and a profile, has no serde type of
+//! its own: its `type` picks its row, and the row's keys say which keys its
+//! table holds, each one's width, default and rule (`keys.rs` reads them with
+//! the errors a derived serde enum gives). The other nodes are serde's
+//! derived [`SerdeNode`].
 
+use std::sync::LazyLock;
+
+use serde::de::{self, Deserializer};
+use serde::ser::{SerializeStruct, Serializer};
 use serde::{Deserialize, Serialize};
 
 use super::check::Check::{
     self, Finite, NonNegative, NonNegativeAll, NonZero, Positive, PositiveAll,
 };
-use crate::sdf::shapes::{self, KeyFailure, ProfileSpec, ShapeSpec};
+use super::keys::{self, Field, Read};
+use super::value::Value;
+use crate::sdf::shapes::{Key, KeyFailure, ProfileSpec, ShapeSpec, PROFILES, SHAPES};
 
 /// How deep an object tree may nest.
 pub(crate) const MAX_DEPTH: usize = 64;
 
 /// A node of the object tree.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Node {
-    /// A sphere.
-    Sphere {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Radius, above 0.
-        radius: f32,
-    },
-    /// An axis-aligned box.
-    Box {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Full extents along x, y and z, each above 0.
-        size: [f32; 3],
-    },
-    /// A box with rounded edges and corners, within its size.
-    RoundBox {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Full extents along x, y and z, each above 0, rounding included.
-        size: [f32; 3],
-        /// Radius of the rounded edges, above 0 and at most half the smallest size.
-        radius: f32,
-    },
-    /// The edges of a box: twelve square bars.
-    BoxFrame {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Full extents along x, y and z, each above 0.
-        size: [f32; 3],
-        /// Half a bar's width, above 0.
-        thickness: f32,
-    },
-    /// A ring in the xz plane.
-    Torus {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// From the centre to the middle of the tube, above 0.
-        major_radius: f32,
-        /// The tube's radius, above 0.
-        minor_radius: f32,
-    },
-    /// A torus cut to an arc of `angle` degrees, symmetric about +y.
-    CappedTorus {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Degrees of arc kept, in (0, 360], centred on +y.
-        angle: f32,
-        /// From the centre to the middle of the tube, above 0.
-        major_radius: f32,
-        /// The tube's radius, above 0.
-        minor_radius: f32,
-    },
-    /// A chain link: a torus stretched by `length` along y.
-    Link {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Length of the straight parts, along y, at least 0.
-        length: f32,
-        /// From each end's centre to the middle of the tube, above 0.
-        major_radius: f32,
-        /// The tube's radius, above 0.
-        minor_radius: f32,
-    },
-    /// An infinite cylinder along y.
-    Cylinder {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Radius, above 0.
-        radius: f32,
-    },
-    /// A cylinder along y with flat ends.
-    CappedCylinder {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Radius, above 0.
-        radius: f32,
-        /// Full height along y, above 0.
-        height: f32,
-    },
-    /// A capped cylinder along y with rounded rims.
-    RoundedCylinder {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Radius, above 0, rounding included.
-        radius: f32,
-        /// Radius of the rounded rims, at least 0, inside the radius and height.
-        rounding: f32,
-        /// Full height along y, above 0, rounding included.
-        height: f32,
-    },
-    /// A cone with its tip at the centre, opening downwards (-y) at
-    /// `angle` degrees from its axis, `height` tall.
-    Cone {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Degrees between the axis and the side, in (0, 90).
-        angle: f32,
-        /// From the tip to the base, above 0.
-        height: f32,
-    },
-    /// A cone cut to a frustum along y, flat at both ends.
-    CappedCone {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Full height along y, above 0.
-        height: f32,
-        /// Radius at y = -height/2, at least 0.
-        bottom_radius: f32,
-        /// Radius at y = +height/2, at least 0; not both radii 0.
-        top_radius: f32,
-    },
-    /// A segment from `a` to `b` grown by `radius`; it has no `center`.
-    Capsule {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// One end of the segment at the capsule's core.
-        a: [f32; 3],
-        /// The other end.
-        b: [f32; 3],
-        /// Distance from the segment to the surface, above 0.
-        radius: f32,
-    },
-    /// The half-space `dot(p, normal) + offset <= 0`.
-    Plane {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Points out of the solid side; any non-zero length (normalised).
-        normal: [f32; 3],
-        /// The solid is `dot(p, n) + offset <= 0`, `n` the unit normal; 0 by default.
-        #[serde(default)]
-        offset: f32,
-    },
-    /// A hexagonal prism along z.
-    HexPrism {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// From the axis to the middle of a side, above 0.
-        radius: f32,
-        /// Full length along z, above 0.
-        height: f32,
-    },
-    /// A triangular prism along z (a distance bound).
-    TriPrism {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Circumradius of the triangle, above 0.
-        radius: f32,
-        /// Full length along z, above 0.
-        height: f32,
-    },
-    /// A regular octahedron, its corners on the axes.
-    Octahedron {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// From the centre to each corner, above 0.
-        size: f32,
-    },
-    /// A pyramid on a square base of side 1 in the xz plane at the centre.
-    Pyramid {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// From the base to the apex, above 0.
-        height: f32,
-    },
-    /// An ellipsoid (a distance bound).
-    Ellipsoid {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Semi-axes along x, y and z, each above 0.
-        radii: [f32; 3],
-    },
-    /// A 2D profile in the (r, y) half-plane revolved around the y axis,
-    /// `offset` out from it.
-    Revolve {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Distance of the profile's origin from the y axis, at least 0; 0 by default.
-        #[serde(default)]
-        offset: f32,
-        /// The 2D shape revolved, in the (r, y) half-plane.
-        profile: Profile,
-    },
-    /// A 2D profile in the xy plane extruded along z, `depth` deep.
-    Extrude {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// Where its centre is; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-        /// Full length along z, above 0.
-        depth: f32,
-        /// The 2D shape extruded, in the xy plane.
-        profile: Profile,
-    },
-    /// A distance from the user's own WGSL function `fn NAME(p: vec3<f32>) -> f32`.
-    Wgsl {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// The WGSL file defining the function, relative to the scene file.
-        file: String,
-        /// The function called, `fn NAME(p: vec3<f32>) -> f32`, its name free of
-        /// vkmarch's reserved prefixes (`sd_`, `sd2_`, `op_`, `dom_`, `noise_`, `vkm_`).
-        function: String,
-        /// The function's Lipschitz bound, if it is not a true distance.
-        #[serde(default = "one")]
-        lipschitz: f32,
-    },
-    /// A terrain: below the bilinear surface between a height image's texel
-    /// centres, columns towards +x and rows towards +z.
-    Heightfield {
-        /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
-        /// counting primitives in tree order.
-        #[serde(default)]
-        name: Option<String>,
-        /// The `[materials.NAME]` it is made of; absent, `shading.color`.
-        #[serde(default)]
-        material: Option<String>,
-        /// The height image, relative to the scene file: raw samples over
-        /// 255 or 65535 (floats as they are), RGB by luminance.
-        image: String,
-        /// Extent along x, the height of value 1, extent along z; each above 0.
-        size: [f32; 3],
-        /// The centre of its base; the origin by default.
-        #[serde(default)]
-        center: [f32; 3],
-    },
-
-    /// Inside any child: the nearest surface wins.
-    Union {
-        /// The nodes combined, at least one.
-        children: Vec<Node>,
-    },
-    /// Inside every child.
-    Intersection {
-        /// The nodes combined, at least one.
-        children: Vec<Node>,
-    },
-    /// The first child minus every other child.
-    Subtraction {
-        /// The nodes combined, at least one.
-        children: Vec<Node>,
-    },
-    /// Inside exactly one of the children.
-    Xor {
-        /// The nodes combined, at least one.
-        children: Vec<Node>,
-    },
-    /// A union whose seams blend, by a polynomial smooth minimum.
-    SmoothUnion {
-        /// Blend radius, above 0: how far from the seam the surfaces blend.
-        radius: f32,
-        /// The nodes combined, at least one.
-        children: Vec<Node>,
-    },
-    /// An intersection whose seams blend.
-    SmoothIntersection {
-        /// Blend radius, above 0.
-        radius: f32,
-        /// The nodes combined, at least one.
-        children: Vec<Node>,
-    },
-    /// A subtraction whose seams blend.
-    SmoothSubtraction {
-        /// Blend radius, above 0.
-        radius: f32,
-        /// The nodes combined, at least one.
-        children: Vec<Node>,
-    },
-    /// A union with a 45-degree chamfer along its seams.
-    ChamferUnion {
-        /// Chamfer size, above 0: a 45-degree bevel along the seam.
-        radius: f32,
-        /// The nodes combined, at least one.
-        children: Vec<Node>,
-    },
-    /// An intersection with a 45-degree chamfer along its seams.
-    ChamferIntersection {
-        /// Chamfer size, above 0.
-        radius: f32,
-        /// The nodes combined, at least one.
-        children: Vec<Node>,
-    },
-    /// A subtraction with a 45-degree chamfer along its seams.
-    ChamferSubtraction {
-        /// Chamfer size, above 0.
-        radius: f32,
-        /// The nodes combined, at least one.
-        children: Vec<Node>,
-    },
-    /// Inflates the child by `radius`.
-    Round {
-        /// How far the surface moves out, above 0.
-        radius: f32,
-        /// The node it modifies.
-        child: Box<Node>,
-    },
-    /// Hollows the child into a shell `thickness` thick (nestable).
-    Onion {
-        /// The shell's thickness, above 0.
-        thickness: f32,
-        /// The node it modifies.
-        child: Box<Node>,
-    },
-    /// Stretches the child by `length` along each axis, keeping its ends.
-    Elongate {
-        /// Length inserted along x, y and z, each at least 0.
-        length: [f32; 3],
-        /// The node it modifies.
-        child: Box<Node>,
-    },
-    /// Moves the child by `offset`.
-    Translate {
-        /// How far the child moves.
-        offset: [f32; 3],
-        /// The node it modifies.
-        child: Box<Node>,
-    },
-    /// Euler angles in degrees (`euler`, applied x then y then z), or an
-    /// `axis` and an `angle` in degrees.
-    Rotate {
-        /// Angles in degrees about x, then y, then z; not with `axis`.
-        #[serde(default)]
-        euler: Option<[f32; 3]>,
-        /// The axis to turn about (any non-zero length), with `angle`.
-        #[serde(default)]
-        axis: Option<[f32; 3]>,
-        /// Degrees about `axis`.
-        #[serde(default)]
-        angle: Option<f32>,
-        /// The node it modifies.
-        child: Box<Node>,
-    },
-    /// Uniform (a number, exact) or non-uniform (three numbers, a bound) scale.
-    Scale {
-        /// A number (exact) or three, one per axis (a bound); each above 0.
-        factor: ScaleFactor,
-        /// The node it modifies.
-        child: Box<Node>,
-    },
-    /// Copies of the child every `period` (0 on an axis: no repetition there),
-    /// infinitely or `count` times on each side of the original.
-    Repeat {
-        /// Spacing of the copies along x, y and z, at least 0; 0: none on that axis.
-        period: [f32; 3],
-        /// Copies on each side of the original per axis; absent, infinitely many.
-        #[serde(default)]
-        count: Option<[u32; 3]>,
-        /// The node it modifies.
-        child: Box<Node>,
-    },
-    /// Mirrors the child about the planes x = 0, y = 0, z = 0 named in `axes`.
-    Mirror {
-        /// Some of `x`, `y` and `z`, e.g. `"xz"`.
-        axes: String,
-        /// The node it modifies.
-        child: Box<Node>,
-    },
-    /// `count` copies of the child around the y axis.
-    PolarRepeat {
-        /// Copies around the circle, 1 to 10000.
-        count: u32,
-        /// The node it modifies.
-        child: Box<Node>,
-    },
-    /// Twists the child around y by `rate` degrees per unit of height. The
-    /// distance bound assumes the child lies within `extent` of the axis.
-    Twist {
-        /// Degrees of twist per unit of y.
-        rate: f32,
-        /// How far from the y axis the child reaches, above 0; 1 by default.
-        #[serde(default = "one")]
-        extent: f32,
-        /// The node it modifies.
-        child: Box<Node>,
-    },
-    /// Bends the child in the xy plane by `rate` degrees per unit along x. The
-    /// distance bound assumes the child lies within `extent` of the origin.
-    Bend {
-        /// Degrees of bend per unit of x.
-        rate: f32,
-        /// How far from the origin the child reaches, above 0; 1 by default.
-        #[serde(default = "one")]
-        extent: f32,
-        /// The node it modifies.
-        child: Box<Node>,
-    },
-    /// Adds a displacement field to the child's distance.
-    Displace {
-        /// The displacement field.
-        pattern: DisplacePattern,
-        /// Spatial frequency of the pattern, per world unit.
-        frequency: f32,
-        /// Scale of the displacement, in world units (any sign).
-        amplitude: f32,
-        /// fBm octaves (the `fbm` pattern only).
-        #[serde(default)]
-        octaves: Option<u32>,
-        /// The node it modifies.
-        child: Box<Node>,
-    },
+    /// A primitive of the table of shapes.
+    Primitive(Primitive),
+    /// Any other node: the leaves the table does not hold and the operators.
+    Serde(SerdeNode),
 }
+
+/// A primitive of the table of shapes: its row, and its values by the row's
+/// keys.
+#[derive(Clone)]
+pub struct Primitive {
+    row: &'static ShapeSpec,
+    /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+    /// counting primitives in tree order.
+    pub name: Option<String>,
+    /// The `[materials.NAME]` it is made of; absent, `shading.color`.
+    pub material: Option<String>,
+    /// One value per key of [`ShapeSpec::scene_keys`], in its order.
+    values: Vec<Vec<f32>>,
+}
+
+/// A 2D shape for `revolve` and `extrude`: its row of the table of
+/// profiles, and its values by the row's keys.
+#[derive(Clone)]
+pub struct Profile {
+    row: &'static ProfileSpec,
+    /// One value per key of [`ProfileSpec::scene_keys`], in its order.
+    values: Vec<Vec<f32>>,
+}
+
+impl PartialEq for Primitive {
+    fn eq(&self, other: &Self) -> bool {
+        self.row.kind == other.row.kind
+            && self.name == other.name
+            && self.material == other.material
+            && self.values == other.values
+    }
+}
+
+impl PartialEq for Profile {
+    fn eq(&self, other: &Self) -> bool {
+        self.row.kind == other.row.kind && self.values == other.values
+    }
+}
+
+impl std::fmt::Debug for Primitive {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut out = f.debug_struct(self.row.kind);
+        out.field("name", &self.name)
+            .field("material", &self.material);
+        for (key, value) in self.row.scene_keys().iter().zip(&self.values) {
+            out.field(key.name, value);
+        }
+        out.finish()
+    }
+}
+
+impl std::fmt::Debug for Profile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut out = f.debug_struct(self.row.kind);
+        for (key, value) in self.row.scene_keys().iter().zip(&self.values) {
+            out.field(key.name, value);
+        }
+        out.finish()
+    }
+}
+
+/// The kinds of [`SerdeNode`], in the order of its variants (a test holds
+/// the list to serde's own).
+const SERDE_KINDS: [&str; 26] = [
+    "revolve",
+    "extrude",
+    "wgsl",
+    "heightfield",
+    "union",
+    "intersection",
+    "subtraction",
+    "xor",
+    "smooth-union",
+    "smooth-intersection",
+    "smooth-subtraction",
+    "chamfer-union",
+    "chamfer-intersection",
+    "chamfer-subtraction",
+    "round",
+    "onion",
+    "elongate",
+    "translate",
+    "rotate",
+    "scale",
+    "repeat",
+    "mirror",
+    "polar-repeat",
+    "twist",
+    "bend",
+    "displace",
+];
+
+/// Every node `type`: the table's primitives, then the other nodes.
+static NODE_KINDS: LazyLock<Vec<&'static str>> = LazyLock::new(|| {
+    SHAPES
+        .iter()
+        .map(|row| row.kind)
+        .chain(SERDE_KINDS)
+        .collect()
+});
+
+static PROFILE_KINDS: LazyLock<Vec<&'static str>> =
+    LazyLock::new(|| PROFILES.iter().map(|row| row.kind).collect());
+
+/// A row's keys as the scene file's table holds them, and their names.
+struct RowFields {
+    fields: Vec<Field>,
+    names: Vec<&'static str>,
+}
+
+impl RowFields {
+    fn new(texts: &[&'static str], keys: &[&'static Key], widths: &[usize]) -> Self {
+        let numbers = keys.iter().zip(widths).map(|(key, width)| Field::Numbers {
+            name: key.name,
+            width: *width,
+            default: key.default,
+        });
+        let fields: Vec<Field> = texts
+            .iter()
+            .map(|t| Field::Text(t))
+            .chain(numbers)
+            .collect();
+        let names = fields.iter().map(|f| f.name()).collect();
+        Self { fields, names }
+    }
+}
+
+/// Each primitive's keys: its name and material, then its row's.
+static SHAPE_FIELDS: LazyLock<Vec<RowFields>> = LazyLock::new(|| {
+    SHAPES
+        .iter()
+        .map(|row| {
+            RowFields::new(
+                &["name", "material"],
+                &row.scene_keys(),
+                &row.scene_widths(),
+            )
+        })
+        .collect()
+});
+
+static PROFILE_FIELDS: LazyLock<Vec<RowFields>> = LazyLock::new(|| {
+    PROFILES
+        .iter()
+        .map(|row| RowFields::new(&[], &row.scene_keys(), &row.scene_widths()))
+        .collect()
+});
+
+/// serde's name for a variant of `kind` of enum `of`: `Node::RoundBox`.
+fn variant_name(of: &str, kind: &str) -> String {
+    let camel: String = kind
+        .split('-')
+        .map(|word| {
+            let mut chars = word.chars();
+            chars
+                .next()
+                .map(|first| first.to_ascii_uppercase().to_string() + chars.as_str())
+                .unwrap_or_default()
+        })
+        .collect();
+    format!("{of}::{camel}")
+}
+
+/// Reads a row's table: its texts, then its numbers.
+fn read_row<E: de::Error>(
+    rest: Value,
+    variant: String,
+    fields: &'static RowFields,
+) -> Result<(Vec<Option<String>>, Vec<Vec<f32>>), E> {
+    let mut texts = Vec::new();
+    let mut numbers = Vec::new();
+    for read in keys::read_fields(rest, &variant, &fields.names, &fields.fields)? {
+        match read {
+            Read::Text(text) => texts.push(text),
+            Read::Numbers(value) => numbers.push(value),
+        }
+    }
+    Ok((texts, numbers))
+}
+
+impl<'de> Deserialize<'de> for Node {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let kinds: &'static [&'static str] = &NODE_KINDS;
+        let (index, rest) = keys::read_tagged(deserializer, kinds, "internally tagged enum Node")?;
+        let Some(row) = SHAPES.get(index) else {
+            return keys::retagged(kinds[index], rest).read().map(Node::Serde);
+        };
+        let variant = variant_name("Node", row.kind);
+        let (texts, values) = read_row(rest, variant, &SHAPE_FIELDS[index])?;
+        let [name, material] = <[Option<String>; 2]>::try_from(texts).expect("two texts");
+        Ok(Node::Primitive(Primitive {
+            row,
+            name,
+            material,
+            values,
+        }))
+    }
+}
+
+impl<'de> Deserialize<'de> for Profile {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let kinds: &'static [&'static str] = &PROFILE_KINDS;
+        let (index, rest) =
+            keys::read_tagged(deserializer, kinds, "internally tagged enum Profile")?;
+        let row = &PROFILES[index];
+        let variant = variant_name("Profile", row.kind);
+        let (_, values) = read_row(rest, variant, &PROFILE_FIELDS[index])?;
+        Ok(Profile { row, values })
+    }
+}
+
+impl Serialize for Node {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Node::Primitive(primitive) => primitive.serialize(serializer),
+            Node::Serde(node) => node.serialize(serializer),
+        }
+    }
+}
+
+impl Serialize for Primitive {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let keys = self.row.scene_keys();
+        let mut out = serializer.serialize_struct("Node", 3 + keys.len())?;
+        out.serialize_field("type", self.row.kind)?;
+        out.serialize_field("name", &self.name)?;
+        out.serialize_field("material", &self.material)?;
+        serialize_values(&mut out, &keys, &self.values)?;
+        out.end()
+    }
+}
+
+impl Serialize for Profile {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let keys = self.row.scene_keys();
+        let mut out = serializer.serialize_struct("Profile", 1 + keys.len())?;
+        out.serialize_field("type", self.row.kind)?;
+        serialize_values(&mut out, &keys, &self.values)?;
+        out.end()
+    }
+}
+
+/// Each key's value as its derived field was written: a number, or an
+/// array of two or three.
+fn serialize_values<S: SerializeStruct>(
+    out: &mut S,
+    keys: &[&'static Key],
+    values: &[Vec<f32>],
+) -> Result<(), S::Error> {
+    for (key, value) in keys.iter().zip(values) {
+        match *value.as_slice() {
+            [x] => out.serialize_field(key.name, &x)?,
+            [x, y] => out.serialize_field(key.name, &[x, y])?,
+            [x, y, z] => out.serialize_field(key.name, &[x, y, z])?,
+            _ => unreachable!("{}: a key holds one to three numbers", key.name),
+        }
+    }
+    Ok(())
+}
+
+/// [`SerdeNode`] is a `Node` in its own module, so that serde's messages
+/// name its variants as they always did (`struct variant Node::Union`).
+mod derived {
+    use serde::{Deserialize, Serialize};
+
+    use super::Node as Tree;
+    use super::{one, DisplacePattern, Profile, ScaleFactor};
+
+    /// A node serde reads by its derived fields: the leaves the table of shapes
+    /// does not hold (profiles revolved or extruded, the user's WGSL, terrain)
+    /// and the operators.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+    pub enum Node {
+        /// A 2D profile in the (r, y) half-plane revolved around the y axis,
+        /// `offset` out from it.
+        Revolve {
+            /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+            /// counting primitives in tree order.
+            #[serde(default)]
+            name: Option<String>,
+            /// The `[materials.NAME]` it is made of; absent, `shading.color`.
+            #[serde(default)]
+            material: Option<String>,
+            /// Where its centre is; the origin by default.
+            #[serde(default)]
+            center: [f32; 3],
+            /// Distance of the profile's origin from the y axis, at least 0; 0 by default.
+            #[serde(default)]
+            offset: f32,
+            /// The 2D shape revolved, in the (r, y) half-plane.
+            profile: Profile,
+        },
+        /// A 2D profile in the xy plane extruded along z, `depth` deep.
+        Extrude {
+            /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+            /// counting primitives in tree order.
+            #[serde(default)]
+            name: Option<String>,
+            /// The `[materials.NAME]` it is made of; absent, `shading.color`.
+            #[serde(default)]
+            material: Option<String>,
+            /// Where its centre is; the origin by default.
+            #[serde(default)]
+            center: [f32; 3],
+            /// Full length along z, above 0.
+            depth: f32,
+            /// The 2D shape extruded, in the xy plane.
+            profile: Profile,
+        },
+        /// A distance from the user's own WGSL function `fn NAME(p: vec3<f32>) -> f32`.
+        Wgsl {
+            /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+            /// counting primitives in tree order.
+            #[serde(default)]
+            name: Option<String>,
+            /// The `[materials.NAME]` it is made of; absent, `shading.color`.
+            #[serde(default)]
+            material: Option<String>,
+            /// The WGSL file defining the function, relative to the scene file.
+            file: String,
+            /// The function called, `fn NAME(p: vec3<f32>) -> f32`, its name free of
+            /// vkmarch's reserved prefixes (`sd_`, `sd2_`, `op_`, `dom_`, `noise_`, `vkm_`).
+            function: String,
+            /// The function's Lipschitz bound, if it is not a true distance.
+            #[serde(default = "one")]
+            lipschitz: f32,
+        },
+        /// A terrain: below the bilinear surface between a height image's texel
+        /// centres, columns towards +x and rows towards +z.
+        Heightfield {
+            /// Its object name, as cryptomatte lists it; absent, `<type><id>`, ids
+            /// counting primitives in tree order.
+            #[serde(default)]
+            name: Option<String>,
+            /// The `[materials.NAME]` it is made of; absent, `shading.color`.
+            #[serde(default)]
+            material: Option<String>,
+            /// The height image, relative to the scene file: raw samples over
+            /// 255 or 65535 (floats as they are), RGB by luminance.
+            image: String,
+            /// Extent along x, the height of value 1, extent along z; each above 0.
+            size: [f32; 3],
+            /// The centre of its base; the origin by default.
+            #[serde(default)]
+            center: [f32; 3],
+        },
+
+        /// Inside any child: the nearest surface wins.
+        Union {
+            /// The nodes combined, at least one.
+            children: Vec<Tree>,
+        },
+        /// Inside every child.
+        Intersection {
+            /// The nodes combined, at least one.
+            children: Vec<Tree>,
+        },
+        /// The first child minus every other child.
+        Subtraction {
+            /// The nodes combined, at least one.
+            children: Vec<Tree>,
+        },
+        /// Inside exactly one of the children.
+        Xor {
+            /// The nodes combined, at least one.
+            children: Vec<Tree>,
+        },
+        /// A union whose seams blend, by a polynomial smooth minimum.
+        SmoothUnion {
+            /// Blend radius, above 0: how far from the seam the surfaces blend.
+            radius: f32,
+            /// The nodes combined, at least one.
+            children: Vec<Tree>,
+        },
+        /// An intersection whose seams blend.
+        SmoothIntersection {
+            /// Blend radius, above 0.
+            radius: f32,
+            /// The nodes combined, at least one.
+            children: Vec<Tree>,
+        },
+        /// A subtraction whose seams blend.
+        SmoothSubtraction {
+            /// Blend radius, above 0.
+            radius: f32,
+            /// The nodes combined, at least one.
+            children: Vec<Tree>,
+        },
+        /// A union with a 45-degree chamfer along its seams.
+        ChamferUnion {
+            /// Chamfer size, above 0: a 45-degree bevel along the seam.
+            radius: f32,
+            /// The nodes combined, at least one.
+            children: Vec<Tree>,
+        },
+        /// An intersection with a 45-degree chamfer along its seams.
+        ChamferIntersection {
+            /// Chamfer size, above 0.
+            radius: f32,
+            /// The nodes combined, at least one.
+            children: Vec<Tree>,
+        },
+        /// A subtraction with a 45-degree chamfer along its seams.
+        ChamferSubtraction {
+            /// Chamfer size, above 0.
+            radius: f32,
+            /// The nodes combined, at least one.
+            children: Vec<Tree>,
+        },
+        /// Inflates the child by `radius`.
+        Round {
+            /// How far the surface moves out, above 0.
+            radius: f32,
+            /// The node it modifies.
+            child: Box<Tree>,
+        },
+        /// Hollows the child into a shell `thickness` thick (nestable).
+        Onion {
+            /// The shell's thickness, above 0.
+            thickness: f32,
+            /// The node it modifies.
+            child: Box<Tree>,
+        },
+        /// Stretches the child by `length` along each axis, keeping its ends.
+        Elongate {
+            /// Length inserted along x, y and z, each at least 0.
+            length: [f32; 3],
+            /// The node it modifies.
+            child: Box<Tree>,
+        },
+        /// Moves the child by `offset`.
+        Translate {
+            /// How far the child moves.
+            offset: [f32; 3],
+            /// The node it modifies.
+            child: Box<Tree>,
+        },
+        /// Euler angles in degrees (`euler`, applied x then y then z), or an
+        /// `axis` and an `angle` in degrees.
+        Rotate {
+            /// Angles in degrees about x, then y, then z; not with `axis`.
+            #[serde(default)]
+            euler: Option<[f32; 3]>,
+            /// The axis to turn about (any non-zero length), with `angle`.
+            #[serde(default)]
+            axis: Option<[f32; 3]>,
+            /// Degrees about `axis`.
+            #[serde(default)]
+            angle: Option<f32>,
+            /// The node it modifies.
+            child: Box<Tree>,
+        },
+        /// Uniform (a number, exact) or non-uniform (three numbers, a bound) scale.
+        Scale {
+            /// A number (exact) or three, one per axis (a bound); each above 0.
+            factor: ScaleFactor,
+            /// The node it modifies.
+            child: Box<Tree>,
+        },
+        /// Copies of the child every `period` (0 on an axis: no repetition there),
+        /// infinitely or `count` times on each side of the original.
+        Repeat {
+            /// Spacing of the copies along x, y and z, at least 0; 0: none on that axis.
+            period: [f32; 3],
+            /// Copies on each side of the original per axis; absent, infinitely many.
+            #[serde(default)]
+            count: Option<[u32; 3]>,
+            /// The node it modifies.
+            child: Box<Tree>,
+        },
+        /// Mirrors the child about the planes x = 0, y = 0, z = 0 named in `axes`.
+        Mirror {
+            /// Some of `x`, `y` and `z`, e.g. `"xz"`.
+            axes: String,
+            /// The node it modifies.
+            child: Box<Tree>,
+        },
+        /// `count` copies of the child around the y axis.
+        PolarRepeat {
+            /// Copies around the circle, 1 to 10000.
+            count: u32,
+            /// The node it modifies.
+            child: Box<Tree>,
+        },
+        /// Twists the child around y by `rate` degrees per unit of height. The
+        /// distance bound assumes the child lies within `extent` of the axis.
+        Twist {
+            /// Degrees of twist per unit of y.
+            rate: f32,
+            /// How far from the y axis the child reaches, above 0; 1 by default.
+            #[serde(default = "one")]
+            extent: f32,
+            /// The node it modifies.
+            child: Box<Tree>,
+        },
+        /// Bends the child in the xy plane by `rate` degrees per unit along x. The
+        /// distance bound assumes the child lies within `extent` of the origin.
+        Bend {
+            /// Degrees of bend per unit of x.
+            rate: f32,
+            /// How far from the origin the child reaches, above 0; 1 by default.
+            #[serde(default = "one")]
+            extent: f32,
+            /// The node it modifies.
+            child: Box<Tree>,
+        },
+        /// Adds a displacement field to the child's distance.
+        Displace {
+            /// The displacement field.
+            pattern: DisplacePattern,
+            /// Spatial frequency of the pattern, per world unit.
+            frequency: f32,
+            /// Scale of the displacement, in world units (any sign).
+            amplitude: f32,
+            /// fBm octaves (the `fbm` pattern only).
+            #[serde(default)]
+            octaves: Option<u32>,
+            /// The node it modifies.
+            child: Box<Tree>,
+        },
+    }
+}
+
+pub use derived::Node as SerdeNode;
 
 fn one() -> f32 {
     1.0
@@ -605,46 +581,6 @@ pub enum ScaleFactor {
     Uniform(f32),
     /// A factor per axis: the distance is divided by the smallest, a bound.
     PerAxis([f32; 3]),
-}
-
-/// A 2D shape for `revolve` and `extrude`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum Profile {
-    /// A disc.
-    Circle {
-        /// Where its centre is in the profile's plane; the origin by default.
-        #[serde(default)]
-        center: [f32; 2],
-        /// Radius, above 0.
-        radius: f32,
-    },
-    /// An axis-aligned rectangle.
-    Rect {
-        /// Where its centre is in the profile's plane; the origin by default.
-        #[serde(default)]
-        center: [f32; 2],
-        /// Full extents along the plane's two axes, each above 0.
-        size: [f32; 2],
-    },
-    /// A rectangle with rounded corners, within its size.
-    RoundedRect {
-        /// Where its centre is in the profile's plane; the origin by default.
-        #[serde(default)]
-        center: [f32; 2],
-        /// Full extents along the plane's two axes, each above 0.
-        size: [f32; 2],
-        /// Radius of the corners, above 0 and at most half the smaller size.
-        radius: f32,
-    },
-    /// A regular hexagon.
-    Hexagon {
-        /// Where its centre is in the profile's plane; the origin by default.
-        #[serde(default)]
-        center: [f32; 2],
-        /// From its centre to the middle of a side, above 0.
-        radius: f32,
-    },
 }
 
 /// A value in the tree that cannot be used, with the path to it.
@@ -693,84 +629,16 @@ impl Node {
     /// The `type` name, as written in scene files.
     pub(crate) fn kind(&self) -> &'static str {
         match self {
-            Node::Sphere { .. } => "sphere",
-            Node::Box { .. } => "box",
-            Node::RoundBox { .. } => "round-box",
-            Node::BoxFrame { .. } => "box-frame",
-            Node::Torus { .. } => "torus",
-            Node::CappedTorus { .. } => "capped-torus",
-            Node::Link { .. } => "link",
-            Node::Cylinder { .. } => "cylinder",
-            Node::CappedCylinder { .. } => "capped-cylinder",
-            Node::RoundedCylinder { .. } => "rounded-cylinder",
-            Node::Cone { .. } => "cone",
-            Node::CappedCone { .. } => "capped-cone",
-            Node::Capsule { .. } => "capsule",
-            Node::Plane { .. } => "plane",
-            Node::HexPrism { .. } => "hex-prism",
-            Node::TriPrism { .. } => "tri-prism",
-            Node::Octahedron { .. } => "octahedron",
-            Node::Pyramid { .. } => "pyramid",
-            Node::Ellipsoid { .. } => "ellipsoid",
-            Node::Revolve { .. } => "revolve",
-            Node::Extrude { .. } => "extrude",
-            Node::Wgsl { .. } => "wgsl",
-            Node::Heightfield { .. } => "heightfield",
-            Node::Union { .. } => "union",
-            Node::Intersection { .. } => "intersection",
-            Node::Subtraction { .. } => "subtraction",
-            Node::Xor { .. } => "xor",
-            Node::SmoothUnion { .. } => "smooth-union",
-            Node::SmoothIntersection { .. } => "smooth-intersection",
-            Node::SmoothSubtraction { .. } => "smooth-subtraction",
-            Node::ChamferUnion { .. } => "chamfer-union",
-            Node::ChamferIntersection { .. } => "chamfer-intersection",
-            Node::ChamferSubtraction { .. } => "chamfer-subtraction",
-            Node::Round { .. } => "round",
-            Node::Onion { .. } => "onion",
-            Node::Elongate { .. } => "elongate",
-            Node::Translate { .. } => "translate",
-            Node::Rotate { .. } => "rotate",
-            Node::Scale { .. } => "scale",
-            Node::Repeat { .. } => "repeat",
-            Node::Mirror { .. } => "mirror",
-            Node::PolarRepeat { .. } => "polar-repeat",
-            Node::Twist { .. } => "twist",
-            Node::Bend { .. } => "bend",
-            Node::Displace { .. } => "displace",
+            Node::Primitive(primitive) => primitive.row.kind,
+            Node::Serde(node) => node.kind(),
         }
     }
 
     /// Child nodes with the key path to each, in evaluation order.
     pub(crate) fn children(&self) -> Vec<(Vec<String>, &Node)> {
         match self {
-            Node::Union { children }
-            | Node::Intersection { children }
-            | Node::Subtraction { children }
-            | Node::Xor { children }
-            | Node::SmoothUnion { children, .. }
-            | Node::SmoothIntersection { children, .. }
-            | Node::SmoothSubtraction { children, .. }
-            | Node::ChamferUnion { children, .. }
-            | Node::ChamferIntersection { children, .. }
-            | Node::ChamferSubtraction { children, .. } => children
-                .iter()
-                .enumerate()
-                .map(|(i, c)| (vec!["children".to_owned(), i.to_string()], c))
-                .collect(),
-            Node::Round { child, .. }
-            | Node::Onion { child, .. }
-            | Node::Elongate { child, .. }
-            | Node::Translate { child, .. }
-            | Node::Rotate { child, .. }
-            | Node::Scale { child, .. }
-            | Node::Repeat { child, .. }
-            | Node::Mirror { child, .. }
-            | Node::PolarRepeat { child, .. }
-            | Node::Twist { child, .. }
-            | Node::Bend { child, .. }
-            | Node::Displace { child, .. } => vec![(vec!["child".to_owned()], child.as_ref())],
-            _ => Vec::new(),
+            Node::Primitive(_) => Vec::new(),
+            Node::Serde(node) => node.children(),
         }
     }
 
@@ -802,257 +670,32 @@ impl Node {
     /// the order of the row's keys ([`ShapeSpec::scene_keys`]). The row
     /// checks them and turns them into parameters.
     pub(crate) fn shape(&self) -> Option<(&'static ShapeSpec, Vec<&[f32]>)> {
-        use std::slice::from_ref as one;
-        let values: Vec<&[f32]> = match self {
-            Node::Sphere { center, radius, .. } | Node::Cylinder { center, radius, .. } => {
-                vec![center, one(radius)]
-            }
-            Node::Box { center, size, .. } => vec![center, size],
-            Node::RoundBox {
-                center,
-                size,
-                radius,
-                ..
-            } => vec![center, size, one(radius)],
-            Node::BoxFrame {
-                center,
-                size,
-                thickness,
-                ..
-            } => vec![center, size, one(thickness)],
-            Node::Torus {
-                center,
-                major_radius,
-                minor_radius,
-                ..
-            } => vec![center, one(major_radius), one(minor_radius)],
-            Node::CappedTorus {
-                center,
-                angle,
-                major_radius,
-                minor_radius,
-                ..
-            } => vec![center, one(major_radius), one(minor_radius), one(angle)],
-            Node::Link {
-                center,
-                length,
-                major_radius,
-                minor_radius,
-                ..
-            } => vec![center, one(major_radius), one(minor_radius), one(length)],
-            Node::CappedCylinder {
-                center,
-                radius,
-                height,
-                ..
-            }
-            | Node::HexPrism {
-                center,
-                radius,
-                height,
-                ..
-            }
-            | Node::TriPrism {
-                center,
-                radius,
-                height,
-                ..
-            } => vec![center, one(radius), one(height)],
-            Node::RoundedCylinder {
-                center,
-                radius,
-                rounding,
-                height,
-                ..
-            } => vec![center, one(radius), one(rounding), one(height)],
-            Node::Cone {
-                center,
-                angle,
-                height,
-                ..
-            } => vec![center, one(angle), one(height)],
-            Node::CappedCone {
-                center,
-                height,
-                bottom_radius,
-                top_radius,
-                ..
-            } => vec![center, one(height), one(bottom_radius), one(top_radius)],
-            Node::Capsule { a, b, radius, .. } => vec![a, b, one(radius)],
-            Node::Plane { normal, offset, .. } => vec![normal, one(offset)],
-            Node::Octahedron { center, size, .. } => vec![center, one(size)],
-            Node::Pyramid { center, height, .. } => vec![center, one(height)],
-            Node::Ellipsoid { center, radii, .. } => vec![center, radii],
-            _ => return None,
+        let Node::Primitive(primitive) = self else {
+            return None;
         };
-        let row = shapes::shape(self.kind()).expect("a primitive with shape values has a row");
-        Some((row, values))
+        Some((primitive.row, primitive.values()))
     }
 
     fn validate_own(&self, c: &Checker<'_>) -> Result<(), NodeError> {
-        if let Some((row, values)) = self.shape() {
-            return c.table(row.check(&values));
-        }
         match self {
-            Node::Revolve {
-                center,
-                offset,
-                profile,
-                ..
-            } => {
-                c.check("center", Finite, center)?;
-                c.check("offset", NonNegative, &[*offset])?;
-                profile.validate(&Checker {
-                    path: &extend(c.path, "profile"),
-                })
-            }
-            Node::Extrude {
-                center,
-                depth,
-                profile,
-                ..
-            } => {
-                c.check("center", Finite, center)?;
-                c.check("depth", Positive, &[*depth])?;
-                profile.validate(&Checker {
-                    path: &extend(c.path, "profile"),
-                })
-            }
-            Node::Heightfield {
-                image,
-                size,
-                center,
-                ..
-            } => {
-                if image.trim().is_empty() {
-                    return Err(c.fail("image", "names no file"));
-                }
-                c.check("size", PositiveAll, size)?;
-                c.check("center", Finite, center)
-            }
-            Node::Wgsl {
-                file,
-                function,
-                lipschitz,
-                ..
-            } => check_wgsl(c, file, function, *lipschitz),
-            Node::Union { children }
-            | Node::Intersection { children }
-            | Node::Subtraction { children }
-            | Node::Xor { children } => non_empty(c, children),
-            Node::SmoothUnion { radius, children }
-            | Node::SmoothIntersection { radius, children }
-            | Node::SmoothSubtraction { radius, children }
-            | Node::ChamferUnion { radius, children }
-            | Node::ChamferIntersection { radius, children }
-            | Node::ChamferSubtraction { radius, children } => {
-                c.check("radius", Positive, &[*radius])?;
-                non_empty(c, children)
-            }
-            Node::Round { radius, .. } => c.check("radius", Positive, &[*radius]),
-            Node::Onion { thickness, .. } => c.check("thickness", Positive, &[*thickness]),
-            Node::Elongate { length, .. } => c.check("length", NonNegativeAll, length),
-            Node::Translate { offset, .. } => c.check("offset", Finite, offset),
-            Node::Rotate {
-                euler, axis, angle, ..
-            } => match (euler, axis, angle) {
-                (Some(euler), None, None) => c.check("euler", Finite, euler),
-                (None, Some(axis), Some(angle)) => {
-                    c.check("axis", Finite, axis)?;
-                    c.check("angle", Finite, &[*angle])?;
-                    c.check("axis", NonZero, axis)
-                }
-                _ => Err(c.fail(
-                    "",
-                    "give either `euler` (three angles) or both `axis` and `angle`",
-                )),
-            },
-            Node::Scale { factor, .. } => match factor {
-                ScaleFactor::Uniform(s) => c.check("factor", Positive, &[*s]),
-                ScaleFactor::PerAxis(s) => c.check("factor", PositiveAll, s),
-            },
-            Node::Repeat { period, count, .. } => check_repeat(c, period, count.as_ref()),
-            Node::Mirror { axes, .. } => check_mirror(c, axes),
-            Node::PolarRepeat { count, .. } => {
-                if (1..=10_000).contains(count) {
-                    Ok(())
-                } else {
-                    Err(c.fail("count", format!("must be between 1 and 10000, got {count}")))
-                }
-            }
-            Node::Twist { rate, extent, .. } | Node::Bend { rate, extent, .. } => {
-                c.check("rate", Finite, &[*rate])?;
-                c.check("extent", Positive, &[*extent])
-            }
-            Node::Displace {
-                pattern,
-                frequency,
-                amplitude,
-                octaves,
-                ..
-            } => check_displace(c, *pattern, *frequency, *amplitude, *octaves),
-            // The table of shapes checked its primitives above.
-            _ => Ok(()),
+            Node::Primitive(primitive) => c.table(primitive.row.check(&primitive.values())),
+            Node::Serde(node) => node.validate_own(c),
         }
     }
 
     /// The user-given name of a primitive.
     pub(crate) fn name(&self) -> Option<&str> {
         match self {
-            Node::Sphere { name, .. }
-            | Node::Box { name, .. }
-            | Node::RoundBox { name, .. }
-            | Node::BoxFrame { name, .. }
-            | Node::Torus { name, .. }
-            | Node::CappedTorus { name, .. }
-            | Node::Link { name, .. }
-            | Node::Cylinder { name, .. }
-            | Node::CappedCylinder { name, .. }
-            | Node::RoundedCylinder { name, .. }
-            | Node::Cone { name, .. }
-            | Node::CappedCone { name, .. }
-            | Node::Capsule { name, .. }
-            | Node::Plane { name, .. }
-            | Node::HexPrism { name, .. }
-            | Node::TriPrism { name, .. }
-            | Node::Octahedron { name, .. }
-            | Node::Pyramid { name, .. }
-            | Node::Ellipsoid { name, .. }
-            | Node::Revolve { name, .. }
-            | Node::Extrude { name, .. }
-            | Node::Wgsl { name, .. }
-            | Node::Heightfield { name, .. } => name.as_deref(),
-            _ => None,
+            Node::Primitive(primitive) => primitive.name.as_deref(),
+            Node::Serde(node) => node.name(),
         }
     }
 
     /// The material a primitive names, if any.
     pub(crate) fn material(&self) -> Option<&str> {
         match self {
-            Node::Sphere { material, .. }
-            | Node::Box { material, .. }
-            | Node::RoundBox { material, .. }
-            | Node::BoxFrame { material, .. }
-            | Node::Torus { material, .. }
-            | Node::CappedTorus { material, .. }
-            | Node::Link { material, .. }
-            | Node::Cylinder { material, .. }
-            | Node::CappedCylinder { material, .. }
-            | Node::RoundedCylinder { material, .. }
-            | Node::Cone { material, .. }
-            | Node::CappedCone { material, .. }
-            | Node::Capsule { material, .. }
-            | Node::Plane { material, .. }
-            | Node::HexPrism { material, .. }
-            | Node::TriPrism { material, .. }
-            | Node::Octahedron { material, .. }
-            | Node::Pyramid { material, .. }
-            | Node::Ellipsoid { material, .. }
-            | Node::Revolve { material, .. }
-            | Node::Extrude { material, .. }
-            | Node::Wgsl { material, .. }
-            | Node::Heightfield { material, .. } => material.as_deref(),
-            _ => None,
+            Node::Primitive(primitive) => primitive.material.as_deref(),
+            Node::Serde(node) => node.material(),
         }
     }
 
@@ -1066,6 +709,202 @@ impl Node {
     }
 }
 
+impl Primitive {
+    fn values(&self) -> Vec<&[f32]> {
+        self.values.iter().map(Vec::as_slice).collect()
+    }
+}
+
+impl SerdeNode {
+    /// The `type` name, as written in scene files.
+    fn kind(&self) -> &'static str {
+        match self {
+            SerdeNode::Revolve { .. } => "revolve",
+            SerdeNode::Extrude { .. } => "extrude",
+            SerdeNode::Wgsl { .. } => "wgsl",
+            SerdeNode::Heightfield { .. } => "heightfield",
+            SerdeNode::Union { .. } => "union",
+            SerdeNode::Intersection { .. } => "intersection",
+            SerdeNode::Subtraction { .. } => "subtraction",
+            SerdeNode::Xor { .. } => "xor",
+            SerdeNode::SmoothUnion { .. } => "smooth-union",
+            SerdeNode::SmoothIntersection { .. } => "smooth-intersection",
+            SerdeNode::SmoothSubtraction { .. } => "smooth-subtraction",
+            SerdeNode::ChamferUnion { .. } => "chamfer-union",
+            SerdeNode::ChamferIntersection { .. } => "chamfer-intersection",
+            SerdeNode::ChamferSubtraction { .. } => "chamfer-subtraction",
+            SerdeNode::Round { .. } => "round",
+            SerdeNode::Onion { .. } => "onion",
+            SerdeNode::Elongate { .. } => "elongate",
+            SerdeNode::Translate { .. } => "translate",
+            SerdeNode::Rotate { .. } => "rotate",
+            SerdeNode::Scale { .. } => "scale",
+            SerdeNode::Repeat { .. } => "repeat",
+            SerdeNode::Mirror { .. } => "mirror",
+            SerdeNode::PolarRepeat { .. } => "polar-repeat",
+            SerdeNode::Twist { .. } => "twist",
+            SerdeNode::Bend { .. } => "bend",
+            SerdeNode::Displace { .. } => "displace",
+        }
+    }
+
+    /// Child nodes with the key path to each, in evaluation order.
+    fn children(&self) -> Vec<(Vec<String>, &Node)> {
+        match self {
+            SerdeNode::Union { children }
+            | SerdeNode::Intersection { children }
+            | SerdeNode::Subtraction { children }
+            | SerdeNode::Xor { children }
+            | SerdeNode::SmoothUnion { children, .. }
+            | SerdeNode::SmoothIntersection { children, .. }
+            | SerdeNode::SmoothSubtraction { children, .. }
+            | SerdeNode::ChamferUnion { children, .. }
+            | SerdeNode::ChamferIntersection { children, .. }
+            | SerdeNode::ChamferSubtraction { children, .. } => children
+                .iter()
+                .enumerate()
+                .map(|(i, c)| (vec!["children".to_owned(), i.to_string()], c))
+                .collect(),
+            SerdeNode::Round { child, .. }
+            | SerdeNode::Onion { child, .. }
+            | SerdeNode::Elongate { child, .. }
+            | SerdeNode::Translate { child, .. }
+            | SerdeNode::Rotate { child, .. }
+            | SerdeNode::Scale { child, .. }
+            | SerdeNode::Repeat { child, .. }
+            | SerdeNode::Mirror { child, .. }
+            | SerdeNode::PolarRepeat { child, .. }
+            | SerdeNode::Twist { child, .. }
+            | SerdeNode::Bend { child, .. }
+            | SerdeNode::Displace { child, .. } => vec![(vec!["child".to_owned()], child.as_ref())],
+            _ => Vec::new(),
+        }
+    }
+
+    fn validate_own(&self, c: &Checker<'_>) -> Result<(), NodeError> {
+        match self {
+            SerdeNode::Revolve {
+                center,
+                offset,
+                profile,
+                ..
+            } => {
+                c.check("center", Finite, center)?;
+                c.check("offset", NonNegative, &[*offset])?;
+                profile.validate(&Checker {
+                    path: &extend(c.path, "profile"),
+                })
+            }
+            SerdeNode::Extrude {
+                center,
+                depth,
+                profile,
+                ..
+            } => {
+                c.check("center", Finite, center)?;
+                c.check("depth", Positive, &[*depth])?;
+                profile.validate(&Checker {
+                    path: &extend(c.path, "profile"),
+                })
+            }
+            SerdeNode::Heightfield {
+                image,
+                size,
+                center,
+                ..
+            } => {
+                if image.trim().is_empty() {
+                    return Err(c.fail("image", "names no file"));
+                }
+                c.check("size", PositiveAll, size)?;
+                c.check("center", Finite, center)
+            }
+            SerdeNode::Wgsl {
+                file,
+                function,
+                lipschitz,
+                ..
+            } => check_wgsl(c, file, function, *lipschitz),
+            SerdeNode::Union { children }
+            | SerdeNode::Intersection { children }
+            | SerdeNode::Subtraction { children }
+            | SerdeNode::Xor { children } => non_empty(c, children),
+            SerdeNode::SmoothUnion { radius, children }
+            | SerdeNode::SmoothIntersection { radius, children }
+            | SerdeNode::SmoothSubtraction { radius, children }
+            | SerdeNode::ChamferUnion { radius, children }
+            | SerdeNode::ChamferIntersection { radius, children }
+            | SerdeNode::ChamferSubtraction { radius, children } => {
+                c.check("radius", Positive, &[*radius])?;
+                non_empty(c, children)
+            }
+            SerdeNode::Round { radius, .. } => c.check("radius", Positive, &[*radius]),
+            SerdeNode::Onion { thickness, .. } => c.check("thickness", Positive, &[*thickness]),
+            SerdeNode::Elongate { length, .. } => c.check("length", NonNegativeAll, length),
+            SerdeNode::Translate { offset, .. } => c.check("offset", Finite, offset),
+            SerdeNode::Rotate {
+                euler, axis, angle, ..
+            } => match (euler, axis, angle) {
+                (Some(euler), None, None) => c.check("euler", Finite, euler),
+                (None, Some(axis), Some(angle)) => {
+                    c.check("axis", Finite, axis)?;
+                    c.check("angle", Finite, &[*angle])?;
+                    c.check("axis", NonZero, axis)
+                }
+                _ => Err(c.fail(
+                    "",
+                    "give either `euler` (three angles) or both `axis` and `angle`",
+                )),
+            },
+            SerdeNode::Scale { factor, .. } => match factor {
+                ScaleFactor::Uniform(s) => c.check("factor", Positive, &[*s]),
+                ScaleFactor::PerAxis(s) => c.check("factor", PositiveAll, s),
+            },
+            SerdeNode::Repeat { period, count, .. } => check_repeat(c, period, count.as_ref()),
+            SerdeNode::Mirror { axes, .. } => check_mirror(c, axes),
+            SerdeNode::PolarRepeat { count, .. } => {
+                if (1..=10_000).contains(count) {
+                    Ok(())
+                } else {
+                    Err(c.fail("count", format!("must be between 1 and 10000, got {count}")))
+                }
+            }
+            SerdeNode::Twist { rate, extent, .. } | SerdeNode::Bend { rate, extent, .. } => {
+                c.check("rate", Finite, &[*rate])?;
+                c.check("extent", Positive, &[*extent])
+            }
+            SerdeNode::Displace {
+                pattern,
+                frequency,
+                amplitude,
+                octaves,
+                ..
+            } => check_displace(c, *pattern, *frequency, *amplitude, *octaves),
+        }
+    }
+
+    /// The user-given name of a primitive.
+    fn name(&self) -> Option<&str> {
+        match self {
+            SerdeNode::Revolve { name, .. }
+            | SerdeNode::Extrude { name, .. }
+            | SerdeNode::Wgsl { name, .. }
+            | SerdeNode::Heightfield { name, .. } => name.as_deref(),
+            _ => None,
+        }
+    }
+
+    /// The material a primitive names, if any.
+    fn material(&self) -> Option<&str> {
+        match self {
+            SerdeNode::Revolve { material, .. }
+            | SerdeNode::Extrude { material, .. }
+            | SerdeNode::Wgsl { material, .. }
+            | SerdeNode::Heightfield { material, .. } => material.as_deref(),
+            _ => None,
+        }
+    }
+}
 fn extend(path: &[String], key: &str) -> Vec<String> {
     let mut path = path.to_vec();
     path.push(key.to_owned());
@@ -1084,21 +923,7 @@ impl Profile {
     /// The profile's row, and its scene values in the order of the row's
     /// keys ([`ProfileSpec::scene_keys`]).
     pub(crate) fn shape(&self) -> (&'static ProfileSpec, Vec<&[f32]>) {
-        use std::slice::from_ref as one;
-        let (kind, values): (_, Vec<&[f32]>) = match self {
-            Profile::Circle { center, radius } => ("circle", vec![center, one(radius)]),
-            Profile::Rect { center, size } => ("rect", vec![center, size]),
-            Profile::RoundedRect {
-                center,
-                size,
-                radius,
-            } => ("rounded-rect", vec![center, size, one(radius)]),
-            Profile::Hexagon { center, radius } => ("hexagon", vec![center, one(radius)]),
-        };
-        (
-            shapes::profile(kind).expect("every profile has a row"),
-            values,
-        )
+        (self.row, self.values.iter().map(Vec::as_slice).collect())
     }
 
     fn validate(&self, c: &Checker<'_>) -> Result<(), NodeError> {
@@ -1208,6 +1033,7 @@ fn check_displace(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sdf::shapes;
 
     /// A scene file's keys, each with distinct numbers, and those numbers.
     fn distinct_values(keys: &[&shapes::Key], widths: &[usize]) -> (String, Vec<Vec<f32>>) {
@@ -1253,7 +1079,7 @@ mod tests {
                 row.kind
             );
             let node: Node = toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", row.kind));
-            let Node::Extrude { profile, .. } = node else {
+            let Node::Serde(SerdeNode::Extrude { profile, .. }) = node else {
                 unreachable!("parsed as an extrude")
             };
             let (found, values) = profile.shape();
@@ -1261,6 +1087,144 @@ mod tests {
             assert_eq!(values, expected, "{}", row.kind);
             if let Err(failure) = found.check(&values) {
                 assert!(row.relation.is_some(), "{}: {failure:?}", row.kind);
+            }
+        }
+    }
+
+    /// The list a `type` is looked up in ends with serde's own variants of
+    /// [`SerdeNode`], in their order.
+    #[test]
+    fn serde_kinds_are_the_derived_variants() {
+        let err = toml::from_str::<SerdeNode>("type = \"teapot\"").unwrap_err();
+        let listed: Vec<String> = SERDE_KINDS.iter().map(|k| format!("`{k}`")).collect();
+        let expected = format!(
+            "unknown variant `teapot`, expected one of {}",
+            listed.join(", ")
+        );
+        assert_eq!(err.message(), expected);
+    }
+
+    /// The primitives as hand-written serde variants were, for the test
+    /// below.
+    /// (named `Node`, as serde's messages name the enum).
+    mod old {
+        use serde::{Deserialize, Serialize};
+
+        #[derive(Debug, Deserialize, Serialize)]
+        #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+        pub enum Node {
+            Sphere {
+                #[serde(default)]
+                name: Option<String>,
+                #[serde(default)]
+                material: Option<String>,
+                #[serde(default)]
+                center: [f32; 3],
+                radius: f32,
+            },
+            CappedTorus {
+                #[serde(default)]
+                name: Option<String>,
+                #[serde(default)]
+                material: Option<String>,
+                #[serde(default)]
+                center: [f32; 3],
+                angle: f32,
+                major_radius: f32,
+                minor_radius: f32,
+            },
+            Plane {
+                #[serde(default)]
+                name: Option<String>,
+                #[serde(default)]
+                material: Option<String>,
+                normal: [f32; 3],
+                #[serde(default)]
+                offset: f32,
+            },
+        }
+    }
+    use old::Node as Derived;
+
+    /// A primitive read by its row fails, in TOML and in JSON, with the very
+    /// error (message and position) a derived serde variant of the same
+    /// fields gives, and is written back as that variant was.
+    #[test]
+    fn rows_read_and_write_as_derived_variants_did() {
+        let tables = [
+            "type = \"sphere\"\nradius = 1.0\ncenter = [1, 2, 3]\nname = \"ball\"",
+            "type = \"sphere\"",
+            "type = \"sphere\"\nradius = \"big\"",
+            "type = \"sphere\"\nradius = [1.0]",
+            "type = \"sphere\"\nradius = 1.0\ncenter = [1.0, 2.0]",
+            "type = \"sphere\"\nradius = 1.0\ncenter = [1.0, 2.0, 3.0, 4.0]",
+            "type = \"sphere\"\nradius = 1.0\ncentre = [0.0, 0.0, 0.0]",
+            "type = \"sphere\"\nradius = 1.0\nname = 5",
+            "radius = 1.0\ntype = \"sphere\"\nmaterial = \"gold\"",
+            "type = \"capped-torus\"\nmajor_radius = 1.0",
+            "type = \"capped-torus\"\nangle = 90\nmajor_radius = 1.0\nminor_radius = 0.5",
+            "type = \"plane\"\nnormal = [0.0, 1.0, 0.0]",
+            "type = \"plane\"\noffset = 1.0",
+            "type = \"plane\"\nnormal = [0.0, 1.0, 0.0]\noffset = true",
+        ];
+        for table in tables {
+            let document = format!("[object]\n{table}\n");
+            let ours = toml::from_str::<toml::Table>(&document).map(|_| ());
+            assert!(ours.is_ok(), "{table}");
+            let row = toml::from_str::<Wrapped<Node>>(&document);
+            let derived = toml::from_str::<Wrapped<Derived>>(&document);
+            match (&row, &derived) {
+                (Ok(row), Ok(derived)) => {
+                    assert_eq!(
+                        toml::to_string(row).unwrap(),
+                        toml::to_string(derived).unwrap()
+                    );
+                    let json = serde_json::to_string(row).unwrap();
+                    assert_eq!(json, serde_json::to_string(derived).unwrap());
+                    let back: Wrapped<Node> = serde_json::from_str(&json).unwrap();
+                    assert_eq!(&back, row);
+                }
+                (Err(row), Err(derived)) => assert_eq!(row.to_string(), derived.to_string()),
+                _ => panic!("{table}: {row:?} but {derived:?}"),
+            }
+            let json = serde_json::to_string(&toml::from_str::<toml::Value>(&document).unwrap())
+                .unwrap()
+                .replace("\"radius\":1.0", "\"radius\":1.0,\"name\":null");
+            let row = serde_json::from_str::<Wrapped<Node>>(&json).map(|_| ());
+            let derived = serde_json::from_str::<Wrapped<Derived>>(&json).map(|_| ());
+            assert_eq!(
+                row.map_err(|e| e.to_string()),
+                derived.map_err(|e| e.to_string()),
+                "{json}"
+            );
+        }
+        let array = "[[\"sphere\", \"ball\"]]";
+        let row = serde_json::from_str::<Vec<Node>>(array).map(|_| ());
+        let derived = serde_json::from_str::<Vec<Derived>>(array).map(|_| ());
+        assert_eq!(
+            row.map_err(|e| e.to_string()),
+            derived.map_err(|e| e.to_string())
+        );
+    }
+
+    #[derive(Debug, PartialEq, Deserialize, Serialize)]
+    #[serde(deny_unknown_fields)]
+    struct Wrapped<T> {
+        object: T,
+    }
+
+    /// docs/scene-format.md has a section for every primitive of the table,
+    /// naming each of its keys.
+    #[test]
+    fn the_scene_format_documents_every_row() {
+        let doc = include_str!("../../docs/scene-format.md");
+        for row in shapes::SHAPES {
+            let heading = format!("#### `{}`\n", row.kind);
+            let start = doc.find(&heading).unwrap_or_else(|| panic!("no {heading}"));
+            let section = &doc[start + heading.len()..];
+            let section = &section[..section.find("\n#").unwrap_or(section.len())];
+            for key in row.keys {
+                assert!(section.contains(key.name), "{}: {}", row.kind, key.name);
             }
         }
     }

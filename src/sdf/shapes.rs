@@ -8,9 +8,11 @@
 //! spheres read the block through it, so neither a shape's rules nor its
 //! slot layout is written anywhere else.
 //!
-//! A row's `keys` are in the order they are checked, which is the order
-//! `Node::shape` hands their values over (a test in `node.rs` parses every
-//! row's keys and checks it).
+//! A row's `keys` are the scene file's keys of its primitive, each with
+//! its rule and its default: `node.rs` reads a primitive's
+//! table by them (there is no serde type per primitive), in the order the
+//! scene format lists them, which is the order they are checked and
+//! written back and the order `Node::shape` hands their values over.
 //!
 //! A row's `params` are the catalogue function's arguments after the point,
 //! in order and under the names the function gives them (the twin test in
@@ -150,10 +152,27 @@ pub struct Key {
     pub name: &'static str,
     pub(crate) check: Check,
     pub to: ToParam,
+    /// Absent, each of its numbers is this; without one, the key is required.
+    pub default: Option<f32>,
 }
 
 const fn key(name: &'static str, check: Check, to: ToParam) -> Key {
-    Key { name, check, to }
+    Key {
+        name,
+        check,
+        to,
+        default: None,
+    }
+}
+
+impl Key {
+    /// The key with a value for when it is absent.
+    const fn or(self, default: f32) -> Key {
+        Key {
+            default: Some(default),
+            ..self
+        }
+    }
 }
 
 /// A broken rule: the key to blame, and what is wrong.
@@ -192,7 +211,8 @@ pub struct ShapeSpec {
     /// The catalogue function (WGSL and Rust alike).
     pub function: &'static str,
     pub frame: Frame,
-    /// The scene file's keys after `center`, in the order they are checked.
+    /// The scene file's keys after `center`, in the order the scene format
+    /// lists them, which is the order they are checked and written.
     pub keys: &'static [Key],
     pub(crate) relation: Option<Relation>,
     /// The function's arguments after the point.
@@ -212,7 +232,8 @@ pub struct ShapeSpec {
 pub struct ProfileSpec {
     pub kind: &'static str,
     pub function: &'static str,
-    /// The scene file's keys after `center`, in the order they are checked.
+    /// The scene file's keys after `center`, in the order the scene format
+    /// lists them, which is the order they are checked and written.
     pub keys: &'static [Key],
     pub(crate) relation: Option<Relation>,
     pub params: &'static [Param],
@@ -244,7 +265,6 @@ impl ShapeSpec {
     }
 
     /// How many numbers the scene gives for each of [`Self::scene_keys`].
-    #[cfg(test)]
     pub(crate) fn scene_widths(&self) -> Vec<usize> {
         scene_widths(&self.scene_keys(), &self.all_params())
     }
@@ -267,7 +287,9 @@ impl ShapeSpec {
 impl ProfileSpec {
     /// The scene file's keys, `center` first.
     pub fn scene_keys(&self) -> Vec<&'static Key> {
-        std::iter::once(&CENTRE_KEY).chain(self.keys).collect()
+        std::iter::once(&PROFILE_CENTRE_KEY)
+            .chain(self.keys)
+            .collect()
     }
 
     fn all_params(&self) -> Vec<&'static Param> {
@@ -277,7 +299,6 @@ impl ProfileSpec {
     }
 
     /// How many numbers the scene gives for each of [`Self::scene_keys`].
-    #[cfg(test)]
     pub(crate) fn scene_widths(&self) -> Vec<usize> {
         scene_widths(&self.scene_keys(), &self.all_params())
     }
@@ -322,7 +343,6 @@ fn filled<'p>(key: &Key, params: &[&'p Param]) -> &'p Param {
         .unwrap_or_else(|| panic!("{} becomes a parameter of its row", key.name))
 }
 
-#[cfg(test)]
 fn scene_widths(keys: &[&Key], params: &[&Param]) -> Vec<usize> {
     keys.iter()
         .map(|key| key.to.scene_width(filled(key, params).lanes))
@@ -343,7 +363,8 @@ fn pack(slots: &mut [[f32; 4]], keys: &[&Key], params: &[&Param], values: &[&[f3
     }
 }
 
-const CENTRE_KEY: Key = key("center", Check::Finite, ToParam::Same("center"));
+const CENTRE_KEY: Key = key("center", Check::Finite, ToParam::Same("center")).or(0.0);
+const PROFILE_CENTRE_KEY: Key = key("center", Check::Finite, ToParam::Same("center")).or(0.0);
 const CENTRE: Param = param("center", 0, Lanes::Xyz);
 const PROFILE_CENTRE: Param = param("center", 0, Lanes::Xy);
 
@@ -413,12 +434,14 @@ impl<'a> Args<'a> {
 }
 
 /// The shape of a scene file's `type`, if the table has it.
-pub fn shape(kind: &str) -> Option<&'static ShapeSpec> {
+#[cfg(test)]
+fn shape(kind: &str) -> Option<&'static ShapeSpec> {
     SHAPES.iter().find(|s| s.kind == kind)
 }
 
 /// The profile of a profile's `type`.
-pub fn profile(kind: &str) -> Option<&'static ProfileSpec> {
+#[cfg(test)]
+fn profile(kind: &str) -> Option<&'static ProfileSpec> {
     PROFILES.iter().find(|s| s.kind == kind)
 }
 
@@ -562,9 +585,9 @@ pub static SHAPES: &[ShapeSpec] = &[
         function: "sd_capped_torus",
         frame: Frame::Local,
         keys: &[
+            key("angle", ARC, HalfSinCos("half_angle_sin_cos")),
             key("major_radius", Positive, Same("major")),
             key("minor_radius", Positive, Same("minor")),
-            key("angle", ARC, HalfSinCos("half_angle_sin_cos")),
         ],
         relation: None,
         params: &[
@@ -600,9 +623,9 @@ pub static SHAPES: &[ShapeSpec] = &[
         function: "sd_link",
         frame: Frame::Local,
         keys: &[
+            key("length", NonNegative, Half("half_length")),
             key("major_radius", Positive, Same("major")),
             key("minor_radius", Positive, Same("minor")),
-            key("length", NonNegative, Half("half_length")),
         ],
         relation: None,
         params: &[
@@ -765,7 +788,7 @@ pub static SHAPES: &[ShapeSpec] = &[
         frame: Frame::World,
         keys: &[
             key("normal", NonZero, Unit("unit_normal")),
-            key("offset", Finite, Same("offset")),
+            key("offset", Finite, Same("offset")).or(0.0),
         ],
         relation: None,
         params: &[param("unit_normal", 0, Xyz), param("offset", 0, W)],

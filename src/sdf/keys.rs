@@ -4,13 +4,19 @@
 //! ones serde derives for an internally tagged enum of the same fields with
 //! `deny_unknown_fields` (the same checks in the same order, through the
 //! same `serde::de::Error` calls), so a scene file fails exactly as it did
-//! when each primitive was a hand-written serde variant.
+//! when each primitive was a hand-written serde variant; and it is written
+//! back as that variant was. `Node` and `Profile` are read and written here.
 
 use std::fmt;
+use std::sync::LazyLock;
 
 use serde::de::value::{SeqAccessDeserializer, SeqDeserializer};
 use serde::de::{self, DeserializeSeed, Deserializer, MapAccess, SeqAccess, Visitor};
+use serde::ser::{SerializeStruct, Serializer};
+use serde::{Deserialize, Serialize};
 
+use super::node::{Node, Primitive, Profile, SERDE_KINDS};
+use super::shapes::{Key, PROFILES, SHAPES};
 use super::value::Value;
 
 /// A key of a row-read node.
@@ -266,4 +272,171 @@ fn absent(field: Field) -> Option<Read> {
         Field::Text(_) => Some(Read::Text(None)),
         Field::Numbers { width, default, .. } => default.map(|d| Read::Numbers(vec![d; width])),
     }
+}
+
+/// Every node `type`: the table's primitives, then the other nodes.
+static NODE_KINDS: LazyLock<Vec<&'static str>> = LazyLock::new(|| {
+    SHAPES
+        .iter()
+        .map(|row| row.kind)
+        .chain(SERDE_KINDS)
+        .collect()
+});
+
+static PROFILE_KINDS: LazyLock<Vec<&'static str>> =
+    LazyLock::new(|| PROFILES.iter().map(|row| row.kind).collect());
+
+/// A row's keys as the scene file's table holds them, and their names.
+struct RowFields {
+    fields: Vec<Field>,
+    names: Vec<&'static str>,
+}
+
+impl RowFields {
+    fn new(texts: &[&'static str], keys: &[&'static Key], widths: &[usize]) -> Self {
+        let numbers = keys.iter().zip(widths).map(|(key, width)| Field::Numbers {
+            name: key.name,
+            width: *width,
+            default: key.default,
+        });
+        let fields: Vec<Field> = texts
+            .iter()
+            .map(|t| Field::Text(t))
+            .chain(numbers)
+            .collect();
+        let names = fields.iter().map(|f| f.name()).collect();
+        Self { fields, names }
+    }
+}
+
+/// Each primitive's keys: its name and material, then its row's.
+static SHAPE_FIELDS: LazyLock<Vec<RowFields>> = LazyLock::new(|| {
+    SHAPES
+        .iter()
+        .map(|row| {
+            RowFields::new(
+                &["name", "material"],
+                &row.scene_keys(),
+                &row.scene_widths(),
+            )
+        })
+        .collect()
+});
+
+static PROFILE_FIELDS: LazyLock<Vec<RowFields>> = LazyLock::new(|| {
+    PROFILES
+        .iter()
+        .map(|row| RowFields::new(&[], &row.scene_keys(), &row.scene_widths()))
+        .collect()
+});
+
+/// serde's name for a variant of `kind` of enum `of`: `Node::RoundBox`.
+fn variant_name(of: &str, kind: &str) -> String {
+    let camel: String = kind
+        .split('-')
+        .map(|word| {
+            let mut chars = word.chars();
+            chars
+                .next()
+                .map(|first| first.to_ascii_uppercase().to_string() + chars.as_str())
+                .unwrap_or_default()
+        })
+        .collect();
+    format!("{of}::{camel}")
+}
+
+/// Reads a row's table: its texts, then its numbers.
+fn read_row<E: de::Error>(
+    rest: Value,
+    variant: String,
+    fields: &'static RowFields,
+) -> Result<(Vec<Option<String>>, Vec<Vec<f32>>), E> {
+    let mut texts = Vec::new();
+    let mut numbers = Vec::new();
+    for read in read_fields(rest, &variant, &fields.names, &fields.fields)? {
+        match read {
+            Read::Text(text) => texts.push(text),
+            Read::Numbers(value) => numbers.push(value),
+        }
+    }
+    Ok((texts, numbers))
+}
+
+impl<'de> Deserialize<'de> for Node {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let kinds: &'static [&'static str] = &NODE_KINDS;
+        let (index, rest) = read_tagged(deserializer, kinds, "internally tagged enum Node")?;
+        let Some(row) = SHAPES.get(index) else {
+            return retagged(kinds[index], rest).read().map(Node::Serde);
+        };
+        let variant = variant_name("Node", row.kind);
+        let (texts, values) = read_row(rest, variant, &SHAPE_FIELDS[index])?;
+        let [name, material] = <[Option<String>; 2]>::try_from(texts).expect("two texts");
+        Ok(Node::Primitive(Primitive {
+            row,
+            name,
+            material,
+            values,
+        }))
+    }
+}
+
+impl<'de> Deserialize<'de> for Profile {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let kinds: &'static [&'static str] = &PROFILE_KINDS;
+        let (index, rest) = read_tagged(deserializer, kinds, "internally tagged enum Profile")?;
+        let row = &PROFILES[index];
+        let variant = variant_name("Profile", row.kind);
+        let (_, values) = read_row(rest, variant, &PROFILE_FIELDS[index])?;
+        Ok(Profile { row, values })
+    }
+}
+
+impl Serialize for Node {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Node::Primitive(primitive) => primitive.serialize(serializer),
+            Node::Serde(node) => node.serialize(serializer),
+        }
+    }
+}
+
+impl Serialize for Primitive {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let keys = self.row.scene_keys();
+        let mut out = serializer.serialize_struct("Node", 3 + keys.len())?;
+        out.serialize_field("type", self.row.kind)?;
+        out.serialize_field("name", &self.name)?;
+        out.serialize_field("material", &self.material)?;
+        serialize_values(&mut out, &keys, &self.values)?;
+        out.end()
+    }
+}
+
+impl Serialize for Profile {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let keys = self.row.scene_keys();
+        let mut out = serializer.serialize_struct("Profile", 1 + keys.len())?;
+        out.serialize_field("type", self.row.kind)?;
+        serialize_values(&mut out, &keys, &self.values)?;
+        out.end()
+    }
+}
+
+/// Each key's value as its derived field was written: a number, or an
+/// array of two or three.
+fn serialize_values<S: SerializeStruct>(
+    out: &mut S,
+    keys: &[&'static Key],
+    values: &[Vec<f32>],
+) -> Result<(), S::Error> {
+    for (key, value) in keys.iter().zip(values) {
+        match *value.as_slice() {
+            [x] => out.serialize_field(key.name, &x)?,
+            [x, y] => out.serialize_field(key.name, &[x, y])?,
+            [x, y, z] => out.serialize_field(key.name, &[x, y, z])?,
+            _ => unreachable!("{}: a key holds one to three numbers", key.name),
+        }
+    }
+    Ok(())
 }

@@ -15,6 +15,7 @@ pub(crate) mod check;
 pub mod compile;
 pub mod cull;
 pub(crate) mod eval;
+pub(crate) mod generate;
 pub mod heightfield;
 pub(crate) mod keys;
 pub mod node;

@@ -5,11 +5,10 @@
 
 use std::fmt::Write as _;
 
-use super::compile::{
-    contains_heightfield, varies, wgsl_f32, Ir, Shape, Shell, Warp, MAX_UNIFORM_SLOTS,
-};
+use super::compile::{varies, wgsl_f32, Ir, Shape, Shell, Warp, MAX_UNIFORM_SLOTS};
 use super::cull::{self, CullPlan};
 use super::heightfield;
+use super::lower::contains_heightfield;
 use super::shapes::{Frame, Param};
 
 /// First slots of the shading data in the parameter block.

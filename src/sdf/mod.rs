@@ -18,6 +18,7 @@ pub(crate) mod eval;
 pub(crate) mod generate;
 pub mod heightfield;
 pub(crate) mod keys;
+pub(crate) mod lower;
 pub mod node;
 pub mod scene_ops;
 pub(crate) mod shapes;

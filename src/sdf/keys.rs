@@ -345,21 +345,28 @@ fn variant_name(of: &str, kind: &str) -> String {
     format!("{of}::{camel}")
 }
 
-/// Reads a row's table: its texts, then its numbers.
+/// A row's table as read: its texts, then its numbers, each in its keys'
+/// order.
+#[derive(Default)]
+struct RowValues {
+    texts: Vec<Option<String>>,
+    numbers: Vec<Vec<f32>>,
+}
+
+/// Reads a row's table.
 fn read_row<E: de::Error>(
     rest: Value,
     variant: String,
     fields: &'static RowFields,
-) -> Result<(Vec<Option<String>>, Vec<Vec<f32>>), E> {
-    let mut texts = Vec::new();
-    let mut numbers = Vec::new();
+) -> Result<RowValues, E> {
+    let mut values = RowValues::default();
     for read in read_fields(rest, &variant, &fields.names, &fields.fields)? {
         match read {
-            Read::Text(text) => texts.push(text),
-            Read::Numbers(value) => numbers.push(value),
+            Read::Text(text) => values.texts.push(text),
+            Read::Numbers(value) => values.numbers.push(value),
         }
     }
-    Ok((texts, numbers))
+    Ok(values)
 }
 
 impl<'de> Deserialize<'de> for Node {
@@ -370,13 +377,13 @@ impl<'de> Deserialize<'de> for Node {
             return retagged(kinds[index], rest).read().map(Node::Serde);
         };
         let variant = variant_name("Node", row.kind);
-        let (texts, values) = read_row(rest, variant, &SHAPE_FIELDS[index])?;
-        let [name, material] = <[Option<String>; 2]>::try_from(texts).expect("two texts");
+        let read = read_row(rest, variant, &SHAPE_FIELDS[index])?;
+        let [name, material] = <[Option<String>; 2]>::try_from(read.texts).expect("two texts");
         Ok(Node::Primitive(Primitive {
             row,
             name,
             material,
-            values,
+            values: read.numbers,
         }))
     }
 }
@@ -387,7 +394,7 @@ impl<'de> Deserialize<'de> for Profile {
         let (index, rest) = read_tagged(deserializer, kinds, "internally tagged enum Profile")?;
         let row = &PROFILES[index];
         let variant = variant_name("Profile", row.kind);
-        let (_, values) = read_row(rest, variant, &PROFILE_FIELDS[index])?;
+        let values = read_row(rest, variant, &PROFILE_FIELDS[index])?.numbers;
         Ok(Profile { row, values })
     }
 }

@@ -2224,12 +2224,7 @@ impl InvalidValue {
 
 fn check_resolution(width: u32, height: u32) -> Result<(), InvalidValue> {
     for (key, side) in [("width", width), ("height", height)] {
-        if !(1..=MAX_SIDE).contains(&side) {
-            return Err(InvalidValue::at(
-                &["render", key],
-                format!("must be between 1 and {MAX_SIDE} pixels, got {side}"),
-            ));
-        }
+        one_to(&["render", key], side, MAX_SIDE, " pixels")?;
     }
     let pixels = u64::from(width) * u64::from(height);
     if pixels > MAX_PIXELS {
@@ -2341,26 +2336,24 @@ fn check_deep(path: &Path) -> Result<(), InvalidValue> {
     }
 }
 
-fn check_max_steps(max_steps: u32) -> Result<(), InvalidValue> {
-    if (1..=MAX_STEPS_LIMIT).contains(&max_steps) {
+/// A count from 1 to `max` (`unit` after the bound, as " pixels").
+fn one_to(key: &[&str], value: u32, max: u32, unit: &str) -> Result<(), InvalidValue> {
+    if (1..=max).contains(&value) {
         Ok(())
     } else {
         Err(InvalidValue::at(
-            &["render", "max_steps"],
-            format!("must be between 1 and {MAX_STEPS_LIMIT}, got {max_steps}"),
+            key,
+            format!("must be between 1 and {max}{unit}, got {value}"),
         ))
     }
 }
 
+fn check_max_steps(max_steps: u32) -> Result<(), InvalidValue> {
+    one_to(&["render", "max_steps"], max_steps, MAX_STEPS_LIMIT, "")
+}
+
 fn check_spp(spp: u32) -> Result<(), InvalidValue> {
-    if (1..=MAX_SPP).contains(&spp) {
-        Ok(())
-    } else {
-        Err(InvalidValue::at(
-            &["render", "spp"],
-            format!("must be between 1 and {MAX_SPP}, got {spp}"),
-        ))
-    }
+    one_to(&["render", "spp"], spp, MAX_SPP, "")
 }
 
 fn check_tracer(render: &RenderSection) -> Result<(), InvalidValue> {
@@ -2429,26 +2422,18 @@ fn check_shading(shading: &Shading) -> Result<(), InvalidValue> {
             &["shading", "shadows", "max_distance"],
             shadows.max_distance,
         )?;
-        if !(1..=MAX_SHADOW_STEPS).contains(&shadows.max_steps) {
-            return Err(InvalidValue::at(
-                &["shading", "shadows", "max_steps"],
-                format!(
-                    "must be between 1 and {MAX_SHADOW_STEPS}, got {}",
-                    shadows.max_steps
-                ),
-            ));
-        }
+        one_to(
+            &["shading", "shadows", "max_steps"],
+            shadows.max_steps,
+            MAX_SHADOW_STEPS,
+            "",
+        )?;
     }
     if let Some(ao) = &shading.ao {
         if shading.model != ShadingModel::Lit {
             return Err(lit_only("ao", "ambient occlusion is"));
         }
-        if !(1..=MAX_AO_TAPS).contains(&ao.taps) {
-            return Err(InvalidValue::at(
-                &["shading", "ao", "taps"],
-                format!("must be between 1 and {MAX_AO_TAPS}, got {}", ao.taps),
-            ));
-        }
+        one_to(&["shading", "ao", "taps"], ao.taps, MAX_AO_TAPS, "")?;
         positive(&["shading", "ao", "radius"], ao.radius)?;
         non_negative(&["shading", "ao", "strength"], ao.strength)?;
     }

@@ -18,7 +18,7 @@ use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::Session;
 use vkmarch::render::RenderOptions;
 use vkmarch::scene::overrides::Override;
-use vkmarch::scene::{Scene, Specialize};
+use vkmarch::scene::Scene;
 use vkmarch::vk::{DeviceSelector, InstanceOptions};
 
 fn main() -> anyhow::Result<()> {
@@ -28,8 +28,8 @@ fn main() -> anyhow::Result<()> {
     };
     let frames: u32 = frames.parse().context("FRAMES")?;
     let scene = Scene::load(scene_path.as_ref())?
-        .with_resolution(Some(96), Some(96))?
-        .with_specialize(Some(Specialize::Never));
+        .with_values(&[("render.width", 96.into()), ("render.height", 96.into())])?
+        .with_values(&[("render.specialize", "never".into())])?;
 
     let validate = std::env::var("VKMARCH_VALIDATE").is_ok_and(|v| v == "1");
     let mut session = Session::new(

@@ -32,7 +32,10 @@ fn main() -> anyhow::Result<()> {
     let size: Vec<u32> = rest.iter().map(|n| n.parse()).collect::<Result<_, _>>()?;
     let mut scene = Scene::load(scene_path.as_ref())?;
     if let [width, height] = size[..] {
-        scene = scene.with_resolution(Some(width), Some(height))?;
+        scene = scene.with_values(&[
+            ("render.width", width.into()),
+            ("render.height", height.into()),
+        ])?;
     }
 
     let validate = std::env::var("VKMARCH_VALIDATE").is_ok_and(|v| v == "1");

@@ -30,7 +30,10 @@ fn main() -> anyhow::Result<()> {
     // A scene is parsed, validated and compiled to WGSL here, on the host.
     let mut scene = Scene::load(scene_path.as_ref())?;
     if let [width, height] = size[..] {
-        scene = scene.with_resolution(Some(width), Some(height))?;
+        scene = scene.with_values(&[
+            ("render.width", width.into()),
+            ("render.height", height.into()),
+        ])?;
     }
 
     // An instance, the best device and a renderer: what `vkmarch render` opens.

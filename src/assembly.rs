@@ -217,7 +217,6 @@ pub(crate) fn specialized(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::Tracer;
     use crate::shader::kernel;
 
     #[test]
@@ -232,12 +231,18 @@ mod tests {
         assert!(text.contains("FEATURE_AO: bool = true;"));
         assert!(text.contains("FEATURE_SHADOWS: bool = false;"));
         assert!(text.contains("FEATURE_SUPERSAMPLING: bool = false;"));
-        let sampled = scene.clone().with_sampling(Some(4), None).unwrap();
+        let sampled = scene
+            .clone()
+            .with_values(&[("render.spp", 4.into())])
+            .unwrap();
         assert_ne!(structure_key(&scene), structure_key(&sampled));
         assert!(features(&sampled)
             .text
             .contains("FEATURE_SUPERSAMPLING: bool = true;"));
-        let more = sampled.clone().with_sampling(Some(9), None).unwrap();
+        let more = sampled
+            .clone()
+            .with_values(&[("render.spp", 9.into())])
+            .unwrap();
         assert_eq!(structure_key(&more), structure_key(&sampled));
 
         assert!(text.contains(&format!(
@@ -246,7 +251,7 @@ mod tests {
         )));
         let exact = scene
             .clone()
-            .with_tracer(Some(Tracer::Exact), None, None)
+            .with_values(&[("render.tracer", "exact".into())])
             .unwrap();
         assert!(features(&exact).text.contains(&format!(
             "FEATURE_TRACER: u32 = {}u",
@@ -256,7 +261,10 @@ mod tests {
         // The tracer's numbers are push constants: no new kernel.
         let relaxed = scene
             .clone()
-            .with_tracer(None, Some(1.2), Some(0.0))
+            .with_values(&[
+                ("render.over_relaxation", 1.2.into()),
+                ("render.pixel_cone", 0.0.into()),
+            ])
             .unwrap();
         assert_eq!(structure_key(&relaxed), structure_key(&scene));
     }

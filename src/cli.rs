@@ -1,4 +1,4 @@
-//! The command line: clap definitions, `render`'s flags turned into the
+//! The command line: clap definitions, `render`'s flags parsed into the
 //! library's `RenderJob` (which `vkmarch::plan` plans: one `RenderRequest`
 //! per frame of this shard that still needs rendering) and executing a
 //! plan in a `Session`, which `render` and `batch` share. Errors name the
@@ -9,7 +9,6 @@ mod bench;
 mod movie;
 mod progress;
 pub mod signals;
-mod spec;
 
 pub use progress::install_logger;
 
@@ -22,7 +21,7 @@ use clap::{Parser, Subcommand};
 use bench::BenchOptions;
 use vkmarch::film::AovSet;
 use vkmarch::job::Session;
-use vkmarch::job_field::{Field, PlanError};
+use vkmarch::job_field::{choose, Field, PlanError};
 use vkmarch::plan::{self, RenderJob, RenderPlan};
 use vkmarch::render::RenderOptions;
 use vkmarch::scene::{Scene, Specialize, Tracer};
@@ -81,7 +80,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Render a scene to EXR (and optionally PNG).
-    Render(Box<RenderArgs>),
+    Render(Box<RenderJob>),
     /// Render the jobs of a TOML manifest in one process, sharing one device
     /// and its compiled pipelines; each job's keys are `render`'s flags.
     Batch(BatchArgs),
@@ -170,209 +169,6 @@ pub struct CheckArgs {
     /// Let the scene read only files inside its own folder, after symbolic
     /// links, as `render --confine`.
     #[arg(long)]
-    pub confine: bool,
-}
-
-/// One render job: `render`'s flags, and a `[[job]]` of a batch manifest,
-/// which deserialises into the same type (keys are the flags' long names,
-/// defaults are the flags' defaults).
-#[derive(Debug, Clone, clap::Args, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RenderArgs {
-    /// Scene file (TOML, or JSON for a .json file).
-    pub scene: PathBuf,
-    /// Output EXR file.
-    #[arg(short, long, value_name = "OUT.exr")]
-    pub output: PathBuf,
-    /// Also write a deep EXR of every beauty sample's march: a point sample
-    /// per step (Z = t, the field value, the step), the colour at the hit;
-    /// it flattens to the beauty (overrides output.deep).
-    #[arg(long, value_name = "OUT.deep.exr")]
-    pub deep: Option<PathBuf>,
-    /// Also write the beauty as an 8-bit PNG.
-    #[arg(long, value_name = "OUT.png")]
-    pub png: Option<PathBuf>,
-    #[arg(long, value_name = "VIEW,...", value_delimiter = ',', help = vkmarch::output::views::png_aov_help())]
-    #[serde(default, deserialize_with = "spec::comma_list")]
-    pub png_aov: Vec<String>,
-    /// Also write each view's legend (colour bar or key, and its range in
-    /// words) as <base>.<aov>.legend.png, as wide as the view.
-    #[arg(long)]
-    #[serde(default)]
-    pub png_legend: bool,
-    /// Range of the step-count heatmaps (steps, steps_mean, steps_max), in
-    /// the views and the contact sheet: auto (the frame's 1st to 99th
-    /// percentile over every pixel, the default) or A..B steps (e.g. 0..256,
-    /// the same colours in every frame).
-    #[arg(long, value_name = "auto|A..B", allow_hyphen_values = true)]
-    #[serde(default, deserialize_with = "spec::text")]
-    pub heatmap_range: Option<String>,
-    /// Override the scene's width in pixels.
-    #[arg(long)]
-    pub width: Option<u32>,
-    /// Override the scene's height in pixels.
-    #[arg(long)]
-    pub height: Option<u32>,
-    /// AOVs to write, comma-separated; `default` is the set written without
-    /// --aov (beauty, steps, depth, normal, object, termination,
-    /// cryptomatte), `all` every AOV.
-    #[arg(long, value_name = "AOV,...")]
-    #[serde(default, deserialize_with = "spec::text")]
-    pub aov: Option<String>,
-    /// Write render statistics as JSON.
-    #[arg(long, value_name = "STATS.json")]
-    pub stats: Option<PathBuf>,
-    /// Render the frames A..B of the animation: B is excluded (0..24 is
-    /// frames 0 to 23; Blender's ranges include their end), A..=B includes
-    /// it, N is one frame, and :S renders every S-th (0..=24:2 is 0, 2 ..
-    /// 24). Frame f is at f/fps seconds, so at 24 fps 0..24 ends at
-    /// 0.958 s, short of a key at 1 s: 0..=24 reaches it. Each run of # in
-    /// an output file name becomes the zero-padded frame number
-    /// (out_####.exr -> out_0007.exr).
-    #[arg(long, value_name = "A..B[:S]")]
-    #[serde(default, deserialize_with = "spec::text")]
-    pub frames: Option<String>,
-    /// Frames per second of --frames [default: 24].
-    #[arg(long, value_name = "FPS", allow_negative_numbers = true)]
-    pub fps: Option<f32>,
-    /// Render a still this many seconds into the animation.
-    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
-    pub time: Option<f32>,
-    /// Render part I of N (0-based) of --frames: the frame at position k of
-    /// the range goes to shard k mod N. `auto` takes the part from a Slurm
-    /// job array or a Kubernetes Indexed Job (with --shard-count). A still
-    /// counts as a range of one frame, which shard 0 renders.
-    #[arg(long, value_name = "I/N|auto")]
-    #[serde(default, deserialize_with = "spec::text")]
-    pub shard: Option<String>,
-    /// The number of shards of `--shard auto` in a Kubernetes Indexed Job:
-    /// the Job's completions.
-    #[arg(long, value_name = "N")]
-    pub shard_count: Option<u32>,
-    /// Skip frames (or the still) whose every output file already exists
-    /// and was made from this scene with these settings, so that a rerun
-    /// resumes where an earlier one stopped. The EXR's header is compared:
-    /// the scene as parsed (a hash of its values, comments and layout
-    /// aside, of the WGSL files it names and of --set), vkmarch's
-    /// version, size and region, channels, compression, frame rate and
-    /// every vkmarch/* setting but the device; the EXR must be whole, and
-    /// the PNGs and stats beside it too. Anything else is rendered again.
-    #[arg(long)]
-    #[serde(default)]
-    pub skip_existing: bool,
-    /// Largest tile, WxH or N for NxN pixels, each tile one GPU dispatch;
-    /// auto: on a CPU driver (lavapipe) a band as wide as the image (up to
-    /// 8192) of about 65,536 pixels (1920x32 at 1080p), 512 on a GPU.
-    #[arg(long, default_value = spec::DEFAULT_TILE, value_name = "WxH")]
-    #[serde(
-        default = "spec::default_tile",
-        deserialize_with = "spec::required_text"
-    )]
-    pub tile: String,
-    /// Seconds one tile may run on the GPU before the render fails.
-    #[arg(long, default_value_t = spec::DEFAULT_TIMEOUT, value_name = "SECONDS")]
-    #[serde(default = "spec::default_timeout")]
-    pub timeout: f64,
-    /// The most device memory to allocate, in MiB; past it the render fails
-    /// as if the GPU were that small (for shared GPUs).
-    #[arg(long, value_name = "MIB")]
-    pub max_device_memory: Option<f64>,
-    /// Compile kernels with SPIR-V debug info (OpName, OpLine into the WGSL
-    /// `check --emit-wgsl` prints), for RenderDoc captures and validation
-    /// messages.
-    #[arg(long)]
-    #[serde(default)]
-    pub debug_info: bool,
-    /// Trace with this WGSL kernel: a whole module as `check --emit-wgsl`
-    /// prints it (edited or not), or a tracer compiled in place of
-    /// shaders/trace.wgsl with the library and the scene's code. Its
-    /// interface must be the renderer's; only the AOVs it writes are
-    /// written (see docs/command-line.md).
-    #[arg(long, value_name = "KERNEL.wgsl")]
-    pub kernel: Option<PathBuf>,
-    /// Trace with this SPIR-V module as it is (from `check --emit-spirv`,
-    /// edited or built by another compiler): naga validates it and its
-    /// interface is checked as --kernel's; it writes every AOV group.
-    #[arg(long, value_name = "KERNEL.spv")]
-    pub spirv: Option<PathBuf>,
-    /// Beauty samples per pixel (overrides render.spp).
-    #[arg(long, value_name = "N")]
-    pub spp: Option<u32>,
-    /// How samples are weighted: box or gaussian (overrides render.filter).
-    #[arg(long, value_name = "FILTER")]
-    #[serde(default, deserialize_with = "spec::text")]
-    pub filter: Option<String>,
-    /// How primary rays march: exact (the tutorial's loop) or enhanced
-    /// (overrides render.tracer).
-    #[arg(long, value_name = "TRACER")]
-    #[serde(default, deserialize_with = "spec::text")]
-    pub tracer: Option<String>,
-    /// The enhanced tracer's step factor, in [1, 2) (overrides render.over_relaxation).
-    #[arg(long, value_name = "W", allow_negative_numbers = true)]
-    pub over_relaxation: Option<f32>,
-    /// The enhanced tracer's hit threshold in pixel cones, 0 for none
-    /// (overrides render.pixel_cone).
-    #[arg(long, value_name = "K", allow_negative_numbers = true)]
-    pub pixel_cone: Option<f32>,
-    /// Bake the scene's values into the kernel as constants: auto (every
-    /// value the animation leaves alone, so a sequence compiles once),
-    /// always (animated values too: a compile per frame) or never
-    /// (overrides render.specialize).
-    #[arg(long, value_name = "WHEN")]
-    #[serde(default, deserialize_with = "spec::text")]
-    pub specialize: Option<String>,
-    /// Misses are RGB 0, A 0 whatever the background (sets
-    /// render.transparent_background): a plate to composite over.
-    #[arg(long)]
-    #[serde(default)]
-    pub transparent_background: bool,
-    /// Set a scene value by its dotted path, typed and checked as the
-    /// file's own value (repeatable): --set render.max_steps=128 --set
-    /// object.children.0.radius=0.5; VALUE is TOML, or else a string.
-    #[arg(long = "set", value_name = "KEY=VALUE", allow_hyphen_values = true)]
-    #[serde(default, deserialize_with = "spec::list")]
-    pub set: Vec<String>,
-    /// The depth (Z) of misses, or inf (overrides render.miss_depth; 1e10
-    /// by default, finite so that filtered depth stays a number).
-    #[arg(long, value_name = "DEPTH", allow_negative_numbers = true)]
-    pub miss_depth: Option<f32>,
-    /// PNG exposure in stops (overrides output.exposure); the EXR stays scene-linear.
-    #[arg(long, value_name = "STOPS", allow_hyphen_values = true)]
-    pub exposure: Option<f32>,
-    /// EXR compression: none, rle, zips (the default), zip or piz.
-    #[arg(long, value_name = "CODEC")]
-    #[serde(default, deserialize_with = "spec::text")]
-    pub exr_compression: Option<String>,
-    /// Store these AOVs as 16-bit half floats (beauty, normal); data stays float32.
-    #[arg(long, value_name = "AOV,...", value_delimiter = ',')]
-    #[serde(default, deserialize_with = "spec::comma_list")]
-    pub half: Vec<String>,
-    /// One EXR per AOV, <base>.<aov>.exr, instead of one holding them all.
-    #[arg(long)]
-    #[serde(default)]
-    pub split_aovs: bool,
-    /// Every AOV side by side in one labelled PNG.
-    #[arg(long, value_name = "SHEET.png")]
-    pub contact_sheet: Option<PathBuf>,
-    /// Render only the pixels from (X0, Y0) up to, not including, (X1, Y1):
-    /// an EXR whose data window is that region of the whole image.
-    #[arg(long, value_name = "X0,Y0,X1,Y1")]
-    #[serde(default, deserialize_with = "spec::text")]
-    pub region: Option<String>,
-    /// The PNG's tone curve: none, reinhard or aces (overrides output.tone_map).
-    #[arg(long, value_name = "CURVE")]
-    #[serde(default, deserialize_with = "spec::text")]
-    pub tone_map: Option<String>,
-    /// Once every frame is written, a preview movie of the sequence's
-    /// beauty PNGs (--png OUT_####.png), MP4 (H.264) or GIF, at --fps over
-    /// the frame step; made by ffmpeg (Debian's package `ffmpeg`).
-    #[arg(long, value_name = "OUT.mp4|OUT.gif")]
-    pub movie: Option<PathBuf>,
-    /// Let the scene read only files inside its own folder, after symbolic
-    /// links: every WGSL file and image it names must resolve there, or the
-    /// scene is refused (for scenes from others, as on a render farm).
-    #[arg(long)]
-    #[serde(default)]
     pub confine: bool,
 }
 
@@ -465,7 +261,7 @@ impl Cli {
     }
 
     /// Plans, then renders in a new session unless the plan is empty.
-    fn render(&self, args: &RenderArgs) -> anyhow::Result<Option<std::sync::Arc<Instance>>> {
+    fn render(&self, args: &RenderJob) -> anyhow::Result<Option<std::sync::Arc<Instance>>> {
         let plan = plan_render(args, |name| std::env::var(name).ok())?;
         plan.remove_stale_temporaries();
         let progress = Progress::new(self.quiet, plan.frame_count(), plan.range.is_some())?;
@@ -503,7 +299,7 @@ impl Cli {
         };
         options.only.clone_from(&args.case);
         options.render_exe = std::env::current_exe().ok();
-        options.specialize = choice::<Specialize>(Field::Specialize, args.specialize.as_deref())?;
+        options.specialize = choose::<Specialize>(Field::Specialize, args.specialize.as_deref())?;
         for (flag, path) in [
             ("--json", &args.json),
             ("--markdown", &args.markdown),
@@ -711,83 +507,13 @@ fn check(args: &CheckArgs) -> anyhow::Result<()> {
     print_out(&out)
 }
 
-/// One of a `ValueEnum`'s names, with an error on one line that lists them.
-fn choice<T: clap::ValueEnum>(field: Field, value: Option<&str>) -> Result<Option<T>, PlanError> {
-    let Some(value) = value else {
-        return Ok(None);
-    };
-    T::from_str(value, false).map(Some).map_err(|_| {
-        let names: Vec<String> = T::value_variants()
-            .iter()
-            .filter_map(|v| v.to_possible_value().map(|p| p.get_name().to_owned()))
-            .collect();
-        PlanError::invalid(
-            field,
-            format!(
-                "unknown value {value:?}; expected one of {}",
-                names.join(", ")
-            ),
-        )
-    })
-}
-
-impl RenderArgs {
-    /// The library's description of this render: the flags as given, but
-    /// for the choices among clap's values, which are parsed here.
-    pub fn job(&self) -> Result<RenderJob, PlanError> {
-        Ok(RenderJob {
-            scene: self.scene.clone(),
-            output: self.output.clone(),
-            deep: self.deep.clone(),
-            png: self.png.clone(),
-            png_aov: self.png_aov.clone(),
-            png_legend: self.png_legend,
-            heatmap_range: self.heatmap_range.clone(),
-            width: self.width,
-            height: self.height,
-            aov: self.aov.clone(),
-            stats: self.stats.clone(),
-            frames: self.frames.clone(),
-            fps: self.fps,
-            time: self.time,
-            shard: self.shard.clone(),
-            shard_count: self.shard_count,
-            skip_existing: self.skip_existing,
-            tile: self.tile.clone(),
-            timeout: self.timeout,
-            max_device_memory: self.max_device_memory,
-            debug_info: self.debug_info,
-            kernel: self.kernel.clone(),
-            spirv: self.spirv.clone(),
-            spp: self.spp,
-            filter: choice(Field::Filter, self.filter.as_deref())?,
-            tracer: choice(Field::Tracer, self.tracer.as_deref())?,
-            over_relaxation: self.over_relaxation,
-            pixel_cone: self.pixel_cone,
-            specialize: choice(Field::Specialize, self.specialize.as_deref())?,
-            transparent_background: self.transparent_background,
-            set: self.set.clone(),
-            miss_depth: self.miss_depth,
-            exposure: self.exposure,
-            exr_compression: choice(Field::ExrCompression, self.exr_compression.as_deref())?,
-            half: self.half.clone(),
-            split_aovs: self.split_aovs,
-            contact_sheet: self.contact_sheet.clone(),
-            region: self.region.clone(),
-            tone_map: choice(Field::ToneMap, self.tone_map.as_deref())?,
-            movie: self.movie.clone(),
-            confine: self.confine,
-        })
-    }
-}
-
 /// Turns `render`'s arguments into a plan; `env` reads the environment for
 /// `--shard auto`.
 pub fn plan_render(
-    args: &RenderArgs,
+    job: &RenderJob,
     env: impl Fn(&str) -> Option<String>,
 ) -> Result<RenderPlan, PlanError> {
-    plan::plan(&args.job()?, env)
+    plan::plan(job, env)
 }
 
 /// `inspect`: a file's description, or a pixel's or a row's march from a

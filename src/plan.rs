@@ -12,17 +12,13 @@ use std::time::Duration;
 
 use crate::film::{Aov, AovSet};
 use crate::job::{RenderRequest, Stale};
-use crate::job_field::{Field, PlanError};
-use crate::output::{ExrCompression, ExrFormat, HeatmapRange, ToneMap};
+use crate::job_field::{choose, Field, PlanError};
+pub use crate::job_field::{RenderJob, DEFAULT_TILE, DEFAULT_TIMEOUT};
+use crate::output::{ExrCompression, ExrFormat, HeatmapRange};
 use crate::render::{RenderOptions, Tile, TileSize, UserKernel};
-use crate::scene::{Filter, Scene, Specialize, Tracer};
+use crate::scene::Scene;
 use crate::sequence::{self, FrameRange, FrameRequest};
 use crate::shard::{Shard, ShardSpec};
-
-/// `tile`'s default: the renderer picks by device.
-pub const DEFAULT_TILE: &str = "auto";
-/// `timeout`'s default, in seconds.
-pub const DEFAULT_TIMEOUT: f64 = 60.0;
 
 /// `err` and its causes on one line, `a: b: c`, as the binary prints an
 /// error chain.
@@ -35,148 +31,6 @@ fn with_causes(err: &dyn std::error::Error) -> String {
         cause = next.source();
     }
     text
-}
-
-/// One render job: a scene, its outputs and every setting `render` takes,
-/// as given. Text fields are parsed and every value checked by [`plan`],
-/// whose errors name the field; a field left `None` (or empty, or false)
-/// leaves the scene's own setting.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RenderJob {
-    /// The scene file (TOML or JSON).
-    pub scene: PathBuf,
-    /// The EXR, or with `#` in its name each frame's.
-    pub output: PathBuf,
-    /// The deep march file beside it (over the scene's `output.deep`),
-    /// with `#` for a sequence's frame number as `output`.
-    pub deep: Option<PathBuf>,
-    /// The beauty as an 8-bit PNG.
-    pub png: Option<PathBuf>,
-    /// PNG views by name (`steps`, `normal`...).
-    pub png_aov: Vec<String>,
-    /// A legend strip under each PNG view.
-    pub png_legend: bool,
-    /// `auto` or `A..B` steps.
-    pub heatmap_range: Option<String>,
-    /// The image width in pixels, over the scene's.
-    pub width: Option<u32>,
-    /// The image height in pixels, over the scene's.
-    pub height: Option<u32>,
-    /// AOVs by name, comma-separated; `default`, `all`.
-    pub aov: Option<String>,
-    /// Where to write the render statistics as JSON.
-    pub stats: Option<PathBuf>,
-    /// `A..B`, `A..=B` or `N`: a sequence.
-    pub frames: Option<String>,
-    /// Frames per second of `frames`.
-    pub fps: Option<f32>,
-    /// Seconds into the animation, for a still.
-    pub time: Option<f32>,
-    /// `I/N` or `auto`.
-    pub shard: Option<String>,
-    /// The shard count of `shard = auto` in a Kubernetes Indexed Job.
-    pub shard_count: Option<u32>,
-    /// Leave out frames whose every output exists and records this job.
-    pub skip_existing: bool,
-    /// `auto`, `WxH` or `N`.
-    pub tile: String,
-    /// Seconds one tile may run.
-    pub timeout: f64,
-    /// MiB.
-    pub max_device_memory: Option<f64>,
-    /// SPIR-V with names and WGSL lines.
-    pub debug_info: bool,
-    /// A WGSL kernel to trace with.
-    pub kernel: Option<PathBuf>,
-    /// A SPIR-V kernel to trace with, as it is.
-    pub spirv: Option<PathBuf>,
-    /// Beauty samples per pixel.
-    pub spp: Option<u32>,
-    /// How samples are weighted.
-    pub filter: Option<Filter>,
-    /// How primary rays march.
-    pub tracer: Option<Tracer>,
-    /// The enhanced tracer's step factor, in [1, 2).
-    pub over_relaxation: Option<f32>,
-    /// The enhanced tracer's hit threshold in pixel cones.
-    pub pixel_cone: Option<f32>,
-    /// When to bake the scene's values into the kernel.
-    pub specialize: Option<Specialize>,
-    /// Misses are RGBA 0 whatever the background.
-    pub transparent_background: bool,
-    /// `KEY=VALUE` overrides of scene values, in order.
-    pub set: Vec<String>,
-    /// The depth (Z) of misses.
-    pub miss_depth: Option<f32>,
-    /// PNG exposure in stops.
-    pub exposure: Option<f32>,
-    /// The EXR codec.
-    pub exr_compression: Option<ExrCompression>,
-    /// AOVs stored as half floats, by name.
-    pub half: Vec<String>,
-    /// One EXR per AOV beside the output instead of one multi-channel file.
-    pub split_aovs: bool,
-    /// A PNG of every AOV view side by side.
-    pub contact_sheet: Option<PathBuf>,
-    /// `X0,Y0,X1,Y1`.
-    pub region: Option<String>,
-    /// The PNG tone curve.
-    pub tone_map: Option<ToneMap>,
-    /// A preview movie of the sequence's beauty PNGs (`.mp4` or `.gif`),
-    /// made once every frame is written.
-    pub movie: Option<PathBuf>,
-    /// The scene may read only files inside its own folder, after symbolic
-    /// links (`--confine`).
-    pub confine: bool,
-}
-
-impl RenderJob {
-    /// `scene` into the EXR `output`, every other field at its default.
-    pub fn new(scene: impl Into<PathBuf>, output: impl Into<PathBuf>) -> Self {
-        Self {
-            scene: scene.into(),
-            output: output.into(),
-            deep: None,
-            png: None,
-            png_aov: Vec::new(),
-            png_legend: false,
-            heatmap_range: None,
-            width: None,
-            height: None,
-            aov: None,
-            stats: None,
-            frames: None,
-            fps: None,
-            time: None,
-            shard: None,
-            shard_count: None,
-            skip_existing: false,
-            tile: DEFAULT_TILE.to_owned(),
-            timeout: DEFAULT_TIMEOUT,
-            max_device_memory: None,
-            debug_info: false,
-            kernel: None,
-            spirv: None,
-            spp: None,
-            filter: None,
-            tracer: None,
-            over_relaxation: None,
-            pixel_cone: None,
-            specialize: None,
-            transparent_background: false,
-            set: Vec::new(),
-            miss_depth: None,
-            exposure: None,
-            exr_compression: None,
-            half: Vec::new(),
-            split_aovs: false,
-            contact_sheet: None,
-            region: None,
-            tone_map: None,
-            movie: None,
-            confine: false,
-        }
-    }
 }
 
 /// A render with every input checked and every request built, before any
@@ -294,6 +148,7 @@ pub fn plan(
     job: &RenderJob,
     env: impl Fn(&str) -> Option<String>,
 ) -> Result<RenderPlan, PlanError> {
+    job.check_choices()?;
     check_combinations(job)?;
     let range = job
         .frames
@@ -575,6 +430,7 @@ fn region(text: &str) -> Result<Tile, PlanError> {
 /// the request of a still, or the template of a sequence's. Unlike
 /// [`plan`], it neither applies `time` nor checks the outputs.
 pub fn request(job: &RenderJob) -> Result<RenderRequest, PlanError> {
+    job.check_choices()?;
     let scene = scene(job)?;
     let aovs = match &job.aov {
         Some(list) => AovSet::parse_list(list, &AovSet::defaults())
@@ -611,7 +467,11 @@ pub fn request(job: &RenderJob) -> Result<RenderRequest, PlanError> {
         heatmap_range,
         stats: job.stats.clone(),
         exr_format: ExrFormat {
-            compression: job.exr_compression.unwrap_or_default(),
+            compression: choose::<ExrCompression>(
+                Field::ExrCompression,
+                job.exr_compression.as_deref(),
+            )?
+            .unwrap_or_default(),
             half,
         },
         split_aovs: job.split_aovs,
@@ -648,40 +508,27 @@ fn scene(job: &RenderJob) -> Result<Scene, PlanError> {
             field: Field::Set,
             error,
         })?;
-    let scene = scene
-        .with_resolution(job.width, job.height)
-        .map_err(|err| {
-            let field = if err.key.last().is_some_and(|k| k == "height") {
-                Field::Height
-            } else {
-                Field::Width
-            };
-            PlanError::invalid(field, err.message)
-        })?;
-    let scene = scene
-        .with_sampling(job.spp, job.filter)
-        .map_err(|err| PlanError::invalid(Field::Spp, err.message))?
-        .with_png_settings(job.exposure, job.tone_map)
-        .map_err(|err| PlanError::invalid(Field::Exposure, err.message))?
-        .with_misses(job.transparent_background.then_some(true), job.miss_depth)
-        .map_err(|err| PlanError::invalid(Field::MissDepth, err.message))?
-        .with_specialize(job.specialize);
-    let scene = match &job.deep {
-        Some(path) => scene
-            .with_deep_output(Some(path.clone()))
-            .map_err(|err| PlanError::invalid(Field::Deep, err.message))?,
-        None => scene,
-    };
-    scene
-        .with_tracer(job.tracer, job.over_relaxation, job.pixel_cone)
-        .map_err(|err| {
-            let field = if err.key.last().is_some_and(|k| k == "pixel_cone") {
-                Field::PixelCone
-            } else {
-                Field::OverRelaxation
-            };
-            PlanError::invalid(field, err.message)
-        })
+    let values = job.scene_values()?;
+    let edits: Vec<(&str, toml::Value)> = values
+        .iter()
+        .map(|(_, key, value)| (*key, value.clone()))
+        .collect();
+    scene.with_values(&edits).map_err(|err| {
+        // The field of the setting at fault, or else the first given: a
+        // value checked against another (the pixel count is `width`'s).
+        let field = err
+            .key
+            .as_deref()
+            .and_then(|key| {
+                values
+                    .iter()
+                    .rev()
+                    .find(|(_, setting, _)| crate::scene::overrides::concerns(setting, key))
+            })
+            .or(values.first())
+            .map_or(Field::Set, |(field, _, _)| *field);
+        PlanError::invalid(field, err.message)
+    })
 }
 
 /// Reads the kernel file of `wgsl` (`--kernel`) or `spirv` (`--spirv`), if
@@ -742,7 +589,8 @@ pub fn user_kernel(
     request.scene = request
         .scene
         .clone()
-        .with_specialize(Some(Specialize::Never));
+        .with_values(&[("render.specialize", "never".into())])
+        .map_err(|err| PlanError::invalid(field, err))?;
     Ok(Some((kernel, note)))
 }
 

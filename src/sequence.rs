@@ -240,10 +240,17 @@ fn frame_request(
             field: Field::Frames,
             error,
         })?;
-    let deep = template.deep().map(|p| frame_path(p, frame));
-    let scene = scene
-        .with_deep_output(deep)
-        .map_err(|err| PlanError::invalid(Field::Deep, err.message))?;
+    let scene = match template.deep() {
+        Some(deep) => {
+            let path = frame_path(deep, frame);
+            let path =
+                toml::Value::try_from(&path).map_err(|err| PlanError::invalid(Field::Deep, err))?;
+            scene
+                .with_values(&[("output.deep", path)])
+                .map_err(|err| PlanError::invalid(Field::Deep, err.message))?
+        }
+        None => scene,
+    };
     Ok(RenderRequest {
         scene,
         aovs: template.aovs.clone(),

@@ -231,7 +231,7 @@ keys = [[0.0, [0.0, 0.0, 0.0]], [2.0, [0.2, 0.4, 0.6]]]
 fn at_time_keeps_resolution_overrides() {
     let scene = animated("[[animate]]\npath = \"camera.fov\"\nkeys = [[0.0, 40.0], [1.0, 60.0]]\n")
         .unwrap()
-        .with_resolution(Some(17), Some(9))
+        .with_values(&[("render.width", 17.into()), ("render.height", 9.into())])
         .unwrap();
     let at = scene.at_time(0.5).unwrap();
     assert_eq!((at.width(), at.height()), (17, 9));

@@ -148,7 +148,7 @@ fn render_through_blender(name: &str, scene: &str, names: &[&str]) -> Option<Run
     let mut session = common::session()?;
     let dir = common::scratch_dir(name);
     let scene = common::scene_from(scene)
-        .with_sampling(Some(1), None)
+        .with_values(&[("render.spp", 1.into())])
         .unwrap();
     let request = RenderRequest::new(
         scene,

@@ -32,7 +32,7 @@ fn render_file(spp: u32, name: &str) -> Option<(Manifest, Channels, std::path::P
     let mut session = common::session()?;
     let dir = common::scratch_dir(name);
     let scene = common::scene_from(SCENE)
-        .with_sampling(Some(spp), None)
+        .with_values(&[("render.spp", spp.into())])
         .unwrap();
     let request = RenderRequest::new(
         scene,
@@ -145,7 +145,7 @@ fn gpu_and_cpu_rank_the_same_objects() {
         return;
     };
     let scene = common::scene_from(SCENE)
-        .with_sampling(Some(9), None)
+        .with_values(&[("render.spp", 9.into())])
         .unwrap();
     let (gpu, cpu) = common::render_both(&mut session, &scene);
     let names: Vec<&str> = Aov::Cryptomatte.channels().to_vec();

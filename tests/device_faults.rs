@@ -43,7 +43,10 @@ radius = 1.0
 
 fn small_scene(width: u32) -> vkmarch::scene::Scene {
     common::load_scene("examples/seed/displaced.toml")
-        .with_resolution(Some(width), Some(width))
+        .with_values(&[
+            ("render.width", width.into()),
+            ("render.height", width.into()),
+        ])
         .unwrap()
 }
 
@@ -356,7 +359,7 @@ fn two_threads_share_one_device() {
         return;
     };
     let scene = common::load_scene("examples/lit.toml")
-        .with_resolution(Some(64), Some(48))
+        .with_values(&[("render.width", 64.into()), ("render.height", 48.into())])
         .unwrap();
     let options = RenderOptions {
         tile: Some(TileSize::square(8)),

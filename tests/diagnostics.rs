@@ -59,7 +59,7 @@ fn the_displaced_stage_overstates_and_overshoots() {
         return;
     };
     let scene = common::load_scene("examples/seed/displaced.toml")
-        .with_resolution(Some(160), Some(160))
+        .with_values(&[("render.width", 160.into()), ("render.height", 160.into())])
         .unwrap();
     let (gpu, cpu) = common::render_both(&mut session, &scene);
     assert!(common::agreement(&gpu, &cpu, &["overshoot.Y", "cost.Y"], 0.0) >= 0.995);
@@ -89,9 +89,9 @@ fn cost_counts_shadow_and_occlusion_evaluations() {
         return;
     };
     let scene = common::load_scene("examples/lit.toml")
-        .with_resolution(Some(48), Some(27))
+        .with_values(&[("render.width", 48.into()), ("render.height", 27.into())])
         .unwrap()
-        .with_sampling(Some(1), None)
+        .with_values(&[("render.spp", 1.into())])
         .unwrap();
     let (gpu, cpu) = common::render_both(&mut session, &scene);
     for frame in [&gpu, &cpu] {
@@ -112,7 +112,10 @@ fn cost_counts_shadow_and_occlusion_evaluations() {
         }
     }
     // With four more samples a pixel costs its centre ray plus theirs.
-    let sampled = scene.clone().with_sampling(Some(4), None).unwrap();
+    let sampled = scene
+        .clone()
+        .with_values(&[("render.spp", 4.into())])
+        .unwrap();
     let frame = session
         .renderer
         .render(&sampled, &vkmarch::film::AovSet::all())

@@ -22,14 +22,18 @@ fn traced(scene: &Scene) -> (Frame, TraceSummary) {
 fn with(scene: &Scene, tracer: Tracer, omega: f32, cone: f32) -> Scene {
     scene
         .clone()
-        .with_tracer(Some(tracer), Some(omega), Some(cone))
+        .with_values(&[
+            ("render.tracer", tracer.name().into()),
+            ("render.over_relaxation", omega.into()),
+            ("render.pixel_cone", cone.into()),
+        ])
         .unwrap()
 }
 
 #[test]
 fn over_relaxation_saves_steps_on_fifty_blend() {
     let scene = common::load_scene("examples/fifty-blend.toml")
-        .with_resolution(Some(192), Some(108))
+        .with_values(&[("render.width", 192.into()), ("render.height", 108.into())])
         .unwrap();
     let (exact_frame, exact) = traced(&with(&scene, Tracer::Exact, 1.6, 1.0));
     let (relaxed_frame, relaxed) = traced(&with(&scene, Tracer::Enhanced, 1.6, 0.0));
@@ -64,16 +68,22 @@ fn over_relaxation_saves_steps_on_fifty_blend() {
 /// mean steps, of the exact loop and of the enhanced tracer's defaults.
 fn displaced_stage(size: u32) -> [(f64, f64); 2] {
     let scene = common::load_scene("examples/seed/displaced.toml")
-        .with_resolution(Some(size), Some(size))
+        .with_values(&[
+            ("render.width", size.into()),
+            ("render.height", size.into()),
+        ])
         .unwrap();
     let reference = scene
         .clone()
-        .with_max_steps(scene.file().render.max_steps * 10)
+        .with_values(&[(
+            "render.max_steps",
+            (scene.file().render.max_steps * 10).into(),
+        )])
         .unwrap();
     let (reference_frame, _) = traced(&reference);
     let enhanced = scene
         .clone()
-        .with_tracer(Some(Tracer::Enhanced), None, None)
+        .with_values(&[("render.tracer", "enhanced".into())])
         .unwrap();
     [scene, enhanced].map(|scene| {
         let (frame, summary) = traced(&scene);

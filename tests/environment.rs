@@ -129,7 +129,7 @@ fn misses_equal_the_equirectangular_lookup_along_each_pixel_centre_ray() {
     );
     let transparent = Scene::load(&dir.join("scene.toml"))
         .unwrap()
-        .with_misses(Some(true), None)
+        .with_values(&[("render.transparent_background", true.into())])
         .unwrap();
     let frame = session
         .renderer

@@ -15,7 +15,7 @@ fn exr_holds_every_aov_exactly() {
     };
     let dir = common::scratch_dir("exr");
     let scene = common::load_scene("examples/seed/displaced.toml")
-        .with_resolution(Some(320), Some(200))
+        .with_values(&[("render.width", 320.into()), ("render.height", 200.into())])
         .unwrap();
     let expected = session
         .renderer
@@ -151,7 +151,7 @@ fn requested_aovs_only_reach_the_file() {
     let dir = common::scratch_dir("aov-subset");
     let request = RenderRequest::new(
         common::load_scene("examples/seed/flat.toml")
-            .with_resolution(Some(64), Some(64))
+            .with_values(&[("render.width", 64.into()), ("render.height", 64.into())])
             .unwrap(),
         AovSet::parse_list("steps,termination", &AovSet::all()).unwrap(),
         dir.join("subset.exr"),
@@ -177,9 +177,9 @@ fn camera_matrices_in_the_header_reproject_positions_onto_their_pixels() {
     };
     let dir = common::scratch_dir("exr-camera");
     let scene = common::load_scene("examples/lit.toml")
-        .with_resolution(Some(48), Some(27))
+        .with_values(&[("render.width", 48.into()), ("render.height", 27.into())])
         .unwrap()
-        .with_sampling(Some(1), None)
+        .with_values(&[("render.spp", 1.into())])
         .unwrap();
     let request = RenderRequest::new(
         scene,
@@ -239,7 +239,7 @@ fn compression_half_floats_and_one_file_per_aov() {
     };
     let dir = common::scratch_dir("exr-split");
     let scene = common::load_scene("examples/lit.toml")
-        .with_resolution(Some(32), Some(18))
+        .with_values(&[("render.width", 32.into()), ("render.height", 18.into())])
         .unwrap();
     let aovs = AovSet::new([Aov::Beauty, Aov::Normal, Aov::Steps, Aov::Position]);
     let frame = session.renderer.render(&scene, &aovs).unwrap().frame;
@@ -299,9 +299,9 @@ fn region_renders_are_crops_with_their_data_window() {
     };
     let dir = common::scratch_dir("exr-region");
     let scene = common::load_scene("examples/lit.toml")
-        .with_resolution(Some(40), Some(24))
+        .with_values(&[("render.width", 40.into()), ("render.height", 24.into())])
         .unwrap()
-        .with_sampling(Some(4), None)
+        .with_values(&[("render.spp", 4.into())])
         .unwrap();
     let aovs = AovSet::defaults();
     let whole = session.renderer.render(&scene, &aovs).unwrap().frame;

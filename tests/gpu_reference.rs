@@ -167,7 +167,7 @@ fn enhanced_gpu_matches_cpu_reference() {
         return;
     };
     let displaced = common::load_scene("examples/seed/displaced.toml")
-        .with_tracer(Some(Tracer::Enhanced), None, None)
+        .with_values(&[("render.tracer", "enhanced".into())])
         .unwrap();
     for (name, scene) in [
         (
@@ -180,7 +180,9 @@ fn enhanced_gpu_matches_cpu_reference() {
         ),
         ("displaced, enhanced", displaced),
     ] {
-        let scene = scene.with_resolution(Some(160), Some(120)).unwrap();
+        let scene = scene
+            .with_values(&[("render.width", 160.into()), ("render.height", 120.into())])
+            .unwrap();
         assert_eq!(scene.file().render.tracer, Tracer::Enhanced, "{name}");
         let (gpu, cpu) = common::render_both(&mut session, &scene);
         let steps = common::agreement(&gpu, &cpu, &["steps.Y", "termination.Y"], 0.0);
@@ -223,7 +225,7 @@ fn enhanced_hits_the_analytic_sphere_within_its_threshold() {
         return;
     };
     let scene = common::scene_from(SPHERE)
-        .with_tracer(None, None, Some(1.0))
+        .with_values(&[("render.pixel_cone", 1.0.into())])
         .unwrap();
     assert_eq!(scene.file().render.tracer, Tracer::Enhanced);
     // 256x160 tutorial camera: half a pixel is 1 / 256 at t = 1.
@@ -305,7 +307,7 @@ fn misses_hold_the_documented_fill_values() {
     let enhanced = common::scene_from(SPHERE);
     let exact = enhanced
         .clone()
-        .with_tracer(Some(Tracer::Exact), None, None)
+        .with_values(&[("render.tracer", "exact".into())])
         .unwrap();
     for scene in [&exact, &enhanced] {
         let frame = session
@@ -391,7 +393,7 @@ fn tile_size_does_not_change_a_single_bit() {
         return;
     };
     let scene = common::load_scene("examples/seed/displaced.toml")
-        .with_resolution(Some(203), Some(117))
+        .with_values(&[("render.width", 203.into()), ("render.height", 117.into())])
         .unwrap();
     let a = whole.renderer.render(&scene, &AovSet::all()).unwrap();
     let b = tiled.renderer.render(&scene, &AovSet::all()).unwrap();
@@ -445,7 +447,7 @@ fn gpu_and_cpu_reference_agree_within_the_cross_device_tolerance() {
         "examples/twisted-column.toml",
     ] {
         let scene = common::load_scene(example)
-            .with_resolution(Some(96), Some(64))
+            .with_values(&[("render.width", 96.into()), ("render.height", 64.into())])
             .unwrap();
         let gpu = session.renderer.render(&scene, &AovSet::all()).unwrap();
         let cpu = cpu::render(&scene, &AovSet::all(), 0).unwrap();
@@ -474,7 +476,7 @@ fn the_step_summary_is_the_cpu_references_with_or_without_aovs() {
     for path in ["examples/lit.toml", "examples/seed/displaced.toml"] {
         // Few steps, so that some rays run out of them.
         let scene = common::load_scene(path)
-            .with_resolution(Some(45), Some(31))
+            .with_values(&[("render.width", 45.into()), ("render.height", 31.into())])
             .unwrap()
             .with_overrides(&["render.max_steps=24".parse().unwrap()])
             .unwrap();

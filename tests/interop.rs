@@ -23,7 +23,7 @@ fn exrheader_and_oiiotool_read_every_channel() {
     };
     let dir = common::scratch_dir("interop");
     let scene = common::load_scene("examples/lit.toml")
-        .with_resolution(Some(24), Some(14))
+        .with_values(&[("render.width", 24.into()), ("render.height", 14.into())])
         .unwrap();
     let request = RenderRequest::new(scene, AovSet::all(), dir.join("all.exr"));
     session.render_to_files(&request).unwrap();

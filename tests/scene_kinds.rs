@@ -7,7 +7,7 @@ mod common;
 
 use vkmarch::cpu;
 use vkmarch::film::AovSet;
-use vkmarch::scene::{Scene, Tracer};
+use vkmarch::scene::Scene;
 
 /// One scene per node kind: (name, the [object] table's TOML).
 const KINDS: &[(&str, &str)] = &[
@@ -98,8 +98,11 @@ fn parameter_changes_reuse_the_pipeline() {
     };
     // The generic kernel reads its values from buffers (a specialised one
     // bakes them in: tests/specialize.rs).
-    let generic =
-        |node: &str| scene_for(node).with_specialize(Some(vkmarch::scene::Specialize::Never));
+    let generic = |node: &str| {
+        scene_for(node)
+            .with_values(&[("render.specialize", "never".into())])
+            .unwrap()
+    };
     let small = generic("type = \"sphere\"\nradius = 0.5");
     let large = generic("type = \"sphere\"\nradius = 1.5");
     let boxed = generic("type = \"box\"\nsize = [1.0, 1.0, 1.0]");
@@ -174,7 +177,11 @@ fn user_wgsl_traces_like_the_built_in_sphere() {
     };
     // The exact loop: the enhanced tracer bounds the built-in sphere but not
     // user WGSL, which would change the steps of rays that miss.
-    let exact = |scene: Scene| scene.with_tracer(Some(Tracer::Exact), None, None).unwrap();
+    let exact = |scene: Scene| {
+        scene
+            .with_values(&[("render.tracer", "exact".into())])
+            .unwrap()
+    };
     let user = exact(user_scene(
         "width = 96\nheight = 96\nmax_steps = 96",
         "user_sphere",

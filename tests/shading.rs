@@ -371,7 +371,7 @@ fn every_feature_together_matches_the_cpu_and_renders_the_same_bits() {
         return;
     };
     let scene = common::load_scene("examples/lit.toml")
-        .with_resolution(Some(64), Some(36))
+        .with_values(&[("render.width", 64.into()), ("render.height", 36.into())])
         .unwrap();
     let (gpu, cpu) = common::render_both(&mut session, &scene);
     let beauty = common::agreement(&gpu, &cpu, &["R", "G", "B", "A"], 2e-3);

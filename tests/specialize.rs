@@ -11,11 +11,11 @@ mod common;
 use std::process::Command;
 
 use vkmarch::film::AovSet;
-use vkmarch::scene::{Scene, Specialize};
+use vkmarch::scene::Scene;
 
 fn example(path: &str) -> Scene {
     common::load_scene(path)
-        .with_resolution(Some(48), Some(32))
+        .with_values(&[("render.width", 48.into()), ("render.height", 32.into())])
         .unwrap()
 }
 
@@ -40,7 +40,10 @@ fn specialised_kernels_render_the_generic_kernels_pixels() {
     scenes.push((
         "lit, transparent, inf depth".into(),
         example("examples/lit.toml")
-            .with_misses(Some(true), Some(f32::INFINITY))
+            .with_values(&[
+                ("render.transparent_background", true.into()),
+                ("render.miss_depth", (f32::INFINITY).into()),
+            ])
             .unwrap(),
     ));
     let mut failures = Vec::new();
@@ -49,14 +52,22 @@ fn specialised_kernels_render_the_generic_kernels_pixels() {
         let partly = scene.is_animated().then(|| {
             (
                 format!("{name} (auto)"),
-                scene.clone().with_specialize(Some(Specialize::Auto)),
+                scene
+                    .clone()
+                    .with_values(&[("render.specialize", "auto".into())])
+                    .unwrap(),
             )
         });
-        let special = scene.with_specialize(Some(Specialize::Always));
+        let special = scene
+            .with_values(&[("render.specialize", "always".into())])
+            .unwrap();
         std::iter::once((name, special)).chain(partly)
     });
     for (name, special) in variants {
-        let generic = special.clone().with_specialize(Some(Specialize::Never));
+        let generic = special
+            .clone()
+            .with_values(&[("render.specialize", "never".into())])
+            .unwrap();
         let a = session.renderer.render(&generic, &AovSet::all()).unwrap();
         let b = session.renderer.render(&special, &AovSet::all()).unwrap();
         assert!(!a.kernel.specialized && b.kernel.specialized, "{name}");
@@ -181,7 +192,8 @@ fn an_animation_bakes_what_it_leaves_alone_into_one_kernel() {
         let frame = scene
             .at_time(t)
             .unwrap()
-            .with_specialize(Some(Specialize::Always));
+            .with_values(&[("render.specialize", "always".into())])
+            .unwrap();
         session.renderer.render(&frame, &aovs).unwrap();
     }
     // 0.0, 0.25, 0.5 and 1.5 (past the last key, as 1.0) are four sets of values.

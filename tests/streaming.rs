@@ -24,7 +24,7 @@ fn streamed_files_hold_the_frame_exactly_with_odd_tiles() {
     };
     let dir = common::scratch_dir("streaming");
     let scene = common::load_scene("examples/lit.toml")
-        .with_resolution(Some(150), Some(97))
+        .with_values(&[("render.width", 150.into()), ("render.height", 97.into())])
         .unwrap();
     let aovs = AovSet::defaults();
     let frame = session.renderer.render(&scene, &aovs).unwrap().frame;

@@ -26,7 +26,7 @@ fn the_lit_step_map_spans_the_colour_map() {
         return;
     };
     let scene = common::load_scene("examples/lit.toml")
-        .with_resolution(Some(160), Some(90))
+        .with_values(&[("render.width", 160.into()), ("render.height", 90.into())])
         .unwrap();
     let aovs = AovSet::new([Aov::Steps, Aov::StepsMean, Aov::StepsMax, Aov::Termination]);
     let frame = session.renderer.render(&scene, &aovs).unwrap().frame;

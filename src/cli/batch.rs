@@ -3,7 +3,7 @@
 //! otherwise pay for in every process. Each `[[job]]` table holds `render`'s
 //! flags by their long names (with `-` or `_`) plus an optional `name`,
 //! over an optional `[defaults]` table; a job deserialises (serde) into the
-//! `RenderArgs` that clap parses `render`'s flags into, so a job accepts
+//! `RenderJob` that clap parses `render`'s flags into, so a job accepts
 //! exactly what `render` does. Its errors are placed by the spans of its
 //! keys: serde's by the span they carry, planning's by the key of the
 //! field they name. A failing job is reported and the rest still run. Every
@@ -20,10 +20,11 @@ use toml::Spanned;
 
 use vkmarch::job::Session;
 use vkmarch::job_field::{Field, PlanError};
+use vkmarch::plan::RenderJob;
 use vkmarch::render::RenderOptions;
 
 use super::progress::Progress;
-use super::{execute, plan_render, BatchArgs, Cli, RenderArgs, RenderPlan};
+use super::{execute, plan_render, BatchArgs, Cli, RenderPlan};
 
 /// The manifest's shape; the jobs' keys are read with their spans apart.
 #[derive(Deserialize)]
@@ -45,7 +46,7 @@ struct Job {
     number: usize,
     /// Line of the job's `[[job]]` table.
     line: usize,
-    spec: RenderArgs,
+    spec: RenderJob,
     /// The line of each of its keys (with `_`: `png_aov`), its own or the
     /// defaults', where the errors of planning are placed by their field.
     keys: BTreeMap<String, usize>,
@@ -104,7 +105,7 @@ fn line_of(text: &str, offset: usize) -> usize {
 type Keys<'i> = BTreeMap<String, (Spanned<DeString<'i>>, Spanned<DeValue<'i>>)>;
 
 /// One job: its keys over the defaults' (with `-` or `_`), deserialised
-/// straight into `RenderArgs`; an error names the manifest, the line of
+/// straight into `RenderJob`; an error names the manifest, the line of
 /// the key at fault (found by its span) and the job.
 fn job_from<'i>(
     path: &Path,
@@ -146,7 +147,7 @@ fn job_from<'i>(
             index + 1
         );
     }
-    let spec = render_args(&merged, table.span()).map_err(|err| {
+    let spec = deserialized_job(&merged, table.span()).map_err(|err| {
         // The key whose name or value the error's span falls in.
         let span = err.span().unwrap_or(table.span());
         let message = job_key_message(err.message());
@@ -307,7 +308,7 @@ impl Sweep {
                             .replace("{value}", &text),
                     )
                 };
-                let mut spec = RenderArgs {
+                let mut spec = RenderJob {
                     output: fill(&spec.output),
                     png: spec.png.as_deref().map(fill),
                     stats: spec.stats.as_deref().map(fill),
@@ -350,15 +351,15 @@ fn merged_keys<'i>(defaults: &DeTable<'i>, keys: &DeTable<'i>) -> Keys<'i> {
 
 /// The job's keys deserialised into `render`'s arguments, as one table
 /// spanning the job's.
-fn render_args(
+fn deserialized_job(
     keys: &Keys<'_>,
     span: std::ops::Range<usize>,
-) -> Result<RenderArgs, toml::de::Error> {
+) -> Result<RenderJob, toml::de::Error> {
     let mut table = DeTable::new();
     for (key, value) in keys.values() {
         table.insert(key.clone(), value.clone());
     }
-    RenderArgs::deserialize(ValueDeserializer::from(Spanned::new(
+    RenderJob::deserialize(ValueDeserializer::from(Spanned::new(
         span,
         DeValue::Table(table),
     )))

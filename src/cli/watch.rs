@@ -29,11 +29,12 @@ use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::{RenderRequest, Session, WHOLE_FRAME_PIXELS};
 use vkmarch::job_field::PlanError;
 use vkmarch::output::{self, StagedFile};
+use vkmarch::plan::{RenderJob, DEFAULT_TILE, DEFAULT_TIMEOUT};
 use vkmarch::render::RenderOptions;
 use vkmarch::scene::SceneError;
 use vkmarch::vk::Instance;
 
-use super::{millis, progress, signals, spec, Cli, RenderArgs};
+use super::{millis, progress, signals, Cli};
 
 /// How long the files must be quiet after a change before the render
 /// starts: one editor save (write, fsync, rename) is one render.
@@ -83,10 +84,10 @@ pub struct WatchArgs {
     #[arg(long, value_name = "CURVE")]
     pub tone_map: Option<String>,
     /// Largest tile, WxH or N for NxN pixels, or auto, as for `render`.
-    #[arg(long, default_value = spec::DEFAULT_TILE, value_name = "WxH")]
+    #[arg(long, default_value = DEFAULT_TILE, value_name = "WxH")]
     pub tile: String,
     /// Seconds one tile may run on the GPU before that render fails.
-    #[arg(long, default_value_t = spec::DEFAULT_TIMEOUT, value_name = "SECONDS")]
+    #[arg(long, default_value_t = DEFAULT_TIMEOUT, value_name = "SECONDS")]
     pub timeout: f64,
     /// Bake the scene's values into the kernel: never (the default here:
     /// values stay in the parameter block, so an edit that changes only
@@ -106,51 +107,28 @@ pub struct WatchArgs {
 }
 
 impl WatchArgs {
-    /// `render`'s arguments for the same render, so that the scene is
+    /// `render`'s job for the same render, so that the scene is
     /// loaded, overridden and checked exactly as `render` would.
-    fn render_args(&self) -> RenderArgs {
-        RenderArgs {
-            scene: self.scene.clone(),
-            output: self.output.clone(),
-            deep: None,
-            png: None,
+    fn render_job(&self) -> RenderJob {
+        RenderJob {
             png_aov: self.png_aov.clone(),
-            png_legend: false,
             heatmap_range: self.heatmap_range.clone(),
             width: self.width,
             height: self.height,
             aov: self.aov.clone(),
-            stats: None,
-            frames: None,
-            fps: None,
             time: self.time,
-            shard: None,
-            shard_count: None,
-            skip_existing: false,
             tile: self.tile.clone(),
             timeout: self.timeout,
-            max_device_memory: None,
-            debug_info: false,
             kernel: self.kernel.clone(),
             spirv: self.spirv.clone(),
             spp: self.spp,
-            filter: None,
             tracer: self.tracer.clone(),
-            over_relaxation: None,
-            pixel_cone: None,
             specialize: Some(self.specialize.clone()),
-            transparent_background: false,
             set: self.set.clone(),
-            miss_depth: None,
             exposure: self.exposure,
-            exr_compression: None,
-            half: Vec::new(),
-            split_aovs: false,
-            contact_sheet: None,
-            region: None,
             tone_map: self.tone_map.clone(),
-            movie: None,
             confine: self.confine,
+            ..RenderJob::new(&self.scene, &self.output)
         }
     }
 
@@ -409,9 +387,9 @@ pub fn run(cli: &Cli, args: &WatchArgs) -> anyhow::Result<Arc<Instance>> {
 
 /// Loads the scene as it is now and renders it into the output.
 fn render_once(session: &mut Session, args: &WatchArgs) -> anyhow::Result<Rendered> {
-    let mut request = vkmarch::plan::request(&args.render_args().job()?)?;
+    let mut request = vkmarch::plan::request(&args.render_job())?;
     // A watched scene's output.deep is not written: watch is for looking.
-    request.scene = request.scene.with_deep_output(None)?;
+    request.scene = request.scene.without_values(&["output.deep"])?;
     if let Some(time) = args.time {
         if !time.is_finite() {
             bail!("--time: must be a finite number of seconds, got {time}");

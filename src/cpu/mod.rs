@@ -810,7 +810,11 @@ mod tests {
     fn with_tracer(scene: &Scene, tracer: Tracer, omega: f32, cone: f32) -> Scene {
         scene
             .clone()
-            .with_tracer(Some(tracer), Some(omega), Some(cone))
+            .with_values(&[
+                ("render.tracer", tracer.name().into()),
+                ("render.over_relaxation", omega.into()),
+                ("render.pixel_cone", cone.into()),
+            ])
             .unwrap()
     }
 
@@ -919,7 +923,10 @@ mod tests {
         .unwrap();
         Scene::parse(&text, "fifty-blend.toml")
             .unwrap()
-            .with_resolution(Some(width), Some(height))
+            .with_values(&[
+                ("render.width", width.into()),
+                ("render.height", height.into()),
+            ])
             .unwrap()
     }
 

@@ -19,8 +19,8 @@ use super::OutputError;
 use crate::film::{Aov, Frame, AOVS};
 
 /// The EXR compressions `--exr-compression` offers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum ExrCompression {
     /// Uncompressed.
     None,

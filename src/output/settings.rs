@@ -20,7 +20,6 @@ pub enum PngTransfer {
 
 /// How the beauty PNG compresses scene-linear values into [0, 1].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum ToneMap {
     /// Clipped at 1.

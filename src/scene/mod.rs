@@ -25,7 +25,7 @@ pub use animate::Animation;
 
 use crate::diagnostics::MarchSettings;
 use crate::environment::Environment;
-use crate::output::{OutputSection, ToneMap};
+use crate::output::OutputSection;
 use crate::sdf::check::Check;
 use crate::sdf::compile::{self, CompiledScene, HeightImage, UserSource};
 use crate::sdf::heightfield::{self, HeightMap};
@@ -312,7 +312,6 @@ const LIGHT_DIRECTIONAL: f32 = kernel::TRACE_LIGHT_DIRECTIONAL as f32;
 
 /// How pixel samples are weighted into the pixel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Filter {
     /// Samples spread over the pixel's square, weighted equally.
@@ -328,7 +327,6 @@ pub(crate) const MAX_SPP: u32 = 1024;
 
 /// How the primary ray marches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case", try_from = "String")]
 pub enum Tracer {
     /// The tutorial's loop: a hit once the field is below `hit_epsilon`,
@@ -456,7 +454,6 @@ impl Cull {
 /// reads them from buffers (the generic kernel: one compile for every set
 /// of values of one structure, as a parameter sweep makes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Specialize {
     /// Bake in every value the scene's animation leaves alone (all of a
@@ -1121,6 +1118,14 @@ struct Origin {
     overrides: Vec<String>,
 }
 
+/// One change to a scene's document: a value replaced (or, `None`, removed)
+/// by its dotted path, and the name its errors are given.
+struct Edit<'k> {
+    key: &'k str,
+    value: Option<toml::Value>,
+    source_name: String,
+}
+
 impl From<&Scene> for MarchSettings {
     /// The march settings `scene` renders with, as the diagnostics' advice
     /// names them.
@@ -1521,19 +1526,64 @@ impl Scene {
     /// and validated exactly as the file's own value would be, and an error
     /// it causes names the override (`--set KEY=VALUE: ...`).
     pub fn with_overrides(self, overrides: &[overrides::Override]) -> Result<Self, SceneError> {
-        if overrides.is_empty() {
+        let edits: Vec<Edit<'_>> = overrides
+            .iter()
+            .map(|o| Edit {
+                key: &o.key,
+                value: Some(o.value.clone()),
+                source_name: format!("--set {}", o.text),
+            })
+            .collect();
+        let recorded: Vec<String> = overrides.iter().map(|o| o.text.clone()).collect();
+        self.edited(&edits, &recorded)
+    }
+
+    /// Replaces values by their dotted paths, as a flag does
+    /// (`("render.width", 160.into())` is `--width 160`): each is typed and
+    /// validated exactly as the file's own value would be, and an error it
+    /// causes has its key and no line of the file. Unlike `--set`, they are
+    /// not recorded among the scene's overrides.
+    pub fn with_values(self, values: &[(&str, toml::Value)]) -> Result<Self, SceneError> {
+        let edits: Vec<Edit<'_>> = values
+            .iter()
+            .map(|(key, value)| Edit {
+                key,
+                value: Some(value.clone()),
+                source_name: self.source.clone(),
+            })
+            .collect();
+        self.edited(&edits, &[])
+    }
+
+    /// Removes values by their dotted paths, so that they take their
+    /// defaults as if the file did not name them (`output.deep`: no deep
+    /// output); a key the scene does not hold is left as it is.
+    pub fn without_values(self, keys: &[&str]) -> Result<Self, SceneError> {
+        let edits: Vec<Edit<'_>> = keys
+            .iter()
+            .map(|key| Edit {
+                key,
+                value: None,
+                source_name: self.source.clone(),
+            })
+            .collect();
+        self.edited(&edits, &[])
+    }
+
+    /// The scene with `edits` made to its document, typed, validated and
+    /// compiled again; `recorded` joins its overrides.
+    fn edited(self, edits: &[Edit<'_>], recorded: &[String]) -> Result<Self, SceneError> {
+        if edits.is_empty() {
             return Ok(self);
         }
-        let named = |o: &overrides::Override, message: String| SceneError {
-            source_name: format!("--set {}", o.text),
+        let named = |edit: &Edit<'_>, message: String| SceneError {
+            source_name: edit.source_name.clone(),
             line: None,
             column: None,
-            key: Some(o.key.clone()),
+            key: Some(edit.key.to_owned()),
             message,
         };
-        let written_out = self
-            .file
-            .lights_written_out(overrides.iter().map(|o| o.key.as_str()));
+        let written_out = self.file.lights_written_out(edits.iter().map(|e| e.key));
         let mut document = toml::Value::try_from(&written_out).map_err(|err| SceneError {
             source_name: self.source.clone(),
             line: None,
@@ -1542,175 +1592,72 @@ impl Scene {
             message: format!("the scene cannot be edited by --set: {err}"),
         })?;
         let mut file = self.file.clone();
-        for o in overrides {
-            overrides::apply(&mut document, &o.key, o.value.clone()).map_err(|m| named(o, m))?;
+        for edit in edits {
+            match &edit.value {
+                Some(value) => overrides::apply(&mut document, edit.key, value.clone()),
+                None => overrides::remove(&mut document, edit.key),
+            }
+            .map_err(|m| named(edit, m))?;
             file = document
                 .clone()
                 .try_into()
                 .map_err(|err: toml::de::Error| {
-                    named(o, suggest::with_suggestion(err.message().trim()))
+                    named(edit, suggest::with_suggestion(err.message().trim()))
                 })?;
+        }
+        // Values outside the tree, the shading and the materials name no
+        // file: what was loaded for the scene still holds.
+        fn section<'k>(edit: &Edit<'k>) -> &'k str {
+            edit.key.split('.').next().unwrap_or_default()
+        }
+        let same_files = edits
+            .iter()
+            .all(|edit| matches!(section(edit), "render" | "output" | "camera"));
+        fn kept<T: Clone>(lock: &OnceLock<T>, same_files: bool) -> OnceLock<T> {
+            if same_files {
+                lock.clone()
+            } else {
+                OnceLock::new()
+            }
         }
         let origin = Arc::new(Origin {
             text: self.origin.text.clone(),
             canonical: self.origin.canonical.clone(),
             format: self.origin.format,
             folder: self.origin.folder.clone(),
-            user_code: OnceLock::new(),
-            height_images: OnceLock::new(),
-            environment: OnceLock::new(),
-            material_maps: OnceLock::new(),
-            overrides: overrides.iter().map(|o| o.text.clone()).collect(),
+            user_code: kept(&self.origin.user_code, same_files),
+            height_images: kept(&self.origin.height_images, same_files),
+            environment: kept(&self.origin.environment, same_files),
+            material_maps: kept(&self.origin.material_maps, same_files),
+            overrides: [self.origin.overrides.as_slice(), recorded].concat(),
         });
-        Self::from_file(file, &self.source, origin, self.time).map_err(|err| {
+        let mut scene = Self::from_file(file, &self.source, origin, self.time).map_err(|err| {
             let culprit = err.key.as_deref().and_then(|key| {
-                overrides
+                edits
                     .iter()
                     .rev()
-                    .find(|o| overrides::concerns(&o.key, key))
+                    .find(|edit| overrides::concerns(edit.key, key))
             });
             match culprit {
-                Some(o) => SceneError {
-                    source_name: format!("--set {}", o.text),
+                Some(edit) => SceneError {
+                    source_name: edit.source_name.clone(),
                     line: None,
                     column: None,
                     ..err
                 },
                 None => err,
             }
-        })
+        })?;
+        // The output's settings leave every parameter slot as it was.
+        if edits.iter().all(|edit| section(edit) == "output") {
+            scene.samples = Arc::clone(&self.samples);
+        }
+        Ok(scene)
     }
 
     /// The `--set` overrides this scene was made with, as given.
     pub(crate) fn overrides(&self) -> &[String] {
         &self.origin.overrides
-    }
-
-    /// Replaces the resolution, as `--width`/`--height` do, and re-validates it.
-    pub fn with_resolution(
-        mut self,
-        width: Option<u32>,
-        height: Option<u32>,
-    ) -> Result<Self, InvalidValue> {
-        if let Some(width) = width {
-            self.file.render.width = width;
-        }
-        if let Some(height) = height {
-            self.file.render.height = height;
-        }
-        check_resolution(self.file.render.width, self.file.render.height)?;
-        // The camera's aspect ratio follows the resolution.
-        let slots =
-            self.file
-                .camera
-                .slots(self.file.render.width, self.file.render.height, self.time);
-        let first = self.compiled.camera_slot;
-        self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
-        // Samples made before hold the old camera slots.
-        self.samples = Arc::default();
-        Ok(self)
-    }
-
-    /// Replaces the march's step budget (`render.max_steps`), as a
-    /// reference render with more steps than the file's needs, and
-    /// re-validates it.
-    pub fn with_max_steps(mut self, max_steps: u32) -> Result<Self, InvalidValue> {
-        check_max_steps(max_steps)?;
-        self.file.render.max_steps = max_steps;
-        Ok(self)
-    }
-
-    /// Replaces the samples per pixel and the filter, as `--spp`/`--filter` do.
-    pub fn with_sampling(
-        mut self,
-        spp: Option<u32>,
-        filter: Option<Filter>,
-    ) -> Result<Self, InvalidValue> {
-        if let Some(spp) = spp {
-            check_spp(spp)?;
-            self.file.render.spp = spp;
-        }
-        if let Some(filter) = filter {
-            self.file.render.filter = filter;
-        }
-        Ok(self)
-    }
-
-    /// Replaces the tracer and its settings, as `--tracer`,
-    /// `--over-relaxation` and `--pixel-cone` do, and re-validates them.
-    pub fn with_tracer(
-        mut self,
-        tracer: Option<Tracer>,
-        over_relaxation: Option<f32>,
-        pixel_cone: Option<f32>,
-    ) -> Result<Self, InvalidValue> {
-        let render = &mut self.file.render;
-        if let Some(tracer) = tracer {
-            render.tracer = tracer;
-        }
-        if let Some(over_relaxation) = over_relaxation {
-            render.over_relaxation = over_relaxation;
-        }
-        if let Some(pixel_cone) = pixel_cone {
-            render.pixel_cone = pixel_cone;
-        }
-        check_tracer(render)?;
-        Ok(self)
-    }
-
-    /// Replaces `render.specialize`, as `--specialize` does.
-    pub fn with_specialize(mut self, specialize: Option<Specialize>) -> Self {
-        if let Some(specialize) = specialize {
-            self.file.render.specialize = specialize;
-        }
-        self
-    }
-
-    /// Replaces what misses hold, as `--transparent-background` and
-    /// `--miss-depth` do, and re-validates the depth.
-    pub fn with_misses(
-        mut self,
-        transparent_background: Option<bool>,
-        miss_depth: Option<f32>,
-    ) -> Result<Self, InvalidValue> {
-        if let Some(transparent) = transparent_background {
-            self.file.render.transparent_background = Some(transparent);
-        }
-        if let Some(depth) = miss_depth {
-            check_miss_depth(depth)?;
-            self.file.render.miss_depth = depth;
-        }
-        let transparent = self
-            .file
-            .render
-            .background_is_transparent(&self.file.shading);
-        let environment = self.environment().map(|(e, _)| Arc::clone(e));
-        let slots = self.file.shading.slots(
-            transparent,
-            self.file.ambient_in_use(),
-            environment.as_deref(),
-        );
-        let first = self.compiled.shading_slot;
-        self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
-        // Samples made before hold the old shading slots.
-        self.samples = Arc::default();
-        Ok(self)
-    }
-
-    /// Replaces the PNG's exposure and tone map, as `--exposure`/`--tone-map` do.
-    pub fn with_png_settings(
-        mut self,
-        exposure: Option<f32>,
-        tone_map: Option<ToneMap>,
-    ) -> Result<Self, InvalidValue> {
-        if let Some(exposure) = exposure {
-            check_exposure(exposure)?;
-            self.file.output.exposure = exposure;
-        }
-        if let Some(tone_map) = tone_map {
-            self.file.output.tone_map = tone_map;
-        }
-        Ok(self)
     }
 
     /// Validates and compiles `file` with its animations evaluated at `time`.
@@ -1915,16 +1862,6 @@ impl Scene {
     /// The deep output's path (`output.deep`), `None` for none.
     pub fn deep_output(&self) -> Option<&Path> {
         self.file.output.deep.as_deref()
-    }
-
-    /// Sets or clears the deep output, as `--deep` does: a scene with one
-    /// logs its march. The path must end in `.exr`.
-    pub fn with_deep_output(mut self, deep: Option<PathBuf>) -> Result<Self, InvalidValue> {
-        if let Some(path) = &deep {
-            check_deep(path)?;
-        }
-        self.file.output.deep = deep;
-        Ok(self)
     }
 
     /// Whether its values change with time: keyframes or an orbit camera.
@@ -2269,7 +2206,12 @@ fn check_miss_depth(depth: f32) -> Result<(), InvalidValue> {
 fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     let render = &file.render;
     check_resolution(render.width, render.height)?;
-    check_max_steps(render.max_steps)?;
+    one_to(
+        &["render", "max_steps"],
+        render.max_steps,
+        MAX_STEPS_LIMIT,
+        "",
+    )?;
     positive(&["render", "hit_epsilon"], render.hit_epsilon)?;
     positive(&["render", "max_distance"], render.max_distance)?;
     check_miss_depth(render.miss_depth)?;
@@ -2282,7 +2224,7 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     if let Some(lipschitz) = render.lipschitz {
         positive(&["render", "lipschitz"], lipschitz)?;
     }
-    check_spp(render.spp)?;
+    one_to(&["render", "spp"], render.spp, MAX_SPP, "")?;
     check_tracer(render)?;
     file.camera.validate()?;
     check_shading(&file.shading)?;
@@ -2346,14 +2288,6 @@ fn one_to(key: &[&str], value: u32, max: u32, unit: &str) -> Result<(), InvalidV
             format!("must be between 1 and {max}{unit}, got {value}"),
         ))
     }
-}
-
-fn check_max_steps(max_steps: u32) -> Result<(), InvalidValue> {
-    one_to(&["render", "max_steps"], max_steps, MAX_STEPS_LIMIT, "")
-}
-
-fn check_spp(spp: u32) -> Result<(), InvalidValue> {
-    one_to(&["render", "spp"], spp, MAX_SPP, "")
 }
 
 fn check_tracer(render: &RenderSection) -> Result<(), InvalidValue> {

@@ -93,6 +93,34 @@ pub(crate) fn apply(document: &mut Value, key: &str, value: Value) -> Result<(),
     Ok(())
 }
 
+/// Removes `key` from `document`, so that the typed scene gives it its
+/// default; a key already absent (or under an absent table) is no error.
+pub(crate) fn remove(document: &mut Value, key: &str) -> Result<(), String> {
+    let Some((parent, last)) = key.rsplit_once('.') else {
+        if let Value::Table(map) = document {
+            map.remove(key);
+        }
+        return Ok(());
+    };
+    let mut target = document;
+    for part in parent.split('.') {
+        target = match target {
+            Value::Table(map) => match map.get_mut(part) {
+                Some(value) => value,
+                None => return Ok(()),
+            },
+            _ => return Err(format!("`{parent}` is not a table, so it has no `{last}`")),
+        };
+    }
+    match target {
+        Value::Table(map) => {
+            map.remove(last);
+            Ok(())
+        }
+        _ => Err(format!("`{parent}` is not a table, so it has no `{last}`")),
+    }
+}
+
 /// Whether an error about `error_key` may come from overriding `key`: one
 /// holds the other.
 pub(crate) fn concerns(key: &str, error_key: &str) -> bool {
@@ -149,5 +177,17 @@ mod tests {
         assert!(err.contains("did you mean `object`"), "{err}");
         let err = apply(&mut document, "object.children.0.radius.x", Value::from(1)).unwrap_err();
         assert!(err.contains("single value"), "{err}");
+    }
+
+    #[test]
+    fn remove_takes_a_key_out_and_leaves_absent_ones() {
+        let mut document: Value = toml::from_str("[output]\ndeep = \"d.exr\"\n").unwrap();
+        remove(&mut document, "output.deep").unwrap();
+        assert_eq!(document["output"].as_table().map(|t| t.len()), Some(0));
+        remove(&mut document, "output.deep").unwrap();
+        remove(&mut document, "render.width").unwrap();
+        let mut document: Value = toml::from_str("output = 1\n").unwrap();
+        let err = remove(&mut document, "output.deep").unwrap_err();
+        assert!(err.contains("not a table"), "{err}");
     }
 }

@@ -257,7 +257,10 @@ mod tests {
             &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/seed/displaced.toml"),
         )
         .unwrap()
-        .with_resolution(Some(width), Some(height))
+        .with_values(&[
+            ("render.width", width.into()),
+            ("render.height", height.into()),
+        ])
         .unwrap();
         let frame = session
             .renderer

@@ -76,7 +76,7 @@ pub fn run(
         let text = |cull: &str| object_grid(objects, width, height, &format!("cull = \"{cull}\""));
         let parse = |text: &str| {
             Scene::parse_in(text, "grid.toml", Format::Toml, std::path::Path::new("."))
-                .map(|scene| scene.with_specialize(specialize))
+                .and_then(|scene| super::specialized(scene, specialize))
         };
         let culled = parse(&text("always"))?;
         let straight = (objects <= STRAIGHT_UP_TO)

@@ -25,7 +25,7 @@ use serde::Serialize;
 
 use vkmarch::film::{Aov, AovSet};
 use vkmarch::job::{RenderRequest, Session};
-use vkmarch::scene::{Format, Scene, Specialize, Tracer};
+use vkmarch::scene::{Format, Scene, SceneError, Specialize, Tracer};
 use vkmarch::Error;
 
 /// The GL fragment-shader peer, run with `python3` (or `$VKMARCH_PYTHON`).
@@ -482,15 +482,26 @@ fn against_floor(
 }
 
 fn scene_of(case: &BenchCase, specialize: Option<Specialize>) -> Result<Scene, Error> {
-    let settings = |err: vkmarch::scene::InvalidValue| Error::Settings(err.to_string());
-    Ok(
-        Scene::parse_in(case.text, case.source, Format::Toml, Path::new("examples"))?
-            .with_resolution(Some(case.width), Some(case.height))
-            .map_err(settings)?
-            .with_sampling(case.spp, None)
-            .map_err(settings)?
-            .with_specialize(specialize),
-    )
+    let mut values = vec![
+        ("render.width", case.width.into()),
+        ("render.height", case.height.into()),
+    ];
+    values.extend(case.spp.map(|spp| ("render.spp", spp.into())));
+    let scene = Scene::parse_in(case.text, case.source, Format::Toml, Path::new("examples"))?
+        .with_values(&values)?;
+    Ok(specialized(scene, specialize)?)
+}
+
+/// `scene` with `render.specialize` replaced, as `--specialize` does, or
+/// as it is.
+fn specialized(scene: Scene, specialize: Option<Specialize>) -> Result<Scene, SceneError> {
+    match specialize {
+        Some(when) => {
+            let when = toml::Value::try_from(when).expect("an enum serialises");
+            scene.with_values(&[("render.specialize", when)])
+        }
+        None => Ok(scene),
+    }
 }
 
 /// Median GPU time and the last frame of `runs` renders after `warmup`.
@@ -742,16 +753,14 @@ fn compare_tracers(
     scene: &Scene,
     aovs: &AovSet,
 ) -> Result<Vec<TracerBench>, Error> {
-    let settings = |err: vkmarch::scene::InvalidValue| Error::Settings(err.to_string());
-    let with = |tracer| {
+    let with = |tracer: Tracer| {
         scene
             .clone()
-            .with_tracer(Some(tracer), None, None)
-            .map_err(settings)
+            .with_values(&[("render.tracer", tracer.name().into())])
     };
-    let reference = with(Tracer::Exact)?
-        .with_max_steps((scene.file().render.max_steps * 10).min(100_000))
-        .map_err(settings)?;
+    let reference_steps = (scene.file().render.max_steps * 10).min(100_000);
+    let reference =
+        with(Tracer::Exact)?.with_values(&[("render.max_steps", reference_steps.into())])?;
     session.renderer.prepare_render(&reference, aovs)?;
     let (reference_ms, reference_render) = gpu_runs(session, &reference, aovs, 0, 1)?;
     let psnr = |a: &vkmarch::film::Frame, b: &vkmarch::film::Frame| {

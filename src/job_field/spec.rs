@@ -1,5 +1,5 @@
 //! How a batch manifest's TOML values read as `render`'s flags, for the
-//! serde side of `RenderArgs`: a list is an array or a comma-separated
+//! serde side of `RenderJob`: a list is an array or a comma-separated
 //! string, a text flag takes numbers too (`frames = 3`, `tile = 64`) and
 //! arrays joined by commas (`region = [0, 0, 64, 64]`), as on the
 //! command line.
@@ -7,10 +7,7 @@
 use serde::de::{Deserializer, Error as _, SeqAccess, Visitor};
 use std::fmt;
 
-/// `--tile`'s default.
-pub const DEFAULT_TILE: &str = vkmarch::plan::DEFAULT_TILE;
-/// `--timeout`'s default, in seconds.
-pub const DEFAULT_TIMEOUT: f64 = vkmarch::plan::DEFAULT_TIMEOUT;
+use super::{DEFAULT_TILE, DEFAULT_TIMEOUT};
 
 pub fn default_tile() -> String {
     DEFAULT_TILE.to_owned()

@@ -12,6 +12,7 @@ mod object_grid;
 pub mod overrides;
 pub use object_grid::object_grid;
 mod projection;
+mod tracer;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -27,7 +28,7 @@ pub use animate::Animation;
 use crate::diagnostics::MarchSettings;
 use crate::environment::Environment;
 use crate::input::Encoding;
-use crate::output::{OutputSection, ToneMap};
+use crate::output::OutputSection;
 use crate::sdf::check::Check;
 use crate::sdf::compile::{self, CompiledScene, HeightImage, UserSource};
 use crate::sdf::heightfield::{self, HeightMap};
@@ -321,7 +322,6 @@ const LIGHT_DIRECTIONAL: f32 = kernel::TRACE_LIGHT_DIRECTIONAL as f32;
 
 /// How pixel samples are weighted into the pixel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Filter {
     /// Samples spread over the pixel's square, weighted equally.
@@ -337,7 +337,6 @@ pub(crate) const MAX_SPP: u32 = 1024;
 
 /// How the primary ray marches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case", try_from = "String")]
 pub enum Tracer {
     /// The tutorial's loop: a hit once the field is below `hit_epsilon`,
@@ -465,7 +464,6 @@ impl Cull {
 /// reads them from buffers (the generic kernel: one compile for every set
 /// of values of one structure, as a parameter sweep makes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Specialize {
     /// Bake in every value the scene's animation leaves alone (all of a
@@ -1143,6 +1141,14 @@ struct Origin {
     overrides: Vec<String>,
 }
 
+/// One change to a scene's document: a value replaced (or, `None`, removed)
+/// by its dotted path, and the name its errors are given.
+struct Edit<'k> {
+    key: &'k str,
+    value: Option<toml::Value>,
+    source_name: String,
+}
+
 impl From<&Scene> for MarchSettings {
     /// The march settings `scene` renders with, as the diagnostics' advice
     /// names them.
@@ -1543,19 +1549,64 @@ impl Scene {
     /// and validated exactly as the file's own value would be, and an error
     /// it causes names the override (`--set KEY=VALUE: ...`).
     pub fn with_overrides(self, overrides: &[overrides::Override]) -> Result<Self, SceneError> {
-        if overrides.is_empty() {
+        let edits: Vec<Edit<'_>> = overrides
+            .iter()
+            .map(|o| Edit {
+                key: &o.key,
+                value: Some(o.value.clone()),
+                source_name: format!("--set {}", o.text),
+            })
+            .collect();
+        let recorded: Vec<String> = overrides.iter().map(|o| o.text.clone()).collect();
+        self.edited(&edits, &recorded)
+    }
+
+    /// Replaces values by their dotted paths, as a flag does
+    /// (`("render.width", 160.into())` is `--width 160`): each is typed and
+    /// validated exactly as the file's own value would be, and an error it
+    /// causes has its key and no line of the file. Unlike `--set`, they are
+    /// not recorded among the scene's overrides.
+    pub fn with_values(self, values: &[(&str, toml::Value)]) -> Result<Self, SceneError> {
+        let edits: Vec<Edit<'_>> = values
+            .iter()
+            .map(|(key, value)| Edit {
+                key,
+                value: Some(value.clone()),
+                source_name: self.source.clone(),
+            })
+            .collect();
+        self.edited(&edits, &[])
+    }
+
+    /// Removes values by their dotted paths, so that they take their
+    /// defaults as if the file did not name them (`output.deep`: no deep
+    /// output); a key the scene does not hold is left as it is.
+    pub fn without_values(self, keys: &[&str]) -> Result<Self, SceneError> {
+        let edits: Vec<Edit<'_>> = keys
+            .iter()
+            .map(|key| Edit {
+                key,
+                value: None,
+                source_name: self.source.clone(),
+            })
+            .collect();
+        self.edited(&edits, &[])
+    }
+
+    /// The scene with `edits` made to its document, typed, validated and
+    /// compiled again; `recorded` joins its overrides.
+    fn edited(self, edits: &[Edit<'_>], recorded: &[String]) -> Result<Self, SceneError> {
+        if edits.is_empty() {
             return Ok(self);
         }
-        let named = |o: &overrides::Override, message: String| SceneError {
-            source_name: format!("--set {}", o.text),
+        let named = |edit: &Edit<'_>, message: String| SceneError {
+            source_name: edit.source_name.clone(),
             line: None,
             column: None,
-            key: Some(o.key.clone()),
+            key: Some(edit.key.to_owned()),
             message,
         };
-        let written_out = self
-            .file
-            .lights_written_out(overrides.iter().map(|o| o.key.as_str()));
+        let written_out = self.file.lights_written_out(edits.iter().map(|e| e.key));
         let mut document = toml::Value::try_from(&written_out).map_err(|err| SceneError {
             source_name: self.source.clone(),
             line: None,
@@ -1564,175 +1615,72 @@ impl Scene {
             message: format!("the scene cannot be edited by --set: {err}"),
         })?;
         let mut file = self.file.clone();
-        for o in overrides {
-            overrides::apply(&mut document, &o.key, o.value.clone()).map_err(|m| named(o, m))?;
+        for edit in edits {
+            match &edit.value {
+                Some(value) => overrides::apply(&mut document, edit.key, value.clone()),
+                None => overrides::remove(&mut document, edit.key),
+            }
+            .map_err(|m| named(edit, m))?;
             file = document
                 .clone()
                 .try_into()
                 .map_err(|err: toml::de::Error| {
-                    named(o, suggest::with_suggestion(err.message().trim()))
+                    named(edit, suggest::with_suggestion(err.message().trim()))
                 })?;
+        }
+        // Values outside the tree, the shading and the materials name no
+        // file: what was loaded for the scene still holds.
+        fn section<'k>(edit: &Edit<'k>) -> &'k str {
+            edit.key.split('.').next().unwrap_or_default()
+        }
+        let same_files = edits
+            .iter()
+            .all(|edit| matches!(section(edit), "render" | "output" | "camera"));
+        fn kept<T: Clone>(lock: &OnceLock<T>, same_files: bool) -> OnceLock<T> {
+            if same_files {
+                lock.clone()
+            } else {
+                OnceLock::new()
+            }
         }
         let origin = Arc::new(Origin {
             text: self.origin.text.clone(),
             canonical: self.origin.canonical.clone(),
             format: self.origin.format,
             folder: self.origin.folder.clone(),
-            user_code: OnceLock::new(),
-            height_images: OnceLock::new(),
-            environment: OnceLock::new(),
-            material_maps: OnceLock::new(),
-            overrides: overrides.iter().map(|o| o.text.clone()).collect(),
+            user_code: kept(&self.origin.user_code, same_files),
+            height_images: kept(&self.origin.height_images, same_files),
+            environment: kept(&self.origin.environment, same_files),
+            material_maps: kept(&self.origin.material_maps, same_files),
+            overrides: [self.origin.overrides.as_slice(), recorded].concat(),
         });
-        Self::from_file(file, &self.source, origin, self.time).map_err(|err| {
+        let mut scene = Self::from_file(file, &self.source, origin, self.time).map_err(|err| {
             let culprit = err.key.as_deref().and_then(|key| {
-                overrides
+                edits
                     .iter()
                     .rev()
-                    .find(|o| overrides::concerns(&o.key, key))
+                    .find(|edit| overrides::concerns(edit.key, key))
             });
             match culprit {
-                Some(o) => SceneError {
-                    source_name: format!("--set {}", o.text),
+                Some(edit) => SceneError {
+                    source_name: edit.source_name.clone(),
                     line: None,
                     column: None,
                     ..err
                 },
                 None => err,
             }
-        })
+        })?;
+        // The output's settings leave every parameter slot as it was.
+        if edits.iter().all(|edit| section(edit) == "output") {
+            scene.samples = Arc::clone(&self.samples);
+        }
+        Ok(scene)
     }
 
     /// The `--set` overrides this scene was made with, as given.
     pub(crate) fn overrides(&self) -> &[String] {
         &self.origin.overrides
-    }
-
-    /// Replaces the resolution, as `--width`/`--height` do, and re-validates it.
-    pub fn with_resolution(
-        mut self,
-        width: Option<u32>,
-        height: Option<u32>,
-    ) -> Result<Self, InvalidValue> {
-        if let Some(width) = width {
-            self.file.render.width = width;
-        }
-        if let Some(height) = height {
-            self.file.render.height = height;
-        }
-        check_resolution(self.file.render.width, self.file.render.height)?;
-        // The camera's aspect ratio follows the resolution.
-        let slots =
-            self.file
-                .camera
-                .slots(self.file.render.width, self.file.render.height, self.time);
-        let first = self.compiled.camera_slot;
-        self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
-        // Samples made before hold the old camera slots.
-        self.samples = Arc::default();
-        Ok(self)
-    }
-
-    /// Replaces the march's step budget (`render.max_steps`), as a
-    /// reference render with more steps than the file's needs, and
-    /// re-validates it.
-    pub fn with_max_steps(mut self, max_steps: u32) -> Result<Self, InvalidValue> {
-        check_max_steps(max_steps)?;
-        self.file.render.max_steps = max_steps;
-        Ok(self)
-    }
-
-    /// Replaces the samples per pixel and the filter, as `--spp`/`--filter` do.
-    pub fn with_sampling(
-        mut self,
-        spp: Option<u32>,
-        filter: Option<Filter>,
-    ) -> Result<Self, InvalidValue> {
-        if let Some(spp) = spp {
-            check_spp(spp)?;
-            self.file.render.spp = spp;
-        }
-        if let Some(filter) = filter {
-            self.file.render.filter = filter;
-        }
-        Ok(self)
-    }
-
-    /// Replaces the tracer and its settings, as `--tracer`,
-    /// `--over-relaxation` and `--pixel-cone` do, and re-validates them.
-    pub fn with_tracer(
-        mut self,
-        tracer: Option<Tracer>,
-        over_relaxation: Option<f32>,
-        pixel_cone: Option<f32>,
-    ) -> Result<Self, InvalidValue> {
-        let render = &mut self.file.render;
-        if let Some(tracer) = tracer {
-            render.tracer = tracer;
-        }
-        if let Some(over_relaxation) = over_relaxation {
-            render.over_relaxation = over_relaxation;
-        }
-        if let Some(pixel_cone) = pixel_cone {
-            render.pixel_cone = pixel_cone;
-        }
-        check_tracer(render)?;
-        Ok(self)
-    }
-
-    /// Replaces `render.specialize`, as `--specialize` does.
-    pub fn with_specialize(mut self, specialize: Option<Specialize>) -> Self {
-        if let Some(specialize) = specialize {
-            self.file.render.specialize = specialize;
-        }
-        self
-    }
-
-    /// Replaces what misses hold, as `--transparent-background` and
-    /// `--miss-depth` do, and re-validates the depth.
-    pub fn with_misses(
-        mut self,
-        transparent_background: Option<bool>,
-        miss_depth: Option<f32>,
-    ) -> Result<Self, InvalidValue> {
-        if let Some(transparent) = transparent_background {
-            self.file.render.transparent_background = Some(transparent);
-        }
-        if let Some(depth) = miss_depth {
-            check_miss_depth(depth)?;
-            self.file.render.miss_depth = depth;
-        }
-        let transparent = self
-            .file
-            .render
-            .background_is_transparent(&self.file.shading);
-        let environment = self.environment().map(|(e, _)| Arc::clone(e));
-        let slots = self.file.shading.slots(
-            transparent,
-            self.file.ambient_in_use(),
-            environment.as_deref(),
-        );
-        let first = self.compiled.shading_slot;
-        self.compiled.params[first..first + slots.len()].copy_from_slice(&slots);
-        // Samples made before hold the old shading slots.
-        self.samples = Arc::default();
-        Ok(self)
-    }
-
-    /// Replaces the PNG's exposure and tone map, as `--exposure`/`--tone-map` do.
-    pub fn with_png_settings(
-        mut self,
-        exposure: Option<f32>,
-        tone_map: Option<ToneMap>,
-    ) -> Result<Self, InvalidValue> {
-        if let Some(exposure) = exposure {
-            check_exposure(exposure)?;
-            self.file.output.exposure = exposure;
-        }
-        if let Some(tone_map) = tone_map {
-            self.file.output.tone_map = tone_map;
-        }
-        Ok(self)
     }
 
     /// Validates and compiles `file` with its animations evaluated at `time`.
@@ -1948,16 +1896,6 @@ impl Scene {
         self.file.output.deep.as_deref()
     }
 
-    /// Sets or clears the deep output, as `--deep` does: a scene with one
-    /// logs its march. The path must end in `.exr`.
-    pub fn with_deep_output(mut self, deep: Option<PathBuf>) -> Result<Self, InvalidValue> {
-        if let Some(path) = &deep {
-            check_deep(path)?;
-        }
-        self.file.output.deep = deep;
-        Ok(self)
-    }
-
     /// Whether its values change with time: keyframes or an orbit camera.
     pub fn is_animated(&self) -> bool {
         !self.file.animate.is_empty() || matches!(self.file.camera, Camera::Orbit { .. })
@@ -2129,81 +2067,6 @@ impl Scene {
         self.file.render.step_scale / self.lipschitz()
     }
 
-    /// The radius of a pixel's cone per unit of the ray parameter `t`: half
-    /// the pixel's narrower side at `t = 1`, read from the camera's slots so
-    /// it follows resolution overrides and the orbit. Tutorial camera:
-    /// neighbouring rays' `rd = (uv, image_plane)` differ by 2 / width or
-    /// 2 / height in uv, so their points at `t` by `t` times that whatever
-    /// `|rd|` is: 1 / max(width, height); with `normalize`, `t` is a
-    /// distance and that is divided by `image_plane`. Perspective: the y
-    /// scale (tan of half the field of view) / height, x being the same for
-    /// square pixels. Orthographic: 0, as its rays do not spread. These are
-    /// the cone at the image's centre; off-axis the true cone is narrower.
-    pub(crate) fn cone_slope(&self) -> f32 {
-        let camera = self.compiled.camera_header();
-        let (width, height) = (self.width() as f32, self.height() as f32);
-        match camera_header::KIND.get(camera) as u32 {
-            kernel::TRACE_CAMERA_TUTORIAL => {
-                let half = 1.0 / width.max(height);
-                if camera_header::Y_SCALE.get(camera) == 1.0 {
-                    half / camera_header::X_SCALE.get(camera)
-                } else {
-                    half
-                }
-            }
-            kernel::TRACE_CAMERA_PERSPECTIVE => camera_header::Y_SCALE.get(camera) / height,
-            _ => 0.0,
-        }
-    }
-
-    /// What the enhanced tracer's hit threshold grows by per unit of `t`:
-    /// `pixel_cone * cone_slope`, for the push constants and the CPU alike.
-    pub fn hit_cone(&self) -> f32 {
-        self.file.render.pixel_cone * self.cone_slope()
-    }
-
-    /// The sphere outside which the enhanced tracer's rays can meet no hit,
-    /// as (centre, radius): the field's bound (`sdf::bounds`) grown by the
-    /// largest hit threshold a ray can see inside it. Rays that miss it
-    /// evaluate nothing; the others start where they enter it and miss where
-    /// they leave it. None for the exact loop, which keeps the tutorial's
-    /// steps, and for fields with no finite bound.
-    pub fn march_bound(&self) -> Option<(Vec3, f32)> {
-        if self.file.render.tracer != Tracer::Enhanced {
-            return None;
-        }
-        let (ir, params) = (&self.compiled.ir, &self.compiled.params);
-        let epsilon = self.file.render.hit_epsilon;
-        let mut bound = crate::sdf::bounds::bounding_sphere(ir, params, epsilon)?;
-        let cone = self.hit_cone();
-        if cone == 0.0 {
-            return Some(bound);
-        }
-        // The threshold at t is cone * t, and inside the sphere t is at most
-        // the far side's distance over the shortest ray direction (|rd| >=
-        // image_plane for the tutorial camera, 1 for normalized rays). The
-        // margin grows the sphere, so iterate to a margin that covers it.
-        let camera = self.compiled.camera_header();
-        let shortest = match camera_header::KIND.get(camera) as u32 {
-            kernel::TRACE_CAMERA_TUTORIAL if camera_header::Y_SCALE.get(camera) != 1.0 => {
-                camera_header::X_SCALE.get(camera).min(1.0)
-            }
-            _ => 1.0,
-        };
-        let origin = camera_header::ORIGIN.get(camera);
-        for _ in 0..8 {
-            let reach = (origin.distance(bound.0) + bound.1) / shortest;
-            let margin = epsilon.max(cone * reach);
-            let grown = crate::sdf::bounds::bounding_sphere(ir, params, margin)?;
-            let settled = grown.1 <= bound.1 * (1.0 + 1e-6);
-            bound = grown;
-            if settled {
-                return Some(bound);
-            }
-        }
-        None
-    }
-
     /// Image width in pixels.
     pub fn width(&self) -> u32 {
         self.file.render.width
@@ -2256,12 +2119,7 @@ impl InvalidValue {
 
 fn check_resolution(width: u32, height: u32) -> Result<(), InvalidValue> {
     for (key, side) in [("width", width), ("height", height)] {
-        if !(1..=MAX_SIDE).contains(&side) {
-            return Err(InvalidValue::at(
-                &["render", key],
-                format!("must be between 1 and {MAX_SIDE} pixels, got {side}"),
-            ));
-        }
+        one_to(&["render", key], side, MAX_SIDE, " pixels")?;
     }
     let pixels = u64::from(width) * u64::from(height);
     if pixels > MAX_PIXELS {
@@ -2306,7 +2164,12 @@ fn check_miss_depth(depth: f32) -> Result<(), InvalidValue> {
 fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     let render = &file.render;
     check_resolution(render.width, render.height)?;
-    check_max_steps(render.max_steps)?;
+    one_to(
+        &["render", "max_steps"],
+        render.max_steps,
+        MAX_STEPS_LIMIT,
+        "",
+    )?;
     positive(&["render", "hit_epsilon"], render.hit_epsilon)?;
     positive(&["render", "max_distance"], render.max_distance)?;
     check_miss_depth(render.miss_depth)?;
@@ -2319,7 +2182,7 @@ fn check_settings(file: &SceneFile) -> Result<(), InvalidValue> {
     if let Some(lipschitz) = render.lipschitz {
         positive(&["render", "lipschitz"], lipschitz)?;
     }
-    check_spp(render.spp)?;
+    one_to(&["render", "spp"], render.spp, MAX_SPP, "")?;
     check_tracer(render)?;
     file.camera.validate()?;
     check_shading(&file.shading)?;
@@ -2373,24 +2236,14 @@ fn check_deep(path: &Path) -> Result<(), InvalidValue> {
     }
 }
 
-fn check_max_steps(max_steps: u32) -> Result<(), InvalidValue> {
-    if (1..=MAX_STEPS_LIMIT).contains(&max_steps) {
+/// A count from 1 to `max` (`unit` after the bound, as " pixels").
+fn one_to(key: &[&str], value: u32, max: u32, unit: &str) -> Result<(), InvalidValue> {
+    if (1..=max).contains(&value) {
         Ok(())
     } else {
         Err(InvalidValue::at(
-            &["render", "max_steps"],
-            format!("must be between 1 and {MAX_STEPS_LIMIT}, got {max_steps}"),
-        ))
-    }
-}
-
-fn check_spp(spp: u32) -> Result<(), InvalidValue> {
-    if (1..=MAX_SPP).contains(&spp) {
-        Ok(())
-    } else {
-        Err(InvalidValue::at(
-            &["render", "spp"],
-            format!("must be between 1 and {MAX_SPP}, got {spp}"),
+            key,
+            format!("must be between 1 and {max}{unit}, got {value}"),
         ))
     }
 }
@@ -2461,26 +2314,18 @@ fn check_shading(shading: &Shading) -> Result<(), InvalidValue> {
             &["shading", "shadows", "max_distance"],
             shadows.max_distance,
         )?;
-        if !(1..=MAX_SHADOW_STEPS).contains(&shadows.max_steps) {
-            return Err(InvalidValue::at(
-                &["shading", "shadows", "max_steps"],
-                format!(
-                    "must be between 1 and {MAX_SHADOW_STEPS}, got {}",
-                    shadows.max_steps
-                ),
-            ));
-        }
+        one_to(
+            &["shading", "shadows", "max_steps"],
+            shadows.max_steps,
+            MAX_SHADOW_STEPS,
+            "",
+        )?;
     }
     if let Some(ao) = &shading.ao {
         if shading.model != ShadingModel::Lit {
             return Err(lit_only("ao", "ambient occlusion is"));
         }
-        if !(1..=MAX_AO_TAPS).contains(&ao.taps) {
-            return Err(InvalidValue::at(
-                &["shading", "ao", "taps"],
-                format!("must be between 1 and {MAX_AO_TAPS}, got {}", ao.taps),
-            ));
-        }
+        one_to(&["shading", "ao", "taps"], ao.taps, MAX_AO_TAPS, "")?;
         positive(&["shading", "ao", "radius"], ao.radius)?;
         non_negative(&["shading", "ao", "strength"], ao.strength)?;
     }

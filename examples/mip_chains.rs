@@ -2,8 +2,9 @@
 //! host and uploaded with level 0, or level 0 alone uploaded and the chain
 //! blitted on the device (`RenderOptions::mip_chain`). Each round times
 //! both, alternated, from the decoded level 0 to the image ready to sample
-//! (the chain's making, its half-float bytes, the staging copy, the upload
-//! and the blits, waited for); it prints medians and their ratio.
+//! (`render::upload_texture`, as a renderer uploads a map: the chain's
+//! making, its half-float bytes, the staging copy, the upload and the
+//! blits, waited for); it prints medians and their ratio.
 //!
 //! ```text
 //! cargo run --release --example mip_chains -- [SIDE] [ROUNDS]
@@ -14,11 +15,10 @@
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use ash::vk;
 use vkmarch::job::Session;
-use vkmarch::render::RenderOptions;
+use vkmarch::render::{upload_texture, RenderOptions};
 use vkmarch::texture::Texture;
-use vkmarch::vk::{DeviceSelector, ImageLevel, InstanceOptions, MipChain, SampledImage};
+use vkmarch::vk::{DeviceSelector, InstanceOptions, MipChain};
 
 fn median(mut values: Vec<Duration>) -> Duration {
     values.sort();
@@ -55,28 +55,7 @@ fn main() -> anyhow::Result<()> {
             let which = (k + round as usize) % 2;
             let texture = base.clone();
             let start = Instant::now();
-            let given = match chains[which] {
-                MipChain::Uploaded => texture.level_count(),
-                MipChain::Blitted => 1,
-            };
-            let bytes: Vec<Vec<u8>> = (0..given).map(|i| texture.level(i).half_bytes()).collect();
-            let levels: Vec<ImageLevel<'_>> = bytes
-                .iter()
-                .enumerate()
-                .map(|(i, texels)| ImageLevel {
-                    width: texture.level(i).width,
-                    height: texture.level(i).height,
-                    texels,
-                })
-                .collect();
-            let image = SampledImage::upload(
-                device,
-                vk::Format::R16G16B16A16_SFLOAT,
-                8,
-                &levels,
-                chains[which],
-                Duration::from_secs(120),
-            )?;
+            let image = upload_texture(device, &texture, chains[which], Duration::from_secs(120))?;
             let elapsed = start.elapsed();
             drop(image);
             if round > 0 {

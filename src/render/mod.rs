@@ -219,6 +219,43 @@ fn rows_of(count: usize, row: usize) -> (usize, usize) {
 /// The most bytes of AOVs one row of tiles (one band) may hold.
 pub const BAND_BYTES: u64 = 96 * 1024 * 1024;
 
+/// Uploads a material map as `R16G16B16A16_SFLOAT` with its full mip
+/// chain, made as `chain` says (by the host, or blitted on the device from
+/// level 0 alone), waited for up to `timeout`: what a renderer does with
+/// each map a scene names.
+pub fn upload_texture(
+    device: &Arc<Device>,
+    texture: &Texture,
+    chain: MipChain,
+    timeout: Duration,
+) -> Result<Arc<SampledImage>, VkError> {
+    let given = match chain {
+        MipChain::Uploaded => texture.level_count(),
+        MipChain::Blitted => 1,
+    };
+    let bytes: Vec<Vec<u8>> = (0..given).map(|i| texture.level(i).half_bytes()).collect();
+    let levels: Vec<ImageLevel<'_>> = bytes
+        .iter()
+        .enumerate()
+        .map(|(i, texels)| ImageLevel {
+            width: texture.level(i).width,
+            height: texture.level(i).height,
+            texels,
+        })
+        .collect();
+    let format = vk::Format::R16G16B16A16_SFLOAT;
+    SampledImage::upload(device, format, 8, &levels, chain, timeout)
+}
+
+/// An upload's error, an unsupported image's beginning with `what` it was
+/// for.
+fn with_purpose(err: VkError, what: &str) -> VkError {
+    match err {
+        VkError::Unsupported(why) => VkError::Unsupported(format!("{what}: {why}")),
+        other => other,
+    }
+}
+
 /// How a [`Renderer`] tiles, bounds and compiles its renders; the
 /// defaults suit both lavapipe and a GPU.
 #[derive(Debug, Clone, PartialEq)]
@@ -883,29 +920,14 @@ impl Renderer {
         what: &str,
         name: &str,
     ) -> Result<Arc<SampledImage>, RenderError> {
-        let chain = self.options.mip_chain;
-        let given = match chain {
-            MipChain::Uploaded => texture.level_count(),
-            MipChain::Blitted => 1,
-        };
-        let bytes: Vec<Vec<u8>> = (0..given).map(|i| texture.level(i).half_bytes()).collect();
-        let levels: Vec<ImageLevel<'_>> = bytes
-            .iter()
-            .enumerate()
-            .map(|(i, texels)| ImageLevel {
-                width: texture.level(i).width,
-                height: texture.level(i).height,
-                texels,
-            })
-            .collect();
-        self.upload_levels(
-            vk::Format::R16G16B16A16_SFLOAT,
-            8,
-            &levels,
-            chain,
-            what,
-            name,
+        let image = upload_texture(
+            &self.device,
+            texture,
+            self.options.mip_chain,
+            self.upload_timeout(),
         )
+        .map_err(|err| with_purpose(err, what))?;
+        Ok(image.named(name))
     }
 
     fn upload_levels(
@@ -923,14 +945,15 @@ impl Renderer {
             texel_bytes,
             levels,
             chain,
-            // `--timeout` bounds a tile's trace; an upload is no tile.
-            self.options.timeout.max(UPLOAD_TIMEOUT),
+            self.upload_timeout(),
         )
-        .map_err(|err| match err {
-            VkError::Unsupported(why) => VkError::Unsupported(format!("{what}: {why}")),
-            other => other,
-        })?;
+        .map_err(|err| with_purpose(err, what))?;
         Ok(image.named(name))
+    }
+
+    /// `--timeout` bounds a tile's trace; an upload is no tile.
+    fn upload_timeout(&self) -> Duration {
+        self.options.timeout.max(UPLOAD_TIMEOUT)
     }
 
     /// The scene-data image of `scene` (one texel for a scene without

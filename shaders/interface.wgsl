@@ -4,7 +4,7 @@
 // slot and component into `shader::kernel` and writes the loaders
 // (`scene_camera()`, `scene_shading()`, `scene_light(i)`,
 // `scene_material(object)`) that trace.wgsl reads them through; the scene
-// (src/scene/mod.rs) writes them and the CPU tracer (src/cpu/mod.rs) reads
+// (src/scene/{materials,camera,schema}.rs) writes them and the CPU tracer (src/cpu/mod.rs) reads
 // them by those names. The headers start at the block's SCENE_CAMERA,
 // SCENE_SHADING, SCENE_LIGHTS and SCENE_MATERIALS slots.
 

@@ -534,7 +534,7 @@ const MAX_FUNCTION_LINES: usize = 120;
 /// renderer's strips, the bench's cases, the command buffer's recording and
 /// submission), left out until it lands.
 const LONG_FUNCTIONS_ELSEWHERE: &[&str] = &[
-    "src/render/mod.rs",
+    "src/render/strips.rs",
     "src/cli/bench/mod.rs",
     "src/vk/command.rs",
 ];

@@ -531,13 +531,8 @@ fn the_order_is_read_from_the_doc() {
 const MAX_FUNCTION_LINES: usize = 120;
 
 /// Files whose long functions are another change's to split (the
-/// renderer's strips, the bench's cases, the command buffer's recording and
-/// submission), left out until it lands.
-const LONG_FUNCTIONS_ELSEWHERE: &[&str] = &[
-    "src/render/strips.rs",
-    "src/cli/bench/mod.rs",
-    "src/vk/command.rs",
-];
+/// renderer's strips), left out until it lands.
+const LONG_FUNCTIONS_ELSEWHERE: &[&str] = &["src/render/strips.rs"];
 
 /// Every function in `text` outside tests, as (name, first line, lines).
 fn functions(text: &str) -> Vec<(String, usize, usize)> {

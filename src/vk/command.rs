@@ -385,13 +385,7 @@ impl Commands {
 
         let buffers = [self.buffer];
         let submit = vk::SubmitInfo::default().command_buffers(&buffers);
-        if self.fence_signalled {
-            // A reset that failed after the last wait: the fence must not go
-            // to a new submission signalled.
-            // SAFETY: nothing is pending on the fence.
-            unsafe { device.reset_fences(&[self.fence]) }.call("vkResetFences")?;
-            self.fence_signalled = false;
-        }
+        self.reset_signalled_fence()?;
         // SAFETY: the buffer is fully recorded and the fence unsignalled
         // (reset after each wait, or just above).
         unsafe { self.device.submit(&[submit], self.fence) }?;
@@ -401,6 +395,17 @@ impl Commands {
             timed: timed && wrote_timestamps,
             counted,
         });
+        Ok(())
+    }
+
+    /// Resets the fence where a reset failed after the last wait: it must
+    /// not go to a new submission signalled.
+    fn reset_signalled_fence(&mut self) -> VkResult<()> {
+        if self.fence_signalled {
+            // SAFETY: nothing is pending on the fence.
+            unsafe { self.device.raw.reset_fences(&[self.fence]) }.call("vkResetFences")?;
+            self.fence_signalled = false;
+        }
         Ok(())
     }
 
@@ -639,81 +644,7 @@ impl Commands {
                 image,
                 regions,
                 blit_below,
-            } => unsafe {
-                let copies: Vec<_> = regions
-                    .iter()
-                    .map(|region| {
-                        vk::BufferImageCopy::default()
-                            .buffer_offset(region.offset)
-                            .image_subresource(vk::ImageSubresourceLayers {
-                                aspect_mask: vk::ImageAspectFlags::COLOR,
-                                mip_level: region.level,
-                                base_array_layer: 0,
-                                layer_count: 1,
-                            })
-                            .image_extent(vk::Extent3D {
-                                width: region.width,
-                                height: region.height,
-                                depth: 1,
-                            })
-                    })
-                    .collect();
-                device.cmd_copy_buffer_to_image(
-                    cmd,
-                    staging.raw,
-                    image.raw,
-                    vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                    &copies,
-                );
-                let given = regions.len() as u32;
-                let blitted = if *blit_below {
-                    image.levels() - given
-                } else {
-                    0
-                };
-                record_mip_blits(device, cmd, image, given, blitted);
-                // The layout every later submission reads it in, with the
-                // writes made visible to their compute shaders: the levels
-                // blitted from are in TRANSFER_SRC_OPTIMAL, the last one
-                // written in TRANSFER_DST_OPTIMAL.
-                let ready = |old_layout, base_mip_level, level_count| {
-                    // A blit's source was made visible before it was read.
-                    let src_access = match old_layout {
-                        vk::ImageLayout::TRANSFER_SRC_OPTIMAL => vk::AccessFlags::TRANSFER_READ,
-                        _ => vk::AccessFlags::TRANSFER_WRITE,
-                    };
-                    vk::ImageMemoryBarrier::default()
-                        .src_access_mask(src_access)
-                        .dst_access_mask(vk::AccessFlags::SHADER_READ)
-                        .old_layout(old_layout)
-                        .new_layout(vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL)
-                        .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                        .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                        .image(image.raw)
-                        .subresource_range(vk::ImageSubresourceRange {
-                            base_mip_level,
-                            level_count,
-                            ..image.subresource_range()
-                        })
-                };
-                let levels = image.levels();
-                let mut barriers = vec![ready(vk::ImageLayout::TRANSFER_DST_OPTIMAL, 0, levels)];
-                if blitted > 0 {
-                    barriers = vec![
-                        ready(vk::ImageLayout::TRANSFER_SRC_OPTIMAL, 0, levels - 1),
-                        ready(vk::ImageLayout::TRANSFER_DST_OPTIMAL, levels - 1, 1),
-                    ];
-                }
-                device.cmd_pipeline_barrier(
-                    cmd,
-                    vk::PipelineStageFlags::TRANSFER,
-                    vk::PipelineStageFlags::COMPUTE_SHADER,
-                    vk::DependencyFlags::empty(),
-                    &[],
-                    &[],
-                    &barriers,
-                );
-            },
+            } => unsafe { record_upload(device, cmd, staging, image, regions, *blit_below) },
             GpuCommand::CopyBuffer { src, dst, size } => unsafe {
                 let region = vk::BufferCopy {
                     src_offset: 0,
@@ -723,6 +654,101 @@ impl Commands {
                 device.cmd_copy_buffer(cmd, src.raw, dst.raw, &[region]);
             },
         }
+    }
+}
+
+/// Records an upload: the staging buffer's regions copied into their
+/// levels, the levels below blitted where `blit_below` says, and the whole
+/// image made ready for compute reads.
+///
+/// # Safety
+///
+/// `cmd` is recording, on `device`, with the image in TRANSFER_DST_OPTIMAL
+/// and the staging buffer readable (the submission's barriers), and both
+/// live until it completes.
+unsafe fn record_upload(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    staging: &Buffer,
+    image: &SampledImage,
+    regions: &[UploadRegion],
+    blit_below: bool,
+) {
+    // SAFETY (all calls below): guaranteed by this function's contract.
+    unsafe {
+        let copies: Vec<_> = regions
+            .iter()
+            .map(|region| {
+                vk::BufferImageCopy::default()
+                    .buffer_offset(region.offset)
+                    .image_subresource(vk::ImageSubresourceLayers {
+                        aspect_mask: vk::ImageAspectFlags::COLOR,
+                        mip_level: region.level,
+                        base_array_layer: 0,
+                        layer_count: 1,
+                    })
+                    .image_extent(vk::Extent3D {
+                        width: region.width,
+                        height: region.height,
+                        depth: 1,
+                    })
+            })
+            .collect();
+        device.cmd_copy_buffer_to_image(
+            cmd,
+            staging.raw,
+            image.raw,
+            vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+            &copies,
+        );
+        let given = regions.len() as u32;
+        let blitted = if blit_below {
+            image.levels() - given
+        } else {
+            0
+        };
+        record_mip_blits(device, cmd, image, given, blitted);
+        // The layout every later submission reads it in, with the
+        // writes made visible to their compute shaders: the levels
+        // blitted from are in TRANSFER_SRC_OPTIMAL, the last one
+        // written in TRANSFER_DST_OPTIMAL.
+        let ready = |old_layout, base_mip_level, level_count| {
+            // A blit's source was made visible before it was read.
+            let src_access = match old_layout {
+                vk::ImageLayout::TRANSFER_SRC_OPTIMAL => vk::AccessFlags::TRANSFER_READ,
+                _ => vk::AccessFlags::TRANSFER_WRITE,
+            };
+            vk::ImageMemoryBarrier::default()
+                .src_access_mask(src_access)
+                .dst_access_mask(vk::AccessFlags::SHADER_READ)
+                .old_layout(old_layout)
+                .new_layout(vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL)
+                .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+                .image(image.raw)
+                .subresource_range(vk::ImageSubresourceRange {
+                    base_mip_level,
+                    level_count,
+                    ..image.subresource_range()
+                })
+        };
+        let levels = image.levels();
+        let mut barriers = vec![ready(vk::ImageLayout::TRANSFER_DST_OPTIMAL, 0, levels)];
+        if blitted > 0 {
+            barriers = vec![
+                ready(vk::ImageLayout::TRANSFER_SRC_OPTIMAL, 0, levels - 1),
+                ready(vk::ImageLayout::TRANSFER_DST_OPTIMAL, levels - 1, 1),
+            ];
+        }
+        device.cmd_pipeline_barrier(
+            cmd,
+            vk::PipelineStageFlags::TRANSFER,
+            vk::PipelineStageFlags::COMPUTE_SHADER,
+            vk::DependencyFlags::empty(),
+            &[],
+            &[],
+            &barriers,
+        );
     }
 }
 

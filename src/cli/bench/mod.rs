@@ -555,19 +555,7 @@ fn bench_case(
     } else {
         (options.warmup, options.runs.max(1))
     };
-    let mut end_to_end = Vec::new();
-    let mut streamed_stats = None;
-    let mut jit_ms = None;
-    for run in 0..warmup + runs {
-        let started = Instant::now();
-        let stats = session.render_to_files(&request)?;
-        jit_ms = jit_ms.or(stats.jit_ms);
-        if run >= warmup {
-            end_to_end.push(ms(started.elapsed()));
-        }
-        streamed_stats = Some(stats);
-    }
-    let streamed_stats = streamed_stats.expect("at least one run");
+    let (end_to_end, streamed_stats, jit_ms) = warm_frames(session, &request, warmup, runs)?;
     let one_shot = match (&options.render_exe, case.streamed) {
         (Some(exe), false) => Some(one_shot_stills(exe, options, case, folder)?),
         _ => None,
@@ -603,40 +591,14 @@ fn bench_case(
         None
     };
 
-    let mut cpu = Vec::new();
-    if !case.streamed {
-        for _ in 0..options.cpu_runs {
-            let started = Instant::now();
-            std::hint::black_box(vkmarch::cpu::render(&scene, &aovs, 0)?);
-            cpu.push(ms(started.elapsed()));
-        }
-    }
-    let cpu_ms = median(cpu);
-
-    // A case with a GL peer always says why it has no figure.
-    let peer = |variant: &str| {
-        case.gl_peer.then(|| {
-            if options.gl_peer {
-                run_gl_peer(case, folder, variant)
-            } else {
-                GlPeer {
-                    ms: None,
-                    renderer: None,
-                    unavailable: Some(if options.quick {
-                        "not run: bench --quick runs no GL peer".into()
-                    } else {
-                        "not run: --no-gl-peer".into()
-                    }),
-                }
-            }
-        })
-    };
-    let gl_peer_after_loop = peer("after-loop");
-    let gl_peer = peer("verbatim");
-    let floor = match case.floor {
-        Some(kernel) => Some(against_floor(session, options, &scene, kernel)?),
-        None => None,
-    };
+    let cpu_runs = if case.streamed { 0 } else { options.cpu_runs };
+    let cpu_ms = median(cpu_renders(&scene, &aovs, cpu_runs)?);
+    let gl_peer_after_loop = gl_peer_of(case, options, folder, "after-loop");
+    let gl_peer = gl_peer_of(case, options, folder, "verbatim");
+    let floor = case
+        .floor
+        .map(|kernel| against_floor(session, options, &scene, kernel))
+        .transpose()?;
     let tracers = if case.compare_tracers {
         compare_tracers(session, options, &scene, &beauty_only)?
     } else {
@@ -679,6 +641,67 @@ fn bench_case(
         gl_peer_after_loop,
         floor,
         tracers,
+    })
+}
+
+/// The times (ms) of `runs` renders of `scene` by the CPU reference.
+fn cpu_renders(scene: &Scene, aovs: &AovSet, runs: usize) -> Result<Vec<f64>, Error> {
+    (0..runs)
+        .map(|_| {
+            let started = Instant::now();
+            std::hint::black_box(vkmarch::cpu::render(scene, aovs, 0)?);
+            Ok(ms(started.elapsed()))
+        })
+        .collect()
+}
+
+/// `warmup + runs` renders of `request` to its files, as a sequence's
+/// frames are: the times of the last `runs` (ms), the last one's stats and
+/// the first kernel compile the driver reported.
+fn warm_frames(
+    session: &mut Session,
+    request: &RenderRequest,
+    warmup: usize,
+    runs: usize,
+) -> Result<(Vec<f64>, vkmarch::stats::RenderStats, Option<f64>), Error> {
+    let mut end_to_end = Vec::new();
+    let mut last = None;
+    let mut jit_ms = None;
+    for run in 0..warmup + runs {
+        let started = Instant::now();
+        let stats = session.render_to_files(request)?;
+        jit_ms = jit_ms.or(stats.jit_ms);
+        if run >= warmup {
+            end_to_end.push(ms(started.elapsed()));
+        }
+        last = Some(stats);
+    }
+    Ok((end_to_end, last.expect("at least one run"), jit_ms))
+}
+
+/// The GL peer's `variant` of a case that has one, run or, where the
+/// options leave it out, saying why: a case with a peer always says why it
+/// has no figure.
+fn gl_peer_of(
+    case: &BenchCase,
+    options: &BenchOptions,
+    folder: &Path,
+    variant: &str,
+) -> Option<GlPeer> {
+    case.gl_peer.then(|| {
+        if options.gl_peer {
+            run_gl_peer(case, folder, variant)
+        } else {
+            GlPeer {
+                ms: None,
+                renderer: None,
+                unavailable: Some(if options.quick {
+                    "not run: bench --quick runs no GL peer".into()
+                } else {
+                    "not run: --no-gl-peer".into()
+                }),
+            }
+        }
     })
 }
 
@@ -911,6 +934,17 @@ impl BenchReport {
                 ));
             }
         }
+        out.push_str(&self.floor_comparisons());
+        out.push_str(&self.tracer_comparisons());
+        if let Some(grid) = &self.grid {
+            out.push_str(&grid.markdown());
+        }
+        out
+    }
+
+    /// The table of each case against its floor, alternated, and the GL peers; empty without floors.
+    fn floor_comparisons(&self) -> String {
+        let mut out = String::new();
         let against: Vec<_> = self
             .cases
             .iter()
@@ -943,6 +977,12 @@ impl BenchReport {
                 ));
             }
         }
+        out
+    }
+
+    /// The table of the tracers' PSNR and times; empty where no case compares them.
+    fn tracer_comparisons(&self) -> String {
+        let mut out = String::new();
         let compared: Vec<_> = self
             .cases
             .iter()
@@ -971,9 +1011,6 @@ impl BenchReport {
                     ));
                 }
             }
-        }
-        if let Some(grid) = &self.grid {
-            out.push_str(&grid.markdown());
         }
         out
     }

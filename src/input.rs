@@ -106,14 +106,12 @@ pub enum Encoding {
 }
 
 /// Decodes an image file's bytes (PNG, JPEG, TGA, TIFF, Radiance HDR or
-/// EXR), refusing one wider or taller than `max_side` before decoding its
-/// texels: 8-bit values as `encoding` says; 16-bit, HDR and EXR values are
-/// linear as they are.
-pub fn decode_linear_image(
+/// EXR) as they are, refusing one wider or taller than `max_side` from its
+/// header, before its texels are decoded.
+pub fn decode_bounded(
     bytes: &[u8],
     max_side: u32,
-    encoding: Encoding,
-) -> Result<LinearImage, ImageDecodeError> {
+) -> Result<image::DynamicImage, ImageDecodeError> {
     let decode_error = |err: image::ImageError| ImageDecodeError::Decode(err.to_string());
     let reader = || {
         image::ImageReader::new(std::io::Cursor::new(bytes))
@@ -124,7 +122,19 @@ pub fn decode_linear_image(
     if width > max_side || height > max_side {
         return Err(ImageDecodeError::TooLarge { width, height });
     }
-    let image = reader()?.decode().map_err(decode_error)?;
+    reader()?.decode().map_err(decode_error)
+}
+
+/// Decodes an image file's bytes as [`decode_bounded`] does, to linear
+/// RGBA: 8-bit values as `encoding` says; 16-bit, HDR and EXR values are
+/// linear as they are.
+pub fn decode_linear_image(
+    bytes: &[u8],
+    max_side: u32,
+    encoding: Encoding,
+) -> Result<LinearImage, ImageDecodeError> {
+    let image = decode_bounded(bytes, max_side)?;
+    let (width, height) = (image.width(), image.height());
     let rgba = match &image {
         image::DynamicImage::ImageLuma8(_)
         | image::DynamicImage::ImageLumaA8(_)

@@ -42,6 +42,15 @@ pub fn upload_texture(
     SampledImage::upload(device, format, 8, &levels, chain, timeout)
 }
 
+/// `R32G32B32A32_SFLOAT` texels as bytes.
+fn vec4_bytes(texels: &[[f32; 4]]) -> Vec<u8> {
+    texels
+        .iter()
+        .flatten()
+        .flat_map(|v| v.to_le_bytes())
+        .collect()
+}
+
 /// An upload's error, an unsupported image's beginning with `what` it was
 /// for.
 pub(super) fn with_purpose(err: VkError, what: &str) -> VkError {
@@ -71,14 +80,16 @@ impl Renderer {
             height: height as u32,
             texels: &bytes,
         };
-        self.upload_levels(
+        let image = SampledImage::upload(
+            &self.device,
             format,
             texel_bytes,
             &[level],
             MipChain::Uploaded,
-            what,
-            name,
+            self.upload_timeout(),
         )
+        .map_err(|err| with_purpose(err, what))?;
+        Ok(image.named(name))
     }
 
     /// A material map and its mip chain, as [`Self::upload_image`] names
@@ -93,27 +104,6 @@ impl Renderer {
             &self.device,
             texture,
             self.options.mip_chain,
-            self.upload_timeout(),
-        )
-        .map_err(|err| with_purpose(err, what))?;
-        Ok(image.named(name))
-    }
-
-    pub(super) fn upload_levels(
-        &self,
-        format: vk::Format,
-        texel_bytes: u64,
-        levels: &[ImageLevel<'_>],
-        chain: MipChain,
-        what: &str,
-        name: &str,
-    ) -> Result<Arc<SampledImage>, RenderError> {
-        let image = SampledImage::upload(
-            &self.device,
-            format,
-            texel_bytes,
-            levels,
-            chain,
             self.upload_timeout(),
         )
         .map_err(|err| with_purpose(err, what))?;
@@ -140,11 +130,7 @@ impl Renderer {
         }
         self.scene_data = None;
         let (width, height) = rows_of(texels.len(), DATA_WIDTH);
-        let bytes: Vec<u8> = texels
-            .iter()
-            .flatten()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
+        let bytes = vec4_bytes(texels);
         let image = self.upload_image(
             vk::Format::R32G32B32A32_SFLOAT,
             16,
@@ -211,11 +197,7 @@ impl Renderer {
             Some(e) => (e.width, e.height, e.texels.as_slice()),
             None => (1, 1, &black[..]),
         };
-        let bytes: Vec<u8> = texels
-            .iter()
-            .flatten()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
+        let bytes = vec4_bytes(texels);
         let image = self.upload_image(
             vk::Format::R32G32B32A32_SFLOAT,
             16,

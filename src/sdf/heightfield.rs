@@ -8,13 +8,12 @@
 //! hand with the arithmetic of [`heightfield`], so CPU and GPU fields agree
 //! to float precision: a sampler's fixed-point filter weights would not.
 
-use std::io::Cursor;
 use std::path::Path;
 
 use glam::{Vec2, Vec3};
 
 use super::catalogue::sd_box;
-use crate::input::ReadError;
+use crate::input::{decode_bounded, ImageDecodeError, ReadError};
 
 /// Values per row of the heightfield-data image.
 pub const DATA_WIDTH: usize = 4096;
@@ -74,6 +73,15 @@ pub struct HeightMap {
     pub step_z: f32,
 }
 
+impl From<ImageDecodeError> for HeightMapError {
+    fn from(error: ImageDecodeError) -> Self {
+        match error {
+            ImageDecodeError::Decode(message) => Self::Decode(message),
+            ImageDecodeError::TooLarge { width, height } => Self::TooLarge { width, height },
+        }
+    }
+}
+
 /// Rec. 709 luminance of raw (undecoded) channel values.
 fn luminance(r: f32, g: f32, b: f32) -> f32 {
     (0.2126 * f64::from(r) + 0.7152 * f64::from(g) + 0.0722 * f64::from(b)) as f32
@@ -87,17 +95,8 @@ impl HeightMap {
 
     /// Decodes an image file's bytes.
     pub fn decode(bytes: &[u8]) -> Result<Self, HeightMapError> {
-        let decode_error = |err: image::ImageError| HeightMapError::Decode(err.to_string());
-        let reader = || {
-            image::ImageReader::new(Cursor::new(bytes))
-                .with_guessed_format()
-                .map_err(|err| HeightMapError::Decode(err.to_string()))
-        };
-        let (width, height) = reader()?.into_dimensions().map_err(decode_error)?;
-        if width > MAX_SIDE || height > MAX_SIDE {
-            return Err(HeightMapError::TooLarge { width, height });
-        }
-        let image = reader()?.decode().map_err(decode_error)?;
+        let image = decode_bounded(bytes, MAX_SIDE)?;
+        let (width, height) = (image.width(), image.height());
         let values: Vec<f32> = match image {
             image::DynamicImage::ImageLuma8(grey) => {
                 grey.pixels().map(|p| f32::from(p.0[0]) / 255.0).collect()
@@ -280,6 +279,7 @@ pub fn wgsl() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::io::Cursor;
 
     fn map(width: u32, height: u32, values: &[f32]) -> (HeightMap, HeightfieldRef) {
         let m = HeightMap::from_values(width, height, values.to_vec()).unwrap();

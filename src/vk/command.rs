@@ -712,34 +712,28 @@ unsafe fn record_upload(
         // writes made visible to their compute shaders: the levels
         // blitted from are in TRANSFER_SRC_OPTIMAL, the last one
         // written in TRANSFER_DST_OPTIMAL.
-        let ready = |old_layout, base_mip_level, level_count| {
-            // A blit's source was made visible before it was read.
-            let src_access = match old_layout {
-                vk::ImageLayout::TRANSFER_SRC_OPTIMAL => vk::AccessFlags::TRANSFER_READ,
-                _ => vk::AccessFlags::TRANSFER_WRITE,
-            };
-            vk::ImageMemoryBarrier::default()
-                .src_access_mask(src_access)
-                .dst_access_mask(vk::AccessFlags::SHADER_READ)
-                .old_layout(old_layout)
-                .new_layout(vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL)
-                .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-                .image(image.raw)
-                .subresource_range(vk::ImageSubresourceRange {
-                    base_mip_level,
-                    level_count,
-                    ..image.subresource_range()
-                })
-        };
+        // A blit's source was made visible before it was read.
+        let src = (
+            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+            vk::AccessFlags::TRANSFER_READ,
+        );
+        let dst = (
+            vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+            vk::AccessFlags::TRANSFER_WRITE,
+        );
+        let read = (
+            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+            vk::AccessFlags::SHADER_READ,
+        );
         let levels = image.levels();
-        let mut barriers = vec![ready(vk::ImageLayout::TRANSFER_DST_OPTIMAL, 0, levels)];
-        if blitted > 0 {
-            barriers = vec![
-                ready(vk::ImageLayout::TRANSFER_SRC_OPTIMAL, 0, levels - 1),
-                ready(vk::ImageLayout::TRANSFER_DST_OPTIMAL, levels - 1, 1),
-            ];
-        }
+        let barriers = if blitted > 0 {
+            vec![
+                level_barrier(image, 0..levels - 1, src, read),
+                level_barrier(image, levels - 1..levels, dst, read),
+            ]
+        } else {
+            vec![level_barrier(image, 0..levels, dst, read)]
+        };
         device.cmd_pipeline_barrier(
             cmd,
             vk::PipelineStageFlags::TRANSFER,
@@ -750,6 +744,29 @@ unsafe fn record_upload(
             &barriers,
         );
     }
+}
+
+/// The barrier taking `levels` of `image` from a layout and the accesses
+/// made in it to another layout and the accesses to come.
+fn level_barrier(
+    image: &SampledImage,
+    levels: std::ops::Range<u32>,
+    (old_layout, src_access): (vk::ImageLayout, vk::AccessFlags),
+    (new_layout, dst_access): (vk::ImageLayout, vk::AccessFlags),
+) -> vk::ImageMemoryBarrier<'static> {
+    vk::ImageMemoryBarrier::default()
+        .src_access_mask(src_access)
+        .dst_access_mask(dst_access)
+        .old_layout(old_layout)
+        .new_layout(new_layout)
+        .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+        .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+        .image(image.raw)
+        .subresource_range(vk::ImageSubresourceRange {
+            base_mip_level: levels.start,
+            level_count: levels.len() as u32,
+            ..image.subresource_range()
+        })
 }
 
 /// Records blits making levels `given..given + blitted` of `image`, each
@@ -787,19 +804,18 @@ unsafe fn record_mip_blits(
     for level in given..given + blitted {
         let source = level - 1;
         // The level above, written, becomes the blit's source.
-        let readable = vk::ImageMemoryBarrier::default()
-            .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
-            .dst_access_mask(vk::AccessFlags::TRANSFER_READ)
-            .old_layout(vk::ImageLayout::TRANSFER_DST_OPTIMAL)
-            .new_layout(vk::ImageLayout::TRANSFER_SRC_OPTIMAL)
-            .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-            .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
-            .image(image.raw)
-            .subresource_range(vk::ImageSubresourceRange {
-                base_mip_level: source,
-                level_count: 1,
-                ..image.subresource_range()
-            });
+        let readable = level_barrier(
+            image,
+            source..level,
+            (
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                vk::AccessFlags::TRANSFER_WRITE,
+            ),
+            (
+                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                vk::AccessFlags::TRANSFER_READ,
+            ),
+        );
         let blit = vk::ImageBlit::default()
             .src_subresource(layers(source))
             .src_offsets(extent(source))
